@@ -1,0 +1,1 @@
+"""The PySide6 application window (the only place Qt is imported)."""

@@ -1,0 +1,1 @@
+"""Numerics: session folders, rig geometry, ray casting, simulation, estimation (no Qt)."""

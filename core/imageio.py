@@ -1,0 +1,162 @@
+"""Reading and writing images with OpenImageIO, by channel name.
+
+OpenEXR stores channels sorted by name, so channels are always picked by
+name, never by position.  Every write is atomic (``core.atomic``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import OpenImageIO as oiio
+
+from core.atomic import atomic_path
+from core.errors import InvalidSession
+
+FLOAT_FORMATS = {"float", "half", "double"}
+
+
+def image_header(path: str | Path) -> oiio.ImageSpec:
+    """The spec of an image file, or :class:`InvalidSession` naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidSession(path, "image file is missing")
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise InvalidSession(path, f"not a readable image ({oiio.geterror().strip() or 'unknown format'})")
+    try:
+        return inp.spec()
+    finally:
+        inp.close()
+
+
+def check_header(path: str | Path, channels: Sequence[str], width: int, height: int) -> oiio.ImageSpec:
+    """Check size, channel names and float pixel type of an image file.
+
+    Raises
+    ------
+    InvalidSession naming the file and the first problem found.
+    """
+    spec = image_header(path)
+    names = list(spec.channelnames)
+    missing = [c for c in channels if c not in names]
+    if missing:
+        raise InvalidSession(path, f"has channels {names}, expected {list(channels)} (missing {missing})")
+    if (spec.width, spec.height) != (width, height):
+        raise InvalidSession(path, f"is {spec.width}x{spec.height} pixels, the manifest says {width}x{height}")
+    fmts = {str(spec.channelformat(names.index(c))) for c in channels}
+    if not fmts <= FLOAT_FORMATS:
+        raise InvalidSession(path, f"holds {sorted(fmts)} pixel data, expected float (half or 32-bit)")
+    return spec
+
+
+def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
+    """Read the named channels of an image.
+
+    Returns
+    -------
+    (H, W, len(channels)) float32, top row first.
+    """
+    path = Path(path)
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise InvalidSession(path, f"not a readable image ({oiio.geterror().strip()})")
+    try:
+        names = list(inp.spec().channelnames)
+        data = inp.read_image(oiio.FLOAT)
+    finally:
+        inp.close()
+    if data is None:
+        raise InvalidSession(path, "pixel data could not be read (truncated or corrupt file)")
+    data = np.asarray(data, dtype=np.float32)
+    if data.ndim == 2:
+        data = data[:, :, None]
+    try:
+        idx = [names.index(c) for c in channels]
+    except ValueError:
+        raise InvalidSession(path, f"has channels {names}, expected {list(channels)}") from None
+    return np.ascontiguousarray(data[:, :, idx])
+
+
+def write_exr(path: str | Path, image: np.ndarray, channels: Sequence[str],
+              attributes: dict[str, str] | None = None) -> None:
+    """Write a float32 OpenEXR image atomically.
+
+    Parameters
+    ----------
+    image : (H, W, C) or (H, W) float.
+    channels : C channel names.
+    """
+    img = np.asarray(image, dtype=np.float32)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    h, w, c = img.shape
+    if c != len(channels):
+        raise ValueError(f"{c} channels given but {len(channels)} names")
+    spec = oiio.ImageSpec(w, h, c, oiio.FLOAT)
+    spec.channelnames = tuple(channels)
+    spec.attribute("compression", "zip")
+    for k, v in (attributes or {}).items():
+        spec.attribute(k, v)
+    _write(path, np.ascontiguousarray(img), spec)
+
+
+def write_png(path: str | Path, image: np.ndarray) -> None:
+    """Write an 8-bit PNG atomically.
+
+    Parameters
+    ----------
+    image : (H, W), (H, W, 1), (H, W, 3) or (H, W, 4) uint8.
+    """
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ValueError("write_png takes uint8 data")
+    if img.ndim == 2:
+        img = img[:, :, None]
+    h, w, c = img.shape
+    spec = oiio.ImageSpec(w, h, c, oiio.UINT8)
+    _write(path, np.ascontiguousarray(img), spec)
+
+
+def write_png16(path: str | Path, image: np.ndarray) -> None:
+    """Write a 16-bit PNG atomically; ``image`` is (H, W, C) uint16."""
+    img = np.asarray(image)
+    if img.dtype != np.uint16:
+        raise ValueError("write_png16 takes uint16 data")
+    if img.ndim == 2:
+        img = img[:, :, None]
+    h, w, c = img.shape
+    _write(path, np.ascontiguousarray(img), oiio.ImageSpec(w, h, c, oiio.UINT16))
+
+
+def read_uint8(path: str | Path) -> np.ndarray:
+    """Read an 8-bit image as (H, W, C) uint8 without normalisation."""
+    path = Path(path)
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise InvalidSession(path, f"not a readable image ({oiio.geterror().strip()})")
+    try:
+        data = inp.read_image(oiio.UINT8)
+    finally:
+        inp.close()
+    if data is None:
+        raise InvalidSession(path, "pixel data could not be read")
+    data = np.asarray(data)
+    return data[:, :, None] if data.ndim == 2 else data
+
+
+def _write(path: str | Path, img: np.ndarray, spec: oiio.ImageSpec) -> None:
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None:
+            raise OSError(f"{path}: cannot create image writer ({oiio.geterror().strip()})")
+        try:
+            if not out.open(str(tmp), spec):
+                raise OSError(f"{path}: cannot open for writing ({out.geterror().strip()})")
+            if not out.write_image(img):
+                raise OSError(f"{path}: write failed ({out.geterror().strip()})")
+        finally:
+            out.close()

@@ -1,0 +1,54 @@
+"""Progress of long jobs.
+
+Long computations are generators that yield :class:`Progress` and return
+their result; :func:`run` drives one to completion with an optional callback
+(the CLI prints, the GUI's worker emits a signal) and a cancel check between
+steps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Generator
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+from core.errors import Cancelled
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class Progress:
+    """One step of a long job: ``done`` of ``total`` units of ``stage``."""
+
+    stage: str
+    done: int
+    total: int
+
+    @property
+    def fraction(self) -> float:
+        return 1.0 if self.total <= 0 else min(1.0, self.done / self.total)
+
+
+Job = Generator[Progress, None, T]
+
+
+def run(job: Generator[Any, None, T], on_progress: Callable[[Progress], None] | None = None,
+        should_stop: Callable[[], bool] | None = None) -> T:
+    """Drive a job generator; return its result.
+
+    Raises
+    ------
+    Cancelled when ``should_stop()`` turns true between two steps (the
+    generator is closed, so its ``finally`` blocks run).
+    """
+    try:
+        while True:
+            p = next(job)
+            if on_progress is not None and isinstance(p, Progress):
+                on_progress(p)
+            if should_stop is not None and should_stop():
+                job.close()
+                raise Cancelled("stopped by the operator")
+    except StopIteration as stop:
+        return stop.value

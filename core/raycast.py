@@ -1,0 +1,209 @@
+"""Every embree call of the product, behind a few batched calls on (n, 3) arrays.
+
+The scene is recentred on its bounding box so that float32 keeps sub-micron
+precision for objects far from the origin.  Large batches are split across
+threads (embree releases the GIL).
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+from embreex import rtcore_scene
+from embreex.mesh_construction import TriangleMesh
+
+#: batches below this size run on the calling thread
+_PARALLEL_MIN = 65536
+
+
+def _threads() -> int:
+    return max(1, min(8, os.cpu_count() or 1))
+
+
+@dataclass
+class Hits:
+    """First hits of a batch of rays.
+
+    Attributes
+    ----------
+    t : (n,) float64 mm, distance along the (unit) direction; inf on a miss.
+    prim : (n,) int64 triangle index; -1 on a miss.
+    u, v : (n,) float64 barycentric coordinates of the hit on its triangle
+        (the point is ``(1-u-v) a + u b + v c``).
+    """
+
+    t: np.ndarray
+    prim: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+
+    @property
+    def hit(self) -> np.ndarray:
+        """(n,) bool: rays that hit a triangle."""
+        return self.prim >= 0
+
+
+class RayScene:
+    """A static triangle mesh ready for ray queries.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float, mm.
+    faces : (F, 3) int, vertex indices.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces)
+        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+            raise ValueError("vertices must be (V, 3) and faces (F, 3)")
+        if len(f) == 0:
+            raise ValueError("a ray scene needs at least one triangle")
+        self.vertices = v
+        self.faces = f.astype(np.int64)
+        lo, hi = v.min(0), v.max(0)
+        self._centre = (lo + hi) / 2.0
+        self.extent = float(np.max(hi - lo))
+        self._scene = rtcore_scene.EmbreeScene()
+        self._mesh = TriangleMesh(self._scene, np.ascontiguousarray(v - self._centre, dtype=np.float32),
+                                  np.ascontiguousarray(f, dtype=np.int32))
+        # commit the scene now, on this thread, before any parallel query
+        self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
+        self._pool: ThreadPoolExecutor | None = None
+
+    @property
+    def n_triangles(self) -> int:
+        return int(self.faces.shape[0])
+
+    def _prep(self, origins: np.ndarray, directions: np.ndarray, tmax) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        o = np.ascontiguousarray(np.asarray(origins, dtype=np.float64).reshape(-1, 3) - self._centre, dtype=np.float32)
+        d = np.ascontiguousarray(np.asarray(directions).reshape(-1, 3), dtype=np.float32)
+        if tmax is None:
+            return o, d, None
+        t = np.broadcast_to(np.asarray(tmax, dtype=np.float32), (o.shape[0],))
+        return o, d, np.ascontiguousarray(t, dtype=np.float32)
+
+    def _map(self, fn, n: int, *arrays):
+        if n < _PARALLEL_MIN or _threads() == 1:
+            return [fn(*arrays)]
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(_threads())
+        chunks = np.array_split(np.arange(n), _threads() * 4)
+        futures = [self._pool.submit(fn, *(a[c[0]:c[-1] + 1] if a is not None else None for a in arrays))
+                   for c in chunks if len(c)]
+        return [f.result() for f in futures]
+
+    def first_hit(self, origins: np.ndarray, directions: np.ndarray, tmax=None) -> Hits:
+        """First hit of each ray.
+
+        Parameters
+        ----------
+        origins : (n, 3) mm.
+        directions : (n, 3), unit length (so that ``t`` is in mm).
+        tmax : optional scalar or (n,) mm, farthest distance considered.
+        """
+        o, d, t = self._prep(origins, directions, tmax)
+        n = o.shape[0]
+        if n == 0:
+            e = np.zeros(0)
+            return Hits(e, np.zeros(0, np.int64), e, e)
+
+        def run(o_, d_, t_):
+            if t_ is None:
+                return self._scene.run(o_, d_, output=1)
+            return self._scene.run(o_, d_, dists=t_.copy(), output=1)
+
+        parts = self._map(run, n, o, d, t)
+        prim = np.concatenate([p["primID"] for p in parts]).astype(np.int64)
+        tfar = np.concatenate([p["tfar"] for p in parts]).astype(np.float64)
+        u = np.concatenate([p["u"] for p in parts]).astype(np.float64)
+        v = np.concatenate([p["v"] for p in parts]).astype(np.float64)
+        prim[prim < 0] = -1
+        miss = prim < 0
+        tfar[miss] = np.inf
+        u[miss] = 0.0
+        v[miss] = 0.0
+        return Hits(tfar, prim, u, v)
+
+    def occluded(self, origins: np.ndarray, directions: np.ndarray, tmax) -> np.ndarray:
+        """Whether anything lies on each segment ``origin + t * direction``, ``0 < t < tmax``.
+
+        Returns
+        -------
+        (n,) bool.
+        """
+        o, d, t = self._prep(origins, directions, tmax)
+        n = o.shape[0]
+        if n == 0:
+            return np.zeros(0, bool)
+
+        def run(o_, d_, t_):
+            return self._scene.run(o_, d_, dists=t_.copy(), query="OCCLUDED")
+
+        parts = self._map(run, n, o, d, t)
+        return np.concatenate(parts) >= 0
+
+    def points(self, hits: Hits) -> np.ndarray:
+        """(n, 3) float64 mm: world position of each hit (NaN on a miss)."""
+        out = np.full((hits.prim.shape[0], 3), np.nan)
+        h = hits.hit
+        tri = self.vertices[self.faces[hits.prim[h]]]
+        w0 = 1.0 - hits.u[h] - hits.v[h]
+        out[h] = w0[:, None] * tri[:, 0] + hits.u[h, None] * tri[:, 1] + hits.v[h, None] * tri[:, 2]
+        return out
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def __del__(self):  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals (right-hand rule) and areas of triangles.
+
+    Returns
+    -------
+    normals : (F, 3) float64.
+    areas : (F,) float64, mm^2.
+    """
+    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(cross, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = cross / norm[:, None]
+    return n, norm / 2.0
+
+
+def cosine_hemisphere(normals: np.ndarray, u1: np.ndarray, u2: np.ndarray) -> np.ndarray:
+    """Cosine-weighted directions about given normals (Malley's method).
+
+    Parameters
+    ----------
+    normals : (n, 3) unit.
+    u1, u2 : (n,) uniform samples in [0, 1).
+
+    Returns
+    -------
+    (n, 3) unit directions, density cos(theta) / pi.
+    """
+    n = np.asarray(normals, dtype=np.float64)
+    r = np.sqrt(u1)
+    phi = 2.0 * np.pi * u2
+    x, y = r * np.cos(phi), r * np.sin(phi)
+    z = np.sqrt(np.maximum(0.0, 1.0 - u1))
+    # orthonormal basis (Duff et al. 2017)
+    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
+    a = -1.0 / (sign + n[:, 2])
+    b = n[:, 0] * n[:, 1] * a
+    t = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=1)
+    bt = np.stack([b, sign + n[:, 1] ** 2 * a, -n[:, 1]], axis=1)
+    return x[:, None] * t + y[:, None] * bt + z[:, None] * n

@@ -1,0 +1,251 @@
+"""The cylindrical scanner head: column angles, camera and candidate lights.
+
+Geometry follows the session contract (``docs/session_format.md``): world
+frame in millimetres, +Y up along the rotation axis; a point ``p`` fixed on
+the head is at ``R(phi) p`` when the head is at angle ``phi``, with ``R`` the
+right-handed rotation about +Y.  Column ``k`` of every image was taken at
+``phi_k``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core.errors import InvalidRig
+
+RIGS_DIR = Path(__file__).resolve().parents[1] / "resources" / "rigs"
+DEFAULT_RIG = "cyberware3030"
+
+
+def rotation_y(phi_rad: np.ndarray) -> np.ndarray:
+    """Rotation matrices about +Y.
+
+    Parameters
+    ----------
+    phi_rad : (n,) float, radians.
+
+    Returns
+    -------
+    (n, 3, 3) float64, with ``x' = x cos + z sin``, ``z' = -x sin + z cos``.
+    """
+    phi = np.asarray(phi_rad, dtype=np.float64)
+    c, s = np.cos(phi), np.sin(phi)
+    r = np.zeros(phi.shape + (3, 3))
+    r[..., 0, 0] = c
+    r[..., 0, 2] = s
+    r[..., 1, 1] = 1.0
+    r[..., 2, 0] = -s
+    r[..., 2, 2] = c
+    return r
+
+
+def _normalize(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = np.linalg.norm(v, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / n[..., None], n
+
+
+@dataclass
+class Rig:
+    """A calibrated cylindrical head.
+
+    Attributes
+    ----------
+    column_angles_deg : (W,) float64, degrees, head angle of every column.
+    camera_head : (3,) float64, mm, camera position in the head frame.
+    lights_head : (n_lights, 3) float64, mm, candidate light positions.
+    light_intensity : float, light strength times camera gain (contract units).
+    extra : every other key of the rig JSON, kept verbatim on rewrite
+        (for example ``range_rows_mm``, ``sensor_full_scale``, ``mover_xy_mm``).
+    column_spec : how the angles were given (``{"start", "step"}`` or a list),
+        so that a rewrite keeps the form.
+    """
+
+    column_angles_deg: np.ndarray
+    camera_head: np.ndarray
+    lights_head: np.ndarray
+    light_intensity: float
+    extra: dict[str, Any] = field(default_factory=dict)
+    column_spec: Any = None
+
+    # ------------------------------------------------------------------ I/O
+    @classmethod
+    def from_dict(cls, d: Any, width: int, *, source: str = "rig") -> "Rig":
+        """Build a rig from the ``rig`` object of a manifest or a rig file.
+
+        Raises
+        ------
+        InvalidRig naming ``source`` and the faulty key.
+        """
+        if not isinstance(d, dict):
+            raise InvalidRig(f"{source}: 'rig' must be a JSON object")
+        if d.get("type", "cylindrical") != "cylindrical":
+            raise InvalidRig(f"{source}: rig type {d.get('type')!r} is not supported (only 'cylindrical')")
+        for key in ("column_angles_deg", "camera_head_mm", "lights_head_mm", "light_intensity"):
+            if key not in d:
+                raise InvalidRig(f"{source}: rig has no '{key}'")
+        spec = d["column_angles_deg"]
+        if isinstance(spec, dict):
+            try:
+                start, step = float(spec["start"]), float(spec["step"])
+            except (KeyError, TypeError, ValueError):
+                raise InvalidRig(f"{source}: column_angles_deg needs numeric 'start' and 'step'") from None
+            angles = start + step * np.arange(width, dtype=np.float64)
+        elif isinstance(spec, list):
+            if len(spec) != width:
+                raise InvalidRig(f"{source}: column_angles_deg lists {len(spec)} angles for width {width}")
+            angles = _float_array(spec, (width,), f"{source}: column_angles_deg")
+        else:
+            raise InvalidRig(f"{source}: column_angles_deg must be {{start, step}} or a list of {width} numbers")
+        camera = _float_array(d["camera_head_mm"], (3,), f"{source}: camera_head_mm")
+        lights_raw = d["lights_head_mm"]
+        if not isinstance(lights_raw, list) or len(lights_raw) == 0:
+            raise InvalidRig(f"{source}: lights_head_mm must list at least one candidate light")
+        lights = _float_array(lights_raw, (len(lights_raw), 3), f"{source}: lights_head_mm")
+        try:
+            intensity = float(d["light_intensity"])
+        except (TypeError, ValueError):
+            raise InvalidRig(f"{source}: light_intensity must be a number") from None
+        if not np.isfinite(intensity) or intensity <= 0:
+            raise InvalidRig(f"{source}: light_intensity must be positive, got {intensity}")
+        known = {"type", "column_angles_deg", "camera_head_mm", "lights_head_mm", "light_intensity"}
+        extra = {k: v for k, v in d.items() if k not in known}
+        return cls(angles, camera, lights, intensity, extra, spec)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The rig as the manifest's ``rig`` object (unknown keys kept)."""
+        spec = self.column_spec
+        if spec is None:
+            spec = [float(a) for a in self.column_angles_deg]
+        return {
+            "type": "cylindrical",
+            "column_angles_deg": spec,
+            "camera_head_mm": [float(x) for x in self.camera_head],
+            "lights_head_mm": [[float(x) for x in p] for p in self.lights_head],
+            "light_intensity": float(self.light_intensity),
+            **self.extra,
+        }
+
+    @classmethod
+    def load(cls, name_or_path: str | Path = DEFAULT_RIG, width: int = 512) -> "Rig":
+        """Load a rig file: a name in ``resources/rigs`` or a path to a JSON file."""
+        p = Path(name_or_path)
+        if not p.suffix:
+            p = RIGS_DIR / f"{name_or_path}.json"
+        try:
+            d = json.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise InvalidRig(f"{p}: rig file not found") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise InvalidRig(f"{p}: not valid JSON ({e})") from None
+        return cls.from_dict(d, width, source=str(p)).with_width(width)
+
+    def with_width(self, width: int) -> "Rig":
+        """The same head sampled with ``width`` equal steps over 360 degrees."""
+        start = float(self.column_angles_deg[0]) if len(self.column_angles_deg) else 0.0
+        step = 360.0 / width
+        return Rig(start + step * np.arange(width, dtype=np.float64), self.camera_head.copy(),
+                   self.lights_head.copy(), self.light_intensity, dict(self.extra),
+                   {"start": start, "step": step})
+
+    # ------------------------------------------------------------ geometry
+    @property
+    def width(self) -> int:
+        return int(self.column_angles_deg.shape[0])
+
+    @property
+    def n_lights(self) -> int:
+        return int(self.lights_head.shape[0])
+
+    @property
+    def full_scale(self) -> float:
+        """Sensor saturation level in contract units (``sensor_full_scale``, default 2)."""
+        return float(self.extra.get("sensor_full_scale", 2.0))
+
+    def rotations(self) -> np.ndarray:
+        """(W, 3, 3) float64: head-to-world rotation of every column."""
+        return rotation_y(np.deg2rad(self.column_angles_deg))
+
+    def head_to_world(self, p_head: np.ndarray) -> np.ndarray:
+        """World position of a head-fixed point in every column.
+
+        Parameters
+        ----------
+        p_head : (3,) mm.
+
+        Returns
+        -------
+        (W, 3) float64, mm.
+        """
+        return self.rotations() @ np.asarray(p_head, dtype=np.float64)
+
+    def camera_world(self) -> np.ndarray:
+        """(W, 3) float64 mm: the camera in every column."""
+        return self.head_to_world(self.camera_head)
+
+    def light_world(self, light: int) -> np.ndarray:
+        """(W, 3) float64 mm: candidate ``light`` in every column."""
+        self.check_light(light)
+        return self.head_to_world(self.lights_head[light])
+
+    def lights_world(self) -> np.ndarray:
+        """(n_lights, W, 3) float64 mm: every candidate in every column."""
+        return np.einsum("wij,lj->lwi", self.rotations(), self.lights_head)
+
+    def view_vectors(self, points: np.ndarray) -> np.ndarray:
+        """Unit vectors from surface points to the camera of their column.
+
+        Parameters
+        ----------
+        points : (H, W, 3) mm, world frame; NaN where invalid.
+
+        Returns
+        -------
+        (H, W, 3) float64, unit; NaN where ``points`` is NaN.
+        """
+        v, _ = _normalize(self.camera_world()[None, :, :] - points)
+        return v
+
+    def light_vectors(self, points: np.ndarray, light: int) -> tuple[np.ndarray, np.ndarray]:
+        """Unit vectors to light ``light`` and distances, per pixel.
+
+        Parameters
+        ----------
+        points : (H, W, 3) mm, world frame.
+
+        Returns
+        -------
+        L : (H, W, 3) float64, unit.
+        d : (H, W) float64, mm.
+        """
+        return _normalize(self.light_world(light)[None, :, :] - points)
+
+    def check_light(self, light: int) -> None:
+        if not (0 <= int(light) < self.n_lights):
+            raise InvalidRig(f"light {light} is not a candidate (this rig has 0..{self.n_lights - 1})")
+
+    def mover_xy(self, light: int) -> tuple[float, float]:
+        """Light-mover XY (mm) of a candidate, from the rig's ``mover_xy_mm`` table."""
+        self.check_light(light)
+        table = self.extra.get("mover_xy_mm")
+        if table is None:
+            raise InvalidRig("rig has no 'mover_xy_mm' table: the light mover cannot be driven")
+        x, y = table[int(light)]
+        return float(x), float(y)
+
+
+def _float_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidRig(f"{what} must hold numbers") from None
+    if a.shape != shape:
+        raise InvalidRig(f"{what} must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InvalidRig(f"{what} holds a non-finite number")
+    return a

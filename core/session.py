@@ -1,0 +1,328 @@
+"""Scan session folders, version 1: reading, validating and writing.
+
+The folder layout is a public contract (``docs/session_format.md``).  Reading
+checks the manifest and the image headers at once and the pixel data when it
+is loaded; every problem is an :class:`InvalidSession` naming the file.
+Every write is atomic, and rewriting the manifest keeps unknown keys.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cached_property
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import numpy as np
+
+from core import atomic, imageio
+from core.errors import InvalidRig, InvalidSession
+from core.rig import Rig
+
+FORMAT = "reflectscan.session"
+VERSION = 1
+MANIFEST = "session.json"
+RANGE_CHANNELS = ("X", "Y", "Z")
+RGB = ("R", "G", "B")
+RESULT_MAPS = {"albedo": ("albedo.exr", RGB), "specular": ("specular.exr", RGB),
+               "roughness": ("roughness.exr", ("Y",))}
+
+
+def texture_name(light: int) -> str:
+    """Manifest path of the texture taken under candidate ``light``."""
+    return f"textures/light_{int(light):02d}.exr"
+
+
+class Session:
+    """One scan session folder.
+
+    Attributes
+    ----------
+    root : the folder.
+    manifest : the parsed ``session.json`` (unknown keys included).
+    width, height : image size W, H in pixels.
+    rig : the head this session was taken with.
+    """
+
+    def __init__(self, root: Path, manifest: dict[str, Any], rig: Rig):
+        self.root = root
+        self.manifest = manifest
+        self.width = int(manifest["width"])
+        self.height = int(manifest["height"])
+        self.rig = rig
+        self._textures: dict[int, np.ndarray] = {}
+
+    # ------------------------------------------------------------ creation
+    @classmethod
+    def create(cls, root: str | Path, rig: Rig, width: int, height: int,
+               object_info: dict[str, Any] | None = None, **extra: Any) -> "Session":
+        """Start a new session folder (manifest without range or textures yet).
+
+        ``rig`` must have ``width`` columns.  Existing files in ``root`` are
+        left alone; an existing manifest is replaced.
+        """
+        if rig.width != width:
+            raise InvalidRig(f"rig has {rig.width} columns but the session is {width} wide")
+        root = Path(root)
+        root.mkdir(parents=True, exist_ok=True)
+        manifest: dict[str, Any] = {
+            "format": FORMAT, "version": VERSION, "units": "mm",
+            "width": int(width), "height": int(height), "rig": rig.to_dict(),
+            "range": "range.exr", "textures": [],
+        }
+        if object_info is not None:
+            manifest["object"] = object_info
+        manifest.update(extra)
+        s = cls(root, manifest, rig)
+        s.save_manifest()
+        return s
+
+    def save_manifest(self) -> None:
+        """Rewrite ``session.json`` atomically, keeping every unknown key."""
+        self.manifest["rig"] = {**self.manifest.get("rig", {}), **self.rig.to_dict()}
+        atomic.write_json(self.root / MANIFEST, self.manifest)
+
+    def write_range(self, points: np.ndarray) -> None:
+        """Write ``range.exr``: (H, W, 3) float mm, NaN where invalid."""
+        self._check_shape(points, 3, "range")
+        imageio.write_exr(self.root / self.manifest.get("range", "range.exr"), points, RANGE_CHANNELS)
+        self.__dict__.pop("points", None)
+        self.__dict__.pop("valid", None)
+
+    def add_texture(self, light: int, image: np.ndarray) -> Path:
+        """Write the texture of candidate ``light`` and record it in the manifest at once.
+
+        Parameters
+        ----------
+        image : (H, W, 3) float, linear RGB, NaN where invalid.
+
+        Returns
+        -------
+        The written file.
+        """
+        self.rig.check_light(light)
+        self._check_shape(image, 3, f"texture of light {light}")
+        rel = texture_name(light)
+        imageio.write_exr(self.root / rel, image, RGB)
+        entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
+        entries.append({"light": int(light), "file": rel})
+        entries.sort(key=lambda e: int(e["light"]))
+        self.manifest["textures"] = entries
+        self.save_manifest()
+        self._textures.pop(int(light), None)
+        return self.root / rel
+
+    def _check_shape(self, a: np.ndarray, c: int, what: str) -> None:
+        if a.shape != (self.height, self.width, c):
+            raise ValueError(f"{what} must be {(self.height, self.width, c)}, got {a.shape}")
+
+    # ------------------------------------------------------------- reading
+    @classmethod
+    def open(cls, root: str | Path) -> "Session":
+        """Open and validate a session folder (manifest and image headers).
+
+        Raises
+        ------
+        InvalidSession naming the file and what is wrong.
+        """
+        root = Path(root)
+        if not root.is_dir():
+            raise InvalidSession(root, "is not a folder")
+        mpath = root / MANIFEST
+        if not mpath.is_file():
+            raise InvalidSession(mpath, "manifest is missing: this is not a scan session folder")
+        try:
+            manifest = json.loads(mpath.read_text(encoding="utf-8"))
+        except UnicodeDecodeError:
+            raise InvalidSession(mpath, "is not UTF-8 text") from None
+        except json.JSONDecodeError as e:
+            raise InvalidSession(mpath, f"is not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
+        if not isinstance(manifest, dict):
+            raise InvalidSession(mpath, "must hold a JSON object")
+        if manifest.get("format") != FORMAT:
+            raise InvalidSession(mpath, f"format is {manifest.get('format')!r}, expected {FORMAT!r}")
+        if manifest.get("version") != VERSION:
+            raise InvalidSession(mpath, f"version {manifest.get('version')!r} is not supported (this reader reads {VERSION})")
+        if manifest.get("units", "mm") != "mm":
+            raise InvalidSession(mpath, f"units {manifest.get('units')!r} are not supported (only 'mm')")
+        for key in ("width", "height"):
+            v = manifest.get(key)
+            if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
+                raise InvalidSession(mpath, f"'{key}' must be a positive integer, got {v!r}")
+        try:
+            rig = Rig.from_dict(manifest.get("rig"), manifest["width"], source="rig")
+        except InvalidRig as e:
+            raise InvalidSession(mpath, str(e)) from None
+        s = cls(root, manifest, rig)
+        s._validate_entries()
+        return s
+
+    def _validate_entries(self) -> None:
+        mpath = self.root / MANIFEST
+        rng = self.manifest.get("range")
+        if not isinstance(rng, str):
+            raise InvalidSession(mpath, "'range' must name the range image")
+        imageio.check_header(self.path_of(rng), RANGE_CHANNELS, self.width, self.height)
+        textures = self.manifest.get("textures", [])
+        if not isinstance(textures, list):
+            raise InvalidSession(mpath, "'textures' must be a list")
+        seen: set[int] = set()
+        files: set[str] = set()
+        for i, e in enumerate(textures):
+            if not isinstance(e, dict) or not isinstance(e.get("light"), int) or not isinstance(e.get("file"), str):
+                raise InvalidSession(mpath, f"textures[{i}] must be {{\"light\": int, \"file\": str}}")
+            light = e["light"]
+            if not 0 <= light < self.rig.n_lights:
+                raise InvalidSession(mpath, f"textures[{i}] names light {light}, outside the rig's candidates 0..{self.rig.n_lights - 1}")
+            if light in seen:
+                raise InvalidSession(mpath, f"light {light} has more than one texture entry")
+            if e["file"] in files:
+                raise InvalidSession(mpath, f"file {e['file']!r} is listed for more than one light")
+            seen.add(light)
+            files.add(e["file"])
+            imageio.check_header(self.path_of(e["file"]), RGB, self.width, self.height)
+
+    def path_of(self, rel: str) -> Path:
+        """Resolve a manifest path, refusing absolute paths and any that leave the folder."""
+        mpath = self.root / MANIFEST
+        p = PurePosixPath(rel.replace("\\", "/"))
+        if p.is_absolute() or rel.startswith(("/", "\\")) or (len(rel) > 1 and rel[1] == ":"):
+            raise InvalidSession(mpath, f"path {rel!r} is absolute; manifest paths must be relative to the session folder")
+        if ".." in p.parts:
+            raise InvalidSession(mpath, f"path {rel!r} leaves the session folder")
+        full = (self.root / Path(*p.parts)).resolve()
+        if not full.is_relative_to(self.root.resolve()):
+            raise InvalidSession(mpath, f"path {rel!r} leads outside the session folder")
+        return self.root / Path(*p.parts)
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        """(H, W, 3) float32, mm, world frame; NaN where no surface was measured."""
+        path = self.path_of(self.manifest["range"])
+        pts = imageio.read_channels(path, RANGE_CHANNELS)
+        nan = np.isnan(pts)
+        if np.any(nan.any(-1) != nan.all(-1)):
+            raise InvalidSession(path, "some pixels have NaN in only some of X, Y, Z")
+        if np.any(np.isinf(pts)):
+            raise InvalidSession(path, "holds infinite coordinates")
+        return pts
+
+    @cached_property
+    def valid(self) -> np.ndarray:
+        """(H, W) bool: pixels with a measured surface point."""
+        return ~np.isnan(self.points[..., 0])
+
+    @property
+    def lights(self) -> list[int]:
+        """Candidate indices with a captured texture, ascending."""
+        return sorted(int(e["light"]) for e in self.manifest.get("textures", []))
+
+    def texture(self, light: int) -> np.ndarray:
+        """(H, W, 3) float32 linear RGB of candidate ``light``; NaN where invalid.
+
+        Raises
+        ------
+        InvalidSession if not captured or if its NaN pattern disagrees with the range.
+        """
+        light = int(light)
+        if light not in self._textures:
+            entry = next((e for e in self.manifest["textures"] if int(e["light"]) == light), None)
+            if entry is None:
+                raise InvalidSession(self.root / MANIFEST, f"light {light} has no captured texture")
+            path = self.path_of(entry["file"])
+            img = imageio.read_channels(path, RGB)
+            nan = np.isnan(img)
+            if np.any(nan.any(-1) != nan.all(-1)):
+                raise InvalidSession(path, "some pixels have NaN in only some of R, G, B")
+            if np.any(nan[..., 0] == self.valid):
+                n_bad = int(np.count_nonzero(nan[..., 0] == self.valid))
+                raise InvalidSession(path, f"NaN pattern disagrees with range.exr at {n_bad} pixels "
+                                           "(invalid pixels must be NaN in every image, and only those)")
+            self._textures[light] = img
+        return self._textures[light]
+
+    def validate_pixels(self) -> None:
+        """Load every image once, so that every pixel-level problem is raised now."""
+        _ = self.valid
+        for light in self.lights:
+            self.texture(light)
+        self._textures.clear()
+
+    # ------------------------------------------------------------- results
+    def selection(self) -> dict[str, Any] | None:
+        """The parsed ``selection.json``, or None when no selection was made."""
+        p = self.root / "selection.json"
+        if not p.is_file():
+            return None
+        try:
+            d = json.loads(p.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise InvalidSession(p, f"is not valid JSON ({e})") from None
+        if not isinstance(d, dict) or not isinstance(d.get("lights"), list):
+            raise InvalidSession(p, "must be an object with a 'lights' list")
+        for light in d["lights"]:
+            if not isinstance(light, int) or not 0 <= light < self.rig.n_lights:
+                raise InvalidSession(p, f"names light {light!r}, not a candidate of this rig")
+        return d
+
+    def write_selection(self, selection: dict[str, Any]) -> None:
+        atomic.write_json(self.root / "selection.json", selection)
+
+    def maps(self, folder: str = "results") -> "Maps":
+        """Lazily loaded parameter maps in ``folder`` (``results``, ``ground_truth``, ...)."""
+        return Maps(self, folder)
+
+    def result_folders(self) -> list[str]:
+        """Sub-folders holding at least one parameter map."""
+        return sorted(p.name for p in self.root.iterdir()
+                      if p.is_dir() and any((p / f).is_file() for f, _ in RESULT_MAPS.values()))
+
+
+class Maps:
+    """Parameter maps of one folder, each read on first use.
+
+    ``albedo`` and ``specular`` are (H, W, 3) float32, ``roughness`` (H, W)
+    float32 radians; None when the file is absent.
+    """
+
+    def __init__(self, session: Session, folder: str):
+        self.session = session
+        self.folder = session.root / folder
+        self._cache: dict[str, np.ndarray | None] = {}
+
+    def exists(self) -> bool:
+        return any((self.folder / f).is_file() for f, _ in RESULT_MAPS.values())
+
+    def _get(self, key: str) -> np.ndarray | None:
+        if key not in self._cache:
+            fname, channels = RESULT_MAPS[key]
+            p = self.folder / fname
+            if not p.is_file():
+                self._cache[key] = None
+            else:
+                imageio.check_header(p, channels, self.session.width, self.session.height)
+                a = imageio.read_channels(p, channels)
+                self._cache[key] = a[..., 0] if len(channels) == 1 else a
+        return self._cache[key]
+
+    @property
+    def albedo(self) -> np.ndarray | None:
+        return self._get("albedo")
+
+    @property
+    def specular(self) -> np.ndarray | None:
+        return self._get("specular")
+
+    @property
+    def roughness(self) -> np.ndarray | None:
+        return self._get("roughness")
+
+    def write(self, albedo: np.ndarray | None = None, specular: np.ndarray | None = None,
+              roughness: np.ndarray | None = None) -> None:
+        """Write the given maps atomically (shapes as the attributes)."""
+        for key, arr in (("albedo", albedo), ("specular", specular), ("roughness", roughness)):
+            if arr is None:
+                continue
+            fname, channels = RESULT_MAPS[key]
+            imageio.write_exr(self.folder / fname, arr, channels)
+            self._cache.pop(key, None)

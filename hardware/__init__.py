@@ -1,0 +1,1 @@
+"""Device interfaces, serial drivers and simulated devices (no Qt)."""

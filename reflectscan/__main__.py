@@ -1,0 +1,3 @@
+from reflectscan.cli import main
+
+raise SystemExit(main())

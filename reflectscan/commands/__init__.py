@@ -1,0 +1,1 @@
+"""Subcommands of ``reflectscan``, one module each."""
