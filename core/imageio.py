@@ -18,14 +18,23 @@ from core.errors import InvalidSession
 FLOAT_FORMATS = {"float", "half", "double"}
 
 
+def _reason(message: str, path: Path, default: str = "unknown format") -> str:
+    """An OpenImageIO error message as one short line, without the path repeated."""
+    text = message.replace(f" ({path})", "").replace(str(path), "")
+    text = " ".join(text.split())
+    return text or default
+
+
 def image_header(path: str | Path) -> oiio.ImageSpec:
     """The spec of an image file, or :class:`InvalidSession` naming the file."""
     path = Path(path)
+    if path.is_dir():
+        raise InvalidSession(path, "is a folder, not an image file")
     if not path.is_file():
         raise InvalidSession(path, "image file is missing")
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise InvalidSession(path, f"not a readable image ({oiio.geterror().strip() or 'unknown format'})")
+        raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
     try:
         return inp.spec()
     finally:
@@ -62,14 +71,16 @@ def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
     path = Path(path)
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise InvalidSession(path, f"not a readable image ({oiio.geterror().strip()})")
+        raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
     try:
         names = list(inp.spec().channelnames)
         data = inp.read_image(oiio.FLOAT)
+        failure = inp.geterror() if data is None else ""
     finally:
         inp.close()
     if data is None:
-        raise InvalidSession(path, "pixel data could not be read (truncated or corrupt file)")
+        raise InvalidSession(path, "pixel data could not be read (truncated or corrupt file: "
+                                   f"{_reason(failure, path, 'no reason given')})")
     data = np.asarray(data, dtype=np.float32)
     if data.ndim == 2:
         data = data[:, :, None]
@@ -136,13 +147,15 @@ def read_uint8(path: str | Path) -> np.ndarray:
     path = Path(path)
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise InvalidSession(path, f"not a readable image ({oiio.geterror().strip()})")
+        raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
     try:
         data = inp.read_image(oiio.UINT8)
+        failure = inp.geterror() if data is None else ""
     finally:
         inp.close()
     if data is None:
-        raise InvalidSession(path, "pixel data could not be read")
+        raise InvalidSession(path, "pixel data could not be read (truncated or corrupt file: "
+                                   f"{_reason(failure, path, 'no reason given')})")
     data = np.asarray(data)
     return data[:, :, None] if data.ndim == 2 else data
 

@@ -88,7 +88,7 @@ class Rig:
             raise InvalidRig(f"{source}: rig type {d.get('type')!r} is not supported (only 'cylindrical')")
         for key in ("column_angles_deg", "camera_head_mm", "lights_head_mm", "light_intensity"):
             if key not in d:
-                raise InvalidRig(f"{source}: rig has no '{key}'")
+                raise InvalidRig(f"{source}: no '{key}'")
         spec = d["column_angles_deg"]
         if isinstance(spec, dict):
             try:
@@ -243,7 +243,7 @@ def _float_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise InvalidRig(f"{what} must hold numbers") from None
+        raise InvalidRig(f"{what} must hold numbers in shape {shape}") from None
     if a.shape != shape:
         raise InvalidRig(f"{what} must have shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):

@@ -169,7 +169,8 @@ class Session:
         seen: set[int] = set()
         files: set[str] = set()
         for i, e in enumerate(textures):
-            if not isinstance(e, dict) or not isinstance(e.get("light"), int) or not isinstance(e.get("file"), str):
+            if (not isinstance(e, dict) or not isinstance(e.get("light"), int) or isinstance(e["light"], bool)
+                    or not isinstance(e.get("file"), str)):
                 raise InvalidSession(mpath, f"textures[{i}] must be {{\"light\": int, \"file\": str}}")
             light = e["light"]
             if not 0 <= light < self.rig.n_lights:
@@ -236,7 +237,7 @@ class Session:
                 raise InvalidSession(path, "some pixels have NaN in only some of R, G, B")
             if np.any(nan[..., 0] == self.valid):
                 n_bad = int(np.count_nonzero(nan[..., 0] == self.valid))
-                raise InvalidSession(path, f"NaN pattern disagrees with range.exr at {n_bad} pixels "
+                raise InvalidSession(path, f"NaN pattern disagrees with range.exr at {n_bad} pixel(s) "
                                            "(invalid pixels must be NaN in every image, and only those)")
             self._textures[light] = img
         return self._textures[light]

@@ -21,17 +21,19 @@ def run(args: argparse.Namespace) -> int:
     s = Session.open(args.session)
     s.validate_pixels()
     valid = s.valid
+    sel = s.selection()          # read everything before printing anything
+    folders = s.result_folders()
     obj = s.manifest.get("object", {})
     print(f"session   {s.root}")
-    if obj:
+    if isinstance(obj, dict) and obj:
         print(f"object    {obj.get('name', '?')} ({obj.get('source', 'unknown source')})")
+    elif obj:
+        print(f"object    {obj}")
     print(f"size      {s.width} x {s.height} pixels")
     print(f"rig       {s.rig.n_lights} candidate lights, camera at {np.round(s.rig.camera_head, 1).tolist()} mm")
     print(f"valid     {valid.mean() * 100:.1f} % of pixels ({int(valid.sum())})")
     lights = s.lights
     print(f"captured  {len(lights)} light(s): {', '.join(map(str, lights)) if lights else 'none'}")
-    sel = s.selection()
     print(f"selection {'lights ' + ', '.join(map(str, sel['lights'])) if sel else 'none'}")
-    folders = s.result_folders()
     print(f"results   {', '.join(folders) if folders else 'none'}")
     return 0

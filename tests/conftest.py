@@ -1,0 +1,106 @@
+"""Fixtures shared by every test folder: synthetic sessions and a thread check.
+
+Kept small and generic on purpose; folder-specific fixtures live in the
+``conftest.py`` of ``tests/core``, ``tests/hardware`` and ``tests/app``.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.rig import Rig
+from core.session import Session
+
+#: radius (mm) of the synthetic cylinder of :func:`synthetic_points`
+CYLINDER_RADIUS = 100.0
+
+
+def synthetic_points(rig: Rig, height: int, radius: float = CYLINDER_RADIUS) -> np.ndarray:
+    """Range image of a vertical cylinder about the rotation axis.
+
+    Row ``h`` lies at ``y = 100 - 200 h / (H - 1)`` mm (row 0 highest); column
+    ``k`` shows the point of the cylinder facing the camera at ``phi_k``.  The
+    top and bottom rows, and the first pixel of every third column, are
+    invalid (NaN), so that NaN handling is exercised.
+
+    Returns
+    -------
+    (H, W, 3) float32, mm, world frame.
+    """
+    phi = np.deg2rad(rig.column_angles_deg)
+    y = np.linspace(100.0, -100.0, height)
+    pts = np.empty((height, rig.width, 3), dtype=np.float64)
+    pts[..., 0] = radius * np.sin(phi)[None, :]
+    pts[..., 1] = y[:, None]
+    pts[..., 2] = radius * np.cos(phi)[None, :]
+    pts[[0, -1]] = np.nan
+    pts[1, ::3] = np.nan
+    return pts.astype(np.float32)
+
+
+def lambertian_texture(rig: Rig, points: np.ndarray, light: int,
+                       albedo: Sequence[float] = (0.8, 0.5, 0.2)) -> np.ndarray:
+    """Direct Lambertian radiance of the cylinder under ``light`` (contract radiometry).
+
+    ``value = I / d^2 * rho / pi * max(N.L, 0)``, N the outward cylinder normal.
+
+    Returns
+    -------
+    (H, W, 3) float32; NaN where ``points`` is NaN.
+    """
+    lv, d = rig.light_vectors(points, light)
+    n = points.astype(np.float64).copy()
+    n[..., 1] = 0.0
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    cos_i = np.clip(np.sum(n * lv, axis=-1), 0.0, None)
+    shade = rig.light_intensity / d**2 * cos_i / np.pi
+    return (shade[..., None] * np.asarray(albedo)[None, None, :]).astype(np.float32)
+
+
+@pytest.fixture
+def make_session(tmp_path: Path) -> Callable[..., Session]:
+    """Factory writing a small valid synthetic session folder under ``tmp_path``.
+
+    ``make_session(name="session", width=32, height=16, lights=(0, 5),
+    points=None, textures=None, object_info=...)`` writes the folder with
+    ``Session.create``, ``write_range`` and ``add_texture`` on the default rig
+    and returns the :class:`Session`.  ``points`` (H, W, 3) and ``textures``
+    ({light: (H, W, 3)}) replace the synthetic cylinder and its Lambertian
+    textures.
+    """
+
+    def factory(name: str = "session", width: int = 32, height: int = 16,
+                lights: Sequence[int] = (0, 5), points: np.ndarray | None = None,
+                textures: dict[int, np.ndarray] | None = None,
+                object_info: dict | None = None) -> Session:
+        rig = Rig.load(width=width)
+        s = Session.create(tmp_path / name, rig, width, height,
+                           object_info or {"name": "cylinder", "source": "tests"})
+        pts = synthetic_points(rig, height) if points is None else points
+        s.write_range(pts)
+        if textures is None:
+            textures = {light: lambertian_texture(rig, pts, light) for light in lights}
+        for light, img in textures.items():
+            s.add_texture(light, img)
+        return s
+
+    return factory
+
+
+@pytest.fixture(autouse=True)
+def no_thread_outlives_a_test() -> Iterator[None]:
+    """Fail a test that leaves a non-daemon thread running (napari does the same)."""
+    before = set(threading.enumerate())
+    yield
+    left = [t for t in threading.enumerate()
+            if t not in before and t.is_alive() and not t.daemon]
+    for t in left:
+        t.join(timeout=2.0)
+    left = [t for t in left if t.is_alive()]
+    if left:
+        pytest.fail(f"threads still running after the test: {[t.name for t in left]}")
