@@ -1,0 +1,130 @@
+"""The ``reflectscan`` command line: discovery, --help, exit codes and one-line errors."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+import reflectscan.commands
+from reflectscan import __version__
+from reflectscan.cli import build_parser, main
+
+ROOT = Path(__file__).resolve().parents[1]
+REFLECTSCAN = ROOT / ".venv" / "bin" / "reflectscan"
+
+
+def subcommands() -> dict[str, argparse.ArgumentParser]:
+    """The subparsers as the CLI builds them."""
+    parser = build_parser()
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
+def command_modules() -> list:
+    return [importlib.import_module(f"reflectscan.commands.{m.name}")
+            for m in pkgutil.iter_modules(reflectscan.commands.__path__) if not m.name.startswith("_")]
+
+
+def test_every_command_module_is_discovered_and_complete():
+    mods = command_modules()
+    assert mods, "no command module found"
+    for mod in mods:
+        for attr in ("NAME", "HELP", "ORDER", "add_arguments", "run"):
+            assert hasattr(mod, attr), f"{mod.__name__} lacks {attr}"
+        assert isinstance(mod.HELP, str) and mod.HELP and "\n" not in mod.HELP
+    assert sorted(subcommands()) == sorted(m.NAME for m in mods)
+    assert "info" in subcommands()
+
+
+def test_commands_are_listed_in_their_order(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    mods = sorted(command_modules(), key=lambda m: m.ORDER)
+    positions = [out.index(f"    {m.NAME} ") for m in mods]
+    assert positions == sorted(positions)
+
+
+@pytest.mark.parametrize("name", sorted(subcommands()))
+def test_every_subcommand_answers_help(name, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([name, "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: reflectscan {name}")
+    assert subcommands()[name].description in " ".join(out.split())
+
+
+@pytest.mark.parametrize("name", sorted(subcommands()))
+def test_an_unknown_option_is_exit_2_with_one_line(name, capsys):
+    """Required positionals get a dummy value, so that the unknown option is what is wrong."""
+    positionals = ["x" for a in subcommands()[name]._actions
+                   if not a.option_strings and a.nargs not in ("?", "*", argparse.SUPPRESS)]
+    with pytest.raises(SystemExit) as e:
+        main([name, *positionals, "--no-such-option"])
+    assert e.value.code == 2
+    cap = capsys.readouterr()
+    assert cap.out == ""
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"reflectscan {name}: error: ")
+    assert "--no-such-option" in lines[0]
+
+
+def test_an_unknown_command_is_exit_2_with_one_line(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["frobnicate"])
+    assert e.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "invalid choice: 'frobnicate'" in lines[0]
+
+
+def test_a_missing_argument_is_exit_2_with_one_line(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["info"])
+    assert e.value.code == 2
+    assert capsys.readouterr().err.strip() == "reflectscan info: error: the following arguments are required: DIR"
+
+
+def test_no_command_is_exit_2(capsys):
+    assert main([]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == "" and "usage: reflectscan" in cap.err
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"reflectscan {__version__}"
+
+
+def test_the_installed_script_exits_2_without_a_command():
+    r = subprocess.run([str(REFLECTSCAN)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stdout == ""
+    assert "usage: reflectscan" in r.stderr and "Traceback" not in r.stderr
+    r = subprocess.run([str(REFLECTSCAN), "--bogus"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.strip() == "reflectscan: error: unrecognized arguments: --bogus"
+
+
+def test_python_dash_m_runs_the_same_cli(tmp_path):
+    r = subprocess.run([str(ROOT / ".venv" / "bin" / "python"), "-m", "reflectscan", "info", str(tmp_path / "x")],
+                       capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"reflectscan info: error: {tmp_path / 'x'}: is not a folder"
+
+
+def test_importing_the_cli_does_not_load_qt():
+    code = ("import sys, reflectscan.cli as c; c.build_parser(); "
+            "print(sorted(m for m in ('PySide6', 'pyvistaqt', 'superqt') if m in sys.modules))")
+    r = subprocess.run([str(ROOT / ".venv" / "bin" / "python"), "-c", code],
+                       capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
