@@ -1,19 +1,45 @@
 """Form factors by cosine-weighted hemisphere ray casting (Malley's method).
 
 The share of cosine-distributed rays leaving a point (or a patch) that first
-hit triangle ``j`` estimates the form factor to ``j``.  Rays that leave the
-object hit nothing: the dark room is not modelled.  Results are sparse.
+hit triangle (or patch) ``j`` estimates the form factor to ``j``.  Rays that
+leave the object hit nothing: the dark room is not modelled.  Results are
+sparse.
+
+Two estimators live here:
+
+- :func:`gather`: from given points to every triangle (the simulator uses it).
+- :func:`patch_form_factors`: between patches that are groups of triangles
+  (the range mesh's quads), origins spread uniformly over each patch.
+
+Each entry is a binomial proportion: with ``N`` rays per patch its standard
+error is at most ``sqrt(F (1 - F) / N)`` (stratification makes it smaller);
+see ``docs/formfactors.md``.
 """
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import scipy.sparse as sp
 
+from core.errors import InvalidInput
+from core.progress import Job, Progress, run
 from core.raycast import RayScene, cosine_hemisphere, face_normals
 
 #: origins are lifted this far (mm) along their normal before casting
 RAY_OFFSET_MM = 1e-3
+
+#: rays per patch by default (see docs/formfactors.md for the choice)
+DEFAULT_RAYS_PER_PATCH = 128
+
+#: rays per batch handed to embree by one worker (below RayScene's own split)
+_BATCH_RAYS = 32768
+
+
+def _workers() -> int:
+    return max(1, min(8, os.cpu_count() or 1))
 
 
 def stratified_unit_square(n_rays: int, n_points: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -78,3 +104,206 @@ def gather(scene: RayScene, origins: np.ndarray, normals: np.ndarray, n_rays: in
     mat = sp.csr_matrix((np.full(r.shape[0], 1.0 / n_rays), (r, c)), shape=(n, scene.n_triangles))
     mat.sum_duplicates()
     return mat
+
+
+# ----------------------------------------------------------------------------------------------
+# patch to patch
+
+
+def patch_areas(scene: RayScene, face_patch: np.ndarray, n_patches: int) -> np.ndarray:
+    """Area of each patch.
+
+    Parameters
+    ----------
+    face_patch : (F,) int, patch of each triangle of ``scene``; -1 for none.
+
+    Returns
+    -------
+    (P,) float64, mm^2.
+    """
+    fp = _check_face_patch(scene, face_patch, n_patches)
+    _, area = face_normals(scene.vertices, scene.faces)
+    area = np.nan_to_num(area)
+    keep = fp >= 0
+    return np.bincount(fp[keep], weights=area[keep], minlength=n_patches).astype(np.float64)
+
+
+def _check_face_patch(scene: RayScene, face_patch: np.ndarray, n_patches: int) -> np.ndarray:
+    fp = np.asarray(face_patch)
+    if fp.shape != (scene.n_triangles,) or not np.issubdtype(fp.dtype, np.integer):
+        raise InvalidInput(f"face_patch must be ({scene.n_triangles},) integers, one patch id per "
+                           f"triangle of the scene; got shape {fp.shape} dtype {fp.dtype}")
+    fp = fp.astype(np.int64)
+    if fp.size and (fp.max() >= n_patches or fp.min() < -1):
+        raise InvalidInput(f"face_patch holds ids outside [-1, {n_patches - 1}] "
+                           f"(min {fp.min()}, max {fp.max()})")
+    return fp
+
+
+def _tangent_frames(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal tangents (t, b) with (t, b, n) right-handed (Duff et al. 2017)."""
+    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
+    a = -1.0 / (sign + n[:, 2])
+    b = n[:, 0] * n[:, 1] * a
+    t = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=1)
+    bt = np.stack([b, sign + n[:, 1] ** 2 * a, -n[:, 1]], axis=1)
+    return t, bt
+
+
+class _PatchSampler:
+    """Everything about the mesh that the per-batch work reads (read-only, thread-safe)."""
+
+    def __init__(self, scene: RayScene, fp: np.ndarray, n_patches: int, patch_normals: np.ndarray | None):
+        fn, area = face_normals(scene.vertices, scene.faces)
+        bad = ~np.isfinite(fn).all(axis=1) | ~(area > 0)
+        fn[bad] = (0.0, 0.0, 1.0)
+        area = np.where(bad, 0.0, area)
+        if patch_normals is not None:
+            pn = np.asarray(patch_normals, dtype=np.float64)
+            if pn.shape != (n_patches, 3):
+                raise InvalidInput(f"patch_normals must be ({n_patches}, 3); got {pn.shape}")
+            side = np.einsum("ij,ij->i", fn, pn[np.maximum(fp, 0)])
+            fn = np.where((side < 0)[:, None] & (fp >= 0)[:, None], -fn, fn)
+        self.normals = fn                       # (F, 3) oriented triangle normals
+        self.tangent, self.bitangent = _tangent_frames(fn)
+        self.face_patch = fp
+        tri = scene.vertices[scene.faces]
+        self.a = tri[:, 0]
+        self.e1 = tri[:, 1] - tri[:, 0]
+        self.e2 = tri[:, 2] - tri[:, 0]
+        member = np.nonzero((fp >= 0) & (area > 0))[0]
+        order = member[np.argsort(fp[member], kind="stable")]
+        self.order = order                      # triangles of patch 0, then 1, ...
+        self.cum = np.cumsum(area[order])       # running area along ``order``
+        self.area = np.bincount(fp[order], weights=area[order], minlength=n_patches)
+        first = np.searchsorted(fp[order], np.arange(n_patches), side="left")
+        self.first = first                      # index in ``order`` of each patch's first triangle
+        self.last = np.searchsorted(fp[order], np.arange(n_patches), side="right") - 1
+        self.start = np.concatenate([[0.0], self.cum])[first]
+
+    def rays(self, patches: np.ndarray, n_rays: int, rng: np.random.Generator):
+        """Origins (m n, 3) mm, directions (m n, 3) and source triangle (m n,) for ``patches``."""
+        m = patches.shape[0]
+        # area-weighted triangle choice, stratified over the patch's rays and randomly
+        # paired with the direction strata (Latin-hypercube style, so unbiased)
+        perm = rng.permuted(np.broadcast_to(np.arange(n_rays), (m, n_rays)), axis=1)
+        w = (perm + rng.random((m, n_rays))) / n_rays
+        target = self.start[patches, None] + w * self.area[patches, None]
+        k = np.searchsorted(self.cum, target, side="right")
+        k = np.clip(k, self.first[patches, None], self.last[patches, None])  # rounding at the ends
+        tri = self.order[k.ravel()]
+        # uniform point on the triangle
+        r1 = rng.random(tri.shape[0])
+        r2 = rng.random(tri.shape[0])
+        flip = r1 + r2 > 1.0
+        r1[flip] = 1.0 - r1[flip]
+        r2[flip] = 1.0 - r2[flip]
+        nrm = self.normals[tri]
+        org = (self.a[tri] + r1[:, None] * self.e1[tri] + r2[:, None] * self.e2[tri]
+               + RAY_OFFSET_MM * nrm)
+        # cosine-weighted direction about the (oriented) triangle normal
+        u1, u2 = stratified_unit_square(n_rays, m, rng)
+        u1, u2 = u1.ravel(), u2.ravel()
+        r = np.sqrt(u1)
+        phi = 2.0 * np.pi * u2
+        x, y, z = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0.0, 1.0 - u1))
+        dirs = x[:, None] * self.tangent[tri] + y[:, None] * self.bitangent[tri] + z[:, None] * nrm
+        return org, dirs, tri
+
+
+def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays: int, n_patches: int,
+           front_only: bool, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted unique (row * P + col) keys and their ray counts for one batch of patches."""
+    org, dirs, _ = sampler.rays(patches, n_rays, rng)
+    hits = scene.first_hit(org, dirs)
+    prim = hits.prim
+    ok = prim >= 0
+    dst = np.where(ok, sampler.face_patch[np.maximum(prim, 0)], -1)
+    if front_only:
+        ok &= np.einsum("ij,ij->i", sampler.normals[np.maximum(prim, 0)], dirs) < 0
+    src = np.repeat(patches, n_rays)
+    ok &= (dst >= 0) & (dst != src)
+    keys = src[ok] * np.int64(n_patches) + dst[ok]
+    return np.unique(keys, return_counts=True)
+
+
+def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: int,
+                           rays_per_patch: int = DEFAULT_RAYS_PER_PATCH,
+                           rng: np.random.Generator | None = None, *, front_only: bool = True,
+                           patch_normals: np.ndarray | None = None) -> Job[sp.csr_matrix]:
+    """Patch-to-patch form factors as a job: yields :class:`Progress`, returns the matrix.
+
+    See :func:`patch_form_factors` for the parameters.
+    """
+    fp = _check_face_patch(scene, face_patch, n_patches)
+    if rays_per_patch < 1:
+        raise InvalidInput(f"rays_per_patch must be at least 1; got {rays_per_patch}")
+    rng = np.random.default_rng() if rng is None else rng
+    sampler = _PatchSampler(scene, fp, n_patches, patch_normals)
+    todo = np.nonzero(sampler.area > 0)[0]
+    per_batch = max(1, _BATCH_RAYS // rays_per_patch)
+    batches = [todo[s:s + per_batch] for s in range(0, todo.shape[0], per_batch)]
+    seeds = rng.spawn(len(batches))
+    keys: list[np.ndarray] = []
+    counts: list[np.ndarray] = []
+    stage = "form factors"
+    yield Progress(stage, 0, todo.shape[0])
+    done = 0
+    window = 4 * _workers()
+    with ThreadPoolExecutor(_workers()) as pool:
+        for s in range(0, len(batches), window):
+            futures = [pool.submit(_batch, scene, sampler, b, rays_per_patch, n_patches, front_only, g)
+                       for b, g in zip(batches[s:s + window], seeds[s:s + window])]
+            for f, b in zip(futures, batches[s:s + window]):
+                k, c = f.result()
+                keys.append(k)
+                counts.append(c)
+                done += b.shape[0]
+            yield Progress(stage, done, todo.shape[0])
+    key = np.concatenate(keys) if keys else np.zeros(0, np.int64)
+    cnt = np.concatenate(counts) if counts else np.zeros(0, np.int64)
+    # batches hold disjoint, increasing patch ranges and np.unique sorts: rows come sorted
+    rows, cols = np.divmod(key, np.int64(n_patches))
+    indptr = np.zeros(n_patches + 1, np.int64)
+    np.cumsum(np.bincount(rows, minlength=n_patches), out=indptr[1:])
+    idx_dtype = np.int32 if max(n_patches, key.shape[0]) < 2**31 else np.int64
+    return sp.csr_matrix((cnt / float(rays_per_patch), cols.astype(idx_dtype), indptr.astype(idx_dtype)),
+                         shape=(n_patches, n_patches))
+
+
+def patch_form_factors(scene: RayScene, face_patch: np.ndarray, n_patches: int,
+                       rays_per_patch: int = DEFAULT_RAYS_PER_PATCH,
+                       rng: np.random.Generator | None = None, *, front_only: bool = True,
+                       patch_normals: np.ndarray | None = None) -> sp.csr_matrix:
+    """Patch-to-patch form factors by Malley's method.
+
+    From each patch, ``rays_per_patch`` rays leave points spread uniformly over
+    its area (area-weighted triangle choice, uniform barycentric point) in
+    cosine-weighted directions about their triangle's normal (stratified).  The
+    share that first hits patch ``j`` estimates F_ij.  Rays that miss, or hit a
+    triangle outside every patch (``face_patch == -1``: an occluder only), or
+    hit their own patch, count for nothing; the diagonal stays empty.
+
+    Parameters
+    ----------
+    scene : ray scene holding every triangle (patch members and occluders).
+    face_patch : (F,) int, patch id of each triangle of ``scene``, -1 for none.
+    n_patches : P, number of patches (ids 0 .. P-1; a patch may be empty).
+    rays_per_patch : N rays cast from each patch.
+    rng : random generator (results are reproducible for a seeded one,
+        whatever the number of threads).
+    front_only : a ray counts only when it arrives on the front of the patch it
+        hits (the side its oriented normal points to); a ray reaching a
+        back face looks into a closed part, where no light is.
+    patch_normals : optional (P, 3), for thin surfaces whose triangles may face
+        either way: each triangle is turned to the side of its patch's normal
+        (for a range mesh, the side toward the camera) before casting and
+        before the front-face test.  Without it the winding (right-hand rule)
+        decides.
+
+    Returns
+    -------
+    (P, P) csr float64: F_ij, each a multiple of 1 / N; rows sum to at most 1.
+    """
+    return run(patch_form_factors_job(scene, face_patch, n_patches, rays_per_patch, rng,
+                                      front_only=front_only, patch_normals=patch_normals))
