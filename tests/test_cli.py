@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import subprocess
 from pathlib import Path
@@ -11,6 +12,7 @@ from pathlib import Path
 import pytest
 
 import reflectscan.commands
+from core.session import Session
 from reflectscan import __version__
 from reflectscan.cli import build_parser, main
 
@@ -128,3 +130,20 @@ def test_importing_the_cli_does_not_load_qt():
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+def test_make_run_script_exits_0_without_a_display(tmp_path):
+    """scripts/run.sh (``make run``) without a display runs what is built and exits 0."""
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    env.update(REFLECTSCAN_DEMO_OUT=str(tmp_path / "demo"), REFLECTSCAN_DEMO_SIZE="32x16")
+    r = subprocess.run(["bash", str(ROOT / "scripts" / "run.sh")], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    if "simulate" in subcommands():
+        s = Session.open(tmp_path / "demo")
+        assert (s.width, s.height) == (32, 16)
+        assert s.lights == [0, 5, 27, 33]
+        assert f"session   {tmp_path / 'demo'}" in r.stdout
+    else:
+        assert "'simulate' command is not built yet" in r.stderr

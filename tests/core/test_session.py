@@ -312,6 +312,14 @@ def _truncate(root: Path) -> None:
     p.write_bytes(data[: len(data) // 2])
 
 
+def _symlink_out(root: Path) -> None:
+    """textures/light_05.exr becomes a link to a file outside the folder."""
+    outside = root.parent / "outside.exr"
+    p = root / "textures" / "light_05.exr"
+    p.rename(outside)
+    p.symlink_to(outside)
+
+
 def _nan_some_channels(img: np.ndarray) -> np.ndarray:
     img = img.copy()
     img[5, 6, 1] = np.nan
@@ -403,6 +411,12 @@ MALFORMED = [
      "range.exr", r"is a folder"),
     ("selection-bad-json", lambda r: (r / "selection.json").write_text("{lights: [1]}"),
      "selection.json", r"not valid JSON"),
+    ("selection-no-lights", lambda r: (r / "selection.json").write_text('{"chosen": [5]}'),
+     "selection.json", r"'lights' list"),
+    ("range-not-string", _manifest_edit(_set("range", value=["range.exr"])), "session.json", r"'range' must name"),
+    ("same-file-twice", _manifest_edit(lambda m: m["textures"][1].update(file=m["textures"][0]["file"])),
+     "session.json", r"light_00\.exr' is listed for more than one light"),
+    ("symlink-out", _symlink_out, "session.json", r"leads outside the session folder"),
     ("selection-bad-light", lambda r: (r / "selection.json").write_text('{"lights": [5, 99]}'),
      "selection.json", r"light 99"),
 ]
