@@ -1,0 +1,178 @@
+"""Radiosity solves shared by the estimation, the simulator and relighting.
+
+The diffuse radiosity of patch i (the light it leaves with, W/mm^2 in the
+contract's units: ``pi`` times its Lambertian radiance) obeys
+
+    B_i = E_i + rho_i * sum_j F_ij B_j          (METHOD.md, eq. 5)
+
+with E the emitted (or directly reflected) radiosity.  With a point light as
+the only source, ``E_i = rho_i * H_i`` with H_i its direct irradiance, so
+``B = rho (H + F B)``.  :func:`solve` handles many right-hand sides at once
+(e.g. one per light position): a column costs one sparse product per sweep.
+
+The sweep is a contraction when ``q = max_i rho_i sum_j F_ij < 1`` (always
+for physical albedo below 1, or rows below 1 for an open object): after a
+sweep that changed B by ``delta`` the remaining error is at most
+``q / (1 - q) * delta``, which is what the convergence test bounds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve_triangular
+
+from core.errors import InvalidInput, ReflectScanError
+
+
+class NotConverged(ReflectScanError):
+    """The radiosity iteration did not reach its tolerance within ``max_iter`` sweeps."""
+
+
+def _as_columns(x: np.ndarray, n: int, name: str) -> tuple[np.ndarray, tuple[int, ...]]:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim < 1 or a.shape[0] != n:
+        raise InvalidInput(f"{name} must have one row per patch ({n}); got shape {a.shape}")
+    return a.reshape(n, -1), a.shape
+
+
+def _reflectance_columns(reflectance: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """Broadcast (n,), (n, c) reflectance against a right-hand side of ``shape`` (n, ..., c)."""
+    r = np.asarray(reflectance, dtype=np.float64)
+    n = shape[0]
+    if r.shape[0] != n:
+        raise InvalidInput(f"reflectance must have one row per patch ({n}); got shape {r.shape}")
+    try:
+        if r.ndim == 1:          # one value per patch for every column
+            r = r.reshape((n,) + (1,) * (len(shape) - 1))
+        else:                    # (n, c) against (n, k, c): insert the middle axes
+            r = r.reshape((n,) + (1,) * (len(shape) - r.ndim) + r.shape[1:])
+        r = np.broadcast_to(r, shape)
+    except ValueError:
+        raise InvalidInput(f"reflectance of shape {np.shape(reflectance)} does not fit a right-hand "
+                           f"side of shape {shape}") from None
+    return np.ascontiguousarray(r).reshape(n, -1)
+
+
+def _check_matrix(F, n: int | None = None) -> sp.csr_matrix:
+    if not sp.issparse(F):
+        F = sp.csr_matrix(np.asarray(F, dtype=np.float64))
+    F = sp.csr_matrix(F, dtype=np.float64)
+    if F.shape[0] != F.shape[1] or (n is not None and F.shape[0] != n):
+        raise InvalidInput(f"form factors must be square (n, n) with n = {n}; got {F.shape}")
+    return F
+
+
+def solve(F, reflectance: np.ndarray, emission: np.ndarray | None = None, *,
+          irradiance: np.ndarray | None = None, tol: float = 1e-6, max_iter: int = 1000,
+          method: str = "jacobi", B0: np.ndarray | None = None) -> np.ndarray:
+    """Radiosity ``B = E + rho F B`` by iteration.
+
+    Parameters
+    ----------
+    F : (n, n) sparse (csr), form factors; row i gathers onto patch i.
+    reflectance : (n,) or (n, c) diffuse albedo rho per patch (and channel).
+    emission : (n, ..., c) or (n,) E, radiosity leaving each patch before any
+        interreflection (W/mm^2).  Extra middle axes are independent
+        right-hand sides, e.g. (n, k, 3) for k light positions.
+    irradiance : instead of ``emission``, the direct irradiance H (same
+        shapes): then ``E = rho * H`` and ``B = rho (H + F B)``.
+    tol : stop when the bound on the remaining error, relative to max |B|,
+        falls below ``tol`` (see the module docstring).
+    max_iter : at most this many sweeps.
+    method : ``"jacobi"`` (``B <- E + rho F B``) or ``"gauss-seidel"`` (the
+        lower triangle of F uses the values of the current sweep: one
+        triangular solve per sweep; fewer sweeps, each dearer).
+    B0 : optional start (same shape as E); E by default.
+
+    Returns
+    -------
+    B : same shape as ``emission`` (or ``irradiance``), W/mm^2.
+
+    Raises
+    ------
+    NotConverged when ``max_iter`` sweeps do not reach ``tol``.
+    InvalidInput on shapes that do not fit.
+    """
+    if (emission is None) == (irradiance is None):
+        raise InvalidInput("give exactly one of emission and irradiance")
+    src = emission if emission is not None else irradiance
+    F = _check_matrix(F)
+    n = F.shape[0]
+    E, shape = _as_columns(src, n, "emission" if emission is not None else "irradiance")
+    rho = _reflectance_columns(reflectance, shape)
+    if irradiance is not None:
+        E = rho * E
+    B = E.copy() if B0 is None else _as_columns(B0, n, "B0")[0].copy()
+    if B.shape != E.shape:
+        raise InvalidInput(f"B0 must have the shape of the right-hand side {shape}")
+    rowsum = np.asarray(F.sum(axis=1)).ravel()
+    q = float(np.max(rowsum[:, None] * rho, initial=0.0))
+    if method not in ("jacobi", "gauss-seidel"):
+        raise InvalidInput(f"unknown radiosity method {method!r}: use 'jacobi' or 'gauss-seidel'")
+    bound = q / (1.0 - q) if q < 1.0 else np.inf
+    lower = upper = None
+    if method == "gauss-seidel" and n > 0:
+        lower = sp.tril(F, k=-1, format="csr")
+        upper = sp.triu(F, k=0, format="csr")
+    for _ in range(max_iter):
+        if lower is None:
+            new = E + rho * (F @ B)
+        else:
+            # (I - rho L) B_new = E + rho U B_old
+            new = _lower_solve(lower, rho, E + rho * (upper @ B))
+        delta = float(np.max(np.abs(new - B), initial=0.0))
+        B = new
+        scale = float(np.max(np.abs(B), initial=0.0))
+        # without a contraction (q >= 1) only the step itself can be tested
+        if delta * (bound if np.isfinite(bound) else 1.0) <= tol * scale or scale == 0.0:
+            return B.reshape(shape)
+    raise NotConverged(f"radiosity did not converge in {max_iter} sweeps (contraction factor {q:.4f}; "
+                       "reflectance times form-factor row sums must stay below 1)")
+
+
+def _lower_solve(lower: sp.csr_matrix, rho: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve (I - diag(rho) L) x = rhs for strictly lower L; rho and rhs (n, m).
+
+    Columns that share a reflectance column share one triangular solve.
+    """
+    uniq, inverse = np.unique(rho.T, axis=0, return_inverse=True)
+    out = np.empty_like(rhs)
+    for g in range(uniq.shape[0]):
+        cols = np.nonzero(inverse.ravel() == g)[0]
+        M = (sp.diags(-uniq[g]) @ lower).tocsr()
+        out[:, cols] = spsolve_triangular(M, rhs[:, cols], lower=True, unit_diagonal=True)
+    return out
+
+
+def gather_irradiance(F, B: np.ndarray) -> np.ndarray:
+    """Irradiance each patch receives from the others: ``sum_j F_ij B_j``.
+
+    Parameters
+    ----------
+    F : (n, n) sparse form factors.
+    B : (n, ...) radiosity, W/mm^2 (any trailing axes).
+
+    Returns
+    -------
+    (n, ...) irradiance, W/mm^2, shaped like ``B``.
+    """
+    b = np.asarray(B, dtype=np.float64)
+    F = _check_matrix(F, b.shape[0])
+    return np.asarray(F @ b.reshape(b.shape[0], -1)).reshape(b.shape)
+
+
+def total_power(areas: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Power leaving the surface: ``sum_i A_i B_i``.
+
+    Parameters
+    ----------
+    areas : (n,) mm^2.
+    B : (n, ...) W/mm^2.
+
+    Returns
+    -------
+    (...) W, one per trailing index.
+    """
+    b = np.asarray(B, dtype=np.float64)
+    return np.tensordot(np.asarray(areas, dtype=np.float64), b, axes=(0, 0))
