@@ -1,0 +1,102 @@
+"""Injected faults for emulators and simulated devices.
+
+A fault plan is a comma-separated list of ``KIND[:CODE][@WHEN]``:
+
+``silence``     the device stops answering (the driver must time out)
+``disconnect``  the line goes away (the pty is closed)
+``alarm[:N]``   the mover throws ``ALARM:N`` (default 1, hard limit) / the scanner ``ERR N``
+``garbage``     noise bytes on the line (the driver must skip them)
+``reset``       the controller reboots by itself (GRBL welcome banner mid-session)
+``corrupt``     one scanner frame arrives with a bad CRC-32
+
+``WHEN`` is the 1-based move number for the mover (the fault fires half-way
+through that move) and ``R`` or ``R.C`` for the scanner (revolution ``R``,
+1-based, at column ``C``, 0-based; default the middle column).  Without
+``WHEN`` the fault fires at the first occasion.  Each fault fires once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from core.errors import InvalidInput
+
+KINDS = ("silence", "disconnect", "alarm", "garbage", "reset", "corrupt")
+
+
+@dataclass
+class Fault:
+    """One planned fault.
+
+    Attributes
+    ----------
+    kind : one of :data:`KINDS`.
+    code : alarm/error number for ``alarm`` (None otherwise).
+    at : (move,) for the mover, (revolution,) or (revolution, column) for the scanner; () = first chance.
+    fired : set once the fault has happened.
+    """
+
+    kind: str
+    code: int | None = None
+    at: tuple[int, ...] = ()
+    fired: bool = field(default=False, compare=False)
+
+    def __str__(self) -> str:
+        s = self.kind + (f":{self.code}" if self.code is not None else "")
+        return s + ("@" + ".".join(map(str, self.at)) if self.at else "")
+
+
+def parse_faults(spec: str | None) -> list[Fault]:
+    """Parse a fault plan (see module docstring); empty or None gives []."""
+    faults: list[Fault] = []
+    for item in (spec or "").split(","):
+        item = item.strip()
+        if not item:
+            continue
+        what, _, when = item.partition("@")
+        kind, _, code_s = what.partition(":")
+        kind = kind.strip().lower()
+        if kind not in KINDS:
+            raise InvalidInput(f"fault {item!r}: unknown kind {kind!r} (one of {', '.join(KINDS)})")
+        try:
+            code = int(code_s) if code_s else (1 if kind == "alarm" else None)
+            at = tuple(int(x) for x in when.split(".")) if when else ()
+        except ValueError:
+            raise InvalidInput(f"fault {item!r}: code and position must be integers, "
+                               "e.g. alarm:1@2 or corrupt@1.10") from None
+        faults.append(Fault(kind, code, at))
+    return faults
+
+
+class FaultPlan:
+    """The faults still to fire, looked up by occasion."""
+
+    def __init__(self, faults: list[Fault] | str | None = None):
+        self.faults = parse_faults(faults) if isinstance(faults, str) or faults is None else list(faults)
+
+    def add(self, kind: str, code: int | None = None, at: tuple[int, ...] = ()) -> None:
+        """Plan one more fault (tests and the emulators' own methods use this)."""
+        self.faults.append(Fault(kind, code if code is not None or kind != "alarm" else 1, at))
+
+    def take_mover(self, move: int) -> list[Fault]:
+        """Unfired faults due during move number ``move`` (1-based); marks them fired."""
+        due = [f for f in self.faults if not f.fired and (not f.at or f.at[0] == move)]
+        for f in due:
+            f.fired = True
+        return due
+
+    def take_scanner(self, revolution: int, column: int, width: int) -> list[Fault]:
+        """Unfired faults due at ``column`` of ``revolution``; marks them fired."""
+        due = []
+        for f in self.faults:
+            if f.fired:
+                continue
+            rev = f.at[0] if f.at else revolution
+            col = f.at[1] if len(f.at) > 1 else width // 2
+            if rev == revolution and column == col:
+                f.fired = True
+                due.append(f)
+        return due
+
+    def __str__(self) -> str:
+        return ",".join(map(str, self.faults))
