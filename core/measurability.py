@@ -1,0 +1,175 @@
+"""What each candidate light would show, predicted from geometry alone.
+
+METHOD.md, "Measurability": for pixel i and light l, with unit V, L, N and
+the light at its world position for the pixel's column,
+
+- measurable: ``N.V > 0``, ``N.L > 0`` and the segment to the light is not
+  blocked by the mesh built from the range data (never by any other mesh);
+- diffuse-only: ``theta > th1``; strong specular: ``theta < th2``, with
+  ``theta`` the angle between V and the mirror direction of L
+  (:func:`core.shading.specular_angle`).
+
+Shadow rays of several lights go to embree in one batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.errors import InvalidInput
+from core.progress import Progress
+from core.rangemesh import RangeMesh
+from core.rig import Rig
+from core.shading import dot, specular_angle
+
+TH1_DEG = 20.0
+TH2_DEG = 8.0
+#: rays per embree batch (several lights at once)
+CHUNK_RAYS = 1 << 20
+
+
+def check_angles(th1_deg: float, th2_deg: float) -> None:
+    """Raise :class:`InvalidInput` unless ``0 < th2 < th1 < 90`` degrees."""
+    for name, v in (("th1", th1_deg), ("th2", th2_deg)):
+        if not (np.isfinite(v) and 0.0 < v < 90.0):
+            raise InvalidInput(f"{name} must lie strictly between 0 and 90 degrees, got {v:g}")
+    if not th2_deg < th1_deg:
+        raise InvalidInput(f"th2 ({th2_deg:g} deg) must be smaller than th1 ({th1_deg:g} deg)")
+
+
+@dataclass
+class Measurability:
+    """Per-light, per-pixel prediction.
+
+    Attributes
+    ----------
+    surface : (H, W) bool, pixels with a measured point (the pixels counted);
+        those without a normal are never measurable.
+    measurable : (n_lights, H, W) bool, eq. (2).
+    shadowed : (n_lights, H, W) bool, facing camera and light but blocked.
+    theta_deg : (n_lights, H, W) float32 degrees; NaN where not measurable.
+    th1_deg, th2_deg : thresholds of :attr:`diffuse` and :attr:`specular`.
+    """
+
+    surface: np.ndarray
+    measurable: np.ndarray
+    shadowed: np.ndarray
+    theta_deg: np.ndarray
+    th1_deg: float = TH1_DEG
+    th2_deg: float = TH2_DEG
+
+    @property
+    def n_lights(self) -> int:
+        return int(self.measurable.shape[0])
+
+    @property
+    def diffuse(self) -> np.ndarray:
+        """(n_lights, H, W) bool: measurable and ``theta > th1`` (eq. 3)."""
+        with np.errstate(invalid="ignore"):
+            return self.measurable & (self.theta_deg > self.th1_deg)
+
+    @property
+    def specular(self) -> np.ndarray:
+        """(n_lights, H, W) bool: measurable and ``theta < th2`` (eq. 4)."""
+        with np.errstate(invalid="ignore"):
+            return self.measurable & (self.theta_deg < self.th2_deg)
+
+    def with_thresholds(self, th1_deg: float, th2_deg: float) -> "Measurability":
+        """The same prediction classified with other thresholds (no ray is cast again)."""
+        check_angles(th1_deg, th2_deg)
+        return Measurability(self.surface, self.measurable, self.shadowed, self.theta_deg,
+                             float(th1_deg), float(th2_deg))
+
+
+def predict(points: np.ndarray, normals: np.ndarray, rig: Rig, mesh: RangeMesh,
+            th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, *, lift_mm: float | None = None,
+            chunk_rays: int = CHUNK_RAYS) -> Generator[Progress, None, Measurability]:
+    """Predict measurability for every candidate light of ``rig``.
+
+    Parameters
+    ----------
+    points : (H, W, 3) float mm, world frame; NaN where invalid.
+    normals : (H, W, 3) unit, oriented towards the camera; NaN where invalid.
+    rig : the head (its ``W`` columns match the image).
+    mesh : the range mesh of ``points``; its ray scene casts the shadows.
+    th1_deg, th2_deg : diffuse-only and strong-specular thresholds, degrees.
+    lift_mm : shadow rays start this far along N above the point; default
+        half the mesh's median edge, so the ray clears its own patches.
+    chunk_rays : about this many shadow rays per embree call.
+
+    Yields
+    ------
+    Progress("shadows", lights done, n_lights).
+
+    Returns
+    -------
+    Measurability.
+    """
+    check_angles(th1_deg, th2_deg)
+    pts = np.asarray(points, dtype=np.float64)
+    nrm = np.asarray(normals, dtype=np.float64)
+    h, w = pts.shape[:2]
+    if rig.width != w:
+        raise InvalidInput(f"the rig has {rig.width} columns but the range image is {w} wide")
+    if rig.n_lights == 0:
+        raise InvalidInput("the rig has no candidate light")
+    surface = ~np.isnan(pts[..., 0])
+    idx = np.flatnonzero(surface & ~np.isnan(nrm[..., 0]))
+    x, n = pts.reshape(-1, 3)[idx], nrm.reshape(-1, 3)[idx]
+    col = idx % w
+    view = rig.camera_world()[col] - x
+    view /= np.linalg.norm(view, axis=1, keepdims=True)
+    nv = dot(n, view)
+    lift = 0.5 * mesh.median_edge_mm if lift_mm is None else float(lift_mm)
+    origin = x + lift * n
+    lights_world = rig.lights_world()                          # (n_lights, W, 3)
+    n_l = rig.n_lights
+    npix = len(idx)
+    measurable = np.zeros((n_l, h * w), bool)
+    shadowed = np.zeros((n_l, h * w), bool)
+    theta = np.full((n_l, h * w), np.nan, np.float32)
+    scene = mesh.scene() if npix else None
+    per_chunk = max(1, chunk_rays // max(npix, 1))
+    for start in range(0, n_l, per_chunk):
+        ls = np.arange(start, min(n_l, start + per_chunk))
+        lw = lights_world[ls][:, col]                          # (c, P, 3)
+        lvec = lw - x[None]
+        lv = lvec / np.linalg.norm(lvec, axis=2, keepdims=True)
+        front = (dot(n[None], lv) > 0) & (nv > 0)[None]        # (c, P)
+        ci, pi = np.nonzero(front)
+        seg = lw[ci, pi] - origin[pi]
+        dist = np.linalg.norm(seg, axis=1)
+        blocked = np.zeros(len(pi), bool)
+        if len(pi):
+            blocked = scene.occluded(origin[pi], seg / dist[:, None], dist)
+        ok = np.zeros_like(front)
+        ok[ci[~blocked], pi[~blocked]] = True
+        sh = np.zeros_like(front)
+        sh[ci[blocked], pi[blocked]] = True
+        th = np.degrees(specular_angle(n[None], view[None], lv)).astype(np.float32)
+        th[~ok] = np.nan
+        measurable[ls[:, None], idx[None]] = ok
+        shadowed[ls[:, None], idx[None]] = sh
+        theta[ls[:, None], idx[None]] = th
+        yield Progress("shadows", int(ls[-1]) + 1, n_l)
+    shape = (n_l, h, w)
+    return Measurability(surface, measurable.reshape(shape), shadowed.reshape(shape),
+                         theta.reshape(shape), float(th1_deg), float(th2_deg))
+
+
+def predict_lights(points: np.ndarray, normals: np.ndarray, rig: Rig, mesh: RangeMesh,
+                   lights: Sequence[int], th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG,
+                   **kw) -> Measurability:
+    """:func:`predict` for a few candidates only (rows in the order of ``lights``)."""
+    for light in lights:
+        rig.check_light(light)
+    sub = Rig(rig.column_angles_deg, rig.camera_head, rig.lights_head[list(lights)], rig.light_intensity)
+    job = predict(points, normals, sub, mesh, th1_deg, th2_deg, **kw)
+    while True:
+        try:
+            next(job)
+        except StopIteration as stop:
+            return stop.value

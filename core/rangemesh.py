@@ -1,0 +1,136 @@
+"""The patch mesh of a cylindrical range image.
+
+Vertices are the valid pixels' points; each quad of four valid neighbouring
+pixels ``(h, k), (h, k+1), (h+1, k+1), (h+1, k)`` (columns wrapping around
+360 degrees) is a patch, split along its shorter diagonal into two
+triangles whose front faces look at the camera.  The arrays mapping quads to
+pixel corners and triangles to quads let later steps (cast shadows, form
+factors, estimation, relighting) share one mesh.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+
+from core.raycast import RayScene, face_normals
+
+#: default limit on a quad's longest edge, in median quad edges
+MAX_EDGE_FACTOR = 4.0
+
+
+class RangeMesh:
+    """Quads and triangles of a range image.
+
+    Parameters
+    ----------
+    points : (H, W, 3) float, mm, world frame; NaN where invalid.
+    camera_world : (W, 3) float, mm; used to turn front faces to the camera.
+    wrap : columns are periodic (the image spans 360 degrees).
+    max_edge_factor : quads with an edge longer than this many times the
+        median quad edge are dropped: they bridge a range discontinuity
+        (a near surface in front of a far one), are no surface, and would
+        cast false shadows.  None keeps every quad.
+    max_edge_mm : an absolute limit instead (overrides ``max_edge_factor``).
+
+    Attributes
+    ----------
+    shape : (H, W).
+    vertex_of_pixel : (H, W) int64, vertex index of each pixel, -1 if invalid.
+    pixel_of_vertex : (V,) int64, flat pixel index ``h * W + k`` of each vertex.
+    vertices : (V, 3) float64, mm.
+    quad_pixels : (Q, 4) int64 flat pixel indices of the corners, in the order
+        (h, k), (h, k+1), (h+1, k+1), (h+1, k).
+    quad_vertices : (Q, 4) int64 vertex indices of the same corners.
+    faces : (2Q, 3) int64 vertex indices; front faces towards the camera.
+    face_quad : (2Q,) int64 quad of each triangle (triangles 2q and 2q+1).
+    """
+
+    def __init__(self, points: np.ndarray, camera_world: np.ndarray, *, wrap: bool = True,
+                 max_edge_factor: float | None = MAX_EDGE_FACTOR, max_edge_mm: float | None = None):
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.ndim != 3 or pts.shape[2] != 3:
+            raise ValueError(f"points must be (H, W, 3), got {pts.shape}")
+        h, w = pts.shape[:2]
+        self.shape = (h, w)
+        valid = ~np.isnan(pts[..., 0])
+        self.pixel_of_vertex = np.flatnonzero(valid)
+        self.vertex_of_pixel = np.full(h * w, -1, np.int64)
+        self.vertex_of_pixel[self.pixel_of_vertex] = np.arange(len(self.pixel_of_vertex))
+        self.vertex_of_pixel = self.vertex_of_pixel.reshape(h, w)
+        self.vertices = pts.reshape(-1, 3)[self.pixel_of_vertex]
+
+        rows, cols = np.mgrid[0:h - 1, 0:w if wrap else w - 1]
+        rows, cols = rows.ravel(), cols.ravel()
+        nxt = (cols + 1) % w
+        corners = np.stack([rows * w + cols, rows * w + nxt, (rows + 1) * w + nxt, (rows + 1) * w + cols], axis=1)
+        keep = valid.ravel()[corners].all(axis=1)
+        corners = corners[keep]
+        flat = pts.reshape(-1, 3)
+        if len(corners) and (max_edge_mm is not None or max_edge_factor is not None):
+            p = flat[corners]
+            edges = np.linalg.norm(p - np.roll(p, -1, axis=1), axis=2)
+            limit = max_edge_mm if max_edge_mm is not None else max_edge_factor * float(np.median(edges))
+            corners = corners[edges.max(axis=1) <= limit]
+        self.quad_pixels = corners.astype(np.int64)
+        qv = self.vertex_of_pixel.ravel()[self.quad_pixels]
+        self.quad_vertices = qv
+
+        # split along the shorter diagonal: a-c or b-d
+        p = flat[self.quad_pixels]
+        ac = np.linalg.norm(p[:, 2] - p[:, 0], axis=1)
+        bd = np.linalg.norm(p[:, 3] - p[:, 1], axis=1)
+        use_ac = ac <= bd
+        t1 = np.where(use_ac[:, None], qv[:, [0, 1, 2]], qv[:, [0, 1, 3]])
+        t2 = np.where(use_ac[:, None], qv[:, [0, 2, 3]], qv[:, [1, 2, 3]])
+        faces = np.stack([t1, t2], axis=1).reshape(-1, 3)
+        # front faces towards the camera of the quad's first column
+        n, _ = face_normals(self.vertices, faces)
+        centroid = self.vertices[faces].mean(axis=1)
+        cam_col = np.repeat(self.quad_pixels[:, 0] % w, 2)
+        toward = np.einsum("ij,ij->i", n, np.asarray(camera_world, dtype=np.float64)[cam_col] - centroid)
+        flip = toward < 0
+        faces[flip] = faces[flip][:, ::-1]
+        self.faces = faces
+        self.face_quad = np.repeat(np.arange(len(self.quad_pixels)), 2)
+        self._scene: RayScene | None = None
+
+    @property
+    def n_quads(self) -> int:
+        return int(self.quad_pixels.shape[0])
+
+    @property
+    def n_triangles(self) -> int:
+        return int(self.faces.shape[0])
+
+    @cached_property
+    def median_edge_mm(self) -> float:
+        """Median quad edge length (mm): the sampling pitch of the scan."""
+        if self.n_quads == 0:
+            return 0.0
+        p = self.vertices[self.quad_vertices]
+        return float(np.median(np.linalg.norm(p - np.roll(p, -1, axis=1), axis=2)))
+
+    def quad_areas(self) -> np.ndarray:
+        """(Q,) float64 mm^2: area of each quad (sum of its two triangles)."""
+        _, a = face_normals(self.vertices, self.faces)
+        return a.reshape(-1, 2).sum(axis=1)
+
+    def scene(self) -> RayScene:
+        """The mesh as a :class:`core.raycast.RayScene` (built once, then cached).
+
+        Raises
+        ------
+        ValueError when the range image holds no quad at all.
+        """
+        if self._scene is None:
+            if self.n_triangles == 0:
+                raise ValueError("the range image has no four valid neighbouring pixels: no mesh to ray-cast")
+            self._scene = RayScene(self.vertices, self.faces)
+        return self._scene
+
+    def close(self) -> None:
+        """Release the ray scene's worker threads."""
+        if self._scene is not None:
+            self._scene.close()

@@ -1,0 +1,337 @@
+"""Greedy light selection (METHOD.md, "Greedy light selection").
+
+Every surface pixel must be seen diffuse-only at least once and with strong
+specular reflection at least twice.  Each round takes, among the candidates
+not yet chosen, the one adding most pixels still short of diffuse coverage,
+then the one adding most pixels still short of specular coverage (marginal
+gain: a pixel counts for specular while its count is below 2).  A purpose is
+served only while its ratio is below ``tr`` times what all candidates reach;
+selection stops when both are reached or no candidate adds anything.
+
+:func:`greedy` is a generator yielding one :class:`Step` per chosen light
+(so a GUI can show it live) and returning a :class:`Selection`;
+:func:`select_session` runs the whole chain on a session folder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from core.errors import InvalidInput
+from core.measurability import TH1_DEG, TH2_DEG, Measurability, check_angles, predict
+from core.normals import quadratic_normals
+from core.progress import Progress
+from core.rangemesh import RangeMesh
+from core.rig import Rig
+from core.session import Session
+
+TR = 0.98
+#: strong-specular observations a pixel needs (two fix Ks and sigma)
+SPECULAR_NEED = 2
+
+
+def check_thresholds(th1_deg: float, th2_deg: float, tr: float) -> None:
+    """Raise :class:`InvalidInput` unless ``0 < th2 < th1 < 90`` and ``0 < tr <= 1``."""
+    check_angles(th1_deg, th2_deg)
+    if not (np.isfinite(tr) and 0.0 < tr <= 1.0):
+        raise InvalidInput(f"tr must lie in (0, 1], got {tr:g}")
+
+
+@dataclass
+class Step:
+    """One chosen light.
+
+    Attributes
+    ----------
+    number : 1-based position in the selection.
+    light : candidate index.
+    purpose : ``"diffuse"`` or ``"specular"``: which shortfall it was chosen for.
+    gain : pixels it brought towards that purpose.
+    diffuse_count, specular_count : (H, W) int32, times each pixel is seen
+        diffuse-only / strongly specular by the lights chosen so far.
+    diffuse_ratio, specular_ratio : share of surface pixels seen >= 1 times
+        diffuse-only / >= 2 times strongly specular, after this step.
+    """
+
+    number: int
+    light: int
+    purpose: str
+    gain: int
+    diffuse_count: np.ndarray
+    specular_count: np.ndarray
+    diffuse_ratio: float
+    specular_ratio: float
+
+
+class _Coverage:
+    """Compact (n_lights, P) coverage over the surface pixels, and the running counts."""
+
+    def __init__(self, meas: Measurability):
+        self.surface = meas.surface
+        self.n_pixels = int(meas.surface.sum())
+        self.d = meas.diffuse[:, meas.surface]                 # (n, P) bool
+        self.s = meas.specular[:, meas.surface]
+        self.df = self.d.astype(np.float32)
+        self.sf = self.s.astype(np.float32)
+        self.dcount = np.zeros(self.n_pixels, np.int32)
+        self.scount = np.zeros(self.n_pixels, np.int32)
+        self.chosen = np.zeros(self.d.shape[0], bool)
+        all_d = self.d.sum(0)
+        all_s = self.s.sum(0)
+        self.all_d_map, self.all_s_map = self.to_map(all_d), self.to_map(all_s)
+        self.d_all = self.ratio(int(np.count_nonzero(all_d >= 1)))
+        self.s_all = self.ratio(int(np.count_nonzero(all_s >= SPECULAR_NEED)))
+
+    def ratio(self, n: int) -> float:
+        return n / self.n_pixels if self.n_pixels else 0.0
+
+    def ratios(self) -> tuple[float, float]:
+        return (self.ratio(int(np.count_nonzero(self.dcount >= 1))),
+                self.ratio(int(np.count_nonzero(self.scount >= SPECULAR_NEED))))
+
+    def best(self, purpose: str) -> tuple[int, int]:
+        """(light, gain) of the unchosen candidate with most marginal gain; gain 0 if none."""
+        if purpose == "diffuse":
+            gains = self.df @ (self.dcount < 1).astype(np.float32)
+        else:
+            gains = self.sf @ (self.scount < SPECULAR_NEED).astype(np.float32)
+        gains[self.chosen] = -1.0
+        light = int(np.argmax(gains))
+        return light, int(round(max(float(gains[light]), 0.0)))
+
+    def take(self, light: int) -> None:
+        self.chosen[light] = True
+        self.dcount += self.d[light]
+        self.scount += self.s[light]
+
+    def to_map(self, values: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.surface.shape, np.int32)
+        out[self.surface] = values
+        return out
+
+
+@dataclass
+class Selection:
+    """The chosen lights and what they cover.
+
+    Attributes
+    ----------
+    th1_deg, th2_deg, tr : the thresholds used.
+    steps : one :class:`Step` per chosen light, in order.
+    diffuse_ratio_all, specular_ratio_all : ratios with every candidate.
+    diffuse_count_all, specular_count_all : (H, W) int32 counts with every candidate.
+    surface : (H, W) bool, the pixels counted.
+    greedy_all : ``(lights, diffuse_ratios, specular_ratios)`` of the greedy
+        order continued over every candidate (the coverage curve's reference).
+    """
+
+    th1_deg: float
+    th2_deg: float
+    tr: float
+    steps: list[Step]
+    diffuse_ratio_all: float
+    specular_ratio_all: float
+    diffuse_count_all: np.ndarray
+    specular_count_all: np.ndarray
+    surface: np.ndarray
+    greedy_all: tuple[list[int], list[float], list[float]] = field(default_factory=lambda: ([], [], []))
+
+    @property
+    def lights(self) -> list[int]:
+        return [s.light for s in self.steps]
+
+    @property
+    def diffuse_ratio(self) -> float:
+        return self.steps[-1].diffuse_ratio if self.steps else 0.0
+
+    @property
+    def specular_ratio(self) -> float:
+        return self.steps[-1].specular_ratio if self.steps else 0.0
+
+    def count_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W) int32 diffuse-only and strong-specular counts of the selected lights."""
+        if self.steps:
+            return self.steps[-1].diffuse_count, self.steps[-1].specular_count
+        z = np.zeros(self.surface.shape, np.int32)
+        return z, z.copy()
+
+    def to_json(self) -> dict[str, Any]:
+        """``selection.json`` as the session contract defines it (plus ``purpose`` and ``gain`` per step)."""
+        return {
+            "thresholds": {"th1_deg": float(self.th1_deg), "th2_deg": float(self.th2_deg), "tr": float(self.tr)},
+            "lights": [int(s.light) for s in self.steps],
+            "steps": [{"light": int(s.light), "purpose": s.purpose, "gain": int(s.gain),
+                       "diffuse_ratio": float(s.diffuse_ratio), "specular_ratio": float(s.specular_ratio)}
+                      for s in self.steps],
+            "diffuse_ratio_all": float(self.diffuse_ratio_all),
+            "specular_ratio_all": float(self.specular_ratio_all),
+            "greedy_all": {"lights": [int(x) for x in self.greedy_all[0]],
+                           "diffuse_ratio": [float(x) for x in self.greedy_all[1]],
+                           "specular_ratio": [float(x) for x in self.greedy_all[2]]},
+        }
+
+
+def _rounds(cov: _Coverage, target_d: float, target_s: float) -> Iterator[tuple[int, str, int]]:
+    """Greedy picks ``(light, purpose, gain)`` until both targets (ratios) are met or nothing is gained."""
+    while True:
+        progressed = False
+        for purpose in ("diffuse", "specular"):
+            d, s = cov.ratios()
+            if (d >= target_d) if purpose == "diffuse" else (s >= target_s):
+                continue
+            light, gain = cov.best(purpose)
+            if gain <= 0:
+                continue
+            cov.take(light)
+            progressed = True
+            yield light, purpose, gain
+        d, s = cov.ratios()
+        if (d >= target_d and s >= target_s) or not progressed:
+            return
+
+
+def greedy(meas: Measurability, tr: float = TR) -> Generator[Step, None, Selection]:
+    """Greedy selection over the candidates of ``meas``.
+
+    Parameters
+    ----------
+    meas : the prediction for every candidate (its thresholds th1, th2 apply).
+    tr : stop when both ratios reach ``tr`` times the all-candidate ratios.
+
+    Yields
+    ------
+    Step, one per chosen light.
+
+    Returns
+    -------
+    Selection, including the greedy order continued over every candidate.
+    """
+    check_thresholds(meas.th1_deg, meas.th2_deg, tr)
+    cov = _Coverage(meas)
+    eps = 1e-12
+    steps: list[Step] = []
+    for light, purpose, gain in _rounds(cov, tr * cov.d_all - eps, tr * cov.s_all - eps):
+        d, s = cov.ratios()
+        step = Step(len(steps) + 1, light, purpose, gain, cov.to_map(cov.dcount), cov.to_map(cov.scount), d, s)
+        steps.append(step)
+        yield step
+    return Selection(meas.th1_deg, meas.th2_deg, tr, steps, cov.d_all, cov.s_all, cov.all_d_map,
+                     cov.all_s_map, meas.surface, greedy_order(meas))
+
+
+def greedy_order(meas: Measurability) -> tuple[list[int], list[float], list[float]]:
+    """The greedy order continued until nothing is gained, then the remaining candidates by index.
+
+    Returns
+    -------
+    lights : every candidate once.
+    diffuse_ratios, specular_ratios : ratio after the first 1, 2, ... lights.
+    """
+    cov = _Coverage(meas)
+    order = [light for light, _, _ in _rounds(cov, np.inf, np.inf)]
+    order += [int(i) for i in np.flatnonzero(~cov.chosen)]
+    d, s = coverage_curve(meas, order)
+    return order, d, s
+
+
+def coverage_curve(meas: Measurability, lights: list[int]) -> tuple[list[float], list[float]]:
+    """Diffuse and specular ratios after the first 1, 2, ..., len(lights) of ``lights``."""
+    cov = _Coverage(meas)
+    d_out, s_out = [], []
+    for light in lights:
+        cov.take(int(light))
+        d, s = cov.ratios()
+        d_out.append(d)
+        s_out.append(s)
+    return d_out, s_out
+
+
+def subset_ratios(meas: Measurability, lights: list[int] | np.ndarray) -> tuple[float, float]:
+    """(diffuse_ratio, specular_ratio) of a set of candidates."""
+    sel = np.asarray(lights, dtype=np.int64)
+    n = int(meas.surface.sum())
+    if n == 0 or len(sel) == 0:
+        return 0.0, 0.0
+    d = meas.diffuse[sel][:, meas.surface].any(0)
+    s = meas.specular[sel][:, meas.surface].sum(0) >= SPECULAR_NEED
+    return float(d.sum() / n), float(s.sum() / n)
+
+
+# ------------------------------------------------------------- the session job
+@dataclass
+class SessionSelection:
+    """Everything :func:`select_session` computed (kept for pictures and the GUI)."""
+
+    selection: Selection
+    measurability: Measurability
+    normals: np.ndarray
+    mesh: RangeMesh
+
+    def to_json(self) -> dict[str, Any]:
+        d = self.selection.to_json()
+        d["pixels"] = int(self.measurability.surface.sum())
+        d["pixels_without_normal"] = int(np.count_nonzero(self.measurability.surface
+                                                          & np.isnan(self.normals[..., 0])))
+        return d
+
+
+def is_periodic(rig: Rig) -> bool:
+    """Whether the columns cover 360 degrees, so the image wraps around."""
+    a = rig.column_angles_deg
+    if len(a) < 2:
+        return False
+    step = (a[-1] - a[0]) / (len(a) - 1)
+    return bool(abs(abs(step) * len(a) - 360.0) < 0.5 * abs(step))
+
+
+def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, tr: float = TR,
+                   *, w: int = 5) -> Generator[Progress | Step, None, SessionSelection]:
+    """Normals, range mesh, measurability and greedy selection for a session folder.
+
+    Yields
+    ------
+    Progress (stages ``normals``, ``mesh``, ``shadows``, ``selection``) and
+    each :class:`Step` as it is chosen.
+
+    Returns
+    -------
+    SessionSelection; ``to_json()`` gives ``selection.json``.
+
+    Raises
+    ------
+    InvalidInput for thresholds out of range, a rig without candidates or a
+    range image without any surface.
+    """
+    check_thresholds(th1_deg, th2_deg, tr)
+    rig = session.rig
+    if rig.n_lights == 0:
+        raise InvalidInput(f"{session.root}: the rig has no candidate light positions to select from")
+    points = session.points
+    range_file = session.path_of(session.manifest["range"])
+    if not np.any(session.valid):
+        raise InvalidInput(f"{range_file}: no valid range pixel (scan the object first)")
+    wrap = is_periodic(rig)
+    cam = rig.camera_world()
+    yield Progress("normals", 0, 1)
+    normals = quadratic_normals(points, cam, w, wrap=wrap)
+    yield Progress("normals", 1, 1)
+    mesh = RangeMesh(points, cam, wrap=wrap)
+    if mesh.n_triangles == 0:
+        raise InvalidInput(f"{range_file}: no four neighbouring valid pixels, so no surface mesh for shadows")
+    yield Progress("mesh", 1, 1)
+    meas = yield from predict(points, normals, rig, mesh, th1_deg, th2_deg)
+    job = greedy(meas, tr)
+    while True:
+        try:
+            step = next(job)
+        except StopIteration as stop:
+            selection = stop.value
+            break
+        yield step
+        yield Progress("selection", step.number, rig.n_lights)
+    yield Progress("selection", len(selection.steps), len(selection.steps))
+    return SessionSelection(selection, meas, normals, mesh)
