@@ -18,6 +18,8 @@ import serial
 from core.rig import Rig
 from hardware.grbl import GrblMover
 from hardware.grbl_emulator import GrblEmulator
+from hardware.scanner_emulator import ScannerEmulator
+from hardware.scanner_serial import SerialScanner
 
 #: fast settings for tests: 20 m/s travel, 50 ms homing, 100 Hz polling, short timeouts
 FAST_RATE_MM_S = 20000.0
@@ -125,6 +127,46 @@ def raw_port() -> Iterator[Callable[[str], serial.Serial]]:
 
     def factory(port: str) -> serial.Serial:
         s = serial.Serial(port, 115200, timeout=0.5)
+        made.append(s)
+        return s
+
+    yield factory
+    for s in made:
+        s.close()
+
+
+@pytest.fixture
+def source() -> TinySource:
+    return TinySource()
+
+
+@pytest.fixture
+def scanner_emulator(source: TinySource) -> Iterator[Callable[..., ScannerEmulator]]:
+    """Factory: ``scanner_emulator(source=None, **kw)`` starts a :class:`ScannerEmulator`."""
+    made: list[ScannerEmulator] = []
+
+    def factory(src: Any = None, **kw: Any) -> ScannerEmulator:
+        kw.setdefault("column_period_s", 0.0005)
+        kw.setdefault("homing_s", 0.01)
+        emu = ScannerEmulator(src if src is not None else source, **kw).start()
+        made.append(emu)
+        return emu
+
+    yield factory
+    for emu in made:
+        emu.close()
+
+
+@pytest.fixture
+def serial_scanner() -> Iterator[Callable[..., SerialScanner]]:
+    """Factory: ``serial_scanner(emulator, **kw)`` opens the real driver on the emulator's pty."""
+    made: list[SerialScanner] = []
+
+    def factory(emu: ScannerEmulator, **kw: Any) -> SerialScanner:
+        kw.setdefault("reply_timeout", 0.5)
+        kw.setdefault("column_timeout", 0.3)
+        kw.setdefault("homing_timeout", 1.0)
+        s = SerialScanner.open(emu.port, **kw)
         made.append(s)
         return s
 
