@@ -8,7 +8,7 @@ threads (embree releases the GIL).
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,7 +72,6 @@ class RayScene:
                                   np.ascontiguousarray(f, dtype=np.int32))
         # commit the scene now, on this thread, before any parallel query
         self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
-        self._pool: ThreadPoolExecutor | None = None
 
     @property
     def n_triangles(self) -> int:
@@ -87,14 +86,28 @@ class RayScene:
         return o, d, np.ascontiguousarray(t, dtype=np.float32)
 
     def _map(self, fn, n: int, *arrays):
-        if n < _PARALLEL_MIN or _threads() == 1:
+        """Run ``fn`` on slices of ``arrays``, split over short-lived threads when large."""
+        k = _threads()
+        if n < _PARALLEL_MIN or k == 1:
             return [fn(*arrays)]
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(_threads())
-        chunks = np.array_split(np.arange(n), _threads() * 4)
-        futures = [self._pool.submit(fn, *(a[c[0]:c[-1] + 1] if a is not None else None for a in arrays))
-                   for c in chunks if len(c)]
-        return [f.result() for f in futures]
+        bounds = np.linspace(0, n, k + 1).astype(int)
+        out: list = [None] * k
+
+        def work(i: int) -> None:
+            s, e = bounds[i], bounds[i + 1]
+            out[i] = fn(*(a[s:e] if a is not None else None for a in arrays))
+
+        threads = [threading.Thread(target=work, args=(i,), name=f"embree-{i}") for i in range(1, k)]
+        for t in threads:
+            t.start()
+        try:
+            work(0)
+        finally:
+            for t in threads:
+                t.join()
+        if any(o is None for o in out):
+            raise RuntimeError("a ray-casting thread failed")
+        return out
 
     def first_hit(self, origins: np.ndarray, directions: np.ndarray, tmax=None) -> Hits:
         """First hit of each ray.
@@ -154,17 +167,6 @@ class RayScene:
         w0 = 1.0 - hits.u[h] - hits.v[h]
         out[h] = w0[:, None] * tri[:, 0] + hits.u[h, None] * tri[:, 1] + hits.v[h, None] * tri[:, 2]
         return out
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
-
-    def __del__(self):  # pragma: no cover - best effort
-        try:
-            self.close()
-        except Exception:
-            pass
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,82 @@
+"""User mesh files (OBJ, PLY, STL) as sample objects, read with trimesh."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import InvalidInput
+
+
+def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
+    """Read a mesh file as a :class:`core.objects.SampleObject` (units: mm).
+
+    Material: per-vertex colours (sRGB, converted to linear) as albedo when
+    present; else a UV texture image when present; else the uniform ``albedo``.
+    ``ks`` and ``sigma`` are uniform.
+    """
+    import trimesh
+
+    from core.objects import SampleObject
+
+    try:
+        mesh = trimesh.load(str(path), force="mesh", process=True)
+    except Exception as e:  # trimesh raises many kinds
+        raise InvalidInput(f"{path}: cannot read mesh ({e})") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise InvalidInput(f"{path}: holds no triangles")
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    lo, hi = v.min(0), v.max(0)
+    v = v - (lo + hi) / 2.0
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    vn = np.asarray(mesh.vertex_normals, dtype=np.float64)
+    ks_a = np.asarray(ks, float)
+    vertex_albedo = None
+    uv_tex = None
+    vis = mesh.visual
+    if getattr(vis, "kind", None) == "vertex":
+        vertex_albedo = _srgb_to_linear(np.asarray(vis.vertex_colors)[:, :3] / 255.0)
+    elif getattr(vis, "kind", None) == "texture" and getattr(vis, "uv", None) is not None:
+        img = getattr(getattr(vis, "material", None), "image", None)
+        if img is not None:
+            uv_tex = (np.asarray(vis.uv, float), _srgb_to_linear(np.asarray(img.convert("RGB"), float) / 255.0))
+
+    def material(points: np.ndarray, faces: np.ndarray):
+        n = len(points)
+        if vertex_albedo is None and uv_tex is None:
+            alb = np.tile(np.asarray(albedo, float), (n, 1))
+        else:
+            tri = v[f[faces]]
+            w = _barycentric(points, tri)
+            if vertex_albedo is not None:
+                alb = np.einsum("nk,nkc->nc", w, vertex_albedo[f[faces]])
+            else:
+                uv, image = uv_tex
+                st = np.einsum("nk,nkc->nc", w, uv[f[faces]])
+                h, wd = image.shape[:2]
+                col = np.clip((st[:, 0] % 1.0) * wd, 0, wd - 1).astype(int)
+                row = np.clip((1 - st[:, 1] % 1.0) * h, 0, h - 1).astype(int)
+                alb = image[row, col]
+        return alb, np.tile(ks_a, (n, 1)), np.full(n, float(sigma))
+
+    return SampleObject(path.stem, v, f, vn, material, source=str(path))
+
+
+def _barycentric(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    v0, v1, v2 = b - a, c - a, p - a
+    d00 = np.einsum("ij,ij->i", v0, v0)
+    d01 = np.einsum("ij,ij->i", v0, v1)
+    d11 = np.einsum("ij,ij->i", v1, v1)
+    d20 = np.einsum("ij,ij->i", v2, v0)
+    d21 = np.einsum("ij,ij->i", v2, v1)
+    den = d00 * d11 - d01 * d01
+    den = np.where(den == 0, 1.0, den)
+    wv = (d11 * d20 - d01 * d21) / den
+    ww = (d00 * d21 - d01 * d20) / den
+    return np.stack([1 - wv - ww, wv, ww], axis=1)
+
+
+def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)

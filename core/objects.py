@@ -1,0 +1,238 @@
+"""Sample objects: triangle meshes with ground-truth reflectance per surface point.
+
+Each object is a closed triangle mesh (mm, world frame, centred on the
+rotation axis) with a material function giving diffuse albedo rho (RGB), Ks
+(RGB) and roughness sigma (radians) at any surface point.  Thin objects (the
+V-folds) are 1 mm thick boards, so every surface is the outside of a solid.
+
+Catalogue (``OBJECTS``): ``duck`` (object A of the paper), ``vfold-matte`` and
+``vfold-glossy`` (object B, setups 1 and 2), ``vfold-colour`` (a red and a
+white panel: colour bleeding), ``vase`` (object C), and the test shapes
+``sphere`` and ``panel``.  :func:`load_object` also reads OBJ, PLY and STL files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from core import meshgen
+from core.errors import InvalidInput
+
+Material = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+@dataclass
+class SampleObject:
+    """A mesh with ground truth.
+
+    Attributes
+    ----------
+    name : catalogue name or file stem.
+    vertices : (V, 3) float64 mm.
+    faces : (F, 3) int64, counter-clockwise seen from outside.
+    vertex_normals : (V, 3) float64 unit shading normals (interpolated across a face).
+    material : ``material(points (n, 3), face_ids (n,)) -> (albedo (n, 3), ks (n, 3), sigma (n,))``.
+    source : where it came from (``procedural`` or a file path).
+    normal_fn : optional closed-form normals ``normal_fn(points (n, 3)) -> (n, 3)``.
+    """
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    vertex_normals: np.ndarray
+    material: Material
+    source: str = "procedural"
+    normal_fn: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def shading_normals(self, face_ids: np.ndarray, u: np.ndarray, v: np.ndarray,
+                        points: np.ndarray | None = None) -> np.ndarray:
+        """(n, 3) unit shading normals at barycentric (u, v) on ``face_ids``.
+
+        Analytic (``normal_fn(points)``) where the object has a closed form,
+        else the vertex normals interpolated across the face.
+        """
+        if self.normal_fn is not None and points is not None:
+            return self.normal_fn(points)
+        n = self.vertex_normals[self.faces[face_ids]]
+        out = (1 - u - v)[:, None] * n[:, 0] + u[:, None] * n[:, 1] + v[:, None] * n[:, 2]
+        return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def _uniform(albedo, ks, sigma) -> Material:
+    a, k = np.asarray(albedo, float), np.asarray(ks, float)
+
+    def mat(points: np.ndarray, faces: np.ndarray):
+        n = len(points)
+        return np.tile(a, (n, 1)), np.tile(k, (n, 1)), np.full(n, float(sigma))
+    return mat
+
+
+def _by_part(part_of_face: np.ndarray, materials: list[Material]) -> Material:
+    def mat(points: np.ndarray, faces: np.ndarray):
+        n = len(points)
+        alb, ks, sig = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)
+        part = part_of_face[faces]
+        for i, m in enumerate(materials):
+            sel = part == i
+            if np.any(sel):
+                alb[sel], ks[sel], sig[sel] = m(points[sel], faces[sel])
+        return alb, ks, sig
+    return mat
+
+
+def _drop_inside(v, f, n, parts, inside_tests):
+    """Remove faces of each part whose centroid lies inside another part."""
+    centroid = v[f].mean(1)
+    keep = np.ones(len(f), bool)
+    for i, inside in enumerate(inside_tests):
+        keep &= ~((parts != i) & inside(centroid))
+    return f[keep], parts[keep]
+
+
+# ------------------------------------------------------------------ catalogue
+def sphere(edge_mm: float = 2.0) -> SampleObject:
+    v, f, n = meshgen.ellipsoid((0, 0, 0), (60, 60, 60), edge_mm)
+    return SampleObject("sphere", v, f, n, _uniform((0.7, 0.5, 0.3), (0.3, 0.3, 0.3), 0.12),
+                        normal_fn=lambda p: p / np.linalg.norm(p, axis=1, keepdims=True))
+
+
+def panel(edge_mm: float = 2.0) -> SampleObject:
+    """A flat 160 x 200 mm matte board facing +Z, 30 mm in front of the axis."""
+    poly = np.array([[-80, 30], [80, 30], [80, 26], [-80, 26]], float)
+    v, f, n = meshgen.prism(poly, 100, -100, edge_mm)
+    return SampleObject("panel", v, f, n, _uniform((0.6, 0.6, 0.6), (0, 0, 0), 0.3))
+
+
+def _vfold_geometry(edge_mm: float):
+    """Two 100 x 200 mm boards meeting at a 90 degree concave crease, tilted 10 degrees."""
+    s = 100 / np.sqrt(2)
+    t = 1.0  # board thickness, mm
+    c = -35.0
+    inner = [(-s, c + s), (0.0, c), (s, c + s)]
+    outer = [(s + t / np.sqrt(2), c + s - t / np.sqrt(2)), (0.0, c - t * np.sqrt(2)),
+             (-s - t / np.sqrt(2), c + s - t / np.sqrt(2))]
+    v, f, n = meshgen.prism(np.array(inner + outer), 100, -100, edge_mm)
+    tilt = np.deg2rad(10.0)  # lean back about X: obliquely placed
+    rx = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    return v @ rx.T, f, n @ rx.T
+
+
+def vfold(kind: str, edge_mm: float = 2.0) -> SampleObject:
+    v, f, n = _vfold_geometry(edge_mm)
+    if kind == "matte":
+        mat = _uniform((0.8, 0.8, 0.8), (0, 0, 0), 0.3)
+    elif kind == "glossy":
+        mat = _uniform((0.75, 0.75, 0.75), (0.25, 0.25, 0.25), 0.1)
+    elif kind == "colour":
+        red = _uniform((0.8, 0.15, 0.1), (0, 0, 0), 0.3)
+        white = _uniform((0.85, 0.85, 0.85), (0, 0, 0), 0.3)
+        part = (v[f].mean(1)[:, 0] > 0).astype(int)
+        mat = _by_part(part, [red, white])
+    else:
+        raise InvalidInput(f"unknown V-fold kind {kind!r}")
+    return SampleObject(f"vfold-{kind}", v, f, n, mat)
+
+
+def duck(edge_mm: float = 2.0) -> SampleObject:
+    """A toy duck: printed matte body and head, glossy beak and legs, concave neck and hips."""
+    body_c, body_r = np.array([0, -25, -5.0]), np.array([52, 42, 68])
+    head_c, head_r = np.array([0, 42, 28.0]), np.array([30, 30, 30])
+    beak_c, beak_r = np.array([0, 38, 62.0]), np.array([13, 7, 20])
+    legs = [(np.array([x, -110, 5.0]), 8.0, 50.0) for x in (-22.0, 22.0)]
+    meshes = [meshgen.ellipsoid(body_c, body_r, edge_mm), meshgen.ellipsoid(head_c, head_r, edge_mm),
+              meshgen.ellipsoid(beak_c, beak_r, edge_mm)] + [meshgen.cylinder(c, r, h, edge_mm) for c, r, h in legs]
+    v, f, n, parts = meshgen.merge(*meshes)
+
+    def ell(c, r):
+        return lambda p: np.sum(((p - c) / r) ** 2, axis=1) < 1.0
+
+    def cyl(c, r, h):
+        return lambda p: (np.hypot(p[:, 0] - c[0], p[:, 2] - c[2]) < r) & (p[:, 1] > c[1]) & (p[:, 1] < c[1] + h)
+
+    f, parts = _drop_inside(v, f, n, parts, [ell(body_c, body_r), ell(head_c, head_r), ell(beak_c, beak_r)]
+                            + [cyl(*leg) for leg in legs])
+
+    def printed(points: np.ndarray, faces: np.ndarray):
+        """Yellow plastic with a printed pattern of blue dots, a red band and black eyes."""
+        m = len(points)
+        p = points
+        alb = np.tile([0.85, 0.72, 0.18], (m, 1))
+        ang = np.arctan2(p[:, 0], p[:, 2])
+        dots = (np.sin(ang * 9) * np.sin(p[:, 1] * 0.25)) > 0.55
+        alb[dots] = [0.15, 0.3, 0.75]
+        band = (np.abs(p[:, 1] - 10.0) < 4.0) & (p[:, 1] < 20)
+        alb[band] = [0.75, 0.12, 0.1]
+        for ex in (-17.0, 17.0):
+            eye = np.linalg.norm(p - [ex, 52, 48], axis=1) < 6.0
+            alb[eye] = [0.04, 0.04, 0.04]
+        return alb, np.full((m, 3), 0.04), np.full(m, 0.25)
+
+    beak = _uniform((0.9, 0.4, 0.05), (0.35, 0.3, 0.25), 0.08)
+    leg = _uniform((0.85, 0.35, 0.05), (0.25, 0.22, 0.2), 0.12)
+    mat = _by_part(parts, [printed, printed, beak, leg, leg])
+    return SampleObject("duck", v, f, n, mat)
+
+
+def vase(edge_mm: float = 2.0) -> SampleObject:
+    """A glazed vase with a concave neck and waist and a painted band pattern."""
+    y = np.array([125, 122, 100, 85, 55, 20, -20, -60, -95, -112, -120])
+    r = np.array([34, 35, 24, 22, 40, 62, 68, 55, 38, 40, 42])
+    v, f, n = meshgen.revolution(y, r, edge_mm)
+
+    def painted(points: np.ndarray, faces: np.ndarray):
+        m = len(points)
+        ang = np.arctan2(points[:, 0], points[:, 2])
+        yy = points[:, 1]
+        alb = np.tile([0.82, 0.8, 0.72], (m, 1))        # cream glaze
+        ks = np.tile([0.2, 0.2, 0.2], (m, 1))
+        sig = np.full(m, 0.09)
+        zig = np.abs(yy - (10 + 12 * np.sin(ang * 6))) < 6
+        alb[zig] = [0.1, 0.2, 0.6]                       # cobalt zigzag
+        ks[zig] = 0.12
+        sig[zig] = 0.14
+        bands = (np.abs(yy + 70) < 5) | (np.abs(yy - 70) < 4)
+        alb[bands] = [0.6, 0.15, 0.08]                   # red bands
+        ks[bands] = 0.3
+        sig[bands] = 0.07
+        return alb, ks, sig
+    return SampleObject("vase", v, f, n, painted)
+
+
+OBJECTS: dict[str, Callable[..., SampleObject]] = {
+    "duck": duck,
+    "vfold-matte": lambda edge_mm=2.0: vfold("matte", edge_mm),
+    "vfold-glossy": lambda edge_mm=2.0: vfold("glossy", edge_mm),
+    "vfold-colour": lambda edge_mm=2.0: vfold("colour", edge_mm),
+    "vase": vase,
+    "sphere": sphere,
+    "panel": panel,
+}
+
+
+def load_object(name: str | Path, edge_mm: float = 2.0, *, albedo=(0.7, 0.7, 0.7), ks=(0.0, 0.0, 0.0),
+                sigma: float = 0.2) -> SampleObject:
+    """A catalogue object by name, or a mesh file (OBJ, PLY, STL) in mm.
+
+    A file's mesh is moved so that its bounding box is centred on the axis;
+    its material is the uniform (albedo, ks, sigma) given, or its per-vertex
+    colours as albedo when it has them, or its texture (UV + image) when it
+    has one.
+
+    Raises
+    ------
+    InvalidInput for an unknown name or an unreadable file.
+    """
+    key = str(name)
+    if key in OBJECTS:
+        return OBJECTS[key](edge_mm=edge_mm)
+    path = Path(key)
+    if path.suffix.lower() not in {".obj", ".ply", ".stl"}:
+        raise InvalidInput(f"unknown object {key!r}: use one of {', '.join(OBJECTS)} or an OBJ, PLY or STL file")
+    if not path.is_file():
+        raise InvalidInput(f"{path}: mesh file not found")
+    from core.meshfile import read_mesh_object
+    return read_mesh_object(path, albedo=albedo, ks=ks, sigma=sigma)

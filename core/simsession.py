@@ -1,0 +1,68 @@
+"""Writing a complete simulated session folder, texture by texture."""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from core import imageio
+from core.objects import SampleObject, load_object
+from core.progress import Progress
+from core.rig import Rig
+from core.session import Session
+from core.simulator import SimOptions, Simulator, default_edge_mm
+
+
+def make_simulator(obj: str | Path | SampleObject, size: tuple[int, int], options: SimOptions | None = None,
+                   rig: Rig | str | Path | None = None, edge_mm: float | None = None) -> Simulator:
+    """A simulator for ``obj`` (a catalogue name, a mesh file or an object) at ``size`` = (W, H)."""
+    width, height = size
+    if rig is None or isinstance(rig, (str, Path)):
+        rig = Rig.load(rig or "cyberware3030", width=width)
+    elif rig.width != width:
+        rig = rig.with_width(width)
+    if not isinstance(obj, SampleObject):
+        obj = load_object(obj, edge_mm=edge_mm or default_edge_mm(height, rig))
+    return Simulator(obj, rig, height, options or SimOptions())
+
+
+def simulate_session_job(out: str | Path, sim: Simulator, lights: Sequence[int]) -> Generator[Progress, None, Session]:
+    """Job: write range, ground truth and one texture per light into ``out``.
+
+    Each texture is written (atomically) and recorded in the manifest as soon
+    as it is rendered, so an interrupted run leaves a valid session.
+    """
+    o = sim.options
+    session = Session.create(out, sim.rig, sim.width, sim.height,
+                             {"name": sim.obj.name, "source": "simulator"},
+                             simulation={"noise": o.noise, "quantize": o.quantize, "range_noise_mm": o.range_noise,
+                                         "seed": o.seed, "interreflection": o.interreflection,
+                                         "mesh_triangles": int(len(sim.obj.faces)), "mesh_source": sim.obj.source})
+    yield Progress("range scan", 0, 1)
+    session.write_range(sim.range_image())
+    gt = sim.ground_truth
+    nan = ~sim.range_scan.valid
+    gt_dir = session.root / "ground_truth"
+    maps = session.maps("ground_truth")
+    maps.write(albedo=gt["albedo"], specular=gt["specular"], roughness=gt["roughness"])
+    normals = gt["normals"].copy()
+    normals[nan] = np.nan
+    imageio.write_exr(gt_dir / "normals.exr", normals, ("X", "Y", "Z"))
+    yield Progress("range scan", 1, 1)
+    for i, light in enumerate(lights):
+        yield Progress("textures", i, len(lights))
+        img = yield from sim.texture_job(light)
+        session.add_texture(light, img)
+    yield Progress("textures", len(lights), len(lights))
+    return session
+
+
+def simulate_session(out: str | Path, obj: str | Path | SampleObject, *, size: tuple[int, int] = (128, 64),
+                     lights: Sequence[int] | str = "all", rig: Rig | str | None = None, **options) -> Session:
+    """Simulate and write a session (blocking). ``options`` are :class:`SimOptions` fields."""
+    from core.progress import run
+    from core.simulator import parse_lights
+    sim = make_simulator(obj, size, SimOptions(**options), rig)
+    return run(simulate_session_job(out, sim, parse_lights(lights, sim.rig.n_lights)))

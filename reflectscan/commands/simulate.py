@@ -1,0 +1,60 @@
+"""``reflectscan simulate OBJECT --out DIR``: a complete simulated session with ground truth."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from core.errors import InvalidInput
+from core.progress import run as run_job
+from core.simsession import make_simulator, simulate_session_job
+from core.simulator import SimOptions, parse_lights
+from reflectscan.progress import StderrProgress
+
+NAME = "simulate"
+HELP = "simulate a scan of a sample object (or a mesh file) and write a session folder"
+ORDER = 10
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise InvalidInput(f"--size must be WxH, e.g. 512x256, got {text!r}") from None
+    if not (8 <= w <= 8192 and 4 <= h <= 8192):
+        raise InvalidInput(f"--size {text}: width must be in 8..8192 and height in 4..8192")
+    return w, h
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("object", metavar="OBJECT",
+                   help="duck, vfold-matte, vfold-glossy, vfold-colour, vase, sphere, panel, or an OBJ/PLY/STL file (mm)")
+    p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
+    p.add_argument("--size", default="512x256", metavar="WxH", help="image size (default 512x256)")
+    p.add_argument("--lights", default="all", metavar="all|i,j,k", help="candidate lights to capture (default all)")
+    p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
+                   help="std of Gaussian sensor noise, in pixel value units (default 0)")
+    p.add_argument("--quantize", type=int, default=None, metavar="BITS",
+                   help="quantize to BITS over [0, the rig's sensor full scale], saturating above")
+    p.add_argument("--range-noise", type=float, default=0.0, metavar="MM", help="std of range noise along the ray, mm")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
+    p.add_argument("--no-interreflection", action="store_true", help="direct light only")
+    p.add_argument("--rig", default=None, metavar="RIG", help="rig name in resources/rigs or a rig JSON file")
+
+
+def run(args: argparse.Namespace) -> int:
+    size = parse_size(args.size)
+    if args.noise < 0 or args.range_noise < 0:
+        raise InvalidInput("--noise and --range-noise must be >= 0")
+    if args.quantize is not None and not 1 <= args.quantize <= 32:
+        raise InvalidInput("--quantize must be between 1 and 32 bits")
+    opts = SimOptions(noise=args.noise, quantize=args.quantize, range_noise=args.range_noise, seed=args.seed,
+                      interreflection=not args.no_interreflection)
+    sim = make_simulator(args.object, size, opts, args.rig)
+    lights = parse_lights(args.lights, sim.rig.n_lights)
+    t0 = time.monotonic()
+    session = run_job(simulate_session_job(args.out, sim, lights), StderrProgress())
+    print(f"wrote {session.root} ({size[0]}x{size[1]}, {len(lights)} textures, "
+          f"{session.valid.mean() * 100:.1f} % valid) in {time.monotonic() - t0:.1f} s", file=sys.stderr)
+    return 0
