@@ -27,6 +27,18 @@ def subcommands() -> dict[str, argparse.ArgumentParser]:
     return dict(action.choices)
 
 
+def required_dummies(p: argparse.ArgumentParser) -> list[str]:
+    """Arguments that satisfy every required positional and option of ``p`` (values are not checked)."""
+    args: list[str] = []
+    for a in p._actions:
+        value = str(next(iter(a.choices))) if a.choices else "x"
+        if a.option_strings and a.required:
+            args += [a.option_strings[0]] + ([value] if a.nargs != 0 else [])
+        elif not a.option_strings and a.nargs not in ("?", "*", argparse.SUPPRESS):
+            args.append(value)
+    return args
+
+
 def command_modules() -> list:
     return [importlib.import_module(f"reflectscan.commands.{m.name}")
             for m in pkgutil.iter_modules(reflectscan.commands.__path__) if not m.name.startswith("_")]
@@ -65,11 +77,9 @@ def test_every_subcommand_answers_help(name, capsys):
 
 @pytest.mark.parametrize("name", sorted(subcommands()))
 def test_an_unknown_option_is_exit_2_with_one_line(name, capsys):
-    """Required positionals get a dummy value, so that the unknown option is what is wrong."""
-    positionals = ["x" for a in subcommands()[name]._actions
-                   if not a.option_strings and a.nargs not in ("?", "*", argparse.SUPPRESS)]
+    """Required arguments get a dummy value, so that the unknown option is what is wrong."""
     with pytest.raises(SystemExit) as e:
-        main([name, *positionals, "--no-such-option"])
+        main([name, *required_dummies(subcommands()[name]), "--no-such-option"])
     assert e.value.code == 2
     cap = capsys.readouterr()
     assert cap.out == ""
