@@ -131,6 +131,8 @@ class RangeMesh:
         return self._scene
 
     def close(self) -> None:
-        """Release the ray scene's worker threads."""
-        if self._scene is not None:
-            self._scene.close()
+        """Drop the ray scene (and any worker threads it holds); :meth:`scene` rebuilds it."""
+        close = getattr(self._scene, "close", None)
+        if close is not None:
+            close()
+        self._scene = None

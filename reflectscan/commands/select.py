@@ -1,0 +1,70 @@
+"""``reflectscan select DIR``: choose the lights to capture, from the range scan alone."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from core import coverage_plots
+from core.measurability import TH1_DEG, TH2_DEG
+from core.progress import run as run_job
+from core.selection import TR, SessionSelection, check_thresholds, select_session
+from core.session import Session
+from reflectscan.progress import StderrProgress
+
+NAME = "select"
+HELP = "predict what every candidate light shows and select a few that cover the object"
+ORDER = 40
+
+PICTURES = ("diffuse_coverage.png", "specular_coverage.png", "diffuse_coverage_all.png",
+            "specular_coverage_all.png", "diffuse_curve.png", "specular_curve.png")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("session", metavar="DIR", help="scan session folder with a range scan")
+    p.add_argument("--th1", type=float, default=TH1_DEG, metavar="DEG",
+                   help=f"diffuse-only when theta exceeds this angle (default {TH1_DEG:g})")
+    p.add_argument("--th2", type=float, default=TH2_DEG, metavar="DEG",
+                   help=f"strong specular when theta is below this angle (default {TH2_DEG:g})")
+    p.add_argument("--tr", type=float, default=TR, metavar="R",
+                   help=f"stop at this share of what all candidates reach (default {TR:g})")
+
+
+def write_pictures(folder: Path, result: SessionSelection) -> list[Path]:
+    """Coverage maps (selected and all candidates) and the two coverage curves."""
+    folder.mkdir(parents=True, exist_ok=True)
+    sel = result.selection
+    d_map, s_map = sel.count_maps()
+    surface = sel.surface
+    n = result.measurability.n_lights
+    _, d_all, s_all = sel.greedy_all
+    coverage_plots.write_count_map(folder / PICTURES[0], d_map, surface)
+    coverage_plots.write_count_map(folder / PICTURES[1], s_map, surface)
+    coverage_plots.write_count_map(folder / PICTURES[2], sel.diffuse_count_all, surface)
+    coverage_plots.write_count_map(folder / PICTURES[3], sel.specular_count_all, surface)
+    coverage_plots.write_curve(folder / PICTURES[4], {"greedy": d_all, "selected": [s.diffuse_ratio for s in sel.steps]},
+                               n, level=sel.diffuse_ratio_all)
+    coverage_plots.write_curve(folder / PICTURES[5], {"greedy": s_all, "selected": [s.specular_ratio for s in sel.steps]},
+                               n, level=sel.specular_ratio_all)
+    return [folder / p for p in PICTURES]
+
+
+def run(args: argparse.Namespace) -> int:
+    check_thresholds(args.th1, args.th2, args.tr)
+    session = Session.open(args.session)
+    result = run_job(select_session(session, args.th1, args.th2, args.tr), StderrProgress())
+    sel = result.selection
+    print(f"{'step':>4}  {'light':>5}  {'purpose':<8}  {'gain':>7}  {'diffuse':>8}  {'specular':>8}")
+    for s in sel.steps:
+        print(f"{s.number:>4}  {s.light:>5}  {s.purpose:<8}  {s.gain:>7}  "
+              f"{100 * s.diffuse_ratio:>7.2f}%  {100 * s.specular_ratio:>7.2f}%")
+    n_diffuse = sum(s.purpose == "diffuse" for s in sel.steps)
+    print(f"selected {len(sel.steps)} light(s) ({n_diffuse} for diffuse): "
+          f"diffuse {100 * sel.diffuse_ratio:.2f}%, specular {100 * sel.specular_ratio:.2f}%")
+    print(f"all {result.measurability.n_lights} candidates: diffuse {100 * sel.diffuse_ratio_all:.2f}%, "
+          f"specular {100 * sel.specular_ratio_all:.2f}%")
+    session.write_selection(result.to_json())
+    pictures = write_pictures(session.root / "selection", result)
+    result.mesh.close()
+    print(f"wrote {session.root / 'selection.json'} and {len(pictures)} pictures in {session.root / 'selection'}")
+    return 0

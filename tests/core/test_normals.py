@@ -1,0 +1,173 @@
+"""Normals of the range image and its patch mesh, against closed forms and the simulator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from core.normals import angular_error_deg, cross_normals, pixel_pitch, quadratic_normals
+from core.objects import load_object
+from core.rangemesh import RangeMesh
+from core.raycast import face_normals
+from core.rig import Rig
+from core.simulator import SimOptions, Simulator
+
+W, H = 128, 64
+
+
+@pytest.fixture(scope="module")
+def rig() -> Rig:
+    return Rig.load(width=W)
+
+
+def quadratic_surface(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points exactly quadratic in the pixel indices, and their exact normals.
+
+    ``X(k, h) = (k, -h, 0.01 k^2 + 0.02 k h - 0.015 h^2)`` (mm, with k the
+    column and h the row), so ``dX/du = (1, 0, 0.02 k + 0.02 h)`` and
+    ``dX/dv = (0, -1, 0.02 k - 0.03 h)``.
+    """
+    hh, kk = np.mgrid[0:h, 0:w].astype(np.float64)
+    pts = np.stack([kk, -hh, 0.01 * kk**2 + 0.02 * kk * hh - 0.015 * hh**2], axis=-1)
+    xu = np.stack([np.ones_like(kk), np.zeros_like(kk), 0.02 * kk + 0.02 * hh], axis=-1)
+    xv = np.stack([np.zeros_like(kk), -np.ones_like(kk), 0.02 * kk - 0.03 * hh], axis=-1)
+    n = np.cross(xu, xv)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return pts, n
+
+
+def test_exact_on_a_quadratic_surface_with_holes_and_borders():
+    pts, n_true = quadratic_surface(20, 30)
+    pts[5, 7] = np.nan
+    pts[10:12, 14:17] = np.nan
+    camera = np.tile([15.0, -10.0, 500.0], (30, 1))   # above the surface: +Z side
+    n_true = np.where(n_true[..., 2:] < 0, -n_true, n_true)
+    n = quadratic_normals(pts, camera, 5, wrap=False, max_jump=None)
+    ok = ~np.isnan(pts[..., 0])
+    assert np.all(~np.isnan(n[ok, 0])), "every valid pixel, even at borders and holes, gets a normal"
+    assert np.all(np.isnan(n[~ok, 0]))
+    err = angular_error_deg(n[ok], n_true[ok])
+    assert err.max() < 1e-4
+
+
+def test_plane_fit_fallback_where_the_quadratic_is_undetermined():
+    # a single valid row pair: v^2 is not separable from v, the plane still is
+    pts, _ = quadratic_surface(2, 12)
+    pts[..., 2] = 3.0 * pts[..., 0] + 2.0 * pts[..., 1]          # a plane z = 3x + 2y
+    camera = np.tile([0.0, 0.0, -500.0], (12, 1))
+    n = quadratic_normals(pts, camera, 5, min_valid=4, wrap=False, max_jump=None)
+    expect = np.array([3.0, 2.0, -1.0]) / np.sqrt(14.0)
+    assert np.max(angular_error_deg(n.reshape(-1, 3), expect)) < 1e-6
+
+
+def test_columns_wrap_around_360_degrees(rig):
+    sim = Simulator(load_object("sphere"), rig, H)
+    pts = sim.range_image()
+    gt = sim.ground_truth["normals"]
+    wrapped = angular_error_deg(quadratic_normals(pts, rig.camera_world()), gt)
+    cut = angular_error_deg(quadratic_normals(pts, rig.camera_world(), wrap=False), gt)
+    ok = sim.range_scan.valid
+    seam = ok.copy()
+    seam[:, 2:-2] = False
+    # the sphere is rotation symmetric: the seam columns are as good as any column with wrap
+    assert np.nanmedian(wrapped[seam]) < np.nanmedian(wrapped[ok]) + 0.2
+    assert np.nanmedian(cut[seam]) > np.nanmedian(wrapped[seam])
+
+
+def test_sphere_with_range_noise_median_error_within_one_degree(rig):
+    sim = Simulator(load_object("sphere"), rig, H, SimOptions(range_noise=0.2, seed=3))
+    pts = sim.range_image()
+    gt = sim.ground_truth["normals"]
+    quad = angular_error_deg(quadratic_normals(pts, rig.camera_world(), 5), gt)
+    raw = angular_error_deg(cross_normals(pts, rig.camera_world()), gt)
+    ok = sim.range_scan.valid
+    assert np.all(~np.isnan(quad[ok]))
+    assert np.median(quad[ok]) <= 1.0
+    assert np.median(quad[ok]) < 0.5 * np.nanmedian(raw[ok])
+
+
+def test_flat_panel_error_below_half_a_degree_away_from_edges(rig):
+    for noise, stat in ((0.0, np.max), (0.1, np.median)):
+        sim = Simulator(load_object("panel"), rig, H, SimOptions(range_noise=noise, seed=5))
+        pts = sim.range_image()
+        n = quadratic_normals(pts, rig.camera_world())
+        # the big faces of the board (not its 4 mm sides), and 3 pixels away from any edge
+        big = np.abs(sim.range_scan.face_normals[..., 2]) > 0.99
+        interior = ndimage.binary_erosion(big, np.ones((7, 7)), border_value=0)
+        assert interior.sum() > 1000
+        err = angular_error_deg(n, sim.ground_truth["normals"])[interior]
+        assert stat(err) < 0.5, (noise, stat(err))
+
+
+def test_range_discontinuity_neighbours_are_skipped(rig):
+    # the duck's head hangs over its body: windows straddle the jump
+    sim = Simulator(load_object("duck"), rig, H)
+    pts = sim.range_image()
+    gt = sim.range_scan.normals
+    with_jump = angular_error_deg(quadratic_normals(pts, rig.camera_world()), gt)
+    without = angular_error_deg(quadratic_normals(pts, rig.camera_world(), max_jump=None), gt)
+    # fewer gross errors (> 30 degrees: a fit across two surfaces)
+    assert np.nanmean(with_jump > 30) < 0.8 * np.nanmean(without > 30)
+    assert np.nanmedian(with_jump) < np.nanmedian(without)
+
+
+def test_normals_face_the_camera(rig):
+    sim = Simulator(load_object("vfold-matte"), rig, H)
+    pts = sim.range_image()
+    n = quadratic_normals(pts, rig.camera_world())
+    v = rig.view_vectors(pts.astype(np.float64))
+    nv = np.einsum("...i,...i->...", n, v)
+    assert np.all(nv[~np.isnan(nv)] >= 0)
+
+
+def test_invalid_window_size_rejected(rig):
+    pts = np.zeros((4, W, 3))
+    with pytest.raises(ValueError):
+        quadratic_normals(pts, rig.camera_world(), 4)
+
+
+# ----------------------------------------------------------------- mesh
+def test_mesh_quads_follow_valid_neighbours_with_wrap():
+    h, w = 4, 6
+    k = np.arange(w)
+    phi = 2 * np.pi * k / w
+    pts = np.zeros((h, w, 3))
+    pts[..., 0] = 50 * np.sin(phi)
+    pts[..., 2] = 50 * np.cos(phi)
+    pts[..., 1] = np.linspace(10, -10, h)[:, None]
+    pts[1, 2] = np.nan
+    cam = np.stack([500 * np.sin(phi), np.zeros(w), 500 * np.cos(phi)], axis=1)
+    mesh = RangeMesh(pts, cam, wrap=True, max_edge_factor=None)
+    # (h-1) * w quads with wrap, minus the 4 quads touching pixel (1, 2)
+    assert mesh.n_quads == 3 * 6 - 4
+    assert mesh.n_triangles == 2 * mesh.n_quads
+    assert np.array_equal(mesh.face_quad, np.repeat(np.arange(mesh.n_quads), 2))
+    assert np.any(mesh.quad_pixels[:, 1] % w == 0) and np.any(mesh.quad_pixels[:, 0] % w == w - 1)
+    assert RangeMesh(pts, cam, wrap=False, max_edge_factor=None).n_quads == 3 * 5 - 4
+    # every quad's corners are valid pixels, and the vertex maps agree
+    assert np.all(mesh.vertex_of_pixel.ravel()[mesh.quad_pixels] == mesh.quad_vertices)
+    assert np.all(mesh.quad_vertices >= 0)
+    # front faces look at the camera of their column
+    fn, area = face_normals(mesh.vertices, mesh.faces)
+    col = np.repeat(mesh.quad_pixels[:, 0] % w, 2)
+    assert np.all(np.einsum("ij,ij->i", fn, cam[col] - mesh.vertices[mesh.faces].mean(1)) > 0)
+    # the two triangles of a quad tile it: areas add up to the quad's area
+    assert np.allclose(mesh.quad_areas(), area.reshape(-1, 2).sum(1))
+    scene = mesh.scene()
+    assert scene is mesh.scene() and scene.n_triangles == mesh.n_triangles
+    mesh.close()
+
+
+def test_mesh_drops_quads_bridging_a_range_jump(rig):
+    sim = Simulator(load_object("vfold-matte"), rig, H)
+    pts = sim.range_image()
+    keep_all = RangeMesh(pts, rig.camera_world(), max_edge_factor=None)
+    mesh = RangeMesh(pts, rig.camera_world())
+    p = mesh.vertices[mesh.quad_vertices]
+    longest = np.linalg.norm(p - np.roll(p, -1, axis=1), axis=2).max(1)
+    assert longest.max() <= 4.0 * np.median(np.linalg.norm(
+        keep_all.vertices[keep_all.quad_vertices] - np.roll(keep_all.vertices[keep_all.quad_vertices], -1, axis=1),
+        axis=2))
+    assert 0 < keep_all.n_quads - mesh.n_quads < 0.05 * keep_all.n_quads
+    assert pixel_pitch(pts) > 0
