@@ -1,0 +1,163 @@
+"""Greedy light selection: marginal gain, stopping rule, against chance and the exact optimum."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.errors import InvalidInput
+from core.measurability import Measurability, predict
+from core.normals import quadratic_normals
+from core.objects import load_object
+from core.progress import run
+from core.rangemesh import RangeMesh
+from core.rig import Rig
+from core.selection import (Step, check_thresholds, coverage_curve, fewest_lights, greedy, subset_ratios)
+from core.simulator import Simulator
+
+W, H = 128, 64
+
+
+def synthetic(diffuse: np.ndarray, specular: np.ndarray) -> Measurability:
+    """A Measurability whose diffuse / specular sets are the given (n, P) masks on a 1 x P image."""
+    d = np.asarray(diffuse, bool)[:, None, :]
+    s = np.asarray(specular, bool)[:, None, :]
+    theta = np.where(s, 1.0, np.where(d, 45.0, 14.0)).astype(np.float32)
+    meas = d | s | np.zeros_like(d)
+    meas[:] = True
+    return Measurability(np.ones(d.shape[1:], bool), meas, np.zeros_like(d), theta, 20.0, 8.0)
+
+
+def drive(job):
+    steps = []
+    while True:
+        try:
+            steps.append(next(job))
+        except StopIteration as stop:
+            return steps, stop.value
+
+
+def test_marginal_gain_not_raw_counts():
+    # light 0 covers the most pixels, but light 1 and 2 together cover everything
+    d = np.array([[1, 1, 1, 1, 1, 1, 0, 0, 0, 0],
+                  [1, 1, 1, 1, 1, 0, 0, 0, 0, 0],
+                  [0, 0, 0, 0, 0, 1, 1, 1, 1, 1],
+                  [1, 1, 1, 1, 1, 1, 0, 0, 0, 0]], bool)
+    s = np.zeros_like(d)
+    steps, sel = drive(greedy(synthetic(d, s), tr=1.0))
+    assert [st.light for st in steps] == [0, 2]      # light 3 (same as 0) adds nothing after 0
+    assert [st.gain for st in steps] == [6, 4]
+    assert all(st.purpose == "diffuse" for st in steps)
+    assert steps[-1].diffuse_ratio == 1.0 and sel.diffuse_ratio_all == 1.0
+
+
+def test_specular_needs_two_and_counts_gain_while_short():
+    # specular: pixel 0..3 seen by lights 0, 1, 2 (each twice needed)
+    s = np.array([[1, 1, 1, 1, 0, 0],
+                  [1, 1, 0, 0, 0, 0],
+                  [0, 0, 1, 1, 1, 1],
+                  [0, 0, 0, 0, 1, 1]], bool)
+    d = np.zeros_like(s)                  # nothing diffuse-only: the diffuse target (0) is met at once
+    steps, sel = drive(greedy(synthetic(d, s), tr=1.0))
+    assert sel.specular_ratio_all == 1.0
+    assert all(st.purpose == "specular" for st in steps)
+    # 0 (gain 4, ties with 2: lowest index); then 2 (4 pixels still short); then 1 and 3 (2 each)
+    assert [st.light for st in steps] == [0, 2, 1, 3]
+    assert [st.gain for st in steps] == [4, 4, 2, 2]
+    assert [st.specular_ratio for st in steps] == pytest.approx([0, 2 / 6, 4 / 6, 1])
+    assert steps[-1].specular_ratio == 1.0
+    assert np.array_equal(steps[-1].specular_count[0], s.sum(0))
+
+
+def test_stopping_rule_uses_tr_against_all_candidates():
+    rng = np.random.default_rng(1)
+    d = rng.random((30, 400)) < 0.15
+    s = rng.random((30, 400)) < 0.05
+    meas = synthetic(d, s)
+    for tr in (0.5, 0.8, 1.0):
+        steps, sel = drive(greedy(meas, tr=tr))
+        assert steps[-1].diffuse_ratio >= tr * sel.diffuse_ratio_all - 1e-12
+        assert steps[-1].specular_ratio >= tr * sel.specular_ratio_all - 1e-12
+        # one step earlier the rule was not met yet
+        if len(steps) > 1:
+            prev = steps[-2]
+            assert (prev.diffuse_ratio < tr * sel.diffuse_ratio_all or prev.specular_ratio < tr * sel.specular_ratio_all)
+        # ratios recomputed independently from the chosen set
+        assert subset_ratios(meas, sel.lights) == pytest.approx((steps[-1].diffuse_ratio, steps[-1].specular_ratio))
+        # after the diffuse target was met, no light is chosen for diffuse any more
+        met = [i for i, st in enumerate(steps) if st.diffuse_ratio >= tr * sel.diffuse_ratio_all]
+        assert all(st.purpose == "specular" for st in steps[met[0] + 1:])
+
+
+def test_stops_when_nothing_adds_coverage():
+    d = np.zeros((5, 8), bool)
+    s = np.zeros((5, 8), bool)
+    steps, sel = drive(greedy(synthetic(d, s)))
+    assert steps == [] and sel.lights == [] and sel.diffuse_ratio_all == 0.0
+
+
+@pytest.mark.parametrize("th1, th2, tr", [(20, 8, 0.0), (20, 8, 1.2), (8, 20, 0.9), (90, 8, 0.9), (20, -1, 0.9)])
+def test_bad_thresholds(th1, th2, tr):
+    with pytest.raises(InvalidInput):
+        check_thresholds(th1, th2, tr)
+
+
+# ---------------------------------------------------------------- on sample objects
+def measure(name: str) -> Measurability:
+    rig = Rig.load(width=W)
+    pts = Simulator(load_object(name), rig, H).range_image()
+    normals = quadratic_normals(pts, rig.camera_world())
+    return run(predict(pts, normals, rig, RangeMesh(pts, rig.camera_world())))
+
+
+@pytest.fixture(scope="module", params=["duck", "vfold-matte", "vase", "sphere", "panel"])
+def sample(request):
+    meas = measure(request.param)
+    steps, sel = drive(greedy(meas))
+    return request.param, meas, steps, sel
+
+
+def test_generator_yields_each_step_with_maps(sample):
+    _, meas, steps, sel = sample
+    assert all(isinstance(st, Step) for st in steps)
+    assert [st.number for st in steps] == list(range(1, len(steps) + 1))
+    assert len(set(sel.lights)) == len(sel.lights)
+    for a, b in zip(steps, steps[1:]):
+        assert np.all(b.diffuse_count >= a.diffuse_count) and np.all(b.specular_count >= a.specular_count)
+    last = steps[-1]
+    assert last.diffuse_count.shape == meas.surface.shape
+    assert last.diffuse_ratio == pytest.approx(np.mean(last.diffuse_count[meas.surface] >= 1))
+    assert last.specular_ratio == pytest.approx(np.mean(last.specular_count[meas.surface] >= 2))
+    curve_d, curve_s = coverage_curve(meas, sel.lights)
+    assert curve_d == pytest.approx([st.diffuse_ratio for st in steps])
+    assert curve_s == pytest.approx([st.specular_ratio for st in steps])
+    order, d_all, s_all = sel.greedy_all
+    assert sorted(order) == list(range(meas.n_lights))
+    assert d_all[-1] == pytest.approx(sel.diffuse_ratio_all) and s_all[-1] == pytest.approx(sel.specular_ratio_all)
+
+
+def test_diffuse_complete_and_specular_near_all(sample):
+    name, meas, steps, sel = sample
+    # every pixel that any candidate sees diffuse-only is seen so by the selection
+    assert sel.diffuse_ratio == pytest.approx(sel.diffuse_ratio_all)
+    assert sel.diffuse_ratio_all > 0.98
+    assert sel.specular_ratio >= 0.98 * sel.specular_ratio_all
+    # the number of lights: at most 15 where the rig allows it; where it does not, the exact
+    # optimum (integer programming) proves that no selection could do it with 15
+    fewest, best = fewest_lights(meas)
+    assert fewest is not None and fewest <= len(sel.lights)
+    d, s = subset_ratios(meas, best)
+    assert d >= 0.98 * sel.diffuse_ratio_all - 1e-12 and s >= 0.98 * sel.specular_ratio_all - 1e-12
+    if fewest <= 15:
+        assert len(sel.lights) <= 15, (name, len(sel.lights), fewest)
+    else:
+        assert name in ("duck", "vfold-matte", "panel"), (name, fewest)
+    assert len(sel.lights) <= fewest + 5
+
+
+def test_greedy_beats_chance(sample):
+    _, meas, _, sel = sample
+    rng = np.random.default_rng(0)
+    k = len(sel.lights)
+    best = max(subset_ratios(meas, rng.choice(meas.n_lights, k, replace=False))[1] for _ in range(200))
+    assert sel.specular_ratio >= best
