@@ -34,6 +34,9 @@ RAY_OFFSET_MM = 1e-3
 #: rays per patch by default (see docs/formfactors.md for the choice)
 DEFAULT_RAYS_PER_PATCH = 128
 
+#: golden-ratio conjugate, the rank-1 lattice that stratifies the triangle choice
+_GOLDEN = (5**0.5 - 1) / 2
+
 #: rays per batch handed to embree by one worker (below RayScene's own split)
 _BATCH_RAYS = 32768
 
@@ -89,9 +92,15 @@ def gather(scene: RayScene, origins: np.ndarray, normals: np.ndarray, n_rays: in
         e = min(n, s + chunk)
         m = e - s
         u1, u2 = stratified_unit_square(n_rays, m, rng)
-        nrm = np.repeat(normals[s:e], n_rays, axis=0)
-        dirs = cosine_hemisphere(nrm, u1.ravel(), u2.ravel())
-        org = np.repeat(origins[s:e] + RAY_OFFSET_MM * normals[s:e], n_rays, axis=0)
+        # the cosine_hemisphere construction, with the frame built once per point
+        nrm = normals[s:e]
+        t, bt = _tangent_frames(nrm)
+        frame = np.stack([t, bt, nrm], axis=1)                   # (m, 3, 3)
+        rad = np.sqrt(u1)
+        phi = 2.0 * np.pi * u2
+        local = np.stack([rad * np.cos(phi), rad * np.sin(phi), np.sqrt(np.maximum(0.0, 1.0 - u1))], axis=2)
+        dirs = np.matmul(local, frame).reshape(-1, 3)
+        org = np.repeat(origins[s:e] + RAY_OFFSET_MM * nrm, n_rays, axis=0)
         hits = scene.first_hit(org, dirs)
         ok = hits.hit
         if front_only:
@@ -165,12 +174,12 @@ class _PatchSampler:
             side = np.einsum("ij,ij->i", fn, pn[np.maximum(fp, 0)])
             fn = np.where((side < 0)[:, None] & (fp >= 0)[:, None], -fn, fn)
         self.normals = fn                       # (F, 3) oriented triangle normals
-        self.tangent, self.bitangent = _tangent_frames(fn)
         self.face_patch = fp
         tri = scene.vertices[scene.faces]
-        self.a = tri[:, 0]
-        self.e1 = tri[:, 1] - tri[:, 0]
-        self.e2 = tri[:, 2] - tri[:, 0]
+        t, bt = _tangent_frames(fn)
+        # one gather per ray: corner, two edges, normal, tangent, bitangent
+        self.pack = np.ascontiguousarray(np.concatenate(
+            [tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], fn, t, bt], axis=1))
         member = np.nonzero((fp >= 0) & (area > 0))[0]
         order = member[np.argsort(fp[member], kind="stable")]
         self.order = order                      # triangles of patch 0, then 1, ...
@@ -180,34 +189,49 @@ class _PatchSampler:
         self.first = first                      # index in ``order`` of each patch's first triangle
         self.last = np.searchsorted(fp[order], np.arange(n_patches), side="right") - 1
         self.start = np.concatenate([[0.0], self.cum])[first]
+        # fast path for patches of at most two triangles (range-mesh quads)
+        self.two = bool(np.all(self.last - self.first <= 1))
+        if self.two and order.size:
+            fi = np.minimum(first, order.size - 1)
+            self.t0, self.t1 = order[fi], order[np.maximum(self.last, 0)]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                self.f0 = np.where(self.area > 0, area[self.t0] / self.area, 1.0)
 
     def rays(self, patches: np.ndarray, n_rays: int, rng: np.random.Generator):
         """Origins (m n, 3) mm, directions (m n, 3) and source triangle (m n,) for ``patches``."""
         m = patches.shape[0]
-        # area-weighted triangle choice, stratified over the patch's rays and randomly
-        # paired with the direction strata (Latin-hypercube style, so unbiased)
-        perm = rng.permuted(np.broadcast_to(np.arange(n_rays), (m, n_rays)), axis=1)
-        w = (perm + rng.random((m, n_rays))) / n_rays
-        target = self.start[patches, None] + w * self.area[patches, None]
-        k = np.searchsorted(self.cum, target, side="right")
-        k = np.clip(k, self.first[patches, None], self.last[patches, None])  # rounding at the ends
-        tri = self.order[k.ravel()]
-        # uniform point on the triangle
-        r1 = rng.random(tri.shape[0])
-        r2 = rng.random(tri.shape[0])
-        flip = r1 + r2 > 1.0
-        r1[flip] = 1.0 - r1[flip]
-        r2[flip] = 1.0 - r2[flip]
-        nrm = self.normals[tri]
-        org = (self.a[tri] + r1[:, None] * self.e1[tri] + r2[:, None] * self.e2[tri]
-               + RAY_OFFSET_MM * nrm)
-        # cosine-weighted direction about the (oriented) triangle normal
+        # area-weighted triangle choice, stratified over the patch's rays by a rank-1
+        # lattice with a random shift per patch: each ray's choice is uniform and
+        # independent of its direction jitter, so the estimate stays unbiased
+        w = (np.arange(n_rays) * _GOLDEN + rng.random((m, 1))) % 1.0
+        if self.two:
+            tri = np.where(w < self.f0[patches, None], self.t0[patches, None], self.t1[patches, None]).ravel()
+        else:
+            target = self.start[patches, None] + w * self.area[patches, None]
+            k = np.searchsorted(self.cum, target, side="right")
+            k = np.clip(k, self.first[patches, None], self.last[patches, None])  # rounding at the ends
+            tri = self.order[k.ravel()]
+        g = self.pack[tri].reshape(-1, 6, 3)   # (m n, 6, 3)
+        M = tri.shape[0]
+        # uniform point on the triangle: a + sqrt(r1) (1 - r2) e1 + sqrt(r1) r2 e2
+        c = np.empty((M, 4))
+        r = rng.random((2, M))
+        s = np.sqrt(r[0])
+        c[:, 0] = 1.0
+        c[:, 2] = s * r[1]
+        c[:, 1] = s - c[:, 2]
+        c[:, 3] = RAY_OFFSET_MM                 # lifted along the normal
+        org = np.einsum("mk,mkj->mj", c, g[:, 0:4])
+        # cosine-weighted direction about the (oriented) triangle normal: z n + x t + y b
         u1, u2 = stratified_unit_square(n_rays, m, rng)
         u1, u2 = u1.ravel(), u2.ravel()
-        r = np.sqrt(u1)
+        rad = np.sqrt(u1)
         phi = 2.0 * np.pi * u2
-        x, y, z = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0.0, 1.0 - u1))
-        dirs = x[:, None] * self.tangent[tri] + y[:, None] * self.bitangent[tri] + z[:, None] * nrm
+        c = np.empty((M, 3))
+        c[:, 0] = np.sqrt(np.maximum(0.0, 1.0 - u1))
+        c[:, 1] = rad * np.cos(phi)
+        c[:, 2] = rad * np.sin(phi)
+        dirs = np.einsum("mk,mkj->mj", c, g[:, 3:6])
         return org, dirs, tri
 
 

@@ -18,6 +18,9 @@ sweep that changed B by ``delta`` the remaining error is at most
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve_triangular
@@ -27,6 +30,40 @@ from core.errors import InvalidInput, ReflectScanError
 
 class NotConverged(ReflectScanError):
     """The radiosity iteration did not reach its tolerance within ``max_iter`` sweeps."""
+
+
+#: below this many multiply-adds a product runs on the calling thread
+_PARALLEL_MIN_FLOPS = 2_000_000
+
+
+class _Product:
+    """``F @ X`` split by row blocks over threads (scipy's sparse product releases the GIL)."""
+
+    def __init__(self, F: sp.csr_matrix, pool: ThreadPoolExecutor | None, workers: int):
+        self.F = F
+        self.pool = pool
+        n = F.shape[0]
+        cuts = np.searchsorted(F.indptr, np.linspace(0, F.nnz, workers + 1)).clip(0, n)
+        cuts[0], cuts[-1] = 0, n
+        self.bounds = [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+        self.blocks = [F[a:b] for a, b in self.bounds]
+
+    def __matmul__(self, X: np.ndarray) -> np.ndarray:
+        if self.pool is None or len(self.blocks) < 2 or self.F.nnz * X.shape[1] < _PARALLEL_MIN_FLOPS:
+            return self.F @ X
+        out = np.empty((self.F.shape[0], X.shape[1]))
+
+        def work(i: int) -> None:
+            a, b = self.bounds[i]
+            out[a:b] = self.blocks[i] @ X
+
+        for f in [self.pool.submit(work, i) for i in range(len(self.blocks))]:
+            f.result()
+        return out
+
+
+def _workers() -> int:
+    return max(1, min(8, os.cpu_count() or 1))
 
 
 def _as_columns(x: np.ndarray, n: int, name: str) -> tuple[np.ndarray, tuple[int, ...]]:
@@ -57,7 +94,8 @@ def _reflectance_columns(reflectance: np.ndarray, shape: tuple[int, ...]) -> np.
 def _check_matrix(F, n: int | None = None) -> sp.csr_matrix:
     if not sp.issparse(F):
         F = sp.csr_matrix(np.asarray(F, dtype=np.float64))
-    F = sp.csr_matrix(F, dtype=np.float64)
+    if F.format != "csr" or F.dtype != np.float64:
+        F = sp.csr_matrix(F, dtype=np.float64)
     if F.shape[0] != F.shape[1] or (n is not None and F.shape[0] != n):
         raise InvalidInput(f"form factors must be square (n, n) with n = {n}; got {F.shape}")
     return F
@@ -111,22 +149,28 @@ def solve(F, reflectance: np.ndarray, emission: np.ndarray | None = None, *,
     if method not in ("jacobi", "gauss-seidel"):
         raise InvalidInput(f"unknown radiosity method {method!r}: use 'jacobi' or 'gauss-seidel'")
     bound = q / (1.0 - q) if q < 1.0 else np.inf
-    lower = upper = None
-    if method == "gauss-seidel" and n > 0:
-        lower = sp.tril(F, k=-1, format="csr")
-        upper = sp.triu(F, k=0, format="csr")
-    for _ in range(max_iter):
-        if lower is None:
-            new = E + rho * (F @ B)
+    with ThreadPoolExecutor(_workers()) as pool:
+        if method == "jacobi":
+            P = _Product(F, pool, _workers())
+
+            def sweep(B: np.ndarray) -> np.ndarray:
+                return E + rho * (P @ B)
         else:
-            # (I - rho L) B_new = E + rho U B_old
-            new = _lower_solve(lower, rho, E + rho * (upper @ B))
-        delta = float(np.max(np.abs(new - B), initial=0.0))
-        B = new
-        scale = float(np.max(np.abs(B), initial=0.0))
-        # without a contraction (q >= 1) only the step itself can be tested
-        if delta * (bound if np.isfinite(bound) else 1.0) <= tol * scale or scale == 0.0:
-            return B.reshape(shape)
+            lower = sp.tril(F, k=-1, format="csr")
+            U = _Product(sp.triu(F, k=0, format="csr"), pool, _workers())
+
+            def sweep(B: np.ndarray) -> np.ndarray:
+                # (I - rho L) B_new = E + rho U B_old
+                return _lower_solve(lower, rho, E + rho * (U @ B))
+
+        for _ in range(max_iter):
+            new = sweep(B)
+            delta = float(np.max(np.abs(new - B), initial=0.0))
+            B = new
+            scale = float(np.max(np.abs(B), initial=0.0))
+            # without a contraction (q >= 1) only the step itself can be tested
+            if delta * (bound if np.isfinite(bound) else 1.0) <= tol * scale or scale == 0.0:
+                return B.reshape(shape)
     raise NotConverged(f"radiosity did not converge in {max_iter} sweeps (contraction factor {q:.4f}; "
                        "reflectance times form-factor row sums must stay below 1)")
 
@@ -159,7 +203,11 @@ def gather_irradiance(F, B: np.ndarray) -> np.ndarray:
     """
     b = np.asarray(B, dtype=np.float64)
     F = _check_matrix(F, b.shape[0])
-    return np.asarray(F @ b.reshape(b.shape[0], -1)).reshape(b.shape)
+    X = b.reshape(b.shape[0], -1)
+    if F.nnz * X.shape[1] < _PARALLEL_MIN_FLOPS:
+        return np.asarray(F @ X).reshape(b.shape)
+    with ThreadPoolExecutor(_workers()) as pool:
+        return (_Product(F, pool, _workers()) @ X).reshape(b.shape)
 
 
 def total_power(areas: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -135,7 +135,7 @@ def test_integrating_sphere_with_ray_cast_form_factors():
     np.testing.assert_allclose(G.mean(axis=0), expect, rtol=0.01)
     sd = np.sqrt(np.clip(np.tensordot(area / A, B**2, axes=(0, 0)) - expect**2, 0, None)
                  / DEFAULT_RAYS_PER_PATCH)
-    z = (G - expect) / sd
+    z = (G - expect) / (sd + 1e-4 * expect)     # the centred light gives uniform B: sd = 0
     assert np.abs(z).max() < 5.0
     assert np.mean(z**2) < 0.5       # stratification: about 0.19 measured, 1 if purely binomial
 

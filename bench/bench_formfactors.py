@@ -1,0 +1,113 @@
+"""Form-factor throughput on a range-image-sized mesh, beside raw embree in the same run.
+
+Run by hand:  .venv/bin/python bench/bench_formfactors.py [--width 512 --height 256 --rays 128]
+
+The mesh is what a 512x256 range image of a V-shaped fold gives: one vertex
+per pixel, one patch per quad of four neighbouring pixels, two triangles per
+quad (about 260k triangles).  Printed:
+
+- raw embree: ``RayScene.first_hit`` on (a) random rays in the bounding box
+  and (b) exactly the rays the form-factor stage casts, in big batches;
+- the whole matrix: ``patch_form_factors`` wall time and its rays per second,
+  as a share of (b);
+- the time for one radiosity solve with 12 light positions at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from core.formfactors import DEFAULT_RAYS_PER_PATCH, _PatchSampler, patch_form_factors  # noqa: E402
+from core.radiosity import solve  # noqa: E402
+from core.raycast import RayScene  # noqa: E402
+
+
+def vfold_range_mesh(width: int, height: int, *, size_mm: float = 200.0,
+                     angle_deg: float = 90.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """A V-fold sampled like a range image: crease along y, opening toward +z.
+
+    Returns
+    -------
+    vertices (H W, 3) mm, faces (2 (H-1)(W-1), 3), face_patch (2 (H-1)(W-1),), n_patches.
+    """
+    x = np.linspace(-size_mm / 2, size_mm / 2, width)
+    y = np.linspace(size_mm / 2, -size_mm / 2, height)
+    X, Y = np.meshgrid(x, y)
+    Z = np.abs(X) / np.tan(np.deg2rad(angle_deg) / 2)
+    v = np.stack([X, Y, Z], -1).reshape(-1, 3)
+    idx = np.arange(height * width).reshape(height, width)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    # rows go down (-y), columns right (+x): (b - a) x (d - a) = x x (-y) = -z; wind a, d, c for +z
+    faces = np.concatenate([np.stack([a, d, c], 1), np.stack([a, c, b], 1)])
+    q = (height - 1) * (width - 1)
+    return v, faces, np.tile(np.arange(q), 2), q
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--width", type=int, default=512)
+    p.add_argument("--height", type=int, default=256)
+    p.add_argument("--rays", type=int, default=DEFAULT_RAYS_PER_PATCH, help="rays per patch")
+    p.add_argument("--lights", type=int, default=12, help="light positions solved at once")
+    a = p.parse_args(argv)
+
+    v, f, fp, P = vfold_range_mesh(a.width, a.height)
+    scene = RayScene(v, f)
+    n_rays = P * a.rays
+    print(f"mesh: {a.width}x{a.height} range image, {len(f)} triangles, {P} patches, "
+          f"{a.rays} rays/patch = {n_rays / 1e6:.1f} M rays, {os.cpu_count()} cores")
+
+    rng = np.random.default_rng(0)
+    # (a) random rays in the bounding box
+    m = min(n_rays, 8_000_000)
+    lo, hi = v.min(0), v.max(0)
+    org = lo + rng.random((m, 3)) * (hi - lo)
+    d = rng.normal(size=(m, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    scene.first_hit(org[:1000], d[:1000])
+    t = time.perf_counter()
+    h = scene.first_hit(org, d)
+    raw_random = m / (time.perf_counter() - t)
+    print(f"raw embree, random rays in the box:     {raw_random / 1e6:6.2f} M rays/s "
+          f"({h.hit.mean():.0%} hit)")
+    # (b) the form-factor stage's own rays, cast in big batches
+    sampler = _PatchSampler(scene, fp, P, None)
+    patches = np.arange(min(P, m // a.rays))
+    org, d, _ = sampler.rays(patches, a.rays, rng)
+    t = time.perf_counter()
+    h = scene.first_hit(org, d)
+    raw_ff = org.shape[0] / (time.perf_counter() - t)
+    print(f"raw embree, the form-factor rays:       {raw_ff / 1e6:6.2f} M rays/s ({h.hit.mean():.0%} hit)")
+    del org, d, h
+
+    t = time.perf_counter()
+    F = patch_form_factors(scene, fp, P, a.rays, np.random.default_rng(1))
+    dt = time.perf_counter() - t
+    rate = n_rays / dt
+    print(f"patch_form_factors, whole matrix:       {rate / 1e6:6.2f} M rays/s = "
+          f"{rate / raw_ff:.0%} of raw (b), {rate / raw_random:.0%} of raw (a); {dt:.2f} s")
+    mb = (F.data.nbytes + F.indices.nbytes + F.indptr.nbytes) / 2**20
+    rows = np.asarray(F.sum(axis=1)).ravel()
+    print(f"matrix: {F.nnz / 1e6:.1f} M entries ({F.nnz / P:.0f} per row), {mb:.0f} MB, "
+          f"row sums mean {rows.mean():.3f} max {rows.max():.3f}")
+
+    rho = np.full((P, 3), 0.8)
+    E = np.random.default_rng(2).random((P, a.lights, 3))
+    t = time.perf_counter()
+    solve(F, rho, irradiance=E, tol=1e-4)
+    print(f"radiosity solve, {a.lights} light positions x 3 channels, tol 1e-4: "
+          f"{time.perf_counter() - t:.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
