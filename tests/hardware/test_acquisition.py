@@ -1,0 +1,149 @@
+"""The acquisition procedure: serial devices over ptys equal the in-process simulation; faults, resume, SIGKILL."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.progress import run
+from core.session import Session
+from hardware.acquisition import acquire
+from hardware.errors import DeviceAlarm, DeviceError, DeviceTimeout, Disconnected, ProtocolError
+from hardware.sim_devices import SimMover, SimScanner
+
+LIGHTS = [3, 10, 27]
+ROOT = Path(__file__).parents[2]
+
+
+def _bits(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float32).view(np.uint32)
+
+
+def _same(a: Session, b: Session) -> None:
+    assert a.lights == b.lights
+    assert np.array_equal(_bits(a.points), _bits(b.points))
+    for light in a.lights:
+        assert np.array_equal(_bits(a.texture(light)), _bits(b.texture(light)))
+
+
+@pytest.fixture
+def reference(tmp_path, source) -> Session:
+    sc, mv = SimScanner(source), SimMover(source.rig)
+    try:
+        return run(acquire(tmp_path / "reference", sc, mv, source.rig, lights=LIGHTS))
+    finally:
+        sc.close()
+        mv.close()
+
+
+def test_serial_acquisition_with_auto_selection_equals_in_process(tmp_path, source, scanner_emulator,
+                                                                  serial_scanner, grbl_emulator, grbl_mover) -> None:
+    sc, mv = SimScanner(source), SimMover(source.rig)
+    try:
+        want = run(acquire(tmp_path / "sim", sc, mv, source.rig, lights="auto"))
+    finally:
+        sc.close()
+        mv.close()
+    assert len(want.lights) >= 2 and want.selection()["lights"]
+    memu = grbl_emulator()
+    got = run(acquire(tmp_path / "serial", serial_scanner(scanner_emulator()), grbl_mover(memu),
+                      source.rig, lights="auto"))
+    _same(got, want)
+    assert got.selection()["lights"] == want.selection()["lights"]
+    assert np.allclose(memu.mpos[:2], source.rig.mover_xy(want.selection()["lights"][-1]))
+
+
+@pytest.mark.parametrize("device, plan, error", [
+    ("scanner", "silence@3", DeviceTimeout),
+    ("scanner", "disconnect@3", Disconnected),
+    ("scanner", "corrupt@3.7", ProtocolError),
+    ("mover", "alarm:1@2", DeviceAlarm),
+    ("mover", "reset@2", DeviceError),
+    ("mover", "silence@2", DeviceTimeout),
+    ("mover", "disconnect@2", Disconnected),
+])
+def test_each_fault_ends_clearly_keeps_completed_work_and_resume_completes(
+        tmp_path, source, reference, scanner_emulator, serial_scanner, grbl_emulator, grbl_mover,
+        device, plan, error) -> None:
+    out = tmp_path / "scan"
+    semu = scanner_emulator(faults=plan if device == "scanner" else None)
+    memu = grbl_emulator(faults=plan if device == "mover" else None)
+    sc, mv = serial_scanner(semu), grbl_mover(memu, reply_timeout=0.3)
+    t0 = time.monotonic()
+    with pytest.raises(error):
+        run(acquire(out, sc, mv, source.rig, lights=LIGHTS))
+    assert time.monotonic() - t0 < 3.0
+    partial = Session.open(out)           # a valid session with the completed revolutions
+    partial.validate_pixels()
+    assert partial.lights == [LIGHTS[0]]  # revolution 3 / move 2 failed: range and light 3 kept
+    sc.close()
+    mv.close()
+    # reconnect to fresh (fault-free) devices and resume
+    sc2, mv2 = serial_scanner(scanner_emulator()), grbl_mover(grbl_emulator())
+    done = run(acquire(out, sc2, mv2, source.rig, lights=LIGHTS, resume=True))
+    _same(done, reference)
+    info = subprocess.run([sys.executable, "-m", "reflectscan", "info", str(out)], capture_output=True,
+                          text=True, cwd=ROOT, timeout=60)
+    assert info.returncode == 0, info.stderr
+
+
+def test_garbage_does_not_stop_an_acquisition(tmp_path, source, reference, scanner_emulator, serial_scanner,
+                                              grbl_emulator, grbl_mover) -> None:
+    sc = serial_scanner(scanner_emulator(faults="garbage@2.5,garbage@4.60"))
+    mv = grbl_mover(grbl_emulator(faults="garbage@1,garbage@3"))
+    _same(run(acquire(tmp_path / "g", sc, mv, source.rig, lights=LIGHTS)), reference)
+
+
+def test_cancel_aborts_the_revolution_and_keeps_a_valid_session(tmp_path, source, scanner_emulator,
+                                                                serial_scanner, grbl_emulator, grbl_mover) -> None:
+    from core.errors import Cancelled
+    semu = scanner_emulator(column_period_s=0.005)
+    sc, mv = serial_scanner(semu), grbl_mover(grbl_emulator())
+    seen: list[str] = []
+
+    def should_stop() -> bool:
+        return any(s.startswith("texture of light 10") for s in seen)
+
+    with pytest.raises(Cancelled):
+        run(acquire(tmp_path / "c", sc, mv, source.rig, lights=LIGHTS), lambda p: seen.append(p.stage), should_stop)
+    assert Session.open(tmp_path / "c").lights == [3]
+    time.sleep(0.05)
+    assert "ABORT" in semu.commands
+
+
+def test_sigkill_leaves_a_resumable_session(tmp_path) -> None:
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "reflectscan", "scan", "--scanner", "sim:sphere", "--size", "32x16",
+           "--lights", "3,10,27,40", "--column-period", "0.01", "--out", str(out)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            m = out / "session.json"
+            if m.is_file() and json.loads(m.read_text())["textures"]:
+                break
+            time.sleep(0.02)
+        time.sleep(0.15)                     # in the middle of the next revolution
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=10)
+    s = Session.open(out)
+    s.validate_pixels()
+    assert 1 <= len(s.lights) < 4
+    again = subprocess.run(cmd + ["--resume"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0, again.stderr
+    assert Session.open(out).lights == [3, 10, 27, 40]
+    # the resumed session equals the simulator's own images, bit for bit
+    from hardware.sim_devices import make_column_source
+    src = make_column_source("sphere", (32, 16), seed=0)
+    done = Session.open(out)
+    assert np.array_equal(_bits(done.points), _bits(src.range_image()))
+    for light in done.lights:
+        assert np.array_equal(_bits(done.texture(light)), _bits(src.texture(light)))
