@@ -1,0 +1,160 @@
+"""Torrance-Sparrow specular fit: roughness sigma per pixel, Ks per channel.
+
+For a strong-specular observation the diffuse part (direct and
+interreflected) has been subtracted by the caller, leaving the specular
+residual ``S`` per channel.  The contract's model (``core.shading``) says::
+
+    S = (I / d^2) * Ks / cos(theta_r) * exp(-theta^2 / (2 sigma^2))
+
+so with the *reduced value* ``z = S d^2 cos(theta_r) / I``::
+
+    ln z = ln Ks - b theta^2,       b = 1 / (2 sigma^2)
+
+which is linear in ``(ln Ks, b)``.  Two observations with different theta
+determine both; more are fitted by least squares.
+
+The fit, per pixel (vectorized over pixels and observations):
+
+1. **sigma** from the sum of the channels: a straight-line fit of
+   ``ln z_sum`` against ``x = theta^2``, centred on the weighted mean of ``x``
+   (so slope and intercept are decoupled and the 2 x 2 normal equations
+   reduce to one well-conditioned ratio).  Observations are weighted by
+   ``S_sum^2``: with additive sensor noise the variance of ``ln S`` is
+   ``(noise / S)^2``, so ``S^2`` is the inverse-variance weight; it keeps
+   the weak tails of the lobe, where the logarithm amplifies noise (and the
+   errors of the diffuse subtraction) most, from steering the slope.  With
+   two observations the line passes through both whatever the weights.
+2. **Ks per channel** with that sigma, by a *direct* linear least-squares fit
+   ``z_c = Ks_c g`` with ``g = exp(-b theta^2)``: ``Ks_c = sum(g z_c) / sum(g^2)``.
+   One unknown, closed form, no logarithm of a single channel's (possibly
+   tiny or slightly negative) residual, and the natural weighting of a fit
+   in linear space.  Noise-free data give the exact values either way.
+
+Rejection (``ok = False``, Ks and sigma NaN):
+
+- fewer than two observations that are ``usable``, finite, with ``d > 0``,
+  ``cos_r > 0`` and ``S_sum > 0`` (an observation whose residual sum is not
+  positive has no logarithm; it is dropped, which is what the ``S^2``
+  weight would give it anyway);
+- theta too close together to separate the two unknowns:
+  ``sqrt(max theta^2 - min theta^2) < min_spread_deg``;
+- ``b <= 0`` (sigma^2 <= 0 or infinite: the residual does not fall off away
+  from the mirror direction) or ``sigma > sigma_max``;
+- any ``Ks_c < 0``, or a lobe brighter than energy allows:
+  ``2 pi sigma^2 Ks_c > max_lobe_albedo`` (``2 pi sigma^2 Ks`` is the
+  hemispherical reflectance of the lobe for small sigma; 1 is the physical
+  bound).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: default minimum theta spread, degrees: sqrt(max theta^2 - min theta^2)
+MIN_SPREAD_DEG = 1.0
+#: default largest accepted roughness, radians
+SIGMA_MAX = 1.0
+#: default largest accepted lobe reflectance 2 pi sigma^2 Ks
+MAX_LOBE_ALBEDO = 1.0
+
+
+def reduced_values(S: np.ndarray, d: np.ndarray, cos_r: np.ndarray, intensity: float) -> np.ndarray:
+    """``z = S d^2 cos(theta_r) / I``: the residual with distance and foreshortening removed.
+
+    Parameters
+    ----------
+    S : (k, n, 3) specular residuals, contract value units.
+    d : (k, n) mm, distance to the light.
+    cos_r : (k, n) cos(theta_r).
+    intensity : rig ``light_intensity``.
+
+    Returns
+    -------
+    (k, n, 3) float64, equal to ``Ks exp(-theta^2 / (2 sigma^2))`` under the model.
+    """
+    scale = np.square(np.asarray(d, np.float64)) * np.asarray(cos_r, np.float64) / float(intensity)
+    return np.asarray(S, np.float64) * scale[..., None]
+
+
+def fit_specular(S: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndarray, usable: np.ndarray,
+                 intensity: float, *, weighted: bool = True, min_spread_deg: float = MIN_SPREAD_DEG,
+                 sigma_max: float = SIGMA_MAX, max_lobe_albedo: float = MAX_LOBE_ALBEDO,
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fit Ks (per channel) and sigma (per pixel) from k observations of n pixels.
+
+    Parameters
+    ----------
+    S : (k, n, 3) float, specular residual (observed value minus the full
+        diffuse prediction), contract value units.
+    theta : (k, n) float, radians, angle between V and the mirror direction L'.
+    d : (k, n) float, mm, distance from the surface point to the light.
+    cos_r : (k, n) float, cos of the angle between N and V.
+    usable : (k, n) bool, observation may be used (strong specular, not
+        saturated, finite).
+    intensity : rig ``light_intensity`` (light strength times camera gain).
+    weighted : weight the log-space sigma fit by ``S_sum^2`` (keyword only;
+        False gives the plain log-space least squares).
+    min_spread_deg : smallest accepted ``sqrt(max theta^2 - min theta^2)``, degrees.
+    sigma_max : largest accepted sigma, radians.
+    max_lobe_albedo : largest accepted ``2 pi sigma^2 Ks_c``.
+
+    Returns
+    -------
+    ks : (n, 3) float64, specular reflectance Ks; NaN where not ok.
+    sigma : (n,) float64, roughness, radians; NaN where not ok.
+    ok : (n,) bool, the fit is physical and determined.
+    """
+    S = np.asarray(S, np.float64)
+    theta = np.asarray(theta, np.float64)
+    if theta.ndim != 2 or S.shape != theta.shape + (3,):
+        raise ValueError(f"fit_specular: S must be (k, n, 3) and theta (k, n), got {S.shape} and {theta.shape}")
+    for name, a in (("d", d), ("cos_r", cos_r), ("usable", usable)):
+        if np.shape(a) != theta.shape:
+            raise ValueError(f"fit_specular: {name} must be {theta.shape} like theta, got {np.shape(a)}")
+    if not intensity > 0:
+        raise ValueError(f"fit_specular: light intensity must be positive, got {intensity}")
+    d = np.asarray(d, np.float64)
+    cos_r = np.asarray(cos_r, np.float64)
+    n = theta.shape[1]
+
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        z = reduced_values(S, d, cos_r, intensity)                      # (k, n, 3)
+        s_sum = S.sum(-1)
+        z_sum = z.sum(-1)
+        use = (np.asarray(usable, bool) & np.isfinite(z).all(-1) & np.isfinite(theta)
+               & (d > 0) & (cos_r > 0) & (s_sum > 0) & (z_sum > 0))
+        x = np.where(use, np.square(theta), 0.0)
+        y = np.where(use, np.log(np.where(use, z_sum, 1.0)), 0.0)
+        if weighted:
+            s_pos = np.where(use, s_sum, 0.0)
+            peak = s_pos.max(0) if len(s_pos) else np.zeros(n)
+            w = np.square(s_pos / np.where(peak > 0, peak, 1.0))
+        else:
+            w = use.astype(np.float64)
+        count = use.sum(0)
+
+        # 1. sigma from the sum of channels: centred weighted line fit of y against x
+        sw = w.sum(0)
+        xm = (w * x).sum(0) / sw
+        ym = (w * y).sum(0) / sw
+        dx = np.where(use, x - xm, 0.0)
+        sxx = (w * dx * dx).sum(0)
+        sxy = (w * dx * (y - ym)).sum(0)
+        b = -sxy / sxx                                                  # 1 / (2 sigma^2)
+        xmax = np.where(use, x, -np.inf).max(0) if len(x) else np.full(n, -np.inf)
+        xmin = np.where(use, x, np.inf).min(0) if len(x) else np.full(n, np.inf)
+        spread = np.sqrt(np.maximum(xmax - xmin, 0.0))
+        ok = (count >= 2) & (spread >= np.deg2rad(min_spread_deg)) & np.isfinite(b) & (b > 0)
+        sigma = np.sqrt(0.5 / np.where(ok, b, 1.0))
+        ok &= sigma <= sigma_max
+
+        # 2. Ks per channel with that sigma: direct linear least squares z_c = Ks_c g
+        g = np.where(use, np.exp(-x * np.where(ok, b, 0.0)[None, :]), 0.0)  # (k, n)
+        zu = np.where(use[..., None], z, 0.0)
+        ks = (g[..., None] * zu).sum(0) / np.square(g).sum(0)[:, None]  # (n, 3)
+        ok &= np.isfinite(ks).all(-1) & (ks >= 0).all(-1)
+        ok &= (2.0 * np.pi * np.square(sigma)[:, None] * ks <= max_lobe_albedo).all(-1)
+
+    ks = np.where(ok[:, None], ks, np.nan)
+    sigma = np.where(ok, sigma, np.nan)
+    return ks, sigma, ok
