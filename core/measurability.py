@@ -128,36 +128,41 @@ def predict(points: np.ndarray, normals: np.ndarray, rig: Rig, mesh: RangeMesh,
     lights_world = rig.lights_world()                          # (n_lights, W, 3)
     n_l = rig.n_lights
     npix = len(idx)
-    measurable = np.zeros((n_l, h * w), bool)
-    shadowed = np.zeros((n_l, h * w), bool)
-    theta = np.full((n_l, h * w), np.nan, np.float32)
+    measurable = np.zeros((n_l, npix), bool)                  # compact: surface pixels with a normal
+    shadowed = np.zeros((n_l, npix), bool)
+    theta = np.full((n_l, npix), np.nan, np.float32)
     scene = mesh.scene() if npix else None
     per_chunk = max(1, chunk_rays // max(npix, 1))
     for start in range(0, n_l, per_chunk):
-        ls = np.arange(start, min(n_l, start + per_chunk))
+        ls = slice(start, min(n_l, start + per_chunk))
         lw = lights_world[ls][:, col]                          # (c, P, 3)
-        lvec = lw - x[None]
-        lv = lvec / np.linalg.norm(lvec, axis=2, keepdims=True)
-        front = (dot(n[None], lv) > 0) & (nv > 0)[None]        # (c, P)
-        ci, pi = np.nonzero(front)
-        seg = lw[ci, pi] - origin[pi]
+        lv = lw - x[None]
+        lv /= np.linalg.norm(lv, axis=2, keepdims=True)
+        front = (np.einsum("pi,cpi->cp", n, lv) > 0) & (nv > 0)[None]
+        lin = np.flatnonzero(front)                            # flat (light, pixel) indices
+        pi = lin % npix
+        o = np.take(origin, pi, axis=0)
+        seg = np.take(lw.reshape(-1, 3), lin, axis=0) - o
         dist = np.linalg.norm(seg, axis=1)
-        blocked = np.zeros(len(pi), bool)
-        if len(pi):
-            blocked = scene.occluded(origin[pi], seg / dist[:, None], dist)
-        ok = np.zeros_like(front)
-        ok[ci[~blocked], pi[~blocked]] = True
-        sh = np.zeros_like(front)
-        sh[ci[blocked], pi[blocked]] = True
-        th = np.degrees(specular_angle(n[None], view[None], lv)).astype(np.float32)
-        th[~ok] = np.nan
-        measurable[ls[:, None], idx[None]] = ok
-        shadowed[ls[:, None], idx[None]] = sh
-        theta[ls[:, None], idx[None]] = th
-        yield Progress("shadows", int(ls[-1]) + 1, n_l)
-    shape = (n_l, h, w)
-    return Measurability(surface, measurable.reshape(shape), shadowed.reshape(shape),
-                         theta.reshape(shape), float(th1_deg), float(th2_deg))
+        blocked = np.zeros(len(lin), bool)
+        if len(lin):
+            blocked = scene.occluded(o, seg / dist[:, None], dist)
+        lit = ~blocked
+        measurable[ls].reshape(-1)[lin[lit]] = True
+        shadowed[ls].reshape(-1)[lin[blocked]] = True
+        pl = pi[lit]
+        th = np.degrees(specular_angle(np.take(n, pl, axis=0), np.take(view, pl, axis=0),
+                                       np.take(lv.reshape(-1, 3), lin[lit], axis=0)))
+        theta[ls].reshape(-1)[lin[lit]] = th
+        yield Progress("shadows", ls.stop, n_l)
+
+    def full(compact: np.ndarray, fill) -> np.ndarray:
+        out = np.full((n_l, h * w), fill, compact.dtype)
+        out[:, idx] = compact
+        return out.reshape(n_l, h, w)
+
+    return Measurability(surface, full(measurable, False), full(shadowed, False), full(theta, np.nan),
+                         float(th1_deg), float(th2_deg))
 
 
 def predict_lights(points: np.ndarray, normals: np.ndarray, rig: Rig, mesh: RangeMesh,
