@@ -1,0 +1,109 @@
+"""The candidate panel: the 60 light positions as they lie on the light panel.
+
+Click a candidate to exclude it from the selection by hand (click again to
+include it); double-click or right-click to move the light there.  Colours
+follow the 3-D view (:mod:`app.view3d`): selected candidates carry their
+number in selection order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtCore import QPointF, QRectF, QSize, Qt
+from PySide6.QtGui import QColor, QFont, QMouseEvent, QPainter, QPaintEvent, QPen
+from PySide6.QtWidgets import QWidget
+
+from app.rig_controller import RigController
+from app.selection_controller import SelectionController
+from app.view3d import CANDIDATE, CURRENT, EXCLUDED, SELECTED
+
+MARGIN = 18.0
+
+
+class CandidatePanel(QWidget):
+    """The light panel seen from the object (x to the right, y up)."""
+
+    def __init__(self, rig: RigController, selection: SelectionController, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.rig = rig
+        self.selection = selection
+        self.setMinimumSize(220, 150)
+        self.setMouseTracking(True)
+        self.setToolTip("click: exclude / include a light; double-click or right-click: move the light there")
+        for sig in (rig.devices_changed, rig.light_moved, rig.session_changed, selection.step,
+                    selection.reference, selection.excluded_changed):
+            sig.connect(lambda *_: self.update())
+
+    def sizeHint(self) -> QSize:
+        return QSize(300, 200)
+
+    # ---------------------------------------------------------- geometry
+    def _layout(self) -> tuple[np.ndarray, float]:
+        """(n, 2) widget centres of the candidates and the marker radius, px."""
+        xy = np.asarray(self.rig.rig.lights_head, float)[:, :2]
+        lo, hi = xy.min(0), xy.max(0)
+        span = np.maximum(hi - lo, 1e-9)
+        w, h = self.width() - 2 * MARGIN, self.height() - 2 * MARGIN
+        s = min(w / span[0], h / span[1])
+        centre = np.array([self.width() / 2, self.height() / 2])
+        mid = (lo + hi) / 2
+        pos = np.column_stack([centre[0] + (xy[:, 0] - mid[0]) * s, centre[1] - (xy[:, 1] - mid[1]) * s])
+        pitch = np.sort(np.linalg.norm(xy[:, None] - xy[None], axis=2) + np.eye(len(xy)) * 1e9, axis=1)[:, 0]
+        radius = float(max(4.0, min(16.0, 0.38 * np.median(pitch) * s))) if len(xy) > 1 else 10.0
+        return pos, radius
+
+    def centre_of(self, light: int) -> QPointF:
+        """Widget position of candidate ``light``."""
+        pos, _ = self._layout()
+        return QPointF(*pos[light])
+
+    def light_at(self, p: QPointF) -> int | None:
+        """The candidate under widget position ``p``, or None."""
+        pos, r = self._layout()
+        d = np.hypot(pos[:, 0] - p.x(), pos[:, 1] - p.y())
+        i = int(np.argmin(d))
+        return i if d[i] <= r * 1.3 else None
+
+    # ------------------------------------------------------------ events
+    def mousePressEvent(self, e: QMouseEvent) -> None:
+        light = self.light_at(e.position())
+        if light is None:
+            return
+        if e.button() == Qt.MouseButton.RightButton:
+            self.rig.move_to(light)
+        elif e.button() == Qt.MouseButton.LeftButton:
+            self.selection.toggle_excluded(light)
+
+    def mouseDoubleClickEvent(self, e: QMouseEvent) -> None:
+        light = self.light_at(e.position())
+        if light is not None:
+            self.selection.toggle_excluded(light)   # undo the first click's toggle
+            self.rig.move_to(light)
+
+    def paintEvent(self, e: QPaintEvent) -> None:
+        pos, r = self._layout()
+        order = {light: i + 1 for i, light in enumerate(self.selection.lights)}
+        p = QPainter(self)
+        p.setRenderHint(QPainter.RenderHint.Antialiasing)
+        p.fillRect(self.rect(), QColor(30, 30, 40))
+        font = QFont(self.font())
+        font.setPixelSize(max(8, int(r)))
+        p.setFont(font)
+        for i, (x, y) in enumerate(pos):
+            colour = CANDIDATE
+            if i in self.selection.excluded:
+                colour = EXCLUDED
+            if i in order:
+                colour = SELECTED
+            p.setBrush(QColor(*colour))
+            p.setPen(QPen(QColor(*CURRENT), 3) if i == self.rig.light else QPen(QColor(10, 10, 10), 1))
+            rect = QRectF(x - r, y - r, 2 * r, 2 * r)
+            p.drawEllipse(rect)
+            if i in self.selection.excluded:
+                p.setPen(QPen(QColor(240, 240, 240), 1.5))
+                p.drawLine(QPointF(x - r * 0.6, y - r * 0.6), QPointF(x + r * 0.6, y + r * 0.6))
+                p.drawLine(QPointF(x - r * 0.6, y + r * 0.6), QPointF(x + r * 0.6, y - r * 0.6))
+            if i in order:
+                p.setPen(QColor(0, 0, 0))
+                p.drawText(rect, Qt.AlignmentFlag.AlignCenter, str(order[i]))
+        p.end()

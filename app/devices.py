@@ -1,0 +1,98 @@
+"""Opening devices from a spec string, and listing the serial ports to pick from.
+
+Specs (the same on the command line and in the device panel):
+
+- scanner: ``sim`` or ``sim:OBJECT`` (the simulated head looking at a
+  catalogue object such as ``duck``), or ``serial:PORT``;
+- mover: ``sim`` or ``serial:PORT``.
+
+Simulated devices are the product's default (STYLE.md, "Devices").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from core.errors import InvalidInput
+from core.rig import Rig
+
+#: object the simulated scanner looks at when the spec names none
+DEFAULT_OBJECT = "duck"
+#: image size (W, H) of the simulated scanner
+DEFAULT_SIZE = (128, 64)
+
+
+@dataclass(frozen=True)
+class DeviceSpec:
+    """A parsed spec: ``kind`` is ``"sim"`` or ``"serial"``; ``arg`` the object or the port."""
+
+    kind: str
+    arg: str = ""
+
+    def __str__(self) -> str:
+        return self.kind + (f":{self.arg}" if self.arg else "")
+
+
+def parse_spec(text: str, what: str) -> DeviceSpec:
+    """Parse ``sim[:OBJECT]`` or ``serial:PORT``.
+
+    Raises
+    ------
+    InvalidInput naming ``what`` (``"--scanner"``) when the spec is malformed.
+    """
+    kind, _, arg = text.strip().partition(":")
+    if kind == "sim":
+        return DeviceSpec("sim", arg)
+    if kind == "serial" and arg:
+        return DeviceSpec("serial", arg)
+    raise InvalidInput(f"{what} {text!r}: expected sim[:OBJECT] or serial:PORT (see 'reflectscan ports')")
+
+
+def open_scanner(spec: DeviceSpec, *, size: tuple[int, int] = DEFAULT_SIZE, column_period_s: float = 0.002,
+                 homing_s: float = 0.1, source: Any = None, **kw: Any) -> Any:
+    """A :class:`hardware.protocols.Scanner` for ``spec``.
+
+    Parameters
+    ----------
+    size : (W, H) of the simulated head.
+    column_period_s, homing_s : simulated timings, s.
+    source : a column source to use instead of the simulator (tests).
+    kw : passed to the simulated scanner (``faults``) or the serial driver.
+    """
+    if spec.kind == "sim":
+        from hardware.sim_devices import SimScanner, make_column_source
+        src = source if source is not None else make_column_source(spec.arg or DEFAULT_OBJECT, size)
+        return SimScanner(src, column_period_s=column_period_s, homing_s=homing_s,
+                          name=f"simulated scanner ({spec.arg or DEFAULT_OBJECT})", **kw)
+    from hardware.scanner_serial import SerialScanner
+    return SerialScanner.open(spec.arg, **kw)
+
+
+def open_mover(spec: DeviceSpec, rig: Rig, *, rate_mm_s: float = 2000.0, homing_s: float = 0.1,
+               **kw: Any) -> Any:
+    """A :class:`hardware.protocols.LightMover` for ``spec`` driving the candidates of ``rig``."""
+    if spec.kind == "sim":
+        from hardware.sim_devices import SimMover
+        return SimMover(rig, rate_mm_s=rate_mm_s, homing_s=homing_s, **kw)
+    from hardware.grbl import GrblMover
+    return GrblMover.open(spec.arg, rig, **kw)
+
+
+def list_ports() -> list[tuple[str, str]]:
+    """Serial ports to offer: ``(port, description)``, real ports then running emulators.
+
+    The same sources as ``reflectscan ports``: pyserial's port list and the
+    registry of running emulators (:func:`hardware.pty_server.running_emulators`).
+    """
+    from serial.tools import list_ports as lp
+
+    from hardware.pty_server import running_emulators
+
+    rows = []
+    for info in sorted(lp.comports(), key=lambda i: i.device):
+        desc = info.description if info.description and info.description != "n/a" else "serial port"
+        rows.append((info.device, desc))
+    for emu in running_emulators():
+        rows.append((emu["port"], f"{emu['kind']} emulator (pid {emu['pid']})"))
+    return rows

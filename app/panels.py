@@ -1,0 +1,260 @@
+"""Docked panels: devices, scanning, selection controls and the log.
+
+Each panel takes its controller in ``__init__``, calls its methods and
+follows its signals; none keeps business state.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from PySide6.QtCore import QObject, Signal
+from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QGridLayout, QHBoxLayout, QLabel,
+                               QPlainTextEdit, QProgressBar, QPushButton, QSpinBox, QVBoxLayout, QWidget)
+
+from app.devices import list_ports
+from app.jobs import Jobs
+from app.rig_controller import RigController
+from app.selection_controller import SelectionController
+
+
+class DevicePanel(QWidget):
+    """Connect the scanner and the mover (simulated or serial), see their state, home, move."""
+
+    def __init__(self, rig: RigController, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.rig = rig
+        lay = QGridLayout(self)
+        self.scanner_kind = QComboBox()
+        self.scanner_kind.addItems(["sim:duck", "sim:vase", "sim:sphere", "serial"])
+        self.mover_kind = QComboBox()
+        self.mover_kind.addItems(["sim", "serial"])
+        self.scanner_port = QComboBox(editable=True)
+        self.mover_port = QComboBox(editable=True)
+        self.refresh_button = QPushButton("Refresh ports")
+        self.connect_scanner_button = QPushButton("Connect scanner")
+        self.connect_mover_button = QPushButton("Connect mover")
+        self.home_button = QPushButton("Home")
+        self.move_light = QSpinBox()
+        self.move_light.setRange(0, rig.rig.n_lights - 1)
+        self.move_button = QPushButton("Move light to")
+        self.state = QLabel()
+        self.state.setWordWrap(True)
+        lay.addWidget(QLabel("scanner"), 0, 0)
+        lay.addWidget(self.scanner_kind, 0, 1)
+        lay.addWidget(self.scanner_port, 0, 2)
+        lay.addWidget(self.connect_scanner_button, 0, 3)
+        lay.addWidget(QLabel("mover"), 1, 0)
+        lay.addWidget(self.mover_kind, 1, 1)
+        lay.addWidget(self.mover_port, 1, 2)
+        lay.addWidget(self.connect_mover_button, 1, 3)
+        lay.addWidget(self.refresh_button, 2, 0, 1, 2)
+        lay.addWidget(self.home_button, 2, 2, 1, 2)
+        lay.addWidget(self.move_button, 3, 0, 1, 2)
+        lay.addWidget(self.move_light, 3, 2, 1, 2)
+        lay.addWidget(self.state, 4, 0, 1, 4)
+        self.refresh_button.clicked.connect(self.refresh_ports)
+        self.connect_scanner_button.clicked.connect(self._connect_scanner)
+        self.connect_mover_button.clicked.connect(self._connect_mover)
+        self.home_button.clicked.connect(rig.home)
+        self.move_button.clicked.connect(lambda: rig.move_to(self.move_light.value()))
+        rig.devices_changed.connect(self.show_state)
+        rig.light_moved.connect(lambda _: self.show_state())
+        self.refresh_ports()
+        self.show_state()
+
+    def refresh_ports(self) -> None:
+        """Fill the port pickers from pyserial and the running emulators."""
+        ports = list_ports()
+        for box, kind in ((self.scanner_port, "scanner"), (self.mover_port, "mover")):
+            current = box.currentText()
+            box.clear()
+            # emulators of the right kind first
+            ranked = sorted(ports, key=lambda p: (kind not in p[1], p[0]))
+            for port, desc in ranked:
+                box.addItem(port)
+                box.setItemData(box.count() - 1, desc)
+            if current:
+                box.setEditText(current)
+
+    def scanner_spec(self) -> str:
+        k = self.scanner_kind.currentText()
+        return f"serial:{self.scanner_port.currentText()}" if k == "serial" else k
+
+    def mover_spec(self) -> str:
+        k = self.mover_kind.currentText()
+        return f"serial:{self.mover_port.currentText()}" if k == "serial" else k
+
+    def _connect_scanner(self) -> None:
+        self.rig.connect_scanner(self.scanner_spec())
+
+    def _connect_mover(self) -> None:
+        self.rig.connect_mover(self.mover_spec())
+
+    def show_state(self) -> None:
+        r = self.rig
+        sc = r.scanner.name if r.scanner is not None else "not connected"
+        mv = "not connected"
+        if r.mover is not None:
+            x, y = r.mover.position()
+            homed = getattr(r.mover, "homed", None)
+            mv = (f"{r.mover.name} at ({x:.1f}, {y:.1f}) mm"
+                  + ("" if homed is None else (", homed" if homed else ", NOT homed"))
+                  + (f", light at candidate {r.light}" if r.light is not None else ""))
+        self.state.setText(f"Scanner: {sc}\nMover: {mv}")
+
+
+class JobRow(QWidget):
+    """A start button, a progress bar and a cancel button for one job kind."""
+
+    def __init__(self, jobs: Jobs, kinds: tuple[str, ...], label: str, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.kinds = kinds
+        lay = QHBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        self.start = QPushButton(label)
+        self.bar = QProgressBar()
+        self.bar.setRange(0, 100)
+        self.bar.setFormat("%p %")
+        self.cancel = QPushButton("Cancel")
+        self.cancel.setEnabled(False)
+        lay.addWidget(self.start)
+        lay.addWidget(self.bar, 1)
+        lay.addWidget(self.cancel)
+        self.cancel.clicked.connect(lambda: [jobs.cancel(k) for k in kinds])
+        jobs.progress.connect(self._progress)
+        jobs.running.connect(self._running)
+
+    def _progress(self, kind: str, stage: str, done: int, total: int) -> None:
+        if kind in self.kinds:
+            self.bar.setValue(int(100 * done / total) if total > 0 else 100)
+            self.bar.setFormat(f"{stage}: %p %")
+
+    def _running(self, kind: str, on: bool) -> None:
+        if kind in self.kinds:
+            self.cancel.setEnabled(on)
+            self.start.setEnabled(not on)
+
+
+class ScanPanel(QWidget):
+    """Range revolution and capture of the selected lights, each with progress and cancel; resume."""
+
+    def __init__(self, rig: RigController, selection: SelectionController, jobs: Jobs,
+                 parent: QWidget | None = None):
+        super().__init__(parent)
+        self.rig = rig
+        self.selection = selection
+        lay = QVBoxLayout(self)
+        self.range_row = JobRow(jobs, ("range",), "Range scan")
+        self.capture_row = JobRow(jobs, ("capture",), "Capture selected")
+        self.resume_button = QPushButton("Resume")
+        self.resume_button.setEnabled(False)
+        self.session_label = QLabel("no session")
+        self.session_label.setWordWrap(True)
+        lay.addWidget(self.range_row)
+        lay.addWidget(self.capture_row)
+        lay.addWidget(self.resume_button)
+        lay.addWidget(self.session_label)
+        self.range_row.start.clicked.connect(lambda: rig.range_scan())
+        self.capture_row.start.clicked.connect(lambda: rig.capture(selection.lights))
+        self.resume_button.clicked.connect(rig.resume)
+        rig.resumable.connect(lambda kind: self.resume_button.setEnabled(bool(kind)))
+        rig.session_changed.connect(self.show_session)
+
+    def show_session(self, s: object) -> None:
+        if s is None:
+            self.session_label.setText("no session (the next range scan starts one)")
+        else:
+            self.session_label.setText(f"{s.root}\n{s.width} x {s.height}, textures of lights {s.lights}")
+
+
+class SelectionPanel(QWidget):
+    """Thresholds (immediate re-run) and step / run / stop of the live selection."""
+
+    def __init__(self, selection: SelectionController, jobs: Jobs, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.selection = selection
+        lay = QFormLayout(self)
+        self.th1 = QDoubleSpinBox(decimals=1, minimum=0.5, maximum=89.5, singleStep=1.0, suffix=" deg")
+        self.th2 = QDoubleSpinBox(decimals=1, minimum=0.5, maximum=89.5, singleStep=1.0, suffix=" deg")
+        self.tr = QDoubleSpinBox(decimals=3, minimum=0.05, maximum=1.0, singleStep=0.01)
+        self.th1.setValue(selection.th1)
+        self.th2.setValue(selection.th2)
+        self.tr.setValue(selection.tr)
+        row = QHBoxLayout()
+        self.step_button = QPushButton("Step")
+        self.run_button = QPushButton("Run")
+        self.stop_button = QPushButton("Stop")
+        for b in (self.step_button, self.run_button, self.stop_button):
+            row.addWidget(b)
+        self.bar = QProgressBar()
+        self.result = QLabel("")
+        self.result.setWordWrap(True)
+        lay.addRow("diffuse-only above (th1)", self.th1)
+        lay.addRow("strong specular below (th2)", self.th2)
+        lay.addRow("stop at share (tr)", self.tr)
+        lay.addRow(row)
+        lay.addRow(self.bar)
+        lay.addRow(self.result)
+        for box in (self.th1, self.th2, self.tr):
+            box.editingFinished.connect(self.apply_thresholds)
+        self.step_button.clicked.connect(selection.step_once)
+        self.run_button.clicked.connect(selection.run)
+        self.stop_button.clicked.connect(selection.stop)
+        selection.step.connect(lambda s: self.result.setText(
+            f"{s.number} light(s) {selection.lights}: diffuse {100 * s.diffuse_ratio:.1f} %, "
+            f"specular {100 * s.specular_ratio:.1f} %"))
+        selection.thresholds_changed.connect(self._show_thresholds)
+        jobs.progress.connect(lambda kind, stage, d, t: self._progress(kind, stage, d, t))
+
+    def apply_thresholds(self) -> None:
+        self.selection.set_thresholds(self.th1.value(), self.th2.value(), self.tr.value())
+
+    def _show_thresholds(self, th1: float, th2: float, tr: float) -> None:
+        for box, v in ((self.th1, th1), (self.th2, th2), (self.tr, tr)):
+            box.blockSignals(True)
+            box.setValue(v)
+            box.blockSignals(False)
+
+    def _progress(self, kind: str, stage: str, done: int, total: int) -> None:
+        if kind == "predict":
+            self.bar.setValue(int(100 * done / total) if total > 0 else 100)
+            self.bar.setFormat(f"{stage}: %p %")
+
+
+class _Records(QObject):
+    record = Signal(str)
+
+
+class _LogBridge(logging.Handler):
+    """A logging handler passing each record on as a Qt signal (queued to the GUI thread)."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.INFO)
+        self.signals = _Records()
+        self.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s", "%H:%M:%S"))
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self.signals.record.emit(self.format(record))
+        except RuntimeError:  # the panel is gone
+            pass
+
+
+class LogPanel(QPlainTextEdit):
+    """The application log (logger ``reflectscan``), newest line last."""
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.setReadOnly(True)
+        self.setMaximumBlockCount(5000)
+        self.bridge = _LogBridge()
+        self.bridge.signals.record.connect(self.appendPlainText)
+        self.logger = logging.getLogger("reflectscan")
+        self.logger.addHandler(self.bridge)
+        if self.logger.level == logging.NOTSET or self.logger.level > logging.INFO:
+            self.logger.setLevel(logging.INFO)
+
+    def detach(self) -> None:
+        """Stop receiving log records (call when the window closes)."""
+        self.logger.removeHandler(self.bridge)

@@ -1,0 +1,385 @@
+"""The rig controller: devices, the session folder, the range scan and the capture.
+
+No widget: the window's panels take this object in ``__init__``, call its
+methods and listen to its signals, so the workflow can be driven and tested
+without a window.  Device work runs in :class:`app.jobs.Jobs` workers; the
+scan and the capture are the one acquisition procedure,
+:func:`hardware.acquisition.acquire` (the range scan is ``acquire`` with no
+lights, the capture ``acquire(resume=True)`` with the chosen lights).
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import time
+from collections.abc import Generator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PySide6.QtCore import QObject, Signal
+
+from core.errors import InvalidInput
+from core.progress import Progress
+from core.rig import Rig
+from core.session import Session
+from hardware.acquisition import acquire
+from hardware.status import Status
+
+from app.devices import DeviceSpec, open_mover, open_scanner
+from app.jobs import Jobs
+from app.notify import Notifier
+
+log = logging.getLogger("reflectscan.app")
+
+
+class ColumnTap:
+    """A scanner seen through a tap: every range column is also passed to ``on_column``.
+
+    Everything else is the wrapped scanner's; the acquisition procedure does
+    not know it is being watched.
+    """
+
+    def __init__(self, scanner: Any, on_column: Any):
+        self._scanner = scanner
+        self._on_column = on_column
+
+    def range_revolution(self, on_column: Any = None) -> Status:
+        def both(k: int, col: np.ndarray) -> None:
+            self._on_column(k, col)
+            if on_column is not None:
+                on_column(k, col)
+        return self._scanner.range_revolution(both)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._scanner, name)
+
+
+def status_job(st: Status, stage: str, timeout: float = 120.0) -> Generator[Progress, None, Any]:
+    """Job: yield the progress of one device operation until it ends; return its result."""
+    t0 = time.monotonic()
+    while not st.done:
+        yield Progress(stage, int(round(100 * st.fraction)), 100)
+        try:
+            st.wait(0.05)
+        except Exception:
+            if st.done:
+                break
+        if time.monotonic() - t0 > timeout and not st.done:
+            st.wait(0.0)  # raises DeviceTimeout naming the device
+    yield Progress(stage, 100, 100)
+    return st.result
+
+
+class RigController(QObject):
+    """Devices, session and device jobs of the window.
+
+    Parameters
+    ----------
+    jobs, notifier : the window's job runner and error notifier.
+    scanner, mover : devices already open (the window receives its devices);
+        None to connect later with :meth:`connect_scanner` / :meth:`connect_mover`.
+    session_root : folder for a new session when a scan starts without one.
+    object_name : recorded in the manifest of new sessions.
+
+    Signals
+    -------
+    devices_changed() : a device was connected, closed or its state changed.
+    column(int, object) : range column k, (H, 3) float32 mm, arrived (GUI thread).
+    scan_started(int, int) : a range revolution of W x H pixels started.
+    session_changed(object) : the current :class:`core.session.Session` (or None).
+    light_moved(int) : the mover reached candidate ``light``.
+    captured(object) : a capture ended; the session.
+    resumable(str) : a job of this kind failed and can be resumed ("" when nothing is pending).
+    scan_updated(int) : column k of :attr:`scan_points` was filled (GUI thread).
+
+    Attributes
+    ----------
+    scan_points : (H, W, 3) float32 mm, the range image as it is scanned (NaN
+        where not yet received or invalid), or the session's range image.
+    """
+
+    devices_changed = Signal()
+    column = Signal(int, object)
+    scan_started = Signal(int, int)
+    session_changed = Signal(object)
+    light_moved = Signal(int)
+    captured = Signal(object)
+    resumable = Signal(str)
+    scan_updated = Signal(int)
+
+    def __init__(self, jobs: Jobs, notifier: Notifier, scanner: Any = None, mover: Any = None, *,
+                 session_root: str | Path | None = None, object_name: str = "object",
+                 parent: QObject | None = None):
+        super().__init__(parent)
+        self.jobs = jobs
+        self.notifier = notifier
+        self.scanner: Any = None
+        self.mover: Any = None
+        self.rig: Rig = Rig.load()
+        self.session: Session | None = None
+        self.session_root = Path(session_root) if session_root else Path.home() / "ReflectScan"
+        self.object_name = object_name
+        self.light: int | None = None
+        self.pending: str = ""
+        self._capture_lights: list[int] = []
+        self.scan_points: np.ndarray | None = None
+        self.column.connect(self._on_column)
+        self.session_changed.connect(self._on_session)
+        if scanner is not None:
+            self.set_scanner(scanner)
+        if mover is not None:
+            self.set_mover(mover)
+
+    # ------------------------------------------------------------- devices
+    def set_scanner(self, scanner: Any) -> None:
+        """Use an open scanner (the previous one is closed); the rig follows its width."""
+        if self.scanner is not None and self.scanner is not scanner:
+            self.scanner.close()
+        self.scanner = scanner
+        src = getattr(scanner, "source", None)
+        if src is not None and getattr(src, "rig", None) is not None:
+            self.rig = src.rig
+        else:
+            self.rig = self.rig.with_width(scanner.identify().width)
+        log.info("scanner connected: %s", scanner.name)
+        self.devices_changed.emit()
+
+    def set_mover(self, mover: Any) -> None:
+        if self.mover is not None and self.mover is not mover:
+            self.mover.close()
+        self.mover = mover
+        self.light = None
+        log.info("light mover connected: %s", mover.name)
+        self.devices_changed.emit()
+
+    def connect_scanner(self, spec: str | DeviceSpec, **kw: Any) -> bool:
+        """Open and use the scanner of ``spec`` (``sim[:OBJECT]`` or ``serial:PORT``); False on error."""
+        from app.devices import parse_spec
+        try:
+            s = parse_spec(spec, "scanner") if isinstance(spec, str) else spec
+            if s.kind == "sim" and s.arg:
+                self.object_name = s.arg
+            self.set_scanner(open_scanner(s, **kw))
+        except Exception as e:
+            self.notifier.report(e)
+            return False
+        return True
+
+    def connect_mover(self, spec: str | DeviceSpec, **kw: Any) -> bool:
+        """Open and use the light mover of ``spec`` (``sim`` or ``serial:PORT``); False on error."""
+        from app.devices import parse_spec
+        try:
+            s = parse_spec(spec, "mover") if isinstance(spec, str) else spec
+            self.set_mover(open_mover(s, self.rig, **kw))
+        except Exception as e:
+            self.notifier.report(e)
+            return False
+        return True
+
+    def close_devices(self) -> None:
+        """Stop the jobs' devices and release both devices."""
+        for dev in (self.scanner, self.mover):
+            if dev is not None:
+                dev.close()
+        self.scanner = self.mover = None
+        self.devices_changed.emit()
+
+    def _need(self, *which: str) -> bool:
+        for w in which:
+            if getattr(self, w) is None:
+                self.notifier.report(InvalidInput(f"no {'light mover' if w == 'mover' else w} is connected: "
+                                                  "connect one in the device panel"))
+                return False
+        return True
+
+    def home(self) -> None:
+        """Home the scanner and the mover (a job of kind ``"home"``)."""
+        if not self._need("scanner", "mover") or self.jobs.busy():
+            return
+
+        def job() -> Generator[Progress, None, None]:
+            sts = [self.scanner.home(), self.mover.home()]
+            for st, name in zip(sts, ("homing scanner", "homing light mover")):
+                yield from status_job(st, name)
+
+        self.jobs.start("home", job, on_result=lambda _: self._homed(), on_error=self._failed_device,
+                        on_cancel=self._stop_devices)
+
+    def _homed(self) -> None:
+        log.info("scanner and light mover homed")
+        self.light = None
+        self.devices_changed.emit()
+
+    def move_to(self, light: int) -> None:
+        """Move the light to candidate ``light`` (a job of kind ``"move"``)."""
+        if not self._need("mover") or self.jobs.busy():
+            return
+        self.rig.check_light(light)
+        self.jobs.start("move", lambda: status_job(self.mover.move_to_candidate(light), f"moving to light {light}"),
+                        on_result=lambda _: self._moved(light), on_error=self._failed_device,
+                        on_cancel=self._stop_devices)
+
+    def _moved(self, light: int) -> None:
+        self.light = light
+        log.info("light at candidate %d", light)
+        self.light_moved.emit(light)
+        self.devices_changed.emit()
+
+    def _stop_devices(self) -> None:
+        if self.scanner is not None:
+            self.scanner.abort()
+        if self.mover is not None:
+            self.mover.stop()
+
+    def _failed_device(self, exc: BaseException) -> None:
+        self.notifier.report(exc)
+        self.devices_changed.emit()
+
+    def _on_column(self, k: int, col: np.ndarray) -> None:
+        if self.scan_points is not None and 0 <= k < self.scan_points.shape[1]:
+            self.scan_points[:, k] = col
+            self.scan_updated.emit(k)
+
+    def _on_session(self, session: Session | None) -> None:
+        if session is None:
+            self.scan_points = None
+        elif (session.root / session.manifest.get("range", "range.exr")).is_file():
+            self.scan_points = np.array(session.points, dtype=np.float32)
+        self.scan_updated.emit(-1)
+
+    # ------------------------------------------------------------- session
+    def _new_folder(self) -> Path:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        root = self.session_root / f"{self.object_name}-{stamp}"
+        n = 1
+        while root.exists():
+            n += 1
+            root = self.session_root / f"{self.object_name}-{stamp}-{n}"
+        return root
+
+    def new_session(self, folder: str | Path | None = None) -> None:
+        """Forget the current session; the next range scan writes into ``folder`` (default: a new one)."""
+        self.session = None
+        self._next_folder = Path(folder) if folder else None
+        self.pending = ""
+        self.resumable.emit("")
+        self.session_changed.emit(None)
+
+    def open_session(self, folder: str | Path) -> bool:
+        """Open a session folder (validated by :meth:`core.session.Session.open`); False on error."""
+        try:
+            s = Session.open(folder)
+        except Exception as e:
+            self.notifier.report(e)
+            return False
+        self.session = s
+        self.rig = s.rig
+        log.info("opened session %s (%d x %d, %d texture(s))", s.root, s.width, s.height, len(s.lights))
+        self.pending = ""
+        self.resumable.emit("")
+        self.session_changed.emit(s)
+        return True
+
+    def save_as(self, folder: str | Path) -> bool:
+        """Copy the session folder to ``folder`` and continue there; False on error.
+
+        Every file of a session is written (atomically) as soon as it is
+        acquired, so there is nothing unsaved: "save as" makes a copy.
+        """
+        if self.session is None:
+            self.notifier.report(InvalidInput("there is no session to save: scan or open one first"))
+            return False
+        dest = Path(folder)
+        try:
+            if dest.exists() and any(dest.iterdir()):
+                raise InvalidInput(f"{dest}: folder exists and is not empty; choose an empty or new folder")
+            shutil.copytree(self.session.root, dest, dirs_exist_ok=True)
+        except Exception as e:
+            self.notifier.report(e)
+            return False
+        return self.open_session(dest)
+
+    # -------------------------------------------------------- acquisition
+    def range_scan(self, folder: str | Path | None = None) -> None:
+        """Home, one range revolution (columns streamed by :attr:`column`), write ``range.exr``.
+
+        A job of kind ``"range"``; the result becomes the current session.
+        """
+        if not self._need("scanner", "mover") or self.jobs.busy():
+            return
+        out = Path(folder) if folder else (getattr(self, "_next_folder", None) or self._new_folder())
+        self._next_folder = None
+        try:
+            info = self.scanner.identify()
+        except Exception as e:
+            self._failed_device(e)
+            return
+        self.scan_points = np.full((info.height, info.width, 3), np.nan, np.float32)
+        self.scan_started.emit(info.width, info.height)
+        self.scan_updated.emit(-1)
+        tap = ColumnTap(self.scanner, lambda k, col: self.column.emit(k, col))
+        self._last_out = out
+        log.info("range scan into %s", out)
+        self.jobs.start("range", acquire, out, tap, self.mover, self.rig, lights=[],
+                        object_info={"name": self.object_name, "source": self.scanner.name},
+                        on_result=self._scanned, on_error=lambda e: self._failed("range", e),
+                        on_cancel=self._stop_devices)
+
+    def _scanned(self, session: Session) -> None:
+        self.session = session
+        self.pending = ""
+        self.resumable.emit("")
+        log.info("range scan written: %s", session.root / "range.exr")
+        self.session_changed.emit(session)
+
+    def capture(self, lights: Sequence[int]) -> None:
+        """Capture a texture for each of ``lights`` missing from the session (kind ``"capture"``).
+
+        Runs :func:`hardware.acquisition.acquire` with ``resume=True``: the
+        range scan and the textures already captured are kept.
+        """
+        if not self._need("scanner", "mover") or self.jobs.busy():
+            return
+        if self.session is None:
+            self.notifier.report(InvalidInput("no session: run a range scan or open a session first"))
+            return
+        lights = [int(x) for x in lights]
+        if not lights:
+            self.notifier.report(InvalidInput("no light to capture: run the selection or pick lights on the panel"))
+            return
+        self._capture_lights = lights
+        log.info("capturing lights %s into %s", lights, self.session.root)
+        self.jobs.start("capture", acquire, self.session.root, self.scanner, self.mover, self.rig,
+                        lights=lights, resume=True, on_result=self._captured,
+                        on_error=lambda e: self._failed("capture", e), on_cancel=self._stop_devices)
+
+    def _captured(self, session: Session) -> None:
+        self.session = session
+        self.pending = ""
+        self.resumable.emit("")
+        log.info("captured; the session holds lights %s", session.lights)
+        self.session_changed.emit(session)
+        self.captured.emit(session)
+
+    def _failed(self, kind: str, exc: BaseException) -> None:
+        # the session on disk keeps every completed revolution: reopen it so the window shows that
+        if kind == "capture" and self.session is not None:
+            try:
+                self.session = Session.open(self.session.root)
+                self.session_changed.emit(self.session)
+            except Exception as e:  # pragma: no cover - acquire writes atomically
+                log.error("could not reopen %s: %s", self.session.root, e)
+        self.pending = kind
+        self.notifier.report(exc, resumable=True)
+        self.resumable.emit(kind)
+        self.devices_changed.emit()
+
+    def resume(self) -> None:
+        """Rerun the job that failed: the capture resumes with what is missing; a range scan restarts."""
+        kind, self.pending = self.pending, ""
+        if kind == "capture":
+            self.capture(self._capture_lights)
+        elif kind == "range":
+            self.range_scan(getattr(self, "_last_out", None))

@@ -1,0 +1,306 @@
+"""Live light selection: the greedy steps shown one at a time, step / run / stop.
+
+The prediction (normals, range mesh, shadows: :func:`core.selection.select_session`)
+runs once per range scan in a worker; the greedy selection
+(:func:`core.selection.greedy`) then runs in another worker, gated so that
+it advances one step per :meth:`SelectionController.step` or continuously
+with a short pace after :meth:`SelectionController.run`.  Changing the
+thresholds re-classifies the prediction (no ray is cast again,
+:meth:`core.measurability.Measurability.with_thresholds`) and re-runs at once.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Generator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from PySide6.QtCore import QObject, Signal
+
+from core.measurability import TH1_DEG, TH2_DEG, Measurability
+from core.progress import Progress
+from core.selection import (TR, Selection, SessionSelection, Step, check_thresholds, greedy, greedy_order,
+                            select_session, subset_ratios)
+from core.session import Session
+
+from app.jobs import Jobs
+from app.notify import Notifier
+
+log = logging.getLogger("reflectscan.app")
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What every candidate gives, drawn behind the live curves.
+
+    Attributes
+    ----------
+    surface : (H, W) bool, the pixels counted.
+    diffuse_all, specular_all : ratios with every candidate.
+    diffuse_curve, specular_curve : ratios of the greedy order continued over every candidate.
+    n_lights : number of candidates.
+    """
+
+    surface: np.ndarray
+    diffuse_all: float
+    specular_all: float
+    diffuse_curve: list[float]
+    specular_curve: list[float]
+    n_lights: int
+
+
+class Gate:
+    """Lets a worker advance one step per permit, or freely with a pace (thread-safe)."""
+
+    def __init__(self, pace_s: float = 0.05):
+        self.pace_s = pace_s
+        self._cv = threading.Condition()
+        self._free = False
+        self._permits = 0
+        self._open = False
+
+    def run(self) -> None:
+        with self._cv:
+            self._free = True
+            self._cv.notify_all()
+
+    def step(self) -> None:
+        with self._cv:
+            self._free = False
+            self._permits += 1
+            self._cv.notify_all()
+
+    def release(self) -> None:
+        """Let a waiting worker go (it then sees its stop request)."""
+        with self._cv:
+            self._open = True
+            self._cv.notify_all()
+
+    def wait(self) -> None:
+        with self._cv:
+            while not (self._free or self._permits or self._open):
+                self._cv.wait(0.1)
+            if self._free:
+                self._cv.wait_for(lambda: self._open, self.pace_s)
+            elif self._permits:
+                self._permits -= 1
+
+
+def masked(meas: Measurability, excluded: set[int]) -> Measurability:
+    """``meas`` with the excluded candidates measuring nothing (they can never be chosen)."""
+    if not excluded:
+        return meas
+    keep = np.ones(meas.n_lights, bool)
+    keep[sorted(excluded)] = False
+    return Measurability(meas.surface, meas.measurable & keep[:, None, None], meas.shadowed, meas.theta_deg,
+                         meas.th1_deg, meas.th2_deg)
+
+
+def live_greedy(meas: Measurability, tr: float, excluded: set[int],
+                gate: Gate) -> Generator[Reference | Step, None, Selection]:
+    """Job: the reference curves, then the greedy steps one per gate opening; returns the Selection."""
+    n = meas.n_lights
+    _, dcurve, scurve = greedy_order(meas)
+    d_all, s_all = subset_ratios(meas, list(range(n)))
+    yield Reference(meas.surface, d_all, s_all, dcurve, scurve, n)
+    job = greedy(masked(meas, excluded), tr)
+    while True:
+        gate.wait()
+        try:
+            step = next(job)
+        except StopIteration as done:
+            return done.value
+        yield step
+
+
+class SelectionController(QObject):
+    """Thresholds, excluded lights and the live greedy selection of the current session.
+
+    Signals
+    -------
+    reference(Reference) : a new run starts; what all candidates give.
+    step(Step) : one light was chosen.
+    finished(Selection) : the run ended (``selection.json`` is written).
+    excluded_changed(set) : the lights excluded by hand.
+    thresholds_changed(float, float, float) : th1, th2 (degrees) and tr.
+    """
+
+    reference = Signal(object)
+    step = Signal(object)
+    finished = Signal(object)
+    excluded_changed = Signal(object)
+    thresholds_changed = Signal(float, float, float)
+
+    def __init__(self, jobs: Jobs, notifier: Notifier, *, pace_s: float = 0.05, parent: QObject | None = None):
+        super().__init__(parent)
+        self.jobs = jobs
+        self.notifier = notifier
+        self.pace_s = pace_s
+        self.session: Session | None = None
+        self.prediction: SessionSelection | None = None
+        self.th1, self.th2, self.tr = TH1_DEG, TH2_DEG, TR
+        self.excluded: set[int] = set()
+        self.steps: list[Step] = []
+        self.selection: Selection | None = None
+        self.ref: Reference | None = None
+        self._gate: Gate | None = None
+        self._then: str | None = None
+        self._restart: str | None = None
+
+    # -------------------------------------------------------------- state
+    @property
+    def lights(self) -> list[int]:
+        """The lights chosen so far, in selection order."""
+        return [s.light for s in self.steps]
+
+    def set_session(self, session: Session | None) -> None:
+        """Use ``session``; its range scan is predicted on the next step or run.
+
+        The same folder again (reopened after a capture) keeps the prediction and the steps.
+        """
+        if session is not None and self.session is not None and session.root == self.session.root \
+                and (session.root / "range.exr").stat().st_mtime == getattr(self, "_range_mtime", None):
+            self.session = session
+            return
+        self.stop()
+        self._range_mtime = (session.root / "range.exr").stat().st_mtime if session is not None else None
+        if self.prediction is not None:
+            self.prediction.mesh.close()
+        self.session, self.prediction = session, None
+        self.steps, self.selection = [], None
+        prev = session.selection() if session is not None else None
+        if prev is not None:
+            self.excluded = set(int(x) for x in prev.get("excluded", []))
+            self.excluded_changed.emit(set(self.excluded))
+
+    def set_thresholds(self, th1: float, th2: float, tr: float) -> bool:
+        """Change the thresholds; re-run at once if a selection was shown. False (and a message) if invalid."""
+        try:
+            check_thresholds(th1, th2, tr)
+        except Exception as e:
+            self.notifier.report(e)
+            return False
+        if (th1, th2, tr) == (self.th1, self.th2, self.tr):
+            return True
+        self.th1, self.th2, self.tr = float(th1), float(th2), float(tr)
+        self.thresholds_changed.emit(self.th1, self.th2, self.tr)
+        self._rerun()
+        return True
+
+    def toggle_excluded(self, light: int) -> None:
+        """Exclude candidate ``light`` by hand (or include it again); re-run at once."""
+        self.excluded ^= {int(light)}
+        self.excluded_changed.emit(set(self.excluded))
+        self._rerun()
+
+    def _rerun(self) -> None:
+        if self.jobs.busy("selection"):
+            self._restart = "run"
+            self.stop()
+        elif self.steps and self.prediction is not None:
+            self.run()
+
+    # ------------------------------------------------------------ control
+    def run(self) -> None:
+        """Run the selection to its end, one step every ``pace_s`` seconds."""
+        self._go("run")
+
+    def step_once(self) -> None:
+        """Take one more greedy step (starting a new run if none is in progress)."""
+        self._go("step")
+
+    def stop(self) -> None:
+        """Stop the run in progress; the steps shown so far stay."""
+        self.jobs.cancel("predict")
+        self.jobs.cancel("selection")
+
+    def _go(self, mode: str) -> None:
+        if self.session is None:
+            from core.errors import InvalidInput
+            self.notifier.report(InvalidInput("no range scan yet: scan the object or open a session first"))
+            return
+        if self.jobs.busy("selection") and self._gate is not None:
+            self._gate.run() if mode == "run" else self._gate.step()
+            return
+        if self.jobs.busy("predict"):
+            self._then = mode
+            return
+        if self.prediction is None:
+            self._then = mode
+            self.jobs.start("predict", self._predict, self.session, on_result=self._predicted,
+                            on_error=self.notifier.report)
+            return
+        self._start(mode)
+
+    @staticmethod
+    def _predict(session: Session) -> Generator[Progress, None, SessionSelection]:
+        job = select_session(session)
+        while True:
+            try:
+                item = next(job)
+            except StopIteration as done:
+                return done.value
+            if isinstance(item, Progress) and item.stage != "selection":
+                yield item
+
+    def _predicted(self, result: SessionSelection) -> None:
+        self.prediction = result
+        mode, self._then = self._then or "run", None
+        self._start(mode)
+
+    def _start(self, mode: str) -> None:
+        assert self.prediction is not None
+        meas = self.prediction.measurability.with_thresholds(self.th1, self.th2)
+        self.steps, self.selection = [], None
+        self._gate = gate = Gate(self.pace_s)
+        gate.run() if mode == "run" else gate.step()
+        self.jobs.start("selection", live_greedy, meas, self.tr, set(self.excluded), gate,
+                        on_item=self._item, on_result=self._done, on_error=self._error,
+                        on_cancel=gate.release)
+
+    def _item(self, item: Any) -> None:
+        if isinstance(item, Reference):
+            self.ref = item
+            self.reference.emit(item)
+        else:
+            self.steps.append(item)
+            log.info("selection step %d: light %d for %s (+%d px): diffuse %.1f %%, specular %.1f %%",
+                     item.number, item.light, item.purpose, item.gain, 100 * item.diffuse_ratio,
+                     100 * item.specular_ratio)
+            self.step.emit(item)
+
+    def _done(self, selection: Selection) -> None:
+        self.selection = selection
+        if self.session is not None and self.prediction is not None:
+            p = self.prediction
+            d = SessionSelection(selection, masked(p.measurability.with_thresholds(self.th1, self.th2),
+                                                   self.excluded), p.normals, p.mesh).to_json()
+            d["excluded"] = sorted(self.excluded)
+            self.session.write_selection(d)
+            log.info("selected %d light(s) %s; wrote %s", len(selection.steps), selection.lights,
+                     self.session.root / "selection.json")
+        self.finished.emit(selection)
+        self._maybe_restart()
+
+    def _error(self, exc: BaseException) -> None:
+        from core.errors import Cancelled
+        if not (isinstance(exc, Cancelled) and self._restart):
+            self.notifier.report(exc)
+        self._maybe_restart()
+
+    def _maybe_restart(self) -> None:
+        mode, self._restart = self._restart, None
+        if mode:
+            # the worker's "finished" arrives after "returned"/"errored": start once it is gone
+            from PySide6.QtCore import QTimer
+            QTimer.singleShot(0, lambda: self._start_when_free(mode))
+
+    def _start_when_free(self, mode: str) -> None:
+        from PySide6.QtCore import QTimer
+        if self.jobs.busy("selection"):
+            QTimer.singleShot(5, lambda: self._start_when_free(mode))
+        else:
+            self._start(mode)
