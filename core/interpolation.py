@@ -9,8 +9,10 @@ Window (status 2).  Over the directly estimated pixels in the w x w window
 around the pixel (columns wrap around, rows are clipped at the top and
 bottom of the image), each quantity (Ks R, G, B and sigma) is fitted by a
 least-squares plane ``f = a + b du + c dv`` in the pixel offsets (du columns,
-dv rows) and evaluated at the centre (``a``).  The window's moment sums are
-accumulated over its w^2 offsets with shifted whole-image arrays, and the
+dv rows) and evaluated at the centre (``a``).  The window's moment sums
+(counts, offsets, squared offsets and value sums) are separable and come
+from 1-D correlations (``scipy.ndimage.correlate1d``: wrapping along
+columns, zero beyond the top and bottom rows), and the
 3 x 3 normal equations are solved for all pixels at once.  When the
 estimated pixels are collinear (one or two pixels, or a single row or
 column: the moment matrix is singular; its determinant is an integer, so the
@@ -38,28 +40,20 @@ NaN).
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 NO_SURFACE, ESTIMATED, WINDOW, ROW_SCAN, NOT_ESTIMATED = 0, 1, 2, 3, 4
 
 
-def _row_shift(a: np.ndarray, dr: int) -> np.ndarray:
-    """``out[r] = a[r + dr]``, zero (False) where ``r + dr`` leaves the image."""
-    out = np.zeros_like(a)
-    h = a.shape[0]
-    if dr >= 0:
-        out[:h - dr] = a[dr:]
-    else:
-        out[-dr:] = a[:h + dr]
-    return out
-
-
-def _shift(a: np.ndarray, dr: int, dc: int) -> np.ndarray:
-    """``out[r, c] = a[r + dr, (c + dc) mod W]``; rows clipped (zero), columns wrapped."""
-    return _row_shift(np.roll(a, -dc, axis=1), dr)
+def _box(a: np.ndarray, r: int, pu: int, pv: int) -> np.ndarray:
+    """``sum over |du|, |dv| <= r of du^pu dv^pv a[row + dv, (col + du) mod W]``, rows clipped (zero)."""
+    ker = np.arange(-r, r + 1, dtype=np.float64)
+    out = ndimage.correlate1d(a, ker ** pu, axis=1, mode="wrap")
+    return ndimage.correlate1d(out, ker ** pv, axis=0, mode="constant", cval=0.0)
 
 
 def window_fill(values: np.ndarray, estimated: np.ndarray, w: int = 5, *, clamp: bool = True,
-                ) -> tuple[np.ndarray, np.ndarray]:
+                at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Plane-fit interpolation of ``values`` from estimated pixels in a w x w window.
 
     Parameters
@@ -68,10 +62,12 @@ def window_fill(values: np.ndarray, estimated: np.ndarray, w: int = 5, *, clamp:
     estimated : (H, W) bool, pixels with a direct estimate.
     w : odd window size, pixels.
     clamp : limit the plane's value to the range of the window's estimates (keyword only).
+    at : (H, W) bool, pixels where the interpolation is wanted (keyword only; default all).
 
     Returns
     -------
-    filled : (H, W, m) float64, the window interpolation; NaN where the window holds no estimate.
+    filled : (H, W, m) float64, the window interpolation; NaN where the window holds no
+        estimate or outside ``at``.
     count : (H, W) int, estimated pixels in the window (the centre included).
     """
     if w < 1 or w % 2 == 0:
@@ -79,42 +75,33 @@ def window_fill(values: np.ndarray, estimated: np.ndarray, w: int = 5, *, clamp:
     est = np.asarray(estimated, bool)
     h, wd, m = values.shape
     f = np.where(est[..., None], np.asarray(values, np.float64), 0.0)
+    e = est.astype(np.float64)
     r = w // 2
-    # moment sums: n, su, sv, suu, suv, svv; value sums sf, sfu, sfv (each (H, W, m))
-    n = np.zeros((h, wd))
-    su, sv, suu, suv, svv = (np.zeros((h, wd)) for _ in range(5))
-    sf, sfu, sfv = (np.zeros((h, wd, m)) for _ in range(3))
-    lo = np.full((h, wd, m), np.inf)
-    hi = np.full((h, wd, m), -np.inf)
-    for dv in range(-r, r + 1):
-        for du in range(-r, r + 1):
-            e = _shift(est, dv, du).astype(np.float64)
-            fv = _shift(f, dv, du)
-            n += e
-            su += du * e
-            sv += dv * e
-            suu += du * du * e
-            suv += du * dv * e
-            svv += dv * dv * e
-            sf += fv
-            sfu += du * fv
-            sfv += dv * fv
-            has = e[..., None] > 0
-            lo = np.where(has, np.minimum(lo, fv), lo)
-            hi = np.where(has, np.maximum(hi, fv), hi)
-    count = n.astype(np.int64)
+    # separable window moments: counts and offsets of the estimated pixels, and value sums
+    n, su, sv, suu, suv, svv = (_box(e, r, pu, pv) for pu, pv in ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)))
+    sf, sfu, sfv = (_box(f, r, pu, pv) for pu, pv in ((0, 0), (1, 0), (0, 1)))
+    count = np.rint(n).astype(np.int64)
     out = np.full((h, wd, m), np.nan)
     some = count > 0
-    out[some] = sf[some] / n[some, None]                           # the mean (degenerate windows)
+    if at is not None:
+        some &= np.asarray(at, bool)
+    out[some] = sf[some] / count[some, None]                       # the mean (degenerate windows)
     mat = np.stack([np.stack([n, su, sv], -1), np.stack([su, suu, suv], -1),
-                    np.stack([sv, suv, svv], -1)], -2)              # (H, W, 3, 3)
+                    np.stack([sv, suv, svv], -1)], -2)[some]         # (p, 3, 3), integer valued
+    mat = np.rint(mat)
     det = np.linalg.det(mat)
-    plane = some & (det >= 0.5)
+    plane = det >= 0.5
     if plane.any():
-        rhs = np.stack([sf[plane], sfu[plane], sfv[plane]], 1)      # (p, 3, m)
-        coef = np.linalg.solve(mat[plane], rhs)                     # (p, 3, m)
-        out[plane] = coef[:, 0, :]
-    if clamp:
+        rhs = np.stack([sf[some][plane], sfu[some][plane], sfv[some][plane]], 1)   # (q, 3, m)
+        coef = np.linalg.solve(mat[plane], rhs)                                   # (q, 3, m)
+        sub = out[some]
+        sub[plane] = coef[:, 0, :]
+        out[some] = sub
+    if clamp and some.any():
+        size = (w, w, 1)
+        modes = ("constant", "wrap", "constant")
+        lo = ndimage.minimum_filter(np.where(est[..., None], f, np.inf), size=size, mode=modes, cval=np.inf)
+        hi = ndimage.maximum_filter(np.where(est[..., None], f, -np.inf), size=size, mode=modes, cval=-np.inf)
         out[some] = np.clip(out[some], lo[some], hi[some])
     return out, count
 
@@ -191,7 +178,7 @@ def fill_specular(ks: np.ndarray, sigma: np.ndarray, estimated: np.ndarray, vali
     status[est] = ESTIMATED
     todo = valid & ~est
     if todo.any():
-        win, count = window_fill(vals, est, w, clamp=clamp)
+        win, count = window_fill(vals, est, w, clamp=clamp, at=todo)
         sel = todo & (count > 0)
         out[sel] = win[sel]
         status[sel] = WINDOW

@@ -151,7 +151,7 @@ def fit_specular(S: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndar
         # 2. Ks per channel with that sigma: direct linear least squares z_c = Ks_c g
         g = np.where(use, np.exp(-x * np.where(ok, b, 0.0)[None, :]), 0.0)  # (k, n)
         zu = np.where(use[..., None], z, 0.0)
-        ks = (g[..., None] * zu).sum(0) / np.square(g).sum(0)[:, None]  # (n, 3)
+        ks = np.einsum("kn,knc->nc", g, zu) / np.einsum("kn,kn->n", g, g)[:, None]  # (n, 3)
         ok &= np.isfinite(ks).all(-1) & (ks >= 0).all(-1)
         ok &= (2.0 * np.pi * np.square(sigma)[:, None] * ks <= max_lobe_albedo).all(-1)
 

@@ -169,3 +169,31 @@ def test_window_size_is_checked_and_respected():
         fill_specular(ks, sigma, est, valid, w=4)
     with pytest.raises(ValueError, match="fill_specular"):
         fill_specular(ks[..., :2], sigma, est, valid)
+
+
+@pytest.mark.parametrize("clamp", [True, False])
+def test_window_fill_matches_a_pixel_by_pixel_reference(clamp):
+    """Separable window moments against an explicit least-squares plane per pixel."""
+    rng = np.random.default_rng(4)
+    h, w, size = 9, 13, 5
+    vals = rng.uniform(0.0, 1.0, (h, w, 2))
+    est = rng.random((h, w)) < 0.25
+    filled, count = window_fill(vals, est, size, clamp=clamp)
+    r = size // 2
+    for row in range(h):
+        for col in range(w):
+            pts = [(du, dv) for dv in range(-r, r + 1) for du in range(-r, r + 1)
+                   if 0 <= row + dv < h and est[row + dv, (col + du) % w]]
+            assert count[row, col] == len(pts)
+            if not pts:
+                assert np.isnan(filled[row, col]).all()
+                continue
+            a = np.array([[1.0, du, dv] for du, dv in pts])
+            y = np.array([vals[row + dv, (col + du) % w] for du, dv in pts])
+            if np.linalg.matrix_rank(a) == 3:
+                ref = np.linalg.lstsq(a, y, rcond=None)[0][0]
+            else:
+                ref = y.mean(0)
+            if clamp:
+                ref = np.clip(ref, y.min(0), y.max(0))
+            assert np.allclose(filled[row, col], ref, atol=1e-10), (row, col)
