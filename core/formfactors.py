@@ -65,6 +65,27 @@ def stratified_unit_square(n_rays: int, n_points: int, rng: np.random.Generator)
     return u1, u2
 
 
+def stratified_grid(n_rays: int, n_points: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Jittered samples on a k1 x k2 grid of strata with k1 k2 = n_rays exactly.
+
+    k1 (strata of u1, i.e. of sin^2 of the polar angle) is the largest divisor
+    of ``n_rays`` not above its square root; k2 = n_rays / k1 strata of the
+    azimuth u2, rotated at random per point.  Unlike
+    :func:`stratified_unit_square` no ray is left unstratified (128 = 8 x 16).
+
+    Returns
+    -------
+    u1, u2 : (n_points, n_rays) float64 in [0, 1).
+    """
+    k1 = max(d for d in range(1, int(np.sqrt(n_rays)) + 1) if n_rays % d == 0)
+    k2 = n_rays // k1
+    i, j = np.divmod(np.arange(n_rays), k2)
+    u1 = (i[None, :] + rng.random((n_points, n_rays))) / k1
+    u2 = (j[None, :] + rng.random((n_points, n_rays))) / k2
+    u2 = (u2 + rng.random((n_points, 1))) % 1.0
+    return u1, u2
+
+
 def gather(scene: RayScene, origins: np.ndarray, normals: np.ndarray, n_rays: int,
            rng: np.random.Generator, *, front_only: bool = True, chunk: int = 4096) -> sp.csr_matrix:
     """Point-to-triangle form factors by cosine-weighted rays.
@@ -223,7 +244,7 @@ class _PatchSampler:
         c[:, 3] = RAY_OFFSET_MM                 # lifted along the normal
         org = np.einsum("mk,mkj->mj", c, g[:, 0:4])
         # cosine-weighted direction about the (oriented) triangle normal: z n + x t + y b
-        u1, u2 = stratified_unit_square(n_rays, m, rng)
+        u1, u2 = stratified_grid(n_rays, m, rng)
         u1, u2 = u1.ravel(), u2.ravel()
         rad = np.sqrt(u1)
         phi = 2.0 * np.pi * u2
