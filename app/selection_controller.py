@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
+from core.errors import Cancelled
 from core.measurability import TH1_DEG, TH2_DEG, Measurability
 from core.progress import Progress
 from core.selection import (TR, Selection, SessionSelection, Step, check_thresholds, greedy, greedy_order,
@@ -80,6 +81,12 @@ class Gate:
             self._cv.notify_all()
 
     def wait(self) -> None:
+        """Block until the next step may be taken.
+
+        Raises
+        ------
+        Cancelled once :meth:`release` was called (the run is being stopped).
+        """
         with self._cv:
             while not (self._free or self._permits or self._open):
                 self._cv.wait(0.1)
@@ -87,6 +94,8 @@ class Gate:
                 self._cv.wait_for(lambda: self._open, self.pace_s)
             elif self._permits:
                 self._permits -= 1
+            if self._open:
+                raise Cancelled("selection stopped by the operator")
 
 
 def masked(meas: Measurability, excluded: set[int]) -> Measurability:
@@ -286,7 +295,6 @@ class SelectionController(QObject):
         self._maybe_restart()
 
     def _error(self, exc: BaseException) -> None:
-        from core.errors import Cancelled
         if not (isinstance(exc, Cancelled) and self._restart):
             self.notifier.report(exc)
         self._maybe_restart()

@@ -62,12 +62,14 @@ class SceneView(QWidget):
         self._timer.setInterval(refresh_ms)
         self._timer.timeout.connect(self.update_mesh)
         rig.scan_updated.connect(self._scan_updated)
-        rig.devices_changed.connect(self.update_markers)
-        rig.session_changed.connect(lambda _: self.update_markers())
-        rig.light_moved.connect(lambda _: self.update_markers())
-        selection.step.connect(lambda _: self.update_markers())
-        selection.reference.connect(lambda _: self.update_markers())
-        selection.excluded_changed.connect(lambda _: self.update_markers())
+        # marker redraws are coalesced: a burst of selection steps costs one render
+        self._marker_timer = QTimer(self)
+        self._marker_timer.setSingleShot(True)
+        self._marker_timer.setInterval(refresh_ms)
+        self._marker_timer.timeout.connect(self.update_markers)
+        for sig in (rig.devices_changed, rig.session_changed, rig.light_moved, selection.step,
+                    selection.reference, selection.excluded_changed):
+            sig.connect(self._markers_changed)
         self._closed = False
         self.update_markers()
         self.plotter.view_vector((0.6, 0.35, 1.0), viewup=(0.0, 1.0, 0.0))
@@ -104,6 +106,10 @@ class SceneView(QWidget):
         self.plotter.render()
 
     # ----------------------------------------------------------- markers
+    def _markers_changed(self, *_: object) -> None:
+        if not self._marker_timer.isActive():
+            self._marker_timer.start()
+
     def marker_colours(self) -> np.ndarray:
         """(n_lights, 3) uint8 colour of every candidate marker in the current state."""
         n = self.rig.rig.n_lights
@@ -140,4 +146,5 @@ class SceneView(QWidget):
         if not self._closed:
             self._closed = True
             self._timer.stop()
+            self._marker_timer.stop()
             self.plotter.close()

@@ -1,0 +1,52 @@
+"""Fixtures of the window tests: fast simulated devices, emulators on ptys, windows closed at teardown.
+
+The window embeds a QtInteractor, which renders only on a real X display:
+pytest-xvfb starts Xvfb for the run when no DISPLAY is set.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from PySide6.QtCore import QSettings
+
+from core.simsession import make_simulator
+from core.simulator import SimOptions
+
+SIZE = (64, 32)
+
+
+@pytest.fixture
+def source() -> Any:
+    """The simulator looking at the duck, 64 x 32, without interreflection (fast textures)."""
+    return make_simulator("duck", SIZE, SimOptions(interreflection=False))
+
+
+@pytest.fixture
+def settings(tmp_path: Path) -> QSettings:
+    return QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
+
+
+@pytest.fixture
+def make_window(qtbot: Any, tmp_path: Path, settings: QSettings) -> Iterator[Callable[..., Any]]:
+    """Factory: ``make_window(scanner, mover)`` -> a shown MainWindow; closed (jobs joined) at teardown."""
+    from app.main import build
+
+    made: list[Any] = []
+
+    def factory(scanner: Any = None, mover: Any = None, **kw: Any) -> Any:
+        kw.setdefault("pace_s", 0.0)
+        w = build(scanner, mover, settings=settings, session_root=tmp_path / "sessions", **kw)
+        qtbot.addWidget(w)
+        w.show()
+        qtbot.waitExposed(w)
+        made.append(w)
+        return w
+
+    yield factory
+    for w in made:
+        w.close()
+        w.rig.close_devices()

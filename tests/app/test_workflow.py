@@ -1,0 +1,235 @@
+"""The operator's workflow on the simulated rig and on the emulators over pseudo-terminals.
+
+connect -> range scan (the mesh grows column by column) -> live selection
+-> capture -> save as -> reopen; asserted on widget state and on the
+session folder read back with :meth:`core.session.Session.open`.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QTimer
+
+from core.errors import Cancelled
+from core.session import Session
+from hardware.sim_devices import SimMover, SimScanner
+
+TIMEOUT = 20000
+
+
+def wait_job(qtbot: Any, win: Any, kind: str, start: Any, timeout: int = TIMEOUT) -> None:
+    """Run ``start()`` and wait until the job of ``kind`` has ended."""
+    with qtbot.waitSignal(win.jobs.running, timeout=timeout,
+                          check_params_cb=lambda k, on: k == kind and not on):
+        start()
+
+
+class GapMeter:
+    """A 50 ms QTimer recording the longest gap between two of its ticks (ms)."""
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.timer = QTimer()
+        self.timer.setInterval(50)
+        self.timer.timeout.connect(lambda: self.times.append(time.monotonic()))
+
+    def __enter__(self) -> "GapMeter":
+        self.timer.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.timer.stop()
+
+    @property
+    def max_gap_ms(self) -> float:
+        return 1000 * float(np.max(np.diff(self.times))) if len(self.times) > 1 else float("inf")
+
+
+def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path: Path) -> None:
+    scanner = SimScanner(source, column_period_s=0.004)
+    win = make_window(scanner, SimMover(source.rig, rate_mm_s=5000.0))
+    columns: list[int] = []
+    win.rig.column.connect(lambda k, col: columns.append(k))
+    triangles: list[int] = []
+    win.rig.scan_updated.connect(lambda k: triangles.append(win.view.n_triangles))
+
+    with GapMeter() as scan_gap:
+        wait_job(qtbot, win, "range", win.scan.range_row.start.click)
+    session = win.rig.session
+    assert session is not None and not win.notifier.history
+    assert columns == list(range(source.width))                   # every column reached the GUI thread in order
+    truth = source.range_image()
+    np.testing.assert_array_equal(Session.open(session.root).points, truth)
+    # the mesh grew while scanning: several intermediate sizes before the full one
+    qtbot.waitUntil(lambda: win.view.n_triangles > 0, timeout=5000)
+    assert len(set(triangles)) >= 3
+    assert scan_gap.max_gap_ms < 250, f"event loop stalled {scan_gap.max_gap_ms:.0f} ms during the scan"
+
+    # live selection: every step reaches the views; the result equals the CLI's greedy on the same folder
+    steps: list[Any] = []
+    win.selection.step.connect(steps.append)
+    with GapMeter() as sel_gap:
+        with qtbot.waitSignal(win.selection.finished, timeout=TIMEOUT):
+            win.selection_panel.run_button.click()
+    from core.progress import run
+    from core.selection import select_session
+    expect = run(select_session(Session.open(session.root)))
+    assert [s.light for s in steps] == expect.selection.lights
+    assert win.selection.lights == expect.selection.lights
+    assert len(win.coverage.diffuse_curve.selected) == len(steps)
+    assert win.coverage.specular_curve.selected[-1] == pytest.approx(expect.selection.specular_ratio)
+    assert win.coverage.diffuse_curve.level == pytest.approx(expect.selection.diffuse_ratio_all)
+    assert not win.coverage.diffuse_map.pixmap().isNull()
+    assert sel_gap.max_gap_ms < 250, f"event loop stalled {sel_gap.max_gap_ms:.0f} ms during selection"
+    written = Session.open(session.root).selection()
+    assert written["lights"] == expect.selection.lights
+    expect.mesh.close()
+
+    # capture the first three chosen lights; textures equal the simulator's
+    chosen = win.selection.lights[:3]
+    wait_job(qtbot, win, "capture", lambda: win.rig.capture(chosen))
+    assert not win.notifier.history
+    s2 = Session.open(session.root)
+    assert s2.lights == sorted(chosen)
+    for light in chosen:
+        np.testing.assert_array_equal(s2.texture(light), source.texture(light))
+    assert str(sorted(chosen)) in win.scan.session_label.text()
+
+    # save as, then reopen from the recent list
+    copy = tmp_path / "copy"
+    assert win.rig.save_as(copy)
+    assert win.rig.session.root == copy and win.recent()[0] == str(copy)
+    assert Session.open(copy).lights == sorted(chosen)
+    win.new_session()
+    assert win.rig.session is None
+    win.recent_menu.actions()[0].trigger()
+    assert win.rig.session.root == copy
+    assert win.rig.scan_points is not None and np.isfinite(win.rig.scan_points).any()
+
+
+def test_step_stop_thresholds_and_exclusion(qtbot: Any, make_window: Any, make_session: Any, source: Any,
+                                            tmp_path: Path) -> None:
+    from core.simsession import simulate_session
+    folder = tmp_path / "sim"
+    simulate_session(folder, "duck", size=(64, 32), lights="none", interreflection=False)
+    win = make_window(None, None)
+    assert win.open_session(folder)
+    sel = win.selection
+    # two steps by hand
+    with qtbot.waitSignal(sel.step, timeout=TIMEOUT):
+        win.selection_panel.step_button.click()
+    with qtbot.waitSignal(sel.step, timeout=TIMEOUT):
+        win.selection_panel.step_button.click()
+    qtbot.wait(100)
+    assert len(sel.steps) == 2                       # the gate holds the third
+    first = sel.lights[0]
+    with qtbot.waitSignal(win.jobs.running, timeout=TIMEOUT, check_params_cb=lambda k, on: k == "selection"):
+        win.selection_panel.stop_button.click()
+    assert len(sel.steps) == 2 and not win.jobs.busy()
+
+    # exclude the first light by clicking it on the candidate panel: the run restarts without it
+    from PySide6.QtCore import Qt
+    with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
+        sel.run()
+    with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
+        qtbot.mouseClick(win.candidates, Qt.MouseButton.LeftButton, pos=win.candidates.centre_of(first).toPoint())
+    assert first in sel.excluded and first not in sel.lights
+    assert Session.open(folder).selection()["excluded"] == [first]
+
+    # a stricter tr at once re-runs with fewer lights
+    n_before = len(sel.lights)
+    win.selection_panel.tr.setValue(0.8)
+    with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
+        win.selection_panel.apply_thresholds()
+    assert len(sel.lights) < n_before
+    assert Session.open(folder).selection()["thresholds"]["tr"] == pytest.approx(0.8)
+    assert win.settings.value("thresholds") is not None
+
+    # an invalid threshold is refused with one message, the previous stays
+    win.selection_panel.th2.setValue(30.0)
+    win.selection_panel.apply_thresholds()
+    assert "th2" in win.notifier.history[-1].message and sel.th2 == pytest.approx(8.0)
+
+
+def test_device_fault_offers_resume(qtbot: Any, make_window: Any, source: Any) -> None:
+    """A disconnect mid-capture: one message with reconnect and resume, the session keeps what was done."""
+    scanner = SimScanner(source, faults="disconnect@3.10")
+    win = make_window(scanner, SimMover(source.rig))
+    wait_job(qtbot, win, "range", win.rig.range_scan)
+    root = win.rig.session.root
+    wait_job(qtbot, win, "capture", lambda: win.rig.capture([5, 27]))
+    p = win.notifier.history[-1]
+    assert "simulated scanner" in p.message and "reconnect" in p.message
+    assert p.actions == ("reconnect", "resume")
+    assert win.problem_bar.isVisible() and win.problem_bar.buttons["resume"].isVisible()
+    assert win.scan.resume_button.isEnabled()
+    assert Session.open(root).lights == [5]                 # the first texture is kept, the folder valid
+    # reconnect a healthy scanner (same source) and resume: only light 27 is captured
+    win.rig.set_scanner(SimScanner(source))
+    wait_job(qtbot, win, "capture", win.problem_bar.buttons["resume"].click)
+    assert Session.open(root).lights == [5, 27]
+    assert not win.scan.resume_button.isEnabled()
+
+
+def test_cancel_range_scan(qtbot: Any, make_window: Any, source: Any) -> None:
+    win = make_window(SimScanner(source, column_period_s=0.02), SimMover(source.rig))
+    with qtbot.waitSignal(win.rig.column, timeout=TIMEOUT):
+        win.rig.range_scan()
+    wait_job(qtbot, win, "range", win.scan.range_row.cancel.click)
+    assert win.notifier.history[-1].cancelled
+    assert win.rig.session is None and win.scan.range_row.start.isEnabled()
+
+
+def test_excepthook_logs_instead_of_crashing(qtbot: Any, make_window: Any) -> None:
+    import sys
+    from app.notify import ExceptHook
+    win = make_window(None, None)
+    with ExceptHook(win.notifier):
+        try:
+            raise ZeroDivisionError("boom")
+        except ZeroDivisionError:
+            sys.excepthook(*sys.exc_info())
+    assert "ZeroDivisionError" in win.notifier.history[-1].message
+    assert "boom" in win.log_panel.toPlainText()
+
+
+@pytest.mark.parametrize("dummy", [None])
+def test_emulators_over_ptys(qtbot: Any, make_window: Any, source: Any, dummy: None) -> None:
+    """Connect by port name (from the port picker), scan, select, capture two lights over real ptys."""
+    from hardware.grbl_emulator import GrblEmulator
+    from hardware.scanner_emulator import ScannerEmulator
+
+    with ScannerEmulator(source, column_period_s=0.001, homing_s=0.02) as semu, \
+            GrblEmulator(rate_mm_s=20000.0, homing_s=0.05) as gemu:
+        semu.register()
+        gemu.register()
+        win = make_window(None, None)
+        win.devices.refresh_button.click()
+        ports = [win.devices.scanner_port.itemText(i) for i in range(win.devices.scanner_port.count())]
+        assert semu.port in ports and gemu.port in ports
+        win.devices.scanner_kind.setCurrentText("serial")
+        win.devices.scanner_port.setEditText(semu.port)
+        win.devices.mover_kind.setCurrentText("serial")
+        win.devices.mover_port.setEditText(gemu.port)
+        win.devices.connect_scanner_button.click()
+        win.devices.connect_mover_button.click()
+        assert not win.notifier.history, win.notifier.history
+        assert semu.port in win.devices.state.text() and gemu.port in win.devices.state.text()
+        wait_job(qtbot, win, "range", win.rig.range_scan)
+        root = win.rig.session.root
+        np.testing.assert_array_equal(Session.open(root).points, source.range_image())
+        with qtbot.waitSignal(win.selection.finished, timeout=TIMEOUT):
+            win.selection.run()
+        chosen = win.selection.lights[:2]
+        wait_job(qtbot, win, "capture", lambda: win.rig.capture(chosen))
+        assert not win.notifier.history, win.notifier.history
+        for light in chosen:
+            np.testing.assert_array_equal(Session.open(root).texture(light), source.texture(light))
+        wait_job(qtbot, win, "move", lambda: win.rig.move_to(chosen[0]))
+        assert win.rig.light == chosen[0]
+        win.rig.close_devices()
