@@ -1,0 +1,339 @@
+"""The geometry of a scan session, shared by reflectance estimation and relighting.
+
+:class:`SessionGeometry` gathers, once, everything that depends only on the
+range scan and the rig:
+
+- the estimated normals (Yokoya-Levine quadratic fit, :mod:`core.normals`);
+- the range mesh (:class:`core.rangemesh.RangeMesh`) and its ray scene;
+- the patches: each quad of four valid neighbouring pixels is one patch
+  (METHOD.md, "Diffuse albedo with interreflections"), with its area,
+  centroid and normal;
+- the patch-to-patch form factors (Malley's method,
+  :func:`core.formfactors.patch_form_factors`), cached on disk in the
+  session folder so that a second estimation and relighting reuse them;
+- small helpers between pixel and patch quantities, and the direct
+  irradiance of a point light at patches, with cast shadows.
+
+Typical use (relighting)::
+
+    geom = SessionGeometry(Session.open(folder))
+    F = geom.form_factors()                        # (P, P) csr, cached in cache/
+    H = geom.patch_irradiance(light_pos_world)     # (P,) direct irradiance
+    B = radiosity.solve(F, geom.to_patches(albedo), irradiance=H[:, None] * ones3)
+    G = geom.to_pixels(radiosity.gather_irradiance(F, B))   # (H, W, 3)
+
+Units: millimetres, and the contract's radiometric units (a point light of
+strength ``I`` at distance ``d`` gives irradiance ``I cos(theta_i) / d^2``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+from collections.abc import Generator
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+
+from core import atomic
+from core.errors import InvalidInput
+from core.formfactors import DEFAULT_RAYS_PER_PATCH, patch_form_factors_job
+from core.normals import quadratic_normals
+from core.progress import Progress, run
+from core.rangemesh import RangeMesh
+from core.raycast import RayScene
+from core.selection import is_periodic
+from core.session import Session
+
+#: file of the form-factor cache, relative to the session folder
+CACHE_FILE = "cache/formfactors.npz"
+#: bump when the patch definition or the estimator changes, so old caches are ignored
+CACHE_VERSION = 1
+#: default seed of the form-factor rays (results are reproducible)
+DEFAULT_SEED = 0
+
+
+class SessionGeometry:
+    """Normals, range mesh, patches and form factors of one session.
+
+    Parameters
+    ----------
+    session : an opened session (its ``range.exr`` is read on first use).
+    normal_window : odd window size of the quadratic normal fit (default 5).
+    rays_per_patch : form-factor rays cast from each patch.
+    seed : seed of the form-factor rays.
+    use_cache : read and write ``cache/formfactors.npz`` in the session folder.
+
+    Attributes (computed on first use, then kept)
+    ---------------------------------------------
+    points : (H, W, 3) float64 mm, world frame; NaN where invalid.
+    valid : (H, W) bool, pixels with a surface point.
+    wrap : bool, columns span 360 degrees (the mesh and windows wrap).
+    normals : (H, W, 3) float64 unit, towards the camera; NaN where no normal.
+    mesh : RangeMesh; ``mesh.quad_pixels`` (P, 4) are the patches' corner pixels.
+    scene : RayScene of the mesh (cast shadows, form factors).
+    patch_pixels : (P, 4) int64 flat pixel indices ``h * W + k`` of each patch's corners.
+    patch_areas : (P,) float64 mm^2.
+    patch_centroids : (P, 3) float64 mm, mean of the four corner points.
+    patch_normals : (P, 3) float64 unit: mean of the corners' estimated
+        normals (the geometric normal where none of them has one), towards the camera.
+    incidence : (H*W, P) csr float64, 1 where a pixel is a corner of a patch.
+    pixel_patch_count : (H, W) int, how many patches share each pixel.
+    """
+
+    def __init__(self, session: Session, *, normal_window: int = 5,
+                 rays_per_patch: int = DEFAULT_RAYS_PER_PATCH, seed: int = DEFAULT_SEED,
+                 use_cache: bool = True):
+        self.session = session
+        self.rig = session.rig
+        self.shape = (session.height, session.width)
+        self.normal_window = int(normal_window)
+        self.rays_per_patch = int(rays_per_patch)
+        self.seed = int(seed)
+        self.use_cache = use_cache
+        self._ff: sp.csr_matrix | None = None
+        #: where the last form factors came from: "computed", "cache" or None
+        self.form_factor_source: str | None = None
+        #: rays cast and seconds spent by the last form-factor computation
+        self.form_factor_rays = 0
+
+    # ------------------------------------------------------------ geometry
+    @cached_property
+    def points(self) -> np.ndarray:
+        return np.asarray(self.session.points, dtype=np.float64)
+
+    @cached_property
+    def valid(self) -> np.ndarray:
+        return self.session.valid
+
+    @cached_property
+    def wrap(self) -> bool:
+        return is_periodic(self.rig)
+
+    @cached_property
+    def camera_world(self) -> np.ndarray:
+        """(W, 3) float64 mm, the camera in every column."""
+        return self.rig.camera_world()
+
+    @cached_property
+    def normals(self) -> np.ndarray:
+        return quadratic_normals(self.points, self.camera_world, self.normal_window, wrap=self.wrap)
+
+    @cached_property
+    def mesh(self) -> RangeMesh:
+        if not np.any(self.valid):
+            raise InvalidInput(f"{self.session.root}: range image has no valid pixel")
+        m = RangeMesh(self.points, self.camera_world, wrap=self.wrap)
+        if m.n_quads == 0:
+            raise InvalidInput(f"{self.session.root}: no four neighbouring valid range pixels, so no patch")
+        return m
+
+    @property
+    def scene(self) -> RayScene:
+        return self.mesh.scene()
+
+    @property
+    def n_patches(self) -> int:
+        return self.mesh.n_quads
+
+    @cached_property
+    def patch_pixels(self) -> np.ndarray:
+        return self.mesh.quad_pixels
+
+    @cached_property
+    def patch_areas(self) -> np.ndarray:
+        return self.mesh.quad_areas()
+
+    @cached_property
+    def patch_centroids(self) -> np.ndarray:
+        return self.points.reshape(-1, 3)[self.patch_pixels].mean(axis=1)
+
+    @cached_property
+    def patch_normals(self) -> np.ndarray:
+        n = self.normals.reshape(-1, 3)[self.patch_pixels]          # (P, 4, 3)
+        s = np.nansum(n, axis=1)
+        norm = np.linalg.norm(s, axis=1)
+        p = self.points.reshape(-1, 3)[self.patch_pixels]
+        geo = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
+        cam = self.camera_world[self.patch_pixels[:, 0] % self.shape[1]]
+        geo *= np.where(np.einsum("ij,ij->i", geo, cam - self.patch_centroids) < 0, -1.0, 1.0)[:, None]
+        use_geo = ~(norm > 1e-6)
+        s[use_geo] = geo[use_geo]
+        return s / np.linalg.norm(s, axis=1, keepdims=True)
+
+    @cached_property
+    def incidence(self) -> sp.csr_matrix:
+        p = self.n_patches
+        h, w = self.shape
+        rows = self.patch_pixels.ravel()
+        cols = np.repeat(np.arange(p), 4)
+        return sp.csr_matrix((np.ones(rows.shape[0]), (rows, cols)), shape=(h * w, p))
+
+    @cached_property
+    def pixel_patch_count(self) -> np.ndarray:
+        return np.asarray(self.incidence.sum(axis=1)).reshape(self.shape).astype(np.int64)
+
+    # ------------------------------------------------ pixels <-> patches
+    def to_patches(self, image: np.ndarray) -> np.ndarray:
+        """Mean of a pixel quantity over each patch's four corners.
+
+        Parameters
+        ----------
+        image : (H, W, ...) per-pixel values (NaN propagates).
+
+        Returns
+        -------
+        (P, ...) float64.
+        """
+        a = np.asarray(image, dtype=np.float64)
+        flat = a.reshape((-1,) + a.shape[2:])
+        return flat[self.patch_pixels].mean(axis=1)
+
+    def to_pixels(self, values: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+        """Mean over the patches sharing each pixel (METHOD.md: per-pixel albedo).
+
+        Parameters
+        ----------
+        values : (P, ...) per-patch values; NaN entries are left out of the mean.
+        weights : optional (P,) non-negative weights (0 leaves a patch out).
+
+        Returns
+        -------
+        (H, W, ...) float64; NaN where no patch (with a finite value) shares the pixel.
+        """
+        v = np.asarray(values, dtype=np.float64)
+        tail = v.shape[1:]
+        v2 = v.reshape(v.shape[0], -1)
+        ok = np.isfinite(v2)
+        wt = np.ones(v.shape[0]) if weights is None else np.asarray(weights, dtype=np.float64)
+        wv = np.where(ok, v2, 0.0) * wt[:, None]
+        num = self.incidence @ wv
+        den = self.incidence @ (ok * wt[:, None])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+        return out.reshape(self.shape + tail)
+
+    # ------------------------------------------------------- irradiance
+    def light_positions(self, light: int) -> np.ndarray:
+        """(W, 3) float64 mm: candidate ``light`` in every column (it moves with the head)."""
+        return self.rig.light_world(light)
+
+    def patch_light_positions(self, light: int) -> np.ndarray:
+        """(P, 3) float64 mm: the one light position each patch's quantities refer to.
+
+        A patch spans two columns, taken with the light at two world
+        positions; its reference position is their mean.
+        """
+        cols = self.patch_pixels % self.shape[1]
+        lw = self.light_positions(light)
+        return 0.5 * (lw[cols[:, 0]] + lw[cols[:, 1]])
+
+    @cached_property
+    def shadow_lift_mm(self) -> float:
+        """Shadow rays start this far along the normal (half the median quad edge)."""
+        return 0.5 * self.mesh.median_edge_mm
+
+    def irradiance(self, points: np.ndarray, normals: np.ndarray, light_pos: np.ndarray,
+                   *, shadows: bool = True) -> np.ndarray:
+        """Direct irradiance ``I max(0, N.L) / d^2`` of point lights, 0 where shadowed.
+
+        Parameters
+        ----------
+        points : (n, 3) mm, surface points.
+        normals : (n, 3) unit normals.
+        light_pos : (n, 3) or (3,) mm, the light seen by each point.
+        shadows : test the segment to the light against the range mesh (keyword only).
+
+        Returns
+        -------
+        (n,) float64, contract irradiance units.
+        """
+        x = np.asarray(points, dtype=np.float64)
+        n = np.asarray(normals, dtype=np.float64)
+        to = np.broadcast_to(np.asarray(light_pos, dtype=np.float64), x.shape) - x
+        d = np.linalg.norm(to, axis=1)
+        ldir = to / d[:, None]
+        cos = np.einsum("ij,ij->i", n, ldir)
+        e = np.where(cos > 0, self.rig.light_intensity * np.maximum(cos, 0.0) / np.square(d), 0.0)
+        if shadows:
+            lit = np.nonzero(e > 0)[0]
+            if lit.size:
+                origin = x[lit] + self.shadow_lift_mm * n[lit]
+                seg = to[lit] - self.shadow_lift_mm * n[lit]
+                dist = np.linalg.norm(seg, axis=1)
+                blocked = self.scene.occluded(origin, seg / dist[:, None], dist)
+                e[lit[blocked]] = 0.0
+        return e
+
+    def patch_irradiance(self, light_pos: np.ndarray, *, shadows: bool = True) -> np.ndarray:
+        """(P,) direct irradiance at each patch centroid from light position(s) (3,) or (P, 3) mm."""
+        return self.irradiance(self.patch_centroids, self.patch_normals, light_pos, shadows=shadows)
+
+    # ---------------------------------------------------- form factors
+    def cache_key(self) -> str:
+        """Hex digest of what the form factors depend on: range.exr bytes, rays, seed, normals window."""
+        h = hashlib.sha256()
+        h.update(self.session.path_of(self.session.manifest["range"]).read_bytes())
+        h.update(f"v{CACHE_VERSION} rays={self.rays_per_patch} seed={self.seed} "
+                 f"w={self.normal_window} wrap={self.wrap}".encode())
+        return h.hexdigest()
+
+    def form_factors_job(self) -> Generator[Progress, None, sp.csr_matrix]:
+        """Job: the (P, P) csr form factors F_ij, from the cache when it matches.
+
+        Yields Progress("form factors", done, total).  Sets
+        :attr:`form_factor_source` to ``"cache"`` or ``"computed"``.
+        """
+        if self._ff is not None:
+            return self._ff
+        path = self.session.root / CACHE_FILE
+        key = self.cache_key() if self.use_cache else ""
+        if self.use_cache and path.is_file():
+            F = _read_cache(path, key, self.n_patches)
+            if F is not None:
+                self._ff = F
+                self.form_factor_source = "cache"
+                yield Progress("form factors", 1, 1)
+                return F
+        face_patch = self.mesh.face_quad
+        F = yield from patch_form_factors_job(self.scene, face_patch, self.n_patches, self.rays_per_patch,
+                                              np.random.default_rng(self.seed),
+                                              patch_normals=self.patch_normals)
+        self.form_factor_rays = self.rays_per_patch * int(np.count_nonzero(self.patch_areas > 0))
+        self._ff = F
+        self.form_factor_source = "computed"
+        if self.use_cache:
+            try:
+                _write_cache(path, key, F)
+            except OSError:
+                pass  # a read-only session still estimates; it just does not cache
+        return F
+
+    def form_factors(self) -> sp.csr_matrix:
+        """The form factors (blocking; see :meth:`form_factors_job`)."""
+        return run(self.form_factors_job())
+
+    def close(self) -> None:
+        """Release the ray scene."""
+        if "mesh" in self.__dict__:
+            self.mesh.close()
+
+
+def _write_cache(path, key: str, F: sp.csr_matrix) -> None:
+    buf = io.BytesIO()
+    F = F.tocsr()
+    np.savez(buf, key=np.array(key), shape=np.array(F.shape), data=F.data.astype(np.float32),
+             indices=F.indices, indptr=F.indptr)
+    atomic.write_bytes(path, buf.getvalue())
+
+
+def _read_cache(path, key: str, n: int) -> sp.csr_matrix | None:
+    """The cached matrix if its key matches, else None (a stale or corrupt cache is ignored)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) != key or tuple(z["shape"]) != (n, n):
+                return None
+            return sp.csr_matrix((z["data"].astype(np.float64), z["indices"], z["indptr"]), shape=(n, n))
+    except (OSError, ValueError, KeyError):
+        return None
