@@ -120,7 +120,7 @@ def test_cancel_aborts_the_revolution_and_keeps_a_valid_session(tmp_path, source
 
 def test_sigkill_leaves_a_resumable_session(tmp_path) -> None:
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "reflectscan", "scan", "--scanner", "sim:sphere", "--size", "32x16",
+    cmd = [sys.executable, "-m", "reflectscan", "scan", "--scanner", "sim:vase", "--size", "32x16",
            "--lights", "3,10,27,40", "--column-period", "0.01", "--out", str(out)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -142,7 +142,7 @@ def test_sigkill_leaves_a_resumable_session(tmp_path) -> None:
     assert Session.open(out).lights == [3, 10, 27, 40]
     # the resumed session equals the simulator's own images, bit for bit
     from hardware.sim_devices import make_column_source
-    src = make_column_source("sphere", (32, 16), seed=0)
+    src = make_column_source("vase", (32, 16), seed=0)
     done = Session.open(out)
     assert np.array_equal(_bits(done.points), _bits(src.range_image()))
     for light in done.lights:

@@ -54,7 +54,7 @@ def test_emulate_rejects_a_bad_fault_plan(env) -> None:
 
 def test_emulate_scanner_serves_the_simulator_until_sigint(env) -> None:
     from hardware.scanner_serial import SerialScanner
-    proc = _cli("emulate", "scanner", "--object", "sphere", "--size", "16x8", "--column-period", "0",
+    proc = _cli("emulate", "scanner", "--object", "vase", "--size", "16x8", "--column-period", "0",
                 "--homing", "0.01", env=env)
     try:
         port = proc.stdout.readline().strip()

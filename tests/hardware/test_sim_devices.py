@@ -104,7 +104,7 @@ def test_sim_scanner_abort(source) -> None:
 
 
 def test_simulator_through_the_serial_emulator_equals_in_process(scanner_emulator, serial_scanner) -> None:
-    src = make_column_source("sphere", (32, 16), seed=4, noise=0.001)
+    src = make_column_source("vase", (32, 16), seed=4, noise=0.001)
     sim = SimScanner(src)
     try:
         sim.home().wait(1.0)
@@ -116,6 +116,6 @@ def test_simulator_through_the_serial_emulator_equals_in_process(scanner_emulato
     sc.home().wait(1.0)
     got_range = sc.range_revolution().wait(5.0)
     got_tex = sc.texture_revolution(27).wait(5.0)
-    assert np.isfinite(got_range).any() and np.isnan(got_range).any()   # a sphere: hits and misses
+    assert np.isfinite(got_range).any() and np.isnan(got_range).any()   # hits and misses
     assert np.array_equal(_bits(got_range), _bits(want_range))
     assert np.array_equal(_bits(got_tex), _bits(want_tex))
