@@ -62,7 +62,7 @@ class SimOptions:
     range_noise: float = 0.0
     seed: int = 0
     interreflection: bool = True
-    radiosity_tol: float = 1e-3
+    radiosity_tol: float = 3e-3
     triangle_rays: int = 64
     vertex_rays: int = 256
     angle_samples: int | None = None
@@ -202,7 +202,10 @@ class Simulator:
             vn = self.obj.vertex_normals[vi]
             f_vt = formfactors.gather(self.scene, self.obj.vertices[vi] + OFFSET_MM * vn, vn,
                                       self.options.vertex_rays, rng)
-            self.__dict__["_ff"] = (f_tt, f_vt)
+            # only triangles that a used vertex or a receiving triangle sees matter
+            recv = np.nonzero(np.diff(f_tt.indptr) > 0)[0]
+            rel = np.union1d(np.union1d(recv, np.unique(f_tt[recv].indices)), np.unique(f_vt.indices))
+            self.__dict__["_ff"] = (f_tt[rel][:, rel].tocsr(), f_vt[:, rel].tocsr(), rel)
             yield Progress("form factors", 2, 2)
         return self.__dict__["_ff"]
 
@@ -211,20 +214,27 @@ class Simulator:
         a0 = float(self.rig.column_angles_deg[0])
         return a0 + np.arange(n) * 360.0 / n
 
-    def triangle_irradiance(self, light: int, angles_deg: np.ndarray) -> np.ndarray:
+    def triangle_irradiance(self, light: int, angles_deg: np.ndarray, tris: np.ndarray | None = None) -> np.ndarray:
         """Direct irradiance at triangle centroids for the light at the given head angles.
+
+        Parameters
+        ----------
+        tris : (T',) triangle indices (default: all).
 
         Returns
         -------
-        (T, A) float64, contract units (I cos / d^2, 0 where shadowed or behind).
+        (T', A) float64, contract units (I cos / d^2, 0 where shadowed or behind).
         """
         from core.rig import rotation_y
+        if tris is None:
+            tris = np.arange(len(self.obj.faces))
         pos = rotation_y(np.deg2rad(angles_deg)) @ self.rig.lights_head[light]   # (A, 3)
-        cent = self.obj.vertices[self.obj.faces].mean(1) + OFFSET_MM * self.fnormals
+        fn = self.fnormals[tris]
+        cent = self.obj.vertices[self.obj.faces[tris]].mean(1) + OFFSET_MM * fn
         to = pos[None, :, :] - cent[:, None, :]
         dist = np.linalg.norm(to, axis=-1)
         ldir = to / dist[..., None]
-        cos = np.einsum("tj,taj->ta", self.fnormals, ldir)
+        cos = np.einsum("tj,taj->ta", fn, ldir)
         e = np.where(cos > 0, self.rig.light_intensity * cos / dist ** 2, 0.0)
         lit = np.nonzero(e.ravel() > 0)[0]
         occ = self.scene.occluded(np.repeat(cent, len(angles_deg), 0)[lit], ldir.reshape(-1, 3)[lit],
@@ -240,12 +250,15 @@ class Simulator:
         -------
         (H, W, 3) float64, contract units (0 where invalid).
         """
-        f_tt, f_vt = yield from self.form_factors()
+        f_tt, f_vt, rel = yield from self.form_factors()
+        if len(rel) == 0:          # a convex object sees nothing of itself
+            yield Progress(f"interreflection light {light:02d}", 1, 1)
+            return np.zeros((self.height, self.width, 3))
         angles = self._angle_grid()
-        e = self.triangle_irradiance(light, angles)                 # (T, A)
-        rho = self._triangle_material                               # (T, 3)
+        e = self.triangle_irradiance(light, angles, rel)            # (T', A)
+        rho = self._triangle_material[rel]                          # (T', 3)
         b = _solve_open(f_tt, rho, e, self.options.radiosity_tol)
-        g_vert = (f_vt @ b.reshape(b.shape[0], -1)).reshape(-1, len(angles), 3)  # (Vused, A, 3)
+        g_vert = (f_vt @ b.reshape(len(rel), -1)).reshape(-1, len(angles), 3)  # (Vused, A, 3)
         # interpolate angle samples to columns, periodically
         n_a = len(angles)
         pos = ((self.rig.column_angles_deg - angles[0]) % 360.0) / (360.0 / n_a)
@@ -354,7 +367,7 @@ def _solve_open(f: "sp.csr_matrix", rho: np.ndarray, e: np.ndarray, tol: float) 
     b_fixed = b.copy()
     b_fixed[~fixed] = 0.0
     emission = b[recv] + rho_r * (f_r @ b_fixed.reshape(t, -1)).reshape(len(recv), a, 3)
-    b[recv] = radiosity.solve(f_r[:, recv], rho_r[:, 0, :], emission=emission, tol=tol, max_iter=200,
+    b[recv] = radiosity.solve(f_r[:, recv], rho_r[:, 0, :], emission=emission, tol=tol, max_iter=500,
                               method="jacobi")
     return b
 
