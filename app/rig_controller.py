@@ -333,6 +333,7 @@ class RigController(QObject):
         self.resumable.emit("")
         log.info("range scan written: %s", session.root / "range.exr")
         self.session_changed.emit(session)
+        self.devices_changed.emit()
 
     def capture(self, lights: Sequence[int]) -> None:
         """Capture a texture for each of ``lights`` missing from the session (kind ``"capture"``).
@@ -361,6 +362,7 @@ class RigController(QObject):
         self.resumable.emit("")
         log.info("captured; the session holds lights %s", session.lights)
         self.session_changed.emit(session)
+        self.devices_changed.emit()
         self.captured.emit(session)
 
     def _failed(self, kind: str, exc: BaseException) -> None:

@@ -72,13 +72,14 @@ class SceneView(QWidget):
             sig.connect(self._markers_changed)
         self._closed = False
         self.update_markers()
-        self.plotter.view_vector((0.6, 0.35, 1.0), viewup=(0.0, 1.0, 0.0))
+        self.plotter.view_vector((1.0, 0.45, 0.35), viewup=(0.0, 1.0, 0.0))
         self.plotter.reset_camera()
 
     # -------------------------------------------------------------- mesh
     def _scan_updated(self, k: int) -> None:
         if k < 0:
             self.update_mesh()
+            self.fit_view()
         elif not self._timer.isActive():
             self._timer.start()
 
@@ -104,6 +105,13 @@ class SceneView(QWidget):
             self.plotter.add_mesh(poly, name="range", color=[c / 255 for c in MESH], smooth_shading=False,
                                   render=False)
         self.plotter.render()
+
+    def fit_view(self) -> None:
+        """Look at the object from the side, the light panel at the edge of the view."""
+        if not self._closed:
+            self.plotter.view_vector((1.0, 0.45, 0.35), viewup=(0.0, 1.0, 0.0))
+            self.plotter.reset_camera()
+            self.plotter.render()
 
     # ----------------------------------------------------------- markers
     def _markers_changed(self, *_: object) -> None:

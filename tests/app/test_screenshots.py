@@ -1,0 +1,64 @@
+"""Screenshots of the 3-D view and the coverage panel in a real window on (X)vfb.
+
+They must show the mesh and the markers (counted by colour), and are written
+to docs/images/ for the README and docs/gui.md.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hardware.sim_devices import SimMover, SimScanner
+
+IMAGES = Path(__file__).resolve().parents[2] / "docs" / "images"
+
+
+def near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> int:
+    """Pixels within ``tol`` of colour ``rgb``."""
+    return int(np.count_nonzero(np.all(np.abs(img[..., :3].astype(int) - rgb) <= tol, axis=-1)))
+
+
+@pytest.mark.gui
+def test_screenshots_show_mesh_and_markers(qtbot: Any, make_window: Any, source: Any) -> None:
+    from app.view3d import BACKGROUND, CAMERA, CANDIDATE, SELECTED
+    from core.imageio import write_png
+
+    win = make_window(SimScanner(source), SimMover(source.rig))
+    win.resize(1280, 860)
+    shot0 = win.view.plotter.screenshot(return_img=True)
+    assert near(shot0, SELECTED) == 0                      # nothing selected yet
+    with qtbot.waitSignal(win.jobs.running, timeout=20000, check_params_cb=lambda k, on: k == "range" and not on):
+        win.rig.range_scan()
+    with qtbot.waitSignal(win.selection.finished, timeout=20000):
+        win.selection.run()
+    qtbot.wait(250)                                        # the coalesced marker redraw
+    shot = win.view.plotter.screenshot(return_img=True)
+    h, w, _ = shot.shape
+    background = near(shot, BACKGROUND, 3)
+    assert background < 0.97 * h * w, "the 3-D view is blank"
+    n_sel, n_cand = near(shot, SELECTED), near(shot, CANDIDATE)
+    assert n_sel > 20 * len(win.selection.lights) * 0.5, n_sel   # each selected marker ~ a 16 px disc
+    assert n_cand > 20, n_cand
+    # the mesh: shaded, neither background nor a marker colour, more than the markers cover
+    img = shot[..., :3].astype(int)
+    warm = (img[..., 0] > img[..., 2] + 25) & (img[..., 1] > img[..., 2]) & (img[..., 0] > 60)
+    mesh_px = int(np.count_nonzero(warm)) - n_sel
+    assert mesh_px > 500, mesh_px                           # the duck's shaded mesh (MESH is a warm beige)
+    assert near(shot, CAMERA) > 0
+    IMAGES.mkdir(parents=True, exist_ok=True)
+    write_png(IMAGES / "view3d.png", np.ascontiguousarray(shot[..., :3]))
+
+    cov = win.docks["coverage"].widget().grab().toImage()
+    from PySide6.QtGui import QImage
+    cov = cov.convertToFormat(QImage.Format.Format_RGB888)
+    arr = np.frombuffer(cov.constBits(), np.uint8).reshape(cov.height(), cov.bytesPerLine())[:, :3 * cov.width()]
+    arr = arr.reshape(cov.height(), cov.width(), 3)
+    from core.coverage_plots import COLOURS
+    assert near(arr, COLOURS["selected"], 30) > 50         # the live curves are drawn
+    assert near(arr, COLOURS["greedy"], 30) > 50           # the all-candidate reference
+    write_png(IMAGES / "coverage.png", np.ascontiguousarray(arr))
+    win.grab().save(str(IMAGES / "window.png"))
