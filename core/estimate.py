@@ -1,0 +1,306 @@
+"""The whole reflectance estimation of a session, as one job.
+
+Stages (each yields :class:`core.progress.Progress` and is timed):
+
+1. ``classification``: P_diff / P_spec / P_none of every captured pixel
+   (:mod:`core.classify`).
+2. ``form factors``: patch-to-patch, cached in the session folder
+   (:class:`core.geometry.SessionGeometry`); skipped by ``conventional``.
+3. ``diffuse``: per-pixel albedo (:mod:`core.diffuse`).
+4. ``specular residuals``: for P_spec observations, ``S = value - diffuse``
+   with the diffuse prediction ``(I / d^2)(rho / pi) cos theta_i`` plus
+   ``(rho / pi) G``, G the irradiance gathered from the rest of the object
+   under that texture's light (a radiosity solve with the estimated albedo,
+   every patch lit from its own columns' light position).
+5. ``specular fit``: Ks and sigma per pixel (:func:`core.specular.fit_specular`).
+6. ``interpolation``: window, then row scan (:func:`core.interpolation.fill_specular`).
+7. ``writing``: ``results/`` as a whole, atomically: everything goes into a
+   hidden sibling folder that is renamed into place at the end, so an error
+   or Ctrl-C never leaves partial files.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Generator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core import imageio, radiosity
+from core.classify import Classification, classify
+from core.diffuse import (COMBINES, METHODS, SRC_CONVENTIONAL, SRC_PATCH, DiffuseResult, estimate_diffuse,
+                          light_geometry)
+from core.errors import InvalidInput
+from core.geometry import SessionGeometry
+from core.interpolation import fill_specular
+from core.measurability import TH1_DEG, TH2_DEG
+from core.progress import Progress
+from core.session import RGB, Session
+from core.specular import fit_specular
+
+#: folder names a results folder may not take
+RESERVED = {"textures", "ground_truth", "cache", "selection"}
+PREVIEWS = ("albedo.png", "specular.png", "roughness.png", "status.png")
+
+
+@dataclass
+class Estimation:
+    """What :func:`estimate_job` computed and wrote.
+
+    Attributes
+    ----------
+    folder : the written results folder.
+    albedo, specular : (H, W, 3) float64; roughness (H, W) float64 radians.
+    status : (H, W) uint8 specular status codes of the contract.
+    summary : the content of ``estimation.json``.
+    diffuse : the diffuse stage's full result.
+    """
+
+    folder: Path
+    albedo: np.ndarray
+    specular: np.ndarray
+    roughness: np.ndarray
+    status: np.ndarray
+    summary: dict[str, Any]
+    diffuse: DiffuseResult | None = field(default=None, repr=False)
+
+
+def check_results_name(name: str) -> str:
+    """A results folder name: one plain path component, not a reserved folder."""
+    if (not name or name in (".", "..") or "/" in name or "\\" in name or name.startswith(".")
+            or name in RESERVED):
+        raise InvalidInput(f"results folder name {name!r} is not allowed: give one plain folder name "
+                           f"(not starting with '.', not one of {', '.join(sorted(RESERVED))})")
+    return name
+
+
+def session_lights(session: Session) -> list[int]:
+    """Lights to use: the selection's (each must be captured), else every captured texture."""
+    sel = session.selection()
+    captured = session.lights
+    if sel is None:
+        lights = captured
+    else:
+        lights = sorted({int(x) for x in sel["lights"]})
+        missing = [x for x in lights if x not in captured]
+        if missing:
+            raise InvalidInput(f"{session.root / 'selection.json'}: light(s) {missing} selected but not captured "
+                               f"(captured: {captured or 'none'}); capture them or edit the selection")
+    if not lights:
+        raise InvalidInput(f"{session.root}: no captured texture to estimate from")
+    return lights
+
+
+class _Timer:
+    def __init__(self) -> None:
+        self.times: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def stage(self, name: str):
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.times[name] = self.times.get(name, 0.0) + time.perf_counter() - t
+
+
+def estimate_job(session: Session, method: str = "radiosity", results: str = "results", *,
+                 th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, combine: str = "brightest",
+                 rays_per_patch: int | None = None, seed: int = 0, use_cache: bool = True, w: int = 5,
+                 geometry: SessionGeometry | None = None) -> Generator[Progress, None, Estimation]:
+    """Job: estimate albedo, Ks and sigma of a session and write ``results``.
+
+    Parameters
+    ----------
+    session : an opened session.
+    method : ``radiosity`` (the paper), ``conventional`` (no interreflection) or ``refined``.
+    results : name of the results folder inside the session.
+    th1_deg, th2_deg : classification thresholds.
+    combine : which diffuse observation a patch uses (:mod:`core.diffuse`).
+    rays_per_patch, seed, use_cache : form factors (:class:`SessionGeometry`).
+    w : interpolation window (pixels).
+    geometry : reuse an existing :class:`SessionGeometry` (its settings win).
+
+    Raises
+    ------
+    InvalidInput / InvalidSession for bad input, before anything is written.
+    """
+    if method not in METHODS:
+        raise InvalidInput(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
+    if combine not in COMBINES:
+        raise InvalidInput(f"unknown combine {combine!r}: use one of {', '.join(COMBINES)}")
+    check_results_name(results)
+    t_start = time.perf_counter()
+    timer = _Timer()
+    lights = session_lights(session)
+    kw = {} if rays_per_patch is None else {"rays_per_patch": rays_per_patch}
+    geom = geometry or SessionGeometry(session, seed=seed, use_cache=use_cache, **kw)
+    tmp = _make_temp(session.root, results)
+    try:
+        with timer.stage("classification"):
+            textures = np.stack([session.texture(light) for light in lights])
+            cls = yield from classify(geom, lights, textures, th1_deg, th2_deg)
+        F = None
+        if method != "conventional":
+            with timer.stage("form factors"):
+                F = yield from geom.form_factors_job()
+        with timer.stage("diffuse"):
+            diff = yield from estimate_diffuse(geom, cls, textures, F, method, combine=combine)
+        with timer.stage("specular residuals"):
+            S, theta, d, cos_r, usable = _residuals(geom, cls, textures, diff, F)
+            yield Progress("specular residuals", 1, 1)
+        with timer.stage("specular fit"):
+            ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
+            yield Progress("specular fit", 1, 1)
+        with timer.stage("interpolation"):
+            h, wd = geom.shape
+            ks_img = np.full((h * wd, 3), np.nan)
+            sig_img = np.full(h * wd, np.nan)
+            est = np.zeros(h * wd, bool)
+            idx = np.flatnonzero(geom.valid)
+            ks_img[idx], sig_img[idx], est[idx] = ks_n, sig_n, ok_n
+            ks, sigma, status = fill_specular(ks_img.reshape(h, wd, 3), sig_img.reshape(h, wd),
+                                              est.reshape(h, wd), geom.valid, w)
+            yield Progress("interpolation", 1, 1)
+        with timer.stage("writing"):
+            albedo = diff.albedo
+            summary = _summary(session, method, combine, lights, cls, diff, status, geom, F, timer,
+                               th1_deg, th2_deg, w)
+            summary["timings_s"]["total"] = round(time.perf_counter() - t_start, 4)
+            _write_folder(tmp, albedo, ks, sigma, status, summary, geom.valid)
+            yield Progress("writing", 1, 2)
+            final = _publish(tmp, session.root / results)
+            tmp = None
+            yield Progress("writing", 2, 2)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+        if geometry is None:
+            geom.close()
+    summary["timings_s"]["writing"] = round(timer.times["writing"], 4)
+    return Estimation(final, albedo, ks, sigma, status, summary, diff)
+
+
+def _make_temp(root: Path, results: str) -> Path:
+    """The hidden sibling folder the results are written into (checks the session is writable)."""
+    try:
+        return Path(tempfile.mkdtemp(prefix=f".tmp-{results}-", dir=root))
+    except OSError as e:
+        raise InvalidInput(f"{root}: cannot write the results folder here ({e.strerror or e})") from None
+
+
+def _publish(tmp: Path, final: Path) -> Path:
+    """Rename ``tmp`` to ``final``, replacing an older results folder."""
+    old = None
+    try:
+        if final.exists():
+            old = final.with_name(f".old-{final.name}-{os.getpid()}")
+            os.replace(final, old)
+        os.replace(tmp, final)
+    except OSError as e:
+        if old is not None and not final.exists():
+            os.replace(old, final)
+        raise InvalidInput(f"{final}: cannot put the results in place ({e.strerror or e})") from None
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def _residuals(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F):
+    """Specular residuals of every light for every surface pixel: S (k, n, 3), theta, d, cos_r, usable (k, n)."""
+    idx = np.flatnonzero(geom.valid)
+    k = textures.shape[0]
+    n = idx.shape[0]
+    rho_px = np.nan_to_num(diff.albedo.reshape(-1, 3)[idx])
+    rho_patch = np.clip(np.nan_to_num(diff.patch_albedo), 0.0, 1.0)
+    view = geom.rig.view_vectors(geom.points).reshape(-1, 3)[idx]
+    nrm = geom.normals.reshape(-1, 3)[idx]
+    cos_r = np.einsum("ij,ij->i", nrm, view)
+    S = np.zeros((k, n, 3))
+    theta = np.deg2rad(cls.theta_deg.reshape(k, -1)[:, idx].astype(np.float64))
+    d = np.empty((k, n))
+    usable = cls.specular.reshape(k, -1)[:, idx]
+    for i, light in enumerate(cls.lights):
+        lg = light_geometry(geom, light, cls.shadowed[i])
+        d[i] = lg.d.ravel()[idx]
+        if not usable[i].any():
+            continue
+        pred = rho_px / np.pi * lg.h.ravel()[idx, None]
+        if F is not None:
+            h_patch = geom.to_patches(lg.h)
+            B = radiosity.solve(F, rho_patch, irradiance=np.repeat(h_patch[:, None], 3, axis=1), tol=1e-4)
+            G = np.nan_to_num(geom.to_pixels(radiosity.gather_irradiance(F, B))).reshape(-1, 3)[idx]
+            pred = pred + rho_px / np.pi * G
+        S[i] = textures[i].reshape(-1, 3)[idx] - pred
+    return S, theta, d, np.repeat(cos_r[None], k, axis=0), usable
+
+
+def _ratio(a: int, n: int) -> float:
+    return round(a / n, 6) if n else 0.0
+
+
+def _summary(session, method, combine, lights, cls, diff, status, geom, F, timer, th1, th2, w) -> dict[str, Any]:
+    n = int(geom.valid.sum())
+    src = diff.source[geom.valid]
+    counts = {s: int(np.count_nonzero(status == code)) for s, code in
+              (("estimated", 1), ("window", 2), ("row_scan", 3), ("not_estimated", 4))}
+    out: dict[str, Any] = {
+        "method": method,
+        "combine": combine,
+        "lights": lights,
+        "thresholds": {"th1_deg": th1, "th2_deg": th2},
+        "interpolation_window": w,
+        "pixels": n,
+        "coverage": {
+            "diffuse_ratio": _ratio(int(np.count_nonzero(src != 0)), n),
+            "albedo_from_patches_ratio": _ratio(int(np.count_nonzero(src == SRC_PATCH)), n),
+            "albedo_conventional_fallback_ratio": _ratio(int(np.count_nonzero(src == SRC_CONVENTIONAL)), n),
+            "specular_ratio": _ratio(counts["estimated"], n),
+            "specular_filled_ratio": _ratio(counts["estimated"] + counts["window"] + counts["row_scan"], n),
+        },
+        "counts": {**cls.counts(), "specular_status": counts,
+                   "albedo_not_estimated": int(np.count_nonzero(src == 0))},
+        "timings_s": {k: round(v, 4) for k, v in timer.times.items()},
+    }
+    if F is not None:
+        out["form_factors"] = {"patches": int(F.shape[0]), "entries": int(F.nnz),
+                               "rays_per_patch": geom.rays_per_patch, "source": geom.form_factor_source,
+                               "converted_entries": diff.entries}
+    if method == "refined":
+        out["refined_iterations"] = diff.iterations
+    return out
+
+
+def _preview(img: np.ndarray, valid: np.ndarray, scale: float) -> np.ndarray:
+    """8-bit sRGB-like preview (gamma 1/2.2) of a linear map divided by ``scale``; black off the surface."""
+    a = np.nan_to_num(np.asarray(img, np.float64) / scale)
+    a = np.clip(a, 0.0, 1.0) ** (1 / 2.2)
+    out = np.round(255 * a).astype(np.uint8)
+    out[~valid] = 0
+    return out
+
+
+STATUS_COLOURS = np.array([[0, 0, 0], [40, 200, 60], [240, 200, 40], [240, 120, 30], [200, 30, 30]], np.uint8)
+
+
+def _write_folder(folder: Path, albedo, ks, sigma, status, summary, valid) -> None:
+    imageio.write_exr(folder / "albedo.exr", albedo, RGB)
+    imageio.write_exr(folder / "specular.exr", ks, RGB)
+    imageio.write_exr(folder / "roughness.exr", sigma, ("Y",))
+    imageio.write_png(folder / "specular_status.png", status.astype(np.uint8))
+    (folder / "estimation.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    prev = folder / "preview"
+    prev.mkdir()
+    imageio.write_png(prev / "albedo.png", _preview(albedo, valid, 1.0))
+    ks_scale = float(np.nanpercentile(ks, 99)) if np.isfinite(ks).any() else 1.0
+    imageio.write_png(prev / "specular.png", _preview(ks, valid, ks_scale if ks_scale > 0 else 1.0))
+    imageio.write_png(prev / "roughness.png", _preview(sigma, valid, 0.5))
+    imageio.write_png(prev / "status.png", STATUS_COLOURS[np.clip(status, 0, 4)])

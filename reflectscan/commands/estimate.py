@@ -1,0 +1,46 @@
+"""``reflectscan estimate DIR``: albedo, Ks and roughness from the captured textures."""
+
+from __future__ import annotations
+
+import argparse
+
+from core.diffuse import COMBINES, METHODS
+from core.estimate import estimate_job
+from core.measurability import TH1_DEG, TH2_DEG
+from core.progress import run as run_job
+from core.session import Session
+from reflectscan.progress import StderrProgress
+
+NAME = "estimate"
+HELP = "estimate diffuse albedo (with interreflections), specular reflectance and roughness"
+ORDER = 60
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("session", metavar="DIR", help="scan session folder with range scan and textures")
+    p.add_argument("--method", choices=METHODS, default="radiosity",
+                   help="diffuse estimate: the paper's radiosity form (default), conventional "
+                        "(no interreflections) or refined (iterated to a fixed point)")
+    p.add_argument("--results", default="results", metavar="NAME",
+                   help="results folder inside the session (default 'results')")
+    p.add_argument("--combine", choices=COMBINES, default="brightest",
+                   help="which diffuse observation each patch uses (default brightest)")
+    p.add_argument("--th1", type=float, default=TH1_DEG, metavar="DEG", help=f"diffuse-only threshold (default {TH1_DEG:g})")
+    p.add_argument("--th2", type=float, default=TH2_DEG, metavar="DEG", help=f"strong-specular threshold (default {TH2_DEG:g})")
+
+
+def run(args: argparse.Namespace) -> int:
+    session = Session.open(args.session)
+    result = run_job(estimate_job(session, args.method, args.results, th1_deg=args.th1, th2_deg=args.th2,
+                                  combine=args.combine), StderrProgress())
+    s = result.summary
+    cov = s["coverage"]
+    print(f"method {s['method']}, {len(s['lights'])} light(s): {s['lights']}")
+    print(f"albedo: {100 * cov['diffuse_ratio']:.2f}% of {s['pixels']} pixels "
+          f"({100 * cov['albedo_from_patches_ratio']:.2f}% from patches)")
+    st = s["counts"]["specular_status"]
+    print(f"specular: {100 * cov['specular_ratio']:.2f}% estimated, window {st['window']}, "
+          f"row scan {st['row_scan']}, not estimated {st['not_estimated']}")
+    print("timings: " + ", ".join(f"{k} {v:.2f}s" for k, v in s["timings_s"].items()))
+    print(f"wrote {result.folder}")
+    return 0
