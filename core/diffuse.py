@@ -301,7 +301,7 @@ def _ratio(b_self: np.ndarray, h_self: np.ndarray, gathered: np.ndarray) -> np.n
 
 def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
                      F: sp.csr_matrix | None, method: str = "radiosity", *, combine: str = "brightest",
-                     neighbours: str = "nearest", tol: float = 1e-4, max_iter: int = 30) -> Generator[Progress, None, DiffuseResult]:
+                     neighbours: str = "nearest", sharp: bool = True, tol: float = 1e-4, max_iter: int = 30) -> Generator[Progress, None, DiffuseResult]:
     """Job: per-pixel diffuse albedo.
 
     Parameters
@@ -313,6 +313,13 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     method : ``radiosity`` (the paper's eq. 6 with eq. 7 conversions),
         ``conventional`` or ``refined``.
     combine : ``least-specular`` or ``median`` (see the module docstring).
+    neighbours : ``nearest``: each neighbour's B_j comes from the captured
+        texture whose light position, when j was observed, is nearest p_i
+        (eq. 7 then converts least); ``same``: from patch i's own texture.
+    sharp : evaluate eq. 6 per corner pixel with the pixel's own B and H and
+        the patch's gathered irradiance, then average over the patches
+        sharing the pixel (keeps albedo detail finer than a patch); False
+        averages the patches' R_i as the paper does.
     tol, max_iter : stop the refinement when no albedo changes by more than
         ``tol`` in a sweep, or after ``max_iter`` sweeps.
 
@@ -346,22 +353,27 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
         rows_of = [np.nonzero(usable[i])[0] for i in range(k)]
     terms: list[_LightTerms] = []
     est = np.full((k, P, 3), np.nan)
+    gath = np.full((k, P, 3), np.nan)
     entries = 0
     for i, light in enumerate(cls.lights):
         rows = rows_of[i]
         if rows.size:
             t = _light_terms(geom, F, i, light, rows, b_obs, h_obs, trusted, positions, neighbours)
             entries += t.h_new.shape[0]
-            est[i, rows] = _ratio(t.b_self, t.h_self, _paper_gather(t, b_obs, h_obs))
+            gath[i, rows] = _paper_gather(t, b_obs, h_obs)
+            est[i, rows] = _ratio(t.b_self, t.h_self, gath[i, rows])
             terms.append(t)
         yield Progress("diffuse", i + 1, k + 1)
     score_p = np.where(usable, score, -np.inf)
     patch = _combine(est, score_p, combine)
     iterations = 0
     if method == "refined":
-        patch, iterations = _refine(terms, est, score_p, combine, patch, geom.to_patches(conv),
+        patch, iterations = _refine(terms, est, gath, score_p, combine, patch, geom.to_patches(conv),
                                     b_obs, h_obs, trusted, tol, max_iter)
-    albedo = geom.to_pixels(patch)
+    if sharp:
+        albedo, patch = _sharp(geom, textures, lg, gath, score_p, combine)
+    else:
+        albedo = geom.to_pixels(patch)
     src = np.where(np.isfinite(albedo).all(-1), SRC_PATCH, SRC_NONE).astype(np.uint8)
     fill = (src == SRC_NONE) & np.isfinite(conv).all(-1)
     albedo[fill] = conv[fill]
@@ -397,7 +409,7 @@ def refined_gather(t: _LightTerms, rho: np.ndarray, b_obs: np.ndarray, h_obs: np
     return _row_sums(t, t.f_sub.data[:, None] * np.maximum(base + rho[j] * t.h_new[:, None], 0.0))
 
 
-def _refine(terms: list[_LightTerms], est0: np.ndarray, score_p: np.ndarray, combine: str,
+def _refine(terms: list[_LightTerms], est0: np.ndarray, gath: np.ndarray, score_p: np.ndarray, combine: str,
             patch: np.ndarray, fallback: np.ndarray, b_obs: np.ndarray, h_obs: np.ndarray,
             trusted: np.ndarray, tol: float, max_iter: int) -> tuple[np.ndarray, int]:
     """Fixed point of ``rho_i = B_i / (H_i + G_i(rho))`` with :func:`refined_gather`."""
@@ -407,10 +419,42 @@ def _refine(terms: list[_LightTerms], est0: np.ndarray, score_p: np.ndarray, com
         rho = _fill_rho(patch, fallback)
         for t in terms:
             i = t.light_index
-            est[i, t.rows] = _ratio(t.b_self, t.h_self, refined_gather(t, rho, b_obs, h_obs, trusted))
+            gath[i, t.rows] = refined_gather(t, rho, b_obs, h_obs, trusted)
+            est[i, t.rows] = _ratio(t.b_self, t.h_self, gath[i, t.rows])
         new = _combine(est, score_p, combine)
         change = float(np.nanmax(np.abs(new - patch), initial=0.0)) if np.isfinite(new).any() else 0.0
         patch = new
         if change <= tol:
             break
     return patch, it
+
+
+def _sharp(geom: SessionGeometry, textures: np.ndarray, lg: list[LightGeometry], gath: np.ndarray,
+           score_p: np.ndarray, combine: str) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 6 per (patch, corner): ``pi v_x / (h_x + G_i)``, combined over lights, averaged per pixel.
+
+    Returns
+    -------
+    albedo : (H, W, 3); patch : (P, 3), the mean of each patch's corner values.
+    """
+    k, P = gath.shape[:2]
+    pp = geom.patch_pixels.ravel()                                  # (P*4,)
+    vals = np.full((k, P * 4, 3), np.nan)
+    for i in range(k):
+        g = np.repeat(gath[i], 4, axis=0)                           # (P*4, 3)
+        ok = np.isfinite(g).all(-1)
+        v = textures[i].reshape(-1, 3)[pp[ok]]
+        den = lg[i].h.ravel()[pp[ok], None] + g[ok]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            vals[i, ok] = np.where(den > 0, np.pi * v / den, np.nan)
+    corner = _combine(vals, np.repeat(score_p, 4, axis=1), combine)  # (P*4, 3)
+    patch = corner.reshape(P, 4, 3).mean(axis=1)
+    okc = np.isfinite(corner).all(-1)
+    h, w = geom.shape
+    num = np.zeros((h * w, 3))
+    for c in range(3):
+        num[:, c] = np.bincount(pp[okc], weights=corner[okc, c], minlength=h * w)
+    den = np.bincount(pp[okc], minlength=h * w).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        albedo = np.where(den[:, None] > 0, num / np.where(den > 0, den, 1.0)[:, None], np.nan)
+    return albedo.reshape(h, w, 3), patch

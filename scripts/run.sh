@@ -34,7 +34,7 @@ echo "run: reflectscan simulate duck --out $OUT --size $SIZE --lights 0,5,27,33"
 "$RS" simulate duck --out "$OUT" --size "$SIZE" --lights 0,5,27,33
 echo "run: reflectscan info $OUT" >&2
 "$RS" info "$OUT"
-for step in select estimate; do
+for step in estimate select; do
   if has "$step"; then
     echo "run: reflectscan $step $OUT" >&2
     "$RS" "$step" "$OUT"

@@ -1,0 +1,87 @@
+"""``reflectscan estimate`` and ``reflectscan compare`` end to end, and their bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from core import imageio
+from core.simsession import simulate_session
+from reflectscan.cli import main
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    s = simulate_session(tmp_path_factory.mktemp("cli") / "s", "sphere", size=(64, 32), lights=[26, 29, 33])
+    return s.root
+
+
+def _copy(session, tmp_path):
+    dst = tmp_path / "s"
+    shutil.copytree(session, dst)
+    return dst
+
+
+def test_estimate_then_compare(session, tmp_path, capsys):
+    d = _copy(session, tmp_path)
+    assert main(["estimate", str(d)]) == 0
+    assert main(["estimate", str(d), "--method", "conventional", "--results", "conv"]) == 0
+    assert (d / "results" / "albedo.exr").is_file() and (d / "conv" / "albedo.exr").is_file()
+    capsys.readouterr()
+    assert main(["compare", str(d), "results", "conv"]) == 0
+    out = capsys.readouterr().out
+    assert "median" in out
+    diff = imageio.read_channels(d / "compare_results_conv.exr", ("Y",))[..., 0]
+    a = imageio.read_channels(d / "results" / "albedo.exr", ("R", "G", "B"))
+    b = imageio.read_channels(d / "conv" / "albedo.exr", ("R", "G", "B"))
+    np.testing.assert_allclose(diff, np.abs(a - b).sum(-1), rtol=1e-5, equal_nan=True)
+
+
+def _rc(capsys, argv):
+    rc = main(argv)
+    return rc, capsys.readouterr().err
+
+
+def test_selection_naming_uncaptured_light(session, tmp_path, capsys):
+    d = _copy(session, tmp_path)
+    (d / "selection.json").write_text(json.dumps({"lights": [26, 40]}))
+    rc, err = _rc(capsys, ["estimate", str(d)])
+    assert rc == 2 and "40" in err and "not captured" in err
+    assert not (d / "results").exists() and not [p for p in d.iterdir() if p.name.startswith(".tmp-")]
+
+
+def test_missing_texture_file(session, tmp_path, capsys):
+    d = _copy(session, tmp_path)
+    (d / "textures" / "light_29.exr").unlink()
+    rc, err = _rc(capsys, ["estimate", str(d)])
+    assert rc == 2 and "light_29" in err
+    assert not (d / "results").exists()
+
+
+def test_all_nan_texture(session, tmp_path, capsys):
+    d = _copy(session, tmp_path)
+    imageio.write_exr(d / "textures" / "light_33.exr", np.full((32, 64, 3), np.nan), ("R", "G", "B"))
+    rc, err = _rc(capsys, ["estimate", str(d)])
+    assert rc == 2 and "light_33" in err
+    assert not (d / "results").exists() and not [p for p in d.iterdir() if p.name.startswith(".tmp-")]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_results_not_writable(session, tmp_path, capsys):
+    d = _copy(session, tmp_path)
+    d.chmod(0o555)
+    try:
+        rc, err = _rc(capsys, ["estimate", str(d)])
+    finally:
+        d.chmod(0o755)
+    assert rc == 2 and "cannot write" in err
+
+
+def test_results_name_refused(session, tmp_path, capsys):
+    d = _copy(session, tmp_path)
+    rc, err = _rc(capsys, ["estimate", str(d), "--results", "../elsewhere"])
+    assert rc == 2 and "not allowed" in err
