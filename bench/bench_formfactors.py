@@ -7,7 +7,8 @@ per pixel, one patch per quad of four neighbouring pixels, two triangles per
 quad (about 260k triangles).  Printed:
 
 - raw embree: ``RayScene.first_hit`` on (a) random rays in the bounding box
-  and (b) exactly the rays the form-factor stage casts, in big batches;
+  and (b) exactly the rays the form-factor stage casts (all of them, generated
+  untimed, cast in 1 M-ray batches, only the embree calls timed);
 - the whole matrix: ``patch_form_factors`` wall time and its rays per second,
   as a share of (b);
 - the time for one radiosity solve with 12 light positions at once.
@@ -58,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--height", type=int, default=256)
     p.add_argument("--rays", type=int, default=DEFAULT_RAYS_PER_PATCH, help="rays per patch")
     p.add_argument("--lights", type=int, default=12, help="light positions solved at once")
+    p.add_argument("--repeat", type=int, default=3, help="interleaved repeats (best is kept)")
     a = p.parse_args(argv)
 
     v, f, fp, P = vfold_range_mesh(a.width, a.height)
@@ -67,34 +69,47 @@ def main(argv: list[str] | None = None) -> int:
           f"{a.rays} rays/patch = {n_rays / 1e6:.1f} M rays, {os.cpu_count()} cores")
 
     rng = np.random.default_rng(0)
-    # (a) random rays in the bounding box
-    m = min(n_rays, 8_000_000)
+    m = min(n_rays, 4_000_000)
     lo, hi = v.min(0), v.max(0)
-    org = lo + rng.random((m, 3)) * (hi - lo)
-    d = rng.normal(size=(m, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    scene.first_hit(org[:1000], d[:1000])
-    t = time.perf_counter()
-    h = scene.first_hit(org, d)
-    raw_random = m / (time.perf_counter() - t)
-    print(f"raw embree, random rays in the box:     {raw_random / 1e6:6.2f} M rays/s "
-          f"({h.hit.mean():.0%} hit)")
-    # (b) the form-factor stage's own rays, cast in big batches
+    org_a = lo + rng.random((m, 3)) * (hi - lo)
+    d_a = rng.normal(size=(m, 3))
+    d_a /= np.linalg.norm(d_a, axis=1, keepdims=True)
     sampler = _PatchSampler(scene, fp, P, None)
-    patches = np.arange(min(P, m // a.rays))
-    org, d, _ = sampler.rays(patches, a.rays, rng)
-    t = time.perf_counter()
-    h = scene.first_hit(org, d)
-    raw_ff = org.shape[0] / (time.perf_counter() - t)
-    print(f"raw embree, the form-factor rays:       {raw_ff / 1e6:6.2f} M rays/s ({h.hit.mean():.0%} hit)")
-    del org, d, h
+    per = max(1, 1_000_000 // a.rays)
 
-    t = time.perf_counter()
-    F = patch_form_factors(scene, fp, P, a.rays, np.random.default_rng(1))
-    dt = time.perf_counter() - t
-    rate = n_rays / dt
+    def raw_ff_rays() -> tuple[float, float]:
+        """All the form-factor rays, generated untimed in 1 M-ray batches, only first_hit timed."""
+        spent, hits = 0.0, 0
+        for s in range(0, P, per):
+            o, d, _ = sampler.rays(np.arange(s, min(P, s + per)), a.rays, rng)
+            t = time.perf_counter()
+            h = scene.first_hit(o, d)
+            spent += time.perf_counter() - t
+            hits += int(h.hit.sum())
+        return n_rays / spent, hits / n_rays
+
+    scene.first_hit(org_a[:1000], d_a[:1000])
+    best = {"a": 0.0, "b": 0.0, "ff": 0.0}
+    hit = {}
+    F = None
+    # interleaved repeats, best of each: other work on the machine hurts all three alike
+    for rep in range(a.repeat):
+        t = time.perf_counter()
+        h = scene.first_hit(org_a, d_a)
+        best["a"] = max(best["a"], m / (time.perf_counter() - t))
+        hit["a"] = h.hit.mean()
+        rate_b, hit["b"] = raw_ff_rays()
+        best["b"] = max(best["b"], rate_b)
+        t = time.perf_counter()
+        F = patch_form_factors(scene, fp, P, a.rays, np.random.default_rng(1))
+        dt = time.perf_counter() - t
+        best["ff"] = max(best["ff"], n_rays / dt)
+        print(f"  run {rep + 1}: whole matrix {dt:.2f} s", flush=True)
+    print(f"raw embree, random rays in the box:     {best['a'] / 1e6:6.2f} M rays/s ({hit['a']:.0%} hit)")
+    print(f"raw embree, the form-factor rays:       {best['b'] / 1e6:6.2f} M rays/s ({hit['b']:.0%} hit)")
+    rate = best["ff"]
     print(f"patch_form_factors, whole matrix:       {rate / 1e6:6.2f} M rays/s = "
-          f"{rate / raw_ff:.0%} of raw (b), {rate / raw_random:.0%} of raw (a); {dt:.2f} s")
+          f"{rate / best['b']:.0%} of raw (b), {rate / best['a']:.0%} of raw (a); best {n_rays / rate:.2f} s")
     mb = (F.data.nbytes + F.indices.nbytes + F.indptr.nbytes) / 2**20
     rows = np.asarray(F.sum(axis=1)).ravel()
     print(f"matrix: {F.nnz / 1e6:.1f} M entries ({F.nnz / P:.0f} per row), {mb:.0f} MB, "
