@@ -3,7 +3,8 @@
 # with a sample object.
 #  - With a display ($DISPLAY) and the window built (app/main.py): the window.
 #  - Otherwise: the headless pipeline, as far as its commands exist
-#    (simulate -> info -> select -> estimate), into out/demo.
+#    (simulate the range scan, select lights, capture them, estimate,
+#    relight, export), into out/demo.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -30,17 +31,24 @@ if ! has simulate; then
   exit 0
 fi
 
-echo "run: reflectscan simulate duck --out $OUT --size $SIZE --lights 0,5,27,33" >&2
-"$RS" simulate duck --out "$OUT" --size "$SIZE" --lights 0,5,27,33
-echo "run: reflectscan info $OUT" >&2
-"$RS" info "$OUT"
-for step in estimate select; do
-  if has "$step"; then
-    echo "run: reflectscan $step $OUT" >&2
-    "$RS" "$step" "$OUT"
-  else
-    echo "run: the '$step' command is not built yet; stopping after the steps above" >&2
-    break
+run() { echo "run: reflectscan $*" >&2; "$RS" "$@"; }
+
+# range scan and ground truth, then the light selection from the range alone,
+# then one texture revolution per selected light on the simulated rig
+run simulate duck --out "$OUT" --size "$SIZE" --lights none
+run select "$OUT"
+run scan --scanner sim:duck --mover sim --size "$SIZE" --out "$OUT" --resume --lights auto
+run info "$OUT"
+if has estimate; then
+  run estimate "$OUT"
+  if has render; then
+    run render "$OUT" --light 0,0,200 --view front --out "$OUT/relit_front.png"
   fi
-done
+  if has export; then
+    run export "$OUT" --format glb --out "$OUT/export/duck.glb"
+    run export "$OUT" --format obj --out "$OUT/export/duck.obj"
+  fi
+else
+  echo "run: the 'estimate' command is not built yet; stopping after the steps above" >&2
+fi
 echo "run: the session and its results are in $OUT/: $(cd "$OUT" && ls -m)"
