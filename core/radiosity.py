@@ -70,7 +70,7 @@ def _as_columns(x: np.ndarray, n: int, name: str) -> tuple[np.ndarray, tuple[int
     a = np.asarray(x, dtype=np.float64)
     if a.ndim < 1 or a.shape[0] != n:
         raise InvalidInput(f"{name} must have one row per patch ({n}); got shape {a.shape}")
-    return a.reshape(n, -1), a.shape
+    return a.reshape(n, int(np.prod(a.shape[1:], dtype=np.int64))), a.shape
 
 
 def _reflectance_columns(reflectance: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -88,7 +88,7 @@ def _reflectance_columns(reflectance: np.ndarray, shape: tuple[int, ...]) -> np.
     except ValueError:
         raise InvalidInput(f"reflectance of shape {np.shape(reflectance)} does not fit a right-hand "
                            f"side of shape {shape}") from None
-    return np.ascontiguousarray(r).reshape(n, -1)
+    return np.ascontiguousarray(r).reshape(n, int(np.prod(shape[1:], dtype=np.int64)))
 
 
 def _check_matrix(F, n: int | None = None) -> sp.csr_matrix:
@@ -203,7 +203,7 @@ def gather_irradiance(F, B: np.ndarray) -> np.ndarray:
     """
     b = np.asarray(B, dtype=np.float64)
     F = _check_matrix(F, b.shape[0])
-    X = b.reshape(b.shape[0], -1)
+    X = b.reshape(b.shape[0], int(np.prod(b.shape[1:], dtype=np.int64)))
     if F.nnz * X.shape[1] < _PARALLEL_MIN_FLOPS:
         return np.asarray(F @ X).reshape(b.shape)
     with ThreadPoolExecutor(_workers()) as pool:

@@ -245,6 +245,12 @@ def test_seeded_results_are_reproducible_and_entries_are_ray_shares():
     assert np.asarray(a.sum(axis=1)).max() <= 1.0
 
 
+def test_patches_without_area_or_triangles_give_empty_rows():
+    scene = RayScene(np.eye(3), np.array([[0, 1, 2]]))
+    F = patch_form_factors(scene, np.array([-1]), 2, 16, np.random.default_rng(0))
+    assert F.shape == (2, 2) and F.nnz == 0
+
+
 def test_bad_face_patch_is_refused():
     scene, fp, P, _ = combine(grid((0, 0, 0), (1, 0, 0), (0, 1, 0), 2, 2))
     with pytest.raises(InvalidInput, match="face_patch"):

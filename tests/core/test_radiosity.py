@@ -206,3 +206,7 @@ def test_shapes_are_checked():
     with pytest.raises(InvalidInput, match="square"):
         gather_irradiance(sp.csr_matrix(np.ones((2, 3))), np.ones(2))
     assert gather_irradiance(F, np.ones((2, 4, 3))).shape == (2, 4, 3)
+    # no patches at all, and patches that exchange nothing (B = E after one sweep)
+    assert solve(sp.csr_matrix((0, 0)), np.zeros((0, 3)), np.zeros((0, 3))).shape == (0, 3)
+    np.testing.assert_array_equal(solve(sp.csr_matrix((3, 3)), np.full(3, 0.5), np.ones((3, 2, 3))),
+                                  np.ones((3, 2, 3)))
