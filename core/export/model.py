@@ -1,0 +1,79 @@
+"""What every mesh exporter writes: the atlas mesh, vertex normals and the filled maps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import InvalidInput
+from core.export.maps import ExportMaps
+from core.export.texture import AtlasMesh, atlas_mesh
+from core.rangemesh import RangeMesh
+from core.session import Session
+
+
+@dataclass
+class ExportModel:
+    """A textured model ready to write.
+
+    Attributes
+    ----------
+    atlas : positions (mm), UVs and faces (seam vertices duplicated).
+    normals : (V', 3) float64 unit vertex normals (estimated; towards the scan camera).
+    maps : the filled parameter maps.
+    name : object name (for material names).
+    """
+
+    atlas: AtlasMesh
+    normals: np.ndarray
+    maps: ExportMaps
+    name: str
+
+    def vertex_values(self, image: np.ndarray) -> np.ndarray:
+        """(V', C) values of an (H, W, C) or (H, W) map at each vertex's pixel."""
+        a = np.asarray(image)
+        flat = a.reshape(a.shape[0] * a.shape[1], -1)
+        return flat[self.atlas.pixel]
+
+
+def build_model(session: Session, results: str = "results", *, normals: np.ndarray | None = None,
+                mesh: RangeMesh | None = None) -> ExportModel:
+    """The model of a session's range mesh and its ``results`` maps.
+
+    Raises
+    ------
+    InvalidInput when there are no maps or no surface mesh.
+    """
+    from core.relight import session_geometry
+    maps = ExportMaps.from_session(session, results)
+    if mesh is None or normals is None:
+        g = session_geometry(session)
+        mesh, normals = g.mesh, g.normals
+    atlas = atlas_mesh(mesh)
+    n = np.asarray(normals, dtype=np.float64).reshape(-1, 3)[atlas.pixel]
+    bad = ~np.isfinite(n).all(axis=1)
+    n[bad] = 0.0
+    if atlas.faces.shape[0] == 0:
+        raise InvalidInput(f"{session.root}: the range image holds no surface mesh to export")
+    obj = session.manifest.get("object")
+    name = str(obj.get("name", "object")) if isinstance(obj, dict) else "object"
+    return ExportModel(atlas, n, maps, name)
+
+
+def check_output(path: str | Path, suffix: str) -> Path:
+    """The output path, its folder created; :class:`InvalidInput` if it cannot be written."""
+    p = Path(path)
+    if p.suffix.lower() != suffix:
+        raise InvalidInput(f"{p}: the output file must end in {suffix}")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InvalidInput(f"{p.parent}: cannot create the output folder ({e.strerror})") from None
+    if p.is_dir():
+        raise InvalidInput(f"{p}: is a folder, not a file")
+    import os
+    if not os.access(p.parent, os.W_OK):
+        raise InvalidInput(f"{p.parent}: the output folder is not writable")
+    return p

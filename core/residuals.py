@@ -1,0 +1,200 @@
+"""Re-render residuals: every captured texture predicted from the maps, and what is left.
+
+Each texture ``l`` was taken with the light moving with the head, so column
+``k`` was lit from ``R(phi_k) p_l`` and seen from ``R(phi_k) c``
+(``docs/session_format.md``).  The prediction uses the relighting model of
+:mod:`core.relight` (the model the estimation inverts) under exactly these
+positions:
+
+- direct term: per pixel, its own column's light and camera, with cast
+  shadows on the range mesh;
+- interreflection: the radiosity ``B = rho (H + F B)`` is solved for the
+  light at ``angle_samples`` head angles (one right-hand side each) and the
+  interreflected irradiance ``G`` is interpolated periodically in angle to
+  every column, as the simulator does.  With ``angle_samples >= W`` every
+  column gets its own solve.
+
+Residual = captured - predicted per pixel and channel.  Per light,
+``rmse = sqrt(mean(residual^2))`` over surface pixels with an estimate and
+channels, and ``relative = rmse / sqrt(mean(captured^2))`` over the same.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core import atomic, imageio
+from core.progress import Progress
+from core.relight import Relighter
+from core.rig import Rig, rotation_y
+from core.session import RGB, Session
+
+#: head angles at which the interreflection is solved by default (at most W)
+DEFAULT_ANGLE_SAMPLES = 32
+#: sub-folder of the results folder holding the residual maps
+FOLDER = "residuals"
+
+
+def _vertex_columns(relighter: Relighter) -> np.ndarray:
+    return relighter.mesh.pixel_of_vertex % relighter.mesh.shape[1]
+
+
+def indirect_per_column(relighter: Relighter, rig: Rig, light: int, angle_samples: int | None = None,
+                        *, tol: float = 1e-4) -> np.ndarray:
+    """Interreflected irradiance G at every vertex, the light where it was for the vertex's column.
+
+    Parameters
+    ----------
+    angle_samples : head angles solved (evenly over the turn, starting at the
+        first column); None for :data:`DEFAULT_ANGLE_SAMPLES`, capped at W.
+        With W or more, the columns' own angles are used.
+
+    Returns
+    -------
+    (V, 3) float64, contract irradiance units.
+    """
+    w = rig.width
+    a = min(int(angle_samples or DEFAULT_ANGLE_SAMPLES), w)
+    col = _vertex_columns(relighter)
+    p_head = rig.lights_head[int(light)]
+    if a >= w:
+        pos = rig.light_world(light)                                       # (W, 3)
+        h = np.stack([relighter.irradiance(p) for p in pos], axis=1)       # (V, W)
+        g = relighter.indirect(h, tol=tol)                                 # (V, W, 3)
+        return g[np.arange(col.shape[0]), col]
+    a0 = float(rig.column_angles_deg[0])
+    angles = a0 + np.arange(a) * 360.0 / a
+    pos = rotation_y(np.deg2rad(angles)) @ p_head                          # (A, 3)
+    h = np.stack([relighter.irradiance(p) for p in pos], axis=1)           # (V, A)
+    g = relighter.indirect(h, tol=tol)                                     # (V, A, 3)
+    t = ((rig.column_angles_deg[col] - a0) % 360.0) / (360.0 / a)
+    i0 = np.floor(t).astype(np.int64) % a
+    i1 = (i0 + 1) % a
+    f = (t - np.floor(t))[:, None]
+    v = np.arange(col.shape[0])
+    return (1.0 - f) * g[v, i0] + f * g[v, i1]
+
+
+def predict_texture(relighter: Relighter, rig: Rig, light: int, *, interreflection: bool = True,
+                    angle_samples: int | None = None) -> np.ndarray:
+    """The texture of candidate ``light`` as the maps predict it.
+
+    Returns
+    -------
+    (H, W, 3) float64 linear values; NaN where there is no range vertex.
+    """
+    col = _vertex_columns(relighter)
+    lpos = rig.light_world(light)[col]
+    eye = rig.camera_world()[col]
+    val = relighter.shade(lpos, eye, interreflection=False)
+    if interreflection:
+        g = indirect_per_column(relighter, rig, light, angle_samples)
+        val = val + relighter.rho / np.pi * g
+    h, w = relighter.mesh.shape
+    out = np.full((h * w, 3), np.nan)
+    out[relighter.mesh.pixel_of_vertex] = val
+    return out.reshape(h, w, 3)
+
+
+@dataclass
+class LightResidual:
+    """Residual of one captured texture.
+
+    Attributes
+    ----------
+    light : candidate index.
+    residual : (H, W, 3) float32 captured - predicted; NaN where not compared.
+    rmse, relative : see the module docstring.
+    mean_abs : mean |residual| over compared pixels and channels.
+    pixels : number of compared pixels.
+    """
+
+    light: int
+    residual: np.ndarray
+    rmse: float
+    relative: float
+    mean_abs: float
+    pixels: int
+
+    def to_json(self) -> dict[str, Any]:
+        return {"light": self.light, "rmse": self.rmse, "relative_rmse": self.relative,
+                "mean_abs": self.mean_abs, "pixels": self.pixels,
+                "file": f"{FOLDER}/light_{self.light:02d}.exr"}
+
+
+def compare(captured: np.ndarray, predicted: np.ndarray, estimated: np.ndarray, light: int) -> LightResidual:
+    """Residual of one texture over the ``estimated`` (H, W) pixels where both images are finite."""
+    ok = estimated & np.isfinite(captured).all(-1) & np.isfinite(predicted).all(-1)
+    res = np.full(captured.shape, np.nan, np.float32)
+    r = captured[ok].astype(np.float64) - predicted[ok]
+    res[ok] = r
+    n = int(ok.sum())
+    if n == 0:
+        return LightResidual(int(light), res, float("nan"), float("nan"), float("nan"), 0)
+    rmse = float(np.sqrt(np.mean(r ** 2)))
+    ref = float(np.sqrt(np.mean(captured[ok].astype(np.float64) ** 2)))
+    return LightResidual(int(light), res, rmse, rmse / ref if ref > 0 else float("inf"),
+                         float(np.mean(np.abs(r))), n)
+
+
+@dataclass
+class Residuals:
+    """Residuals of every captured texture of a session."""
+
+    results: str
+    lights: list[LightResidual] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        rel = [x.relative for x in self.lights if x.pixels]
+        return {"results": self.results, "model": "torrance-sparrow direct + diffuse radiosity interreflection",
+                "lights": [x.to_json() for x in self.lights],
+                "median_relative_rmse": float(np.median(rel)) if rel else None}
+
+
+def estimated_pixels(session: Session, results: str) -> np.ndarray:
+    """(H, W) bool: surface pixels whose albedo is estimated (finite)."""
+    alb = session.maps(results).albedo
+    if alb is None:
+        return np.zeros((session.height, session.width), bool)
+    return session.valid & np.isfinite(alb).all(-1)
+
+
+def session_residuals(session: Session, results: str = "results", lights: Sequence[int] | None = None, *,
+                      relighter: Relighter | None = None, interreflection: bool = True,
+                      angle_samples: int | None = None) -> Generator[Progress, None, Residuals]:
+    """Job: predict and compare every captured texture (or ``lights``).
+
+    Yields
+    ------
+    Progress("residuals", done, total).
+    """
+    rl = relighter or Relighter.from_session(session, results)
+    lights = list(session.lights if lights is None else lights)
+    est = estimated_pixels(session, results)
+    out = Residuals(results)
+    yield Progress("residuals", 0, len(lights))
+    for i, light in enumerate(lights):
+        pred = predict_texture(rl, session.rig, light, interreflection=interreflection,
+                               angle_samples=angle_samples)
+        out.lights.append(compare(session.texture(light), pred, est, light))
+        yield Progress("residuals", i + 1, len(lights))
+    return out
+
+
+def write_residuals(session: Session, res: Residuals) -> list[Path]:
+    """Write ``<results>/residuals/light_NN.exr`` (R, G, B) and ``<results>/residuals.json``."""
+    folder = session.root / res.results
+    paths = []
+    for x in res.lights:
+        p = folder / FOLDER / f"light_{x.light:02d}.exr"
+        p.parent.mkdir(parents=True, exist_ok=True)
+        imageio.write_exr(p, x.residual, RGB)
+        paths.append(p)
+    summary = folder / "residuals.json"
+    atomic.write_json(summary, res.to_json())
+    return paths + [summary]

@@ -1,0 +1,79 @@
+"""``reflectscan render DIR --light X,Y,Z --out FILE.png``: relight the object from its maps."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from core import imageio
+from core.errors import InvalidInput
+from core.relight import Relighter, parse_view, render, view_camera
+from core.session import Session
+
+NAME = "render"
+HELP = "render the object from its parameter maps under a virtual point light"
+ORDER = 60
+
+
+def parse_light(text: str) -> np.ndarray:
+    """``'X,Y,Z'`` in mm -> (3,) float."""
+    try:
+        v = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        v = np.zeros(0)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise InvalidInput(f"--light must be X,Y,Z in mm relative to the object centre, e.g. 0,0,200; got {text!r}")
+    return v
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise InvalidInput(f"--size must be WxH, e.g. 512x512, got {text!r}") from None
+    if not (8 <= w <= 8192 and 8 <= h <= 8192):
+        raise InvalidInput(f"--size {text}: width and height must be in 8..8192")
+    return w, h
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("session", metavar="DIR", help="scan session folder with estimated maps")
+    p.add_argument("--light", required=True, metavar="X,Y,Z",
+                   help="light position, mm, in the viewer's frame centred on the object (the paper: 0,0,200)")
+    p.add_argument("--view", default="front", metavar="front|left|right|DEG",
+                   help="turn the object about its vertical axis (default front)")
+    p.add_argument("--size", default="512x512", metavar="WxH", help="image size (default 512x512)")
+    p.add_argument("--no-interreflection", action="store_true", help="direct light only")
+    p.add_argument("--no-shadows", action="store_true", help="no cast shadows")
+    p.add_argument("--results", default="results", metavar="NAME", help="maps folder (default results)")
+    p.add_argument("--exposure", type=float, default=None, metavar="K",
+                   help="scale linear values by K before sRGB encoding (default: auto)")
+    p.add_argument("--out", required=True, metavar="FILE.png", help="image to write (.png, or .exr for linear values)")
+
+
+def run(args: argparse.Namespace) -> int:
+    light = parse_light(args.light)
+    parse_view(args.view)
+    size = parse_size(args.size)
+    out = Path(args.out)
+    if out.suffix.lower() not in (".png", ".exr"):
+        raise InvalidInput(f"{out}: --out must end in .png or .exr")
+    if out.parent and not out.parent.exists():
+        raise InvalidInput(f"{out.parent}: the output folder does not exist")
+    session = Session.open(args.session)
+    rl = Relighter.from_session(session, args.results)
+    camera, light_world = view_camera(rl, args.view, light, size)
+    img = render(rl, camera, light_world, shadows=not args.no_shadows, interreflection=not args.no_interreflection)
+    try:
+        if out.suffix.lower() == ".exr":
+            imageio.write_exr(out, img.image, ("R", "G", "B"))
+        else:
+            imageio.write_png(out, img.to_uint8(args.exposure))
+    except OSError as e:
+        raise InvalidInput(f"{out}: cannot write the image ({e})") from None
+    print(f"wrote {out} ({size[0]}x{size[1]}, view {args.view}, light at {light_world.round(1).tolist()} mm world, "
+          f"{img.mask.mean() * 100:.1f} % object)", file=sys.stderr)
+    return 0

@@ -1,0 +1,41 @@
+"""``reflectscan residuals DIR``: predict every captured texture from the maps and compare."""
+
+from __future__ import annotations
+
+import argparse
+
+from core.progress import run as run_job
+from core.relight import Relighter
+from core.residuals import DEFAULT_ANGLE_SAMPLES, session_residuals, write_residuals
+from core.errors import InvalidInput
+from core.session import Session
+from reflectscan.progress import StderrProgress
+
+NAME = "residuals"
+HELP = "re-render every captured texture from the maps; write residual maps and print RMSE per light"
+ORDER = 62
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("session", metavar="DIR", help="scan session folder with textures and estimated maps")
+    p.add_argument("--results", default="results", metavar="NAME", help="maps folder (default results)")
+    p.add_argument("--no-interreflection", action="store_true", help="predict the direct term only")
+    p.add_argument("--angle-samples", type=int, default=DEFAULT_ANGLE_SAMPLES, metavar="N",
+                   help=f"head angles at which the interreflection is solved (default {DEFAULT_ANGLE_SAMPLES})")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.angle_samples < 1:
+        raise InvalidInput("--angle-samples must be at least 1")
+    session = Session.open(args.session)
+    if not session.lights:
+        raise InvalidInput(f"{session.root}: no captured texture to compare with")
+    rl = Relighter.from_session(session, args.results)
+    res = run_job(session_residuals(session, args.results, relighter=rl, interreflection=not args.no_interreflection,
+                                    angle_samples=args.angle_samples), StderrProgress())
+    print(f"{'light':>5}  {'rmse':>10}  {'relative':>8}  {'pixels':>7}")
+    for x in res.lights:
+        print(f"{x.light:>5}  {x.rmse:>10.4g}  {100 * x.relative:>7.2f}%  {x.pixels:>7}")
+    files = write_residuals(session, res)
+    print(f"wrote {len(files) - 1} residual maps in {session.root / args.results / 'residuals'} and {files[-1]}")
+    return 0
