@@ -62,7 +62,7 @@ class SimOptions:
     range_noise: float = 0.0
     seed: int = 0
     interreflection: bool = True
-    radiosity_tol: float = 3e-3
+    radiosity_tol: float = 1e-2
     triangle_rays: int = 64
     vertex_rays: int = 256
     angle_samples: int | None = None
