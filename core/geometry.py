@@ -49,7 +49,7 @@ from core.session import Session
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
 #: bump when the patch definition or the estimator changes, so old caches are ignored
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 #: default seed of the form-factor rays (results are reproducible)
 DEFAULT_SEED = 0
 
@@ -61,6 +61,8 @@ class SessionGeometry:
     ----------
     session : an opened session (its ``range.exr`` is read on first use).
     normal_window : odd window size of the quadratic normal fit (default 5).
+    crease_aware : sharp normals at creases (``quadratic_normals(crease_aware=True)``):
+        a pixel near a fold takes the best-fitting window on its own side.
     rays_per_patch : form-factor rays cast from each patch.
     seed : seed of the form-factor rays.
     use_cache : read and write ``cache/formfactors.npz`` in the session folder.
@@ -76,19 +78,22 @@ class SessionGeometry:
     patch_pixels : (P, 4) int64 flat pixel indices ``h * W + k`` of each patch's corners.
     patch_areas : (P,) float64 mm^2.
     patch_centroids : (P, 3) float64 mm, mean of the four corner points.
-    patch_normals : (P, 3) float64 unit: mean of the corners' estimated
-        normals (the geometric normal where none of them has one), towards the camera.
+    patch_normals : (P, 3) float64 unit: the quad's own plane normal (cross product
+        of its diagonals, from its four range points: exact on planar faces, the
+        normal at the quad's centre to second order on curved ones), towards the
+        camera; the mean of the corners' estimated normals where the quad is degenerate.
     incidence : (H*W, P) csr float64, 1 where a pixel is a corner of a patch.
     pixel_patch_count : (H, W) int, how many patches share each pixel.
     """
 
     def __init__(self, session: Session, *, normal_window: int = 5,
                  rays_per_patch: int = DEFAULT_RAYS_PER_PATCH, seed: int = DEFAULT_SEED,
-                 use_cache: bool = True):
+                 use_cache: bool = True, crease_aware: bool = True):
         self.session = session
         self.rig = session.rig
         self.shape = (session.height, session.width)
         self.normal_window = int(normal_window)
+        self.crease_aware = bool(crease_aware)
         self.rays_per_patch = int(rays_per_patch)
         self.seed = int(seed)
         self.use_cache = use_cache
@@ -118,7 +123,8 @@ class SessionGeometry:
 
     @cached_property
     def normals(self) -> np.ndarray:
-        return quadratic_normals(self.points, self.camera_world, self.normal_window, wrap=self.wrap)
+        return quadratic_normals(self.points, self.camera_world, self.normal_window, wrap=self.wrap,
+                                 crease_aware=self.crease_aware)
 
     @cached_property
     def mesh(self) -> RangeMesh:
@@ -151,16 +157,15 @@ class SessionGeometry:
 
     @cached_property
     def patch_normals(self) -> np.ndarray:
-        n = self.normals.reshape(-1, 3)[self.patch_pixels]          # (P, 4, 3)
-        s = np.nansum(n, axis=1)
-        norm = np.linalg.norm(s, axis=1)
-        p = self.points.reshape(-1, 3)[self.patch_pixels]
+        p = self.points.reshape(-1, 3)[self.patch_pixels]           # (P, 4, 3)
         geo = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
+        norm = np.linalg.norm(geo, axis=1)
+        mean = np.nansum(self.normals.reshape(-1, 3)[self.patch_pixels], axis=1)
+        bad = ~(norm > 1e-9 * np.square(self.mesh.median_edge_mm))
+        geo[bad] = mean[bad]
         cam = self.camera_world[self.patch_pixels[:, 0] % self.shape[1]]
         geo *= np.where(np.einsum("ij,ij->i", geo, cam - self.patch_centroids) < 0, -1.0, 1.0)[:, None]
-        use_geo = ~(norm > 1e-6)
-        s[use_geo] = geo[use_geo]
-        return s / np.linalg.norm(s, axis=1, keepdims=True)
+        return geo / np.linalg.norm(geo, axis=1, keepdims=True)
 
     @cached_property
     def incidence(self) -> sp.csr_matrix:
@@ -276,7 +281,7 @@ class SessionGeometry:
         h = hashlib.sha256()
         h.update(self.session.path_of(self.session.manifest["range"]).read_bytes())
         h.update(f"v{CACHE_VERSION} rays={self.rays_per_patch} seed={self.seed} "
-                 f"w={self.normal_window} wrap={self.wrap}".encode())
+                 f"w={self.normal_window} crease={self.crease_aware} wrap={self.wrap}".encode())
         return h.hexdigest()
 
     def form_factors_job(self) -> Generator[Progress, None, sp.csr_matrix]:

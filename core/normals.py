@@ -12,6 +12,10 @@ share one normal-equation matrix, so their derivatives are two fixed linear
 filters; the few pixels with missing neighbours get their own small 6x6
 systems, solved in one batched call (a plane fit where the quadratic is not
 determined).
+
+``crease_aware=True`` keeps the normals sharp at creases: a pixel whose
+centred window straddles a fold takes the quadratic of a neighbouring window
+that lies on one side (the one that fits best, if clearly better).
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import numpy as np
 
 #: systems with a larger condition number fall back to a plane fit, then to invalid
 _MAX_COND = 1e8
+#: crease-aware normals use an off-centre window only where its residual is below this share of the centred one's
+CREASE_RATIO = 0.3
 #: neighbours farther than this many pixel pitches per pixel of offset are another surface
 MAX_JUMP = 4.0
 
@@ -74,7 +80,7 @@ def pixel_pitch(points: np.ndarray, *, wrap: bool = True) -> float:
 
 def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
                       min_valid: int | None = None, *, wrap: bool = True,
-                      max_jump: float | None = MAX_JUMP) -> np.ndarray:
+                      max_jump: float | None = MAX_JUMP, crease_aware: bool = False) -> np.ndarray:
     """Yokoya-Levine normals of a range image.
 
     Parameters
@@ -89,6 +95,15 @@ def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
         than ``max_jump * r`` median pixel pitches from the centre point lies
         across a range discontinuity (another surface) and is skipped; None
         keeps every valid neighbour.
+    crease_aware : among the ``w x w`` windows that contain the pixel (its
+        own and those of its neighbours), use the quadratic of the one with
+        the smallest mean squared fit residual, differentiated at the pixel.
+        Near a crease (a discontinuity of the first derivative) the centred
+        window straddles it and no quadratic fits; a window on one side
+        does, so the pixel gets its own face's normal instead of a blend.
+        An off-centre window wins only where its mean squared residual is
+        below ``CREASE_RATIO`` (0.3) times the centred one's, so on smooth
+        noisy surfaces the centred fit (the least noisy) is kept.
 
     Returns
     -------
@@ -118,32 +133,78 @@ def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
     count = ok.sum(axis=2)
     rel = np.where(ok[..., None], rel, 0.0)
 
-    xu = np.full((h, wd, 3), np.nan)
-    xv = np.full((h, wd, 3), np.nan)
+    coefs = np.full((h, wd, 6, 3), np.nan)                   # quadratic of each pixel's own window
     full = centre_ok & (count == len(u))
     # complete windows: derivative filters from the shared normal equations
-    coef = np.linalg.solve(mono.T @ mono, mono.T)             # (6, m): least-squares coefficients
-    r_full = rel[full]                                        # (n, m, 3)
-    xu[full] = np.einsum("m,nmc->nc", coef[1], r_full)
-    xv[full] = np.einsum("m,nmc->nc", coef[2], r_full)
+    lsq = np.linalg.solve(mono.T @ mono, mono.T)              # (6, m): least-squares coefficients
+    coefs[full] = np.einsum("km,nmc->nkc", lsq, rel[full])
 
     part = centre_ok & ~full & (count >= min_valid)
     if np.any(part):
         okp = ok[part].astype(np.float64)                      # (n, m)
         rp = rel[part]                                         # (n, m, 3)
-        a_u, a_v, solved = _fit_partial(okp, rp, mono, 6)
+        sol, solved = _fit_partial(okp, rp, mono, 6)
         lin = ~solved
         if np.any(lin):
-            b_u, b_v, solved_lin = _fit_partial(okp[lin], rp[lin], mono[:, :3], 3)
-            a_u[lin], a_v[lin] = b_u, b_v
+            sol_lin, solved_lin = _fit_partial(okp[lin], rp[lin], mono[:, :3], 3)
+            sol[lin] = 0.0
+            sol[lin, :3] = sol_lin
             solved[lin] = solved_lin
-        a_u[~solved] = np.nan
-        a_v[~solved] = np.nan
-        xu[part], xv[part] = a_u, a_v
+        sol[~solved] = np.nan
+        coefs[part] = sol
+    xu, xv = coefs[..., 1, :], coefs[..., 2, :]
+    if crease_aware:
+        xu, xv = _least_residual_window(coefs, rel, ok, count, mono, pts, u, v, wrap,
+                                        None if max_jump is None else max_jump * pixel_pitch(pts, wrap=wrap))
     return _orient(xu, xv, pts, cam)
 
 
-def _fit_partial(ok: np.ndarray, rel: np.ndarray, mono: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, count: np.ndarray,
+                           mono: np.ndarray, pts: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool,
+                           jump_mm: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Derivatives at each pixel from the best-fitting window containing it.
+
+    Parameters
+    ----------
+    coefs : (H, W, 6, 3) quadratic coefficients of every pixel's centred window (NaN: none).
+    rel, ok, count : the windows' relative coordinates (H, W, m, 3), members (H, W, m), sizes (H, W).
+    mono : (m, 6) monomials of the window offsets ``u``, ``v`` (m,).
+    jump_mm : a window centred farther than this per pixel of offset is across a discontinuity.
+
+    Returns
+    -------
+    dX/du, dX/dv : (H, W, 3) each.
+    """
+    fitted = np.einsum("mk,hwkc->hwmc", mono, np.nan_to_num(coefs))
+    sq = np.where(ok, np.square(rel - fitted).sum(-1), 0.0).sum(-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        resid = np.where(np.isfinite(coefs[..., 0, 0]) & (count > 6), sq / np.maximum(count - 6, 1), np.nan)
+    best = np.where(np.isfinite(resid), resid, np.inf)
+    # an off-centre window must fit clearly better than the centred one: with range noise
+    # the least of 25 residuals is always a little smaller, and the derivative of a
+    # quadratic at its window's edge is noisier than at its centre
+    best = best * CREASE_RATIO
+    xu, xv = coefs[..., 1, :].copy(), coefs[..., 2, :].copy()
+    for du, dv in zip(u.astype(int), v.astype(int)):
+        if du == 0 and dv == 0:
+            continue
+        c = _shifted(coefs, du, dv, wrap=wrap)                 # window centred at (h + dv, k + du)
+        r = _shifted(resid, du, dv, wrap=wrap)
+        better = r < best
+        if jump_mm is not None:
+            with np.errstate(invalid="ignore"):
+                near = np.linalg.norm(_shifted(pts, du, dv, wrap=wrap) - pts, axis=-1) <= jump_mm * max(abs(du), abs(dv))
+            better &= near
+        if not np.any(better):
+            continue
+        cb = c[better]                                         # (n, 6, 3); the pixel is at offset (-du, -dv)
+        xu[better] = cb[:, 1] - 2.0 * du * cb[:, 3] - dv * cb[:, 4]
+        xv[better] = cb[:, 2] - du * cb[:, 4] - 2.0 * dv * cb[:, 5]
+        best[better] = r[better]
+    return xu, xv
+
+
+def _fit_partial(ok: np.ndarray, rel: np.ndarray, mono: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """Batched least squares on windows with missing neighbours.
 
     Parameters
@@ -154,19 +215,17 @@ def _fit_partial(ok: np.ndarray, rel: np.ndarray, mono: np.ndarray, k: int) -> t
 
     Returns
     -------
-    d/du, d/dv : (n, 3) each; solved : (n,) bool, False where ill-conditioned.
+    coefficients : (n, k, 3), NaN where not solved; solved : (n,) bool, False where ill-conditioned.
     """
     outer = (mono[:, :, None] * mono[:, None, :]).reshape(len(mono), k * k)
     mat = (ok @ outer).reshape(-1, k, k)                      # (n, k, k)
     rhs = np.einsum("nm,mk,nmc->nkc", ok, mono, rel)          # (n, k, 3)
     with np.errstate(divide="ignore", invalid="ignore"):
         solved = np.linalg.cond(mat) < _MAX_COND
-    a_u = np.full((len(ok), 3), np.nan)
-    a_v = np.full((len(ok), 3), np.nan)
+    out = np.full((len(ok), k, 3), np.nan)
     if np.any(solved):
-        sol = np.linalg.solve(mat[solved], rhs[solved])       # (s, k, 3)
-        a_u[solved], a_v[solved] = sol[:, 1], sol[:, 2]
-    return a_u, a_v, solved
+        out[solved] = np.linalg.solve(mat[solved], rhs[solved])   # (s, k, 3)
+    return out, solved
 
 
 def cross_normals(points: np.ndarray, camera_world: np.ndarray, *, wrap: bool = True) -> np.ndarray:

@@ -107,16 +107,28 @@ def panel(edge_mm: float = 2.0) -> SampleObject:
     return SampleObject("panel", v, f, n, _uniform((0.6, 0.6, 0.6), (0, 0, 0), 0.3))
 
 
+#: z (mm) of the V-fold's crease before its 10 degree lean (on x = 0)
+VFOLD_CREASE_Z = 25.0
+#: lean of the V-fold about the X axis, degrees
+VFOLD_TILT_DEG = 10.0
+
+
 def _vfold_geometry(edge_mm: float):
-    """Two 100 x 200 mm boards meeting at a 90 degree concave crease, tilted 10 degrees."""
+    """Two 100 x 200 mm boards meeting at a 90 degree concave crease, leaning back 10 degrees.
+
+    The crease stands 25 mm in front of the axis, the V opening towards +Z:
+    every camera ray passes through the axis, so only then does the camera
+    see each inner face over its whole width (with the crease behind the
+    axis, inner points beyond ~33 mm from the crease are never scanned).
+    """
     s = 100 / np.sqrt(2)
     t = 1.0  # board thickness, mm
-    c = -35.0
+    c = VFOLD_CREASE_Z
     inner = [(-s, c + s), (0.0, c), (s, c + s)]
     outer = [(s + t / np.sqrt(2), c + s - t / np.sqrt(2)), (0.0, c - t * np.sqrt(2)),
              (-s - t / np.sqrt(2), c + s - t / np.sqrt(2))]
     v, f, n = meshgen.prism(np.array(inner + outer), 100, -100, edge_mm)
-    tilt = np.deg2rad(10.0)  # lean back about X: obliquely placed
+    tilt = np.deg2rad(VFOLD_TILT_DEG)  # lean back about X: obliquely placed
     rx = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
     return v @ rx.T, f, n @ rx.T
 

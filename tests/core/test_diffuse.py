@@ -1,11 +1,8 @@
 """Diffuse albedo across a V-fold (the paper's Fig. 9), measured against the simulator's ground truth.
 
-The catalogue V-folds have their crease 35 mm behind the rotation axis: a
-cylindrical scanner sees a point only along the camera ray through the axis,
-so about two thirds of each inner face (beyond ~33 mm from the crease) never
-appear in the range image, and no estimator that sees only the range mesh can
-count the light they interreflect (docs/estimation.md).  These tests move the
-fold 60 mm towards the camera so that the whole inner face is scanned.
+The catalogue V-folds stand with their crease 25 mm in front of the axis,
+so that the whole inner faces are scanned (a cylindrical scanner sees a point
+only along the camera ray through the axis; docs/estimation.md).
 """
 
 from __future__ import annotations
@@ -16,29 +13,27 @@ import pytest
 from core.classify import classify
 from core.diffuse import estimate_diffuse
 from core.geometry import SessionGeometry
-from core.objects import load_object
+from core.objects import VFOLD_CREASE_Z, VFOLD_TILT_DEG, load_object
 from core.progress import run
 from core.session import Session
 from core.simsession import make_simulator, simulate_session_job
 
 LIGHTS = [2, 30, 32, 33, 35, 56]
-DZ = 60.0
 
 
 def _fold_session(path, kind: str) -> Session:
     obj = load_object(kind, edge_mm=2.0)
-    obj.vertices = obj.vertices + np.array([0.0, 0.0, DZ])
     sim = make_simulator(obj, (128, 64))
     return run(simulate_session_job(path, sim, LIGHTS))
 
 
 def _crease_distance(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance (mm) to the crease line and the inner-face mask, from the fold's construction."""
-    tilt = np.deg2rad(10.0)
+    tilt = np.deg2rad(VFOLD_TILT_DEG)
     rx = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
-    q = (points - np.array([0.0, 0.0, DZ])) @ rx
-    inner = q[..., 2] >= -35.0 + np.abs(q[..., 0]) - 0.5
-    return np.hypot(q[..., 0], q[..., 2] + 35.0), inner
+    q = points @ rx
+    inner = q[..., 2] >= VFOLD_CREASE_Z + np.abs(q[..., 0]) - 0.5
+    return np.hypot(q[..., 0], q[..., 2] - VFOLD_CREASE_Z), inner
 
 
 @pytest.fixture(scope="module", params=["vfold-matte", "vfold-colour"])
@@ -63,15 +58,13 @@ def _errors(fold, method: str) -> np.ndarray:
     return rel[near]
 
 
-def test_radiosity_flat_near_the_crease(fold, request):
+def test_radiosity_flat_near_the_crease(fold):
     """Paper form: median relative error <= 2 % within 20 mm of the crease.
 
-    vfold-colour measures 2.05 %: the pixels within 5 mm of the crease err by
-    ~18 % because the 5 x 5 normal window straddles the fold (docs/estimation.md).
+    Needs sharp normals at the crease (crease-aware windows) and the patches'
+    own plane normals: with centred 5 x 5 windows the pixels within 5 mm of
+    the crease err by 8-10 % and the median reaches 2.1 % (docs/estimation.md).
     """
-    if fold[0] == "vfold-colour":
-        request.applymarker(pytest.mark.xfail(reason="2.05 % measured: normals smoothed across the crease",
-                                              strict=True))
     assert np.median(_errors(fold, "radiosity")) <= 0.02
 
 

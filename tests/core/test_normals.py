@@ -169,5 +169,5 @@ def test_mesh_drops_quads_bridging_a_range_jump(rig):
     assert longest.max() <= 4.0 * np.median(np.linalg.norm(
         keep_all.vertices[keep_all.quad_vertices] - np.roll(keep_all.vertices[keep_all.quad_vertices], -1, axis=1),
         axis=2))
-    assert 0 < keep_all.n_quads - mesh.n_quads < 0.05 * keep_all.n_quads
+    assert 0 < keep_all.n_quads - mesh.n_quads < 0.1 * keep_all.n_quads  # the V-fold seen edge-on: ~8 % bridge jumps
     assert pixel_pitch(pts) > 0
