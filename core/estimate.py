@@ -138,6 +138,10 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     if combine not in COMBINES:
         raise InvalidInput(f"unknown combine {combine!r}: use one of {', '.join(COMBINES)}")
     check_results_name(results)
+    target = session.root / results
+    if target.exists() and not target.is_dir():
+        raise InvalidInput(f"{target}: cannot write the results folder: a file of that name is in the way "
+                           f"(move it, or pick another name with --results)")
     t_start = time.perf_counter()
     timer = _Timer()
     lights = session_lights(session)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 
 import numpy as np
@@ -70,15 +69,15 @@ def test_all_nan_texture(session, tmp_path, capsys):
     assert not (d / "results").exists() and not [p for p in d.iterdir() if p.name.startswith(".tmp-")]
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
 def test_results_not_writable(session, tmp_path, capsys):
+    """The results path is taken by a regular file (works as root, unlike a read-only folder)."""
     d = _copy(session, tmp_path)
-    d.chmod(0o555)
-    try:
-        rc, err = _rc(capsys, ["estimate", str(d)])
-    finally:
-        d.chmod(0o755)
-    assert rc == 2 and "cannot write" in err
+    (d / "results").write_text("not a folder\n")
+    before = sorted(p.name for p in d.iterdir())
+    rc, err = _rc(capsys, ["estimate", str(d)])
+    assert rc == 2 and "cannot write" in err and "results" in err
+    assert (d / "results").read_text() == "not a folder\n"
+    assert sorted(p.name for p in d.iterdir()) == before, "nothing half-written"
 
 
 def test_results_name_refused(session, tmp_path, capsys):
