@@ -14,6 +14,13 @@ Stages (each yields :class:`core.progress.Progress` and is timed):
    every patch lit from its own columns' light position).
 5. ``specular fit``: Ks and sigma per pixel (:func:`core.specular.fit_specular`).
 6. ``interpolation``: window, then row scan (:func:`core.interpolation.fill_specular`).
+   Then, ``specular_passes`` times (default 1, beyond the paper): the
+   specular lobe that Ks and sigma predict is subtracted from every P_diff
+   observation and stages 3-6 run again.  "Diffuse only" (theta > th1 = 20
+   degrees) is not free of specular light for a broad lobe (sigma = 0.25
+   rad = 14 degrees leaves exp(-(20/14)^2 / 2) = 38 % of the peak at 20
+   degrees); the albedo then comes out ~2 % high on glossy pixels, and the
+   specular residual, a small difference of two large numbers, ~10 % low.
 7. ``writing``: ``results/`` as a whole, atomically: everything goes into a
    hidden sibling folder that is renamed into place at the end, so an error
    or Ctrl-C never leaves partial files.
@@ -115,6 +122,7 @@ class _Timer:
 def estimate_job(session: Session, method: str = "radiosity", results: str = "results", *,
                  th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, combine: str = "brightest",
                  rays_per_patch: int | None = None, seed: int = 0, use_cache: bool = True, w: int = 5,
+                 specular_passes: int = 1,
                  geometry: SessionGeometry | None = None) -> Generator[Progress, None, Estimation]:
     """Job: estimate albedo, Ks and sigma of a session and write ``results``.
 
@@ -127,6 +135,8 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     combine : which diffuse observation a patch uses (:mod:`core.diffuse`).
     rays_per_patch, seed, use_cache : form factors (:class:`SessionGeometry`).
     w : interpolation window (pixels).
+    specular_passes : re-estimations of the albedo with the fitted specular lobe
+        removed from the diffuse observations (0: the paper's single pass).
     geometry : reuse an existing :class:`SessionGeometry` (its settings win).
 
     Raises
@@ -156,24 +166,29 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         if method != "conventional":
             with timer.stage("form factors"):
                 F = yield from geom.form_factors_job()
-        with timer.stage("diffuse"):
-            diff = yield from estimate_diffuse(geom, cls, textures, F, method, combine=combine)
-        with timer.stage("specular residuals"):
-            S, theta, d, cos_r, usable = _residuals(geom, cls, textures, diff, F)
-            yield Progress("specular residuals", 1, 1)
-        with timer.stage("specular fit"):
-            ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
-            yield Progress("specular fit", 1, 1)
-        with timer.stage("interpolation"):
-            h, wd = geom.shape
-            ks_img = np.full((h * wd, 3), np.nan)
-            sig_img = np.full(h * wd, np.nan)
-            est = np.zeros(h * wd, bool)
-            idx = np.flatnonzero(geom.valid)
-            ks_img[idx], sig_img[idx], est[idx] = ks_n, sig_n, ok_n
-            ks, sigma, status = fill_specular(ks_img.reshape(h, wd, 3), sig_img.reshape(h, wd),
-                                              est.reshape(h, wd), geom.valid, w)
-            yield Progress("interpolation", 1, 1)
+        diffuse_tex = textures
+        for p in range(int(specular_passes) + 1):
+            with timer.stage("diffuse"):
+                diff = yield from estimate_diffuse(geom, cls, diffuse_tex, F, method, combine=combine)
+            with timer.stage("specular residuals"):
+                S, theta, d, cos_r, usable = _residuals(geom, cls, textures, diff, F)
+                yield Progress("specular residuals", 1, 1)
+            with timer.stage("specular fit"):
+                ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
+                yield Progress("specular fit", 1, 1)
+            with timer.stage("interpolation"):
+                h, wd = geom.shape
+                ks_img = np.full((h * wd, 3), np.nan)
+                sig_img = np.full(h * wd, np.nan)
+                est = np.zeros(h * wd, bool)
+                idx = np.flatnonzero(geom.valid)
+                ks_img[idx], sig_img[idx], est[idx] = ks_n, sig_n, ok_n
+                ks, sigma, status = fill_specular(ks_img.reshape(h, wd, 3), sig_img.reshape(h, wd),
+                                                  est.reshape(h, wd), geom.valid, w)
+                yield Progress("interpolation", 1, 1)
+            if p < specular_passes:
+                with timer.stage("specular removal"):
+                    diffuse_tex = textures - specular_prediction(geom, cls, ks, sigma)
         with timer.stage("writing"):
             albedo = diff.albedo
             summary = _summary(session, method, combine, lights, cls, diff, status, geom, F, timer,
@@ -190,6 +205,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         if geometry is None:
             geom.close()
     summary["timings_s"]["writing"] = round(timer.times["writing"], 4)
+    summary["specular_passes"] = int(specular_passes)
     return Estimation(final, albedo, ks, sigma, status, summary, diff)
 
 
@@ -245,6 +261,34 @@ def _residuals(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
             pred = pred + rho_px / np.pi * G
         S[i] = textures[i].reshape(-1, 3)[idx] - pred
     return S, theta, d, np.repeat(cos_r[None], k, axis=0), usable
+
+
+def specular_prediction(geom: SessionGeometry, cls: Classification, ks: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """The specular part of every P_diff observation that Ks and sigma predict.
+
+    Parameters
+    ----------
+    ks : (H, W, 3) Ks; sigma : (H, W) radians (NaN: no prediction, 0 is used).
+
+    Returns
+    -------
+    (k, H, W, 3) float64 ``(I / d^2) Ks / cos(theta_r) exp(-theta^2 / (2 sigma^2))`` on the
+    P_diff pixels of each texture, 0 elsewhere.
+    """
+    k = len(cls.lights)
+    out = np.zeros((k,) + geom.shape + (3,))
+    view = geom.rig.view_vectors(geom.points)
+    cos_r = np.einsum("hwi,hwi->hw", geom.normals, view)
+    good = np.isfinite(ks).all(-1) & np.isfinite(sigma) & (sigma > 0) & (cos_r > 0)
+    for i, light in enumerate(cls.lights):
+        m = cls.diffuse[i] & good
+        if not m.any():
+            continue
+        _, d = geom.rig.light_vectors(geom.points, light)
+        th = np.deg2rad(cls.theta_deg[i][m].astype(np.float64))
+        lobe = geom.rig.light_intensity / np.square(d[m]) / cos_r[m] * np.exp(-np.square(th) / (2.0 * np.square(sigma[m])))
+        out[i][m] = ks[m] * lobe[:, None]
+    return out
 
 
 def _ratio(a: int, n: int) -> float:

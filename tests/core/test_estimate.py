@@ -13,6 +13,10 @@ from core.simsession import simulate_session
 
 #: the first twelve lights the greedy selection picks for the duck at 128 x 64
 DUCK_LIGHTS = [26, 50, 51, 55, 58, 42, 47, 24, 29, 44, 54, 59]
+#: the twelve lights the greedy selection picks for the vase at 128 x 64
+VASE_LIGHTS = [0, 14, 30, 15, 38, 39, 50, 51, 26, 27, 2, 3]
+#: loose bounds (albedo, Ks, sigma) for the noisy 8-bit duck; measured in docs/estimation.md
+NOISY_BOUNDS = (0.06, 0.30, 0.30)
 
 
 @pytest.fixture(scope="module")
@@ -53,18 +57,17 @@ def test_results_folder_follows_the_contract(duck, duck_result):
     np.testing.assert_allclose(again.albedo, duck_result.albedo, equal_nan=True)
 
 
-@pytest.mark.xfail(reason="sigma median error measured 10.8 % on the 97 directly estimated duck pixels "
-                          "(docs/estimation.md)", strict=True)
 def test_sigma_on_directly_estimated_pixels(duck, duck_result):
+    """Needs the albedo re-estimated with the fitted lobe removed (specular_passes=1):
+    the paper's single pass measures 10.8 % (docs/estimation.md)."""
     gt = duck.maps("ground_truth")
     d = duck_result.status == 1
     assert d.sum() > 50
     assert np.median(np.abs(duck_result.roughness[d] - gt.roughness[d]) / gt.roughness[d]) <= 0.10
 
 
-@pytest.mark.xfail(reason="Ks median error measured 18 % on directly estimated duck pixels "
-                          "(docs/estimation.md)", strict=True)
 def test_ks_on_directly_estimated_pixels(duck, duck_result):
+    """Single pass: 12.5 %; the albedo on glossy pixels is ~2 % high from the lobe's tail past th1."""
     gt = duck.maps("ground_truth")
     d = duck_result.status == 1
     assert np.median(np.abs(duck_result.specular[d] - gt.specular[d]) / gt.specular[d]) <= 0.10
@@ -74,3 +77,39 @@ def test_conventional_skips_form_factors(duck):
     res = run(estimate_job(duck, "conventional", "conventional"))
     assert "form factors" not in res.summary["timings_s"]
     assert res.summary["method"] == "conventional"
+
+
+def _errors(session, result) -> tuple[float, float, float, int]:
+    """Median relative errors: albedo (all estimated pixels), Ks and sigma (directly estimated), and their count."""
+    gt = session.maps("ground_truth")
+    rel = np.abs(result.albedo - gt.albedo) / gt.albedo
+    d = result.status == 1
+    ks = np.median(np.abs(result.specular[d] - gt.specular[d]) / gt.specular[d])
+    sig = np.median(np.abs(result.roughness[d] - gt.roughness[d]) / gt.roughness[d])
+    return float(np.median(rel[np.isfinite(rel).all(-1)])), float(ks), float(sig), int(d.sum())
+
+
+@pytest.fixture(scope="module")
+def vase_errors(tmp_path_factory):
+    s = simulate_session(tmp_path_factory.mktemp("vase") / "s", "vase", size=(128, 64), lights=VASE_LIGHTS)
+    return _errors(s, run(estimate_job(s, "radiosity")))
+
+
+def test_vase_albedo_noise_free(vase_errors):
+    albedo, _, _, n = vase_errors
+    assert n > 100 and albedo <= 0.03
+
+
+@pytest.mark.xfail(reason="Ks 48 %, sigma 60 % measured: the vase's lobe (sigma ~0.09 rad) is sharper than "
+                          "the range normals' error allows (docs/estimation.md)", strict=True)
+def test_vase_specular_noise_free(vase_errors):
+    _, ks, sigma, _ = vase_errors
+    assert ks <= 0.10 and sigma <= 0.10
+
+
+def test_duck_with_sensor_noise_and_8_bits(tmp_path):
+    """Loose bounds on what docs/estimation.md reports for noise 0.003 and 8-bit quantization."""
+    s = simulate_session(tmp_path / "duck", "duck", size=(128, 64), lights=DUCK_LIGHTS, noise=0.003, quantize=8)
+    albedo, ks, sigma, n = _errors(s, run(estimate_job(s, "radiosity")))
+    assert n > 50
+    assert albedo <= NOISY_BOUNDS[0] and ks <= NOISY_BOUNDS[1] and sigma <= NOISY_BOUNDS[2]
