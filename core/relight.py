@@ -33,7 +33,6 @@ from core import radiosity
 from core.errors import InvalidInput
 from core.export.texture import fill_nearest, known_pixels
 from core.formfactors import DEFAULT_RAYS_PER_PATCH, patch_form_factors
-from core.normals import quadratic_normals
 from core.rangemesh import RangeMesh
 from core.rig import rotation_y
 from core.shading import direct_radiance, dot
@@ -85,23 +84,17 @@ class Geometry:
         return self._ff
 
 
-def session_geometry(session, *, rays_per_patch: int = DEFAULT_RAYS_PER_PATCH, seed: int = 0) -> Geometry:
-    """The geometry of a session folder (the one place to switch to a shared, cached geometry).
+def session_geometry(session, *, rays_per_patch: int = DEFAULT_RAYS_PER_PATCH, seed: int = 0):
+    """The shared geometry of a session folder (:class:`core.geometry.SessionGeometry`).
 
-    Raises
-    ------
-    InvalidInput when the range image holds no surface mesh.
+    Normals, range mesh and patch form factors are the estimation's own (the
+    form factors cached on disk in the session folder), so relighting and
+    residuals use exactly the model the maps were estimated with.  It has the
+    attributes of :class:`Geometry` (``points``, ``normals``, ``mesh``,
+    ``valid``, ``form_factors()``).
     """
-    from core.selection import is_periodic
-    points = session.points
-    wrap = is_periodic(session.rig)
-    cam = session.rig.camera_world()
-    normals = quadratic_normals(points, cam, 5, wrap=wrap)
-    mesh = RangeMesh(points, cam, wrap=wrap)
-    if mesh.n_triangles == 0:
-        raise InvalidInput(f"{session.path_of(session.manifest['range'])}: no four neighbouring valid pixels, "
-                           "so no surface to relight")
-    return Geometry(points, normals, mesh, rays_per_patch=rays_per_patch, seed=seed)
+    from core.geometry import SessionGeometry
+    return SessionGeometry(session, rays_per_patch=rays_per_patch, seed=seed)
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -6,6 +6,7 @@ import argparse
 import importlib
 import os
 import pkgutil
+import re
 import subprocess
 from pathlib import Path
 
@@ -61,7 +62,8 @@ def test_commands_are_listed_in_their_order(capsys):
     assert e.value.code == 0
     out = capsys.readouterr().out
     mods = sorted(command_modules(), key=lambda m: m.ORDER)
-    positions = [out.index(f"    {m.NAME} ") for m in mods]
+    # a long name (argparse puts its help on the next line) ends the line instead of a space
+    positions = [re.search(rf"^    {re.escape(m.NAME)}( |$)", out, re.M).start() for m in mods]
     assert positions == sorted(positions)
 
 

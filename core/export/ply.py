@@ -1,6 +1,6 @@
 """Binary little-endian PLY with per-vertex reflectance.
 
-One vertex per valid range pixel (no seam duplicates: values are per
+One vertex per range pixel that belongs to a quad (no seam duplicates: values are per
 vertex, not per texel).  ``element vertex`` properties, in this order:
 
 ==========================  ======  ==============================================

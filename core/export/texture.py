@@ -106,7 +106,8 @@ class AtlasMesh:
 
     Attributes
     ----------
-    positions : (V', 3) float64 mm; the range mesh's vertices, then the seam duplicates.
+    positions : (V', 3) float64 mm; the range mesh's vertices that a triangle uses, then
+        the seam duplicates.
     pixel : (V',) int64 flat pixel index ``h * W + k`` of each vertex.
     uv : (V', 2) float64, ``(u, v_top)`` (see the module docstring).
     faces : (F, 3) int64 into ``positions``; front faces towards the scan camera.
@@ -148,7 +149,12 @@ def atlas_mesh(mesh: RangeMesh) -> AtlasMesh:
     u[n:] += 1.0
     v = (rows + 0.5) / h
     positions = np.concatenate([mesh.vertices, mesh.vertices[dup_src]])
-    return AtlasMesh(positions, pixel, np.stack([u, v], axis=1), faces, n)
+    # keep only vertices a triangle uses (a valid pixel outside every quad is no surface)
+    used = np.unique(faces)
+    remap = np.full(positions.shape[0], -1, np.int64)
+    remap[used] = np.arange(used.shape[0])
+    uv = np.stack([u, v], axis=1)[used]
+    return AtlasMesh(positions[used], pixel[used], uv, remap[faces], int(np.count_nonzero(used < n)))
 
 
 def sample_texture(image: np.ndarray, uv_top: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ from core.session import Session
 
 NAME = "render"
 HELP = "render the object from its parameter maps under a virtual point light"
-ORDER = 60
+ORDER = 61
 
 
 def parse_light(text: str) -> np.ndarray:
