@@ -4,12 +4,17 @@
 
 Reports for a 512x256 duck with 12 lights: total and per-stage seconds, peak
 memory (resource.getrusage), form-factor rays/s beside raw embree first-hit
-throughput measured in the same run, and time against pixel count.
+throughput measured in the same run on the same rays (the form-factor
+sampler's origins and directions for a quarter of the batches, regenerated
+with the same seeds, cast with the same batch size and thread count, only
+the embree calls timed), time against pixel count, and the load average
+(the machine is shared).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import tempfile
 import time
@@ -20,21 +25,32 @@ import numpy as np
 from core.estimate import estimate_job
 from core.geometry import SessionGeometry
 from core.progress import run
-from core.raycast import cosine_hemisphere
+from concurrent.futures import ThreadPoolExecutor
+
+from core import formfactors as ff
 from core.simsession import simulate_session
 
 LIGHTS = [26, 50, 51, 55, 58, 42, 47, 24, 29, 44, 54, 59]
 
 
-def raw_embree(geom: SessionGeometry, n: int = 2_000_000) -> float:
-    """First-hit rays/s of cosine rays from patch centroids (no form-factor bookkeeping)."""
-    rng = np.random.default_rng(0)
-    idx = rng.integers(0, geom.n_patches, n)
-    nrm = geom.patch_normals[idx]
-    d = cosine_hemisphere(nrm, rng.random(n), rng.random(n))
-    o = geom.patch_centroids[idx] + 1e-3 * nrm
+def raw_embree(geom: SessionGeometry, share: int = 4) -> float:
+    """First-hit rays/s of embree alone on the form-factor rays (every ``share``-th batch).
+
+    The rays are those :func:`core.formfactors.patch_form_factors_job` casts
+    (same sampler, same seeds per batch), generated before timing; each batch
+    is one ``first_hit`` call, ``ff._workers()`` at a time, as in the job.
+    """
+    scene = geom.scene
+    sampler = ff._PatchSampler(scene, geom.mesh.face_quad, geom.n_patches, geom.patch_normals)
+    todo = np.nonzero(sampler.area > 0)[0]
+    per = max(1, ff._BATCH_RAYS // geom.rays_per_patch)
+    batches = [todo[s:s + per] for s in range(0, todo.shape[0], per)]
+    seeds = np.random.default_rng(geom.seed).spawn(len(batches))
+    rays = [sampler.rays(b, geom.rays_per_patch, g)[:2] for b, g in list(zip(batches, seeds))[::share]]
+    n = sum(o.shape[0] for o, _ in rays)
     t = time.perf_counter()
-    geom.scene.first_hit(o, d)
+    with ThreadPoolExecutor(ff._workers()) as pool:
+        list(pool.map(lambda od: scene.first_hit(*od), rays))
     return n / (time.perf_counter() - t)
 
 
@@ -45,9 +61,12 @@ def one(size: tuple[int, int], folder: Path) -> dict:
     total = time.perf_counter() - t
     geom = SessionGeometry(s, use_cache=False)
     ff_t = res.summary["timings_s"]["form factors"]
-    rays = geom.rays_per_patch * geom.n_patches
-    return {"size": size, "pixels": size[0] * size[1], "total": total, "stages": res.summary["timings_s"],
-            "ff_rays_per_s": rays / ff_t if ff_t else float("nan"), "raw": raw_embree(geom)}
+    rays = geom.rays_per_patch * int(np.count_nonzero(geom.patch_areas > 0))
+    out = {"size": size, "pixels": size[0] * size[1], "total": total, "stages": res.summary["timings_s"],
+           "ff_rays_per_s": rays / ff_t if ff_t else float("nan"), "raw": raw_embree(geom),
+           "load": os.getloadavg()}
+    geom.close()
+    return out
 
 
 def main() -> None:
@@ -55,16 +74,22 @@ def main() -> None:
     ap.add_argument("--sizes", default="128x64,256x128,512x256,1024x512")
     args = ap.parse_args()
     sizes = [tuple(int(v) for v in x.split("x")) for x in args.sizes.split(",")]
+    print(f"cpus {os.cpu_count()}, load average at start {os.getloadavg()[0]:.2f} (1 min)")
     with tempfile.TemporaryDirectory() as tmp:
         rows = []
         for w, h in sizes:
             r = one((w, h), Path(tmp) / f"duck_{w}x{h}")
             rows.append(r)
             print(f"{w}x{h}: {r['total']:.2f} s  " + ", ".join(f"{k} {v:.2f}" for k, v in r["stages"].items()))
-            print(f"   form factors {r['ff_rays_per_s'] / 1e6:.2f} M rays/s, raw embree {r['raw'] / 1e6:.2f} M rays/s "
-                  f"({100 * r['ff_rays_per_s'] / r['raw']:.0f} %)")
+            print(f"   form factors {r['ff_rays_per_s'] / 1e6:.2f} M rays/s, raw embree on the same rays "
+                  f"{r['raw'] / 1e6:.2f} M rays/s ({100 * r['ff_rays_per_s'] / r['raw']:.0f} %); "
+                  f"load average {r['load'][0]:.2f}", flush=True)
         print("time vs pixels (s per Mpixel): " + ", ".join(f"{r['pixels']}: {r['total'] / r['pixels'] * 1e6:.1f}"
                                                           for r in rows))
+        if len(rows) > 1:
+            a, b = rows[0], rows[-1]
+            exp = np.log(b["total"] / a["total"]) / np.log(b["pixels"] / a["pixels"])
+            print(f"growth exponent (time ~ pixels^e) from {a['pixels']} to {b['pixels']} pixels: e = {exp:.2f}")
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory {peak_mb:.0f} MB (whole process, simulation included)")
 
