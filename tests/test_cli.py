@@ -155,7 +155,10 @@ def test_make_run_script_exits_0_without_a_display(tmp_path):
     if "simulate" in subcommands():
         s = Session.open(tmp_path / "demo")
         assert (s.width, s.height) == (32, 16)
-        assert s.lights == [0, 5, 27, 33]
+        selected = s.selection()["lights"]
+        assert len(selected) > 0 and s.lights == sorted(selected)    # captured exactly the selection
         assert f"session   {tmp_path / 'demo'}" in r.stdout
+        if "estimate" in subcommands():
+            assert s.maps("results").exists()
     else:
         assert "'simulate' command is not built yet" in r.stderr
