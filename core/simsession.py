@@ -39,6 +39,7 @@ def simulate_session_job(out: str | Path, sim: Simulator, lights: Sequence[int])
                              {"name": sim.obj.name, "source": "simulator"},
                              simulation={"noise": o.noise, "quantize": o.quantize, "range_noise_mm": o.range_noise,
                                          "seed": o.seed, "interreflection": o.interreflection,
+                                         "glossy_bounce": o.glossy_bounce,
                                          "mesh_triangles": int(len(sim.obj.faces)), "mesh_source": sim.obj.source})
     yield Progress("range scan", 0, 1)
     session.write_range(sim.range_image())

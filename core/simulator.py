@@ -29,7 +29,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from core import formfactors, radiosity
+from core import formfactors, glossy, radiosity
 from core.objects import SampleObject
 from core.progress import Progress
 from core.raycast import RayScene, face_normals
@@ -55,6 +55,9 @@ class SimOptions:
     radiosity_tol : relative error bound at which the radiosity iteration stops.
     triangle_rays, vertex_rays : form-factor rays per triangle / per vertex.
     angle_samples : head angles at which the radiosity is solved (None: W / 4 within [32, 64]).
+    glossy_bounce : add one glossy bounce (:mod:`core.glossy`): the light
+        reflected specularly by one part of the object, then diffusely by another.
+    glossy_rays : gather rays per vertex for the glossy bounce.
     """
 
     noise: float = 0.0
@@ -66,6 +69,8 @@ class SimOptions:
     triangle_rays: int = 64
     vertex_rays: int = 256
     angle_samples: int | None = None
+    glossy_bounce: bool = False
+    glossy_rays: int = 256
 
 
 def default_edge_mm(height: int, rig: Rig) -> float:
@@ -209,6 +214,11 @@ class Simulator:
             yield Progress("form factors", 2, 2)
         return self.__dict__["_ff"]
 
+    @cached_property
+    def _glossy_rays(self) -> "glossy.GlossyRays":
+        rng = np.random.default_rng([self.options.seed, 11])
+        return glossy.cast_glossy_rays(self, self._used_vertices, self.options.glossy_rays, rng)
+
     def _angle_grid(self) -> np.ndarray:
         n = self.options.angle_samples or int(np.clip(self.width // 4, min(self.width, 32), 64))
         a0 = float(self.rig.column_angles_deg[0])
@@ -317,6 +327,8 @@ class Simulator:
         img = self.direct(light)
         if self.options.interreflection:
             g = yield from self.indirect_irradiance(light)
+            if self.options.glossy_bounce:
+                g = g + glossy.glossy_irradiance(self, self._glossy_rays, self._used_vertices, light)
             img += np.nan_to_num(self.ground_truth["albedo"]) / np.pi * g
         img = self._sensor(img, light)
         img[~self.range_scan.valid] = np.nan

@@ -40,6 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--range-noise", type=float, default=0.0, metavar="MM", help="std of range noise along the ray, mm")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("--no-interreflection", action="store_true", help="direct light only")
+    p.add_argument("--glossy-bounce", action="store_true",
+                   help="also one glossy bounce: highlights thrown diffusely onto other parts (specular interreflection)")
     p.add_argument("--rig", default=None, metavar="RIG", help="rig name in resources/rigs or a rig JSON file")
 
 
@@ -50,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     if args.quantize is not None and not 1 <= args.quantize <= 32:
         raise InvalidInput("--quantize must be between 1 and 32 bits")
     opts = SimOptions(noise=args.noise, quantize=args.quantize, range_noise=args.range_noise, seed=args.seed,
-                      interreflection=not args.no_interreflection)
+                      interreflection=not args.no_interreflection, glossy_bounce=args.glossy_bounce)
     sim = make_simulator(args.object, size, opts, args.rig)
     lights = parse_lights(args.lights, sim.rig.n_lights)
     t0 = time.monotonic()

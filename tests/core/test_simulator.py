@@ -227,3 +227,50 @@ def test_range_noise_is_along_the_ray(tmp_path):
 def test_catalogue_is_complete():
     for name in ("duck", "vfold-matte", "vfold-glossy", "vase"):
         assert name in OBJECTS
+
+
+def test_glossy_bounce_matches_area_integration():
+    """One glossy bounce between two glossy panels against a direct integral over the other panel."""
+    from core import glossy
+    rig = Rig.load(width=W)
+    obj = two_panels()
+    ks, sigma = 0.3, 0.15
+    obj.material = _uniform((0.5,) * 3, (ks,) * 3, sigma)
+    sim = Simulator(obj, rig, H, SimOptions(glossy_bounce=True, glossy_rays=1024))
+    light = 33
+    g = glossy.glossy_irradiance(sim, sim._glossy_rays, sim._used_vertices, light)
+    s = 100 / np.sqrt(2)
+    crease = np.array([0.0, 0.0, -35.0])
+    # the other panel sampled on a 1 mm grid
+    a, b = np.meshgrid(np.arange(0.5, 100, 1.0), np.arange(-99.5, 100, 1.0), indexing="ij")
+    rs = sim.range_scan
+    got, want = [], []
+    for col in (4, 7, 11, 117, 121):
+        lpos = rig.light_world(light)[col][None]
+        for row in range(0, H, 3):
+            if not rs.valid[row, col]:
+                continue
+            p, n_p = rs.points[row, col], rs.normals[row, col]
+            along = abs(p[0]) * np.sqrt(2)
+            if not (3 < along < 30 and abs(p[1]) < 70):
+                continue
+            tip = np.array([s, 0, -35 + s]) if p[0] < 0 else np.array([-s, 0, -35 + s])
+            u = (tip - crease) / 100.0
+            n_q = np.cross(u, [0.0, 1.0, 0.0])
+            n_q = n_q if n_q[2] > 0 else -n_q
+            q = crease + a.reshape(-1, 1) * u + b.reshape(-1, 1) * np.array([0, 1.0, 0])
+            d = p - q
+            r = np.linalg.norm(d, axis=1)
+            cos_q = d @ n_q / r
+            cos_p = -(d @ n_p) / r
+            lum = contract_value(q, np.tile(n_q, (len(q), 1)), p[None], lpos, np.zeros(3), np.full(3, ks), sigma,
+                                 rig.light_intensity)[:, 0]
+            e = np.sum(lum * np.clip(cos_p, 0, None) * np.clip(cos_q, 0, None) / r ** 2) * 1.0
+            if e > 1e-4:
+                got.append(g[row, col, 0])
+                want.append(e)
+    got, want = np.array(got), np.array(want)
+    assert len(got) > 15
+    rel = np.abs(got - want) / want
+    assert np.median(rel) < 0.05, np.median(rel)
+    assert np.percentile(rel, 90) < 0.15, np.percentile(rel, 90)
