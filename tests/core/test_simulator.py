@@ -171,6 +171,8 @@ def test_blocker_casts_shadow_where_geometry_says(tmp_path):
 @pytest.mark.parametrize("name", ["duck", "vfold-matte", "vfold-glossy", "vfold-colour", "vase"])
 def test_sample_objects_give_valid_sessions(tmp_path, name):
     s = simulate_session(tmp_path / name, name, size=(64, 32), lights=[0, 27])
+    from reflectscan.cli import main
+    assert main(["info", str(s.root)]) == 0
     s2 = Session.open(s.root)
     s2.validate_pixels()
     assert s2.lights == [0, 27]
@@ -274,3 +276,32 @@ def test_glossy_bounce_matches_area_integration():
     rel = np.abs(got - want) / want
     assert np.median(rel) < 0.05, np.median(rel)
     assert np.percentile(rel, 90) < 0.15, np.percentile(rel, 90)
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".obj", ".stl"])
+def test_user_mesh_files_are_simulated(tmp_path, suffix):
+    """A mesh file in mm, with vertex colours where the format has them, becomes a scannable object."""
+    import trimesh
+    m = trimesh.creation.icosphere(subdivisions=4, radius=50.0)
+    m.apply_translation([200.0, 10.0, 0.0])          # off the axis: the reader centres it
+    colours = np.tile([200, 40, 40, 255], (len(m.vertices), 1)).astype(np.uint8)
+    m.visual = trimesh.visual.ColorVisuals(m, vertex_colors=colours)
+    path = tmp_path / f"ball{suffix}"
+    m.export(path)
+    obj = load_object(path)
+    assert np.allclose((obj.vertices.min(0) + obj.vertices.max(0)) / 2, 0, atol=1e-6)
+    s = simulate_session(tmp_path / "s", str(path), size=(64, 32), lights=[27], interreflection=False)
+    alb = s.maps("ground_truth").albedo[s.valid]
+    if suffix in (".ply", ".obj"):                    # vertex colours, sRGB 200/255 -> linear
+        np.testing.assert_allclose(alb[:, 0], ((200 / 255 + 0.055) / 1.055) ** 2.4, rtol=1e-3)
+    else:                                             # uniform default material
+        np.testing.assert_allclose(alb, 0.7)
+    assert 0.1 < s.valid.mean() < 0.9
+
+
+def test_unknown_object_and_missing_file_are_clear_errors(tmp_path, capsys):
+    from reflectscan.cli import main
+    assert main(["simulate", "teapot", "--out", str(tmp_path / "x")]) == 2
+    assert "unknown object 'teapot'" in capsys.readouterr().err
+    assert main(["simulate", str(tmp_path / "none.ply"), "--out", str(tmp_path / "y")]) == 2
+    assert "mesh file not found" in capsys.readouterr().err
