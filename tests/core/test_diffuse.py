@@ -48,9 +48,21 @@ def fold(request, tmp_path_factory):
     geom.close()
 
 
+_RESULTS: dict = {}
+
+
+def _result(fold, method: str):
+    """The diffuse estimate of a fold with ``method``, computed once per fold."""
+    name, s, geom, cls, tex, F, dist, inner = fold
+    key = (name, id(geom), method)
+    if key not in _RESULTS:
+        _RESULTS[key] = run(estimate_diffuse(geom, cls, tex, F, method))
+    return _RESULTS[key]
+
+
 def _errors(fold, method: str) -> np.ndarray:
     name, s, geom, cls, tex, F, dist, inner = fold
-    res = run(estimate_diffuse(geom, cls, tex, F, method))
+    res = _result(fold, method)
     gt = s.maps("ground_truth").albedo
     rel = np.abs(res.albedo - gt) / gt
     near = inner & (dist < 20.0) & np.isfinite(rel).all(-1)
@@ -79,13 +91,24 @@ def test_refined_close_to_truth(fold):
     assert np.median(_errors(fold, "refined")) <= 0.03
 
 
+def test_refined_iterates_and_differs_from_the_paper(fold):
+    """The refinement really re-predicts the neighbours: several sweeps, and a different albedo
+    near the crease (measured: median |difference| 0.006 matte, 0.002 colour; max 0.09)."""
+    name, s, geom, cls, tex, F, dist, inner = fold
+    paper, refined = _result(fold, "radiosity"), _result(fold, "refined")
+    assert paper.iterations == 0 and refined.iterations >= 2
+    near = inner & (dist < 20.0) & np.isfinite(paper.albedo).all(-1) & np.isfinite(refined.albedo).all(-1)
+    diff = np.abs(refined.albedo - paper.albedo)[near]
+    assert np.median(diff) > 5e-4 and diff.max() > 0.02
+
+
 def test_paper_conversion_from_the_same_texture_is_worse(fold):
     """Converting each neighbour from patch i's own texture (eq. 7 over large moves) errs more."""
     name, s, geom, cls, tex, F, dist, inner = fold
     gt = s.maps("ground_truth").albedo
     near = inner & (dist < 20.0)
     same = run(estimate_diffuse(geom, cls, tex, F, "radiosity", neighbours="same")).albedo
-    nearest = run(estimate_diffuse(geom, cls, tex, F, "radiosity")).albedo
+    nearest = _result(fold, "radiosity").albedo
     e_same = np.nanmedian((np.abs(same - gt) / gt)[near])
     e_near = np.nanmedian((np.abs(nearest - gt) / gt)[near])
     assert e_near < e_same
