@@ -46,7 +46,7 @@ gathers from the rest of the object (solved per light,
 from __future__ import annotations
 
 from collections.abc import Generator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -173,6 +173,7 @@ class _LightTerms:
     light_index: int          # position in the classification's lights
     rows: np.ndarray          # (R,) patches whose quantities refer to this light's p_i
     b_self: np.ndarray        # (R, 3) B_i brought to p_i
+    conv: np.ndarray          # (R,) eq. 7 factor H_i / H_i^obs that brings B_i to p_i
     h_self: np.ndarray        # (R,) H_i at p_i
     f_sub: sp.csr_matrix      # (R, P) form factors of the rows
     h_new: np.ndarray         # (nnz,) H_j(p_i) per entry of f_sub (with shadows)
@@ -248,7 +249,7 @@ def _light_terms(geom: SessionGeometry, F: sp.csr_matrix, li: int, light: int, r
     src = np.full(f_sub.indices.shape[0], li, np.int64)
     if neighbours == "nearest" and positions.shape[0] > 1:
         src = _nearest_observation(f_sub, pos, positions, h_obs, trusted, li)
-    return _LightTerms(li, rows, b_obs[li, rows] * ratio[:, None], h_self, f_sub, h_new, src)
+    return _LightTerms(li, rows, b_obs[li, rows] * ratio[:, None], ratio, h_self, f_sub, h_new, src)
 
 
 def _nearest_observation(f_sub: sp.csr_matrix, pos_rows: np.ndarray, positions: np.ndarray, h_obs: np.ndarray,
@@ -301,7 +302,8 @@ def _ratio(b_self: np.ndarray, h_self: np.ndarray, gathered: np.ndarray) -> np.n
 
 def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
                      F: sp.csr_matrix | None, method: str = "radiosity", *, combine: str = "brightest",
-                     neighbours: str = "nearest", sharp: bool = True, tol: float = 1e-4, max_iter: int = 30) -> Generator[Progress, None, DiffuseResult]:
+                     neighbours: str = "nearest", sharp: bool = True, tol: float = 1e-4, max_iter: int = 30,
+                     reuse: dict | None = None) -> Generator[Progress, None, DiffuseResult]:
     """Job: per-pixel diffuse albedo.
 
     Parameters
@@ -322,6 +324,11 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
         averages the patches' R_i as the paper does.
     tol, max_iter : stop the refinement when no albedo changes by more than
         ``tol`` in a sweep, or after ``max_iter`` sweeps.
+    reuse : a dict the caller keeps between calls on the same ``geom``, ``cls``
+        and ``F`` with other ``textures`` (keyword only): the per-light
+        geometry and each light's patch rows, eq. 7 factors and shadow rays
+        depend on geometry and classification alone, so they are computed on
+        the first call and reused (the results are the same as without it).
 
     Yields
     ------
@@ -332,7 +339,10 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     if combine not in COMBINES:
         raise InvalidInput(f"unknown combine {combine!r}: use one of {', '.join(COMBINES)}")
     k = textures.shape[0]
-    lg = [light_geometry(geom, light, cls.shadowed[i]) for i, light in enumerate(cls.lights)]
+    memo = _memo(reuse, cls, F, method, combine, neighbours)
+    if "lg" not in memo:
+        memo["lg"] = [light_geometry(geom, light, cls.shadowed[i]) for i, light in enumerate(cls.lights)]
+    lg = memo["lg"]
     conv = conventional(textures, lg, cls, combine)
     yield Progress("diffuse", 0, k + 1)
     if method == "conventional":
@@ -358,7 +368,12 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     for i, light in enumerate(cls.lights):
         rows = rows_of[i]
         if rows.size:
-            t = _light_terms(geom, F, i, light, rows, b_obs, h_obs, trusted, positions, neighbours)
+            t = memo.get(("terms", i))
+            if t is not None and np.array_equal(t.rows, rows):
+                t = replace(t, b_self=b_obs[i, rows] * t.conv[:, None])
+            else:
+                t = _light_terms(geom, F, i, light, rows, b_obs, h_obs, trusted, positions, neighbours)
+                memo[("terms", i)] = t
             entries += t.h_new.shape[0]
             gath[i, rows] = _paper_gather(t, b_obs, h_obs)
             est[i, rows] = _ratio(t.b_self, t.h_self, gath[i, rows])
@@ -380,6 +395,17 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     src[fill] = SRC_CONVENTIONAL
     yield Progress("diffuse", k + 1, k + 1)
     return DiffuseResult(albedo, patch, src, conv, iterations, entries)
+
+
+def _memo(reuse: dict | None, cls: Classification, F, *settings) -> dict:
+    """The part of ``reuse`` that belongs to this classification, form factors and settings (emptied otherwise)."""
+    if reuse is None:
+        return {}
+    refs = reuse.get("refs")
+    if refs is None or refs[0] is not cls or refs[1] is not F or refs[2] != settings:
+        reuse.clear()
+        reuse["refs"] = (cls, F, settings)
+    return reuse
 
 
 def _fill_rho(patch: np.ndarray, fallback: np.ndarray) -> np.ndarray:

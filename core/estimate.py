@@ -167,11 +167,12 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
             with timer.stage("form factors"):
                 F = yield from geom.form_factors_job()
         diffuse_tex = textures
+        reuse: dict = {}   # per-light geometry and shadow rays, shared by the passes
         for p in range(int(specular_passes) + 1):
             with timer.stage("diffuse"):
-                diff = yield from estimate_diffuse(geom, cls, diffuse_tex, F, method, combine=combine)
+                diff = yield from estimate_diffuse(geom, cls, diffuse_tex, F, method, combine=combine, reuse=reuse)
             with timer.stage("specular residuals"):
-                S, theta, d, cos_r, usable = _residuals(geom, cls, textures, diff, F)
+                S, theta, d, cos_r, usable = _residuals(geom, cls, textures, diff, F, reuse.get("lg"))
                 yield Progress("specular residuals", 1, 1)
             with timer.stage("specular fit"):
                 ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
@@ -234,8 +235,14 @@ def _publish(tmp: Path, final: Path) -> Path:
     return final
 
 
-def _residuals(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F):
-    """Specular residuals of every light for every surface pixel: S (k, n, 3), theta, d, cos_r, usable (k, n)."""
+def _residuals(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F,
+               lgs: list | None = None):
+    """Specular residuals of every light for every surface pixel: S (k, n, 3), theta, d, cos_r, usable (k, n).
+
+    ``lgs``: the k lights' :class:`core.diffuse.LightGeometry` if already computed.  The
+    interreflected part G of every light with a P_spec pixel comes from one radiosity
+    solve with all those lights as right-hand sides, (P, k', 3).
+    """
     idx = np.flatnonzero(geom.valid)
     k = textures.shape[0]
     n = idx.shape[0]
@@ -248,17 +255,23 @@ def _residuals(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
     theta = np.deg2rad(cls.theta_deg.reshape(k, -1)[:, idx].astype(np.float64))
     d = np.empty((k, n))
     usable = cls.specular.reshape(k, -1)[:, idx]
-    for i, light in enumerate(cls.lights):
-        lg = light_geometry(geom, light, cls.shadowed[i])
-        d[i] = lg.d.ravel()[idx]
+    if lgs is None:
+        lgs = [light_geometry(geom, light, cls.shadowed[i]) for i, light in enumerate(cls.lights)]
+    spec = [i for i in range(k) if usable[i].any()]
+    G = {}
+    if F is not None and spec:
+        h_patch = np.stack([geom.to_patches(lgs[i].h) for i in spec], axis=1)       # (P, k')
+        B = radiosity.solve(F, rho_patch, irradiance=np.repeat(h_patch[..., None], 3, axis=2), tol=1e-4)
+        gathered = radiosity.gather_irradiance(F, B)                                  # (P, k', 3)
+        for c, i in enumerate(spec):
+            G[i] = np.nan_to_num(geom.to_pixels(gathered[:, c])).reshape(-1, 3)[idx]
+    for i in range(k):
+        d[i] = lgs[i].d.ravel()[idx]
         if not usable[i].any():
             continue
-        pred = rho_px / np.pi * lg.h.ravel()[idx, None]
-        if F is not None:
-            h_patch = geom.to_patches(lg.h)
-            B = radiosity.solve(F, rho_patch, irradiance=np.repeat(h_patch[:, None], 3, axis=1), tol=1e-4)
-            G = np.nan_to_num(geom.to_pixels(radiosity.gather_irradiance(F, B))).reshape(-1, 3)[idx]
-            pred = pred + rho_px / np.pi * G
+        pred = rho_px / np.pi * lgs[i].h.ravel()[idx, None]
+        if i in G:
+            pred = pred + rho_px / np.pi * G[i]
         S[i] = textures[i].reshape(-1, 3)[idx] - pred
     return S, theta, d, np.repeat(cos_r[None], k, axis=0), usable
 

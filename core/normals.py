@@ -137,7 +137,7 @@ def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
     full = centre_ok & (count == len(u))
     # complete windows: derivative filters from the shared normal equations
     lsq = np.linalg.solve(mono.T @ mono, mono.T)              # (6, m): least-squares coefficients
-    coefs[full] = np.einsum("km,nmc->nkc", lsq, rel[full])
+    coefs[full] = np.matmul(lsq, rel[full])                   # (n, 6, 3)
 
     part = centre_ok & ~full & (count >= min_valid)
     if np.any(part):
@@ -175,7 +175,7 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
     -------
     dX/du, dX/dv : (H, W, 3) each.
     """
-    fitted = np.einsum("mk,hwkc->hwmc", mono, np.nan_to_num(coefs))
+    fitted = np.matmul(mono, np.nan_to_num(coefs))            # (H, W, m, 3)
     sq = np.where(ok, np.square(rel - fitted).sum(-1), 0.0).sum(-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         resid = np.where(np.isfinite(coefs[..., 0, 0]) & (count > 6), sq / np.maximum(count - 6, 1), np.nan)
@@ -219,7 +219,7 @@ def _fit_partial(ok: np.ndarray, rel: np.ndarray, mono: np.ndarray, k: int) -> t
     """
     outer = (mono[:, :, None] * mono[:, None, :]).reshape(len(mono), k * k)
     mat = (ok @ outer).reshape(-1, k, k)                      # (n, k, k)
-    rhs = np.einsum("nm,mk,nmc->nkc", ok, mono, rel)          # (n, k, 3)
+    rhs = np.matmul(mono.T, ok[..., None] * rel)              # (n, k, 3)
     with np.errstate(divide="ignore", invalid="ignore"):
         solved = np.linalg.cond(mat) < _MAX_COND
     out = np.full((len(ok), k, 3), np.nan)
