@@ -260,8 +260,7 @@ def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays:
            front_only: bool, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Sorted unique (row * P + col) keys and their ray counts for one batch of patches."""
     org, dirs, _ = sampler.rays(patches, n_rays, rng)
-    hits = scene.first_hit(org, dirs)
-    prim = hits.prim
+    prim = scene.first_prim(org, dirs)
     ok = prim >= 0
     dst = np.where(ok, sampler.face_patch[np.maximum(prim, 0)], -1)
     if front_only:

@@ -141,6 +141,23 @@ class RayScene:
         v[miss] = 0.0
         return Hits(tfar, prim, u, v)
 
+    def first_prim(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Triangle index of each ray's first hit, -1 on a miss (no distance or barycentrics).
+
+        Embree's primitive-id query alone: about a third faster than :meth:`first_hit`
+        where only the triangle is needed (form factors).
+
+        Returns
+        -------
+        (n,) int64.
+        """
+        o, d, _ = self._prep(origins, directions, None)
+        if o.shape[0] == 0:
+            return np.zeros(0, np.int64)
+        prim = np.concatenate(self._map(lambda o_, d_: self._scene.run(o_, d_), o.shape[0], o, d)).astype(np.int64)
+        prim[prim < 0] = -1
+        return prim
+
     def occluded(self, origins: np.ndarray, directions: np.ndarray, tmax) -> np.ndarray:
         """Whether anything lies on each segment ``origin + t * direction``, ``0 < t < tmax``.
 
