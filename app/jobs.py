@@ -6,11 +6,23 @@ its result, as everywhere in ``core``.  :class:`Jobs` runs one job per
 *kind* (``"range"``, ``"capture"``, ``"selection"``, ...) in a
 ``superqt.utils.GeneratorWorker``; every ``yielded`` value reaches the GUI
 thread through the worker's queued signal, ``errored`` goes to the
-:class:`app.notify.Notifier`.  Qt widgets are never touched from a worker.
+:class:`app.notify.Notifier`.
+
+Threads: Qt is never touched from a worker or a device thread.  A job's
+generator runs in a QThreadPool thread and talks to the window only by what
+it yields (superqt emits it from there; the receivers are this module's
+closures, queued to the GUI thread); devices call their callbacks from their
+own threads, so those callbacks only fill thread-safe queues that the job
+drains (:class:`app.rig_controller.ColumnTap`).  Every signal of the
+window's own objects is therefore emitted in the GUI thread, and a receiver
+that disconnects (or is deleted) never has calls still queued to it.
+After :meth:`Jobs.shutdown` (the window's ``closeEvent``) no job starts and
+items still in flight are dropped.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections.abc import Callable, Generator
 from typing import Any
@@ -20,6 +32,8 @@ from superqt.utils import GeneratorWorker
 
 from core.errors import Cancelled
 from core.progress import Progress
+
+log = logging.getLogger("reflectscan.app")
 
 
 def cancellable(job: Generator[Any, Any, Any], stop: threading.Event) -> Generator[Any, None, Any]:
@@ -56,6 +70,12 @@ class Jobs(QObject):
         self._workers: dict[str, GeneratorWorker] = {}
         self._cancel_hooks: dict[str, Callable[[], None]] = {}
         self._stops: dict[str, threading.Event] = {}
+        self._closed = False
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`shutdown` was called (no job starts any more)."""
+        return self._closed
 
     def busy(self, kind: str | None = None) -> bool:
         """Whether a job of ``kind`` (any kind when None) is running."""
@@ -64,8 +84,8 @@ class Jobs(QObject):
     def start(self, kind: str, job: Callable[..., Generator[Any, Any, Any]], *args: Any,
               on_item: Callable[[Any], None] | None = None, on_result: Callable[[Any], None] | None = None,
               on_error: Callable[[BaseException], None] | None = None, on_cancel: Callable[[], None] | None = None,
-              **kwargs: Any) -> GeneratorWorker:
-        """Run ``job(*args, **kwargs)`` in a worker thread.
+              **kwargs: Any) -> GeneratorWorker | None:
+        """Run ``job(*args, **kwargs)`` in a worker thread (None, and nothing runs, after :meth:`shutdown`).
 
         Parameters
         ----------
@@ -79,12 +99,17 @@ class Jobs(QObject):
         ------
         RuntimeError if a job of this kind is already running.
         """
+        if self._closed:
+            log.info("the window is closing: the %s job is not started", kind)
+            return None
         if kind in self._workers:
             raise RuntimeError(f"a {kind} job is already running")
         stop = threading.Event()
         worker = GeneratorWorker(cancellable, job(*args, **kwargs), stop)
 
         def yielded(item: Any) -> None:
+            if self._closed:
+                return
             if isinstance(item, Progress):
                 self.progress.emit(kind, item.stage, item.done, item.total)
             elif on_item is not None:
@@ -128,3 +153,8 @@ class Jobs(QObject):
         """Cancel every job and wait for the worker threads; return whether all ended."""
         self.cancel_all()
         return QThreadPool.globalInstance().waitForDone(timeout_ms)
+
+    def shutdown(self, timeout_ms: int = 10000) -> bool:
+        """No job starts from now on; cancel every job and wait for the workers; return whether all ended."""
+        self._closed = True
+        return self.wait(timeout_ms)

@@ -229,8 +229,9 @@ class MainWindow(QMainWindow):
         self.settings.setValue("scanner_port", self.devices.scanner_port.currentText())
         self.settings.setValue("mover_port", self.devices.mover_port.currentText())
         self.settings.sync()
-        self.jobs.wait(10000)
-        QApplication.processEvents()
+        if not self.jobs.shutdown(10000):
+            log.error("a job did not end within 10 s of the cancel; closing anyway")
+        QApplication.processEvents()  # what the workers queued before they ended, while the view is open
         self.view.close_interactor()
         self.log_panel.detach()
         super().closeEvent(e)

@@ -11,9 +11,11 @@ lights, the capture ``acquire(resume=True)`` with the chosen lights).
 from __future__ import annotations
 
 import logging
+import queue
 import shutil
 import time
 from collections.abc import Generator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,26 +36,66 @@ from app.notify import Notifier
 log = logging.getLogger("reflectscan.app")
 
 
-class ColumnTap:
-    """A scanner seen through a tap: every range column is also passed to ``on_column``.
+@dataclass(frozen=True)
+class Column:
+    """Range column ``k`` as it arrived: ``points`` (H, 3) float32 mm (NaN where invalid)."""
 
+    k: int
+    points: np.ndarray
+
+
+class ColumnTap:
+    """A scanner seen through a tap: every range column is also put in a thread-safe queue.
+
+    The scanner calls its column callback from its own device thread, which
+    must never touch Qt: the tap only queues the column, and :func:`tapped`
+    (running in the job's worker) hands the queued columns on as job items,
+    which reach the GUI thread through the worker's ``yielded`` signal.
     Everything else is the wrapped scanner's; the acquisition procedure does
     not know it is being watched.
     """
 
-    def __init__(self, scanner: Any, on_column: Any):
+    def __init__(self, scanner: Any):
         self._scanner = scanner
-        self._on_column = on_column
+        self._columns: queue.SimpleQueue[Column] = queue.SimpleQueue()
 
     def range_revolution(self, on_column: Any = None) -> Status:
         def both(k: int, col: np.ndarray) -> None:
-            self._on_column(k, col)
+            self._columns.put(Column(int(k), col))
             if on_column is not None:
                 on_column(k, col)
         return self._scanner.range_revolution(both)
 
+    def drain(self) -> list[Column]:
+        """The columns received since the last call, in arrival order (any thread)."""
+        out = []
+        while True:
+            try:
+                out.append(self._columns.get_nowait())
+            except queue.Empty:
+                return out
+
     def __getattr__(self, name: str) -> Any:
         return getattr(self._scanner, name)
+
+
+def tapped(job: Generator[Any, Any, Any], tap: ColumnTap) -> Generator[Any, None, Any]:
+    """Job: drive ``job``, yielding before each of its items (and at its end) the columns ``tap`` received.
+
+    Closing this generator (a cancel) closes ``job``, which runs its
+    ``finally`` blocks (the acquisition aborts the scanner there).
+    """
+    try:
+        while True:
+            try:
+                item = next(job)
+            except StopIteration as done:
+                yield from tap.drain()
+                return done.value
+            yield from tap.drain()
+            yield item
+    finally:
+        job.close()
 
 
 def status_job(st: Status, stage: str, timeout: float = 120.0) -> Generator[Progress, None, Any]:
@@ -319,13 +361,17 @@ class RigController(QObject):
         self.scan_points = np.full((info.height, info.width, 3), np.nan, np.float32)
         self.scan_started.emit(info.width, info.height)
         self.scan_updated.emit(-1)
-        tap = ColumnTap(self.scanner, lambda k, col: self.column.emit(k, col))
+        tap = ColumnTap(self.scanner)
         self._last_out = out
         log.info("range scan into %s", out)
-        self.jobs.start("range", acquire, out, tap, self.mover, self.rig, lights=[],
-                        object_info={"name": self.object_name, "source": self.scanner.name},
-                        on_result=self._scanned, on_error=lambda e: self._failed("range", e),
-                        on_cancel=self._stop_devices)
+        scan = acquire(out, tap, self.mover, self.rig, lights=[],
+                       object_info={"name": self.object_name, "source": self.scanner.name})
+        self.jobs.start("range", tapped, scan, tap, on_item=self._column_item, on_result=self._scanned,
+                        on_error=lambda e: self._failed("range", e), on_cancel=self._stop_devices)
+
+    def _column_item(self, item: Any) -> None:
+        if isinstance(item, Column):
+            self.column.emit(item.k, item.points)
 
     def _scanned(self, session: Session) -> None:
         self.session = session

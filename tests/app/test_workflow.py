@@ -7,13 +7,14 @@ session folder read back with :meth:`core.session.Session.open`.
 
 from __future__ import annotations
 
+import threading
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from PySide6.QtCore import QTimer
+from PySide6.QtCore import Qt, QTimer
 
 from core.errors import Cancelled
 from core.session import Session
@@ -30,7 +31,11 @@ def wait_job(qtbot: Any, win: Any, kind: str, start: Any, timeout: int = TIMEOUT
 
 
 class GapMeter:
-    """A 50 ms QTimer recording the longest gap between two of its ticks (ms)."""
+    """A 50 ms QTimer recording the longest gap (ms) between two of its ticks, its start and its stop.
+
+    Counting from the start and to the stop, a job shorter than one interval
+    still gives a finite gap (its whole duration), and a stall at either end is seen.
+    """
 
     def __init__(self) -> None:
         self.times: list[float] = []
@@ -39,20 +44,45 @@ class GapMeter:
         self.timer.timeout.connect(lambda: self.times.append(time.monotonic()))
 
     def __enter__(self) -> "GapMeter":
+        self.times = [time.monotonic()]
         self.timer.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.timer.stop()
+        self.times.append(time.monotonic())
+
+    @property
+    def ticks(self) -> int:
+        return max(0, len(self.times) - 2)
 
     @property
     def max_gap_ms(self) -> float:
-        return 1000 * float(np.max(np.diff(self.times))) if len(self.times) > 1 else float("inf")
+        return 1000 * float(np.max(np.diff(self.times)))
+
+
+class EmittingThreads:
+    """Records the thread each emission of ``signals`` runs in (a direct connection runs in the emitter's)."""
+
+    def __init__(self, *signals: Any) -> None:
+        self.threads: set[int] = set()
+        self.count = 0
+        for sig in signals:
+            sig.connect(self._seen, Qt.ConnectionType.DirectConnection)
+
+    def _seen(self, *args: object) -> None:
+        self.threads.add(threading.get_ident())
+        self.count += 1
 
 
 def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path: Path) -> None:
-    scanner = SimScanner(source, column_period_s=0.004)
-    win = make_window(scanner, SimMover(source.rig, rate_mm_s=5000.0))
+    # 64 columns of 10 ms and 20 ms per selection step: both jobs last over half a second
+    scanner = SimScanner(source, column_period_s=0.01)
+    win = make_window(scanner, SimMover(source.rig, rate_mm_s=5000.0), pace_s=0.02)
+    # the window's signals are emitted in the GUI thread only (never from a device or worker thread)
+    emitted = EmittingThreads(win.rig.column, win.rig.scan_updated, win.rig.session_changed, win.jobs.progress,
+                              win.jobs.running, win.selection.step, win.selection.reference,
+                              win.selection.finished, win.notifier.problem)
     columns: list[int] = []
     win.rig.column.connect(lambda k, col: columns.append(k))
     triangles: list[int] = []
@@ -69,6 +99,7 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
     qtbot.waitUntil(lambda: win.view.n_triangles > 0, timeout=5000)
     assert len(set(triangles)) >= 3
     assert scan_gap.max_gap_ms < 250, f"event loop stalled {scan_gap.max_gap_ms:.0f} ms during the scan"
+    assert scan_gap.ticks >= 8, scan_gap.ticks                   # the 50 ms timer kept firing (scan >= 0.64 s)
 
     # live selection: every step reaches the views; the result equals the CLI's greedy on the same folder
     steps: list[Any] = []
@@ -86,6 +117,7 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
     assert win.coverage.diffuse_curve.level == pytest.approx(expect.selection.diffuse_ratio_all)
     assert not win.coverage.diffuse_map.pixmap().isNull()
     assert sel_gap.max_gap_ms < 250, f"event loop stalled {sel_gap.max_gap_ms:.0f} ms during selection"
+    assert sel_gap.ticks >= 0.02 * len(steps) / 0.05 * 0.5, (sel_gap.ticks, len(steps))
     written = Session.open(session.root).selection()
     assert written["lights"] == expect.selection.lights
     expect.mesh.close()
@@ -110,6 +142,7 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
     win.recent_menu.actions()[0].trigger()
     assert win.rig.session.root == copy
     assert win.rig.scan_points is not None and np.isfinite(win.rig.scan_points).any()
+    assert emitted.count > source.width and emitted.threads == {threading.get_ident()}
 
 
 def test_step_stop_thresholds_and_exclusion(qtbot: Any, make_window: Any, make_session: Any, source: Any,
@@ -177,12 +210,24 @@ def test_device_fault_offers_resume(qtbot: Any, make_window: Any, source: Any) -
 
 
 def test_cancel_range_scan(qtbot: Any, make_window: Any, source: Any) -> None:
+    """Cancel while columns stream in (the revolution would take 1.3 s): it stops at once, nothing is kept.
+
+    The first ``waitSignal`` disconnects from ``column`` while the scan goes on;
+    columns must not still be queued to it (they were once, from the scanner's
+    thread, and PySide then called the freed blocker: a segfault).
+    """
     win = make_window(SimScanner(source, column_period_s=0.02), SimMover(source.rig))
+    emitted = EmittingThreads(win.rig.column, win.jobs.running)
     with qtbot.waitSignal(win.rig.column, timeout=TIMEOUT):
         win.rig.range_scan()
+    t0 = time.monotonic()
     wait_job(qtbot, win, "range", win.scan.range_row.cancel.click)
+    assert time.monotonic() - t0 < 0.5
     assert win.notifier.history[-1].cancelled
     assert win.rig.session is None and win.scan.range_row.start.isEnabled()
+    received = np.isfinite(win.rig.scan_points[..., 0]).any(axis=0)
+    assert 1 <= received.sum() < source.width                  # stopped mid-revolution
+    assert emitted.threads == {threading.get_ident()}
 
 
 def test_excepthook_logs_instead_of_crashing(qtbot: Any, make_window: Any) -> None:
