@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from PySide6.QtCore import QObject, Signal
+from PySide6.QtCore import QObject, QTimer, Signal
 
 from core.errors import Cancelled
 from core.measurability import TH1_DEG, TH2_DEG, Measurability
@@ -98,16 +98,6 @@ class Gate:
                 raise Cancelled("selection stopped by the operator")
 
 
-def masked(meas: Measurability, excluded: set[int]) -> Measurability:
-    """``meas`` with the excluded candidates measuring nothing (they can never be chosen)."""
-    if not excluded:
-        return meas
-    keep = np.ones(meas.n_lights, bool)
-    keep[sorted(excluded)] = False
-    return Measurability(meas.surface, meas.measurable & keep[:, None, None], meas.shadowed, meas.theta_deg,
-                         meas.th1_deg, meas.th2_deg)
-
-
 def live_greedy(meas: Measurability, tr: float, excluded: set[int],
                 gate: Gate) -> Generator[Reference | Step, None, Selection]:
     """Job: the reference curves, then the greedy steps one per gate opening; returns the Selection."""
@@ -115,7 +105,7 @@ def live_greedy(meas: Measurability, tr: float, excluded: set[int],
     _, dcurve, scurve = greedy_order(meas)
     d_all, s_all = subset_ratios(meas, list(range(n)))
     yield Reference(meas.surface, d_all, s_all, dcurve, scurve, n)
-    job = greedy(masked(meas, excluded), tr)
+    job = greedy(meas.without(excluded), tr)
     while True:
         gate.wait()
         try:
@@ -285,8 +275,8 @@ class SelectionController(QObject):
         self.selection = selection
         if self.session is not None and self.prediction is not None:
             p = self.prediction
-            d = SessionSelection(selection, masked(p.measurability.with_thresholds(self.th1, self.th2),
-                                                   self.excluded), p.normals, p.mesh).to_json()
+            meas = p.measurability.with_thresholds(self.th1, self.th2).without(self.excluded)
+            d = SessionSelection(selection, meas, p.normals, p.mesh).to_json()
             d["excluded"] = sorted(self.excluded)
             self.session.write_selection(d)
             log.info("selected %d light(s) %s; wrote %s", len(selection.steps), selection.lights,
@@ -303,12 +293,10 @@ class SelectionController(QObject):
         mode, self._restart = self._restart, None
         if mode:
             # the worker's "finished" arrives after "returned"/"errored": start once it is gone
-            from PySide6.QtCore import QTimer
-            QTimer.singleShot(0, lambda: self._start_when_free(mode))
+            QTimer.singleShot(0, self, lambda: self._start_when_free(mode))
 
     def _start_when_free(self, mode: str) -> None:
-        from PySide6.QtCore import QTimer
         if self.jobs.busy("selection"):
-            QTimer.singleShot(5, lambda: self._start_when_free(mode))
+            QTimer.singleShot(5, self, lambda: self._start_when_free(mode))
         else:
             self._start(mode)

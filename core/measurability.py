@@ -14,7 +14,7 @@ Shadow rays of several lights go to embree in one batch.
 
 from __future__ import annotations
 
-from collections.abc import Generator, Sequence
+from collections.abc import Generator, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +82,23 @@ class Measurability:
         check_angles(th1_deg, th2_deg)
         return Measurability(self.surface, self.measurable, self.shadowed, self.theta_deg,
                              float(th1_deg), float(th2_deg))
+
+    def without(self, lights: Iterable[int]) -> "Measurability":
+        """The same prediction with candidates ``lights`` measuring nothing (a selection never chooses them).
+
+        Raises
+        ------
+        InvalidInput for an index outside ``0 .. n_lights - 1``.
+        """
+        drop = sorted({int(x) for x in lights})
+        if not drop:
+            return self
+        if drop[0] < 0 or drop[-1] >= self.n_lights:
+            raise InvalidInput(f"excluded lights {drop}: candidates are 0..{self.n_lights - 1}")
+        keep = np.ones(self.n_lights, bool)
+        keep[drop] = False
+        return Measurability(self.surface, self.measurable & keep[:, None, None], self.shadowed, self.theta_deg,
+                             self.th1_deg, self.th2_deg)
 
 
 def predict(points: np.ndarray, normals: np.ndarray, rig: Rig, mesh: RangeMesh,

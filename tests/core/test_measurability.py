@@ -130,6 +130,16 @@ def test_thresholds_reclassify_without_new_rays(sphere):
     assert np.all(wide.specular >= meas.specular)
 
 
+def test_without_lights_measures_nothing_for_them(sphere):
+    _, _, (_, _, _, meas) = sphere
+    less = meas.without({2, 27})
+    assert not less.measurable[[2, 27]].any() and meas.measurable[[2, 27]].any()
+    assert np.array_equal(np.delete(less.measurable, [2, 27], 0), np.delete(meas.measurable, [2, 27], 0))
+    assert meas.without([]) is meas
+    with pytest.raises(InvalidInput, match="candidates are 0..59"):
+        meas.without([60])
+
+
 @pytest.mark.parametrize("th1, th2", [(8.0, 20.0), (20.0, 20.0), (95.0, 8.0), (20.0, 0.0), (float("nan"), 8.0)])
 def test_bad_angles_rejected(th1, th2):
     with pytest.raises(InvalidInput):
