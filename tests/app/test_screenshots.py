@@ -1,7 +1,10 @@
 """Screenshots of the 3-D view and the coverage panel in a real window on (X)vfb.
 
-They must show the mesh and the markers (counted by colour), and are written
-to docs/images/ for the README and docs/gui.md.
+They must show the mesh and the markers (counted by colour).  They are
+written to ``out/screenshots/`` (ignored by git) for a person to look at, or
+to the folder named by ``REFLECTSCAN_SCREENSHOTS`` (relative to the
+repository): ``REFLECTSCAN_SCREENSHOTS=docs/images`` refreshes the pictures
+of the README and docs/gui.md.
 """
 
 from __future__ import annotations
@@ -9,12 +12,19 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import os
+
 import numpy as np
 import pytest
 
 from hardware.sim_devices import SimMover, SimScanner
 
-IMAGES = Path(__file__).resolve().parents[2] / "docs" / "images"
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def screenshot_dir() -> Path:
+    """Where the pictures go: ``$REFLECTSCAN_SCREENSHOTS`` (relative to the repository) or out/screenshots."""
+    return ROOT / os.environ.get("REFLECTSCAN_SCREENSHOTS", "out/screenshots")
 
 
 def near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> int:
@@ -49,8 +59,9 @@ def test_screenshots_show_mesh_and_markers(qtbot: Any, make_window: Any, source:
     mesh_px = int(np.count_nonzero(warm)) - n_sel
     assert mesh_px > 500, mesh_px                           # the duck's shaded mesh (MESH is a warm beige)
     assert near(shot, CAMERA) > 0
-    IMAGES.mkdir(parents=True, exist_ok=True)
-    write_png(IMAGES / "view3d.png", np.ascontiguousarray(shot[..., :3]))
+    images = screenshot_dir()
+    images.mkdir(parents=True, exist_ok=True)
+    write_png(images / "view3d.png", np.ascontiguousarray(shot[..., :3]))
 
     cov = win.docks["coverage"].widget().grab().toImage()
     from PySide6.QtGui import QImage
@@ -60,5 +71,5 @@ def test_screenshots_show_mesh_and_markers(qtbot: Any, make_window: Any, source:
     from core.coverage_plots import COLOURS
     assert near(arr, COLOURS["selected"], 30) > 50         # the live curves are drawn
     assert near(arr, COLOURS["greedy"], 30) > 50           # the all-candidate reference
-    write_png(IMAGES / "coverage.png", np.ascontiguousarray(arr))
-    win.grab().save(str(IMAGES / "window.png"))
+    write_png(images / "coverage.png", np.ascontiguousarray(arr))
+    win.grab().save(str(images / "window.png"))
