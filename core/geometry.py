@@ -49,7 +49,7 @@ from core.session import Session
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
 #: bump when the patch definition or the estimator changes, so old caches are ignored
-CACHE_VERSION = 2
+CACHE_VERSION = 3
 #: default seed of the form-factor rays (results are reproducible)
 DEFAULT_SEED = 0
 
@@ -130,7 +130,7 @@ class SessionGeometry:
     def mesh(self) -> RangeMesh:
         if not np.any(self.valid):
             raise InvalidInput(f"{self.session.root}: range image has no valid pixel")
-        m = RangeMesh(self.points, self.camera_world, wrap=self.wrap)
+        m = RangeMesh(self.points, self.camera_world, wrap=self.wrap, normals=self.normals)
         if m.n_quads == 0:
             raise InvalidInput(f"{self.session.root}: no four neighbouring valid range pixels, so no patch")
         return m

@@ -130,19 +130,46 @@ def prism(polygon_xz: np.ndarray, y_top: float, y_bottom: float, edge_mm: float)
         norms.append(np.tile(out, (len(v), 1)))
         faces.append(_orient_by_normals(np.concatenate(verts), f, np.concatenate(norms)))
         count += len(v)
-    # caps: fan from the centroid (the polygons used here are star-shaped from it)
+    # caps: the polygon itself, ear-clipped (a fan from the centroid would span the
+    # opening of a concave outline such as the V-fold's chevron with a false floor)
+    cap = ear_clip(poly)
     for y, up in ((y_top, 1.0), (y_bottom, -1.0)):
-        c = poly.mean(0)
-        ring = np.concatenate([[[c[0], y, c[1]]], np.stack([poly[:, 0], np.full(len(poly), y), poly[:, 1]], -1)])
-        k = len(poly)
-        j = np.arange(k)
-        f = np.stack([np.zeros(k, int), 1 + j, 1 + (j + 1) % k], -1) + count
+        ring = np.stack([poly[:, 0], np.full(len(poly), y), poly[:, 1]], -1)
+        f = cap + count
         verts.append(ring)
-        norms.append(np.tile([0.0, up, 0.0], (k + 1, 1)))
+        norms.append(np.tile([0.0, up, 0.0], (len(poly), 1)))
         allv = np.concatenate(verts)
         faces.append(_orient_by_normals(allv, f, np.concatenate(norms)))
-        count += k + 1
+        count += len(poly)
     return np.concatenate(verts), np.concatenate(faces), np.concatenate(norms)
+
+
+def ear_clip(polygon: np.ndarray) -> np.ndarray:
+    """Triangles (k - 2, 3) of vertex indices covering a simple polygon (k, 2), convex or not."""
+    poly = np.asarray(polygon, float)
+    idx = list(range(len(poly)))
+    x, z = poly[:, 0], poly[:, 1]
+    sign = 1.0 if np.sum(x * np.roll(z, -1) - np.roll(x, -1) * z) > 0 else -1.0
+
+    def cross(a: int, b: int, c: int) -> float:
+        return sign * ((x[b] - x[a]) * (z[c] - z[a]) - (z[b] - z[a]) * (x[c] - x[a]))
+
+    tris = []
+    while len(idx) > 3:
+        for i in range(len(idx)):
+            a, b, c = idx[i - 1], idx[i], idx[(i + 1) % len(idx)]
+            if cross(a, b, c) <= 0:
+                continue                     # reflex corner: no ear
+            if any(cross(a, b, p) >= 0 and cross(b, c, p) >= 0 and cross(c, a, p) >= 0
+                   for p in idx if p not in (a, b, c)):
+                continue                     # another corner inside
+            tris.append((a, b, c))
+            del idx[i]
+            break
+        else:
+            raise ValueError("polygon is not simple: no ear to clip")
+    tris.append(tuple(idx))
+    return np.array(tris, dtype=np.int64)
 
 
 def merge(*meshes: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

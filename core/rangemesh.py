@@ -18,6 +18,22 @@ from core.raycast import RayScene, face_normals
 
 #: default limit on a quad's longest edge, in median quad edges
 MAX_EDGE_FACTOR = 4.0
+#: a long quad whose plane is further than this (degrees) from a corner's normal is a bridge
+BRIDGE_ANGLE_DEG = 30.0
+
+
+def _bridges(p: np.ndarray, n: np.ndarray, max_angle_deg: float) -> np.ndarray:
+    """(m,) bool: quads (m, 4, 3) mm whose plane is more than ``max_angle_deg`` from a corner normal (m, 4, 3).
+
+    A corner without a normal (NaN) counts as disagreeing.
+    """
+    pn = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
+    norm = np.linalg.norm(pn, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pn = pn / norm[:, None]
+        cos = np.abs(np.einsum("mj,mkj->mk", pn, n))
+    ok = np.isfinite(cos) & (cos >= np.cos(np.deg2rad(max_angle_deg)))
+    return ~(ok.all(axis=1) & (norm > 0))
 
 
 class RangeMesh:
@@ -33,6 +49,15 @@ class RangeMesh:
         (a near surface in front of a far one), are no surface, and would
         cast false shadows.  None keeps every quad.
     max_edge_mm : an absolute limit instead (overrides ``max_edge_factor``).
+    normals : optional (H, W, 3) unit normals estimated from the range
+        neighbourhoods (NaN where unknown).  Then a long quad is dropped only
+        when it is a bridge: its plane normal is more than
+        ``bridge_angle_deg`` from one of its corners' normals.  A real surface
+        seen obliquely is sampled coarsely (the spacing grows as
+        1 / cos(incidence)) but its quads lie in its own tangent plane; a quad
+        across a range discontinuity stands nearly edge-on to the camera,
+        across both surfaces' normals.
+    bridge_angle_deg : see ``normals``.
 
     Attributes
     ----------
@@ -48,7 +73,8 @@ class RangeMesh:
     """
 
     def __init__(self, points: np.ndarray, camera_world: np.ndarray, *, wrap: bool = True,
-                 max_edge_factor: float | None = MAX_EDGE_FACTOR, max_edge_mm: float | None = None):
+                 max_edge_factor: float | None = MAX_EDGE_FACTOR, max_edge_mm: float | None = None,
+                 normals: np.ndarray | None = None, bridge_angle_deg: float = BRIDGE_ANGLE_DEG):
         pts = np.asarray(points, dtype=np.float64)
         if pts.ndim != 3 or pts.shape[2] != 3:
             raise ValueError(f"points must be (H, W, 3), got {pts.shape}")
@@ -72,7 +98,11 @@ class RangeMesh:
             p = flat[corners]
             edges = np.linalg.norm(p - np.roll(p, -1, axis=1), axis=2)
             limit = max_edge_mm if max_edge_mm is not None else max_edge_factor * float(np.median(edges))
-            corners = corners[edges.max(axis=1) <= limit]
+            drop = edges.max(axis=1) > limit
+            if normals is not None and np.any(drop):
+                drop[drop] = _bridges(p[drop], np.asarray(normals, dtype=np.float64).reshape(-1, 3)[corners[drop]],
+                                      bridge_angle_deg)
+            corners = corners[~drop]
         self.quad_pixels = corners.astype(np.int64)
         qv = self.vertex_of_pixel.ravel()[self.quad_pixels]
         self.quad_vertices = qv

@@ -93,52 +93,109 @@ def test_views_turn_the_object_about_its_vertical_axis(sphere):
         parse_view("up")
 
 
+#: V-fold comparison size: the column pitch (0.7 deg) must sample the inner faces up to
+#: their outer edges (coverage of the inner faces by range-mesh quads, 96 columns: 73 %
+#: of their area, 512: 96 %); the light that never reaches the unscanned strips is what
+#: relighting cannot know
+VFOLD_SIZE = (512, 128)
+#: pixels closer than this to the crease are not compared: the simulator interpolates G
+#: linearly between the vertices of its 3.5 mm mesh, across the steep rise of G at the
+#: fold (measured against exact per-point gathers: -68 % within 1 mm, -14 % at 2-5 mm)
+CREASE_BAND_MM = 5.0
+
+
 @pytest.fixture(scope="module")
 def vfold_pair(tmp_path_factory):
     root = tmp_path_factory.mktemp("vfold")
     obj = "vfold-matte"
-    with_ir = simulate_session(root / "ir", obj, size=(96, 48), lights=[LIGHT])
-    direct = simulate_session(root / "direct", obj, size=(96, 48), lights=[LIGHT], interreflection=False)
+    with_ir = simulate_session(root / "ir", obj, size=VFOLD_SIZE, lights=[LIGHT])
+    direct = simulate_session(root / "direct", obj, size=VFOLD_SIZE, lights=[LIGHT], interreflection=False)
     return with_ir, direct
 
 
-def interreflection_error(session: Session, direct: Session, geometry) -> tuple[float, np.ndarray]:
+def vfold_interreflection(session: Session, direct: Session) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The simulator's and relighting's interreflected light (green), and the compared pixels.
+
+    Compared: the inner faces (true normal towards +Z), pixels with a full range-mesh
+    neighbourhood (four patches: not on the scan's boundary, where a vertex's G is the
+    mean of fewer patches), further than :data:`CREASE_BAND_MM` from the crease.
+    """
     sim = session.texture(LIGHT).astype(np.float64) - direct.texture(LIGHT).astype(np.float64)
-    rl = Relighter.from_session(session, "ground_truth", geometry=geometry)
-    g = indirect_per_column(rl, session.rig, LIGHT)
+    geom = session_geometry(session)
+    rl = Relighter.from_session(session, "ground_truth", geometry=geom)
+    # the simulator's angle grid at this width (64 head angles), so both interpolate alike
+    g = indirect_per_column(rl, session.rig, LIGHT, angle_samples=64)
     mine = np.full((session.height * session.width, 3), np.nan)
     mine[rl.mesh.pixel_of_vertex] = rl.rho / np.pi * g
     mine = mine.reshape(sim.shape)
     normals = imageio.read_channels(session.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
-    inner = (normals[..., 2] > 0.5) & np.isfinite(sim).all(-1) & (sim[..., 1] > 0.05 * np.nanmax(sim[..., 1]))
-    rel = (mine[..., 1][inner] - sim[..., 1][inner]) / sim[..., 1][inner]
-    return float(np.median(rel)), inner
+    crease_mm = np.abs(geom.points[..., 0]) * np.sqrt(2.0)     # the crease is the line x = 0
+    inner = ((normals[..., 2] > 0.5) & np.isfinite(sim).all(-1) & (sim[..., 1] > 0)
+             & (geom.pixel_patch_count == 4) & (crease_mm > CREASE_BAND_MM))
+    return sim[..., 1], mine[..., 1], inner
 
 
 def test_interreflected_light_on_the_inner_faces_agrees_with_the_simulator_in_total(vfold_pair):
-    """Summed over the inner faces, the relit interreflected light is within 8 % of the simulator's.
+    """Summed over the inner faces, the relit interreflected light is within 4 % of the simulator's.
 
-    Measured (96x48, light 27, estimated normals): sum ratio 0.96, median
-    per-pixel ratio -12 %; the 3 % median of the brief is not met (xfail below).
+    Measured (512x128, light 27): sum ratio 0.982.
     """
     s, d = vfold_pair
-    sim = s.texture(LIGHT).astype(np.float64) - d.texture(LIGHT).astype(np.float64)
-    rl = Relighter.from_session(s, "ground_truth")
-    mine = np.full((s.height * s.width, 3), np.nan)
-    mine[rl.mesh.pixel_of_vertex] = rl.rho / np.pi * indirect_per_column(rl, s.rig, LIGHT)
-    mine = mine.reshape(sim.shape)
-    normals = imageio.read_channels(s.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
-    inner = (normals[..., 2] > 0.5) & np.isfinite(sim).all(-1) & (sim[..., 1] > 0.05 * np.nanmax(sim[..., 1]))
-    assert inner.sum() > 300
-    ratio = mine[..., 1][inner].sum() / sim[..., 1][inner].sum()
-    assert abs(ratio - 1.0) < 0.08
+    sim, mine, inner = vfold_interreflection(s, d)
+    assert inner.sum() > 5000
+    ratio = mine[inner].sum() / sim[inner].sum()
+    assert abs(ratio - 1.0) < 0.04
     # the interreflected light really is a large share of what the camera sees there
-    assert np.median(sim[..., 1][inner] / s.texture(LIGHT)[..., 1][inner]) > 0.1
+    assert np.median(sim[inner] / s.texture(LIGHT)[..., 1][inner]) > 0.1
 
 
-@pytest.mark.xfail(reason="per-pixel median of the relit interreflected light is about -12 % against the "
-                          "simulator on the inner faces at 96x48 (docs/relighting_export.md, 'Known gaps')", strict=True)
 def test_interreflection_over_the_inner_faces_matches_the_simulator_within_3_percent(vfold_pair):
+    """Per pixel, median within 3 % (measured -1.85 %, p10 -6.8 %, p90 +1.9 %).
+
+    The remaining deficit grows with the distance from the crease (-1.5 % at 5-10 mm,
+    -6 % beyond 60 mm) and shrinks with the column count (256: -4.1 %, 384: -2.7 %):
+    it is the light from the strips along the boards' outer edges that the scan never
+    sampled.
+    """
     s, d = vfold_pair
-    median, _ = interreflection_error(s, d, session_geometry(s))
-    assert abs(median) < 0.03
+    sim, mine, inner = vfold_interreflection(s, d)
+    rel = (mine[inner] - sim[inner]) / sim[inner]
+    assert abs(np.median(rel)) < 0.03
+    assert np.percentile(np.abs(rel), 80) < 0.08
+
+
+def test_vfold_boards_are_closed_solids_without_a_floor_across_the_opening():
+    """The caps of the V-fold boards cover the boards only (ear-clipped chevron), not the V's
+    opening: a fan from the chevron's centroid made a floor and a ceiling that the range scan
+    saw and relighting lit (+100 % interreflection in the bottom rows)."""
+    import trimesh
+    from core.objects import vfold
+    obj = vfold("matte")
+    mesh = trimesh.Trimesh(obj.vertices, obj.faces, process=False)
+    s = 100 / np.sqrt(2)
+    # the chevron's area: two 1 mm boards of mean length 100 + 0.5 mm, 200 mm tall
+    assert mesh.volume == pytest.approx(2 * (100 + 0.5) * 1.0 * 200.0, rel=1e-6)
+    caps = np.abs(obj.vertices[obj.faces].mean(1)[:, 1]) > 99.99
+    cap_centroids = obj.vertices[obj.faces[caps]].mean(1)
+    # every cap triangle lies within 1 mm of a board's inner line |x| = z - c (before the lean)
+    assert caps.sum() > 0 and np.all(np.abs(cap_centroids[:, 0]) < s + 1.0)
+
+
+def test_range_mesh_keeps_obliquely_sampled_surface_and_drops_bridges():
+    """Long quads of a coarsely sampled plane stay (their plane is the surface's, as the
+    estimated normals say); a quad bridging a near and a far plane does not."""
+    from core.rangemesh import RangeMesh
+    xs = np.array([0.0, 2, 4, 6, 8, 10, 30, 50, 70, 90])      # 2 mm, then 20 mm apart
+    h, w = 6, len(xs)
+    pts = np.zeros((h, w, 3))
+    pts[..., 0] = xs[None, :]
+    pts[..., 1] = (np.arange(h)[::-1] * 2.0)[:, None]         # rows 2 mm apart
+    pts[..., 2] = 10.0
+    cam = np.tile([0.0, 0.0, 500.0], (w, 1))
+    normals = np.tile([0.0, 0.0, 1.0], (h, w, 1))
+    every = (h - 1) * (w - 1)
+    assert RangeMesh(pts, cam, wrap=False).n_quads == (h - 1) * 5       # edge length alone drops them
+    assert RangeMesh(pts, cam, wrap=False, normals=normals).n_quads == every
+    step = pts.copy()
+    step[:, 7:, 2] -= 60.0                                  # a far plane from column 7 on
+    assert RangeMesh(step, cam, wrap=False, normals=normals).n_quads == every - (h - 1)
