@@ -100,8 +100,9 @@ def test_vase_albedo_noise_free(vase_errors):
     assert n > 100 and albedo <= 0.03
 
 
-@pytest.mark.xfail(reason="Ks 48 %, sigma 60 % measured: the vase's lobe (sigma ~0.09 rad) is sharper than "
-                          "the range normals' error allows (docs/estimation.md)", strict=True)
+@pytest.mark.xfail(reason="Ks 51 %, sigma 59 % measured: the vase's highlights sit on its profile corners, where the "
+                          "mesh's shading normals differ from the range shape by 2-13 deg, and two-observation "
+                          "fits amplify 0.2 deg normal errors (docs/estimation.md)", strict=True)
 def test_vase_specular_noise_free(vase_errors):
     _, ks, sigma, _ = vase_errors
     assert ks <= 0.10 and sigma <= 0.10
