@@ -85,11 +85,17 @@ def _by_part(part_of_face: np.ndarray, materials: list[Material]) -> Material:
 
 
 def _drop_inside(v, f, n, parts, inside_tests):
-    """Remove faces of each part whose centroid lies inside another part."""
-    centroid = v[f].mean(1)
+    """Remove faces of each part that lie wholly (all three corners) inside another part.
+
+    Faces straddling the intersection curve stay on both parts, so the union's
+    surface has no crack there (dropping by centroid left slits along the seams
+    through which camera rays reached the inside of the far side); the parts
+    of them inside the other solid are enclosed by its surface and never seen.
+    """
+    corners = v[f].reshape(-1, 3)
     keep = np.ones(len(f), bool)
     for i, inside in enumerate(inside_tests):
-        keep &= ~((parts != i) & inside(centroid))
+        keep &= ~((parts != i) & inside(corners).reshape(-1, 3).all(axis=1))
     return f[keep], parts[keep]
 
 

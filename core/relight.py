@@ -380,10 +380,16 @@ class Rendering:
     ----------
     image : (h, w, 3) float64 linear values (contract units); 0 off the object.
     mask : (h, w) bool, pixels showing the object.
+    filled : (h, w) bool, pixels of ``mask`` where the scan has no surface (a gap of
+        the range mesh, e.g. what the beak hid from the scanner, seen through from
+        this viewpoint: the ray meets the mesh's back or, inside the outline,
+        nothing), filled from the nearest front-facing pixel; None when nothing was
+        filled.
     """
 
     image: np.ndarray
     mask: np.ndarray
+    filled: np.ndarray | None = None
 
     def to_uint8(self, exposure: float | None = None) -> np.ndarray:
         """(h, w, 3) uint8 sRGB; ``exposure`` scales values before encoding (default: the
@@ -421,7 +427,7 @@ def render(relighter: Relighter, camera: PinholeCamera, light_mm: np.ndarray, *,
         x = scene.points(hits)[sel]
         n, norm = _unit(interp(relighter.n))
         vv = -dirs[sel]
-        flip = dot(n, vv) < 0          # the back of a thin sheet shows nothing
+        flip = dot(n, vv) < 0          # the mesh's back: a gap or a thin sheet's unscanned side
         n[norm == 0] = vv[norm == 0]
         lv, d = _unit(light - x)
         val = direct_radiance(n, vv, lv, d, interp(relighter.rho), interp(relighter.ks),
@@ -433,5 +439,35 @@ def render(relighter: Relighter, camera: PinholeCamera, light_mm: np.ndarray, *,
             val += interp(relighter.rho) / np.pi * interp(g)
         val[flip] = 0.0
         img[sel] = val
+        known = np.zeros(org.shape[0], bool)
+        known[sel[~flip]] = True
+    else:
+        known = np.zeros(org.shape[0], bool)
     shape = (camera.height, camera.width)
-    return Rendering(img.reshape(shape + (3,)), hits.hit.reshape(shape))
+    image, mask, filled = _fill_gaps(img.reshape(shape + (3,)), hits.hit.reshape(shape), known.reshape(shape))
+    return Rendering(image, mask, filled)
+
+
+def _fill_gaps(image: np.ndarray, hit: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Fill the pixels that see no scanned surface from the nearest front-facing pixel.
+
+    A ray through a gap of the range mesh (surface the scanner never saw, such as
+    the head behind the beak's rim, seen from a viewpoint the scanner did not
+    have) either reaches the back of the mesh's far side or, inside the object's
+    outline, misses it.  Both kinds take the nearest front-facing pixel's value
+    and are flagged; so does the unscanned back of a thin sheet.
+
+    Returns
+    -------
+    image (h, w, 3), mask (h, w) bool, filled (h, w) bool or None.
+    """
+    from scipy import ndimage
+    if not known.any():
+        return image, hit, None
+    gap = (ndimage.binary_fill_holes(known) | hit) & ~known
+    if not gap.any():
+        return image, hit, None
+    _, (iy, ix) = ndimage.distance_transform_edt(~known, return_indices=True)
+    out = image.copy()
+    out[gap] = image[iy[gap], ix[gap]]
+    return out, hit | gap, gap

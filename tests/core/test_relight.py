@@ -199,3 +199,39 @@ def test_range_mesh_keeps_obliquely_sampled_surface_and_drops_bridges():
     step = pts.copy()
     step[:, 7:, 2] -= 60.0                                  # a far plane from column 7 on
     assert RangeMesh(step, cam, wrap=False, normals=normals).n_quads == every - (h - 1)
+
+
+def test_duck_seams_have_no_cracks():
+    """Every camera ray's first hit on the duck is a front face: the union of its parts is
+    closed along the seams (dropping seam triangles by centroid let 6 rays through the slits
+    at 128x64, into the inside of the head's far side: deep range points, then holes)."""
+    from core.simsession import make_simulator
+    sim = make_simulator("duck", (128, 64))
+    o, d = sim.camera_rays()
+    hits = sim.scene.first_hit(o.reshape(-1, 3), d.reshape(-1, 3))
+    facing = np.einsum("ij,ij->i", sim.fnormals[hits.prim[hits.hit]], d.reshape(-1, 3)[hits.hit])
+    assert hits.hit.sum() > 3000 and np.all(facing < 0)
+
+
+@pytest.fixture(scope="module")
+def duck(tmp_path_factory) -> Session:
+    return simulate_session(tmp_path_factory.mktemp("duck") / "s", "duck", size=(128, 64), lights="none")
+
+
+def test_front_render_of_the_duck_has_no_hole_at_the_beak(duck):
+    """What the beak hid from the scanner is a gap of the range mesh; the front view looks
+    through it (the mesh's back, or nothing): those pixels are filled and flagged."""
+    from scipy import ndimage
+    rl = Relighter.from_session(duck, "ground_truth")
+    cam, light = view_camera(rl, "front", (0.0, 0.0, 200.0), size=(128, 128))
+    img = render(rl, cam, light)
+    assert np.array_equal(ndimage.binary_fill_holes(img.mask), img.mask)     # no hole in the outline
+    assert img.filled is not None and 0 < img.filled.sum() < 0.03 * img.mask.sum()
+    # the gap is around the beak (upper middle of the picture), mostly filled with lit values
+    # (some nearest pixels are in the beak's own cast shadow)
+    rows, cols = np.nonzero(img.filled)
+    assert np.mean(img.image[img.filled].sum(-1) > 0) > 0.6
+    assert np.median(rows) < 0.4 * 128 and abs(np.median(cols) - 64) < 10
+    org, d = cam.rays()
+    hits = rl.mesh.scene().first_hit(org, d)
+    assert np.all(hits.hit.reshape(128, 128)[~img.mask] == False)            # noqa: E712  outside: misses only
