@@ -17,6 +17,11 @@ positions:
 Residual = captured - predicted per pixel and channel.  Per light,
 ``rmse = sqrt(mean(residual^2))`` over surface pixels with an estimate and
 channels, and ``relative = rmse / sqrt(mean(captured^2))`` over the same.
+The same figures over the *interior* pixels (a full range-mesh
+neighbourhood: four patches share the pixel) leave out the silhouettes and
+rims, where the pixel sees a surface narrower than the scan's sampling (the
+V-folds' 1 mm board ends, bright and turned 90 degrees from the normal the
+range neighbourhood gives), which otherwise dominate the RMSE.
 """
 
 from __future__ import annotations
@@ -112,6 +117,8 @@ class LightResidual:
     rmse, relative : see the module docstring.
     mean_abs : mean |residual| over compared pixels and channels.
     pixels : number of compared pixels.
+    interior_rmse, interior_relative, interior_pixels : the same over the
+        compared pixels with a full range-mesh neighbourhood (NaN, 0 when not given).
     """
 
     light: int
@@ -120,15 +127,33 @@ class LightResidual:
     relative: float
     mean_abs: float
     pixels: int
+    interior_rmse: float = float("nan")
+    interior_relative: float = float("nan")
+    interior_pixels: int = 0
 
     def to_json(self) -> dict[str, Any]:
         return {"light": self.light, "rmse": self.rmse, "relative_rmse": self.relative,
                 "mean_abs": self.mean_abs, "pixels": self.pixels,
+                "interior_rmse": self.interior_rmse, "interior_relative_rmse": self.interior_relative,
+                "interior_pixels": self.interior_pixels,
                 "file": f"{FOLDER}/light_{self.light:02d}.exr"}
 
 
-def compare(captured: np.ndarray, predicted: np.ndarray, estimated: np.ndarray, light: int) -> LightResidual:
-    """Residual of one texture over the ``estimated`` (H, W) pixels where both images are finite."""
+def _rmse(captured: np.ndarray, r: np.ndarray) -> tuple[float, float]:
+    """RMSE of residuals ``r`` (n, 3) and its ratio to the RMS of ``captured`` (n, 3)."""
+    if r.size == 0:
+        return float("nan"), float("nan")
+    rmse = float(np.sqrt(np.mean(r ** 2)))
+    ref = float(np.sqrt(np.mean(captured.astype(np.float64) ** 2)))
+    return rmse, rmse / ref if ref > 0 else float("inf")
+
+
+def compare(captured: np.ndarray, predicted: np.ndarray, estimated: np.ndarray, light: int,
+            interior: np.ndarray | None = None) -> LightResidual:
+    """Residual of one texture over the ``estimated`` (H, W) pixels where both images are finite.
+
+    ``interior`` : optional (H, W) bool, pixels with a full range-mesh neighbourhood.
+    """
     ok = estimated & np.isfinite(captured).all(-1) & np.isfinite(predicted).all(-1)
     res = np.full(captured.shape, np.nan, np.float32)
     r = captured[ok].astype(np.float64) - predicted[ok]
@@ -136,10 +161,13 @@ def compare(captured: np.ndarray, predicted: np.ndarray, estimated: np.ndarray, 
     n = int(ok.sum())
     if n == 0:
         return LightResidual(int(light), res, float("nan"), float("nan"), float("nan"), 0)
-    rmse = float(np.sqrt(np.mean(r ** 2)))
-    ref = float(np.sqrt(np.mean(captured[ok].astype(np.float64) ** 2)))
-    return LightResidual(int(light), res, rmse, rmse / ref if ref > 0 else float("inf"),
-                         float(np.mean(np.abs(r))), n)
+    rmse, rel = _rmse(captured[ok], r)
+    out = LightResidual(int(light), res, rmse, rel, float(np.mean(np.abs(r))), n)
+    if interior is not None:
+        m = ok & interior
+        out.interior_rmse, out.interior_relative = _rmse(captured[m], captured[m].astype(np.float64) - predicted[m])
+        out.interior_pixels = int(m.sum())
+    return out
 
 
 @dataclass
@@ -151,9 +179,11 @@ class Residuals:
 
     def to_json(self) -> dict[str, Any]:
         rel = [x.relative for x in self.lights if x.pixels]
+        inner = [x.interior_relative for x in self.lights if x.interior_pixels]
         return {"results": self.results, "model": "torrance-sparrow direct + diffuse radiosity interreflection",
                 "lights": [x.to_json() for x in self.lights],
-                "median_relative_rmse": float(np.median(rel)) if rel else None}
+                "median_relative_rmse": float(np.median(rel)) if rel else None,
+                "median_interior_relative_rmse": float(np.median(inner)) if inner else None}
 
 
 def estimated_pixels(session: Session, results: str) -> np.ndarray:
@@ -176,14 +206,26 @@ def session_residuals(session: Session, results: str = "results", lights: Sequen
     rl = relighter or Relighter.from_session(session, results)
     lights = list(session.lights if lights is None else lights)
     est = estimated_pixels(session, results)
+    interior = _interior(rl)
     out = Residuals(results)
     yield Progress("residuals", 0, len(lights))
     for i, light in enumerate(lights):
         pred = predict_texture(rl, session.rig, light, interreflection=interreflection,
                                angle_samples=angle_samples)
-        out.lights.append(compare(session.texture(light), pred, est, light))
+        out.lights.append(compare(session.texture(light), pred, est, light, interior))
         yield Progress("residuals", i + 1, len(lights))
     return out
+
+
+def _interior(relighter: Relighter) -> np.ndarray | None:
+    """(H, W) bool: pixels shared by four patches of the range mesh (None if unknown)."""
+    count = getattr(relighter.geometry, "pixel_patch_count", None)
+    if count is None:
+        mesh = relighter.mesh
+        flat = np.zeros(mesh.shape[0] * mesh.shape[1], np.int64)
+        np.add.at(flat, mesh.quad_pixels.ravel(), 1)
+        count = flat.reshape(mesh.shape)
+    return np.asarray(count) == 4
 
 
 def write_residuals(session: Session, res: Residuals) -> list[Path]:

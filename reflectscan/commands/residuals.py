@@ -33,9 +33,11 @@ def run(args: argparse.Namespace) -> int:
     rl = Relighter.from_session(session, args.results)
     res = run_job(session_residuals(session, args.results, relighter=rl, interreflection=not args.no_interreflection,
                                     angle_samples=args.angle_samples), StderrProgress())
-    print(f"{'light':>5}  {'rmse':>10}  {'relative':>8}  {'pixels':>7}")
+    print(f"{'light':>5}  {'rmse':>10}  {'relative':>8}  {'pixels':>7}  {'interior':>8}  {'pixels':>7}")
     for x in res.lights:
-        print(f"{x.light:>5}  {x.rmse:>10.4g}  {100 * x.relative:>7.2f}%  {x.pixels:>7}")
+        print(f"{x.light:>5}  {x.rmse:>10.4g}  {100 * x.relative:>7.2f}%  {x.pixels:>7}  "
+              f"{100 * x.interior_relative:>7.2f}%  {x.interior_pixels:>7}")
+    print("interior: pixels with a full range-mesh neighbourhood (silhouettes and thin rims left out)")
     files = write_residuals(session, res)
     print(f"wrote {len(files) - 1} residual maps in {session.root / args.results / 'residuals'} and {files[-1]}")
     return 0

@@ -135,13 +135,18 @@ def vfold_interreflection(session: Session, direct: Session) -> tuple[np.ndarray
     return sim[..., 1], mine[..., 1], inner
 
 
-def test_interreflected_light_on_the_inner_faces_agrees_with_the_simulator_in_total(vfold_pair):
+@pytest.fixture(scope="module")
+def vfold_ir(vfold_pair):
+    return vfold_interreflection(*vfold_pair)
+
+
+def test_interreflected_light_on_the_inner_faces_agrees_with_the_simulator_in_total(vfold_pair, vfold_ir):
     """Summed over the inner faces, the relit interreflected light is within 4 % of the simulator's.
 
     Measured (512x128, light 27): sum ratio 0.982.
     """
-    s, d = vfold_pair
-    sim, mine, inner = vfold_interreflection(s, d)
+    s, _ = vfold_pair
+    sim, mine, inner = vfold_ir
     assert inner.sum() > 5000
     ratio = mine[inner].sum() / sim[inner].sum()
     assert abs(ratio - 1.0) < 0.04
@@ -149,7 +154,7 @@ def test_interreflected_light_on_the_inner_faces_agrees_with_the_simulator_in_to
     assert np.median(sim[inner] / s.texture(LIGHT)[..., 1][inner]) > 0.1
 
 
-def test_interreflection_over_the_inner_faces_matches_the_simulator_within_3_percent(vfold_pair):
+def test_interreflection_over_the_inner_faces_matches_the_simulator_within_3_percent(vfold_ir):
     """Per pixel, median within 3 % (measured -1.85 %, p10 -6.8 %, p90 +1.9 %).
 
     The remaining deficit grows with the distance from the crease (-1.5 % at 5-10 mm,
@@ -157,8 +162,7 @@ def test_interreflection_over_the_inner_faces_matches_the_simulator_within_3_per
     it is the light from the strips along the boards' outer edges that the scan never
     sampled.
     """
-    s, d = vfold_pair
-    sim, mine, inner = vfold_interreflection(s, d)
+    sim, mine, inner = vfold_ir
     rel = (mine[inner] - sim[inner]) / sim[inner]
     assert abs(np.median(rel)) < 0.03
     assert np.percentile(np.abs(rel), 80) < 0.08
