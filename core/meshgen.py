@@ -55,26 +55,43 @@ def revolution(profile_y: np.ndarray, profile_r: np.ndarray, edge_mm: float, *, 
 
     Parameters
     ----------
-    profile_y : (m,) mm, strictly decreasing heights (top first).
-    profile_r : (m,) mm, radius at each height (> 0).
+    profile_y : (m,) mm, heights of the control points, top first.
+    profile_r : (m,) mm, radius at each control point (> 0).
+
+    The profile is the natural cubic spline through the control points (a
+    straight segment for two points); its normals are exact.
     """
     y = np.asarray(profile_y, float)
     r = np.asarray(profile_r, float)
-    r_max = float(r.max())
+    # a smooth profile through the control points (a cubic spline in chord length),
+    # so that shading normals and the faceted geometry agree everywhere
+    chord = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(y), np.diff(r)))])
+    if len(y) > 2:
+        from scipy.interpolate import CubicSpline
+        sy, sr = CubicSpline(chord, y, bc_type="natural"), CubicSpline(chord, r, bc_type="natural")
+    else:
+        def sy(t, nu=0):
+            return np.interp(t, chord, y) if nu == 0 else np.full_like(t, (y[1] - y[0]) / chord[1])
+
+        def sr(t, nu=0):
+            return np.interp(t, chord, r) if nu == 0 else np.full_like(t, (r[1] - r[0]) / chord[1])
+    # resample by arc length of the smooth curve
+    t = np.linspace(0.0, chord[-1], 4000)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(sy(t)), np.diff(sr(t))))])
+    m = max(4, int(np.ceil(arc[-1] / edge_mm)) + 1)
+    ti = np.interp(np.linspace(0, arc[-1], m), arc, t)
+    yi, ri = sy(ti), sr(ti)
+    if np.any(ri <= 0):
+        raise ValueError("the profile's radius must stay positive")
+    dy, dr = sy(ti, 1), sr(ti, 1)
+    r_max = float(ri.max())
     n_lon = max(16, int(np.ceil(2 * np.pi * r_max / edge_mm)))
-    # resample the profile by arc length
-    seg = np.hypot(np.diff(y), np.diff(r))
-    s = np.concatenate([[0], np.cumsum(seg)])
-    m = max(4, int(np.ceil(s[-1] / edge_mm)) + 1)
-    si = np.linspace(0, s[-1], m)
-    yi, ri = np.interp(si, s, y), np.interp(si, s, r)
-    dy, dr = np.gradient(yi), np.gradient(ri)
     phi = np.linspace(0, 2 * np.pi, n_lon, endpoint=False)
     cx, cz = centre_xz
     P, Y = np.meshgrid(phi, yi, indexing="xy")
     R = np.broadcast_to(ri[:, None], P.shape)
     v = np.stack([cx + R * np.sin(P), Y, cz + R * np.cos(P)], -1).reshape(-1, 3)
-    # outward normal of the profile (dr, dy) rotated: (dy, -dr) in (radial, y), sign fixed below
+    # outward normal: the profile's tangent (dr, dy) turned a quarter, (-dy, dr) (top-first profiles)
     nr, ny = -dy, dr
     ln = np.hypot(nr, ny)
     nr, ny = nr / ln, ny / ln

@@ -100,9 +100,9 @@ def test_vase_albedo_noise_free(vase_errors):
     assert n > 100 and albedo <= 0.03
 
 
-@pytest.mark.xfail(reason="Ks 51 %, sigma 59 % measured: the vase's highlights sit on its profile corners, where the "
-                          "mesh's shading normals differ from the range shape by 2-13 deg, and two-observation "
-                          "fits amplify 0.2 deg normal errors (docs/estimation.md)", strict=True)
+@pytest.mark.xfail(reason="Ks 14 %, sigma 370 % measured at 128x64 (29 % / 28 % at 256x128): sigma of the vase's sharp "
+                          "lobe from 2-3 observations of nearby lights is ill-conditioned against 0.2-1.5 deg normal "
+                          "errors (docs/estimation.md)", strict=True)
 def test_vase_specular_noise_free(vase_errors):
     _, ks, sigma, _ = vase_errors
     assert ks <= 0.10 and sigma <= 0.10
