@@ -91,6 +91,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         raise InvalidInput(f"{out}: session is {session.width} x {session.height} but the scanner delivers "
                            f"{info.width} x {info.height}; use another --out folder")
     running: list[Status] = []
+    light_on = False
     try:
         homing = [scanner.home(), mover.home()]
         running = homing
@@ -112,6 +113,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
             yield from _wait(st, f"moving to light {light}", 100, op_timeout)
             st = mover.light_on()
             running = [st]
+            light_on = True
             yield from _wait(st, f"light {light} on", 1, op_timeout)
             st = scanner.texture_revolution(light)
             running = [st]
@@ -120,6 +122,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
             st = mover.light_off()
             running = [st]
             yield from _wait(st, f"light {light} off", 1, op_timeout)
+            light_on = False
         yield Progress("lights", len(todo), len(todo))
         running = []
         return session
@@ -127,6 +130,9 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         if any(not st.done for st in running):
             scanner.abort()
             mover.stop()
+        elif light_on:  # a revolution failed with the light on: a stop (soft reset) switches it off
+            with contextlib.suppress(Exception):
+                mover.stop()
 
 
 def _choose(session: Session, lights: str | Sequence[int]) -> Generator[Progress, None, list[int]]:

@@ -280,7 +280,9 @@ class SimMover:
         return self._w.run("light on" if on else "light off", job)
 
     def stop(self) -> None:
+        """Stop at once; like GRBL's soft reset, this also switches the light off."""
         self._w.cancel()
+        self.light = False
 
     def close(self) -> None:
         self._w.close()

@@ -80,6 +80,11 @@ def test_each_fault_ends_clearly_keeps_completed_work_and_resume_completes(
     with pytest.raises(error):
         run(acquire(out, sc, mv, source.rig, lights=LIGHTS))
     assert time.monotonic() - t0 < 3.0
+    if device == "scanner":               # the revolution failed with the light on: it is switched off
+        deadline = time.monotonic() + 2.0
+        while memu.light and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not memu.light
     partial = Session.open(out)           # a valid session with the completed revolutions
     partial.validate_pixels()
     assert partial.lights == [LIGHTS[0]]  # revolution 3 / move 2 failed: range and light 3 kept
