@@ -21,6 +21,11 @@ from core.session import Session
 from hardware.sim_devices import SimMover, SimScanner
 
 TIMEOUT = 20000
+#: longest the 50 ms timer may wait while a job runs. Measured on 2 cores: 70-200 ms with nothing
+#: else running; up to ~500 ms with two busy processes beside the run, the GUI thread then using
+#: under 60 ms of CPU in the gap (it waits for the CPU and the X server, not for our code). The
+#: jobs below last over 1.2 s, so a job holding the GUI thread would exceed it more than twice.
+MAX_GAP_MS = 500
 
 
 def wait_job(qtbot: Any, win: Any, kind: str, start: Any, timeout: int = TIMEOUT) -> None:
@@ -53,12 +58,18 @@ class GapMeter:
         self.times.append(time.monotonic())
 
     @property
-    def ticks(self) -> int:
-        return max(0, len(self.times) - 2)
+    def duration_s(self) -> float:
+        return self.times[-1] - self.times[0]
 
     @property
     def max_gap_ms(self) -> float:
         return 1000 * float(np.max(np.diff(self.times)))
+
+    def __str__(self) -> str:
+        gaps = np.diff(self.times)
+        i = int(np.argmax(gaps))
+        return (f"longest gap {1000 * gaps[i]:.0f} ms from {self.times[i] - self.times[0]:.2f} s "
+                f"of {self.duration_s:.2f} s ({len(gaps)} gaps, median {1000 * np.median(gaps):.0f} ms)")
 
 
 class EmittingThreads:
@@ -76,9 +87,9 @@ class EmittingThreads:
 
 
 def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path: Path) -> None:
-    # 64 columns of 10 ms and 20 ms per selection step: both jobs last over half a second
-    scanner = SimScanner(source, column_period_s=0.01)
-    win = make_window(scanner, SimMover(source.rig, rate_mm_s=5000.0), pace_s=0.02)
+    # 64 columns of 20 ms, 60 ms per selection step: both jobs last over 1.2 s
+    scanner = SimScanner(source, column_period_s=0.02)
+    win = make_window(scanner, SimMover(source.rig, rate_mm_s=5000.0), pace_s=0.06)
     # the window's signals are emitted in the GUI thread only (never from a device or worker thread)
     emitted = EmittingThreads(win.rig.column, win.rig.scan_updated, win.rig.session_changed, win.jobs.progress,
                               win.jobs.running, win.selection.step, win.selection.reference,
@@ -98,8 +109,8 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
     # the mesh grew while scanning: several intermediate sizes before the full one
     qtbot.waitUntil(lambda: win.view.n_triangles > 0, timeout=5000)
     assert len(set(triangles)) >= 3
-    assert scan_gap.max_gap_ms < 250, f"event loop stalled {scan_gap.max_gap_ms:.0f} ms during the scan"
-    assert scan_gap.ticks >= 8, scan_gap.ticks                   # the 50 ms timer kept firing (scan >= 0.64 s)
+    assert scan_gap.duration_s > 1.2
+    assert scan_gap.max_gap_ms < MAX_GAP_MS, f"event loop stalled during the scan: {scan_gap}"
 
     # live selection: every step reaches the views; the result equals the CLI's greedy on the same folder
     steps: list[Any] = []
@@ -116,8 +127,8 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
     assert win.coverage.specular_curve.selected[-1] == pytest.approx(expect.selection.specular_ratio)
     assert win.coverage.diffuse_curve.level == pytest.approx(expect.selection.diffuse_ratio_all)
     assert not win.coverage.diffuse_map.pixmap().isNull()
-    assert sel_gap.max_gap_ms < 250, f"event loop stalled {sel_gap.max_gap_ms:.0f} ms during selection"
-    assert sel_gap.ticks >= 0.02 * len(steps) / 0.05 * 0.5, (sel_gap.ticks, len(steps))
+    assert sel_gap.duration_s > 0.06 * len(steps) > 1.2
+    assert sel_gap.max_gap_ms < MAX_GAP_MS, f"event loop stalled during selection: {sel_gap}"
     written = Session.open(session.root).selection()
     assert written["lights"] == expect.selection.lights
     expect.mesh.close()
