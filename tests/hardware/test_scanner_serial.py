@@ -50,7 +50,7 @@ def test_identify_home_and_revolutions_are_bit_identical(scanner_emulator, seria
     # the progress callback joins a running revolution: it sees column steps of 1/64 up to 1
     steps = np.array(progress) * 64
     assert cols == list(range(64)) and progress[-1] == 1.0 and len(progress) >= 32
-    assert np.allclose(steps, np.round(steps)) and np.all(np.diff(steps) > 0)
+    assert np.allclose(steps, np.round(steps)) and np.all(np.diff(steps) >= 0)   # (finishing repeats 1.0)
     tex = sc.texture_revolution(11).wait(2.0)
     assert np.array_equal(_bits(tex), _bits(source.texture(11)))
     assert sc.bad_frames == 0
