@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from PySide6.QtCore import QObject, QTimer, Signal
+from PySide6.QtCore import QObject, Signal
 
 from core.errors import Cancelled
 from core.measurability import TH1_DEG, TH2_DEG, Measurability
@@ -148,6 +148,7 @@ class SelectionController(QObject):
         self._gate: Gate | None = None
         self._then: str | None = None
         self._restart: str | None = None
+        jobs.running.connect(self._job_running)
 
     # -------------------------------------------------------------- state
     @property
@@ -282,21 +283,14 @@ class SelectionController(QObject):
             log.info("selected %d light(s) %s; wrote %s", len(selection.steps), selection.lights,
                      self.session.root / "selection.json")
         self.finished.emit(selection)
-        self._maybe_restart()
 
     def _error(self, exc: BaseException) -> None:
         if not (isinstance(exc, Cancelled) and self._restart):
             self.notifier.report(exc)
-        self._maybe_restart()
 
-    def _maybe_restart(self) -> None:
-        mode, self._restart = self._restart, None
-        if mode:
-            # the worker's "finished" arrives after "returned"/"errored": start once it is gone
-            QTimer.singleShot(0, self, lambda: self._start_when_free(mode))
-
-    def _start_when_free(self, mode: str) -> None:
-        if self.jobs.busy("selection"):
-            QTimer.singleShot(5, self, lambda: self._start_when_free(mode))
-        else:
+    def _job_running(self, kind: str, on: bool) -> None:
+        # a re-run asked for while the selection job was still running starts once that job is gone
+        # (its "returned" / "errored" arrive before it ends, so they cannot start the next one)
+        if kind == "selection" and not on and self._restart:
+            mode, self._restart = self._restart, None
             self._start(mode)

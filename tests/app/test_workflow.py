@@ -115,9 +115,8 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
     # live selection: every step reaches the views; the result equals the CLI's greedy on the same folder
     steps: list[Any] = []
     win.selection.step.connect(steps.append)
-    with GapMeter() as sel_gap:
-        with qtbot.waitSignal(win.selection.finished, timeout=TIMEOUT):
-            win.selection_panel.run_button.click()
+    with GapMeter() as sel_gap:                 # until the job has ended: "finished" comes just before
+        wait_job(qtbot, win, "selection", win.selection_panel.run_button.click)
     from core.progress import run
     from core.selection import select_session
     expect = run(select_session(Session.open(session.root)))
@@ -279,8 +278,7 @@ def test_emulators_over_ptys(qtbot: Any, make_window: Any, source: Any, dummy: N
         wait_job(qtbot, win, "range", win.rig.range_scan)
         root = win.rig.session.root
         np.testing.assert_array_equal(Session.open(root).points, source.range_image())
-        with qtbot.waitSignal(win.selection.finished, timeout=TIMEOUT):
-            win.selection.run()
+        wait_job(qtbot, win, "selection", win.selection.run)      # the capture starts only once no job runs
         chosen = win.selection.lights[:2]
         wait_job(qtbot, win, "capture", lambda: win.rig.capture(chosen))
         assert not win.notifier.history, win.notifier.history
