@@ -14,6 +14,7 @@ import threading
 from typing import Any
 
 from core.errors import InvalidInput
+from reflectscan import options
 
 NAME = "emulate"
 HELP = "serve a GRBL light-mover or scanner emulator on a pseudo-terminal"
@@ -36,14 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """``'128x64'`` -> (128, 64)."""
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise InvalidInput(f"--size must be WxH, e.g. 128x64, got {text!r}") from None
-    if w < 4 or h < 2:
-        raise InvalidInput(f"--size {text}: at least 4 x 2 pixels")
-    return w, h
+    return options.parse_size(text, minimum=(4, 2))
 
 
 def run(args: argparse.Namespace) -> int:

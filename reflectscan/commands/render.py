@@ -12,6 +12,7 @@ from core import imageio
 from core.errors import InvalidInput
 from core.relight import Relighter, parse_view, render, view_camera
 from core.session import Session
+from reflectscan import options
 
 NAME = "render"
 HELP = "render the object from its parameter maps under a virtual point light"
@@ -30,13 +31,7 @@ def parse_light(text: str) -> np.ndarray:
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise InvalidInput(f"--size must be WxH, e.g. 512x512, got {text!r}") from None
-    if not (8 <= w <= 8192 and 8 <= h <= 8192):
-        raise InvalidInput(f"--size {text}: width and height must be in 8..8192")
-    return w, h
+    return options.parse_size(text, minimum=(8, 8))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

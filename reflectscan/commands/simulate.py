@@ -11,6 +11,7 @@ from core.progress import run as run_job
 from core.simsession import make_simulator, simulate_session_job
 from core.simulator import SimOptions, parse_lights
 from reflectscan.progress import StderrProgress
+from reflectscan import options
 
 NAME = "simulate"
 HELP = "simulate a scan of a sample object (or a mesh file) and write a session folder"
@@ -18,13 +19,7 @@ ORDER = 10
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise InvalidInput(f"--size must be WxH, e.g. 512x256, got {text!r}") from None
-    if not (8 <= w <= 8192 and 4 <= h <= 8192):
-        raise InvalidInput(f"--size {text}: width must be in 8..8192 and height in 4..8192")
-    return w, h
+    return options.parse_size(text, minimum=(8, 4))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
