@@ -144,7 +144,11 @@ class Relighter:
             if a is None:
                 return np.full((pix.shape[0], c), default)
             a = np.asarray(a, dtype=np.float64).reshape(h, w, c)
-            filled = fill_nearest(a, known_pixels(a, valid), what=what)
+            known = known_pixels(a, valid)
+            if not known.any() and what != "albedo map":
+                # e.g. a matte object: no specular lobe was ever fitted (export does the same)
+                return np.full((pix.shape[0], c), default)
+            filled = fill_nearest(a, known, what=what)
             return filled.reshape(-1, c)[pix].astype(np.float64)
 
         if albedo is None:
