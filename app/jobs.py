@@ -77,6 +77,10 @@ class Jobs(QObject):
         """Whether :meth:`shutdown` was called (no job starts any more)."""
         return self._closed
 
+    def kinds(self) -> list[str]:
+        """Kinds of the jobs running now."""
+        return sorted(self._workers)
+
     def busy(self, kind: str | None = None) -> bool:
         """Whether a job of ``kind`` (any kind when None) is running."""
         return bool(self._workers) if kind is None else kind in self._workers

@@ -236,9 +236,17 @@ class RigController(QObject):
                 return False
         return True
 
+    def _idle(self, action: str) -> bool:
+        """True when no job runs; otherwise tell the operator, once, why ``action`` waits."""
+        if not self.jobs.busy():
+            return True
+        self.notifier.report(InvalidInput(f"cannot {action} now: the {' and '.join(self.jobs.kinds())} job is "
+                                          "still running; wait for it or cancel it"))
+        return False
+
     def home(self) -> None:
         """Home the scanner and the mover (a job of kind ``"home"``)."""
-        if not self._need("scanner", "mover") or self.jobs.busy():
+        if not self._need("scanner", "mover") or not self._idle("home the devices"):
             return
 
         def job() -> Generator[Progress, None, None]:
@@ -256,7 +264,7 @@ class RigController(QObject):
 
     def move_to(self, light: int) -> None:
         """Move the light to candidate ``light`` (a job of kind ``"move"``)."""
-        if not self._need("mover") or self.jobs.busy():
+        if not self._need("mover") or not self._idle("move the light"):
             return
         self.rig.check_light(light)
         self.jobs.start("move", lambda: status_job(self.mover.move_to_candidate(light), f"moving to light {light}"),
@@ -349,7 +357,7 @@ class RigController(QObject):
 
         A job of kind ``"range"``; the result becomes the current session.
         """
-        if not self._need("scanner", "mover") or self.jobs.busy():
+        if not self._need("scanner", "mover") or not self._idle("start a range scan"):
             return
         out = Path(folder) if folder else (getattr(self, "_next_folder", None) or self._new_folder())
         self._next_folder = None
@@ -387,7 +395,7 @@ class RigController(QObject):
         Runs :func:`hardware.acquisition.acquire` with ``resume=True``: the
         range scan and the textures already captured are kept.
         """
-        if not self._need("scanner", "mover") or self.jobs.busy():
+        if not self._need("scanner", "mover") or not self._idle("capture"):
             return
         if self.session is None:
             self.notifier.report(InvalidInput("no session: run a range scan or open a session first"))

@@ -230,6 +230,8 @@ def test_cancel_range_scan(qtbot: Any, make_window: Any, source: Any) -> None:
     emitted = EmittingThreads(win.rig.column, win.jobs.running)
     with qtbot.waitSignal(win.rig.column, timeout=TIMEOUT):
         win.rig.range_scan()
+    win.rig.move_to(5)                                          # refused while the scan runs, and said so
+    assert "still running" in win.notifier.history[-1].message and win.jobs.kinds() == ["range"]
     t0 = time.monotonic()
     wait_job(qtbot, win, "range", win.scan.range_row.cancel.click)
     assert time.monotonic() - t0 < 0.5
