@@ -114,6 +114,20 @@ def write_exr(path: str | Path, image: np.ndarray, channels: Sequence[str],
     _write(path, np.ascontiguousarray(img), spec)
 
 
+def write_float(path: str | Path, image: np.ndarray) -> None:
+    """Write float32 pixels atomically in the format the suffix names (e.g. ``.tif``).
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) float.
+    """
+    img = np.asarray(image, dtype=np.float32)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    h, w, c = img.shape
+    _write(path, np.ascontiguousarray(img), oiio.ImageSpec(w, h, c, oiio.FLOAT))
+
+
 def write_png(path: str | Path, image: np.ndarray) -> None:
     """Write an 8-bit PNG atomically.
 

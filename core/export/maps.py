@@ -11,10 +11,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import OpenImageIO as oiio
 
 from core import imageio
-from core.atomic import atomic_path
 from core.errors import InvalidInput
 from core.export.texture import estimate_mask, fill_nearest, known_pixels, srgb_encode, to_uint8, to_uint16
 from core.session import Session
@@ -87,22 +85,7 @@ class ExportMaps:
 
 def write_tiff(path: str | Path, image: np.ndarray) -> None:
     """A float32 TIFF (any channel count) written atomically with OpenImageIO."""
-    img = np.asarray(image, dtype=np.float32)
-    if img.ndim == 2:
-        img = img[:, :, None]
-    h, w, c = img.shape
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        out = oiio.ImageOutput.create(str(path))
-        if out is None:
-            raise OSError(f"{path}: cannot create image writer ({oiio.geterror().strip()})")
-        try:
-            if not out.open(str(tmp), oiio.ImageSpec(w, h, c, oiio.FLOAT)):
-                raise OSError(f"{path}: cannot open for writing ({out.geterror().strip()})")
-            if not out.write_image(np.ascontiguousarray(img)):
-                raise OSError(f"{path}: write failed ({out.geterror().strip()})")
-        finally:
-            out.close()
+    imageio.write_float(path, image)
 
 
 def write_maps(maps: ExportMaps, folder: str | Path, stem: str) -> dict[str, Path]:
