@@ -50,6 +50,17 @@ class Classification:
     th1_deg: float
     th2_deg: float
 
+    def fit_observations(self, below_deg: float) -> np.ndarray:
+        """(k, H, W) bool: observations the specular fit may use besides P_spec.
+
+        Measurable, unsaturated, finite observations with theta below
+        ``below_deg`` (P_spec, and the P_none ones between th2 and
+        ``below_deg``, where the lobe still carries signal).
+        """
+        with np.errstate(invalid="ignore"):
+            near = np.nan_to_num(self.theta_deg, nan=np.inf) < float(below_deg)
+        return self.specular | (self.measurable & ~self.saturated & near & ~self.diffuse)
+
     @property
     def codes(self) -> np.ndarray:
         """(k, H, W) uint8: P_NONE 0, P_DIFF 1, P_SPEC 2."""

@@ -122,7 +122,7 @@ class _Timer:
 def estimate_job(session: Session, method: str = "radiosity", results: str = "results", *,
                  th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, combine: str = "brightest",
                  rays_per_patch: int | None = None, seed: int = 0, use_cache: bool = True, w: int = 5,
-                 specular_passes: int = 1,
+                 specular_passes: int = 1, fit_below_deg: float | None = None,
                  geometry: SessionGeometry | None = None) -> Generator[Progress, None, Estimation]:
     """Job: estimate albedo, Ks and sigma of a session and write ``results``.
 
@@ -137,6 +137,11 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     w : interpolation window (pixels).
     specular_passes : re-estimations of the albedo with the fitted specular lobe
         removed from the diffuse observations (0: the paper's single pass).
+    fit_below_deg : the Torrance-Sparrow fit of a pixel that has at least two
+        strong-specular observations (theta < th2) also uses its other
+        observations with theta below this angle (default th1: every one that
+        is not diffuse-only), which pins sigma down far better than two
+        nearby highlights; ``th2_deg`` gives the paper's fit.
     geometry : reuse an existing :class:`SessionGeometry` (its settings win).
 
     Raises
@@ -147,6 +152,8 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         raise InvalidInput(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
     if combine not in COMBINES:
         raise InvalidInput(f"unknown combine {combine!r}: use one of {', '.join(COMBINES)}")
+    if fit_below_deg is not None and not (th2_deg <= fit_below_deg <= th1_deg):
+        raise InvalidInput(f"fit_below_deg {fit_below_deg:g} must lie between th2 ({th2_deg:g}) and th1 ({th1_deg:g})")
     check_results_name(results)
     target = session.root / results
     if target.exists() and not target.is_dir():
@@ -162,6 +169,8 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         with timer.stage("classification"):
             textures = np.stack([session.texture(light) for light in lights])
             cls = yield from classify(geom, lights, textures, th1_deg, th2_deg)
+            fit_mask = cls.fit_observations(th1_deg if fit_below_deg is None else fit_below_deg)
+            n_strong = cls.specular.reshape(len(lights), -1)[:, np.flatnonzero(geom.valid)].sum(axis=0)
         F = None
         if method != "conventional":
             with timer.stage("form factors"):
@@ -172,10 +181,11 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
             with timer.stage("diffuse"):
                 diff = yield from estimate_diffuse(geom, cls, diffuse_tex, F, method, combine=combine, reuse=reuse)
             with timer.stage("specular residuals"):
-                S, theta, d, cos_r, usable = _residuals(geom, cls, textures, diff, F, reuse.get("lg"))
+                S, theta, d, cos_r, usable = _residuals(geom, cls, textures, diff, F, reuse.get("lg"), fit_mask)
                 yield Progress("specular residuals", 1, 1)
             with timer.stage("specular fit"):
                 ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
+                ok_n &= n_strong >= 2          # status 1: seen strongly specular at least twice
                 yield Progress("specular fit", 1, 1)
             with timer.stage("interpolation"):
                 h, wd = geom.shape
@@ -195,6 +205,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
             summary = _summary(session, method, combine, lights, cls, diff, status, geom, F, timer,
                                th1_deg, th2_deg, w)
             summary["timings_s"]["total"] = round(time.perf_counter() - t_start, 4)
+            summary["specular_fit_below_deg"] = float(th1_deg if fit_below_deg is None else fit_below_deg)
             _write_folder(tmp, albedo, ks, sigma, status, summary, geom.valid)
             yield Progress("writing", 1, 2)
             final = _publish(tmp, session.root / results)
@@ -236,9 +247,10 @@ def _publish(tmp: Path, final: Path) -> Path:
 
 
 def _residuals(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F,
-               lgs: list | None = None):
+               lgs: list | None = None, fit_mask: np.ndarray | None = None):
     """Specular residuals of every light for every surface pixel: S (k, n, 3), theta, d, cos_r, usable (k, n).
 
+    ``fit_mask``: (k, H, W) observations to compute S for (default: P_spec).
     ``lgs``: the k lights' :class:`core.diffuse.LightGeometry` if already computed.  The
     interreflected part G of every light with a P_spec pixel comes from one radiosity
     solve with all those lights as right-hand sides, (P, k', 3).
@@ -254,7 +266,7 @@ def _residuals(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
     S = np.zeros((k, n, 3))
     theta = np.deg2rad(cls.theta_deg.reshape(k, -1)[:, idx].astype(np.float64))
     d = np.empty((k, n))
-    usable = cls.specular.reshape(k, -1)[:, idx]
+    usable = (cls.specular if fit_mask is None else fit_mask).reshape(k, -1)[:, idx]
     if lgs is None:
         lgs = [light_geometry(geom, light, cls.shadowed[i]) for i, light in enumerate(cls.lights)]
     spec = [i for i in range(k) if usable[i].any()]

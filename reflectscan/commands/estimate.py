@@ -27,12 +27,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="which diffuse observation each patch uses (default brightest)")
     p.add_argument("--th1", type=float, default=TH1_DEG, metavar="DEG", help=f"diffuse-only threshold (default {TH1_DEG:g})")
     p.add_argument("--th2", type=float, default=TH2_DEG, metavar="DEG", help=f"strong-specular threshold (default {TH2_DEG:g})")
+    p.add_argument("--fit-below", type=float, default=None, metavar="DEG",
+                   help="the specular fit of a pixel seen strongly specular twice also uses its observations "
+                        "with theta below DEG (default th1; th2 gives the paper's fit)")
 
 
 def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
     result = run_job(estimate_job(session, args.method, args.results, th1_deg=args.th1, th2_deg=args.th2,
-                                  combine=args.combine), StderrProgress())
+                                  combine=args.combine, fit_below_deg=args.fit_below), StderrProgress())
     s = result.summary
     cov = s["coverage"]
     print(f"method {s['method']}, {len(s['lights'])} light(s): {s['lights']}")

@@ -100,12 +100,18 @@ def test_vase_albedo_noise_free(vase_errors):
     assert n > 100 and albedo <= 0.03
 
 
-@pytest.mark.xfail(reason="Ks 14 %, sigma 370 % measured at 128x64 (29 % / 28 % at 256x128): sigma of the vase's sharp "
-                          "lobe from 2-3 observations of nearby lights is ill-conditioned against 0.2-1.5 deg normal "
-                          "errors (docs/estimation.md)", strict=True)
 def test_vase_specular_noise_free(vase_errors):
-    _, ks, sigma, _ = vase_errors
-    assert ks <= 0.10 and sigma <= 0.10
+    """Ks and sigma <= 10 % on directly estimated pixels: the fit of a pixel seen strongly specular
+    twice also uses its observations up to th1, which pin the vase's sharp lobe down."""
+    _, ks, sigma, n = vase_errors
+    assert n > 300 and ks <= 0.10 and sigma <= 0.10
+
+
+def test_paper_fit_from_strong_specular_only_is_worse_on_the_vase(tmp_path):
+    """Fitting from the P_spec observations alone (the paper) leaves sigma ill-conditioned on the vase."""
+    s = simulate_session(tmp_path / "vase", "vase", size=(128, 64), lights=VASE_LIGHTS)
+    _, ks, sigma, _ = _errors(s, run(estimate_job(s, "radiosity", fit_below_deg=8.0)))
+    assert sigma > 0.5
 
 
 def test_duck_with_sensor_noise_and_8_bits(tmp_path):
