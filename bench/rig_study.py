@@ -5,7 +5,7 @@ panel standing tall (6 x 10) or lying wide (10 x 6), simulate the range scan
 of each object at 128x64 and run the greedy selection.  Run by hand:
 ``.venv/bin/python bench/rig_study.py duck vase vfold-matte``.
 """
-import numpy as np, tempfile, sys, time
+import numpy as np, tempfile, sys
 from core.rig import Rig
 from core.simsession import simulate_session
 from core.selection import select_session

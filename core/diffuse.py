@@ -51,7 +51,6 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.sparse as sp
 
-from core import radiosity
 from core.classify import Classification
 from core.errors import InvalidInput
 from core.geometry import SessionGeometry

@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from core.errors import InvalidInput
 from core.progress import Job, Progress, run
-from core.raycast import RayScene, cosine_hemisphere, face_normals
+from core.raycast import RayScene, face_normals
 
 #: origins are lifted this far (mm) along their normal before casting
 RAY_OFFSET_MM = 1e-3

@@ -13,7 +13,6 @@ import sys
 import threading
 from typing import Any
 
-from core.errors import InvalidInput
 from reflectscan import options
 
 NAME = "emulate"

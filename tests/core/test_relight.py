@@ -8,7 +8,7 @@ import pytest
 from core import imageio
 from core.errors import InvalidInput
 from core.normals import angular_error_deg
-from core.relight import Geometry, Relighter, parse_view, render, session_geometry, view_camera
+from core.relight import Relighter, parse_view, render, session_geometry, view_camera
 from core.residuals import indirect_per_column
 from core.session import Session
 from core.shading import direct_radiance
