@@ -37,7 +37,7 @@ class CurvePlot(QWidget):
         self.reference: list[float] = []
         self.level: float | None = None
         self.n_max = 60
-        self.setMinimumSize(200, 130)
+        self.setMinimumSize(160, 130)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
 
     def sizeHint(self) -> QSize:

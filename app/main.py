@@ -31,6 +31,10 @@ from app.view3d import SceneView
 
 log = logging.getLogger("reflectscan.app")
 MAX_RECENT = 8
+#: default widths of the left and right dock columns and height of the log, px; the docks' own minimum
+#: widths (about 390 px each) bind first, so a 1280 px wide window leaves the 3-D view about 490 px
+LEFT_RIGHT_WIDTH = (330, 350)
+LOG_HEIGHT = 120
 
 
 class ProblemBar(QWidget):
@@ -110,6 +114,7 @@ class MainWindow(QMainWindow):
             d.setWidget(w)
             self.addDockWidget(area, d)
             self.docks[name] = d
+        self._default_layout()
         self._build_menus()
         self.status = self.statusBar()
         jobs.progress.connect(lambda k, stage, d, t: self.status.showMessage(f"{k}: {stage} {d}/{t}"))
@@ -118,6 +123,12 @@ class MainWindow(QMainWindow):
         rig.session_changed.connect(self._session_changed)
         selection.thresholds_changed.connect(self._save_thresholds)
         self._restore()
+
+    def _default_layout(self) -> None:
+        """Narrow dock columns and a short log, so the 3-D view gets the room left (a saved layout overrides them)."""
+        d = self.docks
+        self.resizeDocks([d["devices"], d["candidates"]], list(LEFT_RIGHT_WIDTH), Qt.Orientation.Horizontal)
+        self.resizeDocks([d["log"]], [LOG_HEIGHT], Qt.Orientation.Vertical)
 
     # ------------------------------------------------------------ menus
     def _action(self, menu: QMenu, text: str, slot: Any, shortcut: Any = None) -> QAction:

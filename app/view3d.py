@@ -9,17 +9,26 @@ from a slot.  Candidates are drawn at their head-frame positions (the head
 at angle 0), flat-coloured: candidates grey-blue, excluded dark red,
 selected yellow and numbered in selection order, the mover's current light
 green.
+
+The default framing (:func:`frame_camera`) looks from above and in front of
+the head's camera, obliquely from the side (:data:`VIEW_FROM`), so the light
+panel is seen nearly face-on with the object in front of it and clear of it;
+it fits the object, the camera and the panel into the view.  It is applied
+when a scan or a session starts or ends, when the rig changes, and on a
+resize while the operator has not moved the camera.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 
 os.environ.setdefault("QT_API", "pyside6")
 
 import numpy as np  # noqa: E402
 import pyvista as pv  # noqa: E402
 from PySide6.QtCore import QTimer  # noqa: E402
+from PySide6.QtGui import QResizeEvent  # noqa: E402
 from PySide6.QtWidgets import QVBoxLayout, QWidget  # noqa: E402
 from pyvistaqt import QtInteractor  # noqa: E402
 
@@ -36,6 +45,61 @@ CURRENT = (40, 220, 60)
 CAMERA = (230, 230, 230)
 MESH = (200, 170, 140)
 BACKGROUND = (30, 30, 40)
+
+#: head-frame direction from the scene towards the eye of the default view: in front of the camera
+#: (-z, where it looks), above it (+y) and to the side (+x) far enough that the object is not drawn
+#: over the panel
+VIEW_FROM = (0.4, 0.55, -1.0)
+VIEW_UP = (0.0, 1.0, 0.0)
+#: smallest width of the 3-D view, px
+MIN_WIDTH = 360
+#: vertical field of view of the default view, degrees (wider than VTK's 30: the eye comes closer,
+#: so the object, nearer than the panel, is drawn larger)
+VIEW_ANGLE = 45.0
+#: before anything is scanned the view keeps a cube about the axis of this half-side in sight,
+#: as a share of the camera's distance from the axis
+OBJECT_SHARE = 0.25
+
+
+def frame_camera(points: np.ndarray, view_from: Sequence[float], view_up: Sequence[float], view_angle_deg: float,
+                 aspect: float, margin: float = 0.04) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A perspective camera looking along ``-view_from`` that fits ``points`` tightly.
+
+    Parameters
+    ----------
+    points : (N, 3) float, mm; what must be in view.
+    view_from : (3,) direction from the scene towards the eye (any length).
+    view_up : (3,) rough up direction of the picture (not parallel to ``view_from``).
+    view_angle_deg : vertical field of view, degrees (VTK's view angle).
+    aspect : width / height of the view, > 0.
+    margin : share of the half-width and half-height left empty around the points.
+
+    Returns
+    -------
+    position, focal_point, up : (3,) float each, mm (``up`` orthogonal to the view direction).
+    """
+    pts = np.asarray(points, float).reshape(-1, 3)
+    d = np.asarray(view_from, float)
+    d = d / np.linalg.norm(d)
+    r = np.cross(np.asarray(view_up, float), d)
+    r = r / np.linalg.norm(r)
+    u = np.cross(d, r)
+    ty = np.tan(np.radians(view_angle_deg) / 2) * (1 - margin)
+    tx = ty * aspect
+    f = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+
+    def distance(f: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        q = pts - f
+        x, y, z = q @ r, q @ u, q @ d
+        return float(np.max(np.maximum(z + np.abs(x) / tx, z + np.abs(y) / ty))), x, y, z
+
+    for _ in range(4):                  # centre the picture of the points (perspective shifts it)
+        dist, x, y, z = distance(f)
+        depth = np.maximum(dist - z, 1e-9 * dist)
+        sx, sy = x / depth, y / depth
+        f = f + r * dist * 0.5 * (sx.max() + sx.min()) + u * dist * 0.5 * (sy.max() + sy.min())
+    dist = distance(f)[0]
+    return f + d * dist, f, u
 
 
 class SceneView(QWidget):
@@ -65,6 +129,9 @@ class SceneView(QWidget):
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         lay.addWidget(self.plotter.interactor)
+        self.setMinimumWidth(MIN_WIDTH)
+        self._framed: tuple[tuple[float, ...], ...] | None = None   # the camera the last fit set
+        self._framed_rig: object = None
         self.n_triangles = 0
         self.n_renders = 0
         self._closed = False
@@ -76,6 +143,8 @@ class SceneView(QWidget):
         for sig in (rig.devices_changed, rig.session_changed, rig.light_moved, selection.step,
                     selection.reference, selection.excluded_changed):
             sig.connect(self._markers_changed)
+        for sig in (rig.devices_changed, rig.session_changed):
+            sig.connect(self._rig_maybe_changed)
         self._dirty = {"markers", "fit"}
         self.refresh()
 
@@ -100,6 +169,22 @@ class SceneView(QWidget):
     def _markers_changed(self, *_: object) -> None:
         self._request("markers", self.refresh_ms)
 
+    def _rig_maybe_changed(self, *_: object) -> None:
+        if self.rig.rig is not self._framed_rig:      # another scanner or session: other geometry
+            self._request("fit", 0)
+
+    def camera_untouched(self) -> bool:
+        """True while the camera is the one the last fit set (the operator has not moved it)."""
+        c = self.plotter.camera
+        now = (tuple(c.position), tuple(c.focal_point), tuple(c.up))
+        return self._framed is not None and bool(np.allclose(np.array(now), np.array(self._framed)))
+
+    def resizeEvent(self, e: QResizeEvent) -> None:
+        """Refit on a resize (the aspect changed) unless the operator has moved the camera."""
+        super().resizeEvent(e)
+        if self.camera_untouched():
+            self._request("fit", 0)
+
     def refresh(self) -> None:
         """Rebuild what is dirty and render once (no-op once closed)."""
         if self._closed:
@@ -111,8 +196,7 @@ class SceneView(QWidget):
         if "markers" in dirty:
             self._build_markers()
         if "fit" in dirty:
-            self.plotter.view_vector((1.0, 0.45, 0.35), viewup=(0.0, 1.0, 0.0), render=False)
-            self.plotter.renderer.reset_camera(render=False)  # Plotter.reset_camera always renders
+            self._fit()
         if dirty:
             self.plotter.render()
             self.n_renders += 1
@@ -142,9 +226,41 @@ class SceneView(QWidget):
                                   render=False)
 
     def fit_view(self) -> None:
-        """Look at the object from the side, the light panel at the edge of the view, and render."""
+        """Frame the object, the camera and the light panel (see :func:`frame_camera`) and render."""
         self._dirty.add("fit")
         self.refresh()
+
+    def framed_points(self) -> np.ndarray:
+        """(N, 3) float, mm, head frame: what the default view keeps in sight.
+
+        The corners of the mesh's bounding box (of the points scanned so far; before any, a cube about
+        the axis of half-side :data:`OBJECT_SHARE` of the camera's distance), the candidates (with
+        room for their numbers above them) and the head's camera.
+        """
+        rig = self.rig.rig
+        lights = np.asarray(rig.lights_head, float)
+        camera = np.asarray(rig.camera_head, float)
+        pts = self.rig.scan_points
+        p = np.empty((0, 3)) if pts is None else pts.reshape(-1, 3)
+        p = p[~np.isnan(p[:, 0])]
+        if len(p):
+            lo, hi = p.min(axis=0), p.max(axis=0)
+        else:
+            hi = np.full(3, OBJECT_SHARE * float(np.linalg.norm(camera)))
+            lo = -hi
+        corners = np.array([[(lo, hi)[i >> k & 1][k] for k in range(3)] for i in range(8)], float)
+        return np.vstack([lights, lights + [0.0, 30.0, 0.0], camera[None], corners])
+
+    def _fit(self) -> None:
+        w, h = self.plotter.interactor.width(), self.plotter.interactor.height()
+        cam = self.plotter.camera
+        cam.view_angle = VIEW_ANGLE
+        pos, focal, up = frame_camera(self.framed_points(), VIEW_FROM, VIEW_UP, VIEW_ANGLE,
+                                      w / h if w > 0 and h > 0 else 1.0)
+        cam.position, cam.focal_point, cam.up = tuple(pos), tuple(focal), tuple(up)
+        self.plotter.renderer.ResetCameraClippingRange()
+        self._framed = (tuple(cam.position), tuple(cam.focal_point), tuple(cam.up))
+        self._framed_rig = self.rig.rig
 
     # ----------------------------------------------------------- markers
     def marker_colours(self) -> np.ndarray:

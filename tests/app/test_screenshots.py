@@ -27,9 +27,14 @@ def screenshot_dir() -> Path:
     return ROOT / os.environ.get("REFLECTSCAN_SCREENSHOTS", "out/screenshots")
 
 
+def near_mask(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> np.ndarray:
+    """(H, W) bool: pixels within ``tol`` of colour ``rgb``."""
+    return np.all(np.abs(img[..., :3].astype(int) - rgb) <= tol, axis=-1)
+
+
 def near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> int:
     """Pixels within ``tol`` of colour ``rgb``."""
-    return int(np.count_nonzero(np.all(np.abs(img[..., :3].astype(int) - rgb) <= tol, axis=-1)))
+    return int(np.count_nonzero(near_mask(img, rgb, tol)))
 
 
 @pytest.mark.gui
@@ -57,8 +62,14 @@ def test_screenshots_show_mesh_and_markers(qtbot: Any, make_window: Any, source:
     img = shot[..., :3].astype(int)
     warm = (img[..., 0] > img[..., 2] + 25) & (img[..., 1] > img[..., 2]) & (img[..., 0] > 60)
     mesh_px = int(np.count_nonzero(warm)) - n_sel
-    assert mesh_px > 500, mesh_px                           # the duck's shaded mesh (MESH is a warm beige)
+    assert mesh_px > 0.05 * h * w, (mesh_px, h * w)          # the duck, large: > 5 % of the view (was 0.8 %)
     assert near(shot, CAMERA) > 0
+    # the candidates seen face-on-ish, not edge-on: their markers span a good part of the view
+    ys, xs = np.nonzero(near_mask(shot, SELECTED) | near_mask(shot, CANDIDATE))
+    spread = ((xs.max() - xs.min() + 1) / w, (ys.max() - ys.min() + 1) / h)
+    assert min(spread) > 0.15 and spread[0] > 0.3, spread  # was 16 % x 34 % (a thin strip)
+    # the 3-D view has a fair share of the window (it had 23 % of its width)
+    assert win.view.width() > 0.35 * win.width(), (win.view.width(), win.width())
     images = screenshot_dir()
     images.mkdir(parents=True, exist_ok=True)
     write_png(images / "view3d.png", np.ascontiguousarray(shot[..., :3]))
