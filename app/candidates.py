@@ -21,7 +21,7 @@ MARGIN = 18.0
 
 
 class CandidatePanel(QWidget):
-    """The light panel seen from the object (x to the right, y up)."""
+    """The light panel seen from the object, as the 3-D view shows it (head +x to the left, +y up)."""
 
     def __init__(self, rig: RigController, selection: SelectionController, parent: QWidget | None = None):
         super().__init__(parent)
@@ -47,7 +47,8 @@ class CandidatePanel(QWidget):
         s = min(w / span[0], h / span[1])
         centre = np.array([self.width() / 2, self.height() / 2])
         mid = (lo + hi) / 2
-        pos = np.column_stack([centre[0] + (xy[:, 0] - mid[0]) * s, centre[1] - (xy[:, 1] - mid[1]) * s])
+        # seen from the object, facing the head: the head frame's +x is on the viewer's left
+        pos = np.column_stack([centre[0] - (xy[:, 0] - mid[0]) * s, centre[1] - (xy[:, 1] - mid[1]) * s])
         pitch = np.sort(np.linalg.norm(xy[:, None] - xy[None], axis=2) + np.eye(len(xy)) * 1e9, axis=1)[:, 0]
         radius = float(max(4.0, min(16.0, 0.38 * np.median(pitch) * s))) if len(xy) > 1 else 10.0
         return pos, radius
