@@ -38,6 +38,7 @@ import numpy as np
 
 from core.errors import Cancelled
 from core.rig import Rig
+from hardware import transport
 from hardware.errors import (GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, GRBL_ERRORS, CommandRefused,
                              DeviceAlarm, DeviceError, DeviceTimeout, Disconnected, NeedsHoming,
                              ProtocolError)
@@ -224,19 +225,8 @@ class GrblMover:
         self._jobs.put(None)
         with self._cv:
             self._cv.notify_all()
-        cancel = getattr(self._t, "cancel_read", None)
-        if cancel is not None:
-            try:
-                cancel()
-            except Exception:
-                pass
-        for th in (self._worker, self._reader):
-            if th.is_alive() and th is not threading.current_thread():
-                th.join(timeout=5.0)
-        try:
-            self._t.close()
-        except Exception:
-            pass
+        transport.release(self._t, self._worker, self._reader)
+        transport.close(self._t)
 
     def __enter__(self) -> "GrblMover":
         return self

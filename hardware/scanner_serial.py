@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import Cancelled
+from hardware import transport
 from hardware import scanner_frames as fr
 from hardware.errors import CommandRefused, DeviceError, DeviceTimeout, Disconnected, ProtocolError
 from hardware.protocols import ColumnCallback, ScannerInfo
@@ -129,22 +130,12 @@ class SerialScanner:
 
     def close(self) -> None:
         self._closing.set()
-        cancel = getattr(self._t, "cancel_read", None)
-        if cancel is not None:
-            try:
-                cancel()
-            except Exception:
-                pass
-        if self._reader.is_alive() and self._reader is not threading.current_thread():
-            self._reader.join(timeout=5.0)
+        transport.release(self._t, self._reader)
         with self._lock:
             op, self._op = self._op, None
         if op is not None:
             op.status.try_set_exception(Disconnected(self.name, "the driver was closed", "reconnect the scanner"))
-        try:
-            self._t.close()
-        except Exception:
-            pass
+        transport.close(self._t)
 
     def __enter__(self) -> "SerialScanner":
         return self

@@ -1,0 +1,27 @@
+"""Helpers for the serial transports the drivers own (anything ``serial.Serial``-like)."""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+from typing import Any
+
+
+def release(transport: Any, *threads: threading.Thread, join_s: float = 5.0) -> None:
+    """Wake a blocked read, join the driver's ``threads`` and close ``transport``.
+
+    Safe to call twice and from one of the threads itself (it is not joined).
+    """
+    cancel = getattr(transport, "cancel_read", None)
+    if cancel is not None:
+        with contextlib.suppress(Exception):
+            cancel()
+    for th in threads:
+        if th.is_alive() and th is not threading.current_thread():
+            th.join(timeout=join_s)
+
+
+def close(transport: Any) -> None:
+    """Close ``transport``, ignoring a port that is already gone."""
+    with contextlib.suppress(Exception):
+        transport.close()
