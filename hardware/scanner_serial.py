@@ -165,11 +165,7 @@ class SerialScanner:
 
     def _write(self, data: bytes) -> None:
         try:
-            with self._wlock:
-                self._t.write(data)
-                flush = getattr(self._t, "flush", None)
-                if flush is not None:
-                    flush()
+            transport.write(self._t, self._wlock, data)
         except Exception as e:
             exc = Disconnected(self.name, f"cannot write to the serial line ({e})")
             with self._lock:

@@ -21,6 +21,15 @@ def release(transport: Any, *threads: threading.Thread, join_s: float = 5.0) -> 
             th.join(timeout=join_s)
 
 
+def write(transport: Any, lock: threading.Lock, data: bytes) -> None:
+    """Write ``data`` and flush it, holding ``lock`` (exceptions of the port propagate)."""
+    with lock:
+        transport.write(data)
+        flush = getattr(transport, "flush", None)
+        if flush is not None:
+            flush()
+
+
 def close(transport: Any) -> None:
     """Close ``transport``, ignoring a port that is already gone."""
     with contextlib.suppress(Exception):
