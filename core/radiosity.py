@@ -51,7 +51,7 @@ class _Product:
     def __matmul__(self, X: np.ndarray) -> np.ndarray:
         if self.pool is None or len(self.blocks) < 2 or self.F.nnz * X.shape[1] < _PARALLEL_MIN_FLOPS:
             return self.F @ X
-        out = np.empty((self.F.shape[0], X.shape[1]))
+        out = np.empty((self.F.shape[0], X.shape[1]), dtype=np.result_type(self.F.dtype, X.dtype))
 
         def work(i: int) -> None:
             a, b = self.bounds[i]
@@ -103,7 +103,7 @@ def _check_matrix(F, n: int | None = None) -> sp.csr_matrix:
 
 def solve(F, reflectance: np.ndarray, emission: np.ndarray | None = None, *,
           irradiance: np.ndarray | None = None, tol: float = 1e-6, max_iter: int = 1000,
-          method: str = "jacobi", B0: np.ndarray | None = None) -> np.ndarray:
+          method: str = "jacobi", B0: np.ndarray | None = None, dtype=np.float64) -> np.ndarray:
     """Radiosity ``B = E + rho F B`` by iteration.
 
     Parameters
@@ -122,6 +122,8 @@ def solve(F, reflectance: np.ndarray, emission: np.ndarray | None = None, *,
         lower triangle of F uses the values of the current sweep: one
         triangular solve per sweep; fewer sweeps, each dearer).
     B0 : optional start (same shape as E); E by default.
+    dtype : float type of the sweeps (``np.float32`` halves the memory traffic
+        when there are many right-hand sides; the result has that type).
 
     Returns
     -------
@@ -141,7 +143,9 @@ def solve(F, reflectance: np.ndarray, emission: np.ndarray | None = None, *,
     rho = _reflectance_columns(reflectance, shape)
     if irradiance is not None:
         E = rho * E
-    B = E.copy() if B0 is None else _as_columns(B0, n, "B0")[0].copy()
+    if dtype != np.float64:   # many right-hand sides: the sweeps are memory-bound
+        F, E, rho = F.astype(dtype), E.astype(dtype), rho.astype(dtype)
+    B = E.copy() if B0 is None else _as_columns(B0, n, "B0")[0].astype(dtype)
     if B.shape != E.shape:
         raise InvalidInput(f"B0 must have the shape of the right-hand side {shape}")
     rowsum = np.asarray(F.sum(axis=1)).ravel()

@@ -361,10 +361,9 @@ def _solve_open(f: "sp.csr_matrix", rho: np.ndarray, e: np.ndarray, tol: float) 
     """Radiosity ``B = rho (E + F B)`` for (T, A) irradiance ``e`` and (T, 3) albedo.
 
     Triangles that receive nothing (empty rows: every ray escapes) keep
-    ``B = rho E``; only the receivers are iterated, in float32 (the
-    simulator's many right-hand sides make the sweeps memory-bound), with
-    :func:`core.radiosity.solve`'s stopping rule (error bound below ``tol``
-    of the largest radiosity).
+    ``B = rho E``; only the receivers are iterated (:func:`core.radiosity.solve`,
+    in float32: the simulator's many right-hand sides make the sweeps
+    memory-bound), to an error bound below ``tol`` of the largest radiosity.
 
     Returns
     -------
@@ -378,23 +377,10 @@ def _solve_open(f: "sp.csr_matrix", rho: np.ndarray, e: np.ndarray, tol: float) 
     f_r = f[recv]
     b_send = b.copy()
     b_send[recv] = 0.0
-    rho_r = rho[recv][:, None, :].astype(np.float32)
-    emission = (b[recv] + rho_r * (f_r @ b_send.reshape(t, -1)).reshape(len(recv), a, 3)).astype(np.float32)
-    f_rr = f_r[:, recv].astype(np.float32).tocsr()
-    q = float(np.max(np.asarray(f_rr.sum(axis=1)).ravel()[:, None] * rho[recv], initial=0.0))
-    bound = q / (1.0 - q) if q < 1.0 else 1.0
-    x = emission.reshape(len(recv), -1)
-    rho_cols = np.broadcast_to(rho_r, emission.shape).reshape(len(recv), -1)
-    cur = x
-    for _ in range(500):
-        new = x + rho_cols * (f_rr @ cur)
-        delta = float(np.max(np.abs(new - cur)))
-        cur = new
-        if delta * bound <= tol * float(np.max(np.abs(cur))):
-            break
-    else:
-        raise radiosity.NotConverged(f"simulator radiosity did not converge (contraction factor {q:.4f})")
-    b[recv] = cur.reshape(len(recv), a, 3)
+    rho_r = rho[recv][:, None, :]
+    emission = b[recv] + rho_r * (f_r @ b_send.reshape(t, -1)).reshape(len(recv), a, 3)
+    b[recv] = radiosity.solve(f_r[:, recv], rho[recv], emission=emission, tol=tol, max_iter=500,
+                              method="jacobi", dtype=np.float32)
     return b
 
 

@@ -210,3 +210,18 @@ def test_shapes_are_checked():
     assert solve(sp.csr_matrix((0, 0)), np.zeros((0, 3)), np.zeros((0, 3))).shape == (0, 3)
     np.testing.assert_array_equal(solve(sp.csr_matrix((3, 3)), np.full(3, 0.5), np.ones((3, 2, 3))),
                                   np.ones((3, 2, 3)))
+
+
+def test_float32_sweeps_agree_with_float64():
+    """The simulator's float32 sweeps reach the same solution (to float32 precision)."""
+    rng = np.random.default_rng(3)
+    n = 300
+    F = sp.random(n, n, density=0.05, random_state=4, format="csr")
+    F.setdiag(0.0)
+    F = sp.csr_matrix(F.multiply(0.9 / np.maximum(np.asarray(F.sum(axis=1)), 1e-9)))
+    rho = rng.uniform(0.2, 0.9, (n, 3))
+    E = rng.random((n, 5, 3))
+    b64 = solve(F, rho, emission=E, tol=1e-6)
+    b32 = solve(F, rho, emission=E, tol=1e-6, dtype=np.float32)
+    assert b32.dtype == np.float32
+    np.testing.assert_allclose(b32, b64, rtol=1e-4, atol=1e-6 * b64.max())
