@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 
 from PySide6.QtCore import QObject, Signal
-from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QGridLayout, QHBoxLayout, QLabel,
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QGridLayout, QHBoxLayout, QLabel,
                                QPlainTextEdit, QProgressBar, QPushButton, QSpinBox, QVBoxLayout, QWidget)
 
 from app.devices import list_ports
@@ -181,6 +181,10 @@ class SelectionPanel(QWidget):
         self.th1.setValue(selection.th1)
         self.th2.setValue(selection.th2)
         self.tr.setValue(selection.tr)
+        self.prune = QCheckBox("drop lights not needed at the end")
+        self.prune.setChecked(selection.prune)
+        self.prune.setToolTip("After the stopping rule is met, drop the early picks that later ones made "
+                              "redundant (the diffuse coverage stays whole). Fewer revolutions to capture.")
         row = QHBoxLayout()
         self.step_button = QPushButton("Step")
         self.run_button = QPushButton("Run")
@@ -193,11 +197,13 @@ class SelectionPanel(QWidget):
         lay.addRow("diffuse-only above (th1)", self.th1)
         lay.addRow("strong specular below (th2)", self.th2)
         lay.addRow("stop at share (tr)", self.tr)
+        lay.addRow(self.prune)
         lay.addRow(row)
         lay.addRow(self.bar)
         lay.addRow(self.result)
         for box in (self.th1, self.th2, self.tr):
             box.editingFinished.connect(self.apply_thresholds)
+        self.prune.toggled.connect(selection.set_prune)
         self.step_button.clicked.connect(selection.step_once)
         self.run_button.clicked.connect(selection.run)
         self.stop_button.clicked.connect(selection.stop)

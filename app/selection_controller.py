@@ -99,13 +99,13 @@ class Gate:
 
 
 def live_greedy(meas: Measurability, tr: float, excluded: set[int],
-                gate: Gate) -> Generator[Reference | Step, None, Selection]:
+                gate: Gate, prune: bool = True) -> Generator[Reference | Step, None, Selection]:
     """Job: the reference curves, then the greedy steps one per gate opening; returns the Selection."""
     n = meas.n_lights
     _, dcurve, scurve = greedy_order(meas)
     d_all, s_all = subset_ratios(meas, list(range(n)))
     yield Reference(meas.surface, d_all, s_all, dcurve, scurve, n)
-    job = greedy(meas.without(excluded), tr)
+    job = greedy(meas.without(excluded), tr, prune=prune)
     while True:
         gate.wait()
         try:
@@ -141,6 +141,7 @@ class SelectionController(QObject):
         self.session: Session | None = None
         self.prediction: SessionSelection | None = None
         self.th1, self.th2, self.tr = TH1_DEG, TH2_DEG, TR
+        self.prune = True
         self.excluded: set[int] = set()
         self.steps: list[Step] = []
         self.selection: Selection | None = None
@@ -189,6 +190,12 @@ class SelectionController(QObject):
         self.thresholds_changed.emit(self.th1, self.th2, self.tr)
         self._rerun()
         return True
+
+    def set_prune(self, on: bool) -> None:
+        """Drop (or keep) the lights the stopping rule no longer needs at the end; re-run at once."""
+        if bool(on) != self.prune:
+            self.prune = bool(on)
+            self._rerun()
 
     def toggle_excluded(self, light: int) -> None:
         """Exclude candidate ``light`` by hand (or include it again); re-run at once."""
@@ -257,7 +264,7 @@ class SelectionController(QObject):
         self.steps, self.selection = [], None
         self._gate = gate = Gate(self.pace_s)
         gate.run() if mode == "run" else gate.step()
-        self.jobs.start("selection", live_greedy, meas, self.tr, set(self.excluded), gate,
+        self.jobs.start("selection", live_greedy, meas, self.tr, set(self.excluded), gate, self.prune,
                         on_item=self._item, on_result=self._done, on_error=self._error,
                         on_cancel=gate.release)
 
@@ -274,6 +281,15 @@ class SelectionController(QObject):
 
     def _done(self, selection: Selection) -> None:
         self.selection = selection
+        if selection.pruned:
+            # the views show the kept lights again from the start, as if chosen so
+            log.info("dropped light(s) %s: not needed once the stopping rule was met", selection.pruned)
+            self.steps = []
+            if self.ref is not None:
+                self.reference.emit(self.ref)
+            for step in selection.steps:
+                self.steps.append(step)
+                self.step.emit(step)
         if self.session is not None and self.prediction is not None:
             p = self.prediction
             meas = p.measurability.with_thresholds(self.th1, self.th2).without(self.excluded)

@@ -89,7 +89,11 @@ def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
     camera_world : (W, 3) float, mm, camera position of every column.
     w : odd window size, >= 3.
     min_valid : fewest valid pixels in the window (centre included) for a
-        normal; default 6, the number of quadratic coefficients.
+        normal; default 4.  The quadratic (6 coefficients) is fitted where
+        it is determined; with fewer valid neighbours, or where they lie too
+        unevenly for it (a surface seen edge-on at a silhouette), a plane
+        (3 coefficients, least squares over at least 4 points) is fitted
+        instead.
     wrap : columns are periodic (the image spans 360 degrees).
     max_jump : a neighbour ``r`` pixels away (Chebyshev distance) farther
         than ``max_jump * r`` median pixel pitches from the centre point lies
@@ -117,7 +121,7 @@ def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
     cam = np.asarray(camera_world, dtype=np.float64)
     if pts.ndim != 3 or pts.shape[2] != 3 or cam.shape != (pts.shape[1], 3):
         raise ValueError(f"points must be (H, W, 3) and camera_world (W, 3); got {pts.shape} and {cam.shape}")
-    min_valid = 6 if min_valid is None else int(min_valid)
+    min_valid = 4 if min_valid is None else int(min_valid)
     h, wd = pts.shape[:2]
     centre_ok = ~np.isnan(pts[..., 0])
     u, v = _offsets(w)

@@ -4,9 +4,16 @@ Every surface pixel must be seen diffuse-only at least once and with strong
 specular reflection at least twice.  Each round takes, among the candidates
 not yet chosen, the one adding most pixels still short of diffuse coverage,
 then the one adding most pixels still short of specular coverage (marginal
-gain: a pixel counts for specular while its count is below 2).  A purpose is
-served only while its ratio is below ``tr`` times what all candidates reach;
-selection stops when both are reached or no candidate adds anything.
+gain: a pixel counts for specular while its count is below 2, and only if
+all candidates together can bring it to 2).  A purpose is served only while
+its ratio is below ``tr`` times what all candidates reach; selection stops
+when both are reached or no candidate adds anything.
+
+Beyond the paper, and switchable (``prune``): once the rule is met, lights
+that later picks made redundant are dropped, earliest pick first, as long as
+the diffuse ratio stays what the greedy reached and the specular ratio stays
+at its target (reverse deletion, the usual companion of greedy set cover).
+Every light dropped is a texture revolution the operator does not capture.
 
 :func:`greedy` is a generator yielding one :class:`Step` per chosen light
 (so a GUI can show it live) and returning a :class:`Selection`;
@@ -82,6 +89,9 @@ class _Coverage:
         self.chosen = np.zeros(self.d.shape[0], bool)
         all_d = self.d.sum(0)
         all_s = self.s.sum(0)
+        # pixels that no choice can bring to the need are worth nothing to the greedy gain
+        self.d_reach = all_d >= 1
+        self.s_reach = all_s >= SPECULAR_NEED
         self.all_d_map, self.all_s_map = self.to_map(all_d), self.to_map(all_s)
         self.d_all = self.ratio(int(np.count_nonzero(all_d >= 1)))
         self.s_all = self.ratio(int(np.count_nonzero(all_s >= SPECULAR_NEED)))
@@ -96,9 +106,9 @@ class _Coverage:
     def best(self, purpose: str) -> tuple[int, int]:
         """(light, gain) of the unchosen candidate with most marginal gain; gain 0 if none."""
         if purpose == "diffuse":
-            gains = self.df @ (self.dcount < 1).astype(np.float32)
+            gains = self.df @ ((self.dcount < 1) & self.d_reach).astype(np.float32)
         else:
-            gains = self.sf @ (self.scount < SPECULAR_NEED).astype(np.float32)
+            gains = self.sf @ ((self.scount < SPECULAR_NEED) & self.s_reach).astype(np.float32)
         gains[self.chosen] = -1.0
         light = int(np.argmax(gains))
         return light, int(round(max(float(gains[light]), 0.0)))
@@ -127,6 +137,9 @@ class Selection:
     surface : (H, W) bool, the pixels counted.
     greedy_all : ``(lights, diffuse_ratios, specular_ratios)`` of the greedy
         order continued over every candidate (the coverage curve's reference).
+    pruned : lights the greedy chose but the stopping rule did not need in
+        the end (dropped; ``steps`` then lists the kept lights in pick order,
+        gains and ratios counted in that order).
     """
 
     th1_deg: float
@@ -139,6 +152,7 @@ class Selection:
     specular_count_all: np.ndarray
     surface: np.ndarray
     greedy_all: tuple[list[int], list[float], list[float]] = field(default_factory=lambda: ([], [], []))
+    pruned: list[int] = field(default_factory=list)
 
     @property
     def lights(self) -> list[int]:
@@ -169,6 +183,7 @@ class Selection:
                       for s in self.steps],
             "diffuse_ratio_all": float(self.diffuse_ratio_all),
             "specular_ratio_all": float(self.specular_ratio_all),
+            "pruned": [int(x) for x in self.pruned],
             "greedy_all": {"lights": [int(x) for x in self.greedy_all[0]],
                            "diffuse_ratio": [float(x) for x in self.greedy_all[1]],
                            "specular_ratio": [float(x) for x in self.greedy_all[2]]},
@@ -194,17 +209,18 @@ def _rounds(cov: _Coverage, target_d: float, target_s: float) -> Iterator[tuple[
             return
 
 
-def greedy(meas: Measurability, tr: float = TR) -> Generator[Step, None, Selection]:
+def greedy(meas: Measurability, tr: float = TR, *, prune: bool = True) -> Generator[Step, None, Selection]:
     """Greedy selection over the candidates of ``meas``.
 
     Parameters
     ----------
     meas : the prediction for every candidate (its thresholds th1, th2 apply).
     tr : stop when both ratios reach ``tr`` times the all-candidate ratios.
+    prune : afterwards drop the lights the stopping rule no longer needs.
 
     Yields
     ------
-    Step, one per chosen light.
+    Step, one per chosen light (before pruning).
 
     Returns
     -------
@@ -213,14 +229,53 @@ def greedy(meas: Measurability, tr: float = TR) -> Generator[Step, None, Selecti
     check_thresholds(meas.th1_deg, meas.th2_deg, tr)
     cov = _Coverage(meas)
     eps = 1e-12
+    target_s = tr * cov.s_all - eps
     steps: list[Step] = []
-    for light, purpose, gain in _rounds(cov, tr * cov.d_all - eps, tr * cov.s_all - eps):
+    for light, purpose, gain in _rounds(cov, tr * cov.d_all - eps, target_s):
         d, s = cov.ratios()
         step = Step(len(steps) + 1, light, purpose, gain, cov.to_map(cov.dcount), cov.to_map(cov.scount), d, s)
         steps.append(step)
         yield step
+    dropped: list[int] = []
+    if prune and steps:
+        dropped = _redundant(cov, [st.light for st in steps], target_s)
+        if dropped:
+            steps = _replay(meas, [st for st in steps if st.light not in dropped])
     return Selection(meas.th1_deg, meas.th2_deg, tr, steps, cov.d_all, cov.s_all, cov.all_d_map,
-                     cov.all_s_map, meas.surface, greedy_order(meas))
+                     cov.all_s_map, meas.surface, greedy_order(meas), dropped)
+
+
+def _redundant(cov: _Coverage, lights: list[int], target_s: float) -> list[int]:
+    """Lights to drop, earliest pick first: the diffuse ratio must not fall, the specular one stay at target.
+
+    One pass suffices: dropping a light only makes the others more needed.
+    """
+    dcount = cov.d[lights].sum(0)
+    scount = cov.s[lights].sum(0)
+    d_reached = np.count_nonzero(dcount >= 1)
+    dropped = []
+    for light in lights:
+        dc, sc = dcount - cov.d[light], scount - cov.s[light]
+        if np.count_nonzero(dc >= 1) >= d_reached and cov.ratio(int(np.count_nonzero(sc >= SPECULAR_NEED))) >= target_s:
+            dcount, scount = dc, sc
+            dropped.append(light)
+    return dropped
+
+
+def _replay(meas: Measurability, kept: list[Step]) -> list[Step]:
+    """The kept steps again in their order, gains and ratios counted without the dropped lights."""
+    cov = _Coverage(meas)
+    out = []
+    for old in kept:
+        if old.purpose == "diffuse":
+            gain = int(cov.d[old.light][(cov.dcount < 1) & cov.d_reach].sum())
+        else:
+            gain = int(cov.s[old.light][(cov.scount < SPECULAR_NEED) & cov.s_reach].sum())
+        cov.take(old.light)
+        d, s = cov.ratios()
+        out.append(Step(len(out) + 1, old.light, old.purpose, gain, cov.to_map(cov.dcount),
+                        cov.to_map(cov.scount), d, s))
+    return out
 
 
 def greedy_order(meas: Measurability) -> tuple[list[int], list[float], list[float]]:
@@ -289,7 +344,7 @@ def is_periodic(rig: Rig) -> bool:
 
 
 def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, tr: float = TR,
-                   *, w: int = 5) -> Generator[Progress | Step, None, SessionSelection]:
+                   *, w: int = 5, prune: bool = True) -> Generator[Progress | Step, None, SessionSelection]:
     """Normals, range mesh, measurability and greedy selection for a session folder.
 
     Yields
@@ -324,7 +379,7 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
         raise InvalidInput(f"{range_file}: no four neighbouring valid pixels, so no surface mesh for shadows")
     yield Progress("mesh", 1, 1)
     meas = yield from predict(points, normals, rig, mesh, th1_deg, th2_deg)
-    job = greedy(meas, tr)
+    job = greedy(meas, tr, prune=prune)
     while True:
         try:
             step = next(job)

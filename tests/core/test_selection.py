@@ -128,9 +128,13 @@ def test_generator_yields_each_step_with_maps(sample):
     assert last.diffuse_count.shape == meas.surface.shape
     assert last.diffuse_ratio == pytest.approx(np.mean(last.diffuse_count[meas.surface] >= 1))
     assert last.specular_ratio == pytest.approx(np.mean(last.specular_count[meas.surface] >= 2))
-    curve_d, curve_s = coverage_curve(meas, sel.lights)
+    curve_d, curve_s = coverage_curve(meas, [st.light for st in steps])
     assert curve_d == pytest.approx([st.diffuse_ratio for st in steps])
     assert curve_s == pytest.approx([st.specular_ratio for st in steps])
+    # the selection's own steps (after pruning) are the kept lights counted in their order
+    curve_d, curve_s = coverage_curve(meas, sel.lights)
+    assert curve_d == pytest.approx([st.diffuse_ratio for st in sel.steps])
+    assert curve_s == pytest.approx([st.specular_ratio for st in sel.steps])
     order, d_all, s_all = sel.greedy_all
     assert sorted(order) == list(range(meas.n_lights))
     assert d_all[-1] == pytest.approx(sel.diffuse_ratio_all) and s_all[-1] == pytest.approx(sel.specular_ratio_all)
@@ -153,6 +157,40 @@ def test_diffuse_complete_and_specular_near_all(sample):
     else:
         assert name in ("duck", "vfold-matte", "panel"), (name, fewest)
     assert len(sel.lights) <= fewest + 5
+
+
+def test_pruning_drops_only_lights_the_rule_does_not_need(sample):
+    name, meas, steps, sel = sample
+    live = [st.light for st in steps]
+    assert sel.lights == [x for x in live if x not in sel.pruned]
+    assert set(sel.pruned) <= set(live)
+    # the diffuse coverage the greedy reached stays whole; the specular one at its target
+    assert sel.diffuse_ratio == pytest.approx(steps[-1].diffuse_ratio)
+    target_s = sel.tr * sel.specular_ratio_all - 1e-12
+    assert sel.specular_ratio >= target_s
+    # every kept light is needed: without it one of the two would fall
+    for light in sel.lights:
+        d, s = subset_ratios(meas, [x for x in sel.lights if x != light])
+        assert d < sel.diffuse_ratio - 1e-12 or s < target_s, (name, light)
+    if name in ("vase", "sphere"):
+        assert sel.pruned, name          # their first picks are made redundant by later ones
+
+
+def test_pruning_closed_form():
+    # specular only: light 0 sees every pixel, greedy then takes 2 (gain 3, first of a tie with 3),
+    # 1 and 3, after which 2 is redundant: 0, 1 and 3 give every pixel twice
+    s = np.array([[1, 1, 1, 1, 1], [0, 0, 0, 1, 1], [1, 1, 0, 1, 0], [1, 1, 1, 0, 0]], bool)
+    d = np.zeros_like(s)
+    steps, sel = drive(greedy(synthetic(d, s), tr=1.0))
+    assert [st.light for st in steps] == [0, 2, 1, 3]
+    assert sel.lights == [0, 1, 3] and sel.pruned == [2]
+    assert [st.gain for st in sel.steps] == [5, 2, 3]
+    assert [st.number for st in sel.steps] == [1, 2, 3]
+    assert [st.gain for st in steps] == [5, 3, 1, 1]
+    assert sel.specular_ratio == 1.0 and [st.specular_ratio for st in sel.steps] == [0.0, 0.4, 1.0]
+    assert sel.to_json()["pruned"] == [2] and sel.to_json()["lights"] == [0, 1, 3]
+    _, kept_all = drive(greedy(synthetic(d, s), tr=1.0, prune=False))
+    assert kept_all.lights == [0, 2, 1, 3] and kept_all.pruned == []
 
 
 def test_greedy_beats_chance(sample):
