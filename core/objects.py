@@ -5,7 +5,8 @@ rotation axis) with a material function giving diffuse albedo rho (RGB), Ks
 (RGB) and roughness sigma (radians) at any surface point.  Thin objects (the
 V-folds) are 1 mm thick boards, so every surface is the outside of a solid.
 
-Catalogue (``OBJECTS``): ``duck`` (object A of the paper), ``vfold-matte`` and
+Catalogue (``OBJECTS``): ``duck`` (object A of the paper, standing),
+``duck-lying`` (a squat duck: the hard case for light selection), ``vfold-matte`` and
 ``vfold-glossy`` (object B, setups 1 and 2), ``vfold-colour`` (a red and a
 white panel: colour bleeding), ``vase`` (object C), and the test shapes
 ``sphere`` and ``panel``.  :func:`load_object` also reads OBJ, PLY and STL files.
@@ -155,8 +156,69 @@ def vfold(kind: str, edge_mm: float = 2.0) -> SampleObject:
     return SampleObject(f"vfold-{kind}", v, f, n, mat)
 
 
+def _printed(band_y: float, eyes: list[tuple[float, float, float]]) -> Material:
+    """Yellow plastic with a printed pattern of blue dots, a red band at ``band_y`` and black eyes."""
+    def mat(points: np.ndarray, faces: np.ndarray):
+        m = len(points)
+        p = points
+        alb = np.tile([0.85, 0.72, 0.18], (m, 1))
+        ang = np.arctan2(p[:, 0], p[:, 2])
+        dots = (np.sin(ang * 9) * np.sin(p[:, 1] * 0.25)) > 0.55
+        alb[dots] = [0.15, 0.3, 0.75]
+        band = np.abs(p[:, 1] - band_y) < 4.0
+        alb[band] = [0.75, 0.12, 0.1]
+        for eye in eyes:
+            alb[np.linalg.norm(p - eye, axis=1) < 6.0] = [0.04, 0.04, 0.04]
+        return alb, np.full((m, 3), 0.04), np.full(m, 0.25)
+    return mat
+
+
 def duck(edge_mm: float = 2.0) -> SampleObject:
-    """A toy duck: printed matte body and head, glossy beak and legs, concave neck and hips."""
+    """A standing toy duck, upright on the axis like the paper's object A.
+
+    Body and head are one turned shape (a surface of revolution about the
+    axis, 110 mm across, with a concave neck), printed matte; a glossy beak
+    sticks out 20 mm in front of the head and two glossy legs carry it, each
+    meeting the body in a concave joint.  Its surfaces face sideways, as the
+    paper's objects did, so most of its normals lie near the view plane of
+    their column (``docs/selection.md``).
+    """
+    prof_y = np.array([116, 110, 95, 72, 52, 40, 28, 5, -30, -62, -86, -96], float)
+    prof_r = np.array([4, 17, 30, 34, 28, 22, 28, 47, 55, 49, 32, 16], float)
+    beak_c, beak_r = np.array([0, 68, 32.0]), np.array([11, 7, 20])
+    legs = [(np.array([x, -132, 0.0]), 7.0, 45.0) for x in (-18.0, 18.0)]
+    body = meshgen.revolution(prof_y, prof_r, edge_mm)
+    meshes = [body, meshgen.ellipsoid(beak_c, beak_r, edge_mm)] + [meshgen.cylinder(c, r, h, edge_mm)
+                                                                   for c, r, h in legs]
+    v, f, n, parts = meshgen.merge(*meshes)
+    # the body's radius at each height, from its own profile vertices
+    bv = body[0][:-2]
+    order = np.argsort(bv[:, 1])
+    by, br = bv[order, 1], np.hypot(bv[order, 0], bv[order, 2])
+
+    def in_body(p):
+        return (p[:, 1] > by[0]) & (p[:, 1] < by[-1]) & (np.hypot(p[:, 0], p[:, 2]) < np.interp(p[:, 1], by, br))
+
+    def ell(c, r):
+        return lambda p: np.sum(((p - c) / r) ** 2, axis=1) < 1.0
+
+    def cyl(c, r, h):
+        return lambda p: (np.hypot(p[:, 0] - c[0], p[:, 2] - c[2]) < r) & (p[:, 1] > c[1]) & (p[:, 1] < c[1] + h)
+
+    f, parts = _drop_inside(v, f, n, parts, [in_body, ell(beak_c, beak_r)] + [cyl(*leg) for leg in legs])
+    printed = _printed(band_y=36.0, eyes=[(-15.0, 80.0, 28.5), (15.0, 80.0, 28.5)])
+    beak = _uniform((0.9, 0.4, 0.05), (0.35, 0.3, 0.25), 0.08)
+    leg = _uniform((0.85, 0.35, 0.05), (0.25, 0.22, 0.2), 0.12)
+    return SampleObject("duck", v, f, n, _by_part(parts, [printed, beak, leg, leg]))
+
+
+def duck_lying(edge_mm: float = 2.0) -> SampleObject:
+    """A squat toy duck: a long body (stacked ellipsoids), head off the axis, glossy beak and legs.
+
+    The hard case for light selection: its normals turn sideways from the
+    view plane by up to 40 degrees, so its mirror directions fill the whole
+    panel (``docs/selection.md``).
+    """
     body_c, body_r = np.array([0, -25, -5.0]), np.array([52, 42, 68])
     head_c, head_r = np.array([0, 42, 28.0]), np.array([30, 30, 30])
     beak_c, beak_r = np.array([0, 38, 62.0]), np.array([13, 7, 20])
@@ -174,25 +236,12 @@ def duck(edge_mm: float = 2.0) -> SampleObject:
     f, parts = _drop_inside(v, f, n, parts, [ell(body_c, body_r), ell(head_c, head_r), ell(beak_c, beak_r)]
                             + [cyl(*leg) for leg in legs])
 
-    def printed(points: np.ndarray, faces: np.ndarray):
-        """Yellow plastic with a printed pattern of blue dots, a red band and black eyes."""
-        m = len(points)
-        p = points
-        alb = np.tile([0.85, 0.72, 0.18], (m, 1))
-        ang = np.arctan2(p[:, 0], p[:, 2])
-        dots = (np.sin(ang * 9) * np.sin(p[:, 1] * 0.25)) > 0.55
-        alb[dots] = [0.15, 0.3, 0.75]
-        band = (np.abs(p[:, 1] - 10.0) < 4.0) & (p[:, 1] < 20)
-        alb[band] = [0.75, 0.12, 0.1]
-        for ex in (-17.0, 17.0):
-            eye = np.linalg.norm(p - [ex, 52, 48], axis=1) < 6.0
-            alb[eye] = [0.04, 0.04, 0.04]
-        return alb, np.full((m, 3), 0.04), np.full(m, 0.25)
+    printed = _printed(band_y=10.0, eyes=[(-17.0, 52.0, 48.0), (17.0, 52.0, 48.0)])
 
     beak = _uniform((0.9, 0.4, 0.05), (0.35, 0.3, 0.25), 0.08)
     leg = _uniform((0.85, 0.35, 0.05), (0.25, 0.22, 0.2), 0.12)
     mat = _by_part(parts, [printed, printed, beak, leg, leg])
-    return SampleObject("duck", v, f, n, mat)
+    return SampleObject("duck-lying", v, f, n, mat)
 
 
 def vase(edge_mm: float = 2.0) -> SampleObject:
@@ -222,6 +271,7 @@ def vase(edge_mm: float = 2.0) -> SampleObject:
 
 OBJECTS: dict[str, Callable[..., SampleObject]] = {
     "duck": duck,
+    "duck-lying": duck_lying,
     "vfold-matte": lambda edge_mm=2.0: vfold("matte", edge_mm),
     "vfold-glossy": lambda edge_mm=2.0: vfold("glossy", edge_mm),
     "vfold-colour": lambda edge_mm=2.0: vfold("colour", edge_mm),

@@ -37,15 +37,20 @@ from core.rig import Rig
 from core.session import Session
 
 TR = 0.98
+#: share of what all candidates reach that the diffuse coverage must reach.  METHOD.md stops
+#: both at ``tr``; we complete the diffuse one by default, since a pixel never seen diffuse-only
+#: gets no albedo at all (specular is interpolated), and one or two lights more usually do it.
+TR_DIFFUSE = 1.0
 #: strong-specular observations a pixel needs (two fix Ks and sigma)
 SPECULAR_NEED = 2
 
 
-def check_thresholds(th1_deg: float, th2_deg: float, tr: float) -> None:
-    """Raise :class:`InvalidInput` unless ``0 < th2 < th1 < 90`` and ``0 < tr <= 1``."""
+def check_thresholds(th1_deg: float, th2_deg: float, tr: float, tr_diffuse: float = TR_DIFFUSE) -> None:
+    """Raise :class:`InvalidInput` unless ``0 < th2 < th1 < 90`` and ``0 < tr, tr_diffuse <= 1``."""
     check_angles(th1_deg, th2_deg)
-    if not (np.isfinite(tr) and 0.0 < tr <= 1.0):
-        raise InvalidInput(f"tr must lie in (0, 1], got {tr:g}")
+    for name, value in (("tr", tr), ("tr_diffuse", tr_diffuse)):
+        if not (np.isfinite(value) and 0.0 < value <= 1.0):
+            raise InvalidInput(f"{name} must lie in (0, 1], got {value:g}")
 
 
 @dataclass
@@ -130,7 +135,7 @@ class Selection:
 
     Attributes
     ----------
-    th1_deg, th2_deg, tr : the thresholds used.
+    th1_deg, th2_deg, tr : the thresholds used (``tr_diffuse`` for the diffuse ratio).
     steps : one :class:`Step` per chosen light, in order.
     diffuse_ratio_all, specular_ratio_all : ratios with every candidate.
     diffuse_count_all, specular_count_all : (H, W) int32 counts with every candidate.
@@ -153,6 +158,7 @@ class Selection:
     surface: np.ndarray
     greedy_all: tuple[list[int], list[float], list[float]] = field(default_factory=lambda: ([], [], []))
     pruned: list[int] = field(default_factory=list)
+    tr_diffuse: float = TR_DIFFUSE
 
     @property
     def lights(self) -> list[int]:
@@ -166,6 +172,13 @@ class Selection:
     def specular_ratio(self) -> float:
         return self.steps[-1].specular_ratio if self.steps else 0.0
 
+    @property
+    def diffuse_complete_after(self) -> int:
+        """How many of the selected lights (in order) give the final diffuse ratio: the paper's
+        "number of light positions required to estimate the diffuse reflectance" (Fig. 7(d))."""
+        final = self.diffuse_ratio
+        return next((st.number for st in self.steps if st.diffuse_ratio >= final), 0)
+
     def count_maps(self) -> tuple[np.ndarray, np.ndarray]:
         """(H, W) int32 diffuse-only and strong-specular counts of the selected lights."""
         if self.steps:
@@ -176,7 +189,8 @@ class Selection:
     def to_json(self) -> dict[str, Any]:
         """``selection.json`` as the session contract defines it (plus ``purpose`` and ``gain`` per step)."""
         return {
-            "thresholds": {"th1_deg": float(self.th1_deg), "th2_deg": float(self.th2_deg), "tr": float(self.tr)},
+            "thresholds": {"th1_deg": float(self.th1_deg), "th2_deg": float(self.th2_deg), "tr": float(self.tr),
+                           "tr_diffuse": float(self.tr_diffuse)},
             "lights": [int(s.light) for s in self.steps],
             "steps": [{"light": int(s.light), "purpose": s.purpose, "gain": int(s.gain),
                        "diffuse_ratio": float(s.diffuse_ratio), "specular_ratio": float(s.specular_ratio)}
@@ -184,6 +198,7 @@ class Selection:
             "diffuse_ratio_all": float(self.diffuse_ratio_all),
             "specular_ratio_all": float(self.specular_ratio_all),
             "pruned": [int(x) for x in self.pruned],
+            "diffuse_complete_after": int(self.diffuse_complete_after),
             "greedy_all": {"lights": [int(x) for x in self.greedy_all[0]],
                            "diffuse_ratio": [float(x) for x in self.greedy_all[1]],
                            "specular_ratio": [float(x) for x in self.greedy_all[2]]},
@@ -209,13 +224,15 @@ def _rounds(cov: _Coverage, target_d: float, target_s: float) -> Iterator[tuple[
             return
 
 
-def greedy(meas: Measurability, tr: float = TR, *, prune: bool = True) -> Generator[Step, None, Selection]:
+def greedy(meas: Measurability, tr: float = TR, *, tr_diffuse: float = TR_DIFFUSE,
+           prune: bool = True) -> Generator[Step, None, Selection]:
     """Greedy selection over the candidates of ``meas``.
 
     Parameters
     ----------
     meas : the prediction for every candidate (its thresholds th1, th2 apply).
-    tr : stop when both ratios reach ``tr`` times the all-candidate ratios.
+    tr : stop when the specular ratio reaches ``tr`` times the all-candidate one ...
+    tr_diffuse : ... and the diffuse ratio ``tr_diffuse`` times the all-candidate one.
     prune : afterwards drop the lights the stopping rule no longer needs.
 
     Yields
@@ -226,12 +243,12 @@ def greedy(meas: Measurability, tr: float = TR, *, prune: bool = True) -> Genera
     -------
     Selection, including the greedy order continued over every candidate.
     """
-    check_thresholds(meas.th1_deg, meas.th2_deg, tr)
+    check_thresholds(meas.th1_deg, meas.th2_deg, tr, tr_diffuse)
     cov = _Coverage(meas)
     eps = 1e-12
     target_s = tr * cov.s_all - eps
     steps: list[Step] = []
-    for light, purpose, gain in _rounds(cov, tr * cov.d_all - eps, target_s):
+    for light, purpose, gain in _rounds(cov, tr_diffuse * cov.d_all - eps, target_s):
         d, s = cov.ratios()
         step = Step(len(steps) + 1, light, purpose, gain, cov.to_map(cov.dcount), cov.to_map(cov.scount), d, s)
         steps.append(step)
@@ -242,7 +259,7 @@ def greedy(meas: Measurability, tr: float = TR, *, prune: bool = True) -> Genera
         if dropped:
             steps = _replay(meas, [st for st in steps if st.light not in dropped])
     return Selection(meas.th1_deg, meas.th2_deg, tr, steps, cov.d_all, cov.s_all, cov.all_d_map,
-                     cov.all_s_map, meas.surface, greedy_order(meas), dropped)
+                     cov.all_s_map, meas.surface, greedy_order(meas), dropped, tr_diffuse)
 
 
 def _redundant(cov: _Coverage, lights: list[int], target_s: float) -> list[int]:
@@ -344,7 +361,7 @@ def is_periodic(rig: Rig) -> bool:
 
 
 def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, tr: float = TR,
-                   *, w: int = 5, prune: bool = True) -> Generator[Progress | Step, None, SessionSelection]:
+                   *, tr_diffuse: float = TR_DIFFUSE, w: int = 5, prune: bool = True) -> Generator[Progress | Step, None, SessionSelection]:
     """Normals, range mesh, measurability and greedy selection for a session folder.
 
     Yields
@@ -361,7 +378,7 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
     InvalidInput for thresholds out of range, a rig without candidates or a
     range image without any surface.
     """
-    check_thresholds(th1_deg, th2_deg, tr)
+    check_thresholds(th1_deg, th2_deg, tr, tr_diffuse)
     rig = session.rig
     if rig.n_lights == 0:
         raise InvalidInput(f"{session.root}: the rig has no candidate light positions to select from")
@@ -379,7 +396,7 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
         raise InvalidInput(f"{range_file}: no four neighbouring valid pixels, so no surface mesh for shadows")
     yield Progress("mesh", 1, 1)
     meas = yield from predict(points, normals, rig, mesh, th1_deg, th2_deg)
-    job = greedy(meas, tr, prune=prune)
+    job = greedy(meas, tr, tr_diffuse=tr_diffuse, prune=prune)
     while True:
         try:
             step = next(job)
@@ -393,12 +410,13 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
 
 
 # ---------------------------------------------------------- an exact reference
-def fewest_lights(meas: Measurability, tr: float = TR, *, time_limit_s: float = 60.0) -> tuple[int | None, list[int]]:
+def fewest_lights(meas: Measurability, tr: float = TR, *, tr_diffuse: float = TR_DIFFUSE,
+                  time_limit_s: float = 60.0) -> tuple[int | None, list[int]]:
     """The smallest set of candidates meeting the stopping rule, by integer programming.
 
     Minimises the number of lights such that the diffuse ratio is at least
-    ``tr`` times the all-candidate diffuse ratio and the specular ratio
-    likewise (scipy's HiGHS MILP over the distinct coverage patterns of the
+    ``tr_diffuse`` times the all-candidate diffuse ratio and the specular
+    ratio ``tr`` times the all-candidate one (scipy's HiGHS MILP over the distinct coverage patterns of the
     pixels).  A reference for the greedy result: it tells whether many lights
     are needed because of the rig, not the greedy choice.
 
@@ -412,11 +430,11 @@ def fewest_lights(meas: Measurability, tr: float = TR, *, time_limit_s: float = 
     cov = _Coverage(meas)
     n = cov.d.shape[0]
     groups = []                      # (patterns (G, n), need, pixel weights (G,), goal in pixels)
-    for mat, need in ((cov.d, 1), (cov.s, SPECULAR_NEED)):
+    for mat, need, share in ((cov.d, 1, tr_diffuse), (cov.s, SPECULAR_NEED, tr)):
         reach = mat.sum(0) >= need
         if np.any(reach):
             pat, weight = np.unique(mat[:, reach].T, axis=0, return_counts=True)
-            groups.append((pat.astype(float), need, weight, tr * reach.sum() - 1e-9))
+            groups.append((pat.astype(float), need, weight, share * reach.sum() - 1e-9))
     if not groups:
         return 0, []
     n_y = sum(len(g[0]) for g in groups)

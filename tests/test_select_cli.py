@@ -31,7 +31,7 @@ def test_select_writes_contract_json_table_and_pictures(vase_session, capsys):
     assert main(["select", str(vase_session), "--th1", "25", "--th2", "7", "--tr", "0.95"]) == 0
     out, err = capsys.readouterr()
     sel = json.loads((vase_session / "selection.json").read_text())
-    assert sel["thresholds"] == {"th1_deg": 25.0, "th2_deg": 7.0, "tr": 0.95}
+    assert sel["thresholds"] == {"th1_deg": 25.0, "th2_deg": 7.0, "tr": 0.95, "tr_diffuse": 1.0}
     assert isinstance(sel["lights"], list) and len(sel["lights"]) == len(sel["steps"]) > 0
     assert [s["light"] for s in sel["steps"]] == sel["lights"]
     for s in sel["steps"]:
@@ -52,6 +52,23 @@ def test_select_writes_contract_json_table_and_pictures(vase_session, capsys):
         assert img.shape[2] == 3 and img.std() > 0, name
 
 
+def test_dropping_and_diffuse_share_options(vase_session, capsys):
+    assert main(["select", str(vase_session)]) == 0
+    out = capsys.readouterr().out
+    pruned = json.loads((vase_session / "selection.json").read_text())
+    assert pruned["pruned"] and f"dropped light(s) {', '.join(map(str, pruned['pruned']))}" in out
+    assert main(["select", str(vase_session), "--no-prune"]) == 0
+    kept = json.loads((vase_session / "selection.json").read_text())
+    assert kept["pruned"] == [] and "dropped" not in capsys.readouterr().out
+    # the dropped lights were chosen, and are all that differ
+    assert sorted(kept["lights"]) == sorted(pruned["lights"] + pruned["pruned"])
+    assert pruned["steps"][-1]["diffuse_ratio"] == kept["steps"][-1]["diffuse_ratio"] == pruned["diffuse_ratio_all"]
+    assert main(["select", str(vase_session), "--tr-diffuse", "0.5", "--no-prune"]) == 0
+    loose = json.loads((vase_session / "selection.json").read_text())
+    assert loose["thresholds"]["tr_diffuse"] == 0.5
+    assert 0.5 * loose["diffuse_ratio_all"] <= loose["steps"][-1]["diffuse_ratio"]
+
+
 def test_maps_show_coverage(vase_session):
     assert main(["select", str(vase_session)]) == 0
     s = Session.open(vase_session)
@@ -68,7 +85,8 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("opts, words", [(["--th1", "8", "--th2", "20"], "th2"), (["--th1", "95"], "th1"),
-                                         (["--tr", "0"], "tr"), (["--tr", "1.5"], "tr"), (["--th2", "0"], "th2")])
+                                         (["--tr", "0"], "tr"), (["--tr", "1.5"], "tr"), (["--th2", "0"], "th2"),
+                                         (["--tr-diffuse", "1.2"], "tr_diffuse")])
 def test_thresholds_out_of_range_exit_2(vase_session, opts, words):
     r = run_cli("select", str(vase_session), *opts)
     assert r.returncode == 2

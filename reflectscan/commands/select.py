@@ -8,7 +8,7 @@ from pathlib import Path
 from core import coverage_plots
 from core.measurability import TH1_DEG, TH2_DEG
 from core.progress import run as run_job
-from core.selection import TR, SessionSelection, check_thresholds, select_session
+from core.selection import TR, TR_DIFFUSE, SessionSelection, check_thresholds, select_session
 from core.session import Session
 from reflectscan.progress import StderrProgress
 
@@ -28,6 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"strong specular when theta is below this angle (default {TH2_DEG:g})")
     p.add_argument("--tr", type=float, default=TR, metavar="R",
                    help=f"stop at this share of what all candidates reach (default {TR:g})")
+    p.add_argument("--tr-diffuse", type=float, default=TR_DIFFUSE, metavar="R",
+                   help=f"the same for the diffuse ratio (default {TR_DIFFUSE:g}: every pixel any candidate "
+                        "sees diffuse-only, since the others get no albedo)")
     p.add_argument("--no-prune", dest="prune", action="store_false",
                    help="keep every light the greedy chose (by default the ones the stopping rule "
                         "no longer needs at the end are dropped)")
@@ -53,18 +56,18 @@ def write_pictures(folder: Path, result: SessionSelection) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_thresholds(args.th1, args.th2, args.tr)
+    check_thresholds(args.th1, args.th2, args.tr, args.tr_diffuse)
     session = Session.open(args.session)
-    result = run_job(select_session(session, args.th1, args.th2, args.tr, prune=args.prune), StderrProgress())
+    result = run_job(select_session(session, args.th1, args.th2, args.tr, tr_diffuse=args.tr_diffuse,
+                                    prune=args.prune), StderrProgress())
     sel = result.selection
     print(f"{'step':>4}  {'light':>5}  {'purpose':<8}  {'gain':>7}  {'diffuse':>8}  {'specular':>8}")
     for s in sel.steps:
         print(f"{s.number:>4}  {s.light:>5}  {s.purpose:<8}  {s.gain:>7}  "
               f"{100 * s.diffuse_ratio:>7.2f}%  {100 * s.specular_ratio:>7.2f}%")
-    n_diffuse = sum(s.purpose == "diffuse" for s in sel.steps)
     if sel.pruned:
         print(f"dropped light(s) {', '.join(map(str, sel.pruned))}: chosen early, not needed once the rule was met")
-    print(f"selected {len(sel.steps)} light(s) ({n_diffuse} for diffuse): "
+    print(f"selected {len(sel.steps)} light(s), diffuse complete after {sel.diffuse_complete_after}: "
           f"diffuse {100 * sel.diffuse_ratio:.2f}%, specular {100 * sel.specular_ratio:.2f}%")
     print(f"all {result.measurability.n_lights} candidates: diffuse {100 * sel.diffuse_ratio_all:.2f}%, "
           f"specular {100 * sel.specular_ratio_all:.2f}%")

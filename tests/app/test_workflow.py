@@ -86,10 +86,26 @@ class EmittingThreads:
         self.count += 1
 
 
+#: seconds between live selection steps: the run must last long enough to measure the event loop
+PACE_S = 0.15
+
+
+def run_live(result):
+    """The greedy's live steps (before dropping) for a prediction, as the GUI shows them first."""
+    from core.selection import greedy
+    job = greedy(result.measurability, result.selection.tr)
+    out = []
+    while True:
+        try:
+            out.append(next(job))
+        except StopIteration:
+            return out
+
+
 def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path: Path) -> None:
     # 64 columns of 20 ms, 60 ms per selection step: both jobs last over 1.2 s
     scanner = SimScanner(source, column_period_s=0.02)
-    win = make_window(scanner, SimMover(source.rig, rate_mm_s=5000.0), pace_s=0.06)
+    win = make_window(scanner, SimMover(source.rig, rate_mm_s=5000.0), pace_s=PACE_S)
     # the window's signals are emitted in the GUI thread only (never from a device or worker thread)
     emitted = EmittingThreads(win.rig.column, win.rig.scan_updated, win.rig.session_changed, win.jobs.progress,
                               win.jobs.running, win.selection.step, win.selection.reference,
@@ -112,21 +128,27 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
     assert scan_gap.duration_s > 1.2
     assert scan_gap.max_gap_ms < MAX_GAP_MS, f"event loop stalled during the scan: {scan_gap}"
 
-    # live selection: every step reaches the views; the result equals the CLI's greedy on the same folder
+    # live selection: every step reaches the views; the result equals the CLI's greedy on the same folder;
+    # once the lights not needed are dropped, the views start over with the kept ones
     steps: list[Any] = []
+    shown: list[Any] = []
     win.selection.step.connect(steps.append)
+    win.selection.step.connect(shown.append)
+    win.selection.reference.connect(lambda ref: shown.clear())
     with GapMeter() as sel_gap:                 # until the job has ended: "finished" comes just before
         wait_job(qtbot, win, "selection", win.selection_panel.run_button.click)
     from core.progress import run
     from core.selection import select_session
     expect = run(select_session(Session.open(session.root)))
-    assert [s.light for s in steps] == expect.selection.lights
+    live = len(expect.selection.lights) + len(expect.selection.pruned)
+    assert [s.light for s in steps[:live]] == [s.light for s in run_live(expect)]
+    assert [s.light for s in shown] == expect.selection.lights
     assert win.selection.lights == expect.selection.lights
-    assert len(win.coverage.diffuse_curve.selected) == len(steps)
+    assert len(win.coverage.diffuse_curve.selected) == len(expect.selection.lights)
     assert win.coverage.specular_curve.selected[-1] == pytest.approx(expect.selection.specular_ratio)
     assert win.coverage.diffuse_curve.level == pytest.approx(expect.selection.diffuse_ratio_all)
     assert not win.coverage.diffuse_map.pixmap().isNull()
-    assert sel_gap.duration_s > 0.06 * len(steps) > 1.2
+    assert sel_gap.duration_s > PACE_S * live > 1.2
     assert sel_gap.max_gap_ms < MAX_GAP_MS, f"event loop stalled during selection: {sel_gap}"
     written = Session.open(session.root).selection()
     assert written["lights"] == expect.selection.lights

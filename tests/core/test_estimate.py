@@ -11,8 +11,8 @@ from core.estimate import estimate_job
 from core.progress import run
 from core.simsession import simulate_session
 
-#: the first twelve lights the greedy selection picks for the duck at 128 x 64
-DUCK_LIGHTS = [26, 50, 51, 55, 58, 42, 47, 24, 29, 44, 54, 59]
+#: the lights the selection picks for the duck at 128 x 64 (``reflectscan select``, defaults)
+DUCK_LIGHTS = [2, 3, 26, 27, 14, 44, 45, 15, 56, 57]
 #: the twelve lights the greedy selection picks for the vase at 128 x 64
 VASE_LIGHTS = [0, 14, 30, 15, 38, 39, 50, 51, 26, 27, 2, 3]
 #: loose bounds (albedo, Ks, sigma) for the noisy 8-bit duck; measured in docs/estimation.md

@@ -78,9 +78,9 @@ def test_prediction_against_simulated_textures_on_a_convex_object(sphere):
 
 
 def test_predicted_cast_shadows_are_dark():
-    # the duck's head shadows its body, its body its legs; interreflection off so that dark is exactly 0
+    # the squat duck's head shadows its body, its body its legs; interreflection off so that dark is exactly 0
     rig = Rig.load(width=256)
-    sim = Simulator(load_object("duck"), rig, 128, SimOptions(interreflection=False))
+    sim = Simulator(load_object("duck-lying"), rig, 128, SimOptions(interreflection=False))
     _, _, mesh, meas = predicted(sim, rig)
     assert mesh.n_triangles > 0 and meas.shadowed.any()
     pred = dark = truly = found = 0

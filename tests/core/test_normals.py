@@ -101,8 +101,8 @@ def test_flat_panel_error_below_half_a_degree_away_from_edges(rig):
 
 
 def test_range_discontinuity_neighbours_are_skipped(rig):
-    # the duck's head hangs over its body: windows straddle the jump
-    sim = Simulator(load_object("duck"), rig, H)
+    # the squat duck's head hangs over its body: windows straddle the jump
+    sim = Simulator(load_object("duck-lying"), rig, H)
     pts = sim.range_image()
     gt = sim.range_scan.normals
     with_jump = angular_error_deg(quadratic_normals(pts, rig.camera_world()), gt)

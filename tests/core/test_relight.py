@@ -205,12 +205,13 @@ def test_range_mesh_keeps_obliquely_sampled_surface_and_drops_bridges():
     assert RangeMesh(step, cam, wrap=False, normals=normals).n_quads == every - (h - 1)
 
 
-def test_duck_seams_have_no_cracks():
+@pytest.mark.parametrize("name", ["duck", "duck-lying"])
+def test_duck_seams_have_no_cracks(name):
     """Every camera ray's first hit on the duck is a front face: the union of its parts is
     closed along the seams (dropping seam triangles by centroid let 6 rays through the slits
     at 128x64, into the inside of the head's far side: deep range points, then holes)."""
     from core.simsession import make_simulator
-    sim = make_simulator("duck", (128, 64))
+    sim = make_simulator(name, (128, 64))
     o, d = sim.camera_rays()
     hits = sim.scene.first_hit(o.reshape(-1, 3), d.reshape(-1, 3))
     facing = np.einsum("ij,ij->i", sim.fnormals[hits.prim[hits.hit]], d.reshape(-1, 3)[hits.hit])
@@ -219,11 +220,11 @@ def test_duck_seams_have_no_cracks():
 
 @pytest.fixture(scope="module")
 def duck(tmp_path_factory) -> Session:
-    return simulate_session(tmp_path_factory.mktemp("duck") / "s", "duck", size=(128, 64), lights="none")
+    return simulate_session(tmp_path_factory.mktemp("duck") / "s", "duck-lying", size=(128, 64), lights="none")
 
 
 def test_front_render_of_the_duck_has_no_hole_at_the_beak(duck):
-    """What the beak hid from the scanner is a gap of the range mesh; the front view looks
+    """The squat duck's long beak hides part of its face from the scanner.  What the beak hid from the scanner is a gap of the range mesh; the front view looks
     through it (the mesh's back, or nothing): those pixels are filled and flagged."""
     from scipy import ndimage
     rl = Relighter.from_session(duck, "ground_truth")

@@ -75,7 +75,7 @@ def test_stopping_rule_uses_tr_against_all_candidates():
     s = rng.random((30, 400)) < 0.05
     meas = synthetic(d, s)
     for tr in (0.5, 0.8, 1.0):
-        steps, sel = drive(greedy(meas, tr=tr))
+        steps, sel = drive(greedy(meas, tr=tr, tr_diffuse=tr, prune=False))
         assert steps[-1].diffuse_ratio >= tr * sel.diffuse_ratio_all - 1e-12
         assert steps[-1].specular_ratio >= tr * sel.specular_ratio_all - 1e-12
         # one step earlier the rule was not met yet
@@ -87,6 +87,23 @@ def test_stopping_rule_uses_tr_against_all_candidates():
         # after the diffuse target was met, no light is chosen for diffuse any more
         met = [i for i, st in enumerate(steps) if st.diffuse_ratio >= tr * sel.diffuse_ratio_all]
         assert all(st.purpose == "specular" for st in steps[met[0] + 1:])
+
+
+def test_diffuse_is_completed_by_default():
+    # METHOD.md stops the diffuse coverage at tr as well; by default we complete it (tr_diffuse = 1)
+    rng = np.random.default_rng(1)
+    d = rng.random((30, 400)) < 0.15
+    s = rng.random((30, 400)) < 0.05
+    meas = synthetic(d, s)
+    _, sel = drive(greedy(meas, tr=0.5))
+    assert sel.diffuse_ratio == sel.diffuse_ratio_all and sel.tr_diffuse == 1.0
+    assert sel.specular_ratio >= 0.5 * sel.specular_ratio_all - 1e-12
+    _, loose = drive(greedy(meas, tr=0.5, tr_diffuse=0.5, prune=False))
+    assert loose.diffuse_ratio < sel.diffuse_ratio
+    assert sel.to_json()["thresholds"]["tr_diffuse"] == 1.0
+    # the paper's bracket: how many of the selected lights complete the diffuse coverage
+    first = next(st.number for st in sel.steps if st.diffuse_ratio == sel.diffuse_ratio)
+    assert sel.diffuse_complete_after == first and sel.to_json()["diffuse_complete_after"] == first
 
 
 def test_stops_when_nothing_adds_coverage():
@@ -110,7 +127,11 @@ def measure(name: str) -> Measurability:
     return run(predict(pts, normals, rig, RangeMesh(pts, rig.camera_world())))
 
 
-@pytest.fixture(scope="module", params=["duck", "vfold-matte", "vase", "sphere", "panel"])
+#: the sample objects of the paper's kind (upright, side-facing) and the test sphere
+PAPERS_KIND = ("duck", "vfold-matte", "vase", "sphere")
+
+
+@pytest.fixture(scope="module", params=list(PAPERS_KIND) + ["panel", "duck-lying"])
 def sample(request):
     meas = measure(request.param)
     steps, sel = drive(greedy(meas))
@@ -144,19 +165,24 @@ def test_diffuse_complete_and_specular_near_all(sample):
     name, meas, steps, sel = sample
     # every pixel that any candidate sees diffuse-only is seen so by the selection
     assert sel.diffuse_ratio == pytest.approx(sel.diffuse_ratio_all)
-    assert sel.diffuse_ratio_all > 0.98
     assert sel.specular_ratio >= 0.98 * sel.specular_ratio_all
-    # the number of lights: at most 15 where the rig allows it; where it does not, the exact
-    # optimum (integer programming) proves that no selection could do it with 15
     fewest, best = fewest_lights(meas)
-    assert fewest is not None and fewest <= len(sel.lights)
+    assert fewest is not None and fewest <= len(sel.lights) <= fewest + 4
     d, s = subset_ratios(meas, best)
-    assert d >= 0.98 * sel.diffuse_ratio_all - 1e-12 and s >= 0.98 * sel.specular_ratio_all - 1e-12
-    if fewest <= 15:
+    assert d >= sel.diffuse_ratio_all - 1e-12 and s >= 0.98 * sel.specular_ratio_all - 1e-12
+    if name in PAPERS_KIND:
+        # the paper's kind of result (its Fig. 7(d)): no more than 15 lights, and every pixel some
+        # candidate can measure (it has a normal and is lit) seen diffuse-only; the V-fold's
+        # one-pixel silhouette strips have no normal
         assert len(sel.lights) <= 15, (name, len(sel.lights), fewest)
+        measurable = meas.surface & meas.measurable.any(0)
+        covered = sel.count_maps()[0] >= 1
+        assert np.array_equal(covered & meas.surface, measurable), name
+        assert np.mean(measurable[meas.surface]) > 0.99
     else:
-        assert name in ("duck", "vfold-matte", "panel"), (name, fewest)
-    assert len(sel.lights) <= fewest + 5
+        # normals turned sideways from the view plane (a flat board, the squat duck): the exact
+        # optimum (integer programming) proves that no selection does it with 15 on this rig
+        assert fewest > 15, (name, fewest)
 
 
 def test_pruning_drops_only_lights_the_rule_does_not_need(sample):
