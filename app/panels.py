@@ -181,6 +181,10 @@ class SelectionPanel(QWidget):
         self.th1.setValue(selection.th1)
         self.th2.setValue(selection.th2)
         self.tr.setValue(selection.tr)
+        self.window = QSpinBox(minimum=3, maximum=15, singleStep=2, suffix=" px")
+        self.window.setValue(selection.normal_window)
+        self.window.setToolTip("Window of the quadratic normal fit. A noisy range scan wants 7 or 9; "
+                               "the estimation uses the same window.")
         self.prune = QCheckBox("drop lights not needed at the end")
         self.prune.setChecked(selection.prune)
         self.prune.setToolTip("After the stopping rule is met, drop the early picks that later ones made "
@@ -197,6 +201,7 @@ class SelectionPanel(QWidget):
         lay.addRow("diffuse-only above (th1)", self.th1)
         lay.addRow("strong specular below (th2)", self.th2)
         lay.addRow("stop at share (tr)", self.tr)
+        lay.addRow("normal window", self.window)
         lay.addRow(self.prune)
         lay.addRow(row)
         lay.addRow(self.bar)
@@ -204,6 +209,7 @@ class SelectionPanel(QWidget):
         for box in (self.th1, self.th2, self.tr):
             box.editingFinished.connect(self.apply_thresholds)
         self.prune.toggled.connect(selection.set_prune)
+        self.window.editingFinished.connect(self.apply_window)
         self.step_button.clicked.connect(selection.step_once)
         self.run_button.clicked.connect(selection.run)
         self.stop_button.clicked.connect(selection.stop)
@@ -212,6 +218,14 @@ class SelectionPanel(QWidget):
             f"specular {100 * s.specular_ratio:.1f} %"))
         selection.thresholds_changed.connect(self._show_thresholds)
         jobs.progress.connect(lambda kind, stage, d, t: self._progress(kind, stage, d, t))
+
+    def apply_window(self) -> None:
+        w = self.window.value()
+        if w % 2 == 0:                       # typed an even number: the next odd one
+            w += 1
+            self.window.setValue(w)
+        if not self.selection.set_normal_window(w):
+            self.window.setValue(self.selection.normal_window)
 
     def apply_thresholds(self) -> None:
         self.selection.set_thresholds(self.th1.value(), self.th2.value(), self.tr.value())

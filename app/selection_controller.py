@@ -23,8 +23,8 @@ from PySide6.QtCore import QObject, Signal
 from core.errors import Cancelled
 from core.measurability import TH1_DEG, TH2_DEG, Measurability
 from core.progress import Progress
-from core.selection import (TR, Selection, SessionSelection, Step, check_thresholds, greedy, greedy_order,
-                            select_session, subset_ratios)
+from core.selection import (NORMAL_WINDOW, TR, Selection, SessionSelection, Step, check_normal_window,
+                            check_thresholds, greedy, greedy_order, select_session, subset_ratios)
 from core.session import Session
 
 from app.jobs import Jobs
@@ -142,6 +142,7 @@ class SelectionController(QObject):
         self.prediction: SessionSelection | None = None
         self.th1, self.th2, self.tr = TH1_DEG, TH2_DEG, TR
         self.prune = True
+        self.normal_window = NORMAL_WINDOW
         self.excluded: set[int] = set()
         self.steps: list[Step] = []
         self.selection: Selection | None = None
@@ -149,6 +150,7 @@ class SelectionController(QObject):
         self._gate: Gate | None = None
         self._then: str | None = None
         self._restart: str | None = None
+        self._repredict = False
         jobs.running.connect(self._job_running)
 
     # -------------------------------------------------------------- state
@@ -189,6 +191,29 @@ class SelectionController(QObject):
         self.th1, self.th2, self.tr = float(th1), float(th2), float(tr)
         self.thresholds_changed.emit(self.th1, self.th2, self.tr)
         self._rerun()
+        return True
+
+    def set_normal_window(self, w: int) -> bool:
+        """Fit the normals over ``w`` x ``w`` pixels (odd); predicts again. False (and a message) if invalid."""
+        try:
+            check_normal_window(w)
+        except Exception as e:
+            self.notifier.report(e)
+            return False
+        if int(w) == self.normal_window:
+            return True
+        self.normal_window = int(w)
+        busy = self.jobs.busy("selection") or self.jobs.busy("predict")
+        shown = bool(self.steps) or busy
+        if self.prediction is not None:
+            self.prediction.mesh.close()
+        self.prediction = None
+        if busy:
+            self._repredict = True          # predicts again once the running job has stopped
+            self._restart = None
+            self.stop()
+        elif shown and self.session is not None:
+            self._go("run")
         return True
 
     def set_prune(self, on: bool) -> None:
@@ -237,14 +262,14 @@ class SelectionController(QObject):
             return
         if self.prediction is None:
             self._then = mode
-            self.jobs.start("predict", self._predict, self.session, on_result=self._predicted,
-                            on_error=self.notifier.report)
+            self.jobs.start("predict", self._predict, self.session, self.normal_window, on_result=self._predicted,
+                            on_error=self._error)
             return
         self._start(mode)
 
     @staticmethod
-    def _predict(session: Session) -> Generator[Progress, None, SessionSelection]:
-        job = select_session(session)
+    def _predict(session: Session, w: int = NORMAL_WINDOW) -> Generator[Progress, None, SessionSelection]:
+        job = select_session(session, w=w)
         while True:
             try:
                 item = next(job)
@@ -254,6 +279,9 @@ class SelectionController(QObject):
                 yield item
 
     def _predicted(self, result: SessionSelection) -> None:
+        if result.normal_window != self.normal_window:      # the window changed while predicting
+            result.mesh.close()
+            return
         self.prediction = result
         mode, self._then = self._then or "run", None
         self._start(mode)
@@ -293,7 +321,7 @@ class SelectionController(QObject):
         if self.session is not None and self.prediction is not None:
             p = self.prediction
             meas = p.measurability.with_thresholds(self.th1, self.th2).without(self.excluded)
-            d = SessionSelection(selection, meas, p.normals, p.mesh).to_json()
+            d = SessionSelection(selection, meas, p.normals, p.mesh, p.normal_window).to_json()
             d["excluded"] = sorted(self.excluded)
             self.session.write_selection(d)
             log.info("selected %d light(s) %s; wrote %s", len(selection.steps), selection.lights,
@@ -301,12 +329,17 @@ class SelectionController(QObject):
         self.finished.emit(selection)
 
     def _error(self, exc: BaseException) -> None:
-        if not (isinstance(exc, Cancelled) and self._restart):
+        if not (isinstance(exc, Cancelled) and (self._restart or self._repredict)):
             self.notifier.report(exc)
 
     def _job_running(self, kind: str, on: bool) -> None:
         # a re-run asked for while the selection job was still running starts once that job is gone
         # (its "returned" / "errored" arrive before it ends, so they cannot start the next one)
+        if kind in ("selection", "predict") and not on and self._repredict \
+                and not (self.jobs.busy("selection") or self.jobs.busy("predict")):
+            self._repredict = False
+            self._go("run")
+            return
         if kind == "selection" and not on and self._restart:
             mode, self._restart = self._restart, None
             self._start(mode)

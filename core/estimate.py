@@ -50,6 +50,7 @@ from core.geometry import SessionGeometry
 from core.interpolation import fill_specular
 from core.measurability import TH1_DEG, TH2_DEG
 from core.progress import Progress
+from core.selection import NORMAL_WINDOW, check_normal_window
 from core.session import RGB, Session
 from core.specular import fit_specular
 
@@ -106,6 +107,15 @@ def session_lights(session: Session) -> list[int]:
     return lights
 
 
+def selection_normal_window(session: Session) -> int:
+    """The normal window the session's light selection used (``selection.json``), else the default."""
+    sel = session.selection()
+    w = NORMAL_WINDOW if sel is None else sel.get("normal_window", NORMAL_WINDOW)
+    if not isinstance(w, int) or isinstance(w, bool):
+        raise InvalidInput(f"{session.root / 'selection.json'}: normal_window must be an odd integer, got {w!r}")
+    return w
+
+
 class _Timer:
     def __init__(self) -> None:
         self.times: dict[str, float] = {}
@@ -123,6 +133,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
                  th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, combine: str = "brightest",
                  rays_per_patch: int | None = None, seed: int = 0, use_cache: bool = True, w: int = 5,
                  specular_passes: int = 1, fit_below_deg: float | None = None,
+                 normal_window: int | None = None,
                  geometry: SessionGeometry | None = None) -> Generator[Progress, None, Estimation]:
     """Job: estimate albedo, Ks and sigma of a session and write ``results``.
 
@@ -142,6 +153,10 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         observations with theta below this angle (default th1: every one that
         is not diffuse-only), which pins sigma down far better than two
         nearby highlights; ``th2_deg`` gives the paper's fit.
+    normal_window : window of the quadratic normal fit (pixels, odd); default
+        the one the light selection used (``selection.json``'s
+        ``normal_window``), else 5, so that the captured pixels are
+        classified with the normals their lights were chosen by.
     geometry : reuse an existing :class:`SessionGeometry` (its settings win).
 
     Raises
@@ -163,7 +178,10 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     timer = _Timer()
     lights = session_lights(session)
     kw = {} if rays_per_patch is None else {"rays_per_patch": rays_per_patch}
-    geom = geometry or SessionGeometry(session, seed=seed, use_cache=use_cache, **kw)
+    if normal_window is None:
+        normal_window = selection_normal_window(session)
+    check_normal_window(normal_window)
+    geom = geometry or SessionGeometry(session, seed=seed, use_cache=use_cache, normal_window=normal_window, **kw)
     tmp = _make_temp(session.root, results)
     try:
         with timer.stage("classification"):
@@ -218,6 +236,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
             geom.close()
     summary["timings_s"]["writing"] = round(timer.times["writing"], 4)
     summary["specular_passes"] = int(specular_passes)
+    summary["normal_window"] = int(geom.normal_window)
     return Estimation(final, albedo, ks, sigma, status, summary, diff)
 
 

@@ -37,12 +37,20 @@ from core.rig import Rig
 from core.session import Session
 
 TR = 0.98
+#: window (pixels) of the quadratic normal fit, METHOD.md's default
+NORMAL_WINDOW = 5
 #: share of what all candidates reach that the diffuse coverage must reach.  METHOD.md stops
 #: both at ``tr``; we complete the diffuse one by default, since a pixel never seen diffuse-only
 #: gets no albedo at all (specular is interpolated), and one or two lights more usually do it.
 TR_DIFFUSE = 1.0
 #: strong-specular observations a pixel needs (two fix Ks and sigma)
 SPECULAR_NEED = 2
+
+
+def check_normal_window(w: int) -> None:
+    """Raise :class:`InvalidInput` unless the normal window ``w`` is an odd integer from 3 to 15."""
+    if not (isinstance(w, (int, np.integer)) and 3 <= w <= 15 and w % 2 == 1):
+        raise InvalidInput(f"the normal window must be an odd number of pixels from 3 to 15, got {w}")
 
 
 def check_thresholds(th1_deg: float, th2_deg: float, tr: float, tr_diffuse: float = TR_DIFFUSE) -> None:
@@ -342,9 +350,11 @@ class SessionSelection:
     measurability: Measurability
     normals: np.ndarray
     mesh: RangeMesh
+    normal_window: int = 5
 
     def to_json(self) -> dict[str, Any]:
         d = self.selection.to_json()
+        d["normal_window"] = int(self.normal_window)
         d["pixels"] = int(self.measurability.surface.sum())
         d["pixels_without_normal"] = int(np.count_nonzero(self.measurability.surface
                                                           & np.isnan(self.normals[..., 0])))
@@ -361,8 +371,14 @@ def is_periodic(rig: Rig) -> bool:
 
 
 def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, tr: float = TR,
-                   *, tr_diffuse: float = TR_DIFFUSE, w: int = 5, prune: bool = True) -> Generator[Progress | Step, None, SessionSelection]:
+                   *, tr_diffuse: float = TR_DIFFUSE, w: int = NORMAL_WINDOW,
+                   prune: bool = True) -> Generator[Progress | Step, None, SessionSelection]:
     """Normals, range mesh, measurability and greedy selection for a session folder.
+
+    ``w`` is the window of the quadratic normal fit (pixels, odd, >= 3); it is
+    written to ``selection.json`` (``normal_window``) so that the estimation
+    classifies the captured pixels with the same normals.  A noisier range
+    scan wants a larger window (``docs/selection.md``).
 
     Yields
     ------
@@ -379,6 +395,7 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
     range image without any surface.
     """
     check_thresholds(th1_deg, th2_deg, tr, tr_diffuse)
+    check_normal_window(w)
     rig = session.rig
     if rig.n_lights == 0:
         raise InvalidInput(f"{session.root}: the rig has no candidate light positions to select from")
@@ -406,7 +423,7 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
         yield step
         yield Progress("selection", step.number, rig.n_lights)
     yield Progress("selection", len(selection.steps), len(selection.steps))
-    return SessionSelection(selection, meas, normals, mesh)
+    return SessionSelection(selection, meas, normals, mesh, w)
 
 
 # ---------------------------------------------------------- an exact reference

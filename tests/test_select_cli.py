@@ -63,6 +63,9 @@ def test_dropping_and_diffuse_share_options(vase_session, capsys):
     # the dropped lights were chosen, and are all that differ
     assert sorted(kept["lights"]) == sorted(pruned["lights"] + pruned["pruned"])
     assert pruned["steps"][-1]["diffuse_ratio"] == kept["steps"][-1]["diffuse_ratio"] == pruned["diffuse_ratio_all"]
+    assert pruned["normal_window"] == 5
+    assert main(["select", str(vase_session), "--normal-window", "7"]) == 0
+    assert json.loads((vase_session / "selection.json").read_text())["normal_window"] == 7
     assert main(["select", str(vase_session), "--tr-diffuse", "0.5", "--no-prune"]) == 0
     loose = json.loads((vase_session / "selection.json").read_text())
     assert loose["thresholds"]["tr_diffuse"] == 0.5
@@ -86,7 +89,9 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("opts, words", [(["--th1", "8", "--th2", "20"], "th2"), (["--th1", "95"], "th1"),
                                          (["--tr", "0"], "tr"), (["--tr", "1.5"], "tr"), (["--th2", "0"], "th2"),
-                                         (["--tr-diffuse", "1.2"], "tr_diffuse")])
+                                         (["--tr-diffuse", "1.2"], "tr_diffuse"),
+                                         (["--normal-window", "4"], "normal window"),
+                                         (["--normal-window", "17"], "normal window")])
 def test_thresholds_out_of_range_exit_2(vase_session, opts, words):
     r = run_cli("select", str(vase_session), *opts)
     assert r.returncode == 2

@@ -30,12 +30,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fit-below", type=float, default=None, metavar="DEG",
                    help="the specular fit of a pixel seen strongly specular twice also uses its observations "
                         "with theta below DEG (default th1; th2 gives the paper's fit)")
+    p.add_argument("--normal-window", type=int, default=None, metavar="W",
+                   help="window of the quadratic normal fit, odd, pixels (default: the one the light selection "
+                        "used, else 5)")
 
 
 def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
     result = run_job(estimate_job(session, args.method, args.results, th1_deg=args.th1, th2_deg=args.th2,
-                                  combine=args.combine, fit_below_deg=args.fit_below), StderrProgress())
+                                  combine=args.combine, fit_below_deg=args.fit_below,
+                                  normal_window=args.normal_window), StderrProgress())
     s = result.summary
     cov = s["coverage"]
     print(f"method {s['method']}, {len(s['lights'])} light(s): {s['lights']}")

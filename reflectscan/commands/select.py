@@ -8,7 +8,8 @@ from pathlib import Path
 from core import coverage_plots
 from core.measurability import TH1_DEG, TH2_DEG
 from core.progress import run as run_job
-from core.selection import TR, TR_DIFFUSE, SessionSelection, check_thresholds, select_session
+from core.selection import (NORMAL_WINDOW, TR, TR_DIFFUSE, SessionSelection, check_normal_window,
+                            check_thresholds, select_session)
 from core.session import Session
 from reflectscan.progress import StderrProgress
 
@@ -31,6 +32,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tr-diffuse", type=float, default=TR_DIFFUSE, metavar="R",
                    help=f"the same for the diffuse ratio (default {TR_DIFFUSE:g}: every pixel any candidate "
                         "sees diffuse-only, since the others get no albedo)")
+    p.add_argument("--normal-window", type=int, default=NORMAL_WINDOW, metavar="W",
+                   help=f"window of the quadratic normal fit, odd, pixels (default {NORMAL_WINDOW}); 7 or 9 for a "
+                        "noisy range scan (the estimation then uses the same)")
     p.add_argument("--no-prune", dest="prune", action="store_false",
                    help="keep every light the greedy chose (by default the ones the stopping rule "
                         "no longer needs at the end are dropped)")
@@ -57,9 +61,10 @@ def write_pictures(folder: Path, result: SessionSelection) -> list[Path]:
 
 def run(args: argparse.Namespace) -> int:
     check_thresholds(args.th1, args.th2, args.tr, args.tr_diffuse)
+    check_normal_window(args.normal_window)
     session = Session.open(args.session)
     result = run_job(select_session(session, args.th1, args.th2, args.tr, tr_diffuse=args.tr_diffuse,
-                                    prune=args.prune), StderrProgress())
+                                    w=args.normal_window, prune=args.prune), StderrProgress())
     sel = result.selection
     print(f"{'step':>4}  {'light':>5}  {'purpose':<8}  {'gain':>7}  {'diffuse':>8}  {'specular':>8}")
     for s in sel.steps:

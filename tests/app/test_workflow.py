@@ -215,6 +215,31 @@ def test_step_stop_thresholds_and_exclusion(qtbot: Any, make_window: Any, make_s
     assert Session.open(folder).selection()["thresholds"]["tr"] == pytest.approx(0.8)
     assert win.settings.value("thresholds") is not None
 
+    # keeping every chosen light re-runs at once
+    with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
+        win.selection_panel.prune.setChecked(False)
+    assert Session.open(folder).selection()["pruned"] == [] and not sel.prune
+
+    # a larger normal window predicts again and re-runs; the selection records it for the estimation
+    win.selection_panel.window.setValue(7)
+    with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
+        win.selection_panel.apply_window()
+    assert Session.open(folder).selection()["normal_window"] == 7 and sel.prediction.normal_window == 7
+    win.selection_panel.window.setValue(8)                      # even: the next odd one
+    with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
+        win.selection_panel.apply_window()
+    assert sel.normal_window == 9 and Session.open(folder).selection()["normal_window"] == 9
+    # changed while the prediction runs: it is stopped without a message and done again
+    n_msgs = len(win.notifier.history)
+    win.selection_panel.window.setValue(5)
+    win.selection_panel.apply_window()
+    assert win.jobs.busy("predict")                             # started at once, not finished yet
+    win.selection_panel.window.setValue(7)
+    with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
+        win.selection_panel.apply_window()
+    assert sel.prediction.normal_window == 7 and Session.open(folder).selection()["normal_window"] == 7
+    assert len(win.notifier.history) == n_msgs
+
     # an invalid threshold is refused with one message, the previous stays
     win.selection_panel.th2.setValue(30.0)
     win.selection_panel.apply_thresholds()

@@ -120,3 +120,26 @@ def test_duck_with_sensor_noise_and_8_bits(tmp_path):
     albedo, ks, sigma, n = _errors(s, run(estimate_job(s, "radiosity")))
     assert n > 50
     assert albedo <= NOISY_BOUNDS[0] and ks <= NOISY_BOUNDS[1] and sigma <= NOISY_BOUNDS[2]
+
+
+def test_normal_window_follows_the_selection(tmp_path):
+    from core.errors import InvalidInput
+    from core.geometry import SessionGeometry
+    from core.session import Session
+
+    s = simulate_session(tmp_path / "v", "vase", size=(64, 32), lights=[27, 33])
+    folder = Session.open(s.root)
+    res = run(estimate_job(folder, "conventional", "w5", use_cache=False))
+    assert res.summary["normal_window"] == 5                       # no selection: the default
+    folder.write_selection({"lights": [27, 33], "normal_window": 7})
+    res = run(estimate_job(folder, "conventional", "w7", use_cache=False))
+    assert res.summary["normal_window"] == 7                       # the window the lights were chosen with
+    geom = SessionGeometry(folder, normal_window=7, use_cache=False)
+    gx, gy = np.isfinite(geom.normals[..., 0]), np.isfinite(res.albedo[..., 0])
+    assert gx.any() and np.array_equal(gy & ~gx, np.zeros_like(gy))
+    res = run(estimate_job(folder, "conventional", "w3", use_cache=False, normal_window=3))
+    assert res.summary["normal_window"] == 3                       # an explicit window wins
+    folder.write_selection({"lights": [27, 33], "normal_window": 4})
+    with pytest.raises(InvalidInput, match="normal window"):
+        run(estimate_job(folder, "conventional", "bad", use_cache=False))
+    assert not (folder.root / "bad").exists()

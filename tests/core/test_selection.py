@@ -225,3 +225,20 @@ def test_greedy_beats_chance(sample):
     k = len(sel.lights)
     best = max(subset_ratios(meas, rng.choice(meas.n_lights, k, replace=False))[1] for _ in range(200))
     assert sel.specular_ratio >= best
+
+
+def test_a_larger_normal_window_absorbs_range_noise(tmp_path):
+    # 0.2 mm range noise scatters the w = 5 normals, so their mirror directions spread over more
+    # of the panel and no selection meets the rule with 15 lights; w = 7 smooths it out again
+    from core.simsession import simulate_session
+    from core.selection import select_session
+    s = simulate_session(tmp_path / "duck", "duck", size=(256, 128), lights=[], range_noise=0.2)
+    fewest = {}
+    for w in (5, 7):
+        result = run(select_session(s, w=w))
+        fewest[w] = fewest_lights(result.measurability)[0]
+        assert result.to_json()["normal_window"] == w
+        if w == 7:
+            assert len(result.selection.lights) <= 15 and result.selection.diffuse_ratio == 1.0
+        result.mesh.close()
+    assert fewest[5] > 15 >= fewest[7], fewest
