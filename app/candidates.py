@@ -31,7 +31,7 @@ class CandidatePanel(QWidget):
         self.setMouseTracking(True)
         self.setToolTip("click: exclude / include a light; double-click or right-click: move the light there")
         for sig in (rig.devices_changed, rig.light_moved, rig.session_changed, selection.step,
-                    selection.reference, selection.excluded_changed):
+                    selection.steps_replaced, selection.reference, selection.excluded_changed):
             sig.connect(lambda *_: self.update())
 
     def sizeHint(self) -> QSize:

@@ -104,6 +104,7 @@ class CoveragePanel(QWidget):
         lay.addWidget(self.caption, 3, 0, 1, 2)
         selection.reference.connect(self.on_reference)
         selection.step.connect(self.on_step)
+        selection.steps_replaced.connect(self.on_steps_replaced)
 
     def on_reference(self, ref: Reference) -> None:
         self.surface = ref.surface
@@ -124,6 +125,17 @@ class CoveragePanel(QWidget):
         self._show_maps(step.diffuse_count, step.specular_count)
         self.caption.setText(f"{step.number} light(s): diffuse {100 * step.diffuse_ratio:.1f} %, "
                              f"specular {100 * step.specular_ratio:.1f} % (light {step.light}, {step.purpose})")
+
+    def on_steps_replaced(self, steps: list[Step]) -> None:
+        self.diffuse_curve.selected = [st.diffuse_ratio for st in steps]
+        self.specular_curve.selected = [st.specular_ratio for st in steps]
+        self.diffuse_curve.update()
+        self.specular_curve.update()
+        if steps:
+            last = steps[-1]
+            self._show_maps(last.diffuse_count, last.specular_count)
+            self.caption.setText(f"{last.number} light(s) kept: diffuse {100 * last.diffuse_ratio:.1f} %, "
+                                 f"specular {100 * last.specular_ratio:.1f} %")
 
     def _show_maps(self, diffuse: np.ndarray, specular: np.ndarray) -> None:
         if self.surface is None:

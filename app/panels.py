@@ -16,6 +16,7 @@ from app.devices import list_ports
 from app.jobs import Jobs
 from app.rig_controller import RigController
 from app.selection_controller import SelectionController
+from core.selection import Step
 
 
 class DevicePanel(QWidget):
@@ -213,11 +214,14 @@ class SelectionPanel(QWidget):
         self.step_button.clicked.connect(selection.step_once)
         self.run_button.clicked.connect(selection.run)
         self.stop_button.clicked.connect(selection.stop)
-        selection.step.connect(lambda s: self.result.setText(
-            f"{s.number} light(s) {selection.lights}: diffuse {100 * s.diffuse_ratio:.1f} %, "
-            f"specular {100 * s.specular_ratio:.1f} %"))
+        selection.step.connect(self._show_step)
+        selection.steps_replaced.connect(lambda steps: self._show_step(steps[-1]) if steps else None)
         selection.thresholds_changed.connect(self._show_thresholds)
         jobs.progress.connect(lambda kind, stage, d, t: self._progress(kind, stage, d, t))
+
+    def _show_step(self, s: Step) -> None:
+        self.result.setText(f"{s.number} light(s) {self.selection.lights}: diffuse {100 * s.diffuse_ratio:.1f} %, "
+                            f"specular {100 * s.specular_ratio:.1f} %")
 
     def apply_window(self) -> None:
         w = self.window.value()

@@ -122,6 +122,8 @@ class SelectionController(QObject):
     -------
     reference(Reference) : a new run starts; what all candidates give.
     step(Step) : one light was chosen.
+    steps_replaced(list) : the steps shown so far were replaced at once (the kept
+        lights, after the ones not needed were dropped).
     finished(Selection) : the run ended (``selection.json`` is written).
     excluded_changed(set) : the lights excluded by hand.
     thresholds_changed(float, float, float) : th1, th2 (degrees) and tr.
@@ -129,6 +131,7 @@ class SelectionController(QObject):
 
     reference = Signal(object)
     step = Signal(object)
+    steps_replaced = Signal(object)
     finished = Signal(object)
     excluded_changed = Signal(object)
     thresholds_changed = Signal(float, float, float)
@@ -310,14 +313,10 @@ class SelectionController(QObject):
     def _done(self, selection: Selection) -> None:
         self.selection = selection
         if selection.pruned:
-            # the views show the kept lights again from the start, as if chosen so
+            # the views show the kept lights, counted in their order, in one go
             log.info("dropped light(s) %s: not needed once the stopping rule was met", selection.pruned)
-            self.steps = []
-            if self.ref is not None:
-                self.reference.emit(self.ref)
-            for step in selection.steps:
-                self.steps.append(step)
-                self.step.emit(step)
+            self.steps = list(selection.steps)
+            self.steps_replaced.emit(list(self.steps))
         if self.session is not None and self.prediction is not None:
             p = self.prediction
             meas = p.measurability.with_thresholds(self.th1, self.th2).without(self.excluded)

@@ -141,7 +141,7 @@ class SceneView(QWidget):
         self._timer.timeout.connect(self.refresh)
         rig.scan_updated.connect(self._scan_updated)
         for sig in (rig.devices_changed, rig.session_changed, rig.light_moved, selection.step,
-                    selection.reference, selection.excluded_changed):
+                    selection.steps_replaced, selection.reference, selection.excluded_changed):
             sig.connect(self._markers_changed)
         for sig in (rig.devices_changed, rig.session_changed):
             sig.connect(self._rig_maybe_changed)

@@ -134,7 +134,7 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
     shown: list[Any] = []
     win.selection.step.connect(steps.append)
     win.selection.step.connect(shown.append)
-    win.selection.reference.connect(lambda ref: shown.clear())
+    win.selection.steps_replaced.connect(lambda kept: shown.__setitem__(slice(None), kept))
     with GapMeter() as sel_gap:                 # until the job has ended: "finished" comes just before
         wait_job(qtbot, win, "selection", win.selection_panel.run_button.click)
     from core.progress import run
