@@ -3,7 +3,7 @@
 For each camera distance (the light panel 20 mm in front of it) and for the
 panel standing tall (6 x 10) or lying wide (10 x 6), simulate the range scan
 of each object at 128x64 and run the greedy selection.  Run by hand:
-``.venv/bin/python bench/rig_study.py duck vase vfold-matte``.
+``.venv/bin/python bench/rig_study.py duck-lying vase vfold-matte``.
 """
 import numpy as np, tempfile, sys
 from core.rig import Rig
@@ -19,7 +19,7 @@ for cam_z in (500.0, 400.0, 330.0):
     for orient in ("tall","wide"):
       r=Rig(rig.column_angles_deg, rig.camera_head, rig.lights_head.copy(), rig.light_intensity, dict(rig.extra), rig.column_spec)
       if orient=="wide": r.lights_head[:,[0,1]]=r.lights_head[:,[1,0]]
-      for name in (sys.argv[1:] or ['duck', 'vase', 'vfold-matte']):
+      for name in (sys.argv[1:] or ['duck-lying', 'vase', 'vfold-matte']):
         d=tempfile.mkdtemp()
         s=simulate_session(d,name,size=(128,64),lights=[],rig=r)
         sel=run(select_session(s))

@@ -122,44 +122,117 @@ def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
     if pts.ndim != 3 or pts.shape[2] != 3 or cam.shape != (pts.shape[1], 3):
         raise ValueError(f"points must be (H, W, 3) and camera_world (W, 3); got {pts.shape} and {cam.shape}")
     min_valid = 4 if min_valid is None else int(min_valid)
+    jump_mm = None if max_jump is None else max_jump * pixel_pitch(pts, wrap=wrap)
+    if crease_aware:
+        return _crease_aware_normals(pts, cam, w, min_valid, wrap, jump_mm)
     h, wd = pts.shape[:2]
     centre_ok = ~np.isnan(pts[..., 0])
     u, v = _offsets(w)
     mono = _monomials(u, v)                                   # (m, 6)
-    # neighbour coordinates relative to the centre point (better conditioned), NaN if missing
-    rel = np.stack([_shifted(pts, int(du), int(dv), wrap=wrap) - pts for du, dv in zip(u, v)], axis=2)
-    ok = ~np.isnan(rel[..., 0])                               # (H, W, m)
-    if max_jump is not None:
-        ring = np.maximum(np.abs(u), np.abs(v))
-        limit = max_jump * pixel_pitch(pts, wrap=wrap) * ring
-        with np.errstate(invalid="ignore"):
-            ok &= ~(np.linalg.norm(rel, axis=-1) > limit)
-    count = ok.sum(axis=2)
-    rel = np.where(ok[..., None], rel, 0.0)
-
-    coefs = np.full((h, wd, 6, 3), np.nan)                   # quadratic of each pixel's own window
-    full = centre_ok & (count == len(u))
-    # complete windows: derivative filters from the shared normal equations
     lsq = np.linalg.solve(mono.T @ mono, mono.T)              # (6, m): least-squares coefficients
-    coefs[full] = np.matmul(lsq, rel[full])                   # (n, 6, 3)
+    # complete windows share one normal-equation matrix: the derivatives are two fixed filters,
+    # applied one offset at a time (no (H, W, m, 3) stack, so large windows stay cheap)
+    ok = np.zeros((h, wd, len(u)), bool)                      # window members
+    xu = np.zeros((h, wd, 3))
+    xv = np.zeros((h, wd, 3))
+    for k, (du, dv) in enumerate(zip(u, v)):
+        rel = _shifted(pts, int(du), int(dv), wrap=wrap) - pts     # relative to the centre: well conditioned
+        member = _members(rel, jump_mm, du, dv)
+        ok[..., k] = member
+        rel = np.where(member[..., None], rel, 0.0)
+        xu += lsq[1, k] * rel
+        xv += lsq[2, k] * rel
+    count = ok.sum(axis=2)
+    full = centre_ok & (count == len(u))
+    xu[~full] = np.nan
+    xv[~full] = np.nan
 
     part = centre_ok & ~full & (count >= min_valid)
     if np.any(part):
-        okp = ok[part].astype(np.float64)                      # (n, m)
-        rp = rel[part]                                         # (n, m, 3)
-        sol, solved = _fit_partial(okp, rp, mono, 6)
-        lin = ~solved
-        if np.any(lin):
-            sol_lin, solved_lin = _fit_partial(okp[lin], rp[lin], mono[:, :3], 3)
-            sol[lin] = 0.0
-            sol[lin, :3] = sol_lin
-            solved[lin] = solved_lin
-        sol[~solved] = np.nan
-        coefs[part] = sol
-    xu, xv = coefs[..., 1, :], coefs[..., 2, :]
-    if crease_aware:
-        xu, xv = _least_residual_window(coefs, rel, ok, count, mono, pts, u, v, wrap,
-                                        None if max_jump is None else max_jump * pixel_pitch(pts, wrap=wrap))
+        okp = ok[part]                                         # (n, m)
+        rp = np.stack([(_shifted(pts, int(du), int(dv), wrap=wrap) - pts)[part] for du, dv in zip(u, v)], axis=1)
+        rp[~okp] = 0.0                                         # (n, m, 3)
+        sol = _fit_window(okp.astype(np.float64), rp, mono)
+        xu[part], xv[part] = sol[:, 1], sol[:, 2]
+    return _orient(xu, xv, pts, cam)
+
+
+def _members(rel: np.ndarray, jump_mm: float | None, du: float, dv: float) -> np.ndarray:
+    """(H, W) bool: the neighbour at offset (du, dv) is valid and not across a range jump."""
+    member = ~np.isnan(rel[..., 0])
+    if jump_mm is not None:
+        with np.errstate(invalid="ignore"):
+            member &= ~(np.linalg.norm(rel, axis=-1) > jump_mm * max(abs(du), abs(dv)))
+    return member
+
+
+def _fit_window(okp: np.ndarray, rp: np.ndarray, mono: np.ndarray) -> np.ndarray:
+    """Quadratic fits of incomplete windows, a plane where the quadratic is not determined.
+
+    Parameters
+    ----------
+    okp : (n, m) float 0/1 window members; rp : (n, m, 3) their relative coordinates (0 elsewhere).
+
+    Returns
+    -------
+    (n, 6, 3) coefficients (the plane's three, then zeros), NaN where not even a plane is determined.
+    """
+    sol, solved = _fit_partial(okp, rp, mono, 6)
+    lin = ~solved
+    if np.any(lin):
+        sol_lin, solved_lin = _fit_partial(okp[lin], rp[lin], mono[:, :3], 3)
+        sol[lin] = 0.0
+        sol[lin, :3] = sol_lin
+        solved[lin] = solved_lin
+    sol[~solved] = np.nan
+    return sol
+
+
+#: window members (pixels x offsets) the crease-aware fit holds at once; larger images go in row bands
+_CREASE_BUDGET = 3_000_000
+
+
+def _crease_aware_normals(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
+                          jump_mm: float | None) -> np.ndarray:
+    """:func:`quadratic_normals` with ``crease_aware``, in bands of rows when the image is large.
+
+    A pixel's result depends on the windows centred within ``w // 2`` of it, which reach
+    ``w // 2`` further: each band is computed with that many rows of context either side
+    (rows do not wrap), so the bands give exactly the whole image's result.
+    """
+    h, wd = pts.shape[:2]
+    m = w * w
+    band = max(1, _CREASE_BUDGET // (wd * m))
+    halo = 2 * (w // 2)
+    if band >= h:
+        return _crease_aware_band(pts, cam, w, min_valid, wrap, jump_mm)
+    out = np.empty((h, wd, 3))
+    for r0 in range(0, h, band):
+        r1 = min(h, r0 + band)
+        a, b = max(0, r0 - halo), min(h, r1 + halo)
+        out[r0:r1] = _crease_aware_band(pts[a:b], cam, w, min_valid, wrap, jump_mm)[r0 - a:r0 - a + r1 - r0]
+    return out
+
+
+def _crease_aware_band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
+                       jump_mm: float | None) -> np.ndarray:
+    """Every pixel's own quadratic, then the best-fitting window containing each pixel."""
+    h, wd = pts.shape[:2]
+    centre_ok = ~np.isnan(pts[..., 0])
+    u, v = _offsets(w)
+    mono = _monomials(u, v)                                   # (m, 6)
+    rel = np.stack([_shifted(pts, int(du), int(dv), wrap=wrap) - pts for du, dv in zip(u, v)], axis=2)
+    ok = np.stack([_members(rel[:, :, k], jump_mm, du, dv) for k, (du, dv) in enumerate(zip(u, v))], axis=2)
+    count = ok.sum(axis=2)
+    rel = np.where(ok[..., None], rel, 0.0)
+    coefs = np.full((h, wd, 6, 3), np.nan)                   # quadratic of each pixel's own window
+    full = centre_ok & (count == len(u))
+    lsq = np.linalg.solve(mono.T @ mono, mono.T)
+    coefs[full] = np.matmul(lsq, rel[full])                   # (n, 6, 3)
+    part = centre_ok & ~full & (count >= min_valid)
+    if np.any(part):
+        coefs[part] = _fit_window(ok[part].astype(np.float64), rel[part], mono)
+    xu, xv = _least_residual_window(coefs, rel, ok, count, mono, pts, u, v, wrap, jump_mm)
     return _orient(xu, xv, pts, cam)
 
 

@@ -171,3 +171,25 @@ def test_mesh_drops_quads_bridging_a_range_jump(rig):
         axis=2))
     assert 0 < keep_all.n_quads - mesh.n_quads < 0.1 * keep_all.n_quads  # the V-fold seen edge-on: ~8 % bridge jumps
     assert pixel_pitch(pts) > 0
+
+
+def test_crease_aware_in_row_bands_equals_the_whole_image(rig, monkeypatch):
+    import core.normals as normals
+    sim = Simulator(load_object("vfold-matte"), rig, H, SimOptions(range_noise=0.2))
+    pts = sim.range_image()
+    whole = quadratic_normals(pts, rig.camera_world(), 5, crease_aware=True)
+    monkeypatch.setattr(normals, "_CREASE_BUDGET", 20 * W * 25)       # bands of 20 rows
+    banded = quadratic_normals(pts, rig.camera_world(), 5, crease_aware=True)
+    assert np.array_equal(np.isnan(whole), np.isnan(banded))
+    assert np.nanmax(np.abs(whole - banded)) < 1e-12
+
+
+def test_normals_of_every_window_size_exact_on_a_quadratic_surface():
+    pts, exact = quadratic_surface(40, 60)
+    camera = np.tile([30.0, -20.0, 500.0], (60, 1))
+    exact = np.where(exact[..., 2:] < 0, -exact, exact)
+    for w in (5, 7, 9, 13):                 # complete windows as filters, the borders' as systems
+        n = quadratic_normals(pts, camera, w, wrap=False, max_jump=None)
+        err = angular_error_deg(n, exact)
+        assert np.nanmax(err) < 1e-4, w          # arccos resolution near 0
+        assert np.all(np.isfinite(n[..., 0]))

@@ -1,0 +1,130 @@
+"""The window of the quadratic normal fit, chosen from the range scan's own noise.
+
+The Yokoya-Levine fit (:func:`core.normals.quadratic_normals`) averages range
+noise over its ``w x w`` window.  Its slope estimate is a fixed linear filter of
+the window's points, so the normal's angular noise is known in closed form
+from the noise sigma and the pixel pitch: about
+``hypot(sigma |a_u| / p_u, sigma |a_v| / p_v)`` radians, where ``a_u``,
+``a_v`` are the least-squares derivative filters (``|a| = 1/sqrt(50)`` for
+w = 5) and ``p_u``, ``p_v`` the column and row pitches.  Noise scatters the
+predicted mirror directions by twice that, which costs lights where the
+selection chases the last 2 % of specular coverage (``docs/selection.md``).
+
+:func:`choose_window` estimates sigma from the residuals of the complete
+5 x 5 fits (a robust median over the image) and takes the smallest window,
+from METHOD.md's 5 up, whose normal noise stays below ``TARGET_DEG``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.normals import _monomials, _offsets, _shifted
+
+#: windows tried, smallest first (METHOD.md's default is the smallest)
+WINDOWS = (5, 7, 9, 11, 13, 15)
+#: normal noise (degrees) a chosen window stays below; measured: 0.6 deg or less keeps the
+#: selections at their noise-free light counts (docs/selection.md)
+TARGET_DEG = 0.5
+
+
+@dataclass(frozen=True)
+class WindowChoice:
+    """The window picked and why.
+
+    Attributes
+    ----------
+    w : odd window size, pixels.
+    range_noise_mm : estimated std of the range noise, mm.
+    normal_noise_deg : predicted angular noise of the normals with ``w``, degrees.
+    """
+
+    w: int
+    range_noise_mm: float
+    normal_noise_deg: float
+
+
+def _filters(w: int) -> tuple[float, float]:
+    """Norms of the least-squares d/du and d/dv filters of the complete ``w x w`` quadratic fit."""
+    u, v = _offsets(w)
+    mono = _monomials(u, v)
+    lsq = np.linalg.solve(mono.T @ mono, mono.T)              # (6, w*w)
+    return float(np.linalg.norm(lsq[1])), float(np.linalg.norm(lsq[2]))
+
+
+def pitches(points: np.ndarray, *, wrap: bool = True) -> tuple[float, float]:
+    """Median distances (mm) to the next column and to the next row; 0 where there are none."""
+    pts = np.asarray(points, dtype=np.float64)
+    out = []
+    for du, dv in ((1, 0), (0, 1)):
+        d = np.linalg.norm(_shifted(pts, du, dv, wrap=wrap) - pts, axis=-1)
+        d = d[np.isfinite(d)]
+        out.append(float(np.median(d)) if len(d) else 0.0)
+    return out[0], out[1]
+
+
+def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 20000) -> float:
+    """Std (mm) of the range noise, from the residuals of complete 5 x 5 quadratic fits.
+
+    Parameters
+    ----------
+    points : (H, W, 3) float, mm; NaN where invalid.
+    wrap : columns are periodic.
+    samples : about this many window centres on a regular grid are fitted (the
+        estimate is a median; a sample of the image gives it to a few per cent).
+
+    Returns
+    -------
+    The median over the sampled complete windows of the RMS residual length,
+    scaled by ``sqrt(m / (m - 6))`` for the six fitted coefficients (m = 25);
+    noise along the camera ray is one-dimensional, so the residual length has
+    the noise's std.  0 when no window is complete.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    h, w = pts.shape[:2]
+    step = max(1, int(np.sqrt(h * w / max(samples, 1))))
+    rows, cols = np.meshgrid(np.arange(2, h - 2, step), np.arange(0 if wrap else 2, w if wrap else w - 2, step),
+                             indexing="ij")
+    rows, cols = rows.ravel(), cols.ravel()
+    u, v = _offsets(5)
+    mono = _monomials(u, v)
+    m = len(u)
+    cc = (cols[:, None] + u[None, :].astype(int)) % w          # (n, m); no wrap needed without it (margin 2)
+    rr = rows[:, None] + v[None, :].astype(int)
+    r = pts[rr, cc] - pts[rows, cols][:, None, :]             # (n, m, 3)
+    full = np.all(np.isfinite(r[..., 0]), axis=1)
+    if not np.any(full):
+        return 0.0
+    r = r[full]
+    lsq = np.linalg.solve(mono.T @ mono, mono.T)
+    resid = r - np.matmul(mono, np.matmul(lsq, r))
+    rms = np.sqrt(np.mean(np.sum(resid ** 2, axis=-1), axis=1))
+    return float(np.median(rms) * np.sqrt(m / (m - 6)))
+
+
+def normal_noise_deg(sigma_mm: float, pitch_u: float, pitch_v: float, w: int) -> float:
+    """Predicted angular noise (degrees) of the ``w x w`` fit's normals for range noise ``sigma_mm``."""
+    if pitch_u <= 0 or pitch_v <= 0:
+        return 0.0
+    au, av = _filters(w)
+    return float(np.degrees(np.hypot(sigma_mm * au / pitch_u, sigma_mm * av / pitch_v)))
+
+
+def choose_window(points: np.ndarray, *, wrap: bool = True, target_deg: float = TARGET_DEG) -> WindowChoice:
+    """The smallest window of :data:`WINDOWS` whose normals stay below ``target_deg`` of noise.
+
+    Parameters
+    ----------
+    points : (H, W, 3) float, mm; NaN where invalid.
+    wrap : columns are periodic.
+    target_deg : the angular noise allowed, degrees.
+    """
+    sigma = range_noise_mm(points, wrap=wrap)
+    pu, pv = pitches(points, wrap=wrap)
+    for w in WINDOWS:
+        noise = normal_noise_deg(sigma, pu, pv, w)
+        if noise <= target_deg:
+            return WindowChoice(w, sigma, noise)
+    return WindowChoice(WINDOWS[-1], sigma, normal_noise_deg(sigma, pu, pv, WINDOWS[-1]))
