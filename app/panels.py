@@ -182,10 +182,12 @@ class SelectionPanel(QWidget):
         self.th1.setValue(selection.th1)
         self.th2.setValue(selection.th2)
         self.tr.setValue(selection.tr)
-        self.window = QSpinBox(minimum=3, maximum=15, singleStep=2, suffix=" px")
-        self.window.setValue(selection.normal_window)
-        self.window.setToolTip("Window of the quadratic normal fit. A noisy range scan wants 7 or 9; "
-                               "the estimation uses the same window.")
+        # 1 shows as "auto": the window chosen from the scan's range noise
+        self.window = QSpinBox(minimum=1, maximum=15, singleStep=2, suffix=" px")
+        self.window.setSpecialValueText("auto")
+        self.window.setValue(1 if selection.normal_window == "auto" else int(selection.normal_window))
+        self.window.setToolTip("Window of the quadratic normal fit (odd). auto: 5 unless the range scan is noisy, "
+                               "then larger. The estimation uses the same window.")
         self.prune = QCheckBox("drop lights not needed at the end")
         self.prune.setChecked(selection.prune)
         self.prune.setToolTip("After the stopping rule is met, drop the early picks that later ones made "
@@ -228,8 +230,9 @@ class SelectionPanel(QWidget):
         if w % 2 == 0:                       # typed an even number: the next odd one
             w += 1
             self.window.setValue(w)
-        if not self.selection.set_normal_window(w):
-            self.window.setValue(self.selection.normal_window)
+        if not self.selection.set_normal_window("auto" if w == 1 else w):
+            current = self.selection.normal_window
+            self.window.setValue(1 if current == "auto" else int(current))
 
     def apply_thresholds(self) -> None:
         self.selection.set_thresholds(self.th1.value(), self.th2.value(), self.tr.value())

@@ -196,16 +196,20 @@ class SelectionController(QObject):
         self._rerun()
         return True
 
-    def set_normal_window(self, w: int) -> bool:
-        """Fit the normals over ``w`` x ``w`` pixels (odd); predicts again. False (and a message) if invalid."""
+    def set_normal_window(self, w: int | str) -> bool:
+        """Fit the normals over ``w`` x ``w`` pixels (odd, or ``"auto"``); predicts again.
+
+        False (and a message) if invalid.
+        """
         try:
             check_normal_window(w)
         except Exception as e:
             self.notifier.report(e)
             return False
-        if int(w) == self.normal_window:
+        w = w if w == "auto" else int(w)
+        if w == self.normal_window:
             return True
-        self.normal_window = int(w)
+        self.normal_window = w
         busy = self.jobs.busy("selection") or self.jobs.busy("predict")
         shown = bool(self.steps) or busy
         if self.prediction is not None:
@@ -265,13 +269,14 @@ class SelectionController(QObject):
             return
         if self.prediction is None:
             self._then = mode
-            self.jobs.start("predict", self._predict, self.session, self.normal_window, on_result=self._predicted,
-                            on_error=self._error)
+            asked = self.normal_window
+            self.jobs.start("predict", self._predict, self.session, asked,
+                            on_result=lambda result: self._predicted(result, asked), on_error=self._error)
             return
         self._start(mode)
 
     @staticmethod
-    def _predict(session: Session, w: int = NORMAL_WINDOW) -> Generator[Progress, None, SessionSelection]:
+    def _predict(session: Session, w: int | str = NORMAL_WINDOW) -> Generator[Progress, None, SessionSelection]:
         job = select_session(session, w=w)
         while True:
             try:
@@ -281,10 +286,14 @@ class SelectionController(QObject):
             if isinstance(item, Progress) and item.stage != "selection":
                 yield item
 
-    def _predicted(self, result: SessionSelection) -> None:
-        if result.normal_window != self.normal_window:      # the window changed while predicting
+    def _predicted(self, result: SessionSelection, asked: int | str) -> None:
+        if asked != self.normal_window:                      # the window changed while predicting
             result.mesh.close()
             return
+        if result.window_choice is not None:
+            c = result.window_choice
+            log.info("normal window %d (auto: range noise %.3f mm, normals scatter %.2f deg)",
+                     result.normal_window, c.range_noise_mm, c.normal_noise_deg)
         self.prediction = result
         mode, self._then = self._then or "run", None
         self._start(mode)
@@ -320,7 +329,7 @@ class SelectionController(QObject):
         if self.session is not None and self.prediction is not None:
             p = self.prediction
             meas = p.measurability.with_thresholds(self.th1, self.th2).without(self.excluded)
-            d = SessionSelection(selection, meas, p.normals, p.mesh, p.normal_window).to_json()
+            d = SessionSelection(selection, meas, p.normals, p.mesh, p.normal_window, p.window_choice).to_json()
             d["excluded"] = sorted(self.excluded)
             self.session.write_selection(d)
             log.info("selected %d light(s) %s; wrote %s", len(selection.steps), selection.lights,

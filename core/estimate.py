@@ -50,7 +50,7 @@ from core.geometry import SessionGeometry
 from core.interpolation import fill_specular
 from core.measurability import TH1_DEG, TH2_DEG
 from core.progress import Progress
-from core.selection import NORMAL_WINDOW, check_normal_window
+from core.selection import check_normal_window
 from core.session import RGB, Session
 from core.specular import fit_specular
 
@@ -108,9 +108,9 @@ def session_lights(session: Session) -> list[int]:
 
 
 def selection_normal_window(session: Session) -> int:
-    """The normal window the session's light selection used (``selection.json``), else the default."""
+    """The normal window the session's light selection used (``selection.json``), else METHOD.md's 5."""
     sel = session.selection()
-    w = NORMAL_WINDOW if sel is None else sel.get("normal_window", NORMAL_WINDOW)
+    w = 5 if sel is None else sel.get("normal_window", 5)
     if not isinstance(w, int) or isinstance(w, bool):
         raise InvalidInput(f"{session.root / 'selection.json'}: normal_window must be an odd integer, got {w!r}")
     return w
@@ -180,7 +180,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     kw = {} if rays_per_patch is None else {"rays_per_patch": rays_per_patch}
     if normal_window is None:
         normal_window = selection_normal_window(session)
-    check_normal_window(normal_window)
+    check_normal_window(normal_window, auto=False)
     geom = geometry or SessionGeometry(session, seed=seed, use_cache=use_cache, normal_window=normal_window, **kw)
     tmp = _make_temp(session.root, results)
     try:

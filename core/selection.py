@@ -30,6 +30,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.measurability import TH1_DEG, TH2_DEG, Measurability, check_angles, predict
+from core.normal_window import TARGET_DEG, WindowChoice, choose_window
 from core.normals import quadratic_normals
 from core.progress import Progress
 from core.rangemesh import RangeMesh
@@ -37,8 +38,9 @@ from core.rig import Rig
 from core.session import Session
 
 TR = 0.98
-#: window (pixels) of the quadratic normal fit, METHOD.md's default
-NORMAL_WINDOW = 5
+#: window (pixels) of the quadratic normal fit: ``"auto"`` picks it from the scan's range noise,
+#: METHOD.md's 5 unless the scan is noisy (:mod:`core.normal_window`)
+NORMAL_WINDOW: int | str = "auto"
 #: share of what all candidates reach that the diffuse coverage must reach.  METHOD.md stops
 #: both at ``tr``; we complete the diffuse one by default, since a pixel never seen diffuse-only
 #: gets no albedo at all (specular is interpolated), and one or two lights more usually do it.
@@ -47,10 +49,13 @@ TR_DIFFUSE = 1.0
 SPECULAR_NEED = 2
 
 
-def check_normal_window(w: int) -> None:
-    """Raise :class:`InvalidInput` unless the normal window ``w`` is an odd integer from 3 to 15."""
-    if not (isinstance(w, (int, np.integer)) and 3 <= w <= 15 and w % 2 == 1):
-        raise InvalidInput(f"the normal window must be an odd number of pixels from 3 to 15, got {w}")
+def check_normal_window(w: int | str, *, auto: bool = True) -> None:
+    """Raise :class:`InvalidInput` unless ``w`` is an odd integer from 3 to 15 (or ``"auto"``)."""
+    if auto and w == "auto":
+        return
+    if isinstance(w, bool) or not (isinstance(w, (int, np.integer)) and 3 <= w <= 15 and w % 2 == 1):
+        raise InvalidInput(f"the normal window must be an odd number of pixels from 3 to 15"
+                           f"{' or auto' if auto else ''}, got {w!r}")
 
 
 def check_thresholds(th1_deg: float, th2_deg: float, tr: float, tr_diffuse: float = TR_DIFFUSE) -> None:
@@ -351,10 +356,15 @@ class SessionSelection:
     normals: np.ndarray
     mesh: RangeMesh
     normal_window: int = 5
+    window_choice: WindowChoice | None = None
 
     def to_json(self) -> dict[str, Any]:
         d = self.selection.to_json()
         d["normal_window"] = int(self.normal_window)
+        if self.window_choice is not None:
+            c = self.window_choice
+            d["normal_window_auto"] = {"range_noise_mm": round(c.range_noise_mm, 4),
+                                       "normal_noise_deg": round(c.normal_noise_deg, 3), "target_deg": TARGET_DEG}
         d["pixels"] = int(self.measurability.surface.sum())
         d["pixels_without_normal"] = int(np.count_nonzero(self.measurability.surface
                                                           & np.isnan(self.normals[..., 0])))
@@ -375,10 +385,12 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
                    prune: bool = True) -> Generator[Progress | Step, None, SessionSelection]:
     """Normals, range mesh, measurability and greedy selection for a session folder.
 
-    ``w`` is the window of the quadratic normal fit (pixels, odd, >= 3); it is
-    written to ``selection.json`` (``normal_window``) so that the estimation
-    classifies the captured pixels with the same normals.  A noisier range
-    scan wants a larger window (``docs/selection.md``).
+    ``w`` is the window of the quadratic normal fit (pixels, odd, 3 - 15), or
+    ``"auto"``: the smallest from 5 up whose normals the scan's own range
+    noise scatters by less than 0.5 deg (:func:`core.normal_window.choose_window`;
+    a noisy scan otherwise needs many more lights, ``docs/selection.md``).
+    The window used is written to ``selection.json`` (``normal_window``) so
+    that the estimation classifies the captured pixels with the same normals.
 
     Yields
     ------
@@ -406,6 +418,10 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
     wrap = is_periodic(rig)
     cam = rig.camera_world()
     yield Progress("normals", 0, 1)
+    choice = None
+    if w == "auto":
+        choice = choose_window(points, wrap=wrap)
+        w = choice.w
     normals = quadratic_normals(points, cam, w, wrap=wrap)
     yield Progress("normals", 1, 1)
     mesh = RangeMesh(points, cam, wrap=wrap)
@@ -423,7 +439,7 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
         yield step
         yield Progress("selection", step.number, rig.n_lights)
     yield Progress("selection", len(selection.steps), len(selection.steps))
-    return SessionSelection(selection, meas, normals, mesh, w)
+    return SessionSelection(selection, meas, normals, mesh, w, choice)
 
 
 # ---------------------------------------------------------- an exact reference

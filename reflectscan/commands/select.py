@@ -21,6 +21,16 @@ PICTURES = ("diffuse_coverage.png", "specular_coverage.png", "diffuse_coverage_a
             "specular_coverage_all.png", "diffuse_curve.png", "specular_curve.png")
 
 
+def window_arg(text: str) -> int | str:
+    """``auto`` or an integer (checked later, with a clear error)."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an odd number of pixels or auto, got {text!r}") from None
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with a range scan")
     p.add_argument("--th1", type=float, default=TH1_DEG, metavar="DEG",
@@ -32,9 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tr-diffuse", type=float, default=TR_DIFFUSE, metavar="R",
                    help=f"the same for the diffuse ratio (default {TR_DIFFUSE:g}: every pixel any candidate "
                         "sees diffuse-only, since the others get no albedo)")
-    p.add_argument("--normal-window", type=int, default=NORMAL_WINDOW, metavar="W",
-                   help=f"window of the quadratic normal fit, odd, pixels (default {NORMAL_WINDOW}); 7 or 9 for a "
-                        "noisy range scan (the estimation then uses the same)")
+    p.add_argument("--normal-window", type=window_arg, default=NORMAL_WINDOW, metavar="W|auto",
+                   help="window of the quadratic normal fit, odd, pixels (default auto: 5 unless the scan's range "
+                        "noise scatters the normals by more than 0.5 deg, then larger); the estimation uses the same")
     p.add_argument("--no-prune", dest="prune", action="store_false",
                    help="keep every light the greedy chose (by default the ones the stopping rule "
                         "no longer needs at the end are dropped)")
@@ -74,6 +84,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"dropped light(s) {', '.join(map(str, sel.pruned))}: chosen early, not needed once the rule was met")
     print(f"selected {len(sel.steps)} light(s), diffuse complete after {sel.diffuse_complete_after}: "
           f"diffuse {100 * sel.diffuse_ratio:.2f}%, specular {100 * sel.specular_ratio:.2f}%")
+    if result.window_choice is not None:
+        c = result.window_choice
+        print(f"normal window {result.normal_window} (auto: range noise {c.range_noise_mm:.3f} mm estimated from the "
+              f"scan, normals scatter {c.normal_noise_deg:.2f} deg)")
+    else:
+        print(f"normal window {result.normal_window}")
     print(f"all {result.measurability.n_lights} candidates: diffuse {100 * sel.diffuse_ratio_all:.2f}%, "
           f"specular {100 * sel.specular_ratio_all:.2f}%")
     session.write_selection(result.to_json())

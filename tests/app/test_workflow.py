@@ -239,6 +239,20 @@ def test_step_stop_thresholds_and_exclusion(qtbot: Any, make_window: Any, make_s
         win.selection_panel.apply_window()
     assert sel.prediction.normal_window == 7 and Session.open(folder).selection()["normal_window"] == 7
     assert len(win.notifier.history) == n_msgs
+    # auto: the window the scan's residuals ask for
+    from core.normal_window import choose_window
+    assert win.selection_panel.window.specialValueText() == "auto"
+    win.selection_panel.window.setValue(1)
+    with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
+        win.selection_panel.apply_window()
+    written = Session.open(folder).selection()
+    choice = choose_window(Session.open(folder).points)
+    assert sel.normal_window == "auto" and written["normal_window"] == choice.w
+    assert written["normal_window_auto"]["range_noise_mm"] == pytest.approx(choice.range_noise_mm, abs=1e-4)
+    win.selection_panel.window.setValue(3)                      # 3 is allowed, below it only auto
+    with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
+        win.selection_panel.apply_window()
+    assert Session.open(folder).selection()["normal_window"] == 3
 
     # an invalid threshold is refused with one message, the previous stays
     win.selection_panel.th2.setValue(30.0)

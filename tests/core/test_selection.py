@@ -234,6 +234,10 @@ def test_a_larger_normal_window_absorbs_range_noise(tmp_path):
     from core.selection import select_session
     s = simulate_session(tmp_path / "duck", "duck", size=(256, 128), lights=[], range_noise=0.2)
     fewest = {}
+    auto = run(select_session(s))                              # the default: chosen from the scan's noise
+    assert auto.normal_window > 5 and len(auto.selection.lights) <= 15
+    assert auto.to_json()["normal_window_auto"]["range_noise_mm"] == pytest.approx(0.2, rel=0.1)
+    auto.mesh.close()
     for w in (5, 7):
         result = run(select_session(s, w=w))
         fewest[w] = fewest_lights(result.measurability)[0]
