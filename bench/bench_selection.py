@@ -18,6 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from core.measurability import predict  # noqa: E402
+from core.normal_window import choose_window  # noqa: E402
 from core.normals import quadratic_normals  # noqa: E402
 from core.objects import load_object  # noqa: E402
 from core.progress import run  # noqa: E402
@@ -45,12 +46,16 @@ def main() -> None:
     cam = rig.camera_world()
     print(f"{name} {w}x{h}, {int(np.sum(~np.isnan(pts[..., 0])))} valid pixels, {rig.n_lights} candidates, "
           f"{os.cpu_count()} cores")
+    t_c, choice = best_of(lambda: choose_window(pts))
     t_n, normals = best_of(lambda: quadratic_normals(pts, cam, 5))
+    t_nc, _ = best_of(lambda: quadratic_normals(pts, cam, choice.w), 1)
     t_m, mesh = best_of(lambda: RangeMesh(pts, cam))
     t_s, _ = best_of(lambda: mesh.scene() if mesh._scene is None else RangeMesh(pts, cam).scene(), 1)
     t_p, meas = best_of(lambda: run(predict(pts, normals, rig, mesh)))
     total = t_n + t_m + t_s + t_p
     print(f"normals (w=5)          {t_n * 1e3:8.1f} ms")
+    print(f"auto window            {t_c * 1e3:8.1f} ms  (range noise {choice.range_noise_mm:.3f} mm -> w={choice.w}; "
+          f"normals at w={choice.w}: {t_nc * 1e3:.0f} ms)")
     print(f"range mesh             {t_m * 1e3:8.1f} ms  ({mesh.n_triangles} triangles)")
     print(f"embree scene           {t_s * 1e3:8.1f} ms")
     print(f"shadows + classify x60 {t_p * 1e3:8.1f} ms  ({int(meas.measurable.sum())} measurable pixel-lights)")

@@ -10,7 +10,8 @@ number of lights for the same rule (integer programming, 30 s limit).
 Run by hand::
 
     .venv/bin/python bench/selection_table.py                 # 128x64, 256x128, 512x256, no range noise
-    .venv/bin/python bench/selection_table.py --size 256x128 --range-noise 0.2 --normal-window 7 duck vase
+    .venv/bin/python bench/selection_table.py --size 256x128 --range-noise 0.2 duck vase
+    .venv/bin/python bench/selection_table.py --size 256x128 --range-noise 0.2 --normal-window 5 duck
 """
 
 from __future__ import annotations
@@ -29,18 +30,19 @@ from reflectscan.options import parse_size
 OBJECTS = ["duck", "vfold-matte", "vfold-glossy", "vase", "sphere", "panel", "duck-lying"]
 
 
-def row(name: str, size: tuple[int, int], range_noise: float, window: int) -> str:
+def row(name: str, size: tuple[int, int], range_noise: float, window: int | str) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         session = simulate_session(tmp, name, size=size, lights=[], range_noise=range_noise)
         t0 = time.perf_counter()
         result = run(select_session(session, w=window))
         took = time.perf_counter() - t0
         sel, meas = result.selection, result.measurability
+        used = f"{result.normal_window}" + (" (auto)" if result.window_choice is not None else "")
         measurable = meas.surface & meas.measurable.any(0)
         covered = sel.count_maps()[0] >= 1
         fewest, _ = fewest_lights(meas, time_limit_s=30.0)
         result.mesh.close()
-    return (f"| {name} | {size[0]}x{size[1]} | {range_noise:g} | {window} | {len(sel.lights)} ({sel.diffuse_complete_after}) "
+    return (f"| {name} | {size[0]}x{size[1]} | {range_noise:g} | {used} | {len(sel.lights)} ({sel.diffuse_complete_after}) "
             f"| {len(sel.pruned)} | {100 * sel.diffuse_ratio:.2f} % | "
             f"{100 * np.count_nonzero(covered & measurable) / max(np.count_nonzero(measurable), 1):.2f} % | "
             f"{100 * sel.specular_ratio:.2f} % | {100 * sel.specular_ratio_all:.2f} % | "
@@ -53,7 +55,8 @@ def main() -> None:
     p.add_argument("objects", nargs="*", default=OBJECTS)
     p.add_argument("--size", action="append", type=parse_size, help="WxH (repeatable; default three sizes)")
     p.add_argument("--range-noise", type=float, default=0.0, metavar="MM")
-    p.add_argument("--normal-window", type=int, default=5, metavar="W")
+    p.add_argument("--normal-window", default="auto", metavar="W|auto",
+                   type=lambda t: t if t == "auto" else int(t))
     args = p.parse_args()
     sizes = args.size or [(128, 64), (256, 128), (512, 256)]
     print("| object | size | range noise (mm) | normal window | lights (diffuse complete after) | dropped | diffuse, all surface "
