@@ -24,7 +24,7 @@ import numpy as np
 from core.normals import _monomials, _offsets, _shifted
 
 #: windows tried, smallest first (METHOD.md's default is the smallest)
-WINDOWS = (5, 7, 9, 11, 13, 15)
+WINDOWS = (5, 7, 9, 11, 13)
 #: normal noise (degrees) a chosen window stays below; measured: 0.6 deg or less keeps the
 #: selections at their noise-free light counts (docs/selection.md)
 TARGET_DEG = 0.5

@@ -132,24 +132,26 @@ def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
     lsq = np.linalg.solve(mono.T @ mono, mono.T)              # (6, m): least-squares coefficients
     # complete windows share one normal-equation matrix: the derivatives are two fixed filters,
     # applied one offset at a time (no (H, W, m, 3) stack, so large windows stay cheap)
-    ok = np.zeros((h, wd, len(u)), bool)                      # window members
+    ok = np.zeros((len(u), h, wd), bool)                      # window members, offset first
     xu = np.zeros((h, wd, 3))
     xv = np.zeros((h, wd, 3))
+    term = np.empty((h, wd, 3))
     for k, (du, dv) in enumerate(zip(u, v)):
-        rel = _shifted(pts, int(du), int(dv), wrap=wrap) - pts     # relative to the centre: well conditioned
+        rel = _shifted(pts, int(du), int(dv), wrap=wrap)
+        rel -= pts                                            # relative to the centre: well conditioned
         member = _members(rel, jump_mm, du, dv)
-        ok[..., k] = member
-        rel = np.where(member[..., None], rel, 0.0)
-        xu += lsq[1, k] * rel
-        xv += lsq[2, k] * rel
-    count = ok.sum(axis=2)
+        ok[k] = member
+        np.copyto(rel, 0.0, where=~member[..., None])
+        xu += np.multiply(rel, lsq[1, k], out=term)
+        xv += np.multiply(rel, lsq[2, k], out=term)
+    count = ok.sum(axis=0)
     full = centre_ok & (count == len(u))
     xu[~full] = np.nan
     xv[~full] = np.nan
 
     part = centre_ok & ~full & (count >= min_valid)
     if np.any(part):
-        okp = ok[part]                                         # (n, m)
+        okp = ok[:, part].T                                    # (n, m)
         rp = np.stack([(_shifted(pts, int(du), int(dv), wrap=wrap) - pts)[part] for du, dv in zip(u, v)], axis=1)
         rp[~okp] = 0.0                                         # (n, m, 3)
         sol = _fit_window(okp.astype(np.float64), rp, mono)
@@ -161,8 +163,9 @@ def _members(rel: np.ndarray, jump_mm: float | None, du: float, dv: float) -> np
     """(H, W) bool: the neighbour at offset (du, dv) is valid and not across a range jump."""
     member = ~np.isnan(rel[..., 0])
     if jump_mm is not None:
+        limit = (jump_mm * max(abs(du), abs(dv))) ** 2
         with np.errstate(invalid="ignore"):
-            member &= ~(np.linalg.norm(rel, axis=-1) > jump_mm * max(abs(du), abs(dv)))
+            member &= ~(np.einsum("...i,...i->...", rel, rel) > limit)
     return member
 
 
