@@ -60,6 +60,8 @@ def main() -> None:
     print(f"embree scene           {t_s * 1e3:8.1f} ms")
     print(f"shadows + classify x60 {t_p * 1e3:8.1f} ms  ({int(meas.measurable.sum())} measurable pixel-lights)")
     print(f"all 60 candidates      {total:8.2f} s   (target <= 3 s) {'OK' if total <= 3 else 'SLOW'}")
+    auto_total = total - t_n + t_c + t_nc
+    print(f"... with the auto window {auto_total:6.2f} s   (w={choice.w})")
 
     cov = _Coverage(meas)
     t_step, _ = best_of(lambda: (cov.best("diffuse"), cov.best("specular")), 5)

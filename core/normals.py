@@ -20,6 +20,10 @@ that lies on one side (the one that fits best, if clearly better).
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 #: systems with a larger condition number fall back to a plane fit, then to invalid
@@ -125,6 +129,37 @@ def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
     jump_mm = None if max_jump is None else max_jump * pixel_pitch(pts, wrap=wrap)
     if crease_aware:
         return _crease_aware_normals(pts, cam, w, min_valid, wrap, jump_mm)
+    return _in_threads(lambda band: _filter_normals(band, cam, w, min_valid, wrap, jump_mm), pts, w // 2)
+
+
+#: rows per thread below which the filter fit runs in one thread
+_MIN_ROWS_PER_THREAD = 64
+
+
+def _in_threads(fit: Callable[[np.ndarray], np.ndarray], pts: np.ndarray, halo: int) -> np.ndarray:
+    """``fit`` of row bands with ``halo`` rows of context each side, one band per core, in threads.
+
+    numpy releases the GIL in its array loops, so the bands run in parallel; rows do not
+    wrap and a pixel's fit reaches ``halo`` rows, so the bands give the whole image's result.
+    """
+    h = pts.shape[0]
+    n = max(1, min(os.cpu_count() or 1, h // _MIN_ROWS_PER_THREAD))
+    if n == 1:
+        return fit(pts)
+    edges = np.linspace(0, h, n + 1).astype(int)
+
+    def one(i: int) -> np.ndarray:
+        r0, r1 = edges[i], edges[i + 1]
+        a, b = max(0, r0 - halo), min(h, r1 + halo)
+        return fit(pts[a:b])[r0 - a:r1 - a]
+
+    with ThreadPoolExecutor(n) as pool:
+        return np.concatenate(list(pool.map(one, range(n))), axis=0)
+
+
+def _filter_normals(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
+                    jump_mm: float | None) -> np.ndarray:
+    """Normals of complete windows by two derivative filters, of the others by small systems."""
     h, wd = pts.shape[:2]
     centre_ok = ~np.isnan(pts[..., 0])
     u, v = _offsets(w)

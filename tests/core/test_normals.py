@@ -193,3 +193,16 @@ def test_normals_of_every_window_size_exact_on_a_quadratic_surface():
         err = angular_error_deg(n, exact)
         assert np.nanmax(err) < 1e-4, w          # arccos resolution near 0
         assert np.all(np.isfinite(n[..., 0]))
+
+
+def test_row_bands_in_threads_equal_one_band(rig, monkeypatch):
+    import core.normals as normals
+    sim = Simulator(load_object("duck-lying"), rig, H, SimOptions(range_noise=0.2))
+    pts = sim.range_image()                                  # range jumps, holes and noise
+    monkeypatch.setattr(normals.os, "cpu_count", lambda: 4)
+    monkeypatch.setattr(normals, "_MIN_ROWS_PER_THREAD", 10**6)
+    one = quadratic_normals(pts, rig.camera_world(), 7)
+    monkeypatch.setattr(normals, "_MIN_ROWS_PER_THREAD", 8)   # four bands of 16 rows
+    four = quadratic_normals(pts, rig.camera_world(), 7)
+    assert np.array_equal(np.isnan(one), np.isnan(four))
+    assert np.nanmax(np.abs(one - four)) == 0.0
