@@ -65,8 +65,8 @@ def pitches(points: np.ndarray, *, wrap: bool = True) -> tuple[float, float]:
     return out[0], out[1]
 
 
-def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 20000) -> float:
-    """Std (mm) of the range noise, from the residuals of complete 5 x 5 quadratic fits.
+def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 20000, w: int = 3) -> float:
+    """Std (mm) of the range noise, from the residuals of complete ``w x w`` quadratic fits.
 
     Parameters
     ----------
@@ -74,24 +74,30 @@ def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 2000
     wrap : columns are periodic.
     samples : about this many window centres on a regular grid are fitted (the
         estimate is a median; a sample of the image gives it to a few per cent).
+    w : window of the fits.  The smallest, 3, keeps the surface's own misfit
+        out (it grows as the window's size cubed: at 64 x 32 a duck's 5 x 5
+        fits miss by 0.39 mm without any noise, its 3 x 3 fits by 0.06 mm).
 
     Returns
     -------
-    The median over the sampled complete windows of the RMS residual length,
-    scaled by ``sqrt(m / (m - 6))`` for the six fitted coefficients (m = 25);
-    noise along the camera ray is one-dimensional, so the residual length has
-    the noise's std.  0 when no window is complete.
+    Noise along the camera ray is one-dimensional, so a window's squared
+    residual lengths sum to sigma^2 chi^2 with k = m - 6 degrees of freedom
+    (m = w^2 points, 6 coefficients): sigma is the median over the sampled
+    complete windows of the residual sum, over the median of chi^2_k, square
+    root.  0 when no window is complete.
     """
     pts = np.asarray(points, dtype=np.float64)
-    h, w = pts.shape[:2]
-    step = max(1, int(np.sqrt(h * w / max(samples, 1))))
-    rows, cols = np.meshgrid(np.arange(2, h - 2, step), np.arange(0 if wrap else 2, w if wrap else w - 2, step),
+    win = w
+    h, wd = pts.shape[:2]
+    step = max(1, int(np.sqrt(h * wd / max(samples, 1))))
+    r0 = win // 2
+    rows, cols = np.meshgrid(np.arange(r0, h - r0, step), np.arange(0 if wrap else r0, wd if wrap else wd - r0, step),
                              indexing="ij")
     rows, cols = rows.ravel(), cols.ravel()
-    u, v = _offsets(5)
+    u, v = _offsets(win)
     mono = _monomials(u, v)
     m = len(u)
-    cc = (cols[:, None] + u[None, :].astype(int)) % w          # (n, m); no wrap needed without it (margin 2)
+    cc = (cols[:, None] + u[None, :].astype(int)) % wd         # (n, m); without wrap the margin keeps it inside
     rr = rows[:, None] + v[None, :].astype(int)
     r = pts[rr, cc] - pts[rows, cols][:, None, :]             # (n, m, 3)
     full = np.all(np.isfinite(r[..., 0]), axis=1)
@@ -100,8 +106,9 @@ def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 2000
     r = r[full]
     lsq = np.linalg.solve(mono.T @ mono, mono.T)
     resid = r - np.matmul(mono, np.matmul(lsq, r))
-    rms = np.sqrt(np.mean(np.sum(resid ** 2, axis=-1), axis=1))
-    return float(np.median(rms) * np.sqrt(m / (m - 6)))
+    from scipy.stats import chi2
+    ss = np.sum(resid ** 2, axis=(1, 2))                      # (n,) residual sum of each window
+    return float(np.sqrt(np.median(ss) / chi2.median(m - 6)))
 
 
 def normal_noise_deg(sigma_mm: float, pitch_u: float, pitch_v: float, w: int) -> float:
