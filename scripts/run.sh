@@ -33,6 +33,12 @@ fi
 
 run() { echo "run: reflectscan $*" >&2; "$RS" "$@"; }
 
+# the demo's own folder starts empty: a previous demo's textures of other lights would stay
+# beside the new session's (simulate replaces only the manifest)
+if [ -f "$OUT/session.json" ]; then
+  echo "run: replacing the previous demo session in $OUT" >&2
+  rm -rf -- "$OUT"
+fi
 # range scan and ground truth, then the light selection from the range alone,
 # then one texture revolution per selected light on the simulated rig
 run simulate duck --out "$OUT" --size "$SIZE" --lights none
