@@ -239,17 +239,21 @@ def _crease_aware_normals(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: i
     (rows do not wrap), so the bands give exactly the whole image's result.
     """
     h, wd = pts.shape[:2]
-    m = w * w
-    band = max(1, _CREASE_BUDGET // (wd * m))
+    cores = os.cpu_count() or 1
+    # bands small enough for the budget, at least one per core, of equal height
+    n = max(-(-h * wd * w * w // _CREASE_BUDGET), min(cores, h // _MIN_ROWS_PER_THREAD), 1)
+    edges = np.linspace(0, h, n + 1).astype(int)
     halo = 2 * (w // 2)
-    if band >= h:
-        return _crease_aware_band(pts, cam, w, min_valid, wrap, jump_mm)
-    out = np.empty((h, wd, 3))
-    for r0 in range(0, h, band):
-        r1 = min(h, r0 + band)
+
+    def one(i: int) -> np.ndarray:
+        r0, r1 = edges[i], edges[i + 1]
         a, b = max(0, r0 - halo), min(h, r1 + halo)
-        out[r0:r1] = _crease_aware_band(pts[a:b], cam, w, min_valid, wrap, jump_mm)[r0 - a:r0 - a + r1 - r0]
-    return out
+        return _crease_aware_band(pts[a:b], cam, w, min_valid, wrap, jump_mm)[r0 - a:r1 - a]
+
+    if n == 1:
+        return one(0)
+    with ThreadPoolExecutor(min(cores, n)) as pool:          # one band per core at a time
+        return np.concatenate(list(pool.map(one, range(n))), axis=0)
 
 
 def _crease_aware_band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
