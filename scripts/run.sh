@@ -33,15 +33,10 @@ fi
 
 run() { echo "run: reflectscan $*" >&2; "$RS" "$@"; }
 
-# the demo's own folder starts empty: a previous demo's textures of other lights would stay
-# beside the new session's (simulate replaces only the manifest)
-if [ -f "$OUT/session.json" ]; then
-  echo "run: replacing the previous demo session in $OUT" >&2
-  rm -rf -- "$OUT"
-fi
+# the demo's folder is replaced on every run (simulate deletes only a simulated session)
 # range scan and ground truth, then the light selection from the range alone,
 # then one texture revolution per selected light on the simulated rig
-run simulate duck --out "$OUT" --size "$SIZE" --lights none
+run simulate duck --out "$OUT" --size "$SIZE" --lights none --replace
 run select "$OUT"
 run scan --scanner sim:duck --mover sim --size "$SIZE" --out "$OUT" --resume --lights auto
 run info "$OUT"

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import json
+import shutil
 import sys
 import time
+from pathlib import Path
 
 from core.errors import InvalidInput
 from core.progress import run as run_job
+from core.session import MANIFEST
 from core.simsession import make_simulator, simulate_session_job
 from core.simulator import SimOptions, parse_lights
 from reflectscan.progress import StderrProgress
@@ -24,8 +28,11 @@ def parse_size(text: str) -> tuple[int, int]:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("object", metavar="OBJECT",
-                   help="duck, vfold-matte, vfold-glossy, vfold-colour, vase, sphere, panel, or an OBJ/PLY/STL file (mm)")
-    p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
+                   help="duck, duck-lying, vfold-matte, vfold-glossy, vfold-colour, vase, sphere, panel, "
+                        "or an OBJ/PLY/STL file (mm)")
+    p.add_argument("--out", required=True, metavar="DIR", help="session folder to write (new, or empty)")
+    p.add_argument("--replace", action="store_true",
+                   help="delete a simulated session already in DIR first (a captured one is never deleted)")
     p.add_argument("--size", default="512x256", metavar="WxH", help="image size (default 512x256)")
     p.add_argument("--lights", default="all", metavar="all|i,j,k", help="candidate lights to capture (default all)")
     p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
@@ -40,6 +47,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", default=None, metavar="RIG", help="rig name in resources/rigs or a rig JSON file")
 
 
+def clear_previous(out: Path, replace: bool) -> None:
+    """Refuse to write over a session in ``out``; with ``replace``, delete it if it was simulated.
+
+    Writing a new manifest over an old session would orphan its textures and results
+    (and for a capture, lose it), so an occupied folder is an error by default.
+    """
+    manifest = out / MANIFEST
+    if not manifest.is_file():
+        return
+    if not replace:
+        raise InvalidInput(f"{out} already holds a session: choose another --out, or add --replace "
+                           f"to delete that simulated session first")
+    try:
+        source = json.loads(manifest.read_text(encoding="utf-8")).get("object", {}).get("source")
+    except (OSError, ValueError, AttributeError):
+        source = None
+    if not (isinstance(source, str) and source.startswith("simulator")):
+        raise InvalidInput(f"{manifest}: not a simulated session (object source {source!r}); "
+                           f"--replace deletes only simulated ones: choose another --out")
+    shutil.rmtree(out)
+
+
 def run(args: argparse.Namespace) -> int:
     size = parse_size(args.size)
     if args.noise < 0 or args.range_noise < 0:
@@ -50,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
                       interreflection=not args.no_interreflection, glossy_bounce=args.glossy_bounce)
     sim = make_simulator(args.object, size, opts, args.rig)
     lights = parse_lights(args.lights, sim.rig.n_lights)
+    clear_previous(Path(args.out), args.replace)
     t0 = time.monotonic()
     session = run_job(simulate_session_job(args.out, sim, lights), StderrProgress())
     print(f"wrote {session.root} ({size[0]}x{size[1]}, {len(lights)} textures, "

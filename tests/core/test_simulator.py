@@ -305,3 +305,25 @@ def test_unknown_object_and_missing_file_are_clear_errors(tmp_path, capsys):
     assert "unknown object 'teapot'" in capsys.readouterr().err
     assert main(["simulate", str(tmp_path / "none.ply"), "--out", str(tmp_path / "y")]) == 2
     assert "mesh file not found" in capsys.readouterr().err
+
+
+def test_simulate_never_writes_over_a_session(tmp_path, capsys):
+    import json
+    from reflectscan.cli import main
+    out = tmp_path / "s"
+    assert main(["simulate", "sphere", "--out", str(out), "--size", "32x16", "--lights", "3,5"]) == 0
+    capsys.readouterr()
+    # a second run into the same folder is refused: the first session stays as it was
+    assert main(["simulate", "vase", "--out", str(out), "--size", "32x16", "--lights", "7"]) == 2
+    assert "already holds a session" in capsys.readouterr().err
+    assert json.loads((out / "session.json").read_text())["object"]["name"] == "sphere"
+    # --replace deletes the simulated session first: no texture of the old one is left behind
+    assert main(["simulate", "vase", "--out", str(out), "--size", "32x16", "--lights", "7", "--replace"]) == 0
+    assert sorted(p.name for p in (out / "textures").iterdir()) == ["light_07.exr"]
+    # a captured session is never deleted, --replace or not
+    m = json.loads((out / "session.json").read_text())
+    m["object"] = {"name": "bust", "source": "CyberScan 3030 SN 17 on /dev/ttyUSB0"}
+    (out / "session.json").write_text(json.dumps(m))
+    assert main(["simulate", "vase", "--out", str(out), "--size", "32x16", "--replace"]) == 2
+    assert "not a simulated session" in capsys.readouterr().err
+    assert (out / "textures" / "light_07.exr").is_file()
