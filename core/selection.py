@@ -6,8 +6,10 @@ not yet chosen, the one adding most pixels still short of diffuse coverage,
 then the one adding most pixels still short of specular coverage (marginal
 gain: a pixel counts for specular while its count is below 2, and only if
 all candidates together can bring it to 2).  A purpose is served only while
-its ratio is below ``tr`` times what all candidates reach; selection stops
-when both are reached or no candidate adds anything.
+its ratio is below its share of what all candidates reach (``tr`` for
+specular; ``tr_diffuse``, by default 1, for diffuse: beyond the paper, which
+stops both at ``tr``, because a pixel never seen diffuse-only gets no albedo);
+selection stops when both are reached or no candidate adds anything.
 
 Beyond the paper, and switchable (``prune``): once the rule is met, lights
 that later picks made redundant are dropped, earliest pick first, as long as
