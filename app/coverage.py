@@ -118,24 +118,22 @@ class CoveragePanel(QWidget):
                              f"specular {100 * ref.specular_all:.1f} %")
 
     def on_step(self, step: Step) -> None:
-        self.diffuse_curve.selected.append(step.diffuse_ratio)
-        self.specular_curve.selected.append(step.specular_ratio)
-        self.diffuse_curve.update()
-        self.specular_curve.update()
-        self._show_maps(step.diffuse_count, step.specular_count)
-        self.caption.setText(f"{step.number} light(s): diffuse {100 * step.diffuse_ratio:.1f} %, "
-                             f"specular {100 * step.specular_ratio:.1f} % (light {step.light}, {step.purpose})")
+        self._show([*self.diffuse_curve.selected, step.diffuse_ratio],
+                   [*self.specular_curve.selected, step.specular_ratio], step, f"light {step.light}, {step.purpose}")
 
     def on_steps_replaced(self, steps: list[Step]) -> None:
-        self.diffuse_curve.selected = [st.diffuse_ratio for st in steps]
-        self.specular_curve.selected = [st.specular_ratio for st in steps]
+        if steps:
+            self._show([st.diffuse_ratio for st in steps], [st.specular_ratio for st in steps], steps[-1],
+                       "the lights kept")
+
+    def _show(self, diffuse: list[float], specular: list[float], last: Step, what: str) -> None:
+        """Curves of the selected ratios, the maps and caption of the ``last`` step."""
+        self.diffuse_curve.selected, self.specular_curve.selected = diffuse, specular
         self.diffuse_curve.update()
         self.specular_curve.update()
-        if steps:
-            last = steps[-1]
-            self._show_maps(last.diffuse_count, last.specular_count)
-            self.caption.setText(f"{last.number} light(s) kept: diffuse {100 * last.diffuse_ratio:.1f} %, "
-                                 f"specular {100 * last.specular_ratio:.1f} %")
+        self._show_maps(last.diffuse_count, last.specular_count)
+        self.caption.setText(f"{last.number} light(s): diffuse {100 * last.diffuse_ratio:.1f} %, "
+                             f"specular {100 * last.specular_ratio:.1f} % ({what})")
 
     def _show_maps(self, diffuse: np.ndarray, specular: np.ndarray) -> None:
         if self.surface is None:

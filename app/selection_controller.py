@@ -14,7 +14,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Generator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -329,7 +329,7 @@ class SelectionController(QObject):
         if self.session is not None and self.prediction is not None:
             p = self.prediction
             meas = p.measurability.with_thresholds(self.th1, self.th2).without(self.excluded)
-            d = SessionSelection(selection, meas, p.normals, p.mesh, p.normal_window, p.window_choice).to_json()
+            d = replace(p, selection=selection, measurability=meas).to_json()
             d["excluded"] = sorted(self.excluded)
             self.session.write_selection(d)
             log.info("selected %d light(s) %s; wrote %s", len(selection.steps), selection.lights,

@@ -10,9 +10,9 @@ w = 5) and ``p_u``, ``p_v`` the column and row pitches.  Noise scatters the
 predicted mirror directions by twice that, which costs lights where the
 selection chases the last 2 % of specular coverage (``docs/selection.md``).
 
-:func:`choose_window` estimates sigma from the residuals of the complete
-5 x 5 fits (a robust median over the image) and takes the smallest window,
-from METHOD.md's 5 up, whose normal noise stays below ``TARGET_DEG``.
+:func:`choose_window` estimates sigma from the residuals of complete 3 x 3
+fits (a robust median over a sample of the image) and takes the smallest
+window, from METHOD.md's 5 up, whose normal noise stays below ``TARGET_DEG``.
 """
 
 from __future__ import annotations
@@ -20,8 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import chi2
 
-from core.normals import _monomials, _offsets, _shifted
+from core.normals import _monomials, _offsets, pitches
 
 #: windows tried, smallest first (METHOD.md's default is the smallest)
 WINDOWS = (5, 7, 9, 11, 13)
@@ -54,17 +55,6 @@ def _filters(w: int) -> tuple[float, float]:
     return float(np.linalg.norm(lsq[1])), float(np.linalg.norm(lsq[2]))
 
 
-def pitches(points: np.ndarray, *, wrap: bool = True) -> tuple[float, float]:
-    """Median distances (mm) to the next column and to the next row; 0 where there are none."""
-    pts = np.asarray(points, dtype=np.float64)
-    out = []
-    for du, dv in ((1, 0), (0, 1)):
-        d = np.linalg.norm(_shifted(pts, du, dv, wrap=wrap) - pts, axis=-1)
-        d = d[np.isfinite(d)]
-        out.append(float(np.median(d)) if len(d) else 0.0)
-    return out[0], out[1]
-
-
 def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 20000, w: int = 3) -> float:
     """Std (mm) of the range noise, from the residuals of complete ``w x w`` quadratic fits.
 
@@ -87,14 +77,13 @@ def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 2000
     root.  0 when no window is complete.
     """
     pts = np.asarray(points, dtype=np.float64)
-    win = w
     h, wd = pts.shape[:2]
     step = max(1, int(np.sqrt(h * wd / max(samples, 1))))
-    r0 = win // 2
+    r0 = w // 2
     rows, cols = np.meshgrid(np.arange(r0, h - r0, step), np.arange(0 if wrap else r0, wd if wrap else wd - r0, step),
                              indexing="ij")
     rows, cols = rows.ravel(), cols.ravel()
-    u, v = _offsets(win)
+    u, v = _offsets(w)
     mono = _monomials(u, v)
     m = len(u)
     cc = (cols[:, None] + u[None, :].astype(int)) % wd         # (n, m); without wrap the margin keeps it inside
@@ -106,7 +95,6 @@ def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 2000
     r = r[full]
     lsq = np.linalg.solve(mono.T @ mono, mono.T)
     resid = r - np.matmul(mono, np.matmul(lsq, r))
-    from scipy.stats import chi2
     ss = np.sum(resid ** 2, axis=(1, 2))                      # (n,) residual sum of each window
     return float(np.sqrt(np.median(ss) / chi2.median(m - 6)))
 

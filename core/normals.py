@@ -74,12 +74,23 @@ def _orient(xu: np.ndarray, xv: np.ndarray, points: np.ndarray, camera_world: np
     return n
 
 
-def pixel_pitch(points: np.ndarray, *, wrap: bool = True) -> float:
-    """Median distance (mm) between valid row and column neighbours; 0 if there are none."""
+def _neighbour_distances(points: np.ndarray, *, wrap: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (mm) to the next column and to the next row, where both pixels are valid (1-D each)."""
     pts = np.asarray(points, dtype=np.float64)
     d = [np.linalg.norm(_shifted(pts, du, dv, wrap=wrap) - pts, axis=-1) for du, dv in ((1, 0), (0, 1))]
-    d = np.concatenate([x[~np.isnan(x)] for x in d])
+    return d[0][~np.isnan(d[0])], d[1][~np.isnan(d[1])]
+
+
+def pixel_pitch(points: np.ndarray, *, wrap: bool = True) -> float:
+    """Median distance (mm) between valid row and column neighbours; 0 if there are none."""
+    d = np.concatenate(_neighbour_distances(points, wrap=wrap))
     return float(np.median(d)) if len(d) else 0.0
+
+
+def pitches(points: np.ndarray, *, wrap: bool = True) -> tuple[float, float]:
+    """Median distances (mm) to the next column and to the next row; 0 where there are none."""
+    du, dv = _neighbour_distances(points, wrap=wrap)
+    return (float(np.median(du)) if len(du) else 0.0, float(np.median(dv)) if len(dv) else 0.0)
 
 
 def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
@@ -136,14 +147,18 @@ def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
 _MIN_ROWS_PER_THREAD = 64
 
 
-def _in_threads(fit: Callable[[np.ndarray], np.ndarray], pts: np.ndarray, halo: int) -> np.ndarray:
-    """``fit`` of row bands with ``halo`` rows of context each side, one band per core, in threads.
+def _in_threads(fit: Callable[[np.ndarray], np.ndarray], pts: np.ndarray, halo: int,
+                min_bands: int = 1) -> np.ndarray:
+    """``fit`` of equal row bands with ``halo`` rows of context each side, in threads.
 
-    numpy releases the GIL in its array loops, so the bands run in parallel; rows do not
-    wrap and a pixel's fit reaches ``halo`` rows, so the bands give the whole image's result.
+    At least one band per core (bands of at least ``_MIN_ROWS_PER_THREAD`` rows) and at
+    least ``min_bands``; one band per core runs at a time.  numpy releases the GIL in its
+    array loops, so the bands run in parallel; rows do not wrap and a pixel's fit reaches
+    ``halo`` rows, so the bands give the whole image's result.
     """
     h = pts.shape[0]
-    n = max(1, min(os.cpu_count() or 1, h // _MIN_ROWS_PER_THREAD))
+    cores = os.cpu_count() or 1
+    n = max(1, min_bands, min(cores, h // _MIN_ROWS_PER_THREAD))
     if n == 1:
         return fit(pts)
     edges = np.linspace(0, h, n + 1).astype(int)
@@ -153,7 +168,7 @@ def _in_threads(fit: Callable[[np.ndarray], np.ndarray], pts: np.ndarray, halo: 
         a, b = max(0, r0 - halo), min(h, r1 + halo)
         return fit(pts[a:b])[r0 - a:r1 - a]
 
-    with ThreadPoolExecutor(n) as pool:
+    with ThreadPoolExecutor(min(cores, n)) as pool:
         return np.concatenate(list(pool.map(one, range(n))), axis=0)
 
 
@@ -239,21 +254,8 @@ def _crease_aware_normals(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: i
     (rows do not wrap), so the bands give exactly the whole image's result.
     """
     h, wd = pts.shape[:2]
-    cores = os.cpu_count() or 1
-    # bands small enough for the budget, at least one per core, of equal height
-    n = max(-(-h * wd * w * w // _CREASE_BUDGET), min(cores, h // _MIN_ROWS_PER_THREAD), 1)
-    edges = np.linspace(0, h, n + 1).astype(int)
-    halo = 2 * (w // 2)
-
-    def one(i: int) -> np.ndarray:
-        r0, r1 = edges[i], edges[i + 1]
-        a, b = max(0, r0 - halo), min(h, r1 + halo)
-        return _crease_aware_band(pts[a:b], cam, w, min_valid, wrap, jump_mm)[r0 - a:r1 - a]
-
-    if n == 1:
-        return one(0)
-    with ThreadPoolExecutor(min(cores, n)) as pool:          # one band per core at a time
-        return np.concatenate(list(pool.map(one, range(n))), axis=0)
+    return _in_threads(lambda band: _crease_aware_band(band, cam, w, min_valid, wrap, jump_mm), pts,
+                       2 * (w // 2), min_bands=-(-h * wd * w * w // _CREASE_BUDGET))
 
 
 def _crease_aware_band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,

@@ -123,15 +123,24 @@ class _Coverage:
         return (self.ratio(int(np.count_nonzero(self.dcount >= 1))),
                 self.ratio(int(np.count_nonzero(self.scount >= SPECULAR_NEED))))
 
+    def gains(self, purpose: str) -> np.ndarray:
+        """(n_lights,) float32 marginal gain of every candidate for ``purpose``, chosen or not."""
+        if purpose == "diffuse":
+            return self.df @ ((self.dcount < 1) & self.d_reach).astype(np.float32)
+        return self.sf @ ((self.scount < SPECULAR_NEED) & self.s_reach).astype(np.float32)
+
     def best(self, purpose: str) -> tuple[int, int]:
         """(light, gain) of the unchosen candidate with most marginal gain; gain 0 if none."""
-        if purpose == "diffuse":
-            gains = self.df @ ((self.dcount < 1) & self.d_reach).astype(np.float32)
-        else:
-            gains = self.sf @ ((self.scount < SPECULAR_NEED) & self.s_reach).astype(np.float32)
+        gains = self.gains(purpose)
         gains[self.chosen] = -1.0
         light = int(np.argmax(gains))
         return light, int(round(max(float(gains[light]), 0.0)))
+
+    def reset(self) -> None:
+        """Nothing chosen yet."""
+        self.dcount[:] = 0
+        self.scount[:] = 0
+        self.chosen[:] = False
 
     def take(self, light: int) -> None:
         self.chosen[light] = True
@@ -272,7 +281,7 @@ def greedy(meas: Measurability, tr: float = TR, *, tr_diffuse: float = TR_DIFFUS
     if prune and steps:
         dropped = _redundant(cov, [st.light for st in steps], target_s)
         if dropped:
-            steps = _replay(meas, [st for st in steps if st.light not in dropped])
+            steps = _replay(cov, [st for st in steps if st.light not in dropped])
     return Selection(meas.th1_deg, meas.th2_deg, tr, steps, cov.d_all, cov.s_all, cov.all_d_map,
                      cov.all_s_map, meas.surface, greedy_order(meas), dropped, tr_diffuse)
 
@@ -294,15 +303,12 @@ def _redundant(cov: _Coverage, lights: list[int], target_s: float) -> list[int]:
     return dropped
 
 
-def _replay(meas: Measurability, kept: list[Step]) -> list[Step]:
+def _replay(cov: _Coverage, kept: list[Step]) -> list[Step]:
     """The kept steps again in their order, gains and ratios counted without the dropped lights."""
-    cov = _Coverage(meas)
+    cov.reset()
     out = []
     for old in kept:
-        if old.purpose == "diffuse":
-            gain = int(cov.d[old.light][(cov.dcount < 1) & cov.d_reach].sum())
-        else:
-            gain = int(cov.s[old.light][(cov.scount < SPECULAR_NEED) & cov.s_reach].sum())
+        gain = int(round(float(cov.gains(old.purpose)[old.light])))
         cov.take(old.light)
         d, s = cov.ratios()
         out.append(Step(len(out) + 1, old.light, old.purpose, gain, cov.to_map(cov.dcount),
