@@ -14,10 +14,8 @@ from PySide6.QtCore import QPointF, QSize, Qt
 from PySide6.QtGui import QColor, QImage, QPainter, QPaintEvent, QPen, QPixmap, QPolygonF
 from PySide6.QtWidgets import QGridLayout, QLabel, QSizePolicy, QWidget
 
-from core.coverage_plots import COLOURS, count_map_image
-from core.selection import Step
-
 from app.selection_controller import Reference, SelectionController
+from core.selection import COLOURS, Step, count_map_image
 
 
 def to_qimage(rgb: np.ndarray) -> QImage:

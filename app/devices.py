@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from core.errors import InvalidInput
-from core.rig import Rig
+from core.session import Rig
 
 #: object the simulated scanner looks at when the spec names none
 DEFAULT_OBJECT = "duck"

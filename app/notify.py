@@ -101,7 +101,7 @@ class ExceptHook:
         value.__traceback__ = tb
         self.notifier.report(value)
 
-    def install(self) -> "ExceptHook":
+    def install(self) -> ExceptHook:
         self._old, sys.excepthook = sys.excepthook, self
         return self
 
@@ -110,7 +110,7 @@ class ExceptHook:
             sys.excepthook = self._old
             self._old = None
 
-    def __enter__(self) -> "ExceptHook":
+    def __enter__(self) -> ExceptHook:
         return self.install()
 
     def __exit__(self, *exc: object) -> None:

@@ -22,16 +22,14 @@ from typing import Any
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
-from core.errors import InvalidInput
-from core.progress import Progress
-from core.rig import Rig
-from core.session import Session
-from hardware.acquisition import acquire
-from hardware.status import Status
-
 from app.devices import DeviceSpec, open_mover, open_scanner
 from app.jobs import Jobs
 from app.notify import Notifier
+from core.errors import InvalidInput
+from core.progress import Progress
+from core.session import Rig, Session
+from hardware.acquisition import acquire
+from hardware.status import Status
 
 log = logging.getLogger("reflectscan.app")
 
@@ -251,7 +249,7 @@ class RigController(QObject):
 
         def job() -> Generator[Progress, None, None]:
             sts = [self.scanner.home(), self.mover.home()]
-            for st, name in zip(sts, ("homing scanner", "homing light mover")):
+            for st, name in zip(sts, ("homing scanner", "homing light mover"), strict=True):
                 yield from status_job(st, name)
 
         self.jobs.start("home", job, on_result=lambda _: self._homed(), on_error=self._failed_device,

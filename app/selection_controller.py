@@ -20,15 +20,27 @@ from typing import Any
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
-from core.errors import Cancelled
-from core.measurability import TH1_DEG, TH2_DEG, Measurability
-from core.progress import Progress
-from core.selection import (NORMAL_WINDOW, TR, Selection, SessionSelection, Step, check_normal_window,
-                            check_thresholds, greedy, greedy_order, select_session, subset_ratios)
-from core.session import Session
-
 from app.jobs import Jobs
 from app.notify import Notifier
+from core.errors import Cancelled
+from core.progress import Progress
+from core.selection import (
+    NORMAL_WINDOW,
+    TH1_DEG,
+    TH2_DEG,
+    TR,
+    Measurability,
+    Selection,
+    SessionSelection,
+    Step,
+    check_normal_window,
+    check_thresholds,
+    greedy,
+    greedy_order,
+    select_session,
+    subset_ratios,
+)
+from core.session import Session
 
 log = logging.getLogger("reflectscan.app")
 
@@ -277,7 +289,7 @@ class SelectionController(QObject):
 
     @staticmethod
     def _predict(session: Session, w: int | str = NORMAL_WINDOW) -> Generator[Progress, None, SessionSelection]:
-        job = select_session(session, w=w)
+        job = select_session(session, normal_window=w)
         while True:
             try:
                 item = next(job)

@@ -32,10 +32,9 @@ from PySide6.QtGui import QResizeEvent  # noqa: E402
 from PySide6.QtWidgets import QVBoxLayout, QWidget  # noqa: E402
 from pyvistaqt import QtInteractor  # noqa: E402
 
-from core.rangemesh import RangeMesh  # noqa: E402
-
 from app.rig_controller import RigController  # noqa: E402
 from app.selection_controller import SelectionController  # noqa: E402
+from core.scene import RangeMesh  # noqa: E402
 
 #: RGB 0..255 of the markers (flat, unlit: a screenshot shows exactly these)
 CANDIDATE = (90, 110, 160)
@@ -154,9 +153,7 @@ class SceneView(QWidget):
         if self._closed:
             return
         self._dirty.add(what)
-        if not self._timer.isActive():
-            self._timer.start(delay_ms)
-        elif self._timer.remainingTime() > delay_ms:
+        if not self._timer.isActive() or self._timer.remainingTime() > delay_ms:
             self._timer.start(delay_ms)
 
     def _scan_updated(self, k: int) -> None:

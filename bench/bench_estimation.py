@@ -21,18 +21,17 @@ import os
 import resource
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-from core.estimate import estimate_job
-from core.geometry import SessionGeometry
+from core.estimation import estimate_job
 from core.progress import run
+from core.scene import SessionGeometry
+from core.scene import formfactors as ff
 from core.session import Session
-from concurrent.futures import ThreadPoolExecutor
-
-from core import formfactors as ff
-from core.simsession import simulate_session
+from core.sim import simulate_session
 
 LIGHTS = [26, 50, 51, 55, 58, 42, 47, 24, 29, 44, 54, 59]
 
@@ -50,7 +49,7 @@ def raw_embree(geom: SessionGeometry, share: int = 4) -> float:
     per = max(1, ff._BATCH_RAYS // geom.rays_per_patch)
     batches = [todo[s:s + per] for s in range(0, todo.shape[0], per)]
     seeds = np.random.default_rng(geom.seed).spawn(len(batches))
-    rays = [sampler.rays(b, geom.rays_per_patch, g)[:2] for b, g in list(zip(batches, seeds))[::share]]
+    rays = [sampler.rays(b, geom.rays_per_patch, g)[:2] for b, g in list(zip(batches, seeds, strict=True))[::share]]
     n = sum(o.shape[0] for o, _ in rays)
     t = time.perf_counter()
     with ThreadPoolExecutor(ff._workers()) as pool:

@@ -26,9 +26,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core.formfactors import DEFAULT_RAYS_PER_PATCH, _PatchSampler, patch_form_factors  # noqa: E402
-from core.radiosity import solve  # noqa: E402
-from core.raycast import RayScene  # noqa: E402
+from core.scene import (
+    RayScene,  # noqa: E402
+    solve,  # noqa: E402
+)
+from core.scene.formfactors import DEFAULT_RAYS_PER_PATCH, _PatchSampler, patch_form_factors  # noqa: E402
 
 
 def vfold_range_mesh(width: int, height: int, *, size_mm: float = 200.0,

@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from core.relight import Relighter, render, session_geometry, view_camera
-from core.simsession import simulate_session
+from core.relight import Relighter, render, view_camera
+from core.scene import session_geometry
+from core.sim import simulate_session
 
 
 def best(fn, n: int = 10) -> float:

@@ -17,15 +17,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from core.measurability import predict  # noqa: E402
-from core.normal_window import choose_window  # noqa: E402
-from core.normals import quadratic_normals  # noqa: E402
-from core.objects import load_object  # noqa: E402
 from core.progress import run  # noqa: E402
-from core.rangemesh import RangeMesh  # noqa: E402
-from core.rig import Rig  # noqa: E402
-from core.selection import _Coverage, greedy  # noqa: E402
-from core.simulator import SimOptions, Simulator  # noqa: E402
+from core.scene import (
+    RangeMesh,  # noqa: E402
+    choose_window,  # noqa: E402
+    quadratic_normals,  # noqa: E402
+)
+from core.selection import predict  # noqa: E402
+from core.selection.greedy import _Coverage, greedy  # noqa: E402
+from core.session import Rig  # noqa: E402
+from core.sim import (  # noqa: E402
+    SimOptions,
+    Simulator,
+    load_object,  # noqa: E402
+)
 
 
 def best_of(fn, repeats: int = 3) -> tuple[float, object]:

@@ -10,8 +10,7 @@ import tempfile
 import time
 
 from core.progress import run
-from core.simsession import make_simulator, simulate_session_job
-from core.simulator import SimOptions
+from core.sim import SimOptions, make_simulator, simulate_session_job
 
 LIGHTS = [2, 7, 12, 17, 22, 27, 32, 37, 42, 47, 52, 57]
 TARGETS = {(128, 64): 3.0, (512, 256): 60.0}

@@ -26,11 +26,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core.interpolation import fill_specular  # noqa: E402
-from core.shading import direct_radiance, dot, specular_angle  # noqa: E402
-from core.simsession import make_simulator  # noqa: E402
-from core.simulator import SimOptions  # noqa: E402
-from core.specular import fit_specular  # noqa: E402
+from core.estimation import (
+    fill_specular,  # noqa: E402
+    fit_specular,  # noqa: E402
+)
+from core.scene import direct_radiance, dot, specular_angle  # noqa: E402
+from core.sim import (
+    SimOptions,  # noqa: E402
+    make_simulator,  # noqa: E402
+)
 
 TH2 = np.deg2rad(8.0)
 

@@ -5,11 +5,16 @@ panel standing tall (6 x 10) or lying wide (10 x 6), simulate the range scan
 of each object at 128x64 and run the greedy selection.  Run by hand:
 ``.venv/bin/python bench/rig_study.py duck-lying vase vfold-matte``.
 """
-import numpy as np, tempfile, sys
-from core.rig import Rig
-from core.simsession import simulate_session
-from core.selection import select_session
+import sys
+import tempfile
+
+import numpy as np
+
 from core.progress import run
+from core.selection import select_session
+from core.session import Rig
+from core.sim import simulate_session
+
 base=Rig.load(width=128)
 for cam_z in (500.0, 400.0, 330.0):
   for panel_gap in (20.0,):

@@ -24,7 +24,7 @@ import numpy as np
 
 from core.progress import run
 from core.selection import fewest_lights, select_session
-from core.simsession import simulate_session
+from core.sim import simulate_session
 from reflectscan.options import parse_size
 
 OBJECTS = ["duck", "vfold-matte", "vfold-glossy", "vase", "sphere", "panel", "duck-lying"]
@@ -34,7 +34,7 @@ def row(name: str, size: tuple[int, int], range_noise: float, window: int | str)
     with tempfile.TemporaryDirectory() as tmp:
         session = simulate_session(tmp, name, size=size, lights=[], range_noise=range_noise)
         t0 = time.perf_counter()
-        result = run(select_session(session, w=window))
+        result = run(select_session(session, normal_window=window))
         took = time.perf_counter() - t0
         sel, meas = result.selection, result.measurability
         used = f"{result.normal_window}" + (" (auto)" if result.window_choice is not None else "")

@@ -8,8 +8,8 @@ steps.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Generator
-from dataclasses import dataclass
+from collections.abc import Callable, Generator, Mapping
+from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 from core.errors import Cancelled
@@ -19,11 +19,16 @@ T = TypeVar("T")
 
 @dataclass(frozen=True)
 class Progress:
-    """One step of a long job: ``done`` of ``total`` units of ``stage``."""
+    """One step of a long job: ``done`` of ``total`` units of ``stage``.
+
+    ``partial``: results ready so far (for example the maps a finished
+    estimation stage made), for a viewer to show before the job ends.
+    """
 
     stage: str
     done: int
     total: int
+    partial: Mapping[str, Any] | None = field(default=None, compare=False, repr=False)
 
     @property
     def fraction(self) -> float:

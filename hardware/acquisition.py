@@ -20,8 +20,7 @@ from typing import Any
 
 from core.errors import InvalidInput
 from core.progress import Progress
-from core.rig import Rig
-from core.session import MANIFEST, Session
+from core.session import MANIFEST, Rig, Session
 from hardware.protocols import LightMover, Scanner
 from hardware.status import Status
 
@@ -95,7 +94,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
     try:
         homing = [scanner.home(), mover.home()]
         running = homing
-        for st, name in zip(homing, ("scanner", "light mover")):
+        for st, name in zip(homing, ("scanner", "light mover"), strict=True):
             yield from _wait(st, f"homing {name}", 1, op_timeout)
         if session is None:
             session = Session.create(out, rig, info.width, info.height,
@@ -138,7 +137,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
 def _choose(session: Session, lights: str | Sequence[int]) -> Generator[Progress, None, list[int]]:
     n = session.rig.n_lights
     if not isinstance(lights, str) or lights.strip().lower() != "auto":
-        from core.simulator import parse_lights
+        from core.sim import parse_lights
         return parse_lights(lights, n) if isinstance(lights, str) else parse_lights(list(lights), n)
     previous = session.selection()
     if previous is not None and previous.get("lights"):

@@ -37,11 +37,20 @@ from typing import Any
 import numpy as np
 
 from core.errors import Cancelled
-from core.rig import Rig
+from core.session import Rig
 from hardware import transport
-from hardware.errors import (GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, GRBL_ERRORS, CommandRefused,
-                             DeviceAlarm, DeviceError, DeviceTimeout, Disconnected, NeedsHoming,
-                             ProtocolError)
+from hardware.errors import (
+    GRBL_ALARMS,
+    GRBL_ALARMS_KEEP_POSITION,
+    GRBL_ERRORS,
+    CommandRefused,
+    DeviceAlarm,
+    DeviceError,
+    DeviceTimeout,
+    Disconnected,
+    NeedsHoming,
+    ProtocolError,
+)
 from hardware.status import Status
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
@@ -152,7 +161,7 @@ class GrblMover:
         self._worker.start()
 
     @classmethod
-    def open(cls, port: str, rig: Rig, *, baudrate: int = 115200, **kw: Any) -> "GrblMover":
+    def open(cls, port: str, rig: Rig, *, baudrate: int = 115200, **kw: Any) -> GrblMover:
         """Open ``port`` with pyserial and connect.
 
         Raises
@@ -228,7 +237,7 @@ class GrblMover:
         transport.release(self._t, self._worker, self._reader)
         transport.close(self._t)
 
-    def __enter__(self) -> "GrblMover":
+    def __enter__(self) -> GrblMover:
         return self
 
     def __exit__(self, *exc: object) -> None:

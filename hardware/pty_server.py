@@ -87,7 +87,7 @@ class PtyServer:
         self._thread = threading.Thread(target=self._loop, name=f"reflectscan-{kind}-emulator", daemon=True)
 
     # ------------------------------------------------------------ lifecycle
-    def start(self) -> "PtyServer":
+    def start(self) -> PtyServer:
         """Start serving; return self."""
         self._thread.start()
         return self
@@ -103,7 +103,7 @@ class PtyServer:
                 self._registry_file.unlink()
             self._registry_file = None
 
-    def __enter__(self) -> "PtyServer":
+    def __enter__(self) -> PtyServer:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

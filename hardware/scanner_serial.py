@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from core.errors import Cancelled
-from hardware import transport
 from hardware import scanner_frames as fr
+from hardware import transport
 from hardware.errors import CommandRefused, DeviceError, DeviceTimeout, Disconnected, ProtocolError
 from hardware.protocols import ColumnCallback, ScannerInfo
 from hardware.status import Status
@@ -80,7 +80,7 @@ class SerialScanner:
         self._reader.start()
 
     @classmethod
-    def open(cls, port: str, *, baudrate: int = 921600, **kw: Any) -> "SerialScanner":
+    def open(cls, port: str, *, baudrate: int = 921600, **kw: Any) -> SerialScanner:
         """Open ``port`` with pyserial.  Raises Disconnected if it cannot be opened."""
         import serial
 
@@ -137,7 +137,7 @@ class SerialScanner:
             op.status.try_set_exception(Disconnected(self.name, "the driver was closed", "reconnect the scanner"))
         transport.close(self._t)
 
-    def __enter__(self) -> "SerialScanner":
+    def __enter__(self) -> SerialScanner:
         return self
 
     def __exit__(self, *exc: object) -> None:

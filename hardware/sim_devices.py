@@ -18,9 +18,17 @@ from typing import Any
 import numpy as np
 
 from core.errors import Cancelled
-from core.rig import Rig
-from hardware.errors import (GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, DeviceAlarm, DeviceError, DeviceTimeout,
-                             Disconnected, NeedsHoming, ProtocolError)
+from core.session import Rig
+from hardware.errors import (
+    GRBL_ALARMS,
+    GRBL_ALARMS_KEEP_POSITION,
+    DeviceAlarm,
+    DeviceError,
+    DeviceTimeout,
+    Disconnected,
+    NeedsHoming,
+    ProtocolError,
+)
 from hardware.faults import Fault, FaultPlan
 from hardware.protocols import ColumnCallback, ScannerInfo
 from hardware.status import Status
@@ -28,8 +36,7 @@ from hardware.status import Status
 
 def make_column_source(obj: str, size: tuple[int, int] = (128, 64), *, seed: int = 0, noise: float = 0.0) -> Any:
     """The simulator looking at catalogue object ``obj`` at ``size`` = (W, H): a column source."""
-    from core.simsession import make_simulator
-    from core.simulator import SimOptions
+    from core.sim import SimOptions, make_simulator
 
     return make_simulator(obj, size, SimOptions(seed=seed, noise=noise))
 

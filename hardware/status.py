@@ -156,7 +156,7 @@ class Status:
         with self._lock:
             self._progress_callbacks.append(cb)
 
-    def add_callback(self, cb: Callable[["Status"], None]) -> None:
+    def add_callback(self, cb: Callable[[Status], None]) -> None:
         """Call ``cb(status)`` once when finished (at once if already finished)."""
         with self._lock:
             if not self._event.is_set():

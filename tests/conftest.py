@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.rig import Rig
-from core.session import Session
+from core.session import Rig, Session
 
 #: radius (mm) of the synthetic cylinder of :func:`synthetic_points`
 CYLINDER_RADIUS = 100.0

@@ -8,8 +8,8 @@ import shutil
 import numpy as np
 import pytest
 
-from core import imageio
-from core.simsession import simulate_session
+from core.session import images
+from core.sim import simulate_session
 from reflectscan.cli import main
 
 
@@ -34,9 +34,9 @@ def test_estimate_then_compare(session, tmp_path, capsys):
     assert main(["compare", str(d), "results", "conv"]) == 0
     out = capsys.readouterr().out
     assert "median" in out
-    diff = imageio.read_channels(d / "compare_results_conv.exr", ("Y",))[..., 0]
-    a = imageio.read_channels(d / "results" / "albedo.exr", ("R", "G", "B"))
-    b = imageio.read_channels(d / "conv" / "albedo.exr", ("R", "G", "B"))
+    diff = images.read_channels(d / "compare_results_conv.exr", ("Y",))[..., 0]
+    a = images.read_channels(d / "results" / "albedo.exr", ("R", "G", "B"))
+    b = images.read_channels(d / "conv" / "albedo.exr", ("R", "G", "B"))
     np.testing.assert_allclose(diff, np.abs(a - b).sum(-1), rtol=1e-5, equal_nan=True)
 
 
@@ -63,7 +63,7 @@ def test_missing_texture_file(session, tmp_path, capsys):
 
 def test_all_nan_texture(session, tmp_path, capsys):
     d = _copy(session, tmp_path)
-    imageio.write_exr(d / "textures" / "light_33.exr", np.full((32, 64, 3), np.nan), ("R", "G", "B"))
+    images.write_exr(d / "textures" / "light_33.exr", np.full((32, 64, 3), np.nan), ("R", "G", "B"))
     rc, err = _rc(capsys, ["estimate", str(d)])
     assert rc == 2 and "light_33" in err
     assert not (d / "results").exists() and not [p for p in d.iterdir() if p.name.startswith(".tmp-")]

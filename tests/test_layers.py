@@ -35,6 +35,32 @@ def test_import_linter_contracts_are_kept():
     assert "0 broken" in r.stdout
     assert "core is free of Qt, VTK and serial KEPT" in r.stdout
     assert "hardware is free of Qt and VTK KEPT" in r.stdout
+    assert "core's stages are layered: session below scene below selection below the rest KEPT" in r.stdout
+
+
+@pytest.mark.parametrize("package", ["core", "hardware", "app", "reflectscan"])
+def test_no_import_cycle(package):
+    """No module imports, directly or through others, a module that imports it (lazy imports included)."""
+    import grimp
+
+    graph = grimp.build_graph(package, cache_dir=None)
+    cycles = sorted({tuple(sorted((m, dep))) for m in graph.modules
+                     for dep in graph.find_modules_directly_imported_by(m)
+                     if graph.find_shortest_chain(importer=dep, imported=m)})
+    assert not cycles, f"import cycles in {package}: {cycles}"
+
+
+def test_the_cycle_check_sees_a_cycle(tmp_path, monkeypatch):
+    import grimp
+
+    (tmp_path / "loop").mkdir()
+    (tmp_path / "loop" / "__init__.py").write_text("")
+    (tmp_path / "loop" / "a.py").write_text("def f():\n    from loop import b\n")
+    (tmp_path / "loop" / "b.py").write_text("from loop import a\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    graph = grimp.build_graph("loop", cache_dir=None)
+    assert graph.find_shortest_chain(importer="loop.a", imported="loop.b")
+    assert graph.find_shortest_chain(importer="loop.b", imported="loop.a")
 
 
 def test_import_linter_catches_a_violation(tmp_path):
@@ -43,6 +69,12 @@ def test_import_linter_catches_a_violation(tmp_path):
     for pkg in ("core", "hardware", "app", "reflectscan"):
         (tmp_path / pkg).mkdir()
         (tmp_path / pkg / "__init__.py").write_text("")
+    for layer in ("session", "scene", "selection", "estimation", "relight", "export", "sim"):
+        (tmp_path / "core" / layer).mkdir()
+        (tmp_path / "core" / layer / "__init__.py").write_text("")
+    for module in ("progress", "errors"):
+        (tmp_path / "core" / f"{module}.py").write_text("")
+    (tmp_path / "core" / "scene" / "up.py").write_text("from core.estimation import x\n")   # a layer breach
     (tmp_path / "core" / "viewer.py").write_text("from PySide6 import QtWidgets\n")
     (tmp_path / "hardware" / "port.py").write_text("import serial\n")   # allowed in hardware
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
@@ -51,6 +83,8 @@ def test_import_linter_catches_a_violation(tmp_path):
     assert "core is free of Qt, VTK and serial BROKEN" in r.stdout
     assert "core.viewer -> PySide6" in r.stdout
     assert "hardware is free of Qt and VTK KEPT" in r.stdout
+    assert "core's stages are layered: session below scene below selection below the rest BROKEN" in r.stdout
+    assert "core.scene.up -> core.estimation" in r.stdout
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -115,5 +149,5 @@ def test_importing_core_and_hardware_loads_no_gui_module():
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     imported, gui = (r.stdout.split("\n") + [""])[:2]
-    assert {"core.session", "core.rig", "core.imageio", "core.raycast"} <= set(imported.split())
+    assert {"core.session.folder", "core.session.rig", "core.session.images", "core.scene.raycast"} <= set(imported.split())
     assert gui.strip() == "", f"importing core/ and hardware/ loaded {gui}"

@@ -10,10 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.imageio import read_uint8
-from core.rig import Rig
-from core.session import Session
-from core.simsession import simulate_session
+from core.session import Rig, Session, read_uint8
+from core.sim import simulate_session
 from reflectscan.cli import main
 from reflectscan.commands.select import PICTURES
 

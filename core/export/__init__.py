@@ -1,10 +1,18 @@
 """Export of the virtualized object: textured meshes (OBJ, PLY, glTF) and parameter maps.
 
-- :mod:`core.export.texture`: the cylindrical atlas (UVs, seam vertices), hole
-  filling and the mask, sRGB encoding.
+- :mod:`core.export.texture`: the cylindrical atlas (UVs, seam vertices).
 - :mod:`core.export.maps`: parameter maps as EXR, TIFF and PNG textures.
 - :mod:`core.export.obj`, :mod:`core.export.ply`, :mod:`core.export.gltf`: the
   three mesh formats.
 
 See ``docs/relighting_export.md`` for the layout of every file written.
 """
+
+from core.export.gltf import write_glb
+from core.export.maps import ExportMaps, write_maps
+from core.export.model import ExportModel, build_model, check_output
+from core.export.obj import write_obj
+from core.export.ply import write_ply
+
+__all__ = ["ExportMaps", "ExportModel", "build_model", "check_output", "write_glb", "write_maps", "write_obj",
+           "write_ply"]

@@ -30,9 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core import atomic, imageio
 from core.export.model import ExportModel, check_output
-from core.export.texture import srgb_encode, to_uint8
+from core.session import atomic, images, srgb_encode, to_uint8
 
 GLB_MAGIC = 0x46546C67
 CHUNK_JSON = 0x4E4F534A
@@ -56,7 +55,7 @@ def specular_f0(ks: np.ndarray, sigma: np.ndarray) -> np.ndarray:
 def _png_bytes(image: np.ndarray) -> bytes:
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "t.png"
-        imageio.write_png(p, image)
+        images.write_png(p, image)
         return p.read_bytes()
 
 
@@ -99,8 +98,8 @@ def write_glb(model: ExportModel, path: str | Path) -> list[Path]:
     mr = np.stack([np.full_like(rough, 255), rough, np.zeros_like(rough)], axis=-1)
     f0 = specular_f0(m.specular, m.roughness)
     f0_max = float(max(f0.max(), 1e-6))
-    images = [_png_bytes(m.albedo_srgb8()), _png_bytes(mr), _png_bytes(to_uint8(srgb_encode(f0 / f0_max)))]
-    gl_images = [{"bufferView": buf.add(b), "mimeType": "image/png"} for b in images]
+    pngs = [_png_bytes(m.albedo_srgb8()), _png_bytes(mr), _png_bytes(to_uint8(srgb_encode(f0 / f0_max)))]
+    gl_images = [{"bufferView": buf.add(b), "mimeType": "image/png"} for b in pngs]
     doc = {
         "asset": {"version": "2.0", "generator": "ReflectScan"},
         "extensionsUsed": ["KHR_materials_specular"],

@@ -1,7 +1,7 @@
 """Parameter maps for export: filled float maps (EXR, TIFF) and PNG textures.
 
 :class:`ExportMaps` gathers a results folder's maps with every missing pixel
-filled from the nearest estimated one (:func:`core.export.texture.fill_nearest`)
+filled from the nearest estimated one (:func:`core.session.pixels.fill_nearest`)
 and the mask of what was filled; :func:`write_maps` writes them beside a mesh.
 """
 
@@ -12,10 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core import imageio
 from core.errors import InvalidInput
-from core.export.texture import estimate_mask, fill_nearest, known_pixels, srgb_encode, to_uint8, to_uint16
-from core.session import Session
+from core.session import Session, estimate_mask, fill_nearest, images, known_pixels, srgb_encode, to_uint8, to_uint16
 
 #: roughness (radians) that maps to 1.0 in the 8-bit roughness texture
 SIGMA_PNG_FULL_SCALE = 1.0
@@ -31,7 +29,7 @@ class ExportMaps:
     ----------
     albedo, specular : (H, W, 3) float32, finite everywhere.
     roughness : (H, W) float32 radians, finite everywhere.
-    mask : (H, W) uint8, see :func:`core.export.texture.estimate_mask`.
+    mask : (H, W) uint8, see :func:`core.session.pixels.estimate_mask`.
     valid : (H, W) bool surface pixels.
     """
 
@@ -42,7 +40,7 @@ class ExportMaps:
     valid: np.ndarray
 
     @classmethod
-    def from_session(cls, session: Session, results: str = "results") -> "ExportMaps":
+    def from_session(cls, session: Session, results: str = "results") -> ExportMaps:
         """Read and fill the maps of ``results``; missing specular maps become Ks = 0.
 
         Raises
@@ -85,7 +83,7 @@ class ExportMaps:
 
 def write_tiff(path: str | Path, image: np.ndarray) -> None:
     """A float32 TIFF (any channel count) written atomically with OpenImageIO."""
-    imageio.write_float(path, image)
+    images.write_float(path, image)
 
 
 def write_maps(maps: ExportMaps, folder: str | Path, stem: str) -> dict[str, Path]:
@@ -104,19 +102,19 @@ def write_maps(maps: ExportMaps, folder: str | Path, stem: str) -> dict[str, Pat
         return folder / f"{stem}_{name}"
 
     out["albedo_png"] = p("albedo.png")
-    imageio.write_png(out["albedo_png"], maps.albedo_srgb8())
+    images.write_png(out["albedo_png"], maps.albedo_srgb8())
     out["albedo16_png"] = p("albedo16.png")
-    imageio.write_png16(out["albedo16_png"], maps.albedo_srgb16())
+    images.write_png16(out["albedo16_png"], maps.albedo_srgb16())
     out["specular_png"] = p("specular.png")
-    imageio.write_png(out["specular_png"], maps.specular8())
+    images.write_png(out["specular_png"], maps.specular8())
     out["roughness_png"] = p("roughness.png")
-    imageio.write_png(out["roughness_png"], maps.roughness8())
+    images.write_png(out["roughness_png"], maps.roughness8())
     out["mask_png"] = p("mask.png")
-    imageio.write_png(out["mask_png"], maps.mask)
+    images.write_png(out["mask_png"], maps.mask)
     for key, arr, ch in (("albedo", maps.albedo, ("R", "G", "B")), ("specular", maps.specular, ("R", "G", "B")),
                          ("roughness", maps.roughness, ("Y",))):
         out[f"{key}_exr"] = p(f"{key}.exr")
-        imageio.write_exr(out[f"{key}_exr"], arr, ch)
+        images.write_exr(out[f"{key}_exr"], arr, ch)
         out[f"{key}_tif"] = p(f"{key}.tif")
         write_tiff(out[f"{key}_tif"], arr)
     return out

@@ -10,7 +10,7 @@ import numpy as np
 from core.errors import InvalidInput
 from core.export.maps import ExportMaps
 from core.export.texture import AtlasMesh, atlas_mesh
-from core.rangemesh import RangeMesh
+from core.scene import RangeMesh, session_geometry
 from core.session import Session
 
 
@@ -46,7 +46,6 @@ def build_model(session: Session, results: str = "results", *, normals: np.ndarr
     ------
     InvalidInput when there are no maps or no surface mesh.
     """
-    from core.relight import session_geometry
     maps = ExportMaps.from_session(session, results)
     if mesh is None or normals is None:
         g = session_geometry(session)

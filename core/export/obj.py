@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from core import atomic
 from core.export.maps import KS_PNG_FULL_SCALE, SIGMA_PNG_FULL_SCALE, write_maps
 from core.export.model import ExportModel, check_output
+from core.session import atomic
 
 
 def _block(prefix: str, a: np.ndarray, fmt: str) -> str:

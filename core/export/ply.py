@@ -24,9 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core import atomic
 from core.export.model import ExportModel, check_output
-from core.export.texture import srgb_encode, to_uint8
+from core.session import atomic, srgb_encode, to_uint8
 
 VERTEX_DTYPE = np.dtype([
     ("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4"),

@@ -6,9 +6,8 @@ import argparse
 
 import numpy as np
 
-from core import imageio
 from core.errors import InvalidInput
-from core.session import Session
+from core.session import Session, images
 
 NAME = "compare"
 HELP = "map |A - B| of the albedo of two results folders, summed over RGB (the paper's Fig. 11)"
@@ -45,11 +44,11 @@ def run(args: argparse.Namespace) -> int:
     stem = args.out or f"compare_{args.a}_{args.b}"
     exr = session.root / f"{stem}.exr"
     png = session.root / f"{stem}.png"
-    imageio.write_exr(exr, diff, ("Y",))
+    images.write_exr(exr, diff, ("Y",))
     v = diff[ok]
     scale = args.scale or float(np.percentile(v, 99)) or 1.0
     img = np.round(255 * np.clip(np.nan_to_num(diff) / scale, 0, 1)).astype(np.uint8)
-    imageio.write_png(png, img)
+    images.write_png(png, img)
     rel = v / np.maximum(np.abs(maps[1]).sum(-1)[ok], 1e-12)
     print(f"pixels compared: {int(ok.sum())}")
     print(f"|{args.a} - {args.b}| summed over RGB: mean {v.mean():.4f}, median {np.median(v):.4f}, "

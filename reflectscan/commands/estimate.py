@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from core.diffuse import COMBINES, METHODS
-from core.estimate import estimate_job
-from core.measurability import TH1_DEG, TH2_DEG
+from core.estimation import COMBINES, METHODS, estimate_job
 from core.progress import run as run_job
+from core.selection import TH1_DEG, TH2_DEG
 from core.session import Session
 from reflectscan.progress import StderrProgress
 

@@ -5,10 +5,7 @@ from __future__ import annotations
 import argparse
 
 from core.errors import InvalidInput
-from core.export.gltf import write_glb
-from core.export.model import build_model, check_output
-from core.export.obj import write_obj
-from core.export.ply import write_ply
+from core.export import build_model, check_output, write_glb, write_obj, write_ply
 from core.session import Session
 
 NAME = "export"

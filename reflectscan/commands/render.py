@@ -8,10 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from core import imageio
 from core.errors import InvalidInput
 from core.relight import Relighter, parse_view, render, view_camera
-from core.session import Session
+from core.session import Session, images
 from reflectscan import options
 
 NAME = "render"
@@ -64,9 +63,9 @@ def run(args: argparse.Namespace) -> int:
     img = render(rl, camera, light_world, shadows=not args.no_shadows, interreflection=not args.no_interreflection)
     try:
         if out.suffix.lower() == ".exr":
-            imageio.write_exr(out, img.image, ("R", "G", "B"))
+            images.write_exr(out, img.image, ("R", "G", "B"))
         else:
-            imageio.write_png(out, img.to_uint8(args.exposure))
+            images.write_png(out, img.to_uint8(args.exposure))
     except OSError as e:
         raise InvalidInput(f"{out}: cannot write the image ({e})") from None
     print(f"wrote {out} ({size[0]}x{size[1]}, view {args.view}, light at {light_world.round(1).tolist()} mm world, "

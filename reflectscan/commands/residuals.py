@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from core.progress import run as run_job
-from core.relight import Relighter
-from core.residuals import DEFAULT_ANGLE_SAMPLES, session_residuals, write_residuals
 from core.errors import InvalidInput
+from core.progress import run as run_job
+from core.relight import DEFAULT_ANGLE_SAMPLES, Relighter, session_residuals, write_residuals
 from core.session import Session
 from reflectscan.progress import StderrProgress
 

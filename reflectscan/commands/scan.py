@@ -15,8 +15,7 @@ from typing import Any
 
 from core.errors import InvalidInput
 from core.progress import run as run_job
-from core.rig import Rig
-from core.session import MANIFEST
+from core.session import MANIFEST, Rig
 from reflectscan.commands.emulate import parse_size
 from reflectscan.progress import StderrProgress
 

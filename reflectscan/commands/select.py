@@ -5,11 +5,19 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from core import coverage_plots
-from core.measurability import TH1_DEG, TH2_DEG
 from core.progress import run as run_job
-from core.selection import (NORMAL_WINDOW, TR, TR_DIFFUSE, SessionSelection, check_normal_window,
-                            check_thresholds, select_session)
+from core.selection import (
+    NORMAL_WINDOW,
+    TH1_DEG,
+    TH2_DEG,
+    TR,
+    TR_DIFFUSE,
+    SessionSelection,
+    check_normal_window,
+    check_thresholds,
+    coverage_plots,
+    select_session,
+)
 from core.session import Session
 from reflectscan.progress import StderrProgress
 
@@ -74,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     check_normal_window(args.normal_window)
     session = Session.open(args.session)
     result = run_job(select_session(session, args.th1, args.th2, args.tr, tr_diffuse=args.tr_diffuse,
-                                    w=args.normal_window, prune=args.prune), StderrProgress())
+                                    normal_window=args.normal_window, prune=args.prune), StderrProgress())
     sel = result.selection
     print(f"{'step':>4}  {'light':>5}  {'purpose':<8}  {'gain':>7}  {'diffuse':>8}  {'specular':>8}")
     for s in sel.steps:

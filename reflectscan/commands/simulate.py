@@ -12,10 +12,9 @@ from pathlib import Path
 from core.errors import InvalidInput
 from core.progress import run as run_job
 from core.session import MANIFEST
-from core.simsession import make_simulator, simulate_session_job
-from core.simulator import SimOptions, parse_lights
-from reflectscan.progress import StderrProgress
+from core.sim import SimOptions, make_simulator, parse_lights, simulate_session_job
 from reflectscan import options
+from reflectscan.progress import StderrProgress
 
 NAME = "simulate"
 HELP = "simulate a scan of a sample object (or a mesh file) and write a session folder"

@@ -13,8 +13,7 @@ from typing import Any
 import pytest
 from PySide6.QtCore import QSettings
 
-from core.simsession import make_simulator
-from core.simulator import SimOptions
+from core.sim import SimOptions, make_simulator
 
 SIZE = (64, 32)
 

@@ -9,10 +9,9 @@ of the README and docs/gui.md.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
-
-import os
 
 import numpy as np
 import pytest
@@ -40,7 +39,7 @@ def near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> int:
 @pytest.mark.gui
 def test_screenshots_show_mesh_and_markers(qtbot: Any, make_window: Any, source: Any) -> None:
     from app.view3d import BACKGROUND, CAMERA, CANDIDATE, SELECTED
-    from core.imageio import write_png
+    from core.session import write_png
 
     win = make_window(SimScanner(source), SimMover(source.rig))
     win.resize(1280, 860)
@@ -79,7 +78,7 @@ def test_screenshots_show_mesh_and_markers(qtbot: Any, make_window: Any, source:
     cov = cov.convertToFormat(QImage.Format.Format_RGB888)
     arr = np.frombuffer(cov.constBits(), np.uint8).reshape(cov.height(), cov.bytesPerLine())[:, :3 * cov.width()]
     arr = arr.reshape(cov.height(), cov.width(), 3)
-    from core.coverage_plots import COLOURS
+    from core.selection import COLOURS
     assert near(arr, COLOURS["selected"], 30) > 50         # the live curves are drawn
     assert near(arr, COLOURS["greedy"], 30) > 50           # the all-candidate reference
     write_png(images / "coverage.png", np.ascontiguousarray(arr))

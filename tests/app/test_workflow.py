@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 from PySide6.QtCore import Qt, QTimer
 
-from core.errors import Cancelled
 from core.session import Session
 from hardware.sim_devices import SimMover, SimScanner
 
@@ -48,7 +47,7 @@ class GapMeter:
         self.timer.setInterval(50)
         self.timer.timeout.connect(lambda: self.times.append(time.monotonic()))
 
-    def __enter__(self) -> "GapMeter":
+    def __enter__(self) -> GapMeter:
         self.times = [time.monotonic()]
         self.timer.start()
         return self
@@ -179,7 +178,7 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
 
 def test_step_stop_thresholds_and_exclusion(qtbot: Any, make_window: Any, make_session: Any, source: Any,
                                             tmp_path: Path) -> None:
-    from core.simsession import simulate_session
+    from core.sim import simulate_session
     folder = tmp_path / "sim"
     simulate_session(folder, "duck", size=(64, 32), lights="none", interreflection=False)
     win = make_window(None, None)
@@ -240,7 +239,7 @@ def test_step_stop_thresholds_and_exclusion(qtbot: Any, make_window: Any, make_s
     assert sel.prediction.normal_window == 7 and Session.open(folder).selection()["normal_window"] == 7
     assert len(win.notifier.history) == n_msgs
     # auto: the window the scan's residuals ask for
-    from core.normal_window import choose_window
+    from core.scene import choose_window
     assert win.selection_panel.window.specialValueText() == "auto"
     win.selection_panel.window.setValue(1)
     with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
@@ -305,6 +304,7 @@ def test_cancel_range_scan(qtbot: Any, make_window: Any, source: Any) -> None:
 
 def test_excepthook_logs_instead_of_crashing(qtbot: Any, make_window: Any) -> None:
     import sys
+
     from app.notify import ExceptHook
     win = make_window(None, None)
     with ExceptHook(win.notifier):

@@ -10,13 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.classify import classify
-from core.diffuse import estimate_diffuse
-from core.geometry import SessionGeometry
-from core.objects import VFOLD_CREASE_Z, VFOLD_TILT_DEG, load_object
+from core.estimation import classify, estimate_diffuse
 from core.progress import run
+from core.scene import SessionGeometry
 from core.session import Session
-from core.simsession import make_simulator, simulate_session_job
+from core.sim import make_simulator, simulate_session_job
+from core.sim.objects import VFOLD_CREASE_Z, VFOLD_TILT_DEG, load_object
 
 LIGHTS = [2, 30, 32, 33, 35, 56]
 

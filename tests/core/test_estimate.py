@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from core.estimate import estimate_job
+from core.estimation import estimate_job
 from core.progress import run
-from core.simsession import simulate_session
+from core.sim import simulate_session
 
 #: the lights the selection picks for the duck at 128 x 64 (``reflectscan select``, defaults)
 DUCK_LIGHTS = [2, 3, 26, 27, 14, 44, 45, 15, 56, 57]
@@ -124,7 +124,7 @@ def test_duck_with_sensor_noise_and_8_bits(tmp_path):
 
 def test_normal_window_follows_the_selection(tmp_path):
     from core.errors import InvalidInput
-    from core.geometry import SessionGeometry
+    from core.scene import SessionGeometry
     from core.session import Session
 
     s = simulate_session(tmp_path / "v", "vase", size=(64, 32), lights=[27, 33])

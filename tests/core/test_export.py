@@ -7,9 +7,10 @@ import OpenImageIO as oiio
 import pytest
 import trimesh
 
-from core.export.model import build_model
-from core.export.texture import sample_texture, srgb_decode
-from core.simsession import simulate_session
+from core.export import build_model
+from core.export.texture import sample_texture
+from core.session import srgb_decode
+from core.sim import simulate_session
 from reflectscan.cli import main
 
 

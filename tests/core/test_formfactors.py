@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from core.errors import InvalidInput
-from core.formfactors import DEFAULT_RAYS_PER_PATCH, gather, patch_areas, patch_form_factors
-from core.raycast import RayScene
+from core.scene import RayScene
+from core.scene.formfactors import DEFAULT_RAYS_PER_PATCH, gather, patch_areas, patch_form_factors
 
 N = DEFAULT_RAYS_PER_PATCH
 

@@ -5,8 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.interpolation import (ESTIMATED, NO_SURFACE, NOT_ESTIMATED, ROW_SCAN, WINDOW, fill_specular,
-                                row_scan_fill, window_fill)
+from core.estimation.interpolation import (
+    ESTIMATED,
+    NO_SURFACE,
+    NOT_ESTIMATED,
+    ROW_SCAN,
+    WINDOW,
+    fill_specular,
+    row_scan_fill,
+    window_fill,
+)
 
 H, W = 24, 40
 

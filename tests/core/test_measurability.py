@@ -6,14 +6,11 @@ import numpy as np
 import pytest
 
 from core.errors import InvalidInput
-from core.measurability import check_angles, predict, predict_lights
-from core.normals import quadratic_normals
-from core.objects import load_object
 from core.progress import Progress, run
-from core.rangemesh import RangeMesh
-from core.rig import Rig
-from core.shading import direct_radiance, specular_angle
-from core.simulator import SimOptions, Simulator
+from core.scene import RangeMesh, direct_radiance, quadratic_normals, specular_angle
+from core.selection import check_angles, predict, predict_lights
+from core.session import Rig
+from core.sim import SimOptions, Simulator, load_object
 
 LIGHTS = (2, 27, 33, 57)
 

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.normal_window import TARGET_DEG, WINDOWS, choose_window, normal_noise_deg, range_noise_mm
-from core.normals import angular_error_deg, pitches, quadratic_normals
-from core.objects import load_object
-from core.rig import Rig
-from core.simulator import SimOptions, Simulator
+from core.scene.normal_window import TARGET_DEG, WINDOWS, choose_window, normal_noise_deg, range_noise_mm
+from core.scene.normals import angular_error_deg, pitches, quadratic_normals
+from core.session import Rig
+from core.sim import SimOptions, Simulator, load_object
 
 
 @pytest.fixture(scope="module")

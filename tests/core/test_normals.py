@@ -6,12 +6,10 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from core.normals import angular_error_deg, cross_normals, pixel_pitch, quadratic_normals
-from core.objects import load_object
-from core.rangemesh import RangeMesh
-from core.raycast import face_normals
-from core.rig import Rig
-from core.simulator import SimOptions, Simulator
+from core.scene import RangeMesh, face_normals
+from core.scene.normals import angular_error_deg, cross_normals, pixel_pitch, quadratic_normals
+from core.session import Rig
+from core.sim import SimOptions, Simulator, load_object
 
 W, H = 128, 64
 
@@ -174,7 +172,7 @@ def test_mesh_drops_quads_bridging_a_range_jump(rig):
 
 
 def test_crease_aware_in_row_bands_equals_the_whole_image(rig, monkeypatch):
-    import core.normals as normals
+    import core.scene.normals as normals
     sim = Simulator(load_object("vfold-matte"), rig, H, SimOptions(range_noise=0.2))
     pts = sim.range_image()
     whole = quadratic_normals(pts, rig.camera_world(), 5, crease_aware=True)
@@ -196,7 +194,7 @@ def test_normals_of_every_window_size_exact_on_a_quadratic_surface():
 
 
 def test_row_bands_in_threads_equal_one_band(rig, monkeypatch):
-    import core.normals as normals
+    import core.scene.normals as normals
     sim = Simulator(load_object("duck-lying"), rig, H, SimOptions(range_noise=0.2))
     pts = sim.range_image()                                  # range jumps, holes and noise
     monkeypatch.setattr(normals.os, "cpu_count", lambda: 4)

@@ -19,9 +19,17 @@ import pytest
 import scipy.sparse as sp
 
 from core.errors import InvalidInput
-from core.formfactors import DEFAULT_RAYS_PER_PATCH, patch_areas, patch_form_factors
-from core.radiosity import NotConverged, gather_irradiance, solve, total_power
-from core.raycast import RayScene, face_normals
+from core.scene import (
+    DEFAULT_RAYS_PER_PATCH,
+    NotConverged,
+    RayScene,
+    face_normals,
+    gather_irradiance,
+    patch_areas,
+    patch_form_factors,
+    solve,
+    total_power,
+)
 
 RADIUS = 100.0        # mm
 INTENSITY = 2.5e5     # the contract's light_intensity units

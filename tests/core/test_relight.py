@@ -5,14 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import imageio
 from core.errors import InvalidInput
-from core.normals import angular_error_deg
-from core.relight import Relighter, parse_view, render, session_geometry, view_camera
-from core.residuals import indirect_per_column
-from core.session import Session
-from core.shading import direct_radiance
-from core.simsession import simulate_session
+from core.relight import Relighter, indirect_per_column, parse_view, render, view_camera
+from core.scene import angular_error_deg, direct_radiance, session_geometry
+from core.session import Session, images
+from core.sim import simulate_session
 
 LIGHT = 27
 
@@ -128,7 +125,7 @@ def vfold_interreflection(session: Session, direct: Session) -> tuple[np.ndarray
     mine = np.full((session.height * session.width, 3), np.nan)
     mine[rl.mesh.pixel_of_vertex] = rl.rho / np.pi * g
     mine = mine.reshape(sim.shape)
-    normals = imageio.read_channels(session.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
+    normals = images.read_channels(session.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
     crease_mm = np.abs(geom.points[..., 0]) * np.sqrt(2.0)     # the crease is the line x = 0
     inner = ((normals[..., 2] > 0.5) & np.isfinite(sim).all(-1) & (sim[..., 1] > 0)
              & (geom.pixel_patch_count == 4) & (crease_mm > CREASE_BAND_MM))
@@ -173,7 +170,8 @@ def test_vfold_boards_are_closed_solids_without_a_floor_across_the_opening():
     opening: a fan from the chevron's centroid made a floor and a ceiling that the range scan
     saw and relighting lit (+100 % interreflection in the bottom rows)."""
     import trimesh
-    from core.objects import vfold
+
+    from core.sim.objects import vfold
     obj = vfold("matte")
     mesh = trimesh.Trimesh(obj.vertices, obj.faces, process=False)
     s = 100 / np.sqrt(2)
@@ -188,7 +186,7 @@ def test_vfold_boards_are_closed_solids_without_a_floor_across_the_opening():
 def test_range_mesh_keeps_obliquely_sampled_surface_and_drops_bridges():
     """Long quads of a coarsely sampled plane stay (their plane is the surface's, as the
     estimated normals say); a quad bridging a near and a far plane does not."""
-    from core.rangemesh import RangeMesh
+    from core.scene import RangeMesh
     xs = np.array([0.0, 2, 4, 6, 8, 10, 30, 50, 70, 90])      # 2 mm, then 20 mm apart
     h, w = 6, len(xs)
     pts = np.zeros((h, w, 3))
@@ -210,7 +208,7 @@ def test_duck_seams_have_no_cracks(name):
     """Every camera ray's first hit on the duck is a front face: the union of its parts is
     closed along the seams (dropping seam triangles by centroid let 6 rays through the slits
     at 128x64, into the inside of the head's far side: deep range points, then holes)."""
-    from core.simsession import make_simulator
+    from core.sim import make_simulator
     sim = make_simulator(name, (128, 64))
     o, d = sim.camera_rays()
     hits = sim.scene.first_hit(o.reshape(-1, 3), d.reshape(-1, 3))

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import imageio
-from core.relight import Relighter
-from core.residuals import compare, predict_texture, session_residuals, write_residuals
 from core.progress import run
-from core.simsession import simulate_session
+from core.relight import Relighter, compare, predict_texture, session_residuals, write_residuals
+from core.session import images
+from core.sim import simulate_session
 from reflectscan.cli import main
 
 LIGHTS = [22, 27, 37]
@@ -46,7 +45,7 @@ def test_noise_free_duck_residuals_are_small(duck, capsys):
     direct = run(session_residuals(duck, "ground_truth", interreflection=False))
     assert np.mean([x.rmse for x in direct.lights]) > np.mean([x.rmse for x in res.lights])
     files = write_residuals(duck, res)
-    back = imageio.read_channels(files[0], ("R", "G", "B"))
+    back = images.read_channels(files[0], ("R", "G", "B"))
     np.testing.assert_allclose(back, res.lights[0].residual, equal_nan=True)
 
 
@@ -65,7 +64,7 @@ def test_residuals_command_prints_rmse_per_light_and_writes_maps(duck, capsys):
 def near_far_residual(session, light: int) -> tuple[float, float, float]:
     """Interior relative RMSE 5-20 mm from the V-fold's crease and beyond 40 mm, and the
     signed mean residual near the crease (relative to the captured RMS there)."""
-    from core.relight import session_geometry
+    from core.scene import session_geometry
     res = run(session_residuals(session, "ground_truth", lights=[light]))
     geom = session_geometry(session)
     crease_mm = np.abs(geom.points[..., 0]) * np.sqrt(2.0)             # the crease is the line x = 0

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from core.errors import InvalidRig
-from core.rig import Rig, rotation_y
+from core.session import Rig, rotation_y
 
 
 def small_rig(angles, camera=(0.0, 0.0, 500.0), lights=((-25.0, 75.0, 480.0), (125.0, -225.0, 480.0))):
@@ -32,7 +32,7 @@ def test_rotation_follows_the_contract():
     phi = rng.uniform(-400, 400, 50)
     pts = rng.uniform(-500, 500, (50, 3))
     got = np.einsum("nij,nj->ni", rotation_y(np.deg2rad(phi)), pts)
-    want = np.array([contract_rotate(p, a) for p, a in zip(pts, phi)])
+    want = np.array([contract_rotate(p, a) for p, a in zip(pts, phi, strict=True)])
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
 
 

@@ -2,18 +2,26 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
 from core.errors import InvalidInput
-from core.measurability import Measurability, predict
-from core.normals import quadratic_normals
-from core.objects import load_object
 from core.progress import run
-from core.rangemesh import RangeMesh
-from core.rig import Rig
-from core.selection import (Step, check_thresholds, coverage_curve, fewest_lights, greedy, subset_ratios)
-from core.simulator import Simulator
+from core.scene import RangeMesh, quadratic_normals
+from core.selection import (
+    Measurability,
+    Step,
+    check_thresholds,
+    coverage_curve,
+    fewest_lights,
+    greedy,
+    predict,
+    subset_ratios,
+)
+from core.session import Rig
+from core.sim import Simulator, load_object
 
 W, H = 128, 64
 
@@ -143,7 +151,7 @@ def test_generator_yields_each_step_with_maps(sample):
     assert all(isinstance(st, Step) for st in steps)
     assert [st.number for st in steps] == list(range(1, len(steps) + 1))
     assert len(set(sel.lights)) == len(sel.lights)
-    for a, b in zip(steps, steps[1:]):
+    for a, b in itertools.pairwise(steps):
         assert np.all(b.diffuse_count >= a.diffuse_count) and np.all(b.specular_count >= a.specular_count)
     last = steps[-1]
     assert last.diffuse_count.shape == meas.surface.shape
@@ -230,8 +238,8 @@ def test_greedy_beats_chance(sample):
 def test_a_larger_normal_window_absorbs_range_noise(tmp_path):
     # 0.2 mm range noise scatters the w = 5 normals, so their mirror directions spread over more
     # of the panel and no selection meets the rule with 15 lights; w = 7 smooths it out again
-    from core.simsession import simulate_session
     from core.selection import select_session
+    from core.sim import simulate_session
     s = simulate_session(tmp_path / "duck", "duck", size=(256, 128), lights=[], range_noise=0.2)
     fewest = {}
     auto = run(select_session(s))                              # the default: chosen from the scan's noise
@@ -239,7 +247,7 @@ def test_a_larger_normal_window_absorbs_range_noise(tmp_path):
     assert auto.to_json()["normal_window_auto"]["range_noise_mm"] == pytest.approx(0.2, rel=0.1)
     auto.mesh.close()
     for w in (5, 7):
-        result = run(select_session(s, w=w))
+        result = run(select_session(s, normal_window=w))
         fewest[w] = fewest_lights(result.measurability)[0]
         assert result.to_json()["normal_window"] == w
         if w == 7:

@@ -21,10 +21,8 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from core import atomic, imageio
 from core.errors import InvalidSession
-from core.rig import Rig
-from core.session import Session
+from core.session import Rig, Session, atomic, images
 from reflectscan.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -189,10 +187,9 @@ def no_tmp_left(folder: Path) -> bool:
 def test_a_failing_write_leaves_the_old_file_and_no_temporary(tmp_path):
     target = tmp_path / "data.bin"
     target.write_bytes(b"old content")
-    with pytest.raises(RuntimeError, match="disk full"):
-        with atomic.atomic_path(target) as tmp:
-            tmp.write_bytes(b"new cont")          # half of the new content...
-            raise RuntimeError("disk full")       # ...then the writer fails
+    with pytest.raises(RuntimeError, match="disk full"), atomic.atomic_path(target) as tmp:
+        tmp.write_bytes(b"new cont")          # half of the new content...
+        raise RuntimeError("disk full")       # ...then the writer fails
     assert target.read_bytes() == b"old content"
     assert no_tmp_left(tmp_path)
 
@@ -219,13 +216,13 @@ def test_a_rejected_texture_changes_nothing(make_session):
 
 _KILLED_WRITER = """
 import sys, numpy as np
-from core import imageio
+from core.session import images
 target, n = sys.argv[1], int(sys.argv[2])
 imgs = [np.full((n, n, 3), v, np.float32) for v in (1.0, 2.0)]
 print("ready", flush=True)
 i = 0
 while True:
-    imageio.write_exr(target, imgs[i % 2], ("R", "G", "B"))
+    images.write_exr(target, imgs[i % 2], ("R", "G", "B"))
     i += 1
 """
 
@@ -233,7 +230,7 @@ while True:
 def test_a_killed_writer_never_leaves_a_half_written_image(tmp_path):
     """SIGKILL in the middle of a stream of rewrites: the target is always complete."""
     target = tmp_path / "t.exr"
-    imageio.write_exr(target, np.zeros((4, 4, 3), np.float32), ("R", "G", "B"))
+    images.write_exr(target, np.zeros((4, 4, 3), np.float32), ("R", "G", "B"))
     proc = subprocess.Popen([sys.executable, "-c", _KILLED_WRITER, str(target), "400"],
                             cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
@@ -243,7 +240,7 @@ def test_a_killed_writer_never_leaves_a_half_written_image(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
         proc.stdout.close()
-    data = imageio.read_channels(target, ("R", "G", "B"))
+    data = images.read_channels(target, ("R", "G", "B"))
     assert data.shape in {(4, 4, 3), (400, 400, 3)}
     assert len(np.unique(data)) == 1 and float(data.flat[0]) in {0.0, 1.0, 2.0}
     # at most one hidden temporary is left, and readers ignore it
@@ -284,7 +281,7 @@ def _manifest_edit(edit: Callable[[dict], None]) -> Callable[[Path], None]:
 def _range_image(make: Callable[[np.ndarray], np.ndarray], channels=("X", "Y", "Z"),
                  fmt=oiio.FLOAT) -> Callable[[Path], None]:
     def breaker(root: Path) -> None:
-        pts = imageio.read_channels(root / "range.exr", ("X", "Y", "Z"))
+        pts = images.read_channels(root / "range.exr", ("X", "Y", "Z"))
         (root / "range.exr").unlink()
         oiio_write(root / "range.exr", make(pts), channels, fmt)
     return breaker
@@ -293,7 +290,7 @@ def _range_image(make: Callable[[np.ndarray], np.ndarray], channels=("X", "Y", "
 def _texture_image(make: Callable[[np.ndarray], np.ndarray]) -> Callable[[Path], None]:
     def breaker(root: Path) -> None:
         p = root / "textures" / "light_05.exr"
-        img = imageio.read_channels(p, ("R", "G", "B"))
+        img = images.read_channels(p, ("R", "G", "B"))
         oiio_write(p, make(img), ("R", "G", "B"))
     return breaker
 

@@ -8,13 +8,10 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from core import meshgen
-from core.objects import OBJECTS, SampleObject, _uniform, load_object
 from core.progress import run
-from core.rig import Rig
-from core.session import Session
-from core.simsession import make_simulator, simulate_session
-from core.simulator import SimOptions, Simulator
+from core.session import Rig, Session
+from core.sim import SimOptions, Simulator, make_simulator, meshgen, simulate_session
+from core.sim.objects import OBJECTS, SampleObject, _uniform, load_object
 
 W, H = 128, 64
 
@@ -233,7 +230,7 @@ def test_catalogue_is_complete():
 
 def test_glossy_bounce_matches_area_integration():
     """One glossy bounce between two glossy panels against a direct integral over the other panel."""
-    from core import glossy
+    from core.sim import glossy
     rig = Rig.load(width=W)
     obj = two_panels()
     ks, sigma = 0.3, 0.15
@@ -309,6 +306,7 @@ def test_unknown_object_and_missing_file_are_clear_errors(tmp_path, capsys):
 
 def test_simulate_never_writes_over_a_session(tmp_path, capsys):
     import json
+
     from reflectscan.cli import main
     out = tmp_path / "s"
     assert main(["simulate", "sphere", "--out", str(out), "--size", "32x16", "--lights", "3,5"]) == 0

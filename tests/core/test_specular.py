@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import imageio
-from core.session import Session
-from core.shading import direct_radiance, dot, specular_angle
-from core.simsession import simulate_session
-from core.specular import fit_specular
+from core.estimation import fit_specular
+from core.scene import direct_radiance, dot, specular_angle
+from core.session import Session, images
+from core.sim import simulate_session
 
 INTENSITY = 250000.0
 TH2 = np.deg2rad(8.0)
@@ -197,7 +196,7 @@ def simulated(request, tmp_path_factory):
     simulate_session(out, request.param, size=(128, 64), lights="all", interreflection=False)
     s = Session.open(out)
     gt = s.maps("ground_truth")
-    normals = imageio.read_channels(out / "ground_truth" / "normals.exr", ("X", "Y", "Z")).astype(np.float64)
+    normals = images.read_channels(out / "ground_truth" / "normals.exr", ("X", "Y", "Z")).astype(np.float64)
     pts = s.points.astype(np.float64)
     valid = s.valid
     rig = s.rig

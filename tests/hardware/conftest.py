@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import serial
 
-from core.rig import Rig
+from core.session import Rig
 from hardware.grbl import GrblMover
 from hardware.grbl_emulator import GrblEmulator
 from hardware.scanner_emulator import ScannerEmulator

@@ -222,7 +222,8 @@ def test_garbage_bytes_are_skipped(grbl_emulator, grbl_mover, rig) -> None:
 def test_no_banner_is_a_timeout(raw_port) -> None:
     import os
     import tty
-    from core.rig import Rig
+
+    from core.session import Rig
     master, slave = os.openpty()
     tty.setraw(slave)
     try:

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.geometry import SessionGeometry
-from core.measurability import TH1_DEG, TH2_DEG, predict
 from core.progress import Progress
-from core.rig import Rig
+from core.scene import SessionGeometry
+from core.selection import TH1_DEG, TH2_DEG, predict
+from core.session import Rig
 
 #: codes of :attr:`Classification.codes`
 P_NONE, P_DIFF, P_SPEC = 0, 1, 2

@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from core.errors import InvalidInput
 from core.progress import Job, Progress, run
-from core.raycast import RayScene, face_normals
+from core.scene.raycast import RayScene, face_normals
 
 #: origins are lifted this far (mm) along their normal before casting
 RAY_OFFSET_MM = 1e-3
@@ -297,8 +297,8 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
     with ThreadPoolExecutor(_workers()) as pool:
         for s in range(0, len(batches), window):
             futures = [pool.submit(_batch, scene, sampler, b, rays_per_patch, n_patches, front_only, g)
-                       for b, g in zip(batches[s:s + window], seeds[s:s + window])]
-            for f, b in zip(futures, batches[s:s + window]):
+                       for b, g in zip(batches[s:s + window], seeds[s:s + window], strict=True)]
+            for f, b in zip(futures, batches[s:s + window], strict=True):
                 k, c = f.result()
                 keys.append(k)
                 counts.append(c)

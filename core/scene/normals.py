@@ -186,7 +186,7 @@ def _filter_normals(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wr
     xu = np.zeros((h, wd, 3))
     xv = np.zeros((h, wd, 3))
     term = np.empty((h, wd, 3))
-    for k, (du, dv) in enumerate(zip(u, v)):
+    for k, (du, dv) in enumerate(zip(u, v, strict=True)):
         rel = _shifted(pts, int(du), int(dv), wrap=wrap)
         rel -= pts                                            # relative to the centre: well conditioned
         member = _members(rel, jump_mm, du, dv)
@@ -202,7 +202,7 @@ def _filter_normals(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wr
     part = centre_ok & ~full & (count >= min_valid)
     if np.any(part):
         okp = ok[:, part].T                                    # (n, m)
-        rp = np.stack([(_shifted(pts, int(du), int(dv), wrap=wrap) - pts)[part] for du, dv in zip(u, v)], axis=1)
+        rp = np.stack([(_shifted(pts, int(du), int(dv), wrap=wrap) - pts)[part] for du, dv in zip(u, v, strict=True)], axis=1)
         rp[~okp] = 0.0                                         # (n, m, 3)
         sol = _fit_window(okp.astype(np.float64), rp, mono)
         xu[part], xv[part] = sol[:, 1], sol[:, 2]
@@ -265,8 +265,8 @@ def _crease_aware_band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int,
     centre_ok = ~np.isnan(pts[..., 0])
     u, v = _offsets(w)
     mono = _monomials(u, v)                                   # (m, 6)
-    rel = np.stack([_shifted(pts, int(du), int(dv), wrap=wrap) - pts for du, dv in zip(u, v)], axis=2)
-    ok = np.stack([_members(rel[:, :, k], jump_mm, du, dv) for k, (du, dv) in enumerate(zip(u, v))], axis=2)
+    rel = np.stack([_shifted(pts, int(du), int(dv), wrap=wrap) - pts for du, dv in zip(u, v, strict=True)], axis=2)
+    ok = np.stack([_members(rel[:, :, k], jump_mm, du, dv) for k, (du, dv) in enumerate(zip(u, v, strict=True))], axis=2)
     count = ok.sum(axis=2)
     rel = np.where(ok[..., None], rel, 0.0)
     coefs = np.full((h, wd, 6, 3), np.nan)                   # quadratic of each pixel's own window
@@ -306,7 +306,7 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
     # quadratic at its window's edge is noisier than at its centre
     best = best * CREASE_RATIO
     xu, xv = coefs[..., 1, :].copy(), coefs[..., 2, :].copy()
-    for du, dv in zip(u.astype(int), v.astype(int)):
+    for du, dv in zip(u.astype(int), v.astype(int), strict=True):
         if du == 0 and dv == 0:
             continue
         c = _shifted(coefs, du, dv, wrap=wrap)                 # window centred at (h + dv, k + du)

@@ -36,15 +36,13 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from core import atomic
 from core.errors import InvalidInput
-from core.formfactors import DEFAULT_RAYS_PER_PATCH, patch_form_factors_job
-from core.normals import quadratic_normals
 from core.progress import Progress, run
-from core.rangemesh import RangeMesh
-from core.raycast import RayScene
-from core.selection import is_periodic
-from core.session import Session
+from core.scene.formfactors import DEFAULT_RAYS_PER_PATCH, patch_form_factors_job
+from core.scene.normals import quadratic_normals
+from core.scene.rangemesh import RangeMesh
+from core.scene.raycast import RayScene
+from core.session import Session, atomic, is_periodic
 
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
@@ -342,3 +340,13 @@ def _read_cache(path, key: str, n: int) -> sp.csr_matrix | None:
             return sp.csr_matrix((z["data"].astype(np.float64), z["indices"], z["indptr"]), shape=(n, n))
     except (OSError, ValueError, KeyError):
         return None
+
+
+def session_geometry(session: Session, *, rays_per_patch: int = DEFAULT_RAYS_PER_PATCH,
+                     seed: int = DEFAULT_SEED) -> SessionGeometry:
+    """The estimation's own geometry of a session (normals, range mesh, cached form factors).
+
+    Relighting, residuals and export use it, so they shade with exactly the
+    model the maps were estimated with.
+    """
+    return SessionGeometry(session, rays_per_patch=rays_per_patch, seed=seed)

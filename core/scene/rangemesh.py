@@ -14,7 +14,7 @@ from functools import cached_property
 
 import numpy as np
 
-from core.raycast import RayScene, face_normals
+from core.scene.raycast import RayScene, face_normals
 
 #: default limit on a quad's longest edge, in median quad edges
 MAX_EDGE_FACTOR = 4.0

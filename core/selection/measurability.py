@@ -21,9 +21,8 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.progress import Progress
-from core.rangemesh import RangeMesh
-from core.rig import Rig
-from core.shading import dot, specular_angle
+from core.scene import RangeMesh, dot, specular_angle
+from core.session import Rig
 
 TH1_DEG = 20.0
 TH2_DEG = 8.0
@@ -77,13 +76,13 @@ class Measurability:
         with np.errstate(invalid="ignore"):
             return self.measurable & (self.theta_deg < self.th2_deg)
 
-    def with_thresholds(self, th1_deg: float, th2_deg: float) -> "Measurability":
+    def with_thresholds(self, th1_deg: float, th2_deg: float) -> Measurability:
         """The same prediction classified with other thresholds (no ray is cast again)."""
         check_angles(th1_deg, th2_deg)
         return Measurability(self.surface, self.measurable, self.shadowed, self.theta_deg,
                              float(th1_deg), float(th2_deg))
 
-    def without(self, lights: Iterable[int]) -> "Measurability":
+    def without(self, lights: Iterable[int]) -> Measurability:
         """The same prediction with candidates ``lights`` measuring nothing (a selection never chooses them).
 
         Raises

@@ -18,7 +18,7 @@ import numpy as np
 
 from core.errors import InvalidRig
 
-RIGS_DIR = Path(__file__).resolve().parents[1] / "resources" / "rigs"
+RIGS_DIR = Path(__file__).resolve().parents[2] / "resources" / "rigs"
 DEFAULT_RIG = "cyberware3030"
 
 
@@ -75,7 +75,7 @@ class Rig:
 
     # ------------------------------------------------------------------ I/O
     @classmethod
-    def from_dict(cls, d: Any, width: int, *, source: str = "rig") -> "Rig":
+    def from_dict(cls, d: Any, width: int, *, source: str = "rig") -> Rig:
         """Build a rig from the ``rig`` object of a manifest or a rig file.
 
         Raises
@@ -132,7 +132,7 @@ class Rig:
         }
 
     @classmethod
-    def load(cls, name_or_path: str | Path = DEFAULT_RIG, width: int = 512) -> "Rig":
+    def load(cls, name_or_path: str | Path = DEFAULT_RIG, width: int = 512) -> Rig:
         """Load a rig file: a name in ``resources/rigs`` or a path to a JSON file."""
         p = Path(name_or_path)
         if not p.suffix:
@@ -145,7 +145,7 @@ class Rig:
             raise InvalidRig(f"{p}: not valid JSON ({e})") from None
         return cls.from_dict(d, width, source=str(p)).with_width(width)
 
-    def with_width(self, width: int) -> "Rig":
+    def with_width(self, width: int) -> Rig:
         """The same head sampled with ``width`` equal steps over 360 degrees."""
         start = float(self.column_angles_deg[0]) if len(self.column_angles_deg) else 0.0
         step = 360.0 / width
@@ -249,3 +249,12 @@ def _float_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise InvalidRig(f"{what} holds a non-finite number")
     return a
+
+
+def is_periodic(rig: Rig) -> bool:
+    """Whether the columns cover 360 degrees, so the image wraps around."""
+    a = rig.column_angles_deg
+    if len(a) < 2:
+        return False
+    step = (a[-1] - a[0]) / (len(a) - 1)
+    return bool(abs(abs(step) * len(a) - 360.0) < 0.5 * abs(step))

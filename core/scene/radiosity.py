@@ -18,6 +18,7 @@ sweep that changed B by ``delta`` the remaining error is at most
 
 from __future__ import annotations
 
+import itertools
 import os
 from concurrent.futures import ThreadPoolExecutor
 
@@ -45,7 +46,7 @@ class _Product:
         n = F.shape[0]
         cuts = np.searchsorted(F.indptr, np.linspace(0, F.nnz, workers + 1)).clip(0, n)
         cuts[0], cuts[-1] = 0, n
-        self.bounds = [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+        self.bounds = [(int(a), int(b)) for a, b in itertools.pairwise(cuts) if b > a]
         self.blocks = [F[a:b] for a, b in self.bounds]
 
     def __matmul__(self, X: np.ndarray) -> np.ndarray:

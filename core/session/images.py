@@ -6,14 +6,14 @@ name, never by position.  Every write is atomic (``core.atomic``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import OpenImageIO as oiio
 
-from core.atomic import atomic_path
 from core.errors import InvalidSession
+from core.session.atomic import atomic_path
 
 FLOAT_FORMATS = {"float", "half", "double"}
 

@@ -23,9 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.formfactors import stratified_unit_square
-from core.raycast import cosine_hemisphere
-from core.shading import direct_radiance
+from core.scene import cosine_hemisphere, direct_radiance, stratified_unit_square
 
 #: rays leave the surface this far (mm) along the normal
 OFFSET_MM = 1e-2

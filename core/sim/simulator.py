@@ -29,12 +29,11 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from core import formfactors, glossy, radiosity
-from core.objects import SampleObject
 from core.progress import Progress
-from core.raycast import RayScene, face_normals
-from core.rig import Rig
-from core.shading import direct_radiance
+from core.scene import RayScene, direct_radiance, face_normals, formfactors, radiosity
+from core.session import Rig
+from core.sim import glossy
+from core.sim.objects import SampleObject
 
 #: shadow and gather rays start this far (mm) off the surface
 OFFSET_MM = 1e-2
@@ -215,7 +214,7 @@ class Simulator:
         return self.__dict__["_ff"]
 
     @cached_property
-    def _glossy_rays(self) -> "glossy.GlossyRays":
+    def _glossy_rays(self) -> glossy.GlossyRays:
         rng = np.random.default_rng([self.options.seed, 11])
         return glossy.cast_glossy_rays(self, self._used_vertices, self.options.glossy_rays, rng)
 
@@ -235,7 +234,7 @@ class Simulator:
         -------
         (T', A) float64, contract units (I cos / d^2, 0 where shadowed or behind).
         """
-        from core.rig import rotation_y
+        from core.session import rotation_y
         if tris is None:
             tris = np.arange(len(self.obj.faces))
         pos = rotation_y(np.deg2rad(angles_deg)) @ self.rig.lights_head[light]   # (A, 3)
@@ -357,7 +356,7 @@ class Simulator:
         return img
 
 
-def _solve_open(f: "sp.csr_matrix", rho: np.ndarray, e: np.ndarray, tol: float) -> np.ndarray:
+def _solve_open(f: sp.csr_matrix, rho: np.ndarray, e: np.ndarray, tol: float) -> np.ndarray:
     """Radiosity ``B = rho (E + F B)`` for (T, A) irradiance ``e`` and (T, 3) albedo.
 
     Triangles that receive nothing (empty rows: every ray escapes) keep

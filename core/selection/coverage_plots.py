@@ -1,7 +1,7 @@
 """PNG pictures of light selection: coverage maps and coverage curves.
 
 Drawn with numpy alone (no plotting library) and written with
-:func:`core.imageio.write_png`.  Maps use a perceptual colour ramp from dark
+:func:`core.images.write_png`.  Maps use a perceptual colour ramp from dark
 blue (seen 0 times) to yellow (seen ``vmax`` times or more); pixels without
 surface are black.  Curves are line plots of ratio against number of lights
 on a white canvas with a 10 % grid.
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.imageio import write_png
+from core.session import write_png
 
 #: anchor colours of the ramp (approximately viridis), RGB 0..255
 _RAMP = np.array([[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], float)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-from core.normals import _monomials, _offsets, pitches
+from core.scene.normals import _monomials, _offsets, pitches
 
 #: windows tried, smallest first (METHOD.md's default is the smallest)
 WINDOWS = (5, 7, 9, 11, 13)

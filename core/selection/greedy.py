@@ -19,7 +19,8 @@ Every light dropped is a texture revolution the operator does not capture.
 
 :func:`greedy` is a generator yielding one :class:`Step` per chosen light
 (so a GUI can show it live) and returning a :class:`Selection`;
-:func:`select_session` runs the whole chain on a session folder.
+:func:`core.selection.job.select_session` runs the whole chain on a session
+folder.  Figures: ``docs/selection.md``.
 """
 
 from __future__ import annotations
@@ -31,33 +32,15 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidInput
-from core.measurability import TH1_DEG, TH2_DEG, Measurability, check_angles, predict
-from core.normal_window import TARGET_DEG, WindowChoice, choose_window
-from core.normals import quadratic_normals
-from core.progress import Progress
-from core.rangemesh import RangeMesh
-from core.rig import Rig
-from core.session import Session
+from core.selection.measurability import Measurability, check_angles
 
 TR = 0.98
-#: window (pixels) of the quadratic normal fit: ``"auto"`` picks it from the scan's range noise,
-#: METHOD.md's 5 unless the scan is noisy (:mod:`core.normal_window`)
-NORMAL_WINDOW: int | str = "auto"
 #: share of what all candidates reach that the diffuse coverage must reach.  METHOD.md stops
 #: both at ``tr``; we complete the diffuse one by default, since a pixel never seen diffuse-only
 #: gets no albedo at all (specular is interpolated), and one or two lights more usually do it.
 TR_DIFFUSE = 1.0
 #: strong-specular observations a pixel needs (two fix Ks and sigma)
 SPECULAR_NEED = 2
-
-
-def check_normal_window(w: int | str, *, auto: bool = True) -> None:
-    """Raise :class:`InvalidInput` unless ``w`` is an odd integer from 3 to 15 (or ``"auto"``)."""
-    if auto and w == "auto":
-        return
-    if isinstance(w, bool) or not (isinstance(w, (int, np.integer)) and 3 <= w <= 15 and w % 2 == 1):
-        raise InvalidInput(f"the normal window must be an odd number of pixels from 3 to 15"
-                           f"{' or auto' if auto else ''}, got {w!r}")
 
 
 def check_thresholds(th1_deg: float, th2_deg: float, tr: float, tr_diffuse: float = TR_DIFFUSE) -> None:
@@ -352,148 +335,3 @@ def subset_ratios(meas: Measurability, lights: list[int] | np.ndarray) -> tuple[
     d = meas.diffuse[sel][:, meas.surface].any(0)
     s = meas.specular[sel][:, meas.surface].sum(0) >= SPECULAR_NEED
     return float(d.sum() / n), float(s.sum() / n)
-
-
-# ------------------------------------------------------------- the session job
-@dataclass
-class SessionSelection:
-    """Everything :func:`select_session` computed (kept for pictures and the GUI)."""
-
-    selection: Selection
-    measurability: Measurability
-    normals: np.ndarray
-    mesh: RangeMesh
-    normal_window: int = 5
-    window_choice: WindowChoice | None = None
-
-    def to_json(self) -> dict[str, Any]:
-        d = self.selection.to_json()
-        d["normal_window"] = int(self.normal_window)
-        if self.window_choice is not None:
-            c = self.window_choice
-            d["normal_window_auto"] = {"range_noise_mm": round(c.range_noise_mm, 4),
-                                       "normal_noise_deg": round(c.normal_noise_deg, 3), "target_deg": TARGET_DEG}
-        d["pixels"] = int(self.measurability.surface.sum())
-        d["pixels_without_normal"] = int(np.count_nonzero(self.measurability.surface
-                                                          & np.isnan(self.normals[..., 0])))
-        return d
-
-
-def is_periodic(rig: Rig) -> bool:
-    """Whether the columns cover 360 degrees, so the image wraps around."""
-    a = rig.column_angles_deg
-    if len(a) < 2:
-        return False
-    step = (a[-1] - a[0]) / (len(a) - 1)
-    return bool(abs(abs(step) * len(a) - 360.0) < 0.5 * abs(step))
-
-
-def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, tr: float = TR,
-                   *, tr_diffuse: float = TR_DIFFUSE, w: int = NORMAL_WINDOW,
-                   prune: bool = True) -> Generator[Progress | Step, None, SessionSelection]:
-    """Normals, range mesh, measurability and greedy selection for a session folder.
-
-    ``w`` is the window of the quadratic normal fit (pixels, odd, 3 - 15), or
-    ``"auto"``: the smallest from 5 up whose normals the scan's own range
-    noise scatters by less than 0.5 deg (:func:`core.normal_window.choose_window`;
-    a noisy scan otherwise needs many more lights, ``docs/selection.md``).
-    The window used is written to ``selection.json`` (``normal_window``) so
-    that the estimation classifies the captured pixels with the same normals.
-
-    Yields
-    ------
-    Progress (stages ``normals``, ``mesh``, ``shadows``, ``selection``) and
-    each :class:`Step` as it is chosen.
-
-    Returns
-    -------
-    SessionSelection; ``to_json()`` gives ``selection.json``.
-
-    Raises
-    ------
-    InvalidInput for thresholds out of range, a rig without candidates or a
-    range image without any surface.
-    """
-    check_thresholds(th1_deg, th2_deg, tr, tr_diffuse)
-    check_normal_window(w)
-    rig = session.rig
-    if rig.n_lights == 0:
-        raise InvalidInput(f"{session.root}: the rig has no candidate light positions to select from")
-    points = session.points
-    range_file = session.path_of(session.manifest["range"])
-    if not np.any(session.valid):
-        raise InvalidInput(f"{range_file}: no valid range pixel (scan the object first)")
-    wrap = is_periodic(rig)
-    cam = rig.camera_world()
-    yield Progress("normals", 0, 1)
-    choice = None
-    if w == "auto":
-        choice = choose_window(points, wrap=wrap)
-        w = choice.w
-    normals = quadratic_normals(points, cam, w, wrap=wrap)
-    yield Progress("normals", 1, 1)
-    mesh = RangeMesh(points, cam, wrap=wrap)
-    if mesh.n_triangles == 0:
-        raise InvalidInput(f"{range_file}: no four neighbouring valid pixels, so no surface mesh for shadows")
-    yield Progress("mesh", 1, 1)
-    meas = yield from predict(points, normals, rig, mesh, th1_deg, th2_deg)
-    job = greedy(meas, tr, tr_diffuse=tr_diffuse, prune=prune)
-    while True:
-        try:
-            step = next(job)
-        except StopIteration as stop:
-            selection = stop.value
-            break
-        yield step
-        yield Progress("selection", step.number, rig.n_lights)
-    yield Progress("selection", len(selection.steps), len(selection.steps))
-    return SessionSelection(selection, meas, normals, mesh, w, choice)
-
-
-# ---------------------------------------------------------- an exact reference
-def fewest_lights(meas: Measurability, tr: float = TR, *, tr_diffuse: float = TR_DIFFUSE,
-                  time_limit_s: float = 60.0) -> tuple[int | None, list[int]]:
-    """The smallest set of candidates meeting the stopping rule, by integer programming.
-
-    Minimises the number of lights such that the diffuse ratio is at least
-    ``tr_diffuse`` times the all-candidate diffuse ratio and the specular
-    ratio ``tr`` times the all-candidate one (scipy's HiGHS MILP over the distinct coverage patterns of the
-    pixels).  A reference for the greedy result: it tells whether many lights
-    are needed because of the rig, not the greedy choice.
-
-    Returns
-    -------
-    (number of lights or None if not solved within the time limit, the lights).
-    """
-    from scipy.optimize import LinearConstraint, milp
-    from scipy.sparse import csr_matrix, hstack, identity
-
-    cov = _Coverage(meas)
-    n = cov.d.shape[0]
-    groups = []                      # (patterns (G, n), need, pixel weights (G,), goal in pixels)
-    for mat, need, share in ((cov.d, 1, tr_diffuse), (cov.s, SPECULAR_NEED, tr)):
-        reach = mat.sum(0) >= need
-        if np.any(reach):
-            pat, weight = np.unique(mat[:, reach].T, axis=0, return_counts=True)
-            groups.append((pat.astype(float), need, weight, share * reach.sum() - 1e-9))
-    if not groups:
-        return 0, []
-    n_y = sum(len(g[0]) for g in groups)
-    cons = []
-    off = 0
-    for pat, need, weight, goal in groups:
-        g = len(pat)
-        # a pattern counts (y_g = 1) only if its lights cover it `need` times; enough patterns must count
-        y = hstack([csr_matrix((g, off)), -need * identity(g), csr_matrix((g, n_y - off - g))])
-        cons.append(LinearConstraint(hstack([csr_matrix(pat), y]).tocsr(), 0, np.inf))
-        row = np.zeros(n + n_y)
-        row[n + off:n + off + g] = weight
-        cons.append(LinearConstraint(row[None, :], goal, np.inf))
-        off += g
-    c = np.concatenate([np.ones(n), np.zeros(n_y)])
-    res = milp(c, constraints=cons, integrality=np.ones(n + n_y), bounds=(0, 1),
-               options={"time_limit": time_limit_s})
-    if res.x is None or res.status not in (0,):
-        return None, []
-    lights = [int(i) for i in np.flatnonzero(res.x[:n] > 0.5)]
-    return len(lights), lights

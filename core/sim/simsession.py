@@ -7,12 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from core import imageio
-from core.objects import SampleObject, load_object
 from core.progress import Progress
-from core.rig import Rig
-from core.session import Session
-from core.simulator import SimOptions, Simulator, default_edge_mm
+from core.session import Rig, Session, images
+from core.sim.objects import SampleObject, load_object
+from core.sim.simulator import SimOptions, Simulator, default_edge_mm
 
 
 def make_simulator(obj: str | Path | SampleObject, size: tuple[int, int], options: SimOptions | None = None,
@@ -50,7 +48,7 @@ def simulate_session_job(out: str | Path, sim: Simulator, lights: Sequence[int])
     maps.write(albedo=gt["albedo"], specular=gt["specular"], roughness=gt["roughness"])
     normals = gt["normals"].copy()
     normals[nan] = np.nan
-    imageio.write_exr(gt_dir / "normals.exr", normals, ("X", "Y", "Z"))
+    images.write_exr(gt_dir / "normals.exr", normals, ("X", "Y", "Z"))
     yield Progress("range scan", 1, 1)
     for i, light in enumerate(lights):
         yield Progress("textures", i, len(lights))
@@ -64,6 +62,6 @@ def simulate_session(out: str | Path, obj: str | Path | SampleObject, *, size: t
                      lights: Sequence[int] | str = "all", rig: Rig | str | None = None, **options) -> Session:
     """Simulate and write a session (blocking). ``options`` are :class:`SimOptions` fields."""
     from core.progress import run
-    from core.simulator import parse_lights
+    from core.sim.simulator import parse_lights
     sim = make_simulator(obj, size, SimOptions(**options), rig)
     return run(simulate_session_job(out, sim, parse_lights(lights, sim.rig.n_lights)))

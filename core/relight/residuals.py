@@ -33,11 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from core import atomic, imageio
 from core.progress import Progress
-from core.relight import Relighter
-from core.rig import Rig, rotation_y
-from core.session import RGB, Session
+from core.relight.relighter import Relighter
+from core.session import RGB, Rig, Session, atomic, images, rotation_y
 
 #: head angles at which the interreflection is solved by default (at most W)
 DEFAULT_ANGLE_SAMPLES = 32
@@ -235,7 +233,7 @@ def write_residuals(session: Session, res: Residuals) -> list[Path]:
     for x in res.lights:
         p = folder / FOLDER / f"light_{x.light:02d}.exr"
         p.parent.mkdir(parents=True, exist_ok=True)
-        imageio.write_exr(p, x.residual, RGB)
+        images.write_exr(p, x.residual, RGB)
         paths.append(p)
     summary = folder / "residuals.json"
     atomic.write_json(summary, res.to_json())

@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from core import atomic, imageio
 from core.errors import InvalidRig, InvalidSession
-from core.rig import Rig
+from core.session import atomic, images
+from core.session.rig import Rig
 
 FORMAT = "reflectscan.session"
 VERSION = 1
@@ -55,7 +55,7 @@ class Session:
     # ------------------------------------------------------------ creation
     @classmethod
     def create(cls, root: str | Path, rig: Rig, width: int, height: int,
-               object_info: dict[str, Any] | None = None, **extra: Any) -> "Session":
+               object_info: dict[str, Any] | None = None, **extra: Any) -> Session:
         """Start a new session folder (manifest without range or textures yet).
 
         ``rig`` must have ``width`` columns.  Existing files in ``root`` are
@@ -85,7 +85,7 @@ class Session:
     def write_range(self, points: np.ndarray) -> None:
         """Write ``range.exr``: (H, W, 3) float mm, NaN where invalid."""
         self._check_shape(points, 3, "range")
-        imageio.write_exr(self.root / self.manifest.get("range", "range.exr"), points, RANGE_CHANNELS)
+        images.write_exr(self.root / self.manifest.get("range", "range.exr"), points, RANGE_CHANNELS)
         self.__dict__.pop("points", None)
         self.__dict__.pop("valid", None)
 
@@ -103,7 +103,7 @@ class Session:
         self.rig.check_light(light)
         self._check_shape(image, 3, f"texture of light {light}")
         rel = texture_name(light)
-        imageio.write_exr(self.root / rel, image, RGB)
+        images.write_exr(self.root / rel, image, RGB)
         entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
         entries.append({"light": int(light), "file": rel})
         entries.sort(key=lambda e: int(e["light"]))
@@ -118,7 +118,7 @@ class Session:
 
     # ------------------------------------------------------------- reading
     @classmethod
-    def open(cls, root: str | Path) -> "Session":
+    def open(cls, root: str | Path) -> Session:
         """Open and validate a session folder (manifest and image headers).
 
         Raises
@@ -162,7 +162,7 @@ class Session:
         rng = self.manifest.get("range")
         if not isinstance(rng, str):
             raise InvalidSession(mpath, "'range' must name the range image")
-        imageio.check_header(self.path_of(rng), RANGE_CHANNELS, self.width, self.height)
+        images.check_header(self.path_of(rng), RANGE_CHANNELS, self.width, self.height)
         textures = self.manifest.get("textures", [])
         if not isinstance(textures, list):
             raise InvalidSession(mpath, "'textures' must be a list")
@@ -181,7 +181,7 @@ class Session:
                 raise InvalidSession(mpath, f"file {e['file']!r} is listed for more than one light")
             seen.add(light)
             files.add(e["file"])
-            imageio.check_header(self.path_of(e["file"]), RGB, self.width, self.height)
+            images.check_header(self.path_of(e["file"]), RGB, self.width, self.height)
 
     def path_of(self, rel: str) -> Path:
         """Resolve a manifest path, refusing absolute paths and any that leave the folder."""
@@ -200,7 +200,7 @@ class Session:
     def points(self) -> np.ndarray:
         """(H, W, 3) float32, mm, world frame; NaN where no surface was measured."""
         path = self.path_of(self.manifest["range"])
-        pts = imageio.read_channels(path, RANGE_CHANNELS)
+        pts = images.read_channels(path, RANGE_CHANNELS)
         nan = np.isnan(pts)
         if np.any(nan.any(-1) != nan.all(-1)):
             raise InvalidSession(path, "some pixels have NaN in only some of X, Y, Z")
@@ -231,7 +231,7 @@ class Session:
             if entry is None:
                 raise InvalidSession(self.root / MANIFEST, f"light {light} has no captured texture")
             path = self.path_of(entry["file"])
-            img = imageio.read_channels(path, RGB)
+            img = images.read_channels(path, RGB)
             nan = np.isnan(img)
             if np.any(nan.any(-1) != nan.all(-1)):
                 raise InvalidSession(path, "some pixels have NaN in only some of R, G, B")
@@ -269,7 +269,7 @@ class Session:
     def write_selection(self, selection: dict[str, Any]) -> None:
         atomic.write_json(self.root / "selection.json", selection)
 
-    def maps(self, folder: str = "results") -> "Maps":
+    def maps(self, folder: str = "results") -> Maps:
         """Lazily loaded parameter maps in ``folder`` (``results``, ``ground_truth``, ...)."""
         return Maps(self, folder)
 
@@ -301,8 +301,8 @@ class Maps:
             if not p.is_file():
                 self._cache[key] = None
             else:
-                imageio.check_header(p, channels, self.session.width, self.session.height)
-                a = imageio.read_channels(p, channels)
+                images.check_header(p, channels, self.session.width, self.session.height)
+                a = images.read_channels(p, channels)
                 self._cache[key] = a[..., 0] if len(channels) == 1 else a
         return self._cache[key]
 
@@ -325,5 +325,5 @@ class Maps:
             if arr is None:
                 continue
             fname, channels = RESULT_MAPS[key]
-            imageio.write_exr(self.folder / fname, arr, channels)
+            images.write_exr(self.folder / fname, arr, channels)
             self._cache.pop(key, None)

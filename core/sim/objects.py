@@ -15,52 +15,14 @@ white panel: colour bleeding), ``vase`` (object C), and the test shapes
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from core import meshgen
 from core.errors import InvalidInput
-
-Material = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
-
-
-@dataclass
-class SampleObject:
-    """A mesh with ground truth.
-
-    Attributes
-    ----------
-    name : catalogue name or file stem.
-    vertices : (V, 3) float64 mm.
-    faces : (F, 3) int64, counter-clockwise seen from outside.
-    vertex_normals : (V, 3) float64 unit shading normals (interpolated across a face).
-    material : ``material(points (n, 3), face_ids (n,)) -> (albedo (n, 3), ks (n, 3), sigma (n,))``.
-    source : where it came from (``procedural`` or a file path).
-    normal_fn : optional closed-form normals ``normal_fn(points (n, 3)) -> (n, 3)``.
-    """
-
-    name: str
-    vertices: np.ndarray
-    faces: np.ndarray
-    vertex_normals: np.ndarray
-    material: Material
-    source: str = "procedural"
-    normal_fn: Callable[[np.ndarray], np.ndarray] | None = None
-
-    def shading_normals(self, face_ids: np.ndarray, u: np.ndarray, v: np.ndarray,
-                        points: np.ndarray | None = None) -> np.ndarray:
-        """(n, 3) unit shading normals at barycentric (u, v) on ``face_ids``.
-
-        Analytic (``normal_fn(points)``) where the object has a closed form,
-        else the vertex normals interpolated across the face.
-        """
-        if self.normal_fn is not None and points is not None:
-            return self.normal_fn(points)
-        n = self.vertex_normals[self.faces[face_ids]]
-        out = (1 - u - v)[:, None] * n[:, 0] + u[:, None] * n[:, 1] + v[:, None] * n[:, 2]
-        return out / np.linalg.norm(out, axis=1, keepdims=True)
+from core.sim import meshgen
+from core.sim.meshfile import read_mesh_object
+from core.sim.sample import Material, SampleObject
 
 
 def _uniform(albedo, ks, sigma) -> Material:
@@ -302,5 +264,4 @@ def load_object(name: str | Path, edge_mm: float = 2.0, *, albedo=(0.7, 0.7, 0.7
         raise InvalidInput(f"unknown object {key!r}: use one of {', '.join(OBJECTS)} or an OBJ, PLY or STL file")
     if not path.is_file():
         raise InvalidInput(f"{path}: mesh file not found")
-    from core.meshfile import read_mesh_object
     return read_mesh_object(path, albedo=albedo, ks=ks, sigma=sigma)

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import InvalidInput
+from core.sim.sample import SampleObject
 
 
 def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
@@ -18,7 +19,6 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
     """
     import trimesh
 
-    from core.objects import SampleObject
 
     try:
         mesh = trimesh.load(str(path), force="mesh", process=True)

@@ -1,0 +1,245 @@
+"""Diffuse albedo: the paper's radiosity estimate, the conventional one, and a refinement.
+
+METHOD.md, "Diffuse albedo with interreflections".  For patch i (a quad of
+four neighbouring valid pixels) observed diffuse-only under light l:
+
+    R_i = B_i / (H_i + sum_j F_ij B_j)                      (eq. 6)
+
+**One light position per patch.**  The light moves with the head, so every
+column was lit from another world position.  Patch i's quantities all refer
+to ``p_i``, the mean of light l's positions at the patch's two columns:
+
+- ``H_i``: the direct irradiance of the patch centroid (estimated patch
+  normal) from ``p_i``;
+- ``B_i``: pi times the mean of its four pixel values (radiosity of a
+  Lambertian surface), brought from the pixels' own light positions to
+  ``p_i`` by Lambert's law (eq. 7): times ``H_i / H_i^obs`` with ``H_i^obs``
+  the mean direct irradiance of the corners at their own columns;
+- ``B_j`` of every patch j that i sees: observed (pi times the mean of j's
+  pixel values in texture l, at j's own columns) and converted to ``p_i`` by
+  eq. 7, ``B_j * H_j(p_i) / H_j^obs``, with ``H_j(p_i)`` the direct
+  irradiance of j from ``p_i`` including the cast shadow (one ray per
+  form-factor entry); 0 where ``p_i`` is behind j or shadowed, and 0 where j
+  was unlit when observed (eq. 7 cannot scale a value without a direct part).
+
+**Which observation.**  A patch is usable under light l when its four
+corners are P_diff there.  ``combine="brightest"`` (default) uses the light
+whose smallest corner direct irradiance is largest (the best lit, least
+noisy observation); ``"least-specular"`` the one with the largest theta (the
+smallest angle between V and the mirror direction over the corners is
+largest: farthest from any highlight);
+``combine="median"`` estimates under every usable light and takes the
+per-channel median (robust to one specular or noisy outlier, at k times the
+cost).  Per-pixel albedo is the mean over the patches sharing the pixel;
+pixels without a usable patch fall back to the conventional estimate.
+
+**Conventional** (the paper's comparison): ``rho = pi v d^2 / (I cos theta_i)``
+per P_diff pixel, combined over lights the same way; no interreflection.
+
+**Refined** (beyond the paper): eq. 7 also scales the interreflected part of
+``B_j``, and drops neighbours that are shadowed.  The refinement predicts
+the neighbours' radiosity under the exact position ``p_i`` from the current
+albedo, ``B_j(p_i) = rho_j (H_j(p_i) + G_j)`` with ``G_j`` the irradiance j
+gathers from the rest of the object (solved per light,
+``G = A + F (rho G)``, ``A_i = sum_j F_ij rho_j H_j(p_i)``), re-estimates
+``rho_i = B_i / (H_i + G_i)`` and iterates to a fixed point.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from core.errors import InvalidInput
+from core.estimation.classify import Classification
+from core.estimation.gather import LightTerms, albedo_ratio, light_terms, paper_gather, refine
+from core.estimation.observations import (
+    LightGeometry,
+    combine_over_lights,
+    conventional,
+    light_geometry,
+    patch_observations,
+)
+from core.progress import Progress
+from core.scene import SessionGeometry
+
+METHODS = ("radiosity", "conventional", "refined")
+COMBINES = ("brightest", "least-specular", "median")
+#: codes of :attr:`DiffuseResult.source`
+SRC_NONE, SRC_PATCH, SRC_CONVENTIONAL = 0, 1, 2
+
+
+@dataclass
+class DiffuseResult:
+    """Output of :func:`estimate_diffuse`.
+
+    Attributes
+    ----------
+    albedo : (H, W, 3) float64 rho; NaN where nothing could be estimated.
+    patch_albedo : (P, 3) float64 per patch (NaN where the patch had no usable observation).
+    source : (H, W) uint8: SRC_PATCH (from patches), SRC_CONVENTIONAL (fallback), SRC_NONE.
+    conventional : (H, W, 3) float64, the conventional estimate (always computed).
+    iterations : fixed-point iterations of the refinement (0 otherwise).
+    entries : form-factor entries converted (one shadow ray each).
+    """
+
+    albedo: np.ndarray
+    patch_albedo: np.ndarray
+    source: np.ndarray
+    conventional: np.ndarray
+    iterations: int = 0
+    entries: int = 0
+    info: dict = field(default_factory=dict)
+
+
+def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
+                     F: sp.csr_matrix | None, method: str = "radiosity", *, combine: str = "brightest",
+                     neighbours: str = "nearest", sharp: bool = True, tol: float = 1e-4, max_iter: int = 30,
+                     reuse: dict | None = None) -> Generator[Progress, None, DiffuseResult]:
+    """Job: per-pixel diffuse albedo.
+
+    Parameters
+    ----------
+    geom : session geometry.
+    cls : classification of the k textures.
+    textures : (k, H, W, 3) float pixel values, in the order of ``cls.lights``.
+    F : (P, P) csr form factors (not needed for ``conventional``).
+    method : ``radiosity`` (the paper's eq. 6 with eq. 7 conversions),
+        ``conventional`` or ``refined``.
+    combine : ``brightest``, ``least-specular`` or ``median`` (see the module docstring).
+    neighbours : ``nearest``: each neighbour's B_j comes from the captured
+        texture whose light position, when j was observed, is nearest p_i
+        (eq. 7 then converts least); ``same``: from patch i's own texture.
+    sharp : evaluate eq. 6 per corner pixel with the pixel's own B and H and
+        the patch's gathered irradiance, then average over the patches
+        sharing the pixel (keeps albedo detail finer than a patch); False
+        averages the patches' R_i as the paper does.
+    tol, max_iter : stop the refinement when no albedo changes by more than
+        ``tol`` in a sweep, or after ``max_iter`` sweeps.
+    reuse : a dict the caller keeps between calls on the same ``geom``, ``cls``
+        and ``F`` with other ``textures`` (keyword only): the per-light
+        geometry and each light's patch rows, eq. 7 factors and shadow rays
+        depend on geometry and classification alone, so they are computed on
+        the first call and reused (the results are the same as without it).
+
+    Yields
+    ------
+    Progress("diffuse", done, total).
+    """
+    if method not in METHODS:
+        raise InvalidInput(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
+    if combine not in COMBINES:
+        raise InvalidInput(f"unknown combine {combine!r}: use one of {', '.join(COMBINES)}")
+    k = textures.shape[0]
+    memo = _memo(reuse, cls, F, method, combine, neighbours)
+    if "lg" not in memo:
+        memo["lg"] = [light_geometry(geom, light, cls.shadowed[i]) for i, light in enumerate(cls.lights)]
+    lg = memo["lg"]
+    conv = conventional(textures, lg, cls, combine)
+    yield Progress("diffuse", 0, k + 1)
+    if method == "conventional":
+        patch = geom.to_patches(conv)
+        src = np.where(np.isfinite(conv).all(-1), SRC_CONVENTIONAL, SRC_NONE).astype(np.uint8)
+        yield Progress("diffuse", k + 1, k + 1)
+        return DiffuseResult(conv, patch, src, conv)
+    if F is None:
+        raise InvalidInput(f"method {method!r} needs the form factors")
+    obs = patch_observations(geom, textures, lg, cls, combine)
+    b_obs, h_obs, usable, score, trusted = obs
+    terms, est, gath, entries = yield from _per_light(geom, F, cls, obs, memo, neighbours, combine)
+    score_p = np.where(usable, score, -np.inf)
+    patch = combine_over_lights(est, score_p, combine)
+    iterations = 0
+    if method == "refined":
+        patch, iterations = refine(terms, est, gath, score_p, combine, patch, geom.to_patches(conv),
+                                    b_obs, h_obs, trusted, tol, max_iter)
+    if sharp:
+        albedo, patch = _sharp(geom, textures, lg, gath, score_p, combine)
+    else:
+        albedo = geom.to_pixels(patch)
+    src = np.where(np.isfinite(albedo).all(-1), SRC_PATCH, SRC_NONE).astype(np.uint8)
+    fill = (src == SRC_NONE) & np.isfinite(conv).all(-1)
+    albedo[fill] = conv[fill]
+    src[fill] = SRC_CONVENTIONAL
+    yield Progress("diffuse", k + 1, k + 1)
+    return DiffuseResult(albedo, patch, src, conv, iterations, entries)
+
+
+def _per_light(geom: SessionGeometry, F: sp.csr_matrix, cls: Classification, obs: tuple, memo: dict,
+               neighbours: str, combine: str
+               ) -> Generator[Progress, None, tuple[list[LightTerms], np.ndarray, np.ndarray, int]]:
+    """Eq. 6 for the patches referred to each light: terms, estimates (k, P, 3), gathered (k, P, 3), entries."""
+    b_obs, h_obs, usable, score, trusted = obs
+    k = len(cls.lights)
+    P = geom.n_patches
+    positions = np.stack([geom.patch_light_positions(light) for light in cls.lights])   # (k, P, 3)
+    if combine != "median":
+        best = np.argmax(np.where(usable, score, -np.inf), axis=0)
+        has = usable.any(0)
+        rows_of = [np.nonzero(has & (best == i))[0] for i in range(k)]
+    else:
+        rows_of = [np.nonzero(usable[i])[0] for i in range(k)]
+    terms: list[LightTerms] = []
+    est = np.full((k, P, 3), np.nan)
+    gath = np.full((k, P, 3), np.nan)
+    entries = 0
+    for i, light in enumerate(cls.lights):
+        rows = rows_of[i]
+        if rows.size:
+            t = memo.get(("terms", i))
+            if t is not None and np.array_equal(t.rows, rows):
+                t = replace(t, b_self=b_obs[i, rows] * t.conv[:, None])
+            else:
+                t = light_terms(geom, F, i, light, rows, b_obs, h_obs, trusted, positions, neighbours)
+                memo[("terms", i)] = t
+            entries += t.h_new.shape[0]
+            gath[i, rows] = paper_gather(t, b_obs, h_obs)
+            est[i, rows] = albedo_ratio(t.b_self, t.h_self, gath[i, rows])
+            terms.append(t)
+        yield Progress("diffuse", i + 1, k + 1)
+    return terms, est, gath, entries
+
+
+def _memo(reuse: dict | None, cls: Classification, F, *settings) -> dict:
+    """The part of ``reuse`` that belongs to this classification, form factors and settings (emptied otherwise)."""
+    if reuse is None:
+        return {}
+    refs = reuse.get("refs")
+    if refs is None or refs[0] is not cls or refs[1] is not F or refs[2] != settings:
+        reuse.clear()
+        reuse["refs"] = (cls, F, settings)
+    return reuse
+
+
+def _sharp(geom: SessionGeometry, textures: np.ndarray, lg: list[LightGeometry], gath: np.ndarray,
+           score_p: np.ndarray, combine: str) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 6 per (patch, corner): ``pi v_x / (h_x + G_i)``, combined over lights, averaged per pixel.
+
+    Returns
+    -------
+    albedo : (H, W, 3); patch : (P, 3), the mean of each patch's corner values.
+    """
+    k, P = gath.shape[:2]
+    pp = geom.patch_pixels.ravel()                                  # (P*4,)
+    vals = np.full((k, P * 4, 3), np.nan)
+    for i in range(k):
+        g = np.repeat(gath[i], 4, axis=0)                           # (P*4, 3)
+        ok = np.isfinite(g).all(-1)
+        v = textures[i].reshape(-1, 3)[pp[ok]]
+        den = lg[i].h.ravel()[pp[ok], None] + g[ok]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            vals[i, ok] = np.where(den > 0, np.pi * v / den, np.nan)
+    corner = combine_over_lights(vals, np.repeat(score_p, 4, axis=1), combine)  # (P*4, 3)
+    patch = corner.reshape(P, 4, 3).mean(axis=1)
+    okc = np.isfinite(corner).all(-1)
+    h, w = geom.shape
+    num = np.zeros((h * w, 3))
+    for c in range(3):
+        num[:, c] = np.bincount(pp[okc], weights=corner[okc, c], minlength=h * w)
+    den = np.bincount(pp[okc], minlength=h * w).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        albedo = np.where(den[:, None] > 0, num / np.where(den > 0, den, 1.0)[:, None], np.nan)
+    return albedo.reshape(h, w, 3), patch

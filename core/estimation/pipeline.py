@@ -1,0 +1,281 @@
+"""The whole reflectance estimation of a session, as one job (:func:`estimate_job`).
+
+Stages, each yielding :class:`core.progress.Progress` and timed: classification
+(:mod:`core.estimation.classify`), form factors (cached by
+:class:`core.scene.SessionGeometry`; skipped by ``conventional``), diffuse
+(:mod:`core.estimation.diffuse`), specular residuals and fit
+(:mod:`core.estimation.prediction`, :mod:`core.estimation.specular`),
+interpolation (:mod:`core.estimation.interpolation`), then ``specular_passes``
+times (beyond the paper) the fitted lobe is removed from the diffuse-only
+observations and the diffuse and specular stages run again; finally the
+results folder is written as a whole (:mod:`core.session.results`).  The
+last progress of the diffuse and interpolation stages carries the maps made so
+far (``Progress.partial``), so a viewer can show them at once.
+Details and figures: ``docs/estimation.md``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import time
+from collections.abc import Generator, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core.errors import InvalidInput
+from core.estimation.classify import Classification, classify
+from core.estimation.diffuse import COMBINES, METHODS, SRC_CONVENTIONAL, SRC_PATCH, DiffuseResult, estimate_diffuse
+from core.estimation.interpolation import fill_specular
+from core.estimation.prediction import specular_prediction, specular_residuals
+from core.estimation.specular import fit_specular
+from core.progress import Progress
+from core.scene import SessionGeometry
+from core.selection import TH1_DEG, TH2_DEG, check_normal_window
+from core.session import Session, check_results_target, make_temp, publish, write_results
+
+
+@dataclass(frozen=True)
+class EstimateSettings:
+    """Every setting of one estimation (the CLI's options; recorded in ``estimation.json``).
+
+    method : ``radiosity`` (the paper), ``conventional`` (no interreflection) or ``refined``.
+    th1_deg, th2_deg : classification thresholds, degrees.
+    combine : which diffuse observation a patch uses (:mod:`core.estimation.diffuse`).
+    rays_per_patch, seed, use_cache : form factors (:class:`SessionGeometry`).
+    interpolation_window : window of the specular interpolation, pixels.
+    specular_passes : re-estimations of the albedo with the fitted lobe removed (0: the paper).
+    fit_below_deg : a pixel seen strongly specular twice is fitted with all its
+        observations with theta below this angle (default th1; th2 gives the paper's fit).
+    normal_window : window of the quadratic normal fit (odd pixels); default the
+        light selection's (``selection.json``), else 5.
+    """
+
+    method: str = "radiosity"
+    th1_deg: float = TH1_DEG
+    th2_deg: float = TH2_DEG
+    combine: str = "brightest"
+    rays_per_patch: int | None = None
+    seed: int = 0
+    use_cache: bool = True
+    interpolation_window: int = 5
+    specular_passes: int = 1
+    fit_below_deg: float | None = None
+    normal_window: int | None = None
+
+    def check(self) -> None:
+        """Raise InvalidInput naming the first bad setting."""
+        if self.method not in METHODS:
+            raise InvalidInput(f"unknown method {self.method!r}: use one of {', '.join(METHODS)}")
+        if self.combine not in COMBINES:
+            raise InvalidInput(f"unknown combine {self.combine!r}: use one of {', '.join(COMBINES)}")
+        fb = self.fit_below_deg
+        if fb is not None and not (self.th2_deg <= fb <= self.th1_deg):
+            raise InvalidInput(f"fit_below_deg {fb:g} must lie between th2 ({self.th2_deg:g}) "
+                               f"and th1 ({self.th1_deg:g})")
+
+    @property
+    def fit_below(self) -> float:
+        return self.th1_deg if self.fit_below_deg is None else self.fit_below_deg
+
+
+@dataclass
+class Estimation:
+    """What :func:`estimate_job` computed and wrote.
+
+    folder : the written results folder.
+    albedo, specular : (H, W, 3) float64; roughness (H, W) float64 radians.
+    status : (H, W) uint8 specular status codes of the contract.
+    summary : the content of ``estimation.json``.
+    diffuse : the diffuse stage's full result.
+    """
+
+    folder: Path
+    albedo: np.ndarray
+    specular: np.ndarray
+    roughness: np.ndarray
+    status: np.ndarray
+    summary: dict[str, Any]
+    diffuse: DiffuseResult | None = field(default=None, repr=False)
+
+
+def session_lights(session: Session) -> list[int]:
+    """Lights to use: the selection's (each must be captured), else every captured texture."""
+    sel = session.selection()
+    captured = session.lights
+    if sel is None:
+        lights = captured
+    else:
+        lights = sorted({int(x) for x in sel["lights"]})
+        missing = [x for x in lights if x not in captured]
+        if missing:
+            raise InvalidInput(f"{session.root / 'selection.json'}: light(s) {missing} selected but not captured "
+                               f"(captured: {captured or 'none'}); capture them or edit the selection")
+    if not lights:
+        raise InvalidInput(f"{session.root}: no captured texture to estimate from")
+    return lights
+
+
+def selection_normal_window(session: Session) -> int:
+    """The normal window the session's light selection used (``selection.json``), else METHOD.md's 5."""
+    sel = session.selection()
+    w = 5 if sel is None else sel.get("normal_window", 5)
+    if not isinstance(w, int) or isinstance(w, bool):
+        raise InvalidInput(f"{session.root / 'selection.json'}: normal_window must be an odd integer, got {w!r}")
+    return w
+
+
+class _Timer:
+    def __init__(self) -> None:
+        self.times: dict[str, float] = {}
+        self.start = time.perf_counter()
+
+    @contextlib.contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.times[name] = self.times.get(name, 0.0) + time.perf_counter() - t
+
+
+@dataclass
+class _Specular:
+    """The specular stage's maps: ks (H, W, 3), sigma (H, W) radians, status (H, W) codes."""
+
+    ks: np.ndarray
+    sigma: np.ndarray
+    status: np.ndarray
+
+
+def estimate_job(session: Session, method: str = "radiosity", results: str = "results", *,
+                 geometry: SessionGeometry | None = None,
+                 **settings: Any) -> Generator[Progress, None, Estimation]:
+    """Job: estimate albedo, Ks and sigma of a session and write ``results``.
+
+    ``settings`` are the fields of :class:`EstimateSettings`; ``geometry``
+    reuses an existing :class:`SessionGeometry` (its settings win).
+    Raises InvalidInput / InvalidSession for bad input, before anything is written.
+    """
+    cfg = EstimateSettings(method=method, **settings)
+    cfg.check()
+    target = check_results_target(session.root, results)
+    timer = _Timer()
+    lights = session_lights(session)
+    normal_window = selection_normal_window(session) if cfg.normal_window is None else cfg.normal_window
+    check_normal_window(normal_window, auto=False)
+    kw = {} if cfg.rays_per_patch is None else {"rays_per_patch": cfg.rays_per_patch}
+    geom = geometry or SessionGeometry(session, seed=cfg.seed, use_cache=cfg.use_cache,
+                                       normal_window=normal_window, **kw)
+    tmp: Path | None = make_temp(session.root, results)
+    try:
+        with timer.stage("classification"):
+            textures = np.stack([session.texture(light) for light in lights])
+            cls = yield from classify(geom, lights, textures, cfg.th1_deg, cfg.th2_deg)
+        F = None
+        if cfg.method != "conventional":
+            with timer.stage("form factors"):
+                F = yield from geom.form_factors_job()
+        diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer)
+        with timer.stage("writing"):
+            summary = _summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer)
+            write_results(tmp, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid)
+            yield Progress("writing", 1, 2)
+            final = publish(tmp, target)
+            tmp = None
+            yield Progress("writing", 2, 2)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+        if geometry is None:
+            geom.close()
+    summary["timings_s"]["writing"] = round(timer.times["writing"], 4)
+    summary["specular_passes"] = int(cfg.specular_passes)
+    summary["normal_window"] = int(geom.normal_window)
+    return Estimation(final, diff.albedo, spec.ks, spec.sigma, spec.status, summary, diff)
+
+
+def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F, cfg: EstimateSettings,
+            timer: _Timer) -> Generator[Progress, None, tuple[DiffuseResult, _Specular]]:
+    """The diffuse and specular stages, once plus ``specular_passes`` times with the lobe removed."""
+    fit_mask = cls.fit_observations(cfg.fit_below)
+    n_strong = cls.specular.reshape(len(cls.lights), -1)[:, np.flatnonzero(geom.valid)].sum(axis=0)
+    diffuse_tex = textures
+    reuse: dict = {}   # per-light geometry and shadow rays, shared by the passes
+    for p in range(int(cfg.specular_passes) + 1):
+        with timer.stage("diffuse"):
+            diff = yield from estimate_diffuse(geom, cls, diffuse_tex, F, cfg.method, combine=cfg.combine,
+                                               reuse=reuse)
+        yield Progress("diffuse", 1, 1, partial={"albedo": diff.albedo})
+        spec = yield from _specular(geom, cls, textures, diff, F, reuse.get("lg"), fit_mask, n_strong, cfg, timer)
+        yield Progress("interpolation", 1, 1, partial={"albedo": diff.albedo, "specular": spec.ks,
+                                                       "roughness": spec.sigma, "status": spec.status})
+        if p < cfg.specular_passes:
+            with timer.stage("specular removal"):
+                diffuse_tex = textures - specular_prediction(geom, cls, spec.ks, spec.sigma)
+    return diff, spec
+
+
+def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F,
+              lgs: list | None, fit_mask: np.ndarray, n_strong: np.ndarray, cfg: EstimateSettings,
+              timer: _Timer) -> Generator[Progress, None, _Specular]:
+    """Residuals, Torrance-Sparrow fit and interpolation of one pass."""
+    with timer.stage("specular residuals"):
+        S, theta, d, cos_r, usable = specular_residuals(geom, cls, textures, diff, F, lgs, fit_mask)
+        yield Progress("specular residuals", 1, 1)
+    with timer.stage("specular fit"):
+        ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
+        ok_n &= n_strong >= 2          # status 1: seen strongly specular at least twice
+        yield Progress("specular fit", 1, 1)
+    with timer.stage("interpolation"):
+        h, wd = geom.shape
+        ks_img = np.full((h * wd, 3), np.nan)
+        sig_img = np.full(h * wd, np.nan)
+        est = np.zeros(h * wd, bool)
+        idx = np.flatnonzero(geom.valid)
+        ks_img[idx], sig_img[idx], est[idx] = ks_n, sig_n, ok_n
+        ks, sigma, status = fill_specular(ks_img.reshape(h, wd, 3), sig_img.reshape(h, wd),
+                                          est.reshape(h, wd), geom.valid, cfg.interpolation_window)
+    return _Specular(ks, sigma, status)
+
+
+def _ratio(a: int, n: int) -> float:
+    return round(a / n, 6) if n else 0.0
+
+
+def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Classification, diff: DiffuseResult,
+             status: np.ndarray, geom: SessionGeometry, F, timer: _Timer) -> dict[str, Any]:
+    n = int(geom.valid.sum())
+    src = diff.source[geom.valid]
+    counts = {s: int(np.count_nonzero(status == code)) for s, code in
+              (("estimated", 1), ("window", 2), ("row_scan", 3), ("not_estimated", 4))}
+    out: dict[str, Any] = {
+        "method": cfg.method,
+        "combine": cfg.combine,
+        "lights": lights,
+        "thresholds": {"th1_deg": cfg.th1_deg, "th2_deg": cfg.th2_deg},
+        "interpolation_window": cfg.interpolation_window,
+        "pixels": n,
+        "coverage": {
+            "diffuse_ratio": _ratio(int(np.count_nonzero(src != 0)), n),
+            "albedo_from_patches_ratio": _ratio(int(np.count_nonzero(src == SRC_PATCH)), n),
+            "albedo_conventional_fallback_ratio": _ratio(int(np.count_nonzero(src == SRC_CONVENTIONAL)), n),
+            "specular_ratio": _ratio(counts["estimated"], n),
+            "specular_filled_ratio": _ratio(counts["estimated"] + counts["window"] + counts["row_scan"], n),
+        },
+        "counts": {**cls.counts(), "specular_status": counts,
+                   "albedo_not_estimated": int(np.count_nonzero(src == 0))},
+        "timings_s": {k: round(v, 4) for k, v in timer.times.items()},
+    }
+    if F is not None:
+        out["form_factors"] = {"patches": int(F.shape[0]), "entries": int(F.nnz),
+                               "rays_per_patch": geom.rays_per_patch, "source": geom.form_factor_source,
+                               "converted_entries": diff.entries}
+    if cfg.method == "refined":
+        out["refined_iterations"] = diff.iterations
+    out["timings_s"]["total"] = round(time.perf_counter() - timer.start, 4)
+    out["specular_fit_below_deg"] = float(cfg.fit_below)
+    return out

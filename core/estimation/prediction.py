@@ -1,0 +1,87 @@
+"""The diffuse and specular parts the estimated maps predict for each observation.
+
+- :func:`specular_residuals`: ``S = value - diffuse`` for the observations the
+  specular fit uses, the diffuse part being ``(I / d^2)(rho / pi) cos theta_i``
+  plus ``(rho / pi) G``, G the irradiance gathered from the rest of the object
+  under that texture's light (one radiosity solve with the estimated albedo).
+- :func:`specular_prediction`: the Torrance-Sparrow lobe that Ks and sigma
+  predict on the diffuse-only observations (the specular passes remove it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.estimation.classify import Classification
+from core.estimation.diffuse import DiffuseResult, light_geometry
+from core.scene import SessionGeometry, radiosity
+
+
+def specular_residuals(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F,
+               lgs: list | None = None, fit_mask: np.ndarray | None = None):
+    """Specular residuals of every light for every surface pixel: S (k, n, 3), theta, d, cos_r, usable (k, n).
+
+    ``fit_mask``: (k, H, W) observations to compute S for (default: P_spec).
+    ``lgs``: the k lights' :class:`core.diffuse.LightGeometry` if already computed.  The
+    interreflected part G of every light with a P_spec pixel comes from one radiosity
+    solve with all those lights as right-hand sides, (P, k', 3).
+    """
+    idx = np.flatnonzero(geom.valid)
+    k = textures.shape[0]
+    n = idx.shape[0]
+    rho_px = np.nan_to_num(diff.albedo.reshape(-1, 3)[idx])
+    rho_patch = np.clip(np.nan_to_num(diff.patch_albedo), 0.0, 1.0)
+    view = geom.rig.view_vectors(geom.points).reshape(-1, 3)[idx]
+    nrm = geom.normals.reshape(-1, 3)[idx]
+    cos_r = np.einsum("ij,ij->i", nrm, view)
+    S = np.zeros((k, n, 3))
+    theta = np.deg2rad(cls.theta_deg.reshape(k, -1)[:, idx].astype(np.float64))
+    d = np.empty((k, n))
+    usable = (cls.specular if fit_mask is None else fit_mask).reshape(k, -1)[:, idx]
+    if lgs is None:
+        lgs = [light_geometry(geom, light, cls.shadowed[i]) for i, light in enumerate(cls.lights)]
+    spec = [i for i in range(k) if usable[i].any()]
+    G = {}
+    if F is not None and spec:
+        h_patch = np.stack([geom.to_patches(lgs[i].h) for i in spec], axis=1)       # (P, k')
+        B = radiosity.solve(F, rho_patch, irradiance=np.repeat(h_patch[..., None], 3, axis=2), tol=1e-4)
+        gathered = radiosity.gather_irradiance(F, B)                                  # (P, k', 3)
+        for c, i in enumerate(spec):
+            G[i] = np.nan_to_num(geom.to_pixels(gathered[:, c])).reshape(-1, 3)[idx]
+    for i in range(k):
+        d[i] = lgs[i].d.ravel()[idx]
+        if not usable[i].any():
+            continue
+        pred = rho_px / np.pi * lgs[i].h.ravel()[idx, None]
+        if i in G:
+            pred = pred + rho_px / np.pi * G[i]
+        S[i] = textures[i].reshape(-1, 3)[idx] - pred
+    return S, theta, d, np.repeat(cos_r[None], k, axis=0), usable
+
+
+def specular_prediction(geom: SessionGeometry, cls: Classification, ks: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """The specular part of every P_diff observation that Ks and sigma predict.
+
+    Parameters
+    ----------
+    ks : (H, W, 3) Ks; sigma : (H, W) radians (NaN: no prediction, 0 is used).
+
+    Returns
+    -------
+    (k, H, W, 3) float64 ``(I / d^2) Ks / cos(theta_r) exp(-theta^2 / (2 sigma^2))`` on the
+    P_diff pixels of each texture, 0 elsewhere.
+    """
+    k = len(cls.lights)
+    out = np.zeros((k,) + geom.shape + (3,))
+    view = geom.rig.view_vectors(geom.points)
+    cos_r = np.einsum("hwi,hwi->hw", geom.normals, view)
+    good = np.isfinite(ks).all(-1) & np.isfinite(sigma) & (sigma > 0) & (cos_r > 0)
+    for i, light in enumerate(cls.lights):
+        m = cls.diffuse[i] & good
+        if not m.any():
+            continue
+        _, d = geom.rig.light_vectors(geom.points, light)
+        th = np.deg2rad(cls.theta_deg[i][m].astype(np.float64))
+        lobe = geom.rig.light_intensity / np.square(d[m]) / cos_r[m] * np.exp(-np.square(th) / (2.0 * np.square(sigma[m])))
+        out[i][m] = ks[m] * lobe[:, None]
+    return out

@@ -1,0 +1,96 @@
+"""The offline camera of relit images: a pinhole, and the paper's Fig. 12 set-up (:func:`view_camera`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.errors import InvalidInput
+from core.relight.relighter import Relighter, _unit
+from core.session import rotation_y
+
+#: the paper's Fig. 12: the light (mm) relative to the object centre, in the viewer's frame
+FIG12_LIGHT_MM = (0.0, 0.0, 200.0)
+#: named views: rotation of the object about its vertical axis, degrees (right-handed about +Y).
+#: "left" turns the object's front (+Z) to the viewer's left (-X), "right" to the viewer's right.
+VIEWS = {"front": 0.0, "left": -90.0, "right": 90.0}
+
+@dataclass
+class PinholeCamera:
+    """A pinhole camera looking from ``eye`` at ``target`` (mm), +Y up.
+
+    Attributes
+    ----------
+    eye, target : (3,) mm.  fov_deg : vertical field of view, degrees.
+    width, height : image size in pixels.
+    """
+
+    eye: np.ndarray
+    target: np.ndarray
+    fov_deg: float
+    width: int
+    height: int
+
+    def rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Origins (h w, 3) and unit directions (h w, 3) through the pixel centres, top row first."""
+        fwd, _ = _unit(np.asarray(self.target, float) - np.asarray(self.eye, float))
+        up0 = np.array([0.0, 1.0, 0.0]) if abs(fwd[1]) < 0.99 else np.array([0.0, 0.0, 1.0])
+        right, _ = _unit(np.cross(fwd, up0))
+        up = np.cross(right, fwd)
+        t = np.tan(np.deg2rad(self.fov_deg) / 2.0)
+        ys = (1.0 - 2.0 * (np.arange(self.height) + 0.5) / self.height) * t
+        xs = (2.0 * (np.arange(self.width) + 0.5) / self.width - 1.0) * t * self.width / self.height
+        d = fwd[None, None] + xs[None, :, None] * right + ys[:, None, None] * up
+        d, _ = _unit(d.reshape(-1, 3))
+        return np.broadcast_to(np.asarray(self.eye, float), d.shape).copy(), d
+
+
+def object_centre(relighter: Relighter) -> np.ndarray:
+    """(3,) mm: centre of the bounding box of the range points."""
+    return (relighter.x.min(axis=0) + relighter.x.max(axis=0)) / 2.0
+
+
+def parse_view(view: str | float) -> float:
+    """A view name (``front``, ``left``, ``right``) or an angle in degrees -> object rotation, degrees."""
+    if isinstance(view, (int, float)):
+        return float(view)
+    key = str(view).strip().lower()
+    if key in VIEWS:
+        return VIEWS[key]
+    try:
+        a = float(key)
+    except ValueError:
+        raise InvalidInput(f"unknown view {view!r}: use front, left, right or an angle in degrees") from None
+    if not np.isfinite(a):
+        raise InvalidInput(f"view angle must be finite, got {view!r}")
+    return a
+
+
+def view_camera(relighter: Relighter, view: str | float = "front", light_mm=FIG12_LIGHT_MM,
+                size: tuple[int, int] = (512, 512), fov_deg: float = 30.0) -> tuple[PinholeCamera, np.ndarray]:
+    """The paper's Fig. 12 set-up: the object turned about its vertical axis, viewer and light fixed.
+
+    In the viewer's frame the object centre is the origin, the camera is on
+    +Z looking at it and the light is at ``light_mm``.  Turning the object by
+    ``a`` degrees is the same as turning camera and light by ``-a`` about the
+    vertical axis through the object centre, which is what is returned (the
+    object stays in its world frame, so the maps and the mesh are untouched).
+
+    Returns
+    -------
+    camera : the pinhole camera, framing the object's bounding sphere.
+    light : (3,) mm, the light's world position.
+    """
+    a = parse_view(view)
+    centre = object_centre(relighter)
+    radius = float(np.max(np.linalg.norm(relighter.x - centre, axis=1)))
+    w, h = size
+    half = np.deg2rad(fov_deg) / 2.0
+    if w < h:  # the horizontal field is the narrower one
+        half = np.arctan(np.tan(half) * w / h)
+    dist = 1.05 * radius / np.sin(half)
+    rot = rotation_y(np.deg2rad([-a]))[0]
+    eye = centre + rot @ np.array([0.0, 0.0, dist])
+    light = centre + rot @ np.asarray(light_mm, dtype=np.float64)
+    return PinholeCamera(eye, centre, fov_deg, w, h), light

@@ -1,0 +1,234 @@
+"""Relighting the virtualized object under a virtual point light (METHOD.md, "Relighting").
+
+The object is its range mesh (one vertex per valid range pixel) with the
+parameter maps (diffuse albedo rho, specular Ks, roughness sigma) and the
+estimated normals at the vertices.  A point light of the rig's intensity
+``I`` at any position gives, per vertex,
+
+    value = V_shadow * direct_radiance(N, V, L, d, rho, Ks, sigma, I) + (rho / pi) * G
+
+where the direct term is the contract's Torrance-Sparrow formula
+(:func:`core.shading.direct_radiance`), ``V_shadow`` is 0 where the segment to
+the light is blocked by the range mesh (embree), and ``G`` is the irradiance
+arriving by diffuse interreflection: on the mesh's quads (patches),
+``B = rho (H + F B)`` with ``H`` the direct irradiance and ``F`` the patch
+form factors (:func:`core.radiosity.solve`), ``G = F B``, averaged from the
+quads to the vertices they share.  This is the model the estimation inverts.
+
+:class:`Relighter` shades every vertex (fast enough for an interactive view
+when shadows and interreflection are computed once per light and kept);
+:func:`core.relight.render.render` ray-casts a pinhole camera into the range mesh and shades the
+hit points with the maps interpolated across the hit triangle.  The paper's
+Fig. 12 set-up is :func:`core.relight.camera.view_camera`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from core.errors import InvalidInput
+from core.scene import SessionGeometry, direct_radiance, dot, radiosity, session_geometry
+from core.session import fill_nearest, known_pixels
+
+#: roughness (radians) used where no roughness map exists (Ks is then 0 and it has no effect)
+DEFAULT_SIGMA = 0.2
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = np.linalg.norm(v, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / n[..., None], n
+
+
+class Relighter:
+    """The object's vertices with their parameters, ready to be lit.
+
+    Parameters
+    ----------
+    geometry : the range scan's normals, mesh and form factors.
+    albedo : (H, W, 3) float, rho; NaN where not estimated.
+    specular : (H, W, 3) float Ks, or None (no specular lobe).
+    roughness : (H, W) float sigma (radians), or None.
+    intensity : light strength times camera gain (contract units).
+    lift_mm : shadow rays start this far above the surface along N; default
+        half the mesh's median edge (as the measurability prediction).
+
+    Missing map values (NaN) are filled from the nearest estimated pixel.
+
+    Attributes
+    ----------
+    x : (V, 3) float64 mm, vertex positions (``geometry.mesh.vertices``).
+    n : (V, 3) float64 unit normals (the estimated ones; the vertex's
+        triangle normals where the estimate is missing).
+    rho, ks : (V, 3) float64.  sigma : (V,) float64.
+    """
+
+    def __init__(self, geometry: SessionGeometry, albedo: np.ndarray, specular: np.ndarray | None,
+                 roughness: np.ndarray | None, intensity: float, *, lift_mm: float | None = None):
+        mesh = geometry.mesh
+        if mesh.n_triangles == 0:
+            raise InvalidInput("the range image has no four neighbouring valid pixels: nothing to relight")
+        self.geometry = geometry
+        self.mesh = mesh
+        self.intensity = float(intensity)
+        valid = geometry.valid
+        pix = mesh.pixel_of_vertex
+        h, w = mesh.shape
+        self.x = mesh.vertices.astype(np.float64)
+        self.n = self._vertex_normals(geometry.normals.reshape(-1, 3)[pix])
+
+        def per_vertex(a: np.ndarray | None, c: int, default: float, what: str) -> np.ndarray:
+            if a is None:
+                return np.full((pix.shape[0], c), default)
+            a = np.asarray(a, dtype=np.float64).reshape(h, w, c)
+            known = known_pixels(a, valid)
+            if not known.any() and what != "albedo map":
+                # e.g. a matte object: no specular lobe was ever fitted (export does the same)
+                return np.full((pix.shape[0], c), default)
+            filled = fill_nearest(a, known, what=what)
+            return filled.reshape(-1, c)[pix].astype(np.float64)
+
+        if albedo is None:
+            raise InvalidInput("no albedo map: estimate the reflectance first")
+        self.rho = per_vertex(albedo, 3, 0.0, "albedo map")
+        self.ks = per_vertex(specular, 3, 0.0, "specular map")
+        self.sigma = np.maximum(per_vertex(roughness, 1, DEFAULT_SIGMA, "roughness map")[:, 0], 1e-4)
+        self.lift = 0.5 * mesh.median_edge_mm if lift_mm is None else float(lift_mm)
+        q = mesh.quad_vertices
+        nq = q.shape[0]
+        # quad <- vertex mean (Q, V) and vertex <- quad mean (V, Q)
+        rows = np.repeat(np.arange(nq), 4)
+        self._quad_mean = sp.csr_matrix((np.full(4 * nq, 0.25), (rows, q.ravel())), shape=(nq, self.x.shape[0]))
+        inc = sp.csr_matrix((np.ones(4 * nq), (q.ravel(), rows)), shape=(self.x.shape[0], nq))
+        cnt = np.asarray(inc.sum(axis=1)).ravel()
+        with np.errstate(divide="ignore"):
+            self._vertex_mean = sp.diags(np.where(cnt > 0, 1.0 / np.maximum(cnt, 1), 0.0)) @ inc
+        self.rho_quad = self._quad_mean @ self.rho
+
+    @classmethod
+    def from_session(cls, session, results: str = "results", geometry: SessionGeometry | None = None,
+                     **kw) -> Relighter:
+        """A relighter for a session folder and its maps in ``results``.
+
+        Raises
+        ------
+        InvalidInput when the folder holds no maps (names the folder).
+        """
+        maps = session.maps(results)
+        if not maps.exists() or maps.albedo is None:
+            raise InvalidInput(f"{maps.folder}: no albedo.exr (no {results!r} maps: run the estimation first, "
+                               f"or pass --results with one of {session.result_folders() or 'none'})")
+        geometry = geometry or session_geometry(session)
+        return cls(geometry, maps.albedo, maps.specular, maps.roughness, session.rig.light_intensity, **kw)
+
+    def _vertex_normals(self, est: np.ndarray) -> np.ndarray:
+        """Estimated normals; where missing, the mean of the vertex's triangle normals."""
+        n = np.asarray(est, dtype=np.float64).copy()
+        bad = ~np.isfinite(n).all(axis=1)
+        if np.any(bad):
+            from core.scene import face_normals
+            fn, area = face_normals(self.mesh.vertices, self.mesh.faces)
+            fn = np.nan_to_num(fn) * np.nan_to_num(area)[:, None]
+            acc = np.zeros_like(n)
+            for k in range(3):
+                np.add.at(acc, self.mesh.faces[:, k], fn)
+            acc, norm = _unit(acc)
+            n[bad] = np.where((norm[bad] > 0)[:, None], acc[bad], 0.0)
+        return n
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.x.shape[0])
+
+    # ---------------------------------------------------------------- light
+    def light_vectors(self, light_mm: np.ndarray, points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Unit L (n, 3) and distance d (n,) mm from ``points`` (default the vertices) to the light.
+
+        ``light_mm`` is (3,) or one position per point (n, 3).
+        """
+        x = self.x if points is None else points
+        return _unit(np.asarray(light_mm, dtype=np.float64) - x)
+
+    def visible(self, light_mm: np.ndarray, points: np.ndarray | None = None,
+                normals: np.ndarray | None = None) -> np.ndarray:
+        """(n,) bool: the light is in front (``N.L > 0``) and the segment to it is not blocked."""
+        x = self.x if points is None else points
+        n = self.n if normals is None else normals
+        lv, d = self.light_vectors(light_mm, x)
+        front = dot(n, lv) > 0
+        idx = np.nonzero(front)[0]
+        out = np.zeros(x.shape[0], bool)
+        if idx.size:
+            org = x[idx] + self.lift * n[idx]
+            seg, dist = _unit((np.broadcast_to(light_mm, x.shape)[idx]) - org)
+            out[idx] = ~self.mesh.scene().occluded(org, seg, dist)
+        return out
+
+    def irradiance(self, light_mm: np.ndarray, visible: np.ndarray | None = None) -> np.ndarray:
+        """(V,) direct irradiance ``I cos(theta_i) / d^2`` at the vertices, 0 where shadowed or behind."""
+        lv, d = self.light_vectors(light_mm)
+        cos = np.maximum(dot(self.n, lv), 0.0)
+        vis = self.visible(light_mm) if visible is None else visible
+        return np.where(vis, self.intensity * cos / np.square(d), 0.0)
+
+    def indirect(self, irradiance: np.ndarray, *, tol: float = 1e-4) -> np.ndarray:
+        """Irradiance arriving by diffuse interreflection, at the vertices.
+
+        Parameters
+        ----------
+        irradiance : (V,) or (V, A) direct irradiance H at the vertices, for
+            A independent light positions.
+
+        Returns
+        -------
+        (V, 3) or (V, A, 3) float64 G (contract irradiance units): the
+        vertex's reflected interreflected light is ``rho / pi * G``.
+        """
+        h = np.asarray(irradiance, dtype=np.float64)
+        single = h.ndim == 1
+        hv = h[:, None] if single else h
+        F = self.geometry.form_factors()
+        hq = self._quad_mean @ hv                                   # (Q, A)
+        e = np.repeat(hq[:, :, None], 3, axis=2)                    # (Q, A, 3)
+        if F.nnz == 0:
+            g_q = np.zeros_like(e)
+        else:
+            b = radiosity.solve(F, self.rho_quad, irradiance=e, tol=tol, max_iter=500)
+            g_q = (F @ b.reshape(b.shape[0], -1)).reshape(b.shape)
+        g = (self._vertex_mean @ g_q.reshape(g_q.shape[0], -1)).reshape(self.n_vertices, -1, 3)
+        return g[:, 0] if single else g
+
+    def shade(self, light_mm: np.ndarray, eye_mm: np.ndarray, *, shadows: bool = True,
+              interreflection: bool = True, visible: np.ndarray | None = None,
+              indirect: np.ndarray | None = None) -> np.ndarray:
+        """Per-vertex pixel values under a point light, seen from ``eye_mm``.
+
+        Parameters
+        ----------
+        light_mm : (3,) or (V, 3) light position(s), mm, world frame.
+        eye_mm : (3,) or (V, 3) viewpoint(s), mm.
+        shadows : cast shadows (keyword only).
+        interreflection : add the interreflected light.
+        visible : precomputed :meth:`visible` for this light (kept across
+            frames of an interactive view), else computed now.
+        indirect : precomputed :meth:`indirect` ``G`` (V, 3), else solved now.
+
+        Returns
+        -------
+        (V, 3) float64 linear values (contract units); 0 where the vertex
+        faces away from the eye.
+        """
+        lv, d = self.light_vectors(light_mm)
+        vv, _ = _unit(np.asarray(eye_mm, dtype=np.float64) - self.x)
+        out = direct_radiance(self.n, vv, lv, d, self.rho, self.ks, self.sigma, self.intensity)
+        if shadows:
+            vis = self.visible(light_mm) if visible is None else visible
+            out *= vis[:, None]
+        if interreflection:
+            if indirect is None:
+                indirect = self.indirect(self.irradiance(light_mm, None if shadows else dot(self.n, lv) > 0))
+            facing = dot(self.n, vv) > 0
+            out += np.where(facing[:, None], self.rho / np.pi * indirect, 0.0)
+        return out
+

@@ -1,0 +1,100 @@
+"""Results folders: one estimation's maps, written as a whole and put in place atomically.
+
+Everything goes into a hidden sibling folder (``.tmp-NAME-*``) that is renamed
+into place at the end, so an error or Ctrl-C never leaves partial files and an
+older folder of the same name is replaced only by a complete one.
+Layout: ``docs/session_format.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core.errors import InvalidInput
+from core.session import images
+from core.session.folder import RGB
+
+#: folder names a results folder may not take
+RESERVED = {"textures", "ground_truth", "cache", "selection"}
+PREVIEWS = ("albedo.png", "specular.png", "roughness.png", "status.png")
+#: preview colours of the specular status codes 0-4 (RGB, 8 bit)
+STATUS_COLOURS = np.array([[0, 0, 0], [40, 200, 60], [240, 200, 40], [240, 120, 30], [200, 30, 30]], np.uint8)
+
+
+def check_results_name(name: str) -> str:
+    """A results folder name: one plain path component, not a reserved folder."""
+    if (not name or name in (".", "..") or "/" in name or "\\" in name or name.startswith(".")
+            or name in RESERVED):
+        raise InvalidInput(f"results folder name {name!r} is not allowed: give one plain folder name "
+                           f"(not starting with '.', not one of {', '.join(sorted(RESERVED))})")
+    return name
+
+
+def check_results_target(root: Path, name: str) -> Path:
+    """The results folder ``root / name``, checked before any work: a valid name, no file in the way."""
+    target = root / check_results_name(name)
+    if target.exists() and not target.is_dir():
+        raise InvalidInput(f"{target}: cannot write the results folder: a file of that name is in the way "
+                           f"(move it, or pick another name with --results)")
+    return target
+
+
+def make_temp(root: Path, name: str) -> Path:
+    """The hidden sibling folder results are written into (checks the session is writable)."""
+    try:
+        return Path(tempfile.mkdtemp(prefix=f".tmp-{name}-", dir=root))
+    except OSError as e:
+        raise InvalidInput(f"{root}: cannot write the results folder here ({e.strerror or e})") from None
+
+
+def publish(tmp: Path, final: Path) -> Path:
+    """Rename ``tmp`` to ``final``, replacing an older results folder."""
+    old = None
+    try:
+        if final.exists():
+            old = final.with_name(f".old-{final.name}-{os.getpid()}")
+            os.replace(final, old)
+        os.replace(tmp, final)
+    except OSError as e:
+        if old is not None and not final.exists():
+            os.replace(old, final)
+        raise InvalidInput(f"{final}: cannot put the results in place ({e.strerror or e})") from None
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def preview(img: np.ndarray, valid: np.ndarray, scale: float) -> np.ndarray:
+    """8-bit preview (gamma 1/2.2) of a linear map divided by ``scale``; black off the surface."""
+    a = np.nan_to_num(np.asarray(img, np.float64) / scale)
+    a = np.clip(a, 0.0, 1.0) ** (1 / 2.2)
+    out = np.round(255 * a).astype(np.uint8)
+    out[~valid] = 0
+    return out
+
+
+def write_results(folder: Path, albedo: np.ndarray, ks: np.ndarray, sigma: np.ndarray, status: np.ndarray,
+               summary: dict[str, Any], valid: np.ndarray) -> None:
+    """Write the maps, ``estimation.json`` and previews into the (new, empty) ``folder``.
+
+    albedo, ks : (H, W, 3); sigma : (H, W) radians; status : (H, W) codes 0-4; valid : (H, W) bool.
+    """
+    images.write_exr(folder / "albedo.exr", albedo, RGB)
+    images.write_exr(folder / "specular.exr", ks, RGB)
+    images.write_exr(folder / "roughness.exr", sigma, ("Y",))
+    images.write_png(folder / "specular_status.png", status.astype(np.uint8))
+    (folder / "estimation.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    prev = folder / "preview"
+    prev.mkdir()
+    images.write_png(prev / "albedo.png", preview(albedo, valid, 1.0))
+    ks_scale = float(np.nanpercentile(ks, 99)) if np.isfinite(ks).any() else 1.0
+    images.write_png(prev / "specular.png", preview(ks, valid, ks_scale if ks_scale > 0 else 1.0))
+    images.write_png(prev / "roughness.png", preview(sigma, valid, 0.5))
+    images.write_png(prev / "status.png", STATUS_COLOURS[np.clip(status, 0, 4)])

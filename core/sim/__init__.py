@@ -1,0 +1,11 @@
+"""The simulated scanner: sample objects, the physically based simulator, simulated session folders.
+
+``docs/simulator.md`` describes the physics and the catalogue.
+"""
+
+from core.sim.objects import OBJECTS, SampleObject, load_object
+from core.sim.simsession import make_simulator, simulate_session, simulate_session_job
+from core.sim.simulator import SimOptions, Simulator, parse_lights
+
+__all__ = ["OBJECTS", "SampleObject", "SimOptions", "Simulator", "load_object", "make_simulator", "parse_lights",
+           "simulate_session", "simulate_session_job"]
