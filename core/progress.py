@@ -38,6 +38,31 @@ class Progress:
 Job = Generator[Progress, None, T]
 
 
+def relay(job: Generator[Any, None, T], each: Callable[[Any], Any] | None = None) -> Generator[Any, None, T]:
+    """Drive ``job`` from inside another job: yield ``each(item)`` for every item (nothing where it is None).
+
+    Like ``yield from job`` with a filter or a translation of the items
+    (another stage name, only the :class:`Progress` items); returns the job's
+    result, and closing this generator closes ``job``.
+    """
+    try:
+        while True:
+            try:
+                item = next(job)
+            except StopIteration as stop:
+                return stop.value
+            out = item if each is None else each(item)
+            if out is not None:
+                yield out
+    finally:
+        job.close()
+
+
+def only_progress(item: Any) -> Progress | None:
+    """``each`` for :func:`relay`: pass the :class:`Progress` items, drop the rest."""
+    return item if isinstance(item, Progress) else None
+
+
 def run(job: Generator[Any, None, T], on_progress: Callable[[Progress], None] | None = None,
         should_stop: Callable[[], bool] | None = None) -> T:
     """Drive a job generator; return its result.

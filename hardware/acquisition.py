@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from core.errors import InvalidInput
-from core.progress import Progress
+from core.progress import Progress, only_progress, relay
 from core.session import MANIFEST, Rig, Session
 from hardware.protocols import LightMover, Scanner
 from hardware.status import Status
@@ -144,15 +144,7 @@ def _choose(session: Session, lights: str | Sequence[int]) -> Generator[Progress
         return [int(x) for x in previous["lights"]]
     from core.selection import select_session
 
-    job = select_session(session)
-    while True:
-        try:
-            p = next(job)
-        except StopIteration as stop:
-            result = stop.value
-            break
-        if isinstance(p, Progress):
-            yield p
+    result = yield from relay(select_session(session), only_progress)
     session.write_selection(result.to_json())
     result.mesh.close()
     return list(result.selection.lights)

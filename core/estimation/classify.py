@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.progress import Progress
+from core.progress import Progress, relay
 from core.scene import SessionGeometry
 from core.selection import TH1_DEG, TH2_DEG, predict
 from core.session import Rig
@@ -101,15 +101,8 @@ def classify(geom: SessionGeometry, lights: Sequence[int], textures: Sequence[np
     for light in lights:
         rig.check_light(light)
     sub = Rig(rig.column_angles_deg, rig.camera_head, rig.lights_head[lights], rig.light_intensity)
-    meas = None
-    job = predict(geom.points, geom.normals, sub, geom.mesh, th1_deg, th2_deg)
-    while True:
-        try:
-            p = next(job)
-        except StopIteration as stop:
-            meas = stop.value
-            break
-        yield Progress("classification", p.done, p.total)
+    meas = yield from relay(predict(geom.points, geom.normals, sub, geom.mesh, th1_deg, th2_deg),
+                            lambda p: Progress("classification", p.done, p.total))
     tex = np.stack([np.asarray(t, dtype=np.float32) for t in textures]) if lights else \
         np.zeros((0,) + geom.shape + (3,), np.float32)
     with np.errstate(invalid="ignore"):

@@ -18,13 +18,13 @@ see ``docs/formfactors.md``.
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import scipy.sparse as sp
 
 from core.errors import InvalidInput
+from core.parallel import thread_count
 from core.progress import Job, Progress, run
 from core.scene.raycast import RayScene, face_normals
 
@@ -39,10 +39,6 @@ _GOLDEN = (5**0.5 - 1) / 2
 
 #: rays per batch handed to embree by one worker (below RayScene's own split)
 _BATCH_RAYS = 32768
-
-
-def _workers() -> int:
-    return max(1, min(8, os.cpu_count() or 1))
 
 
 def stratified_unit_square(n_rays: int, n_points: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -293,8 +289,8 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
     stage = "form factors"
     yield Progress(stage, 0, todo.shape[0])
     done = 0
-    window = 4 * _workers()
-    with ThreadPoolExecutor(_workers()) as pool:
+    window = 4 * thread_count()
+    with ThreadPoolExecutor(thread_count()) as pool:
         for s in range(0, len(batches), window):
             futures = [pool.submit(_batch, scene, sampler, b, rays_per_patch, n_patches, front_only, g)
                        for b, g in zip(batches[s:s + window], seeds[s:s + window], strict=True)]

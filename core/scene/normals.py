@@ -20,11 +20,12 @@ that lies on one side (the one that fits best, if clearly better).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+
+from core.parallel import thread_count
 
 #: systems with a larger condition number fall back to a plane fit, then to invalid
 _MAX_COND = 1e8
@@ -157,7 +158,7 @@ def _in_threads(fit: Callable[[np.ndarray], np.ndarray], pts: np.ndarray, halo: 
     ``halo`` rows, so the bands give the whole image's result.
     """
     h = pts.shape[0]
-    cores = os.cpu_count() or 1
+    cores = thread_count()
     n = max(1, min_bands, min(cores, h // _MIN_ROWS_PER_THREAD))
     if n == 1:
         return fit(pts)

@@ -19,7 +19,6 @@ sweep that changed B by ``delta`` the remaining error is at most
 from __future__ import annotations
 
 import itertools
-import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -27,6 +26,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve_triangular
 
 from core.errors import InvalidInput, ReflectScanError
+from core.parallel import thread_count
 
 
 class NotConverged(ReflectScanError):
@@ -61,10 +61,6 @@ class _Product:
         for f in [self.pool.submit(work, i) for i in range(len(self.blocks))]:
             f.result()
         return out
-
-
-def _workers() -> int:
-    return max(1, min(8, os.cpu_count() or 1))
 
 
 def _as_columns(x: np.ndarray, n: int, name: str) -> tuple[np.ndarray, tuple[int, ...]]:
@@ -154,15 +150,15 @@ def solve(F, reflectance: np.ndarray, emission: np.ndarray | None = None, *,
     if method not in ("jacobi", "gauss-seidel"):
         raise InvalidInput(f"unknown radiosity method {method!r}: use 'jacobi' or 'gauss-seidel'")
     bound = q / (1.0 - q) if q < 1.0 else np.inf
-    with ThreadPoolExecutor(_workers()) as pool:
+    with ThreadPoolExecutor(thread_count()) as pool:
         if method == "jacobi":
-            P = _Product(F, pool, _workers())
+            P = _Product(F, pool, thread_count())
 
             def sweep(B: np.ndarray) -> np.ndarray:
                 return E + rho * (P @ B)
         else:
             lower = sp.tril(F, k=-1, format="csr")
-            U = _Product(sp.triu(F, k=0, format="csr"), pool, _workers())
+            U = _Product(sp.triu(F, k=0, format="csr"), pool, thread_count())
 
             def sweep(B: np.ndarray) -> np.ndarray:
                 # (I - rho L) B_new = E + rho U B_old
@@ -211,8 +207,8 @@ def gather_irradiance(F, B: np.ndarray) -> np.ndarray:
     X = b.reshape(b.shape[0], int(np.prod(b.shape[1:], dtype=np.int64)))
     if F.nnz * X.shape[1] < _PARALLEL_MIN_FLOPS:
         return np.asarray(F @ X).reshape(b.shape)
-    with ThreadPoolExecutor(_workers()) as pool:
-        return (_Product(F, pool, _workers()) @ X).reshape(b.shape)
+    with ThreadPoolExecutor(thread_count()) as pool:
+        return (_Product(F, pool, thread_count()) @ X).reshape(b.shape)
 
 
 def total_power(areas: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -7,7 +7,6 @@ threads (embree releases the GIL).
 
 from __future__ import annotations
 
-import os
 import threading
 from dataclasses import dataclass
 
@@ -15,12 +14,10 @@ import numpy as np
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
+from core.parallel import thread_count
+
 #: batches below this size run on the calling thread
 _PARALLEL_MIN = 65536
-
-
-def _threads() -> int:
-    return max(1, min(8, os.cpu_count() or 1))
 
 
 @dataclass
@@ -87,7 +84,7 @@ class RayScene:
 
     def _map(self, fn, n: int, *arrays):
         """Run ``fn`` on slices of ``arrays``, split over short-lived threads when large."""
-        k = _threads()
+        k = thread_count()
         if n < _PARALLEL_MIN or k == 1:
             return [fn(*arrays)]
         bounds = np.linspace(0, n, k + 1).astype(int)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.errors import InvalidInput
-from core.progress import Progress
+from core.progress import Progress, run
 from core.scene import RangeMesh, dot, specular_angle
 from core.session import Rig
 
@@ -188,9 +188,4 @@ def predict_lights(points: np.ndarray, normals: np.ndarray, rig: Rig, mesh: Rang
     for light in lights:
         rig.check_light(light)
     sub = Rig(rig.column_angles_deg, rig.camera_head, rig.lights_head[list(lights)], rig.light_intensity)
-    job = predict(points, normals, sub, mesh, th1_deg, th2_deg, **kw)
-    while True:
-        try:
-            next(job)
-        except StopIteration as stop:
-            return stop.value
+    return run(predict(points, normals, sub, mesh, th1_deg, th2_deg, **kw))

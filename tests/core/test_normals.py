@@ -197,7 +197,7 @@ def test_row_bands_in_threads_equal_one_band(rig, monkeypatch):
     import core.scene.normals as normals
     sim = Simulator(load_object("duck-lying"), rig, H, SimOptions(range_noise=0.2))
     pts = sim.range_image()                                  # range jumps, holes and noise
-    monkeypatch.setattr(normals.os, "cpu_count", lambda: 4)
+    monkeypatch.setattr(normals, "thread_count", lambda: 4)
     monkeypatch.setattr(normals, "_MIN_ROWS_PER_THREAD", 10**6)
     one = quadratic_normals(pts, rig.camera_world(), 7)
     monkeypatch.setattr(normals, "_MIN_ROWS_PER_THREAD", 8)   # four bands of 16 rows
