@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 
 from core.estimation import COMBINES, METHODS, estimate_job
-from core.progress import run as run_job
 from core.selection import TH1_DEG, TH2_DEG
 from core.session import Session
-from reflectscan.progress import StderrProgress
+from reflectscan.progress import run_with_progress
 
 NAME = "estimate"
 HELP = "estimate diffuse albedo (with interreflections), specular reflectance and roughness"
@@ -36,9 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
-    result = run_job(estimate_job(session, args.method, args.results, th1_deg=args.th1, th2_deg=args.th2,
+    result = run_with_progress(estimate_job(session, args.method, args.results, th1_deg=args.th1, th2_deg=args.th2,
                                   combine=args.combine, fit_below_deg=args.fit_below,
-                                  normal_window=args.normal_window), StderrProgress())
+                                  normal_window=args.normal_window))
     s = result.summary
     cov = s["coverage"]
     print(f"method {s['method']}, {len(s['lights'])} light(s): {s['lights']}")

@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 
 from core.errors import InvalidInput
-from core.progress import run as run_job
 from core.relight import DEFAULT_ANGLE_SAMPLES, Relighter, session_residuals, write_residuals
 from core.session import Session
-from reflectscan.progress import StderrProgress
+from reflectscan.progress import run_with_progress
 
 NAME = "residuals"
 HELP = "re-render every captured texture from the maps; write residual maps and print RMSE per light"
@@ -30,8 +29,8 @@ def run(args: argparse.Namespace) -> int:
     if not session.lights:
         raise InvalidInput(f"{session.root}: no captured texture to compare with")
     rl = Relighter.from_session(session, args.results)
-    res = run_job(session_residuals(session, args.results, relighter=rl, interreflection=not args.no_interreflection,
-                                    angle_samples=args.angle_samples), StderrProgress())
+    res = run_with_progress(session_residuals(session, args.results, relighter=rl, interreflection=not args.no_interreflection,
+                                    angle_samples=args.angle_samples))
     print(f"{'light':>5}  {'rmse':>10}  {'relative':>8}  {'pixels':>7}  {'interior':>8}  {'pixels':>7}")
     for x in res.lights:
         print(f"{x.light:>5}  {x.rmse:>10.4g}  {100 * x.relative:>7.2f}%  {x.pixels:>7}  "

@@ -14,10 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from core.errors import InvalidInput
-from core.progress import run as run_job
 from core.session import MANIFEST, Rig
 from reflectscan.commands.emulate import parse_size
-from reflectscan.progress import StderrProgress
+from reflectscan.progress import run_with_progress
 
 NAME = "scan"
 HELP = "acquire a session: range revolution, light selection, one texture revolution per light"
@@ -78,8 +77,8 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         scanner, mover, rig, obj = _open_devices(args, stack)
         try:
-            session = run_job(acquire(out, scanner, mover, rig, lights=args.lights, resume=args.resume,
-                                      object_info=obj), StderrProgress())
+            session = run_with_progress(acquire(out, scanner, mover, rig, lights=args.lights, resume=args.resume,
+                                      object_info=obj))
         except BaseException as e:
             if (out / MANIFEST).is_file():
                 print(f"reflectscan scan: completed revolutions are kept in {out}; "

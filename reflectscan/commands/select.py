@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from core.progress import run as run_job
 from core.selection import (
     NORMAL_WINDOW,
     TH1_DEG,
@@ -19,7 +18,7 @@ from core.selection import (
     select_session,
 )
 from core.session import Session
-from reflectscan.progress import StderrProgress
+from reflectscan.progress import run_with_progress
 
 NAME = "select"
 HELP = "predict what every candidate light shows and select a few that cover the object"
@@ -81,8 +80,8 @@ def run(args: argparse.Namespace) -> int:
     check_thresholds(args.th1, args.th2, args.tr, args.tr_diffuse)
     check_normal_window(args.normal_window)
     session = Session.open(args.session)
-    result = run_job(select_session(session, args.th1, args.th2, args.tr, tr_diffuse=args.tr_diffuse,
-                                    normal_window=args.normal_window, prune=args.prune), StderrProgress())
+    result = run_with_progress(select_session(session, args.th1, args.th2, args.tr, tr_diffuse=args.tr_diffuse,
+                                    normal_window=args.normal_window, prune=args.prune))
     sel = result.selection
     print(f"{'step':>4}  {'light':>5}  {'purpose':<8}  {'gain':>7}  {'diffuse':>8}  {'specular':>8}")
     for s in sel.steps:

@@ -10,11 +10,10 @@ import time
 from pathlib import Path
 
 from core.errors import InvalidInput
-from core.progress import run as run_job
 from core.session import MANIFEST
 from core.sim import SimOptions, make_simulator, parse_lights, simulate_session_job
 from reflectscan import options
-from reflectscan.progress import StderrProgress
+from reflectscan.progress import run_with_progress
 
 NAME = "simulate"
 HELP = "simulate a scan of a sample object (or a mesh file) and write a session folder"
@@ -80,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     lights = parse_lights(args.lights, sim.rig.n_lights)
     clear_previous(Path(args.out), args.replace)
     t0 = time.monotonic()
-    session = run_job(simulate_session_job(args.out, sim, lights), StderrProgress())
+    session = run_with_progress(simulate_session_job(args.out, sim, lights))
     print(f"wrote {session.root} ({size[0]}x{size[1]}, {len(lights)} textures, "
           f"{session.valid.mean() * 100:.1f} % valid) in {time.monotonic() - t0:.1f} s", file=sys.stderr)
     return 0
