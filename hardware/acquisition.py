@@ -88,7 +88,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
     session = _open_for_resume(out) if resume else None
     if session is not None and (session.width, session.height) != (info.width, info.height):
         raise InvalidInput(f"{out}: session is {session.width} x {session.height} but the scanner delivers "
-                           f"{info.width} x {info.height}; use another --out folder")
+                           f"{info.width} x {info.height}; use another session folder")
     running: list[Status] = []
     light_on = False
     try:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 from core.errors import InvalidInput
 
 
@@ -16,3 +18,13 @@ def parse_size(text: str, *, minimum: tuple[int, int] = (8, 4), maximum: int = 8
         raise InvalidInput(f"{option} {text}: width must be in {minimum[0]}..{maximum} "
                            f"and height in {minimum[1]}..{maximum}")
     return w, h
+
+
+def normal_window_arg(text: str) -> int | str:
+    """``--normal-window``: ``auto`` or an integer (checked later, with a clear error)."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an odd number of pixels or auto, got {text!r}") from None

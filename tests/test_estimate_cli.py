@@ -84,3 +84,19 @@ def test_results_name_refused(session, tmp_path, capsys):
     d = _copy(session, tmp_path)
     rc, err = _rc(capsys, ["estimate", str(d), "--results", "../elsewhere"])
     assert rc == 2 and "not allowed" in err
+
+
+def test_normal_window_takes_auto_or_an_odd_width_as_in_select(session, tmp_path, capsys):
+    d = _copy(session, tmp_path)
+    assert main(["estimate", str(d), "--method", "conventional", "--normal-window", "auto"]) == 0
+    summary = json.loads((d / "results" / "estimation.json").read_text())
+    assert summary["normal_window"] == 5          # a clean scan: METHOD.md's window, as select picks it
+    assert main(["estimate", str(d), "--method", "conventional", "--normal-window", "7", "--results", "w7"]) == 0
+    assert json.loads((d / "w7" / "estimation.json").read_text())["normal_window"] == 7
+    capsys.readouterr()
+    assert main(["estimate", str(d), "--normal-window", "4", "--results", "w4"]) == 2
+    assert "normal window" in capsys.readouterr().err
+    assert not (d / "w4").exists()
+    with pytest.raises(SystemExit) as e:
+        main(["estimate", str(d), "--normal-window", "wide"])
+    assert e.value.code == 2

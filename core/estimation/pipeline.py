@@ -33,9 +33,9 @@ from core.estimation.interpolation import fill_specular
 from core.estimation.prediction import specular_prediction, specular_residuals
 from core.estimation.specular import fit_specular
 from core.progress import Progress
-from core.scene import SessionGeometry
+from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_normal_window
-from core.session import Session, check_results_target, make_temp, publish, write_results
+from core.session import Session, check_results_target, is_periodic, make_temp, publish, write_results
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,8 @@ class EstimateSettings:
     specular_passes : re-estimations of the albedo with the fitted lobe removed (0: the paper).
     fit_below_deg : a pixel seen strongly specular twice is fitted with all its
         observations with theta below this angle (default th1; th2 gives the paper's fit).
-    normal_window : window of the quadratic normal fit (odd pixels); default the
+    normal_window : window of the quadratic normal fit (odd pixels), or ``"auto"``
+        (chosen from the scan's range noise, as the selection does); default the
         light selection's (``selection.json``), else 5.
     """
 
@@ -64,7 +65,7 @@ class EstimateSettings:
     interpolation_window: int = 5
     specular_passes: int = 1
     fit_below_deg: float | None = None
-    normal_window: int | None = None
+    normal_window: int | str | None = None
 
     def check(self) -> None:
         """Raise InvalidInput naming the first bad setting."""
@@ -128,6 +129,16 @@ def selection_normal_window(session: Session) -> int:
     return w
 
 
+def _normal_window(session: Session, setting: int | str | None) -> int:
+    """The normal window to classify with: the setting, ``auto`` from the range noise, else the selection's."""
+    if setting is None:
+        setting = selection_normal_window(session)
+    check_normal_window(setting)
+    if setting == "auto":
+        return choose_window(session.points, wrap=is_periodic(session.rig)).w
+    return int(setting)
+
+
 class _Timer:
     def __init__(self) -> None:
         self.times: dict[str, float] = {}
@@ -165,8 +176,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     target = check_results_target(session.root, results)
     timer = _Timer()
     lights = session_lights(session)
-    normal_window = selection_normal_window(session) if cfg.normal_window is None else cfg.normal_window
-    check_normal_window(normal_window, auto=False)
+    normal_window = _normal_window(session, cfg.normal_window)
     kw = {} if cfg.rays_per_patch is None else {"rays_per_patch": cfg.rays_per_patch}
     geom = geometry or SessionGeometry(session, seed=cfg.seed, use_cache=cfg.use_cache,
                                        normal_window=normal_window, **kw)
@@ -193,8 +203,6 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         if geometry is None:
             geom.close()
     summary["timings_s"]["writing"] = round(timer.times["writing"], 4)
-    summary["specular_passes"] = int(cfg.specular_passes)
-    summary["normal_window"] = int(geom.normal_window)
     return Estimation(final, diff.albedo, spec.ks, spec.sigma, spec.status, summary, diff)
 
 
@@ -278,4 +286,6 @@ def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Cl
         out["refined_iterations"] = diff.iterations
     out["timings_s"]["total"] = round(time.perf_counter() - timer.start, 4)
     out["specular_fit_below_deg"] = float(cfg.fit_below)
+    out["specular_passes"] = int(cfg.specular_passes)
+    out["normal_window"] = int(geom.normal_window)
     return out

@@ -49,8 +49,8 @@ class ExportMaps:
         """
         maps = session.maps(results)
         if maps.albedo is None:
-            raise InvalidInput(f"{maps.folder}: no albedo.exr (run the estimation first, or pass --results "
-                               f"with one of {session.result_folders() or 'none'})")
+            raise InvalidInput(f"{maps.folder}: no albedo.exr (run the estimation first, or name another results folder: "
+                               f"one of {session.result_folders() or 'none'})")
         valid = session.valid
         k_alb = known_pixels(maps.albedo, valid)
         alb = fill_nearest(maps.albedo, k_alb, what=f"albedo map in {maps.folder}")

@@ -118,7 +118,7 @@ class Relighter:
         maps = session.maps(results)
         if not maps.exists() or maps.albedo is None:
             raise InvalidInput(f"{maps.folder}: no albedo.exr (no {results!r} maps: run the estimation first, "
-                               f"or pass --results with one of {session.result_folders() or 'none'})")
+                               f"or name another results folder: {session.result_folders() or 'none'})")
         geometry = geometry or session_geometry(session)
         return cls(geometry, maps.albedo, maps.specular, maps.roughness, session.rig.light_intensity, **kw)
 

@@ -42,7 +42,7 @@ def check_results_target(root: Path, name: str) -> Path:
     target = root / check_results_name(name)
     if target.exists() and not target.is_dir():
         raise InvalidInput(f"{target}: cannot write the results folder: a file of that name is in the way "
-                           f"(move it, or pick another name with --results)")
+                           f"(move it, or choose another results folder name)")
     return target
 
 

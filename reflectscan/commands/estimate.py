@@ -7,6 +7,7 @@ import argparse
 from core.estimation import COMBINES, METHODS, estimate_job
 from core.selection import TH1_DEG, TH2_DEG
 from core.session import Session
+from reflectscan.options import normal_window_arg
 from reflectscan.progress import run_with_progress
 
 NAME = "estimate"
@@ -28,9 +29,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fit-below", type=float, default=None, metavar="DEG",
                    help="the specular fit of a pixel seen strongly specular twice also uses its observations "
                         "with theta below DEG (default th1; th2 gives the paper's fit)")
-    p.add_argument("--normal-window", type=int, default=None, metavar="W",
-                   help="window of the quadratic normal fit, odd, pixels (default: the one the light selection "
-                        "used, else 5)")
+    p.add_argument("--normal-window", type=normal_window_arg, default=None, metavar="W|auto",
+                   help="window of the quadratic normal fit, odd, pixels, or auto (chosen from the scan's range "
+                        "noise, as select does); default: the one the light selection used, else 5")
 
 
 def run(args: argparse.Namespace) -> int:

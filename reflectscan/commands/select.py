@@ -18,6 +18,7 @@ from core.selection import (
     select_session,
 )
 from core.session import Session
+from reflectscan.options import normal_window_arg
 from reflectscan.progress import run_with_progress
 
 NAME = "select"
@@ -26,16 +27,6 @@ ORDER = 40
 
 PICTURES = ("diffuse_coverage.png", "specular_coverage.png", "diffuse_coverage_all.png",
             "specular_coverage_all.png", "diffuse_curve.png", "specular_curve.png")
-
-
-def window_arg(text: str) -> int | str:
-    """``auto`` or an integer (checked later, with a clear error)."""
-    if text.strip().lower() == "auto":
-        return "auto"
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an odd number of pixels or auto, got {text!r}") from None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -49,7 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tr-diffuse", type=float, default=TR_DIFFUSE, metavar="R",
                    help=f"the same for the diffuse ratio (default {TR_DIFFUSE:g}: every pixel any candidate "
                         "sees diffuse-only, since the others get no albedo)")
-    p.add_argument("--normal-window", type=window_arg, default=NORMAL_WINDOW, metavar="W|auto",
+    p.add_argument("--normal-window", type=normal_window_arg, default=NORMAL_WINDOW, metavar="W|auto",
                    help="window of the quadratic normal fit, odd, pixels (default auto: 5 unless the scan's range "
                         "noise scatters the normals by more than 0.5 deg, then larger); the estimation uses the same")
     p.add_argument("--no-prune", dest="prune", action="store_false",
