@@ -162,3 +162,20 @@ def test_make_run_script_exits_0_without_a_display(tmp_path):
             assert s.maps("results").exists()
     else:
         assert "'simulate' command is not built yet" in r.stderr
+
+
+def test_every_command_reports_what_it_wrote_on_stdout_and_progress_on_stderr(tmp_path, capsys):
+    """One stream rule: results and 'wrote ...' lines on stdout; progress and errors on stderr."""
+    from reflectscan.cli import main as cli
+
+    s = tmp_path / "s"
+    steps = [["simulate", "sphere", "--out", str(s), "--size", "32x16", "--lights", "26,29,33"],
+             ["estimate", str(s), "--method", "conventional"],
+             ["render", str(s), "--light", "0,0,200", "--out", str(tmp_path / "r.png"), "--size", "32x32"],
+             ["export", str(s), "--format", "ply", "--out", str(tmp_path / "m.ply")],
+             ["select", str(s)]]
+    for argv in steps:
+        assert cli(argv) == 0, argv
+        out, err = capsys.readouterr()
+        assert "wrote " in out, (argv, out, err)
+        assert "wrote " not in err, (argv, err)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -69,5 +68,5 @@ def run(args: argparse.Namespace) -> int:
     except OSError as e:
         raise InvalidInput(f"{out}: cannot write the image ({e})") from None
     print(f"wrote {out} ({size[0]}x{size[1]}, view {args.view}, light at {light_world.round(1).tolist()} mm world, "
-          f"{img.mask.mean() * 100:.1f} % object)", file=sys.stderr)
+          f"{img.mask.mean() * 100:.1f} % object)")
     return 0

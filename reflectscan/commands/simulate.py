@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import sys
 import time
 from pathlib import Path
 
@@ -81,5 +80,5 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     session = run_with_progress(simulate_session_job(args.out, sim, lights))
     print(f"wrote {session.root} ({size[0]}x{size[1]}, {len(lights)} textures, "
-          f"{session.valid.mean() * 100:.1f} % valid) in {time.monotonic() - t0:.1f} s", file=sys.stderr)
+          f"{session.valid.mean() * 100:.1f} % valid) in {time.monotonic() - t0:.1f} s")
     return 0
