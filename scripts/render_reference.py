@@ -1,0 +1,181 @@
+"""Render reference scan sessions with Mitsuba 3 (an independent path tracer).
+
+Usage (after ``bash scripts/mitsuba_setup.sh``)::
+
+    nice -n 10 .venv/bin/python scripts/render_reference.py [NAME ...] [--size 256x96] [--spp 2048]
+        [--out tests/data/reference] [--seed 0] [--extra-lights 27,32]
+
+Each NAME (default: all of ``scripts/reference/objects.py``'s catalogue) becomes
+a complete session folder ``OUT/NAME`` in the contract (docs/session_format.md):
+``session.json``, ``range.exr`` (float32), ``textures/light_NN.exr`` (half),
+``ground_truth/`` (albedo, specular, roughness in half; normals float32), ``selection.json``
+(our ``select`` run on the rendered range scan; its lights are the ones rendered,
+plus ``--extra-lights``), ``reference.json`` (object, parameters, renderer,
+versions, spp, seed, noise, timings) and ``object.obj`` (the mesh, not recentred).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import OpenImageIO as oiio  # noqa: E402
+
+from core import imageio  # noqa: E402
+from core.progress import run as run_job  # noqa: E402
+from core.rig import Rig  # noqa: E402
+from core.selection import select_session  # noqa: E402
+from core.session import RGB, Session, texture_name  # noqa: E402
+from reference import objects  # noqa: E402
+
+RIG = "cyberware3030"
+
+
+def write_half_exr(path: Path, image: np.ndarray, channels: tuple[str, ...]) -> None:
+    """Half-float OpenEXR, ZIP-compressed, written to a temporary name then renamed.
+
+    Parameters
+    ----------
+    image : (H, W, C) or (H, W) float.
+    """
+    img = np.asarray(image, np.float32)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    h, w, c = img.shape
+    spec = oiio.ImageSpec(w, h, c, oiio.HALF)
+    spec.channelnames = tuple(channels)
+    spec.attribute("compression", "zip")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".tmp-{path.name}")
+    out = oiio.ImageOutput.create(str(tmp))
+    if out is None or not out.open(str(tmp), spec) or not out.write_image(np.ascontiguousarray(img)):
+        raise OSError(f"{path}: cannot write ({oiio.geterror()})")
+    out.close()
+    tmp.replace(path)
+
+
+def write_ground_truth(session: Session, obj, scan: dict) -> None:
+    """ground_truth/albedo.exr, specular.exr, roughness.exr (as our simulator) and normals.exr."""
+    valid = scan["valid"]
+    h, w = valid.shape
+    rho, ks, sig = np.full((h, w, 3), np.nan), np.full((h, w, 3), np.nan), np.full((h, w), np.nan)
+    rho[valid], ks[valid], sig[valid] = obj.material(scan["points"][valid])
+    gt = session.root / "ground_truth"
+    write_half_exr(gt / "albedo.exr", rho, RGB)
+    write_half_exr(gt / "specular.exr", ks, RGB)
+    write_half_exr(gt / "roughness.exr", sig, ("Y",))
+    # normals in float32: half (5e-4) would move a sigma = 0.1 highlight by ~0.5 %
+    imageio.write_exr(gt / "normals.exr", scan["normals"], ("X", "Y", "Z"))
+
+
+def choose_lights(session: Session, extra: list[int]) -> tuple[list[int], dict]:
+    """Our own ``select`` on the rendered range scan; returns the lights to render and the selection."""
+    result = run_job(select_session(session))
+    sel = result.to_json()
+    result.mesh.close()
+    lights = sorted(set(sel["lights"]) | set(extra))
+    return lights, sel
+
+
+def add_texture(session: Session, light: int, image: np.ndarray) -> None:
+    rel = texture_name(light)
+    write_half_exr(session.root / rel, image, RGB)
+    entries = [e for e in session.manifest["textures"] if int(e["light"]) != light]
+    entries.append({"light": int(light), "file": rel})
+    session.manifest["textures"] = sorted(entries, key=lambda e: e["light"])
+    session.save_manifest()
+
+
+def render_object(name: str, out: Path, size: tuple[int, int], spp: int, seed: int, extra: list[int]) -> dict:
+    """Render one reference session into ``out / name``; returns its reference.json content."""
+    from reference import mitsuba_render as mr
+    t0 = time.time()
+    obj = objects.catalogue()[name]()
+    width, height = size
+    rig = Rig.load(RIG, width=width)
+    folder = out / name
+    if folder.exists():
+        shutil.rmtree(folder)
+    scene = mr.build_scene(obj, rig.light_intensity)
+    scan = mr.range_scan(scene, rig, height)
+    session = Session.create(folder, rig, width, height,
+                             {"name": name, "source": "mitsuba reference renderer (scripts/render_reference.py)"},
+                             reference="reference.json")
+    points = scan["points"].astype(np.float32)
+    session.write_range(points)                       # float32: range needs sub-0.1 mm precision
+    write_ground_truth(session, obj, scan)
+    v, f = obj.merged()
+    objects.write_obj(folder / "object.obj", v, f)
+    lights, sel = choose_lights(session, extra)
+    t_setup = time.time() - t0
+    times, noise = {}, {}
+    for light in lights:
+        t = time.time()
+        img, err = mr.render_texture(scene, rig, light, scan, spp, seed)
+        add_texture(session, light, img)
+        times[light] = round(time.time() - t, 1)
+        lit = scan["valid"] & (img[..., 1] > 1e-3)
+        noise[light] = float(np.median(err[lit][:, 1] / img[lit][:, 1])) if lit.any() else None
+        print(f"{name}: light {light:02d} in {times[light]:.1f} s, median relative noise "
+              f"{100 * (noise[light] or 0):.2f} %", flush=True)
+    session.write_selection({**sel, "rendered_lights": lights})
+    ref = {"object": {"name": name, **obj.description,
+                      "bbox_centre_mm": [float(x) for x in (v.min(0) + v.max(0)) / 2],
+                      "mesh_file": "object.obj", "mesh_triangles": int(len(f))},
+           "renderer": {**mr.versions(), "spp": spp, "seed": seed,
+                        "camera_rays": "range_rows_mm fan of every column, one fixed ray per pixel (no jitter)",
+                        "light": "point emitter, radiant intensity = rig light_intensity, moved per column"},
+           "size": [width, height], "rig": RIG, "lights": lights, "selected_lights": sel["lights"],
+           "extra_lights": sorted(set(extra) - set(sel["lights"])),
+           "noise": {"definition": "median over pixels with G > 1e-3 of stderr / value (G channel)",
+                     "per_light": {str(k): v for k, v in noise.items()}},
+           "timing_s": {"setup_and_select": round(t_setup, 1), "per_light": {str(k): v for k, v in times.items()},
+                        "total": round(time.time() - t0, 1)}}
+    (folder / "reference.json").write_text(json.dumps(ref, indent=1) + "\n", encoding="utf-8")
+    return ref
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("names", nargs="*", metavar="NAME", help="objects to render (default all)")
+    p.add_argument("--out", default=str(ROOT / "tests" / "data" / "reference"), metavar="DIR")
+    p.add_argument("--size", default="256x96", metavar="WxH")
+    p.add_argument("--spp", type=int, default=2048, help="paths per pixel and light (default 2048)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--extra-lights", default="27,32", metavar="i,j",
+                   help="lights rendered besides the selection, e.g. held out to check relighting (default 27,32)")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    cat = objects.catalogue()
+    names = args.names or list(cat)
+    bad = [n for n in names if n not in cat]
+    if bad:
+        print(f"render_reference: unknown object(s) {', '.join(bad)} (known: {', '.join(cat)})", file=sys.stderr)
+        return 2
+    try:
+        w, h = (int(x) for x in args.size.lower().split("x"))
+        extra = [int(x) for x in args.extra_lights.split(",") if x.strip()]
+    except ValueError:
+        print(f"render_reference: bad --size {args.size!r} or --extra-lights {args.extra_lights!r}", file=sys.stderr)
+        return 2
+    for name in names:
+        ref = render_object(name, Path(args.out), (w, h), args.spp, args.seed, extra)
+        print(f"{name}: {len(ref['lights'])} lights, {ref['timing_s']['total']} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
