@@ -119,19 +119,21 @@ class ContractBSDF(mi.BSDF):
 mi.register_bsdf("contract_ts", lambda props: ContractBSDF(props))
 
 
-def _bsdf_dict(part) -> dict:
+def _bsdf_dict(part, p_glossy: float = 0.3) -> dict:
+    """Mitsuba's ``diffuse`` for matte parts, ``contract_ts`` with a specular term; ``twosided`` for sheets."""
     if any(part.ks):
-        return {"type": "contract_ts", "rho": mi.ScalarColor3f(*part.rho), "ks": mi.ScalarColor3f(*part.ks),
-                "sigma": float(part.sigma)}
-    diffuse = {"type": "diffuse", "reflectance": {"type": "rgb", "value": list(part.rho)}}
-    return {"type": "twosided", "bsdf": diffuse} if part.twosided else diffuse
+        bsdf = {"type": "contract_ts", "rho": mi.ScalarColor3f(*part.rho), "ks": mi.ScalarColor3f(*part.ks),
+                "sigma": float(part.sigma), "p_glossy": float(p_glossy)}
+    else:
+        bsdf = {"type": "diffuse", "reflectance": {"type": "rgb", "value": list(part.rho)}}
+    return {"type": "twosided", "bsdf": bsdf} if part.twosided else bsdf
 
 
-def _mesh(name: str, part) -> "mi.Mesh":
+def _mesh(name: str, part, p_glossy: float = 0.3) -> "mi.Mesh":
     """A Mitsuba mesh from a part (vertex normals only when the part has them)."""
     has_n = part.normals is not None
     props = mi.Properties()
-    props["bsdf"] = mi.load_dict(_bsdf_dict(part))
+    props["bsdf"] = mi.load_dict(_bsdf_dict(part, p_glossy))
     mesh = mi.Mesh(name, len(part.vertices), len(part.faces), has_vertex_normals=has_n, props=props)
     params = mi.traverse(mesh)
     params["vertex_positions"] = dr.ravel(mi.Point3f(*np.asarray(part.vertices, np.float32).T))
@@ -142,13 +144,16 @@ def _mesh(name: str, part) -> "mi.Mesh":
     return mesh
 
 
-def build_scene(obj, intensity: float) -> "mi.Scene":
-    """The object's shapes and one point light (moved per column by :func:`render_texture`)."""
+def build_scene(obj, intensity: float, p_glossy: float = 0.3) -> "mi.Scene":
+    """The object's shapes and one point light (moved per column by :func:`render_texture`).
+
+    ``p_glossy``: probability that ``contract_ts`` samples its specular lobe (the rest cosine).
+    """
     d = {"type": "scene", "integrator": {"type": "path", "max_depth": MAX_DEPTH, "rr_depth": RR_DEPTH},
          "light": {"type": "point", "position": [0.0, 0.0, 500.0],
                    "intensity": {"type": "rgb", "value": [float(intensity)] * 3}}}
     for i, part in enumerate(obj.parts):
-        d[f"part{i}"] = _mesh(f"part{i}", part)
+        d[f"part{i}"] = _mesh(f"part{i}", part, p_glossy)
     return mi.load_dict(d)
 
 
