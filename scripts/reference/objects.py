@@ -30,7 +30,7 @@ HEIGHT_MM = 100.0      # height of a fold, mm
 BOARD_MM = 1.0         # thickness of a board fold, mm
 FOLD_EDGE_MM = 4.0     # tessellation of the folds (flat: the geometry is exact at any edge)
 VASE_EDGE_MM = 1.5     # tessellation the vase is rendered with
-VASE_OBJ_EDGE_MM = 4.0  # coarser copy saved in the session as object.obj
+VASE_OBJ_EDGE_MM = 6.0  # coarser copy saved in the session as object.obj (smaller file)
 #: the catalogue vase's profile (core.objects.vase): heights top first, radii, mm
 VASE_Y = [125, 122, 100, 85, 55, 20, -20, -60, -95, -112, -120]
 VASE_R = [34, 35, 24, 22, 40, 62, 68, 55, 38, 40, 42]
