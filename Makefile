@@ -1,6 +1,7 @@
 # ReflectScan: `make run` starts the application on the simulated rig,
 # `make test` runs the whole test suite.  Both install what is missing first.
-.PHONY: run test setup bench
+# `make reference` re-renders the reference sessions with Mitsuba 3 (about half an hour).
+.PHONY: run test setup bench reference
 
 setup:
 	@bash scripts/setup.sh
@@ -13,3 +14,11 @@ test: setup
 
 bench: setup
 	@for b in bench/bench_*.py; do .venv/bin/python $$b || exit 1; done
+
+# regenerate the committed reference sessions (tests/data/reference) with Mitsuba 3
+# (tooling only: docs/reference_renderer.md)
+reference: setup
+	@bash scripts/mitsuba_setup.sh >/dev/null
+	@nice -n 10 .venv/bin/python scripts/render_reference.py fold-sheet-front fold-board-front \
+		fold-sheet-colour-front fold-sheet-behind --spp 8192
+	@nice -n 10 .venv/bin/python scripts/render_reference.py glossy --spp 4096

@@ -2,7 +2,7 @@
 
 Usage (after ``bash scripts/mitsuba_setup.sh``)::
 
-    nice -n 10 .venv/bin/python scripts/render_reference.py [NAME ...] [--size 256x96] [--spp 2048]
+    nice -n 10 .venv/bin/python scripts/render_reference.py [NAME ...] [--size 256x96] [--spp 8192]
         [--out tests/data/reference] [--seed 0] [--extra-lights 27,32]
 
 Each NAME (default: all of ``scripts/reference/objects.py``'s catalogue) becomes
@@ -150,7 +150,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("names", nargs="*", metavar="NAME", help="objects to render (default all)")
     p.add_argument("--out", default=str(ROOT / "tests" / "data" / "reference"), metavar="DIR")
     p.add_argument("--size", default="256x96", metavar="WxH")
-    p.add_argument("--spp", type=int, default=2048, help="paths per pixel and light (default 2048)")
+    p.add_argument("--spp", type=int, default=8192, help="paths per pixel and light (default 8192)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--extra-lights", default="27,32", metavar="i,j",
                    help="lights rendered besides the selection, e.g. held out to check relighting (default 27,32)")
