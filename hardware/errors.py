@@ -11,37 +11,6 @@ from __future__ import annotations
 
 from core.errors import ReflectScanError
 
-#: GRBL 1.1 alarm codes (gnea/grbl doc/csv/alarm_codes_en_US.csv)
-GRBL_ALARMS: dict[int, str] = {
-    1: "hard limit triggered; machine position is likely lost",
-    2: "soft limit: motion target exceeds machine travel; position retained",
-    3: "reset while in motion; machine position is likely lost",
-    4: "probe fail: probe not in the expected initial state",
-    5: "probe fail: probe did not contact the workpiece",
-    6: "homing fail: the active homing cycle was reset",
-    7: "homing fail: safety door was opened during homing",
-    8: "homing fail: pull-off travel failed to clear the limit switch",
-    9: "homing fail: could not find the limit switch within search distance",
-}
-
-#: GRBL alarms after which the controller still knows where it is
-GRBL_ALARMS_KEEP_POSITION = frozenset({2, 4, 5})
-
-#: GRBL 1.1 error codes used by the driver and the emulator
-#: (gnea/grbl doc/csv/error_codes_en_US.csv)
-GRBL_ERRORS: dict[int, str] = {
-    1: "expected command letter",
-    2: "bad number format",
-    3: "'$' system command not recognized or supported",
-    5: "homing is not enabled in the settings ($22)",
-    8: "'$' command only valid when Idle",
-    9: "G-code locked out during alarm or jog state",
-    11: "line overflow",
-    20: "unsupported or invalid g-code command",
-    22: "undefined feed rate",
-    26: "no axis words found in block",
-}
-
 
 class DeviceError(ReflectScanError):
     """Base of every device failure.
@@ -119,3 +88,24 @@ class NeedsHoming(DeviceError):
     """The device does not know its position (power-up, reset, alarm): home it first."""
 
     default_action = "home the device, then resume"
+
+
+class SettingsMismatch(DeviceError):
+    """The controller's settings do not fit the rig (travel, homing, units): change one setting.
+
+    Attributes
+    ----------
+    setting : the controller setting to change (GRBL ``$N`` number), or None.
+    """
+
+    default_action = "change that setting on the controller (or the rig file), reconnect and resume"
+
+    def __init__(self, device: str, setting: int | None, problem: str, action: str | None = None):
+        self.setting = setting
+        super().__init__(device, problem, action)
+
+
+class OutsideTravel(DeviceError):
+    """A target lies outside the mover's travel: refused before anything was sent."""
+
+    default_action = "choose a target inside the travel (nothing was sent; the mover did not move)"

@@ -10,7 +10,8 @@ A fault plan is a comma-separated list of ``KIND[:CODE][@WHEN]``:
 ``corrupt``     one scanner frame arrives with a bad CRC-32
 
 ``WHEN`` is the 1-based move number for the mover (the fault fires half-way
-through that move) and ``R`` or ``R.C`` for the scanner (revolution ``R``,
+through that move; for the homing failures ``alarm:8`` and ``alarm:9`` it is
+the homing cycle number) and ``R`` or ``R.C`` for the scanner (revolution ``R``,
 1-based, at column ``C``, 0-based; default the middle column).  Without
 ``WHEN`` the fault fires at the first occasion.  Each fault fires once.
 """
@@ -68,6 +69,10 @@ def parse_faults(spec: str | None) -> list[Fault]:
     return faults
 
 
+def _homing_alarm(f: Fault) -> bool:
+    return f.kind == "alarm" and f.code in (8, 9)
+
+
 class FaultPlan:
     """The faults still to fire, looked up by occasion."""
 
@@ -79,8 +84,18 @@ class FaultPlan:
         self.faults.append(Fault(kind, code if code is not None or kind != "alarm" else 1, at))
 
     def take_mover(self, move: int) -> list[Fault]:
-        """Unfired faults due during move number ``move`` (1-based); marks them fired."""
-        due = [f for f in self.faults if not f.fired and (not f.at or f.at[0] == move)]
+        """Unfired faults due during move number ``move`` (1-based); marks them fired.
+
+        Homing alarms (``alarm:8``, ``alarm:9``) are not moves' faults: see :meth:`take_homing`.
+        """
+        due = [f for f in self.faults if not f.fired and not _homing_alarm(f) and (not f.at or f.at[0] == move)]
+        for f in due:
+            f.fired = True
+        return due
+
+    def take_homing(self, cycle: int) -> list[Fault]:
+        """Unfired homing alarms (``alarm:8``/``alarm:9``) due in homing cycle ``cycle`` (1-based)."""
+        due = [f for f in self.faults if not f.fired and _homing_alarm(f) and (not f.at or f.at[0] == cycle)]
         for f in due:
             f.fired = True
         return due

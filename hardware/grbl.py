@@ -1,24 +1,28 @@
-"""Light mover driver: an XY gantry running GRBL 1.1, over any ``serial.Serial``-like line.
+"""Light mover driver: an XY gantry running Grbl 1.1, over any ``serial.Serial``-like line.
 
-The GRBL 1.1 interface (gnea/grbl ``doc/markdown/interface.md``) as used here:
+What it does with Grbl (``docs/hardware.md`` has the whole story; the line
+protocol is in :mod:`hardware.grbl_link`):
 
-- connect: wait for the welcome banner ``Grbl 1.1h ['$' for help]``; if none
-  comes (the board does not reset on open), send a soft reset (0x18) to get it;
-- line commands, one at a time, each answered by exactly one ``ok`` or
-  ``error:N`` (raised as :class:`CommandRefused` with the code);
-- ``$H`` homes (the ``ok`` comes when the cycle ends); ``G21G90`` then makes
-  every ``G0 X.. Y..`` an absolute millimetre move in the work frame;
-- the real-time ``?`` status report ``<Idle|MPos:x,y,z|FS:..|WCO:..>`` is
-  polled at ``poll_hz`` until ``Idle`` at the target (``WPos = MPos - WCO``;
-  either form is accepted);
-- ``ALARM:N`` fails the running operation with :class:`DeviceAlarm`; alarms
-  that lose position (1, 3, 6-9) require re-homing; ``$X`` unlock is only sent
-  by :meth:`GrblMover.unlock` after an alarm that keeps position (2, 4, 5);
-  a critical alarm (``[MSG:Reset to continue]``) is reset before homing;
-- :meth:`GrblMover.stop` sends a soft reset (0x18); a reset during motion
-  gives ``ALARM:3`` and therefore re-homing;
-- a welcome banner we did not cause means the controller rebooted: the running
-  operation fails, and nothing moves until the mover is homed again.
+- connect: wait for ``Grbl 1.1h ['$' for help]`` (else send 0x18 to get it),
+  read ``$$`` and ``$#`` and check them against the rig
+  (:func:`hardware.grbl_setup.check_settings`: ``$13``, ``$22``, ``$20``, the
+  travel ``$130``/``$131`` against every candidate); a mismatch fails with
+  :class:`SettingsMismatch` naming the setting;
+- :meth:`GrblMover.home`: a soft reset first if a critical alarm is pending,
+  ``$H``, ``G21G90G54``, then the rig's work offset with ``G10 L2 P1`` (if
+  ``$#`` shows another one), verified with ``$#``.  With ``$22=0`` it refuses and
+  says what to do; :meth:`GrblMover.set_origin_here` sets the origin by hand
+  (``G10 L20 P1``) with a warning;
+- moves: refused before sending when outside the travel
+  (:class:`OutsideTravel`); ``G0X..Y..``, then ``G4P0`` whose ``ok`` comes when
+  the planner is empty: that ``ok`` is the arrival.  ``?`` is polled at
+  ``poll_hz`` only for the progress display (and to notice a silent controller);
+- ``ALARM:N`` fails the operation with :class:`DeviceAlarm`; :meth:`GrblMover.unlock`
+  recovers the alarms that keep position (``ALARM:2`` by soft reset then ``$X``);
+  the others need :meth:`GrblMover.home`;
+- :meth:`GrblMover.stop`: 0x18; the running operation fails with ``Cancelled``
+  once the reset's banner has come, saying whether the position was lost
+  (``ALARM:3``: it was moving) or kept.
 
 Threads: a reader thread owns the input side of the port; a worker thread runs
 the operations one after another.  Both end in :meth:`GrblMover.close`.
@@ -26,93 +30,54 @@ the operations one after another.  Both end in :meth:`GrblMover.close`.
 
 from __future__ import annotations
 
+import logging
 import queue
-import re
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from core.errors import Cancelled
 from core.rig import Rig
 from hardware import transport
-from hardware.errors import (GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, GRBL_ERRORS, CommandRefused,
-                             DeviceAlarm, DeviceError, DeviceTimeout, Disconnected, NeedsHoming,
-                             ProtocolError)
+from hardware.errors import (DeviceTimeout, Disconnected, NeedsHoming, OutsideTravel, ProtocolError,
+                             SettingsMismatch)
+from hardware.grbl_link import SOFT_RESET, GrblLink
+from hardware.grbl_report import GrblReport, parse_parameters, parse_report, parse_settings
+from hardware.grbl_setup import MoverFrame, check_settings, work_box
 from hardware.status import Status
 
-_BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
-_REPORT = re.compile(r"^<([A-Za-z]+)(?::\d+)?\|(.*)>$")
-SOFT_RESET = b"\x18"
+__all__ = ["GrblMover", "GrblReport", "parse_report", "SOFT_RESET"]
+log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class GrblReport:
-    """One parsed ``?`` status report.
-
-    Attributes
-    ----------
-    state : ``Idle``, ``Run``, ``Hold``, ``Jog``, ``Alarm``, ``Door``, ``Check``, ``Home``, ``Sleep``.
-    mpos : (3,) machine position, mm, or None if the report gave WPos.
-    wpos : (3,) work position, mm, or None if the report gave MPos.
-    wco : (3,) work coordinate offset, mm, when the report carried it.
-    feed : current feed rate, mm/min.
-    """
-
-    state: str
-    mpos: tuple[float, ...] | None
-    wpos: tuple[float, ...] | None
-    wco: tuple[float, ...] | None
-    feed: float
-
-
-def parse_report(line: str) -> GrblReport | None:
-    """Parse ``<State|MPos:..|FS:..|WCO:..>``; None if ``line`` is not a valid report."""
-    m = _REPORT.match(line)
-    if not m:
-        return None
-    fields: dict[str, tuple[float, ...]] = {}
-    try:
-        for item in m.group(2).split("|"):
-            key, _, value = item.partition(":")
-            if key in ("MPos", "WPos", "WCO", "FS", "F"):
-                fields[key] = tuple(float(v) for v in value.split(","))
-    except ValueError:
-        return None
-    if "MPos" not in fields and "WPos" not in fields:
-        return None
-    feed = fields.get("FS", fields.get("F", (0.0,)))[0]
-    return GrblReport(m.group(1), fields.get("MPos"), fields.get("WPos"), fields.get("WCO"), feed)
-
-
-class GrblMover:
-    """A GRBL 1.1 XY light mover.
+class GrblMover(GrblLink):
+    """A Grbl 1.1 XY light mover.
 
     Parameters
     ----------
     transport : an open ``serial.Serial`` (or alike: ``read``, ``write``,
         ``in_waiting``, ``close``; a read timeout of ~0.05 s).
-    rig : the rig whose ``mover_xy_mm`` table maps candidates to XY, mm.
+    rig : the rig: ``mover_xy_mm`` (candidates' work XY, mm) and the ``mover`` block.
     name : device name for messages (default from the port).
-    poll_hz : status polling rate while moving, Hz (GRBL advises <= 5-10).
+    poll_hz : status polling rate while moving (progress display only), Hz.
     reply_timeout : s allowed for an ``ok``/``error`` or a status report.
     banner_timeout : s to wait for the welcome banner at connect and after a reset.
     homing_timeout, move_timeout : s for a whole homing cycle / a whole move.
-    tolerance_mm : how close to the target counts as arrived.
+    tolerance_mm : how close to the target the final position must be.
 
     Raises
     ------
-    DeviceTimeout if no GRBL banner arrives (wrong port, baud rate or device).
+    DeviceTimeout if no GRBL banner arrives (wrong port, baud rate or device);
+    SettingsMismatch if the controller's settings do not fit the rig.
     """
 
     def __init__(self, transport: Any, rig: Rig, *, name: str | None = None, poll_hz: float = 5.0,
                  reply_timeout: float = 2.0, banner_timeout: float = 2.5, homing_timeout: float = 90.0,
                  move_timeout: float = 120.0, tolerance_mm: float = 0.01):
-        self._t = transport
         self.rig = rig
+        self.frame = MoverFrame.from_rig(rig)
         self.name = name or f"light mover on {getattr(transport, 'port', None) or 'serial line'}"
         self.poll_s = 1.0 / poll_hz
         self.reply_timeout = reply_timeout
@@ -120,30 +85,13 @@ class GrblMover:
         self.homing_timeout = homing_timeout
         self.move_timeout = move_timeout
         self.tolerance_mm = tolerance_mm
-        self.version: str | None = None
-        self.messages: list[str] = []
-        self.garbage_lines = 0
-        self._cv = threading.Condition()
-        self._wlock = threading.Lock()
-        self._responses: list[tuple[str, int]] = []
-        self._report: GrblReport | None = None
-        self._report_seq = 0
-        self._wco = np.zeros(3)
-        self._banners = 0
-        self._expected_banners = 0
-        self._unexpected_banners = 0
-        self._alarm_count = 0
-        self._alarm_code: int | None = None
-        self._critical = False
-        self._cancels = 0
-        self._disconnected: Disconnected | None = None
-        self._homed = False
-        self._lost_reason = "it has not been homed since connecting"
-        self._closing = threading.Event()
+        self.settings: dict[int, float] = {}
+        self.warnings: list[str] = []
+        self.origin_by_hand = False
+        self._box = (np.full(2, -np.inf), np.full(2, np.inf))
         self._jobs: queue.Queue[tuple[Callable[[Status], Any], Status] | None] = queue.Queue()
-        self._reader = threading.Thread(target=self._read_loop, name="reflectscan-grbl-reader", daemon=True)
         self._worker = threading.Thread(target=self._work_loop, name="reflectscan-grbl-worker", daemon=True)
-        self._reader.start()
+        self._start_link(transport)
         try:
             self._connect()
         except BaseException:
@@ -174,8 +122,23 @@ class GrblMover:
         """True while the controller's position is trusted (homed, no reset or lossy alarm since)."""
         return self._homed
 
+    @property
+    def travel(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """((x_lo, y_lo), (x_hi, y_hi)) work-frame travel, mm: moves outside are refused."""
+        lo, hi = self._box
+        return (float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1]))
+
     def home(self) -> Status:
+        """Homing cycle, then the rig's work offset (result None)."""
         return self._submit("homing", self._do_home)
+
+    def set_origin_here(self, x: float = 0.0, y: float = 0.0) -> Status:
+        """Without homing (``$22=0``): declare the light's present place as work (x, y) mm.
+
+        The operator has put the light there by hand; nothing checks it.  A
+        warning is logged and kept in :attr:`warnings`.
+        """
+        return self._submit(f"set origin at ({x:g}, {y:g}) mm", lambda st: self._do_origin(float(x), float(y)))
 
     def move_to_candidate(self, index: int) -> Status:
         try:
@@ -195,18 +158,18 @@ class GrblMover:
         return (float(w[0]), float(w[1]))
 
     def light_on(self) -> Status:
-        return self._submit("light on", lambda st: self._command("M8", self.reply_timeout))
+        return self._submit("light on", lambda st: self._plain("M8"))
 
     def light_off(self) -> Status:
-        return self._submit("light off", lambda st: self._command("M9", self.reply_timeout))
+        return self._submit("light off", lambda st: self._plain("M9"))
 
     def unlock(self) -> Status:
-        """Send ``$X`` -- only after an alarm that kept position (GRBL alarms 2, 4, 5).
+        """Clear an alarm that kept the position (``ALARM:2`` soft limit: soft reset, then ``$X``).
 
-        The status fails with :class:`NeedsHoming` otherwise: unlocking a
-        machine that lost its position would let it move to wrong places.
+        Fails with :class:`NeedsHoming` when the position is not trusted;
+        does nothing (and says so in the log) when nothing is locked.
         """
-        return self._submit("unlock", self._do_unlock)
+        return self._submit("unlock", lambda st: self._do_unlock())
 
     def stop(self) -> None:
         """Soft reset (0x18) at once: motion stops; the running operation fails with ``Cancelled``."""
@@ -233,93 +196,6 @@ class GrblMover:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-    # ============================================================ reading
-    def _read_loop(self) -> None:
-        buf = b""
-        while not self._closing.is_set():
-            try:
-                data = self._t.read(max(1, self._t.in_waiting))
-            except Exception as e:  # SerialException is an OSError; anything else is fatal too
-                if not self._closing.is_set():
-                    self._lost(Disconnected(self.name, f"the serial line failed ({e})"))
-                return
-            if not data:
-                continue
-            buf += data
-            while b"\n" in buf:
-                raw, buf = buf.split(b"\n", 1)
-                self._on_line(raw.decode("ascii", "replace").strip())
-
-    def _lost(self, exc: Disconnected) -> None:
-        with self._cv:
-            self._disconnected = exc
-            self._homed = False
-            self._lost_reason = "the serial line was lost"
-            self._cv.notify_all()
-
-    def _on_line(self, line: str) -> None:
-        with self._cv:
-            if not line:
-                return
-            if line == "ok" or line.startswith("error:"):
-                code = 0
-                if line != "ok":
-                    try:
-                        code = int(line[6:])
-                    except ValueError:
-                        self.garbage_lines += 1
-                        return
-                self._responses.append(("ok" if code == 0 else "error", code))
-            elif line.startswith("<"):
-                r = parse_report(line)
-                if r is None:
-                    self.garbage_lines += 1
-                    return
-                if r.wco is not None:
-                    self._wco = np.array(r.wco[:3])
-                self._report = r
-                self._report_seq += 1
-            elif line.startswith("ALARM:"):
-                try:
-                    code = int(line[6:])
-                except ValueError:
-                    self.garbage_lines += 1
-                    return
-                self._alarm_code = code
-                self._alarm_count += 1
-                if code not in GRBL_ALARMS_KEEP_POSITION:
-                    self._homed = False
-                    self._lost_reason = f"ALARM:{code} ({GRBL_ALARMS.get(code, 'unknown alarm')})"
-            elif _BANNER.match(line):
-                self.version = _BANNER.match(line).group(1)  # type: ignore[union-attr]
-                self._banners += 1
-                self._critical = False
-                self._responses.clear()  # a reset drops every line in flight
-                if self._expected_banners > 0:
-                    self._expected_banners -= 1
-                else:
-                    self._unexpected_banners += 1
-                    self._homed = False
-                    self._lost_reason = "the controller reset itself (welcome banner mid-session)"
-            elif line.startswith("[MSG:"):
-                self.messages.append(line)
-                if "Reset to continue" in line:
-                    self._critical = True
-            elif line.startswith("[") or line.startswith("$"):
-                self.messages.append(line)
-            else:
-                self.garbage_lines += 1
-            self._cv.notify_all()
-
-    # ============================================================ writing
-    def _write(self, data: bytes) -> None:
-        try:
-            transport.write(self._t, self._wlock, data)
-        except Exception as e:
-            exc = Disconnected(self.name, f"cannot write to the serial line ({e})")
-            self._lost(exc)
-            raise exc from None
 
     # ============================================================ jobs
     def _submit(self, what: str, fn: Callable[[Status], Any]) -> Status:
@@ -348,8 +224,7 @@ class GrblMover:
                 if self._disconnected is not None:
                     raise self._disconnected
                 self._settle_reset()
-                with self._cv:
-                    self._mark = (self._alarm_count, self._unexpected_banners, self._cancels)
+                self._set_mark()
                 result = fn(st)
             except BaseException as e:  # every failure ends the status, none kills the worker
                 st.try_set_exception(e)
@@ -364,85 +239,6 @@ class GrblMover:
             if job is not None:
                 job[1].try_set_exception(Disconnected(self.name, "the driver was closed", "reconnect the mover"))
 
-    def _check(self) -> None:
-        """Raise if something interrupted the running operation (call with ``_cv`` held)."""
-        if self._closing.is_set():
-            raise Disconnected(self.name, "the driver was closed", "reconnect the mover")
-        if self._disconnected is not None:
-            raise self._disconnected
-        alarms, banners, cancels = self._mark
-        if cancels != self._cancels:
-            raise Cancelled(f"{self.name}: stopped by soft reset; "
-                            + ("re-home before the next move" if not self._homed else "position kept"))
-        if banners != self._unexpected_banners:
-            raise DeviceError(self.name, "the controller reset itself (welcome banner mid-session): "
-                              "its position is lost and the operation was dropped",
-                              "check its power supply, re-home the mover and resume")
-        if alarms != self._alarm_count:
-            code = self._alarm_code or 0
-            keeps = code in GRBL_ALARMS_KEEP_POSITION
-            raise DeviceAlarm(self.name, code, f"ALARM:{code}: {GRBL_ALARMS.get(code, 'unknown alarm')}",
-                              "clear the cause, then unlock ($X) and resume" if keeps
-                              else "clear the cause (limit switch, obstacle), re-home the mover and resume",
-                              position_lost=not keeps)
-
-    def _settle_reset(self) -> None:
-        """Wait for the banner of a soft reset we sent (so it is not taken for a reboot)."""
-        deadline = time.monotonic() + self.banner_timeout
-        with self._cv:
-            while self._expected_banners > 0 and self._disconnected is None:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    self._expected_banners = 0
-                    raise DeviceTimeout(self.name, f"no welcome banner within {self.banner_timeout:g} s "
-                                        "after a soft reset")
-                self._cv.wait(left)
-
-    def _command(self, line: str, timeout: float) -> None:
-        """Send one line; return on ``ok``.  Raises CommandRefused on ``error:N``."""
-        with self._cv:
-            self._check()
-            self._responses.clear()
-        self._write(line.encode("ascii") + b"\n")
-        deadline = time.monotonic() + timeout
-        with self._cv:
-            while True:
-                self._check()
-                if self._responses:
-                    kind, code = self._responses.pop(0)
-                    if kind == "ok":
-                        return
-                    raise CommandRefused(self.name, code, line,
-                                         f"GRBL refused {line!r} with error:{code} "
-                                         f"({GRBL_ERRORS.get(code, 'see the GRBL error table')})")
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise DeviceTimeout(self.name, f"no reply to {line!r} within {timeout:g} s")
-                self._cv.wait(min(left, 0.1))
-
-    def _query(self) -> GrblReport:
-        """Send ``?`` and return the next status report."""
-        with self._cv:
-            self._check()
-            seq = self._report_seq
-        self._write(b"?")
-        deadline = time.monotonic() + self.reply_timeout
-        with self._cv:
-            while self._report_seq == seq:
-                self._check()
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise DeviceTimeout(self.name, f"no status report within {self.reply_timeout:g} s "
-                                        "(the controller stopped answering)")
-                self._cv.wait(min(left, 0.1))
-            assert self._report is not None
-            return self._report
-
-    def _work_pos(self, r: GrblReport) -> np.ndarray:
-        if r.wpos is not None:
-            return np.array(r.wpos[:3])
-        return np.array(r.mpos[:3]) - self._wco  # type: ignore[index]
-
     # ============================================================ operations
     def _connect(self) -> None:
         with self._cv:
@@ -450,11 +246,8 @@ class GrblMover:
         for attempt in range(2):
             deadline = time.monotonic() + self.banner_timeout
             with self._cv:
-                while self._banners == 0 and self._disconnected is None:
-                    left = deadline - time.monotonic()
-                    if left <= 0:
-                        break
-                    self._cv.wait(min(left, 0.1))
+                while self._banners == 0 and self._disconnected is None and time.monotonic() < deadline:
+                    self._cv.wait(min(deadline - time.monotonic(), 0.1))
                 if self._disconnected is not None:
                     raise self._disconnected
                 if self._banners:
@@ -466,65 +259,150 @@ class GrblMover:
                                 "check that the port is the light mover, at 115200 baud, and that it is powered")
         with self._cv:
             self._expected_banners = 0
-            self._mark = (self._alarm_count, self._unexpected_banners, self._cancels)
-        self._query()  # the first report carries WCO and the state
+        self._set_mark()
+        self.settings = parse_settings(self._command("$$", self.reply_timeout))
+        g54 = self._read_offsets()
+        offset = self.frame.work_offset or (float(g54[0]), float(g54[1]))
+        self.warnings = check_settings(self.name, self.settings, offset, self.rig,
+                                       offset_from_rig=self.frame.work_offset is not None)
+        self._box = work_box(self.settings, offset)
+        for w in self.warnings:
+            log.warning("%s", w)
+        self._query()  # the state, and the first report carries WCO
+
+    def _read_offsets(self) -> np.ndarray:
+        """``$#``: returns G54 (3,) and updates the driver's WCO (G54 + G92)."""
+        params = parse_parameters(self._command("$#", self.reply_timeout))
+        if "G54" not in params or len(params["G54"]) < 3:
+            raise ProtocolError(self.name, "the '$#' answer has no [G54:x,y,z] line")
+        g54 = np.array(params["G54"][:3])
+        g92 = np.array(params.get("G92", (0.0, 0.0, 0.0))[:3])
+        with self._cv:
+            self._wco = g54 + g92
+            self._g92 = g92
+        return g54
 
     def _do_home(self, st: Status) -> None:
+        if not self.settings.get(22):
+            raise SettingsMismatch(self.name, 22, "homing is disabled on the controller ($22=0)",
+                                   "fit limit switches and set $22=1, or put the light at the rig origin by hand "
+                                   "and call set_origin_here() (positions are then only as good as that placement)")
         if self._critical:
-            with self._cv:
-                self._expected_banners += 1
-            self._write(SOFT_RESET)
-            self._settle_reset()
-            with self._cv:
-                self._mark = (self._alarm_count, self._unexpected_banners, self._cancels)
+            self._soft_reset()
         self._command("$H", self.homing_timeout)
-        self._command("G21G90", self.reply_timeout)
+        self._command("G21G90G54", self.reply_timeout)
+        self._apply_work_offset()
         r = self._query()
-        with self._cv:
-            self._homed = True
-            self._alarm_code = None
-        st.update_progress(1.0)
         if r.state != "Idle":
             raise ProtocolError(self.name, f"homing ended in state {r.state!r}, not Idle")
+        with self._cv:
+            self._homed, self._alarm_code, self.origin_by_hand = True, None, False
+        st.update_progress(1.0)
 
-    def _do_unlock(self, st: Status) -> None:
-        code = self._alarm_code
-        if code is None or code not in GRBL_ALARMS_KEEP_POSITION or not self._homed:
-            raise NeedsHoming(self.name, f"unlocking is not safe: {self._lost_reason}")
-        self._command("$X", self.reply_timeout)
+    def _apply_work_offset(self) -> None:
+        """Clear G92, write the rig's G54 offset when it differs, and verify it with ``$#``."""
+        g54 = self._read_offsets()
+        if np.any(np.abs(self._g92) > 5e-4):
+            self._command("G92.1", self.reply_timeout)
+            g54 = self._read_offsets()
+        want = self.frame.work_offset
+        if want is None or np.allclose(g54[:2], want, atol=5e-4):
+            return
+        self._command(f"G10L2P1X{want[0]:.3f}Y{want[1]:.3f}", self.reply_timeout)
+        g54 = self._read_offsets()
+        if not np.allclose(g54[:2], want, atol=5e-4):
+            raise ProtocolError(self.name, f"the work offset did not take: '$#' shows G54 X{g54[0]:.3f} "
+                                f"Y{g54[1]:.3f}, the rig needs X{want[0]:.3f} Y{want[1]:.3f}",
+                                "check the controller (EEPROM), reconnect and home again")
+
+    def _do_origin(self, x: float, y: float) -> None:
+        if self.settings.get(22):
+            raise SettingsMismatch(self.name, 22, "homing is enabled ($22=1): the origin comes from the "
+                                   "limit switches", "call home() instead of set_origin_here()")
+        self._check_travel(x, y)
+        if self._critical:
+            self._soft_reset()
+        if self._query().state == "Alarm":
+            self._command("$X", self.reply_timeout)
+        self._command("G21G90G54", self.reply_timeout)
+        self._command(f"G10L20P1X{x:.3f}Y{y:.3f}", self.reply_timeout)
+        self._read_offsets()
+        here = self._work_pos(self._query())
+        if not np.allclose(here[:2], (x, y), atol=max(self.tolerance_mm, 1e-3)):
+            raise ProtocolError(self.name, f"after G10 L20 the controller reports ({here[0]:.3f}, {here[1]:.3f}) "
+                                f"mm, not ({x:.3f}, {y:.3f}) mm")
+        msg = (f"{self.name}: origin set by hand, the light taken to be at ({x:g}, {y:g}) mm: homing is "
+               "disabled ($22=0), so every position is only as good as that placement and is lost by a stall "
+               "or a reset during a move; fit limit switches and set $22=1 to home instead")
+        log.warning("%s", msg)
+        self.warnings.append(msg)
+        with self._cv:
+            self._homed, self._alarm_code, self.origin_by_hand = True, None, True
+
+    def _do_unlock(self) -> None:
+        if not self._homed:
+            raise NeedsHoming(self.name, f"unlocking is not safe: {self._lost_reason}",
+                              "home the mover instead (home() resets the controller first when needed)")
+        if self._critical:
+            self._soft_reset()      # ALARM:2: only a reset is heard; the position is kept
+        if self._query().state != "Alarm":
+            log.info("%s: unlock: nothing is locked", self.name)
+        else:
+            self._command("$X", self.reply_timeout)
         with self._cv:
             self._alarm_code = None
+
+    def _plain(self, line: str) -> None:
+        """A line whose answer is only ``ok`` (M8/M9 wait for the planner: allow a whole move)."""
+        self._command(line, self.move_timeout)
+
+    def _check_travel(self, x: float, y: float) -> None:
+        lo, hi = self._box
+        if np.all((lo - 1e-6 <= (x, y)) & ((x, y) <= hi + 1e-6)):
+            return
+        raise OutsideTravel(self.name, f"target ({x:g}, {y:g}) mm is outside the travel X [{lo[0]:g}, {hi[0]:g}], "
+                            f"Y [{lo[1]:g}, {hi[1]:g}] mm ($130={self.settings.get(130, 0):.3f}, "
+                            f"$131={self.settings.get(131, 0):.3f} and the work offset); nothing was sent")
 
     def _do_move(self, st: Status, x: float, y: float) -> tuple[float, float]:
         if not self._homed:
             raise NeedsHoming(self.name, f"cannot move: {self._lost_reason}")
-        start = self._work_pos(self._report) if self._report is not None else np.zeros(3)
+        self._check_travel(x, y)
         target = np.array([x, y])
-        total = float(np.linalg.norm(target - start[:2])) or 1.0
+        start = self._work_pos(self._report)[:2] if self._report is not None else target
+        total = float(np.linalg.norm(target - start)) or 1.0
         self._command(f"G0X{x:.3f}Y{y:.3f}", self.reply_timeout)
-        deadline = time.monotonic() + self.move_timeout
-        idle_away = 0
-        while True:
-            r = self._query()
-            pos = self._work_pos(r)[:2]
-            left = float(np.linalg.norm(target - pos))
-            st.update_progress(1.0 - left / total)
-            if r.state == "Idle" and left <= self.tolerance_mm:
-                return float(pos[0]), float(pos[1])
-            if r.state == "Idle":
-                idle_away += 1
-                if idle_away > 5:
-                    raise ProtocolError(self.name, f"controller is Idle at ({pos[0]:.3f}, {pos[1]:.3f}) mm, "
-                                        f"not at the target ({x:.3f}, {y:.3f}) mm")
-            elif r.state == "Alarm":
-                with self._cv:
-                    self._check()
-                raise DeviceAlarm(self.name, self._alarm_code or 0, "controller entered Alarm state during the move")
-            if time.monotonic() > deadline:
-                raise DeviceTimeout(self.name, f"move to ({x:g}, {y:g}) mm not finished within "
-                                    f"{self.move_timeout:g} s")
-            t_next = time.monotonic() + self.poll_s
-            with self._cv:
-                while (left_s := t_next - time.monotonic()) > 0:
-                    self._cv.wait(left_s)
-                    self._check()
+        watch = _Watchdog(self._report_seq)
+
+        def poll() -> None:
+            if watch.stalled(self._report_seq, self.reply_timeout):
+                raise DeviceTimeout(self.name, f"no status report within {self.reply_timeout:g} s "
+                                    "(the controller stopped answering)")
+            r = self._report
+            if r is not None:
+                st.update_progress(1.0 - float(np.linalg.norm(target - self._work_pos(r)[:2])) / total)
+            self._write(b"?")
+
+        self._command("G4P0", self.move_timeout, poll=poll)   # its 'ok' comes when the motion has ended
+        pos = self._work_pos(self._query())[:2]
+        if float(np.linalg.norm(target - pos)) > self.tolerance_mm:
+            raise ProtocolError(self.name, f"controller is Idle at ({pos[0]:.3f}, {pos[1]:.3f}) mm, "
+                                f"not at the target ({x:.3f}, {y:.3f}) mm")
+        return float(pos[0]), float(pos[1])
+
+
+class _Watchdog:
+    """Notices status polls that stay unanswered for longer than a timeout."""
+
+    def __init__(self, seq: int):
+        self.seq = seq
+        self.since: float | None = None
+
+    def stalled(self, seq: int, timeout: float) -> bool:
+        now = time.monotonic()
+        if seq != self.seq:
+            self.seq, self.since = seq, now
+            return False
+        if self.since is None:
+            self.since = now
+        return now - self.since > timeout

@@ -1,325 +1,349 @@
-"""A GRBL 1.1 XY controller on a pseudo-terminal, for tests and demos.
+"""A Grbl 1.1h controller on a pseudo-terminal, for tests and demos.
 
-Models what :mod:`hardware.grbl` relies on, as Grbl 1.1h answers (gnea/grbl
-``doc/markdown/interface.md``, error and alarm CSVs):
+Written from Grbl 1.1's documented interface (gnea/grbl
+``doc/markdown/interface.md``, ``commands.md``, ``settings.md``, the alarm
+and error CSVs) and from the firmware's answers noted in
+``/work/shared/STACK_NOTES.md``:
 
-- start-up: ``Grbl 1.1h ['$' for help]``; with homing enabled (``$22=1``) it
-  starts in Alarm and adds ``[MSG:'$H'|'$X' to unlock]``;
-- line commands answered by exactly one ``ok`` or ``error:N``: ``$H`` (``ok``
-  once the cycle ends; ``error:5`` if ``$22=0``), ``$X`` (``[MSG:Caution:
-  Unlocked]``), ``$$``, ``$N=V``, ``G0/G1 X Y``, ``G90/G91``, ``G20/G21``,
-  ``G4 P``, ``M8/M9`` (the light relay); ``error:20`` for an unsupported
-  G-code, ``error:9`` for G-code in Alarm, ``error:3`` for an unknown ``$``;
-- real-time bytes: ``?`` status report ``<State|MPos:x,y,z|FS:f,s|WCO:...>``
-  (``WPos`` when ``$10=0``; ``WCO`` in the first report after a reset and
-  every 10th; no report during homing or a critical alarm), ``0x18`` soft
-  reset (position kept; ``ALARM:3`` and Alarm state if it interrupts motion;
-  a blank line, then the banner);
-- moves take real time at the configured rate (``rate_mm_s``, straight line,
-  no acceleration), reported as ``Run``, then ``Idle`` at the target.
+- start-up and every reset: a blank line, ``Grbl 1.1h ['$' for help]``, and
+  ``[MSG:'$H'|'$X' to unlock]`` when it comes up in Alarm (homing enabled at
+  power-up, or an alarm before the reset).  Bytes sent while it boots
+  (``boot_s``) are lost;
+- every line gets one ``ok`` or ``error:N`` (:mod:`hardware.grbl_emu_commands`,
+  :mod:`hardware.grbl_gcode`); ``M3``-``M5``, ``M8``/``M9`` and ``G4`` wait for
+  the planner to empty before their ``ok`` (so ``G4 P0``'s ``ok`` marks the
+  end of motion);
+- motion: trapezoidal blocks under the per-axis max rates ``$110``-``$112`` and
+  accelerations ``$120``-``$122`` (:mod:`hardware.grbl_motion`); soft limits
+  (``$20=1``): a target outside ``[-$130, 0]`` (machine frame) is ``ALARM:2``;
+- homing ``$H`` (``$22=1``): ``homing_s`` long, reported ``<Home|...>``; it ends
+  at the pull-off (``$27``) from the switches: MPos ``-1,-1,-1`` (Z homes too);
+- alarms: ``ALARM:N``, then the firmware's 0.5 s pause (``alarm_delay_s``,
+  nothing is answered meanwhile).  ``ALARM:1``/``ALARM:2`` are critical:
+  ``[MSG:Reset to continue]``, then everything but 0x18 is ignored (no status
+  reports); the reset answers the pending line's ``ok`` and boots into Alarm.
+  ``ALARM:8``/``ALARM:9`` (failed homing) are followed by a stray ``ok`` for
+  ``$H`` and a self-reset;
+- real-time bytes: ``?`` status ``<State|MPos|FS:speed,spindle|Pn:|WCO:|Ov:|A:>``
+  (``WPos`` when ``$10=0``; ``WCO`` every 10 idle / 30 busy reports, ``Ov`` every
+  10 / 20 and at once after an output change, ``A:F`` while the light relay
+  M8 is on), ``!`` feed hold (``Hold:1`` braking, ``Hold:0`` held), ``~``
+  resume, 0x85 jog cancel, 0x18 soft reset (position kept; ``ALARM:3`` if it
+  stops motion, ``ALARM:6`` then ``ok`` during homing).
 
 Faults (:mod:`hardware.faults`): ``silence``, ``disconnect``, ``alarm:N``
-(``ALARM:1`` hard limit is critical: ``[MSG:Reset to continue]``),
+(mid-move; ``alarm:8``/``alarm:9`` fail the N-th homing cycle instead),
 ``garbage``, ``reset`` (reboot: position lost, banner, Alarm lock).
 """
 
 from __future__ import annotations
 
 import random
-import re
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
 
 import numpy as np
 
+from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
+from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
+from hardware.grbl_emu_commands import EmulatorCommands
+from hardware.grbl_motion import Planner
 from hardware.pty_server import PtyServer
 
 BANNER = "Grbl 1.1h ['$' for help]"
 UNLOCK_MSG = "[MSG:'$H'|'$X' to unlock]"
-DEFAULT_SETTINGS: dict[int, float] = {
-    10: 1,       # status report mask: 1 = MPos, 0 = WPos
-    13: 0,       # report in mm
-    20: 0,       # soft limits
-    21: 0,       # hard limits
-    22: 1,       # homing cycle enabled
-    110: 6000.0, 111: 6000.0, 112: 500.0,   # max rates, mm/min
-    120: 500.0, 121: 500.0, 122: 100.0,     # accelerations, mm/s^2 (not modelled)
-    130: 300.0, 131: 500.0, 132: 50.0,      # max travel, mm
-}
-_WORD = re.compile(r"([A-Z])\s*([-+]?(?:\d+\.?\d*|\.\d+))?")
+CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
-@dataclass
-class _Segment:
-    start: np.ndarray
-    end: np.ndarray
-    t0: float
-    t1: float
-    move_no: int
-    fault_time: float
-
-
-class GrblEmulator(PtyServer):
-    """Serve GRBL 1.1 on a pty.
+class GrblEmulator(EmulatorCommands, PtyServer):
+    """Serve Grbl 1.1h on a pty.
 
     Parameters
     ----------
-    rate_mm_s : travel speed of every move, mm/s (tests use thousands).
+    settings : ``$`` settings overriding the factory defaults
+        (:data:`hardware.grbl_codes.FIRMWARE_SETTINGS`: ``$22=0``, ``$110=500``...).
+    rate_mm_s : if given, sets the max rates ``$110``-``$112`` to this, mm/s.
     homing_s : duration of the homing cycle, s.
+    g54 : (3,) G54 work offset stored in "EEPROM" at start, mm.
+    alarm_delay_s : the firmware's pause after printing an alarm, s (0.5 in Grbl).
+    boot_s : time from a reset to the welcome banner, s.
     faults : fault plan, string or list (see :mod:`hardware.faults`).
-    settings : ``$`` settings overriding :data:`DEFAULT_SETTINGS`.
-    wco : (3,) work coordinate offset, mm (``WPos = MPos - WCO``).
-    home_mpos : (3,) machine position after homing, mm.
     seed : random seed of the garbage bytes.
     """
 
-    def __init__(self, *, rate_mm_s: float = 100.0, homing_s: float = 0.5,
-                 faults: str | list[Fault] | None = None, settings: dict[int, float] | None = None,
-                 wco: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                 home_mpos: tuple[float, float, float] = (0.0, 0.0, 0.0), seed: int = 0):
+    def __init__(self, *, settings: dict[int, float] | None = None, rate_mm_s: float | None = None,
+                 homing_s: float = 0.5, g54: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 alarm_delay_s: float = 0.5, boot_s: float = 0.05,
+                 faults: str | list[Fault] | None = None, seed: int = 0):
         super().__init__("mover")
-        self.rate_mm_s = float(rate_mm_s)
-        self.homing_s = float(homing_s)
-        self.faults = FaultPlan(faults) if not isinstance(faults, FaultPlan) else faults
-        self.settings = {**DEFAULT_SETTINGS, **(settings or {})}
-        self.wco = np.array(wco, dtype=np.float64)
-        self.home_mpos = np.array(home_mpos, dtype=np.float64)
+        self.settings = {**FIRMWARE_SETTINGS, **{int(k): float(v) for k, v in (settings or {}).items()}}
+        if rate_mm_s is not None:
+            for i in range(3):
+                self.settings[110 + i] = float(rate_mm_s) * 60.0
+        self.homing_s, self.alarm_delay_s, self.boot_s = float(homing_s), float(alarm_delay_s), float(boot_s)
+        self.faults = faults if isinstance(faults, FaultPlan) else FaultPlan(faults)
         self.rng = random.Random(seed)
-        self.mpos = np.zeros(3)
-        self.state = "Idle"
-        self.critical = False        # hard-limit alarm: only a reset is accepted
-        self.absolute = True
-        self.mm = True
-        self.light = False
+        self.coords = [np.zeros(3) for _ in range(8)]      # G54..G59, G28, G30 (persistent)
+        self.coords[0] = np.array(g54, dtype=np.float64)
+        self.startup = ["", ""]
         self.lines_received: list[str] = []
         self.resets = 0
-        self._buf = b""
-        self._pending_lines: list[str] = []
-        self._plan: list[_Segment] = []
-        self._moves = 0
-        self._homing_until: float | None = None
-        self._dwell_until: float | None = None
-        self._reports = 0
+        self.homing_cycles = 0
+        #: time (time.monotonic) at which the last motion ended, s
+        self.motion_ended_at: float | None = None
+        self.planner = Planner()
+        self.mpos = np.zeros(3)
         self.state = "Alarm" if self.settings[22] else "Idle"
+        self.homed = False
+        self.forced_pins = ""
+        self._moves = 0
+        self._buf = b""
+        self._init_volatile()
+
+    def _init_volatile(self) -> None:
+        """What a reset clears (gc_init, planner and system struct)."""
+        self.planner.clear()
+        self.modal = gc.Modal()
+        self.g92 = np.zeros(3)
+        self.gc_pos = self.mpos.copy()
+        self.light = False
+        self.critical = False
+        self._pending_lines: list[str] = []
+        self._sync: gc.Block | None = None
+        self._dwell_until: float | None = None
+        self._homing: tuple[float, float, np.ndarray, int | None] | None = None
+        self._busy_until: float | None = None
+        self._after_busy: Callable[[float], None] | None = None
+        self._boot_at: float | None = None
+        self._pending_ok = False
+        self._report_pending = False
+        self._jog_cancel = False
+        self._wco_counter = self._ovr_counter = 0
+
+    @property
+    def wpos(self) -> np.ndarray:
+        """(3,) work position at rest, mm (``MPos - WCO``)."""
+        return self.mpos - self._wco()
 
     def on_connect(self) -> None:
         """Opening the port resets the board (DTR on an Arduino): a power-up banner."""
         self._boot(power_cycle=True)
 
     # ---------------------------------------------------------------- boot
-    def _boot(self, *, power_cycle: bool = True) -> None:
+    def _boot(self, *, power_cycle: bool) -> None:
+        self._boot_at = None
         if power_cycle:
             self.mpos = np.zeros(3)
-        self._plan.clear()
-        self._homing_until = self._dwell_until = None
-        self._pending_lines.clear()
-        self._reports = 0
-        self.absolute, self.mm, self.light = True, True, False
-        if power_cycle and self.settings[22]:
-            self.state = "Alarm"
+            self.homed = False
+            self.state = "Alarm" if self.settings[22] else "Idle"
+        elif self.state != "Alarm":
+            self.state = "Idle"
+        self._init_volatile()
         self.write_line("")
         self.write_line(BANNER)
         if self.state == "Alarm":
             self.write_line(UNLOCK_MSG)
 
-    def soft_reset(self) -> None:
-        """What 0x18 does: stop, keep the position, Alarm if it interrupted motion."""
+    def _reset_after(self, now: float, delay: float) -> None:
+        """Boot ``delay + boot_s`` from now; input is dropped until then."""
+        self._halt(now)
+        self._busy_until = None
+        self._boot_at = now + delay + self.boot_s
+
+    def soft_reset(self, now: float | None = None) -> None:
+        """What 0x18 does (see the module docstring)."""
+        now = time.monotonic() if now is None else now
         self.resets += 1
-        now = time.monotonic()
-        if self._homing_until is not None:
-            self._set_alarm(6, now, reset_after=False)
-        elif self._plan:
-            self.mpos = self._position(now)
-            self._set_alarm(3, now, reset_after=False)
-        self.critical = False
-        self._boot(power_cycle=False)
-
-    # ------------------------------------------------------------ receive
-    def on_bytes(self, data: bytes) -> None:
-        for b in data:
-            if b == 0x18:
-                self.soft_reset()
-                self._buf = b""
-            elif b == ord("?"):
-                self._report(time.monotonic())
-            elif b in (ord("!"), ord("~")) or b >= 0x80:
-                continue  # feed hold / resume / overrides: not modelled
-            elif b in (0x0A, 0x0D):
-                line, self._buf = self._buf.decode("ascii", "replace"), b""
-                self._pending_lines.append(line)  # an empty line is answered 'ok', as Grbl does
-            else:
-                self._buf += bytes([b])
-        self._drain(time.monotonic())
-
-    def _drain(self, now: float) -> None:
-        # like GRBL, a line is executed only when the previous blocking one is done
-        while self._pending_lines and self._homing_until is None and self._dwell_until is None:
-            line = self._pending_lines.pop(0)
-            self.lines_received.append(line)
-            self._execute(line.strip(), now)
-
-    def _execute(self, line: str, now: float) -> None:
-        if self.critical:
-            return  # Grbl ignores everything but a reset after a critical alarm
-        if not line:
-            return self.write_line("ok")
-        if line.startswith("$"):
-            return self._system(line.upper(), now)
-        self._gcode(line.upper().replace(" ", ""), now)
-
-    def _system(self, cmd: str, now: float) -> None:
-        if cmd == "$H":
-            if not self.settings[22]:
-                return self.write_line("error:5")
-            self.state = "Home"
-            self._homing_until = now + self.homing_s
+        if self._boot_at is not None:
             return
-        if cmd == "$X":
-            if self.state == "Alarm":
-                self.state = "Idle"
-                self.write_line("[MSG:Caution: Unlocked]")
-            return self.write_line("ok")
-        if cmd == "$$":
-            for k, v in sorted(self.settings.items()):
-                self.write_line(f"${k}={v:g}" if float(v).is_integer() else f"${k}={v:.3f}")
-            return self.write_line("ok")
-        m = re.fullmatch(r"\$(\d+)=([-+]?\d*\.?\d+)", cmd)
-        if m:
-            if self.state not in ("Idle", "Alarm"):
-                return self.write_line("error:8")
-            self.settings[int(m.group(1))] = float(m.group(2))
-            return self.write_line("ok")
-        self.write_line("error:3")
-
-    def _gcode(self, line: str, now: float) -> None:
-        if self.state == "Alarm":
-            return self.write_line("error:9")
-        words = []
-        pos = 0
-        for m in _WORD.finditer(line):
-            if m.start() != pos:
-                return self.write_line("error:1")
-            if m.group(2) is None:
-                return self.write_line("error:2")
-            words.append((m.group(1), float(m.group(2))))
-            pos = m.end()
-        if pos != len(line):
-            return self.write_line("error:1")
-        axes: dict[str, float] = {}
-        motion = None
-        dwell = None
-        for letter, value in words:
-            if letter == "G":
-                if value in (0, 1):
-                    motion = value
-                elif value == 90:
-                    self.absolute = True
-                elif value == 91:
-                    self.absolute = False
-                elif value == 21:
-                    self.mm = True
-                elif value == 20:
-                    self.mm = False
-                elif value == 4:
-                    dwell = 0.0
-                else:
-                    return self.write_line("error:20")
-            elif letter == "M":
-                if value == 8:
-                    self.light = True
-                elif value == 9:
-                    self.light = False
-                else:
-                    return self.write_line("error:20")
-            elif letter in "XYZ":
-                axes[letter] = value * (1.0 if self.mm else 25.4)
-            elif letter == "P" and dwell is not None:
-                dwell = value
-            elif letter == "F":
-                pass
-            else:
-                return self.write_line("error:20")
-        if dwell is not None:
-            self._dwell_until = now + dwell
-            return
-        if axes:
-            if motion is None:
-                motion = 0
-            self._queue_move(axes, now)
-        self.write_line("ok")
-
-    def _queue_move(self, axes: dict[str, float], now: float) -> None:
-        start = self._plan[-1].end.copy() if self._plan else self.mpos.copy()
-        end = start.copy()
-        for i, a in enumerate("XYZ"):
-            if a in axes:
-                end[i] = axes[a] + self.wco[i] if self.absolute else start[i] + axes[a]
-        t0 = max(now, self._plan[-1].t1 if self._plan else now)
-        dur = float(np.linalg.norm(end - start)) / self.rate_mm_s
-        self._moves += 1
-        self._plan.append(_Segment(start, end, t0, t0 + dur, self._moves, t0 + dur / 2))
-        self.state = "Run"
-
-    # ------------------------------------------------------------- report
-    def _position(self, now: float) -> np.ndarray:
-        for seg in self._plan:
-            if now < seg.t1:
-                if now <= seg.t0:
-                    return seg.start.copy()
-                f = (now - seg.t0) / (seg.t1 - seg.t0)
-                return seg.start + f * (seg.end - seg.start)
-        return self._plan[-1].end.copy() if self._plan else self.mpos.copy()
-
-    def _report(self, now: float) -> None:
-        if self.state == "Home" or self.critical:
-            return  # documented: no report during homing or after a critical alarm
-        self.tick(now)
-        pos = self._position(now)
-        feed = self.rate_mm_s * 60.0 if self.state == "Run" else 0.0
-        if self.settings[10]:
-            fields = ["MPos:" + ",".join(f"{v:.3f}" for v in pos)]
+        if self.critical or self._busy_until is not None:
+            self.critical = False
+            if self._pending_ok or self._homing is not None:
+                self.write_line("ok")
+            return self._reset_after(now, 0.0)
+        if self._homing is not None:
+            self._alarm(6, now, then=self._ok_and_reboot)
+        elif self.planner.blocks:            # moving (or still braking): position likely lost
+            self._alarm(3, now, then=lambda t: self._reset_after(t, 0.0))
         else:
-            fields = ["WPos:" + ",".join(f"{v:.3f}" for v in pos - self.wco)]
-        fields.append(f"FS:{feed:.0f},0")
-        if self._reports % 10 == 0:
-            fields.append("WCO:" + ",".join(f"{v:.3f}" for v in self.wco))
-        self._reports += 1
-        self.write_line("<" + "|".join([self.state] + fields) + ">")
+            self._reset_after(now, 0.0)
 
-    # --------------------------------------------------------------- time
-    def tick(self, now: float) -> None:
-        if self._homing_until is not None and now >= self._homing_until:
-            self._homing_until = None
-            self.mpos = self.home_mpos.copy()
-            self.state = "Idle"
-            self.write_line("ok")
-        if self._dwell_until is not None and now >= self._dwell_until and not self._plan:
-            self._dwell_until = None
-            self.write_line("ok")
-        for seg in list(self._plan):
-            if now >= seg.fault_time:
-                for fault in self.faults.take_mover(seg.move_no):
-                    self._fire(fault, now)
-                    if self._master < 0 or self._silent:
-                        return
-            if now >= seg.t1 and self._plan and self._plan[0] is seg:
-                self.mpos = seg.end.copy()
-                self._plan.pop(0)
-        if not self._plan and self.state == "Run":
-            self.state = "Idle"
-        self._drain(now)
+    def _ok_and_reboot(self, now: float) -> None:
+        self.write_line("ok")
+        self._reset_after(now, 0.0)
 
-    def _set_alarm(self, code: int, now: float, *, reset_after: bool = False) -> None:
-        if self._plan:
-            self.mpos = self._position(now)
-            self._plan.clear()
-        self._homing_until = None
+    # -------------------------------------------------------------- alarms
+    def _halt(self, now: float) -> None:
+        """Stop all motion where it is."""
+        if self._homing is not None:
+            self.mpos = self._homing_pos(now)
+            self._homing = None
+        elif not self.planner.empty:
+            self.mpos, _ = self.planner.state(now, self.mpos)
+        self.planner.clear()
+        self.gc_pos = self.mpos.copy()
+        self._sync = None
+        self._dwell_until = None
+
+    def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None:
+        """``ALARM:code``; the firmware's pause; then ``then`` (critical: the reset-to-continue lock)."""
+        self._halt(now)
         self.state = "Alarm"
         self.write_line(f"ALARM:{code}")
         if code == 1:
-            self.critical = True
-            self.write_line("[MSG:Reset to continue]")
+            self.homed = False
+        self._busy_until = now + self.alarm_delay_s
+        self._after_busy = then or (self._lock_critical if code in GRBL_ALARMS_CRITICAL else None)
+
+    def _lock_critical(self, now: float) -> None:
+        self.write_line(CRITICAL_MSG)
+        self.critical = True
+
+    # ------------------------------------------------------------ receive
+    def on_bytes(self, data: bytes) -> None:
+        now = time.monotonic()
+        for b in data:
+            if b == 0x18:
+                self.soft_reset(now)
+                self._buf = b""
+            elif self._boot_at is not None:
+                continue                         # booting: the serial buffer is reset
+            elif b == ord("?"):
+                self._report_pending = True
+            elif b == ord("!"):
+                self._feed_hold(now)
+            elif b == ord("~"):
+                self._cycle_start(now)
+            elif b == 0x85:
+                if self.state == "Jog":
+                    self._feed_hold(now)
+            elif b >= 0x80:
+                continue                         # overrides: not modelled (Ov stays 100,100,100)
+            elif b in (0x0A, 0x0D):
+                self._pending_lines.append(self._buf.decode("ascii", "replace"))
+                self._buf = b""
+            else:
+                self._buf += bytes([b])
+        self.tick(now)
+
+    def _feed_hold(self, now: float) -> None:
+        if self.critical or self.state in ("Alarm", "Check", "Home"):
+            return
+        if self.state == "Jog":
+            self._jog_cancel = True
+        else:
+            self.state = "Hold"
+        self.planner.hold(now, self.mpos)
+
+    def _cycle_start(self, now: float) -> None:
+        if self.state == "Hold" and not self.planner.blocks:
+            self.planner.resume(now)
+            self.state = "Idle" if self.planner.empty else "Run"
+
+    def _drain(self, now: float) -> None:
+        # like Grbl, a line runs only when the previous one is done (homing, sync, dwell)
+        while (self._pending_lines and self._homing is None and self._sync is None and self._dwell_until is None
+               and self._busy_until is None and self._boot_at is None and not self.critical):
+            raw = self._pending_lines.pop(0)
+            self.lines_received.append(raw)
+            line, overflow = gc.preprocess(raw)
+            if overflow:
+                self.write_line("error:11")
+            elif not line:
+                self.write_line("ok")
+            elif line.startswith("$"):
+                self._system(line, now)
+            elif self.state in ("Alarm", "Jog"):
+                self.write_line("error:9")
+            else:
+                self._gcode(line, now)
+
+    def _wco_changed(self) -> None:
+        self._wco_counter = 0
+
+    def _apply_outputs(self) -> None:
+        light = self.modal.coolant == 8
+        if light != self.light:
+            self._ovr_counter = 0     # Grbl reports an accessory change at once
+        self.light = light
+
+    # ------------------------------------------------------------- homing
+    def _homing_end(self) -> np.ndarray:
+        mask, pull = int(self.settings[23]), self.settings[27]
+        return np.array([-self.settings[130 + i] + pull if mask >> i & 1 else -pull for i in range(3)])
+
+    def _homing_pos(self, now: float) -> np.ndarray:
+        t0, t1, start, _ = self._homing  # type: ignore[misc]
+        f = min(1.0, max(0.0, (now - t0) / max(t1 - t0, 1e-9)))
+        return start + f * (self._homing_end() - start)
+
+    def _start_homing(self, now: float) -> None:
+        self.homing_cycles += 1
+        fail = [f.code for f in self.faults.take_homing(self.homing_cycles)]
+        self.state = "Home"
+        self._homing = (now, now + self.homing_s, self.mpos.copy(), fail[0] if fail else None)
+
+    def _tick_homing(self, now: float) -> None:
+        t0, t1, _, fail = self._homing  # type: ignore[misc]
+        if fail is not None and now >= (t0 + t1) / 2:
+            self.homed = False
+            self.forced_pins = "X" if fail == 8 else ""
+            self._alarm(fail, now, then=self._ok_and_reboot)
+        elif now >= t1:
+            self._homing = None
+            self.mpos = self._homing_end()
+            self.gc_pos = self.mpos.copy()
+            self.state, self.homed, self.forced_pins = "Idle", True, ""
+            self.write_line("ok")
+
+    # --------------------------------------------------------------- time
+    def tick(self, now: float) -> None:
+        if self._boot_at is not None:
+            if now >= self._boot_at:
+                self._boot(power_cycle=False)
+            return
+        if self._busy_until is not None:
+            if now < self._busy_until:
+                return
+            self._busy_until, then, self._after_busy = None, self._after_busy, None
+            if then is not None:
+                then(now)
+            if self._boot_at is not None:
+                return
+        if self.critical:
+            self._report_pending = False
+            return
+        if self._homing is not None:
+            self._tick_homing(now)
+        else:
+            self._tick_motion(now)
+        if self._report_pending and self._busy_until is None and self._boot_at is None:
+            self._report(now)
+        self._drain(now)
+
+    def _tick_motion(self, now: float) -> None:
+        if self.planner.blocks:
+            b = self.planner.blocks[0]
+            if now >= b.t0 + b.duration / 2 and getattr(b, "move_no", None):
+                for fault in self.faults.take_mover(b.move_no):  # type: ignore[attr-defined]
+                    self._fire(fault, now)
+                    if self._master < 0 or self._silent or self._busy_until is not None:
+                        return
+        done = self.planner.update(now)
+        if done is not None:
+            self.mpos = done[0].copy()
+            if self.planner.empty and self.state in ("Run", "Jog"):
+                self.state, self.motion_ended_at = "Idle", done[1]
+        if self._jog_cancel and not self.planner.blocks:
+            self.planner.clear()
+            self.gc_pos = self.mpos.copy()
+            self._jog_cancel, self.state = False, "Idle"
+        if self._sync is not None and self.planner.empty:
+            self._finish_block(self._sync, now)
+        if self._dwell_until is not None and now >= self._dwell_until:
+            self._dwell_until = None
+            self.write_line("ok")
 
     def _fire(self, fault: Fault, now: float) -> None:
         if fault.kind == "silence":
@@ -327,13 +351,14 @@ class GrblEmulator(PtyServer):
         elif fault.kind == "disconnect":
             self.disconnect()
         elif fault.kind == "alarm":
-            self._set_alarm(fault.code or 1, now)
+            if fault.code == 1:
+                self.forced_pins = "X"
+            self._alarm(fault.code or 1, now)
         elif fault.kind == "garbage":
             noise = bytes(self.rng.choice([*range(0x80, 0x100), *b"#%&*@^"]) for _ in range(24))
             self.write(noise + b"\r\n")
         elif fault.kind == "reset":
-            self._plan.clear()
-            self.state = "Idle"
+            self.planner.clear()
             self._boot(power_cycle=True)
 
     # ------------------------------------------------------------ for tests

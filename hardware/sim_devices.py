@@ -19,9 +19,9 @@ import numpy as np
 
 from core.errors import Cancelled
 from core.rig import Rig
-from hardware.errors import (GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, DeviceAlarm, DeviceError, DeviceTimeout,
-                             Disconnected, NeedsHoming, ProtocolError)
+from hardware.errors import DeviceAlarm, DeviceError, DeviceTimeout, Disconnected, NeedsHoming, ProtocolError
 from hardware.faults import Fault, FaultPlan
+from hardware.grbl_codes import GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION
 from hardware.protocols import ColumnCallback, ScannerInfo
 from hardware.status import Status
 

@@ -31,7 +31,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="scanner: simulator seed")
     p.add_argument("--column-period", type=float, default=0.005, metavar="S",
                    help="scanner: seconds per column (default 0.005)")
-    p.add_argument("--rate", type=float, default=100.0, metavar="MM_S", help="mover: travel speed, mm/s (default 100)")
+    p.add_argument("--rate", type=float, default=None, metavar="MM_S",
+                   help="mover: max rate of every axis, mm/s (default: the rig's $110/$111, 100)")
+    p.add_argument("--firmware-defaults", action="store_true",
+                   help="mover: start from Grbl's factory settings ($22=0, $130=200...) instead of the "
+                        "settings the rig file recommends")
     p.add_argument("--homing", type=float, default=1.0, metavar="S", help="homing duration, s (default 1)")
 
 
@@ -45,8 +49,11 @@ def run(args: argparse.Namespace) -> int:
     parse_faults(args.faults)  # reject a bad plan before starting anything
     server: Any
     if args.device == "mover":
+        from core.rig import Rig
         from hardware.grbl_emulator import GrblEmulator
-        server = GrblEmulator(rate_mm_s=args.rate, homing_s=args.homing, faults=args.faults)
+        from hardware.grbl_setup import MoverFrame
+        settings = {} if args.firmware_defaults else (MoverFrame.from_rig(Rig.load(width=8)).settings or {})
+        server = GrblEmulator(settings=settings, rate_mm_s=args.rate, homing_s=args.homing, faults=args.faults)
     else:
         from hardware.scanner_emulator import ScannerEmulator
         from hardware.sim_devices import make_column_source

@@ -18,12 +18,22 @@ import serial
 from core.rig import Rig
 from hardware.grbl import GrblMover
 from hardware.grbl_emulator import GrblEmulator
+from hardware.grbl_setup import MoverFrame
 from hardware.scanner_emulator import ScannerEmulator
 from hardware.scanner_serial import SerialScanner
 
-#: fast settings for tests: 20 m/s travel, 50 ms homing, 100 Hz polling, short timeouts
+#: fast settings for tests: 20 m/s travel, 1e6 mm/s^2, 50 ms homing, 20 ms alarm pause, 5 ms boot,
+#: 100 Hz polling, short timeouts
 FAST_RATE_MM_S = 20000.0
+FAST_ACCEL = {120: 1e6, 121: 1e6, 122: 1e6}
 FAST_HOMING_S = 0.05
+FAST_ALARM_DELAY_S = 0.02
+FAST_BOOT_S = 0.005
+
+
+def rig_controller_settings() -> dict[int, float]:
+    """The controller settings the default rig file recommends (``mover.grbl_settings``)."""
+    return dict(MoverFrame.from_rig(Rig.load(width=8)).settings or {})
 
 
 class TinySource:
@@ -85,12 +95,19 @@ def rig() -> Rig:
 
 @pytest.fixture
 def grbl_emulator() -> Iterator[Callable[..., GrblEmulator]]:
-    """Factory: ``grbl_emulator(**kw)`` starts a :class:`GrblEmulator` (fast by default)."""
+    """Factory: ``grbl_emulator(**kw)`` starts a :class:`GrblEmulator` configured as the rig file says.
+
+    Fast by default; ``settings`` override the rig's (``firmware=True``: start from the factory defaults).
+    """
     made: list[GrblEmulator] = []
 
-    def factory(**kw: Any) -> GrblEmulator:
-        kw.setdefault("rate_mm_s", FAST_RATE_MM_S)
+    def factory(*, firmware: bool = False, **kw: Any) -> GrblEmulator:
+        base = {} if firmware else {**rig_controller_settings(), **FAST_ACCEL}
+        kw["settings"] = {**base, **kw.get("settings", {})}
+        kw.setdefault("rate_mm_s", None if firmware else FAST_RATE_MM_S)
         kw.setdefault("homing_s", FAST_HOMING_S)
+        kw.setdefault("alarm_delay_s", FAST_ALARM_DELAY_S)
+        kw.setdefault("boot_s", FAST_BOOT_S)
         emu = GrblEmulator(**kw).start()
         made.append(emu)
         return emu

@@ -57,7 +57,7 @@ def test_serial_acquisition_with_auto_selection_equals_in_process(tmp_path, sour
                       source.rig, lights="auto"))
     _same(got, want)
     assert got.selection()["lights"] == want.selection()["lights"]
-    assert np.allclose(memu.mpos[:2], source.rig.mover_xy(want.selection()["lights"][-1]))
+    assert np.allclose(memu.wpos[:2], source.rig.mover_xy(want.selection()["lights"][-1]))
 
 
 @pytest.mark.parametrize("device, plan, error", [

@@ -2,10 +2,9 @@
 
 Codes cited from the GRBL 1.1 interface (gnea/grbl doc/markdown/interface.md,
 doc/csv/error_codes_en_US.csv, doc/csv/alarm_codes_en_US.csv):
-error:5 homing disabled ($22=0), error:9 G-code locked out in alarm,
-error:20 unsupported g-code command; ALARM:1 hard limit (position lost,
-"[MSG:Reset to continue]"), ALARM:2 soft limit (position kept, may unlock),
-ALARM:3 reset while in motion (position lost).
+error:9 G-code locked out in alarm; ALARM:1 hard limit (position lost,
+"[MSG:Reset to continue]"), ALARM:3 reset while in motion (position lost).
+The recoveries of issue 16 are in test_grbl_recovery.py.
 """
 
 from __future__ import annotations
@@ -17,8 +16,7 @@ import pytest
 
 from core.errors import Cancelled
 from hardware.errors import CommandRefused, DeviceAlarm, DeviceError, DeviceTimeout, Disconnected, NeedsHoming
-from hardware.grbl import GrblMover, parse_report
-from hardware.grbl_emulator import BANNER, UNLOCK_MSG
+from hardware.grbl import GrblMover
 from hardware.protocols import LightMover
 
 
@@ -31,50 +29,6 @@ def _until(cond, timeout: float = 1.0) -> bool:
     return True
 
 
-def _lines(port, n: int) -> list[str]:
-    return [port.readline().decode().strip() for _ in range(n)]
-
-
-def test_emulator_speaks_grbl_at_power_up_and_reset(grbl_emulator, raw_port) -> None:
-    emu = grbl_emulator()
-    p = raw_port(emu.port)
-    # power-up with homing enabled: banner then the unlock message, in Alarm
-    assert _lines(p, 3) == ["", BANNER, UNLOCK_MSG]
-    p.write(b"G0X1\n")
-    assert _lines(p, 1) == ["error:9"]          # error:9 G-code lock in alarm
-    p.write(b"G999\n$X\n")
-    # error:9 applies first (still locked), then $X unlocks
-    assert _lines(p, 3) == ["error:9", "[MSG:Caution: Unlocked]", "ok"]
-    p.write(b"G999\n")
-    assert _lines(p, 1) == ["error:20"]         # error:20 unsupported command
-    p.write(b"?")
-    rep = parse_report(_lines(p, 1)[0])
-    assert rep is not None and rep.state == "Idle" and rep.mpos == (0.0, 0.0, 0.0) and rep.wco == (0.0, 0.0, 0.0)
-    p.write(b"\x18")                            # soft reset while idle: blank line, banner, no alarm
-    assert _lines(p, 2) == ["", BANNER]
-    p.write(b"$22=0\n$H\n")
-    assert _lines(p, 2) == ["ok", "error:5"]    # error:5 homing disabled
-
-
-def test_emulator_reset_during_motion_gives_alarm_3_and_keeps_position(grbl_emulator, raw_port) -> None:
-    emu = grbl_emulator(rate_mm_s=200.0)
-    p = raw_port(emu.port)
-    _lines(p, 3)
-    p.write(b"$H\n")
-    assert _lines(p, 1) == ["ok"]
-    p.write(b"G0X100\n")
-    assert _lines(p, 1) == ["ok"]
-    time.sleep(0.1)
-    p.write(b"?")
-    rep = parse_report(_lines(p, 1)[0])
-    assert rep.state == "Run" and 0.0 < rep.mpos[0] < 100.0
-    p.write(b"\x18")
-    assert _lines(p, 4) == ["ALARM:3", "", BANNER, UNLOCK_MSG]
-    p.write(b"?")
-    after = parse_report(_lines(p, 1)[0])
-    assert after.state == "Alarm" and rep.mpos[0] < after.mpos[0] < 100.0  # stopped where it was
-
-
 def test_satisfies_protocol_homes_and_reaches_every_candidate(grbl_emulator, grbl_mover, rig) -> None:
     emu = grbl_emulator()
     m = grbl_mover(emu)
@@ -84,38 +38,43 @@ def test_satisfies_protocol_homes_and_reaches_every_candidate(grbl_emulator, grb
         m.move_to_candidate(3).wait(2.0)
     m.home().wait(2.0)
     assert m.homed and emu.state == "Idle"
+    # machine space after homing is negative; the rig's work offset was written (G10 L2 P1) and checked ($#)
+    assert np.allclose(emu.coords[0][:2], (-290.0, -480.0))
+    assert "G10L2P1X-290.000Y-480.000" in emu.lines_received and emu.lines_received.count("$#") >= 2
     for i in (0, 7, 59, 23):
         progress: list[float] = []
         st = m.move_to_candidate(i)
         st.add_progress_callback(progress.append)
         reached = st.wait(3.0)
         want = rig.mover_xy(i)
-        # the controller's own machine position equals the rig's mover_xy (WCO = 0)
-        assert np.allclose(emu.mpos[:2], want, atol=1e-9)
+        # the controller's machine position is the rig's mover_xy plus the work offset
+        assert np.allclose(emu.mpos[:2], np.add(want, (-290.0, -480.0)), atol=1e-9)
         assert np.allclose(reached, want, atol=1e-3) and np.allclose(m.position(), want, atol=1e-3)
         assert progress[-1] == 1.0 and all(0.0 <= f <= 1.0 for f in progress)
     x, y = rig.mover_xy(23)
     assert [ln for ln in emu.lines_received if ln.startswith("G0")][-1] == f"G0X{x:.3f}Y{y:.3f}"
+    m.home().wait(2.0)                          # the offset is right already: not written again
+    assert emu.lines_received.count("G10L2P1X-290.000Y-480.000") == 1
 
 
 def test_work_offset_and_wpos_reports(grbl_emulator, grbl_mover, rig) -> None:
-    # $10=0 reports WPos; the driver's XY is the work frame, MPos = WPos + WCO
-    emu = grbl_emulator(settings={10: 0}, wco=(10.0, -5.0, 0.0))
+    # $10=0 reports WPos; the driver's XY is the work frame, MPos = WPos + WCO; a stale G92 is cleared
+    emu = grbl_emulator(settings={10: 0}, g54=(10.0, -5.0, 0.0))
     m = grbl_mover(emu)
+    emu.g92 = np.array([3.0, 3.0, 0.0])         # a G92 offset left by someone's G-code
     m.home().wait(2.0)
+    assert "G92.1" in emu.lines_received and np.allclose(emu.g92, 0.0)
     m.move_to_candidate(8).wait(3.0)
     x, y = rig.mover_xy(8)
-    assert np.allclose(emu.mpos[:2], (x + 10.0, y - 5.0))
+    assert np.allclose(emu.mpos[:2], (x - 290.0, y - 480.0))
     assert np.allclose(m.position(), (x, y), atol=1e-3)
 
 
-def test_error_n_is_raised_with_its_code(grbl_emulator, grbl_mover) -> None:
-    emu = grbl_emulator(settings={22: 0})       # homing disabled: starts Idle, $H -> error:5
+def test_light_relay(grbl_emulator, grbl_mover) -> None:
+    emu = grbl_emulator()
     m = grbl_mover(emu)
-    with pytest.raises(CommandRefused, match=r"error:5 \(homing is not enabled") as e:
-        m.home().wait(2.0)
-    assert e.value.code == 5 and e.value.command == "$H"
-    m.light_on().wait(1.0)
+    m.home().wait(2.0)
+    assert m.light_on().wait(1.0) is None
     assert emu.light
     m.light_off().wait(1.0)
     assert not emu.light
@@ -136,7 +95,7 @@ def test_hard_limit_alarm_1_then_rehome(grbl_emulator, grbl_mover) -> None:
     with pytest.raises(DeviceAlarm, match="ALARM:1: hard limit.*re-home") as e:
         m.move_to_candidate(59).wait(2.0)
     assert e.value.code == 1 and e.value.position_lost and not m.homed
-    assert any("Reset to continue" in msg for msg in m.messages)
+    assert _until(lambda: any("Reset to continue" in msg for msg in m.messages))
     with pytest.raises(NeedsHoming, match="ALARM:1"):
         m.move_to_candidate(2).wait(1.0)
     with pytest.raises(NeedsHoming):
@@ -147,34 +106,23 @@ def test_hard_limit_alarm_1_then_rehome(grbl_emulator, grbl_mover) -> None:
     assert m.move_to_candidate(2).wait(2.0) == pytest.approx((100.0, 0.0), abs=1e-3)
 
 
-def test_soft_limit_alarm_2_may_be_unlocked(grbl_emulator, grbl_mover) -> None:
-    emu = grbl_emulator(rate_mm_s=2000.0, faults="alarm:2@1")
-    m = grbl_mover(emu)
-    m.home().wait(2.0)
-    with pytest.raises(DeviceAlarm) as e:
-        m.move_to_candidate(5).wait(2.0)
-    assert e.value.code == 2 and not e.value.position_lost and m.homed
-    m.unlock().wait(1.0)
-    assert "$X" in emu.lines_received and emu.state == "Idle"
-    m.move_to_candidate(5).wait(2.0)
-
-
 def test_stop_sends_soft_reset_and_requires_rehoming(grbl_emulator, grbl_mover) -> None:
     emu = grbl_emulator(rate_mm_s=500.0)
     m = grbl_mover(emu)
     m.home().wait(2.0)
-    st = m.move_to_candidate(59)                 # 450 mm at 500 mm/s: ~0.9 s
+    st = m.move_to_candidate(0)                  # from the home corner (289, 479): 560 mm at 500 mm/s
     time.sleep(0.15)
     m.stop()
-    with pytest.raises(Cancelled, match="soft reset"):
+    # the message is true: ALARM:3 came before the reset's banner, the position is lost
+    with pytest.raises(Cancelled, match=r"during motion \(ALARM:3\): the position is lost.*re-home"):
         st.wait(2.0)
-    assert _until(lambda: emu.resets == 1)
+    assert _until(lambda: emu.resets == 1) and not m.homed
     assert emu.state == "Alarm"                         # ALARM:3 reset while in motion
-    assert 0.0 < emu.mpos[1] < 450.0
+    assert 0.0 < emu.wpos[1] < 479.0
     with pytest.raises(NeedsHoming, match="ALARM:3"):
         m.move_to_candidate(0).wait(1.0)
     m.home().wait(2.0)
-    m.move_to_candidate(0).wait(2.0)
+    m.move_to_candidate(59).wait(2.0)
 
 
 def test_reset_banner_mid_session_stops_and_says_so(grbl_emulator, grbl_mover) -> None:
@@ -216,7 +164,7 @@ def test_garbage_bytes_are_skipped(grbl_emulator, grbl_mover, rig) -> None:
     m.move_to_candidate(10).wait(2.0)
     m.move_to_candidate(20).wait(2.0)
     assert m.garbage_lines == 2
-    assert np.allclose(emu.mpos[:2], rig.mover_xy(20))
+    assert np.allclose(emu.wpos[:2], rig.mover_xy(20))
 
 
 def test_no_banner_is_a_timeout(raw_port) -> None:

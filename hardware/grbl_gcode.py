@@ -1,0 +1,200 @@
+"""The Grbl emulator's line pre-parser and g-code block parser.
+
+As Grbl 1.1h's ``protocol.c`` and ``gcode.c`` do: spaces, control
+characters and comments (``( ... )`` and ``; ...``) are dropped and letters
+upper-cased; a line of 80 or more remaining characters is ``error:11``.  A
+block is split into words (``error:1`` for a character that is not a letter,
+``error:2`` for a letter without a number) and checked for what Grbl checks
+(error codes of ``doc/csv/error_codes_en_US.csv``).  Supported: G0 G1 G4 G10
+(L2/L20) G17 G20 G21 G40 G49 G53 G54-G59 G90 G91 G92 G92.1 G94, M3 M4 M5 M8
+M9, words F N P L S T X Y Z.  Anything else (arcs, probing, G28/G30, M7,
+M0-M30) is answered ``error:20``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+LINE_BUFFER = 80
+_WORD = re.compile(r"([A-Z])([-+]?(?:\d+\.?\d*|\.\d+))?")
+
+
+def preprocess(raw: str) -> tuple[str, bool]:
+    """(cleaned line, overflowed) as Grbl's serial pre-parser stores it."""
+    out: list[str] = []
+    paren = overflow = False
+    for c in raw:
+        if paren:
+            paren = c != ")"
+        elif c == "(":
+            paren = True
+        elif c == ";":
+            break
+        elif c <= " ":
+            continue
+        elif len(out) >= LINE_BUFFER - 1:
+            overflow = True
+        else:
+            out.append(c.upper())
+    return "".join(out), overflow
+
+
+@dataclass
+class Modal:
+    """The parser's modal state (what ``$G`` reports)."""
+
+    motion: int = 0          # 0 rapid, 1 linear
+    coord: int = 0           # 0..5 = G54..G59
+    inches: bool = False
+    incremental: bool = False
+    feed: float = 0.0        # mm/min
+    spindle: int = 5         # 3 CW, 4 CCW, 5 off
+    speed: float = 0.0       # spindle S
+    coolant: int = 9         # 8 flood, 9 off
+    tool: int = 0
+
+    def report(self) -> str:
+        return (f"[GC:G{self.motion} G{54 + self.coord} G17 G{20 if self.inches else 21} "
+                f"G{91 if self.incremental else 90} G94 M{self.spindle} M{self.coolant} "
+                f"T{self.tool} F{self.feed:.0f} S{self.speed:.0f}]")
+
+
+@dataclass
+class Block:
+    """A parsed block; values in mm (inches converted).  ``error`` is 0 when valid."""
+
+    error: int = 0
+    motion: int | None = None         # G0/G1 given in the block
+    nonmodal: str | None = None       # "4", "10", "53", "92", "92.1"
+    axes: dict[int, float] = field(default_factory=dict)
+    modal: Modal = field(default_factory=Modal)   # the modal state after this block
+    p: float | None = None
+    l_word: float | None = None
+    sync: bool = False                # spindle or coolant change: waits for the planner
+
+
+_G_GROUPS = {0: "motion", 1: "motion", 17: "plane", 20: "units", 21: "units", 90: "distance", 91: "distance",
+             94: "feedmode", 40: "cutter", 49: "tlo", 4: "nonmodal", 10: "nonmodal", 53: "nonmodal",
+             92: "nonmodal", 92.1: "nonmodal", **{54 + i: "coord" for i in range(6)}}
+_M_GROUPS = {3: "spindle", 4: "spindle", 5: "spindle", 8: "coolant", 9: "coolant"}
+
+
+def words(line: str) -> list[tuple[str, float]] | int:
+    """The block's (letter, value) words, or an error code (1 or 2)."""
+    out, pos = [], 0
+    for m in _WORD.finditer(line):
+        if m.start() != pos:
+            return 1
+        if m.group(2) is None:
+            return 2
+        out.append((m.group(1), float(m.group(2))))
+        pos = m.end()
+    return 1 if pos != len(line) else out
+
+
+def _apply_g(b: Block, value: float, seen: set[str]) -> int:
+    code = round(value, 1)
+    group = _G_GROUPS.get(code)
+    if group is None:
+        return 20
+    if group in seen:
+        return 21
+    seen.add(group)
+    m = b.modal
+    if group == "motion":
+        b.motion = m.motion = int(code)
+    elif group == "units":
+        m.inches = code == 20
+    elif group == "distance":
+        m.incremental = code == 91
+    elif group == "coord":
+        m.coord = int(code) - 54
+    elif group == "nonmodal":
+        b.nonmodal = f"{code:g}"
+    return 0
+
+
+def _apply_m(b: Block, value: float, seen: set[str]) -> int:
+    group = _M_GROUPS.get(value)
+    if group is None:
+        return 20
+    if group in seen:
+        return 21
+    seen.add(group)
+    if group == "spindle":
+        b.sync, b.modal.spindle = b.sync or b.modal.spindle != int(value), int(value)
+    else:
+        b.sync, b.modal.coolant = b.sync or b.modal.coolant != int(value), int(value)
+    return 0
+
+
+def parse(line: str, modal: Modal) -> Block:
+    """Parse a cleaned block against ``modal`` (not modified: the result carries the new state)."""
+    ws = words(line)
+    if isinstance(ws, int):
+        return Block(error=ws)
+    b = Block(modal=Modal(**vars(modal)))
+    seen: set[str] = set()
+    letters: set[str] = set()
+    feed = None
+    for letter, value in ws:
+        if letter in letters and letter not in "GM":
+            return Block(error=25)
+        letters.add(letter)
+        err = 0
+        if letter == "G":
+            err = _apply_g(b, value, seen)
+        elif letter == "M":
+            err = _apply_m(b, value, seen)
+        elif letter in "XYZ":
+            b.axes["XYZ".index(letter)] = value
+        elif letter == "F":
+            err, feed = (4, None) if value < 0 else (0, value)
+        elif letter == "P":
+            b.p = value
+        elif letter == "L":
+            b.l_word = value
+        elif letter == "S":
+            err = 4 if value < 0 else 0
+            b.modal.speed = value
+        elif letter == "T":
+            b.modal.tool = int(value)
+        elif letter != "N":
+            err = 20
+        if err:
+            return Block(error=err)
+    scale = 25.4 if b.modal.inches else 1.0
+    b.axes = {i: v * scale for i, v in b.axes.items()}
+    if feed is not None:
+        b.modal.feed = feed * scale
+    b.error = _validate(b)
+    return b
+
+
+def _validate(b: Block) -> int:
+    """Grbl's block checks, in its order, for the commands supported here."""
+    nm = b.nonmodal
+    if b.p is not None and nm not in ("4", "10"):
+        return 36
+    if b.l_word is not None and nm != "10":
+        return 36
+    if nm == "4":
+        if b.p is None:
+            return 28
+        return 4 if b.p < 0 else 0
+    if nm == "10":
+        if b.p is None or b.l_word is None:
+            return 28
+        if b.l_word not in (2, 20):
+            return 20
+        if not b.p.is_integer() or not 0 <= b.p <= 6:
+            return 29
+        return 0 if b.axes else 26
+    if nm in ("92",) and not b.axes:
+        return 26
+    if nm == "53" and b.modal.motion not in (0, 1):
+        return 30
+    if b.axes and nm not in ("10", "92") and b.modal.motion == 1 and b.modal.feed <= 0:
+        return 22
+    return 0

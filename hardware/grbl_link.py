@@ -1,0 +1,306 @@
+"""The Grbl 1.1 line protocol as the light-mover driver sees it (base of :class:`hardware.grbl.GrblMover`).
+
+One reader thread owns the input side of the port and sorts every line
+(gnea/grbl ``doc/markdown/interface.md``):
+
+- ``ok`` / ``error:N``: the answer to the line in flight (one line at a time);
+- ``<...>``: a status report (:func:`hardware.grbl_report.parse_report`);
+- ``ALARM:N``: the running operation fails; alarms that lose position
+  (1, 3, 6-9) clear the homed flag; ``ALARM:1``/``ALARM:2`` are critical (only a
+  soft reset is heard afterwards); ``ALARM:8``/``ALARM:9`` announce a stray ``ok``
+  and a self-reset, which are expected and not taken for a reboot;
+- the welcome banner: a reset.  Expected after our own 0x18 (``stop()``,
+  recovery) or a failed homing; otherwise the controller rebooted by itself:
+  the running operation fails and the position is lost;
+- ``[...]`` and ``$N=...``: information lines, collected for the command in flight.
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from core.errors import Cancelled
+from hardware import transport
+from hardware.errors import CommandRefused, DeviceAlarm, DeviceError, DeviceTimeout, Disconnected
+from hardware.grbl_codes import (GRBL_ALARMS, GRBL_ALARMS_CRITICAL, GRBL_ALARMS_HOMING_SELF_RESET,
+                                 GRBL_ALARMS_KEEP_POSITION, GRBL_ERRORS)
+from hardware.grbl_report import GrblReport, parse_report
+
+_BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
+SOFT_RESET = b"\x18"
+
+
+def alarm_action(code: int) -> str:
+    """What the operator does after ``ALARM:code`` (used in :class:`DeviceAlarm` messages)."""
+    if code == 2:
+        return "call unlock() (soft reset, then $X: the position is kept) and resume"
+    if code in (4, 5):
+        return "clear the cause, then unlock ($X) and resume"
+    if code in (8, 9):
+        return ("check the limit switches and their wiring, $130/$131 (search distance) and $27 (pull-off); "
+                "the controller resets itself; then home again")
+    return "clear the cause (limit switch, obstacle), re-home the mover and resume"
+
+
+class GrblLink:
+    """Reader thread, line accounting and waiting; the driver's operations build on it.
+
+    Subclasses set ``name``, ``reply_timeout``, ``banner_timeout`` and ``poll_s``
+    before calling :meth:`_start_link`.
+    """
+
+    name: str
+    reply_timeout: float
+    banner_timeout: float
+    poll_s: float
+
+    def _start_link(self, port: Any) -> None:
+        self._t = port
+        self.version: str | None = None
+        self.messages: list[str] = []
+        self.garbage_lines = 0
+        self._cv = threading.Condition()
+        self._wlock = threading.Lock()
+        self._responses: list[tuple[str, int]] = []
+        self._info: list[str] = []
+        self._report: GrblReport | None = None
+        self._report_seq = 0
+        self._wco = np.zeros(3)
+        self._banners = self._expected_banners = self._unexpected_banners = 0
+        self._alarm_count = 0
+        self._alarm_code: int | None = None
+        self._critical = False
+        self._cancels = 0
+        self._disconnected: Disconnected | None = None
+        self._homed = False
+        self._lost_reason = "it has not been homed since connecting"
+        self._mark = (0, 0, 0)
+        self._closing = threading.Event()
+        self._reader = threading.Thread(target=self._read_loop, name="reflectscan-grbl-reader", daemon=True)
+        self._reader.start()
+
+    # ============================================================ reading
+    def _read_loop(self) -> None:
+        buf = b""
+        while not self._closing.is_set():
+            try:
+                data = self._t.read(max(1, self._t.in_waiting))
+            except Exception as e:  # SerialException is an OSError; anything else is fatal too
+                if not self._closing.is_set():
+                    self._lost(Disconnected(self.name, f"the serial line failed ({e})"))
+                return
+            if not data:
+                continue
+            buf += data
+            while b"\n" in buf:
+                raw, buf = buf.split(b"\n", 1)
+                line = raw.decode("ascii", "replace").strip()
+                if line:
+                    with self._cv:
+                        self._on_line(line)
+                        self._cv.notify_all()
+
+    def _lost(self, exc: Disconnected) -> None:
+        with self._cv:
+            self._disconnected = exc
+            self._set_lost("the serial line was lost")
+            self._cv.notify_all()
+
+    def _set_lost(self, reason: str) -> None:
+        self._homed = False
+        self._lost_reason = reason
+
+    def _on_line(self, line: str) -> None:
+        """Sort one line (called with ``_cv`` held)."""
+        if line == "ok" or line.startswith("error:"):
+            code = 0 if line == "ok" else _int(line[6:])
+            if code is None:
+                self.garbage_lines += 1
+            else:
+                self._responses.append(("ok" if code == 0 else "error", code))
+        elif line.startswith("<"):
+            r = parse_report(line)
+            if r is None:
+                self.garbage_lines += 1
+                return
+            if r.wco is not None:
+                self._wco = np.array(r.wco[:3])
+            self._report = r
+            self._report_seq += 1
+        elif line.startswith("ALARM:"):
+            code = _int(line[6:])
+            if code is None:
+                self.garbage_lines += 1
+            else:
+                self._on_alarm(code)
+        elif _BANNER.match(line):
+            self._on_banner(_BANNER.match(line).group(1))  # type: ignore[union-attr]
+        elif line.startswith("[") or line.startswith("$"):
+            self.messages.append(line)
+            del self.messages[:-200]
+            self._info.append(line)
+            if line == "[MSG:Reset to continue]":
+                self._critical = True
+        else:
+            self.garbage_lines += 1
+
+    def _on_alarm(self, code: int) -> None:
+        self._alarm_code = code
+        self._alarm_count += 1
+        if code not in GRBL_ALARMS_KEEP_POSITION:
+            self._set_lost(f"ALARM:{code} ({GRBL_ALARMS.get(code, 'unknown alarm')})")
+        if code in GRBL_ALARMS_CRITICAL:
+            self._critical = True
+        if code in GRBL_ALARMS_HOMING_SELF_RESET:
+            self._expected_banners += 1   # a stray 'ok' for $H, then the controller resets itself
+
+    def _on_banner(self, version: str) -> None:
+        self.version = version
+        self._banners += 1
+        self._critical = False
+        self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
+        self._info.clear()
+        if self._expected_banners > 0:
+            self._expected_banners -= 1
+        else:
+            self._unexpected_banners += 1
+            self._set_lost("the controller reset itself (welcome banner mid-session)")
+
+    # ============================================================ writing
+    def _write(self, data: bytes) -> None:
+        try:
+            transport.write(self._t, self._wlock, data)
+        except Exception as e:
+            exc = Disconnected(self.name, f"cannot write to the serial line ({e})")
+            self._lost(exc)
+            raise exc from None
+
+    def _soft_reset(self) -> None:
+        """Send 0x18 and wait for its banner (the controller keeps its position unless it was moving)."""
+        with self._cv:
+            self._expected_banners += 1
+        self._write(SOFT_RESET)
+        self._settle_reset()
+        self._set_mark()
+
+    # ============================================================ waiting
+    def _set_mark(self) -> None:
+        with self._cv:
+            self._mark = (self._alarm_count, self._unexpected_banners, self._cancels)
+
+    def _check(self) -> None:
+        """Raise if something interrupted the running operation (call with ``_cv`` held)."""
+        if self._closing.is_set():
+            raise Disconnected(self.name, "the driver was closed", "reconnect the mover")
+        if self._disconnected is not None:
+            raise self._disconnected
+        alarms, banners, cancels = self._mark
+        if cancels != self._cancels:
+            self._wait_banners(time.monotonic() + self.banner_timeout + 1.0)
+            raise Cancelled(self._stop_message(alarms))
+        if banners != self._unexpected_banners:
+            raise DeviceError(self.name, "the controller reset itself (welcome banner mid-session): "
+                              "its position is lost and the operation was dropped",
+                              "check its power supply, re-home the mover and resume")
+        if alarms != self._alarm_count:
+            code = self._alarm_code or 0
+            raise DeviceAlarm(self.name, code, f"ALARM:{code}: {GRBL_ALARMS.get(code, 'unknown alarm')}",
+                              alarm_action(code), position_lost=code not in GRBL_ALARMS_KEEP_POSITION)
+
+    def _stop_message(self, alarms_before: int) -> str:
+        """What a stop (soft reset) did, once its banner has come (so ALARM:3/6 has been seen)."""
+        code = self._alarm_code if self._alarm_count != alarms_before else None
+        if code == 3:
+            return (f"{self.name}: stopped by soft reset during motion (ALARM:3): the position is lost "
+                    "and the light is off; re-home the mover before the next move")
+        if code == 6:
+            return f"{self.name}: homing stopped by soft reset (ALARM:6); home the mover again"
+        state = "position kept" if self._homed else f"still not homed ({self._lost_reason})"
+        return f"{self.name}: stopped by soft reset while standing still: {state}; the light is off"
+
+    def _wait_banners(self, deadline: float) -> None:
+        """Wait (``_cv`` held) until every expected banner has come."""
+        while self._expected_banners > 0 and self._disconnected is None and not self._closing.is_set():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                self._expected_banners = 0
+                raise DeviceTimeout(self.name, f"no welcome banner within {self.banner_timeout:g} s "
+                                    "after a reset")
+            self._cv.wait(min(left, 0.1))
+
+    def _settle_reset(self) -> None:
+        """Wait for the banners of resets we caused or expect (so they are not taken for a reboot)."""
+        with self._cv:
+            self._wait_banners(time.monotonic() + self.banner_timeout + 1.0)
+
+    def _command(self, line: str, timeout: float, poll: Callable[[], None] | None = None) -> list[str]:
+        """Send one line; on ``ok`` return the information lines that came before it.
+
+        ``poll`` is called every ``poll_s`` while waiting (to ask ``?`` for the progress display).
+        Raises CommandRefused on ``error:N``, DeviceTimeout without an answer.
+        """
+        with self._cv:
+            self._check()
+            self._responses.clear()
+            self._info.clear()
+        self._write(line.encode("ascii") + b"\n")
+        deadline = time.monotonic() + timeout
+        next_poll = time.monotonic() + self.poll_s
+        with self._cv:
+            while True:
+                self._check()
+                if self._responses:
+                    kind, code = self._responses.pop(0)
+                    if kind == "ok":
+                        return list(self._info)
+                    raise CommandRefused(self.name, code, line,
+                                         f"GRBL refused {line!r} with error:{code} "
+                                         f"({GRBL_ERRORS.get(code, 'see the GRBL error table')})")
+                now = time.monotonic()
+                if now >= deadline:
+                    raise DeviceTimeout(self.name, f"no reply to {line!r} within {timeout:g} s")
+                if poll is not None and now >= next_poll:
+                    next_poll = now + self.poll_s
+                    self._cv.release()
+                    try:
+                        poll()
+                    finally:
+                        self._cv.acquire()
+                    continue
+                self._cv.wait(min(deadline - now, (next_poll - now) if poll else 0.1, 0.1))
+
+    def _query(self) -> GrblReport:
+        """Send ``?`` and return the next status report."""
+        with self._cv:
+            self._check()
+            seq = self._report_seq
+        self._write(b"?")
+        deadline = time.monotonic() + self.reply_timeout
+        with self._cv:
+            while self._report_seq == seq:
+                self._check()
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise DeviceTimeout(self.name, f"no status report within {self.reply_timeout:g} s "
+                                        "(the controller stopped answering)")
+                self._cv.wait(min(left, 0.1))
+            assert self._report is not None
+            return self._report
+
+    def _work_pos(self, r: GrblReport) -> np.ndarray:
+        if r.wpos is not None:
+            return np.array(r.wpos[:3])
+        return np.array(r.mpos[:3]) - self._wco  # type: ignore[index]
+
+
+def _int(text: str) -> int | None:
+    try:
+        return int(text)
+    except ValueError:
+        return None

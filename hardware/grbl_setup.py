@@ -1,0 +1,129 @@
+"""How the rig's candidate table maps onto Grbl's machine space, and the checks made at connect.
+
+Convention (``docs/hardware.md``): the rig's ``mover_xy_mm`` are work
+coordinates (G54).  After homing, Grbl's machine space is negative: 0 at the
+switches, ``-$27`` (pull-off) where homing ends, ``-$130``/``-$131`` at the far
+end of the travel (soft limits check ``-$13x <= MPos <= 0``).  The rig file's
+``mover.work_offset_mm`` = [X, Y] is the G54 offset (``MPos = WPos + offset``)
+that the driver writes with ``G10 L2 P1`` after homing and verifies with
+``$#``.  A rig without it keeps whatever G54 the controller holds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.errors import InvalidRig
+from core.rig import Rig
+from hardware.errors import SettingsMismatch
+from hardware.grbl_codes import describe_setting, format_setting
+
+_REQUIRED = (13, 20, 22, 130, 131)
+
+
+@dataclass(frozen=True)
+class MoverFrame:
+    """The rig's light-mover block.
+
+    Attributes
+    ----------
+    work_offset : (x, y) G54 offset, mm, or None to keep the controller's.
+    settings : the controller settings the rig recommends ({N: value}), for the emulator and the docs.
+    """
+
+    work_offset: tuple[float, float] | None = None
+    settings: dict[int, float] | None = None
+
+    @classmethod
+    def from_rig(cls, rig: Rig) -> "MoverFrame":
+        """Read ``rig.extra["mover"]``; raises InvalidRig naming the bad key."""
+        block = rig.extra.get("mover")
+        if block is None:
+            return cls()
+        if not isinstance(block, dict):
+            raise InvalidRig("rig: 'mover' must be a JSON object")
+        off = block.get("work_offset_mm")
+        offset = None
+        if off is not None:
+            try:
+                a = np.asarray(off, dtype=np.float64)
+            except (TypeError, ValueError):
+                a = np.zeros(0)
+            if a.shape != (2,) or not np.all(np.isfinite(a)):
+                raise InvalidRig("rig: mover.work_offset_mm must be two numbers [X, Y], mm")
+            offset = (float(a[0]), float(a[1]))
+        raw = block.get("grbl_settings") or {}
+        try:
+            settings = {int(str(k).lstrip("$")): float(v) for k, v in raw.items()}
+        except (AttributeError, TypeError, ValueError):
+            raise InvalidRig("rig: mover.grbl_settings must map '$N' to numbers") from None
+        return cls(offset, settings or None)
+
+
+def candidate_table(rig: Rig) -> np.ndarray:
+    """(n, 2) mover XY of every candidate, mm ((0, 2) if the rig has no table)."""
+    table = rig.extra.get("mover_xy_mm")
+    if table is None:
+        return np.zeros((0, 2))
+    return np.asarray(table, dtype=np.float64).reshape(-1, 2)
+
+
+def work_box(settings: dict[int, float], offset: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) (2,) work-frame limits, mm: machine ``[-$13x, 0]`` minus the offset."""
+    off = np.asarray(offset, dtype=np.float64)
+    travel = np.array([settings[130], settings[131]])
+    return -travel - off, -off
+
+
+def check_settings(name: str, settings: dict[int, float], offset: tuple[float, float], rig: Rig,
+                   *, offset_from_rig: bool) -> list[str]:
+    """Check the controller against the rig; return warnings.
+
+    Raises
+    ------
+    SettingsMismatch naming the setting when a candidate lies outside the
+    travel, or when positions would not be millimetres.
+    """
+    missing = [n for n in _REQUIRED if n not in settings]
+    if missing:
+        raise SettingsMismatch(name, missing[0], f"the '$$' answer lacks {', '.join(f'${n}' for n in missing)}",
+                               "check that the controller runs Grbl 1.1")
+    if settings[13]:
+        raise SettingsMismatch(name, 13, f"{format_setting(13, settings[13])}: it reports inches", "set $13=0")
+    warnings = []
+    if settings[22]:
+        _check_travel(name, settings, offset, rig, offset_from_rig)
+        if not settings[20]:
+            warnings.append(f"{name}: soft limits are off ($20=0): the driver still refuses targets outside "
+                            "the travel, but Grbl itself does not guard it; set $20=1")
+    else:
+        warnings.append(f"{name}: homing is disabled ($22=0): set the origin by hand with set_origin_here() "
+                        "(positions are then only as good as that placement), or fit limit switches and set $22=1")
+    return warnings
+
+
+def _check_travel(name: str, settings: dict[int, float], offset: tuple[float, float], rig: Rig,
+                  offset_from_rig: bool) -> None:
+    xy = candidate_table(rig)
+    if not len(xy):
+        return
+    where = "mover.work_offset_mm in the rig file" if offset_from_rig else "the controller's G54 offset ($#)"
+    for axis, setting in ((0, 130), (1, 131)):
+        letter = "XY"[axis]
+        machine = xy[:, axis] + offset[axis]
+        travel = settings[setting]
+        worst = int(np.argmax(machine))
+        if machine[worst] > 1e-6:
+            raise SettingsMismatch(name, None, f"candidate {worst} at {letter}={xy[worst, axis]:g} mm would be "
+                                   f"at machine {letter}={machine[worst]:.3f} mm, beyond the switches "
+                                   f"(machine 0) with the work offset {letter}={offset[axis]:g} mm from {where}",
+                                   f"make that offset at most {-xy[:, axis].max():g} mm")
+        worst = int(np.argmin(machine))
+        if machine[worst] < -travel - 1e-6:
+            raise SettingsMismatch(name, setting, f"{describe_setting(setting)} = {travel:.3f} is too short for "
+                                   f"the rig: candidate {worst} at {letter}={xy[worst, axis]:g} mm needs machine "
+                                   f"{letter}={machine[worst]:.3f} mm, outside [-{travel:.3f}, 0]",
+                                   f"set ${setting}={-machine[worst]:.3f} or more on the controller "
+                                   f"(or change {where})")
