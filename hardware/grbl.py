@@ -43,7 +43,7 @@ from core.rig import Rig
 from hardware import transport
 from hardware.errors import (DeviceTimeout, Disconnected, NeedsHoming, OutsideTravel, ProtocolError,
                              SettingsMismatch)
-from hardware.grbl_link import SOFT_RESET, GrblLink
+from hardware.grbl_link import SOFT_RESET, GrblLink, Watchdog
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report, parse_settings
 from hardware.grbl_setup import MoverFrame, check_settings, work_box
 from hardware.status import Status
@@ -372,7 +372,7 @@ class GrblMover(GrblLink):
         start = self._work_pos(self._report)[:2] if self._report is not None else target
         total = float(np.linalg.norm(target - start)) or 1.0
         self._command(f"G0X{x:.3f}Y{y:.3f}", self.reply_timeout)
-        watch = _Watchdog(self._report_seq)
+        watch = Watchdog(self._report_seq)
 
         def poll() -> None:
             if watch.stalled(self._report_seq, self.reply_timeout):
@@ -390,19 +390,3 @@ class GrblMover(GrblLink):
                                 f"not at the target ({x:.3f}, {y:.3f}) mm")
         return float(pos[0]), float(pos[1])
 
-
-class _Watchdog:
-    """Notices status polls that stay unanswered for longer than a timeout."""
-
-    def __init__(self, seq: int):
-        self.seq = seq
-        self.since: float | None = None
-
-    def stalled(self, seq: int, timeout: float) -> bool:
-        now = time.monotonic()
-        if seq != self.seq:
-            self.seq, self.since = seq, now
-            return False
-        if self.since is None:
-            self.since = now
-        return now - self.since > timeout

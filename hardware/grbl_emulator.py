@@ -41,14 +41,18 @@ from __future__ import annotations
 import random
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+
+from core.rig import Rig
 
 from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
 from hardware.grbl_emu_commands import EmulatorCommands
 from hardware.grbl_motion import Planner
+from hardware.grbl_setup import MoverFrame
 from hardware.pty_server import PtyServer
 
 BANNER = "Grbl 1.1h ['$' for help]"
@@ -120,6 +124,16 @@ class GrblEmulator(EmulatorCommands, PtyServer):
         self._report_pending = False
         self._jog_cancel = False
         self._wco_counter = self._ovr_counter = 0
+
+    @classmethod
+    def for_rig(cls, rig: Rig | None = None, **kw: Any) -> "GrblEmulator":
+        """An emulator configured as the rig file recommends (``mover.grbl_settings``; default rig).
+
+        ``settings`` in ``kw`` override the rig's.
+        """
+        rig = rig if rig is not None else Rig.load(width=8)
+        kw["settings"] = {**(MoverFrame.from_rig(rig).settings or {}), **(kw.get("settings") or {})}
+        return cls(**kw)
 
     @property
     def wpos(self) -> np.ndarray:

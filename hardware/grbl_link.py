@@ -203,6 +203,8 @@ class GrblLink:
         alarms, banners, cancels = self._mark
         if cancels != self._cancels:
             self._wait_banners(time.monotonic() + self.banner_timeout + 1.0)
+            if self._disconnected is not None:
+                raise self._disconnected
             raise Cancelled(self._stop_message(alarms))
         if banners != self._unexpected_banners:
             raise DeviceError(self.name, "the controller reset itself (welcome banner mid-session): "
@@ -304,3 +306,20 @@ def _int(text: str) -> int | None:
         return int(text)
     except ValueError:
         return None
+
+
+class Watchdog:
+    """Notices status polls that stay unanswered for longer than a timeout."""
+
+    def __init__(self, seq: int):
+        self.seq = seq
+        self.since: float | None = None
+
+    def stalled(self, seq: int, timeout: float) -> bool:
+        now = time.monotonic()
+        if seq != self.seq:
+            self.seq, self.since = seq, now
+            return False
+        if self.since is None:
+            self.since = now
+        return now - self.since > timeout

@@ -49,11 +49,9 @@ def run(args: argparse.Namespace) -> int:
     parse_faults(args.faults)  # reject a bad plan before starting anything
     server: Any
     if args.device == "mover":
-        from core.rig import Rig
         from hardware.grbl_emulator import GrblEmulator
-        from hardware.grbl_setup import MoverFrame
-        settings = {} if args.firmware_defaults else (MoverFrame.from_rig(Rig.load(width=8)).settings or {})
-        server = GrblEmulator(settings=settings, rate_mm_s=args.rate, homing_s=args.homing, faults=args.faults)
+        make = GrblEmulator if args.firmware_defaults else GrblEmulator.for_rig
+        server = make(rate_mm_s=args.rate, homing_s=args.homing, faults=args.faults)
     else:
         from hardware.scanner_emulator import ScannerEmulator
         from hardware.sim_devices import make_column_source

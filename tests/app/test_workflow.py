@@ -323,7 +323,8 @@ def test_emulators_over_ptys(qtbot: Any, make_window: Any, source: Any, dummy: N
     from hardware.scanner_emulator import ScannerEmulator
 
     with ScannerEmulator(source, column_period_s=0.001, homing_s=0.02) as semu, \
-            GrblEmulator(rate_mm_s=20000.0, homing_s=0.05) as gemu:
+            GrblEmulator.for_rig(rate_mm_s=20000.0, homing_s=0.05, alarm_delay_s=0.02, boot_s=0.005,
+                                 settings={120: 1e6, 121: 1e6}) as gemu:
         semu.register()
         gemu.register()
         win = make_window(None, None)

@@ -18,7 +18,6 @@ import serial
 from core.rig import Rig
 from hardware.grbl import GrblMover
 from hardware.grbl_emulator import GrblEmulator
-from hardware.grbl_setup import MoverFrame
 from hardware.scanner_emulator import ScannerEmulator
 from hardware.scanner_serial import SerialScanner
 
@@ -29,11 +28,6 @@ FAST_ACCEL = {120: 1e6, 121: 1e6, 122: 1e6}
 FAST_HOMING_S = 0.05
 FAST_ALARM_DELAY_S = 0.02
 FAST_BOOT_S = 0.005
-
-
-def rig_controller_settings() -> dict[int, float]:
-    """The controller settings the default rig file recommends (``mover.grbl_settings``)."""
-    return dict(MoverFrame.from_rig(Rig.load(width=8)).settings or {})
 
 
 class TinySource:
@@ -102,13 +96,12 @@ def grbl_emulator() -> Iterator[Callable[..., GrblEmulator]]:
     made: list[GrblEmulator] = []
 
     def factory(*, firmware: bool = False, **kw: Any) -> GrblEmulator:
-        base = {} if firmware else {**rig_controller_settings(), **FAST_ACCEL}
-        kw["settings"] = {**base, **kw.get("settings", {})}
+        kw["settings"] = {**({} if firmware else FAST_ACCEL), **kw.get("settings", {})}
         kw.setdefault("rate_mm_s", None if firmware else FAST_RATE_MM_S)
         kw.setdefault("homing_s", FAST_HOMING_S)
         kw.setdefault("alarm_delay_s", FAST_ALARM_DELAY_S)
         kw.setdefault("boot_s", FAST_BOOT_S)
-        emu = GrblEmulator(**kw).start()
+        emu = (GrblEmulator(**kw) if firmware else GrblEmulator.for_rig(**kw)).start()
         made.append(emu)
         return emu
 
