@@ -197,6 +197,7 @@ class SimMover:
         self.homed = False
         self.light = False
         self.moves = 0
+        self.homing_cycles = 0
         self._pos = np.zeros(2)
         self._lost = "it has not been homed"
         self._w = _Worker(name)
@@ -205,6 +206,12 @@ class SimMover:
         def job(st: Status, cancel: threading.Event) -> None:
             if cancel.wait(self.homing_s):
                 raise Cancelled(f"{self.name}: homing stopped")
+            self.homing_cycles += 1
+            for f in self.faults.take_homing(self.homing_cycles):   # alarm:8 / alarm:9, as on GRBL
+                self.homed = False
+                self._lost = f"ALARM:{f.code} ({GRBL_ALARMS[f.code]})"
+                raise DeviceAlarm(self.name, f.code, f"ALARM:{f.code}: {GRBL_ALARMS[f.code]}",
+                                  "check the limit switches and their wiring, then home again")
             self._pos[:] = 0.0
             self.homed = True
         return self._w.run("homing", job)

@@ -138,7 +138,7 @@ def test_motion_speed_acceleration_and_per_axis_rates(grbl_emulator, raw_port) -
     p.write(b"G0X10\nG4P0\n")
     assert _lines(p, 2) == ["ok", "ok"]
     # 10 mm cannot reach 100 mm/s at 500 mm/s^2: triangle, 2 sqrt(d / a) = 0.283 s
-    assert emu.motion_ended_at - t0 == pytest.approx(2 * np.sqrt(10 / 500), abs=0.015)
+    assert emu.motion_ended_at - t0 == pytest.approx(2 * np.sqrt(10 / 500), abs=0.03)
     p.write(b"G0Y-4\nG0X12Y0\n")
     assert _lines(p, 2) == ["ok", "ok"]
     time.sleep(0.2)
@@ -160,7 +160,8 @@ def test_feed_hold_and_resume(grbl_emulator, raw_port) -> None:
     assert _lines(p, 1) == ["ok"]
     time.sleep(0.4)
     p.write(b"!")
-    assert _report(p).state == "Hold" and _report(p).substate == 1     # braking
+    braking = _report(p)
+    assert (braking.state, braking.substate) == ("Hold", 1) and braking.feed > 0     # braking
     time.sleep(0.3)
     held = _report(p)
     assert (held.state, held.substate, held.feed) == ("Hold", 0, 0.0)

@@ -76,6 +76,20 @@ def test_sim_mover(rig) -> None:
         m.close()
 
 
+def test_sim_mover_failed_homing_like_grbl(rig) -> None:
+    m = SimMover(rig, faults="alarm:9@1,alarm:1@1")   # alarm:9 fails homing 1, alarm:1 move 1
+    try:
+        with pytest.raises(DeviceAlarm, match="ALARM:9") as e:
+            m.home().wait(1.0)
+        assert e.value.code == 9 and not m.homed
+        m.home().wait(1.0)
+        assert m.homed and m.homing_cycles == 2
+        with pytest.raises(DeviceAlarm, match="ALARM:1"):
+            m.move_to_candidate(3).wait(1.0)
+    finally:
+        m.close()
+
+
 def test_sim_scanner_faults(source) -> None:
     for spec, exc in (("silence@1.4", DeviceTimeout), ("disconnect@1.4", Disconnected),
                       ("corrupt@1.4", ProtocolError), ("alarm@1.4", DeviceError)):
