@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 
+from core.errors import Cancelled
 from core.rig import Rig
 from hardware.errors import DeviceAlarm, NeedsHoming, OutsideTravel, SettingsMismatch
 from hardware.grbl import GrblMover
@@ -134,3 +135,16 @@ def test_arrival_is_the_ok_of_g4_p0_not_the_next_poll(grbl_emulator, grbl_mover)
     assert emu.motion_ended_at - t0 == pytest.approx(0.7, abs=0.05)
     assert 0.0 <= done[0] - emu.motion_ended_at < 0.02
     assert any(0.0 < f < 1.0 for f in progress)       # the polls still feed the progress display
+
+
+def test_stop_during_homing_says_homing_was_stopped(grbl_emulator, grbl_mover, rig) -> None:
+    emu = grbl_emulator(homing_s=0.3, alarm_delay_s=0.1)
+    m = grbl_mover(emu)
+    st = m.home()
+    time.sleep(0.1)
+    m.stop()                                 # Grbl: ALARM:6, the aborted $H's ok, then the banner
+    with pytest.raises(Cancelled, match=r"homing stopped by soft reset \(ALARM:6\); home the mover again"):
+        st.wait(2.0)
+    assert not m.homed and emu.state == "Alarm"
+    m.home().wait(2.0)                       # the stray ok was not taken for this homing's answer
+    assert emu.homing_cycles == 2 and m.move_to_candidate(1).wait(2.0) == pytest.approx(rig.mover_xy(1), abs=1e-3)
