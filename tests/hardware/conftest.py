@@ -21,9 +21,13 @@ from hardware.grbl_emulator import GrblEmulator
 from hardware.scanner_emulator import ScannerEmulator
 from hardware.scanner_serial import SerialScanner
 
-#: fast settings for tests: 20 m/s travel, 50 ms homing, 100 Hz polling, short timeouts
+#: fast settings for tests: 20 m/s travel, 1e6 mm/s^2, 50 ms homing, 20 ms alarm pause, 5 ms boot,
+#: 100 Hz polling, short timeouts
 FAST_RATE_MM_S = 20000.0
+FAST_ACCEL = {120: 1e6, 121: 1e6, 122: 1e6}
 FAST_HOMING_S = 0.05
+FAST_ALARM_DELAY_S = 0.02
+FAST_BOOT_S = 0.005
 
 
 class TinySource:
@@ -85,13 +89,19 @@ def rig() -> Rig:
 
 @pytest.fixture
 def grbl_emulator() -> Iterator[Callable[..., GrblEmulator]]:
-    """Factory: ``grbl_emulator(**kw)`` starts a :class:`GrblEmulator` (fast by default)."""
+    """Factory: ``grbl_emulator(**kw)`` starts a :class:`GrblEmulator` configured as the rig file says.
+
+    Fast by default; ``settings`` override the rig's (``firmware=True``: start from the factory defaults).
+    """
     made: list[GrblEmulator] = []
 
-    def factory(**kw: Any) -> GrblEmulator:
-        kw.setdefault("rate_mm_s", FAST_RATE_MM_S)
+    def factory(*, firmware: bool = False, **kw: Any) -> GrblEmulator:
+        kw["settings"] = {**({} if firmware else FAST_ACCEL), **kw.get("settings", {})}
+        kw.setdefault("rate_mm_s", None if firmware else FAST_RATE_MM_S)
         kw.setdefault("homing_s", FAST_HOMING_S)
-        emu = GrblEmulator(**kw).start()
+        kw.setdefault("alarm_delay_s", FAST_ALARM_DELAY_S)
+        kw.setdefault("boot_s", FAST_BOOT_S)
+        emu = (GrblEmulator(**kw) if firmware else GrblEmulator.for_rig(**kw)).start()
         made.append(emu)
         return emu
 
