@@ -10,6 +10,7 @@ resume).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import sys
 from pathlib import Path
@@ -234,10 +235,8 @@ class MainWindow(QMainWindow):
             self.restoreState(state)
         th = self.settings.value("thresholds")
         if th:
-            try:
+            with contextlib.suppress(TypeError, ValueError):
                 self.selection.set_thresholds(*(float(x) for x in th))
-            except (TypeError, ValueError):
-                pass
         for box, key in ((self.devices.scanner_port, "scanner_port"), (self.devices.mover_port, "mover_port")):
             port = self.settings.value(key)
             if port:

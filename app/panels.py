@@ -6,6 +6,7 @@ follows its signals; none keeps business state.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 
 from PySide6.QtCore import QObject, Signal
@@ -275,10 +276,8 @@ class _LogBridge(logging.Handler):
         self.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s", "%H:%M:%S"))
 
     def emit(self, record: logging.LogRecord) -> None:
-        try:
+        with contextlib.suppress(RuntimeError):  # the panel is gone
             self.signals.record.emit(self.format(record))
-        except RuntimeError:  # the panel is gone
-            pass
 
 
 class LogPanel(QPlainTextEdit):

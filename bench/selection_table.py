@@ -42,8 +42,8 @@ def row(name: str, size: tuple[int, int], range_noise: float, window: int | str)
         covered = sel.count_maps()[0] >= 1
         fewest, _ = fewest_lights(meas, time_limit_s=30.0)
         result.mesh.close()
-    return (f"| {name} | {size[0]}x{size[1]} | {range_noise:g} | {used} | {len(sel.lights)} ({sel.diffuse_complete_after}) "
-            f"| {len(sel.pruned)} | {100 * sel.diffuse_ratio:.2f} % | "
+    return (f"| {name} | {size[0]}x{size[1]} | {range_noise:g} | {used} | "
+            f"{len(sel.lights)} ({sel.diffuse_complete_after}) | {len(sel.pruned)} | {100 * sel.diffuse_ratio:.2f} % | "
             f"{100 * np.count_nonzero(covered & measurable) / max(np.count_nonzero(measurable), 1):.2f} % | "
             f"{100 * sel.specular_ratio:.2f} % | {100 * sel.specular_ratio_all:.2f} % | "
             f"{sel.specular_ratio / sel.specular_ratio_all if sel.specular_ratio_all else float('nan'):.3f} | "
@@ -59,9 +59,9 @@ def main() -> None:
                    type=lambda t: t if t == "auto" else int(t))
     args = p.parse_args()
     sizes = args.size or [(128, 64), (256, 128), (512, 256)]
-    print("| object | size | range noise (mm) | normal window | lights (diffuse complete after) | dropped | diffuse, all surface "
-          "pixels | diffuse, measurable pixels | specular | all-60 specular | specular / all-60 | fewest (MILP) "
-          "| prediction + selection |")
+    print("| object | size | range noise (mm) | normal window | lights (diffuse complete after) | dropped "
+          "| diffuse, all surface pixels | diffuse, measurable pixels | specular | all-60 specular | specular / all-60 "
+          "| fewest (MILP) | prediction + selection |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for size in sizes:
         for name in args.objects:

@@ -37,7 +37,7 @@ def registry_dir() -> Path:
 
 def running_emulators() -> list[dict[str, Any]]:
     """Registered emulators whose process is still alive: dicts with kind, port, pid, faults."""
-    out = []
+    out: list[dict[str, Any]] = []
     folder = registry_dir()
     if not folder.is_dir():
         return out
@@ -191,22 +191,26 @@ class PtyServer:
                     self.on_disconnect()
                 time.sleep(self.tick_s)
                 continue
-            if not self._client:
-                self._client = True
-                self._connect_at = time.monotonic() + self.connect_delay_s
-            if self._connect_at is not None and time.monotonic() >= self._connect_at:
-                self._connect_at = None
-                if not self._silent:
-                    self.on_connect()
-            if mask & select.POLLIN:
-                try:
-                    data = os.read(fd, 4096)
-                except OSError:
-                    data = b""
-                if data and not self._silent:
-                    self.on_bytes(data)
-            if not self._silent and self._master >= 0 and self._connect_at is None:
-                self.tick(time.monotonic())
+            self._serve(fd, mask)
+
+    def _serve(self, fd: int, mask: int) -> None:
+        """One poll round with a driver on the port: connect (after the delay), read, tick."""
+        if not self._client:
+            self._client = True
+            self._connect_at = time.monotonic() + self.connect_delay_s
+        if self._connect_at is not None and time.monotonic() >= self._connect_at:
+            self._connect_at = None
+            if not self._silent:
+                self.on_connect()
+        if mask & select.POLLIN:
+            try:
+                data = os.read(fd, 4096)
+            except OSError:
+                data = b""
+            if data and not self._silent:
+                self.on_bytes(data)
+        if not self._silent and self._master >= 0 and self._connect_at is None:
+            self.tick(time.monotonic())
 
     # --------------------------------------------------------- subclass API
     def on_connect(self) -> None:

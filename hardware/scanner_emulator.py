@@ -108,7 +108,8 @@ class ScannerEmulator(PtyServer):
                     light = int(args[0])
                     self.source.rig.check_light(light)
                 except Exception:  # missing, not a number, or not a candidate
-                    return self._error(fr.ERR_BAD_ARGUMENT, f"TEXTURE needs a light index 0..{self.source.rig.n_lights - 1}")
+                    return self._error(fr.ERR_BAD_ARGUMENT,
+                                       f"TEXTURE needs a light index 0..{self.source.rig.n_lights - 1}")
                 image, kind = self.source.texture(light), f"TEXTURE {light}"
             else:
                 image, kind = self.source.range_image(), "RANGE"

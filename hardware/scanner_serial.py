@@ -10,6 +10,7 @@ One operation runs at a time.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from dataclasses import dataclass, field
@@ -120,10 +121,8 @@ class SerialScanner:
     def abort(self) -> None:
         with self._lock:
             op, self._op = self._op, None
-        try:
+        with contextlib.suppress(Disconnected):
             self._write(b"ABORT\n")
-        except Disconnected:
-            pass
         if op is not None:
             op.status.try_set_exception(Cancelled(f"{self.name}: {op.what} aborted by the operator; "
                                                   "completed revolutions are kept"))
@@ -207,10 +206,8 @@ class SerialScanner:
             problem = f"no reply to {op.command!r} within {op.timeout:g} s"
         self._fail(DeviceTimeout(self.name, problem, "check power and cable, reconnect and rerun the revolution; "
                                  "completed revolutions are kept"), op)
-        try:
+        with contextlib.suppress(Disconnected):
             self._write(b"ABORT\n")
-        except Disconnected:
-            pass
 
     def _dispatch(self, frame: fr.Frame | fr.BadFrame) -> None:
         op = self._op
@@ -219,10 +216,8 @@ class SerialScanner:
             if op is not None:
                 self._fail(ProtocolError(self.name, f"frame {frame.seq} ({frame.kind.decode()!s}, "
                                          f"{frame.length} bytes) failed its CRC-32 check during the {op.what}"), op)
-                try:
+                with contextlib.suppress(Disconnected):
                     self._write(b"ABORT\n")
-                except Disconnected:
-                    pass
             return
         if op is None:
             self.stray_frames += 1      # late frames of an aborted revolution, stale replies
@@ -234,21 +229,7 @@ class SerialScanner:
                                       "home the scanner first" if code == fr.ERR_NOT_HOMED
                                       else "check the scanner, reconnect and rerun the revolution"), op)
         elif frame.kind == b"R":
-            text = frame.text
-            if not text.startswith(op.expect):
-                self.stray_frames += 1
-                return
-            if op.expect.startswith("START"):
-                kv = dict(w.split("=", 1) for w in text.split() if "=" in w)
-                try:
-                    w, h, op.rev = int(kv["width"]), int(kv["height"]), int(kv["rev"])
-                except (KeyError, ValueError):
-                    return self._fail(ProtocolError(self.name, f"bad start reply {text!r}"), op)
-                op.image = np.full((h, w, 3), np.nan, dtype=np.float32)
-                op.streaming = True
-                op.deadline = time.monotonic() + self.column_timeout
-            else:
-                self._finish(op, text)
+            self._reply(op, frame.text)
         elif frame.kind == b"C":
             self._column(op, frame)
         elif frame.kind == b"D":
@@ -259,6 +240,22 @@ class SerialScanner:
             if op.next_col != w:
                 return self._fail(ProtocolError(self.name, f"revolution ended after {op.next_col} of {w} columns"), op)
             self._finish(op, op.image)
+
+    def _reply(self, op: _Op, text: str) -> None:
+        if not text.startswith(op.expect):
+            self.stray_frames += 1
+            return
+        if op.expect.startswith("START"):
+            kv = dict(w.split("=", 1) for w in text.split() if "=" in w)
+            try:
+                w, h, op.rev = int(kv["width"]), int(kv["height"]), int(kv["rev"])
+            except (KeyError, ValueError):
+                return self._fail(ProtocolError(self.name, f"bad start reply {text!r}"), op)
+            op.image = np.full((h, w, 3), np.nan, dtype=np.float32)
+            op.streaming = True
+            op.deadline = time.monotonic() + self.column_timeout
+        else:
+            self._finish(op, text)
 
     def _column(self, op: _Op, frame: fr.Frame) -> None:
         if not op.streaming or op.image is None:

@@ -48,6 +48,7 @@ class _Worker:
         self.name = name
         self._thread: threading.Thread | None = None
         self._cancel = threading.Event()
+        self._busy = ""                     # what the running operation does
         self.dead: Disconnected | None = None
 
     def run(self, what: str, fn: Callable[[Status, threading.Event], Any]) -> Status:

@@ -137,8 +137,8 @@ class Status:
             progress_cbs = list(self._progress_callbacks) if exc is None else []
         for cb in progress_cbs:
             self._call(cb, 1.0)
-        for cb in callbacks:
-            self._call(cb, self)
+        for done_cb in callbacks:
+            self._call(done_cb, self)
 
     # -------------------------------------------------------------- progress
     def update_progress(self, fraction: float) -> None:

@@ -55,5 +55,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"reflectscan {args.command}: error: {e}", file=sys.stderr)
         return 2
     except OSError as e:
-        print(f"reflectscan {args.command}: error: {e.filename or ''} {e.strerror or e}".replace("  ", " "), file=sys.stderr)
+        print(f"reflectscan {args.command}: error: {e.filename or ''} {e.strerror or e}".replace("  ", " "),
+              file=sys.stderr)
         return 2

@@ -149,5 +149,6 @@ def test_importing_core_and_hardware_loads_no_gui_module():
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     imported, gui = (r.stdout.split("\n") + [""])[:2]
-    assert {"core.session.folder", "core.session.rig", "core.session.images", "core.scene.raycast"} <= set(imported.split())
+    expected = {"core.session.folder", "core.session.rig", "core.session.images", "core.scene.raycast"}
+    assert expected <= set(imported.split())
     assert gui.strip() == "", f"importing core/ and hardware/ loaded {gui}"

@@ -75,7 +75,7 @@ class Classification:
                 "saturated": int(self.saturated.sum()), "shadowed": int(self.shadowed.sum())}
 
 
-def classify(geom: SessionGeometry, lights: Sequence[int], textures: Sequence[np.ndarray],
+def classify(geom: SessionGeometry, lights: Sequence[int], textures: Sequence[np.ndarray] | np.ndarray,
              th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG) -> Generator[Progress, None, Classification]:
     """Job: classify every pixel of every captured texture.
 

@@ -125,7 +125,7 @@ def row_scan_fill(values: np.ndarray, estimated: np.ndarray) -> tuple[np.ndarray
     est3 = np.tile(est, (1, 3))
     left = np.maximum.accumulate(np.where(est3, cols, -1), axis=1)[:, wd:2 * wd]
     right = np.minimum.accumulate(np.where(est3, cols, 3 * wd)[:, ::-1], axis=1)[:, ::-1][:, wd:2 * wd]
-    row_has = est.any(1)
+    row_has = np.any(est, axis=1)
     out = np.full((h, wd, m), np.nan)
     rows = np.nonzero(row_has)[0]
     if len(rows) == 0:

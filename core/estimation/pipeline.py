@@ -167,10 +167,11 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     lights = session_lights(session)
     normal_window = selection_normal_window(session) if cfg.normal_window is None else cfg.normal_window
     check_normal_window(normal_window, auto=False)
-    kw = {} if cfg.rays_per_patch is None else {"rays_per_patch": cfg.rays_per_patch}
+    kw: dict[str, Any] = {} if cfg.rays_per_patch is None else {"rays_per_patch": cfg.rays_per_patch}
     geom = geometry or SessionGeometry(session, seed=cfg.seed, use_cache=cfg.use_cache,
                                        normal_window=normal_window, **kw)
-    tmp: Path | None = make_temp(session.root, results)
+    work = make_temp(session.root, results)
+    tmp: Path | None = work
     try:
         with timer.stage("classification"):
             textures = np.stack([session.texture(light) for light in lights])
@@ -182,9 +183,9 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer)
         with timer.stage("writing"):
             summary = _summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer)
-            write_results(tmp, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid)
+            write_results(work, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid)
             yield Progress("writing", 1, 2)
-            final = publish(tmp, target)
+            final = publish(work, target)
             tmp = None
             yield Progress("writing", 2, 2)
     finally:

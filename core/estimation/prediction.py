@@ -82,6 +82,7 @@ def specular_prediction(geom: SessionGeometry, cls: Classification, ks: np.ndarr
             continue
         _, d = geom.rig.light_vectors(geom.points, light)
         th = np.deg2rad(cls.theta_deg[i][m].astype(np.float64))
-        lobe = geom.rig.light_intensity / np.square(d[m]) / cos_r[m] * np.exp(-np.square(th) / (2.0 * np.square(sigma[m])))
+        lobe = (geom.rig.light_intensity / np.square(d[m]) / cos_r[m]
+                * np.exp(-np.square(th) / (2.0 * np.square(sigma[m]))))
         out[i][m] = ks[m] * lobe[:, None]
     return out

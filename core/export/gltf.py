@@ -27,6 +27,7 @@ import json
 import struct
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -100,7 +101,7 @@ def write_glb(model: ExportModel, path: str | Path) -> list[Path]:
     f0_max = float(max(f0.max(), 1e-6))
     pngs = [_png_bytes(m.albedo_srgb8()), _png_bytes(mr), _png_bytes(to_uint8(srgb_encode(f0 / f0_max)))]
     gl_images = [{"bufferView": buf.add(b), "mimeType": "image/png"} for b in pngs]
-    doc = {
+    doc: dict[str, Any] = {
         "asset": {"version": "2.0", "generator": "ReflectScan"},
         "extensionsUsed": ["KHR_materials_specular"],
         "scene": 0, "scenes": [{"nodes": [0]}],

@@ -64,7 +64,7 @@ def write_ply(model: ExportModel, path: str | Path) -> list[Path]:
     f = np.zeros(faces.shape[0], fdt)
     f["n"] = 3
     f["i"] = faces
-    props = "".join(f"property {_PLY_TYPES[VERTEX_DTYPE[k].str]} {k}\n" for k in VERTEX_DTYPE.names)
+    props = "".join(f"property {_PLY_TYPES[VERTEX_DTYPE[k].str]} {k}\n" for k in VERTEX_DTYPE.names or ())
     header = ("ply\nformat binary_little_endian 1.0\n"
               f"comment ReflectScan export of {model.name}: range mesh in mm, {h}x{w} cylindrical maps\n"
               "comment albedo_* linear diffuse albedo; ks_* Torrance-Sparrow Ks; sigma roughness in radians\n"

@@ -87,7 +87,8 @@ def render(relighter: Relighter, camera: PinholeCamera, light_mm: np.ndarray, *,
     return Rendering(image, mask, filled)
 
 
-def _fill_gaps(image: np.ndarray, hit: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def _fill_gaps(image: np.ndarray, hit: np.ndarray,
+               known: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Fill the pixels that see no scanned surface from the nearest front-facing pixel.
 
     A ray through a gap of the range mesh (surface the scanner never saw, such as

@@ -28,6 +28,7 @@ strength ``I`` at distance ``d`` gives irradiance ``I cos(theta_i) / d^2``).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 from collections.abc import Generator
@@ -307,10 +308,8 @@ class SessionGeometry:
         self._ff = F
         self.form_factor_source = "computed"
         if self.use_cache:
-            try:
+            with contextlib.suppress(OSError):  # a read-only session still estimates; it just does not cache
                 _write_cache(path, key, F)
-            except OSError:
-                pass  # a read-only session still estimates; it just does not cache
         return F
 
     def form_factors(self) -> sp.csr_matrix:

@@ -80,9 +80,9 @@ def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 2000
     h, wd = pts.shape[:2]
     step = max(1, int(np.sqrt(h * wd / max(samples, 1))))
     r0 = w // 2
-    rows, cols = np.meshgrid(np.arange(r0, h - r0, step), np.arange(0 if wrap else r0, wd if wrap else wd - r0, step),
-                             indexing="ij")
-    rows, cols = rows.ravel(), cols.ravel()
+    gr, gc = np.meshgrid(np.arange(r0, h - r0, step), np.arange(0 if wrap else r0, wd if wrap else wd - r0, step),
+                         indexing="ij")
+    rows, cols = gr.ravel(), gc.ravel()
     u, v = _offsets(w)
     mono = _monomials(u, v)
     m = len(u)

@@ -202,7 +202,8 @@ def _filter_normals(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wr
     part = centre_ok & ~full & (count >= min_valid)
     if np.any(part):
         okp = ok[:, part].T                                    # (n, m)
-        rp = np.stack([(_shifted(pts, int(du), int(dv), wrap=wrap) - pts)[part] for du, dv in zip(u, v, strict=True)], axis=1)
+        rp = np.stack([(_shifted(pts, int(du), int(dv), wrap=wrap) - pts)[part]
+                       for du, dv in zip(u, v, strict=True)], axis=1)
         rp[~okp] = 0.0                                         # (n, m, 3)
         sol = _fit_window(okp.astype(np.float64), rp, mono)
         xu[part], xv[part] = sol[:, 1], sol[:, 2]
@@ -266,7 +267,8 @@ def _crease_aware_band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int,
     u, v = _offsets(w)
     mono = _monomials(u, v)                                   # (m, 6)
     rel = np.stack([_shifted(pts, int(du), int(dv), wrap=wrap) - pts for du, dv in zip(u, v, strict=True)], axis=2)
-    ok = np.stack([_members(rel[:, :, k], jump_mm, du, dv) for k, (du, dv) in enumerate(zip(u, v, strict=True))], axis=2)
+    ok = np.stack([_members(rel[:, :, k], jump_mm, du, dv)
+                   for k, (du, dv) in enumerate(zip(u, v, strict=True))], axis=2)
     count = ok.sum(axis=2)
     rel = np.where(ok[..., None], rel, 0.0)
     coefs = np.full((h, wd, 6, 3), np.nan)                   # quadratic of each pixel's own window
@@ -314,7 +316,8 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
         better = r < best
         if jump_mm is not None:
             with np.errstate(invalid="ignore"):
-                near = np.linalg.norm(_shifted(pts, du, dv, wrap=wrap) - pts, axis=-1) <= jump_mm * max(abs(du), abs(dv))
+                near = (np.linalg.norm(_shifted(pts, du, dv, wrap=wrap) - pts, axis=-1)
+                        <= jump_mm * max(abs(du), abs(dv)))
             better &= near
         if not np.any(better):
             continue

@@ -135,9 +135,23 @@ def solve(F, reflectance: np.ndarray, emission: np.ndarray | None = None, *,
     NotConverged when ``max_iter`` sweeps do not reach ``tol``.
     InvalidInput on shapes that do not fit.
     """
-    if (emission is None) == (irradiance is None):
-        raise InvalidInput("give exactly one of emission and irradiance")
+    F, E, rho, shape = _system(F, reflectance, emission, irradiance, dtype)
+    B = E.copy() if B0 is None else _as_columns(B0, F.shape[0], "B0")[0].astype(dtype)
+    if B.shape != E.shape:
+        raise InvalidInput(f"B0 must have the shape of the right-hand side {shape}")
+    rowsum = np.asarray(F.sum(axis=1)).ravel()
+    q = float(np.max(rowsum[:, None] * rho, initial=0.0))
+    if method not in ("jacobi", "gauss-seidel"):
+        raise InvalidInput(f"unknown radiosity method {method!r}: use 'jacobi' or 'gauss-seidel'")
+    return _iterate(F, rho, E, B, method, q, tol, max_iter).reshape(shape)
+
+
+def _system(F, reflectance: np.ndarray, emission: np.ndarray | None, irradiance: np.ndarray | None,
+            dtype) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray, tuple[int, ...]]:
+    """The checked system of :func:`solve`: F (n, n), E and rho (n, m) in ``dtype``, and the shape of E."""
     src = emission if emission is not None else irradiance
+    if src is None or (emission is not None and irradiance is not None):
+        raise InvalidInput("give exactly one of emission and irradiance")
     F = _check_matrix(F)
     n = F.shape[0]
     E, shape = _as_columns(src, n, "emission" if emission is not None else "irradiance")
@@ -146,13 +160,12 @@ def solve(F, reflectance: np.ndarray, emission: np.ndarray | None = None, *,
         E = rho * E
     if dtype != np.float64:   # many right-hand sides: the sweeps are memory-bound
         F, E, rho = F.astype(dtype), E.astype(dtype), rho.astype(dtype)
-    B = E.copy() if B0 is None else _as_columns(B0, n, "B0")[0].astype(dtype)
-    if B.shape != E.shape:
-        raise InvalidInput(f"B0 must have the shape of the right-hand side {shape}")
-    rowsum = np.asarray(F.sum(axis=1)).ravel()
-    q = float(np.max(rowsum[:, None] * rho, initial=0.0))
-    if method not in ("jacobi", "gauss-seidel"):
-        raise InvalidInput(f"unknown radiosity method {method!r}: use 'jacobi' or 'gauss-seidel'")
+    return F, E, rho, shape
+
+
+def _iterate(F: sp.csr_matrix, rho: np.ndarray, E: np.ndarray, B: np.ndarray, method: str, q: float,
+             tol: float, max_iter: int) -> np.ndarray:
+    """Sweeps of ``method`` from ``B`` (n, m) until the error bound for contraction ``q`` is below ``tol``."""
     bound = q / (1.0 - q) if q < 1.0 else np.inf
     with ThreadPoolExecutor(_workers()) as pool:
         if method == "jacobi":
@@ -175,7 +188,7 @@ def solve(F, reflectance: np.ndarray, emission: np.ndarray | None = None, *,
             scale = float(np.max(np.abs(B), initial=0.0))
             # without a contraction (q >= 1) only the step itself can be tested
             if delta * (bound if np.isfinite(bound) else 1.0) <= tol * scale or scale == 0.0:
-                return B.reshape(shape)
+                return B
     raise NotConverged(f"radiosity did not converge in {max_iter} sweeps (contraction factor {q:.4f}; "
                        "reflectance times form-factor row sums must stay below 1)")
 

@@ -97,7 +97,10 @@ class RangeMesh:
         if len(corners) and (max_edge_mm is not None or max_edge_factor is not None):
             p = flat[corners]
             edges = np.linalg.norm(p - np.roll(p, -1, axis=1), axis=2)
-            limit = max_edge_mm if max_edge_mm is not None else max_edge_factor * float(np.median(edges))
+            if max_edge_mm is not None:
+                limit = max_edge_mm
+            elif max_edge_factor is not None:
+                limit = max_edge_factor * float(np.median(edges))
             drop = edges.max(axis=1) > limit
             if normals is not None and np.any(drop):
                 drop[drop] = _bridges(p[drop], np.asarray(normals, dtype=np.float64).reshape(-1, 3)[corners[drop]],

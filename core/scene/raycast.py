@@ -77,7 +77,8 @@ class RayScene:
     def n_triangles(self) -> int:
         return int(self.faces.shape[0])
 
-    def _prep(self, origins: np.ndarray, directions: np.ndarray, tmax) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def _prep(self, origins: np.ndarray, directions: np.ndarray,
+              tmax) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         o = np.ascontiguousarray(np.asarray(origins, dtype=np.float64).reshape(-1, 3) - self._centre, dtype=np.float32)
         d = np.ascontiguousarray(np.asarray(directions).reshape(-1, 3), dtype=np.float32)
         if tmax is None:

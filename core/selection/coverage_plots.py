@@ -122,8 +122,8 @@ def curve_image(curves: dict[str, Sequence[float]], n_max: int, size: tuple[int,
         _draw_line(img, xs, ys, COLOURS["all"], width=1, dash=6)
     for name, ratios in curves.items():
         r = np.asarray(ratios, float)
-        k = np.arange(len(r) + 1, dtype=float)
-        xs, ys = to_px(k, np.concatenate([[0.0], r]))
+        steps = np.arange(len(r) + 1, dtype=float)
+        xs, ys = to_px(steps, np.concatenate([[0.0], r]))
         _draw_line(img, xs, ys, COLOURS.get(name, (0, 0, 0)), width=2)
     return img
 

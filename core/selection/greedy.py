@@ -289,7 +289,7 @@ def _redundant(cov: _Coverage, lights: list[int], target_s: float) -> list[int]:
 def _replay(cov: _Coverage, kept: list[Step]) -> list[Step]:
     """The kept steps again in their order, gains and ratios counted without the dropped lights."""
     cov.reset()
-    out = []
+    out: list[Step] = []
     for old in kept:
         gain = int(round(float(cov.gains(old.purpose)[old.light])))
         cov.take(old.light)

@@ -95,11 +95,8 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
     wrap = is_periodic(rig)
     cam = rig.camera_world()
     yield Progress("normals", 0, 1)
-    choice = None
-    w = normal_window
-    if w == "auto":
-        choice = choose_window(points, wrap=wrap)
-        w = choice.w
+    choice = choose_window(points, wrap=wrap) if normal_window == "auto" else None
+    w = choice.w if choice is not None else int(normal_window)
     normals = quadratic_normals(points, cam, w, wrap=wrap)
     yield Progress("normals", 1, 1)
     mesh = RangeMesh(points, cam, wrap=wrap)

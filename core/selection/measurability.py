@@ -21,7 +21,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.progress import Progress
-from core.scene import RangeMesh, dot, specular_angle
+from core.scene import RangeMesh, RayScene, dot, specular_angle
 from core.session import Rig
 
 TH1_DEG = 20.0
@@ -151,34 +151,50 @@ def predict(points: np.ndarray, normals: np.ndarray, rig: Rig, mesh: RangeMesh,
     per_chunk = max(1, chunk_rays // max(npix, 1))
     for start in range(0, n_l, per_chunk):
         ls = slice(start, min(n_l, start + per_chunk))
-        lw = lights_world[ls][:, col]                          # (c, P, 3)
-        lv = lw - x[None]
-        lv /= np.linalg.norm(lv, axis=2, keepdims=True)
-        front = (np.einsum("pi,cpi->cp", n, lv) > 0) & (nv > 0)[None]
-        lin = np.flatnonzero(front)                            # flat (light, pixel) indices
-        pi = lin % npix
-        o = np.take(origin, pi, axis=0)
-        seg = np.take(lw.reshape(-1, 3), lin, axis=0) - o
-        dist = np.linalg.norm(seg, axis=1)
-        blocked = np.zeros(len(lin), bool)
-        if len(lin):
-            blocked = scene.occluded(o, seg / dist[:, None], dist)
-        lit = ~blocked
-        measurable[ls].reshape(-1)[lin[lit]] = True
-        shadowed[ls].reshape(-1)[lin[blocked]] = True
-        pl = pi[lit]
-        th = np.degrees(specular_angle(np.take(n, pl, axis=0), np.take(view, pl, axis=0),
-                                       np.take(lv.reshape(-1, 3), lin[lit], axis=0)))
-        theta[ls].reshape(-1)[lin[lit]] = th
+        _shadow_chunk(scene, x, n, view, nv, origin, lights_world[ls][:, col], measurable[ls], shadowed[ls], theta[ls])
         yield Progress("shadows", ls.stop, n_l)
 
     def full(compact: np.ndarray, fill) -> np.ndarray:
-        out = np.full((n_l, h * w), fill, compact.dtype)
-        out[:, idx] = compact
-        return out.reshape(n_l, h, w)
+        return _full_image(compact, idx, (h, w), fill)
 
     return Measurability(surface, full(measurable, False), full(shadowed, False), full(theta, np.nan),
                          float(th1_deg), float(th2_deg))
+
+
+def _shadow_chunk(scene: RayScene | None, x: np.ndarray, n: np.ndarray, view: np.ndarray, nv: np.ndarray,
+                  origin: np.ndarray, lw: np.ndarray, measurable: np.ndarray, shadowed: np.ndarray,
+                  theta: np.ndarray) -> None:
+    """Fill ``measurable``, ``shadowed`` and ``theta`` (c, P) for c lights at ``lw`` (c, P, 3) mm.
+
+    ``x``, ``n``, ``view``, ``origin`` (P, 3) and ``nv`` (P,) are the surface pixels' points,
+    normals, unit view vectors, shadow-ray origins and N.V; ``theta`` is in degrees.
+    """
+    npix = len(x)
+    lv = lw - x[None]
+    lv /= np.linalg.norm(lv, axis=2, keepdims=True)
+    front = (np.einsum("pi,cpi->cp", n, lv) > 0) & (nv > 0)[None]
+    lin = np.flatnonzero(front)                            # flat (light, pixel) indices
+    pi = lin % npix
+    o = np.take(origin, pi, axis=0)
+    seg = np.take(lw.reshape(-1, 3), lin, axis=0) - o
+    dist = np.linalg.norm(seg, axis=1)
+    blocked = np.zeros(len(lin), bool)
+    if len(lin) and scene is not None:                     # a scene exists whenever there are pixels
+        blocked = scene.occluded(o, seg / dist[:, None], dist)
+    lit = ~blocked
+    measurable.reshape(-1)[lin[lit]] = True
+    shadowed.reshape(-1)[lin[blocked]] = True
+    pl = pi[lit]
+    th = np.degrees(specular_angle(np.take(n, pl, axis=0), np.take(view, pl, axis=0),
+                                   np.take(lv.reshape(-1, 3), lin[lit], axis=0)))
+    theta.reshape(-1)[lin[lit]] = th
+
+
+def _full_image(compact: np.ndarray, idx: np.ndarray, shape: tuple[int, int], fill) -> np.ndarray:
+    """(n_l, H, W) from (n_l, P) values at the flat pixel indices ``idx``; ``fill`` elsewhere."""
+    out = np.full((compact.shape[0], shape[0] * shape[1]), fill, compact.dtype)
+    out[:, idx] = compact
+    return out.reshape(compact.shape[0], *shape)
 
 
 def predict_lights(points: np.ndarray, normals: np.ndarray, rig: Rig, mesh: RangeMesh,

@@ -11,6 +11,7 @@ from core.session.results import check_results_name, check_results_target, make_
 from core.session.rig import Rig, is_periodic, rotation_y
 
 __all__ = ["MANIFEST", "RGB", "Maps", "Rig", "Session", "check_results_name", "check_results_target",
-           "estimate_mask", "fill_nearest", "is_periodic", "known_pixels", "make_temp", "publish", "read_channels", "read_uint8",
+           "estimate_mask", "fill_nearest", "is_periodic", "known_pixels", "make_temp", "publish", "read_channels",
+           "read_uint8",
            "rotation_y", "srgb_decode", "srgb_encode", "to_uint8", "to_uint16", "write_exr", "write_results",
            "write_png"]

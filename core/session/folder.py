@@ -142,7 +142,8 @@ class Session:
         if manifest.get("format") != FORMAT:
             raise InvalidSession(mpath, f"format is {manifest.get('format')!r}, expected {FORMAT!r}")
         if manifest.get("version") != VERSION:
-            raise InvalidSession(mpath, f"version {manifest.get('version')!r} is not supported (this reader reads {VERSION})")
+            raise InvalidSession(mpath, f"version {manifest.get('version')!r} is not supported "
+                                        f"(this reader reads {VERSION})")
         if manifest.get("units", "mm") != "mm":
             raise InvalidSession(mpath, f"units {manifest.get('units')!r} are not supported (only 'mm')")
         for key in ("width", "height"):
@@ -174,7 +175,8 @@ class Session:
                 raise InvalidSession(mpath, f"textures[{i}] must be {{\"light\": int, \"file\": str}}")
             light = e["light"]
             if not 0 <= light < self.rig.n_lights:
-                raise InvalidSession(mpath, f"textures[{i}] names light {light}, outside the rig's candidates 0..{self.rig.n_lights - 1}")
+                raise InvalidSession(mpath, f"textures[{i}] names light {light}, "
+                                            f"outside the rig's candidates 0..{self.rig.n_lights - 1}")
             if light in seen:
                 raise InvalidSession(mpath, f"light {light} has more than one texture entry")
             if e["file"] in files:
@@ -188,7 +190,8 @@ class Session:
         mpath = self.root / MANIFEST
         p = PurePosixPath(rel.replace("\\", "/"))
         if p.is_absolute() or rel.startswith(("/", "\\")) or (len(rel) > 1 and rel[1] == ":"):
-            raise InvalidSession(mpath, f"path {rel!r} is absolute; manifest paths must be relative to the session folder")
+            raise InvalidSession(mpath, f"path {rel!r} is absolute; "
+                                        "manifest paths must be relative to the session folder")
         if ".." in p.parts:
             raise InvalidSession(mpath, f"path {rel!r} leaves the session folder")
         full = (self.root / Path(*p.parts)).resolve()

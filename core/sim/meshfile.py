@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +35,7 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
     ks_a = np.asarray(ks, float)
     vertex_albedo = None
     uv_tex = None
-    vis = mesh.visual
+    vis: Any = mesh.visual                # ColorVisuals or TextureVisuals, told apart by kind
     if getattr(vis, "kind", None) == "vertex":
         vertex_albedo = _srgb_to_linear(np.asarray(vis.vertex_colors)[:, :3] / 255.0)
     elif getattr(vis, "kind", None) == "texture" and getattr(vis, "uv", None) is not None:
@@ -52,6 +53,7 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
             if vertex_albedo is not None:
                 alb = np.einsum("nk,nkc->nc", w, vertex_albedo[f[faces]])
             else:
+                assert uv_tex is not None           # the test above
                 uv, image = uv_tex
                 st = np.einsum("nk,nkc->nc", w, uv[f[faces]])
                 h, wd = image.shape[:2]

@@ -95,7 +95,8 @@ def revolution(profile_y: np.ndarray, profile_r: np.ndarray, edge_mm: float, *, 
     nr, ny = -dy, dr
     ln = np.hypot(nr, ny)
     nr, ny = nr / ln, ny / ln
-    n = np.stack([nr[:, None] * np.sin(P), np.broadcast_to(ny[:, None], P.shape), nr[:, None] * np.cos(P)], -1).reshape(-1, 3)
+    n = np.stack([nr[:, None] * np.sin(P), np.broadcast_to(ny[:, None], P.shape), nr[:, None] * np.cos(P)],
+                 -1).reshape(-1, 3)
     faces = [grid_faces(m, n_lon, wrap_cols=True)]
     verts = [v]
     norms = [n]
@@ -185,7 +186,8 @@ def ear_clip(polygon: np.ndarray) -> np.ndarray:
             break
         else:
             raise ValueError("polygon is not simple: no ear to clip")
-    tris.append(tuple(idx))
+    a, b, c = idx
+    tris.append((a, b, c))
     return np.array(tris, dtype=np.int64)
 
 

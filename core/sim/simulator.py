@@ -1,23 +1,13 @@
-"""A physically based simulation of the cylindrical scanner, with ground truth.
+"""A physically based simulation of the cylindrical scanner, with ground truth (docs/simulator.md).
 
 For each column the head is at its own angle: the camera casts its ray fan
-towards the rotation axis (the range image), and the single light sits at
-its own world position, so every column of a texture is lit from somewhere
-else.  A pixel's value is the contract's Torrance-Sparrow direct term (with
-cast shadows, by embree) plus diffusely interreflected light:
-
-    value = direct + (rho / pi) * G
-
-where ``G`` is the irradiance arriving from the rest of the object.  ``G``
-comes from a radiosity solution on the object's triangles,
-``B_t = rho_t (E_t + sum_s F_ts B_s)`` iterated over several bounces, with
-``E_t`` the direct irradiance at triangle centroids and ``F`` the form
-factors by cosine-weighted rays (:mod:`core.formfactors`), gathered at the
-mesh vertices and interpolated to each pixel's hit point.  Because the light
-moves smoothly with the head, the radiosity solution is computed at
-``angle_samples`` head angles and interpolated (periodically, linearly) to
-every column.  Optional sensor noise and quantization are deterministic for
-a seed.
+towards the rotation axis (the range image), and the single light sits at its
+own world position.  A pixel's value is the contract's Torrance-Sparrow direct
+term (with cast shadows, by embree) plus diffusely interreflected light,
+``value = direct + (rho / pi) * G``, where ``G`` comes from a radiosity solution
+on the object's triangles (:mod:`core.scene.radiosity`), solved at
+``angle_samples`` head angles and interpolated periodically to every column.
+Sensor noise and quantization are deterministic for a seed.
 """
 
 from __future__ import annotations
@@ -171,7 +161,8 @@ class Simulator:
 
     @cached_property
     def ground_truth(self) -> dict[str, np.ndarray]:
-        """Per-pixel truth: ``albedo`` (H, W, 3), ``specular`` (H, W, 3), ``roughness`` (H, W), ``normals`` (H, W, 3); NaN where invalid."""
+        """Per-pixel truth: ``albedo`` (H, W, 3), ``specular`` (H, W, 3), ``roughness`` (H, W),
+        ``normals`` (H, W, 3); NaN where invalid."""
         rs = self.range_scan
         h, w = self.height, self.width
         alb = np.full((h, w, 3), np.nan)

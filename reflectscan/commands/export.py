@@ -19,7 +19,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with estimated maps")
     p.add_argument("--format", required=True, choices=sorted(WRITERS), help="file format")
     p.add_argument("--results", default="results", metavar="NAME", help="maps folder (default results)")
-    p.add_argument("--out", required=True, metavar="FILE", help="file to write (the OBJ's MTL and textures go beside it)")
+    p.add_argument("--out", required=True, metavar="FILE",
+                   help="file to write (the OBJ's MTL and textures go beside it)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -70,9 +70,11 @@ def write_pictures(folder: Path, result: SessionSelection) -> list[Path]:
     coverage_plots.write_count_map(folder / PICTURES[1], s_map, surface)
     coverage_plots.write_count_map(folder / PICTURES[2], sel.diffuse_count_all, surface)
     coverage_plots.write_count_map(folder / PICTURES[3], sel.specular_count_all, surface)
-    coverage_plots.write_curve(folder / PICTURES[4], {"greedy": d_all, "selected": [s.diffuse_ratio for s in sel.steps]},
+    coverage_plots.write_curve(folder / PICTURES[4],
+                               {"greedy": d_all, "selected": [s.diffuse_ratio for s in sel.steps]},
                                n, level=sel.diffuse_ratio_all)
-    coverage_plots.write_curve(folder / PICTURES[5], {"greedy": s_all, "selected": [s.specular_ratio for s in sel.steps]},
+    coverage_plots.write_curve(folder / PICTURES[5],
+                               {"greedy": s_all, "selected": [s.specular_ratio for s in sel.steps]},
                                n, level=sel.specular_ratio_all)
     return [folder / p for p in PICTURES]
 

@@ -42,7 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("--no-interreflection", action="store_true", help="direct light only")
     p.add_argument("--glossy-bounce", action="store_true",
-                   help="also one glossy bounce: highlights thrown diffusely onto other parts (specular interreflection)")
+                   help="also one glossy bounce: highlights thrown diffusely onto other parts "
+                        "(specular interreflection)")
     p.add_argument("--rig", default=None, metavar="RIG", help="rig name in resources/rigs or a rig JSON file")
 
 

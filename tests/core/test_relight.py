@@ -64,7 +64,8 @@ def test_offline_render_of_the_sphere_matches_ray_sphere_intersection(sphere):
     dist = np.linalg.norm(lv, axis=1)
     # the ground-truth maps are uniform on the sphere
     m = sphere.maps("ground_truth")
-    rho, ks, sig = np.nanmean(m.albedo, axis=(0, 1)), np.nanmean(m.specular, axis=(0, 1)), float(np.nanmean(m.roughness))
+    rho, ks = np.nanmean(m.albedo, axis=(0, 1)), np.nanmean(m.specular, axis=(0, 1))
+    sig = float(np.nanmean(m.roughness))
     ref = direct_radiance(n, -d, lv / dist[:, None], dist, np.broadcast_to(rho, x.shape), np.broadcast_to(ks, x.shape),
                           np.full(len(x), sig), rl.intensity).reshape(64, 64, 3)
     mask = img.mask & hit.reshape(64, 64)
@@ -222,8 +223,9 @@ def duck(tmp_path_factory) -> Session:
 
 
 def test_front_render_of_the_duck_has_no_hole_at_the_beak(duck):
-    """The squat duck's long beak hides part of its face from the scanner.  What the beak hid from the scanner is a gap of the range mesh; the front view looks
-    through it (the mesh's back, or nothing): those pixels are filled and flagged."""
+    """The squat duck's long beak hides part of its face from the scanner.  What the beak hid from the scanner
+    is a gap of the range mesh; the front view looks through it (the mesh's back, or nothing): those pixels are
+    filled and flagged."""
     from scipy import ndimage
     rl = Relighter.from_session(duck, "ground_truth")
     cam, light = view_camera(rl, "front", (0.0, 0.0, 200.0), size=(128, 128))

@@ -89,7 +89,8 @@ def test_stopping_rule_uses_tr_against_all_candidates():
         # one step earlier the rule was not met yet
         if len(steps) > 1:
             prev = steps[-2]
-            assert (prev.diffuse_ratio < tr * sel.diffuse_ratio_all or prev.specular_ratio < tr * sel.specular_ratio_all)
+            assert (prev.diffuse_ratio < tr * sel.diffuse_ratio_all
+                    or prev.specular_ratio < tr * sel.specular_ratio_all)
         # ratios recomputed independently from the chosen set
         assert subset_ratios(meas, sel.lights) == pytest.approx((steps[-1].diffuse_ratio, steps[-1].specular_ratio))
         # after the diffuse target was met, no light is chosen for diffuse any more
