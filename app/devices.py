@@ -12,10 +12,13 @@ Simulated devices are the product's default (STYLE.md, "Devices").
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from core.errors import InvalidInput
 from core.session import Rig
+
+if TYPE_CHECKING:      # the drivers themselves are imported when a device is opened
+    from hardware.protocols import LightMover, Scanner
 
 #: object the simulated scanner looks at when the spec names none
 DEFAULT_OBJECT = "duck"
@@ -50,7 +53,7 @@ def parse_spec(text: str, what: str) -> DeviceSpec:
 
 
 def open_scanner(spec: DeviceSpec, *, size: tuple[int, int] = DEFAULT_SIZE, column_period_s: float = 0.002,
-                 homing_s: float = 0.1, source: Any = None, **kw: Any) -> Any:
+                 homing_s: float = 0.1, source: Any = None, **kw: Any) -> Scanner:
     """A :class:`hardware.protocols.Scanner` for ``spec``.
 
     Parameters
@@ -70,7 +73,7 @@ def open_scanner(spec: DeviceSpec, *, size: tuple[int, int] = DEFAULT_SIZE, colu
 
 
 def open_mover(spec: DeviceSpec, rig: Rig, *, rate_mm_s: float = 2000.0, homing_s: float = 0.1,
-               **kw: Any) -> Any:
+               **kw: Any) -> LightMover:
     """A :class:`hardware.protocols.LightMover` for ``spec`` driving the candidates of ``rig``."""
     if spec.kind == "sim":
         from hardware.sim_devices import SimMover

@@ -13,7 +13,7 @@ generator runs in a QThreadPool thread and talks to the window only by what
 it yields (superqt emits it from there; the receivers are this module's
 closures, queued to the GUI thread); devices call their callbacks from their
 own threads, so those callbacks only fill thread-safe queues that the job
-drains (:class:`app.rig_controller.ColumnTap`).  Every signal of the
+drains (:class:`app.device_jobs.ColumnTap`).  Every signal of the
 window's own objects is therefore emitted in the GUI thread, and a receiver
 that disconnects (or is deleted) never has calls still queued to it.
 After :meth:`Jobs.shutdown` (the window's ``closeEvent``) no job starts and

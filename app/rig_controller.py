@@ -11,17 +11,16 @@ lights, the capture ``acquire(resume=True)`` with the chosen lights).
 from __future__ import annotations
 
 import logging
-import queue
 import shutil
 import time
 from collections.abc import Generator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
+from app.device_jobs import Column, ColumnTap, status_job, tapped
 from app.devices import DeviceSpec, open_mover, open_scanner
 from app.jobs import Jobs
 from app.notify import Notifier
@@ -29,87 +28,9 @@ from core.errors import InvalidInput
 from core.progress import Progress
 from core.session import Rig, Session
 from hardware.acquisition import acquire
-from hardware.status import Status
+from hardware.protocols import LightMover, Scanner
 
 log = logging.getLogger("reflectscan.app")
-
-
-@dataclass(frozen=True)
-class Column:
-    """Range column ``k`` as it arrived: ``points`` (H, 3) float32 mm (NaN where invalid)."""
-
-    k: int
-    points: np.ndarray
-
-
-class ColumnTap:
-    """A scanner seen through a tap: every range column is also put in a thread-safe queue.
-
-    The scanner calls its column callback from its own device thread, which
-    must never touch Qt: the tap only queues the column, and :func:`tapped`
-    (running in the job's worker) hands the queued columns on as job items,
-    which reach the GUI thread through the worker's ``yielded`` signal.
-    Everything else is the wrapped scanner's; the acquisition procedure does
-    not know it is being watched.
-    """
-
-    def __init__(self, scanner: Any):
-        self._scanner = scanner
-        self._columns: queue.SimpleQueue[Column] = queue.SimpleQueue()
-
-    def range_revolution(self, on_column: Any = None) -> Status:
-        def both(k: int, col: np.ndarray) -> None:
-            self._columns.put(Column(int(k), col))
-            if on_column is not None:
-                on_column(k, col)
-        return self._scanner.range_revolution(both)
-
-    def drain(self) -> list[Column]:
-        """The columns received since the last call, in arrival order (any thread)."""
-        out = []
-        while True:
-            try:
-                out.append(self._columns.get_nowait())
-            except queue.Empty:
-                return out
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._scanner, name)
-
-
-def tapped(job: Generator[Any, Any, Any], tap: ColumnTap) -> Generator[Any, None, Any]:
-    """Job: drive ``job``, yielding before each of its items (and at its end) the columns ``tap`` received.
-
-    Closing this generator (a cancel) closes ``job``, which runs its
-    ``finally`` blocks (the acquisition aborts the scanner there).
-    """
-    try:
-        while True:
-            try:
-                item = next(job)
-            except StopIteration as done:
-                yield from tap.drain()
-                return done.value
-            yield from tap.drain()
-            yield item
-    finally:
-        job.close()
-
-
-def status_job(st: Status, stage: str, timeout: float = 120.0) -> Generator[Progress, None, Any]:
-    """Job: yield the progress of one device operation until it ends; return its result."""
-    t0 = time.monotonic()
-    while not st.done:
-        yield Progress(stage, int(round(100 * st.fraction)), 100)
-        try:
-            st.wait(0.05)
-        except Exception:
-            if st.done:
-                break
-        if time.monotonic() - t0 > timeout and not st.done:
-            st.wait(0.0)  # raises DeviceTimeout naming the device
-    yield Progress(stage, 100, 100)
-    return st.result
 
 
 class RigController(QObject):
@@ -149,14 +70,15 @@ class RigController(QObject):
     resumable = Signal(str)
     scan_updated = Signal(int)
 
-    def __init__(self, jobs: Jobs, notifier: Notifier, scanner: Any = None, mover: Any = None, *,
+    def __init__(self, jobs: Jobs, notifier: Notifier, scanner: Scanner | None = None,
+                 mover: LightMover | None = None, *,
                  session_root: str | Path | None = None, object_name: str = "object",
                  parent: QObject | None = None):
         super().__init__(parent)
         self.jobs = jobs
         self.notifier = notifier
-        self.scanner: Any = None
-        self.mover: Any = None
+        self.scanner: Scanner | None = None
+        self.mover: LightMover | None = None
         self.rig: Rig = Rig.load()
         self.session: Session | None = None
         self.session_root = Path(session_root) if session_root else Path.home() / "ReflectScan"
@@ -173,7 +95,7 @@ class RigController(QObject):
             self.set_mover(mover)
 
     # ------------------------------------------------------------- devices
-    def set_scanner(self, scanner: Any) -> None:
+    def set_scanner(self, scanner: Scanner) -> None:
         """Use an open scanner (the previous one is closed); the rig follows its width."""
         if self.scanner is not None and self.scanner is not scanner:
             self.scanner.close()
@@ -186,7 +108,7 @@ class RigController(QObject):
         log.info("scanner connected: %s", scanner.name)
         self.devices_changed.emit()
 
-    def set_mover(self, mover: Any) -> None:
+    def set_mover(self, mover: LightMover) -> None:
         if self.mover is not None and self.mover is not mover:
             self.mover.close()
         self.mover = mover

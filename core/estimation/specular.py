@@ -104,17 +104,7 @@ def fit_specular(S: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndar
     sigma : (n,) float64, roughness, radians; NaN where not ok.
     ok : (n,) bool, the fit is physical and determined.
     """
-    S = np.asarray(S, np.float64)
-    theta = np.asarray(theta, np.float64)
-    if theta.ndim != 2 or S.shape != theta.shape + (3,):
-        raise ValueError(f"fit_specular: S must be (k, n, 3) and theta (k, n), got {S.shape} and {theta.shape}")
-    for name, a in (("d", d), ("cos_r", cos_r), ("usable", usable)):
-        if np.shape(a) != theta.shape:
-            raise ValueError(f"fit_specular: {name} must be {theta.shape} like theta, got {np.shape(a)}")
-    if not intensity > 0:
-        raise ValueError(f"fit_specular: light intensity must be positive, got {intensity}")
-    d = np.asarray(d, np.float64)
-    cos_r = np.asarray(cos_r, np.float64)
+    S, theta, d, cos_r = _checked_inputs(S, theta, d, cos_r, usable, intensity)
     n = theta.shape[1]
 
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
@@ -131,22 +121,8 @@ def fit_specular(S: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndar
             w = np.square(s_pos / np.where(peak > 0, peak, 1.0))
         else:
             w = use.astype(np.float64)
-        count = use.sum(0)
-
-        # 1. sigma from the sum of channels: centred weighted line fit of y against x
-        sw = w.sum(0)
-        xm = (w * x).sum(0) / sw
-        ym = (w * y).sum(0) / sw
-        dx = np.where(use, x - xm, 0.0)
-        sxx = (w * dx * dx).sum(0)
-        sxy = (w * dx * (y - ym)).sum(0)
-        b = -sxy / sxx                                                  # 1 / (2 sigma^2)
-        xmax = np.where(use, x, -np.inf).max(0) if len(x) else np.full(n, -np.inf)
-        xmin = np.where(use, x, np.inf).min(0) if len(x) else np.full(n, np.inf)
-        spread = np.sqrt(np.maximum(xmax - xmin, 0.0))
-        ok = (count >= 2) & (spread >= np.deg2rad(min_spread_deg)) & np.isfinite(b) & (b > 0)
-        sigma = np.sqrt(0.5 / np.where(ok, b, 1.0))
-        ok &= sigma <= sigma_max
+        # 1. sigma from the sum of channels
+        b, sigma, ok = _sigma_fit(x, y, w, use, min_spread_deg, sigma_max)
 
         # 2. Ks per channel with that sigma: direct linear least squares z_c = Ks_c g
         g = np.where(use, np.exp(-x * np.where(ok, b, 0.0)[None, :]), 0.0)  # (k, n)
@@ -158,3 +134,43 @@ def fit_specular(S: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndar
     ks = np.where(ok[:, None], ks, np.nan)
     sigma = np.where(ok, sigma, np.nan)
     return ks, sigma, ok
+
+
+def _checked_inputs(S: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndarray, usable: np.ndarray,
+                    intensity: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """S (k, n, 3), theta, d, cos_r (k, n) as float64, after checking the shapes of :func:`fit_specular`."""
+    S = np.asarray(S, np.float64)
+    theta = np.asarray(theta, np.float64)
+    if theta.ndim != 2 or S.shape != theta.shape + (3,):
+        raise ValueError(f"fit_specular: S must be (k, n, 3) and theta (k, n), got {S.shape} and {theta.shape}")
+    for name, a in (("d", d), ("cos_r", cos_r), ("usable", usable)):
+        if np.shape(a) != theta.shape:
+            raise ValueError(f"fit_specular: {name} must be {theta.shape} like theta, got {np.shape(a)}")
+    if not intensity > 0:
+        raise ValueError(f"fit_specular: light intensity must be positive, got {intensity}")
+    return S, theta, np.asarray(d, np.float64), np.asarray(cos_r, np.float64)
+
+
+def _sigma_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, use: np.ndarray, min_spread_deg: float,
+               sigma_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centred weighted line fit of ``y = log z_sum`` against ``x = theta^2`` (k, n), per pixel.
+
+    Returns ``b = 1 / (2 sigma^2)``, sigma (radians) and ok (n,) bool: at least two
+    observations, a spread of theta of at least ``min_spread_deg`` and ``0 < sigma <= sigma_max``.
+    """
+    n = x.shape[1]
+    count = use.sum(0)
+    sw = w.sum(0)
+    xm = (w * x).sum(0) / sw
+    ym = (w * y).sum(0) / sw
+    dx = np.where(use, x - xm, 0.0)
+    sxx = (w * dx * dx).sum(0)
+    sxy = (w * dx * (y - ym)).sum(0)
+    b = -sxy / sxx                                                  # 1 / (2 sigma^2)
+    xmax = np.where(use, x, -np.inf).max(0) if len(x) else np.full(n, -np.inf)
+    xmin = np.where(use, x, np.inf).min(0) if len(x) else np.full(n, np.inf)
+    spread = np.sqrt(np.maximum(xmax - xmin, 0.0))
+    ok = (count >= 2) & (spread >= np.deg2rad(min_spread_deg)) & np.isfinite(b) & (b > 0)
+    sigma = np.sqrt(0.5 / np.where(ok, b, 1.0))
+    ok &= sigma <= sigma_max
+    return b, sigma, ok
