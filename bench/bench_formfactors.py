@@ -55,14 +55,33 @@ def vfold_range_mesh(width: int, height: int, *, size_mm: float = 200.0,
     return v, faces, np.tile(np.arange(q), 2), q
 
 
-def main(argv: list[str] | None = None) -> int:
+def _args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--width", type=int, default=512)
     p.add_argument("--height", type=int, default=256)
     p.add_argument("--rays", type=int, default=DEFAULT_RAYS_PER_PATCH, help="rays per patch")
     p.add_argument("--lights", type=int, default=12, help="light positions solved at once")
     p.add_argument("--repeat", type=int, default=3, help="interleaved repeats (best is kept)")
-    a = p.parse_args(argv)
+    return p.parse_args(argv)
+
+
+def _matrix_and_solve(F, P: int, lights: int) -> None:
+    """Print the size of the form-factor matrix and time a radiosity solve for ``lights`` positions."""
+    mb = (F.data.nbytes + F.indices.nbytes + F.indptr.nbytes) / 2**20
+    rows = np.asarray(F.sum(axis=1)).ravel()
+    print(f"matrix: {F.nnz / 1e6:.1f} M entries ({F.nnz / P:.0f} per row), {mb:.0f} MB, "
+          f"row sums mean {rows.mean():.3f} max {rows.max():.3f}")
+
+    rho = np.full((P, 3), 0.8)
+    E = np.random.default_rng(2).random((P, lights, 3))
+    t = time.perf_counter()
+    solve(F, rho, irradiance=E, tol=1e-4)
+    print(f"radiosity solve, {lights} light positions x 3 channels, tol 1e-4: "
+          f"{time.perf_counter() - t:.2f} s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = _args(argv)
 
     v, f, fp, P = vfold_range_mesh(a.width, a.height)
     scene = RayScene(v, f)
@@ -112,17 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     rate = best["ff"]
     print(f"patch_form_factors, whole matrix:       {rate / 1e6:6.2f} M rays/s = "
           f"{rate / best['b']:.0%} of raw (b), {rate / best['a']:.0%} of raw (a); best {n_rays / rate:.2f} s")
-    mb = (F.data.nbytes + F.indices.nbytes + F.indptr.nbytes) / 2**20
-    rows = np.asarray(F.sum(axis=1)).ravel()
-    print(f"matrix: {F.nnz / 1e6:.1f} M entries ({F.nnz / P:.0f} per row), {mb:.0f} MB, "
-          f"row sums mean {rows.mean():.3f} max {rows.max():.3f}")
-
-    rho = np.full((P, 3), 0.8)
-    E = np.random.default_rng(2).random((P, a.lights, 3))
-    t = time.perf_counter()
-    solve(F, rho, irradiance=E, tol=1e-4)
-    print(f"radiosity solve, {a.lights} light positions x 3 channels, tol 1e-4: "
-          f"{time.perf_counter() - t:.2f} s")
+    _matrix_and_solve(F, P, a.lights)
     return 0
 
 

@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Generator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from core.errors import InvalidInput
 from core.progress import Progress
 from core.session import MANIFEST, Rig, Session
-from hardware.protocols import LightMover, Scanner
+from hardware.protocols import LightMover, Scanner, ScannerInfo
 from hardware.status import Status
 
 #: seconds between two progress yields while a device works
@@ -83,55 +84,73 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
     """
     out = Path(out)
     info = scanner.identify()
-    if info.width != rig.width:
-        raise InvalidInput(f"scanner delivers {info.width} columns but the rig has {rig.width}")
-    session = _open_for_resume(out) if resume else None
-    if session is not None and (session.width, session.height) != (info.width, info.height):
-        raise InvalidInput(f"{out}: session is {session.width} x {session.height} but the scanner delivers "
-                           f"{info.width} x {info.height}; use another --out folder")
-    running: list[Status] = []
-    light_on = False
+    session = _resumed_session(out if resume else None, info, rig)
+    run = _InFlight()
     try:
         homing = [scanner.home(), mover.home()]
-        running = homing
+        run.ops = homing
         for st, name in zip(homing, ("scanner", "light mover"), strict=True):
             yield from _wait(st, f"homing {name}", 1, op_timeout)
         if session is None:
             session = Session.create(out, rig, info.width, info.height,
                                      object_info or {"name": "object", "source": f"scanner {info.model}"})
-            st = scanner.range_revolution()
-            running = [st]
+            st = run.start(scanner.range_revolution())
             points = yield from _wait(st, "range revolution", info.width, op_timeout)
             session.write_range(points)
         chosen = yield from _choose(session, lights)
         todo = [light for light in chosen if light not in session.lights]
         for i, light in enumerate(todo):
             yield Progress("lights", i, len(todo))
-            st = mover.move_to_candidate(light)
-            running = [st]
-            yield from _wait(st, f"moving to light {light}", 100, op_timeout)
-            st = mover.light_on()
-            running = [st]
-            light_on = True
-            yield from _wait(st, f"light {light} on", 1, op_timeout)
-            st = scanner.texture_revolution(light)
-            running = [st]
-            image = yield from _wait(st, f"texture of light {light}", info.width, op_timeout)
-            session.add_texture(light, image)
-            st = mover.light_off()
-            running = [st]
-            yield from _wait(st, f"light {light} off", 1, op_timeout)
-            light_on = False
+            yield from _capture(session, scanner, mover, light, info.width, op_timeout, run)
         yield Progress("lights", len(todo), len(todo))
-        running = []
+        run.ops = []
         return session
     finally:
-        if any(not st.done for st in running):
+        if any(not st.done for st in run.ops):
             scanner.abort()
             mover.stop()
-        elif light_on:  # a revolution failed with the light on: a stop (soft reset) switches it off
+        elif run.light_on:  # a revolution failed with the light on: a stop (soft reset) switches it off
             with contextlib.suppress(Exception):
                 mover.stop()
+
+
+@dataclass
+class _InFlight:
+    """The device operations in flight and whether the light is on: what a stop must undo."""
+
+    ops: list[Status] = field(default_factory=list)
+    light_on: bool = False
+
+    def start(self, st: Status) -> Status:
+        self.ops = [st]
+        return st
+
+
+def _resumed_session(out: Path | None, info: ScannerInfo, rig: Rig) -> Session | None:
+    """The session to resume in ``out`` (None: start afresh), after checking it and the rig fit the scanner."""
+    if info.width != rig.width:
+        raise InvalidInput(f"scanner delivers {info.width} columns but the rig has {rig.width}")
+    session = _open_for_resume(out) if out is not None else None
+    if session is not None and (session.width, session.height) != (info.width, info.height):
+        raise InvalidInput(f"{out}: session is {session.width} x {session.height} but the scanner delivers "
+                           f"{info.width} x {info.height}; use another --out folder")
+    return session
+
+
+def _capture(session: Session, scanner: Scanner, mover: LightMover, light: int, width: int, timeout: float,
+             run: _InFlight) -> Generator[Progress, None, None]:
+    """Move to candidate ``light``, switch it on, record its texture revolution into ``session``, switch it off."""
+    st = run.start(mover.move_to_candidate(light))
+    yield from _wait(st, f"moving to light {light}", 100, timeout)
+    st = run.start(mover.light_on())
+    run.light_on = True
+    yield from _wait(st, f"light {light} on", 1, timeout)
+    st = run.start(scanner.texture_revolution(light))
+    image = yield from _wait(st, f"texture of light {light}", width, timeout)
+    session.add_texture(light, image)
+    st = run.start(mover.light_off())
+    yield from _wait(st, f"light {light} off", 1, timeout)
+    run.light_on = False
 
 
 def _choose(session: Session, lights: str | Sequence[int]) -> Generator[Progress, None, list[int]]:

@@ -129,22 +129,15 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     ------
     Progress("diffuse", done, total).
     """
-    if method not in METHODS:
-        raise InvalidInput(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
-    if combine not in COMBINES:
-        raise InvalidInput(f"unknown combine {combine!r}: use one of {', '.join(COMBINES)}")
+    _check_choices(method, combine)
     k = textures.shape[0]
     memo = _memo(reuse, cls, F, method, combine, neighbours)
-    if "lg" not in memo:
-        memo["lg"] = [light_geometry(geom, light, cls.shadowed[i]) for i, light in enumerate(cls.lights)]
-    lg = memo["lg"]
+    lg = _light_geometries(geom, cls, memo)
     conv = conventional(textures, lg, cls, combine)
     yield Progress("diffuse", 0, k + 1)
     if method == "conventional":
-        patch = geom.to_patches(conv)
-        src = np.where(np.isfinite(conv).all(-1), SRC_CONVENTIONAL, SRC_NONE).astype(np.uint8)
         yield Progress("diffuse", k + 1, k + 1)
-        return DiffuseResult(conv, patch, src, conv)
+        return _conventional_result(geom, conv)
     if F is None:
         raise InvalidInput(f"method {method!r} needs the form factors")
     obs = patch_observations(geom, textures, lg, cls, combine)
@@ -156,16 +149,39 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     if method == "refined":
         patch, iterations = refine(terms, est, gath, score_p, combine, patch, geom.to_patches(conv),
                                     b_obs, h_obs, trusted, tol, max_iter)
-    if sharp:
-        albedo, patch = _sharp(geom, textures, lg, gath, score_p, combine)
-    else:
-        albedo = geom.to_pixels(patch)
+    albedo, patch = _sharp(geom, textures, lg, gath, score_p, combine) if sharp else (geom.to_pixels(patch), patch)
+    src = _fill_from_conventional(albedo, conv)
+    yield Progress("diffuse", k + 1, k + 1)
+    return DiffuseResult(albedo, patch, src, conv, iterations, entries)
+
+
+def _check_choices(method: str, combine: str) -> None:
+    if method not in METHODS:
+        raise InvalidInput(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
+    if combine not in COMBINES:
+        raise InvalidInput(f"unknown combine {combine!r}: use one of {', '.join(COMBINES)}")
+
+
+def _light_geometries(geom: SessionGeometry, cls: Classification, memo: dict) -> list[LightGeometry]:
+    """The per-light geometry of each classified light (computed once per ``memo``)."""
+    if "lg" not in memo:
+        memo["lg"] = [light_geometry(geom, light, cls.shadowed[i]) for i, light in enumerate(cls.lights)]
+    return memo["lg"]
+
+
+def _conventional_result(geom: SessionGeometry, conv: np.ndarray) -> DiffuseResult:
+    """The ``conventional`` method's result: the per-pixel estimate (H, W, 3) without interreflections."""
+    src = np.where(np.isfinite(conv).all(-1), SRC_CONVENTIONAL, SRC_NONE).astype(np.uint8)
+    return DiffuseResult(conv, geom.to_patches(conv), src, conv)
+
+
+def _fill_from_conventional(albedo: np.ndarray, conv: np.ndarray) -> np.ndarray:
+    """Fill ``albedo`` (H, W, 3) in place from ``conv`` where it has no estimate; the (H, W) uint8 source codes."""
     src = np.where(np.isfinite(albedo).all(-1), SRC_PATCH, SRC_NONE).astype(np.uint8)
     fill = (src == SRC_NONE) & np.isfinite(conv).all(-1)
     albedo[fill] = conv[fill]
     src[fill] = SRC_CONVENTIONAL
-    yield Progress("diffuse", k + 1, k + 1)
-    return DiffuseResult(albedo, patch, src, conv, iterations, entries)
+    return src
 
 
 def _per_light(geom: SessionGeometry, F: sp.csr_matrix, cls: Classification, obs: tuple, memo: dict,
