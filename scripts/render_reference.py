@@ -38,8 +38,8 @@ from core.session import (  # noqa: E402
     RGB,
     Rig,  # noqa: E402
     Session,
+    images,  # noqa: E402
 )
-from core.session import images  # noqa: E402
 from core.session.folder import texture_name  # noqa: E402
 
 RIG = "cyberware3030"
