@@ -30,6 +30,7 @@ the operations one after another.  Both end in :meth:`GrblMover.close`.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import queue
 import threading
@@ -176,10 +177,8 @@ class GrblMover(GrblLink):
             self._cancels += 1
             self._expected_banners += 1
             self._cv.notify_all()
-        try:
+        with contextlib.suppress(Disconnected):
             self._write(SOFT_RESET)
-        except Disconnected:
-            pass
 
     def close(self) -> None:
         """Stop both threads and close the port (idempotent)."""

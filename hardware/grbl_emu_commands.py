@@ -12,7 +12,8 @@ without homing); g-code as :mod:`hardware.grbl_gcode` parses it.
 from __future__ import annotations
 
 import re
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,6 +46,21 @@ class EmulatorCommands:
     light: bool
     homed: bool
     forced_pins: str
+    mpos: np.ndarray
+    _moves: int
+    _sync: gc.Block | None
+    _dwell_until: float | None
+    _homing: tuple[float, float, np.ndarray, int | None] | None
+    _wco_counter: int
+    _ovr_counter: int
+
+    if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
+        def _reset_after(self, now: float, delay: float) -> None: ...
+        def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
+        def _wco_changed(self) -> None: ...
+        def _apply_outputs(self) -> None: ...
+        def _start_homing(self, now: float) -> None: ...
+        def _homing_pos(self, now: float) -> np.ndarray: ...
 
     # ------------------------------------------------------------ $ commands
     def _system(self, line: str, now: float) -> None:
@@ -151,7 +167,7 @@ class EmulatorCommands:
         self._sync = None
         self.modal = b.modal
         self._apply_outputs()
-        if b.nonmodal == "4" and (b.p or 0) > 0:
+        if b.nonmodal == "4" and b.p is not None and b.p > 0:
             self._dwell_until = now + float(b.p)   # 'ok' when the dwell ends
             return
         if b.nonmodal == "10":

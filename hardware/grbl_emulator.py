@@ -339,7 +339,7 @@ class GrblEmulator(EmulatorCommands, PtyServer):
         if self.planner.blocks:
             b = self.planner.blocks[0]
             if now >= b.t0 + b.duration / 2 and getattr(b, "move_no", None):
-                for fault in self.faults.take_mover(b.move_no):  # type: ignore[attr-defined]
+                for fault in self.faults.take_mover(b.move_no):
                     self._fire(fault, now)
                     if self._master < 0 or self._silent or self._busy_until is not None:
                         return

@@ -74,10 +74,12 @@ class Block:
     sync: bool = False                # spindle or coolant change: waits for the planner
 
 
-_G_GROUPS = {0: "motion", 1: "motion", 17: "plane", 20: "units", 21: "units", 90: "distance", 91: "distance",
-             94: "feedmode", 40: "cutter", 49: "tlo", 4: "nonmodal", 10: "nonmodal", 53: "nonmodal",
-             92: "nonmodal", 92.1: "nonmodal", **{54 + i: "coord" for i in range(6)}}
-_M_GROUPS = {3: "spindle", 4: "spindle", 5: "spindle", 8: "coolant", 9: "coolant"}
+_G_GROUPS: dict[float, str] = {
+    0: "motion", 1: "motion", 17: "plane", 20: "units", 21: "units", 90: "distance", 91: "distance",
+    94: "feedmode", 40: "cutter", 49: "tlo", 4: "nonmodal", 10: "nonmodal", 53: "nonmodal",
+    92: "nonmodal", 92.1: "nonmodal", **{54 + i: "coord" for i in range(6)},
+}
+_M_GROUPS: dict[float, str] = {3: "spindle", 4: "spindle", 5: "spindle", 8: "coolant", 9: "coolant"}
 
 
 def words(line: str) -> list[tuple[str, float]] | int:
@@ -137,39 +139,45 @@ def parse(line: str, modal: Modal) -> Block:
     b = Block(modal=Modal(**vars(modal)))
     seen: set[str] = set()
     letters: set[str] = set()
-    feed = None
+    raw: dict[str, float] = {}       # words applied after the block (F: scaled by the block's units)
     for letter, value in ws:
         if letter in letters and letter not in "GM":
             return Block(error=25)
         letters.add(letter)
-        err = 0
-        if letter == "G":
-            err = _apply_g(b, value, seen)
-        elif letter == "M":
-            err = _apply_m(b, value, seen)
-        elif letter in "XYZ":
-            b.axes["XYZ".index(letter)] = value
-        elif letter == "F":
-            err, feed = (4, None) if value < 0 else (0, value)
-        elif letter == "P":
-            b.p = value
-        elif letter == "L":
-            b.l_word = value
-        elif letter == "S":
-            err = 4 if value < 0 else 0
-            b.modal.speed = value
-        elif letter == "T":
-            b.modal.tool = int(value)
-        elif letter != "N":
-            err = 20
+        err = _apply_word(b, letter, value, seen, raw)
         if err:
             return Block(error=err)
     scale = 25.4 if b.modal.inches else 1.0
     b.axes = {i: v * scale for i, v in b.axes.items()}
-    if feed is not None:
-        b.modal.feed = feed * scale
+    if "F" in raw:
+        b.modal.feed = raw["F"] * scale
     b.error = _validate(b)
     return b
+
+
+def _apply_word(b: Block, letter: str, value: float, seen: set[str], raw: dict[str, float]) -> int:
+    """One word of a block; the error code (0: none)."""
+    if letter == "G":
+        return _apply_g(b, value, seen)
+    if letter == "M":
+        return _apply_m(b, value, seen)
+    if letter in "XYZ":
+        b.axes["XYZ".index(letter)] = value
+    elif letter in "FS" and value < 0:
+        return 4
+    elif letter == "F":
+        raw["F"] = value
+    elif letter == "P":
+        b.p = value
+    elif letter == "L":
+        b.l_word = value
+    elif letter == "S":
+        b.modal.speed = value
+    elif letter == "T":
+        b.modal.tool = int(value)
+    elif letter != "N":
+        return 20
+    return 0
 
 
 def _validate(b: Block) -> int:

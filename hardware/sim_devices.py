@@ -208,9 +208,10 @@ class SimMover:
                 raise Cancelled(f"{self.name}: homing stopped")
             self.homing_cycles += 1
             for f in self.faults.take_homing(self.homing_cycles):   # alarm:8 / alarm:9, as on GRBL
+                code = 9 if f.code is None else f.code
                 self.homed = False
-                self._lost = f"ALARM:{f.code} ({GRBL_ALARMS[f.code]})"
-                raise DeviceAlarm(self.name, f.code, f"ALARM:{f.code}: {GRBL_ALARMS[f.code]}",
+                self._lost = f"ALARM:{code} ({GRBL_ALARMS[code]})"
+                raise DeviceAlarm(self.name, code, f"ALARM:{code}: {GRBL_ALARMS[code]}",
                                   "check the limit switches and their wiring, then home again")
             self._pos[:] = 0.0
             self.homed = True

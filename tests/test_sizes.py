@@ -17,10 +17,7 @@ MAX_FUNCTION_LINES = 60
 #: folders that hold no source of ours (or are tests, which the rule leaves free)
 SKIP_DIRS = {"tests", ".venv", "venv", "build", "dist", "node_modules", "__pycache__"}
 #: files the rule does not apply to yet, each with its reason.  Remove an entry when its reason is gone.
-ALLOWED = {
-    # the GRBL driver is being rewritten (issue 14, another branch); the lead removes this after that merge
-    "hardware/grbl.py",
-}
+ALLOWED: set[str] = set()      # no exception
 
 
 def source_files(root: Path) -> list[Path]:

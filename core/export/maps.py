@@ -49,7 +49,8 @@ class ExportMaps:
         """
         maps = session.maps(results)
         if maps.albedo is None:
-            raise InvalidInput(f"{maps.folder}: no albedo.exr (run the estimation first, or name another results folder: "
+            raise InvalidInput(f"{maps.folder}: no albedo.exr (run the estimation first, or name another "
+                               f"results folder: "
                                f"one of {session.result_folders() or 'none'})")
         valid = session.valid
         k_alb = known_pixels(maps.albedo, valid)

@@ -386,7 +386,8 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
         try:
             items = [int(x) for x in s.split(",") if x.strip()]
         except ValueError:
-            raise InvalidInput(f"the lights must be 'all' or a comma-separated list of candidate indices, got {spec!r}") from None
+            raise InvalidInput(f"the lights must be 'all' or a comma-separated list of candidate indices, "
+                               f"got {spec!r}") from None
     else:
         items = [int(x) for x in spec]
     bad = [i for i in items if not 0 <= i < n_lights]

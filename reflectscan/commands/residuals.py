@@ -29,8 +29,9 @@ def run(args: argparse.Namespace) -> int:
     if not session.lights:
         raise InvalidInput(f"{session.root}: no captured texture to compare with")
     rl = Relighter.from_session(session, args.results)
-    res = run_with_progress(session_residuals(session, args.results, relighter=rl, interreflection=not args.no_interreflection,
-                                    angle_samples=args.angle_samples))
+    res = run_with_progress(session_residuals(session, args.results, relighter=rl,
+                                              interreflection=not args.no_interreflection,
+                                              angle_samples=args.angle_samples))
     print(f"{'light':>5}  {'rmse':>10}  {'relative':>8}  {'pixels':>7}  {'interior':>8}  {'pixels':>7}")
     for x in res.lights:
         print(f"{x.light:>5}  {x.rmse:>10.4g}  {100 * x.relative:>7.2f}%  {x.pixels:>7}  "

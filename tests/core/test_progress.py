@@ -29,7 +29,8 @@ def test_relay_translates_filters_and_returns_the_result():
     assert run(outer(), seen.append) == 31
     assert [(p.stage, p.done, p.total) for p in seen] == [("count", 1, 3), ("count", 2, 3), ("count", 3, 3)]
     assert log == ["closed"]
-    renamed = list(relay(_job(2, []), lambda p: Progress("other", p.done, p.total) if isinstance(p, Progress) else None))
+    renamed = list(relay(_job(2, []),
+                         lambda p: Progress("other", p.done, p.total) if isinstance(p, Progress) else None))
     assert [p.stage for p in renamed] == ["other", "other"]
 
 
