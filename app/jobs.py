@@ -35,6 +35,10 @@ from core.progress import Progress
 
 log = logging.getLogger("reflectscan.app")
 
+#: kinds of jobs that only compute what a view shows (no device, no session file written): they do not
+#: keep a scan, a capture or a homing from starting
+VIEW_KINDS = frozenset({"relight_model", "interreflection"})
+
 
 def cancellable(job: Generator[Any, Any, Any], stop: threading.Event) -> Generator[Any, None, Any]:
     """Drive ``job``, yielding what it yields; after ``stop`` is set, close it and raise Cancelled.
@@ -84,6 +88,10 @@ class Jobs(QObject):
     def busy(self, kind: str | None = None) -> bool:
         """Whether a job of ``kind`` (any kind when None) is running."""
         return bool(self._workers) if kind is None else kind in self._workers
+
+    def busy_devices(self) -> bool:
+        """Whether a job other than a view's (:data:`VIEW_KINDS`) is running."""
+        return any(k not in VIEW_KINDS for k in self._workers)
 
     def start(self, kind: str, job: Callable[..., Generator[Any, Any, Any]], *args: Any,
               on_item: Callable[[Any], None] | None = None, on_result: Callable[[Any], None] | None = None,

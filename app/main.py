@@ -124,6 +124,7 @@ class MainWindow(QMainWindow):
             d.setWidget(w)
             self.addDockWidget(area, d)
             self.docks[name] = d
+        self._add_relight()
         self._default_layout()
         self._build_menus()
         self.status = self.statusBar()
@@ -133,6 +134,40 @@ class MainWindow(QMainWindow):
         rig.session_changed.connect(self._session_changed)
         selection.thresholds_changed.connect(self._save_thresholds)
         self._restore()
+
+    def _add_relight(self) -> None:
+        """The textured / relit model in the 3-D view and its panel (a tab beside the coverage)."""
+        from app.relight_controller import RelightController
+        from app.relight_view import ModelLayer, RelightPanel
+
+        self.relight = RelightController(self.jobs, self.notifier, self)
+        self.model_layer = ModelLayer(self.view, self.relight, self)
+        self.relight_panel = RelightPanel(self.relight)
+        d = QDockWidget("Relight", self)
+        d.setObjectName("dock_relight")
+        d.setWidget(self.relight_panel)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, d)
+        self.tabifyDockWidget(self.docks["coverage"], d)
+        self.docks["relight"] = d
+        self.rig.session_changed.connect(self.relight.set_session)
+        self.rig.scan_started.connect(lambda *_: self.relight.clear())
+        self.relight.model_changed.connect(lambda: d.raise_() if self.relight.mode else None)
+        #: what must hold before the window counts as drawn (``--screenshot`` waits for all)
+        self.ready_checks: list[Any] = [lambda: self.relight.ready and self.model_layer.up_to_date]
+
+    def is_ready(self) -> bool:
+        """Every view has drawn what was asked (see :attr:`ready_checks`) and no job runs."""
+        return not self.jobs.busy() and all(check() for check in self.ready_checks)
+
+    def save_screenshot(self, path: str | Path) -> bool:
+        """Save the whole window (QWidget.grab) as a PNG; False if it could not be written."""
+        return bool(self.grab().save(str(path)))
+
+    def screenshot_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save a screenshot of the window", "reflectscan.png",
+                                              "PNG images (*.png)")
+        if path and not self.save_screenshot(path):
+            self.status.showMessage(f"{path}: could not write the screenshot", 10000)
 
     def _default_layout(self) -> None:
         """Narrow dock columns and a short log, so the 3-D view gets the room left (a saved layout overrides them)."""
@@ -171,6 +206,8 @@ class MainWindow(QMainWindow):
         self.actions["run"] = self._action(sel, "&Run", self.selection.run, "F5")
         self.actions["stop"] = self._action(sel, "S&top", self.selection.stop, "Shift+F5")
         v = self.menuBar().addMenu("&View")
+        self.actions["screenshot"] = self._action(v, "Save &screenshot...", self.screenshot_dialog, "Ctrl+Shift+S")
+        v.addSeparator()
         for d in self.docks.values():
             v.addAction(d.toggleViewAction())
         self._fill_recent()

@@ -23,7 +23,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from app.devices import DeviceSpec, open_mover, open_scanner
-from app.jobs import Jobs
+from app.jobs import VIEW_KINDS, Jobs
 from app.notify import Notifier
 from core.errors import InvalidInput
 from core.progress import Progress
@@ -236,9 +236,10 @@ class RigController(QObject):
 
     def _idle(self, action: str) -> bool:
         """True when no job runs; otherwise tell the operator, once, why ``action`` waits."""
-        if not self.jobs.busy():
+        if not self.jobs.busy_devices():
             return True
-        self.notifier.report(InvalidInput(f"cannot {action} now: the {' and '.join(self.jobs.kinds())} job is "
+        kinds = [k for k in self.jobs.kinds() if k not in VIEW_KINDS]
+        self.notifier.report(InvalidInput(f"cannot {action} now: the {' and '.join(kinds)} job is "
                                           "still running; wait for it or cancel it"))
         return False
 

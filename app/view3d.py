@@ -133,6 +133,7 @@ class SceneView(QWidget):
         self._framed_rig: object = None
         self.n_triangles = 0
         self.n_renders = 0
+        self.range_shown = True         # False while another layer draws the session's model
         self._closed = False
         self._dirty: set[str] = set()
         self._timer = QTimer(self)
@@ -204,8 +205,17 @@ class SceneView(QWidget):
         self._dirty.add("mesh")
         self.refresh()
 
+    def show_range(self, on: bool) -> None:
+        """Draw the plain range mesh (True), or leave it to a layer that draws the textured model (False)."""
+        if on != self.range_shown:
+            self.range_shown = on
+            self._request("mesh", 0)
+
     def _build_mesh(self) -> None:
         pts = self.rig.scan_points
+        if not self.range_shown:
+            self.plotter.remove_actor("range", render=False)
+            return
         if pts is None or not np.any(~np.isnan(pts[..., 0])):
             self.plotter.remove_actor("range", render=False)
             self.n_triangles = 0

@@ -4,6 +4,18 @@
 """
 
 from core.relight.camera import FIG12_LIGHT_MM, VIEWS, PinholeCamera, object_centre, parse_view, view_camera
+from core.relight.live import (
+    LiveModel,
+    LiveRelight,
+    Shading,
+    exposure_for,
+    light_from_view,
+    live_model_job,
+    method_folders,
+    relative_light,
+    srgb8,
+    texture_colours,
+)
 from core.relight.relighter import Relighter
 from core.relight.render import Rendering, render
 from core.relight.residuals import (
@@ -16,6 +28,7 @@ from core.relight.residuals import (
                                     write_residuals,
 )
 
-__all__ = ["DEFAULT_ANGLE_SAMPLES", "FIG12_LIGHT_MM", "VIEWS", "PinholeCamera", "Relighter", "Rendering",
-           "Residuals", "compare", "indirect_per_column", "object_centre", "parse_view", "predict_texture",
-           "render", "session_residuals", "view_camera", "write_residuals"]
+__all__ = ["DEFAULT_ANGLE_SAMPLES", "FIG12_LIGHT_MM", "VIEWS", "LiveModel", "LiveRelight", "PinholeCamera", "Relighter", "Rendering",
+           "Residuals", "Shading", "compare", "exposure_for", "indirect_per_column", "light_from_view", "live_model_job",
+           "method_folders", "object_centre", "parse_view", "predict_texture", "relative_light", "render",
+           "session_residuals", "srgb8", "texture_colours", "view_camera", "write_residuals"]

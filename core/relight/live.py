@@ -1,0 +1,226 @@
+"""Per-vertex colours for an interactive 3-D view: captured textures and the relit model.
+
+A view draws the range mesh (:class:`core.scene.RangeMesh`, one vertex per
+valid range pixel) with one sRGB colour per vertex; this module computes
+those colours, so a view only hands the arrays to its renderer.
+
+- :func:`texture_colours`: the captured texture of one light at the vertices.
+- :class:`LiveRelight`: the relit model under a point light that moves
+  (the direct term with cast shadows at every move, the interreflection term
+  solved separately, e.g. once the light is released, and kept).
+- :func:`light_from_view`: the paper's Fig. 12 light and eye for a named view.
+- :func:`method_folders`: which results folder holds which estimation method.
+
+Colours are ``to_uint8(srgb_encode(exposure * linear))``: (V, 3) uint8 sRGB.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Generator
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.progress import Progress, run
+from core.relight.camera import FIG12_LIGHT_MM, object_centre, view_camera
+from core.relight.relighter import Relighter, _unit
+from core.scene import RangeMesh, SessionGeometry, direct_radiance, session_geometry
+from core.session import Session, srgb_encode, to_uint8
+
+#: share of the object's vertices left below full white by :func:`exposure_for`, percent
+EXPOSURE_PERCENTILE = 99.5
+
+
+def exposure_for(values: np.ndarray) -> float:
+    """Scale that maps the 99.5th percentile of the per-vertex maximum channel to 1 (1.0 if all dark).
+
+    ``values`` : (V, 3) float linear values; NaN ignored.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    m = np.nanmax(v, axis=1) if v.size else np.zeros(0)
+    m = m[np.isfinite(m)]
+    top = float(np.percentile(m, EXPOSURE_PERCENTILE)) if m.size else 0.0
+    return 1.0 / top if top > 0 else 1.0
+
+
+def srgb8(values: np.ndarray, exposure: float) -> np.ndarray:
+    """(V, 3) uint8 sRGB of linear ``values`` scaled by ``exposure`` (NaN -> 0)."""
+    return to_uint8(srgb_encode(np.nan_to_num(np.asarray(values, dtype=np.float64) * exposure)))
+
+
+def texture_colours(session: Session, light: int, mesh: RangeMesh,
+                    exposure: float | None = None) -> tuple[np.ndarray, float]:
+    """The captured texture of candidate ``light`` at the mesh's vertices.
+
+    Returns
+    -------
+    colours : (V, 3) uint8 sRGB.
+    exposure : the scale used (default :func:`exposure_for` of the texture's vertices).
+    """
+    tex = session.texture(light)
+    vals = tex.reshape(-1, 3)[mesh.pixel_of_vertex].astype(np.float64)
+    k = exposure_for(vals) if exposure is None else float(exposure)
+    return srgb8(vals, k), k
+
+
+def light_from_view(relighter: Relighter, view: str | float = "front",
+                    light_mm=FIG12_LIGHT_MM) -> tuple[np.ndarray, np.ndarray]:
+    """World-frame light and eye (both (3,) mm) of :func:`core.relight.view_camera` for ``view``.
+
+    ``light_mm`` is relative to the object centre in the viewer's frame (the paper: (0, 0, 200)).
+    """
+    cam, light = view_camera(relighter, view, light_mm, size=(512, 512))
+    return np.asarray(light, float), np.asarray(cam.eye, float)
+
+
+def relative_light(relighter: Relighter, light_mm) -> np.ndarray:
+    """(3,) world-frame mm of a light given relative to the object centre (world axes)."""
+    return object_centre(relighter) + np.asarray(light_mm, dtype=np.float64)
+
+
+@dataclass
+class Shading:
+    """One frame of the relit model: linear values (V, 3) float64 and colours (V, 3) uint8."""
+
+    values: np.ndarray
+    colours: np.ndarray
+    with_indirect: bool
+
+
+class LiveRelight:
+    """The relit model for an interactive view.
+
+    The direct term (Torrance-Sparrow, cast shadows) is evaluated at every
+    :meth:`frame`; the interreflection term ``rho / pi * G`` is added only
+    when :meth:`solve_indirect` was run for that same light (it is slow:
+    a radiosity solve), so a view may call it in a worker once the light
+    stops moving.
+
+    Parameters
+    ----------
+    relighter : the object's vertices and maps.
+    exposure : colour scale; default from the paper's light in the front view
+        (direct term), fixed afterwards so that moving the light changes the brightness.
+    """
+
+    def __init__(self, relighter: Relighter, exposure: float | None = None):
+        self.relighter = relighter
+        if exposure is None:
+            light, eye = light_from_view(relighter)
+            exposure = exposure_for(relighter.shade(light, eye, interreflection=False))
+        self.exposure = float(exposure)
+        self._indirect: tuple[tuple[float, ...], bool, np.ndarray] | None = None
+
+    def direct(self, light_mm: np.ndarray, eye_mm: np.ndarray, *, shadows: bool = True) -> np.ndarray:
+        """(V, 3) float64 direct term (0 where shadowed or facing away from the light or the eye)."""
+        r = self.relighter
+        lv, d = r.light_vectors(light_mm)
+        vv, _ = _unit(np.asarray(eye_mm, dtype=np.float64) - r.x)
+        out = direct_radiance(r.n, vv, lv, d, r.rho, r.ks, r.sigma, r.intensity)
+        if shadows:
+            out *= r.visible(light_mm)[:, None]
+        return out
+
+    def solve_indirect(self, light_mm: np.ndarray, *, shadows: bool = True) -> np.ndarray:
+        """(V, 3) G for this light (kept for :meth:`frame`), see :meth:`core.relight.Relighter.indirect`."""
+        light, sh, g = run(self.indirect_job(light_mm, shadows=shadows))
+        self.set_indirect(light, sh, g)
+        return g
+
+    def indirect_job(self, light_mm: np.ndarray, *, shadows: bool = True
+                     ) -> Generator[Progress, None, tuple[np.ndarray, bool, np.ndarray]]:
+        """Job: solve G for this light without keeping it; returns (light, shadows, G) for :meth:`set_indirect`."""
+        light = np.asarray(light_mm, dtype=np.float64).copy()
+        yield Progress("interreflection", 0, 1)
+        r = self.relighter
+        if shadows:
+            vis = r.visible(light)
+        else:
+            lv, _ = r.light_vectors(light)
+            vis = np.einsum("ij,ij->i", r.n, lv) > 0
+        g = r.indirect(r.irradiance(light, vis))
+        yield Progress("interreflection", 1, 1)
+        return light, shadows, g
+
+    def set_indirect(self, light_mm: np.ndarray, shadows: bool, g: np.ndarray) -> None:
+        """Keep a G solved elsewhere (a worker) for ``light_mm``."""
+        self._indirect = (tuple(np.asarray(light_mm, float).tolist()), bool(shadows), np.asarray(g))
+
+    def indirect_for(self, light_mm: np.ndarray, shadows: bool) -> np.ndarray | None:
+        """The kept G if it was solved for this light and shadow setting, else None."""
+        if self._indirect is None:
+            return None
+        light, sh, g = self._indirect
+        return g if sh == shadows and light == tuple(np.asarray(light_mm, float).tolist()) else None
+
+    def frame(self, light_mm: np.ndarray, eye_mm: np.ndarray, *, shadows: bool = True,
+              interreflection: bool = False) -> Shading:
+        """Values and colours under ``light_mm`` seen from ``eye_mm`` (world mm).
+
+        With ``interreflection`` the kept G is added when it belongs to this
+        light (``with_indirect`` tells whether it was); it is never solved here.
+        """
+        r = self.relighter
+        val = self.direct(light_mm, eye_mm, shadows=shadows)
+        g = self.indirect_for(light_mm, shadows) if interreflection else None
+        if g is not None:
+            vv, _ = _unit(np.asarray(eye_mm, dtype=np.float64) - r.x)
+            facing = np.einsum("ij,ij->i", r.n, vv) > 0
+            val = val + np.where(facing[:, None], r.rho / np.pi * g, 0.0)
+        return Shading(val, srgb8(val, self.exposure), g is not None)
+
+
+def method_folders(session: Session) -> dict[str, str]:
+    """{results folder: estimation method} of the session's folders with maps.
+
+    The method is ``estimation.json``'s ``method`` ("radiosity", "conventional",
+    "refined"), or "" when the folder has no readable estimation.json
+    (e.g. ``ground_truth``).
+    """
+    out: dict[str, str] = {}
+    for name in session.result_folders():
+        p = session.root / name / "estimation.json"
+        try:
+            method = json.loads(p.read_text(encoding="utf-8")).get("method", "")
+        except (OSError, ValueError, AttributeError):
+            method = ""
+        out[name] = str(method) if isinstance(method, str) else ""
+    return out
+
+
+@dataclass
+class LiveModel:
+    """What a 3-D view draws for a session: the mesh, and the relit model when maps exist.
+
+    Attributes
+    ----------
+    geometry : the session's geometry (normals, mesh, form factors; reuse it for another results folder).
+    mesh : the range mesh (vertices, faces, ``pixel_of_vertex``).
+    results : the maps folder of ``live``, or None.
+    live : the relit model, or None (no maps in ``results``).
+    """
+
+    geometry: SessionGeometry
+    mesh: RangeMesh
+    results: str | None
+    live: LiveRelight | None
+
+
+def live_model_job(session: Session, results: str | None, geometry: SessionGeometry | None = None
+                   ) -> Generator[Progress, None, LiveModel]:
+    """Job: the session's mesh and, when ``results`` names a maps folder, its relit model.
+
+    Raises
+    ------
+    InvalidInput when the range image holds no mesh, or ``results`` has no albedo map.
+    """
+    yield Progress("relight model", 0, 2)
+    geometry = geometry or session_geometry(session)
+    mesh = geometry.mesh
+    yield Progress("relight model", 1, 2)
+    live = None
+    if results is not None:
+        live = LiveRelight(Relighter.from_session(session, results, geometry=geometry))
+    yield Progress("relight model", 2, 2)
+    return LiveModel(geometry, mesh, results, live)
