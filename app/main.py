@@ -315,6 +315,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--mover", default="sim", help="sim or serial:PORT (default sim)")
     p.add_argument("--session", default=None, metavar="DIR", help="open this session folder")
     p.add_argument("--size", default="128x64", metavar="WxH", help="simulated scanner image size")
+    p.add_argument("--light", default=None, metavar="X,Y,Z",
+                   help="the virtual light, mm from the object centre (default the paper's 0,0,200)")
+    p.add_argument("--screenshot", default=None, metavar="FILE.png",
+                   help="with --session: wait until the views have drawn, save the whole window, exit")
     return p.parse_args(argv)
 
 
@@ -323,17 +327,33 @@ def main(argv: list[str] | None = None) -> int:
     from app.devices import open_scanner, parse_spec
 
     args = parse_args(argv)
+    if args.screenshot:
+        from app.screenshot import check_screenshot_args
+        problem = check_screenshot_args(args)
+        if problem:
+            print(f"reflectscan gui: error: {problem}", file=sys.stderr)
+            return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     app = QApplication.instance() or QApplication(sys.argv[:1])
     w, h = (int(v) for v in args.size.lower().split("x"))
     sspec, mspec = parse_spec(args.scanner, "--scanner"), parse_spec(args.mover, "--mover")
     scanner = open_scanner(sspec, size=(w, h))
-    win = build(scanner, None, object_name=sspec.arg or "duck")
+    settings = None
+    if args.screenshot:                 # a fresh layout, not the operator's saved one
+        from app.screenshot import fresh_settings
+        settings = fresh_settings()
+    win = build(scanner, None, object_name=sspec.arg or "duck", settings=settings)
     win.rig.connect_mover(mspec)
     hook = ExceptHook(win.notifier).install()
+    if args.light:
+        from app.screenshot import parse_light
+        win.relight.set_start_light(parse_light(args.light))
+    if args.screenshot:
+        from app.screenshot import ScreenshotWhenReady
+        shooter = ScreenshotWhenReady(win, args.screenshot)  # noqa: F841 (kept alive until exit)
+    win.show()                          # before any drawing: the 3-D view initialises its GL context on show
     if args.session:
         win.open_session(args.session)
-    win.show()
     try:
         return app.exec()
     finally:

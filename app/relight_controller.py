@@ -83,6 +83,7 @@ class RelightController(QObject):
         self.frame_ms = 0.0
         self.n_frames = 0
         self._exposure: float | None = None
+        self._start_light: np.ndarray | None = None
         self._pending: dict[str, Callable[[], None]] = {}
         jobs.running.connect(self._job_running)
 
@@ -173,6 +174,9 @@ class RelightController(QObject):
         self.mode = "relit" if model.live is not None else ("texture" if self.texture_light is not None else "")
         if first and model.live is not None:
             self._apply_view("front")
+            if self._start_light is not None:
+                self.light = self.centre() + self._start_light
+                self.light_changed.emit(self.light)
         self.model_changed.emit()
         self.update_colours()
 
@@ -253,6 +257,10 @@ class RelightController(QObject):
         if self.model is None or self.model.live is None:
             return np.zeros(3)
         return object_centre(self.model.live.relighter)
+
+    def set_start_light(self, rel_mm: Any) -> None:
+        """The light (from the object centre, mm) of the next model drawn, instead of the paper's."""
+        self._start_light = None if rel_mm is None else np.asarray(rel_mm, float).reshape(3)
 
     def set_light_relative(self, rel_mm: Any) -> None:
         """Move the light to the object centre + ``rel_mm`` (world axes, mm)."""

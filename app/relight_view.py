@@ -58,9 +58,8 @@ class ModelLayer(QObject):
         self.widget: Any = None
         self.n_drawn = -1
         self.dragging = False
-        self._timer = QTimer(self)
-        self._timer.setSingleShot(True)
-        self._timer.timeout.connect(self._render)
+        self._widget_wanted: bool | None = None   # a widget change waiting for its own event-loop turn
+        self._asked: tuple[int, int] | None = None     # (frame, view renders) of the last render request
         controller.model_changed.connect(self._rebuild)
         controller.shading_changed.connect(self._recolour)
         controller.light_changed.connect(self._move_widget)
@@ -70,16 +69,14 @@ class ModelLayer(QObject):
     @property
     def up_to_date(self) -> bool:
         """The last frame the controller made has been rendered."""
-        return self.c.colours is None or self.n_drawn == self.c.n_frames
-
-    def _render(self) -> None:
-        if not self.view._closed:
-            self.plotter.render()
-            self.n_drawn = self.c.n_frames
+        if self._asked is not None and self.view.n_renders > self._asked[1]:
+            self.n_drawn, self._asked = self._asked[0], None
+        return self._widget_wanted is None and (self.c.colours is None or self.n_drawn == self.c.n_frames)
 
     def _schedule(self) -> None:
-        if not self._timer.isActive():
-            self._timer.start(0)
+        """Render through the view's coalescing refresh (one render for the view's and our changes)."""
+        self._asked = (self.c.n_frames, self.view.n_renders)
+        self.view.request_render()
 
     def _rebuild(self) -> None:
         self.plotter.remove_actor("model", render=False)
@@ -93,7 +90,7 @@ class ModelLayer(QObject):
         if m is None or c.colours is None:
             self.plotter.remove_actor("model", render=False)
             self.poly = None
-            self._set_widget(False)
+            self._want_widget(False)
             self.view.show_range(True)
             self._schedule()
             return
@@ -108,27 +105,49 @@ class ModelLayer(QObject):
             self.view.show_range(False)
         else:
             self.poly.point_data["rgb"] = c.colours
-        self._set_widget(c.mode == "relit")
+        self._want_widget(c.mode == "relit")
         if self.dragging:               # the sphere widget renders right after its callback
             self.n_drawn = c.n_frames
         else:
             self._schedule()
 
     # -------------------------------------------------------------- light
+    def _want_widget(self, on: bool) -> None:
+        """Show or hide the light's sphere at the next turn of the event loop (enabling it renders once)."""
+        if on == (self.widget is not None):
+            self._widget_wanted = None
+            return
+        if self._widget_wanted is None:
+            QTimer.singleShot(0, self._apply_widget)
+        self._widget_wanted = on
+
+    def _apply_widget(self) -> None:
+        on, self._widget_wanted = self._widget_wanted, None
+        if on is not None and not self.view._closed:
+            self._set_widget(on and self.c.mode == "relit" and self.c.model is not None
+                             and self.c.model.live is not None)
+
     def _set_widget(self, on: bool) -> None:
         if on and self.widget is None:
             live = self.c.model.live
             x = live.relighter.x
             radius = LIGHT_RADIUS_SHARE * float(np.max(np.linalg.norm(x - self.c.centre(), axis=1)))
-            self.widget = self.plotter.add_sphere_widget(self._dragged, center=tuple(self.c.light), radius=radius,
-                                                         color=LIGHT_COLOUR, interaction_event="always",
-                                                         test_callback=False)
+            iren = self.plotter.iren.interactor
+            iren.EnableRenderOff()          # enabling a widget renders; render once, with the view's refresh
+            try:
+                self.widget = self.plotter.add_sphere_widget(self._dragged, center=tuple(self.c.light),
+                                                             radius=radius, color=LIGHT_COLOUR,
+                                                             interaction_event="always", test_callback=False)
+            finally:
+                iren.EnableRenderOn()
+            self._schedule()
             self.widget.ScaleOff()
             self.widget.AddObserver("StartInteractionEvent", self._pressed)
             self.widget.AddObserver("EndInteractionEvent", self._released)
         elif not on and self.widget is not None:
             self.plotter.clear_sphere_widgets()
             self.widget = None
+            self._schedule()
 
     def _move_widget(self, light: np.ndarray) -> None:
         if self.widget is not None and not self.dragging:

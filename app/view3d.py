@@ -157,6 +157,10 @@ class SceneView(QWidget):
         if not self._timer.isActive() or self._timer.remainingTime() > delay_ms:
             self._timer.start(delay_ms)
 
+    def request_render(self) -> None:
+        """Render at the next turn of the event loop, together with whatever else is dirty (one render)."""
+        self._request("render", 0)
+
     def _scan_updated(self, k: int) -> None:
         if k < 0:                       # a new scan or another session: rebuild and fit at the next turn
             self._request("mesh", 0)
@@ -206,10 +210,15 @@ class SceneView(QWidget):
         self.refresh()
 
     def show_range(self, on: bool) -> None:
-        """Draw the plain range mesh (True), or leave it to a layer that draws the textured model (False)."""
+        """Draw the plain range mesh (True), or leave it to a layer that draws the textured model (False).
+
+        The camera's cone is hidden with the range mesh: the model's front view looks from where the scanner's
+        camera is.
+        """
         if on != self.range_shown:
             self.range_shown = on
             self._request("mesh", 0)
+            self._request("markers", 0)
 
     def _build_mesh(self) -> None:
         pts = self.rig.scan_points
@@ -291,8 +300,11 @@ class SceneView(QWidget):
         lights["rgb"] = self.marker_colours()
         self.plotter.add_mesh(lights, name="lights", scalars="rgb", rgb=True, render_points_as_spheres=True,
                               point_size=16, lighting=False, render=False)
-        cam = pv.Cone(center=tuple(rig.camera_head), direction=tuple(-rig.camera_head), height=60, radius=25)
-        self.plotter.add_mesh(cam, name="camera", color=[c / 255 for c in CAMERA], lighting=False, render=False)
+        if self.range_shown:
+            cam = pv.Cone(center=tuple(rig.camera_head), direction=tuple(-rig.camera_head), height=60, radius=25)
+            self.plotter.add_mesh(cam, name="camera", color=[c / 255 for c in CAMERA], lighting=False, render=False)
+        else:
+            self.plotter.remove_actor("camera", render=False)
         chosen = self.selection.lights
         if chosen:
             self.plotter.add_point_labels(np.asarray(rig.lights_head[chosen], float) + [0.0, 18.0, 0.0],

@@ -15,6 +15,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mover", default="sim", metavar="SPEC", help="sim or serial:PORT (default sim)")
     p.add_argument("--session", default=None, metavar="DIR", help="open this session folder")
     p.add_argument("--size", default="128x64", metavar="WxH", help="simulated scanner image size (default 128x64)")
+    p.add_argument("--light", default=None, metavar="X,Y,Z",
+                   help="the virtual light of the relit view, mm from the object centre (default 0,0,200)")
+    p.add_argument("--screenshot", default=None, metavar="FILE.png",
+                   help="with --session: wait until the views have drawn (relit model with interreflection), "
+                        "save the whole window as FILE.png and exit")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -22,9 +27,16 @@ def run(args: argparse.Namespace) -> int:
 
     parse_spec(args.scanner, "--scanner")   # a bad spec is exit 2 before any window opens
     parse_spec(args.mover, "--mover")
+    if args.screenshot:                     # a bad folder, output or light is exit 2 before any window opens
+        from app.screenshot import check_screenshot_args
+        from core.errors import InvalidInput
+        problem = check_screenshot_args(args)
+        if problem:
+            raise InvalidInput(problem)
     from app.main import main
 
     argv = ["--scanner", args.scanner, "--mover", args.mover, "--size", args.size]
-    if args.session:
-        argv += ["--session", args.session]
+    for opt in ("session", "light", "screenshot"):
+        if getattr(args, opt):
+            argv += [f"--{opt}", getattr(args, opt)]
     return int(main(argv) or 0)

@@ -1,0 +1,109 @@
+"""``reflectscan gui --session DIR [--light X,Y,Z] --screenshot FILE.png``: draw, save the window, exit.
+
+:class:`ScreenshotWhenReady` polls :meth:`app.main.MainWindow.is_ready`
+(every view has drawn what it was asked, no job runs: the relit model with
+its interreflection, and whatever other views add to ``ready_checks``),
+saves the whole window (``QWidget.grab``) and ends the event loop with 0;
+a problem reported meanwhile ends it with 2 and one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from PySide6.QtCore import QObject, QSettings, QTimer
+from PySide6.QtWidgets import QApplication
+
+#: longest wait for the views, s
+TIMEOUT_S = 300.0
+#: polls in a row that must find the window ready (a paint between two polls)
+READY_POLLS = 2
+
+
+def parse_light(text: str) -> tuple[float, float, float]:
+    """``'X,Y,Z'`` (mm) -> three floats; ValueError with a one-line reason."""
+    try:
+        v = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != 3 or not all(abs(x) < float("inf") for x in v):
+        raise ValueError(f"--light must be X,Y,Z in mm from the object centre, e.g. 0,0,200; got {text!r}")
+    return v  # type: ignore[return-value]
+
+
+def check_screenshot_args(args: argparse.Namespace) -> str | None:
+    """The reason the screenshot cannot be made (bad folder, output or light), or None."""
+    from core.errors import ReflectScanError
+    from core.session import Session
+
+    out = Path(args.screenshot)
+    if out.suffix.lower() != ".png":
+        return f"{out}: --screenshot must end in .png"
+    if not out.parent.is_dir():
+        return f"{out.parent}: the output folder does not exist"
+    if not args.session:
+        return "--screenshot needs --session DIR"
+    if args.light:
+        try:
+            parse_light(args.light)
+        except ValueError as e:
+            return str(e)
+    try:
+        Session.open(args.session).validate_pixels()
+    except ReflectScanError as e:
+        return str(e)
+    except OSError as e:
+        return f"{e.filename or args.session}: {e.strerror or e}"
+    return None
+
+
+def fresh_settings() -> QSettings:
+    """Settings in a new temporary file: the default layout and no recent sessions."""
+    folder = tempfile.mkdtemp(prefix="reflectscan-shot-")
+    return QSettings(str(Path(folder) / "settings.ini"), QSettings.Format.IniFormat)
+
+
+class ScreenshotWhenReady(QObject):
+    """Save ``win`` to ``path`` once it is ready, then exit the event loop (0; 2 on a problem; 1 on timeout)."""
+
+    def __init__(self, win: Any, path: str | Path, *, timeout_s: float = TIMEOUT_S, interreflection: bool = True):
+        super().__init__(win)
+        self.win, self.path = win, Path(path)
+        self.done = False
+        self._ready_polls = 0
+        self._left = int(timeout_s * 10)
+        if interreflection:
+            win.relight_panel.interreflection.setChecked(True)
+        win.notifier.problem.connect(self._problem)
+        self._timer = QTimer(self)
+        self._timer.setInterval(100)
+        self._timer.timeout.connect(self._poll)
+        self._timer.start()
+
+    def _finish(self, code: int, message: str = "") -> None:
+        if self.done:
+            return
+        self.done = True
+        self._timer.stop()
+        if message:
+            print(message, file=sys.stderr if code else sys.stdout)
+        QApplication.exit(code)
+
+    def _problem(self, p: Any) -> None:
+        self._finish(2, f"reflectscan gui: error: {p.message}")
+
+    def _poll(self) -> None:
+        self._left -= 1
+        if self._left < 0:
+            self._finish(1, f"reflectscan gui: error: the views did not finish drawing within {TIMEOUT_S:g} s")
+            return
+        self._ready_polls = self._ready_polls + 1 if self.win.is_ready() else 0
+        if self._ready_polls >= READY_POLLS:
+            if self.win.save_screenshot(self.path):
+                self._finish(0, f"wrote {self.path}")
+            else:
+                self._finish(2, f"reflectscan gui: error: {self.path}: could not write the screenshot")

@@ -1,0 +1,52 @@
+"""``reflectscan gui --session DIR --light X,Y,Z --screenshot FILE.png`` in a subprocess on the test's display."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from core.session import read_uint8 as read_png
+from tests.app.test_relight import estimated  # noqa: F401  (module fixture: an estimated duck)
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def gui(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    env = dict(os.environ, QT_QPA_PLATFORM="xcb")
+    return subprocess.run([sys.executable, "-m", "reflectscan", "gui", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.gui
+def test_screenshot_of_an_estimated_session(qtbot: Any, estimated: Any, tmp_path: Path) -> None:  # noqa: F811
+    out = tmp_path / "shot.png"
+    r = gui("--session", str(estimated.root), "--light", "100,50,200", "--screenshot", str(out))
+    assert r.returncode == 0, r.stderr[-2000:]
+    img = read_png(out)
+    assert img.shape[0] >= 600 and img.shape[1] >= 1000          # the whole window, not one view
+    rgb = img[..., :3].astype(int)
+    assert rgb.std() > 20                                        # not blank
+    # the relit duck: many warm (yellow-orange) pixels, as the albedo is
+    warm = (rgb[..., 0] > rgb[..., 2] + 40) & (rgb[..., 1] > rgb[..., 2] + 20)
+    assert warm.mean() > 0.02, warm.mean()
+
+
+@pytest.mark.gui
+@pytest.mark.parametrize("case", ["missing", "not_a_session", "bad_light"])
+def test_screenshot_of_a_bad_folder_is_exit_2_with_one_line(qtbot: Any, tmp_path: Path, case: str,
+                                                            estimated: Any) -> None:  # noqa: F811
+    folder = {"missing": tmp_path / "nothing", "not_a_session": tmp_path, "bad_light": estimated.root}[case]
+    light = "1,2" if case == "bad_light" else "0,0,200"
+    r = gui("--session", str(folder), "--light", light, "--screenshot", str(tmp_path / "x.png"), timeout=60)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith("reflectscan gui: error:")
+    assert ("--light" in lines[0]) if case == "bad_light" else (str(folder) in lines[0])
+    assert not (tmp_path / "x.png").exists()
