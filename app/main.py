@@ -169,6 +169,16 @@ class MainWindow(QMainWindow):
         if path and not self.save_screenshot(path):
             self.status.showMessage(f"{path}: could not write the screenshot", 10000)
 
+    def export_dialog(self) -> Any:
+        """Open the export dialog on the current session (None, and a status message, without one)."""
+        if self.rig.session is None:
+            self.status.showMessage("no session: scan or open one before exporting", 10000)
+            return None
+        from app.export_dialog import ExportDialog
+        dlg = ExportDialog(self.rig.session, self.jobs, self, results=self.relight.results)
+        dlg.show()
+        return dlg
+
     def _default_layout(self) -> None:
         """Narrow dock columns and a short log, so the 3-D view gets the room left (a saved layout overrides them)."""
         d = self.docks
@@ -191,6 +201,7 @@ class MainWindow(QMainWindow):
         self.actions["new"] = self._action(m, "&New", self.new_session, QKeySequence.StandardKey.New)
         self.actions["open"] = self._action(m, "&Open...", self.open_dialog, QKeySequence.StandardKey.Open)
         self.actions["save_as"] = self._action(m, "Save &as...", self.save_as_dialog, QKeySequence.StandardKey.SaveAs)
+        self.actions["export"] = self._action(m, "&Export model...", self.export_dialog, "Ctrl+E")
         self.recent_menu = m.addMenu("&Recent sessions")
         m.addSeparator()
         self._action(m, "&Quit", self.close, QKeySequence.StandardKey.Quit)

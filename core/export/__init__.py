@@ -9,10 +9,11 @@ See ``docs/relighting_export.md`` for the layout of every file written.
 """
 
 from core.export.gltf import write_glb
+from core.export.job import FORMATS, export_job, export_target
 from core.export.maps import ExportMaps, write_maps
 from core.export.model import ExportModel, build_model, check_output
 from core.export.obj import write_obj
 from core.export.ply import write_ply
 
-__all__ = ["ExportMaps", "ExportModel", "build_model", "check_output", "write_glb", "write_maps", "write_obj",
+__all__ = ["FORMATS", "ExportMaps", "export_job", "export_target", "ExportModel", "build_model", "check_output", "write_glb", "write_maps", "write_obj",
            "write_ply"]

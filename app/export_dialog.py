@@ -1,0 +1,172 @@
+"""The export dialog: every format of ``reflectscan export`` (and the maps alone), with progress.
+
+The export runs as ``core.export.export_job`` in a worker (``export`` job,
+:class:`app.jobs.Jobs`); *Open folder* shows the output folder in the
+desktop's file manager afterwards (``QDesktopServices.openUrl``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from PySide6.QtCore import QUrl
+from PySide6.QtGui import QDesktopServices
+from PySide6.QtWidgets import (
+    QComboBox,
+    QDialog,
+    QFileDialog,
+    QFormLayout,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QPlainTextEdit,
+    QProgressBar,
+    QPushButton,
+    QVBoxLayout,
+    QWidget,
+)
+
+from app.jobs import Jobs
+from core.errors import Cancelled, InvalidInput
+from core.export import FORMATS, export_job, export_target
+
+#: labels of the formats, in the dialog's order
+LABELS = {"obj": "OBJ + MTL (textures, EXR/TIFF maps)", "ply": "PLY (per-vertex maps)",
+          "glb": "glTF binary (.glb)", "maps": "Maps only (EXR, TIFF, PNG)"}
+
+
+class ExportDialog(QDialog):
+    """Export the current session's model.
+
+    Attributes
+    ----------
+    files : what the last export wrote (empty before one succeeded).
+    open_url : how *Open folder* opens a folder (``QDesktopServices.openUrl``; replaceable in tests).
+    """
+
+    def __init__(self, session: Any, jobs: Jobs, parent: QWidget | None = None, *, results: str | None = None):
+        super().__init__(parent)
+        self.setWindowTitle("Export the model")
+        self.session, self.jobs = session, jobs
+        self.files: list[Path] = []
+        self.open_url = QDesktopServices.openUrl
+        lay = QVBoxLayout(self)
+        form = QFormLayout()
+        self.format = QComboBox()
+        for key in FORMATS:
+            self.format.addItem(LABELS[key], key)
+        self.results = QComboBox()
+        for f in session.result_folders():
+            self.results.addItem(f, f)
+        if results is not None and self.results.findData(results) >= 0:
+            self.results.setCurrentIndex(self.results.findData(results))
+        elif self.results.findData("results") >= 0:
+            self.results.setCurrentIndex(self.results.findData("results"))
+        self.folder = QLineEdit(str(Path(session.root) / "export"))
+        browse = QPushButton("Browse...")
+        browse.clicked.connect(self._browse)
+        row = QHBoxLayout()
+        row.addWidget(self.folder, 1)
+        row.addWidget(browse)
+        obj = session.manifest.get("object")
+        self.name = QLineEdit(str(obj.get("name", "model")) if isinstance(obj, dict) else "model")
+        form.addRow("Format", self.format)
+        form.addRow("Maps", self.results)
+        form.addRow("Folder", row)
+        form.addRow("Name", self.name)
+        lay.addLayout(form)
+        self.hint = QLabel()
+        self.hint.setWordWrap(True)
+        lay.addWidget(self.hint)
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 2)
+        self.progress.setValue(0)
+        lay.addWidget(self.progress)
+        self.log = QPlainTextEdit()
+        self.log.setReadOnly(True)
+        self.log.setMaximumHeight(120)
+        lay.addWidget(self.log)
+        buttons = QHBoxLayout()
+        self.export_button = QPushButton("Export")
+        self.cancel_button = QPushButton("Cancel")
+        self.open_button = QPushButton("Open folder")
+        self.close_button = QPushButton("Close")
+        self.open_button.setEnabled(False)
+        self.cancel_button.setEnabled(False)
+        for b in (self.export_button, self.cancel_button, self.open_button, self.close_button):
+            buttons.addWidget(b)
+        lay.addLayout(buttons)
+        self.export_button.clicked.connect(self.export)
+        self.cancel_button.clicked.connect(lambda: self.jobs.cancel("export"))
+        self.open_button.clicked.connect(self.open_folder)
+        self.close_button.clicked.connect(self.close)
+        self.format.currentIndexChanged.connect(self._hint)
+        jobs.progress.connect(self._progress)
+        self.export_button.setEnabled(self.results.count() > 0)
+        self._hint()
+        if self.results.count() == 0:
+            self.hint.setText("This session has no parameter maps yet: run the estimation first.")
+
+    def set_format(self, fmt: str) -> None:
+        self.format.setCurrentIndex(self.format.findData(fmt))
+
+    def _hint(self, *_: Any) -> None:
+        fmt = self.format.currentData()
+        self.hint.setText(f"{FORMATS[fmt][1]}.")
+
+    def _browse(self) -> None:
+        folder = QFileDialog.getExistingDirectory(self, "Export into the folder", self.folder.text())
+        if folder:
+            self.folder.setText(folder)
+
+    def target(self) -> Path:
+        """The file (for ``maps`` the stem) the current settings write."""
+        return export_target(self.folder.text(), self.name.text(), self.format.currentData())
+
+    def export(self) -> None:
+        """Start the export in a worker (one message in the log if the settings are bad)."""
+        if self.jobs.busy("export"):
+            return
+        try:
+            target = self.target()
+        except InvalidInput as e:  # a bad name: say so, keep the dialog open
+            self.log.appendPlainText(f"error: {e}")
+            return
+        self.files = []
+        self.open_button.setEnabled(False)
+        self.export_button.setEnabled(False)
+        self.cancel_button.setEnabled(True)
+        self.progress.setValue(0)
+        self.log.appendPlainText(f"exporting {self.format.currentData()} to {target} ...")
+        started = self.jobs.start("export", export_job, self.session, self.format.currentData(), target,
+                                  self.results.currentData(), on_result=self._done, on_error=self._failed)
+        if started is not None:
+            started.finished.connect(self._ended)
+        else:
+            self._ended()
+
+    def _progress(self, kind: str, stage: str, done: int, total: int) -> None:
+        if kind == "export":
+            self.progress.setRange(0, max(total, 1))
+            self.progress.setValue(done)
+            self.progress.setFormat(f"{stage} %p%")
+
+    def _done(self, files: list[Path]) -> None:
+        self.files = [Path(f) for f in files]
+        self.log.appendPlainText(f"wrote {len(self.files)} file(s): " + ", ".join(f.name for f in self.files))
+        self.open_button.setEnabled(True)
+
+    def _failed(self, exc: BaseException) -> None:
+        self.log.appendPlainText("cancelled" if isinstance(exc, Cancelled) else f"error: {exc}")
+
+    def _ended(self) -> None:
+        self.export_button.setEnabled(True)
+        self.cancel_button.setEnabled(False)
+
+    def output_folder(self) -> Path:
+        return self.files[0].parent if self.files else Path(self.folder.text())
+
+    def open_folder(self) -> None:
+        """Show the output folder in the desktop's file manager."""
+        self.open_url(QUrl.fromLocalFile(str(self.output_folder())))

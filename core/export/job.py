@@ -1,0 +1,64 @@
+"""One export as a job (progress for a window): a mesh format of ``reflectscan export``, or the maps alone.
+
+Formats: ``obj`` (OBJ + MTL + texture PNGs and the EXR/TIFF maps beside it),
+``ply`` (per-vertex maps), ``glb`` (glTF binary, PBR material), ``maps``
+(``NAME_<map>.{exr,tif,png}`` and ``NAME_mask.png`` only, :func:`core.export.maps.write_maps`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+from pathlib import Path
+
+from core.errors import InvalidInput
+from core.export.gltf import write_glb
+from core.export.maps import ExportMaps, write_maps
+from core.export.model import build_model, check_output
+from core.export.obj import write_obj
+from core.export.ply import write_ply
+from core.progress import Progress
+from core.session import Session
+
+#: format -> (suffix of the file written, what it holds)
+FORMATS = {"obj": (".obj", "Wavefront OBJ + MTL with textures and EXR/TIFF maps"),
+           "ply": (".ply", "PLY with per-vertex albedo, Ks and sigma"),
+           "glb": (".glb", "glTF binary (PBR metallic-roughness + KHR_materials_specular)"),
+           "maps": ("", "parameter maps only: EXR, TIFF and PNG")}
+_WRITERS = {"obj": write_obj, "ply": write_ply, "glb": write_glb}
+
+
+def export_target(folder: str | Path, name: str, fmt: str) -> Path:
+    """The file a format writes for ``name`` in ``folder`` (for ``maps``: the stem ``folder/name``)."""
+    if fmt not in FORMATS:
+        raise InvalidInput(f"unknown export format {fmt!r}: use one of {', '.join(FORMATS)}")
+    name = str(name).strip()
+    if not name or "/" in name or "\\" in name:
+        raise InvalidInput(f"{name!r}: the export name must be a plain file name")
+    return Path(folder) / f"{name}{FORMATS[fmt][0]}"
+
+
+def export_job(session: Session, fmt: str, target: str | Path, results: str = "results"
+               ) -> Generator[Progress, None, list[Path]]:
+    """Job: write ``session``'s model with the ``results`` maps as ``fmt`` at ``target`` (see :func:`export_target`).
+
+    Returns every file written.  Raises InvalidInput (no maps, no mesh, an unwritable folder).
+    """
+    if fmt not in FORMATS:
+        raise InvalidInput(f"unknown export format {fmt!r}: use one of {', '.join(FORMATS)}")
+    target = Path(target)
+    yield Progress("export: reading maps and mesh", 0, 2)
+    try:
+        if fmt == "maps":
+            check_output(target.with_suffix(".exr"), ".exr")
+            maps = ExportMaps.from_session(session, results)
+            yield Progress("export: writing", 1, 2)
+            files = list(write_maps(maps, target.parent, target.name).values())
+        else:
+            check_output(target, FORMATS[fmt][0])
+            model = build_model(session, results)
+            yield Progress("export: writing", 1, 2)
+            files = _WRITERS[fmt](model, target)
+    except PermissionError as e:
+        raise InvalidInput(f"{e.filename}: cannot write ({e.strerror})") from None
+    yield Progress("export: done", 2, 2)
+    return files

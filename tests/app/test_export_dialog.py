@@ -1,0 +1,82 @@
+"""The export dialog: each format written in a worker, re-read, and equal to ``reflectscan export``'s files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import trimesh
+
+from core.export import ExportMaps, build_model
+from core.session import Session, read_channels
+from reflectscan.cli import main as cli
+from tests.app.test_relight import estimated  # noqa: F401  (module fixture: an estimated duck)
+from tests.app.test_workflow import wait_job
+
+
+def run_export(qtbot: Any, win: Any, fmt: str, folder: Path) -> Any:
+    dlg = win.export_dialog()
+    qtbot.addWidget(dlg)
+    dlg.set_format(fmt)
+    dlg.folder.setText(str(folder))
+    dlg.name.setText("duck")
+    wait_job(qtbot, win, "export", dlg.export_button.click)
+    assert dlg.progress.value() == dlg.progress.maximum() == 2
+    assert dlg.files and dlg.open_button.isEnabled(), dlg.log.toPlainText()
+    return dlg
+
+
+@pytest.mark.parametrize("fmt", ["obj", "ply", "glb"])
+def test_each_mesh_format_from_the_dialog_equals_the_cli_and_reads_back(qtbot: Any, make_window: Any, tmp_path: Path,
+                                                                        estimated: Session, fmt: str) -> None:  # noqa: F811
+    win = make_window()
+    assert win.open_session(estimated.root)
+    dlg = run_export(qtbot, win, fmt, tmp_path / "gui")
+    out = tmp_path / "gui" / f"duck.{fmt}"
+    assert out in dlg.files and all(f.is_file() for f in dlg.files)
+    assert cli(["export", str(estimated.root), "--format", fmt, "--out", str(tmp_path / "cli" / f"duck.{fmt}")]) == 0
+    cli_files = sorted(p.name for p in (tmp_path / "cli").iterdir())
+    assert sorted(f.name for f in dlg.files) == cli_files
+    for name in cli_files:                                          # the same bytes as the CLI's
+        assert (tmp_path / "gui" / name).read_bytes() == (tmp_path / "cli" / name).read_bytes(), name
+    model = build_model(estimated, "results")
+    loaded = trimesh.load(out, process=False, force="mesh")
+    scale = 1000.0 if fmt == "glb" else 1.0                         # glTF is in metres
+    pos = model.atlas.positions
+    np.testing.assert_allclose(loaded.bounds * scale, [pos.min(0), pos.max(0)], atol=1e-2)
+    assert len(loaded.faces) == len(model.atlas.faces)
+    # open folder: the folder of the files written
+    opened: list[Any] = []
+    dlg.open_url = opened.append
+    dlg.open_button.click()
+    assert [Path(u.toLocalFile()) for u in opened] == [tmp_path / "gui"]
+
+
+def test_maps_only_from_the_dialog(qtbot: Any, make_window: Any, tmp_path: Path, estimated: Session) -> None:  # noqa: F811
+    win = make_window()
+    assert win.open_session(estimated.root)
+    dlg = run_export(qtbot, win, "maps", tmp_path / "maps")
+    names = sorted(f.name for f in dlg.files)
+    assert {"duck_albedo.exr", "duck_albedo.tif", "duck_specular.exr", "duck_roughness.tif",
+            "duck_mask.png"} <= set(names)
+    maps = ExportMaps.from_session(estimated, "results")
+    np.testing.assert_array_equal(read_channels(tmp_path / "maps" / "duck_albedo.exr", ("R", "G", "B")), maps.albedo)
+    np.testing.assert_array_equal(read_channels(tmp_path / "maps" / "duck_roughness.exr", ("Y",))[..., 0],
+                                  maps.roughness)
+    assert not any(f.suffix in (".obj", ".ply", ".glb") for f in dlg.files)
+
+
+def test_a_bad_name_is_one_message_and_the_dialog_stays(qtbot: Any, make_window: Any, tmp_path: Path,
+                                                        estimated: Session) -> None:  # noqa: F811
+    win = make_window()
+    assert win.open_session(estimated.root)
+    dlg = win.export_dialog()
+    qtbot.addWidget(dlg)
+    dlg.folder.setText(str(tmp_path))
+    dlg.name.setText("a/b")
+    dlg.export_button.click()
+    assert not win.jobs.busy("export") and dlg.files == []
+    assert dlg.log.toPlainText().count("error:") == 1 and "plain file name" in dlg.log.toPlainText()
+    assert dlg.isVisible() and dlg.export_button.isEnabled()
