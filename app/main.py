@@ -217,7 +217,7 @@ class MainWindow(QMainWindow):
         self.actions["run"] = self._action(sel, "&Run", self.selection.run, "F5")
         self.actions["stop"] = self._action(sel, "S&top", self.selection.stop, "Shift+F5")
         v = self.menuBar().addMenu("&View")
-        self.actions["screenshot"] = self._action(v, "Save &screenshot...", self.screenshot_dialog, "Ctrl+Shift+S")
+        self.actions["screenshot"] = self._action(v, "Save &screenshot...", self.screenshot_dialog, "F12")
         v.addSeparator()
         for d in self.docks.values():
             v.addAction(d.toggleViewAction())

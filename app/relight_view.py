@@ -35,7 +35,9 @@ from app.view3d import SceneView
 #: RGB 0..1 of the light's sphere
 LIGHT_COLOUR = (1.0, 0.95, 0.55)
 #: radius of the light's sphere as a share of the object's bounding radius
-LIGHT_RADIUS_SHARE = 0.08
+LIGHT_RADIUS_SHARE = 0.05
+#: the eye of the shading follows the camera once it has not moved for this long, ms
+EYE_SETTLE_MS = 150
 #: vertical field of view of the preset views, degrees (as core.relight.view_camera's)
 PRESET_VIEW_ANGLE = 30.0
 
@@ -64,13 +66,20 @@ class ModelLayer(QObject):
         controller.shading_changed.connect(self._recolour)
         controller.light_changed.connect(self._move_widget)
         controller.camera_requested.connect(self.look)
-        self.plotter.iren.add_observer("EndInteractionEvent", self._camera_moved)
+        # the specular term follows the eye once the camera stops moving (mouse, wheel, keys, presets)
+        self._eye_timer = QTimer(self)
+        self._eye_timer.setSingleShot(True)
+        self._eye_timer.setInterval(EYE_SETTLE_MS)
+        self._eye_timer.timeout.connect(self._camera_moved)
+        self.plotter.camera.AddObserver("ModifiedEvent", lambda *_: self._eye_timer.start())
 
     @property
     def up_to_date(self) -> bool:
         """The last frame the controller made has been rendered."""
         if self._asked is not None and self.view.n_renders > self._asked[1]:
             self.n_drawn, self._asked = self._asked[0], None
+        if self._eye_timer.isActive():
+            return False
         return self._widget_wanted is None and (self.c.colours is None or self.n_drawn == self.c.n_frames)
 
     def _schedule(self) -> None:

@@ -125,6 +125,13 @@ def test_moving_the_light_shades_as_the_relighter_predicts(qtbot: Any, make_wind
     full = shown(win)
     np.testing.assert_array_equal(full, predicted(c.light, True))
     assert (full.astype(int) - predicted(c.light).astype(int)).max() > 0    # it adds light in the beak's crease
+    # the operator turns the view: once the camera stops, the specular term follows the new eye
+    cam = win.view.plotter.camera
+    cam.azimuth = 25.0
+    cam.elevation = 10.0
+    wait_ready(qtbot, win)
+    np.testing.assert_allclose(c.eye, cam.position)
+    np.testing.assert_array_equal(shown(win), predicted(c.light, True))
     # presets: the left view turns camera and light together
     panel.presets["left"].click()
     wait_ready(qtbot, win)
@@ -157,13 +164,15 @@ def test_conventional_toggle_relights_with_the_other_maps(qtbot: Any, make_windo
 
 def test_event_loop_answers_while_the_relit_model_and_interreflection_are_computed(
         qtbot: Any, make_window: Any, tmp_path: Path) -> None:
-    # 256 x 128: normals, mesh and form factors (not cached yet) take seconds in the workers
+    # 256 x 128: the relighter and the form factors (not cached yet) take seconds in the workers
     s = simulate_session(tmp_path / "big", "duck", size=(256, 128), lights="none")
     win = make_window()
     c = win.relight
+    assert win.open_session(s.root)
+    wait_ready(qtbot, win, 120000)                 # the plain mesh (no maps chosen: only ground truth)
+    assert c.mode == "" and win.view.range_shown
     c.interreflection = True
     with GapMeter() as gap:
-        assert win.open_session(s.root)
         c.set_results("ground_truth")
         wait_ready(qtbot, win, 120000)
     assert c.mode == "relit" and c.with_indirect

@@ -1,0 +1,73 @@
+"""Screenshots of the relit 3-D view and of the whole window with it (docs/images/relit.png, window_relit.png).
+
+Content checks: the relit duck covers a good part of the view, and a light on
+the left lights the duck's left half more than its right half (and the other
+way round).  ``REFLECTSCAN_SCREENSHOTS=docs/images`` refreshes the pictures of
+the README and docs/gui.md (see tests/app/test_screenshots.py).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from core.estimation import estimate_job
+from core.progress import run
+from core.session import Session, write_png
+from core.sim import simulate_session
+from tests.app.test_relight import wait_ready
+from tests.app.test_screenshots import near, screenshot_dir
+
+
+@pytest.fixture(scope="module")
+def estimated128(tmp_path_factory: Any) -> Session:
+    s = simulate_session(tmp_path_factory.mktemp("est128") / "duck", "duck", size=(128, 64),
+                         lights=[3, 7, 12, 27, 33, 41, 50], interreflection=False)
+    run(estimate_job(s, "radiosity", "results"))
+    run(estimate_job(s, "conventional", "conventional"))
+    return Session.open(s.root)
+
+
+def halves(shot: np.ndarray, background: tuple[int, int, int]) -> tuple[float, float, float]:
+    """Share of the view the object covers, and the mean brightness of its left and right halves."""
+    img = shot[..., :3].astype(int)
+    obj = ~(np.abs(img - background).sum(-1) <= 9)
+    ys, xs = np.nonzero(obj)
+    mid = 0.5 * (xs.min() + xs.max())
+    lum = img.sum(-1)
+    return float(obj.mean()), float(lum[ys[xs < mid], xs[xs < mid]].mean()), float(lum[ys[xs > mid], xs[xs > mid]].mean())
+
+
+@pytest.mark.gui
+def test_relit_view_screenshot(qtbot: Any, make_window: Any, estimated128: Session) -> None:
+    from app.view3d import BACKGROUND
+
+    win = make_window()
+    win.resize(1280, 860)
+    panel = win.relight_panel
+    panel.interreflection.setChecked(True)
+    assert win.open_session(estimated128.root)
+    wait_ready(qtbot, win, 60000)
+    assert win.relight.mode == "relit" and win.relight.with_indirect
+    assert win.docks["relight"].widget().isVisible()                     # the panel's tab is raised
+    win.relight.set_light_relative((-150.0, 60.0, 150.0))
+    wait_ready(qtbot, win, 60000)
+    left = win.view.plotter.screenshot(return_img=True)
+    win.relight.set_light_relative((150.0, 60.0, 150.0))
+    wait_ready(qtbot, win, 60000)
+    right = win.view.plotter.screenshot(return_img=True)
+    cover, l_left, r_left = halves(left, BACKGROUND)
+    _, l_right, r_right = halves(right, BACKGROUND)
+    assert cover > 0.2, cover                                             # the duck fills the view (front preset)
+    assert l_left > 1.15 * r_left and r_right > 1.15 * l_right, (l_left, r_left, l_right, r_right)
+    assert near(left, BACKGROUND, 3) < 0.8 * left.shape[0] * left.shape[1]
+    # the picture for the docs: the paper's light moved up and to the right, its sphere (the handle) in view
+    win.relight.set_light_relative((40.0, 60.0, 200.0))
+    wait_ready(qtbot, win, 60000)
+    shot = win.view.plotter.screenshot(return_img=True)
+    images = screenshot_dir()
+    images.mkdir(parents=True, exist_ok=True)
+    write_png(images / "relit.png", np.ascontiguousarray(shot[..., :3]))
+    win.grab().save(str(images / "window_relit.png"))
