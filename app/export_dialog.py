@@ -87,16 +87,7 @@ class ExportDialog(QDialog):
         self.log.setReadOnly(True)
         self.log.setMaximumHeight(120)
         lay.addWidget(self.log)
-        buttons = QHBoxLayout()
-        self.export_button = QPushButton("Export")
-        self.cancel_button = QPushButton("Cancel")
-        self.open_button = QPushButton("Open folder")
-        self.close_button = QPushButton("Close")
-        self.open_button.setEnabled(False)
-        self.cancel_button.setEnabled(False)
-        for b in (self.export_button, self.cancel_button, self.open_button, self.close_button):
-            buttons.addWidget(b)
-        lay.addLayout(buttons)
+        lay.addLayout(self._buttons())
         self.export_button.clicked.connect(self.export)
         self.cancel_button.clicked.connect(lambda: self.jobs.cancel("export"))
         self.open_button.clicked.connect(self.open_folder)
@@ -107,6 +98,18 @@ class ExportDialog(QDialog):
         self._hint()
         if self.results.count() == 0:
             self.hint.setText("This session has no parameter maps yet: run the estimation first.")
+
+    def _buttons(self) -> QHBoxLayout:
+        buttons = QHBoxLayout()
+        self.export_button = QPushButton("Export")
+        self.cancel_button = QPushButton("Cancel")
+        self.open_button = QPushButton("Open folder")
+        self.close_button = QPushButton("Close")
+        self.open_button.setEnabled(False)
+        self.cancel_button.setEnabled(False)
+        for b in (self.export_button, self.cancel_button, self.open_button, self.close_button):
+            buttons.addWidget(b)
+        return buttons
 
     def set_format(self, fmt: str) -> None:
         self.format.setCurrentIndex(self.format.findData(fmt))

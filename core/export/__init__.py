@@ -15,5 +15,5 @@ from core.export.model import ExportModel, build_model, check_output
 from core.export.obj import write_obj
 from core.export.ply import write_ply
 
-__all__ = ["FORMATS", "ExportMaps", "export_job", "export_target", "ExportModel", "build_model", "check_output", "write_glb", "write_maps", "write_obj",
-           "write_ply"]
+__all__ = ["FORMATS", "ExportMaps", "ExportModel", "build_model", "check_output", "export_job", "export_target",
+           "write_glb", "write_maps", "write_obj", "write_ply"]

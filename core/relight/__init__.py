@@ -28,7 +28,8 @@ from core.relight.residuals import (
                                     write_residuals,
 )
 
-__all__ = ["DEFAULT_ANGLE_SAMPLES", "FIG12_LIGHT_MM", "VIEWS", "LiveModel", "LiveRelight", "PinholeCamera", "Relighter", "Rendering",
-           "Residuals", "Shading", "compare", "exposure_for", "indirect_per_column", "light_from_view", "live_model_job",
-           "method_folders", "object_centre", "parse_view", "predict_texture", "relative_light", "render",
-           "session_residuals", "srgb8", "texture_colours", "view_camera", "write_residuals"]
+__all__ = ["DEFAULT_ANGLE_SAMPLES", "FIG12_LIGHT_MM", "VIEWS", "LiveModel", "LiveRelight", "PinholeCamera",
+           "Relighter", "Rendering", "Residuals", "Shading", "compare", "exposure_for", "indirect_per_column",
+           "light_from_view", "live_model_job", "method_folders", "object_centre", "parse_view", "predict_texture",
+           "relative_light", "render", "session_residuals", "srgb8", "texture_colours", "view_camera",
+           "write_residuals"]

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import OpenImageIO as oiio
 import pytest
 import trimesh
 
@@ -14,6 +15,14 @@ from core.session import Session, read_channels
 from reflectscan.cli import main as cli
 from tests.app.test_relight import estimated  # noqa: F401  (module fixture: an estimated duck)
 from tests.app.test_workflow import wait_job
+
+
+def read_float(path: Path) -> np.ndarray:
+    inp = oiio.ImageInput.open(str(path))
+    assert inp is not None, oiio.geterror()
+    a = inp.read_image(oiio.FLOAT)
+    inp.close()
+    return np.asarray(a)
 
 
 def run_export(qtbot: Any, win: Any, fmt: str, folder: Path) -> Any:
@@ -39,8 +48,12 @@ def test_each_mesh_format_from_the_dialog_equals_the_cli_and_reads_back(qtbot: A
     assert cli(["export", str(estimated.root), "--format", fmt, "--out", str(tmp_path / "cli" / f"duck.{fmt}")]) == 0
     cli_files = sorted(p.name for p in (tmp_path / "cli").iterdir())
     assert sorted(f.name for f in dlg.files) == cli_files
-    for name in cli_files:                                          # the same bytes as the CLI's
-        assert (tmp_path / "gui" / name).read_bytes() == (tmp_path / "cli" / name).read_bytes(), name
+    for name in cli_files:                                          # the same files as the CLI's
+        gui_file, cli_file = tmp_path / "gui" / name, tmp_path / "cli" / name
+        if gui_file.suffix in (".exr", ".tif"):                     # same pixels (OpenImageIO's header may vary)
+            np.testing.assert_array_equal(read_float(gui_file), read_float(cli_file), err_msg=name)
+        else:                                                       # same bytes
+            assert gui_file.read_bytes() == cli_file.read_bytes(), name
     model = build_model(estimated, "results")
     loaded = trimesh.load(out, process=False, force="mesh")
     scale = 1000.0 if fmt == "glb" else 1.0                         # glTF is in metres

@@ -37,7 +37,8 @@ def halves(shot: np.ndarray, background: tuple[int, int, int]) -> tuple[float, f
     ys, xs = np.nonzero(obj)
     mid = 0.5 * (xs.min() + xs.max())
     lum = img.sum(-1)
-    return float(obj.mean()), float(lum[ys[xs < mid], xs[xs < mid]].mean()), float(lum[ys[xs > mid], xs[xs > mid]].mean())
+    left, right = xs < mid, xs > mid
+    return float(obj.mean()), float(lum[ys[left], xs[left]].mean()), float(lum[ys[right], xs[right]].mean())
 
 
 @pytest.mark.gui

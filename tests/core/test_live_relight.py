@@ -34,7 +34,7 @@ def test_texture_colours_are_the_texture_at_each_vertex_pixel(duck):
     col, k = texture_colours(duck, 27, mesh)
     assert col.shape == (mesh.vertices.shape[0], 3) and col.dtype == np.uint8
     tex = duck.texture(27)
-    h, w = duck.height, duck.width
+    w = duck.width
     for v in (0, len(col) // 3, len(col) - 1):
         y, x = divmod(int(mesh.pixel_of_vertex[v]), w)
         expect = np.round(np.clip(srgb_encode(np.clip(tex[y, x] * k, 0, 1)), 0, 1) * 255)
