@@ -44,9 +44,34 @@ def exposure_for(values: np.ndarray) -> float:
     return 1.0 / top if top > 0 else 1.0
 
 
+#: bins of [0, 1] of the lookup table of :func:`srgb8`
+_SRGB_BINS = 1 << 16
+
+
+def _srgb_table() -> tuple[np.ndarray, np.ndarray]:
+    """The 8-bit sRGB code at the lower edge of each bin, and whether the code steps inside the bin."""
+    edges = np.arange(_SRGB_BINS + 1) / _SRGB_BINS
+    code = to_uint8(srgb_encode(edges))
+    return code[:-1], code[:-1] != code[1:]
+
+
+_SRGB_CODE, _SRGB_STEP = _srgb_table()
+
+
 def srgb8(values: np.ndarray, exposure: float) -> np.ndarray:
-    """(V, 3) uint8 sRGB of linear ``values`` scaled by ``exposure`` (NaN -> 0)."""
-    return to_uint8(srgb_encode(np.nan_to_num(np.asarray(values, dtype=np.float64) * exposure)))
+    """(V, 3) uint8 sRGB of linear ``values`` scaled by ``exposure`` (NaN -> 0).
+
+    Equal to ``to_uint8(srgb_encode(x))``: a lookup table, with the exact
+    formula only for the few values in a bin where the code steps (no power
+    function per value: several times faster on 10^5 vertices).
+    """
+    x = np.clip(np.nan_to_num(np.asarray(values, dtype=np.float64) * exposure), 0.0, 1.0)
+    i = np.minimum((x * _SRGB_BINS).astype(np.int64), _SRGB_BINS - 1)
+    out = _SRGB_CODE[i]
+    step = _SRGB_STEP[i]
+    if step.any():
+        out[step] = to_uint8(srgb_encode(x[step]))
+    return out
 
 
 def texture_colours(session: Session, light: int, mesh: RangeMesh,
@@ -111,13 +136,20 @@ class LiveRelight:
             exposure = exposure_for(relighter.shade(light, eye, interreflection=False))
         self.exposure = float(exposure)
         self._indirect: tuple[tuple[float, ...], bool, np.ndarray] | None = None
+        self._eye: tuple[tuple[float, ...], np.ndarray] | None = None
+
+    def _view_vectors(self, eye_mm: np.ndarray) -> np.ndarray:
+        """(V, 3) unit vectors to the eye, kept while the eye stays (the light moves, the viewer does not)."""
+        eye = tuple(np.asarray(eye_mm, dtype=np.float64).reshape(3).tolist())
+        if self._eye is None or self._eye[0] != eye:
+            self._eye = (eye, _unit(np.asarray(eye) - self.relighter.x)[0])
+        return self._eye[1]
 
     def direct(self, light_mm: np.ndarray, eye_mm: np.ndarray, *, shadows: bool = True) -> np.ndarray:
         """(V, 3) float64 direct term (0 where shadowed or facing away from the light or the eye)."""
         r = self.relighter
         lv, d = r.light_vectors(light_mm)
-        vv, _ = _unit(np.asarray(eye_mm, dtype=np.float64) - r.x)
-        out = direct_radiance(r.n, vv, lv, d, r.rho, r.ks, r.sigma, r.intensity)
+        out = direct_radiance(r.n, self._view_vectors(eye_mm), lv, d, r.rho, r.ks, r.sigma, r.intensity)
         if shadows:
             out *= r.visible(light_mm)[:, None]
         return out
@@ -165,7 +197,7 @@ class LiveRelight:
         val = self.direct(light_mm, eye_mm, shadows=shadows)
         g = self.indirect_for(light_mm, shadows) if interreflection else None
         if g is not None:
-            vv, _ = _unit(np.asarray(eye_mm, dtype=np.float64) - r.x)
+            vv = self._view_vectors(eye_mm)
             facing = np.einsum("ij,ij->i", r.n, vv) > 0
             val = val + np.where(facing[:, None], r.rho / np.pi * g, 0.0)
         return Shading(val, srgb8(val, self.exposure), g is not None)

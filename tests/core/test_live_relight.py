@@ -85,3 +85,15 @@ def test_method_folders_reads_each_results_method(duck):
     (duck.root / "conv" / "albedo.exr").write_bytes(gt.read_bytes())
     (duck.root / "conv" / "estimation.json").write_text(json.dumps({"method": "conventional"}))
     assert method_folders(duck) == {"conv": "conventional", "ground_truth": ""}
+
+
+def test_srgb8_is_the_rounded_srgb_code():
+    from core.session import srgb_encode, to_uint8
+    rng = np.random.default_rng(1)
+    x = np.concatenate([rng.uniform(-0.1, 1.2, 200000), rng.uniform(0, 0.01, 50000), [0.0, 1.0, np.nan]])
+    got = srgb8(x[:, None].repeat(3, 1), 1.0)[:, 0]
+    want = to_uint8(srgb_encode(np.nan_to_num(x)))
+    np.testing.assert_array_equal(got, want)
+    assert got[-3:].tolist() == [0, 255, 0]
+    half = srgb8(np.array([[2.0, 0.5, 0.25]]), 0.5)
+    assert np.array_equal(half, to_uint8(srgb_encode(np.array([[1.0, 0.25, 0.125]]))))
