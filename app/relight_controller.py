@@ -143,6 +143,11 @@ class RelightController(QObject):
         self.folders_changed.emit()
         self._build(self.model.geometry if same else None)
 
+    def refresh(self) -> None:
+        """Read the session's results folders again and rebuild (e.g. after an estimation wrote new maps)."""
+        if self.session is not None:
+            self.set_session(self.session)
+
     def default_results(self) -> str | None:
         """"results" if estimated, else the first folder of an estimation (None: only ground truth or none)."""
         estimated = [f for f, m in self.folders.items() if m]

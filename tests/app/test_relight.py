@@ -178,3 +178,28 @@ def test_event_loop_answers_while_the_relit_model_and_interreflection_are_comput
     assert c.mode == "relit" and c.with_indirect
     assert gap.duration_s > 1.2, gap
     assert gap.max_gap_ms < MAX_GAP_MS, f"event loop stalled while relighting: {gap}"
+
+
+def test_new_maps_after_an_estimation_replace_the_texture(qtbot: Any, make_window: Any, tmp_path: Path) -> None:
+    s = simulate_session(tmp_path / "duck", "duck", size=(64, 32), lights=LIGHTS, interreflection=False)
+    win = make_window()
+    assert win.open_session(s.root)
+    wait_ready(qtbot, win)
+    c = win.relight
+    assert c.mode == "texture" and c.results is None and "ground_truth" in c.folders
+    texture = shown(win).copy()
+    run(estimate_job(Session.open(s.root), "radiosity", "results"))   # as the estimation panel's job does
+    c.refresh()
+    wait_ready(qtbot, win)
+    assert c.mode == "relit" and c.results == "results"
+    rl = Relighter.from_session(Session.open(s.root), "results")
+    np.testing.assert_array_equal(shown(win), srgb8(rl.shade(c.light, c.eye, interreflection=False),
+                                                    c.model.live.exposure))
+    assert not np.array_equal(shown(win), texture)
+    # back to the captured texture from the panel
+    panel = win.relight_panel
+    panel.mode.setCurrentIndex(panel.mode.findData("texture"))
+    panel.mode.activated.emit(panel.mode.currentIndex())
+    wait_ready(qtbot, win)
+    assert c.mode == "texture" and win.model_layer.widget is None
+    np.testing.assert_array_equal(shown(win), texture)
