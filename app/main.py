@@ -175,8 +175,13 @@ class MainWindow(QMainWindow):
             self.status.showMessage("no session: scan or open one before exporting", 10000)
             return None
         from app.export_dialog import ExportDialog
-        dlg = ExportDialog(self.rig.session, self.jobs, self, results=self.relight.results)
+        dlg = getattr(self, "_export", None)
+        if dlg is None or dlg.session is not self.rig.session:   # one dialog per session, kept for its log
+            if dlg is not None and not self.jobs.busy("export"):
+                dlg.deleteLater()
+            dlg = self._export = ExportDialog(self.rig.session, self.jobs, self, results=self.relight.results)
         dlg.show()
+        dlg.raise_()
         return dlg
 
     def _default_layout(self) -> None:
