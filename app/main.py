@@ -125,6 +125,7 @@ class MainWindow(QMainWindow):
             d.setWidget(w)
             self.addDockWidget(area, d)
             self.docks[name] = d
+        self._add_relight()
         self._default_layout()
         self._build_menus()
         self.status = self.statusBar()
@@ -134,6 +135,55 @@ class MainWindow(QMainWindow):
         rig.session_changed.connect(self._session_changed)
         selection.thresholds_changed.connect(self._save_thresholds)
         self._restore()
+
+    def _add_relight(self) -> None:
+        """The textured / relit model in the 3-D view and its panel (a tab beside the coverage)."""
+        from app.relight_controller import RelightController
+        from app.relight_view import ModelLayer, RelightPanel
+
+        self.relight = RelightController(self.jobs, self.notifier, self)
+        self.model_layer = ModelLayer(self.view, self.relight, self)
+        self.relight_panel = RelightPanel(self.relight)
+        d = QDockWidget("Relight", self)
+        d.setObjectName("dock_relight")
+        d.setWidget(self.relight_panel)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, d)
+        self.tabifyDockWidget(self.docks["coverage"], d)
+        self.docks["relight"] = d
+        self.rig.session_changed.connect(self.relight.set_session)
+        self.rig.scan_started.connect(lambda *_: self.relight.clear())
+        self.relight.model_changed.connect(lambda: d.raise_() if self.relight.mode else None)
+        #: what must hold before the window counts as drawn (``--screenshot`` waits for all)
+        self.ready_checks: list[Any] = [lambda: self.relight.ready and self.model_layer.up_to_date]
+
+    def is_ready(self) -> bool:
+        """Every view has drawn what was asked (see :attr:`ready_checks`) and no job runs."""
+        return not self.jobs.busy() and all(check() for check in self.ready_checks)
+
+    def save_screenshot(self, path: str | Path) -> bool:
+        """Save the whole window (QWidget.grab) as a PNG; False if it could not be written."""
+        return bool(self.grab().save(str(path)))
+
+    def screenshot_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save a screenshot of the window", "reflectscan.png",
+                                              "PNG images (*.png)")
+        if path and not self.save_screenshot(path):
+            self.status.showMessage(f"{path}: could not write the screenshot", 10000)
+
+    def export_dialog(self) -> Any:
+        """Open the export dialog on the current session (None, and a status message, without one)."""
+        if self.rig.session is None:
+            self.status.showMessage("no session: scan or open one before exporting", 10000)
+            return None
+        from app.export_dialog import ExportDialog
+        dlg = getattr(self, "_export", None)
+        if dlg is None or dlg.session is not self.rig.session:   # one dialog per session, kept for its log
+            if dlg is not None and not self.jobs.busy("export"):
+                dlg.deleteLater()
+            dlg = self._export = ExportDialog(self.rig.session, self.jobs, self, results=self.relight.results)
+        dlg.show()
+        dlg.raise_()
+        return dlg
 
     def _default_layout(self) -> None:
         """Narrow dock columns and a short log, so the 3-D view gets the room left (a saved layout overrides them)."""
@@ -157,6 +207,7 @@ class MainWindow(QMainWindow):
         self.actions["new"] = self._action(m, "&New", self.new_session, QKeySequence.StandardKey.New)
         self.actions["open"] = self._action(m, "&Open...", self.open_dialog, QKeySequence.StandardKey.Open)
         self.actions["save_as"] = self._action(m, "Save &as...", self.save_as_dialog, QKeySequence.StandardKey.SaveAs)
+        self.actions["export"] = self._action(m, "&Export model...", self.export_dialog, "Ctrl+E")
         self.recent_menu = m.addMenu("&Recent sessions")
         m.addSeparator()
         self._action(m, "&Quit", self.close, QKeySequence.StandardKey.Quit)
@@ -172,6 +223,8 @@ class MainWindow(QMainWindow):
         self.actions["run"] = self._action(sel, "&Run", self.selection.run, "F5")
         self.actions["stop"] = self._action(sel, "S&top", self.selection.stop, "Shift+F5")
         v = self.menuBar().addMenu("&View")
+        self.actions["screenshot"] = self._action(v, "Save &screenshot...", self.screenshot_dialog, "F12")
+        v.addSeparator()
         for d in self.docks.values():
             v.addAction(d.toggleViewAction())
         self._fill_recent()
@@ -277,6 +330,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--mover", default="sim", help="sim or serial:PORT (default sim)")
     p.add_argument("--session", default=None, metavar="DIR", help="open this session folder")
     p.add_argument("--size", default="128x64", metavar="WxH", help="simulated scanner image size")
+    p.add_argument("--light", default=None, metavar="X,Y,Z",
+                   help="the virtual light, mm from the object centre (default the paper's 0,0,200)")
+    p.add_argument("--screenshot", default=None, metavar="FILE.png",
+                   help="with --session: wait until the views have drawn, save the whole window, exit")
     return p.parse_args(argv)
 
 
@@ -285,17 +342,33 @@ def main(argv: list[str] | None = None) -> int:
     from app.devices import open_scanner, parse_spec
 
     args = parse_args(argv)
+    if args.screenshot:
+        from app.screenshot import check_screenshot_args
+        problem = check_screenshot_args(args)
+        if problem:
+            print(f"reflectscan gui: error: {problem}", file=sys.stderr)
+            return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     app = QApplication.instance() or QApplication(sys.argv[:1])
     w, h = (int(v) for v in args.size.lower().split("x"))
     sspec, mspec = parse_spec(args.scanner, "--scanner"), parse_spec(args.mover, "--mover")
     scanner = open_scanner(sspec, size=(w, h))
-    win = build(scanner, None, object_name=sspec.arg or "duck")
+    settings = None
+    if args.screenshot:                 # a fresh layout, not the operator's saved one
+        from app.screenshot import fresh_settings
+        settings = fresh_settings()
+    win = build(scanner, None, object_name=sspec.arg or "duck", settings=settings)
     win.rig.connect_mover(mspec)
     hook = ExceptHook(win.notifier).install()
+    if args.light:
+        from app.screenshot import parse_light
+        win.relight.set_start_light(parse_light(args.light))
+    if args.screenshot:
+        from app.screenshot import ScreenshotWhenReady
+        shooter = ScreenshotWhenReady(win, args.screenshot)  # noqa: F841 (kept alive until exit)
+    win.show()                          # before any drawing: the 3-D view initialises its GL context on show
     if args.session:
         win.open_session(args.session)
-    win.show()
     try:
         return app.exec()
     finally:

@@ -133,6 +133,7 @@ class SceneView(QWidget):
         self._framed_rig: object = None
         self.n_triangles = 0
         self.n_renders = 0
+        self.range_shown = True         # False while another layer draws the session's model
         self._closed = False
         self._dirty: set[str] = set()
         self._timer = QTimer(self)
@@ -155,6 +156,10 @@ class SceneView(QWidget):
         self._dirty.add(what)
         if not self._timer.isActive() or self._timer.remainingTime() > delay_ms:
             self._timer.start(delay_ms)
+
+    def request_render(self) -> None:
+        """Render at the next turn of the event loop, together with whatever else is dirty (one render)."""
+        self._request("render", 0)
 
     def _scan_updated(self, k: int) -> None:
         if k < 0:                       # a new scan or another session: rebuild and fit at the next turn
@@ -204,8 +209,22 @@ class SceneView(QWidget):
         self._dirty.add("mesh")
         self.refresh()
 
+    def show_range(self, on: bool) -> None:
+        """Draw the plain range mesh (True), or leave it to a layer that draws the textured model (False).
+
+        The camera's cone is hidden with the range mesh: the model's front view looks from where the scanner's
+        camera is.
+        """
+        if on != self.range_shown:
+            self.range_shown = on
+            self._request("mesh", 0)
+            self._request("markers", 0)
+
     def _build_mesh(self) -> None:
         pts = self.rig.scan_points
+        if not self.range_shown:
+            self.plotter.remove_actor("range", render=False)
+            return
         if pts is None or not np.any(~np.isnan(pts[..., 0])):
             self.plotter.remove_actor("range", render=False)
             self.n_triangles = 0
@@ -281,8 +300,11 @@ class SceneView(QWidget):
         lights["rgb"] = self.marker_colours()
         self.plotter.add_mesh(lights, name="lights", scalars="rgb", rgb=True, render_points_as_spheres=True,
                               point_size=16, lighting=False, render=False)
-        cam = pv.Cone(center=tuple(rig.camera_head), direction=tuple(-rig.camera_head), height=60, radius=25)
-        self.plotter.add_mesh(cam, name="camera", color=[c / 255 for c in CAMERA], lighting=False, render=False)
+        if self.range_shown:
+            cam = pv.Cone(center=tuple(rig.camera_head), direction=tuple(-rig.camera_head), height=60, radius=25)
+            self.plotter.add_mesh(cam, name="camera", color=[c / 255 for c in CAMERA], lighting=False, render=False)
+        else:
+            self.plotter.remove_actor("camera", render=False)
         chosen = self.selection.lights
         if chosen:
             self.plotter.add_point_labels(np.asarray(rig.lights_head[chosen], float) + [0.0, 18.0, 0.0],
