@@ -6,6 +6,7 @@ name, never by position.  Every write is atomic (``core.atomic``).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Sequence
 
@@ -14,8 +15,11 @@ import OpenImageIO as oiio
 
 from core.atomic import atomic_path
 from core.errors import InvalidSession
+from core.jsonio import check_regular_file
 
 FLOAT_FORMATS = {"float", "half", "double"}
+#: the OpenImageIO format a file of each suffix must hold
+FORMAT_OF_SUFFIX = {".exr": "openexr", ".png": "png", ".tif": "tiff", ".tiff": "tiff"}
 
 
 def _reason(message: str, path: Path, default: str = "unknown format") -> str:
@@ -28,14 +32,17 @@ def _reason(message: str, path: Path, default: str = "unknown format") -> str:
 def image_header(path: str | Path) -> oiio.ImageSpec:
     """The spec of an image file, or :class:`InvalidSession` naming the file."""
     path = Path(path)
-    if path.is_dir():
-        raise InvalidSession(path, "is a folder, not an image file")
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise InvalidSession(path, "image file is missing")
+    check_regular_file(path, "image file")
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
     try:
+        fmt = inp.format_name()
+        expected = FORMAT_OF_SUFFIX.get(path.suffix.lower())
+        if expected is not None and fmt != expected:
+            raise InvalidSession(path, f"is a {fmt} file named {path.suffix}: expected {expected} data")
         return inp.spec()
     finally:
         inp.close()
@@ -68,7 +75,7 @@ def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
     -------
     (H, W, len(channels)) float32, top row first.
     """
-    path = Path(path)
+    path = check_regular_file(path, "image file")
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
@@ -158,7 +165,7 @@ def write_png16(path: str | Path, image: np.ndarray) -> None:
 
 def read_uint8(path: str | Path) -> np.ndarray:
     """Read an 8-bit image as (H, W, C) uint8 without normalisation."""
-    path = Path(path)
+    path = check_regular_file(path, "image file")
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")

@@ -9,17 +9,19 @@ right-handed rotation about +Y.  Column ``k`` of every image was taken at
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from core.errors import InvalidRig
+from core import jsonio
+from core.errors import InvalidRig, InvalidSession
 
 RIGS_DIR = Path(__file__).resolve().parents[1] / "resources" / "rigs"
 DEFAULT_RIG = "cyberware3030"
+#: most candidate lights a rig may list
+MAX_LIGHTS = 4096
 
 
 def rotation_y(phi_rad: np.ndarray) -> np.ndarray:
@@ -91,10 +93,13 @@ class Rig:
                 raise InvalidRig(f"{source}: no '{key}'")
         spec = d["column_angles_deg"]
         if isinstance(spec, dict):
-            try:
-                start, step = float(spec["start"]), float(spec["step"])
-            except (KeyError, TypeError, ValueError):
-                raise InvalidRig(f"{source}: column_angles_deg needs numeric 'start' and 'step'") from None
+            start, step = spec.get("start"), spec.get("step")
+            if not (_is_number(start) and _is_number(step) and np.isfinite([start, step]).all()):
+                raise InvalidRig(f"{source}: column_angles_deg needs numeric 'start' and 'step' (finite), "
+                                 f"got {start!r} and {step!r}")
+            start, step = float(start), float(step)
+            if step == 0:
+                raise InvalidRig(f"{source}: column_angles_deg.step must be non-zero")
             angles = start + step * np.arange(width, dtype=np.float64)
         elif isinstance(spec, list):
             if len(spec) != width:
@@ -104,15 +109,17 @@ class Rig:
             raise InvalidRig(f"{source}: column_angles_deg must be {{start, step}} or a list of {width} numbers")
         camera = _float_array(d["camera_head_mm"], (3,), f"{source}: camera_head_mm")
         lights_raw = d["lights_head_mm"]
-        if not isinstance(lights_raw, list) or len(lights_raw) == 0:
-            raise InvalidRig(f"{source}: lights_head_mm must list at least one candidate light")
+        if not isinstance(lights_raw, list) or not 0 < len(lights_raw) <= MAX_LIGHTS:
+            raise InvalidRig(f"{source}: lights_head_mm must list at least one candidate light "
+                             f"(and at most {MAX_LIGHTS})")
         lights = _float_array(lights_raw, (len(lights_raw), 3), f"{source}: lights_head_mm")
-        try:
-            intensity = float(d["light_intensity"])
-        except (TypeError, ValueError):
-            raise InvalidRig(f"{source}: light_intensity must be a number") from None
-        if not np.isfinite(intensity) or intensity <= 0:
-            raise InvalidRig(f"{source}: light_intensity must be positive, got {intensity}")
+        intensity = d["light_intensity"]
+        if not _is_number(intensity):
+            raise InvalidRig(f"{source}: light_intensity must be a number, got {intensity!r}")
+        if not np.isfinite(float(intensity)) or intensity <= 0:
+            raise InvalidRig(f"{source}: light_intensity must be positive and finite, got {intensity!r}")
+        intensity = float(intensity)
+        _check_extras(d, len(lights_raw), source)
         known = {"type", "column_angles_deg", "camera_head_mm", "lights_head_mm", "light_intensity"}
         extra = {k: v for k, v in d.items() if k not in known}
         return cls(angles, camera, lights, intensity, extra, spec)
@@ -137,12 +144,12 @@ class Rig:
         p = Path(name_or_path)
         if not p.suffix:
             p = RIGS_DIR / f"{name_or_path}.json"
+        if not p.exists():
+            raise InvalidRig(f"{p}: rig file not found")
         try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise InvalidRig(f"{p}: rig file not found") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise InvalidRig(f"{p}: not valid JSON ({e})") from None
+            d = jsonio.load(p, "rig file")
+        except InvalidSession as e:
+            raise InvalidRig(f"{p}: not valid JSON ({e.problem})" if "JSON" in e.problem else str(e)) from None
         return cls.from_dict(d, width, source=str(p)).with_width(width)
 
     def with_width(self, width: int) -> "Rig":
@@ -239,13 +246,49 @@ class Rig:
         return float(x), float(y)
 
 
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _number(value: Any, what: str) -> float:
+    """A finite JSON number (not a bool, not a string), or InvalidRig naming ``what``."""
+    if not _is_number(value) or not np.isfinite(float(value)):
+        raise InvalidRig(f"{what} must be a finite number, got {value!r}")
+    return float(value)
+
+
 def _float_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """Nested JSON lists of finite numbers in ``shape`` as float64 (bools and strings refused)."""
+    flat, stack = [], [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, list):
+            stack.extend(v)
+        elif not _is_number(v):
+            raise InvalidRig(f"{what} must hold numbers in shape {shape}, found {v!r}")
     try:
         a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InvalidRig(f"{what} must hold numbers in shape {shape}") from None
     if a.shape != shape:
         raise InvalidRig(f"{what} must have shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise InvalidRig(f"{what} holds a non-finite number")
     return a
+
+
+def _check_extras(d: dict[str, Any], n_lights: int, source: str) -> None:
+    """The optional keys the product reads: sensor_full_scale, range_rows_mm, mover_xy_mm."""
+    if "sensor_full_scale" in d and _number(d["sensor_full_scale"], f"{source}: sensor_full_scale") <= 0:
+        raise InvalidRig(f"{source}: sensor_full_scale must be positive, got {d['sensor_full_scale']!r}")
+    if "range_rows_mm" in d:
+        rows = d["range_rows_mm"]
+        if not isinstance(rows, dict):
+            raise InvalidRig(f"{source}: range_rows_mm must be {{\"top\": mm, \"bottom\": mm}}")
+        top = _number(rows.get("top"), f"{source}: range_rows_mm.top")
+        if top <= _number(rows.get("bottom"), f"{source}: range_rows_mm.bottom"):
+            raise InvalidRig(f"{source}: range_rows_mm.top must be above range_rows_mm.bottom")
+    if "mover_xy_mm" in d:
+        if not isinstance(d["mover_xy_mm"], list):
+            raise InvalidRig(f"{source}: mover_xy_mm must list one [x, y] per candidate light")
+        _float_array(d["mover_xy_mm"], (n_lights, 2), f"{source}: mover_xy_mm")

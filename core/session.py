@@ -8,14 +8,15 @@ Every write is atomic, and rewriting the manifest keeps unknown keys.
 
 from __future__ import annotations
 
-import json
+import os
+import posixpath
 from functools import cached_property
 from pathlib import Path, PurePosixPath
 from typing import Any
 
 import numpy as np
 
-from core import atomic, imageio
+from core import atomic, imageio, jsonio
 from core.errors import InvalidRig, InvalidSession
 from core.rig import Rig
 
@@ -24,6 +25,13 @@ VERSION = 1
 MANIFEST = "session.json"
 RANGE_CHANNELS = ("X", "Y", "Z")
 RGB = ("R", "G", "B")
+#: largest image side and pixel count a manifest may declare (the CLI makes at most 8192 x 8192)
+MAX_SIDE = 65536
+MAX_PIXELS = 8192 * 8192
+#: texture values below -NEGATIVE_FRACTION * sensor full scale are refused (sensor noise is far smaller)
+NEGATIVE_FRACTION = 0.25
+#: range coordinates farther than this from the origin (mm) are refused: no scanner reaches 100 m
+MAX_COORD_MM = 1e5
 RESULT_MAPS = {"albedo": ("albedo.exr", RGB), "specular": ("specular.exr", RGB),
                "roughness": ("roughness.exr", ("Y",))}
 
@@ -126,29 +134,15 @@ class Session:
         InvalidSession naming the file and what is wrong.
         """
         root = Path(root)
+        if "\x00" in str(root):
+            raise InvalidSession(repr(str(root)), "folder path holds a NUL character")
         if not root.is_dir():
             raise InvalidSession(root, "is not a folder")
         mpath = root / MANIFEST
-        if not mpath.is_file():
+        if not mpath.exists():
             raise InvalidSession(mpath, "manifest is missing: this is not a scan session folder")
-        try:
-            manifest = json.loads(mpath.read_text(encoding="utf-8"))
-        except UnicodeDecodeError:
-            raise InvalidSession(mpath, "is not UTF-8 text") from None
-        except json.JSONDecodeError as e:
-            raise InvalidSession(mpath, f"is not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
-        if not isinstance(manifest, dict):
-            raise InvalidSession(mpath, "must hold a JSON object")
-        if manifest.get("format") != FORMAT:
-            raise InvalidSession(mpath, f"format is {manifest.get('format')!r}, expected {FORMAT!r}")
-        if manifest.get("version") != VERSION:
-            raise InvalidSession(mpath, f"version {manifest.get('version')!r} is not supported (this reader reads {VERSION})")
-        if manifest.get("units", "mm") != "mm":
-            raise InvalidSession(mpath, f"units {manifest.get('units')!r} are not supported (only 'mm')")
-        for key in ("width", "height"):
-            v = manifest.get(key)
-            if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
-                raise InvalidSession(mpath, f"'{key}' must be a positive integer, got {v!r}")
+        manifest = jsonio.load(mpath, "manifest")
+        _check_manifest(mpath, manifest)
         try:
             rig = Rig.from_dict(manifest.get("rig"), manifest["width"], source="rig")
         except InvalidRig as e:
@@ -162,6 +156,9 @@ class Session:
         rng = self.manifest.get("range")
         if not isinstance(rng, str):
             raise InvalidSession(mpath, "'range' must name the range image")
+        if not os.path.lexists(self.path_of(rng)) and not self.manifest.get("textures"):
+            raise InvalidSession(self.path_of(rng), "range image is missing: the acquisition stopped before the "
+                                                    "range revolution ended (complete it with 'reflectscan scan --resume')")
         imageio.check_header(self.path_of(rng), RANGE_CHANNELS, self.width, self.height)
         textures = self.manifest.get("textures", [])
         if not isinstance(textures, list):
@@ -186,11 +183,15 @@ class Session:
     def path_of(self, rel: str) -> Path:
         """Resolve a manifest path, refusing absolute paths and any that leave the folder."""
         mpath = self.root / MANIFEST
-        p = PurePosixPath(rel.replace("\\", "/"))
+        if "\x00" in rel:
+            raise InvalidSession(mpath, f"path {rel!r} holds a NUL character")
+        norm = posixpath.normpath(rel.replace("\\", "/"))
+        p = PurePosixPath(norm)
         if p.is_absolute() or rel.startswith(("/", "\\")) or (len(rel) > 1 and rel[1] == ":"):
             raise InvalidSession(mpath, f"path {rel!r} is absolute; manifest paths must be relative to the session folder")
-        if ".." in p.parts:
-            raise InvalidSession(mpath, f"path {rel!r} leaves the session folder")
+        if not rel.strip() or norm in (".", "") or p.parts[0] == "..":
+            raise InvalidSession(mpath, f"path {rel!r} leaves the session folder" if norm.startswith("..")
+                                 else f"path {rel!r} names no file")
         full = (self.root / Path(*p.parts)).resolve()
         if not full.is_relative_to(self.root.resolve()):
             raise InvalidSession(mpath, f"path {rel!r} leads outside the session folder")
@@ -206,6 +207,13 @@ class Session:
             raise InvalidSession(path, "some pixels have NaN in only some of X, Y, Z")
         if np.any(np.isinf(pts)):
             raise InvalidSession(path, "holds infinite coordinates")
+        ok = ~nan[..., 0]
+        if not ok.any():
+            raise InvalidSession(path, "holds no measured point (every pixel is NaN)")
+        if np.abs(pts[ok]).max() > MAX_COORD_MM:
+            raise InvalidSession(path, f"holds coordinates beyond {MAX_COORD_MM:g} mm: not millimetres of a scan")
+        if float(np.ptp(pts[ok], axis=0).max()) <= 1e-6 * max(1.0, float(np.abs(pts[ok]).max())):
+            raise InvalidSession(path, "every measured point is at the same place (an all-zero or constant range)")
         return pts
 
     @cached_property
@@ -235,6 +243,7 @@ class Session:
             nan = np.isnan(img)
             if np.any(nan.any(-1) != nan.all(-1)):
                 raise InvalidSession(path, "some pixels have NaN in only some of R, G, B")
+            _check_radiance(path, img, nan, self.rig.full_scale)
             if np.any(nan[..., 0] == self.valid):
                 n_bad = int(np.count_nonzero(nan[..., 0] == self.valid))
                 raise InvalidSession(path, f"NaN pattern disagrees with range.exr at {n_bad} pixel(s) "
@@ -253,16 +262,13 @@ class Session:
     def selection(self) -> dict[str, Any] | None:
         """The parsed ``selection.json``, or None when no selection was made."""
         p = self.root / "selection.json"
-        if not p.is_file():
+        if not os.path.lexists(p):
             return None
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise InvalidSession(p, f"is not valid JSON ({e})") from None
+        d = jsonio.load(p, "selection file")
         if not isinstance(d, dict) or not isinstance(d.get("lights"), list):
             raise InvalidSession(p, "must be an object with a 'lights' list")
         for light in d["lights"]:
-            if not isinstance(light, int) or not 0 <= light < self.rig.n_lights:
+            if not isinstance(light, int) or isinstance(light, bool) or not 0 <= light < self.rig.n_lights:
                 raise InvalidSession(p, f"names light {light!r}, not a candidate of this rig")
         return d
 
@@ -327,3 +333,38 @@ class Maps:
             fname, channels = RESULT_MAPS[key]
             imageio.write_exr(self.folder / fname, arr, channels)
             self._cache.pop(key, None)
+
+
+def _check_manifest(mpath: Path, manifest: Any) -> None:
+    """The manifest's top-level keys: format, version, units and a sane image size."""
+    if not isinstance(manifest, dict):
+        raise InvalidSession(mpath, "must hold a JSON object")
+    if manifest.get("format") != FORMAT:
+        raise InvalidSession(mpath, f"format is {manifest.get('format')!r}, expected {FORMAT!r}")
+    version = manifest.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version != VERSION:
+        raise InvalidSession(mpath, f"version {version!r} is not supported (this reader reads {VERSION})")
+    if manifest.get("units", "mm") != "mm":
+        raise InvalidSession(mpath, f"units {manifest.get('units')!r} are not supported (only 'mm')")
+    for key in ("width", "height"):
+        v = manifest.get(key)
+        if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
+            raise InvalidSession(mpath, f"'{key}' must be a positive integer, got {v!r}")
+        if v > MAX_SIDE:
+            raise InvalidSession(mpath, f"'{key}' {v} is larger than {MAX_SIDE} pixels")
+    if manifest["width"] * manifest["height"] > MAX_PIXELS:
+        raise InvalidSession(mpath, f"{manifest['width']} x {manifest['height']} pixels is more than {MAX_PIXELS}")
+    if "object" in manifest and not isinstance(manifest["object"], (dict, str)):
+        raise InvalidSession(mpath, "'object' must be a JSON object")
+
+
+def _check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: float) -> None:
+    """Texture values must be finite and not negative beyond sensor noise."""
+    if np.any(np.isinf(img)):
+        raise InvalidSession(path, "holds infinite values")
+    ok = ~nan
+    if ok.any():
+        low = float(img[ok].min())
+        if low < -NEGATIVE_FRACTION * full_scale:
+            raise InvalidSession(path, f"holds negative radiance down to {low:.4g}, far below sensor noise "
+                                       f"(values under {-NEGATIVE_FRACTION * full_scale:g} are refused)")

@@ -8,6 +8,7 @@ on stderr naming the offending file and the problem, never a traceback.
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import signal
@@ -306,6 +307,26 @@ def _png_renamed(root: Path) -> None:
     png.rename(p)
 
 
+def _tiff_renamed(root: Path) -> None:
+    """A float TIFF with the right channels, size and NaN pattern, named .exr."""
+    p = root / "textures" / "light_05.exr"
+    img = imageio.read_channels(p, ("R", "G", "B"))
+    p.unlink()
+    tif = root / "tmp.tif"
+    oiio_write(tif, img, ("R", "G", "B"))
+    tif.rename(p)
+
+
+def _manifest_text(edit: Callable[[str], str]) -> Callable[[Path], None]:
+    def breaker(root: Path) -> None:
+        p = root / "session.json"
+        text = p.read_text(encoding="utf-8")
+        new = edit(text)
+        assert new != text, "the edit changed nothing"
+        p.write_text(new, encoding="utf-8")
+    return breaker
+
+
 def _truncate(root: Path) -> None:
     p = root / "range.exr"
     data = p.read_bytes()
@@ -370,7 +391,7 @@ MALFORMED = [
     ("texture-size", _texture_image(lambda t: t[:, :-1]), "light_05.exr", r"31x16 pixels"),
     ("range-uint32", _range_image(lambda p: np.nan_to_num(np.abs(p)).astype(np.uint32), fmt=oiio.UINT),
      "range.exr", r"uint.*expected float"),
-    ("texture-png-renamed", _png_renamed, "light_05.exr", r"uint8.*expected float"),
+    ("texture-png-renamed", _png_renamed, "light_05.exr", r"png file named \.exr"),
     ("texture-nan-pattern", _texture_image(_nan_moved), "light_05.exr", r"NaN pattern disagrees.*1 pixel"),
     ("texture-nan-some-channels", _texture_image(_nan_some_channels), "light_05.exr", r"NaN in only some of R, G, B"),
     ("range-nan-some-channels", _range_image(_nan_some_channels), "range.exr", r"NaN in only some of X, Y, Z"),
@@ -419,6 +440,55 @@ MALFORMED = [
     ("symlink-out", _symlink_out, "session.json", r"leads outside the session folder"),
     ("selection-bad-light", lambda r: (r / "selection.json").write_text('{"lights": [5, 99]}'),
      "selection.json", r"light 99"),
+    # issue 13: strict JSON, types, sizes, special files, degenerate data
+    ("manifest-nan", _manifest_text(lambda t: t.replace('"light_intensity": 250000.0', '"light_intensity": NaN')),
+     "session.json", r"NaN is not valid JSON"),
+    ("manifest-infinity", _manifest_text(lambda t: t.replace('"units": "mm"', '"units": "mm", "x": -Infinity')),
+     "session.json", r"Infinity is not valid JSON"),
+    ("manifest-deep", _manifest_text(lambda t: t[:-2] + ', "deep": ' + "[" * 100000 + "]" * 100000 + "}\n"),
+     "session.json", r"nested too deeply"),
+    ("manifest-duplicate-key", _manifest_text(lambda t: t.replace('"units": "mm"', '"units": "mm", "units": "mm"')),
+     "session.json", r"key 'units' appears twice"),
+    ("manifest-huge", lambda r: (r / "session.json").write_bytes(b" " * (17 * 1024 * 1024)),
+     "session.json", r"larger than 16 MB"),
+    ("manifest-fifo", lambda r: ((r / "session.json").unlink(), os.mkfifo(r / "session.json")),
+     "session.json", r"not a regular file"),
+    ("texture-fifo", lambda r: ((r / "textures" / "light_05.exr").unlink(), os.mkfifo(r / "textures" / "light_05.exr")),
+     "light_05.exr", r"not a regular file"),
+    ("version-true", _manifest_edit(_set("version", value=True)), "session.json", r"version True"),
+    ("width-absurd", _manifest_edit(_set("width", value=10**30)), "session.json", r"'width' .* larger than"),
+    ("size-absurd", _manifest_edit(lambda m: m.update(width=60000, height=60000)), "session.json", r"more than"),
+    ("rig-step-text-nan", _manifest_edit(_set("rig", "column_angles_deg", value={"start": 0, "step": "nan"})),
+     "session.json", r"'start' and 'step'"),
+    ("rig-step-zero", _manifest_edit(_set("rig", "column_angles_deg", value={"start": 0, "step": 0})),
+     "session.json", r"step must be non-zero"),
+    ("rig-step-bool", _manifest_edit(_set("rig", "column_angles_deg", value={"start": 0, "step": True})),
+     "session.json", r"'start' and 'step'"),
+    ("rig-camera-bools", _manifest_edit(_set("rig", "camera_head_mm", value=[True, 0, 500])),
+     "session.json", r"camera_head_mm must hold numbers"),
+    ("rig-camera-strings", _manifest_edit(_set("rig", "camera_head_mm", value=["0", "0", "500"])),
+     "session.json", r"camera_head_mm must hold numbers"),
+    ("rig-full-scale-negative", _manifest_edit(_set("rig", "sensor_full_scale", value=-2)),
+     "session.json", r"sensor_full_scale must be positive"),
+    ("rig-full-scale-zero", _manifest_edit(_set("rig", "sensor_full_scale", value=0)),
+     "session.json", r"sensor_full_scale must be positive"),
+    ("rig-mover-table", _manifest_edit(_set("rig", "mover_xy_mm", value=[[0, 0]])),
+     "session.json", r"mover_xy_mm must have shape \(60, 2\)"),
+    ("rig-rows-upside-down", _manifest_edit(_set("rig", "range_rows_mm", value={"top": -150, "bottom": 150})),
+     "session.json", r"range_rows_mm.top must be above"),
+    ("range-nul-path", _manifest_edit(_set("range", value="range\u0000.exr")), "session.json", r"NUL"),
+    ("range-empty-path", _manifest_edit(_set("range", value="")), "session.json", r"names no file"),
+    ("range-all-nan", _range_image(lambda p: np.full_like(p, np.nan)), "range.exr", r"no measured point"),
+    ("range-all-zero", _range_image(lambda p: np.where(np.isnan(p), p, 0.0)), "range.exr", r"same place"),
+    ("range-far", _range_image(lambda p: p * 1e4), "range.exr", r"beyond"),
+    ("texture-negative", _texture_image(lambda t: t - 5.0), "light_05.exr", r"negative radiance"),
+    ("texture-infinite", _texture_image(lambda t: np.where(np.isnan(t), t, np.inf)), "light_05.exr", r"infinite"),
+    ("texture-tiff-renamed", _tiff_renamed, "light_05.exr", r"tiff file named \.exr"),
+    ("selection-light-true", lambda r: (r / "selection.json").write_text('{"lights": [true]}'),
+     "selection.json", r"light True"),
+    ("selection-nan", lambda r: (r / "selection.json").write_text('{"lights": [5], "x": NaN}'),
+     "selection.json", r"NaN is not valid JSON"),
+    ("selection-fifo", lambda r: os.mkfifo(r / "selection.json"), "selection.json", r"not a regular file"),
 ]
 
 
@@ -508,3 +578,22 @@ def test_copy_of_a_session_opens_elsewhere(make_session, tmp_path):
     moved = tmp_path / "moved"
     shutil.copytree(s.root, moved)
     assert nan_equal(Session.open(moved).texture(5), s.texture(5))
+
+
+def test_a_path_that_goes_out_and_back_in_stays_inside(make_session, capfd):
+    s = make_session(lights=(0, 5))
+    m = load_manifest(s.root)
+    m["textures"][1]["file"] = "textures/../textures/light_05.exr"
+    m["range"] = "./range.exr"
+    save_manifest(s.root, m)
+    s2 = Session.open(s.root)
+    assert np.array_equal(np.isnan(s2.texture(5)), np.isnan(s.texture(5)))
+    assert main(["info", str(s.root)]) == 0, capfd.readouterr().err
+
+
+def test_every_json_we_write_is_strict(make_session):
+    s = make_session(lights=(0,))
+    s.manifest["note"] = float("nan")
+    with pytest.raises(ValueError):
+        s.save_manifest()
+    json.loads((s.root / "session.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} written"))

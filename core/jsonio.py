@@ -1,0 +1,115 @@
+"""Strict JSON for every file the product reads or writes.
+
+Reading refuses what strict JSON readers refuse (``NaN``, ``Infinity``),
+duplicate keys, nesting deeper than :data:`MAX_DEPTH`, files larger than
+``max_bytes`` and anything that is not a regular file (a FIFO would block).
+Writing never emits ``NaN`` or ``Infinity``.  Every refusal is an
+:class:`InvalidSession` naming the file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import stat
+from pathlib import Path
+from typing import Any
+
+from core.errors import InvalidSession
+
+#: deepest nesting of arrays/objects accepted (a session manifest needs 4)
+MAX_DEPTH = 32
+#: largest JSON file read, bytes (a manifest of 8192 columns is ~0.3 MB)
+MAX_BYTES = 16 * 1024 * 1024
+
+
+def check_regular_file(path: str | Path, what: str = "file") -> Path:
+    """``path`` if it is a regular file (symlinks followed), else InvalidSession saying what it is."""
+    path = Path(path)
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise InvalidSession(path, f"{what} is missing") from None
+    except (OSError, ValueError) as e:
+        raise InvalidSession(path, f"{what} cannot be read ({getattr(e, 'strerror', None) or e})") from None
+    if stat.S_ISDIR(mode):
+        raise InvalidSession(path, f"is a folder, not a {what}")
+    if not stat.S_ISREG(mode):
+        raise InvalidSession(path, f"is not a regular file (a FIFO, socket or device), expected a {what}")
+    return path
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not valid JSON (strict JSON has no NaN or Infinity)")
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    d: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in d:
+            raise ValueError(f"key {k!r} appears twice")
+        d[k] = v
+    return d
+
+
+def depth(obj: Any) -> int:
+    """Nesting depth of a parsed JSON value (scalars 0), computed without recursion."""
+    best, stack = 0, [(obj, 0)]
+    while stack:
+        o, d = stack.pop()
+        if isinstance(o, (list, dict)):
+            d += 1
+            best = max(best, d)
+            if d > MAX_DEPTH:
+                return d
+            stack.extend((v, d) for v in (o.values() if isinstance(o, dict) else o))
+    return best
+
+
+def loads(text: str, source: str | Path) -> Any:
+    """Parse strict JSON ``text``; InvalidSession naming ``source`` on any problem."""
+    try:
+        obj = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_no_duplicates)
+    except json.JSONDecodeError as e:
+        raise InvalidSession(source, f"is not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
+    except RecursionError:
+        raise InvalidSession(source, f"is nested too deeply (more than {MAX_DEPTH} levels)") from None
+    except ValueError as e:
+        raise InvalidSession(source, f"is not valid JSON: {e}") from None
+    if depth(obj) > MAX_DEPTH:
+        raise InvalidSession(source, f"is nested too deeply (more than {MAX_DEPTH} levels)")
+    return obj
+
+
+def load(path: str | Path, what: str = "JSON file", max_bytes: int = MAX_BYTES) -> Any:
+    """Read and parse a strict JSON file (UTF-8)."""
+    path = check_regular_file(path, what)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(max_bytes + 1)
+    except OSError as e:
+        raise InvalidSession(path, f"cannot be read ({e.strerror or e})") from None
+    if len(data) > max_bytes:
+        raise InvalidSession(path, f"is larger than {max_bytes // (1024 * 1024)} MB: not a {what}")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InvalidSession(path, "is not UTF-8 text") from None
+    return loads(text, path)
+
+
+def finite_or_none(obj: Any) -> Any:
+    """A copy of ``obj`` with every non-finite float (NaN, +-inf) replaced by None."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_or_none(v) for v in obj]
+    return obj
+
+
+def dumps(obj: Any, **kw: Any) -> str:
+    """Strict JSON text: ValueError if ``obj`` holds NaN or Infinity (a bug in the caller)."""
+    return json.dumps(obj, allow_nan=False, **kw)
