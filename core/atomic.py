@@ -3,19 +3,61 @@
 A reader (or a crash, or SIGKILL) never sees a half-written file: either the
 old content or the new one.  Temporary names start with ``.tmp-`` so a
 crashed write leaves at most an ignorable hidden file.
+
+Files get the mode an ordinary ``open(path, "w")`` would give: an existing
+target keeps its mode, a new one gets ``0o666 & ~umask`` (``mkstemp`` alone
+would give 0600).  A full disk is reported naming the target, not the
+temporary file.
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
+import errno
 import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from core import jsonio
+
 TMP_PREFIX = ".tmp-"
+
+
+def umask() -> int:
+    """The process umask, read without changing it where the OS allows (Linux)."""
+    with contextlib.suppress(OSError, ValueError):
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
+def file_mode(target: Path) -> int:
+    """Mode an ordinary write of ``target`` gives: its current mode, or 0o666 & ~umask."""
+    try:
+        return os.stat(target).st_mode & 0o7777
+    except OSError:
+        return 0o666 & ~umask()
+
+
+def make_temp_dir(prefix: str, folder: Path) -> Path:
+    """``tempfile.mkdtemp`` with the mode an ordinary ``mkdir`` gives (0o777 & ~umask)."""
+    tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=folder))
+    os.chmod(tmp, 0o777 & ~umask())
+    return tmp
+
+
+def _no_space(e: OSError, target: Path) -> OSError:
+    if e.errno in (errno.ENOSPC, errno.EDQUOT):
+        return OSError(e.errno, f"cannot write: {os.strerror(e.errno)}", str(target))
+    if e.filename and Path(str(e.filename)).name.startswith(TMP_PREFIX):
+        return OSError(e.errno, e.strerror or str(e), str(target))
+    return e
 
 
 @contextlib.contextmanager
@@ -27,14 +69,22 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX + target.name + ".", suffix=target.suffix, dir=target.parent)
+    mode = file_mode(target)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX + target.name + ".", suffix=target.suffix, dir=target.parent)
+    except OSError as e:
+        raise _no_space(e, target) from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        yield tmp_path
-        with open(tmp_path, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp_path, target)
+        try:
+            yield tmp_path
+            with open(tmp_path, "rb+") as f:
+                os.fsync(f.fileno())
+            os.chmod(tmp_path, mode)
+            os.replace(tmp_path, target)
+        except OSError as e:
+            raise _no_space(e, target) from None
         _fsync_dir(target.parent)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -58,5 +108,5 @@ def write_bytes(target: str | Path, data: bytes) -> None:
 
 
 def write_json(target: str | Path, obj: Any) -> None:
-    """Write ``obj`` as indented UTF-8 JSON to ``target`` atomically."""
-    write_bytes(target, (json.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode("utf-8"))
+    """Write ``obj`` as indented strict UTF-8 JSON to ``target`` atomically (never NaN or Infinity)."""
+    write_bytes(target, (jsonio.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode("utf-8"))

@@ -3,18 +3,38 @@
 Each module in ``reflectscan.commands`` defines ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``.  Exit codes: 0 success,
 2 bad input (one-line reason on stderr), 130 interrupted.
+
+Ctrl-C at any moment, even while the heavy modules are still being imported,
+ends with one line and exit 130: a quiet SIGINT handler is installed before
+anything else is imported, and :func:`main` replaces it by the usual
+``KeyboardInterrupt`` once its guard is in place.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import pkgutil
+import os
+import signal
 import sys
-from typing import NoReturn
 
-from core.errors import Cancelled, ReflectScanError
-from reflectscan import __version__, commands
+
+def _interrupted_while_starting(signum, frame) -> None:  # pragma: no cover - timing dependent
+    os.write(2, b"reflectscan: interrupted\n")
+    os._exit(130)
+
+
+if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+    try:
+        signal.signal(signal.SIGINT, _interrupted_while_starting)
+    except ValueError:  # not the main thread (imported by a worker): leave signals alone
+        pass
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import pkgutil  # noqa: E402
+from typing import NoReturn  # noqa: E402
+
+from core.errors import Cancelled, ReflectScanError  # noqa: E402
+from reflectscan import __version__, commands  # noqa: E402
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,25 +55,62 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def _check_text(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Refuse NUL characters in any text argument (no path or name can hold one)."""
+    names = {a.dest: (a.option_strings[-1] if a.option_strings else a.metavar or a.dest)
+             for a in parser._actions}
+    for dest, value in vars(args).items():
+        values = value if isinstance(value, list) else [value]
+        if any(isinstance(v, str) and "\x00" in v for v in values):
+            parser.error(f"argument {names.get(dest, dest)}: contains a NUL character")
+
+
+def _parse(argv: list[str] | None) -> tuple[argparse.ArgumentParser, argparse.Namespace]:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
+    sub = getattr(args, "_parser", parser)
     if extra:  # name the subcommand in the message: "reflectscan info: error: ..."
-        getattr(args, "_parser", parser).error(f"unrecognized arguments: {' '.join(extra)}")
-    if not getattr(args, "_run", None):
-        parser.print_help(sys.stderr)
-        return 2
+        sub.error(f"unrecognized arguments: {' '.join(extra)}")
+    _check_text(sub, args)
+    return parser, args
+
+
+def _quiet_sigint() -> None:
+    """A second Ctrl-C while we report the first must not print a traceback."""
     try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    command = "reflectscan"
+    try:
+        try:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        except ValueError:
+            pass
+        parser, args = _parse(argv)
+        if not getattr(args, "_run", None):
+            parser.print_help(sys.stderr)
+            return 2
+        command = f"reflectscan {args.command}"
         return int(args._run(args) or 0)
     except Cancelled as e:
-        print(f"reflectscan {args.command}: cancelled: {e}", file=sys.stderr)
+        print(f"{command}: cancelled: {e}", file=sys.stderr)
         return 130
     except KeyboardInterrupt:
-        print(f"reflectscan {args.command}: interrupted; completed files are kept", file=sys.stderr)
+        _quiet_sigint()
+        print(f"{command}: interrupted; completed files are kept", file=sys.stderr)
         return 130
     except ReflectScanError as e:
-        print(f"reflectscan {args.command}: error: {e}", file=sys.stderr)
+        print(f"{command}: error: {_one_line(str(e))}", file=sys.stderr)
         return 2
     except OSError as e:
-        print(f"reflectscan {args.command}: error: {e.filename or ''} {e.strerror or e}".replace("  ", " "), file=sys.stderr)
+        text = f"{e.filename or ''} {e.strerror or e}".replace("  ", " ").strip()
+        print(f"{command}: error: {_one_line(text)}", file=sys.stderr)
         return 2
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split()) or "unknown error"
