@@ -107,6 +107,12 @@ def write_bytes(target: str | Path, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
-def write_json(target: str | Path, obj: Any) -> None:
-    """Write ``obj`` as indented strict UTF-8 JSON to ``target`` atomically (never NaN or Infinity)."""
+def write_json(target: str | Path, obj: Any, *, undefined_as_null: bool = False) -> None:
+    """Write ``obj`` as indented strict UTF-8 JSON to ``target`` atomically (never NaN or Infinity).
+
+    ``undefined_as_null`` writes a non-finite float as ``null`` (a summary
+    statistic over no pixel); otherwise it is a ValueError.
+    """
+    if undefined_as_null:
+        obj = jsonio.finite_or_none(obj)
     write_bytes(target, (jsonio.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode("utf-8"))

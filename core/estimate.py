@@ -29,10 +29,8 @@ Stages (each yields :class:`core.progress.Progress` and is timed):
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import shutil
-import tempfile
 import time
 from collections.abc import Generator
 from dataclasses import dataclass, field
@@ -41,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from core import imageio, radiosity
+from core import atomic, imageio, radiosity
 from core.classify import Classification, classify
 from core.diffuse import (COMBINES, METHODS, SRC_CONVENTIONAL, SRC_PATCH, DiffuseResult, estimate_diffuse,
                           light_geometry)
@@ -243,7 +241,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
 def _make_temp(root: Path, results: str) -> Path:
     """The hidden sibling folder the results are written into (checks the session is writable)."""
     try:
-        return Path(tempfile.mkdtemp(prefix=f".tmp-{results}-", dir=root))
+        return atomic.make_temp_dir(f".tmp-{results}-", root)
     except OSError as e:
         raise InvalidInput(f"{root}: cannot write the results folder here ({e.strerror or e})") from None
 
@@ -388,7 +386,7 @@ def _write_folder(folder: Path, albedo, ks, sigma, status, summary, valid) -> No
     imageio.write_exr(folder / "specular.exr", ks, RGB)
     imageio.write_exr(folder / "roughness.exr", sigma, ("Y",))
     imageio.write_png(folder / "specular_status.png", status.astype(np.uint8))
-    (folder / "estimation.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    atomic.write_json(folder / "estimation.json", summary, undefined_as_null=True)
     prev = folder / "preview"
     prev.mkdir()
     imageio.write_png(prev / "albedo.png", _preview(albedo, valid, 1.0))

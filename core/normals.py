@@ -50,6 +50,8 @@ def _shifted(a: np.ndarray, du: int, dv: int, *, wrap: bool) -> np.ndarray:
     """``a[h + dv, k + du]`` for every pixel; NaN outside the image (rows always, columns unless wrap)."""
     h, w = a.shape[:2]
     out = np.full_like(a, np.nan)
+    if abs(dv) >= h or (not wrap and abs(du) >= w):
+        return out      # the shift leaves the image (windows taller than a tiny scan)
     src_rows = slice(max(dv, 0), h + min(dv, 0))
     dst_rows = slice(max(-dv, 0), h + min(-dv, 0))
     if wrap:

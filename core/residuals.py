@@ -238,5 +238,5 @@ def write_residuals(session: Session, res: Residuals) -> list[Path]:
         imageio.write_exr(p, x.residual, RGB)
         paths.append(p)
     summary = folder / "residuals.json"
-    atomic.write_json(summary, res.to_json())
+    atomic.write_json(summary, res.to_json(), undefined_as_null=True)
     return paths + [summary]

@@ -5,9 +5,11 @@ Each module in ``reflectscan.commands`` defines ``NAME``, ``HELP``,
 2 bad input (one-line reason on stderr), 130 interrupted.
 
 Ctrl-C at any moment, even while the heavy modules are still being imported,
-ends with one line and exit 130: a quiet SIGINT handler is installed before
-anything else is imported, and :func:`main` replaces it by the usual
-``KeyboardInterrupt`` once its guard is in place.
+ends with one line and exit 130: a quiet SIGINT handler (one line, exit 130,
+nothing written yet) is installed before anything else is imported and kept
+while the commands are imported (interrupting the initialisation of a C
+extension can abort the interpreter); :func:`main` then replaces it by the
+usual ``KeyboardInterrupt``, caught by its guard.
 """
 
 from __future__ import annotations
@@ -75,26 +77,28 @@ def _parse(argv: list[str] | None) -> tuple[argparse.ArgumentParser, argparse.Na
     return parser, args
 
 
+def _set_sigint(handler) -> None:
+    try:
+        signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread
+        pass
+
+
 def _quiet_sigint() -> None:
     """A second Ctrl-C while we report the first must not print a traceback."""
-    try:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-    except ValueError:
-        pass
+    _set_sigint(signal.SIG_IGN)
 
 
 def main(argv: list[str] | None = None) -> int:
     command = "reflectscan"
     try:
-        try:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-        except ValueError:
-            pass
+        _set_sigint(_interrupted_while_starting)   # imports of C extensions must not be interrupted
         parser, args = _parse(argv)
         if not getattr(args, "_run", None):
             parser.print_help(sys.stderr)
             return 2
         command = f"reflectscan {args.command}"
+        _set_sigint(signal.default_int_handler)    # from now on Ctrl-C is a KeyboardInterrupt caught below
         return int(args._run(args) or 0)
     except Cancelled as e:
         print(f"{command}: cancelled: {e}", file=sys.stderr)

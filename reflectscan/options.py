@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
+import math
+
 from core.errors import InvalidInput
 
 
@@ -16,3 +19,56 @@ def parse_size(text: str, *, minimum: tuple[int, int] = (8, 4), maximum: int = 8
         raise InvalidInput(f"{option} {text}: width must be in {minimum[0]}..{maximum} "
                            f"and height in {minimum[1]}..{maximum}")
     return w, h
+
+
+def _number(text: str, what: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r} (not finite)")
+    return v
+
+
+def finite(text: str) -> float:
+    """argparse type: a finite number (no nan, no inf)."""
+    return _number(text, "a finite number")
+
+
+def non_negative(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    v = _number(text, "a finite number >= 0")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
+
+
+def positive(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    v = _number(text, "a finite number > 0")
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
+
+
+def seed(text: str) -> int:
+    """argparse type: a random seed, an integer in 0 .. 2**32 - 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
+    if not 0 <= v < 2**32:
+        raise argparse.ArgumentTypeError(f"a seed must be in 0..{2**32 - 1}, got {text!r}")
+    return v
+
+
+def count(text: str, lo: int = 1, hi: int = 1 << 20) -> int:
+    """argparse type: an integer in ``lo .. hi``."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not lo <= v <= hi:
+        raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}, got {text!r}")
+    return v

@@ -127,7 +127,7 @@ def write_glb(model: ExportModel, path: str | Path) -> list[Path]:
     while len(buf.data) % 4:
         buf.data.append(0)
     doc["buffers"][0]["byteLength"] = len(buf.data)
-    js = json.dumps(doc, separators=(",", ":")).encode()
+    js = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
     js += b" " * (-len(js) % 4)
     total = 12 + 8 + len(js) + 8 + len(buf.data)
     blob = (struct.pack("<III", GLB_MAGIC, 2, total) + struct.pack("<II", len(js), CHUNK_JSON) + js

@@ -9,6 +9,7 @@ import numpy as np
 from core import imageio
 from core.errors import InvalidInput
 from core.session import Session
+from reflectscan import options
 
 NAME = "compare"
 HELP = "map |A - B| of the albedo of two results folders, summed over RGB (the paper's Fig. 11)"
@@ -21,7 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("b", metavar="B", help="second results folder (e.g. conventional, or ground_truth)")
     p.add_argument("--out", default=None, metavar="NAME",
                    help="file stem inside the session (default compare_A_B)")
-    p.add_argument("--scale", type=float, default=None, metavar="X",
+    p.add_argument("--scale", type=options.positive, default=None, metavar="X",
                    help="difference shown white in the preview (default: 99th percentile)")
 
 

@@ -28,11 +28,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "disconnect, alarm[:N], garbage, reset, corrupt")
     p.add_argument("--object", default="sphere", metavar="NAME", help="scanner: simulated object (default sphere)")
     p.add_argument("--size", default="128x64", metavar="WxH", help="scanner: image size (default 128x64)")
-    p.add_argument("--seed", type=int, default=0, help="scanner: simulator seed")
-    p.add_argument("--column-period", type=float, default=0.005, metavar="S",
+    p.add_argument("--seed", type=options.seed, default=0, help="scanner: simulator seed")
+    p.add_argument("--column-period", type=options.non_negative, default=0.005, metavar="S",
                    help="scanner: seconds per column (default 0.005)")
-    p.add_argument("--rate", type=float, default=100.0, metavar="MM_S", help="mover: travel speed, mm/s (default 100)")
-    p.add_argument("--homing", type=float, default=1.0, metavar="S", help="homing duration, s (default 1)")
+    p.add_argument("--rate", type=options.positive, default=100.0, metavar="MM_S", help="mover: travel speed, mm/s (default 100)")
+    p.add_argument("--homing", type=options.non_negative, default=1.0, metavar="S", help="homing duration, s (default 1)")
 
 
 def parse_size(text: str) -> tuple[int, int]:

@@ -10,6 +10,7 @@ from core.measurability import TH1_DEG, TH2_DEG
 from core.progress import run as run_job
 from core.session import Session
 from reflectscan.progress import StderrProgress
+from reflectscan import options
 
 NAME = "estimate"
 HELP = "estimate diffuse albedo (with interreflections), specular reflectance and roughness"
@@ -25,9 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="results folder inside the session (default 'results')")
     p.add_argument("--combine", choices=COMBINES, default="brightest",
                    help="which diffuse observation each patch uses (default brightest)")
-    p.add_argument("--th1", type=float, default=TH1_DEG, metavar="DEG", help=f"diffuse-only threshold (default {TH1_DEG:g})")
-    p.add_argument("--th2", type=float, default=TH2_DEG, metavar="DEG", help=f"strong-specular threshold (default {TH2_DEG:g})")
-    p.add_argument("--fit-below", type=float, default=None, metavar="DEG",
+    p.add_argument("--th1", type=options.finite, default=TH1_DEG, metavar="DEG", help=f"diffuse-only threshold (default {TH1_DEG:g})")
+    p.add_argument("--th2", type=options.finite, default=TH2_DEG, metavar="DEG", help=f"strong-specular threshold (default {TH2_DEG:g})")
+    p.add_argument("--fit-below", type=options.finite, default=None, metavar="DEG",
                    help="the specular fit of a pixel seen strongly specular twice also uses its observations "
                         "with theta below DEG (default th1; th2 gives the paper's fit)")
     p.add_argument("--normal-window", type=int, default=None, metavar="W",

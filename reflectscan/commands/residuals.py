@@ -10,6 +10,7 @@ from core.residuals import DEFAULT_ANGLE_SAMPLES, session_residuals, write_resid
 from core.errors import InvalidInput
 from core.session import Session
 from reflectscan.progress import StderrProgress
+from reflectscan import options
 
 NAME = "residuals"
 HELP = "re-render every captured texture from the maps; write residual maps and print RMSE per light"
@@ -20,7 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with textures and estimated maps")
     p.add_argument("--results", default="results", metavar="NAME", help="maps folder (default results)")
     p.add_argument("--no-interreflection", action="store_true", help="predict the direct term only")
-    p.add_argument("--angle-samples", type=int, default=DEFAULT_ANGLE_SAMPLES, metavar="N",
+    p.add_argument("--angle-samples", type=lambda t: options.count(t, 1, 4096), default=DEFAULT_ANGLE_SAMPLES, metavar="N",
                    help=f"head angles at which the interreflection is solved (default {DEFAULT_ANGLE_SAMPLES})")
 
 

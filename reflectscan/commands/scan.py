@@ -19,6 +19,7 @@ from core.rig import Rig
 from core.session import MANIFEST
 from reflectscan.commands.emulate import parse_size
 from reflectscan.progress import StderrProgress
+from reflectscan import options
 
 NAME = "scan"
 HELP = "acquire a session: range revolution, light selection, one texture revolution per light"
@@ -33,8 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lights", default="auto", metavar="auto|i,j,k",
                    help="'auto' runs the light selection (default), or a list of candidate indices")
     p.add_argument("--resume", action="store_true", help="keep what DIR holds and capture only what is missing")
-    p.add_argument("--seed", type=int, default=0, help="simulated scanner: seed")
-    p.add_argument("--column-period", type=float, default=0.0, metavar="S",
+    p.add_argument("--seed", type=options.seed, default=0, help="simulated scanner: seed")
+    p.add_argument("--column-period", type=options.non_negative, default=0.0, metavar="S",
                    help="simulated scanner: seconds per column (default 0)")
     p.add_argument("--faults", default="", metavar="PLAN", help="simulated devices: faults to inject")
 

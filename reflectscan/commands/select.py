@@ -12,6 +12,7 @@ from core.selection import (NORMAL_WINDOW, TR, TR_DIFFUSE, SessionSelection, che
                             check_thresholds, select_session)
 from core.session import Session
 from reflectscan.progress import StderrProgress
+from reflectscan import options
 
 NAME = "select"
 HELP = "predict what every candidate light shows and select a few that cover the object"
@@ -33,13 +34,13 @@ def window_arg(text: str) -> int | str:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with a range scan")
-    p.add_argument("--th1", type=float, default=TH1_DEG, metavar="DEG",
+    p.add_argument("--th1", type=options.finite, default=TH1_DEG, metavar="DEG",
                    help=f"diffuse-only when theta exceeds this angle (default {TH1_DEG:g})")
-    p.add_argument("--th2", type=float, default=TH2_DEG, metavar="DEG",
+    p.add_argument("--th2", type=options.finite, default=TH2_DEG, metavar="DEG",
                    help=f"strong specular when theta is below this angle (default {TH2_DEG:g})")
-    p.add_argument("--tr", type=float, default=TR, metavar="R",
+    p.add_argument("--tr", type=options.finite, default=TR, metavar="R",
                    help=f"stop at this share of what all candidates reach (default {TR:g})")
-    p.add_argument("--tr-diffuse", type=float, default=TR_DIFFUSE, metavar="R",
+    p.add_argument("--tr-diffuse", type=options.finite, default=TR_DIFFUSE, metavar="R",
                    help=f"the same for the diffuse ratio (default {TR_DIFFUSE:g}: every pixel any candidate "
                         "sees diffuse-only, since the others get no albedo)")
     p.add_argument("--normal-window", type=window_arg, default=NORMAL_WINDOW, metavar="W|auto",
