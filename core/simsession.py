@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Generator, Sequence
 from pathlib import Path
 
@@ -67,3 +68,48 @@ def simulate_session(out: str | Path, obj: str | Path | SampleObject, *, size: t
     from core.simulator import parse_lights
     sim = make_simulator(obj, size, SimOptions(**options), rig)
     return run(simulate_session_job(out, sim, parse_lights(lights, sim.rig.n_lights)))
+
+
+#: files of the ground truth folder, as :func:`simulate_session_job` writes them
+GROUND_TRUTH_FILES = ("albedo.exr", "specular.exr", "roughness.exr", "normals.exr")
+
+
+def is_simulated(manifest: object) -> bool:
+    """True when a parsed manifest was written by :func:`simulate_session_job` (not by an acquisition)."""
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("simulation"), dict):
+        return False
+    obj = manifest.get("object")
+    return isinstance(obj, dict) and obj.get("source") == "simulator"
+
+
+def simulated_files(root: str | Path, manifest: dict) -> list[Path]:
+    """The files a simulation wrote in ``root``, as named by its manifest: nothing else.
+
+    Only names the simulator uses are returned (``range.exr``,
+    ``textures/light_NN.exr``, the ground-truth maps, ``session.json``), so
+    a hand-edited manifest cannot make a user's file look simulated.
+    """
+    from core.session import MANIFEST, texture_name
+    root = Path(root)
+    files = [root / "ground_truth" / f for f in GROUND_TRUTH_FILES]
+    if manifest.get("range") == "range.exr":
+        files.append(root / "range.exr")
+    for e in manifest.get("textures", []) if isinstance(manifest.get("textures"), list) else []:
+        light = e.get("light") if isinstance(e, dict) else None
+        if isinstance(light, int) and not isinstance(light, bool) and light >= 0 \
+                and e.get("file") == texture_name(light):
+            files.append(root / texture_name(light))
+    files.append(root / MANIFEST)
+    return [f for f in files if f.is_file() and not f.is_symlink()]
+
+
+def remove_simulated(root: str | Path, manifest: dict) -> list[Path]:
+    """Delete what a simulation wrote in ``root`` (see :func:`simulated_files`) and its emptied folders."""
+    root = Path(root)
+    removed = simulated_files(root, manifest)
+    for f in removed:
+        f.unlink()
+    for d in (root / "textures", root / "ground_truth"):
+        with contextlib.suppress(OSError):
+            d.rmdir()     # only when empty: a user's file in it keeps it
+    return removed

@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 import argparse
-import json
-import shutil
 import sys
 import time
 from pathlib import Path
 
-from core.errors import InvalidInput
+from core import jsonio
+from core.errors import InvalidInput, InvalidSession
 from core.progress import run as run_job
 from core.session import MANIFEST
-from core.simsession import make_simulator, simulate_session_job
+from core.simsession import is_simulated, make_simulator, remove_simulated, simulate_session_job
 from core.simulator import SimOptions, parse_lights
+from core.writelock import LOCK_FILE, SessionLock
 from reflectscan.progress import StderrProgress
 from reflectscan import options
 
@@ -30,58 +30,83 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("object", metavar="OBJECT",
                    help="duck, duck-lying, vfold-matte, vfold-glossy, vfold-colour, vase, sphere, panel, "
                         "or an OBJ/PLY/STL file (mm)")
-    p.add_argument("--out", required=True, metavar="DIR", help="session folder to write (new, or empty)")
+    p.add_argument("--out", required=True, metavar="DIR", help="session folder to write (new, or empty; or with --replace a simulated session)")
     p.add_argument("--replace", action="store_true",
-                   help="delete a simulated session already in DIR first (a captured one is never deleted)")
+                   help="delete the files of a simulated session already in DIR first (nothing else is deleted; "
+                        "a captured session is never touched)")
     p.add_argument("--size", default="512x256", metavar="WxH", help="image size (default 512x256)")
     p.add_argument("--lights", default="all", metavar="all|i,j,k", help="candidate lights to capture (default all)")
-    p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
+    p.add_argument("--noise", type=options.non_negative, default=0.0, metavar="SIGMA",
                    help="std of Gaussian sensor noise, in pixel value units (default 0)")
     p.add_argument("--quantize", type=int, default=None, metavar="BITS",
                    help="quantize to BITS over [0, the rig's sensor full scale], saturating above")
-    p.add_argument("--range-noise", type=float, default=0.0, metavar="MM", help="std of range noise along the ray, mm")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
+    p.add_argument("--range-noise", type=options.non_negative, default=0.0, metavar="MM", help="std of range noise along the ray, mm")
+    p.add_argument("--seed", type=options.seed, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("--no-interreflection", action="store_true", help="direct light only")
     p.add_argument("--glossy-bounce", action="store_true",
                    help="also one glossy bounce: highlights thrown diffusely onto other parts (specular interreflection)")
     p.add_argument("--rig", default=None, metavar="RIG", help="rig name in resources/rigs or a rig JSON file")
 
 
-def clear_previous(out: Path, replace: bool) -> None:
-    """Refuse to write over a session in ``out``; with ``replace``, delete it if it was simulated.
+def check_out(out: Path, replace: bool) -> dict | None:
+    """Refuse an ``out`` that is not new, empty, or (with ``replace``) a simulated session.
 
-    Writing a new manifest over an old session would orphan its textures and results
-    (and for a capture, lose it), so an occupied folder is an error by default.
+    Returns the manifest of the simulated session to replace, or None.  A
+    folder holding anything else is never written into: simulate would mix its
+    files with the user's, and ``--replace`` deletes only what a simulation wrote.
     """
-    manifest = out / MANIFEST
-    if not manifest.is_file():
-        return
+    if out.exists() and not out.is_dir():
+        raise InvalidInput(f"{out}: --out must be a folder, and this is a file")
+    entries = sorted(p.name for p in out.iterdir() if p.name != LOCK_FILE) if out.is_dir() else []
+    if not entries:
+        return None
+    manifest_path = out / MANIFEST
+    if not manifest_path.exists():
+        shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+        raise InvalidInput(f"{out}: --out must be a new or empty folder, and this one holds {len(entries)} "
+                           f"entr{'y' if len(entries) == 1 else 'ies'} ({shown}): choose another --out")
+    try:
+        manifest = jsonio.load(manifest_path, "manifest")
+    except InvalidSession as e:
+        raise InvalidInput(f"{e}; --out must be new, empty or a simulated session: choose another --out") from None
+    if not is_simulated(manifest):
+        raise InvalidInput(f"{manifest_path}: not a simulated session (a captured or foreign one is never "
+                           f"replaced): choose another --out")
     if not replace:
         raise InvalidInput(f"{out} already holds a session: choose another --out, or add --replace "
                            f"to delete that simulated session first")
-    try:
-        source = json.loads(manifest.read_text(encoding="utf-8")).get("object", {}).get("source")
-    except (OSError, ValueError, AttributeError):
-        source = None
-    if not (isinstance(source, str) and source.startswith("simulator")):
-        raise InvalidInput(f"{manifest}: not a simulated session (object source {source!r}); "
-                           f"--replace deletes only simulated ones: choose another --out")
-    shutil.rmtree(out)
+    return manifest
 
 
 def run(args: argparse.Namespace) -> int:
     size = parse_size(args.size)
-    if args.noise < 0 or args.range_noise < 0:
-        raise InvalidInput("--noise and --range-noise must be >= 0")
     if args.quantize is not None and not 1 <= args.quantize <= 32:
         raise InvalidInput("--quantize must be between 1 and 32 bits")
     opts = SimOptions(noise=args.noise, quantize=args.quantize, range_noise=args.range_noise, seed=args.seed,
                       interreflection=not args.no_interreflection, glossy_bounce=args.glossy_bounce)
     sim = make_simulator(args.object, size, opts, args.rig)
     lights = parse_lights(args.lights, sim.rig.n_lights)
-    clear_previous(Path(args.out), args.replace)
-    t0 = time.monotonic()
-    session = run_job(simulate_session_job(args.out, sim, lights), StderrProgress())
+    out = Path(args.out)
+    with SessionLock(out, "reflectscan simulate"):
+        previous = check_out(out, args.replace)
+        if previous is not None:
+            remove_simulated(out, previous)
+        t0 = time.monotonic()
+        try:
+            session = run_job(simulate_session_job(out, sim, lights), StderrProgress())
+        except Exception:
+            _remove_partial(out)
+            raise
     print(f"wrote {session.root} ({size[0]}x{size[1]}, {len(lights)} textures, "
           f"{session.valid.mean() * 100:.1f} % valid) in {time.monotonic() - t0:.1f} s", file=sys.stderr)
     return 0
+
+
+def _remove_partial(out: Path) -> None:
+    """After a failure, delete what this simulation wrote (only that)."""
+    try:
+        manifest = jsonio.load(out / MANIFEST, "manifest")
+    except InvalidSession:
+        return
+    if is_simulated(manifest):
+        remove_simulated(out, manifest)

@@ -1,0 +1,141 @@
+"""One writer at a time per session folder: an advisory lock file.
+
+Acquisition, simulation, selection and estimation take
+``DIR/.reflectscan.lock`` with ``fcntl.flock`` before they write.  The file
+holds who took it (pid, host, command, time), so that a second writer is
+refused with a message naming the first.  The kernel releases the lock when
+its holder ends, even after SIGKILL, so a stale file never blocks: the next
+writer takes the lock and rewrites the file.  Readers do not lock.
+
+While it holds the lock, a writer also clears what an earlier crashed writer
+left behind: hidden ``.tmp-*`` files and results folders, and ``.old-*``
+results folders (put back in place when the results folder itself is missing).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import shutil
+import socket
+import time
+from pathlib import Path
+
+from core.errors import InvalidInput
+
+LOCK_FILE = ".reflectscan.lock"
+
+
+class SessionLock:
+    """Exclusive advisory lock of a session folder (a context manager).
+
+    Parameters
+    ----------
+    folder : the session folder (created if missing, with the usual mode).
+    command : what holds it, shown to a refused writer (e.g. ``"reflectscan scan"``).
+    """
+
+    def __init__(self, folder: str | Path, command: str):
+        self.folder = Path(folder)
+        self.command = command
+        self.path = self.folder / LOCK_FILE
+        self._fd: int | None = None
+        #: the folder did not exist before :meth:`acquire`
+        self.created = False
+
+    def acquire(self) -> "SessionLock":
+        """Take the lock or raise InvalidInput naming its holder."""
+        try:
+            self.created = not self.folder.exists()
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InvalidInput(f"{self.folder}: cannot create the session folder ({e.strerror or e})") from None
+        for _ in range(20):
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            except OSError as e:
+                raise InvalidInput(f"{self.path}: cannot lock the session folder ({e.strerror or e})") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = _read_holder(fd)
+                os.close(fd)
+                raise InvalidInput(f"{self.folder} is in use by another writer ({holder}); "
+                                   f"wait for it to finish") from None
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:   # not a file its previous holder unlinked meanwhile
+                self._fd = fd
+                self._write_holder()
+                return self
+            os.close(fd)
+        raise InvalidInput(f"{self.path}: cannot lock the session folder (it keeps changing)")
+
+    def _write_holder(self) -> None:
+        text = (f"pid {os.getpid()} on {socket.gethostname()}, {self.command}, "
+                f"since {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
+        assert self._fd is not None
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, text.encode("utf-8", "replace"), 0)
+
+    def release(self) -> None:
+        """Remove the lock file and release the lock (idempotent); remove the folder if it made it and it is empty."""
+        if self._fd is None:
+            return
+        with contextlib.suppress(OSError):
+            self.path.unlink()
+        os.close(self._fd)
+        self._fd = None
+        if self.created:      # a folder this writer made and left empty (a refusal, a failure) goes
+            with contextlib.suppress(OSError):
+                self.folder.rmdir()
+
+    def __enter__(self) -> "SessionLock":
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def _read_holder(fd: int) -> str:
+    try:
+        text = os.pread(fd, 400, 0).decode("utf-8", "replace").strip()
+    except OSError:
+        text = ""
+    return text or "a process that has not written its name yet"
+
+
+def clean_stale(folder: str | Path) -> list[Path]:
+    """Remove what crashed writers left in ``folder`` (call with the lock held).
+
+    ``.old-NAME-PID`` folders go back to ``NAME`` when ``NAME`` is missing
+    (the crash came between the two renames that publish results), else are
+    deleted; ``.tmp-*`` files and folders are deleted.  Returns what was removed.
+    """
+    folder = Path(folder)
+    removed: list[Path] = []
+    subdirs = [folder] + [p for p in (folder / "textures", folder / "cache") if p.is_dir()]
+    for d in subdirs:
+        for p in sorted(d.iterdir()):
+            if p.name.startswith(".old-") and p.is_dir() and not p.is_symlink():
+                name = p.name[len(".old-"):].rpartition("-")[0]
+                if d == folder and name and not name.startswith(".") and not (folder / name).exists():
+                    with contextlib.suppress(OSError):
+                        os.replace(p, folder / name)
+                        continue
+                shutil.rmtree(p, ignore_errors=True)
+            elif p.name.startswith(".tmp-") and not p.is_symlink():
+                if p.is_dir():
+                    shutil.rmtree(p, ignore_errors=True)
+                elif p.is_file():
+                    with contextlib.suppress(OSError):
+                        p.unlink()
+                else:
+                    continue
+            else:
+                continue
+            removed.append(p)
+    return removed
