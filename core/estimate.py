@@ -2,8 +2,7 @@
 
 Stages (each yields :class:`core.progress.Progress` and is timed):
 
-1. ``classification``: P_diff / P_spec / P_none of every captured pixel
-   (:mod:`core.classify`).
+1. ``classification``: P_diff / P_spec / P_none of every captured pixel (:mod:`core.classify`).
 2. ``form factors``: patch-to-patch, cached in the session folder
    (:class:`core.geometry.SessionGeometry`); skipped by ``conventional``.
 3. ``diffuse``: per-pixel albedo (:mod:`core.diffuse`).
@@ -21,9 +20,8 @@ Stages (each yields :class:`core.progress.Progress` and is timed):
    rad = 14 degrees leaves exp(-(20/14)^2 / 2) = 38 % of the peak at 20
    degrees); the albedo then comes out ~2 % high on glossy pixels, and the
    specular residual, a small difference of two large numbers, ~10 % low.
-7. ``writing``: ``results/`` as a whole, atomically: everything goes into a
-   hidden sibling folder that is renamed into place at the end, so an error
-   or Ctrl-C never leaves partial files.
+7. ``writing``: ``results/`` as a whole, atomically (a hidden sibling folder renamed into place at
+   the end: an error or Ctrl-C never leaves partial files), under the session's writer lock.
 """
 
 from __future__ import annotations
@@ -51,6 +49,7 @@ from core.progress import Progress
 from core.selection import check_normal_window
 from core.session import RGB, Session
 from core.specular import fit_specular
+from core.writelock import SessionLock, clean_stale
 
 #: folder names a results folder may not take
 RESERVED = {"textures", "ground_truth", "cache", "selection"}
@@ -180,7 +179,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         normal_window = selection_normal_window(session)
     check_normal_window(normal_window, auto=False)
     geom = geometry or SessionGeometry(session, seed=seed, use_cache=use_cache, normal_window=normal_window, **kw)
-    tmp = _make_temp(session.root, results)
+    lock, tmp = _make_temp(session.root, results)
     try:
         with timer.stage("classification"):
             textures = np.stack([session.texture(light) for light in lights])
@@ -222,6 +221,8 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
                                th1_deg, th2_deg, w)
             summary["timings_s"]["total"] = round(time.perf_counter() - t_start, 4)
             summary["specular_fit_below_deg"] = float(th1_deg if fit_below_deg is None else fit_below_deg)
+            if not np.isfinite(albedo[geom.valid]).any():
+                raise InvalidInput(f"{session.root}: no pixel got an albedo from light(s) {lights}; nothing written")
             _write_folder(tmp, albedo, ks, sigma, status, summary, geom.valid)
             yield Progress("writing", 1, 2)
             final = _publish(tmp, session.root / results)
@@ -230,19 +231,22 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+        lock.release()
         if geometry is None:
             geom.close()
     summary["timings_s"]["writing"] = round(timer.times["writing"], 4)
-    summary["specular_passes"] = int(specular_passes)
-    summary["normal_window"] = int(geom.normal_window)
+    summary.update(specular_passes=int(specular_passes), normal_window=int(geom.normal_window))
     return Estimation(final, albedo, ks, sigma, status, summary, diff)
 
 
-def _make_temp(root: Path, results: str) -> Path:
-    """The hidden sibling folder the results are written into (checks the session is writable)."""
+def _make_temp(root: Path, results: str) -> tuple[SessionLock, Path]:
+    """Lock the session, clear what crashed writers left, make the hidden folder the results go into."""
+    lock = SessionLock(root, "estimation").acquire()
     try:
-        return atomic.make_temp_dir(f".tmp-{results}-", root)
+        clean_stale(root)
+        return lock, atomic.make_temp_dir(f".tmp-{results}-", root)
     except OSError as e:
+        lock.release()
         raise InvalidInput(f"{root}: cannot write the results folder here ({e.strerror or e})") from None
 
 

@@ -30,6 +30,9 @@ from __future__ import annotations
 
 import hashlib
 import io
+import logging
+import os
+import zipfile
 from collections.abc import Generator
 from functools import cached_property
 
@@ -98,6 +101,8 @@ class SessionGeometry:
         self.seed = int(seed)
         self.use_cache = use_cache
         self._ff: sp.csr_matrix | None = None
+        #: a note when a damaged cache file was found and rebuilt, else None
+        self.cache_note: str | None = None
         #: where the last form factors came from: "computed", "cache" or None
         self.form_factor_source: str | None = None
         #: rays cast and seconds spent by the last form-factor computation
@@ -294,8 +299,11 @@ class SessionGeometry:
             return self._ff
         path = self.session.root / CACHE_FILE
         key = self.cache_key() if self.use_cache else ""
-        if self.use_cache and path.is_file():
+        if self.use_cache and os.path.lexists(path):
             F = _read_cache(path, key, self.n_patches)
+            if F is None and path.is_file() and not _cache_is_readable(path):
+                self.cache_note = f"note: {path}: damaged cache file, rebuilt"
+                logging.getLogger("reflectscan").warning(self.cache_note)
             if F is not None:
                 self._ff = F
                 self.form_factor_source = "cache"
@@ -333,12 +341,23 @@ def _write_cache(path, key: str, F: sp.csr_matrix) -> None:
     atomic.write_bytes(path, buf.getvalue())
 
 
-def _read_cache(path, key: str, n: int) -> sp.csr_matrix | None:
-    """The cached matrix if its key matches, else None (a stale or corrupt cache is ignored)."""
+def _cache_is_readable(path) -> bool:
+    """False for a damaged cache file (empty, truncated, not an npz)."""
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
+            return "key" in z.files and str(z["key"]) != ""
+    except Exception:  # noqa: BLE001 - whatever a damaged file raises (EOFError, BadZipFile, ...)
+        return False
+
+
+def _read_cache(path, key: str, n: int) -> sp.csr_matrix | None:
+    """The cached matrix if its key matches, else None (a stale, damaged or non-regular cache is ignored)."""
+    if not os.path.isfile(path):
+        return None
+    try:
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
             if str(z["key"]) != key or tuple(z["shape"]) != (n, n):
                 return None
             return sp.csr_matrix((z["data"].astype(np.float64), z["indices"], z["indptr"]), shape=(n, n))
-    except (OSError, ValueError, KeyError):
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
         return None

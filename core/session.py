@@ -209,7 +209,7 @@ class Session:
             raise InvalidSession(path, "holds infinite coordinates")
         ok = ~nan[..., 0]
         if not ok.any():
-            raise InvalidSession(path, "holds no measured point (every pixel is NaN)")
+            raise InvalidSession(path, "holds no valid range pixel (every pixel is NaN: no surface was measured)")
         if np.abs(pts[ok]).max() > MAX_COORD_MM:
             raise InvalidSession(path, f"holds coordinates beyond {MAX_COORD_MM:g} mm: not millimetres of a scan")
         if float(np.ptp(pts[ok], axis=0).max()) <= 1e-6 * max(1.0, float(np.abs(pts[ok]).max())):

@@ -100,6 +100,21 @@ class SessionLock:
         self.release()
 
 
+def check_unlocked(folder: str | Path) -> None:
+    """InvalidInput naming the holder when a writer holds ``folder``'s lock (nothing is created)."""
+    path = Path(folder) / LOCK_FILE
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise InvalidInput(f"{folder} is in use by another writer ({_read_holder(fd)}); wait for it to finish") from None
+    finally:
+        os.close(fd)
+
+
 def _read_holder(fd: int) -> str:
     try:
         text = os.pread(fd, 400, 0).decode("utf-8", "replace").strip()

@@ -14,15 +14,20 @@ valid session holding every completed revolution.  :func:`acquire` with
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Generator, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from core import jsonio
 from core.errors import InvalidInput
 from core.progress import Progress
 from core.rig import Rig
 from core.session import MANIFEST, Session
-from hardware.protocols import LightMover, Scanner
+from core.writelock import SessionLock, clean_stale
+from hardware.protocols import LightMover, Scanner, ScannerInfo
 from hardware.status import Status
 
 #: seconds between two progress yields while a device works
@@ -42,23 +47,54 @@ def _wait(st: Status, stage: str, total: int, timeout: float) -> Generator[Progr
     return st.result
 
 
-def _open_for_resume(out: Path) -> Session | None:
-    """The session in ``out`` if it holds a range scan, else None (start afresh)."""
-    if not (out / MANIFEST).is_file():
+def open_for_resume(out: str | Path) -> Session | None:
+    """The session in ``out`` if it holds a range scan, else None (start afresh).
+
+    Raises InvalidSession when the folder holds a manifest that cannot be read:
+    it is never overwritten.
+    """
+    out = Path(out)
+    if not os.path.lexists(out / MANIFEST):
         return None
-    try:
-        import json
-        manifest = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
-        if not (out / manifest.get("range", "range.exr")).is_file():
-            return None  # stopped before the range revolution ended: nothing to keep
-    except (OSError, ValueError):
-        return None
+    manifest = jsonio.load(out / MANIFEST, "manifest")
+    rng = manifest.get("range", "range.exr") if isinstance(manifest, dict) else None
+    if isinstance(rng, str) and not manifest.get("textures") and not os.path.lexists(out / rng):
+        return None  # stopped before the range revolution ended: nothing to keep
     return Session.open(out)
+
+
+def same_geometry(a: Rig, b: Rig) -> bool:
+    """True when two rigs have the same columns, camera and candidate lights (to 1e-6)."""
+    return (a.width == b.width and a.n_lights == b.n_lights
+            and np.allclose(a.column_angles_deg, b.column_angles_deg, rtol=0, atol=1e-6)
+            and np.allclose(a.camera_head, b.camera_head, rtol=0, atol=1e-6)
+            and np.allclose(a.lights_head, b.lights_head, rtol=0, atol=1e-6))
+
+
+def check_same_acquisition(session: Session, info: ScannerInfo, rig: Rig, object_info: dict[str, Any] | None) -> None:
+    """Refuse to resume ``session`` with other devices, another object or another rig."""
+    where = session.root / MANIFEST
+    if (session.width, session.height) != (info.width, info.height):
+        raise InvalidInput(f"{session.root}: session is {session.width} x {session.height} but the scanner delivers "
+                           f"{info.width} x {info.height}; use another --out folder")
+    rec = session.manifest.get("scanner")
+    if isinstance(rec, dict) and (rec.get("model"), rec.get("serial")) != (info.model, info.serial):
+        raise InvalidInput(f"{where}: taken with scanner {rec.get('model')} {rec.get('serial')}, not with this "
+                           f"{info.model} {info.serial}; resume with the same scanner or use another --out")
+    obj = session.manifest.get("object")
+    if isinstance(obj, dict) and isinstance(object_info, dict):
+        a, b = obj.get("source", ""), object_info.get("source", "")
+        if obj.get("name") != object_info.get("name") or str(a).startswith("simulator") != str(b).startswith("simulator"):
+            raise InvalidInput(f"{where}: the session is of {obj.get('name')!r} ({a}), the scanner now looks at "
+                               f"{object_info.get('name')!r} ({b}); resume the same object or use another --out")
+    if not same_geometry(session.rig, rig):
+        raise InvalidInput(f"{where}: the session was taken with another rig (columns, camera or candidate lights "
+                           f"differ); resume with the same rig or use another --out")
 
 
 def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
             lights: str | Sequence[int] = "auto", resume: bool = False,
-            object_info: dict[str, Any] | None = None, op_timeout: float = 600.0,
+            object_info: dict[str, Any] | None = None, op_timeout: float = 600.0, lock: bool = True,
             ) -> Generator[Progress, None, Session]:
     """Job: acquire a session into ``out``.
 
@@ -68,7 +104,12 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
     rig : the head (``rig.width`` = the scanner's columns).
     lights : ``"auto"`` (run the selection, or reuse ``selection.json`` on
         resume) or candidate indices.
-    resume : keep what ``out`` already holds and capture only what is missing.
+    resume : keep what ``out`` already holds and capture only what is missing;
+        the session must be of the same object, scanner and rig (its recorded
+        rig, intensity and mover targets included, is the one to drive the
+        devices with).
+    lock : take the session's writer lock (:mod:`core.writelock`) for the
+        whole job; False when the caller holds it.
     op_timeout : s allowed for any single device operation.
 
     Returns
@@ -86,20 +127,22 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
     info = scanner.identify()
     if info.width != rig.width:
         raise InvalidInput(f"scanner delivers {info.width} columns but the rig has {rig.width}")
-    session = _open_for_resume(out) if resume else None
-    if session is not None and (session.width, session.height) != (info.width, info.height):
-        raise InvalidInput(f"{out}: session is {session.width} x {session.height} but the scanner delivers "
-                           f"{info.width} x {info.height}; use another --out folder")
+    held = SessionLock(out, "acquisition").acquire() if lock else None
     running: list[Status] = []
     light_on = False
     try:
+        clean_stale(out)
+        session = open_for_resume(out) if resume else None
+        if session is not None:
+            check_same_acquisition(session, info, rig, object_info)
         homing = [scanner.home(), mover.home()]
         running = homing
         for st, name in zip(homing, ("scanner", "light mover")):
             yield from _wait(st, f"homing {name}", 1, op_timeout)
         if session is None:
             session = Session.create(out, rig, info.width, info.height,
-                                     object_info or {"name": "object", "source": f"scanner {info.model}"})
+                                     object_info or {"name": "object", "source": f"scanner {info.model}"},
+                                     scanner={"model": info.model, "serial": info.serial, "firmware": info.firmware})
             st = scanner.range_revolution()
             running = [st]
             points = yield from _wait(st, "range revolution", info.width, op_timeout)
@@ -127,12 +170,16 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         running = []
         return session
     finally:
-        if any(not st.done for st in running):
-            scanner.abort()
-            mover.stop()
-        elif light_on:  # a revolution failed with the light on: a stop (soft reset) switches it off
-            with contextlib.suppress(Exception):
+        try:
+            if any(not st.done for st in running):
+                scanner.abort()
                 mover.stop()
+            elif light_on:  # a revolution failed with the light on: a stop (soft reset) switches it off
+                with contextlib.suppress(Exception):
+                    mover.stop()
+        finally:
+            if held is not None:
+                held.release()
 
 
 def _choose(session: Session, lights: str | Sequence[int]) -> Generator[Progress, None, list[int]]:
@@ -154,6 +201,9 @@ def _choose(session: Session, lights: str | Sequence[int]) -> Generator[Progress
             break
         if isinstance(p, Progress):
             yield p
-    session.write_selection(result.to_json())
     result.mesh.close()
+    if not result.selection.lights:
+        raise InvalidInput(f"{session.root / 'range.exr'}: no candidate light shows any surface pixel; "
+                           f"nothing to capture (give --lights to capture some anyway)")
+    session.write_selection(result.to_json())
     return list(result.selection.lights)

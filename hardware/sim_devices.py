@@ -26,12 +26,17 @@ from hardware.protocols import ColumnCallback, ScannerInfo
 from hardware.status import Status
 
 
-def make_column_source(obj: str, size: tuple[int, int] = (128, 64), *, seed: int = 0, noise: float = 0.0) -> Any:
-    """The simulator looking at catalogue object ``obj`` at ``size`` = (W, H): a column source."""
+def make_column_source(obj: str, size: tuple[int, int] = (128, 64), *, seed: int = 0, noise: float = 0.0,
+                       rig: Rig | None = None) -> Any:
+    """The simulator looking at catalogue object ``obj`` at ``size`` = (W, H): a column source.
+
+    ``rig`` (default: the default rig) is the head it simulates, e.g. the one a
+    session recorded when an acquisition is resumed.
+    """
     from core.simsession import make_simulator
     from core.simulator import SimOptions
 
-    return make_simulator(obj, size, SimOptions(seed=seed, noise=noise))
+    return make_simulator(obj, size, SimOptions(seed=seed, noise=noise), rig)
 
 
 class _Worker:

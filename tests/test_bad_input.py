@@ -193,3 +193,203 @@ def test_a_failed_simulation_removes_what_it_wrote_and_only_that(tmp_path, capfd
     (tmp_path / "empty2").mkdir()
     code, _, err = run_main([*SIM, "--out", str(empty)], capfd)
     assert code == 2 and empty.is_dir() and not list(empty.iterdir())
+
+
+# ----------------------------------------------------------------- locks and stale leftovers
+def test_a_second_writer_is_refused_naming_the_first(make_session, capfd):
+    from core.writelock import SessionLock
+    s = make_session(lights=(0, 5))
+    with SessionLock(s.root, "reflectscan scan"):
+        for argv in (["estimate", str(s.root)], ["select", str(s.root)],
+                     ["scan", "--scanner", "sim:sphere", "--size", "32x16", "--out", str(s.root), "--resume"]):
+            code, _, err = run_main(argv, capfd)
+            one_line_error(code, err, str(s.root), f"pid {os.getpid()}", "reflectscan scan", command=argv[0])
+        assert not (s.root / "results").exists() and not (s.root / "selection.json").exists()
+    assert not (s.root / ".reflectscan.lock").exists()
+
+
+def test_a_lock_left_by_a_killed_writer_does_not_block(make_session, capfd):
+    s = make_session(lights=(0, 5))
+    code = ("import sys, os; from core.writelock import SessionLock; "
+            "SessionLock(sys.argv[1], 'reflectscan scan').acquire(); print('held', flush=True); "
+            "import time; time.sleep(60)")
+    p = subprocess.Popen([str(ROOT / ".venv" / "bin" / "python"), "-c", code, str(s.root)],
+                         stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    assert p.stdout.readline().strip() == "held"
+    code2, _, err = run_main(["select", str(s.root)], capfd)
+    one_line_error(code2, err, f"pid {p.pid}", command="select")
+    p.kill()
+    p.wait()
+    p.stdout.close()
+    assert (s.root / ".reflectscan.lock").exists()      # SIGKILL: the file stays, the lock does not
+    code2, _, err = run_main(["select", str(s.root)], capfd)
+    assert code2 == 0, err
+
+
+def test_stale_leftovers_of_crashed_writers_are_cleaned(make_session, capfd):
+    s = make_session(lights=(0, 5))
+    (s.root / ".tmp-results-abc").mkdir()
+    (s.root / ".tmp-session.json.x.json").write_text("{")
+    old = s.root / ".old-results-4242"
+    old.mkdir()
+    (old / "albedo.exr").write_bytes(b"an earlier result")
+    code, _, err = run_main(["estimate", str(s.root), "--method", "conventional"], capfd)
+    assert code == 0, err
+    names = sorted(p.name for p in s.root.iterdir())
+    assert not [n for n in names if n.startswith((".tmp-", ".old-"))], names
+    assert (s.root / "results" / "albedo.exr").read_bytes() != b"an earlier result"
+
+
+def test_an_old_results_folder_goes_back_when_the_crash_lost_the_results(make_session, capfd):
+    from core.writelock import clean_stale
+    s = make_session(lights=(0, 5))
+    old = s.root / ".old-results-4242"
+    old.mkdir()
+    (old / "albedo.exr").write_bytes(b"earlier")
+    clean_stale(s.root)
+    assert (s.root / "results" / "albedo.exr").read_bytes() == b"earlier"
+
+
+# ----------------------------------------------------------------- scan
+SCAN = ["scan", "--scanner", "sim:sphere", "--size", "16x8"]
+
+
+def test_scan_refuses_bad_lights_before_writing_anything(tmp_path, capfd):
+    out = tmp_path / "s"
+    for lights in ("1,99", "1,x", "-3"):
+        code, _, err = run_main([*SCAN, "--out", str(out), f"--lights={lights}"], capfd)
+        assert code == 2 and "Traceback" not in err, err
+        assert not out.exists(), lights
+
+
+def test_resume_refuses_another_object_size_or_rig(tmp_path, capfd):
+    import json
+    out = tmp_path / "s"
+    assert run_main([*SCAN, "--out", str(out), "--lights", "1"], capfd)[0] == 0
+    before = tree(out)
+    code, _, err = run_main(["scan", "--scanner", "sim:duck", "--size", "16x8", "--out", str(out),
+                             "--lights", "2", "--resume"], capfd)
+    one_line_error(code, err, "session.json", "'sphere'", "'duck'", command="scan")
+    code, _, err = run_main([*SCAN[:-1], "32x8", "--out", str(out), "--lights", "2", "--resume"], capfd)
+    one_line_error(code, err, "16 x 8", command="scan")
+    m = json.loads((out / "session.json").read_text())
+    m["rig"]["camera_head_mm"][2] += 50.0
+    (out / "session.json").write_text(json.dumps(m))
+    code, _, err = run_main([*SCAN, "--out", str(out), "--lights", "2", "--resume"], capfd)
+    one_line_error(code, err, "session.json", "another rig", command="scan")
+    assert {k: v for k, v in tree(out).items() if k != "session.json"} == \
+        {k: v for k, v in before.items() if k != "session.json"}
+
+
+def test_resume_uses_the_recorded_rig(tmp_path, capfd):
+    import json
+    import numpy as np
+    ref, out = tmp_path / "ref", tmp_path / "s"
+    assert run_main([*SCAN, "--out", str(ref), "--lights", "2"], capfd)[0] == 0
+    assert run_main([*SCAN, "--out", str(out), "--lights", "1"], capfd)[0] == 0
+    m = json.loads((out / "session.json").read_text())
+    m["rig"]["light_intensity"] *= 2.0
+    m["rig"]["mover_xy_mm"][2] = [1.0, 2.0]
+    (out / "session.json").write_text(json.dumps(m))
+    code, _, err = run_main([*SCAN, "--out", str(out), "--lights", "1,2", "--resume"], capfd)
+    assert code == 0, err
+    a, b = Session.open(ref).texture(2), Session.open(out).texture(2)
+    ok = np.isfinite(a) & (a > 1e-4)
+    assert ok.sum() > 10
+    assert np.allclose(b[ok] / a[ok], 2.0, rtol=1e-3)
+    assert main(["info", str(out)]) == 0
+
+
+def test_resume_refuses_another_scanner(tmp_path, capfd):
+    import json
+    out = tmp_path / "s"
+    assert run_main([*SCAN, "--out", str(out), "--lights", "1"], capfd)[0] == 0
+    m = json.loads((out / "session.json").read_text())
+    m["scanner"]["serial"] = "OTHER-123"
+    (out / "session.json").write_text(json.dumps(m))
+    code, _, err = run_main([*SCAN, "--out", str(out), "--lights", "2", "--resume"], capfd)
+    one_line_error(code, err, "OTHER-123", command="scan")
+
+
+# ----------------------------------------------------------------- results commands
+@pytest.fixture(scope="module")
+def estimated(tmp_path_factory):
+    """A small simulated sphere with radiosity and conventional results (built once)."""
+    out = tmp_path_factory.mktemp("est") / "sphere"
+    assert main(["simulate", "sphere", "--out", str(out), "--size", "32x16", "--lights", "0,5,20,33,40"]) == 0
+    assert main(["estimate", str(out)]) == 0
+    assert main(["estimate", str(out), "--method", "conventional", "--results", "conventional"]) == 0
+    return out
+
+
+@pytest.mark.parametrize("extra, named", [
+    (["--exposure", "0"], "--exposure"), (["--exposure", "nan"], "--exposure"), (["--exposure=-1"], "--exposure"),
+    (["--light", "0,0,0"], "inside the object"), (["--light", "0,0,30"], "inside the object"),
+    (["--light", "0,30,10"], "inside the object")])
+def test_render_refuses_a_useless_exposure_or_a_light_inside(estimated, tmp_path, capfd, extra, named):
+    argv = ["render", str(estimated), "--light", "0,0,200", "--size", "16x16", "--out", str(tmp_path / "r.png")]
+    code, _, err = run_main(argv + extra, capfd)
+    one_line_error(code, err, named, command="render")
+    assert not (tmp_path / "r.png").exists()
+
+
+def test_render_outside_still_works(estimated, tmp_path, capfd):
+    for light in ("0,0,200", "0,0,70", "0,300,0", "150,0,0"):
+        code, _, err = run_main(["render", str(estimated), "--light", light, "--size", "16x16",
+                                 "--out", str(tmp_path / "r.png")], capfd)
+        assert code == 0, (light, err)
+
+
+@pytest.mark.parametrize("stem", ["../../x", "/tmp/abs", "..", "range", "textures/x", "results/albedo",
+                                  "ground_truth/albedo", ".hidden", "textures/../../x", "  "])
+def test_compare_writes_only_inside_the_session_and_never_over_its_files(estimated, capfd, stem):
+    before = tree(estimated)
+    outside = sorted(p.name for p in estimated.parent.parent.iterdir())
+    code, _, err = run_main(["compare", str(estimated), "results", "conventional", "--out", stem], capfd)
+    one_line_error(code, err, "--out", command="compare")
+    assert tree(estimated) == before
+    assert sorted(p.name for p in estimated.parent.parent.iterdir()) == outside
+
+
+def test_compare_scale_and_folder_names(estimated, capfd):
+    for argv, named in ((["--scale=-1"], "--scale"), (["--scale", "0"], "--scale"), (["--scale", "inf"], "--scale")):
+        code, _, err = run_main(["compare", str(estimated), "results", "conventional", *argv], capfd)
+        one_line_error(code, err, named, command="compare")
+    code, _, err = run_main(["compare", str(estimated), "results", "../sphere/conventional"], capfd)
+    one_line_error(code, err, "../sphere/conventional", command="compare")
+    code, _, err = run_main(["compare", str(estimated), "results", "conventional", "--out", "sub/../cmp"], capfd)
+    assert code == 0, err
+    assert (estimated / "cmp.exr").is_file() and (estimated / "cmp.png").is_file()
+
+
+@pytest.mark.parametrize("damage", ["empty", "half", "garbage", "fifo"])
+def test_a_damaged_cache_is_rebuilt_with_a_note(estimated, capfd, damage, caplog):
+    cache = estimated / "cache" / "formfactors.npz"
+    good = cache.read_bytes()
+    cache.unlink()
+    if damage == "fifo":
+        os.mkfifo(cache)
+    else:
+        cache.write_bytes({"empty": b"", "half": good[: len(good) // 2], "garbage": b"PK\x03\x04" + b"x" * 50}[damage])
+    code, out, err = run_main(["estimate", str(estimated), "--results", "again"], capfd)
+    assert code == 0, err
+    assert cache.is_file() and cache.read_bytes() == good
+    if damage != "fifo":
+        assert "damaged cache file, rebuilt" in caplog.text
+    code, out, err = run_main(["residuals", str(estimated), "--results", "again"], capfd)
+    assert code == 0, err
+
+
+def test_estimate_with_nothing_to_estimate_keeps_the_earlier_results(make_session, capfd):
+    import numpy as np
+    s = make_session(lights=(0, 5))
+    assert main(["estimate", str(s.root), "--method", "conventional"]) == 0
+    capfd.readouterr()
+    before = tree(s.root / "results")
+    saturated = {light: np.where(np.isnan(s.texture(light)), np.nan, 3.0 * s.rig.full_scale).astype(np.float32)
+                 for light in (0, 5)}      # every observation saturated: no pixel is usable
+    for light, img in saturated.items():
+        s.add_texture(light, img)
+    code, _, err = run_main(["estimate", str(s.root), "--method", "conventional"], capfd)
+    one_line_error(code, err, str(s.root), "no pixel got an albedo", command="estimate")
+    assert tree(s.root / "results") == before

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import posixpath
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 
 from core import imageio
 from core.errors import InvalidInput
-from core.session import Session
+from core.estimate import RESERVED
+from core.session import MANIFEST, Session
+from core.writelock import SessionLock
 from reflectscan import options
 
 NAME = "compare"
@@ -21,7 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("a", metavar="A", help="first results folder (e.g. results)")
     p.add_argument("b", metavar="B", help="second results folder (e.g. conventional, or ground_truth)")
     p.add_argument("--out", default=None, metavar="NAME",
-                   help="file stem inside the session (default compare_A_B)")
+                   help="file stem inside the session, relative to it (default compare_A_B)")
     p.add_argument("--scale", type=options.positive, default=None, metavar="X",
                    help="difference shown white in the preview (default: 99th percentile)")
 
@@ -31,10 +35,32 @@ def difference_map(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64)).sum(axis=-1)
 
 
+def output_files(session: Session, stem: str) -> tuple[Path, Path]:
+    """``stem``.exr and .png inside the session, never over a file of the session or outside it."""
+    norm = posixpath.normpath(stem.replace("\\", "/"))
+    parts = PurePosixPath(norm).parts
+    if (not stem.strip() or PurePosixPath(norm).is_absolute() or (len(stem) > 1 and stem[1] == ":")
+            or norm in (".", "..") or parts[0] == ".." or any(p.startswith(".") for p in parts)):
+        raise InvalidInput(f"--out {stem!r}: give a file stem inside the session (relative, no '..', "
+                           f"no hidden names), e.g. compare_results_conventional")
+    if parts[0] in RESERVED or parts[0] in session.result_folders():
+        raise InvalidInput(f"--out {stem!r}: {parts[0]}/ holds the session's own files; choose a stem outside it")
+    files = tuple(session.root / Path(*parts[:-1]) / f"{parts[-1]}.{ext}" for ext in ("exr", "png"))
+    own = {session.path_of(rel).resolve() for rel in [session.manifest["range"]]
+           + [e["file"] for e in session.manifest.get("textures", [])]} | {(session.root / MANIFEST).resolve()}
+    root = session.root.resolve()
+    for f in files:
+        if not f.resolve().is_relative_to(root) or f.resolve() in own:
+            raise InvalidInput(f"--out {stem!r}: {f} is outside the session or one of its own files")
+    return files  # type: ignore[return-value]
+
+
 def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
     maps = []
-    for name in (args.a, args.b):
+    for name, what in ((args.a, "A"), (args.b, "B")):
+        if name in ("", ".", "..") or "/" in name or "\\" in name or name.startswith("."):
+            raise InvalidInput(f"{what} {name!r}: give the name of a results folder inside the session, e.g. results")
         m = session.maps(name)
         if m.albedo is None:
             raise InvalidInput(f"{session.root / name}: no albedo.exr (run 'reflectscan estimate' first)")
@@ -43,14 +69,13 @@ def run(args: argparse.Namespace) -> int:
     ok = np.isfinite(diff)
     if not ok.any():
         raise InvalidInput(f"{session.root}: {args.a} and {args.b} share no estimated pixel")
-    stem = args.out or f"compare_{args.a}_{args.b}"
-    exr = session.root / f"{stem}.exr"
-    png = session.root / f"{stem}.png"
-    imageio.write_exr(exr, diff, ("Y",))
+    exr, png = output_files(session, args.out or f"compare_{args.a}_{args.b}")
     v = diff[ok]
     scale = args.scale or float(np.percentile(v, 99)) or 1.0
     img = np.round(255 * np.clip(np.nan_to_num(diff) / scale, 0, 1)).astype(np.uint8)
-    imageio.write_png(png, img)
+    with SessionLock(session.root, "reflectscan compare"):
+        imageio.write_exr(exr, diff, ("Y",))
+        imageio.write_png(png, img)
     rel = v / np.maximum(np.abs(maps[1]).sum(-1)[ok], 1e-12)
     print(f"pixels compared: {int(ok.sum())}")
     print(f"|{args.a} - {args.b}| summed over RGB: mean {v.mean():.4f}, median {np.median(v):.4f}, "

@@ -9,6 +9,7 @@ from core.relight import Relighter
 from core.residuals import DEFAULT_ANGLE_SAMPLES, session_residuals, write_residuals
 from core.errors import InvalidInput
 from core.session import Session
+from core.writelock import SessionLock
 from reflectscan.progress import StderrProgress
 from reflectscan import options
 
@@ -32,6 +33,11 @@ def run(args: argparse.Namespace) -> int:
     if not session.lights:
         raise InvalidInput(f"{session.root}: no captured texture to compare with")
     rl = Relighter.from_session(session, args.results)
+    with SessionLock(session.root, "reflectscan residuals"):
+        return _residuals(session, rl, args)
+
+
+def _residuals(session: Session, rl: Relighter, args: argparse.Namespace) -> int:
     res = run_job(session_residuals(session, args.results, relighter=rl, interreflection=not args.no_interreflection,
                                     angle_samples=args.angle_samples), StderrProgress())
     print(f"{'light':>5}  {'rmse':>10}  {'relative':>8}  {'pixels':>7}  {'interior':>8}  {'pixels':>7}")

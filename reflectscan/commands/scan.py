@@ -13,10 +13,11 @@ import contextlib
 from pathlib import Path
 from typing import Any
 
-from core.errors import InvalidInput
+from core.errors import InvalidInput, InvalidSession
 from core.progress import run as run_job
-from core.rig import Rig
+from core.rig import MAX_LIGHTS, Rig
 from core.session import MANIFEST
+from core.writelock import SessionLock, check_unlocked
 from reflectscan.commands.emulate import parse_size
 from reflectscan.progress import StderrProgress
 from reflectscan import options
@@ -40,14 +41,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--faults", default="", metavar="PLAN", help="simulated devices: faults to inject")
 
 
-def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack) -> tuple[Any, Any, Rig, dict]:
+def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack,
+                  recorded: Rig | None) -> tuple[Any, Any, Rig, dict]:
+    """Scanner, mover, the rig to drive them with (``recorded``, else the default) and the object info."""
     from hardware.grbl import GrblMover
     from hardware.scanner_serial import SerialScanner
     from hardware.sim_devices import SimMover, SimScanner, make_column_source
 
     kind, _, target = args.scanner.partition(":")
     if kind == "sim" and target:
-        source = make_column_source(target, parse_size(args.size), seed=args.seed)
+        source = make_column_source(target, parse_size(args.size), seed=args.seed, rig=recorded)
         scanner = SimScanner(source, column_period_s=args.column_period, faults=args.faults)
         rig = source.rig
         obj = {"name": target, "source": "simulator (reflectscan scan --scanner sim)"}
@@ -55,7 +58,7 @@ def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack) -> tupl
         scanner = SerialScanner.open(target)
         stack.callback(scanner.close)
         info = scanner.identify()
-        rig = Rig.load(width=info.width)
+        rig = recorded if recorded is not None and recorded.width == info.width else Rig.load(width=info.width)
         obj = {"name": "object", "source": f"{info.model} {info.serial} on {target}"}
     else:
         raise InvalidInput(f"--scanner must be sim:OBJECT or serial:PORT, got {args.scanner!r}")
@@ -71,19 +74,47 @@ def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack) -> tupl
     return scanner, mover, rig, obj
 
 
+def _recorded(args: argparse.Namespace, out: Path, locked: bool = False) -> Rig | None:
+    """The rig of the session to resume (checked to be this head), or None for a new session."""
+    from hardware.acquisition import open_for_resume, same_geometry
+
+    if not locked:
+        check_unlocked(out)      # a running writer is named, whatever it has written yet
+    if (out / MANIFEST).exists() and not args.resume:
+        raise InvalidInput(f"{out} already holds a session: add --resume to complete it, or choose another --out")
+    if out.exists() and not out.is_dir():
+        raise InvalidInput(f"{out}: --out must be a folder, and this is a file")
+    session = open_for_resume(out) if args.resume else None
+    if session is None:
+        return None
+    if not same_geometry(session.rig, Rig.load(width=session.width)):
+        raise InvalidInput(f"{out / MANIFEST}: the session was taken with another rig (columns, camera or "
+                           f"candidate lights differ); resume with the same rig or use another --out")
+    return session.rig
+
+
 def run(args: argparse.Namespace) -> int:
+    from core.simulator import parse_lights
     from hardware.acquisition import acquire
 
     out = Path(args.out)
-    if (out / MANIFEST).is_file() and not args.resume:
-        raise InvalidInput(f"{out} already holds a session: add --resume to complete it, or choose another --out")
+    lights = args.lights
+    if lights.strip().lower() != "auto":
+        lights = parse_lights(lights, MAX_LIGHTS)       # the syntax now, the candidates once the rig is known
+    recorded = _recorded(args, out)
     with contextlib.ExitStack() as stack:
-        scanner, mover, rig, obj = _open_devices(args, stack)
+        scanner, mover, rig, obj = _open_devices(args, stack, recorded)
+        if not isinstance(lights, str):
+            lights = parse_lights(lights, rig.n_lights)    # before anything is written
+        lock = SessionLock(out, "reflectscan scan").acquire()
+        stack.callback(lock.release)
+        if recorded is None:
+            _recorded(args, out, locked=True)           # again, now that no other writer can start one
         try:
-            session = run_job(acquire(out, scanner, mover, rig, lights=args.lights, resume=args.resume,
-                                      object_info=obj), StderrProgress())
+            session = run_job(acquire(out, scanner, mover, rig, lights=lights, resume=args.resume,
+                                      object_info=obj, lock=False), StderrProgress())
         except BaseException as e:
-            if (out / MANIFEST).is_file():
+            if (out / MANIFEST).is_file() and not isinstance(e, (InvalidInput, InvalidSession)):
                 print(f"reflectscan scan: completed revolutions are kept in {out}; "
                       "rerun with --resume to capture the rest", flush=True)
             raise e

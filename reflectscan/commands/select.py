@@ -10,7 +10,9 @@ from core.measurability import TH1_DEG, TH2_DEG
 from core.progress import run as run_job
 from core.selection import (NORMAL_WINDOW, TR, TR_DIFFUSE, SessionSelection, check_normal_window,
                             check_thresholds, select_session)
+from core.errors import InvalidInput
 from core.session import Session
+from core.writelock import SessionLock
 from reflectscan.progress import StderrProgress
 from reflectscan import options
 
@@ -74,9 +76,18 @@ def run(args: argparse.Namespace) -> int:
     check_thresholds(args.th1, args.th2, args.tr, args.tr_diffuse)
     check_normal_window(args.normal_window)
     session = Session.open(args.session)
+    with SessionLock(session.root, "reflectscan select"):
+        return _select(session, args)
+
+
+def _select(session: Session, args: argparse.Namespace) -> int:
     result = run_job(select_session(session, args.th1, args.th2, args.tr, tr_diffuse=args.tr_diffuse,
                                     w=args.normal_window, prune=args.prune), StderrProgress())
     sel = result.selection
+    if not sel.steps:
+        result.mesh.close()
+        raise InvalidInput(f"{session.root}: no candidate light shows any surface pixel of range.exr diffuse-only "
+                           f"or specular; nothing selected, {session.root / 'selection.json'} is left as it was")
     print(f"{'step':>4}  {'light':>5}  {'purpose':<8}  {'gain':>7}  {'diffuse':>8}  {'specular':>8}")
     for s in sel.steps:
         print(f"{s.number:>4}  {s.light:>5}  {s.purpose:<8}  {s.gain:>7}  "

@@ -478,7 +478,7 @@ MALFORMED = [
      "session.json", r"range_rows_mm.top must be above"),
     ("range-nul-path", _manifest_edit(_set("range", value="range\u0000.exr")), "session.json", r"NUL"),
     ("range-empty-path", _manifest_edit(_set("range", value="")), "session.json", r"names no file"),
-    ("range-all-nan", _range_image(lambda p: np.full_like(p, np.nan)), "range.exr", r"no measured point"),
+    ("range-all-nan", _range_image(lambda p: np.full_like(p, np.nan)), "range.exr", r"no valid range pixel"),
     ("range-all-zero", _range_image(lambda p: np.where(np.isnan(p), p, 0.0)), "range.exr", r"same place"),
     ("range-far", _range_image(lambda p: p * 1e4), "range.exr", r"beyond"),
     ("texture-negative", _texture_image(lambda t: t - 5.0), "light_05.exr", r"negative radiance"),
