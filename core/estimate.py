@@ -165,7 +165,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     if combine not in COMBINES:
         raise InvalidInput(f"unknown combine {combine!r}: use one of {', '.join(COMBINES)}")
     if fit_below_deg is not None and not (th2_deg <= fit_below_deg <= th1_deg):
-        raise InvalidInput(f"fit_below_deg {fit_below_deg:g} must lie between th2 ({th2_deg:g}) and th1 ({th1_deg:g})")
+        raise InvalidInput(f"fit_below_deg (--fit-below) {fit_below_deg:g} must lie between th2 ({th2_deg:g}) and th1 ({th1_deg:g})")
     check_results_name(results)
     target = session.root / results
     if target.exists() and not target.is_dir():

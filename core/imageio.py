@@ -6,9 +6,10 @@ name, never by position.  Every write is atomic (``core.atomic``).
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import OpenImageIO as oiio
@@ -22,6 +23,17 @@ FLOAT_FORMATS = {"float", "half", "double"}
 FORMAT_OF_SUFFIX = {".exr": "openexr", ".png": "png", ".tif": "tiff", ".tiff": "tiff"}
 
 
+def _text_safe(fn: Callable) -> Callable:
+    """A corrupt header whose names are not UTF-8 (the binding cannot decode them) is an InvalidSession too."""
+    @functools.wraps(fn)
+    def wrapper(path, *args, **kwargs):
+        try:
+            return fn(path, *args, **kwargs)
+        except UnicodeDecodeError:
+            raise InvalidSession(path, "is corrupt: its header holds text that is not UTF-8") from None
+    return wrapper
+
+
 def _reason(message: str, path: Path, default: str = "unknown format") -> str:
     """An OpenImageIO error message as one short line, without the path repeated."""
     text = message.replace(f" ({path})", "").replace(str(path), "")
@@ -29,6 +41,7 @@ def _reason(message: str, path: Path, default: str = "unknown format") -> str:
     return text or default
 
 
+@_text_safe
 def image_header(path: str | Path) -> oiio.ImageSpec:
     """The spec of an image file, or :class:`InvalidSession` naming the file."""
     path = Path(path)
@@ -48,6 +61,7 @@ def image_header(path: str | Path) -> oiio.ImageSpec:
         inp.close()
 
 
+@_text_safe
 def check_header(path: str | Path, channels: Sequence[str], width: int, height: int) -> oiio.ImageSpec:
     """Check size, channel names and float pixel type of an image file.
 
@@ -68,6 +82,7 @@ def check_header(path: str | Path, channels: Sequence[str], width: int, height: 
     return spec
 
 
+@_text_safe
 def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
     """Read the named channels of an image.
 
@@ -163,6 +178,7 @@ def write_png16(path: str | Path, image: np.ndarray) -> None:
     _write(path, np.ascontiguousarray(img), oiio.ImageSpec(w, h, c, oiio.UINT16))
 
 
+@_text_safe
 def read_uint8(path: str | Path) -> np.ndarray:
     """Read an 8-bit image as (H, W, C) uint8 without normalisation."""
     path = check_regular_file(path, "image file")

@@ -56,7 +56,7 @@ def check_normal_window(w: int | str, *, auto: bool = True) -> None:
     if auto and w == "auto":
         return
     if isinstance(w, bool) or not (isinstance(w, (int, np.integer)) and 3 <= w <= 15 and w % 2 == 1):
-        raise InvalidInput(f"the normal window must be an odd number of pixels from 3 to 15"
+        raise InvalidInput(f"the normal window (--normal-window) must be an odd number of pixels from 3 to 15"
                            f"{' or auto' if auto else ''}, got {w!r}")
 
 
@@ -65,7 +65,7 @@ def check_thresholds(th1_deg: float, th2_deg: float, tr: float, tr_diffuse: floa
     check_angles(th1_deg, th2_deg)
     for name, value in (("tr", tr), ("tr_diffuse", tr_diffuse)):
         if not (np.isfinite(value) and 0.0 < value <= 1.0):
-            raise InvalidInput(f"{name} must lie in (0, 1], got {value:g}")
+            raise InvalidInput(f"{name} (--{name.replace('_', '-')}) must lie in (0, 1], got {value:g}")
 
 
 @dataclass

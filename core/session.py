@@ -32,6 +32,8 @@ MAX_PIXELS = 8192 * 8192
 NEGATIVE_FRACTION = 0.25
 #: range coordinates farther than this from the origin (mm) are refused: no scanner reaches 100 m
 MAX_COORD_MM = 1e5
+#: a range whose points span less than this (mm) is no object a scanner head can measure
+MIN_EXTENT_MM = 2.0
 RESULT_MAPS = {"albedo": ("albedo.exr", RGB), "specular": ("specular.exr", RGB),
                "roughness": ("roughness.exr", ("Y",))}
 
@@ -212,8 +214,11 @@ class Session:
             raise InvalidSession(path, "holds no valid range pixel (every pixel is NaN: no surface was measured)")
         if np.abs(pts[ok]).max() > MAX_COORD_MM:
             raise InvalidSession(path, f"holds coordinates beyond {MAX_COORD_MM:g} mm: not millimetres of a scan")
-        if float(np.ptp(pts[ok], axis=0).max()) <= 1e-6 * max(1.0, float(np.abs(pts[ok]).max())):
+        extent = float(np.ptp(pts[ok], axis=0).max())
+        if extent <= 1e-6 * max(1.0, float(np.abs(pts[ok]).max())):
             raise InvalidSession(path, "every measured point is at the same place (an all-zero or constant range)")
+        if extent < MIN_EXTENT_MM:
+            raise InvalidSession(path, f"the measured points span only {extent:.3g} mm: not a scan in millimetres")
         return pts
 
     @cached_property

@@ -99,7 +99,9 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         command = f"reflectscan {args.command}"
         _set_sigint(signal.default_int_handler)    # from now on Ctrl-C is a KeyboardInterrupt caught below
-        return int(args._run(args) or 0)
+        import numpy as np
+        with np.errstate(all="ignore"):   # NaN marks what is not measured: no floating-point chatter on stderr
+            return int(args._run(args) or 0)
     except Cancelled as e:
         print(f"{command}: cancelled: {e}", file=sys.stderr)
         return 130
