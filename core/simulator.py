@@ -401,5 +401,5 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
         items = [int(x) for x in spec]
     bad = [i for i in items if not 0 <= i < n_lights]
     if bad:
-        raise InvalidInput(f"light(s) {bad} are not candidates (0..{n_lights - 1})")
+        raise InvalidInput(f"--lights: light(s) {bad} are not candidates (0..{n_lights - 1})")
     return sorted(set(items))
