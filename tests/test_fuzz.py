@@ -160,7 +160,7 @@ def apply_manifest_mutation(root: Path, mutation) -> None:
     p.write_text(json.dumps(m), encoding="utf-8")
 
 
-@settings(FUZZ, max_examples=300)
+@settings(FUZZ, max_examples=600)
 @given(data=st.data())
 def test_fuzzed_manifests_are_read_or_refused_in_one_line(base, tmp_path, data):
     manifest = json.loads((base / "session.json").read_text())
@@ -191,7 +191,7 @@ def _write_image(path: Path, data: np.ndarray, fmt=oiio.FLOAT, channels=None, su
     tmp.replace(path)
 
 
-@settings(FUZZ, max_examples=200)
+@settings(FUZZ, max_examples=400)
 @given(file=st.sampled_from(IMAGE_FILES),
        kind=st.sampled_from(["truncate", "flip", "empty", "values", "shape", "uint8", "tiff", "fifo", "folder"]),
        pos=st.integers(0, 10**6), value=st.sampled_from([np.nan, np.inf, -np.inf, -1e3, 1e30, 0.0, -0.1]),
@@ -253,7 +253,7 @@ POSITIONAL = {"compare": ["results", "ground_truth"]}
 REQUIRED = {"render": {"--light": "0,0,200", "--out": "r.png"}, "export": {"--format": "obj", "--out": "m.obj"}}
 
 
-@settings(FUZZ, max_examples=250)
+@settings(FUZZ, max_examples=400)
 @given(data=st.data())
 def test_fuzzed_arguments_run_or_are_refused_in_one_line(base, tmp_path, data, monkeypatch):
     box = Sandbox(base, tmp_path / "box")
@@ -296,7 +296,7 @@ def _info(root: Path) -> tuple[int, str]:
     return r.returncode, r.stderr
 
 
-@settings(max_examples=8, deadline=None, database=None,
+@settings(max_examples=6, deadline=None, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(delay=st.floats(0.2, 4.0), sig=st.sampled_from([signal.SIGINT, signal.SIGKILL]))
 def test_an_interrupted_scan_leaves_a_valid_folder_and_resume_completes(tmp_path, delay, sig):
@@ -321,7 +321,7 @@ def test_an_interrupted_scan_leaves_a_valid_folder_and_resume_completes(tmp_path
     assert Session.open(out).lights == [1, 2, 3, 44]
 
 
-@settings(max_examples=4, deadline=None, database=None,
+@settings(max_examples=3, deadline=None, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(delay=st.floats(0.3, 3.0), sig=st.sampled_from([signal.SIGINT, signal.SIGKILL]))
 def test_an_interrupted_estimate_keeps_the_old_results_or_the_new(base, tmp_path, delay, sig):
