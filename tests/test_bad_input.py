@@ -393,3 +393,13 @@ def test_estimate_with_nothing_to_estimate_keeps_the_earlier_results(make_sessio
     code, _, err = run_main(["estimate", str(s.root), "--method", "conventional"], capfd)
     one_line_error(code, err, str(s.root), "no pixel got an albedo", command="estimate")
     assert tree(s.root / "results") == before
+
+
+@pytest.mark.parametrize("target", ["range.exr", "results/albedo.exr", "ground_truth/albedo.exr",
+                                    "textures/light_00.exr", "textures/new.png"])
+def test_render_never_writes_over_the_sessions_images(estimated, capfd, target):
+    before = tree(estimated)
+    code, _, err = run_main(["render", str(estimated), "--light", "0,0,200", "--size", "16x16",
+                             "--out", str(estimated / target)], capfd)
+    one_line_error(code, err, "--out", "own images", command="render")
+    assert tree(estimated) == before

@@ -11,7 +11,7 @@ import numpy as np
 from core import imageio
 from core.errors import InvalidInput
 from core.relight import Relighter, parse_view, render, view_camera
-from core.session import Session
+from core.session import RESULT_MAPS, Session
 from reflectscan import options
 
 NAME = "render"
@@ -55,6 +55,17 @@ def light_inside(x: np.ndarray, n: np.ndarray, light: np.ndarray) -> bool:
     return bool(near.any() and np.hypot(light[0], light[2]) < np.median(r[near]))
 
 
+def refuse_session_file(session: Session, out: Path) -> None:
+    """--out must not be one of the session's own images (range, textures, maps of any results folder)."""
+    target = out.resolve()
+    own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
+                                                          for e in session.manifest.get("textures", [])]
+    own += [session.root / folder / f for folder in session.result_folders() + ["ground_truth"]
+            for f, _ in RESULT_MAPS.values()]
+    if any(target == p.resolve() for p in own) or target.parent == (session.root / "textures").resolve():
+        raise InvalidInput(f"--out {out}: that is one of the session's own images; write the rendering elsewhere")
+
+
 def parse_size(text: str) -> tuple[int, int]:
     return options.parse_size(text, minimum=(8, 8))
 
@@ -84,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
     if out.parent and not out.parent.exists():
         raise InvalidInput(f"{out.parent}: the output folder does not exist")
     session = Session.open(args.session)
+    refuse_session_file(session, out)
     rl = Relighter.from_session(session, args.results)
     camera, light_world = view_camera(rl, args.view, light, size)
     if light_inside(rl.x, rl.n, light_world):
