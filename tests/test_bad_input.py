@@ -403,3 +403,14 @@ def test_render_never_writes_over_the_sessions_images(estimated, capfd, target):
                              "--out", str(estimated / target)], capfd)
     one_line_error(code, err, "--out", "own images", command="render")
     assert tree(estimated) == before
+
+
+def test_estimate_never_replaces_a_folder_of_the_user(make_session, capfd):
+    s = make_session(lights=(0, 5))
+    (s.root / "photos").mkdir()
+    (s.root / "photos" / "cup.jpg").write_bytes(b"my photo")
+    code, _, err = run_main(["estimate", str(s.root), "--method", "conventional", "--results", "photos"], capfd)
+    one_line_error(code, err, "--results", "photos", command="estimate")
+    assert (s.root / "photos" / "cup.jpg").read_bytes() == b"my photo"
+    assert run_main(["estimate", str(s.root), "--method", "conventional"], capfd)[0] == 0
+    assert run_main(["estimate", str(s.root), "--method", "conventional"], capfd)[0] == 0   # replaces its own

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from core.diffuse import COMBINES, METHODS
+from core.errors import InvalidInput
 from core.estimate import estimate_job
 from core.measurability import TH1_DEG, TH2_DEG
 from core.progress import run as run_job
@@ -38,6 +39,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
+    target = session.root / args.results
+    if target.is_dir() and any(target.iterdir()) and not (target / "estimation.json").is_file():
+        raise InvalidInput(f"--results {args.results}: {target} holds files that are not results of "
+                           f"'reflectscan estimate' (no estimation.json); they are never replaced: pick another name")
     result = run_job(estimate_job(session, args.method, args.results, th1_deg=args.th1, th2_deg=args.th2,
                                   combine=args.combine, fit_below_deg=args.fit_below,
                                   normal_window=args.normal_window), StderrProgress())
