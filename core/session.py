@@ -285,9 +285,9 @@ class Session:
         return Maps(self, folder)
 
     def result_folders(self) -> list[str]:
-        """Sub-folders holding at least one parameter map."""
+        """Sub-folders holding at least one parameter map (hidden ones, a writer's temporaries, left out)."""
         return sorted(p.name for p in self.root.iterdir()
-                      if p.is_dir() and any((p / f).is_file() for f, _ in RESULT_MAPS.values()))
+                      if p.is_dir() and not p.name.startswith(".") and any((p / f).is_file() for f, _ in RESULT_MAPS.values()))
 
 
 class Maps:
