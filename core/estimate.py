@@ -82,7 +82,7 @@ def check_results_name(name: str) -> str:
     """A results folder name: one plain path component, not a reserved folder."""
     if (not name or name in (".", "..") or "/" in name or "\\" in name or name.startswith(".")
             or name in RESERVED):
-        raise InvalidInput(f"results folder name {name!r} is not allowed: give one plain folder name "
+        raise InvalidInput(f"results folder name (--results) {name!r} is not allowed: give one plain folder name "
                            f"(not starting with '.', not one of {', '.join(sorted(RESERVED))})")
     return name
 

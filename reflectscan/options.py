@@ -72,3 +72,10 @@ def count(text: str, lo: int = 1, hi: int = 1 << 20) -> int:
     if not lo <= v <= hi:
         raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}, got {text!r}")
     return v
+
+
+def results_folder(text: str) -> str:
+    """argparse type: the name of a folder inside the session (one plain name, not hidden)."""
+    if not text or text in (".", "..") or "/" in text or "\\" in text or text.startswith(".") or "\x00" in text:
+        raise argparse.ArgumentTypeError(f"give the name of a folder inside the session, e.g. results; got {text!r}")
+    return text

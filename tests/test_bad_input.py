@@ -65,8 +65,10 @@ def test_ctrl_c_at_any_moment_of_the_start_is_one_line_and_130(make_session, del
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=60)
-    if p.returncode == 0:   # finished before the signal: nothing to check but a clean run
-        assert "Traceback" not in err
+    if p.returncode in (0, -signal.SIGINT):
+        # finished before the signal, or it came while the interpreter shut down (Python restores the
+        # default disposition then: the shell reports 130): nothing to check but a clean run
+        assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
         return
     assert p.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err

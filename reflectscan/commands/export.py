@@ -10,6 +10,7 @@ from core.export.model import build_model, check_output
 from core.export.obj import write_obj
 from core.export.ply import write_ply
 from core.session import Session
+from reflectscan import options
 
 NAME = "export"
 HELP = "export the range mesh with its parameter maps as OBJ+MTL, PLY or glTF binary"
@@ -21,7 +22,7 @@ WRITERS = {"obj": write_obj, "ply": write_ply, "glb": write_glb}
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with estimated maps")
     p.add_argument("--format", required=True, choices=sorted(WRITERS), help="file format")
-    p.add_argument("--results", default="results", metavar="NAME", help="maps folder (default results)")
+    p.add_argument("--results", type=options.results_folder, default="results", metavar="NAME", help="maps folder (default results)")
     p.add_argument("--out", required=True, metavar="FILE", help="file to write (the OBJ's MTL and textures go beside it)")
 
 

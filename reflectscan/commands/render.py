@@ -79,7 +79,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", default="512x512", metavar="WxH", help="image size (default 512x512)")
     p.add_argument("--no-interreflection", action="store_true", help="direct light only")
     p.add_argument("--no-shadows", action="store_true", help="no cast shadows")
-    p.add_argument("--results", default="results", metavar="NAME", help="maps folder (default results)")
+    p.add_argument("--results", type=options.results_folder, default="results", metavar="NAME", help="maps folder (default results)")
     p.add_argument("--exposure", type=options.positive, default=None, metavar="K",
                    help="scale linear values by K before sRGB encoding (default: auto)")
     p.add_argument("--out", required=True, metavar="FILE.png", help="image to write (.png, or .exr for linear values)")

@@ -20,7 +20,7 @@ ORDER = 62
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with textures and estimated maps")
-    p.add_argument("--results", default="results", metavar="NAME", help="maps folder (default results)")
+    p.add_argument("--results", type=options.results_folder, default="results", metavar="NAME", help="maps folder (default results)")
     p.add_argument("--no-interreflection", action="store_true", help="predict the direct term only")
     p.add_argument("--angle-samples", type=lambda t: options.count(t, 1, 4096), default=DEFAULT_ANGLE_SAMPLES, metavar="N",
                    help=f"head angles at which the interreflection is solved (default {DEFAULT_ANGLE_SAMPLES})")
