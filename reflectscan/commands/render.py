@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     if out.suffix.lower() not in (".png", ".exr"):
         raise InvalidInput(f"{out}: --out must end in .png or .exr")
     if out.parent and not out.parent.exists():
-        raise InvalidInput(f"{out.parent}: the output folder does not exist")
+        raise InvalidInput(f"--out {out}: the output folder {out.parent} does not exist")
     session = Session.open(args.session)
     refuse_session_file(session, out)
     rl = Relighter.from_session(session, args.results)
