@@ -36,6 +36,7 @@ from core.progress import Progress
 from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_normal_window
 from core.session import Session, check_results_target, is_periodic, make_temp, publish, write_results
+from core.session.lock import SessionLock
 
 
 @dataclass(frozen=True)
@@ -180,7 +181,12 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     kw: dict[str, Any] = {} if cfg.rays_per_patch is None else {"rays_per_patch": cfg.rays_per_patch}
     geom = geometry or SessionGeometry(session, seed=cfg.seed, use_cache=cfg.use_cache,
                                        normal_window=normal_window, **kw)
-    work = make_temp(session.root, results)
+    lock = SessionLock(session.root, "estimation").acquire()
+    try:
+        work = make_temp(session.root, results)
+    except BaseException:
+        lock.release()
+        raise
     tmp: Path | None = work
     try:
         with timer.stage("classification"):
@@ -193,6 +199,8 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer)
         with timer.stage("writing"):
             summary = _summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer)
+            if not np.isfinite(diff.albedo[geom.valid]).any():
+                raise InvalidInput(f"{session.root}: no pixel got an albedo from light(s) {lights}; nothing written")
             write_results(work, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid)
             yield Progress("writing", 1, 2)
             final = publish(work, target)
@@ -201,6 +209,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+        lock.release()
         if geometry is None:
             geom.close()
     summary["timings_s"]["writing"] = round(timer.times["writing"], 4)

@@ -8,7 +8,8 @@ Every write is atomic, and rewriting the manifest keeps unknown keys.
 
 from __future__ import annotations
 
-import json
+import os
+import posixpath
 from functools import cached_property
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -16,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidRig, InvalidSession
-from core.session import atomic, images
+from core.session import atomic, images, jsonio
 from core.session.rig import Rig
 
 FORMAT = "reflectscan.session"
@@ -24,6 +25,15 @@ VERSION = 1
 MANIFEST = "session.json"
 RANGE_CHANNELS = ("X", "Y", "Z")
 RGB = ("R", "G", "B")
+#: largest image side and pixel count a manifest may declare (the CLI makes at most 8192 x 8192)
+MAX_SIDE = 65536
+MAX_PIXELS = 8192 * 8192
+#: texture values below -NEGATIVE_FRACTION * sensor full scale are refused (sensor noise is far smaller)
+NEGATIVE_FRACTION = 0.25
+#: range coordinates farther than this from the origin (mm) are refused: no scanner reaches 100 m
+MAX_COORD_MM = 1e5
+#: a range whose points span less than this (mm) is no object a scanner head can measure
+MIN_EXTENT_MM = 2.0
 RESULT_MAPS = {"albedo": ("albedo.exr", RGB), "specular": ("specular.exr", RGB),
                "roughness": ("roughness.exr", ("Y",))}
 
@@ -126,30 +136,15 @@ class Session:
         InvalidSession naming the file and what is wrong.
         """
         root = Path(root)
+        if "\x00" in str(root):
+            raise InvalidSession(repr(str(root)), "folder path holds a NUL character")
         if not root.is_dir():
             raise InvalidSession(root, "is not a folder")
         mpath = root / MANIFEST
-        if not mpath.is_file():
+        if not mpath.exists():
             raise InvalidSession(mpath, "manifest is missing: this is not a scan session folder")
-        try:
-            manifest = json.loads(mpath.read_text(encoding="utf-8"))
-        except UnicodeDecodeError:
-            raise InvalidSession(mpath, "is not UTF-8 text") from None
-        except json.JSONDecodeError as e:
-            raise InvalidSession(mpath, f"is not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
-        if not isinstance(manifest, dict):
-            raise InvalidSession(mpath, "must hold a JSON object")
-        if manifest.get("format") != FORMAT:
-            raise InvalidSession(mpath, f"format is {manifest.get('format')!r}, expected {FORMAT!r}")
-        if manifest.get("version") != VERSION:
-            raise InvalidSession(mpath, f"version {manifest.get('version')!r} is not supported "
-                                        f"(this reader reads {VERSION})")
-        if manifest.get("units", "mm") != "mm":
-            raise InvalidSession(mpath, f"units {manifest.get('units')!r} are not supported (only 'mm')")
-        for key in ("width", "height"):
-            v = manifest.get(key)
-            if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
-                raise InvalidSession(mpath, f"'{key}' must be a positive integer, got {v!r}")
+        manifest = jsonio.load(mpath, "manifest")
+        _check_manifest(mpath, manifest)
         try:
             rig = Rig.from_dict(manifest.get("rig"), manifest["width"], source="rig")
         except InvalidRig as e:
@@ -163,6 +158,10 @@ class Session:
         rng = self.manifest.get("range")
         if not isinstance(rng, str):
             raise InvalidSession(mpath, "'range' must name the range image")
+        if not os.path.lexists(self.path_of(rng)) and not self.manifest.get("textures"):
+            raise InvalidSession(self.path_of(rng), "range image is missing: the acquisition stopped before the "
+                                                    "range revolution ended (complete it with 'reflectscan "
+                                                    "scan --resume')")
         images.check_header(self.path_of(rng), RANGE_CHANNELS, self.width, self.height)
         textures = self.manifest.get("textures", [])
         if not isinstance(textures, list):
@@ -188,12 +187,16 @@ class Session:
     def path_of(self, rel: str) -> Path:
         """Resolve a manifest path, refusing absolute paths and any that leave the folder."""
         mpath = self.root / MANIFEST
-        p = PurePosixPath(rel.replace("\\", "/"))
+        if "\x00" in rel:
+            raise InvalidSession(mpath, f"path {rel!r} holds a NUL character")
+        norm = posixpath.normpath(rel.replace("\\", "/"))
+        p = PurePosixPath(norm)
         if p.is_absolute() or rel.startswith(("/", "\\")) or (len(rel) > 1 and rel[1] == ":"):
-            raise InvalidSession(mpath, f"path {rel!r} is absolute; "
-                                        "manifest paths must be relative to the session folder")
-        if ".." in p.parts:
-            raise InvalidSession(mpath, f"path {rel!r} leaves the session folder")
+            raise InvalidSession(mpath, f"path {rel!r} is absolute; manifest paths must be relative to the "
+                                        f"session folder")
+        if not rel.strip() or norm in (".", "") or p.parts[0] == "..":
+            raise InvalidSession(mpath, f"path {rel!r} leaves the session folder" if norm.startswith("..")
+                                 else f"path {rel!r} names no file")
         full = (self.root / Path(*p.parts)).resolve()
         if not full.is_relative_to(self.root.resolve()):
             raise InvalidSession(mpath, f"path {rel!r} leads outside the session folder")
@@ -209,6 +212,16 @@ class Session:
             raise InvalidSession(path, "some pixels have NaN in only some of X, Y, Z")
         if np.any(np.isinf(pts)):
             raise InvalidSession(path, "holds infinite coordinates")
+        ok = ~nan[..., 0]
+        if not ok.any():
+            raise InvalidSession(path, "holds no valid range pixel (every pixel is NaN: no surface was measured)")
+        if np.abs(pts[ok]).max() > MAX_COORD_MM:
+            raise InvalidSession(path, f"holds coordinates beyond {MAX_COORD_MM:g} mm: not millimetres of a scan")
+        extent = float(np.ptp(pts[ok], axis=0).max())
+        if extent <= 1e-6 * max(1.0, float(np.abs(pts[ok]).max())):
+            raise InvalidSession(path, "every measured point is at the same place (an all-zero or constant range)")
+        if extent < MIN_EXTENT_MM:
+            raise InvalidSession(path, f"the measured points span only {extent:.3g} mm: not a scan in millimetres")
         return pts
 
     @cached_property
@@ -238,6 +251,7 @@ class Session:
             nan = np.isnan(img)
             if np.any(nan.any(-1) != nan.all(-1)):
                 raise InvalidSession(path, "some pixels have NaN in only some of R, G, B")
+            _check_radiance(path, img, nan, self.rig.full_scale)
             if np.any(nan[..., 0] == self.valid):
                 n_bad = int(np.count_nonzero(nan[..., 0] == self.valid))
                 raise InvalidSession(path, f"NaN pattern disagrees with range.exr at {n_bad} pixel(s) "
@@ -256,16 +270,13 @@ class Session:
     def selection(self) -> dict[str, Any] | None:
         """The parsed ``selection.json``, or None when no selection was made."""
         p = self.root / "selection.json"
-        if not p.is_file():
+        if not os.path.lexists(p):
             return None
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise InvalidSession(p, f"is not valid JSON ({e})") from None
+        d = jsonio.load(p, "selection file")
         if not isinstance(d, dict) or not isinstance(d.get("lights"), list):
             raise InvalidSession(p, "must be an object with a 'lights' list")
         for light in d["lights"]:
-            if not isinstance(light, int) or not 0 <= light < self.rig.n_lights:
+            if not isinstance(light, int) or isinstance(light, bool) or not 0 <= light < self.rig.n_lights:
                 raise InvalidSession(p, f"names light {light!r}, not a candidate of this rig")
         return d
 
@@ -277,9 +288,10 @@ class Session:
         return Maps(self, folder)
 
     def result_folders(self) -> list[str]:
-        """Sub-folders holding at least one parameter map."""
+        """Sub-folders holding at least one parameter map (hidden ones, a writer's temporaries, left out)."""
         return sorted(p.name for p in self.root.iterdir()
-                      if p.is_dir() and any((p / f).is_file() for f, _ in RESULT_MAPS.values()))
+                      if p.is_dir() and not p.name.startswith(".")
+                      and any((p / f).is_file() for f, _ in RESULT_MAPS.values()))
 
 
 class Maps:
@@ -330,3 +342,38 @@ class Maps:
             fname, channels = RESULT_MAPS[key]
             images.write_exr(self.folder / fname, arr, channels)
             self._cache.pop(key, None)
+
+
+def _check_manifest(mpath: Path, manifest: Any) -> None:
+    """The manifest's top-level keys: format, version, units and a sane image size."""
+    if not isinstance(manifest, dict):
+        raise InvalidSession(mpath, "must hold a JSON object")
+    if manifest.get("format") != FORMAT:
+        raise InvalidSession(mpath, f"format is {manifest.get('format')!r}, expected {FORMAT!r}")
+    version = manifest.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version != VERSION:
+        raise InvalidSession(mpath, f"version {version!r} is not supported (this reader reads {VERSION})")
+    if manifest.get("units", "mm") != "mm":
+        raise InvalidSession(mpath, f"units {manifest.get('units')!r} are not supported (only 'mm')")
+    for key in ("width", "height"):
+        v = manifest.get(key)
+        if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
+            raise InvalidSession(mpath, f"'{key}' must be a positive integer, got {v!r}")
+        if v > MAX_SIDE:
+            raise InvalidSession(mpath, f"'{key}' {v} is larger than {MAX_SIDE} pixels")
+    if manifest["width"] * manifest["height"] > MAX_PIXELS:
+        raise InvalidSession(mpath, f"{manifest['width']} x {manifest['height']} pixels is more than {MAX_PIXELS}")
+    if "object" in manifest and not isinstance(manifest["object"], (dict, str)):
+        raise InvalidSession(mpath, "'object' must be a JSON object")
+
+
+def _check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: float) -> None:
+    """Texture values must be finite and not negative beyond sensor noise."""
+    if np.any(np.isinf(img)):
+        raise InvalidSession(path, "holds infinite values")
+    ok = ~nan
+    if ok.any():
+        low = float(img[ok].min())
+        if low < -NEGATIVE_FRACTION * full_scale:
+            raise InvalidSession(path, f"holds negative radiance down to {low:.4g}, far below sensor noise "
+                                       f"(values under {-NEGATIVE_FRACTION * full_scale:g} are refused)")

@@ -6,7 +6,9 @@ name, never by position.  Every write is atomic (``core.atomic``).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +16,22 @@ import OpenImageIO as oiio
 
 from core.errors import InvalidSession
 from core.session.atomic import atomic_path
+from core.session.jsonio import check_regular_file
 
 FLOAT_FORMATS = {"float", "half", "double"}
+#: the OpenImageIO format a file of each suffix must hold
+FORMAT_OF_SUFFIX = {".exr": "openexr", ".png": "png", ".tif": "tiff", ".tiff": "tiff"}
+
+
+def _text_safe(fn: Callable) -> Callable:
+    """A corrupt header whose names are not UTF-8 (the binding cannot decode them) is an InvalidSession too."""
+    @functools.wraps(fn)
+    def wrapper(path, *args, **kwargs):
+        try:
+            return fn(path, *args, **kwargs)
+        except UnicodeDecodeError:
+            raise InvalidSession(path, "is corrupt: its header holds text that is not UTF-8") from None
+    return wrapper
 
 
 def _reason(message: str, path: Path, default: str = "unknown format") -> str:
@@ -25,22 +41,27 @@ def _reason(message: str, path: Path, default: str = "unknown format") -> str:
     return text or default
 
 
+@_text_safe
 def image_header(path: str | Path) -> oiio.ImageSpec:
     """The spec of an image file, or :class:`InvalidSession` naming the file."""
     path = Path(path)
-    if path.is_dir():
-        raise InvalidSession(path, "is a folder, not an image file")
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise InvalidSession(path, "image file is missing")
+    check_regular_file(path, "image file")
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
     try:
+        fmt = inp.format_name()
+        expected = FORMAT_OF_SUFFIX.get(path.suffix.lower())
+        if expected is not None and fmt != expected:
+            raise InvalidSession(path, f"is a {fmt} file named {path.suffix}: expected {expected} data")
         return inp.spec()
     finally:
         inp.close()
 
 
+@_text_safe
 def check_header(path: str | Path, channels: Sequence[str], width: int, height: int) -> oiio.ImageSpec:
     """Check size, channel names and float pixel type of an image file.
 
@@ -61,6 +82,7 @@ def check_header(path: str | Path, channels: Sequence[str], width: int, height: 
     return spec
 
 
+@_text_safe
 def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
     """Read the named channels of an image.
 
@@ -68,7 +90,7 @@ def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
     -------
     (H, W, len(channels)) float32, top row first.
     """
-    path = Path(path)
+    path = check_regular_file(path, "image file")
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
@@ -156,9 +178,10 @@ def write_png16(path: str | Path, image: np.ndarray) -> None:
     _write(path, np.ascontiguousarray(img), oiio.ImageSpec(w, h, c, oiio.UINT16))
 
 
+@_text_safe
 def read_uint8(path: str | Path) -> np.ndarray:
     """Read an 8-bit image as (H, W, C) uint8 without normalisation."""
-    path = Path(path)
+    path = check_regular_file(path, "image file")
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")

@@ -8,18 +8,17 @@ Layout: ``docs/session_format.md``.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from core.errors import InvalidInput
-from core.session import images
+from core.session import atomic, images
 from core.session.folder import RGB
+from core.session.lock import clean_stale
 
 #: folder names a results folder may not take
 RESERVED = {"textures", "ground_truth", "cache", "selection"}
@@ -47,9 +46,14 @@ def check_results_target(root: Path, name: str) -> Path:
 
 
 def make_temp(root: Path, name: str) -> Path:
-    """The hidden sibling folder results are written into (checks the session is writable)."""
+    """The hidden sibling folder results are written into (checks the session is writable).
+
+    Call it holding the session's writer lock: it first clears what crashed
+    writers left (:func:`core.session.lock.clean_stale`).
+    """
     try:
-        return Path(tempfile.mkdtemp(prefix=f".tmp-{name}-", dir=root))
+        clean_stale(root)
+        return atomic.make_temp_dir(f".tmp-{name}-", root)
     except OSError as e:
         raise InvalidInput(f"{root}: cannot write the results folder here ({e.strerror or e})") from None
 
@@ -90,7 +94,7 @@ def write_results(folder: Path, albedo: np.ndarray, ks: np.ndarray, sigma: np.nd
     images.write_exr(folder / "specular.exr", ks, RGB)
     images.write_exr(folder / "roughness.exr", sigma, ("Y",))
     images.write_png(folder / "specular_status.png", status.astype(np.uint8))
-    (folder / "estimation.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    atomic.write_json(folder / "estimation.json", summary, undefined_as_null=True)
     prev = folder / "preview"
     prev.mkdir()
     images.write_png(prev / "albedo.png", preview(albedo, valid, 1.0))

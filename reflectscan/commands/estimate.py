@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+from core.errors import InvalidInput
 from core.estimation import COMBINES, METHODS, estimate_job
 from core.selection import TH1_DEG, TH2_DEG
 from core.session import Session
+from reflectscan import options
 from reflectscan.options import normal_window_arg
 from reflectscan.progress import run_with_progress
 
@@ -24,11 +26,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="results folder inside the session (default 'results')")
     p.add_argument("--combine", choices=COMBINES, default="brightest",
                    help="which diffuse observation each patch uses (default brightest)")
-    p.add_argument("--th1", type=float, default=TH1_DEG, metavar="DEG",
+    p.add_argument("--th1", type=options.finite, default=TH1_DEG, metavar="DEG",
                    help=f"diffuse-only threshold (default {TH1_DEG:g})")
-    p.add_argument("--th2", type=float, default=TH2_DEG, metavar="DEG",
+    p.add_argument("--th2", type=options.finite, default=TH2_DEG, metavar="DEG",
                    help=f"strong-specular threshold (default {TH2_DEG:g})")
-    p.add_argument("--fit-below", type=float, default=None, metavar="DEG",
+    p.add_argument("--fit-below", type=options.finite, default=None, metavar="DEG",
                    help="the specular fit of a pixel seen strongly specular twice also uses its observations "
                         "with theta below DEG (default th1; th2 gives the paper's fit)")
     p.add_argument("--normal-window", type=normal_window_arg, default=None, metavar="W|auto",
@@ -38,6 +40,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
+    target = session.root / args.results
+    if target.is_dir() and any(target.iterdir()) and not (target / "estimation.json").is_file():
+        raise InvalidInput(f"--results {args.results}: {target} holds files that are not results of "
+                           f"'reflectscan estimate' (no estimation.json); they are never replaced: pick another name")
     result = run_with_progress(estimate_job(session, args.method, args.results, th1_deg=args.th1, th2_deg=args.th2,
                                   combine=args.combine, fit_below_deg=args.fit_below,
                                   normal_window=args.normal_window))

@@ -9,7 +9,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.relight import Relighter, parse_view, render, view_camera
-from core.session import Session, images
+from core.session import RESULT_MAPS, Session, images
 from reflectscan import options
 
 NAME = "render"
@@ -28,6 +28,42 @@ def parse_light(text: str) -> np.ndarray:
     return v
 
 
+def light_inside(x: np.ndarray, n: np.ndarray, light: np.ndarray) -> bool:
+    """True when ``light`` (3,) mm is inside the scanned surface (vertices ``x``, outward normals ``n``, (N, 3)).
+
+    Inside means behind the nearest surface point (against its normal) and
+    nearer the rotation axis than the surface around it (same height band,
+    within 15 degrees of azimuth): what a cylindrical scan sees is star-shaped
+    about its axis.
+    """
+    ok = np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(n), axis=1)
+    x, n = x[ok], n[ok]
+    if len(x) == 0:
+        return False
+    i = int(np.argmin(np.sum((x - light) ** 2, axis=1)))
+    if float(np.dot(light - x[i], n[i])) >= 0:
+        return False
+    r, phi = np.hypot(x[:, 0], x[:, 2]), np.arctan2(x[:, 0], x[:, 2])
+    if not x[:, 1].min() <= light[1] <= x[:, 1].max():
+        return False
+    dy = np.abs(x[:, 1] - light[1])
+    band = max(float(np.ptp(x[:, 1])) / 20.0, 1.5 * float(dy.min()), 1e-6)   # at least the nearest rows
+    dphi = np.abs((phi - np.arctan2(light[0], light[2]) + np.pi) % (2 * np.pi) - np.pi)
+    near = (dy <= band) & (dphi <= np.deg2rad(15.0))
+    return bool(near.any() and np.hypot(light[0], light[2]) < np.median(r[near]))
+
+
+def refuse_session_file(session: Session, out: Path) -> None:
+    """--out must not be one of the session's own images (range, textures, maps of any results folder)."""
+    target = out.resolve()
+    own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
+                                                          for e in session.manifest.get("textures", [])]
+    own += [session.root / folder / f for folder in session.result_folders() + ["ground_truth"]
+            for f, _ in RESULT_MAPS.values()]
+    if any(target == p.resolve() for p in own) or target.parent == (session.root / "textures").resolve():
+        raise InvalidInput(f"--out {out}: that is one of the session's own images; write the rendering elsewhere")
+
+
 def parse_size(text: str) -> tuple[int, int]:
     return options.parse_size(text, minimum=(8, 8))
 
@@ -41,8 +77,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", default="512x512", metavar="WxH", help="image size (default 512x512)")
     p.add_argument("--no-interreflection", action="store_true", help="direct light only")
     p.add_argument("--no-shadows", action="store_true", help="no cast shadows")
-    p.add_argument("--results", default="results", metavar="NAME", help="maps folder (default results)")
-    p.add_argument("--exposure", type=float, default=None, metavar="K",
+    p.add_argument("--results", type=options.results_folder, default="results", metavar="NAME",
+                   help="maps folder (default results)")
+    p.add_argument("--exposure", type=options.positive, default=None, metavar="K",
                    help="scale linear values by K before sRGB encoding (default: auto)")
     p.add_argument("--out", required=True, metavar="FILE.png", help="image to write (.png, or .exr for linear values)")
 
@@ -55,10 +92,14 @@ def run(args: argparse.Namespace) -> int:
     if out.suffix.lower() not in (".png", ".exr"):
         raise InvalidInput(f"{out}: --out must end in .png or .exr")
     if out.parent and not out.parent.exists():
-        raise InvalidInput(f"{out.parent}: the output folder does not exist")
+        raise InvalidInput(f"--out {out}: the output folder {out.parent} does not exist")
     session = Session.open(args.session)
+    refuse_session_file(session, out)
     rl = Relighter.from_session(session, args.results)
     camera, light_world = view_camera(rl, args.view, light, size)
+    if light_inside(rl.x, rl.n, light_world):
+        raise InvalidInput(f"--light {args.light}: the light is inside the object (at {light_world.round(1).tolist()} "
+                           f"mm world); put it outside, e.g. 0,0,200")
     img = render(rl, camera, light_world, shadows=not args.no_shadows, interreflection=not args.no_interreflection)
     try:
         if out.suffix.lower() == ".exr":

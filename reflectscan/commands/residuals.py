@@ -7,6 +7,8 @@ import argparse
 from core.errors import InvalidInput
 from core.relight import DEFAULT_ANGLE_SAMPLES, Relighter, session_residuals, write_residuals
 from core.session import Session
+from core.session.lock import SessionLock
+from reflectscan import options
 from reflectscan.progress import run_with_progress
 
 NAME = "residuals"
@@ -16,9 +18,11 @@ ORDER = 62
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with textures and estimated maps")
-    p.add_argument("--results", default="results", metavar="NAME", help="maps folder (default results)")
+    p.add_argument("--results", type=options.results_folder, default="results", metavar="NAME",
+                   help="maps folder (default results)")
     p.add_argument("--no-interreflection", action="store_true", help="predict the direct term only")
-    p.add_argument("--angle-samples", type=int, default=DEFAULT_ANGLE_SAMPLES, metavar="N",
+    p.add_argument("--angle-samples", type=lambda t: options.count(t, 1, 4096), default=DEFAULT_ANGLE_SAMPLES,
+                   metavar="N",
                    help=f"head angles at which the interreflection is solved (default {DEFAULT_ANGLE_SAMPLES})")
 
 
@@ -29,6 +33,11 @@ def run(args: argparse.Namespace) -> int:
     if not session.lights:
         raise InvalidInput(f"{session.root}: no captured texture to compare with")
     rl = Relighter.from_session(session, args.results)
+    with SessionLock(session.root, "reflectscan residuals"):
+        return _residuals(session, rl, args)
+
+
+def _residuals(session: Session, rl: Relighter, args: argparse.Namespace) -> int:
     res = run_with_progress(session_residuals(session, args.results, relighter=rl,
                                               interreflection=not args.no_interreflection,
                                               angle_samples=args.angle_samples))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from core.errors import InvalidInput
 from core.selection import (
     NORMAL_WINDOW,
     TH1_DEG,
@@ -18,6 +19,8 @@ from core.selection import (
     select_session,
 )
 from core.session import Session
+from core.session.lock import SessionLock
+from reflectscan import options
 from reflectscan.options import normal_window_arg
 from reflectscan.progress import run_with_progress
 
@@ -31,13 +34,13 @@ PICTURES = ("diffuse_coverage.png", "specular_coverage.png", "diffuse_coverage_a
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with a range scan")
-    p.add_argument("--th1", type=float, default=TH1_DEG, metavar="DEG",
+    p.add_argument("--th1", type=options.finite, default=TH1_DEG, metavar="DEG",
                    help=f"diffuse-only when theta exceeds this angle (default {TH1_DEG:g})")
-    p.add_argument("--th2", type=float, default=TH2_DEG, metavar="DEG",
+    p.add_argument("--th2", type=options.finite, default=TH2_DEG, metavar="DEG",
                    help=f"strong specular when theta is below this angle (default {TH2_DEG:g})")
-    p.add_argument("--tr", type=float, default=TR, metavar="R",
+    p.add_argument("--tr", type=options.finite, default=TR, metavar="R",
                    help=f"stop at this share of what all candidates reach (default {TR:g})")
-    p.add_argument("--tr-diffuse", type=float, default=TR_DIFFUSE, metavar="R",
+    p.add_argument("--tr-diffuse", type=options.finite, default=TR_DIFFUSE, metavar="R",
                    help=f"the same for the diffuse ratio (default {TR_DIFFUSE:g}: every pixel any candidate "
                         "sees diffuse-only, since the others get no albedo)")
     p.add_argument("--normal-window", type=normal_window_arg, default=NORMAL_WINDOW, metavar="W|auto",
@@ -73,9 +76,18 @@ def run(args: argparse.Namespace) -> int:
     check_thresholds(args.th1, args.th2, args.tr, args.tr_diffuse)
     check_normal_window(args.normal_window)
     session = Session.open(args.session)
+    with SessionLock(session.root, "reflectscan select"):
+        return _select(session, args)
+
+
+def _select(session: Session, args: argparse.Namespace) -> int:
     result = run_with_progress(select_session(session, args.th1, args.th2, args.tr, tr_diffuse=args.tr_diffuse,
-                                    normal_window=args.normal_window, prune=args.prune))
+                                              normal_window=args.normal_window, prune=args.prune))
     sel = result.selection
+    if not sel.steps:
+        result.mesh.close()
+        raise InvalidInput(f"{session.root}: no candidate light shows any surface pixel of range.exr diffuse-only "
+                           f"or specular; nothing selected, {session.root / 'selection.json'} is left as it was")
     print(f"{'step':>4}  {'light':>5}  {'purpose':<8}  {'gain':>7}  {'diffuse':>8}  {'specular':>8}")
     for s in sel.steps:
         print(f"{s.number:>4}  {s.light:>5}  {s.purpose:<8}  {s.gain:>7}  "

@@ -1,0 +1,418 @@
+"""Issue 13: bad input, interruptions, file modes and full disks end in one line, never a traceback."""
+
+from __future__ import annotations
+
+import errno
+import os
+import re
+import signal
+import stat
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from core.session import Session, atomic
+from reflectscan.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+REFLECTSCAN = ROOT / ".venv" / "bin" / "reflectscan"
+
+
+PROGRESS = re.compile(r"^[^:]+: \d+/\d+ \(\d+%\)$")
+
+
+def one_line_error(code: int, err: str, *names: str, command: str = "") -> str:
+    """The single stderr line of an exit-2 refusal (after progress lines); it must name each of ``names``."""
+    assert code == 2, err
+    assert "Traceback" not in err, err
+    lines = [ln for ln in err.strip().splitlines() if not PROGRESS.match(ln.strip("\r"))]
+    assert len(lines) == 1, f"expected one line, got {err!r}"
+    line = lines[0]
+    assert line.startswith(f"reflectscan {command}".rstrip()) and ": error: " in line, line
+    for n in names:
+        assert n in line, f"{n!r} not named in {line!r}"
+    return line
+
+
+def run_main(argv: list[str], capfd) -> tuple[int, str, str]:
+    try:
+        code = main(argv)
+    except SystemExit as e:
+        code = int(e.code or 0)
+    out, err = capfd.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["info", "sess\x00ion"], "DIR"),
+    (["simulate", "sphere", "--out", "o\x00ut", "--size", "16x8"], "--out"),
+    (["render", "s", "--light", "0,0,200", "--out", "a\x00.png"], "--out"),
+])
+def test_a_nul_character_in_an_argument_is_refused(argv, option, capfd, tmp_path):
+    code, out, err = run_main(argv, capfd)
+    line = one_line_error(code, err, option, "NUL")
+    assert line.startswith(f"reflectscan {argv[0]}: error:")
+
+
+@pytest.mark.parametrize("delay", [0.4, 0.8, 1.5, 2.5])   # after the interpreter's own start-up
+def test_ctrl_c_at_any_moment_of_the_start_is_one_line_and_130(make_session, delay):
+    s = make_session(lights=(0, 5))
+    p = subprocess.Popen([str(REFLECTSCAN), "select", str(s.root)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    if p.returncode in (0, -signal.SIGINT):
+        # finished before the signal, or it came while the interpreter shut down (Python restores the
+        # default disposition then: the shell reports 130): nothing to check but a clean run
+        assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+        return
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert "interrupted" in err
+
+
+def test_atomic_writes_honour_the_umask_and_keep_an_existing_mode(tmp_path):
+    old = os.umask(0o022)
+    try:
+        atomic.write_json(tmp_path / "a.json", {"x": 1})
+        assert stat.S_IMODE(os.stat(tmp_path / "a.json").st_mode) == 0o644
+        os.umask(0o002)
+        atomic.write_bytes(tmp_path / "sub" / "b.bin", b"1")
+        assert stat.S_IMODE(os.stat(tmp_path / "sub" / "b.bin").st_mode) == 0o664
+        assert stat.S_IMODE(os.stat(tmp_path / "sub").st_mode) == 0o775
+        d = atomic.make_temp_dir(".tmp-x-", tmp_path)
+        assert stat.S_IMODE(os.stat(d).st_mode) == 0o775
+        os.chmod(tmp_path / "a.json", 0o640)
+        atomic.write_json(tmp_path / "a.json", {"x": 2})
+        assert stat.S_IMODE(os.stat(tmp_path / "a.json").st_mode) == 0o640
+    finally:
+        os.umask(old)
+
+
+def test_a_session_written_under_umask_022_is_readable_by_others(make_session):
+    old = os.umask(0o022)
+    try:
+        s = make_session(lights=(0,))
+    finally:
+        os.umask(old)
+    for p in [s.root, s.root / "session.json", s.root / "range.exr", s.root / "textures",
+              s.root / "textures" / "light_00.exr"]:
+        mode = stat.S_IMODE(os.stat(p).st_mode)
+        assert mode & 0o044 == 0o044, f"{p} has mode {oct(mode)}"
+
+
+def test_a_full_disk_names_the_file_not_the_temporary(make_session, monkeypatch):
+    s = make_session(lights=(0,))
+    before = (s.root / "session.json").read_bytes()
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(OSError) as e:
+        s.save_manifest()
+    assert e.value.errno == errno.ENOSPC
+    assert e.value.filename == str(s.root / "session.json")
+    assert (s.root / "session.json").read_bytes() == before
+    assert not [p for p in s.root.iterdir() if p.name.startswith(".tmp-")]
+    Session.open(s.root)
+
+
+# ----------------------------------------------------------------- simulate --out
+SIM = ["simulate", "sphere", "--size", "16x8", "--lights", "0,1"]
+
+
+def tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("option, value", [("--noise", "nan"), ("--noise", "-1"), ("--range-noise", "inf"),
+                                           ("--seed", "-1"), ("--seed", "1e3"), ("--noise", "Infinity")])
+def test_simulate_refuses_bad_numbers_before_writing(tmp_path, capfd, option, value):
+    out = tmp_path / "new"
+    code, _, err = run_main([*SIM, "--out", str(out), f"{option}={value}"], capfd)
+    one_line_error(code, err, option, command="simulate")
+    assert not out.exists()
+
+
+def test_simulate_never_writes_into_or_deletes_a_users_folder(tmp_path, capfd):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("my notes")
+    for extra in ([], ["--replace"]):
+        code, _, err = run_main([*SIM, "--out", str(out), *extra], capfd)
+        one_line_error(code, err, str(out), "notes.txt", command="simulate")
+        assert tree(out) == {"notes.txt": b"my notes"}
+
+
+def test_replace_deletes_only_what_the_simulator_wrote(tmp_path, capfd):
+    out = tmp_path / "sim"
+    assert run_main([*SIM, "--out", str(out)], capfd)[0] == 0
+    (out / "notes.txt").write_text("mine")
+    (out / "textures" / "light_07.exr").write_bytes(b"not listed in the manifest")
+    (out / "ground_truth" / "photo.jpg").write_bytes(b"mine too")
+    code, _, err = run_main([*SIM[:-1], "2", "--out", str(out)], capfd)
+    one_line_error(code, err, str(out), "--replace", command="simulate")
+    code, _, err = run_main([*SIM[:-1], "2", "--out", str(out), "--replace"], capfd)
+    assert code == 0, err
+    t = tree(out)
+    assert t["notes.txt"] == b"mine" and t["ground_truth/photo.jpg"] == b"mine too"
+    assert t["textures/light_07.exr"] == b"not listed in the manifest"
+    assert "textures/light_00.exr" not in t and "textures/light_02.exr" in t
+    assert Session.open(out).lights == [2]
+
+
+def test_replace_never_touches_a_captured_session(make_session, capfd):
+    s = make_session(lights=(0,), object_info={"name": "duck", "source": "simulator (reflectscan scan --scanner sim)"})
+    before = tree(s.root)
+    code, _, err = run_main([*SIM, "--out", str(s.root), "--replace"], capfd)
+    one_line_error(code, err, "session.json", "not a simulated session", command="simulate")
+    assert tree(s.root) == before
+
+
+def test_a_failed_simulation_removes_what_it_wrote_and_only_that(tmp_path, capfd, monkeypatch):
+    from core.errors import InvalidInput
+    from core.sim.simulator import Simulator
+
+    def broken(self, light):
+        raise InvalidInput("simulated failure in the texture of light 1")
+        yield  # a generator, like the real job
+
+    real = Simulator.texture_job
+    monkeypatch.setattr(Simulator, "texture_job", lambda self, light: real(self, light) if light == 0
+                        else broken(self, light))
+    new = tmp_path / "new"
+    code, _, err = run_main([*SIM, "--out", str(new)], capfd)
+    one_line_error(code, err, "light 1", command="simulate")
+    assert not new.exists()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (tmp_path / "empty2").mkdir()
+    code, _, err = run_main([*SIM, "--out", str(empty)], capfd)
+    assert code == 2 and empty.is_dir() and not list(empty.iterdir())
+
+
+# ----------------------------------------------------------------- locks and stale leftovers
+def test_a_second_writer_is_refused_naming_the_first(make_session, capfd):
+    from core.session.lock import SessionLock
+    s = make_session(lights=(0, 5))
+    with SessionLock(s.root, "reflectscan scan"):
+        for argv in (["estimate", str(s.root)], ["select", str(s.root)],
+                     ["scan", "--scanner", "sim:sphere", "--size", "32x16", "--out", str(s.root), "--resume"]):
+            code, _, err = run_main(argv, capfd)
+            one_line_error(code, err, str(s.root), f"pid {os.getpid()}", "reflectscan scan", command=argv[0])
+        assert not (s.root / "results").exists() and not (s.root / "selection.json").exists()
+    assert not (s.root / ".reflectscan.lock").exists()
+
+
+def test_a_lock_left_by_a_killed_writer_does_not_block(make_session, capfd):
+    s = make_session(lights=(0, 5))
+    code = ("import sys, os; from core.session.lock import SessionLock; "
+            "SessionLock(sys.argv[1], 'reflectscan scan').acquire(); print('held', flush=True); "
+            "import time; time.sleep(60)")
+    p = subprocess.Popen([str(ROOT / ".venv" / "bin" / "python"), "-c", code, str(s.root)],
+                         stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    assert p.stdout.readline().strip() == "held"
+    code2, _, err = run_main(["select", str(s.root)], capfd)
+    one_line_error(code2, err, f"pid {p.pid}", command="select")
+    p.kill()
+    p.wait()
+    p.stdout.close()
+    assert (s.root / ".reflectscan.lock").exists()      # SIGKILL: the file stays, the lock does not
+    code2, _, err = run_main(["select", str(s.root)], capfd)
+    assert code2 == 0, err
+
+
+def test_stale_leftovers_of_crashed_writers_are_cleaned(make_session, capfd):
+    s = make_session(lights=(0, 5))
+    (s.root / ".tmp-results-abc").mkdir()
+    (s.root / ".tmp-session.json.x.json").write_text("{")
+    old = s.root / ".old-results-4242"
+    old.mkdir()
+    (old / "albedo.exr").write_bytes(b"an earlier result")
+    code, _, err = run_main(["estimate", str(s.root), "--method", "conventional"], capfd)
+    assert code == 0, err
+    names = sorted(p.name for p in s.root.iterdir())
+    assert not [n for n in names if n.startswith((".tmp-", ".old-"))], names
+    assert (s.root / "results" / "albedo.exr").read_bytes() != b"an earlier result"
+
+
+def test_an_old_results_folder_goes_back_when_the_crash_lost_the_results(make_session, capfd):
+    from core.session.lock import clean_stale
+    s = make_session(lights=(0, 5))
+    old = s.root / ".old-results-4242"
+    old.mkdir()
+    (old / "albedo.exr").write_bytes(b"earlier")
+    clean_stale(s.root)
+    assert (s.root / "results" / "albedo.exr").read_bytes() == b"earlier"
+
+
+# ----------------------------------------------------------------- scan
+SCAN = ["scan", "--scanner", "sim:sphere", "--size", "16x8"]
+
+
+def test_scan_refuses_bad_lights_before_writing_anything(tmp_path, capfd):
+    out = tmp_path / "s"
+    for lights in ("1,99", "1,x", "-3"):
+        code, _, err = run_main([*SCAN, "--out", str(out), f"--lights={lights}"], capfd)
+        assert code == 2 and "Traceback" not in err, err
+        assert not out.exists(), lights
+
+
+def test_resume_refuses_another_object_size_or_rig(tmp_path, capfd):
+    import json
+    out = tmp_path / "s"
+    assert run_main([*SCAN, "--out", str(out), "--lights", "1"], capfd)[0] == 0
+    before = tree(out)
+    code, _, err = run_main(["scan", "--scanner", "sim:duck", "--size", "16x8", "--out", str(out),
+                             "--lights", "2", "--resume"], capfd)
+    one_line_error(code, err, "session.json", "'sphere'", "'duck'", command="scan")
+    code, _, err = run_main([*SCAN[:-1], "32x8", "--out", str(out), "--lights", "2", "--resume"], capfd)
+    one_line_error(code, err, "16 x 8", command="scan")
+    m = json.loads((out / "session.json").read_text())
+    m["rig"]["camera_head_mm"][2] += 50.0
+    (out / "session.json").write_text(json.dumps(m))
+    code, _, err = run_main([*SCAN, "--out", str(out), "--lights", "2", "--resume"], capfd)
+    one_line_error(code, err, "session.json", "another rig", command="scan")
+    assert {k: v for k, v in tree(out).items() if k != "session.json"} == \
+        {k: v for k, v in before.items() if k != "session.json"}
+
+
+def test_resume_uses_the_recorded_rig(tmp_path, capfd):
+    import json
+
+    import numpy as np
+    ref, out = tmp_path / "ref", tmp_path / "s"
+    assert run_main([*SCAN, "--out", str(ref), "--lights", "2"], capfd)[0] == 0
+    assert run_main([*SCAN, "--out", str(out), "--lights", "1"], capfd)[0] == 0
+    m = json.loads((out / "session.json").read_text())
+    m["rig"]["light_intensity"] *= 2.0
+    m["rig"]["mover_xy_mm"][2] = [1.0, 2.0]
+    (out / "session.json").write_text(json.dumps(m))
+    code, _, err = run_main([*SCAN, "--out", str(out), "--lights", "1,2", "--resume"], capfd)
+    assert code == 0, err
+    a, b = Session.open(ref).texture(2), Session.open(out).texture(2)
+    ok = np.isfinite(a) & (a > 1e-4)
+    assert ok.sum() > 10
+    assert np.allclose(b[ok] / a[ok], 2.0, rtol=1e-3)
+    assert main(["info", str(out)]) == 0
+
+
+def test_resume_refuses_another_scanner(tmp_path, capfd):
+    import json
+    out = tmp_path / "s"
+    assert run_main([*SCAN, "--out", str(out), "--lights", "1"], capfd)[0] == 0
+    m = json.loads((out / "session.json").read_text())
+    m["scanner"]["serial"] = "OTHER-123"
+    (out / "session.json").write_text(json.dumps(m))
+    code, _, err = run_main([*SCAN, "--out", str(out), "--lights", "2", "--resume"], capfd)
+    one_line_error(code, err, "OTHER-123", command="scan")
+
+
+# ----------------------------------------------------------------- results commands
+@pytest.fixture(scope="module")
+def estimated(tmp_path_factory):
+    """A small simulated sphere with radiosity and conventional results (built once)."""
+    out = tmp_path_factory.mktemp("est") / "sphere"
+    assert main(["simulate", "sphere", "--out", str(out), "--size", "32x16", "--lights", "0,5,20,33,40"]) == 0
+    assert main(["estimate", str(out)]) == 0
+    assert main(["estimate", str(out), "--method", "conventional", "--results", "conventional"]) == 0
+    return out
+
+
+@pytest.mark.parametrize("extra, named", [
+    (["--exposure", "0"], "--exposure"), (["--exposure", "nan"], "--exposure"), (["--exposure=-1"], "--exposure"),
+    (["--light", "0,0,0"], "inside the object"), (["--light", "0,0,30"], "inside the object"),
+    (["--light", "0,30,10"], "inside the object")])
+def test_render_refuses_a_useless_exposure_or_a_light_inside(estimated, tmp_path, capfd, extra, named):
+    argv = ["render", str(estimated), "--light", "0,0,200", "--size", "16x16", "--out", str(tmp_path / "r.png")]
+    code, _, err = run_main(argv + extra, capfd)
+    one_line_error(code, err, named, command="render")
+    assert not (tmp_path / "r.png").exists()
+
+
+def test_render_outside_still_works(estimated, tmp_path, capfd):
+    for light in ("0,0,200", "0,0,70", "0,300,0", "150,0,0"):
+        code, _, err = run_main(["render", str(estimated), "--light", light, "--size", "16x16",
+                                 "--out", str(tmp_path / "r.png")], capfd)
+        assert code == 0, (light, err)
+
+
+@pytest.mark.parametrize("stem", ["../../x", "/tmp/abs", "..", "range", "textures/x", "results/albedo",
+                                  "ground_truth/albedo", ".hidden", "textures/../../x", "  "])
+def test_compare_writes_only_inside_the_session_and_never_over_its_files(estimated, capfd, stem):
+    before = tree(estimated)
+    outside = sorted(p.name for p in estimated.parent.parent.iterdir())
+    code, _, err = run_main(["compare", str(estimated), "results", "conventional", "--out", stem], capfd)
+    one_line_error(code, err, "--out", command="compare")
+    assert tree(estimated) == before
+    assert sorted(p.name for p in estimated.parent.parent.iterdir()) == outside
+
+
+def test_compare_scale_and_folder_names(estimated, capfd):
+    for argv, named in ((["--scale=-1"], "--scale"), (["--scale", "0"], "--scale"), (["--scale", "inf"], "--scale")):
+        code, _, err = run_main(["compare", str(estimated), "results", "conventional", *argv], capfd)
+        one_line_error(code, err, named, command="compare")
+    code, _, err = run_main(["compare", str(estimated), "results", "../sphere/conventional"], capfd)
+    one_line_error(code, err, "../sphere/conventional", command="compare")
+    code, _, err = run_main(["compare", str(estimated), "results", "conventional", "--out", "sub/../cmp"], capfd)
+    assert code == 0, err
+    assert (estimated / "cmp.exr").is_file() and (estimated / "cmp.png").is_file()
+
+
+@pytest.mark.parametrize("damage", ["empty", "half", "garbage", "fifo"])
+def test_a_damaged_cache_is_rebuilt_with_a_note(estimated, capfd, damage, caplog):
+    cache = estimated / "cache" / "formfactors.npz"
+    good = cache.read_bytes()
+    cache.unlink()
+    if damage == "fifo":
+        os.mkfifo(cache)
+    else:
+        cache.write_bytes({"empty": b"", "half": good[: len(good) // 2], "garbage": b"PK\x03\x04" + b"x" * 50}[damage])
+    code, out, err = run_main(["estimate", str(estimated), "--results", "again"], capfd)
+    assert code == 0, err
+    assert cache.is_file() and cache.read_bytes() == good
+    if damage != "fifo":
+        assert "damaged cache file, rebuilt" in caplog.text
+    code, out, err = run_main(["residuals", str(estimated), "--results", "again"], capfd)
+    assert code == 0, err
+
+
+def test_estimate_with_nothing_to_estimate_keeps_the_earlier_results(make_session, capfd):
+    import numpy as np
+    s = make_session(lights=(0, 5))
+    assert main(["estimate", str(s.root), "--method", "conventional"]) == 0
+    capfd.readouterr()
+    before = tree(s.root / "results")
+    saturated = {light: np.where(np.isnan(s.texture(light)), np.nan, 3.0 * s.rig.full_scale).astype(np.float32)
+                 for light in (0, 5)}      # every observation saturated: no pixel is usable
+    for light, img in saturated.items():
+        s.add_texture(light, img)
+    code, _, err = run_main(["estimate", str(s.root), "--method", "conventional"], capfd)
+    one_line_error(code, err, str(s.root), "no pixel got an albedo", command="estimate")
+    assert tree(s.root / "results") == before
+
+
+@pytest.mark.parametrize("target", ["range.exr", "results/albedo.exr", "ground_truth/albedo.exr",
+                                    "textures/light_00.exr", "textures/new.png"])
+def test_render_never_writes_over_the_sessions_images(estimated, capfd, target):
+    before = tree(estimated)
+    code, _, err = run_main(["render", str(estimated), "--light", "0,0,200", "--size", "16x16",
+                             "--out", str(estimated / target)], capfd)
+    one_line_error(code, err, "--out", "own images", command="render")
+    assert tree(estimated) == before
+
+
+def test_estimate_never_replaces_a_folder_of_the_user(make_session, capfd):
+    s = make_session(lights=(0, 5))
+    (s.root / "photos").mkdir()
+    (s.root / "photos" / "cup.jpg").write_bytes(b"my photo")
+    code, _, err = run_main(["estimate", str(s.root), "--method", "conventional", "--results", "photos"], capfd)
+    one_line_error(code, err, "--results", "photos", command="estimate")
+    assert (s.root / "photos" / "cup.jpg").read_bytes() == b"my photo"
+    assert run_main(["estimate", str(s.root), "--method", "conventional"], capfd)[0] == 0
+    assert run_main(["estimate", str(s.root), "--method", "conventional"], capfd)[0] == 0   # replaces its own
