@@ -260,7 +260,8 @@ def test_fuzzed_arguments_run_or_are_refused_in_one_line(base, tmp_path, data, m
     monkeypatch.chdir(box.root)        # relative --out paths land in the session (checked by the sandbox)
     command = data.draw(st.sampled_from(sorted(COMMANDS)))
     opts = dict(REQUIRED.get(command, {}))
-    chosen = data.draw(st.lists(st.sampled_from(COMMANDS[command]), max_size=3, unique=True)) if COMMANDS[command] else []
+    options = COMMANDS[command]
+    chosen = data.draw(st.lists(st.sampled_from(options), max_size=3, unique=True)) if options else []
     for opt in chosen:
         opts[opt] = data.draw(WEIRD)
     if "--out" in opts and command != "compare":   # the outside of the session is the user's: keep it there
