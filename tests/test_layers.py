@@ -19,7 +19,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 LINT_IMPORTS = ROOT / ".venv" / "bin" / "lint-imports"
-GUI = {"PySide6", "pyvistaqt", "superqt", "qtpy", "PyQt5", "PyQt6", "shiboken6"}
+GUI = {"PySide6", "pyvistaqt", "superqt", "pyqtgraph", "qtpy", "PyQt5", "PyQt6", "shiboken6"}
 FORBIDDEN = {"core": GUI | {"serial", "vtk", "pyvista", "app", "hardware", "reflectscan"},
              "hardware": GUI | {"vtk", "pyvista", "app", "reflectscan"}}
 

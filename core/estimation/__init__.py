@@ -6,10 +6,20 @@ gives the method and its figures.
 
 from core.estimation.classify import Classification, classify
 from core.estimation.diffuse import COMBINES, METHODS, DiffuseResult, estimate_diffuse
+from core.estimation.inspect import Inspection, PixelObservations, fitted_curve, inspection_job
 from core.estimation.interpolation import ESTIMATED, NO_SURFACE, NOT_ESTIMATED, ROW_SCAN, WINDOW, fill_specular
+from core.estimation.maps import (
+    BASE_MAPS,
+    albedo_difference,
+    display_range,
+    partial_maps,
+    result_maps,
+    value_at,
+)
 from core.estimation.pipeline import EstimateSettings, Estimation, estimate_job
 from core.estimation.specular import fit_specular
 
-__all__ = ["COMBINES", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE", "ROW_SCAN", "WINDOW",
-           "Classification", "DiffuseResult", "EstimateSettings", "Estimation", "classify", "estimate_diffuse",
-           "estimate_job", "fill_specular", "fit_specular"]
+__all__ = ["BASE_MAPS", "COMBINES", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE", "ROW_SCAN", "WINDOW",
+           "Classification", "DiffuseResult", "EstimateSettings", "Estimation", "Inspection", "PixelObservations",
+           "albedo_difference", "classify", "display_range", "estimate_diffuse", "estimate_job", "fill_specular",
+           "fit_specular", "fitted_curve", "inspection_job", "partial_maps", "result_maps", "value_at"]

@@ -109,6 +109,7 @@ def write_exr(path: str | Path, image: np.ndarray, channels: Sequence[str],
     spec = oiio.ImageSpec(w, h, c, oiio.FLOAT)
     spec.channelnames = tuple(channels)
     spec.attribute("compression", "zip")
+    spec.attribute("DateTime", "")   # no write time in the header: the same pixels give the same bytes
     for k, v in (attributes or {}).items():
         spec.attribute(k, v)
     _write(path, np.ascontiguousarray(img), spec)

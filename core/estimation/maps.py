@@ -1,0 +1,134 @@
+"""The maps a viewer shows for a results folder, read from its files, with their display ranges.
+
+Every map is an (H, W) float array or an (H, W, 3) RGB one, in the
+cylindrical image grid (row 0 the highest, column ``k`` the head at
+``phi_k``), NaN where it has no value.  Names (the keys of
+:func:`result_maps`):
+
+- ``albedo`` (RGB, ``albedo.exr``), ``Ks`` (RGB, ``specular.exr``),
+  ``sigma`` (radians, ``roughness.exr``), ``status`` (the contract's specular
+  status codes 0-4 of ``specular_status.png``);
+- ``residual RMS`` and ``residual light NN``, when ``reflectscan residuals``
+  (or the window) wrote ``residuals/light_NN.exr``: per light the mean over
+  R, G, B of captured - predicted (value units, signed), and over every light
+  ``sqrt(mean(residual^2))`` over lights and channels;
+- :func:`albedo_difference`: the paper's Fig. 11, ``sum_RGB |A - B|``.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import InvalidInput, InvalidSession
+from core.session import RGB, Session, images
+
+#: names of the maps :func:`result_maps` reads from the contract's files
+BASE_MAPS = ("albedo", "Ks", "sigma", "status")
+#: the estimation's ``Progress.partial`` keys and the map names they show as
+PARTIAL_NAMES = {"albedo": "albedo", "specular": "Ks", "roughness": "sigma", "status": "status"}
+RESIDUAL_FILE = re.compile(r"light_(\d+)\.exr$")
+
+
+def result_maps(session: Session, results: str = "results") -> dict[str, np.ndarray]:
+    """Every map of ``session / results`` that is on disk (see the module doc); {} when none is.
+
+    Raises
+    ------
+    InvalidSession naming a file of the wrong size, channels or content.
+    """
+    m = session.maps(results)
+    out: dict[str, np.ndarray] = {}
+    for name, arr in (("albedo", m.albedo), ("Ks", m.specular), ("sigma", m.roughness)):
+        if arr is not None:
+            out[name] = np.asarray(arr, np.float32)
+    status = m.folder / "specular_status.png"
+    if status.is_file():
+        s = images.read_uint8(status)[..., 0]
+        if s.shape != (session.height, session.width):
+            raise InvalidSession(status, f"is {s.shape[1]} x {s.shape[0]}, the session {session.width} x "
+                                         f"{session.height}")
+        out["status"] = s.astype(np.float32)
+    out.update(residual_maps(session, results))
+    return out
+
+
+def residual_files(session: Session, results: str = "results") -> dict[int, Path]:
+    """{light: ``residuals/light_NN.exr``} of a results folder, by light."""
+    folder = session.root / results / "residuals"
+    if not folder.is_dir():
+        return {}
+    found = {int(mt.group(1)): p for p in folder.iterdir() if (mt := RESIDUAL_FILE.match(p.name))}
+    return dict(sorted(found.items()))
+
+
+def residual_maps(session: Session, results: str = "results") -> dict[str, np.ndarray]:
+    """``residual light NN`` (mean over RGB, signed) for each residual file and ``residual RMS``."""
+    files = residual_files(session, results)
+    if not files:
+        return {}
+    out: dict[str, np.ndarray] = {}
+    sq = np.zeros((session.height, session.width))
+    n = np.zeros((session.height, session.width))
+    for light, p in files.items():
+        images.check_header(p, RGB, session.width, session.height)
+        r = images.read_channels(p, RGB).astype(np.float64)
+        out[f"residual light {light:02d}"] = r.mean(-1).astype(np.float32)
+        ok = np.isfinite(r).all(-1)
+        sq[ok] += np.square(r[ok]).mean(-1)
+        n[ok] += 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out["residual RMS"] = np.where(n > 0, np.sqrt(sq / n), np.nan).astype(np.float32)
+    return out
+
+
+def albedo_difference(session: Session, a: str, b: str) -> np.ndarray:
+    """(H, W) float32 ``sum_RGB |albedo_a - albedo_b|`` (Fig. 11); NaN where either has no estimate.
+
+    Raises
+    ------
+    InvalidInput naming the folder without an ``albedo.exr``.
+    """
+    maps = []
+    for name in (a, b):
+        alb = session.maps(name).albedo
+        if alb is None:
+            raise InvalidInput(f"{session.root / name}: no albedo.exr (run the estimation first)")
+        maps.append(np.asarray(alb, np.float64))
+    return np.abs(maps[0] - maps[1]).sum(axis=-1).astype(np.float32)
+
+
+def partial_maps(partial: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The estimation's ``Progress.partial`` maps under the names of :func:`result_maps` (float32)."""
+    return {PARTIAL_NAMES[k]: np.asarray(v, np.float32) for k, v in partial.items() if k in PARTIAL_NAMES}
+
+
+def display_range(name: str, img: np.ndarray) -> tuple[float, float]:
+    """Default colour-bar range of a map: fixed for status, 0 .. 1 for albedo, else the 1st-99th percentile.
+
+    Signed maps (residuals) get a range symmetric about 0.
+    """
+    if name == "status":
+        return 0.0, 4.0
+    v = np.asarray(img, np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return 0.0, 1.0
+    if name == "albedo":
+        return 0.0, max(1.0, float(np.percentile(v, 99.5)))
+    if name.startswith("residual light"):
+        m = float(np.percentile(np.abs(v), 99)) or 1.0
+        return -m, m
+    lo, hi = float(np.percentile(v, 1)), float(np.percentile(v, 99))
+    if name in ("Ks", "sigma", "residual RMS") or name.startswith(("diffuse", "specular", "difference")):
+        lo = 0.0
+    return (lo, hi) if hi > lo else (lo, lo + 1.0)
+
+
+def value_at(img: np.ndarray, h: int, k: int) -> tuple[float, ...]:
+    """The value (one per channel) of a map at row ``h``, column ``k``."""
+    v = np.asarray(img)[int(h), int(k)]
+    return tuple(float(x) for x in np.atleast_1d(v))
