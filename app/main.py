@@ -32,6 +32,7 @@ from PySide6.QtWidgets import (
 
 from app.candidates import CandidatePanel
 from app.coverage import CoveragePanel
+from app.estimation_ui import add_estimation
 from app.jobs import Jobs
 from app.notify import ExceptHook, Notifier, Problem
 from app.panels import DevicePanel, LogPanel, ScanPanel, SelectionPanel
@@ -170,7 +171,7 @@ class MainWindow(QMainWindow):
         self.actions["step"] = self._action(sel, "&Step", self.selection.step_once, "F10")
         self.actions["run"] = self._action(sel, "&Run", self.selection.run, "F5")
         self.actions["stop"] = self._action(sel, "S&top", self.selection.stop, "Shift+F5")
-        v = self.menuBar().addMenu("&View")
+        v = self.view_menu = self.menuBar().addMenu("&View")
         for d in self.docks.values():
             v.addAction(d.toggleViewAction())
         self._fill_recent()
@@ -269,6 +270,7 @@ def build(scanner: Any = None, mover: Any = None, *, settings: QSettings | None 
     win = MainWindow(rig, selection, jobs, notifier, settings or QSettings("ReflectScan", "ReflectScan"))
     for obj in (jobs, notifier, rig, selection):
         obj.setParent(win)
+    add_estimation(win)
     return win
 
 

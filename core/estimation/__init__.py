@@ -10,6 +10,8 @@ from core.estimation.inspect import Inspection, PixelObservations, fitted_curve,
 from core.estimation.interpolation import ESTIMATED, NO_SURFACE, NOT_ESTIMATED, ROW_SCAN, WINDOW, fill_specular
 from core.estimation.maps import (
     BASE_MAPS,
+    STATUS_COLOURS,
+    STATUS_NAMES,
     albedo_difference,
     display_range,
     partial_maps,
@@ -19,7 +21,7 @@ from core.estimation.maps import (
 from core.estimation.pipeline import EstimateSettings, Estimation, estimate_job
 from core.estimation.specular import fit_specular
 
-__all__ = ["BASE_MAPS", "COMBINES", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE", "ROW_SCAN", "WINDOW",
+__all__ = ["BASE_MAPS", "STATUS_COLOURS", "STATUS_NAMES", "COMBINES", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE", "ROW_SCAN", "WINDOW",
            "Classification", "DiffuseResult", "EstimateSettings", "Estimation", "Inspection", "PixelObservations",
            "albedo_difference", "classify", "display_range", "estimate_diffuse", "estimate_job", "fill_specular",
            "fit_specular", "fitted_curve", "inspection_job", "partial_maps", "result_maps", "value_at"]

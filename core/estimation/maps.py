@@ -25,11 +25,16 @@ import numpy as np
 
 from core.errors import InvalidInput, InvalidSession
 from core.session import RGB, Session, images
+from core.session.results import STATUS_COLOURS
 
 #: names of the maps :func:`result_maps` reads from the contract's files
 BASE_MAPS = ("albedo", "Ks", "sigma", "status")
 #: the estimation's ``Progress.partial`` keys and the map names they show as
 PARTIAL_NAMES = {"albedo": "albedo", "specular": "Ks", "roughness": "sigma", "status": "status"}
+#: the specular status codes 0-4 and their preview colours (RGB, 8 bit)
+STATUS_NAMES = ("no surface", "estimated", "window", "row scan", "not estimated")
+__all__ = ["BASE_MAPS", "PARTIAL_NAMES", "STATUS_COLOURS", "STATUS_NAMES", "albedo_difference", "display_range",
+           "partial_maps", "residual_files", "residual_maps", "result_maps", "value_at"]
 RESIDUAL_FILE = re.compile(r"light_(\d+)\.exr$")
 
 

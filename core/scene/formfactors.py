@@ -298,12 +298,16 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
         for s in range(0, len(batches), window):
             futures = [pool.submit(_batch, scene, sampler, b, rays_per_patch, n_patches, front_only, g)
                        for b, g in zip(batches[s:s + window], seeds[s:s + window], strict=True)]
-            for f, b in zip(futures, batches[s:s + window], strict=True):
-                k, c = f.result()
-                keys.append(k)
-                counts.append(c)
-                done += b.shape[0]
-            yield Progress(stage, done, todo.shape[0])
+            try:
+                for f, b in zip(futures, batches[s:s + window], strict=True):
+                    k, c = f.result()
+                    keys.append(k)
+                    counts.append(c)
+                    done += b.shape[0]
+                    yield Progress(stage, done, todo.shape[0])
+            finally:            # closed early (a cancel): only the batches already running finish
+                for f in futures:
+                    f.cancel()
     key = np.concatenate(keys) if keys else np.zeros(0, np.int64)
     cnt = np.concatenate(counts) if counts else np.zeros(0, np.int64)
     # batches hold disjoint, increasing patch ranges and np.unique sorts: rows come sorted

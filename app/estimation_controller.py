@@ -1,0 +1,347 @@
+"""Estimation, residuals and the results' maps of the current session, in workers.
+
+:class:`EstimationController` runs :func:`core.estimation.estimate_job` (the
+job ``reflectscan estimate`` runs, with the same settings) as the ``estimate``
+job; the maps its diffuse and interpolation stages hand over
+(``Progress.partial``) are shown at once, and when it ends the maps are read
+back from the written files, so that what the window shows is what is on
+disk.  A cancelled or failed run shows the previous results again (the job
+writes into a hidden folder and replaces the results folder only when
+complete).  Opening a session shows its results at once; the coverage counts
+and the pixel inspector's classification follow from the ``inspect`` job
+(:func:`core.estimation.inspection_job`).  Residuals
+(:func:`core.relight.session_residuals`, written as ``reflectscan residuals``
+does) run as the ``residuals`` job.  No numerics here: everything is core's.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from collections.abc import Generator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from PySide6.QtCore import QObject, Signal
+
+from app.jobs import Jobs
+from app.notify import Notifier
+from core.errors import Cancelled, InvalidInput
+from core.estimation import (
+    Estimation,
+    Inspection,
+    PixelObservations,
+    albedo_difference,
+    estimate_job,
+    inspection_job,
+    partial_maps,
+    result_maps,
+    value_at,
+)
+from core.progress import Progress
+from core.relight import session_residuals, write_residuals
+from core.session import Session
+
+log = logging.getLogger("reflectscan.app")
+#: jobs that write the session's textures: no estimation while one runs
+WRITERS = ("range", "capture")
+#: how much nicer than the window the workers run
+NICE = 10
+#: shortest time between two progress updates of one stage, s
+PROGRESS_INTERVAL_S = 0.25
+#: what a worker yields instead of a progress held back (ignored by the window)
+TICK = object()
+
+
+@dataclass(frozen=True)
+class Partial:
+    """Maps a stage of a running estimation made, by map name (job item)."""
+
+    stage: str
+    maps: dict[str, np.ndarray]
+
+
+def lower_priority(nice: int = NICE) -> int | None:
+    """Run the calling thread (and the threads it starts) ``nice`` steps below the window's (Linux; else no-op).
+
+    The estimation's worker and its ray-casting threads fill both cores; at the
+    window's priority they took the GUI thread's turns for up to a second.
+    Returns the previous niceness (None when it could not be changed).
+    """
+    try:
+        tid = threading.get_native_id()
+        before = os.getpriority(os.PRIO_PROCESS, tid)
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, before + nice))
+        return before
+    except (AttributeError, OSError):
+        return None
+
+
+def restore_priority(before: int | None) -> None:
+    """Give the (pool) thread its niceness back, where allowed (raising it needs privileges)."""
+    if before is not None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), before)
+        except OSError:
+            pass
+
+
+class Throttle:
+    """Passes a Progress on when its stage changes, when it is complete, or ``interval_s`` after the last one.
+
+    A progress bar repaints at once on every new value, and with the 3-D view
+    in the window every repaint composes the whole window (25 ms on a busy
+    machine): 50 of them held the event loop for over a second.  The ones held
+    back are replaced by :data:`TICK`, so the job still yields (and can be
+    cancelled) as often as before.
+    """
+
+    def __init__(self, interval_s: float = PROGRESS_INTERVAL_S):
+        self.interval_s = interval_s
+        self._last: tuple[str, float] | None = None
+
+    def __call__(self, item: Any) -> Any:
+        if not isinstance(item, Progress):
+            return item
+        now = time.monotonic()
+        if self._last is None or item.stage != self._last[0] or item.done >= item.total \
+                or now - self._last[1] >= self.interval_s:
+            self._last = (item.stage, now)
+            return item
+        return TICK
+
+
+def background(job: Generator[Any, None, Any]) -> Generator[Any, None, Any]:
+    """Drive ``job`` at a lower priority (:func:`lower_priority`), its progress throttled (:class:`Throttle`)."""
+    before = lower_priority()
+    throttle = Throttle()
+    try:
+        while True:
+            try:
+                item = next(job)
+            except StopIteration as done:
+                return done.value
+            yield throttle(item)
+    finally:
+        job.close()
+        restore_priority(before)
+
+
+def with_partials(job: Generator[Any, None, Any]) -> Generator[Any, None, Any]:
+    """Drive ``job``, yielding what it yields and, after a Progress carrying maps, a :class:`Partial`."""
+    before = lower_priority()
+    throttle = Throttle()
+    try:
+        while True:
+            try:
+                item = next(job)
+            except StopIteration as done:
+                return done.value
+            yield throttle(item)
+            if isinstance(item, Progress) and item.partial:
+                yield Partial(item.stage, partial_maps(item.partial))
+    finally:
+        job.close()
+        restore_priority(before)
+
+
+def residuals_job(session: Session, results: str) -> Generator[Progress, None, list]:
+    """Job: re-render every captured texture from the maps and write the residuals (as the CLI does)."""
+    res = yield from session_residuals(session, results)
+    return write_residuals(session, res)
+
+
+class EstimationController(QObject):
+    """The current session's estimation, its results folders and their maps.
+
+    Signals
+    -------
+    maps_changed(dict) : the maps to show now, by name (replaces the previous ones).
+    inspection_changed(object) : the :class:`core.estimation.Inspection` of the shown folder, or None.
+    finished(Estimation) : an estimation ended and its folder is shown.
+    folders_changed(list) : the session's results folders.
+    """
+
+    maps_changed = Signal(object)
+    inspection_changed = Signal(object)
+    finished = Signal(object)
+    folders_changed = Signal(object)
+
+    def __init__(self, jobs: Jobs, notifier: Notifier, parent: QObject | None = None):
+        super().__init__(parent)
+        self.jobs, self.notifier = jobs, notifier
+        self.session: Session | None = None
+        self.results = "results"
+        self.maps: dict[str, np.ndarray] = {}
+        self.inspection: Inspection | None = None
+        self.difference: tuple[str, str] | None = None
+        self._pending: tuple[Session, str, dict[str, np.ndarray]] | None = None
+
+    # ---------------------------------------------------------- session
+    def set_session(self, session: Session | None) -> None:
+        """Use ``session`` and show its results at once (``results``, else its first results folder)."""
+        if session is None or self.session is None or session.root != self.session.root:
+            self.jobs.cancel("estimate")
+            self.jobs.cancel("residuals")
+            self.difference = None
+        self.session = session
+        folders = self.folders()
+        self.results = "results" if "results" in folders or not folders else \
+            next((f for f in folders if f != "ground_truth"), folders[0])
+        self.folders_changed.emit(folders)
+        self.show_folder(self.results)
+
+    def folders(self) -> list[str]:
+        """The session's results folders (those holding a parameter map)."""
+        return self.session.result_folders() if self.session is not None else []
+
+    def show_folder(self, results: str) -> bool:
+        """Read and show the maps of ``results`` (none if it has none); False (one message) if unreadable."""
+        self.jobs.cancel("inspect")
+        self.results = results
+        self.inspection = None
+        self.inspection_changed.emit(None)
+        maps: dict[str, np.ndarray] = {}
+        ok = True
+        if self.session is not None:
+            try:
+                maps = result_maps(self.session, results)
+                if self.difference is not None:
+                    a, b = self.difference
+                    maps[f"difference {a} - {b}"] = albedo_difference(self.session, a, b)
+            except Exception as e:
+                self.notifier.report(e)
+                maps, ok = {}, False
+        self._set_maps(maps)
+        if ok and maps and self.session is not None and self.session.lights:
+            self._inspect(self.session, results, maps)
+        return ok
+
+    def _set_maps(self, maps: dict[str, np.ndarray]) -> None:
+        self.maps = maps
+        self.maps_changed.emit(dict(maps))
+
+    def _inspect(self, session: Session, results: str, maps: dict[str, np.ndarray]) -> None:
+        if self.jobs.busy("inspect"):                 # cancelled above: starts again once that one ended
+            if self._pending is None:
+                self.jobs.running.connect(self._retry_inspect)
+            self._pending = (session, results, maps)
+            return
+        self.jobs.start("inspect", lambda: background(inspection_job(session, results, maps)),
+                        on_result=lambda r: self._inspected(r, session, results), on_error=self._inspect_failed)
+
+    def _retry_inspect(self, kind: str, on: bool) -> None:
+        if kind == "inspect" and not on and self._pending is not None:
+            self.jobs.running.disconnect(self._retry_inspect)
+            (session, results, maps), self._pending = self._pending, None
+            if session is self.session and results == self.results:
+                self._inspect(session, results, maps)
+
+    def _inspected(self, insp: Inspection, session: Session, results: str) -> None:
+        if session is not self.session or results != self.results:
+            return
+        self.inspection = insp
+        self._set_maps({**self.maps, "diffuse count": insp.diffuse_count, "specular count": insp.specular_count})
+        self.inspection_changed.emit(insp)
+
+    def _inspect_failed(self, exc: BaseException) -> None:
+        if not isinstance(exc, Cancelled):
+            self.notifier.report(exc)
+
+    # ------------------------------------------------------- estimation
+    def run(self, method: str = "radiosity", results: str = "results", **settings: Any) -> bool:
+        """Start the estimation (``settings``: fields of :class:`core.estimation.EstimateSettings`).
+
+        False (and one message) when there is no session, or a scan or capture is running.
+        """
+        if self.session is None:
+            self.notifier.report(InvalidInput("no session: scan and capture, or open a session first"))
+            return False
+        busy = [k for k in ("estimate", *WRITERS) if self.jobs.busy(k)]
+        if busy:
+            self.notifier.report(InvalidInput(f"cannot estimate now: the {' and '.join(busy)} job is running"))
+            return False
+        session = self.session
+        log.info("estimating %s (%s) into %s", session.root, method, results)
+        self.jobs.start("estimate", lambda: with_partials(estimate_job(session, method, results, **settings)),
+                        on_item=self._partial, on_result=lambda r: self._estimated(r, session),
+                        on_error=self._failed)
+        return True
+
+    def cancel(self) -> None:
+        """Stop the estimation at its next progress step; the previous results stay."""
+        self.jobs.cancel("estimate")
+
+    def _partial(self, item: Any) -> None:
+        if isinstance(item, Partial):
+            self.jobs.cancel("inspect")
+            self._set_maps({**self.maps, **item.maps})
+
+    def _estimated(self, result: Estimation, session: Session) -> None:
+        s = result.summary
+        log.info("estimated %d light(s) %s: albedo %.1f %%, specular %.1f %% of %d pixels; wrote %s",
+                 len(s["lights"]), s["lights"], 100 * s["coverage"]["diffuse_ratio"],
+                 100 * s["coverage"]["specular_ratio"], s["pixels"], result.folder)
+        if session is self.session:
+            self.results = result.folder.name
+            self.folders_changed.emit(self.folders())
+            self.show_folder(self.results)
+        self.finished.emit(result)
+
+    def _failed(self, exc: BaseException) -> None:
+        self.notifier.report(exc)
+        self.show_folder(self.results)                 # what is on disk: the previous results
+
+    # ---------------------------------------------- residuals, difference
+    def compute_residuals(self) -> bool:
+        """Re-render the captured textures from the shown folder's maps; show the residuals when written."""
+        if self.session is None or not self.maps:
+            self.notifier.report(InvalidInput("no results to compare with the captures: estimate first"))
+            return False
+        if self.jobs.busy("residuals"):
+            return False
+        session, results = self.session, self.results
+        self.jobs.start("residuals", lambda: background(residuals_job(session, results)),
+                        on_result=lambda files: self._residuals_done(files, session, results),
+                        on_error=self.notifier.report)
+        return True
+
+    def _residuals_done(self, files: list, session: Session, results: str) -> None:
+        log.info("wrote %d residual map(s) in %s", len(files) - 1, session.root / results / "residuals")
+        if session is self.session and results == self.results:
+            self.show_folder(results)
+
+    def show_difference(self, a: str, b: str) -> bool:
+        """Add the map ``sum_RGB |albedo_a - albedo_b|`` (Fig. 11) to the shown maps."""
+        if self.session is None:
+            return False
+        try:
+            diff = albedo_difference(self.session, a, b)
+        except Exception as e:
+            self.notifier.report(e)
+            return False
+        self.difference = (a, b)
+        self._set_maps({**self.maps, f"difference {a} - {b}": diff})
+        return True
+
+    # ------------------------------------------------------ inspection
+    def values_at(self, h: int, k: int) -> dict[str, tuple[float, ...]]:
+        """Every shown map's value at pixel (h, k), by name ({} outside the image)."""
+        if not self.maps:
+            return {}
+        shape = next(iter(self.maps.values())).shape
+        if not (0 <= h < shape[0] and 0 <= k < shape[1]):
+            return {}
+        return {name: value_at(img, h, k) for name, img in self.maps.items()}
+
+    def pixel(self, h: int, k: int) -> PixelObservations | None:
+        """The inspector's observations of pixel (h, k); None before the classification is ready or outside."""
+        if self.inspection is None:
+            return None
+        try:
+            return self.inspection.pixel(h, k)
+        except IndexError:
+            return None

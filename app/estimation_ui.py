@@ -1,0 +1,73 @@
+"""Puts the estimation into the main window: its controller, panel, maps view and pixel inspector.
+
+:func:`add_estimation` is called once by :func:`app.main.build`; it adds the
+docks (*Estimation* beside *Selection*, *Maps* beside the log, *Pixel
+inspector* to its right), an *Estimation* menu and the docks' entries in
+*View*, and follows the rig controller's session.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QDockWidget, QFrame, QScrollArea
+
+from app.estimation_controller import EstimationController
+from app.estimation_panel import EstimationPanel
+from app.inspector import PixelInspector
+from app.maps_view import MapsView
+
+#: height of the maps and inspector docks in the default layout, px
+MAPS_HEIGHT = 300
+
+
+def add_estimation(win: Any) -> EstimationController:
+    """Add the estimation's controller (``win.estimation``) and widgets to the main window ``win``."""
+    ctl = EstimationController(win.jobs, win.notifier, parent=win)
+    win.estimation = ctl
+    win.estimation_panel = EstimationPanel(ctl, win.jobs)
+    win.maps_view = MapsView(ctl)
+    win.inspector = PixelInspector(ctl)
+    docks = {}
+    for name, title, w in (("estimation", "Estimation", win.estimation_panel), ("maps", "Maps", win.maps_view),
+                           ("inspector", "Pixel inspector", win.inspector)):
+        d = QDockWidget(title, win)
+        d.setObjectName(f"dock_{name}")
+        # scrolled when squeezed: minimum sizes that add up past the window's make Qt grow the window and
+        # lay it out again on every label change, each time rendering the 3-D view (seconds of stalls)
+        area = QScrollArea()
+        area.setWidgetResizable(True)
+        area.setFrameShape(QFrame.Shape.NoFrame)
+        area.setWidget(w)
+        d.setWidget(area)
+        docks[name] = d
+        win.docks[name] = d
+    win.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, docks["estimation"])
+    win.tabifyDockWidget(win.docks["selection"], docks["estimation"])
+    win.docks["selection"].raise_()
+    win.addDockWidget(Qt.DockWidgetArea.BottomDockWidgetArea, docks["maps"])
+    win.splitDockWidget(win.docks["log"], docks["maps"], Qt.Orientation.Horizontal)
+    win.splitDockWidget(docks["maps"], docks["inspector"], Qt.Orientation.Horizontal)
+    win.resizeDocks([docks["maps"]], [MAPS_HEIGHT], Qt.Orientation.Vertical)
+    win.resizeDocks([win.docks["log"], docks["maps"], docks["inspector"]], [250, 650, 380],
+                    Qt.Orientation.Horizontal)
+    win.maps_view.hovered.connect(win.inspector.follow)
+    win.maps_view.clicked.connect(win.inspector.pin)
+    win.rig.session_changed.connect(ctl.set_session)
+    _menu(win, ctl)
+    state = win.settings.value("window_state")         # the saved layout, now that these docks exist
+    if state is not None:
+        win.restoreState(state)
+    return ctl
+
+
+def _menu(win: Any, ctl: EstimationController) -> None:
+    m = win.menuBar().addMenu("&Estimation")
+    win.actions["estimate"] = win._action(m, "&Estimate", win.estimation_panel.run, "Ctrl+E")
+    win.actions["cancel_estimate"] = win._action(m, "&Cancel estimation", ctl.cancel, "Ctrl+Shift+E")
+    win.actions["residuals"] = win._action(m, "&Residuals of the shown maps", ctl.compute_residuals)
+    view = getattr(win, "view_menu", None)
+    if view is not None:
+        for name in ("estimation", "maps", "inspector"):
+            view.addAction(win.docks[name].toggleViewAction())

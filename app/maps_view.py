@@ -1,0 +1,248 @@
+"""The maps view: two parameter maps side by side in the cylindrical image grid (pyqtgraph ImageView).
+
+Each pane picks one of the controller's maps (albedo RGB, Ks, sigma, status,
+coverage counts, residuals, differences), shows it with a colour map and a
+colour bar whose range can be dragged or typed, and zooms and pans with the
+mouse (wheel, drag; right-click for more).  The two panes' axes are linked
+and the cursor is drawn in both; the pixel under it is emitted as
+:attr:`MapsView.hovered` (a click emits :attr:`MapsView.clicked`).  Image x is
+the column ``k``, y the row ``h`` (row 0 at the top), as in the files.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QPointF, Signal
+from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QSizePolicy, QVBoxLayout, QWidget
+
+from app.estimation_controller import EstimationController
+from core.estimation import BASE_MAPS, STATUS_COLOURS, display_range
+
+pg.setConfigOptions(imageAxisOrder="row-major", antialias=True)
+COLOUR_MAPS = ("viridis", "inferno", "cividis", "turbo", "CET-D1")
+#: the order of the pickers: the contract's maps, coverage, residuals, then the rest by name
+ORDER = (*BASE_MAPS, "diffuse count", "specular count", "residual RMS")
+#: stops of the colour maps
+STOPS = 16
+CURSOR_PEN = pg.mkPen((255, 80, 80), width=1)
+
+
+def colour_map(name: str) -> pg.ColorMap:
+    """The named colour map with 16 stops (the colour bar paints one handle per stop: 256 took 50 ms a frame)."""
+    if name == "status":
+        return pg.ColorMap(np.linspace(0.0, 1.0, len(STATUS_COLOURS)), STATUS_COLOURS)
+    full = pg.colormap.get(name)
+    pos = np.linspace(0.0, 1.0, STOPS)
+    return pg.ColorMap(pos, full.map(pos, mode="byte"))
+
+
+def ordered(names: list[str]) -> list[str]:
+    first = [n for n in ORDER if n in names]
+    return first + sorted(n for n in names if n not in ORDER)
+
+
+class MapPane(QWidget):
+    """One map with its picker, colour map and range.
+
+    Signals
+    -------
+    hovered(int, int) : the pixel (h, k) under the cursor changed.
+    clicked(int, int) : a pixel was clicked.
+    """
+
+    hovered = Signal(int, int)
+    clicked = Signal(int, int)
+
+    def __init__(self, default: str, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.default = default
+        self.name = ""
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        row = QHBoxLayout()
+        self.picker = QComboBox()
+        self.picker.setMinimumContentsLength(10)
+        self.cmap = QComboBox()
+        self.cmap.addItems(list(COLOUR_MAPS))
+        self.lo = QDoubleSpinBox(decimals=4, minimum=-1e6, maximum=1e6)
+        self.hi = QDoubleSpinBox(decimals=4, minimum=-1e6, maximum=1e6)
+        self.lo.setToolTip("lowest value of the colour bar (or drag its ends)")
+        self.hi.setToolTip("highest value of the colour bar")
+        for w in (self.picker, self.cmap, self.lo, self.hi):
+            w.setMinimumWidth(40)
+            w.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
+            row.addWidget(w, 2 if w is self.picker else 1)
+        lay.addLayout(row)
+        self.plot = pg.PlotItem()
+        self.plot.setLabel("bottom", "column k")
+        self.plot.setLabel("left", "row h")
+        self.image_view = pg.ImageView(view=self.plot)
+        self.image_view.ui.roiBtn.hide()
+        self.image_view.ui.menuBtn.hide()
+        self.image_view.ui.histogram.gradient.showTicks(False)
+        self.image_view.setMinimumSize(150, 110)
+        lay.addWidget(self.image_view, 1)
+        self.vline = pg.InfiniteLine(angle=90, pen=CURSOR_PEN)
+        self.hline = pg.InfiniteLine(angle=0, pen=CURSOR_PEN)
+        for line in (self.vline, self.hline):
+            line.setVisible(False)
+            self.plot.addItem(line, ignoreBounds=True)
+        self.readout = QLabel("")
+        # a text of any length never re-lays the window out (that renders the 3-D view again)
+        self.readout.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
+        lay.addWidget(self.readout)
+        self._pixel = (-1, -1)
+        self._cmap_key = ""
+        self.cmap.currentTextChanged.connect(self._apply_cmap)
+        self.lo.editingFinished.connect(self._typed_range)
+        self.hi.editingFinished.connect(self._typed_range)
+        self.image_view.ui.histogram.item.sigLevelsChanged.connect(self._levels_changed)
+        self.image_view.scene.sigMouseMoved.connect(self._moved)
+        self.image_view.scene.sigMouseClicked.connect(self._clicked)
+
+    # ------------------------------------------------------------ content
+    @property
+    def image(self) -> np.ndarray | None:
+        """The array shown (as given: the map's own values)."""
+        return self.image_view.image
+
+    def set_names(self, names: list[str]) -> None:
+        """Offer ``names`` in the picker, keeping the current choice when still offered."""
+        if names == [self.picker.itemText(i) for i in range(self.picker.count())]:
+            return
+        current = self.picker.currentText() or self.default
+        self.picker.blockSignals(True)
+        self.picker.clear()
+        self.picker.addItems(names)
+        pick = current if current in names else (self.default if self.default in names else (names or [""])[0])
+        self.picker.setCurrentText(pick)
+        self.picker.blockSignals(False)
+
+    def show_map(self, name: str, img: np.ndarray | None) -> None:
+        """Show ``img`` under ``name`` (its default range; the same range again if only the data changed)."""
+        if img is None:
+            self.image_view.clear()
+            self.name = ""
+            self.readout.setText("no map")
+            return
+        same = name == self.name and self.image is not None and self.image.shape == img.shape
+        levels = self.levels() if same else display_range(name, img)
+        first = self.image is None
+        self.image_view.setImage(img, autoRange=first, autoLevels=False, levels=levels, autoHistogramRange=False)
+        self.image_view.ui.histogram.setHistogramRange(*levels, padding=0.05)
+        self.name = name
+        self._apply_cmap()
+        self._show_levels(*levels)
+
+    def levels(self) -> tuple[float, float]:
+        lo, hi = self.image_view.ui.histogram.item.getLevels()
+        return float(lo), float(hi)
+
+    def set_levels(self, lo: float, hi: float) -> None:
+        self.image_view.setLevels(float(lo), float(hi))
+
+    def _apply_cmap(self, *_: object) -> None:
+        key = "status" if self.name == "status" else self.cmap.currentText()
+        if key == self._cmap_key:                   # setting a colour map rebuilds the colour bar: 0.1 s
+            return
+        self._cmap_key = key
+        self.image_view.setColorMap(colour_map(key))
+
+    def _typed_range(self) -> None:
+        if self.hi.value() > self.lo.value():
+            self.set_levels(self.lo.value(), self.hi.value())
+
+    def _levels_changed(self, *_: object) -> None:
+        self._show_levels(*self.levels())
+
+    def _show_levels(self, lo: float, hi: float) -> None:
+        for box, v in ((self.lo, lo), (self.hi, hi)):
+            box.blockSignals(True)
+            box.setValue(v)
+            box.blockSignals(False)
+
+    # ------------------------------------------------------------- cursor
+    def pixel_at(self, scene_pos: QPointF) -> tuple[int, int] | None:
+        """The pixel (h, k) at a scene position, None off the image."""
+        if self.image is None or not self.plot.vb.sceneBoundingRect().contains(scene_pos):
+            return None
+        p = self.plot.vb.mapSceneToView(scene_pos)
+        h, k = math.floor(p.y()), math.floor(p.x())
+        if 0 <= h < self.image.shape[0] and 0 <= k < self.image.shape[1]:
+            return h, k
+        return None
+
+    def set_cursor(self, h: int, k: int) -> None:
+        """Draw the cursor on pixel (h, k)'s centre (hidden for a negative h)."""
+        for line in (self.vline, self.hline):
+            line.setVisible(h >= 0)
+        if h >= 0:
+            self.vline.setPos(k + 0.5)
+            self.hline.setPos(h + 0.5)
+            if self.image is not None:
+                v = self.image[h, k]
+                text = ", ".join(f"{x:.4g}" for x in np.atleast_1d(v))
+                self.readout.setText(f"{self.name} at row {h}, column {k}: {text}")
+
+    def _moved(self, pos: QPointF) -> None:
+        px = self.pixel_at(pos)
+        if px is not None and px != self._pixel:
+            self._pixel = px
+            self.hovered.emit(*px)
+
+    def _clicked(self, ev: object) -> None:
+        px = self.pixel_at(ev.scenePos())
+        if px is not None:
+            self.clicked.emit(*px)
+
+
+class MapsView(QWidget):
+    """Two :class:`MapPane` side by side with linked axes and cursors, fed by the controller's maps.
+
+    Signals
+    -------
+    hovered(int, int), clicked(int, int) : the pixel (h, k) under the cursor / clicked, in either pane.
+    """
+
+    hovered = Signal(int, int)
+    clicked = Signal(int, int)
+
+    def __init__(self, controller: EstimationController, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.controller = controller
+        lay = QHBoxLayout(self)
+        lay.setContentsMargins(2, 2, 2, 2)
+        self.panes = (MapPane("albedo"), MapPane("sigma"))
+        for p in self.panes:
+            lay.addWidget(p, 1)
+            p.picker.currentTextChanged.connect(lambda name, p=p: self._pick(p, name))
+            p.hovered.connect(self.set_cursor)
+            p.hovered.connect(self.hovered)
+            p.clicked.connect(self.clicked)
+        self.panes[1].plot.setXLink(self.panes[0].plot)
+        self.panes[1].plot.setYLink(self.panes[0].plot)
+        self.cursor = (-1, -1)
+        controller.maps_changed.connect(self.show_maps)
+
+    def show_maps(self, maps: dict[str, np.ndarray]) -> None:
+        """Offer ``maps`` in both pickers and redraw what each pane shows."""
+        names = ordered(list(maps))
+        for p in self.panes:
+            p.set_names(names)
+            self._pick(p, p.picker.currentText())
+
+    def _pick(self, pane: MapPane, name: str) -> None:
+        img = self.controller.maps.get(name)
+        if name == pane.name and img is pane.image and img is not None:
+            return                                   # the same map: nothing to draw again
+        pane.show_map(name, img)
+        pane.set_cursor(*self.cursor)
+
+    def set_cursor(self, h: int, k: int) -> None:
+        """Draw the cursor at pixel (h, k) in both panes."""
+        self.cursor = (h, k)
+        for p in self.panes:
+            p.set_cursor(h, k)
