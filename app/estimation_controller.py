@@ -16,6 +16,7 @@ does) run as the ``residuals`` job.  No numerics here: everything is core's.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import threading
@@ -83,10 +84,8 @@ def lower_priority(nice: int = NICE) -> int | None:
 def restore_priority(before: int | None) -> None:
     """Give the (pool) thread its niceness back, where allowed (raising it needs privileges)."""
     if before is not None:
-        try:
+        with contextlib.suppress(OSError):
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), before)
-        except OSError:
-            pass
 
 
 class Throttle:

@@ -19,7 +19,7 @@ from app.inspector import PixelInspector
 from app.maps_view import MapsView
 
 #: height of the maps and inspector docks in the default layout, px
-MAPS_HEIGHT = 300
+MAPS_HEIGHT = 360
 
 
 def add_estimation(win: Any) -> EstimationController:
@@ -46,11 +46,14 @@ def add_estimation(win: Any) -> EstimationController:
     win.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, docks["estimation"])
     win.tabifyDockWidget(win.docks["selection"], docks["estimation"])
     win.docks["selection"].raise_()
+    # the left column runs down to the status bar, so that the maps and the inspector can be taller
+    # than the left column's panels leave room for
+    win.setCorner(Qt.Corner.BottomLeftCorner, Qt.DockWidgetArea.LeftDockWidgetArea)
     win.addDockWidget(Qt.DockWidgetArea.BottomDockWidgetArea, docks["maps"])
     win.splitDockWidget(win.docks["log"], docks["maps"], Qt.Orientation.Horizontal)
     win.splitDockWidget(docks["maps"], docks["inspector"], Qt.Orientation.Horizontal)
     win.resizeDocks([docks["maps"]], [MAPS_HEIGHT], Qt.Orientation.Vertical)
-    win.resizeDocks([win.docks["log"], docks["maps"], docks["inspector"]], [250, 650, 380],
+    win.resizeDocks([win.docks["log"], docks["maps"], docks["inspector"]], [170, 650, 420],
                     Qt.Orientation.Horizontal)
     win.maps_view.hovered.connect(win.inspector.follow)
     win.maps_view.clicked.connect(win.inspector.pin)

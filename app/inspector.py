@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
+from PySide6.QtCore import Qt
 from PySide6.QtGui import QColor
-from PySide6.QtWidgets import QLabel, QSizePolicy, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget
+from PySide6.QtWidgets import QLabel, QSizePolicy, QSplitter, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget
 
 from app.estimation_controller import EstimationController
 from core.estimation import STATUS_NAMES, PixelObservations
@@ -51,22 +52,24 @@ class PixelInspector(QWidget):
             t.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         self.plot = pg.PlotWidget(background="w")
         self.plot.setLabel("bottom", "theta (deg)")
-        self.plot.setLabel("left", "z = S d^2 cos(theta_r) / I")
+        self.plot.setLabel("left", "reduced value z")
         self.plot.addLegend(offset=(-5, 5))
-        self.plot.setMinimumHeight(140)
+        self.plot.setMinimumHeight(120)
         self.curve = self.plot.plot([], [], pen=pg.mkPen(CURVE_COLOUR, width=2), name="fitted Torrance-Sparrow")
         self.scatter = {kind: self.plot.plot([], [], pen=None, symbol="o", symbolSize=9,
                                              symbolBrush=pg.mkBrush(*c), symbolPen=pg.mkPen("k"), name=kind)
                         for kind, c in KIND_COLOURS.items() if kind != "shadowed"}
-        dash = pg.mkPen((90, 90, 90), style=pg.QtCore.Qt.PenStyle.DashLine)
+        dash = pg.mkPen((90, 90, 90), style=Qt.PenStyle.DashLine)
         self.th_lines = (pg.InfiniteLine(angle=90, pen=dash, label="th2", labelOpts={"position": 0.9}),
                          pg.InfiniteLine(angle=90, pen=dash, label="th1", labelOpts={"position": 0.9}))
         for line in self.th_lines:
             self.plot.addItem(line)
+        split = QSplitter(Qt.Orientation.Vertical)
+        for w in (self.plot, self.lights, self.values):
+            split.addWidget(w)
+        split.setSizes([220, 150, 130])
         lay.addWidget(self.title)
-        lay.addWidget(self.values, 2)
-        lay.addWidget(self.lights, 2)
-        lay.addWidget(self.plot, 3)
+        lay.addWidget(split, 1)
         controller.inspection_changed.connect(lambda _: self.refresh())
         controller.maps_changed.connect(lambda _: self.refresh())
 

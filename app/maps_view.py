@@ -31,7 +31,7 @@ CURSOR_PEN = pg.mkPen((255, 80, 80), width=1)
 
 
 def colour_map(name: str) -> pg.ColorMap:
-    """The named colour map with 16 stops (the colour bar paints one handle per stop: 256 took 50 ms a frame)."""
+    """The named colour map (16 stops are plenty for a colour bar)."""
     if name == "status":
         return pg.ColorMap(np.linspace(0.0, 1.0, len(STATUS_COLOURS)), STATUS_COLOURS)
     full = pg.colormap.get(name)
@@ -76,15 +76,20 @@ class MapPane(QWidget):
             w.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
             row.addWidget(w, 2 if w is self.picker else 1)
         lay.addLayout(row)
-        self.plot = pg.PlotItem()
+        self.graphics = pg.GraphicsLayoutWidget()
+        self.graphics.setMinimumSize(150, 110)
+        self.plot = self.graphics.addPlot(row=0, col=0)
         self.plot.setLabel("bottom", "column k")
         self.plot.setLabel("left", "row h")
-        self.image_view = pg.ImageView(view=self.plot)
-        self.image_view.ui.roiBtn.hide()
-        self.image_view.ui.menuBtn.hide()
-        self.image_view.ui.histogram.gradient.showTicks(False)
-        self.image_view.setMinimumSize(150, 110)
-        lay.addWidget(self.image_view, 1)
+        self.plot.setAspectLocked(True)
+        self.plot.invertY(True)
+        self.item = pg.ImageItem()
+        self.plot.addItem(self.item)
+        # the colour bar: drag its ends (or type the range above) to change the range shown
+        self.bar = pg.ColorBarItem(values=(0.0, 1.0), width=14, colorMap=colour_map(COLOUR_MAPS[0]),
+                                   interactive=True, colorMapMenu=False)
+        self.bar.setImageItem(self.item, insert_in=self.plot)
+        lay.addWidget(self.graphics, 1)
         self.vline = pg.InfiniteLine(angle=90, pen=CURSOR_PEN)
         self.hline = pg.InfiniteLine(angle=0, pen=CURSOR_PEN)
         for line in (self.vline, self.hline):
@@ -99,15 +104,15 @@ class MapPane(QWidget):
         self.cmap.currentTextChanged.connect(self._apply_cmap)
         self.lo.editingFinished.connect(self._typed_range)
         self.hi.editingFinished.connect(self._typed_range)
-        self.image_view.ui.histogram.item.sigLevelsChanged.connect(self._levels_changed)
-        self.image_view.scene.sigMouseMoved.connect(self._moved)
-        self.image_view.scene.sigMouseClicked.connect(self._clicked)
+        self.bar.sigLevelsChanged.connect(self._levels_changed)
+        self.graphics.scene().sigMouseMoved.connect(self._moved)
+        self.graphics.scene().sigMouseClicked.connect(self._clicked)
 
     # ------------------------------------------------------------ content
     @property
     def image(self) -> np.ndarray | None:
         """The array shown (as given: the map's own values)."""
-        return self.image_view.image
+        return self.item.image
 
     def set_names(self, names: list[str]) -> None:
         """Offer ``names`` in the picker, keeping the current choice when still offered."""
@@ -124,32 +129,35 @@ class MapPane(QWidget):
     def show_map(self, name: str, img: np.ndarray | None) -> None:
         """Show ``img`` under ``name`` (its default range; the same range again if only the data changed)."""
         if img is None:
-            self.image_view.clear()
+            self.item.clear()
+            self.item.image = None
             self.name = ""
             self.readout.setText("no map")
             return
         same = name == self.name and self.image is not None and self.image.shape == img.shape
         levels = self.levels() if same else display_range(name, img)
         first = self.image is None
-        self.image_view.setImage(img, autoRange=first, autoLevels=False, levels=levels, autoHistogramRange=False)
-        self.image_view.ui.histogram.setHistogramRange(*levels, padding=0.05)
+        self.item.setImage(img, autoLevels=False, levels=levels)
         self.name = name
         self._apply_cmap()
+        self.bar.setLevels(levels)
         self._show_levels(*levels)
+        if first:
+            self.plot.autoRange(padding=0.02)
 
     def levels(self) -> tuple[float, float]:
-        lo, hi = self.image_view.ui.histogram.item.getLevels()
+        lo, hi = self.bar.levels()
         return float(lo), float(hi)
 
     def set_levels(self, lo: float, hi: float) -> None:
-        self.image_view.setLevels(float(lo), float(hi))
+        self.bar.setLevels((float(lo), float(hi)))
 
     def _apply_cmap(self, *_: object) -> None:
         key = "status" if self.name == "status" else self.cmap.currentText()
         if key == self._cmap_key:                   # setting a colour map rebuilds the colour bar: 0.1 s
             return
         self._cmap_key = key
-        self.image_view.setColorMap(colour_map(key))
+        self.bar.setColorMap(colour_map(key))
 
     def _typed_range(self) -> None:
         if self.hi.value() > self.lo.value():

@@ -21,7 +21,8 @@ from core.estimation.maps import (
 from core.estimation.pipeline import EstimateSettings, Estimation, estimate_job
 from core.estimation.specular import fit_specular
 
-__all__ = ["BASE_MAPS", "STATUS_COLOURS", "STATUS_NAMES", "COMBINES", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE", "ROW_SCAN", "WINDOW",
+__all__ = ["BASE_MAPS", "COMBINES", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE", "ROW_SCAN",
+           "STATUS_COLOURS", "STATUS_NAMES", "WINDOW",
            "Classification", "DiffuseResult", "EstimateSettings", "Estimation", "Inspection", "PixelObservations",
            "albedo_difference", "classify", "display_range", "estimate_diffuse", "estimate_job", "fill_specular",
            "fit_specular", "fitted_curve", "inspection_job", "partial_maps", "result_maps", "value_at"]
