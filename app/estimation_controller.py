@@ -178,6 +178,7 @@ class EstimationController(QObject):
         self.inspection: Inspection | None = None
         self.difference: tuple[str, str] | None = None
         self._pending: tuple[Session, str, dict[str, np.ndarray]] | None = None
+        self._run_maps: dict[str, np.ndarray] = {}
 
     # ---------------------------------------------------------- session
     def set_session(self, session: Session | None) -> None:
@@ -240,7 +241,7 @@ class EstimationController(QObject):
                 self._inspect(session, results, maps)
 
     def _inspected(self, insp: Inspection, session: Session, results: str) -> None:
-        if session is not self.session or results != self.results:
+        if session is not self.session or results != self.results or self.jobs.busy("estimate"):
             return
         self.inspection = insp
         self._set_maps({**self.maps, "diffuse count": insp.diffuse_count, "specular count": insp.specular_count})
@@ -264,6 +265,8 @@ class EstimationController(QObject):
             self.notifier.report(InvalidInput(f"cannot estimate now: the {' and '.join(busy)} job is running"))
             return False
         session = self.session
+        self._run_maps = {}
+        self.jobs.cancel("inspect")
         log.info("estimating %s (%s) into %s", session.root, method, results)
         self.jobs.start("estimate", lambda: with_partials(estimate_job(session, method, results, **settings)),
                         on_item=self._partial, on_result=lambda r: self._estimated(r, session),
@@ -276,8 +279,11 @@ class EstimationController(QObject):
 
     def _partial(self, item: Any) -> None:
         if isinstance(item, Partial):
+            # the running job's maps only: never its albedo beside another run's Ks
             self.jobs.cancel("inspect")
-            self._set_maps({**self.maps, **item.maps})
+            self.inspection = None
+            self._run_maps = {**self._run_maps, **item.maps}
+            self._set_maps(dict(self._run_maps))
 
     def _estimated(self, result: Estimation, session: Session) -> None:
         s = result.summary

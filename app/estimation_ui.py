@@ -2,8 +2,9 @@
 
 :func:`add_estimation` is called once by :func:`app.main.build`; it adds the
 docks (*Estimation* beside *Selection*, *Maps* beside the log, *Pixel
-inspector* to its right), an *Estimation* menu and the docks' entries in
-*View*, and follows the rig controller's session.
+inspector* to its right; the last two appear when there are maps to show),
+an *Estimation* menu and the docks' entries in *View*, and follows the rig
+controller's session.
 """
 
 from __future__ import annotations
@@ -52,9 +53,10 @@ def add_estimation(win: Any) -> EstimationController:
     win.addDockWidget(Qt.DockWidgetArea.BottomDockWidgetArea, docks["maps"])
     win.splitDockWidget(win.docks["log"], docks["maps"], Qt.Orientation.Horizontal)
     win.splitDockWidget(docks["maps"], docks["inspector"], Qt.Orientation.Horizontal)
-    win.resizeDocks([docks["maps"]], [MAPS_HEIGHT], Qt.Orientation.Vertical)
-    win.resizeDocks([win.docks["log"], docks["maps"], docks["inspector"]], [170, 650, 420],
-                    Qt.Orientation.Horizontal)
+    # the maps and the inspector appear when there are maps to show (the 3-D view keeps its height until then)
+    for name in ("maps", "inspector"):
+        docks[name].hide()
+    ctl.maps_changed.connect(lambda maps: _reveal(win, bool(maps)))
     win.maps_view.hovered.connect(win.inspector.follow)
     win.maps_view.clicked.connect(win.inspector.pin)
     win.rig.session_changed.connect(ctl.set_session)
@@ -63,6 +65,18 @@ def add_estimation(win: Any) -> EstimationController:
     if state is not None:
         win.restoreState(state)
     return ctl
+
+
+def _reveal(win: Any, has_maps: bool) -> None:
+    """Show the maps and the inspector when maps arrive after a time without (once per arrival)."""
+    if has_maps and not getattr(win, "_maps_shown", False):
+        for name in ("maps", "inspector"):
+            win.docks[name].show()
+        win.docks["maps"].raise_()
+        win.resizeDocks([win.docks["maps"]], [MAPS_HEIGHT], Qt.Orientation.Vertical)
+        win.resizeDocks([win.docks["log"], win.docks["maps"], win.docks["inspector"]], [170, 650, 420],
+                        Qt.Orientation.Horizontal)
+    win._maps_shown = has_maps
 
 
 def _menu(win: Any, ctl: EstimationController) -> None:

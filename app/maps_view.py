@@ -58,7 +58,7 @@ class MapPane(QWidget):
 
     def __init__(self, default: str, parent: QWidget | None = None):
         super().__init__(parent)
-        self.default = default
+        self.wanted = default
         self.name = ""
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
@@ -115,14 +115,14 @@ class MapPane(QWidget):
         return self.item.image
 
     def set_names(self, names: list[str]) -> None:
-        """Offer ``names`` in the picker, keeping the current choice when still offered."""
+        """Offer ``names`` in the picker, showing the map last chosen whenever it is offered."""
         if names == [self.picker.itemText(i) for i in range(self.picker.count())]:
             return
-        current = self.picker.currentText() or self.default
         self.picker.blockSignals(True)
         self.picker.clear()
         self.picker.addItems(names)
-        pick = current if current in names else (self.default if self.default in names else (names or [""])[0])
+        # the map last chosen (or the default) when offered, else the first: it comes back once offered again
+        pick = self.wanted if self.wanted in names else (names or [""])[0]
         self.picker.setCurrentText(pick)
         self.picker.blockSignals(False)
 
@@ -226,7 +226,7 @@ class MapsView(QWidget):
         self.panes = (MapPane("albedo"), MapPane("sigma"))
         for p in self.panes:
             lay.addWidget(p, 1)
-            p.picker.currentTextChanged.connect(lambda name, p=p: self._pick(p, name))
+            p.picker.currentTextChanged.connect(lambda name, p=p: self._chosen(p, name))
             p.hovered.connect(self.set_cursor)
             p.hovered.connect(self.hovered)
             p.clicked.connect(self.clicked)
@@ -241,6 +241,11 @@ class MapsView(QWidget):
         for p in self.panes:
             p.set_names(names)
             self._pick(p, p.picker.currentText())
+
+    def _chosen(self, pane: MapPane, name: str) -> None:
+        if name:
+            pane.wanted = name
+        self._pick(pane, name)
 
     def _pick(self, pane: MapPane, name: str) -> None:
         img = self.controller.maps.get(name)

@@ -182,6 +182,8 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer)
         with timer.stage("writing"):
             summary = _summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer)
+            summary["specular_passes"] = int(cfg.specular_passes)
+            summary["normal_window"] = int(geom.normal_window)     # recorded: the inspector classifies with it
             write_results(tmp, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid)
             yield Progress("writing", 1, 2)
             final = publish(tmp, target)
@@ -193,8 +195,6 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         if geometry is None:
             geom.close()
     summary["timings_s"]["writing"] = round(timer.times["writing"], 4)
-    summary["specular_passes"] = int(cfg.specular_passes)
-    summary["normal_window"] = int(geom.normal_window)
     return Estimation(final, diff.albedo, spec.ks, spec.sigma, spec.status, summary, diff)
 
 

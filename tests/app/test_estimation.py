@@ -206,3 +206,22 @@ def test_residuals_and_difference_maps(qtbot: Any, make_window: Any, tmp_path: P
     d = win.estimation.maps["difference results - ground_truth"]
     s = Session.open(folder)
     np.testing.assert_allclose(d, np.abs(s.maps().albedo - s.maps("ground_truth").albedo).sum(-1), rtol=1e-6)
+
+
+def test_scan_select_capture_estimate_in_the_window(qtbot: Any, make_window: Any, source: Any) -> None:
+    """The whole workflow on the simulated rig: the estimation uses the lights the window captured."""
+    from hardware.sim_devices import SimMover, SimScanner
+
+    win = make_window(SimScanner(source), SimMover(source.rig, rate_mm_s=20000.0))
+    wait_end(qtbot, win, "range", win.rig.range_scan)
+    wait_end(qtbot, win, "selection", win.selection.run)
+    chosen = list(win.selection.lights)
+    wait_end(qtbot, win, "capture", lambda: win.rig.capture(chosen))
+    root = win.rig.session.root
+    assert Session.open(root).lights == sorted(chosen)
+    with qtbot.waitSignal(win.estimation.finished, timeout=TIMEOUT) as done:
+        win.actions["estimate"].trigger()
+    assert not win.notifier.history, win.notifier.history
+    assert done.args[0].summary["lights"] == sorted(chosen)
+    np.testing.assert_array_equal(shown(win)["albedo"], Session.open(root).maps().albedo)
+    assert np.isfinite(shown(win)["albedo"][Session.open(root).valid]).mean() > 0.9

@@ -58,6 +58,7 @@ def cylinder(make_session):
 
 def test_pixel_observations_match_the_closed_form(cylinder):
     insp = run(inspection_job(cylinder, "results"))
+    assert insp.normal_window == 5 and insp.lights == list(LIGHTS) and insp.th2_deg == 8.0
     h, k = PIXEL
     obs = insp.pixel(h, k)
     rig = cylinder.rig
