@@ -16,6 +16,7 @@ import math
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QPointF, Signal
+from PySide6.QtGui import QResizeEvent
 from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QSizePolicy, QVBoxLayout, QWidget
 
 from app.estimation_controller import EstimationController
@@ -101,6 +102,8 @@ class MapPane(QWidget):
         lay.addWidget(self.readout)
         self._pixel = (-1, -1)
         self._cmap_key = ""
+        self.user_range = False
+        self.plot.vb.sigRangeChangedManually.connect(lambda *_: setattr(self, "user_range", True))
         self.cmap.currentTextChanged.connect(self._apply_cmap)
         self.lo.editingFinished.connect(self._typed_range)
         self.hi.editingFinished.connect(self._typed_range)
@@ -142,8 +145,18 @@ class MapPane(QWidget):
         self._apply_cmap()
         self.bar.setLevels(levels)
         self._show_levels(*levels)
-        if first:
+        if first or not same:
+            self.user_range = False
+        self.fit()
+
+    def fit(self) -> None:
+        """Show the whole map, unless the operator has zoomed or panned since it was shown."""
+        if self.image is not None and not self.user_range:
             self.plot.autoRange(padding=0.02)
+
+    def resizeEvent(self, e: QResizeEvent) -> None:
+        super().resizeEvent(e)
+        self.fit()
 
     def levels(self) -> tuple[float, float]:
         lo, hi = self.bar.levels()

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from core.errors import InvalidSession
+from core.errors import InvalidInput, InvalidSession
 from core.estimation.classify import Classification, classify
 from core.estimation.pipeline import selection_normal_window, session_lights
 from core.estimation.specular import reduced_values
@@ -192,8 +192,14 @@ def estimation_settings(session: Session, results: str) -> dict[str, Any]:
             raise InvalidSession(p, "must be a JSON object")
     th = d.get("thresholds", {}) if isinstance(d.get("thresholds"), dict) else {}
     lights = d.get("lights")
-    if not (isinstance(lights, list) and all(isinstance(x, int) and x in session.lights for x in lights)):
-        lights = session_lights(session)
+    if not (isinstance(lights, list) and lights and all(isinstance(x, int) and x in session.lights
+                                                        for x in lights)):
+        try:
+            lights = session_lights(session)
+        except InvalidInput:            # maps made elsewhere: the lights the selection names are not all here
+            lights = session.lights
+    if not lights:
+        raise InvalidInput(f"{session.root}: no captured texture to inspect")
     w = d.get("normal_window")
     if not isinstance(w, int) or isinstance(w, bool):
         w = selection_normal_window(session)

@@ -24,6 +24,7 @@ from tests.app.test_workflow import MAX_GAP_MS, GapMeter
 
 TIMEOUT = 60000
 LIGHTS = [2, 3, 26, 27, 14, 44, 45, 15]
+LIGHTS_SORTED = sorted(LIGHTS)
 
 
 def simulate(folder: Path, size: tuple[int, int] = (128, 64)) -> Path:
@@ -154,6 +155,17 @@ def test_open_session_with_results_shows_them_and_the_inspector(qtbot: Any, make
     xs, ys = ins.curve.getData()
     np.testing.assert_allclose(ys, want.curve)
     assert all(p.vline.value() == k + 0.5 for p in win.maps_view.panes)     # linked cursors
+    # zoom in the left map: the right one follows (linked axes); a typed colour range is applied
+    left, right = win.maps_view.panes
+    left.plot.vb.setXRange(10, 30, padding=0)
+    qtbot.wait(50)
+    lx, rx = left.plot.vb.viewRange()[0], right.plot.vb.viewRange()[0]
+    assert rx == pytest.approx(lx, abs=1e-6) and lx[1] - lx[0] < 25
+    right.lo.setValue(1.0)
+    right.hi.setValue(3.0)
+    right.hi.editingFinished.emit()
+    assert right.levels() == pytest.approx((1.0, 3.0)) and right.item.levels is not None
+    np.testing.assert_allclose(right.item.levels, (1.0, 3.0))
     # a click pins the pixel: moving on no longer changes it
     win.maps_view.panes[1].clicked.emit(int(h), int(k))
     win.maps_view.panes[1].hovered.emit(0, 0)
@@ -183,6 +195,25 @@ def test_bad_folders_give_one_message_and_the_window_stays_usable(qtbot: Any, ma
     qtbot.waitUntil(lambda: len(win.notifier.history) == 3, timeout=TIMEOUT)
     assert "not allowed" in win.notifier.history[2].message
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+
+
+def test_maps_made_elsewhere_open(qtbot: Any, make_window: Any, tmp_path: Path) -> None:
+    """A results folder holding only an albedo map (no status, no estimation.json) opens and is inspected."""
+    folder = simulate(tmp_path / "s", size=(64, 32))
+    s = Session.open(folder)
+    s.write_selection({"lights": [2, 3, 5]})                    # 5 was never captured
+    other = s.maps("elsewhere")
+    other.folder.mkdir()
+    other.write(albedo=np.where(s.valid[..., None], np.full(3, 0.5), np.nan).astype(np.float32))
+    shutil.rmtree(folder / "ground_truth")
+    win = make_window(None, None)
+    assert win.open_session(folder)
+    assert win.estimation.results == "elsewhere" and set(win.estimation.maps) == {"albedo"}
+    qtbot.waitUntil(lambda: win.estimation.inspection is not None, timeout=TIMEOUT)
+    assert not win.notifier.history, win.notifier.history
+    assert win.estimation.inspection.lights == LIGHTS_SORTED
+    obs = win.estimation.pixel(*np.argwhere(s.valid)[0])
+    assert obs is not None and obs.status == 0 and np.isnan(obs.sigma) and obs.curve.size == 0
 
 
 @pytest.mark.slow
