@@ -1,8 +1,8 @@
 """Puts the estimation into the main window: its controller, panel, maps view and pixel inspector.
 
 :func:`add_estimation` is called once by :func:`app.main.build`; it adds the
-docks (*Estimation* beside *Selection*, *Maps* beside the log, *Pixel
-inspector* to its right; the last two appear when there are maps to show),
+docks (*Estimation* beside *Selection*, *Maps* beside the log, a tab each,
+*Pixel inspector* to their right; the last two appear when there are maps to show),
 an *Estimation* menu and the docks' entries in *View*, and follows the rig
 controller's session.
 """
@@ -47,12 +47,11 @@ def add_estimation(win: Any) -> EstimationController:
     win.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, docks["estimation"])
     win.tabifyDockWidget(win.docks["selection"], docks["estimation"])
     win.docks["selection"].raise_()
-    # the left column runs down to the status bar, so that the maps and the inspector can be taller
-    # than the left column's panels leave room for
-    win.setCorner(Qt.Corner.BottomLeftCorner, Qt.DockWidgetArea.LeftDockWidgetArea)
-    win.addDockWidget(Qt.DockWidgetArea.BottomDockWidgetArea, docks["maps"])
-    win.splitDockWidget(win.docks["log"], docks["maps"], Qt.Orientation.Horizontal)
-    win.splitDockWidget(docks["maps"], docks["inspector"], Qt.Orientation.Horizontal)
+    # the maps share the log's place (a tab each) and the inspector sits to their right.  (Letting the
+    # left column run down to the status bar gave the maps more height, but then every label change in
+    # the selection re-laid the window out and resized, so rendered, the 3-D view: the loop stalled.)
+    win.splitDockWidget(win.docks["log"], docks["inspector"], Qt.Orientation.Horizontal)
+    win.tabifyDockWidget(win.docks["log"], docks["maps"])
     # the maps and the inspector appear when there are maps to show (the 3-D view keeps its height until then)
     for name in ("maps", "inspector"):
         docks[name].hide()
@@ -74,7 +73,7 @@ def _reveal(win: Any, has_maps: bool) -> None:
             win.docks[name].show()
         win.docks["maps"].raise_()
         win.resizeDocks([win.docks["maps"]], [MAPS_HEIGHT], Qt.Orientation.Vertical)
-        win.resizeDocks([win.docks["log"], win.docks["maps"], win.docks["inspector"]], [170, 650, 420],
+        win.resizeDocks([win.docks["maps"], win.docks["inspector"]], [2 * win.width() // 3, win.width() // 3],
                         Qt.Orientation.Horizontal)
     win._maps_shown = has_maps
 
