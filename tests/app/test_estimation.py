@@ -70,11 +70,16 @@ def test_estimation_in_the_window_writes_the_cli_files(qtbot: Any, make_window: 
     win.estimation.maps_changed.connect(lambda m: seen.append((win.jobs.busy("estimate"), sorted(m))))
     stages: list[str] = []
     win.jobs.progress.connect(lambda k, stage, d, t: stages.append(stage) if k == "estimate" else None)
+    # the window settles first: opening the session revealed the maps (first paint, the 3-D view re-rendered
+    # at its new size) and classified the ground truth's observations
+    qtbot.waitUntil(lambda: win.estimation.inspection is not None, timeout=TIMEOUT)
+    qtbot.wait(300)
     with GapMeter() as gap:
         wait_end(qtbot, win, "estimate", p.row.start.click)
     assert not win.notifier.history, win.notifier.history
     assert gap.duration_s > 1.0
     assert gap.max_gap_ms < MAX_GAP_MS, f"event loop stalled during the estimation: {gap}"
+    print(f"estimation in the window: {gap}")
     for stage in ("classification", "form factors", "diffuse", "specular fit", "interpolation", "writing"):
         assert stage in stages
     # the albedo appeared while the job ran, before Ks and sigma; then all four while it still ran
@@ -112,6 +117,7 @@ def test_cancel_stops_at_once_and_keeps_the_previous_results(qtbot: Any, make_wi
     wait_end(qtbot, win, "estimate", win.estimation_panel.row.cancel.click)
     took = time.monotonic() - t0
     assert took < 1.0, took
+    print(f"cancel took {1000 * took:.0f} ms")
     assert win.notifier.history[-1].cancelled and len(win.notifier.history) == 1
     assert files(folder / "results") == before
     assert not [p for p in folder.iterdir() if p.name.startswith(".tmp-")]
