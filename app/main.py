@@ -33,6 +33,7 @@ from PySide6.QtWidgets import (
 
 from app.candidates import CandidatePanel
 from app.coverage import CoveragePanel
+from app.estimation_ui import add_estimation
 from app.jobs import Jobs
 from app.notify import ExceptHook, Notifier, Problem
 from app.panels import DevicePanel, LogPanel, ScanPanel, SelectionPanel
@@ -207,7 +208,7 @@ class MainWindow(QMainWindow):
         self.actions["new"] = self._action(m, "&New", self.new_session, QKeySequence.StandardKey.New)
         self.actions["open"] = self._action(m, "&Open...", self.open_dialog, QKeySequence.StandardKey.Open)
         self.actions["save_as"] = self._action(m, "Save &as...", self.save_as_dialog, QKeySequence.StandardKey.SaveAs)
-        self.actions["export"] = self._action(m, "&Export model...", self.export_dialog, "Ctrl+E")
+        self.actions["export"] = self._action(m, "&Export model...", self.export_dialog, "Ctrl+Shift+X")
         self.recent_menu = m.addMenu("&Recent sessions")
         m.addSeparator()
         self._action(m, "&Quit", self.close, QKeySequence.StandardKey.Quit)
@@ -222,7 +223,7 @@ class MainWindow(QMainWindow):
         self.actions["step"] = self._action(sel, "&Step", self.selection.step_once, "F10")
         self.actions["run"] = self._action(sel, "&Run", self.selection.run, "F5")
         self.actions["stop"] = self._action(sel, "S&top", self.selection.stop, "Shift+F5")
-        v = self.menuBar().addMenu("&View")
+        v = self.view_menu = self.menuBar().addMenu("&View")
         self.actions["screenshot"] = self._action(v, "Save &screenshot...", self.screenshot_dialog, "F12")
         v.addSeparator()
         for d in self.docks.values():
@@ -321,6 +322,7 @@ def build(scanner: Any = None, mover: Any = None, *, settings: QSettings | None 
     win = MainWindow(rig, selection, jobs, notifier, settings or QSettings("ReflectScan", "ReflectScan"))
     for obj in (jobs, notifier, rig, selection):
         obj.setParent(win)
+    add_estimation(win)
     return win
 
 

@@ -23,7 +23,7 @@ from PySide6.QtCore import QObject, Signal
 
 from app.jobs import Jobs
 from app.notify import Notifier
-from core.errors import Cancelled
+from core.errors import Cancelled, ReflectScanError
 from core.relight import (
     FIG12_LIGHT_MM,
     LiveModel,
@@ -101,6 +101,16 @@ class RelightController(QObject):
         if not on and kind in self._pending:
             self._pending.pop(kind)()
 
+    def _model_failed(self, exc: BaseException) -> None:
+        """Unreadable maps: show the captured texture instead (the estimation view reports the folder once)."""
+        if isinstance(exc, ReflectScanError) and self.results is not None and self.session is not None:
+            log.warning("relit view: %s; showing the captured texture", exc)
+            self.results = None
+            self.folders_changed.emit()
+            self._build(None)
+            return
+        self._failed(exc)
+
     def _failed(self, exc: BaseException) -> None:
         if not isinstance(exc, Cancelled):
             self.notifier.report(exc)
@@ -167,7 +177,7 @@ class RelightController(QObject):
 
         def start() -> None:
             self.jobs.start("relight_model", live_model_job, session, results, geometry,
-                            on_result=self._model_ready, on_error=self._failed)
+                            on_result=self._model_ready, on_error=self._model_failed)
         self._start_latest("relight_model", start)
 
     def _model_ready(self, model: LiveModel) -> None:
