@@ -36,6 +36,24 @@ def _bridges(p: np.ndarray, n: np.ndarray, max_angle_deg: float) -> np.ndarray:
     return ~(ok.all(axis=1) & (norm > 0))
 
 
+#: a quad whose corners are seen from opposite sides of its plane beyond this cosine joins two sides
+SIDES_COS = 0.02
+
+
+def _joins_sides(p: np.ndarray, cams: np.ndarray) -> np.ndarray:
+    """(m,) bool: quads (m, 4, 3) mm whose corners' cameras (m, 4, 3) mm lie on opposite sides of its plane.
+
+    A scanned point is seen from the front of its surface, so such a quad
+    joins the two sides of a thin sheet (one corner scanned on each side):
+    it is no surface.
+    """
+    pn = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
+    to = cams - p
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.einsum("mj,mkj->mk", pn, to) / (np.linalg.norm(pn, axis=1)[:, None] * np.linalg.norm(to, axis=2))
+    return (np.nanmax(cos, axis=1) > SIDES_COS) & (np.nanmin(cos, axis=1) < -SIDES_COS)
+
+
 class RangeMesh:
     """Quads and triangles of a range image.
 
@@ -58,6 +76,9 @@ class RangeMesh:
         across a range discontinuity stands nearly edge-on to the camera,
         across both surfaces' normals.
     bridge_angle_deg : see ``normals``.
+
+    A quad whose corners were seen from opposite sides of its plane (the two
+    sides of a thin sheet, joined at its rim) is always dropped.
 
     Attributes
     ----------
@@ -103,6 +124,9 @@ class RangeMesh:
                 drop[drop] = _bridges(p[drop], np.asarray(normals, dtype=np.float64).reshape(-1, 3)[corners[drop]],
                                       bridge_angle_deg)
             corners = corners[~drop]
+        if len(corners):
+            cams = np.asarray(camera_world, dtype=np.float64)[corners % w]
+            corners = corners[~_joins_sides(flat[corners], cams)]
         self.quad_pixels = corners.astype(np.int64)
         qv = self.vertex_of_pixel.ravel()[self.quad_pixels]
         self.quad_vertices = qv

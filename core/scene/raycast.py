@@ -3,6 +3,17 @@
 The scene is recentred on its bounding box so that float32 keeps sub-micron
 precision for objects far from the origin.  Large batches are split across
 threads (embree releases the GIL).
+
+Coincident opposite surfaces (a sheet of zero thickness scanned from both
+sides, or a simulated open mesh made two-sided) are resolved here, for every
+query: embree holds each vertex moved :data:`SIDE_OFFSET_MM` along its
+vertex normal (the mean of its triangles' right-hand normals, i.e. towards
+the side its triangles face), so of two coincident triangles facing opposite
+ways the one facing a ray lies in front of the other along it, and a ray
+takes the side that faces it (a back face with a coincident front face is
+never the first hit).  Hit distances and points are those of the unmoved
+mesh; the surface is moved by far less than any ray offset of the product
+(1e-3 mm and up), so a ray leaving a surface never meets its own side.
 """
 
 from __future__ import annotations
@@ -17,6 +28,9 @@ from embreex.mesh_construction import TriangleMesh
 
 #: batches below this size run on the calling thread
 _PARALLEL_MIN = 65536
+
+#: embree's copy of the mesh stands this far (mm) in front of each side (see the module doc)
+SIDE_OFFSET_MM = 2e-4
 
 
 def _threads() -> int:
@@ -52,10 +66,13 @@ class RayScene:
     Parameters
     ----------
     vertices : (V, 3) float, mm.
-    faces : (F, 3) int, vertex indices.
+    faces : (F, 3) int, vertex indices; a triangle's front (right-hand rule) is the
+        side it is seen from when coincident with an opposite one.
+    side_offset_mm : how far embree's copy of each vertex moves along its vertex
+        normal (0: the mesh as given, coincident opposite surfaces unresolved).
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, *, side_offset_mm: float = SIDE_OFFSET_MM):
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces)
         if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
@@ -67,8 +84,11 @@ class RayScene:
         lo, hi = v.min(0), v.max(0)
         self._centre = (lo + hi) / 2.0
         self.extent = float(np.max(hi - lo))
+        moved = v - self._centre
+        if side_offset_mm:
+            moved = moved + float(side_offset_mm) * _vertex_normals(v, self.faces)
         self._scene = rtcore_scene.EmbreeScene()
-        self._mesh = TriangleMesh(self._scene, np.ascontiguousarray(v - self._centre, dtype=np.float32),
+        self._mesh = TriangleMesh(self._scene, np.ascontiguousarray(moved, dtype=np.float32),
                                   np.ascontiguousarray(f, dtype=np.int32))
         # commit the scene now, on this thread, before any parallel query
         self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
@@ -136,10 +156,16 @@ class RayScene:
         v = np.concatenate([p["v"] for p in parts]).astype(np.float64)
         prim[prim < 0] = -1
         miss = prim < 0
-        tfar[miss] = np.inf
         u[miss] = 0.0
         v[miss] = 0.0
-        return Hits(tfar, prim, u, v)
+        hits = Hits(tfar, prim, u, v)
+        # the distance to the unmoved mesh (embree's copy stands SIDE_OFFSET_MM off it)
+        h = np.nonzero(~miss)[0]
+        p = self.points(hits)[h]
+        o64 = np.asarray(origins, dtype=np.float64).reshape(-1, 3)[h]
+        tfar[h] = np.einsum("ij,ij->i", p - o64, np.asarray(directions, dtype=np.float64).reshape(-1, 3)[h])
+        tfar[miss] = np.inf
+        return hits
 
     def first_prim(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
         """Triangle index of each ray's first hit, -1 on a miss (no distance or barycentrics).
@@ -184,6 +210,21 @@ class RayScene:
         w0 = 1.0 - hits.u[h] - hits.v[h]
         out[h] = w0[:, None] * tri[:, 0] + hits.u[h, None] * tri[:, 1] + hits.v[h, None] * tri[:, 2]
         return out
+
+
+def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(V, 3) unit mean of the unit right-hand normals of each vertex's triangles.
+
+    Zero where they cancel (a vertex shared by opposite triangles) or where a
+    vertex has no non-degenerate triangle.
+    """
+    n, _ = face_normals(vertices, faces)
+    n = np.nan_to_num(n)
+    idx = faces.ravel()
+    acc = np.stack([np.bincount(idx, weights=np.repeat(n[:, c], 3), minlength=vertices.shape[0])
+                    for c in range(3)], axis=1)
+    norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    return np.where(norm > 1e-6, acc / np.where(norm > 1e-6, norm, 1.0), 0.0)
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import InvalidInput
-from core.sim.sample import SampleObject
+from core.sim.sample import SampleObject, boundary_edges
 
 
 def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
@@ -15,7 +15,9 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
 
     Material: per-vertex colours (sRGB, converted to linear) as albedo when
     present; else a UV texture image when present; else the uniform ``albedo``.
-    ``ks`` and ``sigma`` are uniform.
+    ``ks`` and ``sigma`` are uniform.  An open mesh (an edge used by one
+    triangle only: panels, a folded sheet) is a sheet of zero thickness seen
+    from both sides (``SampleObject.sheet``), its winding made consistent.
     """
     import trimesh
 
@@ -26,6 +28,9 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
         raise InvalidInput(f"{path}: cannot read mesh ({e})") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise InvalidInput(f"{path}: holds no triangles")
+    sheet = boundary_edges(np.asarray(mesh.faces)) > 0
+    if sheet:
+        trimesh.repair.fix_winding(mesh)
     v = np.asarray(mesh.vertices, dtype=np.float64)
     lo, hi = v.min(0), v.max(0)
     v = v - (lo + hi) / 2.0
@@ -60,7 +65,7 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
                 alb = image[row, col]
         return alb, np.tile(ks_a, (n, 1)), np.full(n, float(sigma))
 
-    return SampleObject(path.stem, v, f, vn, material, source=str(path))
+    return SampleObject(path.stem, v, f, vn, material, source=str(path), sheet=sheet)
 
 
 def _barycentric(p: np.ndarray, tri: np.ndarray) -> np.ndarray:

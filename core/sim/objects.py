@@ -1,6 +1,6 @@
 """Sample objects: triangle meshes with ground-truth reflectance per surface point.
 
-Each object is a closed triangle mesh (mm, world frame, centred on the
+Each object (but the sheet) is a closed triangle mesh (mm, world frame, centred on the
 rotation axis) with a material function giving diffuse albedo rho (RGB), Ks
 (RGB) and roughness sigma (radians) at any surface point.  Thin objects (the
 V-folds) are 1 mm thick boards, so every surface is the outside of a solid.
@@ -8,7 +8,8 @@ V-folds) are 1 mm thick boards, so every surface is the outside of a solid.
 Catalogue (``OBJECTS``): ``duck`` (object A of the paper, standing),
 ``duck-lying`` (a squat duck: the hard case for light selection), ``vfold-matte`` and
 ``vfold-glossy`` (object B, setups 1 and 2), ``vfold-colour`` (a red and a
-white panel: colour bleeding), ``vase`` (object C), and the test shapes
+white panel: colour bleeding), ``vfold-sheet`` (the matte fold as a sheet of
+zero thickness, two open panels seen from both sides), ``vase`` (object C), and the test shapes
 ``sphere`` and ``panel``.  :func:`load_object` also reads OBJ, PLY and STL files.
 """
 
@@ -116,6 +117,37 @@ def vfold(kind: str, edge_mm: float = 2.0) -> SampleObject:
     else:
         raise InvalidInput(f"unknown V-fold kind {kind!r}")
     return SampleObject(f"vfold-{kind}", v, f, n, mat)
+
+
+def vfold_sheet(edge_mm: float = 2.0, *, crease_z: float = VFOLD_CREASE_Z, tilt_deg: float = VFOLD_TILT_DEG,
+                albedo=((0.8, 0.8, 0.8), (0.8, 0.8, 0.8)), height_mm: float = 200.0,
+                face_mm: float = 100.0) -> SampleObject:
+    """The V-fold as a folded sheet of zero thickness: two open panels, seen from both sides.
+
+    Each panel runs from the crease ``(0, y, crease_z)`` to ``(-+s, y, crease_z + s)``,
+    ``s = face_mm / sqrt 2`` (the catalogue boards' inner faces when
+    ``crease_z = 25``), ``|y| <= height_mm / 2``, the whole leaning back
+    ``tilt_deg`` about X; ``albedo`` gives the panel at x < 0, then at x > 0.
+    Vertices are not shared across the crease (sharp normals).
+    """
+    s = face_mm / np.sqrt(2)
+    n_y = max(2, int(np.ceil(height_mm / edge_mm)) + 1)
+    n_s = max(2, int(np.ceil(face_mm / edge_mm)) + 1)
+    t, y = np.meshgrid(np.linspace(0.0, 1.0, n_s), np.linspace(height_mm / 2, -height_mm / 2, n_y), indexing="ij")
+    verts, norms, faces = [], [], []
+    for side in (-1.0, 1.0):
+        v = np.stack([side * s * t, y, crease_z + s * t], -1).reshape(-1, 3)
+        f = meshgen.grid_faces(n_s, n_y, offset=len(verts) * len(v))
+        inward = np.array([-side, 0.0, 1.0]) / np.sqrt(2)   # the concave side's normal
+        verts.append(v)
+        norms.append(np.tile(inward, (len(v), 1)))
+        faces.append(meshgen._orient_by_normals(np.concatenate(verts), f, np.concatenate(norms)))
+    tilt = np.deg2rad(tilt_deg)
+    rx = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    v, f, n = np.concatenate(verts) @ rx.T, np.concatenate(faces), np.concatenate(norms) @ rx.T
+    part = (np.arange(len(f)) >= len(faces[0])).astype(int)
+    mat = _by_part(part, [_uniform(albedo[0], (0, 0, 0), 0.3), _uniform(albedo[1], (0, 0, 0), 0.3)])
+    return SampleObject("vfold-sheet", v, f, n, mat, sheet=True)
 
 
 def _printed(band_y: float, eyes: list[tuple[float, float, float]]) -> Material:
@@ -237,6 +269,7 @@ OBJECTS: dict[str, Callable[..., SampleObject]] = {
     "vfold-matte": lambda edge_mm=2.0: vfold("matte", edge_mm),
     "vfold-glossy": lambda edge_mm=2.0: vfold("glossy", edge_mm),
     "vfold-colour": lambda edge_mm=2.0: vfold("colour", edge_mm),
+    "vfold-sheet": lambda edge_mm=2.0: vfold_sheet(edge_mm),
     "vase": vase,
     "sphere": sphere,
     "panel": panel,

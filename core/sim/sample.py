@@ -7,6 +7,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+
+def boundary_edges(faces: np.ndarray) -> int:
+    """Number of edges used by one triangle only (0 for a closed mesh)."""
+    f = np.asarray(faces, dtype=np.int64)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    _, count = np.unique(e, axis=0, return_counts=True)
+    return int(np.count_nonzero(count == 1))
+
 Material = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
@@ -23,6 +31,9 @@ class SampleObject:
     material : ``material(points (n, 3), face_ids (n,)) -> (albedo (n, 3), ks (n, 3), sigma (n,))``.
     source : where it came from (``procedural`` or a file path).
     normal_fn : optional closed-form normals ``normal_fn(points (n, 3)) -> (n, 3)``.
+    sheet : the mesh is a surface of zero thickness seen from both sides (an open
+        mesh: panels, a folded sheet) rather than the boundary of a solid; the
+        simulator renders it through :meth:`two_sided`.
     """
 
     name: str
@@ -32,6 +43,27 @@ class SampleObject:
     material: Material
     source: str = "procedural"
     normal_fn: Callable[[np.ndarray], np.ndarray] | None = None
+    sheet: bool = False
+
+    def two_sided(self) -> SampleObject:
+        """The sheet as a closed solid of zero thickness: every triangle twice, facing both ways.
+
+        Faces ``F .. 2F-1`` are faces ``0 .. F-1`` reversed on their own copy of
+        the vertices (normals negated), with the same material; a ray takes
+        the side that faces it (:mod:`core.scene.raycast`), so each side
+        receives, reflects and shadows as the side of a thin board, which is
+        how a path tracer's two-sided diffuse sheet behaves.
+        """
+        nv, nf = len(self.vertices), len(self.faces)
+        mat = self.material
+
+        def material(points: np.ndarray, face_ids: np.ndarray):
+            return mat(points, np.asarray(face_ids) % nf)
+
+        return SampleObject(self.name, np.concatenate([self.vertices, self.vertices]),
+                            np.concatenate([self.faces, self.faces[:, ::-1] + nv]),
+                            np.concatenate([self.vertex_normals, -self.vertex_normals]), material,
+                            source=self.source, normal_fn=None, sheet=False)
 
     def shading_normals(self, face_ids: np.ndarray, u: np.ndarray, v: np.ndarray,
                         points: np.ndarray | None = None) -> np.ndarray:

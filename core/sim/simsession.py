@@ -62,6 +62,6 @@ def simulate_session(out: str | Path, obj: str | Path | SampleObject, *, size: t
                      lights: Sequence[int] | str = "all", rig: Rig | str | None = None, **options) -> Session:
     """Simulate and write a session (blocking). ``options`` are :class:`SimOptions` fields."""
     from core.progress import run
-    from core.sim.simulator import parse_lights
+    from core.sim.lights import parse_lights
     sim = make_simulator(obj, size, SimOptions(**options), rig)
     return run(simulate_session_job(out, sim, parse_lights(lights, sim.rig.n_lights)))

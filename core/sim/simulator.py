@@ -22,7 +22,7 @@ a seed.
 
 from __future__ import annotations
 
-from collections.abc import Generator, Sequence
+from collections.abc import Generator
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -109,7 +109,7 @@ class Simulator:
 
     Parameters
     ----------
-    obj : the object.
+    obj : the object (a sheet is replaced by :meth:`SampleObject.two_sided`).
     rig : the head, with ``width`` columns.
     height : rows of the cylindrical images.
     options : simulation settings.
@@ -121,6 +121,8 @@ class Simulator:
     options: SimOptions = field(default_factory=SimOptions)
 
     def __post_init__(self):
+        if self.obj.sheet:  # zero thickness, seen from both sides: rendered as both its sides
+            self.obj = self.obj.two_sided()
         self.scene = RayScene(self.obj.vertices, self.obj.faces)
         self.fnormals, self.areas = face_normals(self.obj.vertices, self.obj.faces)
 
@@ -381,24 +383,3 @@ def _solve_open(f: sp.csr_matrix, rho: np.ndarray, e: np.ndarray, tol: float) ->
     b[recv] = radiosity.solve(f_r[:, recv], rho[recv], emission=emission, tol=tol, max_iter=500,
                               method="jacobi", dtype=np.float32)
     return b
-
-
-def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
-    """``'all'``, ``'none'``, ``'i,j,k'`` or a sequence -> sorted unique candidate indices."""
-    from core.errors import InvalidInput
-    if isinstance(spec, str):
-        s = spec.strip().lower()
-        if s == "all":
-            return list(range(n_lights))
-        if s in ("", "none"):
-            return []
-        try:
-            items = [int(x) for x in s.split(",") if x.strip()]
-        except ValueError:
-            raise InvalidInput(f"--lights must be 'all' or a comma-separated list of indices, got {spec!r}") from None
-    else:
-        items = [int(x) for x in spec]
-    bad = [i for i in items if not 0 <= i < n_lights]
-    if bad:
-        raise InvalidInput(f"light(s) {bad} are not candidates (0..{n_lights - 1})")
-    return sorted(set(items))

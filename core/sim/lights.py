@@ -1,0 +1,26 @@
+"""Parsing a light list (``all``, ``none``, ``i,j,k``) against a rig's candidates."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+
+def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
+    """``'all'``, ``'none'``, ``'i,j,k'`` or a sequence -> sorted unique candidate indices."""
+    from core.errors import InvalidInput
+    if isinstance(spec, str):
+        s = spec.strip().lower()
+        if s == "all":
+            return list(range(n_lights))
+        if s in ("", "none"):
+            return []
+        try:
+            items = [int(x) for x in s.split(",") if x.strip()]
+        except ValueError:
+            raise InvalidInput(f"--lights must be 'all' or a comma-separated list of indices, got {spec!r}") from None
+    else:
+        items = [int(x) for x in spec]
+    bad = [i for i in items if not 0 <= i < n_lights]
+    if bad:
+        raise InvalidInput(f"light(s) {bad} are not candidates (0..{n_lights - 1})")
+    return sorted(set(items))
