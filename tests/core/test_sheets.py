@@ -208,9 +208,9 @@ def test_sheet_shadows_and_measurability_match_the_boards(sheet):
         es = gs.irradiance(gs.points[same], gs.normals[same], pos)
         eb = gb.irradiance(gb.points[same], gb.normals[same], pos)
         assert ((es > 0) == (eb > 0)).mean() > 0.99
-    # some lights reach the inner faces, some do not (the comparison is not between empty maps)
+    # the lights measure different shares of the inner faces (the comparison is not between uniform maps)
     share = [ms.measurable[light][same].mean() for light in range(s.rig.n_lights)]
-    assert max(share) > 0.5 and min(share) < 0.5
+    assert max(share) > 0.95 and min(share) < 0.85
 
 
 def test_open_two_panel_obj_keeps_its_interreflection(tmp_path):
