@@ -31,9 +31,9 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 import OpenImageIO as oiio  # noqa: E402
 
-from core import imageio  # noqa: E402
+from core.session import images as imageio  # noqa: E402
 from core.progress import run as run_job  # noqa: E402
-from core.rig import Rig  # noqa: E402
+from core.session import Rig  # noqa: E402
 from core.selection import select_session  # noqa: E402
 from core.session import RGB, Session, texture_name  # noqa: E402
 from reference import objects  # noqa: E402

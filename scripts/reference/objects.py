@@ -23,7 +23,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from core import meshgen
+from core.sim import meshgen
 
 FACE_MM = 100.0        # width of each face of a fold (from the crease), mm
 HEIGHT_MM = 100.0      # height of a fold, mm

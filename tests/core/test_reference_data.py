@@ -129,7 +129,7 @@ def test_fold_inner_side_gains_interreflection_that_grows_towards_the_crease(nam
 def test_glossy_widest_ring_is_the_closed_form_torrance_sparrow_direct_radiance():
     s, ref = _open("glossy")
     gt = s.maps("ground_truth")
-    from core import imageio
+    from core.session import images as imageio
     normals = imageio.read_channels(DATA / "glossy" / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
     v = s.valid
     n = normals[v].astype(np.float64)
