@@ -35,7 +35,8 @@ from core.session import images as imageio  # noqa: E402
 from core.progress import run as run_job  # noqa: E402
 from core.session import Rig  # noqa: E402
 from core.selection import select_session  # noqa: E402
-from core.session import RGB, Session, texture_name  # noqa: E402
+from core.session import RGB, Session  # noqa: E402
+from core.session.folder import texture_name  # noqa: E402
 from reference import objects  # noqa: E402
 
 RIG = "cyberware3030"
