@@ -55,7 +55,8 @@ import scipy.sparse as sp
 
 from core.errors import InvalidInput
 from core.estimation.classify import Classification
-from core.estimation.gather import LightTerms, albedo_ratio, light_terms, paper_gather, refine
+from core.estimation import completion as cpl
+from core.estimation.gather import LightTerms, albedo_ratio, fill_rho, light_terms, paper_gather, refine
 from core.estimation.observations import (
     LightGeometry,
     combine_over_lights,
@@ -84,6 +85,9 @@ class DiffuseResult:
     conventional : (H, W, 3) float64, the conventional estimate (always computed).
     iterations : fixed-point iterations of the refinement (0 otherwise).
     entries : form-factor entries converted (one shadow ray each).
+    completed : (H, W) bool, pixels whose estimate relied on completed geometry
+        (:mod:`core.estimation.completion`); None without completed geometry.
+    info : ``completed_sides`` (back sides completed), ``completed_patches`` (patches that relied).
     """
 
     albedo: np.ndarray
@@ -93,6 +97,7 @@ class DiffuseResult:
     iterations: int = 0
     entries: int = 0
     info: dict = field(default_factory=dict)
+    completed: np.ndarray | None = None
 
 
 def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
@@ -153,9 +158,13 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     score_p = np.where(usable, score, -np.inf)
     patch = combine_over_lights(est, score_p, combine)
     iterations = 0
+    fallback = geom.to_patches(conv)
+    extra, comp = _completion_terms(geom, F, cls, obs, terms, memo)
     if method == "refined":
-        patch, iterations = refine(terms, est, gath, score_p, combine, patch, geom.to_patches(conv),
-                                    b_obs, h_obs, trusted, tol, max_iter)
+        patch, iterations = refine(terms, est, gath, score_p, combine, patch, fallback,
+                                    b_obs, h_obs, trusted, tol, max_iter, extra)
+    elif extra is not None:
+        patch = _paper_with_completion(terms, est, gath, score_p, combine, patch, fallback, extra)
     if sharp:
         albedo, patch = _sharp(geom, textures, lg, gath, score_p, combine)
     else:
@@ -164,8 +173,59 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     fill = (src == SRC_NONE) & np.isfinite(conv).all(-1)
     albedo[fill] = conv[fill]
     src[fill] = SRC_CONVENTIONAL
+    completed, info = None, {}
+    if extra is not None:
+        share = np.zeros(geom.n_patches)
+        for t in terms:
+            den = t.h_self + gath[t.light_index, t.rows, 1]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                share[t.rows] = np.maximum(share[t.rows], extra(t, fill_rho(patch, fallback))[:, 1] / den)
+        rel = cpl.relied(share)
+        completed = (geom.to_pixels(rel.astype(np.float64)) > 0) & geom.valid
+        info = {"completed_sides": comp.n_sides, "completed_patches": int(rel.sum())}
     yield Progress("diffuse", k + 1, k + 1)
-    return DiffuseResult(albedo, patch, src, conv, iterations, entries)
+    return DiffuseResult(albedo, patch, src, conv, iterations, entries, info, completed)
+
+
+#: sweeps of the paper's estimate with the completed sides' albedo updated from it
+COMPLETION_SWEEPS = 3
+
+
+def _completion_terms(geom: SessionGeometry, F, cls: Classification, obs: tuple, terms: list[LightTerms],
+                      memo: dict):
+    """``extra(t, rho)``: each row's irradiance from completed sides (None without any), and the completion."""
+    b_obs, h_obs, usable, score, trusted = obs
+    if "completion" not in memo:
+        memo["completion"] = cpl.completion(geom, F)
+    comp = memo["completion"]
+    if comp is None:
+        return None, None
+    parts = {}
+    for t in terms:
+        key = ("completion", t.light_index)
+        cached = memo.get(key)
+        if cached is None or not np.array_equal(cached[0], t.rows):
+            memo[key] = cached = (t.rows, cpl.light_part(geom, comp, cls.lights[t.light_index], t.rows))
+        parts[t.light_index] = cached[1]
+
+    def extra(t: LightTerms, rho: np.ndarray) -> np.ndarray:
+        i = t.light_index
+        return cpl.side_radiosity_gather(comp, parts[i], rho, b_obs[i], h_obs[i], trusted[i])
+    return extra, comp
+
+
+def _paper_with_completion(terms: list[LightTerms], est: np.ndarray, gath: np.ndarray, score_p: np.ndarray,
+                           combine: str, patch: np.ndarray, fallback: np.ndarray, extra) -> np.ndarray:
+    """Eq. 6 with the completed sides' radiosity added, their albedo updated from the estimate (sweeps)."""
+    base = gath.copy()
+    for _ in range(COMPLETION_SWEEPS):
+        rho = fill_rho(patch, fallback)
+        for t in terms:
+            i = t.light_index
+            gath[i, t.rows] = base[i, t.rows] + extra(t, rho)
+            est[i, t.rows] = albedo_ratio(t.b_self, t.h_self, gath[i, t.rows])
+        patch = combine_over_lights(est, score_p, combine)
+    return patch
 
 
 def _per_light(geom: SessionGeometry, F: sp.csr_matrix, cls: Classification, obs: tuple, memo: dict,

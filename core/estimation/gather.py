@@ -121,7 +121,7 @@ def albedo_ratio(b_self: np.ndarray, h_self: np.ndarray, gathered: np.ndarray) -
         return np.where(den > 0, b_self / np.where(den > 0, den, 1.0), np.nan)
 
 
-def _fill_rho(patch: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+def fill_rho(patch: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     """Albedo for every patch (for predictions): the estimate, else the fallback, else the median."""
     rho = np.where(np.isfinite(patch), patch, fallback)
     med = np.nanmedian(rho, axis=0) if np.isfinite(rho).any() else np.zeros(3)
@@ -150,15 +150,20 @@ def refined_gather(t: LightTerms, rho: np.ndarray, b_obs: np.ndarray, h_obs: np.
 
 def refine(terms: list[LightTerms], est0: np.ndarray, gath: np.ndarray, score_p: np.ndarray, combine: str,
             patch: np.ndarray, fallback: np.ndarray, b_obs: np.ndarray, h_obs: np.ndarray,
-            trusted: np.ndarray, tol: float, max_iter: int) -> tuple[np.ndarray, int]:
-    """Fixed point of ``rho_i = B_i / (H_i + G_i(rho))`` with :func:`refined_gather`."""
+            trusted: np.ndarray, tol: float, max_iter: int, extra=None) -> tuple[np.ndarray, int]:
+    """Fixed point of ``rho_i = B_i / (H_i + G_i(rho))`` with :func:`refined_gather`.
+
+    ``extra(t, rho) -> (R, 3)``: irradiance from completed geometry added to each row's G.
+    """
     est = est0.copy()
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
-        rho = _fill_rho(patch, fallback)
+        rho = fill_rho(patch, fallback)
         for t in terms:
             i = t.light_index
             gath[i, t.rows] = refined_gather(t, rho, b_obs, h_obs, trusted)
+            if extra is not None:
+                gath[i, t.rows] += extra(t, rho)
             est[i, t.rows] = albedo_ratio(t.b_self, t.h_self, gath[i, t.rows])
         new = combine_over_lights(est, score_p, combine)
         change = float(np.nanmax(np.abs(new - patch), initial=0.0)) if np.isfinite(new).any() else 0.0

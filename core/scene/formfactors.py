@@ -257,27 +257,57 @@ class _PatchSampler:
 
 
 def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays: int, n_patches: int,
-           front_only: bool, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Sorted unique (row * P + col) keys and their ray counts for one batch of patches."""
+           front_only: bool, rng: np.random.Generator, dest_normals: np.ndarray | None = None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Sorted unique (row * P + col) keys and ray counts of one batch of patches: front hits, then back hits.
+
+    Back hits (a ray reaching the back of patch j: a part of j's other side
+    that nobody scanned, or the inside of a closed part) are kept apart when
+    ``front_only``; otherwise they count as hits and the second pair is empty.
+    ``dest_normals`` (F, 3) orient the hit triangles (default the sampler's).
+    """
     org, dirs, _ = sampler.rays(patches, n_rays, rng)
     prim = scene.first_prim(org, dirs)
     ok = prim >= 0
     dst = np.where(ok, sampler.face_patch[np.maximum(prim, 0)], -1)
-    if front_only:
-        ok &= np.einsum("ij,ij->i", sampler.normals[np.maximum(prim, 0)], dirs) < 0
     src = np.repeat(patches, n_rays)
     ok &= (dst >= 0) & (dst != src)
+    back = np.zeros_like(ok)
+    if front_only:
+        fn = sampler.normals if dest_normals is None else dest_normals
+        facing = np.einsum("ij,ij->i", fn[np.maximum(prim, 0)], dirs) < 0
+        back = ok & ~facing
+        ok &= facing
     keys = src[ok] * np.int64(n_patches) + dst[ok]
-    return np.unique(keys, return_counts=True)
+    bkeys = src[back] * np.int64(n_patches) + dst[back]
+    return (*np.unique(keys, return_counts=True), *np.unique(bkeys, return_counts=True))
+
+
+def _assemble(keys: list[np.ndarray], counts: list[np.ndarray], n_rows: int, n_patches: int, n_rays: int,
+              row_of: np.ndarray | None = None) -> sp.csr_matrix:
+    """(rows, P) csr of sorted per-batch keys; ``row_of`` maps source patch ids to rows (default identity)."""
+    key = np.concatenate(keys) if keys else np.zeros(0, np.int64)
+    cnt = np.concatenate(counts) if counts else np.zeros(0, np.int64)
+    # batches hold disjoint, increasing patch ranges and np.unique sorts: rows come sorted
+    rows, cols = np.divmod(key, np.int64(n_patches))
+    if row_of is not None:
+        rows = row_of[rows]
+    indptr = np.zeros(n_rows + 1, np.int64)
+    np.cumsum(np.bincount(rows, minlength=n_rows), out=indptr[1:])
+    idx_dtype = np.int32 if max(n_patches, key.shape[0]) < 2**31 else np.int64
+    return sp.csr_matrix((cnt / float(n_rays), cols.astype(idx_dtype), indptr.astype(idx_dtype)),
+                         shape=(n_rows, n_patches))
 
 
 def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: int,
                            rays_per_patch: int = DEFAULT_RAYS_PER_PATCH,
                            rng: np.random.Generator | None = None, *, front_only: bool = True,
-                           patch_normals: np.ndarray | None = None) -> Job[sp.csr_matrix]:
+                           patch_normals: np.ndarray | None = None, back: dict | None = None) -> Job[sp.csr_matrix]:
     """Patch-to-patch form factors as a job: yields :class:`Progress`, returns the matrix.
 
-    See :func:`patch_form_factors` for the parameters.
+    See :func:`patch_form_factors` for the parameters.  ``back``: a dict that
+    receives ``"back"``, the (P, P) csr shares of rays whose first hit is the
+    back of patch j (with ``front_only``; what the front form factors leave out).
     """
     fp = _check_face_patch(scene, face_patch, n_patches)
     if rays_per_patch < 1:
@@ -290,6 +320,8 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
     seeds = rng.spawn(len(batches))
     keys: list[np.ndarray] = []
     counts: list[np.ndarray] = []
+    bkeys: list[np.ndarray] = []
+    bcounts: list[np.ndarray] = []
     stage = "form factors"
     yield Progress(stage, 0, todo.shape[0])
     done = 0
@@ -299,20 +331,17 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
             futures = [pool.submit(_batch, scene, sampler, b, rays_per_patch, n_patches, front_only, g)
                        for b, g in zip(batches[s:s + window], seeds[s:s + window], strict=True)]
             for f, b in zip(futures, batches[s:s + window], strict=True):
-                k, c = f.result()
+                k, c, bk, bc = f.result()
                 keys.append(k)
                 counts.append(c)
+                bkeys.append(bk)
+                bcounts.append(bc)
                 done += b.shape[0]
             yield Progress(stage, done, todo.shape[0])
-    key = np.concatenate(keys) if keys else np.zeros(0, np.int64)
-    cnt = np.concatenate(counts) if counts else np.zeros(0, np.int64)
-    # batches hold disjoint, increasing patch ranges and np.unique sorts: rows come sorted
-    rows, cols = np.divmod(key, np.int64(n_patches))
-    indptr = np.zeros(n_patches + 1, np.int64)
-    np.cumsum(np.bincount(rows, minlength=n_patches), out=indptr[1:])
-    idx_dtype = np.int32 if max(n_patches, key.shape[0]) < 2**31 else np.int64
-    return sp.csr_matrix((cnt / float(rays_per_patch), cols.astype(idx_dtype), indptr.astype(idx_dtype)),
-                         shape=(n_patches, n_patches))
+    F = _assemble(keys, counts, n_patches, n_patches, rays_per_patch)
+    if back is not None:
+        back["back"] = _assemble(bkeys, bcounts, n_patches, n_patches, rays_per_patch)
+    return F
 
 
 def patch_form_factors(scene: RayScene, face_patch: np.ndarray, n_patches: int,

@@ -47,7 +47,7 @@ from core.session import Session, atomic, is_periodic
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
 #: bump when the patch definition or the estimator changes, so old caches are ignored
-CACHE_VERSION = 3
+CACHE_VERSION = 4
 #: default seed of the form-factor rays (results are reproducible)
 DEFAULT_SEED = 0
 
@@ -96,6 +96,8 @@ class SessionGeometry:
         self.seed = int(seed)
         self.use_cache = use_cache
         self._ff: sp.csr_matrix | None = None
+        #: (P, P) csr shares of rays whose first hit is the back of a patch (set with the form factors)
+        self.back_form_factors: sp.csr_matrix | None = None
         #: where the last form factors came from: "computed", "cache" or None
         self.form_factor_source: str | None = None
         #: rays cast and seconds spent by the last form-factor computation
@@ -293,22 +295,24 @@ class SessionGeometry:
         path = self.session.root / CACHE_FILE
         key = self.cache_key() if self.use_cache else ""
         if self.use_cache and path.is_file():
-            F = _read_cache(path, key, self.n_patches)
-            if F is not None:
-                self._ff = F
+            cached = _read_cache(path, key, self.n_patches)
+            if cached is not None:
+                self._ff, self.back_form_factors = cached
                 self.form_factor_source = "cache"
                 yield Progress("form factors", 1, 1)
-                return F
+                return self._ff
         face_patch = self.mesh.face_quad
+        back: dict = {}
         F = yield from patch_form_factors_job(self.scene, face_patch, self.n_patches, self.rays_per_patch,
                                               np.random.default_rng(self.seed),
-                                              patch_normals=self.patch_normals)
+                                              patch_normals=self.patch_normals, back=back)
         self.form_factor_rays = self.rays_per_patch * int(np.count_nonzero(self.patch_areas > 0))
         self._ff = F
+        self.back_form_factors = back["back"]
         self.form_factor_source = "computed"
         if self.use_cache:
             try:
-                _write_cache(path, key, F)
+                _write_cache(path, key, F, self.back_form_factors)
             except OSError:
                 pass  # a read-only session still estimates; it just does not cache
         return F
@@ -323,21 +327,24 @@ class SessionGeometry:
             self.mesh.close()
 
 
-def _write_cache(path, key: str, F: sp.csr_matrix) -> None:
+def _write_cache(path, key: str, F: sp.csr_matrix, back: sp.csr_matrix) -> None:
     buf = io.BytesIO()
-    F = F.tocsr()
+    F, back = F.tocsr(), back.tocsr()
     np.savez(buf, key=np.array(key), shape=np.array(F.shape), data=F.data.astype(np.float32),
-             indices=F.indices, indptr=F.indptr)
+             indices=F.indices, indptr=F.indptr, back_data=back.data.astype(np.float32),
+             back_indices=back.indices, back_indptr=back.indptr)
     atomic.write_bytes(path, buf.getvalue())
 
 
-def _read_cache(path, key: str, n: int) -> sp.csr_matrix | None:
-    """The cached matrix if its key matches, else None (a stale or corrupt cache is ignored)."""
+def _read_cache(path, key: str, n: int) -> tuple[sp.csr_matrix, sp.csr_matrix] | None:
+    """The cached front and back matrices if the key matches, else None (a stale or corrupt cache is ignored)."""
     try:
         with np.load(path, allow_pickle=False) as z:
             if str(z["key"]) != key or tuple(z["shape"]) != (n, n):
                 return None
-            return sp.csr_matrix((z["data"].astype(np.float64), z["indices"], z["indptr"]), shape=(n, n))
+            return (sp.csr_matrix((z["data"].astype(np.float64), z["indices"], z["indptr"]), shape=(n, n)),
+                    sp.csr_matrix((z["back_data"].astype(np.float64), z["back_indices"], z["back_indptr"]),
+                                  shape=(n, n)))
     except (OSError, ValueError, KeyError):
         return None
 

@@ -1,0 +1,140 @@
+"""Radiosity of completed geometry: the unscanned back sides that scanned patches see (beyond the paper).
+
+A fold with its crease behind the axis: parts of each inner face are never
+scanned, but their outer side is (a sheet), so rays from the scanned inner
+faces reach the *back* of those outer patches (``geom.back_form_factors``).
+There the mesh is completed (:mod:`core.scene.completion`): each such patch c
+gets a back side, coincident and facing the other way, with
+
+- the albedo of its nearest scanned patch facing the same way (its scanned
+  neighbour on that side of the surface), iterated with the estimate;
+- the radiosity ``B_c(p_i) = rho_c (H_c(p_i) + G_c)``: ``H_c`` the direct
+  irradiance of the back side from patch i's light position (one shadow ray
+  per entry), ``G_c`` what the back side gathers under that light from the
+  observed radiosity of the scanned patches and the radiosity of the other
+  completed sides (rays cast from the completed back sides; the sides'
+  radiosity among themselves solved by Jacobi sweeps with their direct
+  irradiance from their own light positions).
+
+Patch i then gathers ``sum_c Fb_ic B_c(p_i)`` besides ``sum_j F_ij B_j``; the
+pixels of patches for which this is more than :data:`RELIED_SHARE` of
+``H_i + G_i`` relied on completed geometry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from core.scene import SessionGeometry
+from core.scene.completion import back_side_form_factors, nearest_same_side
+
+#: sweeps of the completed sides' radiosity among themselves
+SIDE_BOUNCES = 8
+#: a patch relied on completed geometry when that part exceeds this share of its H + G
+RELIED_SHARE = 0.01
+
+
+@dataclass
+class Completion:
+    """The completed back sides of one session's patches.
+
+    sides : (C,) int64 patch whose back side is completed (sorted).
+    f_in : (P, C) csr, form factors from the scanned patches to the completed sides.
+    f_front : (C, P) csr, from the completed sides to the fronts of scanned patches.
+    f_back : (C, C) csr, from completed sides to other completed sides.
+    neighbour : (C,) int64, the scanned patch whose albedo each side takes.
+    """
+
+    sides: np.ndarray
+    f_in: sp.csr_matrix
+    f_front: sp.csr_matrix
+    f_back: sp.csr_matrix
+    neighbour: np.ndarray
+
+    @property
+    def n_sides(self) -> int:
+        return int(self.sides.shape[0])
+
+
+def completion(geom: SessionGeometry, F: sp.csr_matrix) -> Completion | None:
+    """The completed back sides that the form factors' rays reached, or None when there is none."""
+    back = geom.back_form_factors
+    if back is None or back.nnz == 0:
+        return None
+    back = back.tocsc()
+    sides = np.nonzero(np.diff(back.indptr) > 0)[0]
+    f_in = back[:, sides].tocsr()
+    f_front, f_back_all = back_side_form_factors(geom.scene, geom.mesh.face_quad, geom.n_patches, sides,
+                                                 geom.patch_normals, geom.rays_per_patch,
+                                                 np.random.default_rng([geom.seed, 12]))
+    col = np.full(geom.n_patches, -1, np.int64)
+    col[sides] = np.arange(sides.shape[0])
+    fb = f_back_all.tocoo()
+    keep = col[fb.col] >= 0
+    f_back = sp.csr_matrix((fb.data[keep], (fb.row[keep], col[fb.col[keep]])), shape=(sides.shape[0],) * 2)
+    scanned = np.setdiff1d(np.arange(geom.n_patches), sides) if sides.shape[0] < geom.n_patches else sides
+    neighbour = nearest_same_side(geom.patch_centroids, geom.patch_normals, scanned,
+                                  geom.patch_centroids[sides], -geom.patch_normals[sides])
+    return Completion(sides, f_in, f_front, f_back, neighbour)
+
+
+@dataclass
+class _LightPart:
+    """One light's completed-side terms for the rows referred to it."""
+
+    f_rows: sp.csr_matrix     # (R, C) f_in of the rows
+    h_entry: np.ndarray       # (nnz,) H_c(p_i) per entry (shadowed)
+    h_own: np.ndarray         # (C,) H_c from the rows' mean light position seen from c (for G_c)
+
+
+def light_part(geom: SessionGeometry, comp: Completion, light: int, rows: np.ndarray) -> _LightPart:
+    """Shadow rays of the completed sides from the rows' light positions (geometry only: cached by the caller)."""
+    pos = geom.patch_light_positions(light)
+    f_rows = comp.f_in[rows]
+    r = np.repeat(np.arange(rows.shape[0]), np.diff(f_rows.indptr))
+    c = comp.sides[f_rows.indices]
+    h_entry = geom.irradiance(geom.patch_centroids[c], -geom.patch_normals[c], pos[rows][r], shadows=True)
+    # a side's own observation was taken with the light on the scanned side: its radiosity
+    # among the sides is taken under the light as the rows that see it have it (F-weighted mean)
+    w = sp.csr_matrix((f_rows.data, f_rows.indices, f_rows.indptr), shape=f_rows.shape).T.tocsr()
+    wsum = np.asarray(w.sum(axis=1)).ravel()
+    mean_pos = pos[rows].mean(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p_side = np.where(wsum[:, None] > 0, (w @ pos[rows]) / np.where(wsum > 0, wsum, 1.0)[:, None], mean_pos)
+    s = comp.sides
+    h_own = geom.irradiance(geom.patch_centroids[s], -geom.patch_normals[s], p_side, shadows=True)
+    return _LightPart(f_rows, h_entry, h_own)
+
+
+def side_radiosity_gather(comp: Completion, part: _LightPart, rho: np.ndarray, b_obs: np.ndarray,
+                          h_obs: np.ndarray, trusted: np.ndarray) -> np.ndarray:
+    """(R, 3): ``sum_c Fb_ic B_c(p_i)`` for one light's rows.
+
+    Parameters
+    ----------
+    rho : (P, 3) current albedo of every scanned patch (filled).
+    b_obs, h_obs, trusted : (P, 3), (P,), (P,) this light's observed radiosity,
+        observed direct irradiance and trust of the scanned patches.
+    """
+    rho_c = rho[comp.neighbour]                                              # (C, 3)
+    b_scanned = np.where(trusted[:, None], b_obs, rho * h_obs[:, None])       # (P, 3)
+    from_scanned = comp.f_front @ b_scanned
+    b_c = rho_c * (part.h_own[:, None] + from_scanned)
+    for _ in range(SIDE_BOUNCES):   # the completed sides light each other (Jacobi sweeps)
+        b_c = rho_c * (part.h_own[:, None] + from_scanned + comp.f_back @ b_c)
+    g_c = from_scanned + comp.f_back @ b_c
+    j = part.f_rows.indices
+    contrib = part.f_rows.data[:, None] * rho_c[j] * (part.h_entry[:, None] + g_c[j])
+    rows = np.repeat(np.arange(part.f_rows.shape[0]), np.diff(part.f_rows.indptr))
+    out = np.zeros((part.f_rows.shape[0], 3))
+    for ch in range(3):
+        out[:, ch] = np.bincount(rows, weights=contrib[:, ch], minlength=out.shape[0])
+    return out
+
+
+def relied(share: np.ndarray) -> np.ndarray:
+    """(P,) bool: patches whose completed part exceeds :data:`RELIED_SHARE` of their H + G (NaN: no)."""
+    return np.nan_to_num(share) > RELIED_SHARE
