@@ -182,7 +182,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
         diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer)
         with timer.stage("writing"):
             summary = _summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer)
-            write_results(tmp, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid)
+            write_results(tmp, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid, diff.completed)
             yield Progress("writing", 1, 2)
             final = publish(tmp, target)
             tmp = None
@@ -276,6 +276,12 @@ def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Cl
                                "converted_entries": diff.entries}
     if cfg.method == "refined":
         out["refined_iterations"] = diff.iterations
+    if cfg.method != "conventional":
+        done = diff.completed if diff.completed is not None else np.zeros(geom.shape, bool)
+        out["completed_geometry"] = {"back_sides": int(diff.info.get("completed_sides", 0)),
+                                     "patches": int(diff.info.get("completed_patches", 0)),
+                                     "pixels": int(np.count_nonzero(done & geom.valid)),
+                                     "pixels_ratio": _ratio(int(np.count_nonzero(done & geom.valid)), n)}
     out["timings_s"]["total"] = round(time.perf_counter() - timer.start, 4)
     out["specular_fit_below_deg"] = float(cfg.fit_below)
     return out

@@ -80,16 +80,26 @@ def preview(img: np.ndarray, valid: np.ndarray, scale: float) -> np.ndarray:
     return out
 
 
+#: codes of ``completed_geometry.png``
+GEOMETRY_NONE, GEOMETRY_SCANNED, GEOMETRY_COMPLETED = 0, 1, 2
+
+
 def write_results(folder: Path, albedo: np.ndarray, ks: np.ndarray, sigma: np.ndarray, status: np.ndarray,
-               summary: dict[str, Any], valid: np.ndarray) -> None:
+               summary: dict[str, Any], valid: np.ndarray, completed: np.ndarray | None = None) -> None:
     """Write the maps, ``estimation.json`` and previews into the (new, empty) ``folder``.
 
-    albedo, ks : (H, W, 3); sigma : (H, W) radians; status : (H, W) codes 0-4; valid : (H, W) bool.
+    albedo, ks : (H, W, 3); sigma : (H, W) radians; status : (H, W) codes 0-4; valid : (H, W) bool;
+    completed : optional (H, W) bool, pixels whose albedo relied on completed geometry
+    (``completed_geometry.png``: 0 no surface, 1 scanned geometry only, 2 relied on completed).
     """
     images.write_exr(folder / "albedo.exr", albedo, RGB)
     images.write_exr(folder / "specular.exr", ks, RGB)
     images.write_exr(folder / "roughness.exr", sigma, ("Y",))
     images.write_png(folder / "specular_status.png", status.astype(np.uint8))
+    geo = np.where(valid, GEOMETRY_SCANNED, GEOMETRY_NONE).astype(np.uint8)
+    if completed is not None:
+        geo[completed & valid] = GEOMETRY_COMPLETED
+    images.write_png(folder / "completed_geometry.png", geo)
     (folder / "estimation.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     prev = folder / "preview"
     prev.mkdir()
