@@ -67,7 +67,8 @@ def completion(geom: SessionGeometry, F: sp.csr_matrix) -> Completion | None:
     back = back.tocsc()
     sides = np.nonzero(np.diff(back.indptr) > 0)[0]
     f_in = back[:, sides].tocsr()
-    f_front, f_back_all = back_side_form_factors(geom.scene, geom.mesh.face_quad, geom.n_patches, sides,
+    scene, face_patch = geom.form_factor_scene
+    f_front, f_back_all = back_side_form_factors(scene, face_patch, geom.n_patches, sides,
                                                  geom.patch_normals, geom.rays_per_patch,
                                                  np.random.default_rng([geom.seed, 12]))
     col = np.full(geom.n_patches, -1, np.int64)

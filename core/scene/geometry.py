@@ -47,7 +47,7 @@ from core.session import Session, atomic, is_periodic
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
 #: bump when the patch definition or the estimator changes, so old caches are ignored
-CACHE_VERSION = 4
+CACHE_VERSION = 5
 #: default seed of the form-factor rays (results are reproducible)
 DEFAULT_SEED = 0
 
@@ -138,6 +138,21 @@ class SessionGeometry:
     @property
     def scene(self) -> RayScene:
         return self.mesh.scene()
+
+    @cached_property
+    def form_factor_scene(self) -> tuple[RayScene, np.ndarray]:
+        """The ray scene of the form factors and each triangle's patch (F',).
+
+        The range mesh completed along its open boundary
+        (:meth:`RangeMesh.boundary_strips`, each strip part of its quad's patch):
+        the surface beyond the last samples, up to a sheet's free edge, sends and
+        receives light too.  Shadows and camera rays use :attr:`scene`.
+        """
+        ext, faces, quad = self.mesh.boundary_strips(self.normals)
+        if len(faces) == 0:
+            return self.scene, self.mesh.face_quad
+        scene = RayScene(np.concatenate([self.mesh.vertices, ext]), np.concatenate([self.mesh.faces, faces]))
+        return scene, np.concatenate([self.mesh.face_quad, quad])
 
     @property
     def n_patches(self) -> int:
@@ -301,9 +316,9 @@ class SessionGeometry:
                 self.form_factor_source = "cache"
                 yield Progress("form factors", 1, 1)
                 return self._ff
-        face_patch = self.mesh.face_quad
+        scene, face_patch = self.form_factor_scene
         back: dict = {}
-        F = yield from patch_form_factors_job(self.scene, face_patch, self.n_patches, self.rays_per_patch,
+        F = yield from patch_form_factors_job(scene, face_patch, self.n_patches, self.rays_per_patch,
                                               np.random.default_rng(self.seed),
                                               patch_normals=self.patch_normals, back=back)
         self.form_factor_rays = self.rays_per_patch * int(np.count_nonzero(self.patch_areas > 0))

@@ -54,6 +54,12 @@ def _joins_sides(p: np.ndarray, cams: np.ndarray) -> np.ndarray:
     return (np.nanmax(cos, axis=1) > SIDES_COS) & (np.nanmin(cos, axis=1) < -SIDES_COS)
 
 
+#: a boundary quad is extended across its open edge by this share of its size (half a sample spacing)
+STRIP_SHARE = 0.5
+#: ... by at most this many median edges
+STRIP_CAP = 2.0
+
+
 class RangeMesh:
     """Quads and triangles of a range image.
 
@@ -149,6 +155,58 @@ class RangeMesh:
         self.faces = faces
         self.face_quad = np.repeat(np.arange(len(self.quad_pixels)), 2)
         self._scene: RayScene | None = None
+
+    def boundary_strips(self, normals: np.ndarray | None = None, share: float = STRIP_SHARE,
+                        cap_edges: float = STRIP_CAP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Completion of the open boundary: a strip beyond every quad edge that no other quad shares.
+
+        The scanned surface goes on beyond its last sample by about half a sample
+        spacing (on average, up to a sheet's free edge, the top and bottom rows, or a
+        silhouette), which the mesh, ending at the samples, leaves out.  Each boundary
+        edge a-b of quad q (its other corners d next to a, c next to b) gets the quad
+        extended across it in its own plane by ``share`` of its size:
+        ``a' = a + share (a - d)``, ``b' = b + share (b - c)``, each move capped at
+        ``cap_edges`` median edges; front faces towards the camera like the quad's.
+        With ``normals`` (H, W, 3) a quad more than ``BRIDGE_ANGLE_DEG`` from one of its
+        corners' normals (across a crease or a board's rim) is not extended.
+
+        Returns
+        -------
+        vertices (2E, 3) mm (a', b' of each edge), faces (2E, 3) int64 into
+        ``concat(self.vertices, vertices)``, quad (2E,) int64 of each strip triangle.
+        """
+        q = self.quad_vertices
+        if len(q) == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros(0, np.int64)
+        e = np.arange(4)
+        a, b = q[:, e], q[:, (e + 1) % 4]
+        key = np.sort(np.stack([a, b], -1), axis=-1).reshape(-1, 2)
+        _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        qi, ei = np.divmod(np.nonzero(cnt[inv.ravel()] == 1)[0], 4)
+        if normals is not None:
+            flat = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+            bent = _bridges(self.vertices[q[qi]], flat[self.quad_pixels[qi]], BRIDGE_ANGLE_DEG)
+            qi, ei = qi[~bent], ei[~bent]
+        va, vb = q[qi, ei], q[qi, (ei + 1) % 4]
+        vd, vc = q[qi, (ei + 3) % 4], q[qi, (ei + 2) % 4]
+        x = self.vertices
+        cap = cap_edges * self.median_edge_mm
+
+        def move(p, o):
+            step = share * (x[p] - x[o])
+            n = np.linalg.norm(step, axis=1, keepdims=True)
+            return x[p] + step * np.minimum(1.0, cap / np.maximum(n, 1e-12))
+        ext = np.concatenate([move(va, vd), move(vb, vc)])
+        m, nv = len(qi), len(x)
+        ia, ib = nv + np.arange(m), nv + m + np.arange(m)
+        faces = np.concatenate([np.stack([va, vb, ib], 1), np.stack([va, ib, ia], 1)])
+        quad = np.concatenate([qi, qi])
+        allv = np.concatenate([x, ext])
+        fn, _ = face_normals(allv, faces)
+        qn, _ = face_normals(x, self.faces[2 * quad])
+        flip = np.einsum("ij,ij->i", np.nan_to_num(fn), np.nan_to_num(qn)) < 0
+        faces[flip] = faces[flip][:, ::-1]
+        return ext, faces, quad.astype(np.int64)
 
     @property
     def n_quads(self) -> int:
