@@ -175,16 +175,22 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     src[fill] = SRC_CONVENTIONAL
     completed, info = None, {}
     if extra is not None:
-        share = np.zeros(geom.n_patches)
-        for t in terms:
-            den = t.h_self + gath[t.light_index, t.rows, 1]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                share[t.rows] = np.maximum(share[t.rows], extra(t, fill_rho(patch, fallback))[:, 1] / den)
-        rel = cpl.relied(share)
-        completed = (geom.to_pixels(rel.astype(np.float64)) > 0) & geom.valid
-        info = {"completed_sides": comp.n_sides, "completed_patches": int(rel.sum())}
+        completed, info = _relied(geom, terms, gath, extra, fill_rho(patch, fallback), comp)
     yield Progress("diffuse", k + 1, k + 1)
     return DiffuseResult(albedo, patch, src, conv, iterations, entries, info, completed)
+
+
+def _relied(geom: SessionGeometry, terms: list[LightTerms], gath: np.ndarray, extra, rho: np.ndarray,
+            comp: cpl.Completion) -> tuple[np.ndarray, dict]:
+    """(H, W) bool pixels whose patch got more than RELIED_SHARE of H + G from completed sides, and counts."""
+    share = np.zeros(geom.n_patches)
+    for t in terms:
+        den = t.h_self + gath[t.light_index, t.rows, 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            share[t.rows] = np.maximum(share[t.rows], extra(t, rho)[:, 1] / den)
+    rel = cpl.relied(share)
+    completed = (geom.to_pixels(rel.astype(np.float64)) > 0) & geom.valid
+    return completed, {"completed_sides": comp.n_sides, "completed_patches": int(rel.sum())}
 
 
 #: sweeps of the paper's estimate with the completed sides' albedo updated from it

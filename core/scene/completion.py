@@ -48,7 +48,7 @@ def nearest_same_side(centroids: np.ndarray, normals: np.ndarray, candidates: np
 def back_side_form_factors(scene: RayScene, face_patch: np.ndarray, n_patches: int, sources: np.ndarray,
                            patch_normals: np.ndarray, rays_per_patch: int = DEFAULT_RAYS_PER_PATCH,
                            rng: np.random.Generator | None = None) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """Form factors from the back sides of patches ``sources`` (S,), sorted unique: rays leave against ``patch_normals``.
+    """Form factors from the back sides of patches ``sources`` (S,): rays leave against ``patch_normals``.
 
     Returns
     -------

@@ -235,7 +235,8 @@ def test_open_two_panel_obj_keeps_its_interreflection(tmp_path):
     assert with_ir.obj.faces.shape[0] == 2 * obj.faces.shape[0]
     rs = with_ir.range_scan
     dist, inner = _crease(rs.points + centre, rs.normals)
-    same = inner & rs.valid & board.range_scan.valid & (np.linalg.norm(rs.points - board.range_scan.points, axis=-1) < 0.05)
+    close = np.linalg.norm(rs.points - board.range_scan.points, axis=-1) < 0.05
+    same = inner & rs.valid & board.range_scan.valid & close
     near = same & (dist <= 20)
     assert near.sum() > 300
     for light in (30, 33):
