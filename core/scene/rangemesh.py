@@ -22,6 +22,11 @@ MAX_EDGE_FACTOR = 4.0
 BRIDGE_ANGLE_DEG = 30.0
 
 
+def bent_quads(p: np.ndarray, n: np.ndarray, max_angle_deg: float = BRIDGE_ANGLE_DEG) -> np.ndarray:
+    """(m,) bool: quads (m, 4, 3) mm whose plane is more than ``max_angle_deg`` from a corner normal (m, 4, 3)."""
+    return _bridges(p, n, max_angle_deg)
+
+
 def _bridges(p: np.ndarray, n: np.ndarray, max_angle_deg: float) -> np.ndarray:
     """(m,) bool: quads (m, 4, 3) mm whose plane is more than ``max_angle_deg`` from a corner normal (m, 4, 3).
 
