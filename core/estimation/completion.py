@@ -31,6 +31,10 @@ import scipy.sparse as sp
 from core.scene import SessionGeometry
 from core.scene.completion import back_side_form_factors, nearest_same_side
 
+#: a back side is completed when scanned patches fill at least this share of its hemisphere
+#: (a sheet's unscanned side faces the fold; the inside of a closed part glimpsed through a gap
+#: of the mesh does not count)
+MIN_SIDE_VIEW = 0.005
 #: sweeps of the completed sides' radiosity among themselves
 SIDE_BOUNCES = 8
 #: a patch relied on completed geometry when that part exceeds this share of its H + G
@@ -59,14 +63,31 @@ class Completion:
         return int(self.sides.shape[0])
 
 
-def completion(geom: SessionGeometry, F: sp.csr_matrix) -> Completion | None:
-    """The completed back sides that the form factors' rays reached, or None when there is none."""
+def completion(geom: SessionGeometry, F: sp.csr_matrix, light_rows=()) -> Completion | None:
+    """The completed back sides that the form factors' rays reached, or None when there is none.
+
+    ``light_rows``: (light, rows) pairs, the patches whose estimate refers to each light.
+    Then only the sides that one of those lights reaches from one of the rows' positions
+    are completed (the inside of a closed part, glimpsed through a gap of the mesh, is
+    dark: completing it would cost rays for nothing).
+    """
     back = geom.back_form_factors
     if back is None or back.nnz == 0:
         return None
+    # by reciprocity A_c F_c->i = A_i F_i->c: the share of c's back hemisphere that scanned patches fill
+    seen = np.asarray(back.T @ geom.patch_areas).ravel()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.where(geom.patch_areas > 0, seen / np.where(geom.patch_areas > 0, geom.patch_areas, 1.0), 0.0)
+    sides = np.nonzero(share >= MIN_SIDE_VIEW)[0]
+    if sides.shape[0] == 0:
+        return None
     back = back.tocsc()
-    sides = np.nonzero(np.diff(back.indptr) > 0)[0]
     f_in = back[:, sides].tocsr()
+    if light_rows:
+        lit = _lit_sides(geom, sides, f_in, light_rows)
+        sides, f_in = sides[lit], f_in[:, np.nonzero(lit)[0]].tocsr()
+        if sides.shape[0] == 0:
+            return None
     scene, face_patch = geom.form_factor_scene
     f_front, f_back_all = back_side_form_factors(scene, face_patch, geom.n_patches, sides,
                                                  geom.patch_normals, geom.rays_per_patch,
@@ -80,6 +101,21 @@ def completion(geom: SessionGeometry, F: sp.csr_matrix) -> Completion | None:
     neighbour = nearest_same_side(geom.patch_centroids, geom.patch_normals, scanned,
                                   geom.patch_centroids[sides], -geom.patch_normals[sides])
     return Completion(sides, f_in, f_front, f_back, neighbour)
+
+
+def _lit_sides(geom: SessionGeometry, sides: np.ndarray, f_in: sp.csr_matrix, light_rows) -> np.ndarray:
+    """(C,) bool: sides with direct light from some row's light position (one shadow ray per entry)."""
+    lit = np.zeros(sides.shape[0], bool)
+    for light, rows in light_rows:
+        pos = geom.patch_light_positions(light)
+        f_rows = f_in[rows]
+        r = np.repeat(np.arange(rows.shape[0]), np.diff(f_rows.indptr))
+        c = f_rows.indices
+        todo = ~lit[c]
+        j = sides[c[todo]]
+        h = geom.irradiance(geom.patch_centroids[j], -geom.patch_normals[j], pos[rows][r[todo]], shadows=True)
+        lit[c[todo][h > 0]] = True
+    return lit
 
 
 @dataclass

@@ -202,7 +202,7 @@ def _completion_terms(geom: SessionGeometry, F, cls: Classification, obs: tuple,
     """``extra(t, rho)``: each row's irradiance from completed sides (None without any), and the completion."""
     b_obs, h_obs, usable, score, trusted = obs
     if "completion" not in memo:
-        memo["completion"] = cpl.completion(geom, F)
+        memo["completion"] = cpl.completion(geom, F, [(cls.lights[t.light_index], t.rows) for t in terms])
     comp = memo["completion"]
     if comp is None:
         return None, None
@@ -222,15 +222,23 @@ def _completion_terms(geom: SessionGeometry, F, cls: Classification, obs: tuple,
 
 def _paper_with_completion(terms: list[LightTerms], est: np.ndarray, gath: np.ndarray, score_p: np.ndarray,
                            combine: str, patch: np.ndarray, fallback: np.ndarray, extra) -> np.ndarray:
-    """Eq. 6 with the completed sides' radiosity added, their albedo updated from the estimate (sweeps)."""
+    """Eq. 6 with the completed sides' radiosity added, their albedo updated from the estimate (sweeps).
+
+    Only the patches that see a completed side change; only they are recombined.
+    """
     base = gath.copy()
+    patch = patch.copy()
+    touched = np.zeros(patch.shape[0], bool)
     for _ in range(COMPLETION_SWEEPS):
         rho = fill_rho(patch, fallback)
         for t in terms:
             i = t.light_index
-            gath[i, t.rows] = base[i, t.rows] + extra(t, rho)
+            x = extra(t, rho)
+            gath[i, t.rows] = base[i, t.rows] + x
             est[i, t.rows] = albedo_ratio(t.b_self, t.h_self, gath[i, t.rows])
-        patch = combine_over_lights(est, score_p, combine)
+            touched[t.rows[np.any(x != 0, axis=1)]] = True
+        idx = np.nonzero(touched)[0]
+        patch[idx] = combine_over_lights(est[:, idx], score_p[:, idx], combine)
     return patch
 
 

@@ -14,6 +14,7 @@ rest of the object (:mod:`core.estimation.completion`).
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
+from types import SimpleNamespace
 
 import numpy as np
 import scipy.sparse as sp
@@ -21,7 +22,7 @@ from scipy.spatial import cKDTree
 
 from core.scene import formfactors as ff
 from core.scene.formfactors import DEFAULT_RAYS_PER_PATCH
-from core.scene.raycast import RayScene
+from core.scene.raycast import RayScene, face_normals
 
 #: mm of position that one unit of normal difference weighs in the neighbour search
 NORMAL_WEIGHT_MM = 100.0
@@ -61,8 +62,13 @@ def back_side_form_factors(scene: RayScene, face_patch: np.ndarray, n_patches: i
     src = np.unique(np.asarray(sources, dtype=np.int64))
     flipped = pn.copy()
     flipped[src] *= -1.0
-    true_side = ff._PatchSampler(scene, fp, n_patches, pn).normals
-    sampler = ff._PatchSampler(scene, fp, n_patches, flipped)
+    fn, _ = face_normals(scene.vertices, scene.faces)
+    fn = np.nan_to_num(fn)
+    true_side = np.where((np.einsum("ij,ij->i", fn, pn[np.maximum(fp, 0)]) < 0)[:, None], -fn, fn)
+    # the sampler holds the sources' triangles only (its set-up is per triangle)
+    mine = np.isin(fp, src)
+    sampler = ff._PatchSampler(SimpleNamespace(vertices=scene.vertices, faces=scene.faces[mine]), fp[mine],
+                               n_patches, flipped)
     todo = src[sampler.area[src] > 0]
     row_of = np.full(n_patches, -1, np.int64)
     row_of[src] = np.arange(src.shape[0])
@@ -71,7 +77,7 @@ def back_side_form_factors(scene: RayScene, face_patch: np.ndarray, n_patches: i
     seeds = rng.spawn(len(batches))
     with ThreadPoolExecutor(ff._workers()) as pool:
         parts = list(pool.map(lambda bg: ff._batch(scene, sampler, bg[0], rays_per_patch, n_patches, True, bg[1],
-                                                true_side), zip(batches, seeds, strict=True)))
+                                                true_side, fp), zip(batches, seeds, strict=True)))
     front = ff._assemble([p[0] for p in parts], [p[1] for p in parts], src.shape[0], n_patches, rays_per_patch, row_of)
     back = ff._assemble([p[2] for p in parts], [p[3] for p in parts], src.shape[0], n_patches, rays_per_patch, row_of)
     return front, back

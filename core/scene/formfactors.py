@@ -257,19 +257,21 @@ class _PatchSampler:
 
 
 def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays: int, n_patches: int,
-           front_only: bool, rng: np.random.Generator, dest_normals: np.ndarray | None = None
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+           front_only: bool, rng: np.random.Generator, dest_normals: np.ndarray | None = None,
+           dest_patch: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Sorted unique (row * P + col) keys and ray counts of one batch of patches: front hits, then back hits.
 
     Back hits (a ray reaching the back of patch j: a part of j's other side
     that nobody scanned, or the inside of a closed part) are kept apart when
     ``front_only``; otherwise they count as hits and the second pair is empty.
-    ``dest_normals`` (F, 3) orient the hit triangles (default the sampler's).
+    ``dest_normals`` (F, 3) orient the hit triangles and ``dest_patch`` (F,) name
+    their patches (default the sampler's).
     """
     org, dirs, _ = sampler.rays(patches, n_rays, rng)
     prim = scene.first_prim(org, dirs)
     ok = prim >= 0
-    dst = np.where(ok, sampler.face_patch[np.maximum(prim, 0)], -1)
+    fp = sampler.face_patch if dest_patch is None else dest_patch
+    dst = np.where(ok, fp[np.maximum(prim, 0)], -1)
     src = np.repeat(patches, n_rays)
     ok &= (dst >= 0) & (dst != src)
     back = np.zeros_like(ok)
