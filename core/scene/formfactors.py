@@ -37,6 +37,9 @@ DEFAULT_RAYS_PER_PATCH = 128
 #: golden-ratio conjugate, the rank-1 lattice that stratifies the triangle choice
 _GOLDEN = (5**0.5 - 1) / 2
 
+#: patches of at most this many triangles (quads with boundary strips) choose one by a scan of their cumulative areas
+_FEW = 8
+
 #: rays per batch handed to embree by one worker (below RayScene's own split)
 _BATCH_RAYS = 32768
 
@@ -217,6 +220,14 @@ class _PatchSampler:
             self.t0, self.t1 = order[fi], order[np.maximum(self.last, 0)]
             with np.errstate(invalid="ignore", divide="ignore"):
                 self.f0 = np.where(self.area > 0, area[self.t0] / self.area, 1.0)
+        self.few = None
+        width = int(np.max(self.last - self.first, initial=0)) + 1
+        if not self.two and order.size and width <= _FEW:
+            j = np.minimum(first[:, None] + np.arange(width)[None, :], order.size - 1)
+            inside = np.arange(width)[None, :] <= (self.last - first)[:, None]
+            a = np.where(inside, area[order[j]], 0.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                self.few = np.cumsum(a, axis=1) / np.where(self.area > 0, self.area, 1.0)[:, None]
 
     def rays(self, patches: np.ndarray, n_rays: int, rng: np.random.Generator):
         """Origins (m n, 3) mm, directions (m n, 3) and source triangle (m n,) for ``patches``."""
@@ -227,6 +238,11 @@ class _PatchSampler:
         w = (np.arange(n_rays) * _GOLDEN + rng.random((m, 1))) % 1.0
         if self.two:
             tri = np.where(w < self.f0[patches, None], self.t0[patches, None], self.t1[patches, None]).ravel()
+        elif self.few is not None:
+            cum = self.few[patches]                                          # (m, width)
+            k = (w[:, :, None] >= cum[:, None, :-1]).sum(axis=2)             # (m, n) triangle within the patch
+            k = np.minimum(self.first[patches, None] + k, self.last[patches, None])
+            tri = self.order[k.ravel()]
         else:
             target = self.start[patches, None] + w * self.area[patches, None]
             k = np.searchsorted(self.cum, target, side="right")
