@@ -87,3 +87,13 @@ def results_folder(text: str) -> str:
     if not text or text in (".", "..") or "/" in text or "\\" in text or text.startswith(".") or "\x00" in text:
         raise argparse.ArgumentTypeError(f"give the name of a folder inside the session, e.g. results; got {text!r}")
     return text
+
+
+def light_list(spec: str | list[int], n_lights: int) -> list[int]:
+    """``--lights``: ``all``, ``none`` or ``i,j,k`` as candidate indices; errors name the option."""
+    from core.errors import InvalidInput
+    from core.sim import parse_lights
+    try:
+        return parse_lights(spec, n_lights)
+    except InvalidInput as e:
+        raise InvalidInput(f"--lights: {e}") from None

@@ -54,8 +54,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from core.errors import InvalidInput
+from core.estimation import completion as cpl
 from core.estimation.classify import Classification
-from core.estimation.gather import LightTerms, albedo_ratio, light_terms, paper_gather, refine
+from core.estimation.gather import LightTerms, albedo_ratio, fill_rho, light_terms, paper_gather, refine
 from core.estimation.observations import (
     LightGeometry,
     combine_over_lights,
@@ -84,6 +85,9 @@ class DiffuseResult:
     conventional : (H, W, 3) float64, the conventional estimate (always computed).
     iterations : fixed-point iterations of the refinement (0 otherwise).
     entries : form-factor entries converted (one shadow ray each).
+    completed : (H, W) bool, pixels whose estimate relied on completed geometry
+        (:mod:`core.estimation.completion`); None without completed geometry.
+    info : ``completed_sides`` (back sides completed), ``completed_patches`` (patches that relied).
     """
 
     albedo: np.ndarray
@@ -93,41 +97,27 @@ class DiffuseResult:
     iterations: int = 0
     entries: int = 0
     info: dict = field(default_factory=dict)
+    completed: np.ndarray | None = None
 
 
 def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
                      F: sp.csr_matrix | None, method: str = "radiosity", *, combine: str = "brightest",
                      neighbours: str = "nearest", sharp: bool = True, tol: float = 1e-4, max_iter: int = 30,
                      reuse: dict | None = None) -> Generator[Progress, None, DiffuseResult]:
-    """Job: per-pixel diffuse albedo.
+    """Job (yields Progress("diffuse", done, total)): per-pixel diffuse albedo.
 
-    Parameters
-    ----------
-    geom : session geometry.
-    cls : classification of the k textures.
+    geom, cls : session geometry; classification of the k textures.
     textures : (k, H, W, 3) float pixel values, in the order of ``cls.lights``.
     F : (P, P) csr form factors (not needed for ``conventional``).
-    method : ``radiosity`` (the paper's eq. 6 with eq. 7 conversions),
-        ``conventional`` or ``refined``.
+    method : ``radiosity`` (eq. 6 with eq. 7 conversions), ``conventional`` or ``refined``.
     combine : ``brightest``, ``least-specular`` or ``median`` (see the module docstring).
-    neighbours : ``nearest``: each neighbour's B_j comes from the captured
-        texture whose light position, when j was observed, is nearest p_i
-        (eq. 7 then converts least); ``same``: from patch i's own texture.
-    sharp : evaluate eq. 6 per corner pixel with the pixel's own B and H and
-        the patch's gathered irradiance, then average over the patches
-        sharing the pixel (keeps albedo detail finer than a patch); False
-        averages the patches' R_i as the paper does.
-    tol, max_iter : stop the refinement when no albedo changes by more than
-        ``tol`` in a sweep, or after ``max_iter`` sweeps.
-    reuse : a dict the caller keeps between calls on the same ``geom``, ``cls``
-        and ``F`` with other ``textures`` (keyword only): the per-light
-        geometry and each light's patch rows, eq. 7 factors and shadow rays
-        depend on geometry and classification alone, so they are computed on
-        the first call and reused (the results are the same as without it).
-
-    Yields
-    ------
-    Progress("diffuse", done, total).
+    neighbours : ``nearest``: each B_j from the texture whose light, when j was
+        observed, was nearest p_i (eq. 7 converts least); ``same``: patch i's own.
+    sharp : eq. 6 per corner pixel with its own B and H and the patch's gathered
+        irradiance, averaged over the patches sharing the pixel; False: the paper's R_i.
+    tol, max_iter : the refinement stops when no albedo changes by more than ``tol``.
+    reuse : a dict kept between calls on the same ``geom``, ``cls`` and ``F``:
+        per-light geometry, patch rows, eq. 7 factors and shadow rays are reused.
     """
     _check_choices(method, combine)
     k = textures.shape[0]
@@ -146,13 +136,21 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     score_p = np.where(usable, score, -np.inf)
     patch = combine_over_lights(est, score_p, combine)
     iterations = 0
+    fallback = geom.to_patches(conv)
+    extra, comp = _completion_terms(geom, F, cls, obs, terms, memo)
     if method == "refined":
-        patch, iterations = refine(terms, est, gath, score_p, combine, patch, geom.to_patches(conv),
-                                    b_obs, h_obs, trusted, tol, max_iter)
+        patch, iterations = refine(terms, est, gath, score_p, combine, patch, fallback,
+                                    b_obs, h_obs, trusted, tol, max_iter, extra)
+    elif extra is not None:
+        patch = _paper_with_completion(terms, est, gath, score_p, combine, patch, fallback, extra)
     albedo, patch = _sharp(geom, textures, lg, gath, score_p, combine) if sharp else (geom.to_pixels(patch), patch)
     src = _fill_from_conventional(albedo, conv)
+    completed: np.ndarray | None = None
+    info: dict[str, int] = {}
+    if extra is not None:
+        completed, info = _relied(geom, terms, gath, extra, fill_rho(patch, fallback), comp)
     yield Progress("diffuse", k + 1, k + 1)
-    return DiffuseResult(albedo, patch, src, conv, iterations, entries)
+    return DiffuseResult(albedo, patch, src, conv, iterations, entries, info, completed)
 
 
 def _check_choices(method: str, combine: str) -> None:
@@ -182,6 +180,68 @@ def _fill_from_conventional(albedo: np.ndarray, conv: np.ndarray) -> np.ndarray:
     albedo[fill] = conv[fill]
     src[fill] = SRC_CONVENTIONAL
     return src
+
+
+def _relied(geom: SessionGeometry, terms: list[LightTerms], gath: np.ndarray, extra, rho: np.ndarray,
+            comp: cpl.Completion) -> tuple[np.ndarray, dict]:
+    """(H, W) bool pixels whose patch got more than RELIED_SHARE of H + G from completed sides, and counts."""
+    share = np.zeros(geom.n_patches)
+    for t in terms:
+        den = t.h_self + gath[t.light_index, t.rows, 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            share[t.rows] = np.maximum(share[t.rows], extra(t, rho)[:, 1] / den)
+    rel = cpl.relied(share)
+    completed = (geom.to_pixels(rel.astype(np.float64)) > 0) & geom.valid
+    return completed, {"completed_sides": comp.n_sides, "completed_patches": int(rel.sum())}
+
+
+#: sweeps of the paper's estimate with the completed sides' albedo updated from it
+COMPLETION_SWEEPS = 3
+
+
+def _completion_terms(geom: SessionGeometry, F, cls: Classification, obs: tuple, terms: list[LightTerms],
+                      memo: dict):
+    """``extra(t, rho)``: each row's irradiance from completed sides (None without any), and the completion."""
+    b_obs, h_obs, usable, score, trusted = obs
+    if "completion" not in memo:
+        memo["completion"] = cpl.completion(geom, F, [(cls.lights[t.light_index], t.rows) for t in terms])
+    comp = memo["completion"]
+    if comp is None:
+        return None, None
+    parts = {}
+    for t in terms:
+        key = ("completion", t.light_index)
+        cached = memo.get(key)
+        if cached is None or not np.array_equal(cached[0], t.rows):
+            memo[key] = cached = (t.rows, cpl.light_part(geom, comp, cls.lights[t.light_index], t.rows))
+        parts[t.light_index] = cached[1]
+
+    def extra(t: LightTerms, rho: np.ndarray) -> np.ndarray:
+        i = t.light_index
+        return cpl.side_radiosity_gather(comp, parts[i], rho, b_obs[i], h_obs[i], trusted[i])
+    return extra, comp
+
+
+def _paper_with_completion(terms: list[LightTerms], est: np.ndarray, gath: np.ndarray, score_p: np.ndarray,
+                           combine: str, patch: np.ndarray, fallback: np.ndarray, extra) -> np.ndarray:
+    """Eq. 6 with the completed sides' radiosity added, their albedo updated from the estimate (sweeps).
+
+    Only the patches that see a completed side change; only they are recombined.
+    """
+    base = gath.copy()
+    patch = patch.copy()
+    touched = np.zeros(patch.shape[0], bool)
+    for _ in range(COMPLETION_SWEEPS):
+        rho = fill_rho(patch, fallback)
+        for t in terms:
+            i = t.light_index
+            x = extra(t, rho)
+            gath[i, t.rows] = base[i, t.rows] + x
+            est[i, t.rows] = albedo_ratio(t.b_self, t.h_self, gath[i, t.rows])
+            touched[t.rows[np.any(x != 0, axis=1)]] = True
+        idx = np.nonzero(touched)[0]
+        patch[idx] = combine_over_lights(est[:, idx], score_p[:, idx], combine)
+    return patch
 
 
 def _per_light(geom: SessionGeometry, F: sp.csr_matrix, cls: Classification, obs: tuple, memo: dict,

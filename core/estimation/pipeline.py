@@ -201,7 +201,7 @@ def estimate_job(session: Session, method: str = "radiosity", results: str = "re
             summary = _summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer)
             if not np.isfinite(diff.albedo[geom.valid]).any():
                 raise InvalidInput(f"{session.root}: no pixel got an albedo from light(s) {lights}; nothing written")
-            write_results(work, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid)
+            write_results(work, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid, diff.completed)
             yield Progress("writing", 1, 2)
             final = publish(work, target)
             tmp = None
@@ -294,6 +294,12 @@ def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Cl
                                "converted_entries": diff.entries}
     if cfg.method == "refined":
         out["refined_iterations"] = diff.iterations
+    if cfg.method != "conventional":
+        done = diff.completed if diff.completed is not None else np.zeros(geom.shape, bool)
+        out["completed_geometry"] = {"back_sides": int(diff.info.get("completed_sides", 0)),
+                                     "patches": int(diff.info.get("completed_patches", 0)),
+                                     "pixels": int(np.count_nonzero(done & geom.valid)),
+                                     "pixels_ratio": _ratio(int(np.count_nonzero(done & geom.valid)), n)}
     out["timings_s"]["total"] = round(time.perf_counter() - timer.start, 4)
     out["specular_fit_below_deg"] = float(cfg.fit_below)
     out["specular_passes"] = int(cfg.specular_passes)

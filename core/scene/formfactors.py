@@ -37,6 +37,9 @@ DEFAULT_RAYS_PER_PATCH = 128
 #: golden-ratio conjugate, the rank-1 lattice that stratifies the triangle choice
 _GOLDEN = (5**0.5 - 1) / 2
 
+#: patches of at most this many triangles (quads with boundary strips) choose one by a scan of their cumulative areas
+_FEW = 8
+
 #: rays per batch handed to embree by one worker (below RayScene's own split)
 _BATCH_RAYS = 32768
 
@@ -213,6 +216,14 @@ class _PatchSampler:
             self.t0, self.t1 = order[fi], order[np.maximum(self.last, 0)]
             with np.errstate(invalid="ignore", divide="ignore"):
                 self.f0 = np.where(self.area > 0, area[self.t0] / self.area, 1.0)
+        self.few = None
+        width = int(np.max(self.last - self.first, initial=0)) + 1
+        if not self.two and order.size and width <= _FEW:
+            j = np.minimum(first[:, None] + np.arange(width)[None, :], order.size - 1)
+            inside = np.arange(width)[None, :] <= (self.last - first)[:, None]
+            a = np.where(inside, area[order[j]], 0.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                self.few = np.cumsum(a, axis=1) / np.where(self.area > 0, self.area, 1.0)[:, None]
 
     def rays(self, patches: np.ndarray, n_rays: int, rng: np.random.Generator):
         """Origins (m n, 3) mm, directions (m n, 3) and source triangle (m n,) for ``patches``."""
@@ -223,6 +234,11 @@ class _PatchSampler:
         w = (np.arange(n_rays) * _GOLDEN + rng.random((m, 1))) % 1.0
         if self.two:
             tri = np.where(w < self.f0[patches, None], self.t0[patches, None], self.t1[patches, None]).ravel()
+        elif self.few is not None:
+            cum = self.few[patches]                                          # (m, width)
+            k = (w[:, :, None] >= cum[:, None, :-1]).sum(axis=2)             # (m, n) triangle within the patch
+            k = np.minimum(self.first[patches, None] + k, self.last[patches, None])
+            tri = self.order[k.ravel()]
         else:
             target = self.start[patches, None] + w * self.area[patches, None]
             k = np.searchsorted(self.cum, target, side="right")
@@ -253,27 +269,59 @@ class _PatchSampler:
 
 
 def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays: int, n_patches: int,
-           front_only: bool, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Sorted unique (row * P + col) keys and their ray counts for one batch of patches."""
+           front_only: bool, rng: np.random.Generator, dest_normals: np.ndarray | None = None,
+           dest_patch: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Sorted unique (row * P + col) keys and ray counts of one batch of patches: front hits, then back hits.
+
+    Back hits (a ray reaching the back of patch j: a part of j's other side
+    that nobody scanned, or the inside of a closed part) are kept apart when
+    ``front_only``; otherwise they count as hits and the second pair is empty.
+    ``dest_normals`` (F, 3) orient the hit triangles and ``dest_patch`` (F,) name
+    their patches (default the sampler's).
+    """
     org, dirs, _ = sampler.rays(patches, n_rays, rng)
     prim = scene.first_prim(org, dirs)
     ok = prim >= 0
-    dst = np.where(ok, sampler.face_patch[np.maximum(prim, 0)], -1)
-    if front_only:
-        ok &= np.einsum("ij,ij->i", sampler.normals[np.maximum(prim, 0)], dirs) < 0
+    fp = sampler.face_patch if dest_patch is None else dest_patch
+    dst = np.where(ok, fp[np.maximum(prim, 0)], -1)
     src = np.repeat(patches, n_rays)
     ok &= (dst >= 0) & (dst != src)
+    back = np.zeros_like(ok)
+    if front_only:
+        fn = sampler.normals if dest_normals is None else dest_normals
+        facing = np.einsum("ij,ij->i", fn[np.maximum(prim, 0)], dirs) < 0
+        back = ok & ~facing
+        ok &= facing
     keys = src[ok] * np.int64(n_patches) + dst[ok]
-    return np.unique(keys, return_counts=True)
+    bkeys = src[back] * np.int64(n_patches) + dst[back]
+    return (*np.unique(keys, return_counts=True), *np.unique(bkeys, return_counts=True))
+
+
+def _assemble(keys: list[np.ndarray], counts: list[np.ndarray], n_rows: int, n_patches: int, n_rays: int,
+              row_of: np.ndarray | None = None) -> sp.csr_matrix:
+    """(rows, P) csr of sorted per-batch keys; ``row_of`` maps source patch ids to rows (default identity)."""
+    key = np.concatenate(keys) if keys else np.zeros(0, np.int64)
+    cnt = np.concatenate(counts) if counts else np.zeros(0, np.int64)
+    # batches hold disjoint, increasing patch ranges and np.unique sorts: rows come sorted
+    rows, cols = np.divmod(key, np.int64(n_patches))
+    if row_of is not None:
+        rows = row_of[rows]
+    indptr = np.zeros(n_rows + 1, np.int64)
+    np.cumsum(np.bincount(rows, minlength=n_rows), out=indptr[1:])
+    idx_dtype = np.int32 if max(n_patches, key.shape[0]) < 2**31 else np.int64
+    return sp.csr_matrix((cnt / float(n_rays), cols.astype(idx_dtype), indptr.astype(idx_dtype)),
+                         shape=(n_rows, n_patches))
 
 
 def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: int,
                            rays_per_patch: int = DEFAULT_RAYS_PER_PATCH,
                            rng: np.random.Generator | None = None, *, front_only: bool = True,
-                           patch_normals: np.ndarray | None = None) -> Job[sp.csr_matrix]:
+                           patch_normals: np.ndarray | None = None, back: dict | None = None) -> Job[sp.csr_matrix]:
     """Patch-to-patch form factors as a job: yields :class:`Progress`, returns the matrix.
 
-    See :func:`patch_form_factors` for the parameters.
+    See :func:`patch_form_factors` for the parameters.  ``back``: a dict that
+    receives ``"back"``, the (P, P) csr shares of rays whose first hit is the
+    back of patch j (with ``front_only``; what the front form factors leave out).
     """
     fp = _check_face_patch(scene, face_patch, n_patches)
     if rays_per_patch < 1:
@@ -286,6 +334,8 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
     seeds = rng.spawn(len(batches))
     keys: list[np.ndarray] = []
     counts: list[np.ndarray] = []
+    bkeys: list[np.ndarray] = []
+    bcounts: list[np.ndarray] = []
     stage = "form factors"
     yield Progress(stage, 0, todo.shape[0])
     done = 0
@@ -296,23 +346,20 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
                        for b, g in zip(batches[s:s + window], seeds[s:s + window], strict=True)]
             try:
                 for f, b in zip(futures, batches[s:s + window], strict=True):
-                    k, c = f.result()
+                    k, c, bk, bc = f.result()
                     keys.append(k)
                     counts.append(c)
+                    bkeys.append(bk)
+                    bcounts.append(bc)
                     done += b.shape[0]
                     yield Progress(stage, done, todo.shape[0])
             finally:            # closed early (a cancel): only the batches already running finish
                 for f in futures:
                     f.cancel()
-    key = np.concatenate(keys) if keys else np.zeros(0, np.int64)
-    cnt = np.concatenate(counts) if counts else np.zeros(0, np.int64)
-    # batches hold disjoint, increasing patch ranges and np.unique sorts: rows come sorted
-    rows, cols = np.divmod(key, np.int64(n_patches))
-    indptr = np.zeros(n_patches + 1, np.int64)
-    np.cumsum(np.bincount(rows, minlength=n_patches), out=indptr[1:])
-    idx_dtype = np.int32 if max(n_patches, key.shape[0]) < 2**31 else np.int64
-    return sp.csr_matrix((cnt / float(rays_per_patch), cols.astype(idx_dtype), indptr.astype(idx_dtype)),
-                         shape=(n_patches, n_patches))
+    F = _assemble(keys, counts, n_patches, n_patches, rays_per_patch)
+    if back is not None:
+        back["back"] = _assemble(bkeys, bcounts, n_patches, n_patches, rays_per_patch)
+    return F
 
 
 def patch_form_factors(scene: RayScene, face_patch: np.ndarray, n_patches: int,

@@ -51,7 +51,7 @@ from core.session import Session, atomic, is_periodic
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
 #: bump when the patch definition or the estimator changes, so old caches are ignored
-CACHE_VERSION = 3
+CACHE_VERSION = 5
 #: default seed of the form-factor rays (results are reproducible)
 DEFAULT_SEED = 0
 
@@ -102,6 +102,8 @@ class SessionGeometry:
         self._ff: sp.csr_matrix | None = None
         #: a note when a damaged cache file was found and rebuilt, else None
         self.cache_note: str | None = None
+        #: (P, P) csr shares of rays whose first hit is the back of a patch (set with the form factors)
+        self.back_form_factors: sp.csr_matrix | None = None
         #: where the last form factors came from: "computed", "cache" or None
         self.form_factor_source: str | None = None
         #: rays cast and seconds spent by the last form-factor computation
@@ -142,6 +144,21 @@ class SessionGeometry:
     @property
     def scene(self) -> RayScene:
         return self.mesh.scene()
+
+    @cached_property
+    def form_factor_scene(self) -> tuple[RayScene, np.ndarray]:
+        """The ray scene of the form factors and each triangle's patch (F',).
+
+        The range mesh completed along its open boundary
+        (:meth:`RangeMesh.boundary_strips`, each strip part of its quad's patch):
+        the surface beyond the last samples, up to a sheet's free edge, sends and
+        receives light too.  Shadows and camera rays use :attr:`scene`.
+        """
+        ext, faces, quad = self.mesh.boundary_strips(self.normals)
+        if len(faces) == 0:
+            return self.scene, self.mesh.face_quad
+        scene = RayScene(np.concatenate([self.mesh.vertices, ext]), np.concatenate([self.mesh.faces, faces]))
+        return scene, np.concatenate([self.mesh.face_quad, quad])
 
     @property
     def n_patches(self) -> int:
@@ -299,25 +316,27 @@ class SessionGeometry:
         path = self.session.root / CACHE_FILE
         key = self.cache_key() if self.use_cache else ""
         if self.use_cache and os.path.lexists(path):
-            F = _read_cache(path, key, self.n_patches)
-            if F is None and path.is_file() and not _cache_is_readable(path):
+            cached = _read_cache(path, key, self.n_patches)
+            if cached is None and path.is_file() and not _cache_is_readable(path):
                 self.cache_note = f"note: {path}: damaged cache file, rebuilt"
                 logging.getLogger("reflectscan").warning(self.cache_note)
-            if F is not None:
-                self._ff = F
+            if cached is not None:
+                self._ff, self.back_form_factors = cached
                 self.form_factor_source = "cache"
                 yield Progress("form factors", 1, 1)
-                return F
-        face_patch = self.mesh.face_quad
-        F = yield from patch_form_factors_job(self.scene, face_patch, self.n_patches, self.rays_per_patch,
+                return self._ff
+        scene, face_patch = self.form_factor_scene
+        back: dict = {}
+        F = yield from patch_form_factors_job(scene, face_patch, self.n_patches, self.rays_per_patch,
                                               np.random.default_rng(self.seed),
-                                              patch_normals=self.patch_normals)
+                                              patch_normals=self.patch_normals, back=back)
         self.form_factor_rays = self.rays_per_patch * int(np.count_nonzero(self.patch_areas > 0))
         self._ff = F
+        self.back_form_factors = back["back"]
         self.form_factor_source = "computed"
         if self.use_cache:
             with contextlib.suppress(OSError):  # a read-only session still estimates; it just does not cache
-                _write_cache(path, key, F)
+                _write_cache(path, key, F, self.back_form_factors)
         return F
 
     def form_factors(self) -> sp.csr_matrix:
@@ -330,11 +349,12 @@ class SessionGeometry:
             self.mesh.close()
 
 
-def _write_cache(path, key: str, F: sp.csr_matrix) -> None:
+def _write_cache(path, key: str, F: sp.csr_matrix, back: sp.csr_matrix) -> None:
     buf = io.BytesIO()
-    F = F.tocsr()
+    F, back = F.tocsr(), back.tocsr()
     np.savez(buf, key=np.array(key), shape=np.array(F.shape), data=F.data.astype(np.float32),
-             indices=F.indices, indptr=F.indptr)
+             indices=F.indices, indptr=F.indptr, back_data=back.data.astype(np.float32),
+             back_indices=back.indices, back_indptr=back.indptr)
     atomic.write_bytes(path, buf.getvalue())
 
 
@@ -347,15 +367,17 @@ def _cache_is_readable(path) -> bool:
         return False
 
 
-def _read_cache(path, key: str, n: int) -> sp.csr_matrix | None:
-    """The cached matrix if its key matches, else None (a stale, damaged or non-regular cache is ignored)."""
+def _read_cache(path, key: str, n: int) -> tuple[sp.csr_matrix, sp.csr_matrix] | None:
+    """The cached front and back matrices if the key matches, else None (stale, damaged or non-regular: ignored)."""
     if not os.path.isfile(path):
         return None
     try:
         with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
             if str(z["key"]) != key or tuple(z["shape"]) != (n, n):
                 return None
-            return sp.csr_matrix((z["data"].astype(np.float64), z["indices"], z["indptr"]), shape=(n, n))
+            return (sp.csr_matrix((z["data"].astype(np.float64), z["indices"], z["indptr"]), shape=(n, n)),
+                    sp.csr_matrix((z["back_data"].astype(np.float64), z["back_indices"], z["back_indptr"]),
+                                  shape=(n, n)))
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
         return None
 

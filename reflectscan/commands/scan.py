@@ -93,18 +93,17 @@ def _recorded(args: argparse.Namespace, out: Path, locked: bool = False) -> Rig 
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.sim.simulator import parse_lights
     from hardware.acquisition import acquire
 
     out = Path(args.out)
     lights = args.lights
     if lights.strip().lower() != "auto":
-        lights = parse_lights(lights, MAX_LIGHTS)       # the syntax now, the candidates once the rig is known
+        lights = options.light_list(lights, MAX_LIGHTS)   # the syntax now, the candidates once the rig is known
     recorded = _recorded(args, out)
     with contextlib.ExitStack() as stack:
         scanner, mover, rig, obj = _open_devices(args, stack, recorded)
         if not isinstance(lights, str):
-            lights = parse_lights(lights, rig.n_lights)    # before anything is written
+            lights = options.light_list(lights, rig.n_lights)  # before anything is written
         lock = SessionLock(out, "reflectscan scan").acquire()
         stack.callback(lock.release)
         if recorded is None:

@@ -9,7 +9,7 @@ from pathlib import Path
 from core.errors import InvalidInput, InvalidSession
 from core.session import MANIFEST, jsonio
 from core.session.lock import LOCK_FILE, SessionLock
-from core.sim import SimOptions, make_simulator, parse_lights, simulate_session_job
+from core.sim import SimOptions, make_simulator, simulate_session_job
 from core.sim.simsession import is_simulated, remove_simulated
 from reflectscan import options
 from reflectscan.progress import run_with_progress
@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     opts = SimOptions(noise=args.noise, quantize=args.quantize, range_noise=args.range_noise, seed=args.seed,
                       interreflection=not args.no_interreflection, glossy_bounce=args.glossy_bounce)
     sim = make_simulator(args.object, size, opts, args.rig)
-    lights = parse_lights(args.lights, sim.rig.n_lights)
+    lights = options.light_list(args.lights, sim.rig.n_lights)
     out = Path(args.out)
     with SessionLock(out, "reflectscan simulate"):
         previous = check_out(out, args.replace)
