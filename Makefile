@@ -1,5 +1,6 @@
 # ReflectScan: `make run` starts the application on the simulated rig,
-# `make test` runs the whole test suite.  Both install what is missing first.
+# `make test` runs the whole test suite, `make bench` prints the benchmark table (bench/run.py).
+# All three install what is missing first.
 .PHONY: run test setup bench
 
 setup:
@@ -12,4 +13,4 @@ test: setup
 	@.venv/bin/python -m pytest -q -p no:cacheprovider
 
 bench: setup
-	@for b in bench/bench_*.py; do .venv/bin/python $$b || exit 1; done
+	@nice -n 10 .venv/bin/python bench/run.py
