@@ -99,9 +99,11 @@ def estimate(folder: str, size: tuple[int, int]) -> dict:
     from core.estimation import estimate_job
     s = Session.open(folder)
     load0 = os.getloadavg()[0]
+    c = time.process_time()
     t = time.perf_counter()
     res = run(estimate_job(s, "radiosity", use_cache=False))
     total = time.perf_counter() - t
+    cpu = time.process_time() - c
     peak = peak_mb()
     load1 = os.getloadavg()[0]
     geom = SessionGeometry(s, use_cache=False)
@@ -112,7 +114,7 @@ def estimate(folder: str, size: tuple[int, int]) -> dict:
     raw = raw_form_factor_rays(geom)
     shadow = shadow_rays(geom, LIGHTS)
     geom.close()
-    return {"size": list(size), "pixels": size[0] * size[1], "total_s": total, "stages_s": stages,
+    return {"size": list(size), "pixels": size[0] * size[1], "total_s": total, "cpu_s": cpu, "stages_s": stages,
             "peak_mb": peak, "load": [load0, load1], "ff_rays": rays,
             "ff_rays_per_s": rays / ff_t if ff_t else float("nan"), "raw": raw, "shadow": shadow}
 

@@ -93,7 +93,7 @@ def _growth_cause(sizes: list[dict]) -> str:
     names = sorted({k for r in sizes for k in r["stages_s"]})
     per = {k: growth(sizes, key=lambda r, k=k: r["stages_s"].get(k, 0.0)) for k in names}
     worst = sorted(per.items(), key=lambda kv: -kv[1])[:3]
-    return "fastest-growing stages " + ", ".join(f"{k} e = {v:.2f}" for k, v in worst) + f"; {NOT_OURS}"
+    return "fastest-growing stages (wall) " + ", ".join(f"{k} e = {v:.2f}" for k, v in worst) + f"; {NOT_OURS}"
 
 
 def _memory_cause(main: dict, sizes: list[dict]) -> str:
@@ -108,7 +108,7 @@ def rows(raw: dict, cfg: dict, judged: bool) -> list[dict]:
     main = next(r for r in sizes if tuple(r["size"]) == tuple(cfg["main"]))
     tag = f"{cfg['main'][0]}x{cfg['main'][1]}"
     out = [judge(f"estimation, duck {tag}, 12 lights", main["total_s"], "s", "<=", 5.0, judged,
-                 _stage_cause(main))]
+                 f"CPU time {main['cpu_s']:.1f} s; " + _stage_cause(main))]
     for k, v in main["stages_s"].items():
         out.append(judge(f"  {k}", v, "s", None, None, judged))
     out.append(judge(f"peak memory of the estimation, {tag}", main["peak_mb"], "MB", "<=", 1024.0, judged,
@@ -123,10 +123,15 @@ def rows(raw: dict, cfg: dict, judged: bool) -> list[dict]:
                      "%", None, None, judged, "patch_irradiance on the 12 lights' lit patches"))
     for r in sizes:
         out.append(judge(f"  time at {r['size'][0]}x{r['size'][1]} ({r['pixels']} pixels)", r["total_s"], "s",
-                         None, None, judged, f"peak {r['peak_mb']:.0f} MB"))
-    e = growth(sizes)
+                         None, None, judged, f"CPU {r['cpu_s']:.2f} s, peak {r['peak_mb']:.0f} MB, "
+                                             f"load {r['load'][0]:.1f} -> {r['load'][1]:.1f}"))
+    e_wall = growth(sizes)
+    e = growth(sizes, key=lambda r: r["cpu_s"])
     span = f"{sizes[0]['size'][0]}x{sizes[0]['size'][1]}-{sizes[-1]['size'][0]}x{sizes[-1]['size'][1]}"
-    out.append(judge(f"growth exponent, time ~ pixels^e, {span}", e, "", "<=", 1.1, judged, _growth_cause(sizes)))
+    row = judge(f"growth exponent, CPU time ~ pixels^e, {span}", e, "", "<=", 1.1, judged, _growth_cause(sizes))
+    row["note"] = (f"wall-clock exponent {e_wall:.2f} (the load changes between sizes; CPU time is the work). "
+                   + row["note"]).strip()
+    out.append(row)
     rl = raw["relight"]
     out.append(judge(f"light move, direct term, {tag} duck ({rl['vertices']} vertices)", rl["direct_ms"], "ms",
                      "<=", 50.0, judged, "Relighter.shade per vertex (numpy, one thread)"))

@@ -79,23 +79,45 @@ def fig8(r) -> str:
     return uri(fig)
 
 
+def _fold_columns(r) -> tuple[np.ndarray, np.ndarray]:
+    """Column order putting the crease in the middle, and the offsets (columns) of the valid run around it."""
+    w = r.size[0]
+    h = r.valid.shape[0]
+    band = r.near_crease[int(0.4 * h):max(int(0.6 * h), int(0.4 * h) + 1)].any(0)
+    if band.any():
+        ang = 2 * np.pi * np.flatnonzero(band) / w
+        centre = int(round(np.angle(np.exp(1j * ang).mean()) / (2 * np.pi) * w)) % w
+    else:
+        centre = w // 2
+    order = (np.arange(w) + centre - w // 2) % w
+    has = r.valid[:, order].any(0)
+    lo = hi = w // 2
+    while lo > 0 and has[lo - 1]:
+        lo -= 1
+    while hi < w - 1 and has[hi + 1]:
+        hi += 1
+    keep = np.arange(lo, hi + 1)
+    return order[keep], keep - w // 2
+
+
 def fold_figure(runs) -> str:
-    """Fig. 9 and 10: albedo along the fold (rows 40-60 %), proposed, conventional and true, per object."""
+    """Fig. 9 and 10: albedo across the fold (median of rows 40-60 %), proposed, conventional and true."""
     fig, axes = plt.subplots(1, len(runs), figsize=(6 * len(runs), 3.6), squeeze=False)
     for ax, r in zip(axes[0], runs, strict=True):
-        cols = np.arange(r.size[0])
+        cols, offset = _fold_columns(r)
         chans = ("R", "G", "B") if _coloured(r) else ("mean",)
         for key, style, label in (("ground_truth", "-", "ground truth"), ("results", "o", "proposed"),
                                   ("conventional", "x", "conventional")):
-            p = fold_profile(r.maps[key]["albedo"], r.valid)
+            p = fold_profile(r.maps[key]["albedo"], r.valid)[cols]
             for c, ch in enumerate(chans):
                 y = p.mean(-1) if ch == "mean" else p[:, c]
                 colour = {"R": "tab:red", "G": "tab:green", "B": "tab:blue", "mean": "k"}[ch]
-                ax.plot(cols, y, style, color=colour, ms=3, alpha=0.9 if key != "conventional" else 0.6,
+                ax.plot(offset, y, style, color=colour, ms=3, alpha=0.9 if key != "conventional" else 0.6,
                         label=f"{label}{'' if ch == 'mean' else ' ' + ch}")
-        ax.set_xlabel("column (head angle)")
+        ax.axvline(0, color="0.7", lw=0.8)
+        ax.set_xlabel("columns from the crease (region I left, region II right)")
         ax.set_ylabel("albedo")
-        ax.set_title(f"{r.name}: albedo along the fold")
+        ax.set_title(f"{r.name}: albedo across the fold")
         ax.legend(fontsize=6, ncol=3)
     return uri(fig)
 
