@@ -121,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
     page = html.page(doc, runs, folds, th_rows, cost, panels, extra)
     extra["writing the report"] = time.perf_counter() - t
     extra["total"] = time.perf_counter() - t0
+    extra["total CPU time, all threads"] = time.process_time()
     (out / "report.html").write_text(page, encoding="utf-8")
     numbers = {**doc, "errors": {r.name: r.errors for r in runs}, "threshold_sweep": th_rows,
                "threshold_cost": cost, "panel_sweep": panels,
@@ -130,5 +131,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{x['object']}: {x['lights']} ({x['diffuse_complete_after']}) lights, diffuse "
               f"{100 * x['diffuse_ratio']:.2f} %, specular {100 * x['specular_ratio']:.2f} % "
               f"(all 60: {100 * x['specular_ratio_all']:.2f} %)")
-    print(f"wrote {out / 'report.html'} and {out / 'report.json'} in {extra['total']:.0f} s")
+    print(f"wrote {out / 'report.html'} and {out / 'report.json'} in {extra['total']:.0f} s "
+          f"(CPU {extra['total CPU time, all threads']:.0f} s, load {doc['machine']['load_end']:.1f})")
     return 0
