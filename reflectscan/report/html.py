@@ -11,6 +11,11 @@ from reflectscan.report import figures
 #: the paper's Fig. 7(d): lights (diffuse complete after), diffuse and specular coverage
 PAPER_7D = {"duck": ("12 (5)", "100 %", "83.46 %", "object A"), "vase": ("10 (3)", "100 %", "89.17 %", "object C")}
 
+PAPER_NOTE = ("<p class=note>The paper's Fig. 7(d): object A (our duck) " + ", ".join(PAPER_7D["duck"][:3])
+              + "; object C (our vase) " + ", ".join(PAPER_7D["vase"][:3]) + " (lights (diffuse complete after), "
+              "diffuse, specular); it does not give what all 60 candidates reach beyond 'close to'. Coverage: "
+              "shares of the surface pixels; specular: seen strongly specular by at least two lights.</p>")
+
 CSS = """body{font-family:sans-serif;max-width:1300px;margin:1em auto;color:#222}
 table{border-collapse:collapse;margin:.5em 0;font-size:12px}td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}
 th{background:#eee}td:first-child,th:first-child{text-align:left}img{max-width:100%}
@@ -131,7 +136,7 @@ def page(doc: dict, runs, folds, th_rows, cost, panels, extra_times: dict[str, f
             + ", ".join(f"{html.escape(k)} {html.escape(x)}" for k, x in v.items()) + "</p>"
             f"<p class=note>command: <code>{html.escape(' '.join(doc['argv']))}</code></p>")
     body = [f"<h1>ReflectScan: the paper's experiments reproduced</h1>{head}",
-            "<h2>Fig. 7(d): light selection</h2>", fig7d_table(doc["fig7d"])]
+            "<h2>Fig. 7(d): light selection</h2>", fig7d_table(doc["fig7d"]), PAPER_NOTE]
     if folds:
         body += ["<h2>Fig. 9 and 10: albedo along the fold</h2>",
                  "<p class=note>median over rows 40-60 % of the range image; the crease is where the two boards "
