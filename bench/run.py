@@ -32,9 +32,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import numpy as np  # noqa: E402
-
 import measure  # noqa: E402
+import numpy as np  # noqa: E402
 from table import judge, machine, print_table, provenance  # noqa: E402
 
 FULL = {"sizes": [(128, 64), (256, 128), (512, 256), (1024, 512)], "main": (512, 256)}

@@ -24,8 +24,8 @@ def judge(name: str, value: float, unit: str, op: str | None, target: float | No
     else:
         ok = math.isfinite(value) and (value <= target if op == "<=" else value >= target)
         status, note = ("met", "") if ok else ("missed", cause)
-    return {"name": name, "value": value, "unit": unit, "target": None if op is None else f"{op} {target:g} {unit}".strip(),
-            "status": status, "note": note}
+    tgt = None if op is None else f"{op} {target:g} {unit}".strip()
+    return {"name": name, "value": value, "unit": unit, "target": tgt, "status": status, "note": note}
 
 
 def _fmt(v: float) -> str:

@@ -164,7 +164,8 @@ def threshold_figure(rows: list[dict], cost: list[dict]) -> str:
     """Coverage and lights against th2 and th1 per object, and the Ks / sigma error of the cost object."""
     fig, ax = plt.subplots(2, 3, figsize=(13, 6.5))
     objs = sorted({r["object"] for r in rows})
-    for sweep, row_ax, xl in (("th2", ax[0], "th2 (deg), th1 = max(20, th2 + 5)"), ("th1", ax[1], "th1 (deg), th2 = 8")):
+    for sweep, row_ax, xl in (("th2", ax[0], "th2 (deg), th1 = max(20, th2 + 5)"),
+                              ("th1", ax[1], "th1 (deg), th2 = 8")):
         for name in objs:
             rs = [r for r in rows if r["object"] == name and r["sweep"] == sweep]
             x = [r[sweep] for r in rs]

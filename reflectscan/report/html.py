@@ -17,7 +17,8 @@ PAPER_NOTE = ("<p class=note>The paper's Fig. 7(d): object A (our duck) " + ", "
               "shares of the surface pixels; specular: seen strongly specular by at least two lights.</p>")
 
 CSS = """body{font-family:sans-serif;max-width:1300px;margin:1em auto;color:#222}
-table{border-collapse:collapse;margin:.5em 0;font-size:12px}td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}
+table{border-collapse:collapse;margin:.5em 0;font-size:12px}
+td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}
 th{background:#eee}td:first-child,th:first-child{text-align:left}img{max-width:100%}
 .note{color:#555;font-size:13px}h2{border-bottom:2px solid #ccc;margin-top:2em}"""
 
@@ -99,8 +100,10 @@ def sweep_tables(th_rows: list[dict], cost: list[dict], panels: list[dict]) -> s
     pb = [[r["panel"], r["object"], f"{r['n_lights']} ({r['diffuse_complete_after']})",
            _fmt(r["diffuse_ratio"], True), _fmt(r["specular_ratio"], True), _fmt(r["specular_ratio_all"], True),
            _fmt(r.get("ks_rel_median"), True), _fmt(r.get("sigma_rel_median"), True)] for r in panels]
-    out += table(["panel", "object", "lights", "diffuse", "specular", "all 60: specular", "Ks error", "sigma error"], pb)
-    th = [[r["object"], r["sweep"], f"{r['th1']:g}", f"{r['th2']:g}", f"{r['n_lights']} ({r['diffuse_complete_after']})",
+    out += table(["panel", "object", "lights", "diffuse", "specular", "all 60: specular", "Ks error",
+                  "sigma error"], pb)
+    th = [[r["object"], r["sweep"], f"{r['th1']:g}", f"{r['th2']:g}",
+           f"{r['n_lights']} ({r['diffuse_complete_after']})",
            _fmt(r["specular_ratio"], True), _fmt(r["specular_ratio_all"], True)] for r in th_rows]
     out += "<details><summary>every object and threshold pair</summary>" + table(
         ["object", "sweep", "th1", "th2", "lights", "specular", "all 60: specular"], th) + "</details>"

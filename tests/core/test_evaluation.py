@@ -59,7 +59,8 @@ def test_map_errors_and_table():
     status = np.full((4, 5), WINDOW, np.uint8)
     status[0] = ESTIMATED
     masks = regions(mask, status, np.zeros((4, 5), bool))
-    assert masks["directly estimated"].sum() == 5 and masks["interpolated"].sum() == 15 and not masks["near crease"].any()
+    assert masks["directly estimated"].sum() == 5 and masks["interpolated"].sum() == 15
+    assert not masks["near crease"].any()
     rows = error_table({"albedo": est, "specular": None}, {"albedo": truth, "specular": truth}, masks)
     assert {r["region"] for r in rows} == set(masks) and {r["map"] for r in rows} == {"albedo"}
 
