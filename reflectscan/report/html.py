@@ -146,7 +146,9 @@ def page(doc: dict, runs, folds, th_rows, cost, panels, extra_times: dict[str, f
                  "meet (the head angle facing the camera: the image's left and right edges wrap around).</p>",
                  f"<img alt='Fig. 9 and 10' src='{figures.fold_figure(folds)}'>"]
     body += ["<h2>Error against ground truth</h2>", "<p class=note>near crease: within W/32 pixels of a concave bend "
-             "of more than 30 deg; directly estimated / interpolated: specular status 1 / 2-3.</p>", error_table(runs)]
+             "of more than 30 deg; directly estimated / interpolated: specular status 1 / 2-3. Relative errors need a "
+             "true value (none for Ks of a matte object, whose sigma then has no effect on any pixel).</p>",
+             error_table(runs)]
     body += ["<h2>Why our coverage differs from the paper's</h2>", GAP_TEXT]
     if th_rows or cost:
         body.append(f"<img alt='threshold sweep' src='{figures.threshold_figure(th_rows, cost)}'>")
