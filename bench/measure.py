@@ -119,12 +119,13 @@ def estimate(folder: str, size: tuple[int, int]) -> dict:
             "ff_rays_per_s": rays / ff_t if ff_t else float("nan"), "raw": raw, "shadow": shadow}
 
 
-def _best_ms(fn, n: int) -> float:
+def _best_ms(fn, n: int, clock=time.perf_counter) -> float:
+    """Best of ``n`` calls of ``fn``, ms, on ``clock`` (wall time, or ``time.thread_time``: this thread's CPU)."""
     ts = []
     for _ in range(n):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        ts.append(time.perf_counter() - t)
+        ts.append(clock() - t)
     return 1000.0 * min(ts)
 
 
@@ -144,10 +145,13 @@ def relight(folder: str, repeats: int = 10) -> dict:
     vis = rl.visible(light)
     g = rl.indirect(rl.irradiance(light, vis))
     rng = np.random.default_rng(0)
-    frame = _best_ms(lambda: rl.shade(light + rng.normal(0, 5, 3), cam.eye, visible=vis, indirect=g), repeats)
+    move = lambda: rl.shade(light + rng.normal(0, 5, 3), cam.eye, visible=vis, indirect=g)  # noqa: E731
+    frame = _best_ms(move, repeats)
+    frame_cpu = _best_ms(move, repeats, time.thread_time)   # numpy's direct term runs on this thread alone
     shadows = _best_ms(lambda: rl.visible(light + rng.normal(0, 5, 3)), max(3, repeats // 3))
     solve = _best_ms(lambda: rl.indirect(rl.irradiance(light, vis)), 2)
-    out = {"vertices": rl.n_vertices, "direct_ms": frame, "shadow_ms": shadows, "indirect_ms": solve}
+    out = {"vertices": rl.n_vertices, "direct_ms": frame, "direct_cpu_ms": frame_cpu, "shadow_ms": shadows,
+           "indirect_ms": solve}
     geom.close()
     return out
 

@@ -133,7 +133,9 @@ def rows(raw: dict, cfg: dict, judged: bool) -> list[dict]:
     out.append(row)
     rl = raw["relight"]
     out.append(judge(f"light move, direct term, {tag} duck ({rl['vertices']} vertices)", rl["direct_ms"], "ms",
-                     "<=", 50.0, judged, "Relighter.shade per vertex (numpy, one thread)"))
+                     "<=", 50.0, judged, f"its thread's CPU time {rl['direct_cpu_ms']:.1f} ms (the wall time "
+                     f"waits for a core at load {raw['sizes'][-1]['load'][1]:.1f}); Relighter.shade per vertex, "
+                     "numpy on one thread"))
     out.append(judge("  light update: shadow rays", rl["shadow_ms"], "ms", None, None, judged))
     out.append(judge("  light update: interreflection solve", rl["indirect_ms"], "ms", None, None, judged))
     sel = raw["selection"]

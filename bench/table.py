@@ -45,5 +45,5 @@ def print_table(doc: dict) -> None:
     w = max(len(r["name"]) for r in doc["rows"])
     print(f"{'measurement':{w}s}  {'value':>9s}  {'target':12s}  {'status':10s}  note")
     for r in doc["rows"]:
-        val = f"{_fmt(r['value'])} {r['unit']}".strip()
+        val = f"{r['value']:.3f}" if r["unit"] == "" else f"{_fmt(r['value'])} {r['unit']}"
         print(f"{r['name']:{w}s}  {val:>9s}  {r['target'] or '':12s}  {r['status']:10s}  {r['note']}")
