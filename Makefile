@@ -1,5 +1,6 @@
 # ReflectScan: `make run` starts the application on the simulated rig,
-# `make test` runs the whole test suite, `make lint` the linters.  All install what is missing first.
+# `make test` runs the whole test suite, `make lint` the linters, `make bench` prints the benchmark table
+# (bench/run.py).  All install what is missing first.
 # `make reference` re-renders the reference sessions with Mitsuba 3 (about half an hour).
 .PHONY: run test lint setup bench reference
 
@@ -18,7 +19,7 @@ lint: setup
 	@.venv/bin/lint-imports --no-cache --no-logo
 
 bench: setup
-	@for b in bench/bench_*.py; do .venv/bin/python $$b || exit 1; done
+	@nice -n 10 .venv/bin/python bench/run.py
 
 # regenerate the committed reference sessions (tests/data/reference) with Mitsuba 3
 # (tooling only: docs/reference_renderer.md)
