@@ -27,6 +27,8 @@ def add_estimation(win: Any) -> EstimationController:
     """Add the estimation's controller (``win.estimation``) and widgets to the main window ``win``."""
     ctl = EstimationController(win.jobs, win.notifier, parent=win)
     win.estimation = ctl
+    # ready (for a screenshot) once a session's results are shown
+    win.ready_checks.append(lambda: ctl.session is None or bool(ctl.maps) or not ctl.session.result_folders())
     win.estimation_panel = EstimationPanel(ctl, win.jobs)
     win.maps_view = MapsView(ctl)
     win.inspector = PixelInspector(ctl)

@@ -101,8 +101,12 @@ class ScreenshotWhenReady(QObject):
         if self._left < 0:
             self._finish(1, f"reflectscan gui: error: the views did not finish drawing within {TIMEOUT_S:g} s")
             return
-        self._ready_polls = self._ready_polls + 1 if self.win.is_ready() else 0
+        size = self.win.view.plotter.interactor.size()
+        stable = size == getattr(self, "_last_size", None)     # a layout change (docks appearing) has settled
+        self._last_size = size
+        self._ready_polls = self._ready_polls + 1 if stable and self.win.is_ready() else 0
         if self._ready_polls >= READY_POLLS:
+            self.win.view.plotter.render()                   # the 3-D view at its final size
             if self.win.save_screenshot(self.path):
                 self._finish(0, f"wrote {self.path}")
             else:

@@ -13,7 +13,7 @@ import trimesh
 from core.export import ExportMaps, build_model
 from core.session import Session, read_channels
 from reflectscan.cli import main as cli
-from tests.app.test_relight import estimated  # noqa: F401  (module fixture: an estimated duck)
+from tests.app.test_relight_view import estimated  # noqa: F401  (module fixture: an estimated duck)
 from tests.app.test_workflow import wait_job
 
 

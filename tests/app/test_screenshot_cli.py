@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from core.session import read_uint8 as read_png
-from tests.app.test_relight import estimated  # noqa: F401  (module fixture: an estimated duck)
+from tests.app.test_relight_view import estimated  # noqa: F401  (module fixture: an estimated duck)
 
 ROOT = Path(__file__).resolve().parents[2]
 

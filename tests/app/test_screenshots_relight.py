@@ -17,7 +17,7 @@ from core.estimation import estimate_job
 from core.progress import run
 from core.session import Session, write_png
 from core.sim import simulate_session
-from tests.app.test_relight import wait_ready
+from tests.app.test_relight_view import wait_ready
 from tests.app.test_screenshots import near, screenshot_dir
 
 
