@@ -6,6 +6,7 @@ pytest-xvfb starts Xvfb for the run when no DISPLAY is set.
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,23 @@ from PySide6.QtCore import QSettings
 from core.sim import SimOptions, make_simulator
 
 SIZE = (64, 32)
+
+
+@pytest.fixture(autouse=True)
+def _collect_closed_windows() -> Iterator[None]:
+    """After each test (and after qtbot closed its widgets): delete them and collect their Python wrappers now.
+
+    Otherwise the garbage collector frees a closed window's widgets at some moment of a later test, in
+    the GUI thread, while a worker thread of that test emits a signal: PySide then deadlocks (the GUI
+    thread waits for a Qt mutex the worker holds, the worker for the GIL).  Seen with pyqtgraph's menus.
+    """
+    yield
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance()
+    if app is not None:
+        app.processEvents()          # the deleteLater of the closed windows
+    gc.collect()
 
 
 @pytest.fixture
