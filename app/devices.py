@@ -11,45 +11,17 @@ Simulated devices are the product's default (STYLE.md, "Devices").
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from core.errors import InvalidInput
 from core.session import Rig
+from hardware.device_spec import DeviceSpec
 
 if TYPE_CHECKING:      # the drivers themselves are imported when a device is opened
     from hardware.protocols import LightMover, Scanner
 
 #: object the simulated scanner looks at when the spec names none
-DEFAULT_OBJECT = "duck"
 #: image size (W, H) of the simulated scanner
 DEFAULT_SIZE = (128, 64)
-
-
-@dataclass(frozen=True)
-class DeviceSpec:
-    """A parsed spec: ``kind`` is ``"sim"`` or ``"serial"``; ``arg`` the object or the port."""
-
-    kind: str
-    arg: str = ""
-
-    def __str__(self) -> str:
-        return self.kind + (f":{self.arg}" if self.arg else "")
-
-
-def parse_spec(text: str, what: str) -> DeviceSpec:
-    """Parse ``sim[:OBJECT]`` or ``serial:PORT``.
-
-    Raises
-    ------
-    InvalidInput naming ``what`` (``"--scanner"``) when the spec is malformed.
-    """
-    kind, _, arg = text.strip().partition(":")
-    if kind == "sim":
-        return DeviceSpec("sim", arg)
-    if kind == "serial" and arg:
-        return DeviceSpec("serial", arg)
-    raise InvalidInput(f"{what} {text!r}: expected sim[:OBJECT] or serial:PORT (see 'reflectscan ports')")
 
 
 def open_scanner(spec: DeviceSpec, *, size: tuple[int, int] = DEFAULT_SIZE, column_period_s: float = 0.002,
@@ -65,9 +37,9 @@ def open_scanner(spec: DeviceSpec, *, size: tuple[int, int] = DEFAULT_SIZE, colu
     """
     if spec.kind == "sim":
         from hardware.sim_devices import SimScanner, make_column_source
-        src = source if source is not None else make_column_source(spec.arg or DEFAULT_OBJECT, size)
+        src = source if source is not None else make_column_source(spec.sim_object, size)
         return SimScanner(src, column_period_s=column_period_s, homing_s=homing_s,
-                          name=f"simulated scanner ({spec.arg or DEFAULT_OBJECT})", **kw)
+                          name=f"simulated scanner ({spec.sim_object})", **kw)
     from hardware.scanner_serial import SerialScanner
     return SerialScanner.open(spec.arg, **kw)
 

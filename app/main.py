@@ -341,7 +341,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     """Open the window on the given devices (default: the simulated rig looking at the duck)."""
-    from app.devices import open_scanner, parse_spec
+    from app.devices import open_scanner
+    from hardware.device_spec import parse_spec
 
     args = parse_args(argv)
     if args.screenshot:
@@ -353,7 +354,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     app = QApplication.instance() or QApplication(sys.argv[:1])
     w, h = (int(v) for v in args.size.lower().split("x"))
-    sspec, mspec = parse_spec(args.scanner, "--scanner"), parse_spec(args.mover, "--mover")
+    sspec, mspec = parse_spec(args.scanner, "--scanner"), parse_spec(args.mover, "--mover", sim_arg=False)
     scanner = open_scanner(sspec, size=(w, h))
     settings = None
     if args.screenshot:                 # a fresh layout, not the operator's saved one

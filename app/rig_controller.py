@@ -118,7 +118,7 @@ class RigController(QObject):
 
     def connect_scanner(self, spec: str | DeviceSpec, **kw: Any) -> bool:
         """Open and use the scanner of ``spec`` (``sim[:OBJECT]`` or ``serial:PORT``); False on error."""
-        from app.devices import parse_spec
+        from hardware.device_spec import parse_spec
         try:
             s = parse_spec(spec, "scanner") if isinstance(spec, str) else spec
             if s.kind == "sim" and s.arg:
@@ -131,9 +131,9 @@ class RigController(QObject):
 
     def connect_mover(self, spec: str | DeviceSpec, **kw: Any) -> bool:
         """Open and use the light mover of ``spec`` (``sim`` or ``serial:PORT``); False on error."""
-        from app.devices import parse_spec
+        from hardware.device_spec import parse_spec
         try:
-            s = parse_spec(spec, "mover") if isinstance(spec, str) else spec
+            s = parse_spec(spec, "mover", sim_arg=False) if isinstance(spec, str) else spec
             self.set_mover(open_mover(s, self.rig, **kw))
         except Exception as e:
             self.notifier.report(e)

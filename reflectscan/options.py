@@ -7,10 +7,13 @@ import math
 
 from core.errors import InvalidInput
 
+#: the smallest image (W, H) any command takes: every later command works on it
+MIN_SIZE = (8, 4)
 
-def parse_size(text: str, *, minimum: tuple[int, int] = (8, 4), maximum: int = 8192,
-               option: str = "--size") -> tuple[int, int]:
-    """``'512x256'`` -> (512, 256), or :class:`InvalidInput` saying what is wrong."""
+
+def parse_size(text: str, *, maximum: int = 8192, option: str = "--size") -> tuple[int, int]:
+    """``'512x256'`` -> (512, 256), or :class:`InvalidInput` saying what is wrong (one rule for every command)."""
+    minimum = MIN_SIZE
     try:
         w, h = (int(x) for x in text.lower().split("x"))
     except ValueError:
@@ -29,6 +32,8 @@ def normal_window_arg(text: str) -> int | str:
         return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an odd number of pixels or auto, got {text!r}") from None
+
+
 def _number(text: str, what: str) -> float:
     try:
         v = float(text)

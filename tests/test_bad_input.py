@@ -8,6 +8,7 @@ import re
 import signal
 import stat
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -17,7 +18,7 @@ from core.session import Session, atomic
 from reflectscan.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-REFLECTSCAN = ROOT / ".venv" / "bin" / "reflectscan"
+REFLECTSCAN = [sys.executable, "-m", "reflectscan"]   # the interpreter running the tests
 
 
 PROGRESS = re.compile(r"^[^:]+: \d+/\d+ \(\d+%\)$")
@@ -59,7 +60,7 @@ def test_a_nul_character_in_an_argument_is_refused(argv, option, capfd, tmp_path
 @pytest.mark.parametrize("delay", [0.4, 0.8, 1.5, 2.5])   # after the interpreter's own start-up
 def test_ctrl_c_at_any_moment_of_the_start_is_one_line_and_130(make_session, delay):
     s = make_session(lights=(0, 5))
-    p = subprocess.Popen([str(REFLECTSCAN), "select", str(s.root)], stdout=subprocess.PIPE,
+    p = subprocess.Popen([*REFLECTSCAN, "select", str(s.root)], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
@@ -214,7 +215,7 @@ def test_a_lock_left_by_a_killed_writer_does_not_block(make_session, capfd):
     code = ("import sys, os; from core.session.lock import SessionLock; "
             "SessionLock(sys.argv[1], 'reflectscan scan').acquire(); print('held', flush=True); "
             "import time; time.sleep(60)")
-    p = subprocess.Popen([str(ROOT / ".venv" / "bin" / "python"), "-c", code, str(s.root)],
+    p = subprocess.Popen([sys.executable, "-c", code, str(s.root)],
                          stdout=subprocess.PIPE, text=True, cwd=ROOT)
     assert p.stdout.readline().strip() == "held"
     code2, _, err = run_main(["select", str(s.root)], capfd)

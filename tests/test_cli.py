@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import os
 import pkgutil
 import re
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -18,7 +20,7 @@ from reflectscan import __version__
 from reflectscan.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parents[1]
-REFLECTSCAN = ROOT / ".venv" / "bin" / "reflectscan"
+REFLECTSCAN = [sys.executable, "-m", "reflectscan"]   # the interpreter running the tests
 
 
 def subcommands() -> dict[str, argparse.ArgumentParser]:
@@ -120,16 +122,16 @@ def test_version(capsys):
 
 
 def test_the_installed_script_exits_2_without_a_command():
-    r = subprocess.run([str(REFLECTSCAN)], capture_output=True, text=True, timeout=60)
+    r = subprocess.run(REFLECTSCAN, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stdout == ""
     assert "usage: reflectscan" in r.stderr and "Traceback" not in r.stderr
-    r = subprocess.run([str(REFLECTSCAN), "--bogus"], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([*REFLECTSCAN, "--bogus"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert r.stderr.strip() == "reflectscan: error: unrecognized arguments: --bogus"
 
 
 def test_python_dash_m_runs_the_same_cli(tmp_path):
-    r = subprocess.run([str(ROOT / ".venv" / "bin" / "python"), "-m", "reflectscan", "info", str(tmp_path / "x")],
+    r = subprocess.run([sys.executable, "-m", "reflectscan", "info", str(tmp_path / "x")],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2
     assert r.stderr.strip() == f"reflectscan info: error: {tmp_path / 'x'}: is not a folder"
@@ -138,7 +140,7 @@ def test_python_dash_m_runs_the_same_cli(tmp_path):
 def test_importing_the_cli_does_not_load_qt():
     code = ("import sys, reflectscan.cli as c; c.build_parser(); "
             "print(sorted(m for m in ('PySide6', 'pyvistaqt', 'superqt') if m in sys.modules))")
-    r = subprocess.run([str(ROOT / ".venv" / "bin" / "python"), "-c", code],
+    r = subprocess.run([sys.executable, "-c", code],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
@@ -179,3 +181,34 @@ def test_every_command_reports_what_it_wrote_on_stdout_and_progress_on_stderr(tm
         out, err = capsys.readouterr()
         assert "wrote " in out, (argv, out, err)
         assert "wrote " not in err, (argv, err)
+
+
+def test_scan_takes_the_same_device_specs_as_the_window(tmp_path, capsys):
+    """``--scanner sim`` (the duck), as in ``gui``; a malformed spec names the option."""
+    from reflectscan.cli import main as cli
+
+    out = tmp_path / "s"
+    assert cli(["scan", "--scanner", "sim", "--size", "16x8", "--lights", "1,2", "--out", str(out)]) == 0
+    manifest = json.loads((out / "session.json").read_text())
+    assert manifest["object"]["name"] == "duck" and len(manifest["textures"]) == 2
+    capsys.readouterr()
+    assert cli(["scan", "--scanner", "usb:1", "--size", "16x8", "--out", str(tmp_path / "t")]) == 2
+    assert "--scanner" in capsys.readouterr().err
+    assert cli(["scan", "--scanner", "sim", "--mover", "sim:duck", "--size", "16x8", "--out", str(tmp_path / "u")]) == 2
+    assert "--mover" in capsys.readouterr().err
+
+
+def test_one_smallest_size_for_every_command(tmp_path, capsys):
+    from reflectscan.cli import main as cli
+    from reflectscan.options import MIN_SIZE
+
+    s = tmp_path / "s"
+    w, h = MIN_SIZE
+    assert cli(["simulate", "duck", "--out", str(s), "--size", f"{w}x{h}", "--lights", "26,29"]) == 0
+    assert cli(["estimate", str(s), "--method", "conventional"]) == 0
+    assert cli(["render", str(s), "--light", "0,0,200", "--size", f"{w}x{h}", "--out", str(tmp_path / "r.png")]) == 0
+    capsys.readouterr()
+    for argv in (["simulate", "sphere", "--out", str(tmp_path / "x"), "--size", f"{w - 1}x{h}"],
+                 ["render", str(s), "--light", "0,0,200", "--size", f"{w}x{h - 1}", "--out", str(tmp_path / "q.png")]):
+        assert cli(argv) == 2
+        assert "--size" in capsys.readouterr().err

@@ -17,6 +17,7 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -31,7 +32,7 @@ from reflectscan.cli import main
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
-REFLECTSCAN = ROOT / ".venv" / "bin" / "reflectscan"
+REFLECTSCAN = [sys.executable, "-m", "reflectscan"]   # the interpreter running the tests
 PROGRESS = re.compile(r"^[^:]+: \d+/\d+ \(\d+%\)$")
 FUZZ = settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
                 database=None)
@@ -286,7 +287,7 @@ def test_no_traceback_end_to_end(tmp_path, argv):
     argv = [str(tmp_path / "s") if a == "DIR" else a for a in argv]
     if argv[0] in ("simulate", "scan"):
         argv += ["--out", str(tmp_path / "s")]
-    r = subprocess.run([str(REFLECTSCAN), *argv], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    r = subprocess.run([*REFLECTSCAN, *argv], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     check_outcome(r.returncode, r.stderr, ["--", str(tmp_path), "a\x01b"])
     assert r.returncode == 2
     assert not (tmp_path / "s").exists() or argv[0] == "info"
@@ -294,7 +295,7 @@ def test_no_traceback_end_to_end(tmp_path, argv):
 
 # ------------------------------------------------------------------ interruptions
 def _info(root: Path) -> tuple[int, str]:
-    r = subprocess.run([str(REFLECTSCAN), "info", str(root)], capture_output=True, text=True, timeout=120)
+    r = subprocess.run([*REFLECTSCAN, "info", str(root)], capture_output=True, text=True, timeout=120)
     return r.returncode, r.stderr
 
 
@@ -303,7 +304,7 @@ def _info(root: Path) -> tuple[int, str]:
 @given(delay=st.floats(0.2, 4.0), sig=st.sampled_from([signal.SIGINT, signal.SIGKILL]))
 def test_an_interrupted_scan_leaves_a_valid_folder_and_resume_completes(tmp_path, delay, sig):
     out = tmp_path / f"scan-{time.monotonic_ns()}"
-    cmd = [str(REFLECTSCAN), "scan", "--scanner", "sim:sphere", "--size", "16x8", "--lights", "1,2,3,44",
+    cmd = [*REFLECTSCAN, "scan", "--scanner", "sim:sphere", "--size", "16x8", "--lights", "1,2,3,44",
            "--column-period", "0.02", "--out", str(out)]
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
@@ -329,7 +330,7 @@ def test_an_interrupted_scan_leaves_a_valid_folder_and_resume_completes(tmp_path
 def test_an_interrupted_estimate_keeps_the_old_results_or_the_new(base, tmp_path, delay, sig):
     box = Sandbox(base, tmp_path / f"box-{time.monotonic_ns()}")
     old = (box.root / "results" / "albedo.exr").read_bytes()
-    p = subprocess.Popen([str(REFLECTSCAN), "estimate", str(box.root)], stdout=subprocess.DEVNULL,
+    p = subprocess.Popen([*REFLECTSCAN, "estimate", str(box.root)], stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     p.send_signal(sig)
@@ -338,7 +339,7 @@ def test_an_interrupted_estimate_keeps_the_old_results_or_the_new(base, tmp_path
     assert _info(box.root)[0] == 0
     albedo = box.root / "results" / "albedo.exr"
     assert albedo.is_file() and (albedo.read_bytes() == old or (box.root / "results" / "estimation.json").is_file())
-    r = subprocess.run([str(REFLECTSCAN), "estimate", str(box.root), "--method", "conventional"],
+    r = subprocess.run([*REFLECTSCAN, "estimate", str(box.root), "--method", "conventional"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert not [q.name for q in box.root.iterdir() if q.name.startswith((".tmp-", ".old-"))]

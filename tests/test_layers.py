@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-LINT_IMPORTS = ROOT / ".venv" / "bin" / "lint-imports"
+LINT_IMPORTS = Path(sys.executable).parent / "lint-imports"   # installed beside the interpreter
 GUI = {"PySide6", "pyvistaqt", "superqt", "pyqtgraph", "qtpy", "PyQt5", "PyQt6", "shiboken6"}
 FORBIDDEN = {"core": GUI | {"serial", "vtk", "pyvista", "app", "hardware", "reflectscan"},
              "hardware": GUI | {"vtk", "pyvista", "app", "reflectscan"}}

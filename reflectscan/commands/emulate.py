@@ -40,10 +40,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="homing duration, s (default 1)")
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    return options.parse_size(text, minimum=(4, 2))
-
-
 def run(args: argparse.Namespace) -> int:
     from hardware.faults import parse_faults
 
@@ -56,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         from hardware.scanner_emulator import ScannerEmulator
         from hardware.sim_devices import make_column_source
-        source = make_column_source(args.object, parse_size(args.size), seed=args.seed)
+        source = make_column_source(args.object, options.parse_size(args.size), seed=args.seed)
         server = ScannerEmulator(source, column_period_s=args.column_period, homing_s=args.homing,
                                  faults=args.faults)
     stop = threading.Event()

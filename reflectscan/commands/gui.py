@@ -23,10 +23,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from app.devices import parse_spec
+    from hardware.device_spec import parse_spec
 
     parse_spec(args.scanner, "--scanner")   # a bad spec is exit 2 before any window opens
-    parse_spec(args.mover, "--mover")
+    parse_spec(args.mover, "--mover", sim_arg=False)
     if args.screenshot:                     # a bad folder, output or light is exit 2 before any window opens
         from app.screenshot import check_screenshot_args
         from core.errors import InvalidInput

@@ -64,10 +64,6 @@ def refuse_session_file(session: Session, out: Path) -> None:
         raise InvalidInput(f"--out {out}: that is one of the session's own images; write the rendering elsewhere")
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    return options.parse_size(text, minimum=(8, 8))
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with estimated maps")
     p.add_argument("--light", required=True, metavar="X,Y,Z",
@@ -87,7 +83,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     light = parse_light(args.light)
     parse_view(args.view)
-    size = parse_size(args.size)
+    size = options.parse_size(args.size)
     out = Path(args.out)
     if out.suffix.lower() not in (".png", ".exr"):
         raise InvalidInput(f"{out}: --out must end in .png or .exr")

@@ -1,6 +1,6 @@
 """``reflectscan scan``: acquire a session with the scanner and the light mover.
 
-``--scanner sim:OBJECT`` (the simulator; ``--size WxH``) or ``serial:PORT``;
+``--scanner sim[:OBJECT]`` (the simulator; ``--size WxH``) or ``serial:PORT``;
 ``--mover sim`` or ``serial:PORT`` (GRBL 1.1).  An interrupted scan leaves a
 valid session holding every completed revolution; ``--resume`` captures only
 what is missing.
@@ -18,7 +18,6 @@ from core.session import MANIFEST, Rig
 from core.session.lock import SessionLock, check_unlocked
 from core.session.rig import MAX_LIGHTS
 from reflectscan import options
-from reflectscan.commands.emulate import parse_size
 from reflectscan.progress import run_with_progress
 
 NAME = "scan"
@@ -27,7 +26,8 @@ ORDER = 30
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scanner", required=True, metavar="sim:OBJECT|serial:PORT", help="the scanner head")
+    p.add_argument("--scanner", required=True, metavar="sim[:OBJECT]|serial:PORT",
+                   help="the scanner head (sim alone: the simulated head looking at the duck)")
     p.add_argument("--mover", default="sim", metavar="sim|serial:PORT", help="the light mover (default sim)")
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
     p.add_argument("--size", default="128x64", metavar="WxH", help="image size of a simulated scanner")
@@ -43,32 +43,30 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack,
                   recorded: Rig | None) -> tuple[Any, Any, Rig, dict]:
     """Scanner, mover, the rig to drive them with (``recorded``, else the default) and the object info."""
+    from hardware.device_spec import parse_spec
     from hardware.grbl import GrblMover
     from hardware.scanner_serial import SerialScanner
     from hardware.sim_devices import SimMover, SimScanner, make_column_source
 
-    kind, _, target = args.scanner.partition(":")
-    if kind == "sim" and target:
-        source = make_column_source(target, parse_size(args.size), seed=args.seed, rig=recorded)
+    scanner_spec = parse_spec(args.scanner, "--scanner")
+    mover_spec = parse_spec(args.mover, "--mover", sim_arg=False)
+    if scanner_spec.kind == "sim":
+        target = scanner_spec.sim_object
+        source = make_column_source(target, options.parse_size(args.size), seed=args.seed, rig=recorded)
         scanner = SimScanner(source, column_period_s=args.column_period, faults=args.faults)
         rig = source.rig
         obj = {"name": target, "source": "simulator (reflectscan scan --scanner sim)"}
-    elif kind == "serial" and target:
-        scanner = SerialScanner.open(target)
+    else:
+        scanner = SerialScanner.open(scanner_spec.arg)
         stack.callback(scanner.close)
         info = scanner.identify()
         rig = recorded if recorded is not None and recorded.width == info.width else Rig.load(width=info.width)
-        obj = {"name": "object", "source": f"{info.model} {info.serial} on {target}"}
-    else:
-        raise InvalidInput(f"--scanner must be sim:OBJECT or serial:PORT, got {args.scanner!r}")
+        obj = {"name": "object", "source": f"{info.model} {info.serial} on {scanner_spec.arg}"}
     stack.callback(scanner.close)
-    kind, _, target = args.mover.partition(":")
-    if kind == "sim" and not target:
+    if mover_spec.kind == "sim":
         mover = SimMover(rig, faults=args.faults)
-    elif kind == "serial" and target:
-        mover = GrblMover.open(target, rig)
     else:
-        raise InvalidInput(f"--mover must be sim or serial:PORT, got {args.mover!r}")
+        mover = GrblMover.open(mover_spec.arg, rig)
     stack.callback(mover.close)
     return scanner, mover, rig, obj
 

@@ -19,10 +19,6 @@ HELP = "simulate a scan of a sample object (or a mesh file) and write a session 
 ORDER = 10
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    return options.parse_size(text, minimum=(8, 4))
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("object", metavar="OBJECT",
                    help="duck, duck-lying, vfold-matte, vfold-glossy, vfold-colour, vase, sphere, panel, "
@@ -79,7 +75,7 @@ def check_out(out: Path, replace: bool) -> dict | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    size = parse_size(args.size)
+    size = options.parse_size(args.size)
     if args.quantize is not None and not 1 <= args.quantize <= 32:
         raise InvalidInput("--quantize must be between 1 and 32 bits")
     opts = SimOptions(noise=args.noise, quantize=args.quantize, range_noise=args.range_noise, seed=args.seed,

@@ -27,7 +27,7 @@ from core.session import Rig, Session, atomic, images
 from reflectscan.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
-REFLECTSCAN = ROOT / ".venv" / "bin" / "reflectscan"
+REFLECTSCAN = [sys.executable, "-m", "reflectscan"]   # the interpreter running the tests
 
 
 # ----------------------------------------------------------------- helpers
@@ -524,7 +524,7 @@ def test_info_refuses_a_malformed_folder_in_one_line(broken_session, capfd, brea
 def test_info_refuses_a_malformed_folder_from_the_shell(broken_session, kind):
     _, breaker, filename, problem = next(m for m in MALFORMED if m[0] == kind)
     root = broken_session(breaker)
-    r = subprocess.run([str(REFLECTSCAN), "info", str(root)], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([*REFLECTSCAN, "info", str(root)], capture_output=True, text=True, timeout=60)
     check_one_line_error(r.returncode, r.stderr, filename, problem)
 
 
