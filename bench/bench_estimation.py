@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from core.estimation import estimate_job
+from core.parallel import thread_count
 from core.progress import run
 from core.scene import SessionGeometry
 from core.scene import formfactors as ff
@@ -41,7 +42,7 @@ def raw_embree(geom: SessionGeometry, share: int = 4) -> float:
 
     The rays are those :func:`core.formfactors.patch_form_factors_job` casts
     (same sampler, same seeds per batch), generated before timing; each batch
-    is one ``first_prim`` call, ``ff._workers()`` at a time, as in the job.
+    is one ``first_prim`` call, ``thread_count()`` at a time, as in the job.
     """
     scene = geom.scene
     sampler = ff._PatchSampler(scene, geom.mesh.face_quad, geom.n_patches, geom.patch_normals)
@@ -52,7 +53,7 @@ def raw_embree(geom: SessionGeometry, share: int = 4) -> float:
     rays = [sampler.rays(b, geom.rays_per_patch, g)[:2] for b, g in list(zip(batches, seeds, strict=True))[::share]]
     n = sum(o.shape[0] for o, _ in rays)
     t = time.perf_counter()
-    with ThreadPoolExecutor(ff._workers()) as pool:
+    with ThreadPoolExecutor(thread_count()) as pool:
         list(pool.map(lambda od: scene.first_prim(*od), rays))
     return n / (time.perf_counter() - t)
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.parallel import thread_count
 from core.progress import run
 from core.scene import SessionGeometry
 from core.scene import formfactors as ff
@@ -63,7 +64,7 @@ def raw_form_factor_rays(geom: SessionGeometry, share: int = 4) -> dict:
     t_gen = time.perf_counter() - t
     n = sum(o.shape[0] for o, _ in rays)
     t = time.perf_counter()
-    with ThreadPoolExecutor(ff._workers()) as pool:
+    with ThreadPoolExecutor(thread_count()) as pool:
         list(pool.map(lambda od: scene.first_prim(*od), rays))
     t_cast = time.perf_counter() - t
     return {"rays_per_s": n / t_cast, "generation_s_per_ray": t_gen / n, "cast_s_per_ray": t_cast / n}

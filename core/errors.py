@@ -15,7 +15,15 @@ class ReflectScanError(Exception):
 
 
 class InvalidInput(ReflectScanError):
-    """A parameter, option or file given by the user cannot be used."""
+    """A parameter, option or file given by the user cannot be used.
+
+    ``param`` names the parameter(s), comma-separated (``"th1_deg"``, ``"view"``,
+    ``"out"``...): a front end names its own option for it (the CLI prefixes ``--th1``).
+    """
+
+    def __init__(self, message: str, *, param: str | None = None):
+        super().__init__(message)
+        self.param = param
 
 
 class InvalidSession(ReflectScanError):

@@ -107,12 +107,27 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{command}: interrupted; completed files are kept", file=sys.stderr)
         return 130
     except ReflectScanError as e:
-        print(f"{command}: error: {_one_line(str(e))}", file=sys.stderr)
+        print(f"{command}: error: {_one_line(_with_option(e))}", file=sys.stderr)
         return 2
     except OSError as e:
         text = f"{e.filename or ''} {e.strerror or e}".replace("  ", " ").strip()
         print(f"{command}: error: {_one_line(text)}", file=sys.stderr)
         return 2
+
+
+#: core parameter names whose option is not ``--`` + the name with dashes
+OPTIONS = {"th1_deg": "--th1", "th2_deg": "--th2", "fit_below_deg": "--fit-below"}
+
+
+def _with_option(e: ReflectScanError) -> str:
+    """The message, prefixed with the options behind the parameters core named (``param``, comma-separated)."""
+    param = getattr(e, "param", None)
+    text = str(e)
+    if not param:
+        return text
+    options = [OPTIONS.get(name, "--" + name.replace("_", "-")) for name in param.split(",")]
+    missing = [o for o in options if o not in text]
+    return f"{' and '.join(missing)}: {text}" if missing else text
 
 
 def _one_line(text: str) -> str:

@@ -212,3 +212,15 @@ def test_one_smallest_size_for_every_command(tmp_path, capsys):
                  ["render", str(s), "--light", "0,0,200", "--size", f"{w}x{h - 1}", "--out", str(tmp_path / "q.png")]):
         assert cli(argv) == 2
         assert "--size" in capsys.readouterr().err
+
+
+def test_core_errors_name_their_parameter_and_the_cli_names_the_option():
+    """Core says which parameter is wrong (``param``); the CLI names its option for it, once."""
+    from core.errors import InvalidInput
+    from reflectscan.cli import _with_option
+
+    assert _with_option(InvalidInput("view angle must be finite", param="view")) == "--view: view angle must be finite"
+    assert _with_option(InvalidInput("fit_below_deg 3 out of range", param="fit_below_deg")).startswith("--fit-below: ")
+    assert _with_option(InvalidInput("th2 > th1", param="th1_deg,th2_deg")) == "--th1 and --th2: th2 > th1"
+    assert _with_option(InvalidInput("--out x: is a folder", param="out")) == "--out x: is a folder"
+    assert _with_option(InvalidInput("no param")) == "no param"

@@ -77,7 +77,7 @@ class EstimateSettings:
         fb = self.fit_below_deg
         if fb is not None and not (self.th2_deg <= fb <= self.th1_deg):
             raise InvalidInput(f"fit_below_deg {fb:g} must lie between th2 ({self.th2_deg:g}) "
-                               f"and th1 ({self.th1_deg:g})")
+                               f"and th1 ({self.th1_deg:g})", param="fit_below_deg")
 
     @property
     def fit_below(self) -> float:

@@ -65,14 +65,14 @@ def check_output(path: str | Path, suffix: str) -> Path:
     """The output path, its folder created; :class:`InvalidInput` if it cannot be written."""
     p = Path(path)
     if p.suffix.lower() != suffix:
-        raise InvalidInput(f"--out {str(p)!r}: the output file must end in {suffix}")
+        raise InvalidInput(f"{str(p)!r}: the output file must end in {suffix}", param="out")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise InvalidInput(f"--out {p}: cannot create the output folder {p.parent} ({e.strerror})") from None
+        raise InvalidInput(f"{p}: cannot create the output folder {p.parent} ({e.strerror})", param="out") from None
     if p.is_dir():
-        raise InvalidInput(f"--out {p}: is a folder, not a file")
+        raise InvalidInput(f"{p}: is a folder, not a file", param="out")
     import os
     if not os.access(p.parent, os.W_OK):
-        raise InvalidInput(f"--out {p}: the output folder {p.parent} is not writable")
+        raise InvalidInput(f"{p}: the output folder {p.parent} is not writable", param="out")
     return p

@@ -61,9 +61,10 @@ def parse_view(view: str | float) -> float:
     try:
         a = float(key)
     except ValueError:
-        raise InvalidInput(f"unknown view {view!r}: use front, left, right or an angle in degrees") from None
+        raise InvalidInput(f"unknown view {view!r}: use front, left, right or an angle in degrees",
+                           param="view") from None
     if not np.isfinite(a):
-        raise InvalidInput(f"view angle must be finite, got {view!r}")
+        raise InvalidInput(f"view angle must be finite, got {view!r}", param="view")
     return a
 
 

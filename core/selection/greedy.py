@@ -48,7 +48,7 @@ def check_thresholds(th1_deg: float, th2_deg: float, tr: float, tr_diffuse: floa
     check_angles(th1_deg, th2_deg)
     for name, value in (("tr", tr), ("tr_diffuse", tr_diffuse)):
         if not (np.isfinite(value) and 0.0 < value <= 1.0):
-            raise InvalidInput(f"{name} (--{name.replace('_', '-')}) must lie in (0, 1], got {value:g}")
+            raise InvalidInput(f"{name} must lie in (0, 1], got {value:g}", param=name)
 
 
 @dataclass

@@ -29,7 +29,7 @@ def check_normal_window(w: int | str, *, auto: bool = True) -> None:
         return
     if isinstance(w, bool) or not (isinstance(w, (int, np.integer)) and 3 <= w <= 15 and w % 2 == 1):
         raise InvalidInput(f"the normal window must be an odd number of pixels from 3 to 15"
-                           f"{' or auto' if auto else ''}, got {w!r}")
+                           f"{' or auto' if auto else ''}, got {w!r}", param="normal_window")
 
 
 

@@ -34,9 +34,10 @@ def check_angles(th1_deg: float, th2_deg: float) -> None:
     """Raise :class:`InvalidInput` unless ``0 < th2 < th1 < 90`` degrees."""
     for name, v in (("th1", th1_deg), ("th2", th2_deg)):
         if not (np.isfinite(v) and 0.0 < v < 90.0):
-            raise InvalidInput(f"{name} (--{name}) must lie strictly between 0 and 90 degrees, got {v:g}")
+            raise InvalidInput(f"{name} must lie strictly between 0 and 90 degrees, got {v:g}", param=f"{name}_deg")
     if not th2_deg < th1_deg:
-        raise InvalidInput(f"th2 (--th2 {th2_deg:g} deg) must be smaller than th1 (--th1 {th1_deg:g} deg)")
+        raise InvalidInput(f"th2 ({th2_deg:g} deg) must be smaller than th1 ({th1_deg:g} deg)",
+                           param="th1_deg,th2_deg")
 
 
 @dataclass

@@ -32,7 +32,7 @@ def check_results_name(name: str) -> str:
     if (not name or name in (".", "..") or "/" in name or "\\" in name or name.startswith(".")
             or name in RESERVED):
         raise InvalidInput(f"results folder name {name!r} is not allowed: give one plain folder name "
-                           f"(not starting with '.', not one of {', '.join(sorted(RESERVED))})")
+                           f"(not starting with '.', not one of {', '.join(sorted(RESERVED))})", param="results")
     return name
 
 
