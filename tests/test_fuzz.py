@@ -160,7 +160,7 @@ def apply_manifest_mutation(root: Path, mutation) -> None:
     p.write_text(json.dumps(m), encoding="utf-8")
 
 
-@settings(FUZZ, max_examples=600)
+@settings(FUZZ, max_examples=1500)
 @given(data=st.data())
 def test_fuzzed_manifests_are_read_or_refused_in_one_line(base, tmp_path, data):
     manifest = json.loads((base / "session.json").read_text())
@@ -191,7 +191,7 @@ def _write_image(path: Path, data: np.ndarray, fmt=oiio.FLOAT, channels=None, su
     tmp.replace(path)
 
 
-@settings(FUZZ, max_examples=400)
+@settings(FUZZ, max_examples=1000)
 @given(file=st.sampled_from(IMAGE_FILES),
        kind=st.sampled_from(["truncate", "flip", "empty", "values", "shape", "uint8", "tiff", "fifo", "folder"]),
        pos=st.integers(0, 10**6), value=st.sampled_from([np.nan, np.inf, -np.inf, -1e3, 1e30, 0.0, -0.1]),
@@ -254,7 +254,7 @@ POSITIONAL = {"compare": ["results", "ground_truth"]}
 REQUIRED = {"render": {"--light": "0,0,200", "--out": "r.png"}, "export": {"--format": "obj", "--out": "m.obj"}}
 
 
-@settings(FUZZ, max_examples=400)
+@settings(FUZZ, max_examples=1000)
 @given(data=st.data())
 def test_fuzzed_arguments_run_or_are_refused_in_one_line(base, tmp_path, data, monkeypatch):
     box = Sandbox(base, tmp_path / "box")

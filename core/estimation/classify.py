@@ -1,4 +1,4 @@
-"""Classification of captured pixels: P_diff, P_spec, P_none (METHOD.md, 2.3).
+"""Classification of captured pixels: P_diff, P_spec, P_none (docs/method.md, 2.3).
 
 In each captured texture every surface pixel is diffuse-only (P_diff),
 strongly specular (P_spec) or neither (P_none, not used), by the

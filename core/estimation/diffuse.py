@@ -1,6 +1,6 @@
 """Diffuse albedo: the paper's radiosity estimate, the conventional one, and a refinement.
 
-METHOD.md, "Diffuse albedo with interreflections".  For patch i (a quad of
+docs/method.md, "Diffuse albedo with interreflections".  For patch i (a quad of
 four neighbouring valid pixels) observed diffuse-only under light l:
 
     R_i = B_i / (H_i + sum_j F_ij B_j)                      (eq. 6)

@@ -1,7 +1,7 @@
 """Filling Ks and sigma where they could not be estimated directly.
 
 Where strong specular reflection was seen fewer than twice (or the fit was
-rejected), METHOD.md asks for linear interpolation from the directly
+rejected), docs/method.md asks for linear interpolation from the directly
 estimated pixels in a w x w window, and where the window holds none, linear
 interpolation along the image row, wrapping around 360 degrees.
 

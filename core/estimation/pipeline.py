@@ -122,7 +122,7 @@ def session_lights(session: Session) -> list[int]:
 
 
 def selection_normal_window(session: Session) -> int:
-    """The normal window the session's light selection used (``selection.json``), else METHOD.md's 5."""
+    """The normal window the session's light selection used (``selection.json``), else docs/method.md's 5."""
     sel = session.selection()
     w = 5 if sel is None else sel.get("normal_window", 5)
     if not isinstance(w, int) or isinstance(w, bool):

@@ -1,4 +1,4 @@
-"""Relighting the virtualized object under a virtual point light (METHOD.md, "Relighting").
+"""Relighting the virtualized object under a virtual point light (docs/method.md, "Relighting").
 
 The object is its range mesh (one vertex per valid range pixel) with the
 parameter maps (diffuse albedo rho, specular Ks, roughness sigma) and the

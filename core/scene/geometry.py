@@ -6,7 +6,7 @@ range scan and the rig:
 - the estimated normals (Yokoya-Levine quadratic fit, :mod:`core.normals`);
 - the range mesh (:class:`core.rangemesh.RangeMesh`) and its ray scene;
 - the patches: each quad of four valid neighbouring pixels is one patch
-  (METHOD.md, "Diffuse albedo with interreflections"), with its area,
+  (docs/method.md, "Diffuse albedo with interreflections"), with its area,
   centroid and normal;
 - the patch-to-patch form factors (Malley's method,
   :func:`core.formfactors.patch_form_factors`), cached on disk in the
@@ -217,7 +217,7 @@ class SessionGeometry:
         return flat[self.patch_pixels].mean(axis=1)
 
     def to_pixels(self, values: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-        """Mean over the patches sharing each pixel (METHOD.md: per-pixel albedo).
+        """Mean over the patches sharing each pixel (docs/method.md: per-pixel albedo).
 
         Parameters
         ----------

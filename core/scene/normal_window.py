@@ -12,7 +12,7 @@ selection chases the last 2 % of specular coverage (``docs/selection.md``).
 
 :func:`choose_window` estimates sigma from the residuals of complete 3 x 3
 fits (a robust median over a sample of the image) and takes the smallest
-window, from METHOD.md's 5 up, whose normal noise stays below ``TARGET_DEG``.
+window, from docs/method.md's 5 up, whose normal noise stays below ``TARGET_DEG``.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from scipy.stats import chi2
 
 from core.scene.normals import _monomials, _offsets, pitches
 
-#: windows tried, smallest first (METHOD.md's default is the smallest)
+#: windows tried, smallest first (docs/method.md's default is the smallest)
 WINDOWS = (5, 7, 9, 11, 13)
 #: normal noise (degrees) a chosen window stays below; measured: 0.6 deg or less keeps the
 #: selections at their noise-free light counts (docs/selection.md)

@@ -1,6 +1,6 @@
 """Surface normals of a cylindrical range image.
 
-The Yokoya-Levine operator (METHOD.md, "Normals"): in a ``w x w`` window
+The Yokoya-Levine operator (docs/method.md, "Normals"): in a ``w x w`` window
 around each pixel, each of X, Y, Z is fitted as a quadratic in the pixel
 offsets ``(u, v)`` (u along columns, v along rows) by least squares; the
 normal is ``normalize(dX/du x dX/dv)`` at the window centre, oriented towards

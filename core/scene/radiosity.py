@@ -3,7 +3,7 @@
 The diffuse radiosity of patch i (the light it leaves with, W/mm^2 in the
 contract's units: ``pi`` times its Lambertian radiance) obeys
 
-    B_i = E_i + rho_i * sum_j F_ij B_j          (METHOD.md, eq. 5)
+    B_i = E_i + rho_i * sum_j F_ij B_j          (docs/method.md, eq. 5)
 
 with E the emitted (or directly reflected) radiosity.  With a point light as
 the only source, ``E_i = rho_i * H_i`` with H_i its direct irradiance, so

@@ -1,4 +1,4 @@
-"""Greedy light selection (METHOD.md, "Greedy light selection").
+"""Greedy light selection (docs/method.md, "Greedy light selection").
 
 Every surface pixel must be seen diffuse-only at least once and with strong
 specular reflection at least twice.  Each round takes, among the candidates
@@ -35,7 +35,7 @@ from core.errors import InvalidInput
 from core.selection.measurability import Measurability, check_angles
 
 TR = 0.98
-#: share of what all candidates reach that the diffuse coverage must reach.  METHOD.md stops
+#: share of what all candidates reach that the diffuse coverage must reach.  docs/method.md stops
 #: both at ``tr``; we complete the diffuse one by default, since a pixel never seen diffuse-only
 #: gets no albedo at all (specular is interpolated), and one or two lights more usually do it.
 TR_DIFFUSE = 1.0

@@ -20,7 +20,7 @@ from core.selection.measurability import TH1_DEG, TH2_DEG, Measurability, predic
 from core.session import Session, is_periodic
 
 #: window (pixels) of the quadratic normal fit: ``"auto"`` picks it from the scan's range noise,
-#: METHOD.md's 5 unless the scan is noisy (:mod:`core.normal_window`)
+#: docs/method.md's 5 unless the scan is noisy (:mod:`core.normal_window`)
 NORMAL_WINDOW: int | str = "auto"
 
 def check_normal_window(w: int | str, *, auto: bool = True) -> None:

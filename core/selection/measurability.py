@@ -1,6 +1,6 @@
 """What each candidate light would show, predicted from geometry alone.
 
-METHOD.md, "Measurability": for pixel i and light l, with unit V, L, N and
+docs/method.md, "Measurability": for pixel i and light l, with unit V, L, N and
 the light at its world position for the pixel's column,
 
 - measurable: ``N.V > 0``, ``N.L > 0`` and the segment to the light is not
