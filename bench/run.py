@@ -38,7 +38,7 @@ from table import judge, machine, print_table, provenance  # noqa: E402
 
 FULL = {"sizes": [(128, 64), (256, 128), (512, 256), (1024, 512)], "main": (512, 256)}
 QUICK = {"sizes": [(64, 32), (128, 64)], "main": (128, 64)}
-NOT_OURS = "the estimator is not optimised here (issue 15: its ray geometry is being changed on another branch)"
+NOT_OURS = "not optimised yet: the gap is numpy work around embree (ray generation, hit mapping, assembly)"
 
 
 def child(fn, *args):
