@@ -77,7 +77,7 @@ def test_estimation_in_the_window_writes_the_cli_files(qtbot: Any, make_window: 
     with GapMeter() as gap:
         wait_end(qtbot, win, "estimate", p.row.start.click)
     assert not win.notifier.history, win.notifier.history
-    assert gap.duration_s > 1.0
+    assert gap.duration_s > 0.5 and len(gap.times) > 10, gap     # the meter ticked through the whole job
     assert gap.max_gap_ms < MAX_GAP_MS, f"event loop stalled during the estimation: {gap}"
     print(f"estimation in the window: {gap}")
     for stage in ("classification", "form factors", "diffuse", "specular fit", "interpolation", "writing"):

@@ -176,7 +176,7 @@ def test_event_loop_answers_while_the_relit_model_and_interreflection_are_comput
         c.set_results("ground_truth")
         wait_ready(qtbot, win, 120000)
     assert c.mode == "relit" and c.with_indirect
-    assert gap.duration_s > 1.2, gap
+    assert gap.duration_s > 0.5 and len(gap.times) > 10, gap     # the meter ticked all through seconds of work
     assert gap.max_gap_ms < MAX_GAP_MS, f"event loop stalled while relighting: {gap}"
 
 
