@@ -113,8 +113,11 @@ class Throttle:
         return TICK
 
 
-def background(job: Generator[Any, None, Any]) -> Generator[Any, None, Any]:
-    """Drive ``job`` at a lower priority (:func:`lower_priority`), its progress throttled (:class:`Throttle`)."""
+def background(job: Generator[Any, None, Any], *, partials: bool = False) -> Generator[Any, None, Any]:
+    """Drive ``job`` at a lower priority (:func:`lower_priority`), its progress throttled (:class:`Throttle`).
+
+    ``partials``: after a Progress carrying maps, also yield a :class:`Partial` of them.
+    """
     before = lower_priority()
     throttle = Throttle()
     try:
@@ -124,27 +127,16 @@ def background(job: Generator[Any, None, Any]) -> Generator[Any, None, Any]:
             except StopIteration as done:
                 return done.value
             yield throttle(item)
+            if partials and isinstance(item, Progress) and item.partial:
+                yield Partial(item.stage, partial_maps(item.partial))
     finally:
         job.close()
         restore_priority(before)
 
 
 def with_partials(job: Generator[Any, None, Any]) -> Generator[Any, None, Any]:
-    """Drive ``job``, yielding what it yields and, after a Progress carrying maps, a :class:`Partial`."""
-    before = lower_priority()
-    throttle = Throttle()
-    try:
-        while True:
-            try:
-                item = next(job)
-            except StopIteration as done:
-                return done.value
-            yield throttle(item)
-            if isinstance(item, Progress) and item.partial:
-                yield Partial(item.stage, partial_maps(item.partial))
-    finally:
-        job.close()
-        restore_priority(before)
+    """:func:`background` with the maps of finished stages (:class:`Partial`)."""
+    return background(job, partials=True)
 
 
 def residuals_job(session: Session, results: str) -> Generator[Progress, None, list]:

@@ -10,6 +10,7 @@ import functools
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import OpenImageIO as oiio
@@ -91,18 +92,7 @@ def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
     (H, W, len(channels)) float32, top row first.
     """
     path = check_regular_file(path, "image file")
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
-    try:
-        names = list(inp.spec().channelnames)
-        data = inp.read_image(oiio.FLOAT)
-        failure = inp.geterror() if data is None else ""
-    finally:
-        inp.close()
-    if data is None:
-        raise InvalidSession(path, "pixel data could not be read (truncated or corrupt file: "
-                                   f"{_reason(failure, path, 'no reason given')})")
+    data, names = _read_pixels(path, oiio.FLOAT)
     data = np.asarray(data, dtype=np.float32)
     if data.ndim == 2:
         data = data[:, :, None]
@@ -179,21 +169,28 @@ def write_png16(path: str | Path, image: np.ndarray) -> None:
     _write(path, np.ascontiguousarray(img), oiio.ImageSpec(w, h, c, oiio.UINT16))
 
 
-@_text_safe
-def read_uint8(path: str | Path) -> np.ndarray:
-    """Read an 8-bit image as (H, W, C) uint8 without normalisation."""
-    path = check_regular_file(path, "image file")
+def _read_pixels(path: Path, kind: Any) -> tuple[Any, list[str]]:
+    """The pixels of ``path`` as OIIO type ``kind`` and the channel names; InvalidSession naming what failed."""
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
     try:
-        data = inp.read_image(oiio.UINT8)
+        names = list(inp.spec().channelnames)
+        data = inp.read_image(kind)
         failure = inp.geterror() if data is None else ""
     finally:
         inp.close()
     if data is None:
         raise InvalidSession(path, "pixel data could not be read (truncated or corrupt file: "
                                    f"{_reason(failure, path, 'no reason given')})")
+    return data, names
+
+
+@_text_safe
+def read_uint8(path: str | Path) -> np.ndarray:
+    """Read an 8-bit image as (H, W, C) uint8 without normalisation."""
+    path = check_regular_file(path, "image file")
+    data, _ = _read_pixels(path, oiio.UINT8)
     data = np.asarray(data)
     return data[:, :, None] if data.ndim == 2 else data
 
