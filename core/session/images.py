@@ -142,31 +142,24 @@ def write_float(path: str | Path, image: np.ndarray) -> None:
 
 
 def write_png(path: str | Path, image: np.ndarray) -> None:
-    """Write an 8-bit PNG atomically.
-
-    Parameters
-    ----------
-    image : (H, W), (H, W, 1), (H, W, 3) or (H, W, 4) uint8.
-    """
-    img = np.asarray(image)
-    if img.dtype != np.uint8:
-        raise ValueError("write_png takes uint8 data")
-    if img.ndim == 2:
-        img = img[:, :, None]
-    h, w, c = img.shape
-    spec = oiio.ImageSpec(w, h, c, oiio.UINT8)
-    _write(path, np.ascontiguousarray(img), spec)
+    """Write an 8-bit PNG atomically; ``image`` is (H, W), (H, W, 1), (H, W, 3) or (H, W, 4) uint8."""
+    _write_int(path, image, np.uint8, oiio.UINT8)
 
 
 def write_png16(path: str | Path, image: np.ndarray) -> None:
-    """Write a 16-bit PNG atomically; ``image`` is (H, W, C) uint16."""
+    """Write a 16-bit PNG atomically; ``image`` is (H, W) or (H, W, C) uint16."""
+    _write_int(path, image, np.uint16, oiio.UINT16)
+
+
+def _write_int(path: str | Path, image: np.ndarray, dtype: type, kind: Any) -> None:
+    """Write integer pixels of exactly ``dtype`` (ValueError otherwise) as OIIO type ``kind``."""
     img = np.asarray(image)
-    if img.dtype != np.uint16:
-        raise ValueError("write_png16 takes uint16 data")
+    if img.dtype != dtype:
+        raise ValueError(f"{'write_png' if dtype is np.uint8 else 'write_png16'} takes {np.dtype(dtype).name} data")
     if img.ndim == 2:
         img = img[:, :, None]
     h, w, c = img.shape
-    _write(path, np.ascontiguousarray(img), oiio.ImageSpec(w, h, c, oiio.UINT16))
+    _write(path, np.ascontiguousarray(img), oiio.ImageSpec(w, h, c, kind))
 
 
 def _read_pixels(path: Path, kind: Any) -> tuple[Any, list[str]]:
