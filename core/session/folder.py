@@ -18,6 +18,7 @@ import numpy as np
 
 from core.errors import InvalidRig, InvalidSession
 from core.session import atomic, images, jsonio
+from core.session.consistency import check_range_in_view
 from core.session.rig import Rig
 
 FORMAT = "reflectscan.session"
@@ -222,6 +223,7 @@ class Session:
             raise InvalidSession(path, "every measured point is at the same place (an all-zero or constant range)")
         if extent < MIN_EXTENT_MM:
             raise InvalidSession(path, f"the measured points span only {extent:.3g} mm: not a scan in millimetres")
+        check_range_in_view(path, pts, ok, self.rig)
         return pts
 
     @cached_property

@@ -24,6 +24,11 @@ DEFAULT_RIG = "cyberware3030"
 MAX_LIGHTS = 4096
 
 
+#: the camera must sit at least this far (mm) from the rotation axis it looks at
+MIN_CAMERA_RADIUS_MM = 1.0
+#: ``range_rows_mm`` when a rig does not give it
+DEFAULT_ROWS_MM = {"top": 150.0, "bottom": -150.0}
+
 def rotation_y(phi_rad: np.ndarray) -> np.ndarray:
     """Rotation matrices about +Y.
 
@@ -94,6 +99,9 @@ class Rig:
         spec = d["column_angles_deg"]
         angles = _column_angles(spec, width, source)
         camera = _float_array(d["camera_head_mm"], (3,), f"{source}: camera_head_mm")
+        if np.hypot(camera[0], camera[2]) < MIN_CAMERA_RADIUS_MM:
+            raise InvalidRig(f"{source}: camera_head_mm {camera.tolist()} lies on the rotation axis: "
+                             f"the camera must be at least {MIN_CAMERA_RADIUS_MM:g} mm from it")
         lights_raw = d["lights_head_mm"]
         if not isinstance(lights_raw, list) or not 0 < len(lights_raw) <= MAX_LIGHTS:
             raise InvalidRig(f"{source}: lights_head_mm must list at least one candidate light "
@@ -176,6 +184,12 @@ class Rig:
         (W, 3) float64, mm.
         """
         return self.rotations() @ np.asarray(p_head, dtype=np.float64)
+
+    def row_heights(self, height: int) -> np.ndarray:
+        """(height,) mm: where on the axis each row's camera ray aims (top row first; ``range_rows_mm``)."""
+        rows = self.extra.get("range_rows_mm", DEFAULT_ROWS_MM)
+        top, bottom = float(rows["top"]), float(rows["bottom"])
+        return top - (np.arange(height) + 0.5) * (top - bottom) / height
 
     def camera_world(self) -> np.ndarray:
         """(W, 3) float64 mm: the camera in every column."""

@@ -64,8 +64,8 @@ class SimOptions:
 
 def default_edge_mm(height: int, rig: Rig) -> float:
     """Mesh edge length (mm) matched to the vertical pixel pitch of the scan."""
-    rows = rig.extra.get("range_rows_mm", {"top": 150.0, "bottom": -150.0})
-    pitch = (float(rows["top"]) - float(rows["bottom"])) / height
+    heights = rig.row_heights(max(height, 2))
+    pitch = float(heights[0] - heights[1])
     return float(np.clip(1.5 * pitch, 1.5, 5.0))
 
 
@@ -123,9 +123,7 @@ class Simulator:
     # --------------------------------------------------------------- range
     def row_heights(self) -> np.ndarray:
         """(H,) mm: height on the axis that each row's camera ray aims at (top first)."""
-        rows = self.rig.extra.get("range_rows_mm", {"top": 150.0, "bottom": -150.0})
-        top, bottom = float(rows["top"]), float(rows["bottom"])
-        return top - (np.arange(self.height) + 0.5) * (top - bottom) / self.height
+        return self.rig.row_heights(self.height)
 
     def camera_rays(self) -> tuple[np.ndarray, np.ndarray]:
         """Origins (H, W, 3) and unit directions (H, W, 3) of the camera's ray fans."""

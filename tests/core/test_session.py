@@ -25,6 +25,7 @@ import pytest
 from core.errors import InvalidSession
 from core.session import Rig, Session, atomic, images
 from reflectscan.cli import main
+from tests.core.test_consistency import points_on_rays
 
 ROOT = Path(__file__).resolve().parents[2]
 REFLECTSCAN = [sys.executable, "-m", "reflectscan"]   # the interpreter running the tests
@@ -80,7 +81,7 @@ def test_round_trip_through_our_reader_and_plain_oiio(make_session):
     rng = np.random.default_rng(1)
     w, h = 24, 12
     rig = Rig.load(width=w)
-    pts = rng.uniform(-150, 150, (h, w, 3)).astype(np.float32)
+    pts = points_on_rays(rig, h, rng.uniform(0.7, 1.3, (h, w))).astype(np.float32)
     pts[3, 4] = np.nan
     tex = {7: rng.uniform(0, 2, (h, w, 3)).astype(np.float32),
            31: rng.uniform(0, 2, (h, w, 3)).astype(np.float32)}
