@@ -60,7 +60,8 @@ def check_range_in_view(path: Path, points: np.ndarray, ok: np.ndarray, rig: Rig
     tol = OFF_RAY_MM + OFF_RAY_PITCHES * abs(float(heights[0] - heights[1]))
     off = ok & (offset > tol)
     if off.sum() > OFF_RAY_SHARE * n:
-        what = "camera_head_mm, column_angles_deg or range_rows_mm" if rows_known else "camera_head_mm or column_angles_deg"
+        what = "camera_head_mm, column_angles_deg or range_rows_mm" if rows_known else \
+            "camera_head_mm or column_angles_deg"
         raise InvalidSession(path, f"{100 * off.sum() / n:.0f} % of the measured points lie more than {tol:.2g} mm off "
                                    f"their pixel's camera ray (median {np.median(offset[ok]):.3g} mm): the rig's "
                                    f"{what} do not match this range")
