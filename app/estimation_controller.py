@@ -1,17 +1,13 @@
 """Estimation, residuals and the results' maps of the current session, in workers.
 
-:class:`EstimationController` runs :func:`core.estimation.estimate_job` (the
-job ``reflectscan estimate`` runs, with the same settings) as the ``estimate``
-job; the maps its diffuse and interpolation stages hand over
-(``Progress.partial``) are shown at once, and when it ends the maps are read
-back from the written files, so that what the window shows is what is on
-disk.  A cancelled or failed run shows the previous results again (the job
-writes into a hidden folder and replaces the results folder only when
-complete).  Opening a session shows its results at once; the coverage counts
-and the pixel inspector's classification follow from the ``inspect`` job
-(:func:`core.estimation.inspection_job`).  Residuals
-(:func:`core.relight.session_residuals`, written as ``reflectscan residuals``
-does) run as the ``residuals`` job.  No numerics here: everything is core's.
+:class:`EstimationController` runs :func:`core.estimation.estimate_job` (with the settings
+``reflectscan estimate`` uses) as the ``estimate`` job; the maps its stages hand over
+(``Progress.partial``) are shown at once, and when it ends the maps are read back from the
+written files, so the window shows what is on disk.  A cancelled or failed run shows the
+previous results again.  The coverage counts and the pixel inspector's classification come from
+the ``inspect`` job (:func:`core.estimation.inspection_job`); residuals
+(:func:`core.relight.session_residuals`) run as the ``residuals`` job.  No numerics here.
+docs/gui.md, "Estimation, parameter maps and the pixel inspector".
 """
 
 from __future__ import annotations

@@ -5,10 +5,9 @@ light, eye, toggles) and asks ``core.relight`` for per-vertex colours
 (:class:`core.relight.LiveRelight`, :func:`core.relight.texture_colours`);
 it draws nothing (:mod:`app.relight_view` does), so it is tested without a
 window.  The mesh and the relighter are built in a worker (``relight_model``
-job); the direct term is shaded at once on every light move (GUI thread:
-one frame is a few tens of ms); the interreflection term is solved in a worker
-(``interreflection`` job) once the light is released, and a newer request
-cancels an older one.
+job); the direct term is shaded in the GUI thread on every light move; the
+interreflection term is solved in a worker (``interreflection`` job) once the
+light is released, and a newer request cancels an older one.  docs/gui.md, "Relight and export".
 """
 
 from __future__ import annotations

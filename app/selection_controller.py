@@ -6,7 +6,7 @@ runs once per range scan in a worker; the greedy selection
 it advances one step per :meth:`SelectionController.step` or continuously
 with a short pace after :meth:`SelectionController.run`.  Changing the
 thresholds re-classifies the prediction (no ray is cast again,
-:meth:`core.measurability.Measurability.with_thresholds`) and re-runs at once.
+:meth:`core.selection.Measurability.with_thresholds`) and re-runs at once.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
-"""Classification of captured pixels: P_diff, P_spec, P_none (docs/method.md, 2.3).
+"""Classification of captured pixels: P_diff, P_spec, P_none (docs/method.md, "What a light shows").
 
 In each captured texture every surface pixel is diffuse-only (P_diff),
 strongly specular (P_spec) or neither (P_none, not used), by the
-measurability tests of :mod:`core.measurability` with the estimated normals
+measurability tests of :mod:`core.selection.measurability` with the estimated normals
 and the light's world position for the pixel's column.  A value that is NaN
 or saturated (any channel at or above the rig's ``full_scale``) is P_none
 whatever the geometry says: it cannot be trusted.

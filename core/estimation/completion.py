@@ -1,24 +1,12 @@
 """Radiosity of completed geometry: the unscanned back sides that scanned patches see (beyond the paper).
 
-A fold with its crease behind the axis: parts of each inner face are never
-scanned, but their outer side is (a sheet), so rays from the scanned inner
-faces reach the *back* of those outer patches (``geom.back_form_factors``).
-There the mesh is completed (:mod:`core.scene.completion`): each such patch c
-gets a back side, coincident and facing the other way, with
-
-- the albedo of its nearest scanned patch facing the same way (its scanned
-  neighbour on that side of the surface), iterated with the estimate;
-- the radiosity ``B_c(p_i) = rho_c (H_c(p_i) + G_c)``: ``H_c`` the direct
-  irradiance of the back side from patch i's light position (one shadow ray
-  per entry), ``G_c`` what the back side gathers under that light from the
-  observed radiosity of the scanned patches and the radiosity of the other
-  completed sides (rays cast from the completed back sides; the sides'
-  radiosity among themselves solved by Jacobi sweeps with their direct
-  irradiance from their own light positions).
-
-Patch i then gathers ``sum_c Fb_ic B_c(p_i)`` besides ``sum_j F_ij B_j``; the
-pixels of patches for which this is more than :data:`RELIED_SHARE` of
-``H_i + G_i`` relied on completed geometry.
+Rays from scanned patches that first meet the *back* of a patch (``geom.back_form_factors``, a
+sheet's unscanned side) meet a completed back side c (:mod:`core.scene.completion`): coincident,
+facing the other way, with the albedo of the nearest scanned patch facing the same way (iterated
+with the estimate) and radiosity ``B_c(p_i) = rho_c (H_c(p_i) + G_c)`` under patch i's light
+position.  Patch i gathers ``sum_c Fb_ic B_c(p_i)`` besides ``sum_j F_ij B_j``; where that exceeds
+:data:`RELIED_SHARE` of ``H_i + G_i`` its pixels relied on completed geometry.
+docs/estimation.md, "Sheets, open meshes and unseen surfaces".
 """
 
 from __future__ import annotations

@@ -1,48 +1,14 @@
-"""Diffuse albedo: the paper's radiosity estimate, the conventional one, and a refinement.
+"""Diffuse albedo rho per pixel: the paper's radiosity estimate, the conventional one, and a refinement.
 
-docs/method.md, "Diffuse albedo with interreflections".  For patch i (a quad of
-four neighbouring valid pixels) observed diffuse-only under light l:
-
-    R_i = B_i / (H_i + sum_j F_ij B_j)                      (eq. 6)
-
-**One light position per patch.**  The light moves with the head, so every
-column was lit from another world position.  Patch i's quantities all refer
-to ``p_i``, the mean of light l's positions at the patch's two columns:
-
-- ``H_i``: the direct irradiance of the patch centroid (estimated patch
-  normal) from ``p_i``;
-- ``B_i``: pi times the mean of its four pixel values (radiosity of a
-  Lambertian surface), brought from the pixels' own light positions to
-  ``p_i`` by Lambert's law (eq. 7): times ``H_i / H_i^obs`` with ``H_i^obs``
-  the mean direct irradiance of the corners at their own columns;
-- ``B_j`` of every patch j that i sees: observed (pi times the mean of j's
-  pixel values in texture l, at j's own columns) and converted to ``p_i`` by
-  eq. 7, ``B_j * H_j(p_i) / H_j^obs``, with ``H_j(p_i)`` the direct
-  irradiance of j from ``p_i`` including the cast shadow (one ray per
-  form-factor entry); 0 where ``p_i`` is behind j or shadowed, and 0 where j
-  was unlit when observed (eq. 7 cannot scale a value without a direct part).
-
-**Which observation.**  A patch is usable under light l when its four
-corners are P_diff there.  ``combine="brightest"`` (default) uses the light
-whose smallest corner direct irradiance is largest (the best lit, least
-noisy observation); ``"least-specular"`` the one with the largest theta (the
-smallest angle between V and the mirror direction over the corners is
-largest: farthest from any highlight);
-``combine="median"`` estimates under every usable light and takes the
-per-channel median (robust to one specular or noisy outlier, at k times the
-cost).  Per-pixel albedo is the mean over the patches sharing the pixel;
-pixels without a usable patch fall back to the conventional estimate.
-
-**Conventional** (the paper's comparison): ``rho = pi v d^2 / (I cos theta_i)``
-per P_diff pixel, combined over lights the same way; no interreflection.
-
-**Refined** (beyond the paper): eq. 7 also scales the interreflected part of
-``B_j``, and drops neighbours that are shadowed.  The refinement predicts
-the neighbours' radiosity under the exact position ``p_i`` from the current
-albedo, ``B_j(p_i) = rho_j (H_j(p_i) + G_j)`` with ``G_j`` the irradiance j
-gathers from the rest of the object (solved per light,
-``G = A + F (rho G)``, ``A_i = sum_j F_ij rho_j H_j(p_i)``), re-estimates
-``rho_i = B_i / (H_i + G_i)`` and iterates to a fixed point.
+:func:`estimate_diffuse` (a job) solves eq. 6, ``R_i = B_i / (H_i + sum_j F_ij B_j)``, per patch
+(a quad of four valid pixels), every quantity brought to the patch's light position ``p_i`` by
+eq. 7 (``B = pi * value``; 0 where ``p_i`` is behind j, shadowed, or j was unlit when observed).
+``combine``: ``brightest`` (default, the usable light with the largest smallest corner irradiance),
+``least-specular`` (largest theta) or ``median`` (per-channel median over usable lights).
+``conventional``: ``pi v d^2 / (I cos theta_i)``, no interreflection; ``refined`` (beyond the paper)
+re-predicts ``B_j(p_i) = rho_j (H_j(p_i) + G_j)`` from the current albedo to a fixed point.
+Pixels without a usable patch take the conventional estimate.
+docs/method.md, "Diffuse albedo: radiosity"; docs/estimation.md, "Which light position, which observation".
 """
 
 from __future__ import annotations

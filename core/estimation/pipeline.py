@@ -1,17 +1,12 @@
 """The whole reflectance estimation of a session, as one job (:func:`estimate_job`).
 
-Stages, each yielding :class:`core.progress.Progress` and timed: classification
-(:mod:`core.estimation.classify`), form factors (cached by
-:class:`core.scene.SessionGeometry`; skipped by ``conventional``), diffuse
-(:mod:`core.estimation.diffuse`), specular residuals and fit
-(:mod:`core.estimation.prediction`, :mod:`core.estimation.specular`),
-interpolation (:mod:`core.estimation.interpolation`), then ``specular_passes``
-times (beyond the paper) the fitted lobe is removed from the diffuse-only
-observations and the diffuse and specular stages run again; finally the
-results folder is written as a whole (:mod:`core.session.results`).  The
-last progress of the diffuse and interpolation stages carries the maps made so
-far (``Progress.partial``), so a viewer can show them at once.
-Details and figures: ``docs/estimation.md``.
+Stages, each yielding :class:`core.progress.Progress` and timed: classification, form factors
+(cached by :class:`core.scene.SessionGeometry`; skipped by ``conventional``), diffuse, specular
+residuals and fit, interpolation; then ``specular_passes`` times (beyond the paper) the fitted
+lobe is removed from the diffuse-only observations and those stages run again; the results
+folder is written as a whole (:mod:`core.session.results`).  The last progress of the diffuse
+and interpolation stages carries the maps so far (``Progress.partial``).
+docs/estimation.md.
 """
 
 from __future__ import annotations

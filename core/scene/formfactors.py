@@ -1,19 +1,11 @@
 """Form factors by cosine-weighted hemisphere ray casting (Malley's method).
 
-The share of cosine-distributed rays leaving a point (or a patch) that first
-hit triangle (or patch) ``j`` estimates the form factor to ``j``.  Rays that
-leave the object hit nothing: the dark room is not modelled.  Results are
-sparse.
-
-Two estimators live here:
-
-- :func:`gather`: from given points to every triangle (the simulator uses it).
-- :func:`patch_form_factors`: between patches that are groups of triangles
-  (the range mesh's quads), origins spread uniformly over each patch.
-
-Each entry is a binomial proportion: with ``N`` rays per patch its standard
-error is at most ``sqrt(F (1 - F) / N)`` (stratification makes it smaller);
-see ``docs/formfactors.md``.
+The share of cosine-distributed rays leaving a point (or a patch) that first hit triangle (or
+patch) ``j`` estimates the form factor to ``j``; rays that leave the object hit nothing (the dark
+room is not modelled).  Results are sparse.  :func:`gather`: from given points to every triangle
+(the simulator); :func:`patch_form_factors`: between patches, groups of triangles (the range
+mesh's quads), origins uniform over each patch.  With ``N`` rays per patch an entry's standard
+error is at most ``sqrt(F (1 - F) / N)``.  docs/formfactors.md, "The estimator".
 """
 
 from __future__ import annotations

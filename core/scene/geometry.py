@@ -1,29 +1,13 @@
 """The geometry of a scan session, shared by reflectance estimation and relighting.
 
-:class:`SessionGeometry` gathers, once, everything that depends only on the
-range scan and the rig:
-
-- the estimated normals (Yokoya-Levine quadratic fit, :mod:`core.normals`);
-- the range mesh (:class:`core.rangemesh.RangeMesh`) and its ray scene;
-- the patches: each quad of four valid neighbouring pixels is one patch
-  (docs/method.md, "Diffuse albedo with interreflections"), with its area,
-  centroid and normal;
-- the patch-to-patch form factors (Malley's method,
-  :func:`core.formfactors.patch_form_factors`), cached on disk in the
-  session folder so that a second estimation and relighting reuse them;
-- small helpers between pixel and patch quantities, and the direct
-  irradiance of a point light at patches, with cast shadows.
-
-Typical use (relighting)::
-
-    geom = SessionGeometry(Session.open(folder))
-    F = geom.form_factors()                        # (P, P) csr, cached in cache/
-    H = geom.patch_irradiance(light_pos_world)     # (P,) direct irradiance
-    B = radiosity.solve(F, geom.to_patches(albedo), irradiance=H[:, None] * ones3)
-    G = geom.to_pixels(radiosity.gather_irradiance(F, B))   # (H, W, 3)
-
-Units: millimetres, and the contract's radiometric units (a point light of
-strength ``I`` at distance ``d`` gives irradiance ``I cos(theta_i) / d^2``).
+:class:`SessionGeometry` gathers, once, what depends only on the range scan and the rig: the
+estimated normals (:mod:`core.scene.normals`, crease-aware), the range mesh
+(:class:`core.scene.RangeMesh`) and its ray scene, the patches (each quad of four valid
+neighbouring pixels, with area, centroid and plane normal), the patch form factors
+(:func:`core.scene.patch_form_factors`, cached in the session's ``cache/``), conversions between
+pixel (H, W, ...) and patch (P, ...) arrays, and the direct irradiance of a point light with cast
+shadows.  Units: millimetres; a point light of strength ``I`` at distance ``d`` gives irradiance
+``I cos(theta_i) / d^2``.  docs/method.md, "Diffuse albedo: radiosity"; docs/formfactors.md.
 """
 
 from __future__ import annotations

@@ -1,19 +1,12 @@
-"""Every embree call of the product, behind a few batched calls on (n, 3) arrays.
+"""Every embree call of the product, behind a few batched calls on (n, 3) arrays (mm).
 
-The scene is recentred on its bounding box so that float32 keeps sub-micron
-precision for objects far from the origin.  Large batches are split across
-threads (embree releases the GIL).
-
-Coincident opposite surfaces (a sheet of zero thickness scanned from both
-sides, or a simulated open mesh made two-sided) are resolved here, for every
-query: embree holds each vertex moved :data:`SIDE_OFFSET_MM` along its
-vertex normal (the mean of its triangles' right-hand normals, i.e. towards
-the side its triangles face), so of two coincident triangles facing opposite
-ways the one facing a ray lies in front of the other along it, and a ray
-takes the side that faces it (a back face with a coincident front face is
-never the first hit).  Hit distances and points are those of the unmoved
-mesh; the surface is moved by far less than any ray offset of the product
-(1e-3 mm and up), so a ray leaving a surface never meets its own side.
+The scene is recentred on its bounding box (float32 keeps sub-micron precision far from the
+origin); large batches are split across threads (embree releases the GIL).  Coincident opposite
+surfaces (a sheet scanned from both sides) are resolved in every query: embree holds each vertex
+moved :data:`SIDE_OFFSET_MM` along its vertex normal, so a ray takes the side that faces it;
+hit distances and points are the unmoved mesh's.  The offset is far below every ray offset of the
+product (1e-3 mm and up), so a ray leaving a surface never meets its own side.
+docs/estimation.md, "Sheets, open meshes and unseen surfaces".
 """
 
 from __future__ import annotations
