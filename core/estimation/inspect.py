@@ -1,27 +1,13 @@
 """One pixel's observations, as the estimation saw them: for the window's pixel inspector.
 
-:func:`inspection_job` classifies the session's captured textures once, with
-the settings the results folder was estimated with (``estimation.json``:
-lights, th1, th2, normal window), exactly as :func:`core.estimation.classify`
-did for the estimation; :meth:`Inspection.pixel` then answers, for one pixel
-``(h, k)``, per light:
-
-- ``kind``: ``diffuse`` (P_diff, theta > th1), ``specular`` (P_spec,
-  theta < th2), ``shadowed`` (facing camera and light, the range mesh blocks
-  the light) or ``none`` (back-facing, between the thresholds, saturated or
-  NaN), and a short ``reason``;
-- ``theta_deg``: angle between V and the mirror direction of L, degrees
-  (NaN unless measurable);
-- ``value``: the captured RGB value;
-- ``reduced``: the specular residual with distance and foreshortening
-  removed, summed over RGB, ``z = (value - rho/pi I cos(theta_i) / d^2)
-  d^2 cos(theta_r) / I`` (:func:`core.estimation.specular.reduced_values`;
-  the diffuse part subtracted here is the direct one, the interreflected
-  part the fit also removed is left in, small except in concavities);
-
-and the fitted Torrance-Sparrow curve ``z(theta) = Ks_sum exp(-theta^2 /
-(2 sigma^2))`` sampled on ``curve_theta_deg``, so that the observations and
-the fit can be drawn in one plot.
+:func:`inspection_job` classifies the session's textures once with the settings of the results
+folder's ``estimation.json`` (lights, th1, th2, normal window), as the estimation did;
+:meth:`Inspection.pixel` then gives, for pixel ``(h, k)`` and per light, its kind (``diffuse``
+theta > th1, ``specular`` theta < th2, ``shadowed``, or ``none``) and reason, theta (degrees),
+the captured RGB and the reduced value ``z`` summed over RGB
+(:func:`core.estimation.specular.reduced_values`, with only the *direct* diffuse part
+subtracted), and the fitted curve ``Ks_sum exp(-theta^2 / (2 sigma^2))`` to plot beside them.
+docs/gui.md, "Estimation, parameter maps and the pixel inspector".
 """
 
 from __future__ import annotations

@@ -1,40 +1,12 @@
-"""Filling Ks and sigma where they could not be estimated directly.
+"""Filling Ks and sigma where they could not be estimated directly (:func:`fill_specular`).
 
-Where strong specular reflection was seen fewer than twice (or the fit was
-rejected), docs/method.md asks for linear interpolation from the directly
-estimated pixels in a w x w window, and where the window holds none, linear
-interpolation along the image row, wrapping around 360 degrees.
-
-Window (status 2).  Over the directly estimated pixels in the w x w window
-around the pixel (columns wrap around, rows are clipped at the top and
-bottom of the image), each quantity (Ks R, G, B and sigma) is fitted by a
-least-squares plane ``f = a + b du + c dv`` in the pixel offsets (du columns,
-dv rows) and evaluated at the centre (``a``).  The window's moment sums
-(counts, offsets, squared offsets and value sums) are separable and come
-from 1-D correlations (``scipy.ndimage.correlate1d``: wrapping along
-columns, zero beyond the top and bottom rows), and the
-3 x 3 normal equations are solved for all pixels at once.  When the
-estimated pixels are collinear (one or two pixels, or a single row or
-column: the moment matrix is singular; its determinant is an integer, so the
-test ``det < 0.5`` is exact) the plane is not determined and their mean is
-used.  A plane reproduces a linear field exactly.  With ``clamp`` (default)
-the plane's value is limited to the range of the window's estimated values:
-inside their convex hull a linear field already lies in that range, so
-nothing changes there, but extrapolating a noisy plane beyond the hull
-cannot run away (or below zero).
-
-Row scan (status 3).  A pixel whose window holds no estimate takes the
-linear interpolation, by column distance, between the nearest directly
-estimated pixels to its left and right in its own row, wrapping around the
-image edge (a row with a single estimate gives that value everywhere).  The
-neighbours are found for all pixels at once on the row laid out three times
-(``np.maximum.accumulate`` of estimated column indices from the left, and
-``np.minimum.accumulate`` from the right).
-
-Status codes (``SESSION_FORMAT.md``): 0 no surface (``valid`` False; values
-NaN), 1 estimated directly, 2 interpolated in the window, 3 interpolated by
-horizontal scan, 4 not estimated (no estimate anywhere in the row; values
-NaN).
+Maps are (H, W, 3) Ks and (H, W) sigma in the cylindrical image (columns wrap around 360 degrees,
+rows do not).  Status codes (docs/session_format.md, ``specular_status.png``): 0 no surface
+(NaN), 1 estimated directly, 2 interpolated in the w x w window (a least-squares plane in the
+pixel offsets over the window's direct estimates, their mean where those are collinear, clamped
+to their range by default), 3 interpolated along the row between the nearest direct estimates
+left and right, 4 not estimated (none in the row; NaN).
+docs/specular.md, "Interpolation".
 """
 
 from __future__ import annotations

@@ -1,18 +1,11 @@
 """The maps a viewer shows for a results folder, read from its files, with their display ranges.
 
-Every map is an (H, W) float array or an (H, W, 3) RGB one, in the
-cylindrical image grid (row 0 the highest, column ``k`` the head at
-``phi_k``), NaN where it has no value.  Names (the keys of
-:func:`result_maps`):
-
-- ``albedo`` (RGB, ``albedo.exr``), ``Ks`` (RGB, ``specular.exr``),
-  ``sigma`` (radians, ``roughness.exr``), ``status`` (the contract's specular
-  status codes 0-4 of ``specular_status.png``);
-- ``residual RMS`` and ``residual light NN``, when ``reflectscan residuals``
-  (or the window) wrote ``residuals/light_NN.exr``: per light the mean over
-  R, G, B of captured - predicted (value units, signed), and over every light
-  ``sqrt(mean(residual^2))`` over lights and channels;
-- :func:`albedo_difference`: the paper's Fig. 11, ``sum_RGB |A - B|``.
+Every map is an (H, W) float or (H, W, 3) RGB array in the cylindrical image grid (row 0 the
+highest, column ``k`` the head at ``phi_k``), NaN where it has no value.  :func:`result_maps`:
+``albedo``, ``Ks`` (RGB), ``sigma`` (radians), ``status`` (codes 0-4); :func:`residual_maps`:
+``residual RMS`` and ``residual light NN`` from ``residuals/light_NN.exr`` (mean over RGB of
+captured - predicted, signed, value units); :func:`albedo_difference`: ``sum_RGB |A - B|``
+(the paper's Fig. 11).  docs/gui.md, "Estimation, parameter maps and the pixel inspector".
 """
 
 from __future__ import annotations

@@ -1,49 +1,13 @@
-"""Torrance-Sparrow specular fit: roughness sigma per pixel, Ks per channel.
+"""Torrance-Sparrow specular fit: roughness sigma (radians) per pixel, Ks per channel.
 
-For a strong-specular observation the diffuse part (direct and
-interreflected) has been subtracted by the caller, leaving the specular
-residual ``S`` per channel.  The contract's model (``core.shading``) says::
-
-    S = (I / d^2) * Ks / cos(theta_r) * exp(-theta^2 / (2 sigma^2))
-
-so with the *reduced value* ``z = S d^2 cos(theta_r) / I``::
-
-    ln z = ln Ks - b theta^2,       b = 1 / (2 sigma^2)
-
-which is linear in ``(ln Ks, b)``.  Two observations with different theta
-determine both; more are fitted by least squares.
-
-The fit, per pixel (vectorized over pixels and observations):
-
-1. **sigma** from the sum of the channels: a straight-line fit of
-   ``ln z_sum`` against ``x = theta^2``, centred on the weighted mean of ``x``
-   (so slope and intercept are decoupled and the 2 x 2 normal equations
-   reduce to one well-conditioned ratio).  Observations are weighted by
-   ``S_sum^2``: with additive sensor noise the variance of ``ln S`` is
-   ``(noise / S)^2``, so ``S^2`` is the inverse-variance weight; it keeps
-   the weak tails of the lobe, where the logarithm amplifies noise (and the
-   errors of the diffuse subtraction) most, from steering the slope.  With
-   two observations the line passes through both whatever the weights.
-2. **Ks per channel** with that sigma, by a *direct* linear least-squares fit
-   ``z_c = Ks_c g`` with ``g = exp(-b theta^2)``: ``Ks_c = sum(g z_c) / sum(g^2)``.
-   One unknown, closed form, no logarithm of a single channel's (possibly
-   tiny or slightly negative) residual, and the natural weighting of a fit
-   in linear space.  Noise-free data give the exact values either way.
-
-Rejection (``ok = False``, Ks and sigma NaN):
-
-- fewer than two observations that are ``usable``, finite, with ``d > 0``,
-  ``cos_r > 0`` and ``S_sum > 0`` (an observation whose residual sum is not
-  positive has no logarithm; it is dropped, which is what the ``S^2``
-  weight would give it anyway);
-- theta too close together to separate the two unknowns:
-  ``sqrt(max theta^2 - min theta^2) < min_spread_deg``;
-- ``b <= 0`` (sigma^2 <= 0 or infinite: the residual does not fall off away
-  from the mirror direction) or ``sigma > sigma_max``;
-- any ``Ks_c < 0``, or a lobe brighter than energy allows:
-  ``2 pi sigma^2 Ks_c > max_lobe_albedo`` (``2 pi sigma^2 Ks`` is the
-  hemispherical reflectance of the lobe for small sigma; 1 is the physical
-  bound).
+The caller subtracts the diffuse part (direct and interreflected), leaving the residual ``S``;
+the contract's lobe (:mod:`core.scene.shading`) with the reduced value
+``z = S d^2 cos(theta_r) / I`` is ``ln z = ln Ks - b theta^2``, ``b = 1 / (2 sigma^2)``.
+:func:`fit_specular` fits, vectorized over pixels and observations, sigma from the channel sum
+(a centred line weighted by ``S_sum^2``) and then ``Ks_c = sum(g z_c) / sum(g^2)``,
+``g = exp(-b theta^2)``; a pixel with fewer than two usable observations, too little theta
+spread, ``b <= 0``, ``sigma > sigma_max``, a negative Ks or ``2 pi sigma^2 Ks_c > max_lobe_albedo``
+is rejected (``ok`` False, Ks and sigma NaN).  docs/specular.md, "The fit".
 """
 
 from __future__ import annotations

@@ -1,24 +1,11 @@
-"""glTF 2.0 binary (.glb), written with json and struct.
+"""Binary glTF 2.0 (.glb) of the reflectance model, written with json and struct.
 
-One mesh, one primitive: ``POSITION`` in metres, glTF's unit (the
-session's millimetres / 1000),
-``NORMAL``, ``TEXCOORD_0`` (glTF convention, v down from the image's top)
-and uint32 indices.  The material approximates the Torrance-Sparrow maps
-(docs/relighting_export.md, "glTF mapping"):
-
-- ``baseColorTexture``: albedo rho, sRGB.
-- ``metallicFactor`` 0 (a dielectric); ``metallicRoughnessTexture`` G channel:
-  glTF roughness ``r = sqrt(sigma / sqrt(2))``.  The lobe
-  ``exp(-theta^2 / (2 sigma^2))`` in the mirror angle theta is, in the
-  half-vector angle ``theta_h ~ theta / 2``, a Beckmann-like lobe of slope
-  ``m = sigma / sqrt(2)``; GGX alpha ~ m and glTF's alpha = r^2.
-- ``KHR_materials_specular``: F0 of the lobe, the share of light it reflects at
-  normal incidence, ``F0 ~ 2 pi sigma^2 Ks`` (the integral of the lobe over
-  the hemisphere for small sigma), clipped to 1.  ``specularColorTexture``
-  holds ``F0 / F0_max`` (sRGB) and ``specularColorFactor`` is
-  ``F0_max / 0.04``, since glTF's dielectric F0 is ``0.04 * specularColor``.
-
-The scene's node has no transform; Y is up in both frames.
+One mesh, one primitive: ``POSITION`` in metres (the session's mm / 1000), ``NORMAL``,
+``TEXCOORD_0`` (v down from the image's top) and uint32 indices; no node transform, Y up in
+both frames.  The material approximates the Torrance-Sparrow maps: ``baseColorTexture`` albedo
+(sRGB); ``metallicFactor`` 0 and roughness ``sqrt(sigma / sqrt(2))`` in the G channel;
+``KHR_materials_specular`` with ``F0 ~ 2 pi sigma^2 Ks`` clipped to 1 (texture ``F0 / F0_max``,
+factor ``F0_max / 0.04``).  docs/relighting_export.md, "glTF mapping".
 """
 
 from __future__ import annotations

@@ -1,21 +1,9 @@
 """Binary little-endian PLY with per-vertex reflectance.
 
-One vertex per range pixel that belongs to a quad (no seam duplicates: values are per
-vertex, not per texel).  ``element vertex`` properties, in this order:
-
-==========================  ======  ==============================================
-x, y, z                     float   position, mm, world frame of the session
-nx, ny, nz                  float   estimated unit normal (towards the scan camera)
-s, t                        float   texture coordinate of the pixel (OBJ convention)
-red, green, blue            uchar   albedo, 8-bit sRGB (for viewers)
-albedo_r, albedo_g, albedo_b float  diffuse albedo rho, linear
-ks_r, ks_g, ks_b            float   Torrance-Sparrow specular reflectance Ks
-sigma                       float   Torrance-Sparrow roughness, radians
-estimate                    uchar   mask value: 255 estimated, 128 filled from the nearest estimate
-row, column                 int     the range pixel
-==========================  ======  ==============================================
-
-``element face``: ``property list uchar int vertex_indices``.
+One vertex per range pixel that belongs to a quad (no seam duplicates); the vertex properties
+(:data:`VERTEX_DTYPE`: position mm, normal, s t, 8-bit sRGB colour, linear albedo, Ks, sigma
+radians, estimate mask, range pixel row and column) and their order are listed in
+docs/relighting_export.md, "Export"; faces are ``property list uchar int vertex_indices``.
 """
 
 from __future__ import annotations

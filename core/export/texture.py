@@ -1,21 +1,11 @@
 """The cylindrical texture atlas: UVs, seam vertices, texture sampling.
 
-The atlas is the cylindrical map itself: texel (row h, column k) holds the
-value of range pixel (h, k).  A vertex at pixel (h, k) gets the texel centre
-
-    u = (k + 0.5) / W,   v_top = (h + 0.5) / H
-
-(``v_top`` counts from the image's top row; OBJ's ``v`` is ``1 - v_top``,
-glTF's is ``v_top``), so that sampling the texture at a vertex's UV returns
-exactly its pixel's value.  Quads that close the cylinder (column W-1 to
-column 0) use duplicates of the column-0 vertices with ``u`` one full turn
-further, ``(W + 0.5) / W``: with the repeat wrap mode (glTF's default, and
-what OBJ viewers do) the texture interpolates from the last column into the
-first across the seam instead of running back across the whole atlas.
-
-Pixels without an estimate (no surface, or a map value that is NaN) are
-filled with the nearest estimated value for the texture and flagged in the
-mask; a texture never holds NaN.
+Texel (row h, column k) holds range pixel (h, k); a vertex there gets the texel centre
+``u = (k + 0.5) / W``, ``v_top = (h + 0.5) / H`` (OBJ's ``v`` is ``1 - v_top``, glTF's
+``v_top``).  Quads closing the cylinder use duplicates of the column-0 vertices at
+``u = (W + 0.5) / W`` (textures repeat in u).  Pixels without an estimate are filled with the
+nearest estimated value and flagged in the mask: a texture never holds NaN.
+docs/relighting_export.md, "Export".
 """
 
 from __future__ import annotations

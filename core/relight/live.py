@@ -1,17 +1,13 @@
 """Per-vertex colours for an interactive 3-D view: captured textures and the relit model.
 
-A view draws the range mesh (:class:`core.scene.RangeMesh`, one vertex per
-valid range pixel) with one sRGB colour per vertex; this module computes
-those colours, so a view only hands the arrays to its renderer.
-
-- :func:`texture_colours`: the captured texture of one light at the vertices.
-- :class:`LiveRelight`: the relit model under a point light that moves
-  (the direct term with cast shadows at every move, the interreflection term
-  solved separately, e.g. once the light is released, and kept).
-- :func:`light_from_view`: the paper's Fig. 12 light and eye for a named view.
-- :func:`method_folders`: which results folder holds which estimation method.
-
-Colours are ``to_uint8(srgb_encode(exposure * linear))``: (V, 3) uint8 sRGB.
+A view draws the range mesh (:class:`core.scene.RangeMesh`, one vertex per valid range pixel)
+with one sRGB colour per vertex; this module computes those colours, ``(V, 3)`` uint8
+``to_uint8(srgb_encode(exposure * linear))``, so a view only hands them to its renderer.
+:func:`texture_colours` (one light's captured texture), :class:`LiveRelight` (the relit model
+under a moving light: direct term with cast shadows at every move, interreflection solved
+apart, e.g. once the light is released, and kept), :func:`light_from_view` (the paper's Fig. 12
+light and eye), :func:`method_folders` (which results folder holds which method).
+docs/gui.md, "Relight and export".
 """
 
 from __future__ import annotations

@@ -1,25 +1,13 @@
-"""Relighting the virtualized object under a virtual point light (docs/method.md, "Relighting").
+"""Relighting the virtualized object under a virtual point light (docs/method.md, "Relighting and residuals").
 
-The object is its range mesh (one vertex per valid range pixel) with the
-parameter maps (diffuse albedo rho, specular Ks, roughness sigma) and the
-estimated normals at the vertices.  A point light of the rig's intensity
-``I`` at any position gives, per vertex,
-
-    value = V_shadow * direct_radiance(N, V, L, d, rho, Ks, sigma, I) + (rho / pi) * G
-
-where the direct term is the contract's Torrance-Sparrow formula
-(:func:`core.shading.direct_radiance`), ``V_shadow`` is 0 where the segment to
-the light is blocked by the range mesh (embree), and ``G`` is the irradiance
-arriving by diffuse interreflection: on the mesh's quads (patches),
-``B = rho (H + F B)`` with ``H`` the direct irradiance and ``F`` the patch
-form factors (:func:`core.radiosity.solve`), ``G = F B``, averaged from the
-quads to the vertices they share.  This is the model the estimation inverts.
-
-:class:`Relighter` shades every vertex (fast enough for an interactive view
-when shadows and interreflection are computed once per light and kept);
-:func:`core.relight.render.render` ray-casts a pinhole camera into the range mesh and shades the
-hit points with the maps interpolated across the hit triangle.  The paper's
-Fig. 12 set-up is :func:`core.relight.camera.view_camera`.
+:class:`Relighter` holds the range mesh (one vertex per valid range pixel), the maps (rho, Ks,
+sigma) and normals at the vertices, and gives per vertex, for a light of the rig's intensity,
+``value = V_shadow * direct_radiance(N, V, L, d, rho, Ks, sigma, I) + (rho / pi) * G``
+(:func:`core.scene.shading.direct_radiance`; ``V_shadow`` an embree occlusion ray; ``G = F B`` with
+``B = rho (H + F B)`` solved on the quads, :func:`core.scene.radiosity.solve`, averaged to the
+vertices).  This is the model the estimation inverts.  Shadows and ``G`` can be kept per light
+for an interactive view; :func:`core.relight.render.render` ray-casts a pinhole camera.
+docs/relighting_export.md, "Model".
 """
 
 from __future__ import annotations

@@ -1,27 +1,13 @@
 """Re-render residuals: every captured texture predicted from the maps, and what is left.
 
-Each texture ``l`` was taken with the light moving with the head, so column
-``k`` was lit from ``R(phi_k) p_l`` and seen from ``R(phi_k) c``
-(``docs/session_format.md``).  The prediction uses the relighting model of
-:mod:`core.relight` (the model the estimation inverts) under exactly these
-positions:
-
-- direct term: per pixel, its own column's light and camera, with cast
-  shadows on the range mesh;
-- interreflection: the radiosity ``B = rho (H + F B)`` is solved for the
-  light at ``angle_samples`` head angles (one right-hand side each) and the
-  interreflected irradiance ``G`` is interpolated periodically in angle to
-  every column, as the simulator does.  With ``angle_samples >= W`` every
-  column gets its own solve.
-
-Residual = captured - predicted per pixel and channel.  Per light,
-``rmse = sqrt(mean(residual^2))`` over surface pixels with an estimate and
-channels, and ``relative = rmse / sqrt(mean(captured^2))`` over the same.
-The same figures over the *interior* pixels (a full range-mesh
-neighbourhood: four patches share the pixel) leave out the silhouettes and
-rims, where the pixel sees a surface narrower than the scan's sampling (the
-V-folds' 1 mm board ends, bright and turned 90 degrees from the normal the
-range neighbourhood gives), which otherwise dominate the RMSE.
+Texture ``l``'s column ``k`` was lit from ``R(phi_k) p_l`` and seen from ``R(phi_k) c``; the
+prediction (:func:`predict_texture`) uses the relighting model under exactly those positions: the
+direct term per pixel with its own column's light, camera and cast shadows, and the interreflected
+``G`` solved at ``angle_samples`` head angles and interpolated periodically in angle (``>= W``:
+one solve per column).  Residual = captured - predicted, (H, W, 3) per light; ``rmse`` and
+``relative = rmse / sqrt(mean(captured^2))`` over surface pixels with an estimate, and again over
+*interior* pixels (four patches share the pixel: no silhouettes or board ends).
+docs/relighting_export.md, "Residuals".
 """
 
 from __future__ import annotations

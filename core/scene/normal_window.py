@@ -1,18 +1,11 @@
 """The window of the quadratic normal fit, chosen from the range scan's own noise.
 
-The Yokoya-Levine fit (:func:`core.normals.quadratic_normals`) averages range
-noise over its ``w x w`` window.  Its slope estimate is a fixed linear filter of
-the window's points, so the normal's angular noise is known in closed form
-from the noise sigma and the pixel pitch: about
-``hypot(sigma |a_u| / p_u, sigma |a_v| / p_v)`` radians, where ``a_u``,
-``a_v`` are the least-squares derivative filters (``|a| = 1/sqrt(50)`` for
-w = 5) and ``p_u``, ``p_v`` the column and row pitches.  Noise scatters the
-predicted mirror directions by twice that, which costs lights where the
-selection chases the last 2 % of specular coverage (``docs/selection.md``).
-
-:func:`choose_window` estimates sigma from the residuals of complete 3 x 3
-fits (a robust median over a sample of the image) and takes the smallest
-window, from docs/method.md's 5 up, whose normal noise stays below ``TARGET_DEG``.
+The fit (:func:`core.scene.normals.quadratic_normals`) is a fixed linear filter of the window's
+points, so the normals' angular noise is known in closed form from the range noise sigma (mm) and
+the pixel pitches.  :func:`choose_window` estimates sigma from the residuals of complete 3 x 3
+fits (a robust median over a sample of the image) and takes the smallest window of
+:data:`WINDOWS`, from docs/method.md's 5 up, whose normal noise stays below :data:`TARGET_DEG`.
+docs/selection.md, "Range noise: the normal window is chosen from the scan".
 """
 
 from __future__ import annotations

@@ -1,21 +1,13 @@
-"""Surface normals of a cylindrical range image.
+"""Surface normals of a cylindrical range image (docs/method.md, "Normals").
 
-The Yokoya-Levine operator (docs/method.md, "Normals"): in a ``w x w`` window
-around each pixel, each of X, Y, Z is fitted as a quadratic in the pixel
-offsets ``(u, v)`` (u along columns, v along rows) by least squares; the
-normal is ``normalize(dX/du x dX/dv)`` at the window centre, oriented towards
-the camera of the pixel's column.  NaN neighbours are skipped.  Columns wrap
-around 360 degrees, rows do not.
-
-Everything is vectorized over the image: pixels whose window is complete
-share one normal-equation matrix, so their derivatives are two fixed linear
-filters; the few pixels with missing neighbours get their own small 6x6
-systems, solved in one batched call (a plane fit where the quadratic is not
-determined).
-
-``crease_aware=True`` keeps the normals sharp at creases: a pixel whose
-centred window straddles a fold takes the quadratic of a neighbouring window
-that lies on one side (the one that fits best, if clearly better).
+:func:`quadratic_normals`: the Yokoya-Levine operator.  In a ``w x w`` window around each pixel,
+X, Y and Z are each fitted as a quadratic in the pixel offsets ``(u, v)`` (u along columns, v
+along rows); the normal is ``normalize(dX/du x dX/dv)`` at the centre, turned towards the
+camera of the pixel's column.  Points are (H, W, 3) mm, NaN where invalid (skipped); columns
+wrap around 360 degrees, rows do not.  Complete windows share two fixed linear filters; pixels
+with missing neighbours get batched 6 x 6 systems (a plane where the quadratic is undetermined).
+``crease_aware=True`` takes, near a fold, the best-fitting window on one side.
+docs/estimation.md, "Normals at creases".
 """
 
 from __future__ import annotations

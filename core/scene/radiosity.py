@@ -1,19 +1,11 @@
 """Radiosity solves shared by the estimation, the simulator and relighting.
 
-The diffuse radiosity of patch i (the light it leaves with, W/mm^2 in the
-contract's units: ``pi`` times its Lambertian radiance) obeys
-
-    B_i = E_i + rho_i * sum_j F_ij B_j          (docs/method.md, eq. 5)
-
-with E the emitted (or directly reflected) radiosity.  With a point light as
-the only source, ``E_i = rho_i * H_i`` with H_i its direct irradiance, so
-``B = rho (H + F B)``.  :func:`solve` handles many right-hand sides at once
-(e.g. one per light position): a column costs one sparse product per sweep.
-
-The sweep is a contraction when ``q = max_i rho_i sum_j F_ij < 1`` (always
-for physical albedo below 1, or rows below 1 for an open object): after a
-sweep that changed B by ``delta`` the remaining error is at most
-``q / (1 - q) * delta``, which is what the convergence test bounds.
+:func:`solve` iterates ``B = E + rho F B`` (``B``: radiosity, pi times the Lambertian radiance,
+W/mm^2 in the contract's units), or ``B = rho (H + F B)`` for a point light with direct irradiance
+``H``, with many right-hand sides at once (e.g. one per light position, one sparse product per
+sweep).  With ``q = max_i rho_i sum_j F_ij < 1`` a sweep is a contraction and the error left after
+a change ``delta`` is at most ``q / (1 - q) * delta``, which the convergence test bounds.
+docs/formfactors.md, "Radiosity solves".
 """
 
 from __future__ import annotations

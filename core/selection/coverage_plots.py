@@ -1,7 +1,7 @@
 """PNG pictures of light selection: coverage maps and coverage curves.
 
 Drawn with numpy alone (no plotting library) and written with
-:func:`core.images.write_png`.  Maps use a perceptual colour ramp from dark
+:func:`core.session.images.write_png`.  Maps use a perceptual colour ramp from dark
 blue (seen 0 times) to yellow (seen ``vmax`` times or more); pixels without
 surface are black.  Curves are line plots of ratio against number of lights
 on a white canvas with a 10 % grid.

@@ -1,26 +1,15 @@
 """Greedy light selection (docs/method.md, "Greedy light selection").
 
-Every surface pixel must be seen diffuse-only at least once and with strong
-specular reflection at least twice.  Each round takes, among the candidates
-not yet chosen, the one adding most pixels still short of diffuse coverage,
-then the one adding most pixels still short of specular coverage (marginal
-gain: a pixel counts for specular while its count is below 2, and only if
-all candidates together can bring it to 2).  A purpose is served only while
-its ratio is below its share of what all candidates reach (``tr`` for
-specular; ``tr_diffuse``, by default 1, for diffuse: beyond the paper, which
-stops both at ``tr``, because a pixel never seen diffuse-only gets no albedo);
-selection stops when both are reached or no candidate adds anything.
-
-Beyond the paper, and switchable (``prune``): once the rule is met, lights
-that later picks made redundant are dropped, earliest pick first, as long as
-the diffuse ratio stays what the greedy reached and the specular ratio stays
-at its target (reverse deletion, the usual companion of greedy set cover).
-Every light dropped is a texture revolution the operator does not capture.
-
-:func:`greedy` is a generator yielding one :class:`Step` per chosen light
-(so a GUI can show it live) and returning a :class:`Selection`;
-:func:`core.selection.job.select_session` runs the whole chain on a session
-folder.  Figures: ``docs/selection.md``.
+Every surface pixel must be seen diffuse-only at least once and strongly specular at least
+twice.  Each round takes, among the candidates not yet chosen, the one adding most pixels still
+short of diffuse coverage, then the one adding most still short of specular coverage (a pixel
+counts only while all candidates together can bring it to its need); a purpose is served while
+its ratio is below ``tr`` (specular) or ``tr_diffuse`` (diffuse, 1 by default: beyond the paper)
+of what all candidates reach.  ``prune`` (beyond the paper) then drops picks made redundant,
+earliest first, keeping the diffuse ratio reached and the specular one at its target.
+:func:`greedy` is a generator yielding one :class:`Step` per chosen light and returning a
+:class:`Selection`; :func:`core.selection.job.select_session` runs it on a session folder.
+docs/selection.md.
 """
 
 from __future__ import annotations

@@ -1,13 +1,13 @@
 """What each candidate light would show, predicted from geometry alone.
 
-docs/method.md, "Measurability": for pixel i and light l, with unit V, L, N and
+docs/method.md, "What a light shows": for pixel i and light l, with unit V, L, N and
 the light at its world position for the pixel's column,
 
 - measurable: ``N.V > 0``, ``N.L > 0`` and the segment to the light is not
   blocked by the mesh built from the range data (never by any other mesh);
 - diffuse-only: ``theta > th1``; strong specular: ``theta < th2``, with
   ``theta`` the angle between V and the mirror direction of L
-  (:func:`core.shading.specular_angle`).
+  (:func:`core.scene.shading.specular_angle`).
 
 Shadow rays of several lights go to embree in one batch.
 """

@@ -1,7 +1,7 @@
 """Reading and writing images with OpenImageIO, by channel name.
 
 OpenEXR stores channels sorted by name, so channels are always picked by
-name, never by position.  Every write is atomic (``core.atomic``).
+name, never by position.  Every write is atomic (:mod:`core.session.atomic`).
 """
 
 from __future__ import annotations
