@@ -1,7 +1,7 @@
 """The coverage panel: the two coverage maps and the two coverage curves, live.
 
 Maps: times each pixel is seen diffuse-only and strongly specular by the
-lights chosen so far (:func:`core.coverage_plots.count_map_image`, shown as a
+lights chosen so far (:func:`core.selection.count_map_image`, shown as a
 QImage).  Curves (the paper's Fig. 8(e, f)): the ratio after each chosen
 light, the greedy order continued over every candidate as reference, and the
 all-candidate ratio as a dashed line; drawn with QPainter.

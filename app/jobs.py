@@ -1,23 +1,13 @@
 """Long jobs off the GUI thread: superqt generator workers driving our progress generators.
 
-A job is a generator yielding :class:`core.progress.Progress` (and other
-items a view wants, such as range columns or selection steps) and returning
-its result, as everywhere in ``core``.  :class:`Jobs` runs one job per
-*kind* (``"range"``, ``"capture"``, ``"selection"``, ...) in a
-``superqt.utils.GeneratorWorker``; every ``yielded`` value reaches the GUI
-thread through the worker's queued signal, ``errored`` goes to the
-:class:`app.notify.Notifier`.
-
-Threads: Qt is never touched from a worker or a device thread.  A job's
-generator runs in a QThreadPool thread and talks to the window only by what
-it yields (superqt emits it from there; the receivers are this module's
-closures, queued to the GUI thread); devices call their callbacks from their
-own threads, so those callbacks only fill thread-safe queues that the job
-drains (:class:`app.device_jobs.ColumnTap`).  Every signal of the
-window's own objects is therefore emitted in the GUI thread, and a receiver
-that disconnects (or is deleted) never has calls still queued to it.
-After :meth:`Jobs.shutdown` (the window's ``closeEvent``) no job starts and
-items still in flight are dropped.
+A job is a generator yielding :class:`core.progress.Progress` (and other items a view wants,
+such as range columns or selection steps) and returning its result, as everywhere in ``core``.
+:class:`Jobs` runs one job per *kind* (``"range"``, ``"capture"``, ``"selection"``, ...) in a
+``superqt.utils.GeneratorWorker``; yielded values reach the GUI thread through the worker's
+queued signal, errors go to the :class:`app.notify.Notifier`.  Qt is never touched from a worker
+or a device thread: device callbacks only fill queues the job drains
+(:class:`app.device_jobs.ColumnTap`).  After :meth:`Jobs.shutdown` (the window's ``closeEvent``)
+no job starts and items still in flight are dropped.  docs/gui.md, "Threads".
 """
 
 from __future__ import annotations

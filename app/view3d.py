@@ -1,21 +1,14 @@
 """The 3-D view: the range mesh as it is scanned, the camera, and the candidate lights.
 
-A pyvistaqt ``QtInteractor`` embedded in our widget (never subclassed, closed
-by :meth:`SceneView.close_interactor` from the window's ``closeEvent``).
-The mesh is :class:`core.rangemesh.RangeMesh` of the points received so far,
-rebuilt at most every ``refresh_ms`` while columns arrive; every redraw goes
-through one coalescing timer (:meth:`SceneView.refresh`), never straight
-from a slot.  Candidates are drawn at their head-frame positions (the head
-at angle 0), flat-coloured: candidates grey-blue, excluded dark red,
-selected yellow and numbered in selection order, the mover's current light
-green.
-
-The default framing (:func:`frame_camera`) looks from above and in front of
-the head's camera, obliquely from the side (:data:`VIEW_FROM`), so the light
-panel is seen nearly face-on with the object in front of it and clear of it;
-it fits the object, the camera and the panel into the view.  It is applied
-when a scan or a session starts or ends, when the rig changes, and on a
-resize while the operator has not moved the camera.
+A pyvistaqt ``QtInteractor`` embedded in our widget (never subclassed, closed by
+:meth:`SceneView.close_interactor` from the window's ``closeEvent``).  The mesh is
+:class:`core.scene.RangeMesh` of the points received so far, rebuilt at most every
+``refresh_ms``; every redraw goes through one coalescing timer (:meth:`SceneView.refresh`),
+never straight from a slot.  Candidates are drawn at their head-frame positions (head at angle
+0): grey-blue, excluded dark red, selected yellow and numbered, the mover's current light green.
+:func:`frame_camera` frames object, camera and panel from :data:`VIEW_FROM` (when a scan or a
+session starts or ends, the rig changes, or on a resize until the operator turns the view).
+docs/gui.md, "Workflow".
 """
 
 from __future__ import annotations

@@ -1,19 +1,13 @@
 """Injected faults for emulators and simulated devices.
 
-A fault plan is a comma-separated list of ``KIND[:CODE][@WHEN]``:
-
-``silence``     the device stops answering (the driver must time out)
-``disconnect``  the line goes away (the pty is closed)
-``alarm[:N]``   the mover throws ``ALARM:N`` (default 1, hard limit) / the scanner ``ERR N``
-``garbage``     noise bytes on the line (the driver must skip them)
-``reset``       the controller reboots by itself (GRBL welcome banner mid-session)
-``corrupt``     one scanner frame arrives with a bad CRC-32
-
-``WHEN`` is the 1-based move number for the mover (the fault fires half-way
-through that move; for the homing failures ``alarm:8`` and ``alarm:9`` it is
-the homing cycle number) and ``R`` or ``R.C`` for the scanner (revolution ``R``,
-1-based, at column ``C``, 0-based; default the middle column).  Without
-``WHEN`` the fault fires at the first occasion.  Each fault fires once.
+A fault plan is a comma-separated list of ``KIND[:CODE][@WHEN]``: ``silence`` (the device stops
+answering), ``disconnect`` (the pty is closed), ``alarm[:N]`` (the mover throws ``ALARM:N``,
+default 1; the scanner ``ERR N``), ``garbage`` (noise bytes on the line), ``reset`` (the
+controller reboots by itself), ``corrupt`` (one scanner frame with a bad CRC-32).  ``WHEN`` is
+the 1-based move number for the mover (the fault fires half-way through it; for ``alarm:8`` and
+``alarm:9`` the homing cycle number) and ``R`` or ``R.C`` for the scanner (revolution ``R`` from
+1, column ``C`` from 0, default the middle column).  Without ``WHEN`` a fault fires at the first
+occasion.  Each fault fires once.  docs/hardware.md, "Emulators".
 """
 
 from __future__ import annotations

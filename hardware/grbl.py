@@ -1,31 +1,15 @@
 """Light mover driver: an XY gantry running Grbl 1.1, over any ``serial.Serial``-like line.
 
-What it does with Grbl (``docs/hardware.md`` has the whole story; the line
-protocol is in :mod:`hardware.grbl_link`):
-
-- connect: wait for ``Grbl 1.1h ['$' for help]`` (else send 0x18 to get it),
-  read ``$$`` and ``$#`` and check them against the rig
-  (:func:`hardware.grbl_setup.check_settings`: ``$13``, ``$22``, ``$20``, the
-  travel ``$130``/``$131`` against every candidate); a mismatch fails with
-  :class:`SettingsMismatch` naming the setting;
-- :meth:`GrblMover.home`: a soft reset first if a critical alarm is pending,
-  ``$H``, ``G21G90G54``, then the rig's work offset with ``G10 L2 P1`` (if
-  ``$#`` shows another one), verified with ``$#``.  With ``$22=0`` it refuses and
-  says what to do; :meth:`GrblMover.set_origin_here` sets the origin by hand
-  (``G10 L20 P1``) with a warning;
-- moves: refused before sending when outside the travel
-  (:class:`OutsideTravel`); ``G0X..Y..``, then ``G4P0`` whose ``ok`` comes when
-  the planner is empty: that ``ok`` is the arrival.  ``?`` is polled at
-  ``poll_hz`` only for the progress display (and to notice a silent controller);
-- ``ALARM:N`` fails the operation with :class:`DeviceAlarm`; :meth:`GrblMover.unlock`
-  recovers the alarms that keep position (``ALARM:2`` by soft reset then ``$X``);
-  the others need :meth:`GrblMover.home`;
-- :meth:`GrblMover.stop`: 0x18; the running operation fails with ``Cancelled``
-  once the reset's banner has come, saying whether the position was lost
-  (``ALARM:3``: it was moving) or kept.
-
-Threads: a reader thread owns the input side of the port; a worker thread runs
-the operations one after another.  Both end in :meth:`GrblMover.close`.
+:class:`GrblMover` (the line protocol is :mod:`hardware.grbl_link`): connect waits for the
+``Grbl 1.1h`` banner and checks ``$$`` / ``$#`` against the rig
+(:func:`hardware.grbl_setup.check_settings`, :class:`SettingsMismatch` naming the setting);
+:meth:`GrblMover.home` homes and sets the rig's work offset (``G10 L2 P1``, verified with ``$#``);
+a move outside the travel is refused before sending (:class:`OutsideTravel`), and ``G4P0``'s
+``ok`` marks its arrival; ``ALARM:N`` fails the operation with :class:`hardware.errors.DeviceAlarm`
+(:meth:`GrblMover.unlock` recovers those that keep position); :meth:`GrblMover.stop` sends 0x18.
+Positions (``move_to_xy``) are mm in the work frame.  Threads: a reader thread owns the port's input, a
+worker runs the operations one at a time; :meth:`GrblMover.close` ends both.
+docs/hardware.md, "Light mover: GRBL 1.1".
 """
 
 from __future__ import annotations

@@ -1,39 +1,14 @@
 """A Grbl 1.1h controller on a pseudo-terminal, for tests and demos.
 
-Written from Grbl 1.1's documented interface (gnea/grbl
-``doc/markdown/interface.md``, ``commands.md``, ``settings.md``, the alarm
-and error CSVs) and from the firmware's answers noted in
-``/work/shared/STACK_NOTES.md``:
-
-- start-up and every reset: a blank line, ``Grbl 1.1h ['$' for help]``, and
-  ``[MSG:'$H'|'$X' to unlock]`` when it comes up in Alarm (homing enabled at
-  power-up, or an alarm before the reset).  Bytes sent while it boots
-  (``boot_s``) are lost;
-- every line gets one ``ok`` or ``error:N`` (:mod:`hardware.grbl_emu_commands`,
-  :mod:`hardware.grbl_gcode`); ``M3``-``M5``, ``M8``/``M9`` and ``G4`` wait for
-  the planner to empty before their ``ok`` (so ``G4 P0``'s ``ok`` marks the
-  end of motion);
-- motion: trapezoidal blocks under the per-axis max rates ``$110``-``$112`` and
-  accelerations ``$120``-``$122`` (:mod:`hardware.grbl_motion`); soft limits
-  (``$20=1``): a target outside ``[-$130, 0]`` (machine frame) is ``ALARM:2``;
-- homing ``$H`` (``$22=1``): ``homing_s`` long, reported ``<Home|...>``; it ends
-  at the pull-off (``$27``) from the switches: MPos ``-1,-1,-1`` (Z homes too);
-- alarms: ``ALARM:N``, then the firmware's 0.5 s pause (``alarm_delay_s``,
-  nothing is answered meanwhile).  ``ALARM:1``/``ALARM:2`` are critical:
-  ``[MSG:Reset to continue]``, then everything but 0x18 is ignored (no status
-  reports); the reset answers the pending line's ``ok`` and boots into Alarm.
-  ``ALARM:8``/``ALARM:9`` (failed homing) are followed by a stray ``ok`` for
-  ``$H`` and a self-reset;
-- real-time bytes: ``?`` status ``<State|MPos|FS:speed,spindle|Pn:|WCO:|Ov:|A:>``
-  (``WPos`` when ``$10=0``; ``WCO`` every 10 idle / 30 busy reports, ``Ov`` every
-  10 / 20 and at once after an output change, ``A:F`` while the light relay
-  M8 is on), ``!`` feed hold (``Hold:1`` braking, ``Hold:0`` held), ``~``
-  resume, 0x85 jog cancel, 0x18 soft reset (position kept; ``ALARM:3`` if it
-  stops motion, ``ALARM:6`` then ``ok`` during homing).
-
-Faults (:mod:`hardware.faults`): ``silence``, ``disconnect``, ``alarm:N``
-(mid-move; ``alarm:8``/``alarm:9`` fail the N-th homing cycle instead),
-``garbage``, ``reset`` (reboot: position lost, banner, Alarm lock).
+Written from Grbl 1.1's documented interface (gnea/grbl ``doc/markdown/interface.md``,
+``commands.md``, ``settings.md``, the alarm and error CSVs) and the real firmware's answers.
+:class:`GrblEmulator` holds the state machine (banner and Alarm lock at start-up and after every
+reset, one ``ok`` or ``error:N`` per line, real-time bytes ``?`` ``!`` ``~`` 0x85 0x18, homing,
+soft limits, alarms with the firmware's pause); ``$`` commands and g-code are in
+:mod:`hardware.grbl_emu_commands` and :mod:`hardware.grbl_gcode`, the trapezoidal motion in
+:mod:`hardware.grbl_motion`.  Positions are mm in the machine frame (negative after homing).
+Faults (:mod:`hardware.faults`): ``silence``, ``disconnect``, ``alarm:N``, ``garbage``, ``reset``.
+docs/hardware.md, "The GRBL emulator".
 """
 
 from __future__ import annotations

@@ -1,18 +1,12 @@
 """The Grbl 1.1 line protocol as the light-mover driver sees it (base of :class:`hardware.grbl.GrblMover`).
 
-One reader thread owns the input side of the port and sorts every line
-(gnea/grbl ``doc/markdown/interface.md``):
-
-- ``ok`` / ``error:N``: the answer to the line in flight (one line at a time);
-- ``<...>``: a status report (:func:`hardware.grbl_report.parse_report`);
-- ``ALARM:N``: the running operation fails; alarms that lose position
-  (1, 3, 6-9) clear the homed flag; ``ALARM:1``/``ALARM:2`` are critical (only a
-  soft reset is heard afterwards); ``ALARM:8``/``ALARM:9`` announce a stray ``ok``
-  and a self-reset, which are expected and not taken for a reboot;
-- the welcome banner: a reset.  Expected after our own 0x18 (``stop()``,
-  recovery) or a failed homing; otherwise the controller rebooted by itself:
-  the running operation fails and the position is lost;
-- ``[...]`` and ``$N=...``: information lines, collected for the command in flight.
+One reader thread owns the input side of the port and sorts every line (gnea/grbl
+``doc/markdown/interface.md``): ``ok`` / ``error:N`` answer the one line in flight; ``<...>`` is a
+status report (:func:`hardware.grbl_report.parse_report`); ``ALARM:N`` fails the running
+operation (1, 3, 6-9 also clear the homed flag; 1 and 2 are critical; 8 and 9 announce a stray
+``ok`` and a self-reset); the welcome banner is a reset, expected after our own 0x18 or a failed
+homing, else a reboot that fails the operation and loses the position; ``[...]`` and ``$N=...``
+lines are collected for the command in flight.  docs/hardware.md, "Operations".
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Columns come from a *column source*: any object with ``width``, ``height``,
 ``rig``, ``range_image() -> (H, W, 3) float32`` and ``texture(light) -> (H,
-W, 3) float32`` (the simulator, :class:`core.simulator.Simulator`, is one).
+W, 3) float32`` (the simulator, :class:`core.sim.simulator.Simulator`, is one).
 The image of a revolution is computed once when the revolution starts, then
 streamed one column every ``column_period_s``, as a real head delivers them
 while it turns.  Faults (:mod:`hardware.faults`, ``@R.C`` = revolution R,

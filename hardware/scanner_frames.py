@@ -1,20 +1,10 @@
-"""Binary frames of the scanner serial protocol (``docs/scanner_protocol.md``).
+"""Binary frames of the scanner serial protocol (docs/scanner_protocol.md, "Device to host: frames only").
 
-Every byte the head sends is inside a frame::
-
-    offset  size  field
-    0       2     magic b"RS"
-    2       1     type: b"R" reply, b"E" error, b"C" column, b"D" revolution done
-    3       1     protocol version (1)
-    4       4     sequence number, u32 little-endian (counts frames since power-up)
-    8       4     payload length n, u32 little-endian
-    12      n     payload
-    12+n    4     CRC-32 (zlib.crc32) of bytes 0 .. 12+n-1, u32 little-endian
-
-Column payload: revolution u32, column u32, height u32, channels u32 (3),
-then ``height * 3`` float32 little-endian, row-major (row 0 first, X Y Z or
-R G B per row).  Reply and done payloads are ASCII text; error payloads are
-code u16 then ASCII text.
+Every byte the head sends is inside a frame: magic ``b"RS"``, type (``R`` reply, ``E`` error,
+``C`` column, ``D`` revolution done), version 1, sequence number u32, payload length u32, the
+payload, and the CRC-32 (``zlib.crc32``) of everything before it, all little-endian.  A column
+payload is revolution, column, height, channels (3) as u32, then ``height * 3`` float32, row 0
+first (X Y Z in mm or linear R G B per row, NaN an invalid pixel).
 """
 
 from __future__ import annotations

@@ -1,20 +1,11 @@
 """One glossy bounce for the simulator: light reflected specularly once, then diffusely.
 
-The paper's radiosity treats interreflections as diffuse only; a glossy
-object also throws its highlights onto its neighbours (the paper's Fig. 10
-residual on glossy paper).  This module adds that path: the direct light,
-reflected by the Torrance-Sparrow lobe at a surface point ``q`` towards a
-point ``p``, and then diffusely by ``p`` to the camera:
-
-    E_g(p) = pi * mean over cosine-weighted rays from p of L_spec(q -> p),
-    L_spec(q -> p) = (I / d_q^2) * Ks(q) / cos(theta_r,q) * exp(-theta_q^2 / (2 sigma_q^2))
-
-with ``theta_q`` the angle between the direction back to ``p`` and the
-mirror direction of the light at ``q`` (zero where ``q`` is in shadow or
-turned away).  The lobe is sharp, so it is evaluated with the light at each
-column's exact position (no angle interpolation): ``E_g`` is gathered at the
-mesh vertices that pixels use, for the columns that use them, and
-interpolated to the pixel's hit point.
+The paper's radiosity treats interreflections as diffuse only; a glossy object also throws its
+highlights onto its neighbours (the paper's Fig. 10).  This module adds the path light -> the
+Torrance-Sparrow lobe at ``q`` -> diffuse at ``p`` -> camera: ``E_g(p)`` is pi times the mean,
+over cosine-weighted rays from ``p``, of the lobe's radiance from ``q`` towards ``p``, with the
+light at each column's exact position (the lobe is sharp), gathered at the mesh vertices the
+pixels use and interpolated to the hit point.  docs/simulator.md, "Radiometry".
 """
 
 from __future__ import annotations

@@ -1,16 +1,11 @@
 """Sample objects: triangle meshes with ground-truth reflectance per surface point.
 
-Each object (but the sheet) is a closed triangle mesh (mm, world frame, centred on the
-rotation axis) with a material function giving diffuse albedo rho (RGB), Ks
-(RGB) and roughness sigma (radians) at any surface point.  Thin objects (the
-V-folds) are 1 mm thick boards, so every surface is the outside of a solid.
-
-Catalogue (``OBJECTS``): ``duck`` (object A of the paper, standing),
-``duck-lying`` (a squat duck: the hard case for light selection), ``vfold-matte`` and
-``vfold-glossy`` (object B, setups 1 and 2), ``vfold-colour`` (a red and a
-white panel: colour bleeding), ``vfold-sheet`` (the matte fold as a sheet of
-zero thickness, two open panels seen from both sides), ``vase`` (object C), and the test shapes
-``sphere`` and ``panel``.  :func:`load_object` also reads OBJ, PLY and STL files.
+Each object is a triangle mesh (mm, world frame, centred on the rotation axis; closed, but for
+the sheet) with a material function giving diffuse albedo rho (RGB), Ks (RGB) and roughness
+sigma (radians) at any surface point; the V-folds are 1 mm thick boards.  The catalogue
+(``OBJECTS``): ``duck``, ``duck-lying``, ``vfold-matte``, ``vfold-glossy``, ``vfold-colour``,
+``vfold-sheet``, ``vase``, ``sphere`` and ``panel``; :func:`load_object` also reads OBJ, PLY and
+STL files.  docs/simulator.md, "Sample objects".
 """
 
 from __future__ import annotations

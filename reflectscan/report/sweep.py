@@ -2,15 +2,13 @@
 
 Three sweeps, none of which changes a default:
 
-- :func:`threshold_sweep`: th2 (8-25 deg) and th1 on every object's own
-  prediction (no ray cast again, :meth:`Measurability.with_thresholds`):
-  lights selected, diffuse and specular coverage, all-60 specular coverage.
-- :func:`threshold_cost`: the same th2 / th1 on one object with all 60
-  lights simulated once: the selection's lights estimated with those
-  thresholds, and the error of Ks and sigma against ground truth.
+- :func:`threshold_sweep`: th2 (8-25 deg) and th1 on every object's own prediction (no ray cast
+  again, :meth:`core.selection.Measurability.with_thresholds`): lights selected, diffuse and
+  specular coverage, all-60 specular coverage.
+- :func:`threshold_cost`: the same on one object with all 60 lights simulated once: the
+  selection's lights estimated with those thresholds, and the Ks and sigma error.
 - :func:`panel_sweep`: camera distance, tall or wide panel and pitch
-  (:func:`core.selection.panel_variant`): coverage and lights per object,
-  and for the cost object the Ks and sigma error of its selection.
+  (:func:`core.selection.panel_variant`): coverage, lights and, for the cost object, the error.
 """
 
 from __future__ import annotations
