@@ -2,15 +2,12 @@
 
     .venv/bin/python bench/bench_estimation.py [--sizes 128x64,256x128,512x256,1024x512]
 
-Reports for a 512x256 duck with 12 lights: total and per-stage seconds, peak
-memory of the estimation (each size is simulated in one child process and
-estimated in a fresh one, whose resource.getrusage ru_maxrss is reported),
-form-factor rays/s beside raw embree throughput measured in the same run on
-the same rays (the form-factor sampler's origins and directions for a quarter
-of the batches, regenerated with the same seeds, cast with the same batch
-size and thread count and the job's own query, ``RayScene.first_prim``, only
-the embree calls timed), time against pixel count, and the load average
-(the machine is shared) before and after each estimation.
+Reports for a 512x256 duck with 12 lights: total and per-stage seconds, peak memory of the
+estimation (each size simulated in one child process, estimated in a fresh one: its
+``ru_maxrss``), form-factor rays/s beside raw embree on the same rays in the same run (a quarter
+of the sampler's batches regenerated with the same seeds, cast with the job's own query
+``RayScene.first_prim``, only the embree calls timed), time against pixel count, and the load
+average before and after each estimation (the machine is shared).
 """
 
 from __future__ import annotations
@@ -40,7 +37,7 @@ LIGHTS = [26, 50, 51, 55, 58, 42, 47, 24, 29, 44, 54, 59]
 def raw_embree(geom: SessionGeometry, share: int = 4) -> float:
     """First-hit rays/s of embree alone on the form-factor rays (every ``share``-th batch).
 
-    The rays are those :func:`core.formfactors.patch_form_factors_job` casts
+    The rays are those :func:`core.scene.formfactors.patch_form_factors_job` casts
     (same sampler, same seeds per batch), generated before timing; each batch
     is one ``first_prim`` call, ``thread_count()`` at a time, as in the job.
     """

@@ -2,21 +2,13 @@
 
     .venv/bin/python bench/run.py [--quick] [--json PATH] [--sessions DIR]
 
-Measured in one run (so that ratios share the machine's load): the whole
-estimation of the simulated duck with 12 lights at 512 x 256 (per stage, peak
-memory of the estimating process), form-factor and shadow rays per second
-beside embree alone on the same rays, the time at 128 x 64 ... 1024 x 512 and
-its growth exponent (least squares on log time against log pixels), the relit
-view's light move (direct term, visibility and interreflection kept) and the
-light selection.  Every simulation, estimation and relighting runs in a fresh
-child process.  The JSON (default ``bench/results/bench-<commit>.json``)
-records the commit, the date, the machine, the load and the versions, so that
-a drifting figure is caught with the commit it belongs to.
-
-``--quick`` measures 64 x 32 and 128 x 64 only (the suite runs it to check the
-table's structure); its rows are not judged against the targets, which are
-for 512 x 256.  ``--sessions DIR`` keeps the simulated sessions for the next
-run.  The detailed benches (``bench_*.py``) remain for diagnosis.
+Measured in one run, so that ratios share the machine's load, each simulation, estimation and
+relighting in a fresh child process: the 512 x 256 duck's estimation (per stage, peak memory),
+form-factor and shadow rays beside embree alone, time against size and its growth exponent, the
+relit view's light move and the light selection.  The JSON (default
+``bench/results/bench-<commit>.json``) records commit, date, machine, load and versions.
+``--quick`` (64 x 32 and 128 x 64, rows not judged) is what the suite runs; ``--sessions DIR``
+keeps the simulated sessions.  docs/report.md, "`make bench`".
 """
 
 from __future__ import annotations

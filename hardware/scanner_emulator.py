@@ -8,7 +8,7 @@ streamed one column every ``column_period_s``, as a real head delivers them
 while it turns.  Faults (:mod:`hardware.faults`, ``@R.C`` = revolution R,
 column C): ``silence``, ``disconnect``, ``garbage`` (noise bytes before the
 column), ``corrupt`` (one byte of the column flipped after its CRC was
-computed), ``alarm:N`` (the head stops with ``E`` code N, default 6).
+computed), ``alarm:N`` (the head stops: an ``E`` frame, code 6 hardware fault, its text naming N).
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ from core.selection.measurability import TH1_DEG, TH2_DEG, Measurability, predic
 from core.session import Session, is_periodic
 
 #: window (pixels) of the quadratic normal fit: ``"auto"`` picks it from the scan's range noise,
-#: docs/method.md's 5 unless the scan is noisy (:mod:`core.normal_window`)
+#: docs/method.md's 5 unless the scan is noisy (:mod:`core.scene.normal_window`)
 NORMAL_WINDOW: int | str = "auto"
 
 def check_normal_window(w: int | str, *, auto: bool = True) -> None:
@@ -64,7 +64,7 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
 
     ``normal_window`` is the window of the quadratic normal fit (pixels, odd, 3 - 15), or
     ``"auto"``: the smallest from 5 up whose normals the scan's own range
-    noise scatters by less than 0.5 deg (:func:`core.normal_window.choose_window`;
+    noise scatters by less than 0.5 deg (:func:`core.scene.normal_window.choose_window`;
     a noisy scan otherwise needs many more lights, ``docs/selection.md``).
     The window used is written to ``selection.json`` (``normal_window``) so
     that the estimation classifies the captured pixels with the same normals.

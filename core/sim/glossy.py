@@ -74,7 +74,7 @@ def glossy_irradiance(sim, rays: GlossyRays, vertices: np.ndarray, light: int) -
 
     Parameters
     ----------
-    sim : the :class:`core.simulator.Simulator`.
+    sim : the :class:`core.sim.simulator.Simulator`.
     rays : from :func:`cast_glossy_rays` on ``vertices`` (sorted used-vertex indices).
     """
     rs = sim.range_scan

@@ -12,7 +12,7 @@ from core.sim.sample import SampleObject, boundary_edges
 
 
 def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
-    """Read a mesh file as a :class:`core.objects.SampleObject` (units: mm).
+    """Read a mesh file as a :class:`core.sim.objects.SampleObject` (units: mm).
 
     Material: per-vertex colours (sRGB, converted to linear) as albedo when
     present; else a UV texture image when present; else the uniform ``albedo``.

@@ -44,7 +44,7 @@ class SimOptions:
     radiosity_tol : relative error bound at which the radiosity iteration stops.
     triangle_rays, vertex_rays : form-factor rays per triangle / per vertex.
     angle_samples : head angles at which the radiosity is solved (None: W / 4 within [32, 64]).
-    glossy_bounce : add one glossy bounce (:mod:`core.glossy`): the light
+    glossy_bounce : add one glossy bounce (:mod:`core.sim.glossy`): the light
         reflected specularly by one part of the object, then diffusely by another.
     glossy_rays : gather rays per vertex for the glossy bounce.
     """
@@ -353,7 +353,7 @@ def _solve_open(f: sp.csr_matrix, rho: np.ndarray, e: np.ndarray, tol: float) ->
     """Radiosity ``B = rho (E + F B)`` for (T, A) irradiance ``e`` and (T, 3) albedo.
 
     Triangles that receive nothing (empty rows: every ray escapes) keep
-    ``B = rho E``; only the receivers are iterated (:func:`core.radiosity.solve`,
+    ``B = rho E``; only the receivers are iterated (:func:`core.scene.radiosity.solve`,
     in float32: the simulator's many right-hand sides make the sweeps
     memory-bound), to an error bound below ``tol`` of the largest radiosity.
 

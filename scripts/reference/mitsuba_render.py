@@ -6,7 +6,7 @@ the mean of ``spp`` paths of Mitsuba's ``path`` integrator (max_depth 16,
 rr_depth 16) started on that pixel's camera ray, with the point light moved
 (``mi.traverse``) to the column's world position before each column.  The
 rig geometry (head rotation, camera and light positions) comes from
-``core.rig.Rig``, the contract's calibration; nothing of core's simulator,
+``core.session.rig.Rig``, the contract's calibration; nothing of core's simulator,
 ray casting or shading is used.
 
 Radiometry: Mitsuba's radiance with a ``point`` emitter of radiant intensity

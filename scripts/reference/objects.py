@@ -3,7 +3,7 @@
 Every object is a plain triangle mesh plus a material rule that gives the
 contract's parameters (diffuse albedo rho RGB, Ks RGB, sigma radians) at any
 surface point, so the ground truth maps and the Mitsuba scene come from the
-same description.  Shapes are built with ``core.meshgen`` (geometry only),
+same description.  Shapes are built with ``core.sim.meshgen`` (geometry only),
 the same generators our simulator's catalogue uses.
 
 V-folds: two 100 x 100 mm faces meeting at a 90 degree crease along the
@@ -32,7 +32,7 @@ BOARD_MM = 1.0         # thickness of a board fold, mm
 FOLD_EDGE_MM = 4.0     # tessellation of the folds (flat: the geometry is exact at any edge)
 VASE_EDGE_MM = 1.5     # tessellation the vase is rendered with
 VASE_OBJ_EDGE_MM = 6.0  # coarser copy saved in the session as object.obj (smaller file)
-#: the catalogue vase's profile (core.objects.vase): heights top first, radii, mm
+#: the catalogue vase's profile (core.sim.objects.vase): heights top first, radii, mm
 VASE_Y = [125, 122, 100, 85, 55, 20, -20, -60, -95, -112, -120]
 VASE_R = [34, 35, 24, 22, 40, 62, 68, 55, 38, 40, 42]
 
@@ -145,7 +145,7 @@ def fold_board(name: str, crease_z: float, rho=(0.8, 0.8, 0.8)) -> RefObject:
     desc = {"kind": "V-fold board (closed prism)", "crease_z_mm": crease_z, "fold_angle_deg": 90.0,
             "face_mm": FACE_MM, "height_mm": HEIGHT_MM, "thickness_mm": BOARD_MM, "albedo": list(rho),
             "bsdf": "diffuse (one-sided, closed mesh)",
-            "geometry": "core.meshgen.prism of the chevron inner V (-70.71, c+70.71), (0, c), (70.71, c+70.71) "
+            "geometry": "core.sim.meshgen.prism of the chevron inner V (-70.71, c+70.71), (0, c), (70.71, c+70.71) "
                         "with the 1 mm thickness behind it, y in [-50, 50], c = crease_z"}
     return RefObject(name, [Part(v, f, None, tuple(rho))], _uniform(rho), desc)
 
@@ -156,7 +156,7 @@ def glossy_vase(name: str, rho=(0.7, 0.5, 0.3), ks=(0.2, 0.2, 0.2), sigma=0.1) -
     vo, fo, _ = meshgen.revolution(np.array(VASE_Y, float), np.array(VASE_R, float), VASE_OBJ_EDGE_MM)
     desc = {"kind": "turned vase (closed surface of revolution)", "profile_y_mm": VASE_Y, "profile_r_mm": VASE_R,
             "albedo": list(rho), "ks": list(ks), "sigma_rad": sigma, "bsdf": "contract_ts (Python mi.BSDF)",
-            "render_mesh": f"core.meshgen.revolution(profile_y_mm, profile_r_mm, {VASE_EDGE_MM}) with its exact "
+            "render_mesh": f"core.sim.meshgen.revolution(profile_y_mm, profile_r_mm, {VASE_EDGE_MM}) with its exact "
                            "profile normals interpolated (smooth shading)",
             "object_obj": f"the same generator at edge {VASE_OBJ_EDGE_MM} mm (smaller file)"}
     return RefObject(name, [Part(v, f, n, tuple(rho), tuple(ks), sigma)], _uniform(rho, ks, sigma), desc,
