@@ -1,12 +1,9 @@
-"""Opening devices from a spec string, and listing the serial ports to pick from.
+"""Opening devices from a parsed spec, and listing the serial ports to pick from.
 
-Specs (the same on the command line and in the device panel):
-
-- scanner: ``sim`` or ``sim:OBJECT`` (the simulated head looking at a
-  catalogue object such as ``duck``), or ``serial:PORT``;
-- mover: ``sim`` or ``serial:PORT``.
-
-Simulated devices are the product's default (STYLE.md, "Devices").
+Specs are parsed by :func:`hardware.device_spec.parse_spec` (one syntax for the command line and
+the device panel): scanner ``sim``, ``sim:OBJECT`` (the simulated head looking at a catalogue
+object or mesh file; ``duck`` by default) or ``serial:PORT``; mover ``sim`` or ``serial:PORT``.
+Simulated devices are the product's default.  docs/hardware.md, "Simulated devices".
 """
 
 from __future__ import annotations
@@ -19,7 +16,6 @@ from hardware.device_spec import DeviceSpec
 if TYPE_CHECKING:      # the drivers themselves are imported when a device is opened
     from hardware.protocols import LightMover, Scanner
 
-#: object the simulated scanner looks at when the spec names none
 #: image size (W, H) of the simulated scanner
 DEFAULT_SIZE = (128, 64)
 
