@@ -59,7 +59,7 @@ def srgb8(values: np.ndarray, exposure: float) -> np.ndarray:
 
     Equal to ``to_uint8(srgb_encode(x))``: a lookup table, with the exact
     formula only for the few values in a bin where the code steps (no power
-    function per value: several times faster on 10^5 vertices).
+    function per value).
     """
     x = np.clip(np.nan_to_num(np.asarray(values, dtype=np.float64) * exposure), 0.0, 1.0)
     i = np.minimum((x * _SRGB_BINS).astype(np.int64), _SRGB_BINS - 1)

@@ -58,8 +58,7 @@ def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 2000
     samples : about this many window centres on a regular grid are fitted (the
         estimate is a median; a sample of the image gives it to a few per cent).
     w : window of the fits.  The smallest, 3, keeps the surface's own misfit
-        out (it grows as the window's size cubed: at 64 x 32 a duck's 5 x 5
-        fits miss by 0.39 mm without any noise, its 3 x 3 fits by 0.06 mm).
+        out (it grows as the window's size cubed; docs/selection.md).
 
     Returns
     -------

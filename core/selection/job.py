@@ -64,7 +64,7 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
 
     ``normal_window`` is the window of the quadratic normal fit (pixels, odd, 3 - 15), or
     ``"auto"``: the smallest from 5 up whose normals the scan's own range
-    noise scatters by less than 0.5 deg (:func:`core.scene.normal_window.choose_window`;
+    noise scatters by less than ``TARGET_DEG`` (:func:`core.scene.normal_window.choose_window`;
     a noisy scan otherwise needs many more lights, ``docs/selection.md``).
     The window used is written to ``selection.json`` (``normal_window``) so
     that the estimation classifies the captured pixels with the same normals.
