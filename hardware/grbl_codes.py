@@ -2,7 +2,7 @@
 
 Codes from gnea/grbl ``doc/csv/alarm_codes_en_US.csv`` and
 ``doc/csv/error_codes_en_US.csv``; settings from ``doc/markdown/settings.md``
-(``$$`` lists 34 of them; the defaults are those of ``DEFAULTS_GENERIC``,
+(``$$`` lists 34 of them; :data:`FIRMWARE_SETTINGS` holds Grbl's ``DEFAULTS_GENERIC``,
 what a freshly flashed Grbl 1.1h answers).  Shared by the driver
 (:mod:`hardware.grbl`) and the emulator (:mod:`hardware.grbl_emulator`).
 """

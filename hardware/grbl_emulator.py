@@ -140,7 +140,11 @@ class GrblEmulator(EmulatorCommands, PtyServer):
         self._boot_at = now + delay + self.boot_s
 
     def soft_reset(self, now: float | None = None) -> None:
-        """What 0x18 does (see the module docstring)."""
+        """What 0x18 does: the controller boots again, the position kept.
+
+        After a critical alarm the pending line gets its ``ok`` first; during homing ``ALARM:6`` then
+        ``ok`` come first; during motion ``ALARM:3``.
+        """
         now = time.monotonic() if now is None else now
         self.resets += 1
         if self._boot_at is not None:

@@ -6,8 +6,10 @@ Per colour channel, for a point light of strength ``I`` at distance ``d``::
 
 with ``theta_i = angle(N, L)``, ``theta_r = angle(N, V)`` and ``theta`` the
 angle between ``V`` and the mirror direction ``L' = 2 (N.L) N - L``.  Zero
-where ``N.L <= 0``.  The one place this formula is written; the simulator,
-the measurability test, the estimators and relighting all call it.
+where ``N.L <= 0``.  The simulator, the measurability test and relighting call
+:func:`direct_radiance` and :func:`specular_angle`; the specular fit and its
+prediction (:mod:`core.estimation.specular`, :mod:`core.estimation.prediction`)
+use the same lobe in reduced form.  docs/method.md, "Specular reflectance and roughness".
 """
 
 from __future__ import annotations
