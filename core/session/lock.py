@@ -1,6 +1,6 @@
 """One writer at a time per session folder: an advisory lock file.
 
-Acquisition, simulation, selection and estimation take
+Acquisition, simulation, selection, estimation, residuals and compare take
 ``DIR/.reflectscan.lock`` with ``fcntl.flock`` before they write.  The file
 holds who took it (pid, host, command, time), so that a second writer is
 refused with a message naming the first.  The kernel releases the lock when
