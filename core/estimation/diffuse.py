@@ -6,7 +6,8 @@ eq. 7 (``B = pi * value``; 0 where ``p_i`` is behind j, shadowed, or j was unlit
 ``combine``: ``brightest`` (default, the usable light with the largest smallest corner irradiance),
 ``least-specular`` (largest theta) or ``median`` (per-channel median over usable lights).
 ``conventional``: ``pi v d^2 / (I cos theta_i)``, no interreflection; ``refined`` (beyond the paper)
-re-predicts ``B_j(p_i) = rho_j (H_j(p_i) + G_j)`` from the current albedo to a fixed point.
+moves the neighbours' direct part, ``B_j(p_i) = B_j^obs + rho_j (H_j(p_i) - H_j^obs)``, with the
+current albedo, to a fixed point.
 Pixels without a usable patch take the conventional estimate.
 docs/method.md, "Diffuse albedo: radiosity"; docs/estimation.md, "Which light position, which observation".
 """

@@ -1,11 +1,13 @@
 """The maps a viewer shows for a results folder, read from its files, with their display ranges.
 
 Every map is an (H, W) float or (H, W, 3) RGB array in the cylindrical image grid (row 0 the
-highest, column ``k`` the head at ``phi_k``), NaN where it has no value.  :func:`result_maps`:
-``albedo``, ``Ks`` (RGB), ``sigma`` (radians), ``status`` (codes 0-4); :func:`residual_maps`:
-``residual RMS`` and ``residual light NN`` from ``residuals/light_NN.exr`` (mean over RGB of
-captured - predicted, signed, value units); :func:`albedo_difference`: ``sum_RGB |A - B|``
-(the paper's Fig. 11).  docs/gui.md, "Estimation, parameter maps and the pixel inspector".
+highest, column ``k`` the head at ``phi_k``), NaN where it has no value.  :func:`result_maps` reads
+``albedo`` and ``Ks`` (RGB, ``albedo.exr``, ``specular.exr``), ``sigma`` (radians,
+``roughness.exr``), ``status`` (codes 0-4, ``specular_status.png``) and the :func:`residual_maps`:
+``residual light NN`` (mean over RGB of captured - predicted, signed, value units, from
+``residuals/light_NN.exr``) and ``residual RMS`` (over lights and channels).
+:func:`albedo_difference`: ``sum_RGB |A - B|`` (the paper's Fig. 11).
+docs/gui.md, "Estimation, parameter maps and the pixel inspector".
 """
 
 from __future__ import annotations
