@@ -2,12 +2,12 @@
 
 A fault plan is a comma-separated list of ``KIND[:CODE][@WHEN]``: ``silence`` (the device stops
 answering), ``disconnect`` (the pty is closed), ``alarm[:N]`` (the mover throws ``ALARM:N``,
-default 1; the scanner head stops with a hardware fault naming N), ``garbage`` (noise bytes), ``reset`` (the
-controller reboots by itself), ``corrupt`` (one scanner frame with a bad CRC-32).  ``WHEN`` is
-the 1-based move number for the mover (the fault fires half-way through it; for ``alarm:8`` and
-``alarm:9`` the homing cycle number) and ``R`` or ``R.C`` for the scanner (revolution ``R`` from
-1, column ``C`` from 0, default the middle column).  Without ``WHEN`` a fault fires at the first
-occasion.  Each fault fires once.  docs/hardware.md, "Emulators".
+default 1; the scanner head stops with a hardware fault naming N), ``garbage`` (noise bytes),
+``reset`` (the controller reboots by itself), ``corrupt`` (one scanner frame with a bad CRC-32).
+``WHEN`` is the 1-based move number for the mover (the fault fires half-way through it; for
+``alarm:8`` and ``alarm:9`` the homing cycle number) and ``R`` or ``R.C`` for the scanner
+(revolution ``R`` from 1, column ``C`` from 0, default the middle column).  Without ``WHEN`` a
+fault fires at the first occasion.  Each fault fires once.  docs/hardware.md, "Emulators".
 """
 
 from __future__ import annotations

@@ -7,8 +7,8 @@
 a move outside the travel is refused before sending (:class:`OutsideTravel`), and ``G4P0``'s
 ``ok`` marks its arrival; ``ALARM:N`` fails the operation with :class:`hardware.errors.DeviceAlarm`
 (:meth:`GrblMover.unlock` recovers those that keep position); :meth:`GrblMover.stop` sends 0x18.
-Positions (``move_to_xy``) are mm in the work frame.  Threads: a reader thread owns the port's input, a
-worker runs the operations one at a time; :meth:`GrblMover.close` ends both.
+Positions (``move_to_xy``) are mm in the work frame.  A reader thread owns the port's input, a
+worker thread runs the operations one at a time; :meth:`GrblMover.close` ends both.
 docs/hardware.md, "Light mover: GRBL 1.1".
 """
 
