@@ -2,13 +2,13 @@
 
 Columns come from a *column source*: any object with ``width``, ``height``,
 ``rig``, ``range_image() -> (H, W, 3) float32`` and ``texture(light) -> (H,
-W, 3) float32`` (the simulator, :class:`core.simulator.Simulator`, is one).
+W, 3) float32`` (the simulator, :class:`core.sim.simulator.Simulator`, is one).
 The image of a revolution is computed once when the revolution starts, then
 streamed one column every ``column_period_s``, as a real head delivers them
 while it turns.  Faults (:mod:`hardware.faults`, ``@R.C`` = revolution R,
 column C): ``silence``, ``disconnect``, ``garbage`` (noise bytes before the
 column), ``corrupt`` (one byte of the column flipped after its CRC was
-computed), ``alarm:N`` (the head stops with ``E`` code N, default 6).
+computed), ``alarm:N`` (the head stops: an ``E`` frame, code 6 hardware fault, its text naming N).
 """
 
 from __future__ import annotations

@@ -1,18 +1,11 @@
 """The window of the quadratic normal fit, chosen from the range scan's own noise.
 
-The Yokoya-Levine fit (:func:`core.normals.quadratic_normals`) averages range
-noise over its ``w x w`` window.  Its slope estimate is a fixed linear filter of
-the window's points, so the normal's angular noise is known in closed form
-from the noise sigma and the pixel pitch: about
-``hypot(sigma |a_u| / p_u, sigma |a_v| / p_v)`` radians, where ``a_u``,
-``a_v`` are the least-squares derivative filters (``|a| = 1/sqrt(50)`` for
-w = 5) and ``p_u``, ``p_v`` the column and row pitches.  Noise scatters the
-predicted mirror directions by twice that, which costs lights where the
-selection chases the last 2 % of specular coverage (``docs/selection.md``).
-
-:func:`choose_window` estimates sigma from the residuals of complete 3 x 3
-fits (a robust median over a sample of the image) and takes the smallest
-window, from docs/method.md's 5 up, whose normal noise stays below ``TARGET_DEG``.
+The fit (:func:`core.scene.normals.quadratic_normals`) is a fixed linear filter of the window's
+points, so the normals' angular noise is known in closed form from the range noise sigma (mm) and
+the pixel pitches.  :func:`choose_window` estimates sigma from the residuals of complete 3 x 3
+fits (a robust median over a sample of the image) and takes the smallest window of
+:data:`WINDOWS`, from docs/method.md's 5 up, whose normal noise stays below :data:`TARGET_DEG`.
+docs/selection.md, "Range noise: the normal window is chosen from the scan".
 """
 
 from __future__ import annotations
@@ -65,8 +58,7 @@ def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 2000
     samples : about this many window centres on a regular grid are fitted (the
         estimate is a median; a sample of the image gives it to a few per cent).
     w : window of the fits.  The smallest, 3, keeps the surface's own misfit
-        out (it grows as the window's size cubed: at 64 x 32 a duck's 5 x 5
-        fits miss by 0.39 mm without any noise, its 3 x 3 fits by 0.06 mm).
+        out (it grows as the window's size cubed; docs/selection.md).
 
     Returns
     -------
