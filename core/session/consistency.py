@@ -1,6 +1,6 @@
 """Does a range image agree with its rig?  Every measured point must lie on its pixel's camera ray.
 
-The contract (docs/session_format.md, "Frames and geometry"): pixel (h, k) shows the
+The contract (docs/session_format.md, "Frames"): pixel (h, k) shows the
 surface point its camera ray meets; the rays of column k leave the camera at head angle
 ``phi_k`` and aim at the rotation axis, row h at height ``range_rows_mm`` (evenly spaced,
 row centres).  A range whose points lie elsewhere belongs to another rig: a wrong column
