@@ -184,6 +184,7 @@ class ModelLayer(QObject):
     # ------------------------------------------------------------- camera
     def look(self, eye: np.ndarray, focal: np.ndarray) -> None:
         """Look from ``eye`` at ``focal`` (mm), +Y up, with the preset views' field of view."""
+        self.view.drop_pending_fit()
         cam = self.plotter.camera
         cam.view_angle = PRESET_VIEW_ANGLE
         cam.position, cam.focal_point, cam.up = tuple(eye), tuple(focal), (0.0, 1.0, 0.0)

@@ -168,6 +168,10 @@ class SceneView(QWidget):
         if self.rig.rig is not self._framed_rig:      # another scanner or session: other geometry
             self._request("fit", 0)
 
+    def drop_pending_fit(self) -> None:
+        """An explicit camera (a preset view) is about to be set: a fit still pending must not replace it."""
+        self._dirty.discard("fit")
+
     def camera_untouched(self) -> bool:
         """True while the camera is the one the last fit set (the operator has not moved it)."""
         c = self.plotter.camera
@@ -193,6 +197,7 @@ class SceneView(QWidget):
         if "fit" in dirty:
             self._fit()
         if dirty:
+            self.plotter.renderer.ResetCameraClippingRange()   # actors added since the camera was set stay in depth
             self.plotter.render()
             self.n_renders += 1
 
