@@ -17,8 +17,7 @@ import pytest
 from core.session import Session, atomic
 from reflectscan.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
-REFLECTSCAN = [sys.executable, "-m", "reflectscan"]   # the interpreter running the tests
+ROOT = Path(__file__).resolve().parents[2]
 
 
 PROGRESS = re.compile(r"^[^:]+: \d+/\d+ \(\d+%\)$")
@@ -37,30 +36,21 @@ def one_line_error(code: int, err: str, *names: str, command: str = "") -> str:
     return line
 
 
-def run_main(argv: list[str], capfd) -> tuple[int, str, str]:
-    try:
-        code = main(argv)
-    except SystemExit as e:
-        code = int(e.code or 0)
-    out, err = capfd.readouterr()
-    return code, out, err
-
-
 @pytest.mark.parametrize("argv, option", [
     (["info", "sess\x00ion"], "DIR"),
     (["simulate", "sphere", "--out", "o\x00ut", "--size", "16x8"], "--out"),
     (["render", "s", "--light", "0,0,200", "--out", "a\x00.png"], "--out"),
 ])
-def test_a_nul_character_in_an_argument_is_refused(argv, option, capfd, tmp_path):
-    code, out, err = run_main(argv, capfd)
+def test_a_nul_character_in_an_argument_is_refused(argv, option, cli, tmp_path):
+    code, out, err = cli(argv)
     line = one_line_error(code, err, option, "NUL")
     assert line.startswith(f"reflectscan {argv[0]}: error:")
 
 
 @pytest.mark.parametrize("delay", [0.4, 0.8, 1.5, 2.5])   # after the interpreter's own start-up
-def test_ctrl_c_at_any_moment_of_the_start_is_one_line_and_130(make_session, delay):
+def test_ctrl_c_at_any_moment_of_the_start_is_one_line_and_130(make_session, delay, reflectscan_command):
     s = make_session(lights=(0, 5))
-    p = subprocess.Popen([*REFLECTSCAN, "select", str(s.root)], stdout=subprocess.PIPE,
+    p = subprocess.Popen([*reflectscan_command, "select", str(s.root)], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
@@ -72,8 +62,9 @@ def test_ctrl_c_at_any_moment_of_the_start_is_one_line_and_130(make_session, del
         return
     assert p.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
-    assert len(err.strip().splitlines()) == 1, err
-    assert "interrupted" in err
+    # a slow start may have printed progress lines before the signal came: one line besides them
+    lines = [ln for ln in err.strip().splitlines() if not PROGRESS.match(ln.strip("\r"))]
+    assert len(lines) == 1 and "interrupted" in lines[0], err
 
 
 def test_atomic_writes_honour_the_umask_and_keep_an_existing_mode(tmp_path):
@@ -133,32 +124,32 @@ def tree(folder: Path) -> dict[str, bytes]:
 
 @pytest.mark.parametrize("option, value", [("--noise", "nan"), ("--noise", "-1"), ("--range-noise", "inf"),
                                            ("--seed", "-1"), ("--seed", "1e3"), ("--noise", "Infinity")])
-def test_simulate_refuses_bad_numbers_before_writing(tmp_path, capfd, option, value):
+def test_simulate_refuses_bad_numbers_before_writing(tmp_path, cli, option, value):
     out = tmp_path / "new"
-    code, _, err = run_main([*SIM, "--out", str(out), f"{option}={value}"], capfd)
+    code, _, err = cli([*SIM, "--out", str(out), f"{option}={value}"])
     one_line_error(code, err, option, command="simulate")
     assert not out.exists()
 
 
-def test_simulate_never_writes_into_or_deletes_a_users_folder(tmp_path, capfd):
+def test_simulate_never_writes_into_or_deletes_a_users_folder(tmp_path, cli):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "notes.txt").write_text("my notes")
     for extra in ([], ["--replace"]):
-        code, _, err = run_main([*SIM, "--out", str(out), *extra], capfd)
+        code, _, err = cli([*SIM, "--out", str(out), *extra])
         one_line_error(code, err, str(out), "notes.txt", command="simulate")
         assert tree(out) == {"notes.txt": b"my notes"}
 
 
-def test_replace_deletes_only_what_the_simulator_wrote(tmp_path, capfd):
+def test_replace_deletes_only_what_the_simulator_wrote(tmp_path, cli):
     out = tmp_path / "sim"
-    assert run_main([*SIM, "--out", str(out)], capfd)[0] == 0
+    assert cli([*SIM, "--out", str(out)])[0] == 0
     (out / "notes.txt").write_text("mine")
     (out / "textures" / "light_07.exr").write_bytes(b"not listed in the manifest")
     (out / "ground_truth" / "photo.jpg").write_bytes(b"mine too")
-    code, _, err = run_main([*SIM[:-1], "2", "--out", str(out)], capfd)
+    code, _, err = cli([*SIM[:-1], "2", "--out", str(out)])
     one_line_error(code, err, str(out), "--replace", command="simulate")
-    code, _, err = run_main([*SIM[:-1], "2", "--out", str(out), "--replace"], capfd)
+    code, _, err = cli([*SIM[:-1], "2", "--out", str(out), "--replace"])
     assert code == 0, err
     t = tree(out)
     assert t["notes.txt"] == b"mine" and t["ground_truth/photo.jpg"] == b"mine too"
@@ -167,15 +158,15 @@ def test_replace_deletes_only_what_the_simulator_wrote(tmp_path, capfd):
     assert Session.open(out).lights == [2]
 
 
-def test_replace_never_touches_a_captured_session(make_session, capfd):
+def test_replace_never_touches_a_captured_session(make_session, cli):
     s = make_session(lights=(0,), object_info={"name": "duck", "source": "simulator (reflectscan scan --scanner sim)"})
     before = tree(s.root)
-    code, _, err = run_main([*SIM, "--out", str(s.root), "--replace"], capfd)
+    code, _, err = cli([*SIM, "--out", str(s.root), "--replace"])
     one_line_error(code, err, "session.json", "not a simulated session", command="simulate")
     assert tree(s.root) == before
 
 
-def test_a_failed_simulation_removes_what_it_wrote_and_only_that(tmp_path, capfd, monkeypatch):
+def test_a_failed_simulation_removes_what_it_wrote_and_only_that(tmp_path, cli, monkeypatch):
     from core.errors import InvalidInput
     from core.sim.simulator import Simulator
 
@@ -187,30 +178,30 @@ def test_a_failed_simulation_removes_what_it_wrote_and_only_that(tmp_path, capfd
     monkeypatch.setattr(Simulator, "texture_job", lambda self, light: real(self, light) if light == 0
                         else broken(self, light))
     new = tmp_path / "new"
-    code, _, err = run_main([*SIM, "--out", str(new)], capfd)
+    code, _, err = cli([*SIM, "--out", str(new)])
     one_line_error(code, err, "light 1", command="simulate")
     assert not new.exists()
     empty = tmp_path / "empty"
     empty.mkdir()
     (tmp_path / "empty2").mkdir()
-    code, _, err = run_main([*SIM, "--out", str(empty)], capfd)
+    code, _, err = cli([*SIM, "--out", str(empty)])
     assert code == 2 and empty.is_dir() and not list(empty.iterdir())
 
 
 # ----------------------------------------------------------------- locks and stale leftovers
-def test_a_second_writer_is_refused_naming_the_first(make_session, capfd):
+def test_a_second_writer_is_refused_naming_the_first(make_session, cli):
     from core.session.lock import SessionLock
     s = make_session(lights=(0, 5))
     with SessionLock(s.root, "reflectscan scan"):
         for argv in (["estimate", str(s.root)], ["select", str(s.root)],
                      ["scan", "--scanner", "sim:sphere", "--size", "32x16", "--out", str(s.root), "--resume"]):
-            code, _, err = run_main(argv, capfd)
+            code, _, err = cli(argv)
             one_line_error(code, err, str(s.root), f"pid {os.getpid()}", "reflectscan scan", command=argv[0])
         assert not (s.root / "results").exists() and not (s.root / "selection.json").exists()
     assert not (s.root / ".reflectscan.lock").exists()
 
 
-def test_a_lock_left_by_a_killed_writer_does_not_block(make_session, capfd):
+def test_a_lock_left_by_a_killed_writer_does_not_block(make_session, cli):
     s = make_session(lights=(0, 5))
     code = ("import sys, os; from core.session.lock import SessionLock; "
             "SessionLock(sys.argv[1], 'reflectscan scan').acquire(); print('held', flush=True); "
@@ -218,31 +209,31 @@ def test_a_lock_left_by_a_killed_writer_does_not_block(make_session, capfd):
     p = subprocess.Popen([sys.executable, "-c", code, str(s.root)],
                          stdout=subprocess.PIPE, text=True, cwd=ROOT)
     assert p.stdout.readline().strip() == "held"
-    code2, _, err = run_main(["select", str(s.root)], capfd)
+    code2, _, err = cli(["select", str(s.root)])
     one_line_error(code2, err, f"pid {p.pid}", command="select")
     p.kill()
     p.wait()
     p.stdout.close()
     assert (s.root / ".reflectscan.lock").exists()      # SIGKILL: the file stays, the lock does not
-    code2, _, err = run_main(["select", str(s.root)], capfd)
+    code2, _, err = cli(["select", str(s.root)])
     assert code2 == 0, err
 
 
-def test_stale_leftovers_of_crashed_writers_are_cleaned(make_session, capfd):
+def test_stale_leftovers_of_crashed_writers_are_cleaned(make_session, cli):
     s = make_session(lights=(0, 5))
     (s.root / ".tmp-results-abc").mkdir()
     (s.root / ".tmp-session.json.x.json").write_text("{")
     old = s.root / ".old-results-4242"
     old.mkdir()
     (old / "albedo.exr").write_bytes(b"an earlier result")
-    code, _, err = run_main(["estimate", str(s.root), "--method", "conventional"], capfd)
+    code, _, err = cli(["estimate", str(s.root), "--method", "conventional"])
     assert code == 0, err
     names = sorted(p.name for p in s.root.iterdir())
     assert not [n for n in names if n.startswith((".tmp-", ".old-"))], names
     assert (s.root / "results" / "albedo.exr").read_bytes() != b"an earlier result"
 
 
-def test_an_old_results_folder_goes_back_when_the_crash_lost_the_results(make_session, capfd):
+def test_an_old_results_folder_goes_back_when_the_crash_lost_the_results(make_session):
     from core.session.lock import clean_stale
     s = make_session(lights=(0, 5))
     old = s.root / ".old-results-4242"
@@ -256,45 +247,45 @@ def test_an_old_results_folder_goes_back_when_the_crash_lost_the_results(make_se
 SCAN = ["scan", "--scanner", "sim:sphere", "--size", "16x8"]
 
 
-def test_scan_refuses_bad_lights_before_writing_anything(tmp_path, capfd):
+def test_scan_refuses_bad_lights_before_writing_anything(tmp_path, cli):
     out = tmp_path / "s"
     for lights in ("1,99", "1,x", "-3"):
-        code, _, err = run_main([*SCAN, "--out", str(out), f"--lights={lights}"], capfd)
+        code, _, err = cli([*SCAN, "--out", str(out), f"--lights={lights}"])
         assert code == 2 and "Traceback" not in err, err
         assert not out.exists(), lights
 
 
-def test_resume_refuses_another_object_size_or_rig(tmp_path, capfd):
+def test_resume_refuses_another_object_size_or_rig(tmp_path, cli):
     import json
     out = tmp_path / "s"
-    assert run_main([*SCAN, "--out", str(out), "--lights", "1"], capfd)[0] == 0
+    assert cli([*SCAN, "--out", str(out), "--lights", "1"])[0] == 0
     before = tree(out)
-    code, _, err = run_main(["scan", "--scanner", "sim:duck", "--size", "16x8", "--out", str(out),
-                             "--lights", "2", "--resume"], capfd)
+    code, _, err = cli(["scan", "--scanner", "sim:duck", "--size", "16x8", "--out", str(out),
+                             "--lights", "2", "--resume"])
     one_line_error(code, err, "session.json", "'sphere'", "'duck'", command="scan")
-    code, _, err = run_main([*SCAN[:-1], "32x8", "--out", str(out), "--lights", "2", "--resume"], capfd)
+    code, _, err = cli([*SCAN[:-1], "32x8", "--out", str(out), "--lights", "2", "--resume"])
     one_line_error(code, err, "16 x 8", command="scan")
     m = json.loads((out / "session.json").read_text())
     m["rig"]["camera_head_mm"][2] += 50.0
     (out / "session.json").write_text(json.dumps(m))
-    code, _, err = run_main([*SCAN, "--out", str(out), "--lights", "2", "--resume"], capfd)
+    code, _, err = cli([*SCAN, "--out", str(out), "--lights", "2", "--resume"])
     one_line_error(code, err, "session.json", "another rig", command="scan")
     assert {k: v for k, v in tree(out).items() if k != "session.json"} == \
         {k: v for k, v in before.items() if k != "session.json"}
 
 
-def test_resume_uses_the_recorded_rig(tmp_path, capfd):
+def test_resume_uses_the_recorded_rig(tmp_path, cli):
     import json
 
     import numpy as np
     ref, out = tmp_path / "ref", tmp_path / "s"
-    assert run_main([*SCAN, "--out", str(ref), "--lights", "2"], capfd)[0] == 0
-    assert run_main([*SCAN, "--out", str(out), "--lights", "1"], capfd)[0] == 0
+    assert cli([*SCAN, "--out", str(ref), "--lights", "2"])[0] == 0
+    assert cli([*SCAN, "--out", str(out), "--lights", "1"])[0] == 0
     m = json.loads((out / "session.json").read_text())
     m["rig"]["light_intensity"] *= 2.0
     m["rig"]["mover_xy_mm"][2] = [1.0, 2.0]
     (out / "session.json").write_text(json.dumps(m))
-    code, _, err = run_main([*SCAN, "--out", str(out), "--lights", "1,2", "--resume"], capfd)
+    code, _, err = cli([*SCAN, "--out", str(out), "--lights", "1,2", "--resume"])
     assert code == 0, err
     a, b = Session.open(ref).texture(2), Session.open(out).texture(2)
     ok = np.isfinite(a) & (a > 1e-4)
@@ -303,14 +294,14 @@ def test_resume_uses_the_recorded_rig(tmp_path, capfd):
     assert main(["info", str(out)]) == 0
 
 
-def test_resume_refuses_another_scanner(tmp_path, capfd):
+def test_resume_refuses_another_scanner(tmp_path, cli):
     import json
     out = tmp_path / "s"
-    assert run_main([*SCAN, "--out", str(out), "--lights", "1"], capfd)[0] == 0
+    assert cli([*SCAN, "--out", str(out), "--lights", "1"])[0] == 0
     m = json.loads((out / "session.json").read_text())
     m["scanner"]["serial"] = "OTHER-123"
     (out / "session.json").write_text(json.dumps(m))
-    code, _, err = run_main([*SCAN, "--out", str(out), "--lights", "2", "--resume"], capfd)
+    code, _, err = cli([*SCAN, "--out", str(out), "--lights", "2", "--resume"])
     one_line_error(code, err, "OTHER-123", command="scan")
 
 
@@ -329,44 +320,44 @@ def estimated(tmp_path_factory):
     (["--exposure", "0"], "--exposure"), (["--exposure", "nan"], "--exposure"), (["--exposure=-1"], "--exposure"),
     (["--light", "0,0,0"], "inside the object"), (["--light", "0,0,30"], "inside the object"),
     (["--light", "0,30,10"], "inside the object")])
-def test_render_refuses_a_useless_exposure_or_a_light_inside(estimated, tmp_path, capfd, extra, named):
+def test_render_refuses_a_useless_exposure_or_a_light_inside(estimated, tmp_path, cli, extra, named):
     argv = ["render", str(estimated), "--light", "0,0,200", "--size", "16x16", "--out", str(tmp_path / "r.png")]
-    code, _, err = run_main(argv + extra, capfd)
+    code, _, err = cli(argv + extra)
     one_line_error(code, err, named, command="render")
     assert not (tmp_path / "r.png").exists()
 
 
-def test_render_outside_still_works(estimated, tmp_path, capfd):
+def test_render_outside_still_works(estimated, tmp_path, cli):
     for light in ("0,0,200", "0,0,70", "0,300,0", "150,0,0"):
-        code, _, err = run_main(["render", str(estimated), "--light", light, "--size", "16x16",
-                                 "--out", str(tmp_path / "r.png")], capfd)
+        code, _, err = cli(["render", str(estimated), "--light", light, "--size", "16x16",
+                                 "--out", str(tmp_path / "r.png")])
         assert code == 0, (light, err)
 
 
 @pytest.mark.parametrize("stem", ["../../x", "/tmp/abs", "..", "range", "textures/x", "results/albedo",
                                   "ground_truth/albedo", ".hidden", "textures/../../x", "  "])
-def test_compare_writes_only_inside_the_session_and_never_over_its_files(estimated, capfd, stem):
+def test_compare_writes_only_inside_the_session_and_never_over_its_files(estimated, cli, stem):
     before = tree(estimated)
     outside = sorted(p.name for p in estimated.parent.parent.iterdir())
-    code, _, err = run_main(["compare", str(estimated), "results", "conventional", "--out", stem], capfd)
+    code, _, err = cli(["compare", str(estimated), "results", "conventional", "--out", stem])
     one_line_error(code, err, "--out", command="compare")
     assert tree(estimated) == before
     assert sorted(p.name for p in estimated.parent.parent.iterdir()) == outside
 
 
-def test_compare_scale_and_folder_names(estimated, capfd):
+def test_compare_scale_and_folder_names(estimated, cli):
     for argv, named in ((["--scale=-1"], "--scale"), (["--scale", "0"], "--scale"), (["--scale", "inf"], "--scale")):
-        code, _, err = run_main(["compare", str(estimated), "results", "conventional", *argv], capfd)
+        code, _, err = cli(["compare", str(estimated), "results", "conventional", *argv])
         one_line_error(code, err, named, command="compare")
-    code, _, err = run_main(["compare", str(estimated), "results", "../sphere/conventional"], capfd)
+    code, _, err = cli(["compare", str(estimated), "results", "../sphere/conventional"])
     one_line_error(code, err, "../sphere/conventional", command="compare")
-    code, _, err = run_main(["compare", str(estimated), "results", "conventional", "--out", "sub/../cmp"], capfd)
+    code, _, err = cli(["compare", str(estimated), "results", "conventional", "--out", "sub/../cmp"])
     assert code == 0, err
     assert (estimated / "cmp.exr").is_file() and (estimated / "cmp.png").is_file()
 
 
 @pytest.mark.parametrize("damage", ["empty", "half", "garbage", "fifo"])
-def test_a_damaged_cache_is_rebuilt_with_a_note(estimated, capfd, damage, caplog):
+def test_a_damaged_cache_is_rebuilt_with_a_note(estimated, cli, damage, caplog):
     cache = estimated / "cache" / "formfactors.npz"
     good = cache.read_bytes()
     cache.unlink()
@@ -374,46 +365,45 @@ def test_a_damaged_cache_is_rebuilt_with_a_note(estimated, capfd, damage, caplog
         os.mkfifo(cache)
     else:
         cache.write_bytes({"empty": b"", "half": good[: len(good) // 2], "garbage": b"PK\x03\x04" + b"x" * 50}[damage])
-    code, out, err = run_main(["estimate", str(estimated), "--results", "again"], capfd)
+    code, out, err = cli(["estimate", str(estimated), "--results", "again"])
     assert code == 0, err
     assert cache.is_file() and cache.read_bytes() == good
     if damage != "fifo":
         assert "damaged cache file, rebuilt" in caplog.text
-    code, out, err = run_main(["residuals", str(estimated), "--results", "again"], capfd)
+    code, out, err = cli(["residuals", str(estimated), "--results", "again"])
     assert code == 0, err
 
 
-def test_estimate_with_nothing_to_estimate_keeps_the_earlier_results(make_session, capfd):
+def test_estimate_with_nothing_to_estimate_keeps_the_earlier_results(make_session, cli):
     import numpy as np
     s = make_session(lights=(0, 5))
-    assert main(["estimate", str(s.root), "--method", "conventional"]) == 0
-    capfd.readouterr()
+    assert cli(["estimate", str(s.root), "--method", "conventional"]).code == 0
     before = tree(s.root / "results")
     saturated = {light: np.where(np.isnan(s.texture(light)), np.nan, 3.0 * s.rig.full_scale).astype(np.float32)
                  for light in (0, 5)}      # every observation saturated: no pixel is usable
     for light, img in saturated.items():
         s.add_texture(light, img)
-    code, _, err = run_main(["estimate", str(s.root), "--method", "conventional"], capfd)
+    code, _, err = cli(["estimate", str(s.root), "--method", "conventional"])
     one_line_error(code, err, str(s.root), "no pixel got an albedo", command="estimate")
     assert tree(s.root / "results") == before
 
 
 @pytest.mark.parametrize("target", ["range.exr", "results/albedo.exr", "ground_truth/albedo.exr",
                                     "textures/light_00.exr", "textures/new.png"])
-def test_render_never_writes_over_the_sessions_images(estimated, capfd, target):
+def test_render_never_writes_over_the_sessions_images(estimated, cli, target):
     before = tree(estimated)
-    code, _, err = run_main(["render", str(estimated), "--light", "0,0,200", "--size", "16x16",
-                             "--out", str(estimated / target)], capfd)
+    code, _, err = cli(["render", str(estimated), "--light", "0,0,200", "--size", "16x16",
+                             "--out", str(estimated / target)])
     one_line_error(code, err, "--out", "own images", command="render")
     assert tree(estimated) == before
 
 
-def test_estimate_never_replaces_a_folder_of_the_user(make_session, capfd):
+def test_estimate_never_replaces_a_folder_of_the_user(make_session, cli):
     s = make_session(lights=(0, 5))
     (s.root / "photos").mkdir()
     (s.root / "photos" / "cup.jpg").write_bytes(b"my photo")
-    code, _, err = run_main(["estimate", str(s.root), "--method", "conventional", "--results", "photos"], capfd)
+    code, _, err = cli(["estimate", str(s.root), "--method", "conventional", "--results", "photos"])
     one_line_error(code, err, "--results", "photos", command="estimate")
     assert (s.root / "photos" / "cup.jpg").read_bytes() == b"my photo"
-    assert run_main(["estimate", str(s.root), "--method", "conventional"], capfd)[0] == 0
-    assert run_main(["estimate", str(s.root), "--method", "conventional"], capfd)[0] == 0   # replaces its own
+    assert cli(["estimate", str(s.root), "--method", "conventional"])[0] == 0
+    assert cli(["estimate", str(s.root), "--method", "conventional"])[0] == 0   # replaces its own

@@ -19,8 +19,7 @@ from core.session import Session
 from reflectscan import __version__
 from reflectscan.cli import build_parser, main
 
-ROOT = Path(__file__).resolve().parents[1]
-REFLECTSCAN = [sys.executable, "-m", "reflectscan"]   # the interpreter running the tests
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def subcommands() -> dict[str, argparse.ArgumentParser]:
@@ -121,20 +120,19 @@ def test_version(capsys):
     assert capsys.readouterr().out.strip() == f"reflectscan {__version__}"
 
 
-def test_the_installed_script_exits_2_without_a_command():
-    r = subprocess.run(REFLECTSCAN, capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and r.stdout == ""
-    assert "usage: reflectscan" in r.stderr and "Traceback" not in r.stderr
-    r = subprocess.run([*REFLECTSCAN, "--bogus"], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2
-    assert r.stderr.strip() == "reflectscan: error: unrecognized arguments: --bogus"
+def test_the_installed_script_exits_2_without_a_command(cli_process):
+    r = cli_process(timeout=60)
+    assert r.code == 2 and r.out == ""
+    assert "usage: reflectscan" in r.err and "Traceback" not in r.err
+    r = cli_process("--bogus", timeout=60)
+    assert r.code == 2
+    assert r.err.strip() == "reflectscan: error: unrecognized arguments: --bogus"
 
 
-def test_python_dash_m_runs_the_same_cli(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "reflectscan", "info", str(tmp_path / "x")],
-                       capture_output=True, text=True, timeout=60, cwd=ROOT)
-    assert r.returncode == 2
-    assert r.stderr.strip() == f"reflectscan info: error: {tmp_path / 'x'}: is not a folder"
+def test_python_dash_m_runs_the_same_cli(tmp_path, cli_process):
+    r = cli_process("info", str(tmp_path / "x"), timeout=60)
+    assert r.code == 2
+    assert r.err.strip() == f"reflectscan info: error: {tmp_path / 'x'}: is not a folder"
 
 
 def test_importing_the_cli_does_not_load_qt():

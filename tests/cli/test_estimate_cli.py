@@ -40,49 +40,44 @@ def test_estimate_then_compare(session, tmp_path, capsys):
     np.testing.assert_allclose(diff, np.abs(a - b).sum(-1), rtol=1e-5, equal_nan=True)
 
 
-def _rc(capsys, argv):
-    rc = main(argv)
-    return rc, capsys.readouterr().err
-
-
-def test_selection_naming_uncaptured_light(session, tmp_path, capsys):
+def test_selection_naming_uncaptured_light(session, tmp_path, cli):
     d = _copy(session, tmp_path)
     (d / "selection.json").write_text(json.dumps({"lights": [26, 40]}))
-    rc, err = _rc(capsys, ["estimate", str(d)])
+    rc, _, err = cli(["estimate", str(d)])
     assert rc == 2 and "40" in err and "not captured" in err
     assert not (d / "results").exists() and not [p for p in d.iterdir() if p.name.startswith(".tmp-")]
 
 
-def test_missing_texture_file(session, tmp_path, capsys):
+def test_missing_texture_file(session, tmp_path, cli):
     d = _copy(session, tmp_path)
     (d / "textures" / "light_29.exr").unlink()
-    rc, err = _rc(capsys, ["estimate", str(d)])
+    rc, _, err = cli(["estimate", str(d)])
     assert rc == 2 and "light_29" in err
     assert not (d / "results").exists()
 
 
-def test_all_nan_texture(session, tmp_path, capsys):
+def test_all_nan_texture(session, tmp_path, cli):
     d = _copy(session, tmp_path)
     images.write_exr(d / "textures" / "light_33.exr", np.full((32, 64, 3), np.nan), ("R", "G", "B"))
-    rc, err = _rc(capsys, ["estimate", str(d)])
+    rc, _, err = cli(["estimate", str(d)])
     assert rc == 2 and "light_33" in err
     assert not (d / "results").exists() and not [p for p in d.iterdir() if p.name.startswith(".tmp-")]
 
 
-def test_results_not_writable(session, tmp_path, capsys):
+def test_results_not_writable(session, tmp_path, cli):
     """The results path is taken by a regular file (works as root, unlike a read-only folder)."""
     d = _copy(session, tmp_path)
     (d / "results").write_text("not a folder\n")
     before = sorted(p.name for p in d.iterdir())
-    rc, err = _rc(capsys, ["estimate", str(d)])
+    rc, _, err = cli(["estimate", str(d)])
     assert rc == 2 and "cannot write" in err and "results" in err
     assert (d / "results").read_text() == "not a folder\n"
     assert sorted(p.name for p in d.iterdir()) == before, "nothing half-written"
 
 
-def test_results_name_refused(session, tmp_path, capsys):
+def test_results_name_refused(session, tmp_path, cli):
     d = _copy(session, tmp_path)
-    rc, err = _rc(capsys, ["estimate", str(d), "--results", "../elsewhere"])
+    rc, _, err = cli(["estimate", str(d), "--results", "../elsewhere"])
     assert rc == 2 and "not allowed" in err
 
 

@@ -17,7 +17,6 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -31,8 +30,6 @@ from reflectscan.cli import main
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
-REFLECTSCAN = [sys.executable, "-m", "reflectscan"]   # the interpreter running the tests
 PROGRESS = re.compile(r"^[^:]+: \d+/\d+ \(\d+%\)$")
 FUZZ = settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
                 database=None)
@@ -72,17 +69,6 @@ class Sandbox:
         assert self.listing_outside() == self.before_outside, "something was written outside the session"
         assert (self.top / "outside.txt").read_text() == "outside"
         assert (self.root / USER_FILE).read_text() == "the user's own notes", "a user file was lost"
-
-
-def run(argv: list[str]) -> tuple[int, str]:
-    """Run the CLI in-process; (exit code, stderr)."""
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            code = main(argv)
-        except SystemExit as e:      # argparse refusals
-            code = int(e.code or 0)
-    return code, err.getvalue()
 
 
 def check_outcome(code: int, err: str, names: list[str]) -> None:
@@ -162,14 +148,14 @@ def apply_manifest_mutation(root: Path, mutation) -> None:
 
 @settings(FUZZ, max_examples=1500)
 @given(data=st.data())
-def test_fuzzed_manifests_are_read_or_refused_in_one_line(base, tmp_path, data):
+def test_fuzzed_manifests_are_read_or_refused_in_one_line(base, tmp_path, data, cli):
     manifest = json.loads((base / "session.json").read_text())
     mutation = data.draw(manifest_mutation(manifest))
     box = Sandbox(base, tmp_path / "box")
     apply_manifest_mutation(box.root, mutation)
     command = data.draw(st.sampled_from(["info", "info", "info", "select", "estimate"]))
     argv = [command, str(box.root)] + (["--method", "conventional", "--results", "fz"] if command == "estimate" else [])
-    code, err = run(argv)
+    code, _, err = cli(argv)
     check_outcome(code, err, [str(box.root)])
     box.check()
 
@@ -196,7 +182,7 @@ def _write_image(path: Path, data: np.ndarray, fmt=oiio.FLOAT, channels=None, su
        kind=st.sampled_from(["truncate", "flip", "empty", "values", "shape", "uint8", "tiff", "fifo", "folder"]),
        pos=st.integers(0, 10**6), value=st.sampled_from([np.nan, np.inf, -np.inf, -1e3, 1e30, 0.0, -0.1]),
        command=st.sampled_from(["info", "estimate", "residuals", "select"]))
-def test_fuzzed_images_are_read_or_refused_in_one_line(base, tmp_path, file, kind, pos, value, command):
+def test_fuzzed_images_are_read_or_refused_in_one_line(base, tmp_path, file, kind, pos, value, command, cli):
     box = Sandbox(base, tmp_path / "box")
     p = box.root / file
     if kind == "truncate":
@@ -230,7 +216,7 @@ def test_fuzzed_images_are_read_or_refused_in_one_line(base, tmp_path, file, kin
         else:
             _write_image(p, img, channels=names, suffix_format="tif")
     argv = [command, str(box.root)] + (["--method", "conventional", "--results", "fz"] if command == "estimate" else [])
-    code, err = run(argv)
+    code, _, err = cli(argv)
     check_outcome(code, err, [str(box.root)])
     box.check()
 
@@ -256,7 +242,7 @@ REQUIRED = {"render": {"--light": "0,0,200", "--out": "r.png"}, "export": {"--fo
 
 @settings(FUZZ, max_examples=1000)
 @given(data=st.data())
-def test_fuzzed_arguments_run_or_are_refused_in_one_line(base, tmp_path, data, monkeypatch):
+def test_fuzzed_arguments_run_or_are_refused_in_one_line(base, tmp_path, data, monkeypatch, cli):
     box = Sandbox(base, tmp_path / "box")
     monkeypatch.chdir(box.root)        # relative --out paths land in the session (checked by the sandbox)
     command = data.draw(st.sampled_from(sorted(COMMANDS)))
@@ -271,7 +257,7 @@ def test_fuzzed_arguments_run_or_are_refused_in_one_line(base, tmp_path, data, m
     argv = [command, str(box.root), *POSITIONAL.get(command, [])]
     for k, v in opts.items():
         argv.append(f"{k}={v}")
-    code, err = run(argv)
+    code, _, err = cli(argv)
     check_outcome(code, err, [str(box.root), *opts, "argument"])
     box.check()
 
@@ -283,42 +269,38 @@ def test_fuzzed_arguments_run_or_are_refused_in_one_line(base, tmp_path, data, m
     ["scan", "--scanner", "sim:sphere", "--size", "16x8", "--lights", "1,99"],
     ["render", "DIR", "--light", "0,0,200", "--exposure", "0", "--out", "x.png"],
 ])
-def test_no_traceback_end_to_end(tmp_path, argv):
+def test_no_traceback_end_to_end(tmp_path, argv, cli_process):
     argv = [str(tmp_path / "s") if a == "DIR" else a for a in argv]
     if argv[0] in ("simulate", "scan"):
         argv += ["--out", str(tmp_path / "s")]
-    r = subprocess.run([*REFLECTSCAN, *argv], capture_output=True, text=True, timeout=120, cwd=tmp_path)
-    check_outcome(r.returncode, r.stderr, ["--", str(tmp_path), "a\x01b"])
-    assert r.returncode == 2
+    r = cli_process(*argv, cwd=tmp_path)
+    check_outcome(r.code, r.err, ["--", str(tmp_path), "a\x01b"])
+    assert r.code == 2
     assert not (tmp_path / "s").exists() or argv[0] == "info"
 
 
 # ------------------------------------------------------------------ interruptions
-def _info(root: Path) -> tuple[int, str]:
-    r = subprocess.run([*REFLECTSCAN, "info", str(root)], capture_output=True, text=True, timeout=120)
-    return r.returncode, r.stderr
-
-
 @settings(max_examples=6, deadline=None, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(delay=st.floats(0.2, 4.0), sig=st.sampled_from([signal.SIGINT, signal.SIGKILL]))
-def test_an_interrupted_scan_leaves_a_valid_folder_and_resume_completes(tmp_path, delay, sig):
+def test_an_interrupted_scan_leaves_a_valid_folder_and_resume_completes(tmp_path, delay, sig, cli_process,
+                                                                       reflectscan_command):
     out = tmp_path / f"scan-{time.monotonic_ns()}"
-    cmd = [*REFLECTSCAN, "scan", "--scanner", "sim:sphere", "--size", "16x8", "--lights", "1,2,3,44",
-           "--column-period", "0.02", "--out", str(out)]
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    args = ["scan", "--scanner", "sim:sphere", "--size", "16x8", "--lights", "1,2,3,44",
+            "--column-period", "0.02", "--out", str(out)]
+    p = subprocess.Popen([*reflectscan_command, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     assert "Traceback" not in err, err
     if sig == signal.SIGINT and p.returncode != 0:
         assert p.returncode == 130, err
-    code, ierr = _info(out)
+    code, _, ierr = cli_process("info", str(out))
     assert "Traceback" not in ierr
     assert code == 0 or re.search(r"range image is missing|manifest is missing|is not a folder", ierr), ierr
-    r = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    code, ierr = _info(out)
+    r = cli_process(*args, "--resume", timeout=300)
+    assert r.code == 0, r.err
+    code, _, ierr = cli_process("info", str(out))
     assert code == 0, ierr
     from core.session import Session
     assert Session.open(out).lights == [1, 2, 3, 44]
@@ -327,20 +309,20 @@ def test_an_interrupted_scan_leaves_a_valid_folder_and_resume_completes(tmp_path
 @settings(max_examples=3, deadline=None, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(delay=st.floats(0.3, 3.0), sig=st.sampled_from([signal.SIGINT, signal.SIGKILL]))
-def test_an_interrupted_estimate_keeps_the_old_results_or_the_new(base, tmp_path, delay, sig):
+def test_an_interrupted_estimate_keeps_the_old_results_or_the_new(base, tmp_path, delay, sig, cli_process,
+                                                                   reflectscan_command):
     box = Sandbox(base, tmp_path / f"box-{time.monotonic_ns()}")
     old = (box.root / "results" / "albedo.exr").read_bytes()
-    p = subprocess.Popen([*REFLECTSCAN, "estimate", str(box.root)], stdout=subprocess.DEVNULL,
+    p = subprocess.Popen([*reflectscan_command, "estimate", str(box.root)], stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     assert "Traceback" not in err, err
-    assert _info(box.root)[0] == 0
+    assert cli_process("info", str(box.root)).code == 0
     albedo = box.root / "results" / "albedo.exr"
     assert albedo.is_file() and (albedo.read_bytes() == old or (box.root / "results" / "estimation.json").is_file())
-    r = subprocess.run([*REFLECTSCAN, "estimate", str(box.root), "--method", "conventional"],
-                       capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
+    r = cli_process("estimate", str(box.root), "--method", "conventional", timeout=300)
+    assert r.code == 0, r.err
     assert not [q.name for q in box.root.iterdir() if q.name.startswith((".tmp-", ".old-"))]
     box.check()

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +12,6 @@ from core.session import Rig, Session, read_uint8
 from core.sim import simulate_session
 from reflectscan.cli import main
 from reflectscan.commands.select import PICTURES
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -80,20 +76,15 @@ def test_maps_show_coverage(vase_session):
     assert np.all(small[s.valid].sum(-1) > 0)       # every surface pixel has a colour
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "reflectscan", *args], cwd=ROOT, capture_output=True,
-                          text=True, timeout=120)
-
-
 @pytest.mark.parametrize("opts, words", [(["--th1", "8", "--th2", "20"], "th2"), (["--th1", "95"], "th1"),
                                          (["--tr", "0"], "tr"), (["--tr", "1.5"], "tr"), (["--th2", "0"], "th2"),
                                          (["--tr-diffuse", "1.2"], "tr_diffuse"),
                                          (["--normal-window", "4"], "normal window"),
                                          (["--normal-window", "17"], "normal window")])
-def test_thresholds_out_of_range_exit_2(vase_session, opts, words):
-    r = run_cli("select", str(vase_session), *opts)
-    assert r.returncode == 2
-    msg = r.stderr.strip().splitlines()
+def test_thresholds_out_of_range_exit_2(vase_session, opts, words, cli_process):
+    r = cli_process("select", str(vase_session), *opts)
+    assert r.code == 2
+    msg = r.err.strip().splitlines()
     assert len(msg) == 1 and words in msg[0]
 
 

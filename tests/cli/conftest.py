@@ -1,0 +1,66 @@
+"""Fixtures of the command-line tests: one way to run ``reflectscan`` in-process and one as a subprocess.
+
+Both give a :class:`Ran` (exit code, stdout, stderr), so a test reads the same
+three things whichever way the command ran.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import pytest
+
+from reflectscan.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+#: the command line, run by the interpreter running the tests (never a path into a .venv)
+REFLECTSCAN = [sys.executable, "-m", "reflectscan"]
+
+
+class Ran(NamedTuple):
+    """What a run of the command line gave: exit ``code``, ``out`` (stdout) and ``err`` (stderr)."""
+
+    code: int
+    out: str
+    err: str
+
+
+@pytest.fixture
+def cli(capfd: pytest.CaptureFixture[str]) -> Callable[[Sequence[str]], Ran]:
+    """``cli(argv)`` runs :func:`reflectscan.cli.main` in-process; an argparse exit gives its code.
+
+    Output printed before the call is dropped, so ``out`` and ``err`` are the run's own.
+    """
+
+    def run(argv: Sequence[str]) -> Ran:
+        capfd.readouterr()
+        try:
+            code = main(list(argv))
+        except SystemExit as e:      # argparse refusals, --help, --version
+            code = int(e.code or 0)
+        out, err = capfd.readouterr()
+        return Ran(code, out, err)
+
+    return run
+
+
+@pytest.fixture
+def cli_process() -> Callable[..., Ran]:
+    """``cli_process(*args, cwd=ROOT, timeout=120, env=None)`` runs ``python -m reflectscan`` in a subprocess."""
+
+    def run(*args: str, cwd: Path = ROOT, timeout: float = 120, env: dict[str, str] | None = None) -> Ran:
+        r = subprocess.run([*REFLECTSCAN, *args], cwd=cwd, env=env, capture_output=True, text=True,
+                           timeout=timeout)
+        return Ran(r.returncode, r.stdout, r.stderr)
+
+    return run
+
+
+@pytest.fixture
+def reflectscan_command() -> list[str]:
+    """The argv prefix starting the command line (for tests that need a ``Popen`` to signal)."""
+    return list(REFLECTSCAN)
