@@ -7,14 +7,12 @@ No widget and no Qt: these run in :class:`app.jobs.Jobs` workers; the controller
 from __future__ import annotations
 
 import queue
-import time
 from collections.abc import Generator
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from core.progress import Progress
 from hardware.protocols import ColumnCallback, Scanner
 from hardware.status import Status
 
@@ -79,19 +77,3 @@ def tapped(job: Generator[Any, Any, Any], tap: ColumnTap) -> Generator[Any, None
             yield item
     finally:
         job.close()
-
-
-def status_job(st: Status, stage: str, timeout: float = 120.0) -> Generator[Progress, None, Any]:
-    """Job: yield the progress of one device operation until it ends; return its result."""
-    t0 = time.monotonic()
-    while not st.done:
-        yield Progress(stage, int(round(100 * st.fraction)), 100)
-        try:
-            st.wait(0.05)
-        except Exception:
-            if st.done:
-                break
-        if time.monotonic() - t0 > timeout and not st.done:
-            st.wait(0.0)  # raises DeviceTimeout naming the device
-    yield Progress(stage, 100, 100)
-    return st.result

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
-from app.device_jobs import Column, ColumnTap, status_job, tapped
+from app.device_jobs import Column, ColumnTap, tapped
 from app.devices import DeviceSpec, open_mover, open_scanner
 from app.jobs import VIEW_KINDS, Jobs
 from app.notify import Notifier
@@ -28,9 +28,13 @@ from core.errors import InvalidInput
 from core.progress import Progress
 from core.session import Rig, Session
 from hardware.acquisition import acquire
+from hardware.polling import status_job
 from hardware.protocols import LightMover, Scanner
 
 log = logging.getLogger("reflectscan.app")
+
+#: s a homing or a light move of the window's device actions may take
+DEVICE_TIMEOUT_S = 120.0
 
 
 class RigController(QObject):
@@ -173,7 +177,7 @@ class RigController(QObject):
         def job() -> Generator[Progress, None, None]:
             sts = [self.scanner.home(), self.mover.home()]
             for st, name in zip(sts, ("homing scanner", "homing light mover"), strict=True):
-                yield from status_job(st, name)
+                yield from status_job(st, name, timeout=DEVICE_TIMEOUT_S)
 
         self.jobs.start("home", job, on_result=lambda _: self._homed(), on_error=self._failed_device,
                         on_cancel=self._stop_devices)
@@ -188,7 +192,8 @@ class RigController(QObject):
         if not self._need("mover") or not self._idle("move the light"):
             return
         self.rig.check_light(light)
-        self.jobs.start("move", lambda: status_job(self.mover.move_to_candidate(light), f"moving to light {light}"),
+        self.jobs.start("move", lambda: status_job(self.mover.move_to_candidate(light), f"moving to light {light}",
+                                                   timeout=DEVICE_TIMEOUT_S),
                         on_result=lambda _: self._moved(light), on_error=self._failed_device,
                         on_cancel=self._stop_devices)
 

@@ -26,24 +26,9 @@ from core.errors import InvalidInput
 from core.progress import Progress, only_progress, relay
 from core.session import MANIFEST, Rig, Session, jsonio
 from core.session.lock import SessionLock, clean_stale
+from hardware.polling import status_job
 from hardware.protocols import LightMover, Scanner, ScannerInfo
 from hardware.status import Status
-
-#: seconds between two progress yields while a device works
-POLL_S = 0.05
-
-
-def _wait(st: Status, stage: str, total: int, timeout: float) -> Generator[Progress, None, Any]:
-    """Yield progress while ``st`` runs; return its result (or raise its error)."""
-    waited = 0.0
-    while not st.done:
-        yield Progress(stage, int(round(st.fraction * total)), total)
-        with contextlib.suppress(Exception):
-            st.wait(POLL_S)
-        waited += POLL_S
-        if waited > timeout and not st.done:
-            st.wait(0.0)  # raises DeviceTimeout naming the device and the operation
-    return st.result
 
 
 def open_for_resume(out: str | Path) -> Session | None:
@@ -127,13 +112,13 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         homing = [scanner.home(), mover.home()]
         run.ops = homing
         for st, name in zip(homing, ("scanner", "light mover"), strict=True):
-            yield from _wait(st, f"homing {name}", 1, op_timeout)
+            yield from status_job(st, f"homing {name}", 1, op_timeout)
         if session is None:
             session = Session.create(out, rig, info.width, info.height,
                                      object_info or {"name": "object", "source": f"scanner {info.model}"},
                                      scanner={"model": info.model, "serial": info.serial, "firmware": info.firmware})
             st = run.start(scanner.range_revolution())
-            points = yield from _wait(st, "range revolution", info.width, op_timeout)
+            points = yield from status_job(st, "range revolution", info.width, op_timeout)
             session.write_range(points)
         chosen = yield from _choose(session, lights)
         todo = [light for light in chosen if light not in session.lights]
@@ -189,15 +174,15 @@ def _capture(session: Session, scanner: Scanner, mover: LightMover, light: int, 
              run: _InFlight) -> Generator[Progress, None, None]:
     """Move to candidate ``light``, switch it on, record its texture revolution into ``session``, switch it off."""
     st = run.start(mover.move_to_candidate(light))
-    yield from _wait(st, f"moving to light {light}", 100, timeout)
+    yield from status_job(st, f"moving to light {light}", 100, timeout)
     st = run.start(mover.light_on())
     run.light_on = True
-    yield from _wait(st, f"light {light} on", 1, timeout)
+    yield from status_job(st, f"light {light} on", 1, timeout)
     st = run.start(scanner.texture_revolution(light))
-    image = yield from _wait(st, f"texture of light {light}", width, timeout)
+    image = yield from status_job(st, f"texture of light {light}", width, timeout)
     session.add_texture(light, image)
     st = run.start(mover.light_off())
-    yield from _wait(st, f"light {light} off", 1, timeout)
+    yield from status_job(st, f"light {light} off", 1, timeout)
     run.light_on = False
 
 
