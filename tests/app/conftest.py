@@ -19,6 +19,29 @@ from core.sim import SimOptions, make_simulator
 SIZE = (64, 32)
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark ``gui`` every test of this folder that shows widgets: all but the controller tests (no window)."""
+    here = Path(__file__).parent
+    for item in items:
+        path = Path(str(item.fspath))
+        if path.parent == here and not path.stem.endswith("_controller"):
+            item.add_marker(pytest.mark.gui)
+
+
+@pytest.fixture
+def jobs_notifier(qtbot: Any) -> Iterator[tuple[Any, Any]]:
+    """A job runner and a notifier as the window makes them, without a window: what a controller takes.
+
+    The jobs are shut down (cancelled, workers joined) at teardown.
+    """
+    from app.jobs import Jobs
+    from app.notify import Notifier
+
+    jobs, notifier = Jobs(), Notifier()
+    yield jobs, notifier
+    assert jobs.shutdown(10000), "a job's worker did not end"
+
+
 @pytest.fixture(autouse=True)
 def _collect_closed_windows() -> Iterator[None]:
     """After each test (and after qtbot closed its widgets): delete them and collect their Python wrappers now.
