@@ -1,0 +1,113 @@
+"""The relight controller alone (no window): the model it builds, the light, the maps folders, the modes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.relight_controller import RelightController
+from core.estimation import estimate_job
+from core.progress import run
+from core.relight import Relighter, light_from_view, object_centre, srgb8
+from core.session import Session
+from core.sim import simulate_session
+
+TIMEOUT = 30000
+LIGHTS = [3, 12, 27, 41, 50]
+
+
+@pytest.fixture(scope="module")
+def relit(tmp_path_factory: Any) -> Path:
+    """A 64 x 32 duck with five textures, estimated (radiosity into results/, conventional into conventional/)."""
+    s = simulate_session(tmp_path_factory.mktemp("relit") / "duck", "duck", size=(64, 32), lights=LIGHTS,
+                         interreflection=False)
+    run(estimate_job(s, "radiosity", "results"))
+    run(estimate_job(s, "conventional", "conventional"))
+    return s.root
+
+
+@pytest.fixture
+def ctl(jobs_notifier: Any) -> RelightController:
+    return RelightController(*jobs_notifier)
+
+
+def ready(qtbot: Any, c: RelightController) -> None:
+    qtbot.waitUntil(lambda: c.ready, timeout=TIMEOUT)
+
+
+def predicted(c: RelightController, rl: Relighter, light: Any, interreflection: bool = False) -> np.ndarray:
+    return srgb8(rl.shade(np.asarray(light, float), c.eye, interreflection=interreflection), c.model.live.exposure)
+
+
+def test_an_estimated_session_is_relit_under_the_papers_light(qtbot: Any, ctl: RelightController,
+                                                              relit: Path) -> None:
+    cameras: list[tuple[Any, Any]] = []
+    ctl.camera_requested.connect(lambda eye, centre: cameras.append((eye, centre)))
+    ctl.set_session(Session.open(relit))
+    ready(qtbot, ctl)
+    assert ctl.mode == "relit" and ctl.results == "results" and not ctl.notifier.history
+    assert ctl.folders == {"ground_truth": "", "results": "radiosity", "conventional": "conventional"}
+    rl = Relighter.from_session(Session.open(relit), "results")
+    centre = object_centre(rl)
+    np.testing.assert_allclose(ctl.light, centre + [0.0, 0.0, 200.0])
+    assert len(cameras) == 1 and np.allclose(cameras[0][0], ctl.eye)
+    np.testing.assert_array_equal(ctl.colours, predicted(ctl, rl, ctl.light))
+    # a light move shades at once, with the direct term
+    lights: list[Any] = []
+    ctl.light_changed.connect(lights.append)
+    frames = ctl.n_frames
+    ctl.set_light_relative([120.0, -30.0, 150.0])
+    assert ctl.n_frames == frames + 1 and len(lights) == 1
+    np.testing.assert_allclose(ctl.light, centre + [120.0, -30.0, 150.0])
+    np.testing.assert_array_equal(ctl.colours, predicted(ctl, rl, ctl.light))
+    # the interreflection is solved in a worker, then shown
+    ctl.set_interreflection(True)
+    assert not ctl.ready
+    ready(qtbot, ctl)
+    assert ctl.with_indirect
+    np.testing.assert_array_equal(ctl.colours, predicted(ctl, rl, ctl.light, True))
+    # a preset turns light and camera together
+    ctl.preset("left")
+    light, eye = light_from_view(rl, "left")
+    np.testing.assert_allclose(ctl.light, light)
+    np.testing.assert_allclose(cameras[-1][0], eye)
+
+
+def test_conventional_maps_texture_mode_and_clearing(qtbot: Any, ctl: RelightController, relit: Path) -> None:
+    ctl.set_session(Session.open(relit))
+    ready(qtbot, ctl)
+    proposed = ctl.colours.copy()
+    assert ctl.proposed_folder() == "results" and ctl.conventional_folder() == "conventional"
+    ctl.show_conventional(True)
+    ready(qtbot, ctl)
+    assert ctl.results == "conventional"
+    conv = Relighter.from_session(Session.open(relit), "conventional")
+    np.testing.assert_array_equal(ctl.colours, predicted(ctl, conv, ctl.light))
+    assert not np.array_equal(ctl.colours, proposed)
+    ctl.set_texture_light(27)
+    assert ctl.mode == "texture" and ctl.texture_light == 27 and ctl.colours.shape == proposed.shape
+    ctl.set_texture_light(7)                                   # not captured: nothing changes
+    assert ctl.texture_light == 27
+    ctl.show_conventional(False)
+    ready(qtbot, ctl)
+    assert ctl.results == "results"
+    changed: list[int] = []
+    ctl.model_changed.connect(lambda: changed.append(1))
+    ctl.set_session(None)
+    assert changed == [1] and ctl.model is None and ctl.session is None and ctl.colours is None
+
+
+def test_unreadable_maps_fall_back_to_the_captured_texture(qtbot: Any, ctl: RelightController, relit: Path,
+                                                           tmp_path: Path) -> None:
+    import shutil
+    folder = tmp_path / "duck"
+    shutil.copytree(relit, folder)
+    (folder / "results" / "albedo.exr").write_bytes(b"not an image")
+    (folder / "conventional" / "albedo.exr").write_bytes(b"not an image")
+    ctl.set_session(Session.open(folder))
+    qtbot.waitUntil(lambda: ctl.model is not None and not ctl.busy, timeout=TIMEOUT)
+    assert ctl.results is None and ctl.mode == "texture" and ctl.model.live is None
+    assert not ctl.notifier.history                    # the estimation view reports the folder, once
