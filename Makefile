@@ -1,8 +1,9 @@
 # ReflectScan: `make run` starts the application on the simulated rig,
-# `make test` runs the whole test suite, `make lint` the linters, `make bench` prints the benchmark table
-# (bench/run.py).  All install what is missing first.
+# `make test` runs the whole test suite (as CI does), `make test-fast` the quick part of it (no test marked
+# slow or gui), `make lint` the linters, `make bench` prints the benchmark table (bench/run.py).
+# All install what is missing first.
 # `make reference` re-renders the reference sessions with Mitsuba 3 (about half an hour).
-.PHONY: run test lint setup bench reference
+.PHONY: run test test-fast lint setup bench reference
 
 setup:
 	@bash scripts/setup.sh
@@ -12,6 +13,10 @@ run: setup
 
 test: setup
 	@.venv/bin/python -m pytest -q -p no:cacheprovider
+
+# the tests that need no window and take under ~5 s each (markers in pyproject.toml)
+test-fast: setup
+	@.venv/bin/python -m pytest -q -p no:cacheprovider -m "not slow and not gui"
 
 lint: setup
 	@.venv/bin/ruff check .

@@ -18,6 +18,46 @@ from core.session import Rig, Session
 #: radius (mm) of the synthetic cylinder of :func:`synthetic_points`
 CYLINDER_RADIUS = 100.0
 
+#: tests of over ~5 s (``--durations`` of the whole suite on 2 cores), by file under tests/: marked ``slow``
+#: here, in one list, so that ``make test-fast`` (``-m "not slow and not gui"``) skips them.  Whole
+#: modules that are slow say so themselves (``pytestmark``); tests/test_markers.py checks every name.
+SLOW_TESTS: dict[str, tuple[str, ...]] = {
+    "core/test_simulator.py": ("test_glossy_bounce_matches_area_integration",
+                               "test_interreflection_between_panels_matches_independent_radiosity",
+                               "test_noise_and_quantization_are_deterministic",
+                               "test_interreflection_brightens_the_crease_only"),
+    "core/test_selection.py": ("test_a_larger_normal_window_absorbs_range_noise",),
+    "core/test_residuals.py": ("test_residual_grows_near_the_crease_with_a_glossy_bounce",),
+    "core/test_sheets.py": ("test_open_two_panel_obj_keeps_its_interreflection",),
+    "core/test_reference_estimation.py": ("test_fold_with_unseen_parts_albedo_near_the_crease_within_3_percent",),
+    "hardware/test_acquisition.py": ("test_sigkill_leaves_a_resumable_session",),
+    "hardware/test_cli_devices.py": ("test_emulate_mover_prints_port_serves_a_driver_and_is_listed",),
+    "cli/test_cli.py": ("test_make_run_script_exits_0_without_a_display",
+                        "test_the_installed_script_exits_2_without_a_command"),
+    "app/test_estimation.py": ("test_estimation_in_the_window_writes_the_cli_files",),
+    "app/test_workflow.py": ("test_simulated_workflow",),
+    "app/test_screenshot_cli.py": ("test_screenshot_of_an_estimated_session",),
+}
+#: module fixtures that take over ~5 s to build, by file: every test using one is ``slow``
+SLOW_FIXTURES: dict[str, tuple[str, ...]] = {
+    "core/test_diffuse.py": ("fold",),
+    "core/test_sheets.py": ("sheet",),
+    "core/test_relight.py": ("vfold_pair",),
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark ``slow`` the tests of :data:`SLOW_TESTS` and those using a fixture of :data:`SLOW_FIXTURES`."""
+    tests = Path(__file__).parent
+    for item in items:
+        path = Path(str(item.fspath))
+        if not path.is_relative_to(tests):
+            continue
+        rel = path.relative_to(tests).as_posix()
+        name = getattr(item, "originalname", item.name)
+        if name in SLOW_TESTS.get(rel, ()) or set(SLOW_FIXTURES.get(rel, ())) & set(item.fixturenames):
+            item.add_marker(pytest.mark.slow)
+
 
 def synthetic_points(rig: Rig, height: int, radius: float = CYLINDER_RADIUS) -> np.ndarray:
     """Range image of a vertical cylinder about the rotation axis.
