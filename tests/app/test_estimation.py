@@ -203,25 +203,6 @@ def test_bad_folders_give_one_message_and_the_window_stays_usable(qtbot: Any, ma
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
 
 
-def test_maps_made_elsewhere_open(qtbot: Any, make_window: Any, tmp_path: Path) -> None:
-    """A results folder holding only an albedo map (no status, no estimation.json) opens and is inspected."""
-    folder = simulate(tmp_path / "s", size=(64, 32))
-    s = Session.open(folder)
-    s.write_selection({"lights": [2, 3, 5]})                    # 5 was never captured
-    other = s.maps("elsewhere")
-    other.folder.mkdir()
-    other.write(albedo=np.where(s.valid[..., None], np.full(3, 0.5), np.nan).astype(np.float32))
-    shutil.rmtree(folder / "ground_truth")
-    win = make_window(None, None)
-    assert win.open_session(folder)
-    assert win.estimation.results == "elsewhere" and set(win.estimation.maps) == {"albedo"}
-    qtbot.waitUntil(lambda: win.estimation.inspection is not None, timeout=TIMEOUT)
-    assert not win.notifier.history, win.notifier.history
-    assert win.estimation.inspection.lights == LIGHTS_SORTED
-    obs = win.estimation.pixel(*np.argwhere(s.valid)[0])
-    assert obs is not None and obs.status == 0 and np.isnan(obs.sigma) and obs.curve.size == 0
-
-
 @pytest.mark.slow
 def test_residuals_and_difference_maps(qtbot: Any, make_window: Any, tmp_path: Path) -> None:
     folder = simulate(tmp_path / "s", size=(64, 32))

@@ -228,16 +228,7 @@ def test_step_stop_thresholds_and_exclusion(qtbot: Any, make_window: Any, make_s
     with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
         win.selection_panel.apply_window()
     assert sel.normal_window == 9 and Session.open(folder).selection()["normal_window"] == 9
-    # changed while the prediction runs: it is stopped without a message and done again
-    n_msgs = len(win.notifier.history)
-    win.selection_panel.window.setValue(5)
-    win.selection_panel.apply_window()
-    assert win.jobs.busy("predict")                             # started at once, not finished yet
-    win.selection_panel.window.setValue(7)
-    with qtbot.waitSignal(sel.finished, timeout=TIMEOUT):
-        win.selection_panel.apply_window()
-    assert sel.prediction.normal_window == 7 and Session.open(folder).selection()["normal_window"] == 7
-    assert len(win.notifier.history) == n_msgs
+    # (a window changed while the prediction runs: tests/app/test_selection_controller.py)
     # auto: the window the scan's residuals ask for
     from core.scene import choose_window
     assert win.selection_panel.window.specialValueText() == "auto"
