@@ -37,6 +37,7 @@ SLOW_TESTS: dict[str, tuple[str, ...]] = {
     "app/test_estimation.py": ("test_estimation_in_the_window_writes_the_cli_files",),
     "app/test_workflow.py": ("test_simulated_workflow",),
     "app/test_screenshot_cli.py": ("test_screenshot_of_an_estimated_session",),
+    "test_markers.py": ("test_the_quick_subset_has_no_slow_and_no_window_test",),
 }
 #: module fixtures that take over ~5 s to build, by file: every test using one is ``slow``
 SLOW_FIXTURES: dict[str, tuple[str, ...]] = {

@@ -12,6 +12,9 @@ from tests.conftest import SLOW_FIXTURES, SLOW_TESTS
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
+#: files with window, controller, slow and quick tests, collected by the second test
+SAMPLE = ["tests/app/test_rig_controller.py", "tests/app/test_view_framing.py", "tests/cli/test_bad_input.py",
+          "tests/cli/test_fuzz.py", "tests/core/test_simulator.py", "tests/core/test_diffuse.py"]
 
 
 def test_every_name_marked_slow_is_a_test_or_a_fixture_of_its_file():
@@ -24,12 +27,11 @@ def test_every_name_marked_slow_is_a_test_or_a_fixture_of_its_file():
 
 
 def test_the_quick_subset_has_no_slow_and_no_window_test():
-    """Collect the suite with and without ``-m "not slow and not gui"``: the quick subset keeps the controller and
-    CLI tests and drops the marked ones."""
+    """Collect :data:`SAMPLE` with and without ``-m "not slow and not gui"``: the quick subset keeps the
+    controller and CLI tests and drops the marked ones (two collections: ~10 s, itself marked slow)."""
     def collected(*extra: str) -> set[str]:
         r = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider",
-                            "-p", "no:xvfb", *extra, "tests/app", "tests/cli", "tests/core/test_simulator.py",
-                            "tests/core/test_diffuse.py"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+                            "-p", "no:xvfb", *extra, *SAMPLE], cwd=ROOT, capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stdout + r.stderr
         return {line for line in r.stdout.splitlines() if "::" in line}
 
