@@ -177,7 +177,7 @@ class RigController(QObject):
         def job() -> Generator[Progress, None, None]:
             sts = [self.scanner.home(), self.mover.home()]
             for st, name in zip(sts, ("homing scanner", "homing light mover"), strict=True):
-                yield from status_job(st, name, timeout=DEVICE_TIMEOUT_S)
+                yield from status_job(st, name, timeout=DEVICE_TIMEOUT_S, complete=True)
 
         self.jobs.start("home", job, on_result=lambda _: self._homed(), on_error=self._failed_device,
                         on_cancel=self._stop_devices)
@@ -193,7 +193,7 @@ class RigController(QObject):
             return
         self.rig.check_light(light)
         self.jobs.start("move", lambda: status_job(self.mover.move_to_candidate(light), f"moving to light {light}",
-                                                   timeout=DEVICE_TIMEOUT_S),
+                                                   timeout=DEVICE_TIMEOUT_S, complete=True),
                         on_result=lambda _: self._moved(light), on_error=self._failed_device,
                         on_cancel=self._stop_devices)
 

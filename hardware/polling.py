@@ -20,7 +20,7 @@ POLL_S = 0.05
 
 
 def status_job(st: Status, stage: str, total: int = 100, timeout: float = 600.0, *,
-               poll_s: float = POLL_S) -> Generator[Progress, None, Any]:
+               poll_s: float = POLL_S, complete: bool = False) -> Generator[Progress, None, Any]:
     """Job: yield ``Progress(stage, done, total)`` while ``st`` runs; return its result.
 
     Parameters
@@ -29,6 +29,8 @@ def status_job(st: Status, stage: str, total: int = 100, timeout: float = 600.0,
     timeout : s the operation may take, on the monotonic clock from the first
         poll (a slow consumer of the progress does not stretch it).
     poll_s : s between two progress yields.
+    complete : once the operation succeeded, also yield ``Progress(stage, total, total)``
+        (for a progress bar that stays on screen after the job).
 
     Raises
     ------
@@ -47,6 +49,6 @@ def status_job(st: Status, stage: str, total: int = 100, timeout: float = 600.0,
                                 "stop the device, check it, re-home and resume")
         with contextlib.suppress(Exception):     # its error is raised by st.result below
             st.wait(min(poll_s, left))
-    if st.success:
+    if complete and st.success:
         yield Progress(stage, total, total)
     return st.result

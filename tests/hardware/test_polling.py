@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import pytest
 
@@ -14,14 +15,14 @@ from hardware.status import Status, finished
 
 def test_progress_follows_the_fraction_in_percent_or_in_a_count_and_the_result_comes_back() -> None:
     st = Status("scanner on /dev/pts/9", "range revolution")
-    job = status_job(st, "range revolution", 64, poll_s=0.001)
+    job = status_job(st, "range revolution", 64, poll_s=0.001, complete=True)
     assert next(job) == Progress("range revolution", 0, 64)
     st.update_progress(0.5)
     assert next(job) == Progress("range revolution", 32, 64)
     st.update_progress(0.26)
     assert next(job) == Progress("range revolution", 17, 64)       # rounded: 16.64 columns
     st.set_finished("the points")
-    assert next(job) == Progress("range revolution", 64, 64)       # the end is shown as complete
+    assert next(job) == Progress("range revolution", 64, 64)       # complete: the end is shown
     with pytest.raises(StopIteration) as done:
         next(job)
     assert done.value.value == "the points"
@@ -30,18 +31,23 @@ def test_progress_follows_the_fraction_in_percent_or_in_a_count_and_the_result_c
     assert next(percent).total == 100
 
 
-def test_a_finished_status_gives_its_last_progress_and_its_result_at_once() -> None:
+def drive(job: Any) -> tuple[list[Progress], Any]:
+    """Every item of ``job`` and its result."""
     items = []
-    job = status_job(finished(7), "light on", 1)
     with pytest.raises(StopIteration) as done:
         while True:
             items.append(next(job))
-    assert items == [Progress("light on", 1, 1)] and done.value.value == 7
+    return items, done.value.value
+
+
+def test_a_finished_status_gives_its_result_at_once_and_its_end_only_if_asked() -> None:
+    assert drive(status_job(finished(7), "light on", 1)) == ([], 7)                # as the acquisition polls
+    assert drive(status_job(finished(7), "light on", 1, complete=True)) == ([Progress("light on", 1, 1)], 7)
 
 
 def test_the_operation_error_is_raised_without_a_complete_progress() -> None:
     st = Status("light mover on /dev/pts/4", "move to candidate 3")
-    job = status_job(st, "moving to light 3", poll_s=0.001)
+    job = status_job(st, "moving to light 3", poll_s=0.001, complete=True)
     st.update_progress(0.4)
     assert next(job).done == 40
     st.set_exception(Disconnected(st.device, "the serial line went away"))
