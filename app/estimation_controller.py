@@ -32,6 +32,7 @@ from app.jobs import Jobs
 from app.notify import Notifier
 from core.errors import Cancelled, InvalidInput
 from core.estimation import (
+    DEFAULT_METHOD,
     Estimation,
     Inspection,
     PixelObservations,
@@ -244,7 +245,7 @@ class EstimationController(QObject):
             self.notifier.report(exc)
 
     # ------------------------------------------------------- estimation
-    def run(self, method: str = "radiosity", results: str = "results", **settings: Any) -> bool:
+    def run(self, method: str = DEFAULT_METHOD, results: str = "results", **settings: Any) -> bool:
         """Start the estimation (``settings``: fields of :class:`core.estimation.EstimateSettings`).
 
         False (and one message) when there is no session, or a scan or capture is running.

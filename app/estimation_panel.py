@@ -25,7 +25,7 @@ from PySide6.QtWidgets import (
 from app.estimation_controller import EstimationController
 from app.jobs import Jobs
 from app.panels import JobRow
-from core.estimation import COMBINES, METHODS
+from core.estimation import COMBINES, DEFAULT_METHOD, METHODS
 from core.selection import TH1_DEG, TH2_DEG
 
 #: the estimation's stages, in order, as its progress names them
@@ -42,8 +42,10 @@ class EstimationPanel(QWidget):
         lay = QFormLayout(self)
         self.method = QComboBox()
         self.method.addItems(list(METHODS))
-        self.method.setToolTip("radiosity: the paper's (interreflections removed); conventional: no "
-                               "interreflections; refined: iterated to a fixed point")
+        self.method.setCurrentText(DEFAULT_METHOD)
+        self.method.setToolTip("refined (default): interreflections removed, iterated to a fixed point; "
+                               "radiosity: the paper's form (over-corrects in folds); conventional: no "
+                               "interreflections")
         self.results = QLineEdit("results")
         self.results.setToolTip("results folder inside the session (replaced only by a complete run)")
         self.combine = QComboBox()

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.estimation import estimate_job
+from core.estimation import DEFAULT_METHOD, estimate_job
 from core.parallel import thread_count
 from core.progress import run
 from core.scene import SessionGeometry
@@ -67,7 +67,7 @@ def one(size: tuple[int, int], folder: Path) -> dict:
     s = Session.open(folder)
     load0 = os.getloadavg()
     t = time.perf_counter()
-    res = run(estimate_job(s, "radiosity", use_cache=False))
+    res = run(estimate_job(s, DEFAULT_METHOD, use_cache=False))
     total = time.perf_counter() - t
     load1 = os.getloadavg()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -96,13 +96,13 @@ def shadow_rays(geom: SessionGeometry, lights: list[int]) -> dict:
 
 
 def estimate(folder: str, size: tuple[int, int]) -> dict:
-    """The whole estimation (radiosity, no cache) of the session, with its peak memory and ray rates."""
-    from core.estimation import estimate_job
+    """The whole estimation (the default method, no cache) of the session, with its peak memory and ray rates."""
+    from core.estimation import DEFAULT_METHOD, estimate_job
     s = Session.open(folder)
     load0 = os.getloadavg()[0]
     c = time.process_time()
     t = time.perf_counter()
-    res = run(estimate_job(s, "radiosity", use_cache=False))
+    res = run(estimate_job(s, DEFAULT_METHOD, use_cache=False))
     total = time.perf_counter() - t
     cpu = time.process_time() - c
     peak = peak_mb()

@@ -23,7 +23,7 @@ def test_pipeline_on_every_sample_object(tmp_path, name, capsys):
     assert main(["scan", "--scanner", f"sim:{name}", "--out", str(d), "--size", "64x32", "--resume"]) == 0
     assert main(["estimate", str(d)]) == 0
     est = json.loads((d / "results" / "estimation.json").read_text())
-    assert est["method"] == "radiosity"
+    assert est["method"] == "refined"      # the default (the paper's form is --method radiosity)
     png = tmp_path / f"{name}.png"
     assert main(["render", str(d), "--light", "0,0,200", "--view", "left", "--size", "64x64", "--out", str(png)]) == 0
     inp = oiio.ImageInput.open(str(png))

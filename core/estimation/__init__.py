@@ -5,7 +5,7 @@ gives the method and its figures.
 """
 
 from core.estimation.classify import Classification, classify
-from core.estimation.diffuse import COMBINES, METHODS, DiffuseResult, estimate_diffuse
+from core.estimation.diffuse import COMBINES, DEFAULT_METHOD, METHODS, DiffuseResult, estimate_diffuse
 from core.estimation.evaluation import crease_band, error_table, fold_profile, map_errors, regions
 from core.estimation.inspect import Inspection, PixelObservations, fitted_curve, inspection_job
 from core.estimation.interpolation import ESTIMATED, NO_SURFACE, NOT_ESTIMATED, ROW_SCAN, WINDOW, fill_specular
@@ -22,8 +22,8 @@ from core.estimation.maps import (
 from core.estimation.pipeline import EstimateSettings, Estimation, estimate_job
 from core.estimation.specular import fit_specular
 
-__all__ = ["BASE_MAPS", "COMBINES", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE", "ROW_SCAN",
-           "STATUS_COLOURS", "STATUS_NAMES", "WINDOW",
+__all__ = ["BASE_MAPS", "COMBINES", "DEFAULT_METHOD", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE",
+           "ROW_SCAN", "STATUS_COLOURS", "STATUS_NAMES", "WINDOW",
            "Classification", "DiffuseResult", "EstimateSettings", "Estimation", "Inspection", "PixelObservations",
            "albedo_difference", "classify", "crease_band", "display_range", "error_table", "estimate_diffuse",
            "estimate_job", "fill_specular", "fit_specular", "fitted_curve", "fold_profile", "inspection_job",

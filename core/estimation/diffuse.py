@@ -67,7 +67,9 @@ from core.estimation.observations import (
 from core.progress import Progress
 from core.scene import SessionGeometry
 
-METHODS = ("radiosity", "conventional", "refined")
+#: the first is the default (``refined``: the paper's ``radiosity`` form over-corrects, docs/estimation.md)
+METHODS = ("refined", "radiosity", "conventional")
+DEFAULT_METHOD = METHODS[0]
 COMBINES = ("brightest", "least-specular", "median")
 #: codes of :attr:`DiffuseResult.source`
 SRC_NONE, SRC_PATCH, SRC_CONVENTIONAL = 0, 1, 2
@@ -101,7 +103,7 @@ class DiffuseResult:
 
 
 def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
-                     F: sp.csr_matrix | None, method: str = "radiosity", *, combine: str = "brightest",
+                     F: sp.csr_matrix | None, method: str = DEFAULT_METHOD, *, combine: str = "brightest",
                      neighbours: str = "nearest", sharp: bool = True, tol: float = 1e-4, max_iter: int = 30,
                      reuse: dict | None = None) -> Generator[Progress, None, DiffuseResult]:
     """Job (yields Progress("diffuse", done, total)): per-pixel diffuse albedo.
@@ -109,7 +111,7 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     geom, cls : session geometry; classification of the k textures.
     textures : (k, H, W, 3) float pixel values, in the order of ``cls.lights``.
     F : (P, P) csr form factors (not needed for ``conventional``).
-    method : ``radiosity`` (eq. 6 with eq. 7 conversions), ``conventional`` or ``refined``.
+    method : ``refined`` (default), ``radiosity`` (the paper's eq. 6 with eq. 7 conversions) or ``conventional``.
     combine : ``brightest``, ``least-specular`` or ``median`` (see the module docstring).
     neighbours : ``nearest``: each B_j from the texture whose light, when j was
         observed, was nearest p_i (eq. 7 converts least); ``same``: patch i's own.

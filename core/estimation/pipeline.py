@@ -28,7 +28,15 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.estimation.classify import Classification, classify
-from core.estimation.diffuse import COMBINES, METHODS, SRC_CONVENTIONAL, SRC_PATCH, DiffuseResult, estimate_diffuse
+from core.estimation.diffuse import (
+    COMBINES,
+    DEFAULT_METHOD,
+    METHODS,
+    SRC_CONVENTIONAL,
+    SRC_PATCH,
+    DiffuseResult,
+    estimate_diffuse,
+)
 from core.estimation.interpolation import fill_specular
 from core.estimation.prediction import specular_prediction, specular_residuals
 from core.estimation.specular import fit_specular
@@ -43,7 +51,8 @@ from core.session.lock import SessionLock
 class EstimateSettings:
     """Every setting of one estimation (the CLI's options; recorded in ``estimation.json``).
 
-    method : ``radiosity`` (the paper), ``conventional`` (no interreflection) or ``refined``.
+    method : ``refined`` (default: eq. 6 iterated with the neighbours' direct part re-predicted),
+        ``radiosity`` (the paper's eq. 6 and 7) or ``conventional`` (no interreflection).
     th1_deg, th2_deg : classification thresholds, degrees.
     combine : which diffuse observation a patch uses (:mod:`core.estimation.diffuse`).
     rays_per_patch, seed, use_cache : form factors (:class:`SessionGeometry`).
@@ -56,7 +65,7 @@ class EstimateSettings:
         light selection's (``selection.json``), else 5.
     """
 
-    method: str = "radiosity"
+    method: str = DEFAULT_METHOD
     th1_deg: float = TH1_DEG
     th2_deg: float = TH2_DEG
     combine: str = "brightest"
@@ -163,7 +172,7 @@ class _Specular:
     status: np.ndarray
 
 
-def estimate_job(session: Session, method: str = "radiosity", results: str = "results", *,
+def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = "results", *,
                  geometry: SessionGeometry | None = None,
                  **settings: Any) -> Generator[Progress, None, Estimation]:
     """Job: estimate albedo, Ks and sigma of a session and write ``results``.

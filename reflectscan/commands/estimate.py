@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from core.errors import InvalidInput
-from core.estimation import COMBINES, METHODS, estimate_job
+from core.estimation import COMBINES, DEFAULT_METHOD, METHODS, estimate_job
 from core.selection import TH1_DEG, TH2_DEG
 from core.session import Session
 from reflectscan import options
@@ -19,9 +19,10 @@ ORDER = 60
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with range scan and textures")
-    p.add_argument("--method", choices=METHODS, default="radiosity",
-                   help="diffuse estimate: the paper's radiosity form (default), conventional "
-                        "(no interreflections) or refined (iterated to a fixed point)")
+    p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                   help="diffuse estimate: refined (default; iterated to a fixed point), the paper's "
+                        "radiosity form (over-corrects by 1.5-7 %% in a fold) or conventional "
+                        "(no interreflections)")
     p.add_argument("--results", default="results", metavar="NAME",
                    help="results folder inside the session (default 'results')")
     p.add_argument("--combine", choices=COMBINES, default="brightest",

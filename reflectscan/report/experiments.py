@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidInput
-from core.estimation import crease_band, error_table, estimate_job, regions
+from core.estimation import DEFAULT_METHOD, crease_band, error_table, estimate_job, regions
 from core.progress import run
 from core.relight import Relighter, render, view_camera
 from core.scene import SessionGeometry
@@ -149,7 +149,7 @@ def _analyse(session: Session, chosen, source: str, clock: _Clock, seed: int) ->
     """Estimate (proposed and conventional), compare with ground truth and render."""
     geom = SessionGeometry(session, seed=seed, normal_window=chosen.normal_window)
     try:
-        est = clock("estimation (proposed)", lambda: run(estimate_job(session, "radiosity", "results",
+        est = clock("estimation (proposed)", lambda: run(estimate_job(session, DEFAULT_METHOD, "results",
                                                                           geometry=geom, seed=seed)))
         clock("estimation (conventional)", lambda: run(estimate_job(session, "conventional", "conventional",
                                                                         geometry=geom, seed=seed)))

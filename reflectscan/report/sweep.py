@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.estimation import estimate_job, map_errors
+from core.estimation import DEFAULT_METHOD, estimate_job, map_errors
 from core.progress import run
 from core.scene import SessionGeometry
 from core.selection import TH1_DEG, TH2_DEG, Measurability, Panel, greedy, panel_variant, select_session
@@ -79,7 +79,7 @@ def _spec_errors(session: Session, est) -> dict:
 def _estimate(session: Session, geom: SessionGeometry, lights: list[int], th1: float, th2: float,
               seed: int) -> dict:
     session.write_selection({"lights": [int(x) for x in lights], "normal_window": int(geom.normal_window)})
-    est = run(estimate_job(session, "radiosity", "sweep", geometry=geom, th1_deg=th1, th2_deg=th2, seed=seed))
+    est = run(estimate_job(session, DEFAULT_METHOD, "sweep", geometry=geom, th1_deg=th1, th2_deg=th2, seed=seed))
     return _spec_errors(session, est)
 
 

@@ -58,6 +58,7 @@ def test_estimation_in_the_window_writes_the_cli_files(qtbot: Any, make_window: 
     assert win.open_session(gui_dir)
     assert win.estimation.results == "ground_truth"        # no results yet: the simulator's truth is shown
     p = win.estimation_panel
+    assert p.method.currentText() == "refined"              # the CLI's default, not the paper's radiosity form
     p.results.setText("est")
     p.combine.setCurrentText("median")
     p.th1.setValue(22.0)
