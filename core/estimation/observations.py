@@ -89,6 +89,27 @@ def conventional(textures: np.ndarray, lg: list[LightGeometry], cls: Classificat
     return combine_over_lights(est, score, combine).reshape(h, w, 3)
 
 
+def edge_corners(pp: np.ndarray, n_pixels: int) -> np.ndarray:
+    """(P, 4) bool: corners on the mesh's open boundary (in fewer than 4 patches) of patches with inside corners.
+
+    The last sample before the mesh ends (a free edge, a silhouette, a board's
+    rim) often lies on the edge itself: a 1 mm rim seen at grazing incidence,
+    lit face-on, 3.5 times as bright as the face it ends, and its normal
+    estimated as the face's.  Its value is not the radiosity of the patch
+    joining it to the face (on the Mitsuba board that patch is 16 mm wide,
+    and the inner faces gathered the rims' light: -2.2 to -2.7 % albedo
+    20-100 mm from the crease, -1.0 to -1.6 % without), so a patch's B and
+    H^obs come from its inside corners when it has both kinds.
+
+    Parameters
+    ----------
+    pp : (P, 4) int flat pixel indices of each patch's corners.
+    n_pixels : H * W.
+    """
+    edge = np.bincount(pp.ravel(), minlength=n_pixels)[pp] < 4
+    return edge & ~edge.all(axis=1, keepdims=True)
+
+
 def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[LightGeometry],
                         cls: Classification, combine: str
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -102,6 +123,8 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
     -1.18 -> -0.75 % board).  ``score``
     ranks usable observations: the smallest corner theta for
     ``least-specular``, the smallest corner direct irradiance otherwise.
+    B and H^obs of a patch with corners on the mesh's open boundary and inside
+    it come from the inside corners (:func:`edge_corners`).
     """
     k = textures.shape[0]
     pp = geom.patch_pixels
@@ -113,10 +136,12 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
     score = np.empty((k, P))
     # a patch across a crease (its plane far from a corner's normal) has no radiosity of its own plane
     bent = bent_quads(geom.points.reshape(-1, 3)[pp], geom.normals.reshape(-1, 3)[pp])
+    w = ~edge_corners(pp, geom.shape[0] * geom.shape[1])
+    w = w / w.sum(axis=1, keepdims=True)                               # (P, 4) corner weights
     for i in range(k):
         h = lg[i].h.ravel()[pp]
-        b_obs[i] = np.pi * textures[i].reshape(-1, 3)[pp].mean(axis=1)
-        h_obs[i] = h.mean(axis=1)
+        b_obs[i] = np.pi * np.einsum("pc,pcj->pj", w, textures[i].reshape(-1, 3)[pp])
+        h_obs[i] = np.einsum("pc,pc->p", w, h)
         usable[i] = cls.diffuse[i].ravel()[pp].all(axis=1) & (h > 0).all(axis=1)
         trusted[i] = ~(cls.specular[i] | cls.saturated[i]).ravel()[pp].any(axis=1) & ~bent
         if combine == "least-specular":
