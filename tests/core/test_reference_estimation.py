@@ -44,16 +44,17 @@ def _fold_masks(s: Session, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
 _ESTIMATES: dict = {}
 
 
-def _estimate(name: str, tmp_root: Path):
-    """The refined estimation of a copy of the session (computed once per session)."""
-    if name not in _ESTIMATES:
-        dst = tmp_root / name
+def _estimate(name: str, tmp_root: Path, method: str | None = None):
+    """The default estimation (``refined``) of a copy of the session, or ``method``'s (once per session)."""
+    key = (name, method)
+    if key not in _ESTIMATES:
+        dst = tmp_root / f"{name}-{method}"
         shutil.copytree(DATA / name, dst)
         s = Session.open(dst)
-        e = run(estimate_job(s, "refined"))
+        e = run(estimate_job(s) if method is None else estimate_job(s, method))
         err = e.albedo / s.maps("ground_truth").albedo - 1
-        _ESTIMATES[name] = (s, e, err)
-    return _ESTIMATES[name]
+        _ESTIMATES[key] = (s, e, err)
+    return _ESTIMATES[key]
 
 
 @pytest.fixture(scope="module")
@@ -63,8 +64,10 @@ def tmp_root(tmp_path_factory):
 
 @pytest.mark.parametrize("name", FRONT)
 def test_fully_scanned_folds_albedo_near_the_crease_within_1_percent(name, tmp_root):
-    """Measured: sheet -0.49 %, board -0.75 %, coloured sheet -0.2 % (conventional +26 to +50 %)."""
+    """The default method: measured sheet -0.54 %, board -0.59 %, coloured sheet -0.30 % (conventional
+    +26 to +50 %)."""
     s, e, err = _estimate(name, tmp_root)
+    assert e.summary["method"] == "refined"
     dist, concave, convex = _fold_masks(s, name)
     ok = np.isfinite(err).all(-1)
     near = concave & ok & (dist <= 20)
@@ -75,9 +78,10 @@ def test_fully_scanned_folds_albedo_near_the_crease_within_1_percent(name, tmp_r
 @pytest.mark.parametrize("name", FRONT)
 def test_fully_scanned_folds_albedo_far_from_the_crease(name, tmp_root):
     """Convex side (no interreflection) within 0.5 % (measured +0.00 to +0.03 %); the concave side
-    40-100 mm from the crease within 0.5 % on the sheets (measured about +0.1 %), within 3 % on the
-    board (measured -2.5 %: the quads joining the inner faces to the boards' 1 mm rims emit the rims'
-    light as if from the inner faces; the issue's 0.5 % is not reached there)."""
+    40-100 mm from the crease within 0.5 % on the sheets (measured about +0.1 %), within 2 % on the
+    board (measured -1.5 %; -2.5 % before the patches ending at the rims took their radiosity from
+    their inside corners; what remains is the boundary strips, which extend the board's faces half a
+    sample beyond their rims: the issue's 0.5 % is not reached there)."""
     s, e, err = _estimate(name, tmp_root)
     dist, concave, convex = _fold_masks(s, name)
     ok = np.isfinite(err).all(-1)
@@ -85,13 +89,13 @@ def test_fully_scanned_folds_albedo_far_from_the_crease(name, tmp_root):
     assert abs(np.median(err[convex & ok])) <= 0.005
     far = concave & ok & (dist > 40)
     assert far.sum() > 200
-    assert abs(np.median(err[far])) <= (0.03 if "board" in name else 0.005)
+    assert abs(np.median(err[far])) <= (0.02 if "board" in name else 0.005)
 
 
 def test_fold_with_unseen_parts_albedo_near_the_crease_within_3_percent(tmp_root):
     """Crease 25 mm behind the axis: the inner faces are scanned within about 21 mm of the crease
     only, their outer sides beyond.  The completed back sides bring the median error within 20 mm
-    from +6.5 % (before; conventional +17.6 %) to about +1.1 % (measured)."""
+    from +6.5 % (before; conventional +17.6 %) to +1.7 % (measured)."""
     name = "fold-sheet-behind"
     s, e, err = _estimate(name, tmp_root)
     dist, concave, _ = _fold_masks(s, name)
@@ -110,6 +114,19 @@ def test_fold_with_unseen_parts_albedo_near_the_crease_within_3_percent(tmp_root
     assert np.all(geo[~s.valid] == 0)
 
 
+def test_the_papers_radiosity_form_over_corrects_where_refined_does_not(tmp_root):
+    """``--method radiosity`` (eq. 6 and 7 as the paper states them): eq. 7 scales the neighbours'
+    interreflected radiosity with their direct part, by 1.4 on average here, so the fold gathers too
+    much light.  Measured within 20 mm: radiosity -3.65 %, refined -0.54 % (docs/estimation.md)."""
+    name = "fold-sheet-front"
+    s, _, paper = _estimate(name, tmp_root, "radiosity")
+    _, _, refined = _estimate(name, tmp_root)
+    dist, concave, _ = _fold_masks(s, name)
+    near = concave & np.isfinite(paper).all(-1) & np.isfinite(refined).all(-1) & (dist <= 20)
+    assert -0.05 < np.median(paper[near]) < -0.02
+    assert abs(np.median(refined[near])) < abs(np.median(paper[near])) / 3
+
+
 def test_fully_scanned_fold_relies_on_little_completed_geometry(tmp_root):
     s, e, _ = _estimate("fold-sheet-front", tmp_root)
     assert e.summary["completed_geometry"]["pixels_ratio"] < 0.1
@@ -121,9 +138,11 @@ def test_rerendered_textures_with_the_true_maps_inside_the_fold(name, bound):
     """Median relative difference inside the fold (5-60 mm from the crease), per light.
 
     Measured: sheet -1.37 %, board -0.26 %, coloured sheet -0.83 % (the white sheet misses the
-    issue's 1 %: the boundary strips complete half a sample beyond the last scanned column, the
-    sheet's free edge lies further on average; without the strips -2.6 % and -1.3 %, before the
-    sheet fix about -20 %)."""
+    issue's 1 %: the boundary strips complete half a sample (the last quad's width, 13 mm) beyond the
+    last scanned column, 84 mm from the crease, while the sheet goes on to 100 mm, where the next
+    column's ray just passes its free edge; strips a whole sample wide give -0.22 %, which would be
+    fitted to this sheet: the half sample is what the edge is expected at.  Without the strips -2.6 %
+    and -1.3 %, before the sheet fix about -20 %)."""
     s = Session.open(DATA / name)
     dist, concave, _ = _fold_masks(s, name)
     from core.scene import SessionGeometry
