@@ -302,15 +302,15 @@ def _sharp(geom: SessionGeometry, textures: np.ndarray, lg: list[LightGeometry],
     """
     k, P = gath.shape[:2]
     pp = geom.patch_pixels.ravel()                                  # (P*4,)
-    vals = np.full((k, P * 4, 3), np.nan)
-    for i in range(k):
-        g = np.repeat(gath[i], 4, axis=0)                           # (P*4, 3)
-        ok = np.isfinite(g).all(-1)
-        v = textures[i].reshape(-1, 3)[pp[ok]]
-        den = lg[i].h.ravel()[pp[ok], None] + g[ok]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            vals[i, ok] = np.where(den > 0, np.pi * v / den, np.nan)
-    corner = combine_over_lights(vals, np.repeat(score_p, 4, axis=1), combine)  # (P*4, 3)
+    if combine != "median":
+        corner = _one_light_corners(pp, textures, lg, gath)
+    else:
+        vals = np.full((k, P * 4, 3), np.nan)
+        for i in range(k):
+            g = np.repeat(gath[i], 4, axis=0)                       # (P*4, 3)
+            ok = np.isfinite(g).all(-1)
+            vals[i, ok] = _corner_ratio(textures[i], lg[i], pp[ok], g[ok])
+        corner = combine_over_lights(vals, np.repeat(score_p, 4, axis=1), combine)  # (P*4, 3)
     patch = corner.reshape(P, 4, 3).mean(axis=1)
     okc = np.isfinite(corner).all(-1)
     h, w = geom.shape
@@ -321,3 +321,28 @@ def _sharp(geom: SessionGeometry, textures: np.ndarray, lg: list[LightGeometry],
     with np.errstate(invalid="ignore", divide="ignore"):
         albedo = np.where(den[:, None] > 0, num / np.where(den > 0, den, 1.0)[:, None], np.nan)
     return albedo.reshape(h, w, 3), patch
+
+
+def _corner_ratio(texture: np.ndarray, lg: LightGeometry, px: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """(n, 3) ``pi v / (h + G)`` of pixels ``px`` (n,) under one light with gathered irradiance ``g`` (n, 3)."""
+    den = lg.h.ravel()[px, None] + g
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, np.pi * texture.reshape(-1, 3)[px] / den, np.nan)
+
+
+def _one_light_corners(pp: np.ndarray, textures: np.ndarray, lg: list[LightGeometry],
+                       gath: np.ndarray) -> np.ndarray:
+    """(P*4, 3) corner values when each patch has its one light (``brightest``, ``least-specular``).
+
+    The patches with a gathered irradiance under light i are those referred to it, one light per
+    patch: what combining over lights would pick, without the (k, P*4, 3) array.
+    """
+    corner = np.full((pp.shape[0], 3), np.nan)
+    for i in range(gath.shape[0]):
+        rows = np.nonzero(np.isfinite(gath[i]).all(-1))[0]
+        if rows.size == 0:
+            continue
+        idx = (rows[:, None] * 4 + np.arange(4)).ravel()
+        v = _corner_ratio(textures[i], lg[i], pp[idx], np.repeat(gath[i, rows], 4, axis=0))
+        corner[idx] = np.where(np.isfinite(v).all(-1, keepdims=True), v, np.nan)
+    return corner

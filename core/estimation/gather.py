@@ -107,11 +107,10 @@ def paper_gather(t: LightTerms, b_obs: np.ndarray, h_obs: np.ndarray) -> np.ndar
 
 def _row_sums(t: LightTerms, contrib: np.ndarray) -> np.ndarray:
     """(R, 3): per-row sums of per-entry (nnz, 3) contributions."""
-    w = sp.csr_matrix((np.ones(contrib.shape[0]), t.f_sub.indices, t.f_sub.indptr), shape=t.f_sub.shape)
-    rows = np.repeat(np.arange(w.shape[0]), np.diff(w.indptr))
-    out = np.zeros((w.shape[0], contrib.shape[1]))
+    rows = np.repeat(np.arange(t.f_sub.shape[0]), np.diff(t.f_sub.indptr))
+    out = np.zeros((t.f_sub.shape[0], contrib.shape[1]))
     for c in range(contrib.shape[1]):
-        out[:, c] = np.bincount(rows, weights=contrib[:, c], minlength=w.shape[0])
+        out[:, c] = np.bincount(rows, weights=contrib[:, c], minlength=t.f_sub.shape[0])
     return out
 
 
@@ -128,8 +127,27 @@ def fill_rho(patch: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     return np.clip(np.where(np.isfinite(rho), rho, np.nan_to_num(med)), 0.0, 1.0)
 
 
+@dataclass
+class EntryParts:
+    """The parts of :func:`refined_gather` that do not change with the albedo (per entry of one LightTerms).
+
+    ``bo`` (nnz, 3): B_j^obs where trusted, else 0; ``dh`` (nnz,): H_j(p_i) minus H_j^obs where trusted.
+    """
+
+    rows: np.ndarray
+    bo: np.ndarray
+    dh: np.ndarray
+
+
+def entry_parts(t: LightTerms, b_obs: np.ndarray, h_obs: np.ndarray, trusted: np.ndarray) -> EntryParts:
+    j = t.f_sub.indices
+    ok = trusted[t.src, j]
+    rows = np.repeat(np.arange(t.f_sub.shape[0]), np.diff(t.f_sub.indptr))
+    return EntryParts(rows, np.where(ok[:, None], b_obs[t.src, j], 0.0), t.h_new - np.where(ok, h_obs[t.src, j], 0.0))
+
+
 def refined_gather(t: LightTerms, rho: np.ndarray, b_obs: np.ndarray, h_obs: np.ndarray,
-                   trusted: np.ndarray) -> np.ndarray:
+                   trusted: np.ndarray, parts: EntryParts | None = None) -> np.ndarray:
     """sum_j F_ij B_j(p_i) with the neighbours' direct part re-predicted at p_i.
 
     ``B_j(p_i) = B_j^obs + rho_j (H_j(p_i) - H_j^obs)``: the observed
@@ -137,15 +155,19 @@ def refined_gather(t: LightTerms, rho: np.ndarray, b_obs: np.ndarray, h_obs: np.
     (shadow included) using the current albedo, the interreflected part kept
     as observed.  Where j's observation is not trusted (a specular or
     saturated corner), only the predicted direct part ``rho_j H_j(p_i)``.
+    ``parts``: :func:`entry_parts` of ``t`` (computed when not given).
 
     Returns
     -------
     (R, 3) float64.
     """
-    j = t.f_sub.indices
-    ok = trusted[t.src, j]
-    base = np.where(ok[:, None], b_obs[t.src, j] - rho[j] * h_obs[t.src, j][:, None], 0.0)
-    return _row_sums(t, t.f_sub.data[:, None] * np.maximum(base + rho[j] * t.h_new[:, None], 0.0))
+    e = entry_parts(t, b_obs, h_obs, trusted) if parts is None else parts
+    contrib = t.f_sub.data[:, None] * np.maximum(e.bo + rho[t.f_sub.indices] * e.dh[:, None], 0.0)
+    n = t.f_sub.shape[0]
+    out = np.empty((n, 3))
+    for c in range(3):
+        out[:, c] = np.bincount(e.rows, weights=contrib[:, c], minlength=n)
+    return out
 
 
 def refine(terms: list[LightTerms], est0: np.ndarray, gath: np.ndarray, score_p: np.ndarray, combine: str,
@@ -156,16 +178,24 @@ def refine(terms: list[LightTerms], est0: np.ndarray, gath: np.ndarray, score_p:
     ``extra(t, rho) -> (R, 3)``: irradiance from completed geometry added to each row's G.
     """
     est = est0.copy()
+    parts = [entry_parts(t, b_obs, h_obs, trusted) for t in terms]
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
         rho = fill_rho(patch, fallback)
-        for t in terms:
+        # one light per patch (brightest, least-specular): its estimate is the combination
+        new = np.full_like(patch, np.nan) if combine != "median" else None
+        for t, e in zip(terms, parts, strict=True):
             i = t.light_index
-            gath[i, t.rows] = refined_gather(t, rho, b_obs, h_obs, trusted)
+            g = refined_gather(t, rho, b_obs, h_obs, trusted, e)
             if extra is not None:
-                gath[i, t.rows] += extra(t, rho)
-            est[i, t.rows] = albedo_ratio(t.b_self, t.h_self, gath[i, t.rows])
-        new = combine_over_lights(est, score_p, combine)
+                g += extra(t, rho)
+            gath[i, t.rows] = g
+            est[i, t.rows] = albedo_ratio(t.b_self, t.h_self, g)
+            if new is not None:
+                v = est[i, t.rows]
+                new[t.rows] = np.where(np.isfinite(v).all(-1, keepdims=True), v, np.nan)
+        if new is None:
+            new = combine_over_lights(est, score_p, combine)
         change = float(np.nanmax(np.abs(new - patch), initial=0.0)) if np.isfinite(new).any() else 0.0
         patch = new
         if change <= tol:
