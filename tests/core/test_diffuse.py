@@ -111,3 +111,17 @@ def test_paper_conversion_from_the_same_texture_is_worse(fold):
     e_same = np.nanmedian((np.abs(same - gt) / gt)[near])
     e_near = np.nanmedian((np.abs(nearest - gt) / gt)[near])
     assert e_near < e_same
+
+
+def test_edge_corners_are_the_open_boundary_of_patches_that_have_inside_corners():
+    """A 3 x 4 grid of pixels (2 x 3 patches): the middle row's inner pixels are in four patches,
+    every other pixel is on the open boundary; a patch whose corners are all on it keeps them all."""
+    from core.estimation.observations import edge_corners
+    w = 4
+    pp = np.array([[r * w + c, r * w + c + 1, (r + 1) * w + c + 1, (r + 1) * w + c]
+                   for r in range(2) for c in range(3)])
+    edge = edge_corners(pp, 3 * w)
+    inside = {5, 6}
+    assert np.array_equal(edge, ~np.isin(pp, list(inside)))
+    single = np.array([[0, 1, 5, 4]])
+    assert not edge_corners(single, 8).any()
