@@ -1,4 +1,4 @@
-"""Jobs over the devices that the rig controller runs: range columns through a tap, and one device status polled.
+"""Range columns of a running scan, seen through a tap and handed on as job items (device status: hardware.polling).
 
 No widget and no Qt: these run in :class:`app.jobs.Jobs` workers; the controller
 (:mod:`app.rig_controller`) starts them and turns their items into signals.

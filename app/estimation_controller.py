@@ -89,8 +89,7 @@ class Throttle:
     """Passes a Progress on when its stage changes, when it is complete, or ``interval_s`` after the last one.
 
     A progress bar repaints at once on every new value, and with the 3-D view
-    in the window every repaint composes the whole window (25 ms on a busy
-    machine): 50 of them held the event loop for over a second.  The ones held
+    every repaint composes the whole window (docs/gui.md).  The ones held
     back are replaced by :data:`TICK`, so the job still yields (and can be
     cancelled) as often as before.
     """

@@ -41,6 +41,8 @@ def test_the_quick_subset_has_no_slow_and_no_window_test():
     assert quick < everything
     assert not [t for t in quick if t.startswith("tests/app/") and "_controller.py" not in t]     # gui
     assert any("test_rig_controller.py" in t for t in quick) and any("tests/cli/test_bad_input.py" in t for t in quick)
-    assert not [t for t in quick if "test_fuzz.py" in t or "test_diffuse.py" in t]                 # slow
+    assert not [t for t in quick if "test_fuzz.py" in t or "test_diffuse.py::test_refined" in t]   # slow
+    assert "tests/core/test_diffuse.py::test_edge_corners_are_the_open_boundary_of_patches_that_have_inside_corners" \
+        in quick                                                                   # no slow fixture: quick
     assert "tests/core/test_simulator.py::test_glossy_bounce_matches_area_integration" in dropped
     assert "tests/core/test_simulator.py::test_catalogue_is_complete" in quick

@@ -119,8 +119,7 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
     is P_spec or saturated (its value is diffuse radiosity) and the patch does
     not straddle a crease (its plane within 30 degrees of every corner's
     normal; beyond the paper: the refinement predicts such a neighbour's
-    radiosity instead, near the Mitsuba folds' crease -0.81 -> -0.49 % sheet,
-    -1.18 -> -0.75 % board).  ``score``
+    radiosity instead, docs/estimation.md).  ``score``
     ranks usable observations: the smallest corner theta for
     ``least-specular``, the smallest corner direct irradiance otherwise.
     B and H^obs of a patch with corners on the mesh's open boundary and inside
