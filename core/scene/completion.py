@@ -66,11 +66,11 @@ def back_side_form_factors(scene: RayScene, face_patch: np.ndarray, n_patches: i
     fn, _ = face_normals(scene.vertices, scene.faces)
     fn = np.nan_to_num(fn)
     true_side = np.where((np.einsum("ij,ij->i", fn, pn[np.maximum(fp, 0)]) < 0)[:, None], -fn, fn)
+    true_side = true_side.astype(np.float32)
     # the sampler holds the sources' triangles only (its set-up is per triangle)
     mine = np.isin(fp, src)
-    sampler = ff._PatchSampler(SimpleNamespace(vertices=scene.vertices, faces=scene.faces[mine]),  # type: ignore[arg-type]
-                               fp[mine],
-                               n_patches, flipped)
+    sub = SimpleNamespace(vertices=scene.vertices, faces=scene.faces[mine], centre=scene.centre)
+    sampler = ff._PatchSampler(sub, fp[mine], n_patches, flipped)  # type: ignore[arg-type]
     todo = src[sampler.area[src] > 0]
     row_of = np.full(n_patches, -1, np.int64)
     row_of[src] = np.arange(src.shape[0])

@@ -39,7 +39,6 @@ _GOLDEN = (5**0.5 - 1) / 2
 
 #: patches of at most this many triangles (quads with boundary strips) choose one by a scan of their cumulative areas
 _FEW = 8
-
 #: rays per batch handed to embree by one worker (below RayScene's own split)
 _BATCH_RAYS = 32768
 
@@ -64,7 +63,8 @@ def stratified_unit_square(n_rays: int, n_points: int, rng: np.random.Generator)
     return u1, u2
 
 
-def stratified_grid(n_rays: int, n_points: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def stratified_grid(n_rays: int, n_points: int, rng: np.random.Generator,
+                    dtype: type = np.float64) -> tuple[np.ndarray, np.ndarray]:
     """Jittered samples on a k1 x k2 grid of strata with k1 k2 = n_rays exactly.
 
     k1 (strata of u1, i.e. of sin^2 of the polar angle) is the largest divisor
@@ -74,14 +74,14 @@ def stratified_grid(n_rays: int, n_points: int, rng: np.random.Generator) -> tup
 
     Returns
     -------
-    u1, u2 : (n_points, n_rays) float64 in [0, 1).
+    u1, u2 : (n_points, n_rays) ``dtype`` (float64 or float32) in [0, 1).
     """
     k1 = max(d for d in range(1, int(np.sqrt(n_rays)) + 1) if n_rays % d == 0)
     k2 = n_rays // k1
-    i, j = np.divmod(np.arange(n_rays), k2)
-    u1 = (i[None, :] + rng.random((n_points, n_rays))) / k1
-    u2 = (j[None, :] + rng.random((n_points, n_rays))) / k2
-    u2 = (u2 + rng.random((n_points, 1))) % 1.0
+    i, j = (x.astype(dtype) for x in np.divmod(np.arange(n_rays), k2))
+    u1 = (i[None, :] + rng.random((n_points, n_rays), dtype=dtype)) * dtype(1.0 / k1)
+    u2 = (j[None, :] + rng.random((n_points, n_rays), dtype=dtype)) * dtype(1.0 / k2)
+    u2 = (u2 + rng.random((n_points, 1), dtype=dtype)) % dtype(1.0)
     return u1, u2
 
 
@@ -180,91 +180,92 @@ def _tangent_frames(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class _PatchSampler:
-    """Everything about the mesh that the per-batch work reads (read-only, thread-safe)."""
+    """Everything about the mesh that the per-batch work reads (read-only, thread-safe).
+
+    Rays are made in float32, in the frame of the scene's ``centre`` (embree's own),
+    and cast with ``RayScene.first_prim(..., centred=True)``.
+    """
 
     def __init__(self, scene: RayScene, fp: np.ndarray, n_patches: int, patch_normals: np.ndarray | None):
         fn, area = face_normals(scene.vertices, scene.faces)
         bad = ~np.isfinite(fn).all(axis=1) | ~(area > 0)
         fn[bad] = (0.0, 0.0, 1.0)
-        area = np.where(bad, 0.0, area)
+        area[bad] = 0.0
         if patch_normals is not None:
             pn = np.asarray(patch_normals, dtype=np.float64)
             if pn.shape != (n_patches, 3):
                 raise InvalidInput(f"patch_normals must be ({n_patches}, 3); got {pn.shape}")
             side = np.einsum("ij,ij->i", fn, pn[np.maximum(fp, 0)])
-            fn = np.where((side < 0)[:, None] & (fp >= 0)[:, None], -fn, fn)
-        self.normals = fn                       # (F, 3) oriented triangle normals
+            fn[(side < 0) & (fp >= 0)] *= -1.0
+        self.normals = fn.astype(np.float32)    # (F, 3) oriented triangle normals
         self.face_patch = fp
+        self.centre = np.asarray(getattr(scene, "centre", np.zeros(3)), dtype=np.float64)
         tri = scene.vertices[scene.faces]
         t, bt = _tangent_frames(fn)
-        # one gather per ray: corner, two edges, normal, tangent, bitangent
-        self.pack = np.ascontiguousarray(np.concatenate(
-            [tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], fn, t, bt], axis=1))
+        # one gather per ray: corner, two edges, normal, tangent, bitangent (float32, centred)
+        self.pack = np.concatenate([tri[:, 0] - self.centre, tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0],
+                                    fn, t, bt], axis=1).astype(np.float32)
         member = np.nonzero((fp >= 0) & (area > 0))[0]
         order = member[np.argsort(fp[member], kind="stable")]
         self.order = order                      # triangles of patch 0, then 1, ...
         self.cum = np.cumsum(area[order])       # running area along ``order``
         self.area = np.bincount(fp[order], weights=area[order], minlength=n_patches)
-        first = np.searchsorted(fp[order], np.arange(n_patches), side="left")
+        count = np.bincount(fp[order], minlength=n_patches)
+        first = np.cumsum(count) - count
         self.first = first                      # index in ``order`` of each patch's first triangle
-        self.last = np.searchsorted(fp[order], np.arange(n_patches), side="right") - 1
+        self.last = first + count - 1
         self.start = np.concatenate([[0.0], self.cum])[first]
-        # fast path for patches of at most two triangles (range-mesh quads)
-        self.two = bool(np.all(self.last - self.first <= 1))
-        if self.two and order.size:
-            fi = np.minimum(first, order.size - 1)
-            self.t0, self.t1 = order[fi], order[np.maximum(self.last, 0)]
+        self.table: np.ndarray | None = None
+        width = int(count.max(initial=0))
+        if order.size and width <= _FEW:
+            # (P, width) triangles of each patch (padded with its last) and the (P, width - 1)
+            # shares of area before each but the first (inf past the last: never chosen)
+            j = np.arange(width)[None, :]
+            k = first[:, None] + np.minimum(j, np.maximum(count - 1, 0)[:, None])
+            self.table = order[np.minimum(k, order.size - 1)]
+            a = np.where(j < count[:, None], area[self.table], 0.0)
             with np.errstate(invalid="ignore", divide="ignore"):
-                self.f0 = np.where(self.area > 0, area[self.t0] / self.area, 1.0)
-        self.few = None
-        width = int(np.max(self.last - self.first, initial=0)) + 1
-        if not self.two and order.size and width <= _FEW:
-            j = np.minimum(first[:, None] + np.arange(width)[None, :], order.size - 1)
-            inside = np.arange(width)[None, :] <= (self.last - first)[:, None]
-            a = np.where(inside, area[order[j]], 0.0)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                self.few = np.cumsum(a, axis=1) / np.where(self.area > 0, self.area, 1.0)[:, None]
+                share = np.cumsum(a, axis=1)[:, :-1] / np.where(self.area > 0, self.area, 1.0)[:, None]
+            self.shares = np.where(j[:, 1:] < count[:, None], share, np.inf).astype(np.float32)
+
+    def _triangles(self, patches: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """(m n,) triangle of each ray: the area-weighted choice ``w`` (m, n) in [0, 1) within its patch."""
+        if self.table is not None:
+            shares = self.shares[patches]                                    # (m, width - 1)
+            k = np.repeat(patches * self.table.shape[1], w.shape[1]).reshape(w.shape)     # flat (P, width) index
+            for c in range(shares.shape[1]):
+                k += w >= shares[:, c:c + 1]
+            return self.table.ravel()[k.ravel()]
+        target = self.start[patches, None] + w * self.area[patches, None]
+        k = np.searchsorted(self.cum, target, side="right")
+        k = np.clip(k, self.first[patches, None], self.last[patches, None])  # rounding at the ends
+        return self.order[k.ravel()]
 
     def rays(self, patches: np.ndarray, n_rays: int, rng: np.random.Generator):
-        """Origins (m n, 3) mm, directions (m n, 3) and source triangle (m n,) for ``patches``."""
+        """Origins (m n, 3) float32 mm about ``centre``, directions (m n, 3) float32 and source triangle (m n,)."""
         m = patches.shape[0]
+        f32 = np.float32
         # area-weighted triangle choice, stratified over the patch's rays by a rank-1
         # lattice with a random shift per patch: each ray's choice is uniform and
         # independent of its direction jitter, so the estimate stays unbiased
         w = (np.arange(n_rays) * _GOLDEN + rng.random((m, 1))) % 1.0
-        if self.two:
-            tri = np.where(w < self.f0[patches, None], self.t0[patches, None], self.t1[patches, None]).ravel()
-        elif self.few is not None:
-            cum = self.few[patches]                                          # (m, width)
-            k = (w[:, :, None] >= cum[:, None, :-1]).sum(axis=2)             # (m, n) triangle within the patch
-            k = np.minimum(self.first[patches, None] + k, self.last[patches, None])
-            tri = self.order[k.ravel()]
-        else:
-            target = self.start[patches, None] + w * self.area[patches, None]
-            k = np.searchsorted(self.cum, target, side="right")
-            k = np.clip(k, self.first[patches, None], self.last[patches, None])  # rounding at the ends
-            tri = self.order[k.ravel()]
-        g = self.pack[tri].reshape(-1, 6, 3)   # (m n, 6, 3)
-        M = tri.shape[0]
-        # uniform point on the triangle: a + sqrt(r1) (1 - r2) e1 + sqrt(r1) r2 e2
-        c = np.empty((M, 4))
-        r = rng.random((2, M))
+        tri = self._triangles(patches, w)
+        g = self.pack[tri]                       # (m n, 18)
+        # uniform point on the triangle: a + sqrt(r1) (1 - r2) e1 + sqrt(r1) r2 e2, lifted along the normal
+        r = rng.random((2, tri.shape[0]), dtype=f32)
         s = np.sqrt(r[0])
-        c[:, 0] = 1.0
-        c[:, 2] = s * r[1]
-        c[:, 1] = s - c[:, 2]
-        c[:, 3] = RAY_OFFSET_MM                 # lifted along the normal
-        org = np.einsum("mk,mkj->mj", c, g[:, 0:4])
+        b2 = (s * r[1])[:, None]
+        org = g[:, 0:3] + (s[:, None] - b2) * g[:, 3:6]
+        org += b2 * g[:, 6:9]
+        org += f32(RAY_OFFSET_MM) * g[:, 9:12]
         # cosine-weighted direction about the (oriented) triangle normal: z n + x t + y b
-        u1, u2 = stratified_grid(n_rays, m, rng)
-        u1, u2 = u1.ravel(), u2.ravel()
+        u1, u2 = stratified_grid(n_rays, m, rng, dtype=f32)
+        u1, u2 = u1.reshape(-1, 1), u2.reshape(-1, 1)
         rad = np.sqrt(u1)
-        phi = 2.0 * np.pi * u2
-        c = np.empty((M, 3))
-        c[:, 0] = np.sqrt(np.maximum(0.0, 1.0 - u1))
-        c[:, 1] = rad * np.cos(phi)
-        c[:, 2] = rad * np.sin(phi)
-        dirs = np.einsum("mk,mkj->mj", c, g[:, 3:6])
+        phi = f32(2.0 * np.pi) * u2
+        dirs = np.sqrt(np.maximum(f32(0.0), f32(1.0) - u1)) * g[:, 9:12]
+        dirs += (rad * np.cos(phi)) * g[:, 12:15]
+        dirs += (rad * np.sin(phi)) * g[:, 15:18]
         return org, dirs, tri
 
 
@@ -276,11 +277,11 @@ def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays:
     Back hits (a ray reaching the back of patch j: a part of j's other side
     that nobody scanned, or the inside of a closed part) are kept apart when
     ``front_only``; otherwise they count as hits and the second pair is empty.
-    ``dest_normals`` (F, 3) orient the hit triangles and ``dest_patch`` (F,) name
+    ``dest_normals`` (F, 3) float32 orient the hit triangles and ``dest_patch`` (F,) name
     their patches (default the sampler's).
     """
     org, dirs, _ = sampler.rays(patches, n_rays, rng)
-    prim = scene.first_prim(org, dirs)
+    prim = scene.first_prim(org, dirs, centred=True)
     ok = prim >= 0
     fp = sampler.face_patch if dest_patch is None else dest_patch
     dst = np.where(ok, fp[np.maximum(prim, 0)], -1)
@@ -332,10 +333,7 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
     per_batch = max(1, _BATCH_RAYS // rays_per_patch)
     batches = [todo[s:s + per_batch] for s in range(0, todo.shape[0], per_batch)]
     seeds = rng.spawn(len(batches))
-    keys: list[np.ndarray] = []
-    counts: list[np.ndarray] = []
-    bkeys: list[np.ndarray] = []
-    bcounts: list[np.ndarray] = []
+    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     stage = "form factors"
     yield Progress(stage, 0, todo.shape[0])
     done = 0
@@ -346,16 +344,13 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
                        for b, g in zip(batches[s:s + window], seeds[s:s + window], strict=True)]
             try:
                 for f, b in zip(futures, batches[s:s + window], strict=True):
-                    k, c, bk, bc = f.result()
-                    keys.append(k)
-                    counts.append(c)
-                    bkeys.append(bk)
-                    bcounts.append(bc)
+                    parts.append(f.result())
                     done += b.shape[0]
                     yield Progress(stage, done, todo.shape[0])
             finally:            # closed early (a cancel): only the batches already running finish
                 for f in futures:
                     f.cancel()
+    keys, counts, bkeys, bcounts = ([p[i] for p in parts] for i in range(4))
     F = _assemble(keys, counts, n_patches, n_patches, rays_per_patch)
     if back is not None:
         back["back"] = _assemble(bkeys, bcounts, n_patches, n_patches, rays_per_patch)

@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
 
 from core.scene.normals import _monomials, _offsets, pitches
 
@@ -96,6 +95,7 @@ def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 2000
     lsq = np.linalg.solve(mono.T @ mono, mono.T)
     resid = r - np.matmul(mono, np.matmul(lsq, r))
     ss = np.sum(resid ** 2, axis=(1, 2))                      # (n,) residual sum of each window
+    from scipy.stats import chi2  # here: importing scipy.stats costs every command about 0.5 s
     return float(np.sqrt(np.median(ss) / chi2.median(m - 6)))
 
 

@@ -188,8 +188,8 @@ class RangeMesh:
             return np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros(0, np.int64)
         e = np.arange(4)
         a, b = q[:, e], q[:, (e + 1) % 4]
-        key = np.sort(np.stack([a, b], -1), axis=-1).reshape(-1, 2)
-        _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        key = (np.minimum(a, b) * np.int64(len(self.vertices)) + np.maximum(a, b)).ravel()   # one int per edge
+        _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
         qi, ei = np.divmod(np.nonzero(cnt[inv.ravel()] == 1)[0], 4)
         if normals is not None:
             flat = np.asarray(normals, dtype=np.float64).reshape(-1, 3)

@@ -94,6 +94,11 @@ class RayScene:
     def n_triangles(self) -> int:
         return int(self.faces.shape[0])
 
+    @property
+    def centre(self) -> np.ndarray:
+        """(3,) float64 mm: the bounding box centre, the origin of embree's (float32) frame."""
+        return self._centre
+
     def _prep(self, origins: np.ndarray, directions: np.ndarray,
               tmax) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         o = np.ascontiguousarray(np.asarray(origins, dtype=np.float64).reshape(-1, 3) - self._centre, dtype=np.float32)
@@ -165,17 +170,22 @@ class RayScene:
         tfar[miss] = np.inf
         return hits
 
-    def first_prim(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    def first_prim(self, origins: np.ndarray, directions: np.ndarray, *, centred: bool = False) -> np.ndarray:
         """Triangle index of each ray's first hit, -1 on a miss (no distance or barycentrics).
 
         Embree's primitive-id query alone: about a third faster than :meth:`first_hit`
-        where only the triangle is needed (form factors).
+        where only the triangle is needed (form factors).  ``centred``: the origins are
+        already relative to :attr:`centre` (float32 rays passed to embree as they are).
 
         Returns
         -------
         (n,) int64.
         """
-        o, d, _ = self._prep(origins, directions, None)
+        if centred:
+            o = np.ascontiguousarray(origins, dtype=np.float32).reshape(-1, 3)
+            d = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
+        else:
+            o, d, _ = self._prep(origins, directions, None)
         if o.shape[0] == 0:
             return np.zeros(0, np.int64)
         prim = np.concatenate(self._map(lambda o_, d_: self._scene.run(o_, d_), o.shape[0], o, d)).astype(np.int64)
