@@ -43,11 +43,13 @@ def specular_residuals(geom: SessionGeometry, cls: Classification, textures: np.
     spec = [i for i in range(k) if usable[i].any()]
     G = {}
     if F is not None and spec:
-        h_patch = np.stack([geom.to_patches(lgs[i].h) for i in spec], axis=1)       # (P, k')
-        B = radiosity.solve(F, rho_patch, irradiance=np.repeat(h_patch[..., None], 3, axis=2), tol=1e-4)
+        h_patch = geom.to_patches(np.stack([lgs[i].h for i in spec], axis=-1))       # (P, k')
+        # float32 sweeps (memory-bound with 3 k' right-hand sides): far below the tolerance
+        B = radiosity.solve(F, rho_patch, irradiance=np.repeat(h_patch[..., None], 3, axis=2), tol=1e-4,
+                            dtype=np.float32)
         gathered = radiosity.gather_irradiance(F, B)                                  # (P, k', 3)
-        for c, i in enumerate(spec):
-            G[i] = np.nan_to_num(geom.to_pixels(gathered[:, c])).reshape(-1, 3)[idx]
+        g_px = np.nan_to_num(geom.to_pixels(gathered)).reshape(-1, len(spec), 3)[idx]  # (n, k', 3)
+        G = {i: g_px[:, c] for c, i in enumerate(spec)}
     for i in range(k):
         d[i] = lgs[i].d.ravel()[idx]
         if not usable[i].any():
