@@ -81,7 +81,8 @@ def stratified_grid(n_rays: int, n_points: int, rng: np.random.Generator,
     i, j = (x.astype(dtype) for x in np.divmod(np.arange(n_rays), k2))
     u1 = (i[None, :] + rng.random((n_points, n_rays), dtype=dtype)) * dtype(1.0 / k1)
     u2 = (j[None, :] + rng.random((n_points, n_rays), dtype=dtype)) * dtype(1.0 / k2)
-    u2 = (u2 + rng.random((n_points, 1), dtype=dtype)) % dtype(1.0)
+    u2 += rng.random((n_points, 1), dtype=dtype)
+    u2 -= u2 >= 1                                       # mod 1, without fmod's cost
     return u1, u2
 
 
@@ -248,24 +249,28 @@ class _PatchSampler:
         # area-weighted triangle choice, stratified over the patch's rays by a rank-1
         # lattice with a random shift per patch: each ray's choice is uniform and
         # independent of its direction jitter, so the estimate stays unbiased
-        w = (np.arange(n_rays) * _GOLDEN + rng.random((m, 1))) % 1.0
+        w = (np.arange(n_rays) * _GOLDEN) % 1.0 + rng.random((m, 1))
+        w -= w >= 1                              # mod 1
         tri = self._triangles(patches, w)
-        g = self.pack[tri]                       # (m n, 18)
+        g = np.take(self.pack, tri, axis=0).reshape(-1, 6, 3)   # (m n, 6, 3); a third of fancy indexing's time
         # uniform point on the triangle: a + sqrt(r1) (1 - r2) e1 + sqrt(r1) r2 e2, lifted along the normal
         r = rng.random((2, tri.shape[0]), dtype=f32)
+        c = np.empty((tri.shape[0], 4), f32)
         s = np.sqrt(r[0])
-        b2 = (s * r[1])[:, None]
-        org = g[:, 0:3] + (s[:, None] - b2) * g[:, 3:6]
-        org += b2 * g[:, 6:9]
-        org += f32(RAY_OFFSET_MM) * g[:, 9:12]
+        c[:, 0] = 1.0
+        c[:, 2] = s * r[1]
+        c[:, 1] = s - c[:, 2]
+        c[:, 3] = RAY_OFFSET_MM
+        org = np.einsum("mk,mkj->mj", c, g[:, 0:4])
         # cosine-weighted direction about the (oriented) triangle normal: z n + x t + y b
-        u1, u2 = stratified_grid(n_rays, m, rng, dtype=f32)
-        u1, u2 = u1.reshape(-1, 1), u2.reshape(-1, 1)
+        u1, u2 = (u.ravel() for u in stratified_grid(n_rays, m, rng, dtype=f32))
         rad = np.sqrt(u1)
         phi = f32(2.0 * np.pi) * u2
-        dirs = np.sqrt(np.maximum(f32(0.0), f32(1.0) - u1)) * g[:, 9:12]
-        dirs += (rad * np.cos(phi)) * g[:, 12:15]
-        dirs += (rad * np.sin(phi)) * g[:, 15:18]
+        c = c[:, 1:]
+        c[:, 0] = np.sqrt(np.maximum(f32(0.0), f32(1.0) - u1))
+        c[:, 1] = rad * np.cos(phi)
+        c[:, 2] = rad * np.sin(phi)
+        dirs = np.einsum("mk,mkj->mj", c, g[:, 3:6])
         return org, dirs, tri
 
 
@@ -282,15 +287,15 @@ def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays:
     """
     org, dirs, _ = sampler.rays(patches, n_rays, rng)
     prim = scene.first_prim(org, dirs, centred=True)
-    ok = prim >= 0
+    hit = np.maximum(prim, 0)
     fp = sampler.face_patch if dest_patch is None else dest_patch
-    dst = np.where(ok, fp[np.maximum(prim, 0)], -1)
+    dst = np.where(prim >= 0, np.take(fp, hit), -1)
     src = np.repeat(patches, n_rays)
-    ok &= (dst >= 0) & (dst != src)
+    ok = (dst >= 0) & (dst != src)
     back = np.zeros_like(ok)
     if front_only:
         fn = sampler.normals if dest_normals is None else dest_normals
-        facing = np.einsum("ij,ij->i", fn[np.maximum(prim, 0)], dirs) < 0
+        facing = np.einsum("ij,ij->i", np.take(fn, hit, axis=0), dirs) < 0
         back = ok & ~facing
         ok &= facing
     keys = src[ok] * np.int64(n_patches) + dst[ok]
