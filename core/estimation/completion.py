@@ -24,6 +24,7 @@ pixels of patches for which this is more than :data:`RELIED_SHARE` of
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -61,6 +62,13 @@ class Completion:
     @property
     def n_sides(self) -> int:
         return int(self.sides.shape[0])
+
+    @cached_property
+    def front_cols(self) -> tuple[np.ndarray, sp.csr_matrix]:
+        """The scanned patches that the sides see (K,) and ``f_front`` on those columns only (C, K)."""
+        cols, inv = np.unique(self.f_front.indices, return_inverse=True)
+        f = self.f_front
+        return cols, sp.csr_matrix((f.data, inv.ravel(), f.indptr), shape=(f.shape[0], cols.shape[0]))
 
 
 def completion(geom: SessionGeometry, F: sp.csr_matrix, light_rows=()) -> Completion | None:
@@ -157,8 +165,9 @@ def side_radiosity_gather(comp: Completion, part: _LightPart, rho: np.ndarray, b
         observed direct irradiance and trust of the scanned patches.
     """
     rho_c = rho[comp.neighbour]                                              # (C, 3)
-    b_scanned = np.where(trusted[:, None], b_obs, rho * h_obs[:, None])       # (P, 3)
-    from_scanned = comp.f_front @ b_scanned
+    cols, f_front = comp.front_cols       # only the scanned patches the sides see (speed)
+    b_scanned = np.where(trusted[cols, None], b_obs[cols], rho[cols] * h_obs[cols, None])  # (K, 3)
+    from_scanned = f_front @ b_scanned
     b_c = rho_c * (part.h_own[:, None] + from_scanned)
     for _ in range(SIDE_BOUNCES):   # the completed sides light each other (Jacobi sweeps)
         b_c = rho_c * (part.h_own[:, None] + from_scanned + comp.f_back @ b_c)

@@ -204,16 +204,16 @@ class _PatchSampler:
         tri = scene.vertices[scene.faces]
         t, bt = _tangent_frames(fn)
         # one gather per ray: corner, two edges, normal, tangent, bitangent (float32, centred)
-        self.pack = np.concatenate([tri[:, 0] - self.centre, tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0],
-                                    fn, t, bt], axis=1).astype(np.float32)
+        self.pack = np.empty((fn.shape[0], 18), np.float32)
+        for c, x in enumerate((tri[:, 0] - self.centre, tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], fn, t, bt)):
+            self.pack[:, 3 * c:3 * c + 3] = x
         member = np.nonzero((fp >= 0) & (area > 0))[0]
         order = member[np.argsort(fp[member], kind="stable")]
         self.order = order                      # triangles of patch 0, then 1, ...
         self.cum = np.cumsum(area[order])       # running area along ``order``
         self.area = np.bincount(fp[order], weights=area[order], minlength=n_patches)
         count = np.bincount(fp[order], minlength=n_patches)
-        first = np.cumsum(count) - count
-        self.first = first                      # index in ``order`` of each patch's first triangle
+        self.first = first = np.cumsum(count) - count   # index in ``order`` of each patch's first triangle
         self.last = first + count - 1
         self.start = np.concatenate([[0.0], self.cum])[first]
         self.table: np.ndarray | None = None

@@ -108,6 +108,7 @@ class SessionGeometry:
         self.form_factor_source: str | None = None
         #: rays cast and seconds spent by the last form-factor computation
         self.form_factor_rays = 0
+        self._patch_light: dict[int, np.ndarray] = {}
 
     # ------------------------------------------------------------ geometry
     @cached_property
@@ -246,14 +247,17 @@ class SessionGeometry:
         return self.rig.light_world(light)
 
     def patch_light_positions(self, light: int) -> np.ndarray:
-        """(P, 3) float64 mm: the one light position each patch's quantities refer to.
+        """(P, 3) float64 mm, read-only (kept per light): the one light position each patch's quantities refer to.
 
         A patch spans two columns, taken with the light at two world
         positions; its reference position is their mean.
         """
-        cols = self.patch_pixels % self.shape[1]
-        lw = self.light_positions(light)
-        return 0.5 * (lw[cols[:, 0]] + lw[cols[:, 1]])
+        if light not in self._patch_light:
+            cols = self.patch_pixels[:, :2] % self.shape[1]
+            lw = self.light_positions(light)
+            self._patch_light[light] = pos = 0.5 * (lw[cols[:, 0]] + lw[cols[:, 1]])
+            pos.flags.writeable = False
+        return self._patch_light[light]
 
     @cached_property
     def shadow_lift_mm(self) -> float:
