@@ -54,7 +54,7 @@ def raw_embree(geom: SessionGeometry, share: int = 4) -> float:
     n = sum(o.shape[0] for o, _ in rays)
     t = time.perf_counter()
     with ThreadPoolExecutor(thread_count()) as pool:
-        list(pool.map(lambda od: scene.first_prim(*od), rays))
+        list(pool.map(lambda od: scene.first_prim(*od, centred=True), rays))
     return n / (time.perf_counter() - t)
 
 

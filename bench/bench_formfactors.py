@@ -103,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         spent, hits = 0.0, 0
         for s in range(0, P, per):
             o, d, _ = sampler.rays(np.arange(s, min(P, s + per)), a.rays, rng)
+            o = o + sampler.centre          # the sampler's rays are about the scene's centre
             t = time.perf_counter()
             h = scene.first_hit(o, d)
             spent += time.perf_counter() - t

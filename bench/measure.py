@@ -65,7 +65,7 @@ def raw_form_factor_rays(geom: SessionGeometry, share: int = 4) -> dict:
     n = sum(o.shape[0] for o, _ in rays)
     t = time.perf_counter()
     with ThreadPoolExecutor(thread_count()) as pool:
-        list(pool.map(lambda od: scene.first_prim(*od), rays))
+        list(pool.map(lambda od: scene.first_prim(*od, centred=True), rays))
     t_cast = time.perf_counter() - t
     return {"rays_per_s": n / t_cast, "generation_s_per_ray": t_gen / n, "cast_s_per_ray": t_cast / n}
 
