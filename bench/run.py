@@ -38,7 +38,8 @@ from table import judge, machine, print_table, provenance  # noqa: E402
 
 FULL = {"sizes": [(128, 64), (256, 128), (512, 256), (1024, 512)], "main": (512, 256)}
 QUICK = {"sizes": [(64, 32), (128, 64)], "main": (128, 64)}
-NOT_OURS = "not optimised yet: the gap is numpy work around embree (ray generation, hit mapping, assembly)"
+NOT_OURS = ("the gap is numpy work around embree (ray generation, hit mapping, assembly), float32 and "
+            "gathered with np.take since the issue-12 speed work: near what numpy allows")
 
 
 def child(fn, *args):

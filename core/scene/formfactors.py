@@ -78,7 +78,8 @@ def stratified_grid(n_rays: int, n_points: int, rng: np.random.Generator,
     """
     k1 = max(d for d in range(1, int(np.sqrt(n_rays)) + 1) if n_rays % d == 0)
     k2 = n_rays // k1
-    i, j = (x.astype(dtype) for x in np.divmod(np.arange(n_rays), k2))
+    i, j = np.divmod(np.arange(n_rays), k2)
+    i, j = i.astype(dtype), j.astype(dtype)
     u1 = (i[None, :] + rng.random((n_points, n_rays), dtype=dtype)) * dtype(1.0 / k1)
     u2 = (j[None, :] + rng.random((n_points, n_rays), dtype=dtype)) * dtype(1.0 / k2)
     u2 += rng.random((n_points, 1), dtype=dtype)
@@ -213,7 +214,7 @@ class _PatchSampler:
         self.cum = np.cumsum(area[order])       # running area along ``order``
         self.area = np.bincount(fp[order], weights=area[order], minlength=n_patches)
         count = np.bincount(fp[order], minlength=n_patches)
-        self.first = first = np.cumsum(count) - count   # index in ``order`` of each patch's first triangle
+        self.first = first = np.cumsum(count) - count    # index in ``order`` of each patch's first triangle
         self.last = first + count - 1
         self.start = np.concatenate([[0.0], self.cum])[first]
         self.table: np.ndarray | None = None
@@ -222,8 +223,7 @@ class _PatchSampler:
             # (P, width) triangles of each patch (padded with its last) and the (P, width - 1)
             # shares of area before each but the first (inf past the last: never chosen)
             j = np.arange(width)[None, :]
-            k = first[:, None] + np.minimum(j, np.maximum(count - 1, 0)[:, None])
-            self.table = order[np.minimum(k, order.size - 1)]
+            self.table = order[np.minimum(first[:, None] + j, np.maximum(self.last, 0)[:, None])]
             a = np.where(j < count[:, None], area[self.table], 0.0)
             with np.errstate(invalid="ignore", divide="ignore"):
                 share = np.cumsum(a, axis=1)[:, :-1] / np.where(self.area > 0, self.area, 1.0)[:, None]
