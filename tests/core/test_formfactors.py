@@ -281,3 +281,39 @@ def test_gather_unit_squares_sharing_an_edge():
     to_square2 = np.asarray(M[:, 2:].sum(axis=1)).ravel()
     assert to_square2.mean() == pytest.approx(0.20004, rel=0.01)
     assert M[:, :2].nnz == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# the patch sampler's float32 rays, made about the scene's centre
+
+
+def test_sampler_rays_leave_their_triangle_into_its_hemisphere_area_weighted():
+    """Far from the origin (float32 is used about the scene's centre): origins on the chosen triangle,
+    lifted by RAY_OFFSET_MM, unit cosine-weighted directions, triangles chosen in proportion to area,
+    and ``first_prim(centred=True)`` hits what the same rays in world coordinates hit."""
+    from core.scene.formfactors import RAY_OFFSET_MM, _PatchSampler
+
+    far = np.array([5000.0, -3000.0, 2000.0])
+    # patch 0: a quad of triangles with areas 0.5 and 2 (z = 0, facing +z); patch 1: a roof 2 mm above, facing down
+    v = far + np.array([[0, 0, 0], [1, 0, 0], [4, 1, 0], [0, 1, 0], [-5, -5, 2], [9, -5, 2], [9, 9, 2], [-5, 9, 2]],
+                       float)
+    faces = np.array([[0, 1, 3], [1, 2, 3], [4, 6, 5], [4, 7, 6]])
+    scene = RayScene(v, faces)
+    fp = np.array([0, 0, 1, 1])
+    sampler = _PatchSampler(scene, fp, 2, None)
+    org, d, tri = sampler.rays(np.array([0]), 1024, np.random.default_rng(3))
+    assert org.dtype == np.float32 and d.dtype == np.float32
+    assert abs(np.mean(tri == 0) - 0.2) < 2 / 1024           # stratified area-weighted choice
+    world = org.astype(np.float64) + sampler.centre
+    assert np.allclose(world[:, 2] - far[2], RAY_OFFSET_MM, atol=1e-5)
+    for t in (0, 1):                                          # inside its triangle (barycentrics >= 0)
+        a, b, c = v[faces[t], :2]
+        p = world[tri == t, :2]
+        m = np.column_stack([b - a, c - a])
+        uv = np.linalg.solve(m, (p - a).T).T
+        assert uv.min() > -1e-4 and (uv.sum(1)).max() < 1 + 1e-4
+    assert np.allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-5)
+    assert d[:, 2].min() >= 0.0 and abs(d[:, 2].mean() - 2 / 3) < 0.02   # E[cos] of a cosine lobe
+    hit = scene.first_prim(org, d, centred=True)
+    assert np.array_equal(hit, scene.first_prim(world, d))
+    assert np.isin(hit[hit >= 0], (2, 3)).all() and (hit >= 0).mean() > 0.5
