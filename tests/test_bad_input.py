@@ -72,8 +72,10 @@ def test_ctrl_c_at_any_moment_of_the_start_is_one_line_and_130(make_session, del
         return
     assert p.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
-    assert len(err.strip().splitlines()) == 1, err
-    assert "interrupted" in err
+    # stderr is not a terminal: the stages already begun have logged plain progress lines before
+    lines = [x for x in err.strip().splitlines() if not re.fullmatch(r"[^:]+: \d+/\d+ \(\d+%\)", x)]
+    assert len(lines) == 1, err
+    assert "interrupted" in lines[0]
 
 
 def test_atomic_writes_honour_the_umask_and_keep_an_existing_mode(tmp_path):
