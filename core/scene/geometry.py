@@ -215,7 +215,8 @@ class SessionGeometry:
         """
         a = np.asarray(image, dtype=np.float64)
         flat = a.reshape((-1,) + a.shape[2:])
-        return flat[self.patch_pixels].mean(axis=1)
+        c = [np.take(flat, self.patch_pixels[:, k], axis=0) for k in range(4)]
+        return (c[0] + c[1] + c[2] + c[3]) / 4.0        # the corners' mean, in mean()'s order
 
     def to_pixels(self, values: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
         """Mean over the patches sharing each pixel (docs/method.md: per-pixel albedo).
@@ -234,11 +235,14 @@ class SessionGeometry:
         v2 = v.reshape(v.shape[0], -1)
         ok = np.isfinite(v2)
         wt = np.ones(v.shape[0]) if weights is None else np.asarray(weights, dtype=np.float64)
-        wv = np.where(ok, v2, 0.0) * wt[:, None]
-        num = self.incidence @ wv
-        den = self.incidence @ (ok * wt[:, None])
+        if ok.all():   # every value finite: one weight column serves them all (the same sums, faster)
+            num = self.incidence @ (v2 if weights is None else v2 * wt[:, None])
+            den = (self.incidence @ wt)[:, None]
+        else:
+            num = self.incidence @ (np.where(ok, v2, 0.0) * wt[:, None])
+            den = self.incidence @ (ok * wt[:, None])
         with np.errstate(invalid="ignore", divide="ignore"):
-            out = np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+            out = num / np.where(den > 0, den, np.nan)
         return out.reshape(self.shape + tail)
 
     # ------------------------------------------------------- irradiance
