@@ -35,7 +35,7 @@ from core.session import Session, atomic, is_periodic
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
 #: bump when the patch definition or the estimator changes, so old caches are ignored
-CACHE_VERSION = 5
+CACHE_VERSION = 6
 #: default seed of the form-factor rays (results are reproducible)
 DEFAULT_SEED = 0
 
@@ -92,6 +92,7 @@ class SessionGeometry:
         self.form_factor_source: str | None = None
         #: rays cast and seconds spent by the last form-factor computation
         self.form_factor_rays = 0
+        self._patch_light: dict[int, np.ndarray] = {}
 
     # ------------------------------------------------------------ geometry
     @cached_property
@@ -198,7 +199,8 @@ class SessionGeometry:
         """
         a = np.asarray(image, dtype=np.float64)
         flat = a.reshape((-1,) + a.shape[2:])
-        return flat[self.patch_pixels].mean(axis=1)
+        c = [np.take(flat, self.patch_pixels[:, k], axis=0) for k in range(4)]
+        return (c[0] + c[1] + c[2] + c[3]) / 4.0        # the corners' mean, in mean()'s order
 
     def to_pixels(self, values: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
         """Mean over the patches sharing each pixel (docs/method.md: per-pixel albedo).
@@ -217,11 +219,14 @@ class SessionGeometry:
         v2 = v.reshape(v.shape[0], -1)
         ok = np.isfinite(v2)
         wt = np.ones(v.shape[0]) if weights is None else np.asarray(weights, dtype=np.float64)
-        wv = np.where(ok, v2, 0.0) * wt[:, None]
-        num = self.incidence @ wv
-        den = self.incidence @ (ok * wt[:, None])
+        if ok.all():   # every value finite: one weight column serves them all (the same sums, faster)
+            num = self.incidence @ (v2 if weights is None else v2 * wt[:, None])
+            den = (self.incidence @ wt)[:, None]
+        else:
+            num = self.incidence @ (np.where(ok, v2, 0.0) * wt[:, None])
+            den = self.incidence @ (ok * wt[:, None])
         with np.errstate(invalid="ignore", divide="ignore"):
-            out = np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+            out = num / np.where(den > 0, den, np.nan)
         return out.reshape(self.shape + tail)
 
     # ------------------------------------------------------- irradiance
@@ -230,14 +235,17 @@ class SessionGeometry:
         return self.rig.light_world(light)
 
     def patch_light_positions(self, light: int) -> np.ndarray:
-        """(P, 3) float64 mm: the one light position each patch's quantities refer to.
+        """(P, 3) float64 mm, read-only (kept per light): the one light position each patch's quantities refer to.
 
         A patch spans two columns, taken with the light at two world
         positions; its reference position is their mean.
         """
-        cols = self.patch_pixels % self.shape[1]
-        lw = self.light_positions(light)
-        return 0.5 * (lw[cols[:, 0]] + lw[cols[:, 1]])
+        if light not in self._patch_light:
+            cols = self.patch_pixels[:, :2] % self.shape[1]
+            lw = self.light_positions(light)
+            self._patch_light[light] = pos = 0.5 * (lw[cols[:, 0]] + lw[cols[:, 1]])
+            pos.flags.writeable = False
+        return self._patch_light[light]
 
     @cached_property
     def shadow_lift_mm(self) -> float:
