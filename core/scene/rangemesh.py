@@ -238,7 +238,7 @@ class RangeMesh:
         return a.reshape(-1, 2).sum(axis=1)
 
     def scene(self) -> RayScene:
-        """The mesh as a :class:`core.raycast.RayScene` (built once, then cached).
+        """The mesh as a :class:`core.scene.raycast.RayScene` (built once, then cached).
 
         Raises
         ------

@@ -166,7 +166,7 @@ class RayScene:
     def first_prim(self, origins: np.ndarray, directions: np.ndarray, *, centred: bool = False) -> np.ndarray:
         """Triangle index of each ray's first hit, -1 on a miss (no distance or barycentrics).
 
-        Embree's primitive-id query alone: about a third faster than :meth:`first_hit`
+        Embree's primitive-id query alone: cheaper than :meth:`first_hit`
         where only the triangle is needed (form factors).  ``centred``: the origins are
         already relative to :attr:`centre` (float32 rays passed to embree as they are).
 
