@@ -14,7 +14,7 @@ import contextlib
 import logging
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from PySide6.QtCore import QSettings, Qt
 from PySide6.QtGui import QAction, QCloseEvent, QKeySequence
@@ -40,6 +40,9 @@ from app.panels import DevicePanel, LogPanel, ScanPanel, SelectionPanel
 from app.rig_controller import RigController
 from app.selection_controller import SelectionController
 from app.view3d import SceneView
+
+if TYPE_CHECKING:
+    from hardware.protocols import LightMover, Scanner
 
 log = logging.getLogger("reflectscan.app")
 MAX_RECENT = 8
@@ -311,7 +314,7 @@ class MainWindow(QMainWindow):
         super().closeEvent(e)
 
 
-def build(scanner: Any = None, mover: Any = None, *, settings: QSettings | None = None,
+def build(scanner: Scanner | None = None, mover: LightMover | None = None, *, settings: QSettings | None = None,
           session_root: str | Path | None = None, object_name: str = "duck",
           pace_s: float = 0.05) -> MainWindow:
     """A window with its controllers around the given devices (the caller owns the devices)."""
