@@ -9,24 +9,17 @@ import numpy as np
 import pytest
 
 from app.relight_controller import RelightController
-from core.estimation import estimate_job
-from core.progress import run
 from core.relight import Relighter, light_from_view, object_centre, srgb8
 from core.session import Session
-from core.sim import simulate_session
+from tests.app.test_relight_view import estimated  # noqa: F401  (module fixture: an estimated duck)
 
 TIMEOUT = 30000
-LIGHTS = [3, 12, 27, 41, 50]
 
 
 @pytest.fixture(scope="module")
-def relit(tmp_path_factory: Any) -> Path:
-    """A 64 x 32 duck with five textures, estimated (radiosity into results/, conventional into conventional/)."""
-    s = simulate_session(tmp_path_factory.mktemp("relit") / "duck", "duck", size=(64, 32), lights=LIGHTS,
-                         interreflection=False)
-    run(estimate_job(s, "radiosity", "results"))
-    run(estimate_job(s, "conventional", "conventional"))
-    return s.root
+def relit(estimated: Session) -> Path:  # noqa: F811
+    """The estimated 64 x 32 duck of the window's relight tests (results/ and conventional/)."""
+    return estimated.root
 
 
 @pytest.fixture
