@@ -232,7 +232,7 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
             diff = yield from estimate_diffuse(geom, cls, diffuse_tex, F, cfg.method, combine=cfg.combine,
                                                reuse=reuse)
         yield Progress("diffuse", 1, 1, partial={"albedo": diff.albedo})
-        spec = yield from _specular(geom, cls, textures, diff, F, reuse.get("lg"), fit_mask, n_strong, cfg, timer)
+        spec = yield from _specular(geom, cls, textures, diff, F, reuse, fit_mask, n_strong, cfg, timer)
         yield Progress("interpolation", 1, 1, partial={"albedo": diff.albedo, "specular": spec.ks,
                                                        "roughness": spec.sigma, "status": spec.status})
         if p < cfg.specular_passes:
@@ -242,11 +242,12 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
 
 
 def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F,
-              lgs: list | None, fit_mask: np.ndarray, n_strong: np.ndarray, cfg: EstimateSettings,
+              reuse: dict, fit_mask: np.ndarray, n_strong: np.ndarray, cfg: EstimateSettings,
               timer: _Timer) -> Generator[Progress, None, _Specular]:
-    """Residuals, Torrance-Sparrow fit and interpolation of one pass."""
+    """Residuals, Torrance-Sparrow fit and interpolation of one pass (``reuse``: the diffuse stage's)."""
     with timer.stage("specular residuals"):
-        S, theta, d, cos_r, usable = specular_residuals(geom, cls, textures, diff, F, lgs, fit_mask)
+        S, theta, d, cos_r, usable = specular_residuals(geom, cls, textures, diff, F, reuse.get("lg"), fit_mask,
+                                                        reuse.get("completion"))
         yield Progress("specular residuals", 1, 1)
     with timer.stage("specular fit"):
         ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
