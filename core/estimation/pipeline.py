@@ -247,7 +247,7 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
     """Residuals, Torrance-Sparrow fit and interpolation of one pass (``reuse``: the diffuse stage's)."""
     with timer.stage("specular residuals"):
         S, theta, d, cos_r, usable = specular_residuals(geom, cls, textures, diff, F, reuse.get("lg"), fit_mask,
-                                                        reuse.get("completion"))
+                                                        reuse.get("completion"), reuse)
         yield Progress("specular residuals", 1, 1)
     with timer.stage("specular fit"):
         ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)

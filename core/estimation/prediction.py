@@ -10,23 +10,26 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+import scipy.sparse as sp
 
 from core.estimation import completion as cpl
 from core.estimation.classify import Classification
 from core.estimation.diffuse import DiffuseResult, light_geometry
-from core.estimation.gather import entry_irradiance
 from core.scene import SessionGeometry, radiosity
 
 
 def specular_residuals(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F,
                        lgs: list | None = None, fit_mask: np.ndarray | None = None,
-                       comp: cpl.Completion | None = None):
+                       comp: cpl.Completion | None = None, memo: dict | None = None):
     """Specular residuals of every light for every surface pixel: S (k, n, 3), theta, d, cos_r, usable (k, n).
 
     ``fit_mask``: (k, H, W) observations to compute S for (default: P_spec).
     ``lgs``: the k lights' :class:`core.diffuse.LightGeometry` if already computed.
-    ``comp``: the completed back sides the diffuse estimate used (None: none).
+    ``comp``: the completed back sides the diffuse estimate used (None: none); ``memo`` keeps
+    the rays of :func:`column_gather` between passes.
     The interreflected part G of pixel p under light l is gathered with the light where it
     was for p's column (:func:`column_gather`), from one radiosity solve with all lights
     with a fitted observation as right-hand sides, (P, k', 3).
@@ -53,14 +56,16 @@ def specular_residuals(geom: SessionGeometry, cls: Classification, textures: np.
         B = radiosity.solve(F, rho_patch, irradiance=np.repeat(h_patch[..., None], 3, axis=2), tol=1e-4,
                             dtype=np.float32)
         g_own = radiosity.gather_irradiance(F, B)                                     # (P, k', 3)
+        g = np.zeros((geom.n_patches, len(spec), 3))   # every patch of a fitted pixel is a row
         px_used = np.zeros(geom.valid.size, bool)
         for c, i in enumerate(spec):
             px_used[:] = False
             px_used[idx[usable[i]]] = True
             rows = np.nonzero(px_used[geom.patch_pixels].any(axis=1))[0]
-            g = np.full((geom.n_patches, 3), np.nan)
-            g[rows] = column_gather(geom, F, cls.lights[i], rows, rho_patch, h_patch[:, c], g_own[:, c], comp)
-            G[i] = np.nan_to_num(geom.to_pixels(g)).reshape(-1, 3)[idx]
+            g[rows, c] = column_gather(geom, F, cls.lights[i], rows, rho_patch, h_patch[:, c], g_own[:, c], comp,
+                                       memo)
+        g_px = np.nan_to_num(geom.to_pixels(g)).reshape(-1, len(spec), 3)[idx]       # (n, k', 3)
+        G = {i: g_px[:, c] for c, i in enumerate(spec)}
     for i in range(k):
         d[i] = lgs[i].d.ravel()[idx]
         if not usable[i].any():
@@ -72,29 +77,60 @@ def specular_residuals(geom: SessionGeometry, cls: Classification, textures: np.
     return S, theta, d, np.repeat(cos_r[None], k, axis=0), usable
 
 
+#: neighbours whose column's head angle is within this of the receiving patch's (degrees) keep
+#: their own column's direct irradiance (the light moved by less): no shadow ray
+SAME_LIGHT_DEG = 1.5
+
+
+@dataclass
+class _ColumnTerms:
+    """Geometry of :func:`column_gather` for one light's rows (kept between passes)."""
+
+    rows: np.ndarray
+    f_sub: sp.csr_matrix      # (R, P) form factors of the rows
+    far: np.ndarray           # (nnz,) bool: j's light position differs from p_i's
+    h_far: np.ndarray         # (far,) H_j(p_i) with shadows
+    part: object              # the completed sides' light part (None without completion)
+
+
+def _column_terms(geom: SessionGeometry, F, light: int, rows: np.ndarray, comp) -> _ColumnTerms:
+    pos = geom.patch_light_positions(light)
+    f_sub = F[rows]
+    r = np.repeat(np.arange(rows.shape[0]), np.diff(f_sub.indptr))
+    j = f_sub.indices
+    ang = np.asarray(geom.rig.column_angles_deg, np.float64)[geom.patch_pixels[:, 0] % geom.shape[1]]
+    diff = np.abs((ang[rows][r] - ang[j] + 180.0) % 360.0 - 180.0)
+    far = diff > SAME_LIGHT_DEG
+    h_far = geom.irradiance(geom.patch_centroids[j[far]], geom.patch_normals[j[far]], pos[rows][r[far]],
+                            shadows=True)
+    part = cpl.light_part(geom, comp, light, rows) if comp is not None else None
+    return _ColumnTerms(rows, f_sub, far, h_far, part)
+
+
 def column_gather(geom: SessionGeometry, F, light: int, rows: np.ndarray, rho: np.ndarray, h_own: np.ndarray,
-                  g_own: np.ndarray, comp: cpl.Completion | None = None) -> np.ndarray:
+                  g_own: np.ndarray, comp: cpl.Completion | None = None, memo: dict | None = None) -> np.ndarray:
     """(R, 3) irradiance that patches ``rows`` gather under ``light`` at *their* column's position p_i.
 
     ``sum_j F_ij rho_j (H_j(p_i) + G_j)``: every neighbour's direct part from p_i (one shadow
-    ray per entry, as the diffuse estimate's :func:`core.estimation.gather.entry_irradiance`), its
-    interreflected part ``G_j`` (``g_own`` (P, 3)) as solved with each patch lit at its own column
-    (``h_own`` (P,)); plus, with ``comp``, the completed back sides' radiosity under p_i
-    (:func:`core.estimation.completion.side_radiosity_gather`).  ``rho`` (P, 3) filled albedo.
+    ray per entry whose column's angle differs by more than :data:`SAME_LIGHT_DEG`, else
+    ``h_own`` (P,), its own column's), its interreflected part ``G_j`` (``g_own`` (P, 3)) as
+    solved with each patch lit at its own column; plus, with ``comp``, the completed back
+    sides' radiosity under p_i (:func:`core.estimation.completion.side_radiosity_gather`).
+    ``rho`` (P, 3) filled albedo; ``memo`` keeps the rays per light between calls.
     """
-    pos = geom.patch_light_positions(light)[rows]
-    f_sub = F[rows]
-    h_new = entry_irradiance(geom, f_sub, pos)
-    j = f_sub.indices
-    contrib = f_sub.data[:, None] * rho[j] * (h_new[:, None] + g_own[j])
-    r = np.repeat(np.arange(rows.shape[0]), np.diff(f_sub.indptr))
-    out = np.empty((rows.shape[0], 3))
-    for c in range(3):
-        out[:, c] = np.bincount(r, weights=contrib[:, c], minlength=rows.shape[0])
+    key = ("column", int(light))
+    t = None if memo is None else memo.get(key)
+    if t is None or not np.array_equal(t.rows, rows):
+        t = _column_terms(geom, F, light, rows, comp)
+        if memo is not None:
+            memo[key] = t
+    h = h_own[t.f_sub.indices]
+    h[t.far] = t.h_far
+    f_h = sp.csr_matrix((t.f_sub.data * h, t.f_sub.indices, t.f_sub.indptr), shape=t.f_sub.shape)
+    out = f_h @ rho + t.f_sub @ (rho * g_own)
     if comp is not None:
-        part = cpl.light_part(geom, comp, light, rows)
         b_own = rho * (h_own[:, None] + g_own)
-        out += cpl.side_radiosity_gather(comp, part, rho, b_own, h_own, np.ones(rho.shape[0], bool))
+        out += cpl.side_radiosity_gather(comp, t.part, rho, b_own, h_own, np.ones(rho.shape[0], bool))
     return out
 
 
