@@ -138,3 +138,18 @@ def _sigma_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, use: np.ndarray, min
     sigma = np.sqrt(0.5 / np.where(ok, b, 1.0))
     ok &= sigma <= sigma_max
     return b, sigma, ok
+
+
+def lobe_share(diffuse: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndarray, usable: np.ndarray,
+               ks: np.ndarray, sigma: np.ndarray, intensity: float) -> np.ndarray:
+    """(n,) the fitted lobe's largest share of the diffuse prediction over each pixel's usable observations.
+
+    ``diffuse`` (k, n): the diffuse prediction summed over channels (value minus S); theta, d, cos_r,
+    usable (k, n) as in :func:`fit_specular`; ks (n, 3), sigma (n,) its result.  0 where no fit.
+    A lobe far below the diffuse prediction's own error (a few %) is not told from it.
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        g = np.exp(-np.square(theta) / (2.0 * np.square(sigma)[None]))
+        lobe = float(intensity) / np.square(d) / cos_r * g * np.sum(ks, axis=-1)[None]
+        share = np.where(usable & (diffuse > 0), lobe / diffuse, 0.0)
+    return np.nan_to_num(share.max(axis=0) if share.shape[0] else np.zeros(share.shape[1]))
