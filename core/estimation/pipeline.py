@@ -34,18 +34,12 @@ from core.estimation.diffuse import (
 )
 from core.estimation.interpolation import fill_specular
 from core.estimation.prediction import specular_prediction, specular_residuals
-from core.estimation.specular import fit_specular, lobe_share
+from core.estimation.specular import fit_specular, lobe_significant
 from core.progress import Progress
 from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_normal_window
 from core.session import Session, check_results_target, is_periodic, make_temp, publish, write_results
 from core.session.lock import SessionLock
-
-
-#: a fitted lobe counts (status 1, removed in the specular passes) only where it reaches this share
-#: of the diffuse prediction at one of its observations: the prediction's own error is up to ~6 %
-#: (the Mitsuba folds, 90th percentile), real lobes reach 12 % and more (docs/estimation.md)
-MIN_LOBE_SHARE = 0.1
 
 
 @dataclass(frozen=True)
@@ -243,7 +237,8 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
                                                        "roughness": spec.sigma, "status": spec.status})
         if p < cfg.specular_passes:
             with timer.stage("specular removal"):
-                # only lobes fitted at the pixel or in its window: a row scan carries a few fits far
+                # only the lobes fitted at the pixel itself: interpolated ones carry a few fits far (the
+                # Mitsuba fold behind the axis: 16 spurious fits spread over its border, -12 % there)
                 local = (spec.status == 1)[..., None]
                 diffuse_tex = textures - specular_prediction(geom, cls, np.where(local, spec.ks, np.nan), spec.sigma)
     return diff, spec
@@ -260,14 +255,12 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
     with timer.stage("specular fit"):
         ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
         ok_n &= n_strong >= 2          # status 1: seen strongly specular at least twice
-        # and its lobe stands out of the diffuse prediction's error (docs/estimation.md)
-        val = textures.reshape(textures.shape[0], -1, 3)[:, np.flatnonzero(geom.valid)]
-        strong = usable & cls.specular.reshape(len(cls.lights), -1)[:, np.flatnonzero(geom.valid)]
-        # the measured residual at the strong observations, against the lobe there
-        share = lobe_share((val - S).sum(-1), theta, d, cos_r, strong, ks_n, sig_n, geom.rig.light_intensity)
-        s_share = np.where(strong, S.sum(-1) / (val - S).sum(-1), np.inf).min(0)
-        ok_n &= s_share >= 0.5 * MIN_LOBE_SHARE
-        ok_n &= share >= MIN_LOBE_SHARE
+        # and its lobe is told from an error of the diffuse prediction (docs/estimation.md)
+        idx = np.flatnonzero(geom.valid)
+        val = textures.reshape(textures.shape[0], -1, 3)[:, idx]
+        strong = usable & cls.specular.reshape(len(cls.lights), -1)[:, idx]
+        ok_n &= lobe_significant((val - S).sum(-1), theta, d, cos_r, strong, ks_n, sig_n,
+                                 geom.rig.light_intensity)
         yield Progress("specular fit", 1, 1)
     with timer.stage("interpolation"):
         h, wd = geom.shape

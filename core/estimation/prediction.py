@@ -2,8 +2,9 @@
 
 - :func:`specular_residuals`: ``S = value - diffuse`` for the observations the
   specular fit uses, the diffuse part being ``(I / d^2)(rho / pi) cos theta_i``
-  plus ``(rho / pi) G``, G the irradiance gathered from the rest of the object
-  under that texture's light (one radiosity solve with the estimated albedo).
+  plus ``(rho / pi) G``, G gathered under that texture's light where it was for the
+  pixel's column, every neighbour lit from there (:func:`column_gather`), with the
+  completed back sides the diffuse estimate used.
 - :func:`specular_prediction`: the Torrance-Sparrow lobe that Ks and sigma
   predict on the diffuse-only observations (the specular passes remove it).
 """
@@ -11,6 +12,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -90,7 +92,7 @@ class _ColumnTerms:
     f_sub: sp.csr_matrix      # (R, P) form factors of the rows
     far: np.ndarray           # (nnz,) bool: j's light position differs from p_i's
     h_far: np.ndarray         # (far,) H_j(p_i) with shadows
-    part: object              # the completed sides' light part (None without completion)
+    part: Any                 # the completed sides' light part (None without completion)
 
 
 def _column_terms(geom: SessionGeometry, F, light: int, rows: np.ndarray, comp) -> _ColumnTerms:

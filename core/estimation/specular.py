@@ -20,6 +20,10 @@ MIN_SPREAD_DEG = 1.0
 SIGMA_MAX = 1.0
 #: default largest accepted lobe reflectance 2 pi sigma^2 Ks
 MAX_LOBE_ALBEDO = 1.0
+#: a fitted lobe counts where it reaches this share of the diffuse prediction at a strong
+#: observation: the prediction's own error is up to ~6 % (the Mitsuba folds, 90th percentile);
+#: real lobes reach 12 % and more (docs/estimation.md, "Spurious lobes")
+MIN_LOBE_SHARE = 0.1
 
 
 def reduced_values(S: np.ndarray, d: np.ndarray, cos_r: np.ndarray, intensity: float) -> np.ndarray:
@@ -140,16 +144,25 @@ def _sigma_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, use: np.ndarray, min
     return b, sigma, ok
 
 
-def lobe_share(diffuse: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndarray, usable: np.ndarray,
-               ks: np.ndarray, sigma: np.ndarray, intensity: float) -> np.ndarray:
-    """(n,) the fitted lobe's largest share of the diffuse prediction over each pixel's usable observations.
 
-    ``diffuse`` (k, n): the diffuse prediction summed over channels (value minus S); theta, d, cos_r,
-    usable (k, n) as in :func:`fit_specular`; ks (n, 3), sigma (n,) its result.  0 where no fit.
-    A lobe far below the diffuse prediction's own error (a few %) is not told from it.
+
+def lobe_significant(diffuse: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndarray, strong: np.ndarray,
+                     ks: np.ndarray, sigma: np.ndarray, intensity: float, *,
+                     min_share: float = MIN_LOBE_SHARE) -> np.ndarray:
+    """(n,) bool: the fitted lobe reaches ``min_share`` of the diffuse prediction at a strong observation.
+
+    Parameters
+    ----------
+    diffuse : (k, n) the diffuse prediction summed over channels (value minus S).
+    theta, d, cos_r : (k, n) as in :func:`fit_specular`; strong : (k, n) bool, the usable
+        strong-specular observations.  ks (n, 3), sigma (n,): its result (NaN: no fit).
+
+    A lobe below that is not told from an error of the diffuse prediction (albedo,
+    interreflection, normals), which the fit reads as a faint broad lobe.
     """
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         g = np.exp(-np.square(theta) / (2.0 * np.square(sigma)[None]))
         lobe = float(intensity) / np.square(d) / cos_r * g * np.sum(ks, axis=-1)[None]
-        share = np.where(usable & (diffuse > 0), lobe / diffuse, 0.0)
-    return np.nan_to_num(share.max(axis=0) if share.shape[0] else np.zeros(share.shape[1]))
+        share = np.where(strong & (diffuse > 0), lobe / np.where(diffuse > 0, diffuse, 1.0), 0.0)
+    peak = np.nan_to_num(share).max(axis=0) if share.shape[0] else np.zeros(share.shape[1])
+    return peak >= min_share
