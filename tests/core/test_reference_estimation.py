@@ -95,7 +95,8 @@ def test_fully_scanned_folds_albedo_far_from_the_crease(name, tmp_root):
 def test_fold_with_unseen_parts_albedo_near_the_crease_within_3_percent(tmp_root):
     """Crease 25 mm behind the axis: the inner faces are scanned within about 21 mm of the crease
     only, their outer sides beyond.  The completed back sides bring the median error within 20 mm
-    from +6.5 % (before; conventional +17.6 %) to +1.7 % (measured)."""
+    from +6.5 % (before; conventional +17.6 %) to +2.75 % (measured; +1.9 % before the specular
+    pass lost its spurious lobe, which lowered it); 20-40 mm -0.24 % (-4.35 % with the spurious lobe)."""
     name = "fold-sheet-behind"
     s, e, err = _estimate(name, tmp_root)
     dist, concave, _ = _fold_masks(s, name)
@@ -103,6 +104,9 @@ def test_fold_with_unseen_parts_albedo_near_the_crease_within_3_percent(tmp_root
     near = concave & ok & (dist <= 20)
     assert near.sum() > 1500
     assert abs(np.median(err[near])) <= 0.03
+    border = concave & ok & (dist > 20) & (dist <= 40)
+    assert border.sum() > 100
+    assert abs(np.median(err[border])) <= 0.01
     # the summary and the map say which pixels relied on the completed geometry: the scanned
     # inner faces, not the convex side
     info = e.summary["completed_geometry"]
@@ -184,3 +188,58 @@ def test_our_simulator_agrees_with_the_reference_inside_the_fold(name, sheet):
         m = inside & (tex[..., 1] > 0.05 * np.nanmax(tex[..., 1]))
         assert m.sum() > 800
         assert abs(np.median(sim.texture(light)[m] / tex[m] - 1)) <= 0.01
+
+
+@pytest.mark.parametrize("name", ["fold-sheet-behind", "fold-sheet-front", "fold-sheet-colour-front"])
+def test_no_spurious_lobe_on_the_lambertian_folds(name, tmp_root):
+    """The sheets are Lambertian: at most 0.5 % of their pixels keep a directly estimated lobe with
+    Ks > 0.005 (measured behind the axis: 16 of 8424 pixels, 0.19 %; before, 858 were estimated,
+    37 % of them with Ks > 0.005, 3.8 % of the pixels), and no pixel got a removal from another's."""
+    s, e, _ = _estimate(name, tmp_root)
+    spurious = (e.status == 1) & (np.nan_to_num(e.specular[..., 1]) > 0.005)
+    assert spurious.sum() <= 0.005 * s.valid.sum()
+
+
+def test_specular_residuals_of_a_lambertian_fold_are_small(tmp_root):
+    """The diffuse prediction of the fitted observations, the light where it was for each pixel's
+    column and the completed back sides included: S / prediction behind the axis, median +0.01 %,
+    10th and 90th percentiles -0.4 % and +3.1 % (measured; with every neighbour lit from its own
+    column and no completed sides: -0.02 %, -9.4 % and +0.1 %)."""
+    from core.estimation import classify, estimate_diffuse
+    from core.estimation.pipeline import session_lights
+    from core.estimation.prediction import specular_residuals
+    from core.scene import SessionGeometry
+    from core.selection import TH1_DEG, TH2_DEG
+    s = Session.open(DATA / "fold-sheet-behind")
+    geom = SessionGeometry(s, use_cache=False)
+    lights = session_lights(s)
+    textures = np.stack([s.texture(light) for light in lights])
+    cls = run(classify(geom, lights, textures, TH1_DEG, TH2_DEG))
+    F = run(geom.form_factors_job())
+    reuse: dict = {}
+    diff = run(estimate_diffuse(geom, cls, textures, F, "refined", reuse=reuse))
+    S, _, _, _, usable = specular_residuals(geom, cls, textures, diff, F, reuse["lg"],
+                                            cls.fit_observations(TH1_DEG), reuse.get("completion"), reuse)
+    geom.close()
+    val = textures.reshape(len(lights), -1, 3)[:, np.flatnonzero(geom.valid)].sum(-1)
+    pred = val - S.sum(-1)
+    m = usable & (pred > 0)
+    rel = S.sum(-1)[m] / pred[m]
+    assert m.sum() > 10000
+    assert abs(np.median(rel)) < 0.005
+    p10, p90 = np.percentile(rel, [10, 90])
+    assert -0.03 < p10 and p90 < 0.06
+
+
+def test_glossy_reference_keeps_its_lobes(tmp_root):
+    """The glossy Mitsuba vase (Ks 0.2, sigma 0.1, albedo 0.7 / 0.5 / 0.3): the significance test
+    keeps its lobes.  Measured: albedo 0.10 %, Ks 0.87 %, sigma 0.63 % (median relative errors,
+    Ks and sigma on the 8448 directly estimated pixels)."""
+    s, e, err = _estimate("glossy", tmp_root)
+    gt = s.maps("ground_truth")
+    ok = np.isfinite(err).all(-1) & s.valid
+    assert np.median(np.abs(err[ok])) <= 0.005
+    est = e.status == 1
+    assert est.sum() > 8000
+    assert np.median(np.abs(e.specular[est] / gt.specular[est] - 1)) <= 0.02
+    assert np.median(np.abs(e.roughness[est] / gt.roughness[est] - 1)) <= 0.02

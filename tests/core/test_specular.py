@@ -238,3 +238,23 @@ def test_simulated_session_is_recovered(simulated):
         for s in materials:
             sel = np.isclose(sigma_true[ok], s)
             assert np.median(sigma[ok][sel]) == pytest.approx(s, rel=1e-3)
+
+
+@pytest.mark.parametrize("diffuse_over_lobe, expected", [(2.0, True), (8.0, True), (12.0, False), (50.0, False)])
+def test_a_lobe_counts_only_where_it_stands_out_of_the_diffuse_prediction(diffuse_over_lobe, expected):
+    """``lobe_significant``: the fitted lobe must reach MIN_LOBE_SHARE (10 %) of the diffuse part at
+    its strongest strong observation; the same exact fits with a diffuse part 2 to 50 times larger."""
+    from core.estimation.specular import MIN_LOBE_SHARE, lobe_significant
+    a, _, _ = synthetic()
+    ks, sigma, ok = fit_specular(a["S"], a["theta"], a["d"], a["cos_r"], a["usable"], INTENSITY)
+    assert ok.mean() > 0.95
+    s_sum = a["S"].sum(-1)
+    peak = np.where(a["usable"], s_sum, 0.0).max(0)
+    diffuse = np.broadcast_to(diffuse_over_lobe * peak, s_sum.shape)     # the same diffuse part under every light
+    sig = lobe_significant(diffuse, a["theta"], a["d"], a["cos_r"], a["usable"], ks, sigma, INTENSITY)
+    assert MIN_LOBE_SHARE == 0.1
+    assert np.all(sig[ok] == expected)
+    assert not sig[~ok].any()
+    # no strong observation: nothing to tell the lobe from
+    none = lobe_significant(diffuse, a["theta"], a["d"], a["cos_r"], np.zeros_like(a["usable"]), ks, sigma, INTENSITY)
+    assert not none.any()
