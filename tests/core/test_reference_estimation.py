@@ -193,8 +193,8 @@ def test_our_simulator_agrees_with_the_reference_inside_the_fold(name, sheet):
 @pytest.mark.parametrize("name", ["fold-sheet-behind", "fold-sheet-front", "fold-sheet-colour-front"])
 def test_no_spurious_lobe_on_the_lambertian_folds(name, tmp_root):
     """The sheets are Lambertian: at most 0.5 % of their pixels keep a directly estimated lobe with
-    Ks > 0.005 (measured behind the axis: 16 of 8424 pixels, 0.19 %; before, 858 were estimated,
-    37 % of them with Ks > 0.005, 3.8 % of the pixels), and no pixel got a removal from another's."""
+    Ks > 0.005 (measured behind the axis: 16 of 8424 pixels, 0.19 %; before, 186 of the 761
+    directly estimated ones, 2.2 % of the pixels; none on the fully scanned sheets)."""
     s, e, _ = _estimate(name, tmp_root)
     spurious = (e.status == 1) & (np.nan_to_num(e.specular[..., 1]) > 0.005)
     assert spurious.sum() <= 0.005 * s.valid.sum()
