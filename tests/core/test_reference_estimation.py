@@ -228,7 +228,8 @@ def test_specular_residuals_of_a_lambertian_fold_are_small(tmp_root):
     assert m.sum() > 10000
     assert abs(np.median(rel)) < 0.005
     p10, p90 = np.percentile(rel, [10, 90])
-    assert -0.03 < p10 and p90 < 0.06
+    assert p10 > -0.03
+    assert p90 < 0.06
 
 
 def test_glossy_reference_keeps_its_lobes(tmp_root):
