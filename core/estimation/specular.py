@@ -7,7 +7,8 @@ the contract's lobe (:mod:`core.scene.shading`) with the reduced value
 (a centred line weighted by ``S_sum^2``) and then ``Ks_c = sum(g z_c) / sum(g^2)``,
 ``g = exp(-b theta^2)``; a pixel with fewer than two usable observations, too little theta
 spread, ``b <= 0``, ``sigma > sigma_max``, a negative Ks or ``2 pi sigma^2 Ks_c > max_lobe_albedo``
-is rejected (``ok`` False, Ks and sigma NaN).  docs/specular.md, "The fit".
+is rejected (``ok`` False, Ks and sigma NaN).  :func:`lobe_significant`: the lobe stands out of
+the diffuse prediction's error.  docs/specular.md, "The fit".
 """
 
 from __future__ import annotations
@@ -142,8 +143,6 @@ def _sigma_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, use: np.ndarray, min
     sigma = np.sqrt(0.5 / np.where(ok, b, 1.0))
     ok &= sigma <= sigma_max
     return b, sigma, ok
-
-
 
 
 def lobe_significant(diffuse: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndarray, strong: np.ndarray,

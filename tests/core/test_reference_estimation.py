@@ -141,7 +141,7 @@ def test_fully_scanned_fold_relies_on_little_completed_geometry(tmp_root):
 def test_rerendered_textures_with_the_true_maps_inside_the_fold(name, bound):
     """Median relative difference inside the fold (5-60 mm from the crease), per light.
 
-    Measured: sheet -1.37 %, board -0.26 %, coloured sheet -0.83 % (the white sheet misses the
+    Measured: sheet -1.37 %, board -0.18 %, coloured sheet -0.82 % (the white sheet misses the
     issue's 1 %: the boundary strips complete half a sample (the last quad's width, 13 mm) beyond the
     last scanned column, 84 mm from the crease, while the sheet goes on to 100 mm, where the next
     column's ray just passes its free edge; strips a whole sample wide give -0.22 %, which would be
