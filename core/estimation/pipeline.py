@@ -34,7 +34,7 @@ from core.estimation.diffuse import (
 )
 from core.estimation.interpolation import fill_specular
 from core.estimation.prediction import specular_prediction, specular_residuals
-from core.estimation.specular import fit_specular
+from core.estimation.specular import fit_specular, lobe_significant
 from core.progress import Progress
 from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_normal_window
@@ -232,25 +232,35 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
             diff = yield from estimate_diffuse(geom, cls, diffuse_tex, F, cfg.method, combine=cfg.combine,
                                                reuse=reuse)
         yield Progress("diffuse", 1, 1, partial={"albedo": diff.albedo})
-        spec = yield from _specular(geom, cls, textures, diff, F, reuse.get("lg"), fit_mask, n_strong, cfg, timer)
+        spec = yield from _specular(geom, cls, textures, diff, F, reuse, fit_mask, n_strong, cfg, timer)
         yield Progress("interpolation", 1, 1, partial={"albedo": diff.albedo, "specular": spec.ks,
                                                        "roughness": spec.sigma, "status": spec.status})
         if p < cfg.specular_passes:
             with timer.stage("specular removal"):
-                diffuse_tex = textures - specular_prediction(geom, cls, spec.ks, spec.sigma)
+                # only the lobes fitted at the pixel itself: interpolated ones carry a few fits far (the
+                # Mitsuba fold behind the axis: 16 spurious fits spread over its border, -12 % there)
+                local = (spec.status == 1)[..., None]
+                diffuse_tex = textures - specular_prediction(geom, cls, np.where(local, spec.ks, np.nan), spec.sigma)
     return diff, spec
 
 
 def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F,
-              lgs: list | None, fit_mask: np.ndarray, n_strong: np.ndarray, cfg: EstimateSettings,
+              reuse: dict, fit_mask: np.ndarray, n_strong: np.ndarray, cfg: EstimateSettings,
               timer: _Timer) -> Generator[Progress, None, _Specular]:
-    """Residuals, Torrance-Sparrow fit and interpolation of one pass."""
+    """Residuals, Torrance-Sparrow fit and interpolation of one pass (``reuse``: the diffuse stage's)."""
     with timer.stage("specular residuals"):
-        S, theta, d, cos_r, usable = specular_residuals(geom, cls, textures, diff, F, lgs, fit_mask)
+        S, theta, d, cos_r, usable = specular_residuals(geom, cls, textures, diff, F, reuse.get("lg"), fit_mask,
+                                                        reuse.get("completion"), reuse)
         yield Progress("specular residuals", 1, 1)
     with timer.stage("specular fit"):
         ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
         ok_n &= n_strong >= 2          # status 1: seen strongly specular at least twice
+        # and its lobe is told from an error of the diffuse prediction (docs/estimation.md)
+        idx = np.flatnonzero(geom.valid)
+        val = textures.reshape(textures.shape[0], -1, 3)[:, idx]
+        strong = usable & cls.specular.reshape(len(cls.lights), -1)[:, idx]
+        ok_n &= lobe_significant((val - S).sum(-1), theta, d, cos_r, strong, ks_n, sig_n,
+                                 geom.rig.light_intensity)
         yield Progress("specular fit", 1, 1)
     with timer.stage("interpolation"):
         h, wd = geom.shape
