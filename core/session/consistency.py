@@ -17,7 +17,8 @@ import numpy as np
 from core.errors import InvalidSession
 from core.session.rig import Rig
 
-#: a point may lie this far (mm) off its pixel's camera ray, plus OFF_RAY_PITCHES row pitches
+#: a point may lie this far (mm) off its pixel's camera ray, plus OFF_RAY_PITCHES row pitches and half the column's
+#: width at the point's distance from the axis (a renderer may jitter its rays within the pixel)
 OFF_RAY_MM = 1.0
 OFF_RAY_PITCHES = 3.0
 #: the share of measured points that may lie off their rays before the range is refused
@@ -57,11 +58,16 @@ def check_range_in_view(path: Path, points: np.ndarray, ok: np.ndarray, rig: Rig
         raise InvalidSession(path, f"{int(behind.sum())} of {n} measured points lie behind the camera of their "
                                    "column: the rig's camera_head_mm or column_angles_deg do not match this range")
     heights = rig.row_heights(max(points.shape[0], 2))
-    tol = OFF_RAY_MM + OFF_RAY_PITCHES * abs(float(heights[0] - heights[1]))
+    angles = np.deg2rad(np.asarray(rig.column_angles_deg, np.float64))
+    step = float(np.median(np.abs(np.diff(angles)))) if angles.size > 1 else 0.0
+    radius = np.hypot(points[..., 0], points[..., 2])                 # (H, W) mm from the axis
+    # (H, W) mm: rows' pitches, and half a column's width at the point (a ray jittered within its pixel)
+    tol = OFF_RAY_MM + OFF_RAY_PITCHES * abs(float(heights[0] - heights[1])) + 0.5 * step * np.nan_to_num(radius)
     off = ok & (offset > tol)
     if off.sum() > OFF_RAY_SHARE * n:
         what = "camera_head_mm, column_angles_deg or range_rows_mm" if rows_known else \
             "camera_head_mm or column_angles_deg"
-        raise InvalidSession(path, f"{100 * off.sum() / n:.0f} % of the measured points lie more than {tol:.2g} mm off "
-                                   f"their pixel's camera ray (median {np.median(offset[ok]):.3g} mm): the rig's "
-                                   f"{what} do not match this range")
+        raise InvalidSession(path, f"{100 * off.sum() / n:.0f} % of the measured points lie more than "
+                                   f"{OFF_RAY_MM:g} mm + {OFF_RAY_PITCHES:g} row pitches + half a column off their "
+                                   f"pixel's camera ray (median {np.median(offset[ok]):.3g} mm): the rig's {what} do "
+                                   "not match this range")

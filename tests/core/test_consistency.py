@@ -56,8 +56,8 @@ def test_a_range_from_another_rig_is_refused_in_one_line(make_session, change, w
 
 def test_the_tolerance_scales_with_the_row_pitch(make_session):
     rig = Rig.load(width=32)
-    pitch = 300.0 / 16
-    tol = OFF_RAY_MM + OFF_RAY_PITCHES * pitch
+    # rows' pitch, and half a column's width 100 mm from the axis (t = 0.8)
+    tol = OFF_RAY_MM + OFF_RAY_PITCHES * 300.0 / 16 + 0.5 * 100.0 * 2 * np.pi / 32
     base = points_on_rays(rig, 16, np.full((16, 32), 0.8))
     for shift, refused in ((0.8 * tol, False), (1.2 * tol, True)):
         pts = base.copy()
@@ -68,6 +68,21 @@ def test_the_tolerance_scales_with_the_row_pitch(make_session):
                 _ = s.points
         else:
             assert s.valid.all()
+
+
+def test_rays_jittered_within_their_pixel_are_accepted_on_a_coarse_turn(make_session):
+    """A renderer that jitters its rays (anti-aliasing) puts points up to half a column step off
+    the column's plane: with 16 columns and 64 rows that is far more than the row pitch."""
+    w, h = 16, 64
+    rig = Rig.load(width=w)
+    rng = np.random.default_rng(3)
+    pts = points_on_rays(rig, h, np.full((h, w), 0.8))
+    turn = rng.uniform(-0.5, 0.5, (h, w)) * np.deg2rad(360.0 / w)   # within the pixel's column
+    c, s_ = np.cos(turn), np.sin(turn)
+    x, z = pts[..., 0].copy(), pts[..., 2].copy()
+    pts[..., 0], pts[..., 2] = c * x + s_ * z, -s_ * x + c * z
+    s = _session(make_session, points=pts.astype(np.float32), w=w, h=h)
+    assert s.valid.all()
 
 
 def test_a_camera_on_the_axis_is_refused():
