@@ -13,7 +13,6 @@ of the per-light medians).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import shutil
 import sys
@@ -30,7 +29,7 @@ from core.progress import run  # noqa: E402
 from core.relight import Relighter, predict_texture  # noqa: E402
 from core.scene import SessionGeometry  # noqa: E402
 from core.session import Session, images  # noqa: E402
-from core.sim import SimOptions, Simulator, load_object  # noqa: E402
+from core.sim import SimOptions, Simulator, reference_object  # noqa: E402
 
 DATA = ROOT / "tests" / "data" / "reference"
 FOLDS = ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front", "fold-sheet-behind"]
@@ -70,16 +69,7 @@ def model_row(name: str) -> str:
     dist, concave, _ = masks(s, ref)
     geom = SessionGeometry(s, use_cache=False)
     rl = Relighter.from_session(s, "ground_truth", geometry=geom)
-    obj = load_object(DATA / name / "object.obj", albedo=tuple(ref.get("albedo", (0.8, 0.8, 0.8))))
-    obj = dataclasses.replace(obj, vertices=obj.vertices + np.array(ref["bbox_centre_mm"]))
-    if "board" in name:
-        obj = dataclasses.replace(obj, sheet=False)
-    if "albedo_x_below_0" in ref:
-        a0, a1 = np.array(ref["albedo_x_below_0"]), np.array(ref["albedo_x_above_0"])
-
-        def material(p, f):
-            return np.where(p[:, :1] < 0, a0, a1), np.zeros((len(p), 3)), np.full(len(p), 0.3)
-        obj = dataclasses.replace(obj, material=material)
+    obj = reference_object(DATA / name)
     sim = Simulator(obj, s.rig, s.height, SimOptions())
     same = sim.range_scan.valid & (np.linalg.norm(sim.range_scan.points - s.points, axis=-1) < 0.05)
     relit, ours = [], []

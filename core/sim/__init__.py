@@ -5,8 +5,9 @@
 
 from core.sim.lights import parse_lights
 from core.sim.objects import OBJECTS, SampleObject, load_object
+from core.sim.reference import reference_object
 from core.sim.simsession import make_simulator, simulate_session, simulate_session_job
 from core.sim.simulator import SimOptions, Simulator
 
 __all__ = ["OBJECTS", "SampleObject", "SimOptions", "Simulator", "load_object", "make_simulator", "parse_lights",
-           "simulate_session", "simulate_session_job"]
+           "reference_object", "simulate_session", "simulate_session_job"]

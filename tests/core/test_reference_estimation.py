@@ -10,7 +10,6 @@ figures measured at this commit are in docs/estimation.md.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -22,7 +21,7 @@ from core.estimation import estimate_job
 from core.progress import run
 from core.relight import Relighter, predict_texture
 from core.session import Session, images
-from core.sim import SimOptions, Simulator, load_object
+from core.sim import SimOptions, Simulator, reference_object
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reference"
 FRONT = ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front"]
@@ -167,18 +166,9 @@ def test_rerendered_textures_with_the_true_maps_inside_the_fold(name, bound):
 def test_our_simulator_agrees_with_the_reference_inside_the_fold(name, sheet):
     """The same object (its object.obj, not recentred) on our simulator: median within 1 % per light
     inside the fold (measured: within 0.11 %)."""
-    ref = _reference(name)
     s = Session.open(DATA / name)
-    obj = load_object(DATA / name / "object.obj", albedo=tuple(ref.get("albedo", (0.8, 0.8, 0.8))))
-    obj = dataclasses.replace(obj, vertices=obj.vertices + np.array(ref["bbox_centre_mm"]))
-    if not sheet:   # the board is a closed solid (its OBJ's T-junctions read as open edges)
-        obj = dataclasses.replace(obj, sheet=False)
-    if "albedo_x_below_0" in ref:
-        a0, a1 = np.array(ref["albedo_x_below_0"]), np.array(ref["albedo_x_above_0"])
-
-        def material(p, f):
-            return np.where(p[:, :1] < 0, a0, a1), np.zeros((len(p), 3)), np.full(len(p), 0.3)
-        obj = dataclasses.replace(obj, material=material)
+    obj = reference_object(DATA / name)
+    assert obj.sheet == sheet                     # the board is a closed solid, the sheets two-sided
     sim = Simulator(obj, s.rig, s.height, SimOptions())
     dist, concave, _ = _fold_masks(s, name)
     same = sim.range_scan.valid & (np.linalg.norm(sim.range_scan.points - s.points, axis=-1) < 0.05)
