@@ -6,8 +6,8 @@ eq. 7 (``B = pi * value``; 0 where ``p_i`` is behind j, shadowed, or j was unlit
 ``combine``: ``brightest`` (default, the usable light with the largest smallest corner irradiance),
 ``least-specular`` (largest theta) or ``median`` (per-channel median over usable lights).
 ``conventional``: ``pi v d^2 / (I cos theta_i)``, no interreflection; ``refined`` (beyond the paper)
-moves the neighbours' direct part, ``B_j(p_i) = B_j^obs + rho_j (H_j(p_i) - H_j^obs)``, with the
-current albedo, to a fixed point.
+moves the neighbours' direct part, ``B_j(p_i) = B_j^obs + rho_j (H_j(p_i) - H_j^obs)``, and what
+they gather (:mod:`core.estimation.shift`), with the current albedo, to a fixed point.
 Pixels without a usable patch take the conventional estimate.
 docs/method.md, "Diffuse albedo: radiosity"; docs/estimation.md, "Which light position, which observation".
 """
@@ -31,6 +31,7 @@ from core.estimation.observations import (
     light_geometry,
     patch_observations,
 )
+from core.estimation.shift import DEFAULT_SAMPLES, indirect_shift
 from core.progress import Progress
 from core.scene import SessionGeometry
 
@@ -72,7 +73,8 @@ class DiffuseResult:
 def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
                      F: sp.csr_matrix | None, method: str = DEFAULT_METHOD, *, combine: str = "brightest",
                      neighbours: str = "nearest", sharp: bool = True, tol: float = 1e-4, max_iter: int = 30,
-                     reuse: dict | None = None) -> Generator[Progress, None, DiffuseResult]:
+                     reuse: dict | None = None, shift_samples: int = DEFAULT_SAMPLES
+                     ) -> Generator[Progress, None, DiffuseResult]:
     """Job (yields Progress("diffuse", done, total)): per-pixel diffuse albedo.
 
     geom, cls : session geometry; classification of the k textures.
@@ -86,7 +88,9 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
         irradiance, averaged over the patches sharing the pixel; False: the paper's R_i.
     tol, max_iter : the refinement stops when no albedo changes by more than ``tol``.
     reuse : a dict kept between calls on the same ``geom``, ``cls`` and ``F``:
-        per-light geometry, patch rows, eq. 7 factors and shadow rays are reused.
+        per-light geometry, patch rows, eq. 7 factors, shadow rays and the shift are reused.
+    shift_samples : ``refined``: head angles at which the neighbours' gathered irradiance is
+        solved to move it to p_i (:mod:`core.estimation.shift`); 0 keeps it as observed.
     """
     _check_choices(method, combine)
     k = textures.shape[0]
@@ -110,6 +114,11 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     if method == "refined":
         patch, iterations = refine(terms, est, gath, score_p, combine, patch, fallback,
                                     b_obs, h_obs, trusted, tol, max_iter, extra)
+        if shift_samples:
+            shifts = yield from _shifts(geom, F, cls, terms, fill_rho(patch, fallback), trusted, memo, shift_samples)
+            patch, more = refine(terms, est, gath, score_p, combine, patch, fallback,
+                                 b_obs, h_obs, trusted, tol, max_iter, extra, shifts)
+            iterations += more
     elif extra is not None:
         patch = _paper_with_completion(terms, est, gath, score_p, combine, patch, fallback, extra)
     albedo, patch = _sharp(geom, textures, lg, gath, score_p, combine) if sharp else (geom.to_pixels(patch), patch)
@@ -246,6 +255,22 @@ def _per_light(geom: SessionGeometry, F: sp.csr_matrix, cls: Classification, obs
             terms.append(t)
         yield Progress("diffuse", i + 1, k + 1)
     return terms, est, gath, entries
+
+
+def _shifts(geom: SessionGeometry, F, cls: Classification, terms: list[LightTerms], rho: np.ndarray,
+            trusted: np.ndarray, memo: dict, samples: int) -> Generator[Progress, None, list[np.ndarray]]:
+    """The shifts of :func:`core.estimation.shift.indirect_shift`, computed once per ``memo``.
+
+    They are second order in the albedo: a later pass (the specular lobes removed) keeps them.
+    """
+    key = ("shift", samples)
+    cached = memo.get(key)
+    if cached is not None and len(cached[0]) == len(terms) and all(
+            np.array_equal(r, t.rows) for r, t in zip(cached[0], terms, strict=True)):
+        return cached[1]
+    shifts = yield from indirect_shift(geom, F, list(cls.lights), terms, rho, trusted, samples)
+    memo[key] = ([t.rows for t in terms], shifts)
+    return shifts
 
 
 def _memo(reuse: dict | None, cls: Classification, F, *settings) -> dict:

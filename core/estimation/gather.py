@@ -131,7 +131,9 @@ def fill_rho(patch: np.ndarray, fallback: np.ndarray) -> np.ndarray:
 class EntryParts:
     """The parts of :func:`refined_gather` that do not change with the albedo (per entry of one LightTerms).
 
-    ``bo`` (nnz, 3): B_j^obs where trusted, else 0; ``dh`` (nnz,): H_j(p_i) minus H_j^obs where trusted.
+    ``bo`` (nnz, 3): B_j^obs where trusted, else 0; ``dh`` (nnz, 1) or (nnz, 3): H_j(p_i) minus
+    H_j^obs where trusted, plus the shift of j's own gathered irradiance
+    (:func:`core.estimation.shift.indirect_shift`) when given.
     """
 
     rows: np.ndarray
@@ -139,11 +141,13 @@ class EntryParts:
     dh: np.ndarray
 
 
-def entry_parts(t: LightTerms, b_obs: np.ndarray, h_obs: np.ndarray, trusted: np.ndarray) -> EntryParts:
+def entry_parts(t: LightTerms, b_obs: np.ndarray, h_obs: np.ndarray, trusted: np.ndarray,
+                shift: np.ndarray | None = None) -> EntryParts:
     j = t.f_sub.indices
     ok = trusted[t.src, j]
     rows = np.repeat(np.arange(t.f_sub.shape[0]), np.diff(t.f_sub.indptr))
-    return EntryParts(rows, np.where(ok[:, None], b_obs[t.src, j], 0.0), t.h_new - np.where(ok, h_obs[t.src, j], 0.0))
+    dh = (t.h_new - np.where(ok, h_obs[t.src, j], 0.0))[:, None]
+    return EntryParts(rows, np.where(ok[:, None], b_obs[t.src, j], 0.0), dh if shift is None else dh + shift)
 
 
 def refined_gather(t: LightTerms, rho: np.ndarray, b_obs: np.ndarray, h_obs: np.ndarray,
@@ -153,8 +157,8 @@ def refined_gather(t: LightTerms, rho: np.ndarray, b_obs: np.ndarray, h_obs: np.
     ``B_j(p_i) = B_j^obs + rho_j (H_j(p_i) - H_j^obs)``: the observed
     radiosity with its direct part moved exactly to the new light position
     (shadow included) using the current albedo, the interreflected part kept
-    as observed.  Where j's observation is not trusted (a specular or
-    saturated corner), only the predicted direct part ``rho_j H_j(p_i)``.
+    as observed (or moved too, with the shift in ``parts``).  Where j's observation is not
+    trusted (a specular or saturated corner), only the predicted ``rho_j H_j(p_i)`` (and G_j).
     ``parts``: :func:`entry_parts` of ``t`` (computed when not given).
 
     Returns
@@ -162,7 +166,7 @@ def refined_gather(t: LightTerms, rho: np.ndarray, b_obs: np.ndarray, h_obs: np.
     (R, 3) float64.
     """
     e = entry_parts(t, b_obs, h_obs, trusted) if parts is None else parts
-    contrib = t.f_sub.data[:, None] * np.maximum(e.bo + rho[t.f_sub.indices] * e.dh[:, None], 0.0)
+    contrib = t.f_sub.data[:, None] * np.maximum(e.bo + rho[t.f_sub.indices] * e.dh, 0.0)
     n = t.f_sub.shape[0]
     out = np.empty((n, 3))
     for c in range(3):
@@ -172,13 +176,16 @@ def refined_gather(t: LightTerms, rho: np.ndarray, b_obs: np.ndarray, h_obs: np.
 
 def refine(terms: list[LightTerms], est0: np.ndarray, gath: np.ndarray, score_p: np.ndarray, combine: str,
             patch: np.ndarray, fallback: np.ndarray, b_obs: np.ndarray, h_obs: np.ndarray,
-            trusted: np.ndarray, tol: float, max_iter: int, extra=None) -> tuple[np.ndarray, int]:
-    """Fixed point of ``rho_i = B_i / (H_i + G_i(rho))`` with :func:`refined_gather`.
+            trusted: np.ndarray, tol: float, max_iter: int, extra=None,
+            shifts: list[np.ndarray] | None = None) -> tuple[np.ndarray, int]:
+    """Fixed point of ``rho_i = B_i / (H_i + G_i(rho))`` with :func:`refined_gather`, from ``patch``.
 
     ``extra(t, rho) -> (R, 3)``: irradiance from completed geometry added to each row's G.
+    ``shifts``: per term, (nnz, 3) shifts of the neighbours' gathered irradiance (or None).
     """
     est = est0.copy()
-    parts = [entry_parts(t, b_obs, h_obs, trusted) for t in terms]
+    parts = [entry_parts(t, b_obs, h_obs, trusted, None if shifts is None else shifts[n])
+             for n, t in enumerate(terms)]
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
         rho = fill_rho(patch, fallback)

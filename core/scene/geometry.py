@@ -26,16 +26,17 @@ import scipy.sparse as sp
 
 from core.errors import InvalidInput
 from core.progress import Progress, run
+from core.scene.boundary_light import turning_corners
 from core.scene.formfactors import DEFAULT_RAYS_PER_PATCH, patch_form_factors_job
 from core.scene.normals import quadratic_normals
-from core.scene.rangemesh import RangeMesh
+from core.scene.rangemesh import RangeMesh, camera_rays
 from core.scene.raycast import RayScene
 from core.session import Session, atomic, is_periodic
 
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
 #: bump when the patch definition or the estimator changes, so old caches are ignored
-CACHE_VERSION = 6
+CACHE_VERSION = 7
 #: default seed of the form-factor rays (results are reproducible)
 DEFAULT_SEED = 0
 
@@ -139,11 +140,23 @@ class SessionGeometry:
         the surface beyond the last samples, up to a sheet's free edge, sends and
         receives light too.  Shadows and camera rays use :attr:`scene`.
         """
-        ext, faces, quad = self.mesh.boundary_strips(self.normals)
+        ext, faces, quad = self.boundary_strips
         if len(faces) == 0:
             return self.scene, self.mesh.face_quad
         scene = RayScene(np.concatenate([self.mesh.vertices, ext]), np.concatenate([self.mesh.faces, faces]))
         return scene, np.concatenate([self.mesh.face_quad, quad])
+
+    @cached_property
+    def boundary_strips(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`RangeMesh.boundary_strips`, bounded by free space, none where the captured light
+        shows the surface turning at the boundary (:mod:`core.scene.boundary_light`)."""
+        rays = camera_rays(self.camera_world, self.rig.row_heights(self.shape[0]))
+        lights = list(self.session.lights)
+
+        def turns(p_pix: np.ndarray, o_pix: np.ndarray, plane_normals: np.ndarray) -> np.ndarray:
+            textures = [self.session.texture(light) for light in lights]
+            return turning_corners(self.points, p_pix, o_pix, plane_normals, textures, lights, self.rig)
+        return self.mesh.boundary_strips(self.normals, rays=rays, turns=turns if lights else None)
 
     @property
     def n_patches(self) -> int:
@@ -293,6 +306,7 @@ class SessionGeometry:
         """Hex digest of what the form factors depend on: range.exr bytes, rays, seed, normals window."""
         h = hashlib.sha256()
         h.update(self.session.path_of(self.session.manifest["range"]).read_bytes())
+        h.update(np.ascontiguousarray(self.boundary_strips[0]).tobytes())   # they depend on the textures too
         h.update(f"v{CACHE_VERSION} rays={self.rays_per_patch} seed={self.seed} "
                  f"w={self.normal_window} crease={self.crease_aware} wrap={self.wrap}".encode())
         return h.hexdigest()

@@ -55,16 +55,16 @@ class _Product:
         return out
 
 
-def _as_columns(x: np.ndarray, n: int, name: str) -> tuple[np.ndarray, tuple[int, ...]]:
-    a = np.asarray(x, dtype=np.float64)
+def _as_columns(x: np.ndarray, n: int, name: str, dtype=np.float64) -> tuple[np.ndarray, tuple[int, ...]]:
+    a = np.asarray(x, dtype=dtype)
     if a.ndim < 1 or a.shape[0] != n:
         raise InvalidInput(f"{name} must have one row per patch ({n}); got shape {a.shape}")
     return a.reshape(n, int(np.prod(a.shape[1:], dtype=np.int64))), a.shape
 
 
-def _reflectance_columns(reflectance: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+def _reflectance_columns(reflectance: np.ndarray, shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
     """Broadcast (n,), (n, c) reflectance against a right-hand side of ``shape`` (n, ..., c)."""
-    r = np.asarray(reflectance, dtype=np.float64)
+    r = np.asarray(reflectance, dtype=dtype)
     n = shape[0]
     if r.shape[0] != n:
         raise InvalidInput(f"reflectance must have one row per patch ({n}); got shape {r.shape}")
@@ -142,12 +142,13 @@ def _system(F, reflectance: np.ndarray, emission: np.ndarray | None, irradiance:
         raise InvalidInput("give exactly one of emission and irradiance")
     F = _check_matrix(F)
     n = F.shape[0]
-    E, shape = _as_columns(src, n, "emission" if emission is not None else "irradiance")
-    rho = _reflectance_columns(reflectance, shape)
+    # many right-hand sides in float32: the sweeps are memory-bound, and so is building them
+    E, shape = _as_columns(src, n, "emission" if emission is not None else "irradiance", dtype)
+    rho = _reflectance_columns(reflectance, shape, dtype)
     if irradiance is not None:
         E = rho * E
-    if dtype != np.float64:   # many right-hand sides: the sweeps are memory-bound
-        F, E, rho = F.astype(dtype), E.astype(dtype), rho.astype(dtype)
+    if dtype != np.float64:
+        F = F.astype(dtype)
     return F, E, rho, shape
 
 
@@ -160,7 +161,10 @@ def _iterate(F: sp.csr_matrix, rho: np.ndarray, E: np.ndarray, B: np.ndarray, me
             P = _Product(F, pool, thread_count())
 
             def sweep(B: np.ndarray) -> np.ndarray:
-                return E + rho * (P @ B)
+                out = np.asarray(P @ B)
+                np.multiply(rho, out, out=out)
+                out += E
+                return out
         else:
             lower = sp.tril(F, k=-1, format="csr")
             U = _Product(sp.triu(F, k=0, format="csr"), pool, thread_count())
@@ -171,14 +175,20 @@ def _iterate(F: sp.csr_matrix, rho: np.ndarray, E: np.ndarray, B: np.ndarray, me
 
         for _ in range(max_iter):
             new = sweep(B)
-            delta = float(np.max(np.abs(new - B), initial=0.0))
+            np.subtract(new, B, out=B)                  # the old B is not needed again
+            delta = _max_abs(B)
             B = new
-            scale = float(np.max(np.abs(B), initial=0.0))
+            scale = _max_abs(B)
             # without a contraction (q >= 1) only the step itself can be tested
             if delta * (bound if np.isfinite(bound) else 1.0) <= tol * scale or scale == 0.0:
                 return B
     raise NotConverged(f"radiosity did not converge in {max_iter} sweeps (contraction factor {q:.4f}; "
                        "reflectance times form-factor row sums must stay below 1)")
+
+
+def _max_abs(x: np.ndarray) -> float:
+    """max |x| (0 for an empty array) without an array of absolute values."""
+    return float(max(np.max(x, initial=0.0), -np.min(x, initial=0.0)))
 
 
 def _lower_solve(lower: sp.csr_matrix, rho: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ factors, estimation, relighting) share one mesh.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import cached_property
 
 import numpy as np
@@ -62,7 +63,9 @@ def _joins_sides(p: np.ndarray, cams: np.ndarray) -> np.ndarray:
 #: a boundary quad is extended across its open edge by this share of its size (half a sample spacing)
 STRIP_SHARE = 0.5
 #: ... by at most this many median edges
-STRIP_CAP = 2.0
+STRIP_CAP = 4.0
+#: a neighbour ray's hit this many median edges beyond the quad's plane has passed the surface's end
+FREE_DEPTH_EDGES = 1.0
 
 
 class RangeMesh:
@@ -118,6 +121,7 @@ class RangeMesh:
         self.vertex_of_pixel[self.pixel_of_vertex] = np.arange(len(self.pixel_of_vertex))
         self.vertex_of_pixel = self.vertex_of_pixel.reshape(h, w)
         self.vertices = pts.reshape(-1, 3)[self.pixel_of_vertex]
+        self.points, self.wrap = pts, wrap
 
         rows, cols = np.mgrid[0:h - 1, 0:w if wrap else w - 1]
         rows, cols = rows.ravel(), cols.ravel()
@@ -165,7 +169,9 @@ class RangeMesh:
         self._scene: RayScene | None = None
 
     def boundary_strips(self, normals: np.ndarray | None = None, share: float = STRIP_SHARE,
-                        cap_edges: float = STRIP_CAP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                        cap_edges: float = STRIP_CAP, rays: tuple[np.ndarray, np.ndarray] | None = None,
+                        turns: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Completion of the open boundary: a strip beyond every quad edge that no other quad shares.
 
         The scanned surface goes on beyond its last sample by about half a sample
@@ -177,6 +183,11 @@ class RangeMesh:
         ``cap_edges`` median edges; front faces towards the camera like the quad's.
         With ``normals`` (H, W, 3) a quad more than ``BRIDGE_ANGLE_DEG`` from one of its
         corners' normals (across a crease or a board's rim) is not extended.
+        With ``rays`` (origins (H, W, 3) mm, unit directions (H, W, 3)) a corner is
+        bounded by free space instead (:func:`free_space_moves`).  ``turns(p_pix, o_pix,
+        plane_normals) -> (m,) bool`` names the corners where the surface turns away from
+        the quad's plane (a board's rim, :mod:`core.scene.boundary_light`): they stay, and an
+        edge whose two corners stay gets no strip.
 
         Returns
         -------
@@ -199,12 +210,17 @@ class RangeMesh:
         vd, vc = q[qi, (ei + 3) % 4], q[qi, (ei + 2) % 4]
         x = self.vertices
         cap = cap_edges * self.median_edge_mm
-
-        def move(p, o):
-            step = share * (x[p] - x[o])
-            n = np.linalg.norm(step, axis=1, keepdims=True)
-            return x[p] + step * np.minimum(1.0, cap / np.maximum(n, 1e-12))
-        ext = np.concatenate([move(va, vd), move(vb, vc)])
+        ext_a = self._strip_corner(va, vd, qi, share, cap, rays)
+        ext_b = self._strip_corner(vb, vc, qi, share, cap, rays)
+        if turns is not None and len(qi):
+            pn = np.nan_to_num(face_normals(x, self.faces[2 * qi])[0])      # towards the camera
+            pix = self.pixel_of_vertex
+            stay = turns(pix[np.concatenate([va, vb])], pix[np.concatenate([vd, vc])], np.concatenate([pn, pn]))
+            sa, sb = stay[:len(qi)], stay[len(qi):]
+            ext_a[sa], ext_b[sb] = x[va[sa]], x[vb[sb]]
+            go = ~(sa & sb)
+            qi, va, vb, ext_a, ext_b = qi[go], va[go], vb[go], ext_a[go], ext_b[go]
+        ext = np.concatenate([ext_a, ext_b])
         m, nv = len(qi), len(x)
         ia, ib = nv + np.arange(m), nv + m + np.arange(m)
         faces = np.concatenate([np.stack([va, vb, ib], 1), np.stack([va, ib, ia], 1)])
@@ -215,6 +231,19 @@ class RangeMesh:
         flip = np.einsum("ij,ij->i", np.nan_to_num(fn), np.nan_to_num(qn)) < 0
         faces[flip] = faces[flip][:, ::-1]
         return ext, faces, quad.astype(np.int64)
+
+    def _strip_corner(self, p: np.ndarray, o: np.ndarray, qi: np.ndarray, share: float, cap: float,
+                      rays: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+        """(m, 3) mm: boundary vertices ``p`` (m,) moved away from ``o`` (m,) in quads ``qi`` (m,)."""
+        x = self.vertices
+        step = share * (x[p] - x[o])
+        if rays is not None:
+            free = free_space_moves(self, p, o, qi, rays)
+            ok = np.isfinite(free[:, 0])
+            step[ok] = free[ok]
+        n = np.linalg.norm(step, axis=1, keepdims=True)
+        out = x[p] + step * np.minimum(1.0, cap / np.maximum(n, 1e-12))
+        return out
 
     @property
     def n_quads(self) -> int:
@@ -256,3 +285,51 @@ class RangeMesh:
         if close is not None:
             close()
         self._scene = None
+
+
+def free_space_moves(mesh: RangeMesh, p: np.ndarray, o: np.ndarray, qi: np.ndarray,
+                     rays: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """(m, 3) mm: how far boundary vertices ``p`` (m,) may move, bounded by free space; NaN rows: no bound.
+
+    The pixel beyond ``p`` (``p + (p - o)`` on the grid, ``o`` its quad's corner across
+    the edge) saw nothing, or something farther than its ray's crossing ``c`` with quad
+    ``qi``'s plane: the surface ends between ``p`` and ``c``, so the move is
+    ``(c - p) / 2``.  Where that pixel is off the image, or saw the quad's own surface
+    or an occluder in front of it, the row is NaN.  ``rays``: origins (H, W, 3) mm and
+    unit directions (H, W, 3) of the pixels' camera rays.
+    """
+    h, w = mesh.shape
+    pix_p, pix_o = mesh.pixel_of_vertex[p], mesh.pixel_of_vertex[o]
+    hp, kp = np.divmod(pix_p, w)
+    ho, ko = np.divmod(pix_o, w)
+    dk = (kp - ko + 1) % w - 1                          # -1, 0 or 1 across the wrap
+    hb, kb = hp + (hp - ho), kp + dk
+    kb = kb % w if mesh.wrap else kb
+    inside = (hb >= 0) & (hb < h) & (kb >= 0) & (kb < w)
+    out = np.full((len(p), 3), np.nan)
+    if not inside.any():
+        return out
+    hb, kb, sel = hb[inside], kb[inside], np.nonzero(inside)[0]
+    org, u = rays[0][hb, kb], rays[1][hb, kb]
+    c4 = mesh.vertices[mesh.quad_vertices[qi[sel]]]
+    pn = np.cross(c4[:, 2] - c4[:, 0], c4[:, 3] - c4[:, 1])
+    xp = mesh.vertices[p[sel]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.einsum("ij,ij->i", xp - org, pn) / np.einsum("ij,ij->i", u, pn)
+    seen = mesh.points[hb, kb]
+    depth = np.einsum("ij,ij->i", seen - org, u)
+    free = np.isnan(depth) | (depth > t + FREE_DEPTH_EDGES * mesh.median_edge_mm)
+    ok = free & np.isfinite(t) & (t > 0)
+    cross = org + t[:, None] * u
+    out[sel[ok]] = 0.5 * (cross[ok] - xp[ok])
+    return out
+
+
+def camera_rays(camera_world: np.ndarray, row_heights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Origins (H, W, 3) mm and unit directions (H, W, 3): column k's camera (W, 3) towards (0, y_h, 0), y (H,) mm."""
+    cam = np.asarray(camera_world, dtype=np.float64)
+    target = np.zeros((len(row_heights), 1, 3))
+    target[:, 0, 1] = row_heights
+    u = target - cam[None]
+    org = np.broadcast_to(cam[None], u.shape)
+    return org, u / np.linalg.norm(u, axis=-1, keepdims=True)
