@@ -23,7 +23,15 @@ import scipy.sparse as sp
 from core.errors import InvalidInput
 from core.estimation import completion as cpl
 from core.estimation.classify import Classification
-from core.estimation.gather import LightTerms, albedo_ratio, fill_rho, light_terms, paper_gather, refine
+from core.estimation.gather import (
+    LightTerms,
+    albedo_ratio,
+    fill_rho,
+    light_terms,
+    paper_gather,
+    refine,
+    refined_gather,
+)
 from core.estimation.observations import (
     LightGeometry,
     combine_over_lights,
@@ -55,9 +63,10 @@ class DiffuseResult:
     conventional : (H, W, 3) float64, the conventional estimate (always computed).
     iterations : fixed-point iterations of the refinement (0 otherwise).
     entries : form-factor entries converted (one shadow ray each).
-    completed : (H, W) bool, pixels whose estimate relied on completed geometry
-        (:mod:`core.estimation.completion`); None without completed geometry.
-    info : ``completed_sides`` (back sides completed), ``completed_patches`` (patches that relied).
+    completed : (H, W) bool, pixels whose estimate relied on completed geometry (back sides,
+        :mod:`core.estimation.completion`, or boundary strips); None without completed geometry.
+    info : ``completed_sides`` (back sides completed), ``strip_patches`` (patches with boundary
+        strips), ``completed_patches`` (patches that relied).
     """
 
     albedo: np.ndarray
@@ -123,10 +132,7 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
         patch = _paper_with_completion(terms, est, gath, score_p, combine, patch, fallback, extra)
     albedo, patch = _sharp(geom, textures, lg, gath, score_p, combine) if sharp else (geom.to_pixels(patch), patch)
     src = _fill_from_conventional(albedo, conv)
-    completed: np.ndarray | None = None
-    info: dict[str, int] = {}
-    if extra is not None:
-        completed, info = _relied(geom, terms, gath, extra, fill_rho(patch, fallback), comp)
+    completed, info = _relied(geom, terms, gath, extra, fill_rho(patch, fallback), comp, obs)
     yield Progress("diffuse", k + 1, k + 1)
     return DiffuseResult(albedo, patch, src, conv, iterations, entries, info, completed)
 
@@ -161,16 +167,32 @@ def _fill_from_conventional(albedo: np.ndarray, conv: np.ndarray) -> np.ndarray:
 
 
 def _relied(geom: SessionGeometry, terms: list[LightTerms], gath: np.ndarray, extra, rho: np.ndarray,
-            comp: cpl.Completion) -> tuple[np.ndarray, dict]:
-    """(H, W) bool pixels whose patch got more than RELIED_SHARE of H + G from completed sides, and counts."""
+            comp: cpl.Completion | None, obs: tuple) -> tuple[np.ndarray | None, dict]:
+    """(H, W) bool pixels whose patch took more than RELIED_SHARE of H + G from completed geometry, and counts.
+
+    Completed geometry: the back sides (``extra``) and the boundary strips, whose part of a
+    neighbour's radiosity is their share of its area (``geom.strip_share``).  None without either.
+    """
+    b_obs, h_obs, _, _, trusted = obs
+    strip = geom.strip_share
+    if extra is None and not strip.any():
+        return None, {}
     share = np.zeros(geom.n_patches)
     for t in terms:
         den = t.h_self + gath[t.light_index, t.rows, 1]
+        part = np.zeros(t.rows.shape[0])
+        if extra is not None:
+            part += extra(t, rho)[:, 1]
+        if strip.any():
+            f = t.f_sub
+            fs = sp.csr_matrix((f.data * strip[f.indices], f.indices, f.indptr), shape=f.shape)
+            part += refined_gather(replace(t, f_sub=fs), rho, b_obs, h_obs, trusted)[:, 1]
         with np.errstate(invalid="ignore", divide="ignore"):
-            share[t.rows] = np.maximum(share[t.rows], extra(t, rho)[:, 1] / den)
+            share[t.rows] = np.maximum(share[t.rows], part / den)
     rel = cpl.relied(share)
     completed = (geom.to_pixels(rel.astype(np.float64)) > 0) & geom.valid
-    return completed, {"completed_sides": comp.n_sides, "completed_patches": int(rel.sum())}
+    return completed, {"completed_sides": comp.n_sides if comp is not None else 0,
+                       "completed_patches": int(rel.sum()), "strip_patches": int(np.count_nonzero(strip))}
 
 
 #: sweeps of the paper's estimate with the completed sides' albedo updated from it

@@ -311,6 +311,7 @@ def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Cl
     if cfg.method != "conventional":
         done = diff.completed if diff.completed is not None else np.zeros(geom.shape, bool)
         out["completed_geometry"] = {"back_sides": int(diff.info.get("completed_sides", 0)),
+                                     "strip_patches": int(diff.info.get("strip_patches", 0)),
                                      "patches": int(diff.info.get("completed_patches", 0)),
                                      "pixels": int(np.count_nonzero(done & geom.valid)),
                                      "pixels_ratio": _ratio(int(np.count_nonzero(done & geom.valid)), n)}

@@ -30,7 +30,7 @@ from core.scene.boundary_light import turning_corners
 from core.scene.formfactors import DEFAULT_RAYS_PER_PATCH, patch_form_factors_job
 from core.scene.normals import quadratic_normals
 from core.scene.rangemesh import RangeMesh, camera_rays
-from core.scene.raycast import RayScene
+from core.scene.raycast import RayScene, face_normals
 from core.session import Session, atomic, is_periodic
 
 #: file of the form-factor cache, relative to the session folder
@@ -157,6 +157,17 @@ class SessionGeometry:
             textures = [self.session.texture(light) for light in lights]
             return turning_corners(self.points, p_pix, o_pix, plane_normals, textures, lights, self.rig)
         return self.mesh.boundary_strips(self.normals, rays=rays, turns=turns if lights else None)
+
+    @cached_property
+    def strip_share(self) -> np.ndarray:
+        """(P,) float64: the share of each patch's area (its quad and its strips) that is boundary strip."""
+        ext, faces, quad = self.boundary_strips
+        strip = np.zeros(self.n_patches)
+        if len(faces):
+            _, area = face_normals(np.concatenate([self.mesh.vertices, ext]), faces)
+            strip = np.bincount(quad, weights=np.nan_to_num(area), minlength=self.n_patches)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.nan_to_num(strip / (self.patch_areas + strip))
 
     @property
     def n_patches(self) -> int:

@@ -133,9 +133,19 @@ def test_the_papers_radiosity_form_over_corrects_where_refined_does_not(tmp_root
     assert abs(np.median(refined[near])) < abs(np.median(paper[near])) / 3
 
 
-def test_fully_scanned_fold_relies_on_little_completed_geometry(tmp_root):
+def test_completed_geometry_map_of_a_fully_scanned_fold(tmp_root):
+    """The boundary strips count as completed geometry: the concave side far from the crease gathers
+    from the strips completing the other face's free edge (more than 1 % of H + G), the convex
+    side, which sees nothing of the object, relies on none."""
     s, e, _ = _estimate("fold-sheet-front", tmp_root)
-    assert e.summary["completed_geometry"]["pixels_ratio"] < 0.1
+    info = e.summary["completed_geometry"]
+    assert info["strip_patches"] > 200
+    geo = images.read_uint8(e.folder / "completed_geometry.png")
+    geo = geo[..., 0] if geo.ndim == 3 else geo
+    assert info["pixels"] == int(np.count_nonzero(geo == 2))
+    dist, concave, convex = _fold_masks(s, "fold-sheet-front")
+    assert np.all(geo[convex] == 1)
+    assert (geo[concave & (dist > 60)] == 2).mean() > 0.9
 
 
 @pytest.mark.parametrize("name, bound", [("fold-sheet-front", 0.015), ("fold-board-front", 0.01),
