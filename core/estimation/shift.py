@@ -25,6 +25,8 @@ DEFAULT_SAMPLES = 16
 #: an entry (i, j) is shifted when the form-factor row sums of i and j multiply to at least this:
 #: both gather (a concavity); elsewhere what j gathers is too little for its change to matter
 MIN_GATHER_PRODUCT = 0.005
+#: relative tolerance of the sampled radiosity solves (the shift is a correction of G)
+SOLVE_TOL = 1e-3
 
 
 def sample_columns(width: int, wrap: bool, samples: int) -> np.ndarray:
@@ -87,10 +89,12 @@ def sampled_indirect(geom: SessionGeometry, system: tuple, light: int, rho: np.n
     """
     need, f_need, f_rows = system
     pos = geom.light_positions(light)[cols]                                  # (A, 3)
-    H = np.empty((need.shape[0], len(cols)), np.float32)
-    for a in range(len(cols)):
-        H[:, a] = geom.irradiance(geom.patch_centroids[need], geom.patch_normals[need], pos[a])
-    B = radiosity.solve(f_need, rho[need], irradiance=np.repeat(H[..., None], 3, axis=2), tol=1e-4,
+    n, a = need.shape[0], len(cols)
+    # one batch of n * A shadow rays
+    h = geom.irradiance(np.repeat(geom.patch_centroids[need], a, axis=0),
+                        np.repeat(geom.patch_normals[need], a, axis=0), np.tile(pos, (n, 1)))
+    H = h.reshape(n, a).astype(np.float32)
+    B = radiosity.solve(f_need, rho[need], irradiance=np.repeat(H[..., None], 3, axis=2), tol=SOLVE_TOL,
                         dtype=np.float32)
     return np.asarray(f_rows @ B.reshape(B.shape[0], -1)).reshape(f_rows.shape[0], len(cols), 3)
 
