@@ -1,5 +1,5 @@
-"""``python -m reflectscan``: the command line (:func:`reflectscan.cli.main`)."""
+"""``python -m reflectscan``: the command line (:func:`reflectscan.cli.entry`)."""
 
-from reflectscan.cli import main
+from reflectscan.cli import entry
 
-raise SystemExit(main())
+raise SystemExit(entry())

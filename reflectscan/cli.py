@@ -115,6 +115,19 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
+def entry() -> int:
+    """The console command and ``python -m reflectscan``: :func:`main`, then Ctrl-C ignored.
+
+    While the interpreter shuts down (numpy, embree and their threads take a moment) Python
+    puts back the default SIGINT action, and a late Ctrl-C killed the process without a word
+    (exit -2) instead of ending with the code ``main`` returned.  An ignored signal is left so.
+    """
+    try:
+        return main()
+    finally:
+        _quiet_sigint()
+
+
 #: core parameter names whose option is not ``--`` + the name with dashes
 OPTIONS = {"th1_deg": "--th1", "th2_deg": "--th2", "fit_below_deg": "--fit-below"}
 

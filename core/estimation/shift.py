@@ -121,6 +121,9 @@ def indirect_shift(geom: SessionGeometry, F: sp.csr_matrix, lights: Sequence[int
     seen = np.zeros(geom.n_patches, bool)
     for _, j, on in ents:
         seen[j[on]] = True
+    if not seen.any():                      # nothing gathers enough for its change to matter
+        yield Progress("interreflection shift", k, k)
+        return [np.zeros((j.shape[0], 3)) for _, j, _ in ents]
     system, rows = _system(F, seen)
     slot = np.full(geom.n_patches, -1, np.int64)
     slot[rows] = np.arange(rows.shape[0])

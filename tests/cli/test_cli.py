@@ -222,3 +222,25 @@ def test_core_errors_name_their_parameter_and_the_cli_names_the_option():
     assert _with_option(InvalidInput("th2 > th1", param="th1_deg,th2_deg")) == "--th1 and --th2: th2 > th1"
     assert _with_option(InvalidInput("--out x: is a folder", param="out")) == "--out x: is a folder"
     assert _with_option(InvalidInput("no param")) == "no param"
+
+
+def test_the_command_ignores_ctrl_c_once_it_has_finished(tmp_path):
+    """After ``main`` returned (or argparse exited), a Ctrl-C while the interpreter shuts down must
+    not kill the process by the default SIGINT action (exit -2, no message): it is ignored, which
+    Python keeps through finalization, and the exit code stays the command's."""
+    import subprocess
+    import sys
+    code = ("import signal, sys\n"
+            "from reflectscan.cli import entry\n"
+            "sys.argv = ['reflectscan'] + sys.argv[1:]\n"
+            "try:\n"
+            "    rc = entry()\n"
+            "except SystemExit as e:\n"
+            "    rc = e.code\n"
+            "print(rc, signal.getsignal(signal.SIGINT) is signal.SIG_IGN)\n")
+    for args in (["info", str(tmp_path / "missing")], ["--version"]):
+        r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120)
+        assert r.stdout.split()[-2:] in (["2", "True"], ["0", "True"]), (args, r.stdout, r.stderr)
+    r = subprocess.run([sys.executable, "-m", "reflectscan", "info", str(tmp_path / "missing")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "error" in r.stderr
