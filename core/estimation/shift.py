@@ -25,6 +25,9 @@ DEFAULT_SAMPLES = 16
 #: an entry (i, j) is shifted when the form-factor row sums of i and j multiply to at least this:
 #: both gather (a concavity); elsewhere what j gathers is too little for its change to matter
 MIN_GATHER_PRODUCT = 0.005
+#: ... and when what j gathered carries at least this share of row i's H + G to it (the shift moves
+#: a part of that: the entries left out move the duck's albedo by well under 0.1 %)
+MIN_ENTRY_SHARE = 2e-4
 #: relative tolerance of the sampled radiosity solves (the shift is a correction of G)
 SOLVE_TOL = 1e-3
 
@@ -89,11 +92,7 @@ def sampled_indirect(geom: SessionGeometry, system: tuple, light: int, rho: np.n
     """
     need, f_need, f_rows = system
     pos = geom.light_positions(light)[cols]                                  # (A, 3)
-    n, a = need.shape[0], len(cols)
-    # one batch of n * A shadow rays
-    h = geom.irradiance(np.repeat(geom.patch_centroids[need], a, axis=0),
-                        np.repeat(geom.patch_normals[need], a, axis=0), np.tile(pos, (n, 1)))
-    H = h.reshape(n, a).astype(np.float32)
+    H = geom.irradiance_from(geom.patch_centroids[need], geom.patch_normals[need], pos)    # (N, A)
     B = radiosity.solve(f_need, rho[need], irradiance=np.repeat(H[..., None], 3, axis=2), tol=SOLVE_TOL,
                         dtype=np.float32)
     return np.asarray(f_rows @ B.reshape(B.shape[0], -1)).reshape(f_rows.shape[0], len(cols), 3)
@@ -114,10 +113,13 @@ def indirect_shift(geom: SessionGeometry, F: sp.csr_matrix, lights: Sequence[int
     cols = sample_columns(w, geom.wrap, samples)
     xc = patch_columns(geom)
     fsum = np.asarray(F.sum(axis=1)).ravel()
+    carried, den = _second_bounce(F, terms, rho)
     ents = []
     for t in terms:
         r = np.repeat(t.rows, np.diff(t.f_sub.indptr))
-        ents.append((r, t.f_sub.indices, fsum[r] * fsum[t.f_sub.indices] >= MIN_GATHER_PRODUCT))
+        j = t.f_sub.indices
+        on = (fsum[r] * fsum[j] >= MIN_GATHER_PRODUCT) & (t.f_sub.data * carried[j] >= MIN_ENTRY_SHARE * den[r])
+        ents.append((r, j, on))
     seen = np.zeros(geom.n_patches, bool)
     for _, j, on in ents:
         seen[j[on]] = True
@@ -149,6 +151,22 @@ def indirect_shift(geom: SessionGeometry, F: sp.csr_matrix, lights: Sequence[int
         ok = trusted[t.src, j]
         out.append(np.where(ok[:, None], new[n] - old[n], new[n]))
     return out
+
+
+def _second_bounce(F: sp.csr_matrix, terms: list, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per patch (P,), green channel: ``rho_j G_j``, the part of its radiosity it gathered, and ``H + G``.
+
+    ``G_j = F_j B`` and ``H_j + G_j = B_j / rho_j`` from the observed radiosity B brought to each
+    patch's own light position (0 for patches no term refers to): the shift of entry (i, j)
+    moves a part of ``F_ij rho_j G_j``, against row i's ``H_i + G_i``.
+    """
+    b = np.zeros(F.shape[0])
+    for t in terms:
+        b[t.rows] = np.maximum(b[t.rows], np.nan_to_num(t.b_self[:, 1]))
+    r = rho[:, 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        den = np.where(r > 0, b / r, 0.0)
+    return r * (F @ b), np.nan_to_num(den)
 
 
 def _interpolate(G: np.ndarray, at: np.ndarray, x: np.ndarray, cols: np.ndarray, width: int,

@@ -308,6 +308,29 @@ class SessionGeometry:
                 e[lit[blocked]] = 0.0
         return e
 
+    def irradiance_from(self, points: np.ndarray, normals: np.ndarray, light_pos: np.ndarray) -> np.ndarray:
+        """(n, A) float32 direct irradiance, shadows included, of points (n, 3) mm with unit normals
+        (n, 3) from each of A light positions (A, 3) mm: :meth:`irradiance` for many lights at
+        once, in float32 in the ray scene's own frame (one batch of shadow rays)."""
+        c = self.scene.centre
+        x = (np.asarray(points, np.float64) - c).astype(np.float32)
+        n = np.asarray(normals, np.float32)
+        lp = (np.asarray(light_pos, np.float64) - c).astype(np.float32)
+        to = lp[None, :, :] - x[:, None, :]                                    # (n, A, 3)
+        d2 = np.einsum("naj,naj->na", to, to)
+        cos = np.einsum("nj,naj->na", n, to) / np.sqrt(d2)
+        e = np.where(cos > 0, np.float32(self.rig.light_intensity) * cos / d2, np.float32(0.0))
+        lit = np.nonzero(e.ravel() > 0)[0]
+        if lit.size:
+            pi = lit // lp.shape[0]
+            lift = np.float32(self.shadow_lift_mm)
+            origin = x[pi] + lift * n[pi]
+            seg = to.reshape(-1, 3)[lit] - lift * n[pi]
+            dist = np.sqrt(np.einsum("ij,ij->i", seg, seg))
+            blocked = self.scene.occluded(origin, seg / dist[:, None], dist, centred=True)
+            e.reshape(-1)[lit[blocked]] = 0.0
+        return e
+
     def patch_irradiance(self, light_pos: np.ndarray, *, shadows: bool = True) -> np.ndarray:
         """(P,) direct irradiance at each patch centroid from light position(s) (3,) or (P, 3) mm."""
         return self.irradiance(self.patch_centroids, self.patch_normals, light_pos, shadows=shadows)

@@ -185,14 +185,22 @@ class RayScene:
         prim[prim < 0] = -1
         return prim
 
-    def occluded(self, origins: np.ndarray, directions: np.ndarray, tmax) -> np.ndarray:
+    def occluded(self, origins: np.ndarray, directions: np.ndarray, tmax, *, centred: bool = False) -> np.ndarray:
         """Whether anything lies on each segment ``origin + t * direction``, ``0 < t < tmax``.
+
+        ``centred``: float32 origins already relative to :attr:`centre`, float32 directions and
+        distances, passed to embree as they are.
 
         Returns
         -------
         (n,) bool.
         """
-        o, d, t = self._prep(origins, directions, tmax)
+        if centred:
+            o = np.ascontiguousarray(origins, dtype=np.float32).reshape(-1, 3)
+            d = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
+            t = np.ascontiguousarray(np.broadcast_to(np.asarray(tmax, np.float32), (o.shape[0],)))
+        else:
+            o, d, t = self._prep(origins, directions, tmax)
         n = o.shape[0]
         if n == 0:
             return np.zeros(0, bool)

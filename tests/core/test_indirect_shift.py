@@ -145,3 +145,16 @@ def test_board_albedo_far_from_the_crease_within_half_a_percent(tmp_path):
         m = concave & ok & (dist > lo) & (dist <= hi)
         assert m.sum() > 60
         assert abs(np.median(err[m])) <= 0.005, (lo, hi, np.median(err[m]))
+
+
+def test_irradiance_from_many_lights_is_irradiance_light_by_light(board):
+    """The shift's float32 batch (``SessionGeometry.irradiance_from``) against the per-light
+    ``irradiance``: the same lit, unlit and shadowed patches, values to float32 precision."""
+    s, geom, lights, *_ = board
+    pos = geom.light_positions(lights[0])[::16]
+    many = geom.irradiance_from(geom.patch_centroids, geom.patch_normals, pos)
+    one = np.stack([geom.irradiance(geom.patch_centroids, geom.patch_normals, p) for p in pos], axis=1)
+    assert many.shape == (geom.n_patches, len(pos)) and many.dtype == np.float32
+    assert (one > 0).sum() > 1000 and (one == 0).sum() > 1000
+    assert np.array_equal(many > 0, one > 0)
+    assert np.allclose(many, one, rtol=1e-5, atol=1e-6 * one.max())
