@@ -14,10 +14,8 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import io
 import logging
 import os
-import zipfile
 from collections.abc import Generator
 from functools import cached_property
 
@@ -26,12 +24,13 @@ import scipy.sparse as sp
 
 from core.errors import InvalidInput
 from core.progress import Progress, run
+from core.scene import ffcache
 from core.scene.boundary_light import turning_corners
 from core.scene.formfactors import DEFAULT_RAYS_PER_PATCH, patch_form_factors_job
 from core.scene.normals import quadratic_normals
 from core.scene.rangemesh import RangeMesh, camera_rays
 from core.scene.raycast import RayScene, face_normals
-from core.session import Session, atomic, is_periodic
+from core.session import Session, is_periodic
 
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
@@ -162,10 +161,10 @@ class SessionGeometry:
     def strip_share(self) -> np.ndarray:
         """(P,) float64: the share of each patch's area (its quad and its strips) that is boundary strip."""
         ext, faces, quad = self.boundary_strips
-        strip = np.zeros(self.n_patches)
+        strip: np.ndarray = np.zeros(self.n_patches)
         if len(faces):
             _, area = face_normals(np.concatenate([self.mesh.vertices, ext]), faces)
-            strip = np.bincount(quad, weights=np.nan_to_num(area), minlength=self.n_patches)
+            strip = np.bincount(quad, weights=np.nan_to_num(area), minlength=self.n_patches).astype(np.float64)
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.nan_to_num(strip / (self.patch_areas + strip))
 
@@ -356,8 +355,8 @@ class SessionGeometry:
         path = self.session.root / CACHE_FILE
         key = self.cache_key() if self.use_cache else ""
         if self.use_cache and os.path.lexists(path):
-            cached = _read_cache(path, key, self.n_patches)
-            if cached is None and path.is_file() and not _cache_is_readable(path):
+            cached = ffcache.read(path, key, self.n_patches)
+            if cached is None and path.is_file() and not ffcache.is_readable(path):
                 self.cache_note = f"note: {path}: damaged cache file, rebuilt"
                 logging.getLogger("reflectscan").warning(self.cache_note)
             if cached is not None:
@@ -376,7 +375,7 @@ class SessionGeometry:
         self.form_factor_source = "computed"
         if self.use_cache:
             with contextlib.suppress(OSError):  # a read-only session still estimates; it just does not cache
-                _write_cache(path, key, F, self.back_form_factors)
+                ffcache.write(path, key, F, self.back_form_factors)
         return F
 
     def form_factors(self) -> sp.csr_matrix:
@@ -387,39 +386,6 @@ class SessionGeometry:
         """Release the ray scene."""
         if "mesh" in self.__dict__:
             self.mesh.close()
-
-
-def _write_cache(path, key: str, F: sp.csr_matrix, back: sp.csr_matrix) -> None:
-    buf = io.BytesIO()
-    F, back = F.tocsr(), back.tocsr()
-    np.savez(buf, key=np.array(key), shape=np.array(F.shape), data=F.data.astype(np.float32),
-             indices=F.indices, indptr=F.indptr, back_data=back.data.astype(np.float32),
-             back_indices=back.indices, back_indptr=back.indptr)
-    atomic.write_bytes(path, buf.getvalue())
-
-
-def _cache_is_readable(path) -> bool:
-    """False for a damaged cache file (empty, truncated, not an npz)."""
-    try:
-        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
-            return "key" in z.files and str(z["key"]) != ""
-    except Exception:  # noqa: BLE001 - whatever a damaged file raises (EOFError, BadZipFile, ...)
-        return False
-
-
-def _read_cache(path, key: str, n: int) -> tuple[sp.csr_matrix, sp.csr_matrix] | None:
-    """The cached front and back matrices if the key matches, else None (stale, damaged or non-regular: ignored)."""
-    if not os.path.isfile(path):
-        return None
-    try:
-        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
-            if str(z["key"]) != key or tuple(z["shape"]) != (n, n):
-                return None
-            return (sp.csr_matrix((z["data"].astype(np.float64), z["indices"], z["indptr"]), shape=(n, n)),
-                    sp.csr_matrix((z["back_data"].astype(np.float64), z["back_indices"], z["back_indptr"]),
-                                  shape=(n, n)))
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-        return None
 
 
 def session_geometry(session: Session, *, rays_per_patch: int = DEFAULT_RAYS_PER_PATCH,

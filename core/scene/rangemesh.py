@@ -213,10 +213,7 @@ class RangeMesh:
         ext_a = self._strip_corner(va, vd, qi, share, cap, rays)
         ext_b = self._strip_corner(vb, vc, qi, share, cap, rays)
         if turns is not None and len(qi):
-            pn = np.nan_to_num(face_normals(x, self.faces[2 * qi])[0])      # towards the camera
-            pix = self.pixel_of_vertex
-            stay = turns(pix[np.concatenate([va, vb])], pix[np.concatenate([vd, vc])], np.concatenate([pn, pn]))
-            sa, sb = stay[:len(qi)], stay[len(qi):]
+            sa, sb = self._staying(turns, qi, va, vb, vd, vc)
             ext_a[sa], ext_b[sb] = x[va[sa]], x[vb[sb]]
             go = ~(sa & sb)
             qi, va, vb, ext_a, ext_b = qi[go], va[go], vb[go], ext_a[go], ext_b[go]
@@ -231,6 +228,14 @@ class RangeMesh:
         flip = np.einsum("ij,ij->i", np.nan_to_num(fn), np.nan_to_num(qn)) < 0
         faces[flip] = faces[flip][:, ::-1]
         return ext, faces, quad.astype(np.int64)
+
+    def _staying(self, turns, qi: np.ndarray, va: np.ndarray, vb: np.ndarray, vd: np.ndarray,
+                 vc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(m,) bool each: corners ``va``, ``vb`` of the boundary edges of quads ``qi`` that stay (``turns``)."""
+        pn = np.nan_to_num(face_normals(self.vertices, self.faces[2 * qi])[0])      # towards the camera
+        pix = self.pixel_of_vertex
+        stay = turns(pix[np.concatenate([va, vb])], pix[np.concatenate([vd, vc])], np.concatenate([pn, pn]))
+        return stay[:len(qi)], stay[len(qi):]
 
     def _strip_corner(self, p: np.ndarray, o: np.ndarray, qi: np.ndarray, share: float, cap: float,
                       rays: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:

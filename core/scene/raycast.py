@@ -195,6 +195,7 @@ class RayScene:
         -------
         (n,) bool.
         """
+        t: np.ndarray | None
         if centred:
             o = np.ascontiguousarray(origins, dtype=np.float32).reshape(-1, 3)
             d = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
