@@ -63,7 +63,7 @@ def tmp_root(tmp_path_factory):
 
 @pytest.mark.parametrize("name", FRONT)
 def test_fully_scanned_folds_albedo_near_the_crease_within_1_percent(name, tmp_root):
-    """The default method: measured sheet +0.08 %, board +0.04 %, coloured sheet +0.02 % (conventional
+    """The default method: measured sheet +0.08 %, board +0.04 %, coloured sheet +0.01 % (conventional
     +26 to +50 %)."""
     s, e, err = _estimate(name, tmp_root)
     assert e.summary["method"] == "refined"
@@ -80,7 +80,7 @@ def test_fully_scanned_folds_albedo_far_from_the_crease(name, bound, tmp_root):
     """Convex side (no interreflection) within 0.5 % (measured +0.00 to +0.03 %); the concave side
     40-100 mm from the crease: the board within the issue's 0.5 % (measured -0.41 / -0.31 % at 40-60 /
     60-100 mm; -1.8 / -1.1 % before the neighbours' gathered irradiance was moved to p_i and the rims
-    lost their strips), the sheets +0.9 % (white) and +0.6 % (coloured): their free edge lies 100 mm
+    lost their strips), the sheets +0.9 % (white) and +0.55 % (coloured): their free edge lies 100 mm
     from the crease, at 91 % of the 17 mm gap between the last scanned column and the next column's
     ray, and the strips complete the expected half of it (with the edge put where it is: -0.07 /
     -0.17 / +0.08 / +0.47 %, docs/estimation.md, "Not reached")."""
