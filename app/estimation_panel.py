@@ -29,8 +29,8 @@ from core.estimation import COMBINES, DEFAULT_METHOD, METHODS
 from core.selection import TH1_DEG, TH2_DEG
 
 #: the estimation's stages, in order, as its progress names them
-STAGES = ("classification", "form factors", "diffuse", "specular residuals", "specular fit", "interpolation",
-          "writing")
+STAGES = ("classification", "form factors", "diffuse", "interreflection shift", "specular residuals", "specular fit",
+          "interpolation", "writing")
 
 
 class EstimationPanel(QWidget):

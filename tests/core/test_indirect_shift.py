@@ -158,3 +158,23 @@ def test_irradiance_from_many_lights_is_irradiance_light_by_light(board):
     assert (one > 0).sum() > 1000 and (one == 0).sum() > 1000
     assert np.array_equal(many > 0, one > 0)
     assert np.allclose(many, one, rtol=1e-5, atol=1e-6 * one.max())
+
+
+def test_the_shift_reports_its_progress_once_per_light(tmp_path):
+    """The GUI's estimation bar and the CLI show the stage: k + 1 reports, the last k / k, once per
+    estimate (the second pass, the specular lobes removed, keeps the shift)."""
+    from core.progress import Progress
+    dst = tmp_path / "board"
+    shutil.copytree(DATA / "fold-board-front", dst)
+    s = Session.open(dst)
+    seen = []
+    job = estimate_job(s)
+    try:
+        while True:
+            p = next(job)
+            if isinstance(p, Progress) and p.stage == "interreflection shift":
+                seen.append((p.done, p.total))
+    except StopIteration:
+        pass
+    k = len(session_lights(s))             # the lights the estimation uses
+    assert k > 1 and seen == [(i, k) for i in range(k + 1)]
