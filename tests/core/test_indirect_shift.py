@@ -13,14 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.estimation import classify, estimate_diffuse, estimate_job
+from core.estimation import estimate_diffuse, estimate_job
 from core.estimation.pipeline import session_lights
 from core.estimation.shift import column_weights, indirect_shift, patch_columns, sample_columns
 from core.progress import run
 from core.scene import SessionGeometry, radiosity
 from core.scene.boundary_light import turning_corners
-from core.selection import TH1_DEG, TH2_DEG
 from core.session import Session
+from tests.core.test_reference_estimation import classified
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reference"
 
@@ -47,14 +47,9 @@ def test_column_interpolation_without_wrap_clamps_to_the_ends():
 
 @pytest.fixture(scope="module")
 def board():
-    s = Session.open(DATA / "fold-board-front")
-    geom = SessionGeometry(s, use_cache=False)
-    lights = session_lights(s)
-    textures = np.stack([s.texture(light) for light in lights])
-    cls = run(classify(geom, lights, textures, TH1_DEG, TH2_DEG))
-    F = run(geom.form_factors_job())
-    yield s, geom, lights, textures, cls, F
-    geom.close()
+    got = classified("fold-board-front")
+    yield got
+    got[1].close()
 
 
 def test_shift_is_the_change_of_what_the_neighbour_gathers_between_the_two_light_positions(board):

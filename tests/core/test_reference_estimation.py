@@ -40,6 +40,21 @@ def _fold_masks(s: Session, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return np.hypot(p[..., 0], p[..., 2] - c), s.valid & (n[..., 2] > 0.3) & on_plane, s.valid & (n[..., 2] < -0.3)
 
 
+def classified(name: str):
+    """A reference session's geometry (no cache), the estimation's lights, their textures, the
+    classification and the form factors: ``s, geom, lights, textures, cls, F``."""
+    from core.estimation import classify
+    from core.estimation.pipeline import session_lights
+    from core.scene import SessionGeometry
+    from core.selection import TH1_DEG, TH2_DEG
+    s = Session.open(DATA / name)
+    geom = SessionGeometry(s, use_cache=False)
+    lights = session_lights(s)
+    textures = np.stack([s.texture(light) for light in lights])
+    cls = run(classify(geom, lights, textures, TH1_DEG, TH2_DEG))
+    return s, geom, lights, textures, cls, run(geom.form_factors_job())
+
+
 _ESTIMATES: dict = {}
 
 
@@ -208,17 +223,10 @@ def test_specular_residuals_of_a_lambertian_fold_are_small(tmp_root):
     column and the completed back sides included: S / prediction behind the axis, median +0.01 %,
     10th and 90th percentiles -0.4 % and +3.1 % (measured; with every neighbour lit from its own
     column and no completed sides: -0.02 %, -9.4 % and +0.1 %)."""
-    from core.estimation import classify, estimate_diffuse
-    from core.estimation.pipeline import session_lights
+    from core.estimation import estimate_diffuse
     from core.estimation.prediction import specular_residuals
-    from core.scene import SessionGeometry
-    from core.selection import TH1_DEG, TH2_DEG
-    s = Session.open(DATA / "fold-sheet-behind")
-    geom = SessionGeometry(s, use_cache=False)
-    lights = session_lights(s)
-    textures = np.stack([s.texture(light) for light in lights])
-    cls = run(classify(geom, lights, textures, TH1_DEG, TH2_DEG))
-    F = run(geom.form_factors_job())
+    from core.selection import TH1_DEG
+    s, geom, lights, textures, cls, F = classified("fold-sheet-behind")
     reuse: dict = {}
     diff = run(estimate_diffuse(geom, cls, textures, F, "refined", reuse=reuse))
     S, _, _, _, usable = specular_residuals(geom, cls, textures, diff, F, reuse["lg"],
