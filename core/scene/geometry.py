@@ -28,7 +28,7 @@ from core.scene import ffcache
 from core.scene.boundary_light import turning_corners
 from core.scene.formfactors import DEFAULT_RAYS_PER_PATCH, patch_form_factors_job
 from core.scene.normals import quadratic_normals
-from core.scene.rangemesh import RangeMesh, camera_rays
+from core.scene.rangemesh import RangeMesh
 from core.scene.raycast import RayScene, face_normals
 from core.session import Session, is_periodic
 
@@ -149,7 +149,7 @@ class SessionGeometry:
     def boundary_strips(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`RangeMesh.boundary_strips`, bounded by free space, none where the captured light
         shows the surface turning at the boundary (:mod:`core.scene.boundary_light`)."""
-        rays = camera_rays(self.camera_world, self.rig.row_heights(self.shape[0]))
+        rays = self.rig.camera_rays(self.shape[0])
         lights = list(self.session.lights)
 
         def turns(p_pix: np.ndarray, o_pix: np.ndarray, plane_normals: np.ndarray) -> np.ndarray:

@@ -247,8 +247,7 @@ class RangeMesh:
             ok = np.isfinite(free[:, 0])
             step[ok] = free[ok]
         n = np.linalg.norm(step, axis=1, keepdims=True)
-        out = x[p] + step * np.minimum(1.0, cap / np.maximum(n, 1e-12))
-        return out
+        return x[p] + step * np.minimum(1.0, cap / np.maximum(n, 1e-12))
 
     @property
     def n_quads(self) -> int:
@@ -329,12 +328,3 @@ def free_space_moves(mesh: RangeMesh, p: np.ndarray, o: np.ndarray, qi: np.ndarr
     out[sel[ok]] = 0.5 * (cross[ok] - xp[ok])
     return out
 
-
-def camera_rays(camera_world: np.ndarray, row_heights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Origins (H, W, 3) mm and unit directions (H, W, 3): column k's camera (W, 3) towards (0, y_h, 0), y (H,) mm."""
-    cam = np.asarray(camera_world, dtype=np.float64)
-    target = np.zeros((len(row_heights), 1, 3))
-    target[:, 0, 1] = row_heights
-    u = target - cam[None]
-    org = np.broadcast_to(cam[None], u.shape)
-    return org, u / np.linalg.norm(u, axis=-1, keepdims=True)

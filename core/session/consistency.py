@@ -32,14 +32,11 @@ def ray_offsets(points: np.ndarray, rig: Rig, *, rows_known: bool) -> tuple[np.n
     the camera and the axis) counts; depth (H, W) is mm from the camera towards the axis.
     """
     cam = rig.camera_world()[None, :, :]                              # (1, W, 3)
-    h = points.shape[0]
-    target = np.zeros((h, 1, 3))
-    target[:, 0, 1] = rig.row_heights(h)
     if rows_known:
-        u = target - cam                                              # (H, W, 3)
+        u = rig.camera_rays(points.shape[0])[1]                       # (H, W, 3)
     else:
         u = np.broadcast_to(-cam * np.array([1.0, 0.0, 1.0]), points.shape)
-    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+        u = u / np.linalg.norm(u, axis=-1, keepdims=True)
     rel = points - cam
     depth = np.einsum("hwj,hwj->hw", rel, u)
     off = rel - depth[..., None] * u

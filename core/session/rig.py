@@ -191,6 +191,17 @@ class Rig:
         top, bottom = float(rows["top"]), float(rows["bottom"])
         return top - (np.arange(height) + 0.5) * (top - bottom) / height
 
+    def camera_rays(self, height: int) -> tuple[np.ndarray, np.ndarray]:
+        """Origins (height, W, 3) mm (a read-only broadcast of each column's camera) and unit directions
+        (height, W, 3) of every pixel's camera ray: column k's camera towards (0, y_h, 0) on the axis,
+        y from :meth:`row_heights`."""
+        cam = self.camera_world()
+        target = np.zeros((height, 1, 3))
+        target[:, 0, 1] = self.row_heights(height)
+        d = target - cam[None]
+        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        return np.broadcast_to(cam[None], d.shape), d
+
     def camera_world(self) -> np.ndarray:
         """(W, 3) float64 mm: the camera in every column."""
         return self.head_to_world(self.camera_head)

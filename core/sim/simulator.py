@@ -126,13 +126,9 @@ class Simulator:
         return self.rig.row_heights(self.height)
 
     def camera_rays(self) -> tuple[np.ndarray, np.ndarray]:
-        """Origins (H, W, 3) and unit directions (H, W, 3) of the camera's ray fans."""
-        cam = self.rig.camera_world()                       # (W, 3)
-        target = np.zeros((self.height, 1, 3))
-        target[:, 0, 1] = self.row_heights()
-        d = target - cam[None]
-        d /= np.linalg.norm(d, axis=-1, keepdims=True)
-        return np.broadcast_to(cam[None], d.shape).copy(), d
+        """Origins (H, W, 3) and unit directions (H, W, 3) of the camera's ray fans (:meth:`Rig.camera_rays`)."""
+        o, d = self.rig.camera_rays(self.height)
+        return o.copy(), d
 
     @cached_property
     def range_scan(self) -> RangeScan:

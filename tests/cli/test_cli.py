@@ -10,6 +10,7 @@ import pkgutil
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -244,3 +245,37 @@ def test_the_command_ignores_ctrl_c_once_it_has_finished(tmp_path):
     r = subprocess.run([sys.executable, "-m", "reflectscan", "info", str(tmp_path / "missing")],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "error" in r.stderr
+
+
+def test_a_ctrl_c_while_the_interpreter_shuts_down_leaves_the_exit_code(tmp_path):
+    """The case itself: an object whose finalizer runs while Python unloads its modules (as
+    numpy's and embree's do) gets a SIGINT; without ``entry`` leaving SIGINT ignored, the default
+    action, which Python puts back by then, killed the process with exit -2 and no message."""
+    import signal
+    import subprocess
+    import sys
+    code = ("import sys, time\n"
+            "class Slow:\n"
+            "    def __del__(self):\n"
+            "        sys.stderr.write('finalizing\\n'); sys.stderr.flush(); time.sleep(2)\n"
+            "keep = Slow()\n"
+            "from reflectscan.cli import entry\n"
+            "sys.argv = ['reflectscan', 'info', sys.argv[1]]\n"
+            "rc = entry()\n"
+            "sys.stderr.write('returned\\n'); sys.stderr.flush()\n"
+            "sys.exit(rc)\n")
+    with subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "missing")], stderr=subprocess.PIPE,
+                          text=True) as p:
+        assert p.stderr is not None
+        lines = []
+        while not lines or lines[-1].strip() != "finalizing":
+            line = p.stderr.readline()
+            assert line, "".join(lines)
+            lines.append(line)
+        time.sleep(0.3)
+        p.send_signal(signal.SIGINT)
+        lines.append(p.stderr.read())
+        p.wait(timeout=60)
+    assert "returned\n" in lines
+    assert p.returncode == 2, "".join(lines)
+
