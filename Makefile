@@ -31,5 +31,5 @@ bench: setup
 reference: setup
 	@bash scripts/mitsuba_setup.sh >/dev/null
 	@nice -n 10 .venv/bin/python scripts/render_reference.py fold-sheet-front fold-board-front \
-		fold-sheet-colour-front fold-sheet-behind --spp 8192
+		fold-sheet-colour-front fold-sheet-behind fold-sheet-near --spp 8192
 	@nice -n 10 .venv/bin/python scripts/render_reference.py glossy --spp 4096

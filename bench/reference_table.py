@@ -32,7 +32,7 @@ from core.session import Session, images  # noqa: E402
 from core.sim import SimOptions, Simulator, reference_object  # noqa: E402
 
 DATA = ROOT / "tests" / "data" / "reference"
-FOLDS = ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front", "fold-sheet-behind"]
+FOLDS = ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front", "fold-sheet-behind", "fold-sheet-near"]
 BINS = [(0, 20), (20, 40), (40, 60), (60, 100)]
 
 
@@ -98,7 +98,7 @@ def main() -> None:
     print()
     print("| session | re-rendered with the true maps / reference | our simulator / reference |")
     print("|---|---|---|")
-    for name in FOLDS[:3]:
+    for name in [n for n in FOLDS if n != "fold-sheet-behind"]:
         print(model_row(name), flush=True)
 
 

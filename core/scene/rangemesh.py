@@ -28,17 +28,20 @@ def bent_quads(p: np.ndarray, n: np.ndarray, max_angle_deg: float = BRIDGE_ANGLE
     return _bridges(p, n, max_angle_deg)
 
 
-def _bridges(p: np.ndarray, n: np.ndarray, max_angle_deg: float) -> np.ndarray:
+def _bridges(p: np.ndarray, n: np.ndarray, max_angle_deg: float, min_known: int = 4) -> np.ndarray:
     """(m,) bool: quads (m, 4, 3) mm whose plane is more than ``max_angle_deg`` from a corner normal (m, 4, 3).
 
-    A corner without a normal (NaN) counts as disagreeing.
+    A corner without a normal (NaN) counts as disagreeing, unless at least ``min_known``
+    corners have one: then only those are asked.
     """
     pn = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
     norm = np.linalg.norm(pn, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         pn = pn / norm[:, None]
         cos = np.abs(np.einsum("mj,mkj->mk", pn, n))
+    known = np.isfinite(n).all(axis=2)
     ok = np.isfinite(cos) & (cos >= np.cos(np.deg2rad(max_angle_deg)))
+    ok |= ~known & (known.sum(axis=1) >= min_known)[:, None]
     return ~(ok.all(axis=1) & (norm > 0))
 
 
@@ -62,7 +65,8 @@ def _joins_sides(p: np.ndarray, cams: np.ndarray) -> np.ndarray:
 
 #: a boundary quad is extended across its open edge by this share of its size (half a sample spacing)
 STRIP_SHARE = 0.5
-#: ... by at most this many median edges
+#: ... by at most this many edges: median edges, or the quad's own edge across when longer
+#: (a surface seen edge-on is sampled sparsely, its spacing growing as 1 / cos(incidence))
 STRIP_CAP = 4.0
 #: a neighbour ray's hit this many median edges beyond the quad's plane has passed the surface's end
 FREE_DEPTH_EDGES = 1.0
@@ -88,7 +92,10 @@ class RangeMesh:
         seen obliquely is sampled coarsely (the spacing grows as
         1 / cos(incidence)) but its quads lie in its own tangent plane; a quad
         across a range discontinuity stands nearly edge-on to the camera,
-        across both surfaces' normals.
+        across both surfaces' normals.  A corner without a normal (seen so
+        sparsely that its neighbours lie beyond the range-jump distance, as the
+        last sample of a face seen edge-on) is not asked when two corners have
+        one.
     bridge_angle_deg : see ``normals``.
 
     A quad whose corners were seen from opposite sides of its plane (the two
@@ -140,7 +147,7 @@ class RangeMesh:
             drop = edges.max(axis=1) > limit
             if normals is not None and np.any(drop):
                 drop[drop] = _bridges(p[drop], np.asarray(normals, dtype=np.float64).reshape(-1, 3)[corners[drop]],
-                                      bridge_angle_deg)
+                                      bridge_angle_deg, min_known=2)
             corners = corners[~drop]
         if len(corners):
             cams = np.asarray(camera_world, dtype=np.float64)[corners % w]
@@ -180,7 +187,8 @@ class RangeMesh:
         edge a-b of quad q (its other corners d next to a, c next to b) gets the quad
         extended across it in its own plane by ``share`` of its size:
         ``a' = a + share (a - d)``, ``b' = b + share (b - c)``, each move capped at
-        ``cap_edges`` median edges; front faces towards the camera like the quad's.
+        ``cap_edges`` times the longer of the median edge and the quad's own edge across
+        (``|a - d|``); front faces towards the camera like the quad's.
         With ``normals`` (H, W, 3) a quad more than ``BRIDGE_ANGLE_DEG`` from one of its
         corners' normals (across a crease or a board's rim) is not extended.
         With ``rays`` (origins (H, W, 3) mm, unit directions (H, W, 3)) a corner is
@@ -204,12 +212,12 @@ class RangeMesh:
         qi, ei = np.divmod(np.nonzero(cnt[inv.ravel()] == 1)[0], 4)
         if normals is not None:
             flat = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-            bent = _bridges(self.vertices[q[qi]], flat[self.quad_pixels[qi]], BRIDGE_ANGLE_DEG)
+            bent = _bridges(self.vertices[q[qi]], flat[self.quad_pixels[qi]], BRIDGE_ANGLE_DEG, min_known=2)
             qi, ei = qi[~bent], ei[~bent]
         va, vb = q[qi, ei], q[qi, (ei + 1) % 4]
         vd, vc = q[qi, (ei + 3) % 4], q[qi, (ei + 2) % 4]
         x = self.vertices
-        cap = cap_edges * self.median_edge_mm
+        cap = cap_edges * self.median_edge_mm                    # mm; per corner see _strip_corner
         ext_a = self._strip_corner(va, vd, qi, share, cap, rays)
         ext_b = self._strip_corner(vb, vc, qi, share, cap, rays)
         if turns is not None and len(qi):
@@ -239,7 +247,11 @@ class RangeMesh:
 
     def _strip_corner(self, p: np.ndarray, o: np.ndarray, qi: np.ndarray, share: float, cap: float,
                       rays: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
-        """(m, 3) mm: boundary vertices ``p`` (m,) moved away from ``o`` (m,) in quads ``qi`` (m,)."""
+        """(m, 3) mm: boundary vertices ``p`` (m,) moved away from ``o`` (m,) in quads ``qi`` (m,).
+
+        The move is capped at ``cap`` mm, or at as many of the quad's own edges ``|p - o|`` as
+        ``cap`` holds median edges, whichever is longer.
+        """
         x = self.vertices
         step = share * (x[p] - x[o])
         if rays is not None:
@@ -247,6 +259,7 @@ class RangeMesh:
             ok = np.isfinite(free[:, 0])
             step[ok] = free[ok]
         n = np.linalg.norm(step, axis=1, keepdims=True)
+        cap = np.maximum(cap, cap / self.median_edge_mm * np.linalg.norm(x[p] - x[o], axis=1, keepdims=True))
         return x[p] + step * np.minimum(1.0, cap / np.maximum(n, 1e-12))
 
     @property

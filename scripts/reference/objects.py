@@ -172,6 +172,7 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
         "fold-sheet-colour-front": lambda: fold_sheet("fold-sheet-colour-front", 25.0, (0.8, 0.5, 0.3),
                                                       (0.3, 0.5, 0.8)),
         "fold-sheet-behind": lambda: fold_sheet("fold-sheet-behind", -25.0, white, white),
+        "fold-sheet-near": lambda: fold_sheet("fold-sheet-near", 5.0, white, white),
         "glossy": lambda: glossy_vase("glossy"),
     }
 

@@ -171,6 +171,31 @@ def test_mesh_drops_quads_bridging_a_range_jump(rig):
     assert pixel_pitch(pts) > 0
 
 
+def _grazing_plane(last_mm: float, behind_mm: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A plane z = x sampled at 0, 3, 6, 9, 12 mm and ``last_mm`` along it (columns), 6 rows 4 mm apart;
+    the last column moved ``behind_mm`` along the plane's back normal.  Returns points (6, 6, 3), cameras (6, 3)."""
+    s = np.array([0.0, 3.0, 6.0, 9.0, 12.0, last_mm])
+    pts = np.zeros((6, 6, 3))
+    pts[..., 0] = s / np.sqrt(2)
+    pts[..., 2] = s / np.sqrt(2)
+    pts[..., 1] = np.linspace(10.0, -10.0, 6)[:, None]
+    pts[:, -1] += behind_mm * np.array([1.0, 0.0, -1.0]) / np.sqrt(2)
+    return pts, np.tile([-300.0, 0.0, 300.0], (6, 1))
+
+
+def test_mesh_keeps_a_plane_seen_at_grazing_angles_and_drops_a_jump_behind_it():
+    """The last column, 68 mm on along a plane seen edge-on, has no normal of its own (its
+    neighbours lie beyond the range-jump distance), but its quads lie in the tangent plane
+    of their known corners: a surface, kept.  Moved 60 mm behind the plane it is a jump."""
+    pts, cam = _grazing_plane(80.0)
+    n = quadratic_normals(pts, cam, 5, wrap=False)
+    assert np.isnan(n[:, -1]).all() and np.isfinite(n[:, :-1]).all()
+    assert RangeMesh(pts, cam, wrap=False, normals=n).n_quads == 25
+    pts, cam = _grazing_plane(80.0, behind_mm=60.0)
+    n = quadratic_normals(pts, cam, 5, wrap=False)
+    assert RangeMesh(pts, cam, wrap=False, normals=n).n_quads == 20
+
+
 def test_crease_aware_in_row_bands_equals_the_whole_image(rig, monkeypatch):
     import core.scene.normals as normals
     sim = Simulator(load_object("vfold-matte"), rig, H, SimOptions(range_noise=0.2))

@@ -19,7 +19,7 @@ import pytest
 from core.session import Session
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reference"
-FOLDS = ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front", "fold-sheet-behind"]
+FOLDS = ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front", "fold-sheet-behind", "fold-sheet-near"]
 NAMES = FOLDS + ["glossy"]
 
 

@@ -3,7 +3,7 @@
 The sessions come from an independent path tracer (scripts/render_reference.py,
 docs/reference_renderer.md): V-folds of 90 degrees with 100 x 100 mm faces,
 as sheets of zero thickness and as closed 1 mm boards, white and coloured,
-crease 25 mm in front of or behind the axis, 256 x 96.  Errors are medians of
+crease 25 mm in front of or behind the axis or 5 mm in front of it, 256 x 96.  Errors are medians of
 the relative albedo error over the three channels on the concave side;
 figures measured at this commit are in docs/estimation.md.
 """
@@ -107,6 +107,39 @@ def test_fully_scanned_folds_albedo_far_from_the_crease(name, bound, tmp_root):
     far = concave & ok & (dist > 40)
     assert far.sum() > 200
     assert abs(np.median(err[far])) <= bound
+
+
+def test_fold_near_the_axis_seen_edge_on_keeps_its_sparse_faces(tmp_root):
+    """Crease 5 mm in front of the axis: each face's far half is seen only edge-on, by a column or
+    two (its last sample 68 mm from the crease, the one before 44 mm).  Those quads are kept though
+    the last column has no normal of its own, and the strips reach the free edge (midway to the next
+    ray's crossing, 141 mm).  Measured: albedo -0.06 / -0.13 % at 0-20 / 20-40 mm (conventional
+    +69 / +77 %), re-rendered with the true maps -1.03 % at 5-60 mm; when those quads were dropped
+    as range jumps +0.4 / +6.3 % and -5.9 %."""
+    name = "fold-sheet-near"
+    from core.scene import SessionGeometry
+    s = Session.open(DATA / name)
+    geom = SessionGeometry(s, use_cache=False)
+    ext, _, _ = geom.boundary_strips
+    y_inside = np.abs(ext[:, 1]) < 45
+    reach = np.hypot(ext[y_inside, 0], ext[y_inside, 2] - _reference(name)["crease_z_mm"]).max()
+    assert 95 < reach < 110
+    dist, concave, _ = _fold_masks(s, name)
+    rl = Relighter.from_session(s, "ground_truth", geometry=geom)
+    inside = concave & (dist > 5) & (dist < 60)
+    for light in s.lights[::3]:
+        tex = s.texture(light)
+        m = inside & (tex[..., 1] > 0.05 * np.nanmax(tex[..., 1]))
+        assert m.sum() > 800
+        assert abs(np.median(predict_texture(rl, s.rig, light)[m] / tex[m] - 1)) <= 0.015
+    geom.close()
+    s, e, err = _estimate(name, tmp_root)
+    dist, concave, _ = _fold_masks(s, name)
+    ok = np.isfinite(err).all(-1)
+    for lo, hi in ((0, 20), (20, 40)):
+        m = concave & ok & (dist > lo) & (dist <= hi)
+        assert m.sum() > 100
+        assert abs(np.median(err[m])) <= 0.01
 
 
 def test_fold_with_unseen_parts_albedo_near_the_crease_within_3_percent(tmp_root):
