@@ -5,7 +5,8 @@ Usage (after ``bash scripts/mitsuba_setup.sh``)::
     nice -n 10 .venv/bin/python scripts/render_reference.py [NAME ...] [--size 256x96] [--spp 8192]
         [--out tests/data/reference] [--seed 0] [--extra-lights 27,32]
 
-Each NAME (default: all of ``scripts/reference/objects.py``'s catalogue) becomes
+Each NAME (default: all of ``scripts/reference/objects.py``'s catalogue; the held-out folds of
+``scripts/reference/variants.py`` by name) becomes
 a complete session folder ``OUT/NAME`` in the contract (docs/session_format.md):
 ``session.json``, ``range.exr`` (float32), ``textures/light_NN.exr`` (half),
 ``ground_truth/`` (albedo, specular, roughness in half; normals float32), ``selection.json``
@@ -30,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import OpenImageIO as oiio  # noqa: E402
-from reference import objects  # noqa: E402
+from reference import objects, variants  # noqa: E402
 
 from core.progress import run as run_job  # noqa: E402
 from core.selection import select_session  # noqa: E402
@@ -104,7 +105,7 @@ def render_object(name: str, out: Path, size: tuple[int, int], spp: int, seed: i
     """Render one reference session into ``out / name``; returns its reference.json content."""
     from reference import mitsuba_render as mr
     t0 = time.time()
-    obj = objects.catalogue()[name]()
+    obj = {**objects.catalogue(), **variants.catalogue()}[name]()
     width, height = size
     rig = Rig.load(RIG, width=width)
     folder = out / name
@@ -163,8 +164,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    cat = objects.catalogue()
-    names = args.names or list(cat)
+    cat = {**objects.catalogue(), **variants.catalogue()}
+    names = args.names or list(objects.catalogue())
     bad = [n for n in names if n not in cat]
     if bad:
         print(f"render_reference: unknown object(s) {', '.join(bad)} (known: {', '.join(cat)})", file=sys.stderr)

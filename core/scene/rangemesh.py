@@ -65,8 +65,7 @@ def _joins_sides(p: np.ndarray, cams: np.ndarray) -> np.ndarray:
 
 #: a boundary quad is extended across its open edge by this share of its size (half a sample spacing)
 STRIP_SHARE = 0.5
-#: ... by at most this many edges: median edges, or the quad's own edge across when longer
-#: (a surface seen edge-on is sampled sparsely, its spacing growing as 1 / cos(incidence))
+#: ... by at most this many median edges
 STRIP_CAP = 4.0
 #: a neighbour ray's hit this many median edges beyond the quad's plane has passed the surface's end
 FREE_DEPTH_EDGES = 1.0
@@ -187,8 +186,7 @@ class RangeMesh:
         edge a-b of quad q (its other corners d next to a, c next to b) gets the quad
         extended across it in its own plane by ``share`` of its size:
         ``a' = a + share (a - d)``, ``b' = b + share (b - c)``, each move capped at
-        ``cap_edges`` times the longer of the median edge and the quad's own edge across
-        (``|a - d|``); front faces towards the camera like the quad's.
+        ``cap_edges`` median edges; front faces towards the camera like the quad's.
         With ``normals`` (H, W, 3) a quad more than ``BRIDGE_ANGLE_DEG`` from one of its
         corners' normals (across a crease or a board's rim) is not extended.
         With ``rays`` (origins (H, W, 3) mm, unit directions (H, W, 3)) a corner is
@@ -217,7 +215,7 @@ class RangeMesh:
         va, vb = q[qi, ei], q[qi, (ei + 1) % 4]
         vd, vc = q[qi, (ei + 3) % 4], q[qi, (ei + 2) % 4]
         x = self.vertices
-        cap = cap_edges * self.median_edge_mm                    # mm; per corner see _strip_corner
+        cap = cap_edges * self.median_edge_mm
         ext_a = self._strip_corner(va, vd, qi, share, cap, rays)
         ext_b = self._strip_corner(vb, vc, qi, share, cap, rays)
         if turns is not None and len(qi):
@@ -247,11 +245,7 @@ class RangeMesh:
 
     def _strip_corner(self, p: np.ndarray, o: np.ndarray, qi: np.ndarray, share: float, cap: float,
                       rays: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
-        """(m, 3) mm: boundary vertices ``p`` (m,) moved away from ``o`` (m,) in quads ``qi`` (m,).
-
-        The move is capped at ``cap`` mm, or at as many of the quad's own edges ``|p - o|`` as
-        ``cap`` holds median edges, whichever is longer.
-        """
+        """(m, 3) mm: boundary vertices ``p`` (m,) moved away from ``o`` (m,) in quads ``qi`` (m,)."""
         x = self.vertices
         step = share * (x[p] - x[o])
         if rays is not None:
@@ -259,7 +253,6 @@ class RangeMesh:
             ok = np.isfinite(free[:, 0])
             step[ok] = free[ok]
         n = np.linalg.norm(step, axis=1, keepdims=True)
-        cap = np.maximum(cap, cap / self.median_edge_mm * np.linalg.norm(x[p] - x[o], axis=1, keepdims=True))
         return x[p] + step * np.minimum(1.0, cap / np.maximum(n, 1e-12))
 
     @property

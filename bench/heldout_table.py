@@ -1,0 +1,90 @@
+"""The held-out fold table of docs/reference_renderer.md (run by hand, prints markdown).
+
+    .venv/bin/python bench/heldout_table.py DIR [--method refined]
+
+For every session folder in DIR rendered by ``scripts/render_reference.py`` from
+``scripts/reference/variants.py`` (or the committed folds): the median relative albedo
+error (three channels) on the concave side by distance from the crease and on the convex
+side, each estimated on a copy; and the textures re-rendered with the true maps, 5-60 mm
+from the crease (median over the lights of the per-light medians).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from core.estimation import estimate_job  # noqa: E402
+from core.progress import run  # noqa: E402
+from core.relight import Relighter, predict_texture  # noqa: E402
+from core.scene import SessionGeometry  # noqa: E402
+from core.session import Session, images  # noqa: E402
+
+BINS = [(0, 20), (20, 40), (40, 60), (60, 100)]
+
+
+def fold_masks(s: Session, ref: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance to the crease (mm), concave-side pixels on the faces' planes, convex-side pixels."""
+    c, x0 = ref["crease_z_mm"], ref.get("x0_mm", 0.0)
+    ph, a = np.radians(ref.get("phi_deg", 0.0)), np.radians(ref.get("fold_angle_deg", 90.0) / 2)
+    p = s.points
+    x, z = p[..., 0] - x0, p[..., 2]
+    xr, zr = np.cos(ph) * x - np.sin(ph) * z, np.sin(ph) * x + np.cos(ph) * z     # the unturned fold's frame
+    n = images.read_channels(s.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
+    nz = np.sin(ph) * n[..., 0] + np.cos(ph) * n[..., 2]
+    on_plane = np.abs((zr - c) * np.sin(a) - np.abs(xr) * np.cos(a)) < 0.5      # not a board's rim
+    return np.hypot(xr, zr - c), s.valid & (nz > 0.3) & on_plane, s.valid & (nz < -0.3)
+
+
+def row(folder: Path, method: str, tmp: Path) -> str:
+    ref = json.loads((folder / "reference.json").read_text())["object"]
+    dst = tmp / folder.name
+    shutil.copytree(folder, dst)
+    s = Session.open(dst)
+    dist, concave, convex = fold_masks(s, ref)
+    e = run(estimate_job(s, method))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        err = e.albedo / s.maps("ground_truth").albedo - 1
+    ok = np.isfinite(err).all(-1)
+    cells = []
+    for lo, hi in BINS:
+        m = ok & concave & (dist > lo) & (dist <= hi)
+        cells.append(f"{100 * np.median(err[m]):+.2f} %" if m.sum() > 20 else "-")
+    cells.append(f"{100 * np.median(err[ok & convex]):+.2f} %" if (ok & convex).sum() > 20 else "-")
+    geom = SessionGeometry(s, use_cache=False)
+    rl = Relighter.from_session(s, "ground_truth", geometry=geom)
+    rel = []
+    for light in s.lights:
+        tex = s.texture(light)
+        m = concave & (dist > 5) & (dist < 60) & (tex[..., 1] > 0.05 * np.nanmax(tex[..., 1]))
+        if m.sum() > 20:
+            rel.append(np.median(predict_texture(rl, s.rig, light)[m] / tex[m] - 1))
+    geom.close()
+    relit = f"{100 * np.median(rel):+.2f} %" if rel else "-"
+    return f"| {folder.name} | " + " | ".join(cells) + f" | {relit} |"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("folder", type=Path, help="folder of rendered fold sessions")
+    ap.add_argument("--method", default="refined")
+    args = ap.parse_args()
+    print("| session | 0-20 mm | 20-40 mm | 40-60 mm | 60-100 mm | convex side | re-rendered, 5-60 mm |")
+    print("|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for folder in sorted(p for p in args.folder.iterdir() if (p / "reference.json").is_file()):
+            if "crease_z_mm" in json.loads((folder / "reference.json").read_text())["object"]:
+                print(row(folder, args.method, Path(tmp)), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,76 @@
+"""Held-out V-folds for the reference renderer: other angles, sizes, placements and boards.
+
+Not committed as sessions: they check that the estimator's rules hold beyond the five
+committed folds (docs/reference_renderer.md, "Held-out folds").  Each is a fold of two
+faces ``face`` mm wide and 100 mm tall meeting at ``angle`` degrees, the crease vertical
+at (``x0``, ``crease_z``) before the fold is turned by ``phi`` degrees about the
+vertical axis (the concave side towards +Z at phi 0); a sheet (two-sided, zero
+thickness) or, with ``board`` > 0, a closed prism that thick behind the inner V.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from reference.objects import FOLD_EDGE_MM, HEIGHT_MM, Part, RefObject, _panel
+
+from core.sim import meshgen
+
+
+def _turn(xz: np.ndarray, phi: float) -> np.ndarray:
+    """(..., 2) points in the xz plane turned by ``phi`` radians about the vertical axis."""
+    c, s = np.cos(phi), np.sin(phi)
+    return np.stack([c * xz[..., 0] + s * xz[..., 1], -s * xz[..., 0] + c * xz[..., 1]], -1)
+
+
+def fold(name: str, crease_z: float = 25.0, face: float = 100.0, angle: float = 90.0, phi: float = 0.0,
+         board: float = 0.0, rho=(0.8, 0.8, 0.8), rho2=None, x0: float = 0.0) -> RefObject:
+    """The held-out fold (mm, degrees); ``rho`` on the face at x < 0 of the unturned fold, ``rho2`` (default rho)
+    on the other."""
+    rho2 = rho if rho2 is None else rho2
+    a, ph = np.radians(angle / 2), np.radians(phi)
+    left = np.array([-face * np.sin(a), crease_z + face * np.cos(a)])
+    crease = np.array([0.0, crease_z])
+    right = np.array([face * np.sin(a), crease_z + face * np.cos(a)])
+    place = lambda p: _turn(np.asarray(p, float), ph) + np.array([x0, 0.0])  # noqa: E731
+    if board == 0:
+        parts = []
+        for p0, p1, r in ((left, crease, rho), (crease, right, rho2)):
+            v, f = _panel(place(p0), place(p1), FOLD_EDGE_MM)
+            parts.append(Part(v, f, None, tuple(r), twosided=True))
+    else:
+        n_left, n_right = np.array([np.cos(a), np.sin(a)]), np.array([-np.cos(a), np.sin(a)])  # into the V
+        outline = [left, crease, right, right - board * n_right, crease - [0.0, board / np.sin(a)],
+                   left - board * n_left]
+        v, f, _ = meshgen.prism(np.array([place(p) for p in outline]), HEIGHT_MM / 2, -HEIGHT_MM / 2, FOLD_EDGE_MM)
+        parts = [Part(v, f, None, tuple(rho))]
+    r1, r2 = np.asarray(rho, float), np.asarray(rho2, float)
+
+    def material(points: np.ndarray):
+        xz = _turn(points[:, [0, 2]] - np.array([x0, 0.0]), -ph)
+        n = len(points)
+        return np.where(xz[:, :1] < 0, r1, r2), np.zeros((n, 3)), np.full(n, 0.3)
+    desc = {"kind": "held-out V-fold", "crease_z_mm": crease_z, "face_mm": face, "fold_angle_deg": angle,
+            "phi_deg": phi, "board_mm": board, "x0_mm": x0, "albedo_x_below_0": list(rho),
+            "albedo_x_above_0": list(rho2), "height_mm": HEIGHT_MM}
+    return RefObject(name, parts, material, desc)
+
+
+#: name -> the fold's parameters
+VARIANTS: dict[str, dict] = {
+    "heldout-sheet-face90": {"face": 90.0},
+    "heldout-sheet-face80-x10": {"face": 80.0, "x0": 10.0},
+    "heldout-sheet-a60": {"angle": 60.0},
+    "heldout-sheet-a120": {"angle": 120.0},
+    "heldout-sheet-turned25": {"phi": 25.0},
+    "heldout-sheet-colour-a70": {"angle": 70.0, "rho": (0.7, 0.4, 0.2), "rho2": (0.2, 0.6, 0.4)},
+    "heldout-board3-front": {"board": 3.0},
+    "heldout-board1-turned25": {"board": 1.0, "phi": 25.0},
+    "heldout-board1-behind": {"board": 1.0, "crease_z": -25.0},
+}
+
+
+def catalogue() -> dict[str, Callable[[], RefObject]]:
+    """Session name -> object builder, for every held-out fold."""
+    return {k: (lambda k=k, p=p: fold(k, **p)) for k, p in VARIANTS.items()}
