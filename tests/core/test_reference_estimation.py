@@ -71,6 +71,21 @@ def _estimate(name: str, tmp_root: Path, method: str | None = None):
     return _ESTIMATES[key]
 
 
+def _rerendered(s: Session, name: str, geom) -> list[float]:
+    """Per light (every third): median relative difference of the texture re-rendered with the true
+    maps from the captured one, inside the fold (5-60 mm from the crease, lit pixels)."""
+    dist, concave, _ = _fold_masks(s, name)
+    rl = Relighter.from_session(s, "ground_truth", geometry=geom)
+    inside = concave & (dist > 5) & (dist < 60)
+    out = []
+    for light in s.lights[::3]:
+        tex = s.texture(light)
+        m = inside & (tex[..., 1] > 0.05 * np.nanmax(tex[..., 1]))
+        assert m.sum() > 800
+        out.append(float(np.median(predict_texture(rl, s.rig, light)[m] / tex[m] - 1)))
+    return out
+
+
 @pytest.fixture(scope="module")
 def tmp_root(tmp_path_factory):
     return tmp_path_factory.mktemp("reference")
@@ -124,14 +139,7 @@ def test_fold_near_the_axis_seen_edge_on_keeps_its_sparse_faces(tmp_root):
     v = geom.mesh.vertices[geom.mesh.quad_vertices]
     reach = np.hypot(v[..., 0], v[..., 2] - _reference(name)["crease_z_mm"]).max(axis=1)
     assert (reach > 60).sum() > 100
-    dist, concave, _ = _fold_masks(s, name)
-    rl = Relighter.from_session(s, "ground_truth", geometry=geom)
-    inside = concave & (dist > 5) & (dist < 60)
-    for light in s.lights[::3]:
-        tex = s.texture(light)
-        m = inside & (tex[..., 1] > 0.05 * np.nanmax(tex[..., 1]))
-        assert m.sum() > 800
-        assert abs(np.median(predict_texture(rl, s.rig, light)[m] / tex[m] - 1)) <= 0.03
+    assert max(abs(r) for r in _rerendered(s, name, geom)) <= 0.03
     geom.close()
     s, e, err = _estimate(name, tmp_root)
     dist, concave, _ = _fold_masks(s, name)
@@ -208,17 +216,9 @@ def test_rerendered_textures_with_the_true_maps_inside_the_fold(name, bound):
     faces end at their rims, which the light tells, and get no strip there.  Without the strips
     -2.6 % and -1.3 %, before the sheet fix about -20 %)."""
     s = Session.open(DATA / name)
-    dist, concave, _ = _fold_masks(s, name)
     from core.scene import SessionGeometry
     geom = SessionGeometry(s, use_cache=False)
-    rl = Relighter.from_session(s, "ground_truth", geometry=geom)
-    inside = concave & (dist > 5) & (dist < 60)
-    for light in s.lights[::3]:
-        tex = s.texture(light)
-        m = inside & (tex[..., 1] > 0.05 * np.nanmax(tex[..., 1]))
-        assert m.sum() > 800
-        rel = np.median(predict_texture(rl, s.rig, light)[m] / tex[m] - 1)
-        assert abs(rel) <= bound
+    assert max(abs(r) for r in _rerendered(s, name, geom)) <= bound
     geom.close()
 
 
