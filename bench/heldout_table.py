@@ -6,7 +6,8 @@ For every session folder in DIR rendered by ``scripts/render_reference.py`` from
 ``scripts/reference/variants.py`` (or the committed folds): the median relative albedo
 error (three channels) on the concave side by distance from the crease and on the convex
 side, each estimated on a copy; and the textures re-rendered with the true maps, 5-60 mm
-from the crease (median over the lights of the per-light medians).
+from the crease (median over the lights of the per-light medians).  For an arc about the
+axis the distance is along the arc from its nearer free side.
 """
 
 from __future__ import annotations
@@ -45,12 +46,23 @@ def fold_masks(s: Session, ref: dict) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return np.hypot(xr, zr - c), s.valid & (nz > 0.3) & on_plane, s.valid & (nz < -0.3)
 
 
+def arc_masks(s: Session, ref: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An arc about the axis: distance along the arc from its nearer free side (mm), concave-side
+    pixels (the normal towards the axis), convex-side pixels."""
+    p = s.points
+    n = images.read_channels(s.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
+    inward = -(n[..., 0] * p[..., 0] + n[..., 2] * p[..., 2]) / np.hypot(p[..., 0], p[..., 2])
+    off = np.angle(np.exp(1j * (np.arctan2(p[..., 0], p[..., 2]) - np.radians(ref["centre_deg"]))))
+    dist = ref["radius_mm"] * (np.radians(ref["span_deg"]) / 2 - np.abs(off))
+    return dist, s.valid & (inward > 0.3), s.valid & (inward < -0.3)
+
+
 def row(folder: Path, method: str, tmp: Path) -> str:
     ref = json.loads((folder / "reference.json").read_text())["object"]
     dst = tmp / folder.name
     shutil.copytree(folder, dst)
     s = Session.open(dst)
-    dist, concave, convex = fold_masks(s, ref)
+    dist, concave, convex = (arc_masks if "radius_mm" in ref else fold_masks)(s, ref)
     e = run(estimate_job(s, method))
     with np.errstate(invalid="ignore", divide="ignore"):
         err = e.albedo / s.maps("ground_truth").albedo - 1
@@ -82,7 +94,8 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for folder in sorted(p for p in args.folder.iterdir() if (p / "reference.json").is_file()):
-            if "crease_z_mm" in json.loads((folder / "reference.json").read_text())["object"]:
+            ref = json.loads((folder / "reference.json").read_text())["object"]
+            if "crease_z_mm" in ref or "radius_mm" in ref:
                 print(row(folder, args.method, Path(tmp)), flush=True)
 
 

@@ -12,106 +12,20 @@ docs/estimation.md, "Sheets, open meshes and unseen surfaces".
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
 
 from core.scene import SessionGeometry
-from core.scene.completion import back_side_form_factors, nearest_same_side
+from core.scene.completion import MIN_SIDE_VIEW, Completion, completion
 
-#: a back side is completed when scanned patches fill at least this share of its hemisphere
-#: (a sheet's unscanned side faces the fold; the inside of a closed part glimpsed through a gap
-#: of the mesh does not count)
-MIN_SIDE_VIEW = 0.005
+__all__ = ["MIN_SIDE_VIEW", "RELIED_SHARE", "SIDE_BOUNCES", "Completion", "completion", "light_part", "relied",
+           "side_radiosity_gather"]
+
 #: sweeps of the completed sides' radiosity among themselves
 SIDE_BOUNCES = 8
 #: a patch relied on completed geometry when that part exceeds this share of its H + G
 RELIED_SHARE = 0.01
-
-
-@dataclass
-class Completion:
-    """The completed back sides of one session's patches.
-
-    sides : (C,) int64 patch whose back side is completed (sorted).
-    f_in : (P, C) csr, form factors from the scanned patches to the completed sides.
-    f_front : (C, P) csr, from the completed sides to the fronts of scanned patches.
-    f_back : (C, C) csr, from completed sides to other completed sides.
-    neighbour : (C,) int64, the scanned patch whose albedo each side takes.
-    """
-
-    sides: np.ndarray
-    f_in: sp.csr_matrix
-    f_front: sp.csr_matrix
-    f_back: sp.csr_matrix
-    neighbour: np.ndarray
-
-    @property
-    def n_sides(self) -> int:
-        return int(self.sides.shape[0])
-
-    @cached_property
-    def front_cols(self) -> tuple[np.ndarray, sp.csr_matrix]:
-        """The scanned patches that the sides see (K,) and ``f_front`` on those columns only (C, K)."""
-        cols, inv = np.unique(self.f_front.indices, return_inverse=True)
-        f = self.f_front
-        return cols, sp.csr_matrix((f.data, inv.ravel(), f.indptr), shape=(f.shape[0], cols.shape[0]))
-
-
-def completion(geom: SessionGeometry, F: sp.csr_matrix, light_rows=()) -> Completion | None:
-    """The completed back sides that the form factors' rays reached, or None when there is none.
-
-    ``light_rows``: (light, rows) pairs, the patches whose estimate refers to each light.
-    Then only the sides that one of those lights reaches from one of the rows' positions
-    are completed (the inside of a closed part, glimpsed through a gap of the mesh, is
-    dark: completing it would cost rays for nothing).
-    """
-    back = geom.back_form_factors
-    if back is None or back.nnz == 0:
-        return None
-    # by reciprocity A_c F_c->i = A_i F_i->c: the share of c's back hemisphere that scanned patches fill
-    seen = np.asarray(back.T @ geom.patch_areas).ravel()
-    with np.errstate(invalid="ignore", divide="ignore"):
-        share = np.where(geom.patch_areas > 0, seen / np.where(geom.patch_areas > 0, geom.patch_areas, 1.0), 0.0)
-    sides = np.nonzero(share >= MIN_SIDE_VIEW)[0]
-    if sides.shape[0] == 0:
-        return None
-    back = back.tocsc()
-    f_in = back[:, sides].tocsr()
-    if light_rows:
-        lit = _lit_sides(geom, sides, f_in, light_rows)
-        sides, f_in = sides[lit], f_in[:, np.nonzero(lit)[0]].tocsr()
-        if sides.shape[0] == 0:
-            return None
-    scene, face_patch = geom.form_factor_scene
-    f_front, f_back_all = back_side_form_factors(scene, face_patch, geom.n_patches, sides,
-                                                 geom.patch_normals, geom.rays_per_patch,
-                                                 np.random.default_rng([geom.seed, 12]))
-    col = np.full(geom.n_patches, -1, np.int64)
-    col[sides] = np.arange(sides.shape[0])
-    fb = f_back_all.tocoo()
-    keep = col[fb.col] >= 0
-    f_back = sp.csr_matrix((fb.data[keep], (fb.row[keep], col[fb.col[keep]])), shape=(sides.shape[0],) * 2)
-    scanned = np.setdiff1d(np.arange(geom.n_patches), sides) if sides.shape[0] < geom.n_patches else sides
-    neighbour = nearest_same_side(geom.patch_centroids, geom.patch_normals, scanned,
-                                  geom.patch_centroids[sides], -geom.patch_normals[sides])
-    return Completion(sides, f_in, f_front, f_back, neighbour)
-
-
-def _lit_sides(geom: SessionGeometry, sides: np.ndarray, f_in: sp.csr_matrix, light_rows) -> np.ndarray:
-    """(C,) bool: sides with direct light from some row's light position (one shadow ray per entry)."""
-    lit = np.zeros(sides.shape[0], bool)
-    for light, rows in light_rows:
-        pos = geom.patch_light_positions(light)
-        f_rows = f_in[rows]
-        r = np.repeat(np.arange(rows.shape[0]), np.diff(f_rows.indptr))
-        c = f_rows.indices
-        todo = ~lit[c]
-        j = sides[c[todo]]
-        h = geom.irradiance(geom.patch_centroids[j], -geom.patch_normals[j], pos[rows][r[todo]], shadows=True)
-        lit[c[todo][h > 0]] = True
-    return lit
 
 
 @dataclass

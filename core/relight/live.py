@@ -167,7 +167,7 @@ class LiveRelight:
         else:
             lv, _ = r.light_vectors(light)
             vis = np.einsum("ij,ij->i", r.n, lv) > 0
-        g = r.indirect(r.irradiance(light, vis))
+        g = r.indirect(r.irradiance(light, vis), sides=r.side_irradiance(light, shadows=shadows))
         yield Progress("interreflection", 1, 1)
         return light, shadows, g
 

@@ -4,19 +4,23 @@
 sigma) and normals at the vertices, and gives per vertex, for a light of the rig's intensity,
 ``value = V_shadow * direct_radiance(N, V, L, d, rho, Ks, sigma, I) + (rho / pi) * G``
 (:func:`core.scene.shading.direct_radiance`; ``V_shadow`` an embree occlusion ray; ``G = F B`` with
-``B = rho (H + F B)`` solved on the quads, :func:`core.scene.radiosity.solve`, averaged to the
-vertices).  This is the model the estimation inverts.  Shadows and ``G`` can be kept per light
+``B = rho (H + F B)`` solved on the quads and the completed back sides, whose albedo is their
+nearest scanned neighbour's, :func:`core.scene.radiosity.solve`, averaged to the vertices).
+This is the model the estimation inverts.  Shadows and ``G`` can be kept per light
 for an interactive view; :func:`core.relight.render.render` ray-casts a pinhole camera.
 docs/relighting_export.md, "Model".
 """
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 import scipy.sparse as sp
 
 from core.errors import InvalidInput
 from core.scene import SessionGeometry, direct_radiance, dot, radiosity, session_geometry
+from core.scene.completion import Completion, completion
 from core.session import fill_nearest, known_pixels
 
 #: roughness (radians) used where no roughness map exists (Ks is then 0 and it has no effect)
@@ -160,13 +164,45 @@ class Relighter:
         vis = self.visible(light_mm) if visible is None else visible
         return np.where(vis, self.intensity * cos / np.square(d), 0.0)
 
-    def indirect(self, irradiance: np.ndarray, *, tol: float = 1e-4) -> np.ndarray:
+    @cached_property
+    def completion(self) -> Completion | None:
+        """The completed back sides (:func:`core.scene.completion.completion`), None when there is none."""
+        return completion(self.geometry, self.geometry.form_factors())
+
+    @cached_property
+    def _system(self) -> tuple[sp.csr_matrix, np.ndarray]:
+        """The radiosity system's form factors and albedo: the quads, then the completed back sides."""
+        F, comp = self.geometry.form_factors(), self.completion
+        if comp is None:
+            return F, self.rho_quad
+        return (sp.bmat([[F, comp.f_in], [comp.f_front, comp.f_back]], format="csr"),
+                np.concatenate([self.rho_quad, self.rho_quad[comp.neighbour]]))
+
+    def side_irradiance(self, light_mm: np.ndarray, *, shadows: bool = True) -> np.ndarray:
+        """(C,) direct irradiance of the completed back sides (their patches' centroids, facing the
+        other way) from a light at ``light_mm`` (3,), shadowed or not; (0,) without completion."""
+        comp = self.completion
+        if comp is None:
+            return np.zeros(0)
+        g = self.geometry
+        x, n = g.patch_centroids[comp.sides], -g.patch_normals[comp.sides]
+        lv, d = self.light_vectors(light_mm, x)
+        cos = np.maximum(dot(n, lv), 0.0)
+        vis = self.visible(light_mm, x, n) if shadows else cos > 0
+        return np.where(vis, self.intensity * cos / np.square(d), 0.0)
+
+    def indirect(self, irradiance: np.ndarray, *, tol: float = 1e-4, sides: np.ndarray | None = None) -> np.ndarray:
         """Irradiance arriving by diffuse interreflection, at the vertices.
 
         Parameters
         ----------
         irradiance : (V,) or (V, A) direct irradiance H at the vertices, for
             A independent light positions.
+        sides : (C,) or (C, A) direct irradiance of the completed back sides
+            (:meth:`side_irradiance`); None: they are lit only by the object.
+
+        The completed back sides (:attr:`completion`) take part in the solve with
+        their neighbours' albedo, as in the estimation.
 
         Returns
         -------
@@ -176,15 +212,20 @@ class Relighter:
         h = np.asarray(irradiance, dtype=np.float64)
         single = h.ndim == 1
         hv = h[:, None] if single else h
-        F = self.geometry.form_factors()
-        hq = self._quad_mean @ hv                                   # (Q, A)
-        e = np.repeat(hq[:, :, None], 3, axis=2)                    # (Q, A, 3)
+        F, rho = self._system
+        e = np.repeat((self._quad_mean @ hv)[:, :, None], 3, axis=2)     # (Q, A, 3)
+        nq = e.shape[0]
+        comp = self.completion
+        if comp is not None:
+            hc = np.zeros((comp.n_sides, hv.shape[1])) if sides is None else np.asarray(sides, np.float64)
+            hc = hc.reshape(comp.n_sides, -1) * np.ones((1, hv.shape[1]))
+            e = np.concatenate([e, np.repeat(hc[:, :, None], 3, axis=2)])
         if F.nnz == 0:
-            g_q = np.zeros_like(e)
+            g_q = np.zeros_like(e[:nq])
         else:
-            b = radiosity.solve(F, self.rho_quad, irradiance=e, tol=tol, max_iter=500)
-            g_q = (F @ b.reshape(b.shape[0], -1)).reshape(b.shape)
-        g = (self._vertex_mean @ g_q.reshape(g_q.shape[0], -1)).reshape(self.n_vertices, -1, 3)
+            b = radiosity.solve(F, rho, irradiance=e, tol=tol, max_iter=500)
+            g_q = (F[:nq] @ b.reshape(b.shape[0], -1)).reshape((nq,) + b.shape[1:])
+        g = (self._vertex_mean @ g_q.reshape(nq, -1)).reshape(self.n_vertices, -1, 3)
         return g[:, 0] if single else g
 
     def shade(self, light_mm: np.ndarray, eye_mm: np.ndarray, *, shadows: bool = True,
@@ -215,7 +256,9 @@ class Relighter:
             out *= vis[:, None]
         if interreflection:
             if indirect is None:
-                indirect = self.indirect(self.irradiance(light_mm, None if shadows else dot(self.n, lv) > 0))
+                one = np.ndim(light_mm) == 1
+                indirect = self.indirect(self.irradiance(light_mm, None if shadows else dot(self.n, lv) > 0),
+                                         sides=self.side_irradiance(light_mm, shadows=shadows) if one else None)
             facing = dot(self.n, vv) > 0
             out += np.where(facing[:, None], self.rho / np.pi * indirect, 0.0)
         return out

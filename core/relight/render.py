@@ -74,7 +74,7 @@ def render(relighter: Relighter, camera: PinholeCamera, light_mm: np.ndarray, *,
         if shadows:
             val *= relighter.visible(light, x, n)[:, None]
         if interreflection:
-            g = relighter.indirect(relighter.irradiance(light))
+            g = relighter.indirect(relighter.irradiance(light), sides=relighter.side_irradiance(light))
             val += interp(relighter.rho) / np.pi * interp(g)
         val[flip] = 0.0
         img[sel] = val

@@ -54,19 +54,24 @@ def indirect_per_column(relighter: Relighter, rig: Rig, light: int, angle_sample
     if a >= w:
         pos = rig.light_world(light)                                       # (W, 3)
         h = np.stack([relighter.irradiance(p) for p in pos], axis=1)       # (V, W)
-        g = relighter.indirect(h, tol=tol)                                 # (V, W, 3)
+        g = relighter.indirect(h, tol=tol, sides=_side_irradiance(relighter, pos))   # (V, W, 3)
         return g[np.arange(col.shape[0]), col]
     a0 = float(rig.column_angles_deg[0])
     angles = a0 + np.arange(a) * 360.0 / a
     pos = rotation_y(np.deg2rad(angles)) @ p_head                          # (A, 3)
     h = np.stack([relighter.irradiance(p) for p in pos], axis=1)           # (V, A)
-    g = relighter.indirect(h, tol=tol)                                     # (V, A, 3)
+    g = relighter.indirect(h, tol=tol, sides=_side_irradiance(relighter, pos))   # (V, A, 3)
     t = ((rig.column_angles_deg[col] - a0) % 360.0) / (360.0 / a)
     i0 = np.floor(t).astype(np.int64) % a
     i1 = (i0 + 1) % a
     f = (t - np.floor(t))[:, None]
     v = np.arange(col.shape[0])
     return (1.0 - f) * g[v, i0] + f * g[v, i1]
+
+
+def _side_irradiance(relighter: Relighter, pos: np.ndarray) -> np.ndarray:
+    """(C, A): the completed back sides' direct irradiance from each of the light positions (A, 3)."""
+    return np.stack([relighter.side_irradiance(p) for p in pos], axis=1)
 
 
 def predict_texture(relighter: Relighter, rig: Rig, light: int, *, interreflection: bool = True,

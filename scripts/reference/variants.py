@@ -57,6 +57,28 @@ def fold(name: str, crease_z: float = 25.0, face: float = 100.0, angle: float = 
     return RefObject(name, parts, material, desc)
 
 
+def arc(name: str, radius: float = 80.0, span: float = 120.0, centre_deg: float = 180.0,
+        rho=(0.8, 0.8, 0.8)) -> RefObject:
+    """A two-sided sheet bent to a cylinder section about the scanner's axis (mm, degrees): its
+    concave side faces the axis, seen head-on by the columns opposite it, ``span`` degrees of arc
+    centred on the head angle ``centre_deg``, 100 mm tall."""
+    n_s = int(np.ceil(np.radians(span) * radius / FOLD_EDGE_MM)) + 1
+    n_y = int(np.ceil(HEIGHT_MM / FOLD_EDGE_MM)) + 1
+    t = np.radians(centre_deg) + np.radians(span) * np.linspace(-0.5, 0.5, n_s)
+    ys = np.linspace(HEIGHT_MM / 2, -HEIGHT_MM / 2, n_y)
+    y, k = np.meshgrid(ys, np.arange(n_s), indexing="ij")
+    v = np.stack([radius * np.sin(t[k]), y, radius * np.cos(t[k])], -1).reshape(-1, 3)
+    part = Part(v, meshgen.grid_faces(n_y, n_s), None, tuple(rho), twosided=True)
+    r = np.asarray(rho, float)
+
+    def material(points: np.ndarray):
+        n = len(points)
+        return np.tile(r, (n, 1)), np.zeros((n, 3)), np.full(n, 0.3)
+    desc = {"kind": "held-out arc sheet", "radius_mm": radius, "span_deg": span, "centre_deg": centre_deg,
+            "albedo": list(rho), "height_mm": HEIGHT_MM}
+    return RefObject(name, [part], material, desc)
+
+
 #: name -> the fold's parameters
 VARIANTS: dict[str, dict] = {
     "heldout-sheet-face90": {"face": 90.0},
@@ -68,9 +90,12 @@ VARIANTS: dict[str, dict] = {
     "heldout-board3-front": {"board": 3.0},
     "heldout-board1-turned25": {"board": 1.0, "phi": 25.0},
     "heldout-board1-behind": {"board": 1.0, "crease_z": -25.0},
+    "heldout-sheet-rho95": {"rho": (0.95, 0.95, 0.95)},
 }
 
 
 def catalogue() -> dict[str, Callable[[], RefObject]]:
     """Session name -> object builder, for every held-out fold."""
-    return {k: (lambda k=k, p=p: fold(k, **p)) for k, p in VARIANTS.items()}
+    out = {k: (lambda k=k, p=p: fold(k, **p)) for k, p in VARIANTS.items()}
+    out["heldout-arc120"] = lambda: arc("heldout-arc120")
+    return out

@@ -130,7 +130,7 @@ def test_fold_near_the_axis_seen_edge_on_keeps_its_sparse_faces(tmp_root):
     though it has no normal of its own (its neighbours lie beyond the range-jump distance).
     Measured: 124 quads reach beyond 60 mm (20 when they were dropped as range jumps); albedo
     +0.13 / +2.28 % at 0-20 / 20-40 mm (conventional +69 / +77 %; before +0.44 / +6.25 %); the
-    textures re-rendered with the true maps -2.60 % at 5-60 mm (before -5.9 %): the strips, capped
+    textures re-rendered with the true maps -1.5 to -2.0 % at 5-60 mm (before -5.9 %): the strips, capped
     at 4 median edges, end 12 mm past the last sample; the sheet ends 32 mm past it."""
     name = "fold-sheet-near"
     from core.scene import SessionGeometry
@@ -204,17 +204,19 @@ def test_completed_geometry_map_of_a_fully_scanned_fold(tmp_root):
     assert (geo[concave & (dist > 60)] == 2).mean() > 0.9
 
 
-@pytest.mark.parametrize("name, bound", [("fold-sheet-front", 0.015), ("fold-board-front", 0.01),
-                                         ("fold-sheet-colour-front", 0.01)])
-def test_rerendered_textures_with_the_true_maps_inside_the_fold(name, bound):
-    """Median relative difference inside the fold (5-60 mm from the crease), per light.
+@pytest.mark.parametrize("name", ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front",
+                                  "fold-sheet-behind"])
+def test_rerendered_textures_with_the_true_maps_inside_the_fold(name):
+    """Median relative difference inside the fold (5-60 mm from the crease), per light, within the
+    issue's 1 %.
 
-    Measured: sheet -1.13 %, board -0.51 %, coloured sheet -0.68 % (the white sheet misses the
-    issue's 1 %: the boundary strips complete half the gap (8.6 mm) between the last scanned column,
-    84 mm from the crease, and the next column's ray, which crosses the sheet's plane at 101.5 mm,
-    while the sheet goes on to 100 mm; half the gap is where a free edge is expected.  The board's
-    faces end at their rims, which the light tells, and get no strip there.  Without the strips
-    -2.6 % and -1.3 %, before the sheet fix about -20 %)."""
+    Measured (every light): sheet -0.87 to -0.97 %, board -0.23 to -0.35 %, coloured sheet -0.51 to
+    -0.58 %, the sheet behind the axis +0.01 to +0.09 %.  The relighting solves the completed back
+    sides with the quads, as the estimation does; before it left them out: -1.13, -0.51, -0.68 and
+    -6.96 %.  The white sheet's remaining -0.9 %: the boundary strips complete half the gap (8.6 mm)
+    between the last scanned column, 84 mm from the crease, and the next column's ray, which crosses
+    the sheet's plane at 101.5 mm, while the sheet goes on to 100 mm."""
+    bound = 0.01
     s = Session.open(DATA / name)
     from core.scene import SessionGeometry
     geom = SessionGeometry(s, use_cache=False)
