@@ -1,11 +1,12 @@
-"""Held-out V-folds for the reference renderer: other angles, sizes, placements and boards.
+"""Held-out folds for the reference renderer: other angles, sizes, placements, boards, an arc.
 
 Not committed as sessions: they check that the estimator's rules hold beyond the five
 committed folds (docs/reference_renderer.md, "Held-out folds").  Each is a fold of two
 faces ``face`` mm wide and 100 mm tall meeting at ``angle`` degrees, the crease vertical
 at (``x0``, ``crease_z``) before the fold is turned by ``phi`` degrees about the
 vertical axis (the concave side towards +Z at phi 0); a sheet (two-sided, zero
-thickness) or, with ``board`` > 0, a closed prism that thick behind the inner V.
+thickness) or, with ``board`` > 0, a closed prism that thick behind the inner V.  And
+:func:`arc`, a sheet bent about the axis, its concave side facing it.
 """
 
 from __future__ import annotations
