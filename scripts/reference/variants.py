@@ -26,9 +26,10 @@ def _turn(xz: np.ndarray, phi: float) -> np.ndarray:
 
 
 def fold(name: str, crease_z: float = 25.0, face: float = 100.0, angle: float = 90.0, phi: float = 0.0,
-         board: float = 0.0, rho=(0.8, 0.8, 0.8), rho2=None, x0: float = 0.0) -> RefObject:
+         board: float = 0.0, rho=(0.8, 0.8, 0.8), rho2=None, x0: float = 0.0, ks=(0.0, 0.0, 0.0),
+         sigma: float = 0.3) -> RefObject:
     """The held-out fold (mm, degrees); ``rho`` on the face at x < 0 of the unturned fold, ``rho2`` (default rho)
-    on the other."""
+    on the other; a board may have the contract's specular lobe ``ks``, ``sigma`` (radians)."""
     rho2 = rho if rho2 is None else rho2
     a, ph = np.radians(angle / 2), np.radians(phi)
     left = np.array([-face * np.sin(a), crease_z + face * np.cos(a)])
@@ -45,16 +46,16 @@ def fold(name: str, crease_z: float = 25.0, face: float = 100.0, angle: float = 
         outline = [left, crease, right, right - board * n_right, crease - [0.0, board / np.sin(a)],
                    left - board * n_left]
         v, f, _ = meshgen.prism(np.array([place(p) for p in outline]), HEIGHT_MM / 2, -HEIGHT_MM / 2, FOLD_EDGE_MM)
-        parts = [Part(v, f, None, tuple(rho))]
+        parts = [Part(v, f, None, tuple(rho), tuple(ks), sigma)]
     r1, r2 = np.asarray(rho, float), np.asarray(rho2, float)
 
     def material(points: np.ndarray):
         xz = _turn(points[:, [0, 2]] - np.array([x0, 0.0]), -ph)
         n = len(points)
-        return np.where(xz[:, :1] < 0, r1, r2), np.zeros((n, 3)), np.full(n, 0.3)
+        return np.where(xz[:, :1] < 0, r1, r2), np.tile(np.asarray(ks, float), (n, 1)), np.full(n, sigma)
     desc = {"kind": "held-out V-fold", "crease_z_mm": crease_z, "face_mm": face, "fold_angle_deg": angle,
             "phi_deg": phi, "board_mm": board, "x0_mm": x0, "albedo_x_below_0": list(rho),
-            "albedo_x_above_0": list(rho2), "height_mm": HEIGHT_MM}
+            "albedo_x_above_0": list(rho2), "ks": list(ks), "sigma_rad": sigma, "height_mm": HEIGHT_MM}
     return RefObject(name, parts, material, desc)
 
 
@@ -92,6 +93,7 @@ VARIANTS: dict[str, dict] = {
     "heldout-board1-turned25": {"board": 1.0, "phi": 25.0},
     "heldout-board1-behind": {"board": 1.0, "crease_z": -25.0},
     "heldout-sheet-rho95": {"rho": (0.95, 0.95, 0.95)},
+    "heldout-board1-glossy": {"board": 1.0, "rho": (0.6, 0.6, 0.6), "ks": (0.1, 0.1, 0.1), "sigma": 0.2},
 }
 
 
