@@ -32,4 +32,6 @@ reference: setup
 	@bash scripts/mitsuba_setup.sh >/dev/null
 	@nice -n 10 .venv/bin/python scripts/render_reference.py fold-sheet-front fold-board-front \
 		fold-sheet-colour-front fold-sheet-behind fold-sheet-near --spp 8192
+	@nice -n 10 .venv/bin/python scripts/render_reference.py fold-sheet-front-512 fold-board-front-512 \
+		fold-sheet-colour-front-512 --spp 4096
 	@nice -n 10 .venv/bin/python scripts/render_reference.py glossy --spp 4096

@@ -2,7 +2,7 @@
 
 Usage (after ``bash scripts/mitsuba_setup.sh``)::
 
-    nice -n 10 .venv/bin/python scripts/render_reference.py [NAME ...] [--size 256x96] [--spp 8192]
+    nice -n 10 .venv/bin/python scripts/render_reference.py [NAME ...] [--size WxH] [--spp 8192]
         [--out tests/data/reference] [--seed 0] [--extra-lights 27,32]
 
 Each NAME (default: all of ``scripts/reference/objects.py``'s catalogue; the held-out folds of
@@ -154,7 +154,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("names", nargs="*", metavar="NAME", help="objects to render (default all)")
     p.add_argument("--out", default=str(ROOT / "tests" / "data" / "reference"), metavar="DIR")
-    p.add_argument("--size", default="256x96", metavar="WxH")
+    p.add_argument("--size", default=None, metavar="WxH",
+                   help="image size (default: the object's own, objects.SIZES, else 256x96)")
     p.add_argument("--spp", type=int, default=8192, help="paths per pixel and light (default 8192)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--extra-lights", default="27,32", metavar="i,j",
@@ -171,13 +172,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"render_reference: unknown object(s) {', '.join(bad)} (known: {', '.join(cat)})", file=sys.stderr)
         return 2
     try:
-        w, h = (int(x) for x in args.size.lower().split("x"))
+        size = None if args.size is None else tuple(int(x) for x in args.size.lower().split("x"))
         extra = [int(x) for x in args.extra_lights.split(",") if x.strip()]
+        if size is not None and len(size) != 2:
+            raise ValueError(args.size)
     except ValueError:
         print(f"render_reference: bad --size {args.size!r} or --extra-lights {args.extra_lights!r}", file=sys.stderr)
         return 2
     for name in names:
-        ref = render_object(name, Path(args.out), (w, h), args.spp, args.seed, extra)
+        wh = size or objects.SIZES.get(name, objects.DEFAULT_SIZE)
+        ref = render_object(name, Path(args.out), (int(wh[0]), int(wh[1])), args.spp, args.seed, extra)
         print(f"{name}: {len(ref['lights'])} lights, {ref['timing_s']['total']} s", flush=True)
     return 0
 

@@ -163,6 +163,13 @@ def glossy_vase(name: str, rho=(0.7, 0.5, 0.3), ks=(0.2, 0.2, 0.2), sigma=0.1) -
                      obj_mesh=(vo, fo))
 
 
+#: image size of a session (W, H) unless the object's entry in SIZES says otherwise
+DEFAULT_SIZE = (256, 96)
+#: the folds again at the scanner's 512 columns (the free edges' unsampled gaps halve)
+SIZES = {"fold-sheet-front-512": (512, 192), "fold-board-front-512": (512, 192),
+         "fold-sheet-colour-front-512": (512, 192)}
+
+
 def catalogue() -> dict[str, Callable[[], RefObject]]:
     """Session name -> object builder."""
     white = (0.8, 0.8, 0.8)
@@ -173,6 +180,10 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
                                                       (0.3, 0.5, 0.8)),
         "fold-sheet-behind": lambda: fold_sheet("fold-sheet-behind", -25.0, white, white),
         "fold-sheet-near": lambda: fold_sheet("fold-sheet-near", 5.0, white, white),
+        "fold-sheet-front-512": lambda: fold_sheet("fold-sheet-front-512", 25.0, white, white),
+        "fold-board-front-512": lambda: fold_board("fold-board-front-512", 25.0, white),
+        "fold-sheet-colour-front-512": lambda: fold_sheet("fold-sheet-colour-front-512", 25.0, (0.8, 0.5, 0.3),
+                                                          (0.3, 0.5, 0.8)),
         "glossy": lambda: glossy_vase("glossy"),
     }
 

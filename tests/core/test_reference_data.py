@@ -19,7 +19,8 @@ import pytest
 from core.session import Session
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reference"
-FOLDS = ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front", "fold-sheet-behind", "fold-sheet-near"]
+FOLDS = ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front", "fold-sheet-behind", "fold-sheet-near",
+         "fold-sheet-front-512", "fold-board-front-512", "fold-sheet-colour-front-512"]
 NAMES = FOLDS + ["glossy"]
 
 

@@ -3,7 +3,8 @@
 The sessions come from an independent path tracer (scripts/render_reference.py,
 docs/reference_renderer.md): V-folds of 90 degrees with 100 x 100 mm faces,
 as sheets of zero thickness and as closed 1 mm boards, white and coloured,
-crease 25 mm in front of or behind the axis or 5 mm in front of it, 256 x 96.  Errors are medians of
+crease 25 mm in front of or behind the axis or 5 mm in front of it, 256 x 96 (the
+three folds in front also at 512 x 192).  Errors are medians of
 the relative albedo error over the three channels on the concave side;
 figures measured at this commit are in docs/estimation.md.
 """
@@ -148,6 +149,28 @@ def test_fold_near_the_axis_seen_edge_on_keeps_its_sparse_faces(tmp_root):
         m = concave & ok & (dist > lo) & (dist <= hi)
         assert m.sum() > 100
         assert abs(np.median(err[m])) <= bound
+
+
+@pytest.mark.parametrize("name", ["fold-sheet-front-512", "fold-board-front-512", "fold-sheet-colour-front-512"])
+def test_fully_scanned_folds_at_512_columns_within_the_issues_bounds(name, tmp_root):
+    """The three fully scanned folds at the scanner's 512 columns (512 x 192): within 1 % near the
+    crease, 0.5 % in every bin beyond and on the convex side, re-rendered within 1 %.  Measured
+    (0-20 / 20-40 / 40-60 / 60-100 mm): sheet -0.03 / +0.14 / +0.36 / +0.495 % (at the bound),
+    board +0.02 / +0.10 / +0.06 / +0.13 %, coloured sheet -0.04 / +0.09 / +0.20 / +0.28 %;
+    re-rendered -0.44, -0.38, -0.25 %.  At 256 x 96 the sheets' free edges lie in gaps twice as
+    wide (+0.9 % far out)."""
+    s, e, err = _estimate(name, tmp_root)
+    dist, concave, convex = _fold_masks(s, name)
+    ok = np.isfinite(err).all(-1)
+    assert abs(np.median(err[convex & ok])) <= 0.005
+    for (lo, hi), bound in (((0, 20), 0.01), ((20, 40), 0.005), ((40, 60), 0.005), ((60, 100), 0.005)):
+        m = concave & ok & (dist > lo) & (dist <= hi)
+        assert m.sum() > 800
+        assert abs(np.median(err[m])) <= bound
+    from core.scene import SessionGeometry
+    geom = SessionGeometry(Session.open(DATA / name), use_cache=False)
+    assert max(abs(r) for r in _rerendered(Session.open(DATA / name), name, geom)) <= 0.01
+    geom.close()
 
 
 def test_fold_with_unseen_parts_albedo_near_the_crease_within_3_percent(tmp_root):
