@@ -81,6 +81,30 @@ def arc(name: str, radius: float = 80.0, span: float = 120.0, centre_deg: float 
     return RefObject(name, [part], material, desc)
 
 
+def striped_sheet(name: str, crease_z: float = 25.0, bands=(0.8, 0.3, 0.6, 0.2, 0.9)) -> RefObject:
+    """The 90 degree sheet fold of 100 mm faces in grey bands of 100 / len(bands) mm along each face
+    (from the crease out), each band its own Mitsuba shape: a non-uniform albedo."""
+    s2 = 1.0 / np.sqrt(2.0)
+    edges = np.linspace(0.0, 100.0, len(bands) + 1)
+    parts = []
+    for sign in (-1.0, 1.0):
+        for a, b, r in zip(edges[:-1], edges[1:], bands, strict=True):
+            p0, p1 = np.array([sign * a * s2, crease_z + a * s2]), np.array([sign * b * s2, crease_z + b * s2])
+            v, f = _panel(p0, p1, FOLD_EDGE_MM)
+            parts.append(Part(v, f, None, (r, r, r), twosided=True))
+    band_w = 100.0 / len(bands)
+    grey = np.asarray(bands, float)
+
+    def material(points: np.ndarray):
+        along = np.hypot(points[:, 0], points[:, 2] - crease_z)
+        rho = grey[np.clip((along // band_w).astype(int), 0, len(bands) - 1)]
+        n = len(points)
+        return np.repeat(rho[:, None], 3, axis=1), np.zeros((n, 3)), np.full(n, 0.3)
+    desc = {"kind": "held-out striped V-fold sheet", "crease_z_mm": crease_z, "face_mm": 100.0,
+            "fold_angle_deg": 90.0, "bands": list(bands), "height_mm": HEIGHT_MM}
+    return RefObject(name, parts, material, desc)
+
+
 #: name -> the fold's parameters
 VARIANTS: dict[str, dict] = {
     "heldout-sheet-face90": {"face": 90.0},
@@ -101,4 +125,5 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
     """Session name -> object builder, for every held-out fold."""
     out = {k: (lambda k=k, p=p: fold(k, **p)) for k, p in VARIANTS.items()}
     out["heldout-arc120"] = lambda: arc("heldout-arc120")
+    out["heldout-sheet-stripes"] = lambda: striped_sheet("heldout-sheet-stripes")
     return out
