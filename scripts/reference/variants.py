@@ -118,6 +118,8 @@ VARIANTS: dict[str, dict] = {
     "heldout-board1-behind": {"board": 1.0, "crease_z": -25.0},
     "heldout-sheet-rho95": {"rho": (0.95, 0.95, 0.95)},
     "heldout-board1-glossy": {"board": 1.0, "rho": (0.6, 0.6, 0.6), "ks": (0.1, 0.1, 0.1), "sigma": 0.2},
+    "heldout-board1-glossy-a140": {"board": 1.0, "angle": 140.0, "rho": (0.6, 0.6, 0.6), "ks": (0.1, 0.1, 0.1),
+                                   "sigma": 0.2},
 }
 
 
