@@ -101,11 +101,16 @@ def add_texture(session: Session, light: int, image: np.ndarray) -> None:
     session.save_manifest()
 
 
+def _objects() -> dict:
+    """Every object the script renders by name: the committed catalogue and the held-out folds."""
+    return {**objects.catalogue(), **variants.catalogue()}
+
+
 def render_object(name: str, out: Path, size: tuple[int, int], spp: int, seed: int, extra: list[int]) -> dict:
     """Render one reference session into ``out / name``; returns its reference.json content."""
     from reference import mitsuba_render as mr
     t0 = time.time()
-    obj = {**objects.catalogue(), **variants.catalogue()}[name]()
+    obj = _objects()[name]()
     width, height = size
     rig = Rig.load(RIG, width=width)
     folder = out / name
@@ -165,7 +170,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    cat = {**objects.catalogue(), **variants.catalogue()}
+    cat = _objects()
     names = args.names or list(objects.catalogue())
     bad = [n for n in names if n not in cat]
     if bad:
@@ -181,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for name in names:
         wh = size or objects.SIZES.get(name, objects.DEFAULT_SIZE)
-        ref = render_object(name, Path(args.out), (int(wh[0]), int(wh[1])), args.spp, args.seed, extra)
+        ref = render_object(name, Path(args.out), (wh[0], wh[1]), args.spp, args.seed, extra)
         print(f"{name}: {len(ref['lights'])} lights, {ref['timing_s']['total']} s", flush=True)
     return 0
 

@@ -157,11 +157,14 @@ class Relighter:
             out[idx] = ~self.mesh.scene().occluded(org, seg, dist)
         return out
 
-    def irradiance(self, light_mm: np.ndarray, visible: np.ndarray | None = None) -> np.ndarray:
-        """(V,) direct irradiance ``I cos(theta_i) / d^2`` at the vertices, 0 where shadowed or behind."""
-        lv, d = self.light_vectors(light_mm)
-        cos = np.maximum(dot(self.n, lv), 0.0)
-        vis = self.visible(light_mm) if visible is None else visible
+    def irradiance(self, light_mm: np.ndarray, visible: np.ndarray | None = None, points: np.ndarray | None = None,
+                   normals: np.ndarray | None = None) -> np.ndarray:
+        """(n,) direct irradiance ``I cos(theta_i) / d^2`` at ``points`` facing ``normals`` (default the
+        vertices), 0 where shadowed (``visible``, default a shadow ray each) or behind."""
+        n = self.n if normals is None else normals
+        lv, d = self.light_vectors(light_mm, points)
+        cos = np.maximum(dot(n, lv), 0.0)
+        vis = self.visible(light_mm, points, normals) if visible is None else visible
         return np.where(vis, self.intensity * cos / np.square(d), 0.0)
 
     @cached_property
@@ -170,13 +173,14 @@ class Relighter:
         return completion(self.geometry, self.geometry.form_factors())
 
     @cached_property
-    def _system(self) -> tuple[sp.csr_matrix, np.ndarray]:
-        """The radiosity system's form factors and albedo: the quads, then the completed back sides."""
+    def _system(self) -> tuple[sp.csr_matrix, np.ndarray, sp.csr_matrix]:
+        """The radiosity system's form factors and albedo (the quads, then the completed back sides),
+        and its rows of the quads (what they gather)."""
         F, comp = self.geometry.form_factors(), self.completion
         if comp is None:
-            return F, self.rho_quad
-        return (sp.bmat([[F, comp.f_in], [comp.f_front, comp.f_back]], format="csr"),
-                np.concatenate([self.rho_quad, self.rho_quad[comp.neighbour]]))
+            return F, self.rho_quad, F
+        full = sp.bmat([[F, comp.f_in], [comp.f_front, comp.f_back]], format="csr")
+        return full, np.concatenate([self.rho_quad, self.rho_quad[comp.neighbour]]), full[:F.shape[0]]
 
     def side_irradiance(self, light_mm: np.ndarray, *, shadows: bool = True) -> np.ndarray:
         """(C,) direct irradiance of the completed back sides (their patches' centroids, facing the
@@ -184,12 +188,8 @@ class Relighter:
         comp = self.completion
         if comp is None:
             return np.zeros(0)
-        g = self.geometry
-        x, n = g.patch_centroids[comp.sides], -g.patch_normals[comp.sides]
-        lv, d = self.light_vectors(light_mm, x)
-        cos = np.maximum(dot(n, lv), 0.0)
-        vis = self.visible(light_mm, x, n) if shadows else cos > 0
-        return np.where(vis, self.intensity * cos / np.square(d), 0.0)
+        x, n = self.geometry.patch_centroids[comp.sides], -self.geometry.patch_normals[comp.sides]
+        return self.irradiance(light_mm, None if shadows else np.ones(len(x), bool), x, n)
 
     def indirect(self, irradiance: np.ndarray, *, tol: float = 1e-4, sides: np.ndarray | None = None) -> np.ndarray:
         """Irradiance arriving by diffuse interreflection, at the vertices.
@@ -212,19 +212,19 @@ class Relighter:
         h = np.asarray(irradiance, dtype=np.float64)
         single = h.ndim == 1
         hv = h[:, None] if single else h
-        F, rho = self._system
+        F, rho, f_quads = self._system
         e = np.repeat((self._quad_mean @ hv)[:, :, None], 3, axis=2)     # (Q, A, 3)
         nq = e.shape[0]
         comp = self.completion
         if comp is not None:
-            hc = np.zeros((comp.n_sides, hv.shape[1])) if sides is None else np.asarray(sides, np.float64)
-            hc = hc.reshape(comp.n_sides, -1) * np.ones((1, hv.shape[1]))
+            hc = np.zeros(comp.n_sides) if sides is None else np.asarray(sides, np.float64)
+            hc = np.broadcast_to(hc.reshape(comp.n_sides, -1), (comp.n_sides, hv.shape[1]))
             e = np.concatenate([e, np.repeat(hc[:, :, None], 3, axis=2)])
         if F.nnz == 0:
             g_q = np.zeros_like(e[:nq])
         else:
             b = radiosity.solve(F, rho, irradiance=e, tol=tol, max_iter=500)
-            g_q = (F[:nq] @ b.reshape(b.shape[0], -1)).reshape((nq,) + b.shape[1:])
+            g_q = (f_quads @ b.reshape(b.shape[0], -1)).reshape((nq,) + b.shape[1:])
         g = (self._vertex_mean @ g_q.reshape(nq, -1)).reshape(self.n_vertices, -1, 3)
         return g[:, 0] if single else g
 
