@@ -246,3 +246,21 @@ def test_open_two_panel_obj_keeps_its_interreflection(tmp_path):
         tot = with_ir.texture(light)[..., 1][near]
         assert np.median(ir / np.maximum(tot, 1e-12)) > 0.2       # a large share of what the camera sees
         assert abs(np.median(ir) / np.median(ir_b) - 1) < 0.03
+
+
+def test_open_obj_of_inconsistently_wound_panels_loads_consistently(tmp_path):
+    """An open OBJ whose panels are wound against each other (a user's mesh, or the bands of a
+    printed sheet exported one by one) loads as a sheet with one winding: every shared edge is
+    used once in each direction (before: trimesh's winding repair needed networkx, not installed,
+    and `simulate` ended in a traceback)."""
+    path = tmp_path / "bands.obj"
+    # two 50 x 50 mm panels meeting at x = 0, the second wound the other way round
+    path.write_text("v -50 -25 0\nv 0 -25 0\nv 0 25 0\nv -50 25 0\nv 50 -25 0\nv 50 25 0\n"
+                    "f 1 2 3\nf 1 3 4\nf 2 6 5\nf 2 3 6\n")
+    obj = load_object(path, albedo=(0.5, 0.5, 0.5))
+    assert obj.sheet
+    edges = np.concatenate([obj.faces[:, [0, 1]], obj.faces[:, [1, 2]], obj.faces[:, [2, 0]]])
+    directed = {tuple(e) for e in edges.tolist()}
+    shared = [e for e in directed if (e[1], e[0]) in directed]
+    assert len(shared) == 6                       # 3 interior edges, each used both ways
+    assert len(directed) == len(edges)            # no edge used twice the same way
