@@ -31,7 +31,7 @@ class ColumnTap:
     The scanner calls its column callback from its own device thread, which
     must never touch Qt: the tap only queues the column, and :func:`tapped`
     (running in the job's worker) hands the queued columns on as job items,
-    which reach the GUI thread through the worker's ``yielded`` signal.
+    which reach the GUI thread through the job's queue (:mod:`app.jobs`).
     Everything else is the wrapped scanner's; the acquisition procedure does
     not know it is being watched.
     """

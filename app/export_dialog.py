@@ -143,10 +143,9 @@ class ExportDialog(QDialog):
         self.progress.setValue(0)
         self.log.appendPlainText(f"exporting {self.format.currentData()} to {target} ...")
         started = self.jobs.start("export", export_job, self.session, self.format.currentData(), target,
-                                  self.results.currentData(), on_result=self._done, on_error=self._failed)
-        if started is not None:
-            started.finished.connect(self._ended)
-        else:
+                                  self.results.currentData(), on_result=self._done, on_error=self._failed,
+                                  on_end=self._ended)
+        if started is None:
             self._ended()
 
     def _progress(self, kind: str, stage: str, done: int, total: int) -> None:

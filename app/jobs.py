@@ -1,24 +1,27 @@
-"""Long jobs off the GUI thread: superqt generator workers driving our progress generators.
+"""Long jobs off the GUI thread: a plain Python thread per job, drained by a timer of the GUI thread.
 
 A job is a generator yielding :class:`core.progress.Progress` (and other items a view wants,
 such as range columns or selection steps) and returning its result, as everywhere in ``core``.
 :class:`Jobs` runs one job per *kind* (``"range"``, ``"capture"``, ``"selection"``, ...) in a
-``superqt.utils.GeneratorWorker``; yielded values reach the GUI thread through the worker's
-queued signal, errors go to the :class:`app.notify.Notifier`.  Qt is never touched from a worker
-or a device thread: device callbacks only fill queues the job drains
-(:class:`app.device_jobs.ColumnTap`).  After :meth:`Jobs.shutdown` (the window's ``closeEvent``)
-no job starts and items still in flight are dropped.  docs/gui.md, "Threads".
+``threading.Thread`` that only puts what the job yields, returns or raises on a queue; a
+``QTimer`` of the GUI thread drains the queues and calls the views.  So no worker thread ever
+calls into Qt: an emit from a worker holds a Qt mutex while it waits for the GIL, and the GUI
+thread, destroying a garbage-collected widget under the GIL, waits for that mutex (PySide's
+deadlock).  Errors go to the :class:`app.notify.Notifier`.  After :meth:`Jobs.shutdown` (the
+window's ``closeEvent``) no job starts and items still in flight are dropped.  docs/gui.md, "Threads".
 """
 
 from __future__ import annotations
 
 import logging
+import queue
 import threading
+import time
 from collections.abc import Callable, Generator
+from dataclasses import dataclass, field
 from typing import Any
 
-from PySide6.QtCore import QObject, QThreadPool, Signal
-from superqt.utils import GeneratorWorker
+from PySide6.QtCore import QObject, QTimer, Signal
 
 from core.errors import Cancelled
 from core.progress import Progress
@@ -28,6 +31,10 @@ log = logging.getLogger("reflectscan.app")
 #: kinds of jobs that only compute what a view shows (no device, no session file written): they do not
 #: keep a scan, a capture or a homing from starting
 VIEW_KINDS = frozenset({"relight_model", "interreflection"})
+
+#: how often the GUI thread takes what the running jobs produced, and for how long at most, ms
+DRAIN_MS = 15
+DRAIN_BUDGET_MS = 40
 
 
 def cancellable(job: Generator[Any, Any, Any], stop: threading.Event) -> Generator[Any, None, Any]:
@@ -47,6 +54,39 @@ def cancellable(job: Generator[Any, Any, Any], stop: threading.Event) -> Generat
             raise Cancelled("stopped by the operator")
 
 
+@dataclass(eq=False)
+class JobRun:
+    """One running job: its thread, its stop request and what it produced for the GUI thread.
+
+    ``events`` holds ``("item", value)``, then ``("result", value)`` or ``("error", exception)``,
+    then ``("end", None)``, in that order.
+    """
+
+    kind: str
+    stop: threading.Event
+    on_item: Callable[[Any], None] | None
+    on_result: Callable[[Any], None] | None
+    on_error: Callable[[BaseException], None] | None
+    on_end: Callable[[], None] | None = None
+    events: queue.SimpleQueue = field(default_factory=queue.SimpleQueue)
+    thread: threading.Thread | None = None
+
+    def work(self, gen: Generator[Any, None, Any]) -> None:
+        """The thread's body: drive ``gen`` and queue everything it gives (no Qt here)."""
+        try:
+            while True:
+                try:
+                    item = next(gen)
+                except StopIteration as done:
+                    self.events.put(("result", done.value))
+                    break
+                self.events.put(("item", item))
+        except Exception as exc:              # the job's failure is the GUI thread's to report
+            self.events.put(("error", exc))
+        finally:
+            self.events.put(("end", None))
+
+
 class Jobs(QObject):
     """Runs and tracks the window's background jobs, one per kind.
 
@@ -61,10 +101,12 @@ class Jobs(QObject):
 
     def __init__(self, parent: QObject | None = None):
         super().__init__(parent)
-        self._workers: dict[str, GeneratorWorker] = {}
+        self._runs: dict[str, JobRun] = {}
         self._cancel_hooks: dict[str, Callable[[], None]] = {}
-        self._stops: dict[str, threading.Event] = {}
         self._closed = False
+        self._timer = QTimer(self)
+        self._timer.setInterval(DRAIN_MS)
+        self._timer.timeout.connect(self.drain)
 
     @property
     def closed(self) -> bool:
@@ -73,20 +115,20 @@ class Jobs(QObject):
 
     def kinds(self) -> list[str]:
         """Kinds of the jobs running now."""
-        return sorted(self._workers)
+        return sorted(self._runs)
 
     def busy(self, kind: str | None = None) -> bool:
         """Whether a job of ``kind`` (any kind when None) is running."""
-        return bool(self._workers) if kind is None else kind in self._workers
+        return bool(self._runs) if kind is None else kind in self._runs
 
     def busy_devices(self) -> bool:
         """Whether a job other than a view's (:data:`VIEW_KINDS`) is running."""
-        return any(k not in VIEW_KINDS for k in self._workers)
+        return any(k not in VIEW_KINDS for k in self._runs)
 
     def start(self, kind: str, job: Callable[..., Generator[Any, Any, Any]], *args: Any,
               on_item: Callable[[Any], None] | None = None, on_result: Callable[[Any], None] | None = None,
               on_error: Callable[[BaseException], None] | None = None, on_cancel: Callable[[], None] | None = None,
-              **kwargs: Any) -> GeneratorWorker | None:
+              on_end: Callable[[], None] | None = None, **kwargs: Any) -> JobRun | None:
         """Run ``job(*args, **kwargs)`` in a worker thread (None, and nothing runs, after :meth:`shutdown`).
 
         Parameters
@@ -96,6 +138,7 @@ class Jobs(QObject):
         on_error : called in the GUI thread with the exception.
         on_cancel : called (GUI thread) by :meth:`cancel` right after the stop request,
             e.g. to abort a device revolution the job is waiting on.
+        on_end : called (GUI thread) last, however the job ended.
 
         Raises
         ------
@@ -104,57 +147,82 @@ class Jobs(QObject):
         if self._closed:
             log.info("the window is closing: the %s job is not started", kind)
             return None
-        if kind in self._workers:
+        if kind in self._runs:
             raise RuntimeError(f"a {kind} job is already running")
-        stop = threading.Event()
-        worker = GeneratorWorker(cancellable, job(*args, **kwargs), stop)
-
-        def yielded(item: Any) -> None:
-            if self._closed:
-                return
-            if isinstance(item, Progress):
-                self.progress.emit(kind, item.stage, item.done, item.total)
-            elif on_item is not None:
-                on_item(item)
-
-        worker.yielded.connect(yielded)
-        if on_result is not None:
-            worker.returned.connect(on_result)
-        if on_error is not None:
-            worker.errored.connect(on_error)
-        worker.finished.connect(lambda: self._ended(kind, worker))
-        self._workers[kind] = worker
-        self._stops[kind] = stop
+        run = JobRun(kind, threading.Event(), on_item, on_result, on_error, on_end)
+        gen = cancellable(job(*args, **kwargs), run.stop)
+        run.thread = threading.Thread(target=run.work, args=(gen,), name=f"job-{kind}", daemon=True)
+        self._runs[kind] = run
         if on_cancel is not None:
             self._cancel_hooks[kind] = on_cancel
         self.running.emit(kind, True)
-        worker.start()
-        return worker
+        run.thread.start()
+        self._timer.start()
+        return run
 
-    def _ended(self, kind: str, worker: GeneratorWorker) -> None:
-        if self._workers.get(kind) is worker:
-            del self._workers[kind]
-            self._cancel_hooks.pop(kind, None)
-            self._stops.pop(kind, None)
-            self.running.emit(kind, False)
+    def drain(self) -> None:
+        """Hand what the jobs produced to the views, in order (GUI thread; the timer calls it).
+
+        At most :data:`DRAIN_BUDGET_MS` per call: a job that yields faster than the views take
+        its items does not hold the window still; the rest waits for the next tick.
+        """
+        end = time.monotonic() + DRAIN_BUDGET_MS / 1000.0
+        for run in list(self._runs.values()):
+            while time.monotonic() < end:
+                try:
+                    what, value = run.events.get_nowait()
+                except queue.Empty:
+                    break
+                self._deliver(run, what, value)
+                if what == "end":
+                    break
+        if not self._runs:
+            self._timer.stop()
+
+    def _deliver(self, run: JobRun, what: str, value: Any) -> None:
+        if what == "item":
+            if self._closed:
+                return
+            if isinstance(value, Progress):
+                self.progress.emit(run.kind, value.stage, value.done, value.total)
+            elif run.on_item is not None:
+                run.on_item(value)
+        elif what == "result":
+            if run.on_result is not None:
+                run.on_result(value)
+        elif what == "error":
+            if run.on_error is not None:
+                run.on_error(value)
+            else:
+                log.error("the %s job failed: %s", run.kind, value)
+        elif self._runs.get(run.kind) is run:          # "end"
+            del self._runs[run.kind]
+            self._cancel_hooks.pop(run.kind, None)
+            self.running.emit(run.kind, False)
+            if run.on_end is not None:
+                run.on_end()
 
     def cancel(self, kind: str) -> None:
         """Ask the job of ``kind`` to stop after its next yield (it ends with Cancelled); a no-op if none runs."""
-        stop = self._stops.get(kind)
-        if stop is not None:
-            stop.set()
+        run = self._runs.get(kind)
+        if run is not None:
+            run.stop.set()
         hook = self._cancel_hooks.get(kind)
         if hook is not None:
             hook()
 
     def cancel_all(self) -> None:
-        for kind in list(self._workers):
+        for kind in list(self._runs):
             self.cancel(kind)
 
     def wait(self, timeout_ms: int = 10000) -> bool:
         """Cancel every job and wait for the worker threads; return whether all ended."""
         self.cancel_all()
-        return QThreadPool.globalInstance().waitForDone(timeout_ms)
+        end = time.monotonic() + timeout_ms / 1000.0
+        for run in list(self._runs.values()):
+            if run.thread is not None:
+                run.thread.join(max(0.0, end - time.monotonic()))
+        return not any(r.thread is not None and r.thread.is_alive() for r in self._runs.values())
 
     def shutdown(self, timeout_ms: int = 10000) -> bool:
         """No job starts from now on; cancel every job and wait for the workers; return whether all ended."""

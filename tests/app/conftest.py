@@ -46,9 +46,11 @@ def jobs_notifier(qtbot: Any) -> Iterator[tuple[Any, Any]]:
 def _collect_closed_windows() -> Iterator[None]:
     """After each test (and after qtbot closed its widgets): delete them and collect their Python wrappers now.
 
-    Otherwise the garbage collector frees a closed window's widgets at some moment of a later test, in
-    the GUI thread, while a worker thread of that test emits a signal: PySide then deadlocks (the GUI
-    thread waits for a Qt mutex the worker holds, the worker for the GIL).  Seen with pyqtgraph's menus.
+    Otherwise the garbage collector frees a closed window's widgets at some moment of a later test.
+    With superqt workers, which emitted signals from their threads, PySide deadlocked so (the GUI
+    thread waited for a Qt mutex the worker held, the worker for the GIL; seen with pyqtgraph's
+    menus).  The jobs' threads no longer call Qt at all (app/jobs.py); the collection stays, so
+    that no test frees another's widgets.
     """
     yield
     from PySide6.QtWidgets import QApplication

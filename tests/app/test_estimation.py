@@ -162,7 +162,10 @@ def test_open_session_with_results_shows_them_and_the_inspector(qtbot: Any, make
     xs, ys = ins.curve.getData()
     np.testing.assert_allclose(ys, want.curve)
     assert all(p.vline.value() == k + 0.5 for p in win.maps_view.panes)     # linked cursors
-    # zoom in the left map: the right one follows (linked axes); a typed colour range is applied
+    # zoom in the left map: the right one follows (linked axes); a typed colour range is applied.
+    # Once the window's jobs have shown what they computed (a map shown anew is fitted, unless
+    # zoomed by hand: a zoom set from code, as here, is not)
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
     left, right = win.maps_view.panes
     left.plot.vb.setXRange(10, 30, padding=0)
     qtbot.wait(50)
