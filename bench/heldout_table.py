@@ -28,33 +28,10 @@ from core.estimation import estimate_job  # noqa: E402
 from core.progress import run  # noqa: E402
 from core.relight import Relighter, predict_texture  # noqa: E402
 from core.scene import SessionGeometry  # noqa: E402
-from core.session import Session, images  # noqa: E402
+from core.session import Session  # noqa: E402
+from core.sim.reference import arc_regions, fold_regions  # noqa: E402
 
 BINS = [(0, 20), (20, 40), (40, 60), (60, 100)]
-
-
-def fold_masks(s: Session, ref: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distance to the crease (mm), concave-side pixels on the faces' planes, convex-side pixels."""
-    c, x0 = ref["crease_z_mm"], ref.get("x0_mm", 0.0)
-    ph, a = np.radians(ref.get("phi_deg", 0.0)), np.radians(ref.get("fold_angle_deg", 90.0) / 2)
-    p = s.points
-    x, z = p[..., 0] - x0, p[..., 2]
-    xr, zr = np.cos(ph) * x - np.sin(ph) * z, np.sin(ph) * x + np.cos(ph) * z     # the unturned fold's frame
-    n = images.read_channels(s.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
-    nz = np.sin(ph) * n[..., 0] + np.cos(ph) * n[..., 2]
-    on_plane = np.abs((zr - c) * np.sin(a) - np.abs(xr) * np.cos(a)) < 0.5      # not a board's rim
-    return np.hypot(xr, zr - c), s.valid & (nz > 0.3) & on_plane, s.valid & (nz < -0.3)
-
-
-def arc_masks(s: Session, ref: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """An arc about the axis: distance along the arc from its nearer free side (mm), concave-side
-    pixels (the normal towards the axis), convex-side pixels."""
-    p = s.points
-    n = images.read_channels(s.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
-    inward = -(n[..., 0] * p[..., 0] + n[..., 2] * p[..., 2]) / np.hypot(p[..., 0], p[..., 2])
-    off = np.angle(np.exp(1j * (np.arctan2(p[..., 0], p[..., 2]) - np.radians(ref["centre_deg"]))))
-    dist = ref["radius_mm"] * (np.radians(ref["span_deg"]) / 2 - np.abs(off))
-    return dist, s.valid & (inward > 0.3), s.valid & (inward < -0.3)
 
 
 def row(folder: Path, method: str, tmp: Path) -> str:
@@ -62,7 +39,8 @@ def row(folder: Path, method: str, tmp: Path) -> str:
     dst = tmp / folder.name
     shutil.copytree(folder, dst)
     s = Session.open(dst)
-    dist, concave, convex = (arc_masks if "radius_mm" in ref else fold_masks)(s, ref)
+    dist, concave, convex = (arc_regions(s, ref) if "radius_mm" in ref
+                             else fold_regions(s, ref, on_plane_mm=0.5))
     e = run(estimate_job(s, method))
     with np.errstate(invalid="ignore", divide="ignore"):
         err = e.albedo / s.maps("ground_truth").albedo - 1

@@ -28,20 +28,13 @@ from core.estimation import estimate_job  # noqa: E402
 from core.progress import run  # noqa: E402
 from core.relight import Relighter, predict_texture  # noqa: E402
 from core.scene import SessionGeometry  # noqa: E402
-from core.session import Session, images  # noqa: E402
+from core.session import Session  # noqa: E402
 from core.sim import SimOptions, Simulator, reference_object  # noqa: E402
+from core.sim.reference import fold_regions  # noqa: E402
 
 DATA = ROOT / "tests" / "data" / "reference"
 FOLDS = ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front", "fold-sheet-behind", "fold-sheet-near"]
 BINS = [(0, 20), (20, 40), (40, 60), (60, 100)]
-
-
-def masks(s: Session, ref: dict):
-    c = ref["crease_z_mm"]
-    n = images.read_channels(s.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
-    p = s.points
-    on_plane = np.abs(p[..., 2] - c - np.abs(p[..., 0])) < 0.5
-    return np.hypot(p[..., 0], p[..., 2] - c), s.valid & (n[..., 2] > 0.3) & on_plane, s.valid & (n[..., 2] < -0.3)
 
 
 def albedo_row(name: str, method: str, tmp: Path) -> str:
@@ -53,7 +46,7 @@ def albedo_row(name: str, method: str, tmp: Path) -> str:
     with np.errstate(invalid="ignore", divide="ignore"):
         err = e.albedo / s.maps("ground_truth").albedo - 1
     ok = np.isfinite(err).all(-1)
-    dist, concave, convex = masks(s, ref)
+    dist, concave, convex = fold_regions(s, ref)
     cells = []
     for lo, hi in BINS:
         m = ok & concave & (dist > lo) & (dist <= hi)
@@ -66,7 +59,7 @@ def albedo_row(name: str, method: str, tmp: Path) -> str:
 def model_row(name: str) -> str:
     s = Session.open(DATA / name)
     ref = json.loads((DATA / name / "reference.json").read_text())["object"]
-    dist, concave, _ = masks(s, ref)
+    dist, concave, _ = fold_regions(s, ref)
     geom = SessionGeometry(s, use_cache=False)
     rl = Relighter.from_session(s, "ground_truth", geometry=geom)
     obj = reference_object(DATA / name)

@@ -129,12 +129,8 @@ def test_board_albedo_far_from_the_crease_within_half_a_percent(tmp_path):
     s = Session.open(dst)
     e = run(estimate_job(s))
     err = e.albedo / s.maps("ground_truth").albedo - 1
-    c = json.loads((dst / "reference.json").read_text())["object"]["crease_z_mm"]
-    p = s.points
-    from core.session import images
-    nrm = images.read_channels(s.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
-    concave = s.valid & (nrm[..., 2] > 0.3) & (np.abs(p[..., 2] - c - np.abs(p[..., 0])) < 0.5)
-    dist = np.hypot(p[..., 0], p[..., 2] - c)
+    from core.sim.reference import fold_regions
+    dist, concave, _ = fold_regions(s, json.loads((dst / "reference.json").read_text())["object"])
     ok = np.isfinite(err).all(-1)
     for lo, hi in ((20, 40), (40, 60), (60, 100)):
         m = concave & ok & (dist > lo) & (dist <= hi)

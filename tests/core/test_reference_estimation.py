@@ -23,6 +23,7 @@ from core.progress import run
 from core.relight import Relighter, predict_texture
 from core.session import Session, images
 from core.sim import SimOptions, Simulator, reference_object
+from core.sim.reference import fold_regions
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reference"
 FRONT = ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front"]
@@ -34,11 +35,7 @@ def _reference(name: str) -> dict:
 
 def _fold_masks(s: Session, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distance to the crease (mm), concave-side pixels on the faces' plane, convex-side pixels."""
-    c = _reference(name)["crease_z_mm"]
-    n = images.read_channels(s.root / "ground_truth" / "normals.exr", ("X", "Y", "Z"))
-    p = s.points
-    on_plane = np.abs(p[..., 2] - c - np.abs(p[..., 0])) < 0.5       # not a board's rim
-    return np.hypot(p[..., 0], p[..., 2] - c), s.valid & (n[..., 2] > 0.3) & on_plane, s.valid & (n[..., 2] < -0.3)
+    return fold_regions(s, _reference(name))
 
 
 def classified(name: str):
