@@ -41,7 +41,7 @@ GRBL_ERRORS: dict[int, str] = {
     8: "'$' command only valid when Idle",
     9: "G-code locked out during alarm or jog state",
     10: "soft limits cannot be enabled without homing also enabled",
-    11: "line overflow (more than 80 characters)",
+    11: "line overflow (80 characters or more once spaces and comments are dropped)",
     12: "setting value exceeds the maximum step rate",
     13: "safety door detected as opened",
     14: "build info or startup line too long",

@@ -1,33 +1,27 @@
-"""Line commands and status reports of the Grbl emulator: ``$`` system commands, g-code blocks, ``?``.
+"""G-code blocks, jogging and status reports of the Grbl emulator (``$`` commands: :mod:`hardware.grbl_emu_system`).
 
 Mixed into :class:`hardware.grbl_emulator.GrblEmulator` (which owns the
-state used here).  Answers follow Grbl 1.1h's ``system.c``, ``settings.c``
-and ``gcode.c``: ``$`` help, ``$$`` (34 settings), ``$#``, ``$G``, ``$I``,
-``$N``, ``$C``, ``$X``, ``$H``, ``$J=``, ``$N=V`` with its error codes
-(``error:2`` bad number, ``error:3`` unknown setting or statement,
-``error:4`` negative value, ``error:8`` not Idle, ``error:10`` soft limits
-without homing); g-code as :mod:`hardware.grbl_gcode` parses it.
+state used here).  Answers follow Grbl 1.1h's ``gcode.c``, ``jog.c`` and
+``report.c``: g-code as :mod:`hardware.grbl_gcode` parses it; the status
+report's fields as ``report_realtime_status()`` prints them (``MPos`` or
+``WPos`` and ``Bf`` by ``$10``, ``FS``, ``Pn``, ``WCO`` every 10/30
+reports, ``Ov`` and ``A``).
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hardware import grbl_gcode as gc
-from hardware.grbl_codes import format_setting
 from hardware.grbl_motion import Block, axis_limited
 
-HELP = "[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]"
-BUILD = ("[VER:1.1h.20190830:]", "[OPT:V,15,128]")
-_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)")
-
-
-def _coords(v: np.ndarray) -> str:
-    return ",".join(f"{x:.3f}" for x in v)
+#: Grbl's serial receive buffer, bytes (``serial.h`` RX_BUFFER_SIZE; ``[OPT:...,128]``)
+RX_BUFFER = 128
+#: planner blocks (``[OPT:V,15,...]``: BLOCK_BUFFER_SIZE - 1)
+PLANNER_BLOCKS = 15
 
 
 class EmulatorCommands:
@@ -40,7 +34,6 @@ class EmulatorCommands:
     coords: list[np.ndarray]
     g92: np.ndarray
     gc_pos: np.ndarray
-    startup: list[str]
     write_line: Any
     planner: Any
     light: bool
@@ -55,97 +48,11 @@ class EmulatorCommands:
     _ovr_counter: int
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
-        def _reset_after(self, now: float, delay: float) -> None: ...
+        def _rx_used(self) -> int: ...
         def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
         def _wco_changed(self) -> None: ...
         def _apply_outputs(self) -> None: ...
-        def _start_homing(self, now: float) -> None: ...
         def _homing_pos(self, now: float) -> np.ndarray: ...
-
-    # ------------------------------------------------------------ $ commands
-    def _system(self, line: str, now: float) -> None:
-        if line == "$":
-            self.write_line(HELP)
-            return self.write_line("ok")
-        if line.startswith("$J"):
-            if self.state not in ("Idle", "Jog"):
-                return self.write_line("error:8")
-            err = self._jog(line, now) if line[2:3] == "=" else 3
-            return self.write_line(f"error:{err}" if err else "ok")
-        if line[1] in "$GCX":
-            if len(line) != 2:
-                return self.write_line("error:3")
-            return self._short_system(line[1], now)
-        if self.state not in ("Idle", "Alarm"):
-            return self.write_line("error:8")
-        return self._idle_system(line, now)
-
-    def _short_system(self, c: str, now: float) -> None:
-        if c == "$":
-            if self.state in ("Run", "Hold"):
-                return self.write_line("error:8")
-            for k, v in sorted(self.settings.items()):
-                self.write_line(format_setting(k, v))
-        elif c == "G":
-            self.write_line(self.modal.report())
-        elif c == "X":
-            if self.state == "Alarm":
-                self.write_line("[MSG:Caution: Unlocked]")
-                self.state = "Idle"
-        elif self.state == "Check":
-            self.write_line("[MSG:Disabled]")
-            self.write_line("ok")
-            return self._reset_after(now, 0.0)
-        elif self.state != "Idle":
-            return self.write_line("error:8")
-        else:
-            self.state = "Check"
-            self.write_line("[MSG:Enabled]")
-        self.write_line("ok")
-
-    def _idle_system(self, line: str, now: float) -> None:
-        if line == "$#":
-            for i, name in enumerate(["G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30"]):
-                self.write_line(f"[{name}:{_coords(self.coords[i])}]")
-            self.write_line(f"[G92:{_coords(self.g92)}]")
-            self.write_line("[TLO:0.000]")
-            self.write_line("[PRB:0.000,0.000,0.000:0]")
-        elif line == "$H":
-            if not self.settings[22]:
-                return self.write_line("error:5")
-            return self._start_homing(now)   # 'ok' when the cycle ends
-        elif line == "$I":
-            for text in BUILD:
-                self.write_line(text)
-        elif line == "$N":
-            for i, text in enumerate(self.startup):
-                self.write_line(f"$N{i}={text}")
-        elif re.fullmatch(r"\$N[01]=.*", line):
-            self.startup[int(line[2])] = line[4:]
-        else:
-            err = self._store_setting(line)
-            if err:
-                return self.write_line(f"error:{err}")
-        self.write_line("ok")
-
-    def _store_setting(self, line: str) -> int:
-        m = _NUMBER.match(line, 1)
-        if not m:
-            return 2
-        if line[m.end():m.end() + 1] != "=":
-            return 3
-        v = _NUMBER.match(line, m.end() + 1)
-        if not v:
-            return 2
-        param, value = float(m.group()), float(v.group())
-        if v.end() != len(line) or param > 255 or not param.is_integer() or int(param) not in self.settings:
-            return 3
-        if value < 0:
-            return 4
-        if int(param) == 20 and value and not self.settings[22]:
-            return 10
-        self.settings[int(param)] = value
-        return 0
 
     # ------------------------------------------------------------ g-code
     def _wco(self) -> np.ndarray:
@@ -165,11 +72,16 @@ class EmulatorCommands:
 
     def _finish_block(self, b: gc.Block, now: float) -> None:
         self._sync = None
+        if self._execute(b, now):
+            self.write_line("ok")
+
+    def _execute(self, b: gc.Block, now: float, *, wait: bool = True) -> bool:
+        """Apply a valid block; False when its ``ok`` comes later (a dwell) or after a reset (ALARM:2)."""
         self.modal = b.modal
         self._apply_outputs()
-        if b.nonmodal == "4" and b.p is not None and b.p > 0:
+        if b.nonmodal == "4" and b.p is not None and b.p > 0 and wait:
             self._dwell_until = now + float(b.p)   # 'ok' when the dwell ends
-            return
+            return False
         if b.nonmodal == "10":
             self._set_offsets(b)
         elif b.nonmodal == "92":
@@ -183,9 +95,21 @@ class EmulatorCommands:
             target = self._target(b)
             if self._outside_travel(target):
                 self._pending_ok = True          # Grbl answers this line after the reset
-                return self._alarm(2, now)
+                self._alarm(2, now)
+                return False
             self._queue(target, b.modal.motion, b.modal.feed, now, "Run")
-        self.write_line("ok")
+        return True
+
+    def _execute_silent(self, line: str, now: float) -> int:
+        """A startup line (``$Nx=`` check, boot, after ``$H``): executed without its own ``ok``; the error code."""
+        b = gc.parse(line, self.modal)
+        if b.error:
+            return b.error
+        if self.state == "Check":
+            self.modal = b.modal
+        else:
+            self._execute(b, now, wait=False)
+        return 0
 
     def _set_offsets(self, b: gc.Block) -> None:
         p = int(b.p or 0)
@@ -260,6 +184,8 @@ class EmulatorCommands:
         wco = self._wco()
         fields = [state, ("MPos:" + ",".join(f"{v:.3f}" for v in pos)) if int(self.settings[10]) & 1
                   else ("WPos:" + ",".join(f"{v:.3f}" for v in pos - wco))]
+        if int(self.settings[10]) & 2:       # $10 bit 1: buffer state, available blocks and RX bytes
+            fields.append(f"Bf:{PLANNER_BLOCKS - len(self.planner.blocks)},{RX_BUFFER - self._rx_used()}")
         fields.append(f"FS:{speed * 60.0:.0f},{self._spindle_speed():.0f}")
         pins = self._pins(pos)
         if pins:

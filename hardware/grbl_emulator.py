@@ -1,12 +1,12 @@
 """A Grbl 1.1h controller on a pseudo-terminal, for tests and demos.
 
 Written from Grbl 1.1's documented interface (gnea/grbl ``doc/markdown/interface.md``,
-``commands.md``, ``settings.md``, the alarm and error CSVs) and the real firmware's answers.
-:class:`GrblEmulator` holds the state machine (banner and Alarm lock at start-up and after every
-reset, one ``ok`` or ``error:N`` per line, real-time bytes ``?`` ``!`` ``~`` 0x85 0x18, homing,
-soft limits, alarms with the firmware's pause); ``$`` commands and g-code are in
-:mod:`hardware.grbl_emu_commands` and :mod:`hardware.grbl_gcode`, the trapezoidal motion in
-:mod:`hardware.grbl_motion`.  Positions are mm in the machine frame (negative after homing).
+``commands.md``, ``settings.md``, the alarm and error CSVs) and its source (``grbl/serial.c``,
+``protocol.c``, ``system.c``, ``limits.c``, ``motion_control.c``).  :class:`GrblEmulator` holds the
+state machine: banner and Alarm lock or startup lines after every reset, one answer per line, the
+128-byte RX buffer, real-time bytes, holds, alarms, the stray ``ok`` at a reset.  ``$`` commands:
+:mod:`hardware.grbl_emu_system`; g-code and reports: :mod:`hardware.grbl_emu_commands`,
+:mod:`hardware.grbl_gcode`; motion: :mod:`hardware.grbl_motion`.  Positions are mm, machine frame.
 Faults (:mod:`hardware.faults`): ``silence``, ``disconnect``, ``alarm:N``, ``garbage``, ``reset``.
 docs/hardware.md, "The GRBL emulator".
 """
@@ -24,7 +24,8 @@ from core.session import Rig
 from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
-from hardware.grbl_emu_commands import EmulatorCommands
+from hardware.grbl_emu_commands import RX_BUFFER, EmulatorCommands
+from hardware.grbl_emu_system import EmulatorSystem
 from hardware.grbl_motion import Planner
 from hardware.grbl_setup import MoverFrame
 from hardware.pty_server import PtyServer
@@ -34,7 +35,7 @@ UNLOCK_MSG = "[MSG:'$H'|'$X' to unlock]"
 CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
-class GrblEmulator(EmulatorCommands, PtyServer):
+class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -64,7 +65,8 @@ class GrblEmulator(EmulatorCommands, PtyServer):
         self.rng = random.Random(seed)
         self.coords = [np.zeros(3) for _ in range(8)]      # G54..G59, G28, G30 (persistent)
         self.coords[0] = np.array(g54, dtype=np.float64)
-        self.startup = ["", ""]
+        self.startup = ["", ""]       # $N0, $N1 (persistent)
+        self.build_info = ""          # $I= (persistent)
         self.lines_received: list[str] = []
         self.resets = 0
         self.homing_cycles = 0
@@ -119,19 +121,25 @@ class GrblEmulator(EmulatorCommands, PtyServer):
         self._boot(power_cycle=True)
 
     # ---------------------------------------------------------------- boot
-    def _boot(self, *, power_cycle: bool) -> None:
+    def _boot(self, *, power_cycle: bool, now: float | None = None) -> None:
+        """main.c and protocol_main_loop(): the banner, then the Alarm lock (kept over a reset, Sleep
+        becomes Alarm) or the startup lines."""
         self._boot_at = None
         if power_cycle:
             self.mpos = np.zeros(3)
             self.homed = False
             self.state = "Alarm" if self.settings[22] else "Idle"
-        elif self.state != "Alarm":
+        elif self.state in ("Alarm", "Sleep"):
+            self.state = "Alarm"
+        else:
             self.state = "Idle"
         self._init_volatile()
         self.write_line("")
         self.write_line(BANNER)
         if self.state == "Alarm":
             self.write_line(UNLOCK_MSG)
+        else:
+            self.run_startup(time.monotonic() if now is None else now)
 
     def _reset_after(self, now: float, delay: float) -> None:
         """Boot ``delay + boot_s`` from now; input is dropped until then."""
@@ -142,8 +150,11 @@ class GrblEmulator(EmulatorCommands, PtyServer):
     def soft_reset(self, now: float | None = None) -> None:
         """What 0x18 does: the controller boots again, the position kept.
 
-        After a critical alarm the pending line gets its ``ok`` first; during homing ``ALARM:6`` then
-        ``ok`` come first; during motion ``ALARM:3``.
+        During homing ``ALARM:6`` comes first, during motion ``ALARM:3`` (after the firmware's
+        pause); a line in flight (homing, a dwell, a line waiting for the planner, the line of a
+        critical alarm) then gets its stray ``ok`` before the banner: mc_reset() aborts, the
+        line's function returns and protocol_main_loop() reports it (grbl/motion_control.c,
+        protocol.c).
         """
         now = time.monotonic() if now is None else now
         self.resets += 1
@@ -151,23 +162,32 @@ class GrblEmulator(EmulatorCommands, PtyServer):
             return
         if self.critical or self._busy_until is not None:
             self.critical = False
-            if self._pending_ok or self._homing is not None:
-                self.write_line("ok")
-            return self._reset_after(now, 0.0)
+            self._halt(now)
+            return self._reboot(now)
         if self._homing is not None:
-            self._alarm(6, now, then=self._ok_and_reboot)
+            self._alarm(6, now, then=self._reboot)
         elif self.planner.blocks:            # moving (or still braking): position likely lost
-            self._alarm(3, now, then=lambda t: self._reset_after(t, 0.0))
+            self._alarm(3, now, then=self._reboot)
         else:
-            self._reset_after(now, 0.0)
+            self._halt(now)
+            self._reboot(now)
 
-    def _ok_and_reboot(self, now: float) -> None:
-        self.write_line("ok")
+    def _reboot(self, now: float) -> None:
+        """The stray ``ok`` of the line in flight, if any; then the boot."""
+        if self._pending_ok:
+            self.write_line("ok")
         self._reset_after(now, 0.0)
+
+    def _sleep(self) -> None:
+        """``$SLP`` (after its ``ok``): outputs off; only a reset leaves Sleep, into Alarm."""
+        self.write_line("[MSG:Sleeping]")
+        self.state, self.light = "Sleep", False
 
     # -------------------------------------------------------------- alarms
     def _halt(self, now: float) -> None:
-        """Stop all motion where it is."""
+        """Stop all motion where it is (a line in flight will get its ``ok`` at the reset)."""
+        if self._homing is not None or self._sync is not None or self._dwell_until is not None:
+            self._pending_ok = True
         if self._homing is not None:
             self.mpos = self._homing_pos(now)
             self._homing = None
@@ -194,6 +214,7 @@ class GrblEmulator(EmulatorCommands, PtyServer):
 
     # ------------------------------------------------------------ receive
     def on_bytes(self, data: bytes) -> None:
+        """The serial RX interrupt (grbl/serial.c): real-time bytes picked off, the rest buffered."""
         now = time.monotonic()
         for b in data:
             if b == 0x18:
@@ -212,15 +233,34 @@ class GrblEmulator(EmulatorCommands, PtyServer):
                     self._feed_hold(now)
             elif b >= 0x80:
                 continue                         # overrides: not modelled (Ov stays 100,100,100)
+            elif self._blocked() and self._rx_used() >= RX_BUFFER:
+                continue                         # RX buffer full: the byte is lost, as on the board
             elif b in (0x0A, 0x0D):
                 self._pending_lines.append(self._buf.decode("ascii", "replace"))
                 self._buf = b""
+                self.tick(now)                   # the main loop takes the line at once if it is free
             else:
                 self._buf += bytes([b])
         self.tick(now)
 
+    def _free(self) -> bool:
+        """True when the main loop reads the next line (nothing executing, not held, not asleep)."""
+        return (self._homing is None and self._sync is None and self._dwell_until is None
+                and self._busy_until is None and self._boot_at is None and not self.critical
+                and self.state not in ("Hold", "Sleep"))
+
+    def _blocked(self) -> bool:
+        return bool(self._pending_lines) or not self._free()
+
+    def _rx_used(self) -> int:
+        """Bytes waiting in the 128-byte RX buffer: the queued lines with their ends, and the line
+        being typed while the main loop is busy (when free, Grbl has moved it into its line buffer)."""
+        queued = sum(len(line) + 1 for line in self._pending_lines)
+        return queued + (len(self._buf) if self._blocked() else 0)
+
     def _feed_hold(self, now: float) -> None:
-        if self.critical or self.state in ("Alarm", "Check", "Home"):
+        """``!`` (protocol_exec_rt_system): Run brakes to Hold:0, Idle holds at once, Jog is cancelled."""
+        if self.critical or self.state in ("Alarm", "Check", "Home", "Sleep"):
             return
         if self.state == "Jog":
             self._jog_cancel = True
@@ -234,9 +274,9 @@ class GrblEmulator(EmulatorCommands, PtyServer):
             self.state = "Idle" if self.planner.empty else "Run"
 
     def _drain(self, now: float) -> None:
-        # like Grbl, a line runs only when the previous one is done (homing, sync, dwell)
-        while (self._pending_lines and self._homing is None and self._sync is None and self._dwell_until is None
-               and self._busy_until is None and self._boot_at is None and not self.critical):
+        # like Grbl, a line runs only when the previous one is done (homing, sync, dwell), and not while
+        # held or asleep (protocol_execute_realtime() at the line's end suspends in protocol_exec_rt_suspend)
+        while self._pending_lines and self._free():
             raw = self._pending_lines.pop(0)
             self.lines_received.append(raw)
             line, overflow = gc.preprocess(raw)
@@ -260,40 +300,11 @@ class GrblEmulator(EmulatorCommands, PtyServer):
             self._ovr_counter = 0     # Grbl reports an accessory change at once
         self.light = light
 
-    # ------------------------------------------------------------- homing
-    def _homing_end(self) -> np.ndarray:
-        mask, pull = int(self.settings[23]), self.settings[27]
-        return np.array([-self.settings[130 + i] + pull if mask >> i & 1 else -pull for i in range(3)])
-
-    def _homing_pos(self, now: float) -> np.ndarray:
-        t0, t1, start, _ = self._homing  # type: ignore[misc]
-        f = min(1.0, max(0.0, (now - t0) / max(t1 - t0, 1e-9)))
-        return start + f * (self._homing_end() - start)
-
-    def _start_homing(self, now: float) -> None:
-        self.homing_cycles += 1
-        fail = [f.code for f in self.faults.take_homing(self.homing_cycles)]
-        self.state = "Home"
-        self._homing = (now, now + self.homing_s, self.mpos.copy(), fail[0] if fail else None)
-
-    def _tick_homing(self, now: float) -> None:
-        t0, t1, _, fail = self._homing  # type: ignore[misc]
-        if fail is not None and now >= (t0 + t1) / 2:
-            self.homed = False
-            self.forced_pins = "X" if fail == 8 else ""
-            self._alarm(fail, now, then=self._ok_and_reboot)
-        elif now >= t1:
-            self._homing = None
-            self.mpos = self._homing_end()
-            self.gc_pos = self.mpos.copy()
-            self.state, self.homed, self.forced_pins = "Idle", True, ""
-            self.write_line("ok")
-
     # --------------------------------------------------------------- time
     def tick(self, now: float) -> None:
         if self._boot_at is not None:
             if now >= self._boot_at:
-                self._boot(power_cycle=False)
+                self._boot(power_cycle=False, now=now)
             return
         if self._busy_until is not None:
             if now < self._busy_until:
@@ -310,7 +321,8 @@ class GrblEmulator(EmulatorCommands, PtyServer):
             self._tick_homing(now)
         else:
             self._tick_motion(now)
-        if self._report_pending and self._busy_until is None and self._boot_at is None:
+        # limits_go_home() runs no realtime commands: a '?' during homing waits for the cycle's end
+        if self._report_pending and self._busy_until is None and self._boot_at is None and self._homing is None:
             self._report(now)
         self._drain(now)
 

@@ -1,7 +1,7 @@
 """The Grbl emulator's line pre-parser and g-code block parser.
 
 As Grbl 1.1h's ``protocol.c`` and ``gcode.c`` do: spaces, control
-characters and comments (``( ... )`` and ``; ...``) are dropped and letters
+characters, ``/`` (block delete, ignored) and comments (``( ... )`` and ``; ...``) are dropped and letters
 upper-cased; a line of 80 or more remaining characters is ``error:11``.  A
 block is split into words (``error:1`` for a character that is not a letter,
 ``error:2`` for a letter without a number) and checked for what Grbl checks
@@ -31,8 +31,8 @@ def preprocess(raw: str) -> tuple[str, bool]:
             paren = True
         elif c == ";":
             break
-        elif c <= " ":
-            continue
+        elif c <= " " or c == "/":
+            continue                 # spaces, control characters and block delete (not supported) dropped
         elif len(out) >= LINE_BUFFER - 1:
             overflow = True
         else:

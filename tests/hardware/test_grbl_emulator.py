@@ -68,7 +68,7 @@ def test_factory_settings_are_the_34_real_defaults_with_three_decimals(grbl_emul
     ("(just a comment)", ["ok"]), (";comment", ["ok"]), ("G0 X1 (move) ; and a note", ["ok"]),
     ("G1X-5", ["error:22"]), ("G1X-5F100", ["ok"]), ("G0G1X1", ["error:21"]), ("G4", ["error:28"]),
     ("X" + "1" * 85, ["error:11"]), ("M3S100", ["ok"]), ("M5", ["ok"]), ("M7", ["error:20"]),
-    ("$J=X1", ["error:22"]), ("$J=X1F100", ["ok"]), ("$SX", ["error:2"]), ("$GX", ["error:3"]),
+    ("$J=X1", ["error:22"]), ("$J=X1F100", ["ok"]), ("$SX", ["error:3"]), ("$GX", ["error:3"]),
     ("$", ["[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]", "ok"]),
     ("$I", ["[VER:1.1h.20190830:]", "[OPT:V,15,128]", "ok"]),
     ("$G", ["[GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]", "ok"]),
@@ -102,8 +102,8 @@ def test_homing_reports_home_and_ends_at_the_pull_off(grbl_emulator, raw_port) -
     p = _open(raw_port, emu)
     p.write(b"$H\n")
     time.sleep(0.05)
-    rep = _report(p)
-    assert rep.state == "Home"                        # '?' is answered during homing
+    rep = _report(p)                                  # a '?' during homing is answered at the cycle's end
+    assert rep.state == "Home" and rep.mpos == (-1.0, -1.0, -1.0)
     assert _lines(p, 1) == ["ok"]
     rep = _report(p)
     assert rep.state == "Idle" and rep.mpos == (-1.0, -1.0, -1.0)   # 0 at the switches, $27 pull-off, Z too

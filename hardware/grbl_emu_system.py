@@ -1,0 +1,253 @@
+"""``$`` system commands, startup lines and homing of the Grbl emulator, as Grbl 1.1h answers them.
+
+Mixed into :class:`hardware.grbl_emulator.GrblEmulator`.  Follows gnea/grbl ``grbl/system.c``
+(``system_execute_line``, ``system_execute_startup``), ``grbl/settings.c``
+(``settings_store_global_setting``) and ``grbl/limits.c`` / ``motion_control.c`` (homing):
+``$$ $G $C $X`` only as two characters (else ``error:3``); ``$J=`` in Idle or Jog, the rest in
+Idle or Alarm (``error:8``); ``$Nx=`` only in Idle, executed to check it; ``$SLP``, ``$I=``,
+``$RST=``; startup lines after the banner (not in Alarm) and after ``$H``, answered ``>line:ok``.
+The full list of answers: docs/hardware.md, "The GRBL emulator".
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from hardware import grbl_gcode as gc
+from hardware.grbl_codes import FIRMWARE_SETTINGS, FLOAT_SETTINGS, format_setting
+
+HELP = "[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]"
+VERSION = "1.1h.20190830"
+#: ``[OPT:]`` of a stock 1.1h build: variable spindle, 15 planner blocks, 128-byte serial RX buffer
+OPTIONS = "[OPT:V,15,128]"
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)")
+
+
+def _coords(v: np.ndarray) -> str:
+    return ",".join(f"{x:.3f}" for x in v)
+
+
+class EmulatorSystem:
+    """``$`` commands and startup lines for the emulator (see the module docstring)."""
+
+    # state provided by GrblEmulator / EmulatorCommands
+    settings: dict[int, float]
+    state: str
+    modal: gc.Modal
+    coords: list[np.ndarray]
+    g92: np.ndarray
+    startup: list[str]
+    build_info: str
+    write_line: Any
+    faults: Any
+    homing_s: float
+    homing_cycles: int
+    homed: bool
+    forced_pins: str
+    mpos: np.ndarray
+    gc_pos: np.ndarray
+    _homing: tuple[float, float, np.ndarray, int | None] | None
+    _report_pending: bool
+
+    if TYPE_CHECKING:   # GrblEmulator's and EmulatorCommands' own methods, called from here
+        def _reset_after(self, now: float, delay: float) -> None: ...
+        def _jog(self, line: str, now: float) -> int: ...
+        def _execute_silent(self, line: str, now: float) -> int: ...
+        def _sleep(self) -> None: ...
+        def _report(self, now: float) -> None: ...
+        def _reboot(self, now: float) -> None: ...
+        def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
+
+    def _system(self, line: str, now: float) -> None:
+        if line == "$":
+            self.write_line(HELP)
+            return self.write_line("ok")
+        if line.startswith("$J"):
+            if self.state not in ("Idle", "Jog"):
+                return self.write_line("error:8")
+            err = self._jog(line, now) if line[2:3] == "=" else 3
+            return self.write_line(f"error:{err}" if err else "ok")
+        if line[1] in "$GCX":
+            if len(line) != 2:
+                return self.write_line("error:3")
+            return self._short_system(line[1], now)
+        if self.state not in ("Idle", "Alarm"):
+            return self.write_line("error:8")
+        status = self._idle_system(line, now)
+        if status is not None:
+            self.write_line(f"error:{status}" if status else "ok")
+
+    def _short_system(self, c: str, now: float) -> None:
+        if c == "$":
+            if self.state in ("Run", "Hold"):
+                return self.write_line("error:8")
+            for k, v in sorted(self.settings.items()):
+                self.write_line(format_setting(k, v))
+        elif c == "G":
+            self.write_line(self.modal.report())
+        elif c == "X":
+            if self.state == "Alarm":
+                self.write_line("[MSG:Caution: Unlocked]")
+                self.state = "Idle"
+        elif self.state == "Check":
+            self.write_line("[MSG:Disabled]")
+            self.write_line("ok")
+            return self._reset_after(now, 0.0)
+        elif self.state != "Idle":
+            return self.write_line("error:8")
+        else:
+            self.state = "Check"
+            self.write_line("[MSG:Enabled]")
+        self.write_line("ok")
+
+    def _idle_system(self, line: str, now: float) -> int | None:
+        """The Idle/Alarm commands; the status code to answer (None: answered later or already)."""
+        c, rest = line[1], line[2:]
+        if c == "#":
+            return 3 if rest else self._parameters()
+        if c == "H":
+            if not self.settings[22]:
+                return 5
+            if rest:
+                return 3
+            self._start_homing(now)          # 'ok' when the cycle ends
+            return None
+        if c == "S":
+            if rest != "LP":
+                return 3
+            self.write_line("ok")
+            self._sleep()
+            return None
+        if c == "I":
+            return self._build_info(rest)
+        if c == "R":
+            return self._restore(line, now)
+        if c == "N":
+            return self._startup_line(rest, now)
+        return self._store_setting(line)
+
+    def _parameters(self) -> int:
+        for i, name in enumerate(["G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30"]):
+            self.write_line(f"[{name}:{_coords(self.coords[i])}]")
+        self.write_line(f"[G92:{_coords(self.g92)}]")
+        self.write_line("[TLO:0.000]")
+        self.write_line("[PRB:0.000,0.000,0.000:0]")
+        return 0
+
+    def _build_info(self, rest: str) -> int:
+        if not rest:
+            self.write_line(f"[VER:{VERSION}:{self.build_info}]")
+            self.write_line(OPTIONS)
+            return 0
+        if rest[0] != "=":
+            return 3
+        self.build_info = rest[1:]
+        return 0
+
+    def _restore(self, line: str, now: float) -> int | None:
+        """``$RST=$`` settings, ``$RST=#`` offsets, ``$RST=*`` both; then Grbl resets itself."""
+        if len(line) != 6 or line[1:5] != "RST=" or line[5] not in "$#*":
+            return 3
+        if line[5] in "$*":
+            self.settings = dict(FIRMWARE_SETTINGS)
+        if line[5] in "#*":
+            self.coords = [np.zeros(3) for _ in range(8)]
+        if line[5] == "*":
+            self.startup, self.build_info = ["", ""], ""
+        self.write_line("[MSG:Restoring defaults]")
+        self.write_line("ok")
+        self._reset_after(now, 0.0)
+        return None
+
+    def _startup_line(self, rest: str, now: float) -> int:
+        if not rest:
+            for i, text in enumerate(self.startup):
+                self.write_line(f"$N{i}={text}")
+            return 0
+        if self.state != "Idle":
+            return 8                         # stored only when Idle: no motion during Alarm
+        m = _NUMBER.match(rest)
+        if not m:
+            return 2
+        if rest[m.end():m.end() + 1] != "=":
+            return 3
+        block = rest[m.end() + 1:]
+        err = self._execute_silent(block, now)   # Grbl executes the line to check it
+        if err:
+            return err
+        index = int(float(m.group()))
+        if 0 <= index < len(self.startup):
+            self.startup[index] = block
+        return 0
+
+    def run_startup(self, now: float) -> None:
+        """``system_execute_startup``: run each stored line, answer ``>line:ok`` / ``>line:error:N``."""
+        for text in self.startup:
+            if text:
+                err = self._execute_silent(text, now)
+                self.write_line(f">{text}:" + (f"error:{err}" if err else "ok"))
+
+    def _store_setting(self, line: str) -> int:
+        m = _NUMBER.match(line, 1)
+        if not m:
+            return 2
+        if line[m.end():m.end() + 1] != "=":
+            return 3
+        v = _NUMBER.match(line, m.end() + 1)
+        if not v:
+            return 2
+        param, value = float(m.group()), float(v.group())
+        if v.end() != len(line) or param > 255 or not param.is_integer() or int(param) not in self.settings:
+            return 3
+        return self._set(int(param), value)
+
+    def _set(self, n: int, value: float) -> int:
+        if value < 0:
+            return 4
+        if n not in FLOAT_SETTINGS and n not in (30, 31):
+            value = float(int(value))        # uint8 settings: truncated
+        if n == 0 and value < 3:
+            return 6
+        if n == 20 and value and not self.settings[22]:
+            return 10
+        if n == 22 and not value:
+            self.settings[20] = 0.0          # homing off forces soft limits off
+        self.settings[n] = value
+        return 0
+
+    # ------------------------------------------------------------- homing
+    def _homing_end(self) -> np.ndarray:
+        mask, pull = int(self.settings[23]), self.settings[27]
+        return np.array([-self.settings[130 + i] + pull if mask >> i & 1 else -pull for i in range(3)])
+
+    def _homing_pos(self, now: float) -> np.ndarray:
+        t0, t1, start, _ = self._homing  # type: ignore[misc]
+        f = min(1.0, max(0.0, (now - t0) / max(t1 - t0, 1e-9)))
+        return start + f * (self._homing_end() - start)
+
+    def _start_homing(self, now: float) -> None:
+        self.homing_cycles += 1
+        fail = [f.code for f in self.faults.take_homing(self.homing_cycles)]
+        self.state = "Home"
+        self._homing = (now, now + self.homing_s, self.mpos.copy(), fail[0] if fail else None)
+
+    def _tick_homing(self, now: float) -> None:
+        t0, t1, _, fail = self._homing  # type: ignore[misc]
+        if fail is not None and now >= (t0 + t1) / 2:
+            self.homed = False
+            self.forced_pins = "X" if fail == 8 else ""
+            self._alarm(fail, now, then=self._reboot)
+        elif now >= t1:
+            self._homing = None
+            self.mpos = self._homing_end()
+            self.gc_pos = self.mpos.copy()
+            self.homed, self.forced_pins = True, ""
+            if self._report_pending:         # asked during the cycle: answered now, still Home
+                self._report(now)
+            self.state = "Idle"
+            self.run_startup(now)            # system.c: startup lines after a successful $H
+            self.write_line("ok")
