@@ -353,7 +353,9 @@ class GrblMover(GrblLink):
         target = np.array([x, y])
         start = self._work_pos(self._report)[:2] if self._report is not None else target
         total = float(np.linalg.norm(target - start)) or 1.0
-        self._command(f"G0X{x:.3f}Y{y:.3f}", self.reply_timeout)
+        # the modes travel with the move: a reset at rest re-runs the controller's startup lines ($N,
+        # grbl/protocol.c protocol_main_loop), which may leave G20, G91 or G55 behind
+        self._command(f"G21G90G54G0X{x:.3f}Y{y:.3f}", self.reply_timeout)
         watch = Watchdog(self._report_seq)
 
         def poll() -> None:

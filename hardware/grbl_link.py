@@ -6,11 +6,15 @@ status report (:func:`hardware.grbl_report.parse_report`); ``ALARM:N`` fails the
 operation (1, 3, 6-9 also clear the homed flag; 1 and 2 are critical; 8 and 9 announce a stray
 ``ok`` and a self-reset); the welcome banner is a reset, expected after our own 0x18 or a failed
 homing, else a reboot that fails the operation and loses the position; ``[...]`` and ``$N=...``
-lines are collected for the command in flight.  docs/hardware.md, "Operations".
+lines are collected for the command in flight; ``>line:ok`` / ``>line:error:N`` report a startup line
+the controller ran itself (after a reset or ``$H``: not an answer to ours).  After a critical alarm
+(``[MSG:Reset to continue]``) Grbl hears nothing but a soft reset, so no line is sent until one.
+docs/hardware.md, "Operations".
 """
 
 from __future__ import annotations
 
+import logging
 import re
 import threading
 import time
@@ -33,6 +37,7 @@ from hardware.grbl_report import GrblReport, parse_report
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
 SOFT_RESET = b"\x18"
+log = logging.getLogger(__name__)
 
 
 def alarm_action(code: int) -> str:
@@ -140,6 +145,8 @@ class GrblLink:
                 self._on_alarm(code)
         elif _BANNER.match(line):
             self._on_banner(_BANNER.match(line).group(1))  # type: ignore[union-attr]
+        elif line.startswith(">"):
+            self._on_startup_line(line)
         elif line.startswith("[") or line.startswith("$"):
             self.messages.append(line)
             del self.messages[:-200]
@@ -148,6 +155,14 @@ class GrblLink:
                 self._critical = True
         else:
             self.garbage_lines += 1
+
+    def _on_startup_line(self, line: str) -> None:
+        """``>G20:ok``: a stored ``$N`` line Grbl ran at boot or after ``$H`` (interface.md, "Startup Line
+        Execution"); its ``:ok`` is not a response to count."""
+        self.messages.append(line)
+        del self.messages[:-200]
+        if not line.endswith(":ok"):
+            log.warning("%s: the controller's startup line failed: %s (see $N)", self.name, line)
 
     def _on_alarm(self, code: int) -> None:
         self._alarm_code = code
@@ -214,6 +229,18 @@ class GrblLink:
             raise DeviceAlarm(self.name, code, f"ALARM:{code}: {GRBL_ALARMS.get(code, 'unknown alarm')}",
                               alarm_action(code), position_lost=code not in GRBL_ALARMS_KEEP_POSITION)
 
+    def _check_locked(self) -> None:
+        """Raise before sending while a critical alarm holds (call with ``_cv`` held).
+
+        Grbl blocks everything but 0x18 after ALARM:1/2 (grbl/protocol.c, protocol_exec_rt_system:
+        the "Reset to continue" loop): a line or ``?`` sent now is never answered.
+        """
+        if self._critical:
+            code = self._alarm_code or 0
+            raise DeviceAlarm(self.name, code, f"ALARM:{code}: {GRBL_ALARMS.get(code, 'unknown alarm')}; "
+                              "the controller ignores everything until it is reset", alarm_action(code),
+                              position_lost=code not in GRBL_ALARMS_KEEP_POSITION)
+
     def _stop_message(self, alarms_before: int) -> str:
         """What a stop (soft reset) did, once its banner has come (so ALARM:3/6 has been seen)."""
         code = self._alarm_code if self._alarm_count != alarms_before else None
@@ -248,6 +275,7 @@ class GrblLink:
         """
         with self._cv:
             self._check()
+            self._check_locked()
             self._responses.clear()
             self._info.clear()
         self._write(line.encode("ascii") + b"\n")
@@ -280,6 +308,7 @@ class GrblLink:
         """Send ``?`` and return the next status report."""
         with self._cv:
             self._check()
+            self._check_locked()
             seq = self._report_seq
         self._write(b"?")
         deadline = time.monotonic() + self.reply_timeout

@@ -52,7 +52,7 @@ def test_satisfies_protocol_homes_and_reaches_every_candidate(grbl_emulator, grb
         assert np.allclose(reached, want, atol=1e-3) and np.allclose(m.position(), want, atol=1e-3)
         assert progress[-1] == 1.0 and all(0.0 <= f <= 1.0 for f in progress)
     x, y = rig.mover_xy(23)
-    assert [ln for ln in emu.lines_received if ln.startswith("G0")][-1] == f"G0X{x:.3f}Y{y:.3f}"
+    assert [ln for ln in emu.lines_received if "G0X" in ln][-1] == f"G21G90G54G0X{x:.3f}Y{y:.3f}"
     m.home().wait(2.0)                          # the offset is right already: not written again
     assert emu.lines_received.count("G10L2P1X-290.000Y-480.000") == 1
 

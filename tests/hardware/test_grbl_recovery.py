@@ -148,3 +148,32 @@ def test_stop_during_homing_says_homing_was_stopped(grbl_emulator, grbl_mover, r
     assert not m.homed and emu.state == "Alarm"
     m.home().wait(2.0)                       # the stray ok was not taken for this homing's answer
     assert emu.homing_cycles == 2 and m.move_to_candidate(1).wait(2.0) == pytest.approx(rig.mover_xy(1), abs=1e-3)
+
+
+def test_moves_carry_their_modes_over_the_controllers_startup_lines(grbl_emulator, grbl_mover, rig) -> None:
+    # grbl/protocol.c protocol_main_loop(): a reset at rest re-runs the stored $N lines ('>G20G91:ok')
+    emu = grbl_emulator()
+    m = grbl_mover(emu)
+    m.home().wait(2.0)
+    emu.startup[0] = "G20G91"                # someone stored inches and incremental moves in $N0
+    m.stop()                                 # at rest: position kept, startup line run after the banner
+    assert m.move_to_candidate(5).wait(2.0) == pytest.approx(rig.mover_xy(5), abs=1e-3)
+    assert np.allclose(emu.mpos[:2], np.add(rig.mover_xy(5), (-290.0, -480.0)), atol=1e-9)
+    assert ">G20G91:ok" in m.messages and m.garbage_lines == 0
+
+
+def test_nothing_is_sent_while_a_critical_alarm_holds(grbl_emulator, grbl_mover, rig) -> None:
+    # grbl/protocol.c: after ALARM:2 and [MSG:Reset to continue] Grbl hears only 0x18
+    emu = grbl_emulator(alarm_delay_s=0.1)
+    m = grbl_mover(emu)
+    m.home().wait(2.0)
+    emu.settings[130] = 100.0
+    with pytest.raises(DeviceAlarm, match="ALARM:2"):
+        m.move_to_candidate(0).wait(2.0)
+    t0 = time.monotonic()
+    with pytest.raises(DeviceAlarm, match=r"ignores everything until it is reset.*call unlock\(\)"):
+        m.light_on().wait(2.0)               # at once, instead of waiting for an ok that never comes
+    assert time.monotonic() - t0 < 0.3 and "M8" not in emu.lines_received
+    m.unlock().wait(2.0)
+    m.light_on().wait(2.0)
+    assert emu.light
