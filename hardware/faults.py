@@ -3,7 +3,8 @@
 A fault plan is a comma-separated list of ``KIND[:CODE][@WHEN]``: ``silence`` (the device stops
 answering), ``disconnect`` (the pty is closed), ``alarm[:N]`` (the mover throws ``ALARM:N``,
 default 1; the scanner head stops with a hardware fault naming N), ``garbage`` (noise bytes),
-``reset`` (the controller reboots by itself), ``corrupt`` (one scanner frame with a bad CRC-32).
+``reset`` (the controller reboots by itself), ``corrupt`` (one scanner frame with a bad CRC-32),
+``hold[:S]`` (the operator presses the mover's feed hold, then cycle start S s later, default 1).
 ``WHEN`` is the 1-based move number for the mover (the fault fires half-way through it; for
 ``alarm:8`` and ``alarm:9`` the homing cycle number) and ``R`` or ``R.C`` for the scanner
 (revolution ``R`` from 1, column ``C`` from 0, default the middle column).  Without ``WHEN`` a
@@ -16,7 +17,7 @@ from dataclasses import dataclass, field
 
 from core.errors import InvalidInput
 
-KINDS = ("silence", "disconnect", "alarm", "garbage", "reset", "corrupt")
+KINDS = ("silence", "disconnect", "alarm", "garbage", "reset", "corrupt", "hold")
 
 
 @dataclass
@@ -26,7 +27,7 @@ class Fault:
     Attributes
     ----------
     kind : one of :data:`KINDS`.
-    code : alarm/error number for ``alarm`` (None otherwise).
+    code : alarm/error number for ``alarm``, seconds held for ``hold`` (None otherwise).
     at : (move,) for the mover, (revolution,) or (revolution, column) for the scanner; () = first chance.
     fired : set once the fault has happened.
     """

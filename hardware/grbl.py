@@ -34,6 +34,8 @@ from hardware.status import Status
 
 __all__ = ["GrblMover", "GrblReport", "parse_report", "SOFT_RESET"]
 log = logging.getLogger(__name__)
+#: report states in which the controller holds the motion until cycle start (interface.md, "Status Reports")
+HOLD_STATES = ("Hold", "Door")
 
 
 class GrblMover(GrblLink):
@@ -357,15 +359,27 @@ class GrblMover(GrblLink):
         # grbl/protocol.c protocol_main_loop), which may leave G20, G91 or G55 behind
         self._command(f"G21G90G54G0X{x:.3f}Y{y:.3f}", self.reply_timeout)
         watch = Watchdog(self._report_seq)
+        held: list[str] = []
 
-        def poll() -> None:
+        def poll() -> bool:
+            """Ask for the next report; True while the controller holds the move (the wait goes on)."""
             if watch.stalled(self._report_seq, self.reply_timeout):
                 raise DeviceTimeout(self.name, f"no status report within {self.reply_timeout:g} s "
                                     "(the controller stopped answering)")
             r = self._report
-            if r is not None:
-                st.update_progress(1.0 - float(np.linalg.norm(target - self._work_pos(r)[:2])) / total)
             self._write(b"?")
+            if r is None:
+                return False
+            st.update_progress(1.0 - float(np.linalg.norm(target - self._work_pos(r)[:2])) / total)
+            if r.state not in HOLD_STATES:
+                held.clear()
+                return False
+            if not held:
+                log.warning("%s: the controller holds the move (%s%s): it goes on at cycle start "
+                            "(the controller's button, or ~)", self.name, r.state,
+                            "" if r.substate is None else f":{r.substate}")
+            held[:] = [r.state]
+            return True
 
         self._command("G4P0", self.move_timeout, poll=poll)   # its 'ok' comes when the motion has ended
         pos = self._work_pos(self._query())[:2]

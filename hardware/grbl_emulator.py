@@ -7,7 +7,8 @@ state machine: banner and Alarm lock or startup lines after every reset, one ans
 128-byte RX buffer, real-time bytes, holds, alarms, the stray ``ok`` at a reset.  ``$`` commands:
 :mod:`hardware.grbl_emu_system`; g-code and reports: :mod:`hardware.grbl_emu_commands`,
 :mod:`hardware.grbl_gcode`; motion: :mod:`hardware.grbl_motion`.  Positions are mm, machine frame.
-Faults (:mod:`hardware.faults`): ``silence``, ``disconnect``, ``alarm:N``, ``garbage``, ``reset``.
+Faults (:mod:`hardware.faults`): ``silence``, ``disconnect``, ``alarm:N``, ``garbage``, ``reset``,
+``hold:S``.
 docs/hardware.md, "The GRBL emulator".
 """
 
@@ -98,6 +99,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self._boot_at: float | None = None
         self._pending_ok = False
         self._report_pending = False
+        self._resume_at: float | None = None      # a ``hold`` fault: the operator's cycle start
         self._jog_cancel = False
         self._wco_counter = self._ovr_counter = 0
 
@@ -327,6 +329,9 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self._drain(now)
 
     def _tick_motion(self, now: float) -> None:
+        if self._resume_at is not None and now >= self._resume_at and not self.planner.blocks:
+            self._resume_at = None
+            self._cycle_start(now)
         if self.planner.blocks:
             b = self.planner.blocks[0]
             if now >= b.t0 + b.duration / 2 and getattr(b, "move_no", None):
@@ -364,6 +369,9 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         elif fault.kind == "reset":
             self.planner.clear()
             self._boot(power_cycle=True)
+        elif fault.kind == "hold":          # the feed-hold button, then cycle start ``code`` s later
+            self._feed_hold(now)
+            self._resume_at = now + (1.0 if fault.code is None else float(fault.code))
 
     # ------------------------------------------------------------ for tests
     def inject(self, kind: str, code: int | None = None, at: tuple[int, ...] = ()) -> None:

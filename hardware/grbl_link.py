@@ -267,10 +267,11 @@ class GrblLink:
         with self._cv:
             self._wait_banners(time.monotonic() + self.banner_timeout + 1.0)
 
-    def _command(self, line: str, timeout: float, poll: Callable[[], None] | None = None) -> list[str]:
+    def _command(self, line: str, timeout: float, poll: Callable[[], bool] | None = None) -> list[str]:
         """Send one line; on ``ok`` return the information lines that came before it.
 
-        ``poll`` is called every ``poll_s`` while waiting (to ask ``?`` for the progress display).
+        ``poll`` is called every ``poll_s`` while waiting (to ask ``?`` for the progress display);
+        while it returns True (the controller holds the motion) the ``timeout`` starts again.
         Raises CommandRefused on ``error:N``, DeviceTimeout without an answer.
         """
         with self._cv:
@@ -298,7 +299,8 @@ class GrblLink:
                     next_poll = now + self.poll_s
                     self._cv.release()
                     try:
-                        poll()
+                        if poll():
+                            deadline = time.monotonic() + timeout
                     finally:
                         self._cv.acquire()
                     continue

@@ -25,7 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--faults", default="", metavar="PLAN",
                    help="faults to inject, e.g. 'alarm:1@3,silence@5' (mover: @move) or "
                         "'corrupt@2.10,disconnect@3' (scanner: @revolution.column); kinds: silence, "
-                        "disconnect, alarm[:N], garbage, reset, corrupt")
+                        "disconnect, alarm[:N], garbage, reset, corrupt, hold[:S] (mover: feed hold, "
+                        "cycle start S s later)")
     p.add_argument("--object", default="sphere", metavar="NAME", help="scanner: simulated object (default sphere)")
     p.add_argument("--size", default="128x64", metavar="WxH", help="scanner: image size (default 128x64)")
     p.add_argument("--seed", type=options.seed, default=0, help="scanner: simulator seed")

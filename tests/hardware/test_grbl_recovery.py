@@ -177,3 +177,20 @@ def test_nothing_is_sent_while_a_critical_alarm_holds(grbl_emulator, grbl_mover,
     m.unlock().wait(2.0)
     m.light_on().wait(2.0)
     assert emu.light
+
+
+def test_a_feed_hold_during_a_move_waits_for_cycle_start(grbl_emulator, grbl_mover, rig, caplog) -> None:
+    """The operator presses the mover's feed hold half-way through a move and cycle start 2 s
+    later: the move waits (the reports say Hold) and ends at its target,
+    though its timeout is 1 s, and the log says why it waits (before: "no reply to 'G4P0' within
+    1 s", the capture failed)."""
+    emu = grbl_emulator(faults="hold:2@1", rate_mm_s=200.0)
+    m = grbl_mover(emu, move_timeout=1.0)
+    m.home().wait(2.0)
+    x, y = rig.mover_xy(30)
+    t0 = time.monotonic()
+    with caplog.at_level("WARNING", logger="hardware.grbl"):
+        assert m.move_to_candidate(30).wait(10.0) == pytest.approx((x, y), abs=1e-3)
+    assert time.monotonic() - t0 > 2.0
+    assert any("holds the move (Hold" in r.getMessage() for r in caplog.records)
+    assert emu.state == "Idle"
