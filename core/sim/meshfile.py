@@ -18,7 +18,9 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
     present; else a UV texture image when present; else the uniform ``albedo``.
     ``ks`` and ``sigma`` are uniform.  An open mesh (an edge used by one
     triangle only: panels, a folded sheet) is a sheet of zero thickness seen
-    from both sides (``SampleObject.sheet``), its winding made consistent.
+    from both sides (``SampleObject.sheet``), its winding made consistent; a
+    closed one is wound consistently with its normals outward (a triangle
+    exported the wrong way round would render black).
     """
     import trimesh
 
@@ -32,6 +34,8 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
     sheet = boundary_edges(np.asarray(mesh.faces)) > 0
     if sheet:
         trimesh.repair.fix_winding(mesh)
+    else:                                     # closed: one winding, each body's normals outward
+        trimesh.repair.fix_normals(mesh, multibody=True)
     v = np.asarray(mesh.vertices, dtype=np.float64)
     lo, hi = v.min(0), v.max(0)
     v = v - (lo + hi) / 2.0

@@ -264,3 +264,23 @@ def test_open_obj_of_inconsistently_wound_panels_loads_consistently(tmp_path):
     shared = [e for e in directed if (e[1], e[0]) in directed]
     assert len(shared) == 6                       # 3 interior edges, each used both ways
     assert len(directed) == len(edges)            # no edge used twice the same way
+
+
+@pytest.mark.parametrize("flip", ["two triangles", "all"])
+def test_closed_obj_wound_the_wrong_way_loads_with_normals_outward(tmp_path, flip):
+    """A closed box whose triangles were exported the wrong way round (two of them, or all: inside
+    out) loads with every triangle facing out, so it renders as the well-wound box does (before: the
+    flipped triangles faced in, and their pixels were black)."""
+    import trimesh
+    box = trimesh.creation.box(extents=(80.0, 80.0, 80.0))
+    faces = box.faces.copy()
+    sel = slice(0, 2) if flip == "two triangles" else slice(None)
+    faces[sel] = faces[sel][:, ::-1]
+    path = tmp_path / "box.obj"
+    trimesh.Trimesh(box.vertices, faces, process=False).export(path)
+    obj = load_object(path, albedo=(0.5, 0.5, 0.5))
+    assert not obj.sheet
+    tri = obj.vertices[obj.faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    out = np.einsum("ij,ij->i", n, tri.mean(axis=1) - obj.vertices.mean(axis=0))
+    assert (out > 0).all()
