@@ -163,19 +163,21 @@ class Jobs(QObject):
     def drain(self) -> None:
         """Hand what the jobs produced to the views, in order (GUI thread; the timer calls it).
 
-        At most :data:`DRAIN_BUDGET_MS` per call: a job that yields faster than the views take
-        its items does not hold the window still; the rest waits for the next tick.
+        At most :data:`DRAIN_BUDGET_MS` per call, the jobs in turn: a job that yields faster than
+        the views take its items does not hold the window still; the rest waits for the next tick.
         """
         end = time.monotonic() + DRAIN_BUDGET_MS / 1000.0
-        for run in list(self._runs.values()):
-            while time.monotonic() < end:
+        runs = list(self._runs.values())
+        while runs and time.monotonic() < end:
+            for run in list(runs):                      # in turn: one job's flood does not starve another's
                 try:
                     what, value = run.events.get_nowait()
                 except queue.Empty:
-                    break
+                    runs.remove(run)
+                    continue
                 self._deliver(run, what, value)
                 if what == "end":
-                    break
+                    runs.remove(run)
         if not self._runs:
             self._timer.stop()
 

@@ -94,3 +94,26 @@ def test_shutdown_waits_for_the_thread_and_starts_nothing(qtbot, jobs_notifier):
     assert jobs.shutdown(5000)
     assert not run.thread.is_alive()
     assert jobs.start("again", _counting, 1) is None
+
+
+def test_two_jobs_are_drained_in_turn(qtbot, jobs_notifier):
+    """A job flooding its queue does not keep another's items waiting: one drain takes from both."""
+    jobs, _ = jobs_notifier
+    got: list = []
+    done = [threading.Event(), threading.Event()]
+
+    def flood(tag, ev):
+        for i in range(1000):
+            yield (tag, i)
+        ev.set()
+    jobs._timer.setInterval(60000)                  # drained by hand below
+    slow = lambda v: (got.append(v), time.sleep(0.001))   # noqa: E731
+    jobs.start("a", flood, "a", done[0], on_item=slow)
+    jobs.start("b", flood, "b", done[1], on_item=slow)
+    assert done[0].wait(10) and done[1].wait(10)
+    jobs.drain()
+    tags = [t for t, _ in got]
+    assert 0 < tags.count("a") < 1000 and abs(tags.count("a") - tags.count("b")) <= 1
+    while jobs.busy():
+        jobs.drain()
+    assert [v for v in got if v[0] == "b"] == [("b", i) for i in range(1000)]
