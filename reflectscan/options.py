@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 from core.errors import InvalidInput
 
@@ -22,6 +23,14 @@ def parse_size(text: str, *, maximum: int = 8192, option: str = "--size") -> tup
         raise InvalidInput(f"{option} {text}: width must be in {minimum[0]}..{maximum} "
                            f"and height in {minimum[1]}..{maximum}")
     return w, h
+
+
+def resolved(path: Path, option: str = "--out") -> Path:
+    """``path`` with every symbolic link followed, or :class:`InvalidInput` naming ``option`` for a link loop."""
+    try:
+        return path.resolve()
+    except (RuntimeError, OSError):      # a symbolic link loop (RuntimeError before Python 3.13)
+        raise InvalidInput(f"{option} {path}: is a symbolic link that loops back on itself") from None
 
 
 def normal_window_arg(text: str) -> int | str:

@@ -198,7 +198,10 @@ class Session:
         if not rel.strip() or norm in (".", "") or p.parts[0] == "..":
             raise InvalidSession(mpath, f"path {rel!r} leaves the session folder" if norm.startswith("..")
                                  else f"path {rel!r} names no file")
-        full = (self.root / Path(*p.parts)).resolve()
+        try:
+            full = (self.root / Path(*p.parts)).resolve()
+        except (RuntimeError, OSError):     # a symbolic link loop (RuntimeError before Python 3.13)
+            raise InvalidSession(self.root / Path(*p.parts), "is a symbolic link that loops back on itself") from None
         if not full.is_relative_to(self.root.resolve()):
             raise InvalidSession(mpath, f"path {rel!r} leads outside the session folder")
         return self.root / Path(*p.parts)

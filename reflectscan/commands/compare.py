@@ -48,7 +48,7 @@ def output_files(session: Session, stem: str) -> tuple[Path, Path]:
            + [e["file"] for e in session.manifest.get("textures", [])]} | {(session.root / MANIFEST).resolve()}
     root = session.root.resolve()
     for f in files:
-        if not f.resolve().is_relative_to(root) or f.resolve() in own:
+        if not options.resolved(f).is_relative_to(root) or f.resolve() in own:
             raise InvalidInput(f"--out {stem!r}: {f} is outside the session or one of its own files")
     return files  # type: ignore[return-value]
 

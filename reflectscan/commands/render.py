@@ -55,7 +55,7 @@ def light_inside(x: np.ndarray, n: np.ndarray, light: np.ndarray) -> bool:
 
 def refuse_session_file(session: Session, out: Path) -> None:
     """--out must not be one of the session's own images (range, textures, maps of any results folder)."""
-    target = out.resolve()
+    target = options.resolved(out)
     own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
                                                           for e in session.manifest.get("textures", [])]
     own += [session.root / folder / f for folder in session.result_folders() + ["ground_truth"]

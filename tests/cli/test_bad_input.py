@@ -407,3 +407,24 @@ def test_estimate_never_replaces_a_folder_of_the_user(make_session, cli):
     assert (s.root / "photos" / "cup.jpg").read_bytes() == b"my photo"
     assert cli(["estimate", str(s.root), "--method", "conventional"])[0] == 0
     assert cli(["estimate", str(s.root), "--method", "conventional"])[0] == 0   # replaces its own
+
+
+# ----------------------------------------------------------------- fuzz2
+@pytest.fixture
+def estimated_copy(estimated, tmp_path):
+    """A copy of the estimated sphere that a test may damage."""
+    import shutil
+    out = tmp_path / "sphere"
+    shutil.copytree(estimated, out)
+    return out
+
+
+def test_an_output_path_that_is_a_link_loop_is_one_line(estimated_copy, tmp_path, cli):
+    """Path.resolve() raised RuntimeError('Symlink loop') out of render and compare (a traceback)."""
+    loop = tmp_path / "loop.png"
+    loop.symlink_to(loop)
+    code, _, err = cli(["render", str(estimated_copy), "--light", "0,0,200", "--size", "16x16", "--out", str(loop)])
+    one_line_error(code, err, "--out", str(loop), "loops", command="render")
+    (estimated_copy / "loopcmp.exr").symlink_to("loopcmp.exr")
+    code, _, err = cli(["compare", str(estimated_copy), "results", "conventional", "--out", "loopcmp"])
+    one_line_error(code, err, "--out", "loopcmp.exr", "loops", command="compare")

@@ -488,6 +488,12 @@ MALFORMED = [
     ("selection-nan", lambda r: (r / "selection.json").write_text('{"lights": [5], "x": NaN}'),
      "selection.json", r"NaN is not valid JSON"),
     ("selection-fifo", lambda r: os.mkfifo(r / "selection.json"), "selection.json", r"not a regular file"),
+    # fuzz2: a link loop made Path.resolve() raise RuntimeError (a traceback)
+    ("range-symlink-loop", lambda r: ((r / "range.exr").unlink(), (r / "range.exr").symlink_to("range.exr")),
+     "range.exr", r"symbolic link that loops"),
+    ("texture-symlink-loop", lambda r: ((r / "textures" / "light_05.exr").unlink(),
+                                        (r / "textures" / "light_05.exr").symlink_to("light_05.exr")),
+     "light_05.exr", r"symbolic link that loops"),
 ]
 
 
