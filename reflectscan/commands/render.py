@@ -9,7 +9,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.relight import Relighter, parse_view, render, view_camera
-from core.session import RESULT_MAPS, Session, images
+from core.session import RESERVED, Session, images
 from reflectscan import options
 
 NAME = "render"
@@ -54,14 +54,23 @@ def light_inside(x: np.ndarray, n: np.ndarray, light: np.ndarray) -> bool:
 
 
 def refuse_session_file(session: Session, out: Path) -> None:
-    """--out must not be one of the session's own images (range, textures, maps of any results folder)."""
+    """--out must not be one of the session's own files: its range and textures, nor anything in its own folders.
+
+    The session's own folders are textures/, ground_truth/, selection/, cache/ and every results folder (maps,
+    specular_status.png, completed_geometry.png, previews, residuals).
+    """
     target = options.resolved(out)
     own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
                                                           for e in session.manifest.get("textures", [])]
-    own += [session.root / folder / f for folder in session.result_folders() + ["ground_truth"]
-            for f, _ in RESULT_MAPS.values()]
-    if any(target == p.resolve() for p in own) or target.parent == (session.root / "textures").resolve():
+    if any(target == p.resolve() for p in own):
         raise InvalidInput(f"--out {out}: that is one of the session's own images; write the rendering elsewhere")
+    root = session.root.resolve()
+    if target.parent != root and target.is_relative_to(root):
+        top = target.relative_to(root).parts[0]
+        if (top in RESERVED or top in session.result_folders()
+                or (root / top / "estimation.json").is_file()):
+            raise InvalidInput(f"--out {out}: {top}/ holds the session's own images and files; "
+                               f"write the rendering elsewhere")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -389,7 +389,11 @@ def test_estimate_with_nothing_to_estimate_keeps_the_earlier_results(make_sessio
 
 
 @pytest.mark.parametrize("target", ["range.exr", "results/albedo.exr", "ground_truth/albedo.exr",
-                                    "textures/light_00.exr", "textures/new.png"])
+                                    "textures/light_00.exr", "textures/new.png",
+                                    # fuzz2: these were written over (only the three maps were guarded)
+                                    "results/specular_status.png", "results/completed_geometry.png",
+                                    "results/preview/albedo.png", "ground_truth/normals.exr",
+                                    "conventional/specular_status.png"])
 def test_render_never_writes_over_the_sessions_images(estimated, cli, target):
     before = tree(estimated)
     code, _, err = cli(["render", str(estimated), "--light", "0,0,200", "--size", "16x16",
