@@ -54,7 +54,7 @@ class ExportMaps:
                                f"one of {session.result_folders() or 'none'})")
         valid = session.valid
         k_alb = known_pixels(maps.albedo, valid)
-        alb = fill_nearest(maps.albedo, k_alb, what=f"albedo map in {maps.folder}")
+        alb = fill_nearest(maps.albedo, k_alb, what=f"albedo map {maps.folder / 'albedo.exr'}")
         if maps.specular is not None and maps.roughness is not None:
             k_sp = known_pixels(maps.specular, valid) & known_pixels(maps.roughness, valid)
             if k_sp.any():

@@ -111,6 +111,9 @@ class Relighter:
         if not maps.exists() or maps.albedo is None:
             raise InvalidInput(f"{maps.folder}: no albedo.exr (no {results!r} maps: run the estimation first, "
                                f"or name another results folder: {session.result_folders() or 'none'})")
+        if not known_pixels(maps.albedo, session.valid).any():
+            raise InvalidInput(f"{maps.folder / 'albedo.exr'}: holds no estimated pixel (NaN on every surface "
+                               f"pixel): nothing to relight")
         geometry = geometry or session_geometry(session)
         return cls(geometry, maps.albedo, maps.specular, maps.roughness, session.rig.light_intensity, **kw)
 

@@ -20,6 +20,7 @@ from core.errors import InvalidRig, InvalidSession
 from core.session import atomic, images, jsonio
 from core.session.consistency import check_range_in_view
 from core.session.rig import Rig
+from core.session.values import check_map, check_radiance
 
 FORMAT = "reflectscan.session"
 VERSION = 1
@@ -29,8 +30,6 @@ RGB = ("R", "G", "B")
 #: largest image side and pixel count a manifest may declare (the CLI makes at most 8192 x 8192)
 MAX_SIDE = 65536
 MAX_PIXELS = 8192 * 8192
-#: texture values below -NEGATIVE_FRACTION * sensor full scale are refused (sensor noise is far smaller)
-NEGATIVE_FRACTION = 0.25
 #: range coordinates farther than this from the origin (mm) are refused: no scanner reaches 100 m
 MAX_COORD_MM = 1e5
 #: a range whose points span less than this (mm) is no object a scanner head can measure
@@ -256,7 +255,7 @@ class Session:
             nan = np.isnan(img)
             if np.any(nan.any(-1) != nan.all(-1)):
                 raise InvalidSession(path, "some pixels have NaN in only some of R, G, B")
-            _check_radiance(path, img, nan, self.rig.full_scale)
+            check_radiance(path, img, nan, self.rig.full_scale)
             if np.any(nan[..., 0] == self.valid):
                 n_bad = int(np.count_nonzero(nan[..., 0] == self.valid))
                 raise InvalidSession(path, f"NaN pattern disagrees with range.exr at {n_bad} pixel(s) "
@@ -323,6 +322,7 @@ class Maps:
             else:
                 images.check_header(p, channels, self.session.width, self.session.height)
                 a = images.read_channels(p, channels)
+                check_map(p, key, a)
                 self._cache[key] = a[..., 0] if len(channels) == 1 else a
         return self._cache[key]
 
@@ -370,15 +370,3 @@ def _check_manifest(mpath: Path, manifest: Any) -> None:
         raise InvalidSession(mpath, f"{manifest['width']} x {manifest['height']} pixels is more than {MAX_PIXELS}")
     if "object" in manifest and not isinstance(manifest["object"], (dict, str)):
         raise InvalidSession(mpath, "'object' must be a JSON object")
-
-
-def _check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: float) -> None:
-    """Texture values must be finite and not negative beyond sensor noise."""
-    if np.any(np.isinf(img)):
-        raise InvalidSession(path, "holds infinite values")
-    ok = ~nan
-    if ok.any():
-        low = float(img[ok].min())
-        if low < -NEGATIVE_FRACTION * full_scale:
-            raise InvalidSession(path, f"holds negative radiance down to {low:.4g}, far below sensor noise "
-                                       f"(values under {-NEGATIVE_FRACTION * full_scale:g} are refused)")

@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from core.session import Session, atomic
@@ -432,3 +433,26 @@ def test_an_output_path_that_is_a_link_loop_is_one_line(estimated_copy, tmp_path
     (estimated_copy / "loopcmp.exr").symlink_to("loopcmp.exr")
     code, _, err = cli(["compare", str(estimated_copy), "results", "conventional", "--out", "loopcmp"])
     one_line_error(code, err, "--out", "loopcmp.exr", "loops", command="compare")
+
+
+@pytest.mark.parametrize("name, make, problem", [
+    ("albedo.exr", lambda a: np.where(np.isnan(a), a, np.inf), "infinite"),
+    ("albedo.exr", lambda a: -a - 1.0, "reflectance is not negative"),
+    ("albedo.exr", lambda a: a * np.nan, "no estimated pixel"),
+    ("specular.exr", lambda a: np.nan_to_num(a) - 1.0, "reflectance is not negative"),
+    ("roughness.exr", lambda a: np.nan_to_num(a) * 0.0, "sigma must be > 0"),
+])
+@pytest.mark.parametrize("command", ["render", "residuals", "export"])
+def test_maps_with_impossible_values_are_refused_naming_the_file(estimated_copy, tmp_path, cli, name, make,
+                                                                 problem, command):
+    """Negative reflectance, sigma <= 0 were rendered and exported; inf and all-NaN gave a message naming no file."""
+    from core.session import images
+    p = estimated_copy / "results" / name
+    channels = ("Y",) if name == "roughness.exr" else ("R", "G", "B")
+    images.write_exr(p, make(images.read_channels(p, channels)), channels)
+    argv = {"render": ["--light", "0,0,200", "--size", "16x16", "--out", str(tmp_path / "r.png")],
+            "residuals": ["--angle-samples", "2"],
+            "export": ["--format", "ply", "--out", str(tmp_path / "m.ply")]}[command]
+    code, _, err = cli([command, str(estimated_copy), *argv])
+    one_line_error(code, err, str(p), problem, command=command)
+    assert not (tmp_path / "r.png").exists() and not (tmp_path / "m.ply").exists()

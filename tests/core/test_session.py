@@ -271,6 +271,28 @@ def test_result_maps_are_loaded_lazily(make_session):
         _ = Session.open(s.root).maps("results").specular
 
 
+@pytest.mark.parametrize("key, make, problem", [
+    ("albedo", lambda a: np.where(np.isnan(a), a, np.inf), r"albedo\.exr: holds infinite values"),
+    ("albedo", lambda a: a - 2.0, r"albedo\.exr: holds albedo down to -[12]"),
+    ("specular", lambda a: a - 5.0, r"specular\.exr: holds specular down to -5"),
+    ("roughness", lambda a: a * 0.0, r"roughness\.exr: holds roughness 0: sigma must be > 0 radians"),
+    ("roughness", lambda a: -a, r"roughness\.exr: holds roughness -0\.\d+: sigma must be > 0"),
+])
+def test_result_maps_with_impossible_values_are_refused_naming_the_file(make_session, key, make, problem):
+    """fuzz2: only the header of a map was checked; inf, negative reflectance and sigma <= 0 were rendered."""
+    s = make_session(lights=(0,))
+    rng = np.random.default_rng(3)
+    good = {"albedo": rng.uniform(0, 1, (s.height, s.width, 3)), "specular": rng.uniform(0, 1, (s.height, s.width, 3)),
+            "roughness": rng.uniform(0.05, 0.4, (s.height, s.width))}
+    s.maps("results").write(**{k: v.astype(np.float32) for k, v in good.items()})
+    s.maps("results").write(**{key: make(good[key]).astype(np.float32)})
+    maps = Session.open(s.root).maps("results")
+    with pytest.raises(InvalidSession, match=problem):
+        getattr(maps, key)
+    for other in set(good) - {key}:
+        assert getattr(maps, other) is not None       # the others still read
+
+
 # ------------------------------------------------------- malformed folders
 def _manifest_edit(edit: Callable[[dict], None]) -> Callable[[Path], None]:
     def breaker(root: Path) -> None:

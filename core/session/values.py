@@ -1,0 +1,52 @@
+"""Pixel values the contract allows in textures and parameter maps (``docs/session_format.md``).
+
+Headers (size, channels, pixel type) are checked by :mod:`core.session.images`;
+these checks run on the pixels once they are read.  Every refusal is an
+:class:`InvalidSession` naming the file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import InvalidSession
+
+#: texture values below -NEGATIVE_FRACTION * sensor full scale are refused (sensor noise is far smaller)
+NEGATIVE_FRACTION = 0.25
+#: albedo and Ks values below this are refused: reflectance is >= 0, an estimate's noise is far smaller
+MIN_REFLECTANCE = -0.25
+
+
+def check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: float) -> None:
+    """Texture values (H, W, 3) must be finite and not negative beyond sensor noise (``nan``: (H, W, 3) bool)."""
+    if np.any(np.isinf(img)):
+        raise InvalidSession(path, "holds infinite values")
+    ok = ~nan
+    if ok.any():
+        low = float(img[ok].min())
+        if low < -NEGATIVE_FRACTION * full_scale:
+            raise InvalidSession(path, f"holds negative radiance down to {low:.4g}, far below sensor noise "
+                                       f"(values under {-NEGATIVE_FRACTION * full_scale:g} are refused)")
+
+
+def check_map(path: Path, key: str, a: np.ndarray) -> None:
+    """A parameter map's values: finite or NaN; albedo and Ks not negative, roughness sigma > 0 radians.
+
+    Parameters
+    ----------
+    key : ``albedo``, ``specular`` or ``roughness``.
+    a : (H, W, C) float, the map as read (NaN where not estimated).
+    """
+    if np.any(np.isinf(a)):
+        raise InvalidSession(path, "holds infinite values (a parameter map is finite, or NaN where not estimated)")
+    v = a[~np.isnan(a)]
+    if v.size == 0:
+        return
+    low = float(v.min())
+    if key == "roughness" and low <= 0:
+        raise InvalidSession(path, f"holds roughness {low:.4g}: sigma must be > 0 radians (NaN where not estimated)")
+    if key != "roughness" and low < MIN_REFLECTANCE:
+        raise InvalidSession(path, f"holds {key} down to {low:.4g}: reflectance is not negative "
+                                   f"(values under {MIN_REFLECTANCE:g} are refused)")
