@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from core.errors import InvalidInput
+from core.errors import InvalidInput, InvalidSession
 from core.estimation.classify import Classification, classify
 from core.estimation.diffuse import (
     COMBINES,
@@ -129,9 +129,12 @@ def selection_normal_window(session: Session) -> int:
     """The normal window the session's light selection used (``selection.json``), else docs/method.md's 5."""
     sel = session.selection()
     w = 5 if sel is None else sel.get("normal_window", 5)
-    if not isinstance(w, int) or isinstance(w, bool):
-        raise InvalidInput(f"{session.root / 'selection.json'}: normal_window must be an odd integer, got {w!r}")
-    return w
+    try:
+        check_normal_window(w, auto=False)
+    except InvalidInput:      # the file's fault, not an option's: name the file, not --normal-window
+        raise InvalidSession(session.root / "selection.json",
+                             f"normal_window must be an odd integer from 3 to 15, got {w!r}") from None
+    return int(w)
 
 
 def _normal_window(session: Session, setting: int | str | None) -> int:

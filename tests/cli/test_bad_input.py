@@ -456,3 +456,14 @@ def test_maps_with_impossible_values_are_refused_naming_the_file(estimated_copy,
     code, _, err = cli([command, str(estimated_copy), *argv])
     one_line_error(code, err, str(p), problem, command=command)
     assert not (tmp_path / "r.png").exists() and not (tmp_path / "m.ply").exists()
+
+
+@pytest.mark.parametrize("value", [4, 1, 17, -3, 100001])
+def test_a_bad_normal_window_in_selection_json_names_the_file(make_session, cli, value):
+    """selection.json's normal_window out of 3..15 was reported as the option --normal-window, never given."""
+    s = make_session(lights=(0, 5))
+    (s.root / "selection.json").write_text(f'{{"lights": [0, 5], "normal_window": {value}}}')
+    code, _, err = cli(["estimate", str(s.root), "--method", "conventional"])
+    line = one_line_error(code, err, str(s.root / "selection.json"), "normal_window", str(value), command="estimate")
+    assert "--normal-window" not in line
+    assert not (s.root / "results").exists()
