@@ -46,8 +46,8 @@ if has estimate; then
     run render "$OUT" --light 0,0,200 --view front --out "$OUT/relit_front.png"
   fi
   if has export; then
-    run export "$OUT" --format glb --out "$OUT/export/duck.glb"
-    run export "$OUT" --format obj --out "$OUT/export/duck.obj"
+    run export "$OUT" --format glb --out "$OUT/export/duck.glb" --replace
+    run export "$OUT" --format obj --out "$OUT/export/duck.obj" --replace
   fi
 else
   echo "run: the 'estimate' command is not built yet; stopping after the steps above" >&2

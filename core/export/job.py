@@ -12,7 +12,7 @@ from pathlib import Path
 
 from core.errors import InvalidInput
 from core.export.gltf import write_glb
-from core.export.maps import ExportMaps, write_maps
+from core.export.maps import ExportMaps, map_files, write_maps
 from core.export.model import build_model, check_output
 from core.export.obj import write_obj
 from core.export.ply import write_ply
@@ -35,6 +35,16 @@ def export_target(folder: str | Path, name: str, fmt: str) -> Path:
     if not name or "/" in name or "\\" in name:
         raise InvalidInput(f"{name!r}: the export name must be a plain file name")
     return Path(folder) / f"{name}{FORMATS[fmt][0]}"
+
+
+def export_files(target: str | Path, fmt: str) -> list[Path]:
+    """Every file writing ``fmt`` at ``target`` creates: OBJ its .mtl and maps beside it too, ``maps`` the maps."""
+    target = Path(target)
+    if fmt == "obj":
+        return [target, target.with_suffix(".mtl"), *map_files(target.parent, target.stem)]
+    if fmt == "maps":
+        return map_files(target.parent, target.name)
+    return [target]
 
 
 def export_job(session: Session, fmt: str, target: str | Path, results: str = "results"

@@ -87,6 +87,16 @@ def write_tiff(path: str | Path, image: np.ndarray) -> None:
     images.write_float(path, image)
 
 
+#: the files :func:`write_maps` writes, ``STEM_<name>``
+MAP_FILES = ("albedo.png", "albedo16.png", "specular.png", "roughness.png", "mask.png", "albedo.exr", "albedo.tif",
+             "specular.exr", "specular.tif", "roughness.exr", "roughness.tif")
+
+
+def map_files(folder: str | Path, stem: str) -> list[Path]:
+    """Every file :func:`write_maps` writes for ``stem`` in ``folder`` (written or not)."""
+    return [Path(folder) / f"{stem}_{name}" for name in MAP_FILES]
+
+
 def write_maps(maps: ExportMaps, folder: str | Path, stem: str) -> dict[str, Path]:
     """Write every map beside a mesh: ``STEM_<map>.{png,exr,tif}`` and ``STEM_mask.png``.
 

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 
 from core.errors import InvalidInput
-from core.export import build_model, check_output, write_glb, write_obj, write_ply
+from core.export import build_model, check_output, export_files, write_glb, write_obj, write_ply
 from core.session import Session
 from reflectscan import options
 
@@ -23,10 +24,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="maps folder (default results)")
     p.add_argument("--out", required=True, metavar="FILE",
                    help="file to write (the OBJ's MTL and textures go beside it)")
+    p.add_argument("--replace", action="store_true",
+                   help="write over files of an earlier export (by default existing files are never replaced)")
+
+
+def refuse_existing(out: str, fmt: str) -> None:
+    """Without --replace, no file the export would write may exist (the OBJ's MTL and maps included)."""
+    existing = [f for f in export_files(out, fmt) if os.path.lexists(f)]
+    if existing:
+        more = f" (and {len(existing) - 1} more of the files it writes)" if len(existing) > 1 else ""
+        raise InvalidInput(f"--out {out}: {existing[0]} already exists{more}; export never replaces files "
+                           f"silently: add --replace to write over them, or choose another name")
 
 
 def run(args: argparse.Namespace) -> int:
     check_output(args.out, "." + args.format)
+    if not args.replace:
+        refuse_existing(args.out, args.format)
     session = Session.open(args.session)
     model = build_model(session, args.results)
     try:

@@ -435,6 +435,17 @@ def test_an_output_path_that_is_a_link_loop_is_one_line(estimated_copy, tmp_path
     one_line_error(code, err, "--out", "loopcmp.exr", "loops", command="compare")
 
 
+@pytest.mark.parametrize("value", [4, 1, 17, -3, 100001])
+def test_a_bad_normal_window_in_selection_json_names_the_file(make_session, cli, value):
+    """selection.json's normal_window out of 3..15 was reported as the option --normal-window, never given."""
+    s = make_session(lights=(0, 5))
+    (s.root / "selection.json").write_text(f'{{"lights": [0, 5], "normal_window": {value}}}')
+    code, _, err = cli(["estimate", str(s.root), "--method", "conventional"])
+    line = one_line_error(code, err, str(s.root / "selection.json"), "normal_window", str(value), command="estimate")
+    assert "--normal-window" not in line
+    assert not (s.root / "results").exists()
+
+
 @pytest.mark.parametrize("name, make, problem", [
     ("albedo.exr", lambda a: np.where(np.isnan(a), a, np.inf), "infinite"),
     ("albedo.exr", lambda a: -a - 1.0, "reflectance is not negative"),
@@ -458,12 +469,28 @@ def test_maps_with_impossible_values_are_refused_naming_the_file(estimated_copy,
     assert not (tmp_path / "r.png").exists() and not (tmp_path / "m.ply").exists()
 
 
-@pytest.mark.parametrize("value", [4, 1, 17, -3, 100001])
-def test_a_bad_normal_window_in_selection_json_names_the_file(make_session, cli, value):
-    """selection.json's normal_window out of 3..15 was reported as the option --normal-window, never given."""
-    s = make_session(lights=(0, 5))
-    (s.root / "selection.json").write_text(f'{{"lights": [0, 5], "normal_window": {value}}}')
-    code, _, err = cli(["estimate", str(s.root), "--method", "conventional"])
-    line = one_line_error(code, err, str(s.root / "selection.json"), "normal_window", str(value), command="estimate")
-    assert "--normal-window" not in line
-    assert not (s.root / "results").exists()
+def test_export_never_replaces_existing_files_without_replace(estimated, tmp_path, cli):
+    """An OBJ export wrote over the user's files beside it (x.mtl, x_albedo.png, ...) without a word."""
+    out = tmp_path / "x.obj"
+    mine = tmp_path / "x_albedo.png"
+    mine.write_bytes(b"my texture")
+    code, _, err = cli(["export", str(estimated), "--format", "obj", "--out", str(out)])
+    one_line_error(code, err, "--out", str(mine), "--replace", command="export")
+    assert mine.read_bytes() == b"my texture" and not out.exists()
+    mine.unlink()
+    assert cli(["export", str(estimated), "--format", "obj", "--out", str(out)]).code == 0
+    before = tree(tmp_path)
+    code, _, err = cli(["export", str(estimated), "--format", "obj", "--out", str(out)])
+    one_line_error(code, err, "--out", str(out), "already exists", command="export")
+    assert tree(tmp_path) == before
+    code, out_text, err = cli(["export", str(estimated), "--format", "obj", "--out", str(out), "--replace"])
+    assert code == 0, err
+    written = {Path(f.strip()) for f in out_text.split(":", 1)[1].split(",")}
+    from core.export import export_files
+    assert written == set(export_files(out, "obj"))          # the list the refusal checks is what is written
+    for fmt in ("ply", "glb"):
+        target = tmp_path / f"m.{fmt}"
+        target.write_bytes(b"mine")
+        code, _, err = cli(["export", str(estimated), "--format", fmt, "--out", str(target)])
+        one_line_error(code, err, str(target), "already exists", command="export")
+        assert target.read_bytes() == b"mine"
