@@ -54,7 +54,7 @@ class ExportMaps:
                                f"one of {session.result_folders() or 'none'})")
         valid = session.valid
         k_alb = known_pixels(maps.albedo, valid)
-        alb = fill_nearest(maps.albedo, k_alb, what=f"albedo map in {maps.folder}")
+        alb = fill_nearest(maps.albedo, k_alb, what=f"albedo map {maps.folder / 'albedo.exr'}")
         if maps.specular is not None and maps.roughness is not None:
             k_sp = known_pixels(maps.specular, valid) & known_pixels(maps.roughness, valid)
             if k_sp.any():
@@ -85,6 +85,16 @@ class ExportMaps:
 def write_tiff(path: str | Path, image: np.ndarray) -> None:
     """A float32 TIFF (any channel count) written atomically with OpenImageIO."""
     images.write_float(path, image)
+
+
+#: the files :func:`write_maps` writes, ``STEM_<name>``
+MAP_FILES = ("albedo.png", "albedo16.png", "specular.png", "roughness.png", "mask.png", "albedo.exr", "albedo.tif",
+             "specular.exr", "specular.tif", "roughness.exr", "roughness.tif")
+
+
+def map_files(folder: str | Path, stem: str) -> list[Path]:
+    """Every file :func:`write_maps` writes for ``stem`` in ``folder`` (written or not)."""
+    return [Path(folder) / f"{stem}_{name}" for name in MAP_FILES]
 
 
 def write_maps(maps: ExportMaps, folder: str | Path, stem: str) -> dict[str, Path]:

@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from core.session import Session, atomic
@@ -389,7 +390,11 @@ def test_estimate_with_nothing_to_estimate_keeps_the_earlier_results(make_sessio
 
 
 @pytest.mark.parametrize("target", ["range.exr", "results/albedo.exr", "ground_truth/albedo.exr",
-                                    "textures/light_00.exr", "textures/new.png"])
+                                    "textures/light_00.exr", "textures/new.png",
+                                    # fuzz2: these were written over (only the three maps were guarded)
+                                    "results/specular_status.png", "results/completed_geometry.png",
+                                    "results/preview/albedo.png", "ground_truth/normals.exr",
+                                    "conventional/specular_status.png"])
 def test_render_never_writes_over_the_sessions_images(estimated, cli, target):
     before = tree(estimated)
     code, _, err = cli(["render", str(estimated), "--light", "0,0,200", "--size", "16x16",
@@ -407,3 +412,85 @@ def test_estimate_never_replaces_a_folder_of_the_user(make_session, cli):
     assert (s.root / "photos" / "cup.jpg").read_bytes() == b"my photo"
     assert cli(["estimate", str(s.root), "--method", "conventional"])[0] == 0
     assert cli(["estimate", str(s.root), "--method", "conventional"])[0] == 0   # replaces its own
+
+
+# ----------------------------------------------------------------- fuzz2
+@pytest.fixture
+def estimated_copy(estimated, tmp_path):
+    """A copy of the estimated sphere that a test may damage."""
+    import shutil
+    out = tmp_path / "sphere"
+    shutil.copytree(estimated, out)
+    return out
+
+
+def test_an_output_path_that_is_a_link_loop_is_one_line(estimated_copy, tmp_path, cli):
+    """Path.resolve() raised RuntimeError('Symlink loop') out of render and compare (a traceback)."""
+    loop = tmp_path / "loop.png"
+    loop.symlink_to(loop)
+    code, _, err = cli(["render", str(estimated_copy), "--light", "0,0,200", "--size", "16x16", "--out", str(loop)])
+    one_line_error(code, err, "--out", str(loop), "loops", command="render")
+    (estimated_copy / "loopcmp.exr").symlink_to("loopcmp.exr")
+    code, _, err = cli(["compare", str(estimated_copy), "results", "conventional", "--out", "loopcmp"])
+    one_line_error(code, err, "--out", "loopcmp.exr", "loops", command="compare")
+
+
+@pytest.mark.parametrize("value", [4, 1, 17, -3, 100001])
+def test_a_bad_normal_window_in_selection_json_names_the_file(make_session, cli, value):
+    """selection.json's normal_window out of 3..15 was reported as the option --normal-window, never given."""
+    s = make_session(lights=(0, 5))
+    (s.root / "selection.json").write_text(f'{{"lights": [0, 5], "normal_window": {value}}}')
+    code, _, err = cli(["estimate", str(s.root), "--method", "conventional"])
+    line = one_line_error(code, err, str(s.root / "selection.json"), "normal_window", str(value), command="estimate")
+    assert "--normal-window" not in line
+    assert not (s.root / "results").exists()
+
+
+@pytest.mark.parametrize("name, make, problem", [
+    ("albedo.exr", lambda a: np.where(np.isnan(a), a, np.inf), "infinite"),
+    ("albedo.exr", lambda a: -a - 1.0, "reflectance is not negative"),
+    ("albedo.exr", lambda a: a * np.nan, "no estimated pixel"),
+    ("specular.exr", lambda a: np.nan_to_num(a) - 1.0, "reflectance is not negative"),
+    ("roughness.exr", lambda a: np.nan_to_num(a) * 0.0, "sigma must be > 0"),
+])
+@pytest.mark.parametrize("command", ["render", "residuals", "export"])
+def test_maps_with_impossible_values_are_refused_naming_the_file(estimated_copy, tmp_path, cli, name, make,
+                                                                 problem, command):
+    """Negative reflectance, sigma <= 0 were rendered and exported; inf and all-NaN gave a message naming no file."""
+    from core.session import images
+    p = estimated_copy / "results" / name
+    channels = ("Y",) if name == "roughness.exr" else ("R", "G", "B")
+    images.write_exr(p, make(images.read_channels(p, channels)), channels)
+    argv = {"render": ["--light", "0,0,200", "--size", "16x16", "--out", str(tmp_path / "r.png")],
+            "residuals": ["--angle-samples", "2"],
+            "export": ["--format", "ply", "--out", str(tmp_path / "m.ply")]}[command]
+    code, _, err = cli([command, str(estimated_copy), *argv])
+    one_line_error(code, err, str(p), problem, command=command)
+    assert not (tmp_path / "r.png").exists() and not (tmp_path / "m.ply").exists()
+
+
+def test_export_never_replaces_existing_files_without_replace(estimated, tmp_path, cli):
+    """An OBJ export wrote over the user's files beside it (x.mtl, x_albedo.png, ...) without a word."""
+    out = tmp_path / "x.obj"
+    mine = tmp_path / "x_albedo.png"
+    mine.write_bytes(b"my texture")
+    code, _, err = cli(["export", str(estimated), "--format", "obj", "--out", str(out)])
+    one_line_error(code, err, "--out", str(mine), "--replace", command="export")
+    assert mine.read_bytes() == b"my texture" and not out.exists()
+    mine.unlink()
+    assert cli(["export", str(estimated), "--format", "obj", "--out", str(out)]).code == 0
+    before = tree(tmp_path)
+    code, _, err = cli(["export", str(estimated), "--format", "obj", "--out", str(out)])
+    one_line_error(code, err, "--out", str(out), "already exists", command="export")
+    assert tree(tmp_path) == before
+    code, out_text, err = cli(["export", str(estimated), "--format", "obj", "--out", str(out), "--replace"])
+    assert code == 0, err
+    written = {Path(f.strip()) for f in out_text.split(":", 1)[1].split(",")}
+    from core.export import export_files
+    assert written == set(export_files(out, "obj"))          # the list the refusal checks is what is written
+    for fmt in ("ply", "glb"):
+        target = tmp_path / f"m.{fmt}"
+        target.write_bytes(b"mine")
+        code, _, err = cli(["export", str(estimated), "--format", fmt, "--out", str(target)])
+        one_line_error(code, err, str(target), "already exists", command="export")
+        assert target.read_bytes() == b"mine"
