@@ -32,7 +32,8 @@ def check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: flo
 
 
 def check_map(path: Path, key: str, a: np.ndarray) -> None:
-    """A parameter map's values: finite or NaN; albedo and Ks not negative, roughness sigma > 0 radians.
+    """A parameter map's values: finite or NaN; albedo and Ks not negative, roughness sigma >= 0 radians
+    (0 is a lab's "no lobe" beside Ks = 0; the relighting takes at least 1e-4).
 
     Parameters
     ----------
@@ -45,8 +46,9 @@ def check_map(path: Path, key: str, a: np.ndarray) -> None:
     if v.size == 0:
         return
     low = float(v.min())
-    if key == "roughness" and low <= 0:
-        raise InvalidSession(path, f"holds roughness {low:.4g}: sigma must be > 0 radians (NaN where not estimated)")
+    if key == "roughness" and low < 0:
+        raise InvalidSession(path, f"holds roughness {low:.4g}: sigma is not negative (radians; NaN where not "
+                                   "estimated)")
     if key != "roughness" and low < MIN_REFLECTANCE:
         raise InvalidSession(path, f"holds {key} down to {low:.4g}: reflectance is not negative "
                                    f"(values under {MIN_REFLECTANCE:g} are refused)")

@@ -451,12 +451,12 @@ def test_a_bad_normal_window_in_selection_json_names_the_file(make_session, cli,
     ("albedo.exr", lambda a: -a - 1.0, "reflectance is not negative"),
     ("albedo.exr", lambda a: a * np.nan, "no estimated pixel"),
     ("specular.exr", lambda a: np.nan_to_num(a) - 1.0, "reflectance is not negative"),
-    ("roughness.exr", lambda a: np.nan_to_num(a) * 0.0, "sigma must be > 0"),
+    ("roughness.exr", lambda a: np.nan_to_num(a) - 1.0, "sigma is not negative"),
 ])
 @pytest.mark.parametrize("command", ["render", "residuals", "export"])
 def test_maps_with_impossible_values_are_refused_naming_the_file(estimated_copy, tmp_path, cli, name, make,
                                                                  problem, command):
-    """Negative reflectance, sigma <= 0 were rendered and exported; inf and all-NaN gave a message naming no file."""
+    """Negative reflectance, sigma < 0 were rendered and exported; inf and all-NaN gave a message naming no file."""
     from core.session import images
     p = estimated_copy / "results" / name
     channels = ("Y",) if name == "roughness.exr" else ("R", "G", "B")

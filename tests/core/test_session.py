@@ -275,11 +275,11 @@ def test_result_maps_are_loaded_lazily(make_session):
     ("albedo", lambda a: np.where(np.isnan(a), a, np.inf), r"albedo\.exr: holds infinite values"),
     ("albedo", lambda a: a - 2.0, r"albedo\.exr: holds albedo down to -[12]"),
     ("specular", lambda a: a - 5.0, r"specular\.exr: holds specular down to -5"),
-    ("roughness", lambda a: a * 0.0, r"roughness\.exr: holds roughness 0: sigma must be > 0 radians"),
-    ("roughness", lambda a: -a, r"roughness\.exr: holds roughness -0\.\d+: sigma must be > 0"),
+    ("roughness", lambda a: -a, r"roughness\.exr: holds roughness -0\.\d+: sigma is not negative"),
 ])
 def test_result_maps_with_impossible_values_are_refused_naming_the_file(make_session, key, make, problem):
-    """fuzz2: only the header of a map was checked; inf, negative reflectance and sigma <= 0 were rendered."""
+    """fuzz2: only the header of a map was checked; inf, negative reflectance and sigma < 0 were rendered
+    (sigma 0 reads: a lab's ground truth may say so beside Ks = 0)."""
     s = make_session(lights=(0,))
     rng = np.random.default_rng(3)
     good = {"albedo": rng.uniform(0, 1, (s.height, s.width, 3)), "specular": rng.uniform(0, 1, (s.height, s.width, 3)),
@@ -624,3 +624,12 @@ def test_every_json_we_write_is_strict(make_session):
     with pytest.raises(ValueError):
         s.save_manifest()
     json.loads((s.root / "session.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} written"))
+
+
+def test_roughness_zero_beside_no_lobe_reads(make_session):
+    """A lab's ground truth may give sigma 0 where Ks is 0 (a Lambertian object): it reads."""
+    s = make_session(lights=(0,))
+    z = np.zeros((s.height, s.width), np.float32)
+    s.maps("results").write(albedo=np.full((s.height, s.width, 3), 0.5, np.float32),
+                            specular=np.zeros((s.height, s.width, 3), np.float32), roughness=z)
+    assert float(np.nanmax(Session.open(s.root).maps("results").roughness)) == 0.0
