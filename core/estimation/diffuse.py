@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.sparse as sp
 
-from core.errors import InvalidInput
+from core.errors import InvalidInput, InvalidSession
 from core.estimation import completion as cpl
 from core.estimation.classify import Classification
 from core.estimation.gather import (
@@ -106,6 +106,7 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     memo = _memo(reuse, cls, F, method, combine, neighbours)
     lg = _light_geometries(geom, cls, memo)
     conv = conventional(textures, lg, cls, combine)
+    _check_calibration(geom, conv)
     yield Progress("diffuse", 0, k + 1)
     if method == "conventional":
         yield Progress("diffuse", k + 1, k + 1)
@@ -135,6 +136,30 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     completed, info = _relied(geom, terms, gath, extra, fill_rho(patch, fallback), comp, obs)
     yield Progress("diffuse", k + 1, k + 1)
     return DiffuseResult(albedo, patch, src, conv, iterations, entries, info, completed)
+
+
+#: the median conventional albedo of a scan lies in this range, whatever the object (a white object's
+#: interreflection adds a few tens of per cent; black velvet is about 0.01)
+PLAUSIBLE_MEDIAN_ALBEDO = (1e-4, 10.0)
+
+
+def _check_calibration(geom: SessionGeometry, conv: np.ndarray) -> None:
+    """Refuse textures that the manifest's ``light_intensity`` cannot explain (``conv`` (H, W, 3)).
+
+    Raises InvalidSession naming session.json: the median albedo it implies is outside
+    :data:`PLAUSIBLE_MEDIAN_ALBEDO` (textures in other units, or a wrong calibration).
+    """
+    v = conv[np.isfinite(conv).all(-1)]
+    if v.size == 0:
+        return
+    med = float(np.median(v))
+    lo, hi = PLAUSIBLE_MEDIAN_ALBEDO
+    if not lo <= med <= hi:
+        rig = geom.session.rig
+        raise InvalidSession(geom.session.root / "session.json",
+                             f"light_intensity {rig.light_intensity:g} does not fit the textures: the median "
+                             f"albedo would be {med:.3g} (a surface reflects 0 to 1; check the calibration "
+                             "and the textures' units)")
 
 
 def _check_choices(method: str, combine: str) -> None:

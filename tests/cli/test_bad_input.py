@@ -494,3 +494,21 @@ def test_export_never_replaces_existing_files_without_replace(estimated, tmp_pat
         code, _, err = cli(["export", str(estimated), "--format", fmt, "--out", str(target)])
         one_line_error(code, err, str(target), "already exists", command="export")
         assert target.read_bytes() == b"mine"
+
+
+@pytest.mark.parametrize("intensity, median", [(1e-30, "e+"), (1e308, "e-")])
+@pytest.mark.parametrize("method", ["refined", "conventional"])
+def test_a_light_intensity_that_does_not_fit_the_textures_names_session_json(make_session, cli, intensity,
+                                                                             median, method):
+    """fuzz2: light_intensity 1e-30 gave albedos of 1e35 (exit 0), 1e308 "radiosity did not converge"
+    naming no file; now one line naming session.json and the median albedo it implies."""
+    import json
+    s = make_session(lights=(0, 5))
+    manifest = s.root / "session.json"
+    m = json.loads(manifest.read_text())
+    m["rig"]["light_intensity"] = intensity
+    manifest.write_text(json.dumps(m))
+    code, _, err = cli(["estimate", str(s.root), "--method", method])
+    line = one_line_error(code, err, str(manifest), "light_intensity", "median albedo would be", command="estimate")
+    assert median in line
+    assert not (s.root / "results").exists()
