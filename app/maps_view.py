@@ -245,8 +245,16 @@ class MapsView(QWidget):
             p.clicked.connect(self.clicked)
         self.panes[1].plot.setXLink(self.panes[0].plot)
         self.panes[1].plot.setYLink(self.panes[0].plot)
+        # a zoom by hand in either pane is both panes' (else the other one's fit, at a re-layout,
+        # would undo it through the link)
+        for p in self.panes:
+            p.plot.vb.sigRangeChangedManually.connect(self._zoomed_by_hand)
         self.cursor = (-1, -1)
         controller.maps_changed.connect(self.show_maps)
+
+    def _zoomed_by_hand(self, *_: object) -> None:
+        for p in self.panes:
+            p.user_range = True
 
     def show_maps(self, maps: dict[str, np.ndarray]) -> None:
         """Offer ``maps`` in both pickers and redraw what each pane shows."""

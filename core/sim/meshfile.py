@@ -31,11 +31,7 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
         raise InvalidInput(f"{path}: cannot read mesh ({e})") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise InvalidInput(f"{path}: holds no triangles")
-    sheet = boundary_edges(np.asarray(mesh.faces)) > 0
-    if sheet:
-        trimesh.repair.fix_winding(mesh)
-    else:                                     # closed: one winding, each body's normals outward
-        trimesh.repair.fix_normals(mesh, multibody=True)
+    sheet = _repair_winding(mesh)
     v = np.asarray(mesh.vertices, dtype=np.float64)
     lo, hi = v.min(0), v.max(0)
     v = v - (lo + hi) / 2.0
@@ -72,6 +68,21 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
         return alb, np.tile(ks_a, (n, 1)), np.full(n, float(sigma))
 
     return SampleObject(path.stem, v, f, vn, material, source=str(path), sheet=sheet)
+
+
+def _repair_winding(mesh: Any) -> bool:
+    """Make a trimesh's winding consistent in place; return whether it is open (a sheet).
+
+    An open mesh only gets one winding (it has no inside); a closed one also gets each body's
+    normals outward (a triangle exported the wrong way round would render black).
+    """
+    import trimesh
+    sheet = boundary_edges(np.asarray(mesh.faces)) > 0
+    if sheet:
+        trimesh.repair.fix_winding(mesh)
+    else:
+        trimesh.repair.fix_normals(mesh, multibody=True)
+    return bool(sheet)
 
 
 def _barycentric(p: np.ndarray, tri: np.ndarray) -> np.ndarray:

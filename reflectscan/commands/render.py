@@ -17,6 +17,10 @@ HELP = "render the object from its parameter maps under a virtual point light"
 ORDER = 61
 
 
+#: a virtual light farther than this (mm, any coordinate) lights nothing we could show
+MAX_LIGHT_MM = 1e6
+
+
 def parse_light(text: str) -> np.ndarray:
     """``'X,Y,Z'`` in mm -> (3,) float."""
     try:
@@ -25,6 +29,9 @@ def parse_light(text: str) -> np.ndarray:
         v = np.zeros(0)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise InvalidInput(f"--light must be X,Y,Z in mm relative to the object centre, e.g. 0,0,200; got {text!r}")
+    if np.abs(v).max() > MAX_LIGHT_MM:
+        raise InvalidInput(f"--light {text}: the light is more than {MAX_LIGHT_MM:g} mm (1 km) from the "
+                           "object; put it within that")
     return v
 
 

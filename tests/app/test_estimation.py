@@ -162,12 +162,15 @@ def test_open_session_with_results_shows_them_and_the_inspector(qtbot: Any, make
     xs, ys = ins.curve.getData()
     np.testing.assert_allclose(ys, want.curve)
     assert all(p.vline.value() == k + 0.5 for p in win.maps_view.panes)     # linked cursors
-    # zoom in the left map: the right one follows (linked axes); a typed colour range is applied.
-    # Once the window's jobs have shown what they computed (a map shown anew is fitted, unless
-    # zoomed by hand: a zoom set from code, as here, is not)
+    # zoom in the left map by hand (what the wheel does: scaleBy, then sigRangeChangedManually):
+    # the right one follows (linked axes), and both keep it when a map is fitted again (a pane's
+    # fit, at a re-layout or a map shown anew, undid it through the link); a typed colour range
+    # is applied
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
     left, right = win.maps_view.panes
-    left.plot.vb.setXRange(10, 30, padding=0)
+    left.plot.vb.scaleBy((0.1, 0.1))
+    left.plot.vb.sigRangeChangedManually.emit([True, True])
+    right.fit()
     qtbot.wait(50)
     lx, rx = left.plot.vb.viewRange()[0], right.plot.vb.viewRange()[0]
     assert rx == pytest.approx(lx, abs=1e-6) and lx[1] - lx[0] < 25

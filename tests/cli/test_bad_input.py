@@ -320,7 +320,8 @@ def estimated(tmp_path_factory):
 @pytest.mark.parametrize("extra, named", [
     (["--exposure", "0"], "--exposure"), (["--exposure", "nan"], "--exposure"), (["--exposure=-1"], "--exposure"),
     (["--light", "0,0,0"], "inside the object"), (["--light", "0,0,30"], "inside the object"),
-    (["--light", "0,30,10"], "inside the object")])
+    (["--light", "0,30,10"], "inside the object"),
+    (["--light", "1e308,0,200"], "from the object")])              # fuzz2: rendered, the light at inf
 def test_render_refuses_a_useless_exposure_or_a_light_inside(estimated, tmp_path, cli, extra, named):
     argv = ["render", str(estimated), "--light", "0,0,200", "--size", "16x16", "--out", str(tmp_path / "r.png")]
     code, _, err = cli(argv + extra)
