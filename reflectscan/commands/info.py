@@ -23,6 +23,9 @@ def run(args: argparse.Namespace) -> int:
     valid = s.valid
     sel = s.selection()          # read everything before printing anything
     folders = s.result_folders()
+    for name in folders:                 # each map's header and values (a refusal names the file)
+        maps = s.maps(name)
+        _ = maps.albedo, maps.specular, maps.roughness
     obj = s.manifest.get("object", {})
     print(f"session   {s.root}")
     if isinstance(obj, dict) and obj:

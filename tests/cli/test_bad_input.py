@@ -513,3 +513,14 @@ def test_a_light_intensity_that_does_not_fit_the_textures_names_session_json(mak
     line = one_line_error(code, err, str(manifest), "light_intensity", "median albedo would be", command="estimate")
     assert median in line
     assert not (s.root / "results").exists()
+
+
+def test_info_checks_the_result_maps_values(make_session, cli):
+    """fuzz2: `info` validated the folder but not its maps; a negated albedo now fails it, naming the file."""
+    import numpy as np
+    s = make_session(lights=(0,))
+    s.maps("results").write(albedo=np.full((s.height, s.width, 3), -0.5, np.float32))
+    code, _, err = cli(["info", str(s.root)])
+    one_line_error(code, err, str(s.root / "results" / "albedo.exr"), "reflectance is not negative", command="info")
+    s.maps("results").write(albedo=np.full((s.height, s.width, 3), 0.5, np.float32))
+    assert cli(["info", str(s.root)]).code == 0
