@@ -20,6 +20,7 @@ from PySide6.QtWidgets import (
     QHBoxLayout,
     QLabel,
     QLineEdit,
+    QMessageBox,
     QPlainTextEdit,
     QProgressBar,
     QPushButton,
@@ -29,7 +30,7 @@ from PySide6.QtWidgets import (
 
 from app.jobs import Jobs
 from core.errors import Cancelled, InvalidInput
-from core.export import FORMATS, export_job, export_target
+from core.export import FORMATS, export_files, export_job, export_target
 
 #: labels of the formats, in the dialog's order
 LABELS = {"obj": "OBJ + MTL (textures, EXR/TIFF maps)", "ply": "PLY (per-vertex maps)",
@@ -43,6 +44,8 @@ class ExportDialog(QDialog):
     ----------
     files : what the last export wrote (empty before one succeeded).
     open_url : how *Open folder* opens a folder (``QDesktopServices.openUrl``; replaceable in tests).
+    confirm_replace : asked with the files an export would write over (a list of paths); they are
+        replaced only when it returns True (a Yes/No question; replaceable in tests).
     """
 
     def __init__(self, session: Any, jobs: Jobs, parent: QWidget | None = None, *, results: str | None = None):
@@ -51,6 +54,7 @@ class ExportDialog(QDialog):
         self.session, self.jobs = session, jobs
         self.files: list[Path] = []
         self.open_url = QDesktopServices.openUrl
+        self.confirm_replace = self._ask_replace
         lay = QVBoxLayout(self)
         form = QFormLayout()
         self.format = QComboBox()
@@ -136,6 +140,12 @@ class ExportDialog(QDialog):
         except InvalidInput as e:  # a bad name: say so, keep the dialog open
             self.log.appendPlainText(f"error: {e}")
             return
+        existing = [f for f in export_files(target, self.format.currentData()) if f.exists()]
+        if existing and not self.confirm_replace(existing):
+            more = ", ..." if len(existing) > 3 else ""
+            self.log.appendPlainText(f"not exported: {len(existing)} file(s) would be replaced "
+                                     f"({', '.join(f.name for f in existing[:3])}{more})")
+            return
         self.files = []
         self.open_button.setEnabled(False)
         self.export_button.setEnabled(False)
@@ -147,6 +157,14 @@ class ExportDialog(QDialog):
                                   on_end=self._ended)
         if started is None:
             self._ended()
+
+    def _ask_replace(self, files: list[Path]) -> bool:
+        names = "\n".join(f.name for f in files[:8]) + ("\n..." if len(files) > 8 else "")
+        answer = QMessageBox.question(self, "Replace files?",
+                                      f"{len(files)} file(s) in {files[0].parent} would be replaced:\n{names}",
+                                      QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+                                      QMessageBox.StandardButton.No)
+        return answer == QMessageBox.StandardButton.Yes
 
     def _progress(self, kind: str, stage: str, done: int, total: int) -> None:
         if kind == "export":

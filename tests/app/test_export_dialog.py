@@ -93,3 +93,29 @@ def test_a_bad_name_is_one_message_and_the_dialog_stays(qtbot: Any, make_window:
     assert not win.jobs.busy("export") and dlg.files == []
     assert dlg.log.toPlainText().count("error:") == 1 and "plain file name" in dlg.log.toPlainText()
     assert dlg.isVisible() and dlg.export_button.isEnabled()
+
+
+def test_an_export_over_existing_files_asks_and_keeps_them_on_no(qtbot: Any, make_window: Any, tmp_path: Path,
+                                                                 estimated: Session) -> None:  # noqa: F811
+    """The user's files beside the export (x.mtl, x_albedo.png, ...) were written over without a word;
+    now the dialog asks, names them, and keeps them unless the answer is yes."""
+    win = make_window()
+    assert win.open_session(estimated.root)
+    out = tmp_path / "mine"
+    out.mkdir()
+    mine = out / "duck.mtl"
+    mine.write_text("my own material\n")
+    dlg = win.export_dialog()
+    qtbot.addWidget(dlg)
+    dlg.set_format("obj")
+    dlg.folder.setText(str(out))
+    dlg.name.setText("duck")
+    asked: list = []
+    dlg.confirm_replace = lambda files: asked.append(files) or False
+    dlg.export_button.click()
+    assert asked and mine in asked[0] and not win.jobs.busy("export")
+    assert mine.read_text() == "my own material\n" and not (out / "duck.obj").exists()
+    assert "would be replaced" in dlg.log.toPlainText() and dlg.export_button.isEnabled()
+    dlg.confirm_replace = lambda files: True
+    wait_job(qtbot, win, "export", dlg.export_button.click)
+    assert (out / "duck.obj").is_file() and mine.read_text() != "my own material\n"
