@@ -15,23 +15,7 @@ import pytest
 
 from hardware.grbl_emulator import BANNER, UNLOCK_MSG
 from hardware.grbl_report import parse_report
-
-
-def _lines(port, n: int) -> list[str]:
-    return [port.readline().decode().strip() for _ in range(n)]
-
-
-def _report(port):
-    port.write(b"?")
-    rep = parse_report(_lines(port, 1)[0])
-    assert rep is not None
-    return rep
-
-
-def _open(raw_port, emu, n_boot: int = 2):
-    p = raw_port(emu.port)
-    assert _lines(p, n_boot)[1] == BANNER
-    return p
+from tests.hardware.test_grbl_emulator import _lines, _open, _report
 
 
 def test_no_status_report_during_homing_one_at_its_end(grbl_emulator, raw_port) -> None:
@@ -89,7 +73,7 @@ def test_rx_buffer_holds_128_bytes_and_drops_the_rest(grbl_emulator, raw_port) -
 
 
 def test_lines_wait_while_held_and_run_on_cycle_start(grbl_emulator, raw_port) -> None:
-    p = _open(raw_port, grbl_emulator(firmware=True))
+    p = _open(raw_port, grbl_emulator(firmware=True), n_boot=2)
     p.write(b"!")
     rep = _report(p)
     assert (rep.state, rep.substate) == ("Hold", 0)  # a hold at rest is complete at once
@@ -105,7 +89,7 @@ def test_lines_wait_while_held_and_run_on_cycle_start(grbl_emulator, raw_port) -
 
 def test_reset_in_motion_gives_the_waiting_line_its_stray_ok(grbl_emulator, raw_port) -> None:
     emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 1000.0}, alarm_delay_s=0.05)
-    p = _open(raw_port, emu)
+    p = _open(raw_port, emu, n_boot=2)
     p.write(b"G0X-50\nG4P0\n")                        # G4P0 waits for the planner
     assert _lines(p, 1) == ["ok"]
     time.sleep(0.1)
@@ -119,7 +103,7 @@ def test_reset_in_motion_gives_the_waiting_line_its_stray_ok(grbl_emulator, raw_
     ("G4P0\r", ["ok"]), ("\r\n", ["ok", "ok"]),
 ])
 def test_system_line_answers(grbl_emulator, raw_port, line, answer) -> None:
-    p = _open(raw_port, grbl_emulator(firmware=True))
+    p = _open(raw_port, grbl_emulator(firmware=True), n_boot=2)
     p.write(line.encode() + (b"" if line.endswith(("\r", "\n")) else b"\n"))
     assert _lines(p, len(answer)) == answer
     p.timeout = 0.1
