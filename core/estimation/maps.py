@@ -5,7 +5,8 @@ highest, column ``k`` the head at ``phi_k``), NaN where it has no value.  :func:
 ``albedo`` and ``Ks`` (RGB, ``albedo.exr``, ``specular.exr``), ``sigma`` (radians,
 ``roughness.exr``), ``status`` (codes 0-4, ``specular_status.png``) and the :func:`residual_maps`:
 ``residual light NN`` (mean over RGB of captured - predicted, signed, value units, from
-``residuals/light_NN.exr``) and ``residual RMS`` (over lights and channels).
+``residuals/light_NN.exr``), ``residual RMS`` (over lights and channels) and ``completed geometry``
+(1 scanned geometry only, 2 relied on completed geometry, ``completed_geometry.png``).
 :func:`albedo_difference`: ``sum_RGB |A - B|`` (the paper's Fig. 11).
 docs/gui.md, "Estimation, parameter maps and the pixel inspector".
 """
@@ -26,10 +27,13 @@ from core.session.results import STATUS_COLOURS
 BASE_MAPS = ("albedo", "Ks", "sigma", "status")
 #: the estimation's ``Progress.partial`` keys and the map names they show as
 PARTIAL_NAMES = {"albedo": "albedo", "specular": "Ks", "roughness": "sigma", "status": "status"}
+#: the map of ``completed_geometry.png``: 1 the albedo rests on scanned geometry only, 2 it relied on
+#: completed geometry (NaN: no surface)
+COMPLETED_MAP = "completed geometry"
 #: the specular status codes 0-4 and their preview colours (RGB, 8 bit)
 STATUS_NAMES = ("no surface", "estimated", "window", "row scan", "not estimated")
-__all__ = ["BASE_MAPS", "PARTIAL_NAMES", "STATUS_COLOURS", "STATUS_NAMES", "albedo_difference", "display_range",
-           "partial_maps", "residual_files", "residual_maps", "result_maps", "value_at"]
+__all__ = ["BASE_MAPS", "COMPLETED_MAP", "PARTIAL_NAMES", "STATUS_COLOURS", "STATUS_NAMES", "albedo_difference",
+           "display_range", "partial_maps", "residual_files", "residual_maps", "result_maps", "value_at"]
 RESIDUAL_FILE = re.compile(r"light_(\d+)\.exr$")
 
 
@@ -52,6 +56,13 @@ def result_maps(session: Session, results: str = "results") -> dict[str, np.ndar
             raise InvalidSession(status, f"is {s.shape[1]} x {s.shape[0]}, the session {session.width} x "
                                          f"{session.height}")
         out["status"] = s.astype(np.float32)
+    geometry = m.folder / "completed_geometry.png"
+    if geometry.is_file():
+        g = images.read_uint8(geometry)[..., 0]
+        if g.shape != (session.height, session.width):
+            raise InvalidSession(geometry, f"is {g.shape[1]} x {g.shape[0]}, the session {session.width} x "
+                                           f"{session.height}")
+        out[COMPLETED_MAP] = np.where(g == 0, np.nan, g).astype(np.float32)
     out.update(residual_maps(session, results))
     return out
 
@@ -113,6 +124,8 @@ def display_range(name: str, img: np.ndarray) -> tuple[float, float]:
     """
     if name == "status":
         return 0.0, 4.0
+    if name == COMPLETED_MAP:
+        return 1.0, 2.0
     v = np.asarray(img, np.float64)
     v = v[np.isfinite(v)]
     if v.size == 0:

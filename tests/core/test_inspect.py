@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from core.errors import InvalidSession
 from core.estimation import albedo_difference, display_range, fitted_curve, inspection_job, result_maps
 from core.progress import run
 from core.scene import direct_radiance, specular_angle
@@ -109,7 +110,7 @@ def test_counts_and_pixels_off_the_surface(cylinder):
 
 def test_result_maps_difference_and_residuals(cylinder):
     maps = result_maps(cylinder, "results")
-    assert set(maps) == {"albedo", "Ks", "sigma", "status"}
+    assert set(maps) == {"albedo", "Ks", "sigma", "status", "completed geometry"}
     np.testing.assert_array_equal(maps["albedo"], cylinder.maps("results").albedo)
     assert np.all(maps["status"][cylinder.valid] == 1)
     # Fig. 11: sum over RGB of |A - B| against a second folder with albedo 0.9 times
@@ -131,3 +132,22 @@ def test_result_maps_difference_and_residuals(cylinder):
     rms = np.sqrt((0.18 / 3 + 0.72 / 3) / 2)
     np.testing.assert_allclose(maps["residual RMS"][ok], rms, rtol=1e-5)
     assert display_range("residual light 32", 2 * a.mean(-1) + 0.1)[0] < 0 < display_range("status", a)[1]
+
+
+def test_result_maps_offer_the_completed_geometry(cylinder):
+    """completed_geometry.png (issue 12) is a map a viewer offers: 1 scanned geometry only, 2 relied on
+    completed geometry, NaN off the surface; its colour range is fixed to those two codes."""
+    from core.estimation.maps import COMPLETED_MAP
+    from core.session import images
+    ok = cylinder.valid
+    geo = np.where(ok, 1, 0).astype(np.uint8)
+    geo[ok & (np.arange(W)[None, :] < W // 2)] = 2
+    images.write_png(cylinder.root / "results" / "completed_geometry.png", geo)
+    maps = result_maps(cylinder, "results")
+    g = maps[COMPLETED_MAP]
+    assert np.isnan(g[~ok]).all() and set(np.unique(g[ok])) == {1.0, 2.0}
+    assert np.array_equal(g[ok] == 2, (np.arange(W)[None, :] < W // 2).repeat(H, 0)[ok])
+    assert display_range(COMPLETED_MAP, g) == (1.0, 2.0)
+    images.write_png(cylinder.root / "results" / "completed_geometry.png", geo[:-1])
+    with pytest.raises(InvalidSession, match="completed_geometry.png: is"):
+        result_maps(cylinder, "results")
