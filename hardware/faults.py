@@ -18,6 +18,13 @@ from dataclasses import dataclass, field
 from core.errors import InvalidInput
 
 KINDS = ("silence", "disconnect", "alarm", "garbage", "reset", "corrupt", "hold")
+#: the kinds each device injects (a plan naming another kind is refused, not ignored)
+DEVICE_KINDS = {
+    "mover emulator": ("silence", "disconnect", "alarm", "garbage", "reset", "hold"),
+    "scanner emulator": ("silence", "disconnect", "alarm", "garbage", "corrupt"),
+    "simulated mover": ("silence", "disconnect", "alarm", "reset"),
+    "simulated scanner": ("silence", "disconnect", "alarm", "corrupt"),
+}
 
 
 @dataclass
@@ -42,8 +49,12 @@ class Fault:
         return s + ("@" + ".".join(map(str, self.at)) if self.at else "")
 
 
-def parse_faults(spec: str | None) -> list[Fault]:
-    """Parse a fault plan (see module docstring); empty or None gives []."""
+def parse_faults(spec: str | None, devices: tuple[str, ...] = ()) -> list[Fault]:
+    """Parse a fault plan (see module docstring); empty or None gives [].
+
+    ``devices``: names in :data:`DEVICE_KINDS` the plan is for; a kind none of them injects is refused.
+    """
+    kinds = sorted({k for d in devices for k in DEVICE_KINDS[d]}) if devices else list(KINDS)
     faults: list[Fault] = []
     for item in (spec or "").split(","):
         item = item.strip()
@@ -60,6 +71,11 @@ def parse_faults(spec: str | None) -> list[Fault]:
         except ValueError:
             raise InvalidInput(f"fault {item!r}: code and position must be integers, "
                                "e.g. alarm:1@2 or corrupt@1.10") from None
+        if kind not in kinds:
+            raise InvalidInput(f"fault {item!r}: the {' and the '.join(devices)} cannot inject {kind!r} "
+                               f"(faults: {', '.join(kinds)})")
+        if kind == "hold" and code is not None and code < 0:
+            raise InvalidInput(f"fault {item!r}: a hold lasts 0 or more seconds")
         faults.append(Fault(kind, code, at))
     return faults
 

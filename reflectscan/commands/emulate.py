@@ -44,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from hardware.faults import parse_faults
 
-    parse_faults(args.faults)  # reject a bad plan before starting anything
+    parse_faults(args.faults, (f"{args.device} emulator",))  # reject a bad plan before starting anything
     server: Any
     if args.device == "mover":
         from hardware.grbl_emulator import GrblEmulator

@@ -50,6 +50,7 @@ def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack,
 
     scanner_spec = parse_spec(args.scanner, "--scanner")
     mover_spec = parse_spec(args.mover, "--mover", sim_arg=False)
+    _check_faults(args.faults, scanner_spec.kind == "sim", mover_spec.kind == "sim")
     if scanner_spec.kind == "sim":
         target = scanner_spec.sim_object
         source = make_column_source(target, options.parse_size(args.size), seed=args.seed, rig=recorded)
@@ -69,6 +70,16 @@ def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack,
         mover = GrblMover.open(mover_spec.arg, rig)
     stack.callback(mover.close)
     return scanner, mover, rig, obj
+
+
+def _check_faults(plan: str, sim_scanner: bool, sim_mover: bool) -> None:
+    """Refuse a fault plan that no simulated device of this scan injects (it would be ignored)."""
+    from hardware.faults import parse_faults
+    devices = (("simulated scanner",) if sim_scanner else ()) + (("simulated mover",) if sim_mover else ())
+    if plan.strip() and not devices:
+        raise InvalidInput(f"--faults {plan}: only simulated devices take faults (both are serial here)")
+    if devices:
+        parse_faults(plan, devices)
 
 
 def _recorded(args: argparse.Namespace, out: Path, locked: bool = False) -> Rig | None:

@@ -524,3 +524,15 @@ def test_info_checks_the_result_maps_values(make_session, cli):
     one_line_error(code, err, str(s.root / "results" / "albedo.exr"), "reflectance is not negative", command="info")
     s.maps("results").write(albedo=np.full((s.height, s.width, 3), 0.5, np.float32))
     assert cli(["info", str(s.root)]).code == 0
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--faults", "hold@1"], "the simulated scanner and the simulated mover cannot inject 'hold'"),
+    (["--faults", "alarm:1@2", "--scanner", "serial:/dev/null-none", "--mover", "serial:/dev/null-none"],
+     "only simulated devices take faults")])
+def test_scan_refuses_a_fault_plan_its_devices_cannot_inject(tmp_path, cli, argv, says):
+    """A fault no device of the scan injects was ignored silently; now refused before anything is written."""
+    args = ["scan", "--scanner", "sim", "--out", str(tmp_path / "s"), "--size", "32x16", "--lights", "26", *argv]
+    code, _, err = cli(args)
+    one_line_error(code, err, says, command="scan")
+    assert not (tmp_path / "s").exists()

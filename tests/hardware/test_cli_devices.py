@@ -46,10 +46,17 @@ def test_emulate_mover_prints_port_serves_a_driver_and_is_listed(env, rig, tmp_p
     assert port not in after.stdout
 
 
-def test_emulate_rejects_a_bad_fault_plan(env) -> None:
-    proc = _cli("emulate", "mover", "--faults", "meteor@2", env=env)
+@pytest.mark.parametrize("device, plan, says", [
+    ("mover", "meteor@2", "unknown kind 'meteor'"),
+    # a kind the device does not inject was ignored: the operator waited for a fault that never came
+    ("scanner", "hold@1", "the scanner emulator cannot inject 'hold'"),
+    ("mover", "corrupt@1.5", "the mover emulator cannot inject 'corrupt'"),
+    ("mover", "hold:-1@1", "a hold lasts 0 or more seconds")])
+def test_emulate_rejects_a_bad_fault_plan(env, device, plan, says) -> None:
+    proc = _cli("emulate", device, "--faults", plan, env=env)
     out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 2 and "unknown kind 'meteor'" in err and out == ""
+    assert proc.returncode == 2 and says in err and out == ""
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
 def test_emulate_scanner_serves_the_simulator_until_sigint(env) -> None:
