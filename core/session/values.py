@@ -15,8 +15,11 @@ from core.errors import InvalidSession
 
 #: texture values below -NEGATIVE_FRACTION * sensor full scale are refused (sensor noise is far smaller)
 NEGATIVE_FRACTION = 0.25
-#: albedo and Ks values below this are refused: reflectance is >= 0, an estimate's noise is far smaller
+#: albedo and Ks values below this are wrong: reflectance is >= 0, an estimate's noise is far smaller
 MIN_REFLECTANCE = -0.25
+#: ... and a map is refused when more than this share of its values are (a negated map, another quantity);
+#: an estimate's odd pixel is not (the 256 x 128 duck's estimate has 11 of 24670 at -0.83)
+MAX_BAD_SHARE = 0.01
 
 
 def check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: float) -> None:
@@ -33,7 +36,8 @@ def check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: flo
 
 def check_map(path: Path, key: str, a: np.ndarray) -> None:
     """A parameter map's values: finite or NaN; albedo and Ks not negative, roughness sigma >= 0 radians
-    (0 is a lab's "no lobe" beside Ks = 0; the relighting takes at least 1e-4).
+    (0 is a lab's "no lobe" beside Ks = 0; the relighting takes at least 1e-4), in all but
+    :data:`MAX_BAD_SHARE` of the values.
 
     Parameters
     ----------
@@ -45,10 +49,10 @@ def check_map(path: Path, key: str, a: np.ndarray) -> None:
     v = a[~np.isnan(a)]
     if v.size == 0:
         return
-    low = float(v.min())
-    if key == "roughness" and low < 0:
-        raise InvalidSession(path, f"holds roughness {low:.4g}: sigma is not negative (radians; NaN where not "
-                                   "estimated)")
-    if key != "roughness" and low < MIN_REFLECTANCE:
-        raise InvalidSession(path, f"holds {key} down to {low:.4g}: reflectance is not negative "
-                                   f"(values under {MIN_REFLECTANCE:g} are refused)")
+    floor = 0.0 if key == "roughness" else MIN_REFLECTANCE
+    bad = int(np.count_nonzero(v < floor))
+    if bad > MAX_BAD_SHARE * v.size:
+        what = "sigma is not negative (radians; NaN where not estimated)" if key == "roughness" else \
+            f"reflectance is not negative (values under {MIN_REFLECTANCE:g})"
+        raise InvalidSession(path, f"holds {key} down to {float(v.min()):.4g} in {100 * bad / v.size:.3g} % of its "
+                                   f"values: {what}")

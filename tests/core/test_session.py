@@ -275,7 +275,8 @@ def test_result_maps_are_loaded_lazily(make_session):
     ("albedo", lambda a: np.where(np.isnan(a), a, np.inf), r"albedo\.exr: holds infinite values"),
     ("albedo", lambda a: a - 2.0, r"albedo\.exr: holds albedo down to -[12]"),
     ("specular", lambda a: a - 5.0, r"specular\.exr: holds specular down to -5"),
-    ("roughness", lambda a: -a, r"roughness\.exr: holds roughness -0\.\d+: sigma is not negative"),
+    ("roughness", lambda a: -a, r"roughness\.exr: holds roughness down to -0\.\d+ in 100 % of its values: sigma "
+                                r"is not negative"),
 ])
 def test_result_maps_with_impossible_values_are_refused_naming_the_file(make_session, key, make, problem):
     """fuzz2: only the header of a map was checked; inf, negative reflectance and sigma < 0 were rendered
@@ -633,3 +634,17 @@ def test_roughness_zero_beside_no_lobe_reads(make_session):
     s.maps("results").write(albedo=np.full((s.height, s.width, 3), 0.5, np.float32),
                             specular=np.zeros((s.height, s.width, 3), np.float32), roughness=z)
     assert float(np.nanmax(Session.open(s.root).maps("results").roughness)) == 0.0
+
+
+def test_a_few_odd_pixels_of_an_estimate_do_not_refuse_the_map(make_session):
+    """An estimate may leave an odd pixel below -0.25 (the 256 x 128 duck: 11 of 24670 at -0.83, which
+    made `make run` fail at its render); a map is refused only when more than 1 % of it is."""
+    s = make_session(lights=(0,))
+    a = np.full((s.height, s.width, 3), 0.5, np.float32)
+    a[0, :2] = -0.8                                     # 2 of 512 pixels
+    s.maps("results").write(albedo=a)
+    assert float(np.nanmin(Session.open(s.root).maps("results").albedo)) == pytest.approx(-0.8)
+    a[:2] = -0.8                                        # 64 of 512
+    s.maps("results").write(albedo=a)
+    with pytest.raises(InvalidSession, match=r"albedo down to -0\.8 in 12\.5 % of its values"):
+        _ = Session.open(s.root).maps("results").albedo
