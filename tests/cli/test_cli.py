@@ -145,17 +145,21 @@ def test_importing_the_cli_does_not_load_qt():
     assert r.stdout.strip() == "[]"
 
 
-def test_make_run_script_exits_0_without_a_display(tmp_path):
-    """scripts/run.sh (``make run``) without a display runs what is built and exits 0."""
-    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
-    env.update(REFLECTSCAN_DEMO_OUT=str(tmp_path / "demo"), REFLECTSCAN_DEMO_SIZE="32x16")
+@pytest.mark.parametrize("size", [(32, 16), pytest.param(None, marks=pytest.mark.slow)])
+def test_make_run_script_exits_0_without_a_display(tmp_path, size):
+    """scripts/run.sh (``make run``) without a display runs what is built and exits 0, small and at the
+    README's own default size (256 x 128: its estimate once failed the render that follows)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "REFLECTSCAN_DEMO_SIZE")}
+    env.update(REFLECTSCAN_DEMO_OUT=str(tmp_path / "demo"))
+    if size is not None:
+        env["REFLECTSCAN_DEMO_SIZE"] = f"{size[0]}x{size[1]}"
     r = subprocess.run(["bash", str(ROOT / "scripts" / "run.sh")], cwd=ROOT, env=env,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr
     if "simulate" in subcommands():
         s = Session.open(tmp_path / "demo")
-        assert (s.width, s.height) == (32, 16)
+        assert (s.width, s.height) == (size or (256, 128))
         selected = s.selection()["lights"]
         assert len(selected) > 0 and s.lights == sorted(selected)    # captured exactly the selection
         assert f"session   {tmp_path / 'demo'}" in r.stdout
