@@ -244,9 +244,14 @@ class RigController(QObject):
         self.session_changed.emit(None)
 
     def open_session(self, folder: str | Path) -> bool:
-        """Open a session folder (validated by :meth:`core.session.Session.open`); False on error."""
+        """Open a session folder (validated by :meth:`core.session.Session.open`, its range read); False on error.
+
+        The range is read here, not first by a view: a truncated or impossible ``range.exr`` is one
+        message naming it and the window keeps the session it had.
+        """
         try:
             s = Session.open(folder)
+            _ = s.valid
         except Exception as e:
             self.notifier.report(e)
             return False

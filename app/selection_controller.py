@@ -22,7 +22,7 @@ from PySide6.QtCore import QObject, Signal
 
 from app.jobs import Jobs
 from app.notify import Notifier
-from core.errors import Cancelled
+from core.errors import Cancelled, InvalidSession
 from core.progress import Progress
 from core.selection import (
     NORMAL_WINDOW,
@@ -63,6 +63,16 @@ class Reference:
     diffuse_curve: list[float]
     specular_curve: list[float]
     n_lights: int
+
+
+def range_mtime(session: Session | None) -> float | None:
+    """When the session's range image (the one its manifest names) was written; None without one."""
+    if session is None:
+        return None
+    try:
+        return session.path_of(session.manifest.get("range", "range.exr")).stat().st_mtime
+    except (OSError, InvalidSession):
+        return None
 
 
 class Gate:
@@ -179,17 +189,23 @@ class SelectionController(QObject):
 
         The same folder again (reopened after a capture) keeps the prediction and the steps.
         """
+        mtime = range_mtime(session)
         if session is not None and self.session is not None and session.root == self.session.root \
-                and (session.root / "range.exr").stat().st_mtime == getattr(self, "_range_mtime", None):
+                and mtime == getattr(self, "_range_mtime", None):
             self.session = session
             return
         self.stop()
-        self._range_mtime = (session.root / "range.exr").stat().st_mtime if session is not None else None
+        self._range_mtime = mtime
         if self.prediction is not None:
             self.prediction.mesh.close()
         self.session, self.prediction = session, None
         self.steps, self.selection = [], None
-        prev = session.selection() if session is not None else None
+        try:
+            prev = session.selection() if session is not None else None
+        except InvalidSession as e:             # the session is usable: start without its previous selection
+            self.notifier.report(InvalidSession(e.path, f"{e.problem}; the selection starts without it "
+                                                        "(a selection run writes it anew)"))
+            prev = None
         if prev is not None:
             self.excluded = set(int(x) for x in prev.get("excluded", []))
             self.excluded_changed.emit(set(self.excluded))

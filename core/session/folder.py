@@ -279,7 +279,10 @@ class Session:
         d = jsonio.load(p, "selection file")
         if not isinstance(d, dict) or not isinstance(d.get("lights"), list):
             raise InvalidSession(p, "must be an object with a 'lights' list")
-        for light in d["lights"]:
+        excluded = d.get("excluded", [])
+        if not isinstance(excluded, list):
+            raise InvalidSession(p, "'excluded' must be a list of candidate lights")
+        for light in d["lights"] + excluded:
             if not isinstance(light, int) or isinstance(light, bool) or not 0 <= light < self.rig.n_lights:
                 raise InvalidSession(p, f"names light {light!r}, not a candidate of this rig")
         return d

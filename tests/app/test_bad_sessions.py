@@ -1,0 +1,97 @@
+"""Opening broken or unusual session folders in the window: one message naming the file, no exception in a slot,
+and the window keeps working (found by fuzzing the window's inputs)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from core.session import Session
+from core.sim import simulate_session
+
+TIMEOUT = 60000
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory: Any) -> Path:
+    """A 64 x 32 duck with two textures (built once; tests copy it)."""
+    folder = tmp_path_factory.mktemp("bad") / "duck"
+    simulate_session(folder, "duck", size=(64, 32), lights=[2, 27], interreflection=False)
+    return folder
+
+
+def copy(simulated: Path, tmp_path: Path, name: str) -> Path:
+    shutil.copytree(simulated, tmp_path / name)
+    return tmp_path / name
+
+
+def messages(win: Any) -> list[str]:
+    """What the window said, but for the "Cancelled" of the selection stopped by :func:`one_step`."""
+    return [p.message for p in win.notifier.history if not p.cancelled]
+
+
+def one_step(qtbot: Any, win: Any) -> None:
+    """The window still works: one selection step on the open session (the range predicted in a worker)."""
+    with qtbot.waitSignal(win.selection.step, timeout=TIMEOUT):
+        win.selection_panel.step_button.click()
+    with qtbot.waitSignal(win.jobs.running, timeout=TIMEOUT, check_params_cb=lambda k, on: k == "selection"):
+        win.selection_panel.stop_button.click()
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+
+
+def test_a_truncated_range_is_one_message_and_the_window_keeps_its_session(qtbot: Any, make_window: Any,
+                                                                         simulated: Path, tmp_path: Path) -> None:
+    """Session.open reads headers only: the pixels of a truncated range.exr were first read by a slot of
+    session_changed, which raised out of it (a traceback in the event loop), and the window showed a
+    session it could not use."""
+    good = copy(simulated, tmp_path, "good")
+    bad = copy(simulated, tmp_path, "bad")
+    rng = bad / "range.exr"
+    rng.write_bytes(rng.read_bytes()[:500])
+    win = make_window(None, None)
+    assert win.open_session(good)
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+    assert not win.open_session(bad)
+    assert messages(win) == [messages(win)[0]] and str(rng) in messages(win)[0]
+    assert win.rig.session.root == good and win.windowTitle() == "ReflectScan - good"
+    assert win.selection.session.root == good and win.estimation.session.root == good
+    one_step(qtbot, win)
+    assert len(messages(win)) == 1
+
+
+@pytest.mark.parametrize("text", ["{", '{"lights": [2], "excluded": ["x"]}', '{"lights": [2], "excluded": 5}',
+                                  '{"lights": [2], "excluded": [99]}'])
+def test_a_bad_selection_file_is_one_message_and_the_session_opens(qtbot: Any, make_window: Any, simulated: Path,
+                                                                   tmp_path: Path, text: str) -> None:
+    """selection.json is read by a slot of session_changed: a corrupt one raised out of it (InvalidSession,
+    ValueError, TypeError) with no message; its 'excluded' list was not checked at all.  (The ground truth's
+    inspection reads it too, for the normal window, and says so naming it.)"""
+    folder = copy(simulated, tmp_path, "s")
+    sel = folder / "selection.json"
+    sel.write_text(text)
+    win = make_window(None, None)
+    assert win.open_session(folder)
+    assert messages(win) and "the selection starts without it" in messages(win)[0]
+    assert win.selection.session.root == folder and win.selection.excluded == set()
+    one_step(qtbot, win)
+    assert 1 <= len(messages(win)) <= 2 and all(m.startswith(f"{sel}: ") for m in messages(win)), messages(win)
+    assert sel.read_text() == text                 # not written over by a step: only a run's end writes it
+
+
+def test_a_range_under_another_name_opens(qtbot: Any, make_window: Any, simulated: Path, tmp_path: Path) -> None:
+    """The manifest names the range image; the selection looked for 'range.exr' (FileNotFoundError in a slot)."""
+    folder = copy(simulated, tmp_path, "s")
+    manifest = json.loads((folder / "session.json").read_text())
+    manifest["range"] = "scan.exr"
+    (folder / "range.exr").rename(folder / "scan.exr")
+    (folder / "session.json").write_text(json.dumps(manifest))
+    assert Session.open(folder).valid.any()
+    win = make_window(None, None)
+    assert win.open_session(folder)
+    assert win.selection.session.root == folder
+    one_step(qtbot, win)
+    assert not messages(win), messages(win)
