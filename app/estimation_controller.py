@@ -257,16 +257,17 @@ class EstimationController(QObject):
         self.jobs.cancel("inspect")
         log.info("estimating %s (%s) into %s", session.root, method, results)
         self.jobs.start("estimate", lambda: with_partials(estimate_job(session, method, results, **settings)),
-                        on_item=self._partial, on_result=lambda r: self._estimated(r, session),
-                        on_error=self._failed)
+                        on_item=lambda item: self._partial(item, session),
+                        on_result=lambda r: self._estimated(r, session), on_error=lambda e: self._failed(e, session))
         return True
 
     def cancel(self) -> None:
         """Stop the estimation at its next progress step; the previous results stay."""
         self.jobs.cancel("estimate")
 
-    def _partial(self, item: Any) -> None:
-        if isinstance(item, Partial):
+    def _partial(self, item: Any, session: Session) -> None:
+        # a run of a session no longer shown (cancelled when another opened) may still deliver what it queued
+        if isinstance(item, Partial) and session is self.session:
             # the running job's maps only: never its albedo beside another run's Ks
             self.jobs.cancel("inspect")
             self.inspection = None
@@ -284,9 +285,10 @@ class EstimationController(QObject):
             self.show_folder(self.results)
         self.finished.emit(result)
 
-    def _failed(self, exc: BaseException) -> None:
+    def _failed(self, exc: BaseException, session: Session) -> None:
         self.notifier.report(exc)
-        self.show_folder(self.results)                 # what is on disk: the previous results
+        if session is self.session:
+            self.show_folder(self.results)             # what is on disk: the previous results
 
     # ---------------------------------------------- residuals, difference
     def compute_residuals(self) -> bool:

@@ -141,3 +141,32 @@ def test_the_difference_map_is_the_sum_of_the_albedo_differences(ctl: Any, duck:
     want = np.abs(s.maps().albedo - s.maps("ground_truth").albedo).sum(-1)
     np.testing.assert_allclose(ctl.maps["difference results - ground_truth"], want, rtol=1e-6)
     assert not ctl.show_difference("results", "nowhere") and len(ctl.notifier.history) == 1
+
+
+def test_maps_a_run_queued_before_another_session_opened_do_not_land_in_it(qtbot: Any, ctl: Any, duck: Path,
+                                                                          tmp_path: Path, monkeypatch: Any) -> None:
+    """Opening a session cancels the running estimation, but what its worker had yielded was still delivered:
+    its albedo was shown as the new session's."""
+    import threading
+
+    from app import estimation_controller as ec
+    gate = threading.Event()
+
+    def fake(job: Any) -> Any:                     # the first session's albedo, yielded once the gate opens
+        job.close()
+        gate.wait(10)
+        yield ec.Partial("diffuse", {"albedo": np.full((32, 64, 3), 7.0, np.float32)})
+        return None
+    monkeypatch.setattr(ec, "with_partials", fake)
+    other = tmp_path / "other"
+    shutil.copytree(duck, other)
+    ctl.set_session(Session.open(duck))
+    assert ctl.run("conventional")
+    ctl.set_session(Session.open(other))
+    shown: list[dict] = []
+    ctl.maps_changed.connect(shown.append)
+    gate.set()
+    qtbot.waitUntil(lambda: not ctl.jobs.busy("estimate"), timeout=TIMEOUT)
+    assert not [m for m in shown if "albedo" in m and np.nanmax(m["albedo"]) == 7.0]
+    np.testing.assert_array_equal(ctl.maps["albedo"], result_maps(Session.open(other), "ground_truth")["albedo"])
+    assert ctl.session.root == other and [p.cancelled for p in ctl.notifier.history] == [True]
