@@ -128,8 +128,22 @@ class ExportDialog(QDialog):
             self.folder.setText(folder)
 
     def target(self) -> Path:
-        """The file (for ``maps`` the stem) the current settings write."""
-        return export_target(self.folder.text(), self.name.text(), self.format.currentData())
+        """The file (for ``maps`` the stem) the current settings write.
+
+        A relative folder is inside the session folder, never the process's working folder (an
+        empty field exported there, into wherever the window was started from).
+
+        Raises
+        ------
+        InvalidInput for an empty folder or a bad name.
+        """
+        text = self.folder.text().strip()
+        if not text:
+            raise InvalidInput("no output folder: type one or pick it with Browse...")
+        folder = Path(text).expanduser()
+        if not folder.is_absolute():
+            folder = Path(self.session.root) / folder
+        return export_target(folder, self.name.text(), self.format.currentData())
 
     def export(self) -> None:
         """Start the export in a worker (one message in the log if the settings are bad)."""

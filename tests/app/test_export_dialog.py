@@ -119,3 +119,31 @@ def test_an_export_over_existing_files_asks_and_keeps_them_on_no(qtbot: Any, mak
     dlg.confirm_replace = lambda files: True
     wait_job(qtbot, win, "export", dlg.export_button.click)
     assert (out / "duck.obj").is_file() and mine.read_text() != "my own material\n"
+
+
+def test_an_empty_folder_is_refused_and_a_relative_one_is_inside_the_session(qtbot: Any, make_window: Any,
+                                                                            tmp_path: Path, monkeypatch: Any,
+                                                                            estimated: Session) -> None:  # noqa: F811
+    """An empty (or blank) folder field exported into the process's working folder, wherever the window was
+    started from ('   ' made a folder named three spaces there); a relative one went there too."""
+    import shutil
+    folder = tmp_path / "s"
+    shutil.copytree(estimated.root, folder)
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    win = make_window()
+    assert win.open_session(folder)
+    dlg = win.export_dialog()
+    qtbot.addWidget(dlg)
+    dlg.set_format("ply")
+    dlg.name.setText("duck")
+    for text in ("", "   "):
+        dlg.folder.setText(text)
+        dlg.export_button.click()
+        assert not win.jobs.busy("export") and dlg.files == []
+    assert dlg.log.toPlainText().count("error: no output folder") == 2 and dlg.export_button.isEnabled()
+    dlg.folder.setText("out")
+    wait_job(qtbot, win, "export", dlg.export_button.click)
+    assert dlg.files == [folder / "out" / "duck.ply"] and dlg.output_folder() == folder / "out"
+    assert list(cwd.iterdir()) == []
