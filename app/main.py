@@ -348,12 +348,12 @@ def main(argv: list[str] | None = None) -> int:
     from hardware.device_spec import parse_spec
 
     args = parse_args(argv)
-    if args.screenshot:
-        from app.screenshot import check_screenshot_args
-        problem = check_screenshot_args(args)
-        if problem:
-            print(f"reflectscan gui: error: {problem}", file=sys.stderr)
-            return 2
+    from app.screenshot import check_screenshot_args, light_problem
+    # checked before any window opens (a bad --light raised out of main() with a traceback)
+    problem = check_screenshot_args(args) if args.screenshot else light_problem(args.light)
+    if problem:
+        print(f"reflectscan gui: error: {problem}", file=sys.stderr)
+        return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     app = QApplication.instance() or QApplication(sys.argv[:1])
     w, h = (int(v) for v in args.size.lower().split("x"))

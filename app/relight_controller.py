@@ -22,9 +22,10 @@ from PySide6.QtCore import QObject, Signal
 
 from app.jobs import Jobs
 from app.notify import Notifier
-from core.errors import Cancelled, ReflectScanError
+from core.errors import Cancelled, InvalidInput, ReflectScanError
 from core.relight import (
     FIG12_LIGHT_MM,
+    MAX_LIGHT_MM,
     LiveModel,
     light_from_view,
     live_model_job,
@@ -260,8 +261,19 @@ class RelightController(QObject):
             self.update_colours(final=False)
 
     def set_light(self, light_mm: Any, *, final: bool = True) -> None:
-        """Move the light to ``light_mm`` (3,) world mm; ``final`` False while it is being dragged."""
-        self.light = np.asarray(light_mm, float).reshape(3).copy()
+        """Move the light to ``light_mm`` (3,) world mm; ``final`` False while it is being dragged.
+
+        A light not finite or over :data:`core.relight.MAX_LIGHT_MM` from the object is refused
+        (one message; the light stays): 1e308 overflowed the shading into NaN colours.
+        """
+        light = np.asarray(light_mm, float).reshape(3)
+        if not np.all(np.isfinite(light)) or np.abs(light - self.centre()).max() > MAX_LIGHT_MM:
+            rel = ", ".join(f"{v:g}" for v in light - self.centre())
+            self.notifier.report(InvalidInput(f"light ({rel}) mm: put the light within {MAX_LIGHT_MM:g} mm "
+                                              "(1 km) of the object"))
+            self.light_changed.emit(self.light)
+            return
+        self.light = light.copy()
         self.light_changed.emit(self.light)
         if self.mode == "relit":
             self.update_colours(final=final)

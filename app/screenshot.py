@@ -18,6 +18,8 @@ from typing import Any
 from PySide6.QtCore import QObject, QSettings, QTimer
 from PySide6.QtWidgets import QApplication
 
+from core.relight import MAX_LIGHT_MM
+
 #: longest wait for the views, s
 TIMEOUT_S = 300.0
 #: polls in a row that must find the window ready (a paint between two polls)
@@ -32,7 +34,21 @@ def parse_light(text: str) -> tuple[float, float, float]:
         v = ()
     if len(v) != 3 or not all(abs(x) < float("inf") for x in v):
         raise ValueError(f"--light must be X,Y,Z in mm from the object centre, e.g. 0,0,200; got {text!r}")
+    if max(abs(x) for x in v) > MAX_LIGHT_MM:
+        raise ValueError(f"--light {text}: the light is more than {MAX_LIGHT_MM:g} mm (1 km) from the object; "
+                         "put it within that")
     return v  # type: ignore[return-value]
+
+
+def light_problem(text: str | None) -> str | None:
+    """Why ``--light`` ``text`` cannot be used, or None (also when it is not given)."""
+    if not text:
+        return None
+    try:
+        parse_light(text)
+    except ValueError as e:
+        return str(e)
+    return None
 
 
 def check_screenshot_args(args: argparse.Namespace) -> str | None:
@@ -47,11 +63,9 @@ def check_screenshot_args(args: argparse.Namespace) -> str | None:
         return f"{out.parent}: the output folder does not exist"
     if not args.session:
         return "--screenshot needs --session DIR"
-    if args.light:
-        try:
-            parse_light(args.light)
-        except ValueError as e:
-            return str(e)
+    problem = light_problem(args.light)
+    if problem:
+        return problem
     try:
         Session.open(args.session).validate_pixels()
     except ReflectScanError as e:

@@ -3,7 +3,15 @@
 ``docs/relighting_export.md`` describes the model.
 """
 
-from core.relight.camera import FIG12_LIGHT_MM, VIEWS, PinholeCamera, object_centre, parse_view, view_camera
+from core.relight.camera import (
+    FIG12_LIGHT_MM,
+    MAX_LIGHT_MM,
+    VIEWS,
+    PinholeCamera,
+    object_centre,
+    parse_view,
+    view_camera,
+)
 from core.relight.live import (
     LiveModel,
     LiveRelight,
@@ -28,8 +36,9 @@ from core.relight.residuals import (
                                     write_residuals,
 )
 
-__all__ = ["DEFAULT_ANGLE_SAMPLES", "FIG12_LIGHT_MM", "VIEWS", "LiveModel", "LiveRelight", "PinholeCamera",
-           "Relighter", "Rendering", "Residuals", "Shading", "compare", "exposure_for", "indirect_per_column",
+__all__ = ["DEFAULT_ANGLE_SAMPLES", "FIG12_LIGHT_MM", "MAX_LIGHT_MM", "VIEWS", "LiveModel", "LiveRelight",
+           "PinholeCamera", "Relighter", "Rendering", "Residuals", "Shading", "compare", "exposure_for",
+           "indirect_per_column",
            "light_from_view", "live_model_job", "method_folders", "object_centre", "parse_view", "predict_texture",
            "relative_light", "render", "session_residuals", "srgb8", "texture_colours", "view_camera",
            "write_residuals"]

@@ -12,6 +12,8 @@ from core.session import rotation_y
 
 #: the paper's Fig. 12: the light (mm) relative to the object centre, in the viewer's frame
 FIG12_LIGHT_MM = (0.0, 0.0, 200.0)
+#: a virtual light farther than this from the object (mm, any coordinate) lights nothing we could show
+MAX_LIGHT_MM = 1e6
 #: named views: rotation of the object about its vertical axis, degrees (right-handed about +Y).
 #: "left" turns the object's front (+Z) to the viewer's left (-X), "right" to the viewer's right.
 VIEWS = {"front": 0.0, "left": -90.0, "right": 90.0}

@@ -8,17 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import InvalidInput
-from core.relight import Relighter, parse_view, render, view_camera
+from core.relight import MAX_LIGHT_MM, Relighter, parse_view, render, view_camera
 from core.session import RESERVED, Session, images
 from reflectscan import options
 
 NAME = "render"
 HELP = "render the object from its parameter maps under a virtual point light"
 ORDER = 61
-
-
-#: a virtual light farther than this (mm, any coordinate) lights nothing we could show
-MAX_LIGHT_MM = 1e6
 
 
 def parse_light(text: str) -> np.ndarray:

@@ -104,3 +104,22 @@ def test_unreadable_maps_fall_back_to_the_captured_texture(qtbot: Any, ctl: Reli
     qtbot.waitUntil(lambda: ctl.model is not None and not ctl.busy, timeout=TIMEOUT)
     assert ctl.results is None and ctl.mode == "texture" and ctl.model.live is None
     assert not ctl.notifier.history                    # the estimation view reports the folder, once
+
+
+def test_a_light_not_finite_or_beyond_1_km_is_refused_with_one_message(qtbot: Any, ctl: RelightController,
+                                                                        relit: Path) -> None:
+    """A light at 1e308 mm overflowed the shading (NaN colours); NaN went through too. The CLI's render
+    refuses beyond 1 km: so does the window, keeping the light where it was."""
+    ctl.set_session(Session.open(relit))
+    ready(qtbot, ctl)
+    before, colours = ctl.light.copy(), ctl.colours.copy()
+    moved: list[Any] = []
+    ctl.light_changed.connect(moved.append)
+    for rel in ([1e308, 0, 0], [float("nan"), 0, 0], [0, 0, 2e6]):
+        ctl.set_light_relative(rel)
+    assert len(ctl.notifier.history) == 3 and all("1 km" in p.message for p in ctl.notifier.history)
+    np.testing.assert_array_equal(ctl.light, before)
+    np.testing.assert_array_equal(ctl.colours, colours)
+    assert all(np.array_equal(m, before) for m in moved)          # the view puts the sphere back
+    ctl.set_light_relative([0, 0, 9e5])                            # within 1 km: shaded, no message
+    assert len(ctl.notifier.history) == 3 and np.all(np.isfinite(ctl.light))

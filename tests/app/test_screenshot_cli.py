@@ -49,3 +49,18 @@ def test_screenshot_of_a_bad_folder_is_exit_2_with_one_line(qtbot: Any, tmp_path
     assert lines[0].startswith("reflectscan gui: error:")
     assert ("--light" in lines[0]) if case == "bad_light" else (str(folder) in lines[0])
     assert not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.gui
+@pytest.mark.parametrize("args", [("--light", "abc"), ("--light", "1e9,0,0"),
+                                  ("--light", "1e308,0,0", "--screenshot", "SHOT")])
+def test_a_bad_light_is_exit_2_with_one_line_with_or_without_a_screenshot(qtbot: Any, tmp_path: Path,
+                                                                        estimated: Any, args: tuple) -> None:  # noqa: F811
+    """Without --screenshot, --light was parsed after the window opened: 'abc' was a traceback, and 1e9 opened
+    a window relit from 1000 km; with it, 1e308 was accepted and rendered with overflows."""
+    shot = tmp_path / "x.png"
+    r = gui("--session", str(estimated.root), *(str(shot) if a == "SHOT" else a for a in args), timeout=60)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith("reflectscan gui: error: --light") and not shot.exists()
