@@ -243,7 +243,10 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
                 # only the lobes fitted at the pixel itself: interpolated ones carry a few fits far (the
                 # Mitsuba fold behind the axis: 16 spurious fits spread over its border, -12 % there)
                 local = (spec.status == 1)[..., None]
-                diffuse_tex = textures - specular_prediction(geom, cls, np.where(local, spec.ks, np.nan), spec.sigma)
+                lobe = specular_prediction(geom, cls, np.where(local, spec.ks, np.nan), spec.sigma)
+                # never more than the observation holds: a lobe fitted where a cast shadow the range mesh
+                # misses darkened the diffuse observations (the 256 x 128 duck's head: albedo -0.83)
+                diffuse_tex = textures - np.minimum(lobe, np.maximum(textures, 0.0))
     return diff, spec
 
 

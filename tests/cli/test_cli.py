@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import reflectscan.commands
@@ -165,6 +166,9 @@ def test_make_run_script_exits_0_without_a_display(tmp_path, size):
         assert f"session   {tmp_path / 'demo'}" in r.stdout
         if "estimate" in subcommands():
             assert s.maps("results").exists()
+            # no albedo below 0: at 256 x 128 the specular removal took a lobe fitted under a cast
+            # shadow the range mesh misses out of the duck's head, leaving -0.83
+            assert float(np.nanmin(s.maps("results").albedo)) >= 0.0
     else:
         assert "'simulate' command is not built yet" in r.stderr
 
