@@ -49,22 +49,27 @@ def result_maps(session: Session, results: str = "results") -> dict[str, np.ndar
     for name, arr in (("albedo", m.albedo), ("Ks", m.specular), ("sigma", m.roughness)):
         if arr is not None:
             out[name] = np.asarray(arr, np.float32)
-    status = m.folder / "specular_status.png"
-    if status.is_file():
-        s = images.read_uint8(status)[..., 0]
-        if s.shape != (session.height, session.width):
-            raise InvalidSession(status, f"is {s.shape[1]} x {s.shape[0]}, the session {session.width} x "
-                                         f"{session.height}")
-        out["status"] = s.astype(np.float32)
-    geometry = m.folder / "completed_geometry.png"
-    if geometry.is_file():
-        g = images.read_uint8(geometry)[..., 0]
-        if g.shape != (session.height, session.width):
-            raise InvalidSession(geometry, f"is {g.shape[1]} x {g.shape[0]}, the session {session.width} x "
-                                           f"{session.height}")
-        out[COMPLETED_MAP] = np.where(g == 0, np.nan, g).astype(np.float32)
+    status = _codes(session, m.folder / "specular_status.png")
+    if status is not None:
+        out["status"] = status.astype(np.float32)
+    geometry = _codes(session, m.folder / "completed_geometry.png")
+    if geometry is not None:
+        out[COMPLETED_MAP] = np.where(geometry == 0, np.nan, geometry).astype(np.float32)
     out.update(residual_maps(session, results))
     return out
+
+
+def _codes(session: Session, path: Path) -> np.ndarray | None:
+    """(H, W) uint8 codes of an 8-bit PNG map of the session, None when there is no such file.
+
+    Raises InvalidSession naming a file of another size than the session's.
+    """
+    if not path.is_file():
+        return None
+    c = images.read_uint8(path)[..., 0]
+    if c.shape != (session.height, session.width):
+        raise InvalidSession(path, f"is {c.shape[1]} x {c.shape[0]}, the session {session.width} x {session.height}")
+    return c
 
 
 def residual_files(session: Session, results: str = "results") -> dict[int, Path]:
