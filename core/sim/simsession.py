@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.errors import InvalidInput
 from core.progress import Progress
 from core.session import Rig, Session, images
 from core.sim.objects import SampleObject, load_object
@@ -24,7 +25,30 @@ def make_simulator(obj: str | Path | SampleObject, size: tuple[int, int], option
         rig = rig.with_width(width)
     if not isinstance(obj, SampleObject):
         obj = load_object(obj, edge_mm=edge_mm or default_edge_mm(height, rig))
-    return Simulator(obj, rig, height, options or SimOptions())
+    check_fits(obj, rig)
+    sim = Simulator(obj, rig, height, options or SimOptions())
+    if not sim.range_scan.valid.any():
+        raise InvalidInput(f"{_named(obj)}: the camera sees no surface of it at {width}x{height} (smaller than "
+                           f"a pixel, or flat: no area): nothing to scan")
+    return sim
+
+
+def check_fits(obj: SampleObject, rig: Rig) -> None:
+    """Refuse an object that reaches the circle the head's camera and lights turn on (it would run through them).
+
+    The scene would be rendered from inside the object (a 5 m box: every pixel valid, every light inside it).
+    """
+    v = np.asarray(obj.vertices, dtype=np.float64)
+    reach = float(np.max(np.hypot(v[:, 0], v[:, 2]))) if np.isfinite(v).all() else np.inf
+    heads = np.vstack([rig.camera_head[None], rig.lights_head])
+    radius = float(np.min(np.hypot(heads[:, 0], heads[:, 2])))
+    if not reach < radius:
+        raise InvalidInput(f"{_named(obj)}: reaches {reach:.4g} mm from the rotation axis, but the camera or a "
+                           f"light of the rig turns at {radius:.4g} mm: the object must fit inside the head")
+
+
+def _named(obj: SampleObject) -> str:
+    return obj.source if obj.source != "procedural" else obj.name
 
 
 def simulate_session_job(out: str | Path, sim: Simulator, lights: Sequence[int]) -> Generator[Progress, None, Session]:

@@ -6,8 +6,10 @@ import argparse
 import time
 from pathlib import Path
 
+import numpy as np
+
 from core.errors import InvalidInput, InvalidSession
-from core.session import MANIFEST, jsonio
+from core.session import MANIFEST, Rig, jsonio
 from core.session.lock import LOCK_FILE, SessionLock
 from core.sim import SimOptions, make_simulator, simulate_session_job
 from core.sim.simsession import is_simulated, remove_simulated
@@ -17,6 +19,8 @@ from reflectscan.progress import run_with_progress
 NAME = "simulate"
 HELP = "simulate a scan of a sample object (or a mesh file) and write a session folder"
 ORDER = 10
+#: --range-noise is at most the camera's distance to the axis over this (beyond, points fall behind the camera)
+RANGE_NOISE_SHARE = 10
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -81,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
     opts = SimOptions(noise=args.noise, quantize=args.quantize, range_noise=args.range_noise, seed=args.seed,
                       interreflection=not args.no_interreflection, glossy_bounce=args.glossy_bounce)
     sim = make_simulator(args.object, size, opts, args.rig)
+    _check_noise(args, sim.rig)
     lights = options.light_list(args.lights, sim.rig.n_lights)
     out = Path(args.out)
     with SessionLock(out, "reflectscan simulate"):
@@ -96,6 +101,17 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {session.root} ({size[0]}x{size[1]}, {len(lights)} textures, "
           f"{session.valid.mean() * 100:.1f} % valid) in {time.monotonic() - t0:.1f} s")
     return 0
+
+
+def _check_noise(args: argparse.Namespace, rig: Rig) -> None:
+    """Refuse noise that leaves nothing of the signal (1e308 wrote infinite textures, and exit 0)."""
+    if args.noise > rig.full_scale:
+        raise InvalidInput(f"--noise {args.noise:g}: above the sensor's full scale ({rig.full_scale:g}): "
+                           f"the textures would hold noise only")
+    reach = float(np.hypot(rig.camera_head[0], rig.camera_head[2])) / RANGE_NOISE_SHARE
+    if args.range_noise > reach:
+        raise InvalidInput(f"--range-noise {args.range_noise:g}: above {reach:g} mm, a tenth of the camera's "
+                           f"distance to the axis: the range would put points behind the camera")
 
 
 def _remove_partial(out: Path) -> None:

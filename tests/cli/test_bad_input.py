@@ -536,3 +536,44 @@ def test_scan_refuses_a_fault_plan_its_devices_cannot_inject(tmp_path, cli, argv
     code, _, err = cli(args)
     one_line_error(code, err, says, command="scan")
     assert not (tmp_path / "s").exists()
+
+
+def _mesh_file(path: Path, vertices: list[tuple[float, float, float]], faces: list[tuple[int, int, int]]) -> Path:
+    lines = [f"v {x} {y} {z}" for x, y, z in vertices] + [f"f {a} {b} {c}" for a, b, c in faces]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _box(path: Path, half: float) -> Path:
+    import trimesh
+    trimesh.creation.box((2 * half,) * 3).export(path)
+    return path
+
+
+@pytest.mark.parametrize("command", ["simulate", "scan"])
+@pytest.mark.parametrize("mesh, says", [
+    (lambda d: _box(d / "hall.obj", 2500.0), "fit inside the head"),          # camera and lights inside it
+    (lambda d: _mesh_file(d / "speck.obj", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [(1, 2, 3)]), "sees no surface"),
+    (lambda d: _mesh_file(d / "flat.obj", [(0, 0, 0)] * 3, [(1, 2, 3)]), "sees no surface"),
+])
+def test_a_mesh_the_head_cannot_scan_is_refused_before_writing(tmp_path, cli, command, mesh, says):
+    """A 5 m box was simulated from inside (exit 0, 100 % valid); a mesh the camera misses wrote 60 textures
+    and then failed on its own range.exr (simulate), or wrote that session with exit 0 (scan)."""
+    path = mesh(tmp_path)
+    out = tmp_path / "out"
+    argv = ([*SIM[:1], str(path), *SIM[2:]] if command == "simulate"
+            else ["scan", "--scanner", f"sim:{path}", "--size", "16x8", "--lights", "1"])
+    code, _, err = cli([*argv, "--out", str(out)])
+    one_line_error(code, err, path.name, says, command=command)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("option, value", [("--noise", "1e308"), ("--noise", "2.5"), ("--range-noise", "1000"),
+                                           ("--range-noise", "1e308")])
+def test_simulate_refuses_noise_that_drowns_the_signal(tmp_path, cli, option, value):
+    """--noise 1e308 wrote infinite textures with exit 0; --range-noise 1000 wrote the whole session and then
+    refused its range.exr (points behind the camera), naming a file instead of the option."""
+    out = tmp_path / "new"
+    code, _, err = cli([*SIM, "--out", str(out), option, value])
+    one_line_error(code, err, option, command="simulate")
+    assert not out.exists()
