@@ -71,6 +71,9 @@ def parse_faults(spec: str | None, devices: tuple[str, ...] = ()) -> list[Fault]
         except ValueError:
             raise InvalidInput(f"fault {item!r}: code and position must be integers, "
                                "e.g. alarm:1@2 or corrupt@1.10") from None
+        if at and (len(at) > 2 or at[0] < 1 or min(at) < 0):
+            raise InvalidInput(f"fault {item!r}: the position is a move or revolution from 1, then for the "
+                               "scanner a column from 0, e.g. reset@3 or corrupt@1.10")
         if kind not in kinds:
             raise InvalidInput(f"fault {item!r}: the {' and the '.join(devices)} cannot inject {kind!r} "
                                f"(faults: {', '.join(kinds)})")

@@ -577,3 +577,15 @@ def test_simulate_refuses_noise_that_drowns_the_signal(tmp_path, cli, option, va
     code, _, err = cli([*SIM, "--out", str(out), option, value])
     one_line_error(code, err, option, command="simulate")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", [["scan", "--scanner", "sim", "--size", "32x16", "--lights", "26"],
+                                     ["emulate", "mover"]])
+@pytest.mark.parametrize("plan", ["silence@-1", "silence@0", "corrupt@1.-2", "corrupt@1.2.3"])
+def test_a_fault_at_a_position_that_never_comes_is_refused(tmp_path, cli, command, plan):
+    """silence@-1 (moves and revolutions count from 1) was never injected: the scan ended with exit 0."""
+    out = tmp_path / "s"
+    argv = [*command, "--faults", plan] + (["--out", str(out)] if command[0] == "scan" else [])
+    code, _, err = cli(argv)
+    one_line_error(code, err, plan, "from 1", command=command[0])
+    assert not out.exists()
