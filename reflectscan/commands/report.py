@@ -20,6 +20,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.sim import OBJECTS
+from reflectscan import options
 from reflectscan.options import parse_size
 
 NAME = "report"
@@ -38,7 +39,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reference", action="append", default=[], metavar="DIR",
                    help="a reference session folder with ground_truth/ and textures (repeatable)")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for report.html, report.json and sessions/")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulation and the form-factor rays (default 0)")
+    p.add_argument("--replace", action="store_true",
+                   help="write over the report already in DIR (its report.html, report.json and the sessions/ "
+                        "folders of the objects reported on); a folder without report.json is never written into")
+    p.add_argument("--seed", type=options.seed, default=0,
+                   help="seed of the simulation and the form-factor rays (default 0)")
     p.add_argument("--sweep-size", default=DEFAULT_SWEEP_SIZE, metavar="WxH",
                    help=f"image size of the threshold and panel sweeps (default {DEFAULT_SWEEP_SIZE})")
     p.add_argument("--sweep-objects", default=",".join(PANEL_OBJECTS), metavar="A,B,...",
@@ -65,9 +70,28 @@ def _check(args: argparse.Namespace) -> tuple[list[str], list[Path], Path]:
     if not objects and not refs:
         raise InvalidInput("--objects and --reference: nothing to report on")
     out = Path(args.out)
+    _check_out(out, args.replace)
+    return objects, refs, out
+
+
+def _check_out(out: Path, replace: bool) -> None:
+    """``out`` is new, empty, or (with ``replace``) a previous report: a user's folder is never written into.
+
+    The report deletes and rewrites ``sessions/NAME`` for every object: it deleted a session of the user's
+    there, and wrote over any report.html, without a word.
+    """
     if out.exists() and not out.is_dir():
         raise InvalidInput(f"--out {out}: a file of that name is in the way")
-    return objects, refs, out
+    entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    if not entries:
+        return
+    if not (out / "report.json").is_file():
+        shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+        raise InvalidInput(f"--out {out}: holds {len(entries)} entr{'y' if len(entries) == 1 else 'ies'} "
+                           f"({shown}) and no report.json: choose a new or empty folder")
+    if not replace:
+        raise InvalidInput(f"--out {out} already holds a report: add --replace to write over it, "
+                           f"or choose another --out")
 
 
 def _clean(v):

@@ -589,3 +589,35 @@ def test_a_fault_at_a_position_that_never_comes_is_refused(tmp_path, cli, comman
     code, _, err = cli(argv)
     one_line_error(code, err, plan, "from 1", command=command[0])
     assert not out.exists()
+
+
+REPORT = ["report", "--objects", "sphere", "--size", "16x8", "--no-sweep"]
+
+
+def test_report_never_writes_into_a_users_folder(tmp_path, cli):
+    """report deleted DIR/sessions/sphere (a user's session there) and wrote over DIR/report.html without a word."""
+    out = tmp_path / "mine"
+    (out / "sessions" / "sphere").mkdir(parents=True)
+    (out / "sessions" / "sphere" / "notes.txt").write_text("my notes")
+    for extra in ([], ["--replace"]):
+        code, _, err = cli([*REPORT, "--out", str(out), *extra])
+        one_line_error(code, err, str(out), "no report.json", command="report")
+        assert tree(out) == {"sessions/sphere/notes.txt": b"my notes"}
+
+
+def test_report_writes_over_its_own_report_only_with_replace(tmp_path, cli):
+    out = tmp_path / "r"
+    assert cli([*REPORT, "--out", str(out)]).code == 0
+    before = tree(out)
+    code, _, err = cli([*REPORT, "--out", str(out)])
+    one_line_error(code, err, str(out), "--replace", command="report")
+    assert tree(out) == before
+    assert cli([*REPORT, "--out", str(out), "--replace"]).code == 0
+
+
+@pytest.mark.parametrize("seed", ["-1", "1e3", "4294967296"])
+def test_report_refuses_a_bad_seed(tmp_path, cli, seed):
+    """--seed -1 ended in a traceback from numpy (ValueError: expected non-negative integer), exit 1."""
+    code, _, err = cli([*REPORT, "--out", str(tmp_path / "r"), "--seed", seed])
+    one_line_error(code, err, "--seed", command="report")
+    assert not (tmp_path / "r").exists()
