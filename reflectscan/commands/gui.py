@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from reflectscan import options
 
 NAME = "gui"
 HELP = "open the ReflectScan window (default: the simulated rig looking at the duck)"
@@ -25,14 +28,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from hardware.device_spec import parse_spec
 
-    parse_spec(args.scanner, "--scanner")   # a bad spec is exit 2 before any window opens
+    parse_spec(args.scanner, "--scanner")   # a bad spec or size is exit 2 before any window opens
     parse_spec(args.mover, "--mover", sim_arg=False)
+    options.parse_size(args.size)           # 'abc' was a traceback, 2x2 ignored
     if args.screenshot:                     # a bad folder, output or light is exit 2 before any window opens
         from app.screenshot import check_screenshot_args
         from core.errors import InvalidInput
+        from core.session import Session
+        from reflectscan.commands.render import refuse_session_file
         problem = check_screenshot_args(args)
         if problem:
             raise InvalidInput(problem)
+        refuse_session_file(Session.open(args.session), Path(args.screenshot), "--screenshot", "screenshot")
     from app.main import main
 
     argv = ["--scanner", args.scanner, "--mover", args.mover, "--size", args.size]

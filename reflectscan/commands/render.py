@@ -56,24 +56,25 @@ def light_inside(x: np.ndarray, n: np.ndarray, light: np.ndarray) -> bool:
     return bool(near.any() and np.hypot(light[0], light[2]) < np.median(r[near]))
 
 
-def refuse_session_file(session: Session, out: Path) -> None:
-    """--out must not be one of the session's own files: its range and textures, nor anything in its own folders.
+def refuse_session_file(session: Session, out: Path, option: str = "--out", what: str = "rendering") -> None:
+    """``option`` must not be one of the session's own files: its range and textures, nor anything in its own
+    folders (``what`` is written there: the rendering, the screenshot).
 
     The session's own folders are textures/, ground_truth/, selection/, cache/ and every results folder (maps,
     specular_status.png, completed_geometry.png, previews, residuals).
     """
-    target = options.resolved(out)
+    target = options.resolved(out, option)
     own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
                                                           for e in session.manifest.get("textures", [])]
     if any(target == p.resolve() for p in own):
-        raise InvalidInput(f"--out {out}: that is one of the session's own images; write the rendering elsewhere")
+        raise InvalidInput(f"{option} {out}: that is one of the session's own images; write the {what} elsewhere")
     root = session.root.resolve()
     if target.parent != root and target.is_relative_to(root):
         top = target.relative_to(root).parts[0]
         if (top in RESERVED or top in session.result_folders()
                 or (root / top / "estimation.json").is_file()):
-            raise InvalidInput(f"--out {out}: {top}/ holds the session's own images and files; "
-                               f"write the rendering elsewhere")
+            raise InvalidInput(f"{option} {out}: {top}/ holds the session's own images and files; "
+                               f"write the {what} elsewhere")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

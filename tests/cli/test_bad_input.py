@@ -621,3 +621,25 @@ def test_report_refuses_a_bad_seed(tmp_path, cli, seed):
     code, _, err = cli([*REPORT, "--out", str(tmp_path / "r"), "--seed", seed])
     one_line_error(code, err, "--seed", command="report")
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("size", ["abc", "2x2", "8x"])
+def test_gui_refuses_a_bad_size_before_a_window_opens(make_session, cli, monkeypatch, tmp_path, size):
+    """--size abc ended in a traceback (ValueError from app.main), 2x2 was ignored (the screenshot made)."""
+    monkeypatch.setenv("QT_QPA_PLATFORM", "offscreen")
+    s = make_session(lights=(0,))
+    code, _, err = cli(["gui", "--size", size, "--session", str(s.root), "--screenshot", str(tmp_path / "x.png")])
+    one_line_error(code, err, "--size", command="gui")
+
+
+@pytest.mark.parametrize("name", ["selection/diffuse_coverage.png", "cache/x.png", "textures/light_00.png"])
+def test_gui_screenshot_never_writes_over_a_session_file(make_session, cli, monkeypatch, name):
+    """--screenshot s/selection/diffuse_coverage.png wrote the window over the session's own picture."""
+    monkeypatch.setenv("QT_QPA_PLATFORM", "offscreen")
+    s = make_session(lights=(0,))
+    target = s.root / name
+    target.parent.mkdir(exist_ok=True)
+    target.write_bytes(b"the session's own")
+    code, _, err = cli(["gui", "--session", str(s.root), "--screenshot", str(target)])
+    one_line_error(code, err, "--screenshot", name.split("/")[0] + "/", command="gui")
+    assert target.read_bytes() == b"the session's own"
