@@ -367,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
     win.rig.connect_mover(mspec)
     hook = ExceptHook(win.notifier).install()
     if args.light:
-        from app.screenshot import parse_light
+        from core.relight import parse_light
         win.relight.set_start_light(parse_light(args.light))
     if args.screenshot:
         from app.screenshot import ScreenshotWhenReady

@@ -25,8 +25,8 @@ from app.notify import Notifier
 from core.errors import Cancelled, InvalidInput, ReflectScanError
 from core.relight import (
     FIG12_LIGHT_MM,
-    MAX_LIGHT_MM,
     LiveModel,
+    check_light,
     light_from_view,
     live_model_job,
     method_folders,
@@ -263,14 +263,14 @@ class RelightController(QObject):
     def set_light(self, light_mm: Any, *, final: bool = True) -> None:
         """Move the light to ``light_mm`` (3,) world mm; ``final`` False while it is being dragged.
 
-        A light not finite or over :data:`core.relight.MAX_LIGHT_MM` from the object is refused
-        (one message; the light stays): 1e308 overflowed the shading into NaN colours.
+        A light :func:`core.relight.check_light` refuses (not finite, beyond 1 km) gives one
+        message and the light stays.
         """
         light = np.asarray(light_mm, float).reshape(3)
-        if not np.all(np.isfinite(light)) or np.abs(light - self.centre()).max() > MAX_LIGHT_MM:
-            rel = ", ".join(f"{v:g}" for v in light - self.centre())
-            self.notifier.report(InvalidInput(f"light ({rel}) mm: put the light within {MAX_LIGHT_MM:g} mm "
-                                              "(1 km) of the object"))
+        try:
+            check_light(light - self.centre(), "light")
+        except InvalidInput as e:
+            self.notifier.report(e)
             self.light_changed.emit(self.light)
             return
         self.light = light.copy()

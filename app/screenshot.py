@@ -18,26 +18,13 @@ from typing import Any
 from PySide6.QtCore import QObject, QSettings, QTimer
 from PySide6.QtWidgets import QApplication
 
-from core.relight import MAX_LIGHT_MM
+from core.errors import InvalidInput
+from core.relight import parse_light
 
 #: longest wait for the views, s
 TIMEOUT_S = 300.0
 #: polls in a row that must find the window ready (a paint between two polls)
 READY_POLLS = 2
-
-
-def parse_light(text: str) -> tuple[float, float, float]:
-    """``'X,Y,Z'`` (mm) -> three floats; ValueError with a one-line reason."""
-    try:
-        v = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        v = ()
-    if len(v) != 3 or not all(abs(x) < float("inf") for x in v):
-        raise ValueError(f"--light must be X,Y,Z in mm from the object centre, e.g. 0,0,200; got {text!r}")
-    if max(abs(x) for x in v) > MAX_LIGHT_MM:
-        raise ValueError(f"--light {text}: the light is more than {MAX_LIGHT_MM:g} mm (1 km) from the object; "
-                         "put it within that")
-    return v  # type: ignore[return-value]
 
 
 def light_problem(text: str | None) -> str | None:
@@ -46,7 +33,7 @@ def light_problem(text: str | None) -> str | None:
         return None
     try:
         parse_light(text)
-    except ValueError as e:
+    except InvalidInput as e:
         return str(e)
     return None
 

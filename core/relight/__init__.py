@@ -8,7 +8,9 @@ from core.relight.camera import (
     MAX_LIGHT_MM,
     VIEWS,
     PinholeCamera,
+    check_light,
     object_centre,
+    parse_light,
     parse_view,
     view_camera,
 )
@@ -37,8 +39,8 @@ from core.relight.residuals import (
 )
 
 __all__ = ["DEFAULT_ANGLE_SAMPLES", "FIG12_LIGHT_MM", "MAX_LIGHT_MM", "VIEWS", "LiveModel", "LiveRelight",
-           "PinholeCamera", "Relighter", "Rendering", "Residuals", "Shading", "compare", "exposure_for",
-           "indirect_per_column",
-           "light_from_view", "live_model_job", "method_folders", "object_centre", "parse_view", "predict_texture",
+           "PinholeCamera", "Relighter", "Rendering", "Residuals", "Shading", "check_light", "compare", "exposure_for",
+           "indirect_per_column", "light_from_view", "live_model_job", "method_folders", "object_centre", "parse_light",
+           "parse_view", "predict_texture",
            "relative_light", "render", "session_residuals", "srgb8", "texture_colours", "view_camera",
            "write_residuals"]

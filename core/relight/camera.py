@@ -14,6 +14,32 @@ from core.session import rotation_y
 FIG12_LIGHT_MM = (0.0, 0.0, 200.0)
 #: a virtual light farther than this from the object (mm, any coordinate) lights nothing we could show
 MAX_LIGHT_MM = 1e6
+
+
+def check_light(rel_mm: np.ndarray, what: str = "the light") -> np.ndarray:
+    """(3,) float64 light position relative to the object centre (mm), checked.
+
+    Raises InvalidInput naming ``what`` when it is not finite or beyond :data:`MAX_LIGHT_MM`
+    (1e308 overflowed the shading into NaN colours).
+    """
+    v = np.asarray(rel_mm, dtype=np.float64).reshape(3)
+    if not np.all(np.isfinite(v)) or np.abs(v).max() > MAX_LIGHT_MM:
+        raise InvalidInput(f"{what} ({', '.join(f'{x:g}' for x in v)}) mm: not a number, or more than "
+                           f"{MAX_LIGHT_MM:g} mm (1 km) from the object; put the light within that")
+    return v
+
+
+def parse_light(text: str, option: str = "--light") -> np.ndarray:
+    """``'X,Y,Z'`` mm from the object centre -> (3,) float64 (:func:`check_light`); InvalidInput naming ``option``."""
+    try:
+        v = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        v = np.zeros(0)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise InvalidInput(f"{option} must be X,Y,Z in mm relative to the object centre, e.g. 0,0,200; got {text!r}")
+    return check_light(v, option)
+
+
 #: named views: rotation of the object about its vertical axis, degrees (right-handed about +Y).
 #: "left" turns the object's front (+Z) to the viewer's left (-X), "right" to the viewer's right.
 VIEWS = {"front": 0.0, "left": -90.0, "right": 90.0}

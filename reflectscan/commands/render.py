@@ -8,27 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import InvalidInput
-from core.relight import MAX_LIGHT_MM, Relighter, parse_view, render, view_camera
+from core.relight import Relighter, parse_light, parse_view, render, view_camera
 from core.session import RESERVED, Session, images
 from reflectscan import options
 
 NAME = "render"
 HELP = "render the object from its parameter maps under a virtual point light"
 ORDER = 61
-
-
-def parse_light(text: str) -> np.ndarray:
-    """``'X,Y,Z'`` in mm -> (3,) float."""
-    try:
-        v = np.array([float(x) for x in text.split(",")])
-    except ValueError:
-        v = np.zeros(0)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise InvalidInput(f"--light must be X,Y,Z in mm relative to the object centre, e.g. 0,0,200; got {text!r}")
-    if np.abs(v).max() > MAX_LIGHT_MM:
-        raise InvalidInput(f"--light {text}: the light is more than {MAX_LIGHT_MM:g} mm (1 km) from the "
-                           "object; put it within that")
-    return v
 
 
 def light_inside(x: np.ndarray, n: np.ndarray, light: np.ndarray) -> bool:
