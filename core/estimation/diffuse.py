@@ -333,7 +333,8 @@ def _memo(reuse: dict | None, cls: Classification, F, *settings) -> dict:
 
 def _sharp(geom: SessionGeometry, textures: np.ndarray, lg: list[LightGeometry], gath: np.ndarray,
            score_p: np.ndarray, combine: str) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 6 per (patch, corner): ``pi v_x / (h_x + G_i)``, combined over lights, averaged per pixel.
+    """Eq. 6 per (patch, corner): ``pi v_x / (h_x + G_i s_ix)``, combined over lights, averaged per pixel
+    (``s``: :attr:`SessionGeometry.corner_gather_scale`, G at the corner).
 
     Returns
     -------
@@ -341,12 +342,13 @@ def _sharp(geom: SessionGeometry, textures: np.ndarray, lg: list[LightGeometry],
     """
     k, P = gath.shape[:2]
     pp = geom.patch_pixels.ravel()                                  # (P*4,)
+    cs = geom.corner_gather_scale.ravel()[:, None]                  # (P*4, 1)
     if combine != "median":
-        corner = _one_light_corners(pp, textures, lg, gath)
+        corner = _one_light_corners(pp, textures, lg, gath, cs)
     else:
         vals = np.full((k, P * 4, 3), np.nan)
         for i in range(k):
-            g = np.repeat(gath[i], 4, axis=0)                       # (P*4, 3)
+            g = np.repeat(gath[i], 4, axis=0) * cs                  # (P*4, 3)
             ok = np.isfinite(g).all(-1)
             vals[i, ok] = _corner_ratio(textures[i], lg[i], pp[ok], g[ok])
         corner = combine_over_lights(vals, np.repeat(score_p, 4, axis=1), combine)  # (P*4, 3)
@@ -370,7 +372,7 @@ def _corner_ratio(texture: np.ndarray, lg: LightGeometry, px: np.ndarray, g: np.
 
 
 def _one_light_corners(pp: np.ndarray, textures: np.ndarray, lg: list[LightGeometry],
-                       gath: np.ndarray) -> np.ndarray:
+                       gath: np.ndarray, cs: np.ndarray) -> np.ndarray:
     """(P*4, 3) corner values when each patch has its one light (``brightest``, ``least-specular``).
 
     The patches with a gathered irradiance under light i are those referred to it, one light per
@@ -382,6 +384,6 @@ def _one_light_corners(pp: np.ndarray, textures: np.ndarray, lg: list[LightGeome
         if rows.size == 0:
             continue
         idx = (rows[:, None] * 4 + np.arange(4)).ravel()
-        v = _corner_ratio(textures[i], lg[i], pp[idx], np.repeat(gath[i, rows], 4, axis=0))
+        v = _corner_ratio(textures[i], lg[i], pp[idx], np.repeat(gath[i, rows], 4, axis=0) * cs[idx])
         corner[idx] = np.where(np.isfinite(v).all(-1, keepdims=True), v, np.nan)
     return corner

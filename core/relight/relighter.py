@@ -21,6 +21,7 @@ import scipy.sparse as sp
 from core.errors import InvalidInput
 from core.scene import SessionGeometry, direct_radiance, dot, radiosity, session_geometry
 from core.scene.completion import Completion, completion
+from core.scene.strip_gather import corner_incidence
 from core.session import fill_nearest, known_pixels
 
 #: roughness (radians) used where no roughness map exists (Ks is then 0 and it has no effect)
@@ -89,13 +90,9 @@ class Relighter:
         self.lift = 0.5 * mesh.median_edge_mm if lift_mm is None else float(lift_mm)
         q = mesh.quad_vertices
         nq = q.shape[0]
-        # quad <- vertex mean (Q, V) and vertex <- quad mean (V, Q)
+        # quad <- vertex mean (Q, V)
         rows = np.repeat(np.arange(nq), 4)
         self._quad_mean = sp.csr_matrix((np.full(4 * nq, 0.25), (rows, q.ravel())), shape=(nq, self.x.shape[0]))
-        inc = sp.csr_matrix((np.ones(4 * nq), (q.ravel(), rows)), shape=(self.x.shape[0], nq))
-        cnt = np.asarray(inc.sum(axis=1)).ravel()
-        with np.errstate(divide="ignore"):
-            self._vertex_mean = sp.diags(np.where(cnt > 0, 1.0 / np.maximum(cnt, 1), 0.0)) @ inc
         self.rho_quad = self._quad_mean @ self.rho
 
     @classmethod
@@ -169,6 +166,15 @@ class Relighter:
         cos = np.maximum(dot(n, lv), 0.0)
         vis = self.visible(light_mm, points, normals) if visible is None else visible
         return np.where(vis, self.intensity * cos / np.square(d), 0.0)
+
+    @cached_property
+    def _vertex_mean(self) -> sp.csr_matrix:
+        """(V, Q) G at the vertices from the quads': the mean over a vertex's quads of G at that corner
+        (:mod:`core.scene.strip_gather`; needs the form factors)."""
+        q = self.mesh.quad_vertices
+        cnt = np.bincount(q.ravel(), minlength=self.x.shape[0])
+        inc = corner_incidence(q, self.x.shape[0], self.geometry.corner_gather_scale)
+        return sp.diags(np.where(cnt > 0, 1.0 / np.maximum(cnt, 1), 0.0)) @ inc
 
     @cached_property
     def completion(self) -> Completion | None:

@@ -19,6 +19,7 @@ from core.errors import InvalidInput
 from core.parallel import thread_count
 from core.progress import Job, Progress, run
 from core.scene.raycast import RayScene, face_normals
+from core.scene.sampling import stratified_grid, stratified_unit_square, tangent_frames
 
 #: origins are lifted this far (mm) along their normal before casting
 RAY_OFFSET_MM = 1e-3
@@ -33,50 +34,6 @@ _GOLDEN = (5**0.5 - 1) / 2
 _FEW = 8
 #: rays per batch handed to embree by one worker (below RayScene's own split)
 _BATCH_RAYS = 32768
-
-
-def stratified_unit_square(n_rays: int, n_points: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Jittered stratified samples, a fresh random rotation of the strata per point.
-
-    Returns
-    -------
-    u1, u2 : (n_points, n_rays) float64 in [0, 1).
-    """
-    k = int(np.floor(np.sqrt(n_rays)))
-    m = k * k
-    i, j = np.divmod(np.arange(m), k)
-    u1 = (i[None, :] + rng.random((n_points, m))) / k
-    u2 = (j[None, :] + rng.random((n_points, m))) / k
-    if m < n_rays:  # top up with plain random samples
-        u1 = np.concatenate([u1, rng.random((n_points, n_rays - m))], axis=1)
-        u2 = np.concatenate([u2, rng.random((n_points, n_rays - m))], axis=1)
-    # Cranley-Patterson rotation of u2 decorrelates neighbouring points
-    u2 = (u2 + rng.random((n_points, 1))) % 1.0
-    return u1, u2
-
-
-def stratified_grid(n_rays: int, n_points: int, rng: np.random.Generator,
-                    dtype: type = np.float64) -> tuple[np.ndarray, np.ndarray]:
-    """Jittered samples on a k1 x k2 grid of strata with k1 k2 = n_rays exactly.
-
-    k1 (strata of u1, i.e. of sin^2 of the polar angle) is the largest divisor
-    of ``n_rays`` not above its square root; k2 = n_rays / k1 strata of the
-    azimuth u2, rotated at random per point.  Unlike
-    :func:`stratified_unit_square` no ray is left unstratified (128 = 8 x 16).
-
-    Returns
-    -------
-    u1, u2 : (n_points, n_rays) ``dtype`` (float64 or float32) in [0, 1).
-    """
-    k1 = max(d for d in range(1, int(np.sqrt(n_rays)) + 1) if n_rays % d == 0)
-    k2 = n_rays // k1
-    i, j = np.divmod(np.arange(n_rays), k2)
-    i, j = i.astype(dtype), j.astype(dtype)
-    u1 = (i[None, :] + rng.random((n_points, n_rays), dtype=dtype)) * dtype(1.0 / k1)
-    u2 = (j[None, :] + rng.random((n_points, n_rays), dtype=dtype)) * dtype(1.0 / k2)
-    u2 += rng.random((n_points, 1), dtype=dtype)
-    u2 -= u2 >= 1                                       # mod 1, without fmod's cost
-    return u1, u2
 
 
 def gather(scene: RayScene, origins: np.ndarray, normals: np.ndarray, n_rays: int,
@@ -108,7 +65,7 @@ def gather(scene: RayScene, origins: np.ndarray, normals: np.ndarray, n_rays: in
         u1, u2 = stratified_unit_square(n_rays, m, rng)
         # the cosine_hemisphere construction, with the frame built once per point
         nrm = normals[s:e]
-        t, bt = _tangent_frames(nrm)
+        t, bt = tangent_frames(nrm)
         frame = np.stack([t, bt, nrm], axis=1)                   # (m, 3, 3)
         rad = np.sqrt(u1)
         phi = 2.0 * np.pi * u2
@@ -163,16 +120,6 @@ def _check_face_patch(scene: RayScene, face_patch: np.ndarray, n_patches: int) -
     return fp
 
 
-def _tangent_frames(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Orthonormal tangents (t, b) with (t, b, n) right-handed (Duff et al. 2017)."""
-    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
-    a = -1.0 / (sign + n[:, 2])
-    b = n[:, 0] * n[:, 1] * a
-    t = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=1)
-    bt = np.stack([b, sign + n[:, 1] ** 2 * a, -n[:, 1]], axis=1)
-    return t, bt
-
-
 class _PatchSampler:
     """Everything about the mesh that the per-batch work reads (read-only, thread-safe).
 
@@ -195,7 +142,7 @@ class _PatchSampler:
         self.face_patch = fp
         self.centre = np.asarray(getattr(scene, "centre", np.zeros(3)), dtype=np.float64)
         tri = scene.vertices[scene.faces]
-        t, bt = _tangent_frames(fn)
+        t, bt = tangent_frames(fn)
         # one gather per ray: corner, two edges, normal, tangent, bitangent (float32, centred)
         self.pack = np.empty((fn.shape[0], 18), np.float32)
         for c, x in enumerate((tri[:, 0] - self.centre, tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], fn, t, bt)):
@@ -268,8 +215,10 @@ class _PatchSampler:
 
 def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays: int, n_patches: int,
            front_only: bool, rng: np.random.Generator, dest_normals: np.ndarray | None = None,
-           dest_patch: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Sorted unique (row * P + col) keys and ray counts of one batch of patches: front hits, then back hits.
+           dest_patch: np.ndarray | None = None, own: np.ndarray | None = None) -> tuple:
+    """Sorted unique (row * P + col) keys and ray counts of one batch of patches: front hits, then back hits;
+    with ``own`` (F,) bool, also (m, 2) int64 per patch: its rays that left ``own`` triangles, and those
+    of them counted as front hits (else None).
 
     Back hits (a ray reaching the back of patch j: a part of j's other side
     that nobody scanned, or the inside of a closed part) are kept apart when
@@ -277,7 +226,7 @@ def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays:
     ``dest_normals`` (F, 3) float32 orient the hit triangles and ``dest_patch`` (F,) name
     their patches (default the sampler's).
     """
-    org, dirs, _ = sampler.rays(patches, n_rays, rng)
+    org, dirs, tri = sampler.rays(patches, n_rays, rng)
     prim = scene.first_prim(org, dirs, centred=True)
     hit = np.maximum(prim, 0)
     fp = sampler.face_patch if dest_patch is None else dest_patch
@@ -292,7 +241,12 @@ def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays:
         ok &= facing
     keys = src[ok] * np.int64(n_patches) + dst[ok]
     bkeys = src[back] * np.int64(n_patches) + dst[back]
-    return (*np.unique(keys, return_counts=True), *np.unique(bkeys, return_counts=True))
+    mine = None
+    if own is not None:
+        local, m = np.repeat(np.arange(patches.shape[0]), n_rays), patches.shape[0]
+        from_own = np.take(own, tri)
+        mine = np.stack([np.bincount(local[from_own], minlength=m), np.bincount(local[from_own & ok], minlength=m)], 1)
+    return (*np.unique(keys, return_counts=True), *np.unique(bkeys, return_counts=True), mine)
 
 
 def _assemble(keys: list[np.ndarray], counts: list[np.ndarray], n_rows: int, n_patches: int, n_rays: int,
@@ -314,30 +268,37 @@ def _assemble(keys: list[np.ndarray], counts: list[np.ndarray], n_rows: int, n_p
 def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: int,
                            rays_per_patch: int = DEFAULT_RAYS_PER_PATCH,
                            rng: np.random.Generator | None = None, *, front_only: bool = True,
-                           patch_normals: np.ndarray | None = None, back: dict | None = None) -> Job[sp.csr_matrix]:
+                           patch_normals: np.ndarray | None = None, back: dict | None = None,
+                           own: np.ndarray | None = None) -> Job[sp.csr_matrix]:
     """Patch-to-patch form factors as a job: yields :class:`Progress`, returns the matrix.
 
     See :func:`patch_form_factors` for the parameters.  ``back``: a dict that
     receives ``"back"``, the (P, P) csr shares of rays whose first hit is the
-    back of patch j (with ``front_only``; what the front form factors leave out).
+    back of patch j (with ``front_only``; what the front form factors leave out),
+    and with ``own`` ((F,) bool: the surface's own triangles, the others complete it)
+    ``"own"``, (P,) float64: the share of the rays leaving a patch's own triangles
+    that F counts (NaN where none left them).
     """
     fp = _check_face_patch(scene, face_patch, n_patches)
     if rays_per_patch < 1:
         raise InvalidInput(f"rays_per_patch must be at least 1; got {rays_per_patch}")
     rng = np.random.default_rng() if rng is None else rng
+    if own is not None and np.shape(own) != fp.shape:
+        raise InvalidInput(f"own must be ({fp.shape[0]},) bools, one per triangle; got shape {np.shape(own)}")
+    own = None if own is None else np.asarray(own, bool)
     sampler = _PatchSampler(scene, fp, n_patches, patch_normals)
     todo = np.nonzero(sampler.area > 0)[0]
     per_batch = max(1, _BATCH_RAYS // rays_per_patch)
     batches = [todo[s:s + per_batch] for s in range(0, todo.shape[0], per_batch)]
     seeds = rng.spawn(len(batches))
-    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    parts: list[tuple] = []
     stage = "form factors"
     yield Progress(stage, 0, todo.shape[0])
     done = 0
     window = 4 * thread_count()
     with ThreadPoolExecutor(thread_count()) as pool:
         for s in range(0, len(batches), window):
-            futures = [pool.submit(_batch, scene, sampler, b, rays_per_patch, n_patches, front_only, g)
+            futures = [pool.submit(_batch, scene, sampler, b, rays_per_patch, n_patches, front_only, g, own=own)
                        for b, g in zip(batches[s:s + window], seeds[s:s + window], strict=True)]
             try:
                 for f, b in zip(futures, batches[s:s + window], strict=True):
@@ -351,6 +312,12 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
     F = _assemble(keys, counts, n_patches, n_patches, rays_per_patch)
     if back is not None:
         back["back"] = _assemble(bkeys, bcounts, n_patches, n_patches, rays_per_patch)
+        if own is not None:
+            mine = np.zeros((n_patches, 2), np.int64)
+            if batches:
+                mine[np.concatenate(batches)] = np.concatenate([p[4] for p in parts])
+            with np.errstate(invalid="ignore", divide="ignore"):
+                back["own"] = np.where(mine[:, 0] > 0, mine[:, 1] / mine[:, 0], np.nan)
     return F
 
 

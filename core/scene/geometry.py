@@ -24,18 +24,18 @@ import scipy.sparse as sp
 
 from core.errors import InvalidInput
 from core.progress import Progress, run
-from core.scene import ffcache
+from core.scene import ffcache, strip_gather
 from core.scene.boundary_light import turning_corners
 from core.scene.formfactors import DEFAULT_RAYS_PER_PATCH, patch_form_factors_job
 from core.scene.normals import quadratic_normals
 from core.scene.rangemesh import RangeMesh
-from core.scene.raycast import RayScene, face_normals
+from core.scene.raycast import RayScene
 from core.session import Session, is_periodic
 
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
 #: bump when the patch definition or the estimator changes, so old caches are ignored
-CACHE_VERSION = 8
+CACHE_VERSION = 9
 #: default seed of the form-factor rays (results are reproducible)
 DEFAULT_SEED = 0
 
@@ -88,6 +88,8 @@ class SessionGeometry:
         self.cache_note: str | None = None
         #: (P, P) csr shares of rays whose first hit is the back of a patch (set with the form factors)
         self.back_form_factors: sp.csr_matrix | None = None
+        #: (P,) the share of the rays leaving each quad itself (not its strips) that F counts (idem)
+        self.own_gather: np.ndarray | None = None
         #: where the last form factors came from: "computed", "cache" or None
         self.form_factor_source: str | None = None
         #: rays cast and seconds spent by the last form-factor computation
@@ -160,13 +162,14 @@ class SessionGeometry:
     @cached_property
     def strip_share(self) -> np.ndarray:
         """(P,) float64: the share of each patch's area (its quad and its strips) that is boundary strip."""
-        ext, faces, quad = self.boundary_strips
-        strip: np.ndarray = np.zeros(self.n_patches)
-        if len(faces):
-            _, area = face_normals(np.concatenate([self.mesh.vertices, ext]), faces)
-            strip = np.bincount(quad, weights=np.nan_to_num(area), minlength=self.n_patches).astype(np.float64)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.nan_to_num(strip / (self.patch_areas + strip))
+        return strip_gather.strip_share(self.mesh.vertices, self.boundary_strips, self.patch_areas)
+
+    @cached_property
+    def corner_gather_scale(self) -> np.ndarray:
+        """(P, 4) factor on each patch's G at each corner (:mod:`core.scene.strip_gather`); needs the form factors."""
+        F = self.form_factors()
+        return strip_gather.corner_scale(self.patch_pixels, self.valid.size, self.strip_share > 0,
+                                         self.own_gather, np.asarray(F.sum(axis=1)).ravel())
 
     @property
     def n_patches(self) -> int:
@@ -279,12 +282,8 @@ class SessionGeometry:
                    *, shadows: bool = True) -> np.ndarray:
         """Direct irradiance ``I max(0, N.L) / d^2`` of point lights, 0 where shadowed.
 
-        Parameters
-        ----------
-        points : (n, 3) mm, surface points.
-        normals : (n, 3) unit normals.
-        light_pos : (n, 3) or (3,) mm, the light seen by each point.
-        shadows : test the segment to the light against the range mesh (keyword only).
+        ``points`` (n, 3) mm with unit ``normals`` (n, 3), ``light_pos`` (n, 3) or (3,) mm the light each
+        sees; ``shadows``: test the segment to the light against the range mesh.
 
         Returns
         -------
@@ -360,7 +359,7 @@ class SessionGeometry:
                 self.cache_note = f"note: {path}: damaged cache file, rebuilt"
                 logging.getLogger("reflectscan").warning(self.cache_note)
             if cached is not None:
-                self._ff, self.back_form_factors = cached
+                self._ff, self.back_form_factors, self.own_gather = cached
                 self.form_factor_source = "cache"
                 yield Progress("form factors", 1, 1)
                 return self._ff
@@ -368,14 +367,15 @@ class SessionGeometry:
         back: dict = {}
         F = yield from patch_form_factors_job(scene, face_patch, self.n_patches, self.rays_per_patch,
                                               np.random.default_rng(self.seed),
-                                              patch_normals=self.patch_normals, back=back)
+                                              patch_normals=self.patch_normals, back=back,
+                                              own=np.arange(len(face_patch)) < len(self.mesh.faces))
         self.form_factor_rays = self.rays_per_patch * int(np.count_nonzero(self.patch_areas > 0))
         self._ff = F
-        self.back_form_factors = back["back"]
+        self.back_form_factors, self.own_gather = back["back"], back["own"]
         self.form_factor_source = "computed"
         if self.use_cache:
             with contextlib.suppress(OSError):  # a read-only session still estimates; it just does not cache
-                ffcache.write(path, key, F, self.back_form_factors)
+                ffcache.write(path, key, F, self.back_form_factors, self.own_gather)
         return F
 
     def form_factors(self) -> sp.csr_matrix:

@@ -108,10 +108,10 @@ def test_fully_scanned_folds_albedo_far_from_the_crease(name, bound, tmp_root):
     """Convex side (no interreflection) within 0.5 % (measured +0.00 to +0.03 %); the concave side
     40-100 mm from the crease: the board within the issue's 0.5 % (measured -0.41 / -0.31 % at 40-60 /
     60-100 mm; -1.8 / -1.1 % before the neighbours' gathered irradiance was moved to p_i and the rims
-    lost their strips), the sheets +0.9 % (white) and +0.55 % (coloured): their free edge lies 100 mm
-    from the crease, at 91 % of the 17 mm gap between the last scanned column and the next column's
-    ray, and the strips complete the expected half of it (with the edge put where it is: -0.07 /
-    -0.17 / +0.08 / +0.47 %, docs/estimation.md, "Not reached")."""
+    lost their strips), the sheets +0.9 / +0.8 % (white) and +0.6 / +0.5 % (coloured): their free edge
+    lies 100 mm from the crease, at 91 % of the 17 mm gap between the last scanned column and the next
+    column's ray, and the strips complete the expected half of it (with the edge put where it is, below,
+    the issue's bounds hold; docs/estimation.md, "Not reached")."""
     s, e, err = _estimate(name, tmp_root)
     dist, concave, convex = _fold_masks(s, name)
     ok = np.isfinite(err).all(-1)
@@ -120,6 +120,40 @@ def test_fully_scanned_folds_albedo_far_from_the_crease(name, bound, tmp_root):
     far = concave & ok & (dist > 40)
     assert far.sum() > 200
     assert abs(np.median(err[far])) <= bound
+
+
+def test_white_sheet_with_its_free_edges_where_they_are_holds_the_issues_bounds(tmp_root, monkeypatch):
+    """The strips across the sheet's free edges put at the edges (91 % of the gap, not half): what is
+    left of the far bins' +0.9 / +0.8 % is then the estimator's, and it is within the issue's bounds.
+    Measured -0.08 / -0.15 / +0.12 / +0.20 % by distance from the crease; +0.52 % at 60-100 mm while
+    a pixel one column inside the boundary took its boundary patch's G, gathered over the strip too
+    (core/scene/strip_gather.py)."""
+    import core.scene.rangemesh as rm
+    moves, strips = rm.free_space_moves, rm.RangeMesh.boundary_strips
+
+    def to_the_edge(mesh, p, o, qi, rays):
+        out = moves(mesh, p, o, qi, rays)
+        w = mesh.shape[1]
+        hp, kp = np.divmod(mesh.pixel_of_vertex[p], w)
+        ho, ko = np.divmod(mesh.pixel_of_vertex[o], w)
+        out[(hp == ho) & (kp != ko)] *= 0.91 / rm.STRIP_SHARE     # across the columns: the faces' far edges
+        return out
+
+    monkeypatch.setattr(rm, "free_space_moves", to_the_edge)
+    monkeypatch.setattr(rm.RangeMesh, "boundary_strips",
+                        lambda self, normals=None, rays=None, turns=None: strips(self, normals, rm.STRIP_SHARE,
+                                                                                 100.0, rays, turns))
+    name = "fold-sheet-front"
+    dst = tmp_root / f"{name}-true-edge"
+    shutil.copytree(DATA / name, dst)
+    s = Session.open(dst)
+    err = run(estimate_job(s)).albedo / s.maps("ground_truth").albedo - 1
+    dist, concave, _ = _fold_masks(s, name)
+    ok = concave & np.isfinite(err).all(-1)
+    for (lo, hi), bound in zip([(0, 20), (20, 40), (40, 60), (60, 100)], [0.01, 0.005, 0.005, 0.005], strict=True):
+        m = ok & (dist > lo) & (dist <= hi)
+        assert m.sum() > 100
+        assert abs(np.median(err[m])) <= bound, (lo, hi)
 
 
 def test_fold_near_the_axis_seen_edge_on_keeps_its_sparse_faces(tmp_root):
