@@ -63,8 +63,14 @@ def gathered_to_pixels(geom, g: np.ndarray) -> np.ndarray:
     v2 = v.reshape(v.shape[0], -1)
     ok = np.isfinite(v2)
     h, w = geom.shape
-    num = corner_incidence(geom.patch_pixels, h * w, geom.corner_gather_scale) @ np.where(ok, v2, 0.0)
-    den = geom.incidence @ ok.astype(np.float64)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = num / np.where(den > 0, den, np.nan)
+    m = corner_incidence(geom.patch_pixels, h * w, geom.corner_gather_scale)
+    if ok.all():        # one count per pixel serves every column (the same sums, without two (H W, n) arrays)
+        count = geom.pixel_patch_count.reshape(-1, 1).astype(np.float64)
+        out = m @ v2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out /= np.where(count > 0, count, np.nan)
+    else:
+        den = geom.incidence @ ok.astype(np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = (m @ np.where(ok, v2, 0.0)) / np.where(den > 0, den, np.nan)
     return out.reshape(geom.shape + v.shape[1:])

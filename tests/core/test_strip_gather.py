@@ -89,3 +89,27 @@ def test_inside_corners_of_strip_patches_take_the_quads_share(plate_with_strip):
     truth = _band(W - 5.0, W)                                       # the 5 mm band their patches cover, along L
     assert np.mean(with_scale) == pytest.approx(truth, rel=0.02)
     assert np.mean(without) < 0.975 * truth
+
+
+def test_gathered_to_pixels_is_the_mean_of_g_at_each_corner_finite_or_not():
+    """Two patches side by side in a 2 x 3 image: the shared pixels take the mean of the two patches'
+    G at their corners (scaled), the others their one patch's; a NaN patch value is left out."""
+    from types import SimpleNamespace
+
+    import scipy.sparse as sp
+
+    from core.scene.strip_gather import gathered_to_pixels
+    pp = np.array([[0, 1, 4, 3], [1, 2, 5, 4]])
+    scale = np.array([[1.0, 2.0, 2.0, 1.0], [1.0, 1.0, 1.0, 1.0]])
+    inc = sp.csr_matrix((np.ones(8), (pp.ravel(), np.repeat([0, 1], 4))), shape=(6, 2))
+    geom = SimpleNamespace(shape=(2, 3), patch_pixels=pp, corner_gather_scale=scale, incidence=inc,
+                           pixel_patch_count=np.asarray(inc.sum(axis=1)).reshape(2, 3))
+    g = np.array([[1.0, 10.0], [3.0, 30.0]])                       # (P, 2): two columns
+    out = gathered_to_pixels(geom, g)
+    assert out.shape == (2, 3, 2)
+    assert np.allclose(out[0, :, 0], [1.0, (2.0 + 3.0) / 2, 3.0])
+    assert np.allclose(out[1, :, 1], [10.0, (20.0 + 30.0) / 2, 30.0])
+    g[1, 0] = np.nan
+    out = gathered_to_pixels(geom, g)
+    assert np.allclose(out[0, :2, 0], [1.0, 2.0]) and np.isnan(out[0, 2, 0])
+    assert np.allclose(out[0, :, 1], [10.0, 25.0, 30.0])
