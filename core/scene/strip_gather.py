@@ -55,22 +55,25 @@ def corner_incidence(patch_pixels: np.ndarray, n_pixels: int, scale: np.ndarray)
     return sp.csr_matrix((scale.ravel(), (rows, cols)), shape=(n_pixels, patch_pixels.shape[0]))
 
 
-def gathered_to_pixels(geom, g: np.ndarray) -> np.ndarray:
+def gathered_to_pixels(geom, g: np.ndarray, pixels: np.ndarray | None = None) -> np.ndarray:
     """(H, W, ...) float64 the patches' gathered irradiance ``g`` (P, ...) at the pixels: the mean over the
     patches sharing a pixel (with a finite value) of G at that corner
-    (:attr:`SessionGeometry.corner_gather_scale`); NaN where there is none."""
+    (:attr:`SessionGeometry.corner_gather_scale`); NaN where there is none.  With ``pixels`` (n,) flat
+    pixel indices: (n, ...) for those only."""
     v = np.asarray(g, dtype=np.float64)
     v2 = v.reshape(v.shape[0], -1)
     ok = np.isfinite(v2)
     h, w = geom.shape
-    m = corner_incidence(geom.patch_pixels, h * w, geom.corner_gather_scale)
-    if ok.all():        # one count per pixel serves every column (the same sums, without two (H W, n) arrays)
-        count = geom.pixel_patch_count.reshape(-1, 1).astype(np.float64)
+    m, inc = corner_incidence(geom.patch_pixels, h * w, geom.corner_gather_scale), geom.incidence
+    count = geom.pixel_patch_count.reshape(-1, 1).astype(np.float64)
+    if pixels is not None:
+        m, inc, count = m[pixels], inc[pixels], count[pixels]
+    if ok.all():        # one count per pixel serves every column (the same sums, without two (n, k) arrays)
         out = m @ v2
         with np.errstate(invalid="ignore", divide="ignore"):
             out /= np.where(count > 0, count, np.nan)
     else:
-        den = geom.incidence @ ok.astype(np.float64)
+        den = inc @ ok.astype(np.float64)
         with np.errstate(invalid="ignore", divide="ignore"):
             out = (m @ np.where(ok, v2, 0.0)) / np.where(den > 0, den, np.nan)
-    return out.reshape(geom.shape + v.shape[1:])
+    return out.reshape((geom.shape if pixels is None else (len(pixels),)) + v.shape[1:])

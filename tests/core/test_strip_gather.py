@@ -113,3 +113,4 @@ def test_gathered_to_pixels_is_the_mean_of_g_at_each_corner_finite_or_not():
     out = gathered_to_pixels(geom, g)
     assert np.allclose(out[0, :2, 0], [1.0, 2.0]) and np.isnan(out[0, 2, 0])
     assert np.allclose(out[0, :, 1], [10.0, 25.0, 30.0])
+    assert np.allclose(gathered_to_pixels(geom, g, np.array([4, 0])), out.reshape(6, 2)[[4, 0]], equal_nan=True)
