@@ -67,7 +67,7 @@ def specular_residuals(geom: SessionGeometry, cls: Classification, textures: np.
             rows = np.nonzero(px_used[geom.patch_pixels].any(axis=1))[0]
             g[rows, c] = column_gather(geom, F, cls.lights[i], rows, rho_patch, h_patch[:, c], g_own[:, c], comp,
                                        memo)
-        g_px = np.nan_to_num(gathered_to_pixels(geom, g, idx))                       # (n, k', 3)
+        g_px = np.nan_to_num(gathered_to_pixels(geom, g, idx), copy=False)           # (n, k', 3), a new array
         G = {i: g_px[:, c] for c, i in enumerate(spec)}
     for i in range(k):
         d[i] = lgs[i].d.ravel()[idx]
