@@ -76,7 +76,12 @@ class EmulatorCommands:
             self.write_line("ok")
 
     def _execute(self, b: gc.Block, now: float, *, wait: bool = True) -> bool:
-        """Apply a valid block; False when its ``ok`` comes later (a dwell) or after a reset (ALARM:2)."""
+        """Apply a valid block; False when its ``ok`` comes later (a dwell) or after a reset (ALARM:2).
+
+        A change of coordinate system flags the WCO for the next report (gcode.c: system_flag_wco_change()).
+        """
+        if b.modal.coord != self.modal.coord:
+            self._wco_changed()
         self.modal = b.modal
         self._apply_outputs()
         if b.nonmodal == "4" and b.p is not None and b.p > 0 and wait:
@@ -118,7 +123,8 @@ class EmulatorCommands:
         for i, v in b.axes.items():
             c[i] = v if b.l_word == 2 else self.gc_pos[i] - self.g92[i] - v
         self.coords[idx] = c
-        self._wco_changed()
+        if idx == self.modal.coord:          # only the active system's change is reported at once
+            self._wco_changed()
 
     def _target(self, b: gc.Block, modal: gc.Modal | None = None, nonmodal: str | None = None) -> np.ndarray:
         m = modal or b.modal

@@ -187,7 +187,9 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
 
     # -------------------------------------------------------------- alarms
     def _halt(self, now: float) -> None:
-        """Stop all motion where it is (a line in flight will get its ``ok`` at the reset)."""
+        """mc_reset(): stop all motion where it is and switch the outputs off at once (the light too,
+        before any alarm's pause); a line in flight will get its ``ok`` at the reset."""
+        self.light = False
         if self._homing is not None or self._sync is not None or self._dwell_until is not None:
             self._pending_ok = True
         if self._homing is not None:

@@ -17,6 +17,8 @@ import re
 from dataclasses import dataclass, field
 
 LINE_BUFFER = 80
+#: largest tool number (``MAX_TOOL_NUMBER``)
+MAX_TOOL = 255
 _WORD = re.compile(r"([A-Z])([-+]?(?:\d+\.?\d*|\.\d+))?")
 
 
@@ -163,8 +165,10 @@ def _apply_word(b: Block, letter: str, value: float, seen: set[str], raw: dict[s
         return _apply_m(b, value, seen)
     if letter in "XYZ":
         b.axes["XYZ".index(letter)] = value
-    elif letter in "FS" and value < 0:
-        return 4
+    elif letter in "FNPTS" and value < 0:
+        return 4                     # gcode.c step 2: F, N, P, T and S may not be negative
+    elif letter == "T" and value > MAX_TOOL:
+        return 38
     elif letter == "F":
         raw["F"] = value
     elif letter == "P":
@@ -191,14 +195,14 @@ def _validate(b: Block) -> int:
         if b.p is None:
             return 28
         return 4 if b.p < 0 else 0
-    if nm == "10":
+    if nm == "10":                   # gcode.c: axis words, then P and L, then P (truncated) <= 6, then L
+        if not b.axes:
+            return 26
         if b.p is None or b.l_word is None:
             return 28
-        if b.l_word not in (2, 20):
-            return 20
-        if not b.p.is_integer() or not 0 <= b.p <= 6:
+        if int(b.p) > 6:
             return 29
-        return 0 if b.axes else 26
+        return 0 if b.l_word in (2, 20) else 20
     if nm in ("92",) and not b.axes:
         return 26
     if nm == "53" and b.modal.motion not in (0, 1):

@@ -1,0 +1,75 @@
+"""The Grbl emulator against more of Grbl 1.1h's source, over a real pty with pyserial.
+
+Each expectation names what it follows: grbl/motion_control.c mc_reset() (spindle and coolant
+stopped the moment an alarm or a reset is raised), grbl/gcode.c gc_execute_line() (a change of
+the coordinate system flags the WCO for the next report, system_flag_wco_change(); the word
+checks of step 2 and the G10 checks of step 3 in the source's order).
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from hardware.grbl_emulator import CRITICAL_MSG
+from tests.hardware.test_grbl_emulator import _lines, _open, _report
+
+
+def test_an_alarm_switches_the_light_off_at_once(grbl_emulator, raw_port) -> None:
+    emu = grbl_emulator(alarm_delay_s=0.3)            # the rig: $20=1, soft limits
+    p = _open(raw_port, emu)
+    p.write(b"$H\nM8\n")
+    assert _lines(p, 2) == ["ok", "ok"] and emu.light
+    p.write(b"G0X5\n")                                # beyond the switches: ALARM:2
+    assert _lines(p, 1) == ["ALARM:2"]
+    assert not emu.light                              # mc_reset(): coolant_stop() before the alarm's pause
+    assert _lines(p, 1) == [CRITICAL_MSG]
+
+
+def test_a_reset_in_motion_switches_the_light_off_before_alarm_3(grbl_emulator, raw_port) -> None:
+    emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 1000.0}, alarm_delay_s=0.3)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"M8\nG0X-50\n")
+    assert _lines(p, 2) == ["ok", "ok"] and emu.light
+    time.sleep(0.1)
+    p.write(b"\x18")
+    assert _lines(p, 1) == ["ALARM:3"]
+    assert not emu.light
+
+
+def test_a_new_coordinate_system_is_reported_in_the_next_wco(grbl_emulator, raw_port) -> None:
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"G10L2P2X-7Y-8\n")
+    assert _lines(p, 1) == ["ok"]
+    assert _report(p).wco == (0.0, 0.0, 0.0)          # G10 of another system: G54 still in use
+    assert _report(p).wco is None
+    p.write(b"G55\n")
+    assert _lines(p, 1) == ["ok"]
+    assert _report(p).wco == (-7.0, -8.0, 0.0)        # gc_execute_line: system_flag_wco_change()
+    p.write(b"G54\n")
+    assert _lines(p, 1) == ["ok"]
+    assert _report(p).wco == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("line, answer", [
+    ("G10L2P1", "error:26"),          # no axis words: checked first
+    ("G10", "error:26"),              # ... even before the missing P and L
+    ("G10L2X1", "error:28"),          # P missing
+    ("G10L2P1.7X-3", "ok"),           # P truncated: G54
+    ("G10L2P7X1", "error:29"),        # beyond G59
+    ("G10L3P1X1", "error:20"),        # L neither 2 nor 20
+    ("N-5G4P0", "error:4"),           # F, N, P, T, S may not be negative
+    ("G4P-1", "error:4"),
+    ("T-1", "error:4"),
+    ("T256", "error:38"),             # MAX_TOOL_NUMBER 255
+    ("T255", "ok"),
+])
+def test_word_and_g10_checks_in_the_firmwares_order(grbl_emulator, raw_port, line, answer) -> None:
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(line.encode() + b"\n")
+    assert _lines(p, 1) == [answer]
+    if line == "G10L2P1.7X-3":
+        assert emu.coords[0][0] == -3.0
