@@ -26,16 +26,23 @@ import numpy as np
 
 from core.session import Rig
 from hardware import transport
-from hardware.errors import DeviceTimeout, Disconnected, NeedsHoming, OutsideTravel, ProtocolError, SettingsMismatch
-from hardware.grbl_link import SOFT_RESET, GrblLink, Watchdog
+from hardware.errors import (
+    DeviceError,
+    DeviceTimeout,
+    Disconnected,
+    NeedsHoming,
+    OutsideTravel,
+    ProtocolError,
+    SettingsMismatch,
+)
+from hardware.grbl_link import SOFT_RESET, GrblLink
+from hardware.grbl_progress import MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report, parse_settings
-from hardware.grbl_setup import MoverFrame, check_settings, work_box
+from hardware.grbl_setup import MoverFrame, check_settings, homing_time_bound, work_box
 from hardware.status import Status
 
 __all__ = ["GrblMover", "GrblReport", "parse_report", "SOFT_RESET"]
 log = logging.getLogger(__name__)
-#: report states in which the controller holds the motion until cycle start (interface.md, "Status Reports")
-HOLD_STATES = ("Hold", "Door")
 
 
 class GrblMover(GrblLink):
@@ -50,12 +57,16 @@ class GrblMover(GrblLink):
     poll_hz : status polling rate while moving (progress display only), Hz.
     reply_timeout : s allowed for an ``ok``/``error`` or a status report.
     banner_timeout : s to wait for the welcome banner at connect and after a reset.
-    homing_timeout, move_timeout : s for a whole homing cycle / a whole move.
+    homing_timeout : s for a whole homing cycle, at least (the driver allows what Grbl itself
+        may take at the controller's ``$24``/``$25``/``$27``/``$13x``: :func:`homing_time_bound`).
+    move_timeout : s a move may go without getting closer to its target (the wait starts again
+        while the reports show it moving or held: a long move at a slow rate does not time out).
     tolerance_mm : how close to the target the final position must be.
 
     Raises
     ------
-    DeviceTimeout if no GRBL banner arrives (wrong port, baud rate or device);
+    DeviceTimeout if no GRBL banner arrives (wrong port, baud rate or device); DeviceError if the
+    banner is not Grbl 1.1's;
     SettingsMismatch if the controller's settings do not fit the rig.
     """
 
@@ -243,6 +254,9 @@ class GrblMover(GrblLink):
                                 "check that the port is the light mover, at 115200 baud, and that it is powered")
         with self._cv:
             self._expected_banners = 0
+        if not (self.version or "").startswith("1.1"):
+            raise DeviceError(self.name, f"the controller runs Grbl {self.version}, this driver speaks Grbl 1.1 "
+                              "(status reports, settings and codes differ)", "flash Grbl 1.1h on the controller")
         self._set_mark()
         self.settings = parse_settings(self._command("$$", self.reply_timeout))
         g54 = self._read_offsets()
@@ -273,7 +287,9 @@ class GrblMover(GrblLink):
                                    "and call set_origin_here() (positions are then only as good as that placement)")
         if self._critical:
             self._soft_reset()
-        self._command("$H", self.homing_timeout)
+        # Grbl answers no '?' while homing: allow what the firmware itself may take (a quarter more for
+        # the acceleration), however short homing_timeout is
+        self._command("$H", max(self.homing_timeout, 1.25 * homing_time_bound(self.settings) + self.reply_timeout))
         self._command("G21G90G54", self.reply_timeout)
         self._apply_work_offset()
         r = self._query()
@@ -354,34 +370,11 @@ class GrblMover(GrblLink):
         self._check_travel(x, y)
         target = np.array([x, y])
         start = self._work_pos(self._report)[:2] if self._report is not None else target
-        total = float(np.linalg.norm(target - start)) or 1.0
         # the modes travel with the move: a reset at rest re-runs the controller's startup lines ($N,
         # grbl/protocol.c protocol_main_loop), which may leave G20, G91 or G55 behind
         self._command(f"G21G90G54G0X{x:.3f}Y{y:.3f}", self.reply_timeout)
-        watch = Watchdog(self._report_seq)
-        held: list[str] = []
-
-        def poll() -> bool:
-            """Ask for the next report; True while the controller holds the move (the wait goes on)."""
-            if watch.stalled(self._report_seq, self.reply_timeout):
-                raise DeviceTimeout(self.name, f"no status report within {self.reply_timeout:g} s "
-                                    "(the controller stopped answering)")
-            r = self._report
-            self._write(b"?")
-            if r is None:
-                return False
-            st.update_progress(1.0 - float(np.linalg.norm(target - self._work_pos(r)[:2])) / total)
-            if r.state not in HOLD_STATES:
-                held.clear()
-                return False
-            if not held:
-                log.warning("%s: the controller holds the move (%s%s): it goes on at cycle start "
-                            "(the controller's button, or ~)", self.name, r.state,
-                            "" if r.substate is None else f":{r.substate}")
-            held[:] = [r.state]
-            return True
-
-        self._command("G4P0", self.move_timeout, poll=poll)   # its 'ok' comes when the motion has ended
+        # its 'ok' comes when the motion has ended; the timeout starts again while held or getting closer
+        self._command("G4P0", self.move_timeout, poll=MoveWatch(self, st, target, start))
         pos = self._work_pos(self._query())[:2]
         if float(np.linalg.norm(target - pos)) > self.tolerance_mm:
             raise ProtocolError(self.name, f"controller is Idle at ({pos[0]:.3f}, {pos[1]:.3f}) mm, "

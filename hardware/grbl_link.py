@@ -271,9 +271,47 @@ class GrblLink:
         """Send one line; on ``ok`` return the information lines that came before it.
 
         ``poll`` is called every ``poll_s`` while waiting (to ask ``?`` for the progress display);
-        while it returns True (the controller holds the motion) the ``timeout`` starts again.
-        Raises CommandRefused on ``error:N``, DeviceTimeout without an answer.
+        while it returns True (the controller holds the motion, or is getting there) the
+        ``timeout`` starts again.  Raises CommandRefused on ``error:N`` (``error:9`` says why the
+        controller is locked: :meth:`_locked_out`), DeviceTimeout without an answer.
         """
+        try:
+            return self._exchange(line, timeout, poll)
+        except CommandRefused as e:
+            if e.code != 9:
+                raise
+            raise self._locked_out(e) from None
+
+    def _locked_out(self, e: CommandRefused) -> CommandRefused:
+        """``error:9``, G-code locked out in Alarm or Jog (grbl/protocol.c protocol_main_loop): which, from a
+        fresh report.  In Alarm with no alarm seen since homing, an ``ALARM`` line was lost: position lost."""
+        try:
+            state = self._query().state
+        except DeviceError:
+            return e
+        head = f"GRBL refused {e.command!r} with error:9 (G-code locked out)"
+        if state == "Jog":
+            return CommandRefused(self.name, 9, e.command, f"{head}: the controller is jogging (a pendant or "
+                                  "another program drives it)", "let the jog end or cancel it (0x85), then resume")
+        if state != "Alarm":
+            return e
+        with self._cv:
+            missed, kept = self._homed and self._alarm_code is None, self._homed
+            if missed:
+                self._set_lost("the controller was in Alarm though no ALARM line was seen")
+            reason = self._lost_reason
+        if missed:
+            return CommandRefused(self.name, 9, e.command, f"{head}: the controller is in Alarm, but no ALARM "
+                                  "line was seen, so its position can no longer be trusted",
+                                  "home the mover (home()), then resume")
+        if kept:
+            return CommandRefused(self.name, 9, e.command, f"{head}: the controller is in Alarm after "
+                                  f"ALARM:{self._alarm_code}", "call unlock() (the position is kept), then resume")
+        return CommandRefused(self.name, 9, e.command, f"{head}: the controller is in Alarm ({reason})",
+                              "home the mover (home()) first")
+
+    def _exchange(self, line: str, timeout: float, poll: Callable[[], bool] | None) -> list[str]:
+        """:meth:`_command` without the explanation of ``error:9``."""
         with self._cv:
             self._check()
             self._check_locked()
@@ -337,19 +375,3 @@ def _int(text: str) -> int | None:
     except ValueError:
         return None
 
-
-class Watchdog:
-    """Notices status polls that stay unanswered for longer than a timeout."""
-
-    def __init__(self, seq: int):
-        self.seq = seq
-        self.since: float | None = None
-
-    def stalled(self, seq: int, timeout: float) -> bool:
-        now = time.monotonic()
-        if seq != self.seq:
-            self.seq, self.since = seq, now
-            return False
-        if self.since is None:
-            self.since = now
-        return now - self.since > timeout

@@ -18,9 +18,12 @@ import numpy as np
 from core.errors import InvalidRig
 from core.session import Rig
 from hardware.errors import SettingsMismatch
-from hardware.grbl_codes import describe_setting, format_setting
+from hardware.grbl_codes import FIRMWARE_SETTINGS, describe_setting, format_setting
 
 _REQUIRED = (13, 20, 22, 130, 131)
+#: limits_go_home() (grbl/limits.c, config.h): the search travels at most 1.5 x the max travel ``$13x``,
+#: each of the three locate phases after it (pull-off, slow approach, pull-off) at most 5 x the pull-off ``$27``
+HOMING_SEARCH_SCALAR, HOMING_LOCATE_SCALAR, HOMING_LOCATE_PHASES = 1.5, 5.0, 3
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,23 @@ def candidate_table(rig: Rig) -> np.ndarray:
     if table is None:
         return np.zeros((0, 2))
     return np.asarray(table, dtype=np.float64).reshape(-1, 2)
+
+
+def homing_time_bound(settings: dict[int, float]) -> float:
+    """Longest a homing cycle may take before Grbl itself gives up with ``ALARM:8``/``9``, s.
+
+    Every axis is counted as if it homed in a cycle of its own (config.h ``HOMING_CYCLE_x`` may
+    group them: the sum is on the safe side): its search at the seek rate ``$25``, its locate
+    phases at the feed rate ``$24``.  Acceleration is not counted.  Missing settings take
+    Grbl's factory values.
+    """
+    def get(n: int) -> float:
+        return float(settings.get(n, FIRMWARE_SETTINGS[n]))
+
+    seek, feed = max(get(25), 1e-3) / 60.0, max(get(24), 1e-3) / 60.0
+    search = sum(HOMING_SEARCH_SCALAR * get(130 + i) for i in range(3)) / seek
+    locate = 3 * HOMING_LOCATE_PHASES * HOMING_LOCATE_SCALAR * get(27) / feed
+    return search + locate
 
 
 def work_box(settings: dict[int, float], offset: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,86 @@
+"""The GRBL driver against what real Grbl 1.1h does that the earlier tests did not exercise, over a real pty.
+
+Long moves at the controller's own rates (the wait goes on while the reports show progress);
+homing as long as the firmware's own bound (grbl/limits.c limits_go_home(): 1.5 x max travel at
+the seek rate $25, then the locate cycles at $24 over 5 x pull-off $27); ``error:9`` (G-code
+locked out in Alarm, doc/csv/error_codes_en_US.csv) said as what it means; a banner of another
+Grbl version refused at connect.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+import hardware.grbl_emulator as grbl_emulator_module
+from hardware.errors import CommandRefused, DeviceError
+from hardware.grbl import GrblMover
+from hardware.grbl_setup import homing_time_bound
+
+
+def test_a_long_move_at_the_configured_rate_does_not_time_out(grbl_emulator, grbl_mover) -> None:
+    """40 mm at 50 mm/s (0.8 s) with a move_timeout of 0.3 s: the reports show it moving, so the
+    wait goes on (before: "no reply to 'G4P0' within 0.3 s" while the gantry was still moving)."""
+    emu = grbl_emulator(rate_mm_s=50.0)
+    m = grbl_mover(emu, move_timeout=0.3)
+    m.home().wait(2.0)                                   # at work (289, 479)
+    t0 = time.monotonic()
+    assert m.move_to_xy(249.0, 479.0).wait(5.0) == pytest.approx((249.0, 479.0), abs=1e-3)
+    assert time.monotonic() - t0 > 0.7
+
+
+def test_a_stalled_move_still_times_out(grbl_emulator, grbl_mover) -> None:
+    emu = grbl_emulator(rate_mm_s=50.0, faults="silence@1")
+    m = grbl_mover(emu, move_timeout=0.3)
+    m.home().wait(2.0)
+    with pytest.raises(DeviceError, match="light mover on .*(no status report|no reply)"):
+        m.move_to_xy(249.0, 479.0).wait(5.0)
+
+
+def test_homing_may_take_as_long_as_the_firmware_allows(grbl_emulator, grbl_mover) -> None:
+    """The cycle takes 1 s; homing_timeout is 0.5 s, but at $25=90000 mm/min and $24=6000 mm/min
+    Grbl itself may take up to homing_time_bound() (> 1 s) before it gives up with ALARM:9."""
+    settings = {25: 90000.0, 24: 6000.0}
+    emu = grbl_emulator(homing_s=1.0, settings=settings)
+    m = grbl_mover(emu, homing_timeout=0.5)
+    assert homing_time_bound(m.settings) > 1.0
+    m.home().wait(5.0)
+    assert m.homed
+
+
+def test_homing_time_bound_of_the_rig_at_factory_rates() -> None:
+    rig_settings = {130: 300.0, 131: 500.0, 132: 200.0, 24: 25.0, 25: 500.0, 27: 1.0}
+    # search: 1.5 x (300 + 500 + 200) mm at 500 mm/min = 180 s; locate: 3 x 3 x 5 mm at 25 mm/min = 108 s
+    assert homing_time_bound(rig_settings) == pytest.approx(288.0)
+
+
+def test_error_9_says_the_controller_is_locked_in_alarm(grbl_emulator, grbl_mover) -> None:
+    m = grbl_mover(grbl_emulator())                      # $22=1: boots in Alarm
+    with pytest.raises(CommandRefused) as e:
+        m.light_on().wait(1.0)
+    assert e.value.code == 9
+    text = str(e.value)
+    assert text.startswith("light mover on ") and "\n" not in text
+    assert "in Alarm" in text and "home()" in text and "driver or settings problem" not in text
+
+
+def test_error_9_after_an_alarm_the_driver_missed_loses_the_position(grbl_emulator, grbl_mover) -> None:
+    emu = grbl_emulator()
+    m = grbl_mover(emu)
+    m.home().wait(2.0)
+    emu.state = "Alarm"                                  # an ALARM line lost to noise on the cable
+    with pytest.raises(CommandRefused, match="in Alarm.*no ALARM line was seen") as e:
+        m.move_to_candidate(3).wait(2.0)
+    assert e.value.code == 9 and not m.homed
+    m.home().wait(2.0)
+    m.move_to_candidate(3).wait(2.0)
+
+
+def test_another_grbl_version_is_refused_at_connect(grbl_emulator, rig, monkeypatch) -> None:
+    monkeypatch.setattr(grbl_emulator_module, "BANNER", "Grbl 0.9j ['$' for help]")
+    emu = grbl_emulator()
+    with pytest.raises(DeviceError) as e:
+        GrblMover.open(emu.port, rig, reply_timeout=0.5, banner_timeout=0.5)
+    text = str(e.value)
+    assert text.startswith(f"light mover on {emu.port}: ") and "0.9j" in text and "1.1" in text
