@@ -36,7 +36,7 @@ from hardware.errors import (
     SettingsMismatch,
 )
 from hardware.grbl_link import SOFT_RESET, GrblLink
-from hardware.grbl_progress import MoveWatch
+from hardware.grbl_progress import HoldWatch, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report, parse_settings
 from hardware.grbl_setup import MoverFrame, check_settings, homing_time_bound, work_box
 from hardware.status import Status
@@ -353,8 +353,9 @@ class GrblMover(GrblLink):
             self._alarm_code = None
 
     def _plain(self, line: str) -> None:
-        """A line whose answer is only ``ok`` (M8/M9 wait for the planner: allow a whole move)."""
-        self._command(line, self.move_timeout)
+        """A line whose answer is only ``ok`` (M8/M9 wait for the planner: allow a whole move; a hold
+        at rest holds them back until cycle start)."""
+        self._command(line, self.move_timeout, poll=HoldWatch(self, repr(line)))
 
     def _check_travel(self, x: float, y: float) -> None:
         lo, hi = self._box
@@ -372,7 +373,7 @@ class GrblMover(GrblLink):
         start = self._work_pos(self._report)[:2] if self._report is not None else target
         # the modes travel with the move: a reset at rest re-runs the controller's startup lines ($N,
         # grbl/protocol.c protocol_main_loop), which may leave G20, G91 or G55 behind
-        self._command(f"G21G90G54G0X{x:.3f}Y{y:.3f}", self.reply_timeout)
+        self._command(f"G21G90G54G0X{x:.3f}Y{y:.3f}", self.reply_timeout, poll=HoldWatch(self))
         # its 'ok' comes when the motion has ended; the timeout starts again while held or getting closer
         self._command("G4P0", self.move_timeout, poll=MoveWatch(self, st, target, start))
         pos = self._work_pos(self._query())[:2]

@@ -80,6 +80,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self.forced_pins = ""
         self._moves = 0
         self._buf = b""
+        self._button: float | None = None
         self._init_volatile()
 
     def _init_volatile(self) -> None:
@@ -331,6 +332,9 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self._drain(now)
 
     def _tick_motion(self, now: float) -> None:
+        if self._button is not None:     # press_hold(): the button, at whatever the controller is doing
+            self._feed_hold(now)
+            self._resume_at, self._button = now + self._button, None
         if self._resume_at is not None and now >= self._resume_at and not self.planner.blocks:
             self._resume_at = None
             self._cycle_start(now)
@@ -376,6 +380,10 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
             self._resume_at = now + (1.0 if fault.code is None else float(fault.code))
 
     # ------------------------------------------------------------ for tests
+    def press_hold(self, resume_s: float = 1.0) -> None:
+        """The controller's feed-hold button now (at rest too: ``Hold:0``), cycle start ``resume_s`` later."""
+        self._button = float(resume_s)
+
     def inject(self, kind: str, code: int | None = None, at: tuple[int, ...] = ()) -> None:
         """Plan one more fault (thread-safe enough for tests: fires from the loop)."""
         self.faults.add(kind, code, at)

@@ -1,6 +1,7 @@
 """Watching a GRBL move while its ``G4P0`` waits: progress, holds, stalls (used by :class:`hardware.grbl.GrblMover`).
 
-While the driver waits for the ``ok`` of ``G4P0`` (the arrival) it polls ``?``.  The wait's
+While the driver waits for the ``ok`` of ``G4P0`` (the arrival), or of a line that a hold at rest
+holds back, it polls ``?``.  The wait's
 timeout starts again while the reports say the controller holds the move (``Hold``, ``Door``:
 it goes on at cycle start) and while they show it moving: a long move at the controller's own
 rates (``$110``/``$111``, an operator's rapid override) takes as long as it takes; only a
@@ -43,7 +44,36 @@ class Watchdog:
         return now - self.since > timeout
 
 
-class MoveWatch:
+class HoldWatch:
+    """The ``poll`` of a line that may wait behind a hold (``!`` at rest is ``Hold:0``: Grbl runs no line
+    until cycle start): True, the wait starting again, while the reports say ``Hold`` or ``Door``."""
+
+    def __init__(self, mover: Any, what: str = "the move"):
+        self.mover, self.what = mover, what
+        self.seen = mover._report_seq
+        self.held = False
+
+    def __call__(self) -> bool:
+        r, seq = self.mover._report, self.mover._report_seq
+        self.mover._write(b"?")
+        if r is None or seq == self.seen:
+            return False
+        self.seen = seq
+        return self._held(r)
+
+    def _held(self, r: Any) -> bool:
+        if r.state not in HOLD_STATES:
+            self.held = False
+            return False
+        if not self.held:
+            log.warning("%s: the controller holds %s (%s%s): it goes on at cycle start "
+                        "(the controller's button, or ~)", self.mover.name, self.what, r.state,
+                        "" if r.substate is None else f":{r.substate}")
+        self.held = True
+        return True
+
+
+class MoveWatch(HoldWatch):
     """The ``poll`` of :meth:`hardware.grbl_link.GrblLink._command` during a move.
 
     Called every ``poll_s``: asks for the next report, updates the status's progress and
@@ -52,11 +82,10 @@ class MoveWatch:
     """
 
     def __init__(self, mover: Any, st: Status, target: np.ndarray, start: np.ndarray):
-        self.mover, self.st, self.target = mover, st, target
+        super().__init__(mover)
+        self.st, self.target = st, target
         self.total = float(np.linalg.norm(target - start)) or 1.0
         self.watch = Watchdog(mover._report_seq)
-        self.held = False
-        self.seen = mover._report_seq
         self.best = float("inf")
 
     def __call__(self) -> bool:
@@ -71,14 +100,8 @@ class MoveWatch:
         self.seen = seq
         left = float(np.linalg.norm(self.target - m._work_pos(r)[:2]))
         self.st.update_progress(1.0 - left / self.total)
-        if r.state in HOLD_STATES:
-            if not self.held:
-                log.warning("%s: the controller holds the move (%s%s): it goes on at cycle start "
-                            "(the controller's button, or ~)", m.name, r.state,
-                            "" if r.substate is None else f":{r.substate}")
-            self.held = True
+        if self._held(r):
             return True
-        self.held = False
         closer = left < self.best - 1e-4
         self.best = min(self.best, left)
         return r.state in MOVING_STATES and closer

@@ -84,3 +84,22 @@ def test_another_grbl_version_is_refused_at_connect(grbl_emulator, rig, monkeypa
         GrblMover.open(emu.port, rig, reply_timeout=0.5, banner_timeout=0.5)
     text = str(e.value)
     assert text.startswith(f"light mover on {emu.port}: ") and "0.9j" in text and "1.1" in text
+
+
+def test_a_hold_at_rest_holds_the_next_move_and_the_light_until_cycle_start(grbl_emulator, grbl_mover,
+                                                                          caplog) -> None:
+    """The operator presses feed hold between two moves (Grbl: ``Hold:0``, no line runs until cycle
+    start) and cycle start 1 s later; reply_timeout is 0.5 s (before: "no reply to 'G21G90G54G0...'
+    within 0.5 s; check power and cable")."""
+    emu = grbl_emulator()
+    m = grbl_mover(emu)
+    m.home().wait(2.0)
+    for op in (lambda: m.move_to_xy(250.0, 400.0), m.light_on):
+        emu.press_hold(1.0)
+        time.sleep(0.05)
+        t0 = time.monotonic()
+        with caplog.at_level("WARNING", logger="hardware.grbl"):
+            op().wait(5.0)
+        assert time.monotonic() - t0 > 0.8
+    assert emu.light and m.position() == pytest.approx((250.0, 400.0), abs=1e-3)
+    assert any("holds" in r.getMessage() and "Hold:0" in r.getMessage() for r in caplog.records)
