@@ -137,6 +137,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         else:
             self.state = "Idle"
         self._init_volatile()
+        self._buf = b""                  # main.c: serial_reset_read_buffer(), a new line from scratch
         self.write_line("")
         self.write_line(BANNER)
         if self.state == "Alarm":

@@ -3,7 +3,8 @@
 Each expectation names what it follows: grbl/motion_control.c mc_reset() (spindle and coolant
 stopped the moment an alarm or a reset is raised), grbl/gcode.c gc_execute_line() (a change of
 the coordinate system flags the WCO for the next report, system_flag_wco_change(); the word
-checks of step 2 and the G10 checks of step 3 in the source's order).
+checks of step 2 and the G10 checks of step 3 in the source's order), grbl/main.c (the serial
+buffer emptied at every reset).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import time
 
 import pytest
 
-from hardware.grbl_emulator import CRITICAL_MSG
+from hardware.grbl_emulator import BANNER, CRITICAL_MSG
 from tests.hardware.test_grbl_emulator import _lines, _open, _report
 
 
@@ -73,3 +74,17 @@ def test_word_and_g10_checks_in_the_firmwares_order(grbl_emulator, raw_port, lin
     assert _lines(p, 1) == [answer]
     if line == "G10L2P1.7X-3":
         assert emu.coords[0][0] == -3.0
+
+
+def test_a_self_reset_drops_the_part_of_a_line_received_before_it(grbl_emulator, raw_port) -> None:
+    # main.c: serial_reset_read_buffer() at every reset, and protocol_main_loop() starts a new line
+    emu = grbl_emulator(alarm_delay_s=0.2, faults="alarm:9@1")
+    p = _open(raw_port, emu)
+    p.write(b"$H\n")
+    assert _lines(p, 1) == ["ALARM:9"]
+    p.write(b"G4")                                    # during the alarm's pause, before the self-reset
+    assert _lines(p, 4)[1:3] == ["", BANNER]
+    p.write(b"$X\n")
+    assert _lines(p, 2) == ["[MSG:Caution: Unlocked]", "ok"]
+    p.write(b"P0\n")
+    assert _lines(p, 1) == ["error:36"]              # "P0" alone: the "G4" was dropped
