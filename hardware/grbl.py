@@ -61,7 +61,8 @@ class GrblMover(GrblLink):
         may take at the controller's ``$24``/``$25``/``$27``/``$13x``: :func:`homing_time_bound`).
     move_timeout : s a move may go without getting closer to its target (the wait starts again
         while the reports show it moving or held: a long move at a slow rate does not time out).
-    tolerance_mm : how close to the target the final position must be.
+    tolerance_mm : how close to the target the final position must be, beyond half a step
+        (``$100``/``$101``: Grbl stops on the nearest whole step).
 
     Raises
     ------
@@ -365,6 +366,12 @@ class GrblMover(GrblLink):
                             f"Y [{lo[1]:g}, {hi[1]:g}] mm ($130={self.settings.get(130, 0):.3f}, "
                             f"$131={self.settings.get(131, 0):.3f} and the work offset); nothing was sent")
 
+    def _arrival_tolerance(self) -> float:
+        """``tolerance_mm`` plus half a step on X and Y: Grbl ends on each axis's whole step nearest the
+        target (planner.c: ``lround(target * $10x)``), 0.1 mm away at 5 steps/mm."""
+        half = [0.5 / max(self.settings.get(100 + i, 250.0), 1e-9) for i in range(2)]
+        return self.tolerance_mm + float(np.hypot(*half))
+
     def _do_move(self, st: Status, x: float, y: float) -> tuple[float, float]:
         if not self._homed:
             raise NeedsHoming(self.name, f"cannot move: {self._lost_reason}")
@@ -377,7 +384,7 @@ class GrblMover(GrblLink):
         # its 'ok' comes when the motion has ended; the timeout starts again while held or getting closer
         self._command("G4P0", self.move_timeout, poll=MoveWatch(self, st, target, start))
         pos = self._work_pos(self._query())[:2]
-        if float(np.linalg.norm(target - pos)) > self.tolerance_mm:
+        if float(np.linalg.norm(target - pos)) > self._arrival_tolerance():
             raise ProtocolError(self.name, f"controller is Idle at ({pos[0]:.3f}, {pos[1]:.3f}) mm, "
                                 f"not at the target ({x:.3f}, {y:.3f}) mm")
         return float(pos[0]), float(pos[1])

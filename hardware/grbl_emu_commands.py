@@ -53,6 +53,7 @@ class EmulatorCommands:
         def _wco_changed(self) -> None: ...
         def _apply_outputs(self) -> None: ...
         def _homing_pos(self, now: float) -> np.ndarray: ...
+        def _homing_end(self) -> np.ndarray: ...
 
     # ------------------------------------------------------------ g-code
     def _wco(self) -> np.ndarray:
@@ -141,18 +142,28 @@ class EmulatorCommands:
         travel = np.array([self.settings[130 + i] for i in range(3)])
         return bool(np.any(target > 1e-9) or np.any(target < -travel - 1e-9))
 
+    def _steps(self, v: np.ndarray) -> np.ndarray:
+        """``v`` (3,) mm on each axis's nearest whole step: ``lround(v * $10x) / $10x`` (planner.c
+        plan_buffer_line(); the reports print the step counts over ``$10x``)."""
+        spm = np.array([self.settings[100 + i] for i in range(3)])
+        s = np.asarray(v, dtype=np.float64) * spm
+        return np.sign(s) * np.floor(np.abs(s) + 0.5) / spm
+
     def _queue(self, target: np.ndarray, motion: int, feed: float, now: float, kind: str) -> None:
-        start = self.gc_pos.copy()
-        d = target - start
+        """Plan a move to ``target`` (the parser's position takes it exactly, the steppers its nearest steps:
+        a move of less than half a step makes no block)."""
+        start = self.planner.end(self.mpos)
+        end = self._steps(target)
+        d = end - start
         n = float(np.linalg.norm(d))
         self.gc_pos = target.copy()
-        if n <= 0:
+        if n <= 1e-12:
             return
         u = d / n
         rates = np.array([self.settings[110 + i] for i in range(3)]) / 60.0
         accels = np.array([self.settings[120 + i] for i in range(3)])
         speed = axis_limited(u, rates) if motion == 0 else min(feed / 60.0, axis_limited(u, rates))
-        block = Block(start, target, speed, axis_limited(u, accels), kind=kind)
+        block = Block(start, end, speed, axis_limited(u, accels), kind=kind)
         self._moves += 1
         block.move_no = self._moves  # type: ignore[attr-defined]
         self.planner.add(block, now)
@@ -184,6 +195,7 @@ class EmulatorCommands:
             pos, speed = self._homing_pos(now), self.settings[25] / 60.0
         else:
             pos, speed = self.planner.state(now, self.mpos)
+        pos = self._steps(pos)
         state = self.state
         if state == "Hold":
             state = "Hold:1" if self.planner.blocks else "Hold:0"

@@ -60,6 +60,7 @@ class EmulatorSystem:
         def _sleep(self) -> None: ...
         def _report(self, now: float) -> None: ...
         def _reboot(self, now: float) -> None: ...
+        def _steps(self, v: np.ndarray) -> np.ndarray: ...
         def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
 
     def _system(self, line: str, now: float) -> None:
@@ -243,7 +244,7 @@ class EmulatorSystem:
             self._alarm(fail, now, then=self._reboot)
         elif now >= t1:
             self._homing = None
-            self.mpos = self._homing_end()
+            self.mpos = self._steps(self._homing_end())   # limits.c: lround(-$27 * $10x) steps
             self.gc_pos = self.mpos.copy()
             self.homed, self.forced_pins = True, ""
             if self._report_pending:         # asked during the cycle: answered now, still Home

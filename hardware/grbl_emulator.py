@@ -195,10 +195,10 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         if self._homing is not None or self._sync is not None or self._dwell_until is not None:
             self._pending_ok = True
         if self._homing is not None:
-            self.mpos = self._homing_pos(now)
+            self.mpos = self._steps(self._homing_pos(now))
             self._homing = None
         elif not self.planner.empty:
-            self.mpos, _ = self.planner.state(now, self.mpos)
+            self.mpos = self._steps(self.planner.state(now, self.mpos)[0])
         self.planner.clear()
         self.gc_pos = self.mpos.copy()
         self._sync = None
@@ -348,7 +348,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
                         return
         done = self.planner.update(now)
         if done is not None:
-            self.mpos = done[0].copy()
+            self.mpos = self._steps(done[0])
             if self.planner.empty and self.state in ("Run", "Jog"):
                 self.state, self.motion_ended_at = "Idle", done[1]
         if self._jog_cancel and not self.planner.blocks:

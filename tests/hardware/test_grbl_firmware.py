@@ -88,3 +88,22 @@ def test_a_self_reset_drops_the_part_of_a_line_received_before_it(grbl_emulator,
     assert _lines(p, 2) == ["[MSG:Caution: Unlocked]", "ok"]
     p.write(b"P0\n")
     assert _lines(p, 1) == ["error:36"]              # "P0" alone: the "G4" was dropped
+
+
+def test_positions_are_whole_steps(grbl_emulator, raw_port) -> None:
+    # planner.c plan_buffer_line(): target_steps = lround(target * $10x); the reports print steps / $10x
+    emu = grbl_emulator(firmware=True, settings={100: 3.0, 101: 250.0, 110: 6000.0, 111: 6000.0,
+                                                   120: 1000.0, 121: 1000.0})
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"G0X0.5Y1.001\nG4P0\n")
+    assert _lines(p, 2) == ["ok", "ok"]
+    assert _report(p).mpos == (0.667, 1.0, 0.0)       # 1.5 -> 2 steps of 1/3 mm; 250.25 -> 250 steps
+    p.write(b"G91G0X0.1\nG4P0\n")                    # 0.3 step: no motion, but the parser moved on
+    assert _lines(p, 2) == ["ok", "ok"]
+    assert _report(p).mpos == (0.667, 1.0, 0.0)
+    p.write(b"G0X0.1\nG4P0\n")                        # the parser at 0.7 mm: 2.1 -> 2 steps still
+    assert _lines(p, 2) == ["ok", "ok"]
+    assert _report(p).mpos == (0.667, 1.0, 0.0)
+    p.write(b"G0X0.2\nG4P0\n")                        # 0.9 mm: 2.7 -> 3 steps
+    assert _lines(p, 2) == ["ok", "ok"]
+    assert _report(p).mpos == (1.0, 1.0, 0.0)

@@ -103,3 +103,14 @@ def test_a_hold_at_rest_holds_the_next_move_and_the_light_until_cycle_start(grbl
         assert time.monotonic() - t0 > 0.8
     assert emu.light and m.position() == pytest.approx((250.0, 400.0), abs=1e-3)
     assert any("holds" in r.getMessage() and "Hold:0" in r.getMessage() for r in caplog.records)
+
+
+def test_a_coarse_drive_ends_within_half_a_step_of_the_target(grbl_emulator, grbl_mover) -> None:
+    """$100=$101=5 steps/mm (a belt on full steps): Grbl ends on the step nearest the target, up to
+    0.1 mm away per axis; tolerance_mm 0.01 (before: "controller is Idle at (100.400, 200.000) mm,
+    not at the target (100.330, 200.100) mm")."""
+    emu = grbl_emulator(settings={100: 5.0, 101: 5.0})
+    m = grbl_mover(emu)
+    m.home().wait(2.0)
+    x, y = m.move_to_xy(100.33, 200.1).wait(3.0)
+    assert abs(x - 100.33) <= 0.1 + 1e-3 and abs(y - 200.1) <= 0.1 + 1e-3
