@@ -369,8 +369,8 @@ class GrblMover(GrblLink):
     def _arrival_tolerance(self) -> float:
         """``tolerance_mm`` plus half a step on X and Y: Grbl ends on each axis's whole step nearest the
         target (planner.c: ``lround(target * $10x)``), 0.1 mm away at 5 steps/mm."""
-        half = [0.5 / max(self.settings.get(100 + i, 250.0), 1e-9) for i in range(2)]
-        return self.tolerance_mm + float(np.hypot(*half))
+        hx, hy = (0.5 / max(self.settings.get(100 + i, 250.0), 1e-9) for i in range(2))
+        return self.tolerance_mm + float(np.hypot(hx, hy))
 
     def _do_move(self, st: Status, x: float, y: float) -> tuple[float, float]:
         if not self._homed:
