@@ -38,7 +38,14 @@ from hardware.errors import (
 from hardware.grbl_link import SOFT_RESET, GrblLink
 from hardware.grbl_progress import HoldWatch, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report, parse_settings
-from hardware.grbl_setup import MoverFrame, check_settings, homing_time_bound, work_box
+from hardware.grbl_setup import (
+    MoverFrame,
+    arrival_tolerance,
+    check_settings,
+    homing_time_bound,
+    inside,
+    work_box,
+)
 from hardware.status import Status
 
 __all__ = ["GrblMover", "GrblReport", "parse_report", "SOFT_RESET"]
@@ -366,12 +373,6 @@ class GrblMover(GrblLink):
                             f"Y [{lo[1]:g}, {hi[1]:g}] mm ($130={self.settings.get(130, 0):.3f}, "
                             f"$131={self.settings.get(131, 0):.3f} and the work offset); nothing was sent")
 
-    def _arrival_tolerance(self) -> float:
-        """``tolerance_mm`` plus half a step on X and Y: Grbl ends on each axis's whole step nearest the
-        target (planner.c: ``lround(target * $10x)``), 0.1 mm away at 5 steps/mm."""
-        hx, hy = (0.5 / max(self.settings.get(100 + i, 250.0), 1e-9) for i in range(2))
-        return self.tolerance_mm + float(np.hypot(hx, hy))
-
     def _do_move(self, st: Status, x: float, y: float) -> tuple[float, float]:
         if not self._homed:
             raise NeedsHoming(self.name, f"cannot move: {self._lost_reason}")
@@ -380,11 +381,13 @@ class GrblMover(GrblLink):
         start = self._work_pos(self._report)[:2] if self._report is not None else target
         # the modes travel with the move: a reset at rest re-runs the controller's startup lines ($N,
         # grbl/protocol.c protocol_main_loop), which may leave G20, G91 or G55 behind
-        self._command(f"G21G90G54G0X{x:.3f}Y{y:.3f}", self.reply_timeout, poll=HoldWatch(self))
+        (x0, y0), (x1, y1) = self.travel
+        sx, sy = inside(x, x0, x1), inside(y, y0, y1)
+        self._command(f"G21G90G54G0X{sx:.3f}Y{sy:.3f}", self.reply_timeout, poll=HoldWatch(self))
         # its 'ok' comes when the motion has ended; the timeout starts again while held or getting closer
         self._command("G4P0", self.move_timeout, poll=MoveWatch(self, st, target, start))
         pos = self._work_pos(self._query())[:2]
-        if float(np.linalg.norm(target - pos)) > self._arrival_tolerance():
+        if float(np.linalg.norm(target - pos)) > arrival_tolerance(self.settings, self.tolerance_mm):
             raise ProtocolError(self.name, f"controller is Idle at ({pos[0]:.3f}, {pos[1]:.3f}) mm, "
                                 f"not at the target ({x:.3f}, {y:.3f}) mm")
         return float(pos[0]), float(pos[1])

@@ -91,8 +91,8 @@ class EmulatorCommands:
         if b.nonmodal == "10":
             self._set_offsets(b)
         elif b.nonmodal == "92":
-            self.g92 = np.array([self.gc_pos[i] - self.coords[self.modal.coord][i] - b.axes[i]
-                                 if i in b.axes else self.g92[i] for i in range(3)])
+            self.g92 = np.array([gc.f32(np.float32(self.gc_pos[i]) - np.float32(self.coords[self.modal.coord][i])
+                                        - np.float32(b.axes[i])) if i in b.axes else self.g92[i] for i in range(3)])
             self._wco_changed()
         elif b.nonmodal == "92.1":
             self.g92 = np.zeros(3)
@@ -122,7 +122,7 @@ class EmulatorCommands:
         idx = self.modal.coord if p == 0 else p - 1
         c = self.coords[idx].copy()
         for i, v in b.axes.items():
-            c[i] = v if b.l_word == 2 else self.gc_pos[i] - self.g92[i] - v
+            c[i] = v if b.l_word == 2 else gc.f32(np.float32(self.gc_pos[i]) - np.float32(self.g92[i]) - np.float32(v))
         self.coords[idx] = c
         if idx == self.modal.coord:          # only the active system's change is reported at once
             self._wco_changed()
@@ -130,17 +130,21 @@ class EmulatorCommands:
     def _target(self, b: gc.Block, modal: gc.Modal | None = None, nonmodal: str | None = None) -> np.ndarray:
         m = modal or b.modal
         nm = nonmodal if nonmodal is not None else b.nonmodal
-        target = self.gc_pos.copy()
-        wco = self.coords[m.coord] + self.g92
-        for i, v in b.axes.items():
-            target[i] = v if nm == "53" else (target[i] + v if m.incremental else v + wco[i])
-        return target
+        target = self.gc_pos.astype(np.float32)
+        wco = self.coords[m.coord].astype(np.float32) + self.g92.astype(np.float32)
+        for i, v in b.axes.items():      # gcode.c, in float: xyz += coord_system + coord_offset
+            x = np.float32(v)
+            target[i] = x if nm == "53" else (target[i] + x if m.incremental else x + wco[i])
+        return target.astype(np.float64)
 
     def _outside_travel(self, target: np.ndarray) -> bool:
+        """system_check_travel_limits(): ``target > 0`` or ``target < -$13x``, strictly and in float, so a
+        target on the travel's edge may be beyond it by a rounding (-9.8 + -290.2 is -300.00003)."""
         if not self.settings[20]:
             return False
-        travel = np.array([self.settings[130 + i] for i in range(3)])
-        return bool(np.any(target > 1e-9) or np.any(target < -travel - 1e-9))
+        travel = np.array([self.settings[130 + i] for i in range(3)], dtype=np.float32)
+        t = target.astype(np.float32)
+        return bool(np.any(t > 0) or np.any(t < -travel))
 
     def _steps(self, v: np.ndarray) -> np.ndarray:
         """``v`` (3,) mm on each axis's nearest whole step: ``lround(v * $10x) / $10x`` (planner.c

@@ -201,7 +201,7 @@ class EmulatorSystem:
         v = _NUMBER.match(line, m.end() + 1)
         if not v:
             return 2
-        param, value = float(m.group()), float(v.group())
+        param, value = gc.read_float(m.group()), gc.read_float(v.group())
         if v.end() != len(line) or param > 255 or not param.is_integer() or int(param) not in self.settings:
             return 3
         return self._set(int(param), value)

@@ -57,7 +57,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
                  alarm_delay_s: float = 0.5, boot_s: float = 0.05,
                  faults: str | list[Fault] | None = None, seed: int = 0):
         super().__init__("mover")
-        self.settings = {**FIRMWARE_SETTINGS, **{int(k): float(v) for k, v in (settings or {}).items()}}
+        self.settings = {**FIRMWARE_SETTINGS, **{int(k): gc.f32(v) for k, v in (settings or {}).items()}}
         if rate_mm_s is not None:
             for i in range(3):
                 self.settings[110 + i] = float(rate_mm_s) * 60.0
@@ -65,7 +65,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self.faults = faults if isinstance(faults, FaultPlan) else FaultPlan(faults)
         self.rng = random.Random(seed)
         self.coords = [np.zeros(3) for _ in range(8)]      # G54..G59, G28, G30 (persistent)
-        self.coords[0] = np.array(g54, dtype=np.float64)
+        self.coords[0] = np.array(g54, dtype=np.float32).astype(np.float64)
         self.startup = ["", ""]       # $N0, $N1 (persistent)
         self.build_info = ""          # $I= (persistent)
         self.lines_received: list[str] = []

@@ -4,11 +4,11 @@ As Grbl 1.1h's ``protocol.c`` and ``gcode.c`` do: spaces, control
 characters, ``/`` (block delete, ignored) and comments (``( ... )`` and ``; ...``) are dropped and letters
 upper-cased; a line of 80 or more remaining characters is ``error:11``.  A
 block is split into words (``error:1`` for a character that is not a letter,
-``error:2`` for a letter without a number) and checked for what Grbl checks
-(error codes of ``doc/csv/error_codes_en_US.csv``).  Supported: G0 G1 G4 G10
-(L2/L20) G17 G20 G21 G40 G49 G53 G54-G59 G90 G91 G92 G92.1 G94, M3 M4 M5 M8
-M9, words F N P L S T X Y Z.  Anything else (arcs, probing, G28/G30, M7,
-M0-M30) is answered ``error:20``.
+``error:2`` for a letter without a number; numbers read in 32-bit float as
+``read_float()`` does) and checked as Grbl checks (``doc/csv/error_codes_en_US.csv``).
+Supported: G0 G1 G4 G10 (L2/L20) G17 G20 G21 G40 G49 G53 G54-G59 G90 G91 G92
+G92.1 G94, M3 M4 M5 M8 M9, words F N P L S T X Y Z; anything else (arcs,
+probing, G28/G30, M7, M0-M30) is ``error:20``.  docs/hardware.md, "The GRBL emulator".
 """
 
 from __future__ import annotations
@@ -16,10 +16,43 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+import numpy as np
+
 LINE_BUFFER = 80
 #: largest tool number (``MAX_TOOL_NUMBER``)
 MAX_TOOL = 255
 _WORD = re.compile(r"([A-Z])([-+]?(?:\d+\.?\d*|\.\d+))?")
+
+
+def f32(v: float | np.floating) -> float:
+    """``v`` as the AVR's 32-bit ``float`` holds it (Grbl computes every position in float)."""
+    return float(np.float32(v))
+
+
+def read_float(text: str) -> float:
+    """A number as Grbl's ``read_float()`` (nuts_bolts.c) makes it: its first 8 digits (leading
+    zeros count) as an integer, later ones dropped, then scaled by float multiplications (0.01,
+    0.1 or 10 at a time): ``"-9.8"`` is 98 x 0.1 in float, not the float nearest -9.8."""
+    negative, body = text.startswith("-"), text.lstrip("+-")
+    value, exp, n, decimal = 0, 0, 0, False
+    for c in body:
+        if c == ".":
+            decimal = True
+            continue
+        n += 1
+        if n <= 8:
+            value, exp = value * 10 + int(c), exp - decimal
+        elif not decimal:
+            exp += 1
+    v = np.float32(value)
+    if v != 0:
+        while exp <= -2:
+            v, exp = np.float32(v * np.float32(0.01)), exp + 2
+        if exp < 0:
+            v = np.float32(v * np.float32(0.1))
+        while exp > 0:
+            v, exp = np.float32(v * np.float32(10.0)), exp - 1
+    return float(-v if negative else v)
 
 
 def preprocess(raw: str) -> tuple[str, bool]:
@@ -92,7 +125,7 @@ def words(line: str) -> list[tuple[str, float]] | int:
             return 1
         if m.group(2) is None:
             return 2
-        out.append((m.group(1), float(m.group(2))))
+        out.append((m.group(1), read_float(m.group(2))))
         pos = m.end()
     return 1 if pos != len(line) else out
 
@@ -150,9 +183,9 @@ def parse(line: str, modal: Modal) -> Block:
         if err:
             return Block(error=err)
     scale = 25.4 if b.modal.inches else 1.0
-    b.axes = {i: v * scale for i, v in b.axes.items()}
+    b.axes = {i: f32(v * np.float32(scale)) for i, v in b.axes.items()}
     if "F" in raw:
-        b.modal.feed = raw["F"] * scale
+        b.modal.feed = f32(raw["F"] * np.float32(scale))
     b.error = _validate(b)
     return b
 

@@ -24,6 +24,8 @@ _REQUIRED = (13, 20, 22, 130, 131)
 #: limits_go_home() (grbl/limits.c, config.h): the search travels at most 1.5 x the max travel ``$13x``,
 #: each of the three locate phases after it (pull-off, slow approach, pull-off) at most 5 x the pull-off ``$27``
 HOMING_SEARCH_SCALAR, HOMING_LOCATE_SCALAR, HOMING_LOCATE_PHASES = 1.5, 5.0, 3
+#: how far inside the travel a target on its edge is sent, mm (:func:`inside`)
+EDGE_MM = 0.001
 
 
 @dataclass(frozen=True)
@@ -88,6 +90,21 @@ def homing_time_bound(settings: dict[int, float]) -> float:
     search = sum(HOMING_SEARCH_SCALAR * get(130 + i) for i in range(3)) / seek
     locate = 3 * HOMING_LOCATE_PHASES * HOMING_LOCATE_SCALAR * get(27) / feed
     return search + locate
+
+
+def inside(v: float, lo: float, hi: float) -> float:
+    """``v`` to the micrometre, and at least ``EDGE_MM`` inside ``[lo, hi]`` (the work travel): Grbl adds
+    the offsets and compares with ``-$13x`` in 32-bit float, where a target on the edge may come out
+    3e-5 mm beyond it (ALARM:2, grbl/system.c system_check_travel_limits())."""
+    lo, hi = lo + EDGE_MM, hi - EDGE_MM
+    return float(min(max(round(v, 3), lo), hi)) if lo <= hi else v
+
+
+def arrival_tolerance(settings: dict[int, float], tolerance_mm: float) -> float:
+    """``tolerance_mm`` plus half a step on X and Y: Grbl ends on each axis's whole step nearest the
+    target (planner.c: ``lround(target * $10x)``), 0.1 mm away at 5 steps/mm."""
+    hx, hy = (0.5 / max(settings.get(100 + i, FIRMWARE_SETTINGS[100 + i]), 1e-9) for i in range(2))
+    return tolerance_mm + float(np.hypot(hx, hy))
 
 
 def work_box(settings: dict[int, float], offset: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:

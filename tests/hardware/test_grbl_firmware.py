@@ -107,3 +107,23 @@ def test_positions_are_whole_steps(grbl_emulator, raw_port) -> None:
     p.write(b"G0X0.2\nG4P0\n")                        # 0.9 mm: 2.7 -> 3 steps
     assert _lines(p, 2) == ["ok", "ok"]
     assert _report(p).mpos == (1.0, 1.0, 0.0)
+
+
+def test_a_target_on_the_travels_edge_may_be_beyond_it_in_float(grbl_emulator, raw_port) -> None:
+    # nuts_bolts.c read_float(), gcode.c (xyz += coord_system + coord_offset) and
+    # system_check_travel_limits() (target < -$130), all in 32-bit float: -19.7 + -280.3 = -300.00003
+    emu = grbl_emulator(alarm_delay_s=0.05)           # the rig: $20=1, $130=300
+    p = _open(raw_port, emu)
+    p.write(b"$H\nG10L2P1X-280.3Y-480\nG0X-19.699Y0\nG4P0\n")
+    assert _lines(p, 4) == ["ok", "ok", "ok", "ok"]   # a micrometre inside: fine
+    p.write(b"G0X-19.7Y0\n")
+    assert _lines(p, 2) == ["ALARM:2", CRITICAL_MSG]
+
+
+@pytest.mark.parametrize("text, value", [
+    ("-9.8", -9.800000190734863), ("290.2", 290.20001220703125), ("1234.56789", 1234.5677490234375),
+    ("0.0000000123", 0.0), ("123456789", 123456784.0), ("+.5", 0.5),
+])
+def test_numbers_are_read_as_grbl_reads_them(text, value) -> None:
+    from hardware.grbl_gcode import read_float
+    assert read_float(text) == value

@@ -114,3 +114,19 @@ def test_a_coarse_drive_ends_within_half_a_step_of_the_target(grbl_emulator, grb
     m.home().wait(2.0)
     x, y = m.move_to_xy(100.33, 200.1).wait(3.0)
     assert abs(x - 100.33) <= 0.1 + 1e-3 and abs(y - 200.1) <= 0.1 + 1e-3
+
+
+def test_a_target_on_the_travels_edge_is_sent_a_micrometre_inside(grbl_emulator, grbl_mover, rig) -> None:
+    """Work offset X -280.3 and $130=300: the travel's far edge is work X -19.7, which Grbl adds up
+    in float to machine -300.00003, beyond -$130 (before: the move failed with ALARM:2 and the
+    controller needed a reset)."""
+    rig.extra["mover"] = {**rig.extra["mover"], "work_offset_mm": [-280.3, -480.0]}
+    emu = grbl_emulator(rig=rig)
+    m = grbl_mover(emu, rig=rig)
+    m.home().wait(2.0)
+    (x0, y0), (x1, y1) = m.travel
+    assert (x0, y0, x1, y1) == pytest.approx((-19.7, -20.0, 280.3, 480.0))
+    assert m.move_to_xy(-19.7, -20.0).wait(3.0) == pytest.approx((-19.7, -20.0), abs=0.01)
+    assert m.move_to_xy(280.3, 480.0).wait(3.0) == pytest.approx((280.3, 480.0), abs=0.01)
+    assert [ln for ln in emu.lines_received if "G0X" in ln][-2:] == [
+        "G21G90G54G0X-19.699Y-19.999", "G21G90G54G0X280.299Y479.999"]
