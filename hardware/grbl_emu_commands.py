@@ -66,8 +66,11 @@ class EmulatorCommands:
         if self.state == "Check":
             self.modal = b.modal
             return self.write_line("ok")
-        if (b.sync or b.nonmodal == "4") and not self.planner.empty:
-            self._sync = b          # the line waits for the planner to empty (protocol_buffer_synchronize)
+        # the line waits for the planner to empty (protocol_buffer_synchronize): M3-M5, M8/M9, G4, and any
+        # change of an offset (config.h FORCE_BUFFER_SYNC_DURING_EEPROM_WRITE / _DURING_WCO_CHANGE)
+        offsets = b.nonmodal in ("10", "92", "92.1") or b.modal.coord != self.modal.coord
+        if (b.sync or b.nonmodal == "4" or offsets) and not self.planner.empty:
+            self._sync = b
             return
         self._finish_block(b, now)
 

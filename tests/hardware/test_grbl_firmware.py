@@ -127,3 +127,17 @@ def test_a_target_on_the_travels_edge_may_be_beyond_it_in_float(grbl_emulator, r
 def test_numbers_are_read_as_grbl_reads_them(text, value) -> None:
     from hardware.grbl_gcode import read_float
     assert read_float(text) == value
+
+
+@pytest.mark.parametrize("line", ["G10L2P1X5", "G92X0", "G92.1", "G55"])
+def test_an_offset_change_waits_for_the_motion_to_end(grbl_emulator, raw_port, line) -> None:
+    # config.h FORCE_BUFFER_SYNC_DURING_EEPROM_WRITE and FORCE_BUFFER_SYNC_DURING_WCO_CHANGE (both on):
+    # settings_write_coord_data() and system_flag_wco_change() call protocol_buffer_synchronize()
+    emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 1000.0})   # 10 mm/s
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"G0X-3\n" + line.encode() + b"\n")
+    assert _lines(p, 1) == ["ok"]
+    t0 = time.monotonic()
+    assert _lines(p, 1) == ["ok"]
+    assert time.monotonic() - t0 > 0.2 and emu.motion_ended_at is not None
+    assert emu.motion_ended_at - 0.05 <= time.monotonic()
