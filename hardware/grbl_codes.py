@@ -69,6 +69,12 @@ GRBL_ERRORS: dict[int, str] = {
     38: "tool number greater than the maximum supported value",
 }
 
+#: what the operator does about an ``error:N`` that is not the driver's own doing (the others: report it)
+ERROR_ACTIONS: dict[int, str] = {
+    8: "the controller is busy (not Idle): wait until it stands still, or stop() it, then retry",
+    13: "close the safety door (the controller's door switch), then retry",
+}
+
 #: ``$N`` settings as a freshly flashed Grbl 1.1h lists them with ``$$``
 FIRMWARE_SETTINGS: dict[int, float] = {
     0: 10, 1: 25, 2: 0, 3: 0, 4: 0, 5: 0, 6: 0,

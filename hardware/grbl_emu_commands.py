@@ -39,6 +39,7 @@ class EmulatorCommands:
     light: bool
     homed: bool
     forced_pins: str
+    door_ajar: bool
     mpos: np.ndarray
     _moves: int
     _sync: gc.Block | None
@@ -54,6 +55,7 @@ class EmulatorCommands:
         def _apply_outputs(self) -> None: ...
         def _homing_pos(self, now: float) -> np.ndarray: ...
         def _homing_end(self) -> np.ndarray: ...
+        def _door_substate(self) -> int: ...
 
     # ------------------------------------------------------------ g-code
     def _wco(self) -> np.ndarray:
@@ -206,6 +208,8 @@ class EmulatorCommands:
         state = self.state
         if state == "Hold":
             state = "Hold:1" if self.planner.blocks else "Hold:0"
+        elif state == "Door":
+            state = f"Door:{self._door_substate()}"
         wco = self._wco()
         fields = [state, ("MPos:" + ",".join(f"{v:.3f}" for v in pos)) if int(self.settings[10]) & 1
                   else ("WPos:" + ",".join(f"{v:.3f}" for v in pos - wco))]
@@ -238,7 +242,7 @@ class EmulatorCommands:
         return min(max(self.modal.speed, self.settings[31]), self.settings[30])
 
     def _pins(self, pos: np.ndarray) -> str:
-        pins = set(self.forced_pins)
+        pins = set(self.forced_pins) | ({"D"} if self.door_ajar else set())
         if self.homed:
             mask = int(self.settings[23])
             for i, a in enumerate("XYZ"):

@@ -48,6 +48,7 @@ class EmulatorSystem:
     homing_cycles: int
     homed: bool
     forced_pins: str
+    door_ajar: bool
     mpos: np.ndarray
     gc_pos: np.ndarray
     _homing: tuple[float, float, np.ndarray, int | None] | None
@@ -91,6 +92,8 @@ class EmulatorSystem:
         elif c == "G":
             self.write_line(self.modal.report())
         elif c == "X":
+            if self.state == "Alarm" and self.door_ajar:
+                return self.write_line("error:13")
             if self.state == "Alarm":
                 self.write_line("[MSG:Caution: Unlocked]")
                 self.state = "Idle"
@@ -113,6 +116,8 @@ class EmulatorSystem:
         if c == "H":
             if not self.settings[22]:
                 return 5
+            if self.door_ajar:
+                return 13
             if rest:
                 return 3
             self._start_homing(now)          # 'ok' when the cycle ends

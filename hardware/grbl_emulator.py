@@ -26,6 +26,7 @@ from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
 from hardware.grbl_emu_commands import RX_BUFFER, EmulatorCommands
+from hardware.grbl_emu_inputs import EmulatorInputs
 from hardware.grbl_emu_system import EmulatorSystem
 from hardware.grbl_motion import Planner
 from hardware.grbl_setup import MoverFrame
@@ -36,7 +37,7 @@ UNLOCK_MSG = "[MSG:'$H'|'$X' to unlock]"
 CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
-class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
+class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -81,6 +82,9 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self._moves = 0
         self._buf = b""
         self._button: float | None = None
+        self.door_ajar = False
+        self._door_request: bool | None = None
+        self._resume_s: float | None = None
         self._init_volatile()
 
     def _init_volatile(self) -> None:
@@ -102,6 +106,8 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self._report_pending = False
         self._resume_at: float | None = None      # a ``hold`` fault: the operator's cycle start
         self._jog_cancel = False
+        self._door_restore_at: float | None = None
+        self._door_startup = False
         self._wco_counter = self._ovr_counter = 0
 
     @classmethod
@@ -142,6 +148,9 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self.write_line(BANNER)
         if self.state == "Alarm":
             self.write_line(UNLOCK_MSG)
+        elif self.door_ajar:                 # suspended in Door: the startup lines wait for its end
+            self.write_line("[MSG:Check Door]")
+            self.state, self._door_startup = "Door", True
         else:
             self.run_startup(time.monotonic() if now is None else now)
 
@@ -228,17 +237,8 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
                 self._buf = b""
             elif self._boot_at is not None:
                 continue                         # booting: the serial buffer is reset
-            elif b == ord("?"):
-                self._report_pending = True
-            elif b == ord("!"):
-                self._feed_hold(now)
-            elif b == ord("~"):
-                self._cycle_start(now)
-            elif b == 0x85:
-                if self.state == "Jog":
-                    self._feed_hold(now)
-            elif b >= 0x80:
-                continue                         # overrides: not modelled (Ov stays 100,100,100)
+            elif b in b"?!~" or b >= 0x80:
+                self._realtime(b, now)
             elif self._blocked() and self._rx_used() >= RX_BUFFER:
                 continue                         # RX buffer full: the byte is lost, as on the board
             elif b in (0x0A, 0x0D):
@@ -249,11 +249,25 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
                 self._buf += bytes([b])
         self.tick(now)
 
+    def _realtime(self, b: int, now: float) -> None:
+        """``?`` ``!`` ``~``, 0x84 (safety door), 0x85 (jog cancel); overrides 0x90-0xA1 are not modelled
+        (Ov stays 100,100,100), other bytes over 0x7F are dropped."""
+        if b == ord("?"):
+            self._report_pending = True
+        elif b == ord("!"):
+            self._feed_hold(now)
+        elif b == ord("~"):
+            self._cycle_start(now)
+        elif b == 0x84:
+            self._door_event(now)
+        elif b == 0x85 and self.state == "Jog":
+            self._feed_hold(now)
+
     def _free(self) -> bool:
         """True when the main loop reads the next line (nothing executing, not held, not asleep)."""
         return (self._homing is None and self._sync is None and self._dwell_until is None
                 and self._busy_until is None and self._boot_at is None and not self.critical
-                and self.state not in ("Hold", "Sleep"))
+                and self.state not in ("Hold", "Sleep", "Door"))
 
     def _blocked(self) -> bool:
         return bool(self._pending_lines) or not self._free()
@@ -266,7 +280,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
 
     def _feed_hold(self, now: float) -> None:
         """``!`` (protocol_exec_rt_system): Run brakes to Hold:0, Idle holds at once, Jog is cancelled."""
-        if self.critical or self.state in ("Alarm", "Check", "Home", "Sleep"):
+        if self.critical or self.state in ("Alarm", "Check", "Home", "Sleep", "Door"):
             return
         if self.state == "Jog":
             self._jog_cancel = True
@@ -275,6 +289,8 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self.planner.hold(now, self.mpos)
 
     def _cycle_start(self, now: float) -> None:
+        if self.state == "Door":
+            return self._door_resume(now)
         if self.state == "Hold" and not self.planner.blocks:
             self.planner.resume(now)
             self.state = "Idle" if self.planner.empty else "Run"
@@ -323,6 +339,9 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         if self.critical:
             self._report_pending = False
             return
+        self._tick_door(now)
+        if self._boot_at is not None or self._busy_until is not None:
+            return                           # the door during homing: ALARM:7
         if self._homing is not None:
             self._tick_homing(now)
         else:
@@ -333,9 +352,6 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self._drain(now)
 
     def _tick_motion(self, now: float) -> None:
-        if self._button is not None:     # press_hold(): the button, at whatever the controller is doing
-            self._feed_hold(now)
-            self._resume_at, self._button = now + self._button, None
         if self._resume_at is not None and now >= self._resume_at and not self.planner.blocks:
             self._resume_at = None
             self._cycle_start(now)
@@ -360,31 +376,3 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         if self._dwell_until is not None and now >= self._dwell_until:
             self._dwell_until = None
             self.write_line("ok")
-
-    def _fire(self, fault: Fault, now: float) -> None:
-        if fault.kind == "silence":
-            self.go_silent()
-        elif fault.kind == "disconnect":
-            self.disconnect()
-        elif fault.kind == "alarm":
-            if fault.code == 1:
-                self.forced_pins = "X"
-            self._alarm(fault.code or 1, now)
-        elif fault.kind == "garbage":
-            noise = bytes(self.rng.choice([*range(0x80, 0x100), *b"#%&*@^"]) for _ in range(24))
-            self.write(noise + b"\r\n")
-        elif fault.kind == "reset":
-            self.planner.clear()
-            self._boot(power_cycle=True)
-        elif fault.kind == "hold":          # the feed-hold button, then cycle start ``code`` s later
-            self._feed_hold(now)
-            self._resume_at = now + (1.0 if fault.code is None else float(fault.code))
-
-    # ------------------------------------------------------------ for tests
-    def press_hold(self, resume_s: float = 1.0) -> None:
-        """The controller's feed-hold button now (at rest too: ``Hold:0``), cycle start ``resume_s`` later."""
-        self._button = float(resume_s)
-
-    def inject(self, kind: str, code: int | None = None, at: tuple[int, ...] = ()) -> None:
-        """Plan one more fault (thread-safe enough for tests: fires from the loop)."""
-        self.faults.add(kind, code, at)

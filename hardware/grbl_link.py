@@ -27,6 +27,7 @@ from core.errors import Cancelled
 from hardware import transport
 from hardware.errors import CommandRefused, DeviceAlarm, DeviceError, DeviceTimeout, Disconnected
 from hardware.grbl_codes import (
+    ERROR_ACTIONS,
     GRBL_ALARMS,
     GRBL_ALARMS_CRITICAL,
     GRBL_ALARMS_HOMING_SELF_RESET,
@@ -329,7 +330,8 @@ class GrblLink:
                         return list(self._info)
                     raise CommandRefused(self.name, code, line,
                                          f"GRBL refused {line!r} with error:{code} "
-                                         f"({GRBL_ERRORS.get(code, 'see the GRBL error table')})")
+                                         f"({GRBL_ERRORS.get(code, 'see the GRBL error table')})",
+                                         ERROR_ACTIONS.get(code))
                 now = time.monotonic()
                 if now >= deadline:
                     raise DeviceTimeout(self.name, f"no reply to {line!r} within {timeout:g} s")

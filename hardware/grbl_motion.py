@@ -148,6 +148,10 @@ class Planner:
                 self.blocks[0].t0 = now
         self._rest = []
 
+    def drop_rest(self) -> None:
+        """Forget what a resume would restart (a jog cancelled by the door)."""
+        self._rest = []
+
     def clear(self) -> None:
         self.blocks.clear()
         self._rest.clear()

@@ -141,3 +141,70 @@ def test_an_offset_change_waits_for_the_motion_to_end(grbl_emulator, raw_port, l
     assert _lines(p, 1) == ["ok"]
     assert time.monotonic() - t0 > 0.2 and emu.motion_ended_at is not None
     assert emu.motion_ended_at - 0.05 <= time.monotonic()
+
+
+def test_the_safety_door_at_rest_suspends_switches_the_light_off_and_resumes(grbl_emulator, raw_port) -> None:
+    # protocol.c protocol_exec_rt_system() / protocol_exec_rt_suspend(), report.c Door:0..3
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"M8\n")
+    assert _lines(p, 1) == ["ok"] and emu.light
+    emu.open_door()
+    assert _lines(p, 1) == ["[MSG:Check Door]"]
+    rep = _report(p)
+    assert (rep.state, rep.substate, rep.pins) == ("Door", 1, "D") and not emu.light
+    p.write(b"G4P0\n~")                               # suspended; no resume while ajar
+    p.timeout = 0.2
+    assert p.readline() == b""
+    assert _report(p).substate == 1
+    emu.close_door()
+    assert _lines(p, 1) == ["[MSG:Check Door]"]       # a close is reported too
+    assert (_report(p).substate, emu.light) == (0, False)
+    t0 = time.monotonic()
+    p.write(b"~")
+    assert _report(p).substate == 3 and emu.light     # the light first, then Grbl's 1 s coolant delay
+    p.timeout = 2.0
+    assert _lines(p, 1) == ["ok"] and time.monotonic() - t0 >= 0.95
+    assert _report(p).state == "Idle"
+
+
+def test_the_safety_door_during_a_move_holds_it_and_it_ends_at_its_target(grbl_emulator, raw_port) -> None:
+    emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 50.0})   # 10 mm/s, 50 mm/s^2
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"G0X-8\n")
+    assert _lines(p, 1) == ["ok"]
+    time.sleep(0.4)
+    p.write(b"\x84")                                  # the safety-door real-time command
+    assert _lines(p, 1) == ["[MSG:Check Door]"]
+    assert _report(p).substate == 2                   # braking
+    time.sleep(0.3)
+    rep = _report(p)
+    assert (rep.state, rep.substate) == ("Door", 0) and -8 < rep.mpos[0] < 0   # 0x84: no pin ajar
+    p.write(b"~G4P0\n")
+    p.timeout = 3.0
+    assert _lines(p, 1) == ["ok"]
+    assert _report(p).mpos == (-8.0, 0.0, 0.0)
+
+
+def test_the_safety_door_refuses_homing_and_unlock_and_fails_a_homing_cycle(grbl_emulator, raw_port) -> None:
+    emu = grbl_emulator(homing_s=0.3, alarm_delay_s=0.05)   # $22=1: boots in Alarm, the door is ignored
+    p = _open(raw_port, emu)
+    emu.open_door()
+    time.sleep(0.05)
+    p.write(b"$H\n$X\n")
+    assert _lines(p, 2) == ["error:13", "error:13"]   # system.c: system_check_safety_door_ajar()
+    emu.close_door()
+    p.write(b"$H\n")
+    time.sleep(0.1)
+    emu.open_door()
+    assert _lines(p, 5) == ["ALARM:7", "ok", "", BANNER, "[MSG:'$H'|'$X' to unlock]"]
+
+
+def test_a_boot_with_the_door_ajar_is_suspended_in_door(grbl_emulator, raw_port) -> None:
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    emu.open_door()
+    assert _lines(p, 1) == ["[MSG:Check Door]"]
+    p.write(b"\x18")
+    assert _lines(p, 3) == ["", BANNER, "[MSG:Check Door]"]
+    assert (_report(p).state, _report(p).substate) == ("Door", 1)

@@ -130,3 +130,32 @@ def test_a_target_on_the_travels_edge_is_sent_a_micrometre_inside(grbl_emulator,
     assert m.move_to_xy(280.3, 480.0).wait(3.0) == pytest.approx((280.3, 480.0), abs=0.01)
     assert [ln for ln in emu.lines_received if "G0X" in ln][-2:] == [
         "G21G90G54G0X-19.699Y-19.999", "G21G90G54G0X280.299Y479.999"]
+
+
+def test_homing_with_the_safety_door_open_says_close_it(grbl_emulator, grbl_mover) -> None:
+    emu = grbl_emulator()
+    m = grbl_mover(emu)
+    emu.open_door()
+    with pytest.raises(CommandRefused) as e:
+        m.home().wait(2.0)
+    assert e.value.code == 13 and "close the safety door" in str(e.value)
+    assert "driver or settings problem" not in str(e.value)
+    emu.close_door()
+    m.home().wait(2.0)
+
+
+def test_the_safety_door_during_a_move_waits_and_the_light_comes_back(grbl_emulator, grbl_mover, caplog) -> None:
+    emu = grbl_emulator(rate_mm_s=200.0)
+    m = grbl_mover(emu, move_timeout=0.5)
+    m.home().wait(2.0)
+    m.light_on().wait(1.0)
+    st = m.move_to_xy(100.0, 400.0)                     # 190 mm at 200 mm/s
+    time.sleep(0.3)
+    with caplog.at_level("WARNING", logger="hardware.grbl"):
+        emu.open_door()
+        time.sleep(0.4)
+        assert not emu.light and not st.done
+        emu.close_door(resume_s=0.5)                     # closed, and cycle start 0.5 s later
+        assert st.wait(5.0) == pytest.approx((100.0, 400.0), abs=1e-3)
+    assert emu.light                                     # Grbl restores the coolant (the lamp) on resume
+    assert any("holds the move (Door" in r.getMessage() for r in caplog.records)

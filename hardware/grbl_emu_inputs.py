@@ -1,0 +1,154 @@
+"""The Grbl emulator's outside inputs: the safety door, the feed-hold button, the planned faults.
+
+The door as Grbl 1.1h's ``protocol.c`` (``protocol_exec_rt_system``, ``protocol_exec_rt_suspend``),
+``report.c`` and ``system.c`` handle it without parking: opening it (the pin, or 0x84)
+prints ``[MSG:Check Door]`` and brakes as a feed hold does (``Door:2``); once stopped the
+outputs are off (the light too) and the state is ``Door:1`` while ajar, ``Door:0`` once closed
+(closing prints the message again).  Cycle start with the door closed restores the light
+(``Door:3`` for Grbl's 1 s coolant delay) and resumes.  No line runs meanwhile; ``$H`` and ``$X``
+with the door ajar are ``error:13``; the door during homing is ``ALARM:7``; ignored in Alarm and
+Check.  docs/hardware.md, "The GRBL emulator".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+from hardware import grbl_gcode as gc
+from hardware.faults import Fault
+
+#: config.h SAFETY_DOOR_COOLANT_DELAY: s between the coolant's restore and the resume
+COOLANT_DELAY_S = 1.0
+
+
+class EmulatorInputs:
+    """The door, the button and the faults for the emulator (see the module docstring)."""
+
+    # state provided by GrblEmulator
+    state: str
+    planner: Any
+    light: bool
+    critical: bool
+    modal: gc.Modal
+    mpos: Any
+    homed: bool
+    write_line: Any
+    door_ajar: bool
+    _door_request: bool | None
+    _door_restore_at: float | None
+    _door_startup: bool
+    _resume_at: float | None
+    _resume_s: float | None
+    _button: float | None
+    _homing: Any
+    faults: Any
+    forced_pins: str
+    rng: Any
+
+    if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
+        def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
+        def _reboot(self, now: float) -> None: ...
+        def run_startup(self, now: float) -> None: ...
+        def _feed_hold(self, now: float) -> None: ...
+        def _boot(self, *, power_cycle: bool, now: float | None = None) -> None: ...
+        def go_silent(self) -> None: ...
+        def disconnect(self) -> None: ...
+        def write(self, data: bytes) -> None: ...
+
+    def open_door(self) -> None:
+        """For tests: the door switch opens (taken up by the next tick)."""
+        self._door_request = True
+
+    def close_door(self, resume_s: float | None = None) -> None:
+        """For tests: the door switch closes; cycle start ``resume_s`` s later, if given."""
+        self._door_request = False
+        self._resume_s = resume_s
+
+    def press_hold(self, resume_s: float = 1.0) -> None:
+        """For tests: the controller's feed-hold button now (at rest too: ``Hold:0``), cycle start
+        ``resume_s`` later."""
+        self._button = float(resume_s)
+
+    def inject(self, kind: str, code: int | None = None, at: tuple[int, ...] = ()) -> None:
+        """Plan one more fault (thread-safe enough for tests: fires from the loop)."""
+        self.faults.add(kind, code, at)
+
+    def _tick_door(self, now: float) -> None:
+        """The button and the door switch (called every tick)."""
+        if self._button is not None:
+            self._feed_hold(now)
+            self._resume_at, self._button = now + self._button, None
+        req, self._door_request = self._door_request, None
+        if req is not None and req != self.door_ajar:
+            self.door_ajar = req
+            if not req and self._resume_s is not None:
+                self._resume_at, self._resume_s = now + self._resume_s, None
+            self._door_event(now)
+        if self.state == "Door" and not self.planner.blocks and self._door_restore_at is None:
+            self.light = False            # protocol_exec_rt_suspend(): outputs off once stopped
+        if self._door_restore_at is not None and now >= self._door_restore_at:
+            self._door_restore_at = None
+            self.state = "Hold"           # then resumed as a hold is
+            self._door_resumed(now)
+
+    def _door_event(self, now: float) -> None:
+        """EXEC_SAFETY_DOOR: the pin changed (either way) or 0x84 came."""
+        if self.critical or self.state in ("Alarm", "Check", "Sleep"):
+            return
+        if self._homing is not None:
+            self.homed = False
+            return self._alarm(7, now, then=self._reboot)
+        self.write_line("[MSG:Check Door]")
+        if self.state == "Door" and self._door_restore_at is None:
+            return                        # already suspended: only the message
+        jog = self.state == "Jog"
+        self._door_restore_at = None
+        self.planner.hold(now, self.mpos)
+        if jog:
+            self.planner.drop_rest()      # a jog is cancelled, not resumed
+        self.state = "Door"
+
+    def _door_substate(self) -> int:
+        if self._door_restore_at is not None:
+            return 3
+        if self.planner.blocks:
+            return 2
+        return 1 if self.door_ajar else 0
+
+    def _door_resume(self, now: float) -> None:
+        """Cycle start in Door: only once stopped with the door closed; the light first, then the motion."""
+        if self.door_ajar or self.planner.blocks or self._door_restore_at is not None:
+            return
+        restore = self.modal.coolant == 8
+        self.light = restore
+        self._door_restore_at = now + (COOLANT_DELAY_S if restore else 0.0)
+
+    def _door_resumed(self, now: float) -> None:
+        """After the restore: run on as after a hold (the startup lines, if a boot with the door ajar
+        deferred them)."""
+        self.planner.resume(now)
+        self.state = "Idle" if self.planner.empty else "Run"
+        if self._door_startup:
+            self._door_startup = False
+            self.run_startup(now)
+
+    def _fire(self, fault: Fault, now: float) -> None:
+        """A planned fault, half-way through its move (:mod:`hardware.faults`)."""
+        if fault.kind == "silence":
+            self.go_silent()
+        elif fault.kind == "disconnect":
+            self.disconnect()
+        elif fault.kind == "alarm":
+            if fault.code == 1:
+                self.forced_pins = "X"
+            self._alarm(fault.code or 1, now)
+        elif fault.kind == "garbage":
+            noise = bytes(self.rng.choice([*range(0x80, 0x100), *b"#%&*@^"]) for _ in range(24))
+            self.write(noise + b"\r\n")
+        elif fault.kind == "reset":
+            self.planner.clear()
+            self._boot(power_cycle=True)
+        elif fault.kind == "hold":          # the feed-hold button, then cycle start ``code`` s later
+            self._feed_hold(now)
+            self._resume_at = now + (1.0 if fault.code is None else float(fault.code))
