@@ -27,7 +27,8 @@ GRBL_ALARMS_KEEP_POSITION = frozenset({2, 4, 5})
 #: critical alarms: Grbl ignores everything but a soft reset (0x18) afterwards
 GRBL_ALARMS_CRITICAL = frozenset({1, 2})
 #: failed homing cycles after which Grbl sends a stray ``ok`` for ``$H`` and resets itself
-GRBL_ALARMS_HOMING_SELF_RESET = frozenset({8, 9})
+#: (limits.c limits_go_home(): mc_reset() for the door, 7, as for the switches, 8 and 9)
+GRBL_ALARMS_HOMING_SELF_RESET = frozenset({7, 8, 9})
 
 #: error codes
 GRBL_ERRORS: dict[int, str] = {

@@ -3,7 +3,7 @@
 One reader thread owns the input side of the port and sorts every line (gnea/grbl
 ``doc/markdown/interface.md``): ``ok`` / ``error:N`` answer the one line in flight; ``<...>`` is a
 status report (:func:`hardware.grbl_report.parse_report`); ``ALARM:N`` fails the running
-operation (1, 3, 6-9 also clear the homed flag; 1 and 2 are critical; 8 and 9 announce a stray
+operation (1, 3, 6-9 also clear the homed flag; 1 and 2 are critical; 7-9 announce a stray
 ``ok`` and a self-reset); the welcome banner is a reset, expected after our own 0x18 or a failed
 homing, else a reboot that fails the operation and loses the position; ``[...]`` and ``$N=...``
 lines are collected for the command in flight; ``>line:ok`` / ``>line:error:N`` report a startup line
@@ -47,6 +47,8 @@ def alarm_action(code: int) -> str:
         return "call unlock() (soft reset, then $X: the position is kept) and resume"
     if code in (4, 5):
         return "clear the cause, then unlock ($X) and resume"
+    if code == 7:
+        return "close the safety door; the controller resets itself; then home again"
     if code in (8, 9):
         return ("check the limit switches and their wiring, $130/$131 (search distance) and $27 (pull-off); "
                 "the controller resets itself; then home again")

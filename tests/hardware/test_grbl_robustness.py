@@ -159,3 +159,20 @@ def test_the_safety_door_during_a_move_waits_and_the_light_comes_back(grbl_emula
         assert st.wait(5.0) == pytest.approx((100.0, 400.0), abs=1e-3)
     assert emu.light                                     # Grbl restores the coolant (the lamp) on resume
     assert any("holds the move (Door" in r.getMessage() for r in caplog.records)
+
+
+def test_the_door_opened_during_homing_is_alarm_7_and_homing_again_works(grbl_emulator, grbl_mover) -> None:
+    """limits.c limits_go_home(): the door is ALARM:7 through mc_reset(), like ALARM:8/9: a stray
+    ok for $H and a self-reset follow (before: that banner was taken for a reboot and failed the
+    next homing: "the controller reset itself")."""
+    emu = grbl_emulator(homing_s=0.3, alarm_delay_s=0.1)
+    m = grbl_mover(emu)
+    st = m.home()
+    time.sleep(0.1)
+    emu.open_door()
+    with pytest.raises(DeviceError, match=r"ALARM:7.*close the safety door") as e:
+        st.wait(2.0)
+    assert e.value.code == 7 and not m.homed
+    emu.close_door()
+    m.home().wait(2.0)
+    assert m.homed and emu.homing_cycles == 2
