@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 LINE_BUFFER = 80
-#: largest tool number (``MAX_TOOL_NUMBER``)
-MAX_TOOL = 255
+#: largest tool number (``MAX_TOOL_NUMBER``) and line number (1-9,999,999, error:27)
+MAX_TOOL, MAX_LINE_NUMBER = 255, 9999999
 _WORD = re.compile(r"([A-Z])([-+]?(?:\d+\.?\d*|\.\d+))?")
 
 
@@ -130,11 +130,28 @@ def words(line: str) -> list[tuple[str, float]] | int:
     return 1 if pos != len(line) else out
 
 
+def _split(value: float) -> tuple[int, int]:
+    """gcode.c: the command number and its hundredths (``G92.1`` is 92 and 10), in float as Grbl rounds."""
+    whole = int(value)
+    return whole, int(round(float(np.float32(100.0) * np.float32(value - whole))))
+
+
 def _apply_g(b: Block, value: float, seen: set[str]) -> int:
-    code = round(value, 1)
-    group = _G_GROUPS.get(code)
-    if group is None:
+    """One G word as gcode.c checks it: unknown (20), G0/G1 with G10/G92 (24, checked first), a
+    fraction other than G92.1 (23), a second word of a modal group (21)."""
+    whole, hundredths = _split(value)
+    if whole not in _G_GROUPS:
         return 20
+    if whole in (0, 1, 10, 92) and not (whole == 92 and hundredths == 10):
+        if "axis command" in seen:
+            return 24
+        seen.add("axis command")
+    if whole == 92 and hundredths not in (0, 10):
+        return 20
+    code = 92.1 if whole == 92 and hundredths == 10 else float(whole)
+    if hundredths and code != 92.1:
+        return 23
+    group = _G_GROUPS[code]
     if group in seen:
         return 21
     seen.add(group)
@@ -153,16 +170,19 @@ def _apply_g(b: Block, value: float, seen: set[str]) -> int:
 
 
 def _apply_m(b: Block, value: float, seen: set[str]) -> int:
-    group = _M_GROUPS.get(value)
+    whole, hundredths = _split(value)
+    if hundredths:
+        return 23                    # gcode.c: no Mxx.x commands
+    group = _M_GROUPS.get(whole)
     if group is None:
         return 20
     if group in seen:
         return 21
     seen.add(group)
     if group == "spindle":
-        b.sync, b.modal.spindle = b.sync or b.modal.spindle != int(value), int(value)
+        b.sync, b.modal.spindle = b.sync or b.modal.spindle != whole, whole
     else:
-        b.sync, b.modal.coolant = b.sync or b.modal.coolant != int(value), int(value)
+        b.sync, b.modal.coolant = b.sync or b.modal.coolant != whole, whole
     return 0
 
 
@@ -202,6 +222,8 @@ def _apply_word(b: Block, letter: str, value: float, seen: set[str], raw: dict[s
         return 4                     # gcode.c step 2: F, N, P, T and S may not be negative
     elif letter == "T" and value > MAX_TOOL:
         return 38
+    elif letter == "N" and value > MAX_LINE_NUMBER:
+        return 27
     elif letter == "F":
         raw["F"] = value
     elif letter == "P":

@@ -66,6 +66,15 @@ def test_a_new_coordinate_system_is_reported_in_the_next_wco(grbl_emulator, raw_
     ("T-1", "error:4"),
     ("T256", "error:38"),             # MAX_TOOL_NUMBER 255
     ("T255", "ok"),
+    ("G0G1X1", "error:24"),           # two axis commands: checked before the modal group
+    ("G10L2P1G0X1", "error:24"),
+    ("G92.1G0X1", "ok"),              # G92.1 uses no axis words
+    ("G1.5X1", "error:23"),           # a fraction on a command that has none
+    ("M8.5", "error:23"),
+    ("G92.2X1", "error:20"),
+    ("G5X1", "error:20"),
+    ("N10000000G4P0", "error:27"),
+    ("N9999999G4P0", "ok"),
 ])
 def test_word_and_g10_checks_in_the_firmwares_order(grbl_emulator, raw_port, line, answer) -> None:
     emu = grbl_emulator(firmware=True)
