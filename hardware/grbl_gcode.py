@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 LINE_BUFFER = 80
-#: largest tool number (``MAX_TOOL_NUMBER``) and line number (1-9,999,999, error:27)
-MAX_TOOL, MAX_LINE_NUMBER = 255, 9999999
+#: largest tool number (``MAX_TOOL_NUMBER``, error:38) and line number (1-9,999,999, error:27)
+_MAXIMA = {"T": (255, 38), "N": (9999999, 27)}
 _WORD = re.compile(r"([A-Z])([-+]?(?:\d+\.?\d*|\.\d+))?")
 
 
@@ -220,10 +220,8 @@ def _apply_word(b: Block, letter: str, value: float, seen: set[str], raw: dict[s
         b.axes["XYZ".index(letter)] = value
     elif letter in "FNPTS" and value < 0:
         return 4                     # gcode.c step 2: F, N, P, T and S may not be negative
-    elif letter == "T" and value > MAX_TOOL:
-        return 38
-    elif letter == "N" and value > MAX_LINE_NUMBER:
-        return 27
+    elif letter in _MAXIMA and value > _MAXIMA[letter][0]:
+        return _MAXIMA[letter][1]
     elif letter == "F":
         raw["F"] = value
     elif letter == "P":
