@@ -66,7 +66,8 @@ def test_factory_settings_are_the_34_real_defaults_with_three_decimals(grbl_emul
     ("$Q", ["error:2"]), ("$130=abc", ["error:2"]), ("$130=-5", ["error:4"]), ("$999=1", ["error:3"]),
     ("$20=1", ["error:10"]),                          # soft limits need homing ($22=0 here)
     ("(just a comment)", ["ok"]), (";comment", ["ok"]), ("G0 X1 (move) ; and a note", ["ok"]),
-    ("G1X-5", ["error:22"]), ("G1X-5F100", ["ok"]), ("G0G1X1", ["error:24"]), ("G20G21", ["error:21"]), ("G4", ["error:28"]),
+    ("G1X-5", ["error:22"]), ("G1X-5F100", ["ok"]), ("G0G1X1", ["error:24"]), ("G20G21", ["error:21"]),
+    ("G4", ["error:28"]),
     ("X" + "1" * 85, ["error:11"]), ("M3S100", ["ok"]), ("M5", ["ok"]), ("M7", ["error:20"]),
     ("$J=X1", ["error:22"]), ("$J=X1F100", ["ok"]), ("$SX", ["error:3"]), ("$GX", ["error:3"]),
     ("$", ["[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]", "ok"]),
