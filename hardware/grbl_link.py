@@ -83,6 +83,7 @@ class GrblLink:
         self._alarm_count = 0
         self._alarm_code: int | None = None
         self._critical = False
+        self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
         self._cancels = 0
         self._disconnected: Disconnected | None = None
         self._homed = False
@@ -138,7 +139,7 @@ class GrblLink:
                 return
             if r.wco is not None:
                 self._wco = np.array(r.wco[:3])
-            self._report = r
+            self._report, self._door = r, r.state == "Door"
             self._report_seq += 1
         elif line.startswith("ALARM:"):
             code = _int(line[6:])
@@ -156,6 +157,7 @@ class GrblLink:
             self._info.append(line)
             if line == "[MSG:Reset to continue]":
                 self._critical = True
+            self._door = self._door or line == "[MSG:Check Door]"
         else:
             self.garbage_lines += 1
 
@@ -180,7 +182,7 @@ class GrblLink:
     def _on_banner(self, version: str) -> None:
         self.version = version
         self._banners += 1
-        self._critical = False
+        self._critical = self._door = False
         self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
         self._info.clear()
         if self._expected_banners > 0:
@@ -336,7 +338,7 @@ class GrblLink:
                                          ERROR_ACTIONS.get(code))
                 now = time.monotonic()
                 if now >= deadline:
-                    raise DeviceTimeout(self.name, f"no reply to {line!r} within {timeout:g} s")
+                    raise self._no_reply(line, timeout)
                 if poll is not None and now >= next_poll:
                     next_poll = now + self.poll_s
                     self._cv.release()
@@ -347,6 +349,15 @@ class GrblLink:
                         self._cv.acquire()
                     continue
                 self._cv.wait(min(deadline - now, (next_poll - now) if poll else 0.1, 0.1))
+
+    def _no_reply(self, line: str, timeout: float) -> DeviceTimeout:
+        """The timeout of ``line``; in the safety-door state Grbl runs no line until the door is closed and
+        cycle start is pressed (protocol.c protocol_exec_rt_suspend())."""
+        if self._door:
+            return DeviceTimeout(self.name, f"no reply to {line!r}: the controller is in its safety-door state "
+                                 "(the door is open, or was opened): it runs nothing until the door is closed "
+                                 "and cycle start is pressed", "close the safety door, press cycle start (~), retry")
+        return DeviceTimeout(self.name, f"no reply to {line!r} within {timeout:g} s")
 
     def _query(self) -> GrblReport:
         """Send ``?`` and return the next status report."""

@@ -176,3 +176,15 @@ def test_the_door_opened_during_homing_is_alarm_7_and_homing_again_works(grbl_em
     emu.close_door()
     m.home().wait(2.0)
     assert m.homed and emu.homing_cycles == 2
+
+
+def test_connecting_with_the_safety_door_open_says_so(grbl_emulator, rig) -> None:
+    """$22=0: Grbl boots Idle, finds the door ajar and suspends in Door:1 ([MSG:Check Door]): '$$'
+    is never answered (before: "no reply to '$$' within 0.5 s; check power and cable")."""
+    emu = grbl_emulator(settings={20: 0, 22: 0})
+    emu.door_ajar = True
+    with pytest.raises(DeviceError) as e:
+        GrblMover.open(emu.port, rig, reply_timeout=0.5, banner_timeout=0.5)
+    text = str(e.value)
+    assert text.startswith(f"light mover on {emu.port}: ") and "safety door" in text and "cycle start" in text
+    assert "check power" not in text
