@@ -47,6 +47,8 @@ class EmulatorCommands:
     _homing: tuple[float, float, np.ndarray, int | None] | None
     _wco_counter: int
     _ovr_counter: int
+    _soft_stop: bool
+    _pending_ok: bool
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _rx_used(self) -> int: ...
@@ -56,6 +58,7 @@ class EmulatorCommands:
         def _homing_pos(self, now: float) -> np.ndarray: ...
         def _homing_end(self) -> np.ndarray: ...
         def _door_substate(self) -> int: ...
+        def _feed_hold(self, now: float) -> None: ...
 
     # ------------------------------------------------------------ g-code
     def _wco(self) -> np.ndarray:
@@ -105,11 +108,20 @@ class EmulatorCommands:
         elif b.axes:
             target = self._target(b)
             if self._outside_travel(target):
-                self._pending_ok = True          # Grbl answers this line after the reset
-                self._alarm(2, now)
+                self._soft_limit(now)
                 return False
             self._queue(target, b.modal.motion, b.modal.feed, now, "Run")
         return True
+
+    def _soft_limit(self, now: float) -> None:
+        """limits_soft_check(): moving, a controlled stop first (a feed hold, reported ``Hold:1``), then
+        ``ALARM:2``; the line is answered after the reset (the position is kept)."""
+        self._pending_ok = True
+        if self.planner.blocks:
+            self._feed_hold(now)
+            self._soft_stop = True           # tick raises the alarm once stopped
+        else:
+            self._alarm(2, now)
 
     def _execute_silent(self, line: str, now: float) -> int:
         """A startup line (``$Nx=`` check, boot, after ``$H``): executed without its own ``ok``; the error code."""

@@ -108,6 +108,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
         self._jog_cancel = False
         self._door_restore_at: float | None = None
         self._door_startup = False
+        self._soft_stop = False      # a soft limit while moving: ALARM:2 once stopped
         self._wco_counter = self._ovr_counter = 0
 
     @classmethod
@@ -267,7 +268,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
         """True when the main loop reads the next line (nothing executing, not held, not asleep)."""
         return (self._homing is None and self._sync is None and self._dwell_until is None
                 and self._busy_until is None and self._boot_at is None and not self.critical
-                and self.state not in ("Hold", "Sleep", "Door"))
+                and not self._soft_stop and self.state not in ("Hold", "Sleep", "Door"))
 
     def _blocked(self) -> bool:
         return bool(self._pending_lines) or not self._free()
@@ -367,6 +368,9 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
             self.mpos = self._steps(done[0])
             if self.planner.empty and self.state in ("Run", "Jog"):
                 self.state, self.motion_ended_at = "Idle", done[1]
+        if self._soft_stop and not self.planner.blocks:
+            self._soft_stop = False
+            return self._alarm(2, now)
         if self._jog_cancel and not self.planner.blocks:
             self.planner.clear()
             self.gc_pos = self.mpos.copy()

@@ -217,3 +217,26 @@ def test_a_boot_with_the_door_ajar_is_suspended_in_door(grbl_emulator, raw_port)
     p.write(b"\x18")
     assert _lines(p, 3) == ["", BANNER, "[MSG:Check Door]"]
     assert (_report(p).state, _report(p).substate) == ("Door", 1)
+
+
+def test_a_soft_limit_while_moving_stops_under_control_first(grbl_emulator, raw_port) -> None:
+    # limits.c limits_soft_check(): in a cycle, a feed hold and a wait until stopped; then mc_reset()
+    # and ALARM:2 (position kept); the line's ok comes at the reset
+    emu = grbl_emulator(settings={110: 600.0, 120: 20.0}, alarm_delay_s=0.05)   # 10 mm/s, 20 mm/s^2
+    p = _open(raw_port, emu)
+    p.write(b"$H\nG0X-100\n")
+    assert _lines(p, 2) == ["ok", "ok"]
+    time.sleep(0.6)                                   # cruising at 10 mm/s
+    t0 = time.monotonic()
+    p.write(b"G0X5\n")                                # beyond the switches
+    time.sleep(0.1)
+    rep = _report(p)
+    assert (rep.state, rep.substate) == ("Hold", 1)   # braking: 10 mm/s at 20 mm/s^2 takes 0.5 s
+    p.timeout = 2.0
+    assert _lines(p, 1) == ["ALARM:2"] and time.monotonic() - t0 >= 0.45
+    assert _lines(p, 1) == [CRITICAL_MSG]
+    stopped = emu.mpos.copy()
+    p.write(b"\x18")
+    assert _lines(p, 4) == ["ok", "", BANNER, "[MSG:'$H'|'$X' to unlock]"]
+    rep = _report(p)
+    assert rep.state == "Alarm" and rep.mpos == tuple(stopped) and -100 < rep.mpos[0] < -1
