@@ -48,6 +48,7 @@ class EmulatorCommands:
     _wco_counter: int
     _ovr_counter: int
     _soft_stop: bool
+    _full: gc.Block | None
     _pending_ok: bool
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
@@ -109,6 +110,9 @@ class EmulatorCommands:
             target = self._target(b)
             if self._outside_travel(target):
                 self._soft_limit(now)
+                return False
+            if self.planner.count >= PLANNER_BLOCKS:
+                self._full = b               # mc_line(): no ok while the planner is full (tick retries)
                 return False
             self._queue(target, b.modal.motion, b.modal.feed, now, "Run")
         return True
@@ -226,7 +230,7 @@ class EmulatorCommands:
         fields = [state, ("MPos:" + ",".join(f"{v:.3f}" for v in pos)) if int(self.settings[10]) & 1
                   else ("WPos:" + ",".join(f"{v:.3f}" for v in pos - wco))]
         if int(self.settings[10]) & 2:       # $10 bit 1: buffer state, available blocks and RX bytes
-            fields.append(f"Bf:{PLANNER_BLOCKS - len(self.planner.blocks)},{RX_BUFFER - self._rx_used()}")
+            fields.append(f"Bf:{PLANNER_BLOCKS - self.planner.count},{RX_BUFFER - self._rx_used()}")
         fields.append(f"FS:{speed * 60.0:.0f},{self._spindle_speed():.0f}")
         pins = self._pins(pos)
         if pins:

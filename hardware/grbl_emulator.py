@@ -25,7 +25,7 @@ from core.session import Rig
 from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
-from hardware.grbl_emu_commands import RX_BUFFER, EmulatorCommands
+from hardware.grbl_emu_commands import PLANNER_BLOCKS, RX_BUFFER, EmulatorCommands
 from hardware.grbl_emu_inputs import EmulatorInputs
 from hardware.grbl_emu_system import EmulatorSystem
 from hardware.grbl_motion import Planner
@@ -109,6 +109,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
         self._door_restore_at: float | None = None
         self._door_startup = False
         self._soft_stop = False      # a soft limit while moving: ALARM:2 once stopped
+        self._full: gc.Block | None = None   # a motion line waiting for room in the planner
         self._wco_counter = self._ovr_counter = 0
 
     @classmethod
@@ -202,8 +203,10 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
         """mc_reset(): stop all motion where it is and switch the outputs off at once (the light too,
         before any alarm's pause); a line in flight will get its ``ok`` at the reset."""
         self.light = False
-        if self._homing is not None or self._sync is not None or self._dwell_until is not None:
+        if self._homing is not None or self._sync is not None or self._dwell_until is not None \
+                or self._full is not None:
             self._pending_ok = True
+        self._full = None
         if self._homing is not None:
             self.mpos = self._steps(self._homing_pos(now))
             self._homing = None
@@ -268,7 +271,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
         """True when the main loop reads the next line (nothing executing, not held, not asleep)."""
         return (self._homing is None and self._sync is None and self._dwell_until is None
                 and self._busy_until is None and self._boot_at is None and not self.critical
-                and not self._soft_stop and self.state not in ("Hold", "Sleep", "Door"))
+                and not self._soft_stop and self._full is None and self.state not in ("Hold", "Sleep", "Door"))
 
     def _blocked(self) -> bool:
         return bool(self._pending_lines) or not self._free()
@@ -352,17 +355,22 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
             self._report(now)
         self._drain(now)
 
+    def _fire_due(self, now: float) -> bool:
+        """Fire the faults due half-way through the running move; False if one ended the motion."""
+        b = self.planner.blocks[0] if self.planner.blocks else None
+        if b is not None and now >= b.t0 + b.duration / 2 and getattr(b, "move_no", None):
+            for fault in self.faults.take_mover(b.move_no):
+                self._fire(fault, now)
+                if self._master < 0 or self._silent or self._busy_until is not None:
+                    return False
+        return True
+
     def _tick_motion(self, now: float) -> None:
         if self._resume_at is not None and now >= self._resume_at and not self.planner.blocks:
             self._resume_at = None
             self._cycle_start(now)
-        if self.planner.blocks:
-            b = self.planner.blocks[0]
-            if now >= b.t0 + b.duration / 2 and getattr(b, "move_no", None):
-                for fault in self.faults.take_mover(b.move_no):
-                    self._fire(fault, now)
-                    if self._master < 0 or self._silent or self._busy_until is not None:
-                        return
+        if not self._fire_due(now):
+            return
         done = self.planner.update(now)
         if done is not None:
             self.mpos = self._steps(done[0])
@@ -371,6 +379,9 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
         if self._soft_stop and not self.planner.blocks:
             self._soft_stop = False
             return self._alarm(2, now)
+        if self._full is not None and self.planner.count < PLANNER_BLOCKS:
+            b, self._full = self._full, None
+            self._finish_block(b, now)
         if self._jog_cancel and not self.planner.blocks:
             self.planner.clear()
             self.gc_pos = self.mpos.copy()

@@ -85,6 +85,11 @@ class Planner:
         self._rest: list[Block] = []  # what a resume restarts
 
     @property
+    def count(self) -> int:
+        """Blocks in the planner, the running one included (a hold's braking block counts for the one it cut)."""
+        return len(self._rest) + len(self.blocks) - (1 if self.holding and self.blocks and self._rest else 0)
+
+    @property
     def empty(self) -> bool:
         return not self.blocks and not self._rest
 

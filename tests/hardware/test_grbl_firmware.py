@@ -240,3 +240,20 @@ def test_a_soft_limit_while_moving_stops_under_control_first(grbl_emulator, raw_
     assert _lines(p, 4) == ["ok", "", BANNER, "[MSG:'$H'|'$X' to unlock]"]
     rep = _report(p)
     assert rep.state == "Alarm" and rep.mpos == tuple(stopped) and -100 < rep.mpos[0] < -1
+
+
+def test_a_full_planner_holds_back_the_next_motion_line(grbl_emulator, raw_port) -> None:
+    # motion_control.c mc_line(): while plan_check_full_buffer(), no ok (15 blocks: [OPT:V,15,128])
+    emu = grbl_emulator(firmware=True, settings={10: 3, 110: 600.0, 120: 1000.0})   # Bf on; 10 mm/s
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"".join(b"G0X-%d\n" % (i + 1) for i in range(16)))
+    assert _lines(p, 15) == ["ok"] * 15
+    t0 = time.monotonic()
+    p.write(b"?")
+    assert "|Bf:0," in _lines(p, 1)[0]
+    assert _lines(p, 1) == ["ok"]                     # the 16th: once the first block is done
+    assert time.monotonic() - t0 > 0.03
+    p.timeout = 3.0
+    p.write(b"G4P0\n")
+    assert _lines(p, 1) == ["ok"]
+    assert _report(p).mpos == (-16.0, 0.0, 0.0)
