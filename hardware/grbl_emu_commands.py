@@ -69,9 +69,8 @@ class EmulatorCommands:
         b = gc.parse(line, self.modal)
         if b.error:
             return self.write_line(f"error:{b.error}")
-        if self.state == "Check":
-            self.modal = b.modal
-            return self.write_line("ok")
+        if self.state == "Check":            # all but motion, outputs and dwells; soft limits still hold
+            return self._finish_block(b, now)
         # the line waits for the planner to empty (protocol_buffer_synchronize): M3-M5, M8/M9, G4, and any
         # change of an offset (config.h FORCE_BUFFER_SYNC_DURING_EEPROM_WRITE / _DURING_WCO_CHANGE)
         offsets = b.nonmodal in ("10", "92", "92.1") or b.modal.coord != self.modal.coord
@@ -89,12 +88,16 @@ class EmulatorCommands:
         """Apply a valid block; False when its ``ok`` comes later (a dwell) or after a reset (ALARM:2).
 
         A change of coordinate system flags the WCO for the next report (gcode.c: system_flag_wco_change()).
+        In check mode ($C) the parser goes on (offsets, G10 into EEPROM, its position) but nothing moves
+        or switches; a target beyond the soft limits is still ALARM:2 (motion_control.c mc_line()).
         """
+        check = self.state == "Check"
         if b.modal.coord != self.modal.coord:
             self._wco_changed()
         self.modal = b.modal
-        self._apply_outputs()
-        if b.nonmodal == "4" and b.p is not None and b.p > 0 and wait:
+        if not check:
+            self._apply_outputs()
+        if b.nonmodal == "4" and b.p is not None and b.p > 0 and wait and not check:
             self._dwell_until = now + float(b.p)   # 'ok' when the dwell ends
             return False
         if b.nonmodal == "10":
@@ -111,6 +114,9 @@ class EmulatorCommands:
             if self._outside_travel(target):
                 self._soft_limit(now)
                 return False
+            if check:
+                self.gc_pos = target.copy()
+                return True
             if self.planner.count >= PLANNER_BLOCKS:
                 self._full = b               # mc_line(): no ok while the planner is full (tick retries)
                 return False

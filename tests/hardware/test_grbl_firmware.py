@@ -257,3 +257,19 @@ def test_a_full_planner_holds_back_the_next_motion_line(grbl_emulator, raw_port)
     p.write(b"G4P0\n")
     assert _lines(p, 1) == ["ok"]
     assert _report(p).mpos == (-16.0, 0.0, 0.0)
+
+
+def test_check_mode_parses_on_and_still_obeys_the_soft_limits(grbl_emulator, raw_port) -> None:
+    # mc_line(): soft limits checked before "if in check gcode mode, prevent motion"; gc_execute_line()
+    # still moves the parser's position and writes G10 into EEPROM; coolant_sync() does nothing
+    emu = grbl_emulator(alarm_delay_s=0.05)           # the rig: $20=1, $130=300
+    p = _open(raw_port, emu)
+    p.write(b"$H\n$C\nG91G0X-100\nG0X-100\nG10L2P2X7\nM8\n")
+    assert _lines(p, 7) == ["ok", "[MSG:Enabled]", "ok", "ok", "ok", "ok", "ok"]
+    assert not emu.light and emu.mpos[0] == -1.0      # nothing moved, nothing switched
+    p.write(b"G0X-150\n")                             # the parser is at -201: -351 is beyond -$130
+    assert _lines(p, 2) == ["ALARM:2", CRITICAL_MSG]
+    p.write(b"\x18")
+    assert _lines(p, 4) == ["ok", "", BANNER, "[MSG:'$H'|'$X' to unlock]"]
+    p.write(b"$#\n")
+    assert _lines(p, 2)[1] == "[G55:7.000,0.000,0.000]"
