@@ -27,7 +27,8 @@ GRBL_ALARMS_KEEP_POSITION = frozenset({2, 4, 5})
 #: critical alarms: Grbl ignores everything but a soft reset (0x18) afterwards
 GRBL_ALARMS_CRITICAL = frozenset({1, 2})
 #: failed homing cycles after which Grbl sends a stray ``ok`` for ``$H`` and resets itself
-GRBL_ALARMS_HOMING_SELF_RESET = frozenset({8, 9})
+#: (limits.c limits_go_home(): mc_reset() for the door, 7, as for the switches, 8 and 9)
+GRBL_ALARMS_HOMING_SELF_RESET = frozenset({7, 8, 9})
 
 #: error codes
 GRBL_ERRORS: dict[int, str] = {
@@ -67,6 +68,12 @@ GRBL_ERRORS: dict[int, str] = {
     36: "unused value words found in block",
     37: "G43.1 offset not assigned to the tool length axis",
     38: "tool number greater than the maximum supported value",
+}
+
+#: what the operator does about an ``error:N`` that is not the driver's own doing (the others: report it)
+ERROR_ACTIONS: dict[int, str] = {
+    8: "the controller is busy (not Idle): wait until it stands still, or stop() it, then retry",
+    13: "close the safety door (the controller's door switch), then retry",
 }
 
 #: ``$N`` settings as a freshly flashed Grbl 1.1h lists them with ``$$``

@@ -39,6 +39,7 @@ class EmulatorCommands:
     light: bool
     homed: bool
     forced_pins: str
+    door_ajar: bool
     mpos: np.ndarray
     _moves: int
     _sync: gc.Block | None
@@ -46,6 +47,9 @@ class EmulatorCommands:
     _homing: tuple[float, float, np.ndarray, int | None] | None
     _wco_counter: int
     _ovr_counter: int
+    _soft_stop: bool
+    _full: gc.Block | None
+    _pending_ok: bool
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _rx_used(self) -> int: ...
@@ -53,6 +57,9 @@ class EmulatorCommands:
         def _wco_changed(self) -> None: ...
         def _apply_outputs(self) -> None: ...
         def _homing_pos(self, now: float) -> np.ndarray: ...
+        def _homing_end(self) -> np.ndarray: ...
+        def _door_substate(self) -> int: ...
+        def _feed_hold(self, now: float) -> None: ...
 
     # ------------------------------------------------------------ g-code
     def _wco(self) -> np.ndarray:
@@ -62,11 +69,13 @@ class EmulatorCommands:
         b = gc.parse(line, self.modal)
         if b.error:
             return self.write_line(f"error:{b.error}")
-        if self.state == "Check":
-            self.modal = b.modal
-            return self.write_line("ok")
-        if (b.sync or b.nonmodal == "4") and not self.planner.empty:
-            self._sync = b          # the line waits for the planner to empty (protocol_buffer_synchronize)
+        if self.state == "Check":            # all but motion, outputs and dwells; soft limits still hold
+            return self._finish_block(b, now)
+        # the line waits for the planner to empty (protocol_buffer_synchronize): M3-M5, M8/M9, G4, and any
+        # change of an offset (config.h FORCE_BUFFER_SYNC_DURING_EEPROM_WRITE / _DURING_WCO_CHANGE)
+        offsets = b.nonmodal in ("10", "92", "92.1") or b.modal.coord != self.modal.coord
+        if (b.sync or b.nonmodal == "4" or offsets) and not self.planner.empty:
+            self._sync = b
             return
         self._finish_block(b, now)
 
@@ -76,17 +85,26 @@ class EmulatorCommands:
             self.write_line("ok")
 
     def _execute(self, b: gc.Block, now: float, *, wait: bool = True) -> bool:
-        """Apply a valid block; False when its ``ok`` comes later (a dwell) or after a reset (ALARM:2)."""
+        """Apply a valid block; False when its ``ok`` comes later (a dwell) or after a reset (ALARM:2).
+
+        A change of coordinate system flags the WCO for the next report (gcode.c: system_flag_wco_change()).
+        In check mode ($C) the parser goes on (offsets, G10 into EEPROM, its position) but nothing moves
+        or switches; a target beyond the soft limits is still ALARM:2 (motion_control.c mc_line()).
+        """
+        check = self.state == "Check"
+        if b.modal.coord != self.modal.coord:
+            self._wco_changed()
         self.modal = b.modal
-        self._apply_outputs()
-        if b.nonmodal == "4" and b.p is not None and b.p > 0 and wait:
+        if not check:
+            self._apply_outputs()
+        if b.nonmodal == "4" and b.p is not None and b.p > 0 and wait and not check:
             self._dwell_until = now + float(b.p)   # 'ok' when the dwell ends
             return False
         if b.nonmodal == "10":
             self._set_offsets(b)
         elif b.nonmodal == "92":
-            self.g92 = np.array([self.gc_pos[i] - self.coords[self.modal.coord][i] - b.axes[i]
-                                 if i in b.axes else self.g92[i] for i in range(3)])
+            self.g92 = np.array([gc.f32(np.float32(self.gc_pos[i]) - np.float32(self.coords[self.modal.coord][i])
+                                        - np.float32(b.axes[i])) if i in b.axes else self.g92[i] for i in range(3)])
             self._wco_changed()
         elif b.nonmodal == "92.1":
             self.g92 = np.zeros(3)
@@ -94,11 +112,26 @@ class EmulatorCommands:
         elif b.axes:
             target = self._target(b)
             if self._outside_travel(target):
-                self._pending_ok = True          # Grbl answers this line after the reset
-                self._alarm(2, now)
+                self._soft_limit(now)
+                return False
+            if check:
+                self.gc_pos = target.copy()
+                return True
+            if self.planner.count >= PLANNER_BLOCKS:
+                self._full = b               # mc_line(): no ok while the planner is full (tick retries)
                 return False
             self._queue(target, b.modal.motion, b.modal.feed, now, "Run")
         return True
+
+    def _soft_limit(self, now: float) -> None:
+        """limits_soft_check(): moving, a controlled stop first (a feed hold, reported ``Hold:1``), then
+        ``ALARM:2``; the line is answered after the reset (the position is kept)."""
+        self._pending_ok = True
+        if self.planner.blocks:
+            self._feed_hold(now)
+            self._soft_stop = True           # tick raises the alarm once stopped
+        else:
+            self._alarm(2, now)
 
     def _execute_silent(self, line: str, now: float) -> int:
         """A startup line (``$Nx=`` check, boot, after ``$H``): executed without its own ``ok``; the error code."""
@@ -116,37 +149,52 @@ class EmulatorCommands:
         idx = self.modal.coord if p == 0 else p - 1
         c = self.coords[idx].copy()
         for i, v in b.axes.items():
-            c[i] = v if b.l_word == 2 else self.gc_pos[i] - self.g92[i] - v
+            c[i] = v if b.l_word == 2 else gc.f32(np.float32(self.gc_pos[i]) - np.float32(self.g92[i]) - np.float32(v))
         self.coords[idx] = c
-        self._wco_changed()
+        if idx == self.modal.coord:          # only the active system's change is reported at once
+            self._wco_changed()
 
     def _target(self, b: gc.Block, modal: gc.Modal | None = None, nonmodal: str | None = None) -> np.ndarray:
         m = modal or b.modal
         nm = nonmodal if nonmodal is not None else b.nonmodal
-        target = self.gc_pos.copy()
-        wco = self.coords[m.coord] + self.g92
-        for i, v in b.axes.items():
-            target[i] = v if nm == "53" else (target[i] + v if m.incremental else v + wco[i])
-        return target
+        target = self.gc_pos.astype(np.float32)
+        wco = self.coords[m.coord].astype(np.float32) + self.g92.astype(np.float32)
+        for i, v in b.axes.items():      # gcode.c, in float: xyz += coord_system + coord_offset
+            x = np.float32(v)
+            target[i] = x if nm == "53" else (target[i] + x if m.incremental else x + wco[i])
+        return target.astype(np.float64)
 
     def _outside_travel(self, target: np.ndarray) -> bool:
+        """system_check_travel_limits(): ``target > 0`` or ``target < -$13x``, strictly and in float, so a
+        target on the travel's edge may be beyond it by a rounding (-9.8 + -290.2 is -300.00003)."""
         if not self.settings[20]:
             return False
-        travel = np.array([self.settings[130 + i] for i in range(3)])
-        return bool(np.any(target > 1e-9) or np.any(target < -travel - 1e-9))
+        travel = np.array([self.settings[130 + i] for i in range(3)], dtype=np.float32)
+        t = target.astype(np.float32)
+        return bool(np.any(t > 0) or np.any(t < -travel))
+
+    def _steps(self, v: np.ndarray) -> np.ndarray:
+        """``v`` (3,) mm on each axis's nearest whole step: ``lround(v * $10x) / $10x`` (planner.c
+        plan_buffer_line(); the reports print the step counts over ``$10x``)."""
+        spm = np.array([self.settings[100 + i] for i in range(3)])
+        s = np.asarray(v, dtype=np.float64) * spm
+        return np.sign(s) * np.floor(np.abs(s) + 0.5) / spm
 
     def _queue(self, target: np.ndarray, motion: int, feed: float, now: float, kind: str) -> None:
-        start = self.gc_pos.copy()
-        d = target - start
+        """Plan a move to ``target`` (the parser's position takes it exactly, the steppers its nearest steps:
+        a move of less than half a step makes no block)."""
+        start = self.planner.end(self.mpos)
+        end = self._steps(target)
+        d = end - start
         n = float(np.linalg.norm(d))
         self.gc_pos = target.copy()
-        if n <= 0:
+        if n <= 1e-12:
             return
         u = d / n
         rates = np.array([self.settings[110 + i] for i in range(3)]) / 60.0
         accels = np.array([self.settings[120 + i] for i in range(3)])
         speed = axis_limited(u, rates) if motion == 0 else min(feed / 60.0, axis_limited(u, rates))
-        block = Block(start, target, speed, axis_limited(u, accels), kind=kind)
+        block = Block(start, end, speed, axis_limited(u, accels), kind=kind)
         self._moves += 1
         block.move_no = self._moves  # type: ignore[attr-defined]
         self.planner.add(block, now)
@@ -178,14 +226,17 @@ class EmulatorCommands:
             pos, speed = self._homing_pos(now), self.settings[25] / 60.0
         else:
             pos, speed = self.planner.state(now, self.mpos)
+        pos = self._steps(pos)
         state = self.state
         if state == "Hold":
             state = "Hold:1" if self.planner.blocks else "Hold:0"
+        elif state == "Door":
+            state = f"Door:{self._door_substate()}"
         wco = self._wco()
         fields = [state, ("MPos:" + ",".join(f"{v:.3f}" for v in pos)) if int(self.settings[10]) & 1
                   else ("WPos:" + ",".join(f"{v:.3f}" for v in pos - wco))]
         if int(self.settings[10]) & 2:       # $10 bit 1: buffer state, available blocks and RX bytes
-            fields.append(f"Bf:{PLANNER_BLOCKS - len(self.planner.blocks)},{RX_BUFFER - self._rx_used()}")
+            fields.append(f"Bf:{PLANNER_BLOCKS - self.planner.count},{RX_BUFFER - self._rx_used()}")
         fields.append(f"FS:{speed * 60.0:.0f},{self._spindle_speed():.0f}")
         pins = self._pins(pos)
         if pins:
@@ -213,7 +264,7 @@ class EmulatorCommands:
         return min(max(self.modal.speed, self.settings[31]), self.settings[30])
 
     def _pins(self, pos: np.ndarray) -> str:
-        pins = set(self.forced_pins)
+        pins = set(self.forced_pins) | ({"D"} if self.door_ajar else set())
         if self.homed:
             mask = int(self.settings[23])
             for i, a in enumerate("XYZ"):

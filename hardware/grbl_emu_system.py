@@ -48,6 +48,7 @@ class EmulatorSystem:
     homing_cycles: int
     homed: bool
     forced_pins: str
+    door_ajar: bool
     mpos: np.ndarray
     gc_pos: np.ndarray
     _homing: tuple[float, float, np.ndarray, int | None] | None
@@ -60,6 +61,7 @@ class EmulatorSystem:
         def _sleep(self) -> None: ...
         def _report(self, now: float) -> None: ...
         def _reboot(self, now: float) -> None: ...
+        def _steps(self, v: np.ndarray) -> np.ndarray: ...
         def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
 
     def _system(self, line: str, now: float) -> None:
@@ -90,6 +92,8 @@ class EmulatorSystem:
         elif c == "G":
             self.write_line(self.modal.report())
         elif c == "X":
+            if self.state == "Alarm" and self.door_ajar:
+                return self.write_line("error:13")
             if self.state == "Alarm":
                 self.write_line("[MSG:Caution: Unlocked]")
                 self.state = "Idle"
@@ -112,6 +116,8 @@ class EmulatorSystem:
         if c == "H":
             if not self.settings[22]:
                 return 5
+            if self.door_ajar:
+                return 13
             if rest:
                 return 3
             self._start_homing(now)          # 'ok' when the cycle ends
@@ -200,7 +206,7 @@ class EmulatorSystem:
         v = _NUMBER.match(line, m.end() + 1)
         if not v:
             return 2
-        param, value = float(m.group()), float(v.group())
+        param, value = gc.read_float(m.group()), gc.read_float(v.group())
         if v.end() != len(line) or param > 255 or not param.is_integer() or int(param) not in self.settings:
             return 3
         return self._set(int(param), value)
@@ -243,7 +249,7 @@ class EmulatorSystem:
             self._alarm(fail, now, then=self._reboot)
         elif now >= t1:
             self._homing = None
-            self.mpos = self._homing_end()
+            self.mpos = self._steps(self._homing_end())   # limits.c: lround(-$27 * $10x) steps
             self.gc_pos = self.mpos.copy()
             self.homed, self.forced_pins = True, ""
             if self._report_pending:         # asked during the cycle: answered now, still Home

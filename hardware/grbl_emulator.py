@@ -25,7 +25,8 @@ from core.session import Rig
 from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
-from hardware.grbl_emu_commands import RX_BUFFER, EmulatorCommands
+from hardware.grbl_emu_commands import PLANNER_BLOCKS, RX_BUFFER, EmulatorCommands
+from hardware.grbl_emu_inputs import EmulatorInputs
 from hardware.grbl_emu_system import EmulatorSystem
 from hardware.grbl_motion import Planner
 from hardware.grbl_setup import MoverFrame
@@ -36,7 +37,7 @@ UNLOCK_MSG = "[MSG:'$H'|'$X' to unlock]"
 CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
-class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
+class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -57,7 +58,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
                  alarm_delay_s: float = 0.5, boot_s: float = 0.05,
                  faults: str | list[Fault] | None = None, seed: int = 0):
         super().__init__("mover")
-        self.settings = {**FIRMWARE_SETTINGS, **{int(k): float(v) for k, v in (settings or {}).items()}}
+        self.settings = {**FIRMWARE_SETTINGS, **{int(k): gc.f32(v) for k, v in (settings or {}).items()}}
         if rate_mm_s is not None:
             for i in range(3):
                 self.settings[110 + i] = float(rate_mm_s) * 60.0
@@ -65,7 +66,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self.faults = faults if isinstance(faults, FaultPlan) else FaultPlan(faults)
         self.rng = random.Random(seed)
         self.coords = [np.zeros(3) for _ in range(8)]      # G54..G59, G28, G30 (persistent)
-        self.coords[0] = np.array(g54, dtype=np.float64)
+        self.coords[0] = np.array(g54, dtype=np.float32).astype(np.float64)
         self.startup = ["", ""]       # $N0, $N1 (persistent)
         self.build_info = ""          # $I= (persistent)
         self.lines_received: list[str] = []
@@ -80,6 +81,10 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self.forced_pins = ""
         self._moves = 0
         self._buf = b""
+        self._button: float | None = None
+        self.door_ajar = False
+        self._door_request: bool | None = None
+        self._resume_s: float | None = None
         self._init_volatile()
 
     def _init_volatile(self) -> None:
@@ -101,6 +106,10 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self._report_pending = False
         self._resume_at: float | None = None      # a ``hold`` fault: the operator's cycle start
         self._jog_cancel = False
+        self._door_restore_at: float | None = None
+        self._door_startup = False
+        self._soft_stop = False      # a soft limit while moving: ALARM:2 once stopped
+        self._full: gc.Block | None = None   # a motion line waiting for room in the planner
         self._wco_counter = self._ovr_counter = 0
 
     @classmethod
@@ -136,10 +145,14 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         else:
             self.state = "Idle"
         self._init_volatile()
+        self._buf = b""                  # main.c: serial_reset_read_buffer(), a new line from scratch
         self.write_line("")
         self.write_line(BANNER)
         if self.state == "Alarm":
             self.write_line(UNLOCK_MSG)
+        elif self.door_ajar:                 # suspended in Door: the startup lines wait for its end
+            self.write_line("[MSG:Check Door]")
+            self.state, self._door_startup = "Door", True
         else:
             self.run_startup(time.monotonic() if now is None else now)
 
@@ -187,14 +200,18 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
 
     # -------------------------------------------------------------- alarms
     def _halt(self, now: float) -> None:
-        """Stop all motion where it is (a line in flight will get its ``ok`` at the reset)."""
-        if self._homing is not None or self._sync is not None or self._dwell_until is not None:
+        """mc_reset(): stop all motion where it is and switch the outputs off at once (the light too,
+        before any alarm's pause); a line in flight will get its ``ok`` at the reset."""
+        self.light = False
+        if self._homing is not None or self._sync is not None or self._dwell_until is not None \
+                or self._full is not None:
             self._pending_ok = True
+        self._full = None
         if self._homing is not None:
-            self.mpos = self._homing_pos(now)
+            self.mpos = self._steps(self._homing_pos(now))
             self._homing = None
         elif not self.planner.empty:
-            self.mpos, _ = self.planner.state(now, self.mpos)
+            self.mpos = self._steps(self.planner.state(now, self.mpos)[0])
         self.planner.clear()
         self.gc_pos = self.mpos.copy()
         self._sync = None
@@ -224,17 +241,8 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
                 self._buf = b""
             elif self._boot_at is not None:
                 continue                         # booting: the serial buffer is reset
-            elif b == ord("?"):
-                self._report_pending = True
-            elif b == ord("!"):
-                self._feed_hold(now)
-            elif b == ord("~"):
-                self._cycle_start(now)
-            elif b == 0x85:
-                if self.state == "Jog":
-                    self._feed_hold(now)
-            elif b >= 0x80:
-                continue                         # overrides: not modelled (Ov stays 100,100,100)
+            elif b in b"?!~" or b >= 0x80:
+                self._realtime(b, now)
             elif self._blocked() and self._rx_used() >= RX_BUFFER:
                 continue                         # RX buffer full: the byte is lost, as on the board
             elif b in (0x0A, 0x0D):
@@ -245,11 +253,25 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
                 self._buf += bytes([b])
         self.tick(now)
 
+    def _realtime(self, b: int, now: float) -> None:
+        """``?`` ``!`` ``~``, 0x84 (safety door), 0x85 (jog cancel); overrides 0x90-0xA1 are not modelled
+        (Ov stays 100,100,100), other bytes over 0x7F are dropped."""
+        if b == ord("?"):
+            self._report_pending = True
+        elif b == ord("!"):
+            self._feed_hold(now)
+        elif b == ord("~"):
+            self._cycle_start(now)
+        elif b == 0x84:
+            self._door_event(now)
+        elif b == 0x85 and self.state == "Jog":
+            self._feed_hold(now)
+
     def _free(self) -> bool:
         """True when the main loop reads the next line (nothing executing, not held, not asleep)."""
         return (self._homing is None and self._sync is None and self._dwell_until is None
                 and self._busy_until is None and self._boot_at is None and not self.critical
-                and self.state not in ("Hold", "Sleep"))
+                and not self._soft_stop and self._full is None and self.state not in ("Hold", "Sleep", "Door"))
 
     def _blocked(self) -> bool:
         return bool(self._pending_lines) or not self._free()
@@ -262,7 +284,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
 
     def _feed_hold(self, now: float) -> None:
         """``!`` (protocol_exec_rt_system): Run brakes to Hold:0, Idle holds at once, Jog is cancelled."""
-        if self.critical or self.state in ("Alarm", "Check", "Home", "Sleep"):
+        if self.critical or self.state in ("Alarm", "Check", "Home", "Sleep", "Door"):
             return
         if self.state == "Jog":
             self._jog_cancel = True
@@ -271,6 +293,8 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         self.planner.hold(now, self.mpos)
 
     def _cycle_start(self, now: float) -> None:
+        if self.state == "Door":
+            return self._door_resume(now)
         if self.state == "Hold" and not self.planner.blocks:
             self.planner.resume(now)
             self.state = "Idle" if self.planner.empty else "Run"
@@ -319,6 +343,9 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         if self.critical:
             self._report_pending = False
             return
+        self._tick_door(now)
+        if self._boot_at is not None or self._busy_until is not None:
+            return                           # the door during homing: ALARM:7
         if self._homing is not None:
             self._tick_homing(now)
         else:
@@ -328,22 +355,33 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
             self._report(now)
         self._drain(now)
 
+    def _fire_due(self, now: float) -> bool:
+        """Fire the faults due half-way through the running move; False if one ended the motion."""
+        b = self.planner.blocks[0] if self.planner.blocks else None
+        if b is not None and now >= b.t0 + b.duration / 2 and getattr(b, "move_no", None):
+            for fault in self.faults.take_mover(b.move_no):
+                self._fire(fault, now)
+                if self._master < 0 or self._silent or self._busy_until is not None:
+                    return False
+        return True
+
     def _tick_motion(self, now: float) -> None:
         if self._resume_at is not None and now >= self._resume_at and not self.planner.blocks:
             self._resume_at = None
             self._cycle_start(now)
-        if self.planner.blocks:
-            b = self.planner.blocks[0]
-            if now >= b.t0 + b.duration / 2 and getattr(b, "move_no", None):
-                for fault in self.faults.take_mover(b.move_no):
-                    self._fire(fault, now)
-                    if self._master < 0 or self._silent or self._busy_until is not None:
-                        return
+        if not self._fire_due(now):
+            return
         done = self.planner.update(now)
         if done is not None:
-            self.mpos = done[0].copy()
+            self.mpos = self._steps(done[0])
             if self.planner.empty and self.state in ("Run", "Jog"):
                 self.state, self.motion_ended_at = "Idle", done[1]
+        if self._soft_stop and not self.planner.blocks:
+            self._soft_stop = False
+            return self._alarm(2, now)
+        if self._full is not None and self.planner.count < PLANNER_BLOCKS:
+            b, self._full = self._full, None
+            self._finish_block(b, now)
         if self._jog_cancel and not self.planner.blocks:
             self.planner.clear()
             self.gc_pos = self.mpos.copy()
@@ -353,27 +391,3 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, PtyServer):
         if self._dwell_until is not None and now >= self._dwell_until:
             self._dwell_until = None
             self.write_line("ok")
-
-    def _fire(self, fault: Fault, now: float) -> None:
-        if fault.kind == "silence":
-            self.go_silent()
-        elif fault.kind == "disconnect":
-            self.disconnect()
-        elif fault.kind == "alarm":
-            if fault.code == 1:
-                self.forced_pins = "X"
-            self._alarm(fault.code or 1, now)
-        elif fault.kind == "garbage":
-            noise = bytes(self.rng.choice([*range(0x80, 0x100), *b"#%&*@^"]) for _ in range(24))
-            self.write(noise + b"\r\n")
-        elif fault.kind == "reset":
-            self.planner.clear()
-            self._boot(power_cycle=True)
-        elif fault.kind == "hold":          # the feed-hold button, then cycle start ``code`` s later
-            self._feed_hold(now)
-            self._resume_at = now + (1.0 if fault.code is None else float(fault.code))
-
-    # ------------------------------------------------------------ for tests
-    def inject(self, kind: str, code: int | None = None, at: tuple[int, ...] = ()) -> None:
-        """Plan one more fault (thread-safe enough for tests: fires from the loop)."""
-        self.faults.add(kind, code, at)

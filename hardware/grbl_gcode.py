@@ -4,11 +4,11 @@ As Grbl 1.1h's ``protocol.c`` and ``gcode.c`` do: spaces, control
 characters, ``/`` (block delete, ignored) and comments (``( ... )`` and ``; ...``) are dropped and letters
 upper-cased; a line of 80 or more remaining characters is ``error:11``.  A
 block is split into words (``error:1`` for a character that is not a letter,
-``error:2`` for a letter without a number) and checked for what Grbl checks
-(error codes of ``doc/csv/error_codes_en_US.csv``).  Supported: G0 G1 G4 G10
-(L2/L20) G17 G20 G21 G40 G49 G53 G54-G59 G90 G91 G92 G92.1 G94, M3 M4 M5 M8
-M9, words F N P L S T X Y Z.  Anything else (arcs, probing, G28/G30, M7,
-M0-M30) is answered ``error:20``.
+``error:2`` for a letter without a number; numbers read in 32-bit float as
+``read_float()`` does) and checked as Grbl checks (``doc/csv/error_codes_en_US.csv``).
+Supported: G0 G1 G4 G10 (L2/L20) G17 G20 G21 G40 G49 G53 G54-G59 G90 G91 G92
+G92.1 G94, M3 M4 M5 M8 M9, words F N P L S T X Y Z; anything else (arcs,
+probing, G28/G30, M7, M0-M30) is ``error:20``.  docs/hardware.md, "The GRBL emulator".
 """
 
 from __future__ import annotations
@@ -16,8 +16,43 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+import numpy as np
+
 LINE_BUFFER = 80
+#: largest tool number (``MAX_TOOL_NUMBER``, error:38) and line number (1-9,999,999, error:27)
+_MAXIMA = {"T": (255, 38), "N": (9999999, 27)}
 _WORD = re.compile(r"([A-Z])([-+]?(?:\d+\.?\d*|\.\d+))?")
+
+
+def f32(v: float | np.floating) -> float:
+    """``v`` as the AVR's 32-bit ``float`` holds it (Grbl computes every position in float)."""
+    return float(np.float32(v))
+
+
+def read_float(text: str) -> float:
+    """A number as Grbl's ``read_float()`` (nuts_bolts.c) makes it: its first 8 digits (leading
+    zeros count) as an integer, later ones dropped, then scaled by float multiplications (0.01,
+    0.1 or 10 at a time): ``"-9.8"`` is 98 x 0.1 in float, not the float nearest -9.8."""
+    negative, body = text.startswith("-"), text.lstrip("+-")
+    value, exp, n, decimal = 0, 0, 0, False
+    for c in body:
+        if c == ".":
+            decimal = True
+            continue
+        n += 1
+        if n <= 8:
+            value, exp = value * 10 + int(c), exp - decimal
+        elif not decimal:
+            exp += 1
+    v = np.float32(value)
+    if v != 0:
+        while exp <= -2:
+            v, exp = np.float32(v * np.float32(0.01)), exp + 2
+        if exp < 0:
+            v = np.float32(v * np.float32(0.1))
+        while exp > 0:
+            v, exp = np.float32(v * np.float32(10.0)), exp - 1
+    return float(-v if negative else v)
 
 
 def preprocess(raw: str) -> tuple[str, bool]:
@@ -90,16 +125,33 @@ def words(line: str) -> list[tuple[str, float]] | int:
             return 1
         if m.group(2) is None:
             return 2
-        out.append((m.group(1), float(m.group(2))))
+        out.append((m.group(1), read_float(m.group(2))))
         pos = m.end()
     return 1 if pos != len(line) else out
 
 
+def _split(value: float) -> tuple[int, int]:
+    """gcode.c: the command number and its hundredths (``G92.1`` is 92 and 10), in float as Grbl rounds."""
+    whole = int(value)
+    return whole, int(round(float(np.float32(100.0) * np.float32(value - whole))))
+
+
 def _apply_g(b: Block, value: float, seen: set[str]) -> int:
-    code = round(value, 1)
-    group = _G_GROUPS.get(code)
-    if group is None:
+    """One G word as gcode.c checks it: unknown (20), G0/G1 with G10/G92 (24, checked first), a
+    fraction other than G92.1 (23), a second word of a modal group (21)."""
+    whole, hundredths = _split(value)
+    if whole not in _G_GROUPS:
         return 20
+    if whole in (0, 1, 10, 92) and not (whole == 92 and hundredths == 10):
+        if "axis command" in seen:
+            return 24
+        seen.add("axis command")
+    if whole == 92 and hundredths not in (0, 10):
+        return 20
+    code = 92.1 if whole == 92 and hundredths == 10 else float(whole)
+    if hundredths and code != 92.1:
+        return 23
+    group = _G_GROUPS[code]
     if group in seen:
         return 21
     seen.add(group)
@@ -118,16 +170,19 @@ def _apply_g(b: Block, value: float, seen: set[str]) -> int:
 
 
 def _apply_m(b: Block, value: float, seen: set[str]) -> int:
-    group = _M_GROUPS.get(value)
+    whole, hundredths = _split(value)
+    if hundredths:
+        return 23                    # gcode.c: no Mxx.x commands
+    group = _M_GROUPS.get(whole)
     if group is None:
         return 20
     if group in seen:
         return 21
     seen.add(group)
     if group == "spindle":
-        b.sync, b.modal.spindle = b.sync or b.modal.spindle != int(value), int(value)
+        b.sync, b.modal.spindle = b.sync or b.modal.spindle != whole, whole
     else:
-        b.sync, b.modal.coolant = b.sync or b.modal.coolant != int(value), int(value)
+        b.sync, b.modal.coolant = b.sync or b.modal.coolant != whole, whole
     return 0
 
 
@@ -148,9 +203,9 @@ def parse(line: str, modal: Modal) -> Block:
         if err:
             return Block(error=err)
     scale = 25.4 if b.modal.inches else 1.0
-    b.axes = {i: v * scale for i, v in b.axes.items()}
+    b.axes = {i: f32(v * np.float32(scale)) for i, v in b.axes.items()}
     if "F" in raw:
-        b.modal.feed = raw["F"] * scale
+        b.modal.feed = f32(raw["F"] * np.float32(scale))
     b.error = _validate(b)
     return b
 
@@ -163,8 +218,10 @@ def _apply_word(b: Block, letter: str, value: float, seen: set[str], raw: dict[s
         return _apply_m(b, value, seen)
     if letter in "XYZ":
         b.axes["XYZ".index(letter)] = value
-    elif letter in "FS" and value < 0:
-        return 4
+    elif letter in "FNPTS" and value < 0:
+        return 4                     # gcode.c step 2: F, N, P, T and S may not be negative
+    elif letter in _MAXIMA and value > _MAXIMA[letter][0]:
+        return _MAXIMA[letter][1]
     elif letter == "F":
         raw["F"] = value
     elif letter == "P":
@@ -191,14 +248,14 @@ def _validate(b: Block) -> int:
         if b.p is None:
             return 28
         return 4 if b.p < 0 else 0
-    if nm == "10":
+    if nm == "10":                   # gcode.c: axis words, then P and L, then P (truncated) <= 6, then L
+        if not b.axes:
+            return 26
         if b.p is None or b.l_word is None:
             return 28
-        if b.l_word not in (2, 20):
-            return 20
-        if not b.p.is_integer() or not 0 <= b.p <= 6:
+        if int(b.p) > 6:
             return 29
-        return 0 if b.axes else 26
+        return 0 if b.l_word in (2, 20) else 20
     if nm in ("92",) and not b.axes:
         return 26
     if nm == "53" and b.modal.motion not in (0, 1):

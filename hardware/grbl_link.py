@@ -3,7 +3,7 @@
 One reader thread owns the input side of the port and sorts every line (gnea/grbl
 ``doc/markdown/interface.md``): ``ok`` / ``error:N`` answer the one line in flight; ``<...>`` is a
 status report (:func:`hardware.grbl_report.parse_report`); ``ALARM:N`` fails the running
-operation (1, 3, 6-9 also clear the homed flag; 1 and 2 are critical; 8 and 9 announce a stray
+operation (1, 3, 6-9 also clear the homed flag; 1 and 2 are critical; 7-9 announce a stray
 ``ok`` and a self-reset); the welcome banner is a reset, expected after our own 0x18 or a failed
 homing, else a reboot that fails the operation and loses the position; ``[...]`` and ``$N=...``
 lines are collected for the command in flight; ``>line:ok`` / ``>line:error:N`` report a startup line
@@ -27,6 +27,7 @@ from core.errors import Cancelled
 from hardware import transport
 from hardware.errors import CommandRefused, DeviceAlarm, DeviceError, DeviceTimeout, Disconnected
 from hardware.grbl_codes import (
+    ERROR_ACTIONS,
     GRBL_ALARMS,
     GRBL_ALARMS_CRITICAL,
     GRBL_ALARMS_HOMING_SELF_RESET,
@@ -46,6 +47,8 @@ def alarm_action(code: int) -> str:
         return "call unlock() (soft reset, then $X: the position is kept) and resume"
     if code in (4, 5):
         return "clear the cause, then unlock ($X) and resume"
+    if code == 7:
+        return "close the safety door; the controller resets itself; then home again"
     if code in (8, 9):
         return ("check the limit switches and their wiring, $130/$131 (search distance) and $27 (pull-off); "
                 "the controller resets itself; then home again")
@@ -80,6 +83,7 @@ class GrblLink:
         self._alarm_count = 0
         self._alarm_code: int | None = None
         self._critical = False
+        self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
         self._cancels = 0
         self._disconnected: Disconnected | None = None
         self._homed = False
@@ -135,7 +139,7 @@ class GrblLink:
                 return
             if r.wco is not None:
                 self._wco = np.array(r.wco[:3])
-            self._report = r
+            self._report, self._door = r, r.state == "Door"
             self._report_seq += 1
         elif line.startswith("ALARM:"):
             code = _int(line[6:])
@@ -153,6 +157,7 @@ class GrblLink:
             self._info.append(line)
             if line == "[MSG:Reset to continue]":
                 self._critical = True
+            self._door = self._door or line == "[MSG:Check Door]"
         else:
             self.garbage_lines += 1
 
@@ -177,7 +182,7 @@ class GrblLink:
     def _on_banner(self, version: str) -> None:
         self.version = version
         self._banners += 1
-        self._critical = False
+        self._critical = self._door = False
         self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
         self._info.clear()
         if self._expected_banners > 0:
@@ -271,9 +276,47 @@ class GrblLink:
         """Send one line; on ``ok`` return the information lines that came before it.
 
         ``poll`` is called every ``poll_s`` while waiting (to ask ``?`` for the progress display);
-        while it returns True (the controller holds the motion) the ``timeout`` starts again.
-        Raises CommandRefused on ``error:N``, DeviceTimeout without an answer.
+        while it returns True (the controller holds the motion, or is getting there) the
+        ``timeout`` starts again.  Raises CommandRefused on ``error:N`` (``error:9`` says why the
+        controller is locked: :meth:`_locked_out`), DeviceTimeout without an answer.
         """
+        try:
+            return self._exchange(line, timeout, poll)
+        except CommandRefused as e:
+            if e.code != 9:
+                raise
+            raise self._locked_out(e) from None
+
+    def _locked_out(self, e: CommandRefused) -> CommandRefused:
+        """``error:9``, G-code locked out in Alarm or Jog (grbl/protocol.c protocol_main_loop): which, from a
+        fresh report.  In Alarm with no alarm seen since homing, an ``ALARM`` line was lost: position lost."""
+        try:
+            state = self._query().state
+        except DeviceError:
+            return e
+        head = f"GRBL refused {e.command!r} with error:9 (G-code locked out)"
+        if state == "Jog":
+            return CommandRefused(self.name, 9, e.command, f"{head}: the controller is jogging (a pendant or "
+                                  "another program drives it)", "let the jog end or cancel it (0x85), then resume")
+        if state != "Alarm":
+            return e
+        with self._cv:
+            missed, kept = self._homed and self._alarm_code is None, self._homed
+            if missed:
+                self._set_lost("the controller was in Alarm though no ALARM line was seen")
+            reason = self._lost_reason
+        if missed:
+            return CommandRefused(self.name, 9, e.command, f"{head}: the controller is in Alarm, but no ALARM "
+                                  "line was seen, so its position can no longer be trusted",
+                                  "home the mover (home()), then resume")
+        if kept:
+            return CommandRefused(self.name, 9, e.command, f"{head}: the controller is in Alarm after "
+                                  f"ALARM:{self._alarm_code}", "call unlock() (the position is kept), then resume")
+        return CommandRefused(self.name, 9, e.command, f"{head}: the controller is in Alarm ({reason})",
+                              "home the mover (home()) first")
+
+    def _exchange(self, line: str, timeout: float, poll: Callable[[], bool] | None) -> list[str]:
+        """:meth:`_command` without the explanation of ``error:9``."""
         with self._cv:
             self._check()
             self._check_locked()
@@ -291,10 +334,11 @@ class GrblLink:
                         return list(self._info)
                     raise CommandRefused(self.name, code, line,
                                          f"GRBL refused {line!r} with error:{code} "
-                                         f"({GRBL_ERRORS.get(code, 'see the GRBL error table')})")
+                                         f"({GRBL_ERRORS.get(code, 'see the GRBL error table')})",
+                                         ERROR_ACTIONS.get(code))
                 now = time.monotonic()
                 if now >= deadline:
-                    raise DeviceTimeout(self.name, f"no reply to {line!r} within {timeout:g} s")
+                    raise self._no_reply(line, timeout)
                 if poll is not None and now >= next_poll:
                     next_poll = now + self.poll_s
                     self._cv.release()
@@ -305,6 +349,15 @@ class GrblLink:
                         self._cv.acquire()
                     continue
                 self._cv.wait(min(deadline - now, (next_poll - now) if poll else 0.1, 0.1))
+
+    def _no_reply(self, line: str, timeout: float) -> DeviceTimeout:
+        """The timeout of ``line``; in the safety-door state Grbl runs no line until the door is closed and
+        cycle start is pressed (protocol.c protocol_exec_rt_suspend())."""
+        if self._door:
+            return DeviceTimeout(self.name, f"no reply to {line!r}: the controller is in its safety-door state "
+                                 "(the door is open, or was opened): it runs nothing until the door is closed "
+                                 "and cycle start is pressed", "close the safety door, press cycle start (~), retry")
+        return DeviceTimeout(self.name, f"no reply to {line!r} within {timeout:g} s")
 
     def _query(self) -> GrblReport:
         """Send ``?`` and return the next status report."""
@@ -337,19 +390,3 @@ def _int(text: str) -> int | None:
     except ValueError:
         return None
 
-
-class Watchdog:
-    """Notices status polls that stay unanswered for longer than a timeout."""
-
-    def __init__(self, seq: int):
-        self.seq = seq
-        self.since: float | None = None
-
-    def stalled(self, seq: int, timeout: float) -> bool:
-        now = time.monotonic()
-        if seq != self.seq:
-            self.seq, self.since = seq, now
-            return False
-        if self.since is None:
-            self.since = now
-        return now - self.since > timeout
