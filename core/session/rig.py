@@ -307,12 +307,24 @@ def _float_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
 
 
 def is_periodic(rig: Rig) -> bool:
-    """Whether the columns cover 360 degrees, so the image wraps around."""
-    a = rig.column_angles_deg
+    """Whether the columns cover 360 degrees, so the image wraps around.
+
+    Angles are compared modulo 360: each column-to-column step is taken in
+    (-180, 180], so a list that passes 360 -> 0 (a turn started at 28
+    degrees, written modulo 360) spans the same turn as its ``{start, step}``
+    form.  Periodic when every step turns the same way and the W steps of
+    the mean size make one full turn, within half a step.
+    """
+    a = np.asarray(rig.column_angles_deg, dtype=np.float64)
     if len(a) < 2:
         return False
-    step = (a[-1] - a[0]) / (len(a) - 1)
-    return bool(abs(abs(step) * len(a) - 360.0) < 0.5 * abs(step))
+    steps = (np.diff(a) + 180.0) % 360.0 - 180.0
+    if not (np.all(steps > 0) or np.all(steps < 0)):
+        return False
+    step = abs(float(steps.sum())) / (len(a) - 1)
+    return bool(abs(step * len(a) - 360.0) < 0.5 * step)
+
+
 def _check_extras(d: dict[str, Any], n_lights: int, source: str) -> None:
     """The optional keys the product reads: sensor_full_scale, range_rows_mm, mover_xy_mm."""
     if "sensor_full_scale" in d and _number(d["sensor_full_scale"], f"{source}: sensor_full_scale") <= 0:

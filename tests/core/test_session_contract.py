@@ -1,0 +1,96 @@
+"""Contract-valid sessions our own simulator never writes: each is read, estimated and summarised as its
+equivalent in our own form is (``docs/session_format.md``, "How our reader checks a folder").
+
+The variants are written with plain OpenImageIO and json from a small simulated session.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+from core.session import Rig, is_periodic
+from core.sim import simulate_session
+from reflectscan.cli import main
+from tests.core.test_session import oiio_read, oiio_write
+
+W, H = 64, 32
+STEP = 360.0 / W
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory: Any) -> Path:
+    """A 64 x 32 duck with three textures, direct light only (built once; tests copy it)."""
+    folder = tmp_path_factory.mktemp("contract") / "duck"
+    simulate_session(folder, "duck", size=(W, H), lights=[8, 32, 50], interreflection=False)
+    return folder
+
+
+def copy(simulated: Path, tmp_path: Path, name: str) -> Path:
+    shutil.copytree(simulated, tmp_path / name)
+    return tmp_path / name
+
+
+def edit_manifest(folder: Path, **changes: Any) -> dict[str, Any]:
+    m = json.loads((folder / "session.json").read_text())
+    for k, v in changes.items():
+        if k.startswith("rig_"):
+            m["rig"][k[4:]] = v
+        else:
+            m[k] = v
+    (folder / "session.json").write_text(json.dumps(m, indent=2))
+    return m
+
+
+def albedo(folder: Path) -> np.ndarray:
+    spec, a = oiio_read(folder / "results" / "albedo.exr")
+    return a[..., [list(spec.channelnames).index(c) for c in "RGB"]]
+
+
+def roll_images(folder: Path, shift: int) -> None:
+    """Column k of every image becomes column k + shift of the original (np.roll by -shift)."""
+    files = [folder / "range.exr", *sorted((folder / "textures").glob("*.exr"))]
+    for p in files:
+        spec, a = oiio_read(p)
+        oiio_write(p, np.ascontiguousarray(np.roll(a, -shift, axis=1)), tuple(spec.channelnames))
+
+
+# ------------------------------------------------------ column angles that wrap
+@pytest.mark.parametrize("angles, periodic", [
+    (np.arange(W) * STEP, True),                                  # the simulator's own
+    ((np.arange(W) + 5) % W * STEP, True),                        # starts at 28.125, passes 360 -> 0
+    (-180.0 + np.arange(W) * STEP, True),
+    ((360.0 - np.arange(W) * STEP) % 360.0, True),                # turning the other way, 0, 354.375, ...
+    (np.arange(W) * 180.0 / W, False),                            # half a turn
+    ((200.0 + np.arange(W) * 180.0 / W) % 360.0, False),          # half a turn through 360 -> 0
+])
+def test_a_full_turn_is_periodic_whichever_angle_it_starts_at(angles: np.ndarray, periodic: bool) -> None:
+    """A list of angles that passes 360 -> 0 on the way (a turn started at 28 degrees, written modulo 360)
+    covers the same full turn as the {start, step} form; is_periodic measured the span as last minus first
+    angle (-5.6 degrees) and called it open, so the mesh and the normal windows did not wrap."""
+    rig = Rig.from_dict({"type": "cylindrical", "column_angles_deg": [float(a) for a in angles],
+                         "camera_head_mm": [0.0, 0.0, 500.0], "lights_head_mm": [[0.0, 0.0, 480.0]],
+                         "light_intensity": 1000.0}, W)
+    assert is_periodic(rig) is periodic
+
+
+def test_angles_listed_modulo_360_estimate_as_the_start_step_form(simulated: Path, tmp_path: Path) -> None:
+    """The same rolled images, with the angles once as {start: 28.125, step} and once as the list of the
+    same angles modulo 360 (both the contract's forms): the albedo must be the same.  The list form lost
+    the wrap of the mesh across its first and last column, and its albedo differed by up to 0.34 there."""
+    a = copy(simulated, tmp_path, "step")
+    roll_images(a, 5)
+    edit_manifest(a, rig_column_angles_deg={"start": 5 * STEP, "step": STEP})
+    b = copy(a, tmp_path, "list")
+    edit_manifest(b, rig_column_angles_deg=[float((k + 5) % W * STEP) for k in range(W)])
+    for f in (a, b):
+        assert main(["estimate", str(f), "--method", "conventional"]) == 0
+    ra, rb = albedo(a), albedo(b)
+    assert np.array_equal(np.isnan(ra), np.isnan(rb))
+    np.testing.assert_allclose(rb[np.isfinite(rb)], ra[np.isfinite(ra)], atol=1e-5)
