@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 
+from core.errors import InvalidSession
 from core.session import Session
 
 NAME = "info"
 HELP = "validate a scan session folder and print a summary"
 ORDER = 20
+#: results folders the session format names: their maps must read (other folders are ignored when they do not)
+CONTRACT_FOLDERS = ("results", "ground_truth")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,10 +26,7 @@ def run(args: argparse.Namespace) -> int:
     s.validate_pixels()
     valid = s.valid
     sel = s.selection()          # read everything before printing anything
-    folders = s.result_folders()
-    for name in folders:                 # each map's header and values (a refusal names the file)
-        maps = s.maps(name)
-        _ = maps.albedo, maps.specular, maps.roughness
+    folders = checked_folders(s)
     obj = s.manifest.get("object", {})
     print(f"session   {s.root}")
     if isinstance(obj, dict) and obj:
@@ -40,3 +41,25 @@ def run(args: argparse.Namespace) -> int:
     print(f"selection {'lights ' + ', '.join(map(str, sel['lights'])) if sel else 'none'}")
     print(f"results   {', '.join(folders) if folders else 'none'}")
     return 0
+
+
+def checked_folders(s: Session) -> list[str]:
+    """The session's results folders whose maps read (header and values), in order.
+
+    A map that does not read refuses the session (the InvalidSession names the file) in the folders the
+    format names (``results``, ``ground_truth``) and in any folder our estimate wrote (it holds
+    ``estimation.json``).  Any other folder is not part of the session: the format says to ignore it, so it
+    is left out with one ``note:`` line on stderr (``docs/session_format.md``, "How our reader checks a folder").
+    """
+    shown = []
+    for name in s.result_folders():
+        maps = s.maps(name)
+        try:
+            _ = maps.albedo, maps.specular, maps.roughness
+        except InvalidSession as e:
+            if name in CONTRACT_FOLDERS or (s.root / name / "estimation.json").is_file():
+                raise
+            print(f"note: {e} ({name}/ is not a folder the session format names: ignored)", file=sys.stderr)
+            continue
+        shown.append(name)
+    return shown

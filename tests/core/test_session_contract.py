@@ -94,3 +94,30 @@ def test_angles_listed_modulo_360_estimate_as_the_start_step_form(simulated: Pat
     ra, rb = albedo(a), albedo(b)
     assert np.array_equal(np.isnan(ra), np.isnan(rb))
     np.testing.assert_allclose(rb[np.isfinite(rb)], ra[np.isfinite(ra)], atol=1e-5)
+
+
+# ----------------------------------------------------------- files the contract does not name
+def test_info_ignores_a_folder_the_contract_does_not_name(simulated: Path, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """"Files other than the ones below may exist and must be ignored": another lab's folder holding an
+    albedo.exr of its own (here 10 x 10, channels X, Y, Z) made info refuse the whole session, naming it.
+    It is now left out of the results line with a note; results/ and ground_truth/ (the contract's) and a
+    folder our estimate wrote (with estimation.json) are still checked."""
+    folder = copy(simulated, tmp_path, "s")
+    spec, rng = oiio_read(folder / "range.exr")
+    oiio_write(folder / "their_maps" / "albedo.exr", np.ascontiguousarray(rng[:10, :10]), ("X", "Y", "Z"))
+    (folder / "their_maps" / "notes.txt").write_text("made by another tool")
+    capsys.readouterr()
+    assert main(["info", str(folder)]) == 0
+    out, err = capsys.readouterr()
+    results = next(line for line in out.splitlines() if line.startswith("results"))
+    assert "their_maps" not in results and "ground_truth" in results
+    assert err.count("\n") == 1 and "their_maps/albedo.exr" in err and "ignored" in err
+    (folder / "their_maps" / "estimation.json").write_text('{"method": "refined"}')   # now it claims to be ours
+    assert main(["info", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "their_maps/albedo.exr" in err
+    shutil.rmtree(folder / "their_maps")
+    oiio_write(folder / "ground_truth" / "albedo.exr", np.ascontiguousarray(rng[:10, :10]), ("X", "Y", "Z"))
+    assert main(["info", str(folder)]) == 2
+    assert "ground_truth/albedo.exr" in capsys.readouterr().err
