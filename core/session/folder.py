@@ -212,7 +212,7 @@ class Session:
         pts = images.read_channels(path, RANGE_CHANNELS)
         nan = np.isnan(pts)
         if np.any(nan.any(-1) != nan.all(-1)):
-            raise InvalidSession(path, "some pixels have NaN in only some of X, Y, Z")
+            raise InvalidSession(path, "some pixels have NaN in only some of X, Y, Z" + images.lossy_hint(path))
         if np.any(np.isinf(pts)):
             raise InvalidSession(path, "holds infinite coordinates")
         ok = ~nan[..., 0]
@@ -254,12 +254,13 @@ class Session:
             img = images.read_channels(path, RGB)
             nan = np.isnan(img)
             if np.any(nan.any(-1) != nan.all(-1)):
-                raise InvalidSession(path, "some pixels have NaN in only some of R, G, B")
+                raise InvalidSession(path, "some pixels have NaN in only some of R, G, B" + images.lossy_hint(path))
             check_radiance(path, img, nan, self.rig.full_scale)
             if np.any(nan[..., 0] == self.valid):
                 n_bad = int(np.count_nonzero(nan[..., 0] == self.valid))
                 raise InvalidSession(path, f"NaN pattern disagrees with range.exr at {n_bad} pixel(s) "
-                                           "(invalid pixels must be NaN in every image, and only those)")
+                                           "(invalid pixels must be NaN in every image, and only those)"
+                                           + images.lossy_hint(path))
             self._textures[light] = img
         return self._textures[light]
 

@@ -22,6 +22,8 @@ from core.session.jsonio import check_regular_file
 FLOAT_FORMATS = {"float", "half", "double"}
 #: the OpenImageIO format a file of each suffix must hold
 FORMAT_OF_SUFFIX = {".exr": "openexr", ".png": "png", ".tif": "tiff", ".tiff": "tiff"}
+#: OpenEXR compressions that do not keep every value of R, G, B (and Y) channels: NaN come back as numbers
+LOSSY_COMPRESSIONS = ("dwaa", "dwab", "b44", "b44a")
 
 
 def _text_safe(fn: Callable) -> Callable:
@@ -60,6 +62,20 @@ def image_header(path: str | Path) -> oiio.ImageSpec:
         return inp.spec()
     finally:
         inp.close()
+
+
+def lossy_hint(path: str | Path) -> str:
+    """`` (... lossy ...)`` when ``path`` is an EXR stored with a lossy compression, else ``""``.
+
+    Appended to a refusal of its NaN pixels: such a file cannot keep them (``docs/session_format.md``).
+    """
+    try:
+        comp = str(image_header(path).getattribute("compression") or "")
+    except InvalidSession:
+        return ""
+    if comp.split(":")[0].lower() not in LOSSY_COMPRESSIONS:
+        return ""
+    return f" (the file is {comp}-compressed, which is lossy and does not keep NaN: write it with zip or piz)"
 
 
 @_text_safe

@@ -121,3 +121,23 @@ def test_info_ignores_a_folder_the_contract_does_not_name(simulated: Path, tmp_p
     oiio_write(folder / "ground_truth" / "albedo.exr", np.ascontiguousarray(rng[:10, :10]), ("X", "Y", "Z"))
     assert main(["info", str(folder)]) == 2
     assert "ground_truth/albedo.exr" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["range.exr", "textures/light_32.exr"])
+def test_a_lossy_exr_that_lost_the_nan_pixels_is_refused_saying_why(simulated: Path, tmp_path: Path, name: str,
+                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """DWAA compresses R, G, B (and Y) lossily: written so, the invalid pixels' NaN come back as values near
+    0 (and a range's Y as NaN in only one channel).  Such a file breaks the contract and is refused naming it,
+    but the message only said the NaN pattern disagreed; it now also says the compression is lossy."""
+    folder = copy(simulated, tmp_path, "s")
+    spec, a = oiio_read(folder / name)
+    out = oiio.ImageOutput.create(str(folder / name))
+    s = oiio.ImageSpec(W, H, 3, oiio.HALF)
+    s.channelnames = spec.channelnames
+    s.attribute("compression", "dwaa")
+    assert out.open(str(folder / name), s) and out.write_image(a)
+    out.close()
+    capsys.readouterr()
+    assert main(["info", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{name}:" in err and "NaN" in err and "lossy" in err and "dwaa" in err
