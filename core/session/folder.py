@@ -8,6 +8,7 @@ Every write is atomic, and rewriting the manifest keeps unknown keys.
 
 from __future__ import annotations
 
+import itertools
 import os
 import posixpath
 from functools import cached_property
@@ -112,7 +113,7 @@ class Session:
         """
         self.rig.check_light(light)
         self._check_shape(image, 3, f"texture of light {light}")
-        rel = texture_name(light)
+        rel = self._texture_file(int(light))
         images.write_exr(self.root / rel, image, RGB)
         entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
         entries.append({"light": int(light), "file": rel})
@@ -121,6 +122,19 @@ class Session:
         self.save_manifest()
         self._textures.pop(int(light), None)
         return self.root / rel
+
+    def _texture_file(self, light: int) -> str:
+        """Where a new texture of ``light`` goes: ``textures/light_NN.exr``, else ``light_NN-1.exr``, ``-2``, ...:
+        the first that is the file listed for ``light`` itself, or that no other light lists and no unlisted
+        file holds (manifest names are free: another lab's light 32 may be ``textures/light_08.exr``)."""
+        own = {posixpath.normpath(e["file"]) for e in self.manifest["textures"] if int(e["light"]) == light}
+        others = {posixpath.normpath(e["file"]) for e in self.manifest["textures"] if int(e["light"]) != light}
+        stem = texture_name(light)[:-len(".exr")]
+        for i in itertools.count():
+            rel = f"{stem}-{i}.exr" if i else f"{stem}.exr"
+            if rel in own or (rel not in others and not os.path.lexists(self.root / rel)):
+                return rel
+        raise AssertionError("unreachable")
 
     def _check_shape(self, a: np.ndarray, c: int, what: str) -> None:
         if a.shape != (self.height, self.width, c):

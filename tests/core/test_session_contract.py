@@ -141,3 +141,36 @@ def test_a_lossy_exr_that_lost_the_nan_pixels_is_refused_saying_why(simulated: P
     assert main(["info", str(folder)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"{name}:" in err and "NaN" in err and "lossy" in err and "dwaa" in err
+
+
+# ------------------------------------------------------------ writing into another lab's session
+def test_capturing_a_light_never_writes_over_another_lights_texture(simulated: Path, tmp_path: Path) -> None:
+    """Manifest file names are free: here light 32's texture is stored as textures/light_08.exr.  Capturing
+    light 8 (scan --resume, the window) wrote its texture to textures/light_08.exr, over light 32's, and listed
+    that file for both lights, a manifest the reader then refuses.  The new texture now goes to a name that
+    no other light lists and no file holds (an unlisted file, another tool's, is never written over either)."""
+    from core.session import Session
+    folder = copy(simulated, tmp_path, "s")
+    m = json.loads((folder / "session.json").read_text())
+    m["textures"] = [e for e in m["textures"] if e["light"] != 8]
+    (folder / "textures" / "light_08.exr").unlink()
+    (folder / "textures" / "light_32.exr").rename(folder / "textures" / "light_08.exr")
+    next(e for e in m["textures"] if e["light"] == 32)["file"] = "textures/light_08.exr"
+    (folder / "session.json").write_text(json.dumps(m))
+    (folder / "textures" / "light_08-1.exr").write_bytes(b"another tool's file")
+    theirs = (folder / "textures" / "light_08.exr").read_bytes()
+    s = Session.open(folder)
+    before = s.texture(32)
+    new = np.where(np.isnan(before), np.nan, 0.25).astype(np.float32)
+    written = s.add_texture(8, new)
+    assert (folder / "textures" / "light_08.exr").read_bytes() == theirs
+    assert (folder / "textures" / "light_08-1.exr").read_bytes() == b"another tool's file"
+    assert written.name not in ("light_08.exr", "light_08-1.exr") and written.is_file()
+    again = Session.open(folder)
+    again.validate_pixels()
+    np.testing.assert_array_equal(again.texture(32), before)
+    np.testing.assert_array_equal(again.texture(8), new)
+    s.add_texture(8, new * 2)                  # capturing light 8 again replaces its own file, not a third one
+    assert sorted(p.name for p in (folder / "textures").iterdir()) == sorted(
+        ["light_08.exr", "light_08-1.exr", written.name, "light_50.exr"])
+    np.testing.assert_array_equal(Session.open(folder).texture(8), new * 2)
