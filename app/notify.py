@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import time
 import traceback
 from dataclasses import dataclass
 from types import TracebackType
@@ -21,6 +22,8 @@ from core.errors import Cancelled, InvalidInput, InvalidSession, ReflectScanErro
 from hardware.errors import DeviceAlarm, DeviceError, DeviceTimeout, Disconnected, NeedsHoming
 
 log = logging.getLogger("reflectscan.app")
+#: the same problem reported again within this many seconds (another view read the same file) is shown once
+REPEAT_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -69,9 +72,22 @@ class Notifier(QObject):
     def __init__(self, parent: QObject | None = None):
         super().__init__(parent)
         self.history: list[Problem] = []
+        self._last: tuple[str, float] = ("", -REPEAT_S)
 
     def report(self, exc: BaseException, *, resumable: bool = False) -> Problem:
+        """Log ``exc`` and emit its :class:`Problem`.
+
+        A :class:`ReflectScanError` (a broken file, an unusable session) whose message was the last one
+        shown, less than :data:`REPEAT_S` ago, is logged only: two views reading the same broken file (the
+        3-D view's texture and the pixel inspector; both meshing a one-row range) say it once.
+        """
         p = describe(exc, resumable=resumable)
+        now = time.monotonic()
+        if (isinstance(exc, ReflectScanError) and not p.cancelled and self._last[0] == p.message
+                and now - self._last[1] < REPEAT_S):
+            log.info("(again) %s", p.message)
+            return p
+        self._last = (p.message, now)
         if p.cancelled:
             log.info("%s", p.message)
         elif isinstance(exc, ReflectScanError):

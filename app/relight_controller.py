@@ -85,6 +85,8 @@ class RelightController(QObject):
         self._exposure: float | None = None
         self._start_light: np.ndarray | None = None
         self._pending: dict[str, Callable[[], None]] = {}
+        #: problems of this session's textures already reported (each is said once, not at every redraw)
+        self._reported: set[str] = set()
         jobs.running.connect(self._job_running)
 
     # ------------------------------------------------------------ jobs
@@ -143,6 +145,8 @@ class RelightController(QObject):
             self.clear()
             return
         same = self.session is not None and self.session.root == session.root and self.model is not None
+        if session is not self.session:
+            self._reported = set()
         self.session = session
         self.folders = method_folders(session)
         if self.results not in self.folders:
@@ -235,7 +239,14 @@ class RelightController(QObject):
         if m is None or self.mode == "":
             self.colours = None
         elif self.mode == "texture":
-            self.colours, self._exposure = texture_colours(self.session, self.texture_light, m.mesh, self._exposure)
+            try:
+                self.colours, self._exposure = texture_colours(self.session, self.texture_light, m.mesh,
+                                                               self._exposure)
+            except ReflectScanError as e:          # pixels that break the contract: found when first read
+                self.colours = None
+                if str(e) not in self._reported:
+                    self._reported.add(str(e))
+                    self._failed(e)
             self.with_indirect = False
         else:
             t = time.perf_counter()

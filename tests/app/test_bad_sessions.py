@@ -95,3 +95,65 @@ def test_a_range_under_another_name_opens(qtbot: Any, make_window: Any, simulate
     assert win.selection.session.root == folder
     one_step(qtbot, win)
     assert not messages(win), messages(win)
+
+
+def test_a_texture_whose_pixels_break_the_contract_is_one_message_and_the_window_keeps_working(
+        qtbot: Any, make_window: Any, simulated: Path, tmp_path: Path) -> None:
+    """Session.open reads the textures' headers only; a texture with NaN in only some channels of a pixel (or
+    one whose NaN a lossy DWAA compression turned into numbers) is found when its pixels are first read.  The
+    3-D view's texture colours read it in a job's result slot: InvalidSession raised out of the slot (a
+    traceback in the event loop).  Now it is one message naming the file; the session stays open, the view
+    draws no colours for that texture and the window keeps working."""
+    import OpenImageIO as oiio
+    folder = copy(simulated, tmp_path, "s")
+    tex = folder / "textures" / "light_02.exr"
+    inp = oiio.ImageInput.open(str(tex))
+    names, data = list(inp.spec().channelnames), inp.read_image(oiio.FLOAT)
+    inp.close()
+    h, w = next(iter(zip(*((data[..., 0] == data[..., 0]).nonzero()), strict=True)))
+    data[h, w, names.index("G")] = float("nan")
+    out = oiio.ImageOutput.create(str(tex))
+    spec = oiio.ImageSpec(data.shape[1], data.shape[0], 3, oiio.FLOAT)
+    spec.channelnames = tuple(names)
+    assert out.open(str(tex), spec) and out.write_image(data)
+    out.close()
+    win = make_window(None, None)
+    assert win.open_session(folder)
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+    qtbot.waitUntil(lambda: bool(messages(win)), timeout=TIMEOUT)
+    assert len(messages(win)) == 1 and f"{tex}: some pixels have NaN in only some of R, G, B" in messages(win)[0]
+    assert win.rig.session.root == folder
+    one_step(qtbot, win)
+    assert len(messages(win)) == 1
+
+
+def test_a_one_row_session_opens_with_one_message(qtbot: Any, make_window: Any, simulated: Path,
+                                                 tmp_path: Path) -> None:
+    """A 64 x 1 session is valid (width and height are positive integers) but has no mesh: the 3-D view and
+    the pixel inspector both said "no four neighbouring valid range pixels", so the same line came twice."""
+    import OpenImageIO as oiio
+    folder = copy(simulated, tmp_path, "s")
+    manifest = json.loads((folder / "session.json").read_text())
+    row, pitch = 16, 300.0 / manifest["height"]
+    for f in [manifest["range"], *(e["file"] for e in manifest["textures"]),
+              *(f"ground_truth/{p.name}" for p in (folder / "ground_truth").glob("*.exr"))]:
+        inp = oiio.ImageInput.open(str(folder / f))
+        names, data = list(inp.spec().channelnames), inp.read_image(oiio.FLOAT)
+        inp.close()
+        data = data.reshape(data.shape[0], data.shape[1], -1)[row:row + 1].copy()
+        spec = oiio.ImageSpec(data.shape[1], 1, data.shape[2], oiio.FLOAT)
+        spec.channelnames = tuple(names)
+        out = oiio.ImageOutput.create(str(folder / f))
+        assert out.open(str(folder / f), spec) and out.write_image(data)
+        out.close()
+    manifest["height"] = 1
+    manifest["rig"]["range_rows_mm"] = {"top": 150.0 - row * pitch, "bottom": 150.0 - (row + 1) * pitch}
+    (folder / "session.json").write_text(json.dumps(manifest))
+    assert Session.open(folder).valid.sum() > 10
+    win = make_window(None, None)
+    assert win.open_session(folder)
+    qtbot.waitUntil(lambda: bool(messages(win)), timeout=TIMEOUT)
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+    qtbot.wait(200)
+    assert len(messages(win)) == 1 and "no four neighbouring valid range pixels" in messages(win)[0], messages(win)
+    assert win.rig.session.root == folder
