@@ -181,7 +181,7 @@ class Session:
         if not isinstance(textures, list):
             raise InvalidSession(mpath, "'textures' must be a list")
         seen: set[int] = set()
-        files: set[str] = set()
+        files: set[Path] = set()
         for i, e in enumerate(textures):
             if (not isinstance(e, dict) or not isinstance(e.get("light"), int) or isinstance(e["light"], bool)
                     or not isinstance(e.get("file"), str)):
@@ -192,11 +192,12 @@ class Session:
                                             f"outside the rig's candidates 0..{self.rig.n_lights - 1}")
             if light in seen:
                 raise InvalidSession(mpath, f"light {light} has more than one texture entry")
-            if e["file"] in files:
+            path = self.path_of(e["file"])          # normalised: "./a.exr" and "a.exr" are one file
+            if path in files:
                 raise InvalidSession(mpath, f"file {e['file']!r} is listed for more than one light")
             seen.add(light)
-            files.add(e["file"])
-            images.check_header(self.path_of(e["file"]), RGB, self.width, self.height)
+            files.add(path)
+            images.check_header(path, RGB, self.width, self.height)
 
     def path_of(self, rel: str) -> Path:
         """Resolve a manifest path, refusing absolute paths and any that leave the folder."""

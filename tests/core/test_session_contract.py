@@ -174,3 +174,21 @@ def test_capturing_a_light_never_writes_over_another_lights_texture(simulated: P
     assert sorted(p.name for p in (folder / "textures").iterdir()) == sorted(
         ["light_08.exr", "light_08-1.exr", written.name, "light_50.exr"])
     np.testing.assert_array_equal(Session.open(folder).texture(8), new * 2)
+
+
+@pytest.mark.parametrize("spelling", ["./textures/light_08.exr", "textures//light_08.exr",
+                                      "textures/../textures/light_08.exr"])
+def test_one_file_listed_for_two_lights_is_refused_however_it_is_spelled(simulated: Path, tmp_path: Path,
+                                                                         spelling: str,
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    """The reader refuses a file listed for two lights, but compared the names as written: light 32 listed
+    as "./textures/light_08.exr" beside light 8's "textures/light_08.exr" was accepted (two lights, one
+    image), and a new capture of either then wrote over the other's texture."""
+    folder = copy(simulated, tmp_path, "s")
+    m = json.loads((folder / "session.json").read_text())
+    next(e for e in m["textures"] if e["light"] == 32)["file"] = spelling
+    (folder / "session.json").write_text(json.dumps(m))
+    capsys.readouterr()
+    assert main(["info", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "session.json:" in err and "listed for more than one light" in err
