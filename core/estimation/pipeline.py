@@ -120,6 +120,9 @@ def session_lights(session: Session) -> list[int]:
         if missing:
             raise InvalidInput(f"{session.root / 'selection.json'}: light(s) {missing} selected but not captured "
                                f"(captured: {captured or 'none'}); capture them or edit the selection")
+        if not lights and captured:
+            raise InvalidInput(f"{session.root / 'selection.json'}: selects no light (captured: {captured}); "
+                               f"run 'reflectscan select' or remove the file to use every captured light")
     if not lights:
         raise InvalidInput(f"{session.root}: no captured texture to estimate from")
     return lights

@@ -192,3 +192,16 @@ def test_one_file_listed_for_two_lights_is_refused_however_it_is_spelled(simulat
     assert main(["info", str(folder)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "session.json:" in err and "listed for more than one light" in err
+
+
+def test_a_selection_of_no_light_is_refused_naming_it(simulated: Path, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    """Another lab's selection.json with "lights": [] beside three captured textures: estimate said "no
+    captured texture to estimate from", naming the folder, which has three.  It now names selection.json."""
+    folder = copy(simulated, tmp_path, "s")
+    (folder / "selection.json").write_text('{"lights": []}')
+    capsys.readouterr()
+    assert main(["estimate", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "selection.json: selects no light" in err and "[8, 32, 50]" in err
+    assert not (folder / "results").exists()
