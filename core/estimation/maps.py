@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import InvalidInput, InvalidSession
+from core.errors import InvalidInput
 from core.session import RGB, Session, images
-from core.session.results import STATUS_COLOURS
+from core.session.results import STATUS_COLOURS, read_codes
 
 #: names of the maps :func:`result_maps` reads from the contract's files
 BASE_MAPS = ("albedo", "Ks", "sigma", "status")
@@ -60,16 +60,9 @@ def result_maps(session: Session, results: str = "results") -> dict[str, np.ndar
 
 
 def _codes(session: Session, path: Path) -> np.ndarray | None:
-    """(H, W) uint8 codes of an 8-bit PNG map of the session, None when there is no such file.
-
-    Raises InvalidSession naming a file of another size than the session's.
-    """
-    if not path.is_file():
-        return None
-    c = images.read_uint8(path)[..., 0]
-    if c.shape != (session.height, session.width):
-        raise InvalidSession(path, f"is {c.shape[1]} x {c.shape[0]}, the session {session.width} x {session.height}")
-    return c
+    """(H, W) uint8 codes of a code map of the session (:func:`core.session.results.read_codes`), None when
+    there is no such file; InvalidSession naming a file with other channels, depth, size or codes."""
+    return read_codes(path, session.width, session.height)
 
 
 def residual_files(session: Session, results: str = "results") -> dict[int, Path]:

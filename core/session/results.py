@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from core.errors import InvalidInput
+from core.errors import InvalidInput, InvalidSession
 from core.session import atomic, images
 from core.session.folder import RGB
 from core.session.lock import clean_stale
@@ -86,6 +86,33 @@ def preview(img: np.ndarray, valid: np.ndarray, scale: float) -> np.ndarray:
 
 #: codes of ``completed_geometry.png``
 GEOMETRY_NONE, GEOMETRY_SCANNED, GEOMETRY_COMPLETED = 0, 1, 2
+#: the code maps of a results folder and how many codes each has (0 .. n - 1)
+CODE_MAPS = {"specular_status.png": len(STATUS_COLOURS), "completed_geometry.png": GEOMETRY_COMPLETED + 1}
+
+
+def read_codes(path: Path, width: int, height: int) -> np.ndarray | None:
+    """(H, W) uint8 codes of a results folder's code map (:data:`CODE_MAPS`); None when there is no file.
+
+    Raises
+    ------
+    InvalidSession naming a file that is not one 8-bit channel of ``width`` x ``height`` codes
+    0 .. n - 1 (``docs/session_format.md``, "What is in the folder").
+    """
+    if not os.path.lexists(path):
+        return None
+    spec = images.image_header(path)
+    if spec.nchannels != 1:
+        raise InvalidSession(path, f"has {spec.nchannels} channels, expected one 8-bit channel of codes")
+    if str(spec.format) != "uint8":
+        raise InvalidSession(path, f"holds {spec.format} pixel data, expected 8-bit codes")
+    if (spec.width, spec.height) != (width, height):
+        raise InvalidSession(path, f"is {spec.width} x {spec.height}, the session {width} x {height}")
+    codes = images.read_uint8(path)[..., 0]
+    n = CODE_MAPS.get(path.name, 256)
+    if codes.max(initial=0) >= n:
+        bad = int(np.count_nonzero(codes >= n))
+        raise InvalidSession(path, f"holds code {int(codes.max())} at {bad} pixel(s); its codes are 0 to {n - 1}")
+    return codes
 
 
 def write_results(folder: Path, albedo: np.ndarray, ks: np.ndarray, sigma: np.ndarray, status: np.ndarray,

@@ -9,6 +9,7 @@ import numpy as np
 
 from core.errors import InvalidSession
 from core.session import Session
+from core.session.results import CODE_MAPS, read_codes
 
 NAME = "info"
 HELP = "validate a scan session folder and print a summary"
@@ -44,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def checked_folders(s: Session) -> list[str]:
-    """The session's results folders whose maps read (header and values), in order.
+    """The session's results folders whose maps (header and values) and code maps read, in order.
 
     A map that does not read refuses the session (the InvalidSession names the file) in the folders the
     format names (``results``, ``ground_truth``) and in any folder our estimate wrote (it holds
@@ -56,6 +57,8 @@ def checked_folders(s: Session) -> list[str]:
         maps = s.maps(name)
         try:
             _ = maps.albedo, maps.specular, maps.roughness
+            for code_map in CODE_MAPS:
+                read_codes(maps.folder / code_map, s.width, s.height)
         except InvalidSession as e:
             if name in CONTRACT_FOLDERS or (s.root / name / "estimation.json").is_file():
                 raise

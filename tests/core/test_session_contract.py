@@ -7,6 +7,7 @@ The variants are written with plain OpenImageIO and json from a small simulated 
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -205,3 +206,43 @@ def test_a_selection_of_no_light_is_refused_naming_it(simulated: Path, tmp_path:
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "selection.json: selects no light" in err and "[8, 32, 50]" in err
     assert not (folder / "results").exists()
+
+
+def _png(path: Path, data: np.ndarray, fmt: Any = oiio.UINT8) -> None:
+    h, w, c = data.shape
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), oiio.ImageSpec(w, h, c, fmt)) and out.write_image(np.ascontiguousarray(data))
+    out.close()
+
+
+@pytest.mark.parametrize("name, data, fmt, problem", [
+    ("specular_status.png", np.ones((H, W, 3), np.uint8), oiio.UINT8, "3 channels"),
+    ("specular_status.png", np.ones((H, W, 1), np.uint16), oiio.UINT16, "uint16"),
+    ("specular_status.png", np.ones((H // 2, W, 1), np.uint8), oiio.UINT8, f"is {W} x {H // 2}"),
+    ("specular_status.png", np.full((H, W, 1), 200, np.uint8), oiio.UINT8, "code 200"),
+    ("completed_geometry.png", np.full((H, W, 1), 3, np.uint8), oiio.UINT8, "code 3"),
+    ("specular_status.png", None, None, "not a readable image"),
+])
+def test_a_status_map_that_breaks_the_contract_is_refused_naming_it(simulated: Path, tmp_path: Path, name: str,
+                                                                    data: Any, fmt: Any, problem: str,
+                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """specular_status.png is one 8-bit channel of codes 0-4 (completed_geometry.png 0-2).  info, the complete
+    check, never read it: a status of another size or not a PNG passed info and then made the window show
+    no maps at all; an RGB or 16-bit one, or codes beyond 4, were shown as if valid (a 16-bit 1 read as 0).
+    Both info and the maps the window reads (result_maps) now refuse it, naming the file."""
+    from core.errors import InvalidSession
+    from core.estimation.maps import result_maps
+    from core.session import Session
+    folder = copy(simulated, tmp_path, "s")
+    assert main(["estimate", str(folder), "--method", "conventional"]) == 0
+    path = folder / "results" / name
+    if data is None:
+        path.write_bytes(b"not a png")
+    else:
+        _png(path, data, fmt)
+    capsys.readouterr()
+    assert main(["info", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"results/{name}:" in err and problem in err, err
+    with pytest.raises(InvalidSession, match=re.escape(problem)):
+        result_maps(Session.open(folder), "results")
