@@ -184,7 +184,9 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
     """
     cfg = EstimateSettings(method=method, **settings)
     cfg.check()
-    target = check_results_target(session.root, results)
+    own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
+                                                          for e in session.manifest.get("textures", [])]
+    target = check_results_target(session.root, results, own)
     timer = _Timer()
     lights = session_lights(session)
     normal_window = _normal_window(session, cfg.normal_window)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -36,12 +37,18 @@ def check_results_name(name: str) -> str:
     return name
 
 
-def check_results_target(root: Path, name: str) -> Path:
-    """The results folder ``root / name``, checked before any work: a valid name, no file in the way."""
+def check_results_target(root: Path, name: str, keep: Sequence[Path] = ()) -> Path:
+    """The results folder ``root / name``, checked before any work: a valid name, no file in the way, and
+    none of ``keep`` (the session's range and textures: manifest paths may lead into any folder) inside it,
+    since publishing replaces the folder as a whole."""
     target = root / check_results_name(name)
     if target.exists() and not target.is_dir():
         raise InvalidInput(f"{target}: cannot write the results folder: a file of that name is in the way "
                            f"(move it, or choose another results folder name)")
+    inside = [p for p in keep if target.is_dir() and p.resolve().is_relative_to(target.resolve())]
+    if inside:
+        raise InvalidInput(f"{target}: holds {inside[0]}, an image the session's manifest lists; results written "
+                           f"there would replace it: choose another results folder (--results NAME)")
     return target
 
 

@@ -246,3 +246,26 @@ def test_a_status_map_that_breaks_the_contract_is_refused_naming_it(simulated: P
     assert err.count("\n") == 1 and f"results/{name}:" in err and problem in err, err
     with pytest.raises(InvalidSession, match=re.escape(problem)):
         result_maps(Session.open(folder), "results")
+
+
+def test_estimate_never_replaces_a_results_folder_holding_an_image_of_the_manifest(
+        simulated: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Manifest paths may lead anywhere inside the folder: here light 8's texture is results/raw/l8.exr.  The
+    estimate replaced results/ as a whole and deleted it (info then: "image file is missing").  It now refuses,
+    naming the texture, before any work; another results folder works."""
+    folder = copy(simulated, tmp_path, "s")
+    assert main(["estimate", str(folder), "--method", "conventional"]) == 0
+    m = json.loads((folder / "session.json").read_text())
+    (folder / "results" / "raw").mkdir()
+    (folder / "textures" / "light_08.exr").rename(folder / "results" / "raw" / "l8.exr")
+    next(e for e in m["textures"] if e["light"] == 8)["file"] = "results/raw/l8.exr"
+    (folder / "session.json").write_text(json.dumps(m))
+    before = (folder / "results" / "albedo.exr").read_bytes()
+    capsys.readouterr()
+    assert main(["estimate", str(folder), "--method", "conventional"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "results/raw/l8.exr" in err and "--results" in err
+    assert (folder / "results" / "raw" / "l8.exr").is_file()
+    assert (folder / "results" / "albedo.exr").read_bytes() == before
+    assert main(["estimate", str(folder), "--method", "conventional", "--results", "mine"]) == 0
+    assert main(["info", str(folder)]) == 0
