@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from core.errors import InvalidInput
 from core.progress import Progress
 from core.relight.relighter import Relighter
 from core.session import RGB, Rig, Session, atomic, images, rotation_y
@@ -218,11 +219,23 @@ def _interior(relighter: Relighter) -> np.ndarray | None:
 
 
 def write_residuals(session: Session, res: Residuals) -> list[Path]:
-    """Write ``<results>/residuals/light_NN.exr`` (R, G, B) and ``<results>/residuals.json``."""
+    """Write ``<results>/residuals/light_NN.exr`` (R, G, B) and ``<results>/residuals.json``.
+
+    Raises
+    ------
+    InvalidInput, before writing anything, when one of them is an image the manifest lists (its paths may
+    lead anywhere inside the folder).
+    """
     folder = session.root / res.results
+    targets = [folder / FOLDER / f"light_{x.light:02d}.exr" for x in res.lights]
+    own = {session.path_of(rel).resolve() for rel in [session.manifest["range"]]
+           + [e["file"] for e in session.manifest.get("textures", [])]}
+    clash = next((p for p in targets if p.resolve() in own), None)
+    if clash is not None:
+        raise InvalidInput(f"{clash}: is an image the session's manifest lists; the residuals would be written "
+                           f"over it: move it, or estimate into another results folder (--results NAME)")
     paths = []
-    for x in res.lights:
-        p = folder / FOLDER / f"light_{x.light:02d}.exr"
+    for x, p in zip(res.lights, targets, strict=True):
         p.parent.mkdir(parents=True, exist_ok=True)
         images.write_exr(p, x.residual, RGB)
         paths.append(p)

@@ -269,3 +269,25 @@ def test_estimate_never_replaces_a_results_folder_holding_an_image_of_the_manife
     assert (folder / "results" / "albedo.exr").read_bytes() == before
     assert main(["estimate", str(folder), "--method", "conventional", "--results", "mine"]) == 0
     assert main(["info", str(folder)]) == 0
+
+
+def test_residuals_never_write_over_a_texture_the_manifest_lists(simulated: Path, tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """Light 8's texture listed as results/residuals/light_08.exr (any path inside the folder is valid):
+    residuals wrote light 8's residual over it.  It now refuses naming the file, and writes nothing."""
+    folder = copy(simulated, tmp_path, "s")
+    assert main(["estimate", str(folder), "--method", "conventional"]) == 0
+    m = json.loads((folder / "session.json").read_text())
+    (folder / "results" / "residuals").mkdir()
+    tex = folder / "results" / "residuals" / "light_08.exr"
+    (folder / "textures" / "light_08.exr").rename(tex)
+    next(e for e in m["textures"] if e["light"] == 8)["file"] = "results/residuals/light_08.exr"
+    (folder / "session.json").write_text(json.dumps(m))
+    before = tex.read_bytes()
+    capsys.readouterr()
+    assert main(["residuals", str(folder), "--no-interreflection"]) == 2
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if "error:" in line]      # after the progress lines
+    assert len(errors) == 1 and "results/residuals/light_08.exr" in errors[0] and err.endswith(errors[0] + "\n")
+    assert tex.read_bytes() == before and sorted(p.name for p in tex.parent.iterdir()) == ["light_08.exr"]
+    assert main(["info", str(folder)]) == 0
