@@ -236,8 +236,9 @@ class EstimationController(QObject):
         self.inspection_changed.emit(insp)
 
     def _inspect_failed(self, exc: BaseException) -> None:
+        """The pixel inspector's job failed (it starts on its own when maps show): said once."""
         if not isinstance(exc, Cancelled):
-            self.notifier.report(exc)
+            self.notifier.report(exc, once=True)
 
     # ------------------------------------------------------- estimation
     def run(self, method: str = DEFAULT_METHOD, results: str = "results", **settings: Any) -> bool:

@@ -74,16 +74,17 @@ class Notifier(QObject):
         self.history: list[Problem] = []
         self._last: tuple[str, float] = ("", -REPEAT_S)
 
-    def report(self, exc: BaseException, *, resumable: bool = False) -> Problem:
+    def report(self, exc: BaseException, *, resumable: bool = False, once: bool = False) -> Problem:
         """Log ``exc`` and emit its :class:`Problem`.
 
-        A :class:`ReflectScanError` (a broken file, an unusable session) whose message was the last one
-        shown, less than :data:`REPEAT_S` ago, is logged only: two views reading the same broken file (the
-        3-D view's texture and the pixel inspector; both meshing a one-row range) say it once.
+        ``once``: for what a view reports on its own while it draws (not in answer to an action): a
+        :class:`ReflectScanError` whose message was the last one shown, less than :data:`REPEAT_S` ago, is
+        then logged only, so two views reading the same broken file (the 3-D view's texture and the pixel
+        inspector; both meshing a one-row range) say it once.  An action's refusal is always shown.
         """
         p = describe(exc, resumable=resumable)
         now = time.monotonic()
-        if (isinstance(exc, ReflectScanError) and not p.cancelled and self._last[0] == p.message
+        if (once and isinstance(exc, ReflectScanError) and not p.cancelled and self._last[0] == p.message
                 and now - self._last[1] < REPEAT_S):
             log.info("(again) %s", p.message)
             return p

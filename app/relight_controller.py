@@ -114,8 +114,9 @@ class RelightController(QObject):
         self._failed(exc)
 
     def _failed(self, exc: BaseException) -> None:
+        """A job of the view (model, interreflection) or its texture failed: said once (``report(once=True)``)."""
         if not isinstance(exc, Cancelled):
-            self.notifier.report(exc)
+            self.notifier.report(exc, once=True)
 
     @property
     def busy(self) -> bool:
