@@ -120,6 +120,9 @@ def session_lights(session: Session) -> list[int]:
         if missing:
             raise InvalidInput(f"{session.root / 'selection.json'}: light(s) {missing} selected but not captured "
                                f"(captured: {captured or 'none'}); capture them or edit the selection")
+        if not lights and captured:
+            raise InvalidInput(f"{session.root / 'selection.json'}: selects no light (captured: {captured}); "
+                               f"run 'reflectscan select' or remove the file to use every captured light")
     if not lights:
         raise InvalidInput(f"{session.root}: no captured texture to estimate from")
     return lights
@@ -181,7 +184,9 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
     """
     cfg = EstimateSettings(method=method, **settings)
     cfg.check()
-    target = check_results_target(session.root, results)
+    own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
+                                                          for e in session.manifest.get("textures", [])]
+    target = check_results_target(session.root, results, own)
     timer = _Timer()
     lights = session_lights(session)
     normal_window = _normal_window(session, cfg.normal_window)

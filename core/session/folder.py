@@ -8,6 +8,7 @@ Every write is atomic, and rewriting the manifest keeps unknown keys.
 
 from __future__ import annotations
 
+import itertools
 import os
 import posixpath
 from functools import cached_property
@@ -112,7 +113,7 @@ class Session:
         """
         self.rig.check_light(light)
         self._check_shape(image, 3, f"texture of light {light}")
-        rel = texture_name(light)
+        rel = self._texture_file(int(light))
         images.write_exr(self.root / rel, image, RGB)
         entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
         entries.append({"light": int(light), "file": rel})
@@ -121,6 +122,19 @@ class Session:
         self.save_manifest()
         self._textures.pop(int(light), None)
         return self.root / rel
+
+    def _texture_file(self, light: int) -> str:
+        """Where a new texture of ``light`` goes: ``textures/light_NN.exr``, else ``light_NN-1.exr``, ``-2``, ...:
+        the first that is the file listed for ``light`` itself, or that no other light lists and no unlisted
+        file holds (manifest names are free: another lab's light 32 may be ``textures/light_08.exr``)."""
+        own = {posixpath.normpath(e["file"]) for e in self.manifest["textures"] if int(e["light"]) == light}
+        others = {posixpath.normpath(e["file"]) for e in self.manifest["textures"] if int(e["light"]) != light}
+        stem = texture_name(light)[:-len(".exr")]
+        for i in itertools.count():
+            rel = f"{stem}-{i}.exr" if i else f"{stem}.exr"
+            if rel in own or (rel not in others and not os.path.lexists(self.root / rel)):
+                return rel
+        raise AssertionError("unreachable")
 
     def _check_shape(self, a: np.ndarray, c: int, what: str) -> None:
         if a.shape != (self.height, self.width, c):
@@ -167,7 +181,7 @@ class Session:
         if not isinstance(textures, list):
             raise InvalidSession(mpath, "'textures' must be a list")
         seen: set[int] = set()
-        files: set[str] = set()
+        files: set[Path] = set()
         for i, e in enumerate(textures):
             if (not isinstance(e, dict) or not isinstance(e.get("light"), int) or isinstance(e["light"], bool)
                     or not isinstance(e.get("file"), str)):
@@ -178,11 +192,12 @@ class Session:
                                             f"outside the rig's candidates 0..{self.rig.n_lights - 1}")
             if light in seen:
                 raise InvalidSession(mpath, f"light {light} has more than one texture entry")
-            if e["file"] in files:
+            path = self.path_of(e["file"])          # normalised: "./a.exr" and "a.exr" are one file
+            if path in files:
                 raise InvalidSession(mpath, f"file {e['file']!r} is listed for more than one light")
             seen.add(light)
-            files.add(e["file"])
-            images.check_header(self.path_of(e["file"]), RGB, self.width, self.height)
+            files.add(path)
+            images.check_header(path, RGB, self.width, self.height)
 
     def path_of(self, rel: str) -> Path:
         """Resolve a manifest path, refusing absolute paths and any that leave the folder."""
@@ -212,7 +227,7 @@ class Session:
         pts = images.read_channels(path, RANGE_CHANNELS)
         nan = np.isnan(pts)
         if np.any(nan.any(-1) != nan.all(-1)):
-            raise InvalidSession(path, "some pixels have NaN in only some of X, Y, Z")
+            raise InvalidSession(path, "some pixels have NaN in only some of X, Y, Z" + images.lossy_hint(path))
         if np.any(np.isinf(pts)):
             raise InvalidSession(path, "holds infinite coordinates")
         ok = ~nan[..., 0]
@@ -254,12 +269,13 @@ class Session:
             img = images.read_channels(path, RGB)
             nan = np.isnan(img)
             if np.any(nan.any(-1) != nan.all(-1)):
-                raise InvalidSession(path, "some pixels have NaN in only some of R, G, B")
+                raise InvalidSession(path, "some pixels have NaN in only some of R, G, B" + images.lossy_hint(path))
             check_radiance(path, img, nan, self.rig.full_scale)
             if np.any(nan[..., 0] == self.valid):
                 n_bad = int(np.count_nonzero(nan[..., 0] == self.valid))
                 raise InvalidSession(path, f"NaN pattern disagrees with range.exr at {n_bad} pixel(s) "
-                                           "(invalid pixels must be NaN in every image, and only those)")
+                                           "(invalid pixels must be NaN in every image, and only those)"
+                                           + images.lossy_hint(path))
             self._textures[light] = img
         return self._textures[light]
 
