@@ -105,6 +105,77 @@ def striped_sheet(name: str, crease_z: float = 25.0, bands=(0.8, 0.3, 0.6, 0.2, 
     return RefObject(name, parts, material, desc)
 
 
+def _sheet_path(points_xz, rho) -> list[Part]:
+    """A two-sided sheet along the polyline ``points_xz`` (mm) over the fold height, one part a segment."""
+    pts = np.asarray(points_xz, float)
+    return [Part(*_panel(a, b, FOLD_EDGE_MM), None, tuple(rho), twosided=True)
+            for a, b in zip(pts[:-1], pts[1:], strict=True)]
+
+
+def _by_x(x_split: float, rho_lo, rho_hi):
+    """The material: ``rho_lo`` at x < x_split, ``rho_hi`` elsewhere (no specular)."""
+    lo, hi = np.asarray(rho_lo, float), np.asarray(rho_hi, float)
+
+    def material(points: np.ndarray):
+        n = len(points)
+        return np.where(points[:, :1] < x_split, lo, hi), np.zeros((n, 3)), np.full(n, 0.3)
+    return material
+
+
+def sheet_path(name: str, points_xz, rho=(0.8, 0.8, 0.8), kind: str = "held-out sheet polyline") -> RefObject:
+    """A two-sided sheet along a polyline in plan (a U-channel, a staircase), 100 mm tall, uniform."""
+    desc = {"kind": kind, "polyline_xz_mm": np.asarray(points_xz, float).tolist(), "albedo": list(rho),
+            "height_mm": HEIGHT_MM}
+    return RefObject(name, _sheet_path(points_xz, rho), _by_x(0.0, rho, rho), desc)
+
+
+def solid(name: str, kind: str, rho=(0.8, 0.8, 0.8), turn: float = 20.0, size: float = 70.0) -> RefObject:
+    """A convex solid alone: a sphere of diameter ``size`` (smooth normals) or a square prism of side
+    ``size`` turned ``turn`` degrees, 100 mm tall, centred on the axis."""
+    if kind == "sphere":
+        v, f, n = meshgen.ellipsoid((0.0, 0.0, 0.0), (size / 2,) * 3, 1.5)
+    else:
+        sq = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float) * size / 2
+        v, f, n = meshgen.prism(_turn(sq, np.radians(turn)), HEIGHT_MM / 2, -HEIGHT_MM / 2, FOLD_EDGE_MM)
+        n = None
+    desc = {"kind": f"held-out convex {kind}", "size_mm": size, "turn_deg": turn, "albedo": list(rho)}
+    return RefObject(name, [Part(v, f, n, tuple(rho))], _by_x(0.0, rho, rho), desc)
+
+
+def box_and_wall(name: str, rho_box=(0.7, 0.5, 0.3), rho_wall=(0.8, 0.8, 0.8), gap: float = 20.0) -> RefObject:
+    """A closed 50 mm square box (x in [-60, -10]) and, ``gap`` mm to its +x side, a flat two-sided wall
+    at x = gap - 10 from z = -60 to 60: two separate objects lighting each other."""
+    sq = np.array([[-60, -25], [-10, -25], [-10, 25], [-60, 25]], float)
+    v, f, _ = meshgen.prism(sq, HEIGHT_MM / 2, -HEIGHT_MM / 2, FOLD_EDGE_MM)
+    xw = gap - 10.0
+    parts = [Part(v, f, None, tuple(rho_box))] + _sheet_path([(xw, -60.0), (xw, 60.0)], rho_wall)
+    desc = {"kind": "held-out box beside a wall", "box_xz_mm": sq.tolist(), "wall_x_mm": xw,
+            "albedo_box": list(rho_box), "albedo_wall": list(rho_wall), "height_mm": HEIGHT_MM}
+    return RefObject(name, parts, _by_x(xw - 1.0, rho_box, rho_wall), desc)
+
+
+def cylinder_in_pipe(name: str, rho=(0.8, 0.8, 0.8), radius: float = 20.0, z: float = -30.0) -> RefObject:
+    """A closed vertical cylinder (smooth normals) at (0, ``z``) in front of a half-pipe: a two-sided
+    sheet of 160 degrees of a cylinder of 80 mm about the axis, concave side to the axis (like :func:`arc`)."""
+    pipe = arc(name, span=160.0, rho=rho)
+    v, f, n = meshgen.cylinder((0.0, -HEIGHT_MM / 2, z), radius, HEIGHT_MM, 1.5)
+    parts = pipe.parts + [Part(v, f, n, tuple(rho))]
+    desc = {"kind": "held-out cylinder in front of a half-pipe", "cylinder_xz_mm": [0.0, z],
+            "cylinder_radius_mm": radius, "pipe_radius_mm": 80.0, "pipe_span_deg": 160.0, "pipe_centre_deg": 180.0,
+            "albedo": list(rho), "height_mm": HEIGHT_MM}
+    return RefObject(name, parts, pipe.material, desc)
+
+
+#: name -> the polyline (xz, mm) of a held-out sheet; no edge lies on the axis (every column's rays
+#: cross it there, and a ray through a mesh edge passes between its triangles)
+SHEETS: dict[str, list[tuple[float, float]]] = {
+    "heldout-u-open-out": [(-40.0, 63.0), (-40.0, 3.0), (40.0, 3.0), (40.0, 63.0)],
+    "heldout-u-open-axis": [(-40.0, 10.0), (-40.0, 70.0), (40.0, 70.0), (40.0, 10.0)],
+    "heldout-stairs": [(-53.0, -34.0), (-23.0, -34.0), (-23.0, -4.0), (7.0, -4.0), (7.0, 26.0), (37.0, 26.0),
+                       (37.0, 56.0)],
+}
+
+
 #: name -> the fold's parameters
 VARIANTS: dict[str, dict] = {
     "heldout-sheet-face90": {"face": 90.0},
@@ -118,6 +189,7 @@ VARIANTS: dict[str, dict] = {
     "heldout-board1-behind": {"board": 1.0, "crease_z": -25.0},
     "heldout-sheet-rho95": {"rho": (0.95, 0.95, 0.95)},
     "heldout-board1-glossy": {"board": 1.0, "rho": (0.6, 0.6, 0.6), "ks": (0.1, 0.1, 0.1), "sigma": 0.2},
+    "heldout-board1-colour": {"board": 1.0, "rho": (0.3, 0.6, 0.9)},
     "heldout-board1-glossy-a140": {"board": 1.0, "angle": 140.0, "rho": (0.6, 0.6, 0.6), "ks": (0.1, 0.1, 0.1),
                                    "sigma": 0.2},
 }
@@ -128,4 +200,9 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
     out = {k: (lambda k=k, p=p: fold(k, **p)) for k, p in VARIANTS.items()}
     out["heldout-arc120"] = lambda: arc("heldout-arc120")
     out["heldout-sheet-stripes"] = lambda: striped_sheet("heldout-sheet-stripes")
+    out |= {k: (lambda k=k, p=p: sheet_path(k, p)) for k, p in SHEETS.items()}
+    out["heldout-sphere"] = lambda: solid("heldout-sphere", "sphere", (0.7, 0.5, 0.3))
+    out["heldout-cube"] = lambda: solid("heldout-cube", "cube", (0.8, 0.8, 0.8))
+    out["heldout-box-wall"] = lambda: box_and_wall("heldout-box-wall")
+    out["heldout-cylinder-pipe"] = lambda: cylinder_in_pipe("heldout-cylinder-pipe")
     return out
