@@ -17,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from core.scene import SessionGeometry
-from core.scene.completion import MIN_SIDE_VIEW, Completion, completion
+from core.scene.completion import MIN_SIDE_VIEW, Completion, completion, side_light_positions
 
 __all__ = ["MIN_SIDE_VIEW", "RELIED_SHARE", "SIDE_BOUNCES", "Completion", "completion", "light_part", "relied",
            "side_radiosity_gather"]
@@ -45,12 +45,9 @@ def light_part(geom: SessionGeometry, comp: Completion, light: int, rows: np.nda
     c = comp.sides[f_rows.indices]
     h_entry = geom.irradiance(geom.patch_centroids[c], -geom.patch_normals[c], pos[rows][r], shadows=True)
     # a side's own observation was taken with the light on the scanned side: its radiosity
-    # among the sides is taken under the light as the rows that see it have it (F-weighted mean)
-    w = sp.csr_matrix((f_rows.data, f_rows.indices, f_rows.indptr), shape=f_rows.shape).T.tocsr()
-    wsum = np.asarray(w.sum(axis=1)).ravel()
-    mean_pos = pos[rows].mean(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p_side = np.where(wsum[:, None] > 0, (w @ pos[rows]) / np.where(wsum > 0, wsum, 1.0)[:, None], mean_pos)
+    # among the sides is taken under the light as the rows that see it have it (F-weighted mean;
+    # a side only other sides see, as those sides have it)
+    p_side = side_light_positions(f_rows, pos[rows], comp.f_back, geom.patch_areas[comp.sides])
     s = comp.sides
     h_own = geom.irradiance(geom.patch_centroids[s], -geom.patch_normals[s], p_side, shadows=True)
     return _LightPart(f_rows, h_entry, h_own)

@@ -35,6 +35,10 @@ if TYPE_CHECKING:
 #: (a sheet's unscanned side faces the fold; the inside of a closed part glimpsed through a gap
 #: of the mesh does not count)
 MIN_SIDE_VIEW = 0.005
+#: levels of completed sides: those scanned patches see, then those the completed sides see (twice)
+MAX_SIDE_DEPTH = 3
+#: a deeper side's light test starts this far off it (the inside of a 1 mm board stays dark)
+SIDE_LIFT_MM = 0.05
 #: mm of position that one unit of normal difference weighs in the neighbour search
 NORMAL_WEIGHT_MM = 100.0
 
@@ -149,10 +153,7 @@ def completion(geom: SessionGeometry, F: sp.csr_matrix, light_rows=()) -> Comple
         sides, f_in = sides[lit], f_in[:, np.nonzero(lit)[0]].tocsr()
         if sides.shape[0] == 0:
             return None
-    scene, face_patch = geom.form_factor_scene
-    f_front, f_back_all = back_side_form_factors(scene, face_patch, geom.n_patches, sides,
-                                                 geom.patch_normals, geom.rays_per_patch,
-                                                 np.random.default_rng([geom.seed, 12]))
+    sides, f_in, f_front, f_back_all = _sides_seen_by_sides(geom, back, sides, light_rows)
     col = np.full(geom.n_patches, -1, np.int64)
     col[sides] = np.arange(sides.shape[0])
     fb = f_back_all.tocoo()
@@ -162,6 +163,102 @@ def completion(geom: SessionGeometry, F: sp.csr_matrix, light_rows=()) -> Comple
     neighbour = nearest_same_side(geom.patch_centroids, geom.patch_normals, scanned,
                                   geom.patch_centroids[sides], -geom.patch_normals[sides])
     return Completion(sides, f_in, f_front, f_back, neighbour)
+
+
+def _sides_seen_by_sides(geom: SessionGeometry, back: sp.csc_matrix, sides: np.ndarray, light_rows
+                         ) -> tuple[np.ndarray, sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+    """The sides, their f_in (P, C), f_front (C, P) and back hits (C, P), with the back sides that completed
+    sides see (at least MIN_SIDE_VIEW of their hemisphere) added, up to MAX_SIDE_DEPTH levels.
+
+    A U-channel open away from the axis shows only a strip of its inside: its walls' inner sides
+    are the scanned outer sides' back sides, and what they see of the channel's back, the back
+    of its scanned outside, no scanned patch sees.  Such a side counts when a light reaches it
+    from :func:`side_light_positions` (as its radiosity is computed) by :func:`_reaches`.
+    """
+    scene, face_patch = geom.form_factor_scene
+    pos = [_row_weighted_positions(geom, back[:, sides].tocsr(), light, rows) for light, rows in light_rows]
+    new, fronts, backs = sides, [], []
+    for level in range(MAX_SIDE_DEPTH):
+        rng = np.random.default_rng([geom.seed, 12] if level == 0 else [geom.seed, 12, level])
+        front, back_hits = back_side_form_factors(scene, face_patch, geom.n_patches, new, geom.patch_normals,
+                                                  geom.rays_per_patch, rng)
+        fronts.append(front)
+        backs.append(back_hits)
+        seen = np.asarray(back_hits.T @ geom.patch_areas[new]).ravel()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            share = np.where(geom.patch_areas > 0, seen / np.where(geom.patch_areas > 0, geom.patch_areas, 1.0), 0.0)
+        share[sides] = 0.0
+        nxt = np.nonzero(share >= MIN_SIDE_VIEW)[0]
+        if nxt.shape[0] and light_rows:
+            hits = back_hits.tocsc()[:, nxt]
+            pos = [seen_from(hits, geom.patch_areas[new], p)[0] for p in pos]
+            lit = np.zeros(nxt.shape[0], bool)
+            for p in pos:
+                lit |= _reaches(geom, nxt, p)
+            nxt, pos = nxt[lit], [p[lit] for p in pos]
+        if nxt.shape[0] == 0 or level == MAX_SIDE_DEPTH - 1:
+            break
+        new = nxt
+        sides = np.concatenate([sides, new])
+    order = np.argsort(sides, kind="stable")
+    f_in = back[:, sides[order]].tocsr()
+    return sides[order], f_in, sp.vstack(fronts).tocsr()[order], sp.vstack(backs).tocsr()[order]
+
+
+def _reaches(geom: SessionGeometry, sides: np.ndarray, light_pos: np.ndarray) -> np.ndarray:
+    """(N,) bool: the back sides of ``sides`` face ``light_pos`` (N, 3) and nothing blocks it from
+    :data:`SIDE_LIFT_MM` off them (the range mesh's shadow rays, lifted half an edge, cross a thin solid)."""
+    x, n = geom.patch_centroids[sides], -geom.patch_normals[sides]
+    to = light_pos - x
+    facing = np.einsum("ij,ij->i", to, n) > 0
+    origin = x[facing] + SIDE_LIFT_MM * n[facing]
+    seg = light_pos[facing] - origin
+    dist = np.linalg.norm(seg, axis=1)
+    out = np.zeros(sides.shape[0], bool)
+    out[np.nonzero(facing)[0]] = ~geom.scene.occluded(origin, seg / dist[:, None], dist)
+    return out
+
+
+def _row_weighted_positions(geom: SessionGeometry, f_in: sp.csr_matrix, light: int, rows: np.ndarray) -> np.ndarray:
+    """(C, 3): each side's light position, the F-weighted mean of the rows' that see it."""
+    return side_light_positions(f_in[rows], geom.patch_light_positions(light)[rows])
+
+
+def seen_from(hits: sp.csc_matrix, areas: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) light positions of N sides from the S sides that see them, and (N,) bool: seen at all.
+
+    hits : (S, N) shares of the S sides' rays that meet the N sides' backs; areas, positions : (S,), (S, 3).
+    Reciprocity weighs each S side by its area times its share.
+    """
+    w = sp.csr_matrix(hits).multiply(np.asarray(areas, float)[:, None]).T.tocsr()
+    wsum = np.asarray(w.sum(axis=1)).ravel()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(wsum[:, None] > 0, (w @ positions) / np.where(wsum > 0, wsum, 1.0)[:, None],
+                       positions.mean(axis=0))
+    return out, wsum > 0
+
+
+def side_light_positions(f_rows: sp.csr_matrix, row_positions: np.ndarray, f_back: sp.csr_matrix | None = None,
+                         side_areas: np.ndarray | None = None) -> np.ndarray:
+    """(C, 3): the light position each completed side is lit from: the F-weighted mean of the rows' (R, 3)
+    positions that see it (``f_rows`` (R, C)); a side no row sees takes that of the sides that see it
+    (``f_back`` (C, C), their ``side_areas``), level by level; else the rows' mean."""
+    w = f_rows.T.tocsr()
+    wsum = np.asarray(w.sum(axis=1)).ravel()
+    known = wsum > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = np.where(known[:, None], (w @ row_positions) / np.where(known, wsum, 1.0)[:, None],
+                     row_positions.mean(axis=0))
+    if f_back is None or side_areas is None:
+        return p
+    for _ in range(MAX_SIDE_DEPTH - 1):
+        if known.all() or not known.any():
+            break
+        src = np.nonzero(known)[0]
+        q, seen = seen_from(f_back[src].tocsc(), side_areas[src], p[src])
+        fill = seen & ~known
+        p[fill], known = q[fill], known | fill
+    return p
 
 
 def _lit_sides(geom: SessionGeometry, sides: np.ndarray, f_in: sp.csr_matrix, light_rows) -> np.ndarray:
