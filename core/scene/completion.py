@@ -173,7 +173,8 @@ def _sides_seen_by_sides(geom: SessionGeometry, back: sp.csc_matrix, sides: np.n
     A U-channel open away from the axis shows only a strip of its inside: its walls' inner sides
     are the scanned outer sides' back sides, and what they see of the channel's back, the back
     of its scanned outside, no scanned patch sees.  Such a side counts when a light reaches it
-    from :func:`side_light_positions` (as its radiosity is computed) by :func:`_reaches`.
+    from :func:`side_light_positions` (as its radiosity is computed) by :func:`_reaches`, and
+    does not face the mesh within an edge (:func:`_faces_close`).
     """
     scene, face_patch = geom.form_factor_scene
     pos = [_row_weighted_positions(geom, back[:, sides].tocsr(), light, rows) for light, rows in light_rows]
@@ -189,6 +190,7 @@ def _sides_seen_by_sides(geom: SessionGeometry, back: sp.csc_matrix, sides: np.n
             share = np.where(geom.patch_areas > 0, seen / np.where(geom.patch_areas > 0, geom.patch_areas, 1.0), 0.0)
         share[sides] = 0.0
         nxt = np.nonzero(share >= MIN_SIDE_VIEW)[0]
+        nxt = nxt[~_faces_close(geom, nxt)]
         if nxt.shape[0] and light_rows:
             hits = back_hits.tocsc()[:, nxt]
             pos = [seen_from(hits, geom.patch_areas[new], p)[0] for p in pos]
@@ -203,6 +205,14 @@ def _sides_seen_by_sides(geom: SessionGeometry, back: sp.csc_matrix, sides: np.n
     order = np.argsort(sides, kind="stable")
     f_in = back[:, sides[order]].tocsr()
     return sides[order], f_in, sp.vstack(fronts).tocsr()[order], sp.vstack(backs).tocsr()[order]
+
+
+def _faces_close(geom: SessionGeometry, sides: np.ndarray) -> np.ndarray:
+    """(N,) bool: the back sides of ``sides`` face the range mesh within a median edge: the inside of
+    a thin solid (a board's faces, back to back), which nothing outside it sees."""
+    n = -geom.patch_normals[sides]
+    hits = geom.scene.first_hit(geom.patch_centroids[sides] + SIDE_LIFT_MM * n, n, geom.mesh.median_edge_mm)
+    return hits.hit
 
 
 def _reaches(geom: SessionGeometry, sides: np.ndarray, light_pos: np.ndarray) -> np.ndarray:
