@@ -39,6 +39,9 @@ MIN_SIDE_VIEW = 0.005
 MAX_SIDE_DEPTH = 3
 #: a deeper side's light test starts this far off it (the inside of a 1 mm board stays dark)
 SIDE_LIFT_MM = 0.05
+#: a deeper side is completed when completed sides fill at least this share of its hemisphere (a
+#: U-channel's walls, its back's; not the glimpses of a closed body's inside through its scan's gaps)
+DEEP_SIDE_VIEW = 0.05
 #: mm of position that one unit of normal difference weighs in the neighbour search
 NORMAL_WEIGHT_MM = 100.0
 
@@ -189,7 +192,7 @@ def _sides_seen_by_sides(geom: SessionGeometry, back: sp.csc_matrix, sides: np.n
         with np.errstate(invalid="ignore", divide="ignore"):
             share = np.where(geom.patch_areas > 0, seen / np.where(geom.patch_areas > 0, geom.patch_areas, 1.0), 0.0)
         share[sides] = 0.0
-        nxt = np.nonzero(share >= MIN_SIDE_VIEW)[0]
+        nxt = np.nonzero(share >= DEEP_SIDE_VIEW)[0]
         nxt = nxt[~_faces_close(geom, nxt)]
         if nxt.shape[0] and light_rows:
             hits = back_hits.tocsc()[:, nxt]
@@ -211,8 +214,7 @@ def _faces_close(geom: SessionGeometry, sides: np.ndarray) -> np.ndarray:
     """(N,) bool: the back sides of ``sides`` face the range mesh within a median edge: the inside of
     a thin solid (a board's faces, back to back), which nothing outside it sees."""
     n = -geom.patch_normals[sides]
-    hits = geom.scene.first_hit(geom.patch_centroids[sides] + SIDE_LIFT_MM * n, n, geom.mesh.median_edge_mm)
-    return hits.hit
+    return geom.scene.first_hit(geom.patch_centroids[sides] + SIDE_LIFT_MM * n, n, geom.mesh.median_edge_mm).hit
 
 
 def _reaches(geom: SessionGeometry, sides: np.ndarray, light_pos: np.ndarray) -> np.ndarray:
