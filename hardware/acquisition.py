@@ -26,6 +26,7 @@ from core.errors import InvalidInput
 from core.progress import Progress, only_progress, relay
 from core.session import MANIFEST, Rig, Session, jsonio
 from core.session.lock import SessionLock, clean_stale
+from hardware.errors import DeviceError
 from hardware.polling import status_job
 from hardware.protocols import LightMover, Scanner, ScannerInfo
 from hardware.status import Status
@@ -178,8 +179,13 @@ def _capture(session: Session, scanner: Scanner, mover: LightMover, light: int, 
     st = run.start(mover.light_on())
     run.light_on = True
     yield from status_job(st, f"light {light} on", 1, timeout)
+    breaks = mover.light_interruptions()
     st = run.start(scanner.texture_revolution(light))
     image = yield from status_job(st, f"texture of light {light}", width, timeout)
+    if mover.light_interruptions() != breaks:
+        raise DeviceError(mover.name, f"the light went out during the texture revolution of light {light} "
+                          "(the controller's safety door, an alarm or a reset switched it off): that texture "
+                          "was not kept", "close the door or clear the alarm, then resume the scan")
     session.add_texture(light, image)
     st = run.start(mover.light_off())
     yield from status_job(st, f"light {light} off", 1, timeout)

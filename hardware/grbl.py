@@ -168,6 +168,10 @@ class GrblMover(GrblLink):
     def light_off(self) -> Status:
         return self._submit("light off", lambda st: self._plain("M9"))
 
+    def light_interruptions(self) -> int:
+        with self._cv:
+            return self.light_breaks
+
     def unlock(self) -> Status:
         """Clear an alarm that kept the position (``ALARM:2`` soft limit: soft reset, then ``$X``).
 

@@ -84,6 +84,7 @@ class GrblLink:
         self._alarm_code: int | None = None
         self._critical = False
         self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
+        self.light_breaks = 0         # times Grbl switched the coolant (our light) off itself: door, alarm, reset
         self._cancels = 0
         self._disconnected: Disconnected | None = None
         self._homed = False
@@ -139,7 +140,8 @@ class GrblLink:
                 return
             if r.wco is not None:
                 self._wco = np.array(r.wco[:3])
-            self._report, self._door = r, r.state == "Door"
+            self._enter_door(r.state == "Door")
+            self._report = r
             self._report_seq += 1
         elif line.startswith("ALARM:"):
             code = _int(line[6:])
@@ -157,9 +159,13 @@ class GrblLink:
             self._info.append(line)
             if line == "[MSG:Reset to continue]":
                 self._critical = True
-            self._door = self._door or line == "[MSG:Check Door]"
+            self._enter_door(self._door or line == "[MSG:Check Door]")
         else:
             self.garbage_lines += 1
+
+    def _enter_door(self, door: bool) -> None:
+        """The safety-door state from a report or message: entering it switches the light off."""
+        self.light_breaks, self._door = self.light_breaks + (door and not self._door), door
 
     def _on_startup_line(self, line: str) -> None:
         """``>G20:ok``: a stored ``$N`` line Grbl ran at boot or after ``$H`` (interface.md, "Startup Line
@@ -172,6 +178,7 @@ class GrblLink:
     def _on_alarm(self, code: int) -> None:
         self._alarm_code = code
         self._alarm_count += 1
+        self.light_breaks += 1        # mc_reset() stops the coolant at once
         if code not in GRBL_ALARMS_KEEP_POSITION:
             self._set_lost(f"ALARM:{code} ({GRBL_ALARMS.get(code, 'unknown alarm')})")
         if code in GRBL_ALARMS_CRITICAL:
@@ -182,6 +189,7 @@ class GrblLink:
     def _on_banner(self, version: str) -> None:
         self.version = version
         self._banners += 1
+        self.light_breaks += 1        # a reset boots with the coolant off
         self._critical = self._door = False
         self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
         self._info.clear()

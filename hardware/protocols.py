@@ -112,6 +112,11 @@ class LightMover(Protocol):
         """Switch the light off; result None."""
         ...
 
+    def light_interruptions(self) -> int:
+        """How many times the controller has switched the light off by itself since it was opened (a
+        safety door, an alarm, a reset): a texture revolution during which this changed was lit in part."""
+        ...
+
     def stop(self) -> None:
         """Stop at once (a running move's status fails with ``Cancelled``)."""
         ...

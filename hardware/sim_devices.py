@@ -201,6 +201,7 @@ class SimMover:
         self.jitter_mm = jitter_mm
         self.homed = False
         self.light = False
+        self.light_breaks = 0       # times the light went off by itself (a stop, an alarm, a reset), as on GRBL
         self.moves = 0
         self.homing_cycles = 0
         self._pos = np.zeros(2)
@@ -264,6 +265,9 @@ class SimMover:
                                 "(the controller stopped answering)")
         if f.kind == "disconnect":
             raise Disconnected(self.name, "the serial line failed (simulated)")
+        if f.kind in ("alarm", "reset"):    # GRBL's mc_reset() stops the coolant (the light) at once
+            self.light_breaks += self.light
+            self.light = False
         if f.kind == "alarm":
             code = f.code or 1
             keeps = code in GRBL_ALARMS_KEEP_POSITION
@@ -287,6 +291,9 @@ class SimMover:
     def light_off(self) -> Status:
         return self._light(False)
 
+    def light_interruptions(self) -> int:
+        return self.light_breaks
+
     def _light(self, on: bool) -> Status:
         def job(st: Status, cancel: threading.Event) -> None:
             self.light = on
@@ -295,6 +302,7 @@ class SimMover:
     def stop(self) -> None:
         """Stop at once; like GRBL's soft reset, this also switches the light off."""
         self._w.cancel()
+        self.light_breaks += self.light
         self.light = False
 
     def close(self) -> None:

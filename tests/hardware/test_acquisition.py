@@ -152,3 +152,36 @@ def test_sigkill_leaves_a_resumable_session(tmp_path) -> None:
     assert np.array_equal(_bits(done.points), _bits(src.range_image()))
     for light in done.lights:
         assert np.array_equal(_bits(done.texture(light)), _bits(src.texture(light)))
+
+
+def test_a_door_opened_and_closed_during_a_texture_revolution_loses_no_light_silently(
+        tmp_path, source, scanner_emulator, serial_scanner, grbl_emulator, grbl_mover) -> None:
+    """Grbl switches the light (coolant) off when its safety door opens and on again at cycle start:
+    a revolution during which that happened was lit only in part.  It is refused, naming the mover,
+    and its texture is not written; the lights before it are kept, and resuming captures it again."""
+    semu = scanner_emulator(column_period_s=0.004)
+    memu = grbl_emulator()
+    sc, mv = serial_scanner(semu), grbl_mover(memu)
+    seen: list[str] = []
+    state = {"opened": False}
+
+    def on_progress(p) -> None:
+        seen.append(p.stage)
+        if p.stage.startswith("texture of light 10") and p.done > 20 and not state["opened"]:
+            state["opened"] = True
+            memu.open_door()
+            time.sleep(0.15)
+            memu.close_door(resume_s=0.05)      # closed and resumed: the light is on again at the end
+
+    with pytest.raises(DeviceError) as e:
+        run(acquire(tmp_path / "d", sc, mv, source.rig, lights=LIGHTS), on_progress)
+    assert state["opened"]
+    assert e.value.device == mv.name and "the light went out during the texture revolution of light 10" in str(e.value)
+    s = Session.open(tmp_path / "d")
+    assert s.lights == [3]
+    assert not (tmp_path / "d" / "textures" / "light_10.exr").exists()
+    sc.close()
+    mv.close()
+    sc2, mv2 = serial_scanner(scanner_emulator()), grbl_mover(grbl_emulator())
+    run(acquire(tmp_path / "d", sc2, mv2, source.rig, lights=LIGHTS, resume=True))
+    assert sorted(Session.open(tmp_path / "d").lights) == sorted(LIGHTS)
