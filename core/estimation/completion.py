@@ -37,9 +37,15 @@ class _LightPart:
     h_own: np.ndarray         # (C,) H_c from the rows' mean light position seen from c (for G_c)
 
 
-def light_part(geom: SessionGeometry, comp: Completion, light: int, rows: np.ndarray) -> _LightPart:
-    """Shadow rays of the completed sides from the rows' light positions (geometry only: cached by the caller)."""
+def light_part(geom: SessionGeometry, comp: Completion, light: int, rows: np.ndarray,
+               lit_by: np.ndarray | None = None) -> _LightPart:
+    """Shadow rays of the completed sides from the rows' light positions (geometry only: cached by the caller).
+
+    ``lit_by``: the patches whose light positions light the sides among themselves (default ``rows``;
+    every patch makes a row's terms independent of which other rows are asked).
+    """
     pos = geom.patch_light_positions(light)
+    src = rows if lit_by is None else lit_by
     f_rows = comp.f_in[rows]
     r = np.repeat(np.arange(rows.shape[0]), np.diff(f_rows.indptr))
     c = comp.sides[f_rows.indices]
@@ -47,7 +53,7 @@ def light_part(geom: SessionGeometry, comp: Completion, light: int, rows: np.nda
     # a side's own observation was taken with the light on the scanned side: its radiosity
     # among the sides is taken under the light as the rows that see it have it (F-weighted mean;
     # a side only other sides see, as those sides have it)
-    p_side = side_light_positions(f_rows, pos[rows], comp.f_back, geom.patch_areas[comp.sides])
+    p_side = side_light_positions(comp.f_in[src], pos[src], comp.f_back, geom.patch_areas[comp.sides])
     s = comp.sides
     h_own = geom.irradiance(geom.patch_centroids[s], -geom.patch_normals[s], p_side, shadows=True)
     return _LightPart(f_rows, h_entry, h_own)

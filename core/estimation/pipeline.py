@@ -259,18 +259,19 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
               reuse: dict, fit_mask: np.ndarray, n_strong: np.ndarray, cfg: EstimateSettings,
               timer: _Timer) -> Generator[Progress, None, _Specular]:
     """Residuals, Torrance-Sparrow fit and interpolation of one pass (``reuse``: the diffuse stage's)."""
+    idx = np.flatnonzero(geom.valid)
+    sel = n_strong >= 2          # status 1: seen strongly specular at least twice; only these are fitted
+    px = idx[sel]
     with timer.stage("specular residuals"):
         S, theta, d, cos_r, usable = specular_residuals(geom, cls, textures, diff, F, reuse.get("lg"), fit_mask,
-                                                        reuse.get("completion"), reuse)
+                                                        reuse.get("completion"), reuse, pixels=px)
         yield Progress("specular residuals", 1, 1)
     with timer.stage("specular fit"):
-        ks_n, sig_n, ok_n = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
-        ok_n &= n_strong >= 2          # status 1: seen strongly specular at least twice
+        ks_s, sig_s, ok_s = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
         # and its lobe is told from an error of the diffuse prediction (docs/estimation.md)
-        idx = np.flatnonzero(geom.valid)
-        val = textures.reshape(textures.shape[0], -1, 3)[:, idx]
-        strong = usable & cls.specular.reshape(len(cls.lights), -1)[:, idx]
-        ok_n &= lobe_significant((val - S).sum(-1), theta, d, cos_r, strong, ks_n, sig_n,
+        val = textures.reshape(textures.shape[0], -1, 3)[:, px]
+        strong = usable & cls.specular.reshape(len(cls.lights), -1)[:, px]
+        ok_s &= lobe_significant((val - S).sum(-1), theta, d, cos_r, strong, ks_s, sig_s,
                                  geom.rig.light_intensity)
         yield Progress("specular fit", 1, 1)
     with timer.stage("interpolation"):
@@ -278,8 +279,7 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
         ks_img = np.full((h * wd, 3), np.nan)
         sig_img = np.full(h * wd, np.nan)
         est = np.zeros(h * wd, bool)
-        idx = np.flatnonzero(geom.valid)
-        ks_img[idx], sig_img[idx], est[idx] = ks_n, sig_n, ok_n
+        ks_img[px], sig_img[px], est[px] = ks_s, sig_s, ok_s
         ks, sigma, status = fill_specular(ks_img.reshape(h, wd, 3), sig_img.reshape(h, wd),
                                           est.reshape(h, wd), geom.valid, cfg.interpolation_window)
     return _Specular(ks, sigma, status)

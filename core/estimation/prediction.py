@@ -26,9 +26,10 @@ from core.scene.strip_gather import gathered_to_pixels
 
 def specular_residuals(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F,
                        lgs: list | None = None, fit_mask: np.ndarray | None = None,
-                       comp: cpl.Completion | None = None, memo: dict | None = None):
+                       comp: cpl.Completion | None = None, memo: dict | None = None, pixels: np.ndarray | None = None):
     """Specular residuals of every light for every surface pixel: S (k, n, 3), theta, d, cos_r, usable (k, n).
 
+    ``pixels``: (n,) flat indices of the surface pixels to compute (default: all of ``geom.valid``).
     ``fit_mask``: (k, H, W) observations to compute S for (default: P_spec).
     ``lgs``: the k lights' :class:`core.diffuse.LightGeometry` if already computed.
     ``comp``: the completed back sides the diffuse estimate used (None: none); ``memo`` keeps
@@ -37,7 +38,7 @@ def specular_residuals(geom: SessionGeometry, cls: Classification, textures: np.
     was for p's column (:func:`column_gather`), from one radiosity solve with all lights
     with a fitted observation as right-hand sides, (P, k', 3).
     """
-    idx = np.flatnonzero(geom.valid)
+    idx = np.flatnonzero(geom.valid) if pixels is None else np.asarray(pixels, np.intp)
     k = textures.shape[0]
     n = idx.shape[0]
     rho_px = np.nan_to_num(diff.albedo.reshape(-1, 3)[idx])
@@ -106,7 +107,8 @@ def _column_terms(geom: SessionGeometry, F, light: int, rows: np.ndarray, comp) 
     far = diff > SAME_LIGHT_DEG
     h_far = geom.irradiance(geom.patch_centroids[j[far]], geom.patch_normals[j[far]], pos[rows][r[far]],
                             shadows=True)
-    part = cpl.light_part(geom, comp, light, rows) if comp is not None else None
+    # the sides lit as every patch that sees them has it: a row's G does not depend on the rows asked
+    part = cpl.light_part(geom, comp, light, rows, np.arange(geom.n_patches)) if comp is not None else None
     return _ColumnTerms(rows, f_sub, far, h_far, part)
 
 

@@ -332,6 +332,34 @@ def test_specular_residuals_of_a_lambertian_fold_are_small(tmp_root):
     assert p90 < 0.06
 
 
+@pytest.mark.parametrize("name", ["glossy", "fold-sheet-behind"])
+def test_specular_residuals_of_a_pixel_subset_are_the_full_ones(name):
+    """The pipeline computes residuals only for pixels seen strongly specular twice (the others
+    are never estimated): on the glossy vase and on the fold with completed sides the subset's S,
+    theta, d and usable are the full computation's at those pixels, bit for bit, wherever an
+    observation is used."""
+    from core.estimation import estimate_diffuse
+    from core.estimation.prediction import specular_residuals
+    from core.selection import TH1_DEG
+    s, geom, lights, textures, cls, F = classified(name)
+    reuse: dict = {}
+    diff = run(estimate_diffuse(geom, cls, textures, F, "refined", reuse=reuse))
+    assert (reuse.get("completion") is not None) == (name != "glossy")
+    mask = cls.fit_observations(TH1_DEG)
+    full = specular_residuals(geom, cls, textures, diff, F, reuse["lg"], mask, reuse.get("completion"))
+    idx = np.flatnonzero(geom.valid)
+    sel = np.flatnonzero(cls.specular.reshape(len(lights), -1)[:, idx].sum(0) >= 2)
+    part = specular_residuals(geom, cls, textures, diff, F, reuse["lg"], mask, reuse.get("completion"),
+                              pixels=idx[sel])
+    geom.close()
+    assert 300 < sel.size < idx.size // 2
+    use = full[4][:, sel]
+    assert use.sum() > 1000
+    np.testing.assert_array_equal(part[4], use)
+    for a, b in zip(full[:4], part[:4], strict=True):   # unused ones differ: their patches are not gathered
+        np.testing.assert_array_equal(a[:, sel][use], b[use])
+
+
 def test_glossy_reference_keeps_its_lobes(tmp_root):
     """The glossy Mitsuba vase (Ks 0.2, sigma 0.1, albedo 0.7 / 0.5 / 0.3): the significance test
     keeps its lobes.  Measured: albedo 0.10 %, Ks 0.87 %, sigma 0.63 % (median relative errors,
