@@ -20,7 +20,7 @@ from core.scene import SessionGeometry
 from core.scene.completion import MIN_SIDE_VIEW, Completion, completion, side_light_positions
 
 __all__ = ["MIN_SIDE_VIEW", "RELIED_SHARE", "SIDE_BOUNCES", "Completion", "completion", "light_part", "relied",
-           "side_radiosity_gather"]
+           "side_radiosity_gather", "side_radiosity_gather_many"]
 
 #: sweeps of the completed sides' radiosity among themselves
 SIDE_BOUNCES = 8
@@ -69,21 +69,37 @@ def side_radiosity_gather(comp: Completion, part: _LightPart, rho: np.ndarray, b
     b_obs, h_obs, trusted : (P, 3), (P,), (P,) this light's observed radiosity,
         observed direct irradiance and trust of the scanned patches.
     """
-    rho_c = rho[comp.neighbour]                                              # (C, 3)
+    return side_radiosity_gather_many(comp, [part], rho, b_obs[None], h_obs[None], trusted[None])[0]
+
+
+def side_radiosity_gather_many(comp: Completion, parts: list[_LightPart], rho: np.ndarray, b_obs: np.ndarray,
+                               h_obs: np.ndarray, trusted: np.ndarray, which=None) -> list[np.ndarray]:
+    """:func:`side_radiosity_gather` of L lights at once (their sweeps share the sparse products; the
+    same values): ``parts`` (L,); ``b_obs`` (k, P, 3), ``h_obs`` and ``trusted`` (k, P) of k >= L lights,
+    ``which`` (L,) the parts' lights among them (default all k).  Returns (R_l, 3) each."""
+    n_l = len(parts)
+    which = np.arange(n_l) if which is None else np.asarray(which, np.intp)
+    rho_c = rho[comp.neighbour][:, None]                                     # (C, 1, 3)
     cols, f_front = comp.front_cols       # only the scanned patches the sides see (speed)
-    b_scanned = np.where(trusted[cols, None], b_obs[cols], rho[cols] * h_obs[cols, None])  # (K, 3)
-    from_scanned = f_front @ b_scanned
-    b_c = rho_c * (part.h_own[:, None] + from_scanned)
+    at = (which[:, None], cols[None, :])
+    b_scanned = np.where(trusted[at][..., None], b_obs[at], rho[cols] * h_obs[at][..., None])  # (L, K, 3)
+    from_scanned = (f_front @ b_scanned.transpose(1, 0, 2).reshape(cols.shape[0], -1)).reshape(-1, n_l, 3)
+    h_own = np.stack([p.h_own for p in parts], axis=1)[..., None]           # (C, L, 1)
+    b_c = rho_c * (h_own + from_scanned)
     for _ in range(SIDE_BOUNCES):   # the completed sides light each other (Jacobi sweeps)
-        b_c = rho_c * (part.h_own[:, None] + from_scanned + comp.f_back @ b_c)
-    g_c = from_scanned + comp.f_back @ b_c
-    j = part.f_rows.indices
-    contrib = part.f_rows.data[:, None] * rho_c[j] * (part.h_entry[:, None] + g_c[j])
-    rows = np.repeat(np.arange(part.f_rows.shape[0]), np.diff(part.f_rows.indptr))
-    out = np.zeros((part.f_rows.shape[0], 3))
-    for ch in range(3):
-        out[:, ch] = np.bincount(rows, weights=contrib[:, ch], minlength=out.shape[0])
-    return out
+        b_c = rho_c * (h_own + from_scanned + (comp.f_back @ b_c.reshape(b_c.shape[0], -1)).reshape(b_c.shape))
+    g_c = from_scanned + (comp.f_back @ b_c.reshape(b_c.shape[0], -1)).reshape(b_c.shape)
+    rho_c = rho_c[:, 0]
+    outs = []
+    for li, part in enumerate(parts):
+        j = part.f_rows.indices
+        contrib = part.f_rows.data[:, None] * rho_c[j] * (part.h_entry[:, None] + g_c[j, li])
+        rows = np.repeat(np.arange(part.f_rows.shape[0]), np.diff(part.f_rows.indptr))
+        out = np.zeros((part.f_rows.shape[0], 3))
+        for ch in range(3):
+            out[:, ch] = np.bincount(rows, weights=contrib[:, ch], minlength=out.shape[0])
+        outs.append(out)
+    return outs
 
 
 def relied(share: np.ndarray) -> np.ndarray:

@@ -241,9 +241,15 @@ def _completion_terms(geom: SessionGeometry, F, cls: Classification, obs: tuple,
             memo[key] = cached = (t.rows, cpl.light_part(geom, comp, cls.lights[t.light_index], t.rows))
         parts[t.light_index] = cached[1]
 
+    last: dict = {}
+
     def extra(t: LightTerms, rho: np.ndarray) -> np.ndarray:
-        i = t.light_index
-        return cpl.side_radiosity_gather(comp, parts[i], rho, b_obs[i], h_obs[i], trusted[i])
+        if last.get("rho") is not rho:      # every light's at once for this albedo (one set of sweeps)
+            which = [u.light_index for u in terms]
+            outs = cpl.side_radiosity_gather_many(comp, [parts[i] for i in which], rho, b_obs, h_obs, trusted,
+                                                  which)
+            last.update(rho=rho, out={id(u): o for u, o in zip(terms, outs, strict=True)})
+        return last["out"][id(t)]
     return extra, comp
 
 
