@@ -13,6 +13,7 @@ docs/relighting_export.md, "Model".
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import cached_property
 
 import numpy as np
@@ -46,6 +47,8 @@ class Relighter:
     intensity : light strength times camera gain (contract units).
     lift_mm : shadow rays start this far above the surface along N; default
         half the mesh's median edge (as the measurability prediction).
+    capture_lights : the candidates the textures were captured under (``from_session``: the session's);
+        the completed sides behind completed sides are those these reach, as in the estimation.
 
     Missing map values (NaN) are filled from the nearest estimated pixel.
 
@@ -58,8 +61,10 @@ class Relighter:
     """
 
     def __init__(self, geometry: SessionGeometry, albedo: np.ndarray, specular: np.ndarray | None,
-                 roughness: np.ndarray | None, intensity: float, *, lift_mm: float | None = None):
+                 roughness: np.ndarray | None, intensity: float, *, lift_mm: float | None = None,
+                 capture_lights: Sequence[int] = ()):
         mesh = geometry.mesh
+        self.capture_lights = [int(x) for x in capture_lights]
         if mesh.n_triangles == 0:
             raise InvalidInput("the range image has no four neighbouring valid pixels: nothing to relight")
         self.geometry = geometry
@@ -112,6 +117,7 @@ class Relighter:
             raise InvalidInput(f"{maps.folder / 'albedo.exr'}: holds no estimated pixel (NaN on every surface "
                                f"pixel): nothing to relight")
         geometry = geometry or session_geometry(session)
+        kw.setdefault("capture_lights", session.lights)
         return cls(geometry, maps.albedo, maps.specular, maps.roughness, session.rig.light_intensity, **kw)
 
     def _vertex_normals(self, est: np.ndarray) -> np.ndarray:
@@ -179,7 +185,10 @@ class Relighter:
     @cached_property
     def completion(self) -> Completion | None:
         """The completed back sides (:func:`core.scene.completion.completion`), None when there is none."""
-        return completion(self.geometry, self.geometry.form_factors())
+        # the sides behind completed sides as the estimation completes them: those the captured lights reach
+        everywhere = np.arange(self.geometry.n_patches)
+        return completion(self.geometry, self.geometry.form_factors(),
+                          deep_light_rows=[(light, everywhere) for light in self.capture_lights])
 
     @cached_property
     def _system(self) -> tuple[sp.csr_matrix, np.ndarray, sp.csr_matrix]:

@@ -131,13 +131,15 @@ class Completion:
         return cols, sp.csr_matrix((f.data, inv.ravel(), f.indptr), shape=(f.shape[0], cols.shape[0]))
 
 
-def completion(geom: SessionGeometry, F: sp.csr_matrix, light_rows=()) -> Completion | None:
+def completion(geom: SessionGeometry, F: sp.csr_matrix, light_rows=(), deep_light_rows=None) -> Completion | None:
     """The completed back sides that the form factors' rays reached, or None when there is none.
 
     ``light_rows``: (light, rows) pairs, the patches whose estimate refers to each light.
     Then only the sides that one of those lights reaches from one of the rows' positions
     are completed (the inside of a closed part, glimpsed through a gap of the mesh, is
-    dark: completing it would cost rays for nothing).
+    dark: completing it would cost rays for nothing).  ``deep_light_rows`` (default
+    ``light_rows``) does the same for the sides behind completed sides only; without any,
+    none of those is completed (the 512 x 256 duck's inside: 28 088 sides).
     """
     back = geom.back_form_factors
     if back is None or back.nnz == 0:
@@ -156,7 +158,8 @@ def completion(geom: SessionGeometry, F: sp.csr_matrix, light_rows=()) -> Comple
         sides, f_in = sides[lit], f_in[:, np.nonzero(lit)[0]].tocsr()
         if sides.shape[0] == 0:
             return None
-    sides, f_in, f_front, f_back_all = _sides_seen_by_sides(geom, back, sides, light_rows)
+    deep = light_rows if deep_light_rows is None else deep_light_rows
+    sides, f_in, f_front, f_back_all = _sides_seen_by_sides(geom, back, sides, deep)
     col = np.full(geom.n_patches, -1, np.int64)
     col[sides] = np.arange(sides.shape[0])
     fb = f_back_all.tocoo()
@@ -192,9 +195,11 @@ def _sides_seen_by_sides(geom: SessionGeometry, back: sp.csc_matrix, sides: np.n
         with np.errstate(invalid="ignore", divide="ignore"):
             share = np.where(geom.patch_areas > 0, seen / np.where(geom.patch_areas > 0, geom.patch_areas, 1.0), 0.0)
         share[sides] = 0.0
-        nxt = np.nonzero(share >= DEEP_SIDE_VIEW)[0]
-        nxt = nxt[~_faces_close(geom, nxt)]
-        if nxt.shape[0] and light_rows:
+        # without lights, none: nothing tells which of them light is (the duck's inside)
+        nxt = np.nonzero(share >= DEEP_SIDE_VIEW)[0] if light_rows else np.zeros(0, np.int64)
+        if nxt.shape[0]:
+            nxt = nxt[~_faces_close(geom, nxt)]
+        if nxt.shape[0]:
             hits = back_hits.tocsc()[:, nxt]
             pos = [seen_from(hits, geom.patch_areas[new], p)[0] for p in pos]
             lit = np.zeros(nxt.shape[0], bool)

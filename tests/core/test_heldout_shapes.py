@@ -46,11 +46,13 @@ def _median_error(root: Path, inside: np.ndarray, method: str) -> float:
 
 
 def test_the_channel_back_behind_its_scanned_outside_is_completed(channel):
-    """The back of the channel's scanned outside (facing -Z, the walls' inner sides see it) is completed:
-    measured 93.5 % of its area (61 % of the patches) between the walls (none before)."""
+    """The back of the channel's scanned outside (facing -Z, the walls' inner sides see it) is completed
+    where the captured lights reach it: measured 93.5 % of its area (61 % of the patches) between the
+    walls (none before, and none without lights)."""
     s, _ = channel
     geom = SessionGeometry(s, use_cache=False)
-    comp = completion(geom, geom.form_factors())
+    everywhere = np.arange(geom.n_patches)
+    comp = completion(geom, geom.form_factors(), deep_light_rows=[(light, everywhere) for light in s.lights])
     c, nrm = geom.patch_centroids, geom.patch_normals
     outside = np.nonzero((nrm[:, 2] < -0.7) & (np.abs(c[:, 2] - 3.0) < 1.0) & (np.abs(c[:, 0]) < 35.0))[0]
     assert outside.shape[0] > 1000
@@ -58,6 +60,8 @@ def test_the_channel_back_behind_its_scanned_outside_is_completed(channel):
     done = np.isin(outside, comp.sides)
     print(f"completed: {area[done].sum() / area.sum():.3f} of the area, {done.mean():.3f} of the patches")
     assert area[done].sum() > 0.9 * area.sum()     # the patches near the axis are tiny: few rays find them
+    # without lights nothing tells which sides behind sides light reaches: none is completed
+    assert not np.isin(outside, completion(geom, geom.form_factors()).sides).any()
     geom.close()
 
 
