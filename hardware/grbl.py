@@ -18,7 +18,6 @@ import contextlib
 import logging
 import queue
 import threading
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -27,25 +26,17 @@ import numpy as np
 from core.session import Rig
 from hardware import transport
 from hardware.errors import (
-    DeviceError,
-    DeviceTimeout,
     Disconnected,
     NeedsHoming,
     OutsideTravel,
     ProtocolError,
     SettingsMismatch,
 )
+from hardware.grbl_connect import connect
 from hardware.grbl_link import SOFT_RESET, GrblLink
 from hardware.grbl_progress import HoldWatch, MoveWatch
-from hardware.grbl_report import GrblReport, parse_parameters, parse_report, parse_settings
-from hardware.grbl_setup import (
-    MoverFrame,
-    arrival_tolerance,
-    check_settings,
-    homing_time_bound,
-    inside,
-    work_box,
-)
+from hardware.grbl_report import GrblReport, parse_parameters, parse_report
+from hardware.grbl_setup import MoverFrame, arrival_tolerance, homing_time_bound, inside
 from hardware.status import Status
 
 __all__ = ["GrblMover", "GrblReport", "parse_report", "SOFT_RESET"]
@@ -248,37 +239,7 @@ class GrblMover(GrblLink):
 
     # ============================================================ operations
     def _connect(self) -> None:
-        with self._cv:
-            self._expected_banners = 1  # the banner of power-up, or of our reset below
-        for attempt in range(2):
-            deadline = time.monotonic() + self.banner_timeout
-            with self._cv:
-                while self._banners == 0 and self._disconnected is None and time.monotonic() < deadline:
-                    self._cv.wait(min(deadline - time.monotonic(), 0.1))
-                if self._disconnected is not None:
-                    raise self._disconnected
-                if self._banners:
-                    break
-            if attempt == 0:
-                self._write(SOFT_RESET)  # boards that do not reset on open answer a reset with the banner
-        else:
-            raise DeviceTimeout(self.name, f"no GRBL welcome banner within {2 * self.banner_timeout:g} s",
-                                "check that the port is the light mover, at 115200 baud, and that it is powered")
-        with self._cv:
-            self._expected_banners = 0
-        if not (self.version or "").startswith("1.1"):
-            raise DeviceError(self.name, f"the controller runs Grbl {self.version}, this driver speaks Grbl 1.1 "
-                              "(status reports, settings and codes differ)", "flash Grbl 1.1h on the controller")
-        self._set_mark()
-        self.settings = parse_settings(self._command("$$", self.reply_timeout))
-        g54 = self._read_offsets()
-        offset = self.frame.work_offset or (float(g54[0]), float(g54[1]))
-        self.warnings = check_settings(self.name, self.settings, offset, self.rig,
-                                       offset_from_rig=self.frame.work_offset is not None)
-        self._box = work_box(self.settings, offset)
-        for w in self.warnings:
-            log.warning("%s", w)
-        self._query()  # the state, and the first report carries WCO
+        connect(self)
 
     def _read_offsets(self) -> np.ndarray:
         """``$#``: returns G54 (3,) and updates the driver's WCO (G54 + G92)."""

@@ -25,8 +25,9 @@ from core.session import Rig
 from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
-from hardware.grbl_emu_commands import PLANNER_BLOCKS, RX_BUFFER, EmulatorCommands
+from hardware.grbl_emu_commands import PLANNER_BLOCKS, EmulatorCommands
 from hardware.grbl_emu_inputs import EmulatorInputs
+from hardware.grbl_emu_serial import EmulatorSerial
 from hardware.grbl_emu_system import EmulatorSystem
 from hardware.grbl_motion import Planner
 from hardware.grbl_setup import MoverFrame
@@ -37,7 +38,7 @@ UNLOCK_MSG = "[MSG:'$H'|'$X' to unlock]"
 CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
-class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
+class GrblEmulator(EmulatorSerial, EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -51,12 +52,14 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
     boot_s : time from a reset to the welcome banner, s.
     faults : fault plan, string or list (see :mod:`hardware.faults`).
     seed : random seed of the garbage bytes.
+    open_noise : bytes the line carries before the banner when the port is opened (a bootloader's, an
+        adapter's noise).
     """
 
     def __init__(self, *, settings: dict[int, float] | None = None, rate_mm_s: float | None = None,
                  homing_s: float = 0.5, g54: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  alarm_delay_s: float = 0.5, boot_s: float = 0.05,
-                 faults: str | list[Fault] | None = None, seed: int = 0):
+                 faults: str | list[Fault] | None = None, seed: int = 0, open_noise: bytes = b""):
         super().__init__("mover")
         self.settings = {**FIRMWARE_SETTINGS, **{int(k): gc.f32(v) for k, v in (settings or {}).items()}}
         if rate_mm_s is not None:
@@ -65,6 +68,10 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
         self.homing_s, self.alarm_delay_s, self.boot_s = float(homing_s), float(alarm_delay_s), float(boot_s)
         self.faults = faults if isinstance(faults, FaultPlan) else FaultPlan(faults)
         self.rng = random.Random(seed)
+        self.open_noise = bytes(open_noise)
+        self._cut: tuple[str, int, int] | None = None
+        self._cut_left: int | None = None
+        self._power_boot = False
         self.coords = [np.zeros(3) for _ in range(8)]      # G54..G59, G28, G30 (persistent)
         self.coords[0] = np.array(g54, dtype=np.float32).astype(np.float64)
         self.startup = ["", ""]       # $N0, $N1 (persistent)
@@ -127,15 +134,12 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
         """(3,) work position at rest, mm (``MPos - WCO``)."""
         return self.mpos - self._wco()
 
-    def on_connect(self) -> None:
-        """Opening the port resets the board (DTR on an Arduino): a power-up banner."""
-        self._boot(power_cycle=True)
-
     # ---------------------------------------------------------------- boot
     def _boot(self, *, power_cycle: bool, now: float | None = None) -> None:
         """main.c and protocol_main_loop(): the banner, then the Alarm lock (kept over a reset, Sleep
         becomes Alarm) or the startup lines."""
         self._boot_at = None
+        self._cut_left, power_cycle, self._power_boot = None, power_cycle or self._power_boot, False
         if power_cycle:
             self.mpos = np.zeros(3)
             self.homed = False
@@ -231,56 +235,11 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
         self.write_line(CRITICAL_MSG)
         self.critical = True
 
-    # ------------------------------------------------------------ receive
-    def on_bytes(self, data: bytes) -> None:
-        """The serial RX interrupt (grbl/serial.c): real-time bytes picked off, the rest buffered."""
-        now = time.monotonic()
-        for b in data:
-            if b == 0x18:
-                self.soft_reset(now)
-                self._buf = b""
-            elif self._boot_at is not None:
-                continue                         # booting: the serial buffer is reset
-            elif b in b"?!~" or b >= 0x80:
-                self._realtime(b, now)
-            elif self._blocked() and self._rx_used() >= RX_BUFFER:
-                continue                         # RX buffer full: the byte is lost, as on the board
-            elif b in (0x0A, 0x0D):
-                self._pending_lines.append(self._buf.decode("ascii", "replace"))
-                self._buf = b""
-                self.tick(now)                   # the main loop takes the line at once if it is free
-            else:
-                self._buf += bytes([b])
-        self.tick(now)
-
-    def _realtime(self, b: int, now: float) -> None:
-        """``?`` ``!`` ``~``, 0x84 (safety door), 0x85 (jog cancel); overrides 0x90-0xA1 are not modelled
-        (Ov stays 100,100,100), other bytes over 0x7F are dropped."""
-        if b == ord("?"):
-            self._report_pending = True
-        elif b == ord("!"):
-            self._feed_hold(now)
-        elif b == ord("~"):
-            self._cycle_start(now)
-        elif b == 0x84:
-            self._door_event(now)
-        elif b == 0x85 and self.state == "Jog":
-            self._feed_hold(now)
-
     def _free(self) -> bool:
         """True when the main loop reads the next line (nothing executing, not held, not asleep)."""
         return (self._homing is None and self._sync is None and self._dwell_until is None
                 and self._busy_until is None and self._boot_at is None and not self.critical
                 and not self._soft_stop and self._full is None and self.state not in ("Hold", "Sleep", "Door"))
-
-    def _blocked(self) -> bool:
-        return bool(self._pending_lines) or not self._free()
-
-    def _rx_used(self) -> int:
-        """Bytes waiting in the 128-byte RX buffer: the queued lines with their ends, and the line
-        being typed while the main loop is busy (when free, Grbl has moved it into its line buffer)."""
-        queued = sum(len(line) + 1 for line in self._pending_lines)
-        return queued + (len(self._buf) if self._blocked() else 0)
 
     def _feed_hold(self, now: float) -> None:
         """``!`` (protocol_exec_rt_system): Run brakes to Hold:0, Idle holds at once, Jog is cancelled."""
@@ -305,6 +264,7 @@ class GrblEmulator(EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
         while self._pending_lines and self._free():
             raw = self._pending_lines.pop(0)
             self.lines_received.append(raw)
+            self._answering(raw)
             line, overflow = gc.preprocess(raw)
             if overflow:
                 self.write_line("error:11")
