@@ -112,3 +112,17 @@ def describe_setting(number: int) -> str:
     """``$130 (X max travel, mm)`` for messages."""
     name = SETTING_NAMES.get(number)
     return f"${number} ({name})" if name else f"${number}"
+
+
+def alarm_action(code: int) -> str:
+    """What the operator does after ``ALARM:code`` (used in :class:`DeviceAlarm` messages)."""
+    if code == 2:
+        return "call unlock() (soft reset, then $X: the position is kept) and resume"
+    if code in (4, 5):
+        return "clear the cause, then unlock ($X) and resume"
+    if code == 7:
+        return "close the safety door; the controller resets itself; then home again"
+    if code in (8, 9):
+        return ("check the limit switches and their wiring, $130/$131 (search distance) and $27 (pull-off); "
+                "the controller resets itself; then home again")
+    return "clear the cause (limit switch, obstacle), re-home the mover and resume"

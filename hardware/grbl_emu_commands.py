@@ -5,7 +5,7 @@ state used here).  Answers follow Grbl 1.1h's ``gcode.c``, ``jog.c`` and
 ``report.c``: g-code as :mod:`hardware.grbl_gcode` parses it; the status
 report's fields as ``report_realtime_status()`` prints them (``MPos`` or
 ``WPos`` and ``Bf`` by ``$10``, ``FS``, ``Pn``, ``WCO`` every 10/30
-reports, ``Ov`` and ``A``).
+reports, ``Ov`` (the overrides: :mod:`hardware.grbl_emu_overrides`) and ``A``).
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ class EmulatorCommands:
     _soft_stop: bool
     _full: gc.Block | None
     _pending_ok: bool
+    overrides: list[int]
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _rx_used(self) -> int: ...
@@ -60,6 +61,7 @@ class EmulatorCommands:
         def _homing_end(self) -> np.ndarray: ...
         def _door_substate(self) -> int: ...
         def _feed_hold(self, now: float) -> None: ...
+        def _override_speed(self, programmed: float, limit: float, kind: str) -> float: ...
 
     # ------------------------------------------------------------ g-code
     def _wco(self) -> np.ndarray:
@@ -193,8 +195,11 @@ class EmulatorCommands:
         u = d / n
         rates = np.array([self.settings[110 + i] for i in range(3)]) / 60.0
         accels = np.array([self.settings[120 + i] for i in range(3)])
-        speed = axis_limited(u, rates) if motion == 0 else min(feed / 60.0, axis_limited(u, rates))
-        block = Block(start, end, speed, axis_limited(u, accels), kind=kind)
+        limit = axis_limited(u, rates)
+        ovr = "none" if kind == "Jog" else ("rapid" if motion == 0 else "feed")   # jogs ignore the overrides
+        programmed = limit if motion == 0 else (feed / 60.0 if ovr == "feed" else min(feed / 60.0, limit))
+        block = Block(start, end, self._override_speed(programmed, limit, ovr), axis_limited(u, accels), kind=kind)
+        block.rate = (programmed, limit, ovr)
         self._moves += 1
         block.move_no = self._moves  # type: ignore[attr-defined]
         self.planner.add(block, now)
@@ -241,7 +246,7 @@ class EmulatorCommands:
         pins = self._pins(pos)
         if pins:
             fields.append("Pn:" + pins)
-        busy = self.state in ("Run", "Hold", "Jog", "Home")
+        busy = self.state in ("Run", "Hold", "Jog", "Home", "Door")
         if self._wco_counter > 0:
             self._wco_counter -= 1
         else:
@@ -252,7 +257,7 @@ class EmulatorCommands:
             self._ovr_counter -= 1
         else:
             self._ovr_counter = (20 if busy else 10) - 1
-            fields.append("Ov:100,100,100")
+            fields.append("Ov:" + ",".join(str(v) for v in self.overrides))
             acc = {3: "S", 4: "C"}.get(self.modal.spindle, "") + ("F" if self.light else "")
             if acc:
                 fields.append("A:" + acc)

@@ -2,7 +2,8 @@
 
 Mixed into :class:`hardware.grbl_emulator.GrblEmulator`.  As ``grbl/serial.c`` does, 0x18, ``?``
 ``!`` ``~`` and the bytes over 0x7F are picked off as they arrive (0x84 safety door, 0x85 jog
-cancel; other extended bytes are dropped), the rest fill the 128-byte RX buffer.  Opening the
+cancel, 0x90-0xA1 overrides: :mod:`hardware.grbl_emu_overrides`; other extended bytes are
+dropped), the rest fill the 128-byte RX buffer.  Opening the
 port resets the board (DTR on an Arduino): ``open_noise`` is what the line carries before that banner (an adapter's or a
 bootloader's bytes); :meth:`EmulatorSerial.reset_while_answering` makes the board reset again in
 the middle of an answer (a second DTR pulse, a brown-out), for tests.  docs/hardware.md,
@@ -40,6 +41,7 @@ class EmulatorSerial:
         def _feed_hold(self, now: float) -> None: ...
         def _cycle_start(self, now: float) -> None: ...
         def _door_event(self, now: float) -> None: ...
+        def _override(self, b: int, now: float) -> None: ...
         def _boot(self, *, power_cycle: bool, now: float | None = None) -> None: ...
         def _halt(self, now: float) -> None: ...
         def write(self, data: bytes) -> None: ...
@@ -98,8 +100,8 @@ class EmulatorSerial:
         self.tick(now)
 
     def _realtime(self, b: int, now: float) -> None:
-        """``?`` ``!`` ``~``, 0x84 (safety door), 0x85 (jog cancel); overrides 0x90-0xA1 are not modelled
-        (Ov stays 100,100,100), other bytes over 0x7F are dropped."""
+        """``?`` ``!`` ``~``, 0x84 (safety door), 0x85 (jog cancel), 0x90-0xA1 (overrides); other bytes
+        over 0x7F are dropped."""
         if b == ord("?"):
             self._report_pending = True
         elif b == ord("!"):
@@ -110,6 +112,8 @@ class EmulatorSerial:
             self._door_event(now)
         elif b == 0x85 and self.state == "Jog":
             self._feed_hold(now)
+        elif 0x90 <= b <= 0xA1:
+            self._override(b, now)
 
     def _blocked(self) -> bool:
         return bool(self._pending_lines) or not self._free()

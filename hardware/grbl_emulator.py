@@ -27,6 +27,7 @@ from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
 from hardware.grbl_emu_commands import PLANNER_BLOCKS, EmulatorCommands
 from hardware.grbl_emu_inputs import EmulatorInputs
+from hardware.grbl_emu_overrides import EmulatorOverrides
 from hardware.grbl_emu_serial import EmulatorSerial
 from hardware.grbl_emu_system import EmulatorSystem
 from hardware.grbl_motion import Planner
@@ -38,7 +39,7 @@ UNLOCK_MSG = "[MSG:'$H'|'$X' to unlock]"
 CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
-class GrblEmulator(EmulatorSerial, EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
+class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -118,6 +119,8 @@ class GrblEmulator(EmulatorSerial, EmulatorSystem, EmulatorCommands, EmulatorInp
         self._soft_stop = False      # a soft limit while moving: ALARM:2 once stopped
         self._full: gc.Block | None = None   # a motion line waiting for room in the planner
         self._wco_counter = self._ovr_counter = 0
+        self.overrides = [100, 100, 100]     # feed, rapid, spindle %: main.c sets them at every reset
+        self._ovr_requests: list[int] = []
 
     @classmethod
     def for_rig(cls, rig: Rig | None = None, **kw: Any) -> GrblEmulator:
@@ -304,6 +307,8 @@ class GrblEmulator(EmulatorSerial, EmulatorSystem, EmulatorCommands, EmulatorInp
             self._report_pending = False
             return
         self._tick_door(now)
+        while self._ovr_requests:
+            self._override(self._ovr_requests.pop(0), now)
         if self._boot_at is not None or self._busy_until is not None:
             return                           # the door during homing: ALARM:7
         if self._homing is not None:

@@ -33,26 +33,13 @@ from hardware.grbl_codes import (
     GRBL_ALARMS_HOMING_SELF_RESET,
     GRBL_ALARMS_KEEP_POSITION,
     GRBL_ERRORS,
+    alarm_action,
 )
 from hardware.grbl_report import GrblReport, parse_report
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
 SOFT_RESET = b"\x18"
 log = logging.getLogger(__name__)
-
-
-def alarm_action(code: int) -> str:
-    """What the operator does after ``ALARM:code`` (used in :class:`DeviceAlarm` messages)."""
-    if code == 2:
-        return "call unlock() (soft reset, then $X: the position is kept) and resume"
-    if code in (4, 5):
-        return "clear the cause, then unlock ($X) and resume"
-    if code == 7:
-        return "close the safety door; the controller resets itself; then home again"
-    if code in (8, 9):
-        return ("check the limit switches and their wiring, $130/$131 (search distance) and $27 (pull-off); "
-                "the controller resets itself; then home again")
-    return "clear the cause (limit switch, obstacle), re-home the mover and resume"
 
 
 class GrblLink:
@@ -72,6 +59,7 @@ class GrblLink:
         self.version: str | None = None
         self.messages: list[str] = []
         self.garbage_lines = 0
+        self.overrides: tuple[float, ...] = (100.0, 100.0, 100.0)  # feed, rapid, spindle %, from Ov: reports
         self._cv = threading.Condition()
         self._wlock = threading.Lock()
         self._responses: list[tuple[str, int]] = []
@@ -134,15 +122,7 @@ class GrblLink:
             else:
                 self._responses.append(("ok" if code == 0 else "error", code))
         elif line.startswith("<"):
-            r = parse_report(line)
-            if r is None:
-                self.garbage_lines += 1
-                return
-            if r.wco is not None:
-                self._wco = np.array(r.wco[:3])
-            self._enter_door(r.state == "Door")
-            self._report = r
-            self._report_seq += 1
+            self._on_report(line)
         elif line.startswith("ALARM:"):
             code = _int(line[6:])
             if code is None:
@@ -162,6 +142,26 @@ class GrblLink:
             self._enter_door(self._door or line == "[MSG:Check Door]")
         else:
             self.garbage_lines += 1
+
+    def _on_report(self, line: str) -> None:
+        r = parse_report(line)
+        if r is None:
+            self.garbage_lines += 1
+            return
+        if r.wco is not None:
+            self._wco = np.array(r.wco[:3])
+        if r.overrides is not None:
+            self._on_overrides(r.overrides)
+        self._enter_door(r.state == "Door")
+        self._report = r
+        self._report_seq += 1
+
+    def _on_overrides(self, ov: tuple[float, ...]) -> None:
+        """``Ov:feed,rapid[,spindle]`` %: said once per change away from 100 % (moves take longer)."""
+        if ov[:2] != self.overrides[:2] and any(v != 100 for v in ov[:2]):
+            log.warning("%s: the controller's overrides are feed %g %%, rapid %g %% (set at the controller, not by "
+                        "this driver): moves take longer", self.name, *ov[:2])
+        self.overrides = tuple(ov)
 
     def _enter_door(self, door: bool) -> None:
         """The safety-door state from a report or message: entering it switches the light off."""

@@ -14,6 +14,7 @@ the block waits for a resume.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -44,27 +45,30 @@ class Block:
         self.length = float(np.linalg.norm(d))
         self.u = d / self.length if self.length > 0 else np.zeros(3)
         self.accel, self.v0, self.t0 = float(accel), float(v0), math.nan
+        self.a1 = self.accel                   # the first phase's acceleration, mm/s^2 (< 0: slowing down)
+        self.rate: tuple[float, float, str] | None = None   # (programmed, axis limit mm/s, override kind)
         L, a = self.length, self.accel
         if L <= 0:
             self.vc = self.t1 = self.t2 = self.t3 = 0.0
         elif v0 * v0 / (2 * a) >= L:            # can only brake: brake exactly over L
             self.accel = a = v0 * v0 / (2 * L)
             self.vc, self.t1, self.t2, self.t3 = v0, 0.0, 0.0, v0 / a
-        else:
-            vc = max(v0, min(speed, math.sqrt(a * L + v0 * v0 / 2)))
-            d1, d3 = (vc * vc - v0 * v0) / (2 * a), vc * vc / (2 * a)
-            self.vc, self.t1, self.t3 = vc, (vc - v0) / a, vc / a
+        else:                                  # to the cruise speed (down to it, after an override), cruise, brake
+            vc = min(speed, math.sqrt(a * L + v0 * v0 / 2))
+            self.a1 = a if vc >= v0 else -a
+            d1, d3 = abs(vc * vc - v0 * v0) / (2 * a), vc * vc / (2 * a)
+            self.vc, self.t1, self.t3 = vc, abs(vc - v0) / a, vc / a
             self.t2 = max(0.0, L - d1 - d3) / vc
         self.duration = self.t1 + self.t2 + self.t3
 
     def at(self, dt: float) -> tuple[float, float]:
         """(distance travelled mm, speed mm/s) ``dt`` s after the block started."""
-        a, v0, vc = self.accel, self.v0, self.vc
+        a, a1, v0, vc = self.accel, self.a1, self.v0, self.vc
         if dt <= 0:
             return 0.0, v0
         if dt < self.t1:
-            return v0 * dt + a * dt * dt / 2, v0 + a * dt
-        s1 = v0 * self.t1 + a * self.t1 ** 2 / 2
+            return v0 * dt + a1 * dt * dt / 2, v0 + a1 * dt
+        s1 = v0 * self.t1 + a1 * self.t1 ** 2 / 2
         if dt < self.t1 + self.t2:
             return s1 + vc * (dt - self.t1), vc
         if dt < self.duration:
@@ -152,6 +156,22 @@ class Planner:
             if self.blocks:
                 self.blocks[0].t0 = now
         self._rest = []
+
+    def retime(self, now: float, speed_of: Callable[[Block], float]) -> None:
+        """New cruise speeds (an override changed, planner.c plan_update_velocity_profile_parameters()):
+        the running block goes on from where it is at its present speed; the others start as planned."""
+        def again(b: Block, start: np.ndarray, v0: float = 0.0) -> Block:
+            nb = Block(start, b.end, speed_of(b), b.accel, v0=v0, kind=b.kind)
+            nb.rate, nb.move_no = b.rate, getattr(b, "move_no", None)  # type: ignore[attr-defined]
+            return nb
+        self._rest = [again(b, b.start) for b in self._rest]
+        if self.holding or not self.blocks:
+            return
+        b = self.blocks[0]
+        s, v = b.at(now - b.t0)
+        first = again(b, b.point(s), v)
+        first.t0 = now
+        self.blocks = [first] + [again(b, b.start) for b in self.blocks[1:]]
 
     def drop_rest(self) -> None:
         """Forget what a resume would restart (a jog cancelled by the door)."""
