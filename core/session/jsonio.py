@@ -1,8 +1,9 @@
 """Strict JSON for every file the product reads or writes.
 
-Reading refuses what strict JSON readers refuse (``NaN``, ``Infinity``),
-duplicate keys, nesting deeper than :data:`MAX_DEPTH`, files larger than
-``max_bytes`` and anything that is not a regular file (a FIFO would block).
+Reading refuses what strict JSON readers refuse (``NaN``, ``Infinity``,
+numbers beyond the range of a 64-bit float such as ``1e400`` or a 400-digit
+integer), duplicate keys, nesting deeper than :data:`MAX_DEPTH`, files larger
+than ``max_bytes`` and anything that is not a regular file (a FIFO would block).
 Writing never emits ``NaN`` or ``Infinity``.  Every refusal is an
 :class:`InvalidSession` naming the file.
 """
@@ -13,6 +14,7 @@ import json
 import math
 import os
 import stat
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +46,31 @@ def _reject_constant(name: str) -> Any:
     raise ValueError(f"{name} is not valid JSON (strict JSON has no NaN or Infinity)")
 
 
+class _TooLarge(ValueError):
+    """A JSON number that no 64-bit float holds: strict readers (JavaScript, databases) cannot read it."""
+
+    def __init__(self, text: str):
+        shown = text if len(text) <= 24 else f"{text[:12]}... ({len(text)} characters)"
+        super().__init__(f"holds the number {shown}, beyond the range of a 64-bit float")
+
+
+def _finite_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:          # more digits than Python converts (4300)
+        raise _TooLarge(text) from None
+    if abs(v) > sys.float_info.max:
+        raise _TooLarge(text)
+    return v
+
+
+def _finite_float(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):
+        raise _TooLarge(text)
+    return v
+
+
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     d: dict[str, Any] = {}
     for k, v in pairs:
@@ -70,9 +97,12 @@ def depth(obj: Any) -> int:
 def loads(text: str, source: str | Path) -> Any:
     """Parse strict JSON ``text``; InvalidSession naming ``source`` on any problem."""
     try:
-        obj = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_no_duplicates)
+        obj = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_no_duplicates,
+                         parse_int=_finite_int, parse_float=_finite_float)
     except json.JSONDecodeError as e:
         raise InvalidSession(source, f"is not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
+    except _TooLarge as e:
+        raise InvalidSession(source, str(e)) from None
     except RecursionError:
         raise InvalidSession(source, f"is nested too deeply (more than {MAX_DEPTH} levels)") from None
     except ValueError as e:

@@ -517,6 +517,16 @@ MALFORMED = [
     ("texture-symlink-loop", lambda r: ((r / "textures" / "light_05.exr").unlink(),
                                         (r / "textures" / "light_05.exr").symlink_to("light_05.exr")),
      "light_05.exr", r"symbolic link that loops"),
+    # fuzz4: an integer beyond the range of a float (10**400) made float() raise OverflowError (a traceback)
+    ("rig-intensity-huge-int", _manifest_text(lambda t: t.replace('"light_intensity": 250000.0',
+                                                                 '"light_intensity": 1' + "0" * 400)),
+     "session.json", r"holds the number 100000000000\.\.\. \(401 characters\), beyond the range of a 64-bit float"),
+    ("rig-step-huge-int", _manifest_edit(_set("rig", "column_angles_deg", value={"start": 0, "step": 10**330})),
+     "session.json", r"beyond the range of a 64-bit float"),
+    ("manifest-huge-float", _manifest_text(lambda t: t.replace('"units": "mm"', '"units": "mm", "x": [-1e400]')),
+     "session.json", r"holds the number -1e400, beyond"),
+    ("selection-huge-int", lambda r: (r / "selection.json").write_text('{"lights": [5], "x": ' + "9" * 5000 + "}"),
+     "selection.json", r"\(5000 characters\), beyond the range"),
 ]
 
 
