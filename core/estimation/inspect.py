@@ -12,7 +12,6 @@ docs/gui.md, "Estimation, parameter maps and the pixel inspector".
 
 from __future__ import annotations
 
-import json
 from collections.abc import Generator
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,8 +24,8 @@ from core.estimation.pipeline import selection_normal_window, session_lights
 from core.estimation.specular import reduced_values
 from core.progress import Progress
 from core.scene import SessionGeometry, dot
-from core.selection import TH1_DEG, TH2_DEG
-from core.session import Session
+from core.selection import TH1_DEG, TH2_DEG, check_angles, check_normal_window
+from core.session import Session, read_summary
 
 KINDS = ("diffuse", "specular", "shadowed", "none")
 #: theta samples of the fitted curve
@@ -166,31 +165,37 @@ def _kinds(cls: Classification, h: int, k: int) -> tuple[list[str], list[str]]:
 
 
 def estimation_settings(session: Session, results: str) -> dict[str, Any]:
-    """lights, th1_deg, th2_deg, normal_window of a results folder (its ``estimation.json``, else defaults)."""
+    """lights, th1_deg, th2_deg, normal_window of a results folder (its ``estimation.json``, else defaults).
+
+    Raises
+    ------
+    InvalidSession naming ``estimation.json`` when it is not strict JSON or its thresholds or normal
+    window are not ones an estimation takes (``check_angles``, ``check_normal_window``).
+    """
     p = session.root / results / "estimation.json"
-    d: dict[str, Any] = {}
-    if p.is_file():
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise InvalidSession(p, f"is not valid JSON ({e})") from None
-        if not isinstance(d, dict):
-            raise InvalidSession(p, "must be a JSON object")
-    th = d.get("thresholds", {}) if isinstance(d.get("thresholds"), dict) else {}
+    d = read_summary(p.parent) or {}
+    th = d.get("thresholds") or {}
     lights = d.get("lights")
-    if not (isinstance(lights, list) and lights and all(isinstance(x, int) and x in session.lights
-                                                        for x in lights)):
+    if not (lights and len(set(lights)) == len(lights)
+            and all(isinstance(x, int) and not isinstance(x, bool) and x in session.lights for x in lights)):
         try:
             lights = session_lights(session)
         except InvalidInput:            # maps made elsewhere: the lights the selection names are not all here
             lights = session.lights
     if not lights:
         raise InvalidInput(f"{session.root}: no captured texture to inspect")
+    th1, th2 = th.get("th1_deg", TH1_DEG), th.get("th2_deg", TH2_DEG)
     w = d.get("normal_window")
-    if not isinstance(w, int) or isinstance(w, bool):
+    if w is None:
         w = selection_normal_window(session)
-    return {"lights": [int(x) for x in lights], "th1_deg": float(th.get("th1_deg", TH1_DEG)),
-            "th2_deg": float(th.get("th2_deg", TH2_DEG)), "normal_window": int(w)}
+    try:
+        if not all(isinstance(t, (int, float)) and not isinstance(t, bool) for t in (th1, th2)):
+            raise InvalidInput(f"thresholds must be numbers of degrees, got {th1!r} and {th2!r}")
+        check_angles(float(th1), float(th2))
+        check_normal_window(w, auto=False)
+    except InvalidInput as e:
+        raise InvalidSession(p, str(e)) from None
+    return {"lights": [int(x) for x in lights], "th1_deg": float(th1), "th2_deg": float(th2), "normal_window": int(w)}
 
 
 def inspection_job(session: Session, results: str = "results",

@@ -12,17 +12,17 @@ docs/gui.md, "Relight and export".
 
 from __future__ import annotations
 
-import json
 from collections.abc import Generator
 from dataclasses import dataclass
 
 import numpy as np
 
+from core.errors import InvalidSession
 from core.progress import Progress, run
 from core.relight.camera import FIG12_LIGHT_MM, object_centre, view_camera
 from core.relight.relighter import Relighter, _unit
 from core.scene import RangeMesh, SessionGeometry, direct_radiance, session_geometry
-from core.session import Session, srgb_encode, to_uint8
+from core.session import Session, read_summary, srgb_encode, to_uint8
 
 #: share of the object's vertices left below full white by :func:`exposure_for`, percent
 EXPOSURE_PERCENTILE = 99.5
@@ -208,12 +208,11 @@ def method_folders(session: Session) -> dict[str, str]:
     """
     out: dict[str, str] = {}
     for name in session.result_folders():
-        p = session.root / name / "estimation.json"
         try:
-            method = json.loads(p.read_text(encoding="utf-8")).get("method", "")
-        except (OSError, ValueError, AttributeError):
+            method = (read_summary(session.root / name) or {}).get("method", "")
+        except InvalidSession:          # unreadable: no method to show (the maps themselves are checked on use)
             method = ""
-        out[name] = str(method) if isinstance(method, str) else ""
+        out[name] = method or ""
     return out
 
 

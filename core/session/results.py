@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidInput, InvalidSession
-from core.session import atomic, images
+from core.session import atomic, images, jsonio
 from core.session.folder import RGB
 from core.session.lock import clean_stale
 
@@ -120,6 +120,32 @@ def read_codes(path: Path, width: int, height: int) -> np.ndarray | None:
         bad = int(np.count_nonzero(codes >= n))
         raise InvalidSession(path, f"holds code {int(codes.max())} at {bad} pixel(s); its codes are 0 to {n - 1}")
     return codes
+
+
+def read_summary(folder: Path) -> dict[str, Any] | None:
+    """A results folder's ``estimation.json`` as a dict, or None when it has none.
+
+    Read as strictly as the manifest (:mod:`core.session.jsonio`: no NaN, no duplicate keys, no
+    absurd numbers or nesting, no FIFO); the keys the product reads back (``method``, ``lights``,
+    ``thresholds``, ``normal_window``) must have their types.
+
+    Raises
+    ------
+    InvalidSession naming the file.
+    """
+    p = Path(folder) / "estimation.json"
+    if not os.path.lexists(p):
+        return None
+    d = jsonio.load(p, "estimation summary")
+    if not isinstance(d, dict):
+        raise InvalidSession(p, "must hold a JSON object")
+    kinds = {"method": (str, "a string"), "lights": (list, "a list of candidate lights"),
+             "thresholds": (dict, "an object"), "normal_window": (int, "an integer")}
+    for key, (kind, what) in kinds.items():
+        v = d.get(key)
+        if v is not None and (not isinstance(v, kind) or isinstance(v, bool)):
+            raise InvalidSession(p, f"'{key}' must be {what}, got {v!r}")
+    return d
 
 
 def write_results(folder: Path, albedo: np.ndarray, ks: np.ndarray, sigma: np.ndarray, status: np.ndarray,

@@ -9,7 +9,7 @@ import numpy as np
 
 from core.errors import InvalidSession
 from core.session import Session
-from core.session.results import CODE_MAPS, read_codes
+from core.session.results import CODE_MAPS, read_codes, read_summary
 
 NAME = "info"
 HELP = "validate a scan session folder and print a summary"
@@ -47,8 +47,8 @@ def run(args: argparse.Namespace) -> int:
 def checked_folders(s: Session) -> list[str]:
     """The session's results folders whose maps (header and values) and code maps read, in order.
 
-    A map that does not read refuses the session (the InvalidSession names the file) in the folders the
-    format names (``results``, ``ground_truth``) and in any folder our estimate wrote (it holds
+    A map (or ``estimation.json``) that does not read refuses the session (the InvalidSession names the file)
+    in the folders the format names (``results``, ``ground_truth``) and in any folder our estimate wrote (it holds
     ``estimation.json``).  Any other folder is not part of the session: the format says to ignore it, so it
     is left out with one ``note:`` line on stderr (``docs/session_format.md``, "How our reader checks a folder").
     """
@@ -57,6 +57,7 @@ def checked_folders(s: Session) -> list[str]:
         maps = s.maps(name)
         try:
             _ = maps.albedo, maps.specular, maps.roughness
+            read_summary(maps.folder)
             for code_map in CODE_MAPS:
                 read_codes(maps.folder / code_map, s.width, s.height)
         except InvalidSession as e:

@@ -157,3 +157,24 @@ def test_a_one_row_session_opens_with_one_message(qtbot: Any, make_window: Any, 
     qtbot.wait(200)
     assert len(messages(win)) == 1 and "no four neighbouring valid range pixels" in messages(win)[0], messages(win)
     assert win.rig.session.root == folder
+
+
+@pytest.mark.parametrize("text", ['{"normal_window": 4}', '{"thresholds": {"th1_deg": "x"}}', "[" * 100000])
+def test_a_bad_estimation_summary_is_one_message_naming_it(qtbot: Any, make_window: Any, simulated: Path,
+                                                           tmp_path: Path, text: str) -> None:
+    """fuzz4: the pixel inspector read results/estimation.json with plain json.loads: a normal window of 4 or a
+    threshold "x" raised ValueError (a message naming no file), deep nesting a RecursionError; the relight
+    panel's reader of the same file let the RecursionError out of a slot of session_changed."""
+    from core.estimation import estimate_job
+    from core.progress import run
+    folder = copy(simulated, tmp_path, "s")
+    run(estimate_job(Session.open(folder), "radiosity"))
+    summary = folder / "results" / "estimation.json"
+    summary.write_text(text)
+    win = make_window(None, None)
+    assert win.open_session(folder)
+    qtbot.waitUntil(lambda: bool(messages(win)), timeout=TIMEOUT)
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+    qtbot.wait(200)
+    assert len(messages(win)) == 1 and messages(win)[0].startswith(f"{summary}: "), messages(win)
+    assert win.rig.session.root == folder
