@@ -5,6 +5,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from core.errors import InvalidSession
@@ -68,3 +69,55 @@ def test_a_good_estimation_summary_still_reads(session_copy):
     s = Session.open(session_copy)
     assert estimation_settings(s, "results")["normal_window"] == 5
     assert method_folders(s)["results"] == "refined"
+
+
+# ------------------------------------------------------- cache/formfactors.npz
+@pytest.fixture(scope="module")
+def fold_once(tmp_path_factory):
+    """A small matte fold (its faces see each other: the form factors are not empty), estimated once."""
+    out = tmp_path_factory.mktemp("fuzz4fold") / "fold"
+    assert main(["simulate", "vfold-matte", "--out", str(out), "--size", "32x16", "--lights", "0,5,20,33,40"]) == 0
+    assert main(["estimate", str(out)]) == 0
+    return out
+
+
+def _tamper(z: dict, how: str) -> None:
+    n = int(z["shape"][0])
+    if how == "indptr-past-end":
+        z["indptr"] = z["indptr"].copy()
+        z["indptr"][1:] = len(z["indices"]) + 10**6
+    elif how == "index-outside":
+        z["back_indices"] = z["back_indices"].copy()
+        z["back_indices"][0] = n + 5
+    elif how == "negative-index":
+        z["indices"] = z["indices"].copy()
+        z["indices"][0] = -1
+    elif how == "nan-factor":
+        z["data"] = z["data"].copy()
+        z["data"][0] = np.nan
+    elif how == "short-own":
+        z["own"] = z["own"][:-1]
+    elif how == "text-data":
+        z["data"] = np.array(["x"] * len(z["data"]))
+
+
+@pytest.mark.parametrize("how", ["indptr-past-end", "index-outside", "negative-index", "nan-factor", "short-own",
+                                 "text-data"])
+def test_a_well_formed_cache_file_with_malformed_matrices_is_rebuilt(fold_once, tmp_path, cli_process, how):
+    """fuzz4: the cache's arrays were handed to scipy unchecked once the key matched: an ``indptr`` past the
+    end of ``indices`` (an intact zip, its CRC fine) made ``estimate`` die of a segmentation fault (exit
+    -11, no message), an index outside the matrix or a NaN factor went into the radiosity.  Now the file is
+    damaged: rebuilt with a note, and the results are those of a fresh cache."""
+    folder = Path(shutil.copytree(fold_once, tmp_path / "fold"))
+    cache = folder / "cache" / "formfactors.npz"
+    good = cache.read_bytes()
+    z = dict(np.load(cache, allow_pickle=False))
+    assert len(z["data"]) > 0 and len(z["back_data"]) > 0
+    _tamper(z, how)
+    np.savez(cache, **z)
+    code, _, err = cli_process("estimate", str(folder), "--results", "again")
+    assert code == 0, err
+    assert f"note: {cache}: damaged cache file, rebuilt" in err
+    assert cache.read_bytes() == good
+    s = Session.open(folder)
+    np.testing.assert_array_equal(s.maps("again").albedo, s.maps("results").albedo)
