@@ -79,6 +79,27 @@ def check_same_acquisition(session: Session, info: ScannerInfo, rig: Rig, object
                            f"differ); resume with the same rig or use another session folder")
 
 
+def check_new_folder(out: Path) -> None:
+    """Refuse a folder in which a new acquisition would write over what it did not write.
+
+    A manifest is another session, unless it holds neither a range nor a texture (an acquisition stopped
+    during its range revolution: nothing to keep, :func:`open_for_resume`); a ``range.exr`` or
+    ``selection.json`` beside no such manifest is the user's (another scan, an edited selection).
+    A texture takes a free name (``Session.add_texture``): none is written over.
+
+    Raises
+    ------
+    InvalidInput naming the file (InvalidSession for a manifest that does not read: never overwritten).
+    """
+    if os.path.lexists(out / MANIFEST) and open_for_resume(out) is not None:
+        raise InvalidInput(f"{out / MANIFEST}: holds a session: a new acquisition would replace it; resume it or "
+                           f"choose a new or empty folder")
+    for name in ("range.exr", "selection.json"):
+        if os.path.lexists(out / name):
+            raise InvalidInput(f"{out / name}: is in the way: a new acquisition would write over it; "
+                               f"choose a new or empty folder")
+
+
 def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
             lights: str | Sequence[int] = "auto", resume: bool = False,
             object_info: dict[str, Any] | None = None, op_timeout: float = 600.0, lock: bool = True,
@@ -110,6 +131,8 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
     run = _InFlight()
     try:
         session = _resumed_session(out if resume else None, info, rig, object_info)
+        if session is None:
+            check_new_folder(out)
         homing = [scanner.home(), mover.home()]
         run.ops = homing
         for st, name in zip(homing, ("scanner", "light mover"), strict=True):

@@ -121,3 +121,34 @@ def test_a_well_formed_cache_file_with_malformed_matrices_is_rebuilt(fold_once, 
     assert cache.read_bytes() == good
     s = Session.open(folder)
     np.testing.assert_array_equal(s.maps("again").albedo, s.maps("results").albedo)
+
+
+# ------------------------------------------------------- scan --out
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("name, lights", [("range.exr", "0"), ("selection.json", "auto")])
+def test_scan_never_writes_over_a_users_file_in_its_folder(tmp_path, cli, name, lights):
+    """fuzz4: ``scan --out`` into a folder of the user's without a manifest wrote its range over the user's
+    ``range.exr`` (another scan's, say) and its selection over a ``selection.json``; now refused, naming the
+    file, before the devices move, and the folder is left as it was."""
+    folder = tmp_path / "mine"
+    (folder / "textures").mkdir(parents=True)
+    (folder / name).write_bytes(b"the user's own file")
+    (folder / "textures" / "light_00.exr").write_bytes(b"another user's file")
+    before = _tree(folder)
+    code, _, err = cli(["scan", "--scanner", "sim:sphere", "--size", "16x8", "--lights", lights,
+                        "--out", str(folder)])
+    one_line_error(code, err, str(folder / name), "would write over it", command="scan")
+    assert _tree(folder) == before
+    assert sorted(p.name for p in folder.iterdir()) == sorted([name, "textures"])
+
+
+def test_scan_into_a_folder_with_other_files_still_works(tmp_path, cli):
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("the user's notes")
+    code, _, err = cli(["scan", "--scanner", "sim:sphere", "--size", "16x8", "--lights", "0", "--out", str(folder)])
+    assert code == 0, err
+    assert (folder / "notes.txt").read_text() == "the user's notes" and Session.open(folder).lights == [0]

@@ -185,3 +185,23 @@ def test_a_door_opened_and_closed_during_a_texture_revolution_loses_no_light_sil
     sc2, mv2 = serial_scanner(scanner_emulator()), grbl_mover(grbl_emulator())
     run(acquire(tmp_path / "d", sc2, mv2, source.rig, lights=LIGHTS, resume=True))
     assert sorted(Session.open(tmp_path / "d").lights) == sorted(LIGHTS)
+
+
+def test_a_new_acquisition_never_replaces_a_session_in_its_folder(tmp_path, source):
+    """fuzz4: ``acquire(resume=False)`` (the window's range scan into a chosen folder) rewrote the manifest of
+    the session already there and wrote its range over that session's: the session's textures were left
+    unlisted.  Now refused naming the manifest; a manifest stopped before its range revolution ended (the
+    window's retry of a failed range scan) is still started again."""
+    from core.errors import InvalidInput
+    sc, mv = SimScanner(source), SimMover(source.rig)
+    first = run(acquire(tmp_path / "s", sc, mv, source.rig, lights=[0, 5]))
+    before = {p: p.read_bytes() for p in first.root.rglob("*") if p.is_file()}
+    with pytest.raises(InvalidInput, match="session.json: holds a session"):
+        run(acquire(tmp_path / "s", SimScanner(source), SimMover(source.rig), source.rig, lights=[]))
+    assert {p: p.read_bytes() for p in first.root.rglob("*") if p.is_file()} == before
+    manifest = json.loads((first.root / "session.json").read_text())
+    stopped = tmp_path / "stopped"
+    stopped.mkdir()
+    (stopped / "session.json").write_text(json.dumps({**manifest, "textures": []}))
+    again = run(acquire(stopped, SimScanner(source), SimMover(source.rig), source.rig, lights=[]))
+    assert again.valid.any()
