@@ -8,6 +8,7 @@ relighting), this module only strings it together and times the stages.
 
 from __future__ import annotations
 
+import os
 import shutil
 import time
 from collections.abc import Callable
@@ -109,7 +110,7 @@ def reference_object(src: Path, out: Path, seed: int = 0) -> ObjectRun:
     folder = out / f"ref-{src.name}"
     if folder.exists():
         shutil.rmtree(folder)
-    shutil.copytree(src, folder, ignore=shutil.ignore_patterns("cache", "results", "conventional"))
+    shutil.copytree(src, folder, ignore=_not_copied)
     session = Session.open(folder)
     chosen = clock("selection", lambda: run(select_session(session)))
     sel = chosen.to_json()
@@ -123,6 +124,14 @@ def reference_object(src: Path, out: Path, seed: int = 0) -> ObjectRun:
     run_ = _analyse(Session.open(folder), chosen, f"reference {src}", clock, seed)
     run_.note = note
     return run_
+
+
+def _not_copied(folder: str, names: list[str]) -> set[str]:
+    """What a reference's copy leaves out: earlier results and the cache, and links that lead nowhere (dangling
+    or looping: not the session's files, which :meth:`Session.open` checked, and copytree stopped at them)."""
+    skipped = {"cache", "results", "conventional"}
+    return {n for n in names if n in skipped or (os.path.islink(os.path.join(folder, n))
+                                                 and not os.path.exists(os.path.join(folder, n)))}
 
 
 def _maps(session: Session, folder: str) -> dict[str, np.ndarray | None]:

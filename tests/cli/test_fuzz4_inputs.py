@@ -152,3 +152,20 @@ def test_scan_into_a_folder_with_other_files_still_works(tmp_path, cli):
     code, _, err = cli(["scan", "--scanner", "sim:sphere", "--size", "16x8", "--lights", "0", "--out", str(folder)])
     assert code == 0, err
     assert (folder / "notes.txt").read_text() == "the user's notes" and Session.open(folder).lights == [0]
+
+
+# ------------------------------------------------------- report --reference
+def test_a_reference_with_a_dangling_or_looping_link_is_reported(session_copy, tmp_path, cli):
+    """fuzz4: the report copied a reference folder whole (links followed): a dangling link or a link loop
+    beside the session's files (anything else in the folder is no part of the session) ended the report
+    with a Python list of copy errors on one line, exit 2.  Such links are left out of the copy now."""
+    shutil.rmtree(session_copy / "results")
+    (session_copy / "old-notes").symlink_to("/nonexistent/notes.txt")
+    (session_copy / "loop").symlink_to("loop")
+    out = tmp_path / "report"
+    code, _, err = cli(["report", "--objects", "", "--reference", str(session_copy), "--out", str(out), "--no-sweep"])
+    assert code == 0, err
+    copied = out / "sessions" / f"ref-{session_copy.name}"
+    assert Session.open(copied).lights == [0, 5, 20, 33, 40]
+    assert not any(p.is_symlink() for p in copied.rglob("*"))
+    assert (session_copy / "loop").is_symlink() and (session_copy / "old-notes").is_symlink()   # the source kept
