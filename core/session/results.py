@@ -40,7 +40,8 @@ def check_results_name(name: str) -> str:
 def check_results_target(root: Path, name: str, keep: Sequence[Path] = ()) -> Path:
     """The results folder ``root / name``, checked before any work: a valid name, no file in the way, and
     none of ``keep`` (the session's range and textures: manifest paths may lead into any folder) inside it,
-    since publishing replaces the folder as a whole."""
+    and no file an estimation did not write (a user's notes, an export), since publishing replaces the folder
+    as a whole."""
     target = root / check_results_name(name)
     if target.exists() and not target.is_dir():
         raise InvalidInput(f"{target}: cannot write the results folder: a file of that name is in the way "
@@ -49,7 +50,28 @@ def check_results_target(root: Path, name: str, keep: Sequence[Path] = ()) -> Pa
     if inside:
         raise InvalidInput(f"{target}: holds {inside[0]}, an image the session's manifest lists; results written "
                            f"there would replace it: choose another results folder (--results NAME)")
+    _refuse_foreign(target)
     return target
+
+
+#: what :func:`write_results` writes into a results folder (``preview/`` holds :data:`PREVIEWS`)
+WRITTEN = {"albedo.exr", "specular.exr", "roughness.exr", "specular_status.png", "completed_geometry.png",
+           "estimation.json", "preview"}
+
+
+def _refuse_foreign(target: Path) -> None:
+    """InvalidInput naming the first file in ``target`` (or its ``preview/``) that an estimation did not write:
+    publishing replaces the folder as a whole, and deleted a user's notes or an export put there."""
+    if not target.is_dir():
+        return
+    for folder, allowed in ((target, WRITTEN), (target / "preview", set(PREVIEWS))):
+        if not folder.is_dir() or folder.is_symlink():
+            continue
+        foreign = sorted(p.name for p in folder.iterdir() if p.name not in allowed and not p.name.startswith("."))
+        if foreign:
+            raise InvalidInput(f"{folder / foreign[0]}: is not a file of the estimation, and new results replace "
+                               f"{target.name}/ as a whole; move it, or choose another results folder "
+                               f"(--results NAME)", param="results")
 
 
 def make_temp(root: Path, name: str) -> Path:

@@ -169,3 +169,19 @@ def test_a_reference_with_a_dangling_or_looping_link_is_reported(session_copy, t
     assert Session.open(copied).lights == [0, 5, 20, 33, 40]
     assert not any(p.is_symlink() for p in copied.rglob("*"))
     assert (session_copy / "loop").is_symlink() and (session_copy / "old-notes").is_symlink()   # the source kept
+
+
+# ------------------------------------------------------- estimate over a results folder
+@pytest.mark.parametrize("extra", ["notes.txt", "model.obj", "preview/mine.png"])
+def test_estimate_never_deletes_a_users_file_in_its_results_folder(session_copy, cli, extra):
+    """fuzz4: new results replace their folder as a whole: a user's notes or an export written into
+    results/ (``export --out DIR/results/model.obj``) were deleted without a word by the next estimate.
+    Now refused naming the file, and the folder is left as it was."""
+    (session_copy / "results" / extra).write_text("the user's own file")
+    before = _tree(session_copy / "results")
+    code, _, err = cli(["estimate", str(session_copy)])
+    one_line_error(code, err, str(session_copy / "results" / extra), "--results", command="estimate")
+    assert _tree(session_copy / "results") == before
+    (session_copy / "results" / extra).unlink()
+    code, _, err = cli(["estimate", str(session_copy)])       # the estimation's own files are replaced
+    assert code == 0, err
