@@ -54,9 +54,10 @@ def check_results_target(root: Path, name: str, keep: Sequence[Path] = ()) -> Pa
     return target
 
 
-#: what :func:`write_results` writes into a results folder (``preview/`` holds :data:`PREVIEWS`)
+#: what :func:`write_results` writes into a results folder (``preview/`` holds :data:`PREVIEWS`), and
+#: the ``residuals`` command beside them (``core.relight.residuals``: ``residuals/``, ``residuals.json``)
 WRITTEN = {"albedo.exr", "specular.exr", "roughness.exr", "specular_status.png", "completed_geometry.png",
-           "estimation.json", "preview"}
+           "estimation.json", "preview", "residuals", "residuals.json"}
 
 
 def _refuse_foreign(target: Path) -> None:

@@ -185,3 +185,13 @@ def test_estimate_never_deletes_a_users_file_in_its_results_folder(session_copy,
     (session_copy / "results" / extra).unlink()
     code, _, err = cli(["estimate", str(session_copy)])       # the estimation's own files are replaced
     assert code == 0, err
+
+
+def test_estimate_again_after_residuals_replaces_them(session_copy, cli):
+    """The residuals command writes results/residuals/ and residuals.json beside the maps: they are the
+    estimation's own (refused as a user's files at first, so estimate, residuals, estimate failed)."""
+    assert cli(["residuals", str(session_copy)])[0] == 0
+    assert (session_copy / "results" / "residuals.json").is_file()
+    code, _, err = cli(["estimate", str(session_copy)])
+    assert code == 0, err
+    assert not (session_copy / "results" / "residuals.json").exists()
