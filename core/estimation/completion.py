@@ -83,12 +83,12 @@ def side_radiosity_gather_many(comp: Completion, parts: list[_LightPart], rho: n
     cols, f_front = comp.front_cols       # only the scanned patches the sides see (speed)
     at = (which[:, None], cols[None, :])
     b_scanned = np.where(trusted[at][..., None], b_obs[at], rho[cols] * h_obs[at][..., None])  # (L, K, 3)
-    from_scanned = (f_front @ b_scanned.transpose(1, 0, 2).reshape(cols.shape[0], -1)).reshape(-1, n_l, 3)
+    from_scanned = (f_front @ b_scanned.transpose(1, 0, 2).reshape(cols.shape[0], 3 * n_l)).reshape(-1, n_l, 3)
     h_own = np.stack([p.h_own for p in parts], axis=1)[..., None]           # (C, L, 1)
     b_c = rho_c * (h_own + from_scanned)
     for _ in range(SIDE_BOUNCES):   # the completed sides light each other (Jacobi sweeps)
-        b_c = rho_c * (h_own + from_scanned + (comp.f_back @ b_c.reshape(b_c.shape[0], -1)).reshape(b_c.shape))
-    g_c = from_scanned + (comp.f_back @ b_c.reshape(b_c.shape[0], -1)).reshape(b_c.shape)
+        b_c = rho_c * (h_own + from_scanned + (comp.f_back @ b_c.reshape(-1, 3 * n_l)).reshape(b_c.shape))
+    g_c = from_scanned + (comp.f_back @ b_c.reshape(-1, 3 * n_l)).reshape(b_c.shape)
     rho_c = rho_c[:, 0]
     outs = []
     for li, part in enumerate(parts):

@@ -71,3 +71,14 @@ def test_several_lights_at_once_are_each_lights_own_bit_for_bit():
         one = cpl.side_radiosity_gather(comp, parts[i], rho, b_obs[i], h_obs[i], trusted[i])
         np.testing.assert_array_equal(out, one)
     assert not np.array_equal(many[0], many[1])
+
+
+def test_sides_that_see_no_scanned_patch():
+    """Only other sides and the rows' light: no front column at all (the report's small spheres)."""
+    comp, parts, rho, b_obs, h_obs, trusted = _setup(2)
+    comp = Completion(comp.sides, comp.f_in, sp.csr_matrix((C, P)), comp.f_back, comp.neighbour)
+    many = cpl.side_radiosity_gather_many(comp, parts[:2], rho, b_obs, h_obs, trusted, [0, 1])
+    for out, i in zip(many, [0, 1], strict=True):
+        np.testing.assert_allclose(out, _dense(comp, parts[i], rho, b_obs[i], h_obs[i], trusted[i]),
+                                   rtol=1e-6, atol=1e-9)
+        assert out.max() > 0.01
