@@ -16,13 +16,18 @@ from reflectscan.cli import main
 from tests.cli.test_bad_input import one_line_error
 
 
-@pytest.fixture(scope="module")
-def estimated_once(tmp_path_factory):
-    """A small simulated sphere with its results (built once; tests copy it)."""
-    out = tmp_path_factory.mktemp("fuzz4") / "sphere"
-    assert main(["simulate", "sphere", "--out", str(out), "--size", "32x16", "--lights", "0,5,20,33,40"]) == 0
+def _simulated_and_estimated(tmp_path_factory, obj: str) -> Path:
+    """A small simulated ``obj`` with its results (built once per module; tests copy it)."""
+    out = tmp_path_factory.mktemp("fuzz4") / obj
+    assert main(["simulate", obj, "--out", str(out), "--size", "32x16", "--lights", "0,5,20,33,40"]) == 0
     assert main(["estimate", str(out)]) == 0
     return out
+
+
+@pytest.fixture(scope="module")
+def estimated_once(tmp_path_factory):
+    """A small simulated sphere with its results."""
+    return _simulated_and_estimated(tmp_path_factory, "sphere")
 
 
 @pytest.fixture
@@ -75,10 +80,7 @@ def test_a_good_estimation_summary_still_reads(session_copy):
 @pytest.fixture(scope="module")
 def fold_once(tmp_path_factory):
     """A small matte fold (its faces see each other: the form factors are not empty), estimated once."""
-    out = tmp_path_factory.mktemp("fuzz4fold") / "fold"
-    assert main(["simulate", "vfold-matte", "--out", str(out), "--size", "32x16", "--lights", "0,5,20,33,40"]) == 0
-    assert main(["estimate", str(out)]) == 0
-    return out
+    return _simulated_and_estimated(tmp_path_factory, "vfold-matte")
 
 
 def _tamper(z: dict, how: str) -> None:
