@@ -194,6 +194,11 @@ VARIANTS: dict[str, dict] = {
     "heldout-board1-colour": {"board": 1.0, "rho": (0.3, 0.6, 0.9)},
     "heldout-board1-glossy-a140": {"board": 1.0, "angle": 140.0, "rho": (0.6, 0.6, 0.6), "ks": (0.1, 0.1, 0.1),
                                    "sigma": 0.2},
+    "heldout-sheet-colour-behind": {"crease_z": -25.0, "rho": (0.7, 0.4, 0.2), "rho2": (0.2, 0.6, 0.4)},
+    "heldout-board1-colour-behind": {"board": 1.0, "crease_z": -25.0, "rho": (0.3, 0.6, 0.9)},
+    "heldout-sheet-behind10": {"crease_z": -10.0},
+    "heldout-sheet-front40": {"crease_z": 40.0},
+    "heldout-sheet-face120": {"face": 120.0},
 }
 
 
