@@ -9,6 +9,7 @@ right-handed rotation about +Y.  Column ``k`` of every image was taken at
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeGuard
@@ -135,15 +136,20 @@ class Rig:
     @classmethod
     def load(cls, name_or_path: str | Path = DEFAULT_RIG, width: int = 512) -> Rig:
         """Load a rig file: a name in ``resources/rigs`` or a path to a JSON file."""
+        text = str(name_or_path)
+        if not text.strip():
+            raise InvalidRig("no rig given: name one in resources/rigs or give a rig JSON file")
         p = Path(name_or_path)
-        if not p.suffix:
+        if not p.suffix and "/" not in text:   # a name: resources/rigs/NAME.json
             p = RIGS_DIR / f"{name_or_path}.json"
-        if not p.exists():
+        if not os.path.lexists(p):
             raise InvalidRig(f"{p}: rig file not found")
+        if p.is_dir():
+            raise InvalidRig(f"{p}: is a folder, not a rig file")
         try:
             d = jsonio.load(p, "rig file")
         except InvalidSession as e:
-            raise InvalidRig(f"{p}: not valid JSON ({e.problem})" if "JSON" in e.problem else str(e)) from None
+            raise InvalidRig(str(e)) from None
         return cls.from_dict(d, width, source=str(p)).with_width(width)
 
     def with_width(self, width: int) -> Rig:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import InvalidInput, InvalidSession
+from core.errors import InvalidInput, InvalidRig, InvalidSession
 from core.session import MANIFEST, Rig, jsonio
 from core.session.lock import LOCK_FILE, SessionLock
 from core.sim import SimOptions, make_simulator, simulate_session_job
@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInput("--quantize must be between 1 and 32 bits")
     opts = SimOptions(noise=args.noise, quantize=args.quantize, range_noise=args.range_noise, seed=args.seed,
                       interreflection=not args.no_interreflection, glossy_bounce=args.glossy_bounce)
-    sim = make_simulator(args.object, size, opts, args.rig)
+    sim = make_simulator(args.object, size, opts, _rig(args.rig, size[0]))
     _check_noise(args, sim.rig)
     lights = options.light_list(args.lights, sim.rig.n_lights)
     out = Path(args.out)
@@ -101,6 +101,16 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {session.root} ({size[0]}x{size[1]}, {len(lights)} textures, "
           f"{session.valid.mean() * 100:.1f} % valid) in {time.monotonic() - t0:.1f} s")
     return 0
+
+
+def _rig(text: str | None, width: int) -> Rig | None:
+    """``--rig``: None for the default rig, else the rig it names; every refusal names the option."""
+    if text is None:
+        return None
+    try:
+        return Rig.load(text, width=width)
+    except InvalidRig as e:
+        raise InvalidRig(f"--rig {text!r}: {e}") from None
 
 
 def _check_noise(args: argparse.Namespace, rig: Rig) -> None:

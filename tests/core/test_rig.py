@@ -170,7 +170,7 @@ def test_rig_files_and_indices(tmp_path):
     with pytest.raises(InvalidRig, match="rig file not found"):
         Rig.load(tmp_path / "none.json")
     (tmp_path / "bad.json").write_text("{")
-    with pytest.raises(InvalidRig, match=r"bad\.json: not valid JSON"):
+    with pytest.raises(InvalidRig, match=r"bad\.json: is not valid JSON"):
         Rig.load(tmp_path / "bad.json")
     (tmp_path / "mine.json").write_text(json.dumps(GOOD))
     assert Rig.load(tmp_path / "mine.json", width=6).width == 6
