@@ -20,6 +20,7 @@ from PySide6.QtWidgets import QApplication
 
 from core.errors import InvalidInput
 from core.relight import parse_light
+from core.session import parent_problem
 
 #: longest wait for the views, s
 TIMEOUT_S = 300.0
@@ -46,6 +47,9 @@ def check_screenshot_args(args: argparse.Namespace) -> str | None:
     out = Path(args.screenshot)
     if out.suffix.lower() != ".png":
         return f"{out}: --screenshot must end in .png"
+    problem = parent_problem(out)
+    if problem:
+        return f"--screenshot {out}: {problem}"
     if not out.parent.is_dir():
         return f"{out.parent}: the output folder does not exist"
     if not args.session:

@@ -43,7 +43,7 @@ run info "$OUT"
 if has estimate; then
   run estimate "$OUT"
   if has render; then
-    run render "$OUT" --light 0,0,200 --view front --out "$OUT/relit_front.png"
+    run render "$OUT" --light 0,0,200 --view front --out "$OUT/relit_front.png" --replace
   fi
   if has export; then
     run export "$OUT" --format glb --out "$OUT/export/duck.glb" --replace

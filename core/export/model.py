@@ -11,7 +11,7 @@ from core.errors import InvalidInput
 from core.export.maps import ExportMaps
 from core.export.texture import AtlasMesh, atlas_mesh
 from core.scene import RangeMesh, session_geometry
-from core.session import Session
+from core.session import Session, parent_problem
 
 
 @dataclass
@@ -66,6 +66,9 @@ def check_output(path: str | Path, suffix: str) -> Path:
     p = Path(path)
     if p.suffix.lower() != suffix:
         raise InvalidInput(f"{str(p)!r}: the output file must end in {suffix}", param="out")
+    problem = parent_problem(p)
+    if problem:
+        raise InvalidInput(f"{p}: {problem}", param="out")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:

@@ -20,6 +20,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from core.errors import InvalidInput
 from core.session import jsonio
 
 TMP_PREFIX = ".tmp-"
@@ -115,3 +116,36 @@ def write_json(target: str | Path, obj: Any, *, undefined_as_null: bool = False)
     if undefined_as_null:
         obj = jsonio.finite_or_none(obj)
     write_bytes(target, (jsonio.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode("utf-8"))
+
+
+def parent_problem(path: str | Path) -> str | None:
+    """Why nothing can be made at ``path`` because of a folder above it: the nearest existing one is a file
+    (or a broken link) -- ``"afile is a file, not a folder"``; None when it is a folder.
+
+    ``mkdir`` or ``open`` said only "File exists: 'afile'" or "Not a directory".
+    """
+    for up in Path(path).parents:
+        if os.path.lexists(up):
+            if up.is_dir():
+                return None
+            kind = "a file" if up.is_file() else "a broken symbolic link" if up.is_symlink() else "not a regular folder"
+            return f"{up} is {kind}, not a folder"
+    return None
+
+
+def check_output_file(path: str | Path, option: str = "--out", *, replace: bool = False,
+                      create_folder: bool = False) -> Path:
+    """An output file the user named with ``option``: below a folder (made if ``create_folder``), not a folder
+    itself, and, unless ``replace``, not existing; otherwise :class:`InvalidInput` naming the option and path."""
+    p = Path(path)
+    problem = parent_problem(p)
+    if problem is None and not create_folder and not p.parent.is_dir():
+        problem = f"the output folder {p.parent} does not exist"
+    if problem is None and p.is_dir():
+        problem = "is a folder, not a file"
+    if problem is None and not replace and os.path.lexists(p):
+        problem = ("already exists; files are never replaced silently: add --replace to write over it, "
+                   "or choose another name")
+    if problem is not None:
+        raise InvalidInput(f"{option} {p}: {problem}")
+    return p

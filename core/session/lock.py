@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 from core.errors import InvalidInput
+from core.session.atomic import parent_problem
 
 LOCK_FILE = ".reflectscan.lock"
 
@@ -46,6 +47,9 @@ class SessionLock:
 
     def acquire(self) -> SessionLock:
         """Take the lock or raise InvalidInput naming its holder."""
+        problem = parent_problem(self.folder / LOCK_FILE)
+        if problem:
+            raise InvalidInput(f"{self.folder}: cannot create the session folder: {problem}")
         try:
             self.created = not self.folder.exists()
             self.folder.mkdir(parents=True, exist_ok=True)

@@ -9,7 +9,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.relight import Relighter, parse_light, parse_view, render, view_camera
-from core.session import RESERVED, Session, images
+from core.session import RESERVED, Session, check_output_file, images
 from reflectscan import options
 
 NAME = "render"
@@ -77,6 +77,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--exposure", type=options.positive, default=None, metavar="K",
                    help="scale linear values by K before sRGB encoding (default: auto)")
     p.add_argument("--out", required=True, metavar="FILE.png", help="image to write (.png, or .exr for linear values)")
+    p.add_argument("--replace", action="store_true",
+                   help="write over an existing FILE (by default an existing file is never replaced)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,10 +88,10 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in (".png", ".exr"):
         raise InvalidInput(f"{out}: --out must end in .png or .exr")
-    if out.parent and not out.parent.exists():
-        raise InvalidInput(f"--out {out}: the output folder {out.parent} does not exist")
+    check_output_file(out, replace=True)           # its folder first, before any work
     session = Session.open(args.session)
     refuse_session_file(session, out)
+    check_output_file(out, replace=args.replace)   # then an existing file, unless --replace
     rl = Relighter.from_session(session, args.results)
     camera, light_world = view_camera(rl, args.view, light, size)
     if light_inside(rl.x, rl.n, light_world):

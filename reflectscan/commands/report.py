@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import InvalidInput
+from core.session import parent_problem
 from core.sim import OBJECTS
 from reflectscan import options
 from reflectscan.options import parse_size
@@ -82,6 +83,9 @@ def _check_out(out: Path, replace: bool) -> None:
     """
     if out.exists() and not out.is_dir():
         raise InvalidInput(f"--out {out}: a file of that name is in the way")
+    problem = parent_problem(out / "report.json")
+    if problem:
+        raise InvalidInput(f"--out {out}: {problem}")
     entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
     if not entries:
         return

@@ -332,7 +332,7 @@ def test_render_refuses_a_useless_exposure_or_a_light_inside(estimated, tmp_path
 def test_render_outside_still_works(estimated, tmp_path, cli):
     for light in ("0,0,200", "0,0,70", "0,300,0", "150,0,0"):
         code, _, err = cli(["render", str(estimated), "--light", light, "--size", "16x16",
-                                 "--out", str(tmp_path / "r.png")])
+                            "--out", str(tmp_path / "r.png"), "--replace"])
         assert code == 0, (light, err)
 
 

@@ -47,3 +47,51 @@ def test_a_bad_rig_file_is_one_line_naming_the_option(tmp_path, cli, content, sa
     line = one_line_error(code, err, "--rig", says, command="simulate")
     assert line.count("valid JSON") <= 1, line
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ outputs
+RENDER = ["--light", "0,0,200", "--size", "16x16"]
+
+
+@pytest.mark.parametrize("name", ["r.png", "notes.png", "r.exr"])
+def test_render_never_writes_over_an_existing_file_without_replace(session_copy, tmp_path, cli, name):
+    """render --out wrote over any existing file (a user's notes named .png too); export refused without
+    --replace.  Now render does as export."""
+    out = tmp_path / name
+    out.write_text("the user's own file")
+    code, _, err = cli(["render", str(session_copy), *RENDER, "--out", str(out)])
+    one_line_error(code, err, "--out", str(out), "already exists", "--replace", command="render")
+    assert out.read_text() == "the user's own file"
+    code, _, err = cli(["render", str(session_copy), *RENDER, "--out", str(out), "--replace"])
+    assert code == 0, err
+    assert out.read_bytes() != b"the user's own file"
+
+
+def _below_a_file(tmp_path: Path, name: str) -> Path:
+    (tmp_path / "afile").write_text("not a folder")
+    return tmp_path / "afile" / name
+
+
+@pytest.mark.parametrize("argv, name, command", [
+    (["render", "SESSION", *RENDER, "--out"], "x.png", "render"),        # said "File exists: 'afile'"
+    (["export", "SESSION", "--format", "obj", "--out"], "x.obj", "export"),
+    (["export", "SESSION", "--format", "glb", "--out"], "sub/x.glb", "export"),   # said "Not a directory"
+    (["simulate", "sphere", "--size", "16x8", "--out"], "s", "simulate"),
+    (["scan", "--scanner", "sim:sphere", "--mover", "sim", "--size", "16x8", "--out"], "s", "scan"),
+    (["report", "--objects", "sphere", "--out"], "r", "report"),
+    (["gui", "--session", "SESSION", "--screenshot"], "x.png", "gui"),          # said "afile: the output folder
+])                                                                              # does not exist"
+def test_an_output_below_a_file_says_it_is_not_a_folder(session_copy, tmp_path, cli, monkeypatch, argv, name,
+                                                         command):
+    monkeypatch.setenv("QT_QPA_PLATFORM", "offscreen")
+    out = _below_a_file(tmp_path, name)
+    argv = [str(session_copy) if a == "SESSION" else a for a in argv] + [str(out)]
+    code, _, err = cli(argv)
+    one_line_error(code, err, str(out), "afile is a file, not a folder", command=command)
+    assert (tmp_path / "afile").read_text() == "not a folder"
+
+
+def test_render_into_a_missing_folder_names_it(session_copy, tmp_path, cli):
+    out = tmp_path / "nodir" / "x.png"
+    code, _, err = cli(["render", str(session_copy), *RENDER, "--out", str(out)])
+    one_line_error(code, err, "--out", "nodir does not exist", command="render")
