@@ -63,7 +63,11 @@ def _names(text: str, option: str) -> list[str]:
 def _check(args: argparse.Namespace) -> tuple[list[str], list[Path], Path]:
     objects = _names(args.objects, "--objects")
     refs = [Path(r) for r in args.reference]
+    seen: dict[Path, Path] = {}
     for r in refs:
+        same = seen.setdefault(options.resolved(r, "--reference"), r)
+        if same is not r:
+            raise InvalidInput(f"--reference {r}: the same folder as --reference {same}: give each once")
         if not (r / "session.json").is_file():
             raise InvalidInput(f"--reference {r}: not a session folder (no session.json)")
         if not (r / "ground_truth").is_dir():
@@ -73,6 +77,15 @@ def _check(args: argparse.Namespace) -> tuple[list[str], list[Path], Path]:
     out = Path(args.out)
     _check_out(out, args.replace)
     return objects, refs, out
+
+
+def _unique(name: str, taken: set[str]) -> str:
+    """``name``, or ``name-2``, ``name-3``... the first not in ``taken``; added to it."""
+    unique, k = name, 2
+    while unique in taken:
+        unique, k = f"{name}-{k}", k + 1
+    taken.add(unique)
+    return unique
 
 
 def _check_out(out: Path, replace: bool) -> None:
@@ -129,8 +142,11 @@ def run(args: argparse.Namespace) -> int:
     for name in objects:
         runs.append(experiments.simulated_object(name, size, sessions, args.seed))
         print(f"{name}: {len(runs[-1].selection['lights'])} lights, {time.perf_counter() - t0:.0f} s", flush=True)
-    for ref in refs:
-        runs.append(experiments.reference_object(ref, sessions, args.seed))
+    taken = {r.name for r in runs}
+    folders: set[str] = set()
+    for ref in refs:   # two references named alike: the second copy replaced the first, and its numbers
+        runs.append(experiments.reference_object(ref, sessions, args.seed, _unique(f"ref-{ref.name}", folders)))
+        runs[-1].name = _unique(runs[-1].name, taken)
         print(f"{ref}: {len(runs[-1].selection['lights'])} lights", flush=True)
     extra: dict[str, float] = {"objects (all stages)": time.perf_counter() - t0}
     th_rows, cost, panels = [], [], []

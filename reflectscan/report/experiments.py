@@ -95,8 +95,11 @@ def simulated_object(name: str, size: tuple[int, int], out: Path, seed: int = 0,
     return _analyse(Session.open(folder), chosen, "simulated", clock, seed)
 
 
-def reference_object(src: Path, out: Path, seed: int = 0) -> ObjectRun:
+def reference_object(src: Path, out: Path, seed: int = 0, folder_name: str | None = None) -> ObjectRun:
     """A reference session (rendered elsewhere, with ``ground_truth/``) copied into ``out`` and analysed.
+
+    The copy is ``out/folder_name`` (default ``ref-`` + the folder's name; the report gives two references of
+    one name distinct ones).
 
     Raises InvalidInput when the folder has no ``ground_truth/`` maps or no texture.
     """
@@ -107,7 +110,7 @@ def reference_object(src: Path, out: Path, seed: int = 0) -> ObjectRun:
         raise InvalidInput(f"{src}: a reference session needs ground_truth/albedo.exr")
     if not session.lights:
         raise InvalidInput(f"{src}: a reference session needs rendered textures")
-    folder = out / f"ref-{src.name}"
+    folder = out / (folder_name or f"ref-{src.name}")
     if folder.exists():
         shutil.rmtree(folder)
     shutil.copytree(src, folder, ignore=_not_copied)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -95,3 +96,22 @@ def test_render_into_a_missing_folder_names_it(session_copy, tmp_path, cli):
     out = tmp_path / "nodir" / "x.png"
     code, _, err = cli(["render", str(session_copy), *RENDER, "--out", str(out)])
     one_line_error(code, err, "--out", "nodir does not exist", command="render")
+
+
+# ------------------------------------------------------------------ report --reference
+def test_two_references_of_one_name_get_a_copy_each(estimated_once, tmp_path, cli):
+    """Two --reference folders named alike: the second copy replaced the first inside the report folder (and
+    its numbers the first's).  Each gets its own copy now; the same folder twice is refused."""
+    a, b = tmp_path / "a" / "sphere", tmp_path / "b" / "sphere"
+    for d in (a, b):
+        shutil.copytree(estimated_once, d, symlinks=True)
+    out = tmp_path / "report"
+    code, _, err = cli(["report", "--objects", "", "--reference", str(a), "--reference", str(b), "--out", str(out),
+                        "--no-sweep"])
+    assert code == 0, err
+    assert sorted(p.name for p in (out / "sessions").iterdir()) == ["ref-sphere", "ref-sphere-2"]
+    assert len(json.loads((out / "report.json").read_text())["errors"]) == 2
+    code, _, err = cli(["report", "--objects", "", "--reference", str(a), "--reference", str(a) + "/",
+                        "--out", str(tmp_path / "r2"), "--no-sweep"])
+    one_line_error(code, err, "--reference", "same folder", command="report")
+    assert not (tmp_path / "r2").exists()
