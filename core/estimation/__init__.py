@@ -7,7 +7,7 @@ gives the method and its figures.
 from core.estimation.classify import Classification, classify
 from core.estimation.diffuse import COMBINES, DEFAULT_METHOD, METHODS, DiffuseResult, estimate_diffuse
 from core.estimation.evaluation import crease_band, error_table, fold_profile, map_errors, regions
-from core.estimation.inspect import Inspection, PixelObservations, fitted_curve, inspection_job
+from core.estimation.inspect import Inspection, PixelObservations, check_summary, fitted_curve, inspection_job
 from core.estimation.interpolation import ESTIMATED, NO_SURFACE, NOT_ESTIMATED, ROW_SCAN, WINDOW, fill_specular
 from core.estimation.maps import (
     BASE_MAPS,
@@ -25,6 +25,7 @@ from core.estimation.specular import fit_specular
 __all__ = ["BASE_MAPS", "COMBINES", "DEFAULT_METHOD", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE",
            "ROW_SCAN", "STATUS_COLOURS", "STATUS_NAMES", "WINDOW",
            "Classification", "DiffuseResult", "EstimateSettings", "Estimation", "Inspection", "PixelObservations",
-           "albedo_difference", "classify", "crease_band", "display_range", "error_table", "estimate_diffuse",
-           "estimate_job", "fill_specular", "fit_specular", "fitted_curve", "fold_profile", "inspection_job",
+           "albedo_difference", "check_summary", "classify", "crease_band", "display_range", "error_table",
+           "estimate_diffuse", "estimate_job", "fill_specular", "fit_specular", "fitted_curve", "fold_profile",
+           "inspection_job",
            "map_errors", "partial_maps", "regions", "result_maps", "value_at"]

@@ -172,8 +172,7 @@ def estimation_settings(session: Session, results: str) -> dict[str, Any]:
     InvalidSession naming ``estimation.json`` when it is not strict JSON or its thresholds or normal
     window are not ones an estimation takes (``check_angles``, ``check_normal_window``).
     """
-    p = session.root / results / "estimation.json"
-    d = read_summary(p.parent) or {}
+    d = check_summary(session, results)
     th = d.get("thresholds") or {}
     lights = d.get("lights")
     if not (lights and len(set(lights)) == len(lights)
@@ -188,14 +187,32 @@ def estimation_settings(session: Session, results: str) -> dict[str, Any]:
     w = d.get("normal_window")
     if w is None:
         w = selection_normal_window(session)
+    return {"lights": [int(x) for x in lights], "th1_deg": float(th1), "th2_deg": float(th2), "normal_window": int(w)}
+
+
+def check_summary(session: Session, results: str) -> dict[str, Any]:
+    """The ``estimation.json`` of a results folder (``{}`` without one), its thresholds and normal window
+    checked as an estimation takes them (``check_angles``, ``check_normal_window``): what ``info`` and the
+    pixel inspector refuse alike.
+
+    Raises
+    ------
+    InvalidSession naming ``estimation.json``.
+    """
+    p = session.root / results / "estimation.json"
+    d = read_summary(p.parent) or {}
+    th = d.get("thresholds") or {}
+    th1, th2 = th.get("th1_deg", TH1_DEG), th.get("th2_deg", TH2_DEG)
+    w = d.get("normal_window")
     try:
         if not all(isinstance(t, (int, float)) and not isinstance(t, bool) for t in (th1, th2)):
             raise InvalidInput(f"thresholds must be numbers of degrees, got {th1!r} and {th2!r}")
         check_angles(float(th1), float(th2))
-        check_normal_window(w, auto=False)
+        if w is not None:
+            check_normal_window(w, auto=False)
     except InvalidInput as e:
         raise InvalidSession(p, str(e)) from None
-    return {"lights": [int(x) for x in lights], "th1_deg": float(th1), "th2_deg": float(th2), "normal_window": int(w)}
+    return d
 
 
 def inspection_job(session: Session, results: str = "results",

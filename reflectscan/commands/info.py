@@ -8,8 +8,9 @@ import sys
 import numpy as np
 
 from core.errors import InvalidSession
+from core.estimation import check_summary
 from core.session import Session
-from core.session.results import CODE_MAPS, read_codes, read_summary
+from core.session.results import CODE_MAPS, read_codes
 
 NAME = "info"
 HELP = "validate a scan session folder and print a summary"
@@ -57,7 +58,7 @@ def checked_folders(s: Session) -> list[str]:
         maps = s.maps(name)
         try:
             _ = maps.albedo, maps.specular, maps.roughness
-            read_summary(maps.folder)
+            check_summary(s, name)   # its types and values, as the window's inspector checks them
             for code_map in CODE_MAPS:
                 read_codes(maps.folder / code_map, s.width, s.height)
         except InvalidSession as e:

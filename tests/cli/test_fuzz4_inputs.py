@@ -31,12 +31,12 @@ def session_copy(estimated_once, tmp_path) -> Path:
 
 
 # ------------------------------------------------------- results/estimation.json
-#: (estimation.json text, what the one line says, whether info refuses it: info checks JSON and types, the values
-#: of thresholds and normal window are refused by the pixel inspector that uses them)
+#: (estimation.json text, what the one line says, whether info refuses it: since fuzz5 info checks the values of
+#: thresholds and normal window as the pixel inspector does, so it refuses every one)
 BAD_SUMMARIES = [
-    ('{"thresholds": {"th1_deg": "x"}}', "thresholds must be numbers", False),          # was ValueError
-    ('{"normal_window": 4}', "normal window must be an odd number", False),             # was ValueError
-    ('{"normal_window": 100000}', "normal window must be an odd number", False),
+    ('{"thresholds": {"th1_deg": "x"}}', "thresholds must be numbers", True),           # was ValueError
+    ('{"normal_window": 4}', "normal window must be an odd number", True),              # was ValueError
+    ('{"normal_window": 100000}', "normal window must be an odd number", True),
     ('{"thresholds": {"th1_deg": NaN}}', "NaN is not valid JSON", True),                # json.loads took NaN
     ('{"thresholds": [1]}', "'thresholds' must be an object", True),                    # was silently ignored
     ('{"method": 5}', "'method' must be a string", True),

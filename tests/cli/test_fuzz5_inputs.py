@@ -115,3 +115,18 @@ def test_two_references_of_one_name_get_a_copy_each(estimated_once, tmp_path, cl
                         "--out", str(tmp_path / "r2"), "--no-sweep"])
     one_line_error(code, err, "--reference", "same folder", command="report")
     assert not (tmp_path / "r2").exists()
+
+
+# ------------------------------------------------------------------ results/estimation.json values
+@pytest.mark.parametrize("text, says", [
+    ('{"thresholds": {"th1_deg": 10, "th2_deg": 40}}', "th2"),        # info said nothing, the inspector refused
+    ('{"thresholds": {"th1_deg": 95, "th2_deg": 8}}', "th1"),
+    ('{"thresholds": {"th2_deg": -1}}', "th2"),
+    ('{"normal_window": 2}', "normal window"),
+    ('{"normal_window": 17}', "normal window"),
+])
+def test_info_refuses_the_summary_values_the_inspector_refuses(session_copy, cli, text, says):
+    summary = session_copy / "results" / "estimation.json"
+    summary.write_text(text)
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, str(summary), says, command="info")
