@@ -59,9 +59,21 @@ def image_header(path: str | Path) -> oiio.ImageSpec:
         expected = FORMAT_OF_SUFFIX.get(path.suffix.lower())
         if expected is not None and fmt != expected:
             raise InvalidSession(path, f"is a {fmt} file named {path.suffix}: expected {expected} data")
-        return inp.spec()
+        spec = inp.spec()
+        _check_one_flat_image(path, inp, spec)
+        return spec
     finally:
         inp.close()
+
+
+def _check_one_flat_image(path: Path, inp: Any, spec: oiio.ImageSpec) -> None:
+    """Refuse a deep image (several samples per pixel: read flat, every pixel came back NaN or 0, refused as
+    "NaN in only some of X, Y, Z") and a multi-part one (only its first part was read; other tools may read
+    another)."""
+    if spec.deep:
+        raise InvalidSession(path, "is a deep image (a list of samples per pixel): expected one value per pixel")
+    if inp.seek_subimage(1, 0):
+        raise InvalidSession(path, "holds more than one image (a multi-part file): expected a single image")
 
 
 def lossy_hint(path: str | Path) -> str:
