@@ -15,6 +15,9 @@ from core.errors import InvalidSession
 
 #: texture values below -NEGATIVE_FRACTION * sensor full scale are refused (sensor noise is far smaller)
 NEGATIVE_FRACTION = 0.25
+#: ... and a texture is refused when more than MAX_BAD_SHARE of its values are below -NOISE_FRACTION * full scale
+#: (a negated texture: its estimate's albedo was negative, refused afterwards by every reader of the results)
+NOISE_FRACTION = 0.05
 #: albedo and Ks values below this are wrong: reflectance is >= 0, an estimate's noise is far smaller
 MIN_REFLECTANCE = -0.25
 #: ... and a map is refused when more than this share of its values are (a negated map, another quantity);
@@ -32,6 +35,12 @@ def check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: flo
         if low < -NEGATIVE_FRACTION * full_scale:
             raise InvalidSession(path, f"holds negative radiance down to {low:.4g}, far below sensor noise "
                                        f"(values under {-NEGATIVE_FRACTION * full_scale:g} are refused)")
+        floor = -NOISE_FRACTION * full_scale
+        bad = int(np.count_nonzero(img[ok] < floor))
+        if bad > MAX_BAD_SHARE * int(ok.sum()):
+            raise InvalidSession(path, f"holds negative radiance (under {floor:g}, beyond sensor noise) in "
+                                       f"{100 * bad / ok.sum():.3g} % of its values: radiance is not negative "
+                                       f"(a negated texture?)")
 
 
 def check_map(path: Path, key: str, a: np.ndarray) -> None:

@@ -95,3 +95,91 @@ def test_a_multi_part_or_deep_exr_is_refused_naming_it(session_copy, tmp_path, c
     culprit = session_copy / FILES[which]
     make(culprit)
     refused_everywhere(session_copy, tmp_path, cli, culprit, says)
+
+
+def write(path: Path, data: np.ndarray, names: list[str]) -> None:
+    tmp = path.with_name("tmp.exr")
+    out = oiio.ImageOutput.create(str(tmp))
+    assert out.open(str(tmp), spec_of(data, names)) and out.write_image(np.ascontiguousarray(data))
+    out.close()
+    tmp.replace(path)
+
+
+def test_a_negated_texture_is_refused_naming_it(session_copy, tmp_path, cli):
+    """A texture with every value negated (each above -0.25 x full scale) was estimated, exit 0, into an albedo
+    map that info, render and export then refused, naming the albedo map and not the texture."""
+    tex = session_copy / FILES["texture"]
+    data, names = read(tex)
+    write(tex, -np.abs(data), names)
+    readers = {c: a for c, a in COMMANDS.items() if c != "export"}    # export reads the maps, not the textures
+    refused_everywhere(session_copy, tmp_path, cli, tex, "negative radiance", readers)
+
+
+def _rewrite(fn):
+    """A corruption that rewrites the image's float pixels and names: ``fn(data, names) -> (data, names)``."""
+    def make(path: Path) -> None:
+        write(path, *fn(*read(path)))
+    return make
+
+
+def _png_renamed(path: Path) -> None:
+    data, _ = read(path)
+    tmp = path.with_name("tmp.png")
+    out = oiio.ImageOutput.create(str(tmp))
+    u8 = np.ascontiguousarray((np.nan_to_num(data).clip(0, 1) * 255).astype(np.uint8))
+    assert out.open(str(tmp), oiio.ImageSpec(data.shape[1], data.shape[0], data.shape[2], oiio.UINT8))
+    assert out.write_image(u8)
+    out.close()
+    tmp.replace(path)
+
+
+def _uint32(path: Path) -> None:
+    data, names = read(path)
+    spec = oiio.ImageSpec(data.shape[1], data.shape[0], data.shape[2], oiio.UINT32)
+    spec.channelnames = tuple(names)
+    tmp = path.with_name("tmp.exr")
+    out = oiio.ImageOutput.create(str(tmp))
+    assert out.open(str(tmp), spec) and out.write_image(np.ascontiguousarray(np.nan_to_num(data).astype(np.uint32)))
+    out.close()
+    tmp.replace(path)
+
+
+def _infinite(data, names):
+    data = data.copy()
+    data[np.isfinite(data)] = np.inf
+    return data, names
+
+
+#: (corruption, what the line says); each was already refused by info and estimate (the Hypothesis fuzz of
+#: test_fuzz.py), these check render and export too, for every image the session format names
+CLASSES = {
+    "zero bytes": (lambda p: p.write_bytes(b""), "not a readable image"),
+    "truncated": (lambda p: p.write_bytes(p.read_bytes()[:60]), "not a readable image"),
+    "png renamed .exr": (_png_renamed, "is a png file named .exr"),
+    "one channel": (_rewrite(lambda d, n: (d[..., :1], ["Q"])), "has channels ['Q']"),
+    "other names": (_rewrite(lambda d, n: (d, [f"c{i}" for i in range(len(n))])), "missing"),
+    "uint32 pixels": (_uint32, "expected float"),
+    "another size": (_rewrite(lambda d, n: (d[:-2], n)), "is 32x14 pixels"),
+    "1x1": (_rewrite(lambda d, n: (d[:1, :1], n)), "is 1x1 pixels"),
+    "1xN": (_rewrite(lambda d, n: (d[:1], n)), "is 32x1 pixels"),
+    "infinite": (_rewrite(_infinite), "infinite"),
+}
+
+
+@pytest.mark.parametrize("which", sorted(FILES))
+@pytest.mark.parametrize("kind", sorted(CLASSES))
+def test_a_broken_image_is_refused_by_every_command_naming_it(session_copy, tmp_path, cli, which, kind):
+    culprit = session_copy / FILES[which]
+    make, says = CLASSES[kind]
+    make(culprit)
+    lazily = kind == "infinite" and which == "texture"    # pixels, read by what uses them: export does not
+    readers = {c: a for c, a in COMMANDS.items() if not (lazily and c == "export")}
+    refused_everywhere(session_copy, tmp_path, cli, culprit, says, readers)
+
+
+@pytest.mark.parametrize("values, says", [(np.nan, "no valid range pixel"), (-1.0, "camera")])
+def test_an_all_nan_or_negated_range_is_refused_by_every_command(session_copy, tmp_path, cli, values, says):
+    rng = session_copy / FILES["range"]
+    data, names = read(rng)
+    write(rng, np.full_like(data, np.nan) if np.isnan(values) else data * values, names)
+    refused_everywhere(session_copy, tmp_path, cli, rng, says)
