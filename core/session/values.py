@@ -18,6 +18,9 @@ NEGATIVE_FRACTION = 0.25
 #: ... and a texture is refused when more than MAX_BAD_SHARE of its values are below -NOISE_FRACTION * full scale
 #: (a negated texture: its estimate's albedo was negative, refused afterwards by every reader of the results)
 NOISE_FRACTION = 0.05
+#: texture values above MAX_OVER_SCALE * sensor full scale are refused: no sensor reads 1000 times its saturation
+#: (1e30 was taken as saturated and the light silently left out of the estimate)
+MAX_OVER_SCALE = 1000.0
 #: albedo and Ks values below this are wrong: reflectance is >= 0, an estimate's noise is far smaller
 MIN_REFLECTANCE = -0.25
 #: ... and a map is refused when more than this share of its values are (a negated map, another quantity);
@@ -31,6 +34,10 @@ def check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: flo
         raise InvalidSession(path, "holds infinite values")
     ok = ~nan
     if ok.any():
+        high = float(img[ok].max())
+        if high > MAX_OVER_SCALE * full_scale:
+            raise InvalidSession(path, f"holds radiance up to {high:.4g}, over {MAX_OVER_SCALE:g} x the sensor's full "
+                                       f"scale {full_scale:g}: not radiance in the session's units")
         low = float(img[ok].min())
         if low < -NEGATIVE_FRACTION * full_scale:
             raise InvalidSession(path, f"holds negative radiance down to {low:.4g}, far below sensor noise "

@@ -115,6 +115,21 @@ def test_a_negated_texture_is_refused_naming_it(session_copy, tmp_path, cli):
     refused_everywhere(session_copy, tmp_path, cli, tex, "negative radiance", readers)
 
 
+@pytest.mark.parametrize("everywhere", [True, False])
+def test_a_texture_of_1e30_is_refused_naming_it(session_copy, tmp_path, cli, everywhere):
+    """1e30 in a texture (everywhere, or at one pixel) was read as saturated: the light was silently left out of
+    the estimate, exit 0."""
+    tex = session_copy / FILES["texture"]
+    data, names = read(tex)
+    finite = np.isfinite(data)
+    if not everywhere:
+        finite &= np.cumsum(finite.ravel()).reshape(finite.shape) == 1
+    data[finite] = 1e30
+    write(tex, data, names)
+    readers = {c: a for c, a in COMMANDS.items() if c != "export"}
+    refused_everywhere(session_copy, tmp_path, cli, tex, "full scale", readers)
+
+
 def _rewrite(fn):
     """A corruption that rewrites the image's float pixels and names: ``fn(data, names) -> (data, names)``."""
     def make(path: Path) -> None:
