@@ -68,12 +68,18 @@ def image_header(path: str | Path) -> oiio.ImageSpec:
 
 def _check_one_flat_image(path: Path, inp: Any, spec: oiio.ImageSpec) -> None:
     """Refuse a deep image (several samples per pixel: read flat, every pixel came back NaN or 0, refused as
-    "NaN in only some of X, Y, Z") and a multi-part one (only its first part was read; other tools may read
-    another)."""
+    "NaN in only some of X, Y, Z"), a multi-part one (only its first part was read; other tools may read
+    another) and one whose data window is not its whole display window at (0, 0) (its pixels were taken as
+    the image from (0, 0): shifted against the range by the offset, while other tools place them right)."""
     if spec.deep:
         raise InvalidSession(path, "is a deep image (a list of samples per pixel): expected one value per pixel")
     if inp.seek_subimage(1, 0):
         raise InvalidSession(path, "holds more than one image (a multi-part file): expected a single image")
+    window = (spec.x, spec.y, spec.full_x, spec.full_y, spec.full_width, spec.full_height)
+    if window != (0, 0, 0, 0, spec.width, spec.height):
+        raise InvalidSession(path, f"its {spec.width}x{spec.height} pixels lie at ({spec.x}, {spec.y}) in a "
+                                   f"{spec.full_width}x{spec.full_height} image at ({spec.full_x}, {spec.full_y}) "
+                                   f"(a cropped or shifted data window): expected the whole image at (0, 0)")
 
 
 def lossy_hint(path: str | Path) -> str:

@@ -130,6 +130,26 @@ def test_a_texture_of_1e30_is_refused_naming_it(session_copy, tmp_path, cli, eve
     refused_everywhere(session_copy, tmp_path, cli, tex, "full scale", readers)
 
 
+@pytest.mark.parametrize("which", sorted(FILES))
+@pytest.mark.parametrize("window", ["shifted", "cropped"])
+def test_an_exr_whose_data_window_is_not_the_image_is_refused(session_copy, tmp_path, cli, which, window):
+    """A data window at (3, 2), or inside a larger display window, was read as the image from (0, 0): its pixels
+    shifted against the range's, exit 0 (other tools place them by the windows)."""
+    culprit = session_copy / FILES[which]
+    data, names = read(culprit)
+    spec = spec_of(data, names)
+    if window == "shifted":
+        spec.x, spec.y = 3, 2
+    else:
+        spec.full_width, spec.full_height = data.shape[1] + 10, data.shape[0] + 4
+    tmp = culprit.with_name("tmp.exr")
+    out = oiio.ImageOutput.create(str(tmp))
+    assert out.open(str(tmp), spec) and out.write_image(np.ascontiguousarray(data))
+    out.close()
+    tmp.replace(culprit)
+    refused_everywhere(session_copy, tmp_path, cli, culprit, "data window")
+
+
 def _rewrite(fn):
     """A corruption that rewrites the image's float pixels and names: ``fn(data, names) -> (data, names)``."""
     def make(path: Path) -> None:
