@@ -23,6 +23,9 @@ NOISE_FRACTION = 0.05
 MAX_OVER_SCALE = 1000.0
 #: albedo and Ks values below this are wrong: reflectance is >= 0, an estimate's noise is far smaller
 MIN_REFLECTANCE = -0.25
+#: albedo, Ks and sigma values above these are not the quantity (a map in percent, sigma in degrees; our estimate
+#: keeps sigma <= 1 rad and the lobe's albedo 2 pi sigma^2 Ks <= 1, so Ks may be large where sigma is small)
+MAX_VALUE = {"albedo": 10.0, "specular": 1e6, "roughness": float(np.pi / 2)}
 #: ... and a map is refused when more than this share of its values are (a negated map, another quantity);
 #: an estimate's odd pixel is not (the 256 x 128 duck's estimate has 11 of 24670 at -0.83)
 MAX_BAD_SHARE = 0.01
@@ -51,9 +54,9 @@ def check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: flo
 
 
 def check_map(path: Path, key: str, a: np.ndarray) -> None:
-    """A parameter map's values: finite or NaN; albedo and Ks not negative, roughness sigma >= 0 radians
-    (0 is a lab's "no lobe" beside Ks = 0; the relighting takes at least 1e-4), in all but
-    :data:`MAX_BAD_SHARE` of the values.
+    """A parameter map's values: finite or NaN (in every channel of a pixel or none); albedo and Ks not negative,
+    roughness sigma >= 0 radians (0 is a lab's "no lobe" beside Ks = 0; the relighting takes at least 1e-4),
+    none above :data:`MAX_VALUE`, in all but :data:`MAX_BAD_SHARE` of the values (or pixels).
 
     Parameters
     ----------
@@ -62,6 +65,11 @@ def check_map(path: Path, key: str, a: np.ndarray) -> None:
     """
     if np.any(np.isinf(a)):
         raise InvalidSession(path, "holds infinite values (a parameter map is finite, or NaN where not estimated)")
+    nan = np.isnan(a.reshape(a.shape[0], a.shape[1], -1))
+    part = int(np.count_nonzero(nan.any(axis=2) & ~nan.all(axis=2)))
+    if part > MAX_BAD_SHARE * max(int(np.count_nonzero(~nan.all(axis=2))), 1):
+        raise InvalidSession(path, f"{part} pixel(s) have NaN in only some channels (a map is NaN in every channel "
+                                   f"where not estimated)")
     v = a[~np.isnan(a)]
     if v.size == 0:
         return
@@ -72,3 +80,9 @@ def check_map(path: Path, key: str, a: np.ndarray) -> None:
             f"reflectance is not negative (values under {MIN_REFLECTANCE:g})"
         raise InvalidSession(path, f"holds {key} down to {float(v.min()):.4g} in {100 * bad / v.size:.3g} % of its "
                                    f"values: {what}")
+    top = MAX_VALUE.get(key, np.inf)
+    bad = int(np.count_nonzero(v > top))
+    if bad > MAX_BAD_SHARE * v.size:
+        unit = "radians, not degrees" if key == "roughness" else "a fraction, not percent"
+        raise InvalidSession(path, f"holds {key} up to {float(v.max()):.4g} in {100 * bad / v.size:.3g} % of its "
+                                   f"values: above {top:.4g} ({unit}?)")

@@ -150,6 +150,34 @@ def test_an_exr_whose_data_window_is_not_the_image_is_refused(session_copy, tmp_
     refused_everywhere(session_copy, tmp_path, cli, culprit, "data window")
 
 
+def _one_channel_nan(data, names):
+    data = data.copy()
+    data[..., 1] = np.nan
+    return data, names
+
+
+def _times(k):
+    return lambda data, names: (data * k, names)
+
+
+@pytest.mark.parametrize("which, make, says", [
+    ("albedo", _one_channel_nan, "NaN in only some channels"),     # said "holds no estimated pixel"
+    ("specular", lambda d, n: (np.where(np.isnan(d), 0.5, d).astype(np.float32), n), None),   # a good case
+    ("albedo", _times(100.0), "a fraction, not percent"),           # albedo in percent: rendered, exit 0
+    ("roughness", _times(180 / np.pi), "radians, not degrees"),     # sigma in degrees: rendered, exit 0
+    ("roughness", lambda d, n: (np.full_like(d, 1e30), n), "radians, not degrees"),
+    ("specular", lambda d, n: (np.full_like(d, 1e30), n), "above 1e+06"),
+])
+def test_a_map_in_other_units_or_with_partial_nan_is_refused(session_copy, tmp_path, cli, which, make, says):
+    culprit = session_copy / FILES[which]
+    write(culprit, *make(*read(culprit)))
+    if says is None:
+        assert cli(["info", str(session_copy)]).code == 0
+        return
+    readers = {c: a for c, a in COMMANDS.items() if c != "estimate"}
+    refused_everywhere(session_copy, tmp_path, cli, culprit, says, readers)
+
+
 def _rewrite(fn):
     """A corruption that rewrites the image's float pixels and names: ``fn(data, names) -> (data, names)``."""
     def make(path: Path) -> None:
