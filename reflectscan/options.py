@@ -33,6 +33,19 @@ def resolved(path: Path, option: str = "--out") -> Path:
         raise InvalidInput(f"{option} {path}: is a symbolic link that loops back on itself") from None
 
 
+def output_folder(text: str, option: str = "--out") -> Path:
+    """A session folder to write: ``text`` as a path, or :class:`InvalidInput` naming ``option`` when a folder
+    above it is a file (``mkdir`` said "Not a directory") or it is a file itself."""
+    from core.session import parent_problem
+    out = Path(text)
+    problem = parent_problem(out / "session.json")
+    if problem is None and out.exists() and not out.is_dir():
+        problem = "is a file: give a folder"
+    if problem:
+        raise InvalidInput(f"{option} {out}: {problem}")
+    return out
+
+
 def normal_window_arg(text: str) -> int | str:
     """``--normal-window``: ``auto`` or an integer (checked later, with a clear error)."""
     if text.strip().lower() == "auto":

@@ -104,7 +104,7 @@ def _recorded(args: argparse.Namespace, out: Path, locked: bool = False) -> Rig 
 def run(args: argparse.Namespace) -> int:
     from hardware.acquisition import acquire
 
-    out = Path(args.out)
+    out = options.output_folder(args.out)
     lights = args.lights
     if lights.strip().lower() != "auto":
         lights = options.light_list(lights, MAX_LIGHTS)   # the syntax now, the candidates once the rig is known

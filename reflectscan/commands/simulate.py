@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     sim = make_simulator(args.object, size, opts, _rig(args.rig, size[0]))
     _check_noise(args, sim.rig)
     lights = options.light_list(args.lights, sim.rig.n_lights)
-    out = Path(args.out)
+    out = options.output_folder(args.out)
     with SessionLock(out, "reflectscan simulate"):
         previous = check_out(out, args.replace)
         if previous is not None:

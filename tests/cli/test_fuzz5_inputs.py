@@ -88,7 +88,8 @@ def test_an_output_below_a_file_says_it_is_not_a_folder(session_copy, tmp_path, 
     out = _below_a_file(tmp_path, name)
     argv = [str(session_copy) if a == "SESSION" else a for a in argv] + [str(out)]
     code, _, err = cli(argv)
-    one_line_error(code, err, str(out), "afile is a file, not a folder", command=command)
+    line = one_line_error(code, err, str(out), "afile is a file, not a folder", command=command)
+    assert ("--screenshot" if command == "gui" else "--out") in line, line
     assert (tmp_path / "afile").read_text() == "not a folder"
 
 
