@@ -90,6 +90,16 @@ def corrupt(path: Path, kind: str) -> None:
             write(path, data, names)
         elif kind == "three channels":
             write(path, np.repeat((data * 255).astype(np.uint8), 3, axis=2), None, oiio.UINT8)
+        elif kind == "in percent":
+            write(path, data * 100, names)
+        elif kind == "one channel NaN":
+            data[..., 1] = np.nan
+            write(path, data, names)
+        elif kind == "1e30":
+            data[np.isfinite(data)] = 1e30
+            write(path, data, names)
+        elif kind == "shifted window":
+            write(path, data, names, x=3, y=2)
         elif kind == "codes beyond 4":
             write(path, np.full(data.shape, 9, np.uint8), None, oiio.UINT8)
 
@@ -97,7 +107,9 @@ def corrupt(path: Path, kind: str) -> None:
 CASES = [(w, k) for w in ("range", "texture", "albedo", "specular", "roughness")
          for k in ("zero bytes", "truncated", "multi-part", "deep", "1x1", "infinite")]
 CASES += [("texture", "negated"), ("albedo", "negated"), ("status", "zero bytes"), ("status", "1x1"),
-          ("status", "three channels"), ("status", "codes beyond 4")]
+          ("status", "three channels"), ("status", "codes beyond 4"), ("albedo", "in percent"),
+          ("albedo", "one channel NaN"), ("texture", "1e30"), ("range", "shifted window"),
+          ("texture", "shifted window"), ("albedo", "shifted window")]
 
 
 @pytest.mark.parametrize("which, kind", CASES)
