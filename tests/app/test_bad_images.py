@@ -70,6 +70,27 @@ def multipart(path: Path) -> None:
     tmp.replace(path)
 
 
+def _set(data: np.ndarray, where: Any, value: float) -> np.ndarray:
+    data[where] = value
+    return data
+
+
+#: kind -> (pixels, names) -> (pixels, names, pixel type, spec attributes) of the file rewritten
+REWRITES: dict[str, Any] = {
+    "1x1": lambda d, n, png: (d[:1, :1], n, oiio.UINT8 if png else oiio.FLOAT, {}),
+    "negated": lambda d, n, png: (-np.abs(d), n, oiio.FLOAT, {}),
+    "infinite": lambda d, n, png: (_set(d, np.isfinite(d) if np.isfinite(d).any() else ..., np.inf), n,
+                                   oiio.FLOAT, {}),            # the duck has no Ks: all of it then
+    "three channels": lambda d, n, png: (np.repeat((d * 255).astype(np.uint8), 3, axis=2), None, oiio.UINT8, {}),
+    "codes beyond 4": lambda d, n, png: (np.full(d.shape, 9, np.uint8), None, oiio.UINT8, {}),
+    "in percent": lambda d, n, png: (d * 100, n, oiio.FLOAT, {}),
+    "one channel NaN": lambda d, n, png: (_set(d, (..., 1), np.nan), n, oiio.FLOAT, {}),
+    "1e30": lambda d, n, png: (_set(d, np.isfinite(d), 1e30), n, oiio.FLOAT, {}),
+    "shifted window": lambda d, n, png: (d, n, oiio.FLOAT, {"x": 3, "y": 2}),
+    "deep": lambda d, n, png: (d, n, oiio.FLOAT, {"deep": True}),
+}
+
+
 def corrupt(path: Path, kind: str) -> None:
     if kind == "zero bytes":
         path.write_bytes(b"")
@@ -77,31 +98,9 @@ def corrupt(path: Path, kind: str) -> None:
         path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
     elif kind == "multi-part":
         multipart(path)
-    elif kind == "deep":
-        write(path, *read(path), deep=True)
     else:
-        data, names = read(path)
-        if kind == "1x1":
-            write(path, data[:1, :1], names, oiio.UINT8 if path.suffix == ".png" else oiio.FLOAT)
-        elif kind == "negated":
-            write(path, -np.abs(data), names)
-        elif kind == "infinite":
-            data[np.isfinite(data) if np.isfinite(data).any() else ...] = np.inf   # the duck has no Ks: all
-            write(path, data, names)
-        elif kind == "three channels":
-            write(path, np.repeat((data * 255).astype(np.uint8), 3, axis=2), None, oiio.UINT8)
-        elif kind == "in percent":
-            write(path, data * 100, names)
-        elif kind == "one channel NaN":
-            data[..., 1] = np.nan
-            write(path, data, names)
-        elif kind == "1e30":
-            data[np.isfinite(data)] = 1e30
-            write(path, data, names)
-        elif kind == "shifted window":
-            write(path, data, names, x=3, y=2)
-        elif kind == "codes beyond 4":
-            write(path, np.full(data.shape, 9, np.uint8), None, oiio.UINT8)
+        data, names, pixel, attrs = REWRITES[kind](*read(path), path.suffix == ".png")
+        write(path, data, names, pixel, **attrs)
 
 
 CASES = [(w, k) for w in ("range", "texture", "albedo", "specular", "roughness")
