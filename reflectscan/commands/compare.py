@@ -9,7 +9,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from core.errors import InvalidInput
-from core.session import MANIFEST, RESERVED, Session, images
+from core.session import MANIFEST, RESERVED, Session, images, parent_problem
 from core.session.lock import SessionLock
 from reflectscan import options
 
@@ -50,6 +50,9 @@ def output_files(session: Session, stem: str) -> tuple[Path, Path]:
     for f in files:
         if not options.resolved(f).is_relative_to(root) or f.resolve() in own:
             raise InvalidInput(f"--out {stem!r}: {f} is outside the session or one of its own files")
+        problem = parent_problem(f)
+        if problem:
+            raise InvalidInput(f"--out {stem!r}: {problem}")
     return files  # type: ignore[return-value]
 
 

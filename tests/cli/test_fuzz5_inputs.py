@@ -93,6 +93,14 @@ def test_an_output_below_a_file_says_it_is_not_a_folder(session_copy, tmp_path, 
     assert (tmp_path / "afile").read_text() == "not a folder"
 
 
+def test_compare_below_a_file_of_the_session_says_it_is_not_a_folder(session_copy, cli):
+    """compare --out notes/x, where notes is a file in the session, said "s/notes File exists"."""
+    (session_copy / "notes").write_text("the user's notes")
+    code, _, err = cli(["compare", str(session_copy), "results", "ground_truth", "--out", "notes/x"])
+    one_line_error(code, err, "--out", "notes is a file, not a folder", command="compare")
+    assert (session_copy / "notes").read_text() == "the user's notes"
+
+
 def test_render_into_a_missing_folder_names_it(session_copy, tmp_path, cli):
     out = tmp_path / "nodir" / "x.png"
     code, _, err = cli(["render", str(session_copy), *RENDER, "--out", str(out)])
