@@ -26,6 +26,7 @@ import numpy as np
 from core.session import Rig
 from hardware import transport
 from hardware.errors import (
+    DeviceError,
     Disconnected,
     NeedsHoming,
     OutsideTravel,
@@ -33,6 +34,7 @@ from hardware.errors import (
     SettingsMismatch,
 )
 from hardware.grbl_connect import connect
+from hardware.grbl_light import OVR_REFRESH_BUSY
 from hardware.grbl_link import SOFT_RESET, GrblLink
 from hardware.grbl_progress import HoldWatch, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report
@@ -154,14 +156,25 @@ class GrblMover(GrblLink):
         return (float(w[0]), float(w[1]))
 
     def light_on(self) -> Status:
-        return self._submit("light on", lambda st: self._plain("M8"))
+        return self._submit("light on", lambda st: self._switch(True))
 
     def light_off(self) -> Status:
-        return self._submit("light off", lambda st: self._plain("M9"))
+        return self._submit("light off", lambda st: self._switch(False))
 
     def light_interruptions(self) -> int:
+        """Times the controller switched the light off by itself since connecting (door, alarm, reset, the
+        flood toggle 0xA0 or an M9 not ours); asks for status reports until one tells whether the light's
+        relay changed since the last (:mod:`hardware.grbl_light`)."""
+        for _ in range(2 * OVR_REFRESH_BUSY + 2):
+            try:
+                r = self._query()
+            except DeviceError:
+                break               # an alarm, a reset, a lost line: counted already, or the next operation says so
+            with self._cv:
+                if r.overrides is not None or (r.wco is None and self._light.clock.known):
+                    break
         with self._cv:
-            return self.light_breaks
+            return self._light.breaks
 
     def unlock(self) -> Status:
         """Clear an alarm that kept the position (``ALARM:2`` soft limit: soft reset, then ``$X``).
@@ -324,6 +337,12 @@ class GrblMover(GrblLink):
             self._command("$X", self.reply_timeout)
         with self._cv:
             self._alarm_code = None
+
+    def _switch(self, on: bool) -> None:
+        """``M8`` / ``M9``: the light watch expects the change this line makes."""
+        with self._cv:
+            self._light.sending(on)
+        self._plain("M8" if on else "M9")
 
     def _plain(self, line: str) -> None:
         """A line whose answer is only ``ok`` (M8/M9 wait for the planner: allow a whole move; a hold

@@ -29,6 +29,7 @@ class EmulatorInputs:
     state: str
     planner: Any
     light: bool
+    _ovr_counter: int
     critical: bool
     modal: gc.Modal
     mpos: Any
@@ -85,8 +86,8 @@ class EmulatorInputs:
             if not req and self._resume_s is not None:
                 self._resume_at, self._resume_s = now + self._resume_s, None
             self._door_event(now)
-        if self.state == "Door" and not self.planner.blocks and self._door_restore_at is None:
-            self.light = False            # protocol_exec_rt_suspend(): outputs off once stopped
+        if self.state == "Door" and not self.planner.blocks and self._door_restore_at is None and self.light:
+            self.light, self._ovr_counter = False, 0   # protocol_exec_rt_suspend(): coolant_set_state(), reported
         if self._door_restore_at is not None and now >= self._door_restore_at:
             self._door_restore_at = None
             self.state = "Hold"           # then resumed as a hold is
@@ -122,6 +123,8 @@ class EmulatorInputs:
             return
         restore = self.modal.coolant == 8
         self.light = restore
+        if restore:
+            self._ovr_counter = 0         # coolant_set_state(): reported at once
         self._door_restore_at = now + (COOLANT_DELAY_S if restore else 0.0)
 
     def _door_resumed(self, now: float) -> None:

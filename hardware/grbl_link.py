@@ -35,6 +35,8 @@ from hardware.grbl_codes import (
     GRBL_ERRORS,
     alarm_action,
 )
+from hardware.grbl_light import LightWatch
+from hardware.grbl_lockout import locked_out
 from hardware.grbl_report import GrblReport, parse_report
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
@@ -72,7 +74,7 @@ class GrblLink:
         self._alarm_code: int | None = None
         self._critical = False
         self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
-        self.light_breaks = 0         # times Grbl switched the coolant (our light) off itself: door, alarm, reset
+        self._light = LightWatch()    # times Grbl switched the coolant (our light) off itself
         self._cancels = 0
         self._disconnected: Disconnected | None = None
         self._homed = False
@@ -121,6 +123,7 @@ class GrblLink:
                 self.garbage_lines += 1
             else:
                 self._responses.append(("ok" if code == 0 else "error", code))
+                self._light.answered(code == 0)
         elif line.startswith("<"):
             self._on_report(line)
         elif line.startswith("ALARM:"):
@@ -150,6 +153,8 @@ class GrblLink:
             return
         if r.wco is not None:
             self._wco = np.array(r.wco[:3])
+        self._light.report(r.wco is not None, r.overrides, r.overrides is not None and r.overrides != self.overrides,
+                           r.accessories, r.state)
         if r.overrides is not None:
             self._on_overrides(r.overrides)
         self._enter_door(r.state == "Door")
@@ -165,20 +170,23 @@ class GrblLink:
 
     def _enter_door(self, door: bool) -> None:
         """The safety-door state from a report or message: entering it switches the light off."""
-        self.light_breaks, self._door = self.light_breaks + (door and not self._door), door
+        if door and not self._door:
+            self._light.switched_off()
+        self._door = door
 
     def _on_startup_line(self, line: str) -> None:
         """``>G20:ok``: a stored ``$N`` line Grbl ran at boot or after ``$H`` (interface.md, "Startup Line
         Execution"); its ``:ok`` is not a response to count."""
         self.messages.append(line)
         del self.messages[:-200]
+        self._light.startup_line()
         if not line.endswith(":ok"):
             log.warning("%s: the controller's startup line failed: %s (see $N)", self.name, line)
 
     def _on_alarm(self, code: int) -> None:
         self._alarm_code = code
         self._alarm_count += 1
-        self.light_breaks += 1        # mc_reset() stops the coolant at once
+        self._light.switched_off()    # mc_reset() stops the coolant at once
         if code not in GRBL_ALARMS_KEEP_POSITION:
             self._set_lost(f"ALARM:{code} ({GRBL_ALARMS.get(code, 'unknown alarm')})")
         if code in GRBL_ALARMS_CRITICAL:
@@ -189,7 +197,7 @@ class GrblLink:
     def _on_banner(self, version: str) -> None:
         self.version = version
         self._banners += 1
-        self.light_breaks += 1        # a reset boots with the coolant off
+        self._light.reset()           # a reset boots with the coolant off, its report counters at 0
         self._critical = self._door = False
         self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
         self._info.clear()
@@ -286,42 +294,14 @@ class GrblLink:
         ``poll`` is called every ``poll_s`` while waiting (to ask ``?`` for the progress display);
         while it returns True (the controller holds the motion, or is getting there) the
         ``timeout`` starts again.  Raises CommandRefused on ``error:N`` (``error:9`` says why the
-        controller is locked: :meth:`_locked_out`), DeviceTimeout without an answer.
+        controller is locked: :func:`hardware.grbl_lockout.locked_out`), DeviceTimeout without an answer.
         """
         try:
             return self._exchange(line, timeout, poll)
         except CommandRefused as e:
             if e.code != 9:
                 raise
-            raise self._locked_out(e) from None
-
-    def _locked_out(self, e: CommandRefused) -> CommandRefused:
-        """``error:9``, G-code locked out in Alarm or Jog (grbl/protocol.c protocol_main_loop): which, from a
-        fresh report.  In Alarm with no alarm seen since homing, an ``ALARM`` line was lost: position lost."""
-        try:
-            state = self._query().state
-        except DeviceError:
-            return e
-        head = f"GRBL refused {e.command!r} with error:9 (G-code locked out)"
-        if state == "Jog":
-            return CommandRefused(self.name, 9, e.command, f"{head}: the controller is jogging (a pendant or "
-                                  "another program drives it)", "let the jog end or cancel it (0x85), then resume")
-        if state != "Alarm":
-            return e
-        with self._cv:
-            missed, kept = self._homed and self._alarm_code is None, self._homed
-            if missed:
-                self._set_lost("the controller was in Alarm though no ALARM line was seen")
-            reason = self._lost_reason
-        if missed:
-            return CommandRefused(self.name, 9, e.command, f"{head}: the controller is in Alarm, but no ALARM "
-                                  "line was seen, so its position can no longer be trusted",
-                                  "home the mover (home()), then resume")
-        if kept:
-            return CommandRefused(self.name, 9, e.command, f"{head}: the controller is in Alarm after "
-                                  f"ALARM:{self._alarm_code}", "call unlock() (the position is kept), then resume")
-        return CommandRefused(self.name, 9, e.command, f"{head}: the controller is in Alarm ({reason})",
-                              "home the mover (home()) first")
+            raise locked_out(self, e) from None
 
     def _exchange(self, line: str, timeout: float, poll: Callable[[], bool] | None) -> list[str]:
         """:meth:`_command` without the explanation of ``error:9``."""

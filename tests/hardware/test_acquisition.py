@@ -187,6 +187,31 @@ def test_a_door_opened_and_closed_during_a_texture_revolution_loses_no_light_sil
     assert sorted(Session.open(tmp_path / "d").lights) == sorted(LIGHTS)
 
 
+@pytest.mark.parametrize("toggles", [1, 2])
+def test_the_light_toggled_at_the_controller_during_a_texture_revolution_is_noticed(
+        tmp_path, source, scanner_emulator, serial_scanner, grbl_emulator, grbl_mover, toggles) -> None:
+    """The flood toggle 0xA0 (a pendant, another program on the line) turns the light off without a door,
+    alarm or reset; off (1) or off and on again at once (2), that texture is refused as after the door.
+    Before: not counted, the part-lit texture was kept."""
+    semu = scanner_emulator(column_period_s=0.004)
+    memu = grbl_emulator()
+    sc, mv = serial_scanner(semu), grbl_mover(memu)
+    state = {"toggled": False}
+
+    def on_progress(p) -> None:
+        if p.stage.startswith("texture of light 10") and p.done > 20 and not state["toggled"]:
+            state["toggled"] = True
+            for _ in range(toggles):
+                memu.turn_override(0xA0)
+
+    with pytest.raises(DeviceError) as e:
+        run(acquire(tmp_path / "t", sc, mv, source.rig, lights=LIGHTS), on_progress)
+    assert state["toggled"]
+    assert e.value.device == mv.name and "the light went out during the texture revolution of light 10" in str(e.value)
+    assert Session.open(tmp_path / "t").lights == [3]
+    assert not (tmp_path / "t" / "textures" / "light_10.exr").exists()
+
+
 def test_a_new_acquisition_never_replaces_a_session_in_its_folder(tmp_path, source):
     """fuzz4: ``acquire(resume=False)`` (the window's range scan into a chosen folder) rewrote the manifest of
     the session already there and wrote its range over that session's: the session's textures were left

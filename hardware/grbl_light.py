@@ -1,0 +1,97 @@
+"""Noticing that Grbl switched the light (flood coolant, ``M8``) off by itself: the driver's light watch.
+
+Used by :class:`hardware.grbl_link.GrblLink` (reader thread, ``_cv`` held).  Grbl stops the coolant
+at an alarm (``mc_reset()``), a reset (the banner) and when its safety door opens; anything else that
+turns it off (the flood toggle 0xA0 from a pendant or another program on the line, an ``M9`` not
+ours) shows only in the ``A:`` field, which comes with ``Ov:`` (gnea/grbl ``report.c``
+``report_realtime_status()``; a report without ``Ov:`` says nothing about accessories; ``$10``
+changes neither).  ``Ov:`` comes when ``sys.report_ovr_counter`` is 0: every 10 reports idle (20 busy:
+Home, Run, Hold, Jog, Door), never in the report that carries ``WCO:`` (it moves to the next one),
+and at once after ``coolant_set_state()``, ``spindle_set_state()`` or an override change, which set
+the counter to 0.  :class:`OvClock` follows the counter from the reports it sees (all start at 0 after
+a reset), so an ``Ov:`` earlier than the count says something changed an accessory or an override,
+even a toggle off and on again that the ``A:`` field no longer shows.  docs/hardware.md, "Acquisition".
+"""
+
+from __future__ import annotations
+
+#: report states Grbl counts as busy for the refresh (report.c: STATE_HOMING | CYCLE | HOLD | JOG | SAFETY_DOOR)
+BUSY_STATES = ("Home", "Run", "Hold", "Jog", "Door")
+#: config.h: REPORT_OVR_REFRESH_IDLE_COUNT, REPORT_OVR_REFRESH_BUSY_COUNT
+OVR_REFRESH_IDLE, OVR_REFRESH_BUSY = 10, 20
+
+
+class OvClock:
+    """The values Grbl's ``report_ovr_counter`` may hold now (an empty set: not known)."""
+
+    def __init__(self) -> None:
+        self.may: set[int] = {0}
+
+    def reset(self) -> None:
+        """A reset (welcome banner): ``sys`` is zeroed."""
+        self.may = {0}
+
+    def maybe_zeroed(self) -> None:
+        """Something of ours may have set the counter to 0 (``M8``/``M9`` when the parser's coolant changed)."""
+        if self.may:
+            self.may = self.may | {0}
+
+    @property
+    def known(self) -> bool:
+        return bool(self.may)
+
+    def report(self, has_wco: bool, has_ov: bool, state: str) -> bool:
+        """Follow one report; True if it carries an ``Ov:`` that no value the counter may hold explains."""
+        may = {1 if has_wco and v == 0 else v for v in self.may}
+        if has_ov:
+            forced = bool(may) and 0 not in may
+            self.may = {(OVR_REFRESH_BUSY if state in BUSY_STATES else OVR_REFRESH_IDLE) - 1}
+            return forced
+        self.may = {v - 1 for v in may if v > 0}
+        return False
+
+
+class LightWatch:
+    """Counts the times the controller switched the light off by itself (:attr:`breaks`)."""
+
+    def __init__(self) -> None:
+        self.breaks = 0
+        self.flood: bool | None = None   # the light relay as last known (None: not yet known)
+        self.clock = OvClock()
+        self.pending: bool | None = None  # our own M8 (True) / M9 (False) awaiting its answer
+
+    def switched_off(self) -> None:
+        """An alarm, a reset or the safety door: Grbl stops the coolant (counted once per event)."""
+        self.breaks += 1
+        self.flood = False
+
+    def reset(self) -> None:
+        self.switched_off()
+        self.clock.reset()
+        self.pending = None
+
+    def sending(self, on: bool) -> None:
+        """Our ``M8`` (on) or ``M9`` is about to be sent."""
+        self.pending = on
+
+    def answered(self, ok: bool) -> None:
+        """The ``ok``/``error`` of the line in flight: ours switched the light (and reported it at once)."""
+        if self.pending is not None and ok:
+            self.flood = self.pending
+            self.clock.maybe_zeroed()
+        self.pending = None
+
+    def startup_line(self) -> None:
+        """A ``>line:ok`` the controller ran itself (it may hold M8/M9)."""
+        self.clock.maybe_zeroed()
+
+    def report(self, has_wco: bool, overrides: tuple[float, ...] | None, changed: bool, accessories: str,
+               state: str) -> None:
+        """One status report; ``changed``: its ``Ov:`` values differ from the last ones (that forces it too)."""
+        forced = self.clock.report(has_wco, overrides is not None, state)
+        if overrides is None:
+            return
+        flood = "F" in accessories
+        if self.flood and (not flood or (forced and not changed)):
+            self.breaks += 1     # turned off, or off and on again since the last report (an early Ov:)
+        self.flood = flood

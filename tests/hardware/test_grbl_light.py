@@ -1,0 +1,83 @@
+"""The light switched off at the controller (flood toggle 0xA0, not a door, alarm or reset) is noticed by the
+driver's ``light_interruptions()``, at every ``$10`` status mask; the driver's own M8/M9 are not counted.
+
+From gnea/grbl ``report.c`` (``A:`` comes with ``Ov:``; ``report_ovr_counter`` set to 0 by
+``coolant_set_state()`` so the change is in the next report, or the one after a ``WCO:`` report) and
+``protocol.c`` (0xA0 toggles flood in Idle, Run, Hold).  Before: only doors, alarms and resets counted.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from hardware.grbl_light import OvClock
+
+MASKS = [0, 1, 2, 3]
+
+
+def _homed(grbl_emulator, grbl_mover, mask: int):
+    emu = grbl_emulator(settings={10: mask})
+    m = grbl_mover(emu)
+    m.home().wait(2.0)
+    m.move_to_candidate(3).wait(2.0)
+    return emu, m
+
+
+@pytest.mark.parametrize("mask", MASKS)
+def test_own_m8_m9_and_many_reports_do_not_count(grbl_emulator, grbl_mover, mask) -> None:
+    emu, m = _homed(grbl_emulator, grbl_mover, mask)
+    n = m.light_interruptions()
+    for _ in range(3):
+        m.light_on().wait(2.0)
+        assert emu.light
+        for _ in range(25):             # more than a busy and an idle Ov: refresh
+            assert m.light_interruptions() == n
+        m.light_off().wait(2.0)
+        assert not emu.light and m.light_interruptions() == n
+    m.move_to_candidate(10).wait(2.0)
+    assert m.light_interruptions() == n
+
+
+@pytest.mark.parametrize("mask", MASKS)
+def test_the_flood_toggle_at_the_controller_counts(grbl_emulator, grbl_mover, mask) -> None:
+    emu, m = _homed(grbl_emulator, grbl_mover, mask)
+    m.light_on().wait(2.0)
+    n = m.light_interruptions()
+    emu.turn_override(0xA0)             # off from a pendant
+    time.sleep(0.05)
+    assert not emu.light and m.light_interruptions() == n + 1
+    emu.turn_override(0xA0)             # on again: not an interruption
+    time.sleep(0.05)
+    assert emu.light and m.light_interruptions() == n + 1
+    emu.turn_override(0xA0)
+    emu.turn_override(0xA0)             # off and on again before any report: A:F, but an Ov: out of turn
+    time.sleep(0.05)
+    assert emu.light and m.light_interruptions() == n + 2
+    m.light_off().wait(2.0)
+    assert m.light_interruptions() == n + 2
+
+
+def test_the_toggle_is_noticed_between_calls_whatever_reports_came_meanwhile(grbl_emulator, grbl_mover) -> None:
+    emu, m = _homed(grbl_emulator, grbl_mover, 1)
+    m.light_on().wait(2.0)
+    n = m.light_interruptions()
+    emu.turn_override(0xA0)
+    emu.turn_override(0xA0)
+    time.sleep(0.05)
+    m.move_to_candidate(10).wait(2.0)   # the move's own reports carry the early Ov:
+    assert m.light_interruptions() == n + 1
+
+
+def test_the_ov_clock_follows_report_c() -> None:
+    c = OvClock()                       # after a reset: WCO first, Ov in the next report
+    assert not c.report(True, False, "Idle") and not c.report(False, True, "Idle")
+    for _ in range(9):
+        assert not c.report(False, False, "Idle")
+    assert not c.report(False, True, "Idle")           # every 10 idle reports
+    assert c.report(False, True, "Idle")               # at once again: something reset the counter
+    c.report(False, False, "Run")
+    c.maybe_zeroed()                                   # our M8: may or may not have zeroed it
+    assert not c.report(True, False, "Run") and not c.report(False, True, "Run")
+    assert c.may == {19}                               # busy refresh
