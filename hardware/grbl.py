@@ -277,6 +277,9 @@ class GrblMover(GrblLink):
         # the acceleration), however short homing_timeout is
         self._command("$H", max(self.homing_timeout, 1.25 * homing_time_bound(self.settings) + self.reply_timeout))
         self._command("G21G90G54", self.reply_timeout)
+        # the controller ran its startup lines ($N) before $H's ok: one may move (G28, G0...), and '$#' is
+        # error:8 until it stands still; G4 P0 is answered once the planner is empty
+        self._command("G4P0", self.move_timeout, poll=HoldWatch(self, "the motion of its startup lines"))
         self._apply_work_offset()
         r = self._query()
         if r.state != "Idle":

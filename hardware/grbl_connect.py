@@ -84,6 +84,7 @@ def _check_version(m: Any) -> None:
 
 def _read_setup(m: Any) -> list[str]:
     """``$$``, ``$#``, the checks against the rig and a first report; returns the warnings."""
+    _await_rest(m)
     m.settings = parse_settings(m._command("$$", m.reply_timeout))
     g54 = m._read_offsets()
     offset = m.frame.work_offset or (float(g54[0]), float(g54[1]))
@@ -91,3 +92,14 @@ def _read_setup(m: Any) -> list[str]:
     m._box = work_box(m.settings, offset)
     m._query()  # the state, and the first report carries WCO
     return list(warnings)
+
+
+def _await_rest(m: Any) -> None:
+    """Without homing Grbl runs its startup lines at boot, and one may move (G28, G0): ``$$`` and ``$#`` are
+    ``error:8`` while it runs (system.c), so wait (``move_timeout``) until the reports stop saying ``Run``."""
+    deadline = time.monotonic() + m.move_timeout
+    while m._query().state in ("Run", "Jog"):
+        if time.monotonic() > deadline:
+            raise DeviceTimeout(m.name, f"the controller kept moving for {m.move_timeout:g} s after it started "
+                                "(its startup lines, $N, or a jog)", "check the startup lines ($N) and retry")
+        time.sleep(m.poll_s)

@@ -75,7 +75,7 @@ class EmulatorCommands:
             return self._finish_block(b, now)
         # the line waits for the planner to empty (protocol_buffer_synchronize): M3-M5, M8/M9, G4, and any
         # change of an offset (config.h FORCE_BUFFER_SYNC_DURING_EEPROM_WRITE / _DURING_WCO_CHANGE)
-        offsets = b.nonmodal in ("10", "92", "92.1") or b.modal.coord != self.modal.coord
+        offsets = b.nonmodal in ("10", "28.1", "30.1", "92", "92.1") or b.modal.coord != self.modal.coord
         if (b.sync or b.nonmodal == "4" or offsets) and not self.planner.empty:
             self._sync = b
             return
@@ -102,15 +102,12 @@ class EmulatorCommands:
         if b.nonmodal == "4" and b.p is not None and b.p > 0 and wait and not check:
             self._dwell_until = now + float(b.p)   # 'ok' when the dwell ends
             return False
-        if b.nonmodal == "10":
-            self._set_offsets(b)
-        elif b.nonmodal == "92":
-            self.g92 = np.array([gc.f32(np.float32(self.gc_pos[i]) - np.float32(self.coords[self.modal.coord][i])
-                                        - np.float32(b.axes[i])) if i in b.axes else self.g92[i] for i in range(3)])
-            self._wco_changed()
-        elif b.nonmodal == "92.1":
-            self.g92 = np.zeros(3)
-            self._wco_changed()
+        if b.nonmodal in ("10", "28.1", "30.1", "92", "92.1"):
+            self._set_parameters(b)
+            if b.nonmodal not in ("28.1", "30.1"):
+                return True                  # G28.1/G30.1 with axis words: then a move in the motion mode
+        if b.nonmodal in ("28", "30"):
+            return self._go_predefined(b, now)
         elif b.axes:
             target = self._target(b)
             if self._outside_travel(target):
@@ -123,6 +120,27 @@ class EmulatorCommands:
                 self._full = b               # mc_line(): no ok while the planner is full (tick retries)
                 return False
             self._queue(target, b.modal.motion, b.modal.feed, now, "Run")
+        return True
+
+    def _go_predefined(self, b: gc.Block, now: float) -> bool:
+        """G28/G30 (gcode.c): a rapid to the intermediate point (the block's axis words, work frame, G90/G91),
+        then to the stored position (``$#`` G28/G30, machine mm) on those axes only, or on all without words;
+        each target checked against the soft limits as mc_line() does."""
+        stored = self.coords[6 if b.nonmodal == "28" else 7]
+        via = self._target(b)
+        home = np.array([stored[i] if not b.axes or i in b.axes else via[i] for i in range(3)])
+        targets = [via, home] if b.axes else [home]
+        if self.state != "Check" and self.planner.count + len(targets) > PLANNER_BLOCKS:
+            self._full = b                   # mc_line(): no ok while the planner is full (tick retries)
+            return False
+        for target in targets:
+            if self._outside_travel(target):
+                self._soft_limit(now)
+                return False
+            if self.state == "Check":
+                self.gc_pos = target.copy()
+            else:
+                self._queue(target, 0, b.modal.feed, now, "Run")
         return True
 
     def _soft_limit(self, now: float) -> None:
@@ -145,6 +163,20 @@ class EmulatorCommands:
         else:
             self._execute(b, now, wait=False)
         return 0
+
+    def _set_parameters(self, b: gc.Block) -> None:
+        """G10, G92, G92.1; G28.1/G30.1 store the parser's position (machine mm, settings_write_coord_data())."""
+        if b.nonmodal in ("28.1", "30.1"):
+            self.coords[6 if b.nonmodal == "28.1" else 7] = self.gc_pos.astype(np.float32).astype(np.float64)
+        elif b.nonmodal == "10":
+            self._set_offsets(b)
+        elif b.nonmodal == "92":
+            self.g92 = np.array([gc.f32(np.float32(self.gc_pos[i]) - np.float32(self.coords[self.modal.coord][i])
+                                        - np.float32(b.axes[i])) if i in b.axes else self.g92[i] for i in range(3)])
+            self._wco_changed()
+        else:
+            self.g92 = np.zeros(3)
+            self._wco_changed()
 
     def _set_offsets(self, b: gc.Block) -> None:
         p = int(b.p or 0)

@@ -6,9 +6,9 @@ upper-cased; a line of 80 or more remaining characters is ``error:11``.  A
 block is split into words (``error:1`` for a character that is not a letter,
 ``error:2`` for a letter without a number; numbers read in 32-bit float as
 ``read_float()`` does) and checked as Grbl checks (``doc/csv/error_codes_en_US.csv``).
-Supported: G0 G1 G4 G10 (L2/L20) G17 G20 G21 G40 G49 G53 G54-G59 G90 G91 G92
+Supported: G0 G1 G4 G10 (L2/L20) G17 G20 G21 G28 G28.1 G30 G30.1 G40 G49 G53 G54-G59 G90 G91 G92
 G92.1 G94, M3 M4 M5 M8 M9, words F N P L S T X Y Z; anything else (arcs,
-probing, G28/G30, M7, M0-M30) is ``error:20``.  docs/hardware.md, "The GRBL emulator".
+probing, M7, M0-M30) is ``error:20``.  docs/hardware.md, "The GRBL emulator".
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ class Block:
 
     error: int = 0
     motion: int | None = None         # G0/G1 given in the block
-    nonmodal: str | None = None       # "4", "10", "53", "92", "92.1"
+    nonmodal: str | None = None       # "4", "10", "28", "28.1", "30", "30.1", "53", "92", "92.1"
     axes: dict[int, float] = field(default_factory=dict)
     modal: Modal = field(default_factory=Modal)   # the modal state after this block
     p: float | None = None
@@ -112,7 +112,8 @@ class Block:
 _G_GROUPS: dict[float, str] = {
     0: "motion", 1: "motion", 17: "plane", 20: "units", 21: "units", 90: "distance", 91: "distance",
     94: "feedmode", 40: "cutter", 49: "tlo", 4: "nonmodal", 10: "nonmodal", 53: "nonmodal",
-    92: "nonmodal", 92.1: "nonmodal", **{54 + i: "coord" for i in range(6)},
+    92: "nonmodal", 92.1: "nonmodal", 28: "nonmodal", 28.1: "nonmodal", 30: "nonmodal", 30.1: "nonmodal",
+    **{54 + i: "coord" for i in range(6)},
 }
 _M_GROUPS: dict[float, str] = {3: "spindle", 4: "spindle", 5: "spindle", 8: "coolant", 9: "coolant"}
 
@@ -137,19 +138,20 @@ def _split(value: float) -> tuple[int, int]:
 
 
 def _apply_g(b: Block, value: float, seen: set[str]) -> int:
-    """One G word as gcode.c checks it: unknown (20), G0/G1 with G10/G92 (24, checked first), a
-    fraction other than G92.1 (23), a second word of a modal group (21)."""
+    """One G word as gcode.c checks it: unknown (20), G0/G1 with G10/G28/G30/G92 (24, checked first), a
+    fraction other than G28.1, G30.1, G92.1 (23; 20 for G28, G30, G92), a second word of a modal group (21)."""
     whole, hundredths = _split(value)
     if whole not in _G_GROUPS:
         return 20
-    if whole in (0, 1, 10, 92) and not (whole == 92 and hundredths == 10):
+    if whole in (0, 1) or (whole in (10, 28, 30, 92) and hundredths == 0):
         if "axis command" in seen:
             return 24
         seen.add("axis command")
-    if whole == 92 and hundredths not in (0, 10):
+    tenth = whole in (28, 30, 92)
+    if tenth and hundredths not in (0, 10):
         return 20
-    code = 92.1 if whole == 92 and hundredths == 10 else float(whole)
-    if hundredths and code != 92.1:
+    code = float(f"{whole}.1") if tenth and hundredths == 10 else float(whole)
+    if hundredths and not tenth:
         return 23
     group = _G_GROUPS[code]
     if group in seen:
@@ -260,6 +262,6 @@ def _validate(b: Block) -> int:
         return 26
     if nm == "53" and b.modal.motion not in (0, 1):
         return 30
-    if b.axes and nm not in ("10", "92") and b.modal.motion == 1 and b.modal.feed <= 0:
+    if b.axes and nm not in ("10", "92", "28", "30") and b.modal.motion == 1 and b.modal.feed <= 0:
         return 22
     return 0
