@@ -271,6 +271,7 @@ class GrblMover(GrblLink):
             raise SettingsMismatch(self.name, 22, "homing is disabled on the controller ($22=0)",
                                    "fit limit switches and set $22=1, or put the light at the rig origin by hand "
                                    "and call set_origin_here() (positions are then only as good as that placement)")
+        self._not_in_check_mode("home")
         if self._critical:
             self._soft_reset()
         # Grbl answers no '?' while homing: allow what the firmware itself may take (a quarter more for
@@ -342,10 +343,22 @@ class GrblMover(GrblLink):
             self._alarm_code = None
 
     def _switch(self, on: bool) -> None:
-        """``M8`` / ``M9``: the light watch expects the change this line makes."""
+        """``M8`` / ``M9``: the light watch expects the change this line makes; refused in check mode."""
+        what = "switch the light " + ("on" if on else "off")
+        self._not_in_check_mode(what)
         with self._cv:
             self._light.sending(on)
         self._plain("M8" if on else "M9")
+        self._not_in_check_mode(what, self._query())
+
+    def _not_in_check_mode(self, what: str, r: GrblReport | None = None) -> None:
+        """Grbl in check mode (``$C``, commands.md) answers every line ``ok`` but moves and switches nothing."""
+        with self._cv:
+            check = self._check_mode if r is None else r.state == "Check"
+        if check:
+            raise DeviceError(self.name, f"cannot {what}: the controller is in check mode ($C, set by another "
+                              "program or a pendant): it answers every line but moves and switches nothing",
+                              "send $C again to leave it (Grbl then resets, keeping its position), then retry")
 
     def _plain(self, line: str) -> None:
         """A line whose answer is only ``ok`` (M8/M9 wait for the planner: allow a whole move; a hold
@@ -364,6 +377,7 @@ class GrblMover(GrblLink):
         if not self._homed:
             raise NeedsHoming(self.name, f"cannot move: {self._lost_reason}")
         self._check_travel(x, y)
+        self._not_in_check_mode("move")
         target = np.array([x, y])
         start = self._work_pos(self._report)[:2] if self._report is not None else target
         # the modes travel with the move: a reset at rest re-runs the controller's startup lines ($N,
@@ -373,7 +387,9 @@ class GrblMover(GrblLink):
         self._command(f"G21G90G54G0X{sx:.3f}Y{sy:.3f}", self.reply_timeout, poll=HoldWatch(self))
         # its 'ok' comes when the motion has ended; the timeout starts again while held or getting closer
         self._command("G4P0", self.move_timeout, poll=MoveWatch(self, st, target, start))
-        pos = self._work_pos(self._query())[:2]
+        r = self._query()
+        self._not_in_check_mode("move", r)
+        pos = self._work_pos(r)[:2]
         if float(np.linalg.norm(target - pos)) > arrival_tolerance(self.settings, self.tolerance_mm):
             raise ProtocolError(self.name, f"controller is Idle at ({pos[0]:.3f}, {pos[1]:.3f}) mm, "
                                 f"not at the target ({x:.3f}, {y:.3f}) mm")

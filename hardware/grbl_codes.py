@@ -74,6 +74,10 @@ GRBL_ERRORS: dict[int, str] = {
 ERROR_ACTIONS: dict[int, str] = {
     8: "the controller is busy (not Idle): wait until it stands still, or stop() it, then retry",
     13: "close the safety door (the controller's door switch), then retry",
+    5: "homing was disabled on the controller since connecting ($22=0): set $22=1 and reconnect",
+    7: "the controller's EEPROM failed a read and Grbl restored its defaults: check $$ and $#, set them again, "
+       "reconnect and home",
+    20: "the controller's firmware does not know this command: flash Grbl 1.1h",
 }
 
 #: ``$N`` settings as a freshly flashed Grbl 1.1h lists them with ``$$``

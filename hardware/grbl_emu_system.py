@@ -31,6 +31,10 @@ def _coords(v: np.ndarray) -> str:
     return ",".join(f"{x:.3f}" for x in v)
 
 
+#: an entry of the real-time request list (beside the override bytes): :meth:`EmulatorSystem.toggle_check_mode`
+CHECK_TOGGLE = -1
+
+
 class EmulatorSystem:
     """``$`` commands and startup lines for the emulator (see the module docstring)."""
 
@@ -41,6 +45,7 @@ class EmulatorSystem:
     coords: list[np.ndarray]
     g92: np.ndarray
     startup: list[str]
+    _ovr_requests: list[int]
     build_info: str
     write_line: Any
     faults: Any
@@ -97,16 +102,28 @@ class EmulatorSystem:
             if self.state == "Alarm":
                 self.write_line("[MSG:Caution: Unlocked]")
                 self.state = "Idle"
-        elif self.state == "Check":
-            self.write_line("[MSG:Disabled]")
-            self.write_line("ok")
-            return self._reset_after(now, 0.0)
-        elif self.state != "Idle":
+        elif self.state not in ("Check", "Idle"):
             return self.write_line("error:8")
         else:
+            return self._toggle_check(now, answer=True)
+        self.write_line("ok")
+
+    def toggle_check_mode(self) -> None:
+        """For tests: ``$C`` from another program sharing the line (its ``ok`` is not this port's), next tick."""
+        self._ovr_requests.append(CHECK_TOGGLE)
+
+    def _toggle_check(self, now: float, *, answer: bool) -> None:
+        """``$C``: check mode on (Idle only), or off with a reset (system.c: mc_reset(), then the message)."""
+        if self.state == "Check":
+            self.write_line("[MSG:Disabled]")
+            if answer:
+                self.write_line("ok")
+            return self._reset_after(now, 0.0)
+        if self.state == "Idle":
             self.state = "Check"
             self.write_line("[MSG:Enabled]")
-        self.write_line("ok")
+            if answer:
+                self.write_line("ok")
 
     def _idle_system(self, line: str, now: float) -> int | None:
         """The Idle/Alarm commands; the status code to answer (None: answered later or already)."""

@@ -29,7 +29,7 @@ from hardware.grbl_emu_commands import PLANNER_BLOCKS, EmulatorCommands
 from hardware.grbl_emu_inputs import EmulatorInputs
 from hardware.grbl_emu_overrides import EmulatorOverrides
 from hardware.grbl_emu_serial import EmulatorSerial
-from hardware.grbl_emu_system import EmulatorSystem
+from hardware.grbl_emu_system import CHECK_TOGGLE, EmulatorSystem
 from hardware.grbl_motion import Planner
 from hardware.grbl_setup import MoverFrame
 from hardware.pty_server import PtyServer
@@ -308,7 +308,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
             return
         self._tick_door(now)
         while self._ovr_requests:
-            self._override(self._ovr_requests.pop(0), now)
+            req = self._ovr_requests.pop(0)
+            self._toggle_check(now, answer=False) if req == CHECK_TOGGLE else self._override(req, now)
         if self._boot_at is not None or self._busy_until is not None:
             return                           # the door during homing: ALARM:7
         if self._homing is not None:

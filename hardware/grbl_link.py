@@ -74,6 +74,7 @@ class GrblLink:
         self._alarm_code: int | None = None
         self._critical = False
         self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
+        self._check_mode = False      # in check mode ($C: [MSG:Enabled], a Check report): nothing moves
         self._light = LightWatch()    # times Grbl switched the coolant (our light) off itself
         self._cancels = 0
         self._disconnected: Disconnected | None = None
@@ -142,6 +143,9 @@ class GrblLink:
             self._info.append(line)
             if line == "[MSG:Reset to continue]":
                 self._critical = True
+            elif line in ("[MSG:Enabled]", "[MSG:Disabled]"):   # $C on; off: Grbl resets, the position kept
+                self._check_mode = line == "[MSG:Enabled]"
+                self._expected_banners += line == "[MSG:Disabled]"
             self._enter_door(self._door or line == "[MSG:Check Door]")
         else:
             self.garbage_lines += 1
@@ -158,6 +162,7 @@ class GrblLink:
         if r.overrides is not None:
             self._on_overrides(r.overrides)
         self._enter_door(r.state == "Door")
+        self._check_mode = r.state == "Check"
         self._report = r
         self._report_seq += 1
 
@@ -198,7 +203,7 @@ class GrblLink:
         self.version = version
         self._banners += 1
         self._light.reset()           # a reset boots with the coolant off, its report counters at 0
-        self._critical = self._door = False
+        self._critical = self._door = self._check_mode = False
         self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
         self._info.clear()
         if self._expected_banners > 0:
