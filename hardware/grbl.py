@@ -34,7 +34,7 @@ from hardware.errors import (
     SettingsMismatch,
 )
 from hardware.grbl_connect import connect
-from hardware.grbl_light import OVR_REFRESH_BUSY
+from hardware.grbl_light import ask_light
 from hardware.grbl_link import SOFT_RESET, GrblLink
 from hardware.grbl_progress import HoldWatch, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report
@@ -165,16 +165,7 @@ class GrblMover(GrblLink):
         """Times the controller switched the light off by itself since connecting (door, alarm, reset, the
         flood toggle 0xA0 or an M9 not ours); asks for status reports until one tells whether the light's
         relay changed since the last (:mod:`hardware.grbl_light`)."""
-        for _ in range(2 * OVR_REFRESH_BUSY + 2):
-            try:
-                r = self._query()
-            except DeviceError:
-                break               # an alarm, a reset, a lost line: counted already, or the next operation says so
-            with self._cv:
-                if r.overrides is not None or (r.wco is None and self._light.clock.known):
-                    break
-        with self._cv:
-            return self._light.breaks
+        return ask_light(self)
 
     def unlock(self) -> Status:
         """Clear an alarm that kept the position (``ALARM:2`` soft limit: soft reset, then ``$X``).

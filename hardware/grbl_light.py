@@ -15,6 +15,11 @@ even a toggle off and on again that the ``A:`` field no longer shows.  docs/hard
 
 from __future__ import annotations
 
+from typing import Any
+
+from core.errors import Cancelled
+from hardware.errors import DeviceError
+
 #: report states Grbl counts as busy for the refresh (report.c: STATE_HOMING | CYCLE | HOLD | JOG | SAFETY_DOOR)
 BUSY_STATES = ("Home", "Run", "Hold", "Jog", "Door")
 #: config.h: REPORT_OVR_REFRESH_IDLE_COUNT, REPORT_OVR_REFRESH_BUSY_COUNT
@@ -95,3 +100,19 @@ class LightWatch:
         if self.flood and (not flood or (forced and not changed)):
             self.breaks += 1     # turned off, or off and on again since the last report (an early Ov:)
         self.flood = flood
+
+
+def ask_light(m: Any) -> int:
+    """:meth:`hardware.grbl.GrblMover.light_interruptions`: ``?`` until a report tells whether the light's relay
+    changed since the last one (it carries ``Ov:``, or the counter is known and it carries no ``WCO:``, which
+    would have pushed a forced ``Ov:`` to the next report); returns the count of breaks."""
+    for _ in range(2 * OVR_REFRESH_BUSY + 2):
+        try:
+            r = m._query()
+        except (DeviceError, Cancelled):
+            break      # an alarm, a reset, a stop, a lost line: counted already, or the next operation says so
+        with m._cv:
+            if r.overrides is not None or (r.wco is None and m._light.clock.known):
+                break
+    with m._cv:
+        return int(m._light.breaks)
