@@ -263,7 +263,7 @@ class GrblMover(GrblLink):
                                    "fit limit switches and set $22=1, or put the light at the rig origin by hand "
                                    "and call set_origin_here() (positions are then only as good as that placement)")
         self._not_in_check_mode("home")
-        if self._critical:
+        if self._critical or self._asleep:
             self._soft_reset()
         # Grbl answers no '?' while homing: allow what the firmware itself may take (a quarter more for
         # the acceleration), however short homing_timeout is
@@ -301,7 +301,7 @@ class GrblMover(GrblLink):
             raise SettingsMismatch(self.name, 22, "homing is enabled ($22=1): the origin comes from the "
                                    "limit switches", "call home() instead of set_origin_here()")
         self._check_travel(x, y)
-        if self._critical:
+        if self._critical or self._asleep:
             self._soft_reset()
         if self._query().state == "Alarm":
             self._command("$X", self.reply_timeout)

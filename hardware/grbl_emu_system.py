@@ -31,8 +31,9 @@ def _coords(v: np.ndarray) -> str:
     return ",".join(f"{x:.3f}" for x in v)
 
 
-#: an entry of the real-time request list (beside the override bytes): :meth:`EmulatorSystem.toggle_check_mode`
-CHECK_TOGGLE = -1
+#: entries of the real-time request list (beside the override bytes): :meth:`EmulatorSystem.toggle_check_mode`,
+#: :meth:`EmulatorSystem.sleep_elsewhere`
+CHECK_TOGGLE, SLEEP = -1, -2
 
 
 class EmulatorSystem:
@@ -111,6 +112,17 @@ class EmulatorSystem:
     def toggle_check_mode(self) -> None:
         """For tests: ``$C`` from another program sharing the line (its ``ok`` is not this port's), next tick."""
         self._ovr_requests.append(CHECK_TOGGLE)
+
+    def sleep_elsewhere(self) -> None:
+        """For tests: ``$SLP`` from another program sharing the line (Idle or Alarm only), next tick."""
+        self._ovr_requests.append(SLEEP)
+
+    def _elsewhere(self, req: int, now: float) -> None:
+        """A command from another program on the line (its answer is not this port's)."""
+        if req == CHECK_TOGGLE:
+            self._toggle_check(now, answer=False)
+        elif self.state in ("Idle", "Alarm"):
+            self._sleep()
 
     def _toggle_check(self, now: float, *, answer: bool) -> None:
         """``$C``: check mode on (Idle only), or off with a reset (system.c: mc_reset(), then the message)."""

@@ -29,7 +29,7 @@ from hardware.grbl_emu_commands import PLANNER_BLOCKS, EmulatorCommands
 from hardware.grbl_emu_inputs import EmulatorInputs
 from hardware.grbl_emu_overrides import EmulatorOverrides
 from hardware.grbl_emu_serial import EmulatorSerial
-from hardware.grbl_emu_system import CHECK_TOGGLE, EmulatorSystem
+from hardware.grbl_emu_system import EmulatorSystem
 from hardware.grbl_motion import Planner
 from hardware.grbl_setup import MoverFrame
 from hardware.pty_server import PtyServer
@@ -309,7 +309,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._tick_door(now)
         while self._ovr_requests:
             req = self._ovr_requests.pop(0)
-            self._toggle_check(now, answer=False) if req == CHECK_TOGGLE else self._override(req, now)
+            self._override(req, now) if req >= 0 else self._elsewhere(req, now)
         if self._boot_at is not None or self._busy_until is not None:
             return                           # the door during homing: ALARM:7
         if self._homing is not None:

@@ -36,7 +36,7 @@ from hardware.grbl_codes import (
     alarm_action,
 )
 from hardware.grbl_light import LightWatch
-from hardware.grbl_lockout import locked_out
+from hardware.grbl_lockout import check_locked, locked_out
 from hardware.grbl_report import GrblReport, parse_report
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
@@ -72,7 +72,7 @@ class GrblLink:
         self._banners = self._expected_banners = self._unexpected_banners = 0
         self._alarm_count = 0
         self._alarm_code: int | None = None
-        self._critical = False
+        self._critical = self._asleep = False   # asleep: $SLP ([MSG:Sleeping]), only a reset wakes it
         self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
         self._check_mode = False      # in check mode ($C: [MSG:Enabled], a Check report): nothing moves
         self._light = LightWatch()    # times Grbl switched the coolant (our light) off itself
@@ -143,6 +143,8 @@ class GrblLink:
             self._info.append(line)
             if line == "[MSG:Reset to continue]":
                 self._critical = True
+            elif line == "[MSG:Sleeping]":
+                self._fall_asleep()
             elif line in ("[MSG:Enabled]", "[MSG:Disabled]"):   # $C on; off: Grbl resets, the position kept
                 self._check_mode = line == "[MSG:Enabled]"
                 self._expected_banners += line == "[MSG:Disabled]"
@@ -163,6 +165,8 @@ class GrblLink:
             self._on_overrides(r.overrides)
         self._enter_door(r.state == "Door")
         self._check_mode = r.state == "Check"
+        if r.state == "Sleep":
+            self._fall_asleep()
         self._report = r
         self._report_seq += 1
 
@@ -178,6 +182,13 @@ class GrblLink:
         if door and not self._door:
             self._light.switched_off()
         self._door = door
+
+    def _fall_asleep(self) -> None:
+        """Sleep (system.c ``$SLP``): spindle, coolant (the light) and steppers off; no line runs until a reset."""
+        if not self._asleep:
+            self._asleep = True
+            self._light.switched_off()
+            self._set_lost("the controller went to sleep ($SLP): its steppers were off")
 
     def _on_startup_line(self, line: str) -> None:
         """``>G20:ok``: a stored ``$N`` line Grbl ran at boot or after ``$H`` (interface.md, "Startup Line
@@ -203,7 +214,7 @@ class GrblLink:
         self.version = version
         self._banners += 1
         self._light.reset()           # a reset boots with the coolant off, its report counters at 0
-        self._critical = self._door = self._check_mode = False
+        self._critical = self._door = self._check_mode = self._asleep = False
         self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
         self._info.clear()
         if self._expected_banners > 0:
@@ -255,18 +266,6 @@ class GrblLink:
             raise DeviceAlarm(self.name, code, f"ALARM:{code}: {GRBL_ALARMS.get(code, 'unknown alarm')}",
                               alarm_action(code), position_lost=code not in GRBL_ALARMS_KEEP_POSITION)
 
-    def _check_locked(self) -> None:
-        """Raise before sending while a critical alarm holds (call with ``_cv`` held).
-
-        Grbl blocks everything but 0x18 after ALARM:1/2 (grbl/protocol.c, protocol_exec_rt_system:
-        the "Reset to continue" loop): a line or ``?`` sent now is never answered.
-        """
-        if self._critical:
-            code = self._alarm_code or 0
-            raise DeviceAlarm(self.name, code, f"ALARM:{code}: {GRBL_ALARMS.get(code, 'unknown alarm')}; "
-                              "the controller ignores everything until it is reset", alarm_action(code),
-                              position_lost=code not in GRBL_ALARMS_KEEP_POSITION)
-
     def _stop_message(self, alarms_before: int) -> str:
         """What a stop (soft reset) did, once its banner has come (so ALARM:3/6 has been seen)."""
         code = self._alarm_code if self._alarm_count != alarms_before else None
@@ -312,7 +311,7 @@ class GrblLink:
         """:meth:`_command` without the explanation of ``error:9``."""
         with self._cv:
             self._check()
-            self._check_locked()
+            check_locked(self)
             self._responses.clear()
             self._info.clear()
         self._write(line.encode("ascii") + b"\n")
@@ -356,7 +355,7 @@ class GrblLink:
         """Send ``?`` and return the next status report."""
         with self._cv:
             self._check()
-            self._check_locked()
+            check_locked(self)
             seq = self._report_seq
         self._write(b"?")
         deadline = time.monotonic() + self.reply_timeout

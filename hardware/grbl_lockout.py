@@ -1,13 +1,15 @@
-"""What Grbl's ``error:9`` (G-code locked out in Alarm or Jog, grbl/protocol.c protocol_main_loop) means for
-the light mover (used by :meth:`hardware.grbl_link.GrblLink._command`): which state, from a fresh report, and
-what to do.  docs/hardware.md, "Operations".
+"""A locked controller, for the light mover: :func:`check_locked` before sending (a critical alarm or sleep:
+only a reset is heard), and what Grbl's ``error:9`` (G-code locked out in Alarm or Jog, grbl/protocol.c
+protocol_main_loop) means (:func:`locked_out`, used by :meth:`hardware.grbl_link.GrblLink._command`): which
+state, from a fresh report, and what to do.  docs/hardware.md, "Operations".
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from hardware.errors import CommandRefused, DeviceError
+from hardware.errors import CommandRefused, DeviceAlarm, DeviceError
+from hardware.grbl_codes import GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, alarm_action
 
 
 def locked_out(m: Any, e: CommandRefused) -> CommandRefused:
@@ -37,3 +39,21 @@ def locked_out(m: Any, e: CommandRefused) -> CommandRefused:
                               f"ALARM:{m._alarm_code}", "call unlock() (the position is kept), then resume")
     return CommandRefused(m.name, 9, e.command, f"{head}: the controller is in Alarm ({reason})",
                           "home the mover (home()) first")
+
+
+def check_locked(m: Any) -> None:
+    """Raise before sending while a critical alarm holds or the controller sleeps (call with ``_cv`` held).
+
+    Grbl blocks everything but 0x18 after ALARM:1/2 (grbl/protocol.c, protocol_exec_rt_system:
+    the "Reset to continue" loop): a line or ``?`` sent now is never answered; asleep
+    (``[MSG:Sleeping]``, protocol_exec_rt_suspend) it runs no line until a reset.
+    """
+    if m._asleep:
+        raise DeviceError(m.name, "the controller is asleep ($SLP, from another program or a pendant): it "
+                          "runs no line until it is reset, and its steppers were off", "home the mover (home() "
+                          "resets it first)")
+    if m._critical:
+        code = m._alarm_code or 0
+        raise DeviceAlarm(m.name, code, f"ALARM:{code}: {GRBL_ALARMS.get(code, 'unknown alarm')}; "
+                          "the controller ignores everything until it is reset", alarm_action(code),
+                          position_lost=code not in GRBL_ALARMS_KEEP_POSITION)

@@ -88,3 +88,25 @@ def test_homing_disabled_since_connecting_says_so(grbl_emulator, grbl_mover) -> 
     with pytest.raises(CommandRefused) as e:
         m.home().wait(2.0)
     assert e.value.code == 5 and "set $22=1 and reconnect" in str(e.value)
+
+
+def test_sleep_set_elsewhere_is_said_and_home_wakes_it(grbl_emulator, grbl_mover) -> None:
+    """``$SLP`` from another program: ``[MSG:Sleeping]``, the light and steppers off, no line runs until a reset
+    (then Alarm).  Before: the next line timed out ("no reply ... within") and the light going off was not counted."""
+    emu = grbl_emulator()
+    m = grbl_mover(emu)
+    m.home().wait(2.0)
+    m.light_on().wait(2.0)
+    n = m.light_interruptions()
+    emu.sleep_elsewhere()
+    time.sleep(0.05)
+    assert m.light_interruptions() == n + 1 and not m.homed
+    with pytest.raises(DeviceError) as e:
+        m.move_to_candidate(3).wait(2.0)
+    assert "went to sleep ($SLP)" in str(e.value) and e.value.device == m.name
+    with pytest.raises(DeviceError) as e:
+        m.light_on().wait(2.0)
+    assert "asleep ($SLP" in str(e.value) and "\n" not in str(e.value)
+    m.home().wait(2.0)                              # a reset first, then homing
+    x, y = m.rig.mover_xy(3)
+    assert m.homed and m.move_to_candidate(3).wait(2.0) == pytest.approx((x, y), abs=1e-3)
