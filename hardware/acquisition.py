@@ -199,10 +199,10 @@ def _capture(session: Session, scanner: Scanner, mover: LightMover, light: int, 
     """Move to candidate ``light``, switch it on, record its texture revolution into ``session``, switch it off."""
     st = run.start(mover.move_to_candidate(light))
     yield from status_job(st, f"moving to light {light}", 100, timeout)
+    breaks = mover.light_interruptions()       # before M8 (not counted): an interruption just after it counts too
     st = run.start(mover.light_on())
     run.light_on = True
     yield from status_job(st, f"light {light} on", 1, timeout)
-    breaks = mover.light_interruptions()
     st = run.start(scanner.texture_revolution(light))
     image = yield from status_job(st, f"texture of light {light}", width, timeout)
     if mover.light_interruptions() != breaks:

@@ -212,6 +212,29 @@ def test_the_light_toggled_at_the_controller_during_a_texture_revolution_is_noti
     assert not (tmp_path / "t" / "textures" / "light_10.exr").exists()
 
 
+def test_the_light_switched_off_between_its_m8_and_the_revolution_is_noticed(
+        tmp_path, source, scanner_emulator, serial_scanner, grbl_emulator, grbl_mover) -> None:
+    """The count is taken before the light is switched on: an 0xA0 right after M8's ok, before the revolution
+    starts, is an interruption too.  Before: it fell into the count taken after M8, the whole texture unlit."""
+    memu = grbl_emulator()
+    sc, mv = serial_scanner(scanner_emulator()), grbl_mover(memu)
+    light_on, calls = mv.light_on, []
+
+    def light_on_then_off():
+        st = light_on()
+        calls.append(st)
+        if len(calls) == 2:                 # light 10
+            st.wait(2.0)
+            memu.turn_override(0xA0)
+            time.sleep(0.05)
+        return st
+
+    mv.light_on = light_on_then_off
+    with pytest.raises(DeviceError, match="the light went out during the texture revolution of light 10"):
+        run(acquire(tmp_path / "s", sc, mv, source.rig, lights=LIGHTS))
+    assert Session.open(tmp_path / "s").lights == [3]
+
+
 def test_a_new_acquisition_never_replaces_a_session_in_its_folder(tmp_path, source):
     """fuzz4: ``acquire(resume=False)`` (the window's range scan into a chosen folder) rewrote the manifest of
     the session already there and wrote its range over that session's: the session's textures were left
