@@ -1,16 +1,12 @@
 """Noticing that Grbl switched the light (flood coolant, ``M8``) off by itself: the driver's light watch.
 
-Used by :class:`hardware.grbl_link.GrblLink` (reader thread, ``_cv`` held).  Grbl stops the coolant
-at an alarm (``mc_reset()``), a reset (the banner) and when its safety door opens; anything else that
-turns it off (the flood toggle 0xA0 from a pendant or another program on the line, an ``M9`` not
-ours) shows only in the ``A:`` field, which comes with ``Ov:`` (gnea/grbl ``report.c``
-``report_realtime_status()``; a report without ``Ov:`` says nothing about accessories; ``$10``
-changes neither).  ``Ov:`` comes when ``sys.report_ovr_counter`` is 0: every 10 reports idle (20 busy:
-Home, Run, Hold, Jog, Door), never in the report that carries ``WCO:`` (it moves to the next one),
-and at once after ``coolant_set_state()``, ``spindle_set_state()`` or an override change, which set
-the counter to 0.  :class:`OvClock` follows the counter from the reports it sees (all start at 0 after
-a reset), so an ``Ov:`` earlier than the count says something changed an accessory or an override,
-even a toggle off and on again that the ``A:`` field no longer shows.  docs/hardware.md, "Acquisition".
+Used by :class:`hardware.grbl_link.GrblLink` (reader thread, ``_cv`` held).  Alarms, resets, the safety
+door and sleep stop the coolant; anything else (the flood toggle 0xA0, an ``M9`` not ours) shows only in
+``A:``, which comes with ``Ov:`` (gnea/grbl ``report.c``; ``$10`` changes neither): every 10 reports idle,
+20 busy, never with ``WCO:`` (it moves to the next report), and at once after a coolant, spindle or
+override change (``report_ovr_counter = 0``).  :class:`OvClock` follows that counter from the reports
+since the banner, so an ``Ov:`` out of turn tells of a toggle off and on again.  docs/hardware.md,
+"Acquisition".
 """
 
 from __future__ import annotations

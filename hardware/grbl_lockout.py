@@ -1,7 +1,9 @@
-"""A locked controller, for the light mover: :func:`check_locked` before sending (a critical alarm or sleep:
-only a reset is heard), and what Grbl's ``error:9`` (G-code locked out in Alarm or Jog, grbl/protocol.c
-protocol_main_loop) means (:func:`locked_out`, used by :meth:`hardware.grbl_link.GrblLink._command`): which
-state, from a fresh report, and what to do.  docs/hardware.md, "Operations".
+"""A locked controller, for the light mover: what to refuse before sending, what ``error:9`` means.
+
+:func:`check_locked`: after a critical alarm or asleep only a reset is heard.  :func:`locked_out` (used by
+:meth:`hardware.grbl_link.GrblLink._command`): ``error:9``, G-code locked out in Alarm or Jog
+(grbl/protocol.c protocol_main_loop): which state, from a fresh report, and what to do.
+docs/hardware.md, "Operations".
 """
 
 from __future__ import annotations
