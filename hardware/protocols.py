@@ -113,8 +113,9 @@ class LightMover(Protocol):
         ...
 
     def light_interruptions(self) -> int:
-        """How many times the controller has switched the light off by itself since it was opened (a
-        safety door, an alarm, a reset): a texture revolution during which this changed was lit in part."""
+        """How many times the light went off other than by :meth:`light_off` since it was opened (a safety
+        door, an alarm, a reset, the light switched at the controller): a texture revolution during which
+        this changed was lit in part."""
         ...
 
     def stop(self) -> None:
