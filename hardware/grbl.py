@@ -26,6 +26,7 @@ import numpy as np
 from core.session import Rig
 from hardware import transport
 from hardware.errors import (
+    DeviceError,
     Disconnected,
     NeedsHoming,
     OutsideTravel,
@@ -33,6 +34,7 @@ from hardware.errors import (
     SettingsMismatch,
 )
 from hardware.grbl_connect import connect
+from hardware.grbl_light import ask_light
 from hardware.grbl_link import SOFT_RESET, GrblLink
 from hardware.grbl_progress import HoldWatch, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report
@@ -154,14 +156,16 @@ class GrblMover(GrblLink):
         return (float(w[0]), float(w[1]))
 
     def light_on(self) -> Status:
-        return self._submit("light on", lambda st: self._plain("M8"))
+        return self._submit("light on", lambda st: self._switch(True))
 
     def light_off(self) -> Status:
-        return self._submit("light off", lambda st: self._plain("M9"))
+        return self._submit("light off", lambda st: self._switch(False))
 
     def light_interruptions(self) -> int:
-        with self._cv:
-            return self.light_breaks
+        """Times the controller switched the light off by itself since connecting (door, alarm, reset, the
+        flood toggle 0xA0 or an M9 not ours); asks for status reports until one tells whether the light's
+        relay changed since the last (:mod:`hardware.grbl_light`)."""
+        return ask_light(self)
 
     def unlock(self) -> Status:
         """Clear an alarm that kept the position (``ALARM:2`` soft limit: soft reset, then ``$X``).
@@ -258,12 +262,16 @@ class GrblMover(GrblLink):
             raise SettingsMismatch(self.name, 22, "homing is disabled on the controller ($22=0)",
                                    "fit limit switches and set $22=1, or put the light at the rig origin by hand "
                                    "and call set_origin_here() (positions are then only as good as that placement)")
-        if self._critical:
+        self._not_in_check_mode("home")
+        if self._critical or self._asleep:
             self._soft_reset()
         # Grbl answers no '?' while homing: allow what the firmware itself may take (a quarter more for
         # the acceleration), however short homing_timeout is
         self._command("$H", max(self.homing_timeout, 1.25 * homing_time_bound(self.settings) + self.reply_timeout))
         self._command("G21G90G54", self.reply_timeout)
+        # the controller ran its startup lines ($N) before $H's ok: one may move (G28, G0...), and '$#' is
+        # error:8 until it stands still; G4 P0 is answered once the planner is empty
+        self._command("G4P0", self.move_timeout, poll=HoldWatch(self, "the motion of its startup lines"))
         self._apply_work_offset()
         r = self._query()
         if r.state != "Idle":
@@ -293,7 +301,7 @@ class GrblMover(GrblLink):
             raise SettingsMismatch(self.name, 22, "homing is enabled ($22=1): the origin comes from the "
                                    "limit switches", "call home() instead of set_origin_here()")
         self._check_travel(x, y)
-        if self._critical:
+        if self._critical or self._asleep:
             self._soft_reset()
         if self._query().state == "Alarm":
             self._command("$X", self.reply_timeout)
@@ -325,6 +333,24 @@ class GrblMover(GrblLink):
         with self._cv:
             self._alarm_code = None
 
+    def _switch(self, on: bool) -> None:
+        """``M8`` / ``M9``: the light watch expects the change this line makes; refused in check mode."""
+        what = "switch the light " + ("on" if on else "off")
+        self._not_in_check_mode(what)
+        with self._cv:
+            self._light.sending(on)
+        self._plain("M8" if on else "M9")
+        self._not_in_check_mode(what, self._query())
+
+    def _not_in_check_mode(self, what: str, r: GrblReport | None = None) -> None:
+        """Grbl in check mode (``$C``, commands.md) answers every line ``ok`` but moves and switches nothing."""
+        with self._cv:
+            check = self._check_mode if r is None else r.state == "Check"
+        if check:
+            raise DeviceError(self.name, f"cannot {what}: the controller is in check mode ($C, set by another "
+                              "program or a pendant): it answers every line but moves and switches nothing",
+                              "send $C again to leave it (Grbl then resets, keeping its position), then retry")
+
     def _plain(self, line: str) -> None:
         """A line whose answer is only ``ok`` (M8/M9 wait for the planner: allow a whole move; a hold
         at rest holds them back until cycle start)."""
@@ -342,6 +368,7 @@ class GrblMover(GrblLink):
         if not self._homed:
             raise NeedsHoming(self.name, f"cannot move: {self._lost_reason}")
         self._check_travel(x, y)
+        self._not_in_check_mode("move")
         target = np.array([x, y])
         start = self._work_pos(self._report)[:2] if self._report is not None else target
         # the modes travel with the move: a reset at rest re-runs the controller's startup lines ($N,
@@ -351,7 +378,9 @@ class GrblMover(GrblLink):
         self._command(f"G21G90G54G0X{sx:.3f}Y{sy:.3f}", self.reply_timeout, poll=HoldWatch(self))
         # its 'ok' comes when the motion has ended; the timeout starts again while held or getting closer
         self._command("G4P0", self.move_timeout, poll=MoveWatch(self, st, target, start))
-        pos = self._work_pos(self._query())[:2]
+        r = self._query()
+        self._not_in_check_mode("move", r)
+        pos = self._work_pos(r)[:2]
         if float(np.linalg.norm(target - pos)) > arrival_tolerance(self.settings, self.tolerance_mm):
             raise ProtocolError(self.name, f"controller is Idle at ({pos[0]:.3f}, {pos[1]:.3f}) mm, "
                                 f"not at the target ({x:.3f}, {y:.3f}) mm")

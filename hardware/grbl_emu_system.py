@@ -31,6 +31,11 @@ def _coords(v: np.ndarray) -> str:
     return ",".join(f"{x:.3f}" for x in v)
 
 
+#: entries of the real-time request list (beside the override bytes): :meth:`EmulatorSystem.toggle_check_mode`,
+#: :meth:`EmulatorSystem.sleep_elsewhere`
+CHECK_TOGGLE, SLEEP = -1, -2
+
+
 class EmulatorSystem:
     """``$`` commands and startup lines for the emulator (see the module docstring)."""
 
@@ -41,6 +46,7 @@ class EmulatorSystem:
     coords: list[np.ndarray]
     g92: np.ndarray
     startup: list[str]
+    _ovr_requests: list[int]
     build_info: str
     write_line: Any
     faults: Any
@@ -97,16 +103,39 @@ class EmulatorSystem:
             if self.state == "Alarm":
                 self.write_line("[MSG:Caution: Unlocked]")
                 self.state = "Idle"
-        elif self.state == "Check":
-            self.write_line("[MSG:Disabled]")
-            self.write_line("ok")
-            return self._reset_after(now, 0.0)
-        elif self.state != "Idle":
+        elif self.state not in ("Check", "Idle"):
             return self.write_line("error:8")
         else:
+            return self._toggle_check(now, answer=True)
+        self.write_line("ok")
+
+    def toggle_check_mode(self) -> None:
+        """For tests: ``$C`` from another program sharing the line (its ``ok`` is not this port's), next tick."""
+        self._ovr_requests.append(CHECK_TOGGLE)
+
+    def sleep_elsewhere(self) -> None:
+        """For tests: ``$SLP`` from another program sharing the line (Idle or Alarm only), next tick."""
+        self._ovr_requests.append(SLEEP)
+
+    def _elsewhere(self, req: int, now: float) -> None:
+        """A command from another program on the line (its answer is not this port's)."""
+        if req == CHECK_TOGGLE:
+            self._toggle_check(now, answer=False)
+        elif self.state in ("Idle", "Alarm"):
+            self._sleep()
+
+    def _toggle_check(self, now: float, *, answer: bool) -> None:
+        """``$C``: check mode on (Idle only), or off with a reset (system.c: mc_reset(), then the message)."""
+        if self.state == "Check":
+            self.write_line("[MSG:Disabled]")
+            if answer:
+                self.write_line("ok")
+            return self._reset_after(now, 0.0)
+        if self.state == "Idle":
             self.state = "Check"
             self.write_line("[MSG:Enabled]")
-        self.write_line("ok")
+            if answer:
+                self.write_line("ok")
 
     def _idle_system(self, line: str, now: float) -> int | None:
         """The Idle/Alarm commands; the status code to answer (None: answered later or already)."""

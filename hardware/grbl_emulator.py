@@ -308,7 +308,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
             return
         self._tick_door(now)
         while self._ovr_requests:
-            self._override(self._ovr_requests.pop(0), now)
+            req = self._ovr_requests.pop(0)
+            self._override(req, now) if req >= 0 else self._elsewhere(req, now)
         if self._boot_at is not None or self._busy_until is not None:
             return                           # the door during homing: ALARM:7
         if self._homing is not None:

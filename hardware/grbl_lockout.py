@@ -1,0 +1,61 @@
+"""A locked controller, for the light mover: what to refuse before sending, what ``error:9`` means.
+
+:func:`check_locked`: after a critical alarm or asleep only a reset is heard.  :func:`locked_out` (used by
+:meth:`hardware.grbl_link.GrblLink._command`): ``error:9``, G-code locked out in Alarm or Jog
+(grbl/protocol.c protocol_main_loop): which state, from a fresh report, and what to do.
+docs/hardware.md, "Operations".
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hardware.errors import CommandRefused, DeviceAlarm, DeviceError
+from hardware.grbl_codes import GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, alarm_action
+
+
+def locked_out(m: Any, e: CommandRefused) -> CommandRefused:
+    """``error:9``, G-code locked out in Alarm or Jog (grbl/protocol.c protocol_main_loop): which, from a
+    fresh report.  In Alarm with no alarm seen since homing, an ``ALARM`` line was lost: position lost."""
+    try:
+        state = m._query().state
+    except DeviceError:
+        return e
+    head = f"GRBL refused {e.command!r} with error:9 (G-code locked out)"
+    if state == "Jog":
+        return CommandRefused(m.name, 9, e.command, f"{head}: the controller is jogging (a pendant or "
+                              "another program drives it)", "let the jog end or cancel it (0x85), then resume")
+    if state != "Alarm":
+        return e
+    with m._cv:
+        missed, kept = m._homed and m._alarm_code is None, m._homed
+        if missed:
+            m._set_lost("the controller was in Alarm though no ALARM line was seen")
+        reason = m._lost_reason
+    if missed:
+        return CommandRefused(m.name, 9, e.command, f"{head}: the controller is in Alarm, but no ALARM "
+                              "line was seen, so its position can no longer be trusted",
+                              "home the mover (home()), then resume")
+    if kept:
+        return CommandRefused(m.name, 9, e.command, f"{head}: the controller is in Alarm after "
+                              f"ALARM:{m._alarm_code}", "call unlock() (the position is kept), then resume")
+    return CommandRefused(m.name, 9, e.command, f"{head}: the controller is in Alarm ({reason})",
+                          "home the mover (home()) first")
+
+
+def check_locked(m: Any) -> None:
+    """Raise before sending while a critical alarm holds or the controller sleeps (call with ``_cv`` held).
+
+    Grbl blocks everything but 0x18 after ALARM:1/2 (grbl/protocol.c, protocol_exec_rt_system:
+    the "Reset to continue" loop): a line or ``?`` sent now is never answered; asleep
+    (``[MSG:Sleeping]``, protocol_exec_rt_suspend) it runs no line until a reset.
+    """
+    if m._asleep:
+        raise DeviceError(m.name, "the controller is asleep ($SLP, from another program or a pendant): it "
+                          "runs no line until it is reset, and its steppers were off", "home the mover (home() "
+                          "resets it first)")
+    if m._critical:
+        code = m._alarm_code or 0
+        raise DeviceAlarm(m.name, code, f"ALARM:{code}: {GRBL_ALARMS.get(code, 'unknown alarm')}; "
+                          "the controller ignores everything until it is reset", alarm_action(code),
+                          position_lost=code not in GRBL_ALARMS_KEEP_POSITION)
