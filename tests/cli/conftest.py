@@ -6,6 +6,7 @@ three things whichever way the command ran.
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable, Sequence
@@ -64,3 +65,23 @@ def cli_process() -> Callable[..., Ran]:
 def reflectscan_command() -> list[str]:
     """The argv prefix starting the command line (for tests that need a ``Popen`` to signal)."""
     return list(REFLECTSCAN)
+
+
+def simulated_and_estimated(tmp_path_factory: pytest.TempPathFactory, obj: str) -> Path:
+    """A small simulated ``obj`` (32 x 16, five lights) with its results, for a module's tests to copy."""
+    out = tmp_path_factory.mktemp("estimated") / obj
+    assert main(["simulate", obj, "--out", str(out), "--size", "32x16", "--lights", "0,5,20,33,40"]) == 0
+    assert main(["estimate", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def estimated_once(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small simulated sphere with its results, built once per module (tests copy it)."""
+    return simulated_and_estimated(tmp_path_factory, "sphere")
+
+
+@pytest.fixture
+def session_copy(estimated_once: Path, tmp_path: Path) -> Path:
+    """A copy of :func:`estimated_once` of the test's own (links kept as links)."""
+    return Path(shutil.copytree(estimated_once, tmp_path / "sphere", symlinks=True))

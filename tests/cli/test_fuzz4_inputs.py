@@ -12,28 +12,8 @@ from core.errors import InvalidSession
 from core.estimation.inspect import estimation_settings
 from core.relight import method_folders
 from core.session import Session
-from reflectscan.cli import main
+from tests.cli.conftest import simulated_and_estimated
 from tests.cli.test_bad_input import one_line_error
-
-
-def _simulated_and_estimated(tmp_path_factory, obj: str) -> Path:
-    """A small simulated ``obj`` with its results (built once per module; tests copy it)."""
-    out = tmp_path_factory.mktemp("fuzz4") / obj
-    assert main(["simulate", obj, "--out", str(out), "--size", "32x16", "--lights", "0,5,20,33,40"]) == 0
-    assert main(["estimate", str(out)]) == 0
-    return out
-
-
-@pytest.fixture(scope="module")
-def estimated_once(tmp_path_factory):
-    """A small simulated sphere with its results."""
-    return _simulated_and_estimated(tmp_path_factory, "sphere")
-
-
-@pytest.fixture
-def session_copy(estimated_once, tmp_path) -> Path:
-    return Path(shutil.copytree(estimated_once, tmp_path / "sphere", symlinks=True))
-
 
 # ------------------------------------------------------- results/estimation.json
 #: (estimation.json text, what the one line says, whether info refuses it: since fuzz5 info checks the values of
@@ -80,7 +60,7 @@ def test_a_good_estimation_summary_still_reads(session_copy):
 @pytest.fixture(scope="module")
 def fold_once(tmp_path_factory):
     """A small matte fold (its faces see each other: the form factors are not empty), estimated once."""
-    return _simulated_and_estimated(tmp_path_factory, "vfold-matte")
+    return simulated_and_estimated(tmp_path_factory, "vfold-matte")
 
 
 def _tamper(z: dict, how: str) -> None:

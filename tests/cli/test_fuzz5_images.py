@@ -3,32 +3,16 @@ render, export and estimate in one line naming the file, exit 2, and nothing of 
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from reflectscan.cli import main
 from tests.cli.test_bad_input import one_line_error
 
 FILES = {"range": "range.exr", "texture": "textures/light_00.exr", "albedo": "results/albedo.exr",
          "specular": "results/specular.exr", "roughness": "results/roughness.exr"}
-
-
-@pytest.fixture(scope="module")
-def estimated_once(tmp_path_factory):
-    """A small simulated sphere with its results (built once; tests copy it)."""
-    out = tmp_path_factory.mktemp("fuzz5img") / "sphere"
-    assert main(["simulate", "sphere", "--out", str(out), "--size", "32x16", "--lights", "0,5,20,33,40"]) == 0
-    assert main(["estimate", str(out)]) == 0
-    return out
-
-
-@pytest.fixture
-def session_copy(estimated_once, tmp_path) -> Path:
-    return Path(shutil.copytree(estimated_once, tmp_path / "sphere", symlinks=True))
 
 
 def read(path: Path) -> tuple[np.ndarray, list[str]]:

@@ -8,22 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from reflectscan.cli import main
 from tests.cli.test_bad_input import one_line_error
-
-
-@pytest.fixture(scope="module")
-def estimated_once(tmp_path_factory):
-    """A small simulated sphere with its results (built once; tests copy it)."""
-    out = tmp_path_factory.mktemp("fuzz5") / "sphere"
-    assert main(["simulate", "sphere", "--out", str(out), "--size", "32x16", "--lights", "0,5,20,33,40"]) == 0
-    assert main(["estimate", str(out)]) == 0
-    return out
-
-
-@pytest.fixture
-def session_copy(estimated_once, tmp_path) -> Path:
-    return Path(shutil.copytree(estimated_once, tmp_path / "sphere", symlinks=True))
 
 
 # ------------------------------------------------------------------ --rig
