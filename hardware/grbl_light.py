@@ -37,6 +37,10 @@ class OvClock:
         if self.may:
             self.may = self.may | {0}
 
+    def lose(self) -> None:
+        """A report may have gone by unread (a garbled line, a query unanswered): the count is not known."""
+        self.may = set()
+
     @property
     def known(self) -> bool:
         return bool(self.may)
@@ -70,6 +74,10 @@ class LightWatch:
         self.switched_off()
         self.clock.reset()
         self.pending = None
+
+    def lost_line(self) -> None:
+        """A line that could have been a report was not read as one: no ``Ov:`` is out of turn until the next."""
+        self.clock.lose()
 
     def sending(self, on: bool) -> None:
         """Our ``M8`` (on) or ``M9`` is about to be sent."""
@@ -106,6 +114,8 @@ def ask_light(m: Any) -> int:
         try:
             r = m._query()
         except (DeviceError, Cancelled):
+            with m._cv:
+                m._light.lost_line()   # its report may still come, or never: the clock lost count
             break      # an alarm, a reset, a stop, a lost line: counted already, or the next operation says so
         with m._cv:
             if r.overrides is not None or (r.wco is None and m._light.clock.known):

@@ -151,11 +151,13 @@ class GrblLink:
             self._enter_door(self._door or line == "[MSG:Check Door]")
         else:
             self.garbage_lines += 1
+            self._light.lost_line()       # it may have been a report: the Ov: clock lost count
 
     def _on_report(self, line: str) -> None:
         r = parse_report(line)
         if r is None:
             self.garbage_lines += 1
+            self._light.lost_line()
             return
         if r.wco is not None:
             self._wco = np.array(r.wco[:3])

@@ -81,3 +81,32 @@ def test_the_ov_clock_follows_report_c() -> None:
     c.maybe_zeroed()                                   # our M8: may or may not have zeroed it
     assert not c.report(True, False, "Run") and not c.report(False, True, "Run")
     assert c.may == {19}                               # busy refresh
+
+
+def test_a_report_lost_on_the_line_is_not_taken_for_a_toggle() -> None:
+    """A garbled report (a line read as garbage) or an unanswered ``?`` leaves Grbl's counter one further on
+    than the reports read: its next ``Ov:`` comes one report early.  Before, that counted as the light
+    switched off and on (a good texture refused); now the watch waits for the next ``Ov:`` to count again."""
+    from hardware.grbl_light import LightWatch
+
+    def ov(w: LightWatch) -> None:
+        w.report(False, (100.0, 100.0, 100.0), False, "F", "Idle")
+
+    for lost in (False, True):
+        w = LightWatch()
+        w.reset()
+        w.sending(True)
+        w.answered(True)                           # our M8: the light on
+        w.report(True, None, False, "", "Idle")    # WCO
+        ov(w)                                      # the forced Ov: with A:F, the counter now 9
+        n = w.breaks
+        for _ in range(8):                         # nine reports went by, one of them garbled
+            w.report(False, None, False, "", "Idle")
+        if lost:
+            w.lost_line()
+        ov(w)
+        assert w.breaks == n + (not lost)          # read in full, an Ov: this early is a toggle
+        for _ in range(9):
+            w.report(False, None, False, "", "Idle")
+        ov(w)
+        assert w.breaks == n + (not lost)          # counting again, in turn
