@@ -34,6 +34,16 @@ def _open(raw_port, emu, n_boot: int = 3):
     return p
 
 
+def _slow_move(grbl_emulator, raw_port, line: bytes):
+    """A firmware-true emulator at 10 mm/s and 50 mm/s^2 that took ``line`` (a rapid) 0.4 s ago: (emu, port)."""
+    emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 50.0})
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(line)
+    assert _lines(p, 1) == ["ok"]
+    time.sleep(0.4)
+    return emu, p
+
+
 def test_power_up_errors_unlock_and_idle_reset(grbl_emulator, raw_port) -> None:
     emu = grbl_emulator()
     p = raw_port(emu.port)
@@ -155,11 +165,7 @@ def test_motion_speed_acceleration_and_per_axis_rates(grbl_emulator, raw_port) -
 
 
 def test_feed_hold_and_resume(grbl_emulator, raw_port) -> None:
-    emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 50.0})   # 10 mm/s, 50 mm/s^2
-    p = _open(raw_port, emu, n_boot=2)
-    p.write(b"G0X8\n")
-    assert _lines(p, 1) == ["ok"]
-    time.sleep(0.4)
+    emu, p = _slow_move(grbl_emulator, raw_port, b"G0X8\n")
     p.write(b"!")
     braking = _report(p)
     assert (braking.state, braking.substate) == ("Hold", 1) and braking.feed > 0     # braking

@@ -14,7 +14,7 @@ import time
 import pytest
 
 from hardware.grbl_emulator import BANNER, CRITICAL_MSG
-from tests.hardware.test_grbl_emulator import _lines, _open, _report
+from tests.hardware.test_grbl_emulator import _lines, _open, _report, _slow_move
 
 
 def test_an_alarm_switches_the_light_off_at_once(grbl_emulator, raw_port) -> None:
@@ -178,11 +178,7 @@ def test_the_safety_door_at_rest_suspends_switches_the_light_off_and_resumes(grb
 
 
 def test_the_safety_door_during_a_move_holds_it_and_it_ends_at_its_target(grbl_emulator, raw_port) -> None:
-    emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 50.0})   # 10 mm/s, 50 mm/s^2
-    p = _open(raw_port, emu, n_boot=2)
-    p.write(b"G0X-8\n")
-    assert _lines(p, 1) == ["ok"]
-    time.sleep(0.4)
+    emu, p = _slow_move(grbl_emulator, raw_port, b"G0X-8\n")
     p.write(b"\x84")                                  # the safety-door real-time command
     assert _lines(p, 1) == ["[MSG:Check Door]"]
     assert _report(p).substate == 2                   # braking
