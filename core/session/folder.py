@@ -21,7 +21,7 @@ from core.errors import InvalidRig, InvalidSession
 from core.session import atomic, images, jsonio
 from core.session.consistency import check_range_in_view
 from core.session.rig import Rig
-from core.session.values import check_map, check_radiance
+from core.session.values import check_estimated, check_map, check_radiance
 
 FORMAT = "reflectscan.session"
 VERSION = 1
@@ -342,6 +342,8 @@ class Maps:
                 images.check_header(p, channels, self.session.width, self.session.height)
                 a = images.read_channels(p, channels)
                 check_map(p, key, a)
+                if key == "albedo":
+                    check_estimated(p, a, self.session.valid)
                 self._cache[key] = a[..., 0] if len(channels) == 1 else a
         return self._cache[key]
 

@@ -29,6 +29,9 @@ MAX_VALUE = {"albedo": 10.0, "specular": 1e6, "roughness": float(np.pi / 2)}
 #: ... and a map is refused when more than this share of its values are (a negated map, another quantity);
 #: an estimate's odd pixel is not (the 256 x 128 duck's estimate has 11 of 24670 at -0.83)
 MAX_BAD_SHARE = 0.01
+#: ... but a single albedo or Ks value beyond MAX_OVER_SCALE times its bound, either sign, is a damaged value: one
+#: pixel of 1e30 made every light's re-rendering residual 1e30 and the relighting's radiosity with it
+DAMAGED_SCALE = MAX_OVER_SCALE
 
 
 def check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: float) -> None:
@@ -53,10 +56,19 @@ def check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: flo
                                        f"(a negated texture?)")
 
 
+def check_estimated(path: Path, a: np.ndarray, valid: np.ndarray) -> None:
+    """An albedo map (H, W, 3) must hold a value on some surface pixel (``valid`` (H, W) bool): an
+    estimate that gave none is not written, so such a map is damaged or another session's."""
+    if valid.any() and not np.isfinite(a[valid]).all(axis=-1).any():
+        raise InvalidSession(path, "holds no estimated pixel: NaN on every surface pixel of the range image "
+                                   "(an estimate that gives none writes nothing)")
+
+
 def check_map(path: Path, key: str, a: np.ndarray) -> None:
     """A parameter map's values: finite or NaN (in every channel of a pixel or none); albedo and Ks not negative,
     roughness sigma >= 0 radians (0 is a lab's "no lobe" beside Ks = 0; the relighting takes at least 1e-4),
-    none above :data:`MAX_VALUE`, in all but :data:`MAX_BAD_SHARE` of the values (or pixels).
+    none above :data:`MAX_VALUE`, in all but :data:`MAX_BAD_SHARE` of the values (or pixels); no albedo or Ks
+    beyond :data:`DAMAGED_SCALE` times its bound in magnitude, in any pixel.
 
     Parameters
     ----------
@@ -86,3 +98,8 @@ def check_map(path: Path, key: str, a: np.ndarray) -> None:
         unit = "radians, not degrees" if key == "roughness" else "a fraction, not percent"
         raise InvalidSession(path, f"holds {key} up to {float(v.max()):.4g} in {100 * bad / v.size:.3g} % of its "
                                    f"values: above {top:.4g} ({unit}?)")
+    if key != "roughness":
+        worst = float(np.abs(v).max())
+        if worst > DAMAGED_SCALE * top:
+            raise InvalidSession(path, f"holds {key} {float(v[np.argmax(np.abs(v))]):.4g}, beyond "
+                                       f"{DAMAGED_SCALE * top:.4g} in magnitude: a damaged value (no estimate gives it)")

@@ -10,6 +10,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.session import MANIFEST, RESERVED, Session, images, parent_problem
+from core.session.atomic import check_output_file
 from core.session.lock import SessionLock
 from reflectscan import options
 
@@ -24,6 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("b", metavar="B", help="second results folder (e.g. conventional, or ground_truth)")
     p.add_argument("--out", default=None, metavar="NAME",
                    help="file stem inside the session, relative to it (default compare_A_B)")
+    p.add_argument("--replace", action="store_true",
+                   help="write over NAME.exr and NAME.png if they exist (by default they are never replaced)")
     p.add_argument("--scale", type=options.positive, default=None, metavar="X",
                    help="difference shown white in the preview (default: 99th percentile)")
 
@@ -71,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
     if not ok.any():
         raise InvalidInput(f"{session.root}: {args.a} and {args.b} share no estimated pixel")
     exr, png = output_files(session, args.out or f"compare_{args.a}_{args.b}")
+    for f in (exr, png):
+        check_output_file(f, replace=args.replace, create_folder=True)
     v = diff[ok]
     scale = args.scale or float(np.percentile(v, 99)) or 1.0
     img = np.round(255 * np.clip(np.nan_to_num(diff) / scale, 0, 1)).astype(np.uint8)

@@ -38,6 +38,13 @@ def test_estimate_then_compare(session, tmp_path, capsys):
     a = images.read_channels(d / "results" / "albedo.exr", ("R", "G", "B"))
     b = images.read_channels(d / "conv" / "albedo.exr", ("R", "G", "B"))
     np.testing.assert_allclose(diff, np.abs(a - b).sum(-1), rtol=1e-5, equal_nan=True)
+    # a second compare to the same name would replace the first (or a file of the user's of that name)
+    first = (d / "compare_results_conv.png").read_bytes()
+    assert main(["compare", str(d), "results", "conv"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--replace" in err and "compare_results_conv.exr" in err
+    assert (d / "compare_results_conv.png").read_bytes() == first
+    assert main(["compare", str(d), "results", "conv", "--replace"]) == 0
 
 
 def test_selection_naming_uncaptured_light(session, tmp_path, cli):

@@ -162,6 +162,40 @@ def test_a_map_in_other_units_or_with_partial_nan_is_refused(session_copy, tmp_p
     refused_everywhere(session_copy, tmp_path, cli, culprit, says, readers)
 
 
+def _one_pixel(value):
+    def make(data, names):
+        data = data.copy()
+        h, w = np.argwhere(np.isfinite(data).all(-1))[len(np.argwhere(np.isfinite(data).all(-1))) // 2]
+        data[h, w] = value
+        return data, names
+    return make
+
+
+@pytest.mark.parametrize("which, make, says", [
+    ("albedo", _one_pixel(1e30), "a damaged value"),          # every light's residual was 1e30, render and export ran
+    ("albedo", _one_pixel(-1e30), "a damaged value"),
+    ("specular", lambda d, n: _one_pixel(1e30)(np.where(np.isnan(d), 0.1, d).astype(np.float32), n),
+     "a damaged value"),
+    ("albedo", lambda d, n: (np.full_like(d, np.nan), n), "no estimated pixel"),   # info said the session was fine
+])
+def test_one_damaged_pixel_or_an_albedo_of_nan_is_refused_by_every_reader(session_copy, tmp_path, cli, which, make,
+                                                                          says):
+    culprit = session_copy / FILES[which]
+    write(culprit, *make(*read(culprit)))
+    readers = {c: a for c, a in COMMANDS.items() if c != "estimate"}
+    refused_everywhere(session_copy, tmp_path, cli, culprit, says, readers)
+
+
+def test_an_odd_estimated_pixel_does_not_refuse_the_map(session_copy, cli):
+    """One albedo of 20 (beyond 10 but in one pixel: an estimate's odd pixel) and one of -0.8 still read."""
+    culprit = session_copy / FILES["albedo"]
+    data, names = read(culprit)
+    px = np.argwhere(np.isfinite(data).all(-1))
+    data[tuple(px[3])], data[tuple(px[-3])] = 20.0, -0.8
+    write(culprit, data, names)
+    assert cli(["info", str(session_copy)]).code == 0
+
+
 def _rewrite(fn):
     """A corruption that rewrites the image's float pixels and names: ``fn(data, names) -> (data, names)``."""
     def make(path: Path) -> None:
