@@ -102,4 +102,4 @@ def check_map(path: Path, key: str, a: np.ndarray) -> None:
         worst = float(np.abs(v).max())
         if worst > DAMAGED_SCALE * top:
             raise InvalidSession(path, f"holds {key} {float(v[np.argmax(np.abs(v))]):.4g}, beyond "
-                                       f"{DAMAGED_SCALE * top:.4g} in magnitude: a damaged value (no estimate gives it)")
+                                       f"{DAMAGED_SCALE * top:.4g} in magnitude: a damaged value (no estimate has it)")
