@@ -290,15 +290,30 @@ class EmulatorCommands:
         else:
             self._ovr_counter = (20 if busy else 10) - 1
             fields.append("Ov:" + ",".join(str(v) for v in self.overrides))
-            acc = {3: "S", 4: "C"}.get(self.modal.spindle, "") + ("F" if self.light else "")
+            acc = (({3: "S", 4: "C"}.get(self.modal.spindle, "") if self._spindle_pwm_on() else "")
+                   + ("F" if self.light else ""))
             if acc:
                 fields.append("A:" + acc)
         self.write_line("<" + "|".join(fields) + ">")
 
     def _spindle_speed(self) -> float:
+        """sys.spindle_speed (spindle_control.c spindle_compute_pwm_value()): S under the spindle override,
+        $30 at or above it (or when $31 >= $30), $31 below it, 0 at S0 or with the spindle off."""
         if self.modal.spindle == 5:
             return 0.0
-        return min(max(self.modal.speed, self.settings[31]), self.settings[30])
+        lo, hi = self.settings[31], self.settings[30]
+        rpm = self.modal.speed * self.overrides[2] / 100.0
+        if lo >= hi or rpm >= hi:
+            return hi
+        if rpm <= lo:
+            return 0.0 if rpm == 0.0 else lo
+        return rpm
+
+    def _spindle_pwm_on(self) -> bool:
+        """The spindle's PWM runs (spindle_get_state() is not DISABLE): on, and not at S0 (its PWM off value)."""
+        if self.modal.spindle == 5:
+            return False
+        return self.settings[31] >= self.settings[30] or self.modal.speed * self.overrides[2] / 100.0 > 0.0
 
     def _pins(self, pos: np.ndarray) -> str:
         pins = set(self.forced_pins) | ({"D"} if self.door_ajar else set())

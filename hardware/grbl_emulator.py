@@ -102,6 +102,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self.g92 = np.zeros(3)
         self.gc_pos = self.mpos.copy()
         self.light = False
+        self._spindle_out = (5, 0.0)          # the spindle as last set: mode, S (0 while off)
         self.critical = False
         self._pending_lines: list[str] = []
         self._sync: gc.Block | None = None
@@ -284,10 +285,14 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._wco_counter = 0
 
     def _apply_outputs(self) -> None:
+        """coolant_sync() / spindle_sync() of a block: a change of the coolant, the spindle's mode, or its S while
+        it runs, is set and reported at once (``report_ovr_counter = 0`` in coolant_set_state(),
+        spindle_set_state())."""
         light = self.modal.coolant == 8
-        if light != self.light:
-            self._ovr_counter = 0     # Grbl reports an accessory change at once
-        self.light = light
+        spindle = (self.modal.spindle, self.modal.speed if self.modal.spindle != 5 else 0.0)
+        if light != self.light or spindle != self._spindle_out:
+            self._ovr_counter = 0
+        self.light, self._spindle_out = light, spindle
 
     # --------------------------------------------------------------- time
     def tick(self, now: float) -> None:

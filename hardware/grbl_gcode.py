@@ -204,6 +204,8 @@ def parse(line: str, modal: Modal) -> Block:
         err = _apply_word(b, letter, value, seen, raw)
         if err:
             return Block(error=err)
+    if modal.spindle != 5 and b.modal.speed != modal.speed:
+        b.sync = True                # gcode.c step 4: a new S while the spindle runs is spindle_sync()ed
     scale = 25.4 if b.modal.inches else 1.0
     b.axes = {i: f32(v * np.float32(scale)) for i, v in b.axes.items()}
     if "F" in raw:

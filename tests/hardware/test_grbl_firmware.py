@@ -269,3 +269,52 @@ def test_check_mode_parses_on_and_still_obeys_the_soft_limits(grbl_emulator, raw
     assert _lines(p, 4) == ["ok", "", BANNER, "[MSG:'$H'|'$X' to unlock]"]
     p.write(b"$#\n")
     assert _lines(p, 2)[1] == "[G55:7.000,0.000,0.000]"
+
+
+def _quiet(p) -> None:
+    """Reports until the one carrying Ov:, then one more (the counter runs again: the next Ov: is forced)."""
+    for _ in range(40):
+        if _report(p).overrides is not None:
+            break
+    assert _report(p).overrides is None
+
+
+def test_a_spindle_change_is_reported_at_once_and_a_at_s0_shows_no_spindle(grbl_emulator, raw_port) -> None:
+    """spindle_control.c: spindle_set_state() sets report_ovr_counter = 0; spindle_get_state() reads the PWM, which
+    is off at S0 (so M3 alone shows no S in A:); gcode.c step 4 syncs a new S while the spindle runs."""
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    _quiet(p)
+    p.write(b"M3\n")
+    assert _lines(p, 1) == ["ok"]
+    r = _report(p)
+    assert r.overrides is not None and r.accessories == "" and r.spindle == 0.0
+    _quiet(p)
+    p.write(b"S500M8\n")
+    assert _lines(p, 1) == ["ok"]
+    r = _report(p)
+    assert r.overrides is not None and r.accessories == "SF" and r.spindle == 500.0
+    p.write(b"\x9b")                                   # spindle override -10 %: 450 rpm, PWM still on
+    time.sleep(0.05)
+    r = _report(p)
+    assert r.overrides == (100.0, 100.0, 90.0) and r.spindle == 450.0 and r.accessories == "SF"
+    _quiet(p)
+    p.write(b"S500\n")                                 # the same S: no spindle_sync(), no early Ov:
+    assert _lines(p, 1) == ["ok"]
+    assert _report(p).overrides is None
+    p.write(b"M5\n")
+    assert _lines(p, 1) == ["ok"]
+    r = _report(p)
+    assert r.overrides is not None and r.accessories == "F" and r.spindle == 0.0
+
+
+def test_a_new_s_while_the_spindle_runs_waits_for_the_motion(grbl_emulator, raw_port) -> None:
+    emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 1000.0})   # 10 mm/s
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"M3S100\nG0X-3\nS200\n")
+    assert _lines(p, 2) == ["ok", "ok"]
+    t0 = time.monotonic()
+    assert _lines(p, 1) == ["ok"]                      # the S200 block: after the move's end
+    assert time.monotonic() - t0 > 0.2 and emu.motion_ended_at is not None
+    assert emu.motion_ended_at - 0.05 <= time.monotonic()
+    assert _report(p).spindle == 200.0
