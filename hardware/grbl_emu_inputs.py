@@ -46,6 +46,7 @@ class EmulatorInputs:
     faults: Any
     forced_pins: str
     rng: Any
+    _foreign_lines: list[str]
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
@@ -65,6 +66,10 @@ class EmulatorInputs:
         """For tests: the door switch closes; cycle start ``resume_s`` s later, if given."""
         self._door_request = False
         self._resume_s = resume_s
+
+    def foreign_line(self, line: str) -> None:
+        """For tests: a G-code line from another sender (a pendant's macro), run at the next tick, no ``ok``."""
+        self._foreign_lines.append(line)
 
     def press_hold(self, resume_s: float = 1.0) -> None:
         """For tests: the controller's feed-hold button now (at rest too: ``Hold:0``), cycle start

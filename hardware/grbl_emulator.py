@@ -122,6 +122,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._wco_counter = self._ovr_counter = 0
         self.overrides = [100, 100, 100]     # feed, rapid, spindle %: main.c sets them at every reset
         self._ovr_requests: list[int] = []
+        self._foreign_lines: list[str] = []
 
     @classmethod
     def for_rig(cls, rig: Rig | None = None, **kw: Any) -> GrblEmulator:
@@ -312,9 +313,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
             self._report_pending = False
             return
         self._tick_door(now)
-        while self._ovr_requests:
-            req = self._ovr_requests.pop(0)
-            self._override(req, now) if req >= 0 else self._elsewhere(req, now)
+        self._take_requests(now)
         if self._boot_at is not None or self._busy_until is not None:
             return                           # the door during homing: ALARM:7
         if self._homing is not None:
@@ -325,6 +324,14 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         if self._report_pending and self._busy_until is None and self._boot_at is None and self._homing is None:
             self._report(now)
         self._drain(now)
+
+    def _take_requests(self, now: float) -> None:
+        """The real-time bytes from outside the line (overrides, $C/$SLP), then a foreign line once idle."""
+        while self._ovr_requests:
+            req = self._ovr_requests.pop(0)
+            self._override(req, now) if req >= 0 else self._elsewhere(req, now)
+        while self._foreign_lines and self.state == "Idle":
+            self._execute_silent(self._foreign_lines.pop(0), now)
 
     def _fire_due(self, now: float) -> bool:
         """Fire the faults due half-way through the running move; False if one ended the motion."""

@@ -5,8 +5,9 @@ door and sleep stop the coolant; anything else (the flood toggle 0xA0, an ``M9``
 ``A:``, which comes with ``Ov:`` (gnea/grbl ``report.c``; ``$10`` changes neither): every 10 reports idle,
 20 busy, never with ``WCO:`` (it moves to the next report), and at once after a coolant, spindle or
 override change (``report_ovr_counter = 0``).  :class:`OvClock` follows that counter from the reports
-since the banner, so an ``Ov:`` out of turn tells of a toggle off and on again.  docs/hardware.md,
-"Acquisition".
+since the banner, so an ``Ov:`` out of turn tells of a toggle off and on again, unless the spindle's
+``FS:`` speed or ``A:`` letters changed meanwhile (a foreign spindle command forces it too).
+docs/hardware.md, "Acquisition".
 """
 
 from __future__ import annotations
@@ -64,6 +65,9 @@ class LightWatch:
         self.flood: bool | None = None   # the light relay as last known (None: not yet known)
         self.clock = OvClock()
         self.pending: bool | None = None  # our own M8 (True) / M9 (False) awaiting its answer
+        self.speed: float | None = None   # the spindle's FS: speed in the last report (None: not yet known)
+        self.letters: str | None = None   # its A: letters (S, C) in the last Ov: report
+        self.spindle_moved = False        # the spindle changed since the last Ov: (which forces the next)
 
     def switched_off(self) -> None:
         """An alarm, a reset or the safety door: Grbl stops the coolant (counted once per event)."""
@@ -74,6 +78,7 @@ class LightWatch:
         self.switched_off()
         self.clock.reset()
         self.pending = None
+        self.speed, self.letters, self.spindle_moved = None, None, False
 
     def lost_line(self) -> None:
         """A line that could have been a report was not read as one: no ``Ov:`` is out of turn until the next."""
@@ -95,15 +100,22 @@ class LightWatch:
         self.clock.maybe_zeroed()
 
     def report(self, has_wco: bool, overrides: tuple[float, ...] | None, changed: bool, accessories: str,
-               state: str) -> None:
-        """One status report; ``changed``: its ``Ov:`` values differ from the last ones (that forces it too)."""
+               state: str, spindle: float = 0.0) -> None:
+        """One status report; ``changed``: its ``Ov:`` values differ from the last ones (that forces it too);
+        ``spindle``: its ``FS:`` spindle speed.  A spindle change forces ``Ov:`` as well (spindle_set_state()):
+        a new speed, or other spindle letters in ``A:``, explain an early one."""
         forced = self.clock.report(has_wco, overrides is not None, state)
+        self.spindle_moved |= self.speed is not None and spindle != self.speed
+        self.speed = spindle
         if overrides is None:
             return
+        letters = "".join(c for c in accessories if c in "SC")
+        self.spindle_moved |= self.letters is not None and letters != self.letters
+        self.letters = letters
         flood = "F" in accessories
-        if self.flood and (not flood or (forced and not changed)):
+        if self.flood and (not flood or (forced and not changed and not self.spindle_moved)):
             self.breaks += 1     # turned off, or off and on again since the last report (an early Ov:)
-        self.flood = flood
+        self.flood, self.spindle_moved = flood, False
 
 
 def ask_light(m: Any) -> int:

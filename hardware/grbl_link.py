@@ -162,7 +162,7 @@ class GrblLink:
         if r.wco is not None:
             self._wco = np.array(r.wco[:3])
         self._light.report(r.wco is not None, r.overrides, r.overrides is not None and r.overrides != self.overrides,
-                           r.accessories, r.state)
+                           r.accessories, r.state, r.spindle)
         if r.overrides is not None:
             self._on_overrides(r.overrides)
         self._enter_door(r.state == "Door")

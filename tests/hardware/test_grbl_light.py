@@ -110,3 +110,25 @@ def test_a_report_lost_on_the_line_is_not_taken_for_a_toggle() -> None:
             w.report(False, None, False, "", "Idle")
         ov(w)
         assert w.breaks == n + (not lost)          # counting again, in turn
+
+
+@pytest.mark.parametrize("mask", [0, 3])
+def test_a_foreign_spindle_command_is_not_taken_for_the_light_switched_off(grbl_emulator, grbl_mover, mask) -> None:
+    """spindle_control.c: spindle_set_state() forces Ov: into the next report as coolant_set_state() does.  Before,
+    that early Ov: counted as the light switched off and on (a good texture refused); the spindle's FS: speed and
+    A: letters changed with it, and now explain it.  The light switched off, or toggled alone, still counts."""
+    emu, m = _homed(grbl_emulator, grbl_mover, mask)
+    m.light_on().wait(2.0)
+    n = m.light_interruptions()
+    for line in ("M3S1000", "S400", "M5", "M4S300", "M5"):
+        emu.foreign_line(line)
+        time.sleep(0.05)
+        assert m.light_interruptions() == n, line
+    assert emu.light
+    emu.turn_override(0xA0)
+    emu.turn_override(0xA0)             # off and on again, the spindle still: counted
+    time.sleep(0.05)
+    assert m.light_interruptions() == n + 1
+    emu.foreign_line("M9")
+    time.sleep(0.05)
+    assert not emu.light and m.light_interruptions() == n + 2
