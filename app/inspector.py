@@ -55,6 +55,9 @@ class PixelInspector(QWidget):
         self.plot.setLabel("left", "reduced value z")
         self.plot.addLegend(offset=(-5, 5))
         self.plot.setMinimumHeight(120)
+        for side in ("bottom", "left"):
+            self.plot.getAxis(side).enableAutoSIPrefix(False)   # degrees stay degrees (no "x0.001")
+        self._empty_range()
         self.curve = self.plot.plot([], [], pen=pg.mkPen(CURVE_COLOUR, width=2), name="fitted Torrance-Sparrow")
         self.scatter = {kind: self.plot.plot([], [], pen=None, symbol="o", symbolSize=9,
                                              symbolBrush=pg.mkBrush(*c), symbolPen=pg.mkPen("k"), name=kind)
@@ -111,6 +114,10 @@ class PixelInspector(QWidget):
         self.title.setText(f"row {h}, column {k}{where}{pin}: {len(obs.kinds)} lights: {counts}")
         self._show_lights(obs)
 
+    def _empty_range(self) -> None:
+        """No pixel shown: theta over 0-90 degrees, z over 0-1 (autorange on the th lines alone spans +/-400)."""
+        self.plot.setRange(xRange=(0.0, 90.0), yRange=(0.0, 1.0), padding=0.02)
+
     def _show_lights(self, obs: PixelObservations | None) -> None:
         n = 0 if obs is None else len(obs.kinds)
         self.lights.setRowCount(n)
@@ -118,6 +125,7 @@ class PixelInspector(QWidget):
             self.curve.setData([], [])
             for s in self.scatter.values():
                 s.setData([], [])
+            self._empty_range()
             return
         for r in range(n):
             kind = obs.kinds[r]
@@ -132,6 +140,7 @@ class PixelInspector(QWidget):
             m = np.array([x == kind for x in obs.kinds], bool) & np.isfinite(obs.reduced)
             s.setData(obs.theta_deg[m], obs.reduced[m])
         self.curve.setData(obs.curve_theta_deg, obs.curve)
+        self.plot.enableAutoRange()
         insp = self.controller.inspection
         if insp is not None:
             self.th_lines[0].setPos(insp.th2_deg)

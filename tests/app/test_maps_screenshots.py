@@ -53,6 +53,8 @@ def test_maps_view_and_pixel_inspector_screenshots(qtbot: Any, make_window: Any,
     insp = win.estimation.inspection
     status = win.estimation.maps["status"]
     h, k = np.argwhere((insp.specular_count >= 3) & (status == 1))[0]
+    (x0, x1), _ = win.inspector.plot.viewRange()
+    assert -5 < x0 <= 0 and 90 <= x1 < 95                  # no pixel yet: 0-90 deg (autorange gave +/-400 x 0.001)
     left.hovered.emit(int(h), int(k))
     win.maps_view.panes[0].clicked.emit(int(h), int(k))
     qtbot.wait(300)
