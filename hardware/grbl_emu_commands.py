@@ -50,6 +50,7 @@ class EmulatorCommands:
     _soft_stop: bool
     _full: gc.Block | None
     _pending_ok: bool
+    _flow_wait: int | None
     overrides: list[int]
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
@@ -62,6 +63,8 @@ class EmulatorCommands:
         def _door_substate(self) -> int: ...
         def _feed_hold(self, now: float) -> None: ...
         def _override_speed(self, programmed: float, limit: float, kind: str) -> float: ...
+        def _block_done(self, b: gc.Block, now: float) -> None: ...
+        def _program_end(self) -> None: ...
 
     # ------------------------------------------------------------ g-code
     def _wco(self) -> np.ndarray:
@@ -84,7 +87,9 @@ class EmulatorCommands:
     def _finish_block(self, b: gc.Block, now: float) -> None:
         self._sync = None
         if self._execute(b, now):
-            self.write_line("ok")
+            self._block_done(b, now)
+        elif self._dwell_until is not None and b.flow in (0, 2, 30):
+            self._flow_wait = b.flow         # after the dwell: the program flow, then the ok
 
     def _execute(self, b: gc.Block, now: float, *, wait: bool = True) -> bool:
         """Apply a valid block; False when its ``ok`` comes later (a dwell) or after a reset (ALARM:2).
@@ -154,7 +159,8 @@ class EmulatorCommands:
             self._alarm(2, now)
 
     def _execute_silent(self, line: str, now: float) -> int:
-        """A startup line (``$Nx=`` check, boot, after ``$H``): executed without its own ``ok``; the error code."""
+        """A startup line (``$Nx=`` check, boot, after ``$H``): executed without its own ``ok``; the error code.
+        M2/M30 end the program at once (no wait for its motion); M0 does not pause here (not emulated)."""
         b = gc.parse(line, self.modal)
         if b.error:
             return b.error
@@ -162,6 +168,8 @@ class EmulatorCommands:
             self.modal = b.modal
         else:
             self._execute(b, now, wait=False)
+        if b.flow in (2, 30):
+            self._program_end()              # gcode.c step 21: [MSG:Pgm End] before the line's answer
         return 0
 
     def _set_parameters(self, b: gc.Block) -> None:
@@ -243,7 +251,7 @@ class EmulatorCommands:
         if b.error:
             return b.error
         if b.modal.spindle != self.modal.spindle or b.modal.coolant != self.modal.coolant or b.p is not None \
-                or b.nonmodal not in (None, "53") or b.l_word is not None:
+                or b.nonmodal not in (None, "53") or b.l_word is not None or b.flow is not None:
             return 16
         if not b.axes:
             return 26

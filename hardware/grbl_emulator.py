@@ -26,6 +26,7 @@ from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
 from hardware.grbl_emu_commands import PLANNER_BLOCKS, EmulatorCommands
+from hardware.grbl_emu_flow import PROGRAM_END_MSG, EmulatorFlow
 from hardware.grbl_emu_inputs import EmulatorInputs
 from hardware.grbl_emu_overrides import EmulatorOverrides
 from hardware.grbl_emu_serial import EmulatorSerial
@@ -39,7 +40,8 @@ UNLOCK_MSG = "[MSG:'$H'|'$X' to unlock]"
 CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
-class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCommands, EmulatorInputs, PtyServer):
+class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCommands, EmulatorFlow, EmulatorInputs,
+                   PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -112,6 +114,9 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._after_busy: Callable[[float], None] | None = None
         self._boot_at: float | None = None
         self._pending_ok = False
+        self._pending_end = False             # an M2/M30 line in flight: its [MSG:Pgm End] comes at the reset
+        self._flow_wait: int | None = None    # the line's M0/M2/M30, waiting for the planner
+        self._paused = False                  # M0's hold: the line's ok waits for the resume
         self._report_pending = False
         self._resume_at: float | None = None      # a ``hold`` fault: the operator's cycle start
         self._jog_cancel = False
@@ -197,6 +202,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
 
     def _reboot(self, now: float) -> None:
         """The stray ``ok`` of the line in flight, if any; then the boot."""
+        if self._pending_end:
+            self.write_line(PROGRAM_END_MSG)
         if self._pending_ok:
             self.write_line("ok")
         self._reset_after(now, 0.0)
@@ -212,9 +219,10 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         before any alarm's pause); a line in flight will get its ``ok`` at the reset."""
         self.light = False
         if self._homing is not None or self._sync is not None or self._dwell_until is not None \
-                or self._full is not None:
+                or self._full is not None or self._flow_wait is not None or self._paused:
             self._pending_ok = True
-        self._full = None
+        self._pending_end = self._pending_end or self._flow_wait in (2, 30)
+        self._full, self._flow_wait, self._paused = None, None, False
         if self._homing is not None:
             self.mpos = self._steps(self._homing_pos(now))
             self._homing = None
@@ -243,7 +251,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         """True when the main loop reads the next line (nothing executing, not held, not asleep)."""
         return (self._homing is None and self._sync is None and self._dwell_until is None
                 and self._busy_until is None and self._boot_at is None and not self.critical
-                and not self._soft_stop and self._full is None and self.state not in ("Hold", "Sleep", "Door"))
+                and not self._soft_stop and self._full is None and self._flow_wait is None and not self._paused
+                and self.state not in ("Hold", "Sleep", "Door"))
 
     def _feed_hold(self, now: float) -> None:
         """``!`` (protocol_exec_rt_system): Run brakes to Hold:0, Idle holds at once, Jog is cancelled."""
@@ -321,6 +330,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
             self._tick_homing(now)
         else:
             self._tick_motion(now)
+            self._tick_flow(now)
         # limits_go_home() runs no realtime commands: a '?' during homing waits for the cycle's end
         if self._report_pending and self._busy_until is None and self._boot_at is None and self._homing is None:
             self._report(now)
@@ -361,4 +371,5 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
             self._finish_block(self._sync, now)
         if self._dwell_until is not None and now >= self._dwell_until:
             self._dwell_until = None
-            self.write_line("ok")
+            if self._flow_wait is None:      # else the block's M0/M2/M30 first (gcode.c step 21)
+                self.write_line("ok")

@@ -7,8 +7,9 @@ block is split into words (``error:1`` for a character that is not a letter,
 ``error:2`` for a letter without a number; numbers read in 32-bit float as
 ``read_float()`` does) and checked as Grbl checks (``doc/csv/error_codes_en_US.csv``).
 Supported: G0 G1 G4 G10 (L2/L20) G17 G20 G21 G28 G28.1 G30 G30.1 G40 G49 G53 G54-G59 G90 G91 G92
-G92.1 G94, M3 M4 M5 M8 M9, words F N P L S T X Y Z; anything else (arcs,
-probing, M7, M0-M30) is ``error:20``.  docs/hardware.md, "The GRBL emulator".
+G92.1 G94, M0 M1 M2 M30 (program flow, modal group M4: executed by :mod:`hardware.grbl_emu_flow`)
+M3 M4 M5 M8 M9, words F N P L S T X Y Z; anything else (arcs, probing, M7) is ``error:20``.
+docs/hardware.md, "The GRBL emulator".
 """
 
 from __future__ import annotations
@@ -107,6 +108,7 @@ class Block:
     p: float | None = None
     l_word: float | None = None
     sync: bool = False                # spindle or coolant change: waits for the planner
+    flow: int | None = None           # the M4-group word (program flow): 0, 1, 2 or 30
 
 
 _G_GROUPS: dict[float, str] = {
@@ -115,7 +117,8 @@ _G_GROUPS: dict[float, str] = {
     92: "nonmodal", 92.1: "nonmodal", 28: "nonmodal", 28.1: "nonmodal", 30: "nonmodal", 30.1: "nonmodal",
     **{54 + i: "coord" for i in range(6)},
 }
-_M_GROUPS: dict[float, str] = {3: "spindle", 4: "spindle", 5: "spindle", 8: "coolant", 9: "coolant"}
+_M_GROUPS: dict[float, str] = {0: "flow", 1: "flow", 2: "flow", 30: "flow",
+                               3: "spindle", 4: "spindle", 5: "spindle", 8: "coolant", 9: "coolant"}
 
 
 def words(line: str) -> list[tuple[str, float]] | int:
@@ -172,6 +175,8 @@ def _apply_g(b: Block, value: float, seen: set[str]) -> int:
 
 
 def _apply_m(b: Block, value: float, seen: set[str]) -> int:
+    """One M word as gcode.c step 2 checks it: a fraction (23), unknown (20), a second word of a modal group (21:
+    ``M0M2`` too, both program flow, MODAL_GROUP_M4)."""
     whole, hundredths = _split(value)
     if hundredths:
         return 23                    # gcode.c: no Mxx.x commands
@@ -181,7 +186,9 @@ def _apply_m(b: Block, value: float, seen: set[str]) -> int:
     if group in seen:
         return 21
     seen.add(group)
-    if group == "spindle":
+    if group == "flow":
+        b.flow = whole
+    elif group == "spindle":
         b.sync, b.modal.spindle = b.sync or b.modal.spindle != whole, whole
     else:
         b.sync, b.modal.coolant = b.sync or b.modal.coolant != whole, whole

@@ -318,3 +318,120 @@ def test_a_new_s_while_the_spindle_runs_waits_for_the_motion(grbl_emulator, raw_
     assert time.monotonic() - t0 > 0.2 and emu.motion_ended_at is not None
     assert emu.motion_ended_at - 0.05 <= time.monotonic()
     assert _report(p).spindle == 200.0
+
+
+def test_m2_ends_the_program_resetting_modes_outputs_and_overrides(grbl_emulator, raw_port) -> None:
+    """gcode.c gc_execute_line() step 21, PROGRAM_FLOW_COMPLETED: G1 G17 G90 G94 G54 M5 M9 (units, F, S, T
+    kept), RESTORE_OVERRIDES_AFTER_PROGRAM_END, then outside check mode system_flag_wco_change(),
+    spindle_set_state() and coolant_set_state() (report_ovr_counter = 0), then report_feedback_message(
+    MESSAGE_PROGRAM_END) before the ok.  report.c: a WCO report defers Ov: to the next one."""
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"G10L2P2X-7Y-8\nM8\nG20G55G91G0X0F10S300T3\n\x91")
+    assert _lines(p, 3) == ["ok", "ok", "ok"] and emu.light
+    _quiet(p)
+    p.write(b"M2\n")
+    assert _lines(p, 2) == ["[MSG:Pgm End]", "ok"]
+    assert not emu.light
+    r = _report(p)
+    assert r.wco == (0.0, 0.0, 0.0) and r.overrides is None       # G54's offset, flagged at once
+    r = _report(p)
+    assert r.overrides == (100.0, 100.0, 100.0) and r.accessories == ""   # no A:F: the light is off
+    p.write(b"$G\n")
+    assert _lines(p, 2) == ["[GC:G1 G54 G17 G20 G90 G94 M5 M9 T3 F254 S300]", "ok"]
+
+
+def test_m2_and_m30_wait_for_the_running_move(grbl_emulator, raw_port) -> None:
+    # gcode.c step 21: protocol_buffer_synchronize() before the program end
+    emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 1000.0})   # 10 mm/s
+    p = _open(raw_port, emu, n_boot=2)
+    for line in (b"M2", b"M30"):
+        p.write(b"G91G0X-3\n" + line + b"\n")
+        assert _lines(p, 1) == ["ok"]
+        t0 = time.monotonic()
+        assert _lines(p, 2) == ["[MSG:Pgm End]", "ok"]
+        assert time.monotonic() - t0 > 0.2 and emu.motion_ended_at is not None
+        assert emu.motion_ended_at - 0.05 <= time.monotonic()
+    assert _report(p).mpos == (-6.0, 0.0, 0.0)
+
+
+def test_m0_pauses_in_hold_and_its_ok_comes_after_cycle_start(grbl_emulator, raw_port) -> None:
+    """gcode.c step 21, PROGRAM_FLOW_PAUSED: protocol_buffer_synchronize(), then EXEC_FEED_HOLD and
+    protocol_execute_realtime(): at rest the hold is complete at once (protocol.c, SUSPEND_HOLD_COMPLETE:
+    Hold:0) and the line suspends until cycle start; the next line waits."""
+    emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 1000.0})   # 10 mm/s
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"G0X-3\nM0\nG4P0\n")
+    assert _lines(p, 1) == ["ok"]
+    assert _report(p).state == "Run"                  # the pause waits for the move
+    time.sleep(0.5)
+    r = _report(p)
+    assert (r.state, r.substate, r.mpos) == ("Hold", 0, (-3.0, 0.0, 0.0))
+    p.timeout = 0.3
+    assert p.readline() == b""                        # no ok while paused
+    p.write(b"~")
+    assert _lines(p, 2) == ["ok", "ok"]               # M0's, then G4P0's
+    assert _report(p).state == "Idle"
+
+
+def test_m0_in_check_mode_and_m1_answer_at_once(grbl_emulator, raw_port) -> None:
+    # gcode.c: M1 "Optional stop not supported. Ignore." (no sync); M0 in STATE_CHECK_MODE: no feed hold
+    emu = grbl_emulator(firmware=True, settings={110: 600.0, 120: 1000.0})   # 10 mm/s
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"G0X-3\nM1\n")
+    assert _lines(p, 2) == ["ok", "ok"]
+    assert _report(p).state == "Run"                  # M1 did not wait for the move
+    time.sleep(0.5)
+    p.write(b"$C\nM0\n")
+    assert _lines(p, 3) == ["[MSG:Enabled]", "ok", "ok"]
+    assert _report(p).state == "Check"
+
+
+def test_m2_in_check_mode_resets_the_parser_but_not_the_outputs(grbl_emulator, raw_port) -> None:
+    # gcode.c step 21: spindle_set_state() / coolant_set_state() only if sys.state != STATE_CHECK_MODE;
+    # the message is printed either way
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"M8\n$C\nM2\n$G\n")
+    assert _lines(p, 6) == ["ok", "[MSG:Enabled]", "ok", "[MSG:Pgm End]", "ok",
+                            "[GC:G1 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]"]
+    assert emu.light
+
+
+@pytest.mark.parametrize("line, answer", [
+    ("M0M2", "error:21"),             # one modal group M4 (program flow)
+    ("M1M30", "error:21"),
+    ("$J=G91X-1F100M2", "error:16"),  # jog: MODAL_GROUP_M4 is not among the allowed command words
+    ("$J=G91X-1F100M1", "error:16"),
+])
+def test_program_flow_word_checks(grbl_emulator, raw_port, line, answer) -> None:
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(line.encode() + b"\n")
+    assert _lines(p, 1) == [answer]
+
+
+def test_a_reset_while_m2_or_m0_waits_answers_the_line_before_the_banner(grbl_emulator, raw_port) -> None:
+    """protocol_buffer_synchronize() and protocol_exec_rt_suspend() return on sys.abort; gc_execute_line() goes
+    on (M2: report_feedback_message(MESSAGE_PROGRAM_END), spindle/coolant_set_state() blocked by the abort)
+    and protocol_main_loop() prints its ok."""
+    emu, p = _slow_move(grbl_emulator, raw_port, b"G0X-8\n")
+    p.write(b"M2\n\x18")
+    assert _lines(p, 6) == ["ALARM:3", "[MSG:Pgm End]", "ok", "", BANNER, "[MSG:'$H'|'$X' to unlock]"]
+    p.write(b"$X\nM0\n")
+    assert _lines(p, 2) == ["[MSG:Caution: Unlocked]", "ok"]
+    time.sleep(0.1)
+    assert _report(p).substate == 0
+    p.write(b"\x18")
+    assert _lines(p, 3) == ["ok", "", BANNER]
+    assert _report(p).state == "Idle"
+
+
+def test_a_startup_line_with_m2_prints_the_message_before_its_answer(grbl_emulator, raw_port) -> None:
+    # system.c: $Nx= executes the line (gc_execute_line()) before storing it; system_execute_startup()
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"$N0=G91M2\n")
+    assert _lines(p, 2) == ["[MSG:Pgm End]", "ok"]
+    p.write(b"\x18")
+    assert _lines(p, 4) == ["", BANNER, "[MSG:Pgm End]", ">G91M2:ok"]
