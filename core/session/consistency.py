@@ -23,6 +23,14 @@ OFF_RAY_MM = 1.0
 OFF_RAY_PITCHES = 3.0
 #: the share of measured points that may lie off their rays before the range is refused
 OFF_RAY_SHARE = 0.1
+#: the median turn (about the axis) between the points of neighbouring columns may differ from the rig's step by
+#: this share of the step
+TURN_SHARE = 0.5
+
+
+def _wrap(deg: np.ndarray) -> np.ndarray:
+    """Degrees modulo 360 into (-180, 180]."""
+    return 180.0 - (180.0 - deg) % 360.0
 
 
 def ray_offsets(points: np.ndarray, rig: Rig, *, rows_known: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -55,8 +63,10 @@ def check_range_in_view(path: Path, points: np.ndarray, ok: np.ndarray, rig: Rig
         raise InvalidSession(path, f"{int(behind.sum())} of {n} measured points lie behind the camera of their "
                                    "column: the rig's camera_head_mm or column_angles_deg do not match this range")
     heights = rig.row_heights(max(points.shape[0], 2))
-    angles = np.deg2rad(np.asarray(rig.column_angles_deg, np.float64))
-    step = float(np.median(np.abs(np.diff(angles)))) if angles.size > 1 else 0.0
+    # a column's width: the step to the next column modulo 360, in (-180, 180] (a step of 360 + 2 degrees is
+    # one of 2 degrees, not a column 362 degrees wide that every point would lie within)
+    steps = _wrap(np.diff(np.asarray(rig.column_angles_deg, np.float64)))
+    step = float(np.deg2rad(np.median(np.abs(steps)))) if steps.size else 0.0
     radius = np.hypot(points[..., 0], points[..., 2])                 # (H, W) mm from the axis
     # (H, W) mm: rows' pitches, and half a column's width at the point (a ray jittered within its pixel)
     tol = OFF_RAY_MM + OFF_RAY_PITCHES * abs(float(heights[0] - heights[1])) + 0.5 * step * np.nan_to_num(radius)
@@ -68,3 +78,31 @@ def check_range_in_view(path: Path, points: np.ndarray, ok: np.ndarray, rig: Rig
                                    f"{OFF_RAY_MM:g} mm + {OFF_RAY_PITCHES:g} row pitches + half a column off their "
                                    f"pixel's camera ray (median {np.median(offset[ok]):.3g} mm): the rig's {what} do "
                                    "not match this range")
+    check_column_turn(path, points, ok, steps)
+
+
+def check_column_turn(path: Path, points: np.ndarray, ok: np.ndarray, steps: np.ndarray) -> None:
+    """InvalidSession naming ``path`` unless neighbouring columns' points turn about the axis by the rig's
+    ``steps`` (W - 1,) degrees, modulo 180.
+
+    The off-ray test allows half a column's width at the point: with a step of 90 or 180 degrees that is
+    the whole object, and any range passed.  A point of column k lies in the plane of its column, at
+    azimuth ``phi_k`` or, beyond the axis, ``phi_k + 180``: so the median turn from a column's point to
+    the next column's, same row, is the step modulo 180, however wide the columns are.
+    """
+    if steps.size == 0:
+        return
+    radius = np.hypot(points[..., 0], points[..., 2])
+    far = ok & (np.nan_to_num(radius) > OFF_RAY_MM + 0.1 * np.median(radius[ok]))
+    pair = far[:, :-1] & far[:, 1:]
+    if pair.sum() < 10:
+        return
+    azimuth = np.degrees(np.arctan2(points[..., 0], points[..., 2]))           # phi of R(phi) (0, 0, 1)
+    turn = np.diff(azimuth, axis=1)[pair]                                       # (n,) degrees
+    half = 90.0 - (90.0 - (turn - np.broadcast_to(steps, pair.shape)[pair])) % 180.0    # into (-90, 90]
+    miss = float(np.median(np.abs(half)))
+    step = float(np.median(np.abs(90.0 - (90.0 - steps) % 180.0)))
+    if miss > TURN_SHARE * step + 1e-3:
+        raise InvalidSession(path, f"its columns turn by {float(np.median(_wrap(turn))):.4g} degrees from one to "
+                                   f"the next (median over the measured points), the rig's column_angles_deg by "
+                                   f"{float(np.median(steps)):.4g}: the rig does not match this range")

@@ -9,6 +9,7 @@ right-handed rotation about +Y.  Column ``k`` of every image was taken at
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -281,15 +282,23 @@ def _column_angles(spec: Any, width: int, source: str) -> np.ndarray:
         if not (_is_number(start) and _is_number(step) and np.isfinite([start, step]).all()):
             raise InvalidRig(f"{source}: column_angles_deg needs numeric 'start' and 'step' (finite), "
                              f"got {start!r} and {step!r}")
-        start, step = float(start), float(step)
+        start, step = _turn(float(start)), _turn(float(step))
         if step == 0:
-            raise InvalidRig(f"{source}: column_angles_deg.step must be non-zero")
+            raise InvalidRig(f"{source}: column_angles_deg.step must be non-zero modulo 360 (got {spec['step']!r}: "
+                             "every column at the same angle)")
         return start + step * np.arange(width, dtype=np.float64)
     elif isinstance(spec, list):
         if len(spec) != width:
             raise InvalidRig(f"{source}: column_angles_deg lists {len(spec)} angles for width {width}")
-        return _float_array(spec, (width,), f"{source}: column_angles_deg")
+        a = _float_array(spec, (width,), f"{source}: column_angles_deg")
+        return np.where(np.abs(a) >= 360.0, np.fmod(a, 360.0), a)
     raise InvalidRig(f"{source}: column_angles_deg must be {{start, step}} or a list of {width} numbers")
+
+
+def _turn(deg: float) -> float:
+    """``deg`` modulo 360, exactly (``math.fmod``; sign kept), when it is a turn or more: angles are read
+    modulo 360, and 1e300 degrees times a column index or in radians would be all rounding error."""
+    return math.fmod(deg, 360.0) if abs(deg) >= 360.0 else deg
 
 
 def _float_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:

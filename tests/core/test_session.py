@@ -133,17 +133,19 @@ def test_reads_a_folder_written_by_another_lab(tmp_path):
     root = tmp_path / "foreign"
     root.mkdir()
     save_manifest(root, m)
-    pts = np.arange(h * w * 3, dtype=np.float32).reshape(h, w, 3)
+    # points on their rays at the listed angles (a range of another rig is refused)
+    t = np.linspace(0.8, 0.9, h * w).reshape(h, w)
+    pts = points_on_rays(Rig.from_dict(m["rig"], w), h, t).astype(np.float32)
     # written in the order Z, Y, X: EXR sorts them anyway, readers go by name
     oiio_write(root / "range.exr", pts[..., ::-1].copy(), ("Z", "Y", "X"))
-    rgba = np.concatenate([pts / 100, np.ones((h, w, 1), np.float32)], axis=-1)
+    rgba = np.concatenate([np.abs(pts) / 1000, np.ones((h, w, 1), np.float32)], axis=-1)
     oiio_write(root / "tex" / "under_light_59.exr", rgba, ("R", "G", "B", "A"), fmt=oiio.HALF)
     (root / "notes.txt").write_text("ignore me")
     (root / ".tmp-range.exr.abc.exr").write_bytes(b"half-written junk")
 
     s = Session.open(root)
     np.testing.assert_array_equal(s.points, pts)
-    np.testing.assert_allclose(s.texture(59), pts / 100, rtol=1e-3)  # half precision
+    np.testing.assert_allclose(s.texture(59), np.abs(pts) / 1000, rtol=1e-3)  # half precision
     np.testing.assert_allclose(s.rig.column_angles_deg, angles)
     # the camera of column 2 (100 degrees) by the contract's rotation
     phi = np.deg2rad(100.0)

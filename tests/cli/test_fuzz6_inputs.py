@@ -1,0 +1,57 @@
+"""fuzz6: well-typed but impossible input found once more; each ends in one line naming the culprit, exit 2."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.cli.test_bad_input import one_line_error
+
+
+def _edit_manifest(session: Path, change: Any) -> None:
+    m = json.loads((session / "session.json").read_text())
+    change(m)
+    (session / "session.json").write_text(json.dumps(m))
+
+
+def _step(m: dict[str, Any]) -> float:
+    return float(m["rig"]["column_angles_deg"]["step"])
+
+
+# ------------------------------------------------------------------ column angles
+@pytest.mark.parametrize("step", [360.0, -720.0, 1e300])
+def test_a_column_step_of_whole_turns_is_refused_as_step_0(session_copy, cli, step):
+    """Angles are read modulo 360, and a step of 0 was refused, but one of 360 (every column at the same
+    angle too) was read: info and estimate passed, and a step of 1e300 gave a render that "did not converge"."""
+    _edit_manifest(session_copy, lambda m: m["rig"]["column_angles_deg"].update(step=step))
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, "session.json", "column_angles_deg.step", "modulo 360", command="info")
+
+
+@pytest.mark.parametrize("factor", [8, 16])         # the sphere's 32 columns: 11.25 degrees a step -> 90, 180
+def test_a_column_step_so_coarse_that_every_point_fits_is_refused(session_copy, cli, factor):
+    """The range's points must lie on their columns' rays within half a column's width: with a rig step
+    of 90 or 180 degrees (the range taken at 11.25) that was the whole object, and info and estimate
+    passed with every view and light vector wrong.  Neighbouring columns' points must turn by the step."""
+    _edit_manifest(session_copy, lambda m: m["rig"]["column_angles_deg"].update(step=factor * _step(m)))
+    for command in ("info", "estimate"):
+        code, _, err = cli([command, str(session_copy)])
+        one_line_error(code, err, "range.exr", "turn by 11.25 degrees", "column_angles_deg", command=command)
+
+
+@pytest.mark.parametrize("turns", [1, -2])
+def test_a_column_step_beyond_a_turn_is_read_modulo_360(session_copy, cli, turns):
+    """362.8 degrees is 2.8 (the contract reads angles modulo 360): still read, as a list of such angles."""
+    _edit_manifest(session_copy, lambda m: m["rig"]["column_angles_deg"].update(step=_step(m) + 360.0 * turns))
+    code, _, err = cli(["info", str(session_copy)])
+    assert code == 0, err
+
+    def listed(m: dict[str, Any]) -> None:
+        start, step = m["rig"]["column_angles_deg"]["start"], _step(m)
+        m["rig"]["column_angles_deg"] = [start + 720.0 * turns + step * k for k in range(m["width"])]
+    _edit_manifest(session_copy, listed)
+    code, _, err = cli(["info", str(session_copy)])
+    assert code == 0, err
