@@ -301,6 +301,9 @@ class Session:
         for light in d["lights"] + excluded:
             if not isinstance(light, int) or isinstance(light, bool) or not 0 <= light < self.rig.n_lights:
                 raise InvalidSession(p, f"names light {light!r}, not a candidate of this rig")
+        w = d.get("normal_window", 5)      # estimate's default window: refused here, so info refuses it too
+        if isinstance(w, bool) or not isinstance(w, int) or not (3 <= w <= 15 and w % 2 == 1):
+            raise InvalidSession(p, f"normal_window must be an odd integer from 3 to 15, got {w!r}")
         return d
 
     def write_selection(self, selection: dict[str, Any]) -> None:
