@@ -19,7 +19,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from core.errors import InvalidInput
+from core.errors import InvalidInput, InvalidSession
 from core.scene import SessionGeometry, direct_radiance, dot, radiosity, session_geometry
 from core.scene.completion import Completion, completion
 from core.scene.strip_gather import corner_incidence
@@ -69,6 +69,8 @@ class Relighter:
             raise InvalidInput("the range image has no four neighbouring valid pixels: nothing to relight")
         self.geometry = geometry
         self.mesh = mesh
+        #: the albedo map's file (``from_session``), named when its albedo makes the interreflection diverge
+        self.albedo_file = None
         self.intensity = float(intensity)
         valid = geometry.valid
         pix = mesh.pixel_of_vertex
@@ -118,7 +120,9 @@ class Relighter:
                                f"pixel): nothing to relight")
         geometry = geometry or session_geometry(session)
         kw.setdefault("capture_lights", session.lights)
-        return cls(geometry, maps.albedo, maps.specular, maps.roughness, session.rig.light_intensity, **kw)
+        out = cls(geometry, maps.albedo, maps.specular, maps.roughness, session.rig.light_intensity, **kw)
+        out.albedo_file = maps.folder / "albedo.exr"
+        return out
 
     def _vertex_normals(self, est: np.ndarray) -> np.ndarray:
         """Estimated normals; where missing, the mean of the vertex's triangle normals."""
@@ -241,10 +245,22 @@ class Relighter:
         if F.nnz == 0:
             g_q = np.zeros_like(e[:nq])
         else:
-            b = radiosity.solve(F, rho, irradiance=e, tol=tol, max_iter=500)
+            b = self._solve(F, rho, e, tol)
             g_q = (f_quads @ b.reshape(b.shape[0], -1)).reshape((nq,) + b.shape[1:])
         g = (self._vertex_mean @ g_q.reshape(nq, -1)).reshape(self.n_vertices, -1, 3)
         return g[:, 0] if single else g
+
+    def _solve(self, F: sp.csr_matrix, rho: np.ndarray, e: np.ndarray, tol: float) -> np.ndarray:
+        """:func:`core.scene.radiosity.solve`; an albedo whose interreflection diverges names its map."""
+        try:
+            return radiosity.solve(F, rho, irradiance=e, tol=tol, max_iter=500)
+        except radiosity.NotConverged as err:
+            if self.albedo_file is None:
+                raise
+            # the reader takes albedos up to 10 (a map in percent is refused), but rho F must stay below 1
+            raise InvalidSession(self.albedo_file, f"its albedo (up to {float(np.max(rho)):.3g}) makes the "
+                                                   f"interreflection diverge ({err}): relight it without "
+                                                   "interreflection, or estimate it anew") from None
 
     def shade(self, light_mm: np.ndarray, eye_mm: np.ndarray, *, shadows: bool = True,
               interreflection: bool = True, visible: np.ndarray | None = None,

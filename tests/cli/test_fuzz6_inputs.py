@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
+from core.session import images
+from tests.cli.conftest import simulated_and_estimated
 from tests.cli.test_bad_input import one_line_error
 
 
@@ -66,3 +70,28 @@ def test_info_refuses_the_selection_window_that_estimate_refuses(session_copy, c
     for command in ("info", "estimate"):
         code, _, err = cli([command, str(session_copy)])
         one_line_error(code, err, "selection.json", "normal_window", command=command)
+
+
+# ------------------------------------------------------------------ maps the interreflection cannot take
+@pytest.fixture(scope="module")
+def fold_once(tmp_path_factory):
+    """A small matte fold (its faces see each other: the form factors are not empty), estimated once."""
+    return simulated_and_estimated(tmp_path_factory, "vfold-matte")
+
+
+@pytest.mark.parametrize("argv", [["render", "--light", "0,0,200", "--size", "16x16", "--out", "OUT/r.png"],
+                                  ["residuals"]])
+def test_an_albedo_whose_interreflection_diverges_names_its_map(fold_once, tmp_path, cli, argv):
+    """The reader takes albedos up to 10 (beyond is a map in percent), but the interreflection solve needs
+    rho times the form factors' row sums below 1: a fold's albedo of 3 ended render and residuals with
+    "radiosity did not converge ...", naming no file."""
+    s = Path(shutil.copytree(fold_once, tmp_path / "fold"))
+    albedo = s / "results" / "albedo.exr"
+    rgb = images.read_channels(albedo, ("R", "G", "B"))
+    images.write_exr(albedo, np.where(np.isnan(rgb), np.nan, 5.0).astype(np.float32), ("R", "G", "B"))
+    command, *rest = argv
+    rest = [str(tmp_path) + a[3:] if a.startswith("OUT") else a for a in rest]
+    code, _, err = cli([command, str(s), *rest])
+    one_line_error(code, err, str(albedo), "interreflection diverge", command=command)
+    code, _, err = cli([command, str(s), "--no-interreflection", *rest])
+    assert code == 0, err
