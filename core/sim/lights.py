@@ -14,10 +14,15 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
             return list(range(n_lights))
         if s in ("", "none"):
             return []
+        parts = [x.strip() for x in s.split(",")]
+        if parts[-1] == "":
+            parts.pop()                  # a trailing comma
         try:
-            items = [int(x) for x in s.split(",") if x.strip()]
+            if not parts or "" in parts:     # ',,' read as no light, '3,,5' as two: a missing index
+                raise ValueError
+            items = [int(x) for x in parts]
         except ValueError:
-            raise InvalidInput(f"the lights must be 'all' or a comma-separated list of candidate indices, "
+            raise InvalidInput(f"the lights must be 'all', 'none' or a comma-separated list of candidate indices, "
                                f"got {spec!r}") from None
     else:
         items = [int(x) for x in spec]

@@ -95,3 +95,12 @@ def test_an_albedo_whose_interreflection_diverges_names_its_map(fold_once, tmp_p
     one_line_error(code, err, str(albedo), "interreflection diverge", command=command)
     code, _, err = cli([command, str(s), "--no-interreflection", *rest])
     assert code == 0, err
+
+
+@pytest.mark.parametrize("spec", [",,", ",", "3,,5"])
+def test_a_light_list_with_a_missing_index_is_refused(tmp_path, cli, spec):
+    """``--lights ,,`` was read as no light (a range-only session written, exit 0), ``3,,5`` as two lights."""
+    out = tmp_path / "s"
+    code, _, err = cli(["simulate", "--out", str(out), "--size", "16x8", "--lights", spec, "sphere"])
+    one_line_error(code, err, "--lights", repr(spec), command="simulate")
+    assert not out.exists()
