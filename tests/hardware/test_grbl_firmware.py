@@ -75,6 +75,10 @@ def test_a_new_coordinate_system_is_reported_in_the_next_wco(grbl_emulator, raw_
     ("G5X1", "error:20"),
     ("N10000000G4P0", "error:27"),
     ("N9999999G4P0", "ok"),
+    ("M0M2", "error:21"),             # one modal group M4 (program flow)
+    ("M1M30", "error:21"),
+    ("$J=G91X-1F100M2", "error:16"),  # jog: MODAL_GROUP_M4 is not among the allowed command words
+    ("$J=G91X-1F100M1", "error:16"),
 ])
 def test_word_and_g10_checks_in_the_firmwares_order(grbl_emulator, raw_port, line, answer) -> None:
     emu = grbl_emulator(firmware=True)
@@ -396,19 +400,6 @@ def test_m2_in_check_mode_resets_the_parser_but_not_the_outputs(grbl_emulator, r
     assert _lines(p, 6) == ["ok", "[MSG:Enabled]", "ok", "[MSG:Pgm End]", "ok",
                             "[GC:G1 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]"]
     assert emu.light
-
-
-@pytest.mark.parametrize("line, answer", [
-    ("M0M2", "error:21"),             # one modal group M4 (program flow)
-    ("M1M30", "error:21"),
-    ("$J=G91X-1F100M2", "error:16"),  # jog: MODAL_GROUP_M4 is not among the allowed command words
-    ("$J=G91X-1F100M1", "error:16"),
-])
-def test_program_flow_word_checks(grbl_emulator, raw_port, line, answer) -> None:
-    emu = grbl_emulator(firmware=True)
-    p = _open(raw_port, emu, n_boot=2)
-    p.write(line.encode() + b"\n")
-    assert _lines(p, 1) == [answer]
 
 
 def test_a_reset_while_m2_or_m0_waits_answers_the_line_before_the_banner(grbl_emulator, raw_port) -> None:
