@@ -27,6 +27,8 @@ from core.sim.objects import SampleObject
 
 #: shadow and gather rays start this far (mm) off the surface
 OFFSET_MM = 1e-2
+#: a camera ray that slipped through an edge of a closed object is cast again this far (mm) to either side
+EDGE_SHIFT_MM = 1e-3
 
 
 @dataclass
@@ -134,7 +136,7 @@ class Simulator:
     def range_scan(self) -> RangeScan:
         o, d = self.camera_rays()
         h, w = self.height, self.width
-        hits = self.scene.first_hit(o.reshape(-1, 3), d.reshape(-1, 3))
+        hits = self._camera_hits(o.reshape(-1, 3), d.reshape(-1, 3))
         pts = self.scene.points(hits).reshape(h, w, 3)
         valid = hits.hit.reshape(h, w)
         prim = hits.prim.reshape(h, w)
@@ -154,6 +156,26 @@ class Simulator:
             measured = measured + t[..., None] * d
         return RangeScan(pts, measured.astype(np.float32), prim, hits.u.reshape(h, w), hits.v.reshape(h, w),
                          n.reshape(h, w, 3), fn.reshape(h, w, 3), valid)
+
+    def _camera_hits(self, o: np.ndarray, d: np.ndarray):
+        """First hits of the camera rays (n, 3); on a closed object, a ray that met a back face first slipped
+        through an edge exactly (a fold's apex seen along its plane of symmetry: embree's crack) and is cast
+        again EDGE_SHIFT_MM to either side, keeping a hit on a front face."""
+        hits = self.scene.first_hit(o, d)
+        if self.obj.sheet:          # both sides are faces here: a back copy is as good as its twin
+            return hits
+        for side in (1.0, -1.0):
+            back = hits.hit & (np.einsum("ij,ij->i", self.fnormals[np.maximum(hits.prim, 0)], d) > 0)
+            if not back.any():
+                break
+            across = np.cross(d[back], (0.0, 1.0, 0.0))
+            across /= np.maximum(np.linalg.norm(across, axis=1, keepdims=True), 1e-12)
+            again = self.scene.first_hit(o[back] + side * EDGE_SHIFT_MM * across, d[back])
+            front = again.hit & (np.einsum("ij,ij->i", self.fnormals[np.maximum(again.prim, 0)], d[back]) < 0)
+            idx = np.nonzero(back)[0][front]
+            for name in ("t", "prim", "u", "v"):
+                getattr(hits, name)[idx] = getattr(again, name)[front]
+        return hits
 
     @cached_property
     def ground_truth(self) -> dict[str, np.ndarray]:

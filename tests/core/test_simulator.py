@@ -185,6 +185,24 @@ def test_sample_objects_give_valid_sessions(tmp_path, name):
     inp.close()
 
 
+@pytest.mark.parametrize("name", ["vfold-matte", "duck", "vase"])
+def test_a_camera_ray_through_an_edge_of_a_closed_object_sees_its_front(name):
+    """The fold's apex seen from behind along its plane of symmetry (column W/2): the ray slipped through the
+    edge between the two outer faces (embree's crack), hit the inner face's back, and that pixel was black
+    under every light (41 pixels, estimated albedo 0).  Now no camera ray of a closed object meets a back face,
+    and the apex is lit like its faces."""
+    sim = make_simulator(name, (128, 64), SimOptions(), None)
+    rs = sim.range_scan
+    _, d = sim.camera_rays()
+    facing = np.einsum("hwj,hwj->hw", sim.fnormals[np.maximum(rs.prim, 0)], d)
+    assert not (rs.valid & (facing > 0)).any()
+    if name == "vfold-matte":
+        col = rs.valid[:, 64]
+        assert col.sum() > 30
+        tex = sim.texture(30)[:, 64, 1][col]
+        assert (tex > 0).all()
+
+
 def test_interreflection_brightens_the_crease_only(tmp_path):
     rig = Rig.load(width=W)
     obj = load_object("vfold-matte", edge_mm=3.0)
