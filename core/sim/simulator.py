@@ -113,6 +113,8 @@ class Simulator:
     options: SimOptions = field(default_factory=SimOptions)
 
     def __post_init__(self):
+        #: a closed solid (not a sheet rendered as both its sides): a camera ray never meets its back first
+        self.closed = not self.obj.sheet
         if self.obj.sheet:  # zero thickness, seen from both sides: rendered as both its sides
             self.obj = self.obj.two_sided()
         self.scene = RayScene(self.obj.vertices, self.obj.faces)
@@ -162,7 +164,7 @@ class Simulator:
         through an edge exactly (a fold's apex seen along its plane of symmetry: embree's crack) and is cast
         again EDGE_SHIFT_MM to either side, keeping a hit on a front face."""
         hits = self.scene.first_hit(o, d)
-        if self.obj.sheet:          # both sides are faces here: a back copy is as good as its twin
+        if not self.closed:         # a sheet's two sides are coincident copies: its back copy is its other side
             return hits
         for side in (1.0, -1.0):
             back = hits.hit & (np.einsum("ij,ij->i", self.fnormals[np.maximum(hits.prim, 0)], d) > 0)
