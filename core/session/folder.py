@@ -37,6 +37,7 @@ MAX_COORD_MM = 1e5
 MIN_EXTENT_MM = 2.0
 RESULT_MAPS = {"albedo": ("albedo.exr", RGB), "specular": ("specular.exr", RGB),
                "roughness": ("roughness.exr", ("Y",))}
+MAP_FILES = {f for f, _ in RESULT_MAPS.values()}   # a texture entry naming one of a results folder's is refused
 
 
 def texture_name(light: int) -> str:
@@ -197,6 +198,9 @@ class Session:
                 raise InvalidSession(mpath, f"file {e['file']!r} is listed for more than one light")
             seen.add(light)
             files.add(path)
+            if path.name in MAP_FILES and path.parent.parent == self.root and path.parent.name in self.result_folders():
+                raise InvalidSession(mpath, f"textures[{i}] names {e['file']!r}, a parameter map of the results "
+                                            f"folder {path.parent.name}/, not a captured texture")
             images.check_header(path, RGB, self.width, self.height)
 
     def path_of(self, rel: str) -> Path:

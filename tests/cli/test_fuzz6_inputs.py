@@ -104,3 +104,14 @@ def test_a_light_list_with_a_missing_index_is_refused(tmp_path, cli, spec):
     code, _, err = cli(["simulate", "--out", str(out), "--size", "16x8", "--lights", spec, "sphere"])
     one_line_error(code, err, "--lights", repr(spec), command="simulate")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["info", "estimate"])
+def test_a_texture_entry_naming_a_results_map_is_refused(session_copy, cli, command):
+    """A manifest whose texture of a light is ``ground_truth/albedo.exr`` (a float RGB image of the right size
+    and NaN pattern) read as a capture: info passed and estimate took the albedo for radiance."""
+    def point_at_map(m):
+        m["textures"][0]["file"] = "ground_truth/albedo.exr"
+    _edit_manifest(session_copy, point_at_map)
+    code, _, err = cli([command, str(session_copy)])
+    one_line_error(code, err, "session.json", "ground_truth/albedo.exr", "parameter map", command=command)
