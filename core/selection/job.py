@@ -18,6 +18,7 @@ from core.scene import TARGET_DEG, RangeMesh, WindowChoice, choose_window, quadr
 from core.selection.greedy import TR, TR_DIFFUSE, Selection, Step, check_thresholds, greedy
 from core.selection.measurability import TH1_DEG, TH2_DEG, Measurability, predict
 from core.session import Session, is_periodic
+from core.session.values import is_normal_window
 
 #: window (pixels) of the quadratic normal fit: ``"auto"`` picks it from the scan's range noise,
 #: docs/method.md's 5 unless the scan is noisy (:mod:`core.scene.normal_window`)
@@ -27,7 +28,7 @@ def check_normal_window(w: int | str, *, auto: bool = True) -> None:
     """Raise :class:`InvalidInput` unless ``w`` is an odd integer from 3 to 15 (or ``"auto"``)."""
     if auto and w == "auto":
         return
-    if isinstance(w, bool) or not (isinstance(w, (int, np.integer)) and 3 <= w <= 15 and w % 2 == 1):
+    if not is_normal_window(w):
         raise InvalidInput(f"the normal window must be an odd number of pixels from 3 to 15"
                            f"{' or auto' if auto else ''}, got {w!r}", param="normal_window")
 

@@ -21,7 +21,7 @@ from core.errors import InvalidRig, InvalidSession
 from core.session import atomic, images, jsonio
 from core.session.consistency import check_range_in_view
 from core.session.rig import Rig
-from core.session.values import check_estimated, check_map, check_radiance
+from core.session.values import check_estimated, check_map, check_radiance, is_normal_window
 
 FORMAT = "reflectscan.session"
 VERSION = 1
@@ -306,7 +306,7 @@ class Session:
             if not isinstance(light, int) or isinstance(light, bool) or not 0 <= light < self.rig.n_lights:
                 raise InvalidSession(p, f"names light {light!r}, not a candidate of this rig")
         w = d.get("normal_window", 5)      # estimate's default window: refused here, so info refuses it too
-        if isinstance(w, bool) or not isinstance(w, int) or not (3 <= w <= 15 and w % 2 == 1):
+        if not is_normal_window(w):
             raise InvalidSession(p, f"normal_window must be an odd integer from 3 to 15, got {w!r}")
         return d
 

@@ -34,6 +34,17 @@ MAX_BAD_SHARE = 0.01
 DAMAGED_SCALE = MAX_OVER_SCALE
 
 
+#: the normal windows an estimation takes: odd sizes in pixels, from the smallest quadratic fit to the largest
+NORMAL_WINDOW_RANGE = (3, 15)
+
+
+def is_normal_window(w: object) -> bool:
+    """True for an odd integer in :data:`NORMAL_WINDOW_RANGE` (not a bool): the one rule of the CLI, the
+    selection file and the inspector."""
+    lo, hi = NORMAL_WINDOW_RANGE
+    return bool(not isinstance(w, bool) and isinstance(w, (int, np.integer)) and lo <= w <= hi and w % 2 == 1)
+
+
 def check_radiance(path: Path, img: np.ndarray, nan: np.ndarray, full_scale: float) -> None:
     """Texture values (H, W, 3) must be finite and not negative beyond sensor noise (``nan``: (H, W, 3) bool)."""
     if np.any(np.isinf(img)):
