@@ -34,6 +34,10 @@ from app.view3d import SceneView
 
 #: RGB 0..1 of the light's sphere
 LIGHT_COLOUR = (1.0, 0.95, 0.55)
+#: the back of a scanned surface (its unscanned side), drawn where no coincident front hides it
+BACK_COLOUR = (0.32, 0.32, 0.34)
+#: depth push (polygon-offset factor and units) of the back faces behind a coincident front
+BACK_DEPTH_PUSH = (2.0, 4.0)
 #: radius of the light's sphere as a share of the object's bounding radius
 LIGHT_RADIUS_SHARE = 0.05
 #: the eye of the shading follows the camera once it has not moved for this long, ms
@@ -87,9 +91,13 @@ class ModelLayer(QObject):
         self._asked = (self.c.n_frames, self.view.n_renders)
         self.view.request_render()
 
-    def _rebuild(self) -> None:
+    def _remove_model(self) -> None:
         self.plotter.remove_actor("model", render=False)
+        self.plotter.remove_actor("model_back", render=False)
         self.poly = None
+
+    def _rebuild(self) -> None:
+        self._remove_model()
         self._recolour()
 
     def _recolour(self) -> None:
@@ -97,8 +105,7 @@ class ModelLayer(QObject):
             return
         c, m = self.c, self.c.model
         if m is None or c.colours is None:
-            self.plotter.remove_actor("model", render=False)
-            self.poly = None
+            self._remove_model()
             self._want_widget(False)
             self.view.show_range(True)
             self._schedule()
@@ -109,8 +116,9 @@ class ModelLayer(QObject):
             poly = pv.PolyData(np.asarray(mesh.vertices, float), faces)
             poly.point_data["rgb"] = c.colours
             actor = self.plotter.add_mesh(poly, name="model", scalars="rgb", rgb=True, lighting=False,
-                                          show_scalar_bar=False, render=False)
+                                          show_scalar_bar=False, culling="back", render=False)
             self.poly = actor.mapper.dataset          # add_mesh may copy the mesh
+            self._add_back(pv.PolyData(poly.points, poly.faces))
             self.view.show_range(False)
         else:
             self.poly.point_data["rgb"] = c.colours
@@ -119,6 +127,22 @@ class ModelLayer(QObject):
             self.n_drawn = c.n_frames
         else:
             self._schedule()
+
+    def _add_back(self, poly: pv.PolyData) -> None:
+        """The model's back faces, uniform :data:`BACK_COLOUR`, pushed behind coincident front faces.
+
+        Each scanned side of the mesh faces where it was seen from; a sheet scanned from both
+        sides holds two coincident surfaces facing apart, which drawn alike fight in the depth
+        buffer (shards of the dark far side through the lit near one).  Fronts carry the relit
+        colours, backs this grey, and a back loses every depth tie, as a ray takes the side that
+        faces it (:mod:`core.scene.raycast`); a back with no front over it (the inside of an open
+        scan) still hides what lies behind it.
+        """
+        actor = self.plotter.add_mesh(poly, name="model_back", color=BACK_COLOUR, lighting=False,
+                                      culling="front", render=False)
+        mapper = actor.GetMapper()
+        mapper.SetResolveCoincidentTopologyToPolygonOffset()
+        mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(*BACK_DEPTH_PUSH)
 
     # -------------------------------------------------------------- light
     def _want_widget(self, on: bool) -> None:

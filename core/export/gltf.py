@@ -5,7 +5,8 @@ One mesh, one primitive: ``POSITION`` in metres (the session's mm / 1000), ``NOR
 both frames.  The material approximates the Torrance-Sparrow maps: ``baseColorTexture`` albedo
 (sRGB); ``metallicFactor`` 0 and roughness ``sqrt(sigma / sqrt(2))`` in the G channel;
 ``KHR_materials_specular`` with ``F0 ~ 2 pi sigma^2 Ks`` clipped to 1 (texture ``F0 / F0_max``,
-factor ``F0_max / 0.04``).  docs/relighting_export.md, "glTF mapping".
+factor ``F0_max / 0.04``); single-sided, each scanned side facing where it was seen (a sheet's
+two sides are two coincident surfaces).  docs/relighting_export.md, "glTF mapping".
 """
 
 from __future__ import annotations
@@ -96,7 +97,7 @@ def write_glb(model: ExportModel, path: str | Path) -> list[Path]:
         "meshes": [{"name": model.name, "primitives": [{
             "attributes": {"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2}, "indices": 3, "material": 0}]}],
         "materials": [{
-            "name": f"{model.name}_material", "doubleSided": True,
+            "name": f"{model.name}_material", "doubleSided": False,
             "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "metallicFactor": 0.0,
                                      "roughnessFactor": 1.0, "metallicRoughnessTexture": {"index": 1}},
             "extensions": {"KHR_materials_specular": {

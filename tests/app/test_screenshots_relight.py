@@ -72,3 +72,46 @@ def test_relit_view_screenshot(qtbot: Any, make_window: Any, estimated128: Sessi
     images.mkdir(parents=True, exist_ok=True)
     write_png(images / "relit.png", np.ascontiguousarray(shot[..., :3]))
     win.grab().save(str(images / "window_relit.png"))
+
+
+@pytest.fixture(scope="module")
+def sheet_estimated(tmp_path_factory: Any) -> Session:
+    """The committed Mitsuba sheet fold (zero thickness, scanned on both sides), estimated."""
+    import shutil
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[1] / "data" / "reference" / "fold-sheet-colour-front"
+    root = tmp_path_factory.mktemp("sheet") / "sheet"
+    shutil.copytree(src, root)
+    run(estimate_job(Session.open(root), "refined", "results"))
+    return Session.open(root)
+
+
+@pytest.mark.gui
+def test_a_sheet_seen_from_both_sides_shows_its_near_side_whole(qtbot: Any, make_window: Any,
+                                                                sheet_estimated: Session) -> None:
+    """The two coincident sides of a sheet do not fight in the depth buffer.
+
+    The fold's inner faces, lit from the front, fill the view's middle; drawn with their
+    coincident outer sides alike, shards of the dark outer side showed through them (about a
+    third of the face dark).  The fronts win now, and the backs are a uniform grey.
+    """
+    from app.relight_view import BACK_COLOUR
+    from app.view3d import BACKGROUND
+
+    win = make_window()
+    win.resize(1280, 860)
+    assert win.open_session(sheet_estimated.root)
+    wait_ready(qtbot, win, 60000)
+    assert win.relight.mode == "relit"
+    shot = win.view.plotter.screenshot(return_img=True)[..., :3].astype(int)
+    obj = np.abs(shot - np.asarray(BACKGROUND)).sum(-1) > 9
+    ys, xs = np.nonzero(obj)
+    h0, h1 = np.percentile(ys, [30, 70]).astype(int)
+    w0, w1 = np.percentile(xs, [5, 95]).astype(int)
+    q = (w1 - w0) // 4
+    for face in (shot[h0:h1, w0:w0 + q], shot[h0:h1, w1 - q:w1]):     # each face, off the crease and the light
+        lum = face.sum(-1)
+        dark = lum < 0.5 * np.median(lum)
+        grey = np.abs(face - np.asarray(BACK_COLOUR) * 255).sum(-1) < 12
+        assert dark.mean() < 0.002 and grey.mean() < 0.002, (dark.mean(), grey.mean())

@@ -137,3 +137,32 @@ def test_bad_input_exits_2_with_one_line(session, tmp_path, capsys):
     assert main(["render", str(session.root), "--light", "0,0,200", "--results", "ground_truth", "--size", "48x32",
                  "--view", "left", "--out", str(tmp_path / "x.png")]) == 0
     assert (tmp_path / "x.png").stat().st_size > 0
+
+
+def test_glb_of_a_sheet_is_single_sided_with_each_side_facing_its_camera(tmp_path):
+    """A sheet scanned from both sides exports as two coincident surfaces facing apart.
+
+    The material is single-sided, so a viewer culls each side from behind instead of
+    drawing both (they fight in its depth buffer); that needs every triangle's winding to
+    agree with its vertex normals (towards the camera that scanned it).
+    """
+    import json
+    import shutil
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[1] / "data" / "reference" / "fold-sheet-front"
+    root = tmp_path / "sheet"
+    shutil.copytree(src, root)
+    out = tmp_path / "sheet.glb"
+    assert main(["export", str(root), "--format", "glb", "--results", "ground_truth", "--out", str(out)]) == 0
+    raw = out.read_bytes()
+    doc = json.loads(raw[20:20 + int.from_bytes(raw[12:16], "little")])
+    assert doc["materials"][0]["doubleSided"] is False
+    mesh = next(iter(trimesh.load(out, process=False).geometry.values()))
+    tri = mesh.vertices[mesh.faces]
+    wind = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    agree = np.einsum("ij,ij->i", wind, mesh.vertex_normals[mesh.faces].mean(1))
+    assert (agree > 0).mean() > 0.99, (agree > 0).mean()
+    # both sides are there: the concave one faces +Z (the camera at head angle 0), the convex one -Z
+    up = wind[:, 2] > 0
+    assert 0.3 < up.mean() < 0.7, up.mean()
