@@ -79,13 +79,17 @@ def conventional(textures: np.ndarray, lg: list[LightGeometry], cls: Classificat
     k = textures.shape[0]
     h, w = cls.diffuse.shape[1:]
     est = np.full((k, h * w, 3), np.nan)
+    hk = np.stack([g.h.ravel() for g in lg]) if k else np.zeros((0, h * w))
+    use = (cls.diffuse.reshape(k, -1) & (hk > 0)) if k else np.zeros((0, h * w), bool)
+    if k:
+        use &= ~unpredicted_shadows(np.pi * textures.reshape(k, -1, 3), hk, use)
     for i in range(k):
-        ok = (cls.diffuse[i] & (lg[i].h > 0)).ravel()
-        est[i, ok] = np.pi * textures[i].reshape(-1, 3)[ok] / lg[i].h.ravel()[ok, None]
+        ok = use[i]
+        est[i, ok] = np.pi * textures[i].reshape(-1, 3)[ok] / hk[i, ok, None]
     if combine == "least-specular":
         score = np.nan_to_num(cls.theta_deg.reshape(k, -1), nan=-1.0)
     else:
-        score = np.stack([g.h.ravel() for g in lg]) if k else np.zeros((0, h * w))
+        score = hk
     return combine_over_lights(est, score, combine).reshape(h, w, 3)
 
 
@@ -147,4 +151,36 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
             score[i] = np.nan_to_num(cls.theta_deg[i].ravel()[pp], nan=-1.0).min(axis=1)
         else:
             score[i] = h.min(axis=1)
-    return np.nan_to_num(b_obs), h_obs, usable, score, trusted
+    b_obs = np.nan_to_num(b_obs)
+    usable &= ~unpredicted_shadows(b_obs, h_obs, usable)
+    return b_obs, h_obs, usable, score, trusted
+
+
+#: an observation darker than this share of a comparably lit usable one of its patch was shadowed
+SHADOW_SHARE = 0.25
+#: ... comparably lit: by at least this share of its own direct irradiance
+SHADOW_LIT_SHARE = 0.5
+
+
+def unpredicted_shadows(b_obs: np.ndarray, h_obs: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """(k, P) bool: usable observations in a shadow the range mesh does not cast.
+
+    An occluder the scanner never saw (the side of a cylinder beyond its silhouette from the
+    axis) shadows a patch the mesh calls lit: its value is then interreflection alone, and
+    ``B / H`` (the conventional albedo, which interreflection only raises) falls far below
+    the patch's other lights'.  Such an observation reads below :data:`SHADOW_SHARE` of the
+    ``B / H`` of another usable light of the patch whose ``H`` is at least
+    :data:`SHADOW_LIT_SHARE` of its own (a light grazing the patch, with a far larger share
+    of interreflection and an ``H`` at the mercy of the normal, cannot condemn it).
+    ``b_obs`` (k, P, 3), ``h_obs`` (k, P), ``usable`` (k, P) bool as :func:`patch_observations`
+    gives them.
+    """
+    ok = usable & (h_obs > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.where(ok, b_obs.sum(axis=2) / np.where(ok, h_obs, 1.0), np.nan)
+    out = np.zeros_like(ok)
+    for m in range(len(c)):             # light m as the witness of every other light
+        witness = ok[m] & (h_obs[m] >= SHADOW_LIT_SHARE * h_obs)
+        with np.errstate(invalid="ignore"):
+            out |= witness & (c < SHADOW_SHARE * c[m])
+    return out

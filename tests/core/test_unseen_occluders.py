@@ -1,0 +1,59 @@
+"""Shadows cast by surfaces the scanner never saw (Mitsuba 3 session, tests/data/heldout).
+
+``heldout-cylinder-pipe`` (scripts/reference/variants.py, docs/reference_renderer.md, "Held-out
+shapes"): a closed cylinder of 20 mm radius 30 mm behind the axis inside a half-pipe (160 degrees
+of 80 mm about the axis, concave side towards it), albedo 0.8, 256 x 96 at 1024 spp.  Rays
+through the axis meet the cylinder only on the arc facing the axis; its sides beyond the tangent
+points are never scanned, yet they shadow the pipe from the lights beside the camera.  The range
+mesh calls those pixels lit (docs/estimation.md, "Shadows the mesh does not cast").
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.estimation import estimate_job
+from core.estimation.observations import unpredicted_shadows
+from core.progress import run
+from core.session import Session
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "heldout" / "heldout-cylinder-pipe"
+
+
+@pytest.fixture(scope="module")
+def relative_error(tmp_path_factory) -> np.ndarray:
+    """(n,) mean over RGB of |refined / true - 1| at the surface pixels."""
+    dst = tmp_path_factory.mktemp("occluders") / DATA.name
+    shutil.copytree(DATA, dst)
+    s = Session.open(dst)
+    e = run(estimate_job(s, "refined"))
+    r = np.abs(e.albedo / s.maps("ground_truth").albedo - 1.0)
+    ok = np.isfinite(r).all(axis=-1)
+    assert ok.sum() > 7000
+    return r[ok].mean(axis=-1)
+
+
+def test_the_pipe_behind_the_cylinder_keeps_its_albedo(relative_error):
+    """Measured: 4 of 7686 pixels more than 30 % off, the 99th percentile 5.2 %; before, 320 pixels
+    read 0-5 % of the true albedo (the brightest light's observation was in the unseen side's shadow)
+    and the 99th percentile was 98.7 %."""
+    assert (relative_error > 0.3).mean() < 0.002, (relative_error > 0.3).sum()
+    assert np.percentile(relative_error, 99) < 0.1
+    assert np.median(relative_error) < 0.01
+
+
+def test_a_dark_observation_is_condemned_only_by_a_comparably_lit_light():
+    """Three lights on one patch: two in the unseen shadow (B / H 0.02) and one lit (1.0), all about as
+    brightly lit; on a second patch a light grazing it (H 0.05, B / H 3: interreflection and an
+    uncertain normal) beside a well-lit one reading 0.5 condemns nothing; on a third, one light
+    alone is never condemned."""
+    h = np.array([[1.0, 1.0, 1.0], [1.0, 1.0, 0.0], [0.9, 0.05, 0.0]])     # (k lights, P patches)
+    c = np.array([[0.02, 0.5, 0.01], [0.02, 0.5, 0.0], [1.0, 3.0, 0.0]])
+    usable = np.array([[True, True, True], [True, False, False], [True, True, False]])
+    b = (c * h)[..., None] / 3.0 * np.ones(3)                               # grey: B summed over RGB = c H
+    out = unpredicted_shadows(b, h, usable)
+    np.testing.assert_array_equal(out, [[True, False, False], [True, False, False], [False, False, False]])
