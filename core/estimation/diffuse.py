@@ -38,6 +38,7 @@ from core.estimation.observations import (
     conventional,
     light_geometry,
     patch_observations,
+    pixel_use,
 )
 from core.estimation.shift import DEFAULT_SAMPLES, indirect_shift
 from core.progress import Progress
@@ -105,7 +106,8 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     k = textures.shape[0]
     memo = _memo(reuse, cls, F, method, combine, neighbours)
     lg = _light_geometries(geom, cls, memo)
-    conv = conventional(textures, lg, cls, combine)
+    use = pixel_use(textures, lg, cls)
+    conv = conventional(textures, lg, cls, combine, use)
     _check_calibration(geom, conv)
     yield Progress("diffuse", 0, k + 1)
     if method == "conventional":
@@ -113,7 +115,7 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
         return _conventional_result(geom, conv)
     if F is None:
         raise InvalidInput(f"method {method!r} needs the form factors")
-    obs = patch_observations(geom, textures, lg, cls, combine)
+    obs = patch_observations(geom, textures, lg, cls, combine, use)
     b_obs, h_obs, usable, score, trusted = obs
     terms, est, gath, entries = yield from _per_light(geom, F, cls, obs, memo, neighbours, combine)
     score_p = np.where(usable, score, -np.inf)

@@ -63,14 +63,29 @@ def combine_over_lights(values: np.ndarray, score: np.ndarray, combine: str) -> 
     return out
 
 
+def pixel_use(textures: np.ndarray, lg: list[LightGeometry], cls: Classification) -> np.ndarray:
+    """(k, H*W) bool: the pixels' usable observations, P_diff and lit, not in an unpredicted shadow.
+
+    ``textures`` (k, H, W, 3); the shadows: :func:`unpredicted_shadows` per pixel.
+    """
+    k = textures.shape[0]
+    if k == 0:
+        return np.zeros((0, int(np.prod(cls.diffuse.shape[1:]))), bool)
+    hk = np.stack([g.h.ravel() for g in lg])
+    use = cls.diffuse.reshape(k, -1) & (hk > 0)
+    use &= ~unpredicted_shadows(np.pi * textures.reshape(k, -1, 3), hk, use)
+    return use
+
+
 def conventional(textures: np.ndarray, lg: list[LightGeometry], cls: Classification,
-                 combine: str = "brightest") -> np.ndarray:
+                 combine: str = "brightest", use: np.ndarray | None = None) -> np.ndarray:
     """Conventional albedo ``pi v / (I cos theta_i / d^2)`` from P_diff observations.
 
     Parameters
     ----------
     textures : (k, H, W, 3) float pixel values.
     lg : k per-light geometries.
+    use : (k, H*W) bool, :func:`pixel_use` (computed when not given).
 
     Returns
     -------
@@ -80,9 +95,7 @@ def conventional(textures: np.ndarray, lg: list[LightGeometry], cls: Classificat
     h, w = cls.diffuse.shape[1:]
     est = np.full((k, h * w, 3), np.nan)
     hk = np.stack([g.h.ravel() for g in lg]) if k else np.zeros((0, h * w))
-    use = (cls.diffuse.reshape(k, -1) & (hk > 0)) if k else np.zeros((0, h * w), bool)
-    if k:
-        use &= ~unpredicted_shadows(np.pi * textures.reshape(k, -1, 3), hk, use)
+    use = pixel_use(textures, lg, cls) if use is None else use
     for i in range(k):
         ok = use[i]
         est[i, ok] = np.pi * textures[i].reshape(-1, 3)[ok] / hk[i, ok, None]
@@ -115,11 +128,12 @@ def edge_corners(pp: np.ndarray, n_pixels: int) -> np.ndarray:
 
 
 def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[LightGeometry],
-                        cls: Classification, combine: str
+                        cls: Classification, combine: str, use: np.ndarray | None = None
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per light and patch: observed B (k, P, 3), H^obs (k, P), usable (k, P), score (k, P), trusted (k, P).
 
-    ``usable``: the four corners are P_diff and lit.  ``trusted``: no corner
+    ``usable``: the four corners are P_diff, lit and not in an unpredicted shadow (``use``,
+    :func:`pixel_use`), nor is the patch (:func:`unpredicted_shadows`).  ``trusted``: no corner
     is P_spec or saturated (its value is diffuse radiosity) and the patch does
     not straddle a crease (its plane within 30 degrees of every corner's
     normal; beyond the paper: the refinement predicts such a neighbour's
@@ -141,11 +155,12 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
     bent = bent_quads(geom.points.reshape(-1, 3)[pp], geom.normals.reshape(-1, 3)[pp])
     w = ~edge_corners(pp, geom.shape[0] * geom.shape[1])
     w = w / w.sum(axis=1, keepdims=True)                               # (P, 4) corner weights
+    use = pixel_use(textures, lg, cls) if use is None else use
     for i in range(k):
         h = lg[i].h.ravel()[pp]
         b_obs[i] = np.pi * np.einsum("pc,pcj->pj", w, textures[i].reshape(-1, 3)[pp])
         h_obs[i] = np.einsum("pc,pc->p", w, h)
-        usable[i] = cls.diffuse[i].ravel()[pp].all(axis=1) & (h > 0).all(axis=1)
+        usable[i] = use[i][pp].all(axis=1)
         trusted[i] = ~(cls.specular[i] | cls.saturated[i]).ravel()[pp].any(axis=1) & ~bent
         if combine == "least-specular":
             score[i] = np.nan_to_num(cls.theta_deg[i].ravel()[pp], nan=-1.0).min(axis=1)
