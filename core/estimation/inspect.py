@@ -3,8 +3,8 @@
 :func:`inspection_job` classifies the session's textures once with the settings of the results
 folder's ``estimation.json`` (lights, th1, th2, normal window), as the estimation did;
 :meth:`Inspection.pixel` then gives, for pixel ``(h, k)`` and per light, its kind (``diffuse``
-theta > th1, ``specular`` theta < th2, ``shadowed``, or ``none``) and reason, theta (degrees),
-the captured RGB and the reduced value ``z`` summed over RGB
+theta > th1, ``specular`` theta < th2, ``shadowed``, also in a shadow the mesh does not cast,
+or ``none``) and reason, theta (degrees), the captured RGB and the reduced value ``z`` summed over RGB
 (:func:`core.estimation.specular.reduced_values`, with only the *direct* diffuse part
 subtracted), and the fitted curve ``Ks_sum exp(-theta^2 / (2 sigma^2))`` to plot beside them.
 docs/gui.md, "Estimation, parameter maps and the pixel inspector".
@@ -20,6 +20,7 @@ import numpy as np
 
 from core.errors import InvalidInput, InvalidSession
 from core.estimation.classify import Classification, classify
+from core.estimation.observations import unpredicted_shadows
 from core.estimation.pipeline import selection_normal_window, session_lights
 from core.estimation.specular import reduced_values
 from core.progress import Progress
@@ -123,6 +124,8 @@ class Inspection:
             d = np.linalg.norm(lv, axis=1)
             cos_i = dot(lv / d[:, None], nrm[None])
             cos_r = np.full(n, float(dot(nrm, view)))
+            _mark_unseen_shadows(kinds, reasons, value, rig.light_intensity * np.maximum(cos_i, 0.0) / d ** 2,
+                                 cls.shadowed[:, h, k])
             diffuse = np.nan_to_num(albedo)[None] / np.pi * (rig.light_intensity * cos_i / d ** 2)[:, None]
             z = reduced_values((value - diffuse)[:, None], d[:, None], cos_r[:, None], rig.light_intensity)[:, 0]
             reduced = np.where(np.isfinite(theta), z.sum(-1), np.nan)
@@ -132,6 +135,21 @@ class Inspection:
         ct, cv = fitted_curve(ks, sigma, top)
         return PixelObservations(h, k, bool(self.session.valid[h, k]), np.asarray(self.lights, np.int64), kinds,
                                  reasons, theta, value, reduced, albedo, ks, sigma, status, ct, cv)
+
+
+def _mark_unseen_shadows(kinds: list[str], reasons: list[str], value: np.ndarray, h: np.ndarray,
+                         shadowed: np.ndarray) -> None:
+    """Mark as ``shadowed`` the diffuse observations the estimation left out as in an unpredicted shadow.
+
+    ``value`` (n, 3) captured RGB, ``h`` (n,) direct irradiance without shadows, ``shadowed`` (n,)
+    bool the mesh's cast shadows; the rule of :func:`core.estimation.observations.unpredicted_shadows`.
+    """
+    hh = np.where(shadowed, 0.0, np.nan_to_num(h))
+    use = np.array([kd == "diffuse" for kd in kinds], bool) & (hh > 0)
+    out = unpredicted_shadows(np.pi * value[:, None, :], hh[:, None], use[:, None])[:, 0]
+    for i in np.nonzero(out)[0]:
+        kinds[i] = "shadowed"
+        reasons[i] = "dark beside the other lights: a surface the scan never saw shadows it; left out"
 
 
 def _at(img: np.ndarray | None, h: int, k: int, c: int) -> np.ndarray:

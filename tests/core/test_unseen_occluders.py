@@ -57,3 +57,21 @@ def test_a_dark_observation_is_condemned_only_by_a_comparably_lit_light():
     b = (c * h)[..., None] / 3.0 * np.ones(3)                               # grey: B summed over RGB = c H
     out = unpredicted_shadows(b, h, usable)
     np.testing.assert_array_equal(out, [[True, False, False], [True, False, False], [False, False, False]])
+
+
+def test_the_pixel_inspector_names_the_observations_left_out(tmp_path):
+    """On the pipe behind the cylinder (pixel row 41, column 207) lights 0 and 42 read 3-8 % of light
+    59's B / H, as brightly lit: the inspector calls them shadowed, with the reason, as the
+    estimation left them out; light 59 stays diffuse."""
+    from core.estimation.inspect import inspection_job
+
+    dst = tmp_path / DATA.name
+    shutil.copytree(DATA, dst)
+    s = Session.open(dst)
+    run(estimate_job(s, "refined"))
+    p = run(inspection_job(Session.open(dst), "results")).pixel(41, 207)
+    kind = dict(zip(p.lights.tolist(), p.kinds, strict=True))
+    why = dict(zip(p.lights.tolist(), p.reasons, strict=True))
+    assert kind[0] == kind[42] == "shadowed" and "never saw" in why[0] and "never saw" in why[42]
+    assert kind[59] == "diffuse"
+    assert kind[37] == "shadowed" and "blocks" in why[37]          # a shadow the mesh casts
