@@ -194,8 +194,14 @@ def unpredicted_shadows(b_obs: np.ndarray, h_obs: np.ndarray, usable: np.ndarray
     with np.errstate(invalid="ignore", divide="ignore"):
         c = np.where(ok, b_obs.sum(axis=2) / np.where(ok, h_obs, 1.0), np.nan)
     out = np.zeros_like(ok)
+    with np.errstate(invalid="ignore"):
+        top = np.max(np.where(ok, c, -np.inf), axis=0) if len(c) else np.zeros(0)
+        cols = np.nonzero((c < SHADOW_SHARE * top).any(axis=0))[0]     # only these can hold one
+    cc, hc, okc = c[:, cols], h_obs[:, cols], ok[:, cols]
+    sub = np.zeros_like(okc)
     for m in range(len(c)):             # light m as the witness of every other light
-        witness = ok[m] & (h_obs[m] >= SHADOW_LIT_SHARE * h_obs)
+        witness = okc[m] & (hc[m] >= SHADOW_LIT_SHARE * hc)
         with np.errstate(invalid="ignore"):
-            out |= witness & (c < SHADOW_SHARE * c[m])
+            sub |= witness & (cc < SHADOW_SHARE * cc[m])
+    out[:, cols] = sub
     return out
