@@ -280,6 +280,10 @@ class EstimationController(QObject):
         log.info("estimated %d light(s) %s: albedo %.1f %%, specular %.1f %% of %d pixels; wrote %s",
                  len(s["lights"]), s["lights"], 100 * s["coverage"]["diffuse_ratio"],
                  100 * s["coverage"]["specular_ratio"], s["pixels"], result.folder)
+        unseen = s["counts"].get("unseen_shadows")
+        if unseen:
+            log.info("left out %d observation(s) in shadows of surfaces the scan never saw (far darker than "
+                     "under lights as bright; the pixel inspector shows them as shadowed)", unseen)
         if session is self.session:
             self.results = result.folder.name
             self.folders_changed.emit(self.folders())

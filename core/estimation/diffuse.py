@@ -67,7 +67,8 @@ class DiffuseResult:
     completed : (H, W) bool, pixels whose estimate relied on completed geometry (back sides,
         :mod:`core.estimation.completion`, or boundary strips); None without completed geometry.
     info : ``completed_sides`` (back sides completed), ``strip_patches`` (patches with boundary
-        strips), ``completed_patches`` (patches that relied).
+        strips), ``completed_patches`` (patches that relied), ``unseen_shadows`` (pixel
+        observations left out as in a shadow the mesh does not cast, :func:`pixel_use`).
     """
 
     albedo: np.ndarray
@@ -106,13 +107,13 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     k = textures.shape[0]
     memo = _memo(reuse, cls, F, method, combine, neighbours)
     lg = _light_geometries(geom, cls, memo)
-    use = pixel_use(textures, lg, cls)
+    use, unseen = pixel_use(textures, lg, cls)
     conv = conventional(textures, lg, cls, combine, use)
     _check_calibration(geom, conv)
     yield Progress("diffuse", 0, k + 1)
     if method == "conventional":
         yield Progress("diffuse", k + 1, k + 1)
-        return _conventional_result(geom, conv)
+        return replace(_conventional_result(geom, conv), info={"unseen_shadows": unseen})
     if F is None:
         raise InvalidInput(f"method {method!r} needs the form factors")
     obs = patch_observations(geom, textures, lg, cls, combine, use)
@@ -136,6 +137,7 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     albedo, patch = _sharp(geom, textures, lg, gath, score_p, combine) if sharp else (geom.to_pixels(patch), patch)
     src = _fill_from_conventional(albedo, conv)
     completed, info = _relied(geom, terms, gath, extra, fill_rho(patch, fallback), comp, obs)
+    info["unseen_shadows"] = unseen
     yield Progress("diffuse", k + 1, k + 1)
     return DiffuseResult(albedo, patch, src, conv, iterations, entries, info, completed)
 

@@ -63,18 +63,19 @@ def combine_over_lights(values: np.ndarray, score: np.ndarray, combine: str) -> 
     return out
 
 
-def pixel_use(textures: np.ndarray, lg: list[LightGeometry], cls: Classification) -> np.ndarray:
-    """(k, H*W) bool: the pixels' usable observations, P_diff and lit, not in an unpredicted shadow.
+def pixel_use(textures: np.ndarray, lg: list[LightGeometry], cls: Classification) -> tuple[np.ndarray, int]:
+    """(k, H*W) bool: the pixels' usable observations, P_diff and lit, not in an unpredicted shadow;
+    and how many P_diff, lit observations are left out as in such a shadow.
 
     ``textures`` (k, H, W, 3); the shadows: :func:`unpredicted_shadows` per pixel.
     """
     k = textures.shape[0]
     if k == 0:
-        return np.zeros((0, int(np.prod(cls.diffuse.shape[1:]))), bool)
+        return np.zeros((0, int(np.prod(cls.diffuse.shape[1:]))), bool), 0
     hk = np.stack([g.h.ravel() for g in lg])
     use = cls.diffuse.reshape(k, -1) & (hk > 0)
-    use &= ~unpredicted_shadows(np.pi * textures.reshape(k, -1, 3), hk, use)
-    return use
+    dark = unpredicted_shadows(np.pi * textures.reshape(k, -1, 3), hk, use)
+    return use & ~dark, int(np.count_nonzero(dark & use))
 
 
 def conventional(textures: np.ndarray, lg: list[LightGeometry], cls: Classification,
@@ -95,7 +96,7 @@ def conventional(textures: np.ndarray, lg: list[LightGeometry], cls: Classificat
     h, w = cls.diffuse.shape[1:]
     est = np.full((k, h * w, 3), np.nan)
     hk = np.stack([g.h.ravel() for g in lg]) if k else np.zeros((0, h * w))
-    use = pixel_use(textures, lg, cls) if use is None else use
+    use = pixel_use(textures, lg, cls)[0] if use is None else use
     for i in range(k):
         ok = use[i]
         est[i, ok] = np.pi * textures[i].reshape(-1, 3)[ok] / hk[i, ok, None]
@@ -155,7 +156,7 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
     bent = bent_quads(geom.points.reshape(-1, 3)[pp], geom.normals.reshape(-1, 3)[pp])
     w = ~edge_corners(pp, geom.shape[0] * geom.shape[1])
     w = w / w.sum(axis=1, keepdims=True)                               # (P, 4) corner weights
-    use = pixel_use(textures, lg, cls) if use is None else use
+    use = pixel_use(textures, lg, cls)[0] if use is None else use
     for i in range(k):
         h = lg[i].h.ravel()[pp]
         b_obs[i] = np.pi * np.einsum("pc,pcj->pj", w, textures[i].reshape(-1, 3)[pp])

@@ -310,7 +310,8 @@ def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Cl
             "specular_filled_ratio": _ratio(counts["estimated"] + counts["window"] + counts["row_scan"], n),
         },
         "counts": {**cls.counts(), "specular_status": counts,
-                   "albedo_not_estimated": int(np.count_nonzero(src == 0))},
+                   "albedo_not_estimated": int(np.count_nonzero(src == 0)),
+                   "unseen_shadows": int(diff.info.get("unseen_shadows", 0))},
         "timings_s": {k: round(v, 4) for k, v in timer.times.items()},
     }
     if F is not None:

@@ -53,6 +53,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"method {s['method']}, {len(s['lights'])} light(s): {s['lights']}")
     print(f"albedo: {100 * cov['diffuse_ratio']:.2f}% of {s['pixels']} pixels "
           f"({100 * cov['albedo_from_patches_ratio']:.2f}% from patches)")
+    unseen = s["counts"].get("unseen_shadows", 0)
+    if unseen:
+        print(f"left out {unseen} observation(s) in shadows of surfaces the scan never saw "
+              f"(far darker than under lights as bright; docs/estimation.md)")
     st = s["counts"]["specular_status"]
     print(f"specular: {100 * cov['specular_ratio']:.2f}% estimated, window {st['window']}, "
           f"row scan {st['row_scan']}, not estimated {st['not_estimated']}")

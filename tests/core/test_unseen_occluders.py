@@ -75,3 +75,25 @@ def test_the_pixel_inspector_names_the_observations_left_out(tmp_path):
     assert kind[0] == kind[42] == "shadowed" and "never saw" in why[0] and "never saw" in why[42]
     assert kind[59] == "diffuse"
     assert kind[37] == "shadowed" and "blocks" in why[37]          # a shadow the mesh casts
+
+
+def test_estimate_says_how_many_observations_it_left_out(tmp_path, capsys):
+    """The command prints the count and estimation.json holds it; a fold in front of the axis, whose
+    every surface is scanned, has none and no such line."""
+    import json
+
+    from reflectscan.cli import main
+
+    folds = Path(__file__).resolve().parents[1] / "data" / "reference" / "fold-sheet-front"
+    for src, some in ((DATA, True), (folds, False)):
+        dst = tmp_path / src.name
+        shutil.copytree(src, dst)
+        assert main(["estimate", str(dst)]) == 0
+        out = capsys.readouterr().out
+        n = json.loads((dst / "results" / "estimation.json").read_text())["counts"]["unseen_shadows"]
+        lines = [line for line in out.splitlines() if "never saw" in line]
+        if some:
+            assert n > 500 and lines == [f"left out {n} observation(s) in shadows of surfaces the scan never saw "
+                                         f"(far darker than under lights as bright; docs/estimation.md)"]
+        else:
+            assert n == 0 and not lines
