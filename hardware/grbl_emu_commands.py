@@ -247,18 +247,29 @@ class EmulatorCommands:
             self.state = kind
 
     def _jog(self, line: str, now: float) -> int:
-        b = gc.parse(line[3:], self.modal)
+        """``$J=``: gcode.c with G1 G94 enforced, then jog.c, in Grbl's order (seen on Grbl 1.1h's own
+        code): the word errors, F missing (22), the G4/G10/G92 checks, F0 (22), S or T (36, unused words),
+        any command but G20/G21, G90/G91, G53 (16: gcode.c's mask, G0/G1, G40, G54, M8 ... included),
+        beyond the soft limits (15).  Without axis words Grbl jogs to machine zero (its target is never
+        filled in: ``$J=F100`` goes to MPos 0,0,0)."""
+        body = line[3:]
+        ws = gc.words(body)
+        if isinstance(ws, int):
+            return ws
+        b = gc.parse(body, gc.Modal(**{**vars(self.modal), "motion": 1}))
+        if b.error in gc.WORD_ERRORS:
+            return b.error
+        letters = {w for w, _ in ws}
+        if "F" not in letters:
+            return 22
         if b.error:
             return b.error
-        if b.modal.spindle != self.modal.spindle or b.modal.coolant != self.modal.coolant or b.p is not None \
-                or b.nonmodal not in (None, "53") or b.l_word is not None or b.flow is not None:
+        if letters & {"S", "T"}:
+            return 36
+        if "M" in letters or any(w == "G" and v not in (20.0, 21.0, 53.0, 90.0, 91.0) for w, v in ws):
             return 16
-        if not b.axes:
-            return 26
-        if "F" not in line[3:]:
-            return 22
         m = gc.Modal(**{**vars(self.modal), "inches": b.modal.inches, "incremental": b.modal.incremental})
-        target = self._target(b, m, b.nonmodal)
+        target = self._target(b, m, b.nonmodal) if b.axes else np.zeros(3)
         if self._outside_travel(target):
             return 15
         self._queue(target, 1, b.modal.feed, now, "Jog")
@@ -324,12 +335,15 @@ class EmulatorCommands:
         return self.settings[31] >= self.settings[30] or self.modal.speed * self.overrides[2] / 100.0 > 0.0
 
     def _pins(self, pos: np.ndarray) -> str:
-        pins = set(self.forced_pins) | ({"D"} if self.door_ajar else set())
-        if self.homed:
-            mask = int(self.settings[23])
-            for i, a in enumerate("XYZ"):
-                at_switch = pos[i] <= -self.settings[130 + i] + 1e-9 if mask >> i & 1 else pos[i] >= -1e-9
-                if at_switch:
-                    pins.add(a)
+        pins = set(self.forced_pins) | set(self._switches(pos)) | ({"D"} if self.door_ajar else set())
         return "".join(c for c in "XYZPDHRS" if c in pins)
+
+    def _switches(self, pos: np.ndarray) -> str:
+        """The axes whose homing switch ``pos`` (machine, mm) presses: at or beyond machine 0 (or
+        ``-$13x`` for an axis homing the other way, ``$23``); known only once homed."""
+        if not self.homed:
+            return ""
+        mask = int(self.settings[23])
+        return "".join(a for i, a in enumerate("XYZ")
+                       if (pos[i] <= -self.settings[130 + i] + 1e-9 if mask >> i & 1 else pos[i] >= -1e-9))
 

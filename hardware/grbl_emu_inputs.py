@@ -47,8 +47,11 @@ class EmulatorInputs:
     forced_pins: str
     rng: Any
     _foreign_lines: list[str]
+    settings: dict[int, float]
+    _limit_pins: str
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
+        def _switches(self, pos: Any) -> str: ...
         def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
         def _reboot(self, now: float) -> None: ...
         def run_startup(self, now: float) -> None: ...
@@ -140,6 +143,25 @@ class EmulatorInputs:
         if self._door_startup:
             self._door_startup = False
             self.run_startup(now)
+
+    def _tick_limits(self, now: float) -> None:
+        """limits.c with hard limits on (``$21=1``): the limit pins' change interrupt (any change, a switch
+        pressed or released: HARD_LIMIT_FORCE_STATE_CHECK is off) is ``mc_reset()`` and ``ALARM:1``, the
+        critical lock, unless already in Alarm; off during homing (``limits_disable()``).  The axis stops
+        on its switch, which stays pressed (``Pn:``, ``[MSG:Check Limits]`` at the next boot)."""
+        pos = self.planner.state(now, self.mpos)[0] if self.planner.blocks else self.mpos
+        pressed = self._switches(pos)
+        changed, self._limit_pins = pressed != self._limit_pins, pressed
+        if changed and self.settings[21] and self._homing is None and self.state != "Alarm" and not self.critical:
+            self.forced_pins = pressed
+            self._alarm(1, now)
+
+    def _check_limits_at_boot(self) -> None:
+        """protocol_main_loop() (config.h CHECK_LIMITS_AT_INIT): with hard limits on and a switch pressed
+        the boot ends in Alarm after ``[MSG:Check Limits]``."""
+        if self.settings[21] and any(a in self.forced_pins + self._switches(self.mpos) for a in "XYZ"):
+            self.write_line("[MSG:Check Limits]")
+            self.state = "Alarm"
 
     def _fire(self, fault: Fault, now: float) -> None:
         """A planned fault, half-way through its move (:mod:`hardware.faults`)."""

@@ -89,6 +89,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self.state = "Alarm" if self.settings[22] else "Idle"
         self.homed = False
         self.forced_pins = ""
+        self._limit_pins = ""             # the switches pressed at the last tick (hard limits: a change alarms)
         self._moves = 0
         self._buf = b""
         self._button: float | None = None
@@ -162,6 +163,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._buf = b""                  # main.c: serial_reset_read_buffer(), a new line from scratch
         self.write_line("")
         self.write_line(BANNER)
+        self._check_limits_at_boot()
         if self.state == "Alarm":
             self.write_line(UNLOCK_MSG)
         elif self.door_ajar:                 # suspended in Door: the startup lines wait for its end
@@ -253,6 +255,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         return (self._homing is None and self._sync is None and self._dwell_until is None
                 and self._busy_until is None and self._boot_at is None and not self.critical
                 and not self._soft_stop and self._full is None and self._flow_wait is None and not self._paused
+                and not self._jog_cancel         # a jog cancel is a hold: protocol_exec_rt_suspend() runs no line
                 and self.state not in ("Hold", "Sleep", "Door"))
 
     def _feed_hold(self, now: float) -> None:
@@ -329,6 +332,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
             self._tick_homing(now)
         else:
             self._tick_motion(now)
+            self._tick_limits(now)
             self._tick_flow(now)
         # limits_go_home() runs no realtime commands: a '?' during homing waits for the cycle's end
         if self._report_pending and self._busy_until is None and self._boot_at is None and self._homing is None:

@@ -22,6 +22,8 @@ import numpy as np
 LINE_BUFFER = 80
 #: largest tool number (``MAX_TOOL_NUMBER``, error:38) and line number (1-9,999,999, error:27)
 _MAXIMA = {"T": (255, 38), "N": (9999999, 27)}
+#: the errors gcode.c finds while it reads the words (step 2), before any block check
+WORD_ERRORS = frozenset({1, 2, 4, 20, 21, 23, 24, 25, 27, 38})
 _WORD = re.compile(r"([A-Z])([-+]?(?:\d+\.?\d*|\.\d+))?")
 
 

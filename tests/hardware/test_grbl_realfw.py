@@ -1,0 +1,98 @@
+"""The Grbl emulator against Grbl 1.1h's own code run on the host (round 7).
+
+The expectations are transcripts of the real firmware (gnea/grbl 1.1h compiled for Linux with
+simulated timers, serial port and limit switches; /work/grblsim, see docs/hardware.md "Checked
+against the real firmware"), answered byte for byte by the emulator over a pty.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from hardware.grbl_emulator import BANNER, CRITICAL_MSG, UNLOCK_MSG
+from tests.hardware.test_grbl_emulator import _lines, _open, _report
+
+
+def test_hard_limits_a_switch_reached_while_moving_is_alarm_1(grbl_emulator, raw_port) -> None:
+    # real firmware, $21=1 after homing (MPos -1): G0X5 -> ok, ALARM:1, [MSG:Reset to continue];
+    # 0x18 -> banner, [MSG:Check Limits] (CHECK_LIMITS_AT_INIT), the unlock message; Alarm with Pn:X
+    emu = grbl_emulator(settings={21: 1}, alarm_delay_s=0.05)
+    p = _open(raw_port, emu)
+    p.write(b"$H\n$20=0\n")
+    assert _lines(p, 2) == ["ok", "ok"]
+    p.write(b"G0X5\n")
+    assert _lines(p, 3) == ["ok", "ALARM:1", CRITICAL_MSG]
+    p.write(b"\x18")
+    assert _lines(p, 4) == ["", BANNER, "[MSG:Check Limits]", UNLOCK_MSG]
+    rep = _report(p)
+    assert rep.state == "Alarm" and "X" in rep.pins
+    assert 0.0 <= rep.mpos[0] < 5.0                   # stopped on the switch, short of the target
+    p.write(b"$X\n")
+    assert _lines(p, 2) == ["[MSG:Caution: Unlocked]", "ok"]
+
+
+def test_hard_limits_off_the_switch_is_only_a_pin(grbl_emulator, raw_port) -> None:
+    emu = grbl_emulator(settings={21: 0, 20: 0})     # $21=0: the same move only shows Pn:X
+    p = _open(raw_port, emu)
+    p.write(b"$H\n$20=0\nG0X5\nG4P0\n")
+    assert _lines(p, 4) == ["ok"] * 4
+    rep = _report(p)
+    assert rep.state == "Idle" and "X" in rep.pins and rep.mpos[0] == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize("line, answer", [
+    ("$J=G21G91X1F100", "ok"),        # gcode.c's jog mask: G90/G91, G20/G21 and the non-modal G53
+    ("$J=G53X0F100", "ok"),
+    ("$J=G91G40X1F100", "error:16"),  # G40 is not in it
+    ("$J=G1X0F100", "error:16"),      # nor G0/G1 (the motion group)
+    ("$J=G17X1F10", "error:16"),
+    ("$J=M8X1F10", "error:16"),
+    ("$J=G92X1F10", "error:16"),
+    ("$J=G4P1X1F100", "error:16"),
+    ("$J=G10L2P1X1F100", "error:16"),
+    ("$J=X0F100S10", "error:36"),     # S and T are unused words in a jog
+    ("$J=X1F100T2", "error:36"),
+    ("$J=X1F0", "error:22"),
+    ("$J=X1", "error:22"),
+])
+def test_jog_words_as_the_firmware_checks_them(grbl_emulator, raw_port, line, answer) -> None:
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(line.encode() + b"\n")
+    assert _lines(p, 1) == [answer]
+
+
+def test_a_jog_without_axis_words_goes_to_machine_zero(grbl_emulator, raw_port) -> None:
+    # real firmware: G0X2, then $J=F300 -> ok, and the jog ends at MPos 0,0,0 (gcode.c never fills
+    # the target when a block has no axis words)
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"G0X2\nG4P0\n")
+    assert _lines(p, 1) == ["ok"]
+    deadline = time.monotonic() + 5.0
+    while (line := _lines(p, 1)[0]) == "" and time.monotonic() < deadline:
+        pass                                          # G4P0: its ok once the 2 mm move has ended
+    assert line == "ok" and _report(p).mpos[0] == pytest.approx(2.0)
+    p.write(b"$J=F3000\n")
+    assert _lines(p, 1) == ["ok"]
+    deadline = time.monotonic() + 5.0
+    while (rep := _report(p)).state != "Idle" and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert rep.state == "Idle" and list(rep.mpos) == [0.0, 0.0, 0.0]
+
+
+def test_no_line_runs_while_a_jog_cancel_brakes(grbl_emulator, raw_port) -> None:
+    # real firmware: $J=G91X50F600, 0x85, $G -> the reports say Jog while braking and the [GC:...]
+    # comes only once it stands (protocol_exec_rt_suspend() loops until the hold ends)
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"$J=G91X50F600\n")
+    assert _lines(p, 1) == ["ok"]
+    time.sleep(0.5)
+    p.write(b"\x85$G\n?")
+    first = _lines(p, 1)[0]
+    assert first.startswith("<Jog|")                  # braking: the report, not the $G answer
+    assert _lines(p, 2)[0].startswith("[GC:G0")
+    assert _report(p).state == "Idle"
