@@ -59,6 +59,8 @@ class EmulatorSystem:
     gc_pos: np.ndarray
     _homing: tuple[float, float, np.ndarray, int | None] | None
     _report_pending: bool
+    planner: Any
+    _sync: gc.Block | None
 
     if TYPE_CHECKING:   # GrblEmulator's and EmulatorCommands' own methods, called from here
         def _reset_after(self, now: float, delay: float) -> None: ...
@@ -198,7 +200,7 @@ class EmulatorSystem:
         self._reset_after(now, 0.0)
         return None
 
-    def _startup_line(self, rest: str, now: float) -> int:
+    def _startup_line(self, rest: str, now: float) -> int | None:
         if not rest:
             for i, text in enumerate(self.startup):
                 self.write_line(f"$N{i}={text}")
@@ -217,6 +219,9 @@ class EmulatorSystem:
         index = int(float(m.group()))
         if 0 <= index < len(self.startup):
             self.startup[index] = block
+        if not self.planner.empty:           # settings_store_startup_line() syncs the planner first: a line
+            self._sync = gc.parse("G4P0", self.modal)   # that moves gets its ok once the move has ended
+            return None
         return 0
 
     def run_startup(self, now: float) -> None:

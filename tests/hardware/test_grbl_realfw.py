@@ -96,3 +96,22 @@ def test_no_line_runs_while_a_jog_cancel_brakes(grbl_emulator, raw_port) -> None
     assert first.startswith("<Jog|")                  # braking: the report, not the $G answer
     assert _lines(p, 2)[0].startswith("[GC:G0")
     assert _report(p).state == "Idle"
+
+
+def test_storing_a_startup_line_that_moves_answers_once_it_has_moved(grbl_emulator, raw_port) -> None:
+    # real firmware: $N0=G0X1 runs the line to check it, then settings_store_startup_line() syncs the
+    # planner (FORCE_BUFFER_SYNC_DURING_EEPROM_WRITE): its ok comes only at the end of the move
+    emu = grbl_emulator(firmware=True)
+    p = _open(raw_port, emu, n_boot=2)
+    p.write(b"$N0=G0X1\n")
+    time.sleep(0.1)
+    p.write(b"?")
+    assert _lines(p, 1)[0].startswith("<Run|")        # the report first: the ok waits for the move
+    deadline = time.monotonic() + 5.0
+    while (line := _lines(p, 1)[0]) == "" and time.monotonic() < deadline:
+        pass
+    assert line == "ok"
+    rep = _report(p)
+    assert rep.state == "Idle" and rep.mpos[0] == pytest.approx(1.0)
+    p.write(b"$N\n")
+    assert _lines(p, 3) == ["$N0=G0X1", "$N1=", "ok"]
