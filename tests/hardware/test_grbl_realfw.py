@@ -115,3 +115,20 @@ def test_storing_a_startup_line_that_moves_answers_once_it_has_moved(grbl_emulat
     assert rep.state == "Idle" and rep.mpos[0] == pytest.approx(1.0)
     p.write(b"$N\n")
     assert _lines(p, 3) == ["$N0=G0X1", "$N1=", "ok"]
+
+
+def test_driver_rehomes_after_a_hard_limit_with_check_limits_at_boot(grbl_emulator, grbl_mover) -> None:
+    # with $21=1 the reset after ALARM:1 boots with [MSG:Check Limits] (the switch still pressed)
+    # before the unlock message, as on the real firmware: the driver's home() still works
+    from hardware.errors import DeviceAlarm
+
+    emu = grbl_emulator(rate_mm_s=2000.0, settings={21: 1}, faults="alarm:1@2")
+    m = grbl_mover(emu)
+    m.home().wait(2.0)
+    m.move_to_candidate(1).wait(2.0)
+    with pytest.raises(DeviceAlarm) as e:
+        m.move_to_candidate(59).wait(2.0)
+    assert e.value.code == 1
+    m.home().wait(2.0)
+    assert "[MSG:Check Limits]" in m.messages
+    assert m.move_to_candidate(2).wait(2.0) == pytest.approx((100.0, 0.0), abs=1e-3)
