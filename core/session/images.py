@@ -6,6 +6,8 @@ name, never by position.  Every write is atomic (:mod:`core.session.atomic`).
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import functools
 import os
 from collections.abc import Callable, Sequence
@@ -227,11 +229,26 @@ def _write(path: str | Path, img: np.ndarray, spec: oiio.ImageSpec) -> None:
     with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
         if out is None:
-            raise OSError(f"{path}: cannot create image writer ({oiio.geterror().strip()})")
+            raise OSError(f"{path}: cannot create image writer ({_reason(oiio.geterror(), tmp)})")
         try:
             if not out.open(str(tmp), spec):
-                raise OSError(f"{path}: cannot open for writing ({out.geterror().strip()})")
-            if not out.write_image(img):
-                raise OSError(f"{path}: write failed ({out.geterror().strip()})")
+                raise OSError(f"{path}: cannot open for writing ({_reason(out.geterror(), tmp)})")
+            # a short write (a full disk) is only logged by some writers: PNG's write_image still says True
+            failure = "" if out.write_image(img) else "write failed"
+            failure = out.geterror() or failure
         finally:
-            out.close()
+            closed = out.close()
+        failure = failure or out.geterror() or ("" if closed else "closing the file failed")
+        if failure:
+            raise _write_failure(path, tmp, failure)
+
+
+def _write_failure(path: Path, tmp: Path, message: str) -> OSError:
+    """The OSError for a failed image write: ENOSPC when the disk is full, else the writer's first line."""
+    with contextlib.suppress(OSError):
+        st = os.statvfs(tmp.parent)
+        if st.f_bavail * st.f_frsize < 1 << 20:
+            return OSError(errno.ENOSPC, f"cannot write: {os.strerror(errno.ENOSPC)}", str(path))
+    lines = message.replace(f'"{tmp}"', "the file").strip().splitlines()
+    first = _reason(lines[0] if lines else "", tmp, "no reason given")
+    return OSError(errno.EIO, f"write failed: {first}", str(path))

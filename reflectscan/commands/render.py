@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             images.write_png(out, img.to_uint8(args.exposure))
     except OSError as e:
-        raise InvalidInput(f"{out}: cannot write the image ({e})") from None
+        raise InvalidInput(f"{out}: cannot write the image ({e.strerror or e})") from None
     print(f"wrote {out} ({size[0]}x{size[1]}, view {args.view}, light at {light_world.round(1).tolist()} mm world, "
           f"{img.mask.mean() * 100:.1f} % object)")
     return 0
