@@ -2,14 +2,17 @@
 
 Each module in ``reflectscan.commands`` defines ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``.  Exit codes: 0 success,
-2 bad input (one-line reason on stderr), 130 interrupted.
+2 bad input (one-line reason on stderr), 130 interrupted, 143 / 129 ended by SIGTERM / SIGHUP.
 
 Ctrl-C at any moment, even while the heavy modules are still being imported,
 ends with one line and exit 130: a quiet SIGINT handler (one line, exit 130,
 nothing written yet) is installed before anything else is imported and kept
 while the commands are imported (interrupting the initialisation of a C
 extension can abort the interpreter); :func:`main` then replaces it by the
-usual ``KeyboardInterrupt``, caught by its guard.
+usual ``KeyboardInterrupt``, caught by its guard.  SIGTERM (``kill``) and SIGHUP (a closed
+terminal) are handled alike while they have their default action: :class:`Terminated`, a
+``KeyboardInterrupt``, so the same clean-ups run (temporaries removed, a failed simulation's
+files), then one line and exit 128 + N.  The window (``gui``) keeps their default action.
 """
 
 from __future__ import annotations
@@ -20,14 +23,41 @@ import signal
 import sys
 
 
+#: signals that end a run as Ctrl-C does (``kill``, a closed terminal), when nothing else handles them
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
 def _interrupted_while_starting(signum, frame) -> None:  # pragma: no cover - timing dependent
-    os.write(2, b"reflectscan: interrupted\n")
-    os._exit(130)
+    if signum == signal.SIGINT:
+        os.write(2, b"reflectscan: interrupted\n")
+        os._exit(130)
+    os.write(2, f"reflectscan: terminated by {signal.Signals(signum).name}\n".encode())
+    os._exit(128 + signum)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread like Ctrl-C so that every clean-up runs."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated(signum)
+
+
+def _taken(sig: signal.Signals) -> bool:
+    """True when ``sig`` is still ours to take (an ignored SIGHUP, under ``nohup``, stays ignored)."""
+    return signal.getsignal(sig) in (signal.SIG_DFL, _interrupted_while_starting)
 
 
 if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
     with contextlib.suppress(ValueError):  # not the main thread (imported by a worker): leave signals alone
         signal.signal(signal.SIGINT, _interrupted_while_starting)
+        for _sig in STOP_SIGNALS:
+            if _taken(_sig):
+                signal.signal(_sig, _interrupted_while_starting)
 
 import argparse  # noqa: E402
 import importlib  # noqa: E402
@@ -81,6 +111,22 @@ def _set_sigint(handler) -> None:
         signal.signal(signal.SIGINT, handler)
 
 
+def _take_stop_signals() -> list[signal.Signals]:
+    """Make SIGTERM and SIGHUP raise :class:`Terminated` where they are ours; returns those taken."""
+    taken = []
+    with contextlib.suppress(ValueError):  # not the main thread
+        for sig in STOP_SIGNALS:
+            if _taken(sig):
+                signal.signal(sig, _terminate)
+                taken.append(sig)
+    return taken
+
+
+def _release(taken: list[signal.Signals]) -> None:
+    for sig in taken:
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def _quiet_sigint() -> None:
     """A second Ctrl-C while we report the first must not print a traceback."""
     _set_sigint(signal.SIG_IGN)
@@ -88,6 +134,7 @@ def _quiet_sigint() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     command = "reflectscan"
+    taken: list[signal.Signals] = []
     try:
         _set_sigint(_interrupted_while_starting)   # imports of C extensions must not be interrupted
         parser, args = _parse(argv)
@@ -96,12 +143,19 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         command = f"reflectscan {args.command}"
         _set_sigint(signal.default_int_handler)    # from now on Ctrl-C is a KeyboardInterrupt caught below
+        taken = _take_stop_signals()               # kill and a closed terminal end as Ctrl-C does
+        if args.command == "gui":                  # but the window's event loop may not run Python for a while:
+            _release(taken)                        # SIGTERM keeps its default action there
         import numpy as np
         with np.errstate(all="ignore"):   # NaN marks what is not measured: no floating-point chatter on stderr
             return int(args._run(args) or 0)
     except Cancelled as e:
         print(f"{command}: cancelled: {e}", file=sys.stderr)
         return 130
+    except Terminated as e:
+        _quiet_sigint()
+        print(f"{command}: terminated by {signal.Signals(e.signum).name}; completed files are kept", file=sys.stderr)
+        return 128 + e.signum
     except KeyboardInterrupt:
         _quiet_sigint()
         print(f"{command}: interrupted; completed files are kept", file=sys.stderr)
@@ -113,6 +167,8 @@ def main(argv: list[str] | None = None) -> int:
         text = f"{e.filename or ''} {e.strerror or e}".replace("  ", " ").strip()
         print(f"{command}: error: {_one_line(text)}", file=sys.stderr)
         return 2
+    finally:
+        _release(taken)                            # in-process callers (tests) get the default action back
 
 
 def entry() -> int:

@@ -64,3 +64,46 @@ def test_an_image_write_cut_short_raises_naming_the_target(tmp_path):
     r = run_limited(10 ** 8, sys.executable, "-c", code)          # with room: written and readable
     assert r.code == 0, r.err
     assert oiio.ImageInput.open(str(target)).spec().width == 512
+
+
+# ------------------------------------------------------------------ SIGTERM and SIGHUP
+def _signal_after_progress(argv: list[str], sig: int, word: str, preexec=None) -> tuple[int, str]:
+    """Start ``argv``, send ``sig`` once a progress line holding ``word`` appears; (exit code, stderr)."""
+    p = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=preexec)
+    with p, p.stderr as stream:
+        seen = []
+        for line in stream:
+            seen.append(line)
+            if word in line:
+                p.send_signal(sig)
+                break
+        rest = stream.read()
+        return p.wait(timeout=120), "".join(seen) + rest
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_kill_or_a_closed_terminal_ends_a_scan_in_one_line_and_resume_completes(tmp_path, cli_process, sig):
+    """SIGTERM (kill, a service manager) and SIGHUP (the terminal closed) killed the process without a
+    word (exit -15, -1) and without the clean-ups Ctrl-C runs; now they end as Ctrl-C does, exit 128 + N."""
+    out = tmp_path / "scan"
+    args = ["scan", "--scanner", "sim:sphere", "--size", "16x8", "--lights", "1,2,3,44", "--column-period", "0.03",
+            "--out", str(out)]
+    code, err = _signal_after_progress([*REFLECTSCAN, *args], sig, "texture of light 2")
+    assert code == 128 + sig, err
+    last = err.strip().splitlines()[-1]
+    assert last == f"reflectscan scan: terminated by {signal.Signals(sig).name}; completed files are kept", err
+    assert "Traceback" not in err and leftovers(out) == []
+    r = cli_process(*args, "--resume", timeout=300)
+    assert r.code == 0, r.err
+    assert cli_process("info", str(out)).code == 0
+
+
+def test_an_ignored_sighup_stays_ignored(tmp_path):
+    """Under ``nohup`` SIGHUP is ignored: the command must not take it back and stop when the terminal closes."""
+    out = tmp_path / "s"
+    code, err = _signal_after_progress([*REFLECTSCAN, "simulate", "sphere", "--size", "32x16", "--out", str(out)],
+                                       signal.SIGHUP, "range scan",
+                                       preexec=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    assert code == 0, err
+    assert "terminated" not in err and (out / "session.json").is_file()
