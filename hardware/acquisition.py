@@ -144,6 +144,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
             st = run.start(scanner.range_revolution())
             points = yield from status_job(st, "range revolution", info.width, op_timeout)
             session.write_range(points)
+        _ = session.valid     # the range read back through every check of the reader, before a light moves
         chosen = yield from _choose(session, lights)
         todo = [light for light in chosen if light not in session.lights]
         for i, light in enumerate(todo):

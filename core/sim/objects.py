@@ -292,6 +292,9 @@ def load_object(name: str | Path, edge_mm: float = 2.0, *, albedo=(0.7, 0.7, 0.7
     path = Path(key)
     if path.suffix.lower() not in {".obj", ".ply", ".stl"}:
         raise InvalidInput(f"unknown object {key!r}: use one of {', '.join(OBJECTS)} or an OBJ, PLY or STL file")
-    if not path.is_file():
-        raise InvalidInput(f"{path}: mesh file not found")
+    if not path.is_file():   # a folder or a FIFO exists but is no mesh file ("not found" misled)
+        problem = ("is a folder, not a mesh file" if path.is_dir() else
+                   "is not a regular file (a FIFO, socket or device), expected a mesh file" if path.exists() else
+                   "mesh file not found")
+        raise InvalidInput(f"{path}: {problem}")
     return read_mesh_object(path, albedo=albedo, ks=ks, sigma=sigma)

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
 from core.errors import InvalidInput, InvalidRig, InvalidSession
-from core.session import MANIFEST, Rig, jsonio
+from core.session import MANIFEST, Rig, Session, jsonio
+from core.session.folder import texture_name
 from core.session.lock import LOCK_FILE, SessionLock
 from core.sim import SimOptions, make_simulator, simulate_session_job
 from core.sim.simsession import is_simulated, remove_simulated
@@ -93,10 +95,12 @@ def run(args: argparse.Namespace) -> int:
         if previous is not None:
             remove_simulated(out, previous)
         t0 = time.monotonic()
+        earlier = {light for light in lights if os.path.lexists(out / texture_name(light))}
         try:
             session = run_with_progress(simulate_session_job(out, sim, lights))
+            _check_written(session, args.object)
         except Exception:
-            _remove_partial(out)
+            _remove_partial(out, [light for light in lights if light not in earlier])
             raise
     print(f"wrote {session.root} ({size[0]}x{size[1]}, {len(lights)} textures, "
           f"{session.valid.mean() * 100:.1f} % valid) in {time.monotonic() - t0:.1f} s")
@@ -124,11 +128,27 @@ def _check_noise(args: argparse.Namespace, rig: Rig) -> None:
                            f"distance to the axis: the range would put points behind the camera")
 
 
-def _remove_partial(out: Path) -> None:
-    """After a failure, delete what this simulation wrote (only that)."""
+def _check_written(session: Session, obj: str) -> None:
+    """Read the written range as every later command does: a scan the reader refuses (a flat mesh seen edge-on
+    spans 0.001 mm) is this object's failure, not a session left for ``info`` to refuse."""
+    try:
+        _ = session.valid      # reads range.exr through every check of the reader
+    except InvalidSession as e:
+        raise InvalidInput(f"{obj}: its simulated scan would not be a valid session ({e.path.name}: {e.problem}): "
+                           f"nothing to scan at {session.width}x{session.height}") from None
+
+
+def _remove_partial(out: Path, new_lights: list[int]) -> None:
+    """After a failure, delete what this simulation wrote (only that): the files its manifest lists and the
+    textures of ``new_lights`` it wrote before the manifest could list them (a full disk)."""
     try:
         manifest = jsonio.load(out / MANIFEST, "manifest")
     except InvalidSession:
+        manifest = None
+    if manifest is not None and not is_simulated(manifest):
         return
-    if is_simulated(manifest):
-        remove_simulated(out, manifest)
+    for light in new_lights:
+        f = out / texture_name(light)
+        if f.is_file() and not f.is_symlink():
+            f.unlink()
+    remove_simulated(out, manifest or {})

@@ -1,0 +1,79 @@
+"""fuzz7: commands that reported success (or left files) for output no later command accepts."""
+
+from __future__ import annotations
+
+import errno
+from pathlib import Path
+
+import pytest
+
+from core.session import Session
+from tests.cli.test_bad_input import _mesh_file, one_line_error
+
+
+def _edge_on_triangle(folder: Path) -> Path:
+    """A 100 mm triangle in the plane z = 0 through the axis: the camera sees it edge-on, a sliver of it."""
+    return _mesh_file(folder / "sheet.obj", [(0, 0, 0), (100, 0, 0), (0, 100, 0)], [(1, 2, 3)])
+
+
+def test_simulate_of_a_mesh_seen_edge_on_names_the_mesh_and_leaves_nothing(tmp_path, cli):
+    """simulate wrote the whole session, then its closing summary read the range and refused it naming
+    ``out/range.exr`` (not the mesh); every file stayed, and ``info`` refused the folder."""
+    mesh, out = _edge_on_triangle(tmp_path), tmp_path / "s"
+    code, _, err = cli(["simulate", str(mesh), "--size", "16x8", "--lights", "0,1", "--out", str(out)])
+    one_line_error(code, err, str(mesh), "would not be a valid session", "span only", command="simulate")
+    assert not out.exists()
+
+
+def test_scan_with_chosen_lights_refuses_a_range_the_reader_refuses(tmp_path, cli):
+    """With ``--lights 0,1`` (no selection reading the range) scan drove both texture revolutions and
+    ended with exit 0 on a session that ``info`` refused; now the range is read back before a light moves."""
+    mesh, out = _edge_on_triangle(tmp_path), tmp_path / "s"
+    code, _, err = cli(["scan", "--scanner", f"sim:{mesh}", "--size", "16x8", "--lights", "0,1", "--out", str(out)])
+    one_line_error(code, err, str(out / "range.exr"), "span only", command="scan")
+    assert not (out / "textures").exists()
+
+
+def test_a_simulation_stopped_by_a_full_disk_removes_the_texture_its_manifest_missed(tmp_path, cli, monkeypatch):
+    """The disk filled after a texture was written and before the manifest listed it: the clean-up
+    deleted what the manifest listed and left ``textures/light_01.exr`` (and so the folder) behind."""
+    calls = []
+    real = Session.save_manifest
+
+    def save_manifest(self):
+        calls.append(1)
+        if len(calls) == 3:      # create, light 0, light 1
+            raise OSError(errno.ENOSPC, "cannot write: No space left on device", str(self.root / "session.json"))
+        real(self)
+
+    monkeypatch.setattr(Session, "save_manifest", save_manifest)
+    out = tmp_path / "s"
+    code, _, err = cli(["simulate", "sphere", "--size", "16x8", "--lights", "0,1,2", "--out", str(out)])
+    one_line_error(code, err, str(out / "session.json"), "No space left", command="simulate")
+    assert not out.exists(), sorted(p.name for p in out.rglob("*"))
+
+
+def test_a_failed_replacing_simulation_keeps_the_users_files(tmp_path, cli, monkeypatch):
+    """The clean-up deletes only the simulator's own file names, and no texture that was there before."""
+    out = tmp_path / "s"
+    assert cli(["simulate", "sphere", "--size", "16x8", "--lights", "0", "--out", str(out)]).code == 0
+    (out / "notes.txt").write_text("mine")
+    (out / "textures" / "light_01.exr").write_bytes(b"a user's file of a simulator's name, not listed")
+    monkeypatch.setattr(Session, "save_manifest", lambda self: (_ for _ in ()).throw(
+        OSError(errno.ENOSPC, "cannot write: No space left on device", str(self.root / "session.json"))))
+    code, _, err = cli(["simulate", "sphere", "--size", "16x8", "--lights", "1", "--out", str(out), "--replace"])
+    assert code == 2, err
+    assert (out / "notes.txt").read_text() == "mine"
+    assert (out / "textures" / "light_01.exr").read_bytes().startswith(b"a user's file")
+
+
+@pytest.mark.parametrize("kind", ["folder", "fifo"])
+def test_a_mesh_path_that_is_no_file_says_what_it_is(tmp_path, cli, kind):
+    """``simulate DIR.obj`` and a FIFO said "mesh file not found" of a path that exists."""
+    import os
+    path = tmp_path / "m.obj"
+    path.mkdir() if kind == "folder" else os.mkfifo(path)
+    code, _, err = cli(["simulate", str(path), "--size", "16x8", "--out", str(tmp_path / "s")])
+    line = one_line_error(code, err, str(path), command="simulate")
+    assert "not found" not in line and ("folder" in line if kind == "folder" else "not a regular file" in line)
+    assert not (tmp_path / "s").exists()
