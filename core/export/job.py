@@ -7,7 +7,9 @@ Formats: ``obj`` (OBJ + MTL + texture PNGs and the EXR/TIFF maps beside it),
 
 from __future__ import annotations
 
-from collections.abc import Generator
+import os
+import shutil
+from collections.abc import Callable, Generator
 from pathlib import Path
 
 from core.errors import InvalidInput
@@ -17,7 +19,7 @@ from core.export.model import build_model, check_output
 from core.export.obj import write_obj
 from core.export.ply import write_ply
 from core.progress import Progress
-from core.session import Session
+from core.session import Session, atomic
 
 #: format -> (suffix of the file written, what it holds)
 FORMATS = {"obj": (".obj", "Wavefront OBJ + MTL with textures and EXR/TIFF maps"),
@@ -47,6 +49,31 @@ def export_files(target: str | Path, fmt: str) -> list[Path]:
     return [target]
 
 
+def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> list[Path]:
+    """Run ``write(path)`` (a format's writer) into a hidden ``.tmp-export-*`` folder beside ``target``, then move
+    each file it wrote beside ``target``; returns the moved files.
+
+    An export is several files (OBJ: the .obj, its .mtl and 13 maps): one that fails (a full disk, Ctrl-C)
+    leaves none of its files, and an earlier export it would replace stays whole.  A replaced file keeps its mode.
+    """
+    target = Path(target)
+    stage = atomic.make_temp_dir(atomic.TMP_PREFIX + "export-", target.parent)
+    try:
+        written = write(stage / target.name)
+        final = [target.parent / f.name for f in written]
+        for f, g in zip(written, final, strict=True):
+            if g.is_file() and not g.is_symlink():
+                os.chmod(f, g.stat().st_mode & 0o7777)
+            os.replace(f, g)
+        return final
+    except OSError as e:   # name the file the user asked for, not its staged copy
+        if e.filename and Path(str(e.filename)).parent == stage:
+            raise type(e)(e.errno, e.strerror, str(target.parent / Path(str(e.filename)).name)) from None
+        raise
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
 def export_job(session: Session, fmt: str, target: str | Path, results: str = "results"
                ) -> Generator[Progress, None, list[Path]]:
     """Job: write ``session``'s model with the ``results`` maps as ``fmt`` at ``target`` (see :func:`export_target`).
@@ -62,12 +89,12 @@ def export_job(session: Session, fmt: str, target: str | Path, results: str = "r
             check_output(target.with_suffix(".exr"), ".exr")
             maps = ExportMaps.from_session(session, results)
             yield Progress("export: writing", 1, 2)
-            files = list(write_maps(maps, target.parent, target.name).values())
+            files = write_staged(lambda t: list(write_maps(maps, t.parent, t.name).values()), target)
         else:
             check_output(target, FORMATS[fmt][0])
             model = build_model(session, results)
             yield Progress("export: writing", 1, 2)
-            files = _WRITERS[fmt](model, target)
+            files = write_staged(lambda t: _WRITERS[fmt](model, t), target)
     except PermissionError as e:
         raise InvalidInput(f"{e.filename}: cannot write ({e.strerror})") from None
     yield Progress("export: done", 2, 2)

@@ -53,9 +53,11 @@ def make_temp_dir(prefix: str, folder: Path) -> Path:
 
 
 def _no_space(e: OSError, target: Path) -> OSError:
-    if e.errno in (errno.ENOSPC, errno.EDQUOT):
+    """``e`` naming ``target``: a full disk says so; an error of the temporary or of no file (``write``
+    gives none: a file-size limit said only "File too large") names the target instead."""
+    if e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
         return OSError(e.errno, f"cannot write: {os.strerror(e.errno)}", str(target))
-    if e.filename and Path(str(e.filename)).name.startswith(TMP_PREFIX):
+    if not e.filename or Path(str(e.filename)).name.startswith(TMP_PREFIX):
         return OSError(e.errno, e.strerror or str(e), str(target))
     return e
 

@@ -10,6 +10,7 @@ import contextlib
 import errno
 import functools
 import os
+import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -233,14 +234,51 @@ def _write(path: str | Path, img: np.ndarray, spec: oiio.ImageSpec) -> None:
         try:
             if not out.open(str(tmp), spec):
                 raise OSError(f"{path}: cannot open for writing ({_reason(out.geterror(), tmp)})")
-            # a short write (a full disk) is only logged by some writers: PNG's write_image still says True
             failure = "" if out.write_image(img) else "write failed"
             failure = out.geterror() or failure
         finally:
-            closed = out.close()
-        failure = failure or out.geterror() or ("" if closed else "closing the file failed")
+            closed = out.close()     # (TIFF's close logs a harmless Exif error: only its result counts)
+        failure = failure or ("" if closed else "closing the file failed") or _unreadable(tmp)
         if failure:
             raise _write_failure(path, tmp, failure)
+
+
+def _unreadable(path: Path) -> str:
+    """Why the image just written at ``path`` does not read back whole ("" when it does).
+
+    A short write (a full disk, a file-size limit) is only logged by OpenImageIO's PNG writer (its
+    write_image still says True), and one in the last buffer, flushed when the file closes, is not
+    reported by any writer: the file is read back instead (a PNG by its chunks: libpng would print
+    its complaint on stderr).
+    """
+    if path.suffix.lower() == ".png":
+        return _png_problem(path.read_bytes())
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        return oiio.geterror() or "the file written does not read back"
+    try:
+        ok = inp.read_image() is not None
+        return "" if ok else inp.geterror() or "the file written does not read back"
+    finally:
+        inp.close()
+
+
+def _png_problem(data: bytes) -> str:
+    """"" for a whole PNG (signature, chunks with their CRC, IEND at the end), else what is wrong."""
+    if not data.startswith(b"\x89PNG\r\n\x1a\n"):
+        return "the file written is no PNG"
+    pos = 8
+    while pos + 12 <= len(data):
+        n = int.from_bytes(data[pos:pos + 4], "big")
+        end = pos + 12 + n
+        if end > len(data):
+            break
+        if zlib.crc32(data[pos + 4:pos + 8 + n]) != int.from_bytes(data[pos + 8 + n:end], "big"):
+            return "a chunk of the file written is damaged"
+        if data[pos + 4:pos + 8] == b"IEND":
+            return "" if end == len(data) else "the file written goes on after its end"
+        pos = end
+    return "the file written is cut short"
 
 
 def _write_failure(path: Path, tmp: Path, message: str) -> OSError:

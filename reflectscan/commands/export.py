@@ -6,7 +6,7 @@ import argparse
 import os
 
 from core.errors import InvalidInput
-from core.export import build_model, check_output, export_files, write_glb, write_obj, write_ply
+from core.export import build_model, check_output, export_files, write_glb, write_obj, write_ply, write_staged
 from core.session import Session
 from reflectscan import options
 
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
     model = build_model(session, args.results)
     try:
-        files = WRITERS[args.format](model, args.out)
+        files = write_staged(lambda target: WRITERS[args.format](model, target), args.out)
     except PermissionError as e:
         raise InvalidInput(f"{e.filename}: cannot write ({e.strerror})") from None
     print(f"wrote {len(files)} file(s): {', '.join(str(f) for f in files)}")

@@ -107,3 +107,33 @@ def test_an_ignored_sighup_stays_ignored(tmp_path):
                                        preexec=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
     assert code == 0, err
     assert "terminated" not in err and (out / "session.json").is_file()
+
+
+# ------------------------------------------------------------------ exports of many files
+@pytest.mark.parametrize("fmt", ["obj", "ply", "glb"])
+def test_an_export_cut_short_leaves_none_of_its_files(session_copy, tmp_path, fmt):
+    """The OBJ export is 13 files: the disk filled at the .obj and the .mtl and 11 maps stayed, so the rerun
+    was refused ("e.mtl already exists") until the user deleted them by hand; a Python write said only
+    "File too large", naming no file."""
+    out = tmp_path / "exp" / f"e.{fmt}"
+    r = run_limited(2000, *REFLECTSCAN, "export", str(session_copy), "--format", fmt, "--out", str(out))
+    line = one_line_error(r.code, r.err, str(out.parent), "cannot write", command="export")
+    assert ".tmp-" not in line
+    assert sorted(p.name for p in out.parent.iterdir()) == []
+    r = run_limited(10 ** 8, *REFLECTSCAN, "export", str(session_copy), "--format", fmt, "--out", str(out))
+    assert r.code == 0, r.err
+
+
+def test_a_replacing_export_cut_short_keeps_the_earlier_export_whole(session_copy, tmp_path):
+    folder = tmp_path / "exp"
+    out = folder / "e.obj"
+    argv = [*REFLECTSCAN, "export", str(session_copy), "--format", "obj", "--out", str(out), "--replace"]
+    assert run_limited(10 ** 8, *argv).code == 0
+    (folder / "e_mask.png").chmod(0o600)
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    r = run_limited(2000, *argv)
+    assert r.code == 2, r.err
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    assert run_limited(10 ** 8, *argv).code == 0
+    assert (folder / "e_mask.png").stat().st_mode & 0o777 == 0o600      # a replaced file keeps its mode
+    assert sorted(p.name for p in folder.iterdir()) == sorted(before)
