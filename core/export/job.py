@@ -49,6 +49,17 @@ def export_files(target: str | Path, fmt: str) -> list[Path]:
     return [target]
 
 
+def check_names(target: str | Path, fmt: str) -> None:
+    """InvalidInput (``--out``) when a file the export writes has a name no file system takes (over 255 bytes:
+    an OBJ named with 250 characters wrote its first maps, then failed at ``NAME_albedo16.png``)."""
+    for f in export_files(target, fmt):
+        size = len(f.name.encode("utf-8", "surrogateescape"))
+        if size > atomic.NAME_MAX:
+            raise InvalidInput(f"{target}: the export would write {f.name[:30]}...{f.name[-16:]}, a name of "
+                               f"{size} bytes (file names take at most {atomic.NAME_MAX}): choose a shorter name",
+                               param="out")
+
+
 def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> list[Path]:
     """Run ``write(path)`` (a format's writer) into a hidden ``.tmp-export-*`` folder beside ``target``, then move
     each file it wrote beside ``target``; returns the moved files.
@@ -83,6 +94,7 @@ def export_job(session: Session, fmt: str, target: str | Path, results: str = "r
     if fmt not in FORMATS:
         raise InvalidInput(f"unknown export format {fmt!r}: use one of {', '.join(FORMATS)}")
     target = Path(target)
+    check_names(target, fmt)
     yield Progress("export: reading maps and mesh", 0, 2)
     try:
         if fmt == "maps":

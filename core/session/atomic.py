@@ -45,6 +45,19 @@ def file_mode(target: Path) -> int:
         return 0o666 & ~umask()
 
 
+#: the longest file name (bytes) of the usual file systems (ext4, xfs, btrfs, tmpfs)
+NAME_MAX = 255
+
+
+def temp_prefix(name: str, room: int) -> str:
+    """``.tmp-NAME.``, ``NAME`` shortened so that the prefix and ``room`` more bytes fit in :data:`NAME_MAX`
+    (a target of a legal 250-byte name could not be written: its temporary's name was too long)."""
+    keep = name
+    while keep and len(f"{TMP_PREFIX}{keep}.".encode("utf-8", "surrogateescape")) + room > NAME_MAX:
+        keep = keep[:-1]
+    return f"{TMP_PREFIX}{keep}."
+
+
 def make_temp_dir(prefix: str, folder: Path) -> Path:
     """``tempfile.mkdtemp`` with the mode an ordinary ``mkdir`` gives (0o777 & ~umask)."""
     tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=folder))
@@ -73,7 +86,9 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     target.parent.mkdir(parents=True, exist_ok=True)
     mode = file_mode(target)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX + target.name + ".", suffix=target.suffix, dir=target.parent)
+        suffix = target.suffix if len(target.suffix.encode("utf-8", "surrogateescape")) <= 16 else ""
+        fd, tmp = tempfile.mkstemp(prefix=temp_prefix(target.name, 8 + len(suffix.encode("utf-8", "surrogateescape"))),
+                                   suffix=suffix, dir=target.parent)
     except OSError as e:
         raise _no_space(e, target) from None
     os.close(fd)

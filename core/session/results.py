@@ -21,6 +21,8 @@ from core.session import atomic, images, jsonio
 from core.session.folder import RGB
 from core.session.lock import clean_stale
 
+#: longest results folder name (UTF-8 bytes): its hidden siblings add up to 22 bytes, file names take 255
+MAX_NAME_BYTES = 200
 #: folder names a results folder may not take
 RESERVED = {"textures", "ground_truth", "cache", "selection"}
 PREVIEWS = ("albedo.png", "specular.png", "roughness.png", "status.png")
@@ -34,6 +36,10 @@ def check_results_name(name: str) -> str:
             or name in RESERVED):
         raise InvalidInput(f"results folder name {name!r} is not allowed: give one plain folder name "
                            f"(not starting with '.', not one of {', '.join(sorted(RESERVED))})", param="results")
+    size = len(name.encode("utf-8", "surrogateescape"))
+    if size > MAX_NAME_BYTES:   # .tmp-NAME-XXXXXXXX and .old-NAME-PID must fit in a file name too
+        raise InvalidInput(f"results folder name {name[:40]!r}... is too long ({size} bytes): give at most "
+                           f"{MAX_NAME_BYTES}", param="results")
     return name
 
 

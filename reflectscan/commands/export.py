@@ -6,7 +6,7 @@ import argparse
 import os
 
 from core.errors import InvalidInput
-from core.export import build_model, check_output, export_files, write_glb, write_obj, write_ply, write_staged
+from core.export import build_model, check_names, check_output, export_files, write_glb, write_obj, write_ply, write_staged
 from core.session import Session
 from reflectscan import options
 
@@ -39,6 +39,7 @@ def refuse_existing(out: str, fmt: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     check_output(args.out, "." + args.format)
+    check_names(args.out, args.format)
     if not args.replace:
         refuse_existing(args.out, args.format)
     session = Session.open(args.session)

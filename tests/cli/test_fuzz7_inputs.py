@@ -77,3 +77,37 @@ def test_a_mesh_path_that_is_no_file_says_what_it_is(tmp_path, cli, kind):
     line = one_line_error(code, err, str(path), command="simulate")
     assert "not found" not in line and ("folder" in line if kind == "folder" else "not a regular file" in line)
     assert not (tmp_path / "s").exists()
+
+
+# ------------------------------------------------------------------ names near the file system's limit
+def test_an_output_of_a_legal_long_name_is_written(session_copy, tmp_path, cli):
+    """A file name of 250 bytes is legal (ext4 and tmpfs take 255), but its temporary ``.tmp-NAME.XXXXXXXX.png``
+    was not: render, export and compare said "File name too long" of a name the user could have written."""
+    long = "a" * 246
+    accented = "é" * 123                       # 246 bytes in UTF-8
+    for argv in (["render", str(session_copy), "--light", "0,0,200", "--size", "32x32",
+                  "--out", str(tmp_path / f"{long}.png")],
+                 ["render", str(session_copy), "--light", "0,0,200", "--size", "32x32",
+                  "--out", str(tmp_path / f"{accented}.exr")],
+                 ["export", str(session_copy), "--format", "ply", "--out", str(tmp_path / f"{long}.ply")],
+                 ["compare", str(session_copy), "results", "ground_truth", "--out", long[:250 - len(".png")]]):
+        code, _, err = cli(argv)
+        assert code == 0, err
+    assert (tmp_path / f"{long}.png").is_file() and (tmp_path / f"{accented}.exr").is_file()
+    assert not [p for p in [*tmp_path.iterdir(), *session_copy.iterdir()] if p.name.startswith(".tmp-")]
+
+
+def test_an_export_whose_maps_would_get_too_long_names_is_refused_before_writing(session_copy, tmp_path, cli):
+    out = tmp_path / f"{'b' * 245}.obj"        # 249 bytes, but its map NAME_albedo16.png takes 258
+    code, _, err = cli(["export", str(session_copy), "--format", "obj", "--out", str(out)])
+    one_line_error(code, err, "--out", "at most 255", command="export")
+    assert list(tmp_path.iterdir()) == [session_copy]
+
+
+def test_a_results_name_too_long_for_its_hidden_siblings_is_refused(session_copy, cli):
+    """``--results`` of 250 characters: its ``.tmp-NAME-XXXXXXXX`` folder could not be made ("cannot write
+    the results folder here (File name too long)"); the limit is now said in the option's terms."""
+    code, _, err = cli(["estimate", str(session_copy), "--results", "c" * 201])
+    one_line_error(code, err, "--results", "too long", "at most 200", command="estimate")
+    code, _, err = cli(["estimate", str(session_copy), "--method", "conventional", "--results", "c" * 200])
+    assert code == 0, err
