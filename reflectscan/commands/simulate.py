@@ -70,6 +70,8 @@ def check_out(out: Path, replace: bool) -> dict | None:
     try:
         manifest = jsonio.load(manifest_path, "manifest")
     except InvalidSession as e:
+        if not e.path.is_file():      # not the object's fault: the folder was removed or changed meanwhile
+            raise
         raise InvalidInput(f"{e}; --out must be new, empty or a simulated session: choose another --out") from None
     if not is_simulated(manifest):
         raise InvalidInput(f"{manifest_path}: not a simulated session (a captured or foreign one is never "
@@ -134,6 +136,8 @@ def _check_written(session: Session, obj: str) -> None:
     try:
         _ = session.valid      # reads range.exr through every check of the reader
     except InvalidSession as e:
+        if not e.path.is_file():      # not the object's fault: the folder was removed or changed meanwhile
+            raise
         raise InvalidInput(f"{obj}: its simulated scan would not be a valid session ({e.path.name}: {e.problem}): "
                            f"nothing to scan at {session.width}x{session.height}") from None
 
