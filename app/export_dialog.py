@@ -29,6 +29,7 @@ from PySide6.QtWidgets import (
 )
 
 from app.jobs import Jobs
+from app.notify import describe
 from core.errors import Cancelled, InvalidInput
 from core.export import FORMATS, export_files, export_job, export_target
 
@@ -192,7 +193,7 @@ class ExportDialog(QDialog):
         self.open_button.setEnabled(True)
 
     def _failed(self, exc: BaseException) -> None:
-        self.log.appendPlainText("cancelled" if isinstance(exc, Cancelled) else f"error: {exc}")
+        self.log.appendPlainText("cancelled" if isinstance(exc, Cancelled) else f"error: {describe(exc).message}")
 
     def _ended(self) -> None:
         self.export_button.setEnabled(True)

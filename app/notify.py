@@ -55,6 +55,8 @@ def describe(exc: BaseException, *, resumable: bool = False) -> Problem:
         return Problem(str(exc), ("reconnect", "home") + resume, exc.device)
     if isinstance(exc, (InvalidSession, InvalidInput, ReflectScanError)):
         return Problem(str(exc), ())
+    if isinstance(exc, OSError) and exc.filename and exc.strerror:   # a full disk, a folder removed meanwhile
+        return Problem(f"{exc.filename}: {exc.strerror}", resume)
     return Problem(f"Unexpected error ({type(exc).__name__}: {exc}); details are in the log. "
                    "The session on disk is unchanged.", resume)
 

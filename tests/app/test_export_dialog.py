@@ -147,3 +147,31 @@ def test_an_empty_folder_is_refused_and_a_relative_one_is_inside_the_session(qtb
     wait_job(qtbot, win, "export", dlg.export_button.click)
     assert dlg.files == [folder / "out" / "duck.ply"] and dlg.output_folder() == folder / "out"
     assert list(cwd.iterdir()) == []
+
+
+def test_a_full_disk_during_an_export_is_one_message_and_leaves_no_file(qtbot: Any, make_window: Any, tmp_path: Path,
+                                                                        estimated: Session, monkeypatch: Any
+                                                                        ) -> None:  # noqa: F811
+    """The disk fills after the OBJ's first files: the log says which file in the user's terms (it said
+    "Unexpected error"-style "[Errno 28] ... '.tmp-export-x/duck.obj'"), and none of the export's files stay."""
+    import errno
+
+    from core.export import job
+
+    def fill_disk(model: Any, target: Path) -> list[Path]:
+        (target.parent / "duck_albedo.png").write_bytes(b"half")
+        raise OSError(errno.ENOSPC, "cannot write: No space left on device", str(target))
+
+    monkeypatch.setitem(job._WRITERS, "obj", fill_disk)
+    win = make_window()
+    assert win.open_session(estimated.root)
+    dlg = win.export_dialog()
+    qtbot.addWidget(dlg)
+    dlg.set_format("obj")
+    dlg.folder.setText(str(tmp_path / "out"))
+    dlg.name.setText("duck")
+    wait_job(qtbot, win, "export", dlg.export_button.click)
+    log = dlg.log.toPlainText()
+    assert log.count("error:") == 1 and f"{tmp_path / 'out' / 'duck.obj'}: cannot write: No space left" in log, log
+    assert list((tmp_path / "out").iterdir()) == [] and dlg.files == []
+    assert dlg.isVisible() and dlg.export_button.isEnabled()
