@@ -76,7 +76,23 @@ def _check(args: argparse.Namespace) -> tuple[list[str], list[Path], Path]:
         raise InvalidInput("--objects and --reference: nothing to report on")
     out = Path(args.out)
     _check_out(out, args.replace)
+    _check_apart(out, refs)
     return objects, refs, out
+
+
+def _check_apart(out: Path, refs: list[Path]) -> None:
+    """Refuse an ``out`` inside a reference (copying the reference copied the copy into itself until Python's
+    recursion limit: a traceback and 500 nested folders in the user's session) and a reference inside ``out``
+    (its copy ``sessions/ref-NAME`` is deleted first: that could be the reference itself)."""
+    where = options.resolved(out)
+    for r in refs:
+        ref = options.resolved(r, "--reference")
+        if where == ref or ref in where.parents:
+            raise InvalidInput(f"--out {out}: inside --reference {r}: the report would copy the reference into "
+                               f"itself; choose an --out outside it")
+        if where in ref.parents:
+            raise InvalidInput(f"--reference {r}: inside --out {out}, whose sessions/ the report rewrites; "
+                               f"copy the reference elsewhere first")
 
 
 def _unique(name: str, taken: set[str]) -> str:

@@ -111,3 +111,27 @@ def test_a_results_name_too_long_for_its_hidden_siblings_is_refused(session_copy
     one_line_error(code, err, "--results", "too long", "at most 200", command="estimate")
     code, _, err = cli(["estimate", str(session_copy), "--method", "conventional", "--results", "c" * 200])
     assert code == 0, err
+
+
+# ------------------------------------------------------------------ report: --out and --reference nested
+def test_a_report_inside_its_reference_is_refused_before_copying(session_copy, cli):
+    """``report --reference S --out S/rep``: the reference's copy copied itself until Python's recursion
+    limit (a RecursionError traceback, exit 1, 500 nested folders left in the user's session)."""
+    before = sorted(p.name for p in session_copy.iterdir())
+    code, _, err = cli(["report", "--objects", "", "--no-sweep", "--reference", str(session_copy),
+                        "--out", str(session_copy / "rep")])
+    one_line_error(code, err, "--out", "inside --reference", command="report")
+    assert sorted(p.name for p in session_copy.iterdir()) == before
+
+
+def test_a_reference_inside_the_reports_sessions_is_refused_and_kept(session_copy, tmp_path, cli):
+    """The report deletes ``OUT/sessions/ref-NAME`` before copying the reference there: given that very
+    folder as the reference, it deleted the reference."""
+    out = tmp_path / "rep"
+    assert cli(["report", "--objects", "", "--no-sweep", "--reference", str(session_copy), "--out", str(out)]).code == 0
+    ref = out / "sessions" / f"ref-{session_copy.name}"
+    assert (ref / "session.json").is_file()
+    code, _, err = cli(["report", "--objects", "", "--no-sweep", "--reference", str(ref), "--out", str(out),
+                        "--replace"])
+    one_line_error(code, err, "--reference", "inside --out", command="report")
+    assert (ref / "session.json").is_file()
