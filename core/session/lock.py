@@ -19,6 +19,7 @@ import fcntl
 import os
 import shutil
 import socket
+import stat
 import time
 from pathlib import Path
 
@@ -56,10 +57,7 @@ class SessionLock:
         except OSError as e:
             raise InvalidInput(f"{self.folder}: cannot create the session folder ({e.strerror or e})") from None
         for _ in range(20):
-            try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
-            except OSError as e:
-                raise InvalidInput(f"{self.path}: cannot lock the session folder ({e.strerror or e})") from None
+            fd = _open_lock(self.path, os.O_RDWR | os.O_CREAT)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -68,7 +66,7 @@ class SessionLock:
                 raise InvalidInput(f"{self.folder} is in use by another writer ({holder}); "
                                    f"wait for it to finish") from None
             try:
-                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+                same = os.fstat(fd).st_ino == os.lstat(self.path).st_ino
             except FileNotFoundError:
                 same = False
             if same:   # not a file its previous holder unlinked meanwhile
@@ -104,13 +102,29 @@ class SessionLock:
         self.release()
 
 
+def _open_lock(path: Path, flags: int) -> int:
+    """Open the lock file: never through a symbolic link (the holder's line was written into the file it
+    pointed to: a session from elsewhere could hold ``.reflectscan.lock -> ~/notes.txt``), and only a regular
+    file (a FIFO gave "Invalid argument" naming nothing, and a reader's open of one blocked)."""
+    try:
+        fd = os.open(path, flags | os.O_NOFOLLOW | os.O_NONBLOCK, 0o666)
+    except OSError as e:
+        what = "is a symbolic link" if os.path.islink(path) else f"cannot be opened ({e.strerror or e})"
+        raise InvalidInput(f"{path}: cannot lock the session folder: the lock file {what}; "
+                           f"remove it (only a plain file there is a lock)") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise InvalidInput(f"{path}: cannot lock the session folder: the lock file is not a regular file "
+                           f"(a folder, FIFO, socket or device); remove it (only a plain file there is a lock)")
+    return fd
+
+
 def check_unlocked(folder: str | Path) -> None:
     """InvalidInput naming the holder when a writer holds ``folder``'s lock (nothing is created)."""
     path = Path(folder) / LOCK_FILE
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
+    if not os.path.lexists(path):
         return
+    fd = _open_lock(path, os.O_RDONLY)
     try:
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
     except BlockingIOError:

@@ -135,3 +135,30 @@ def test_a_reference_inside_the_reports_sessions_is_refused_and_kept(session_cop
                         "--replace"])
     one_line_error(code, err, "--reference", "inside --out", command="report")
     assert (ref / "session.json").is_file()
+
+
+# ------------------------------------------------------------------ the lock file is not a plain file
+def test_a_lock_file_that_links_to_a_users_file_is_refused_and_the_file_kept(session_copy, tmp_path, cli):
+    """A session folder from elsewhere held ``.reflectscan.lock -> notes.txt``: estimate opened the link, wrote
+    "pid ... estimation, since ..." over the user's notes, and removed the link at the end."""
+    notes = tmp_path / "notes.txt"
+    notes.write_text("precious")
+    (session_copy / ".reflectscan.lock").symlink_to(notes)
+    for argv in (["estimate", str(session_copy)], ["select", str(session_copy)],
+                 ["simulate", "sphere", "--size", "16x8", "--lights", "0", "--out", str(session_copy), "--replace"]):
+        code, _, err = cli(argv)
+        one_line_error(code, err, ".reflectscan.lock", "symbolic link", "remove it", command=argv[0])
+        assert notes.read_text() == "precious"
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder"])
+def test_a_lock_file_that_is_a_fifo_or_folder_is_refused_without_blocking(session_copy, cli_process, kind):
+    """A FIFO there made estimate say "Invalid argument" (naming nothing), and ``scan --resume`` wait forever
+    for a writer to open it (its check of a running writer opened it for reading)."""
+    import os
+    lock = session_copy / ".reflectscan.lock"
+    os.mkfifo(lock) if kind == "fifo" else lock.mkdir()
+    for argv in (["estimate", str(session_copy)],
+                 ["scan", "--scanner", "sim:sphere", "--size", "32x16", "--out", str(session_copy), "--resume"]):
+        r = cli_process(*argv, timeout=60)
+        one_line_error(r.code, r.err, str(lock), "remove it", command=argv[0])
