@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import InvalidInput
-from core.session import parent_problem
+from core.session import atomic, parent_problem
 from core.sim import OBJECTS
 from reflectscan import options
 from reflectscan.options import parse_size
@@ -182,11 +182,11 @@ def run(args: argparse.Namespace) -> int:
     extra["writing the report"] = time.perf_counter() - t
     extra["total"] = time.perf_counter() - t0
     extra["total CPU time, all threads"] = time.process_time()
-    (out / "report.html").write_text(page, encoding="utf-8")
+    atomic.write_bytes(out / "report.html", page.encode("utf-8"))     # a stop or a full disk: the old or the new
     numbers = {**doc, "errors": {r.name: r.errors for r in runs}, "threshold_sweep": th_rows,
                "threshold_cost": cost, "panel_sweep": panels,
                "timings_s": {"objects": {r.name: r.timings for r in runs}, **extra}}
-    (out / "report.json").write_text(json.dumps(_clean(numbers), indent=1) + "\n", encoding="utf-8")
+    atomic.write_bytes(out / "report.json", (json.dumps(_clean(numbers), indent=1) + "\n").encode("utf-8"))
     for x in doc["fig7d"]:
         print(f"{x['object']}: {x['lights']} ({x['diffuse_complete_after']}) lights, diffuse "
               f"{100 * x['diffuse_ratio']:.2f} %, specular {100 * x['specular_ratio']:.2f} % "

@@ -137,3 +137,13 @@ def test_a_replacing_export_cut_short_keeps_the_earlier_export_whole(session_cop
     assert run_limited(10 ** 8, *argv).code == 0
     assert (folder / "e_mask.png").stat().st_mode & 0o777 == 0o600      # a replaced file keeps its mode
     assert sorted(p.name for p in folder.iterdir()) == sorted(before)
+
+
+def test_a_report_cut_short_by_the_disk_leaves_no_half_page(session_copy, tmp_path):
+    """report.html (300 kB) was written in place: a full disk left a truncated page and said only "File too
+    large"; now it is written atomically and the message names it."""
+    out = tmp_path / "rep"
+    r = run_limited(200_000, *REFLECTSCAN, "report", "--objects", "", "--no-sweep", "--reference", str(session_copy),
+                    "--out", str(out))
+    one_line_error(r.code, r.err, str(out / "report.html"), command="report")
+    assert not (out / "report.html").exists() and leftovers(out) == []
