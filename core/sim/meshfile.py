@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
     import trimesh
 
 
+    _check_obj_references(path)
     try:
         mesh = trimesh.load(str(path), force="mesh", process=True)
     except Exception as e:  # trimesh raises many kinds
@@ -68,6 +70,34 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
         return alb, np.tile(ks_a, (n, 1)), np.full(n, float(sigma))
 
     return SampleObject(path.stem, v, f, vn, material, source=str(path), sheet=sheet)
+
+
+def _check_obj_references(path: Path) -> None:
+    """An OBJ's material libraries (``mtllib``) and their texture images (``map_Kd``) must exist and read.
+
+    trimesh went on without them: a missing .mtl gave its 2 x 2 placeholder image as the albedo (0.127
+    everywhere), a missing or unreadable ``map_Kd`` the uniform albedo, with no word of it.
+    """
+    if path.suffix.lower() != ".obj":
+        return
+    from PIL import Image
+    text = path.read_bytes().decode("utf-8", "replace")
+    for line in re.findall(r"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", text, re.M):
+        names = [line] if (path.parent / line).is_file() else line.split()
+        for name in names:
+            mtl = path.parent / name
+            if not mtl.is_file():
+                raise InvalidInput(f"{path}: its material library {name!r} is missing ({mtl}); put it beside "
+                                   f"the OBJ, or remove the mtllib line for a uniform albedo")
+            maps = re.findall(r"^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*$",
+                              mtl.read_bytes().decode("utf-8", "replace"), re.M)
+            for image in maps:
+                try:
+                    with Image.open(mtl.parent / image) as im:
+                        im.load()
+                except (OSError, ValueError) as e:
+                    raise InvalidInput(f"{mtl}: its texture image {image!r} cannot be read "
+                                       f"({getattr(e, 'strerror', None) or e})") from None
 
 
 def _repair_winding(mesh: Any) -> bool:

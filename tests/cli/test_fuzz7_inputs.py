@@ -162,3 +162,39 @@ def test_a_lock_file_that_is_a_fifo_or_folder_is_refused_without_blocking(sessio
                  ["scan", "--scanner", "sim:sphere", "--size", "32x16", "--out", str(session_copy), "--resume"]):
         r = cli_process(*argv, timeout=60)
         one_line_error(r.code, r.err, str(lock), "remove it", command=argv[0])
+
+
+# ------------------------------------------------------------------ an OBJ's material files
+_TETRA = ("v 0 -50 0\nv 50 50 0\nv -50 50 0\nv 0 0 50\nvt 0 0\nvt 1 0\nvt 0 1\n"
+          "f 1/1 2/2 3/3\nf 1/1 2/2 4/3\nf 2/2 3/3 4/1\nf 3/3 1/1 4/2\n")
+
+
+@pytest.mark.parametrize("mtl, image, says", [
+    (None, None, "material library 'tetra.mtl' is missing"),      # albedo 0.127: trimesh's 2x2 placeholder
+    ("newmtl m\nmap_Kd gone.png\n", None, "'gone.png' cannot be read"),    # the uniform 0.7, silently
+    ("newmtl m\nmap_Kd -s 1 1 1 junk.png\n", b"\x89PNG not really", "'junk.png' cannot be read"),
+])
+def test_an_obj_whose_material_files_are_missing_is_refused_naming_them(tmp_path, cli, mtl, image, says):
+    """trimesh read on without the OBJ's .mtl or its texture and simulate made a session of an albedo the
+    user never gave, exit 0."""
+    (tmp_path / "tetra.obj").write_text("mtllib tetra.mtl\nusemtl m\n" + _TETRA)
+    if mtl is not None:
+        (tmp_path / "tetra.mtl").write_text(mtl)
+    if image is not None:
+        (tmp_path / "junk.png").write_bytes(image)
+    code, _, err = cli(["simulate", str(tmp_path / "tetra.obj"), "--size", "16x8", "--lights", "0",
+                        "--out", str(tmp_path / "s")])
+    one_line_error(code, err, "tetra", says, command="simulate")
+    assert not (tmp_path / "s").exists()
+
+
+def test_our_own_textured_obj_export_simulates_with_its_texture(session_copy, tmp_path, cli):
+    """What the check must accept: an OBJ with its .mtl and PNG texture beside it (our export's layout)."""
+    assert cli(["export", str(session_copy), "--format", "obj", "--out", str(tmp_path / "m" / "e.obj")]).code == 0
+    out = tmp_path / "s"
+    code, _, err = cli(["simulate", str(tmp_path / "m" / "e.obj"), "--size", "32x16", "--lights", "0",
+                        "--out", str(out)])
+    assert code == 0, err
+    s = Session.open(out)
+    albedo = s.maps("ground_truth").albedo[s.valid]
+    assert albedo.min() < 0.5 < albedo.max()        # the sphere's texture, not one uniform value
