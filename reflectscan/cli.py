@@ -4,15 +4,11 @@ Each module in ``reflectscan.commands`` defines ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``.  Exit codes: 0 success,
 2 bad input (one-line reason on stderr), 130 interrupted, 143 / 129 ended by SIGTERM / SIGHUP.
 
-Ctrl-C at any moment, even while the heavy modules are still being imported,
-ends with one line and exit 130: a quiet SIGINT handler (one line, exit 130,
-nothing written yet) is installed before anything else is imported and kept
-while the commands are imported (interrupting the initialisation of a C
-extension can abort the interpreter); :func:`main` then replaces it by the
-usual ``KeyboardInterrupt``, caught by its guard.  SIGTERM (``kill``) and SIGHUP (a closed
-terminal) are handled alike while they have their default action: :class:`Terminated`, a
-``KeyboardInterrupt``, so the same clean-ups run (temporaries removed, a failed simulation's
-files), then one line and exit 128 + N.  The window (``gui``) keeps their default action.
+Ctrl-C at any moment, even during the heavy imports, ends with one line and exit 130 (a quiet
+handler while C extensions initialise, then ``KeyboardInterrupt``, caught by :func:`main`).
+SIGTERM and SIGHUP, while they have their default action, raise :class:`Terminated` (a
+``KeyboardInterrupt``: the same clean-ups run), then one line and exit 128 + N; the window
+keeps their default action.
 """
 
 from __future__ import annotations
@@ -21,7 +17,6 @@ import contextlib
 import os
 import signal
 import sys
-
 
 #: signals that end a run as Ctrl-C does (``kill``, a closed terminal), when nothing else handles them
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)

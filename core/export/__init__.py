@@ -15,6 +15,5 @@ from core.export.model import ExportModel, build_model, check_output
 from core.export.obj import write_obj
 from core.export.ply import write_ply
 
-__all__ = ["FORMATS", "ExportMaps", "ExportModel", "build_model", "check_names", "check_output", "export_files", "export_job",
-           "export_target",
-           "write_glb", "write_maps", "write_obj", "write_ply", "write_staged"]
+__all__ = ["FORMATS", "ExportMaps", "ExportModel", "build_model", "check_names", "check_output", "export_files",
+           "export_job", "export_target", "write_glb", "write_maps", "write_obj", "write_ply", "write_staged"]

@@ -6,7 +6,16 @@ import argparse
 import os
 
 from core.errors import InvalidInput
-from core.export import build_model, check_names, check_output, export_files, write_glb, write_obj, write_ply, write_staged
+from core.export import (
+    build_model,
+    check_names,
+    check_output,
+    export_files,
+    write_glb,
+    write_obj,
+    write_ply,
+    write_staged,
+)
 from core.session import Session
 from reflectscan import options
 

@@ -150,8 +150,8 @@ def test_an_empty_folder_is_refused_and_a_relative_one_is_inside_the_session(qtb
 
 
 def test_a_full_disk_during_an_export_is_one_message_and_leaves_no_file(qtbot: Any, make_window: Any, tmp_path: Path,
-                                                                        estimated: Session, monkeypatch: Any
-                                                                        ) -> None:  # noqa: F811
+                                                                        estimated: Session,  # noqa: F811
+                                                                        monkeypatch: Any) -> None:
     """The disk fills after the OBJ's first files: the log says which file in the user's terms (it said
     "Unexpected error"-style "[Errno 28] ... '.tmp-export-x/duck.obj'"), and none of the export's files stay."""
     import errno
