@@ -81,14 +81,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: arguments that name a file or folder: an empty one is refused (``--out ""`` scanned into the current folder)
+PATH_ARGUMENTS = {"session", "out", "rig", "reference", "screenshot", "results", "a", "b", "object"}
+
+
 def _check_text(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """Refuse NUL characters in any text argument (no path or name can hold one)."""
+    """Refuse NUL characters in any text argument (no path or name can hold one), and an empty path:
+    ``--out "$UNSET"`` wrote a session into the current folder and ``info ""`` checked it, exit 0."""
     names = {a.dest: (a.option_strings[-1] if a.option_strings else a.metavar or a.dest)
              for a in parser._actions}
     for dest, value in vars(args).items():
         values = value if isinstance(value, list) else [value]
         if any(isinstance(v, str) and "\x00" in v for v in values):
             parser.error(f"argument {names.get(dest, dest)}: contains a NUL character")
+        if dest in PATH_ARGUMENTS and any(isinstance(v, str) and not v.strip() for v in values):
+            parser.error(f"argument {names.get(dest, dest)}: is empty: give a file or folder ('.' is the current one)")
 
 
 def _parse(argv: list[str] | None) -> tuple[argparse.ArgumentParser, argparse.Namespace]:

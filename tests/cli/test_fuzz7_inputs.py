@@ -198,3 +198,24 @@ def test_our_own_textured_obj_export_simulates_with_its_texture(session_copy, tm
     s = Session.open(out)
     albedo = s.maps("ground_truth").albedo[s.valid]
     assert albedo.min() < 0.5 < albedo.max()        # the sphere's texture, not one uniform value
+
+
+# ------------------------------------------------------------------ empty paths
+@pytest.mark.parametrize("argv, option", [
+    (["scan", "--scanner", "sim:sphere", "--size", "16x8", "--lights", "0", "--out", ""], "--out"),
+    (["simulate", "sphere", "--size", "16x8", "--out", " "], "--out"),
+    (["info", ""], "DIR"),
+    (["estimate", ""], "DIR"),
+    (["estimate", "x", "--results", ""], "--results"),
+    (["compare", "x", "", "results"], "A"),
+    (["simulate", "", "--out", "x"], "OBJECT"),
+    (["simulate", "sphere", "--out", "x", "--rig", ""], "--rig"),
+    (["report", "--objects", "", "--reference", "", "--out", "x"], "--reference"),
+])
+def test_an_empty_path_is_refused_not_read_as_the_current_folder(tmp_path, cli, monkeypatch, argv, option):
+    """``scan --out "$OUT"`` with OUT unset scanned into the current folder (a session among the user's files)
+    and exit 0; ``info ""`` and ``estimate ""`` then worked on the current folder."""
+    monkeypatch.chdir(tmp_path)
+    code, _, err = cli(argv)
+    one_line_error(code, err, option, "is empty", command=argv[0])
+    assert list(tmp_path.iterdir()) == []
