@@ -228,7 +228,7 @@ class Session:
     def points(self) -> np.ndarray:
         """(H, W, 3) float32, mm, world frame; NaN where no surface was measured."""
         path = self.path_of(self.manifest["range"])
-        pts = images.read_channels(path, RANGE_CHANNELS)
+        pts = images.read_channels(path, RANGE_CHANNELS, (self.width, self.height))
         nan = np.isnan(pts)
         if np.any(nan.any(-1) != nan.all(-1)):
             raise InvalidSession(path, "some pixels have NaN in only some of X, Y, Z" + images.lossy_hint(path))
@@ -270,7 +270,7 @@ class Session:
             if entry is None:
                 raise InvalidSession(self.root / MANIFEST, f"light {light} has no captured texture")
             path = self.path_of(entry["file"])
-            img = images.read_channels(path, RGB)
+            img = images.read_channels(path, RGB, (self.width, self.height))
             nan = np.isnan(img)
             if np.any(nan.any(-1) != nan.all(-1)):
                 raise InvalidSession(path, "some pixels have NaN in only some of R, G, B" + images.lossy_hint(path))
@@ -347,7 +347,7 @@ class Maps:
                 self._cache[key] = None
             else:
                 images.check_header(p, channels, self.session.width, self.session.height)
-                a = images.read_channels(p, channels)
+                a = images.read_channels(p, channels, (self.session.width, self.session.height))
                 check_map(p, key, a)
                 if key == "albedo":
                     check_estimated(p, a, self.session.valid)

@@ -121,8 +121,8 @@ def check_header(path: str | Path, channels: Sequence[str], width: int, height: 
 
 
 @_text_safe
-def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
-    """Read the named channels of an image.
+def read_channels(path: str | Path, channels: Sequence[str], size: tuple[int, int] | None = None) -> np.ndarray:
+    """Read the named channels of an image; ``size`` = (W, H) it must have, when given.
 
     Returns
     -------
@@ -133,6 +133,9 @@ def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
     data = np.asarray(data, dtype=np.float32)
     if data.ndim == 2:
         data = data[:, :, None]
+    if size is not None and data.shape[:2] != (size[1], size[0]):   # its header was checked: it changed since
+        raise InvalidSession(path, f"is now {data.shape[1]}x{data.shape[0]} pixels, the manifest says "
+                                   f"{size[0]}x{size[1]} (the file was replaced while the session was open?)")
     try:
         idx = [names.index(c) for c in channels]
     except ValueError:

@@ -219,3 +219,31 @@ def test_an_empty_path_is_refused_not_read_as_the_current_folder(tmp_path, cli, 
     code, _, err = cli(argv)
     one_line_error(code, err, option, "is empty", command=argv[0])
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ a file replaced while the session is open
+@pytest.mark.parametrize("command", ["estimate", "residuals", "render"])
+@pytest.mark.parametrize("which", ["textures/light_05.exr", "range.exr"])   # (maps: header read just before)
+def test_an_image_replaced_by_another_size_while_open_is_one_line(session_copy, tmp_path, cli, monkeypatch,
+                                                                   command, which):
+    """The headers are checked when the session opens, the pixels read later: a texture swapped meanwhile for
+    one of another size (a re-scan copied in) gave "ValueError: operands could not be broadcast together
+    with shapes (8,16) (16,32)", a traceback."""
+    from core.session import images
+    small = tmp_path / "small.exr"
+    src = session_copy / which
+    channels = ("X", "Y", "Z") if which == "range.exr" else ("R", "G", "B")
+    images.write_exr(small, images.read_channels(src, channels)[::2, ::2], channels)
+    real = Session.open.__func__
+
+    def open_then_swap(cls, root):
+        session = real(cls, root)
+        src.write_bytes(small.read_bytes())
+        return session
+
+    monkeypatch.setattr(Session, "open", classmethod(open_then_swap))
+    argv = {"estimate": ["estimate", str(session_copy), "--method", "conventional"],
+            "residuals": ["residuals", str(session_copy)],
+            "render": ["render", str(session_copy), "--light", "0,0,200", "--out", str(tmp_path / "r.png")]}[command]
+    code, _, err = cli(argv)
+    one_line_error(code, err, which, "replaced while the session was open", command=command)
