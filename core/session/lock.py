@@ -15,6 +15,7 @@ results folders (put back in place when the results folder itself is missing).
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import os
 import shutil
@@ -109,9 +110,12 @@ def _open_lock(path: Path, flags: int) -> int:
     try:
         fd = os.open(path, flags | os.O_NOFOLLOW | os.O_NONBLOCK, 0o666)
     except OSError as e:
-        what = "is a symbolic link" if os.path.islink(path) else f"cannot be opened ({e.strerror or e})"
-        raise InvalidInput(f"{path}: cannot lock the session folder: the lock file {what}; "
-                           f"remove it (only a plain file there is a lock)") from None
+        what = "a symbolic link" if os.path.islink(path) else "a folder" if e.errno == errno.EISDIR else ""
+        if what:
+            raise InvalidInput(f"{path}: cannot lock the session folder: the lock file is {what}; "
+                               f"remove it (only a plain file there is a lock)") from None
+        hint = ": copy the session to a writable place" if e.errno == errno.EROFS else ""
+        raise InvalidInput(f"{path}: cannot lock the session folder ({e.strerror or e}){hint}") from None
     if not stat.S_ISREG(os.fstat(fd).st_mode):
         os.close(fd)
         raise InvalidInput(f"{path}: cannot lock the session folder: the lock file is not a regular file "

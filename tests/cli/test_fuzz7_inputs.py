@@ -247,3 +247,24 @@ def test_an_image_replaced_by_another_size_while_open_is_one_line(session_copy, 
             "render": ["render", str(session_copy), "--light", "0,0,200", "--out", str(tmp_path / "r.png")]}[command]
     code, _, err = cli(argv)
     one_line_error(code, err, which, "replaced while the session was open", command=command)
+
+
+def test_a_session_on_a_read_only_disk_says_so_to_a_writer(session_copy, cli, monkeypatch):
+    """The lock file cannot be made on a read-only mount (a DVD, a share): the message gives the reason and
+    what to do, not the advice for a bogus lock file."""
+    import errno
+    import os
+
+    from core.session import lock
+    real = os.open
+
+    def read_only(path, flags, *args, **kwargs):
+        if str(path).endswith(lock.LOCK_FILE):
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(path))
+        return real(path, flags, *args, **kwargs)
+
+    monkeypatch.setattr(lock.os, "open", read_only)
+    code, _, err = cli(["estimate", str(session_copy)])
+    line = one_line_error(code, err, ".reflectscan.lock", "Read-only file system", "writable place",
+                          command="estimate")
+    assert "remove it" not in line
