@@ -81,8 +81,9 @@ class SessionLock:
         text = (f"pid {os.getpid()} on {socket.gethostname()}, {self.command}, "
                 f"since {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
         assert self._fd is not None
-        os.ftruncate(self._fd, 0)
-        os.pwrite(self._fd, text.encode("utf-8", "replace"), 0)
+        with contextlib.suppress(OSError):   # a full disk: the lock holds all the same (the name is a courtesy)
+            os.ftruncate(self._fd, 0)
+            os.pwrite(self._fd, text.encode("utf-8", "replace"), 0)
 
     def release(self) -> None:
         """Remove the lock file and release the lock (idempotent); remove the folder if it made it and it is empty."""

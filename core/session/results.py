@@ -184,7 +184,22 @@ def write_results(folder: Path, albedo: np.ndarray, ks: np.ndarray, sigma: np.nd
     albedo, ks : (H, W, 3); sigma : (H, W) radians; status : (H, W) codes 0-4; valid : (H, W) bool;
     completed : optional (H, W) bool, pixels whose albedo relied on completed geometry
     (``completed_geometry.png``: 0 no surface, 1 scanned geometry only, 2 relied on completed).
+    An OSError (a full disk) names the file in the results folder ``folder`` becomes, not in ``folder``.
     """
+    try:
+        _write_results(folder, albedo, ks, sigma, status, summary, valid, completed)
+    except OSError as e:
+        name = folder.name[len(atomic.TMP_PREFIX):].rpartition("-")[0]
+        if not (e.filename and folder.name.startswith(atomic.TMP_PREFIX) and name):
+            raise
+        inside = Path(str(e.filename)).relative_to(folder) if Path(str(e.filename)).is_relative_to(folder) else None
+        if inside is None:
+            raise
+        raise OSError(e.errno, e.strerror, str(folder.parent / name / inside)) from None
+
+
+def _write_results(folder: Path, albedo: np.ndarray, ks: np.ndarray, sigma: np.ndarray, status: np.ndarray,
+                   summary: dict[str, Any], valid: np.ndarray, completed: np.ndarray | None) -> None:
     images.write_exr(folder / "albedo.exr", albedo, RGB)
     images.write_exr(folder / "specular.exr", ks, RGB)
     images.write_exr(folder / "roughness.exr", sigma, ("Y",))

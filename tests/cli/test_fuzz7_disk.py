@@ -147,3 +147,35 @@ def test_a_report_cut_short_by_the_disk_leaves_no_half_page(session_copy, tmp_pa
                     "--out", str(out))
     one_line_error(r.code, r.err, str(out / "report.html"), command="report")
     assert not (out / "report.html").exists() and leftovers(out) == []
+
+
+def _enospc(path=None) -> OSError:
+    import errno
+    import os
+    if path is None:                                   # os.write and os.pwrite name no file
+        return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    return OSError(errno.ENOSPC, f"cannot write: {os.strerror(errno.ENOSPC)}", str(path))
+
+
+def test_a_full_disk_in_the_results_names_the_results_folder_and_keeps_the_old(session_copy, cli, monkeypatch):
+    """The message named the hidden ``.tmp-results-x8k2/albedo.exr``, a file the user never sees."""
+    from core.session import images
+    old = (session_copy / "results" / "albedo.exr").read_bytes()
+    real = images.write_exr
+    monkeypatch.setattr(images, "write_exr", lambda path, *a, **k: (_ for _ in ()).throw(_enospc(path))
+                        if Path(path).name == "specular.exr" else real(path, *a, **k))
+    code, _, err = cli(["estimate", str(session_copy), "--method", "conventional"])
+    line = one_line_error(code, err, str(session_copy / "results" / "specular.exr"), "No space left",
+                          command="estimate")
+    assert ".tmp-" not in line
+    assert (session_copy / "results" / "albedo.exr").read_bytes() == old
+    assert leftovers(session_copy) == []
+
+
+def test_a_full_disk_when_the_lock_is_taken_does_not_name_nothing(session_copy, cli, monkeypatch):
+    """Writing the holder's line into the lock file failed first on a full disk: "error: No space left on
+    device", naming no file. The line is a courtesy; the writer goes on and reports the file it cannot write."""
+    from core.session import lock
+    monkeypatch.setattr(lock.os, "pwrite", lambda *a: (_ for _ in ()).throw(_enospc()))
+    code, _, err = cli(["estimate", str(session_copy), "--method", "conventional"])
+    assert code == 0, err
