@@ -94,8 +94,21 @@ def _check_text(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         values = value if isinstance(value, list) else [value]
         if any(isinstance(v, str) and "\x00" in v for v in values):
             parser.error(f"argument {names.get(dest, dest)}: contains a NUL character")
-        if dest in PATH_ARGUMENTS and any(isinstance(v, str) and not v.strip() for v in values):
+        paths = [v for v in values if isinstance(v, str)] if dest in PATH_ARGUMENTS else []
+        if any(not v.strip() for v in paths):
             parser.error(f"argument {names.get(dest, dest)}: is empty: give a file or folder ('.' is the current one)")
+        for v in paths:
+            if not _utf8(v):    # OpenImageIO's binding raised a TypeError traceback on such a name
+                parser.error(f"argument {names.get(dest, dest)}: {v!r} is not valid UTF-8 (bytes of another "
+                             f"encoding); OpenImageIO, which reads and writes every image, takes only UTF-8 names")
+
+
+def _utf8(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def _parse(argv: list[str] | None) -> tuple[argparse.ArgumentParser, argparse.Namespace]:

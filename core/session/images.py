@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import OpenImageIO as oiio
 
-from core.errors import InvalidSession
+from core.errors import InvalidInput, InvalidSession
 from core.session.atomic import atomic_path
 from core.session.jsonio import check_regular_file
 
@@ -40,6 +40,21 @@ def _text_safe(fn: Callable) -> Callable:
     return wrapper
 
 
+def _oiio_path(path: Path, target: Path | None = None) -> str:
+    """``path`` as OpenImageIO takes it: UTF-8 text.  A name that is not UTF-8 (Latin-1 bytes from another
+    system) made the binding raise a TypeError traceback: InvalidSession (reading) or InvalidInput (writing
+    ``target``) naming the file instead."""
+    text = str(path)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        problem = "its name is not valid UTF-8, and OpenImageIO opens only UTF-8 names: rename it"
+        if target is not None:
+            raise InvalidInput(f"{target}: {problem}") from None
+        raise InvalidSession(path, problem) from None
+    return text
+
+
 def _reason(message: str, path: Path, default: str = "unknown format") -> str:
     """An OpenImageIO error message as one short line, without the path repeated."""
     text = message.replace(f" ({path})", "").replace(str(path), "")
@@ -54,7 +69,7 @@ def image_header(path: str | Path) -> oiio.ImageSpec:
     if not os.path.lexists(path):
         raise InvalidSession(path, "image file is missing")
     check_regular_file(path, "image file")
-    inp = oiio.ImageInput.open(str(path))
+    inp = oiio.ImageInput.open(_oiio_path(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
     try:
@@ -204,7 +219,7 @@ def _write_int(path: str | Path, image: np.ndarray, dtype: type, kind: Any) -> N
 
 def _read_pixels(path: Path, kind: Any) -> tuple[Any, list[str]]:
     """The pixels of ``path`` as OIIO type ``kind`` and the channel names; InvalidSession naming what failed."""
-    inp = oiio.ImageInput.open(str(path))
+    inp = oiio.ImageInput.open(_oiio_path(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
     try:
@@ -231,7 +246,7 @@ def read_uint8(path: str | Path) -> np.ndarray:
 def _write(path: str | Path, img: np.ndarray, spec: oiio.ImageSpec) -> None:
     path = Path(path)
     with atomic_path(path) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
+        out = oiio.ImageOutput.create(_oiio_path(tmp, path))
         if out is None:
             raise OSError(f"{path}: cannot create image writer ({_reason(oiio.geterror(), tmp)})")
         try:
@@ -256,7 +271,7 @@ def _unreadable(path: Path) -> str:
     """
     if path.suffix.lower() == ".png":
         return _png_problem(path.read_bytes())
-    inp = oiio.ImageInput.open(str(path))
+    inp = oiio.ImageInput.open(_oiio_path(path))
     if inp is None:
         return oiio.geterror() or "the file written does not read back"
     try:

@@ -268,3 +268,34 @@ def test_a_session_on_a_read_only_disk_says_so_to_a_writer(session_copy, cli, mo
     line = one_line_error(code, err, ".reflectscan.lock", "Read-only file system", "writable place",
                           command="estimate")
     assert "remove it" not in line
+
+
+# ------------------------------------------------------------------ names that are not UTF-8
+@pytest.mark.parametrize("argv, option", [
+    (["render", "S", "--light", "0,0,200", "--out", "OUT/\udcff.png"], "--out"),
+    (["simulate", "sphere", "--size", "16x8", "--lights", "0", "--out", "OUT/u\udcfd"], "--out"),
+    (["export", "S", "--format", "obj", "--out", "OUT/\udcfc.obj"], "--out"),
+    (["info", "OUT/\udcfc"], "DIR"),
+])
+def test_a_path_that_is_not_utf8_is_one_line(session_copy, tmp_path, cli, argv, option):
+    """Latin-1 bytes in a name (legal on Linux, and Python reads them as surrogates): OpenImageIO's binding
+    took only UTF-8 text and raised "TypeError: create(): incompatible function arguments", a traceback."""
+    argv = [a.replace("S", str(session_copy)) if a == "S" else a.replace("OUT", str(tmp_path)) for a in argv]
+    code, _, err = cli(argv)
+    one_line_error(code, err, option, "not valid UTF-8", command=argv[0])
+    assert sorted(p.name for p in tmp_path.iterdir()) == [session_copy.name]
+
+
+def test_the_image_functions_refuse_a_name_that_is_not_utf8(tmp_path):
+    """For the window and any other caller: the reader and the writer name the file, no TypeError."""
+    import numpy as np
+
+    from core.errors import InvalidInput, InvalidSession
+    from core.session import images
+    name = tmp_path / "\udcfe.png"
+    with pytest.raises(InvalidInput, match="not valid UTF-8"):
+        images.write_png(name, np.zeros((4, 8, 3), np.uint8))
+    assert list(tmp_path.iterdir()) == []
+    name.write_bytes(b"\x89PNG")
+    with pytest.raises(InvalidSession, match="not valid UTF-8"):
+        images.read_channels(name, ("R", "G", "B"))
