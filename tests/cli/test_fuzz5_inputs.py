@@ -16,7 +16,7 @@ from tests.cli.test_bad_input import one_line_error
     ("{", "is not valid JSON: Expecting"),     # said "not valid JSON (is not valid JSON: ...)", without --rig
     ("{}", "no 'column_angles_deg'"),
     (None, "is a folder"),                      # a folder was looked up as FOLDER.json
-    ("", "no rig given"),                       # --rig "" used the default rig silently
+    ("", "is empty"),                           # --rig "" used the default rig silently (fuzz7: every empty path)
 ])
 def test_a_bad_rig_file_is_one_line_naming_the_option(tmp_path, cli, content, says):
     if content is None:
