@@ -72,6 +72,8 @@ def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> lis
     try:
         written = write(stage / target.name)
         final = [target.parent / f.name for f in written]
+        for g in final:                    # before anything is replaced
+            atomic.refuse_special(g)
         for f, g in zip(written, final, strict=True):
             if g.is_file() and not g.is_symlink():
                 os.chmod(f, g.stat().st_mode & 0o7777)

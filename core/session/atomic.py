@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -84,6 +85,7 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
+    refuse_special(target)
     mode = file_mode(target)
     try:
         suffix = target.suffix if len(target.suffix.encode("utf-8", "surrogateescape")) <= 16 else ""
@@ -107,6 +109,26 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+
+
+def refuse_special(target: Path) -> None:
+    """InvalidInput when ``target`` (links followed) is a FIFO, socket or device: the rename would put a file
+    in its place (``render --out /dev/null --replace``, run as root, replaced the device with a PNG)."""
+    if is_special(target):
+        raise InvalidInput(f"{target}: {SPECIAL}: choose another name")
+
+
+#: why a FIFO, socket or device is not written over
+SPECIAL = "is not a regular file (a FIFO, socket or device) and is never replaced by a file"
+
+
+def is_special(path: Path) -> bool:
+    """True when ``path`` (links followed) exists and is neither a regular file nor a folder."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return False     # nothing there (or a dangling link, replaced as a link is)
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -160,6 +182,8 @@ def check_output_file(path: str | Path, option: str = "--out", *, replace: bool 
         problem = f"the output folder {p.parent} does not exist"
     if problem is None and p.is_dir():
         problem = "is a folder, not a file"
+    if problem is None and is_special(p):
+        problem = SPECIAL
     if problem is None and not replace and os.path.lexists(p):
         problem = ("already exists; files are never replaced silently: add --replace to write over it, "
                    "or choose another name")

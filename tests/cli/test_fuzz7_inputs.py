@@ -299,3 +299,26 @@ def test_the_image_functions_refuse_a_name_that_is_not_utf8(tmp_path):
     name.write_bytes(b"\x89PNG")
     with pytest.raises(InvalidSession, match="not valid UTF-8"):
         images.read_channels(name, ("R", "G", "B"))
+
+
+# ------------------------------------------------------------------ --replace over something that is no file
+@pytest.mark.parametrize("command", ["render", "export-ply", "export-obj", "compare"])
+def test_replace_never_puts_a_file_in_place_of_a_fifo_or_device(session_copy, tmp_path, cli, command):
+    """``--replace`` renamed the new file over whatever had the name: a FIFO became a PNG, and
+    ``render --out /dev/null --replace`` (as root) would replace the null device.  A FIFO stands for both."""
+    import os
+    target, argv = {
+        "render": (tmp_path / "r.png", ["render", str(session_copy), "--light", "0,0,200", "--size", "16x16",
+                                        "--out", str(tmp_path / "r.png")]),
+        "export-ply": (tmp_path / "e.ply", ["export", str(session_copy), "--format", "ply",
+                                            "--out", str(tmp_path / "e.ply")]),
+        "export-obj": (tmp_path / "e_mask.png", ["export", str(session_copy), "--format", "obj",
+                                                 "--out", str(tmp_path / "e.obj")]),
+        "compare": (session_copy / "c.png", ["compare", str(session_copy), "results", "ground_truth", "--out", "c"]),
+    }[command]
+    os.mkfifo(target)
+    code, _, err = cli([*argv, "--replace"])
+    one_line_error(code, err, str(target), "not a regular file", command=argv[0])
+    assert target.is_fifo()
+    assert not [p for p in [*tmp_path.iterdir(), *session_copy.iterdir()] if p.name.startswith(".tmp-")]
+    assert not (tmp_path / "e.obj").exists() and not (session_copy / "c.exr").exists()   # nothing half done
