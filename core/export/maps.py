@@ -7,6 +7,7 @@ and the mask of what was filled; :func:`write_maps` writes them beside a mesh.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,6 +49,11 @@ class ExportMaps:
         InvalidInput when the folder has no albedo map.
         """
         maps = session.maps(results)
+        before = _identity(maps.folder)
+        _ = maps.albedo, maps.specular, maps.roughness      # all three now, from one and the same folder
+        if _identity(maps.folder) != before:   # an estimate published new results between two of the reads
+            raise InvalidInput(f"{maps.folder}: was replaced while it was read (an estimation finished "
+                               f"meanwhile): its maps could be a mix of two estimations; export again")
         if maps.albedo is None:
             raise InvalidInput(f"{maps.folder}: no albedo.exr (run the estimation first, or name another "
                                f"results folder: "
@@ -129,3 +135,12 @@ def write_maps(maps: ExportMaps, folder: str | Path, stem: str) -> dict[str, Pat
         out[f"{key}_tif"] = p(f"{key}.tif")
         write_tiff(out[f"{key}_tif"], arr)
     return out
+
+
+def _identity(folder: Path) -> tuple[int, int] | None:
+    """(device, inode) of ``folder``, None when it is missing: publishing results renames a new folder in."""
+    try:
+        st = os.stat(folder)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino

@@ -322,3 +322,28 @@ def test_replace_never_puts_a_file_in_place_of_a_fifo_or_device(session_copy, tm
     assert target.is_fifo()
     assert not [p for p in [*tmp_path.iterdir(), *session_copy.iterdir()] if p.name.startswith(".tmp-")]
     assert not (tmp_path / "e.obj").exists() and not (session_copy / "c.exr").exists()   # nothing half done
+
+
+# ------------------------------------------------------------------ results published while an export reads them
+def test_an_export_that_races_a_new_estimate_is_refused_not_mixed(session_copy, tmp_path, cli, monkeypatch):
+    """Readers take no lock: an estimate that published new results between export's read of albedo.exr and of
+    specular.exr gave a model of the old albedo with the new Ks, exit 0.  The results folder is renamed in as a
+    whole, so its identity tells."""
+    import shutil
+
+    from core.session.folder import Maps
+    real = Maps._get
+
+    def get_then_publish(self, key):
+        value = real(self, key)
+        if key == "albedo":                       # what estimate's publish does: a new folder renamed in
+            shutil.copytree(self.folder, tmp_path / "new")
+            shutil.rmtree(self.folder)
+            (tmp_path / "new").rename(self.folder)
+        return value
+
+    monkeypatch.setattr(Maps, "_get", get_then_publish)
+    out = tmp_path / "e.ply"
+    code, _, err = cli(["export", str(session_copy), "--format", "ply", "--out", str(out)])
+    one_line_error(code, err, str(session_copy / "results"), "replaced while it was read", command="export")
+    assert not out.exists()
