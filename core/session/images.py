@@ -275,8 +275,12 @@ def _unreadable(path: Path) -> str:
     if inp is None:
         return oiio.geterror() or "the file written does not read back"
     try:
-        ok = inp.read_image() is not None
-        return "" if ok else inp.geterror() or "the file written does not read back"
+        spec = inp.spec()
+        for y in range(spec.y, spec.y + spec.height, 256):      # in bands: a 8192 x 8192 render is 800 MB
+            end = min(y + 256, spec.y + spec.height)
+            if inp.read_scanlines(0, 0, y, end, 0, 0, spec.nchannels) is None:
+                return inp.geterror() or "the file written does not read back"
+        return ""
     finally:
         inp.close()
 

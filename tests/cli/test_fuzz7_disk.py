@@ -179,3 +179,22 @@ def test_a_full_disk_when_the_lock_is_taken_does_not_name_nothing(session_copy, 
     monkeypatch.setattr(lock.os, "pwrite", lambda *a: (_ for _ in ()).throw(_enospc()))
     code, _, err = cli(["estimate", str(session_copy), "--method", "conventional"])
     assert code == 0, err
+
+
+@pytest.mark.parametrize("suffix", [".exr", ".tif", ".png"])
+def test_the_read_back_finds_a_file_cut_in_its_last_bytes(tmp_path, suffix):
+    """What a short write in the last buffer leaves (reported by no writer): the read-back must see it."""
+    import numpy as np
+
+    from core.session import images
+    path = tmp_path / f"m{suffix}"
+    img = np.random.default_rng(1).random((300, 64, 3)).astype(np.float32)
+    if suffix == ".png":
+        images.write_png(path, (img * 255).astype(np.uint8))
+    else:
+        (images.write_exr if suffix == ".exr" else images.write_float)(path, img, *(("RGB",) if suffix == ".exr"
+                                                                                    else ()))
+    assert images._unreadable(path) == ""
+    data = path.read_bytes()
+    path.write_bytes(data[:len(data) * 9 // 10])
+    assert images._unreadable(path) != ""
