@@ -109,7 +109,22 @@ def loads(text: str, source: str | Path) -> Any:
         raise InvalidSession(source, f"is not valid JSON: {e}") from None
     if depth(obj) > MAX_DEPTH:
         raise InvalidSession(source, f"is nested too deeply (more than {MAX_DEPTH} levels)")
+    lone = _lone_surrogate(obj)
+    if lone is not None:     # "\ud800" parses, but is no character: printing or rewriting it raised a traceback
+        at = text.lower().find(f"\\u{lone:04x}")
+        where = f" at line {text.count(chr(10), 0, at) + 1}" if at >= 0 else ""
+        raise InvalidSession(source, f"holds the escape \\u{lone:04x}{where}, half of a surrogate pair alone: "
+                                     f"not Unicode text (strict JSON readers refuse it)")
     return obj
+
+
+def _lone_surrogate(obj: Any) -> int | None:
+    """The code of the first unpaired surrogate in any string of ``obj`` (keys included), or None."""
+    try:
+        json.dumps(obj, ensure_ascii=False).encode("utf-8")
+    except UnicodeEncodeError as e:
+        return ord(e.object[e.start])
+    return None
 
 
 def load(path: str | Path, what: str = "JSON file", max_bytes: int = MAX_BYTES) -> Any:

@@ -347,3 +347,36 @@ def test_an_export_that_races_a_new_estimate_is_refused_not_mixed(session_copy, 
     code, _, err = cli(["export", str(session_copy), "--format", "ply", "--out", str(out)])
     one_line_error(code, err, str(session_copy / "results"), "replaced while it was read", command="export")
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ JSON text that is no Unicode
+@pytest.mark.parametrize("command", ["info", "estimate", "report"])
+def test_a_lone_surrogate_escape_in_a_manifest_is_refused_naming_it(session_copy, tmp_path, cli, command):
+    """``"name": "\\ud800 duck"`` is JSON syntax but no character: info printed it and died with
+    UnicodeEncodeError, report inside matplotlib; a rewrite of the manifest could not encode it."""
+    import json
+    m = json.loads((session_copy / "session.json").read_text())
+    m["object"] = {"name": "\ud800 duck", "source": "another lab"}
+    (session_copy / "session.json").write_text(json.dumps(m))        # json writes it as the escape \ud800
+    argv = {"info": ["info", str(session_copy)], "estimate": ["estimate", str(session_copy)],
+            "report": ["report", "--objects", "", "--no-sweep", "--reference", str(session_copy),
+                       "--out", str(tmp_path / "rep")]}[command]
+    code, _, err = cli(argv)
+    one_line_error(code, err, "session.json", "\\ud800", "surrogate", command=command)
+
+
+def test_a_pair_of_surrogate_escapes_is_a_character_and_reads(session_copy, cli):
+    import json
+    m = json.loads((session_copy / "session.json").read_text())
+    m["object"] = {"name": "\U0001F986 duck", "source": "another lab"}  # written as \ud83e\udd86
+    (session_copy / "session.json").write_text(json.dumps(m))
+    assert "\\ud83e\\udd86" in (session_copy / "session.json").read_text()
+    code, out, err = cli(["info", str(session_copy)])
+    assert code == 0, err
+    assert "\U0001F986 duck" in out
+
+
+def test_a_lone_surrogate_in_selection_json_is_refused(session_copy, cli):
+    (session_copy / "selection.json").write_text('{"lights": [0, 5], "\\udc80": 1}')
+    code, _, err = cli(["estimate", str(session_copy)])
+    one_line_error(code, err, "selection.json", "\\udc80", command="estimate")
