@@ -104,6 +104,10 @@ def _unique(name: str, taken: set[str]) -> str:
     return unique
 
 
+#: marks the --out of a report still being written: an interrupted run can be rerun there with --replace
+UNFINISHED = ".report-unfinished"
+
+
 def _check_out(out: Path, replace: bool) -> None:
     """``out`` is new, empty, or (with ``replace``) a previous report: a user's folder is never written into.
 
@@ -117,6 +121,11 @@ def _check_out(out: Path, replace: bool) -> None:
         raise InvalidInput(f"--out {out}: {problem}")
     entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
     if not entries:
+        return
+    if (out / UNFINISHED).is_file() and not (out / "report.json").is_file():   # a run stopped before its end
+        if not replace:
+            raise InvalidInput(f"--out {out} holds an unfinished report (interrupted): add --replace to write "
+                               f"over it, or choose another --out")
         return
     if not (out / "report.json").is_file():
         shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
@@ -149,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
     sweep_objects = _names(args.sweep_objects, "--sweep-objects") if not args.no_sweep else []
     from reflectscan.report import experiments, html, provenance, sweep
     out.mkdir(parents=True, exist_ok=True)
+    atomic.write_bytes(out / UNFINISHED, b"a report is being written here (reflectscan report)\n")
     sessions = out / "sessions"
     sessions.mkdir(exist_ok=True)
     doc = {**provenance.provenance(), "machine": provenance.machine(), "seed": args.seed,
@@ -187,6 +197,7 @@ def run(args: argparse.Namespace) -> int:
                "threshold_cost": cost, "panel_sweep": panels,
                "timings_s": {"objects": {r.name: r.timings for r in runs}, **extra}}
     atomic.write_bytes(out / "report.json", (json.dumps(_clean(numbers), indent=1) + "\n").encode("utf-8"))
+    (out / UNFINISHED).unlink(missing_ok=True)
     for x in doc["fig7d"]:
         print(f"{x['object']}: {x['lights']} ({x['diffuse_complete_after']}) lights, diffuse "
               f"{100 * x['diffuse_ratio']:.2f} %, specular {100 * x['specular_ratio']:.2f} % "

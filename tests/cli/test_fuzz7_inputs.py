@@ -380,3 +380,29 @@ def test_a_lone_surrogate_in_selection_json_is_refused(session_copy, cli):
     (session_copy / "selection.json").write_text('{"lights": [0, 5], "\\udc80": 1}')
     code, _, err = cli(["estimate", str(session_copy)])
     one_line_error(code, err, "selection.json", "\\udc80", command="estimate")
+
+
+def test_an_interrupted_report_can_be_rerun_into_its_folder(tmp_path, cli, monkeypatch):
+    """A report stopped by Ctrl-C left OUT/sessions/ and no report.json; the rerun, even with --replace,
+    was refused ("holds 1 entry (sessions) and no report.json"), and the user had to delete it by hand."""
+    from reflectscan.report import experiments
+    real = experiments.simulated_object
+
+    def stop_at_the_second(name, *args, **kwargs):
+        if name == "vase":
+            raise KeyboardInterrupt
+        return real(name, *args, **kwargs)
+
+    out = tmp_path / "rep"
+    argv = ["report", "--objects", "sphere,vase", "--size", "16x8", "--no-sweep", "--out", str(out)]
+    monkeypatch.setattr(experiments, "simulated_object", stop_at_the_second)
+    code, _, err = cli(argv)
+    assert code == 130, err
+    assert not (out / "report.json").exists() and (out / "sessions" / "sphere").is_dir()
+    monkeypatch.setattr(experiments, "simulated_object", real)
+    code, _, err = cli(argv)
+    one_line_error(code, err, "unfinished report", "--replace", command="report")
+    code, _, err = cli([*argv, "--replace"])
+    assert code == 0, err
+    assert (out / "report.json").is_file() and sorted(p.name for p in out.iterdir()) == [
+        "report.html", "report.json", "sessions"]
