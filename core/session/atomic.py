@@ -85,7 +85,6 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    refuse_special(target)
     mode = file_mode(target)
     try:
         suffix = target.suffix if len(target.suffix.encode("utf-8", "surrogateescape")) <= 16 else ""
@@ -113,7 +112,11 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
 
 def refuse_special(target: Path) -> None:
     """InvalidInput when ``target`` (links followed) is a FIFO, socket or device: the rename would put a file
-    in its place (``render --out /dev/null --replace``, run as root, replaced the device with a PNG)."""
+    in its place (``render --out /dev/null --replace``, run as root, replaced the device with a PNG).
+
+    For the user's outputs (:func:`check_output_file`, exports); our own disposable files (a FIFO put in place
+    of the form-factor cache) are simply replaced.
+    """
     if is_special(target):
         raise InvalidInput(f"{target}: {SPECIAL}: choose another name")
 
