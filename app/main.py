@@ -165,8 +165,25 @@ class MainWindow(QMainWindow):
         return not self.jobs.busy() and all(check() for check in self.ready_checks)
 
     def save_screenshot(self, path: str | Path) -> bool:
-        """Save the whole window (QWidget.grab) as a PNG; False if it could not be written."""
-        return bool(self.grab().save(str(path)))
+        """Save the whole window (QWidget.grab) as a PNG, atomically; False if it could not be written.
+
+        Qt's own save wrote in place: a full disk left half a PNG, and a FIFO of that name blocked the window.
+        """
+        from PySide6.QtCore import QBuffer, QByteArray, QIODevice
+
+        from core.errors import ReflectScanError
+        from core.session import atomic
+        data = QByteArray()
+        buffer = QBuffer(data)
+        buffer.open(QIODevice.OpenModeFlag.WriteOnly)
+        if not self.grab().save(buffer, "PNG"):
+            return False
+        try:
+            atomic.refuse_special(Path(path))
+            atomic.write_bytes(path, bytes(data.data()))
+        except (OSError, ReflectScanError):
+            return False
+        return True
 
     def screenshot_dialog(self) -> None:
         path, _ = QFileDialog.getSaveFileName(self, "Save a screenshot of the window", "reflectscan.png",

@@ -21,6 +21,7 @@ from PySide6.QtWidgets import QApplication
 from core.errors import InvalidInput
 from core.relight import parse_light
 from core.session import parent_problem
+from core.session.atomic import SPECIAL, is_special
 
 #: longest wait for the views, s
 TIMEOUT_S = 300.0
@@ -52,6 +53,8 @@ def check_screenshot_args(args: argparse.Namespace) -> str | None:
         return f"--screenshot {out}: {problem}"
     if not out.parent.is_dir():
         return f"{out.parent}: the output folder does not exist"
+    if is_special(out):                 # Qt would open a FIFO and wait for a reader: a frozen window
+        return f"--screenshot {out}: {SPECIAL}"
     if not args.session:
         return "--screenshot needs --session DIR"
     problem = light_problem(args.light)

@@ -64,3 +64,26 @@ def test_a_bad_light_is_exit_2_with_one_line_with_or_without_a_screenshot(qtbot:
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
     assert lines[0].startswith("reflectscan gui: error: --light") and not shot.exists()
+
+
+@pytest.mark.gui
+def test_a_screenshot_onto_a_fifo_is_refused_and_never_blocks(qtbot: Any, tmp_path: Path,
+                                                              estimated: Any) -> None:  # noqa: F811
+    """Qt's save opened the FIFO and waited for a reader (a frozen command); its save also wrote in place."""
+    shot = tmp_path / "x.png"
+    os.mkfifo(shot)
+    r = gui("--session", str(estimated.root), "--screenshot", str(shot), timeout=60)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "not a regular file" in lines[0] and str(shot) in lines[0], r.stderr
+    assert shot.is_fifo()
+
+
+def test_the_windows_screenshot_is_written_whole_or_not_at_all(make_window: Any, tmp_path: Path) -> None:
+    win = make_window()
+    shot = tmp_path / "w.png"
+    assert win.save_screenshot(shot)
+    assert read_png(shot).shape[0] > 100 and not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp-")]
+    fifo = tmp_path / "f.png"
+    os.mkfifo(fifo)
+    assert not win.save_screenshot(fifo) and fifo.is_fifo()      # refused at once: Qt would have waited
