@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -45,6 +46,19 @@ def file_mode(target: Path) -> int:
         return 0o666 & ~umask()
 
 
+#: the longest file name (bytes) of the usual file systems (ext4, xfs, btrfs, tmpfs)
+NAME_MAX = 255
+
+
+def temp_prefix(name: str, room: int) -> str:
+    """``.tmp-NAME.``, ``NAME`` shortened so that the prefix and ``room`` more bytes fit in :data:`NAME_MAX`
+    (a target of a legal 250-byte name could not be written: its temporary's name was too long)."""
+    keep = name
+    while keep and len(f"{TMP_PREFIX}{keep}.".encode("utf-8", "surrogateescape")) + room > NAME_MAX:
+        keep = keep[:-1]
+    return f"{TMP_PREFIX}{keep}."
+
+
 def make_temp_dir(prefix: str, folder: Path) -> Path:
     """``tempfile.mkdtemp`` with the mode an ordinary ``mkdir`` gives (0o777 & ~umask)."""
     tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=folder))
@@ -53,9 +67,11 @@ def make_temp_dir(prefix: str, folder: Path) -> Path:
 
 
 def _no_space(e: OSError, target: Path) -> OSError:
-    if e.errno in (errno.ENOSPC, errno.EDQUOT):
+    """``e`` naming ``target``: a full disk says so; an error of the temporary or of no file (``write``
+    gives none: a file-size limit said only "File too large") names the target instead."""
+    if e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
         return OSError(e.errno, f"cannot write: {os.strerror(e.errno)}", str(target))
-    if e.filename and Path(str(e.filename)).name.startswith(TMP_PREFIX):
+    if not e.filename or Path(str(e.filename)).name.startswith(TMP_PREFIX):
         return OSError(e.errno, e.strerror or str(e), str(target))
     return e
 
@@ -71,7 +87,9 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     target.parent.mkdir(parents=True, exist_ok=True)
     mode = file_mode(target)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX + target.name + ".", suffix=target.suffix, dir=target.parent)
+        suffix = target.suffix if len(target.suffix.encode("utf-8", "surrogateescape")) <= 16 else ""
+        fd, tmp = tempfile.mkstemp(prefix=temp_prefix(target.name, 8 + len(suffix.encode("utf-8", "surrogateescape"))),
+                                   suffix=suffix, dir=target.parent)
     except OSError as e:
         raise _no_space(e, target) from None
     os.close(fd)
@@ -90,6 +108,30 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+
+
+def refuse_special(target: Path) -> None:
+    """InvalidInput when ``target`` (links followed) is a FIFO, socket or device: the rename would put a file
+    in its place (``render --out /dev/null --replace``, run as root, replaced the device with a PNG).
+
+    For the user's outputs (:func:`check_output_file`, exports); our own disposable files (a FIFO put in place
+    of the form-factor cache) are simply replaced.
+    """
+    if is_special(target):
+        raise InvalidInput(f"{target}: {SPECIAL}: choose another name")
+
+
+#: why a FIFO, socket or device is not written over
+SPECIAL = "is not a regular file (a FIFO, socket or device) and is never replaced by a file"
+
+
+def is_special(path: Path) -> bool:
+    """True when ``path`` (links followed) exists and is neither a regular file nor a folder."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return False     # nothing there (or a dangling link, replaced as a link is)
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -143,6 +185,8 @@ def check_output_file(path: str | Path, option: str = "--out", *, replace: bool 
         problem = f"the output folder {p.parent} does not exist"
     if problem is None and p.is_dir():
         problem = "is a folder, not a file"
+    if problem is None and is_special(p):
+        problem = SPECIAL
     if problem is None and not replace and os.path.lexists(p):
         problem = ("already exists; files are never replaced silently: add --replace to write over it, "
                    "or choose another name")

@@ -6,8 +6,11 @@ name, never by position.  Every write is atomic (:mod:`core.session.atomic`).
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import functools
 import os
+import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -15,7 +18,7 @@ from typing import Any
 import numpy as np
 import OpenImageIO as oiio
 
-from core.errors import InvalidSession
+from core.errors import InvalidInput, InvalidSession
 from core.session.atomic import atomic_path
 from core.session.jsonio import check_regular_file
 
@@ -37,6 +40,21 @@ def _text_safe(fn: Callable) -> Callable:
     return wrapper
 
 
+def _oiio_path(path: Path, target: Path | None = None) -> str:
+    """``path`` as OpenImageIO takes it: UTF-8 text.  A name that is not UTF-8 (Latin-1 bytes from another
+    system) made the binding raise a TypeError traceback: InvalidSession (reading) or InvalidInput (writing
+    ``target``) naming the file instead."""
+    text = str(path)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        problem = "its name is not valid UTF-8, and OpenImageIO opens only UTF-8 names: rename it"
+        if target is not None:
+            raise InvalidInput(f"{target}: {problem}") from None
+        raise InvalidSession(path, problem) from None
+    return text
+
+
 def _reason(message: str, path: Path, default: str = "unknown format") -> str:
     """An OpenImageIO error message as one short line, without the path repeated."""
     text = message.replace(f" ({path})", "").replace(str(path), "")
@@ -51,7 +69,7 @@ def image_header(path: str | Path) -> oiio.ImageSpec:
     if not os.path.lexists(path):
         raise InvalidSession(path, "image file is missing")
     check_regular_file(path, "image file")
-    inp = oiio.ImageInput.open(str(path))
+    inp = oiio.ImageInput.open(_oiio_path(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
     try:
@@ -118,8 +136,8 @@ def check_header(path: str | Path, channels: Sequence[str], width: int, height: 
 
 
 @_text_safe
-def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
-    """Read the named channels of an image.
+def read_channels(path: str | Path, channels: Sequence[str], size: tuple[int, int] | None = None) -> np.ndarray:
+    """Read the named channels of an image; ``size`` = (W, H) it must have, when given.
 
     Returns
     -------
@@ -130,6 +148,9 @@ def read_channels(path: str | Path, channels: Sequence[str]) -> np.ndarray:
     data = np.asarray(data, dtype=np.float32)
     if data.ndim == 2:
         data = data[:, :, None]
+    if size is not None and data.shape[:2] != (size[1], size[0]):   # its header was checked: it changed since
+        raise InvalidSession(path, f"is now {data.shape[1]}x{data.shape[0]} pixels, the manifest says "
+                                   f"{size[0]}x{size[1]} (the file was replaced while the session was open?)")
     try:
         idx = [names.index(c) for c in channels]
     except ValueError:
@@ -198,7 +219,7 @@ def _write_int(path: str | Path, image: np.ndarray, dtype: type, kind: Any) -> N
 
 def _read_pixels(path: Path, kind: Any) -> tuple[Any, list[str]]:
     """The pixels of ``path`` as OIIO type ``kind`` and the channel names; InvalidSession naming what failed."""
-    inp = oiio.ImageInput.open(str(path))
+    inp = oiio.ImageInput.open(_oiio_path(path))
     if inp is None:
         raise InvalidSession(path, f"not a readable image ({_reason(oiio.geterror(), path)})")
     try:
@@ -225,13 +246,69 @@ def read_uint8(path: str | Path) -> np.ndarray:
 def _write(path: str | Path, img: np.ndarray, spec: oiio.ImageSpec) -> None:
     path = Path(path)
     with atomic_path(path) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
+        out = oiio.ImageOutput.create(_oiio_path(tmp, path))
         if out is None:
-            raise OSError(f"{path}: cannot create image writer ({oiio.geterror().strip()})")
+            raise OSError(f"{path}: cannot create image writer ({_reason(oiio.geterror(), tmp)})")
         try:
             if not out.open(str(tmp), spec):
-                raise OSError(f"{path}: cannot open for writing ({out.geterror().strip()})")
-            if not out.write_image(img):
-                raise OSError(f"{path}: write failed ({out.geterror().strip()})")
+                raise OSError(f"{path}: cannot open for writing ({_reason(out.geterror(), tmp)})")
+            failure = "" if out.write_image(img) else "write failed"
+            failure = out.geterror() or failure
         finally:
-            out.close()
+            closed = out.close()     # (TIFF's close logs a harmless Exif error: only its result counts)
+        failure = failure or ("" if closed else "closing the file failed") or _unreadable(tmp)
+        if failure:
+            raise _write_failure(path, tmp, failure)
+
+
+def _unreadable(path: Path) -> str:
+    """Why the image just written at ``path`` does not read back whole ("" when it does).
+
+    A short write (a full disk, a file-size limit) is only logged by OpenImageIO's PNG writer (its
+    write_image still says True), and one in the last buffer, flushed when the file closes, is not
+    reported by any writer: the file is read back instead (a PNG by its chunks: libpng would print
+    its complaint on stderr).
+    """
+    if path.suffix.lower() == ".png":
+        return _png_problem(path.read_bytes())
+    inp = oiio.ImageInput.open(_oiio_path(path))
+    if inp is None:
+        return oiio.geterror() or "the file written does not read back"
+    try:
+        spec = inp.spec()
+        for y in range(spec.y, spec.y + spec.height, 256):      # in bands: a 8192 x 8192 render is 800 MB
+            end = min(y + 256, spec.y + spec.height)
+            if inp.read_scanlines(0, 0, y, end, 0, 0, spec.nchannels) is None:
+                return inp.geterror() or "the file written does not read back"
+        return ""
+    finally:
+        inp.close()
+
+
+def _png_problem(data: bytes) -> str:
+    """"" for a whole PNG (signature, chunks with their CRC, IEND at the end), else what is wrong."""
+    if not data.startswith(b"\x89PNG\r\n\x1a\n"):
+        return "the file written is no PNG"
+    pos = 8
+    while pos + 12 <= len(data):
+        n = int.from_bytes(data[pos:pos + 4], "big")
+        end = pos + 12 + n
+        if end > len(data):
+            break
+        if zlib.crc32(data[pos + 4:pos + 8 + n]) != int.from_bytes(data[pos + 8 + n:end], "big"):
+            return "a chunk of the file written is damaged"
+        if data[pos + 4:pos + 8] == b"IEND":
+            return "" if end == len(data) else "the file written goes on after its end"
+        pos = end
+    return "the file written is cut short"
+
+
+def _write_failure(path: Path, tmp: Path, message: str) -> OSError:
+    """The OSError for a failed image write: ENOSPC when the disk is full, else the writer's first line."""
+    with contextlib.suppress(OSError):
+        st = os.statvfs(tmp.parent)
+        if st.f_bavail * st.f_frsize < 1 << 20:
+            return OSError(errno.ENOSPC, f"cannot write: {os.strerror(errno.ENOSPC)}", str(path))
+    lines = message.replace(f'"{tmp}"', "the file").strip().splitlines()
+    first = _reason(lines[0] if lines else "", tmp, "no reason given")
+    return OSError(errno.EIO, f"write failed: {first}", str(path))

@@ -15,10 +15,12 @@ results folders (put back in place when the results folder itself is missing).
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import os
 import shutil
 import socket
+import stat
 import time
 from pathlib import Path
 
@@ -56,10 +58,7 @@ class SessionLock:
         except OSError as e:
             raise InvalidInput(f"{self.folder}: cannot create the session folder ({e.strerror or e})") from None
         for _ in range(20):
-            try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
-            except OSError as e:
-                raise InvalidInput(f"{self.path}: cannot lock the session folder ({e.strerror or e})") from None
+            fd = _open_lock(self.path, os.O_RDWR | os.O_CREAT)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -68,7 +67,7 @@ class SessionLock:
                 raise InvalidInput(f"{self.folder} is in use by another writer ({holder}); "
                                    f"wait for it to finish") from None
             try:
-                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+                same = os.fstat(fd).st_ino == os.lstat(self.path).st_ino
             except FileNotFoundError:
                 same = False
             if same:   # not a file its previous holder unlinked meanwhile
@@ -82,8 +81,9 @@ class SessionLock:
         text = (f"pid {os.getpid()} on {socket.gethostname()}, {self.command}, "
                 f"since {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
         assert self._fd is not None
-        os.ftruncate(self._fd, 0)
-        os.pwrite(self._fd, text.encode("utf-8", "replace"), 0)
+        with contextlib.suppress(OSError):   # a full disk: the lock holds all the same (the name is a courtesy)
+            os.ftruncate(self._fd, 0)
+            os.pwrite(self._fd, text.encode("utf-8", "replace"), 0)
 
     def release(self) -> None:
         """Remove the lock file and release the lock (idempotent); remove the folder if it made it and it is empty."""
@@ -104,13 +104,32 @@ class SessionLock:
         self.release()
 
 
+def _open_lock(path: Path, flags: int) -> int:
+    """Open the lock file: never through a symbolic link (the holder's line was written into the file it
+    pointed to: a session from elsewhere could hold ``.reflectscan.lock -> ~/notes.txt``), and only a regular
+    file (a FIFO gave "Invalid argument" naming nothing, and a reader's open of one blocked)."""
+    try:
+        fd = os.open(path, flags | os.O_NOFOLLOW | os.O_NONBLOCK, 0o666)
+    except OSError as e:
+        what = "a symbolic link" if os.path.islink(path) else "a folder" if e.errno == errno.EISDIR else ""
+        if what:
+            raise InvalidInput(f"{path}: cannot lock the session folder: the lock file is {what}; "
+                               f"remove it (only a plain file there is a lock)") from None
+        hint = ": copy the session to a writable place" if e.errno == errno.EROFS else ""
+        raise InvalidInput(f"{path}: cannot lock the session folder ({e.strerror or e}){hint}") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise InvalidInput(f"{path}: cannot lock the session folder: the lock file is not a regular file "
+                           f"(a folder, FIFO, socket or device); remove it (only a plain file there is a lock)")
+    return fd
+
+
 def check_unlocked(folder: str | Path) -> None:
     """InvalidInput naming the holder when a writer holds ``folder``'s lock (nothing is created)."""
     path = Path(folder) / LOCK_FILE
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
+    if not os.path.lexists(path):
         return
+    fd = _open_lock(path, os.O_RDONLY)
     try:
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
     except BlockingIOError:

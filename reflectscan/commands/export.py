@@ -6,7 +6,16 @@ import argparse
 import os
 
 from core.errors import InvalidInput
-from core.export import build_model, check_output, export_files, write_glb, write_obj, write_ply
+from core.export import (
+    build_model,
+    check_names,
+    check_output,
+    export_files,
+    write_glb,
+    write_obj,
+    write_ply,
+    write_staged,
+)
 from core.session import Session
 from reflectscan import options
 
@@ -39,12 +48,13 @@ def refuse_existing(out: str, fmt: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     check_output(args.out, "." + args.format)
+    check_names(args.out, args.format)
     if not args.replace:
         refuse_existing(args.out, args.format)
     session = Session.open(args.session)
     model = build_model(session, args.results)
     try:
-        files = WRITERS[args.format](model, args.out)
+        files = write_staged(lambda target: WRITERS[args.format](model, target), args.out)
     except PermissionError as e:
         raise InvalidInput(f"{e.filename}: cannot write ({e.strerror})") from None
     print(f"wrote {len(files)} file(s): {', '.join(str(f) for f in files)}")

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import InvalidInput
-from core.session import parent_problem
+from core.session import atomic, parent_problem
 from core.sim import OBJECTS
 from reflectscan import options
 from reflectscan.options import parse_size
@@ -76,7 +76,23 @@ def _check(args: argparse.Namespace) -> tuple[list[str], list[Path], Path]:
         raise InvalidInput("--objects and --reference: nothing to report on")
     out = Path(args.out)
     _check_out(out, args.replace)
+    _check_apart(out, refs)
     return objects, refs, out
+
+
+def _check_apart(out: Path, refs: list[Path]) -> None:
+    """Refuse an ``out`` inside a reference (copying the reference copied the copy into itself until Python's
+    recursion limit: a traceback and 500 nested folders in the user's session) and a reference inside ``out``
+    (its copy ``sessions/ref-NAME`` is deleted first: that could be the reference itself)."""
+    where = options.resolved(out)
+    for r in refs:
+        ref = options.resolved(r, "--reference")
+        if where == ref or ref in where.parents:
+            raise InvalidInput(f"--out {out}: inside --reference {r}: the report would copy the reference into "
+                               f"itself; choose an --out outside it")
+        if where in ref.parents:
+            raise InvalidInput(f"--reference {r}: inside --out {out}, whose sessions/ the report rewrites; "
+                               f"copy the reference elsewhere first")
 
 
 def _unique(name: str, taken: set[str]) -> str:
@@ -86,6 +102,10 @@ def _unique(name: str, taken: set[str]) -> str:
         unique, k = f"{name}-{k}", k + 1
     taken.add(unique)
     return unique
+
+
+#: marks the --out of a report still being written: an interrupted run can be rerun there with --replace
+UNFINISHED = ".report-unfinished"
 
 
 def _check_out(out: Path, replace: bool) -> None:
@@ -101,6 +121,11 @@ def _check_out(out: Path, replace: bool) -> None:
         raise InvalidInput(f"--out {out}: {problem}")
     entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
     if not entries:
+        return
+    if (out / UNFINISHED).is_file() and not (out / "report.json").is_file():   # a run stopped before its end
+        if not replace:
+            raise InvalidInput(f"--out {out} holds an unfinished report (interrupted): add --replace to write "
+                               f"over it, or choose another --out")
         return
     if not (out / "report.json").is_file():
         shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
@@ -133,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
     sweep_objects = _names(args.sweep_objects, "--sweep-objects") if not args.no_sweep else []
     from reflectscan.report import experiments, html, provenance, sweep
     out.mkdir(parents=True, exist_ok=True)
+    atomic.write_bytes(out / UNFINISHED, b"a report is being written here (reflectscan report)\n")
     sessions = out / "sessions"
     sessions.mkdir(exist_ok=True)
     doc = {**provenance.provenance(), "machine": provenance.machine(), "seed": args.seed,
@@ -166,11 +192,12 @@ def run(args: argparse.Namespace) -> int:
     extra["writing the report"] = time.perf_counter() - t
     extra["total"] = time.perf_counter() - t0
     extra["total CPU time, all threads"] = time.process_time()
-    (out / "report.html").write_text(page, encoding="utf-8")
+    atomic.write_bytes(out / "report.html", page.encode("utf-8"))     # a stop or a full disk: the old or the new
     numbers = {**doc, "errors": {r.name: r.errors for r in runs}, "threshold_sweep": th_rows,
                "threshold_cost": cost, "panel_sweep": panels,
                "timings_s": {"objects": {r.name: r.timings for r in runs}, **extra}}
-    (out / "report.json").write_text(json.dumps(_clean(numbers), indent=1) + "\n", encoding="utf-8")
+    atomic.write_bytes(out / "report.json", (json.dumps(_clean(numbers), indent=1) + "\n").encode("utf-8"))
+    (out / UNFINISHED).unlink(missing_ok=True)
     for x in doc["fig7d"]:
         print(f"{x['object']}: {x['lights']} ({x['diffuse_complete_after']}) lights, diffuse "
               f"{100 * x['diffuse_ratio']:.2f} %, specular {100 * x['specular_ratio']:.2f} % "
