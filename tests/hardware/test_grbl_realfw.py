@@ -94,7 +94,10 @@ def test_no_line_runs_while_a_jog_cancel_brakes(grbl_emulator, raw_port) -> None
     p.write(b"\x85$G\n?")
     first = _lines(p, 1)[0]
     assert first.startswith("<Jog|")                  # braking: the report, not the $G answer
-    assert _lines(p, 2)[0].startswith("[GC:G0")
+    deadline = time.monotonic() + 5.0                 # braking from 10 mm/s at $120=10 mm/s^2 takes 1 s
+    while (line := _lines(p, 1)[0]) == "" and time.monotonic() < deadline:
+        pass
+    assert line.startswith("[GC:G0") and _lines(p, 1) == ["ok"]
     assert _report(p).state == "Idle"
 
 
