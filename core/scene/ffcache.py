@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import io
 import os
-import zipfile
 
 import numpy as np
 import scipy.sparse as sp
@@ -76,5 +75,5 @@ def read(path, key: str, n: int) -> tuple[sp.csr_matrix, sp.csr_matrix, np.ndarr
             if str(z["key"]) != key or tuple(z["shape"]) != (n, n):
                 return None
             return _load(z, n)
-    except (OSError, ValueError, TypeError, KeyError, EOFError, zipfile.BadZipFile):
+    except Exception:  # noqa: BLE001 - whatever a damaged file raises (a flipped zip version: NotImplementedError)
         return None

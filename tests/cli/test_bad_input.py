@@ -376,6 +376,18 @@ def test_a_damaged_cache_is_rebuilt_with_a_note(estimated, cli, damage, caplog):
     assert code == 0, err
 
 
+def test_a_cache_whose_zip_asks_a_newer_version_is_rebuilt_by_every_reader(estimated, cli):
+    """A flipped bit in the zip's central directory (the version needed to extract: 13.6) made
+    ``zipfile`` raise NotImplementedError, a traceback in ``residuals`` (found by test_fuzz.py)."""
+    cache = estimated / "cache" / "formfactors.npz"
+    good = cache.read_bytes()
+    at = good.index(b"PK\x01\x02") + 6                     # the central directory entry's version needed
+    cache.write_bytes(good[:at] + (136).to_bytes(2, "little") + good[at + 2:])
+    code, _, err = cli(["residuals", str(estimated)])
+    assert code == 0, err
+    assert cache.read_bytes() == good                      # rebuilt
+
+
 def test_estimate_with_nothing_to_estimate_keeps_the_earlier_results(make_session, cli):
     import numpy as np
     s = make_session(lights=(0, 5))
