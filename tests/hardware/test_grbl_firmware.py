@@ -79,6 +79,20 @@ def test_a_new_coordinate_system_is_reported_in_the_next_wco(grbl_emulator, raw_
     ("M1M30", "error:21"),
     ("$J=G91X-1F100M2", "error:16"),  # jog: MODAL_GROUP_M4 is not among the allowed command words
     ("$J=G91X-1F100M1", "error:16"),
+    # jogs as Grbl 1.1h's own code answered them on the host (docs/hardware.md, round 7)
+    ("$J=G21G91X1F100", "ok"),        # gcode.c's jog mask: G90/G91, G20/G21 and the non-modal G53
+    ("$J=G53X0F100", "ok"),
+    ("$J=G91G40X1F100", "error:16"),  # G40 is not in it
+    ("$J=G1X0F100", "error:16"),      # nor G0/G1 (the motion group)
+    ("$J=G17X1F10", "error:16"),
+    ("$J=M8X1F10", "error:16"),
+    ("$J=G92X1F10", "error:16"),
+    ("$J=G4P1X1F100", "error:16"),
+    ("$J=G10L2P1X1F100", "error:16"),
+    ("$J=X0F100S10", "error:36"),     # S and T are unused words in a jog
+    ("$J=X1F100T2", "error:36"),
+    ("$J=X1F0", "error:22"),
+    ("$J=X1", "error:22"),
 ])
 def test_word_and_g10_checks_in_the_firmwares_order(grbl_emulator, raw_port, line, answer) -> None:
     emu = grbl_emulator(firmware=True)

@@ -42,28 +42,6 @@ def test_hard_limits_off_the_switch_is_only_a_pin(grbl_emulator, raw_port) -> No
     assert rep.state == "Idle" and "X" in rep.pins and rep.mpos[0] == pytest.approx(5.0)
 
 
-@pytest.mark.parametrize("line, answer", [
-    ("$J=G21G91X1F100", "ok"),        # gcode.c's jog mask: G90/G91, G20/G21 and the non-modal G53
-    ("$J=G53X0F100", "ok"),
-    ("$J=G91G40X1F100", "error:16"),  # G40 is not in it
-    ("$J=G1X0F100", "error:16"),      # nor G0/G1 (the motion group)
-    ("$J=G17X1F10", "error:16"),
-    ("$J=M8X1F10", "error:16"),
-    ("$J=G92X1F10", "error:16"),
-    ("$J=G4P1X1F100", "error:16"),
-    ("$J=G10L2P1X1F100", "error:16"),
-    ("$J=X0F100S10", "error:36"),     # S and T are unused words in a jog
-    ("$J=X1F100T2", "error:36"),
-    ("$J=X1F0", "error:22"),
-    ("$J=X1", "error:22"),
-])
-def test_jog_words_as_the_firmware_checks_them(grbl_emulator, raw_port, line, answer) -> None:
-    emu = grbl_emulator(firmware=True)
-    p = _open(raw_port, emu, n_boot=2)
-    p.write(line.encode() + b"\n")
-    assert _lines(p, 1) == [answer]
-
-
 def test_a_jog_without_axis_words_goes_to_machine_zero(grbl_emulator, raw_port) -> None:
     # real firmware: G0X2, then $J=F300 -> ok, and the jog ends at MPos 0,0,0 (gcode.c never fills
     # the target when a block has no axis words)
