@@ -134,7 +134,7 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
     """Per light and patch: observed B (k, P, 3), H^obs (k, P), usable (k, P), score (k, P), trusted (k, P).
 
     ``usable``: the four corners are P_diff, lit and not in an unpredicted shadow (``use``,
-    :func:`pixel_use`), nor is the patch (:func:`unpredicted_shadows`).  ``trusted``: no corner
+    :func:`pixel_use`).  ``trusted``: no corner
     is P_spec or saturated (its value is diffuse radiosity) and the patch does
     not straddle a crease (its plane within 30 degrees of every corner's
     normal; beyond the paper: the refinement predicts such a neighbour's
@@ -167,36 +167,33 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
             score[i] = np.nan_to_num(cls.theta_deg[i].ravel()[pp], nan=-1.0).min(axis=1)
         else:
             score[i] = h.min(axis=1)
-    b_obs = np.nan_to_num(b_obs)
-    usable &= ~unpredicted_shadows(b_obs, h_obs, usable)
-    return b_obs, h_obs, usable, score, trusted
+    return np.nan_to_num(b_obs), h_obs, usable, score, trusted
 
 
-#: an observation darker than this share of a comparably lit usable one of its patch was shadowed
+#: an observation darker than this share of a comparably lit usable one of its pixel was shadowed
 SHADOW_SHARE = 0.25
 #: ... comparably lit: by at least this share of its own direct irradiance
 SHADOW_LIT_SHARE = 0.5
 
 
 def unpredicted_shadows(b_obs: np.ndarray, h_obs: np.ndarray, usable: np.ndarray) -> np.ndarray:
-    """(k, P) bool: usable observations in a shadow the range mesh does not cast.
+    """(k, n) bool: usable observations of n points (pixels) in a shadow the range mesh does not cast.
 
     An occluder the scanner never saw (the side of a cylinder beyond its silhouette from the
-    axis) shadows a patch the mesh calls lit: its value is then interreflection alone, and
+    axis) shadows a point the mesh calls lit: its value is then interreflection alone, and
     ``B / H`` (the conventional albedo, which interreflection only raises) falls far below
-    the patch's other lights'.  Such an observation reads below :data:`SHADOW_SHARE` of the
-    ``B / H`` of another usable light of the patch whose ``H`` is at least
-    :data:`SHADOW_LIT_SHARE` of its own (a light grazing the patch, with a far larger share
+    the point's other lights'.  Such an observation reads below :data:`SHADOW_SHARE` of the
+    ``B / H`` of another usable light of the point whose ``H`` is at least
+    :data:`SHADOW_LIT_SHARE` of its own (a light grazing the point, with a far larger share
     of interreflection and an ``H`` at the mercy of the normal, cannot condemn it).
-    ``b_obs`` (k, P, 3), ``h_obs`` (k, P), ``usable`` (k, P) bool as :func:`patch_observations`
-    gives them.
+    ``b_obs`` (k, n, 3) radiosity ``pi v``, ``h_obs`` (k, n) direct irradiance, ``usable`` (k, n).
     """
     ok = usable & (h_obs > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
         c = np.where(ok, b_obs.sum(axis=2) / np.where(ok, h_obs, 1.0), np.nan)
     out = np.zeros_like(ok)
     with np.errstate(invalid="ignore"):
-        top = np.max(np.where(ok, c, -np.inf), axis=0) if len(c) else np.zeros(0)
+        top = np.max(np.where(ok, c, -np.inf), axis=0, initial=-np.inf)
         cols = np.nonzero((c < SHADOW_SHARE * top).any(axis=0))[0]     # only these can hold one
     cc, hc, okc = c[:, cols], h_obs[:, cols], ok[:, cols]
     sub = np.zeros_like(okc)

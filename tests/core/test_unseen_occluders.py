@@ -40,7 +40,7 @@ def relative_error(tmp_path_factory) -> np.ndarray:
 def test_the_pipe_behind_the_cylinder_keeps_its_albedo(relative_error):
     """Measured: 1 of 7686 pixels more than 30 % off, the 99th percentile 5.2 %; before, 320 pixels
     read 0-5 % of the true albedo (the brightest light's observation was in the unseen side's shadow)
-    and the 99th percentile was 98.7 %; with the patches' rule alone (no corner's), 4 pixels."""
+    and the 99th percentile was 98.7 %; with the rule per patch alone (no pixel's), 4 pixels."""
     assert (relative_error > 0.3).mean() < 0.002, (relative_error > 0.3).sum()
     assert np.percentile(relative_error, 99) < 0.1
     assert np.median(relative_error) < 0.01
