@@ -227,7 +227,7 @@ def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays:
     their patches (default the sampler's).
     """
     org, dirs, tri = sampler.rays(patches, n_rays, rng)
-    prim = scene.first_prim(org, dirs, centred=True)
+    prim = scene.first_prim(org, dirs, centred=True, normals=lambda i: np.take(sampler.normals, tri[i], axis=0))
     hit = np.maximum(prim, 0)
     fp = sampler.face_patch if dest_patch is None else dest_patch
     dst = np.where(prim >= 0, np.take(fp, hit), -1)

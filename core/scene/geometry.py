@@ -144,7 +144,8 @@ class SessionGeometry:
         ext, faces, quad = self.boundary_strips
         if len(faces) == 0:
             return self.scene, self.mesh.face_quad
-        scene = RayScene(np.concatenate([self.mesh.vertices, ext]), np.concatenate([self.mesh.faces, faces]))
+        scene = RayScene(np.concatenate([self.mesh.vertices, ext]), np.concatenate([self.mesh.faces, faces]),
+                         coincident_mm=self.mesh.coincident_mm)
         return scene, np.concatenate([self.mesh.face_quad, quad])
 
     @cached_property

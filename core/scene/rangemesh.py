@@ -63,6 +63,9 @@ def _joins_sides(p: np.ndarray, cams: np.ndarray) -> np.ndarray:
     return (np.nanmax(cos, axis=1) > SIDES_COS) & (np.nanmin(cos, axis=1) < -SIDES_COS)
 
 
+#: the two scans of a curved sheet, triangulated at different points, lie apart by up to about
+#: edge^2 / (4 radius) along the normal: rays pass through the other side this near, in median edges
+COINCIDENT_EDGE_SHARE = 0.1
 #: a boundary quad is extended across its open edge by this share of its size (half a sample spacing)
 STRIP_SHARE = 0.5
 #: ... by at most this many median edges
@@ -271,6 +274,12 @@ class RangeMesh:
         p = self.vertices[self.quad_vertices]
         return float(np.median(np.linalg.norm(p - np.roll(p, -1, axis=1), axis=2)))
 
+    @property
+    def coincident_mm(self) -> float:
+        """Rays leaving one side of a sheet pass through its other side this near (mm,
+        :data:`COINCIDENT_EDGE_SHARE` of the median edge; :class:`core.scene.raycast.RayScene`)."""
+        return COINCIDENT_EDGE_SHARE * self.median_edge_mm
+
     def quad_areas(self) -> np.ndarray:
         """(Q,) float64 mm^2: area of each quad (sum of its two triangles)."""
         _, a = face_normals(self.vertices, self.faces)
@@ -286,7 +295,7 @@ class RangeMesh:
         if self._scene is None:
             if self.n_triangles == 0:
                 raise ValueError("the range image has no four valid neighbouring pixels: no mesh to ray-cast")
-            self._scene = RayScene(self.vertices, self.faces)
+            self._scene = RayScene(self.vertices, self.faces, coincident_mm=self.coincident_mm)
         return self._scene
 
     def close(self) -> None:

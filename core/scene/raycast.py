@@ -5,13 +5,17 @@ origin); large batches are split across threads (embree releases the GIL).  Coin
 surfaces (a sheet scanned from both sides) are resolved in every query: embree holds each vertex
 moved :data:`SIDE_OFFSET_MM` along its vertex normal, so a ray takes the side that faces it;
 hit distances and points are the unmoved mesh's.  The offset is far below every ray offset of the
-product (1e-3 mm and up), so a ray leaving a surface never meets its own side.
+product (1e-3 mm and up), so a ray leaving a surface never meets its own side.  A curved sheet's two
+scans meet it at different points and their triangulations differ by up to their sagitta, far more
+than the offset: rays given their origin's ``normals`` pass through the opposite side within
+``coincident_mm`` of the origin (:meth:`RayScene.resolve`).
 docs/estimation.md, "Sheets, open meshes and unseen surfaces".
 """
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +29,13 @@ _PARALLEL_MIN = 65536
 
 #: embree's copy of the mesh stands this far (mm) in front of each side (see the module doc)
 SIDE_OFFSET_MM = 2e-4
+#: a surface facing against a ray's origin surface is its other side when their normals are
+#: within this angle of opposite (a curved sheet's two triangulations tilt apart by edge / radius)
+COINCIDENT_ANGLE_DEG = 30.0
+#: passes through the other side of a sheet per ray (a grazing ray may cross its facets more than once)
+COINCIDENT_PASSES = 4
+#: a ray passing through resumes this far (mm) beyond the hit
+_RESUME_MM = 1e-3
 
 
 @dataclass
@@ -60,9 +71,13 @@ class RayScene:
         side it is seen from when coincident with an opposite one.
     side_offset_mm : how far embree's copy of each vertex moves along its vertex
         normal (0: the mesh as given, coincident opposite surfaces unresolved).
+    coincident_mm : rays cast with their origins' ``normals`` pass through a surface facing
+        against the origin's that lies within this far (mm) of the origin along its normal
+        (the other side of a sheet); 0: never.
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, *, side_offset_mm: float = SIDE_OFFSET_MM):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, *, side_offset_mm: float = SIDE_OFFSET_MM,
+                 coincident_mm: float = 0.0):
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces)
         if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
@@ -74,6 +89,8 @@ class RayScene:
         lo, hi = v.min(0), v.max(0)
         self._centre = (lo + hi) / 2.0
         self.extent = float(np.max(hi - lo))
+        self.coincident_mm = float(coincident_mm)
+        self._face_n: np.ndarray | None = None
         moved = v - self._centre
         if side_offset_mm:
             moved = moved + float(side_offset_mm) * _vertex_normals(v, self.faces)
@@ -125,7 +142,8 @@ class RayScene:
             raise RuntimeError("a ray-casting thread failed")
         return out
 
-    def first_hit(self, origins: np.ndarray, directions: np.ndarray, tmax=None) -> Hits:
+    def first_hit(self, origins: np.ndarray, directions: np.ndarray, tmax=None, *,
+                  normals: np.ndarray | None = None) -> Hits:
         """First hit of each ray.
 
         Parameters
@@ -133,24 +151,14 @@ class RayScene:
         origins : (n, 3) mm.
         directions : (n, 3), unit length (so that ``t`` is in mm).
         tmax : optional scalar or (n,) mm, farthest distance considered.
+        normals : optional (n, 3) unit normals of the surfaces the rays leave (see ``coincident_mm``).
         """
         o, d, t = self._prep(origins, directions, tmax)
         n = o.shape[0]
         if n == 0:
             e = np.zeros(0)
             return Hits(e, np.zeros(0, np.int64), e, e)
-
-        def run(o_, d_, t_):
-            if t_ is None:
-                return self._scene.run(o_, d_, output=1)
-            return self._scene.run(o_, d_, dists=t_.copy(), output=1)
-
-        parts = self._map(run, n, o, d, t)
-        prim = np.concatenate([p["primID"] for p in parts]).astype(np.int64)
-        tfar = np.concatenate([p["tfar"] for p in parts]).astype(np.float64)
-        u = np.concatenate([p["u"] for p in parts]).astype(np.float64)
-        v = np.concatenate([p["v"] for p in parts]).astype(np.float64)
-        prim[prim < 0] = -1
+        prim, tfar, u, v = self.resolve(o, d, t, normals)
         miss = prim < 0
         u[miss] = 0.0
         v[miss] = 0.0
@@ -163,12 +171,89 @@ class RayScene:
         tfar[miss] = np.inf
         return hits
 
-    def first_prim(self, origins: np.ndarray, directions: np.ndarray, *, centred: bool = False) -> np.ndarray:
+    def _intersect(self, o: np.ndarray, d: np.ndarray, t: np.ndarray | None) -> tuple:
+        """Embree's first hits of centred float32 rays: prim (n,) int64 (-1 on a miss), tfar, u, v (n,) float64."""
+        def run(o_, d_, t_):
+            if t_ is None:
+                return self._scene.run(o_, d_, output=1)
+            return self._scene.run(o_, d_, dists=t_.copy(), output=1)
+
+        parts = self._map(run, o.shape[0], o, d, t)
+        prim = np.concatenate([p["primID"] for p in parts]).astype(np.int64)
+        prim[prim < 0] = -1
+        return prim, *(np.concatenate([p[k] for p in parts]).astype(np.float64) for k in ("tfar", "u", "v"))
+
+    def _face_normals(self, prim: np.ndarray) -> np.ndarray:
+        """(n, 3) float32 unit right-hand normals of the hit triangles (any row on a miss)."""
+        if self._face_n is None:
+            fn, _ = face_normals(self.vertices, self.faces)
+            self._face_n = np.nan_to_num(fn).astype(np.float32)
+        return self._face_n[np.maximum(prim, 0)]
+
+    def _other_side(self, d: np.ndarray, n: np.ndarray, prim: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
+        """(n,) bool: hits (distance ``t`` along ``d``) on a surface facing against the origins' normals
+        ``n``, within ``coincident_mm`` of the origin along them: the other side of the sheet
+        (``t`` None: at any distance)."""
+        against = np.einsum("ij,ij->i", self._face_normals(prim), n) < -np.cos(np.radians(COINCIDENT_ANGLE_DEG))
+        out = (prim >= 0) & against
+        if t is not None:
+            out &= t * np.einsum("ij,ij->i", d, n) < self.coincident_mm
+        return out
+
+    def _backs(self, d: np.ndarray, prim: np.ndarray) -> np.ndarray:
+        """(n,) bool: hits on a triangle's back."""
+        return (prim >= 0) & (np.einsum("ij,ij->i", self._face_normals(prim), d) > 0)
+
+    def resolve(self, o: np.ndarray, d: np.ndarray, t: np.ndarray | None, normals: np.ndarray | None) -> tuple:
+        """First hits of centred float32 rays (see :meth:`_intersect`) that take the side of a sheet facing them.
+
+        With ``coincident_mm``: a ray leaving a surface of ``normals`` (n, 3) passes through a surface
+        facing against it within ``coincident_mm`` of the origin along them (up to
+        :data:`COINCIDENT_PASSES` times); a ray meeting a back takes a front facing against it that
+        lies within ``coincident_mm`` behind it.
+        """
+        prim, tfar, u, v = self._intersect(o, d, t)
+        if self.coincident_mm <= 0:
+            return prim, tfar, u, v
+        if normals is not None:
+            n = np.ascontiguousarray(np.asarray(normals).reshape(-1, 3), dtype=np.float32)
+            idx = np.nonzero(self._other_side(d, n, prim, tfar))[0]
+            for _ in range(COINCIDENT_PASSES):
+                if idx.size == 0:
+                    break
+                step, (p2, f2, u2, v2) = self._beyond(o, d, t, idx, tfar)
+                prim[idx], u[idx], v[idx] = p2, u2, v2
+                tfar[idx] = np.where(p2 >= 0, step + f2, np.inf if t is None else t[idx])
+                idx = idx[self._other_side(d[idx], n[idx], p2, tfar[idx])]
+        idx = np.nonzero(self._backs(d, prim))[0]
+        if idx.size:
+            step, (p2, f2, u2, v2) = self._beyond(o, d, t, idx, tfar)
+            mb, m2 = self._face_normals(prim[idx]), self._face_normals(p2)
+            take = ((p2 >= 0) & (np.einsum("ij,ij->i", m2, d[idx]) < 0)
+                    & (np.einsum("ij,ij->i", m2, mb) < -np.cos(np.radians(COINCIDENT_ANGLE_DEG)))
+                    & ((f2 + _RESUME_MM) * np.einsum("ij,ij->i", d[idx], mb) < self.coincident_mm))
+            sel = idx[take]
+            prim[sel], u[sel], v[sel], tfar[sel] = p2[take], u2[take], v2[take], step[take] + f2[take]
+        return prim, tfar, u, v
+
+    def _beyond(self, o: np.ndarray, d: np.ndarray, t: np.ndarray | None, idx: np.ndarray,
+                tfar: np.ndarray) -> tuple:
+        """The rays ``idx`` cast again from just beyond their hits: (step (m,), :meth:`_intersect`'s answer)."""
+        step = tfar[idx] + _RESUME_MM
+        o2 = np.ascontiguousarray(o[idx] + (step[:, None] * d[idx]).astype(np.float32))
+        t2 = None if t is None else np.maximum(t[idx] - step, 0.0).astype(np.float32)
+        return step, self._intersect(o2, d[idx], t2)
+
+    def first_prim(self, origins: np.ndarray, directions: np.ndarray, *, centred: bool = False,
+                   normals: np.ndarray | Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
         """Triangle index of each ray's first hit, -1 on a miss (no distance or barycentrics).
 
         Embree's primitive-id query alone: cheaper than :meth:`first_hit`
         where only the triangle is needed (form factors).  ``centred``: the origins are
         already relative to :attr:`centre` (float32 rays passed to embree as they are).
+        ``normals``: as :meth:`first_hit`'s, or a function of ray indices (m,) giving their (m, 3)
+        normals, asked for the rays that hit only; those meeting a surface facing against them, or
+        a back, are cast again, with distances.
 
         Returns
         -------
@@ -183,13 +268,22 @@ class RayScene:
             return np.zeros(0, np.int64)
         prim = np.concatenate(self._map(lambda o_, d_: self._scene.run(o_, d_), o.shape[0], o, d)).astype(np.int64)
         prim[prim < 0] = -1
+        if normals is not None and self.coincident_mm > 0:
+            hit = np.nonzero(prim >= 0)[0]          # a few per cent of the rays: the rest stay as they are
+            n = (normals(hit) if callable(normals) else np.asarray(normals).reshape(-1, 3)[hit]).astype(np.float32)
+            again = self._other_side(d[hit], n, prim[hit]) | self._backs(d[hit], prim[hit])
+            idx = hit[again]
+            if idx.size:
+                prim[idx] = self.resolve(o[idx], d[idx], None, n[again])[0]
         return prim
 
-    def occluded(self, origins: np.ndarray, directions: np.ndarray, tmax, *, centred: bool = False) -> np.ndarray:
+    def occluded(self, origins: np.ndarray, directions: np.ndarray, tmax, *, centred: bool = False,
+                 normals: np.ndarray | None = None) -> np.ndarray:
         """Whether anything lies on each segment ``origin + t * direction``, ``0 < t < tmax``.
 
         ``centred``: float32 origins already relative to :attr:`centre`, float32 directions and
-        distances, passed to embree as they are.
+        distances, passed to embree as they are.  ``normals``: as :meth:`first_hit`'s (only the
+        blocked segments are cast again, for their first hit).
 
         Returns
         -------
@@ -209,8 +303,13 @@ class RayScene:
         def run(o_, d_, t_):
             return self._scene.run(o_, d_, dists=t_.copy(), query="OCCLUDED")
 
-        parts = self._map(run, n, o, d, t)
-        return np.concatenate(parts) >= 0
+        blocked = np.concatenate(self._map(run, n, o, d, t)) >= 0
+        if normals is not None and self.coincident_mm > 0 and t is not None:
+            idx = np.nonzero(blocked)[0]
+            if idx.size:
+                nrm = np.asarray(normals, dtype=np.float32).reshape(-1, 3)[idx]
+                blocked[idx] = self.resolve(o[idx], d[idx], t[idx], nrm)[0] >= 0
+        return blocked
 
     def points(self, hits: Hits) -> np.ndarray:
         """(n, 3) float64 mm: world position of each hit (NaN on a miss)."""

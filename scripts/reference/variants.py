@@ -166,6 +166,48 @@ def cylinder_in_pipe(name: str, rho=(0.8, 0.8, 0.8), radius: float = 20.0, z: fl
     return RefObject(name, parts, pipe.material, desc)
 
 
+def rolled(obj: RefObject, deg: float) -> RefObject:
+    """``obj`` turned by ``deg`` degrees about the Z axis (towards the camera at head angle 0): a fold's
+    vertical crease becomes slanted, horizontal at 90 (the concavity then runs along the rows)."""
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    parts = [Part(p.vertices @ rot.T, p.faces, None if p.normals is None else p.normals @ rot.T, p.rho, p.ks,
+                  p.sigma, p.twosided) for p in obj.parts]
+    return RefObject(obj.name, parts, lambda points: obj.material(points @ rot),
+                     {**obj.description, "rolled_about_z_deg": deg})
+
+
+def bowl(name: str, radius: float = 70.0, span: float = 100.0, z: float = 40.0, rho=(0.8, 0.8, 0.8)) -> RefObject:
+    """A two-sided spherical cap of ``radius`` mm, ``span`` degrees across, its concave side towards +Z
+    (the camera at head angle 0), its centre of curvature at (0, 0, ``z``)."""
+    n = int(np.ceil(np.radians(span) * radius / FOLD_EDGE_MM)) + 1
+    a = np.radians(span / 2) * np.linspace(-1.0, 1.0, n)
+    u, w = np.meshgrid(a, a, indexing="ij")
+    d = np.stack([np.tan(w), np.tan(u), -np.ones_like(u)], -1)           # gnomonic grid over the cap
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    keep_r = np.hypot(u, w) <= np.radians(span / 2) + 1e-9
+    v = (np.array([0.0, 0.0, z]) + radius * d).reshape(-1, 3)
+    f = meshgen.grid_faces(n, n)
+    f = f[keep_r.ravel()[f].all(axis=1)]
+    desc = {"kind": "held-out bowl sheet", "radius_mm": radius, "span_deg": span, "centre_z_mm": z,
+            "albedo": list(rho)}
+    return RefObject(name, [Part(v, f, None, tuple(rho), twosided=True)], _by_x(0.0, rho, rho), desc)
+
+
+def two_spheres(name: str, rho_a=(0.8, 0.8, 0.8), rho_b=(0.7, 0.5, 0.3), size: float = 50.0,
+                gap: float = 6.0) -> RefObject:
+    """Two closed spheres of diameter ``size`` mm side by side along X, ``gap`` mm apart, the one at x < 0
+    ``rho_a``: separate objects that light and shadow each other."""
+    x = (size + gap) / 2
+    parts = []
+    for cx, rho in ((-x, rho_a), (x, rho_b)):
+        v, f, nrm = meshgen.ellipsoid((cx, 0.0, 0.0), (size / 2,) * 3, 1.5)
+        parts.append(Part(v, f, nrm, tuple(rho)))
+    desc = {"kind": "held-out two spheres", "size_mm": size, "gap_mm": gap, "albedo_x_below_0": list(rho_a),
+            "albedo_x_above_0": list(rho_b)}
+    return RefObject(name, parts, _by_x(0.0, rho_a, rho_b), desc)
+
+
 #: name -> the polyline (xz, mm) of a held-out sheet; no edge lies on the axis (every column's rays
 #: cross it there, and a ray through a mesh edge passes between its triangles)
 SHEETS: dict[str, list[tuple[float, float]]] = {
@@ -212,4 +254,11 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
     out["heldout-cube"] = lambda: solid("heldout-cube", "cube", (0.8, 0.8, 0.8))
     out["heldout-box-wall"] = lambda: box_and_wall("heldout-box-wall")
     out["heldout-cylinder-pipe"] = lambda: cylinder_in_pipe("heldout-cylinder-pipe")
+    out["heldout-sheet-level"] = lambda: rolled(fold("heldout-sheet-level"), 90.0)
+    out["heldout-board1-level"] = lambda: rolled(fold("heldout-board1-level", board=1.0), 90.0)
+    out["heldout-sheet-roll45"] = lambda: rolled(fold("heldout-sheet-roll45", face=80.0), 45.0)
+    out["heldout-sheet-colour-level"] = lambda: rolled(fold("heldout-sheet-colour-level", rho=(0.7, 0.4, 0.2),
+                                                            rho2=(0.2, 0.6, 0.4)), 90.0)
+    out["heldout-bowl"] = lambda: bowl("heldout-bowl")
+    out["heldout-two-spheres"] = lambda: two_spheres("heldout-two-spheres")
     return out
