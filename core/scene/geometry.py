@@ -35,7 +35,7 @@ from core.session import Session, is_periodic
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
 #: bump when the patch definition or the estimator changes, so old caches are ignored
-CACHE_VERSION = 9
+CACHE_VERSION = 10
 #: default seed of the form-factor rays (results are reproducible)
 DEFAULT_SEED = 0
 
