@@ -166,6 +166,29 @@ def cylinder_in_pipe(name: str, rho=(0.8, 0.8, 0.8), radius: float = 20.0, z: fl
     return RefObject(name, parts, pipe.material, desc)
 
 
+def tube(name: str, radius: float = 40.0, span: float = 160.0, centre_z: float = 20.0,
+         rho=(0.8, 0.8, 0.8)) -> RefObject:
+    """A two-sided sheet bent to ``span`` degrees of a vertical cylinder of ``radius`` mm about the line
+    x = 0, z = ``centre_z``, its concave side towards +Z (off the scanner's axis, unlike :func:`arc`)."""
+    n_s = int(np.ceil(np.radians(span) * radius / FOLD_EDGE_MM)) + 1
+    t = np.pi + np.radians(span) * np.linspace(-0.5, 0.5, n_s)
+    pts = np.stack([radius * np.sin(t), centre_z + radius * np.cos(t)], -1)
+    desc = {"kind": "held-out tube sheet", "radius_mm": radius, "span_deg": span, "centre_z_mm": centre_z,
+            "albedo": list(rho), "height_mm": HEIGHT_MM}
+    return RefObject(name, _sheet_path(pts, rho), _by_x(0.0, rho, rho), desc)
+
+
+def wave(name: str, amplitude: float = 12.0, period: float = 80.0, half_width: float = 70.0, z0: float = 35.0,
+         rho=(0.8, 0.8, 0.8)) -> RefObject:
+    """A two-sided sheet along z = ``z0`` + ``amplitude`` sin(2 pi x / ``period``) (mm), 100 mm tall:
+    concave and convex in turn (clear of the axis: a sheet across it is sampled there by every column)."""
+    x = np.linspace(-half_width, half_width, int(np.ceil(2 * half_width / FOLD_EDGE_MM)) + 1)
+    pts = np.stack([x, z0 + amplitude * np.sin(2 * np.pi * x / period)], -1)
+    desc = {"kind": "held-out wave sheet", "amplitude_mm": amplitude, "period_mm": period, "z0_mm": z0,
+            "half_width_mm": half_width, "albedo": list(rho), "height_mm": HEIGHT_MM}
+    return RefObject(name, _sheet_path(pts, rho), _by_x(0.0, rho, rho), desc)
+
+
 def rolled(obj: RefObject, deg: float) -> RefObject:
     """``obj`` turned by ``deg`` degrees about the Z axis (towards the camera at head angle 0): a fold's
     vertical crease becomes slanted, horizontal at 90 (the concavity then runs along the rows)."""
@@ -189,6 +212,8 @@ def bowl(name: str, radius: float = 70.0, span: float = 100.0, z: float = 40.0, 
     v = (np.array([0.0, 0.0, z]) + radius * d).reshape(-1, 3)
     f = meshgen.grid_faces(n, n)
     f = f[keep_r.ravel()[f].all(axis=1)]
+    used, f = np.unique(f, return_inverse=True)           # no vertex outside the cap (the OBJ's bbox)
+    v, f = v[used], f.reshape(-1, 3)
     desc = {"kind": "held-out bowl sheet", "radius_mm": radius, "span_deg": span, "centre_z_mm": z,
             "albedo": list(rho)}
     return RefObject(name, [Part(v, f, None, tuple(rho), twosided=True)], _by_x(0.0, rho, rho), desc)
@@ -261,4 +286,9 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
                                                             rho2=(0.2, 0.6, 0.4)), 90.0)
     out["heldout-bowl"] = lambda: bowl("heldout-bowl")
     out["heldout-two-spheres"] = lambda: two_spheres("heldout-two-spheres")
+    out["heldout-tube"] = lambda: tube("heldout-tube")
+    out["heldout-tube-colour-level"] = lambda: rolled(tube("heldout-tube-colour-level", rho=(0.7, 0.4, 0.2)), 90.0)
+    out["heldout-wave"] = lambda: wave("heldout-wave")
+    out["heldout-bowl-small"] = lambda: bowl("heldout-bowl-small", radius=35.0, span=120.0, z=10.0,
+                                             rho=(0.3, 0.6, 0.9))
     return out
