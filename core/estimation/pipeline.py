@@ -34,7 +34,7 @@ from core.estimation.diffuse import (
 )
 from core.estimation.interpolation import fill_specular
 from core.estimation.prediction import specular_prediction, specular_residuals
-from core.estimation.specular import fit_specular, lobe_significant
+from core.estimation.specular import fit_specular, lobe_consistent, lobe_significant
 from core.progress import Progress
 from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_normal_window
@@ -273,6 +273,8 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
         strong = usable & cls.specular.reshape(len(cls.lights), -1)[:, px]
         ok_s &= lobe_significant((val - S).sum(-1), theta, d, cos_r, strong, ks_s, sig_s,
                                  geom.rig.light_intensity)
+        ok_s &= lobe_consistent(S.sum(-1), (val - S).sum(-1), theta, d, cos_r, usable, ks_s, sig_s,
+                                geom.rig.light_intensity)
         yield Progress("specular fit", 1, 1)
     with timer.stage("interpolation"):
         h, wd = geom.shape

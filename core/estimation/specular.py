@@ -8,7 +8,8 @@ the contract's lobe (:mod:`core.scene.shading`) with the reduced value
 ``g = exp(-b theta^2)``; a pixel with fewer than two usable observations, too little theta
 spread, ``b <= 0``, ``sigma > sigma_max``, a negative Ks or ``2 pi sigma^2 Ks_c > max_lobe_albedo``
 is rejected (``ok`` False, Ks and sigma NaN).  :func:`lobe_significant`: the lobe stands out of
-the diffuse prediction's error.  docs/specular.md, "The fit".
+the diffuse prediction's error; :func:`lobe_consistent`: no observation shows far less of it.
+docs/specular.md, "The fit".
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ MIN_SPREAD_DEG = 1.0
 SIGMA_MAX = 1.0
 #: default largest accepted lobe reflectance 2 pi sigma^2 Ks
 MAX_LOBE_ALBEDO = 1.0
+#: an observation refutes a lobe that it shows less than this share of (and by more than
+#: MIN_LOBE_SHARE of the diffuse prediction)
+MIN_SHOWN_SHARE = 0.2
 #: a fitted lobe counts where it reaches this share of the diffuse prediction at a strong
 #: observation: the prediction's own error is up to ~6 % (the Mitsuba folds, 90th percentile);
 #: real lobes reach 12 % and more (docs/estimation.md, "Spurious lobes")
@@ -165,3 +169,28 @@ def lobe_significant(diffuse: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_
         share = np.where(strong & (diffuse > 0), lobe / np.where(diffuse > 0, diffuse, 1.0), 0.0)
     peak = np.nan_to_num(share).max(axis=0) if share.shape[0] else np.zeros(share.shape[1])
     return peak >= min_share
+
+
+def lobe_consistent(residual: np.ndarray, diffuse: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndarray,
+                    usable: np.ndarray, ks: np.ndarray, sigma: np.ndarray, intensity: float, *,
+                    min_share: float = MIN_LOBE_SHARE, shown: float = MIN_SHOWN_SHARE) -> np.ndarray:
+    """(n,) bool: no usable observation refutes the fitted lobe.
+
+    The fit reads only the observations with a positive residual: two noisy ones in a lobe's
+    far tail extrapolate to a narrow lobe of any height (a matte Mitsuba bowl: Ks 0.47 from
+    residuals of 0.1 % at 16-18 degrees, where its observation at 2 degrees showed none).  An
+    observation refutes the lobe when its residual falls short of the lobe predicted there by
+    more than ``min_share`` of the diffuse prediction and more than ``1 - shown`` of the lobe.
+
+    Parameters
+    ----------
+    residual, diffuse : (k, n) the residual S and the diffuse prediction, summed over channels.
+    theta, d, cos_r, usable : (k, n) as in :func:`fit_specular`.  ks (n, 3), sigma (n,): its result.
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        g = np.exp(-np.square(theta) / (2.0 * np.square(sigma)[None]))
+        lobe = float(intensity) / np.square(d) / cos_r * g * np.sum(ks, axis=-1)[None]
+        short = lobe - residual
+        refutes = (usable & np.isfinite(short) & (short > min_share * np.maximum(diffuse, 0.0))
+                   & (short > (1.0 - shown) * lobe))
+    return ~refutes.any(axis=0)

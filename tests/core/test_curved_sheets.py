@@ -134,7 +134,7 @@ def bowl_error(tmp_path_factory):
     err = (e.albedo / s.maps("ground_truth").albedo - 1.0)[..., 1]
     cols = np.arange(s.width)
     concave = (cols < s.width // 4) | (cols >= 3 * s.width // 4)
-    return err, np.broadcast_to(concave[None], err.shape), e.summary
+    return err, np.broadcast_to(concave[None], err.shape), e
 
 
 def test_bowl_albedo_on_both_sides(bowl_error):
@@ -147,3 +147,13 @@ def test_bowl_albedo_on_both_sides(bowl_error):
     assert abs(np.median(err[ok & concave])) < 0.01
     assert abs(np.median(err[ok & ~concave])) < 0.005
     assert np.percentile(np.abs(err[ok]), 99) < 0.15
+
+
+def test_matte_bowl_gets_no_lobe(bowl_error):
+    """Lambertian: no pixel gets a lobe.  Before the observations near a lobe's peak could refute
+    it, residuals of 0.1 % at 16-18 degrees at one pixel extrapolated to Ks 0.47, sigma 4 degrees, a
+    highlight in the relit view, spread over 250 pixels by window and row scan (docs/estimation.md,
+    "Lobes refuted")."""
+    _, _, e = bowl_error
+    assert e.summary["counts"]["specular_status"]["estimated"] == 0
+    assert not (np.nan_to_num(e.specular) > 0.005).any()

@@ -301,10 +301,14 @@ def test_our_simulator_agrees_with_the_reference_inside_the_fold(name, sheet):
 def test_no_spurious_lobe_on_the_lambertian_folds(name, tmp_root):
     """The sheets are Lambertian: at most 0.5 % of their pixels keep a directly estimated lobe with
     Ks > 0.005 (measured behind the axis: 16 of 8424 pixels, 0.19 %; before, 186 of the 761
-    directly estimated ones, 2.2 % of the pixels; none on the fully scanned sheets)."""
+    directly estimated ones, 2.2 % of the pixels; none on the fully scanned sheets), and no pixel,
+    interpolated or not, a lobe with Ks > 0.05 (measured: none; before the observations near the
+    peak could refute a fit, two fits from the far tails of noise, Ks 7.2 and 0.5, reached 195
+    pixels by window and row scan behind the axis, docs/estimation.md, "Lobes refuted")."""
     s, e, _ = _estimate(name, tmp_root)
     spurious = (e.status == 1) & (np.nan_to_num(e.specular[..., 1]) > 0.005)
     assert spurious.sum() <= 0.005 * s.valid.sum()
+    assert not (np.nan_to_num(e.specular) > 0.05).any()
 
 
 def test_specular_residuals_of_a_lambertian_fold_are_small(tmp_root):
@@ -361,9 +365,10 @@ def test_specular_residuals_of_a_pixel_subset_are_the_full_ones(name):
 
 
 def test_glossy_reference_keeps_its_lobes(tmp_root):
-    """The glossy Mitsuba vase (Ks 0.2, sigma 0.1, albedo 0.7 / 0.5 / 0.3): the significance test
-    keeps its lobes.  Measured: albedo 0.10 %, Ks 0.87 %, sigma 0.63 % (median relative errors,
-    Ks and sigma on the 8448 directly estimated pixels)."""
+    """The glossy Mitsuba vase (Ks 0.2, sigma 0.1, albedo 0.7 / 0.5 / 0.3): the significance and
+    consistency tests keep its lobes.  Measured: albedo 0.10 %, Ks 0.80 %, sigma 0.62 % (median
+    relative errors, Ks and sigma on the 8178 directly estimated pixels; 0.88 / 0.63 % on 8448
+    before the consistency test refuted the fits that predicted far more than an observation showed)."""
     s, e, err = _estimate("glossy", tmp_root)
     gt = s.maps("ground_truth")
     ok = np.isfinite(err).all(-1) & s.valid

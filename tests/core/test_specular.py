@@ -258,3 +258,38 @@ def test_a_lobe_counts_only_where_it_stands_out_of_the_diffuse_prediction(diffus
     # no strong observation: nothing to tell the lobe from
     none = lobe_significant(diffuse, a["theta"], a["d"], a["cos_r"], np.zeros_like(a["usable"]), ks, sigma, INTENSITY)
     assert not none.any()
+
+
+def test_an_observation_showing_no_lobe_refutes_a_lobe_fitted_from_a_tail():
+    """``lobe_consistent``: the fit reads only positive residuals.  Two noisy ones at 16 and 18
+    degrees (reduced 0.0014, 0.0002) extrapolate to a narrow, tall lobe (Ks about 0.5, sigma about
+    4 degrees: the matte Mitsuba bowl's); the pixel's observation at 2 degrees, residual 0, refutes it.
+    Exact lobes, the synthetic set's, are never refuted; nor is a fit whose observations show at
+    least a fifth of it."""
+    from core.estimation.specular import lobe_consistent
+    theta = np.radians([[16.0], [18.0], [2.0], [7.0]])
+    d = np.full((4, 1), 500.0)
+    cos_r = np.ones((4, 1))
+    unit = INTENSITY / 500.0**2
+    S = np.zeros((4, 1, 3))
+    S[0, 0], S[1, 0] = 0.0014 * unit / 3, 0.0002 * unit / 3
+    S[3, 0] = -0.004 * unit / 3
+    usable = np.ones((4, 1), bool)
+    ks, sigma, ok = fit_specular(S, theta, d, cos_r, usable, INTENSITY)
+    assert ok[0] and ks[0].sum() > 0.3 and np.degrees(sigma[0]) < 6.0       # the tail's extrapolation
+    diffuse = np.full((4, 1), 0.8 / np.pi * unit)                        # a matte surface's prediction
+    assert not lobe_consistent(S.sum(-1), diffuse, theta, d, cos_r, usable, ks, sigma, INTENSITY)[0]
+    # without the observations near the peak, nothing refutes it
+    assert lobe_consistent(S.sum(-1), diffuse, theta, d, cos_r, usable & (theta > np.radians(10)), ks, sigma,
+                           INTENSITY)[0]
+    # observations near the peak showing a fifth of the lobe do not refute it
+    g = np.exp(-theta[2:, 0] ** 2 / (2 * sigma[0] ** 2))
+    S2 = S.copy()
+    S2[2:, 0] = 0.21 * ks[0][None] * g[:, None] * unit
+    assert lobe_consistent(S2.sum(-1), diffuse, theta, d, cos_r, usable, ks, sigma, INTENSITY)[0]
+    # the synthetic set's exact lobes
+    a, _, _ = synthetic()
+    ks, sigma, ok = fit_specular(a["S"], a["theta"], a["d"], a["cos_r"], a["usable"], INTENSITY)
+    diffuse = np.broadcast_to(4.0 * np.where(a["usable"], a["S"].sum(-1), 0.0).max(0), a["theta"].shape)
+    assert lobe_consistent(a["S"].sum(-1), diffuse, a["theta"], a["d"], a["cos_r"], a["usable"], ks, sigma,
+                           INTENSITY)[ok].all()
