@@ -157,3 +157,26 @@ def test_matte_bowl_gets_no_lobe(bowl_error):
     _, _, e = bowl_error
     assert e.summary["counts"]["specular_status"]["estimated"] == 0
     assert not (np.nan_to_num(e.specular) > 0.005).any()
+
+
+def test_relit_bowl_with_the_true_maps_predicts_its_textures(tmp_path):
+    """Relighting with the true maps re-renders the bowl's captured textures within 1 % (median over
+    its pixels; measured -0.14 to -0.11 % over every fourth light).  Before, +14.5 to +14.8 %: the
+    convex side gathered from the concave one."""
+    from core.relight import Relighter, predict_texture
+    from core.scene import SessionGeometry
+    from core.session import Session
+
+    dst = tmp_path / DATA.name
+    shutil.copytree(DATA, dst)
+    s = Session.open(dst)
+    geom = SessionGeometry(s, use_cache=False)
+    try:
+        rl = Relighter.from_session(s, "ground_truth", geometry=geom)
+        for light in s.lights[::8]:
+            tex = s.texture(light)
+            m = s.valid & (tex[..., 1] > 0.05 * np.nanmax(tex[..., 1]))
+            assert m.sum() > 2000
+            assert abs(np.median(predict_texture(rl, s.rig, light)[m] / tex[m] - 1)) < 0.01
+    finally:
+        geom.close()
