@@ -180,3 +180,35 @@ def test_relit_bowl_with_the_true_maps_predicts_its_textures(tmp_path):
             assert abs(np.median(predict_texture(rl, s.rig, light)[m] / tex[m] - 1)) < 0.01
     finally:
         geom.close()
+
+
+@pytest.mark.parametrize("share, convex_max", [(None, 0.05), (0.0, None)])
+def test_noisy_range_scan_of_a_flat_sheet(tmp_path, monkeypatch, share, convex_max):
+    """Range noise parts a flat sheet's two scans too: at 0.2 mm (std along the ray) the Mitsuba
+    fold sheet's geometry simulated at 256 x 96 gave its convex side form-factor rows of 0.49 and the
+    albedo -8.7 % with no coincident tolerance; with it, 0.017 and +0.3 %.  Here the simulated matte
+    V-fold sheet at 128 x 64: the convex side sees nothing (measured: rows 0.007) and the albedo holds
+    (-0.04 % median); the control, with the tolerance off, fails both (0.505, -10.2 %)."""
+    import core.scene.rangemesh as rm
+    from core.scene import SessionGeometry
+    from core.sim import SimOptions, make_simulator, simulate_session_job
+    from core.sim.objects import vfold_sheet
+
+    if share is not None:
+        monkeypatch.setattr(rm, "COINCIDENT_EDGE_SHARE", share)
+    sim = make_simulator(vfold_sheet(), (128, 64), SimOptions(range_noise=0.2, seed=3))
+    s = run(simulate_session_job(tmp_path / "s", sim, [2, 30, 32, 33, 35, 56]))
+    geom = SessionGeometry(s, use_cache=False)
+    try:
+        rows = np.asarray(run(geom.form_factors_job()).sum(axis=1)).ravel()
+        convex = geom.patch_normals[:, 2] < -0.3
+        assert convex.sum() > 500
+        e = run(estimate_job(s, "refined", geometry=geom))
+        err = (e.albedo / s.maps("ground_truth").albedo - 1.0)[..., 1]
+        med = abs(np.median(err[np.isfinite(err)]))
+        if convex_max is None:
+            assert rows[convex].mean() > 0.2 and med > 0.02
+        else:
+            assert rows[convex].mean() < convex_max and med < 0.01
+    finally:
+        geom.close()
