@@ -271,10 +271,9 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
         # and its lobe is told from an error of the diffuse prediction (docs/estimation.md)
         val = textures.reshape(textures.shape[0], -1, 3)[:, px]
         strong = usable & cls.specular.reshape(len(cls.lights), -1)[:, px]
-        ok_s &= lobe_significant((val - S).sum(-1), theta, d, cos_r, strong, ks_s, sig_s,
-                                 geom.rig.light_intensity)
-        ok_s &= lobe_consistent(S.sum(-1), (val - S).sum(-1), theta, d, cos_r, usable, ks_s, sig_s,
-                                geom.rig.light_intensity)
+        diffuse = (val - S).sum(-1)
+        ok_s &= lobe_significant(diffuse, theta, d, cos_r, strong, ks_s, sig_s, geom.rig.light_intensity)
+        ok_s &= lobe_consistent(S.sum(-1), diffuse, theta, d, cos_r, usable, ks_s, sig_s, geom.rig.light_intensity)
         yield Progress("specular fit", 1, 1)
     with timer.stage("interpolation"):
         h, wd = geom.shape

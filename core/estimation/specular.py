@@ -149,6 +149,13 @@ def _sigma_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, use: np.ndarray, min
     return b, sigma, ok
 
 
+def _lobe(theta: np.ndarray, d: np.ndarray, cos_r: np.ndarray, ks: np.ndarray, sigma: np.ndarray,
+          intensity: float) -> np.ndarray:
+    """(k, n) the fitted lobe ``ks`` (n, 3), ``sigma`` (n,) at the observations, summed over channels."""
+    g = np.exp(-np.square(theta) / (2.0 * np.square(sigma)[None]))
+    return float(intensity) / np.square(d) / cos_r * g * np.sum(ks, axis=-1)[None]
+
+
 def lobe_significant(diffuse: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_r: np.ndarray, strong: np.ndarray,
                      ks: np.ndarray, sigma: np.ndarray, intensity: float, *,
                      min_share: float = MIN_LOBE_SHARE) -> np.ndarray:
@@ -164,8 +171,7 @@ def lobe_significant(diffuse: np.ndarray, theta: np.ndarray, d: np.ndarray, cos_
     interreflection, normals), which the fit reads as a faint broad lobe.
     """
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        g = np.exp(-np.square(theta) / (2.0 * np.square(sigma)[None]))
-        lobe = float(intensity) / np.square(d) / cos_r * g * np.sum(ks, axis=-1)[None]
+        lobe = _lobe(theta, d, cos_r, ks, sigma, intensity)
         share = np.where(strong & (diffuse > 0), lobe / np.where(diffuse > 0, diffuse, 1.0), 0.0)
     peak = np.nan_to_num(share).max(axis=0) if share.shape[0] else np.zeros(share.shape[1])
     return peak >= min_share
@@ -188,8 +194,7 @@ def lobe_consistent(residual: np.ndarray, diffuse: np.ndarray, theta: np.ndarray
     theta, d, cos_r, usable : (k, n) as in :func:`fit_specular`.  ks (n, 3), sigma (n,): its result.
     """
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        g = np.exp(-np.square(theta) / (2.0 * np.square(sigma)[None]))
-        lobe = float(intensity) / np.square(d) / cos_r * g * np.sum(ks, axis=-1)[None]
+        lobe = _lobe(theta, d, cos_r, ks, sigma, intensity)
         short = lobe - residual
         refutes = (usable & np.isfinite(short) & (short > min_share * np.maximum(diffuse, 0.0))
                    & (short > (1.0 - shown) * lobe))

@@ -32,10 +32,13 @@ SIDE_OFFSET_MM = 2e-4
 #: a surface facing against a ray's origin surface is its other side when their normals are
 #: within this angle of opposite (a curved sheet's two triangulations tilt apart by edge / radius)
 COINCIDENT_ANGLE_DEG = 30.0
+_AGAINST = -np.cos(np.radians(COINCIDENT_ANGLE_DEG))
 #: passes through the other side of a sheet per ray (a grazing ray may cross its facets more than once)
 COINCIDENT_PASSES = 4
 #: a ray passing through resumes this far (mm) beyond the hit
 _RESUME_MM = 1e-3
+#: the primitive-only query casts again the rays this much (mm) beyond ``coincident_mm`` by the plane
+_PLANE_SLACK_MM = 0.01
 
 
 @dataclass
@@ -190,15 +193,21 @@ class RayScene:
             self._face_n = np.nan_to_num(fn).astype(np.float32)
         return self._face_n[np.maximum(prim, 0)]
 
-    def _other_side(self, d: np.ndarray, n: np.ndarray, prim: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
+    def _other_side(self, d: np.ndarray, n: np.ndarray, prim: np.ndarray, t: np.ndarray,
+                    slack: float = 0.0) -> np.ndarray:
         """(n,) bool: hits (distance ``t`` along ``d``) on a surface facing against the origins' normals
-        ``n``, within ``coincident_mm`` of the origin along them: the other side of the sheet
-        (``t`` None: at any distance)."""
-        against = np.einsum("ij,ij->i", self._face_normals(prim), n) < -np.cos(np.radians(COINCIDENT_ANGLE_DEG))
-        out = (prim >= 0) & against
-        if t is not None:
-            out &= t * np.einsum("ij,ij->i", d, n) < self.coincident_mm
-        return out
+        ``n``, within ``coincident_mm`` (plus ``slack``) of the origin along them: the other side of the sheet."""
+        against = np.einsum("ij,ij->i", self._face_normals(prim), n) < _AGAINST
+        return (prim >= 0) & against & (t * np.einsum("ij,ij->i", d, n) < self.coincident_mm + slack)
+
+    def _plane_distance(self, o: np.ndarray, d: np.ndarray, prim: np.ndarray) -> np.ndarray:
+        """(n,) float64 distance along ``d`` from centred origins ``o`` to the plane of each hit triangle
+        (the unmoved mesh's; inf on a miss or a ray along the plane)."""
+        m = self._face_normals(prim).astype(np.float64)
+        v0 = self.vertices[self.faces[np.maximum(prim, 0), 0]] - self._centre
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = np.einsum("ij,ij->i", v0 - o, m) / np.einsum("ij,ij->i", d, m)
+        return np.where((prim >= 0) & np.isfinite(t), t, np.inf)
 
     def _backs(self, d: np.ndarray, prim: np.ndarray) -> np.ndarray:
         """(n,) bool: hits on a triangle's back."""
@@ -230,7 +239,7 @@ class RayScene:
             step, (p2, f2, u2, v2) = self._beyond(o, d, t, idx, tfar)
             mb, m2 = self._face_normals(prim[idx]), self._face_normals(p2)
             take = ((p2 >= 0) & (np.einsum("ij,ij->i", m2, d[idx]) < 0)
-                    & (np.einsum("ij,ij->i", m2, mb) < -np.cos(np.radians(COINCIDENT_ANGLE_DEG)))
+                    & (np.einsum("ij,ij->i", m2, mb) < _AGAINST)
                     & ((f2 + _RESUME_MM) * np.einsum("ij,ij->i", d[idx], mb) < self.coincident_mm))
             sel = idx[take]
             prim[sel], u[sel], v[sel], tfar[sel] = p2[take], u2[take], v2[take], step[take] + f2[take]
@@ -252,8 +261,8 @@ class RayScene:
         where only the triangle is needed (form factors).  ``centred``: the origins are
         already relative to :attr:`centre` (float32 rays passed to embree as they are).
         ``normals``: as :meth:`first_hit`'s, or a function of ray indices (m,) giving their (m, 3)
-        normals, asked for the rays that hit only; those meeting a surface facing against them, or
-        a back, are cast again, with distances.
+        normals, asked for the rays that hit only; those meeting a back, or a surface facing against
+        them near the origin (by the distance to the hit triangle's plane), are cast again.
 
         Returns
         -------
@@ -271,7 +280,9 @@ class RayScene:
         if normals is not None and self.coincident_mm > 0:
             hit = np.nonzero(prim >= 0)[0]          # a few per cent of the rays: the rest stay as they are
             n = (normals(hit) if callable(normals) else np.asarray(normals).reshape(-1, 3)[hit]).astype(np.float32)
-            again = self._other_side(d[hit], n, prim[hit]) | self._backs(d[hit], prim[hit])
+            near = self._plane_distance(o[hit], d[hit], prim[hit])
+            # the slack covers embree's copy standing SIDE_OFFSET_MM off the plane: resolve decides
+            again = self._other_side(d[hit], n, prim[hit], near, _PLANE_SLACK_MM) | self._backs(d[hit], prim[hit])
             idx = hit[again]
             if idx.size:
                 prim[idx] = self.resolve(o[idx], d[idx], None, n[again])[0]
@@ -304,7 +315,7 @@ class RayScene:
             return self._scene.run(o_, d_, dists=t_.copy(), query="OCCLUDED")
 
         blocked = np.concatenate(self._map(run, n, o, d, t)) >= 0
-        if normals is not None and self.coincident_mm > 0 and t is not None:
+        if normals is not None and self.coincident_mm > 0 and t is not None:    # t: always, once prepared
             idx = np.nonzero(blocked)[0]
             if idx.size:
                 nrm = np.asarray(normals, dtype=np.float32).reshape(-1, 3)[idx]
