@@ -10,6 +10,13 @@ containers and ``taskset`` restrict), at most :data:`MAX_THREADS`, or
 from __future__ import annotations
 
 import os
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import TypeVar
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 #: more threads than this gain nothing measurable on the stages' batch sizes
 MAX_THREADS = 8
@@ -29,3 +36,28 @@ def thread_count() -> int:
     if env.isdigit() and int(env) > 0:
         return int(env)
     return min(MAX_THREADS, available_cores())
+
+
+def ordered_map(fn: Callable[[T], R], items: Sequence[T], threads: int | None = None) -> Iterator[R]:
+    """``fn`` of each of ``items`` in threads, yielded in order; at most ``threads`` run ahead.
+
+    A generator closed early (a cancel) waits only for the calls already running.
+    ``threads`` defaults to :func:`thread_count`; 1 calls ``fn`` on this thread.
+    """
+    k = thread_count() if threads is None else max(1, int(threads))
+    if k == 1 or len(items) < 2:
+        for item in items:
+            yield fn(item)
+        return
+    with ThreadPoolExecutor(k) as pool:
+        futures: deque[Future[R]] = deque()
+        try:
+            for item in items:
+                futures.append(pool.submit(fn, item))
+                if len(futures) > k:
+                    yield futures.popleft().result()
+            while futures:
+                yield futures.popleft().result()
+        finally:
+            for f in futures:
+                f.cancel()

@@ -16,11 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from core.indexing import take_rows
 from core.scene import SessionGeometry
 from core.scene.completion import MIN_SIDE_VIEW, Completion, completion, side_light_positions
 
-__all__ = ["MIN_SIDE_VIEW", "RELIED_SHARE", "SIDE_BOUNCES", "Completion", "completion", "light_part", "relied",
-           "side_radiosity_gather", "side_radiosity_gather_many"]
+__all__ = ["MIN_SIDE_VIEW", "RELIED_SHARE", "SIDE_BOUNCES", "Completion", "completion", "completion_terms",
+           "light_part", "relied", "side_radiosity_gather", "side_radiosity_gather_many"]
 
 #: sweeps of the completed sides' radiosity among themselves
 SIDE_BOUNCES = 8
@@ -77,8 +78,16 @@ def side_radiosity_gather_many(comp: Completion, parts: list[_LightPart], rho: n
     """:func:`side_radiosity_gather` of L lights at once (their sweeps share the sparse products; the
     same values): ``parts`` (L,); ``b_obs`` (k, P, 3), ``h_obs`` and ``trusted`` (k, P) of k >= L lights,
     ``which`` (L,) the parts' lights among them (default all k).  Returns (R_l, 3) each."""
+    which = np.arange(len(parts)) if which is None else np.asarray(which, np.intp)
+    seen = [n for n, p in enumerate(parts) if p.f_rows.nnz]      # rows that see no side gather nothing
+    outs = [np.zeros((p.f_rows.shape[0], 3)) for p in parts]
+    if len(seen) < len(parts):
+        if seen:
+            for n, o in zip(seen, side_radiosity_gather_many(comp, [parts[n] for n in seen], rho, b_obs, h_obs,
+                                                             trusted, which[seen]), strict=True):
+                outs[n] = o
+        return outs
     n_l = len(parts)
-    which = np.arange(n_l) if which is None else np.asarray(which, np.intp)
     rho_c = rho[comp.neighbour][:, None]                                     # (C, 1, 3)
     cols, f_front = comp.front_cols       # only the scanned patches the sides see (speed)
     at = (which[:, None], cols[None, :])
@@ -90,16 +99,45 @@ def side_radiosity_gather_many(comp: Completion, parts: list[_LightPart], rho: n
         b_c = rho_c * (h_own + from_scanned + (comp.f_back @ b_c.reshape(-1, 3 * n_l)).reshape(b_c.shape))
     g_c = from_scanned + (comp.f_back @ b_c.reshape(-1, 3 * n_l)).reshape(b_c.shape)
     rho_c = rho_c[:, 0]
-    outs = []
     for li, part in enumerate(parts):
         j = part.f_rows.indices
-        contrib = part.f_rows.data[:, None] * rho_c[j] * (part.h_entry[:, None] + g_c[j, li])
+        contrib = part.f_rows.data[:, None] * take_rows(rho_c, j) * (part.h_entry[:, None] + take_rows(g_c[:, li], j))
         rows = np.repeat(np.arange(part.f_rows.shape[0]), np.diff(part.f_rows.indptr))
         out = np.zeros((part.f_rows.shape[0], 3))
         for ch in range(3):
             out[:, ch] = np.bincount(rows, weights=contrib[:, ch], minlength=out.shape[0])
-        outs.append(out)
+        outs[li] = out
     return outs
+
+
+def completion_terms(geom: SessionGeometry, lights, obs: tuple, terms: list, memo: dict):
+    """``extra(t, rho)``: the irradiance each row of a :class:`core.estimation.gather.LightTerms` ``t``
+    gathers from completed sides under albedo ``rho`` (P, 3) (None without any), and the completion.
+
+    ``memo["completion"]``: the :func:`completion` of these rows (computed by the caller); the
+    shadow rays per light are kept in ``memo`` too.  ``lights``: the captured candidates (k,),
+    ``obs``: :func:`core.estimation.observations.patch_observations`.
+    """
+    b_obs, h_obs, usable, score, trusted = obs
+    comp = memo["completion"]
+    if comp is None:
+        return None, None
+    parts = {}
+    for t in terms:
+        key = ("completion", t.light_index)
+        cached = memo.get(key)
+        if cached is None or not np.array_equal(cached[0], t.rows):
+            memo[key] = cached = (t.rows, light_part(geom, comp, lights[t.light_index], t.rows))
+        parts[t.light_index] = cached[1]
+    last: dict = {}
+
+    def extra(t, rho: np.ndarray) -> np.ndarray:
+        if last.get("rho") is not rho:      # every light's at once for this albedo (one set of sweeps)
+            which = [u.light_index for u in terms]
+            outs = side_radiosity_gather_many(comp, [parts[i] for i in which], rho, b_obs, h_obs, trusted, which)
+            last.update(rho=rho, out={id(u): o for u, o in zip(terms, outs, strict=True)})
+        return last["out"][id(t)]
+    return extra, comp
 
 
 def relied(share: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ docs/method.md, "Diffuse albedo: radiosity"; docs/estimation.md, "Which light po
 from __future__ import annotations
 
 from collections.abc import Generator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -41,6 +42,7 @@ from core.estimation.observations import (
     pixel_use,
 )
 from core.estimation.shift import DEFAULT_SAMPLES, indirect_shift
+from core.indexing import take_rows
 from core.progress import Progress
 from core.scene import SessionGeometry
 
@@ -118,17 +120,28 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
         raise InvalidInput(f"method {method!r} needs the form factors")
     obs = patch_observations(geom, textures, lg, cls, combine, use)
     b_obs, h_obs, usable, score, trusted = obs
-    terms, est, gath, entries = yield from _per_light(geom, F, cls, obs, memo, neighbours, combine)
+    rows_of = _rows_of(usable, score, combine)
+    with ThreadPoolExecutor(1) as pool:     # the completed sides' rays meanwhile (they need the rows only)
+        if "completion" not in memo:
+            ask = [(cls.lights[i], r) for i, r in enumerate(rows_of) if r.size]
+            memo["completion"] = pool.submit(cpl.completion, geom, F, ask)
+        terms, est, gath, entries = yield from _per_light(geom, F, cls, obs, memo, neighbours, rows_of)
+        if isinstance(memo["completion"], Future):
+            memo["completion"] = memo["completion"].result()
     score_p = np.where(usable, score, -np.inf)
     patch = combine_over_lights(est, score_p, combine)
     iterations = 0
     fallback = geom.to_patches(conv)
-    extra, comp = _completion_terms(geom, F, cls, obs, terms, memo)
+    extra, comp = cpl.completion_terms(geom, cls.lights, obs, terms, memo)
     if method == "refined":
-        patch, iterations = refine(terms, est, gath, score_p, combine, patch, fallback,
-                                    b_obs, h_obs, trusted, tol, max_iter, extra)
+        shifts = _cached_shifts(terms, memo, shift_samples) if shift_samples else None
+        if shifts is None:      # the shift needs an albedo: the fixed point without it first
+            patch, iterations = refine(terms, est, gath, score_p, combine, patch, fallback,
+                                       b_obs, h_obs, trusted, tol, max_iter, extra)
         if shift_samples:
-            shifts = yield from _shifts(geom, F, cls, terms, fill_rho(patch, fallback), trusted, memo, shift_samples)
+            if shifts is None:
+                shifts = yield from _shifts(geom, F, cls, terms, fill_rho(patch, fallback), trusted, memo,
+                                            shift_samples)
             patch, more = refine(terms, est, gath, score_p, combine, patch, fallback,
                                  b_obs, h_obs, trusted, tol, max_iter, extra, shifts)
             iterations += more
@@ -228,35 +241,6 @@ def _relied(geom: SessionGeometry, terms: list[LightTerms], gath: np.ndarray, ex
 COMPLETION_SWEEPS = 3
 
 
-def _completion_terms(geom: SessionGeometry, F, cls: Classification, obs: tuple, terms: list[LightTerms],
-                      memo: dict):
-    """``extra(t, rho)``: each row's irradiance from completed sides (None without any), and the completion."""
-    b_obs, h_obs, usable, score, trusted = obs
-    if "completion" not in memo:
-        memo["completion"] = cpl.completion(geom, F, [(cls.lights[t.light_index], t.rows) for t in terms])
-    comp = memo["completion"]
-    if comp is None:
-        return None, None
-    parts = {}
-    for t in terms:
-        key = ("completion", t.light_index)
-        cached = memo.get(key)
-        if cached is None or not np.array_equal(cached[0], t.rows):
-            memo[key] = cached = (t.rows, cpl.light_part(geom, comp, cls.lights[t.light_index], t.rows))
-        parts[t.light_index] = cached[1]
-
-    last: dict = {}
-
-    def extra(t: LightTerms, rho: np.ndarray) -> np.ndarray:
-        if last.get("rho") is not rho:      # every light's at once for this albedo (one set of sweeps)
-            which = [u.light_index for u in terms]
-            outs = cpl.side_radiosity_gather_many(comp, [parts[i] for i in which], rho, b_obs, h_obs, trusted,
-                                                  which)
-            last.update(rho=rho, out={id(u): o for u, o in zip(terms, outs, strict=True)})
-        return last["out"][id(t)]
-    return extra, comp
-
-
 def _paper_with_completion(terms: list[LightTerms], est: np.ndarray, gath: np.ndarray, score_p: np.ndarray,
                            combine: str, patch: np.ndarray, fallback: np.ndarray, extra) -> np.ndarray:
     """Eq. 6 with the completed sides' radiosity added, their albedo updated from the estimate (sweeps).
@@ -279,20 +263,24 @@ def _paper_with_completion(terms: list[LightTerms], est: np.ndarray, gath: np.nd
     return patch
 
 
+def _rows_of(usable: np.ndarray, score: np.ndarray, combine: str) -> list[np.ndarray]:
+    """Per light (k,), the patches whose estimate refers to it: the best-scored usable one's (all usable ones
+    for ``median``); ``usable``, ``score`` (k, P)."""
+    if combine == "median":
+        return [np.nonzero(u)[0] for u in usable]
+    best = np.argmax(np.where(usable, score, -np.inf), axis=0)
+    has = usable.any(0)
+    return [np.nonzero(has & (best == i))[0] for i in range(usable.shape[0])]
+
+
 def _per_light(geom: SessionGeometry, F: sp.csr_matrix, cls: Classification, obs: tuple, memo: dict,
-               neighbours: str, combine: str
+               neighbours: str, rows_of: list[np.ndarray]
                ) -> Generator[Progress, None, tuple[list[LightTerms], np.ndarray, np.ndarray, int]]:
-    """Eq. 6 for the patches referred to each light: terms, estimates (k, P, 3), gathered (k, P, 3), entries."""
+    """Eq. 6 for the patches ``rows_of`` each light: terms, estimates (k, P, 3), gathered (k, P, 3), entries."""
     b_obs, h_obs, usable, score, trusted = obs
     k = len(cls.lights)
     P = geom.n_patches
     positions = np.stack([geom.patch_light_positions(light) for light in cls.lights])   # (k, P, 3)
-    if combine != "median":
-        best = np.argmax(np.where(usable, score, -np.inf), axis=0)
-        has = usable.any(0)
-        rows_of = [np.nonzero(has & (best == i))[0] for i in range(k)]
-    else:
-        rows_of = [np.nonzero(usable[i])[0] for i in range(k)]
     terms: list[LightTerms] = []
     est = np.full((k, P, 3), np.nan)
     gath = np.full((k, P, 3), np.nan)
@@ -320,14 +308,21 @@ def _shifts(geom: SessionGeometry, F, cls: Classification, terms: list[LightTerm
 
     They are second order in the albedo: a later pass (the specular lobes removed) keeps them.
     """
-    key = ("shift", samples)
-    cached = memo.get(key)
+    cached = _cached_shifts(terms, memo, samples)
+    if cached is not None:
+        return cached
+    shifts = yield from indirect_shift(geom, F, list(cls.lights), terms, rho, trusted, samples)
+    memo[("shift", samples)] = ([t.rows for t in terms], shifts)
+    return shifts
+
+
+def _cached_shifts(terms: list[LightTerms], memo: dict, samples: int) -> list[np.ndarray] | None:
+    """The shifts an earlier pass computed for the same rows of every light, else None."""
+    cached = memo.get(("shift", samples))
     if cached is not None and len(cached[0]) == len(terms) and all(
             np.array_equal(r, t.rows) for r, t in zip(cached[0], terms, strict=True)):
         return cached[1]
-    shifts = yield from indirect_shift(geom, F, list(cls.lights), terms, rho, trusted, samples)
-    memo[key] = ([t.rows for t in terms], shifts)
-    return shifts
+    return None
 
 
 def _memo(reuse: dict | None, cls: Classification, F, *settings) -> dict:
@@ -378,7 +373,7 @@ def _corner_ratio(texture: np.ndarray, lg: LightGeometry, px: np.ndarray, g: np.
     """(n, 3) ``pi v / (h + G)`` of pixels ``px`` (n,) under one light with gathered irradiance ``g`` (n, 3)."""
     den = lg.h.ravel()[px, None] + g
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(den > 0, np.pi * texture.reshape(-1, 3)[px] / den, np.nan)
+        return np.where(den > 0, np.pi * take_rows(texture.reshape(-1, 3), px) / den, np.nan)
 
 
 def _one_light_corners(pp: np.ndarray, textures: np.ndarray, lg: list[LightGeometry],

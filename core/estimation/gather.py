@@ -12,6 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from core.estimation.observations import combine_over_lights
+from core.indexing import take_pairs, take_rows
 from core.scene import SessionGeometry
 
 #: form-factor entries whose shadow rays go to embree at once
@@ -52,8 +53,8 @@ def entry_irradiance(geom: SessionGeometry, f_sub: sp.csr_matrix, light_pos_rows
     for s in range(0, cols.shape[0], chunk):
         e = min(cols.shape[0], s + chunk)
         j = cols[s:e]
-        out[s:e] = geom.irradiance(geom.patch_centroids[j], geom.patch_normals[j],
-                                   light_pos_rows[rows[s:e]], shadows=True)
+        out[s:e] = geom.irradiance(take_rows(geom.patch_centroids, j), take_rows(geom.patch_normals, j),
+                                   take_rows(light_pos_rows, rows[s:e]), shadows=True)
     return out
 
 
@@ -88,21 +89,21 @@ def _nearest_observation(f_sub: sp.csr_matrix, pos_rows: np.ndarray, positions: 
         j, p = cols[s:e], pos_rows[rows[s:e]]
         best = np.full(e - s, np.inf)
         for l in range(positions.shape[0]):
-            d2 = np.sum(np.square(positions[l, j] - p), axis=1)
-            d2[~(trusted[l, j] & (h_obs[l, j] > 0))] = np.inf
-            better = d2 < best
-            best[better] = d2[better]
-            out[s:e][better] = l
+            m = np.nonzero(trusted[l][j] & (h_obs[l][j] > 0))[0]        # the competing entries only
+            d2 = np.sum(np.square(take_rows(positions[l], j[m]) - take_rows(p, m)), axis=1)
+            better = d2 < best[m]
+            best[m[better]] = d2[better]
+            out[s + m[better]] = l
     return out
 
 
 def paper_gather(t: LightTerms, b_obs: np.ndarray, h_obs: np.ndarray) -> np.ndarray:
     """sum_j F_ij B_j(p_i), each B_j converted from its observation to p_i by eq. 7; (R, 3)."""
     j = t.f_sub.indices
-    hold = h_obs[t.src, j]
+    hold = take_pairs(h_obs, t.src, j)
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where((hold > 0) & (t.h_new > 0), t.h_new / np.where(hold > 0, hold, 1.0), 0.0)
-    return _row_sums(t, (t.f_sub.data * scale)[:, None] * b_obs[t.src, j])
+    return _row_sums(t, (t.f_sub.data * scale)[:, None] * take_pairs(b_obs, t.src, j))
 
 
 def _row_sums(t: LightTerms, contrib: np.ndarray) -> np.ndarray:
@@ -144,10 +145,11 @@ class EntryParts:
 def entry_parts(t: LightTerms, b_obs: np.ndarray, h_obs: np.ndarray, trusted: np.ndarray,
                 shift: np.ndarray | None = None) -> EntryParts:
     j = t.f_sub.indices
-    ok = trusted[t.src, j]
+    ok = take_pairs(trusted, t.src, j)
     rows = np.repeat(np.arange(t.f_sub.shape[0]), np.diff(t.f_sub.indptr))
-    dh = (t.h_new - np.where(ok, h_obs[t.src, j], 0.0))[:, None]
-    return EntryParts(rows, np.where(ok[:, None], b_obs[t.src, j], 0.0), dh if shift is None else dh + shift)
+    dh = (t.h_new - np.where(ok, take_pairs(h_obs, t.src, j), 0.0))[:, None]
+    bo = np.where(ok[:, None], take_pairs(b_obs, t.src, j), 0.0)
+    return EntryParts(rows, bo, dh if shift is None else dh + shift)
 
 
 def refined_gather(t: LightTerms, rho: np.ndarray, b_obs: np.ndarray, h_obs: np.ndarray,
@@ -166,7 +168,7 @@ def refined_gather(t: LightTerms, rho: np.ndarray, b_obs: np.ndarray, h_obs: np.
     (R, 3) float64.
     """
     e = entry_parts(t, b_obs, h_obs, trusted) if parts is None else parts
-    contrib = t.f_sub.data[:, None] * np.maximum(e.bo + rho[t.f_sub.indices] * e.dh, 0.0)
+    contrib = t.f_sub.data[:, None] * np.maximum(e.bo + take_rows(rho, t.f_sub.indices) * e.dh, 0.0)
     n = t.f_sub.shape[0]
     out = np.empty((n, 3))
     for c in range(3):

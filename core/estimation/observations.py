@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.estimation.classify import Classification
+from core.indexing import take_rows
 from core.scene import SessionGeometry
 from core.scene.rangemesh import bent_quads
 
@@ -159,7 +160,9 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
     use = pixel_use(textures, lg, cls)[0] if use is None else use
     for i in range(k):
         h = lg[i].h.ravel()[pp]
-        b_obs[i] = np.pi * np.einsum("pc,pcj->pj", w, textures[i].reshape(-1, 3)[pp])
+        # (P, 4, 3) corner values, float64 first: einsum is several times slower on mixed types
+        corners = take_rows(textures[i].reshape(-1, 3), pp).astype(np.float64)
+        b_obs[i] = np.pi * np.einsum("pc,pcj->pj", w, corners)
         h_obs[i] = np.einsum("pc,pc->p", w, h)
         usable[i] = use[i][pp].all(axis=1)
         trusted[i] = ~(cls.specular[i] | cls.saturated[i]).ravel()[pp].any(axis=1) & ~bent

@@ -17,6 +17,8 @@ from collections.abc import Generator, Sequence
 import numpy as np
 import scipy.sparse as sp
 
+from core.indexing import take_pairs
+from core.parallel import ordered_map
 from core.progress import Progress
 from core.scene import SessionGeometry, radiosity
 
@@ -132,15 +134,18 @@ def indirect_shift(geom: SessionGeometry, F: sp.csr_matrix, lights: Sequence[int
     new = [np.zeros((j.shape[0], 3)) for _, j, _ in ents]
     old = [np.zeros((j.shape[0], 3)) for _, j, _ in ents]
     yield Progress("interreflection shift", 0, k)
-    for li, light in enumerate(lights):
-        used_new = [n for n, t in enumerate(terms) if t.light_index == li and ents[n][2].any()]
-        used_old = [n for n, t in enumerate(terms) if np.any(ents[n][2] & (t.src == li))]
-        if used_new or used_old:
-            G = sampled_indirect(geom, system, light, rho, cols)              # (R, A, 3)
-            for n in used_new:
+    used = [([n for n, t in enumerate(terms) if t.light_index == li and ents[n][2].any()],
+             [n for n, t in enumerate(terms) if np.any(ents[n][2] & (t.src == li))]) for li in range(k)]
+    solved = [li for li in range(k) if used[li][0] or used[li][1]]
+    # each light's solves are independent: two at once keep both cores busy between the products
+    Gs = ordered_map(lambda li: sampled_indirect(geom, system, lights[li], rho, cols), solved)
+    for li in range(k):
+        if li in solved:
+            G = next(Gs)                                                     # (R, A, 3)
+            for n in used[li][0]:
                 r, j, on = ents[n]
                 new[n][on] = _interpolate(G, slot[j[on]], xc[r[on]], cols, w, geom.wrap)
-            for n in used_old:
+            for n in used[li][1]:
                 r, j, on = ents[n]
                 m = on & (terms[n].src == li)
                 old[n][m] = _interpolate(G, slot[j[m]], xc[j[m]], cols, w, geom.wrap)
@@ -148,7 +153,7 @@ def indirect_shift(geom: SessionGeometry, F: sp.csr_matrix, lights: Sequence[int
     out = []
     for n, t in enumerate(terms):
         _, j, _ = ents[n]
-        ok = trusted[t.src, j]
+        ok = take_pairs(trusted, t.src, j)
         out.append(np.where(ok[:, None], new[n] - old[n], new[n]))
     return out
 
@@ -173,4 +178,4 @@ def _interpolate(G: np.ndarray, at: np.ndarray, x: np.ndarray, cols: np.ndarray,
                  wrap: bool) -> np.ndarray:
     """(n, 3): ``G`` (R, A, 3) of rows ``at`` (n,) interpolated to column coordinates ``x`` (n,)."""
     i0, i1, f = column_weights(x, cols, width, wrap)
-    return (1.0 - f)[:, None] * G[at, i0] + f[:, None] * G[at, i1]
+    return (1.0 - f)[:, None] * take_pairs(G, at, i0) + f[:, None] * take_pairs(G, at, i1)

@@ -200,7 +200,7 @@ class _PatchSampler:
         c[:, 2] = s * r[1]
         c[:, 1] = s - c[:, 2]
         c[:, 3] = RAY_OFFSET_MM
-        org = np.einsum("mk,mkj->mj", c, g[:, 0:4])
+        org = _combine_rows(c, g, 0)
         # cosine-weighted direction about the (oriented) triangle normal: z n + x t + y b
         u1, u2 = (u.ravel() for u in stratified_grid(n_rays, m, rng, dtype=f32))
         rad = np.sqrt(u1)
@@ -209,8 +209,19 @@ class _PatchSampler:
         c[:, 0] = np.sqrt(np.maximum(f32(0.0), f32(1.0) - u1))
         c[:, 1] = rad * np.cos(phi)
         c[:, 2] = rad * np.sin(phi)
-        dirs = np.einsum("mk,mkj->mj", c, g[:, 3:6])
+        dirs = _combine_rows(c, g, 3)
         return org, dirs, tri
+
+
+def _combine_rows(c: np.ndarray, g: np.ndarray, first: int) -> np.ndarray:
+    """(n, 3) ``sum_k c[:, k] g[:, first + k]`` for ``c`` (n, K) and ``g`` (n, 6, 3) (einsum's sum, twice as fast)."""
+    out = np.empty((c.shape[0], 3), c.dtype)
+    for j in range(3):
+        acc = c[:, 0] * g[:, first, j]
+        for k in range(1, c.shape[1]):
+            acc += c[:, k] * g[:, first + k, j]
+        out[:, j] = acc
+    return out
 
 
 def _batch(scene: RayScene, sampler: _PatchSampler, patches: np.ndarray, n_rays: int, n_patches: int,

@@ -23,6 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from core.errors import InvalidInput
+from core.indexing import take_rows
 from core.progress import Progress, run
 from core.scene import ffcache, strip_gather
 from core.scene.boundary_light import turning_corners
@@ -300,8 +301,9 @@ class SessionGeometry:
         if shadows:
             lit = np.nonzero(e > 0)[0]
             if lit.size:
-                origin = x[lit] + self.shadow_lift_mm * n[lit]
-                seg = to[lit] - self.shadow_lift_mm * n[lit]
+                n_lit = take_rows(n, lit)
+                origin = take_rows(x, lit) + self.shadow_lift_mm * n_lit
+                seg = take_rows(to, lit) - self.shadow_lift_mm * n_lit
                 dist = np.linalg.norm(seg, axis=1)
                 blocked = self.scene.occluded(origin, seg / dist[:, None], dist)
                 e[lit[blocked]] = 0.0
@@ -323,8 +325,9 @@ class SessionGeometry:
         if lit.size:
             pi = lit // lp.shape[0]
             lift = np.float32(self.shadow_lift_mm)
-            origin = x[pi] + lift * n[pi]
-            seg = to.reshape(-1, 3)[lit] - lift * n[pi]
+            n_pi = take_rows(n, pi)
+            origin = take_rows(x, pi) + lift * n_pi
+            seg = take_rows(to.reshape(-1, 3), lit) - lift * n_pi
             dist = np.sqrt(np.einsum("ij,ij->i", seg, seg))
             blocked = self.scene.occluded(origin, seg / dist[:, None], dist, centred=True)
             e.reshape(-1)[lit[blocked]] = 0.0
