@@ -47,8 +47,10 @@ def _shifted(a: np.ndarray, du: int, dv: int, *, wrap: bool) -> np.ndarray:
         return out      # the shift leaves the image (windows taller than a tiny scan)
     src_rows = slice(max(dv, 0), h + min(dv, 0))
     dst_rows = slice(max(-dv, 0), h + min(-dv, 0))
-    if wrap:
-        out[dst_rows] = np.roll(a[src_rows], -du, axis=1)
+    if wrap:                # out[:, k] = a[:, (k + du) % w], by two slice copies (np.roll's values, no temporary)
+        s = du % w
+        out[dst_rows, :w - s] = a[src_rows, s:]
+        out[dst_rows, w - s:] = a[src_rows, :s]
     else:
         src_cols = slice(max(du, 0), w + min(du, 0))
         dst_cols = slice(max(-du, 0), w + min(-du, 0))
