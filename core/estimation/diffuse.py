@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Generator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 import scipy.sparse as sp
@@ -120,31 +121,17 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
         raise InvalidInput(f"method {method!r} needs the form factors")
     obs = patch_observations(geom, textures, lg, cls, combine, use)
     b_obs, h_obs, usable, score, trusted = obs
-    rows_of = _rows_of(usable, score, combine)
-    with ThreadPoolExecutor(1) as pool:     # the completed sides' rays meanwhile (they need the rows only)
-        if "completion" not in memo:
-            ask = [(cls.lights[i], r) for i, r in enumerate(rows_of) if r.size]
-            memo["completion"] = pool.submit(cpl.completion, geom, F, ask)
-        terms, est, gath, entries = yield from _per_light(geom, F, cls, obs, memo, neighbours, rows_of)
-        if isinstance(memo["completion"], Future):
-            memo["completion"] = memo["completion"].result()
+    terms, est, gath, entries = yield from _terms_and_completion(geom, F, cls, obs, memo, neighbours, combine)
     score_p = np.where(usable, score, -np.inf)
     patch = combine_over_lights(est, score_p, combine)
     iterations = 0
     fallback = geom.to_patches(conv)
     extra, comp = cpl.completion_terms(geom, cls.lights, obs, terms, memo)
     if method == "refined":
-        shifts = _cached_shifts(terms, memo, shift_samples) if shift_samples else None
-        if shifts is None:      # the shift needs an albedo: the fixed point without it first
-            patch, iterations = refine(terms, est, gath, score_p, combine, patch, fallback,
-                                       b_obs, h_obs, trusted, tol, max_iter, extra)
-        if shift_samples:
-            if shifts is None:
-                shifts = yield from _shifts(geom, F, cls, terms, fill_rho(patch, fallback), trusted, memo,
-                                            shift_samples)
-            patch, more = refine(terms, est, gath, score_p, combine, patch, fallback,
-                                 b_obs, h_obs, trusted, tol, max_iter, extra, shifts)
-            iterations += more
+        solve = partial(refine, terms, est, gath, score_p, combine, fallback=fallback, b_obs=b_obs, h_obs=h_obs,
+                        trusted=trusted, tol=tol, max_iter=max_iter, extra=extra)
+        patch, iterations = yield from _refined(geom, F, cls, terms, solve, patch, fallback, trusted, memo,
+                                                shift_samples)
     elif extra is not None:
         patch = _paper_with_completion(terms, est, gath, score_p, combine, patch, fallback, extra)
     albedo, patch = _sharp(geom, textures, lg, gath, score_p, combine) if sharp else (geom.to_pixels(patch), patch)
@@ -263,6 +250,22 @@ def _paper_with_completion(terms: list[LightTerms], est: np.ndarray, gath: np.nd
     return patch
 
 
+def _terms_and_completion(geom: SessionGeometry, F: sp.csr_matrix, cls: Classification, obs: tuple, memo: dict,
+                          neighbours: str, combine: str
+                          ) -> Generator[Progress, None, tuple[list[LightTerms], np.ndarray, np.ndarray, int]]:
+    """:func:`_per_light`, with ``memo["completion"]`` (:func:`core.estimation.completion.completion`)
+    computed meanwhile in a second thread when not there yet (its rays need the rows only)."""
+    rows_of = _rows_of(obs[2], obs[3], combine)
+    with ThreadPoolExecutor(1) as pool:
+        if "completion" not in memo:
+            ask = [(cls.lights[i], r) for i, r in enumerate(rows_of) if r.size]
+            memo["completion"] = pool.submit(cpl.completion, geom, F, ask)
+        out = yield from _per_light(geom, F, cls, obs, memo, neighbours, rows_of)
+        if isinstance(memo["completion"], Future):
+            memo["completion"] = memo["completion"].result()
+    return out
+
+
 def _rows_of(usable: np.ndarray, score: np.ndarray, combine: str) -> list[np.ndarray]:
     """Per light (k,), the patches whose estimate refers to it: the best-scored usable one's (all usable ones
     for ``median``); ``usable``, ``score`` (k, P)."""
@@ -302,27 +305,29 @@ def _per_light(geom: SessionGeometry, F: sp.csr_matrix, cls: Classification, obs
     return terms, est, gath, entries
 
 
-def _shifts(geom: SessionGeometry, F, cls: Classification, terms: list[LightTerms], rho: np.ndarray,
-            trusted: np.ndarray, memo: dict, samples: int) -> Generator[Progress, None, list[np.ndarray]]:
-    """The shifts of :func:`core.estimation.shift.indirect_shift`, computed once per ``memo``.
+def _refined(geom: SessionGeometry, F, cls: Classification, terms: list[LightTerms], solve, patch: np.ndarray,
+             fallback: np.ndarray, trusted: np.ndarray, memo: dict, samples: int
+             ) -> Generator[Progress, None, tuple[np.ndarray, int]]:
+    """``refined``'s (P, 3) albedo and iterations: ``solve(patch, shifts=...)`` (:func:`refine`) to a fixed
+    point, then with the shift (:func:`core.estimation.shift.indirect_shift`) from its albedo, again.
 
-    They are second order in the albedo: a later pass (the specular lobes removed) keeps them.
+    The shift is second order in the albedo: a later pass (the specular lobes removed) with the same
+    rows of every light keeps it (in ``memo``) and solves with it at once.
     """
-    cached = _cached_shifts(terms, memo, samples)
-    if cached is not None:
-        return cached
-    shifts = yield from indirect_shift(geom, F, list(cls.lights), terms, rho, trusted, samples)
-    memo[("shift", samples)] = ([t.rows for t in terms], shifts)
-    return shifts
-
-
-def _cached_shifts(terms: list[LightTerms], memo: dict, samples: int) -> list[np.ndarray] | None:
-    """The shifts an earlier pass computed for the same rows of every light, else None."""
+    if not samples:
+        return solve(patch=patch)
     cached = memo.get(("shift", samples))
+    iterations = 0
     if cached is not None and len(cached[0]) == len(terms) and all(
             np.array_equal(r, t.rows) for r, t in zip(cached[0], terms, strict=True)):
-        return cached[1]
-    return None
+        shifts = cached[1]
+    else:
+        patch, iterations = solve(patch=patch)
+        shifts = yield from indirect_shift(geom, F, list(cls.lights), terms, fill_rho(patch, fallback), trusted,
+                                           samples)
+        memo[("shift", samples)] = ([t.rows for t in terms], shifts)
+    patch, more = solve(patch=patch, shifts=shifts)
+    return patch, iterations + more
 
 
 def _memo(reuse: dict | None, cls: Classification, F, *settings) -> dict:

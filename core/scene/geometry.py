@@ -301,9 +301,8 @@ class SessionGeometry:
         if shadows:
             lit = np.nonzero(e > 0)[0]
             if lit.size:
-                n_lit = take_rows(n, lit)
-                origin = take_rows(x, lit) + self.shadow_lift_mm * n_lit
-                seg = take_rows(to, lit) - self.shadow_lift_mm * n_lit
+                origin = take_rows(x, lit) + self.shadow_lift_mm * take_rows(n, lit)
+                seg = take_rows(to, lit) - self.shadow_lift_mm * take_rows(n, lit)
                 dist = np.linalg.norm(seg, axis=1)
                 blocked = self.scene.occluded(origin, seg / dist[:, None], dist)
                 e[lit[blocked]] = 0.0
@@ -323,11 +322,9 @@ class SessionGeometry:
         e = np.where(cos > 0, np.float32(self.rig.light_intensity) * cos / d2, np.float32(0.0))
         lit = np.nonzero(e.ravel() > 0)[0]
         if lit.size:
-            pi = lit // lp.shape[0]
-            lift = np.float32(self.shadow_lift_mm)
-            n_pi = take_rows(n, pi)
-            origin = take_rows(x, pi) + lift * n_pi
-            seg = take_rows(to.reshape(-1, 3), lit) - lift * n_pi
+            pi, lift = lit // lp.shape[0], np.float32(self.shadow_lift_mm)
+            origin = take_rows(x, pi) + lift * take_rows(n, pi)
+            seg = take_rows(to.reshape(-1, 3), lit) - lift * take_rows(n, pi)
             dist = np.sqrt(np.einsum("ij,ij->i", seg, seg))
             blocked = self.scene.occluded(origin, seg / dist[:, None], dist, centred=True)
             e.reshape(-1)[lit[blocked]] = 0.0
