@@ -11,12 +11,13 @@ setup:
 run: setup
 	@bash scripts/run.sh
 
+# one worker per core (pytest-xdist), each test file on one worker: its module fixtures are made once
 test: setup
-	@.venv/bin/python -m pytest -q -p no:cacheprovider
+	@.venv/bin/python -m pytest -q -p no:cacheprovider -n auto --dist loadfile
 
 # the tests that need no window and take under ~5 s each (markers in pyproject.toml)
 test-fast: setup
-	@.venv/bin/python -m pytest -q -p no:cacheprovider -m "not slow and not gui"
+	@.venv/bin/python -m pytest -q -p no:cacheprovider -n auto --dist loadfile -m "not slow and not gui"
 
 lint: setup
 	@.venv/bin/ruff check .
