@@ -142,6 +142,19 @@ def _release(taken: list[signal.Signals]) -> None:
         signal.signal(sig, signal.SIG_DFL)
 
 
+def _interrupt_behind(e: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C (or SIGTERM, SIGHUP) that native code turned into an error of its own, if any: a C
+    extension's import interrupted raises ``ImportError: initialization failed`` from it."""
+    seen: set[int] = set()
+    cur: BaseException | None = e
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return cur
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return None
+
+
 def _quiet_sigint() -> None:
     """A second Ctrl-C while we report the first must not print a traceback."""
     _set_sigint(signal.SIG_IGN)
@@ -182,6 +195,17 @@ def main(argv: list[str] | None = None) -> int:
         text = f"{e.filename or ''} {e.strerror or e}".replace("  ", " ").strip()
         print(f"{command}: error: {_one_line(text)}", file=sys.stderr)
         return 2
+    except Exception as e:
+        stop = _interrupt_behind(e)
+        if stop is None:
+            raise
+        _quiet_sigint()
+        if isinstance(stop, Terminated):
+            print(f"{command}: terminated by {signal.Signals(stop.signum).name}; completed files are kept",
+                  file=sys.stderr)
+            return 128 + stop.signum
+        print(f"{command}: interrupted; completed files are kept", file=sys.stderr)
+        return 130
     finally:
         _release(taken)                            # in-process callers (tests) get the default action back
 

@@ -68,6 +68,44 @@ def test_ctrl_c_at_any_moment_of_the_start_is_one_line_and_130(make_session, del
     assert len(lines) == 1 and "interrupted" in lines[0], err
 
 
+@pytest.mark.parametrize("stop, code, word", [(KeyboardInterrupt(), 130, "interrupted"),
+                                              (None, 143, "terminated by SIGTERM")])
+def test_ctrl_c_turned_into_an_import_error_by_native_code_is_one_line(make_session, cli, monkeypatch, stop,
+                                                                        code, word):
+    """A Ctrl-C during a C extension's import (scipy.stats' pybind11 modules, imported lazily by
+    ``select``) reaches Python as ``ImportError: initialization failed`` raised from it: seen under
+    load, a traceback and exit 1.  Any error with an interrupt behind it ends as the interrupt does."""
+    from core.scene import normal_window
+    from reflectscan import cli as cli_module
+
+    stop = stop if stop is not None else cli_module.Terminated(signal.SIGTERM)
+
+    def interrupted_import(*a, **k):
+        try:
+            raise stop
+        except KeyboardInterrupt as e:
+            raise ImportError("initialization failed") from e
+
+    monkeypatch.setattr(normal_window, "range_noise_mm", interrupted_import)
+    s = make_session(lights=(0, 5))
+    ran = cli(["select", str(s.root), "--normal-window", "auto"])
+    assert ran.code == code, ran.err
+    lines = [ln for ln in ran.err.strip().splitlines() if not PROGRESS.match(ln.strip("\r"))]
+    assert len(lines) == 1 and word in lines[0] and "Traceback" not in ran.err, ran.err
+
+
+def test_an_error_without_an_interrupt_behind_it_is_not_taken_for_one(make_session, cli, monkeypatch):
+    from core.scene import normal_window
+
+    def broken(*a, **k):
+        raise ImportError("initialization failed")
+
+    monkeypatch.setattr(normal_window, "range_noise_mm", broken)
+    s = make_session(lights=(0, 5))
+    with pytest.raises(ImportError):
+        cli(["select", str(s.root), "--normal-window", "auto"])
+
+
 def test_atomic_writes_honour_the_umask_and_keep_an_existing_mode(tmp_path):
     old = os.umask(0o022)
     try:
