@@ -49,6 +49,7 @@ class EmulatorInputs:
     _foreign_lines: list[str]
     settings: dict[int, float]
     _limit_pins: str
+    _limits_at: float | None
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _switches(self, pos: Any) -> str: ...
@@ -148,13 +149,37 @@ class EmulatorInputs:
         """limits.c with hard limits on (``$21=1``): the limit pins' change interrupt (any change, a switch
         pressed or released: HARD_LIMIT_FORCE_STATE_CHECK is off) is ``mc_reset()`` and ``ALARM:1``, the
         critical lock, unless already in Alarm; off during homing (``limits_disable()``).  The axis stops
-        on its switch, which stays pressed (``Pn:``, ``[MSG:Check Limits]`` at the next boot)."""
-        pos = self.planner.state(now, self.mpos)[0] if self.planner.blocks else self.mpos
-        pressed = self._switches(pos)
-        changed, self._limit_pins = pressed != self._limit_pins, pressed
-        if changed and self.settings[21] and self._homing is None and self.state != "Alarm" and not self.critical:
-            self.forced_pins = pressed
-            self._alarm(1, now)
+        on its switch, which stays pressed (``Pn:``, ``[MSG:Check Limits]`` at the next boot).  The pins
+        are read along the path since the last tick: the interrupt fires where a switch changed, however
+        late this tick runs (a loaded machine), and the axis stops there."""
+        since, self._limits_at = self._limits_at, now
+        armed = self.settings[21] and self._homing is None and self.state != "Alarm" and not self.critical
+        t = self._switch_change(now if since is None or not armed else since, now)
+        if t is None:
+            return
+        self._limit_pins = self._switches(self._path_at(t))
+        if armed:
+            self.forced_pins = self._limit_pins
+            self._alarm(1, t)
+
+    def _path_at(self, t: float) -> Any:
+        return self.planner.state(t, self.mpos)[0] if self.planner.blocks else self.mpos
+
+    def _switch_change(self, since: float, now: float, step_s: float = 0.002) -> float | None:
+        """The first time in (since, now] at which the pressed switches differ from the last tick's
+        (to 0.1 ms), None when they do not."""
+        n = min(256, max(1, int((now - since) / step_s)))
+        prev = since
+        for k in range(1, n + 1):
+            t = since + (now - since) * k / n
+            if self._switches(self._path_at(t)) != self._limit_pins:
+                lo, hi = prev, t
+                while hi - lo > 1e-4:
+                    mid = (lo + hi) / 2
+                    lo, hi = (lo, mid) if self._switches(self._path_at(mid)) != self._limit_pins else (mid, hi)
+                return hi
+            prev = t
+        return None
 
     def _check_limits_at_boot(self) -> None:
         """protocol_main_loop() (config.h CHECK_LIMITS_AT_INIT): with hard limits on and a switch pressed

@@ -90,6 +90,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self.homed = False
         self.forced_pins = ""
         self._limit_pins = ""             # the switches pressed at the last tick (hard limits: a change alarms)
+        self._limits_at: float | None = None     # time of that tick
         self._moves = 0
         self._buf = b""
         self._button: float | None = None
@@ -331,8 +332,9 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         if self._homing is not None:
             self._tick_homing(now)
         else:
-            self._tick_motion(now)
-            self._tick_limits(now)
+            self._tick_limits(now)       # first: a switch that changed since the last tick stops the axis there
+            if self._busy_until is None:
+                self._tick_motion(now)
             self._tick_flow(now)
         # limits_go_home() runs no realtime commands: a '?' during homing waits for the cycle's end
         if self._report_pending and self._busy_until is None and self._boot_at is None and self._homing is None:

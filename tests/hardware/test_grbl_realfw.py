@@ -33,6 +33,31 @@ def test_hard_limits_a_switch_reached_while_moving_is_alarm_1(grbl_emulator, raw
     assert _lines(p, 2) == ["[MSG:Caution: Unlocked]", "ok"]
 
 
+def test_hard_limits_stop_on_the_switch_however_late_the_emulator_ticks(grbl_emulator, raw_port) -> None:
+    """The pin interrupt fires where the switch changes: a tick that comes after the whole move (a
+    loaded machine; seen under two test workers, MPos 5.0) still stops the axis on the switch."""
+    emu = grbl_emulator(settings={21: 1, 110: 6000.0, 120: 1000.0}, alarm_delay_s=0.05)   # the move: 0.16 s
+    p = _open(raw_port, emu)
+    p.write(b"$H\n$20=0\n")
+    assert _lines(p, 2) == ["ok", "ok"]
+    real_tick, stall = emu.tick, {}
+
+    def late_tick(now: float) -> None:     # no tick for 0.35 s once the move runs: it ends meanwhile
+        if emu.planner.blocks and "until" not in stall:
+            stall["until"] = now + 0.35
+        if now >= stall.get("until", 0.0):
+            real_tick(now)
+
+    emu.tick = late_tick
+    p.write(b"G0X5\n")
+    assert _lines(p, 3) == ["ok", "ALARM:1", CRITICAL_MSG]
+    p.write(b"\x18")
+    assert _lines(p, 4) == ["", BANNER, "[MSG:Check Limits]", UNLOCK_MSG]
+    rep = _report(p)
+    assert rep.state == "Alarm" and "X" in rep.pins
+    assert 0.0 <= rep.mpos[0] < 1.0                   # on the switch, far short of the target
+
+
 def test_hard_limits_off_the_switch_is_only_a_pin(grbl_emulator, raw_port) -> None:
     emu = grbl_emulator(settings={21: 0, 20: 0})     # $21=0: the same move only shows Pn:X
     p = _open(raw_port, emu)
