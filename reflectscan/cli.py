@@ -57,6 +57,7 @@ if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
 import argparse  # noqa: E402
 import importlib  # noqa: E402
 import pkgutil  # noqa: E402
+import threading  # noqa: E402
 from typing import NoReturn  # noqa: E402
 
 from core.errors import Cancelled, ReflectScanError  # noqa: E402
@@ -155,6 +156,19 @@ def _interrupt_behind(e: BaseException) -> KeyboardInterrupt | None:
     return None
 
 
+def _redeliver_lost_interrupt(unraisable) -> None:
+    """``sys.unraisablehook`` while a command runs: a Ctrl-C (SIGTERM, SIGHUP) that landed where Python
+    cannot raise it (a weakref callback of the import machinery) is sent again, to the code that runs
+    next, instead of "Exception ignored in ..." and a run that goes on."""
+    exc = unraisable.exc_value
+    if isinstance(exc, KeyboardInterrupt):    # a moment later, from another thread: here it would be lost again
+        timer = threading.Timer(0.01, os.kill, args=(os.getpid(), getattr(exc, "signum", signal.SIGINT)))
+        timer.daemon = True
+        timer.start()
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def _quiet_sigint() -> None:
     """A second Ctrl-C while we report the first must not print a traceback."""
     _set_sigint(signal.SIG_IGN)
@@ -171,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         command = f"reflectscan {args.command}"
         _set_sigint(signal.default_int_handler)    # from now on Ctrl-C is a KeyboardInterrupt caught below
+        sys.unraisablehook = _redeliver_lost_interrupt
         taken = _take_stop_signals()               # kill and a closed terminal end as Ctrl-C does
         if args.command == "gui":                  # but the window's event loop may not run Python for a while:
             _release(taken)                        # SIGTERM keeps its default action there
@@ -208,6 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     finally:
         _release(taken)                            # in-process callers (tests) get the default action back
+        sys.unraisablehook = sys.__unraisablehook__
 
 
 def entry() -> int:

@@ -94,6 +94,31 @@ def test_ctrl_c_turned_into_an_import_error_by_native_code_is_one_line(make_sess
     assert len(lines) == 1 and word in lines[0] and "Traceback" not in ran.err, ran.err
 
 
+def test_a_ctrl_c_python_cannot_raise_is_delivered_again(make_session, cli, monkeypatch):
+    """A Ctrl-C landing in a weakref callback of the import machinery was printed as "Exception ignored
+    in ..." with its traceback and lost: the run went on to exit 0 (seen under two test workers)."""
+    import gc
+
+    from core.scene import normal_window
+
+    class Interrupted:
+        def __del__(self):
+            raise KeyboardInterrupt
+
+    def lost_interrupt(*a, **k):
+        Interrupted()          # dropped at once: its __del__ raises where Python cannot propagate it
+        gc.collect()
+        return 0.0
+
+    monkeypatch.setattr(normal_window, "range_noise_mm", lost_interrupt)
+    s = make_session(lights=(0, 5))
+    ran = cli(["select", str(s.root), "--normal-window", "auto"])
+    assert ran.code == 130, ran.err
+    assert "Exception ignored" not in ran.err and "Traceback" not in ran.err, ran.err
+    lines = [ln for ln in ran.err.strip().splitlines() if not PROGRESS.match(ln.strip("\r"))]
+    assert len(lines) == 1 and "interrupted" in lines[0], ran.err
+
+
 def test_an_error_without_an_interrupt_behind_it_is_not_taken_for_one(make_session, cli, monkeypatch):
     from core.scene import normal_window
 
