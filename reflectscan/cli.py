@@ -55,6 +55,7 @@ if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
                 signal.signal(_sig, _interrupted_while_starting)
 
 import argparse  # noqa: E402
+import functools  # noqa: E402
 import importlib  # noqa: E402
 import pkgutil  # noqa: E402
 import threading  # noqa: E402
@@ -156,17 +157,27 @@ def _interrupt_behind(e: BaseException) -> KeyboardInterrupt | None:
     return None
 
 
-def _redeliver_lost_interrupt(unraisable) -> None:
+def _redeliver_lost_interrupt(unraisable, *, previous) -> None:
     """``sys.unraisablehook`` while a command runs: a Ctrl-C (SIGTERM, SIGHUP) that landed where Python
     cannot raise it (a weakref callback of the import machinery) is sent again, to the code that runs
-    next, instead of "Exception ignored in ..." and a run that goes on."""
+    next, instead of "Exception ignored in ..." and a run that goes on; anything else goes to ``previous``."""
     exc = unraisable.exc_value
     if isinstance(exc, KeyboardInterrupt):    # a moment later, from another thread: here it would be lost again
         timer = threading.Timer(0.01, os.kill, args=(os.getpid(), getattr(exc, "signum", signal.SIGINT)))
         timer.daemon = True
         timer.start()
         return
-    sys.__unraisablehook__(unraisable)
+    previous(unraisable)
+
+
+def _stopped(command: str, stop: KeyboardInterrupt) -> int:
+    """The one line and exit code of a Ctrl-C, or of SIGTERM / SIGHUP (:class:`Terminated`)."""
+    _quiet_sigint()
+    if isinstance(stop, Terminated):
+        print(f"{command}: terminated by {signal.Signals(stop.signum).name}; completed files are kept", file=sys.stderr)
+        return 128 + stop.signum
+    print(f"{command}: interrupted; completed files are kept", file=sys.stderr)
+    return 130
 
 
 def _quiet_sigint() -> None:
@@ -177,6 +188,7 @@ def _quiet_sigint() -> None:
 def main(argv: list[str] | None = None) -> int:
     command = "reflectscan"
     taken: list[signal.Signals] = []
+    hook = sys.unraisablehook
     try:
         _set_sigint(_interrupted_while_starting)   # imports of C extensions must not be interrupted
         parser, args = _parse(argv)
@@ -185,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         command = f"reflectscan {args.command}"
         _set_sigint(signal.default_int_handler)    # from now on Ctrl-C is a KeyboardInterrupt caught below
-        sys.unraisablehook = _redeliver_lost_interrupt
+        sys.unraisablehook = functools.partial(_redeliver_lost_interrupt, previous=hook)
         taken = _take_stop_signals()               # kill and a closed terminal end as Ctrl-C does
         if args.command == "gui":                  # but the window's event loop may not run Python for a while:
             _release(taken)                        # SIGTERM keeps its default action there
@@ -195,14 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     except Cancelled as e:
         print(f"{command}: cancelled: {e}", file=sys.stderr)
         return 130
-    except Terminated as e:
-        _quiet_sigint()
-        print(f"{command}: terminated by {signal.Signals(e.signum).name}; completed files are kept", file=sys.stderr)
-        return 128 + e.signum
-    except KeyboardInterrupt:
-        _quiet_sigint()
-        print(f"{command}: interrupted; completed files are kept", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:                 # Terminated too
+        return _stopped(command, e)
     except ReflectScanError as e:
         print(f"{command}: error: {_one_line(_with_option(e))}", file=sys.stderr)
         return 2
@@ -214,16 +220,10 @@ def main(argv: list[str] | None = None) -> int:
         stop = _interrupt_behind(e)
         if stop is None:
             raise
-        _quiet_sigint()
-        if isinstance(stop, Terminated):
-            print(f"{command}: terminated by {signal.Signals(stop.signum).name}; completed files are kept",
-                  file=sys.stderr)
-            return 128 + stop.signum
-        print(f"{command}: interrupted; completed files are kept", file=sys.stderr)
-        return 130
+        return _stopped(command, stop)
     finally:
         _release(taken)                            # in-process callers (tests) get the default action back
-        sys.unraisablehook = sys.__unraisablehook__
+        sys.unraisablehook = hook
 
 
 def entry() -> int:

@@ -81,12 +81,16 @@ def side_radiosity_gather_many(comp: Completion, parts: list[_LightPart], rho: n
     which = np.arange(len(parts)) if which is None else np.asarray(which, np.intp)
     seen = [n for n, p in enumerate(parts) if p.f_rows.nnz]      # rows that see no side gather nothing
     outs = [np.zeros((p.f_rows.shape[0], 3)) for p in parts]
-    if len(seen) < len(parts):
-        if seen:
-            for n, o in zip(seen, side_radiosity_gather_many(comp, [parts[n] for n in seen], rho, b_obs, h_obs,
-                                                             trusted, which[seen]), strict=True):
-                outs[n] = o
-        return outs
+    if seen:
+        got = _gather_seen(comp, [parts[n] for n in seen], rho, b_obs, h_obs, trusted, which[seen])
+        for n, o in zip(seen, got, strict=True):
+            outs[n] = o
+    return outs
+
+
+def _gather_seen(comp: Completion, parts: list[_LightPart], rho: np.ndarray, b_obs: np.ndarray,
+                 h_obs: np.ndarray, trusted: np.ndarray, which: np.ndarray) -> list[np.ndarray]:
+    """:func:`side_radiosity_gather_many` of parts whose rows see a completed side."""
     n_l = len(parts)
     rho_c = rho[comp.neighbour][:, None]                                     # (C, 1, 3)
     cols, f_front = comp.front_cols       # only the scanned patches the sides see (speed)
@@ -99,6 +103,7 @@ def side_radiosity_gather_many(comp: Completion, parts: list[_LightPart], rho: n
         b_c = rho_c * (h_own + from_scanned + (comp.f_back @ b_c.reshape(-1, 3 * n_l)).reshape(b_c.shape))
     g_c = from_scanned + (comp.f_back @ b_c.reshape(-1, 3 * n_l)).reshape(b_c.shape)
     rho_c = rho_c[:, 0]
+    outs = []
     for li, part in enumerate(parts):
         j = part.f_rows.indices
         contrib = part.f_rows.data[:, None] * take_rows(rho_c, j) * (part.h_entry[:, None] + take_rows(g_c[:, li], j))
@@ -106,7 +111,7 @@ def side_radiosity_gather_many(comp: Completion, parts: list[_LightPart], rho: n
         out = np.zeros((part.f_rows.shape[0], 3))
         for ch in range(3):
             out[:, ch] = np.bincount(rows, weights=contrib[:, ch], minlength=out.shape[0])
-        outs[li] = out
+        outs.append(out)
     return outs
 
 

@@ -15,6 +15,17 @@ from hardware.grbl_emulator import BANNER, CRITICAL_MSG, UNLOCK_MSG
 from tests.hardware.test_grbl_emulator import _lines, _open, _report
 
 
+def _move_onto_the_switch_and_reset(p):
+    """G0X5 off the homed switch with hard limits on: ALARM:1 and the lock, then 0x18; the report."""
+    p.write(b"G0X5\n")
+    assert _lines(p, 3) == ["ok", "ALARM:1", CRITICAL_MSG]
+    p.write(b"\x18")
+    assert _lines(p, 4) == ["", BANNER, "[MSG:Check Limits]", UNLOCK_MSG]
+    rep = _report(p)
+    assert rep.state == "Alarm" and "X" in rep.pins
+    return rep
+
+
 def test_hard_limits_a_switch_reached_while_moving_is_alarm_1(grbl_emulator, raw_port) -> None:
     # real firmware, $21=1 after homing (MPos -1): G0X5 -> ok, ALARM:1, [MSG:Reset to continue];
     # 0x18 -> banner, [MSG:Check Limits] (CHECK_LIMITS_AT_INIT), the unlock message; Alarm with Pn:X
@@ -22,12 +33,7 @@ def test_hard_limits_a_switch_reached_while_moving_is_alarm_1(grbl_emulator, raw
     p = _open(raw_port, emu)
     p.write(b"$H\n$20=0\n")
     assert _lines(p, 2) == ["ok", "ok"]
-    p.write(b"G0X5\n")
-    assert _lines(p, 3) == ["ok", "ALARM:1", CRITICAL_MSG]
-    p.write(b"\x18")
-    assert _lines(p, 4) == ["", BANNER, "[MSG:Check Limits]", UNLOCK_MSG]
-    rep = _report(p)
-    assert rep.state == "Alarm" and "X" in rep.pins
+    rep = _move_onto_the_switch_and_reset(p)
     assert 0.0 <= rep.mpos[0] < 5.0                   # stopped on the switch, short of the target
     p.write(b"$X\n")
     assert _lines(p, 2) == ["[MSG:Caution: Unlocked]", "ok"]
@@ -49,12 +55,7 @@ def test_hard_limits_stop_on_the_switch_however_late_the_emulator_ticks(grbl_emu
             real_tick(now)
 
     emu.tick = late_tick
-    p.write(b"G0X5\n")
-    assert _lines(p, 3) == ["ok", "ALARM:1", CRITICAL_MSG]
-    p.write(b"\x18")
-    assert _lines(p, 4) == ["", BANNER, "[MSG:Check Limits]", UNLOCK_MSG]
-    rep = _report(p)
-    assert rep.state == "Alarm" and "X" in rep.pins
+    rep = _move_onto_the_switch_and_reset(p)
     assert 0.0 <= rep.mpos[0] < 1.0                   # on the switch, far short of the target
 
 
