@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TypeVar
 
@@ -38,8 +38,10 @@ def thread_count() -> int:
     return min(MAX_THREADS, available_cores())
 
 
-def ordered_map(fn: Callable[[T], R], items: Sequence[T], threads: int | None = None) -> Iterator[R]:
-    """``fn`` of each of ``items`` in threads, yielded in order; at most ``threads`` run ahead.
+def ordered_map(fn: Callable[[T], R], items: Sequence[T], threads: int | None = None,
+                ahead: int | None = None) -> Generator[R, None, None]:
+    """``fn`` of each of ``items`` in threads, yielded in order; at most ``ahead`` (default ``threads``)
+    submitted beyond the one awaited, so a slow item does not leave the other threads idle.
 
     A generator closed early (a cancel) waits only for the calls already running.
     ``threads`` defaults to :func:`thread_count`; 1 calls ``fn`` on this thread.
@@ -49,12 +51,13 @@ def ordered_map(fn: Callable[[T], R], items: Sequence[T], threads: int | None = 
         for item in items:
             yield fn(item)
         return
+    depth = k if ahead is None else max(k, int(ahead))
     with ThreadPoolExecutor(k) as pool:
         futures: deque[Future[R]] = deque()
         try:
             for item in items:
                 futures.append(pool.submit(fn, item))
-                if len(futures) > k:
+                if len(futures) > depth:
                     yield futures.popleft().result()
             while futures:
                 yield futures.popleft().result()

@@ -22,7 +22,7 @@ from functools import partial
 import numpy as np
 import scipy.sparse as sp
 
-from core.errors import InvalidInput, InvalidSession
+from core.errors import InvalidInput
 from core.estimation import completion as cpl
 from core.estimation.classify import Classification
 from core.estimation.gather import (
@@ -36,11 +36,9 @@ from core.estimation.gather import (
 )
 from core.estimation.observations import (
     LightGeometry,
+    Observed,
     combine_over_lights,
-    conventional,
-    light_geometry,
-    patch_observations,
-    pixel_use,
+    observe,
 )
 from core.estimation.shift import DEFAULT_SAMPLES, indirect_shift
 from core.indexing import take_rows
@@ -87,7 +85,7 @@ class DiffuseResult:
 def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.ndarray,
                      F: sp.csr_matrix | None, method: str = DEFAULT_METHOD, *, combine: str = "brightest",
                      neighbours: str = "nearest", sharp: bool = True, tol: float = 1e-4, max_iter: int = 30,
-                     reuse: dict | None = None, shift_samples: int = DEFAULT_SAMPLES
+                     reuse: dict | None = None, shift_samples: int = DEFAULT_SAMPLES, observed: Observed | None = None
                      ) -> Generator[Progress, None, DiffuseResult]:
     """Job (yields Progress("diffuse", done, total)): per-pixel diffuse albedo.
 
@@ -105,21 +103,20 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
         per-light geometry, patch rows, eq. 7 factors, shadow rays and the shift are reused.
     shift_samples : ``refined``: head angles at which the neighbours' gathered irradiance is
         solved to move it to p_i (:mod:`core.estimation.shift`); 0 keeps it as observed.
+    observed : :func:`core.estimation.observations.observe` of these textures, if made already.
     """
     _check_choices(method, combine)
     k = textures.shape[0]
     memo = _memo(reuse, cls, F, method, combine, neighbours)
-    lg = _light_geometries(geom, cls, memo)
-    use, unseen = pixel_use(textures, lg, cls)
-    conv = conventional(textures, lg, cls, combine, use)
-    _check_calibration(geom, conv)
+    seen = observed or observe(geom, cls, textures, combine, memo.get("lg"), patches=method != "conventional")
+    memo["lg"] = lg = seen.lg
+    conv, unseen, obs = seen.conv, seen.unseen, seen.patches
     yield Progress("diffuse", 0, k + 1)
     if method == "conventional":
         yield Progress("diffuse", k + 1, k + 1)
         return replace(_conventional_result(geom, conv), info={"unseen_shadows": unseen})
-    if F is None:
+    if F is None or obs is None:
         raise InvalidInput(f"method {method!r} needs the form factors")
-    obs = patch_observations(geom, textures, lg, cls, combine, use)
     b_obs, h_obs, usable, score, trusted = obs
     terms, est, gath, entries = yield from _terms_and_completion(geom, F, cls, obs, memo, neighbours, combine)
     score_p = np.where(usable, score, -np.inf)
@@ -142,42 +139,11 @@ def estimate_diffuse(geom: SessionGeometry, cls: Classification, textures: np.nd
     return DiffuseResult(albedo, patch, src, conv, iterations, entries, info, completed)
 
 
-#: the median conventional albedo of a scan lies in this range, whatever the object (a white object's
-#: interreflection adds a few tens of per cent; black velvet is about 0.01)
-PLAUSIBLE_MEDIAN_ALBEDO = (1e-4, 10.0)
-
-
-def _check_calibration(geom: SessionGeometry, conv: np.ndarray) -> None:
-    """Refuse textures that the manifest's ``light_intensity`` cannot explain (``conv`` (H, W, 3)).
-
-    Raises InvalidSession naming session.json: the median albedo it implies is outside
-    :data:`PLAUSIBLE_MEDIAN_ALBEDO` (textures in other units, or a wrong calibration).
-    """
-    v = conv[np.isfinite(conv).all(-1)]
-    if v.size == 0:
-        return
-    med = float(np.median(v))
-    lo, hi = PLAUSIBLE_MEDIAN_ALBEDO
-    if not lo <= med <= hi:
-        rig = geom.session.rig
-        raise InvalidSession(geom.session.root / "session.json",
-                             f"light_intensity {rig.light_intensity:g} does not fit the textures: the median "
-                             f"albedo would be {med:.3g} (a surface reflects 0 to 1; check the calibration "
-                             "and the textures' units)")
-
-
 def _check_choices(method: str, combine: str) -> None:
     if method not in METHODS:
         raise InvalidInput(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
     if combine not in COMBINES:
         raise InvalidInput(f"unknown combine {combine!r}: use one of {', '.join(COMBINES)}")
-
-
-def _light_geometries(geom: SessionGeometry, cls: Classification, memo: dict) -> list[LightGeometry]:
-    """The per-light geometry of each classified light (computed once per ``memo``)."""
-    if "lg" not in memo:
-        memo["lg"] = [light_geometry(geom, light, cls.shadowed[i]) for i, light in enumerate(cls.lights)]
-    return memo["lg"]
 
 
 def _conventional_result(geom: SessionGeometry, conv: np.ndarray) -> DiffuseResult:

@@ -6,8 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.errors import InvalidSession
 from core.estimation.classify import Classification
 from core.indexing import take_rows
+from core.parallel import ordered_map
 from core.scene import SessionGeometry
 from core.scene.rangemesh import bent_quads
 
@@ -158,7 +160,8 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
     w = ~edge_corners(pp, geom.shape[0] * geom.shape[1])
     w = w / w.sum(axis=1, keepdims=True)                               # (P, 4) corner weights
     use = pixel_use(textures, lg, cls)[0] if use is None else use
-    for i in range(k):
+
+    def one(i: int) -> None:
         h = lg[i].h.ravel()[pp]
         # (P, 4, 3) corner values, float64 first: einsum is several times slower on mixed types
         corners = take_rows(textures[i].reshape(-1, 3), pp).astype(np.float64)
@@ -170,6 +173,9 @@ def patch_observations(geom: SessionGeometry, textures: np.ndarray, lg: list[Lig
             score[i] = np.nan_to_num(cls.theta_deg[i].ravel()[pp], nan=-1.0).min(axis=1)
         else:
             score[i] = h.min(axis=1)
+
+    for _ in ordered_map(one, range(k)):      # each light fills its own rows
+        pass
     return np.nan_to_num(b_obs), h_obs, usable, score, trusted
 
 
@@ -206,3 +212,58 @@ def unpredicted_shadows(b_obs: np.ndarray, h_obs: np.ndarray, usable: np.ndarray
             sub |= witness & (cc < SHADOW_SHARE * cc[m])
     out[:, cols] = sub
     return out
+
+
+#: the median conventional albedo of a scan lies in this range, whatever the object (a white object's
+#: interreflection adds a few tens of per cent; black velvet is about 0.01)
+PLAUSIBLE_MEDIAN_ALBEDO = (1e-4, 10.0)
+
+
+def check_calibration(geom: SessionGeometry, conv: np.ndarray) -> None:
+    """Refuse textures that the manifest's ``light_intensity`` cannot explain (``conv`` (H, W, 3)).
+
+    Raises InvalidSession naming session.json: the median albedo it implies is outside
+    :data:`PLAUSIBLE_MEDIAN_ALBEDO` (textures in other units, or a wrong calibration).
+    """
+    v = conv[np.isfinite(conv).all(-1)]
+    if v.size == 0:
+        return
+    med = float(np.median(v))
+    lo, hi = PLAUSIBLE_MEDIAN_ALBEDO
+    if not lo <= med <= hi:
+        rig = geom.session.rig
+        raise InvalidSession(geom.session.root / "session.json",
+                             f"light_intensity {rig.light_intensity:g} does not fit the textures: the median "
+                             f"albedo would be {med:.3g} (a surface reflects 0 to 1; check the calibration "
+                             "and the textures' units)")
+
+
+@dataclass
+class Observed:
+    """What a set of textures tells before any form factor (:func:`observe`).
+
+    lg : the k lights' :class:`LightGeometry`; use : (k, H*W) bool, :func:`pixel_use`; unseen : the
+    observations left out as in an unpredicted shadow; conv : (H, W, 3) the conventional albedo;
+    patches : :func:`patch_observations` (None when not asked).
+    """
+
+    lg: list[LightGeometry]
+    use: np.ndarray
+    unseen: int
+    conv: np.ndarray
+    patches: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
+
+
+def observe(geom: SessionGeometry, cls: Classification, textures: np.ndarray, combine: str = "brightest",
+            lg: list[LightGeometry] | None = None, *, patches: bool = True) -> Observed:
+    """The observations of ``textures`` (k, H, W, 3) under the classified lights (``lg`` if made already).
+
+    Raises InvalidSession when the manifest's light intensity cannot explain them (:func:`check_calibration`).
+    """
+    if lg is None:
+        lg = [light_geometry(geom, light, cls.shadowed[i]) for i, light in enumerate(cls.lights)]
+    use, unseen = pixel_use(textures, lg, cls)
+    conv = conventional(textures, lg, cls, combine, use)
+    check_calibration(geom, conv)
+    obs = patch_observations(geom, textures, lg, cls, combine, use) if patches else None
+    return Observed(lg, use, unseen, conv, obs)

@@ -33,9 +33,10 @@ from core.estimation.diffuse import (
     estimate_diffuse,
 )
 from core.estimation.interpolation import fill_specular
+from core.estimation.observations import Observed, observe
 from core.estimation.prediction import specular_prediction, specular_residuals
 from core.estimation.specular import fit_specular, lobe_consistent, lobe_significant
-from core.progress import Progress
+from core.progress import Ahead, Progress
 from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_normal_window
 from core.session import Session, check_results_target, is_periodic, make_temp, publish, write_results
@@ -150,6 +151,12 @@ def _normal_window(session: Session, setting: int | str | None) -> int:
     return int(setting)
 
 
+#: the stages timed, in the order they end ("form factors": the wait for them once the classification,
+#: which they overlap, is done)
+STAGES = ("classification", "form factors", "diffuse", "specular residuals", "specular fit", "interpolation",
+          "specular removal", "writing")
+
+
 class _Timer:
     def __init__(self) -> None:
         self.times: dict[str, float] = {}
@@ -201,14 +208,8 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
         raise
     tmp: Path | None = work
     try:
-        with timer.stage("classification"):
-            textures = np.stack([session.texture(light) for light in lights])
-            cls = yield from classify(geom, lights, textures, cfg.th1_deg, cfg.th2_deg)
-        F = None
-        if cfg.method != "conventional":
-            with timer.stage("form factors"):
-                F = yield from geom.form_factors_job()
-        diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer)
+        textures, cls, first, F = yield from _inputs(session, geom, lights, cfg, timer)
+        diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer, first)
         with timer.stage("writing"):
             summary = _summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer)
             if not np.isfinite(diff.albedo[geom.valid]).any():
@@ -228,9 +229,34 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
     return Estimation(final, diff.albedo, spec.ks, spec.sigma, spec.status, summary, diff)
 
 
+def _inputs(session: Session, geom: SessionGeometry, lights: list[int], cfg: EstimateSettings, timer: _Timer
+            ) -> Generator[Progress, None, tuple[np.ndarray, Classification, Observed, Any]]:
+    """The textures (k, H, W, 3), their classification and observations, and the form factors (None for
+    ``conventional``), cast on a thread of their own meanwhile (they need the mesh only)."""
+    ahead: Ahead | None = None
+    try:
+        with timer.stage("classification"):
+            textures = np.stack([session.texture(light) for light in lights])
+            if cfg.method != "conventional":
+                _ = geom.scene          # what both threads read, made first
+                ahead = Ahead(geom.form_factors_job(), "form-factors")
+            cls = yield from classify(geom, lights, textures, cfg.th1_deg, cfg.th2_deg)
+        with timer.stage("diffuse"):
+            first = observe(geom, cls, textures, cfg.combine, patches=cfg.method != "conventional")
+        F = None
+        if ahead is not None:
+            with timer.stage("form factors"):
+                F = yield from ahead.join()
+        return textures, cls, first, F
+    finally:                            # an error or a cancel: the form factors stop too
+        if ahead is not None:
+            ahead.stop()
+
+
 def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F, cfg: EstimateSettings,
-            timer: _Timer) -> Generator[Progress, None, tuple[DiffuseResult, _Specular]]:
-    """The diffuse and specular stages, once plus ``specular_passes`` times with the lobe removed."""
+            timer: _Timer, first: Observed) -> Generator[Progress, None, tuple[DiffuseResult, _Specular]]:
+    """The diffuse and specular stages, once plus ``specular_passes`` times with the lobe removed
+    (``first``: the textures' observations, :func:`core.estimation.observations.observe`)."""
     fit_mask = cls.fit_observations(cfg.fit_below)
     n_strong = cls.specular.reshape(len(cls.lights), -1)[:, np.flatnonzero(geom.valid)].sum(axis=0)
     diffuse_tex = textures
@@ -238,7 +264,7 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
     for p in range(int(cfg.specular_passes) + 1):
         with timer.stage("diffuse"):
             diff = yield from estimate_diffuse(geom, cls, diffuse_tex, F, cfg.method, combine=cfg.combine,
-                                               reuse=reuse)
+                                               reuse=reuse, observed=first if p == 0 else None)
         yield Progress("diffuse", 1, 1, partial={"albedo": diff.albedo})
         spec = yield from _specular(geom, cls, textures, diff, F, reuse, fit_mask, n_strong, cfg, timer)
         yield Progress("interpolation", 1, 1, partial={"albedo": diff.albedo, "specular": spec.ks,
@@ -313,12 +339,14 @@ def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Cl
         "counts": {**cls.counts(), "specular_status": counts,
                    "albedo_not_estimated": int(np.count_nonzero(src == 0)),
                    "unseen_shadows": int(diff.info.get("unseen_shadows", 0))},
-        "timings_s": {k: round(v, 4) for k, v in timer.times.items()},
+        "timings_s": {k: round(timer.times[k], 4) for k in STAGES if k in timer.times},
     }
     if F is not None:
         out["form_factors"] = {"patches": int(F.shape[0]), "entries": int(F.nnz),
                                "rays_per_patch": geom.rays_per_patch, "source": geom.form_factor_source,
                                "converted_entries": diff.entries}
+        if geom.form_factor_source == "computed":   # their own time: they overlap the classification
+            out["form_factors"]["seconds"] = round(geom.form_factor_seconds, 4)
     if cfg.method == "refined":
         out["refined_iterations"] = diff.iterations
     if cfg.method != "conventional":

@@ -19,7 +19,9 @@ import scipy.sparse as sp
 
 from core.estimation import completion as cpl
 from core.estimation.classify import Classification
-from core.estimation.diffuse import DiffuseResult, light_geometry
+from core.estimation.diffuse import DiffuseResult
+from core.estimation.observations import light_geometry
+from core.parallel import ordered_map
 from core.scene import SessionGeometry, radiosity
 from core.scene.strip_gather import gathered_to_pixels
 
@@ -61,13 +63,17 @@ def specular_residuals(geom: SessionGeometry, cls: Classification, textures: np.
                             dtype=np.float32)
         g_own = radiosity.gather_irradiance(F, B)                                     # (P, k', 3)
         g = np.zeros((geom.n_patches, len(spec), 3))   # every patch of a fitted pixel is a row
-        px_used = np.zeros(geom.valid.size, bool)
-        for c, i in enumerate(spec):
-            px_used[:] = False
+
+        def one(c: int) -> tuple[np.ndarray, np.ndarray]:
+            i = spec[c]
+            px_used = np.zeros(geom.valid.size, bool)
             px_used[idx[usable[i]]] = True
             rows = np.nonzero(px_used[geom.patch_pixels].any(axis=1))[0]
-            g[rows, c] = column_gather(geom, F, cls.lights[i], rows, rho_patch, h_patch[:, c], g_own[:, c], comp,
+            return rows, column_gather(geom, F, cls.lights[i], rows, rho_patch, h_patch[:, c], g_own[:, c], comp,
                                        memo)
+
+        for c, (rows, g_rows) in enumerate(ordered_map(one, range(len(spec)))):   # the lights two at a time
+            g[rows, c] = g_rows
         g_px = np.nan_to_num(gathered_to_pixels(geom, g, idx), copy=False)           # (n, k', 3), a new array
         G = {i: g_px[:, c] for c, i in enumerate(spec)}
     for i in range(k):

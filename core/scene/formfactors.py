@@ -10,13 +10,11 @@ error is at most ``sqrt(F (1 - F) / N)``.  docs/formfactors.md, "The estimator".
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 import scipy.sparse as sp
 
 from core.errors import InvalidInput
-from core.parallel import thread_count
+from core.parallel import ordered_map, thread_count
 from core.progress import Job, Progress, run
 from core.scene.raycast import RayScene, face_normals
 from core.scene.sampling import stratified_grid, stratified_unit_square, tangent_frames
@@ -306,19 +304,16 @@ def patch_form_factors_job(scene: RayScene, face_patch: np.ndarray, n_patches: i
     stage = "form factors"
     yield Progress(stage, 0, todo.shape[0])
     done = 0
-    window = 4 * thread_count()
-    with ThreadPoolExecutor(thread_count()) as pool:
-        for s in range(0, len(batches), window):
-            futures = [pool.submit(_batch, scene, sampler, b, rays_per_patch, n_patches, front_only, g, own=own)
-                       for b, g in zip(batches[s:s + window], seeds[s:s + window], strict=True)]
-            try:
-                for f, b in zip(futures, batches[s:s + window], strict=True):
-                    parts.append(f.result())
-                    done += b.shape[0]
-                    yield Progress(stage, done, todo.shape[0])
-            finally:            # closed early (a cancel): only the batches already running finish
-                for f in futures:
-                    f.cancel()
+    # a sliding window of batches (closed early, a cancel: only the batches already running finish)
+    results = ordered_map(lambda n: _batch(scene, sampler, batches[n], rays_per_patch, n_patches, front_only,
+                                           seeds[n], own=own), range(len(batches)), ahead=4 * thread_count())
+    try:
+        for n, part in enumerate(results):
+            parts.append(part)
+            done += batches[n].shape[0]
+            yield Progress(stage, done, todo.shape[0])
+    finally:
+        results.close()
     keys, counts, bkeys, bcounts = ([p[i] for p in parts] for i in range(4))
     F = _assemble(keys, counts, n_patches, n_patches, rays_per_patch)
     if back is not None:

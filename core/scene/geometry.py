@@ -16,6 +16,7 @@ import contextlib
 import hashlib
 import logging
 import os
+import time
 from collections.abc import Generator
 from functools import cached_property
 
@@ -93,8 +94,8 @@ class SessionGeometry:
         self.own_gather: np.ndarray | None = None
         #: where the last form factors came from: "computed", "cache" or None
         self.form_factor_source: str | None = None
-        #: rays cast and seconds spent by the last form-factor computation
-        self.form_factor_rays = 0
+        #: rays cast and seconds spent (wall time) by the last form-factor computation
+        self.form_factor_rays, self.form_factor_seconds = 0, 0.0
         self._patch_light: dict[int, np.ndarray] = {}
 
     # ------------------------------------------------------------ geometry
@@ -364,15 +365,15 @@ class SessionGeometry:
                 self.form_factor_source = "cache"
                 yield Progress("form factors", 1, 1)
                 return self._ff
+        start = time.perf_counter()
         scene, face_patch = self.form_factor_scene
         back: dict = {}
         F = yield from patch_form_factors_job(scene, face_patch, self.n_patches, self.rays_per_patch,
-                                              np.random.default_rng(self.seed),
-                                              patch_normals=self.patch_normals, back=back,
-                                              own=np.arange(len(face_patch)) < len(self.mesh.faces))
+                                              np.random.default_rng(self.seed), patch_normals=self.patch_normals,
+                                              back=back, own=np.arange(len(face_patch)) < len(self.mesh.faces))
         self.form_factor_rays = self.rays_per_patch * int(np.count_nonzero(self.patch_areas > 0))
-        self._ff = F
-        self.back_form_factors, self.own_gather = back["back"], back["own"]
+        self.form_factor_seconds = time.perf_counter() - start
+        self._ff, self.back_form_factors, self.own_gather = F, back["back"], back["own"]
         self.form_factor_source = "computed"
         if self.use_cache:
             with contextlib.suppress(OSError):  # a read-only session still estimates; it just does not cache

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import threading
 
 import numpy as np
 import pytest
 
+from core.errors import Cancelled
 from core.estimation import estimate_job
 from core.progress import run
 from core.sim import simulate_session
@@ -77,6 +79,25 @@ def test_conventional_skips_form_factors(duck):
     res = run(estimate_job(duck, "conventional", "conventional"))
     assert "form factors" not in res.summary["timings_s"]
     assert res.summary["method"] == "conventional"
+
+
+def test_a_cancel_during_classification_stops_the_form_factors_cast_meanwhile(tmp_path):
+    """The form factors are cast on a thread of their own while the shadows are; a cancel then stops them
+    too, before the job ends: no thread left, no cache, no results, the lock released."""
+    s = simulate_session(tmp_path / "s", "duck", size=(128, 64), lights=DUCK_LIGHTS[:4])
+    seen: list[str] = []
+
+    def stop() -> bool:
+        return "classification" in seen
+
+    with pytest.raises(Cancelled):
+        run(estimate_job(s, "refined"), lambda p: seen.append(p.stage), stop)
+    assert not [t.name for t in threading.enumerate() if t.name.startswith("ahead-")]
+    assert not (s.root / "results").exists() and not (s.root / "cache").exists()
+    assert "form factors" not in seen
+    res = run(estimate_job(s, "refined"), lambda p: seen.append(p.stage))   # the lock was released
+    ff = res.summary["form_factors"]
+    assert ff["source"] == "computed" and ff["seconds"] > 0 and seen[-1] == "writing"
 
 
 def _errors(session, result) -> tuple[float, float, float, int]:

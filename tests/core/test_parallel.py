@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 
 from core import parallel
 
@@ -32,3 +33,32 @@ def test_without_affinity_the_cpu_count_is_used(monkeypatch):
     monkeypatch.setattr(parallel.os, "cpu_count", lambda: None)
     assert parallel.available_cores() == 1
     assert os.cpu_count() is None
+
+
+def test_ordered_map_keeps_the_order_and_runs_ahead_of_a_slow_item():
+    started: list[int] = []
+
+    def fn(i: int) -> int:
+        started.append(i)
+        if i == 0:
+            time.sleep(0.3)                          # the head of the queue is slow
+        return i * i
+
+    out = parallel.ordered_map(fn, range(12), threads=2, ahead=8)
+    assert next(out) == 0
+    assert len(started) >= 9                         # the other thread went on meanwhile
+    assert list(out) == [i * i for i in range(1, 12)]
+
+
+def test_closing_ordered_map_early_waits_only_for_the_calls_running():
+    done: list[int] = []
+
+    def fn(i: int) -> int:
+        time.sleep(0.02)
+        done.append(i)
+        return i
+
+    out = parallel.ordered_map(fn, range(200), threads=2, ahead=4)
+    assert next(out) == 0
+    out.close()
+    assert len(done) <= 7
