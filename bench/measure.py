@@ -116,7 +116,7 @@ def estimate(folder: str, size: tuple[int, int]) -> dict:
     shadow = shadow_rays(geom, LIGHTS)
     geom.close()
     return {"size": list(size), "pixels": size[0] * size[1], "total_s": total, "cpu_s": cpu, "stages_s": stages,
-            "peak_mb": peak, "load": [load0, load1], "ff_rays": rays,
+            "peak_mb": peak, "load": [load0, load1], "ff_rays": rays, "ff_s": ff_t,
             "ff_rays_per_s": rays / ff_t if ff_t else float("nan"), "raw": raw, "shadow": shadow}
 
 

@@ -74,11 +74,13 @@ def _stage_cause(main: dict) -> str:
 
 def _ff_cause(main: dict) -> str:
     raw = main["raw"]
-    total = main["stages_s"].get("form factors", float("nan"))
+    total = main["ff_s"]
     cast = raw["cast_s_per_ray"] * main["ff_rays"]
     gen = raw["generation_s_per_ray"] * main["ff_rays"]
-    return (f"of the stage's {total:.2f} s embree takes {cast:.2f} s, ray generation (patch sampler) "
-            f"{gen:.2f} s, the rest (hit to patch, sparse assembly) {max(total - cast - gen, 0):.2f} s; {NOT_OURS}")
+    wait = main["stages_s"].get("form factors", float("nan"))
+    return (f"of their own {total:.2f} s (cast while the classification runs; the stage, the wait after it, "
+            f"{wait:.2f} s) embree takes {cast:.2f} s, ray generation (patch sampler) {gen:.2f} s, the rest (hit "
+            f"to patch, sparse assembly) {max(total - cast - gen, 0):.2f} s; {NOT_OURS}")
 
 
 def _growth_cause(sizes: list[dict]) -> str:
