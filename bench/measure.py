@@ -110,7 +110,8 @@ def estimate(folder: str, size: tuple[int, int]) -> dict:
     geom = SessionGeometry(s, use_cache=False)
     stages = dict(res.summary["timings_s"])
     stages.pop("total", None)
-    ff_t = res.summary["form_factors"]["seconds"]    # their own time: the stage overlaps the classification
+    stages.pop("form factors cast", None)          # beside the stages: their own time, ff_s
+    ff_t = res.summary["timings_s"]["form factors cast"]    # their own time: the stage overlaps the classification
     rays = geom.rays_per_patch * int(np.count_nonzero(geom.patch_areas > 0))
     raw = raw_form_factor_rays(geom)
     shadow = shadow_rays(geom, LIGHTS)

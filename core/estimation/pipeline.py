@@ -155,6 +155,8 @@ def _normal_window(session: Session, setting: int | str | None) -> int:
 #: which they overlap, is done)
 STAGES = ("classification", "form factors", "diffuse", "specular residuals", "specular fit", "interpolation",
           "specular removal", "writing")
+#: the timing of the form factors' own wall time, beside the stages (not one of them)
+FF_CAST = "form factors cast"
 
 
 class _Timer:
@@ -341,12 +343,13 @@ def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Cl
                    "unseen_shadows": int(diff.info.get("unseen_shadows", 0))},
         "timings_s": {k: round(timer.times[k], 4) for k in STAGES if k in timer.times},
     }
+    if F is not None and geom.form_factor_source == "computed":    # their own time: they overlap the classification
+        out["timings_s"][FF_CAST] = round(geom.form_factor_seconds, 4)
     if F is not None:
         out["form_factors"] = {"patches": int(F.shape[0]), "entries": int(F.nnz),
                                "rays_per_patch": geom.rays_per_patch, "source": geom.form_factor_source,
                                "converted_entries": diff.entries}
-        if geom.form_factor_source == "computed":   # their own time: they overlap the classification
-            out["form_factors"]["seconds"] = round(geom.form_factor_seconds, 4)
+
     if cfg.method == "refined":
         out["refined_iterations"] = diff.iterations
     if cfg.method != "conventional":

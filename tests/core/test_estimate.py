@@ -96,8 +96,9 @@ def test_a_cancel_during_classification_stops_the_form_factors_cast_meanwhile(tm
     assert not (s.root / "results").exists() and not (s.root / "cache").exists()
     assert "form factors" not in seen
     res = run(estimate_job(s, "refined"), lambda p: seen.append(p.stage))   # the lock was released
-    ff = res.summary["form_factors"]
-    assert ff["source"] == "computed" and ff["seconds"] > 0 and seen[-1] == "writing"
+    assert res.summary["form_factors"]["source"] == "computed" and seen[-1] == "writing"
+    t = res.summary["timings_s"]          # the stage is what was left of their own time after the classification
+    assert t["form factors cast"] > 0 and t["form factors"] <= t["form factors cast"] + 0.05
 
 
 def _errors(session, result) -> tuple[float, float, float, int]:
