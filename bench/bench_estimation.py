@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from core.estimation import DEFAULT_METHOD, estimate_job
+from core.estimation.pipeline import FF_CAST
 from core.parallel import thread_count
 from core.progress import run
 from core.scene import SessionGeometry
@@ -69,7 +70,7 @@ def one(size: tuple[int, int], folder: Path) -> dict:
     load1 = os.getloadavg()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     geom = SessionGeometry(s, use_cache=False)
-    ff_t = res.summary["timings_s"]["form factors cast"]    # their own time: the stage overlaps the classification
+    ff_t = res.summary["timings_s"][FF_CAST]    # their own time: the stage overlaps the classification
     rays = geom.rays_per_patch * int(np.count_nonzero(geom.patch_areas > 0))
     out = {"size": size, "pixels": size[0] * size[1], "total": total, "stages": res.summary["timings_s"],
            "ff_rays_per_s": rays / ff_t if ff_t else float("nan"), "raw": raw_embree(geom),

@@ -98,6 +98,7 @@ def shadow_rays(geom: SessionGeometry, lights: list[int]) -> dict:
 def estimate(folder: str, size: tuple[int, int]) -> dict:
     """The whole estimation (the default method, no cache) of the session, with its peak memory and ray rates."""
     from core.estimation import DEFAULT_METHOD, estimate_job
+    from core.estimation.pipeline import FF_CAST
     s = Session.open(folder)
     load0 = os.getloadavg()[0]
     c = time.process_time()
@@ -110,8 +111,8 @@ def estimate(folder: str, size: tuple[int, int]) -> dict:
     geom = SessionGeometry(s, use_cache=False)
     stages = dict(res.summary["timings_s"])
     stages.pop("total", None)
-    stages.pop("form factors cast", None)          # beside the stages: their own time, ff_s
-    ff_t = res.summary["timings_s"]["form factors cast"]    # their own time: the stage overlaps the classification
+    stages.pop(FF_CAST, None)          # beside the stages: their own time, ff_s
+    ff_t = res.summary["timings_s"][FF_CAST]    # their own time: the stage overlaps the classification
     rays = geom.rays_per_patch * int(np.count_nonzero(geom.patch_areas > 0))
     raw = raw_form_factor_rays(geom)
     shadow = shadow_rays(geom, LIGHTS)

@@ -242,13 +242,12 @@ def check_calibration(geom: SessionGeometry, conv: np.ndarray) -> None:
 class Observed:
     """What a set of textures tells before any form factor (:func:`observe`).
 
-    lg : the k lights' :class:`LightGeometry`; use : (k, H*W) bool, :func:`pixel_use`; unseen : the
-    observations left out as in an unpredicted shadow; conv : (H, W, 3) the conventional albedo;
-    patches : :func:`patch_observations` (None when not asked).
+    lg : the k lights' :class:`LightGeometry`; unseen : the observations :func:`pixel_use` left out as
+    in an unpredicted shadow; conv : (H, W, 3) the conventional albedo; patches :
+    :func:`patch_observations` (None when not asked).
     """
 
     lg: list[LightGeometry]
-    use: np.ndarray
     unseen: int
     conv: np.ndarray
     patches: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
@@ -266,4 +265,4 @@ def observe(geom: SessionGeometry, cls: Classification, textures: np.ndarray, co
     conv = conventional(textures, lg, cls, combine, use)
     check_calibration(geom, conv)
     obs = patch_observations(geom, textures, lg, cls, combine, use) if patches else None
-    return Observed(lg, use, unseen, conv, obs)
+    return Observed(lg, unseen, conv, obs)
