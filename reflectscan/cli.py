@@ -70,12 +70,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line; with ``only`` a command's name, just that command (its module alone is imported:
+    ``emulate`` and ``ports`` start in a tenth of a second, the others skip the rest's numerics)."""
     parser = _Parser(prog="reflectscan", description="Scan objects, select lights, estimate reflectance.")
     parser.add_argument("--version", action="version", version=f"reflectscan {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    mods = [importlib.import_module(f"reflectscan.commands.{m.name}")
-            for m in pkgutil.iter_modules(commands.__path__) if not m.name.startswith("_")]
+    names = [m.name for m in pkgutil.iter_modules(commands.__path__) if not m.name.startswith("_")]
+    mods = [importlib.import_module(f"reflectscan.commands.{n}") for n in ([only] if only in names else names)]
     for mod in sorted(mods, key=lambda m: getattr(m, "ORDER", 50)):
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(p)
@@ -113,8 +115,13 @@ def _utf8(text: str) -> bool:
     return True
 
 
+def _command_named(argv: list[str]) -> str | None:
+    """The command ``argv`` starts with, if it starts with one (``--help``, ``--version``: none)."""
+    return argv[0] if argv and not argv[0].startswith("-") else None
+
+
 def _parse(argv: list[str] | None) -> tuple[argparse.ArgumentParser, argparse.Namespace]:
-    parser = build_parser()
+    parser = build_parser(_command_named(sys.argv[1:] if argv is None else argv))
     args, extra = parser.parse_known_args(argv)
     sub = getattr(args, "_parser", parser)
     if extra:  # name the subcommand in the message: "reflectscan info: error: ..."

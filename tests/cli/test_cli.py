@@ -146,6 +146,16 @@ def test_importing_the_cli_does_not_load_qt():
     assert r.stdout.strip() == "[]"
 
 
+@pytest.mark.parametrize("argv, heavy", [(["emulate", "--help"], []), (["ports", "--bogus"], []),
+                                         (["--help"], ["core.estimation", "core.session", "numpy"])])
+def test_a_command_imports_its_own_module_only(argv, heavy):
+    """``emulate`` and ``ports`` need no numerics: they took 1.6 s to start, importing every command's."""
+    code = (f"import sys, reflectscan.cli as c\ntry:\n    c.main({argv!r})\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('numpy', 'core.estimation', 'core.session') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.stdout.strip().splitlines()[-1] == repr(sorted(heavy)), r.stderr
+
+
 @pytest.mark.parametrize("size", [(32, 16), pytest.param(None, marks=pytest.mark.slow)])
 def test_make_run_script_exits_0_without_a_display(tmp_path, size):
     """scripts/run.sh (``make run``) without a display runs what is built and exits 0, small and at the
