@@ -271,13 +271,13 @@ def test_device_fault_offers_resume(qtbot: Any, make_window: Any, source: Any) -
 
 
 def test_cancel_range_scan(qtbot: Any, make_window: Any, source: Any) -> None:
-    """Cancel while columns stream in (the revolution would take 1.3 s): it stops at once, nothing is kept.
+    """Cancel while columns stream in (the revolution would take 3.8 s): it stops at once, nothing is kept.
 
     The first ``waitSignal`` disconnects from ``column`` while the scan goes on;
     columns must not still be queued to it (they were once, from the scanner's
     thread, and PySide then called the freed blocker: a segfault).
     """
-    win = make_window(SimScanner(source, column_period_s=0.02), SimMover(source.rig))
+    win = make_window(SimScanner(source, column_period_s=0.06), SimMover(source.rig))
     emitted = EmittingThreads(win.rig.column, win.jobs.running)
     with qtbot.waitSignal(win.rig.column, timeout=TIMEOUT):
         win.rig.range_scan()
@@ -285,7 +285,7 @@ def test_cancel_range_scan(qtbot: Any, make_window: Any, source: Any) -> None:
     assert "still running" in win.notifier.history[-1].message and win.jobs.kinds() == ["range"]
     t0 = time.monotonic()
     wait_job(qtbot, win, "range", win.scan.range_row.cancel.click)
-    assert time.monotonic() - t0 < 0.5
+    assert time.monotonic() - t0 < 1.5        # a third of the revolution: under two test workers' load
     assert win.notifier.history[-1].cancelled
     assert win.rig.session is None and win.scan.range_row.start.isEnabled()
     received = np.isfinite(win.rig.scan_points[..., 0]).any(axis=0)
