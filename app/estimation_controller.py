@@ -32,11 +32,10 @@ from core.estimation import (
     Estimation,
     Inspection,
     PixelObservations,
-    albedo_difference,
     estimate_job,
     inspection_job,
+    maps_job,
     partial_maps,
-    result_maps,
     value_at,
 )
 from core.progress import Progress
@@ -167,6 +166,8 @@ class EstimationController(QObject):
         self.difference: tuple[str, str] | None = None
         self._pending: tuple[Session, str, dict[str, np.ndarray]] | None = None
         self._run_maps: dict[str, np.ndarray] = {}
+        self._maps_next: tuple[Session, str, tuple[str, str] | None] | None = None
+        self._maps_gen = 0                            # counts the maps asked for: only the last are shown
 
     # ---------------------------------------------------------- session
     def set_session(self, session: Session | None) -> None:
@@ -187,26 +188,52 @@ class EstimationController(QObject):
         return self.session.result_folders() if self.session is not None else []
 
     def show_folder(self, results: str) -> bool:
-        """Read and show the maps of ``results`` (none if it has none); False (one message) if unreadable."""
+        """Read the maps of ``results`` in a worker (``maps`` job) and show them (none if it has none).
+
+        An unreadable folder is one message and no maps.  A newer request replaces one still reading.
+        False when there is no session.
+        """
         self.jobs.cancel("inspect")
         self.results = results
         self.inspection = None
         self.inspection_changed.emit(None)
-        maps: dict[str, np.ndarray] = {}
-        ok = True
-        if self.session is not None:
-            try:
-                maps = result_maps(self.session, results)
-                if self.difference is not None:
-                    a, b = self.difference
-                    maps[f"difference {a} - {b}"] = albedo_difference(self.session, a, b)
-            except Exception as e:
-                self.notifier.report(e)
-                maps, ok = {}, False
+        if self.session is None:
+            self._set_maps({})
+            return False
+        session, difference = self.session, self.difference
+        self._maps_gen += 1
+        gen = self._maps_gen
+        if self.jobs.busy("maps"):
+            self._maps_next = (session, results, difference)
+            self.jobs.cancel("maps")
+            return True
+        self.jobs.start("maps", maps_job, session, results, difference,
+                        on_result=lambda maps: self._maps_read(maps, session, results, gen),
+                        on_error=self._maps_failed, on_end=self._maps_ended)
+        return True
+
+    def _maps_read(self, maps: dict[str, np.ndarray], session: Session, results: str, gen: int) -> None:
+        if gen != self._maps_gen or session is not self.session or results != self.results:
+            return                                    # a newer request (or an estimation) came meanwhile
         self._set_maps(maps)
-        if ok and maps and self.session is not None and self.session.lights:
-            self._inspect(self.session, results, maps)
-        return ok
+        if maps and session.lights:
+            self._inspect(session, results, maps)
+
+    def _maps_failed(self, exc: BaseException) -> None:
+        if isinstance(exc, Cancelled):
+            return
+        self.notifier.report(exc)
+        if self.difference is not None:              # the difference asked for: the maps again without it
+            self.difference = None
+            self.show_folder(self.results)
+        else:
+            self._set_maps({})
+
+    def _maps_ended(self) -> None:
+        pending, self._maps_next = self._maps_next, None
+        if pending is not None and pending[0] is self.session and pending[1] == self.results:
+            self.difference = pending[2]
+            self.show_folder(pending[1])
 
     def _set_maps(self, maps: dict[str, np.ndarray]) -> None:
         self.maps = maps
@@ -255,6 +282,8 @@ class EstimationController(QObject):
             return False
         session = self.session
         self._run_maps = {}
+        self._maps_gen += 1                            # the maps still being read are not shown over the run's
+        self.jobs.cancel("maps")
         self.jobs.cancel("inspect")
         log.info("estimating %s (%s) into %s", session.root, method, results)
         self.jobs.start("estimate", lambda: with_partials(estimate_job(session, method, results, **settings)),
@@ -315,17 +344,11 @@ class EstimationController(QObject):
             self.show_folder(results)
 
     def show_difference(self, a: str, b: str) -> bool:
-        """Add the map ``sum_RGB |albedo_a - albedo_b|`` (Fig. 11) to the shown maps."""
+        """Add the map ``sum_RGB |albedo_a - albedo_b|`` (Fig. 11) to the shown maps (read in the ``maps`` job)."""
         if self.session is None:
             return False
-        try:
-            diff = albedo_difference(self.session, a, b)
-        except Exception as e:
-            self.notifier.report(e)
-            return False
         self.difference = (a, b)
-        self._set_maps({**self.maps, f"difference {a} - {b}": diff})
-        return True
+        return self.show_folder(self.results)
 
     # ------------------------------------------------------ inspection
     def values_at(self, h: int, k: int) -> dict[str, tuple[float, ...]]:

@@ -11,7 +11,6 @@ lights, the capture ``acquire(resume=True)`` with the chosen lights).
 from __future__ import annotations
 
 import logging
-import shutil
 import time
 from collections.abc import Generator, Sequence
 from pathlib import Path
@@ -24,9 +23,9 @@ from app.device_jobs import Column, ColumnTap, tapped
 from app.devices import DeviceSpec, open_mover, open_scanner
 from app.jobs import VIEW_KINDS, Jobs
 from app.notify import Notifier
-from core.errors import InvalidInput
+from core.errors import Cancelled, InvalidInput
 from core.progress import Progress
-from core.session import Rig, Session
+from core.session import Rig, Session, copy_job, open_job
 from hardware.acquisition import acquire
 from hardware.polling import status_job
 from hardware.protocols import LightMover, Scanner
@@ -35,6 +34,8 @@ log = logging.getLogger("reflectscan.app")
 
 #: s a homing or a light move of the window's device actions may take
 DEVICE_TIMEOUT_S = 120.0
+#: jobs that end by making their session the current one: no other session opens while one runs
+SESSION_WRITERS = ("range", "capture", "save_as")
 
 
 class RigController(QObject):
@@ -91,6 +92,8 @@ class RigController(QObject):
         self.pending: str = ""
         self._capture_lights: list[int] = []
         self.scan_points: np.ndarray | None = None
+        self._opened_points: np.ndarray | None = None
+        self._open_next: Path | None = None
         self.column.connect(self._on_column)
         self.session_changed.connect(self._on_session)
         if scanner is not None:
@@ -221,6 +224,8 @@ class RigController(QObject):
     def _on_session(self, session: Session | None) -> None:
         if session is None:
             self.scan_points = None
+        elif self._opened_points is not None:        # read by the open job
+            self.scan_points, self._opened_points = self._opened_points, None
         elif (session.root / session.manifest.get("range", "range.exr")).is_file():
             self.scan_points = np.array(session.points, dtype=np.float32)
         self.scan_updated.emit(-1)
@@ -244,27 +249,47 @@ class RigController(QObject):
         self.session_changed.emit(None)
 
     def open_session(self, folder: str | Path) -> bool:
-        """Open a session folder (validated by :meth:`core.session.Session.open`, its range read); False on error.
+        """Open a session folder in a worker (``open`` job: :func:`core.session.open_job`); False if refused.
 
-        The range is read here, not first by a view: a truncated or impossible ``range.exr`` is one
-        message naming it and the window keeps the session it had.
+        The folder is validated and its range read there, not first by a view: a truncated or impossible
+        ``range.exr`` is one message naming it and the window keeps the session it had.  An open asked
+        for while another is still reading replaces it; none starts while a device job runs (it would
+        put its own session back when it ends).  :attr:`session_changed` follows once it is read.
         """
-        try:
-            s = Session.open(folder)
-            _ = s.valid
-        except Exception as e:
-            self.notifier.report(e)
+        if self.jobs.busy("open"):
+            self._open_next = Path(folder)
+            self.jobs.cancel("open")
+            return True
+        busy = [k for k in SESSION_WRITERS if self.jobs.busy(k)]
+        if busy:
+            self.notifier.report(InvalidInput(f"cannot open a session now: the {' and '.join(busy)} job is "
+                                              "still running; wait for it or cancel it"))
             return False
+        return self.jobs.start("open", open_job, Path(folder), on_result=self._opened,
+                               on_error=self._open_failed, on_end=self._open_ended) is not None
+
+    def _opened(self, result: tuple[Session, np.ndarray | None]) -> None:
+        if self._open_next is not None:              # a newer open was asked for meanwhile
+            return
+        s, self._opened_points = result
         self.session = s
         self.rig = s.rig
         log.info("opened session %s (%d x %d, %d texture(s))", s.root, s.width, s.height, len(s.lights))
         self.pending = ""
         self.resumable.emit("")
         self.session_changed.emit(s)
-        return True
+
+    def _open_failed(self, exc: BaseException) -> None:
+        if not isinstance(exc, Cancelled):
+            self.notifier.report(exc)
+
+    def _open_ended(self) -> None:
+        folder, self._open_next = self._open_next, None
+        if folder is not None:
+            self.open_session(folder)
 
     def save_as(self, folder: str | Path) -> bool:
-        """Copy the session folder to ``folder`` and continue there; False on error.
+        """Copy the session folder to ``folder`` in a worker (``save_as`` job) and continue there; False if refused.
 
         Every file of a session is written (atomically) as soon as it is
         acquired, so there is nothing unsaved: "save as" makes a copy.
@@ -272,15 +297,12 @@ class RigController(QObject):
         if self.session is None:
             self.notifier.report(InvalidInput("there is no session to save: scan or open one first"))
             return False
-        dest = Path(folder)
-        try:
-            if dest.exists() and any(dest.iterdir()):
-                raise InvalidInput(f"{dest}: folder exists and is not empty; choose an empty or new folder")
-            shutil.copytree(self.session.root, dest, dirs_exist_ok=True)
-        except Exception as e:
-            self.notifier.report(e)
+        if not self._idle("save the session"):
             return False
-        return self.open_session(dest)
+        copied: list[Path] = []
+        return self.jobs.start("save_as", copy_job, self.session.root, Path(folder), on_result=copied.append,
+                               on_error=self._open_failed,
+                               on_end=lambda: copied and self.open_session(copied[0])) is not None
 
     # -------------------------------------------------------- acquisition
     def range_scan(self, folder: str | Path | None = None) -> None:

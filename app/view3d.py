@@ -27,7 +27,7 @@ from pyvistaqt import QtInteractor  # noqa: E402
 
 from app.rig_controller import RigController  # noqa: E402
 from app.selection_controller import SelectionController  # noqa: E402
-from core.scene import RangeMesh  # noqa: E402
+from core.scene import display_mesh_job  # noqa: E402
 
 #: RGB 0..255 of the markers (flat, unlit: a screenshot shows exactly these)
 CANDIDATE = (90, 110, 160)
@@ -127,6 +127,8 @@ class SceneView(QWidget):
         self.n_triangles = 0
         self.n_renders = 0
         self.range_shown = True         # False while another layer draws the session's model
+        self._mesh_again = False        # the mesh is asked for again while one is being built
+        self._mesh_gen = 0              # counts the clears: a mesh built before one is not drawn
         self._closed = False
         self._dirty: set[str] = set()
         self._timer = QTimer(self)
@@ -219,25 +221,46 @@ class SceneView(QWidget):
             self._request("markers", 0)
 
     def _build_mesh(self) -> None:
+        """Start building the mesh of the points received so far in a worker (``range_mesh`` job).
+
+        Built in the GUI thread it held the event loop 0.5-1.2 s on a 512 x 256 session; a request
+        while one builds is built once that one ends (the newest points).
+        """
         pts = self.rig.scan_points
-        if not self.range_shown:
+        if not self.range_shown or pts is None or not np.any(~np.isnan(pts[..., 0])):
+            self._mesh_again = False
+            self._mesh_gen += 1                       # a mesh still being built is not drawn
+            self.rig.jobs.cancel("range_mesh")
             self.plotter.remove_actor("range", render=False)
+            if self.range_shown:
+                self.n_triangles = 0
             return
-        if pts is None or not np.any(~np.isnan(pts[..., 0])):
-            self.plotter.remove_actor("range", render=False)
-            self.n_triangles = 0
+        jobs = self.rig.jobs
+        if jobs.busy("range_mesh"):
+            self._mesh_again = True
             return
-        mesh = RangeMesh(pts, self.rig.rig.camera_world(), wrap=False)
-        self.n_triangles = mesh.n_triangles
-        if mesh.n_triangles == 0:
-            poly = pv.PolyData(mesh.vertices)
-            self.plotter.add_mesh(poly, name="range", color=[c / 255 for c in MESH], point_size=3,
+        self._mesh_again = False
+        gen = self._mesh_gen
+        jobs.start("range_mesh", display_mesh_job, pts.copy(), self.rig.rig.camera_world(),
+                   on_result=lambda mesh: self._mesh_ready(mesh, gen), on_end=self._mesh_ended,
+                   on_error=lambda e: self.rig.notifier.report(e, once=True))
+
+    def _mesh_ready(self, mesh: tuple[np.ndarray, np.ndarray], gen: int) -> None:
+        vertices, faces = mesh          # drawn even when newer points wait: it is newer than the one shown
+        if self._closed or gen != self._mesh_gen or not self.range_shown:
+            return
+        self.n_triangles = len(faces) // 4
+        if self.n_triangles == 0:
+            self.plotter.add_mesh(pv.PolyData(vertices), name="range", color=[c / 255 for c in MESH], point_size=3,
                                   render=False)
         else:
-            faces = np.hstack([np.full((mesh.n_triangles, 1), 3), mesh.faces]).ravel()
-            poly = pv.PolyData(mesh.vertices, faces)
-            self.plotter.add_mesh(poly, name="range", color=[c / 255 for c in MESH], smooth_shading=False,
-                                  render=False)
+            self.plotter.add_mesh(pv.PolyData(vertices, faces), name="range", color=[c / 255 for c in MESH],
+                                  smooth_shading=False, render=False)
+        self.request_render()
+
+    def _mesh_ended(self) -> None:
+        if self._mesh_again and not self._closed:
+            self._request("mesh", 0)
 
     def fit_view(self) -> None:
         """Frame the object, the camera and the light panel (see :func:`frame_camera`) and render."""

@@ -15,6 +15,7 @@ from core.estimation.maps import (
     STATUS_NAMES,
     albedo_difference,
     display_range,
+    maps_job,
     partial_maps,
     result_maps,
     value_at,
@@ -28,4 +29,4 @@ __all__ = ["BASE_MAPS", "COMBINES", "DEFAULT_METHOD", "ESTIMATED", "METHODS", "N
            "albedo_difference", "check_summary", "classify", "crease_band", "display_range", "error_table",
            "estimate_diffuse", "estimate_job", "fill_specular", "fit_specular", "fitted_curve", "fold_profile",
            "inspection_job",
-           "map_errors", "partial_maps", "regions", "result_maps", "value_at"]
+           "map_errors", "maps_job", "partial_maps", "regions", "result_maps", "value_at"]

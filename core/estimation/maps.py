@@ -14,12 +14,13 @@ docs/gui.md, "Estimation, parameter maps and the pixel inspector".
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Generator, Mapping
 from pathlib import Path
 
 import numpy as np
 
 from core.errors import InvalidInput
+from core.progress import Progress
 from core.session import RGB, Session, images
 from core.session.results import STATUS_COLOURS, read_codes
 
@@ -33,7 +34,7 @@ COMPLETED_MAP = "completed geometry"
 #: the specular status codes 0-4 and their preview colours (RGB, 8 bit)
 STATUS_NAMES = ("no surface", "estimated", "window", "row scan", "not estimated")
 __all__ = ["BASE_MAPS", "COMPLETED_MAP", "PARTIAL_NAMES", "STATUS_COLOURS", "STATUS_NAMES", "albedo_difference",
-           "display_range", "partial_maps", "residual_files", "residual_maps", "result_maps", "value_at"]
+           "display_range", "maps_job", "partial_maps", "residual_files", "residual_maps", "result_maps", "value_at"]
 RESIDUAL_FILE = re.compile(r"light_(\d+)\.exr$")
 
 
@@ -57,6 +58,20 @@ def result_maps(session: Session, results: str = "results") -> dict[str, np.ndar
         out[COMPLETED_MAP] = np.where(geometry == 0, np.nan, geometry).astype(np.float32)
     out.update(residual_maps(session, results))
     return out
+
+
+def maps_job(session: Session, results: str = "results",
+             difference: tuple[str, str] | None = None) -> Generator[Progress, None, dict[str, np.ndarray]]:
+    """Job: :func:`result_maps` of ``results``, with the albedo difference of the folders ``difference``
+    (named ``difference A - B``) when given.  Raises as they do."""
+    yield Progress("reading maps", 0, 2)
+    maps = result_maps(session, results)
+    yield Progress("reading maps", 1, 2)
+    if difference is not None:
+        a, b = difference
+        maps[f"difference {a} - {b}"] = albedo_difference(session, a, b)
+    yield Progress("reading maps", 2, 2)
+    return maps
 
 
 def _codes(session: Session, path: Path) -> np.ndarray | None:

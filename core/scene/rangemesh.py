@@ -10,11 +10,12 @@ factors, estimation, relighting) share one mesh.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from functools import cached_property
 
 import numpy as np
 
+from core.progress import Progress
 from core.scene.raycast import RayScene, face_normals
 
 #: default limit on a quad's longest edge, in median quad edges
@@ -304,6 +305,23 @@ class RangeMesh:
         if close is not None:
             close()
         self._scene = None
+
+
+def display_mesh_job(points: np.ndarray, camera_world: np.ndarray) -> Generator[Progress, None,
+                                                                              tuple[np.ndarray, np.ndarray]]:
+    """Job: the range mesh of ``points`` (no wrap) as a viewer draws it.
+
+    Returns
+    -------
+    vertices : (V, 3) float64 mm.
+    faces : VTK's flat face list ``3, a, b, c, 3, ...`` (int64), empty when there is no triangle.
+    """
+    yield Progress("range mesh", 0, 1)
+    mesh = RangeMesh(points, camera_world, wrap=False)
+    faces = np.hstack([np.full((mesh.n_triangles, 1), 3), mesh.faces]).ravel() if mesh.n_triangles \
+        else np.empty(0, np.int64)
+    yield Progress("range mesh", 1, 1)
+    return mesh.vertices, faces
 
 
 def free_space_moves(mesh: RangeMesh, p: np.ndarray, o: np.ndarray, qi: np.ndarray,

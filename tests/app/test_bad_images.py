@@ -14,6 +14,7 @@ import pytest
 from core.session import Session
 from core.sim import simulate_session
 from tests.app.test_bad_sessions import TIMEOUT, messages
+from tests.app.test_workflow import open_wait
 
 FILES = {"range": "range.exr", "texture": "textures/light_02.exr", "albedo": "results/albedo.exr",
          "specular": "results/specular.exr", "roughness": "results/roughness.exr",
@@ -119,7 +120,7 @@ def test_a_broken_image_is_one_message_naming_it(qtbot: Any, make_window: Any, e
     corrupt(culprit, kind)
     before = culprit.read_bytes()
     win = make_window(None, None)
-    opened = win.open_session(folder)
+    opened = open_wait(qtbot, win, folder)
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
     qtbot.wait(300)
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)

@@ -12,6 +12,7 @@ import pytest
 
 from core.session import Session
 from core.sim import simulate_session
+from tests.app.test_workflow import open_wait
 
 TIMEOUT = 60000
 
@@ -53,9 +54,9 @@ def test_a_truncated_range_is_one_message_and_the_window_keeps_its_session(qtbot
     rng = bad / "range.exr"
     rng.write_bytes(rng.read_bytes()[:500])
     win = make_window(None, None)
-    assert win.open_session(good)
+    assert open_wait(qtbot, win, good)
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
-    assert not win.open_session(bad)
+    assert not open_wait(qtbot, win, bad)
     assert messages(win) == [messages(win)[0]] and str(rng) in messages(win)[0]
     assert win.rig.session.root == good and win.windowTitle() == "ReflectScan - good"
     assert win.selection.session.root == good and win.estimation.session.root == good
@@ -74,7 +75,7 @@ def test_a_bad_selection_file_is_one_message_and_the_session_opens(qtbot: Any, m
     sel = folder / "selection.json"
     sel.write_text(text)
     win = make_window(None, None)
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     assert messages(win) and "the selection starts without it" in messages(win)[0]
     assert win.selection.session.root == folder and win.selection.excluded == set()
     one_step(qtbot, win)
@@ -91,7 +92,7 @@ def test_a_range_under_another_name_opens(qtbot: Any, make_window: Any, simulate
     (folder / "session.json").write_text(json.dumps(manifest))
     assert Session.open(folder).valid.any()
     win = make_window(None, None)
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     assert win.selection.session.root == folder
     one_step(qtbot, win)
     assert not messages(win), messages(win)
@@ -118,7 +119,7 @@ def test_a_texture_whose_pixels_break_the_contract_is_one_message_and_the_window
     assert out.open(str(tex), spec) and out.write_image(data)
     out.close()
     win = make_window(None, None)
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
     qtbot.waitUntil(lambda: bool(messages(win)), timeout=TIMEOUT)
     assert len(messages(win)) == 1 and f"{tex}: some pixels have NaN in only some of R, G, B" in messages(win)[0]
@@ -151,7 +152,7 @@ def test_a_one_row_session_opens_with_one_message(qtbot: Any, make_window: Any, 
     (folder / "session.json").write_text(json.dumps(manifest))
     assert Session.open(folder).valid.sum() > 10
     win = make_window(None, None)
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     qtbot.waitUntil(lambda: bool(messages(win)), timeout=TIMEOUT)
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
     qtbot.wait(200)
@@ -172,7 +173,7 @@ def test_a_bad_estimation_summary_is_one_message_naming_it(qtbot: Any, make_wind
     summary = folder / "results" / "estimation.json"
     summary.write_text(text)
     win = make_window(None, None)
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     qtbot.waitUntil(lambda: bool(messages(win)), timeout=TIMEOUT)
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
     qtbot.wait(200)

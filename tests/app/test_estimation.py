@@ -20,7 +20,7 @@ from core.progress import run
 from core.session import Session
 from core.sim import simulate_session
 from reflectscan.cli import main as cli
-from tests.app.test_workflow import MAX_GAP_MS, GapMeter
+from tests.app.test_workflow import MAX_GAP_MS, GapMeter, open_wait
 
 TIMEOUT = 60000
 LIGHTS = [2, 3, 26, 27, 14, 44, 45, 15]
@@ -55,7 +55,7 @@ def test_estimation_in_the_window_writes_the_cli_files(qtbot: Any, make_window: 
     assert cli(["estimate", str(cli_dir), "--results", "est", "--combine", "median", "--th1", "22",
                 "--th2", "7", "--fit-below", "12", "--normal-window", "7"]) == 0
     win = make_window(None, None)
-    assert win.open_session(gui_dir)
+    assert open_wait(qtbot, win, gui_dir)
     assert win.estimation.results == "ground_truth"        # no results yet: the simulator's truth is shown
     p = win.estimation_panel
     assert p.method.currentText() == "refined"              # the CLI's default, not the paper's radiosity form
@@ -109,7 +109,7 @@ def test_cancel_stops_at_once_and_keeps_the_previous_results(qtbot: Any, make_wi
     run(estimate_job(Session.open(folder), "conventional", use_cache=False))   # no form-factor cache
     before = files(folder / "results")
     win = make_window(None, None)
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     assert shown(win)["albedo"] is not None
     with qtbot.waitSignal(win.jobs.progress, timeout=TIMEOUT,
                           check_params_cb=lambda k, stage, d, t: k == "estimate" and stage == "form factors"):
@@ -133,7 +133,7 @@ def test_open_session_with_results_shows_them_and_the_inspector(qtbot: Any, make
     session = Session.open(folder)
     run(estimate_job(session, "radiosity"))
     win = make_window(None, None)
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     maps = result_maps(Session.open(folder))
     got = shown(win)                                       # at once, before any job ends
     np.testing.assert_array_equal(got["albedo"], maps["albedo"])
@@ -190,12 +190,12 @@ def test_bad_folders_give_one_message_and_the_window_stays_usable(qtbot: Any, ma
     win = make_window(None, None)
     empty = tmp_path / "empty"
     empty.mkdir()
-    assert not win.open_session(empty)
+    assert not open_wait(qtbot, win, empty)
     assert len(win.notifier.history) == 1 and "session.json" in win.notifier.history[0].message
     broken = simulate(tmp_path / "broken", size=(64, 32))
     run(estimate_job(Session.open(broken), "conventional"))
     (broken / "results" / "albedo.exr").write_bytes(b"not an image")
-    assert win.open_session(broken)                        # the session itself is fine
+    assert open_wait(qtbot, win, broken)                        # the session itself is fine
     assert len(win.notifier.history) == 2 and "albedo.exr" in win.notifier.history[1].message
     assert not win.estimation.maps and not shown(win)
     # still usable: estimating again replaces the broken results; the maps then show
@@ -215,8 +215,9 @@ def test_residuals_and_difference_maps(qtbot: Any, make_window: Any, tmp_path: P
     folder = simulate(tmp_path / "s", size=(64, 32))
     run(estimate_job(Session.open(folder), "radiosity"))
     win = make_window(None, None)
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     wait_end(qtbot, win, "residuals", win.estimation_panel.residuals_row.start.click)
+    qtbot.waitUntil(lambda: not win.jobs.busy("maps"), timeout=TIMEOUT)     # the maps read again
     assert not win.notifier.history, win.notifier.history
     maps = result_maps(Session.open(folder))
     assert "residual RMS" in maps and "residual light 02" in win.estimation.maps
@@ -228,6 +229,7 @@ def test_residuals_and_difference_maps(qtbot: Any, make_window: Any, tmp_path: P
     win.estimation_panel.diff_a.setCurrentText("results")
     win.estimation_panel.diff_b.setCurrentText("ground_truth")
     win.estimation_panel.diff_button.click()
+    qtbot.waitUntil(lambda: not win.jobs.busy("maps"), timeout=TIMEOUT)
     d = win.estimation.maps["difference results - ground_truth"]
     s = Session.open(folder)
     np.testing.assert_allclose(d, np.abs(s.maps().albedo - s.maps("ground_truth").albedo).sum(-1), rtol=1e-6)

@@ -43,12 +43,18 @@ def ended(qtbot: Any, ctl: EstimationController, kind: str, start: Any) -> None:
         start()
 
 
+def read(qtbot: Any, ctl: EstimationController) -> None:
+    """Wait until the maps asked for are read (the ``maps`` job)."""
+    qtbot.waitUntil(lambda: not ctl.jobs.busy("maps"), timeout=TIMEOUT)
+
+
 def test_a_session_without_results_shows_the_ground_truth_then_its_inspection(qtbot: Any, ctl: Any,
                                                                               duck: Path) -> None:
     folders: list[list[str]] = []
     ctl.folders_changed.connect(folders.append)
     ctl.set_session(Session.open(duck))
     assert folders == [["ground_truth"]] and ctl.results == "ground_truth"
+    read(qtbot, ctl)
     truth = result_maps(Session.open(duck), "ground_truth")
     np.testing.assert_array_equal(ctl.maps["albedo"], truth["albedo"])
     qtbot.waitUntil(lambda: ctl.inspection is not None, timeout=TIMEOUT)       # the classification job
@@ -63,6 +69,7 @@ def test_a_session_without_results_shows_the_ground_truth_then_its_inspection(qt
 
 def test_a_run_shows_partial_maps_then_the_files(qtbot: Any, ctl: Any, duck: Path) -> None:
     ctl.set_session(Session.open(duck))
+    read(qtbot, ctl)
     seen: list[tuple[bool, list[str]]] = []
     ctl.maps_changed.connect(lambda m: seen.append((ctl.jobs.busy("estimate"), sorted(m))))
     with qtbot.waitSignal(ctl.finished, timeout=TIMEOUT) as done:
@@ -85,6 +92,7 @@ def test_cancel_keeps_the_previous_results_and_says_so_once(qtbot: Any, ctl: Any
                           check_params_cb=lambda k, stage, d, t: k == "estimate" and stage == "form factors"):
         assert ctl.run("radiosity")
     ended(qtbot, ctl, "estimate", ctl.cancel)
+    read(qtbot, ctl)
     cancelled = [p for p in ctl.notifier.history if p.cancelled]
     assert len(cancelled) == 1 and len(ctl.notifier.history) == 1
     assert {p.name: p.read_bytes() for p in (duck / "results").iterdir() if p.is_file()} == before
@@ -107,13 +115,17 @@ def test_refusals_are_one_message_and_start_nothing(qtbot: Any, ctl: Any, duck: 
     assert ctl.notifier.history[-1].cancelled and len(ctl.notifier.history) == 4
 
 
-def test_an_unreadable_map_is_one_message_naming_the_file_and_shows_nothing(ctl: Any, duck: Path) -> None:
+def test_an_unreadable_map_is_one_message_naming_the_file_and_shows_nothing(qtbot: Any, ctl: Any,
+                                                                           duck: Path) -> None:
     run(estimate_job(Session.open(duck), "conventional"))
     (duck / "results" / "albedo.exr").write_bytes(b"not an image")
     ctl.set_session(Session.open(duck))
+    read(qtbot, ctl)
     assert len(ctl.notifier.history) == 1 and "albedo.exr" in ctl.notifier.history[0].message
     assert ctl.maps == {} and ctl.results == "results"
-    assert ctl.show_folder("ground_truth") and "albedo" in ctl.maps
+    assert ctl.show_folder("ground_truth")
+    read(qtbot, ctl)
+    assert "albedo" in ctl.maps
 
 
 def test_maps_made_elsewhere_are_shown_and_inspected(qtbot: Any, ctl: Any, duck: Path) -> None:
@@ -125,6 +137,7 @@ def test_maps_made_elsewhere_are_shown_and_inspected(qtbot: Any, ctl: Any, duck:
     other.write(albedo=np.where(s.valid[..., None], np.full(3, 0.5), np.nan).astype(np.float32))
     shutil.rmtree(duck / "ground_truth")
     ctl.set_session(Session.open(duck))
+    read(qtbot, ctl)
     assert ctl.results == "elsewhere" and set(ctl.maps) == {"albedo"}
     qtbot.waitUntil(lambda: ctl.inspection is not None, timeout=TIMEOUT)
     assert not ctl.notifier.history, ctl.notifier.history
@@ -133,14 +146,17 @@ def test_maps_made_elsewhere_are_shown_and_inspected(qtbot: Any, ctl: Any, duck:
     assert obs is not None and obs.status == 0 and np.isnan(obs.sigma) and obs.curve.size == 0
 
 
-def test_the_difference_map_is_the_sum_of_the_albedo_differences(ctl: Any, duck: Path) -> None:
+def test_the_difference_map_is_the_sum_of_the_albedo_differences(qtbot: Any, ctl: Any, duck: Path) -> None:
     run(estimate_job(Session.open(duck), "conventional"))
     ctl.set_session(Session.open(duck))
     assert ctl.show_difference("results", "ground_truth")
+    read(qtbot, ctl)
     s = Session.open(duck)
     want = np.abs(s.maps().albedo - s.maps("ground_truth").albedo).sum(-1)
     np.testing.assert_allclose(ctl.maps["difference results - ground_truth"], want, rtol=1e-6)
-    assert not ctl.show_difference("results", "nowhere") and len(ctl.notifier.history) == 1
+    assert ctl.show_difference("results", "nowhere")
+    read(qtbot, ctl)            # one message; the maps again without the difference
+    assert len(ctl.notifier.history) == 1 and ctl.difference is None and "albedo" in ctl.maps
 
 
 def test_maps_a_run_queued_before_another_session_opened_do_not_land_in_it(qtbot: Any, ctl: Any, duck: Path,
@@ -167,6 +183,7 @@ def test_maps_a_run_queued_before_another_session_opened_do_not_land_in_it(qtbot
     ctl.maps_changed.connect(shown.append)
     gate.set()
     qtbot.waitUntil(lambda: not ctl.jobs.busy("estimate"), timeout=TIMEOUT)
+    read(qtbot, ctl)
     assert not [m for m in shown if "albedo" in m and np.nanmax(m["albedo"]) == 7.0]
     np.testing.assert_array_equal(ctl.maps["albedo"], result_maps(Session.open(other), "ground_truth")["albedo"])
     assert ctl.session.root == other and [p.cancelled for p in ctl.notifier.history] == [True]

@@ -14,7 +14,7 @@ from core.export import ExportMaps, build_model
 from core.session import Session, read_channels
 from reflectscan.cli import main as cli
 from tests.app.test_relight_view import estimated  # noqa: F401  (module fixture: an estimated duck)
-from tests.app.test_workflow import wait_job
+from tests.app.test_workflow import open_wait, wait_job
 
 
 def read_float(path: Path) -> np.ndarray:
@@ -41,7 +41,7 @@ def run_export(qtbot: Any, win: Any, fmt: str, folder: Path) -> Any:
 def test_each_mesh_format_from_the_dialog_equals_the_cli_and_reads_back(qtbot: Any, make_window: Any, tmp_path: Path,
                                                                         estimated: Session, fmt: str) -> None:  # noqa: F811
     win = make_window()
-    assert win.open_session(estimated.root)
+    assert open_wait(qtbot, win, estimated.root)
     dlg = run_export(qtbot, win, fmt, tmp_path / "gui")
     out = tmp_path / "gui" / f"duck.{fmt}"
     assert out in dlg.files and all(f.is_file() for f in dlg.files)
@@ -69,7 +69,7 @@ def test_each_mesh_format_from_the_dialog_equals_the_cli_and_reads_back(qtbot: A
 
 def test_maps_only_from_the_dialog(qtbot: Any, make_window: Any, tmp_path: Path, estimated: Session) -> None:  # noqa: F811
     win = make_window()
-    assert win.open_session(estimated.root)
+    assert open_wait(qtbot, win, estimated.root)
     dlg = run_export(qtbot, win, "maps", tmp_path / "maps")
     names = sorted(f.name for f in dlg.files)
     assert {"duck_albedo.exr", "duck_albedo.tif", "duck_specular.exr", "duck_roughness.tif",
@@ -84,7 +84,7 @@ def test_maps_only_from_the_dialog(qtbot: Any, make_window: Any, tmp_path: Path,
 def test_a_bad_name_is_one_message_and_the_dialog_stays(qtbot: Any, make_window: Any, tmp_path: Path,
                                                         estimated: Session) -> None:  # noqa: F811
     win = make_window()
-    assert win.open_session(estimated.root)
+    assert open_wait(qtbot, win, estimated.root)
     dlg = win.export_dialog()
     qtbot.addWidget(dlg)
     dlg.folder.setText(str(tmp_path))
@@ -100,7 +100,7 @@ def test_an_export_over_existing_files_asks_and_keeps_them_on_no(qtbot: Any, mak
     """The user's files beside the export (x.mtl, x_albedo.png, ...) were written over without a word;
     now the dialog asks, names them, and keeps them unless the answer is yes."""
     win = make_window()
-    assert win.open_session(estimated.root)
+    assert open_wait(qtbot, win, estimated.root)
     out = tmp_path / "mine"
     out.mkdir()
     mine = out / "duck.mtl"
@@ -133,7 +133,7 @@ def test_an_empty_folder_is_refused_and_a_relative_one_is_inside_the_session(qtb
     cwd.mkdir()
     monkeypatch.chdir(cwd)
     win = make_window()
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     dlg = win.export_dialog()
     qtbot.addWidget(dlg)
     dlg.set_format("ply")
@@ -164,7 +164,7 @@ def test_a_full_disk_during_an_export_is_one_message_and_leaves_no_file(qtbot: A
 
     monkeypatch.setitem(job._WRITERS, "obj", fill_disk)
     win = make_window()
-    assert win.open_session(estimated.root)
+    assert open_wait(qtbot, win, estimated.root)
     dlg = win.export_dialog()
     qtbot.addWidget(dlg)
     dlg.set_format("obj")

@@ -19,6 +19,7 @@ from core.progress import run
 from core.session import Session, write_png
 from core.sim import simulate_session
 from tests.app.test_screenshots import near, screenshot_dir
+from tests.app.test_workflow import open_wait
 
 LIGHTS = [2, 3, 26, 27, 14, 44, 45, 15, 56, 57]
 
@@ -44,7 +45,7 @@ def test_maps_view_and_pixel_inspector_screenshots(qtbot: Any, make_window: Any,
     run(estimate_job(Session.open(folder), "radiosity"))
     win = make_window(None, None)
     win.resize(1600, 1000)
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     qtbot.waitUntil(lambda: win.estimation.inspection is not None, timeout=30000)
     left, right = win.maps_view.panes
     assert left.name == "albedo" and right.name == "sigma"

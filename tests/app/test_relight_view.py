@@ -19,7 +19,7 @@ from core.relight import Relighter, object_centre, srgb8
 from core.session import Session, srgb_encode
 from core.sim import simulate_session
 from hardware.sim_devices import SimMover, SimScanner
-from tests.app.test_workflow import MAX_GAP_MS, GapMeter, wait_job
+from tests.app.test_workflow import MAX_GAP_MS, GapMeter, open_wait, wait_job
 
 TIMEOUT = 30000
 LIGHTS = [3, 12, 27, 41, 50]
@@ -84,7 +84,7 @@ def test_the_captured_texture_is_on_the_mesh_after_capture(qtbot: Any, make_wind
 def test_moving_the_light_shades_as_the_relighter_predicts(qtbot: Any, make_window: Any,
                                                            estimated: Session) -> None:
     win = make_window()
-    assert win.open_session(estimated.root)
+    assert open_wait(qtbot, win, estimated.root)
     wait_ready(qtbot, win)
     c, layer = win.relight, win.model_layer
     assert c.mode == "relit" and c.results == "results" and layer.widget is not None
@@ -145,7 +145,7 @@ def test_moving_the_light_shades_as_the_relighter_predicts(qtbot: Any, make_wind
 def test_conventional_toggle_relights_with_the_other_maps(qtbot: Any, make_window: Any,
                                                           estimated: Session) -> None:
     win = make_window()
-    assert win.open_session(estimated.root)
+    assert open_wait(qtbot, win, estimated.root)
     wait_ready(qtbot, win)
     c = win.relight
     proposed = shown(win).copy()
@@ -168,7 +168,7 @@ def test_event_loop_answers_while_the_relit_model_and_interreflection_are_comput
     s = simulate_session(tmp_path / "big", "duck", size=(256, 128), lights="none")
     win = make_window()
     c = win.relight
-    assert win.open_session(s.root)
+    assert open_wait(qtbot, win, s.root)
     wait_ready(qtbot, win, 120000)                 # the plain mesh (no maps chosen: only ground truth)
     assert c.mode == "" and win.view.range_shown
     c.interreflection = True
@@ -183,7 +183,7 @@ def test_event_loop_answers_while_the_relit_model_and_interreflection_are_comput
 def test_new_maps_after_an_estimation_replace_the_texture(qtbot: Any, make_window: Any, tmp_path: Path) -> None:
     s = simulate_session(tmp_path / "duck", "duck", size=(64, 32), lights=LIGHTS, interreflection=False)
     win = make_window()
-    assert win.open_session(s.root)
+    assert open_wait(qtbot, win, s.root)
     wait_ready(qtbot, win)
     c = win.relight
     assert c.mode == "texture" and c.results is None and "ground_truth" in c.folders

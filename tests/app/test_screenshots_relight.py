@@ -19,6 +19,7 @@ from core.session import Session, write_png
 from core.sim import simulate_session
 from tests.app.test_relight_view import wait_ready
 from tests.app.test_screenshots import near, screenshot_dir
+from tests.app.test_workflow import open_wait
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +50,7 @@ def test_relit_view_screenshot(qtbot: Any, make_window: Any, estimated128: Sessi
     win.resize(1280, 860)
     panel = win.relight_panel
     panel.interreflection.setChecked(True)
-    assert win.open_session(estimated128.root)
+    assert open_wait(qtbot, win, estimated128.root)
     wait_ready(qtbot, win, 60000)
     assert win.relight.mode == "relit" and win.relight.with_indirect
     assert win.docks["relight"].widget().isVisible()                     # the panel's tab is raised
@@ -101,7 +102,7 @@ def test_a_sheet_seen_from_both_sides_shows_its_near_side_whole(qtbot: Any, make
 
     win = make_window()
     win.resize(1280, 860)
-    assert win.open_session(sheet_estimated.root)
+    assert open_wait(qtbot, win, sheet_estimated.root)
     wait_ready(qtbot, win, 60000)
     assert win.relight.mode == "relit"
     shot = win.view.plotter.screenshot(return_img=True)[..., :3].astype(int)

@@ -34,6 +34,17 @@ def wait_job(qtbot: Any, win: Any, kind: str, start: Any, timeout: int = TIMEOUT
         start()
 
 
+def open_wait(qtbot: Any, win: Any, folder: Any, timeout: int = TIMEOUT) -> bool:
+    """Open ``folder`` as *Session > Open* does (a worker reads it) and wait until it and its maps are read.
+
+    True when ``folder`` is the window's session then (False: refused or unreadable, one message).
+    """
+    win.open_session(folder)
+    qtbot.waitUntil(lambda: not (win.jobs.busy("open") or win.jobs.busy("maps")), timeout=timeout)
+    s = win.rig.session
+    return s is not None and Path(s.root).resolve() == Path(folder).resolve()
+
+
 class GapMeter:
     """A 50 ms QTimer recording the longest gap (ms) between two of its ticks, its start and its stop.
 
@@ -165,12 +176,14 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
 
     # save as, then reopen from the recent list
     copy = tmp_path / "copy"
-    assert win.rig.save_as(copy)
+    assert win.rig.save_as(copy)                # copied in a worker, then opened
+    qtbot.waitUntil(lambda: not win.jobs.busy() and win.rig.session.root == copy, timeout=TIMEOUT)
     assert win.rig.session.root == copy and win.recent()[0] == str(copy)
     assert Session.open(copy).lights == sorted(chosen)
     win.new_session()
     assert win.rig.session is None
     win.recent_menu.actions()[0].trigger()
+    qtbot.waitUntil(lambda: win.rig.session is not None and not win.jobs.busy(), timeout=TIMEOUT)
     assert win.rig.session.root == copy
     assert win.rig.scan_points is not None and np.isfinite(win.rig.scan_points).any()
     assert emitted.count > source.width and emitted.threads == {threading.get_ident()}
@@ -182,7 +195,7 @@ def test_step_stop_thresholds_and_exclusion(qtbot: Any, make_window: Any, make_s
     folder = tmp_path / "sim"
     simulate_session(folder, "duck", size=(64, 32), lights="none", interreflection=False)
     win = make_window(None, None)
-    assert win.open_session(folder)
+    assert open_wait(qtbot, win, folder)
     sel = win.selection
     # two steps by hand
     with qtbot.waitSignal(sel.step, timeout=TIMEOUT):
