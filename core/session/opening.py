@@ -8,6 +8,7 @@ stop them between steps.  docs/gui.md, "Threads".
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections.abc import Generator
 from pathlib import Path
@@ -16,6 +17,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.progress import Progress
+from core.session import atomic
 from core.session.folder import Session
 
 
@@ -43,20 +45,33 @@ def open_job(folder: str | Path) -> Generator[Progress, None, tuple[Session, np.
 
 
 def copy_job(src: str | Path, dest: str | Path) -> Generator[Progress, None, Path]:
-    """Job: copy the folder ``src`` into ``dest`` (missing or empty), one file per step; returns ``dest``.
+    """Job: copy the folder ``src`` to ``dest`` (missing or an empty folder), one file per step; returns ``dest``.
+
+    The files go into a hidden ``.tmp-saveas-*`` folder beside ``dest``, renamed to ``dest`` at the end:
+    a cancelled or failed copy (a full disk) leaves no half session there.
 
     Raises
     ------
-    InvalidInput if ``dest`` exists and is not empty.
+    InvalidInput if ``dest`` is a file or a folder that is not empty.
     """
     src, dest = Path(src), Path(dest)
-    if dest.exists() and any(dest.iterdir()):
-        raise InvalidInput(f"{dest}: folder exists and is not empty; choose an empty or new folder")
+    if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):
+        raise InvalidInput(f"{dest}: {'folder exists and is not empty' if dest.is_dir() else 'is a file'}; "
+                           "choose an empty or new folder")
     files = sorted(p for p in src.rglob("*") if p.is_file())
-    for d in sorted({p.parent for p in files} | {src}):
-        (dest / d.relative_to(src)).mkdir(parents=True, exist_ok=True)
-    for i, p in enumerate(files):
-        yield Progress("copying", i, len(files))
-        shutil.copy2(p, dest / p.relative_to(src))
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    stage = atomic.make_temp_dir(atomic.TMP_PREFIX + "saveas-", dest.parent)
+    done = False
+    try:
+        for d in sorted({p.parent for p in files} | {src}):
+            (stage / d.relative_to(src)).mkdir(parents=True, exist_ok=True)
+        for i, p in enumerate(files):
+            yield Progress("copying", i, len(files))
+            shutil.copy2(p, stage / p.relative_to(src))
+        os.replace(stage, dest)             # onto a missing or empty folder: one rename
+        done = True
+    finally:
+        if not done:
+            shutil.rmtree(stage, ignore_errors=True)
     yield Progress("copying", len(files), len(files))
     return dest
