@@ -20,7 +20,8 @@ def test_a_copy_is_the_whole_session(src, tmp_path):
     for dest in (tmp_path / "new" / "deeper", tmp_path / "empty"):
         assert run(copy_job(src, dest)) == dest
         assert Session.open(dest).lights == Session.open(src).lights
-        assert sorted(p.relative_to(dest) for p in dest.rglob("*")) == sorted(p.relative_to(src) for p in src.rglob("*"))
+        copied = sorted(p.relative_to(dest) for p in dest.rglob("*"))
+        assert copied == sorted(p.relative_to(src) for p in src.rglob("*"))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "new"]
 
 
