@@ -33,9 +33,10 @@ from core.estimation.diffuse import (
     estimate_diffuse,
 )
 from core.estimation.interpolation import fill_specular
+from core.estimation.noise import texture_noise
 from core.estimation.observations import Observed, observe
 from core.estimation.prediction import specular_prediction, specular_residuals
-from core.estimation.specular import fit_specular, lobe_consistent, lobe_significant
+from core.estimation.specular import fit_specular, lobe_consistent, lobe_significant, significance_share
 from core.progress import Ahead, Progress
 from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_normal_window
@@ -175,11 +176,13 @@ class _Timer:
 
 @dataclass
 class _Specular:
-    """The specular stage's maps: ks (H, W, 3), sigma (H, W) radians, status (H, W) codes."""
+    """The specular stage's maps: ks (H, W, 3), sigma (H, W) radians, status (H, W) codes; the textures'
+    relative noise that set the lobes' significance."""
 
     ks: np.ndarray
     sigma: np.ndarray
     status: np.ndarray
+    noise: float
 
 
 def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = "results", *,
@@ -214,6 +217,8 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
         diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer, first)
         with timer.stage("writing"):
             summary = _summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer)
+            summary["texture_noise"] = {"relative": round(spec.noise, 6),
+                                        "lobe_share": round(significance_share(spec.noise), 6)}
             if not np.isfinite(diff.albedo[geom.valid]).any():
                 raise InvalidInput(f"{session.root}: no pixel got an albedo from light(s) {lights}; nothing written")
             write_results(work, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid, diff.completed)
@@ -263,12 +268,13 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
     n_strong = cls.specular.reshape(len(cls.lights), -1)[:, np.flatnonzero(geom.valid)].sum(axis=0)
     diffuse_tex = textures
     reuse: dict = {}   # per-light geometry and shadow rays, shared by the passes
+    noise = texture_noise(textures, geom.valid)
     for p in range(int(cfg.specular_passes) + 1):
         with timer.stage("diffuse"):
             diff = yield from estimate_diffuse(geom, cls, diffuse_tex, F, cfg.method, combine=cfg.combine,
                                                reuse=reuse, observed=first if p == 0 else None)
         yield Progress("diffuse", 1, 1, partial={"albedo": diff.albedo})
-        spec = yield from _specular(geom, cls, textures, diff, F, reuse, fit_mask, n_strong, cfg, timer)
+        spec = yield from _specular(geom, cls, textures, diff, F, reuse, fit_mask, n_strong, cfg, timer, noise)
         yield Progress("interpolation", 1, 1, partial={"albedo": diff.albedo, "specular": spec.ks,
                                                        "roughness": spec.sigma, "status": spec.status})
         if p < cfg.specular_passes:
@@ -285,8 +291,9 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
 
 def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F,
               reuse: dict, fit_mask: np.ndarray, n_strong: np.ndarray, cfg: EstimateSettings,
-              timer: _Timer) -> Generator[Progress, None, _Specular]:
-    """Residuals, Torrance-Sparrow fit and interpolation of one pass (``reuse``: the diffuse stage's)."""
+              timer: _Timer, noise: float) -> Generator[Progress, None, _Specular]:
+    """Residuals, Torrance-Sparrow fit and interpolation of one pass (``reuse``: the diffuse stage's;
+    ``noise``: the textures' relative noise, :func:`core.estimation.noise.texture_noise`)."""
     idx = np.flatnonzero(geom.valid)
     sel = n_strong >= 2          # status 1: seen strongly specular at least twice; only these are fitted
     px = idx[sel]
@@ -300,8 +307,11 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
         val = textures.reshape(textures.shape[0], -1, 3)[:, px]
         strong = usable & cls.specular.reshape(len(cls.lights), -1)[:, px]
         diffuse = (val - S).sum(-1)
-        ok_s &= lobe_significant(diffuse, theta, d, cos_r, strong, ks_s, sig_s, geom.rig.light_intensity)
-        ok_s &= lobe_consistent(S.sum(-1), diffuse, theta, d, cos_r, usable, ks_s, sig_s, geom.rig.light_intensity)
+        share = significance_share(noise)
+        ok_s &= lobe_significant(diffuse, theta, d, cos_r, strong, ks_s, sig_s, geom.rig.light_intensity,
+                                 min_share=share)
+        ok_s &= lobe_consistent(S.sum(-1), diffuse, theta, d, cos_r, usable, ks_s, sig_s, geom.rig.light_intensity,
+                                min_share=share)
         yield Progress("specular fit", 1, 1)
     with timer.stage("interpolation"):
         h, wd = geom.shape
@@ -311,7 +321,7 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
         ks_img[px], sig_img[px], est[px] = ks_s, sig_s, ok_s
         ks, sigma, status = fill_specular(ks_img.reshape(h, wd, 3), sig_img.reshape(h, wd),
                                           est.reshape(h, wd), geom.valid, cfg.interpolation_window)
-    return _Specular(ks, sigma, status)
+    return _Specular(ks, sigma, status, noise)
 
 
 def _ratio(a: int, n: int) -> float:

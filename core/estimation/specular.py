@@ -29,6 +29,15 @@ MIN_SHOWN_SHARE = 0.2
 #: observation: the prediction's own error is up to ~6 % (the Mitsuba folds, 90th percentile);
 #: real lobes reach 12 % and more (docs/estimation.md, "Spurious lobes")
 MIN_LOBE_SHARE = 0.1
+#: and this many times the textures' own relative noise (core.estimation.noise): noise in the
+#: observations reads as a lobe as a prediction error does (docs/estimation.md, "Noisy textures")
+NOISE_SIGMAS = 5.0
+
+
+def significance_share(noise: float) -> float:
+    """The share of the diffuse prediction a lobe must reach, and an observation miss it by to refute it:
+    :data:`MIN_LOBE_SHARE`, or :data:`NOISE_SIGMAS` times the textures' relative ``noise`` when larger."""
+    return max(MIN_LOBE_SHARE, NOISE_SIGMAS * float(noise))
 
 
 def reduced_values(S: np.ndarray, d: np.ndarray, cos_r: np.ndarray, intensity: float) -> np.ndarray:

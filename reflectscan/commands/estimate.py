@@ -6,6 +6,7 @@ import argparse
 
 from core.errors import InvalidInput
 from core.estimation import COMBINES, DEFAULT_METHOD, METHODS, estimate_job
+from core.estimation.specular import MIN_LOBE_SHARE
 from core.selection import TH1_DEG, TH2_DEG
 from core.session import Session
 from reflectscan import options
@@ -57,6 +58,10 @@ def run(args: argparse.Namespace) -> int:
     if unseen:
         print(f"left out {unseen} observation(s) in shadows of surfaces the scan never saw "
               f"(far darker than under lights as bright; docs/estimation.md)")
+    noise = s.get("texture_noise", {})
+    if noise.get("lobe_share", 0.0) > MIN_LOBE_SHARE:
+        print(f"the textures are noisy ({100 * noise['relative']:.1f}% per observation): a specular lobe must "
+              f"reach {100 * noise['lobe_share']:.0f}% of the diffuse value to count (docs/estimation.md)")
     st = s["counts"]["specular_status"]
     print(f"specular: {100 * cov['specular_ratio']:.2f}% estimated, window {st['window']}, "
           f"row scan {st['row_scan']}, not estimated {st['not_estimated']}")

@@ -102,3 +102,17 @@ def test_normal_window_takes_auto_or_an_odd_width_as_in_select(session, tmp_path
     with pytest.raises(SystemExit) as e:
         main(["estimate", str(d), "--normal-window", "wide"])
     assert e.value.code == 2
+
+
+def test_estimate_says_when_the_textures_noise_raised_the_lobes_bar(session, tmp_path, capsys):
+    """Sensor noise of 0.05 on values of about 0.17: the reading (about 15 % per observation) is printed
+    with the share a lobe then has to reach, and recorded; a noise-free session prints neither."""
+    d = _copy(session, tmp_path)
+    assert main(["estimate", str(d), "--method", "conventional"]) == 0
+    assert "noisy" not in capsys.readouterr().out
+    noisy = simulate_session(tmp_path / "noisy", "sphere", size=(64, 32), lights=[26, 29, 33], noise=0.05).root
+    assert main(["estimate", str(noisy), "--method", "conventional"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "noisy" in x)
+    doc = json.loads((noisy / "results" / "estimation.json").read_text())["texture_noise"]
+    assert 0.05 < doc["relative"] < 0.5 and doc["lobe_share"] == pytest.approx(5 * doc["relative"], rel=1e-3)
+    assert f"({100 * doc['relative']:.1f}% per observation)" in line and f"{100 * doc['lobe_share']:.0f}%" in line
