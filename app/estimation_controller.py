@@ -38,6 +38,7 @@ from core.estimation import (
     partial_maps,
     value_at,
 )
+from core.estimation.specular import MIN_LOBE_SHARE
 from core.progress import Progress
 from core.relight import session_residuals, write_residuals
 from core.session import Session
@@ -313,6 +314,10 @@ class EstimationController(QObject):
         if unseen:
             log.info("left out %d observation(s) in shadows of surfaces the scan never saw (far darker than "
                      "under lights as bright; the pixel inspector shows them as shadowed)", unseen)
+        noise = s.get("texture_noise", {})
+        if noise.get("lobe_share", 0.0) > MIN_LOBE_SHARE:
+            log.info("the textures are noisy (%.1f %% per observation): a specular lobe had to reach %.0f %% of "
+                     "the diffuse value to count", 100 * noise["relative"], 100 * noise["lobe_share"])
         if session is self.session:
             self.results = result.folder.name
             self.folders_changed.emit(self.folders())

@@ -84,6 +84,19 @@ def test_a_run_shows_partial_maps_then_the_files(qtbot: Any, ctl: Any, duck: Pat
         np.testing.assert_array_equal(ctl.maps[name], files[name])
 
 
+def test_a_run_on_noisy_textures_says_so_in_the_log(qtbot: Any, ctl: Any, tmp_path: Path, caplog: Any) -> None:
+    """The textures' noise (sensor noise 0.05 on values of about 0.2) raised the share a lobe must reach."""
+    noisy = simulate_session(tmp_path / "noisy", "duck", size=(64, 32), lights=LIGHTS, interreflection=False,
+                             noise=0.05).root
+    ctl.set_session(Session.open(noisy))
+    read(qtbot, ctl)
+    with caplog.at_level("INFO", logger="reflectscan.app"), qtbot.waitSignal(ctl.finished, timeout=TIMEOUT) as done:
+        assert ctl.run("conventional", "est")
+    share = done.args[0].summary["texture_noise"]["lobe_share"]
+    said = [r.getMessage() for r in caplog.records if "textures are noisy" in r.getMessage()]
+    assert share > 0.1 and len(said) == 1 and f"reach {100 * share:.0f} % of the diffuse" in said[0], said
+
+
 def test_cancel_keeps_the_previous_results_and_says_so_once(qtbot: Any, ctl: Any, duck: Path) -> None:
     run(estimate_job(Session.open(duck), "conventional", use_cache=False))   # no form-factor cache
     before = {p.name: p.read_bytes() for p in (duck / "results").iterdir() if p.is_file()}
