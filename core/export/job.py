@@ -19,7 +19,7 @@ from core.export.model import build_model, check_output
 from core.export.obj import write_obj
 from core.export.ply import write_ply
 from core.progress import Progress
-from core.session import Session, atomic
+from core.session import Session, atomic, refuse_session_files
 
 #: format -> (suffix of the file written, what it holds)
 FORMATS = {"obj": (".obj", "Wavefront OBJ + MTL with textures and EXR/TIFF maps"),
@@ -97,6 +97,7 @@ def export_job(session: Session, fmt: str, target: str | Path, results: str = "r
         raise InvalidInput(f"unknown export format {fmt!r}: use one of {', '.join(FORMATS)}")
     target = Path(target)
     check_names(target, fmt)
+    refuse_session_files(session, target, export_files(target, fmt), option="export to", what="export")
     yield Progress("export: reading maps and mesh", 0, 2)
     try:
         if fmt == "maps":

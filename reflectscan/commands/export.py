@@ -16,7 +16,7 @@ from core.export import (
     write_ply,
     write_staged,
 )
-from core.session import Session
+from core.session import Session, refuse_session_files
 from reflectscan import options
 
 NAME = "export"
@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.replace:
         refuse_existing(args.out, args.format)
     session = Session.open(args.session)
+    refuse_session_files(session, args.out, export_files(args.out, args.format), what="export")
     model = build_model(session, args.results)
     try:
         files = write_staged(lambda target: WRITERS[args.format](model, target), args.out)

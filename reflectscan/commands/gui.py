@@ -34,12 +34,12 @@ def run(args: argparse.Namespace) -> int:
     if args.screenshot:                     # a bad folder, output or light is exit 2 before any window opens
         from app.screenshot import check_screenshot_args
         from core.errors import InvalidInput
-        from core.session import Session
-        from reflectscan.commands.render import refuse_session_file
+        from core.session import Session, refuse_session_files
         problem = check_screenshot_args(args)
         if problem:
             raise InvalidInput(problem)
-        refuse_session_file(Session.open(args.session), Path(args.screenshot), "--screenshot", "screenshot")
+        refuse_session_files(Session.open(args.session), Path(args.screenshot), option="--screenshot",
+                             what="screenshot")
     from app.main import main
 
     argv = ["--scanner", args.scanner, "--mover", args.mover, "--size", args.size]

@@ -9,7 +9,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.relight import Relighter, parse_light, parse_view, render, view_camera
-from core.session import RESERVED, Session, check_output_file, images
+from core.session import Session, check_output_file, images, refuse_session_files
 from reflectscan import options
 
 NAME = "render"
@@ -42,27 +42,6 @@ def light_inside(x: np.ndarray, n: np.ndarray, light: np.ndarray) -> bool:
     return bool(near.any() and np.hypot(light[0], light[2]) < np.median(r[near]))
 
 
-def refuse_session_file(session: Session, out: Path, option: str = "--out", what: str = "rendering") -> None:
-    """``option`` must not be one of the session's own files: its range and textures, nor anything in its own
-    folders (``what`` is written there: the rendering, the screenshot).
-
-    The session's own folders are textures/, ground_truth/, selection/, cache/ and every results folder (maps,
-    specular_status.png, completed_geometry.png, previews, residuals).
-    """
-    target = options.resolved(out, option)
-    own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
-                                                          for e in session.manifest.get("textures", [])]
-    if any(target == p.resolve() for p in own):
-        raise InvalidInput(f"{option} {out}: that is one of the session's own images; write the {what} elsewhere")
-    root = session.root.resolve()
-    if target.parent != root and target.is_relative_to(root):
-        top = target.relative_to(root).parts[0]
-        if (top in RESERVED or top in session.result_folders()
-                or (root / top / "estimation.json").is_file()):
-            raise InvalidInput(f"{option} {out}: {top}/ holds the session's own images and files; "
-                               f"write the {what} elsewhere")
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session", metavar="DIR", help="scan session folder with estimated maps")
     p.add_argument("--light", required=True, metavar="X,Y,Z",
@@ -90,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInput(f"{out}: --out must end in .png or .exr")
     check_output_file(out, replace=True)           # its folder first, before any work
     session = Session.open(args.session)
-    refuse_session_file(session, out)
+    refuse_session_files(session, out)
     check_output_file(out, replace=args.replace)   # then an existing file, unless --replace
     rl = Relighter.from_session(session, args.results)
     camera, light_world = view_camera(rl, args.view, light, size)
