@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 from core.errors import InvalidInput
 
+#: the longest hold, s (a wait of 1e14 s raised OverflowError in the emulator's timer)
+MAX_HOLD_S = 3600
 KINDS = ("silence", "disconnect", "alarm", "garbage", "reset", "corrupt", "hold")
 #: the kinds each device injects (a plan naming another kind is refused, not ignored)
 DEVICE_KINDS = {
@@ -77,8 +79,8 @@ def parse_faults(spec: str | None, devices: tuple[str, ...] = ()) -> list[Fault]
         if kind not in kinds:
             raise InvalidInput(f"fault {item!r}: the {' and the '.join(devices)} cannot inject {kind!r} "
                                f"(faults: {', '.join(kinds)})")
-        if kind == "hold" and code is not None and code < 0:
-            raise InvalidInput(f"fault {item!r}: a hold lasts 0 or more seconds")
+        if kind == "hold" and code is not None and not 0 <= code <= MAX_HOLD_S:
+            raise InvalidInput(f"fault {item!r}: a hold lasts 0 to {MAX_HOLD_S} seconds")
         faults.append(Fault(kind, code, at))
     return faults
 

@@ -79,6 +79,18 @@ def non_negative(text: str) -> float:
     return v
 
 
+#: the longest wait an option may ask for, s (a column period, a homing): a timer of 1e308 s raised OverflowError
+MAX_SECONDS = 3600.0
+
+
+def seconds(text: str) -> float:
+    """argparse type: a duration, a finite number of seconds from 0 to :data:`MAX_SECONDS` (an hour)."""
+    v = non_negative(text)
+    if v > MAX_SECONDS:
+        raise argparse.ArgumentTypeError(f"expected a duration from 0 to {MAX_SECONDS:g} s, got {text!r}")
+    return v
+
+
 def positive(text: str) -> float:
     """argparse type: a finite number > 0."""
     v = _number(text, "a finite number > 0")

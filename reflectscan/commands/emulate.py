@@ -30,14 +30,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--object", default="sphere", metavar="NAME", help="scanner: simulated object (default sphere)")
     p.add_argument("--size", default="128x64", metavar="WxH", help="scanner: image size (default 128x64)")
     p.add_argument("--seed", type=options.seed, default=0, help="scanner: simulator seed")
-    p.add_argument("--column-period", type=options.non_negative, default=0.005, metavar="S",
+    p.add_argument("--column-period", type=options.seconds, default=0.005, metavar="S",
                    help="scanner: seconds per column (default 0.005)")
     p.add_argument("--rate", type=options.positive, default=None, metavar="MM_S",
                    help="mover: max rate of every axis, mm/s (default: the rig's $110/$111, 100)")
     p.add_argument("--firmware-defaults", action="store_true",
                    help="mover: start from Grbl's factory settings ($22=0, $130=200...) instead of the "
                         "settings the rig file recommends")
-    p.add_argument("--homing", type=options.non_negative, default=1.0, metavar="S",
+    p.add_argument("--homing", type=options.seconds, default=1.0, metavar="S",
                    help="homing duration, s (default 1)")
 
 

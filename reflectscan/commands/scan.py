@@ -35,7 +35,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="'auto' runs the light selection (default), or a list of candidate indices")
     p.add_argument("--resume", action="store_true", help="keep what DIR holds and capture only what is missing")
     p.add_argument("--seed", type=options.seed, default=0, help="simulated scanner: seed")
-    p.add_argument("--column-period", type=options.non_negative, default=0.0, metavar="S",
+    p.add_argument("--column-period", type=options.seconds, default=0.0, metavar="S",
                    help="simulated scanner: seconds per column (default 0)")
     p.add_argument("--faults", default="", metavar="PLAN", help="simulated devices: faults to inject")
 

@@ -41,3 +41,33 @@ def test_export_never_writes_into_the_sessions_own_folders(session_copy, cli, fo
     inside = session_copy / "export" / "m.ply"        # a folder of the user's inside the session is fine
     assert cli(["export", str(session_copy), "--format", "ply", "--out", str(inside)]).code == 0
     assert inside.is_file()
+
+
+@pytest.mark.parametrize("period", ["1e308", "1e10"])
+def test_a_column_period_no_timer_takes_is_refused_before_scanning(tmp_path, cli, period):
+    """``scan --column-period 1e308`` created the session, then its scanner's wait raised "OverflowError:
+    timestamp out of range for platform time_t": a traceback (1e10 s: "timeout value is too large")."""
+    out = tmp_path / "s"
+    code, _, err = cli(["scan", "--scanner", "sim", "--size", "16x8", "--lights", "0", "--column-period", period,
+                        "--out", str(out)])
+    one_line_error(code, err, "--column-period", "3600", command="scan")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("option", ["--column-period", "--homing"])
+def test_the_emulators_durations_are_bounded(cli, option):
+    """The emulator took them and served; its first HOME or column then waited 1e308 s (with ``--size bad`` the
+    refusal shows which option argparse checked first: now the duration)."""
+    code, _, err = cli(["emulate", "scanner", option, "1e308", "--size", "bad"])
+    one_line_error(code, err, option, "duration", command="emulate")
+
+
+def test_a_hold_beyond_a_float_is_refused():
+    """``--faults hold:1000...0@1`` (400 digits) parsed as an int, and the emulator's ``float(code)`` raised
+    OverflowError in its loop when the fault came."""
+    from core.errors import InvalidInput
+    from hardware.faults import parse_faults
+    for spec in ("hold:" + "1" * 400 + "@1", "hold:3601@1"):
+        with pytest.raises(InvalidInput, match="a hold lasts 0 to 3600 seconds"):
+            parse_faults(spec, ("mover emulator",))
+    assert parse_faults("hold:3600@1", ("mover emulator",))[0].code == 3600
