@@ -12,8 +12,11 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
         s = spec.strip().lower()
         if s == "all":
             return list(range(n_lights))
-        if s in ("", "none"):
+        if s == "none":
             return []
+        if not s:                        # an unset variable ("$LIGHTS") scanned and simulated no light, exit 0
+            raise InvalidInput("the lights are empty: give 'all', 'none' (the range alone) or a comma-separated "
+                               "list of candidate indices")
         parts = [x.strip() for x in s.split(",")]
         if parts[-1] == "":
             parts.pop()                  # a trailing comma
@@ -28,5 +31,6 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
         items = [int(x) for x in spec]
     bad = [i for i in items if not 0 <= i < n_lights]
     if bad:
-        raise InvalidInput(f"light(s) {bad} are not candidates (0..{n_lights - 1})")
+        shown = f"{bad[:8]}".rstrip("]") + (f", ... ({len(bad)} in all)]" if len(bad) > 8 else "]")
+        raise InvalidInput(f"light(s) {shown} are not candidates (0..{n_lights - 1})")
     return sorted(set(items))

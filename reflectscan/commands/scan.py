@@ -32,7 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
     p.add_argument("--size", default="128x64", metavar="WxH", help="image size of a simulated scanner")
     p.add_argument("--lights", default="auto", metavar="auto|i,j,k",
-                   help="'auto' runs the light selection (default), or a list of candidate indices")
+                   help="'auto' runs the light selection (default), 'all' every candidate, "
+                        "or a list of candidate indices")
     p.add_argument("--resume", action="store_true", help="keep what DIR holds and capture only what is missing")
     p.add_argument("--seed", type=options.seed, default=0, help="simulated scanner: seed")
     p.add_argument("--column-period", type=options.seconds, default=0.0, metavar="S",
@@ -112,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         scanner, mover, rig, obj = _open_devices(args, stack, recorded)
         if not isinstance(lights, str):
-            lights = options.light_list(lights, rig.n_lights)  # before anything is written
+            lights = options.light_list(args.lights, rig.n_lights)  # before anything is written ('all': the rig's)
         lock = SessionLock(out, "reflectscan scan").acquire()
         stack.callback(lock.release)
         if recorded is None:

@@ -71,3 +71,26 @@ def test_a_hold_beyond_a_float_is_refused():
         with pytest.raises(InvalidInput, match="a hold lasts 0 to 3600 seconds"):
             parse_faults(spec, ("mover emulator",))
     assert parse_faults("hold:3600@1", ("mover emulator",))[0].code == 3600
+
+
+@pytest.mark.parametrize("command", [["scan", "--scanner", "sim"], ["simulate", "sphere"]])
+@pytest.mark.parametrize("spec", ["", "  "])
+def test_empty_lights_are_refused_not_read_as_none(tmp_path, cli, command, spec):
+    """``--lights "$UNSET"`` scanned (and simulated) the range alone, with exit 0: '' was read as 'none'."""
+    out = tmp_path / "s"
+    code, _, err = cli([*command, "--size", "16x8", "--lights", spec, "--out", str(out)])
+    one_line_error(code, err, "--lights", "empty", "'none'", command=command[0])
+    assert not out.exists()
+
+
+def test_scan_lights_all_captures_every_candidate_of_the_rig(tmp_path, cli):
+    """``scan --lights all`` was expanded to the 4096 lights any rig may have before the rig was known, then
+    refused in one line of 20 kB listing lights 60 to 4095 as "not candidates"; a list of bad lights is cut."""
+    out = tmp_path / "s"
+    code, _, err = cli(["scan", "--scanner", "sim", "--size", "16x8", "--lights", "all", "--out", str(out)])
+    assert code == 0, err
+    assert len(json.loads((out / "session.json").read_text())["textures"]) == 60
+    many = ",".join(str(i) for i in range(50, 200))
+    code, _, err = cli(["scan", "--scanner", "sim", "--size", "16x8", "--lights", many, "--out", str(tmp_path / "t")])
+    line = one_line_error(code, err, "--lights", "(140 in all)", "(0..59)", command="scan")
+    assert len(line) < 300
