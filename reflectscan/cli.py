@@ -255,4 +255,5 @@ def _with_option(e: ReflectScanError) -> str:
 
 
 def _one_line(text: str) -> str:
-    return " ".join(text.split()) or "unknown error"
+    from reflectscan.options import shown
+    return shown(" ".join(text.split())) or "unknown error"

@@ -4,12 +4,33 @@ from __future__ import annotations
 
 import argparse
 import math
+import unicodedata
 from pathlib import Path
 
 from core.errors import InvalidInput
 
 #: the smallest image (W, H) any command takes: every later command works on it
 MIN_SIZE = (8, 4)
+
+
+#: bidirectional overrides and isolates: they reorder what follows them on the terminal
+_BIDI = set("\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")
+
+
+def shown(text: object) -> str:
+    """``text`` fit for one terminal line: control characters (a newline, ESC of a colour or clear-screen
+    sequence, a bidirectional override) written as escapes (``\\n``, ``\\x1b``, ``\\u202e``).
+
+    Names from another lab's folder (its manifest's object, its folder and file names) are printed by
+    ``info`` and in error messages: an object named ``"duck\\nline2\\x1b[2J"`` printed two lines and cleared the
+    terminal."""
+    out = []
+    for ch in str(text):
+        if ch in _BIDI or unicodedata.category(ch) == "Cc":
+            out.append(ch.encode("unicode_escape").decode("ascii"))
+        else:
+            out.append(ch)
+    return "".join(out)
 
 
 def parse_size(text: str, *, maximum: int = 8192, option: str = "--size") -> tuple[int, int]:

@@ -11,6 +11,7 @@ from core.errors import InvalidSession
 from core.estimation import check_summary
 from core.session import Session
 from core.session.results import CODE_MAPS, read_codes
+from reflectscan.options import shown
 
 NAME = "info"
 HELP = "validate a scan session folder and print a summary"
@@ -30,18 +31,18 @@ def run(args: argparse.Namespace) -> int:
     sel = s.selection()          # read everything before printing anything
     folders = checked_folders(s)
     obj = s.manifest.get("object", {})
-    print(f"session   {s.root}")
+    print(f"session   {shown(s.root)}")
     if isinstance(obj, dict) and obj:
-        print(f"object    {obj.get('name', '?')} ({obj.get('source', 'unknown source')})")
+        print(f"object    {shown(obj.get('name', '?'))} ({shown(obj.get('source', 'unknown source'))})")
     elif obj:
-        print(f"object    {obj}")
+        print(f"object    {shown(obj)}")
     print(f"size      {s.width} x {s.height} pixels")
     print(f"rig       {s.rig.n_lights} candidate lights, camera at {np.round(s.rig.camera_head, 1).tolist()} mm")
     print(f"valid     {valid.mean() * 100:.1f} % of pixels ({int(valid.sum())})")
     lights = s.lights
     print(f"captured  {len(lights)} light(s): {', '.join(map(str, lights)) if lights else 'none'}")
     print(f"selection {'lights ' + ', '.join(map(str, sel['lights'])) if sel else 'none'}")
-    print(f"results   {', '.join(folders) if folders else 'none'}")
+    print(f"results   {shown(', '.join(folders)) if folders else 'none'}")
     return 0
 
 
@@ -64,7 +65,7 @@ def checked_folders(s: Session) -> list[str]:
         except InvalidSession as e:
             if name in CONTRACT_FOLDERS or (s.root / name / "estimation.json").is_file():
                 raise
-            print(f"note: {e} ({name}/ is not a folder the session format names: ignored)", file=sys.stderr)
+            print(shown(f"note: {e} ({name}/ is not a folder the session format names: ignored)"), file=sys.stderr)
             continue
         shown.append(name)
     return shown

@@ -94,3 +94,31 @@ def test_scan_lights_all_captures_every_candidate_of_the_rig(tmp_path, cli):
     code, _, err = cli(["scan", "--scanner", "sim", "--size", "16x8", "--lights", many, "--out", str(tmp_path / "t")])
     line = one_line_error(code, err, "--lights", "(140 in all)", "(0..59)", command="scan")
     assert len(line) < 300
+
+
+def _edit_manifest(session, edit) -> None:
+    manifest = json.loads((session / "session.json").read_text())
+    edit(manifest)
+    (session / "session.json").write_text(json.dumps(manifest))
+
+
+def test_info_prints_a_manifests_control_characters_as_escapes(session_copy, cli):
+    """Another lab's ``object`` is free-form: a name ``"duck\\nline2\\r\\x1b[2J"`` made ``info`` print an extra line
+    (a script reading its lines took it for a field) and clear the terminal; a source with U+202E reversed it."""
+    _edit_manifest(session_copy, lambda m: m.__setitem__(
+        "object", {"name": "duck\nline2\r\x1b[2J", "source": "lab \u202ereversed"}))
+    code, out, err = cli(["info", str(session_copy)])
+    assert code == 0, err
+    lines = out.splitlines()
+    assert [ln.split()[0] for ln in lines] == ["session", "object", "size", "rig", "valid", "captured",
+                                              "selection", "results"]
+    assert lines[1] == r"object    duck\nline2\r\x1b[2J (lab \u202ereversed)"
+
+
+def test_an_error_naming_a_file_with_control_characters_is_one_plain_line(session_copy, cli):
+    """The error line kept an ESC of a file name the manifest gave (``textures/\\x1b[2J.exr``: the terminal
+    was cleared, the message gone); a newline in it was already made a space."""
+    _edit_manifest(session_copy, lambda m: m["textures"][0].__setitem__("file", "textures/\x1b[2J\x07.exr"))
+    code, _, err = cli(["info", str(session_copy)])
+    line = one_line_error(code, err, r"textures/\x1b[2J\x07.exr", "missing", command="info")
+    assert "\x1b" not in line and "\x07" not in line
