@@ -49,6 +49,10 @@ def check_results_target(root: Path, name: str, keep: Sequence[Path] = ()) -> Pa
     and no file an estimation did not write (a user's notes, an export), since publishing replaces the folder
     as a whole."""
     target = root / check_results_name(name)
+    if target.is_symlink():     # published over, the link went hidden as .old-NAME-PID, for good
+        raise InvalidInput(f"{target}: is a symbolic link; new results replace the folder as a whole, so they "
+                           f"would not go where it points: remove the link, or choose another results folder "
+                           f"(--results NAME)", param="results")
     if target.exists() and not target.is_dir():
         raise InvalidInput(f"{target}: cannot write the results folder: a file of that name is in the way "
                            f"(move it, or choose another results folder name)")

@@ -122,3 +122,18 @@ def test_an_error_naming_a_file_with_control_characters_is_one_plain_line(sessio
     code, _, err = cli(["info", str(session_copy)])
     line = one_line_error(code, err, r"textures/\x1b[2J\x07.exr", "missing", command="info")
     assert "\x1b" not in line and "\x07" not in line
+
+
+def test_estimate_refuses_a_results_folder_that_is_a_link(session_copy, tmp_path, cli):
+    """``results`` a link to a folder elsewhere (a bigger disk): estimate published a new results/ in the session
+    and renamed the link to a hidden ``.old-results-PID`` that no writer ever removed (rmtree refuses a link),
+    so the results it pointed to were out of sight.  Readers still read through the link."""
+    elsewhere = tmp_path / "big-disk-results"
+    (session_copy / "results").rename(elsewhere)
+    (session_copy / "results").symlink_to(elsewhere)
+    before = sorted(p.name for p in elsewhere.iterdir())
+    code, _, err = cli(["estimate", str(session_copy)])
+    one_line_error(code, err, str(session_copy / "results"), "symbolic link", "--results", command="estimate")
+    assert (session_copy / "results").is_symlink() and sorted(p.name for p in elsewhere.iterdir()) == before
+    assert not [p.name for p in session_copy.iterdir() if p.name.startswith(".old-")]
+    assert cli(["info", str(session_copy)]).code == 0
