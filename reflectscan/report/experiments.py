@@ -26,6 +26,7 @@ from core.scene import SessionGeometry
 from core.selection import Measurability, select_session
 from core.session import Session, is_periodic
 from core.sim import SimOptions, make_simulator, simulate_session_job
+from reflectscan.options import shown
 
 #: the views of Fig. 12 (object turned about its vertical axis), and the render size (pixels)
 VIEWS = ("left", "front", "right")
@@ -76,6 +77,17 @@ class _Clock:
         out = fn()
         self.times[stage] = self.times.get(stage, 0.0) + time.perf_counter() - t
         return out
+
+
+def object_name(session: Session) -> str:
+    """The manifest's object name for the report's titles, as one printable line, else the folder's name.
+
+    ``object`` is free-form (``docs/session_format.md``): a string (``"object": "duck"``) was an AttributeError,
+    a name that is no string (``{"name": {...}}``) a TypeError when the report made its names unique, and a
+    carriage return in one a matplotlib warning on stderr."""
+    obj = session.manifest.get("object")
+    name = obj.get("name") if isinstance(obj, dict) else obj
+    return shown(name) if isinstance(name, str) and name.strip() else session.root.name
 
 
 def simulated_object(name: str, size: tuple[int, int], out: Path, seed: int = 0,
@@ -182,7 +194,7 @@ def _analyse(session: Session, chosen, source: str, clock: _Clock, seed: int) ->
     for k, v in est.summary.get("timings_s", {}).items():
         if k != "total":
             timings[f"  proposed: {k}"] = float(v)
-    return ObjectRun(session.manifest.get("object", {}).get("name", session.root.name), source,
+    return ObjectRun(object_name(session), source,
                      (session.width, session.height), session.root, sel_json, _curves(sel_json, chosen),
                      _counts(chosen), geom.valid, session.points, est.status, near, maps, errors, renders,
                      est.summary, timings, chosen.measurability)

@@ -137,3 +137,17 @@ def test_estimate_refuses_a_results_folder_that_is_a_link(session_copy, tmp_path
     assert (session_copy / "results").is_symlink() and sorted(p.name for p in elsewhere.iterdir()) == before
     assert not [p.name for p in session_copy.iterdir() if p.name.startswith(".old-")]
     assert cli(["info", str(session_copy)]).code == 0
+
+
+@pytest.mark.parametrize("obj, shown", [("a lab's cup", "a lab's cup"), ({"name": {"lab": "cup"}}, "ref-sphere"),
+                                        ({"name": "cup\r"}, "cup\\r")])
+def test_report_takes_a_reference_whose_object_is_free_form(session_copy, tmp_path, cli, obj, shown):
+    """``object`` is free-form and the reader takes a string: report's reference raised AttributeError
+    (``'str' object has no attribute 'get'``), a name that is no string TypeError (unhashable), a carriage
+    return a matplotlib warning of several lines on stderr."""
+    _edit_manifest(session_copy, lambda m: m.__setitem__("object", obj))
+    out = tmp_path / "report"
+    code, _, err = cli(["report", "--objects", "", "--no-sweep", "--reference", str(session_copy), "--out", str(out)])
+    assert code == 0, err
+    assert "Warning" not in err
+    assert list(json.loads((out / "report.json").read_text())["errors"]) == [shown]
