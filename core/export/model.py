@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import unicodedata
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,9 +57,16 @@ def build_model(session: Session, results: str = "results", *, normals: np.ndarr
     n[bad] = 0.0
     if atlas.faces.shape[0] == 0:
         raise InvalidInput(f"{session.root}: the range image holds no surface mesh to export")
-    obj = session.manifest.get("object")
-    name = str(obj.get("name", "object")) if isinstance(obj, dict) else "object"
-    return ExportModel(atlas, n, maps, name)
+    return ExportModel(atlas, n, maps, model_name(session.manifest.get("object")))
+
+
+def model_name(obj: object) -> str:
+    """The manifest's ``object.name`` as the model's name on one line (OBJ ``o``, PLY ``comment``, glTF names),
+    else ``object``: control characters and line breaks become ``_`` (a name ``"cup\\nend_header"`` ended the
+    PLY header there, and a newline in an OBJ's ``o`` line made its rest a statement)."""
+    name = str(obj.get("name", "")) if isinstance(obj, dict) else ""
+    name = "".join("_" if unicodedata.category(ch) in ("Cc", "Zl", "Zp") else ch for ch in name).strip()
+    return name or "object"
 
 
 def check_output(path: str | Path, suffix: str) -> Path:

@@ -151,3 +151,19 @@ def test_report_takes_a_reference_whose_object_is_free_form(session_copy, tmp_pa
     assert code == 0, err
     assert "Warning" not in err
     assert list(json.loads((out / "report.json").read_text())["errors"]) == [shown]
+
+
+@pytest.mark.parametrize("fmt", ["ply", "obj"])
+def test_an_object_name_with_line_breaks_cannot_break_the_exported_file(session_copy, tmp_path, cli, fmt):
+    """The manifest's object name went verbatim into the PLY header's ``comment`` line and the OBJ's ``o`` line:
+    ``"cup\\nend_header"`` ended the PLY header early (no reader took the file, exit 0), and a newline in the
+    OBJ made the rest of the name a statement of its own."""
+    import trimesh
+    _edit_manifest(session_copy, lambda m: m.__setitem__("object", {"name": "cup\nend_header\r\nv 1 2 3"}))
+    out = tmp_path / f"m.{fmt}"
+    assert cli(["export", str(session_copy), "--format", fmt, "--out", str(out)]).code == 0
+    head = out.read_bytes()[:2000]
+    assert head.count(b"\nend_header") == (1 if fmt == "ply" else 0) and b"\nv 1 2 3" not in head
+    assert b"cup_end_header__v 1 2 3" in head
+    mesh = trimesh.load(out, force="mesh", process=False)
+    assert len(mesh.faces) > 0
