@@ -85,6 +85,15 @@ def parse_faults(spec: str | None, devices: tuple[str, ...] = ()) -> list[Fault]
     return faults
 
 
+def check_columns(spec: str | None, width: int, device: str = "simulated scanner") -> None:
+    """InvalidInput when a fault of ``spec`` falls at a column a revolution of ``width`` columns never reaches
+    (``corrupt@1.99999`` of a 16-column scan was never injected: the scan ended with exit 0)."""
+    for f in parse_faults(spec):
+        if len(f.at) > 1 and f.at[1] >= width:
+            raise InvalidInput(f"fault '{f}': the {device} takes {width} columns a revolution (0..{width - 1}), "
+                               f"so column {f.at[1]} never comes")
+
+
 def _homing_alarm(f: Fault) -> bool:
     return f.kind == "alarm" and f.code in (8, 9)
 

@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hardware.faults import parse_faults
+    from hardware.faults import check_columns, parse_faults
 
     parse_faults(args.faults, (f"{args.device} emulator",))  # reject a bad plan before starting anything
     server: Any
@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
         from hardware.scanner_emulator import ScannerEmulator
         from hardware.sim_devices import make_column_source
         source = make_column_source(args.object, options.parse_size(args.size), seed=args.seed)
+        check_columns(args.faults, source.rig.width, "scanner emulator")
         server = ScannerEmulator(source, column_period_s=args.column_period, homing_s=args.homing,
                                  faults=args.faults)
     stop = threading.Event()

@@ -45,6 +45,7 @@ def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack,
                   recorded: Rig | None) -> tuple[Any, Any, Rig, dict]:
     """Scanner, mover, the rig to drive them with (``recorded``, else the default) and the object info."""
     from hardware.device_spec import parse_spec
+    from hardware.faults import check_columns
     from hardware.grbl import GrblMover
     from hardware.scanner_serial import SerialScanner
     from hardware.sim_devices import SimMover, SimScanner, make_column_source
@@ -55,6 +56,7 @@ def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack,
     if scanner_spec.kind == "sim":
         target = scanner_spec.sim_object
         source = make_column_source(target, options.parse_size(args.size), seed=args.seed, rig=recorded)
+        check_columns(args.faults, source.rig.width)
         scanner = SimScanner(source, column_period_s=args.column_period, faults=args.faults)
         rig = source.rig
         obj = {"name": target, "source": "simulator (reflectscan scan --scanner sim)"}

@@ -167,3 +167,15 @@ def test_an_object_name_with_line_breaks_cannot_break_the_exported_file(session_
     assert b"cup_end_header__v 1 2 3" in head
     mesh = trimesh.load(out, force="mesh", process=False)
     assert len(mesh.faces) > 0
+
+
+@pytest.mark.parametrize("command", [["scan", "--scanner", "sim", "--lights", "0"], ["emulate", "scanner"]])
+def test_a_fault_at_a_column_beyond_the_scan_is_refused(tmp_path, cli, command):
+    """``--faults corrupt@1.16`` of a 16-column scan was never injected: the scan ended with exit 0, as if the
+    recovery it was meant to test had worked (negative positions were refused already)."""
+    out = tmp_path / "s"
+    argv = [*command, "--size", "16x8", "--faults", "corrupt@1.16"] + (["--out", str(out)] if command[0] == "scan"
+                                                                        else [])
+    code, _, err = cli(argv)
+    one_line_error(code, err, "corrupt@1.16", "16 columns", "never comes", command=command[0])
+    assert not out.exists()
