@@ -224,7 +224,7 @@ def write_residuals(session: Session, res: Residuals) -> list[Path]:
     Raises
     ------
     InvalidInput, before writing anything, when one of them is an image the manifest lists (its paths may
-    lead anywhere inside the folder).
+    lead anywhere inside the folder), or ``residuals/`` leads out of the results folder (a symbolic link).
     """
     folder = session.root / res.results
     targets = [folder / FOLDER / f"light_{x.light:02d}.exr" for x in res.lights]
@@ -234,6 +234,10 @@ def write_residuals(session: Session, res: Residuals) -> list[Path]:
     if clash is not None:
         raise InvalidInput(f"{clash}: is an image the session's manifest lists; the residuals would be written "
                            f"over it: move it, or estimate into another results folder (--results NAME)")
+    out = folder / FOLDER
+    if not out.resolve().is_relative_to(folder.resolve()):   # a link to a user's folder: its light_NN.exr replaced
+        raise InvalidInput(f"{out}: is a symbolic link out of {folder} (to {out.resolve()}); residuals are written "
+                           f"only inside their results folder: remove the link")
     paths = []
     for x, p in zip(res.lights, targets, strict=True):
         p.parent.mkdir(parents=True, exist_ok=True)

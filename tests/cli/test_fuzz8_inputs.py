@@ -179,3 +179,16 @@ def test_a_fault_at_a_column_beyond_the_scan_is_refused(tmp_path, cli, command):
     code, _, err = cli(argv)
     one_line_error(code, err, "corrupt@1.16", "16 columns", "never comes", command=command[0])
     assert not out.exists()
+
+
+def test_residuals_never_write_through_a_link_out_of_the_results_folder(session_copy, tmp_path, cli):
+    """``results/residuals`` a link to a folder of the user's: residuals wrote their ``light_NN.exr`` there, over
+    the user's files of those names (a link that stays inside the results folder is followed)."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "light_00.exr").write_bytes(b"my own file")
+    (session_copy / "results" / "residuals").symlink_to(mine)
+    code, _, err = cli(["residuals", str(session_copy), "--angle-samples", "2"])
+    one_line_error(code, err, str(session_copy / "results" / "residuals"), "symbolic link", command="residuals")
+    assert sorted(p.name for p in mine.iterdir()) == ["light_00.exr"]
+    assert (mine / "light_00.exr").read_bytes() == b"my own file"
