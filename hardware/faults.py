@@ -80,7 +80,7 @@ def parse_faults(spec: str | None, devices: tuple[str, ...] = ()) -> list[Fault]
             raise InvalidInput(f"fault {item!r}: the {' and the '.join(devices)} cannot inject {kind!r} "
                                f"(faults: {', '.join(kinds)})")
         if kind == "hold" and code is not None and not 0 <= code <= MAX_HOLD_S:
-            raise InvalidInput(f"fault {item!r}: a hold lasts 0 to {MAX_HOLD_S} seconds")
+            raise InvalidInput(f"fault {item!r}: a hold lasts 0 or more seconds, at most {MAX_HOLD_S}")
         faults.append(Fault(kind, code, at))
     return faults
 

@@ -68,7 +68,7 @@ def test_a_hold_beyond_a_float_is_refused():
     from core.errors import InvalidInput
     from hardware.faults import parse_faults
     for spec in ("hold:" + "1" * 400 + "@1", "hold:3601@1"):
-        with pytest.raises(InvalidInput, match="a hold lasts 0 to 3600 seconds"):
+        with pytest.raises(InvalidInput, match="a hold lasts 0 or more seconds, at most 3600"):
             parse_faults(spec, ("mover emulator",))
     assert parse_faults("hold:3600@1", ("mover emulator",))[0].code == 3600
 
