@@ -26,7 +26,7 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
     import trimesh
 
 
-    _check_obj_references(path)
+    textured = _check_obj_references(path)
     try:
         mesh = trimesh.load(str(path), force="mesh", process=True)
     except Exception as e:  # trimesh raises many kinds
@@ -45,10 +45,8 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
     vis: Any = mesh.visual                # ColorVisuals or TextureVisuals, told apart by kind
     if getattr(vis, "kind", None) == "vertex":
         vertex_albedo = _srgb_to_linear(np.asarray(vis.vertex_colors)[:, :3] / 255.0)
-    elif getattr(vis, "kind", None) == "texture" and getattr(vis, "uv", None) is not None:
-        img = getattr(getattr(vis, "material", None), "image", None)
-        if img is not None:
-            uv_tex = (np.asarray(vis.uv, float), _srgb_to_linear(np.asarray(img.convert("RGB"), float) / 255.0))
+    elif textured:
+        uv_tex = _uv_texture(vis, path)
 
     def material(points: np.ndarray, faces: np.ndarray):
         n = len(points)
@@ -72,14 +70,31 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
     return SampleObject(path.stem, v, f, vn, material, source=str(path), sheet=sheet)
 
 
-def _check_obj_references(path: Path) -> None:
+def _uv_texture(vis: Any, path: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """(UV (N, 2), linear RGB image) of a textured trimesh visual, else None; InvalidInput naming ``path`` for
+    texture coordinates that are not finite (``vt nan 1`` was an IndexError traceback when sampled)."""
+    if getattr(vis, "kind", None) != "texture" or getattr(vis, "uv", None) is None:
+        return None
+    img = getattr(getattr(vis, "material", None), "image", None)
+    if img is None:
+        return None
+    uv = np.asarray(vis.uv, float)
+    if not np.isfinite(uv).all():
+        raise InvalidInput(f"{path}: holds texture coordinates (vt) that are not finite numbers")
+    return uv, _srgb_to_linear(np.asarray(img.convert("RGB"), float) / 255.0)
+
+
+def _check_obj_references(path: Path) -> bool:
     """An OBJ's material libraries (``mtllib``) and their texture images (``map_Kd``) must exist and read.
 
     trimesh went on without them: a missing .mtl gave its 2 x 2 placeholder image as the albedo (0.127
-    everywhere), a missing or unreadable ``map_Kd`` the uniform albedo, with no word of it.
+    everywhere), a missing or unreadable ``map_Kd`` the uniform albedo, with no word of it.  Returns whether
+    the file's texture image is to be used: for an OBJ, whether it names one (with texture coordinates and
+    no ``map_Kd``, trimesh's placeholder gave 0.127 too); any other format, True.
     """
     if path.suffix.lower() != ".obj":
-        return
+        return True
+    textured = False
     from PIL import Image
     text = path.read_bytes().decode("utf-8", "replace")
     for line in re.findall(r"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", text, re.M):
@@ -98,6 +113,8 @@ def _check_obj_references(path: Path) -> None:
                 except (OSError, ValueError) as e:
                     raise InvalidInput(f"{mtl}: its texture image {image!r} cannot be read "
                                        f"({getattr(e, 'strerror', None) or e})") from None
+                textured = True
+    return textured
 
 
 def _repair_winding(mesh: Any) -> bool:

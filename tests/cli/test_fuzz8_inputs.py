@@ -192,3 +192,46 @@ def test_residuals_never_write_through_a_link_out_of_the_results_folder(session_
     one_line_error(code, err, str(session_copy / "results" / "residuals"), "symbolic link", command="residuals")
     assert sorted(p.name for p in mine.iterdir()) == ["light_00.exr"]
     assert (mine / "light_00.exr").read_bytes() == b"my own file"
+
+
+def _uv_obj(folder, vt: str, textured: bool):
+    """A 100 mm triangle facing the camera with texture coordinates ``vt`` (three ``u v``), and with
+    ``textured`` an MTL whose ``map_Kd`` is a 4 x 4 red PNG."""
+    from PIL import Image
+    head = ""
+    if textured:
+        Image.new("RGB", (4, 4), (255, 0, 0)).save(folder / "red.png")
+        (folder / "m.mtl").write_text("newmtl red\nmap_Kd red.png\n")
+        head = "mtllib m.mtl\nusemtl red\n"
+    path = folder / "tri.obj"
+    path.write_text(head + "v -50 -50 0\nv 50 -50 0\nv 0 50 0\n" + "".join(f"vt {t}\n" for t in vt.split(","))
+                    + "f 1/1 2/2 3/3\n")
+    return path
+
+
+def _albedo(session):
+    import numpy as np
+    import OpenImageIO as oiio
+    a = oiio.ImageBuf(str(session / "ground_truth" / "albedo.exr")).get_pixels()
+    return float(np.nanmin(a)), float(np.nanmax(a))
+
+
+def test_an_obj_with_texture_coordinates_but_no_texture_gets_the_uniform_albedo(tmp_path, cli):
+    """Many exporters write ``vt`` lines always: without a ``map_Kd`` trimesh's 2 x 2 placeholder image became the
+    albedo, 0.127 everywhere instead of the uniform 0.7, with no word (a missing MTL was refused already)."""
+    out = tmp_path / "s"
+    mesh = _uv_obj(tmp_path, "0 0,1 0,0.5 1", textured=False)
+    assert cli(["simulate", str(mesh), "--size", "32x16", "--lights", "0", "--out", str(out)]).code == 0
+    assert _albedo(out) == pytest.approx((0.7, 0.7))
+
+
+def test_a_textured_obj_with_texture_coordinates_that_are_not_numbers_is_refused(tmp_path, cli):
+    """``vt nan 1`` (or inf) of a textured OBJ: sampling its texture raised IndexError, a traceback."""
+    out = tmp_path / "s"
+    mesh = _uv_obj(tmp_path, "0 0,nan 0,0.5 1", textured=True)
+    code, _, err = cli(["simulate", str(mesh), "--size", "32x16", "--lights", "0", "--out", str(out)])
+    one_line_error(code, err, str(mesh), "texture coordinates", "not finite", command="simulate")
+    assert not out.exists()
+    good = _uv_obj(tmp_path, "0 0,1 0,0.5 1", textured=True)     # the same, with numbers: the texture's red
+    assert cli(["simulate", str(good), "--size", "32x16", "--lights", "0", "--out", str(out)]).code == 0
+    assert _albedo(out)[1] == pytest.approx(1.0)
