@@ -156,7 +156,8 @@ def clean_stale(folder: str | Path) -> list[Path]:
     """
     folder = Path(folder)
     removed: list[Path] = []
-    subdirs = [folder] + [p for p in (folder / "textures", folder / "cache") if p.is_dir()]
+    # not through a link: textures/ or cache/ linked to a user's folder lost its .tmp-* files to the clean-up
+    subdirs = [folder] + [p for p in (folder / "textures", folder / "cache") if p.is_dir() and not p.is_symlink()]
     for d in subdirs:
         for p in sorted(d.iterdir()):
             if p.name.startswith(".old-") and p.is_dir() and not p.is_symlink():

@@ -235,3 +235,19 @@ def test_a_textured_obj_with_texture_coordinates_that_are_not_numbers_is_refused
     good = _uv_obj(tmp_path, "0 0,1 0,0.5 1", textured=True)     # the same, with numbers: the texture's red
     assert cli(["simulate", str(good), "--size", "32x16", "--lights", "0", "--out", str(out)]).code == 0
     assert _albedo(out)[1] == pytest.approx(1.0)
+
+
+def test_the_clean_up_of_crashed_writers_never_follows_a_link_out(session_copy, tmp_path, cli):
+    """Every writer first removes the ``.tmp-*`` a crashed writer left in the session, in cache/ too: with cache/
+    a link to a folder of the user's (a disposable cache on a scratch disk), ``estimate`` deleted the user's
+    ``.tmp-*`` files there.  (A textures/ link out of the session is refused by the reader.)"""
+    folder = "cache"
+    mine = tmp_path / "mine"
+    (session_copy / folder).rename(mine)
+    (session_copy / folder).symlink_to(mine)
+    (mine / ".tmp-my-notes.txt").write_text("mine")
+    (session_copy / ".tmp-left-by-a-crash").write_text("x")
+    code, _, err = cli(["estimate", str(session_copy)])
+    assert code == 0, err
+    assert (mine / ".tmp-my-notes.txt").read_text() == "mine"
+    assert not (session_copy / ".tmp-left-by-a-crash").exists()
