@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 from core.errors import InvalidInput
 
+#: the longest hold, s (a wait of 1e14 s raised OverflowError in the emulator's timer)
+MAX_HOLD_S = 3600
 KINDS = ("silence", "disconnect", "alarm", "garbage", "reset", "corrupt", "hold")
 #: the kinds each device injects (a plan naming another kind is refused, not ignored)
 DEVICE_KINDS = {
@@ -77,10 +79,19 @@ def parse_faults(spec: str | None, devices: tuple[str, ...] = ()) -> list[Fault]
         if kind not in kinds:
             raise InvalidInput(f"fault {item!r}: the {' and the '.join(devices)} cannot inject {kind!r} "
                                f"(faults: {', '.join(kinds)})")
-        if kind == "hold" and code is not None and code < 0:
-            raise InvalidInput(f"fault {item!r}: a hold lasts 0 or more seconds")
+        if kind == "hold" and code is not None and not 0 <= code <= MAX_HOLD_S:
+            raise InvalidInput(f"fault {item!r}: a hold lasts 0 or more seconds, at most {MAX_HOLD_S}")
         faults.append(Fault(kind, code, at))
     return faults
+
+
+def check_columns(spec: str | None, width: int, device: str = "simulated scanner") -> None:
+    """InvalidInput when a fault of ``spec`` falls at a column a revolution of ``width`` columns never reaches
+    (``corrupt@1.99999`` of a 16-column scan was never injected: the scan ended with exit 0)."""
+    for f in parse_faults(spec):
+        if len(f.at) > 1 and f.at[1] >= width:
+            raise InvalidInput(f"fault '{f}': the {device} takes {width} columns a revolution (0..{width - 1}), "
+                               f"so column {f.at[1]} never comes")
 
 
 def _homing_alarm(f: Fault) -> bool:

@@ -32,10 +32,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
     p.add_argument("--size", default="128x64", metavar="WxH", help="image size of a simulated scanner")
     p.add_argument("--lights", default="auto", metavar="auto|i,j,k",
-                   help="'auto' runs the light selection (default), or a list of candidate indices")
+                   help="'auto' runs the light selection (default), 'all' every candidate, "
+                        "or a list of candidate indices")
     p.add_argument("--resume", action="store_true", help="keep what DIR holds and capture only what is missing")
     p.add_argument("--seed", type=options.seed, default=0, help="simulated scanner: seed")
-    p.add_argument("--column-period", type=options.non_negative, default=0.0, metavar="S",
+    p.add_argument("--column-period", type=options.seconds, default=0.0, metavar="S",
                    help="simulated scanner: seconds per column (default 0)")
     p.add_argument("--faults", default="", metavar="PLAN", help="simulated devices: faults to inject")
 
@@ -44,6 +45,7 @@ def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack,
                   recorded: Rig | None) -> tuple[Any, Any, Rig, dict]:
     """Scanner, mover, the rig to drive them with (``recorded``, else the default) and the object info."""
     from hardware.device_spec import parse_spec
+    from hardware.faults import check_columns
     from hardware.grbl import GrblMover
     from hardware.scanner_serial import SerialScanner
     from hardware.sim_devices import SimMover, SimScanner, make_column_source
@@ -54,6 +56,7 @@ def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack,
     if scanner_spec.kind == "sim":
         target = scanner_spec.sim_object
         source = make_column_source(target, options.parse_size(args.size), seed=args.seed, rig=recorded)
+        check_columns(args.faults, source.rig.width)
         scanner = SimScanner(source, column_period_s=args.column_period, faults=args.faults)
         rig = source.rig
         obj = {"name": target, "source": "simulator (reflectscan scan --scanner sim)"}
@@ -112,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         scanner, mover, rig, obj = _open_devices(args, stack, recorded)
         if not isinstance(lights, str):
-            lights = options.light_list(lights, rig.n_lights)  # before anything is written
+            lights = options.light_list(args.lights, rig.n_lights)  # before anything is written ('all': the rig's)
         lock = SessionLock(out, "reflectscan scan").acquire()
         stack.callback(lock.release)
         if recorded is None:
