@@ -14,9 +14,15 @@ from typing import Any
 import pytest
 from PySide6.QtCore import QSettings
 
-from core.sim import SimOptions, make_simulator
+from core.sim import SimOptions, make_simulator, simulate_session
 
 SIZE = (64, 32)
+
+
+def range_only_duck(folder: Path, size: tuple[int, int] = SIZE) -> Path:
+    """``folder``: a simulated duck's range scan and ground truth, no texture (direct light only)."""
+    simulate_session(folder, "duck", size=size, lights="none", interreflection=False)
+    return folder
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -23,6 +23,7 @@ from core.scene import RangeMesh
 from core.session import Session, images
 from core.sim import simulate_session
 from hardware.sim_devices import SimMover, SimScanner
+from tests.app.conftest import range_only_duck
 from tests.app.test_workflow import open_wait
 
 pytestmark = pytest.mark.slow
@@ -35,9 +36,7 @@ MAX_CALL_MS = 150
 @pytest.fixture(scope="module")
 def big(tmp_path_factory: Any) -> Path:
     """A 512 x 256 duck: its range and its ground-truth maps (no texture), made once."""
-    folder = tmp_path_factory.mktemp("resp") / "duck512"
-    simulate_session(folder, "duck", size=(512, 256), lights="none", interreflection=False)
-    return folder
+    return range_only_duck(tmp_path_factory.mktemp("resp") / "duck512", (512, 256))
 
 
 class GuiThreadWork:
@@ -80,7 +79,7 @@ def test_opening_a_512x256_session_reads_and_meshes_it_in_workers(qtbot: Any, ma
 def test_a_second_open_while_the_first_reads_shows_the_second(qtbot: Any, make_window: Any, big: Path,
                                                               tmp_path: Path) -> None:
     other = tmp_path / "other"
-    simulate_session(other, "duck", size=(64, 32), lights="none", interreflection=False)
+    range_only_duck(other)
     win = make_window(None, None)
     assert win.open_session(big)
     assert open_wait(qtbot, win, other)

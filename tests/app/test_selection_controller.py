@@ -11,7 +11,7 @@ from app.selection_controller import SelectionController
 from core.progress import run
 from core.selection import select_session
 from core.session import Session
-from core.sim import simulate_session
+from tests.app.conftest import range_only_duck
 
 TIMEOUT = 20000
 
@@ -19,9 +19,7 @@ TIMEOUT = 20000
 @pytest.fixture(scope="module")
 def scanned(tmp_path_factory: Any) -> Path:
     """A 64 x 32 duck with its range scan only (built once; tests copy it)."""
-    folder = tmp_path_factory.mktemp("sel") / "duck"
-    simulate_session(folder, "duck", size=(64, 32), lights="none", interreflection=False)
-    return folder
+    return range_only_duck(tmp_path_factory.mktemp("sel") / "duck")
 
 
 @pytest.fixture

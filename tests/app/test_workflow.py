@@ -18,6 +18,7 @@ from PySide6.QtCore import Qt, QTimer
 
 from core.session import Session
 from hardware.sim_devices import SimMover, SimScanner
+from tests.app.conftest import range_only_duck
 
 TIMEOUT = 20000
 #: longest the 50 ms timer may wait while a job runs. Measured on 2 cores: 70-200 ms with nothing
@@ -191,9 +192,7 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
 
 def test_step_stop_thresholds_and_exclusion(qtbot: Any, make_window: Any, make_session: Any, source: Any,
                                             tmp_path: Path) -> None:
-    from core.sim import simulate_session
-    folder = tmp_path / "sim"
-    simulate_session(folder, "duck", size=(64, 32), lights="none", interreflection=False)
+    folder = range_only_duck(tmp_path / "sim")
     win = make_window(None, None)
     assert open_wait(qtbot, win, folder)
     sel = win.selection
