@@ -54,7 +54,7 @@ def checked_folders(s: Session) -> list[str]:
     ``estimation.json``).  Any other folder is not part of the session: the format says to ignore it, so it
     is left out with one ``note:`` line on stderr (``docs/session_format.md``, "How our reader checks a folder").
     """
-    shown = []
+    checked = []
     for name in s.result_folders():
         maps = s.maps(name)
         try:
@@ -67,5 +67,5 @@ def checked_folders(s: Session) -> list[str]:
                 raise
             print(shown(f"note: {e} ({name}/ is not a folder the session format names: ignored)"), file=sys.stderr)
             continue
-        shown.append(name)
-    return shown
+        checked.append(name)
+    return checked

@@ -274,7 +274,7 @@ def test_no_traceback_end_to_end(tmp_path, argv, cli_process):
     if argv[0] in ("simulate", "scan"):
         argv += ["--out", str(tmp_path / "s")]
     r = cli_process(*argv, cwd=tmp_path)
-    check_outcome(r.code, r.err, ["--", str(tmp_path), "a\x01b"])
+    check_outcome(r.code, r.err, ["--", str(tmp_path), "a\x01b", "a\\x01b"])  # control characters escaped
     assert r.code == 2
     assert not (tmp_path / "s").exists() or argv[0] == "info"
 
