@@ -146,15 +146,14 @@ class Session:
     def open(cls, root: str | Path) -> Session:
         """Open and validate a session folder (manifest and image headers).
 
-        Raises
-        ------
-        InvalidSession naming the file and what is wrong.
+        Raises InvalidSession naming the file and what is wrong.
         """
         root = Path(root)
         if "\x00" in str(root):
             raise InvalidSession(repr(str(root)), "folder path holds a NUL character")
         if not root.is_dir():
-            raise InvalidSession(root, "is not a folder")
+            raise InvalidSession(root, "does not exist" if not root.exists() and not root.is_symlink() else
+                                 "is a file, not a session folder" if root.is_file() else "is not a folder")
         mpath = root / MANIFEST
         if not mpath.exists():
             raise InvalidSession(mpath, "manifest is missing: this is not a scan session folder")

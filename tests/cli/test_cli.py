@@ -134,7 +134,7 @@ def test_the_installed_script_exits_2_without_a_command(cli_process):
 def test_python_dash_m_runs_the_same_cli(tmp_path, cli_process):
     r = cli_process("info", str(tmp_path / "x"), timeout=60)
     assert r.code == 2
-    assert r.err.strip() == f"reflectscan info: error: {tmp_path / 'x'}: is not a folder"
+    assert r.err.strip() == f"reflectscan info: error: {tmp_path / 'x'}: does not exist"
 
 
 def test_importing_the_cli_does_not_load_qt():

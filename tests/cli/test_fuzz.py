@@ -297,7 +297,8 @@ def test_an_interrupted_scan_leaves_a_valid_folder_and_resume_completes(tmp_path
         assert p.returncode == 130, err
     code, _, ierr = cli_process("info", str(out))
     assert "Traceback" not in ierr
-    assert code == 0 or re.search(r"range image is missing|manifest is missing|is not a folder", ierr), ierr
+    refused = r"range image is missing|manifest is missing|is not a folder|does not exist"
+    assert code == 0 or re.search(refused, ierr), ierr
     r = cli_process(*args, "--resume", timeout=300)
     assert r.code == 0, r.err
     code, _, ierr = cli_process("info", str(out))

@@ -572,7 +572,9 @@ def test_info_refuses_a_malformed_folder_from_the_shell(broken_session, kind):
 
 def test_info_on_a_file_or_nothing(tmp_path, capfd):
     (tmp_path / "a.txt").write_text("x")
-    for target, problem in ((tmp_path / "a.txt", "is not a folder"), (tmp_path / "nope", "is not a folder")):
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    for target, problem in ((tmp_path / "a.txt", "is a file, not a session folder"),
+                            (tmp_path / "nope", "does not exist"), (tmp_path / "loop", "is not a folder")):
         code = main(["info", str(target)])
         check_one_line_error(code, capfd.readouterr().err, target.name, problem)
 
