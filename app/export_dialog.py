@@ -31,7 +31,7 @@ from PySide6.QtWidgets import (
 from app.jobs import Jobs
 from app.notify import describe
 from core.errors import Cancelled, InvalidInput
-from core.export import FORMATS, export_files, export_job, export_target
+from core.export import FORMATS, export_files, export_job, export_target, file_stem
 
 #: labels of the formats, in the dialog's order
 LABELS = {"obj": "OBJ + MTL (textures, EXR/TIFF maps)", "ply": "PLY (per-vertex maps)",
@@ -75,7 +75,7 @@ class ExportDialog(QDialog):
         row.addWidget(self.folder, 1)
         row.addWidget(browse)
         obj = session.manifest.get("object")
-        self.name = QLineEdit(str(obj.get("name", "model")) if isinstance(obj, dict) else "model")
+        self.name = QLineEdit(file_stem(obj))       # one line, no path separator: a name the export takes
         form.addRow("Format", self.format)
         form.addRow("Maps", self.results)
         form.addRow("Folder", row)

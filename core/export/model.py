@@ -69,6 +69,13 @@ def model_name(obj: object) -> str:
     return name or "object"
 
 
+def file_stem(obj: object) -> str:
+    """A file name offered for the export of the manifest's ``object``: :func:`model_name` with path separators
+    made ``_`` and at most 100 characters, ``model`` when it has no name."""
+    name = model_name(obj).replace("/", "_").replace("\\", "_")[:100].strip()
+    return "model" if name in ("object", "", ".", "..") else name
+
+
 def check_output(path: str | Path, suffix: str) -> Path:
     """The output path, its folder created; :class:`InvalidInput` if it cannot be written."""
     p = Path(path)

@@ -166,3 +166,15 @@ def test_glb_of_a_sheet_is_single_sided_with_each_side_facing_its_camera(tmp_pat
     # both sides are there: the concave one faces +Z (the camera at head angle 0), the convex one -Z
     up = wind[:, 2] > 0
     assert 0.3 < up.mean() < 0.7, up.mean()
+
+
+@pytest.mark.parametrize("obj, stem", [({"name": "duck"}, "duck"), ({"name": "cup\nend_header"}, "cup_end_header"),
+                                       ({"name": "a/b\\c"}, "a_b_c"), ({"name": "x" * 300}, "x" * 100),
+                                       ({"name": "  "}, "model"), ({"name": ".."}, "model"), ("vase", "model"),
+                                       (None, "model")])
+def test_the_offered_file_name_is_one_plain_name(obj, stem):
+    """The export dialog offered the manifest's object name as it was: a newline or a slash in it made a name
+    the export refused, or a file named across two lines."""
+    from core.export import export_target, file_stem
+    assert file_stem(obj) == stem
+    assert export_target("/tmp", file_stem(obj), "obj").name == f"{stem}.obj"
