@@ -22,7 +22,7 @@ import numpy as np
 from core.errors import InvalidInput
 from core.progress import Progress
 from core.session import RGB, Session, images
-from core.session.results import STATUS_COLOURS, read_codes
+from core.session.results import STATUS_COLOURS, absent_map, read_codes
 
 #: names of the maps :func:`result_maps` reads from the contract's files
 BASE_MAPS = ("albedo", "Ks", "sigma", "status")
@@ -120,7 +120,7 @@ def albedo_difference(session: Session, a: str, b: str) -> np.ndarray:
     for name in (a, b):
         alb = session.maps(name).albedo
         if alb is None:
-            raise InvalidInput(f"{session.root / name}: no albedo.exr (run the estimation first)")
+            raise InvalidInput(f"{session.root / name}: {absent_map(session.root / name)} (run the estimation first)")
         maps.append(np.asarray(alb, np.float64))
     return np.abs(maps[0] - maps[1]).sum(axis=-1).astype(np.float32)
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.session import Session, estimate_mask, fill_nearest, images, known_pixels, srgb_encode, to_uint8, to_uint16
+from core.session.results import absent_map
 
 #: roughness (radians) that maps to 1.0 in the 8-bit roughness texture
 SIGMA_PNG_FULL_SCALE = 1.0
@@ -55,7 +56,7 @@ class ExportMaps:
             raise InvalidInput(f"{maps.folder}: was replaced while it was read (an estimation finished "
                                f"meanwhile): its maps could be a mix of two estimations; export again")
         if maps.albedo is None:
-            raise InvalidInput(f"{maps.folder}: no albedo.exr (run the estimation first, or name another "
+            raise InvalidInput(f"{maps.folder}: {absent_map(maps.folder)} (run the estimation first, or name another "
                                f"results folder: "
                                f"one of {session.result_folders() or 'none'})")
         valid = session.valid

@@ -24,6 +24,7 @@ from core.scene import SessionGeometry, direct_radiance, dot, radiosity, session
 from core.scene.completion import Completion, completion
 from core.scene.strip_gather import corner_incidence
 from core.session import fill_nearest, known_pixels
+from core.session.results import absent_map
 
 #: roughness (radians) used where no roughness map exists (Ks is then 0 and it has no effect)
 DEFAULT_SIGMA = 0.2
@@ -113,8 +114,8 @@ class Relighter:
         """
         maps = session.maps(results)
         if not maps.exists() or maps.albedo is None:
-            raise InvalidInput(f"{maps.folder}: no albedo.exr (no {results!r} maps: run the estimation first, "
-                               f"or name another results folder: {session.result_folders() or 'none'})")
+            raise InvalidInput(f"{maps.folder}: {absent_map(maps.folder)} (no {results!r} maps: run the estimation "
+                               f"first, or name another results folder: {session.result_folders() or 'none'})")
         if not known_pixels(maps.albedo, session.valid).any():
             raise InvalidInput(f"{maps.folder / 'albedo.exr'}: holds no estimated pixel (NaN on every surface "
                                f"pixel): nothing to relight")

@@ -12,6 +12,7 @@ from core.errors import InvalidInput
 from core.session import MANIFEST, RESERVED, Session, images, parent_problem
 from core.session.atomic import check_output_file
 from core.session.lock import SessionLock
+from core.session.results import absent_map
 from reflectscan import options
 
 NAME = "compare"
@@ -67,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
             raise InvalidInput(f"{what} {name!r}: give the name of a results folder inside the session, e.g. results")
         m = session.maps(name)
         if m.albedo is None:
-            raise InvalidInput(f"{session.root / name}: no albedo.exr (run 'reflectscan estimate' first)")
+            folder = session.root / name
+            raise InvalidInput(f"{folder}: {absent_map(folder)} (run 'reflectscan estimate' first)")
         maps.append(m.albedo)
     diff = difference_map(*maps)
     ok = np.isfinite(diff)

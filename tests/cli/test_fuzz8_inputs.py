@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -251,3 +252,33 @@ def test_the_clean_up_of_crashed_writers_never_follows_a_link_out(session_copy, 
     assert code == 0, err
     assert (mine / ".tmp-my-notes.txt").read_text() == "mine"
     assert not (session_copy / ".tmp-left-by-a-crash").exists()
+
+
+def _results_as(session, kind: str) -> str:
+    """Make ``other/`` a results folder of ``kind``; returns what the refusal must say."""
+    folder = session / "other"
+    if kind == "a file":
+        folder.write_text("not maps")
+        return "is a file, not a results folder"
+    folder.mkdir()
+    if kind == "a fifo":
+        os.mkfifo(folder / "albedo.exr")
+        return "albedo.exr is not a regular file"
+    (folder / "albedo.exr").symlink_to(folder / "albedo.exr")
+    return "albedo.exr is a link that leads nowhere"
+
+
+@pytest.mark.parametrize("kind", ["a file", "a fifo", "a looping link"])
+@pytest.mark.parametrize("command", ["render", "export", "compare"])
+def test_maps_that_are_no_files_are_named_for_what_they_are(session_copy, cli, tmp_path, kind, command):
+    """A results folder that is a file, or whose albedo.exr is a FIFO or a link to itself, was refused as
+    having 'no albedo.exr'."""
+    said = _results_as(session_copy, kind)
+    out = tmp_path / "out"
+    argv = {"render": ["render", str(session_copy), "--results", "other", "--light", "0,0,200", "--size", "16x16",
+                       "--out", str(out.with_suffix(".png"))],
+            "export": ["export", str(session_copy), "--results", "other", "--format", "ply",
+                       "--out", str(out.with_suffix(".ply"))],
+            "compare": ["compare", str(session_copy), "results", "other"]}[command]
+    code, _, err = cli(argv)
+    one_line_error(code, err, str(session_copy / "other"), said, command=command)
