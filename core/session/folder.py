@@ -156,7 +156,8 @@ class Session:
                                  "is a file, not a session folder" if root.is_file() else "is not a folder")
         mpath = root / MANIFEST
         if not mpath.exists():
-            raise InvalidSession(mpath, "manifest is missing: this is not a scan session folder")
+            raise InvalidSession(mpath, "is a link that leads nowhere (a loop, a missing target)" if mpath.is_symlink()
+                                 else "manifest is missing: this is not a scan session folder")
         manifest = jsonio.load(mpath, "manifest")
         _check_manifest(mpath, manifest)
         try:

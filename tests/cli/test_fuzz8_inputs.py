@@ -282,3 +282,11 @@ def test_maps_that_are_no_files_are_named_for_what_they_are(session_copy, cli, t
             "compare": ["compare", str(session_copy), "results", "other"]}[command]
     code, _, err = cli(argv)
     one_line_error(code, err, str(session_copy / "other"), said, command=command)
+
+
+def test_a_manifest_link_to_nothing_is_named_so(session_copy, cli):
+    """A session.json that is a link to itself was refused as 'manifest is missing'."""
+    (session_copy / "session.json").unlink()
+    (session_copy / "session.json").symlink_to(session_copy / "session.json")
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, str(session_copy / "session.json"), "a link that leads nowhere", command="info")
