@@ -6,8 +6,10 @@ from collections.abc import Sequence
 
 
 def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
-    """``'all'``, ``'none'``, ``'i,j,k'`` or a sequence -> sorted unique candidate indices."""
+    """``'all'``, ``'none'``, ``'i,j,k'`` or a sequence -> sorted unique candidate indices (``n_lights`` at
+    :data:`core.session.rig.MAX_LIGHTS`: the syntax only, before a rig is known)."""
     from core.errors import InvalidInput
+    from core.session.rig import MAX_LIGHTS
     if isinstance(spec, str):
         s = spec.strip().lower()
         if s == "all":
@@ -32,5 +34,6 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
     bad = [i for i in items if not 0 <= i < n_lights]
     if bad:
         shown = f"{bad[:8]}".rstrip("]") + (f", ... ({len(bad)} in all)]" if len(bad) > 8 else "]")
-        raise InvalidInput(f"light(s) {shown} are not candidates (0..{n_lights - 1})")
+        where = "indices are 0 or more" if min(bad) < 0 and n_lights >= MAX_LIGHTS else f"0..{n_lights - 1}"
+        raise InvalidInput(f"light(s) {shown} are not candidates ({where})")
     return sorted(set(items))
