@@ -224,12 +224,13 @@ def _write_results(folder: Path, albedo: np.ndarray, ks: np.ndarray, sigma: np.n
 
 def absent_map(folder: str | Path, name: str = "albedo.exr") -> str:
     """Why the map ``name`` of a results ``folder`` did not read as a file, for a message naming ``folder``:
-    ``no albedo.exr``, or that the folder is a file, or the map a link to nothing or not a regular file."""
+    ``no albedo.exr`` (also when the folder is missing), or that the folder is a file or a link to nothing,
+    or the map a link to nothing or not a regular file."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         return "is a file, not a results folder"
     if not folder.exists():
-        return "does not exist" if not folder.is_symlink() else "is a link that leads nowhere"
+        return f"no {name}" if not folder.is_symlink() else "is a link that leads nowhere"
     f = folder / name
     if f.is_symlink() and not f.exists():
         return f"{name} is a link that leads nowhere (a loop or a missing target)"
