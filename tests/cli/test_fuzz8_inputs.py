@@ -298,3 +298,11 @@ def test_a_negative_light_is_refused_as_such_before_the_rig_is_known(tmp_path, c
                         "--out", str(tmp_path / "s")])
     line = one_line_error(code, err, "--lights", "[-1]", "0 or more", command="scan")
     assert "4095" not in line and not (tmp_path / "s").exists()
+
+
+def test_an_output_folder_that_is_a_fifo_is_named_so(tmp_path, cli):
+    """``--out`` a FIFO read 'is not a regular folder, not a folder'."""
+    fifo = tmp_path / "ff"
+    os.mkfifo(fifo)
+    code, _, err = cli(["simulate", "duck", "--size", "16x8", "--lights", "0", "--out", str(fifo)])
+    one_line_error(code, err, "--out", f"{fifo} is a FIFO, socket or device, not a folder", command="simulate")
