@@ -170,7 +170,8 @@ def parent_problem(path: str | Path) -> str | None:
         if os.path.lexists(up):
             if up.is_dir():
                 return None
-            kind = "a file" if up.is_file() else "a broken symbolic link" if up.is_symlink() else "a FIFO, socket or device"
+            kind = ("a file" if up.is_file() else "a broken symbolic link" if up.is_symlink()
+                    else "a FIFO, socket or device")
             return f"{up} is {kind}, not a folder"
     return None
 
