@@ -7,11 +7,8 @@ Formats: ``obj`` (OBJ + MTL + texture PNGs and the EXR/TIFF maps beside it),
 
 from __future__ import annotations
 
-import contextlib
 import os
-import re
 import shutil
-import socket
 from collections.abc import Callable, Generator
 from pathlib import Path
 
@@ -23,6 +20,7 @@ from core.export.obj import write_obj
 from core.export.ply import write_ply
 from core.progress import Progress
 from core.session import Session, atomic, refuse_session_files
+from core.session.stages import clean_stale_stages, make_stage
 
 #: format -> (suffix of the file written, what it holds)
 FORMATS = {"obj": (".obj", "Wavefront OBJ + MTL with textures and EXR/TIFF maps"),
@@ -63,39 +61,6 @@ def check_names(target: str | Path, fmt: str) -> None:
                                param="out")
 
 
-#: an export's staging folder: ``.tmp-export-PID@HOST-XXXXXXXX`` (mkdtemp's eight characters)
-_STAGE = re.compile(r"\.tmp-export-(\d+)@(.+)-[A-Za-z0-9_]{8}")
-
-
-def _stage_prefix() -> str:
-    return f"{atomic.TMP_PREFIX}export-{os.getpid()}@{socket.gethostname()}-"
-
-
-def _running(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:          # another user's process, or a pid we may not ask about: leave its folder
-        return True
-    return True
-
-
-def clean_stale_stages(folder: str | Path) -> list[Path]:
-    """Remove the staging folders that exports killed on this host left in ``folder`` (SIGKILL, a power cut:
-    no ``finally`` ran); returns them.  Only folders named as :func:`write_staged` names them, by a process of
-    this host that no longer runs: another host's, a running export's and any other file stay."""
-    host, removed = socket.gethostname(), []
-    with contextlib.suppress(OSError):
-        for p in Path(folder).iterdir():
-            m = _STAGE.fullmatch(p.name)
-            if (m and m.group(2) == host and int(m.group(1)) != os.getpid() and not _running(int(m.group(1)))
-                    and p.is_dir() and not p.is_symlink()):
-                shutil.rmtree(p, ignore_errors=True)
-                removed.append(p)
-    return removed
-
-
 def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> list[Path]:
     """Run ``write(path)`` (a format's writer) into a hidden ``.tmp-export-*`` folder beside ``target``, then move
     each file it wrote beside ``target``; returns the moved files.
@@ -105,8 +70,8 @@ def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> lis
     What a killed export left in the folder goes first (:func:`clean_stale_stages`).
     """
     target = Path(target)
-    clean_stale_stages(target.parent)
-    stage = atomic.make_temp_dir(_stage_prefix(), target.parent)
+    clean_stale_stages(target.parent, "export")
+    stage = make_stage("export", target.parent)
     try:
         written = write(stage / target.name)
         final = [target.parent / f.name for f in written]

@@ -17,8 +17,8 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.progress import Progress
-from core.session import atomic
 from core.session.folder import Session
+from core.session.stages import clean_stale_stages, make_stage
 
 
 def open_job(folder: str | Path) -> Generator[Progress, None, tuple[Session, np.ndarray | None]]:
@@ -48,7 +48,8 @@ def copy_job(src: str | Path, dest: str | Path) -> Generator[Progress, None, Pat
     """Job: copy the folder ``src`` to ``dest`` (missing or an empty folder), one file per step; returns ``dest``.
 
     The files go into a hidden ``.tmp-saveas-*`` folder beside ``dest``, renamed to ``dest`` at the end:
-    a cancelled or failed copy (a full disk) leaves no half session there.
+    a cancelled or failed copy (a full disk) leaves no half session there, and what a killed one left
+    goes first (:mod:`core.session.stages`).
 
     Raises
     ------
@@ -60,7 +61,8 @@ def copy_job(src: str | Path, dest: str | Path) -> Generator[Progress, None, Pat
                            "choose an empty or new folder")
     files = sorted(p for p in src.rglob("*") if p.is_file())
     dest.parent.mkdir(parents=True, exist_ok=True)
-    stage = atomic.make_temp_dir(atomic.TMP_PREFIX + "saveas-", dest.parent)
+    clean_stale_stages(dest.parent, "saveas")
+    stage = make_stage("saveas", dest.parent)
     done = False
     try:
         for d in sorted({p.parent for p in files} | {src}):

@@ -45,3 +45,16 @@ def test_a_copy_onto_a_file_or_a_full_folder_is_refused(src, tmp_path, kind):
     with pytest.raises(InvalidInput, match=str(dest)):
         run(copy_job(src, dest))
     assert sorted(p.name for p in tmp_path.rglob("*")) == (["d"] if kind == "file" else ["d", "mine.txt"])
+
+
+def test_what_a_killed_copy_left_goes_with_the_next_copy(src, tmp_path):
+    """A save-as killed mid-copy (SIGKILL: no clean-up) left its hidden stage, a partial session, for good."""
+    import socket
+    import subprocess
+    p = subprocess.Popen(["true"])
+    p.wait()
+    stale = tmp_path / f".tmp-saveas-{p.pid}@{socket.gethostname()}-abcd_123"
+    stale.mkdir()
+    (stale / "session.json").write_text("{}")
+    run(copy_job(src, tmp_path / "copy"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy"]
