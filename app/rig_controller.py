@@ -266,7 +266,7 @@ class RigController(QObject):
                                               "still running; wait for it or cancel it"))
             return False
         return self.jobs.start("open", open_job, Path(folder), on_result=self._opened,
-                               on_error=self._open_failed, on_end=self._open_ended) is not None
+                               on_error=self._report_unless_cancelled, on_end=self._open_ended) is not None
 
     def _opened(self, result: tuple[Session, np.ndarray | None]) -> None:
         if self._open_next is not None:              # a newer open was asked for meanwhile
@@ -279,7 +279,7 @@ class RigController(QObject):
         self.resumable.emit("")
         self.session_changed.emit(s)
 
-    def _open_failed(self, exc: BaseException) -> None:
+    def _report_unless_cancelled(self, exc: BaseException) -> None:
         if not isinstance(exc, Cancelled):
             self.notifier.report(exc)
 
@@ -301,7 +301,7 @@ class RigController(QObject):
             return False
         copied: list[Path] = []
         return self.jobs.start("save_as", copy_job, self.session.root, Path(folder), on_result=copied.append,
-                               on_error=self._open_failed,
+                               on_error=self._report_unless_cancelled,
                                on_end=lambda: copied and self.open_session(copied[0])) is not None
 
     # -------------------------------------------------------- acquisition
