@@ -373,4 +373,8 @@ def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Cl
     out["specular_fit_below_deg"] = float(cfg.fit_below)
     out["specular_passes"] = int(cfg.specular_passes)
     out["normal_window"] = int(geom.normal_window)
+    fit = geom.range_fit       # the range noise, and how far the points moved along their rays (core.scene.range_fit)
+    moved = fit.shift_mm[geom.valid]
+    out["range_noise"] = {"mm": round(fit.noise_mm, 6), "smoothed": fit.smoothed,
+                          "median_shift_mm": round(float(np.median(np.abs(moved))) if moved.size else 0.0, 6)}
     return out

@@ -1,7 +1,7 @@
 """The geometry of a scan session, shared by reflectance estimation and relighting.
 
 :class:`SessionGeometry` gathers, once, what depends only on the range scan and the rig: the
-estimated normals (:mod:`core.scene.normals`, crease-aware), the range mesh
+estimated normals (:mod:`core.scene.range_fit`, crease-aware), the range mesh
 (:class:`core.scene.RangeMesh`) and its ray scene, the patches (each quad of four valid
 neighbouring pixels, with area, centroid and plane normal), the patch form factors
 (:func:`core.scene.patch_form_factors`, cached in the session's ``cache/``), conversions between
@@ -29,7 +29,7 @@ from core.progress import Progress, run
 from core.scene import ffcache, strip_gather
 from core.scene.boundary_light import turning_corners
 from core.scene.formfactors import DEFAULT_RAYS_PER_PATCH, patch_form_factors_job
-from core.scene.normals import quadratic_normals
+from core.scene.range_fit import RangeFit, fit_range
 from core.scene.rangemesh import RangeMesh
 from core.scene.raycast import RayScene
 from core.session import Session, is_periodic
@@ -37,7 +37,7 @@ from core.session import Session, is_periodic
 #: file of the form-factor cache, relative to the session folder
 CACHE_FILE = "cache/formfactors.npz"
 #: bump when the patch definition or the estimator changes, so old caches are ignored
-CACHE_VERSION = 10
+CACHE_VERSION = 11
 #: default seed of the form-factor rays (results are reproducible)
 DEFAULT_SEED = 0
 
@@ -57,7 +57,7 @@ class SessionGeometry:
 
     Attributes (computed on first use, then kept)
     ---------------------------------------------
-    points : (H, W, 3) float64 mm, world frame; NaN where invalid.
+    points : (H, W, 3) float64 mm, world frame; NaN where invalid (noisy range: moved along the rays).
     valid : (H, W) bool, pixels with a surface point.
     wrap : bool, columns span 360 degrees (the mesh and windows wrap).
     normals : (H, W, 3) float64 unit, towards the camera; NaN where no normal.
@@ -66,10 +66,9 @@ class SessionGeometry:
     patch_pixels : (P, 4) int64 flat pixel indices ``h * W + k`` of each patch's corners.
     patch_areas : (P,) float64 mm^2.
     patch_centroids : (P, 3) float64 mm, mean of the four corner points.
-    patch_normals : (P, 3) float64 unit: the quad's own plane normal (cross product
-        of its diagonals, from its four range points: exact on planar faces, the
-        normal at the quad's centre to second order on curved ones), towards the
-        camera; the mean of the corners' estimated normals where the quad is degenerate.
+    patch_normals : (P, 3) float64 unit: the quad's own plane normal (cross product of its diagonals:
+        exact on planar faces, the normal at the quad's centre to second order on curved ones), towards
+        the camera; the mean of the corners' estimated normals where the quad is degenerate.
     incidence : (H*W, P) csr float64, 1 where a pixel is a corner of a patch.
     pixel_patch_count : (H, W) int, how many patches share each pixel.
     """
@@ -98,10 +97,15 @@ class SessionGeometry:
         self.form_factor_rays, self.form_factor_seconds = 0, 0.0
         self._patch_light: dict[int, np.ndarray] = {}
 
-    # ------------------------------------------------------------ geometry
+    @cached_property
+    def range_fit(self) -> RangeFit:
+        """The normals, and the points with the range noise smoothed along their rays (:mod:`core.scene.range_fit`)."""
+        return fit_range(self.session.points, self.camera_world, self.normal_window, wrap=self.wrap,
+                         crease_aware=self.crease_aware)
+
     @cached_property
     def points(self) -> np.ndarray:
-        return np.asarray(self.session.points, dtype=np.float64)
+        return self.range_fit.points
 
     @cached_property
     def valid(self) -> np.ndarray:
@@ -118,8 +122,7 @@ class SessionGeometry:
 
     @cached_property
     def normals(self) -> np.ndarray:
-        return quadratic_normals(self.points, self.camera_world, self.normal_window, wrap=self.wrap,
-                                 crease_aware=self.crease_aware)
+        return self.range_fit.normals
 
     @cached_property
     def mesh(self) -> RangeMesh:
@@ -392,9 +395,6 @@ class SessionGeometry:
 
 def session_geometry(session: Session, *, rays_per_patch: int = DEFAULT_RAYS_PER_PATCH,
                      seed: int = DEFAULT_SEED) -> SessionGeometry:
-    """The estimation's own geometry of a session (normals, range mesh, cached form factors).
-
-    Relighting, residuals and export use it, so they shade with exactly the
-    model the maps were estimated with.
-    """
+    """The estimation's own geometry of a session (normals, range mesh, cached form factors): relighting,
+    residuals and export use it, so they shade with exactly the model the maps were estimated with."""
     return SessionGeometry(session, rays_per_patch=rays_per_patch, seed=seed)

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.scene.normals import _monomials, _offsets, pitches
+from core.scene.normals import pitches
+from core.scene.window_fit import monomials, offsets
 
 #: windows tried, smallest first (docs/method.md's default is the smallest)
 WINDOWS = (5, 7, 9, 11, 13)
@@ -41,8 +42,8 @@ class WindowChoice:
 
 def _filters(w: int) -> tuple[float, float]:
     """Norms of the least-squares d/du and d/dv filters of the complete ``w x w`` quadratic fit."""
-    u, v = _offsets(w)
-    mono = _monomials(u, v)
+    u, v = offsets(w)
+    mono = monomials(u, v)
     lsq = np.linalg.solve(mono.T @ mono, mono.T)              # (6, w*w)
     return float(np.linalg.norm(lsq[1])), float(np.linalg.norm(lsq[2]))
 
@@ -74,8 +75,8 @@ def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 2000
     gr, gc = np.meshgrid(np.arange(r0, h - r0, step), np.arange(0 if wrap else r0, wd if wrap else wd - r0, step),
                          indexing="ij")
     rows, cols = gr.ravel(), gc.ravel()
-    u, v = _offsets(w)
-    mono = _monomials(u, v)
+    u, v = offsets(w)
+    mono = monomials(u, v)
     m = len(u)
     cc = (cols[:, None] + u[None, :].astype(int)) % wd         # (n, m); without wrap the margin keeps it inside
     rr = rows[:, None] + v[None, :].astype(int)
@@ -87,8 +88,10 @@ def range_noise_mm(points: np.ndarray, *, wrap: bool = True, samples: int = 2000
     lsq = np.linalg.solve(mono.T @ mono, mono.T)
     resid = r - np.matmul(mono, np.matmul(lsq, r))
     ss = np.sum(resid ** 2, axis=(1, 2))                      # (n,) residual sum of each window
-    from scipy.stats import chi2  # here: importing scipy.stats costs every command about 0.5 s
-    return float(np.sqrt(np.median(ss) / chi2.median(m - 6)))
+    # the median of chi^2_k is 2 P^-1(k/2, 1/2) (what scipy.stats.chi2.median computes; importing
+    # scipy.stats takes about a second, scipy.special a fifth of it)
+    from scipy.special import gammaincinv
+    return float(np.sqrt(np.median(ss) / (2.0 * gammaincinv((m - 6) / 2.0, 0.5))))
 
 
 def normal_noise_deg(sigma_mm: float, pitch_u: float, pitch_v: float, w: int) -> float:

@@ -197,11 +197,11 @@ def test_mesh_keeps_a_plane_seen_at_grazing_angles_and_drops_a_jump_behind_it():
 
 
 def test_crease_aware_in_row_bands_equals_the_whole_image(rig, monkeypatch):
-    import core.scene.normals as normals
+    import core.scene.crease_fit as crease_fit
     sim = Simulator(load_object("vfold-matte"), rig, H, SimOptions(range_noise=0.2))
     pts = sim.range_image()
     whole = quadratic_normals(pts, rig.camera_world(), 5, crease_aware=True)
-    monkeypatch.setattr(normals, "_CREASE_BUDGET", 20 * W * 25)       # bands of 20 rows
+    monkeypatch.setattr(crease_fit, "CREASE_BUDGET", 20 * W * 25)       # bands of 20 rows
     banded = quadratic_normals(pts, rig.camera_world(), 5, crease_aware=True)
     assert np.array_equal(np.isnan(whole), np.isnan(banded))
     assert np.nanmax(np.abs(whole - banded)) < 1e-12
@@ -219,13 +219,13 @@ def test_normals_of_every_window_size_exact_on_a_quadratic_surface():
 
 
 def test_row_bands_in_threads_equal_one_band(rig, monkeypatch):
-    import core.scene.normals as normals
+    import core.scene.window_fit as window_fit
     sim = Simulator(load_object("duck-lying"), rig, H, SimOptions(range_noise=0.2))
     pts = sim.range_image()                                  # range jumps, holes and noise
-    monkeypatch.setattr(normals, "thread_count", lambda: 4)
-    monkeypatch.setattr(normals, "_MIN_ROWS_PER_THREAD", 10**6)
+    monkeypatch.setattr(window_fit, "thread_count", lambda: 4)
+    monkeypatch.setattr(window_fit, "MIN_ROWS_PER_THREAD", 10**6)
     one = quadratic_normals(pts, rig.camera_world(), 7)
-    monkeypatch.setattr(normals, "_MIN_ROWS_PER_THREAD", 8)   # four bands of 16 rows
+    monkeypatch.setattr(window_fit, "MIN_ROWS_PER_THREAD", 8)   # four bands of 16 rows
     four = quadratic_normals(pts, rig.camera_world(), 7)
     assert np.array_equal(np.isnan(one), np.isnan(four))
     assert np.nanmax(np.abs(one - four)) == 0.0

@@ -1,0 +1,121 @@
+"""Crease-aware quadratic fits: each pixel takes the best-fitting ``w x w`` window that contains it.
+
+Near a crease (a discontinuity of the first derivative) the pixel's centred window straddles it and
+no quadratic fits; a window on one side does, so the pixel gets its own face's normal instead of a
+blend.  An off-centre window wins only where the centred one misfits beyond the range noise, and
+it removes most of that misfit (:data:`CREASE_RATIO`): on smooth noisy surfaces the centred fit,
+the least noisy, is kept.  docs/estimation.md, "Normals at creases".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.scene.window_fit import fit_window, in_threads, members, monomials, offsets, orient, shifted
+
+#: an off-centre window must leave less than this share of the centred window's misfit (the
+#: mean squared residual beyond the range noise's)
+CREASE_RATIO = 0.3
+#: and the centred window's misfit must exceed this many standard deviations of the noise's own
+#: mean squared residual (noise_var * sqrt(2 / dof)): a noisy smooth surface keeps its centred fits
+MISFIT_SIGMAS = 3.0
+#: window members (pixels x offsets) the crease-aware fit holds at once; larger images go in row bands
+CREASE_BUDGET = 3_000_000
+
+
+def crease_aware_fit(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
+                     jump_mm: float | None, noise_mm: float = 0.0) -> np.ndarray:
+    """(H, W, 6): unit normals, then the fitted point's offset from the measured one (mm), NaN where none.
+
+    ``noise_mm``: std of the range noise along the rays.  A pixel's result depends on the
+    windows centred within ``w // 2`` of it, which reach ``w // 2`` further: each band of rows
+    is computed with that many rows of context either side (rows do not wrap), so the bands give
+    exactly the whole image's result.
+    """
+    h, wd = pts.shape[:2]
+    return in_threads(lambda band: _band(band, cam, w, min_valid, wrap, jump_mm, noise_mm), pts,
+                      2 * (w // 2), min_bands=-(-h * wd * w * w // CREASE_BUDGET))
+
+
+def _band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
+          jump_mm: float | None, noise_mm: float) -> np.ndarray:
+    """Every pixel's own quadratic, then the best-fitting window containing each pixel."""
+    h, wd = pts.shape[:2]
+    centre_ok = ~np.isnan(pts[..., 0])
+    u, v = offsets(w)
+    mono = monomials(u, v)                                    # (m, 6)
+    rel = np.stack([shifted(pts, int(du), int(dv), wrap=wrap) - pts for du, dv in zip(u, v, strict=True)], axis=2)
+    ok = np.stack([members(rel[:, :, k], jump_mm, du, dv)
+                   for k, (du, dv) in enumerate(zip(u, v, strict=True))], axis=2)
+    count = ok.sum(axis=2)
+    rel = np.where(ok[..., None], rel, 0.0)
+    coefs = np.full((h, wd, 6, 3), np.nan)                   # quadratic of each pixel's own window
+    full = centre_ok & (count == len(u))
+    lsq = np.linalg.solve(mono.T @ mono, mono.T)
+    coefs[full] = np.matmul(lsq, rel[full])                   # (n, 6, 3)
+    part = centre_ok & ~full & (count >= min_valid)
+    if np.any(part):
+        coefs[part] = fit_window(ok[part].astype(np.float64), rel[part], mono)
+    xu, xv, off = _least_residual_window(coefs, rel, ok, count, mono, pts, u, v, wrap, jump_mm, noise_mm)
+    return np.concatenate([orient(xu, xv, pts, cam), off], axis=-1)
+
+
+def _switch_threshold(resid: np.ndarray, dof: np.ndarray, noise_var: float) -> np.ndarray:
+    """(H, W) the mean squared residual an off-centre window must stay below; inf where no centred fit.
+
+    ``resid`` (H, W): the centred windows' mean squared residuals, ``dof`` their degrees of
+    freedom.  Without noise: ``CREASE_RATIO * resid``.
+    """
+    excess = resid - noise_var
+    with np.errstate(invalid="ignore"):
+        misfit = excess > MISFIT_SIGMAS * noise_var * np.sqrt(2.0 / np.maximum(dof, 1))
+    return np.where(np.isfinite(resid), np.where(misfit, noise_var + CREASE_RATIO * excess, -np.inf), np.inf)
+
+
+def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, count: np.ndarray,
+                           mono: np.ndarray, pts: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool,
+                           jump_mm: float | None, noise_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Derivatives and fitted point at each pixel from the best-fitting window containing it.
+
+    Parameters
+    ----------
+    coefs : (H, W, 6, 3) quadratic coefficients of every pixel's centred window (NaN: none).
+    rel, ok, count : the windows' relative coordinates (H, W, m, 3), members (H, W, m), sizes (H, W).
+    mono : (m, 6) monomials of the window offsets ``u``, ``v`` (m,).
+    jump_mm : a window centred farther than this per pixel of offset is across a discontinuity.
+    noise_mm : std of the range noise, mm.
+
+    Returns
+    -------
+    dX/du, dX/dv : (H, W, 3) each; the fitted point minus the measured one (H, W, 3) mm.
+    """
+    fitted = np.matmul(mono, np.nan_to_num(coefs))            # (H, W, m, 3)
+    sq = np.where(ok, np.square(rel - fitted).sum(-1), 0.0).sum(-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        resid = np.where(np.isfinite(coefs[..., 0, 0]) & (count > 6), sq / np.maximum(count - 6, 1), np.nan)
+    # an off-centre window must fit clearly better than the centred one: with range noise
+    # the least of 25 residuals is always a little smaller, and the derivative of a
+    # quadratic at its window's edge is noisier than at its centre
+    best = _switch_threshold(resid, count - 6, float(noise_mm) ** 2)
+    xu, xv, off = coefs[..., 1, :].copy(), coefs[..., 2, :].copy(), coefs[..., 0, :].copy()
+    for k, (du, dv) in enumerate(zip(u.astype(int), v.astype(int), strict=True)):
+        if du == 0 and dv == 0:
+            continue
+        c = shifted(coefs, du, dv, wrap=wrap)                  # window centred at (h + dv, k + du)
+        r = shifted(resid, du, dv, wrap=wrap)
+        better = r < best
+        if jump_mm is not None:
+            with np.errstate(invalid="ignore"):
+                near = (np.linalg.norm(shifted(pts, du, dv, wrap=wrap) - pts, axis=-1)
+                        <= jump_mm * max(abs(du), abs(dv)))
+            better &= near
+        if not np.any(better):
+            continue
+        cb = c[better]                                         # (n, 6, 3); the pixel is at offset (-du, -dv)
+        xu[better] = cb[:, 1] - 2.0 * du * cb[:, 3] - dv * cb[:, 4]
+        xv[better] = cb[:, 2] - du * cb[:, 4] - 2.0 * dv * cb[:, 5]
+        # the window's centre point lies at rel[k] from the pixel; the fit there is relative to it
+        off[better] = (rel[better, k] + cb[:, 0] - du * cb[:, 1] - dv * cb[:, 2]
+                       + du * du * cb[:, 3] + du * dv * cb[:, 4] + dv * dv * cb[:, 5])
+        best[better] = r[better]
+    return xu, xv, off

@@ -1,0 +1,150 @@
+"""Range noise smoothed along the rays (core.scene.range_fit) and the noise-aware crease windows.
+
+Closed forms: a plane seen by a camera per column, noise along each pixel's ray; the fitted points
+stay on their rays and come closer to the plane, and exact or nearly exact range is left alone.
+The independent renderer: the committed Mitsuba fold behind the axis with 0.1 mm of noise along
+the rays.  A noisy flat face's quads saw each other (form factors of a face that has none), and
+the estimate removed that light: -1.3 % on the convex side, -2.0 % at 20-40 mm from the crease
+(docs/estimation.md, "Range noise").
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.estimation import estimate_job
+from core.progress import run
+from core.scene import SessionGeometry, range_fit
+from core.scene.normals import angular_error_deg, quadratic_fit
+from core.scene.range_fit import fit_range
+from core.session import Session, images
+from core.sim.reference import fold_regions
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+H, W = 40, 60
+
+
+def _plane(sigma: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Points of the plane z = 0.3 x + 0.1 y + 5 (mm) on a pixel grid, moved along their rays by
+    N(0, sigma) mm; the cameras (W, 3), the plane's unit normal, the exact points."""
+    hh, kk = np.mgrid[0:H, 0:W].astype(np.float64)
+    exact = np.stack([2.0 * kk, -2.0 * hh, 0.6 * kk - 0.2 * hh + 5.0], axis=-1)
+    cam = np.stack([2.0 * np.arange(W), np.full(W, -40.0), np.full(W, 300.0)], axis=-1)
+    ray = exact - cam[None]
+    ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
+    noisy = exact + sigma * np.random.default_rng(seed).standard_normal((H, W))[..., None] * ray
+    n = np.array([-0.3, -0.1, 1.0]) / np.linalg.norm([-0.3, -0.1, 1.0])
+    return noisy, cam, n, exact
+
+
+def _off_plane_mm(points: np.ndarray, n: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,i->...", points - np.array([0.0, 0.0, 5.0]), n)
+
+
+def test_noisy_range_moves_along_its_rays_onto_the_fitted_plane():
+    noisy, cam, n, exact = _plane(0.1)
+    fit = fit_range(noisy, cam, 5, wrap=False)
+    assert fit.noise_mm == pytest.approx(0.1, rel=0.15) and fit.smoothed
+    inner = (slice(2, -2), slice(2, -2))                  # complete windows
+    before = np.sqrt(np.mean(np.square(_off_plane_mm(noisy, n)[inner])))
+    after = np.sqrt(np.mean(np.square(_off_plane_mm(fit.points, n)[inner])))
+    assert after < 0.45 * before                           # 25 points, 6 coefficients: about 0.4
+    # each point stays on its own camera ray: a pixel keeps the direction it was seen in
+    a, b = noisy - cam[None], fit.points - cam[None]
+    sin = np.linalg.norm(np.cross(a, b), axis=-1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1))
+    assert np.max(sin) < 1e-9
+    assert np.allclose(np.linalg.norm(b - a, axis=-1), np.abs(fit.shift_mm), atol=1e-9)
+    assert np.count_nonzero(fit.shift_mm) > 0.9 * H * W
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.02])
+def test_exact_or_nearly_exact_range_is_left_where_it_was(sigma):
+    noisy, cam, n, _ = _plane(sigma)
+    fit = fit_range(noisy, cam, 5, wrap=False)
+    assert fit.noise_mm < range_fit.MIN_NOISE_MM and not fit.smoothed
+    assert np.array_equal(fit.points, noisy)
+    assert not np.any(fit.shift_mm)
+    assert np.array_equal(fit.normals, quadratic_fit(noisy, cam, 5, wrap=False, crease_aware=True)[0])
+
+
+def test_the_fitted_offsets_are_the_windows_quadratic_at_the_pixel():
+    """On a surface exactly quadratic in the pixel indices every window reproduces it: the offsets
+    vanish, in complete windows (filters), incomplete ones (systems) and crease-aware ones alike."""
+    hh, kk = np.mgrid[0:H, 0:W].astype(np.float64)
+    pts = np.stack([kk, -hh, 0.01 * kk**2 + 0.02 * kk * hh - 0.015 * hh**2], axis=-1)
+    cam = np.tile([30.0, -20.0, 500.0], (W, 1))
+    for crease_aware in (False, True):
+        _, off = quadratic_fit(pts, cam, 5, wrap=False, max_jump=None, crease_aware=crease_aware)
+        assert np.nanmax(np.abs(off)) < 1e-9
+        assert np.all(np.isfinite(off))
+
+
+def _noisy_fold(tmp_path: Path, sigma: float, seed: int = 3) -> Session:
+    """The Mitsuba fold behind the axis with N(0, sigma) mm added along every pixel's camera ray."""
+    work = tmp_path / "fold"
+    shutil.copytree(DATA / "reference" / "fold-sheet-behind", work)
+    s = Session.open(work)
+    pts = np.asarray(s.points, np.float64)
+    ray = pts - s.rig.camera_world()[None]
+    ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
+    pts += sigma * np.random.default_rng(seed).standard_normal(pts.shape[:2])[..., None] * ray
+    images.write_exr(work / "range.exr", pts.astype(np.float32), ("X", "Y", "Z"))
+    return Session.open(work)
+
+
+def test_a_noisy_flat_face_does_not_see_itself(tmp_path, monkeypatch):
+    """The convex side of the fold is flat and sees nothing.  Control: the measured points."""
+    s = _noisy_fold(tmp_path, 0.1)
+    _, _, convex = fold_regions(s, json.loads((s.root / "reference.json").read_text())["object"])
+
+    def convex_gather(geom: SessionGeometry) -> float:
+        rows = convex.ravel()[geom.patch_pixels].all(axis=1)
+        return float(np.median(np.asarray(geom.form_factors().sum(axis=1)).ravel()[rows]))
+
+    fitted = SessionGeometry(s, use_cache=False)
+    assert fitted.range_fit.noise_mm == pytest.approx(0.1, rel=0.15)
+    assert convex_gather(fitted) < 0.001
+    monkeypatch.setattr(range_fit, "MIN_NOISE_MM", np.inf)
+    assert convex_gather(SessionGeometry(s, use_cache=False)) > 0.004
+
+
+def test_noise_aware_windows_give_more_crease_pixels_their_face():
+    """At a crease the centred window's misfit is the crease's plus the noise's: compared with the
+    noise taken out, one-sided windows win where the crease is resolved.  The Mitsuba board with
+    0.1 mm of noise, pixels within 1.5 mm of the crease."""
+    s = Session.open(DATA / "reference" / "fold-board-front")
+    pts = np.asarray(s.points, np.float64)
+    cam = s.rig.camera_world()
+    ray = pts - cam[None]
+    ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
+    pts += 0.1 * np.random.default_rng(3).standard_normal(pts.shape[:2])[..., None] * ray
+    dist, _, _ = fold_regions(s, json.loads((DATA / "reference" / "fold-board-front" / "reference.json")
+                                            .read_text())["object"])
+    truth = images.read_channels(DATA / "reference" / "fold-board-front" / "ground_truth" / "normals.exr",
+                                 ("X", "Y", "Z")).astype(np.float64)
+    near = dist < 1.5
+    wrong = [np.mean(angular_error_deg(quadratic_fit(pts, cam, 5, crease_aware=True, noise_mm=nm)[0], truth)[near]
+                     > 10.0) for nm in (0.0, 0.1)]
+    assert wrong[1] < 0.8 * wrong[0]
+
+
+@pytest.mark.slow
+def test_the_noisy_fold_behind_the_axis_keeps_its_albedo(tmp_path):
+    s = _noisy_fold(tmp_path, 0.1)
+    ref = json.loads((s.root / "reference.json").read_text())["object"]
+    dist, concave, convex = fold_regions(s, ref)
+    e = run(estimate_job(s, "refined"))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        err = e.albedo / s.maps("ground_truth").albedo - 1.0
+    ok = np.isfinite(err).all(-1)
+    assert abs(np.median(err[ok & convex])) < 0.003                      # -1.3 % with the measured points
+    assert abs(np.median(err[ok & concave & (dist <= 20)])) < 0.01
+    assert abs(np.median(err[ok & concave & (dist > 20) & (dist <= 40)])) < 0.01      # -2.0 %
+    doc = json.loads((s.root / "results" / "estimation.json").read_text())
+    assert doc["range_noise"]["mm"] == pytest.approx(0.1, rel=0.15)
+    assert doc["range_noise"]["smoothed"] is True
