@@ -359,7 +359,6 @@ def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Cl
         out["form_factors"] = {"patches": int(F.shape[0]), "entries": int(F.nnz),
                                "rays_per_patch": geom.rays_per_patch, "source": geom.form_factor_source,
                                "converted_entries": diff.entries}
-
     if cfg.method == "refined":
         out["refined_iterations"] = diff.iterations
     if cfg.method != "conventional":

@@ -41,15 +41,18 @@ class RangeFit:
     points : (H, W, 3) float64 mm, the points the estimation uses; NaN where invalid.
     normals : (H, W, 3) float64 unit normals towards the camera; NaN where none.
     noise_mm : the range noise measured (std along the rays, mm).
-    smoothed : it is at least :data:`MIN_NOISE_MM`: the points moved and the crease windows allow for it.
     shift_mm : (H, W) float64, how far each point moved along its ray (0 where it did not).
     """
 
     points: np.ndarray
     normals: np.ndarray
     noise_mm: float
-    smoothed: bool
     shift_mm: np.ndarray
+
+    @property
+    def smoothed(self) -> bool:
+        """The noise is at least :data:`MIN_NOISE_MM`: the points moved and the crease windows allowed for it."""
+        return self.noise_mm >= MIN_NOISE_MM
 
 
 def fit_range(points: np.ndarray, camera_world: np.ndarray, w: int, *, wrap: bool = True,
@@ -69,7 +72,7 @@ def fit_range(points: np.ndarray, camera_world: np.ndarray, w: int, *, wrap: boo
     normals, offsets = quadratic_fit(pts, cam, w, wrap=wrap, crease_aware=crease_aware, noise_mm=noise)
     shift = np.zeros(pts.shape[:2])
     if noise == 0.0:
-        return RangeFit(pts, normals, measured, False, shift)
+        return RangeFit(pts, normals, measured, shift)
     ray = pts - cam[None]
     ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
     cos = np.einsum("...i,...i->...", ray, normals)
@@ -77,4 +80,4 @@ def fit_range(points: np.ndarray, camera_world: np.ndarray, w: int, *, wrap: boo
         t = np.einsum("...i,...i->...", offsets, normals) / cos      # the ray meets the fitted plane
         keep = np.isfinite(t) & (np.abs(cos) >= MIN_RAY_COS) & (np.abs(t) <= MAX_SHIFT_SIGMAS * noise)
     shift[keep] = t[keep]
-    return RangeFit(pts + shift[..., None] * ray, normals, measured, True, shift)
+    return RangeFit(pts + shift[..., None] * ray, normals, measured, shift)

@@ -84,16 +84,19 @@ def test_the_fitted_offsets_are_the_windows_quadratic_at_the_pixel():
         assert np.all(np.isfinite(off))
 
 
-def _noisy_fold(tmp_path: Path, sigma: float, seed: int = 3) -> Session:
-    """The Mitsuba fold behind the axis with N(0, sigma) mm added along every pixel's camera ray."""
-    work = tmp_path / "fold"
-    shutil.copytree(DATA / "reference" / "fold-sheet-behind", work)
-    s = Session.open(work)
+def _along_rays(s: Session, sigma: float, seed: int = 3) -> np.ndarray:
+    """(H, W, 3) float64: the session's range with N(0, sigma) mm added along every pixel's camera ray."""
     pts = np.asarray(s.points, np.float64)
     ray = pts - s.rig.camera_world()[None]
     ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
-    pts += sigma * np.random.default_rng(seed).standard_normal(pts.shape[:2])[..., None] * ray
-    images.write_exr(work / "range.exr", pts.astype(np.float32), ("X", "Y", "Z"))
+    return pts + sigma * np.random.default_rng(seed).standard_normal(pts.shape[:2])[..., None] * ray
+
+
+def _noisy_fold(tmp_path: Path, sigma: float) -> Session:
+    """A copy of the Mitsuba fold behind the axis with range noise (:func:`_along_rays`)."""
+    work = tmp_path / "fold"
+    shutil.copytree(DATA / "reference" / "fold-sheet-behind", work)
+    images.write_exr(work / "range.exr", _along_rays(Session.open(work), sigma).astype(np.float32), ("X", "Y", "Z"))
     return Session.open(work)
 
 
@@ -118,15 +121,9 @@ def test_noise_aware_windows_give_more_crease_pixels_their_face():
     noise taken out, one-sided windows win where the crease is resolved.  The Mitsuba board with
     0.1 mm of noise, pixels within 1.5 mm of the crease."""
     s = Session.open(DATA / "reference" / "fold-board-front")
-    pts = np.asarray(s.points, np.float64)
-    cam = s.rig.camera_world()
-    ray = pts - cam[None]
-    ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
-    pts += 0.1 * np.random.default_rng(3).standard_normal(pts.shape[:2])[..., None] * ray
-    dist, _, _ = fold_regions(s, json.loads((DATA / "reference" / "fold-board-front" / "reference.json")
-                                            .read_text())["object"])
-    truth = images.read_channels(DATA / "reference" / "fold-board-front" / "ground_truth" / "normals.exr",
-                                 ("X", "Y", "Z")).astype(np.float64)
+    pts, cam = _along_rays(s, 0.1), s.rig.camera_world()
+    dist, _, _ = fold_regions(s, json.loads((s.root / "reference.json").read_text())["object"])
+    truth = images.read_channels(s.root / "ground_truth" / "normals.exr", ("X", "Y", "Z")).astype(np.float64)
     near = dist < 1.5
     wrong = [np.mean(angular_error_deg(quadratic_fit(pts, cam, 5, crease_aware=True, noise_mm=nm)[0], truth)[near]
                      > 10.0) for nm in (0.0, 0.1)]
