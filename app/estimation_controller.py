@@ -38,7 +38,7 @@ from core.estimation import (
     partial_maps,
     value_at,
 )
-from core.estimation.specular import MIN_LOBE_SHARE
+from core.estimation.remarks import remarks
 from core.progress import Progress
 from core.relight import session_residuals, write_residuals
 from core.session import Session
@@ -50,6 +50,8 @@ WRITERS = ("range", "capture")
 NICE = 10
 #: shortest time between two progress updates of one stage, s
 PROGRESS_INTERVAL_S = 0.25
+#: what the window adds to a remark of the estimation (core.estimation.remarks), by kind
+REMARK_HINTS = {"unseen_shadows": "; the pixel inspector shows them as shadowed"}
 #: what a worker yields instead of a progress held back (ignored by the window)
 TICK = object()
 
@@ -310,14 +312,8 @@ class EstimationController(QObject):
         log.info("estimated %d light(s) %s: albedo %.1f %%, specular %.1f %% of %d pixels; wrote %s",
                  len(s["lights"]), s["lights"], 100 * s["coverage"]["diffuse_ratio"],
                  100 * s["coverage"]["specular_ratio"], s["pixels"], result.folder)
-        unseen = s["counts"].get("unseen_shadows")
-        if unseen:
-            log.info("left out %d observation(s) in shadows of surfaces the scan never saw (far darker than "
-                     "under lights as bright; the pixel inspector shows them as shadowed)", unseen)
-        noise = s.get("texture_noise", {})
-        if noise.get("lobe_share", 0.0) > MIN_LOBE_SHARE:
-            log.info("the textures are noisy (%.1f %% per observation): a specular lobe had to reach %.0f %% of "
-                     "the diffuse value to count", 100 * noise["relative"], 100 * noise["lobe_share"])
+        for kind, remark in remarks(s).items():
+            log.info("%s%s", remark, REMARK_HINTS.get(kind, ""))
         if session is self.session:
             self.results = result.folder.name
             self.folders_changed.emit(self.folders())

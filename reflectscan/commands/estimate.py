@@ -6,7 +6,7 @@ import argparse
 
 from core.errors import InvalidInput
 from core.estimation import COMBINES, DEFAULT_METHOD, METHODS, estimate_job
-from core.estimation.specular import MIN_LOBE_SHARE
+from core.estimation.remarks import remarks
 from core.selection import TH1_DEG, TH2_DEG
 from core.session import Session
 from reflectscan import options
@@ -54,14 +54,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"method {s['method']}, {len(s['lights'])} light(s): {s['lights']}")
     print(f"albedo: {100 * cov['diffuse_ratio']:.2f}% of {s['pixels']} pixels "
           f"({100 * cov['albedo_from_patches_ratio']:.2f}% from patches)")
-    unseen = s["counts"].get("unseen_shadows", 0)
-    if unseen:
-        print(f"left out {unseen} observation(s) in shadows of surfaces the scan never saw "
-              f"(far darker than under lights as bright; docs/estimation.md)")
-    noise = s.get("texture_noise", {})
-    if noise.get("lobe_share", 0.0) > MIN_LOBE_SHARE:
-        print(f"the textures are noisy ({100 * noise['relative']:.1f}% per observation): a specular lobe must "
-              f"reach {100 * noise['lobe_share']:.0f}% of the diffuse value to count (docs/estimation.md)")
+    for remark in remarks(s).values():
+        print(f"{remark} (docs/estimation.md)")
     st = s["counts"]["specular_status"]
     print(f"specular: {100 * cov['specular_ratio']:.2f}% estimated, window {st['window']}, "
           f"row scan {st['row_scan']}, not estimated {st['not_estimated']}")

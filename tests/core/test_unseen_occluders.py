@@ -93,7 +93,7 @@ def test_estimate_says_how_many_observations_it_left_out(tmp_path, capsys):
         n = json.loads((dst / "results" / "estimation.json").read_text())["counts"]["unseen_shadows"]
         lines = [line for line in out.splitlines() if "never saw" in line]
         if some:
-            assert n > 500 and lines == [f"left out {n} observation(s) in shadows of surfaces the scan never saw "
-                                         f"(far darker than under lights as bright; docs/estimation.md)"]
+            assert n > 500 and lines == [f"left out {n} observation(s) in shadows of surfaces the scan never saw: "
+                                         f"far darker than under lights as bright (docs/estimation.md)"]
         else:
             assert n == 0 and not lines
