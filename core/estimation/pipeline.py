@@ -312,6 +312,8 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
                                  min_share=share)
         ok_s &= lobe_consistent(S.sum(-1), diffuse, theta, d, cos_r, usable, ks_s, sig_s, geom.rig.light_intensity,
                                 min_share=share)
+        # nor where the noisy range does not give the normal, so neither the diffuse prediction
+        ok_s &= ~geom.range_fit.ambiguous.ravel()[px]
         yield Progress("specular fit", 1, 1)
     with timer.stage("interpolation"):
         h, wd = geom.shape
@@ -375,5 +377,6 @@ def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Cl
     fit = geom.range_fit       # the range noise, and how far the points moved along their rays (core.scene.range_fit)
     moved = fit.shift_mm[geom.valid]
     out["range_noise"] = {"mm": round(fit.noise_mm, 6), "smoothed": fit.smoothed,
-                          "median_shift_mm": round(float(np.median(np.abs(moved))) if moved.size else 0.0, 6)}
+                          "median_shift_mm": round(float(np.median(np.abs(moved))) if moved.size else 0.0, 6),
+                          "ambiguous_normals": int(np.count_nonzero(fit.ambiguous & geom.valid))}
     return out

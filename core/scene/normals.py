@@ -13,6 +13,8 @@ docs/estimation.md, "Normals at creases"; the machinery: :mod:`core.scene.window
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from core.scene.crease_fit import crease_aware_fit
@@ -50,10 +52,18 @@ def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
                          crease_aware=crease_aware, noise_mm=noise_mm)[0]
 
 
+class QuadraticFit(NamedTuple):
+    """:func:`quadratic_fit`'s result (fields below)."""
+
+    normals: np.ndarray
+    offsets: np.ndarray
+    ambiguous: np.ndarray
+
+
 def quadratic_fit(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
                   min_valid: int | None = None, *, wrap: bool = True,
                   max_jump: float | None = MAX_JUMP, crease_aware: bool = False,
-                  noise_mm: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                  noise_mm: float = 0.0) -> QuadraticFit:
     """Yokoya-Levine normals of a range image, and the fitted surface's points.
 
     Parameters
@@ -91,6 +101,9 @@ def quadratic_fit(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
         pixels, or not even a plane is determined.
     offsets : (H, W, 3) float64 mm, the fitted quadratic at the pixel minus the
         measured point (the window's smoothing of the range noise); NaN likewise.
+    ambiguous : (H, W) bool, crease-aware on a noisy scan only: pixels whose normal the
+        noisy range does not give (a crease the noise hides, or one whose pixel either face's
+        window fits; :mod:`core.scene.crease_fit`); all False otherwise.
     """
     if w < 3 or w % 2 == 0:
         raise ValueError(f"window size must be odd and >= 3, got {w}")
@@ -104,7 +117,8 @@ def quadratic_fit(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
         fit = crease_aware_fit(pts, cam, w, min_valid, wrap, jump_mm, noise_mm)
     else:
         fit = in_threads(lambda band: _filter_fit(band, cam, w, min_valid, wrap, jump_mm), pts, w // 2)
-    return fit[..., :3], fit[..., 3:]
+    ambiguous = fit[..., 6] > 0.5 if fit.shape[-1] > 6 else np.zeros(fit.shape[:2], bool)
+    return QuadraticFit(fit[..., :3], fit[..., 3:6], ambiguous)
 
 
 

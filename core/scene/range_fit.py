@@ -42,12 +42,16 @@ class RangeFit:
     normals : (H, W, 3) float64 unit normals towards the camera; NaN where none.
     noise_mm : the range noise measured (std along the rays, mm).
     shift_mm : (H, W) float64, how far each point moved along its ray (0 where it did not).
+    ambiguous : (H, W) bool, pixels whose normal the noisy range does not give (a crease the noise
+        hides; :mod:`core.scene.crease_fit`): a lobe fitted there is not taken as measured.  All
+        False on an exact scan.
     """
 
     points: np.ndarray
     normals: np.ndarray
     noise_mm: float
     shift_mm: np.ndarray
+    ambiguous: np.ndarray
 
     @property
     def smoothed(self) -> bool:
@@ -69,10 +73,10 @@ def fit_range(points: np.ndarray, camera_world: np.ndarray, w: int, *, wrap: boo
     cam = np.asarray(camera_world, dtype=np.float64)
     measured = range_noise_mm(pts, wrap=wrap)
     noise = measured if measured >= MIN_NOISE_MM else 0.0
-    normals, offsets = quadratic_fit(pts, cam, w, wrap=wrap, crease_aware=crease_aware, noise_mm=noise)
+    normals, offsets, ambiguous = quadratic_fit(pts, cam, w, wrap=wrap, crease_aware=crease_aware, noise_mm=noise)
     shift = np.zeros(pts.shape[:2])
     if noise == 0.0:
-        return RangeFit(pts, normals, measured, shift)
+        return RangeFit(pts, normals, measured, shift, ambiguous)
     ray = pts - cam[None]
     ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
     cos = np.einsum("...i,...i->...", ray, normals)
@@ -80,4 +84,4 @@ def fit_range(points: np.ndarray, camera_world: np.ndarray, w: int, *, wrap: boo
         t = np.einsum("...i,...i->...", offsets, normals) / cos      # the ray meets the fitted plane
         keep = np.isfinite(t) & (np.abs(cos) >= MIN_RAY_COS) & (np.abs(t) <= MAX_SHIFT_SIGMAS * noise)
     shift[keep] = t[keep]
-    return RangeFit(pts + shift[..., None] * ray, normals, measured, shift)
+    return RangeFit(pts + shift[..., None] * ray, normals, measured, shift, ambiguous)

@@ -19,7 +19,7 @@ import pytest
 
 from core.estimation import estimate_job
 from core.progress import run
-from core.scene import SessionGeometry, range_fit
+from core.scene import SessionGeometry, crease_fit, range_fit
 from core.scene.normals import angular_error_deg, quadratic_fit
 from core.scene.range_fit import fit_range
 from core.session import Session, images
@@ -79,7 +79,7 @@ def test_the_fitted_offsets_are_the_windows_quadratic_at_the_pixel():
     pts = np.stack([kk, -hh, 0.01 * kk**2 + 0.02 * kk * hh - 0.015 * hh**2], axis=-1)
     cam = np.tile([30.0, -20.0, 500.0], (W, 1))
     for crease_aware in (False, True):
-        _, off = quadratic_fit(pts, cam, 5, wrap=False, max_jump=None, crease_aware=crease_aware)
+        off = quadratic_fit(pts, cam, 5, wrap=False, max_jump=None, crease_aware=crease_aware).offsets
         assert np.nanmax(np.abs(off)) < 1e-9
         assert np.all(np.isfinite(off))
 
@@ -145,3 +145,42 @@ def test_the_noisy_fold_behind_the_axis_keeps_its_albedo(tmp_path):
     doc = json.loads((s.root / "results" / "estimation.json").read_text())
     assert doc["range_noise"]["mm"] == pytest.approx(0.1, rel=0.15)
     assert doc["range_noise"]["smoothed"] is True
+
+
+def _noisy_sheet(tmp_path: Path, sigma: float) -> Session:
+    """A copy of the Mitsuba sheet fold in front of the axis with range noise along the rays."""
+    work = tmp_path / "sheet"
+    shutil.copytree(DATA / "reference" / "fold-sheet-front", work)
+    images.write_exr(work / "range.exr", _along_rays(Session.open(work), sigma).astype(np.float32), ("X", "Y", "Z"))
+    return Session.open(work)
+
+
+def test_a_crease_the_noise_hides_is_ambiguous(tmp_path):
+    """The sheet's crease lies 25 mm in front of the axis, where the columns are 0.6 mm apart: with
+    0.1 mm of noise the centred windows there misfit by less than the noise's 3 stds, so the crease
+    pixels keep a blend of both faces' normals.  They are flagged; the faces are not (but for 0.6 %
+    of their pixels, in the columns that see them edge-on); exact range flags nothing."""
+    s = _noisy_sheet(tmp_path, 0.1)
+    dist, _, _ = fold_regions(s, json.loads((s.root / "reference.json").read_text())["object"])
+    fit = SessionGeometry(s, use_cache=False).range_fit
+    line, faces = s.valid & (dist < 0.7), s.valid & (dist > 5.0)
+    assert line.sum() > 40 and np.mean(fit.ambiguous[line]) > 0.9
+    assert np.mean(fit.ambiguous[faces]) < 0.01
+    exact = Session.open(DATA / "reference" / "fold-sheet-front")
+    assert not SessionGeometry(exact, use_cache=False).range_fit.ambiguous.any()
+
+
+def test_no_lobe_on_a_noisy_matte_sheet(tmp_path, monkeypatch):
+    """A lobe fitted at an ambiguous pixel (to its diffuse prediction's error) is not taken as measured,
+    so the row scan does not carry it along the row.  Control: without the rule, 122 pixels get Ks > 0.02."""
+    s = _noisy_sheet(tmp_path, 0.1)
+
+    def lobed() -> int:
+        e = run(estimate_job(s, "refined", use_cache=False))
+        return int(np.count_nonzero(np.nan_to_num(e.specular).max(-1) > 0.02))
+
+    assert lobed() == 0
+    doc = json.loads((s.root / "results" / "estimation.json").read_text())
+    assert doc["range_noise"]["ambiguous_normals"] > 40
+    monkeypatch.setattr(crease_fit, "AMBIGUOUS_DEG", 180.0)
+    assert lobed() > 50
