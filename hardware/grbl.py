@@ -43,6 +43,9 @@ from hardware.status import Status
 
 __all__ = ["GrblMover", "GrblReport", "parse_report", "SOFT_RESET"]
 log = logging.getLogger(__name__)
+#: the modes G10, G92.1 and the moves rely on; a startup line ($N) may leave G20, G91, G55 or G80 (motion
+#: cancel: then every block with axis words, G10 L2/L20 too, is error:31, gcode.c); G0 with no axis moves nothing
+_MODES = "G0G21G90G54"
 
 
 class GrblMover(GrblLink):
@@ -268,7 +271,7 @@ class GrblMover(GrblLink):
         # Grbl answers no '?' while homing: allow what the firmware itself may take (a quarter more for
         # the acceleration), however short homing_timeout is
         self._command("$H", max(self.homing_timeout, 1.25 * homing_time_bound(self.settings) + self.reply_timeout))
-        self._command("G21G90G54", self.reply_timeout)
+        self._command(_MODES, self.reply_timeout)
         # the controller ran its startup lines ($N) before $H's ok: one may move (G28, G0...), and '$#' is
         # error:8 until it stands still; G4 P0 is answered once the planner is empty
         self._command("G4P0", self.move_timeout, poll=HoldWatch(self, "the motion of its startup lines"))
@@ -305,7 +308,7 @@ class GrblMover(GrblLink):
             self._soft_reset()
         if self._query().state == "Alarm":
             self._command("$X", self.reply_timeout)
-        self._command("G21G90G54", self.reply_timeout)
+        self._command(_MODES, self.reply_timeout)
         self._command(f"G10L20P1X{x:.3f}Y{y:.3f}", self.reply_timeout)
         self._read_offsets()
         here = self._work_pos(self._query())
