@@ -68,7 +68,10 @@ class EmulatorCommands:
 
     # ------------------------------------------------------------ g-code
     def _wco(self) -> np.ndarray:
-        return self.coords[self.modal.coord] + self.g92
+        """report.c: coordinate system + G92 (+ the tool length offset on Z), in float."""
+        wco = self.coords[self.modal.coord].astype(np.float32) + self.g92.astype(np.float32)
+        wco[2] = np.float32(wco[2] + np.float32(self.modal.tlo))
+        return wco.astype(np.float64)
 
     def _gcode(self, line: str, now: float) -> None:
         b = gc.parse(line, self.modal)
@@ -78,7 +81,8 @@ class EmulatorCommands:
             return self._finish_block(b, now)
         # the line waits for the planner to empty (protocol_buffer_synchronize): M3-M5, M8/M9, G4, and any
         # change of an offset (config.h FORCE_BUFFER_SYNC_DURING_EEPROM_WRITE / _DURING_WCO_CHANGE)
-        offsets = b.nonmodal in ("10", "28.1", "30.1", "92", "92.1") or b.modal.coord != self.modal.coord
+        offsets = b.nonmodal in ("10", "28.1", "30.1", "92", "92.1") or b.modal.coord != self.modal.coord \
+            or b.modal.tlo != self.modal.tlo
         if (b.sync or b.nonmodal == "4" or offsets) and not self.planner.empty:
             self._sync = b
             return
@@ -99,7 +103,7 @@ class EmulatorCommands:
         or switches; a target beyond the soft limits is still ALARM:2 (motion_control.c mc_line()).
         """
         check = self.state == "Check"
-        if b.modal.coord != self.modal.coord:
+        if b.modal.coord != self.modal.coord or b.modal.tlo != self.modal.tlo:
             self._wco_changed()
         self.modal = b.modal
         if not check:
@@ -113,7 +117,7 @@ class EmulatorCommands:
                 return True                  # G28.1/G30.1 with axis words: then a move in the motion mode
         if b.nonmodal in ("28", "30"):
             return self._go_predefined(b, now)
-        elif b.axes:
+        elif b.axes and b.axis_command == "motion":
             target = self._target(b)
             if self._outside_travel(target):
                 self._soft_limit(now)
@@ -124,7 +128,7 @@ class EmulatorCommands:
             if self.planner.count >= PLANNER_BLOCKS:
                 self._full = b               # mc_line(): no ok while the planner is full (tick retries)
                 return False
-            self._queue(target, b.modal.motion, b.modal.feed, now, "Run")
+            self._queue(target, b.modal.motion, b.modal.feed, now, "Run", inverse_time=b.modal.inverse_time)
         return True
 
     def _go_predefined(self, b: gc.Block, now: float) -> bool:
@@ -180,7 +184,8 @@ class EmulatorCommands:
             self._set_offsets(b)
         elif b.nonmodal == "92":
             self.g92 = np.array([gc.f32(np.float32(self.gc_pos[i]) - np.float32(self.coords[self.modal.coord][i])
-                                        - np.float32(b.axes[i])) if i in b.axes else self.g92[i] for i in range(3)])
+                                        - np.float32(b.axes[i]) - np.float32(self.modal.tlo if i == 2 else 0.0))
+                                 if i in b.axes else self.g92[i] for i in range(3)])
             self._wco_changed()
         else:
             self.g92 = np.zeros(3)
@@ -191,7 +196,8 @@ class EmulatorCommands:
         idx = self.modal.coord if p == 0 else p - 1
         c = self.coords[idx].copy()
         for i, v in b.axes.items():
-            c[i] = v if b.l_word == 2 else gc.f32(np.float32(self.gc_pos[i]) - np.float32(self.g92[i]) - np.float32(v))
+            c[i] = v if b.l_word == 2 else gc.f32(np.float32(self.gc_pos[i]) - np.float32(self.g92[i]) - np.float32(v)
+                                                  - np.float32(self.modal.tlo if i == 2 else 0.0))
         self.coords[idx] = c
         if idx == self.modal.coord:          # only the active system's change is reported at once
             self._wco_changed()
@@ -201,9 +207,11 @@ class EmulatorCommands:
         nm = nonmodal if nonmodal is not None else b.nonmodal
         target = self.gc_pos.astype(np.float32)
         wco = self.coords[m.coord].astype(np.float32) + self.g92.astype(np.float32)
-        for i, v in b.axes.items():      # gcode.c, in float: xyz += coord_system + coord_offset
+        for i, v in b.axes.items():      # gcode.c, in float: xyz += coord_system + coord_offset (+ TLO on Z)
             x = np.float32(v)
             target[i] = x if nm == "53" else (target[i] + x if m.incremental else x + wco[i])
+            if i == 2 and nm != "53" and not m.incremental:
+                target[i] = np.float32(target[i] + np.float32(self.modal.tlo))
         return target.astype(np.float64)
 
     def _outside_travel(self, target: np.ndarray) -> bool:
@@ -222,9 +230,10 @@ class EmulatorCommands:
         s = np.asarray(v, dtype=np.float64) * spm
         return np.sign(s) * np.floor(np.abs(s) + 0.5) / spm
 
-    def _queue(self, target: np.ndarray, motion: int, feed: float, now: float, kind: str) -> None:
+    def _queue(self, target: np.ndarray, motion: int, feed: float, now: float, kind: str, *,
+               inverse_time: bool = False) -> None:
         """Plan a move to ``target`` (the parser's position takes it exactly, the steppers its nearest steps:
-        a move of less than half a step makes no block)."""
+        a move of less than half a step makes no block); G93: ``feed`` is 1/min (planner.c: feed *= mm)."""
         start = self.planner.end(self.mpos)
         end = self._steps(target)
         d = end - start
@@ -233,6 +242,8 @@ class EmulatorCommands:
         if n <= 1e-12:
             return
         u = d / n
+        if inverse_time:
+            feed = feed * n
         rates = np.array([self.settings[110 + i] for i in range(3)]) / 60.0
         accels = np.array([self.settings[120 + i] for i in range(3)])
         limit = axis_limited(u, rates)
@@ -248,25 +259,14 @@ class EmulatorCommands:
 
     def _jog(self, line: str, now: float) -> int:
         """``$J=``: gcode.c with G1 G94 enforced, then jog.c, in Grbl's order (seen on Grbl 1.1h's own
-        code): the word errors, F missing (22), the G4/G10/G92 checks, F0 (22), S or T (36, unused words),
-        any command but G20/G21, G90/G91, G53 (16: gcode.c's mask, G0/G1, G40, G54, M8 ... included),
+        code): the word errors, N (27), F missing (22), the G4/G10/G92 checks, F0 (22), S or T (36, unused
+        words), any command but G20/G21, G90/G91, G53 (16: gcode.c's mask, G0/G1, G40, G54, M8 ... included),
         beyond the soft limits (15).  Without axis words Grbl jogs to machine zero (its target is never
         filled in: ``$J=F100`` goes to MPos 0,0,0)."""
-        body = line[3:]
-        ws = gc.words(body)
-        if isinstance(ws, int):
-            return ws
-        b = gc.parse(body, gc.Modal(**{**vars(self.modal), "motion": 1}))
-        if b.error in gc.WORD_ERRORS:
-            return b.error
-        letters = {w for w, _ in ws}
-        if "F" not in letters:
-            return 22
+        b = gc.parse(line[3:], self.modal, jog=True)
         if b.error:
             return b.error
-        if letters & {"S", "T"}:
-            return 36
-        if "M" in letters or any(w == "G" and v not in (20.0, 21.0, 53.0, 90.0, 91.0) for w, v in ws):
+        if b.groups - {"distance", "units", "nonmodal"} or b.nonmodal not in (None, "53"):
             return 16
         m = gc.Modal(**{**vars(self.modal), "inches": b.modal.inches, "incremental": b.modal.incremental})
         target = self._target(b, m, b.nonmodal) if b.axes else np.zeros(3)
@@ -289,11 +289,11 @@ class EmulatorCommands:
         elif state == "Door":
             state = f"Door:{self._door_substate()}"
         wco = self._wco()
-        fields = [state, ("MPos:" + ",".join(f"{v:.3f}" for v in pos)) if int(self.settings[10]) & 1
-                  else ("WPos:" + ",".join(f"{v:.3f}" for v in pos - wco))]
+        fields = [state, ("MPos:" + self.coord_text(pos)) if int(self.settings[10]) & 1
+                  else ("WPos:" + self.coord_text(pos.astype(np.float32) - wco.astype(np.float32)))]
         if int(self.settings[10]) & 2:       # $10 bit 1: buffer state, available blocks and RX bytes
             fields.append(f"Bf:{PLANNER_BLOCKS - self.planner.count},{RX_BUFFER - self._rx_used()}")
-        fields.append(f"FS:{speed * 60.0:.0f},{self._spindle_speed():.0f}")
+        fields.append(f"FS:{self.rate_text(speed * 60.0)},{gc.print_float(self._spindle_speed(), 0)}")
         pins = self._pins(pos)
         if pins:
             fields.append("Pn:" + pins)
@@ -303,7 +303,7 @@ class EmulatorCommands:
         else:
             self._wco_counter = (30 if busy else 10) - 1
             self._ovr_counter = max(self._ovr_counter, 1)
-            fields.append("WCO:" + ",".join(f"{v:.3f}" for v in wco))
+            fields.append("WCO:" + self.coord_text(wco))
         if self._ovr_counter > 0:
             self._ovr_counter -= 1
         else:
@@ -314,6 +314,19 @@ class EmulatorCommands:
             if acc:
                 fields.append("A:" + acc)
         self.write_line("<" + "|".join(fields) + ">")
+
+    def coord_text(self, v: Any) -> str:
+        """Positions as report.c prints them (printFloat_CoordValue): mm with 3 decimals, or with ``$13=1``
+        inches with 4."""
+        if int(self.settings[13]):
+            return ",".join(gc.print_float(np.float32(x) * np.float32(gc.INCH_PER_MM), 4) for x in np.ravel(v))
+        return ",".join(gc.print_float(x, 3) for x in np.ravel(v))
+
+    def rate_text(self, v: float) -> str:
+        """A feed as report.c prints it (printFloat_RateValue): mm/min, no decimals; ``$13=1``: in/min, one."""
+        if int(self.settings[13]):
+            return gc.print_float(np.float32(v) * np.float32(gc.INCH_PER_MM), 1)
+        return gc.print_float(v, 0)
 
     def _spindle_speed(self) -> float:
         """sys.spindle_speed (spindle_control.c spindle_compute_pwm_value()): S under the spindle override,
@@ -336,7 +349,7 @@ class EmulatorCommands:
 
     def _pins(self, pos: np.ndarray) -> str:
         pins = set(self.forced_pins) | set(self._switches(pos)) | ({"D"} if self.door_ajar else set())
-        return "".join(c for c in "XYZPDHRS" if c in pins)
+        return "".join(c for c in "PXYZDRHS" if c in pins)     # report.c: probe, limits, door, reset, hold, start
 
     def _switches(self, pos: np.ndarray) -> str:
         """The axes whose homing switch ``pos`` (machine, mm) presses: at or beyond machine 0 (or

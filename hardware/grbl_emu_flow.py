@@ -66,8 +66,8 @@ class EmulatorFlow:
 
     def _program_end(self) -> None:
         """M2/M30 (gcode.c, PROGRAM_FLOW_COMPLETED): the modal reset, the overrides, the outputs, the message."""
-        self.modal = gc.Modal(**{**vars(self.modal), "motion": 1, "incremental": False, "coord": 0,
-                                 "spindle": 5, "coolant": 9})
+        self.modal = gc.Modal(**{**vars(self.modal), "motion": 1, "plane": 17, "incremental": False,
+                                 "inverse_time": False, "coord": 0, "spindle": 5, "coolant": 9})
         self.overrides = [100, 100, 100]     # RESTORE_OVERRIDES_AFTER_PROGRAM_END (the planner is empty)
         if self.state != "Check":
             self._wco_changed()              # system_flag_wco_change(): "refresh immediately"

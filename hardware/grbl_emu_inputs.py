@@ -4,10 +4,10 @@ The door as Grbl 1.1h's ``protocol.c`` (``protocol_exec_rt_system``, ``protocol_
 ``report.c`` and ``system.c`` handle it without parking: opening it (the pin, or 0x84)
 prints ``[MSG:Check Door]`` and brakes as a feed hold does (``Door:2``); once stopped the
 outputs are off (the light too) and the state is ``Door:1`` while ajar, ``Door:0`` once closed
-(closing prints the message again).  Cycle start with the door closed restores the light
-(``Door:3`` for Grbl's 1 s coolant delay) and resumes.  No line runs meanwhile; ``$H`` and ``$X``
-with the door ajar are ``error:13``; the door during homing is ``ALARM:7``; ignored in Alarm and
-Check.  docs/hardware.md, "The GRBL emulator".
+(closing fires nothing: the pin interrupt acts only on a triggered pin).  Cycle start with the
+door closed restores the light (``Door:3`` for Grbl's 1 s coolant delay) and resumes.  No line
+runs meanwhile; ``$H`` and ``$X`` with the door ajar are ``error:13``; the door during homing is
+``ALARM:7``; ignored in Alarm and Check.  docs/hardware.md, "The GRBL emulator".
 """
 
 from __future__ import annotations
@@ -94,7 +94,8 @@ class EmulatorInputs:
             self.door_ajar = req
             if not req and self._resume_s is not None:
                 self._resume_at, self._resume_s = now + self._resume_s, None
-            self._door_event(now)
+            if req:                          # system.c's pin ISR acts on a pin that reads triggered: closing
+                self._door_event(now)        # fires nothing (the suspend loop then sees it closed: Door:0)
         if self.state == "Door" and not self.planner.blocks and self._door_restore_at is None and self.light:
             self.light, self._ovr_counter = False, 0   # protocol_exec_rt_suspend(): coolant_set_state(), reported
         if self._door_restore_at is not None and now >= self._door_restore_at:

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hardware import grbl_gcode as gc
-from hardware.grbl_codes import FIRMWARE_SETTINGS, FLOAT_SETTINGS, format_setting
+from hardware.grbl_codes import FIRMWARE_SETTINGS, FLOAT_SETTINGS
 
 HELP = "[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]"
 VERSION = "1.1h.20190830"
@@ -27,8 +27,12 @@ OPTIONS = "[OPT:V,15,128]"
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)")
 
 
-def _coords(v: np.ndarray) -> str:
-    return ",".join(f"{x:.3f}" for x in v)
+def _setting_line(n: int, value: float) -> str:
+    """One ``$$`` line as report.c prints it: uint8 settings as integers, the others with printFloat() (3
+    decimals, ``$30``/``$31`` none)."""
+    if n in FLOAT_SETTINGS or n in (30, 31):
+        return f"${n}={gc.print_float(value, 0 if n in (30, 31) else 3)}"
+    return f"${n}={int(value)}"
 
 
 #: entries of the real-time request list (beside the override bytes): :meth:`EmulatorSystem.toggle_check_mode`,
@@ -71,6 +75,9 @@ class EmulatorSystem:
         def _reboot(self, now: float) -> None: ...
         def _steps(self, v: np.ndarray) -> np.ndarray: ...
         def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
+        def coord_text(self, v: Any) -> str: ...
+        def _wco_changed(self) -> None: ...
+        def rate_text(self, v: float) -> str: ...
 
     def _system(self, line: str, now: float) -> None:
         if line == "$":
@@ -96,9 +103,9 @@ class EmulatorSystem:
             if self.state in ("Run", "Hold"):
                 return self.write_line("error:8")
             for k, v in sorted(self.settings.items()):
-                self.write_line(format_setting(k, v))
+                self.write_line(_setting_line(k, v))
         elif c == "G":
-            self.write_line(self.modal.report())
+            self.write_line(self.modal.report(self.rate_text(self.modal.feed)))
         elif c == "X":
             if self.state == "Alarm" and self.door_ajar:
                 return self.write_line("error:13")
@@ -169,10 +176,10 @@ class EmulatorSystem:
 
     def _parameters(self) -> int:
         for i, name in enumerate(["G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30"]):
-            self.write_line(f"[{name}:{_coords(self.coords[i])}]")
-        self.write_line(f"[G92:{_coords(self.g92)}]")
-        self.write_line("[TLO:0.000]")
-        self.write_line("[PRB:0.000,0.000,0.000:0]")
+            self.write_line(f"[{name}:{self.coord_text(self.coords[i])}]")
+        self.write_line(f"[G92:{self.coord_text(self.g92)}]")
+        self.write_line(f"[TLO:{self.coord_text(self.modal.tlo)}]")
+        self.write_line(f"[PRB:{self.coord_text(np.zeros(3))}:0]")
         return 0
 
     def _build_info(self, rest: str) -> int:
@@ -241,8 +248,8 @@ class EmulatorSystem:
         if not v:
             return 2
         param, value = gc.read_float(m.group()), gc.read_float(v.group())
-        if v.end() != len(line) or param > 255 or not param.is_integer() or int(param) not in self.settings:
-            return 3
+        if v.end() != len(line) or param > 255 or param < 0 or int(param) not in self.settings:
+            return 3                         # (uint8_t)parameter: $10.5= is $10
         return self._set(int(param), value)
 
     def _set(self, n: int, value: float) -> int:
@@ -257,6 +264,8 @@ class EmulatorSystem:
         if n == 22 and not value:
             self.settings[20] = 0.0          # homing off forces soft limits off
         self.settings[n] = value
+        if n == 13:
+            self._wco_changed()              # settings.c: system_flag_wco_change(), the units of WCO changed
         return 0
 
     # ------------------------------------------------------------- homing

@@ -1,35 +1,47 @@
-"""The Grbl emulator's line pre-parser and g-code block parser.
+"""The Grbl emulator's line pre-parser and g-code block parser, as Grbl 1.1h's ``protocol.c`` and ``gcode.c``.
 
-As Grbl 1.1h's ``protocol.c`` and ``gcode.c`` do: spaces, control
-characters, ``/`` (block delete, ignored) and comments (``( ... )`` and ``; ...``) are dropped and letters
-upper-cased; a line of 80 or more remaining characters is ``error:11``.  A
-block is split into words (``error:1`` for a character that is not a letter,
-``error:2`` for a letter without a number; numbers read in 32-bit float as
-``read_float()`` does) and checked as Grbl checks (``doc/csv/error_codes_en_US.csv``).
-Supported: G0 G1 G4 G10 (L2/L20) G17 G20 G21 G28 G28.1 G30 G30.1 G40 G49 G53 G54-G59 G90 G91 G92
-G92.1 G94, M0 M1 M2 M30 (program flow, modal group M4: executed by :mod:`hardware.grbl_emu_flow`)
-M3 M4 M5 M8 M9, words F N P L S T X Y Z; anything else (arcs, probing, M7) is ``error:20``.
-docs/hardware.md, "The GRBL emulator".
+Spaces, control characters, ``/`` and comments (``( ... )``, ``; ...``) are dropped, letters upper-cased;
+80 or more remaining characters is ``error:11``.  Words are read and checked one at a time (step 2: a
+letter, else 1; a number as ``read_float()`` makes it in 32-bit float, else 2; then 20, 21, 23, 24, 25,
+38, 4 as they come), then the block (step 3, in gcode.c's order, the unused words, 36, last).
+Supported: G0 G1 G4 G10 (L2/L20) G17-G19 G20 G21 G28 G28.1 G30 G30.1 G40 G43.1 G49 G53 G54-G59 G61
+G80 G90 G91 G91.1 G92 G92.1 G93 G94, M0 M1 M2 M30 (program flow: :mod:`hardware.grbl_emu_flow`) M3
+M4 M5 M8 M9, words F I J K L N P R S T X Y Z; arcs, probing and M7 (not in the stock 1.1h) are
+``error:20``.  :func:`print_float` prints numbers as ``print.c`` does.  docs/hardware.md, "The GRBL
+emulator".
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 
 LINE_BUFFER = 80
-#: largest tool number (``MAX_TOOL_NUMBER``, error:38) and line number (1-9,999,999, error:27)
-_MAXIMA = {"T": (255, 38), "N": (9999999, 27)}
-#: the errors gcode.c finds while it reads the words (step 2), before any block check
-WORD_ERRORS = frozenset({1, 2, 4, 20, 21, 23, 24, 25, 27, 38})
-_WORD = re.compile(r"([A-Z])([-+]?(?:\d+\.?\d*|\.\d+))?")
+#: inches per mm as report.c converts with $13=1 (INCH_PER_MM)
+INCH_PER_MM = 0.0393701
 
 
 def f32(v: float | np.floating) -> float:
     """``v`` as the AVR's 32-bit ``float`` holds it (Grbl computes every position in float)."""
     return float(np.float32(v))
+
+
+def print_float(v: float | np.floating, decimals: int) -> str:
+    """``v`` as print.c printFloat() writes it: in 32-bit float, times 100 (and 10) per decimal, plus 0.5,
+    truncated: half away from zero (``0.0625`` is ``0.063``), and -0 is ``0.000``."""
+    n = np.float32(v)
+    sign = "-" if n < 0 else ""
+    n = abs(n)
+    d = decimals
+    while d >= 2:
+        n, d = np.float32(n * np.float32(100.0)), d - 2
+    if d:
+        n = np.float32(n * np.float32(10.0))
+    digits = str(int(np.float32(n + np.float32(0.5)))).rjust(decimals + 1, "0")
+    return sign + (f"{digits[:-decimals]}.{digits[-decimals:]}" if decimals else digits)
 
 
 def read_float(text: str) -> float:
@@ -80,22 +92,27 @@ def preprocess(raw: str) -> tuple[str, bool]:
 
 @dataclass
 class Modal:
-    """The parser's modal state (what ``$G`` reports)."""
+    """The parser's modal state (what ``$G`` reports) and its tool length offset (``$#`` TLO)."""
 
-    motion: int = 0          # 0 rapid, 1 linear
+    motion: int = 0          # 0 rapid, 1 linear, 80 motion cancel (G80)
     coord: int = 0           # 0..5 = G54..G59
+    plane: int = 17          # G17, G18, G19
     inches: bool = False
     incremental: bool = False
-    feed: float = 0.0        # mm/min
+    inverse_time: bool = False   # G93 (G94 when False)
+    feed: float = 0.0        # mm/min (G93: the block's F, 1/min)
     spindle: int = 5         # 3 CW, 4 CCW, 5 off
     speed: float = 0.0       # spindle S
     coolant: int = 9         # 8 flood, 9 off
     tool: int = 0
+    tlo: float = 0.0         # G43.1 Z: the tool length offset, mm (G49 clears it)
 
-    def report(self) -> str:
-        return (f"[GC:G{self.motion} G{54 + self.coord} G17 G{20 if self.inches else 21} "
-                f"G{91 if self.incremental else 90} G94 M{self.spindle} M{self.coolant} "
-                f"T{self.tool} F{self.feed:.0f} S{self.speed:.0f}]")
+    def report(self, feed: str | None = None) -> str:
+        """``[GC:...]`` (report.c report_gcode_modes()); ``feed`` as printed (printFloat_RateValue)."""
+        return (f"[GC:G{self.motion} G{54 + self.coord} G{self.plane} G{20 if self.inches else 21} "
+                f"G{91 if self.incremental else 90} G{93 if self.inverse_time else 94} M{self.spindle} "
+                f"M{self.coolant} T{self.tool} F{feed if feed is not None else print_float(self.feed, 0)} "
+                f"S{print_float(self.speed, 0)}]")
 
 
 @dataclass
@@ -103,37 +120,60 @@ class Block:
     """A parsed block; values in mm (inches converted).  ``error`` is 0 when valid."""
 
     error: int = 0
-    motion: int | None = None         # G0/G1 given in the block
+    motion: int | None = None         # G0/G1/G80 given in the block
     nonmodal: str | None = None       # "4", "10", "28", "28.1", "30", "30.1", "53", "92", "92.1"
     axes: dict[int, float] = field(default_factory=dict)
     modal: Modal = field(default_factory=Modal)   # the modal state after this block
     p: float | None = None
-    l_word: float | None = None
+    l_word: int | None = None         # L, truncated (gcode.c: values.l = int_value)
     sync: bool = False                # spindle or coolant change: waits for the planner
     flow: int | None = None           # the M4-group word (program flow): 0, 1, 2 or 30
+    groups: set[str] = field(default_factory=set)    # the modal groups of the block's G and M words
+    axis_command: str | None = None   # "motion", "nonmodal" or "tlo" (gcode.c axis_command)
+    values: set[str] = field(default_factory=set)    # the value words given (F, N, P, L, S, T, I, J, K, R, X..)
+    n: int = 0                        # N, truncated
+    tlo_cmd: int | None = None        # 43 (G43.1) or 49 (G49)
 
 
-_G_GROUPS: dict[float, str] = {
-    0: "motion", 1: "motion", 17: "plane", 20: "units", 21: "units", 90: "distance", 91: "distance",
-    94: "feedmode", 40: "cutter", 49: "tlo", 4: "nonmodal", 10: "nonmodal", 53: "nonmodal",
-    92: "nonmodal", 92.1: "nonmodal", 28: "nonmodal", 28.1: "nonmodal", 30: "nonmodal", 30.1: "nonmodal",
-    **{54 + i: "coord" for i in range(6)},
+#: G commands (gcode.c step 2): their modal group; the axis commands (24 when two meet in a block)
+_G_GROUPS: dict[int, str] = {
+    0: "motion", 1: "motion", 80: "motion", 17: "plane", 18: "plane", 19: "plane", 90: "distance",
+    91: "distance", 93: "feedmode", 94: "feedmode", 20: "units", 21: "units", 40: "cutter", 43: "tlo",
+    49: "tlo", 61: "control", 4: "nonmodal", 10: "nonmodal", 28: "nonmodal", 30: "nonmodal", 53: "nonmodal",
+    92: "nonmodal", **{54 + i: "coord" for i in range(6)},
 }
-_M_GROUPS: dict[float, str] = {0: "flow", 1: "flow", 2: "flow", 30: "flow",
-                               3: "spindle", 4: "spindle", 5: "spindle", 8: "coolant", 9: "coolant"}
+_M_GROUPS: dict[int, str] = {0: "flow", 1: "flow", 2: "flow", 30: "flow",
+                             3: "spindle", 4: "spindle", 5: "spindle", 8: "coolant", 9: "coolant"}
+#: value words gcode.c reads (A, B, C, D, H, Q... are error:20); I J K R only arcs use (error:36 here)
+_VALUE_LETTERS = "FIJKLNPRSTXYZ"
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)")
+
+
+def _scan(line: str) -> Iterator[tuple[str, float] | int]:
+    """The block's words one at a time, as gcode.c reads them: a letter (else error 1), then a number
+    (read_float(), else error 2); the caller checks each word before the next is read."""
+    pos = 0
+    while pos < len(line):
+        letter = line[pos]
+        if not "A" <= letter <= "Z":
+            yield 1
+            return
+        m = _NUMBER.match(line, pos + 1)
+        if not m:
+            yield 2
+            return
+        yield letter, read_float(m.group())
+        pos = m.end()
 
 
 def words(line: str) -> list[tuple[str, float]] | int:
-    """The block's (letter, value) words, or an error code (1 or 2)."""
-    out, pos = [], 0
-    for m in _WORD.finditer(line):
-        if m.start() != pos:
-            return 1
-        if m.group(2) is None:
-            return 2
-        out.append((m.group(1), read_float(m.group(2))))
-        pos = m.end()
-    return 1 if pos != len(line) else out
+    """The block's (letter, value) words, or the code of the first lexical error (1 or 2)."""
+    out: list[tuple[str, float]] = []
+    for w in _scan(line):
+        if isinstance(w, int):
+            return w
+        out.append(w)
+    return out
 
 
 def _split(value: float) -> tuple[int, int]:
@@ -142,41 +182,72 @@ def _split(value: float) -> tuple[int, int]:
     return whole, int(round(float(np.float32(100.0) * np.float32(value - whole))))
 
 
-def _apply_g(b: Block, value: float, seen: set[str]) -> int:
-    """One G word as gcode.c checks it: unknown (20), G0/G1 with G10/G28/G30/G92 (24, checked first), a
-    fraction other than G28.1, G30.1, G92.1 (23; 20 for G28, G30, G92), a second word of a modal group (21)."""
-    whole, hundredths = _split(value)
-    if whole not in _G_GROUPS:
-        return 20
-    if whole in (0, 1) or (whole in (10, 28, 30, 92) and hundredths == 0):
-        if "axis command" in seen:
-            return 24
-        seen.add("axis command")
-    tenth = whole in (28, 30, 92)
-    if tenth and hundredths not in (0, 10):
-        return 20
-    code = float(f"{whole}.1") if tenth and hundredths == 10 else float(whole)
-    if hundredths and not tenth:
-        return 23
-    group = _G_GROUPS[code]
-    if group in seen:
-        return 21
-    seen.add(group)
-    m = b.modal
-    if group == "motion":
-        b.motion = m.motion = int(code)
-    elif group == "units":
-        m.inches = code == 20
-    elif group == "distance":
-        m.incremental = code == 91
-    elif group == "coord":
-        m.coord = int(code) - 54
-    elif group == "nonmodal":
-        b.nonmodal = f"{code:g}"
+def _axis_command(b: Block, kind: str) -> int:
+    """gcode.c: a second axis command in the block (G0/G1 with G10/G28/G30/G92, G43.1/G49) is error 24."""
+    if b.axis_command is not None:
+        return 24
+    b.axis_command = kind
     return 0
 
 
-def _apply_m(b: Block, value: float, seen: set[str]) -> int:
+def _g_command(b: Block, whole: int, hundredths: int) -> tuple[int, int]:
+    """gcode.c step 2's switch on a G number: (error, hundredths left over: error 23 when not 0)."""
+    if whole in (10, 28, 30, 92) and hundredths == 0 or whole in (0, 1):
+        err = _axis_command(b, "motion" if whole in (0, 1) else "nonmodal")
+        if err:
+            return err, 0
+    if whole in (28, 30, 92):
+        if hundredths not in (0, 10):
+            return 20, 0
+        b.nonmodal = f"{whole}.1" if hundredths else str(whole)
+        return 0, 0
+    if whole in (4, 10, 53):
+        b.nonmodal = str(whole)
+    elif whole in (90, 91) and hundredths:
+        return (20 if hundredths != 10 or whole == 90 else 0), 0     # G91.1 (arc IJK mode) does nothing
+    elif whole in (43, 49):
+        err = _axis_command(b, "tlo")
+        if err or (whole == 43 and hundredths != 10):
+            return err or 20, 0                       # G43 is not supported, G43.1 is
+        b.tlo_cmd = whole
+        return 0, 0
+    elif whole == 61 and hundredths:
+        return 20, 0
+    return 0, hundredths
+
+
+def _apply_g(b: Block, value: float) -> int:
+    """One G word as gcode.c step 2 checks it: unknown (20), a second axis command (24, checked first), an
+    unsupported fraction (20: G28.2, G90.1, G43, G61.1) or any other (23), a second word of a modal group (21)."""
+    whole, hundredths = _split(value)
+    if whole not in _G_GROUPS:
+        return 20
+    group = "arc distance" if whole in (90, 91) and hundredths else _G_GROUPS[whole]
+    err, hundredths = _g_command(b, whole, hundredths)
+    if err:
+        return err
+    if hundredths:
+        return 23
+    if group in b.groups:
+        return 21
+    b.groups.add(group)
+    m = b.modal
+    if group == "motion":
+        b.motion = m.motion = whole
+    elif group == "plane":
+        m.plane = whole
+    elif group == "units":
+        m.inches = whole == 20
+    elif group == "distance":
+        m.incremental = whole == 91
+    elif group == "feedmode":
+        m.inverse_time = whole == 93
+    elif group == "coord":
+        m.coord = whole - 54
+    return 0
+
+
+def _apply_m(b: Block, value: float) -> int:
     """One M word as gcode.c step 2 checks it: a fraction (23), unknown (20), a second word of a modal group (21:
     ``M0M2`` too, both program flow, MODAL_GROUP_M4)."""
     whole, hundredths = _split(value)
@@ -185,9 +256,9 @@ def _apply_m(b: Block, value: float, seen: set[str]) -> int:
     group = _M_GROUPS.get(whole)
     if group is None:
         return 20
-    if group in seen:
+    if group in b.groups:
         return 21
-    seen.add(group)
+    b.groups.add(group)
     if group == "flow":
         b.flow = whole
     elif group == "spindle":
@@ -197,82 +268,115 @@ def _apply_m(b: Block, value: float, seen: set[str]) -> int:
     return 0
 
 
-def parse(line: str, modal: Modal) -> Block:
-    """Parse a cleaned block against ``modal`` (not modified: the result carries the new state)."""
-    ws = words(line)
-    if isinstance(ws, int):
-        return Block(error=ws)
-    b = Block(modal=Modal(**vars(modal)))
-    seen: set[str] = set()
-    letters: set[str] = set()
-    raw: dict[str, float] = {}       # words applied after the block (F: scaled by the block's units)
-    for letter, value in ws:
-        if letter in letters and letter not in "GM":
-            return Block(error=25)
-        letters.add(letter)
-        err = _apply_word(b, letter, value, seen, raw)
-        if err:
-            return Block(error=err)
-    if modal.spindle != 5 and b.modal.speed != modal.speed:
-        b.sync = True                # gcode.c step 4: a new S while the spindle runs is spindle_sync()ed
-    scale = 25.4 if b.modal.inches else 1.0
-    b.axes = {i: f32(v * np.float32(scale)) for i, v in b.axes.items()}
-    if "F" in raw:
-        b.modal.feed = f32(raw["F"] * np.float32(scale))
-    b.error = _validate(b)
-    return b
-
-
-def _apply_word(b: Block, letter: str, value: float, seen: set[str], raw: dict[str, float]) -> int:
-    """One word of a block; the error code (0: none)."""
-    if letter == "G":
-        return _apply_g(b, value, seen)
-    if letter == "M":
-        return _apply_m(b, value, seen)
+def _apply_value(b: Block, letter: str, value: float, raw: dict[str, float]) -> int:
+    """A value word (gcode.c step 2): unsupported letter (20), T over 255 (38), repeated (25), negative F, N, P,
+    T or S (4), in that order."""
+    if letter not in _VALUE_LETTERS:
+        return 20
+    if letter == "T" and value > 255:
+        return 38                    # MAX_TOOL_NUMBER, checked before the repeat
+    if letter in b.values:
+        return 25
+    if letter in "FNPTS" and value < 0:
+        return 4
+    b.values.add(letter)
     if letter in "XYZ":
         b.axes["XYZ".index(letter)] = value
-    elif letter in "FNPTS" and value < 0:
-        return 4                     # gcode.c step 2: F, N, P, T and S may not be negative
-    elif letter in _MAXIMA and value > _MAXIMA[letter][0]:
-        return _MAXIMA[letter][1]
-    elif letter == "F":
-        raw["F"] = value
     elif letter == "P":
         b.p = value
     elif letter == "L":
-        b.l_word = value
+        b.l_word = int(value)        # values.l = int_value
+    elif letter == "N":
+        b.n = int(value)
     elif letter == "S":
         b.modal.speed = value
     elif letter == "T":
         b.modal.tool = int(value)
-    elif letter != "N":
-        return 20
+    else:
+        raw[letter] = value          # F (scaled by the block's units later), I J K R
     return 0
 
 
-def _validate(b: Block) -> int:
-    """Grbl's block checks, in its order, for the commands supported here."""
-    nm = b.nonmodal
-    if b.p is not None and nm not in ("4", "10"):
-        return 36
-    if b.l_word is not None and nm != "10":
-        return 36
-    if nm == "4":
-        if b.p is None:
-            return 28
-        return 4 if b.p < 0 else 0
-    if nm == "10":                   # gcode.c: axis words, then P and L, then P (truncated) <= 6, then L
-        if not b.axes:
-            return 26
-        if b.p is None or b.l_word is None:
-            return 28
-        if int(b.p) > 6:
-            return 29
-        return 0 if b.l_word in (2, 20) else 20
-    if nm in ("92",) and not b.axes:
-        return 26
-    if nm == "53" and b.modal.motion not in (0, 1):
-        return 30
-    if b.axes and nm not in ("10", "92", "28", "30") and b.modal.motion == 1 and b.modal.feed <= 0:
+def parse(line: str, modal: Modal, *, jog: bool = False) -> Block:
+    """Parse a cleaned block against ``modal`` (not modified: the result carries the new state).
+
+    ``jog``: a ``$J=`` block (gcode.c: G1 and G94 enforced, F required)."""
+    b = Block(modal=Modal(**vars(modal)))
+    if jog:
+        b.modal.motion, b.modal.inverse_time = 1, False
+    raw: dict[str, float] = {}
+    for w in _scan(line):
+        if isinstance(w, int):
+            return Block(error=w)
+        letter, value = w
+        err = _apply_g(b, value) if letter == "G" else _apply_m(b, value) if letter == "M" \
+            else _apply_value(b, letter, value, raw)
+        if err:
+            return Block(error=err)
+    if b.axes and b.axis_command is None:
+        b.axis_command = "motion"    # axis words alone: the motion mode
+    if modal.spindle != 5 and b.modal.speed != modal.speed:
+        b.sync = True                # gcode.c step 4: a new S while the spindle runs is spindle_sync()ed
+    scale = 25.4 if b.modal.inches else 1.0
+    b.axes = {i: f32(v * np.float32(scale)) for i, v in b.axes.items()}
+    b.error = _validate(b, modal, raw, jog)
+    if b.axis_command == "tlo" and not b.error:
+        b.modal.tlo = 0.0 if b.tlo_cmd == 49 else b.axes[2]    # gcode.c step 14: G49 clears, G43.1 Z sets
+    return b
+
+
+def _feed(b: Block, before: Modal, raw: dict[str, float], jog: bool) -> int:
+    """gcode.c step 3 [2., 3.]: the block's feed (G93: its own F or none; G94: F in mm/min, else the last one,
+    unless switching from G93); error 22 for a jog, or a G93 feed motion, without F."""
+    scale = np.float32(25.4 if b.modal.inches else 1.0)
+    if jog or not b.modal.inverse_time and not before.inverse_time:
+        if "F" in raw:
+            b.modal.feed = f32(raw["F"] * scale)
+        elif jog:
+            return 22
+        return 0
+    b.modal.feed = f32(raw["F"] * (1.0 if b.modal.inverse_time else scale)) if "F" in raw else 0.0
+    if b.modal.inverse_time and b.axis_command == "motion" and b.modal.motion not in (0, 80) and "F" not in raw:
         return 22
     return 0
+
+
+def _nonmodal(b: Block, raw: dict[str, float]) -> int:
+    """gcode.c step 3 [10., 14., 19.]: G4 (28), G43.1 (37), G10 (axis words, then P and L both missing, then P
+    truncated to at most 6, then L: 26, 28, 29, 20), G92 (26), G53 (30)."""
+    nm = b.nonmodal
+    if nm == "4" and b.p is None:
+        return 28
+    if b.axis_command == "tlo" and b.tlo_cmd == 43 and set(b.axes) != {2}:
+        return 37                    # G43.1: the Z word and no other axis
+    if nm == "10":
+        if not b.axes:
+            return 26
+        if b.p is None and b.l_word is None:
+            return 28
+        if int(b.p or 0) > 6:
+            return 29
+        if b.l_word not in (2, 20) or b.l_word == 2 and "R" in raw:
+            return 20
+    elif nm == "92" and not b.axes:
+        return 26
+    elif nm == "53" and b.modal.motion not in (0, 1):
+        return 30
+    return 0
+
+
+def _validate(b: Block, before: Modal, raw: dict[str, float], jog: bool) -> int:
+    """gcode.c step 3, in its order, for the commands supported here; the unused words (36) last."""
+    if b.n > 9999999:
+        return 27
+    err = _feed(b, before, raw, jog) or _nonmodal(b, raw)
+    if err:
+        return err
+    if b.modal.motion == 80:
+        if b.axes:
+            return 31                # G80: no axis words, even for G10/G28/G92 or G43.1
+    elif b.axis_command == "motion" and b.modal.motion == 1 and b.modal.feed == 0.0:
+        return 22
+    used = set("NF" if jog else "NFST") | set("XYZ" if b.axis_command else "")
+    used |= {"4": {"P"}, "10": {"P", "L"}}.get(b.nonmodal or "", set())
+    return 36 if b.values - used or set(raw) - {"F"} else 0

@@ -57,7 +57,9 @@ def test_a_new_coordinate_system_is_reported_in_the_next_wco(grbl_emulator, raw_
 @pytest.mark.parametrize("line, answer", [
     ("G10L2P1", "error:26"),          # no axis words: checked first
     ("G10", "error:26"),              # ... even before the missing P and L
-    ("G10L2X1", "error:28"),          # P missing
+    ("G10X1", "error:28"),            # P and L missing (bit_isfalse(value_words, P|L): both)
+    ("G10L2X1", "ok"),                # P alone missing is P0: the active system
+    ("G10P1X1", "error:20"),          # L alone missing is L0: unsupported
     ("G10L2P1.7X-3", "ok"),           # P truncated: G54
     ("G10L2P7X1", "error:29"),        # beyond G59
     ("G10L3P1X1", "error:20"),        # L neither 2 nor 20
@@ -184,8 +186,7 @@ def test_the_safety_door_at_rest_suspends_switches_the_light_off_and_resumes(grb
     p.timeout = 0.2
     assert p.readline() == b""
     assert _report(p).substate == 1
-    emu.close_door()
-    assert _lines(p, 1) == ["[MSG:Check Door]"]       # a close is reported too
+    emu.close_door()                                  # system.c's pin ISR: a close fires nothing (no message)
     assert (_report(p).substate, emu.light) == (0, False)
     t0 = time.monotonic()
     p.write(b"~")
