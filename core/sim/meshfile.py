@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,7 @@ def read_mesh_object(path: Path, *, albedo, ks, sigma: float):
     import trimesh
 
 
-    textured = _check_obj_references(path)
+    textured = _check_references(path)
     try:
         mesh = trimesh.load(str(path), force="mesh", process=True)
     except Exception as e:  # trimesh raises many kinds
@@ -84,37 +85,87 @@ def _uv_texture(vis: Any, path: Path) -> tuple[np.ndarray, np.ndarray] | None:
     return uv, _srgb_to_linear(np.asarray(img.convert("RGB"), float) / 255.0)
 
 
-def _check_obj_references(path: Path) -> bool:
-    """An OBJ's material libraries (``mtllib``) and their texture images (``map_Kd``) must exist and read.
+def _check_references(path: Path) -> bool:
+    """The texture files a mesh file names must exist and read; returns whether its texture image is to be used.
 
-    trimesh went on without them: a missing .mtl gave its 2 x 2 placeholder image as the albedo (0.127
-    everywhere), a missing or unreadable ``map_Kd`` the uniform albedo, with no word of it.  Returns whether
-    the file's texture image is to be used: for an OBJ, whether it names one (with texture coordinates and
-    no ``map_Kd``, trimesh's placeholder gave 0.127 too); any other format, True.
+    trimesh went on without them: an OBJ's missing .mtl gave its 2 x 2 placeholder image as the albedo (0.127
+    everywhere), a missing or unreadable ``map_Kd`` the uniform albedo, and a PLY's missing ``TextureFile``
+    the placeholder again, its traceback logged on stderr and exit 0, with no word of it.  A texture image is
+    used when the file names one (with texture coordinates and none named, trimesh's placeholder gave 0.127).
     """
-    if path.suffix.lower() != ".obj":
-        return True
+    suffix = path.suffix.lower()
+    if suffix == ".ply":
+        return _check_ply_texture(path)
+    return _check_obj_references(path) if suffix == ".obj" else False
+
+
+def _check_ply_texture(path: Path) -> bool:
+    """A PLY's ``comment TextureFile NAME`` (the last, as trimesh reads it) must be a readable image."""
+    with open(path, "rb") as f:
+        head = f.read(1 << 20)
+    head = head[:head.find(b"end_header")] if b"end_header" in head else head
+    names = [ln[ln.lower().index("texturefile") + 11:].strip()
+             for ln in head.decode("utf-8", "replace").splitlines() if "texturefile" in ln.lower()]
+    if not names:
+        return False
+    _check_texture_image(path, names[-1])
+    return True
+
+
+def _check_obj_references(path: Path) -> bool:
+    """An OBJ's material libraries (``mtllib``) and their texture images (``map_Kd``) must exist and read;
+    returns whether one names a texture image."""
     textured = False
-    from PIL import Image
     text = path.read_bytes().decode("utf-8", "replace")
     for line in re.findall(r"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", text, re.M):
-        names = [line] if (path.parent / line).is_file() else line.split()
+        names = [line] if os.path.lexists(path.parent / line) else line.split()
         for name in names:
             mtl = path.parent / name
-            if not mtl.is_file():
+            if not mtl.exists():
                 raise InvalidInput(f"{path}: its material library {name!r} is missing ({mtl}); put it beside "
                                    f"the OBJ, or remove the mtllib line for a uniform albedo")
+            if not mtl.is_file():
+                raise InvalidInput(f"{path}: its material library {name!r} {_not_a_file(mtl)}")
             maps = re.findall(r"^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*$",
                               mtl.read_bytes().decode("utf-8", "replace"), re.M)
             for image in maps:
-                try:
-                    with Image.open(mtl.parent / image) as im:
-                        im.load()
-                except (OSError, ValueError) as e:
-                    raise InvalidInput(f"{mtl}: its texture image {image!r} cannot be read "
-                                       f"({getattr(e, 'strerror', None) or e})") from None
+                _check_texture_image(mtl, image)
                 textured = True
     return textured
+
+
+#: most pixels of a mesh's texture image (PIL's own decompression-bomb limit): it is read as float64 RGB,
+#: 24 bytes a pixel, so 89 million pixels already take 2 GB
+MAX_TEXTURE_PIXELS = 89_478_485
+
+
+def _not_a_file(p: Path) -> str:
+    return "is a folder, not a file" if p.is_dir() else "is not a regular file (a FIFO, socket or device)"
+
+
+def _check_texture_image(mtl: Path, image: str) -> None:
+    """InvalidInput naming ``mtl`` (an OBJ's .mtl, a PLY) and its texture ``image`` unless that is a readable
+    image of at most :data:`MAX_TEXTURE_PIXELS`: a FIFO there blocked PIL's open for ever, and a small PNG declaring
+    20000 x 20000 pixels raised PIL's DecompressionBombError, a traceback."""
+    import warnings
+
+    from PIL import Image
+    p = mtl.parent / image
+    if p.exists() and not p.is_file():
+        raise InvalidInput(f"{mtl}: its texture image {image!r} {_not_a_file(p)}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(p) as im:
+                if im.width * im.height > MAX_TEXTURE_PIXELS:
+                    raise Image.DecompressionBombError(f"{im.width} x {im.height}")
+                im.load()
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
+        raise InvalidInput(f"{mtl}: its texture image {image!r} has more than {MAX_TEXTURE_PIXELS} pixels "
+                           f"(too large to read as a texture; scale it down)") from None
+    except (OSError, ValueError) as e:
+        raise InvalidInput(f"{mtl}: its texture image {image!r} cannot be read "
+                           f"({getattr(e, 'strerror', None) or e})") from None
 
 
 def _repair_winding(mesh: Any) -> bool:

@@ -1,0 +1,111 @@
+"""fuzz9: a mesh's texture files, ...
+
+from __future__ import annotations
+
+import os
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.session import Session
+from tests.cli.test_bad_input import one_line_error
+
+# ------------------------------------------------------------------ a mesh's texture images
+_TETRA_UV = ("0 -50 0 0 0\n50 50 0 1 0\n-50 50 0 0 1\n0 0 50 1 1\n"
+             "3 0 1 2\n3 0 1 3\n3 1 2 3\n3 2 0 3\n")
+
+
+def _uv_ply(path: Path, texture: str | None) -> Path:
+    """A tetrahedron (100 mm) with texture coordinates ``s t``, naming ``texture`` as its TextureFile."""
+    comment = f"comment TextureFile {texture}\n" if texture else ""
+    path.write_text("ply\nformat ascii 1.0\n" + comment + "element vertex 4\n"
+                    + "".join(f"property float {c}\n" for c in "xyzst")
+                    + "element face 4\nproperty list uchar int vertex_indices\nend_header\n" + _TETRA_UV)
+    return path
+
+
+def _uv_obj(path: Path, texture: str) -> Path:
+    """The same tetrahedron as an OBJ whose .mtl names ``texture`` as its map_Kd."""
+    path.with_suffix(".mtl").write_text(f"newmtl m\nmap_Kd {texture}\n")
+    rows = [ln.split() for ln in _TETRA_UV.splitlines()]
+    path.write_text(f"mtllib {path.with_suffix('.mtl').name}\nusemtl m\n"
+                    + "".join(f"v {r[0]} {r[1]} {r[2]}\nvt {r[3]} {r[4]}\n" for r in rows[:4])
+                    + "".join(f"f {int(r[1]) + 1}/{int(r[1]) + 1} {int(r[2]) + 1}/{int(r[2]) + 1} "
+                              f"{int(r[3]) + 1}/{int(r[3]) + 1}\n" for r in rows[4:]))
+    return path
+
+
+def _png_bomb(path: Path, side: int = 20000) -> None:
+    """A 1-bit PNG of ``side`` x ``side`` pixels, all 0: 50 kB on disk, 400 million pixels."""
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+    rows = zlib.compress(b"\x00" * ((side // 8 + 1) * side), 9)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", side, side, 1, 0, 0, 0, 0))
+                     + chunk(b"IDAT", rows) + chunk(b"IEND", b""))
+
+
+def _texture(folder: Path, kind: str) -> tuple[str, str]:
+    """Put a texture image of ``kind`` in ``folder``: (its name, what the refusal must say)."""
+    name = f"{kind}.png"
+    if kind == "fifo":
+        os.mkfifo(folder / name)
+        return name, "not a regular file"
+    if kind == "folder":
+        (folder / name).mkdir()
+        return name, "is a folder"
+    if kind == "bomb":
+        _png_bomb(folder / name)
+        return name, "more than 89478485 pixels"
+    return name, "cannot be read"          # missing
+
+
+@pytest.mark.parametrize("kind", ["missing", "fifo", "folder", "bomb"])
+@pytest.mark.parametrize("fmt", ["ply", "obj"])
+def test_a_meshs_texture_image_that_cannot_be_used_is_refused_naming_it(tmp_path, cli, fmt, kind):
+    """A PLY's TextureFile was read by trimesh alone, which logged any failure with its traceback and went on:
+    a missing one gave its 2 x 2 placeholder as the albedo (0.127), exit 0; a FIFO blocked for ever (and
+    trimesh swallowed the Ctrl-C); a 50 kB PNG of 20000 x 20000 pixels raised PIL's DecompressionBombError, a
+    traceback out of an OBJ's map_Kd check.  A folder as an OBJ's texture read "Is a directory"."""
+    name, says = _texture(tmp_path, kind)
+    mesh = _uv_ply(tmp_path / "tetra.ply", name) if fmt == "ply" else _uv_obj(tmp_path / "tetra.obj", name)
+    out = tmp_path / "s"
+    code, _, err = cli(["simulate", str(mesh), "--size", "16x8", "--lights", "0", "--out", str(out)])
+    one_line_error(code, err, "tetra", repr(name), says, command="simulate")
+    assert not out.exists()
+
+
+def test_a_ply_with_texture_coordinates_but_no_texture_gets_the_uniform_albedo(tmp_path, cli):
+    """As for an OBJ (fuzz8): without a TextureFile trimesh's 2 x 2 placeholder became the albedo, 0.127."""
+    out = tmp_path / "s"
+    code, _, err = cli(["simulate", str(_uv_ply(tmp_path / "t.ply", None)), "--size", "16x8", "--lights", "0",
+                        "--out", str(out)])
+    assert code == 0, err
+    s = Session.open(out)
+    assert np.allclose(s.maps("ground_truth").albedo[s.valid], 0.7)
+
+
+def test_a_ply_with_its_texture_is_simulated_with_it(tmp_path, cli):
+    """What the check must accept: a PLY naming a PNG beside it (half white, half black)."""
+    from PIL import Image
+    img = np.zeros((8, 8, 3), np.uint8)
+    img[:, :4] = 255
+    Image.fromarray(img).save(tmp_path / "half.png")
+    out = tmp_path / "s"
+    code, _, err = cli(["simulate", str(_uv_ply(tmp_path / "t.ply", "half.png")), "--size", "16x8",
+                        "--lights", "0", "--out", str(out)])
+    assert code == 0, err
+    s = Session.open(out)
+    albedo = s.maps("ground_truth").albedo[s.valid]
+    assert albedo.min() < 0.1 and albedo.max() > 0.9
+
+
+def test_an_obj_whose_material_library_is_a_folder_says_so(tmp_path, cli):
+    """``mtllib m.mtl`` naming a folder was refused as "is missing", of a path that exists."""
+    (tmp_path / "m.mtl").mkdir()
+    mesh = tmp_path / "t.obj"
+    mesh.write_text("mtllib m.mtl\nv 0 -50 0\nv 50 50 0\nv -50 50 0\nv 0 0 50\nf 1 2 3\nf 1 2 4\nf 2 3 4\nf 3 1 4\n")
+    code, _, err = cli(["simulate", str(mesh), "--size", "16x8", "--lights", "0", "--out", str(tmp_path / "s")])
+    one_line_error(code, err, "t.obj", "'m.mtl' is a folder", command="simulate")
