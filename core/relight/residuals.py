@@ -227,17 +227,17 @@ def write_residuals(session: Session, res: Residuals) -> list[Path]:
     lead anywhere inside the folder), or ``residuals/`` leads out of the results folder (a symbolic link).
     """
     folder = session.root / res.results
-    targets = [folder / FOLDER / f"light_{x.light:02d}.exr" for x in res.lights]
+    out = folder / FOLDER
+    if not _resolved(out).is_relative_to(folder.resolve()):   # a link to a user's folder: its light_NN.exr replaced
+        raise InvalidInput(f"{out}: is a symbolic link out of {folder} (to {out.resolve()}); residuals are written "
+                           f"only inside their results folder: remove the link")
+    targets = [out / f"light_{x.light:02d}.exr" for x in res.lights]
     own = {session.path_of(rel).resolve() for rel in [session.manifest["range"]]
            + [e["file"] for e in session.manifest.get("textures", [])]}
-    clash = next((p for p in targets if p.resolve() in own), None)
+    clash = next((p for p in targets if _resolved(p) in own), None)
     if clash is not None:
         raise InvalidInput(f"{clash}: is an image the session's manifest lists; the residuals would be written "
                            f"over it: move it, or estimate into another results folder (--results NAME)")
-    out = folder / FOLDER
-    if not out.resolve().is_relative_to(folder.resolve()):   # a link to a user's folder: its light_NN.exr replaced
-        raise InvalidInput(f"{out}: is a symbolic link out of {folder} (to {out.resolve()}); residuals are written "
-                           f"only inside their results folder: remove the link")
     paths = []
     for x, p in zip(res.lights, targets, strict=True):
         p.parent.mkdir(parents=True, exist_ok=True)
@@ -246,3 +246,12 @@ def write_residuals(session: Session, res: Residuals) -> list[Path]:
     summary = folder / "residuals.json"
     atomic.write_json(summary, res.to_json(), undefined_as_null=True)
     return paths + [summary]
+
+
+def _resolved(path: Path) -> Path:
+    """``path`` with its links followed, or InvalidInput naming it when a link loops (``residuals/`` a link to
+    itself raised RuntimeError, a traceback, after every light was predicted)."""
+    try:
+        return path.resolve()
+    except (RuntimeError, OSError):      # a symbolic link loop (RuntimeError before Python 3.13)
+        raise InvalidInput(f"{path}: is a symbolic link that loops back on itself; remove it") from None

@@ -68,11 +68,8 @@ class Session:
     @classmethod
     def create(cls, root: str | Path, rig: Rig, width: int, height: int,
                object_info: dict[str, Any] | None = None, **extra: Any) -> Session:
-        """Start a new session folder (manifest without range or textures yet).
-
-        ``rig`` must have ``width`` columns.  Existing files in ``root`` are
-        left alone; an existing manifest is replaced.
-        """
+        """Start a new session folder (manifest without range or textures yet); ``rig`` must have ``width``
+        columns.  Existing files in ``root`` are left alone; an existing manifest is replaced."""
         if rig.width != width:
             raise InvalidRig(f"rig has {rig.width} columns but the session is {width} wide")
         root = Path(root)
@@ -327,8 +324,8 @@ class Session:
 class Maps:
     """Parameter maps of one folder, each read on first use.
 
-    ``albedo`` and ``specular`` are (H, W, 3) float32, ``roughness`` (H, W)
-    float32 radians; None when the file is absent.
+    ``albedo`` and ``specular`` are (H, W, 3) float32, ``roughness`` (H, W) float32 radians; None when the file is
+    absent (and InvalidSession naming the folder when it is there but no file: a FIFO, a link to nothing).
     """
 
     def __init__(self, session: Session, folder: str):
@@ -344,6 +341,8 @@ class Maps:
             fname, channels = RESULT_MAPS[key]
             p = self.folder / fname
             if not p.is_file():
+                if images.not_a_file(p):    # a FIFO or a dead link as specular.exr rendered and exported matte
+                    raise InvalidSession(self.folder, str(images.not_a_file(p)))
                 self._cache[key] = None
             else:
                 images.check_header(p, channels, self.session.width, self.session.height)

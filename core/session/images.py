@@ -100,6 +100,17 @@ def _check_one_flat_image(path: Path, inp: Any, spec: oiio.ImageSpec) -> None:
                                    f"(a cropped or shifted data window): expected the whole image at (0, 0)")
 
 
+def not_a_file(path: str | Path) -> str | None:
+    """Why ``path`` is there but not a file to read, as ``NAME is ...`` (a link to nothing, a FIFO, a folder), or
+    None when it is a regular file or absent: a parameter map that is such was read as no map, silently."""
+    path = Path(path)
+    if path.is_symlink() and not path.exists():
+        return f"{path.name} is a link that leads nowhere (a loop or a missing target)"
+    if path.exists() and not path.is_file():
+        return f"{path.name} is not a regular file"
+    return None
+
+
 def lossy_hint(path: str | Path) -> str:
     """`` (... lossy ...)`` when ``path`` is an EXR stored with a lossy compression, else ``""``.
 

@@ -231,9 +231,4 @@ def absent_map(folder: str | Path, name: str = "albedo.exr") -> str:
         return "is a file, not a results folder"
     if not folder.exists():
         return f"no {name}" if not folder.is_symlink() else "is a link that leads nowhere"
-    f = folder / name
-    if f.is_symlink() and not f.exists():
-        return f"{name} is a link that leads nowhere (a loop or a missing target)"
-    if f.exists() and not f.is_file():
-        return f"{name} is not a regular file"
-    return f"no {name}"
+    return images.not_a_file(folder / name) or f"no {name}"

@@ -1,4 +1,4 @@
-"""fuzz9: a mesh's texture files, ...
+"""fuzz9: a mesh's texture files, entries of a results folder that are no files, ..."""
 
 from __future__ import annotations
 
@@ -109,3 +109,55 @@ def test_an_obj_whose_material_library_is_a_folder_says_so(tmp_path, cli):
     mesh.write_text("mtllib m.mtl\nv 0 -50 0\nv 50 50 0\nv -50 50 0\nv 0 0 50\nf 1 2 3\nf 1 2 4\nf 2 3 4\nf 3 1 4\n")
     code, _, err = cli(["simulate", str(mesh), "--size", "16x8", "--lights", "0", "--out", str(tmp_path / "s")])
     one_line_error(code, err, "t.obj", "'m.mtl' is a folder", command="simulate")
+
+
+# ------------------------------------------------------------------ entries of a results folder that are no files
+def _no_file(path: Path, kind: str) -> str:
+    """Make ``path`` a ``kind`` of entry that is no file; returns what the refusal must say."""
+    path.unlink()
+    if kind == "fifo":
+        os.mkfifo(path)
+        return f"{path.name} is not a regular file"
+    if kind == "folder":
+        path.mkdir()
+        return f"{path.name} is not a regular file"
+    path.symlink_to(path.parent / "gone" / path.name)
+    return f"{path.name} is a link that leads nowhere"
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder", "dead link"])
+@pytest.mark.parametrize("name", ["specular.exr", "roughness.exr"])
+@pytest.mark.parametrize("command", ["info", "render", "export", "residuals"])
+def test_a_specular_or_roughness_map_that_is_no_file_is_named(session_copy, tmp_path, cli, name, kind, command):
+    """A results folder whose specular.exr (or roughness.exr) was a FIFO, a folder or a link to nothing was read
+    as having no such map: render and export made a matte object of it, residuals predicted without the lobe
+    and info passed the folder, all with exit 0 (fuzz8 named such an albedo.exr only)."""
+    said = _no_file(session_copy / "results" / name, kind)
+    before = sorted(p.name for p in (session_copy / "results").iterdir())
+    argv = {"info": ["info", str(session_copy)],
+            "render": ["render", str(session_copy), "--light", "0,0,200", "--size", "16x16",
+                       "--out", str(tmp_path / "r.png")],
+            "export": ["export", str(session_copy), "--format", "ply", "--out", str(tmp_path / "e.ply")],
+            "residuals": ["residuals", str(session_copy), "--angle-samples", "2"]}[command]
+    code, _, err = cli(argv)
+    one_line_error(code, err, str(session_copy / "results"), said, command=command)
+    assert sorted(p.name for p in (session_copy / "results").iterdir()) == before
+    assert not any(tmp_path.glob("[re].*"))
+
+
+def test_residuals_into_a_folder_holding_a_link_loop_is_one_line(session_copy, cli):
+    """``results/residuals/light_05.exr`` a link to itself: residuals predicted every light, then raised
+    RuntimeError('Symlink loop') out of Path.resolve, a traceback."""
+    folder = session_copy / "results" / "residuals"
+    folder.mkdir()
+    (folder / "light_05.exr").symlink_to("light_05.exr")
+    code, _, err = cli(["residuals", str(session_copy), "--angle-samples", "2"])
+    one_line_error(code, err, str(folder / "light_05.exr"), "loops back on itself", command="residuals")
+    assert (folder / "light_05.exr").is_symlink() and not (session_copy / "results" / "residuals.json").exists()
+
+
+def test_residuals_when_the_residuals_folder_is_a_link_loop_is_one_line(session_copy, cli):
+    (session_copy / "results" / "residuals").symlink_to("residuals")
+    code, _, err = cli(["residuals", str(session_copy), "--angle-samples", "2"])
+    one_line_error(code, err, str(session_copy / "results" / "residuals"), "loops back on itself",
+                   command="residuals")
