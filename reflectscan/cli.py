@@ -262,5 +262,9 @@ def _with_option(e: ReflectScanError) -> str:
 
 
 def _one_line(text: str) -> str:
+    """The message on one line: runs of ASCII white space as one space, every other control or separator escaped
+    (``str.split`` took a no-break space or U+2028 in a file's name for a space, and misnamed the file)."""
+    import re
+
     from reflectscan.options import shown
-    return shown(" ".join(text.split())) or "unknown error"
+    return shown(re.sub(r"[ \t\n\r\f\v]+", " ", text).strip()) or "unknown error"

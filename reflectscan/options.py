@@ -19,14 +19,15 @@ _BIDI = set("\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")
 
 def shown(text: object) -> str:
     """``text`` fit for one terminal line: control characters (a newline, ESC of a colour or clear-screen
-    sequence, a bidirectional override) written as escapes (``\\n``, ``\\x1b``, ``\\u202e``).
+    sequence, a bidirectional override, a Unicode line or paragraph separator) written as escapes (``\\n``,
+    ``\\x1b``, ``\\u202e``, ``\\u2028``).
 
     Names from another lab's folder (its manifest's object, its folder and file names) are printed by
     ``info`` and in error messages: an object named ``"duck\\nline2\\x1b[2J"`` printed two lines and cleared the
     terminal."""
     out = []
-    for ch in str(text):
-        if ch in _BIDI or unicodedata.category(ch) == "Cc":
+    for ch in str(text):     # Zl, Zp: U+2028 and U+2029 end a line as a newline does (str.splitlines, editors)
+        if ch in _BIDI or unicodedata.category(ch) in ("Cc", "Zl", "Zp"):
             out.append(ch.encode("unicode_escape").decode("ascii"))
         else:
             out.append(ch)
