@@ -33,7 +33,11 @@ fi
 
 run() { echo "run: reflectscan $*" >&2; "$RS" "$@"; }
 
-# the demo's folder is replaced on every run (simulate deletes only a simulated session)
+# the demo's folder is replaced on every run (simulate deletes only a simulated session, and refuses to
+# start beside what the last run's steps made from it: they are cleared here, in the demo's own folder)
+if [ -f "$OUT/session.json" ] && grep -q '"simulation"' "$OUT/session.json"; then
+  rm -rf "$OUT/results" "$OUT/selection" "$OUT/selection.json"
+fi
 # range scan and ground truth, then the light selection from the range alone,
 # then one texture revolution per selected light on the simulated rig
 run simulate duck --out "$OUT" --size "$SIZE" --lights none --replace

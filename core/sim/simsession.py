@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Generator, Sequence
 from pathlib import Path
 
@@ -136,3 +137,21 @@ def remove_simulated(root: str | Path, manifest: dict) -> list[Path]:
         with contextlib.suppress(OSError):
             d.rmdir()     # only when empty: a user's file in it keeps it
     return removed
+
+
+def derived_entries(root: str | Path) -> list[str]:
+    """What later steps made from the session in ``root`` (sorted names): ``selection.json``, ``selection/`` and
+    every results folder (one holding ``estimation.json`` or a parameter map, ``ground_truth/`` aside).
+
+    ``simulate --replace`` deletes only what the simulation wrote, so these stayed beside the new session:
+    of another size every reader refused the folder, of the same size the old object's maps were rendered,
+    exported and compared with the new one's, exit 0.
+    """
+    from core.session.folder import RESULT_MAPS
+    root = Path(root)
+    names = [n for n in ("selection.json", "selection") if (root / n).exists() or (root / n).is_symlink()]
+    for p in root.iterdir():
+        if (p.is_dir() and not p.name.startswith(".") and p.name != "ground_truth"
+                and any(os.path.lexists(p / f) for f in ["estimation.json", *(f for f, _ in RESULT_MAPS.values())])):
+            names.append(p.name)
+    return sorted(names)

@@ -14,7 +14,7 @@ from core.session import MANIFEST, Rig, Session, jsonio
 from core.session.folder import texture_name
 from core.session.lock import LOCK_FILE, SessionLock
 from core.sim import SimOptions, make_simulator, simulate_session_job
-from core.sim.simsession import is_simulated, remove_simulated
+from core.sim.simsession import derived_entries, is_simulated, remove_simulated
 from reflectscan import options
 from reflectscan.progress import run_with_progress
 
@@ -79,6 +79,11 @@ def check_out(out: Path, replace: bool) -> dict | None:
     if not replace:
         raise InvalidInput(f"{out} already holds a session: choose another --out, or add --replace "
                            f"to delete that simulated session first")
+    derived = derived_entries(out)
+    if derived:      # kept by --replace, they were read as the new session's (another object's maps, exit 0)
+        raise InvalidInput(f"{out / derived[0]}: made from the simulated session --replace would delete (a light "
+                           f"selection or an estimate), it would not match the new one and is never deleted: "
+                           f"remove it first, or choose another --out")
     return manifest
 
 

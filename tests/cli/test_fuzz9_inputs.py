@@ -1,8 +1,11 @@
-"""fuzz9: a mesh's texture files, entries of a results folder that are no files, ..."""
+"""fuzz9: a mesh's texture files, entries of a results folder that are no files, odd Unicode in names,
+simulate --replace beside an estimate."""
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import struct
 import zlib
 from pathlib import Path
@@ -161,3 +164,72 @@ def test_residuals_when_the_residuals_folder_is_a_link_loop_is_one_line(session_
     code, _, err = cli(["residuals", str(session_copy), "--angle-samples", "2"])
     one_line_error(code, err, str(session_copy / "results" / "residuals"), "loops back on itself",
                    command="residuals")
+
+
+# ------------------------------------------------------------------ odd Unicode in names from another lab's folder
+def _texture_named(session: Path, name: str) -> None:
+    manifest = json.loads((session / "session.json").read_text())
+    manifest["textures"][0]["file"] = name
+    (session / "session.json").write_text(json.dumps(manifest))
+
+
+@pytest.mark.parametrize("char, shown", [
+    ("\u00a0", "\u00a0"),          # a no-break space (macOS copy and paste): the name as it is
+    ("\u3000", "\u3000"),          # an ideographic space
+    ("\u2028", "\\u2028"),         # a line separator: escaped, it ends a line
+    ("\u2029", "\\u2029"),
+    ("\x1c", "\\x1c"),             # a file separator (a control character str.split took for a space)
+    ("\x85", "\\x85"),             # NEL
+])
+def test_an_error_names_a_file_with_odd_white_space_as_it_is(session_copy, cli, char, shown):
+    """Error lines were joined with str.split(): a no-break space, U+2028 or \\x1c in the manifest's file name
+    came out as a plain space, naming a file that is not there (and U+2028, a line break to splitlines, was
+    never escaped)."""
+    _texture_named(session_copy, f"textures/light{char}two.exr")
+    code, _, err = cli(["info", str(session_copy)])
+    line = one_line_error(code, err, f"textures/light{shown}two.exr", "missing", command="info")
+    assert len(line.splitlines()) == 1
+
+
+@pytest.mark.parametrize("char", ["\u2028", "\u2029"])
+def test_info_prints_a_unicode_line_separator_in_the_object_name_escaped(session_copy, cli, char):
+    """fuzz8 escaped control characters of the object's name; U+2028 and U+2029 (separators, not controls)
+    were printed as they are and ended the line for str.splitlines, editors and some terminals."""
+    manifest = json.loads((session_copy / "session.json").read_text())
+    manifest["object"] = {"name": f"duck{char}line2", "source": "lab"}
+    (session_copy / "session.json").write_text(json.dumps(manifest))
+    code, out, err = cli(["info", str(session_copy)])
+    assert code == 0, err
+    line = next(ln for ln in out.splitlines() if ln.startswith("object"))
+    assert line == f"object    duck\\u{ord(char):04x}line2 (lab)"
+
+
+# ------------------------------------------------------------------ simulate --replace beside an estimate
+@pytest.mark.parametrize("derived", ["results", "selection.json", "conventional"])
+@pytest.mark.parametrize("size", ["32x16", "16x8"])
+def test_simulate_replace_refuses_a_session_with_results_or_a_selection(session_copy, cli, derived, size):
+    """--replace deleted the simulated session's own files only: its results/ (and selection.json) stayed beside
+    the new session: of another size every reader refused the folder ("results/albedo.exr: is 32x16 pixels, the
+    manifest says 16x8"), of the same size the sphere's maps went with the vase's range, rendered, exported and
+    compared with exit 0.  Now refused before anything is deleted; the folder stays as it was."""
+    if derived == "selection.json":
+        shutil.rmtree(session_copy / "results")
+        (session_copy / "selection.json").write_text(json.dumps({"lights": [5, 20]}))
+    elif derived == "conventional":
+        (session_copy / "results").rename(session_copy / "conventional")
+    before = {p.relative_to(session_copy): p.read_bytes() for p in session_copy.rglob("*") if p.is_file()}
+    code, _, err = cli(["simulate", "vase", "--size", size, "--lights", "0", "--out", str(session_copy),
+                        "--replace"])
+    one_line_error(code, err, str(session_copy / derived), "--replace", "remove it first", command="simulate")
+    assert {p.relative_to(session_copy): p.read_bytes() for p in session_copy.rglob("*") if p.is_file()} == before
+
+
+def test_simulate_replace_still_replaces_a_session_beside_a_users_files(session_copy, cli):
+    """What --replace must still do: replace a simulated session with no results, keeping the user's files."""
+    shutil.rmtree(session_copy / "results")
+    (session_copy / "notes.txt").write_text("mine")
+    code, _, err = cli(["simulate", "vase", "--size", "16x8", "--lights", "0", "--out", str(session_copy),
+                        "--replace"])
+    assert code == 0, err
+    assert (session_copy / "notes.txt").read_text() == "mine"
+    assert Session.open(session_copy).manifest["object"]["name"] == "vase"
