@@ -71,7 +71,7 @@ def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> lis
     """
     target = Path(target)
     clean_stale_stages(target.parent, "export")
-    stage = make_stage("export", target.parent)
+    stage = make_stage("export", target.parent, target)
     try:
         written = write(stage / target.name)
         final = [target.parent / f.name for f in written]

@@ -62,7 +62,7 @@ def copy_job(src: str | Path, dest: str | Path) -> Generator[Progress, None, Pat
     files = sorted(p for p in src.rglob("*") if p.is_file())
     dest.parent.mkdir(parents=True, exist_ok=True)
     clean_stale_stages(dest.parent, "saveas")
-    stage = make_stage("saveas", dest.parent)
+    stage = make_stage("saveas", dest.parent, dest)
     done = False
     try:
         for d in sorted({p.parent for p in files} | {src}):

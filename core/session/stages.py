@@ -18,9 +18,14 @@ from pathlib import Path
 from core.session.atomic import TMP_PREFIX, make_temp_dir
 
 
-def make_stage(kind: str, folder: Path) -> Path:
-    """A new staging folder for a ``kind`` write (``export``, ``saveas``) in ``folder``, named by this process."""
-    return make_temp_dir(f"{TMP_PREFIX}{kind}-{os.getpid()}@{socket.gethostname()}-", folder)
+def make_stage(kind: str, folder: Path, target: Path) -> Path:
+    """A new staging folder for a ``kind`` write (``export``, ``saveas``) of ``target`` in ``folder``, named by
+    this process.  An OSError names ``target``: the hidden stage (``/proc/.tmp-export-...: No such file or
+    directory``) is a file the user never sees."""
+    try:
+        return make_temp_dir(f"{TMP_PREFIX}{kind}-{os.getpid()}@{socket.gethostname()}-", folder)
+    except OSError as e:
+        raise OSError(e.errno, e.strerror or str(e), str(target)) from None
 
 
 def _running(pid: int) -> bool:

@@ -233,3 +233,21 @@ def test_simulate_replace_still_replaces_a_session_beside_a_users_files(session_
     assert code == 0, err
     assert (session_copy / "notes.txt").read_text() == "mine"
     assert Session.open(session_copy).manifest["object"]["name"] == "vase"
+
+
+# ------------------------------------------------------------------ a staging folder that cannot be made
+@pytest.mark.parametrize("fmt", ["obj", "glb"])
+def test_an_export_where_no_file_can_be_made_names_the_export_not_its_stage(session_copy, cli, fmt):
+    """``export --out /proc/m.obj`` said "/proc/.tmp-export-1734@host-_6s64c3l No such file or directory": the
+    hidden staging folder, a name the user never gave (as fuzz7 mended for a full disk's temporaries)."""
+    code, _, err = cli(["export", str(session_copy), "--format", fmt, "--out", f"/proc/m.{fmt}"])
+    line = one_line_error(code, err, f"/proc/m.{fmt}", command="export")
+    assert ".tmp-" not in line
+
+
+def test_a_save_as_where_no_folder_can_be_made_names_the_destination(session_copy):
+    """The window's *save as* stages its copy the same way: its error named ``.tmp-saveas-*``."""
+    from core.session.opening import copy_job
+    with pytest.raises(OSError) as e:
+        list(copy_job(session_copy, Path("/proc/copy")))
+    assert e.value.filename == "/proc/copy"
