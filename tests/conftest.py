@@ -32,6 +32,7 @@ SLOW_TESTS: dict[str, tuple[str, ...]] = {
     "core/test_reference_estimation.py": ("test_fold_with_unseen_parts_albedo_near_the_crease_within_3_percent",),
     "hardware/test_acquisition.py": ("test_sigkill_leaves_a_resumable_session",),
     "hardware/test_cli_devices.py": ("test_emulate_mover_prints_port_serves_a_driver_and_is_listed",),
+    "cli/test_fuzz9_inputs.py": ("test_a_reference_is_copied_without_what_is_no_file_of_it",),
     "cli/test_cli.py": ("test_make_run_script_exits_0_without_a_display",
                         "test_the_installed_script_exits_2_without_a_command"),
     "app/test_estimation.py": ("test_estimation_in_the_window_writes_the_cli_files",),

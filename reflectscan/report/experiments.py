@@ -125,7 +125,7 @@ def reference_object(src: Path, out: Path, seed: int = 0, folder_name: str | Non
     folder = out / (folder_name or f"ref-{src.name}")
     if folder.exists():
         shutil.rmtree(folder)
-    shutil.copytree(src, folder, ignore=_not_copied)
+    shutil.copytree(src, folder, ignore=_not_copied(src))
     session = Session.open(folder)
     chosen = clock("selection", lambda: run(select_session(session)))
     sel = chosen.to_json()
@@ -141,12 +141,27 @@ def reference_object(src: Path, out: Path, seed: int = 0, folder_name: str | Non
     return run_
 
 
-def _not_copied(folder: str, names: list[str]) -> set[str]:
-    """What a reference's copy leaves out: earlier results and the cache, and links that lead nowhere (dangling
-    or looping: not the session's files, which :meth:`Session.open` checked, and copytree stopped at them)."""
-    skipped = {"cache", "results", "conventional"}
-    return {n for n in names if n in skipped or (os.path.islink(os.path.join(folder, n))
-                                                 and not os.path.exists(os.path.join(folder, n)))}
+def _not_copied(root: Path) -> Callable[[str, list[str]], set[str]]:
+    """copytree's ``ignore`` for a copy of the reference ``root``: earlier results and the cache, and whatever is
+    no file or folder of it.  A link that leads nowhere (copytree stopped at it), a FIFO (copytree refused the
+    whole reference with a Python list for a message, though the format says other files are ignored), a socket
+    or device (a link to /dev/zero was copied for ever), a link out of the folder (a link to / copied the disk)
+    and one to a folder above it (copied into itself until the names grew too long): none of them is a file of
+    the session, whose manifest's paths stay inside it (:meth:`Session.open`)."""
+    inside = os.path.realpath(root)
+
+    def ignore(folder: str, names: list[str]) -> set[str]:
+        skipped = {"cache", "results", "conventional"} if os.path.realpath(folder) == inside else set()
+        out = set()
+        for n in names:
+            p = os.path.join(folder, n)
+            real = os.path.realpath(p)
+            if (n in skipped or not (os.path.isfile(p) or os.path.isdir(p)) or (os.path.islink(p) and (
+                    os.path.commonpath([inside, real]) != inside           # out of the reference
+                    or os.path.commonpath([real, os.path.realpath(folder)]) == real))):  # to a folder above: a loop
+                out.add(n)
+        return out
+    return ignore
 
 
 def _maps(session: Session, folder: str) -> dict[str, np.ndarray | None]:

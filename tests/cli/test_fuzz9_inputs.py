@@ -251,3 +251,29 @@ def test_a_save_as_where_no_folder_can_be_made_names_the_destination(session_cop
     with pytest.raises(OSError) as e:
         list(copy_job(session_copy, Path("/proc/copy")))
     assert e.value.filename == "/proc/copy"
+
+
+# ------------------------------------------------------------------ what a reference folder holds besides the session
+def test_a_reference_is_copied_without_what_is_no_file_of_it(tmp_path, cli):
+    """The report copied a reference whole, links followed: a FIFO in it refused the reference ("error:
+    [('.../notes.fifo', '.../notes.fifo', '`.../notes.fifo` is a named pipe')]") though the format says other
+    files are ignored; a link out of it (to /, to /dev/zero) was copied with all it leads to; a link to a
+    folder above copied the reference into itself until the names grew too long.  They are left out now."""
+    session_copy = tmp_path / "ref"
+    assert cli(["simulate", "sphere", "--out", str(session_copy), "--size", "16x8", "--lights", "2,3,44"]).code == 0
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    (outside / "big.bin").write_bytes(b"not the session's")
+    os.mkfifo(session_copy / "notes.fifo")
+    (session_copy / "elsewhere").symlink_to(outside)
+    (session_copy / "extra").mkdir()
+    (session_copy / "extra" / "up").symlink_to("..")
+    (session_copy / "extra" / "readme.txt").write_text("kept")
+    out = tmp_path / "report"
+    code, _, err = cli(["report", "--objects", "", "--no-sweep", "--reference", str(session_copy),
+                        "--out", str(out), "--size", "16x8"])
+    assert code == 0, err
+    copy = out / "sessions" / f"ref-{session_copy.name}"
+    assert sorted(p.name for p in (copy / "extra").iterdir()) == ["readme.txt"]
+    assert not any(os.path.lexists(copy / n) for n in ("notes.fifo", "elsewhere"))
+    assert Session.open(copy).lights == Session.open(session_copy).lights
