@@ -96,6 +96,11 @@ def depth(obj: Any) -> int:
 
 def loads(text: str, source: str | Path) -> Any:
     """Parse strict JSON ``text``; InvalidSession naming ``source`` on any problem."""
+    if not text.strip():                 # said "Expecting value at line 1, column 1"
+        raise InvalidSession(source, "is empty: not JSON")
+    if text.startswith("\ufeff"):        # said "Unexpected UTF-8 BOM (decode using utf-8-sig)", Python's words
+        raise InvalidSession(source, "starts with a byte order mark (U+FEFF), which JSON text does not have: "
+                                     "save it as UTF-8 without BOM")
     try:
         obj = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_no_duplicates,
                          parse_int=_finite_int, parse_float=_finite_float)

@@ -277,3 +277,24 @@ def test_a_reference_is_copied_without_what_is_no_file_of_it(tmp_path, cli):
     assert sorted(p.name for p in (copy / "extra").iterdir()) == ["readme.txt"]
     assert not any(os.path.lexists(copy / n) for n in ("notes.fifo", "elsewhere"))
     assert Session.open(copy).lights == Session.open(session_copy).lights
+
+
+# ------------------------------------------------------------------ an empty JSON file, one with a byte order mark
+@pytest.mark.parametrize("content, says", [(b"", "is empty"), (b" \n", "is empty"),
+                                           (b"\xef\xbb\xbf{}", "byte order mark (U+FEFF)")])
+@pytest.mark.parametrize("name", ["session.json", "selection.json", "results/estimation.json", "rig"])
+def test_an_empty_json_file_or_one_with_a_bom_says_so(session_copy, tmp_path, cli, name, content, says):
+    """An empty file said "is not valid JSON: Expecting value at line 1, column 1", one that a Windows tool saved
+    with a BOM "Unexpected UTF-8 BOM (decode using utf-8-sig)": Python's words, not the file's problem."""
+    if name == "rig":
+        path = tmp_path / "lab_rig.json"
+        path.write_bytes(content)
+        argv = ["simulate", "sphere", "--size", "16x8", "--lights", "0", "--rig", str(path),
+                "--out", str(tmp_path / "s")]
+    else:
+        path = session_copy / name
+        path.write_bytes(content)
+        argv = ["info", str(session_copy)]
+    code, _, err = cli(argv)
+    one_line_error(code, err, str(path), says, command=argv[0])
+    assert path.read_bytes() == content
