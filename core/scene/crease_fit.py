@@ -4,12 +4,14 @@ Near a crease (a discontinuity of the first derivative) the pixel's centred wind
 no quadratic fits; a window on one side does, so the pixel gets its own face's normal instead of a
 blend.  An off-centre window wins only where the centred one misfits beyond the range noise, and
 it removes most of that misfit (:data:`CREASE_RATIO`): on smooth noisy surfaces the centred fit,
-the least noisy, is kept.  docs/estimation.md, "Normals at creases".
+the least noisy, is kept.  On a noisy scan, :func:`hidden_crease` marks the pixels whose normal the
+range does not give.  docs/estimation.md, "Normals at creases" and "Range noise".
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 from core.scene.window_fit import fit_window, in_threads, members, monomials, offsets, orient, shifted
 
@@ -21,15 +23,18 @@ CREASE_RATIO = 0.3
 MISFIT_SIGMAS = 3.0
 #: window members (pixels x offsets) the crease-aware fit holds at once; larger images go in row bands
 CREASE_BUDGET = 3_000_000
-#: on a noisy scan a crease pixel's face is ambiguous where two windows that contain it and fit within
-#: the noise give normals further apart than this (degrees), or none fits within the noise
+#: on a noisy scan a pixel's normal is ambiguous where the fitted quadratic's normal turns by more than
+#: this (degrees) across the pixel ...
 AMBIGUOUS_DEG = 20.0
+#: ... and by more than this many times the median turn along its row or its column, whichever is less
+#: (over 3 windows' width): a crease the noise hides, not a curved surface sampled coarsely
+AMBIGUOUS_CONTRAST = 3.0
 
 
 def crease_aware_fit(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
                      jump_mm: float | None, noise_mm: float = 0.0) -> np.ndarray:
     """(H, W, 7): unit normals, the fitted point's offset from the measured one (mm), NaN where none;
-    then 1.0 where the pixel's face is ambiguous (:class:`_Ambiguity`), else 0.0.
+    then 1.0 where the pixel's normal is ambiguous (:func:`hidden_crease`; on a noisy scan only), else 0.0.
 
     ``noise_mm``: std of the range noise along the rays.  A pixel's result depends on the
     windows centred within ``w // 2`` of it, which reach ``w // 2`` further: each band of rows
@@ -60,7 +65,8 @@ def _band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
     part = centre_ok & ~full & (count >= min_valid)
     if np.any(part):
         coefs[part] = fit_window(ok[part].astype(np.float64), rel[part], mono)
-    xu, xv, off, amb = _least_residual_window(coefs, rel, ok, count, mono, pts, u, v, wrap, jump_mm, noise_mm)
+    xu, xv, off, sec = _least_residual_window(coefs, rel, ok, count, mono, pts, u, v, wrap, jump_mm, noise_mm)
+    amb = hidden_crease(turn_deg(xu, xv, sec), w, wrap) if noise_mm > 0 else np.zeros((h, wd), bool)
     return np.concatenate([orient(xu, xv, pts, cam), off, amb[..., None].astype(np.float64)], axis=-1)
 
 
@@ -74,74 +80,6 @@ def _switch_threshold(resid: np.ndarray, dof: np.ndarray, noise_var: float) -> n
     with np.errstate(invalid="ignore"):
         misfit = excess > MISFIT_SIGMAS * noise_var * np.sqrt(2.0 / np.maximum(dof, 1))
     return np.where(np.isfinite(resid), np.where(misfit, noise_var + CREASE_RATIO * excess, -np.inf), np.inf)
-
-
-class _Ambiguity:
-    """Which crease pixels of a noisy scan the range does not give a face.
-
-    A pixel whose centred window misfits beyond the noise lies at a crease.  On a noisy scan the
-    pixels on the crease line lie on both faces within the noise: windows on either side contain
-    them and fit, and the least residual picks a face by the noise's draw (or, where no window fits
-    within the noise, a blend of both).  Such a pixel's diffuse prediction can be any face's, so a
-    lobe fitted there (to the prediction's error) is not taken as measured.  Exact range (noise 0):
-    none is ambiguous.  Kept per crease pixel (``rows``, ``cols``), a small share of the image.
-    """
-
-    def __init__(self, crease: np.ndarray, resid: np.ndarray, dof: np.ndarray, noise_var: float):
-        self.shape, self.noise_var = crease.shape, noise_var
-        where = np.nonzero(crease) if noise_var > 0.0 else (np.zeros(0, np.intp), np.zeros(0, np.intp))
-        self.rows: np.ndarray = where[0]
-        self.cols: np.ndarray = where[1]
-        n = self.rows.size
-        self.first = np.full((n, 3), np.nan)                   # the first fitting window's normal
-        self.spread = np.zeros(n, bool)
-        self.chosen = self.fits(resid[self.rows, self.cols], dof[self.rows, self.cols])   # the centred fits
-
-    def fits(self, resid: np.ndarray, dof: np.ndarray) -> np.ndarray:
-        """Windows whose mean squared residual stays within the noise's (``MISFIT_SIGMAS`` stds)."""
-        with np.errstate(invalid="ignore"):
-            return resid <= self.noise_var * (1.0 + MISFIT_SIGMAS * np.sqrt(2.0 / np.maximum(dof, 1)))
-
-    def window(self, c: np.ndarray, r: np.ndarray, near: np.ndarray | None, count: np.ndarray, du: int, dv: int,
-               wrap: bool) -> np.ndarray:
-        """(n,) bool: the crease pixels the window at offset (du, dv) fits within the noise (recorded).
-
-        ``c`` (H, W, 6, 3) and ``r`` (H, W): that window's coefficients and residual at every pixel
-        (shifted); ``near``: its centre is not across a range jump (None: all); ``count`` (H, W) the
-        windows' sizes (unshifted).
-        """
-        h, wd = self.shape
-        i, j = self.rows + dv, self.cols + du
-        j = j % wd if wrap else j
-        inside = (i >= 0) & (i < h) & (j >= 0) & (j < wd)
-        dof = np.full(i.size, -1.0)
-        dof[inside] = count[i[inside], j[inside]] - 6
-        ok = inside & self.fits(r[self.rows, self.cols], dof)
-        if near is not None:
-            ok &= near[self.rows, self.cols]
-        if ok.any():
-            cf = c[self.rows[ok], self.cols[ok]]               # (m, 6, 3); the pixel is at offset (-du, -dv)
-            n = np.cross(cf[:, 1] - 2.0 * du * cf[:, 3] - dv * cf[:, 4], cf[:, 2] - du * cf[:, 4] - 2.0 * dv * cf[:, 5])
-            with np.errstate(invalid="ignore", divide="ignore"):
-                n /= np.linalg.norm(n, axis=-1, keepdims=True)
-            first = self.first[ok]
-            new = np.isnan(first[:, 0])
-            first[new] = n[new]
-            self.first[ok] = first
-            self.spread[ok] |= np.abs(np.einsum("ij,ij->i", first, n)) < np.cos(np.radians(AMBIGUOUS_DEG))
-        return ok
-
-    def took(self, better: np.ndarray, ok: np.ndarray) -> None:
-        """The pixels ``better`` (H, W) took the window whose fit :meth:`window` gave as ``ok``."""
-        if self.rows.size:
-            b = better[self.rows, self.cols]
-            self.chosen[b] = ok[b]
-
-    def result(self) -> np.ndarray:
-        """(H, W) bool: the fitting windows disagree, or the window taken does not fit within the noise."""
-        out = np.zeros(self.shape, bool)
-        out[self.rows, self.cols] = self.spread | ~self.chosen
-        return out
 
 
 def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, count: np.ndarray,
@@ -160,8 +98,8 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
 
     Returns
     -------
-    dX/du, dX/dv : (H, W, 3) each; the fitted point minus the measured one (H, W, 3) mm; the
-    pixels whose face is ambiguous (H, W) bool (:class:`_Ambiguity`).
+    dX/du, dX/dv : (H, W, 3) each; the fitted point minus the measured one (H, W, 3) mm; the taken
+    quadratic's coefficients of u^2, uv, v^2 (H, W, 3, 3).
     """
     fitted = np.matmul(mono, np.nan_to_num(coefs))            # (H, W, m, 3)
     sq = np.where(ok, np.square(rel - fitted).sum(-1), 0.0).sum(-1)
@@ -170,27 +108,22 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
     # an off-centre window must fit clearly better than the centred one: with range noise
     # the least of 25 residuals is always a little smaller, and the derivative of a
     # quadratic at its window's edge is noisier than at its centre
-    noise_var = float(noise_mm) ** 2
-    best = _switch_threshold(resid, count - 6, noise_var)
-    amb = _Ambiguity(np.isfinite(best) & (best > -np.inf), resid, count - 6, noise_var)
+    best = _switch_threshold(resid, count - 6, float(noise_mm) ** 2)
     xu, xv, off = coefs[..., 1, :].copy(), coefs[..., 2, :].copy(), coefs[..., 0, :].copy()
-    sec = coefs[..., 3:, :].copy()                             # the taken quadratic's second-order terms
+    sec = coefs[..., 3:, :].copy()
     for k, (du, dv) in enumerate(zip(u.astype(int), v.astype(int), strict=True)):
         if du == 0 and dv == 0:
             continue
         c = shifted(coefs, du, dv, wrap=wrap)                  # window centred at (h + dv, k + du)
         r = shifted(resid, du, dv, wrap=wrap)
-        near = None
+        better = r < best
         if jump_mm is not None:
             with np.errstate(invalid="ignore"):
                 near = (np.linalg.norm(shifted(pts, du, dv, wrap=wrap) - pts, axis=-1)
                         <= jump_mm * max(abs(du), abs(dv)))
-        fitting = amb.window(c, r, near, count, du, dv, wrap) if amb.rows.size else None
-        better = r < best if near is None else (r < best) & near
+            better &= near
         if not np.any(better):
             continue
-        if fitting is not None:
-            amb.took(better, fitting)
         cb = c[better]                                         # (n, 6, 3); the pixel is at offset (-du, -dv)
         xu[better] = cb[:, 1] - 2.0 * du * cb[:, 3] - dv * cb[:, 4]
         xv[better] = cb[:, 2] - du * cb[:, 4] - 2.0 * dv * cb[:, 5]
@@ -199,10 +132,7 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
         off[better] = (rel[better, k] + cb[:, 0] - du * cb[:, 1] - dv * cb[:, 2]
                        + du * du * cb[:, 3] + du * dv * cb[:, 4] + dv * dv * cb[:, 5])
         best[better] = r[better]
-    ambiguous = amb.result()
-    if noise_var > 0.0:
-        ambiguous |= turn_deg(xu, xv, sec) > AMBIGUOUS_DEG
-    return xu, xv, off, ambiguous
+    return xu, xv, off, sec
 
 
 def turn_deg(xu: np.ndarray, xv: np.ndarray, sec: np.ndarray) -> np.ndarray:
@@ -223,3 +153,21 @@ def turn_deg(xu: np.ndarray, xv: np.ndarray, sec: np.ndarray) -> np.ndarray:
 
     with np.errstate(invalid="ignore"):
         return np.fmax(angle(normal(-0.5, 0.0), normal(0.5, 0.0)), angle(normal(0.0, -0.5), normal(0.0, 0.5)))
+
+
+def hidden_crease(turn: np.ndarray, w: int, wrap: bool) -> np.ndarray:
+    """(H, W) bool: pixels of a noisy scan whose normal the range does not give.
+
+    Near the axis the columns lie 0.6 mm apart across a fold's crease, and with 0.1-0.3 mm of noise
+    the crease's misfit in a window is within the noise's: the centred window, a blend of both
+    faces, is kept, and its quadratic bends sharply at the crease line.  The path tracer's sample
+    there shows one face, so the diffuse prediction misses by 14-70 % and the specular fit reads a
+    broad lobe.  Such a pixel turns by more than :data:`AMBIGUOUS_DEG` (:func:`turn_deg`) and by more
+    than :data:`AMBIGUOUS_CONTRAST` times the median turn along its row or column (a coarsely
+    sampled curved surface turns as much all around).
+    """
+    t = np.where(np.isfinite(turn), turn, np.inf)          # no surface: no evidence of a contrast
+    size = 3 * w
+    along_row = ndimage.median_filter(t, size=(1, size), mode="wrap" if wrap else "constant", cval=np.inf)
+    along_col = ndimage.median_filter(t, size=(size, 1), mode="constant", cval=np.inf)
+    return np.isfinite(t) & (t > AMBIGUOUS_DEG) & (t > AMBIGUOUS_CONTRAST * np.minimum(along_row, along_col))

@@ -102,8 +102,8 @@ def quadratic_fit(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
     offsets : (H, W, 3) float64 mm, the fitted quadratic at the pixel minus the
         measured point (the window's smoothing of the range noise); NaN likewise.
     ambiguous : (H, W) bool, crease-aware on a noisy scan only: pixels whose normal the
-        noisy range does not give (a crease the noise hides, or one whose pixel either face's
-        window fits; :mod:`core.scene.crease_fit`); all False otherwise.
+        noisy range does not give (a crease the noise hides,
+        :func:`core.scene.crease_fit.hidden_crease`); all False otherwise.
     """
     if w < 3 or w % 2 == 0:
         raise ValueError(f"window size must be odd and >= 3, got {w}")

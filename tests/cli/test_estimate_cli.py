@@ -115,4 +115,4 @@ def test_estimate_says_when_the_textures_noise_raised_the_lobes_bar(session, tmp
     line = next(x for x in capsys.readouterr().out.splitlines() if "noisy" in x)
     doc = json.loads((noisy / "results" / "estimation.json").read_text())["texture_noise"]
     assert 0.05 < doc["relative"] < 0.5 and doc["lobe_share"] == pytest.approx(5 * doc["relative"], rel=1e-3)
-    assert f"({100 * doc['relative']:.1f}% per observation)" in line and f"{100 * doc['lobe_share']:.0f}%" in line
+    assert f"({100 * doc['relative']:.1f} % per observation)" in line and f"{100 * doc['lobe_share']:.0f} %" in line
