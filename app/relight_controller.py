@@ -32,6 +32,7 @@ from core.relight import (
     method_folders,
     object_centre,
     texture_colours,
+    texture_job,
 )
 
 log = logging.getLogger("reflectscan.app")
@@ -87,6 +88,9 @@ class RelightController(QObject):
         self._pending: dict[str, Callable[[], None]] = {}
         #: problems of this session's textures already reported (each is said once, not at every redraw)
         self._reported: set[str] = set()
+        #: the session's textures read so far (in a worker, :func:`core.relight.texture_job`): light ->
+        #: None, or the error that refused it
+        self._read: dict[int, ReflectScanError | None] = {}
         jobs.running.connect(self._job_running)
 
     # ------------------------------------------------------------ jobs
@@ -121,7 +125,7 @@ class RelightController(QObject):
     @property
     def busy(self) -> bool:
         """A model or interreflection job is running or queued."""
-        return bool(self._pending) or self.jobs.busy("relight_model") or self.jobs.busy("interreflection")
+        return bool(self._pending) or any(self.jobs.busy(k) for k in ("relight_model", "interreflection", "texture"))
 
     @property
     def ready(self) -> bool:
@@ -147,7 +151,7 @@ class RelightController(QObject):
             return
         same = self.session is not None and self.session.root == session.root and self.model is not None
         if session is not self.session:
-            self._reported = set()
+            self._reported, self._read = set(), {}
         self.session = session
         self.folders = method_folders(session)
         if self.results not in self.folders:
@@ -240,7 +244,13 @@ class RelightController(QObject):
         if m is None or self.mode == "":
             self.colours = None
         elif self.mode == "texture":
+            if self.texture_light not in self._read:
+                self._read_texture()                # shown once read; the current picture stays meanwhile
+                return
             try:
+                refused = self._read[self.texture_light]
+                if refused is not None:
+                    raise refused
                 self.colours, self._exposure = texture_colours(self.session, self.texture_light, m.mesh,
                                                                self._exposure)
             except ReflectScanError as e:          # pixels that break the contract: found when first read
@@ -258,6 +268,25 @@ class RelightController(QObject):
                 self._solve_indirect()
         self.n_frames += 1
         self.shading_changed.emit()
+
+    def _read_texture(self) -> None:
+        session, light = self.session, self.texture_light
+
+        def read(refused: ReflectScanError | None) -> None:
+            if session is self.session and light is not None:
+                self._read[light] = refused
+                if self.mode == "texture" and self.texture_light == light:
+                    self.update_colours()
+
+        def failed(exc: BaseException) -> None:
+            if isinstance(exc, ReflectScanError):
+                read(exc)                           # said once, by update_colours
+            else:
+                self._failed(exc)
+
+        def start() -> None:
+            self.jobs.start("texture", texture_job, session, light, on_result=lambda _: read(None), on_error=failed)
+        self._start_latest("texture", start)
 
     def _solve_indirect(self) -> None:
         live, light, shadows = self.model.live, self.light.copy(), self.shadows

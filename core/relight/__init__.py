@@ -25,6 +25,7 @@ from core.relight.live import (
     relative_light,
     srgb8,
     texture_colours,
+    texture_job,
 )
 from core.relight.relighter import Relighter
 from core.relight.render import Rendering, render
@@ -42,5 +43,5 @@ __all__ = ["DEFAULT_ANGLE_SAMPLES", "FIG12_LIGHT_MM", "MAX_LIGHT_MM", "VIEWS", "
            "PinholeCamera", "Relighter", "Rendering", "Residuals", "Shading", "check_light", "compare", "exposure_for",
            "indirect_per_column", "light_from_view", "live_model_job", "method_folders", "object_centre", "parse_light",
            "parse_view", "predict_texture",
-           "relative_light", "render", "session_residuals", "srgb8", "texture_colours", "view_camera",
+           "relative_light", "render", "session_residuals", "srgb8", "texture_colours", "texture_job", "view_camera",
            "write_residuals"]

@@ -85,6 +85,18 @@ def texture_colours(session: Session, light: int, mesh: RangeMesh,
     return srgb8(vals, k), k
 
 
+def texture_job(session: Session, light: int) -> Generator[Progress, None, int]:
+    """Job: read the captured texture of candidate ``light`` into the session's cache (returns the light).
+
+    The first read of a texture is the slow part of showing it (an EXR from disk, validated against
+    the range); :func:`texture_colours` then takes it from the cache.
+    """
+    yield Progress("texture", 0, 1)
+    session.texture(light)
+    yield Progress("texture", 1, 1)
+    return int(light)
+
+
 def light_from_view(relighter: Relighter, view: str | float = "front",
                     light_mm=FIG12_LIGHT_MM) -> tuple[np.ndarray, np.ndarray]:
     """World-frame light and eye (both (3,) mm) of :func:`core.relight.view_camera` for ``view``.

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from app.relight_controller import RelightController
-from core.relight import Relighter, light_from_view, object_centre, srgb8
+from core.relight import Relighter, light_from_view, object_centre, srgb8, texture_colours
 from core.session import Session
 from tests.app.test_relight_view import estimated  # noqa: F401  (module fixture: an estimated duck)
 
@@ -81,7 +81,9 @@ def test_conventional_maps_texture_mode_and_clearing(qtbot: Any, ctl: RelightCon
     np.testing.assert_array_equal(ctl.colours, predicted(ctl, conv, ctl.light))
     assert not np.array_equal(ctl.colours, proposed)
     ctl.set_texture_light(27)
-    assert ctl.mode == "texture" and ctl.texture_light == 27 and ctl.colours.shape == proposed.shape
+    ready(qtbot, ctl)
+    assert ctl.mode == "texture" and ctl.texture_light == 27
+    np.testing.assert_array_equal(ctl.colours, texture_colours(Session.open(relit), 27, ctl.model.mesh)[0])
     ctl.set_texture_light(7)                                   # not captured: nothing changes
     assert ctl.texture_light == 27
     ctl.show_conventional(False)
@@ -123,3 +125,40 @@ def test_a_light_not_finite_or_beyond_1_km_is_refused_with_one_message(qtbot: An
     assert all(np.array_equal(m, before) for m in moved)          # the view puts the sphere back
     ctl.set_light_relative([0, 0, 9e5])                            # within 1 km: shaded, no message
     assert len(ctl.notifier.history) == 3 and np.all(np.isfinite(ctl.light))
+
+
+def test_a_texture_is_read_in_a_worker_and_a_broken_one_said_once(qtbot: Any, ctl: RelightController, relit: Path,
+                                                                  tmp_path: Path, monkeypatch: Any) -> None:
+    """Showing a captured texture reads its EXR in a worker (a slow disk does not hold the window); one
+    whose NaN pattern breaks the contract is said once and shows nothing."""
+    import shutil
+    import threading
+
+    from core.session import images
+    folder = tmp_path / "duck"
+    shutil.copytree(relit, folder)
+    s = Session.open(folder)
+    light = s.lights[-1]
+    path = s.path_of(next(e["file"] for e in s.manifest["textures"] if int(e["light"]) == light))
+    tex = images.read_channels(path, ("R", "G", "B"))
+    tex[tuple(np.argwhere(np.isfinite(tex[..., 0]))[0])] = [np.nan, 0.5, 0.5]   # one channel NaN: refused
+    images.write_exr(path, tex, ("R", "G", "B"))
+    main, on_gui = threading.main_thread(), []
+    read = images.read_channels
+
+    def reading(p: Any, *a: Any, **kw: Any) -> Any:
+        if threading.current_thread() is main:
+            on_gui.append(str(p))
+        return read(p, *a, **kw)
+    monkeypatch.setattr(images, "read_channels", reading)
+    ctl.set_session(s)
+    ready(qtbot, ctl)
+    ctl.set_texture_light(s.lights[0])
+    assert not ctl.ready
+    ready(qtbot, ctl)
+    assert ctl.mode == "texture" and ctl.colours is not None and not ctl.notifier.history
+    for shown in (light, s.lights[0], light):
+        ctl.set_texture_light(shown)
+        qtbot.waitUntil(lambda: not ctl.busy, timeout=TIMEOUT)
+    assert ctl.colours is None and len(ctl.notifier.history) == 1 and str(path.name) in str(ctl.notifier.history[0])
+    assert not [p for p in on_gui if "light_" in p], on_gui
