@@ -34,7 +34,8 @@ AMBIGUOUS_CONTRAST = 3.0
 def crease_aware_fit(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
                      jump_mm: float | None, noise_mm: float = 0.0) -> np.ndarray:
     """(H, W, 7): unit normals, the fitted point's offset from the measured one (mm), NaN where none;
-    then 1.0 where the pixel's normal is ambiguous (:func:`hidden_crease`; on a noisy scan only), else 0.0.
+    then 1.0 where the pixel's normal is ambiguous (:func:`hidden_crease`, of the whole image; on a
+    noisy scan only), else 0.0.
 
     ``noise_mm``: std of the range noise along the rays.  A pixel's result depends on the
     windows centred within ``w // 2`` of it, which reach ``w // 2`` further: each band of rows
@@ -42,13 +43,17 @@ def crease_aware_fit(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, w
     exactly the whole image's result.
     """
     h, wd = pts.shape[:2]
-    return in_threads(lambda band: _band(band, cam, w, min_valid, wrap, jump_mm, noise_mm), pts,
-                      2 * (w // 2), min_bands=-(-h * wd * w * w // CREASE_BUDGET))
+    fit = in_threads(lambda band: _band(band, cam, w, min_valid, wrap, jump_mm, noise_mm), pts,
+                     2 * (w // 2), min_bands=-(-h * wd * w * w // CREASE_BUDGET))
+    # the turn is each pixel's own; its medians along the columns reach beyond a band's context
+    fit[..., 6] = hidden_crease(fit[..., 6], w, wrap) if noise_mm > 0 else 0.0
+    return fit
 
 
 def _band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
           jump_mm: float | None, noise_mm: float) -> np.ndarray:
-    """Every pixel's own quadratic, then the best-fitting window containing each pixel."""
+    """Every pixel's own quadratic, then the best-fitting window containing each pixel: (H, W, 7) normals,
+    offsets and the quadratic's turn across the pixel (:func:`turn_deg`; NaN without noise)."""
     h, wd = pts.shape[:2]
     centre_ok = ~np.isnan(pts[..., 0])
     u, v = offsets(w)
@@ -66,8 +71,8 @@ def _band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
     if np.any(part):
         coefs[part] = fit_window(ok[part].astype(np.float64), rel[part], mono)
     xu, xv, off, sec = _least_residual_window(coefs, rel, ok, count, mono, pts, u, v, wrap, jump_mm, noise_mm)
-    amb = hidden_crease(turn_deg(xu, xv, sec), w, wrap) if noise_mm > 0 else np.zeros((h, wd), bool)
-    return np.concatenate([orient(xu, xv, pts, cam), off, amb[..., None].astype(np.float64)], axis=-1)
+    turn = turn_deg(xu, xv, sec) if noise_mm > 0 else np.full((h, wd), np.nan)
+    return np.concatenate([orient(xu, xv, pts, cam), off, turn[..., None]], axis=-1)
 
 
 def _switch_threshold(resid: np.ndarray, dof: np.ndarray, noise_var: float) -> np.ndarray:

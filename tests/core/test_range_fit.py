@@ -195,3 +195,24 @@ def test_no_lobe_on_a_noisy_matte_sheet(tmp_path, monkeypatch):
     assert doc["range_noise"]["ambiguous_normals"] >= 1
     monkeypatch.setattr(crease_fit, "AMBIGUOUS_DEG", 180.0)
     assert lobed() > 50
+
+
+def test_ambiguous_pixels_of_row_bands_are_the_whole_images():
+    """A crease along a row, hidden by 0.15 mm of noise at 0.6 mm pitch: the ambiguous pixels compare the
+    turn with its median along the columns too, which reaches beyond a band's rows of context, so they
+    are found on the whole image.  Bands of 6 rows give the same (per band, 22 of 1258 pixels differed)."""
+    hh, kk = np.mgrid[0:64, 0:60].astype(np.float64)
+    found = 0
+    for h0 in range(15, 50, 3):
+        pts = np.stack([0.6 * kk, -0.6 * hh, 0.6 * np.abs(hh - h0 - 0.5)], axis=-1)
+        cam = np.stack([0.6 * np.arange(60), np.full(60, -0.6 * h0), np.full(60, 400.0)], axis=-1)
+        ray = pts - cam[None]
+        ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
+        pts = pts + 0.15 * np.random.default_rng(0).standard_normal((64, 60))[..., None] * ray
+        whole = quadratic_fit(pts, cam, 5, wrap=False, crease_aware=True, noise_mm=0.15).ambiguous
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(crease_fit, "CREASE_BUDGET", 6 * 60 * 25)
+            banded = quadratic_fit(pts, cam, 5, wrap=False, crease_aware=True, noise_mm=0.15).ambiguous
+        assert np.array_equal(whole, banded), h0
+        found += int(whole.sum())
+    assert found > 500
