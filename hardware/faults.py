@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from core.errors import InvalidInput
+from core.textlist import split_items
 
 #: the longest hold, s (a wait of 1e14 s raised OverflowError in the emulator's timer)
 MAX_HOLD_S = 3600
@@ -58,10 +59,7 @@ def parse_faults(spec: str | None, devices: tuple[str, ...] = ()) -> list[Fault]
     """
     kinds = sorted({k for d in devices for k in DEVICE_KINDS[d]}) if devices else list(KINDS)
     faults: list[Fault] = []
-    for item in (spec or "").split(","):
-        item = item.strip()
-        if not item:
-            continue
+    for item in split_items(spec or "", "fault plan"):
         what, _, when = item.partition("@")
         kind, _, code_s = what.partition(":")
         kind = kind.strip().lower()

@@ -87,6 +87,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 #: arguments that name a file or folder: an empty one is refused (``--out ""`` scanned into the current folder)
 PATH_ARGUMENTS = {"session", "out", "rig", "reference", "screenshot", "results", "a", "b", "object"}
+#: arguments that take a comma-separated list: an empty item is refused (``--faults ,,,`` was no fault, exit 0)
+LIST_ARGUMENTS = {"lights", "faults", "objects", "sweep_objects", "light"}
 
 
 def _check_text(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
@@ -98,6 +100,8 @@ def _check_text(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         values = value if isinstance(value, list) else [value]
         if any(isinstance(v, str) and "\x00" in v for v in values):
             parser.error(f"argument {names.get(dest, dest)}: contains a NUL character")
+        if dest in LIST_ARGUMENTS and isinstance(value, str):
+            _check_list(parser, value, names.get(dest, dest))
         paths = [v for v in values if isinstance(v, str)] if dest in PATH_ARGUMENTS else []
         if any(not v.strip() for v in paths):
             parser.error(f"argument {names.get(dest, dest)}: is empty: give a file or folder ('.' is the current one)")
@@ -105,6 +109,16 @@ def _check_text(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
             if not _utf8(v):    # OpenImageIO's binding raised a TypeError traceback on such a name
                 parser.error(f"argument {names.get(dest, dest)}: {v!r} is not valid UTF-8 (bytes of another "
                              f"encoding); OpenImageIO, which reads and writes every image, takes only UTF-8 names")
+
+
+def _check_list(parser: argparse.ArgumentParser, value: str, option: str) -> None:
+    """A comma-separated option's value without empty items (:func:`core.textlist.split_items`), or exit 2."""
+    from core.errors import InvalidInput
+    from core.textlist import split_items
+    try:
+        split_items(value, option)
+    except InvalidInput as e:
+        parser.error(str(e))
 
 
 def _utf8(text: str) -> bool:
@@ -220,8 +234,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{command}: error: {_one_line(_with_option(e))}", file=sys.stderr)
         return 2
     except OSError as e:
-        text = f"{e.filename or ''} {e.strerror or e}".replace("  ", " ").strip()
-        print(f"{command}: error: {_one_line(text)}", file=sys.stderr)
+        print(f"{command}: error: {_one_line(os_error_text(e))}", file=sys.stderr)
         return 2
     except Exception as e:
         stop = _interrupt_behind(e)
@@ -259,6 +272,18 @@ def _with_option(e: ReflectScanError) -> str:
     options = [OPTIONS.get(name, "--" + name.replace("_", "-")) for name in param.split(",")]
     missing = [o for o in options if o not in text]
     return f"{' and '.join(missing)}: {text}" if missing else text
+
+
+def os_error_text(e: OSError) -> str:
+    """``PATH: reason`` (``PATH -> OTHER: reason`` for a rename), or the reason alone when the error names no file:
+    the format of every other error line (it read "/proc/x.obj No such file or directory")."""
+    reason = e.strerror or str(e) or type(e).__name__
+    if e.filename is None:
+        return reason
+    where = os.fsdecode(e.filename) if isinstance(e.filename, (str, bytes)) else str(e.filename)
+    if e.filename2 is not None:
+        where += f" -> {os.fsdecode(e.filename2) if isinstance(e.filename2, (str, bytes)) else e.filename2}"
+    return f"{where}: {reason}"
 
 
 def _one_line(text: str) -> str:

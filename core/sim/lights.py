@@ -10,6 +10,7 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
     :data:`core.session.rig.MAX_LIGHTS`: the syntax only, before a rig is known)."""
     from core.errors import InvalidInput
     from core.session.rig import MAX_LIGHTS
+    from core.textlist import split_items
     if isinstance(spec, str):
         s = spec.strip().lower()
         if s == "all":
@@ -19,12 +20,8 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
         if not s:                        # an unset variable ("$LIGHTS") scanned and simulated no light, exit 0
             raise InvalidInput("the lights are empty: give 'all', 'none' (the range alone) or a comma-separated "
                                "list of candidate indices")
-        parts = [x.strip() for x in s.split(",")]
-        if parts[-1] == "":
-            parts.pop()                  # a trailing comma
+        parts = split_items(s, "the lights")    # ',,' read as no light, '3,,5' as two: a missing index
         try:
-            if not parts or "" in parts:     # ',,' read as no light, '3,,5' as two: a missing index
-                raise ValueError
             items = [int(x) for x in parts]
         except ValueError:
             raise InvalidInput(f"the lights must be 'all', 'none' or a comma-separated list of candidate indices, "

@@ -21,6 +21,7 @@ import numpy as np
 from core.errors import InvalidInput
 from core.session import atomic, parent_problem
 from core.sim import OBJECTS
+from core.textlist import split_items
 from reflectscan import options
 from reflectscan.options import parse_size
 
@@ -53,7 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _names(text: str, option: str) -> list[str]:
-    names = [x.strip() for x in text.split(",") if x.strip()]
+    names = split_items(text, option)
     bad = [x for x in names if x not in OBJECTS]
     if bad:
         raise InvalidInput(f"{option}: unknown object {bad[0]!r}: use some of {', '.join(OBJECTS)}")
@@ -116,7 +117,7 @@ def _check_out(out: Path, replace: bool) -> None:
     """
     if out.exists() and not out.is_dir():
         raise InvalidInput(f"--out {out}: a file of that name is in the way")
-    problem = parent_problem(out / "report.json")
+    problem = parent_problem(out / "report.json") or atomic.write_problem(out, folder=True)   # before the work
     if problem:
         raise InvalidInput(f"--out {out}: {problem}")
     entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
