@@ -193,8 +193,9 @@ def session_residuals(session: Session, results: str = "results", lights: Sequen
     ------
     Progress("residuals", done, total).
     """
-    rl = relighter or Relighter.from_session(session, results)
     lights = list(session.lights if lights is None else lights)
+    residual_targets(session, results, lights)      # before the predictions: a refusal after them lost the work
+    rl = relighter or Relighter.from_session(session, results)
     est = estimated_pixels(session, results)
     interior = _interior(rl)
     out = Residuals(results)
@@ -218,32 +219,44 @@ def _interior(relighter: Relighter) -> np.ndarray | None:
     return np.asarray(count) == 4
 
 
-def write_residuals(session: Session, res: Residuals) -> list[Path]:
-    """Write ``<results>/residuals/light_NN.exr`` (R, G, B) and ``<results>/residuals.json``.
+def residual_targets(session: Session, results: str, lights: Sequence[int]) -> list[Path]:
+    """The files :func:`write_residuals` writes for ``lights`` (the maps, then ``residuals.json``), checked.
 
     Raises
     ------
-    InvalidInput, before writing anything, when one of them is an image the manifest lists (its paths may
-    lead anywhere inside the folder), or ``residuals/`` leads out of the results folder (a symbolic link).
+    InvalidInput, before anything is predicted or written, when one of them is an image the manifest lists (its
+    paths may lead anywhere inside the folder), ``residuals/`` leads out of the results folder (a symbolic link),
+    or one cannot be written (a file where a folder goes, a folder where a file goes, a folder not writable).
     """
-    folder = session.root / res.results
+    folder = session.root / results
     out = folder / FOLDER
     if not _resolved(out).is_relative_to(folder.resolve()):   # a link to a user's folder: its light_NN.exr replaced
         raise InvalidInput(f"{out}: is a symbolic link out of {folder} (to {out.resolve()}); residuals are written "
                            f"only inside their results folder: remove the link")
-    targets = [out / f"light_{x.light:02d}.exr" for x in res.lights]
+    targets = [out / f"light_{int(x):02d}.exr" for x in lights]
     own = {session.path_of(rel).resolve() for rel in [session.manifest["range"]]
            + [e["file"] for e in session.manifest.get("textures", [])]}
     clash = next((p for p in targets if _resolved(p) in own), None)
     if clash is not None:
         raise InvalidInput(f"{clash}: is an image the session's manifest lists; the residuals would be written "
                            f"over it: move it, or estimate into another results folder (--results NAME)")
+    for path, is_folder in [(folder, True), (out, True), *((p, False) for p in targets),
+                            (folder / "residuals.json", False)]:
+        problem = atomic.write_problem(path, folder=is_folder)
+        if problem is not None:
+            raise InvalidInput(f"{path}: cannot write the residuals: {problem}")
+    return targets + [folder / "residuals.json"]
+
+
+def write_residuals(session: Session, res: Residuals) -> list[Path]:
+    """Write ``<results>/residuals/light_NN.exr`` (R, G, B) and ``<results>/residuals.json``; InvalidInput before
+    writing anything when one cannot be (:func:`residual_targets`)."""
+    *targets, summary = residual_targets(session, res.results, [x.light for x in res.lights])
     paths = []
     for x, p in zip(res.lights, targets, strict=True):
         p.parent.mkdir(parents=True, exist_ok=True)
         images.write_exr(p, x.residual, RGB)
         paths.append(p)
-    summary = folder / "residuals.json"
     atomic.write_json(summary, res.to_json(), undefined_as_null=True)
     return paths + [summary]
 

@@ -176,6 +176,28 @@ def parent_problem(path: str | Path) -> str | None:
     return None
 
 
+def write_problem(path: str | Path, *, folder: bool = False) -> str | None:
+    """Why ``path`` cannot be written, known before any work (None when nothing is known against it): a file
+    above it in the way (:func:`parent_problem`), a folder (a FIFO, ...) where a file goes, a file where a
+    folder (``folder``: one to write files in) goes, or the folder that would hold it not writable."""
+    p = Path(path)
+    problem = parent_problem(p)
+    if problem is not None:
+        return problem
+    if os.path.lexists(p):
+        if folder and not p.is_dir():
+            return ("is a file, not a folder" if p.is_file() else "is a broken symbolic link, not a folder"
+                    if p.is_symlink() else "is a FIFO, socket or device, not a folder")
+        if not folder and p.is_dir():
+            return "is a folder, not a file"
+        if not folder and is_special(p):
+            return SPECIAL
+    up = p if folder and p.is_dir() else next((q for q in p.parents if q.is_dir()), None)
+    if up is not None and not os.access(up, os.W_OK | os.X_OK):
+        return f"the folder {up} is not writable"
+    return None
+
+
 def check_output_file(path: str | Path, option: str = "--out", *, replace: bool = False,
                       create_folder: bool = False) -> Path:
     """An output file the user named with ``option``: below a folder (made if ``create_folder``), not a folder

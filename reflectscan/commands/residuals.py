@@ -6,6 +6,7 @@ import argparse
 
 from core.errors import InvalidInput
 from core.relight import DEFAULT_ANGLE_SAMPLES, Relighter, session_residuals, write_residuals
+from core.relight.residuals import residual_targets
 from core.session import Session
 from core.session.lock import SessionLock
 from reflectscan import options
@@ -32,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
     if not session.lights:
         raise InvalidInput(f"{session.root}: no captured texture to compare with")
+    residual_targets(session, args.results, session.lights)   # where it writes, before any work
     rl = Relighter.from_session(session, args.results)
     with SessionLock(session.root, "reflectscan residuals"):
         return _residuals(session, rl, args)

@@ -18,7 +18,7 @@ from core.selection import (
     coverage_plots,
     select_session,
 )
-from core.session import Session
+from core.session import Session, atomic
 from core.session.lock import SessionLock
 from reflectscan import options
 from reflectscan.options import normal_window_arg
@@ -76,8 +76,20 @@ def run(args: argparse.Namespace) -> int:
     check_thresholds(args.th1, args.th2, args.tr, args.tr_diffuse)
     check_normal_window(args.normal_window)
     session = Session.open(args.session)
+    check_outputs(session.root)
     with SessionLock(session.root, "reflectscan select"):
         return _select(session, args)
+
+
+def check_outputs(root: Path) -> None:
+    """InvalidInput naming the first of selection.json, selection/ and its pictures that cannot be written, before
+    the selection runs (a folder named selection.json was found after it, and selection.json was written before
+    a file named selection stopped the pictures)."""
+    folder = root / "selection"
+    for path, is_folder in [(root / "selection.json", False), (folder, True), *((folder / p, False) for p in PICTURES)]:
+        problem = atomic.write_problem(path, folder=is_folder)
+        if problem is not None:
+            raise InvalidInput(f"{path}: cannot write the selection: {problem}")
 
 
 def _select(session: Session, args: argparse.Namespace) -> int:
