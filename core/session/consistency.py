@@ -106,3 +106,32 @@ def check_column_turn(path: Path, points: np.ndarray, ok: np.ndarray, steps: np.
         raise InvalidSession(path, f"its columns turn by {float(np.median(_wrap(turn))):.4g} degrees from one to "
                                    f"the next (median over the measured points), the rig's column_angles_deg by "
                                    f"{float(np.median(steps)):.4g}: the rig does not match this range")
+
+
+def check_lights_outside(path: Path, points: np.ndarray, ok: np.ndarray, rig: Rig, lights: list[int]) -> None:
+    """InvalidSession naming ``path`` (the manifest) and the first of ``lights`` that lies at or inside the object:
+    no farther from the rotation axis than the measured surface reaches at the light's height (within
+    :func:`light_band_mm`). As the head turns, such a light passes through the object (on the axis, inside a
+    sphere's radius): every column saw it from within, and estimate went on, the light contributing nothing."""
+    y = points[..., 1][ok].astype(np.float64)
+    order = np.argsort(y)
+    y = y[order]
+    reach = np.hypot(points[..., 0][ok], points[..., 2][ok]).astype(np.float64)[order]
+    band = light_band_mm(rig, points.shape[0])
+    for light in lights:
+        x, yl, z = (float(c) for c in rig.lights_head[light])
+        lo, hi = np.searchsorted(y, [yl - band, yl + band])
+        if hi <= lo:
+            continue                      # above or below the object: a light over it, even on the axis, is fine
+        r, far = float(np.hypot(x, z)), float(reach[lo:hi].max())
+        if r <= far:
+            raise InvalidSession(path, f"rig: candidate light {light} (lights_head_mm[{light}] = "
+                                       f"{[round(c, 3) for c in (x, yl, z)]} mm) is {r:.4g} mm from the rotation "
+                                       f"axis, and the measured surface reaches {far:.4g} mm from it at that height: "
+                                       f"the light is at or inside the object; the rig does not match this scan")
+
+
+def light_band_mm(rig: Rig, height: int) -> float:
+    """Half the height band (mm) of the surface a light is compared with: a row pitch and 1 mm."""
+    heights = rig.row_heights(max(height, 2))
+    return 1.0 + abs(float(heights[0] - heights[1]))

@@ -19,7 +19,7 @@ import numpy as np
 
 from core.errors import InvalidRig, InvalidSession
 from core.session import atomic, images, jsonio
-from core.session.consistency import check_range_in_view
+from core.session.consistency import check_lights_outside, check_range_in_view
 from core.session.rig import Rig
 from core.session.values import check_estimated, check_map, check_radiance, is_normal_window
 
@@ -242,6 +242,7 @@ class Session:
         if extent < MIN_EXTENT_MM:
             raise InvalidSession(path, f"the measured points span only {extent:.3g} mm: not a scan in millimetres")
         check_range_in_view(path, pts, ok, self.rig)
+        check_lights_outside(self.root / MANIFEST, pts, ok, self.rig, self.lights)
         return pts
 
     @cached_property

@@ -28,6 +28,9 @@ MAX_LIGHTS = 4096
 
 #: the camera must sit at least this far (mm) from the rotation axis it looks at
 MIN_CAMERA_RADIUS_MM = 1.0
+#: the farthest a camera or light may be from the centre of the scan volume, mm (100 m, as the range's points):
+#: a light 1e300 mm away was read, and lit nothing without a word
+MAX_HEAD_MM = 1e5
 #: ``range_rows_mm`` when a rig does not give it
 DEFAULT_ROWS_MM = {"top": 150.0, "bottom": -150.0}
 
@@ -100,7 +103,7 @@ class Rig:
                 raise InvalidRig(f"{source}: no '{key}'")
         spec = d["column_angles_deg"]
         angles = _column_angles(spec, width, source)
-        camera = _float_array(d["camera_head_mm"], (3,), f"{source}: camera_head_mm")
+        camera = _position(d["camera_head_mm"], f"{source}: camera_head_mm")
         if np.hypot(camera[0], camera[2]) < MIN_CAMERA_RADIUS_MM:
             raise InvalidRig(f"{source}: camera_head_mm {camera.tolist()} lies on the rotation axis: "
                              f"the camera must be at least {MIN_CAMERA_RADIUS_MM:g} mm from it")
@@ -108,7 +111,9 @@ class Rig:
         if not isinstance(lights_raw, list) or not 0 < len(lights_raw) <= MAX_LIGHTS:
             raise InvalidRig(f"{source}: lights_head_mm must list at least one candidate light "
                              f"(and at most {MAX_LIGHTS})")
-        lights = _float_array(lights_raw, (len(lights_raw), 3), f"{source}: lights_head_mm")
+        lights = _float_array(lights_raw, (len(lights_raw), 3), f"{source}: lights_head_mm", finite=False)
+        for i, p in enumerate(lights):
+            _position(p, f"{source}: lights_head_mm[{i}] (candidate light {i})")
         intensity = d["light_intensity"]
         if not _is_number(intensity):
             raise InvalidRig(f"{source}: light_intensity must be a number, got {intensity!r}")
@@ -301,8 +306,20 @@ def _turn(deg: float) -> float:
     return math.fmod(deg, 360.0) if abs(deg) >= 360.0 else deg
 
 
-def _float_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
-    """Nested JSON lists of finite numbers in ``shape`` as float64 (bools and strings refused)."""
+def _position(value: Any, what: str) -> np.ndarray:
+    """(3,) mm of a camera or light on the head: finite numbers within :data:`MAX_HEAD_MM`, or InvalidRig."""
+    v = value if isinstance(value, np.ndarray) else _float_array(value, (3,), what, finite=False)
+    if not np.all(np.isfinite(v)):
+        raise InvalidRig(f"{what} holds a non-finite number ({float(v[~np.isfinite(v)][0])})")
+    if np.abs(v).max() > MAX_HEAD_MM:
+        raise InvalidRig(f"{what} {[float(f'{x:.6g}') for x in v]} mm: more than {MAX_HEAD_MM:g} mm (100 m) from "
+                         f"the centre of the scan volume, not a place on the scanner head (positions are in mm)")
+    return v
+
+
+def _float_array(value: Any, shape: tuple[int, ...], what: str, *, finite: bool = True) -> np.ndarray:
+    """Nested JSON lists of numbers in ``shape`` as float64 (bools and strings refused; non-finite ones too,
+    unless ``finite`` is False: the caller names the row)."""
     stack = [value]
     while stack:
         v = stack.pop()
@@ -316,8 +333,8 @@ def _float_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
         raise InvalidRig(f"{what} must hold numbers in shape {shape}") from None
     if a.shape != shape:
         raise InvalidRig(f"{what} must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise InvalidRig(f"{what} holds a non-finite number")
+    if finite and not np.all(np.isfinite(a)):
+        raise InvalidRig(f"{what} holds a non-finite number ({float(a[~np.isfinite(a)].flat[0])})")
     return a
 
 
