@@ -28,6 +28,7 @@ from core.relight import (
     LiveModel,
     check_light,
     light_from_view,
+    light_inside,
     live_model_job,
     method_folders,
     object_centre,
@@ -275,12 +276,17 @@ class RelightController(QObject):
     def set_light(self, light_mm: Any, *, final: bool = True) -> None:
         """Move the light to ``light_mm`` (3,) world mm; ``final`` False while it is being dragged.
 
-        A light :func:`core.relight.check_light` refuses (not finite, beyond 1 km) gives one
-        message and the light stays.
+        A light :func:`core.relight.check_light` refuses (not finite, beyond 1 km), or one put inside the object
+        (``final`` only: a drag may pass through it), gives one message and the light stays.
         """
         light = np.asarray(light_mm, float).reshape(3)
         try:
             check_light(light - self.centre(), "light")
+            if final and self.model is not None and self.model.live is not None:
+                rl = self.model.live.relighter     # as 'reflectscan render' refuses it: a dark object, no word
+                if light_inside(rl.x, rl.n, light):
+                    raise InvalidInput(f"light at {np.round(light - self.centre(), 1).tolist()} mm from the object "
+                                       f"centre: the light is inside the object; put it outside, e.g. 0, 0, 200")
         except InvalidInput as e:
             self.notifier.report(e)
             self.light_changed.emit(self.light)

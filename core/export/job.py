@@ -34,10 +34,19 @@ def export_target(folder: str | Path, name: str, fmt: str) -> Path:
     """The file a format writes for ``name`` in ``folder`` (for ``maps``: the stem ``folder/name``)."""
     if fmt not in FORMATS:
         raise InvalidInput(f"unknown export format {fmt!r}: use one of {', '.join(FORMATS)}")
-    name = str(name).strip()
+    name, suffix = str(name).strip(), FORMATS[fmt][0]
+    if suffix and name.lower().endswith(suffix) and len(name) > len(suffix):
+        name = name[:-len(suffix)]       # 'duck.glb' typed for a glb: duck.glb, not duck.glb.glb
     if not name or "/" in name or "\\" in name:
         raise InvalidInput(f"{name!r}: the export name must be a plain file name")
-    return Path(folder) / f"{name}{FORMATS[fmt][0]}"
+    if name.startswith("."):             # '.', '..': files named '..glb', '...glb', hidden from the user
+        raise InvalidInput(f"{name!r}: the export name must not start with '.' (a hidden file): give a name, "
+                           f"e.g. duck")
+    if any(ord(c) < 32 or ord(c) == 127 for c in name + str(folder)):   # a NUL raised ValueError in the worker
+        bad = "the name" if any(ord(c) < 32 or ord(c) == 127 for c in name) else "the folder"
+        raise InvalidInput(f"{name!r} in {str(folder)!r}: {bad} holds a control character (a NUL, a line "
+                           f"break...): no file of the export may be named so")
+    return Path(folder) / f"{name}{suffix}"
 
 
 def export_files(target: str | Path, fmt: str) -> list[Path]:

@@ -5,41 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from core.errors import InvalidInput
-from core.relight import Relighter, parse_light, parse_view, render, view_camera
+from core.relight import Relighter, light_inside, parse_light, parse_view, render, view_camera
 from core.session import Session, check_output_file, images, refuse_session_files
 from reflectscan import options
 
 NAME = "render"
 HELP = "render the object from its parameter maps under a virtual point light"
 ORDER = 61
-
-
-def light_inside(x: np.ndarray, n: np.ndarray, light: np.ndarray) -> bool:
-    """True when ``light`` (3,) mm is inside the scanned surface (vertices ``x``, outward normals ``n``, (N, 3)).
-
-    Inside means behind the nearest surface point (against its normal) and
-    nearer the rotation axis than the surface around it (same height band,
-    within 15 degrees of azimuth): what a cylindrical scan sees is star-shaped
-    about its axis.
-    """
-    ok = np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(n), axis=1)
-    x, n = x[ok], n[ok]
-    if len(x) == 0:
-        return False
-    i = int(np.argmin(np.sum((x - light) ** 2, axis=1)))
-    if float(np.dot(light - x[i], n[i])) >= 0:
-        return False
-    r, phi = np.hypot(x[:, 0], x[:, 2]), np.arctan2(x[:, 0], x[:, 2])
-    if not x[:, 1].min() <= light[1] <= x[:, 1].max():
-        return False
-    dy = np.abs(x[:, 1] - light[1])
-    band = max(float(np.ptp(x[:, 1])) / 20.0, 1.5 * float(dy.min()), 1e-6)   # at least the nearest rows
-    dphi = np.abs((phi - np.arctan2(light[0], light[2]) + np.pi) % (2 * np.pi) - np.pi)
-    near = (dy <= band) & (dphi <= np.deg2rad(15.0))
-    return bool(near.any() and np.hypot(light[0], light[2]) < np.median(r[near]))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
