@@ -114,12 +114,12 @@ class Rig:
         lights = _float_array(lights_raw, (len(lights_raw), 3), f"{source}: lights_head_mm", finite=False)
         for i, p in enumerate(lights):
             _position(p, f"{source}: lights_head_mm[{i}] (candidate light {i})")
-        intensity = d["light_intensity"]
-        if not _is_number(intensity):
-            raise InvalidRig(f"{source}: light_intensity must be a number, got {intensity!r}")
-        if not np.isfinite(float(intensity)) or intensity <= 0:
-            raise InvalidRig(f"{source}: light_intensity must be positive and finite, got {intensity!r}")
-        intensity = float(intensity)
+        raw = d["light_intensity"]
+        if not _is_number(raw):
+            raise InvalidRig(f"{source}: light_intensity must be a number, got {raw!r}")
+        intensity = _finite(raw)
+        if intensity is None or intensity <= 0:
+            raise InvalidRig(f"{source}: light_intensity must be positive and finite, got {raw!r}")
         _check_extras(d, len(lights_raw), source)
         known = {"type", "column_angles_deg", "camera_head_mm", "lights_head_mm", "light_intensity"}
         extra = {k: v for k, v in d.items() if k not in known}
@@ -273,21 +273,35 @@ def _is_number(x: Any) -> TypeGuard[int | float]:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
+def _finite(value: Any) -> float | None:
+    """A JSON number (not a bool, not a string) as a finite float; None for anything else, an integer
+    beyond float64 (10**400) included."""
+    if not _is_number(value):
+        return None
+    try:
+        f = float(value)
+    except OverflowError:
+        return None
+    return f if np.isfinite(f) else None
+
+
 def _number(value: Any, what: str) -> float:
     """A finite JSON number (not a bool, not a string), or InvalidRig naming ``what``."""
-    if not _is_number(value) or not np.isfinite(float(value)):
+    f = _finite(value)
+    if f is None:
         raise InvalidRig(f"{what} must be a finite number, got {value!r}")
-    return float(value)
+    return f
 
 
 def _column_angles(spec: Any, width: int, source: str) -> np.ndarray:
     """(width,) degrees from the rig's ``column_angles_deg``: ``{start, step}`` or a list."""
     if isinstance(spec, dict):
         start, step = spec.get("start"), spec.get("step")
-        if not (_is_number(start) and _is_number(step) and np.isfinite([start, step]).all()):
+        first, pitch = _finite(start), _finite(step)
+        if first is None or pitch is None:
             raise InvalidRig(f"{source}: column_angles_deg needs numeric 'start' and 'step' (finite), "
                              f"got {start!r} and {step!r}")
-        start, step = _turn(float(start)), _turn(float(step))
+        start, step = _turn(first), _turn(pitch)
         if step == 0:
             raise InvalidRig(f"{source}: column_angles_deg.step must be non-zero modulo 360 (got {spec['step']!r}: "
                              "every column at the same angle)")

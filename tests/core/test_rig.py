@@ -219,3 +219,13 @@ def test_mover_table_is_a_copy_of_the_panel_grid():
     dh = np.linalg.norm(head[:, None] - head[None], axis=-1)
     np.testing.assert_allclose(dm, dh)
     assert mover.min() >= 0.0
+
+
+def test_integers_beyond_int64_are_numbers_like_any_other():
+    """JSON integers past int64 (hypothesis drew -2**63 - 1 for column_angles_deg.start) went into a numpy
+    object array and a TypeError traceback; they are read as floats, or refused in one line."""
+    base = Rig.load().to_dict()
+    a = Rig.from_dict({**base, "column_angles_deg": {"start": -2**63 - 1, "step": 45.0}}, 8)
+    assert np.all(np.isfinite(a.column_angles_deg)) and np.all(np.abs(a.column_angles_deg) < 360.0)
+    with pytest.raises(InvalidRig, match="light_intensity must be positive"):
+        Rig.from_dict({**base, "light_intensity": -2**70}, 8)
