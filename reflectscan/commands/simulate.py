@@ -121,7 +121,9 @@ def _rig(text: str | None, width: int) -> Rig | None:
     try:
         return Rig.load(text, width=width)
     except InvalidRig as e:
-        raise InvalidRig(f"--rig {text!r}: {e}") from None
+        said = str(e)       # the path, when the option gave it, is said once
+        said = said[len(text) + 1:].lstrip() if said.startswith(f"{text}:") else said
+        raise InvalidRig(f"--rig {text!r}: {said}") from None
 
 
 def _check_noise(args: argparse.Namespace, rig: Rig) -> None:

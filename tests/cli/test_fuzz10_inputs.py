@@ -122,7 +122,8 @@ def test_a_rig_file_with_a_light_100_m_away_is_refused_where_it_is_read(tmp_path
     path.write_text(json.dumps(rig))
     out = tmp_path / "s"
     code, _, err = cli(["simulate", "sphere", "--rig", str(path), "--out", str(out), "--size", "16x8"])
-    one_line_error(code, err, str(path), "lights_head_mm[3]", "candidate light 3", "100 m", command="simulate")
+    line = one_line_error(code, err, str(path), "lights_head_mm[3]", "candidate light 3", "100 m", command="simulate")
+    assert line.count(str(path)) == 1, line                  # the option's path said once
     assert not out.exists()
 
 
