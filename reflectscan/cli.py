@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
 import sys
 
@@ -289,7 +290,5 @@ def os_error_text(e: OSError) -> str:
 def _one_line(text: str) -> str:
     """The message on one line: runs of ASCII white space as one space, every other control or separator escaped
     (``str.split`` took a no-break space or U+2028 in a file's name for a space, and misnamed the file)."""
-    import re
-
     from reflectscan.options import shown
     return shown(re.sub(r"[ \t\n\r\f\v]+", " ", text).strip()) or "unknown error"

@@ -68,8 +68,8 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
     noise scatters by less than ``TARGET_DEG`` (:func:`core.scene.normal_window.choose_window`;
     a noisy scan otherwise needs many more lights, ``docs/selection.md``).
     The window used is written to ``selection.json`` (``normal_window``) so
-    that the estimation fits its normals with the same window (its own are crease-aware,
-    and smoothed on a noisy scan: they differ at creases; ``docs/selection.md``).
+    that the estimation fits its normals with the same window (crease-aware there, and from
+    points smoothed along their rays on a noisy scan: they differ at creases; ``docs/selection.md``).
 
     Yields
     ------

@@ -342,8 +342,8 @@ class Maps:
             fname, channels = RESULT_MAPS[key]
             p = self.folder / fname
             if not p.is_file():
-                if images.not_a_file(p):    # a FIFO or a dead link as specular.exr rendered and exported matte
-                    raise InvalidSession(self.folder, str(images.not_a_file(p)))
+                if problem := images.not_a_file(p):   # a FIFO or a dead link as specular.exr rendered matte
+                    raise InvalidSession(self.folder, problem)
                 self._cache[key] = None
             else:
                 images.check_header(p, channels, self.session.width, self.session.height)
