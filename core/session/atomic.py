@@ -160,6 +160,19 @@ def write_json(target: str | Path, obj: Any, *, undefined_as_null: bool = False)
     write_bytes(target, (jsonio.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode("utf-8"))
 
 
+def path_kind(path: str | Path) -> str:
+    """What is at ``path``, for an error line: ``"a folder"``, ``"a file"``, ``"a broken symbolic link"`` (a loop
+    or a missing target), ``"a FIFO, socket or device"``, or ``"nothing"``; links followed."""
+    p = Path(path)
+    if p.is_dir():
+        return "a folder"
+    if p.is_file():
+        return "a file"
+    if p.is_symlink() and not p.exists():
+        return "a broken symbolic link"
+    return "a FIFO, socket or device" if os.path.lexists(p) else "nothing"
+
+
 def parent_problem(path: str | Path) -> str | None:
     """Why nothing can be made at ``path`` because of a folder above it: the nearest existing one is a file
     (or a broken link) -- ``"afile is a file, not a folder"``; None when it is a folder.
@@ -170,9 +183,7 @@ def parent_problem(path: str | Path) -> str | None:
         if os.path.lexists(up):
             if up.is_dir():
                 return None
-            kind = ("a file" if up.is_file() else "a broken symbolic link" if up.is_symlink()
-                    else "a FIFO, socket or device")
-            return f"{up} is {kind}, not a folder"
+            return f"{up} is {path_kind(up)}, not a folder"
     return None
 
 
@@ -186,8 +197,7 @@ def write_problem(path: str | Path, *, folder: bool = False) -> str | None:
         return problem
     if os.path.lexists(p):
         if folder and not p.is_dir():
-            return ("is a file, not a folder" if p.is_file() else "is a broken symbolic link, not a folder"
-                    if p.is_symlink() else "is a FIFO, socket or device, not a folder")
+            return f"is {path_kind(p)}, not a folder"
         if not folder and p.is_dir():
             return "is a folder, not a file"
         if not folder and is_special(p):

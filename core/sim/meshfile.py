@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidInput
+from core.session.atomic import path_kind
 from core.sim.sample import SampleObject, boundary_edges
 
 
@@ -125,7 +126,7 @@ def _check_obj_references(path: Path) -> bool:
                 raise InvalidInput(f"{path}: its material library {name!r} is missing ({mtl}); put it beside "
                                    f"the OBJ, or remove the mtllib line for a uniform albedo")
             if not mtl.is_file():
-                raise InvalidInput(f"{path}: its material library {name!r} {_not_a_file(mtl)}")
+                raise InvalidInput(f"{path}: its material library {name!r} is {path_kind(mtl)}, not a file")
             maps = re.findall(r"^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*$",
                               mtl.read_bytes().decode("utf-8", "replace"), re.M)
             for image in maps:
@@ -139,10 +140,6 @@ def _check_obj_references(path: Path) -> bool:
 MAX_TEXTURE_PIXELS = 89_478_485
 
 
-def _not_a_file(p: Path) -> str:
-    return "is a folder, not a file" if p.is_dir() else "is not a regular file (a FIFO, socket or device)"
-
-
 def _check_texture_image(mtl: Path, image: str) -> None:
     """InvalidInput naming ``mtl`` (an OBJ's .mtl, a PLY) and its texture ``image`` unless that is a readable
     image of at most :data:`MAX_TEXTURE_PIXELS`: a FIFO there blocked PIL's open for ever, and a small PNG declaring
@@ -152,7 +149,7 @@ def _check_texture_image(mtl: Path, image: str) -> None:
     from PIL import Image
     p = mtl.parent / image
     if p.exists() and not p.is_file():
-        raise InvalidInput(f"{mtl}: its texture image {image!r} {_not_a_file(p)}")
+        raise InvalidInput(f"{mtl}: its texture image {image!r} is {path_kind(p)}, not a file")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", Image.DecompressionBombWarning)

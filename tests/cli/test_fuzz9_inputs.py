@@ -55,7 +55,7 @@ def _texture(folder: Path, kind: str) -> tuple[str, str]:
     name = f"{kind}.png"
     if kind == "fifo":
         os.mkfifo(folder / name)
-        return name, "not a regular file"
+        return name, "is a FIFO, socket or device, not a file"
     if kind == "folder":
         (folder / name).mkdir()
         return name, "is a folder"
