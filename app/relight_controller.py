@@ -79,6 +79,8 @@ class RelightController(QObject):
         self.colours: np.ndarray | None = None
         self.with_indirect = False
         self.light = np.array(FIG12_LIGHT_MM, float)
+        #: the light's last final position: where a drag ending inside the object puts it back
+        self._settled = self.light.copy()
         self.eye = np.array([0.0, 0.0, 1000.0])
         self.shadows = True
         self.interreflection = False
@@ -201,6 +203,7 @@ class RelightController(QObject):
             self._apply_view("front")
             if self._start_light is not None:
                 self.light = self.centre() + self._start_light
+                self._settled = self.light.copy()
                 self.light_changed.emit(self.light)
         self.model_changed.emit()
         self.update_colours()
@@ -302,25 +305,40 @@ class RelightController(QObject):
         if self.model is not None and self.model.live is live and self.mode == "relit":
             self.update_colours(final=False)
 
-    def set_light(self, light_mm: Any, *, final: bool = True) -> None:
-        """Move the light to ``light_mm`` (3,) world mm; ``final`` False while it is being dragged.
-
-        A light :func:`core.relight.check_light` refuses (not finite, beyond 1 km), or one put inside the object
-        (``final`` only: a drag may pass through it), gives one message and the light stays.
-        """
+    def light_problem(self, light_mm: Any, *, inside: bool = True) -> InvalidInput | None:
+        """Why the light cannot go to ``light_mm`` (3,) world mm: one :func:`core.relight.check_light` refuses (not
+        finite, beyond 1 km), or (``inside``) one inside the object, as 'reflectscan render' refuses it; else None."""
         light = np.asarray(light_mm, float).reshape(3)
         try:
             check_light(light - self.centre(), "light")
-            if final and self.model is not None and self.model.live is not None:
-                rl = self.model.live.relighter     # as 'reflectscan render' refuses it: a dark object, no word
+            if inside and self.model is not None and self.model.live is not None:
+                rl = self.model.live.relighter
                 if light_inside(rl.x, rl.n, light):
                     raise InvalidInput(f"light at {np.round(light - self.centre(), 1).tolist()} mm from the object "
                                        f"centre: the light is inside the object; put it outside, e.g. 0, 0, 200")
         except InvalidInput as e:
-            self.notifier.report(e)
+            return e
+        return None
+
+    def set_light(self, light_mm: Any, *, final: bool = True) -> None:
+        """Move the light to ``light_mm`` (3,) world mm; ``final`` False while it is being dragged.
+
+        A light :meth:`light_problem` refuses (inside the object only when ``final``: a drag may pass through it)
+        gives one message and the light stays where it last settled: a drag ending inside goes back to its start.
+        """
+        light = np.asarray(light_mm, float).reshape(3)
+        problem = self.light_problem(light, inside=final)
+        if problem is not None:
+            self.notifier.report(problem)
+            if final and not np.array_equal(self.light, self._settled):
+                self.light = self._settled.copy()
+                if self.mode == "relit":
+                    self.update_colours(final=True)
             self.light_changed.emit(self.light)
             return
         self.light = light.copy()
+        if final:
+            self._settled = light.copy()
         self.light_changed.emit(self.light)
         if self.mode == "relit":
             self.update_colours(final=final)
@@ -354,6 +372,7 @@ class RelightController(QObject):
         light, eye = light_from_view(self.model.live.relighter, view)
         self.eye = eye
         self.light = light
+        self._settled = light.copy()
         self.light_changed.emit(self.light)
         self.camera_requested.emit(eye, self.centre())
 

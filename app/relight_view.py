@@ -290,7 +290,15 @@ class RelightPanel(QWidget):
             self.c.preset(key)
 
     def _typed(self, *_: Any) -> None:
-        self.c.set_light_relative([s.value() for s in self.xyz])
+        """A box's value was typed: the light goes to the three boxes' position.  One inside the object is said
+        once and the boxes keep what was typed (X, Y, Z are typed one at a time, and a way from one outside
+        position to another may cross the object); the light stays until the boxes name a position outside."""
+        rel = [s.value() for s in self.xyz]
+        problem = self.c.light_problem(self.c.centre() + rel)
+        if problem is not None:
+            self.c.notifier.report(problem)
+            return
+        self.c.set_light_relative(rel)
 
     def _light_moved(self, *_: Any) -> None:
         rel = self.c.light_relative()

@@ -223,3 +223,60 @@ def test_typed_light_positions_nan_huge_empty_or_inside_the_object(qtbot: Any, m
     c.set_light_relative((0.0, 0.0, 200.0))            # outside again: taken
     np.testing.assert_allclose(c.light, c.centre() + [0.0, 0.0, 200.0])
     assert len(messages(win)) == 1
+
+
+def test_a_drag_ending_inside_the_object_puts_the_light_back_where_the_drag_began(
+        qtbot: Any, make_window: Any, estimated: Session) -> None:  # noqa: F811
+    """A drag may pass through the object; one ending inside it was refused but left the light at the last
+    position dragged through (inside or on the way), shaded so.  It goes back to where the drag began now."""
+    import numpy as np
+
+    from tests.app.test_bad_sessions import messages
+    from tests.app.test_relight_view import wait_ready
+    win = make_window()
+    assert open_wait(qtbot, win, estimated.root)
+    wait_ready(qtbot, win)
+    c = win.relight
+    c.set_light_relative((0.0, 0.0, 200.0))
+    start = c.light.copy()
+    for z in (120.0, 60.0, 20.0, 0.0):                 # dragged towards the centre, not final
+        c.set_light(c.centre() + [0.0, 0.0, z], final=False)
+    assert not messages(win)
+    np.testing.assert_allclose(c.light, c.centre())
+    c.set_light(c.centre(), final=True)                # released inside
+    assert len(messages(win)) == 1 and "inside the object" in messages(win)[0], messages(win)
+    np.testing.assert_allclose(c.light, start)
+    wait_ready(qtbot, win)
+    np.testing.assert_allclose([s.value() for s in win.relight_panel.xyz], [0.0, 0.0, 200.0], atol=0.051)
+
+
+def test_typing_x_y_z_one_box_at_a_time_may_cross_the_object(qtbot: Any, make_window: Any,
+                                                              estimated: Session) -> None:  # noqa: F811
+    """Going from (0, 0, 200) to (200, 0, 0) by typing Z first passes (0, 0, 0), inside: that was refused and
+    the Z box reset to 200, so the light could not get there in that order.  The boxes keep what was typed now
+    (one message), the light stays, and typing X then moves it."""
+    import numpy as np
+    from PySide6.QtCore import Qt
+
+    from tests.app.test_bad_sessions import messages
+    from tests.app.test_relight_view import wait_ready
+    win = make_window()
+    assert open_wait(qtbot, win, estimated.root)
+    wait_ready(qtbot, win)
+    c, panel = win.relight, win.relight_panel
+    c.set_light_relative((0.0, 0.0, 200.0))
+    before = c.light.copy()
+
+    def type_into(box: Any, text: str) -> None:
+        box.lineEdit().selectAll()
+        qtbot.keyClicks(box.lineEdit(), text)
+        qtbot.keyClick(box.lineEdit(), Qt.Key.Key_Return)
+        qtbot.wait(50)
+
+    type_into(panel.xyz[2], "0")
+    assert len(messages(win)) == 1 and "inside the object" in messages(win)[0], messages(win)
+    np.testing.assert_allclose(c.light, before)
+    assert panel.xyz[2].value() == 0.0                 # kept as typed
+    type_into(panel.xyz[0], "200")
+    np.testing.assert_allclose(c.light, c.centre() + [200.0, 0.0, 0.0])
+    assert len(messages(win)) == 1
