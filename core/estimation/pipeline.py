@@ -313,17 +313,35 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
         ok_s &= lobe_consistent(S.sum(-1), diffuse, theta, d, cos_r, usable, ks_s, sig_s, geom.rig.light_intensity,
                                 min_share=share)
         # nor where the noisy range does not give the normal, so neither the diffuse prediction
-        ok_s &= ~geom.range_fit.ambiguous.ravel()[px]
+        ambiguous = geom.range_fit.ambiguous.ravel()[px]
+        ok_s &= ~ambiguous
         yield Progress("specular fit", 1, 1)
     with timer.stage("interpolation"):
-        h, wd = geom.shape
-        ks_img = np.full((h * wd, 3), np.nan)
-        sig_img = np.full(h * wd, np.nan)
-        est = np.zeros(h * wd, bool)
-        ks_img[px], sig_img[px], est[px] = ks_s, sig_s, ok_s
-        ks, sigma, status = fill_specular(ks_img.reshape(h, wd, 3), sig_img.reshape(h, wd),
-                                          est.reshape(h, wd), geom.valid, cfg.interpolation_window)
+        ks, sigma, status = _fill(geom, px, ks_s, sig_s, ok_s, cfg.interpolation_window)
+        # a lobe brought from the neighbours that the pixel's own observations refute, where none of them shows
+        # a lobe (a matte patch amid glossy ones): the pixel is estimated, with no lobe (docs/estimation.md,
+        # "Matte amid glossy"); one that shows something elsewhere has a lobe its normal misplaces
+        near_ks, near_sig = ks.reshape(-1, 3)[px], sigma.ravel()[px]
+        shows = (usable & (S.sum(-1) > share * np.maximum(diffuse, 0.0))).any(axis=0)
+        matte = ~ok_s & ~ambiguous & ~shows & ~lobe_consistent(S.sum(-1), diffuse, theta, d, cos_r, usable, near_ks,
+                                                               near_sig, geom.rig.light_intensity, min_share=share)
+        if matte.any():
+            ks_s = np.where(matte[:, None], 0.0, ks_s)
+            sig_s = np.where(matte, near_sig, sig_s)
+            ks, sigma, status = _fill(geom, px, ks_s, sig_s, ok_s | matte, cfg.interpolation_window)
     return _Specular(ks, sigma, status, noise)
+
+
+def _fill(geom: SessionGeometry, px: np.ndarray, ks_s: np.ndarray, sig_s: np.ndarray, ok_s: np.ndarray,
+          w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`fill_specular` from the lobes ``ks_s`` (n, 3), ``sig_s`` (n,) of the pixels ``px`` (n,) of the
+    flattened image, taken where ``ok_s``: Ks (H, W, 3), sigma (H, W) radians, status (H, W)."""
+    h, wd = geom.shape
+    ks_img = np.full((h * wd, 3), np.nan)
+    sig_img = np.full(h * wd, np.nan)
+    est = np.zeros(h * wd, bool)
+    ks_img[px], sig_img[px], est[px] = ks_s, sig_s, ok_s
+    return fill_specular(ks_img.reshape(h, wd, 3), sig_img.reshape(h, wd), est.reshape(h, wd), geom.valid, w)
 
 
 def _ratio(a: int, n: int) -> float:

@@ -269,6 +269,42 @@ VARIANTS: dict[str, dict] = {
 }
 
 
+#: the banded vase's materials (rho RGB, Ks RGB, sigma rad): the committed glossy vase's, a weak broad lobe, matte,
+#: a sharp coloured lobe
+VASE_MATERIALS = (((0.7, 0.5, 0.3), (0.2, 0.2, 0.2), 0.1), ((0.3, 0.6, 0.8), (0.05, 0.05, 0.05), 0.25),
+                  ((0.8, 0.8, 0.8), (0.0, 0.0, 0.0), 0.3), ((0.5, 0.2, 0.2), (0.4, 0.3, 0.2), 0.06))
+#: heights (mm) where the banded vase's bands meet, top first
+VASE_BANDS_Y = (65.0, 5.0, -60.0)
+
+
+def vase_cell(points: np.ndarray) -> np.ndarray:
+    """(n,) index into :data:`VASE_MATERIALS` of points (n, 3) mm: height band plus azimuth quadrant, mod 4."""
+    band = np.searchsorted(-np.asarray(VASE_BANDS_Y), -points[:, 1])
+    quad = np.floor((np.arctan2(points[:, 0], points[:, 2]) % (2 * np.pi)) / (np.pi / 2)).astype(int) % 4
+    return (band + quad) % 4
+
+
+def banded_vase(name: str) -> RefObject:
+    """The glossy vase's shape in 4 height bands x 4 azimuth quadrants of :data:`VASE_MATERIALS` (a dense
+    non-uniform reflectance: each pixel's lobe is its own); one Mitsuba shape per material."""
+    from reference.objects import VASE_EDGE_MM, VASE_OBJ_EDGE_MM, VASE_R, VASE_Y
+    v, f, n = meshgen.revolution(np.array(VASE_Y, float), np.array(VASE_R, float), VASE_EDGE_MM)
+    cell = vase_cell(v[f].mean(axis=1))
+    parts = [Part(v, f[cell == i], n, rho, ks, sigma) for i, (rho, ks, sigma) in enumerate(VASE_MATERIALS)]
+
+    def material(points: np.ndarray):
+        c = vase_cell(points)
+        rho = np.array([m[0] for m in VASE_MATERIALS])[c]
+        ks = np.array([m[1] for m in VASE_MATERIALS])[c]
+        return rho, ks, np.array([m[2] for m in VASE_MATERIALS])[c]
+    vo, fo, _ = meshgen.revolution(np.array(VASE_Y, float), np.array(VASE_R, float), VASE_OBJ_EDGE_MM)
+    desc = {"kind": "turned vase in bands x quadrants of four materials", "profile_y_mm": VASE_Y,
+            "profile_r_mm": VASE_R, "materials": [list(map(list, m[:2])) + [m[2]] for m in VASE_MATERIALS],
+            "bands_y_mm": list(VASE_BANDS_Y), "cell": "(band + floor(azimuth / 90 deg)) % 4, azimuth atan2(x, z)",
+            "bsdf": "contract_ts (Python mi.BSDF)"}
+    return RefObject(name, parts, material, desc, obj_mesh=(vo, fo))
+
+
 def catalogue() -> dict[str, Callable[[], RefObject]]:
     """Session name -> object builder, for every held-out fold."""
     out = {k: (lambda k=k, p=p: fold(k, **p)) for k, p in VARIANTS.items()}
@@ -291,4 +327,5 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
     out["heldout-wave"] = lambda: wave("heldout-wave")
     out["heldout-bowl-small"] = lambda: bowl("heldout-bowl-small", radius=35.0, span=120.0, z=10.0,
                                              rho=(0.3, 0.6, 0.9))
+    out["heldout-vase-banded"] = lambda: banded_vase("heldout-vase-banded")
     return out

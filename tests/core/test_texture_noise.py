@@ -65,7 +65,8 @@ def test_the_committed_references_read_below_what_moves_the_significance(folder)
 def test_noisy_textures_of_a_matte_fold_get_no_lobe(tmp_path, monkeypatch):
     """7 % noise in every channel of the Lambertian fold behind the axis: lobes of the noise were fitted
     at about 20 pixels and a row scan spread them over 4000 (Ks > 0.02).  Control: the same with the
-    significance not raised by the noise."""
+    significance not raised by the noise (443 pixels; 4469 before the interpolated lobes were checked against
+    each pixel's own observations, docs/estimation.md "Matte amid glossy")."""
     work = tmp_path / "s"
     shutil.copytree(DATA / "reference" / "fold-sheet-behind", work)
     rng = np.random.default_rng(1)
@@ -81,4 +82,4 @@ def test_noisy_textures_of_a_matte_fold_get_no_lobe(tmp_path, monkeypatch):
     assert int((e.status == 1).sum()) == 0
     monkeypatch.setattr(specular, "NOISE_SIGMAS", 0.0)
     e0 = run(estimate_job(s, "refined", results="control"))
-    assert int((np.nan_to_num(e0.specular).max(-1) > 0.02).sum()) > 500
+    assert int((np.nan_to_num(e0.specular).max(-1) > 0.02).sum()) > 300
