@@ -284,16 +284,25 @@ def vase_cell(points: np.ndarray) -> np.ndarray:
     return (band + quad) % 4
 
 
-def banded_vase(name: str) -> RefObject:
+def checker_cell(points: np.ndarray) -> np.ndarray:
+    """(n,) 0 (glossy) or 2 (matte), indices into :data:`VASE_MATERIALS`: 32 azimuth sectors x 30 mm bands."""
+    sector = np.floor((np.arctan2(points[:, 0], points[:, 2]) % (2 * np.pi)) / (np.pi / 16)).astype(int)
+    band = np.floor((points[:, 1] + 200.0) / 30.0).astype(int)
+    return 2 * ((sector + band) % 2)
+
+
+def banded_vase(name: str, cells: Callable[[np.ndarray], np.ndarray] | None = None) -> RefObject:
     """The glossy vase's shape in 4 height bands x 4 azimuth quadrants of :data:`VASE_MATERIALS` (a dense
     non-uniform reflectance: each pixel's lobe is its own); one Mitsuba shape per material."""
     from reference.objects import VASE_EDGE_MM, VASE_OBJ_EDGE_MM, VASE_R, VASE_Y
     v, f, n = meshgen.revolution(np.array(VASE_Y, float), np.array(VASE_R, float), VASE_EDGE_MM)
-    cell = vase_cell(v[f].mean(axis=1))
-    parts = [Part(v, f[cell == i], n, rho, ks, sigma) for i, (rho, ks, sigma) in enumerate(VASE_MATERIALS)]
+    cells = cells or vase_cell
+    cell = cells(v[f].mean(axis=1))
+    parts = [Part(v, f[cell == i], n, rho, ks, sigma) for i, (rho, ks, sigma) in enumerate(VASE_MATERIALS)
+             if np.any(cell == i)]
 
     def material(points: np.ndarray):
-        c = vase_cell(points)
+        c = cells(points)
         rho = np.array([m[0] for m in VASE_MATERIALS])[c]
         ks = np.array([m[1] for m in VASE_MATERIALS])[c]
         return rho, ks, np.array([m[2] for m in VASE_MATERIALS])[c]
@@ -328,4 +337,5 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
     out["heldout-bowl-small"] = lambda: bowl("heldout-bowl-small", radius=35.0, span=120.0, z=10.0,
                                              rho=(0.3, 0.6, 0.9))
     out["heldout-vase-banded"] = lambda: banded_vase("heldout-vase-banded")
+    out["heldout-vase-checker"] = lambda: banded_vase("heldout-vase-checker", checker_cell)
     return out
