@@ -26,15 +26,15 @@ from PySide6.QtCore import QObject, Signal
 
 from app.jobs import Jobs
 from app.notify import Notifier
-from core.errors import Cancelled, InvalidInput
+from core.errors import Cancelled, InvalidInput, ResultsMismatch
 from core.estimation import (
     DEFAULT_METHOD,
     Estimation,
     Inspection,
     PixelObservations,
+    checked_maps_job,
     estimate_job,
     inspection_job,
-    maps_job,
     partial_maps,
     value_at,
 )
@@ -42,6 +42,8 @@ from core.estimation.remarks import remarks
 from core.progress import Progress
 from core.relight import session_residuals, write_residuals
 from core.session import Session
+from core.session.provenance import InputsCheck
+from core.session.results import absent_map
 
 log = logging.getLogger("reflectscan.app")
 #: jobs that write the session's textures: no estimation while one runs
@@ -152,12 +154,19 @@ class EstimationController(QObject):
     inspection_changed(object) : the :class:`core.estimation.Inspection` of the shown folder, or None.
     finished(Estimation) : an estimation ended and its folder is shown.
     folders_changed(list) : the session's results folders.
+    notice_changed(str) : :attr:`notice` changed.
+
+    Attributes
+    ----------
+    notice : what to say of the shown maps: that they are stale (a light re-captured, added or removed since
+        they were estimated; :class:`core.session.provenance.InputsCheck`), or "".
     """
 
     maps_changed = Signal(object)
     inspection_changed = Signal(object)
     finished = Signal(object)
     folders_changed = Signal(object)
+    notice_changed = Signal(str)
 
     def __init__(self, jobs: Jobs, notifier: Notifier, parent: QObject | None = None):
         super().__init__(parent)
@@ -171,6 +180,8 @@ class EstimationController(QObject):
         self._run_maps: dict[str, np.ndarray] = {}
         self._maps_next: tuple[Session, str, tuple[str, str] | None] | None = None
         self._maps_gen = 0                            # counts the maps asked for: only the last are shown
+        self.notice = ""
+        self._shown_from: tuple[Any, str] | None = None   # (session root, folder) of the maps read and shown
 
     # ---------------------------------------------------------- session
     def set_session(self, session: Session | None) -> None:
@@ -210,14 +221,22 @@ class EstimationController(QObject):
             self._maps_next = (session, results, difference)
             self.jobs.cancel("maps")
             return True
-        self.jobs.start("maps", maps_job, session, results, difference,
+        self.jobs.start("maps", checked_maps_job, session, results, difference,
                         on_result=lambda maps: self._maps_read(maps, session, results, gen),
                         on_error=self._maps_failed, on_end=self._maps_ended)
         return True
 
-    def _maps_read(self, maps: dict[str, np.ndarray], session: Session, results: str, gen: int) -> None:
+    def _maps_read(self, read: tuple[dict[str, np.ndarray], InputsCheck], session: Session, results: str,
+                   gen: int) -> None:
         if gen != self._maps_gen or session is not self.session or results != self.results:
             return                                    # a newer request (or an estimation) came meanwhile
+        maps, check = read
+        if not maps and self._shown_from == (session.root, results):   # they went while shown: say so, once
+            folder = session.root / results
+            why = absent_map(folder) if os.path.lexists(folder) else "is gone (removed or moved outside the window)"
+            self.notifier.report(InvalidInput(f"{folder}: {why}; its maps are no longer shown"))
+        self._shown_from = (session.root, results) if maps else None
+        self._set_notice(check.message() if maps and check.stale else "")
         self._set_maps(maps)
         if maps and session.lights:
             self._inspect(session, results, maps)
@@ -225,7 +244,9 @@ class EstimationController(QObject):
     def _maps_failed(self, exc: BaseException) -> None:
         if isinstance(exc, Cancelled):
             return
-        self.notifier.report(exc)
+        self._shown_from = None
+        self._set_notice("")
+        self.notifier.report(exc, once=isinstance(exc, ResultsMismatch))   # maps of other geometry: said once
         if self.difference is not None:              # the difference asked for: the maps again without it
             self.difference = None
             self.show_folder(self.results)
@@ -237,6 +258,13 @@ class EstimationController(QObject):
         if pending is not None and pending[0] is self.session and pending[1] == self.results:
             self.difference = pending[2]
             self.show_folder(pending[1])
+
+    def _set_notice(self, notice: str) -> None:
+        if notice != self.notice:
+            self.notice = notice
+            if notice:
+                log.warning("%s", notice)
+            self.notice_changed.emit(notice)
 
     def _set_maps(self, maps: dict[str, np.ndarray]) -> None:
         self.maps = maps

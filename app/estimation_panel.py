@@ -2,8 +2,9 @@
 
 It reads its widgets into the job's settings and calls the
 :class:`app.estimation_controller.EstimationController`; it keeps no state.
-Below: which results folder the maps view shows, *Residuals* (re-render the
-captures from the maps) and the difference of two folders' albedo (Fig. 11).
+Below: which results folder the maps view shows (and a notice when its maps are
+stale), *Residuals* (re-render the captures from the maps) and the difference of
+two folders' albedo (Fig. 11).
 """
 
 from __future__ import annotations
@@ -31,6 +32,15 @@ from core.selection import TH1_DEG, TH2_DEG
 #: the estimation's stages, in order, as its progress names them
 STAGES = ("classification", "form factors", "diffuse", "interreflection shift", "specular residuals", "specular fit",
           "interpolation", "writing")
+
+
+def notice_label() -> QLabel:
+    """A hidden, word-wrapped label for a notice (amber: not an error)."""
+    label = QLabel()
+    label.setWordWrap(True)
+    label.setStyleSheet("color: #b07000;")
+    label.hide()
+    return label
 
 
 class EstimationPanel(QWidget):
@@ -82,6 +92,8 @@ class EstimationPanel(QWidget):
         for w in (self.diff_a, QLabel("-"), self.diff_b, self.diff_button):
             diff.addWidget(w)
         lay.addRow("show folder", self.shown)
+        self.notice = notice_label()      # the shown maps are stale (the controller's notice); hidden when none
+        lay.addRow(self.notice)
         lay.addRow(self.residuals_row)
         lay.addRow("difference", diff)
         self.row.start.clicked.connect(self.run)
@@ -90,6 +102,7 @@ class EstimationPanel(QWidget):
         self.diff_button.clicked.connect(lambda: controller.show_difference(self.diff_a.currentText(),
                                                                             self.diff_b.currentText()))
         controller.folders_changed.connect(self.show_folders)
+        controller.notice_changed.connect(self.show_notice)
         jobs.progress.connect(self._progress)
 
     def settings(self) -> dict[str, Any]:
@@ -114,6 +127,10 @@ class EstimationPanel(QWidget):
             self.shown.setCurrentText(self.controller.results)
         if len(folders) > 1 and self.diff_a.currentText() == self.diff_b.currentText():
             self.diff_b.setCurrentIndex(1 if self.diff_a.currentIndex() == 0 else 0)
+
+    def show_notice(self, notice: str) -> None:
+        self.notice.setText(notice)
+        self.notice.setVisible(bool(notice))
 
     def _progress(self, kind: str, stage: str, done: int, total: int) -> None:
         # in the bar, not in a label: a label whose text changes size re-lays the window out,

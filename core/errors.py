@@ -47,3 +47,8 @@ class InvalidRig(InvalidInput):
 
 class Cancelled(ReflectScanError):
     """A long job was stopped by the operator; nothing half-written remains."""
+
+
+class ResultsMismatch(InvalidSession):
+    """A results folder's maps were estimated on other geometry (another range scan or rig) than its session's
+    (``core.session.provenance``): they are not used."""

@@ -224,8 +224,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "gui":                  # but the window's event loop may not run Python for a while:
             _release(taken)                        # SIGTERM keeps its default action there
         import numpy as np
+
+        from reflectscan.options import WARNINGS, print_warnings
+        WARNINGS.clear()
         with np.errstate(all="ignore"):   # NaN marks what is not measured: no floating-point chatter on stderr
-            return int(args._run(args) or 0)
+            code = int(args._run(args) or 0)
+        print_warnings()                  # after the run's own lines; a refusal (raised) stays one line
+        return code
     except Cancelled as e:
         print(f"{command}: cancelled: {e}", file=sys.stderr)
         return 130

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import unicodedata
 from pathlib import Path
+from typing import Any
 
 from core.errors import InvalidInput
 
@@ -158,3 +160,24 @@ def light_list(spec: str | list[int], n_lights: int) -> list[int]:
         return parse_lights(spec, n_lights)
     except InvalidInput as e:
         raise InvalidInput(f"--lights: {e}") from None
+
+
+#: warning lines of the running command, printed on stderr once it succeeded (a refusal stays one line)
+WARNINGS: list[str] = []
+
+
+def check_results(session: Any, results: str, command: str) -> None:
+    """Refuse the maps of ``results`` when they are of other geometry (:class:`core.errors.ResultsMismatch`,
+    one line and exit 2); when they are stale, a ``warning:`` line for the end of the run (:data:`WARNINGS`;
+    :func:`core.session.provenance.require_inputs`, ``docs/session_format.md``)."""
+    from core.session.provenance import require_inputs
+    check = require_inputs(session, results)
+    if check.stale:
+        WARNINGS.append(shown(f"reflectscan {command}: warning: {check.message()}"))
+
+
+def print_warnings() -> None:
+    """Print (on stderr) and forget the :data:`WARNINGS` of the command that ran."""
+    for line in WARNINGS:
+        print(line, file=sys.stderr)
+    WARNINGS.clear()

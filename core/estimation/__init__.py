@@ -14,6 +14,7 @@ from core.estimation.maps import (
     STATUS_COLOURS,
     STATUS_NAMES,
     albedo_difference,
+    checked_maps_job,
     display_range,
     maps_job,
     partial_maps,
@@ -26,7 +27,7 @@ from core.estimation.specular import fit_specular
 __all__ = ["BASE_MAPS", "COMBINES", "DEFAULT_METHOD", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE",
            "ROW_SCAN", "STATUS_COLOURS", "STATUS_NAMES", "WINDOW",
            "Classification", "DiffuseResult", "EstimateSettings", "Estimation", "Inspection", "PixelObservations",
-           "albedo_difference", "check_summary", "classify", "crease_band", "display_range", "error_table",
-           "estimate_diffuse", "estimate_job", "fill_specular", "fit_specular", "fitted_curve", "fold_profile",
-           "inspection_job",
+           "albedo_difference", "check_summary", "checked_maps_job", "classify", "crease_band", "display_range",
+           "error_table", "estimate_diffuse", "estimate_job", "fill_specular", "fit_specular", "fitted_curve",
+           "fold_profile", "inspection_job",
            "map_errors", "maps_job", "partial_maps", "regions", "result_maps", "value_at"]

@@ -22,6 +22,7 @@ import numpy as np
 from core.errors import InvalidInput
 from core.progress import Progress
 from core.session import RGB, Session, images
+from core.session.provenance import InputsCheck, check_inputs, require_inputs
 from core.session.results import STATUS_COLOURS, absent_map, read_codes
 
 #: names of the maps :func:`result_maps` reads from the contract's files
@@ -34,7 +35,8 @@ COMPLETED_MAP = "completed geometry"
 #: the specular status codes 0-4 and their preview colours (RGB, 8 bit)
 STATUS_NAMES = ("no surface", "estimated", "window", "row scan", "not estimated")
 __all__ = ["BASE_MAPS", "COMPLETED_MAP", "PARTIAL_NAMES", "STATUS_COLOURS", "STATUS_NAMES", "albedo_difference",
-           "display_range", "maps_job", "partial_maps", "residual_files", "residual_maps", "result_maps", "value_at"]
+           "checked_maps_job", "display_range", "maps_job", "partial_maps", "residual_files", "residual_maps",
+           "result_maps", "value_at"]
 RESIDUAL_FILE = re.compile(r"light_(\d+)\.exr$")
 
 
@@ -43,8 +45,10 @@ def result_maps(session: Session, results: str = "results") -> dict[str, np.ndar
 
     Raises
     ------
-    InvalidSession naming a file of the wrong size, channels or content.
+    InvalidSession naming a file of the wrong size, channels or content; ResultsMismatch when the maps are of
+    other geometry (:func:`core.session.provenance.require_inputs`).
     """
+    require_inputs(session, results)
     m = session.maps(results)
     out: dict[str, np.ndarray] = {}
     for name, arr in (("albedo", m.albedo), ("Ks", m.specular), ("sigma", m.roughness)):
@@ -72,6 +76,14 @@ def maps_job(session: Session, results: str = "results",
         maps[f"difference {a} - {b}"] = albedo_difference(session, a, b)
     yield Progress("reading maps", 2, 2)
     return maps
+
+
+def checked_maps_job(session: Session, results: str = "results", difference: tuple[str, str] | None = None
+                     ) -> Generator[Progress, None, tuple[dict[str, np.ndarray], InputsCheck]]:
+    """Job: :func:`maps_job` (which refuses maps of other geometry) and how the maps' recorded inputs compare
+    with the session now (:func:`core.session.provenance.check_inputs`: are they stale?)."""
+    maps = yield from maps_job(session, results, difference)
+    return maps, check_inputs(session, results)
 
 
 def _codes(session: Session, path: Path) -> np.ndarray | None:
@@ -114,10 +126,11 @@ def albedo_difference(session: Session, a: str, b: str) -> np.ndarray:
 
     Raises
     ------
-    InvalidInput naming the folder without an ``albedo.exr``.
+    InvalidInput naming the folder without an ``albedo.exr``; ResultsMismatch for maps of other geometry.
     """
     maps = []
     for name in (a, b):
+        require_inputs(session, name)
         alb = session.maps(name).albedo
         if alb is None:
             raise InvalidInput(f"{session.root / name}: {absent_map(session.root / name)} (run the estimation first)")

@@ -42,6 +42,7 @@ from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_normal_window
 from core.session import Session, check_results_target, is_periodic, make_temp, publish, write_results
 from core.session.lock import SessionLock
+from core.session.provenance import inputs_record
 
 
 @dataclass(frozen=True)
@@ -199,8 +200,9 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
     own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
                                                           for e in session.manifest.get("textures", [])]
     target = check_results_target(session.root, results, own)
-    timer = _Timer()
     lights = session_lights(session)
+    inputs = inputs_record(session, lights)   # what the maps rest on (docs/session_format.md); not timed
+    timer = _Timer()
     normal_window = _normal_window(session, cfg.normal_window)
     kw: dict[str, Any] = {} if cfg.rays_per_patch is None else {"rays_per_patch": cfg.rays_per_patch}
     geom = geometry or SessionGeometry(session, seed=cfg.seed, use_cache=cfg.use_cache,
@@ -217,6 +219,7 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
         diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer, first)
         with timer.stage("writing"):
             summary = _summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer)
+            summary["inputs"] = inputs
             summary["texture_noise"] = {"relative": round(spec.noise, 6),
                                         "lobe_share": round(significance_share(spec.noise), 6)}
             if not np.isfinite(diff.albedo[geom.valid]).any():

@@ -15,6 +15,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.session import Session, estimate_mask, fill_nearest, images, known_pixels, srgb_encode, to_uint8, to_uint16
+from core.session.provenance import require_inputs
 from core.session.results import absent_map
 
 #: roughness (radians) that maps to 1.0 in the 8-bit roughness texture
@@ -47,8 +48,10 @@ class ExportMaps:
 
         Raises
         ------
-        InvalidInput when the folder has no albedo map.
+        InvalidInput when the folder has no albedo map; ResultsMismatch when the maps are of other geometry
+        (:func:`core.session.provenance.require_inputs`).
         """
+        require_inputs(session, results)
         maps = session.maps(results)
         before = _identity(maps.folder)
         _ = maps.albedo, maps.specular, maps.roughness      # all three now, from one and the same folder

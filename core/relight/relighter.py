@@ -24,6 +24,7 @@ from core.scene import SessionGeometry, direct_radiance, dot, radiosity, session
 from core.scene.completion import Completion, completion
 from core.scene.strip_gather import corner_incidence
 from core.session import fill_nearest, known_pixels
+from core.session.provenance import require_inputs
 from core.session.results import absent_map
 
 #: roughness (radians) used where no roughness map exists (Ks is then 0 and it has no effect)
@@ -110,8 +111,10 @@ class Relighter:
 
         Raises
         ------
-        InvalidInput when the folder holds no maps (names the folder).
+        InvalidInput when the folder holds no maps (names the folder); ResultsMismatch when they are of other
+        geometry (:func:`core.session.provenance.require_inputs`).
         """
+        require_inputs(session, results)
         maps = session.maps(results)
         if not maps.exists() or maps.albedo is None:
             raise InvalidInput(f"{maps.folder}: {absent_map(maps.folder)} (no {results!r} maps: run the estimation "

@@ -160,7 +160,7 @@ def read_summary(folder: Path) -> dict[str, Any] | None:
 
     Read as strictly as the manifest (:mod:`core.session.jsonio`: no NaN, no duplicate keys, no
     absurd numbers or nesting, no FIFO); the keys the product reads back (``method``, ``lights``,
-    ``thresholds``, ``normal_window``) must have their types.
+    ``thresholds``, ``normal_window``, ``inputs``: :mod:`core.session.provenance`) must have their types.
 
     Raises
     ------
@@ -173,7 +173,7 @@ def read_summary(folder: Path) -> dict[str, Any] | None:
     if not isinstance(d, dict):
         raise InvalidSession(p, "must hold a JSON object")
     kinds = {"method": (str, "a string"), "lights": (list, "a list of candidate lights"),
-             "thresholds": (dict, "an object"), "normal_window": (int, "an integer")}
+             "thresholds": (dict, "an object"), "normal_window": (int, "an integer"), "inputs": (dict, "an object")}
     for key, (kind, what) in kinds.items():
         v = d.get(key)
         if v is not None and (not isinstance(v, kind) or isinstance(v, bool)):

@@ -66,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     for name, what in ((args.a, "A"), (args.b, "B")):
         if name in ("", ".", "..") or "/" in name or "\\" in name or name.startswith("."):
             raise InvalidInput(f"{what} {name!r}: give the name of a results folder inside the session, e.g. results")
+        options.check_results(session, name, NAME)
         m = session.maps(name)
         if m.albedo is None:
             folder = session.root / name

@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
         refuse_existing(args.out, args.format)
     session = Session.open(args.session)
     refuse_session_files(session, args.out, export_files(args.out, args.format), what="export")
+    options.check_results(session, args.results, NAME)
     model = build_model(session, args.results)
     try:
         files = write_staged(lambda target: WRITERS[args.format](model, target), args.out)

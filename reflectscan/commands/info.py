@@ -10,6 +10,7 @@ import numpy as np
 from core.errors import InvalidSession
 from core.estimation import check_summary
 from core.session import Session
+from core.session.provenance import InputsCheck, check_inputs
 from core.session.results import CODE_MAPS, read_codes
 from reflectscan.options import shown
 
@@ -30,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
     valid = s.valid
     sel = s.selection()          # read everything before printing anything
     folders = checked_folders(s)
+    inputs = {name: check_inputs(s, name) for name in folders if name != "ground_truth"}
     obj = s.manifest.get("object", {})
     print(f"session   {shown(s.root)}")
     if isinstance(obj, dict) and obj:
@@ -43,7 +45,19 @@ def run(args: argparse.Namespace) -> int:
     print(f"captured  {len(lights)} light(s): {', '.join(map(str, lights)) if lights else 'none'}")
     print(f"selection {'lights ' + ', '.join(map(str, sel['lights'])) if sel else 'none'}")
     print(f"results   {shown(', '.join(folders)) if folders else 'none'}")
+    for name, check in inputs.items():
+        print(shown(f"inputs    {name}: {inputs_line(check)}"))
     return 0
+
+
+def inputs_line(check: InputsCheck) -> str:
+    """What ``info`` says of a results folder's recorded inputs (:func:`core.session.provenance.check_inputs`)."""
+    if not check.recorded:
+        why = "it records no inputs" if check.file.is_file() else "no estimation.json"
+        return f"not checked ({why}: an older version or another tool made these maps)"
+    if check.state == "current":
+        return "current (the range, rig and textures they were estimated from)"
+    return check.problem()
 
 
 def checked_folders(s: Session) -> list[str]:
@@ -60,6 +74,7 @@ def checked_folders(s: Session) -> list[str]:
         try:
             _ = maps.albedo, maps.specular, maps.roughness
             check_summary(s, name)   # its types and values, as the window's inspector checks them
+            check_inputs(s, name)    # its record of inputs, and every file that record names
             for code_map in CODE_MAPS:
                 read_codes(maps.folder / code_map, s.width, s.height)
         except InvalidSession as e:

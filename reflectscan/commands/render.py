@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
     refuse_session_files(session, out)
     check_output_file(out, replace=args.replace)   # then an existing file, unless --replace
+    options.check_results(session, args.results, NAME)
     rl = Relighter.from_session(session, args.results)
     camera, light_world = view_camera(rl, args.view, light, size)
     if light_inside(rl.x, rl.n, light_world):

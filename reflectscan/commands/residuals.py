@@ -34,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     if not session.lights:
         raise InvalidInput(f"{session.root}: no captured texture to compare with")
     residual_targets(session, args.results, session.lights)   # where it writes, before any work
+    options.check_results(session, args.results, NAME)
     rl = Relighter.from_session(session, args.results)
     with SessionLock(session.root, "reflectscan residuals"):
         return _residuals(session, rl, args)

@@ -1,0 +1,68 @@
+"""The window and results that rest on other inputs: maps copied from another session of the same size are said
+once and neither shown, relit nor exported (estimating again still works); stale maps are shown with a notice."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from core.estimation import estimate_job
+from core.progress import run
+from core.session import Session
+from core.sim import simulate_session
+from tests.app.test_bad_sessions import messages
+from tests.app.test_workflow import open_wait, wait_job
+
+TIMEOUT = 60000
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory: Any) -> tuple[Path, Path]:
+    """A 64 x 32 duck estimated (conventional) and a sphere of the same size and rig, not estimated."""
+    root = tmp_path_factory.mktemp("provenance_window")
+    for name in ("duck", "sphere"):
+        simulate_session(root / name, name, size=(64, 32), lights=[2, 27], interreflection=False)
+    run(estimate_job(Session.open(root / "duck"), "conventional"))
+    return root / "duck", root / "sphere"
+
+
+def test_maps_copied_from_another_session_are_said_once_and_not_shown_relit_or_exported(
+        qtbot: Any, make_window: Any, pair: tuple[Path, Path], tmp_path: Path) -> None:
+    folder = Path(shutil.copytree(pair[1], tmp_path / "sphere"))
+    shutil.copytree(pair[0] / "results", folder / "results")
+    win = make_window(None, None)
+    assert open_wait(qtbot, win, folder)
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+    summary = folder / "results" / "estimation.json"
+    assert len(messages(win)) == 1 and messages(win)[0].startswith(f"{summary}: these maps are of other geometry")
+    assert win.estimation.maps == {} and win.relight.mode != "relit" and win.relight.model.live is None
+    dlg = win.export_dialog()
+    qtbot.addWidget(dlg)
+    dlg.set_format("glb")
+    dlg.folder.setText(str(tmp_path / "out"))
+    wait_job(qtbot, win, "export", dlg.export_button.click)
+    errors = [ln for ln in dlg.log.toPlainText().splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1 and str(summary) in errors[0] and not list(tmp_path.glob("out/**/*.*"))
+    with qtbot.waitSignal(win.estimation.finished, timeout=TIMEOUT):
+        win.estimation.run("conventional", "results")               # the estimate action still works
+    qtbot.waitUntil(lambda: not win.jobs.busy() and bool(win.estimation.maps), timeout=TIMEOUT)
+    qtbot.waitUntil(lambda: win.relight.mode == "relit" and not win.jobs.busy(), timeout=TIMEOUT)
+    assert len(messages(win)) == 1, messages(win)
+
+
+def test_stale_maps_are_shown_with_a_notice_in_the_estimation_panel(qtbot: Any, make_window: Any,
+                                                                   pair: tuple[Path, Path], tmp_path: Path) -> None:
+    folder = Path(shutil.copytree(pair[0], tmp_path / "duck"))
+    s = Session.open(folder)
+    s.add_texture(27, s.texture(27) * np.float32(1.02))
+    win = make_window(None, None)
+    assert open_wait(qtbot, win, folder)
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+    assert "albedo" in win.estimation.maps and not messages(win)
+    notice = win.estimation_panel.notice
+    assert notice.isVisible() and "light 27 re-captured" in notice.text()
+    assert win.relight.mode == "relit"                                # stale maps still fit the geometry
