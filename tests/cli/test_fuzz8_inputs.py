@@ -112,7 +112,7 @@ def test_info_prints_a_manifests_control_characters_as_escapes(session_copy, cli
     assert code == 0, err
     lines = out.splitlines()
     assert [ln.split()[0] for ln in lines] == ["session", "object", "size", "rig", "valid", "captured",
-                                              "selection", "results"]
+                                              "selection", "results", "inputs"]
     assert lines[1] == r"object    duck\nline2\r\x1b[2J (lab \u202ereversed)"
 
 
