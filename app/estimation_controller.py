@@ -244,7 +244,6 @@ class EstimationController(QObject):
     def _maps_failed(self, exc: BaseException) -> None:
         if isinstance(exc, Cancelled):
             return
-        self._shown_from = None
         self._set_notice("")
         self.notifier.report(exc, once=isinstance(exc, ResultsMismatch))   # maps of other geometry: said once
         if self.difference is not None:              # the difference asked for: the maps again without it
@@ -268,6 +267,7 @@ class EstimationController(QObject):
 
     def _set_maps(self, maps: dict[str, np.ndarray]) -> None:
         self.maps = maps
+        self._shown_from = self._shown_from if maps else None     # no maps shown: none can go
         self.maps_changed.emit(dict(maps))
 
     def _inspect(self, session: Session, results: str, maps: dict[str, np.ndarray]) -> None:
