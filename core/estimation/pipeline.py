@@ -40,9 +40,8 @@ from core.estimation.specular import fit_specular, lobe_consistent, lobe_signifi
 from core.progress import Ahead, Progress
 from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_normal_window
-from core.session import Session, check_results_target, is_periodic, make_temp, publish, write_results
+from core.session import Session, check_results_target, inputs_record, is_periodic, make_temp, publish, write_results
 from core.session.lock import SessionLock
-from core.session.provenance import inputs_record
 
 
 @dataclass(frozen=True)
@@ -200,8 +199,7 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
     own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
                                                           for e in session.manifest.get("textures", [])]
     target = check_results_target(session.root, results, own)
-    lights = session_lights(session)
-    inputs = inputs_record(session, lights)   # what the maps rest on (docs/session_format.md); not timed
+    inputs = inputs_record(session, lights := session_lights(session))   # what the maps rest on; not timed
     timer = _Timer()
     normal_window = _normal_window(session, cfg.normal_window)
     kw: dict[str, Any] = {} if cfg.rays_per_patch is None else {"rays_per_patch": cfg.rays_per_patch}
@@ -218,8 +216,7 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
         textures, cls, first, F = yield from _inputs(session, geom, lights, cfg, timer)
         diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer, first)
         with timer.stage("writing"):
-            summary = _summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer)
-            summary["inputs"] = inputs
+            summary = {**_summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer), "inputs": inputs}
             summary["texture_noise"] = {"relative": round(spec.noise, 6),
                                         "lobe_share": round(significance_share(spec.noise), 6)}
             if not np.isfinite(diff.albedo[geom.valid]).any():
