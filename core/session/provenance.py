@@ -62,24 +62,25 @@ def file_digest(path: str | Path) -> str:
     return digest
 
 
+def rig_values(session: Session) -> dict[str, Any]:
+    """What of the rig the estimation reads, resolved: every column's head angle (degrees), the camera, the
+    candidates (mm), the light intensity and the sensor's full scale, with the image's width and height."""
+    rig = session.rig
+    return {"column_angles_deg": [float(a) for a in rig.column_angles_deg],
+            "camera_head_mm": [float(x) for x in rig.camera_head],
+            "lights_head_mm": [[float(x) for x in p] for p in rig.lights_head],
+            "light_intensity": float(rig.light_intensity), "sensor_full_scale": float(rig.full_scale),
+            "width": int(session.width), "height": int(session.height)}
+
+
 def rig_digest(session: Session) -> str:
-    """SHA-256 (hex) of the canonical JSON (sorted keys, no spaces) of the rig, width and height of ``session``.
+    """SHA-256 (hex) of the canonical JSON (sorted keys, no spaces) of :func:`rig_values`.
 
-    The rig as the manifest's ``rig`` object is written (:meth:`Rig.to_dict`), every number as a float, so
-    rewriting ``session.json`` (another order, spacing, ``0`` written ``0.0``) does not change it.
+    So a manifest rewritten (another order, spacing, ``0`` written ``0.0``, the column angles as a list
+    instead of ``{start, step}``, the rig renamed, a key the estimation does not read) is the same rig.
     """
-    doc = {"height": session.height, "rig": _floats(session.rig.to_dict()), "width": session.width}
-    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+    text = json.dumps(rig_values(session), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
-
-
-def _floats(v: Any) -> Any:
-    """``v`` with every JSON number a float (``0`` and ``0.0`` are one number)."""
-    if isinstance(v, dict):
-        return {k: _floats(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_floats(x) for x in v]
-    return float(v) if isinstance(v, int) and not isinstance(v, bool) else v
 
 
 def _texture_file(session: Session, light: int) -> Path | None:

@@ -64,9 +64,14 @@ def test_the_estimation_records_the_digests_of_its_range_textures_and_rig(duck: 
     assert rec["textures"] == [{"light": x, "sha256": sha256(duck / f"textures/light_{x:02d}.exr")} for x in LIGHTS]
     assert rec["captured"] == LIGHTS
     m = json.loads((duck / "session.json").read_text())
-    rig = json.loads(json.dumps(m["rig"]), parse_int=float)    # every number of the rig a float: 0 is 0.0
-    canonical = json.dumps({"height": m["height"], "rig": rig, "width": m["width"]}, sort_keys=True,
-                           separators=(",", ":"))
+    rig, spec = m["rig"], m["rig"]["column_angles_deg"]
+    values = {"column_angles_deg": [spec["start"] + k * spec["step"] for k in range(m["width"])],
+              "camera_head_mm": [float(x) for x in rig["camera_head_mm"]],
+              "lights_head_mm": [[float(x) for x in p] for p in rig["lights_head_mm"]],
+              "light_intensity": float(rig["light_intensity"]),
+              "sensor_full_scale": float(rig.get("sensor_full_scale", 2.0)), "width": m["width"],
+              "height": m["height"]}
+    canonical = json.dumps(values, sort_keys=True, separators=(",", ":"))
     assert rec["rig_sha256"] == hashlib.sha256(canonical.encode()).hexdigest() == rig_digest(Session.open(duck))
     assert "inputs" not in summary(duck)["timings_s"]
     assert check_inputs(Session.open(duck)).state == "current"
@@ -170,3 +175,16 @@ def test_digests_are_cached_by_file_identity_and_follow_a_rewrite(tmp_path: Path
     os.mkfifo(tmp_path / "fifo")
     with pytest.raises(InvalidSession, match="not a regular file"):
         file_digest(tmp_path / "fifo")                      # refused, never opened (it would block)
+
+
+def test_a_rig_rewritten_in_another_form_is_the_same_rig(duck: Path) -> None:
+    """The column angles as a list instead of {start, step}, the rig renamed, integers for floats and a key
+    the estimation does not read: the same geometry (the digest had covered the manifest's form)."""
+    m = json.loads((duck / "session.json").read_text())
+    spec = m["rig"]["column_angles_deg"]
+    m["rig"]["column_angles_deg"] = [spec["start"] + k * spec["step"] for k in range(m["width"])]
+    m["rig"]["name"] = "renamed by another lab"
+    m["rig"]["camera_head_mm"] = [int(x) if float(x).is_integer() else x for x in m["rig"]["camera_head_mm"]]
+    m["rig"]["their_calibration_note"] = "re-measured 2026-12-01"
+    (duck / "session.json").write_text(json.dumps(m, indent=1))
+    assert check_inputs(Session.open(duck)).state == "current"
