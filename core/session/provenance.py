@@ -66,7 +66,7 @@ def rig_values(session: Session) -> dict[str, Any]:
     """What of the rig the estimation reads, resolved: every column's head angle (degrees), the camera, the
     candidates (mm), the light intensity and the sensor's full scale, with the image's width and height."""
     rig = session.rig
-    return {"column_angles_deg": [float(a) for a in rig.column_angles_deg],
+    return {"column_angles_deg": [round(float(a) % 360.0, 9) for a in rig.column_angles_deg],   # read modulo 360
             "camera_head_mm": [float(x) for x in rig.camera_head],
             "lights_head_mm": [[float(x) for x in p] for p in rig.lights_head],
             "light_intensity": float(rig.light_intensity), "sensor_full_scale": float(rig.full_scale),

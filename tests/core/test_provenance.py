@@ -65,7 +65,7 @@ def test_the_estimation_records_the_digests_of_its_range_textures_and_rig(duck: 
     assert rec["captured"] == LIGHTS
     m = json.loads((duck / "session.json").read_text())
     rig, spec = m["rig"], m["rig"]["column_angles_deg"]
-    values = {"column_angles_deg": [spec["start"] + k * spec["step"] for k in range(m["width"])],
+    values = {"column_angles_deg": [round((spec["start"] + k * spec["step"]) % 360, 9) for k in range(m["width"])],
               "camera_head_mm": [float(x) for x in rig["camera_head_mm"]],
               "lights_head_mm": [[float(x) for x in p] for p in rig["lights_head_mm"]],
               "light_intensity": float(rig["light_intensity"]),
@@ -178,11 +178,12 @@ def test_digests_are_cached_by_file_identity_and_follow_a_rewrite(tmp_path: Path
 
 
 def test_a_rig_rewritten_in_another_form_is_the_same_rig(duck: Path) -> None:
-    """The column angles as a list instead of {start, step}, the rig renamed, integers for floats and a key
+    """The column angles as a list instead of {start, step} (every other one written 360 degrees lower), the rig
+    renamed, integers for floats and a key
     the estimation does not read: the same geometry (the digest had covered the manifest's form)."""
     m = json.loads((duck / "session.json").read_text())
     spec = m["rig"]["column_angles_deg"]
-    m["rig"]["column_angles_deg"] = [spec["start"] + k * spec["step"] for k in range(m["width"])]
+    m["rig"]["column_angles_deg"] = [spec["start"] + k * spec["step"] - 360.0 * (k % 2) for k in range(m["width"])]
     m["rig"]["name"] = "renamed by another lab"
     m["rig"]["camera_head_mm"] = [int(x) if float(x).is_integer() else x for x in m["rig"]["camera_head_mm"]]
     m["rig"]["their_calibration_note"] = "re-measured 2026-12-01"
