@@ -6,6 +6,7 @@ Kept small and generic on purpose; folder-specific fixtures live in the
 
 from __future__ import annotations
 
+import shutil
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -131,6 +132,34 @@ def make_session(tmp_path: Path) -> Callable[..., Session]:
         return s
 
     return factory
+
+
+@pytest.fixture(scope="module")
+def prov_pair(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A 64 x 32 duck estimated (conventional) and a sphere of the same size and rig, not estimated (built once
+    per module; tests copy them: :func:`prov_duck`, :func:`prov_copied`)."""
+    from core.estimation import estimate_job
+    from core.progress import run
+    from core.sim import simulate_session
+    root = tmp_path_factory.mktemp("prov_pair")
+    for name in ("duck", "sphere"):
+        simulate_session(root / name, name, size=(64, 32), lights=[2, 27], interreflection=False)
+    run(estimate_job(Session.open(root / "duck"), "conventional"))
+    return root / "duck", root / "sphere"
+
+
+@pytest.fixture
+def prov_duck(prov_pair: tuple[Path, Path], tmp_path: Path) -> Path:
+    """A copy of :func:`prov_pair`'s duck."""
+    return Path(shutil.copytree(prov_pair[0], tmp_path / "duck"))
+
+
+@pytest.fixture
+def prov_copied(prov_pair: tuple[Path, Path], tmp_path: Path) -> Path:
+    """A copy of :func:`prov_pair`'s sphere holding the duck's results folder as it is."""
+    folder = Path(shutil.copytree(prov_pair[1], tmp_path / "sphere"))
+    shutil.copytree(prov_pair[0] / "results", folder / "results")
+    return folder
 
 
 @pytest.fixture(autouse=True)

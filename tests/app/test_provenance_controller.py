@@ -14,34 +14,9 @@ import numpy as np
 import pytest
 
 from app.estimation_controller import EstimationController
-from core.estimation import estimate_job
-from core.progress import run
 from core.session import Session, provenance
-from core.sim import simulate_session
 
 TIMEOUT = 60000
-
-
-@pytest.fixture(scope="module")
-def pair(tmp_path_factory: Any) -> tuple[Path, Path]:
-    """A 64 x 32 duck estimated (conventional) and a sphere of the same size and rig, not estimated."""
-    root = tmp_path_factory.mktemp("provenance_app")
-    for name in ("duck", "sphere"):
-        simulate_session(root / name, name, size=(64, 32), lights=[2, 27], interreflection=False)
-    run(estimate_job(Session.open(root / "duck"), "conventional"))
-    return root / "duck", root / "sphere"
-
-
-@pytest.fixture
-def duck(pair: tuple[Path, Path], tmp_path: Path) -> Path:
-    return Path(shutil.copytree(pair[0], tmp_path / "duck"))
-
-
-@pytest.fixture
-def copied(pair: tuple[Path, Path], tmp_path: Path) -> Path:
-    folder = Path(shutil.copytree(pair[1], tmp_path / "sphere"))
-    shutil.copytree(pair[0] / "results", folder / "results")
-    return folder
 
 
 @pytest.fixture
@@ -59,12 +34,13 @@ def messages(ctl: EstimationController) -> list[str]:
 
 
 def test_maps_of_other_geometry_are_one_message_and_not_shown_and_estimate_still_works(
-        qtbot: Any, ctl: Any, copied: Path) -> None:
-    session = Session.open(copied)
+        qtbot: Any, ctl: Any, prov_copied: Path) -> None:
+    session = Session.open(prov_copied)
     shown(qtbot, ctl, session)
     assert ctl.maps == {} and ctl.notice == ""
     assert len(messages(ctl)) == 1, messages(ctl)
-    assert messages(ctl)[0].startswith(f"{copied / 'results' / 'estimation.json'}: these maps are of other geometry")
+    file = prov_copied / "results" / "estimation.json"
+    assert messages(ctl)[0].startswith(f"{file}: these maps are of other geometry")
     ctl.show_folder("results")                    # asked again at once (another view, a refresh): not said again
     qtbot.waitUntil(lambda: not ctl.jobs.busy("maps"), timeout=TIMEOUT)
     assert len(messages(ctl)) == 1 and ctl.maps == {}
@@ -74,35 +50,36 @@ def test_maps_of_other_geometry_are_one_message_and_not_shown_and_estimate_still
     assert "albedo" in ctl.maps and len(messages(ctl)) == 1 and ctl.notice == ""
 
 
-def test_stale_maps_are_shown_with_a_notice_naming_the_light(qtbot: Any, ctl: Any, duck: Path) -> None:
-    s = Session.open(duck)
+def test_stale_maps_are_shown_with_a_notice_naming_the_light(qtbot: Any, ctl: Any, prov_duck: Path) -> None:
+    s = Session.open(prov_duck)
     s.add_texture(2, s.texture(2) * np.float32(1.02))
     notices: list[str] = []
     ctl.notice_changed.connect(notices.append)
-    shown(qtbot, ctl, Session.open(duck))
+    shown(qtbot, ctl, Session.open(prov_duck))
     assert "albedo" in ctl.maps and not messages(ctl)
     assert notices == [ctl.notice] and "light 2 re-captured" in ctl.notice
-    assert ctl.notice.startswith(f"{duck / 'results' / 'estimation.json'}: these maps are stale")
+    assert ctl.notice.startswith(f"{prov_duck / 'results' / 'estimation.json'}: these maps are stale")
     ctl.show_folder("ground_truth")               # the ground truth is not stale: the notice goes
     qtbot.waitUntil(lambda: not ctl.jobs.busy("maps"), timeout=TIMEOUT)
     assert ctl.notice == "" and notices[-1] == ""
 
 
-def test_maps_without_a_record_are_shown_as_before(qtbot: Any, ctl: Any, copied: Path) -> None:
-    p = copied / "results" / "estimation.json"
+def test_maps_without_a_record_are_shown_as_before(qtbot: Any, ctl: Any, prov_copied: Path) -> None:
+    p = prov_copied / "results" / "estimation.json"
     p.write_text(json.dumps({k: v for k, v in json.loads(p.read_text()).items() if k != "inputs"}))
-    shown(qtbot, ctl, Session.open(copied))
+    shown(qtbot, ctl, Session.open(prov_copied))
     assert "albedo" in ctl.maps and not messages(ctl) and ctl.notice == ""
 
 
-def test_the_textures_are_hashed_in_the_worker_and_once(qtbot: Any, ctl: Any, duck: Path, monkeypatch: Any) -> None:
+def test_the_textures_are_hashed_in_the_worker_and_once(qtbot: Any, ctl: Any, prov_duck: Path,
+                                                        monkeypatch: Any) -> None:
     """Hashing is the worker's (not the GUI thread's), and a file unchanged is hashed once (cached)."""
     threads: list[str] = []
     digest = provenance.hashlib.file_digest
     monkeypatch.setattr(provenance.hashlib, "file_digest",
                         lambda *a: threads.append(threading.current_thread().name) or digest(*a))
     provenance._cache.clear()
-    session = Session.open(duck)
+    session = Session.open(prov_duck)
     shown(qtbot, ctl, session)
     assert "albedo" in ctl.maps and len(threads) == 3          # range.exr and the two textures
     assert threading.main_thread().name not in threads
@@ -112,16 +89,16 @@ def test_the_textures_are_hashed_in_the_worker_and_once(qtbot: Any, ctl: Any, du
 
 
 @pytest.mark.parametrize("how", ["removed", "a file"])
-def test_a_results_folder_that_goes_while_shown_is_one_message(qtbot: Any, ctl: Any, duck: Path, how: str) -> None:
-    shown(qtbot, ctl, Session.open(duck))
+def test_a_results_folder_that_goes_while_shown_is_one_message(qtbot: Any, ctl: Any, prov_duck: Path, how: str) -> None:
+    shown(qtbot, ctl, Session.open(prov_duck))
     assert "albedo" in ctl.maps
-    shutil.rmtree(duck / "results")
+    shutil.rmtree(prov_duck / "results")
     if how == "a file":
-        (duck / "results").write_text("not a folder\n")
+        (prov_duck / "results").write_text("not a folder\n")
     ctl.show_folder("results")
     qtbot.waitUntil(lambda: not ctl.jobs.busy("maps"), timeout=TIMEOUT)
     assert ctl.maps == {} and len(messages(ctl)) == 1, messages(ctl)
-    assert messages(ctl)[0].startswith(f"{duck / 'results'}: ") and "no longer shown" in messages(ctl)[0]
+    assert messages(ctl)[0].startswith(f"{prov_duck / 'results'}: ") and "no longer shown" in messages(ctl)[0]
     assert ("is gone" if how == "removed" else "is a file") in messages(ctl)[0]
     ctl.show_folder("results")                    # still gone: said once, not at every refresh
     qtbot.waitUntil(lambda: not ctl.jobs.busy("maps"), timeout=TIMEOUT)

@@ -8,32 +8,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 
-from core.estimation import estimate_job
-from core.progress import run
 from core.session import Session
-from core.sim import simulate_session
 from tests.app.test_bad_sessions import messages
 from tests.app.test_workflow import open_wait, wait_job
 
 TIMEOUT = 60000
 
 
-@pytest.fixture(scope="module")
-def pair(tmp_path_factory: Any) -> tuple[Path, Path]:
-    """A 64 x 32 duck estimated (conventional) and a sphere of the same size and rig, not estimated."""
-    root = tmp_path_factory.mktemp("provenance_window")
-    for name in ("duck", "sphere"):
-        simulate_session(root / name, name, size=(64, 32), lights=[2, 27], interreflection=False)
-    run(estimate_job(Session.open(root / "duck"), "conventional"))
-    return root / "duck", root / "sphere"
-
-
 def test_maps_copied_from_another_session_are_said_once_and_not_shown_relit_or_exported(
-        qtbot: Any, make_window: Any, pair: tuple[Path, Path], tmp_path: Path) -> None:
-    folder = Path(shutil.copytree(pair[1], tmp_path / "sphere"))
-    shutil.copytree(pair[0] / "results", folder / "results")
+        qtbot: Any, make_window: Any, prov_pair: tuple[Path, Path], tmp_path: Path) -> None:
+    folder = Path(shutil.copytree(prov_pair[1], tmp_path / "sphere"))
+    shutil.copytree(prov_pair[0] / "results", folder / "results")
     win = make_window(None, None)
     assert open_wait(qtbot, win, folder)
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
@@ -55,8 +41,8 @@ def test_maps_copied_from_another_session_are_said_once_and_not_shown_relit_or_e
 
 
 def test_stale_maps_are_shown_with_a_notice_in_the_estimation_panel(qtbot: Any, make_window: Any,
-                                                                   pair: tuple[Path, Path], tmp_path: Path) -> None:
-    folder = Path(shutil.copytree(pair[0], tmp_path / "duck"))
+                                                                   prov_duck: Path) -> None:
+    folder = prov_duck
     s = Session.open(folder)
     s.add_texture(27, s.texture(27) * np.float32(1.02))
     win = make_window(None, None)

@@ -7,7 +7,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -15,39 +14,15 @@ import numpy as np
 import pytest
 
 from core.errors import InvalidSession, ResultsMismatch
-from core.estimation import estimate_job, result_maps
+from core.estimation import result_maps
 from core.export import ExportMaps
 from core.progress import run
 from core.relight import Relighter
 from core.session import Session, copy_job
 from core.session.provenance import check_inputs, file_digest, require_inputs, rig_digest
-from core.sim import simulate_session
 
 SIZE = (64, 32)
 LIGHTS = [2, 27]
-
-
-@pytest.fixture(scope="module")
-def pair(tmp_path_factory: Any) -> tuple[Path, Path]:
-    """A duck estimated (conventional) and a sphere of the same size, not estimated (built once; tests copy)."""
-    root = tmp_path_factory.mktemp("provenance")
-    for name, obj in (("duck", "duck"), ("sphere", "sphere")):
-        simulate_session(root / name, obj, size=SIZE, lights=LIGHTS, interreflection=False)
-    run(estimate_job(Session.open(root / "duck"), "conventional"))
-    return root / "duck", root / "sphere"
-
-
-@pytest.fixture
-def duck(pair: tuple[Path, Path], tmp_path: Path) -> Path:
-    return Path(shutil.copytree(pair[0], tmp_path / "duck"))
-
-
-@pytest.fixture
-def sphere_with_duck_results(pair: tuple[Path, Path], tmp_path: Path) -> Path:
-    """The sphere holding the duck's results folder, copied as is (the same 64 x 32 size and rig)."""
-    folder = Path(shutil.copytree(pair[1], tmp_path / "sphere"))
-    shutil.copytree(pair[0] / "results", folder / "results")
-    return folder
 
 
 def sha256(path: Path) -> str:
@@ -58,12 +33,13 @@ def summary(folder: Path) -> dict[str, Any]:
     return json.loads((folder / "results" / "estimation.json").read_text())
 
 
-def test_the_estimation_records_the_digests_of_its_range_textures_and_rig(duck: Path) -> None:
-    rec = summary(duck)["inputs"]
-    assert rec["range_sha256"] == sha256(duck / "range.exr")
-    assert rec["textures"] == [{"light": x, "sha256": sha256(duck / f"textures/light_{x:02d}.exr")} for x in LIGHTS]
+def test_the_estimation_records_the_digests_of_its_range_textures_and_rig(prov_duck: Path) -> None:
+    rec = summary(prov_duck)["inputs"]
+    assert rec["range_sha256"] == sha256(prov_duck / "range.exr")
+    assert rec["textures"] == [{"light": x, "sha256": sha256(prov_duck / f"textures/light_{x:02d}.exr")}
+                               for x in LIGHTS]
     assert rec["captured"] == LIGHTS
-    m = json.loads((duck / "session.json").read_text())
+    m = json.loads((prov_duck / "session.json").read_text())
     rig, spec = m["rig"], m["rig"]["column_angles_deg"]
     values = {"column_angles_deg": [round((spec["start"] + k * spec["step"]) % 360, 9) for k in range(m["width"])],
               "camera_head_mm": [float(x) for x in rig["camera_head_mm"]],
@@ -72,17 +48,17 @@ def test_the_estimation_records_the_digests_of_its_range_textures_and_rig(duck: 
               "sensor_full_scale": float(rig.get("sensor_full_scale", 2.0)), "width": m["width"],
               "height": m["height"]}
     canonical = json.dumps(values, sort_keys=True, separators=(",", ":"))
-    assert rec["rig_sha256"] == hashlib.sha256(canonical.encode()).hexdigest() == rig_digest(Session.open(duck))
-    assert "inputs" not in summary(duck)["timings_s"]
-    assert check_inputs(Session.open(duck)).state == "current"
+    assert rec["rig_sha256"] == hashlib.sha256(canonical.encode()).hexdigest() == rig_digest(Session.open(prov_duck))
+    assert "inputs" not in summary(prov_duck)["timings_s"]
+    assert check_inputs(Session.open(prov_duck)).state == "current"
 
 
 def test_results_copied_from_another_session_of_the_same_size_are_refused_by_every_reader(
-        sphere_with_duck_results: Path) -> None:
-    s = Session.open(sphere_with_duck_results)
+        prov_copied: Path) -> None:
+    s = Session.open(prov_copied)
     check = check_inputs(s)
     assert check.state == "other geometry" and check.differs == ("range.exr",)
-    file = sphere_with_duck_results / "results" / "estimation.json"
+    file = prov_copied / "results" / "estimation.json"
     for read in (lambda: require_inputs(s), lambda: result_maps(s), lambda: Relighter.from_session(s),
                  lambda: ExportMaps.from_session(s)):
         with pytest.raises(ResultsMismatch) as e:
@@ -92,46 +68,46 @@ def test_results_copied_from_another_session_of_the_same_size_are_refused_by_eve
     assert result_maps(s, "ground_truth")        # the sphere's own ground truth is no estimation: read
 
 
-def test_a_new_range_scan_or_another_rig_is_other_geometry(duck: Path) -> None:
-    s = Session.open(duck)
+def test_a_new_range_scan_or_another_rig_is_other_geometry(prov_duck: Path) -> None:
+    s = Session.open(prov_duck)
     s.write_range(np.where(np.isnan(s.points), np.nan, s.points * np.float32(1.01)))
-    assert check_inputs(Session.open(duck)).differs == ("range.exr",)
-    m = json.loads((duck / "session.json").read_text())
+    assert check_inputs(Session.open(prov_duck)).differs == ("range.exr",)
+    m = json.loads((prov_duck / "session.json").read_text())
     m["rig"]["light_intensity"] *= 2
-    (duck / "session.json").write_text(json.dumps(m))
-    assert check_inputs(Session.open(duck)).differs == ("range.exr", "the rig (session.json)")
+    (prov_duck / "session.json").write_text(json.dumps(m))
+    assert check_inputs(Session.open(prov_duck)).differs == ("range.exr", "the rig (session.json)")
 
 
-def test_the_rig_alone_differing_is_other_geometry(duck: Path) -> None:
-    m = json.loads((duck / "session.json").read_text())
+def test_the_rig_alone_differing_is_other_geometry(prov_duck: Path) -> None:
+    m = json.loads((prov_duck / "session.json").read_text())
     m["rig"]["camera_head_mm"][2] += 1.0
-    (duck / "session.json").write_text(json.dumps(m))
+    (prov_duck / "session.json").write_text(json.dumps(m))
     with pytest.raises(ResultsMismatch, match=r"the rig \(session.json\) differs"):
-        require_inputs(Session.open(duck))
+        require_inputs(Session.open(prov_duck))
 
 
-def test_a_recaptured_added_or_removed_texture_makes_the_maps_stale_not_refused(duck: Path) -> None:
-    s = Session.open(duck)
+def test_a_recaptured_added_or_removed_texture_makes_the_maps_stale_not_refused(prov_duck: Path) -> None:
+    s = Session.open(prov_duck)
     s.add_texture(2, s.texture(2) * np.float32(1.01))
-    check = require_inputs(Session.open(duck))
+    check = require_inputs(Session.open(prov_duck))
     assert check.state == "stale" and check.recaptured == (2,) and not check.removed and not check.added
     assert "light 2 re-captured" in check.message() and "estimation.json" in check.message()
     s.add_texture(40, s.texture(27))
-    m = json.loads((duck / "session.json").read_text())
+    m = json.loads((prov_duck / "session.json").read_text())
     m["textures"] = [e for e in m["textures"] if e["light"] != 27]
-    (duck / "session.json").write_text(json.dumps(m))
-    check = require_inputs(Session.open(duck))
+    (prov_duck / "session.json").write_text(json.dumps(m))
+    check = require_inputs(Session.open(prov_duck))
     assert (check.recaptured, check.removed, check.added) == ((2,), (27,), (40,))
     assert "light 27 removed" in check.message() and "light 40 captured" in check.message()
-    assert ExportMaps.from_session(Session.open(duck)).albedo.shape == (SIZE[1], SIZE[0], 3)   # still read
+    assert ExportMaps.from_session(Session.open(prov_duck)).albedo.shape == (SIZE[1], SIZE[0], 3)   # still read
 
 
-def test_results_without_a_record_are_read_as_before_and_not_checked(sphere_with_duck_results: Path) -> None:
-    p = sphere_with_duck_results / "results" / "estimation.json"
+def test_results_without_a_record_are_read_as_before_and_not_checked(prov_copied: Path) -> None:
+    p = prov_copied / "results" / "estimation.json"
     d = json.loads(p.read_text())
     del d["inputs"]
     p.write_text(json.dumps(d))
-    s = Session.open(sphere_with_duck_results)
+    s = Session.open(prov_copied)
     assert check_inputs(s).state == "not checked" and not check_inputs(s).recorded
     assert "albedo" in result_maps(s)
     p.unlink()                                   # maps from another tool: no estimation.json at all
@@ -140,17 +116,17 @@ def test_results_without_a_record_are_read_as_before_and_not_checked(sphere_with
 
 @pytest.mark.parametrize("record", ["x", {"range_sha256": "00", "rig_sha256": "1" * 64, "textures": []},
                                     {"range_sha256": "a" * 64, "rig_sha256": "b" * 64, "textures": [{"light": 2}]}])
-def test_a_bad_record_is_refused_naming_estimation_json(duck: Path, record: Any) -> None:
-    p = duck / "results" / "estimation.json"
+def test_a_bad_record_is_refused_naming_estimation_json(prov_duck: Path, record: Any) -> None:
+    p = prov_duck / "results" / "estimation.json"
     d = json.loads(p.read_text())
     d["inputs"] = record
     p.write_text(json.dumps(d))
     with pytest.raises(InvalidSession, match=str(p)):
-        check_inputs(Session.open(duck))
+        check_inputs(Session.open(prov_duck))
 
 
-def test_save_as_and_a_rewritten_manifest_keep_the_results_current(duck: Path, tmp_path: Path) -> None:
-    copy = run(copy_job(duck, tmp_path / "saved"))
+def test_save_as_and_a_rewritten_manifest_keep_the_results_current(prov_duck: Path, tmp_path: Path) -> None:
+    copy = run(copy_job(prov_duck, tmp_path / "saved"))
     assert check_inputs(Session.open(copy)).state == "current"
     m = json.loads((copy / "session.json").read_text())
     m["rig"]["column_angles_deg"]["start"] = 0        # 0.0 written as an integer, keys reordered, indented
@@ -177,15 +153,15 @@ def test_digests_are_cached_by_file_identity_and_follow_a_rewrite(tmp_path: Path
         file_digest(tmp_path / "fifo")                      # refused, never opened (it would block)
 
 
-def test_a_rig_rewritten_in_another_form_is_the_same_rig(duck: Path) -> None:
+def test_a_rig_rewritten_in_another_form_is_the_same_rig(prov_duck: Path) -> None:
     """The column angles as a list instead of {start, step} (every other one written 360 degrees lower), the rig
     renamed, integers for floats and a key
     the estimation does not read: the same geometry (the digest had covered the manifest's form)."""
-    m = json.loads((duck / "session.json").read_text())
+    m = json.loads((prov_duck / "session.json").read_text())
     spec = m["rig"]["column_angles_deg"]
     m["rig"]["column_angles_deg"] = [spec["start"] + k * spec["step"] - 360.0 * (k % 2) for k in range(m["width"])]
     m["rig"]["name"] = "renamed by another lab"
     m["rig"]["camera_head_mm"] = [int(x) if float(x).is_integer() else x for x in m["rig"]["camera_head_mm"]]
     m["rig"]["their_calibration_note"] = "re-measured 2026-12-01"
-    (duck / "session.json").write_text(json.dumps(m, indent=1))
-    assert check_inputs(Session.open(duck)).state == "current"
+    (prov_duck / "session.json").write_text(json.dumps(m, indent=1))
+    assert check_inputs(Session.open(prov_duck)).state == "current"
