@@ -40,6 +40,8 @@ from hardware.grbl_lockout import check_locked, locked_out
 from hardware.grbl_report import GrblReport, parse_report
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
+#: the longest line we wait for the end of, bytes (Grbl 1.1's longest, a $# report, is under 100)
+MAX_LINE_BYTES = 4096
 SOFT_RESET = b"\x18"
 log = logging.getLogger(__name__)
 
@@ -103,8 +105,12 @@ class GrblLink:
                 line = raw.decode("ascii", "replace").strip()
                 if line:
                     with self._cv:
-                        self._on_line(line)
+                        self._on_line(line) if line.isascii() and line.isprintable() else self._on_garbage()
                         self._cv.notify_all()
+            if len(buf) > MAX_LINE_BYTES:     # noise without line ends (a wrong baud rate, another device)
+                buf = b""
+                with self._cv:
+                    self._on_garbage()
 
     def _lost(self, exc: Disconnected) -> None:
         with self._cv:
@@ -116,8 +122,14 @@ class GrblLink:
         self._homed = False
         self._lost_reason = reason
 
+    def _on_garbage(self) -> None:
+        self.garbage_lines += 1
+        self._light.lost_line()           # it may have been a report: the Ov: clock lost count
+
     def _on_line(self, line: str) -> None:
-        """Sort one line (called with ``_cv`` held)."""
+        """Sort one line (called with ``_cv`` held).  Grbl writes printable ASCII only (protocol.c drops
+        control characters from what it stores, report.c prints nothing else): the read loop takes any
+        other line for noise, never a startup line, a message or a report (it reached the terminal)."""
         if line == "ok" or line.startswith("error:"):
             code = 0 if line == "ok" else _int(line[6:])
             if code is None:
@@ -150,8 +162,7 @@ class GrblLink:
                 self._expected_banners += line == "[MSG:Disabled]"
             self._enter_door(self._door or line == "[MSG:Check Door]")
         else:
-            self.garbage_lines += 1
-            self._light.lost_line()       # it may have been a report: the Ov: clock lost count
+            self._on_garbage()
 
     def _on_report(self, line: str) -> None:
         r = parse_report(line)
