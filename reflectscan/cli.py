@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import re
 import signal
 import sys
 
@@ -24,11 +23,10 @@ STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
 def _interrupted_while_starting(signum, frame) -> None:  # pragma: no cover - timing dependent
-    if signum == signal.SIGINT:
-        os.write(2, b"reflectscan: interrupted\n")
-        os._exit(130)
-    os.write(2, f"reflectscan: terminated by {signal.Signals(signum).name}\n".encode())
-    os._exit(128 + signum)
+    with contextlib.suppress(OSError):             # a closed or broken stderr
+        os.write(2, b"reflectscan: interrupted\n" if signum == signal.SIGINT
+                 else f"reflectscan: terminated by {signal.Signals(signum).name}\n".encode())
+    os._exit(130 if signum == signal.SIGINT else 128 + signum)
 
 
 class Terminated(KeyboardInterrupt):
@@ -58,12 +56,13 @@ if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
 import argparse  # noqa: E402
 import functools  # noqa: E402
 import importlib  # noqa: E402
+import logging  # noqa: E402
 import pkgutil  # noqa: E402
 import threading  # noqa: E402
 from typing import NoReturn  # noqa: E402
 
 from core.errors import Cancelled, ReflectScanError  # noqa: E402
-from reflectscan import __version__, commands  # noqa: E402
+from reflectscan import __version__, commands, streams  # noqa: E402
 
 
 class _Parser(argparse.ArgumentParser):
@@ -208,9 +207,14 @@ def _quiet_sigint() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command: its exit code (0, 2 bad input or lost output, 130 interrupted, 128 + N a signal)."""
     command = "reflectscan"
     taken: list[signal.Signals] = []
     hook = sys.unraisablehook
+    streams.open_standard_descriptors()
+    replaced = streams.guard()                     # a broken pipe drops the output, never the work
+    warnings = streams.EscapedLines()
+    logging.getLogger().addHandler(warnings)       # a device's text never reaches the terminal raw
     try:
         _set_sigint(_interrupted_while_starting)   # imports of C extensions must not be interrupted
         parser, args = _parse(argv)
@@ -225,7 +229,8 @@ def main(argv: list[str] | None = None) -> int:
             _release(taken)                        # SIGTERM keeps its default action there
         import numpy as np
         with np.errstate(all="ignore"):   # NaN marks what is not measured: no floating-point chatter on stderr
-            return int(args._run(args) or 0)
+            code = int(args._run(args) or 0)
+        return _output_kept(command, code)
     except Cancelled as e:
         print(f"{command}: cancelled: {e}", file=sys.stderr)
         return 130
@@ -245,6 +250,18 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _release(taken)                            # in-process callers (tests) get the default action back
         sys.unraisablehook = hook
+        logging.getLogger().removeHandler(warnings)
+        streams.restore(replaced)
+
+
+def _output_kept(command: str, code: int) -> int:
+    """``code``, or 2 and one line when the output could not all be written (``| head -1``, a full disk)."""
+    lost = streams.lost_output()
+    if lost is None or code != 0:
+        return code
+    print(f"{command}: error: {lost}: the rest of the output was dropped (the command's work is done)",
+          file=sys.stderr)
+    return 2
 
 
 def entry() -> int:
@@ -287,8 +304,4 @@ def os_error_text(e: OSError) -> str:
     return f"{where}: {reason}"
 
 
-def _one_line(text: str) -> str:
-    """The message on one line: runs of ASCII white space as one space, every other control or separator escaped
-    (``str.split`` took a no-break space or U+2028 in a file's name for a space, and misnamed the file)."""
-    from reflectscan.options import shown
-    return shown(re.sub(r"[ \t\n\r\f\v]+", " ", text).strip()) or "unknown error"
+_one_line = streams.one_line
