@@ -4,7 +4,7 @@ numpy, scipy's sparse products and embree release the GIL, so the ray
 casting, the radiosity products and the normal fits run in threads.  The count
 is the number of cores this process may run on (its CPU affinity, which
 containers and ``taskset`` restrict), at most :data:`MAX_THREADS`, or
-``REFLECTSCAN_THREADS`` when that environment variable holds a positive integer.
+``REFLECTSCAN_THREADS`` when that environment variable holds a positive integer (other values are ignored).
 """
 
 from __future__ import annotations
@@ -30,11 +30,17 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+#: the most threads ``REFLECTSCAN_THREADS`` may ask for (a stage submits that many calls at once)
+MAX_ASKED_THREADS = 256
+
+
 def thread_count() -> int:
-    """Threads a parallel stage uses: ``REFLECTSCAN_THREADS`` if set, else the available cores up to 8."""
+    """Threads a parallel stage uses: ``REFLECTSCAN_THREADS`` if set to a whole number (ASCII digits; at most
+    :data:`MAX_ASKED_THREADS`), else the available cores up to 8.  ``'²'`` passed ``str.isdigit`` and made
+    ``int`` raise (a traceback in every command); ``10**9`` would have started a thread per call."""
     env = os.environ.get("REFLECTSCAN_THREADS", "").strip()
-    if env.isdigit() and int(env) > 0:
-        return int(env)
+    if env.isascii() and env.isdigit() and int(env) > 0:
+        return min(int(env), MAX_ASKED_THREADS)
     return min(MAX_THREADS, available_cores())
 
 

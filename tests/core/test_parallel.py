@@ -22,9 +22,11 @@ def test_the_environment_sets_the_count_and_bad_values_are_ignored(monkeypatch):
     assert parallel.thread_count() == 1
     monkeypatch.setenv("REFLECTSCAN_THREADS", "12")
     assert parallel.thread_count() == 12
-    for bad in ("0", "-3", "two", ""):
+    for bad in ("0", "-3", "two", "", "\u00b2", "\u0663", "1_0"):   # '²' and '٣' pass str.isdigit
         monkeypatch.setenv("REFLECTSCAN_THREADS", bad)
         assert parallel.thread_count() == 2
+    monkeypatch.setenv("REFLECTSCAN_THREADS", "9" * 30)
+    assert parallel.thread_count() == parallel.MAX_ASKED_THREADS
 
 
 def test_without_affinity_the_cpu_count_is_used(monkeypatch):
