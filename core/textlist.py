@@ -1,13 +1,41 @@
-"""Comma-separated lists typed by a user (``--lights 3,5``, ``--faults alarm@2,silence``, ``--objects a,b``).
+"""Text typed by a user: comma-separated lists (``--lights 3,5``, ``--faults alarm@2,silence``, ``--objects a,b``)
+and the numbers in options and lists.
 
 One rule for every such list: items are stripped, a blank text is no item, one trailing comma is allowed
 (a list generated item by item), and any other empty item is refused: ``--faults ,,,`` had been read as
 no fault and ``--objects sphere,,duck`` as two objects, both with exit 0.
+
+One rule for every typed number: ASCII digits in the form a JSON or C reader takes (:func:`integer`,
+:func:`number`).  Python's ``int`` and ``float`` also read other scripts' digits and underscores:
+``--th1 ٣٠`` selected with 30 degrees, ``--size ８x８`` rendered 8 x 8, ``--seed 1_0`` seeded 10,
+while the manifest, the rig file and every other tool read such text as no number.
 """
 
 from __future__ import annotations
 
+import re
+
 from core.errors import InvalidInput
+
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|[+-]?(nan|inf|infinity)", re.IGNORECASE)
+
+
+def integer(text: str) -> int:
+    """``text`` (surrounding white space allowed) as an integer of ASCII digits, else ValueError."""
+    t = text.strip()
+    if not _INTEGER.fullmatch(t):
+        raise ValueError(f"not an integer: {text!r}")
+    return int(t)
+
+
+def number(text: str) -> float:
+    """``text`` as a float written with ASCII digits (``nan`` and ``inf`` are read: callers refuse them with
+    their own words), else ValueError."""
+    t = text.strip()
+    if not _NUMBER.fullmatch(t):
+        raise ValueError(f"not a number: {text!r}")
+    return float(t)
 
 
 def split_items(text: str, what: str) -> list[str]:

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from core.errors import InvalidInput
-from core.textlist import split_items
+from core.textlist import integer, split_items
 
 #: the longest hold, s (a wait of 1e14 s raised OverflowError in the emulator's timer)
 MAX_HOLD_S = 3600
@@ -66,8 +66,8 @@ def parse_faults(spec: str | None, devices: tuple[str, ...] = ()) -> list[Fault]
         if kind not in KINDS:
             raise InvalidInput(f"fault {item!r}: unknown kind {kind!r} (one of {', '.join(KINDS)})")
         try:
-            code = int(code_s) if code_s else (1 if kind == "alarm" else None)
-            at = tuple(int(x) for x in when.split(".")) if when else ()
+            code = integer(code_s) if code_s else (1 if kind == "alarm" else None)
+            at = tuple(integer(x) for x in when.split(".")) if when else ()
         except ValueError:
             raise InvalidInput(f"fault {item!r}: code and position must be integers, "
                                "e.g. alarm:1@2 or corrupt@1.10") from None

@@ -8,6 +8,7 @@ import unicodedata
 from pathlib import Path
 
 from core.errors import InvalidInput
+from core.textlist import integer, number
 
 #: the smallest image (W, H) any command takes: every later command works on it
 MIN_SIZE = (8, 4)
@@ -38,7 +39,7 @@ def parse_size(text: str, *, maximum: int = 8192, option: str = "--size") -> tup
     """``'512x256'`` -> (512, 256), or :class:`InvalidInput` saying what is wrong (one rule for every command)."""
     minimum = MIN_SIZE
     try:
-        w, h = (int(x) for x in text.lower().split("x"))
+        w, h = (integer(x) for x in text.lower().split("x"))
     except ValueError:
         raise InvalidInput(f"{option} must be WxH, e.g. 512x256, got {text!r}") from None
     if not (minimum[0] <= w <= maximum and minimum[1] <= h <= maximum):
@@ -73,14 +74,14 @@ def normal_window_arg(text: str) -> int | str:
     if text.strip().lower() == "auto":
         return "auto"
     try:
-        return int(text)
+        return integer(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an odd number of pixels or auto, got {text!r}") from None
 
 
 def _number(text: str, what: str) -> float:
     try:
-        v = float(text)
+        v = number(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
     if not math.isfinite(v):
@@ -124,7 +125,7 @@ def positive(text: str) -> float:
 def seed(text: str) -> int:
     """argparse type: a random seed, an integer in 0 .. 2**32 - 1."""
     try:
-        v = int(text)
+        v = integer(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
     if not 0 <= v < 2**32:
@@ -135,7 +136,7 @@ def seed(text: str) -> int:
 def count(text: str, lo: int = 1, hi: int = 1 << 20) -> int:
     """argparse type: an integer in ``lo .. hi``."""
     try:
-        v = int(text)
+        v = integer(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
     if not lo <= v <= hi:

@@ -9,6 +9,7 @@ import numpy as np
 from core.errors import InvalidInput
 from core.relight.relighter import Relighter, _unit
 from core.session import rotation_y
+from core.textlist import number
 
 #: the paper's Fig. 12: the light (mm) relative to the object centre, in the viewer's frame
 FIG12_LIGHT_MM = (0.0, 0.0, 200.0)
@@ -57,7 +58,7 @@ def light_inside(x: np.ndarray, n: np.ndarray, light: np.ndarray) -> bool:
 def parse_light(text: str, option: str = "--light") -> np.ndarray:
     """``'X,Y,Z'`` mm from the object centre -> (3,) float64 (:func:`check_light`); InvalidInput naming ``option``."""
     try:
-        v = np.array([float(x) for x in text.split(",")])
+        v = np.array([number(x) for x in text.split(",")])
     except ValueError:
         v = np.zeros(0)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
@@ -68,6 +69,8 @@ def parse_light(text: str, option: str = "--light") -> np.ndarray:
 #: named views: rotation of the object about its vertical axis, degrees (right-handed about +Y).
 #: "left" turns the object's front (+Z) to the viewer's left (-X), "right" to the viewer's right.
 VIEWS = {"front": 0.0, "left": -90.0, "right": 90.0}
+#: the largest view angle taken, degrees (a float holds it to 1e-10 degree; at 1e300 its step is 1e284)
+MAX_VIEW_DEG = 1e6
 
 @dataclass
 class PinholeCamera:
@@ -106,18 +109,19 @@ def object_centre(relighter: Relighter) -> np.ndarray:
 
 def parse_view(view: str | float) -> float:
     """A view name (``front``, ``left``, ``right``) or an angle in degrees -> object rotation, degrees."""
-    if isinstance(view, (int, float)):
-        return float(view)
     key = str(view).strip().lower()
     if key in VIEWS:
         return VIEWS[key]
     try:
-        a = float(key)
+        a = float(view) if isinstance(view, (int, float)) else number(key)
     except ValueError:
         raise InvalidInput(f"unknown view {view!r}: use front, left, right or an angle in degrees",
                            param="view") from None
     if not np.isfinite(a):
         raise InvalidInput(f"view angle must be finite, got {view!r}", param="view")
+    if abs(a) > MAX_VIEW_DEG:      # 1e300 degrees turned the object by whatever its float rounding left
+        raise InvalidInput(f"view angle must lie within +-{MAX_VIEW_DEG:g} degrees (a turn is 360), got {view!r}",
+                           param="view")
     return a
 
 

@@ -8,9 +8,11 @@ from collections.abc import Sequence
 def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
     """``'all'``, ``'none'``, ``'i,j,k'`` or a sequence -> sorted unique candidate indices (``n_lights`` at
     :data:`core.session.rig.MAX_LIGHTS`: the syntax only, before a rig is known)."""
+    from collections import Counter
+
     from core.errors import InvalidInput
     from core.session.rig import MAX_LIGHTS
-    from core.textlist import split_items
+    from core.textlist import integer, split_items
     if isinstance(spec, str):
         s = spec.strip().lower()
         if s == "all":
@@ -22,10 +24,13 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
                                "list of candidate indices")
         parts = split_items(s, "the lights")    # ',,' read as no light, '3,,5' as two: a missing index
         try:
-            items = [int(x) for x in parts]
+            items = [integer(x) for x in parts]
         except ValueError:
             raise InvalidInput(f"the lights must be 'all', 'none' or a comma-separated list of candidate indices, "
                                f"got {spec!r}") from None
+        twice = sorted(i for i, k in Counter(items).items() if k > 1)
+        if twice:                        # '3,3' was one light: a typo for another, most likely
+            raise InvalidInput(f"light(s) {twice[:8]} are listed twice in {spec!r}: give each once")
     else:
         items = [int(x) for x in spec]
     bad = [i for i in items if not 0 <= i < n_lights]

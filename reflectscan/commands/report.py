@@ -58,6 +58,9 @@ def _names(text: str, option: str) -> list[str]:
     bad = [x for x in names if x not in OBJECTS]
     if bad:
         raise InvalidInput(f"{option}: unknown object {bad[0]!r}: use some of {', '.join(OBJECTS)}")
+    twice = [x for i, x in enumerate(names) if x in names[:i]]
+    if twice:                    # 'sphere,sphere' simulated and reported the sphere twice
+        raise InvalidInput(f"{option}: object {twice[0]!r} is listed twice: give each once")
     return names
 
 

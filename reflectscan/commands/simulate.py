@@ -38,7 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lights", default="all", metavar="all|i,j,k", help="candidate lights to capture (default all)")
     p.add_argument("--noise", type=options.non_negative, default=0.0, metavar="SIGMA",
                    help="std of Gaussian sensor noise, in pixel value units (default 0)")
-    p.add_argument("--quantize", type=int, default=None, metavar="BITS",
+    p.add_argument("--quantize", type=lambda t: options.count(t, 1, 32), default=None, metavar="BITS",
                    help="quantize to BITS over [0, the rig's sensor full scale], saturating above")
     p.add_argument("--range-noise", type=options.non_negative, default=0.0, metavar="MM",
                    help="std of range noise along the ray, mm")
@@ -89,8 +89,6 @@ def check_out(out: Path, replace: bool) -> dict | None:
 
 def run(args: argparse.Namespace) -> int:
     size = options.parse_size(args.size)
-    if args.quantize is not None and not 1 <= args.quantize <= 32:
-        raise InvalidInput("--quantize must be between 1 and 32 bits")
     opts = SimOptions(noise=args.noise, quantize=args.quantize, range_noise=args.range_noise, seed=args.seed,
                       interreflection=not args.no_interreflection, glossy_bounce=args.glossy_bounce)
     sim = make_simulator(args.object, size, opts, _rig(args.rig, size[0]))

@@ -1,0 +1,68 @@
+"""fuzz11: numbers typed in other scripts' digits, lists that name an item twice, a view angle past any meaning.
+
+Python's ``int`` and ``float`` read Arabic-Indic and full-width digits and underscores: ``--th1 ٣٠`` selected
+with 30 degrees and ``--size ８x８`` rendered 8 x 8 (exit 0), numbers no JSON file, rig or other tool takes.
+``--lights 0,5,0`` captured two lights and ``report --objects sphere,sphere`` reported the sphere twice;
+``render --view 1e300`` turned the object by whatever the float's rounding left (exit 0).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from core.textlist import integer, number
+from tests.cli.test_bad_input import one_line_error
+
+RENDER = ["--light", "0,0,200", "--size", "16x16"]
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["select", "{s}", "--th1", "\u0663\u0660"], "--th1"),                      # ٣٠
+    (["estimate", "{s}", "--normal-window", "\u0665"], "--normal-window"),      # ٥
+    (["estimate", "{s}", "--th2", "1_0"], "--th2"),
+    (["residuals", "{s}", "--angle-samples", "\uff18"], "--angle-samples"),      # full-width 8
+    (["render", "{s}", "--light", "\u0661,\u0662,\u0663\u0660\u0660", "--out", "{o}/r.png"], "--light"),
+    (["render", "{s}", *RENDER, "--view", "\u0669\u0660", "--out", "{o}/r.png"], "--view"),
+    (["render", "{s}", *RENDER, "--view", "1e300", "--out", "{o}/r.png"], "--view"),
+    (["render", "{s}", "--light", "0,0,200", "--size", "\uff18x\uff18", "--out", "{o}/r.png"], "--size"),
+    (["render", "{s}", *RENDER, "--exposure", "\u0661", "--out", "{o}/r.png"], "--exposure"),
+    (["compare", "{s}", "results", "ground_truth", "--scale", "\u0662"], "--scale"),
+    (["simulate", "sphere", "--out", "{o}/n", "--size", "16x8", "--seed", "1_0"], "--seed"),
+    (["simulate", "sphere", "--out", "{o}/n", "--size", "16x8", "--quantize", "\u0668"], "--quantize"),
+    (["simulate", "sphere", "--out", "{o}/n", "--size", "16x8", "--lights", "\u0660"], "--lights"),
+    (["simulate", "sphere", "--out", "{o}/n", "--size", "16x8", "--lights", "0,5,0"], "--lights"),
+    (["scan", "--scanner", "sim:sphere", "--out", "{o}/n", "--size", "16x8", "--lights", "3, 3"], "--lights"),
+    (["scan", "--scanner", "sim:sphere", "--out", "{o}/n", "--size", "16x8", "--lights", "0",
+      "--faults", "corrupt@\u0661"], "corrupt@"),
+    (["report", "--out", "{o}/n", "--size", "16x8", "--no-sweep", "--objects", "sphere,sphere"], "--objects"),
+])
+def test_a_number_in_other_digits_a_repeated_item_or_a_view_past_meaning_is_refused(session_copy, tmp_path, cli,
+                                                                                    argv, named):
+    before = sorted(p.relative_to(session_copy) for p in session_copy.rglob("*"))
+    code, _, err = cli([a.format(s=session_copy, o=tmp_path) for a in argv])
+    one_line_error(code, err, named)
+    assert sorted(p.relative_to(session_copy) for p in session_copy.rglob("*")) == before
+    assert not (tmp_path / "n").exists() and not (tmp_path / "r.png").exists()
+
+
+def test_numbers_in_ascii_digits_read_as_before(session_copy, tmp_path, cli):
+    for view in ("-90", "+450", " 3.6e2 ", "999999"):
+        code, _, err = cli(["render", str(session_copy), "--light", "+0, -0.0, 2e2", "--size", " 16 x 16 ",
+                            "--view", view, "--out", str(tmp_path / "r.png"), "--replace"])
+        assert code == 0, err
+
+
+@pytest.mark.parametrize("text, as_integer, as_number", [
+    ("3", 3, 3.0), (" -3 ", -3, -3.0), ("+3", 3, 3.0), ("3.", None, 3.0), (".5", None, 0.5), ("1E-5", None, 1e-5),
+    ("nan", None, "nan"), ("-Infinity", None, float("-inf")), ("\u0663", None, None), ("1_0", None, None),
+    ("0x10", None, None), ("1e", None, None), (".", None, None), ("", None, None), ("\uff11", None, None),
+])
+def test_the_one_grammar_of_typed_numbers(text, as_integer, as_number):
+    for parse, want in ((integer, as_integer), (number, as_number)):
+        if want is None:
+            with pytest.raises(ValueError):
+                parse(text)
+        elif want == "nan":
+            assert parse(text) != parse(text)
+        else:
+            assert parse(text) == want
