@@ -35,8 +35,30 @@ def shown(text: object) -> str:
     return "".join(out)
 
 
-def parse_size(text: str, *, maximum: int = 8192, option: str = "--size") -> tuple[int, int]:
-    """``'512x256'`` -> (512, 256), or :class:`InvalidInput` saying what is wrong (one rule for every command)."""
+#: peak memory of a command per pixel of its image, bytes, with a margin (measured on the sphere from 1024 x 512
+#: to 2048 x 2048: render 253, simulate 230-300), and what a command takes before its first image, bytes
+RENDER_BYTES_PER_PIXEL, SIMULATE_BYTES_PER_PIXEL, BASE_BYTES = 320, 400, 300_000_000
+
+
+def available_memory() -> int | None:
+    """Memory the kernel can give without swapping (``MemAvailable`` of /proc/meminfo), bytes; None if unknown."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def parse_size(text: str, *, maximum: int = 8192, option: str = "--size",
+               bytes_per_pixel: int | None = None) -> tuple[int, int]:
+    """``'512x256'`` -> (512, 256), or :class:`InvalidInput` saying what is wrong (one rule for every command).
+
+    With ``bytes_per_pixel`` (the command's peak memory per pixel) a size the memory available cannot hold is
+    refused: ``render --size 8192x8192`` grew to 18 GB in 7 minutes on a machine of 23 GB, and the kernel's
+    out-of-memory killer ends such a run without a word."""
     minimum = MIN_SIZE
     try:
         w, h = (integer(x) for x in text.lower().split("x"))
@@ -45,7 +67,17 @@ def parse_size(text: str, *, maximum: int = 8192, option: str = "--size") -> tup
     if not (minimum[0] <= w <= maximum and minimum[1] <= h <= maximum):
         raise InvalidInput(f"{option} {text}: width must be in {minimum[0]}..{maximum} "
                            f"and height in {minimum[1]}..{maximum}")
+    free = available_memory() if bytes_per_pixel else None
+    need = BASE_BYTES + w * h * (bytes_per_pixel or 0)
+    if free is not None and need > free:
+        raise InvalidInput(f"{option} {text}: needs about {need / 1e9:.1f} GB of memory and {free / 1e9:.1f} GB "
+                           f"are available: choose a smaller size")
     return w, h
+
+
+def sim_size(text: str, option: str = "--size") -> tuple[int, int]:
+    """:func:`parse_size` of an image the simulator makes (``simulate``, a simulated scanner), memory checked."""
+    return parse_size(text, option=option, bytes_per_pixel=SIMULATE_BYTES_PER_PIXEL)
 
 
 def resolved(path: Path, option: str = "--out") -> Path:

@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         from hardware.scanner_emulator import ScannerEmulator
         from hardware.sim_devices import make_column_source
-        source = make_column_source(args.object, options.parse_size(args.size), seed=args.seed)
+        source = make_column_source(args.object, options.sim_size(args.size), seed=args.seed)
         check_columns(args.faults, source.rig.width, "scanner emulator")
         server = ScannerEmulator(source, column_period_s=args.column_period, homing_s=args.homing,
                                  faults=args.faults)

@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
 
     parse_spec(args.scanner, "--scanner")   # a bad spec or size is exit 2 before any window opens
     parse_spec(args.mover, "--mover", sim_arg=False)
-    options.parse_size(args.size)           # 'abc' was a traceback, 2x2 ignored
+    options.sim_size(args.size)             # 'abc' was a traceback, 2x2 ignored
     if args.screenshot:                     # a bad folder, output or light is exit 2 before any window opens
         from app.screenshot import check_screenshot_args
         from core.errors import InvalidInput

@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     light = parse_light(args.light)
     parse_view(args.view)
-    size = options.parse_size(args.size)
+    size = options.parse_size(args.size, bytes_per_pixel=options.RENDER_BYTES_PER_PIXEL)
     out = Path(args.out)
     if out.suffix.lower() not in (".png", ".exr"):
         raise InvalidInput(f"{out}: --out must end in .png or .exr")

@@ -23,7 +23,7 @@ from core.session import atomic, parent_problem
 from core.sim import OBJECTS
 from core.textlist import split_items
 from reflectscan import options
-from reflectscan.options import parse_size
+from reflectscan.options import sim_size
 
 NAME = "report"
 HELP = "simulate, select, estimate and render the sample objects: one HTML report of the paper's experiments"
@@ -157,8 +157,8 @@ def _clean(v):
 
 def run(args: argparse.Namespace) -> int:
     objects, refs, out = _check(args)
-    size = parse_size(args.size)
-    sweep_size = parse_size(args.sweep_size, option="--sweep-size")
+    size = sim_size(args.size)
+    sweep_size = sim_size(args.sweep_size, option="--sweep-size")
     sweep_objects = _names(args.sweep_objects, "--sweep-objects") if not args.no_sweep else []
     from reflectscan.report import experiments, html, provenance, sweep
     out.mkdir(parents=True, exist_ok=True)

@@ -55,7 +55,7 @@ def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack,
     _check_faults(args.faults, scanner_spec.kind == "sim", mover_spec.kind == "sim")
     if scanner_spec.kind == "sim":
         target = scanner_spec.sim_object
-        source = make_column_source(target, options.parse_size(args.size), seed=args.seed, rig=recorded)
+        source = make_column_source(target, options.sim_size(args.size), seed=args.seed, rig=recorded)
         check_columns(args.faults, source.rig.width)
         scanner = SimScanner(source, column_period_s=args.column_period, faults=args.faults)
         rig = source.rig

@@ -88,7 +88,7 @@ def check_out(out: Path, replace: bool) -> dict | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    size = options.parse_size(args.size)
+    size = options.sim_size(args.size)
     opts = SimOptions(noise=args.noise, quantize=args.quantize, range_noise=args.range_noise, seed=args.seed,
                       interreflection=not args.no_interreflection, glossy_bounce=args.glossy_bounce)
     sim = make_simulator(args.object, size, opts, _rig(args.rig, size[0]))

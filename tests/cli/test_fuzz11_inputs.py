@@ -66,3 +66,29 @@ def test_the_one_grammar_of_typed_numbers(text, as_integer, as_number):
             assert parse(text) != parse(text)
         else:
             assert parse(text) == want
+
+
+@pytest.mark.parametrize("argv", [
+    ["render", "{s}", "--light", "0,0,200", "--size", "4096x4096", "--out", "{o}/r.png"],
+    ["simulate", "sphere", "--out", "{o}/n", "--size", "4096x2048", "--lights", "0"],
+    ["scan", "--scanner", "sim:sphere", "--out", "{o}/n", "--size", "4096x2048", "--lights", "0"],
+    ["report", "--out", "{o}/n", "--objects", "sphere", "--no-sweep", "--size", "4096x2048"],
+])
+def test_a_size_the_memory_cannot_hold_is_refused_before_the_work(session_copy, tmp_path, cli, monkeypatch, argv):
+    """``render --size 8192x8192`` grew to 18 GB in 7 minutes (the machine has 23): the out-of-memory killer
+    would have ended it without a word.  Here 2 GB are available; 4096 x 4096 needs about 5.7 GB."""
+    from reflectscan import options
+    monkeypatch.setattr(options, "available_memory", lambda: 2_000_000_000)
+    code, _, err = cli([a.format(s=session_copy, o=tmp_path) for a in argv])
+    line = one_line_error(code, err, "--size 4096x")
+    assert "GB of memory and 2.0 GB are available" in line
+    assert not (tmp_path / "n").exists() and not (tmp_path / "r.png").exists()
+    code, _, err = cli([a.format(s=session_copy, o=tmp_path).replace("4096x", "16x").replace("x4096", "x16")
+                        .replace("x2048", "x8") for a in argv])
+    assert code == 0, err
+
+
+def test_the_memory_available_is_read_from_the_kernel():
+    from reflectscan.options import available_memory
+    free = available_memory()
+    assert free is not None and 1e7 < free < 1e15
