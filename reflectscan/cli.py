@@ -122,9 +122,10 @@ def _check_list(parser: argparse.ArgumentParser, value: str, option: str) -> Non
 
 
 def _utf8(text: str) -> bool:
+    """True when the bytes of the name ``text`` are UTF-8 (whatever the locale's encoding decoded them to)."""
     try:
-        text.encode("utf-8")
-    except UnicodeEncodeError:
+        os.fsencode(text).decode("utf-8")
+    except (UnicodeDecodeError, UnicodeEncodeError):
         return False
     return True
 

@@ -44,7 +44,7 @@ def write_obj(model: ExportModel, path: str | Path) -> list[Path]:
         f"sigma / {SIGMA_PNG_FULL_SCALE:g} rad, linear; full values in the .exr / .tif maps\n"
         f"newmtl {mat}\nKa 0 0 0\nKd 1 1 1\nKs 1 1 1\nNs 10\nillum 2\n"
         f"map_Kd {files['albedo_png'].name}\nmap_Ks {files['specular_png'].name}\n"
-        f"map_Pr {files['roughness_png'].name}\n").encode())
+        f"map_Pr {files['roughness_png'].name}\n").encode("utf-8", "surrogateescape"))
     f = a.faces + 1
     idx = np.repeat(f, 3, axis=1).reshape(-1, 9)
     body = (f"# ReflectScan range mesh: {a.positions.shape[0]} vertices (mm), {f.shape[0]} triangles\n"
@@ -52,5 +52,5 @@ def write_obj(model: ExportModel, path: str | Path) -> list[Path]:
             + _block("v", a.positions, "%.5f") + _block("vt", a.uv_obj(), "%.7f")
             + _block("vn", model.normals, "%.6f") + f"usemtl {mat}\n"
             + "".join(f"f {r[0]}/{r[1]}/{r[2]} {r[3]}/{r[4]}/{r[5]} {r[6]}/{r[7]}/{r[8]}\n" for r in idx))
-    atomic.write_bytes(path, body.encode())
+    atomic.write_bytes(path, body.encode("utf-8", "surrogateescape"))   # a name's bytes as the locale left them
     return [path, mtl, *files.values()]

@@ -157,7 +157,8 @@ def write_json(target: str | Path, obj: Any, *, undefined_as_null: bool = False)
     """
     if undefined_as_null:
         obj = jsonio.finite_or_none(obj)
-    write_bytes(target, (jsonio.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode("utf-8"))
+    # names from the command line keep their bytes (a locale of another encoding escapes UTF-8's non-ASCII ones)
+    write_bytes(target, (jsonio.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode("utf-8", "surrogateescape"))
 
 
 def parent_problem(path: str | Path) -> str | None:

@@ -40,14 +40,23 @@ def _text_safe(fn: Callable) -> Callable:
     return wrapper
 
 
+def _utf8_name(path: Path) -> str:
+    """The name's bytes decoded as UTF-8; a name the locale cannot encode (a manifest's 'é' under LC_ALL=C) as
+    it is.  UnicodeError when it is not UTF-8."""
+    try:
+        return os.fsencode(path).decode("utf-8")
+    except UnicodeEncodeError:
+        str(path).encode("utf-8")
+        return str(path)
+
+
 def _oiio_path(path: Path, target: Path | None = None) -> str:
     """``path`` as OpenImageIO takes it: UTF-8 text.  A name that is not UTF-8 (Latin-1 bytes from another
     system) made the binding raise a TypeError traceback: InvalidSession (reading) or InvalidInput (writing
     ``target``) naming the file instead."""
-    text = str(path)
-    try:
-        text.encode("utf-8")
-    except UnicodeEncodeError:
+    try:       # the name's bytes, as UTF-8: a locale of another encoding (LC_ALL=C without UTF-8 mode) decoded
+        text = _utf8_name(path)                    # 'é' as two escaped bytes, which OpenImageIO took for two chars
+    except UnicodeError:
         problem = "its name is not valid UTF-8, and OpenImageIO opens only UTF-8 names: rename it"
         if target is not None:
             raise InvalidInput(f"{target}: {problem}") from None
@@ -257,11 +266,12 @@ def read_uint8(path: str | Path) -> np.ndarray:
 def _write(path: str | Path, img: np.ndarray, spec: oiio.ImageSpec) -> None:
     path = Path(path)
     with atomic_path(path) as tmp:
-        out = oiio.ImageOutput.create(_oiio_path(tmp, path))
+        name = _oiio_path(tmp, path)
+        out = oiio.ImageOutput.create(name)
         if out is None:
             raise OSError(f"{path}: cannot create image writer ({_reason(oiio.geterror(), tmp)})")
         try:
-            if not out.open(str(tmp), spec):
+            if not out.open(name, spec):
                 raise OSError(f"{path}: cannot open for writing ({_reason(out.geterror(), tmp)})")
             failure = "" if out.write_image(img) else "write failed"
             failure = out.geterror() or failure

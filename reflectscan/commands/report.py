@@ -196,7 +196,8 @@ def run(args: argparse.Namespace) -> int:
     extra["writing the report"] = time.perf_counter() - t
     extra["total"] = time.perf_counter() - t0
     extra["total CPU time, all threads"] = time.process_time()
-    atomic.write_bytes(out / "report.html", page.encode("utf-8"))     # a stop or a full disk: the old or the new
+    # a stop or a full disk: the old or the new; names from the command line keep their bytes
+    atomic.write_bytes(out / "report.html", page.encode("utf-8", "surrogateescape"))
     numbers = {**doc, "errors": {r.name: r.errors for r in runs}, "threshold_sweep": th_rows,
                "threshold_cost": cost, "panel_sweep": panels,
                "timings_s": {"objects": {r.name: r.timings for r in runs}, **extra}}

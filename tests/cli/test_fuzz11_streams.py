@@ -90,3 +90,23 @@ def test_a_warning_naming_a_file_with_a_line_break_is_one_escaped_line(session_c
     assert notes == [f"note: {tmp_path}/cup reflectscan estimate: error: fake/cache/formfactors.npz: "
                      "damaged cache file, rebuilt"]
     assert not any(ln.startswith("reflectscan estimate: error") for ln in r.stderr.splitlines())
+
+
+def test_utf8_names_work_under_a_locale_of_another_encoding(session_copy, tmp_path):
+    """LC_ALL=C without Python's UTF-8 mode decodes a name's bytes as ASCII with escapes: 'é' became two
+    escaped bytes, refused as 'not valid UTF-8' up front; OpenImageIO, the OBJ's material lines and every
+    JSON file written took them for two characters (a traceback)."""
+    folder = Path(shutil.copytree(session_copy, tmp_path / "caf\u00e9" / "s"))
+    env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
+    for args in (["estimate", str(folder), "--results", "r\u00e9s"],
+                 ["residuals", str(folder), "--results", "r\u00e9s"],
+                 ["export", str(folder), "--results", "r\u00e9s", "--format", "obj",
+                  "--out", str(folder.parent / "\u00e9.obj")],
+                 ["render", str(folder), "--results", "r\u00e9s", "--light", "0,0,200", "--size", "16x16",
+                  "--out", str(folder.parent / "\u00e9.png")],
+                 ["info", str(folder)]):
+        r = subprocess.run([*REFLECTSCAN, *args], cwd=ROOT, env=env, capture_output=True, timeout=120)
+        assert r.returncode == 0, (args, r.stderr.decode(errors="replace")[-400:])
+    assert (folder / "r\u00e9s" / "albedo.exr").is_file() and (folder / "r\u00e9s" / "residuals.json").is_file()
+    assert "map_Kd \u00e9_albedo.png" in (folder.parent / "\u00e9.mtl").read_text(encoding="utf-8")
+    assert (folder.parent / "\u00e9.png").is_file()
