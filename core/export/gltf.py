@@ -41,8 +41,10 @@ def specular_f0(ks: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     return np.clip(2.0 * np.pi * np.square(s)[..., None] * np.asarray(ks, float), 0.0, 1.0)
 
 
-def _png_bytes(image: np.ndarray) -> bytes:
-    with tempfile.TemporaryDirectory() as d:
+def _png_bytes(image: np.ndarray, folder: Path) -> bytes:
+    """``image`` encoded as PNG, through a file in ``folder`` (the export's own: the system's temporary folder
+    may be missing, full or of a name OpenImageIO cannot open, and an error would name a file of it)."""
+    with tempfile.TemporaryDirectory(prefix=".tmp-png-", dir=folder) as d:
         p = Path(d) / "t.png"
         images.write_png(p, image)
         return p.read_bytes()
@@ -87,7 +89,7 @@ def write_glb(model: ExportModel, path: str | Path) -> list[Path]:
     mr = np.stack([np.full_like(rough, 255), rough, np.zeros_like(rough)], axis=-1)
     f0 = specular_f0(m.specular, m.roughness)
     f0_max = float(max(f0.max(), 1e-6))
-    pngs = [_png_bytes(m.albedo_srgb8()), _png_bytes(mr), _png_bytes(to_uint8(srgb_encode(f0 / f0_max)))]
+    pngs = [_png_bytes(img, path.parent) for img in (m.albedo_srgb8(), mr, to_uint8(srgb_encode(f0 / f0_max)))]
     gl_images = [{"bufferView": buf.add(b), "mimeType": "image/png"} for b in pngs]
     doc: dict[str, Any] = {
         "asset": {"version": "2.0", "generator": "ReflectScan"},

@@ -110,3 +110,15 @@ def test_utf8_names_work_under_a_locale_of_another_encoding(session_copy, tmp_pa
     assert (folder / "r\u00e9s" / "albedo.exr").is_file() and (folder / "r\u00e9s" / "residuals.json").is_file()
     assert "map_Kd \u00e9_albedo.png" in (folder.parent / "\u00e9.mtl").read_text(encoding="utf-8")
     assert (folder.parent / "\u00e9.png").is_file()
+
+
+def test_a_glb_export_does_not_go_through_the_systems_temporary_folder(session_copy, tmp_path):
+    """The glTF's PNGs were written into $TMPDIR: one whose name is not UTF-8 refused the export naming a
+    temporary file of it ('.../t\\udcff/tmpXXXX/t.png: its name is not valid UTF-8 ... rename it')."""
+    odd = os.fsdecode(bytes(tmp_path) + b"/t\xff")
+    os.mkdir(odd)
+    r = subprocess.run([*REFLECTSCAN, "export", str(session_copy), "--format", "glb", "--out", str(tmp_path / "m.glb")],
+                       cwd=ROOT, env={**os.environ, "TMPDIR": odd}, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "m.glb").read_bytes()[:4] == b"glTF"
+    assert os.listdir(odd) == [] and sorted(os.listdir(tmp_path)) == sorted(["m.glb", "sphere", os.path.basename(odd)])
