@@ -1,9 +1,9 @@
-"""Text typed by a user: comma-separated lists (``--lights 3,5``, ``--faults alarm@2,silence``, ``--objects a,b``)
-and the numbers in options and lists.
+"""Text typed by a user: comma-separated lists and the numbers in options and lists.
 
-One rule for every such list: items are stripped, a blank text is no item, one trailing comma is allowed
-(a list generated item by item), and any other empty item is refused: ``--faults ,,,`` had been read as
-no fault and ``--objects sphere,,duck`` as two objects, both with exit 0.
+Lists: ``--lights 3,5``, ``--faults alarm@2,silence``, ``--objects a,b``.  One rule for every such list:
+items are stripped, a blank text is no item, one trailing comma is allowed (a list generated item by item),
+and any other empty item is refused: ``--faults ,,,`` had been read as no fault and ``--objects sphere,,duck``
+as two objects, both with exit 0.
 
 One rule for every typed number: ASCII digits in the form a JSON or C reader takes (:func:`integer`,
 :func:`number`).  Python's ``int`` and ``float`` also read other scripts' digits and underscores:

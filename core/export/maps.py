@@ -7,7 +7,6 @@ and the mask of what was filled; :func:`write_maps` writes them beside a mesh.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,7 +14,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.session import Session, estimate_mask, fill_nearest, images, known_pixels, srgb_encode, to_uint8, to_uint16
-from core.session.results import absent_map
+from core.session.results import absent_map, read_together
 
 #: roughness (radians) that maps to 1.0 in the 8-bit roughness texture
 SIGMA_PNG_FULL_SCALE = 1.0
@@ -49,12 +48,7 @@ class ExportMaps:
         ------
         InvalidInput when the folder has no albedo map.
         """
-        maps = session.maps(results)
-        before = _identity(maps.folder)
-        _ = maps.albedo, maps.specular, maps.roughness      # all three now, from one and the same folder
-        if _identity(maps.folder) != before:   # an estimate published new results between two of the reads
-            raise InvalidInput(f"{maps.folder}: was replaced while it was read (an estimation finished "
-                               f"meanwhile): its maps could be a mix of two estimations; export again")
+        maps = read_together(session.maps(results))        # all three now, from one and the same folder
         if maps.albedo is None:
             raise InvalidInput(f"{maps.folder}: {absent_map(maps.folder)} (run the estimation first, or name another "
                                f"results folder: "
@@ -136,12 +130,3 @@ def write_maps(maps: ExportMaps, folder: str | Path, stem: str) -> dict[str, Pat
         out[f"{key}_tif"] = p(f"{key}.tif")
         write_tiff(out[f"{key}_tif"], arr)
     return out
-
-
-def _identity(folder: Path) -> tuple[int, int] | None:
-    """(device, inode) of ``folder``, None when it is missing: publishing results renames a new folder in."""
-    try:
-        st = os.stat(folder)
-    except OSError:
-        return None
-    return st.st_dev, st.st_ino

@@ -24,7 +24,7 @@ from core.scene import SessionGeometry, direct_radiance, dot, radiosity, session
 from core.scene.completion import Completion, completion
 from core.scene.strip_gather import corner_incidence
 from core.session import fill_nearest, known_pixels
-from core.session.results import absent_map
+from core.session.results import absent_map, read_together
 
 #: roughness (radians) used where no roughness map exists (Ks is then 0 and it has no effect)
 DEFAULT_SIGMA = 0.2
@@ -112,7 +112,7 @@ class Relighter:
         ------
         InvalidInput when the folder holds no maps (names the folder).
         """
-        maps = session.maps(results)
+        maps = read_together(session.maps(results))     # the lobe of the albedo's estimation, read before the geometry
         if not maps.exists() or maps.albedo is None:
             raise InvalidInput(f"{maps.folder}: {absent_map(maps.folder)} (no {results!r} maps: run the estimation "
                                f"first, or name another results folder: {session.result_folders() or 'none'})")

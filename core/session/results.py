@@ -232,3 +232,26 @@ def absent_map(folder: str | Path, name: str = "albedo.exr") -> str:
     if not folder.exists():
         return f"no {name}" if not folder.is_symlink() else "is a link that leads nowhere"
     return images.not_a_file(folder / name) or f"no {name}"
+
+
+def read_together(maps: Any) -> Any:
+    """``maps`` (a :class:`core.session.folder.Maps`) with its three maps read from one and the same folder.
+
+    Readers hold no lock: an ``estimate`` that publishes new results (a rename of a whole folder) between two
+    of the reads made ``render`` shade with one estimation's albedo and another's lobe.  InvalidInput naming the
+    folder when it was replaced meanwhile."""
+    before = _identity(maps.folder)
+    _ = maps.albedo, maps.specular, maps.roughness
+    if _identity(maps.folder) != before:
+        raise InvalidInput(f"{maps.folder}: was replaced while it was read (an estimation finished meanwhile): "
+                           f"its maps could be a mix of two estimations; run again")
+    return maps
+
+
+def _identity(folder: Path) -> tuple[int, int] | None:
+    """(device, inode) of ``folder``, None when it is missing: publishing results renames a new folder in."""
+    try:
+        st = os.stat(folder)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino

@@ -92,3 +92,27 @@ def test_the_memory_available_is_read_from_the_kernel():
     from reflectscan.options import available_memory
     free = available_memory()
     assert free is not None and 1e7 < free < 1e15
+
+
+def test_a_render_that_races_a_new_estimate_is_refused_not_mixed(session_copy, tmp_path, cli, monkeypatch):
+    """Only export checked that its three maps came from one results folder: render read albedo.exr, built the
+    geometry (seconds), then read specular.exr and roughness.exr, from whatever folder an estimate had published
+    meanwhile (exit 0, the old albedo with the new lobe).  The check is shared now (``read_together``)."""
+    import shutil
+
+    from core.session.folder import Maps
+    real = Maps._get
+
+    def get_then_publish(self, key):
+        value = real(self, key)
+        if key == "albedo":                       # what estimate's publish does: a new folder renamed in
+            shutil.copytree(self.folder, tmp_path / "new")
+            shutil.rmtree(self.folder)
+            (tmp_path / "new").rename(self.folder)
+        return value
+
+    monkeypatch.setattr(Maps, "_get", get_then_publish)
+    out = tmp_path / "r.png"
+    code, _, err = cli(["render", str(session_copy), *RENDER, "--out", str(out)])
+    one_line_error(code, err, str(session_copy / "results"), "replaced while it was read", command="render")
+    assert not out.exists()
