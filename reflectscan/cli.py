@@ -2,7 +2,8 @@
 
 Each module in ``reflectscan.commands`` defines ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``.  Exit codes: 0 success,
-2 bad input (one-line reason on stderr), 130 interrupted, 143 / 129 ended by SIGTERM / SIGHUP.
+2 bad input (one-line reason on stderr) or output lost (a broken pipe, a full disk: the work is done,
+:mod:`reflectscan.streams`), 130 interrupted, 143 / 129 ended by SIGTERM / SIGHUP.
 
 Ctrl-C at any moment, even during the heavy imports, ends with one line and exit 130 (a quiet
 handler while C extensions initialise, then ``KeyboardInterrupt``, caught by :func:`main`).
