@@ -25,6 +25,9 @@ from core.session.lock import clean_stale
 MAX_NAME_BYTES = 200
 #: folder names a results folder may not take
 RESERVED = {"textures", "ground_truth", "cache", "selection"}
+#: file names the session format gives files of its own: a results folder of such a name took the place of the
+#: file for good (``estimate --results selection.json`` before any selection: select and info refused the session)
+SESSION_FILES = {"session.json", "selection.json", "range.exr"}
 PREVIEWS = ("albedo.png", "specular.png", "roughness.png", "status.png")
 #: preview colours of the specular status codes 0-4 (RGB, 8 bit)
 STATUS_COLOURS = np.array([[0, 0, 0], [40, 200, 60], [240, 200, 40], [240, 120, 30], [200, 30, 30]], np.uint8)
@@ -33,9 +36,10 @@ STATUS_COLOURS = np.array([[0, 0, 0], [40, 200, 60], [240, 200, 40], [240, 120, 
 def check_results_name(name: str) -> str:
     """A results folder name: one plain path component, not a reserved folder."""
     if (not name or name in (".", "..") or "/" in name or "\\" in name or name.startswith(".")
-            or name in RESERVED):
+            or name in RESERVED | SESSION_FILES):
         raise InvalidInput(f"results folder name {name!r} is not allowed: give one plain folder name "
-                           f"(not starting with '.', not one of {', '.join(sorted(RESERVED))})", param="results")
+                           f"(not starting with '.', not one of {', '.join(sorted(RESERVED | SESSION_FILES))})",
+                           param="results")
     size = len(name.encode("utf-8", "surrogateescape"))
     if size > MAX_NAME_BYTES:   # .tmp-NAME-XXXXXXXX and .old-NAME-PID must fit in a file name too
         raise InvalidInput(f"results folder name {name[:40]!r}... is too long ({size} bytes): give at most "

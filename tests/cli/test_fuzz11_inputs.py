@@ -1,4 +1,5 @@
-"""fuzz11: numbers typed in other scripts' digits, lists that name an item twice, a view angle past any meaning.
+"""fuzz11: numbers typed in other scripts' digits, lists that name an item twice, a view angle past any meaning,
+sizes beyond the memory, a render racing an estimate, results named as the session's own files.
 
 Python's ``int`` and ``float`` read Arabic-Indic and full-width digits and underscores: ``--th1 ٣٠`` selected
 with 30 degrees and ``--size ８x８`` rendered 8 x 8 (exit 0), numbers no JSON file, rig or other tool takes.
@@ -116,3 +117,17 @@ def test_a_render_that_races_a_new_estimate_is_refused_not_mixed(session_copy, t
     code, _, err = cli(["render", str(session_copy), *RENDER, "--out", str(out)])
     one_line_error(code, err, str(session_copy / "results"), "replaced while it was read", command="render")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("name", ["selection.json", "session.json", "range.exr"])
+def test_a_results_folder_may_not_take_a_name_the_session_format_gives_its_own_files(session_copy, cli, name):
+    """``estimate --results selection.json`` before any selection made a folder of that name: select then
+    refused to write the selection ('is a folder, not a file') and info refused the session, for good."""
+    (session_copy / "selection.json").unlink(missing_ok=True)
+    if name == "range.exr":
+        (session_copy / "range.exr").rename(session_copy / "scan.exr")
+        manifest = (session_copy / "session.json").read_text()
+        (session_copy / "session.json").write_text(manifest.replace('"range.exr"', '"scan.exr"'))
+    code, _, err = cli(["estimate", str(session_copy), "--results", name])
+    one_line_error(code, err, name, "not allowed", command="estimate")
+    assert not (session_copy / name).is_dir()
