@@ -46,6 +46,7 @@ class _Worker:
         self._thread: threading.Thread | None = None
         self._cancel = threading.Event()
         self._busy = ""                     # what the running operation does
+        self._status: Status | None = None  # its status
         self.dead: Disconnected | None = None
 
     def run(self, what: str, fn: Callable[[Status, threading.Event], Any]) -> Status:
@@ -53,11 +54,13 @@ class _Worker:
         if self.dead is not None:
             st.set_exception(self.dead)
             return st
-        if self._thread is not None and self._thread.is_alive():
+        # busy while the last operation's status is open, not while its thread lingers after finishing it: a
+        # caller that waited for the status and went on at once was refused "busy with light off" (a loaded machine)
+        if self._status is not None and not self._status.done:
             st.set_exception(DeviceError(self.name, f"busy with {self._busy}", "wait for it or stop it"))
             return st
         self._cancel = cancel = threading.Event()
-        self._busy = what
+        self._busy, self._status = what, st
 
         def body() -> None:
             try:

@@ -133,3 +133,22 @@ def test_simulator_through_the_serial_emulator_equals_in_process(scanner_emulato
     assert np.isfinite(got_range).any() and np.isnan(got_range).any()   # hits and misses
     assert np.array_equal(_bits(got_range), _bits(want_range))
     assert np.array_equal(_bits(got_tex), _bits(want_tex))
+
+
+def test_the_next_operation_may_start_once_the_last_status_is_finished(rig, monkeypatch) -> None:
+    """The worker's thread outlives the status it finishes by a moment: a caller that waited for the status and
+    went on at once was refused "busy with light off" while the thread was still returning (scripts/run.sh on a
+    loaded machine).  Here every thread lingers 0.3 s after finishing its status."""
+    real = Status.set_finished
+
+    def finish_then_linger(self, result=None):
+        real(self, result)
+        time.sleep(0.3)
+
+    monkeypatch.setattr(Status, "set_finished", finish_then_linger)
+    m = SimMover(rig)
+    m.home().wait(2.0)
+    m.light_on().wait(2.0)
+    m.light_off().wait(2.0)
+    assert m.move_to_candidate(3).wait(2.0) == pytest.approx(rig.mover_xy(3))
+    m.close()
