@@ -63,6 +63,9 @@ def check_same_acquisition(session: Session, info: ScannerInfo, rig: Rig, object
         raise InvalidInput(f"{session.root}: session is {session.width} x {session.height} but the scanner delivers "
                            f"{info.width} x {info.height}; use another session folder")
     rec = session.manifest.get("scanner")
+    if rec is not None and not isinstance(rec, dict):    # [1] or "x" resumed with any scanner at all
+        raise InvalidInput(f"{where}: 'scanner' must be a JSON object with the model and serial the session was "
+                           f"taken with, got {str(rec)[:40]!r}; cannot tell whether this scanner took it")
     if isinstance(rec, dict) and (rec.get("model"), rec.get("serial")) != (info.model, info.serial):
         raise InvalidInput(f"{where}: taken with scanner {rec.get('model')} {rec.get('serial')}, not with this "
                            f"{info.model} {info.serial}; resume with the same scanner or use another session folder")

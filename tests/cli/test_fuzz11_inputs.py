@@ -131,3 +131,18 @@ def test_a_results_folder_may_not_take_a_name_the_session_format_gives_its_own_f
     code, _, err = cli(["estimate", str(session_copy), "--results", name])
     one_line_error(code, err, name, "not allowed", command="estimate")
     assert not (session_copy / name).is_dir()
+
+
+@pytest.mark.parametrize("recorded", [[1], "x", 5])
+def test_resume_refuses_a_scanner_record_that_is_no_object(tmp_path, cli, recorded):
+    """A manifest's ``scanner`` of another type than an object was not compared at all: the scan resumed with
+    any scanner, exit 0."""
+    import json
+    scan = ["scan", "--scanner", "sim:sphere", "--size", "16x8", "--out", str(tmp_path / "s")]
+    assert cli([*scan, "--lights", "0"])[0] == 0
+    m = json.loads((tmp_path / "s" / "session.json").read_text())
+    m["scanner"] = recorded
+    (tmp_path / "s" / "session.json").write_text(json.dumps(m))
+    code, _, err = cli([*scan, "--lights", "0,5", "--resume"])
+    one_line_error(code, err, "session.json", "'scanner' must be a JSON object", command="scan")
+    assert sorted(p.name for p in (tmp_path / "s" / "textures").iterdir()) == ["light_00.exr"]
