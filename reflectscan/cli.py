@@ -216,7 +216,6 @@ def main(argv: list[str] | None = None) -> int:
     streams.open_standard_descriptors()
     replaced = streams.guard()                     # a broken pipe drops the output, never the work
     warnings = streams.EscapedLines()
-    logging.getLogger().addHandler(warnings)       # a device's text never reaches the terminal raw
     try:
         _set_sigint(_interrupted_while_starting)   # imports of C extensions must not be interrupted
         parser, args = _parse(argv)
@@ -224,6 +223,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help(sys.stderr)
             return 2
         command = f"reflectscan {args.command}"
+        if args.command != "gui":                  # the window logs in its own format (logging.basicConfig)
+            logging.getLogger().addHandler(warnings)   # a device's text never reaches the terminal raw
         _set_sigint(signal.default_int_handler)    # from now on Ctrl-C is a KeyboardInterrupt caught below
         sys.unraisablehook = functools.partial(_redeliver_lost_interrupt, previous=hook)
         taken = _take_stop_signals()               # kill and a closed terminal end as Ctrl-C does
