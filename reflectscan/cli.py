@@ -2,7 +2,8 @@
 
 Each module in ``reflectscan.commands`` defines ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``.  Exit codes: 0 success,
-2 bad input (one-line reason on stderr), 130 interrupted, 143 / 129 ended by SIGTERM / SIGHUP.
+2 bad input (one-line reason on stderr) or output lost (a broken pipe, a full disk: the work is done,
+:mod:`reflectscan.streams`), 130 interrupted, 143 / 129 ended by SIGTERM / SIGHUP.
 
 Ctrl-C at any moment, even during the heavy imports, ends with one line and exit 130 (a quiet
 handler while C extensions initialise, then ``KeyboardInterrupt``, caught by :func:`main`).
@@ -15,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import re
 import signal
 import sys
 
@@ -24,11 +24,10 @@ STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
 def _interrupted_while_starting(signum, frame) -> None:  # pragma: no cover - timing dependent
-    if signum == signal.SIGINT:
-        os.write(2, b"reflectscan: interrupted\n")
-        os._exit(130)
-    os.write(2, f"reflectscan: terminated by {signal.Signals(signum).name}\n".encode())
-    os._exit(128 + signum)
+    with contextlib.suppress(OSError):             # a closed or broken stderr
+        os.write(2, b"reflectscan: interrupted\n" if signum == signal.SIGINT
+                 else f"reflectscan: terminated by {signal.Signals(signum).name}\n".encode())
+    os._exit(130 if signum == signal.SIGINT else 128 + signum)
 
 
 class Terminated(KeyboardInterrupt):
@@ -58,12 +57,13 @@ if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
 import argparse  # noqa: E402
 import functools  # noqa: E402
 import importlib  # noqa: E402
+import logging  # noqa: E402
 import pkgutil  # noqa: E402
 import threading  # noqa: E402
 from typing import NoReturn  # noqa: E402
 
 from core.errors import Cancelled, ReflectScanError  # noqa: E402
-from reflectscan import __version__, commands  # noqa: E402
+from reflectscan import __version__, commands, streams  # noqa: E402
 
 
 class _Parser(argparse.ArgumentParser):
@@ -123,9 +123,10 @@ def _check_list(parser: argparse.ArgumentParser, value: str, option: str) -> Non
 
 
 def _utf8(text: str) -> bool:
+    """True when the bytes of the name ``text`` are UTF-8 (whatever the locale's encoding decoded them to)."""
     try:
-        text.encode("utf-8")
-    except UnicodeEncodeError:
+        os.fsencode(text).decode("utf-8")
+    except (UnicodeDecodeError, UnicodeEncodeError):
         return False
     return True
 
@@ -208,9 +209,13 @@ def _quiet_sigint() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command: its exit code (0, 2 bad input or lost output, 130 interrupted, 128 + N a signal)."""
     command = "reflectscan"
     taken: list[signal.Signals] = []
     hook = sys.unraisablehook
+    streams.open_standard_descriptors()
+    replaced = streams.guard()                     # a broken pipe drops the output, never the work
+    warnings = streams.EscapedLines()
     try:
         _set_sigint(_interrupted_while_starting)   # imports of C extensions must not be interrupted
         parser, args = _parse(argv)
@@ -218,6 +223,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help(sys.stderr)
             return 2
         command = f"reflectscan {args.command}"
+        if args.command != "gui":                  # the window logs in its own format (logging.basicConfig)
+            logging.getLogger().addHandler(warnings)   # a device's text never reaches the terminal raw
         _set_sigint(signal.default_int_handler)    # from now on Ctrl-C is a KeyboardInterrupt caught below
         sys.unraisablehook = functools.partial(_redeliver_lost_interrupt, previous=hook)
         taken = _take_stop_signals()               # kill and a closed terminal end as Ctrl-C does
@@ -230,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         with np.errstate(all="ignore"):   # NaN marks what is not measured: no floating-point chatter on stderr
             code = int(args._run(args) or 0)
         print_warnings()                  # after the run's own lines; a refusal (raised) stays one line
-        return code
+        return _output_kept(command, code)
     except Cancelled as e:
         print(f"{command}: cancelled: {e}", file=sys.stderr)
         return 130
@@ -250,6 +257,18 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _release(taken)                            # in-process callers (tests) get the default action back
         sys.unraisablehook = hook
+        logging.getLogger().removeHandler(warnings)
+        streams.restore(replaced)
+
+
+def _output_kept(command: str, code: int) -> int:
+    """``code``, or 2 and one line when the output could not all be written (``| head -1``, a full disk)."""
+    lost = streams.lost_output()
+    if lost is None or code != 0:
+        return code
+    print(f"{command}: error: {lost}: the rest of the output was dropped (the command's work is done)",
+          file=sys.stderr)
+    return 2
 
 
 def entry() -> int:
@@ -292,8 +311,4 @@ def os_error_text(e: OSError) -> str:
     return f"{where}: {reason}"
 
 
-def _one_line(text: str) -> str:
-    """The message on one line: runs of ASCII white space as one space, every other control or separator escaped
-    (``str.split`` took a no-break space or U+2028 in a file's name for a space, and misnamed the file)."""
-    from reflectscan.options import shown
-    return shown(re.sub(r"[ \t\n\r\f\v]+", " ", text).strip()) or "unknown error"
+_one_line = streams.one_line

@@ -23,7 +23,7 @@ from core.session import atomic, parent_problem
 from core.sim import OBJECTS
 from core.textlist import split_items
 from reflectscan import options
-from reflectscan.options import parse_size
+from reflectscan.options import sim_size
 
 NAME = "report"
 HELP = "simulate, select, estimate and render the sample objects: one HTML report of the paper's experiments"
@@ -58,6 +58,9 @@ def _names(text: str, option: str) -> list[str]:
     bad = [x for x in names if x not in OBJECTS]
     if bad:
         raise InvalidInput(f"{option}: unknown object {bad[0]!r}: use some of {', '.join(OBJECTS)}")
+    twice = [x for i, x in enumerate(names) if x in names[:i]]
+    if twice:                    # 'sphere,sphere' simulated and reported the sphere twice
+        raise InvalidInput(f"{option}: object {twice[0]!r} is listed twice: give each once")
     return names
 
 
@@ -154,8 +157,8 @@ def _clean(v):
 
 def run(args: argparse.Namespace) -> int:
     objects, refs, out = _check(args)
-    size = parse_size(args.size)
-    sweep_size = parse_size(args.sweep_size, option="--sweep-size")
+    size = sim_size(args.size)
+    sweep_size = sim_size(args.sweep_size, option="--sweep-size")
     sweep_objects = _names(args.sweep_objects, "--sweep-objects") if not args.no_sweep else []
     from reflectscan.report import experiments, html, provenance, sweep
     out.mkdir(parents=True, exist_ok=True)
@@ -193,7 +196,8 @@ def run(args: argparse.Namespace) -> int:
     extra["writing the report"] = time.perf_counter() - t
     extra["total"] = time.perf_counter() - t0
     extra["total CPU time, all threads"] = time.process_time()
-    atomic.write_bytes(out / "report.html", page.encode("utf-8"))     # a stop or a full disk: the old or the new
+    # a stop or a full disk: the old or the new; names from the command line keep their bytes
+    atomic.write_bytes(out / "report.html", page.encode("utf-8", "surrogateescape"))
     numbers = {**doc, "errors": {r.name: r.errors for r in runs}, "threshold_sweep": th_rows,
                "threshold_cost": cost, "panel_sweep": panels,
                "timings_s": {"objects": {r.name: r.timings for r in runs}, **extra}}
