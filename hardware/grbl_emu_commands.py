@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hardware import grbl_gcode as gc
+from hardware.grbl_emu_eeprom import RECORDS
 from hardware.grbl_motion import Block, axis_limited
 
 #: Grbl's serial receive buffer, bytes (``serial.h`` RX_BUFFER_SIZE; ``[OPT:...,128]``)
@@ -52,6 +53,8 @@ class EmulatorCommands:
     _pending_ok: bool
     _flow_wait: int | None
     overrides: list[int]
+    _stuck_home: bool
+    _stuck_moves: int
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _rx_used(self) -> int: ...
@@ -65,6 +68,7 @@ class EmulatorCommands:
         def _override_speed(self, programmed: float, limit: float, kind: str) -> float: ...
         def _block_done(self, b: gc.Block, now: float) -> None: ...
         def _program_end(self) -> None: ...
+        def _read_lost(self, name: str) -> bool: ...
 
     # ------------------------------------------------------------ g-code
     def _wco(self) -> np.ndarray:
@@ -73,17 +77,27 @@ class EmulatorCommands:
         wco[2] = np.float32(wco[2] + np.float32(self.modal.tlo))
         return wco.astype(np.float64)
 
+    def _lost_read(self, b: gc.Block) -> int:
+        """gcode.c's EEPROM reads, in its order (a new G54-G59, G10's system, G28/G30): 7 at the first
+        unreadable record (which Grbl zeroes), else 0."""
+        names = [RECORDS[b.modal.coord]] if b.modal.coord != self.modal.coord else []
+        if b.nonmodal == "10":
+            names.append(RECORDS[b.modal.coord if not int(b.p or 0) else int(b.p or 0) - 1])
+        if b.nonmodal in ("28", "30"):
+            names.append(RECORDS[6 if b.nonmodal == "28" else 7])
+        return next((7 for name in names if self._read_lost(name)), 0)
+
     def _gcode(self, line: str, now: float) -> None:
         b = gc.parse(line, self.modal)
-        if b.error:
-            return self.write_line(f"error:{b.error}")
+        if b.error or self._lost_read(b):
+            return self.write_line(f"error:{b.error or 7}")
         if self.state == "Check":            # all but motion, outputs and dwells; soft limits still hold
             return self._finish_block(b, now)
         # the line waits for the planner to empty (protocol_buffer_synchronize): M3-M5, M8/M9, G4, and any
         # change of an offset (config.h FORCE_BUFFER_SYNC_DURING_EEPROM_WRITE / _DURING_WCO_CHANGE)
         offsets = b.nonmodal in ("10", "28.1", "30.1", "92", "92.1") or b.modal.coord != self.modal.coord \
             or b.modal.tlo != self.modal.tlo
-        if (b.sync or b.nonmodal == "4" or offsets) and not self.planner.empty:
+        if (b.sync or b.nonmodal == "4" or offsets) and (not self.planner.empty or self._stuck_moves):
             self._sync = b
             return
         self._finish_block(b, now)
@@ -125,7 +139,7 @@ class EmulatorCommands:
             if check:
                 self.gc_pos = target.copy()
                 return True
-            if self.planner.count >= PLANNER_BLOCKS:
+            if self.planner.count + self._stuck_moves >= PLANNER_BLOCKS:
                 self._full = b               # mc_line(): no ok while the planner is full (tick retries)
                 return False
             self._queue(target, b.modal.motion, b.modal.feed, now, "Run", inverse_time=b.modal.inverse_time)
@@ -166,8 +180,8 @@ class EmulatorCommands:
         """A startup line (``$Nx=`` check, boot, after ``$H``): executed without its own ``ok``; the error code.
         M2/M30 end the program at once (no wait for its motion); M0 does not pause here (not emulated)."""
         b = gc.parse(line, self.modal)
-        if b.error:
-            return b.error
+        if b.error or self._lost_read(b):
+            return b.error or 7
         if self.state == "Check":
             self.modal = b.modal
         else:
@@ -240,6 +254,9 @@ class EmulatorCommands:
         n = float(np.linalg.norm(d))
         self.gc_pos = target.copy()
         if n <= 1e-12:
+            return
+        if self._stuck_home:                 # $HX left STATE_HOMING: planned, never started
+            self._stuck_moves += 1
             return
         u = d / n
         if inverse_time:

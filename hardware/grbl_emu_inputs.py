@@ -39,6 +39,7 @@ class EmulatorInputs:
     _door_request: bool | None
     _door_restore_at: float | None
     _door_startup: bool
+    _door_off: bool                      # the outputs were switched off in this door suspension
     _resume_at: float | None
     _resume_s: float | None
     _button: float | None
@@ -96,8 +97,10 @@ class EmulatorInputs:
                 self._resume_at, self._resume_s = now + self._resume_s, None
             if req:                          # system.c's pin ISR acts on a pin that reads triggered: closing
                 self._door_event(now)        # fires nothing (the suspend loop then sees it closed: Door:0)
-        if self.state == "Door" and not self.planner.blocks and self._door_restore_at is None and self.light:
-            self.light, self._ovr_counter = False, 0   # protocol_exec_rt_suspend(): coolant_set_state(), reported
+        if self.state == "Door" and not self.planner.blocks and self._door_restore_at is None and not self._door_off:
+            # protocol_exec_rt_suspend(): spindle_set_state() and coolant_set_state() switch off, even what is
+            # already off, and each sets report_ovr_counter = 0: the next report has Ov: (seen on Grbl 1.1h)
+            self.light, self._ovr_counter, self._door_off = False, 0, True
         if self._door_restore_at is not None and now >= self._door_restore_at:
             self._door_restore_at = None
             self.state = "Hold"           # then resumed as a hold is
@@ -114,7 +117,7 @@ class EmulatorInputs:
         if self.state == "Door" and self._door_restore_at is None:
             return                        # already suspended: only the message
         jog = self.state == "Jog"
-        self._door_restore_at = None
+        self._door_restore_at, self._door_off = None, False
         self.planner.hold(now, self.mpos)
         if jog:
             self.planner.drop_rest()      # a jog is cancelled, not resumed

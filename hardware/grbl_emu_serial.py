@@ -31,6 +31,7 @@ class EmulatorSerial:
     _pending_lines: list[str]
     _report_pending: bool
     _power_boot: bool
+    hung: bool                         # a blank EEPROM's power-up: hung with interrupts off
     _cut: tuple[str, int, int] | None  # (line, answer lines before the reset, times) from reset_while_answering
     _cut_left: int | None              # answer lines still written before the reset; 0: resetting
 
@@ -81,6 +82,8 @@ class EmulatorSerial:
     def on_bytes(self, data: bytes) -> None:
         """The serial RX interrupt (grbl/serial.c): real-time bytes picked off, the rest buffered."""
         now = time.monotonic()
+        if self.hung:
+            return                               # interrupts off: nothing is received
         for b in data:
             if b == 0x18:
                 self.soft_reset(now)

@@ -19,6 +19,7 @@ import numpy as np
 
 from hardware import grbl_gcode as gc
 from hardware.grbl_codes import FIRMWARE_SETTINGS, FLOAT_SETTINGS
+from hardware.grbl_emu_eeprom import RECORDS
 
 HELP = "[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]"
 VERSION = "1.1h.20190830"
@@ -65,6 +66,8 @@ class EmulatorSystem:
     _report_pending: bool
     planner: Any
     _sync: gc.Block | None
+    _stuck_home: bool
+    eeprom_lost: set[str]
 
     if TYPE_CHECKING:   # GrblEmulator's and EmulatorCommands' own methods, called from here
         def _reset_after(self, now: float, delay: float) -> None: ...
@@ -77,6 +80,9 @@ class EmulatorSystem:
         def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
         def coord_text(self, v: Any) -> str: ...
         def _wco_changed(self) -> None: ...
+        def _read_lost(self, name: str) -> bool: ...
+        def _stray_startup_write(self, index: int, text: str) -> None: ...
+        def _restore_lines(self, base: bytearray | None = None) -> None: ...
         def rate_text(self, v: float) -> str: ...
 
     def _system(self, line: str, now: float) -> None:
@@ -156,7 +162,8 @@ class EmulatorSystem:
                 return 5
             if self.door_ajar:
                 return 13
-            if rest:
+            if rest:                         # no single-axis homing built in; system.c has set
+                self.state, self._stuck_home = "Home", True   # STATE_HOMING already: Home until a reset
                 return 3
             self._start_homing(now)          # 'ok' when the cycle ends
             return None
@@ -175,7 +182,10 @@ class EmulatorSystem:
         return self._store_setting(line)
 
     def _parameters(self) -> int:
-        for i, name in enumerate(["G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30"]):
+        for i, name in enumerate(RECORDS):
+            if self._read_lost(name):
+                self.write_line("error:7")   # report_ngc_parameters() stops at an unreadable record
+                return 0
             self.write_line(f"[{name}:{self.coord_text(self.coords[i])}]")
         self.write_line(f"[G92:{self.coord_text(self.g92)}]")
         self.write_line(f"[TLO:{self.coord_text(self.modal.tlo)}]")
@@ -184,6 +194,7 @@ class EmulatorSystem:
 
     def _build_info(self, rest: str) -> int:
         if not rest:
+            self._read_lost("I")             # unreadable: emptied, nothing said
             self.write_line(f"[VER:{VERSION}:{self.build_info}]")
             self.write_line(OPTIONS)
             return 0
@@ -201,7 +212,7 @@ class EmulatorSystem:
         if line[5] in "#*":
             self.coords = [np.zeros(3) for _ in range(8)]
         if line[5] == "*":
-            self.startup, self.build_info = ["", ""], ""
+            self._restore_lines()            # settings_restore(): their checksums land one byte early
         self.write_line("[MSG:Restoring defaults]")
         self.write_line("ok")
         self._reset_after(now, 0.0)
@@ -209,8 +220,8 @@ class EmulatorSystem:
 
     def _startup_line(self, rest: str, now: float) -> int | None:
         if not rest:
-            for i, text in enumerate(self.startup):
-                self.write_line(f"$N{i}={text}")
+            for i in range(len(self.startup)):
+                self.write_line("error:7" if self._read_lost(f"N{i}") else f"$N{i}={self.startup[i]}")
             return 0
         if self.state != "Idle":
             return 8                         # stored only when Idle: no motion during Alarm
@@ -226,6 +237,9 @@ class EmulatorSystem:
         index = int(float(m.group()))
         if 0 <= index < len(self.startup):
             self.startup[index] = block
+            self.eeprom_lost.discard(f"N{index}")
+        else:                                # uint8_t index past the block: written over what lies there
+            self._stray_startup_write(index % 256, block)
         if not self.planner.empty:           # settings_store_startup_line() syncs the planner first: a line
             self._sync = gc.parse("G4P0", self.modal)   # that moves gets its ok once the move has ended
             return None
@@ -233,8 +247,10 @@ class EmulatorSystem:
 
     def run_startup(self, now: float) -> None:
         """``system_execute_startup``: run each stored line, answer ``>line:ok`` / ``>line:error:N``."""
-        for text in self.startup:
-            if text:
+        for i, text in enumerate(self.startup):
+            if self._read_lost(f"N{i}"):
+                self.write_line(">:error:7")     # unreadable: emptied and reported (system.c)
+            elif text:
                 err = self._execute_silent(text, now)
                 self.write_line(f">{text}:" + (f"error:{err}" if err else "ok"))
 
@@ -263,6 +279,9 @@ class EmulatorSystem:
             return 10
         if n == 22 and not value:
             self.settings[20] = 0.0          # homing off forces soft limits off
+        if n in (100, 101, 102):             # sys_position is kept in steps: MPos rescales (seen on Grbl 1.1h)
+            i = n - 100
+            self.mpos[i] = round(self.mpos[i] * self.settings[n]) / value if value else self.mpos[i]
         self.settings[n] = value
         if n == 13:
             self._wco_changed()              # settings.c: system_flag_wco_change(), the units of WCO changed

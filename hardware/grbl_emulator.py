@@ -26,6 +26,7 @@ from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
 from hardware.grbl_emu_commands import PLANNER_BLOCKS, EmulatorCommands
+from hardware.grbl_emu_eeprom import EmulatorEeprom
 from hardware.grbl_emu_flow import PROGRAM_END_MSG, EmulatorFlow
 from hardware.grbl_emu_inputs import EmulatorInputs
 from hardware.grbl_emu_overrides import EmulatorOverrides
@@ -41,7 +42,7 @@ CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
 class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCommands, EmulatorFlow, EmulatorInputs,
-                   PtyServer):
+                   EmulatorEeprom, PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -57,12 +58,14 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
     seed : random seed of the garbage bytes.
     open_noise : bytes the line carries before the banner when the port is opened (a bootloader's, an
         adapter's noise).
+    blank_eeprom : a new chip: the first power-up hangs (:mod:`hardware.grbl_emu_eeprom`).
     """
 
     def __init__(self, *, settings: dict[int, float] | None = None, rate_mm_s: float | None = None,
                  homing_s: float = 0.5, g54: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  alarm_delay_s: float = 0.5, boot_s: float = 0.05,
-                 faults: str | list[Fault] | None = None, seed: int = 0, open_noise: bytes = b""):
+                 faults: str | list[Fault] | None = None, seed: int = 0, open_noise: bytes = b"",
+                 blank_eeprom: bool = False):
         super().__init__("mover")
         self.settings = {**FIRMWARE_SETTINGS, **{int(k): gc.f32(v) for k, v in (settings or {}).items()}}
         if rate_mm_s is not None:
@@ -79,6 +82,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self.coords[0] = np.array(g54, dtype=np.float32).astype(np.float64)
         self.startup = ["", ""]       # $N0, $N1 (persistent)
         self.build_info = ""          # $I= (persistent)
+        self._init_eeprom(blank=blank_eeprom)
         self.lines_received: list[str] = []
         self.resets = 0
         self.homing_cycles = 0
@@ -123,7 +127,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._resume_at: float | None = None      # a ``hold`` fault: the operator's cycle start
         self._jog_cancel = False
         self._door_restore_at: float | None = None
-        self._door_startup = False
+        self._door_startup = self._door_off = False
+        self._stuck_home, self._stuck_moves = False, 0   # $HX: Home until a reset, moves queued, none run
         self._soft_stop = False      # a soft limit while moving: ALARM:2 once stopped
         self._full: gc.Block | None = None   # a motion line waiting for room in the planner
         self._wco_counter = self._ovr_counter = 0
@@ -155,6 +160,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         if power_cycle:
             self.mpos = np.zeros(3)
             self.homed = False
+            if self._power_up_eeprom():
+                return self._init_volatile()     # hung in settings_init(): silent and deaf
             self.state = "Alarm" if self.settings[22] else "Idle"
         elif self.state in ("Alarm", "Sleep"):
             self.state = "Alarm"
@@ -162,6 +169,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
             self.state = "Idle"
         self._init_volatile()
         self._buf = b""                  # main.c: serial_reset_read_buffer(), a new line from scratch
+        if self._read_lost("G54"):
+            self.write_line("error:7")       # gc_init(): G54 unreadable (zeroed), before the banner
         self.write_line("")
         self.write_line(BANNER)
         self._check_limits_at_boot()
@@ -196,7 +205,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
             self.critical = False
             self._halt(now)
             return self._reboot(now)
-        if self._homing is not None:
+        if self._homing is not None or self._stuck_home:
             self._alarm(6, now, then=self._reboot)
         elif self.planner.blocks:            # moving (or still braking): position likely lost
             self._alarm(3, now, then=self._reboot)
@@ -360,6 +369,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         return True
 
     def _tick_motion(self, now: float) -> None:
+        if self._stuck_home:
+            return                           # STATE_HOMING: the cycle never starts
         if self._resume_at is not None and now >= self._resume_at and not self.planner.blocks:
             self._resume_at = None
             self._cycle_start(now)

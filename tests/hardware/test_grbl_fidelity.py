@@ -113,8 +113,8 @@ def test_system_line_answers(grbl_emulator, raw_port, line, answer) -> None:
 def test_sleep_restore_build_info_and_setting_rules(grbl_emulator, raw_port) -> None:
     emu = grbl_emulator()                            # the rig: $20=1, $22=1
     p = _open(raw_port, emu, n_boot=3)
-    p.write(b"$HX\n$I=RIG 1\n$I\n$10=1.7\n$22=0\n")
-    assert _lines(p, 7) == ["error:3", "ok", "[VER:1.1h.20190830:RIG1]", "[OPT:V,15,128]", "ok", "ok", "ok"]
+    p.write(b"$I=RIG 1\n$I\n$10=1.7\n$22=0\n")     # ($HX: tests/hardware/test_grbl_round10.py)
+    assert _lines(p, 6) == ["ok", "[VER:1.1h.20190830:RIG1]", "[OPT:V,15,128]", "ok", "ok", "ok"]
     assert emu.settings[10] == 1.0 and emu.settings[20] == 0.0   # truncated; homing off clears soft limits
     p.write(b"$SLP\n")
     assert _lines(p, 2) == ["ok", "[MSG:Sleeping]"]
