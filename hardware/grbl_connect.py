@@ -73,7 +73,9 @@ def _await_banner(m: Any) -> None:
         if attempt == 0:
             m._write(SOFT_RESET)
     raise DeviceTimeout(m.name, f"no GRBL welcome banner within {2 * m.banner_timeout:g} s",
-                        "check that the port is the light mover, at 115200 baud, and that it is powered")
+                        "check that the port is the light mover, at 115200 baud, and that it is powered; a "
+                        "controller just flashed (blank EEPROM) hangs at its first power-up in Grbl 1.1h: "
+                        "switch it off and on")
 
 
 def _check_version(m: Any) -> None:

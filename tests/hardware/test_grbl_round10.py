@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
+from hardware.errors import DeviceTimeout
 from hardware.grbl_emulator import BANNER, UNLOCK_MSG
 from tests.hardware.test_grbl_emulator import _lines, _open, _report
 
@@ -128,3 +131,14 @@ def test_the_door_at_rest_reports_the_outputs_switched_off(grbl_emulator, raw_po
     time.sleep(0.1)
     rep = _report(p)
     assert rep.state.startswith("Door") and rep.overrides == (100, 100, 100)
+
+
+def test_the_driver_on_a_blank_eeprom_says_to_power_cycle_then_connects(grbl_emulator, grbl_mover) -> None:
+    # real driver on the real firmware with a blank EEPROM: DeviceTimeout "no GRBL welcome banner" (its
+    # soft reset is not heard either); after switching off and on it connects (Idle, the defaults)
+    emu = grbl_emulator(firmware=True, blank_eeprom=True)
+    with pytest.raises(DeviceTimeout, match="blank EEPROM.*switch it off and on"):
+        grbl_mover(emu, banner_timeout=0.3)
+    time.sleep(0.3)                  # the port closed: the next open powers it up again
+    m = grbl_mover(emu)
+    assert m.version == "1.1h" and emu.settings[22] == 0.0
