@@ -158,8 +158,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._boot_at = None
         self._cut_left, power_cycle, self._power_boot = None, power_cycle or self._power_boot, False
         if power_cycle:
-            self.mpos = np.zeros(3)
-            self.homed = False
+            self.mpos, self.homed = np.zeros(3), False
             if self._power_up_eeprom():
                 return self._init_volatile()     # hung in settings_init(): silent and deaf
             self.state = "Alarm" if self.settings[22] else "Idle"
@@ -201,6 +200,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self.resets += 1
         if self._boot_at is not None:
             return
+        if self._busy_until is not None and self._after_busy == self._lock_critical:
+            return                           # ALARM:1/2's pause: Grbl clears EXEC_RESET before its lock loop
         if self.critical or self._busy_until is not None:
             self.critical = False
             self._halt(now)

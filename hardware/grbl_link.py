@@ -73,6 +73,7 @@ class GrblLink:
         self._alarm_count = 0
         self._alarm_code: int | None = None
         self._critical = self._asleep = False   # asleep: $SLP ([MSG:Sleeping]), only a reset wakes it
+        self._critical_msg = False    # [MSG:Reset to continue] is out: a reset is heard from now on
         self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
         self._check_mode = False      # in check mode ($C: [MSG:Enabled], a Check report): nothing moves
         self._light = LightWatch()    # times Grbl switched the coolant (our light) off itself
@@ -142,7 +143,7 @@ class GrblLink:
             del self.messages[:-200]
             self._info.append(line)
             if line == "[MSG:Reset to continue]":
-                self._critical = True
+                self._critical = self._critical_msg = True
             elif line == "[MSG:Sleeping]":
                 self._fall_asleep()
             elif line in ("[MSG:Enabled]", "[MSG:Disabled]"):   # $C on; off: Grbl resets, the position kept
@@ -208,7 +209,7 @@ class GrblLink:
         if code not in GRBL_ALARMS_KEEP_POSITION:
             self._set_lost(f"ALARM:{code} ({GRBL_ALARMS.get(code, 'unknown alarm')})")
         if code in GRBL_ALARMS_CRITICAL:
-            self._critical = True
+            self._critical, self._critical_msg = True, False
         if code in GRBL_ALARMS_HOMING_SELF_RESET:
             self._expected_banners += 1   # a stray 'ok' for $H, then the controller resets itself
 
@@ -216,7 +217,7 @@ class GrblLink:
         self.version = version
         self._banners += 1
         self._light.reset()           # a reset boots with the coolant off, its report counters at 0
-        self._critical = self._door = self._check_mode = self._asleep = False
+        self._critical = self._critical_msg = self._door = self._check_mode = self._asleep = False
         self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
         self._info.clear()
         if self._expected_banners > 0:
@@ -235,8 +236,15 @@ class GrblLink:
             raise exc from None
 
     def _soft_reset(self) -> None:
-        """Send 0x18 and wait for its banner (the controller keeps its position unless it was moving)."""
+        """Send 0x18 and wait for its banner (the controller keeps its position unless it was moving).
+
+        After ``ALARM:1``/``2`` only once ``[MSG:Reset to continue]`` is out: Grbl drops a reset that comes
+        during the alarm's 0.5 s pause (it clears EXEC_RESET before its lock loop; seen on Grbl 1.1h).
+        """
         with self._cv:
+            deadline = time.monotonic() + 1.0 + self.reply_timeout
+            while self._critical and not self._critical_msg and time.monotonic() < deadline:
+                self._cv.wait(min(deadline - time.monotonic(), 0.1))
             self._expected_banners += 1
         self._write(SOFT_RESET)
         self._settle_reset()

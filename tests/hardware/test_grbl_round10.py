@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from hardware.errors import DeviceTimeout
+from hardware.errors import DeviceAlarm, DeviceTimeout
 from hardware.grbl_emulator import BANNER, UNLOCK_MSG
 from tests.hardware.test_grbl_emulator import _lines, _open, _report
 
@@ -142,3 +142,31 @@ def test_the_driver_on_a_blank_eeprom_says_to_power_cycle_then_connects(grbl_emu
     time.sleep(0.3)                  # the port closed: the next open powers it up again
     m = grbl_mover(emu)
     assert m.version == "1.1h" and emu.settings[22] == 0.0
+
+
+def test_a_reset_in_the_pause_after_alarm_1_is_dropped_and_the_driver_waits_it_out(grbl_emulator, raw_port,
+                                                                                    grbl_mover) -> None:
+    # real firmware, $21=1, homed: G0X1 runs onto the switch: ALARM:1; 0x18 at once -> only
+    # [MSG:Reset to continue] (protocol.c clears EXEC_RESET after the 0.5 s pause); a second 0x18 -> banner,
+    # [MSG:Check Limits], the unlock message
+    emu = grbl_emulator(settings={21: 1, 20: 0}, alarm_delay_s=0.5)
+    p = _open(raw_port, emu)
+    p.write(b"$H\nG0X1\n")
+    assert _lines(p, 3) == ["ok", "ok", "ALARM:1"]
+    p.write(b"\x18")
+    assert _lines(p, 1) == ["[MSG:Reset to continue]"]
+    p.timeout = 0.3
+    assert p.readline() == b""
+    p.timeout = 1.0
+    p.write(b"\x18")
+    assert _lines(p, 4) == ["", BANNER, "[MSG:Check Limits]", UNLOCK_MSG]
+    p.close()
+    time.sleep(0.3)
+    # the driver: a hard limit during a move, then home() at once: its reset waits for the message
+    emu2 = grbl_emulator(faults="alarm:1@1", alarm_delay_s=0.5)
+    m = grbl_mover(emu2)
+    m.home().wait(3.0)
+    with pytest.raises(DeviceAlarm):
+        m.move_to_candidate(1).wait(3.0)
+    m.home().wait(5.0)
+    assert m.move_to_candidate(2).wait(3.0) is not None
