@@ -183,6 +183,7 @@ class GrblMover(GrblLink):
         with self._cv:
             self._cancels += 1
             self._expected_banners += 1
+            self._reset_sent = True
             self._cv.notify_all()
         with contextlib.suppress(Disconnected):
             self._write(SOFT_RESET)

@@ -74,6 +74,7 @@ class GrblLink:
         self._alarm_code: int | None = None
         self._critical = self._asleep = False   # asleep: $SLP ([MSG:Sleeping]), only a reset wakes it
         self._critical_msg = False    # [MSG:Reset to continue] is out: a reset is heard from now on
+        self._reset_sent = False      # our 0x18 is out, its banner not yet in
         self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
         self._check_mode = False      # in check mode ($C: [MSG:Enabled], a Check report): nothing moves
         self._light = LightWatch()    # times Grbl switched the coolant (our light) off itself
@@ -210,14 +211,16 @@ class GrblLink:
             self._set_lost(f"ALARM:{code} ({GRBL_ALARMS.get(code, 'unknown alarm')})")
         if code in GRBL_ALARMS_CRITICAL:
             self._critical, self._critical_msg = True, False
-        if code in GRBL_ALARMS_HOMING_SELF_RESET:
-            self._expected_banners += 1   # a stray 'ok' for $H, then the controller resets itself
+        if code in GRBL_ALARMS_HOMING_SELF_RESET and not self._reset_sent:
+            self._expected_banners += 1   # a stray 'ok' for $H, then the controller resets itself (after our
+            # own 0x18 its banner is that reset's: a stop in the pull-off is ALARM:8 on Grbl 1.1h)
 
     def _on_banner(self, version: str) -> None:
         self.version = version
         self._banners += 1
         self._light.reset()           # a reset boots with the coolant off, its report counters at 0
         self._critical = self._critical_msg = self._door = self._check_mode = self._asleep = False
+        self._reset_sent = False
         self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
         self._info.clear()
         if self._expected_banners > 0:
@@ -246,6 +249,7 @@ class GrblLink:
             while self._critical and not self._critical_msg and time.monotonic() < deadline:
                 self._cv.wait(min(deadline - time.monotonic(), 0.1))
             self._expected_banners += 1
+            self._reset_sent = True
         self._write(SOFT_RESET)
         self._settle_reset()
         self._set_mark()
@@ -282,8 +286,8 @@ class GrblLink:
         if code == 3:
             return (f"{self.name}: stopped by soft reset during motion (ALARM:3): the position is lost "
                     "and the light is off; re-home the mover before the next move")
-        if code == 6:
-            return f"{self.name}: homing stopped by soft reset (ALARM:6); home the mover again"
+        if code in (6, 8):                   # 8: the reset came while Grbl pulled off a switch still pressed
+            return f"{self.name}: homing stopped by soft reset (ALARM:{code}); home the mover again"
         state = "position kept" if self._homed else f"still not homed ({self._lost_reason})"
         return f"{self.name}: stopped by soft reset while standing still: {state}; the light is off"
 

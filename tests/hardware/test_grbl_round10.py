@@ -11,6 +11,7 @@ import time
 
 import pytest
 
+from core.errors import Cancelled
 from hardware.errors import DeviceAlarm, DeviceTimeout
 from hardware.grbl_emulator import BANNER, UNLOCK_MSG
 from tests.hardware.test_grbl_emulator import _lines, _open, _report
@@ -170,3 +171,23 @@ def test_a_reset_in_the_pause_after_alarm_1_is_dropped_and_the_driver_waits_it_o
         m.move_to_candidate(1).wait(3.0)
     m.home().wait(5.0)
     assert m.move_to_candidate(2).wait(3.0) is not None
+
+
+def test_a_stop_in_the_homing_pull_off_is_alarm_8_and_still_a_stopped_homing(grbl_emulator, grbl_mover,
+                                                                             monkeypatch) -> None:
+    # real firmware: 0x18 while limits_go_home() pulls off a switch still pressed (or waits out $26 after
+    # the touch) -> ALARM:8, ok, banner: limits.c sets 6 for the reset, then 8 over it.  The emulator's
+    # homing has no phases (ALARM:6); here its far end answers as the firmware did, to check the driver.
+    emu = grbl_emulator()
+    real_alarm = emu._alarm
+
+    def alarm(code, now, then=None):
+        real_alarm(8 if code == 6 else code, now, then)
+    monkeypatch.setattr(emu, "_alarm", alarm)
+    emu.homing_s = 1.0
+    m = grbl_mover(emu)
+    st = m.home()
+    time.sleep(0.3)
+    m.stop()
+    with pytest.raises(Cancelled, match=r"homing stopped by soft reset \(ALARM:8\)"):
+        st.wait(3.0)
