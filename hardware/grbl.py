@@ -184,7 +184,11 @@ class GrblMover(GrblLink):
             self._cancels += 1
             self._expected_banners += 1
             self._reset_sent = True
+            # ALARM:1/2's pause: Grbl would drop the reset; the reader sends it with [MSG:Reset to continue]
+            self._stop_deferred = self._critical and not self._critical_msg
             self._cv.notify_all()
+            if self._stop_deferred:
+                return
         with contextlib.suppress(Disconnected):
             self._write(SOFT_RESET)
 

@@ -36,7 +36,7 @@ from hardware.grbl_codes import (
     alarm_action,
 )
 from hardware.grbl_light import LightWatch
-from hardware.grbl_lockout import check_locked, locked_out
+from hardware.grbl_lockout import await_reset_heard, check_locked, locked_out, reset_heard
 from hardware.grbl_report import GrblReport, parse_report
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
@@ -75,6 +75,7 @@ class GrblLink:
         self._critical = self._asleep = False   # asleep: $SLP ([MSG:Sleeping]), only a reset wakes it
         self._critical_msg = False    # [MSG:Reset to continue] is out: a reset is heard from now on
         self._reset_sent = False      # our 0x18 is out, its banner not yet in
+        self._stop_deferred = False   # a stop() during ALARM:1/2's pause: its 0x18 waits for the message
         self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
         self._check_mode = False      # in check mode ($C: [MSG:Enabled], a Check report): nothing moves
         self._light = LightWatch()    # times Grbl switched the coolant (our light) off itself
@@ -144,7 +145,7 @@ class GrblLink:
             del self.messages[:-200]
             self._info.append(line)
             if line == "[MSG:Reset to continue]":
-                self._critical = self._critical_msg = True
+                reset_heard(self)
             elif line == "[MSG:Sleeping]":
                 self._fall_asleep()
             elif line in ("[MSG:Enabled]", "[MSG:Disabled]"):   # $C on; off: Grbl resets, the position kept
@@ -239,15 +240,10 @@ class GrblLink:
             raise exc from None
 
     def _soft_reset(self) -> None:
-        """Send 0x18 and wait for its banner (the controller keeps its position unless it was moving).
-
-        After ``ALARM:1``/``2`` only once ``[MSG:Reset to continue]`` is out: Grbl drops a reset that comes
-        during the alarm's 0.5 s pause (it clears EXEC_RESET before its lock loop; seen on Grbl 1.1h).
-        """
+        """Send 0x18 and wait for its banner (the controller keeps its position unless it was moving);
+        after ``ALARM:1``/``2`` only once the reset is heard (:func:`hardware.grbl_lockout.await_reset_heard`)."""
         with self._cv:
-            deadline = time.monotonic() + 1.0 + self.reply_timeout
-            while self._critical and not self._critical_msg and time.monotonic() < deadline:
-                self._cv.wait(min(deadline - time.monotonic(), 0.1))
+            await_reset_heard(self)
             self._expected_banners += 1
             self._reset_sent = True
         self._write(SOFT_RESET)

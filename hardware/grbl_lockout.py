@@ -1,6 +1,7 @@
 """A locked controller, for the light mover: what to refuse before sending, what ``error:9`` means.
 
-:func:`check_locked`: after a critical alarm or asleep only a reset is heard.  :func:`locked_out` (used by
+:func:`check_locked`: after a critical alarm or asleep only a reset is heard (:func:`await_reset_heard`:
+once ``[MSG:Reset to continue]`` is out).  :func:`locked_out` (used by
 :meth:`hardware.grbl_link.GrblLink._command`): ``error:9``, G-code locked out in Alarm or Jog
 (grbl/protocol.c protocol_main_loop): which state, from a fresh report, and what to do.
 docs/hardware.md, "Operations".
@@ -8,9 +9,11 @@ docs/hardware.md, "Operations".
 
 from __future__ import annotations
 
+import contextlib
+import time
 from typing import Any
 
-from hardware.errors import CommandRefused, DeviceAlarm, DeviceError
+from hardware.errors import CommandRefused, DeviceAlarm, DeviceError, Disconnected
 from hardware.grbl_codes import GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, alarm_action
 
 
@@ -59,3 +62,22 @@ def check_locked(m: Any) -> None:
         raise DeviceAlarm(m.name, code, f"ALARM:{code}: {GRBL_ALARMS.get(code, 'unknown alarm')}; "
                           "the controller ignores everything until it is reset", alarm_action(code),
                           position_lost=code not in GRBL_ALARMS_KEEP_POSITION)
+
+
+def await_reset_heard(m: Any) -> None:
+    """After ``ALARM:1``/``2`` wait (``_cv`` held) for ``[MSG:Reset to continue]``, at most 1 s + the reply
+    timeout: Grbl drops a reset that comes during the alarm's 0.5 s pause (protocol.c clears EXEC_RESET
+    before its lock loop; seen on Grbl 1.1h)."""
+    deadline = time.monotonic() + 1.0 + m.reply_timeout
+    while m._critical and not m._critical_msg and time.monotonic() < deadline:
+        m._cv.wait(min(deadline - time.monotonic(), 0.1))
+
+
+def reset_heard(m: Any) -> None:
+    """``[MSG:Reset to continue]`` read (reader thread, ``_cv`` held): a reset is heard from now on; the
+    0x18 of a ``stop()`` made during the pause goes now."""
+    m._critical = m._critical_msg = True
+    if m._stop_deferred:
+        m._stop_deferred = False
+        with contextlib.suppress(Disconnected):
+            m._write(b"\x18")

@@ -191,3 +191,16 @@ def test_a_stop_in_the_homing_pull_off_is_alarm_8_and_still_a_stopped_homing(grb
     m.stop()
     with pytest.raises(Cancelled, match=r"homing stopped by soft reset \(ALARM:8\)"):
         st.wait(3.0)
+
+
+def test_a_stop_in_the_pause_after_alarm_1_is_sent_once_grbl_hears_it(grbl_emulator, grbl_mover) -> None:
+    # real firmware: a 0x18 before [MSG:Reset to continue] is dropped (see above), so stop() then would
+    # leave the driver waiting for a banner; it sends the reset with the message, and home() works
+    emu = grbl_emulator(faults="alarm:1@1", alarm_delay_s=0.5)
+    m = grbl_mover(emu)
+    m.home().wait(3.0)
+    with pytest.raises(DeviceAlarm):
+        m.move_to_candidate(1).wait(3.0)
+    m.stop()
+    m.home().wait(5.0)
+    assert m.move_to_candidate(2).wait(3.0) is not None
