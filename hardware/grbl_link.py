@@ -36,7 +36,7 @@ from hardware.grbl_codes import (
     alarm_action,
 )
 from hardware.grbl_light import LightWatch
-from hardware.grbl_lockout import check_locked, locked_out
+from hardware.grbl_lockout import await_reset_heard, check_locked, locked_out, reset_heard
 from hardware.grbl_report import GrblReport, parse_report
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
@@ -75,6 +75,9 @@ class GrblLink:
         self._alarm_count = 0
         self._alarm_code: int | None = None
         self._critical = self._asleep = False   # asleep: $SLP ([MSG:Sleeping]), only a reset wakes it
+        self._critical_msg = False    # [MSG:Reset to continue] is out: a reset is heard from now on
+        self._reset_sent = False      # our 0x18 is out, its banner not yet in
+        self._stop_deferred = False   # a stop() during ALARM:1/2's pause: its 0x18 waits for the message
         self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
         self._check_mode = False      # in check mode ($C: [MSG:Enabled], a Check report): nothing moves
         self._light = LightWatch()    # times Grbl switched the coolant (our light) off itself
@@ -154,7 +157,7 @@ class GrblLink:
             del self.messages[:-200]
             self._info.append(line)
             if line == "[MSG:Reset to continue]":
-                self._critical = True
+                reset_heard(self)
             elif line == "[MSG:Sleeping]":
                 self._fall_asleep()
             elif line in ("[MSG:Enabled]", "[MSG:Disabled]"):   # $C on; off: Grbl resets, the position kept
@@ -219,15 +222,17 @@ class GrblLink:
         if code not in GRBL_ALARMS_KEEP_POSITION:
             self._set_lost(f"ALARM:{code} ({GRBL_ALARMS.get(code, 'unknown alarm')})")
         if code in GRBL_ALARMS_CRITICAL:
-            self._critical = True
-        if code in GRBL_ALARMS_HOMING_SELF_RESET:
-            self._expected_banners += 1   # a stray 'ok' for $H, then the controller resets itself
+            self._critical, self._critical_msg = True, False
+        if code in GRBL_ALARMS_HOMING_SELF_RESET and not self._reset_sent:
+            self._expected_banners += 1   # a stray 'ok' for $H, then the controller resets itself (after our
+            # own 0x18 its banner is that reset's: a stop in the pull-off is ALARM:8 on Grbl 1.1h)
 
     def _on_banner(self, version: str) -> None:
         self.version = version
         self._banners += 1
         self._light.reset()           # a reset boots with the coolant off, its report counters at 0
-        self._critical = self._door = self._check_mode = self._asleep = False
+        self._critical = self._critical_msg = self._door = self._check_mode = self._asleep = False
+        self._reset_sent = False
         self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
         self._info.clear()
         if self._expected_banners > 0:
@@ -246,9 +251,12 @@ class GrblLink:
             raise exc from None
 
     def _soft_reset(self) -> None:
-        """Send 0x18 and wait for its banner (the controller keeps its position unless it was moving)."""
+        """Send 0x18 and wait for its banner (the controller keeps its position unless it was moving);
+        after ``ALARM:1``/``2`` only once the reset is heard (:func:`hardware.grbl_lockout.await_reset_heard`)."""
         with self._cv:
+            await_reset_heard(self)
             self._expected_banners += 1
+            self._reset_sent = True
         self._write(SOFT_RESET)
         self._settle_reset()
         self._set_mark()
@@ -285,8 +293,8 @@ class GrblLink:
         if code == 3:
             return (f"{self.name}: stopped by soft reset during motion (ALARM:3): the position is lost "
                     "and the light is off; re-home the mover before the next move")
-        if code == 6:
-            return f"{self.name}: homing stopped by soft reset (ALARM:6); home the mover again"
+        if code in (6, 8):                   # 8: the reset came while Grbl pulled off a switch still pressed
+            return f"{self.name}: homing stopped by soft reset (ALARM:{code}); home the mover again"
         state = "position kept" if self._homed else f"still not homed ({self._lost_reason})"
         return f"{self.name}: stopped by soft reset while standing still: {state}; the light is off"
 
