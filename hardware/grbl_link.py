@@ -36,7 +36,7 @@ from hardware.grbl_codes import (
     alarm_action,
 )
 from hardware.grbl_light import LightWatch
-from hardware.grbl_lockout import await_reset_heard, check_locked, locked_out, reset_heard
+from hardware.grbl_lockout import await_reset_heard, check_locked, locked_out, no_reply, reset_heard, stop_message
 from hardware.grbl_report import GrblReport, parse_report
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
@@ -277,7 +277,7 @@ class GrblLink:
             self._wait_banners(time.monotonic() + self.banner_timeout + 1.0)
             if self._disconnected is not None:
                 raise self._disconnected
-            raise Cancelled(self._stop_message(alarms))
+            raise Cancelled(stop_message(self, alarms))
         if banners != self._unexpected_banners:
             raise DeviceError(self.name, "the controller reset itself (welcome banner mid-session): "
                               "its position is lost and the operation was dropped",
@@ -286,17 +286,6 @@ class GrblLink:
             code = self._alarm_code or 0
             raise DeviceAlarm(self.name, code, f"ALARM:{code}: {GRBL_ALARMS.get(code, 'unknown alarm')}",
                               alarm_action(code), position_lost=code not in GRBL_ALARMS_KEEP_POSITION)
-
-    def _stop_message(self, alarms_before: int) -> str:
-        """What a stop (soft reset) did, once its banner has come (so ALARM:3/6 has been seen)."""
-        code = self._alarm_code if self._alarm_count != alarms_before else None
-        if code == 3:
-            return (f"{self.name}: stopped by soft reset during motion (ALARM:3): the position is lost "
-                    "and the light is off; re-home the mover before the next move")
-        if code in (6, 8):                   # 8: the reset came while Grbl pulled off a switch still pressed
-            return f"{self.name}: homing stopped by soft reset (ALARM:{code}); home the mover again"
-        state = "position kept" if self._homed else f"still not homed ({self._lost_reason})"
-        return f"{self.name}: stopped by soft reset while standing still: {state}; the light is off"
 
     def _wait_banners(self, deadline: float) -> None:
         """Wait (``_cv`` held) until every expected banner has come."""
@@ -351,7 +340,7 @@ class GrblLink:
                                          ERROR_ACTIONS.get(code))
                 now = time.monotonic()
                 if now >= deadline:
-                    raise self._no_reply(line, timeout)
+                    raise no_reply(self, line, timeout)
                 if poll is not None and now >= next_poll:
                     next_poll = now + self.poll_s
                     self._cv.release()
@@ -362,15 +351,6 @@ class GrblLink:
                         self._cv.acquire()
                     continue
                 self._cv.wait(min(deadline - now, (next_poll - now) if poll else 0.1, 0.1))
-
-    def _no_reply(self, line: str, timeout: float) -> DeviceTimeout:
-        """The timeout of ``line``; in the safety-door state Grbl runs no line until the door is closed and
-        cycle start is pressed (protocol.c protocol_exec_rt_suspend())."""
-        if self._door:
-            return DeviceTimeout(self.name, f"no reply to {line!r}: the controller is in its safety-door state "
-                                 "(the door is open, or was opened): it runs nothing until the door is closed "
-                                 "and cycle start is pressed", "close the safety door, press cycle start (~), retry")
-        return DeviceTimeout(self.name, f"no reply to {line!r} within {timeout:g} s")
 
     def _query(self) -> GrblReport:
         """Send ``?`` and return the next status report."""

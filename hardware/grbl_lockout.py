@@ -3,7 +3,8 @@
 :func:`check_locked`: after a critical alarm or asleep only a reset is heard (:func:`await_reset_heard`:
 once ``[MSG:Reset to continue]`` is out).  :func:`locked_out` (used by
 :meth:`hardware.grbl_link.GrblLink._command`): ``error:9``, G-code locked out in Alarm or Jog
-(grbl/protocol.c protocol_main_loop): which state, from a fresh report, and what to do.
+(grbl/protocol.c protocol_main_loop): which state, from a fresh report, and what to do.  And what a stop did
+(:func:`stop_message`), and a line with no reply (:func:`no_reply`: the door holds every line).
 docs/hardware.md, "Operations".
 """
 
@@ -13,7 +14,7 @@ import contextlib
 import time
 from typing import Any
 
-from hardware.errors import CommandRefused, DeviceAlarm, DeviceError, Disconnected
+from hardware.errors import CommandRefused, DeviceAlarm, DeviceError, DeviceTimeout, Disconnected
 from hardware.grbl_codes import GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, alarm_action
 
 
@@ -81,3 +82,25 @@ def reset_heard(m: Any) -> None:
         m._stop_deferred = False
         with contextlib.suppress(Disconnected):
             m._write(b"\x18")
+
+
+def stop_message(m: Any, alarms_before: int) -> str:
+    """What a stop (soft reset) did, once its banner has come (so ALARM:3/6 has been seen)."""
+    code = m._alarm_code if m._alarm_count != alarms_before else None
+    if code == 3:
+        return (f"{m.name}: stopped by soft reset during motion (ALARM:3): the position is lost "
+                "and the light is off; re-home the mover before the next move")
+    if code in (6, 8):                   # 8: the reset came while Grbl pulled off a switch still pressed
+        return f"{m.name}: homing stopped by soft reset (ALARM:{code}); home the mover again"
+    state = "position kept" if m._homed else f"still not homed ({m._lost_reason})"
+    return f"{m.name}: stopped by soft reset while standing still: {state}; the light is off"
+
+
+def no_reply(m: Any, line: str, timeout: float) -> DeviceTimeout:
+    """The timeout of ``line``; in the safety-door state Grbl runs no line until the door is closed and
+    cycle start is pressed (protocol.c protocol_exec_rt_suspend())."""
+    if m._door:
+        return DeviceTimeout(m.name, f"no reply to {line!r}: the controller is in its safety-door state "
+                             "(the door is open, or was opened): it runs nothing until the door is closed "
+                             "and cycle start is pressed", "close the safety door, press cycle start (~), retry")
+    return DeviceTimeout(m.name, f"no reply to {line!r} within {timeout:g} s")
