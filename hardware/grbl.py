@@ -18,6 +18,7 @@ import contextlib
 import logging
 import queue
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -36,6 +37,7 @@ from hardware.errors import (
 from hardware.grbl_connect import connect
 from hardware.grbl_light import ask_light
 from hardware.grbl_link import SOFT_RESET, GrblLink
+from hardware.grbl_lockout import RESET_PAUSE_S
 from hardware.grbl_progress import HoldWatch, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report
 from hardware.grbl_setup import MoverFrame, arrival_tolerance, homing_time_bound, inside
@@ -185,7 +187,8 @@ class GrblMover(GrblLink):
             self._expected_banners += 1
             self._reset_sent = True
             # ALARM:1/2's pause: Grbl would drop the reset; the reader sends it with [MSG:Reset to continue]
-            self._stop_deferred = self._critical and not self._critical_msg
+            # (or after RESET_PAUSE_S if that line is lost: hardware.grbl_lockout.late_reset)
+            self._stop_deferred = time.monotonic() + RESET_PAUSE_S if self._critical and not self._critical_msg else 0.0
             self._cv.notify_all()
             if self._stop_deferred:
                 return

@@ -36,7 +36,15 @@ from hardware.grbl_codes import (
     alarm_action,
 )
 from hardware.grbl_light import LightWatch
-from hardware.grbl_lockout import await_reset_heard, check_locked, locked_out, no_reply, reset_heard, stop_message
+from hardware.grbl_lockout import (
+    await_reset_heard,
+    check_locked,
+    late_reset,
+    locked_out,
+    no_reply,
+    reset_heard,
+    stop_message,
+)
 from hardware.grbl_report import GrblReport, parse_report
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
@@ -77,7 +85,7 @@ class GrblLink:
         self._critical = self._asleep = False   # asleep: $SLP ([MSG:Sleeping]), only a reset wakes it
         self._critical_msg = False    # [MSG:Reset to continue] is out: a reset is heard from now on
         self._reset_sent = False      # our 0x18 is out, its banner not yet in
-        self._stop_deferred = False   # a stop() during ALARM:1/2's pause: its 0x18 waits for the message
+        self._stop_deferred = 0.0     # a stop() during ALARM:1/2's pause: its 0x18 waits for the message (until)
         self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
         self._check_mode = False      # in check mode ($C: [MSG:Enabled], a Check report): nothing moves
         self._light = LightWatch()    # times Grbl switched the coolant (our light) off itself
@@ -100,6 +108,9 @@ class GrblLink:
                 if not self._closing.is_set():
                     self._lost(Disconnected(self.name, f"the serial line failed ({e})"))
                 return
+            if self._stop_deferred:
+                with self._cv:
+                    late_reset(self)
             if not data:
                 continue
             buf += data

@@ -13,7 +13,7 @@ import pytest
 
 from core.errors import Cancelled
 from hardware.errors import DeviceAlarm, DeviceTimeout
-from hardware.grbl_emulator import BANNER, UNLOCK_MSG
+from hardware.grbl_emulator import BANNER, CRITICAL_MSG, UNLOCK_MSG
 from tests.hardware.test_grbl_emulator import _lines, _open, _report
 
 
@@ -203,4 +203,23 @@ def test_a_stop_in_the_pause_after_alarm_1_is_sent_once_grbl_hears_it(grbl_emula
         m.move_to_candidate(1).wait(3.0)
     m.stop()
     m.home().wait(5.0)
+    assert m.move_to_candidate(2).wait(3.0) is not None
+
+
+def test_a_stop_in_the_pause_resets_anyway_when_the_message_is_lost(grbl_emulator, grbl_mover,
+                                                                    monkeypatch) -> None:
+    # the stop above waits for [MSG:Reset to continue]; that line lost to noise left its 0x18 unsent for
+    # ever, and the next home() waited for a banner that never came (DeviceTimeout); it goes after 1 s now
+    emu = grbl_emulator(faults="alarm:1@1", alarm_delay_s=0.5)
+    real_write = emu.write_line
+
+    def noisy(line, *a, **kw):
+        return real_write("[MSG:Res\x07t to continue]" if line == CRITICAL_MSG else line, *a, **kw)
+    monkeypatch.setattr(emu, "write_line", noisy)
+    m = grbl_mover(emu)
+    m.home().wait(3.0)
+    with pytest.raises(DeviceAlarm):
+        m.move_to_candidate(1).wait(3.0)
+    m.stop()
+    m.home().wait(6.0)
     assert m.move_to_candidate(2).wait(3.0) is not None
