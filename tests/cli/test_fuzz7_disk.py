@@ -68,9 +68,12 @@ def test_an_image_write_cut_short_raises_naming_the_target(tmp_path):
 
 # ------------------------------------------------------------------ SIGTERM and SIGHUP
 def _signal_after_progress(argv: list[str], sig: int, word: str, preexec=None) -> tuple[int, str]:
-    """Start ``argv``, send ``sig`` once a progress line holding ``word`` appears; (exit code, stderr)."""
+    """Start ``argv``, send ``sig`` once a progress line holding ``word`` appears; (exit code, stderr).
+
+    The child starts with SIGHUP at its default action unless ``preexec`` says otherwise: a suite run under
+    ``nohup`` hands every child an ignored SIGHUP, which the command rightly keeps (the test below)."""
     p = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                         preexec_fn=preexec)
+                         preexec_fn=preexec or (lambda: signal.signal(signal.SIGHUP, signal.SIG_DFL)))
     with p, p.stderr as stream:
         seen = []
         for line in stream:
