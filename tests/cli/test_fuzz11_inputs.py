@@ -99,20 +99,8 @@ def test_a_render_that_races_a_new_estimate_is_refused_not_mixed(session_copy, t
     """Only export checked that its three maps came from one results folder: render read albedo.exr, built the
     geometry (seconds), then read specular.exr and roughness.exr, from whatever folder an estimate had published
     meanwhile (exit 0, the old albedo with the new lobe).  The check is shared now (``read_together``)."""
-    import shutil
-
-    from core.session.folder import Maps
-    real = Maps._get
-
-    def get_then_publish(self, key):
-        value = real(self, key)
-        if key == "albedo":                       # what estimate's publish does: a new folder renamed in
-            shutil.copytree(self.folder, tmp_path / "new")
-            shutil.rmtree(self.folder)
-            (tmp_path / "new").rename(self.folder)
-        return value
-
-    monkeypatch.setattr(Maps, "_get", get_then_publish)
+    from tests.cli.test_fuzz7_inputs import publish_after_the_albedo
+    publish_after_the_albedo(monkeypatch, tmp_path)
     out = tmp_path / "r.png"
     code, _, err = cli(["render", str(session_copy), *RENDER, "--out", str(out)])
     one_line_error(code, err, str(session_copy / "results"), "replaced while it was read", command="render")

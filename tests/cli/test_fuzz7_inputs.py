@@ -329,20 +329,7 @@ def test_an_export_that_races_a_new_estimate_is_refused_not_mixed(session_copy, 
     """Readers take no lock: an estimate that published new results between export's read of albedo.exr and of
     specular.exr gave a model of the old albedo with the new Ks, exit 0.  The results folder is renamed in as a
     whole, so its identity tells."""
-    import shutil
-
-    from core.session.folder import Maps
-    real = Maps._get
-
-    def get_then_publish(self, key):
-        value = real(self, key)
-        if key == "albedo":                       # what estimate's publish does: a new folder renamed in
-            shutil.copytree(self.folder, tmp_path / "new")
-            shutil.rmtree(self.folder)
-            (tmp_path / "new").rename(self.folder)
-        return value
-
-    monkeypatch.setattr(Maps, "_get", get_then_publish)
+    publish_after_the_albedo(monkeypatch, tmp_path)
     out = tmp_path / "e.ply"
     code, _, err = cli(["export", str(session_copy), "--format", "ply", "--out", str(out)])
     one_line_error(code, err, str(session_copy / "results"), "replaced while it was read", command="export")
@@ -406,3 +393,22 @@ def test_an_interrupted_report_can_be_rerun_into_its_folder(tmp_path, cli, monke
     assert code == 0, err
     assert (out / "report.json").is_file() and sorted(p.name for p in out.iterdir()) == [
         "report.html", "report.json", "sessions"]
+
+
+def publish_after_the_albedo(monkeypatch, tmp_path) -> None:
+    """Make every results folder be replaced, as an estimate's publish does (a new folder renamed in), right
+    after its albedo map is read."""
+    import shutil
+
+    from core.session.folder import Maps
+    real = Maps._get
+
+    def get_then_publish(self, key):
+        value = real(self, key)
+        if key == "albedo":
+            shutil.copytree(self.folder, tmp_path / "new")
+            shutil.rmtree(self.folder)
+            (tmp_path / "new").rename(self.folder)
+        return value
+
+    monkeypatch.setattr(Maps, "_get", get_then_publish)

@@ -196,13 +196,17 @@ def test_a_stop_in_the_homing_pull_off_is_alarm_8_and_still_a_stopped_homing(grb
 def test_a_stop_in_the_pause_after_alarm_1_is_sent_once_grbl_hears_it(grbl_emulator, grbl_mover) -> None:
     # real firmware: a 0x18 before [MSG:Reset to continue] is dropped (see above), so stop() then would
     # leave the driver waiting for a banner; it sends the reset with the message, and home() works
-    emu = grbl_emulator(faults="alarm:1@1", alarm_delay_s=0.5)
+    _stop_in_the_pause_then_home(grbl_emulator(faults="alarm:1@1", alarm_delay_s=0.5), grbl_mover)
+
+
+def _stop_in_the_pause_then_home(emu, grbl_mover) -> None:
+    """Home, a move that ends in ALARM:1, stop() in the alarm's pause; then home() and a move work."""
     m = grbl_mover(emu)
     m.home().wait(3.0)
     with pytest.raises(DeviceAlarm):
         m.move_to_candidate(1).wait(3.0)
     m.stop()
-    m.home().wait(5.0)
+    m.home().wait(6.0)
     assert m.move_to_candidate(2).wait(3.0) is not None
 
 
@@ -216,10 +220,4 @@ def test_a_stop_in_the_pause_resets_anyway_when_the_message_is_lost(grbl_emulato
     def noisy(line, *a, **kw):
         return real_write("[MSG:Res\x07t to continue]" if line == CRITICAL_MSG else line, *a, **kw)
     monkeypatch.setattr(emu, "write_line", noisy)
-    m = grbl_mover(emu)
-    m.home().wait(3.0)
-    with pytest.raises(DeviceAlarm):
-        m.move_to_candidate(1).wait(3.0)
-    m.stop()
-    m.home().wait(6.0)
-    assert m.move_to_candidate(2).wait(3.0) is not None
+    _stop_in_the_pause_then_home(emu, grbl_mover)
