@@ -79,9 +79,7 @@ def reset_heard(m: Any) -> None:
     0x18 of a ``stop()`` made during the pause goes now."""
     m._critical = m._critical_msg = True
     if m._stop_deferred:
-        m._stop_deferred = 0.0
-        with contextlib.suppress(Disconnected):
-            m._write(b"\x18")
+        _send_deferred_reset(m)
 
 
 #: how long a stop() in ALARM:1/2's pause waits for [MSG:Reset to continue] before it resets anyway, s
@@ -93,9 +91,13 @@ def late_reset(m: Any) -> None:
     """The deferred 0x18 of a stop() (reader thread, ``_cv`` held) once its :data:`RESET_PAUSE_S` is over:
     without it a lost ``[MSG:Reset to continue]`` left the stop waiting for a banner that never came."""
     if m._stop_deferred and time.monotonic() >= m._stop_deferred:
-        m._stop_deferred = 0.0
-        with contextlib.suppress(Disconnected):
-            m._write(b"\x18")
+        _send_deferred_reset(m)
+
+
+def _send_deferred_reset(m: Any) -> None:
+    m._stop_deferred = 0.0
+    with contextlib.suppress(Disconnected):
+        m._write(b"\x18")
 
 
 def stop_message(m: Any, alarms_before: int) -> str:

@@ -306,11 +306,11 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
         # and its lobe is told from an error of the diffuse prediction (docs/estimation.md)
         val = textures.reshape(textures.shape[0], -1, 3)[:, px]
         strong = usable & cls.specular.reshape(len(cls.lights), -1)[:, px]
-        diffuse = (val - S).sum(-1)
+        diffuse, residual = (val - S).sum(-1), S.sum(-1)
         share = significance_share(noise)
         ok_s &= lobe_significant(diffuse, theta, d, cos_r, strong, ks_s, sig_s, geom.rig.light_intensity,
                                  min_share=share)
-        ok_s &= lobe_consistent(S.sum(-1), diffuse, theta, d, cos_r, usable, ks_s, sig_s, geom.rig.light_intensity,
+        ok_s &= lobe_consistent(residual, diffuse, theta, d, cos_r, usable, ks_s, sig_s, geom.rig.light_intensity,
                                 min_share=share)
         # nor where the noisy range does not give the normal, so neither the diffuse prediction
         ambiguous = geom.range_fit.ambiguous.ravel()[px]
@@ -322,8 +322,8 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
         # a lobe (a matte patch amid glossy ones): the pixel is estimated, with no lobe (docs/estimation.md,
         # "Matte amid glossy"); one that shows something elsewhere has a lobe its normal misplaces
         near_ks, near_sig = ks.reshape(-1, 3)[px], sigma.ravel()[px]
-        shows = (usable & (S.sum(-1) > share * np.maximum(diffuse, 0.0))).any(axis=0)
-        matte = ~ok_s & ~ambiguous & ~shows & ~lobe_consistent(S.sum(-1), diffuse, theta, d, cos_r, usable, near_ks,
+        shows = (usable & (residual > share * np.maximum(diffuse, 0.0))).any(axis=0)
+        matte = ~ok_s & ~ambiguous & ~shows & ~lobe_consistent(residual, diffuse, theta, d, cos_r, usable, near_ks,
                                                                near_sig, geom.rig.light_intensity, min_share=share)
         if matte.any():
             ks_s = np.where(matte[:, None], 0.0, ks_s)
