@@ -2,11 +2,14 @@
 
 The export runs as ``core.export.export_job`` in a worker (``export`` job,
 :class:`app.jobs.Jobs`); *Open folder* shows the output folder in the
-desktop's file manager afterwards (``QDesktopServices.openUrl``).
+desktop's file manager afterwards (``QDesktopServices.openUrl``).  The chosen
+maps' recorded inputs are checked in a worker too (``export_check``): stale maps
+are said above the progress, maps of other geometry are said and not exported.
 """
 
 from __future__ import annotations
 
+from collections.abc import Generator
 from pathlib import Path
 from typing import Any
 
@@ -28,14 +31,23 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.estimation_panel import notice_label
 from app.jobs import Jobs
 from app.notify import describe
 from core.errors import Cancelled, InvalidInput
 from core.export import FORMATS, export_files, export_job, export_target, file_stem
+from core.progress import Progress
+from core.session.provenance import InputsCheck, check_inputs
 
 #: labels of the formats, in the dialog's order
 LABELS = {"obj": "OBJ + MTL (textures, EXR/TIFF maps)", "ply": "PLY (per-vertex maps)",
           "glb": "glTF binary (.glb)", "maps": "Maps only (EXR, TIFF, PNG)"}
+
+
+def inputs_job(session: Any, results: str) -> Generator[Progress, None, InputsCheck]:
+    """Job: how the ``results`` maps' recorded inputs compare with the session's files now (hashes them)."""
+    yield Progress("checking the maps' inputs", 0, 1)
+    return check_inputs(session, results)
 
 
 class ExportDialog(QDialog):
@@ -44,6 +56,7 @@ class ExportDialog(QDialog):
     Attributes
     ----------
     files : what the last export wrote (empty before one succeeded).
+    check : the chosen maps' last inputs check (None until it ends, or when it failed).
     open_url : how *Open folder* opens a folder (``QDesktopServices.openUrl``; replaceable in tests).
     confirm_replace : asked with the files an export would write over (a list of paths); they are
         replaced only when it returns True (a Yes/No question; replaceable in tests).
@@ -54,36 +67,17 @@ class ExportDialog(QDialog):
         self.setWindowTitle("Export the model")
         self.session, self.jobs = session, jobs
         self.files: list[Path] = []
+        self.check: InputsCheck | None = None
+        self._recheck = False
         self.open_url = QDesktopServices.openUrl
         self.confirm_replace = self._ask_replace
         lay = QVBoxLayout(self)
-        form = QFormLayout()
-        self.format = QComboBox()
-        for key in FORMATS:
-            self.format.addItem(LABELS[key], key)
-        self.results = QComboBox()
-        for f in session.result_folders():
-            self.results.addItem(f, f)
-        if results is not None and self.results.findData(results) >= 0:
-            self.results.setCurrentIndex(self.results.findData(results))
-        elif self.results.findData("results") >= 0:
-            self.results.setCurrentIndex(self.results.findData("results"))
-        self.folder = QLineEdit(str(Path(session.root) / "export"))
-        browse = QPushButton("Browse...")
-        browse.clicked.connect(self._browse)
-        row = QHBoxLayout()
-        row.addWidget(self.folder, 1)
-        row.addWidget(browse)
-        obj = session.manifest.get("object")
-        self.name = QLineEdit(file_stem(obj))       # one line, no path separator: a name the export takes
-        form.addRow("Format", self.format)
-        form.addRow("Maps", self.results)
-        form.addRow("Folder", row)
-        form.addRow("Name", self.name)
-        lay.addLayout(form)
+        lay.addLayout(self._form(results))
         self.hint = QLabel()
         self.hint.setWordWrap(True)
         lay.addWidget(self.hint)
+        self.notice = notice_label()        # stale maps or other geometry (the inputs check); hidden when current
+        lay.addWidget(self.notice)
         self.progress = QProgressBar()
         self.progress.setRange(0, 2)
         self.progress.setValue(0)
@@ -98,11 +92,42 @@ class ExportDialog(QDialog):
         self.open_button.clicked.connect(self.open_folder)
         self.close_button.clicked.connect(self.close)
         self.format.currentIndexChanged.connect(self._hint)
+        self.results.currentIndexChanged.connect(self.check_maps)
         jobs.progress.connect(self._progress)
         self.export_button.setEnabled(self.results.count() > 0)
         self._hint()
         if self.results.count() == 0:
             self.hint.setText("This session has no parameter maps yet: run the estimation first.")
+        else:
+            self.check_maps()
+
+    def _form(self, results: str | None) -> QFormLayout:
+        """Format, results folder (``results`` if the session has it, else the one named ``results``), output
+        folder and name."""
+        form = QFormLayout()
+        self.format = QComboBox()
+        for key in FORMATS:
+            self.format.addItem(LABELS[key], key)
+        self.results = QComboBox()
+        for f in self.session.result_folders():
+            self.results.addItem(f, f)
+        if results is not None and self.results.findData(results) >= 0:
+            self.results.setCurrentIndex(self.results.findData(results))
+        elif self.results.findData("results") >= 0:
+            self.results.setCurrentIndex(self.results.findData("results"))
+        self.folder = QLineEdit(str(Path(self.session.root) / "export"))
+        browse = QPushButton("Browse...")
+        browse.clicked.connect(self._browse)
+        row = QHBoxLayout()
+        row.addWidget(self.folder, 1)
+        row.addWidget(browse)
+        obj = self.session.manifest.get("object")
+        self.name = QLineEdit(file_stem(obj))       # one line, no path separator: a name the export takes
+        form.addRow("Format", self.format)
+        form.addRow("Maps", self.results)
+        form.addRow("Folder", row)
+        form.addRow("Name", self.name)
+        return form
 
     def _buttons(self) -> QHBoxLayout:
         buttons = QHBoxLayout()
@@ -122,6 +147,37 @@ class ExportDialog(QDialog):
     def _hint(self, *_: Any) -> None:
         fmt = self.format.currentData()
         self.hint.setText(f"{FORMATS[fmt][1]}.")
+
+    def check_maps(self, *_: Any) -> None:
+        """Check the chosen maps' recorded inputs in a worker; again when the choice changed meanwhile."""
+        self.check = None
+        self.notice.hide()
+        if self.jobs.busy("export_check"):
+            self._recheck = True
+            return
+        self._recheck = False
+        self.jobs.start("export_check", inputs_job, self.session, self.results.currentData(),
+                        on_result=self._checked, on_error=self._check_failed, on_end=self._check_ended)
+
+    def _checked(self, check: InputsCheck) -> None:
+        if self._recheck:                    # of a choice no longer shown
+            return
+        self.check = check
+        self._say(check.message() if check.other_geometry or check.stale else "")
+
+    def _check_failed(self, exc: BaseException) -> None:
+        if not self._recheck and not isinstance(exc, Cancelled):
+            self._say(describe(exc).message)
+
+    def _check_ended(self) -> None:
+        if self._recheck:
+            self.check_maps()
+        elif not self.jobs.busy("export"):
+            self.export_button.setEnabled(self.results.count() > 0 and not (self.check and self.check.other_geometry))
+
+    def _say(self, text: str) -> None:
+        self.notice.setText(text)
+        self.notice.setVisible(bool(text))
 
     def _browse(self) -> None:
         folder = QFileDialog.getExistingDirectory(self, "Export into the folder", self.folder.text())
@@ -196,7 +252,7 @@ class ExportDialog(QDialog):
         self.log.appendPlainText("cancelled" if isinstance(exc, Cancelled) else f"error: {describe(exc).message}")
 
     def _ended(self) -> None:
-        self.export_button.setEnabled(True)
+        self.export_button.setEnabled(not (self.check and self.check.other_geometry))
         self.cancel_button.setEnabled(False)
 
     def output_folder(self) -> Path:

@@ -30,7 +30,8 @@ log = logging.getLogger("reflectscan.app")
 
 #: kinds of jobs that only compute what a view shows (no device, no session file written): they do not
 #: keep a scan, a capture or a homing from starting
-VIEW_KINDS = frozenset({"relight_model", "interreflection", "range_mesh", "maps", "texture"})
+VIEW_KINDS = frozenset({"relight_model", "interreflection", "range_mesh", "maps", "texture",
+                        "export_check"})
 
 #: how often the GUI thread takes what the running jobs produced, and for how long at most, ms
 DRAIN_MS = 15
