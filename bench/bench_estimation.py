@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from core.estimation import DEFAULT_METHOD, estimate_job
-from core.estimation.pipeline import FF_CAST
+from core.estimation.summary import FF_CAST
 from core.parallel import thread_count
 from core.progress import run
 from core.scene import SessionGeometry

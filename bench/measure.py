@@ -98,7 +98,7 @@ def shadow_rays(geom: SessionGeometry, lights: list[int]) -> dict:
 def estimate(folder: str, size: tuple[int, int]) -> dict:
     """The whole estimation (the default method, no cache) of the session, with its peak memory and ray rates."""
     from core.estimation import DEFAULT_METHOD, estimate_job
-    from core.estimation.pipeline import FF_CAST
+    from core.estimation.summary import FF_CAST
     s = Session.open(folder)
     load0 = os.getloadavg()[0]
     c = time.process_time()

@@ -3,7 +3,8 @@
 Stages, each yielding :class:`core.progress.Progress` and timed: classification, form factors
 (cached by :class:`core.scene.SessionGeometry`; skipped by ``conventional``), diffuse, specular
 residuals and fit, interpolation; then ``specular_passes`` times (beyond the paper) the fitted
-lobe is removed from the diffuse-only observations and those stages run again; the results
+lobe is removed from the diffuse-only observations and those stages run again, each such pass
+settling albedo and lobe together (:mod:`core.estimation.lobe_settle`); the results
 folder is written as a whole (:mod:`core.session.results`).  The last progress of the diffuse
 and interpolation stages carries the maps so far (``Progress.partial``).
 docs/estimation.md.
@@ -27,16 +28,16 @@ from core.estimation.diffuse import (
     COMBINES,
     DEFAULT_METHOD,
     METHODS,
-    SRC_CONVENTIONAL,
-    SRC_PATCH,
     DiffuseResult,
     estimate_diffuse,
 )
 from core.estimation.interpolation import fill_specular
+from core.estimation.lobe_settle import Removed, settle_pass
 from core.estimation.noise import texture_noise
 from core.estimation.observations import Observed, observe
 from core.estimation.prediction import specular_prediction, specular_residuals
 from core.estimation.specular import fit_specular, lobe_consistent, lobe_significant, significance_share
+from core.estimation.summary import run_summary
 from core.progress import Ahead, Progress
 from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_normal_window
@@ -152,14 +153,6 @@ def _normal_window(session: Session, setting: int | str | None) -> int:
     return int(setting)
 
 
-#: the stages timed, in the order they end ("form factors": the wait for them once the classification,
-#: which they overlap, is done)
-STAGES = ("classification", "form factors", "diffuse", "specular residuals", "specular fit", "interpolation",
-          "specular removal", "writing")
-#: the timing of the form factors' own wall time, beside the stages (not one of them)
-FF_CAST = "form factors cast"
-
-
 class _Timer:
     def __init__(self) -> None:
         self.times: dict[str, float] = {}
@@ -216,7 +209,8 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
         textures, cls, first, F = yield from _inputs(session, geom, lights, cfg, timer)
         diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer, first)
         with timer.stage("writing"):
-            summary = {**_summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer), "inputs": inputs}
+            summary = {**run_summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer.times, timer.start),
+                       "inputs": inputs}
             summary["texture_noise"] = {"relative": round(spec.noise, 6),
                                         "lobe_share": round(significance_share(spec.noise), 6)}
             if not np.isfinite(diff.albedo[geom.valid]).any():
@@ -269,12 +263,16 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
     diffuse_tex = textures
     reuse: dict = {}   # per-light geometry and shadow rays, shared by the passes
     noise = texture_noise(textures, geom.valid)
+    removed: Removed | None = None
     for p in range(int(cfg.specular_passes) + 1):
         with timer.stage("diffuse"):
             diff = yield from estimate_diffuse(geom, cls, diffuse_tex, F, cfg.method, combine=cfg.combine,
                                                reuse=reuse, observed=first if p == 0 else None)
+        if p == 0:
+            rho0 = diff.albedo
         yield Progress("diffuse", 1, 1, partial={"albedo": diff.albedo})
-        spec = yield from _specular(geom, cls, textures, diff, F, reuse, fit_mask, n_strong, cfg, timer, noise)
+        spec = yield from _specular(geom, cls, textures, diff, F, reuse, fit_mask, n_strong, cfg, timer, noise,
+                                    removed)
         yield Progress("interpolation", 1, 1, partial={"albedo": diff.albedo, "specular": spec.ks,
                                                        "roughness": spec.sigma, "status": spec.status})
         if p < cfg.specular_passes:
@@ -285,13 +283,15 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
                 lobe = specular_prediction(geom, cls, np.where(local, spec.ks, np.nan), spec.sigma)
                 # never more than the observation holds: a lobe fitted where a cast shadow the range mesh
                 # misses darkened the diffuse observations (the 256 x 128 duck's head: albedo -0.83)
-                diffuse_tex = textures - np.minimum(lobe, np.maximum(textures, 0.0))
+                taken = np.minimum(lobe, np.maximum(textures, 0.0))
+                diffuse_tex = textures - taken
+                removed = Removed(rho0, taken.sum(axis=0))
     return diff, spec
 
 
 def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, diff: DiffuseResult, F,
               reuse: dict, fit_mask: np.ndarray, n_strong: np.ndarray, cfg: EstimateSettings,
-              timer: _Timer, noise: float) -> Generator[Progress, None, _Specular]:
+              timer: _Timer, noise: float, removed: Removed | None = None) -> Generator[Progress, None, _Specular]:
     """Residuals, Torrance-Sparrow fit and interpolation of one pass (``reuse``: the diffuse stage's;
     ``noise``: the textures' relative noise, :func:`core.estimation.noise.texture_noise`)."""
     idx = np.flatnonzero(geom.valid)
@@ -303,8 +303,11 @@ def _specular(geom: SessionGeometry, cls: Classification, textures: np.ndarray, 
         yield Progress("specular residuals", 1, 1)
     with timer.stage("specular fit"):
         ks_s, sig_s, ok_s = fit_specular(S, theta, d, cos_r, usable, geom.rig.light_intensity)
-        # and its lobe is told from an error of the diffuse prediction (docs/estimation.md)
         val = textures.reshape(textures.shape[0], -1, 3)[:, px]
+        if removed is not None:          # albedo and a broad lobe settled together (docs/estimation.md, "Broad lobes")
+            S, ks_s, sig_s = settle_pass(geom, cls, px, diff, removed, S, val, theta, d, cos_r, usable, ks_s, sig_s,
+                                         ok_s)
+        # and its lobe is told from an error of the diffuse prediction (docs/estimation.md)
         strong = usable & cls.specular.reshape(len(cls.lights), -1)[:, px]
         diffuse, residual = (val - S).sum(-1), S.sum(-1)
         share = significance_share(noise)
@@ -342,59 +345,3 @@ def _fill(geom: SessionGeometry, px: np.ndarray, ks_s: np.ndarray, sig_s: np.nda
     est = np.zeros(h * wd, bool)
     ks_img[px], sig_img[px], est[px] = ks_s, sig_s, ok_s
     return fill_specular(ks_img.reshape(h, wd, 3), sig_img.reshape(h, wd), est.reshape(h, wd), geom.valid, w)
-
-
-def _ratio(a: int, n: int) -> float:
-    return round(a / n, 6) if n else 0.0
-
-
-def _summary(session: Session, cfg: EstimateSettings, lights: list[int], cls: Classification, diff: DiffuseResult,
-             status: np.ndarray, geom: SessionGeometry, F, timer: _Timer) -> dict[str, Any]:
-    n = int(geom.valid.sum())
-    src = diff.source[geom.valid]
-    counts = {s: int(np.count_nonzero(status == code)) for s, code in
-              (("estimated", 1), ("window", 2), ("row_scan", 3), ("not_estimated", 4))}
-    out: dict[str, Any] = {
-        "method": cfg.method,
-        "combine": cfg.combine,
-        "lights": lights,
-        "thresholds": {"th1_deg": cfg.th1_deg, "th2_deg": cfg.th2_deg},
-        "interpolation_window": cfg.interpolation_window,
-        "pixels": n,
-        "coverage": {
-            "diffuse_ratio": _ratio(int(np.count_nonzero(src != 0)), n),
-            "albedo_from_patches_ratio": _ratio(int(np.count_nonzero(src == SRC_PATCH)), n),
-            "albedo_conventional_fallback_ratio": _ratio(int(np.count_nonzero(src == SRC_CONVENTIONAL)), n),
-            "specular_ratio": _ratio(counts["estimated"], n),
-            "specular_filled_ratio": _ratio(counts["estimated"] + counts["window"] + counts["row_scan"], n),
-        },
-        "counts": {**cls.counts(), "specular_status": counts,
-                   "albedo_not_estimated": int(np.count_nonzero(src == 0)),
-                   "unseen_shadows": int(diff.info.get("unseen_shadows", 0))},
-        "timings_s": {k: round(timer.times[k], 4) for k in STAGES if k in timer.times},
-    }
-    if F is not None and geom.form_factor_source == "computed":    # their own time: they overlap the classification
-        out["timings_s"][FF_CAST] = round(geom.form_factor_seconds, 4)
-    if F is not None:
-        out["form_factors"] = {"patches": int(F.shape[0]), "entries": int(F.nnz),
-                               "rays_per_patch": geom.rays_per_patch, "source": geom.form_factor_source,
-                               "converted_entries": diff.entries}
-    if cfg.method == "refined":
-        out["refined_iterations"] = diff.iterations
-    if cfg.method != "conventional":
-        done = diff.completed if diff.completed is not None else np.zeros(geom.shape, bool)
-        out["completed_geometry"] = {"back_sides": int(diff.info.get("completed_sides", 0)),
-                                     "strip_patches": int(diff.info.get("strip_patches", 0)),
-                                     "patches": int(diff.info.get("completed_patches", 0)),
-                                     "pixels": int(np.count_nonzero(done & geom.valid)),
-                                     "pixels_ratio": _ratio(int(np.count_nonzero(done & geom.valid)), n)}
-    out["timings_s"]["total"] = round(time.perf_counter() - timer.start, 4)
-    out["specular_fit_below_deg"] = float(cfg.fit_below)
-    out["specular_passes"] = int(cfg.specular_passes)
-    out["normal_window"] = int(geom.normal_window)
-    fit = geom.range_fit       # the range noise, and how far the points moved along their rays (core.scene.range_fit)
-    moved = fit.shift_mm[geom.valid]
-    out["range_noise"] = {"mm": round(fit.noise_mm, 6), "smoothed": fit.smoothed,
-                          "median_shift_mm": round(float(np.median(np.abs(moved))) if moved.size else 0.0, 6),
-                          "ambiguous_normals": int(np.count_nonzero(fit.ambiguous & geom.valid))}
-    return out

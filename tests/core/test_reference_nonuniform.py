@@ -63,13 +63,14 @@ def test_a_matte_patch_amid_glossy_ones_keeps_no_lobe(banded: dict) -> None:
     assert np.count_nonzero(banded["status"][matte] == 1) > 1500          # estimated, with no lobe
 
 
-@pytest.mark.parametrize("i, ks_tol, sigma_tol, albedo_tol", [(0, 0.02, 0.02, 0.005), (1, 0.15, 0.10, 0.02),
+@pytest.mark.parametrize("i, ks_tol, sigma_tol, albedo_tol", [(0, 0.02, 0.02, 0.005), (1, 0.05, 0.05, 0.01),
                                                               (3, 0.03, 0.03, 0.005)])
 def test_each_patch_keeps_its_own_lobe(banded: dict, i: int, ks_tol: float, sigma_tol: float,
                                        albedo_tol: float) -> None:
     """Directly estimated pixels of the glossy cells: Ks per channel and sigma near their own material's
-    (measured 0.7 / 0.6 %, 2.2 / 1.9 %; the broad weak lobe -10.7 / 7.8 % and its albedo +1.4 %, a broad lobe
-    reaching into the diffuse-only observations, docs/estimation.md "Specular"); the albedo everywhere."""
+    (measured 0.7 / 0.6 %, 2.2 / 1.9 %); the broad weak lobe 2.5-3.1 / 3.2 %, its albedo 0.68 % (it reaches
+    into the diffuse-only observations: -10.7 / 7.8 % and +1.4 % before albedo and lobe were settled together,
+    docs/estimation.md "Broad lobes"); the albedo everywhere."""
     cell = banded["cells"][i]
     direct = cell & (banded["status"] == 1)
     assert direct.sum() > 1500
