@@ -277,9 +277,10 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
                                                        "roughness": spec.sigma, "status": spec.status})
         if p < cfg.specular_passes:
             with timer.stage("specular removal"):
-                # only the lobes fitted at the pixel itself: interpolated ones carry a few fits far (the
-                # Mitsuba fold behind the axis: 16 spurious fits spread over its border, -12 % there)
-                local = (spec.status == 1)[..., None]
+                # the lobes fitted at the pixel itself and those of the window around it (the duck's window
+                # pixels read +1.9 % without); not the row scan's, which carry a lobe far (docs/estimation.md,
+                # "Spurious lobes")
+                local = np.isin(spec.status, (1, 2))[..., None]
                 lobe = specular_prediction(geom, cls, np.where(local, spec.ks, np.nan), spec.sigma)
                 # never more than the observation holds: a lobe fitted where a cast shadow the range mesh
                 # misses darkened the diffuse observations (the 256 x 128 duck's head: albedo -0.83)
