@@ -85,3 +85,14 @@ def test_each_patch_keeps_its_own_lobe(banded: dict, i: int, ks_tol: float, sigm
 def test_the_matte_patches_albedo(banded: dict) -> None:
     matte = banded["cells"][2]
     assert _rel(banded["albedo"][matte], banded["true_albedo"][matte]) < 0.005
+
+
+def test_the_window_pixels_of_the_broad_lobe_have_it_removed_from_their_albedo(banded: dict) -> None:
+    """A pixel of the broad weak cell seen strongly specular fewer than twice takes its lobe from the window;
+    the specular pass now removes that lobe from its diffuse-only observations too: its albedo read +2.47 %
+    (signed median) while only directly estimated lobes were removed, +1.24 % now."""
+    cell = banded["cells"][1]
+    window = cell & (banded["status"] == 2)
+    assert window.sum() > 500
+    err = float(np.median(banded["albedo"][window] / banded["true_albedo"][window] - 1.0))
+    assert -0.01 < err < 0.018, err
