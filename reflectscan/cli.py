@@ -60,23 +60,18 @@ import importlib  # noqa: E402
 import logging  # noqa: E402
 import pkgutil  # noqa: E402
 import threading  # noqa: E402
-from typing import NoReturn  # noqa: E402
 
 from core.errors import Cancelled, ReflectScanError  # noqa: E402
 from reflectscan import __version__, commands, streams  # noqa: E402
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
+from reflectscan.argv import Parser  # noqa: E402
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The whole command line; with ``only`` a command's name, just that command (its module alone is imported:
     ``emulate`` and ``ports`` start in a tenth of a second, the others skip the rest's numerics)."""
-    parser = _Parser(prog="reflectscan", description="Scan objects, select lights, estimate reflectance.")
+    parser = Parser(prog="reflectscan", description="Scan objects, select lights, estimate reflectance.")
     parser.add_argument("--version", action="version", version=f"reflectscan {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     names = [m.name for m in pkgutil.iter_modules(commands.__path__) if not m.name.startswith("_")]
     mods = [importlib.import_module(f"reflectscan.commands.{n}") for n in ([only] if only in names else names)]
     for mod in sorted(mods, key=lambda m: getattr(m, "ORDER", 50)):

@@ -386,7 +386,8 @@ def estimated(tmp_path_factory):
     (["--light", "0,30,10"], "inside the object"),
     (["--light", "1e308,0,200"], "from the object")])              # fuzz2: rendered, the light at inf
 def test_render_refuses_a_useless_exposure_or_a_light_inside(estimated, tmp_path, cli, extra, named):
-    argv = ["render", str(estimated), "--light", "0,0,200", "--size", "16x16", "--out", str(tmp_path / "r.png")]
+    light = [] if extra[0] == "--light" else ["--light", "0,0,200"]      # an option is given once (fuzz12)
+    argv = ["render", str(estimated), *light, "--size", "16x16", "--out", str(tmp_path / "r.png")]
     code, _, err = cli(argv + extra)
     one_line_error(code, err, named, command="render")
     assert not (tmp_path / "r.png").exists()
@@ -607,7 +608,8 @@ def test_info_checks_the_result_maps_values(make_session, cli):
      "only simulated devices take faults")])
 def test_scan_refuses_a_fault_plan_its_devices_cannot_inject(tmp_path, cli, argv, says):
     """A fault no device of the scan injects was ignored silently; now refused before anything is written."""
-    args = ["scan", "--scanner", "sim", "--out", str(tmp_path / "s"), "--size", "32x16", "--lights", "26", *argv]
+    scanner = [] if "--scanner" in argv else ["--scanner", "sim"]       # an option is given once (fuzz12)
+    args = ["scan", *scanner, "--out", str(tmp_path / "s"), "--size", "32x16", "--lights", "26", *argv]
     code, _, err = cli(args)
     one_line_error(code, err, says, command="scan")
     assert not (tmp_path / "s").exists()
