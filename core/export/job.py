@@ -21,6 +21,7 @@ from core.export.ply import write_ply
 from core.progress import Progress
 from core.session import Session, atomic, refuse_session_files
 from core.session.stages import clean_stale_stages, make_stage
+from core.session.swap import stops_deferred
 
 #: format -> (suffix of the file written, what it holds)
 FORMATS = {"obj": (".obj", "Wavefront OBJ + MTL with textures and EXR/TIFF maps"),
@@ -89,7 +90,9 @@ def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> lis
         for f, g in zip(written, final, strict=True):
             if g.is_file() and not g.is_symlink():
                 os.chmod(f, g.stat().st_mode & 0o7777)
-            os.replace(f, g)
+        with stops_deferred():             # a Ctrl-C among the renames left some new files beside old ones
+            for f, g in zip(written, final, strict=True):
+                os.replace(f, g)
         return final
     except OSError as e:   # name the file the user asked for, not its staged copy
         if e.filename and Path(str(e.filename)).parent == stage:

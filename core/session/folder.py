@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidRig, InvalidSession
-from core.session import atomic, images, jsonio
+from core.session import atomic, images, jsonio, swap
 from core.session.consistency import check_lights_outside, check_range_in_view
 from core.session.rig import Rig
 from core.session.values import check_estimated, check_map, check_radiance, is_normal_window
@@ -308,8 +308,8 @@ class Session:
             raise InvalidSession(p, f"normal_window must be an odd integer from 3 to 15, got {w!r}")
         return d
 
-    def write_selection(self, selection: dict[str, Any]) -> None:
-        atomic.write_json(self.root / "selection.json", selection)
+    def write_selection(self, selection: dict[str, Any], draw: Any = None) -> None:
+        swap.publish_selection(self.root, selection, draw)
 
     def maps(self, folder: str = "results") -> Maps:
         """Lazily loaded parameter maps in ``folder`` (``results``, ``ground_truth``, ...)."""

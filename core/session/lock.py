@@ -26,6 +26,7 @@ from pathlib import Path
 
 from core.errors import InvalidInput
 from core.session.atomic import parent_problem
+from core.session.swap import finish_pending
 
 LOCK_FILE = ".reflectscan.lock"
 
@@ -155,7 +156,7 @@ def clean_stale(folder: str | Path) -> list[Path]:
     deleted; ``.tmp-*`` files and folders are deleted.  Returns what was removed.
     """
     folder = Path(folder)
-    removed: list[Path] = []
+    removed: list[Path] = [p for p in [finish_pending(folder)] if p is not None]
     # not through a link: textures/ or cache/ linked to a user's folder lost its .tmp-* files to the clean-up
     subdirs = [folder] + [p for p in (folder / "textures", folder / "cache") if p.is_dir() and not p.is_symlink()]
     for d in subdirs:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidInput, InvalidSession
-from core.session import atomic, images, jsonio
+from core.session import atomic, images, jsonio, swap
 from core.session.folder import RGB
 from core.session.lock import clean_stale
 
@@ -103,19 +103,21 @@ def make_temp(root: Path, name: str) -> Path:
 
 
 def publish(tmp: Path, final: Path) -> Path:
-    """Rename ``tmp`` to ``final``, replacing an older results folder."""
+    """Rename ``tmp`` to ``final``, replacing an older results folder; a Ctrl-C, SIGTERM or SIGHUP between the
+    two renames waits for them (it left no ``final`` and the old results hidden as ``.old-NAME-PID``)."""
     old = None
-    try:
-        if final.exists():
-            old = final.with_name(f".old-{final.name}-{os.getpid()}")
-            os.replace(final, old)
-        os.replace(tmp, final)
-    except OSError as e:
-        if old is not None and not final.exists():
-            os.replace(old, final)
-        raise InvalidInput(f"{final}: cannot put the results in place ({e.strerror or e})") from None
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+    with swap.stops_deferred():
+        try:
+            if final.exists():
+                old = final.with_name(f".old-{final.name}-{os.getpid()}")
+                os.replace(final, old)
+            os.replace(tmp, final)
+        except OSError as e:
+            if old is not None and not final.exists():
+                os.replace(old, final)
+            raise InvalidInput(f"{final}: cannot put the results in place ({e.strerror or e})") from None
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
     return final
 
 

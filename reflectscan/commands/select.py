@@ -18,8 +18,8 @@ from core.selection import (
     coverage_plots,
     select_session,
 )
-from core.session import Session, atomic
-from core.session.lock import SessionLock
+from core.session import Session, atomic, swap
+from core.session.lock import SessionLock, clean_stale
 from reflectscan import options
 from reflectscan.options import normal_window_arg
 from reflectscan.progress import run_with_progress
@@ -28,8 +28,7 @@ NAME = "select"
 HELP = "predict what every candidate light shows and select a few that cover the object"
 ORDER = 40
 
-PICTURES = ("diffuse_coverage.png", "specular_coverage.png", "diffuse_coverage_all.png",
-            "specular_coverage_all.png", "diffuse_curve.png", "specular_curve.png")
+PICTURES = swap.PICTURES
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -52,8 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def write_pictures(folder: Path, result: SessionSelection) -> list[Path]:
-    """Coverage maps (selected and all candidates) and the two coverage curves."""
-    folder.mkdir(parents=True, exist_ok=True)
+    """Coverage maps (selected and all candidates) and the two coverage curves, into ``folder`` (it exists)."""
     sel = result.selection
     d_map, s_map = sel.count_maps()
     surface = sel.surface
@@ -78,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
     check_outputs(session.root)
     with SessionLock(session.root, "reflectscan select"):
+        clean_stale(session.root)      # a selection a SIGKILL stopped midway is completed (core.session.swap)
         return _select(session, args)
 
 
@@ -90,6 +89,7 @@ def check_outputs(root: Path) -> None:
         problem = atomic.write_problem(path, folder=is_folder)
         if problem is not None:
             raise InvalidInput(f"{path}: cannot write the selection: {problem}")
+    swap.check_pictures_folder(folder)
 
 
 def _select(session: Session, args: argparse.Namespace) -> int:
@@ -116,8 +116,9 @@ def _select(session: Session, args: argparse.Namespace) -> int:
         print(f"normal window {result.normal_window}")
     print(f"all {result.measurability.n_lights} candidates: diffuse {100 * sel.diffuse_ratio_all:.2f}%, "
           f"specular {100 * sel.specular_ratio_all:.2f}%")
-    session.write_selection(result.to_json())
-    pictures = write_pictures(session.root / "selection", result)
-    result.mesh.close()
-    print(f"wrote {session.root / 'selection.json'} and {len(pictures)} pictures in {session.root / 'selection'}")
+    try:      # the pictures and selection.json go into place together, or neither (core.session.swap)
+        session.write_selection(result.to_json(), lambda folder: write_pictures(folder, result))
+    finally:
+        result.mesh.close()
+    print(f"wrote {session.root / 'selection.json'} and {len(PICTURES)} pictures in {session.root / 'selection'}")
     return 0

@@ -1,0 +1,134 @@
+"""Publishing what spans several names as one change: a light selection, a results folder, an export.
+
+``select`` wrote ``selection.json``, then its six pictures one by one: a stop or a full disk between them left
+the new selection beside the old pictures.  Now both are staged in a hidden ``.tmp-selection-*`` folder (the
+JSON as :data:`PENDING`) and published by three renames (``selection/`` aside, the stage in its place, the
+JSON out of it), with Ctrl-C, SIGTERM and SIGHUP held back until they are done (:func:`stops_deferred`).
+Only a SIGKILL can stop them midway; the next writer then completes them (:func:`finish_pending`, from
+:func:`core.session.lock.clean_stale`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+from core.errors import InvalidInput
+from core.session import atomic
+
+#: the pictures ``select`` writes in ``selection/`` (docs/selection.md)
+PICTURES = ("diffuse_coverage.png", "specular_coverage.png", "diffuse_coverage_all.png",
+            "specular_coverage_all.png", "diffuse_curve.png", "specular_curve.png")
+#: the staged ``selection.json``, inside the staged (then published) ``selection/`` until its rename
+PENDING = ".pending-selection.json"
+#: the signals that end a run, and are held back while a publication's renames run
+STOPS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+@contextlib.contextmanager
+def stops_deferred() -> Iterator[None]:
+    """Run the body with Ctrl-C, SIGTERM and SIGHUP held back: a signal that comes meanwhile is handled
+    (its handler called: ``KeyboardInterrupt``, ``Terminated``) once the body is done.  Outside the main
+    thread, where no signal handler runs, the body simply runs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    came: list[int] = []
+    previous = {sig: signal.getsignal(sig) for sig in STOPS}
+    held = [sig for sig, h in previous.items() if callable(h)]      # an ignored or default action stays so
+    for sig in held:
+        signal.signal(sig, lambda signum, frame: came.append(signum))
+    try:
+        yield
+    finally:
+        for sig in held:
+            signal.signal(sig, previous[sig])
+        if came:
+            handler = previous[signal.Signals(came[0])]
+            if callable(handler):
+                handler(came[0], None)
+
+
+def publish_selection(root: Path, selection: dict[str, Any],
+                      draw: Callable[[Path], None] | None = None) -> None:
+    """Write ``selection`` as ``root/selection.json`` and, with ``draw`` (it writes the pictures into the folder
+    it is given), ``root/selection/`` beside it, as one change: a reader, an error or a stop sees the old
+    selection and its pictures or the new ones.  Without ``draw`` (the window's selection) an old
+    ``selection/`` that holds only our pictures goes too; one holding anything else is left alone."""
+    folder = root / "selection"
+    if draw is not None:
+        check_pictures_folder(folder)
+    stage = atomic.make_temp_dir(".tmp-selection-", root)
+    try:
+        if draw is not None:
+            draw(stage)
+        atomic.write_json(stage / PENDING, selection)
+        if draw is None and not _only_pictures(folder):
+            with stops_deferred():
+                os.replace(stage / PENDING, root / "selection.json")
+            return
+        with stops_deferred():
+            _swap(stage, folder, root / "selection.json")
+        if draw is None:
+            with contextlib.suppress(OSError):
+                folder.rmdir()          # the window draws no pictures: no empty folder of them
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def check_pictures_folder(folder: Path) -> None:
+    """InvalidInput when a new selection cannot replace ``folder`` (``selection/``) as a whole: a link (the
+    pictures would not go where it points), or anything in it but :data:`PICTURES` (a user's file, never deleted)."""
+    if folder.is_symlink() or (os.path.lexists(folder) and not folder.is_dir()):
+        raise InvalidInput(f"{folder}: is {'a symbolic link' if folder.is_symlink() else atomic.path_kind(folder)}; "
+                           f"a new selection replaces the folder of its pictures as a whole: remove it")
+    if not _only_pictures(folder):
+        other = sorted(p.name for p in folder.iterdir() if not _ours(p.name))
+        raise InvalidInput(f"{folder / other[0]}: is not a picture of 'reflectscan select', and a new selection "
+                           f"replaces {folder.name}/ as a whole: move it out of the folder")
+
+
+def _only_pictures(folder: Path) -> bool:
+    """True when ``folder`` is missing, or a real folder holding only what a selection writes there."""
+    if not os.path.lexists(folder):
+        return True
+    return folder.is_dir() and not folder.is_symlink() and all(_ours(p.name) for p in folder.iterdir())
+
+
+def _ours(name: str) -> bool:
+    """A name a selection writes in ``selection/``: a picture, the pending JSON, a crashed write's ``.tmp-``."""
+    return name in PICTURES or name == PENDING or name.startswith(atomic.TMP_PREFIX)
+
+
+def _swap(stage: Path, folder: Path, target: Path) -> None:
+    """The three renames (module docstring); an error puts the old folder back and leaves the old JSON."""
+    old = folder.with_name(f".old-{folder.name}-{os.getpid()}")
+    moved = False
+    try:
+        if os.path.lexists(folder):
+            os.replace(folder, old)
+            moved = True
+        os.replace(stage, folder)
+    except OSError:
+        if moved and not os.path.lexists(folder):
+            os.replace(old, folder)
+        raise
+    os.replace(folder / PENDING, target)
+    if moved:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def finish_pending(root: Path) -> Path | None:
+    """Complete a publication a SIGKILL stopped after its pictures were in place: ``selection/``'s
+    :data:`PENDING` becomes ``selection.json``.  Returns the file completed, or None (call with the lock held)."""
+    pending = root / "selection" / PENDING
+    if not pending.is_file() or pending.is_symlink() or (root / "selection").is_symlink():
+        return None
+    os.replace(pending, root / "selection.json")
+    return pending
