@@ -77,6 +77,31 @@ def parse_size(text: str, *, maximum: int = 8192, option: str = "--size",
     return w, h
 
 
+#: peak memory of ``estimate`` and ``select`` per pixel of the session, bytes: a part of every pixel and one per
+#: captured texture (estimate) or candidate light (select), 25-40 % over what the duck took from 128 x 64 to
+#: 1024 x 512 (estimate with 12 and 60 textures: 0.17-2.8 GB; select with 60 candidates: 0.21-1.4 GB)
+PER_PIXEL_BYTES = {"estimate": (2500, 300), "select": (500, 45)}
+
+
+def session_bytes(command: str, width: int, height: int, lights: int) -> int:
+    """Memory ``estimate`` or ``select`` needs for a ``width`` x ``height`` session with ``lights`` captured
+    textures (estimate) or candidate lights (select), bytes, with :data:`BASE_BYTES`."""
+    per_pixel, per_light = PER_PIXEL_BYTES[command]
+    return BASE_BYTES + width * height * (per_pixel + per_light * lights)
+
+
+def check_session_memory(session: Any, command: str) -> None:
+    """:class:`InvalidInput` naming ``session`` when the memory available cannot hold ``command``'s run on it
+    (:func:`session_bytes`): the kernel's out-of-memory killer would end it without a word, maybe hours in."""
+    lights = len(session.lights) if command == "estimate" else session.rig.n_lights
+    need, free = session_bytes(command, session.width, session.height, lights), available_memory()
+    if free is not None and need > free:
+        what = "estimating" if command == "estimate" else "selecting the lights of"
+        kind = "captured textures" if command == "estimate" else "candidate lights"
+        raise InvalidInput(f"{session.root}: {what} this {session.width}x{session.height} session with {lights} {kind} "
+                           f"needs about {need / 1e9:.1f} GB of memory and {free / 1e9:.1f} GB are available")
+
+
 def sim_size(text: str, option: str = "--size") -> tuple[int, int]:
     """:func:`parse_size` of an image the simulator makes (``simulate``, a simulated scanner), memory checked."""
     return parse_size(text, option=option, bytes_per_pixel=SIMULATE_BYTES_PER_PIXEL)
@@ -154,6 +179,21 @@ def positive(text: str) -> float:
     if v <= 0:
         raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
     return v
+
+
+def within(name: str):
+    """argparse type: a finite number in the physical range :data:`core.limits.RANGES` gives ``name``."""
+    from core import limits
+
+    def parse(text: str) -> float:
+        v = finite(text)
+        why = limits.problem(name, v)
+        if why is not None:
+            raise argparse.ArgumentTypeError(why)
+        return v
+
+    parse.__name__ = name      # argparse names the type in its own messages
+    return parse
 
 
 def seed(text: str) -> int:

@@ -42,6 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
+    options.check_session_memory(session, "estimate")
     target = session.root / args.results
     if target.is_dir() and any(target.iterdir()) and not (target / "estimation.json").is_file():
         raise InvalidInput(f"--results {args.results}: {target} holds files that are not results of "

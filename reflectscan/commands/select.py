@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
     check_thresholds(args.th1, args.th2, args.tr, args.tr_diffuse)
     check_normal_window(args.normal_window)
     session = Session.open(args.session)
+    options.check_session_memory(session, "select")
     check_outputs(session.root)
     with SessionLock(session.root, "reflectscan select"):
         clean_stale(session.root)      # a selection a SIGKILL stopped midway is completed (core.session.swap)
