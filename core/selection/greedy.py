@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from core.errors import InvalidInput
+from core import limits
 from core.selection.measurability import Measurability, check_angles
 
 TR = 0.98
@@ -33,11 +33,11 @@ SPECULAR_NEED = 2
 
 
 def check_thresholds(th1_deg: float, th2_deg: float, tr: float, tr_diffuse: float = TR_DIFFUSE) -> None:
-    """Raise :class:`InvalidInput` unless ``0 < th2 < th1 < 90`` and ``0 < tr, tr_diffuse <= 1``."""
+    """Raise :class:`InvalidInput` unless the angles pass :func:`check_angles` and ``tr``, ``tr_diffuse`` lie in
+    :data:`core.limits.RANGES` (0.01 .. 1)."""
     check_angles(th1_deg, th2_deg)
     for name, value in (("tr", tr), ("tr_diffuse", tr_diffuse)):
-        if not (np.isfinite(value) and 0.0 < value <= 1.0):
-            raise InvalidInput(f"{name} must lie in (0, 1], got {value:g}", param=name)
+        limits.check(name, value)
 
 
 @dataclass

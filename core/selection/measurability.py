@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core import limits
 from core.errors import InvalidInput
 from core.progress import Progress, run
 from core.scene import RangeMesh, RayScene, dot, specular_angle
@@ -31,10 +32,9 @@ CHUNK_RAYS = 1 << 20
 
 
 def check_angles(th1_deg: float, th2_deg: float) -> None:
-    """Raise :class:`InvalidInput` unless ``0 < th2 < th1 < 90`` degrees."""
+    """Raise :class:`InvalidInput` unless ``th2 < th1``, both in :data:`core.limits.RANGES` (0.5 .. 89.5 deg)."""
     for name, v in (("th1", th1_deg), ("th2", th2_deg)):
-        if not (np.isfinite(v) and 0.0 < v < 90.0):
-            raise InvalidInput(f"{name} must lie strictly between 0 and 90 degrees, got {v:g}", param=f"{name}_deg")
+        limits.check(f"{name}_deg", v, name)
     if not th2_deg < th1_deg:
         raise InvalidInput(f"th2 ({th2_deg:g} deg) must be smaller than th1 ({th1_deg:g} deg)",
                            param="th1_deg,th2_deg")

@@ -17,6 +17,7 @@ from typing import Any, TypeGuard
 
 import numpy as np
 
+from core import limits
 from core.errors import InvalidRig, InvalidSession
 from core.session import jsonio
 
@@ -120,6 +121,7 @@ class Rig:
         intensity = _finite(raw)
         if intensity is None or intensity <= 0:
             raise InvalidRig(f"{source}: light_intensity must be positive and finite, got {raw!r}")
+        _within("light_intensity", intensity, f"{source}: light_intensity")
         _check_extras(d, len(lights_raw), source)
         known = {"type", "column_angles_deg", "camera_head_mm", "lights_head_mm", "light_intensity"}
         extra = {k: v for k, v in d.items() if k not in known}
@@ -305,6 +307,8 @@ def _column_angles(spec: Any, width: int, source: str) -> np.ndarray:
         if step == 0:
             raise InvalidRig(f"{source}: column_angles_deg.step must be non-zero modulo 360 (got {spec['step']!r}: "
                              "every column at the same angle)")
+        turn = abs(step) % 360.0          # 359.99999 is a step of -1e-5
+        _within("column_step_deg", min(turn, 360.0 - turn), f"{source}: column_angles_deg.step {spec['step']!r}: by")
         return start + step * np.arange(width, dtype=np.float64)
     elif isinstance(spec, list):
         if len(spec) != width:
@@ -312,6 +316,13 @@ def _column_angles(spec: Any, width: int, source: str) -> np.ndarray:
         a = _float_array(spec, (width,), f"{source}: column_angles_deg")
         return np.where(np.abs(a) >= 360.0, np.fmod(a, 360.0), a)
     raise InvalidRig(f"{source}: column_angles_deg must be {{start, step}} or a list of {width} numbers")
+
+
+def _within(name: str, value: float, what: str) -> None:
+    """InvalidRig saying ``what`` when ``value`` is outside its physical range (:data:`core.limits.RANGES`)."""
+    why = limits.problem(name, float(value))
+    if why is not None:
+        raise InvalidRig(f"{what} {why}")
 
 
 def _turn(deg: float) -> float:
@@ -373,8 +384,9 @@ def is_periodic(rig: Rig) -> bool:
 
 def _check_extras(d: dict[str, Any], n_lights: int, source: str) -> None:
     """The optional keys the product reads: sensor_full_scale, range_rows_mm, mover_xy_mm."""
-    if "sensor_full_scale" in d and _number(d["sensor_full_scale"], f"{source}: sensor_full_scale") <= 0:
-        raise InvalidRig(f"{source}: sensor_full_scale must be positive, got {d['sensor_full_scale']!r}")
+    if "sensor_full_scale" in d:       # positive, then within its range
+        _within("sensor_full_scale", _number(d["sensor_full_scale"], f"{source}: sensor_full_scale"),
+                f"{source}: sensor_full_scale")
     if "range_rows_mm" in d:
         rows = d["range_rows_mm"]
         if not isinstance(rows, dict):

@@ -28,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="file stem inside the session, relative to it (default compare_A_B)")
     p.add_argument("--replace", action="store_true",
                    help="write over NAME.exr and NAME.png if they exist (by default they are never replaced)")
-    p.add_argument("--scale", type=options.positive, default=None, metavar="X",
+    p.add_argument("--scale", type=options.within("scale"), default=None, metavar="X",
                    help="difference shown white in the preview (default: 99th percentile)")
 
 

@@ -32,7 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=options.seed, default=0, help="scanner: simulator seed")
     p.add_argument("--column-period", type=options.seconds, default=0.005, metavar="S",
                    help="scanner: seconds per column (default 0.005)")
-    p.add_argument("--rate", type=options.positive, default=None, metavar="MM_S",
+    p.add_argument("--rate", type=options.within("rate_mm_s"), default=None, metavar="MM_S",
                    help="mover: max rate of every axis, mm/s (default: the rig's $110/$111, 100)")
     p.add_argument("--firmware-defaults", action="store_true",
                    help="mover: start from Grbl's factory settings ($22=0, $130=200...) instead of the "

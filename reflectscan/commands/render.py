@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-shadows", action="store_true", help="no cast shadows")
     p.add_argument("--results", type=options.results_folder, default="results", metavar="NAME",
                    help="maps folder (default results)")
-    p.add_argument("--exposure", type=options.positive, default=None, metavar="K",
+    p.add_argument("--exposure", type=options.within("exposure"), default=None, metavar="K",
                    help="scale linear values by K before sRGB encoding (default: auto)")
     p.add_argument("--out", required=True, metavar="FILE.png", help="image to write (.png, or .exr for linear values)")
     p.add_argument("--replace", action="store_true",

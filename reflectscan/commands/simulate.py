@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         earlier = {light for light in lights if os.path.lexists(out / texture_name(light))}
         try:
             session = run_with_progress(simulate_session_job(out, sim, lights))
-            _check_written(session, args.object)
+            _check_written(session, args.object, f"--rig {args.rig!r}" if args.rig else "the default rig")
         except Exception:
             _remove_partial(out, [light for light in lights if light not in earlier])
             raise
@@ -135,9 +135,10 @@ def _check_noise(args: argparse.Namespace, rig: Rig) -> None:
                            f"distance to the axis: the range would put points behind the camera")
 
 
-def _check_written(session: Session, obj: str) -> None:
+def _check_written(session: Session, obj: str, rig_said: str) -> None:
     """Read the written range as every later command does: a scan the reader refuses (a flat mesh seen edge-on
-    spans 0.001 mm) is this object's failure, not a session left for ``info`` to refuse."""
+    spans 0.001 mm) is this object's failure, not a session left for ``info`` to refuse; textures the reader
+    refuses (a rig's ``light_intensity`` of 1e14 made radiance of 1e8, over 1000 x the full scale) are the rig's."""
     try:
         _ = session.valid      # reads range.exr through every check of the reader
     except InvalidSession as e:
@@ -145,6 +146,15 @@ def _check_written(session: Session, obj: str) -> None:
             raise
         raise InvalidInput(f"{obj}: its simulated scan would not be a valid session ({e.path.name}: {e.problem}): "
                            f"nothing to scan at {session.width}x{session.height}") from None
+    try:
+        session.validate_pixels()
+    except InvalidSession as e:
+        if not e.path.is_file():
+            raise
+        rig = session.rig
+        raise InvalidInput(f"{rig_said}: light_intensity {rig.light_intensity:g} and sensor_full_scale "
+                           f"{rig.full_scale:g} do not fit: the simulated {e.path.name} would be refused by every "
+                           f"reader ({e.problem})") from None
 
 
 def _remove_partial(out: Path, new_lights: list[int]) -> None:

@@ -573,7 +573,7 @@ def test_export_never_replaces_existing_files_without_replace(estimated, tmp_pat
         assert target.read_bytes() == b"mine"
 
 
-@pytest.mark.parametrize("intensity, median", [(1e-30, "e+"), (1e308, "e-")])
+@pytest.mark.parametrize("intensity, median", [(1e-3, "e+"), (1e15, "e-")])   # 1e-30, 1e308: the reader's range
 @pytest.mark.parametrize("method", ["refined", "conventional"])
 def test_a_light_intensity_that_does_not_fit_the_textures_names_session_json(make_session, cli, intensity,
                                                                              median, method):
