@@ -39,6 +39,7 @@ RANGES: dict[str, Range] = {
     "rate_mm_s": Range(0.01, 1e5, "mm/s", "no light mover moves slower or faster"),
     "light_intensity": Range(1e-3, 1e15, "", "beyond, a white patch 1 mm to 100 m away reads past any 32-bit float"),
     "sensor_full_scale": Range(1e-6, 1e9, "", "beyond, the textures' values are no 32-bit float sensor reading"),
+    "head_mm": Range(-1e5, 1e5, "mm", "100 m from the centre of the scan volume is no place on a scanner"),
     "column_step_deg": Range(1e-4, 360.0, "deg", "columns closer than 1e-4 deg lie at one angle in 64-bit floats"),
 }
 

@@ -29,9 +29,8 @@ MAX_LIGHTS = 4096
 
 #: the camera must sit at least this far (mm) from the rotation axis it looks at
 MIN_CAMERA_RADIUS_MM = 1.0
-#: the farthest a camera or light may be from the centre of the scan volume, mm (100 m, as the range's points):
-#: a light 1e300 mm away was read, and lit nothing without a word
-MAX_HEAD_MM = 1e5
+#: the farthest a camera, light or mover target may be from the scan volume's centre, mm (1e300 mm lit nothing)
+MAX_HEAD_MM = limits.RANGES["head_mm"].hi
 #: ``range_rows_mm`` when a rig does not give it
 DEFAULT_ROWS_MM = {"top": 150.0, "bottom": -150.0}
 
@@ -318,11 +317,12 @@ def _column_angles(spec: Any, width: int, source: str) -> np.ndarray:
     raise InvalidRig(f"{source}: column_angles_deg must be {{start, step}} or a list of {width} numbers")
 
 
-def _within(name: str, value: float, what: str) -> None:
-    """InvalidRig saying ``what`` when ``value`` is outside its physical range (:data:`core.limits.RANGES`)."""
-    why = limits.problem(name, float(value))
+def _within(name: str, value: Any, what: str) -> float:
+    """``value``, a number in its physical range (:data:`core.limits.RANGES`), or InvalidRig saying ``what``."""
+    why = limits.problem(name, v := _number(value, what))
     if why is not None:
         raise InvalidRig(f"{what} {why}")
+    return v
 
 
 def _turn(deg: float) -> float:
@@ -385,16 +385,16 @@ def is_periodic(rig: Rig) -> bool:
 def _check_extras(d: dict[str, Any], n_lights: int, source: str) -> None:
     """The optional keys the product reads: sensor_full_scale, range_rows_mm, mover_xy_mm."""
     if "sensor_full_scale" in d:       # positive, then within its range
-        _within("sensor_full_scale", _number(d["sensor_full_scale"], f"{source}: sensor_full_scale"),
-                f"{source}: sensor_full_scale")
+        _within("sensor_full_scale", d["sensor_full_scale"], f"{source}: sensor_full_scale")
     if "range_rows_mm" in d:
         rows = d["range_rows_mm"]
         if not isinstance(rows, dict):
             raise InvalidRig(f"{source}: range_rows_mm must be {{\"top\": mm, \"bottom\": mm}}")
-        top = _number(rows.get("top"), f"{source}: range_rows_mm.top")
-        if top <= _number(rows.get("bottom"), f"{source}: range_rows_mm.bottom"):
+        top, bottom = (_within("head_mm", rows.get(k), f"{source}: range_rows_mm.{k}") for k in ("top", "bottom"))
+        if top <= bottom:
             raise InvalidRig(f"{source}: range_rows_mm.top must be above range_rows_mm.bottom")
     if "mover_xy_mm" in d:
         if not isinstance(d["mover_xy_mm"], list):
             raise InvalidRig(f"{source}: mover_xy_mm must list one [x, y] per candidate light")
-        _float_array(d["mover_xy_mm"], (n_lights, 2), f"{source}: mover_xy_mm")
+        xy = np.abs(_float_array(d["mover_xy_mm"], (n_lights, 2), f"{source}: mover_xy_mm"))
+        _within("head_mm", float(xy.max()), f"{source}: mover_xy_mm of light {int(xy.max(axis=1).argmax())} reaches")

@@ -100,6 +100,8 @@ def _rig(**changes) -> dict:
     ({"light_intensity": 1e300}, "light_intensity 1e+300: outside"),
     ({"sensor_full_scale": 1e-300}, "sensor_full_scale 1e-300: outside"),
     ({"sensor_full_scale": 0}, "sensor_full_scale 0: outside"),
+    ({"range_rows_mm": {"top": 1e300, "bottom": 0}}, "range_rows_mm.top 1e+300: outside -100000 .. 100000 mm"),
+    ({"mover_xy_mm": [[0, 0]] * 59 + [[0, -1e300]]}, "mover_xy_mm of light 59 reaches 1e+300: outside"),
 ])
 def test_a_rig_number_past_its_physical_range_is_refused_naming_it(changes, says):
     with pytest.raises(InvalidRig, match="^rig: ") as e:
