@@ -24,11 +24,14 @@ import stat
 import time
 from pathlib import Path
 
-from core.errors import InvalidInput
+from core.errors import InvalidInput, ReflectScanError
+from core.session import jsonio
 from core.session.atomic import parent_problem
 from core.session.swap import finish_pending
 
 LOCK_FILE = ".reflectscan.lock"
+#: what a crashed writer leaves (:func:`clean_stale` removes it): hidden temporaries and replaced results folders
+STALE_PREFIXES = (".tmp-", ".old-")
 
 
 class SessionLock:
@@ -148,19 +151,34 @@ def _read_holder(fd: int) -> str:
     return text or "a process that has not written its name yet"
 
 
+def _listed(folder: Path) -> list[Path]:
+    """The range and texture files ``folder``'s manifest lists (as written there, below ``folder``), if it reads."""
+    try:
+        m = jsonio.load(folder / "session.json", "manifest")
+    except (ReflectScanError, OSError):      # none, or unreadable: the writer refuses such a session anyway
+        return []
+    entries = [m.get("range"), *(e.get("file") for e in m.get("textures", []) if isinstance(e, dict))] \
+        if isinstance(m, dict) and isinstance(m.get("textures", []), list) else []
+    return [folder / os.path.normpath(e) for e in entries if isinstance(e, str) and e]
+
+
 def clean_stale(folder: str | Path) -> list[Path]:
     """Remove what crashed writers left in ``folder`` (call with the lock held).
 
     ``.old-NAME-PID`` folders go back to ``NAME`` when ``NAME`` is missing
     (the crash came between the two renames that publish results), else are
-    deleted; ``.tmp-*`` files and folders are deleted.  Returns what was removed.
+    deleted; ``.tmp-*`` files and folders are deleted.  Returns what was removed.  What the manifest lists
+    (another lab's ``textures/.tmp-light_05.exr``) is kept, and so is a folder that holds it.
     """
     folder = Path(folder)
     removed: list[Path] = [p for p in [finish_pending(folder)] if p is not None]
+    listed = _listed(folder)
     # not through a link: textures/ or cache/ linked to a user's folder lost its .tmp-* files to the clean-up
     subdirs = [folder] + [p for p in (folder / "textures", folder / "cache") if p.is_dir() and not p.is_symlink()]
     for d in subdirs:
         for p in sorted(d.iterdir()):
+            if p.name.startswith(STALE_PREFIXES) and any(f == p or f.is_relative_to(p) for f in listed):
+                continue
             if p.name.startswith(".old-") and p.is_dir() and not p.is_symlink():
                 name = p.name[len(".old-"):].rpartition("-")[0]
                 if d == folder and name and not name.startswith(".") and not (folder / name).exists():

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from core.errors import InvalidInput
 from core.session.folder import Session
+from core.session.lock import STALE_PREFIXES
 from core.session.results import RESERVED
 
 
@@ -35,6 +36,10 @@ def refuse_session_files(session: Session, out: str | Path, files: Iterable[str 
         if target in own:
             mine = "that is" if f == Path(out) else f"it would write {f.name}, which is"
             raise InvalidInput(f"{option} {out}: {mine} one of the session's own images; write the {what} elsewhere")
+        if target.is_relative_to(root) and target.relative_to(root).parts[0].startswith(STALE_PREFIXES):
+            raise InvalidInput(f"{option} {out}: {target.relative_to(root).parts[0]} is named as a writer's "
+                               f"temporary (.tmp-*, .old-*), which the session's next writer removes: "
+                               f"write the {what} under another name")
         if target.parent != root and target.is_relative_to(root):
             top = target.relative_to(root).parts[0]
             if (top in RESERVED or top in session.result_folders()
