@@ -7,6 +7,7 @@ Formats: ``obj`` (OBJ + MTL + texture PNGs and the EXR/TIFF maps beside it),
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 from collections.abc import Callable, Generator
@@ -80,7 +81,21 @@ def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> lis
     What a killed export left in the folder goes first (:func:`clean_stale_stages`).
     """
     target = Path(target)
-    clean_stale_stages(target.parent, "export")
+    made = [q for q in [target.parent, *target.parent.parents] if not os.path.lexists(q)]
+    try:
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InvalidInput(f"{target}: cannot create the output folder {target.parent} ({e.strerror})") from None
+        clean_stale_stages(target.parent, "export")
+        return _write_and_move(write, target)
+    except BaseException:
+        _remove_made(made)               # a failed export leaves no folder it made either
+        raise
+
+
+def _write_and_move(write: Callable[[Path], list[Path]], target: Path) -> list[Path]:
+    """:func:`write_staged` once ``target``'s folder exists: the stage, the writer, the renames."""
     stage = make_stage("export", target.parent, target)
     try:
         written = write(stage / target.name)
@@ -102,6 +117,13 @@ def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> lis
         shutil.rmtree(stage, ignore_errors=True)
 
 
+def _remove_made(made: list[Path]) -> None:
+    """Remove the folders an export made (``made``: deepest first), those that are still empty."""
+    for q in made:
+        with contextlib.suppress(OSError):
+            q.rmdir()
+
+
 def export_job(session: Session, fmt: str, target: str | Path, results: str = "results"
                ) -> Generator[Progress, None, list[Path]]:
     """Job: write ``session``'s model with the ``results`` maps as ``fmt`` at ``target`` (see :func:`export_target`).
@@ -116,12 +138,12 @@ def export_job(session: Session, fmt: str, target: str | Path, results: str = "r
     yield Progress("export: reading maps and mesh", 0, 2)
     try:
         if fmt == "maps":
-            check_output(target.with_suffix(".exr"), ".exr")
+            check_output(target.with_suffix(".exr"), ".exr", create=False)
             maps = ExportMaps.from_session(session, results)
             yield Progress("export: writing", 1, 2)
             files = write_staged(lambda t: list(write_maps(maps, t.parent, t.name).values()), target)
         else:
-            check_output(target, FORMATS[fmt][0])
+            check_output(target, FORMATS[fmt][0], create=False)
             model = build_model(session, results)
             yield Progress("export: writing", 1, 2)
             files = write_staged(lambda t: _WRITERS[fmt](model, t), target)

@@ -76,8 +76,11 @@ def file_stem(obj: object) -> str:
     return "model" if name in ("object", "", ".", "..") else name
 
 
-def check_output(path: str | Path, suffix: str) -> Path:
-    """The output path, its folder created; :class:`InvalidInput` if it cannot be written."""
+def check_output(path: str | Path, suffix: str, *, create: bool = True) -> Path:
+    """The output path, its folder created (with ``create``; else only checked: the export that
+    ``refuse_session_files`` then refused left the folder, ``results/new/``, and the next estimate refused the
+    results folder for it); :class:`InvalidInput` if it cannot be written."""
+    import os
     p = Path(path)
     if p.suffix.lower() != suffix:
         raise InvalidInput(f"{str(p)!r}: the output file must end in {suffix}", param="out")
@@ -85,12 +88,13 @@ def check_output(path: str | Path, suffix: str) -> Path:
     if problem:
         raise InvalidInput(f"{p}: {problem}", param="out")
     try:
-        p.parent.mkdir(parents=True, exist_ok=True)
+        if create:
+            p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise InvalidInput(f"{p}: cannot create the output folder {p.parent} ({e.strerror})", param="out") from None
     if p.is_dir():
         raise InvalidInput(f"{p}: is a folder, not a file", param="out")
-    import os
-    if not os.access(p.parent, os.W_OK):
-        raise InvalidInput(f"{p}: the output folder {p.parent} is not writable", param="out")
+    up = next(q for q in [p.parent, *p.parent.parents] if q.is_dir())
+    if not os.access(up, os.W_OK):
+        raise InvalidInput(f"{p}: the output folder {up} is not writable", param="out")
     return p

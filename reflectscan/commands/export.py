@@ -47,7 +47,7 @@ def refuse_existing(out: str, fmt: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_output(args.out, "." + args.format)
+    check_output(args.out, "." + args.format, create=False)     # made once the export is known to go there
     check_names(args.out, args.format)
     if not args.replace:
         refuse_existing(args.out, args.format)

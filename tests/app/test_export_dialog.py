@@ -173,5 +173,5 @@ def test_a_full_disk_during_an_export_is_one_message_and_leaves_no_file(qtbot: A
     wait_job(qtbot, win, "export", dlg.export_button.click)
     log = dlg.log.toPlainText()
     assert log.count("error:") == 1 and f"{tmp_path / 'out' / 'duck.obj'}: cannot write: No space left" in log, log
-    assert list((tmp_path / "out").iterdir()) == [] and dlg.files == []
+    assert not (tmp_path / "out").exists() and dlg.files == []      # nor the folder it made (fuzz12)
     assert dlg.isVisible() and dlg.export_button.isEnabled()

@@ -122,7 +122,7 @@ def test_an_export_cut_short_leaves_none_of_its_files(session_copy, tmp_path, fm
     r = run_limited(2000, *REFLECTSCAN, "export", str(session_copy), "--format", fmt, "--out", str(out))
     line = one_line_error(r.code, r.err, str(out.parent), "cannot write", command="export")
     assert ".tmp-" not in line
-    assert sorted(p.name for p in out.parent.iterdir()) == []
+    assert not out.parent.exists()      # nor the folder it made for them (fuzz12)
     r = run_limited(10 ** 8, *REFLECTSCAN, "export", str(session_copy), "--format", fmt, "--out", str(out))
     assert r.code == 0, r.err
 
