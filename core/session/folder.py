@@ -21,7 +21,7 @@ from core.errors import InvalidRig, InvalidSession
 from core.session import atomic, images, jsonio, swap
 from core.session.consistency import check_lights_outside, check_range_in_view
 from core.session.rig import Rig
-from core.session.values import check_estimated, check_map, check_radiance, is_normal_window
+from core.session.values import check_estimated, check_map, check_radiance
 
 FORMAT = "reflectscan.session"
 VERSION = 1
@@ -294,19 +294,7 @@ class Session:
         p = self.root / "selection.json"
         if not os.path.lexists(p):
             return None
-        d = jsonio.load(p, "selection file")
-        if not isinstance(d, dict) or not isinstance(d.get("lights"), list):
-            raise InvalidSession(p, "must be an object with a 'lights' list")
-        excluded = d.get("excluded", [])
-        if not isinstance(excluded, list):
-            raise InvalidSession(p, "'excluded' must be a list of candidate lights")
-        for light in d["lights"] + excluded:
-            if not isinstance(light, int) or isinstance(light, bool) or not 0 <= light < self.rig.n_lights:
-                raise InvalidSession(p, f"names light {light!r}, not a candidate of this rig")
-        w = d.get("normal_window", 5)      # estimate's default window: refused here, so info refuses it too
-        if not is_normal_window(w):
-            raise InvalidSession(p, f"normal_window must be an odd integer from 3 to 15, got {w!r}")
-        return d
+        return swap.check_selection(p, jsonio.load(p, "selection file"), self.rig.n_lights)
 
     def write_selection(self, selection: dict[str, Any], draw: Any = None) -> None:
         swap.publish_selection(self.root, selection, draw)

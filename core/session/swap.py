@@ -19,8 +19,9 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from core.errors import InvalidInput
+from core.errors import InvalidInput, InvalidSession
 from core.session import atomic
+from core.session.values import is_normal_window
 
 #: the pictures ``select`` writes in ``selection/`` (docs/selection.md)
 PICTURES = ("diffuse_coverage.png", "specular_coverage.png", "diffuse_coverage_all.png",
@@ -53,6 +54,27 @@ def stops_deferred() -> Iterator[None]:
             handler = previous[signal.Signals(came[0])]
             if callable(handler):
                 handler(came[0], None)
+
+
+def check_selection(path: Path, d: Any, n_lights: int) -> dict[str, Any]:
+    """``d``, the JSON of ``path`` (``selection.json``), or InvalidSession: an object whose ``lights`` (and
+    ``excluded``) are candidates of a rig of ``n_lights``, each once, and whose ``normal_window`` estimate takes."""
+    if not isinstance(d, dict) or not isinstance(d.get("lights"), list):
+        raise InvalidSession(path, "must be an object with a 'lights' list")
+    excluded = d.get("excluded", [])
+    if not isinstance(excluded, list):
+        raise InvalidSession(path, "'excluded' must be a list of candidate lights")
+    for light in d["lights"] + excluded:
+        if not isinstance(light, int) or isinstance(light, bool) or not 0 <= light < n_lights:
+            raise InvalidSession(path, f"names light {light!r}, not a candidate of this rig")
+    for key in ("lights", "excluded"):      # estimate merged [0, 0, 5] into two lights without a word
+        twice = sorted({x for x in d.get(key, []) if d[key].count(x) > 1})
+        if twice:
+            raise InvalidSession(path, f"'{key}' lists light {twice[0]} more than once")
+    w = d.get("normal_window", 5)      # estimate's default window: refused here, so info refuses it too
+    if not is_normal_window(w):
+        raise InvalidSession(path, f"normal_window must be an odd integer from 3 to 15, got {w!r}")
+    return d
 
 
 def publish_selection(root: Path, selection: dict[str, Any],

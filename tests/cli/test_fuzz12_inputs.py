@@ -132,3 +132,15 @@ def test_a_simulation_whose_rig_makes_textures_no_reader_takes_is_refused_and_le
     assert cli(["simulate", "sphere", "--size", "32x16", "--lights", "0,5", "--rig", str(rig),
                 "--out", str(out)]).code == 0
     assert cli(["info", str(out)]).code == 0
+
+
+@pytest.mark.parametrize("selection, key", [({"lights": [0, 0, 5]}, "lights"),
+                                            ({"lights": [0, 5], "excluded": [20, 20]}, "excluded")])
+@pytest.mark.parametrize("command", ["info", "estimate"])
+def test_a_selection_listing_a_light_twice_is_refused_naming_it(session_copy, cli, selection, key, command):
+    """``estimate`` merged ``[0, 0, 5]`` into lights 0 and 5 (exit 0): the manifest refuses a light listed twice,
+    and so does ``--lights`` (fuzz11); the selection file is a contract file as well."""
+    path = session_copy / "selection.json"
+    path.write_text(json.dumps(selection))
+    code, _, err = cli([command, str(session_copy)])
+    one_line_error(code, err, str(path), f"'{key}' lists light", "more than once", command=command)
