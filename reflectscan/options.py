@@ -77,10 +77,15 @@ def parse_size(text: str, *, maximum: int = 8192, option: str = "--size",
     return w, h
 
 
-#: peak memory of ``estimate`` and ``select`` per pixel of the session, bytes: a part of every pixel and one per
-#: captured texture (estimate) or candidate light (select), 25-40 % over what the duck took from 128 x 64 to
-#: 1024 x 512 (estimate with 12 and 60 textures: 0.17-2.8 GB; select with 60 candidates: 0.21-1.4 GB)
-PER_PIXEL_BYTES = {"estimate": (2500, 300), "select": (500, 45)}
+#: peak memory of a command per pixel of the session, bytes: a part of every pixel and one per captured texture
+#: (estimate, residuals) or candidate light (select), 5-40 % over what the duck took from 128 x 64 to 1024 x 512
+#: (estimate with 12 and 60 textures: 0.17-2.8 GB; select with 60 candidates: 0.21-1.4 GB; residuals with 12,
+#: render and export at 256 x 128 and 512 x 256: 0.52-1.05, 0.30-0.50 and 0.23-0.52 GB)
+PER_PIXEL_BYTES = {"estimate": (2500, 300), "select": (500, 45), "residuals": (4500, 300), "render": (2500, 0),
+                   "export": (3500, 0)}
+#: what each command does to a session, for the refusal's line
+DOING = {"estimate": "estimating", "select": "selecting the lights of", "residuals": "predicting the textures of",
+         "render": "rendering", "export": "exporting"}
 
 
 def session_bytes(command: str, width: int, height: int, lights: int) -> int:
@@ -90,16 +95,17 @@ def session_bytes(command: str, width: int, height: int, lights: int) -> int:
     return BASE_BYTES + width * height * (per_pixel + per_light * lights)
 
 
-def check_session_memory(session: Any, command: str) -> None:
+def check_session_memory(session: Any, command: str, extra: int = 0) -> None:
     """:class:`InvalidInput` naming ``session`` when the memory available cannot hold ``command``'s run on it
-    (:func:`session_bytes`): the kernel's out-of-memory killer would end it without a word, maybe hours in."""
-    lights = len(session.lights) if command == "estimate" else session.rig.n_lights
-    need, free = session_bytes(command, session.width, session.height, lights), available_memory()
+    (:func:`session_bytes`, plus ``extra`` bytes: a rendering's own image): the kernel's out-of-memory killer
+    would end it without a word, maybe hours in."""
+    lights = session.rig.n_lights if command == "select" else len(session.lights)
+    need, free = session_bytes(command, session.width, session.height, lights) + extra, available_memory()
     if free is not None and need > free:
-        what = "estimating" if command == "estimate" else "selecting the lights of"
-        kind = "captured textures" if command == "estimate" else "candidate lights"
-        raise InvalidInput(f"{session.root}: {what} this {session.width}x{session.height} session with {lights} {kind} "
-                           f"needs about {need / 1e9:.1f} GB of memory and {free / 1e9:.1f} GB are available")
+        kind = "candidate lights" if command == "select" else "captured textures"
+        raise InvalidInput(f"{session.root}: {DOING[command]} this {session.width}x{session.height} session with "
+                           f"{lights} {kind} needs about {need / 1e9:.1f} GB of memory and {free / 1e9:.1f} GB "
+                           f"are available")
 
 
 def sim_size(text: str, option: str = "--size") -> tuple[int, int]:

@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.replace:
         refuse_existing(args.out, args.format)
     session = Session.open(args.session)
+    options.check_session_memory(session, NAME)
     refuse_session_files(session, args.out, export_files(args.out, args.format), what="export")
     options.check_results(session, args.results, NAME)
     model = build_model(session, args.results)

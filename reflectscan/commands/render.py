@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInput(f"{out}: --out must end in .png or .exr")
     check_output_file(out, replace=True)           # its folder first, before any work
     session = Session.open(args.session)
+    options.check_session_memory(session, NAME, extra=size[0] * size[1] * options.RENDER_BYTES_PER_PIXEL)
     refuse_session_files(session, out)
     check_output_file(out, replace=args.replace)   # then an existing file, unless --replace
     options.check_results(session, args.results, NAME)

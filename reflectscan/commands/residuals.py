@@ -31,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
     if args.angle_samples < 1:
         raise InvalidInput("--angle-samples must be at least 1")
     session = Session.open(args.session)
+    options.check_session_memory(session, NAME)
     if not session.lights:
         raise InvalidInput(f"{session.root}: no captured texture to compare with")
     residual_targets(session, args.results, session.lights)   # where it writes, before any work

@@ -24,28 +24,39 @@ RIG = Path(__file__).resolve().parents[2] / "resources" / "rigs" / "cyberware303
 
 
 # ------------------------------------------------------------------ memory
-@pytest.mark.parametrize("command", ["estimate", "select"])
-def test_a_session_the_memory_cannot_hold_is_refused_before_the_work(session_copy, cli, monkeypatch, command):
-    """Here 0.2 GB are available; the 32 x 16 sphere needs about 0.3 GB (what a command takes before its first
-    image); with 2 GB it runs."""
+@pytest.mark.parametrize("argv", [["estimate"], ["select"], ["residuals"],
+                                  ["render", "--light", "0,0,200", "--size", "16x16", "--out", "{o}/r.png"],
+                                  ["export", "--format", "ply", "--out", "{o}/e.ply"]])
+def test_a_session_the_memory_cannot_hold_is_refused_before_the_work(session_copy, tmp_path, cli, monkeypatch,
+                                                                     argv):
+    """The 32 x 16 sphere, at a megabyte a pixel, needs about 0.8 GB, and 0.4 GB are available; with 2 GB it
+    runs.  residuals, render and export grow with the session too (1.1, 0.5 and 0.5 GB for the 512 x 256 duck
+    with 12 lights); render's own image is counted by its --size."""
+    command, *rest = argv
+    run = [command, str(session_copy), *(a.format(o=tmp_path) for a in rest)]
     before = {p: p.stat().st_mtime_ns for p in session_copy.rglob("*")}
-    monkeypatch.setattr(options, "available_memory", lambda: 200_000_000)
-    code, _, err = cli([command, str(session_copy)])
-    line = one_line_error(code, err, str(session_copy), "32x16", "GB of memory and 0.2 GB are available",
-                          command=command)
-    assert ("5 captured textures" if command == "estimate" else "60 candidate lights") in line
+    monkeypatch.setattr(options, "available_memory", lambda: 400_000_000)
+    monkeypatch.setitem(options.PER_PIXEL_BYTES, command, (1_000_000, 0))
+    code, _, err = cli(run)
+    line = one_line_error(code, err, str(session_copy), "32x16", "needs about 0.8 GB of memory and 0.4 GB are "
+                          "available", command=command)
+    assert ("60 candidate lights" if command == "select" else "5 captured textures") in line
     assert {p: p.stat().st_mtime_ns for p in session_copy.rglob("*")} == before
+    assert sorted(tmp_path.iterdir()) == [session_copy]
     monkeypatch.setattr(options, "available_memory", lambda: 2_000_000_000)
-    assert cli([command, str(session_copy)]).code == 0
+    assert cli(run).code == 0
 
 
 def test_the_memory_model_covers_what_was_measured_and_lets_the_duck_run_on_a_small_machine():
     """Peaks measured on the duck (GB): estimate 0.90 at 512 x 256 with 12 textures, 2.84 at 1024 x 512 with 12,
-    0.76 at 256 x 128 with 60; select 0.50 at 512 x 256 and 1.44 at 1024 x 512 with 60 candidates.  The model
-    is above each, by at most half, and the 512 x 256 duck with 12 lights fits in 1.5 GB."""
+    0.76 at 256 x 128 with 60; select 0.50 at 512 x 256 and 1.44 at 1024 x 512 with 60 candidates; residuals
+    0.53 and 1.08, export 0.23 and 0.53 at 256 x 128 and 512 x 256 with 12.  The model is above each, by at most
+    half (export: what it takes before its first image weighs most), and the 512 x 256 duck with 12 lights fits
+    in 1.5 GB."""
     for command, w, h, n, peak in [("estimate", 512, 256, 12, 0.90e9), ("estimate", 1024, 512, 12, 2.84e9),
                                    ("estimate", 256, 128, 60, 0.76e9), ("select", 512, 256, 60, 0.50e9),
-                                   ("select", 1024, 512, 60, 1.44e9)]:
+                                   ("select", 1024, 512, 60, 1.44e9), ("residuals", 256, 128, 12, 0.53e9),
+                                   ("residuals", 512, 256, 12, 1.08e9), ("export", 512, 256, 12, 0.53e9)]:
         assert peak < options.session_bytes(command, w, h, n) < 1.5 * peak, (command, w, h, n)
     assert options.session_bytes("estimate", 512, 256, 12) < 1.5e9
     assert options.session_bytes("select", 512, 256, 60) < 1.5e9
