@@ -112,12 +112,13 @@ class Session:
         self.rig.check_light(light)
         self._check_shape(image, 3, f"texture of light {light}")
         rel = self._texture_file(int(light))
-        images.write_exr(self.root / rel, image, RGB)
-        entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
-        entries.append({"light": int(light), "file": rel})
-        entries.sort(key=lambda e: int(e["light"]))
-        self.manifest["textures"] = entries
-        self.save_manifest()
+        with swap.stops_deferred():     # a stop between the two writes left the texture unlisted, for good
+            images.write_exr(self.root / rel, image, RGB)
+            entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
+            entries.append({"light": int(light), "file": rel})
+            entries.sort(key=lambda e: int(e["light"]))
+            self.manifest["textures"] = entries
+            self.save_manifest()
         self._textures.pop(int(light), None)
         return self.root / rel
 

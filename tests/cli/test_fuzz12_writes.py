@@ -180,3 +180,27 @@ def test_a_sigterm_among_an_exports_renames_waits_for_the_last(session_copy, tmp
     assert sorted(r for r in renames if r) == sorted(first)
     now = {p.name: p.stat().st_ino for p in out.parent.iterdir()}
     assert sorted(now) == sorted(first) and not set(now.values()) & set(first.values())
+
+
+def test_a_sigterm_between_a_texture_and_its_manifest_entry_waits_for_the_entry(tmp_path, cli, monkeypatch):
+    """The scan wrote light 5's texture, then the manifest: a SIGTERM between them left the texture unlisted
+    (the reader ignores it), and the resume captured it again as ``light_05-1.exr`` beside it for good."""
+    from core.session import images
+
+    real = images.write_exr
+
+    def write_exr(path, *a, **k):
+        real(path, *a, **k)
+        if Path(path).name == "light_05.exr":
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(images, "write_exr", write_exr)
+    out = tmp_path / "s"
+    ran = cli([*SCAN, "--out", str(out), "--lights", "0,5,20"])
+    assert ran.code == 143, ran.err
+    listed = sorted(e["file"] for e in json.loads((out / "session.json").read_text())["textures"])
+    assert listed == ["textures/light_00.exr", "textures/light_05.exr"]
+    assert sorted(p.name for p in (out / "textures").iterdir()) == ["light_00.exr", "light_05.exr"]
+    monkeypatch.setattr(images, "write_exr", real)
+    assert cli([*SCAN, "--out", str(out), "--lights", "0,5,20", "--resume"]).code == 0
+    assert sorted(p.name for p in (out / "textures").iterdir()) == ["light_00.exr", "light_05.exr", "light_20.exr"]
