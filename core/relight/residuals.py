@@ -12,6 +12,7 @@ docs/relighting_export.md, "Residuals".
 
 from __future__ import annotations
 
+import re
 from collections.abc import Generator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +23,7 @@ import numpy as np
 from core.errors import InvalidInput
 from core.progress import Progress
 from core.relight.relighter import Relighter
-from core.session import RGB, Rig, Session, atomic, images, rotation_y
+from core.session import RGB, Rig, Session, atomic, images, rotation_y, swap
 
 #: head angles at which the interreflection is solved by default (at most W)
 DEFAULT_ANGLE_SAMPLES = 32
@@ -233,6 +234,11 @@ def residual_targets(session: Session, results: str, lights: Sequence[int]) -> l
     if not _resolved(out).is_relative_to(folder.resolve()):   # a link to a user's folder: its light_NN.exr replaced
         raise InvalidInput(f"{out}: is a symbolic link out of {folder} (to {out.resolve()}); residuals are written "
                            f"only inside their results folder: remove the link")
+    other = sorted(p.name for p in out.iterdir() if not re.fullmatch(r"light_\d{2,}\.exr|\..*", p.name)) \
+        if out.is_dir() and not out.is_symlink() else []
+    if other:          # new maps replace the folder as a whole
+        raise InvalidInput(f"{out / other[0]}: is not a residual map, and new residuals replace {FOLDER}/ as a "
+                           f"whole: move it out of the folder")
     targets = [out / f"light_{int(x):02d}.exr" for x in lights]
     own = {session.path_of(rel).resolve() for rel in [session.manifest["range"]]
            + [e["file"] for e in session.manifest.get("textures", [])]}
@@ -252,13 +258,16 @@ def write_residuals(session: Session, res: Residuals) -> list[Path]:
     """Write ``<results>/residuals/light_NN.exr`` (R, G, B) and ``<results>/residuals.json``; InvalidInput before
     writing anything when one cannot be (:func:`residual_targets`)."""
     *targets, summary = residual_targets(session, res.results, [x.light for x in res.lights])
-    paths = []
-    for x, p in zip(res.lights, targets, strict=True):
-        p.parent.mkdir(parents=True, exist_ok=True)
-        images.write_exr(p, x.residual, RGB)
-        paths.append(p)
-    atomic.write_json(summary, res.to_json(), undefined_as_null=True)
-    return paths + [summary]
+
+    def draw(stage: Path) -> None:
+        for x, p in zip(res.lights, targets, strict=True):
+            images.write_exr(stage / p.name, x.residual, RGB)
+
+    # the maps and residuals.json change together (they were written one by one: a stop among them left new
+    # maps beside old ones and the old summary)
+    swap.publish_pair(targets[0].parent if targets else summary.parent / FOLDER, summary, res.to_json(), draw,
+                      ".pending-residuals.json", undefined_as_null=True)
+    return targets + [summary]
 
 
 def _resolved(path: Path) -> Path:

@@ -86,20 +86,26 @@ def publish_selection(root: Path, selection: dict[str, Any],
     folder = root / "selection"
     if draw is not None:
         check_pictures_folder(folder)
-    stage = atomic.make_temp_dir(".tmp-selection-", root)
+    elif not _only_pictures(folder):       # the window's, beside a folder of the user's: the JSON alone
+        atomic.write_json(root / "selection.json", selection)
+        return
+    publish_pair(folder, root / "selection.json", selection, draw or (lambda stage: None), PENDING)
+    if draw is None:
+        with contextlib.suppress(OSError):
+            folder.rmdir()          # the window draws no pictures: no empty folder of them
+
+
+def publish_pair(folder: Path, target: Path, data: Any, draw: Callable[[Path], None], pending: str, *,
+                 undefined_as_null: bool = False) -> None:
+    """``draw(stage)`` writes a new ``folder`` into a hidden stage beside it; the stage then replaces ``folder``
+    and ``data`` (JSON, staged in it as ``pending``) becomes ``target``, by the three renames of the module
+    docstring: a reader, an error or a stop sees the old pair or the new one."""
+    stage = atomic.make_temp_dir(f".tmp-{folder.name}-", folder.parent)
     try:
-        if draw is not None:
-            draw(stage)
-        atomic.write_json(stage / PENDING, selection)
-        if draw is None and not _only_pictures(folder):
-            with stops_deferred():
-                os.replace(stage / PENDING, root / "selection.json")
-            return
+        draw(stage)
+        atomic.write_json(stage / pending, data, undefined_as_null=undefined_as_null)
         with stops_deferred():
-            _swap(stage, folder, root / "selection.json")
-        if draw is None:
-            with contextlib.suppress(OSError):
-                folder.rmdir()          # the window draws no pictures: no empty folder of them
+            _swap(stage, folder, target, pending)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
@@ -128,7 +134,7 @@ def _ours(name: str) -> bool:
     return name in PICTURES or name == PENDING or name.startswith(atomic.TMP_PREFIX)
 
 
-def _swap(stage: Path, folder: Path, target: Path) -> None:
+def _swap(stage: Path, folder: Path, target: Path, pending: str) -> None:
     """The three renames (module docstring); an error puts the old folder back and leaves the old JSON."""
     old = folder.with_name(f".old-{folder.name}-{os.getpid()}")
     moved = False
@@ -141,7 +147,7 @@ def _swap(stage: Path, folder: Path, target: Path) -> None:
         if moved and not os.path.lexists(folder):
             os.replace(old, folder)
         raise
-    os.replace(folder / PENDING, target)
+    os.replace(folder / pending, target)
     if moved:
         shutil.rmtree(old, ignore_errors=True)
 

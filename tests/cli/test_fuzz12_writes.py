@@ -204,3 +204,44 @@ def test_a_sigterm_between_a_texture_and_its_manifest_entry_waits_for_the_entry(
     monkeypatch.setattr(images, "write_exr", real)
     assert cli([*SCAN, "--out", str(out), "--lights", "0,5,20", "--resume"]).code == 0
     assert sorted(p.name for p in (out / "textures").iterdir()) == ["light_00.exr", "light_05.exr", "light_20.exr"]
+
+
+def _residual_files(results: Path) -> dict[str, str]:
+    files = [results / "residuals.json", *sorted((results / "residuals").iterdir())]
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
+
+
+def test_residuals_stopped_among_their_maps_keep_the_old_maps_and_summary(session_copy, cli, monkeypatch):
+    """The maps were written one by one into residuals/, then residuals.json: a Ctrl-C at the third map left two
+    new maps beside three old ones and the old summary."""
+    from core.session import images
+
+    assert cli(["residuals", str(session_copy), "--angle-samples", "2"]).code == 0
+    before = _residual_files(session_copy / "results")
+    real, written = images.write_exr, []
+
+    def write_exr(path, *a, **k):
+        written.append(path)
+        if len(written) == 3:
+            raise KeyboardInterrupt
+        real(path, *a, **k)
+
+    monkeypatch.setattr(images, "write_exr", write_exr)
+    ran = cli(["residuals", str(session_copy), "--angle-samples", "3"])
+    assert ran.code == 130, ran.err
+    assert _residual_files(session_copy / "results") == before
+    assert not [p for p in (session_copy / "results").iterdir() if p.name.startswith((".tmp-", ".old-"))]
+    summary = session_copy / "results" / "residuals.json"
+    inode = summary.stat().st_ino
+    monkeypatch.setattr(images, "write_exr", real)
+    assert cli(["residuals", str(session_copy), "--angle-samples", "3"]).code == 0
+    assert sorted(_residual_files(session_copy / "results")) == sorted(before) and summary.stat().st_ino != inode
+
+
+def test_residuals_refuse_a_users_file_in_their_folder(session_copy, cli):
+    assert cli(["residuals", str(session_copy), "--angle-samples", "2"]).code == 0
+    mine = session_copy / "results" / "residuals" / "notes.txt"
+    mine.write_text("mine")
+    code, _, err = cli(["residuals", str(session_copy), "--angle-samples", "2"])
+    one_line_error(code, err, str(mine), "not a residual map", command="residuals")
+    assert mine.read_text() == "mine"
