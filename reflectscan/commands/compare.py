@@ -13,6 +13,7 @@ from core.session import MANIFEST, RESERVED, Session, images, parent_problem
 from core.session.atomic import check_output_file
 from core.session.lock import SessionLock
 from core.session.results import absent_map
+from core.session.swap import stops_deferred
 from reflectscan import options
 
 NAME = "compare"
@@ -82,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     v = diff[ok]
     scale = args.scale or float(np.percentile(v, 99)) or 1.0
     img = np.round(255 * np.clip(np.nan_to_num(diff) / scale, 0, 1)).astype(np.uint8)
-    with SessionLock(session.root, "reflectscan compare"):
+    with SessionLock(session.root, "reflectscan compare"), stops_deferred():   # a stop between them: new .exr, old .png
         images.write_exr(exr, diff, ("Y",))
         images.write_png(png, img)
     rel = v / np.maximum(np.abs(maps[1]).sum(-1)[ok], 1e-12)

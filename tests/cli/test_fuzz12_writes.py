@@ -245,3 +245,15 @@ def test_residuals_refuse_a_users_file_in_their_folder(session_copy, cli):
     code, _, err = cli(["residuals", str(session_copy), "--angle-samples", "2"])
     one_line_error(code, err, str(mine), "not a residual map", command="residuals")
     assert mine.read_text() == "mine"
+
+
+def test_a_sigterm_between_compares_two_images_waits_for_the_second(session_copy, cli, monkeypatch):
+    """``compare --replace`` wrote NAME.exr, then NAME.png: a SIGTERM between them left the new difference map
+    beside the old preview."""
+    assert cli(["compare", str(session_copy), "results", "ground_truth", "--out", "c"]).code == 0
+    old = {s: (session_copy / f"c.{s}").stat().st_ino for s in ("exr", "png")}
+    renames = _sigterm_at(monkeypatch, "c.exr", session_copy)
+    ran = cli(["compare", str(session_copy), "results", "ground_truth", "--out", "c", "--replace"])
+    assert ran.code == 143, ran.err
+    assert "c.exr" in renames and "c.png" in renames
+    assert all((session_copy / f"c.{s}").stat().st_ino != old[s] for s in ("exr", "png"))
