@@ -242,7 +242,8 @@ def residual_targets(session: Session, results: str, lights: Sequence[int]) -> l
     targets = [out / f"light_{int(x):02d}.exr" for x in lights]
     own = {session.path_of(rel).resolve() for rel in [session.manifest["range"]]
            + [e["file"] for e in session.manifest.get("textures", [])]}
-    clash = next((p for p in targets if _resolved(p) in own), None)
+    clash = next((p for p in targets if _resolved(p) in own), None) or next(   # the folder is replaced as a whole
+        (p for p in sorted(own) if p.is_relative_to(_resolved(out))), None)
     if clash is not None:
         raise InvalidInput(f"{clash}: is an image the session's manifest lists; the residuals would be written "
                            f"over it: move it, or estimate into another results folder (--results NAME)")

@@ -257,3 +257,18 @@ def test_a_sigterm_between_compares_two_images_waits_for_the_second(session_copy
     assert ran.code == 143, ran.err
     assert "c.exr" in renames and "c.png" in renames
     assert all((session_copy / f"c.{s}").stat().st_ino != old[s] for s in ("exr", "png"))
+
+
+def test_residuals_refuse_a_folder_holding_a_listed_texture(session_copy, cli):
+    """A manifest may list a texture anywhere: one in ``results/residuals/`` of a light whose residual map is not
+    written (here light 7, not captured but listed under light 40's entry) would go with the old folder."""
+    m = json.loads((session_copy / "session.json").read_text())
+    entry = next(e for e in m["textures"] if e["light"] == 40)
+    (session_copy / "results" / "residuals").mkdir()
+    moved = session_copy / "results" / "residuals" / "light_07.exr"
+    (session_copy / entry["file"]).rename(moved)
+    entry["file"] = "results/residuals/light_07.exr"
+    (session_copy / "session.json").write_text(json.dumps(m))
+    code, _, err = cli(["residuals", str(session_copy), "--angle-samples", "2"])
+    one_line_error(code, err, str(moved), "manifest lists", command="residuals")
+    assert moved.is_file()
