@@ -100,7 +100,10 @@ def publish_pair(folder: Path, target: Path, data: Any, draw: Callable[[Path], N
     """``draw(stage)`` writes a new ``folder`` into a hidden stage beside it; the stage then replaces ``folder``
     and ``data`` (JSON, staged in it as ``pending``) becomes ``target``, by the three renames of the module
     docstring: a reader, an error or a stop sees the old pair or the new one."""
-    stage = atomic.make_temp_dir(f".tmp-{folder.name}-", folder.parent)
+    try:
+        stage = atomic.make_temp_dir(f".tmp-{folder.name}-", folder.parent)
+    except OSError as e:       # a read-only disk: name what was to be written, not the hidden stage
+        raise InvalidInput(f"{folder}: cannot write it ({e.strerror or e})") from None
     try:
         draw(stage)
         atomic.write_json(stage / pending, data, undefined_as_null=undefined_as_null)

@@ -272,3 +272,17 @@ def test_residuals_refuse_a_folder_holding_a_listed_texture(session_copy, cli):
     code, _, err = cli(["residuals", str(session_copy), "--angle-samples", "2"])
     one_line_error(code, err, str(moved), "manifest lists", command="residuals")
     assert moved.is_file()
+
+
+def test_a_selection_that_cannot_stage_names_its_folder_not_the_stage(selected, cli, monkeypatch):
+    """A read-only disk: the error named the hidden .tmp-selection-* folder the user never asked for."""
+    import tempfile
+
+    def read_only(*a, **k):
+        raise OSError(30, "Read-only file system", str(selected / ".tmp-selection-x"))
+
+    before = digests(selected)
+    monkeypatch.setattr(tempfile, "mkdtemp", read_only)
+    code, _, err = cli(["select", str(selected), "--th1", "40"])
+    line = one_line_error(code, err, str(selected / "selection"), "Read-only file system", command="select")
+    assert ".tmp-" not in line and digests(selected) == before
