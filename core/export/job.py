@@ -7,6 +7,7 @@ Formats: ``obj`` (OBJ + MTL + texture PNGs and the EXR/TIFF maps beside it),
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 from collections.abc import Callable, Generator
@@ -21,6 +22,7 @@ from core.export.ply import write_ply
 from core.progress import Progress
 from core.session import Session, atomic, refuse_session_files
 from core.session.stages import clean_stale_stages, make_stage
+from core.session.swap import stops_deferred
 
 #: format -> (suffix of the file written, what it holds)
 FORMATS = {"obj": (".obj", "Wavefront OBJ + MTL with textures and EXR/TIFF maps"),
@@ -79,7 +81,21 @@ def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> lis
     What a killed export left in the folder goes first (:func:`clean_stale_stages`).
     """
     target = Path(target)
-    clean_stale_stages(target.parent, "export")
+    made = [q for q in [target.parent, *target.parent.parents] if not os.path.lexists(q)]
+    try:
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InvalidInput(f"{target}: cannot create the output folder {target.parent} ({e.strerror})") from None
+        clean_stale_stages(target.parent, "export")
+        return _write_and_move(write, target)
+    except BaseException:
+        _remove_made(made)               # a failed export leaves no folder it made either
+        raise
+
+
+def _write_and_move(write: Callable[[Path], list[Path]], target: Path) -> list[Path]:
+    """:func:`write_staged` once ``target``'s folder exists: the stage, the writer, the renames."""
     stage = make_stage("export", target.parent, target)
     try:
         written = write(stage / target.name)
@@ -89,7 +105,9 @@ def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> lis
         for f, g in zip(written, final, strict=True):
             if g.is_file() and not g.is_symlink():
                 os.chmod(f, g.stat().st_mode & 0o7777)
-            os.replace(f, g)
+        with stops_deferred():             # a Ctrl-C among the renames left some new files beside old ones
+            for f, g in zip(written, final, strict=True):
+                os.replace(f, g)
         return final
     except OSError as e:   # name the file the user asked for, not its staged copy
         if e.filename and Path(str(e.filename)).parent == stage:
@@ -97,6 +115,13 @@ def write_staged(write: Callable[[Path], list[Path]], target: str | Path) -> lis
         raise
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+def _remove_made(made: list[Path]) -> None:
+    """Remove the folders an export made (``made``: deepest first), those that are still empty."""
+    for q in made:
+        with contextlib.suppress(OSError):
+            q.rmdir()
 
 
 def export_job(session: Session, fmt: str, target: str | Path, results: str = "results"
@@ -113,12 +138,12 @@ def export_job(session: Session, fmt: str, target: str | Path, results: str = "r
     yield Progress("export: reading maps and mesh", 0, 2)
     try:
         if fmt == "maps":
-            check_output(target.with_suffix(".exr"), ".exr")
+            check_output(target.with_suffix(".exr"), ".exr", create=False)
             maps = ExportMaps.from_session(session, results)
             yield Progress("export: writing", 1, 2)
             files = write_staged(lambda t: list(write_maps(maps, t.parent, t.name).values()), target)
         else:
-            check_output(target, FORMATS[fmt][0])
+            check_output(target, FORMATS[fmt][0], create=False)
             model = build_model(session, results)
             yield Progress("export: writing", 1, 2)
             files = write_staged(lambda t: _WRITERS[fmt](model, t), target)

@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidRig, InvalidSession
-from core.session import atomic, images, jsonio
+from core.session import atomic, images, jsonio, swap
 from core.session.consistency import check_lights_outside, check_range_in_view
 from core.session.rig import Rig
-from core.session.values import check_estimated, check_map, check_radiance, is_normal_window
+from core.session.values import check_estimated, check_map, check_radiance
 
 FORMAT = "reflectscan.session"
 VERSION = 1
@@ -112,12 +112,13 @@ class Session:
         self.rig.check_light(light)
         self._check_shape(image, 3, f"texture of light {light}")
         rel = self._texture_file(int(light))
-        images.write_exr(self.root / rel, image, RGB)
-        entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
-        entries.append({"light": int(light), "file": rel})
-        entries.sort(key=lambda e: int(e["light"]))
-        self.manifest["textures"] = entries
-        self.save_manifest()
+        with swap.stops_deferred():     # a stop between the two writes left the texture unlisted, for good
+            images.write_exr(self.root / rel, image, RGB)
+            entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
+            entries.append({"light": int(light), "file": rel})
+            entries.sort(key=lambda e: int(e["light"]))
+            self.manifest["textures"] = entries
+            self.save_manifest()
         self._textures.pop(int(light), None)
         return self.root / rel
 
@@ -294,22 +295,10 @@ class Session:
         p = self.root / "selection.json"
         if not os.path.lexists(p):
             return None
-        d = jsonio.load(p, "selection file")
-        if not isinstance(d, dict) or not isinstance(d.get("lights"), list):
-            raise InvalidSession(p, "must be an object with a 'lights' list")
-        excluded = d.get("excluded", [])
-        if not isinstance(excluded, list):
-            raise InvalidSession(p, "'excluded' must be a list of candidate lights")
-        for light in d["lights"] + excluded:
-            if not isinstance(light, int) or isinstance(light, bool) or not 0 <= light < self.rig.n_lights:
-                raise InvalidSession(p, f"names light {light!r}, not a candidate of this rig")
-        w = d.get("normal_window", 5)      # estimate's default window: refused here, so info refuses it too
-        if not is_normal_window(w):
-            raise InvalidSession(p, f"normal_window must be an odd integer from 3 to 15, got {w!r}")
-        return d
+        return swap.check_selection(p, jsonio.load(p, "selection file"), self.rig.n_lights)
 
-    def write_selection(self, selection: dict[str, Any]) -> None:
-        atomic.write_json(self.root / "selection.json", selection)
+    def write_selection(self, selection: dict[str, Any], draw: Any = None) -> None:
+        swap.publish_selection(self.root, selection, draw)
 
     def maps(self, folder: str = "results") -> Maps:
         """Lazily loaded parameter maps in ``folder`` (``results``, ``ground_truth``, ...)."""

@@ -47,11 +47,12 @@ def refuse_existing(out: str, fmt: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_output(args.out, "." + args.format)
+    check_output(args.out, "." + args.format, create=False)     # made once the export is known to go there
     check_names(args.out, args.format)
     if not args.replace:
         refuse_existing(args.out, args.format)
     session = Session.open(args.session)
+    options.check_session_memory(session, NAME)
     refuse_session_files(session, args.out, export_files(args.out, args.format), what="export")
     options.check_results(session, args.results, NAME)
     model = build_model(session, args.results)
