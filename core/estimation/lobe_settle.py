@@ -24,8 +24,8 @@ ITERATIONS = 30
 TOLERANCE = 1e-5
 #: the lobe in the diffuse-only observations is taken as at most this multiple of the one the pass removed: the
 #: fixed point amplifies the fits' noise by 1 / (1 - q); at 4 the noisy duck's sigma erred by 11.9 % against
-#: 8.1 % before, at 2 by 8.3 % (docs/estimation.md, "Broad lobes")
-MAX_RATIO = 2.0
+#: 8.1 % before; 2.5 is best or near it on the Mitsuba broad lobes (docs/estimation.md, "Broad lobes")
+MAX_RATIO = 2.5
 
 
 @dataclass

@@ -338,4 +338,8 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
                                              rho=(0.3, 0.6, 0.9))
     out["heldout-vase-banded"] = lambda: banded_vase("heldout-vase-banded")
     out["heldout-vase-checker"] = lambda: banded_vase("heldout-vase-checker", checker_cell)
+    from reference.objects import glossy_vase
+    out["heldout-vase-broad"] = lambda: glossy_vase("heldout-vase-broad", (0.5, 0.6, 0.7), (0.12, 0.12, 0.12), 0.18)
+    out["heldout-vase-broad-colour"] = lambda: glossy_vase("heldout-vase-broad-colour", (0.8, 0.5, 0.3),
+                                                           (0.12, 0.09, 0.06), 0.3)
     return out

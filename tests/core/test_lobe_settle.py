@@ -57,7 +57,7 @@ def test_a_broad_lobe_settles_to_the_true_albedo_ks_and_sigma() -> None:
     np.testing.assert_allclose(out.sigma, [sigma], rtol=2e-3)
 
 
-def test_the_lobe_taken_from_the_diffuse_observation_is_at_most_twice_the_removed_one() -> None:
+def test_the_lobe_taken_from_the_diffuse_observation_is_bounded_by_a_multiple_of_the_removed_one() -> None:
     """A broader lobe whose fixed point lies beyond the bound: the albedo stops at it, still nearer the truth."""
     rho, ks, sigma = np.array([[0.6, 0.5, 0.4]]), np.array([[0.05, 0.05, 0.05]]), 0.3
     p = passes(rho, ks, sigma)

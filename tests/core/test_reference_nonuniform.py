@@ -68,7 +68,7 @@ def test_a_matte_patch_amid_glossy_ones_keeps_no_lobe(banded: dict) -> None:
 def test_each_patch_keeps_its_own_lobe(banded: dict, i: int, ks_tol: float, sigma_tol: float,
                                        albedo_tol: float) -> None:
     """Directly estimated pixels of the glossy cells: Ks per channel and sigma near their own material's
-    (measured 0.7 / 0.6 %, 2.2 / 1.9 %); the broad weak lobe 2.5-3.1 / 3.2 %, its albedo 0.68 % (it reaches
+    (measured 0.8 / 0.8 %, 2.2 / 1.9 %); the broad weak lobe 2.2-2.6 / 2.0 %, its albedo 0.63 % (it reaches
     into the diffuse-only observations: -10.7 / 7.8 % and +1.4 % before albedo and lobe were settled together,
     docs/estimation.md "Broad lobes"); the albedo everywhere."""
     cell = banded["cells"][i]
