@@ -21,11 +21,11 @@ from core.estimation.maps import (
     result_maps,
     value_at,
 )
-from core.estimation.pipeline import EstimateSettings, Estimation, estimate_job
+from core.estimation.pipeline import MAX_SPECULAR_PASSES, EstimateSettings, Estimation, estimate_job
 from core.estimation.specular import fit_specular
 
-__all__ = ["BASE_MAPS", "COMBINES", "DEFAULT_METHOD", "ESTIMATED", "METHODS", "NOT_ESTIMATED", "NO_SURFACE",
-           "ROW_SCAN", "STATUS_COLOURS", "STATUS_NAMES", "WINDOW",
+__all__ = ["BASE_MAPS", "COMBINES", "DEFAULT_METHOD", "ESTIMATED", "MAX_SPECULAR_PASSES", "METHODS", "NOT_ESTIMATED",
+           "NO_SURFACE", "ROW_SCAN", "STATUS_COLOURS", "STATUS_NAMES", "WINDOW",
            "Classification", "DiffuseResult", "EstimateSettings", "Estimation", "Inspection", "PixelObservations",
            "albedo_difference", "check_summary", "checked_maps_job", "classify", "crease_band", "display_range",
            "error_table", "estimate_diffuse", "estimate_job", "fill_specular", "fit_specular", "fitted_curve",

@@ -44,6 +44,9 @@ from core.selection import TH1_DEG, TH2_DEG, check_normal_window
 from core.session import Session, check_results_target, inputs_record, is_periodic, make_temp, publish, write_results
 from core.session.lock import SessionLock
 
+#: the most specular passes an estimate runs (each costs about a quarter of the estimate's time)
+MAX_SPECULAR_PASSES = 5
+
 
 @dataclass(frozen=True)
 class EstimateSettings:
@@ -81,6 +84,10 @@ class EstimateSettings:
             raise InvalidInput(f"unknown method {self.method!r}: use one of {', '.join(METHODS)}")
         if self.combine not in COMBINES:
             raise InvalidInput(f"unknown combine {self.combine!r}: use one of {', '.join(COMBINES)}")
+        sp = self.specular_passes
+        if not (isinstance(sp, int) and not isinstance(sp, bool) and 0 <= sp <= MAX_SPECULAR_PASSES):
+            raise InvalidInput(f"specular_passes must be an integer from 0 to {MAX_SPECULAR_PASSES}, got {sp!r}",
+                               param="specular_passes")
         fb = self.fit_below_deg
         if fb is not None and not (self.th2_deg <= fb <= self.th1_deg):
             raise InvalidInput(f"fit_below_deg {fb:g} must lie between th2 ({self.th2_deg:g}) "

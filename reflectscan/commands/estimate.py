@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from core.errors import InvalidInput
-from core.estimation import COMBINES, DEFAULT_METHOD, METHODS, estimate_job
+from core.estimation import COMBINES, DEFAULT_METHOD, MAX_SPECULAR_PASSES, METHODS, estimate_job
 from core.estimation.remarks import remarks
 from core.selection import TH1_DEG, TH2_DEG
 from core.session import Session
@@ -35,6 +35,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fit-below", type=options.finite, default=None, metavar="DEG",
                    help="the specular fit of a pixel seen strongly specular twice also uses its observations "
                         "with theta below DEG (default th1; th2 gives the paper's fit)")
+    p.add_argument("--specular-passes", type=lambda t: options.count(t, 0, MAX_SPECULAR_PASSES), default=1,
+                   metavar="N", help="times the fitted lobes are removed from the diffuse-only observations and the "
+                   "estimate runs again (default 1; 0: the paper; each pass about a quarter more time; 2 takes a "
+                   "broad lobe's remaining bias near 0, docs/estimation.md 'Broad lobes')")
     p.add_argument("--normal-window", type=normal_window_arg, default=None, metavar="W|auto",
                    help="window of the quadratic normal fit, odd, pixels, or auto (chosen from the scan's range "
                         "noise, as select does); default: the one the light selection used, else 5")
@@ -49,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
                            f"'reflectscan estimate' (no estimation.json); they are never replaced: pick another name")
     result = run_with_progress(estimate_job(session, args.method, args.results, th1_deg=args.th1, th2_deg=args.th2,
                                   combine=args.combine, fit_below_deg=args.fit_below,
-                                  normal_window=args.normal_window))
+                                  normal_window=args.normal_window, specular_passes=args.specular_passes))
     s = result.summary
     cov = s["coverage"]
     print(f"method {s['method']}, {len(s['lights'])} light(s): {s['lights']}")

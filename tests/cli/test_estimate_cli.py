@@ -116,3 +116,17 @@ def test_estimate_says_when_the_textures_noise_raised_the_lobes_bar(session, tmp
     doc = json.loads((noisy / "results" / "estimation.json").read_text())["texture_noise"]
     assert 0.05 < doc["relative"] < 0.5 and doc["lobe_share"] == pytest.approx(5 * doc["relative"], rel=1e-3)
     assert f"({100 * doc['relative']:.1f} % per observation)" in line and f"{100 * doc['lobe_share']:.0f} %" in line
+
+
+def test_specular_passes_is_recorded_and_bounded(session, tmp_path, cli):
+    d = _copy(session, tmp_path)
+    assert main(["estimate", str(d), "--specular-passes", "0", "--results", "paper"]) == 0
+    assert main(["estimate", str(d), "--specular-passes", "2"]) == 0
+    paper = json.loads((d / "paper" / "estimation.json").read_text())
+    two = json.loads((d / "results" / "estimation.json").read_text())
+    assert (paper["specular_passes"], two["specular_passes"]) == (0, 2)
+    assert paper["counts"]["lobes_settled"] == 0                 # nothing to settle without a pass
+    for bad in ("6", "-1", "1.5", "two"):
+        rc, _, err = cli(["estimate", str(d), "--specular-passes", bad, "--results", "bad"])
+        assert rc == 2 and len(err.strip().splitlines()) == 1 and "--specular-passes" in err, err
+    assert not (d / "bad").exists()

@@ -9,7 +9,10 @@ module's model holds exactly (one diffuse observation: ``J L = L / E_d``), so th
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from core.errors import InvalidInput
+from core.estimation import MAX_SPECULAR_PASSES, EstimateSettings
 from core.estimation.lobe_settle import MAX_RATIO, settle
 from core.estimation.specular import fit_specular
 
@@ -85,3 +88,10 @@ def test_a_pixel_whose_fit_failed_is_returned_unchanged() -> None:
     assert not out.settled.any()
     np.testing.assert_array_equal(out.albedo, args[8])
     np.testing.assert_array_equal(out.S, args[0])
+
+
+def test_estimate_settings_refuse_a_pass_count_out_of_range() -> None:
+    EstimateSettings(specular_passes=MAX_SPECULAR_PASSES).check()
+    for bad in (-1, MAX_SPECULAR_PASSES + 1, True, 1.0):
+        with pytest.raises(InvalidInput, match="specular_passes"):
+            EstimateSettings(specular_passes=bad).check()          # type: ignore[arg-type]
