@@ -174,3 +174,26 @@ def no_thread_outlives_a_test() -> Iterator[None]:
     left = [t for t in left if t.is_alive()]
     if left:
         pytest.fail(f"threads still running after the test: {[t.name for t in left]}")
+
+
+#: the parameter maps of a results or ground-truth folder, with their channels
+MAP_CHANNELS = (("albedo", "RGB"), ("specular", "RGB"), ("roughness", "Y"))
+
+
+def estimated_with_truth(tmp_path_factory: pytest.TempPathFactory, data: Path) -> tuple[Session, dict[str, np.ndarray]]:
+    """A copy of the session folder ``data`` estimated (``refined``), and its maps: ``albedo``, ``specular``,
+    ``roughness`` (H, W, C) of the results, ``true_*`` of its ground truth, ``status`` (H, W) codes."""
+    from PIL import Image
+
+    from core.estimation import estimate_job
+    from core.progress import run
+    from core.session import images
+    root = tmp_path_factory.mktemp(data.name) / "s"
+    shutil.copytree(data, root)
+    s = Session.open(root)
+    run(estimate_job(s, "refined", "results"))
+    res, gt = root / "results", root / "ground_truth"
+    out = {name: images.read_channels(res / f"{name}.exr", ch) for name, ch in MAP_CHANNELS}
+    out |= {f"true_{name}": images.read_channels(gt / f"{name}.exr", ch) for name, ch in MAP_CHANNELS}
+    out["status"] = np.asarray(Image.open(res / "specular_status.png"))
+    return s, out

@@ -9,15 +9,12 @@ settled together (docs/estimation.md, "Broad lobes") the albedo read 7.07 %, dir
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from core.estimation import estimate_job
-from core.progress import run
-from core.session import Session, images
+from tests.conftest import estimated_with_truth
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "heldout" / "heldout-vase-broad-colour"
 pytestmark = pytest.mark.slow
@@ -25,26 +22,19 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def broad(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    root = tmp_path_factory.mktemp("broad") / "vase"
-    shutil.copytree(DATA, root)
-    s = Session.open(root)
-    e = run(estimate_job(s, "refined", "results"))
-    gt = root / "ground_truth"
-    truth = {name: images.read_channels(gt / f"{name}.exr", ch)
-             for name, ch in (("albedo", "RGB"), ("specular", "RGB"), ("roughness", "Y"))}
-    return {"e": e, "valid": s.valid, **truth}
+    s, maps = estimated_with_truth(tmp_path_factory, DATA)
+    return {"valid": s.valid, **maps}
 
 
 def test_the_albedo_under_a_broad_lobe(broad: dict) -> None:
-    v, e = broad["valid"], broad["e"]
-    err = np.abs(e.albedo[v] / broad["albedo"][v] - 1.0)
+    v = broad["valid"]
+    err = np.abs(broad["albedo"][v] / broad["true_albedo"][v] - 1.0)
     assert float(np.nanmedian(err)) < 0.035
 
 
 def test_the_broad_lobe_itself(broad: dict) -> None:
-    e = broad["e"]
-    d = broad["valid"] & (e.status == 1)
+    d = broad["valid"] & (broad["status"] == 1)
     assert d.sum() > 6000
     for c in range(3):       # each channel: the lobe's colour (0.12, 0.09, 0.06) is kept
-        assert float(np.median(np.abs(e.specular[d][:, c] / broad["specular"][d][:, c] - 1.0))) < 0.09, c
-    assert float(np.median(np.abs(e.roughness[d] / broad["roughness"][d][..., 0] - 1.0))) < 0.06
+        assert float(np.median(np.abs(broad["specular"][d][:, c] / broad["true_specular"][d][:, c] - 1.0))) < 0.09, c
+    assert float(np.median(np.abs(broad["roughness"][d] / broad["true_roughness"][d] - 1.0))) < 0.06

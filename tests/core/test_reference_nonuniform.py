@@ -10,16 +10,13 @@ medians over each material's pixels off its borders (3 x 3 erosion of the ground
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
-from core.estimation import estimate_job
-from core.progress import run
-from core.session import Session, images
+from tests.conftest import estimated_with_truth
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "heldout" / "heldout-vase-banded"
 pytestmark = pytest.mark.slow
@@ -28,18 +25,8 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def banded(tmp_path_factory: pytest.TempPathFactory) -> dict:
     """The estimate (refined) and, per material, the pixels of its cells off their borders."""
-    root = tmp_path_factory.mktemp("banded") / "vase"
-    shutil.copytree(DATA, root)
-    s = Session.open(root)
-    run(estimate_job(s, "refined", "results"))
-    res, gt = root / "results", root / "ground_truth"
-    out = {name: images.read_channels(res / f"{name}.exr", ch)
-           for name, ch in (("albedo", "RGB"), ("specular", "RGB"), ("roughness", "Y"))}
-    out |= {f"true_{name}": images.read_channels(gt / f"{name}.exr", ch)
-            for name, ch in (("albedo", "RGB"), ("specular", "RGB"), ("roughness", "Y"))}
-    from PIL import Image
-    out["status"] = np.asarray(Image.open(res / "specular_status.png"))
-    materials = json.loads((root / "reference.json").read_text())["object"]["materials"]
+    s, out = estimated_with_truth(tmp_path_factory, DATA)
+    materials = json.loads((DATA / "reference.json").read_text())["object"]["materials"]
     rho = np.array([m[0] for m in materials])
     dist = np.linalg.norm(out["true_albedo"][:, :, None, :] - rho[None, None], axis=-1)      # (H, W, 4)
     cell = np.where(s.valid, np.argmin(np.nan_to_num(dist, nan=9.0), axis=-1), -1)
