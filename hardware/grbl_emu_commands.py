@@ -17,6 +17,7 @@ import numpy as np
 
 from hardware import grbl_gcode as gc
 from hardware.grbl_emu_eeprom import RECORDS
+from hardware.grbl_emu_homing import PREPARED_S
 from hardware.grbl_motion import Block, axis_limited
 
 #: Grbl's serial receive buffer, bytes (``serial.h`` RX_BUFFER_SIZE; ``[OPT:...,128]``)
@@ -45,7 +46,9 @@ class EmulatorCommands:
     _moves: int
     _sync: gc.Block | None
     _dwell_until: float | None
-    _homing: tuple[float, float, np.ndarray, int | None] | None
+    _homing: Any
+    _offset: np.ndarray
+    _stuck_fs: float
     _wco_counter: int
     _ovr_counter: int
     _soft_stop: bool
@@ -62,9 +65,9 @@ class EmulatorCommands:
         def _wco_changed(self) -> None: ...
         def _apply_outputs(self) -> None: ...
         def _homing_pos(self, now: float) -> np.ndarray: ...
-        def _homing_end(self) -> np.ndarray: ...
-        def _door_substate(self) -> int: ...
+        def _pressed(self, phys: np.ndarray) -> np.ndarray: ...
         def _feed_hold(self, now: float) -> None: ...
+        def _door_substate(self) -> int: ...
         def _override_speed(self, programmed: float, limit: float, kind: str) -> float: ...
         def _block_done(self, b: gc.Block, now: float) -> None: ...
         def _program_end(self) -> None: ...
@@ -255,9 +258,23 @@ class EmulatorCommands:
         self.gc_pos = target.copy()
         if n <= 1e-12:
             return
-        if self._stuck_home:                 # $HX left STATE_HOMING: planned, never started
+        if self._stuck_home:                 # $HX left STATE_HOMING: planned, never started; the report's FS: is
+            if not self._stuck_moves:        # the speed at the end of the segments prepared (stepper.c: 5 x 10 ms)
+                self._stuck_fs = self._block(start, end, motion, feed, kind, inverse_time).at(PREPARED_S)[1]
             self._stuck_moves += 1
             return
+        block = self._block(start, end, motion, feed, kind, inverse_time)
+        self._moves += 1
+        block.move_no = self._moves  # type: ignore[attr-defined]
+        self.planner.add(block, now)
+        if self.state == "Idle":
+            self.state = kind
+
+    def _block(self, start: np.ndarray, end: np.ndarray, motion: int, feed: float, kind: str,
+               inverse_time: bool) -> Block:
+        """The block from ``start`` to ``end`` (3,) mm, at its rate under the overrides (planner.c)."""
+        d = end - start
+        n = float(np.linalg.norm(d))
         u = d / n
         if inverse_time:
             feed = feed * n
@@ -268,11 +285,7 @@ class EmulatorCommands:
         programmed = limit if motion == 0 else (feed / 60.0 if ovr == "feed" else min(feed / 60.0, limit))
         block = Block(start, end, self._override_speed(programmed, limit, ovr), axis_limited(u, accels), kind=kind)
         block.rate = (programmed, limit, ovr)
-        self._moves += 1
-        block.move_no = self._moves  # type: ignore[attr-defined]
-        self.planner.add(block, now)
-        if self.state == "Idle":
-            self.state = kind
+        return block
 
     def _jog(self, line: str, now: float) -> int:
         """``$J=``: gcode.c with G1 G94 enforced, then jog.c, in Grbl's order (seen on Grbl 1.1h's own
@@ -299,10 +312,12 @@ class EmulatorCommands:
             pos, speed = self._homing_pos(now), self.settings[25] / 60.0
         else:
             pos, speed = self.planner.state(now, self.mpos)
+        if self._stuck_home:
+            speed = self._stuck_fs
         pos = self._steps(pos)
         state = self.state
         if state == "Hold":
-            state = "Hold:1" if self.planner.blocks else "Hold:0"
+            state = "Hold:1" if self.planner.blocks or self._stuck_home else "Hold:0"   # $HX: never completes
         elif state == "Door":
             state = f"Door:{self._door_substate()}"
         wco = self._wco()
@@ -369,11 +384,8 @@ class EmulatorCommands:
         return "".join(c for c in "PXYZDRHS" if c in pins)     # report.c: probe, limits, door, reset, hold, start
 
     def _switches(self, pos: np.ndarray) -> str:
-        """The axes whose homing switch ``pos`` (machine, mm) presses: at or beyond machine 0 (or
-        ``-$13x`` for an axis homing the other way, ``$23``); known only once homed."""
-        if not self.homed:
-            return ""
-        mask = int(self.settings[23])
-        return "".join(a for i, a in enumerate("XYZ")
-                       if (pos[i] <= -self.settings[130 + i] + 1e-9 if mask >> i & 1 else pos[i] >= -1e-9))
+        """The axes whose homing switch is pressed at machine position ``pos`` (3,) mm: at or beyond machine 0
+        (``$23``: ``-$13x``) of the physical frame (the machine's place before its first homing counts)."""
+        pressed = self._pressed(np.asarray(pos, dtype=np.float64) + self._offset)
+        return "".join(a for i, a in enumerate("XYZ") if pressed[i])
 

@@ -51,13 +51,16 @@ class EmulatorInputs:
     settings: dict[int, float]
     _limit_pins: str
     _limits_at: float | None
+    _jog_cancel: bool
+    _stuck_home: bool
+    _door_stuck: bool
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _switches(self, pos: Any) -> str: ...
+        def _homing_stop(self, code: int, now: float) -> None: ...
         def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
         def _reboot(self, now: float) -> None: ...
         def run_startup(self, now: float) -> None: ...
-        def _feed_hold(self, now: float) -> None: ...
         def _boot(self, *, power_cycle: bool, now: float | None = None) -> None: ...
         def go_silent(self) -> None: ...
         def disconnect(self) -> None: ...
@@ -85,6 +88,26 @@ class EmulatorInputs:
         """Plan one more fault (thread-safe enough for tests: fires from the loop)."""
         self.faults.add(kind, code, at)
 
+    def _feed_hold(self, now: float) -> None:
+        """``!`` (protocol_exec_rt_system): Run brakes to Hold:0, Idle holds at once, Jog is cancelled."""
+        if self._stuck_home and self.state == "Home":
+            self.state = "Hold"              # STATE_HOLD, no suspend: Hold:1 for good, lines still run
+            return
+        if self.critical or self.state in ("Alarm", "Check", "Home", "Sleep", "Door"):
+            return
+        if self.state == "Jog":
+            self._jog_cancel = True
+        else:
+            self.state = "Hold"
+        self.planner.hold(now, self.mpos)
+
+    def _cycle_start(self, now: float) -> None:
+        if self.state == "Door":
+            return self._door_resume(now)
+        if self.state == "Hold" and not self.planner.blocks and not self._stuck_home:
+            self.planner.resume(now)
+            self.state = "Idle" if self.planner.empty else "Run"
+
     def _tick_door(self, now: float) -> None:
         """The button and the door switch (called every tick)."""
         if self._button is not None:
@@ -97,7 +120,8 @@ class EmulatorInputs:
                 self._resume_at, self._resume_s = now + self._resume_s, None
             if req:                          # system.c's pin ISR acts on a pin that reads triggered: closing
                 self._door_event(now)        # fires nothing (the suspend loop then sees it closed: Door:0)
-        if self.state == "Door" and not self.planner.blocks and self._door_restore_at is None and not self._door_off:
+        if self.state == "Door" and not self.planner.blocks and self._door_restore_at is None and not self._door_off \
+                and not self._door_stuck:
             # protocol_exec_rt_suspend(): spindle_set_state() and coolant_set_state() switch off, even what is
             # already off, and each sets report_ovr_counter = 0: the next report has Ov: (seen on Grbl 1.1h)
             self.light, self._ovr_counter, self._door_off = False, 0, True
@@ -111,8 +135,7 @@ class EmulatorInputs:
         if self.critical or self.state in ("Alarm", "Check", "Sleep"):
             return
         if self._homing is not None:
-            self.homed = False
-            return self._alarm(7, now, then=self._reboot)
+            return self._homing_stop(7, now)
         self.write_line("[MSG:Check Door]")
         if self.state == "Door" and self._door_restore_at is None:
             return                        # already suspended: only the message
@@ -124,6 +147,8 @@ class EmulatorInputs:
         self.state = "Door"
 
     def _door_substate(self) -> int:
+        if self._door_stuck:
+            return 2                      # a hold that never completes
         if self._door_restore_at is not None:
             return 3
         if self.planner.blocks:
@@ -132,7 +157,7 @@ class EmulatorInputs:
 
     def _door_resume(self, now: float) -> None:
         """Cycle start in Door: only once stopped with the door closed; the light first, then the motion."""
-        if self.door_ajar or self.planner.blocks or self._door_restore_at is not None:
+        if self.door_ajar or self.planner.blocks or self._door_restore_at is not None or self._door_stuck:
             return
         restore = self.modal.coolant == 8
         self.light = restore

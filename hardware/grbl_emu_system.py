@@ -1,8 +1,8 @@
-"""``$`` system commands, startup lines and homing of the Grbl emulator, as Grbl 1.1h answers them.
+"""``$`` system commands and startup lines of the Grbl emulator, as Grbl 1.1h answers them.
 
 Mixed into :class:`hardware.grbl_emulator.GrblEmulator`.  Follows gnea/grbl ``grbl/system.c``
 (``system_execute_line``, ``system_execute_startup``), ``grbl/settings.c``
-(``settings_store_global_setting``) and ``grbl/limits.c`` / ``motion_control.c`` (homing):
+(``settings_store_global_setting``); homing: :mod:`hardware.grbl_emu_homing`:
 ``$$ $G $C $X`` only as two characters (else ``error:3``); ``$J=`` in Idle or Jog, the rest in
 Idle or Alarm (``error:8``); ``$Nx=`` only in Idle, executed to check it; ``$SLP``, ``$I=``,
 ``$RST=``; startup lines after the banner (not in Alarm) and after ``$H``, answered ``>line:ok``.
@@ -12,7 +12,6 @@ The full list of answers: docs/hardware.md, "The GRBL emulator".
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -55,15 +54,12 @@ class EmulatorSystem:
     build_info: str
     write_line: Any
     faults: Any
-    homing_s: float
-    homing_cycles: int
-    homed: bool
     forced_pins: str
     door_ajar: bool
     mpos: np.ndarray
     gc_pos: np.ndarray
-    _homing: tuple[float, float, np.ndarray, int | None] | None
-    _report_pending: bool
+    _homing: Any
+    _offset: np.ndarray
     planner: Any
     _sync: gc.Block | None
     _stuck_home: bool
@@ -77,7 +73,7 @@ class EmulatorSystem:
         def _report(self, now: float) -> None: ...
         def _reboot(self, now: float) -> None: ...
         def _steps(self, v: np.ndarray) -> np.ndarray: ...
-        def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
+        def _start_homing(self, now: float) -> None: ...
         def coord_text(self, v: Any) -> str: ...
         def _wco_changed(self) -> None: ...
         def _read_lost(self, name: str) -> bool: ...
@@ -281,41 +277,10 @@ class EmulatorSystem:
             self.settings[20] = 0.0          # homing off forces soft limits off
         if n in (100, 101, 102):             # sys_position is kept in steps: MPos rescales (seen on Grbl 1.1h)
             i = n - 100
-            self.mpos[i] = round(self.mpos[i] * self.settings[n]) / value if value else self.mpos[i]
+            new = round(self.mpos[i] * self.settings[n]) / value if value else self.mpos[i]
+            self._offset[i] += self.mpos[i] - new            # the machine itself stays where it is
+            self.mpos[i] = new
         self.settings[n] = value
         if n == 13:
             self._wco_changed()              # settings.c: system_flag_wco_change(), the units of WCO changed
         return 0
-
-    # ------------------------------------------------------------- homing
-    def _homing_end(self) -> np.ndarray:
-        mask, pull = int(self.settings[23]), self.settings[27]
-        return np.array([-self.settings[130 + i] + pull if mask >> i & 1 else -pull for i in range(3)])
-
-    def _homing_pos(self, now: float) -> np.ndarray:
-        t0, t1, start, _ = self._homing  # type: ignore[misc]
-        f = min(1.0, max(0.0, (now - t0) / max(t1 - t0, 1e-9)))
-        return start + f * (self._homing_end() - start)
-
-    def _start_homing(self, now: float) -> None:
-        self.homing_cycles += 1
-        fail = [f.code for f in self.faults.take_homing(self.homing_cycles)]
-        self.state = "Home"
-        self._homing = (now, now + self.homing_s, self.mpos.copy(), fail[0] if fail else None)
-
-    def _tick_homing(self, now: float) -> None:
-        t0, t1, _, fail = self._homing  # type: ignore[misc]
-        if fail is not None and now >= (t0 + t1) / 2:
-            self.homed = False
-            self.forced_pins = "X" if fail == 8 else ""
-            self._alarm(fail, now, then=self._reboot)
-        elif now >= t1:
-            self._homing = None
-            self.mpos = self._steps(self._homing_end())   # limits.c: lround(-$27 * $10x) steps
-            self.gc_pos = self.mpos.copy()
-            self.homed, self.forced_pins = True, ""
-            if self._report_pending:         # asked during the cycle: answered now, still Home
-                self._report(now)
-            self.state = "Idle"
-            self.run_startup(now)            # system.c: startup lines after a successful $H
-            self.write_line("ok")

@@ -28,6 +28,7 @@ from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
 from hardware.grbl_emu_commands import PLANNER_BLOCKS, EmulatorCommands
 from hardware.grbl_emu_eeprom import EmulatorEeprom
 from hardware.grbl_emu_flow import PROGRAM_END_MSG, EmulatorFlow
+from hardware.grbl_emu_homing import EmulatorHoming, HomingRun
 from hardware.grbl_emu_inputs import EmulatorInputs
 from hardware.grbl_emu_overrides import EmulatorOverrides
 from hardware.grbl_emu_serial import EmulatorSerial
@@ -41,8 +42,8 @@ UNLOCK_MSG = "[MSG:'$H'|'$X' to unlock]"
 CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
-class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCommands, EmulatorFlow, EmulatorInputs,
-                   EmulatorEeprom, PtyServer):
+class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHoming, EmulatorCommands, EmulatorFlow,
+                   EmulatorInputs, EmulatorEeprom, PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -50,7 +51,9 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
     settings : ``$`` settings overriding the factory defaults
         (:data:`hardware.grbl_codes.FIRMWARE_SETTINGS`: ``$22=0``, ``$110=500``...).
     rate_mm_s : if given, sets the max rates ``$110``-``$112`` to this, mm/s.
-    homing_s : duration of the homing cycle, s.
+    homing_s : duration of a successful homing cycle, s (its phases scaled); None: Grbl's own, from the
+        settings and the distances (:mod:`hardware.grbl_emu_homing`).
+    start_mm : (3,) each axis's distance from its homing switch at the first power-up, mm.
     g54 : (3,) G54 work offset stored in "EEPROM" at start, mm.
     alarm_delay_s : the firmware's pause after printing an alarm, s (0.5 in Grbl).
     boot_s : time from a reset to the welcome banner, s.
@@ -62,16 +65,17 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
     """
 
     def __init__(self, *, settings: dict[int, float] | None = None, rate_mm_s: float | None = None,
-                 homing_s: float = 0.5, g54: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 homing_s: float | None = 0.5, g54: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  alarm_delay_s: float = 0.5, boot_s: float = 0.05,
                  faults: str | list[Fault] | None = None, seed: int = 0, open_noise: bytes = b"",
-                 blank_eeprom: bool = False):
+                 blank_eeprom: bool = False, start_mm: tuple[float, float, float] = (5.0, 5.0, 5.0)):
         super().__init__("mover")
         self.settings = {**FIRMWARE_SETTINGS, **{int(k): gc.f32(v) for k, v in (settings or {}).items()}}
         if rate_mm_s is not None:
             for i in range(3):
                 self.settings[110 + i] = float(rate_mm_s) * 60.0
-        self.homing_s, self.alarm_delay_s, self.boot_s = float(homing_s), float(alarm_delay_s), float(boot_s)
+        self.homing_s = None if homing_s is None else float(homing_s)
+        self.alarm_delay_s, self.boot_s = float(alarm_delay_s), float(boot_s)
         self.faults = faults if isinstance(faults, FaultPlan) else FaultPlan(faults)
         self.rng = random.Random(seed)
         self.open_noise = bytes(open_noise)
@@ -90,6 +94,9 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self.motion_ended_at: float | None = None
         self.planner = Planner()
         self.mpos = np.zeros(3)
+        #: physical position minus MPos, mm (the switches sit at machine 0, $23: -$13x, once homed)
+        self._offset = np.array([s - self.settings[130 + i] if int(self.settings[23]) >> i & 1 else -s
+                                 for i, s in enumerate(start_mm)], dtype=np.float64)
         self.state = "Alarm" if self.settings[22] else "Idle"
         self.homed = False
         self.forced_pins = ""
@@ -115,7 +122,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._pending_lines: list[str] = []
         self._sync: gc.Block | None = None
         self._dwell_until: float | None = None
-        self._homing: tuple[float, float, np.ndarray, int | None] | None = None
+        self._homing: HomingRun | None = None
         self._busy_until: float | None = None
         self._after_busy: Callable[[float], None] | None = None
         self._boot_at: float | None = None
@@ -129,6 +136,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._door_restore_at: float | None = None
         self._door_startup = self._door_off = False
         self._stuck_home, self._stuck_moves = False, 0   # $HX: Home until a reset, moves queued, none run
+        self._stuck_fs = 0.0                  # ... the speed of the first one's prepared segments, mm/s
+        self._door_stuck = False              # the door in homing's last debounce: Door:2 until a reset
         self._soft_stop = False      # a soft limit while moving: ALARM:2 once stopped
         self._full: gc.Block | None = None   # a motion line waiting for room in the planner
         self._wco_counter = self._ovr_counter = 0
@@ -158,6 +167,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._boot_at = None
         self._cut_left, power_cycle, self._power_boot = None, power_cycle or self._power_boot, False
         if power_cycle:
+            self._offset = self._offset + self.mpos     # the machine stays, the count restarts
             self.mpos, self.homed = np.zeros(3), False
             if self._power_up_eeprom():
                 return self._init_volatile()     # hung in settings_init(): silent and deaf
@@ -206,7 +216,9 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
             self.critical = False
             self._halt(now)
             return self._reboot(now)
-        if self._homing is not None or self._stuck_home:
+        if self._homing is not None:
+            self._homing_stop(6, now)
+        elif self._stuck_home and self.state == "Home":
             self._alarm(6, now, then=self._reboot)
         elif self.planner.blocks:            # moving (or still braking): position likely lost
             self._alarm(3, now, then=self._reboot)
@@ -238,8 +250,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
         self._pending_end = self._pending_end or self._flow_wait in (2, 30)
         self._full, self._flow_wait, self._paused = None, None, False
         if self._homing is not None:
-            self.mpos = self._steps(self._homing_pos(now))
-            self._homing = None
+            self._end_homing(now)
         elif not self.planner.empty:
             self.mpos = self._steps(self.planner.state(now, self.mpos)[0])
         self.planner.clear()
@@ -267,24 +278,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorCo
                 and self._busy_until is None and self._boot_at is None and not self.critical
                 and not self._soft_stop and self._full is None and self._flow_wait is None and not self._paused
                 and not self._jog_cancel         # a jog cancel is a hold: protocol_exec_rt_suspend() runs no line
-                and self.state not in ("Hold", "Sleep", "Door"))
-
-    def _feed_hold(self, now: float) -> None:
-        """``!`` (protocol_exec_rt_system): Run brakes to Hold:0, Idle holds at once, Jog is cancelled."""
-        if self.critical or self.state in ("Alarm", "Check", "Home", "Sleep", "Door"):
-            return
-        if self.state == "Jog":
-            self._jog_cancel = True
-        else:
-            self.state = "Hold"
-        self.planner.hold(now, self.mpos)
-
-    def _cycle_start(self, now: float) -> None:
-        if self.state == "Door":
-            return self._door_resume(now)
-        if self.state == "Hold" and not self.planner.blocks:
-            self.planner.resume(now)
-            self.state = "Idle" if self.planner.empty else "Run"
+                and (self.state not in ("Hold", "Sleep", "Door") or self._stuck_home))
 
     def _drain(self, now: float) -> None:
         # like Grbl, a line runs only when the previous one is done (homing, sync, dwell), and not while

@@ -21,9 +21,9 @@ from hardware.errors import SettingsMismatch
 from hardware.grbl_codes import FIRMWARE_SETTINGS, describe_setting, format_setting
 
 _REQUIRED = (13, 20, 22, 130, 131)
-#: limits_go_home() (grbl/limits.c, config.h): the search travels at most 1.5 x the max travel ``$13x``,
-#: each of the three locate phases after it (pull-off, slow approach, pull-off) at most 5 x the pull-off ``$27``
-HOMING_SEARCH_SCALAR, HOMING_LOCATE_SCALAR, HOMING_LOCATE_PHASES = 1.5, 5.0, 3
+#: limits_go_home() (grbl/limits.c, config.h): the search travels at most 1.5 x the max travel ``$13x``, the
+#: locate 5 x the pull-off ``$27``; four phases (search, pull-off, locate, pull-off), each then debounced
+HOMING_SEARCH_SCALAR, HOMING_LOCATE_SCALAR, HOMING_PHASES = 1.5, 5.0, 4
 #: how far inside the travel a target on its edge is sent, mm (:func:`inside`)
 EDGE_MM = 0.001
 
@@ -78,18 +78,21 @@ def candidate_table(rig: Rig) -> np.ndarray:
 def homing_time_bound(settings: dict[int, float]) -> float:
     """Longest a homing cycle may take before Grbl itself gives up with ``ALARM:8``/``9``, s.
 
-    Every axis is counted as if it homed in a cycle of its own (config.h ``HOMING_CYCLE_x`` may
-    group them: the sum is on the safe side): its search at the seek rate ``$25``, its locate
-    phases at the feed rate ``$24``.  Acceleration is not counted.  Missing settings take
-    Grbl's factory values.
+    Every axis is counted as if it homed in a cycle of its own, as slow as the slowest and over the longest
+    travel (config.h ``HOMING_CYCLE_x`` groups them, and a group runs at its slowest axis over its longest
+    search: the sum is on the safe side), as ``limits_go_home()`` runs it: a search over 1.5 x ``$13x`` and
+    two pull-offs of ``$27`` at ``$25``, a locate over 5 x ``$27`` at ``$24`` (rates cut to ``$11x``), a
+    ramp of ``v / $12x`` per phase, four ``$26`` debounces (ms).  Missing settings take Grbl's factory values.
     """
     def get(n: int) -> float:
         return float(settings.get(n, FIRMWARE_SETTINGS[n]))
 
-    seek, feed = max(get(25), 1e-3) / 60.0, max(get(24), 1e-3) / 60.0
-    search = sum(HOMING_SEARCH_SCALAR * get(130 + i) for i in range(3)) / seek
-    locate = 3 * HOMING_LOCATE_PHASES * HOMING_LOCATE_SCALAR * get(27) / feed
-    return search + locate
+    top = min(get(110 + i) for i in range(3))
+    seek, feed = (max(min(get(n), top), 1e-3) / 60.0 for n in (25, 24))
+    accel = max(min(get(120 + i) for i in range(3)), 1e-3)
+    travel = max(get(130 + i) for i in range(3))
+    one = (HOMING_SEARCH_SCALAR * travel + 2 * get(27)) / seek + HOMING_LOCATE_SCALAR * get(27) / feed
+    return 3 * (one + (3 * seek + feed) / accel + HOMING_PHASES * get(26) / 1000.0)
 
 
 def inside(v: float, lo: float, hi: float) -> float:

@@ -222,7 +222,7 @@ def test_failed_homing_stray_ok_and_self_reset(grbl_emulator, raw_port) -> None:
     assert time.monotonic() - t0 >= 0.09              # the stray ok comes after the firmware's pause
     p.write(b"$H\n")
     assert _lines(p, 5) == ["ALARM:8", "ok", "", BANNER, UNLOCK_MSG]
-    assert _report(p).pins == "X"                     # the switch still pressed
+    assert _report(p).pins == "Z"                     # Z's switch (Z homes first) still pressed
     p.write(b"$H\n")
     assert _lines(p, 1) == ["ok"]
 

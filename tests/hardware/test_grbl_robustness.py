@@ -51,8 +51,10 @@ def test_homing_may_take_as_long_as_the_firmware_allows(grbl_emulator, grbl_move
 
 def test_homing_time_bound_of_the_rig_at_factory_rates() -> None:
     rig_settings = {130: 300.0, 131: 500.0, 132: 200.0, 24: 25.0, 25: 500.0, 27: 1.0}
-    # search: 1.5 x (300 + 500 + 200) mm at 500 mm/min = 180 s; locate: 3 x 3 x 5 mm at 25 mm/min = 108 s
-    assert homing_time_bound(rig_settings) == pytest.approx(288.0)
+    # search: 3 x 1.5 x 500 mm (the longest) at 500 mm/min = 270 s; pull-offs: 3 x 2 x 1 mm at 500 mm/min =
+    # 0.72 s; locate: 3 x 5 mm at 25 mm/min = 36 s; ramps at 10 mm/s^2: 3 x (3 x 8.33 + 0.42) / 10 = 7.625 s;
+    # debounces: 3 x 4 x 250 ms = 3 s
+    assert homing_time_bound(rig_settings) == pytest.approx(270.0 + 0.72 + 36.0 + 7.625 + 3.0)
 
 
 def test_error_9_says_the_controller_is_locked_in_alarm(grbl_emulator, grbl_mover) -> None:

@@ -176,8 +176,8 @@ def test_a_reset_in_the_pause_after_alarm_1_is_dropped_and_the_driver_waits_it_o
 def test_a_stop_in_the_homing_pull_off_is_alarm_8_and_still_a_stopped_homing(grbl_emulator, grbl_mover,
                                                                              monkeypatch) -> None:
     # real firmware: 0x18 while limits_go_home() pulls off a switch still pressed (or waits out $26 after
-    # the touch) -> ALARM:8, ok, banner: limits.c sets 6 for the reset, then 8 over it.  The emulator's
-    # homing has no phases (ALARM:6); here its far end answers as the firmware did, to check the driver.
+    # the touch) -> ALARM:8, ok, banner: limits.c sets 6 for the reset, then 8 over it.  Here any reset
+    # answers 8, wherever it falls (the phased homing of round 11: test_grbl_round11.py).
     emu = grbl_emulator()
     real_alarm = emu._alarm
 
