@@ -146,7 +146,7 @@ class EmulatorEeprom:
                 self.eeprom_lost.add(key)
                 continue
             self.eeprom_lost.discard(key)
-            text = got.split(b"\0")[0].decode("ascii", "replace")
+            text = got.split(b"\0")[0].decode("latin-1")      # printed back byte for byte
             if key == "I":
                 self.build_info = text
             else:

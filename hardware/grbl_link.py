@@ -45,7 +45,7 @@ from hardware.grbl_lockout import (
     reset_heard,
     stop_message,
 )
-from hardware.grbl_report import GrblReport, parse_report
+from hardware.grbl_report import GrblReport, grbl_line, parse_report, shown
 
 _BANNER = re.compile(r"^Grbl (\S+) \[.*\]$")
 #: the longest line we wait for the end of, bytes (Grbl 1.1's longest, a $# report, is under 100)
@@ -116,10 +116,10 @@ class GrblLink:
             buf += data
             while b"\n" in buf:
                 raw, buf = buf.split(b"\n", 1)
-                line = raw.decode("ascii", "replace").strip()
-                if line:
+                line = grbl_line(raw)          # None: noise; "" an empty line
+                if line != "":
                     with self._cv:
-                        self._on_line(line) if line.isascii() and line.isprintable() else self._on_garbage()
+                        self._on_line(line) if line is not None else self._on_garbage()
                         self._cv.notify_all()
             if len(buf) > MAX_LINE_BYTES:     # noise without line ends (a wrong baud rate, another device)
                 buf = b""
@@ -141,9 +141,9 @@ class GrblLink:
         self._light.lost_line()           # it may have been a report: the Ov: clock lost count
 
     def _on_line(self, line: str) -> None:
-        """Sort one line (called with ``_cv`` held).  Grbl writes printable ASCII only (protocol.c drops
-        control characters from what it stores, report.c prints nothing else): the read loop takes any
-        other line for noise, never a startup line, a message or a report (it reached the terminal)."""
+        """Sort one line (called with ``_cv`` held).  Grbl writes printable ASCII, and stored bytes as they
+        are in ``[VER:...]``, ``$N0=...`` and ``>line:ok`` (``grbl_line``): the read loop takes any other line
+        for noise, never a startup line, a message or a report (it reached the terminal)."""
         if line == "ok" or line.startswith("error:"):
             code = 0 if line == "ok" else _int(line[6:])
             if code is None:
@@ -224,7 +224,7 @@ class GrblLink:
         del self.messages[:-200]
         self._light.startup_line()
         if not line.endswith(":ok"):
-            log.warning("%s: the controller's startup line failed: %s (see $N)", self.name, line)
+            log.warning("%s: the controller's startup line failed: %s (see $N)", self.name, shown(line))
 
     def _on_alarm(self, code: int) -> None:
         self._alarm_code = code

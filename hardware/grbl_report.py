@@ -20,6 +20,10 @@ from dataclasses import dataclass
 _REPORT = re.compile(r"^<([A-Za-z]+)(?::(\d+))?\|(.*)>$")
 _SETTING = re.compile(r"^\$(\d+)=([-+]?\d*\.?\d+)$")
 _PARAM = re.compile(r"^\[(G5[4-9]|G28|G30|G92|TLO|PRB):([-+\d.,]+)(?::\d)?\]$")
+#: the lines in which Grbl prints bytes it stored (``$I=`` build info, ``$N0=``/``$N1=`` startup lines) as they
+#: are: DEL (0x7F, which its serial line keeps) or bytes over 0x7F an EEPROM holds; control bytes, which
+#: neither the line nor a sane EEPROM gives, mark noise
+_STORED = re.compile(r"\[VER:[!-~]+:[ -\xff]*\]|\$N[01]=[ -\xff]*|>[ -\xff]*:(?:ok|error:\d+)")
 
 
 @dataclass(frozen=True)
@@ -51,6 +55,23 @@ class GrblReport:
     pins: str = ""
     overrides: tuple[float, ...] | None = None
     accessories: str = ""
+
+
+def grbl_line(raw: bytes) -> str | None:
+    """One line read from Grbl (without its line end), stripped; None if Grbl cannot have sent it.
+
+    Grbl prints printable ASCII, except where it prints stored bytes back (``[VER:...]``, ``$N0=...``,
+    ``>line:ok``: DEL and bytes over 0x7F, seen on Grbl 1.1h); any other line is noise.  Bytes decode
+    one to one (latin-1): :func:`shown` escapes them for a log."""
+    line = raw.strip().decode("latin-1")
+    if (line.isascii() and line.isprintable()) or _STORED.fullmatch(line):
+        return line
+    return None
+
+
+def shown(line: str) -> str:
+    """``line`` for a terminal: bytes outside printable ASCII as ``\\xNN``."""
+    return "".join(c if " " <= c <= "~" else f"\\x{ord(c):02x}" for c in line)
 
 
 def parse_report(line: str) -> GrblReport | None:

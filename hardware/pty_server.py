@@ -160,8 +160,8 @@ class PtyServer:
                 view = view[n:]
 
     def write_line(self, text: str) -> None:
-        """Send ``text`` + CR LF (GRBL's line ending)."""
-        self.write(text.encode("ascii") + b"\r\n")
+        """Send ``text`` + CR LF (GRBL's line ending); characters up to U+00FF as one byte each."""
+        self.write(text.encode("latin-1") + b"\r\n")
 
     @property
     def connected(self) -> bool:

@@ -181,3 +181,26 @@ def test_the_driver_stopped_in_the_debounce_after_a_touch_says_homing_was_stoppe
     emu.homing_s = 0.1
     m.home().wait(3.0)
     assert m.homed and emu.mpos.tolist() == [-1.0, -1.0, -1.0]
+
+
+def test_stored_bytes_over_0x7f_are_printed_back_and_the_driver_takes_them(grbl_emulator, grbl_mover, raw_port,
+                                                                           caplog) -> None:
+    # real, with an EEPROM holding $N0 "G4P0\xe9" and the build info "R\xe9\x7fZ" (valid checksums): $N ->
+    # "$N0=G4P0\xe9"; $I -> "[VER:1.1h.20190830:R\xe9\x7fZ]"; $H -> ">G4P0\xe9:error:1", ok.  (From the serial
+    # line Grbl stores no byte over 0x7F: its RX interrupt drops them; DEL it keeps.)  The driver took such
+    # lines for noise: the failed startup line went unsaid
+    emu = grbl_emulator()
+    emu.startup[0], emu.build_info = "G4P0\xe9", "R\xe9\x7fZ"
+    p = raw_port(emu.port)
+    assert _lines(p, 3)[1:] == [BANNER, UNLOCK_MSG]
+    p.write(b"$N\n$I\n")
+    got = [p.readline().strip() for _ in range(6)]
+    assert got == [b"$N0=G4P0\xe9", b"$N1=", b"ok", b"[VER:1.1h.20190830:R\xe9\x7fZ]", b"[OPT:V,15,128]", b"ok"]
+    p.close()
+    time.sleep(0.2)
+    m = grbl_mover(emu)
+    with caplog.at_level("WARNING"):
+        m.home().wait(3.0)
+    assert m.homed and m.garbage_lines == 0
+    assert ">G4P0\xe9:error:1" in m.messages
+    assert any(r"startup line failed: >G4P0\xe9:error:1" in r.getMessage() for r in caplog.records)
