@@ -38,7 +38,7 @@ from hardware.grbl_connect import connect
 from hardware.grbl_light import ask_light
 from hardware.grbl_link import SOFT_RESET, GrblLink
 from hardware.grbl_lockout import RESET_PAUSE_S
-from hardware.grbl_progress import HoldWatch, MoveWatch
+from hardware.grbl_progress import HoldWatch, HomingDoor, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report
 from hardware.grbl_setup import MoverFrame, arrival_tolerance, homing_time_bound, inside
 from hardware.status import Status
@@ -278,7 +278,8 @@ class GrblMover(GrblLink):
             self._soft_reset()
         # Grbl answers no '?' while homing: allow what the firmware itself may take (a quarter more for
         # the acceleration), however short homing_timeout is
-        self._command("$H", max(self.homing_timeout, 1.25 * homing_time_bound(self.settings) + self.reply_timeout))
+        bound = max(self.homing_timeout, 1.25 * homing_time_bound(self.settings) + self.reply_timeout)
+        self._command("$H", bound, poll=HomingDoor(self))
         self._command(_MODES, self.reply_timeout)
         # the controller ran its startup lines ($N) before $H's ok: one may move (G28, G0...), and '$#' is
         # error:8 until it stands still; G4 P0 is answered once the planner is empty

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from hardware.errors import DeviceTimeout
+from hardware.errors import DeviceError, DeviceTimeout
 from hardware.status import Status
 
 log = logging.getLogger("hardware.grbl")
@@ -105,3 +105,24 @@ class MoveWatch(HoldWatch):
         closer = left < self.best - 1e-4
         self.best = min(self.best, left)
         return r.state in MOVING_STATES and closer
+
+
+class HomingDoor:
+    """The ``poll`` of ``$H``: ``[MSG:Check Door]`` while homing means the door came in its last debounce.
+
+    ``mc_homing_cycle()`` then suspends in a door hold that never completes (``Door:2``, seen on Grbl
+    1.1h): the ``$H`` is never answered.  Reset the controller (its ``ok`` and banner follow) and fail
+    the homing, instead of waiting out the homing timeout with the mover stuck.
+    """
+
+    def __init__(self, mover: Any):
+        self.mover = mover
+
+    def __call__(self) -> bool:
+        if not self.mover._door:
+            return False
+        self.mover._soft_reset()
+        with self.mover._cv:
+            self.mover._set_lost("the safety door opened at the end of homing")
+        raise DeviceError(self.mover.name, "the safety door opened as homing ended: Grbl holds then for good "
+                          "(Door:2) and was reset", "close the safety door and home again")

@@ -13,6 +13,7 @@ import time
 import pytest
 
 from core.errors import Cancelled
+from hardware.errors import DeviceError
 from hardware.grbl_emulator import BANNER, UNLOCK_MSG, GrblEmulator
 from hardware.grbl_setup import homing_time_bound
 from tests.hardware.test_grbl_emulator import _lines, _report
@@ -204,3 +205,24 @@ def test_stored_bytes_over_0x7f_are_printed_back_and_the_driver_takes_them(grbl_
     assert m.homed and m.garbage_lines == 0
     assert ">G4P0\xe9:error:1" in m.messages
     assert any(r"startup line failed: >G4P0\xe9:error:1" in r.getMessage() for r in caplog.records)
+
+
+def test_the_door_as_homing_ends_fails_the_homing_and_frees_the_controller(grbl_emulator, grbl_mover) -> None:
+    # real (above): the door in the last debounce leaves Grbl in Door:2 with $H unanswered until a reset.
+    # The driver waited out its homing timeout (90 s and more), the mover stuck (seen with grblsim); it
+    # now resets the controller at [MSG:Check Door] and fails the homing naming the door
+    emu = grbl_emulator(homing_s=None, settings={**FAST, 26: 150}, start_mm=(2.0, 2.0, 2.0), alarm_delay_s=0.1)
+    phases, _, _ = emu._plan(None)
+    m = grbl_mover(emu, homing_timeout=10.0)
+    st = m.home()
+    time.sleep(phases[-1].start + phases[-1].moving + 0.07)
+    emu.open_door()
+    time.sleep(0.03)
+    emu.close_door()
+    t0 = time.monotonic()
+    with pytest.raises(DeviceError, match="safety door opened as homing ended") as e:
+        st.wait(5.0)
+    assert time.monotonic() - t0 < 2.0 and "close the safety door" in str(e.value) and not m.homed
+    emu.homing_s = 0.1
+    m.home().wait(3.0)
+    assert m.homed
