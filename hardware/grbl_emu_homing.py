@@ -26,6 +26,7 @@ CYCLES: tuple[tuple[int, ...], ...] = ((2,), (0, 1))    # config.h HOMING_CYCLE_
 #: motion already prepared when a phase starts (stepper.c: 5 segments of 10 ms): a reset that came in the
 #: debounce lets it run on through the alarm's pause, s
 PREPARED_S = 0.05
+MINIMUM_FEED_RATE = 1.0                      # planner.c: no block slower, mm/min
 
 
 @dataclass
@@ -68,7 +69,8 @@ class HomingRun:
     stuck: str = ""               # the switch a planned alarm:8 leaves pressed
 
     def real(self, now: float) -> float:
-        return (now - self.t0) / self.scale
+        """Real time into the homing at emulator time ``now`` (``homing_s=0``: over at once), s."""
+        return (now - self.t0) / self.scale if self.scale > 0 else math.inf
 
     @property
     def end(self) -> float:
@@ -118,8 +120,8 @@ class EmulatorHoming:
         search = SEARCH_SCALAR * max(st[130 + i] for i in axes)
         length = {"search": search, "locate": LOCATE_SCALAR * pull}.get(kind, pull)
         rate = st[24] if kind == "locate" else st[25]
-        speed = min(rate, *(st[110 + i] for i in axes)) / 60.0
-        accel = min(st[120 + i] for i in axes)
+        speed = max(min(rate, *(st[110 + i] for i in axes)), MINIMUM_FEED_RATE) / 60.0
+        accel = max(min(st[120 + i] for i in axes), 1e-3)
         towards = np.array([(-1.0 if int(st[23]) >> i & 1 else 1.0) if i in axes else 0.0 for i in range(3)])
         approach = kind != "pulloff"
         dirs = towards if approach else -towards

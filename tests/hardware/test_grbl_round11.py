@@ -226,3 +226,25 @@ def test_the_door_as_homing_ends_fails_the_homing_and_frees_the_controller(grbl_
     emu.homing_s = 0.1
     m.home().wait(3.0)
     assert m.homed
+
+
+def test_no_pull_off_is_alarm_8_on_the_switch_and_homing_s_0_is_at_once(grbl_emulator, raw_port) -> None:
+    # real, $27=0: $H -> ALARM:8 (the empty pull-off ends on the pressed switch), ok, banner;
+    # ? -> <Alarm|MPos:0.000,0.000,0.000|FS:0,0|Pn:Z|...>.  (Grbl says it 0.4 s later than the emulator.)
+    # homing_s=0 (a scale of nothing) homed at once; $25=0 homes at planner.c's 1 mm/min, not at 0
+    emu, p = _real_time(grbl_emulator, raw_port, settings={27: 0.0})
+    p.write(b"$H\n")
+    assert _lines(p, 5) == ["ALARM:8", "ok", "", BANNER, UNLOCK_MSG]
+    rep = _report(p)
+    assert rep.mpos == (0.0, 0.0, 0.0) and rep.pins == "Z"
+    p.write(b"$27=1\n")
+    assert _lines(p, 1) == ["ok"]
+    emu.homing_s = 0.0
+    p.write(b"$H\n")
+    assert _lines(p, 1) == ["ok"]
+    assert _report(p).mpos == (-1.0, -1.0, -1.0)
+    slow = GrblEmulator(settings={22: 1, 25: 0.0}, homing_s=None)
+    try:
+        assert slow._plan(None)[0][0].block.vc == pytest.approx(1.0 / 60.0)
+    finally:
+        slow.close()
