@@ -309,7 +309,7 @@ class EmulatorCommands:
     def _report(self, now: float) -> None:
         self._report_pending = False
         if self._homing is not None:
-            pos, speed = self._homing_pos(now), self.settings[25] / 60.0
+            pos, speed = self._homing_pos(now), 0.0    # answered as the cycle ends: st_reset() zeroed the rate
         else:
             pos, speed = self.planner.state(now, self.mpos)
         if self._stuck_home:

@@ -212,6 +212,8 @@ class EmulatorHoming:
         r = run.real(now)
         i, dt = self._at(run, r)
         ph = run.phases[i]
+        if run.outcome is not None and r >= run.end:
+            return                           # its own ALARM:8/9 is due: the reset finds the alarm's pause
         if dt < ph.moving:                   # moving: seen at once
             p = ph.phys(dt)
             run.abort = (r, 8 if not ph.approach and self._pressed(p)[list(ph.axes)].any() else code,

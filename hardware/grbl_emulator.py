@@ -200,11 +200,11 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
     def soft_reset(self, now: float | None = None) -> None:
         """What 0x18 does: the controller boots again, the position kept.
 
-        During homing ``ALARM:6`` comes first, during motion ``ALARM:3`` (after the firmware's
-        pause); a line in flight (homing, a dwell, a line waiting for the planner, the line of a
-        critical alarm) then gets its stray ``ok`` before the banner: mc_reset() aborts, the
-        line's function returns and protocol_main_loop() reports it (grbl/motion_control.c,
-        protocol.c).
+        During homing ``ALARM:6`` comes first (8 on a switch in a pull-off, when the phase sees it:
+        :mod:`hardware.grbl_emu_homing`), during motion ``ALARM:3`` (after the firmware's pause); a
+        line in flight (homing, a dwell, a line waiting for the planner, the line of a critical alarm)
+        then gets its stray ``ok`` before the banner: mc_reset() aborts, the line's function returns
+        and protocol_main_loop() reports it (grbl/motion_control.c, protocol.c).
         """
         now = time.monotonic() if now is None else now
         self.resets += 1
