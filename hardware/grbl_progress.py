@@ -117,9 +117,10 @@ class HomingDoor:
 
     def __init__(self, mover: Any):
         self.mover = mover
+        self.before = mover._door         # a door state from before: Grbl refuses the $H itself (error:8/13)
 
     def __call__(self) -> bool:
-        if not self.mover._door:
+        if self.before or not self.mover._door:
             return False
         self.mover._soft_reset()
         with self.mover._cv:
