@@ -248,3 +248,18 @@ def test_no_pull_off_is_alarm_8_on_the_switch_and_homing_s_0_is_at_once(grbl_emu
         assert slow._plan(None)[0][0].block.vc == pytest.approx(1.0 / 60.0)
     finally:
         slow.close()
+
+
+def test_homing_the_other_way_mirrors_the_phases(grbl_emulator, raw_port) -> None:
+    # real, $23=7 and the switches at the negative end (15.6 mm away): $H -> ok 3.46 s later,
+    # MPos:-199.000,-199.000,-199.000 (-$13x + $27); 0x18 0.45 s after $H (the debounce after Z's touch)
+    # -> ALARM:8 at 0.62 s, ok, banner; MPos:0.000,0.000,0.600 (the pull-off runs up, +Z)
+    emu, p = _real_time(grbl_emulator, raw_port, settings={23: 7})
+    p.write(b"$H\n")
+    time.sleep(0.45)
+    p.write(b"\x18")
+    assert _lines(p, 5) == ["ALARM:8", "ok", "", BANNER, UNLOCK_MSG]
+    rep = _report(p)
+    assert rep.mpos[:2] == (0.0, 0.0) and 0.55 < rep.mpos[2] < 0.65
+    phases, final, outcome = emu._plan(None)
+    assert outcome is None and list(final) == [-199.0, -199.0, -199.0]
