@@ -17,7 +17,7 @@ import numpy as np
 
 from hardware import grbl_gcode as gc
 from hardware.grbl_emu_eeprom import RECORDS
-from hardware.grbl_emu_homing import PREPARED_S
+from hardware.grbl_emu_homing import prepared_s
 from hardware.grbl_motion import Block, axis_limited
 
 #: Grbl's serial receive buffer, bytes (``serial.h`` RX_BUFFER_SIZE; ``[OPT:...,128]``)
@@ -259,8 +259,10 @@ class EmulatorCommands:
         if n <= 1e-12:
             return
         if self._stuck_home:                 # $HX left STATE_HOMING: planned, never started; the report's FS: is
-            if not self._stuck_moves:        # the speed at the end of the segments prepared (stepper.c: 5 x 10 ms)
-                self._stuck_fs = self._block(start, end, motion, feed, kind, inverse_time).at(PREPARED_S)[1]
+            if not self._stuck_moves:        # the speed at the end of the segments prepared (stepper.c)
+                blk = self._block(start, end, motion, feed, kind, inverse_time)
+                spm = max(abs(d[i]) * self.settings[100 + i] for i in range(3)) / n
+                self._stuck_fs = blk.at(prepared_s(blk, spm))[1]
             self._stuck_moves += 1
             return
         block = self._block(start, end, motion, feed, kind, inverse_time)

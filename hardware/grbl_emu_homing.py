@@ -23,9 +23,10 @@ from hardware.grbl_motion import Block
 
 SEARCH_SCALAR, LOCATE_SCALAR = 1.5, 5.0      # limits.c HOMING_AXIS_SEARCH_SCALAR, HOMING_AXIS_LOCATE_SCALAR
 CYCLES: tuple[tuple[int, ...], ...] = ((2,), (0, 1))    # config.h HOMING_CYCLE_0 (Z), HOMING_CYCLE_1 (X, Y)
-#: motion already prepared when a phase starts (stepper.c: 5 segments of 10 ms): a reset that came in the
-#: debounce lets it run on through the alarm's pause, s
-PREPARED_S = 0.05
+#: stepper.c st_prep_buffer(): segments prepared ahead (SEGMENT_BUFFER_SIZE 6), each DT_SEGMENT (10 ms) made
+#: longer by 10 ms until it covers REQ_MM_INCREMENT_SCALAR (1.25) steps; a reset that came in a debounce lets
+#: the next phase's prepared segments run on through the alarm's pause
+SEGMENTS, DT_SEGMENT_S, MIN_SEGMENT_STEPS = 5, 0.01, 1.25
 MINIMUM_FEED_RATE = 1.0                      # planner.c: no block slower, mm/min
 
 
@@ -221,7 +222,8 @@ class EmulatorHoming:
         elif i + 1 < len(run.phases):        # debouncing: seen at the next phase's start
             nx = run.phases[i + 1]
             hit = not nx.approach and self._pressed(nx.p0)[list(nx.axes)].any()
-            run_on = PREPARED_S if code == 6 else 0.0   # a door's mc_reset() stops the steppers at once
+            spm = max(self.settings[100 + i] for i in nx.axes)
+            run_on = prepared_s(nx.block, spm) if code == 6 else 0.0   # a door's mc_reset() stops at once
             run.abort = (nx.start, 8 if hit else code, nx.mpos(run_on), nx.phys(run_on))
         elif code == 6:                      # the last debounce: mc_reset() set ALARM:6, reported at its end
             run.abort = (run.end, 6, run.final.copy(), ph.phys(ph.moving))
@@ -258,6 +260,18 @@ class EmulatorHoming:
         self.gc_pos, self.homed = self.mpos.copy(), True
         self.write_line("[MSG:Check Door]")
         self.state, self._door_stuck, self._pending_ok = "Door", True, True
+
+
+def prepared_s(block: Block, steps_per_mm: float) -> float:
+    """How long the segments ``st_prep_buffer()`` prepares for ``block`` from rest last, s (``steps_per_mm``:
+    the block's, its step events per mm)."""
+    t, need = 0.0, MIN_SEGMENT_STEPS / max(steps_per_mm, 1e-9)
+    for _ in range(SEGMENTS):
+        s0, end = block.at(t)[0], t + DT_SEGMENT_S
+        while block.at(end)[0] - s0 < need and end < block.duration:
+            end += DT_SEGMENT_S
+        t = min(end, block.duration)
+    return t
 
 
 def _end(phases: list[Phase], outcome: int | None, debounce: float) -> float:

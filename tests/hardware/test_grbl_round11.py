@@ -263,3 +263,16 @@ def test_homing_the_other_way_mirrors_the_phases(grbl_emulator, raw_port) -> Non
     assert rep.mpos[:2] == (0.0, 0.0) and 0.55 < rep.mpos[2] < 0.65
     phases, final, outcome = emu._plan(None)
     assert outcome is None and list(final) == [-199.0, -199.0, -199.0]
+
+
+def test_the_prepared_speed_in_hxs_stuck_home_at_the_factory_settings(grbl_emulator, raw_port) -> None:
+    # real, factory settings (10 mm/s^2, 250 steps/mm): $22=1, $HX -> error:3; G0X1 -> ok;
+    # ? -> <Home|MPos:0.000,0.000,0.000|FS:54,0|...>: five segments prepared, each 10 ms made longer until
+    # it covers 1.25 steps (40, 20, 10, 10, 10 ms): 0.9 mm/s after 90 ms
+    emu = grbl_emulator(firmware=True)
+    p = raw_port(emu.port)
+    assert _lines(p, 2)[1] == BANNER
+    p.write(b"$22=1\n$HX\nG0X1\n")
+    assert _lines(p, 3) == ["ok", "error:3", "ok"]
+    rep = _report(p)
+    assert rep.state == "Home" and rep.feed == 54.0
