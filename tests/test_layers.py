@@ -72,7 +72,7 @@ def test_import_linter_catches_a_violation(tmp_path):
     for layer in ("session", "scene", "selection", "estimation", "relight", "export", "sim"):
         (tmp_path / "core" / layer).mkdir()
         (tmp_path / "core" / layer / "__init__.py").write_text("")
-    for module in ("progress", "parallel", "indexing", "errors"):
+    for module in ("progress", "parallel", "indexing", "limits", "errors"):
         (tmp_path / "core" / f"{module}.py").write_text("")
     (tmp_path / "core" / "scene" / "up.py").write_text("from core.estimation import x\n")   # a layer breach
     (tmp_path / "core" / "viewer.py").write_text("from PySide6 import QtWidgets\n")
