@@ -11,7 +11,6 @@ import time
 
 import pytest
 
-from core.errors import Cancelled
 from hardware.errors import DeviceAlarm, DeviceTimeout
 from hardware.grbl_emulator import BANNER, CRITICAL_MSG, UNLOCK_MSG
 from tests.hardware.test_grbl_emulator import _lines, _open, _report
@@ -171,26 +170,6 @@ def test_a_reset_in_the_pause_after_alarm_1_is_dropped_and_the_driver_waits_it_o
         m.move_to_candidate(1).wait(3.0)
     m.home().wait(5.0)
     assert m.move_to_candidate(2).wait(3.0) is not None
-
-
-def test_a_stop_in_the_homing_pull_off_is_alarm_8_and_still_a_stopped_homing(grbl_emulator, grbl_mover,
-                                                                             monkeypatch) -> None:
-    # real firmware: 0x18 while limits_go_home() pulls off a switch still pressed (or waits out $26 after
-    # the touch) -> ALARM:8, ok, banner: limits.c sets 6 for the reset, then 8 over it.  Here any reset
-    # answers 8, wherever it falls (the phased homing of round 11: test_grbl_round11.py).
-    emu = grbl_emulator()
-    real_alarm = emu._alarm
-
-    def alarm(code, now, then=None):
-        real_alarm(8 if code == 6 else code, now, then)
-    monkeypatch.setattr(emu, "_alarm", alarm)
-    emu.homing_s = 1.0
-    m = grbl_mover(emu)
-    st = m.home()
-    time.sleep(0.3)
-    m.stop()
-    with pytest.raises(Cancelled, match=r"homing stopped by soft reset \(ALARM:8\)"):
-        st.wait(3.0)
 
 
 def test_a_stop_in_the_pause_after_alarm_1_is_sent_once_grbl_hears_it(grbl_emulator, grbl_mover) -> None:
