@@ -26,7 +26,7 @@ from PySide6.QtWidgets import (
 from app.estimation_controller import EstimationController
 from app.jobs import Jobs
 from app.panels import JobRow
-from core.estimation import COMBINES, DEFAULT_METHOD, METHODS
+from core.estimation import COMBINES, DEFAULT_METHOD, MAX_SPECULAR_PASSES, METHODS
 from core.selection import TH1_DEG, TH2_DEG
 
 #: the estimation's stages, in order, as its progress names them
@@ -50,36 +50,8 @@ class EstimationPanel(QWidget):
         super().__init__(parent)
         self.controller = controller
         lay = QFormLayout(self)
-        self.method = QComboBox()
-        self.method.addItems(list(METHODS))
-        self.method.setCurrentText(DEFAULT_METHOD)
-        self.method.setToolTip("refined (default): interreflections removed, iterated to a fixed point; "
-                               "radiosity: the paper's form (over-corrects in folds); conventional: no "
-                               "interreflections")
-        self.results = QLineEdit("results")
-        self.results.setToolTip("results folder inside the session (replaced only by a complete run)")
-        self.combine = QComboBox()
-        self.combine.addItems(list(COMBINES))
-        self.th1 = QDoubleSpinBox(decimals=1, minimum=0.5, maximum=89.5, singleStep=1.0, suffix=" deg")
-        self.th2 = QDoubleSpinBox(decimals=1, minimum=0.5, maximum=89.5, singleStep=1.0, suffix=" deg")
-        self.th1.setValue(TH1_DEG)
-        self.th2.setValue(TH2_DEG)
-        # the lowest value shows as "th1": the default of --fit-below
-        self.fit_below = QDoubleSpinBox(decimals=1, minimum=0.0, maximum=89.5, singleStep=1.0, suffix=" deg")
-        self.fit_below.setSpecialValueText("th1")
-        self.fit_below.setToolTip("a pixel seen strongly specular twice is fitted with its observations below "
-                                  "this angle (th1 by default; th2 gives the paper's fit)")
-        # 1 shows as "selection's": the window the light selection used (else 5)
-        self.normal_window = QSpinBox(minimum=1, maximum=15, singleStep=2, suffix=" px")
-        self.normal_window.setSpecialValueText("selection's")
+        self._settings_rows(lay)
         self.row = JobRow(jobs, ("estimate",), "Estimate")
-        lay.addRow("method", self.method)
-        lay.addRow("results folder", self.results)
-        lay.addRow("diffuse observation", self.combine)
-        lay.addRow("diffuse-only above (th1)", self.th1)
-        lay.addRow("strong specular below (th2)", self.th2)
-        lay.addRow("specular fit below", self.fit_below)
-        lay.addRow("normal window", self.normal_window)
         lay.addRow(self.row)
         self.shown = QComboBox()
         self.residuals_row = JobRow(jobs, ("residuals",), "Residuals")
@@ -105,13 +77,50 @@ class EstimationPanel(QWidget):
         controller.notice_changed.connect(self.show_notice)
         jobs.progress.connect(self._progress)
 
+    def _settings_rows(self, lay: QFormLayout) -> None:
+        """The estimation's settings, one row each: method, results folder, thresholds, windows, passes."""
+        self.method = QComboBox()
+        self.method.addItems(list(METHODS))
+        self.method.setCurrentText(DEFAULT_METHOD)
+        self.method.setToolTip("refined (default): interreflections removed, iterated to a fixed point; "
+                               "radiosity: the paper's form (over-corrects in folds); conventional: no "
+                               "interreflections")
+        self.results = QLineEdit("results")
+        self.results.setToolTip("results folder inside the session (replaced only by a complete run)")
+        self.combine = QComboBox()
+        self.combine.addItems(list(COMBINES))
+        self.th1 = QDoubleSpinBox(decimals=1, minimum=0.5, maximum=89.5, singleStep=1.0, suffix=" deg")
+        self.th2 = QDoubleSpinBox(decimals=1, minimum=0.5, maximum=89.5, singleStep=1.0, suffix=" deg")
+        self.th1.setValue(TH1_DEG)
+        self.th2.setValue(TH2_DEG)
+        # the lowest value shows as "th1": the default of --fit-below
+        self.fit_below = QDoubleSpinBox(decimals=1, minimum=0.0, maximum=89.5, singleStep=1.0, suffix=" deg")
+        self.fit_below.setSpecialValueText("th1")
+        self.fit_below.setToolTip("a pixel seen strongly specular twice is fitted with its observations below "
+                                  "this angle (th1 by default; th2 gives the paper's fit)")
+        # 1 shows as "selection's": the window the light selection used (else 5)
+        self.normal_window = QSpinBox(minimum=1, maximum=15, singleStep=2, suffix=" px")
+        self.normal_window.setSpecialValueText("selection's")
+        self.specular_passes = QSpinBox(minimum=0, maximum=MAX_SPECULAR_PASSES, value=1)
+        self.specular_passes.setToolTip("times the fitted lobes are removed from the diffuse-only observations and "
+                                        "the estimate runs again (0: the paper; each about a quarter more time; 2 "
+                                        "for broad lobes)")
+        lay.addRow("method", self.method)
+        lay.addRow("results folder", self.results)
+        lay.addRow("diffuse observation", self.combine)
+        lay.addRow("diffuse-only above (th1)", self.th1)
+        lay.addRow("strong specular below (th2)", self.th2)
+        lay.addRow("specular fit below", self.fit_below)
+        lay.addRow("normal window", self.normal_window)
+        lay.addRow("specular passes", self.specular_passes)
+
     def settings(self) -> dict[str, Any]:
         """The job's keyword settings, as ``reflectscan estimate`` passes its options."""
         fb = self.fit_below.value()
         w = self.normal_window.value()
         return {"th1_deg": self.th1.value(), "th2_deg": self.th2.value(), "combine": self.combine.currentText(),
                 "fit_below_deg": None if fb == self.fit_below.minimum() else fb,
-                "normal_window": None if w == 1 else w}
+                "normal_window": None if w == 1 else w, "specular_passes": self.specular_passes.value()}
 
     def run(self) -> None:
         self.controller.run(self.method.currentText(), self.results.text().strip(), **self.settings())

@@ -53,7 +53,7 @@ def test_estimation_in_the_window_writes_the_cli_files(qtbot: Any, make_window: 
     shutil.copytree(gui_dir, cli_dir)
     # non-default settings, so that every option must reach the job as the CLI passes it
     assert cli(["estimate", str(cli_dir), "--results", "est", "--combine", "median", "--th1", "22",
-                "--th2", "7", "--fit-below", "12", "--normal-window", "7"]) == 0
+                "--th2", "7", "--fit-below", "12", "--normal-window", "7", "--specular-passes", "2"]) == 0
     win = make_window(None, None)
     assert open_wait(qtbot, win, gui_dir)
     assert win.estimation.results == "ground_truth"        # no results yet: the simulator's truth is shown
@@ -65,8 +65,10 @@ def test_estimation_in_the_window_writes_the_cli_files(qtbot: Any, make_window: 
     p.th2.setValue(7.0)
     p.fit_below.setValue(12.0)
     p.normal_window.setValue(7)
+    assert p.specular_passes.value() == 1                     # the CLI's default
+    p.specular_passes.setValue(2)
     assert p.settings() == {"th1_deg": 22.0, "th2_deg": 7.0, "combine": "median", "fit_below_deg": 12.0,
-                            "normal_window": 7}
+                            "normal_window": 7, "specular_passes": 2}
     seen: list[tuple[bool, list[str]]] = []                # (job running, map names) at every update
     win.estimation.maps_changed.connect(lambda m: seen.append((win.jobs.busy("estimate"), sorted(m))))
     stages: list[str] = []
@@ -95,6 +97,7 @@ def test_estimation_in_the_window_writes_the_cli_files(qtbot: Any, make_window: 
     ja, jb = (json.loads(x["estimation.json"]) for x in (a, b))
     assert ja.pop("timings_s").keys() == jb.pop("timings_s").keys()
     assert ja == jb and ja["normal_window"] == 7 and ja["thresholds"] == {"th1_deg": 22.0, "th2_deg": 7.0}
+    assert ja["specular_passes"] == 2
     # the maps shown are the files' values
     files_maps = result_maps(Session.open(gui_dir), "est")
     qtbot.waitUntil(lambda: "specular count" in win.estimation.maps, timeout=TIMEOUT)
