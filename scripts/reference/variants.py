@@ -142,6 +142,15 @@ def solid(name: str, kind: str, rho=(0.8, 0.8, 0.8), turn: float = 20.0, size: f
     return RefObject(name, [Part(v, f, n, tuple(rho))], _by_x(0.0, rho, rho), desc)
 
 
+def glossy_sphere(name: str, rho, ks, sigma: float, size: float = 90.0) -> RefObject:
+    """A sphere of diameter ``size`` (smooth normals) on the axis, diffuse + contract Torrance-Sparrow."""
+    from reference.objects import _uniform
+    v, f, n = meshgen.ellipsoid((0.0, 0.0, 0.0), (size / 2,) * 3, 1.5)
+    desc = {"kind": "held-out glossy sphere", "size_mm": size, "albedo": list(rho), "ks": list(ks),
+            "sigma_rad": sigma, "bsdf": "contract_ts (Python mi.BSDF)"}
+    return RefObject(name, [Part(v, f, n, tuple(rho), tuple(ks), sigma)], _uniform(rho, ks, sigma), desc)
+
+
 def box_and_wall(name: str, rho_box=(0.7, 0.5, 0.3), rho_wall=(0.8, 0.8, 0.8), gap: float = 20.0) -> RefObject:
     """A closed 50 mm square box (x in [-60, -10]) and, ``gap`` mm to its +x side, a flat two-sided wall
     at x = gap - 10 from z = -60 to 60: two separate objects lighting each other."""
@@ -339,6 +348,7 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
     out["heldout-vase-banded"] = lambda: banded_vase("heldout-vase-banded")
     out["heldout-vase-checker"] = lambda: banded_vase("heldout-vase-checker", checker_cell)
     from reference.objects import glossy_vase
+    out["heldout-sphere-broad"] = lambda: glossy_sphere("heldout-sphere-broad", (0.6, 0.4, 0.3), (0.1, 0.1, 0.1), 0.22)
     out["heldout-vase-broad"] = lambda: glossy_vase("heldout-vase-broad", (0.5, 0.6, 0.7), (0.12, 0.12, 0.12), 0.18)
     out["heldout-vase-broad-colour"] = lambda: glossy_vase("heldout-vase-broad-colour", (0.8, 0.5, 0.3),
                                                            (0.12, 0.09, 0.06), 0.3)
