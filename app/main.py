@@ -347,7 +347,8 @@ def build(scanner: Scanner | None = None, mover: LightMover | None = None, *, se
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m app", description="the ReflectScan window")
+    from reflectscan.argv import Parser  # one-line errors, exit 2, and every option given once, as the CLI's
+    p = Parser(prog="python -m app", description="the ReflectScan window")
     p.add_argument("--scanner", default="sim:duck", help="sim[:OBJECT] or serial:PORT (default sim:duck)")
     p.add_argument("--mover", default="sim", help="sim or serial:PORT (default sim)")
     p.add_argument("--session", default=None, metavar="DIR", help="open this session folder")

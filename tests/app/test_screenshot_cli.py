@@ -87,3 +87,14 @@ def test_the_windows_screenshot_is_written_whole_or_not_at_all(make_window: Any,
     fifo = tmp_path / "f.png"
     os.mkfifo(fifo)
     assert not win.save_screenshot(fifo) and fifo.is_fifo()      # refused at once: Qt would have waited
+
+
+def test_python_m_app_refuses_an_option_given_twice(capsys: pytest.CaptureFixture[str]) -> None:
+    """``python -m app --size 64x32 --size 128x64`` opened the window at 128 x 64 without a word, as the CLI's
+    commands did before round 12; it now refuses the second one as they do."""
+    from app.main import parse_args
+    with pytest.raises(SystemExit) as e:
+        parse_args(["--size", "64x32", "--size", "128x64"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1 and "--size" in err[0] and "more than once" in err[0], err
+    assert parse_args(["--size", "64x32"]).size == "64x32"
