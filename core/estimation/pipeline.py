@@ -291,9 +291,10 @@ def _passes(geom: SessionGeometry, cls: Classification, textures: np.ndarray, F,
                 lobe = specular_prediction(geom, cls, np.where(local, spec.ks, np.nan), spec.sigma)
                 # never more than the observation holds: a lobe fitted where a cast shadow the range mesh
                 # misses darkened the diffuse observations (the 256 x 128 duck's head: albedo -0.83)
-                taken = np.minimum(lobe, np.maximum(textures, 0.0))
+                taken = np.minimum(lobe, np.maximum(textures, 0.0), out=lobe)
                 diffuse_tex = textures - taken
                 removed = Removed(rho0, taken.sum(axis=0))
+                del lobe, taken           # (k, H, W, 3) each: not held through the next pass's peak
     return diff, spec
 
 
