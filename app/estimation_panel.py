@@ -25,22 +25,13 @@ from PySide6.QtWidgets import (
 
 from app.estimation_controller import EstimationController
 from app.jobs import Jobs
-from app.panels import JobRow
+from app.panels import JobRow, notice_label, say
 from core.estimation import COMBINES, DEFAULT_METHOD, MAX_SPECULAR_PASSES, METHODS
 from core.selection import TH1_DEG, TH2_DEG
 
 #: the estimation's stages, in order, as its progress names them
 STAGES = ("classification", "form factors", "diffuse", "interreflection shift", "specular residuals", "specular fit",
           "interpolation", "writing")
-
-
-def notice_label() -> QLabel:
-    """A hidden, word-wrapped label for a notice (amber: not an error)."""
-    label = QLabel()
-    label.setWordWrap(True)
-    label.setStyleSheet("color: #b07000;")
-    label.hide()
-    return label
 
 
 class EstimationPanel(QWidget):
@@ -138,8 +129,7 @@ class EstimationPanel(QWidget):
             self.diff_b.setCurrentIndex(1 if self.diff_a.currentIndex() == 0 else 0)
 
     def show_notice(self, notice: str) -> None:
-        self.notice.setText(notice)
-        self.notice.setVisible(bool(notice))
+        say(self.notice, notice)
 
     def _progress(self, kind: str, stage: str, done: int, total: int) -> None:
         # in the bar, not in a label: a label whose text changes size re-lays the window out,

@@ -31,9 +31,9 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from app.estimation_panel import notice_label
 from app.jobs import Jobs
 from app.notify import describe
+from app.panels import notice_label, say
 from core.errors import Cancelled, InvalidInput
 from core.export import FORMATS, export_files, export_job, export_target, file_stem
 from core.progress import Progress
@@ -163,21 +163,17 @@ class ExportDialog(QDialog):
         if self._recheck:                    # of a choice no longer shown
             return
         self.check = check
-        self._say(check.message() if check.other_geometry or check.stale else "")
+        say(self.notice, check.message() if check.other_geometry or check.stale else "")
 
     def _check_failed(self, exc: BaseException) -> None:
         if not self._recheck and not isinstance(exc, Cancelled):
-            self._say(describe(exc).message)
+            say(self.notice, describe(exc).message)
 
     def _check_ended(self) -> None:
         if self._recheck:
             self.check_maps()
         elif not self.jobs.busy("export"):
             self.export_button.setEnabled(self.results.count() > 0 and not (self.check and self.check.other_geometry))
-
-    def _say(self, text: str) -> None:
-        self.notice.setText(text)
-        self.notice.setVisible(bool(text))
 
     def _browse(self) -> None:
         folder = QFileDialog.getExistingDirectory(self, "Export into the folder", self.folder.text())

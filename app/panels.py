@@ -119,6 +119,21 @@ class DevicePanel(QWidget):
         self.state.setText(f"Scanner: {sc}\nMover: {mv}")
 
 
+def notice_label() -> QLabel:
+    """A hidden, word-wrapped label for a notice (amber: not an error)."""
+    label = QLabel()
+    label.setWordWrap(True)
+    label.setStyleSheet("color: #b07000;")
+    label.hide()
+    return label
+
+
+def say(label: QLabel, text: str) -> None:
+    """Show ``text`` in a :func:`notice_label` (hidden when empty)."""
+    label.setText(text)
+    label.setVisible(bool(text))
+
+
 class JobRow(QWidget):
     """A start button, a progress bar and a cancel button for one job kind."""
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.estimation.classify import Classification
+from core.estimation.prediction import diffuse_lobe_terms
 from core.estimation.specular import fit_specular
 
 #: iterations of the fixed point at most, and the albedo change (absolute) below which it has settled
@@ -51,22 +52,6 @@ class Settled:
     ks: np.ndarray
     sigma: np.ndarray
     settled: np.ndarray
-
-
-def diffuse_lobe_terms(geom, cls: Classification, px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per unit Ks, the lobe factor ``I / d^2 / cos_r`` (k, n) of each light's diffuse-only observation of
-    the pixels ``px`` (0 where the observation is not diffuse-only) and its theta^2 (k, n), rad^2."""
-    w = geom.shape[1]
-    pts, col = geom.points.reshape(-1, 3)[px], px % w                  # the head turns with the column
-    view = geom.rig.camera_world()[col] - pts
-    cos_r = np.einsum("ni,ni->n", geom.normals.reshape(-1, 3)[px], view) / np.linalg.norm(view, axis=-1)
-    lights = geom.rig.lights_world()[list(cls.lights)][:, col]        # (k, n, 3)
-    d2 = np.square(lights - pts[None]).sum(-1)
-    m = cls.diffuse.reshape(len(cls.lights), -1)[:, px] & (cos_r > 0)[None]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        g = np.where(m, geom.rig.light_intensity / d2 / cos_r[None], 0.0)
-    th2 = np.square(np.deg2rad(cls.theta_deg.reshape(len(cls.lights), -1)[:, px].astype(np.float64)))
-    return np.nan_to_num(g), np.nan_to_num(th2)
 
 
 def settle_pass(geom, cls: Classification, px: np.ndarray, diff, removed: Removed, S: np.ndarray, val: np.ndarray,

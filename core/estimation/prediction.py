@@ -145,6 +145,20 @@ def column_gather(geom: SessionGeometry, F, light: int, rows: np.ndarray, rho: n
     return out
 
 
+def diffuse_lobe_terms(geom: SessionGeometry, cls: Classification, px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per unit Ks, the lobe factor ``I / d^2 / cos_r`` (k, n) of each light's diffuse-only (P_diff) observation
+    of the flat pixel indices ``px`` (n,) (0 where it is not one, or ``cos_r <= 0``), and theta^2 (k, n), rad^2."""
+    pts, col = geom.points.reshape(-1, 3)[px], px % geom.shape[1]      # the head turns with the column
+    view = geom.rig.camera_world()[col] - pts
+    cos_r = np.einsum("ni,ni->n", geom.normals.reshape(-1, 3)[px], view) / np.linalg.norm(view, axis=-1)
+    d2 = np.square(geom.rig.lights_world()[list(cls.lights)][:, col] - pts[None]).sum(-1)
+    m = cls.diffuse.reshape(len(cls.lights), -1)[:, px] & (cos_r > 0)[None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = np.where(m, geom.rig.light_intensity / d2 / cos_r[None], 0.0)
+    th2 = np.square(np.deg2rad(cls.theta_deg.reshape(len(cls.lights), -1)[:, px].astype(np.float64)))
+    return np.nan_to_num(g), np.nan_to_num(th2)
+
+
 def specular_prediction(geom: SessionGeometry, cls: Classification, ks: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     """The specular part of every P_diff observation that Ks and sigma predict.
 
@@ -155,20 +169,13 @@ def specular_prediction(geom: SessionGeometry, cls: Classification, ks: np.ndarr
     Returns
     -------
     (k, H, W, 3) float64 ``(I / d^2) Ks / cos(theta_r) exp(-theta^2 / (2 sigma^2))`` on the
-    P_diff pixels of each texture, 0 elsewhere.
+    P_diff pixels of each texture, 0 elsewhere (:func:`diffuse_lobe_terms`).
     """
-    k = len(cls.lights)
-    out = np.zeros((k,) + geom.shape + (3,))
-    view = geom.rig.view_vectors(geom.points)
-    cos_r = np.einsum("hwi,hwi->hw", geom.normals, view)
-    good = np.isfinite(ks).all(-1) & np.isfinite(sigma) & (sigma > 0) & (cos_r > 0)
-    for i, light in enumerate(cls.lights):
-        m = cls.diffuse[i] & good
-        if not m.any():
-            continue
-        _, d = geom.rig.light_vectors(geom.points, light)
-        th = np.deg2rad(cls.theta_deg[i][m].astype(np.float64))
-        lobe = (geom.rig.light_intensity / np.square(d[m]) / cos_r[m]
-                * np.exp(-np.square(th) / (2.0 * np.square(sigma[m]))))
-        out[i][m] = ks[m] * lobe[:, None]
-    return out
+    out = np.zeros((len(cls.lights), geom.shape[0] * geom.shape[1], 3))
+    good = geom.valid & np.isfinite(ks).all(-1) & np.isfinite(sigma) & (sigma > 0)
+    px = np.flatnonzero(good)
+    if px.size:
+        g, th2 = diffuse_lobe_terms(geom, cls, px)
+        sig = sigma.ravel()[px]
+        out[:, px] = ks.reshape(-1, 3)[px][None] * (g * np.exp(-th2 / (2.0 * np.square(sig))[None]))[..., None]
+    return out.reshape((len(cls.lights),) + geom.shape + (3,))
