@@ -42,6 +42,7 @@ from core.estimation.remarks import remarks
 from core.progress import Progress
 from core.relight import session_residuals, write_residuals
 from core.session import Session
+from core.session.lock import SessionLock, clean_stale
 from core.session.provenance import InputsCheck
 from core.session.results import absent_map
 
@@ -140,9 +141,12 @@ def with_partials(job: Generator[Any, None, Any]) -> Generator[Any, None, Any]:
 
 
 def residuals_job(session: Session, results: str) -> Generator[Progress, None, list]:
-    """Job: re-render every captured texture from the maps and write the residuals (as the CLI does)."""
-    res = yield from session_residuals(session, results)
-    return write_residuals(session, res)
+    """Job: re-render every captured texture from the maps and write the residuals (as the CLI does), holding the
+    session's writer lock (the window wrote them without it, beside a running ``estimate`` of the same folder)."""
+    with SessionLock(session.root, "the window's residuals"):
+        clean_stale(session.root)
+        res = yield from session_residuals(session, results)
+        return write_residuals(session, res)
 
 
 class EstimationController(QObject):

@@ -22,7 +22,7 @@ from PySide6.QtCore import QObject, Signal
 
 from app.jobs import Jobs
 from app.notify import Notifier
-from core.errors import Cancelled, InvalidSession
+from core.errors import Cancelled, InvalidSession, ReflectScanError
 from core.progress import Progress
 from core.selection import (
     NORMAL_WINDOW,
@@ -41,6 +41,7 @@ from core.selection import (
     subset_ratios,
 )
 from core.session import Session
+from core.session.lock import SessionLock, clean_stale
 
 log = logging.getLogger("reflectscan.app")
 
@@ -359,9 +360,15 @@ class SelectionController(QObject):
             meas = p.measurability.with_thresholds(self.th1, self.th2).without(self.excluded)
             d = replace(p, selection=selection, measurability=meas).to_json()
             d["excluded"] = sorted(self.excluded)
-            self.session.write_selection(d)
-            log.info("selected %d light(s) %s; wrote %s", len(selection.steps), selection.lights,
-                     self.session.root / "selection.json")
+            try:       # under the writer lock: a select or estimate of the same folder may be running
+                with SessionLock(self.session.root, "the window's selection"):
+                    clean_stale(self.session.root)
+                    self.session.write_selection(d)
+            except ReflectScanError as e:
+                self.notifier.report(e)
+            else:
+                log.info("selected %d light(s) %s; wrote %s", len(selection.steps), selection.lights,
+                         self.session.root / "selection.json")
         self.finished.emit(selection)
 
     def _error(self, exc: BaseException) -> None:

@@ -267,7 +267,7 @@ def write_residuals(session: Session, res: Residuals) -> list[Path]:
     # the maps and residuals.json change together (they were written one by one: a stop among them left new
     # maps beside old ones and the old summary)
     swap.publish_pair(targets[0].parent if targets else summary.parent / FOLDER, summary, res.to_json(), draw,
-                      ".pending-residuals.json", undefined_as_null=True)
+                      swap.PAIRS[FOLDER][0], undefined_as_null=True)
     return targets + [summary]
 
 

@@ -167,34 +167,50 @@ def clean_stale(folder: str | Path) -> list[Path]:
 
     ``.old-NAME-PID`` folders go back to ``NAME`` when ``NAME`` is missing
     (the crash came between the two renames that publish results), else are
-    deleted; ``.tmp-*`` files and folders are deleted.  Returns what was removed.  What the manifest lists
-    (another lab's ``textures/.tmp-light_05.exr``) is kept, and so is a folder that holds it.
+    deleted; ``.tmp-*`` files and folders are deleted.  In a results folder (a plain folder of ``folder``) the
+    same is done for ``residuals/``'s (``.old-residuals-PID``, ``.tmp-residuals-*``: a SIGKILL among its renames
+    left the maps aside for good).  Returns what was removed.  What the manifest lists (another lab's
+    ``textures/.tmp-light_05.exr``) is kept, and so is a folder that holds it.
     """
     folder = Path(folder)
-    removed: list[Path] = [p for p in [finish_pending(folder)] if p is not None]
+    removed: list[Path] = finish_pending(folder)
     listed = _listed(folder)
     # not through a link: textures/ or cache/ linked to a user's folder lost its .tmp-* files to the clean-up
-    subdirs = [folder] + [p for p in (folder / "textures", folder / "cache") if p.is_dir() and not p.is_symlink()]
-    for d in subdirs:
+    subdirs = [(folder, STALE_PREFIXES)] + [(p, STALE_PREFIXES) for p in (folder / "textures", folder / "cache")
+                                            if p.is_dir() and not p.is_symlink()]
+    subdirs += [(p, RESIDUALS_STALE) for p in sorted(folder.iterdir()) if p.name not in ("textures", "cache")
+                and not p.name.startswith(".") and p.is_dir() and not p.is_symlink()]
+    for d, prefixes in subdirs:
         for p in sorted(d.iterdir()):
-            if p.name.startswith(STALE_PREFIXES) and any(f == p or f.is_relative_to(p) for f in listed):
+            if not p.name.startswith(prefixes) or any(f == p or f.is_relative_to(p) for f in listed):
                 continue
-            if p.name.startswith(".old-") and p.is_dir() and not p.is_symlink():
-                name = p.name[len(".old-"):].rpartition("-")[0]
-                if d == folder and name and not name.startswith(".") and not (folder / name).exists():
-                    with contextlib.suppress(OSError):
-                        os.replace(p, folder / name)
-                        continue
-                shutil.rmtree(p, ignore_errors=True)
-            elif p.name.startswith(".tmp-") and not p.is_symlink():
-                if p.is_dir():
-                    shutil.rmtree(p, ignore_errors=True)
-                elif p.is_file():
-                    with contextlib.suppress(OSError):
-                        p.unlink()
-                else:
-                    continue
-            else:
-                continue
-            removed.append(p)
+            if _clean_one(p, restore=d == folder or prefixes is RESIDUALS_STALE):
+                removed.append(p)
     return removed
+
+
+#: what a killed ``residuals`` leaves in a results folder (``core.session.swap.publish_pair``)
+RESIDUALS_STALE = (".tmp-residuals-", ".old-residuals-")
+
+
+def _clean_one(p: Path, *, restore: bool) -> bool:
+    """Remove the crashed writer's ``p`` (an ``.old-NAME-PID`` folder goes back to ``NAME`` with ``restore``
+    when ``NAME`` is missing); False when it is left (a link, a FIFO, a folder it could not put back)."""
+    if p.name.startswith(".old-") and p.is_dir() and not p.is_symlink():
+        name = p.name[len(".old-"):].rpartition("-")[0]
+        if restore and name and not name.startswith(".") and not (p.parent / name).exists():
+            with contextlib.suppress(OSError):
+                os.replace(p, p.parent / name)
+                return False        # put back, not removed
+        shutil.rmtree(p, ignore_errors=True)
+    elif p.name.startswith(".tmp-") and not p.is_symlink():
+        if p.is_dir():
+            shutil.rmtree(p, ignore_errors=True)
+        elif p.is_file():
+            with contextlib.suppress(OSError):
+                p.unlink()
+        else:
+            return False
+    else:
+        return False
+    return True

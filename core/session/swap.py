@@ -4,8 +4,9 @@
 the new selection beside the old pictures.  Now both are staged in a hidden ``.tmp-selection-*`` folder (the
 JSON as :data:`PENDING`) and published by three renames (``selection/`` aside, the stage in its place, the
 JSON out of it), with Ctrl-C, SIGTERM and SIGHUP held back until they are done (:func:`stops_deferred`).
-Only a SIGKILL can stop them midway; the next writer then completes them (:func:`finish_pending`, from
-:func:`core.session.lock.clean_stale`).
+Only a SIGKILL can stop them midway; the next writer then completes them, or puts the old pair back when the
+kill came before the new folder was in place (:func:`finish_pending`, from :func:`core.session.lock.clean_stale`).
+``residuals`` publishes its maps and ``residuals.json`` the same way (:data:`PAIRS`).
 """
 
 from __future__ import annotations
@@ -28,6 +29,9 @@ PICTURES = ("diffuse_coverage.png", "specular_coverage.png", "diffuse_coverage_a
             "specular_coverage_all.png", "diffuse_curve.png", "specular_curve.png")
 #: the staged ``selection.json``, inside the staged (then published) ``selection/`` until its rename
 PENDING = ".pending-selection.json"
+#: what :func:`publish_pair` publishes, by folder: the pending JSON staged in it, and the JSON beside it it becomes
+#: (``selection/`` in the session, ``residuals/`` in a results folder: ``core.relight.residuals``)
+PAIRS = {"selection": (PENDING, "selection.json"), "residuals": (".pending-residuals.json", "residuals.json")}
 #: the signals that end a run, and are held back while a publication's renames run
 STOPS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
@@ -155,11 +159,20 @@ def _swap(stage: Path, folder: Path, target: Path, pending: str) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def finish_pending(root: Path) -> Path | None:
-    """Complete a publication a SIGKILL stopped after its pictures were in place: ``selection/``'s
-    :data:`PENDING` becomes ``selection.json``.  Returns the file completed, or None (call with the lock held)."""
-    pending = root / "selection" / PENDING
-    if not pending.is_file() or pending.is_symlink() or (root / "selection").is_symlink():
-        return None
-    os.replace(pending, root / "selection.json")
-    return pending
+def finish_pending(root: Path) -> list[Path]:
+    """Complete the publications a SIGKILL stopped after their second rename: ``selection/``'s :data:`PENDING`
+    becomes ``selection.json``, and in each results folder (a plain folder of ``root``) ``residuals/``'s
+    ``.pending-residuals.json`` becomes ``residuals.json`` (a kill there left new maps beside the old summary, for
+    good).  Returns the files completed (call with the lock held; the old folder aside, ``.old-NAME-PID``, and a
+    stage the kill left are :func:`core.session.lock.clean_stale`'s)."""
+    folders = [root, *(p for p in sorted(root.iterdir()) if not p.name.startswith(".") and p.is_dir()
+                       and not p.is_symlink())]
+    done = []
+    for folder in folders:
+        for name, (pending, target) in PAIRS.items():
+            path = folder / name / pending
+            if (folder == root) == (name == "selection") and not (folder / name).is_symlink() and path.is_file() \
+                    and not path.is_symlink():
+                os.replace(path, folder / target)
+                done.append(path)
+    return done

@@ -8,7 +8,7 @@ from core.errors import InvalidInput
 from core.relight import DEFAULT_ANGLE_SAMPLES, Relighter, session_residuals, write_residuals
 from core.relight.residuals import residual_targets
 from core.session import Session
-from core.session.lock import SessionLock
+from core.session.lock import SessionLock, clean_stale
 from reflectscan import options
 from reflectscan.progress import run_with_progress
 
@@ -38,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
     options.check_results(session, args.results, NAME)
     rl = Relighter.from_session(session, args.results)
     with SessionLock(session.root, "reflectscan residuals"):
+        clean_stale(session.root)      # residuals a SIGKILL stopped among their renames are completed
         return _residuals(session, rl, args)
 
 

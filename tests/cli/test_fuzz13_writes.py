@@ -1,0 +1,96 @@
+"""fuzz13: writes stopped by SIGKILL among their renames, and writers of the window without the lock.
+
+``residuals`` publishes its maps and ``residuals.json`` by the three renames ``select`` uses
+(``core.session.swap``), but a SIGKILL among them was completed by nobody: after the second rename the new maps
+stayed beside the old ``residuals.json`` for good, after the first the old maps stayed hidden as
+``.old-residuals-PID`` and ``residuals/`` was gone.  The next writer now completes (or undoes) them.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from core.session.lock import SessionLock
+from tests.cli.conftest import ROOT
+
+#: runs ``residuals DIR`` in a child that SIGKILLs itself (``os._exit`` is no cleaner: no finally runs) right
+#: after the rename to ``sys.argv[2]`` (a name of the publication: ``.old-residuals-PID``, ``residuals``)
+KILLED = """
+import os, signal, sys
+from pathlib import Path
+from core.session import swap
+from reflectscan.cli import main
+real = os.replace
+def replace(a, b):
+    real(a, b)
+    if Path(b).name.startswith(sys.argv[2]):
+        os.kill(os.getpid(), signal.SIGKILL)
+swap.os.replace = replace
+main(["residuals", sys.argv[1]])
+"""
+
+
+def kill_residuals_at(session: Path, name: str) -> None:
+    ran = subprocess.run([sys.executable, "-c", KILLED, str(session), name], cwd=ROOT, capture_output=True,
+                         text=True, timeout=120)
+    assert ran.returncode == -9, ran.stderr
+
+
+def summary_lights(results: Path) -> list[int]:
+    return [x["light"] for x in json.loads((results / "residuals.json").read_text())["lights"]]
+
+
+@pytest.fixture
+def with_residuals(session_copy: Path, cli) -> Path:
+    """The sphere with residuals of lights 0 and 5 only (a residuals.json the next run's differs from)."""
+    assert cli(["residuals", str(session_copy)]).code == 0
+    results = session_copy / "results"
+    summary = json.loads((results / "residuals.json").read_text())
+    summary["lights"] = [x for x in summary["lights"] if x["light"] in (0, 5)]
+    (results / "residuals.json").write_text(json.dumps(summary))
+    for p in (results / "residuals").iterdir():
+        if p.name not in ("light_00.exr", "light_05.exr"):
+            p.unlink()
+    return session_copy
+
+
+def test_residuals_killed_after_the_new_maps_went_in_are_completed_by_the_next_writer(with_residuals, cli):
+    """The kill after the second rename: new maps in ``residuals/``, the old summary beside them, the pending
+    summary in the folder.  The next writer (a ``select``) puts the summary in place and the old maps go."""
+    results = with_residuals / "results"
+    kill_residuals_at(with_residuals, "residuals")
+    assert summary_lights(results) == [0, 5]       # the state the kill left: five new maps, the old summary
+    assert (results / "residuals" / ".pending-residuals.json").is_file()
+    assert cli(["select", str(with_residuals), "--th1", "30"]).code == 0
+    maps = sorted(int(p.stem[len("light_"):]) for p in (results / "residuals").glob("light_*.exr"))
+    assert summary_lights(results) == maps == [0, 5, 20, 33, 40]
+    assert not [p for p in results.rglob(".*")]
+
+
+def test_residuals_killed_with_the_old_maps_aside_get_them_back(with_residuals, cli):
+    """The kill after the first rename: ``residuals/`` hidden as ``.old-residuals-PID``, the new maps in a stage.
+    The next writer puts the old folder back (it matches the old summary) and drops the stage."""
+    results = with_residuals / "results"
+    kill_residuals_at(with_residuals, ".old-residuals-")
+    assert not (results / "residuals").exists()
+    assert [p.name for p in results.iterdir() if p.name.startswith(".tmp-residuals-")]
+    assert cli(["select", str(with_residuals), "--th1", "30"]).code == 0
+    assert sorted(p.name for p in (results / "residuals").iterdir()) == ["light_00.exr", "light_05.exr"]
+    assert summary_lights(results) == [0, 5]
+    assert not [p for p in results.rglob(".*")]
+
+
+def test_the_windows_residuals_wait_for_the_lock(session_copy):
+    """The window's residuals job wrote without the writer lock, beside a running ``estimate`` of the folder."""
+    from app.estimation_controller import residuals_job
+    from core.errors import InvalidInput
+    from core.session import Session
+    before = sorted(p.relative_to(session_copy) for p in session_copy.rglob("*"))
+    with SessionLock(session_copy, "reflectscan estimate"), pytest.raises(InvalidInput, match="in use by another"):
+        next(residuals_job(Session.open(session_copy), "results"))
+    assert sorted(p.relative_to(session_copy) for p in session_copy.rglob("*")) == before
