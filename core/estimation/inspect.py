@@ -25,8 +25,9 @@ from core.estimation.pipeline import selection_normal_window, session_lights
 from core.estimation.specular import reduced_values
 from core.progress import Progress
 from core.scene import SessionGeometry, dot
-from core.selection import TH1_DEG, TH2_DEG, check_angles, check_normal_window
+from core.selection import TH1_DEG, TH2_DEG, check_classes
 from core.session import Session, read_summary
+from core.session.values import NOT_A_WINDOW, is_normal_window
 
 KINDS = ("diffuse", "specular", "shadowed", "none")
 #: theta samples of the fitted curve
@@ -187,8 +188,8 @@ def estimation_settings(session: Session, results: str) -> dict[str, Any]:
 
     Raises
     ------
-    InvalidSession naming ``estimation.json`` when it is not strict JSON or its thresholds or normal
-    window are not ones an estimation takes (``check_angles``, ``check_normal_window``).
+    InvalidSession naming ``estimation.json`` when it is not strict JSON, its thresholds do not classify
+    (:func:`check_summary`) or its normal window is wider than our normal fit takes (it fits with it again).
     """
     d = check_summary(session, results)
     th = d.get("thresholds") or {}
@@ -205,13 +206,18 @@ def estimation_settings(session: Session, results: str) -> dict[str, Any]:
     w = d.get("normal_window")
     if w is None:
         w = selection_normal_window(session)
+    elif not is_normal_window(w):      # another tool's wider window: info reads it, the inspector cannot fit it
+        raise InvalidSession(session.root / results / "estimation.json",
+                             f"records normal_window {w!r}: the pixel inspector fits normals again with odd windows "
+                             f"of 3 to 15 pixels only")
     return {"lights": [int(x) for x in lights], "th1_deg": float(th1), "th2_deg": float(th2), "normal_window": int(w)}
 
 
 def check_summary(session: Session, results: str) -> dict[str, Any]:
     """The ``estimation.json`` of a results folder (``{}`` without one), its thresholds and normal window
-    checked as an estimation takes them (``check_angles``, ``check_normal_window``): what ``info`` and the
-    pixel inspector refuse alike.
+    checked as values a file may record: thresholds that classify (``0 <= th2 < th1 < 90`` deg,
+    :func:`core.selection.measurability.check_classes`; another lab's th2 of 0.2 deg was refused as outside the
+    options' 0.5 .. 89.5) and an odd window of at least 3: what ``info`` and the pixel inspector refuse alike.
 
     Raises
     ------
@@ -225,9 +231,9 @@ def check_summary(session: Session, results: str) -> dict[str, Any]:
     try:
         if not all(isinstance(t, (int, float)) and not isinstance(t, bool) for t in (th1, th2)):
             raise InvalidInput(f"thresholds must be numbers of degrees, got {th1!r} and {th2!r}")
-        check_angles(float(th1), float(th2))
-        if w is not None:
-            check_normal_window(w, auto=False)
+        check_classes(float(th1), float(th2))
+        if w is not None and not is_normal_window(w, recorded=True):
+            raise InvalidInput(NOT_A_WINDOW.format(w))
     except InvalidInput as e:
         raise InvalidSession(p, str(e)) from None
     return d

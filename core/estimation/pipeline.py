@@ -40,7 +40,7 @@ from core.estimation.specular import fit_specular, lobe_consistent, lobe_signifi
 from core.estimation.summary import run_summary
 from core.progress import Ahead, Progress
 from core.scene import SessionGeometry, choose_window
-from core.selection import TH1_DEG, TH2_DEG, check_normal_window
+from core.selection import TH1_DEG, TH2_DEG, check_angles, check_normal_window
 from core.session import Session, check_results_target, inputs_record, is_periodic, make_temp, publish, write_results
 from core.session.lock import SessionLock
 
@@ -79,7 +79,8 @@ class EstimateSettings:
     normal_window: int | str | None = None
 
     def check(self) -> None:
-        """Raise InvalidInput naming the first bad setting."""
+        """Raise InvalidInput naming the first bad setting (the thresholds' range: :func:`check_angles`)."""
+        check_angles(self.th1_deg, self.th2_deg)
         if self.method not in METHODS:
             raise InvalidInput(f"unknown method {self.method!r}: use one of {', '.join(METHODS)}")
         if self.combine not in COMBINES:
@@ -141,12 +142,13 @@ def session_lights(session: Session) -> list[int]:
 def selection_normal_window(session: Session) -> int:
     """The normal window the session's light selection used (``selection.json``), else docs/method.md's 5."""
     sel = session.selection()
-    w = 5 if sel is None else sel.get("normal_window", 5)
+    w = 5 if sel is None else sel.get("normal_window", 5)      # a window at all (Session.selection checks it)
     try:
         check_normal_window(w, auto=False)
-    except InvalidInput:      # the file's fault, not an option's: name the file, not --normal-window
+    except InvalidInput:      # another tool's wider window: name the file, and the option that overrides it
         raise InvalidSession(session.root / "selection.json",
-                             f"normal_window must be an odd integer from 3 to 15, got {w!r}") from None
+                             f"records normal_window {w!r}, wider than the normal fit takes (odd, 3 to 15 pixels): "
+                             f"give --normal-window N") from None
     return int(w)
 
 

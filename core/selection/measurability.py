@@ -14,6 +14,7 @@ Shadow rays of several lights go to embree in one batch.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Generator, Iterable, Sequence
 from dataclasses import dataclass
 
@@ -32,9 +33,22 @@ CHUNK_RAYS = 1 << 20
 
 
 def check_angles(th1_deg: float, th2_deg: float) -> None:
-    """Raise :class:`InvalidInput` unless ``th2 < th1``, both in :data:`core.limits.RANGES` (0.5 .. 89.5 deg)."""
+    """Raise :class:`InvalidInput` unless ``th2 < th1``, both in :data:`core.limits.RANGES` (0.5 .. 89.5 deg):
+    the thresholds a selection or an estimation of ours takes (the command line's, the window's)."""
     for name, v in (("th1", th1_deg), ("th2", th2_deg)):
         limits.check(f"{name}_deg", v, name)
+    check_classes(th1_deg, th2_deg)
+
+
+def check_classes(th1_deg: float, th2_deg: float) -> None:
+    """Raise :class:`InvalidInput` unless ``0 <= th2 < th1 < 90`` deg: thresholds that classify at all.  What a
+    results file records is held to this, not to :func:`check_angles`: another lab's tool may have estimated with
+    a th2 of 0.2 deg, which ``info`` and the pixel inspector must still read."""
+    for name, v in (("th1", th1_deg), ("th2", th2_deg)):
+        if not (math.isfinite(v) and 0 <= v < 90):
+            raise InvalidInput(f"{name} {v:g}: outside 0 .. 90 deg (an angle from the mirror direction that "
+                               f"classifies: 90 deg or more is no specular angle a lobe is told by)",
+                               param=f"{name}_deg")
     if not th2_deg < th1_deg:
         raise InvalidInput(f"th2 ({th2_deg:g} deg) must be smaller than th1 ({th1_deg:g} deg)",
                            param="th1_deg,th2_deg")
@@ -79,7 +93,7 @@ class Measurability:
 
     def with_thresholds(self, th1_deg: float, th2_deg: float) -> Measurability:
         """The same prediction classified with other thresholds (no ray is cast again)."""
-        check_angles(th1_deg, th2_deg)
+        check_classes(th1_deg, th2_deg)
         return Measurability(self.surface, self.measurable, self.shadowed, self.theta_deg,
                              float(th1_deg), float(th2_deg))
 
@@ -125,7 +139,7 @@ def predict(points: np.ndarray, normals: np.ndarray, rig: Rig, mesh: RangeMesh,
     -------
     Measurability.
     """
-    check_angles(th1_deg, th2_deg)
+    check_classes(th1_deg, th2_deg)     # the options' range is the callers' (a results file may record any)
     pts = np.asarray(points, dtype=np.float64)
     nrm = np.asarray(normals, dtype=np.float64)
     h, w = pts.shape[:2]

@@ -22,7 +22,7 @@ from typing import Any
 
 from core.errors import InvalidInput, InvalidSession
 from core.session import atomic
-from core.session.values import is_normal_window
+from core.session.values import NOT_A_WINDOW, is_normal_window
 
 #: the pictures ``select`` writes in ``selection/`` (docs/selection.md)
 PICTURES = ("diffuse_coverage.png", "specular_coverage.png", "diffuse_coverage_all.png",
@@ -62,7 +62,8 @@ def stops_deferred() -> Iterator[None]:
 
 def check_selection(path: Path, d: Any, n_lights: int) -> dict[str, Any]:
     """``d``, the JSON of ``path`` (``selection.json``), or InvalidSession: an object whose ``lights`` (and
-    ``excluded``) are candidates of a rig of ``n_lights``, each once, and whose ``normal_window`` estimate takes."""
+    ``excluded``) are candidates of a rig of ``n_lights``, each once, and whose ``normal_window`` is a window at all
+    (odd, from 3: :func:`core.session.values.is_normal_window`; whether estimate fits with it is estimate's)."""
     if not isinstance(d, dict) or not isinstance(d.get("lights"), list):
         raise InvalidSession(path, "must be an object with a 'lights' list")
     excluded = d.get("excluded", [])
@@ -75,9 +76,9 @@ def check_selection(path: Path, d: Any, n_lights: int) -> dict[str, Any]:
         twice = sorted({x for x in d.get(key, []) if d[key].count(x) > 1})
         if twice:
             raise InvalidSession(path, f"'{key}' lists light {twice[0]} more than once")
-    w = d.get("normal_window", 5)      # estimate's default window: refused here, so info refuses it too
-    if not is_normal_window(w):
-        raise InvalidSession(path, f"normal_window must be an odd integer from 3 to 15, got {w!r}")
+    w = d.get("normal_window", 5)      # another tool's 17 reads (info refused it); estimate says it fits up to 15
+    if not is_normal_window(w, recorded=True):
+        raise InvalidSession(path, NOT_A_WINDOW.format(w))
     return d
 
 

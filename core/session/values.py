@@ -36,12 +36,20 @@ DAMAGED_SCALE = MAX_OVER_SCALE
 
 #: the normal windows an estimation takes: odd sizes in pixels, from the smallest quadratic fit to the largest
 NORMAL_WINDOW_RANGE = (3, 15)
+#: the windows a file may record (another lab's tool may fit wider ones): odd, from 3 (a window of 1 fits no
+#: surface) to the widest image (core.session.folder's 65536 pixels)
+RECORDED_WINDOW_RANGE = (3, 65535)
 
 
-def is_normal_window(w: object) -> bool:
-    """True for an odd integer in :data:`NORMAL_WINDOW_RANGE` (not a bool): the one rule of the CLI, the
-    selection file and the inspector."""
-    lo, hi = NORMAL_WINDOW_RANGE
+#: what a file is told when its window is none (:data:`RECORDED_WINDOW_RANGE`)
+NOT_A_WINDOW = "normal_window: the normal window must be an odd number of pixels from 3 to 65535, got {!r}"
+
+
+def is_normal_window(w: object, *, recorded: bool = False) -> bool:
+    """True for an odd integer in :data:`NORMAL_WINDOW_RANGE` (not a bool): the one rule of the CLI, the window
+    and what fits normals with it; with ``recorded``, in :data:`RECORDED_WINDOW_RANGE`: what a ``selection.json``
+    or ``estimation.json`` may hold and still read (``info`` refused another lab's window of 17)."""
+    lo, hi = RECORDED_WINDOW_RANGE if recorded else NORMAL_WINDOW_RANGE
     return bool(not isinstance(w, bool) and isinstance(w, (int, np.integer)) and lo <= w <= hi and w % 2 == 1)
 
 

@@ -62,10 +62,11 @@ def test_a_column_step_beyond_a_turn_is_read_modulo_360(session_copy, cli, turns
 
 
 # ------------------------------------------------------------------ selection.json
-@pytest.mark.parametrize("window", [2, 1001, "5", True, 3.0, None])
+@pytest.mark.parametrize("window", [2, 1, -3, "5", True, 3.0, None])
 def test_info_refuses_the_selection_window_that_estimate_refuses(session_copy, cli, window):
-    """estimate refused a selection.json whose normal_window is not an odd integer from 3 to 15, naming
-    it, but info (the complete check) said the folder was fine, and the window read it too."""
+    """estimate refused a selection.json whose normal_window is no window (not an odd integer of at least 3),
+    naming it, but info (the complete check) said the folder was fine, and the window read it too.  (A wider
+    window, another tool's 17, reads: tests/cli/test_fuzz13_inputs.py.)"""
     (session_copy / "selection.json").write_text(json.dumps({"lights": [0, 5], "normal_window": window}))
     for command in ("info", "estimate"):
         code, _, err = cli([command, str(session_copy)])

@@ -162,6 +162,6 @@ def test_normal_window_follows_the_selection(tmp_path):
     res = run(estimate_job(folder, "conventional", "w3", use_cache=False, normal_window=3))
     assert res.summary["normal_window"] == 3                       # an explicit window wins
     folder.write_selection({"lights": [27, 33], "normal_window": 4})
-    with pytest.raises(InvalidSession, match=r"selection\.json: normal_window must be an odd integer from 3 to 15"):
+    with pytest.raises(InvalidSession, match=r"selection\.json: normal_window: the normal window must be an odd"):
         run(estimate_job(folder, "conventional", "bad", use_cache=False))     # the file's fault, not an option's
     assert not (folder.root / "bad").exists()

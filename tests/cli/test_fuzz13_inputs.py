@@ -1,0 +1,96 @@
+"""fuzz13: what a file records is held to what makes sense, not to the range of the options.
+
+Round 12 gave the options physical ranges (``--th2`` 0.5 .. 89.5 deg, ``--normal-window`` 3 .. 15), and the
+readers of results and selection files applied the same ranges to what the files record: ``info`` refused
+another lab's ``estimation.json`` estimated with a th2 of 0.2 deg, or a ``selection.json`` whose normal window
+is 17, as broken sessions.  A file is now refused only for values that mean nothing (a negative angle, one of
+90 deg or more, th2 not below th1, a window that is no window); what our tools cannot redo with it, they say.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from core.errors import InvalidSession
+from core.estimation import inspection_job
+from core.progress import run
+from core.session import Session
+from tests.cli.test_bad_input import one_line_error
+
+
+def record(session: Path, **changes: object) -> Path:
+    """Rewrite ``results/estimation.json`` with ``changes`` (``th1_deg``/``th2_deg`` go into its thresholds)."""
+    path = session / "results" / "estimation.json"
+    d = json.loads(path.read_text())
+    for key, value in changes.items():
+        if key.startswith("th"):
+            d["thresholds"][key] = value
+        else:
+            d[key] = value
+    path.write_text(json.dumps(d))
+    return path
+
+
+@pytest.mark.parametrize("changes", [{"th2_deg": 0.2}, {"th1_deg": 0.4, "th2_deg": 0.0}, {"th1_deg": 89.9},
+                                     {"normal_window": 17}, {"normal_window": 101}])
+def test_info_reads_results_recorded_with_settings_beyond_the_options(session_copy, cli, changes):
+    record(session_copy, **changes)
+    ran = cli(["info", str(session_copy)])
+    assert ran.code == 0, ran.err
+    assert "inputs    results: current" in ran.out
+
+
+@pytest.mark.parametrize("changes, said", [
+    ({"th2_deg": -1.0}, "th2 -1: outside 0 .. 90 deg"),
+    ({"th1_deg": 90}, "th1 90: outside 0 .. 90 deg"),
+    ({"th1_deg": 1e300}, "th1 1e+300: outside 0 .. 90 deg"),
+    ({"th1_deg": 5.0, "th2_deg": 5.0}, "th2 (5 deg) must be smaller than th1 (5 deg)"),
+    ({"normal_window": 1}, "the normal window must be an odd number of pixels from 3 to 65535, got 1"),
+    ({"normal_window": 16}, "got 16"),
+])
+def test_info_refuses_recorded_settings_that_mean_nothing(session_copy, cli, changes, said):
+    path = record(session_copy, **changes)
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, str(path), said)
+
+
+def test_the_inspector_classifies_with_a_small_recorded_threshold(session_copy):
+    """The pixel inspector redoes the classification with the recorded thresholds: 0.2 deg classifies."""
+    record(session_copy, th2_deg=0.2, th1_deg=0.4)
+    inspection = run(inspection_job(Session.open(session_copy)))
+    assert (inspection.th1_deg, inspection.th2_deg) == (0.4, 0.2)
+
+
+def test_the_inspector_says_it_cannot_fit_a_wider_recorded_window(session_copy):
+    path = record(session_copy, normal_window=17)
+    with pytest.raises(InvalidSession, match=r"records normal_window 17: the pixel inspector fits normals again "
+                                             r"with odd windows of 3 to 15 pixels only") as e:
+        run(inspection_job(Session.open(session_copy)))
+    assert e.value.path == path
+
+
+def test_a_selection_with_a_wider_window_reads_and_estimate_asks_for_one(session_copy, cli):
+    """Another tool's selection.json with a normal window of 17: info reads it; estimate, which fits normals
+    with it, names the file and the option that sets a window it fits; with the option it estimates."""
+    sel = session_copy / "selection.json"
+    sel.write_text(json.dumps({"lights": [0, 5, 20], "normal_window": 17}))
+    assert cli(["info", str(session_copy)]).code == 0
+    code, _, err = cli(["estimate", str(session_copy), "--results", "r17"])
+    one_line_error(code, err, str(sel), "records normal_window 17, wider than the normal fit takes", "--normal-window")
+    assert not (session_copy / "r17").exists()
+    ran = cli(["estimate", str(session_copy), "--results", "r17", "--normal-window", "5"])
+    assert ran.code == 0, ran.err
+    assert json.loads((session_copy / "r17" / "estimation.json").read_text())["lights"] == [0, 5, 20]
+
+
+@pytest.mark.parametrize("argv, option", [(["estimate", "{s}", "--th2", "0.2", "--results", "r"], "--th2"),
+                                          (["select", "{s}", "--th1", "89.9"], "--th1")])
+def test_the_options_keep_their_range(session_copy, cli, argv, option):
+    """What our estimate and select take is still 0.5 .. 89.5 deg (estimate checked it only when it classified:
+    now before the geometry is built)."""
+    code, _, err = cli([a.format(s=session_copy) for a in argv])
+    one_line_error(code, err, option, "outside 0.5 .. 89.5 deg")
+    assert not (session_copy / "r").exists()
