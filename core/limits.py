@@ -34,11 +34,15 @@ RANGES: dict[str, Range] = {
     "fit_below_deg": _ANGLE,
     "tr": Range(0.01, 1.0, "", "a share of what all candidates reach, from 1 % to all of it"),
     "tr_diffuse": Range(0.01, 1.0, "", "a share of what all candidates reach, from 1 % to all of it"),
+    # for a sensor_full_scale of 2 (the default): scaled by 2 / full scale (exposure_range), as textures are
     "exposure": Range(1e-6, 1e6, "", "beyond, every pixel of the picture is black or white"),
     "scale": Range(1e-9, 1e9, "", "the difference drawn white; every estimated value lies within 1e-9 .. 1e9"),
     "rate_mm_s": Range(0.01, 1e5, "mm/s", "no light mover moves slower or faster"),
-    "light_intensity": Range(1e-3, 1e15, "", "beyond, a white patch 1 mm to 100 m away reads past any 32-bit float"),
-    "sensor_full_scale": Range(1e-6, 1e9, "", "beyond, the textures' values are no 32-bit float sensor reading"),
+    # any units (W/sr, DN, photons): what overflows is the 32-bit irradiance I / d^2 and a texture's 32-bit values
+    "light_intensity": Range(1e-20, 1e30, "", "the 32-bit irradiance I / d^2 from 1 mm to 100 m away must stay a "
+                             "normal float with its 7 digits (1e-30 .. 1e30)"),
+    "sensor_full_scale": Range(1e-30, 1e30, "", "32-bit textures must hold a reading from 1e-7 of it (noise) to 1000 "
+                               "times it (the reader's bound) as normal floats"),
     "head_mm": Range(-1e5, 1e5, "mm", "100 m from the centre of the scan volume is no place on a scanner"),
     "column_step_deg": Range(1e-4, 360.0, "deg", "columns closer than 1e-4 deg lie at one angle in 64-bit floats"),
 }
@@ -53,6 +57,13 @@ def problem(name: str, value: float) -> str | None:
         return None
     unit = f" {r.unit}" if r.unit else ""
     return f"{value:g}: outside {r.lo:g} .. {r.hi:g}{unit} ({r.why})"
+
+
+def exposure_range(full_scale: float) -> tuple[float, float]:
+    """The exposures (``render --exposure``) that show a session whose sensor saturates at ``full_scale``: those of
+    :data:`RANGES` for the default full scale of 2, scaled with it (a rig in W/m^2/sr reads 1e-9 where DN read 1e3)."""
+    r = RANGES["exposure"]
+    return r.lo * 2.0 / full_scale, r.hi * 2.0 / full_scale
 
 
 def check(name: str, value: float, said: str | None = None) -> float:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from core import limits
 from core.errors import InvalidInput
 from core.relight import Relighter, light_inside, parse_light, parse_view, render, view_camera
 from core.session import Session, check_output_file, images, refuse_session_files
@@ -26,11 +27,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-shadows", action="store_true", help="no cast shadows")
     p.add_argument("--results", type=options.results_folder, default="results", metavar="NAME",
                    help="maps folder (default results)")
-    p.add_argument("--exposure", type=options.within("exposure"), default=None, metavar="K",
+    p.add_argument("--exposure", type=options.positive, default=None, metavar="K",
                    help="scale linear values by K before sRGB encoding (default: auto)")
     p.add_argument("--out", required=True, metavar="FILE.png", help="image to write (.png, or .exr for linear values)")
     p.add_argument("--replace", action="store_true",
                    help="write over an existing FILE (by default an existing file is never replaced)")
+
+
+def check_exposure(exposure: float | None, full_scale: float) -> None:
+    """InvalidInput naming ``--exposure`` when it shows every pixel black or white: the range of
+    :func:`core.limits.exposure_range` for the rig's ``sensor_full_scale`` (textures in W/m^2/sr need 1e9)."""
+    lo, hi = limits.exposure_range(full_scale)
+    if exposure is not None and not lo <= exposure <= hi:
+        why = limits.RANGES["exposure"].why
+        rig = "" if full_scale == 2.0 else f" for this rig's sensor_full_scale {full_scale:g}"
+        raise InvalidInput(f"--exposure {exposure:g}: outside {lo:g} .. {hi:g}{rig} ({why})", param="exposure")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     options.check_session_memory(session, NAME, extra=size[0] * size[1] * options.RENDER_BYTES_PER_PIXEL)
     refuse_session_files(session, out)
     check_output_file(out, replace=args.replace)   # then an existing file, unless --replace
+    check_exposure(args.exposure, session.rig.full_scale)
     options.check_results(session, args.results, NAME)
     rl = Relighter.from_session(session, args.results)
     camera, light_world = view_camera(rl, args.view, light, size)

@@ -107,7 +107,7 @@ def _rig(**changes) -> dict:
 @pytest.mark.parametrize("changes, says", [
     ({"column_angles_deg": {"start": 0, "step": 1e-300}}, "column_angles_deg.step 1e-300: by 1e-300: outside"),
     ({"column_angles_deg": {"start": 0, "step": 359.99999}}, "column_angles_deg.step 359.99999: by"),
-    ({"light_intensity": 1e-30}, "light_intensity 1e-30: outside 0.001 .. 1e+15"),
+    ({"light_intensity": 1e-30}, "light_intensity 1e-30: outside 1e-20 .. 1e+30"),
     ({"light_intensity": 1e300}, "light_intensity 1e+300: outside"),
     ({"sensor_full_scale": 1e-300}, "sensor_full_scale 1e-300: outside"),
     ({"sensor_full_scale": 0}, "sensor_full_scale 0: outside"),

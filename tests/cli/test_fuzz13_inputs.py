@@ -12,12 +12,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from core.errors import InvalidSession
 from core.estimation import inspection_job
 from core.progress import run
-from core.session import Session
+from core.session import RGB, Session, images
 from tests.cli.test_bad_input import one_line_error
 
 
@@ -94,3 +95,54 @@ def test_the_options_keep_their_range(session_copy, cli, argv, option):
     code, _, err = cli([a.format(s=session_copy) for a in argv])
     one_line_error(code, err, option, "outside 0.5 .. 89.5 deg")
     assert not (session_copy / "r").exists()
+
+
+# ------------------------------------------------------------------ rigs in other units
+def in_units(session: Path, k: float) -> Path:
+    """``session`` with its textures, ``light_intensity`` and ``sensor_full_scale`` times ``k``: the same scan in
+    other units (W/sr and W/m^2/sr: 1e-12; 16-bit DN with the intensity in arbitrary units: 1e4 and up)."""
+    manifest = session / "session.json"
+    m = json.loads(manifest.read_text())
+    m["rig"]["light_intensity"] *= k
+    m["rig"]["sensor_full_scale"] = m["rig"].get("sensor_full_scale", 2.0) * k
+    manifest.write_text(json.dumps(m))
+    for entry in m["textures"]:
+        p = session / entry["file"]
+        images.write_exr(p, (images.read_channels(p, RGB) * k).astype(np.float32), RGB)
+    return session
+
+
+@pytest.mark.parametrize("k", [1e-12, 1e-20, 1e12])
+def test_a_rig_in_other_units_estimates_the_same_maps(session_copy, cli, k):
+    """Round 12's ranges (light_intensity 1e-3 .. 1e15, sensor_full_scale 1e-6 .. 1e9) refused these rigs
+    as broken sessions; the estimate does not depend on the units (a relative 1e-7 here)."""
+    in_units(session_copy, k)
+    assert cli(["info", str(session_copy)]).code == 0
+    ran = cli(["estimate", str(session_copy), "--results", "units"])
+    assert ran.code == 0, ran.err
+    a, b = (images.read_channels(session_copy / name / "albedo.exr", RGB) for name in ("results", "units"))
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    assert np.nanmax(np.abs(a - b)) < 1e-5 * np.nanmax(a)
+
+
+def test_render_takes_the_exposure_of_the_rigs_units(session_copy, cli, tmp_path):
+    """--exposure was 1e-6 .. 1e6 whatever the units: a rig in W/m^2/sr (full scale 2e-12) needs 1e12."""
+    in_units(session_copy, 1e-12)
+    assert cli(["estimate", str(session_copy)]).code == 0        # the maps record the rig: estimated again
+    render = ["render", str(session_copy), "--light", "0,0,200", "--size", "16x16", "--out"]
+    assert cli([*render, str(tmp_path / "a.png"), "--exposure", "1e12"]).code == 0
+    code, _, err = cli([*render, str(tmp_path / "b.png"), "--exposure", "1"])
+    one_line_error(code, err, "--exposure 1: outside 1e+06 .. 1e+18 for this rig's sensor_full_scale 2e-12",
+                   command="render")
+    assert not (tmp_path / "b.png").exists()
+
+
+@pytest.mark.parametrize("changes, says", [({"light_intensity": 1e-25}, "light_intensity 1e-25: outside 1e-20"),
+                                           ({"sensor_full_scale": 1e35}, "sensor_full_scale 1e+35: outside")])
+def test_a_rig_past_what_32_bit_floats_hold_is_still_refused(session_copy, cli, changes, says):
+    manifest = session_copy / "session.json"
+    m = json.loads(manifest.read_text())
+    m["rig"].update(changes)
+    manifest.write_text(json.dumps(m))
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, str(manifest), says, command="info")
