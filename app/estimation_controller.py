@@ -40,9 +40,8 @@ from core.estimation import (
 )
 from core.estimation.remarks import remarks
 from core.progress import Progress
-from core.relight import session_residuals, write_residuals
+from core.relight.residuals import residuals_job
 from core.session import Session
-from core.session.lock import SessionLock, clean_stale
 from core.session.provenance import InputsCheck
 from core.session.results import absent_map
 
@@ -138,15 +137,6 @@ def background(job: Generator[Any, None, Any], *, partials: bool = False) -> Gen
 def with_partials(job: Generator[Any, None, Any]) -> Generator[Any, None, Any]:
     """:func:`background` with the maps of finished stages (:class:`Partial`)."""
     return background(job, partials=True)
-
-
-def residuals_job(session: Session, results: str) -> Generator[Progress, None, list]:
-    """Job: re-render every captured texture from the maps and write the residuals (as the CLI does), holding the
-    session's writer lock (the window wrote them without it, beside a running ``estimate`` of the same folder)."""
-    with SessionLock(session.root, "the window's residuals"):
-        clean_stale(session.root)
-        res = yield from session_residuals(session, results)
-        return write_residuals(session, res)
 
 
 class EstimationController(QObject):

@@ -206,6 +206,7 @@ def _quiet_sigint() -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run one command: its exit code (0, 2 bad input or lost output, 130 interrupted, 128 + N a signal)."""
     command = "reflectscan"
+    given = list(sys.argv[1:] if argv is None else argv)     # the names an error line escapes whole
     taken: list[signal.Signals] = []
     hook = sys.unraisablehook
     streams.open_standard_descriptors()
@@ -239,10 +240,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as e:                 # Terminated too
         return _stopped(command, e)
     except ReflectScanError as e:
-        print(f"{command}: error: {_one_line(_with_option(e))}", file=sys.stderr)
+        print(f"{command}: error: {_one_line(_with_option(e), streams.named(given, e))}", file=sys.stderr)
         return 2
     except OSError as e:
-        print(f"{command}: error: {_one_line(os_error_text(e))}", file=sys.stderr)
+        print(f"{command}: error: {_one_line(os_error_text(e), streams.named(given, e))}", file=sys.stderr)
         return 2
     except Exception as e:
         stop = _interrupt_behind(e)

@@ -14,20 +14,30 @@ import logging
 import os
 import re
 import sys
+from collections.abc import Sequence
 from typing import Any, TextIO
 
 
 class GuardedStream:
     """A text stream whose ``write`` and ``flush`` never raise ``OSError``: after the first failure
     (kept in ``failed``) everything written is dropped.  ``stream`` may be None (a stream Python found
-    closed at start: output to it is dropped without a word, as it was)."""
+    closed at start: output to it is dropped without a word, as it was).
 
-    def __init__(self, stream: TextIO | None, name: str):
+    With ``lines`` (stdout), a write that does not end a line, the text of a ``print`` (its line end comes as
+    a write of its own), has its control characters escaped (:func:`reflectscan.options.shown`): a session
+    folder named across two lines printed ``wrote /data/a`` and a second line ``b/results`` that a script read
+    as another output.  A write that ends a line (argparse's help) is a block of lines and passes as it is."""
+
+    def __init__(self, stream: TextIO | None, name: str, *, lines: bool = False):
         self.stream = stream
         self.name = name
         self.failed: OSError | None = None
+        self.lines = lines
 
     def write(self, text: str) -> int:
+        if self.lines and not text.endswith("\n"):
+            from reflectscan.options import shown
+            text = shown(text)
         if self.stream is not None and self.failed is None:
             try:
                 self.stream.write(text)
@@ -79,7 +89,7 @@ def guard() -> tuple[TextIO, TextIO]:
     """Put :class:`GuardedStream` in place of ``sys.stdout`` and ``sys.stderr``; returns the two replaced."""
     before = (sys.stdout, sys.stderr)
     if not isinstance(sys.stdout, GuardedStream):
-        sys.stdout = GuardedStream(sys.stdout, "stdout")   # type: ignore[assignment]
+        sys.stdout = GuardedStream(sys.stdout, "stdout", lines=True)   # type: ignore[assignment]
     if not isinstance(sys.stderr, GuardedStream):
         sys.stderr = GuardedStream(sys.stderr, "stderr")   # type: ignore[assignment]
     return before
@@ -93,11 +103,26 @@ def restore(before: tuple[TextIO, TextIO]) -> None:
     sys.stdout, sys.stderr = before
 
 
-def one_line(text: str) -> str:
+def one_line(text: str, names: Sequence[str] = ()) -> str:
     """``text`` on one line: runs of ASCII white space as one space, every other control or separator escaped
-    (``str.split`` took a no-break space or U+2028 in a file's name for a space, and misnamed the file)."""
+    (``str.split`` took a no-break space or U+2028 in a file's name for a space, and misnamed the file).
+
+    ``names`` (the command's arguments, the file an error names) are escaped whole first: a folder named
+    across two lines (``a\\nb``) was written ``a b``, a folder that is not there."""
     from reflectscan.options import shown
+    for name in sorted({n for n in names if re.search(r"[\t\n\r\f\v]", n)}, key=len, reverse=True):
+        text = text.replace(name, shown(name))
     return shown(re.sub(r"[ \t\n\r\f\v]+", " ", text).strip()) or "unknown error"
+
+
+def named(argv: Sequence[str], error: BaseException) -> list[str]:
+    """The names an error line may hold as they were given: each argument, as a path made absolute and
+    normalised, and the file an error names (``path``, ``filename``)."""
+    names = [str(x) for x in (getattr(error, "path", None), getattr(error, "filename", None),
+                              getattr(error, "filename2", None)) if x is not None]
+    for a in argv:
+        names += [a, os.path.normpath(a), os.path.abspath(a)] if a else []
+    return names
 
 
 class EscapedLines(logging.Handler):

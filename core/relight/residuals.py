@@ -24,6 +24,7 @@ from core.errors import InvalidInput
 from core.progress import Progress
 from core.relight.relighter import Relighter
 from core.session import RGB, Rig, Session, atomic, images, rotation_y, swap
+from core.session.lock import SessionLock, clean_stale
 
 #: head angles at which the interreflection is solved by default (at most W)
 DEFAULT_ANGLE_SAMPLES = 32
@@ -269,6 +270,16 @@ def write_residuals(session: Session, res: Residuals) -> list[Path]:
     swap.publish_pair(targets[0].parent if targets else summary.parent / FOLDER, summary, res.to_json(), draw,
                       swap.PAIRS[FOLDER][0], undefined_as_null=True)
     return targets + [summary]
+
+
+def residuals_job(session: Session, results: str, holder: str = "the window's residuals"
+                  ) -> Generator[Progress, None, list[Path]]:
+    """Job: :func:`session_residuals` and :func:`write_residuals` under the session's writer lock, held as
+    ``holder`` (the window's took none, beside a running ``estimate`` of the folder); returns the files written."""
+    with SessionLock(session.root, holder):
+        clean_stale(session.root)         # a residuals run a SIGKILL stopped among its renames is completed
+        res = yield from session_residuals(session, results)
+        return write_residuals(session, res)
 
 
 def _resolved(path: Path) -> Path:

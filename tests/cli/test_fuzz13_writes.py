@@ -87,8 +87,10 @@ def test_residuals_killed_with_the_old_maps_aside_get_them_back(with_residuals, 
 
 def test_the_windows_residuals_wait_for_the_lock(session_copy):
     """The window's residuals job wrote without the writer lock, beside a running ``estimate`` of the folder."""
-    from app.estimation_controller import residuals_job
+    from app.estimation_controller import residuals_job as window_job
     from core.errors import InvalidInput
+    from core.relight.residuals import residuals_job
+    assert window_job is residuals_job
     from core.session import Session
     before = sorted(p.relative_to(session_copy) for p in session_copy.rglob("*"))
     with SessionLock(session_copy, "reflectscan estimate"), pytest.raises(InvalidInput, match="in use by another"):
