@@ -20,6 +20,7 @@ from core.errors import InvalidInput, InvalidSession
 from core.session import atomic, images, jsonio, swap
 from core.session.folder import RGB
 from core.session.lock import clean_stale
+from core.session.pngcodes import read_png_codes
 
 #: longest results folder name (UTF-8 bytes): its hidden siblings add up to 22 bytes, file names take 255
 MAX_NAME_BYTES = 200
@@ -142,18 +143,15 @@ def read_codes(path: Path, width: int, height: int) -> np.ndarray | None:
     Raises
     ------
     InvalidSession naming a file that is not one 8-bit channel of ``width`` x ``height`` codes
-    0 .. n - 1 (``docs/session_format.md``, "What is in the folder").
+    0 .. n - 1 (``docs/session_format.md``, "What is in the folder"), in any lossless PNG form of one
+    channel (1, 2 or 4 bits, a palette whose indices are the codes: :func:`core.session.pngcodes.read_png_codes`).
     """
     if not os.path.lexists(path):
         return None
     spec = images.image_header(path)
-    if spec.nchannels != 1:
-        raise InvalidSession(path, f"has {spec.nchannels} channels, expected one 8-bit channel of codes")
-    if str(spec.format) != "uint8":
-        raise InvalidSession(path, f"holds {spec.format} pixel data, expected 8-bit codes")
     if (spec.width, spec.height) != (width, height):
         raise InvalidSession(path, f"is {spec.width} x {spec.height}, the session {width} x {height}")
-    codes = images.read_uint8(path)[..., 0]
+    codes = read_png_codes(path, images.read_uint8(path))
     n = CODE_MAPS.get(path.name, 256)
     if codes.max(initial=0) >= n:
         bad = int(np.count_nonzero(codes >= n))

@@ -217,7 +217,7 @@ def _png(path: Path, data: np.ndarray, fmt: Any = oiio.UINT8) -> None:
 
 @pytest.mark.parametrize("name, data, fmt, problem", [
     ("specular_status.png", np.ones((H, W, 3), np.uint8), oiio.UINT8, "3 channels"),
-    ("specular_status.png", np.ones((H, W, 1), np.uint16), oiio.UINT16, "uint16"),
+    ("specular_status.png", np.ones((H, W, 1), np.uint16), oiio.UINT16, "holds 16-bit samples"),
     ("specular_status.png", np.ones((H // 2, W, 1), np.uint8), oiio.UINT8, f"is {W} x {H // 2}"),
     ("specular_status.png", np.full((H, W, 1), 200, np.uint8), oiio.UINT8, "code 200"),
     ("completed_geometry.png", np.full((H, W, 1), 3, np.uint8), oiio.UINT8, "code 3"),
