@@ -154,8 +154,10 @@ class Session:
                                  "is a file, not a session folder" if root.is_file() else "is not a folder")
         mpath = root / MANIFEST
         if not mpath.exists():
+            other = "manifest is missing: this is not a scan session folder" if jsonio.near_miss(mpath) is None \
+                else jsonio.missing("manifest", mpath, f"rename it {MANIFEST}")
             raise InvalidSession(mpath, "is a link that leads nowhere (a loop, a missing target)" if mpath.is_symlink()
-                                 else "manifest is missing: this is not a scan session folder")
+                                 else other)
         manifest = jsonio.load(mpath, "manifest")
         _check_manifest(mpath, manifest)
         try:

@@ -20,7 +20,7 @@ import OpenImageIO as oiio
 
 from core.errors import InvalidInput, InvalidSession
 from core.session.atomic import atomic_path
-from core.session.jsonio import check_regular_file
+from core.session.jsonio import check_regular_file, missing
 
 FLOAT_FORMATS = {"float", "half", "double"}
 #: the OpenImageIO format a file of each suffix must hold
@@ -76,7 +76,7 @@ def image_header(path: str | Path) -> oiio.ImageSpec:
     """The spec of an image file, or :class:`InvalidSession` naming the file."""
     path = Path(path)
     if not os.path.lexists(path):
-        raise InvalidSession(path, "image file is missing")
+        raise InvalidSession(path, missing("image file", path))
     check_regular_file(path, "image file")
     inp = oiio.ImageInput.open(_oiio_path(path))
     if inp is None:

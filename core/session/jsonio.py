@@ -15,6 +15,7 @@ import math
 import os
 import stat
 import sys
+import unicodedata
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +27,45 @@ MAX_DEPTH = 32
 MAX_BYTES = 16 * 1024 * 1024
 
 
+def missing(what: str, path: Path, fix: str = "rename the file or correct the manifest") -> str:
+    """``"WHAT is missing"``, with the file that is there under the name in another letter case or Unicode form
+    (:func:`near_miss`): a folder from a lab on Windows or macOS, whose file systems do not tell them apart."""
+    other = near_miss(path)
+    if other is None:
+        return f"{what} is missing"
+    nfc = unicodedata.normalize("NFC", str(other)) == unicodedata.normalize("NFC", str(path))
+    how = "Unicode form (NFC, NFD)" if nfc else "letter case"
+    return f"{what} is missing ({other} is there: the names differ in {how}, which this file system tells apart; {fix})"
+
+
+def near_miss(path: Path) -> Path | None:
+    """The one existing path that is ``path`` up to letter case and Unicode normalisation (NFC, NFD) of each
+    missing component, or None (none, or more than one, so that no guess is made)."""
+    def same(a: str) -> str:
+        return unicodedata.normalize("NFC", a).casefold()
+
+    found = Path(path.anchor) if path.is_absolute() else Path()
+    for part in path.parts[1:] if path.is_absolute() else path.parts:
+        if os.path.lexists(found / part) or part in (".", ".."):
+            found = found / part
+            continue
+        try:
+            hits = [e for e in os.listdir(found) if same(e) == same(part)]
+        except OSError:
+            return None
+        if len(hits) != 1:
+            return None
+        found = found / hits[0]
+    return found if found != path else None
+
+
 def check_regular_file(path: str | Path, what: str = "file") -> Path:
     """``path`` if it is a regular file (symlinks followed), else InvalidSession saying what it is."""
     path = Path(path)
     try:
         mode = os.stat(path).st_mode
     except FileNotFoundError:
-        raise InvalidSession(path, f"{what} is missing") from None
+        raise InvalidSession(path, missing(what, path)) from None
     except (OSError, ValueError) as e:
         raise InvalidSession(path, f"{what} cannot be read ({getattr(e, 'strerror', None) or e})") from None
     if stat.S_ISDIR(mode):

@@ -146,3 +146,42 @@ def test_a_rig_past_what_32_bit_floats_hold_is_still_refused(session_copy, cli, 
     manifest.write_text(json.dumps(m))
     code, _, err = cli(["info", str(session_copy)])
     one_line_error(code, err, str(manifest), says, command="info")
+
+
+# ------------------------------------------------------------------ names from case-insensitive file systems
+@pytest.mark.parametrize("rename, shown, how", [
+    ("textures", "Textures", "letter case"),
+    ("textures/light_05.exr", "textures/LIGHT_05.exr", "letter case"),
+    ("session.json", "Session.JSON", "letter case"),
+])
+def test_a_name_that_differs_only_in_case_names_the_file_that_is_there(session_copy, cli, rename, shown, how):
+    """A folder from a lab on Windows or macOS (their file systems do not tell case apart): the manifest's
+    ``textures/light_05.exr`` is ``textures/LIGHT_05.exr`` there, and was simply "missing" here."""
+    (session_copy / rename).rename(session_copy / shown)
+    code, _, err = cli(["info", str(session_copy)])
+    wanted = "light_00.exr" if rename == "textures" else Path(rename).name
+    line = one_line_error(code, err, f"{wanted}: ", f"{session_copy / shown}", f" is there: the names differ in {how}",
+                          command="info")
+    assert ("rename it session.json" in line) == (rename == "session.json")
+
+
+def test_a_name_in_another_unicode_form_names_the_file_that_is_there(session_copy, cli):
+    """macOS writes names decomposed (NFD: i + combining diaeresis); the manifest holds them composed (NFC)."""
+    import unicodedata
+    manifest = session_copy / "session.json"
+    m = json.loads(manifest.read_text())
+    m["textures"][0]["file"] = "textures/l\u00efght_00.exr"
+    manifest.write_text(json.dumps(m))
+    nfd = unicodedata.normalize("NFD", "l\u00efght_00.exr")
+    (session_copy / "textures" / "light_00.exr").rename(session_copy / "textures" / nfd)
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, str(session_copy / "textures" / nfd), "differ in Unicode form (NFC, NFD)", command="info")
+
+
+def test_two_names_that_differ_in_case_are_no_guess(session_copy, cli):
+    texture = session_copy / "textures" / "light_05.exr"
+    texture.rename(texture.with_name("LIGHT_05.exr"))
+    (texture.with_name("Light_05.exr")).write_bytes(b"x")
+    code, _, err = cli(["info", str(session_copy)])
+    line = one_line_error(code, err, str(texture), "image file is missing", command="info")
+    assert "is there" not in line

@@ -117,7 +117,7 @@ def test_two_references_of_one_name_get_a_copy_each(estimated_once, tmp_path, cl
     ('{"thresholds": {"th1_deg": 95, "th2_deg": 8}}', "th1"),
     ('{"thresholds": {"th2_deg": -1}}', "th2"),
     ('{"normal_window": 2}', "normal window"),
-    ('{"normal_window": 17}', "normal window"),
+    ('{"normal_window": 16}', "normal window"),     # 17 reads (another tool's wider window): test_fuzz13_inputs.py
 ])
 def test_info_refuses_the_summary_values_the_inspector_refuses(session_copy, cli, text, says):
     summary = session_copy / "results" / "estimation.json"
