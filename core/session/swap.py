@@ -110,12 +110,24 @@ def publish_pair(folder: Path, target: Path, data: Any, draw: Callable[[Path], N
     except OSError as e:       # a read-only disk: name what was to be written, not the hidden stage
         raise InvalidInput(f"{folder}: cannot write it ({e.strerror or e})") from None
     try:
-        draw(stage)
-        atomic.write_json(stage / pending, data, undefined_as_null=undefined_as_null)
+        try:
+            draw(stage)
+            atomic.write_json(stage / pending, data, undefined_as_null=undefined_as_null)
+        except OSError as e:        # a full disk names the file asked for, not the hidden stage's
+            raise _named_outside(e, stage, folder, {pending: target}) from None
         with stops_deferred():
             _swap(stage, folder, target, pending)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+def _named_outside(e: OSError, stage: Path, folder: Path, renamed: dict[str, Path]) -> OSError:
+    """``e`` naming, for a file of ``stage``, the file of ``folder`` it was to become (``renamed`` by name: the
+    pending JSON becomes its target); ``e`` itself for any other file."""
+    if not e.filename or not Path(str(e.filename)).is_relative_to(stage):
+        return e
+    inside = Path(str(e.filename)).relative_to(stage)
+    return OSError(e.errno, e.strerror, str(renamed.get(str(inside), folder / inside)))
 
 
 def check_pictures_folder(folder: Path) -> None:

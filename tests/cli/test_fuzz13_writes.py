@@ -96,3 +96,18 @@ def test_the_windows_residuals_wait_for_the_lock(session_copy):
     with SessionLock(session_copy, "reflectscan estimate"), pytest.raises(InvalidInput, match="in use by another"):
         next(residuals_job(Session.open(session_copy), "results"))
     assert sorted(p.relative_to(session_copy) for p in session_copy.rglob("*")) == before
+
+
+@pytest.mark.parametrize("command, named", [("residuals", "results/residuals/light_00.exr"),
+                                            ("select", "selection/")])
+def test_a_full_disk_under_a_staged_publication_names_the_file_asked_for(with_residuals, command, named):
+    """A full disk while ``residuals`` or ``select`` wrote into its hidden stage named the stage's file
+    (``results/.tmp-residuals-lmui0p70/light_40.exr``), a name the user never sees; the rest is kept."""
+    from tests.cli.conftest import REFLECTSCAN
+    from tests.cli.test_bad_input import one_line_error
+    from tests.cli.test_fuzz7_disk import run_limited
+    before = sorted(p.relative_to(with_residuals) for p in with_residuals.rglob("*") if p.name != ".reflectscan.lock")
+    ran = run_limited(1000, *REFLECTSCAN, command, str(with_residuals))
+    line = one_line_error(ran.code, ran.err, str(with_residuals / named), command=command)
+    assert ".tmp-" not in line
+    assert sorted(p.relative_to(with_residuals) for p in with_residuals.rglob("*")) == before
