@@ -62,6 +62,7 @@ class SessionLock:
         except OSError as e:
             raise InvalidInput(f"{self.folder}: cannot create the session folder ({e.strerror or e})") from None
         for _ in range(20):
+            existed = os.path.lexists(self.path)
             fd = _open_lock(self.path, os.O_RDWR | os.O_CREAT)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -70,6 +71,12 @@ class SessionLock:
                 os.close(fd)
                 raise InvalidInput(f"{self.folder} is in use by another writer ({holder}); "
                                    f"wait for it to finish") from None
+            except OSError as e:        # a file system that takes no lock (NFS without its lock daemon: ENOLCK)
+                os.close(fd)
+                self._undo(made=not existed)
+                raise InvalidInput(f"{self.path}: cannot lock the session folder ({e.strerror or e}): its file "
+                                   f"system takes no lock, and another writer could not be kept out; copy the "
+                                   f"session to a local disk") from None
             try:
                 same = os.fstat(fd).st_ino == os.lstat(self.path).st_ino
             except FileNotFoundError:
@@ -80,6 +87,14 @@ class SessionLock:
                 return self
             os.close(fd)
         raise InvalidInput(f"{self.path}: cannot lock the session folder (it keeps changing)")
+
+    def _undo(self, *, made: bool) -> None:
+        """Remove the lock file this writer ``made``, and the folder it made, when the lock was not taken."""
+        with contextlib.suppress(OSError):
+            if made:
+                self.path.unlink()
+            if self.created:
+                self.folder.rmdir()
 
     def _write_holder(self) -> None:
         text = (f"pid {os.getpid()} on {socket.gethostname()}, {self.command}, "
@@ -139,6 +154,8 @@ def check_unlocked(folder: str | Path) -> None:
     except BlockingIOError:
         raise InvalidInput(f"{folder} is in use by another writer ({_read_holder(fd)}); wait for it to "
                            f"finish") from None
+    except OSError:      # no lock on that file system: the writer's own lock says so, naming it
+        pass
     finally:
         os.close(fd)
 

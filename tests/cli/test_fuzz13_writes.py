@@ -9,6 +9,7 @@ stayed beside the old ``residuals.json`` for good, after the first the old maps 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -111,3 +112,27 @@ def test_a_full_disk_under_a_staged_publication_names_the_file_asked_for(with_re
     line = one_line_error(ran.code, ran.err, str(with_residuals / named), command=command)
     assert ".tmp-" not in line
     assert sorted(p.relative_to(with_residuals) for p in with_residuals.rglob("*")) == before
+
+
+@pytest.mark.parametrize("command", ["estimate", "residuals", "select"])
+def test_a_file_system_that_takes_no_lock_is_named_with_what_to_do(session_copy, cli, monkeypatch, command):
+    """NFS without its lock daemon answers flock with ENOLCK: the writer ended with "error: No locks
+    available", naming no file."""
+    import errno
+    import fcntl
+
+    from core.session import lock
+    from tests.cli.test_bad_input import one_line_error
+    real = fcntl.flock
+
+    def flock(fd, op):
+        if op & fcntl.LOCK_EX:
+            raise OSError(errno.ENOLCK, os.strerror(errno.ENOLCK))
+        return real(fd, op)
+
+    monkeypatch.setattr(lock.fcntl, "flock", flock)
+    before = sorted(p.relative_to(session_copy) for p in session_copy.rglob("*"))
+    code, _, err = cli([command, str(session_copy)])
+    one_line_error(code, err, str(session_copy / ".reflectscan.lock"), "No locks available",
+                   "copy the session to a local disk", command=command)
+    assert sorted(p.relative_to(session_copy) for p in session_copy.rglob("*")) == before
