@@ -161,6 +161,25 @@ def write_json(target: str | Path, obj: Any, *, undefined_as_null: bool = False)
     write_bytes(target, (jsonio.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode("utf-8", "surrogateescape"))
 
 
+#: characters no Windows file name holds (with the controls 0-31), and its reserved device names
+NOT_PORTABLE = set('<>:"\\|?*')
+WINDOWS_DEVICES = {"CON", "PRN", "AUX", "NUL", *(f"COM{i}" for i in range(1, 10)), *(f"LPT{i}" for i in range(1, 10))}
+
+
+def portable_problem(name: str) -> str | None:
+    """Why a name we create inside a session (a results folder, a compare stem) is no name on every system a
+    session is copied to (Windows refuses these characters, a trailing space or dot, ``NUL`` or ``com1.png``;
+    a tab or line break breaks scripts), or None."""
+    bad = sorted({c for c in name if c in NOT_PORTABLE or ord(c) < 32 or ord(c) == 127})
+    if bad:
+        return f"holds {', '.join(repr(c) for c in bad)}, which Windows file names cannot hold"
+    if name.endswith((" ", ".")):
+        return "ends in a space or a dot, which Windows drops from file names"
+    if name.split(".")[0].upper().rstrip() in WINDOWS_DEVICES:
+        return f"is {name.split('.')[0]!r}, a device name on Windows"
+    return None
+
+
 def path_kind(path: str | Path) -> str:
     """What is at ``path``, for an error line: ``"a folder"``, ``"a file"``, ``"a broken symbolic link"`` (a loop
     or a missing target), ``"a FIFO, socket or device"``, or ``"nothing"``; links followed."""

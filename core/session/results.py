@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import unicodedata
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -54,6 +55,10 @@ def check_results_target(root: Path, name: str, keep: Sequence[Path] = ()) -> Pa
     and no file an estimation did not write (a user's notes, an export), since publishing replaces the folder
     as a whole."""
     target = root / check_results_name(name)
+    problem = atomic.portable_problem(name) or _case_twin(root, name)
+    if problem:
+        raise InvalidInput(f"results folder name {name!r} {problem}: the session is a folder labs copy between "
+                           f"systems; choose another name", param="results")
     if target.is_symlink():     # published over, the link went hidden as .old-NAME-PID, for good
         raise InvalidInput(f"{target}: is a symbolic link; new results replace the folder as a whole, so they "
                            f"would not go where it points: remove the link, or choose another results folder "
@@ -67,6 +72,18 @@ def check_results_target(root: Path, name: str, keep: Sequence[Path] = ()) -> Pa
                            f"there would replace it: choose another results folder (--results NAME)")
     _refuse_foreign(target)
     return target
+
+
+def _case_twin(root: Path, name: str) -> str | None:
+    """Why ``name`` clashes with a folder of ``root`` that differs from it only in letter case or Unicode form
+    (one folder on Windows and macOS: ``Results`` beside ``results``), or None."""
+    def same(a: str) -> str:
+        return unicodedata.normalize("NFC", a).casefold()
+
+    twins = sorted(p.name for p in root.iterdir() if p.name != name and same(p.name) == same(name)) \
+        if root.is_dir() else []
+    return f"differs from {twins[0]!r} only in letter case or Unicode form (one folder on Windows and macOS)" \
+        if twins else None
 
 
 #: what :func:`write_results` writes into a results folder (``preview/`` holds :data:`PREVIEWS`), and

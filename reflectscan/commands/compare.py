@@ -10,7 +10,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.session import MANIFEST, RESERVED, Session, images, parent_problem
-from core.session.atomic import check_output_file
+from core.session.atomic import check_output_file, portable_problem
 from core.session.lock import SessionLock
 from core.session.results import absent_map
 from core.session.swap import stops_deferred
@@ -46,6 +46,10 @@ def output_files(session: Session, stem: str) -> tuple[Path, Path]:
             or norm in (".", "..") or parts[0] == ".." or any(p.startswith(".") for p in parts)):
         raise InvalidInput(f"--out {stem!r}: give a file stem inside the session (relative, no '..', "
                            f"no hidden names), e.g. compare_results_conventional")
+    problem = next((f"{p!r} {why}" for p in parts if (why := portable_problem(p))), None)
+    if problem:
+        raise InvalidInput(f"--out {stem!r}: {problem}: the session is a folder labs copy between systems; "
+                           f"choose another name")
     if parts[0] in RESERVED or parts[0] in session.result_folders():
         raise InvalidInput(f"--out {stem!r}: {parts[0]}/ holds the session's own files; choose a stem outside it")
     files = tuple(session.root / Path(*parts[:-1]) / f"{parts[-1]}.{ext}" for ext in ("exr", "png"))

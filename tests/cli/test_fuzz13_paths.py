@@ -71,3 +71,31 @@ def test_an_error_line_names_a_folder_with_a_line_break_as_it_is(two_lines, cli,
     code, _, err = cli(["info", folder])
     escaped = f"{folder}/textures/light_05.exr".replace("\n", "\\n").replace("\t", "\\t")
     one_line_error(code, err, escaped, "not a readable image", command="info")
+
+
+# ------------------------------------------------------------------ names a session copied to Windows cannot hold
+@pytest.mark.parametrize("name, says", [
+    ("r ", "ends in a space or a dot"), ("r.", "ends in a space or a dot"), ("a:b", "holds ':'"),
+    ("r\tq", "holds '\\t'"), ("nul", "a device name on Windows"), ("Com1.v2", "a device name on Windows"),
+    ("Results", "differs from 'results' only in letter case"),
+])
+def test_a_results_folder_name_another_system_cannot_hold_is_refused_before_any_work(session_copy, cli, name, says):
+    """The contract's folder is copied between labs: ``estimate --results 'a:b'`` made a folder that a copy to
+    Windows cannot hold, and ``Results`` beside ``results`` is one folder there and on macOS."""
+    before = sorted(p.relative_to(session_copy) for p in session_copy.rglob("*"))
+    code, _, err = cli(["estimate", str(session_copy), "--results", name])
+    one_line_error(code, err, "--results", says, "labs copy between systems", command="estimate")
+    assert sorted(p.relative_to(session_copy) for p in session_copy.rglob("*")) == before
+
+
+@pytest.mark.parametrize("stem", ["d/a?b", "aux", "x<y"])
+def test_a_compare_stem_another_system_cannot_hold_is_refused(session_copy, cli, stem):
+    code, _, err = cli(["compare", str(session_copy), "results", "ground_truth", "--out", stem])
+    one_line_error(code, err, "--out", "labs copy between systems", command="compare")
+    assert not list(session_copy.rglob("*.png")) or all("compare" not in p.name for p in session_copy.rglob("*.png"))
+
+
+def test_a_portable_name_with_letters_of_any_script_is_taken(session_copy, cli):
+    ran = cli(["estimate", str(session_copy), "--results", "résultats 2"])
+    assert ran.code == 0, ran.err
+    assert (session_copy / "résultats 2" / "albedo.exr").is_file()
