@@ -62,6 +62,7 @@ class SessionLock:
         except OSError as e:
             raise InvalidInput(f"{self.folder}: cannot create the session folder ({e.strerror or e})") from None
         for _ in range(20):
+            _reclaim_foreign(self.path, self.folder)
             existed = os.path.lexists(self.path)
             fd = _open_lock(self.path, os.O_RDWR | os.O_CREAT)
             try:
@@ -121,6 +122,26 @@ class SessionLock:
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+def _reclaim_foreign(path: Path, folder: Path) -> None:
+    """Remove a lock file this user may not write (another user's: a crash left it, and its mode kept every
+    other user out for good, "Permission denied") when no one holds its lock; InvalidInput naming the holder
+    when one does.  It is removed holding a shared lock on it: a writer that opened it meanwhile is refused."""
+    if not os.path.isfile(path) or os.path.islink(path) or os.access(path, os.W_OK):
+        return
+    fd = _open_lock(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        with contextlib.suppress(FileNotFoundError, PermissionError):   # a sticky folder: the open says so
+            path.unlink()
+    except BlockingIOError:
+        raise InvalidInput(f"{folder} is in use by another writer ({_read_holder(fd)}); wait for it to "
+                           f"finish") from None
+    except OSError:      # no lock on that file system: the writer's own open and lock say so
+        pass
+    finally:
+        os.close(fd)
 
 
 def _open_lock(path: Path, flags: int) -> int:

@@ -136,3 +136,41 @@ def test_a_file_system_that_takes_no_lock_is_named_with_what_to_do(session_copy,
     one_line_error(code, err, str(session_copy / ".reflectscan.lock"), "No locks available",
                    "copy the session to a local disk", command=command)
     assert sorted(p.relative_to(session_copy) for p in session_copy.rglob("*")) == before
+
+
+def test_a_lock_file_another_user_left_is_taken_over_when_no_one_holds_it(session_copy, cli, monkeypatch):
+    """A writer of another user killed (SIGKILL) leaves its ``.reflectscan.lock`` with mode 0644: the kernel
+    released the lock, but every other user's writer was refused with "Permission denied" for good.  (The test
+    runs as one user: ``os.access`` says the file is not writable, as it says to the other user.)"""
+    import fcntl
+
+    from core.errors import InvalidInput
+    from core.session import lock
+    path = session_copy / lock.LOCK_FILE
+    path.write_text("pid 1 on another-host, reflectscan estimate, since 2026-01-01 00:00:00\n")
+    foreign = [os.stat(path).st_ino]
+    real_open = os.open
+
+    def is_foreign(p) -> bool:
+        return Path(p) == path and os.path.exists(path) and os.stat(path).st_ino == foreign[0]
+
+    def open_(p, flags, *a):      # as for the other user: that file opens for reading only
+        if is_foreign(p) and flags & (os.O_RDWR | os.O_WRONLY):
+            raise PermissionError(13, "Permission denied", str(p))
+        return real_open(p, flags, *a)
+
+    monkeypatch.setattr(lock.os, "open", open_)
+    monkeypatch.setattr(lock.os, "access", lambda p, mode: not is_foreign(p))
+    ran = cli(["select", str(session_copy), "--th1", "30"])
+    assert ran.code == 0, ran.err
+    assert not path.exists()
+    path.write_text("pid 1 on another-host, reflectscan estimate, since 2026-01-01 00:00:00\n")
+    foreign[0] = os.stat(path).st_ino
+    fd = os.open(path, os.O_RDONLY)
+    try:        # its holder runs: the writer is refused, naming it, and the file stays
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        with pytest.raises(InvalidInput, match="in use by another writer \\(pid 1 on another-host"):
+            SessionLock(session_copy, "test").acquire()
+    finally:
+        os.close(fd)
+    assert path.exists()
