@@ -251,7 +251,10 @@ def absent_map(folder: str | Path, name: str = "albedo.exr") -> str:
     if folder.exists() and not folder.is_dir():
         return "is a file, not a results folder"
     if not folder.exists():
-        return f"no {name}" if not folder.is_symlink() else "is a link that leads nowhere"
+        if folder.is_symlink():
+            return "is a link that leads nowhere"
+        other = jsonio.near_miss(folder)      # typed in one Unicode form, copied from macOS in the other
+        return f"no {name}" if other is None else jsonio.missing("the folder", folder, "give its name as it is")
     return images.not_a_file(folder / name) or f"no {name}"
 
 

@@ -185,3 +185,10 @@ def test_two_names_that_differ_in_case_are_no_guess(session_copy, cli):
     code, _, err = cli(["info", str(session_copy)])
     line = one_line_error(code, err, str(texture), "image file is missing", command="info")
     assert "is there" not in line
+
+
+@pytest.mark.parametrize("command", [["residuals"], ["compare", "results", "ground_truth"]])
+def test_a_results_folder_named_in_another_case_names_the_one_that_is_there(session_copy, cli, command):
+    (session_copy / "results").rename(session_copy / "Results")
+    code, _, err = cli([command[0], str(session_copy), *command[1:]])
+    one_line_error(code, err, f"{session_copy / 'Results'} is there", "letter case", command=command[0])
