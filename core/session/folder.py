@@ -150,7 +150,9 @@ class Session:
         if "\x00" in str(root):
             raise InvalidSession(repr(str(root)), "folder path holds a NUL character")
         if not root.is_dir():
-            raise InvalidSession(root, "does not exist" if not root.exists() and not root.is_symlink() else
+            gone = "does not exist" if jsonio.near_miss(root) is None else \
+                jsonio.missing("the folder", root, "give its name as it is", gone="does not exist")
+            raise InvalidSession(root, gone if not root.exists() and not root.is_symlink() else
                                  "is a file, not a session folder" if root.is_file() else "is not a folder")
         mpath = root / MANIFEST
         if not mpath.exists():

@@ -27,15 +27,16 @@ MAX_DEPTH = 32
 MAX_BYTES = 16 * 1024 * 1024
 
 
-def missing(what: str, path: Path, fix: str = "rename the file or correct the manifest") -> str:
+def missing(what: str, path: Path, fix: str = "rename the file or correct the manifest", gone: str = "is missing"
+            ) -> str:
     """``"WHAT is missing"``, with the file that is there under the name in another letter case or Unicode form
     (:func:`near_miss`): a folder from a lab on Windows or macOS, whose file systems do not tell them apart."""
     other = near_miss(path)
     if other is None:
-        return f"{what} is missing"
+        return f"{what} {gone}"
     nfc = unicodedata.normalize("NFC", str(other)) == unicodedata.normalize("NFC", str(path))
     how = "Unicode form (NFC, NFD)" if nfc else "letter case"
-    return f"{what} is missing ({other} is there: the names differ in {how}, which this file system tells apart; {fix})"
+    return f"{what} {gone} ({other} is there: the names differ in {how}, which this file system tells apart; {fix})"
 
 
 def near_miss(path: Path) -> Path | None:

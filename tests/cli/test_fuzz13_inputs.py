@@ -192,3 +192,9 @@ def test_a_results_folder_named_in_another_case_names_the_one_that_is_there(sess
     (session_copy / "results").rename(session_copy / "Results")
     code, _, err = cli([command[0], str(session_copy), *command[1:]])
     one_line_error(code, err, f"{session_copy / 'Results'} is there", "letter case", command=command[0])
+
+
+def test_a_session_folder_named_in_another_case_names_the_one_that_is_there(session_copy, cli):
+    asked = session_copy.with_name("SPHERE")
+    code, _, err = cli(["info", str(asked)])
+    one_line_error(code, err, f"{asked}: the folder does not exist ({session_copy} is there", command="info")
