@@ -56,10 +56,12 @@ class Parser(argparse.ArgumentParser):
         self.given: dict[str, str] | None = None
         #: the arguments of this parse that start with ``-`` and name no option of this parser
         self.dashed: list[str] = []
+        #: options of this parse followed by such an argument, and that argument
+        self.valued: dict[str, str] = {}
 
     def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:
         self.given = {}          # dest -> the option string that gave it, in this parse
-        self.dashed = []
+        self.dashed, self.valued = [], {}
         try:
             return super().parse_known_args(None if args is None else self._joined(list(args)), namespace)
         finally:
@@ -81,6 +83,9 @@ class Parser(argparse.ArgumentParser):
                 continue
             if action is None and a.startswith("-") and a != "-":
                 self.dashed.append(a)
+            elif action is not None and action.nargs is None and i + 1 < len(args) and args[i + 1][:1] == "-" \
+                    and self._option(args[i + 1]) is None:
+                self.valued[a] = args[i + 1]         # --out -r.png: argparse says "expected one argument"
             out.append(a)
             i += 1
         return out
@@ -99,4 +104,8 @@ class Parser(argparse.ArgumentParser):
         if dashed and message.startswith("the following arguments are required") and not message.count("--"):
             message += (f" ({dashed[0]!r} was read as an option: give a name that starts with '-' as "
                         f"./{dashed[0]}, or after --)")
+        valued = next(((o, v) for o, v in (getattr(self, "valued", None) or {}).items()
+                       if message.startswith(f"argument {o}") and message.endswith("expected one argument")), None)
+        if valued:
+            message += f" (a value that starts with '-' is given as {valued[0]}={valued[1]})"
         self.exit(2, f"{self.prog}: error: {message}\n")

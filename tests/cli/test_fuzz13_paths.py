@@ -38,6 +38,18 @@ def test_an_option_still_wants_its_value(session_copy, tmp_path, cli):
     one_line_error(code, err, "--light", "expected one argument", command="render")
 
 
+def test_a_value_that_starts_with_a_minus_and_a_letter_is_named_with_the_way_to_give_it(session_copy, tmp_path, cli,
+                                                                                       monkeypatch):
+    """``--out -r.png`` (a file whose name starts with a minus) was "argument --out: expected one argument"."""
+    monkeypatch.chdir(tmp_path)
+    argv = ["render", str(session_copy), "--light", "0,0,200", *RENDER]
+    code, _, err = cli([*argv, "--out", "-r.png"])
+    one_line_error(code, err, "argument --out: expected one argument", "given as --out=-r.png", command="render")
+    ran = cli([*argv, "--out=-r.png"])
+    assert ran.code == 0, ran.err
+    assert (tmp_path / "-r.png").is_file()
+
+
 @pytest.mark.parametrize("command", ["info", "estimate", "residuals"])
 def test_a_folder_whose_name_starts_with_a_minus_is_named_with_the_ways_to_give_it(session_copy, cli, monkeypatch,
                                                                                    command):
