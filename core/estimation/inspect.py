@@ -234,8 +234,10 @@ def check_summary(session: Session, results: str) -> dict[str, Any]:
         check_classes(float(th1), float(th2))
         if w is not None and not is_normal_window(w, recorded=True):
             raise InvalidInput(NOT_A_WINDOW.format(w))
-    except InvalidInput as e:
-        raise InvalidSession(p, str(e)) from None
+    except InvalidInput as e:       # a threshold it does not record is our default: say so (th2 25 alone)
+        unsaid = [f"{k} not recorded: {v:g}, the default" for k, v in (("th1_deg", TH1_DEG), ("th2_deg", TH2_DEG))
+                  if k not in th]
+        raise InvalidSession(p, str(e) + (f" ({'; '.join(unsaid)})" if unsaid else "")) from None
     return d
 
 

@@ -198,3 +198,15 @@ def test_a_session_folder_named_in_another_case_names_the_one_that_is_there(sess
     asked = session_copy.with_name("SPHERE")
     code, _, err = cli(["info", str(asked)])
     one_line_error(code, err, f"{asked}: the folder does not exist ({session_copy} is there", command="info")
+
+
+def test_a_threshold_the_file_does_not_record_is_said_to_be_the_default(session_copy, cli):
+    """th2 25 recorded alone met our default th1 of 20: "th2 (25 deg) must be smaller than th1 (20 deg)", a th1
+    the file never gave."""
+    path = session_copy / "results" / "estimation.json"
+    d = json.loads(path.read_text())
+    d["thresholds"] = {"th2_deg": 25.0}
+    path.write_text(json.dumps(d))
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, str(path), "must be smaller than th1 (20 deg)", "(th1_deg not recorded: 20, the default)",
+                   command="info")
