@@ -150,12 +150,16 @@ class Session:
         if "\x00" in str(root):
             raise InvalidSession(repr(str(root)), "folder path holds a NUL character")
         if not root.is_dir():
-            raise InvalidSession(root, "does not exist" if not root.exists() and not root.is_symlink() else
+            gone = "does not exist" if jsonio.near_miss(root) is None else \
+                jsonio.missing("the folder", root, "give its name as it is", gone="does not exist")
+            raise InvalidSession(root, gone if not root.exists() and not root.is_symlink() else
                                  "is a file, not a session folder" if root.is_file() else "is not a folder")
         mpath = root / MANIFEST
         if not mpath.exists():
+            other = "manifest is missing: this is not a scan session folder" if jsonio.near_miss(mpath) is None \
+                else jsonio.missing("manifest", mpath, f"rename it {MANIFEST}")
             raise InvalidSession(mpath, "is a link that leads nowhere (a loop, a missing target)" if mpath.is_symlink()
-                                 else "manifest is missing: this is not a scan session folder")
+                                 else other)
         manifest = jsonio.load(mpath, "manifest")
         _check_manifest(mpath, manifest)
         try:

@@ -62,6 +62,8 @@ class SessionLock:
         except OSError as e:
             raise InvalidInput(f"{self.folder}: cannot create the session folder ({e.strerror or e})") from None
         for _ in range(20):
+            _reclaim_foreign(self.path, self.folder)
+            existed = os.path.lexists(self.path)
             fd = _open_lock(self.path, os.O_RDWR | os.O_CREAT)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -70,6 +72,12 @@ class SessionLock:
                 os.close(fd)
                 raise InvalidInput(f"{self.folder} is in use by another writer ({holder}); "
                                    f"wait for it to finish") from None
+            except OSError as e:        # a file system that takes no lock (NFS without its lock daemon: ENOLCK)
+                os.close(fd)
+                self._undo(made=not existed)
+                raise InvalidInput(f"{self.path}: cannot lock the session folder ({e.strerror or e}): its file "
+                                   f"system takes no lock, and another writer could not be kept out; copy the "
+                                   f"session to a local disk") from None
             try:
                 same = os.fstat(fd).st_ino == os.lstat(self.path).st_ino
             except FileNotFoundError:
@@ -80,6 +88,14 @@ class SessionLock:
                 return self
             os.close(fd)
         raise InvalidInput(f"{self.path}: cannot lock the session folder (it keeps changing)")
+
+    def _undo(self, *, made: bool) -> None:
+        """Remove the lock file this writer ``made``, and the folder it made, when the lock was not taken."""
+        with contextlib.suppress(OSError):
+            if made:
+                self.path.unlink()
+            if self.created:
+                self.folder.rmdir()
 
     def _write_holder(self) -> None:
         text = (f"pid {os.getpid()} on {socket.gethostname()}, {self.command}, "
@@ -106,6 +122,26 @@ class SessionLock:
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+def _reclaim_foreign(path: Path, folder: Path) -> None:
+    """Remove a lock file this user may not write (another user's: a crash left it, and its mode kept every
+    other user out for good, "Permission denied") when no one holds its lock; InvalidInput naming the holder
+    when one does.  It is removed holding a shared lock on it: a writer that opened it meanwhile is refused."""
+    if not os.path.isfile(path) or os.path.islink(path) or os.access(path, os.W_OK):
+        return
+    fd = _open_lock(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        with contextlib.suppress(FileNotFoundError, PermissionError):   # a sticky folder: the open says so
+            path.unlink()
+    except BlockingIOError:
+        raise InvalidInput(f"{folder} is in use by another writer ({_read_holder(fd)}); wait for it to "
+                           f"finish") from None
+    except OSError:      # no lock on that file system: the writer's own open and lock say so
+        pass
+    finally:
+        os.close(fd)
 
 
 def _open_lock(path: Path, flags: int) -> int:
@@ -139,6 +175,8 @@ def check_unlocked(folder: str | Path) -> None:
     except BlockingIOError:
         raise InvalidInput(f"{folder} is in use by another writer ({_read_holder(fd)}); wait for it to "
                            f"finish") from None
+    except OSError:      # no lock on that file system: the writer's own lock says so, naming it
+        pass
     finally:
         os.close(fd)
 
@@ -167,34 +205,50 @@ def clean_stale(folder: str | Path) -> list[Path]:
 
     ``.old-NAME-PID`` folders go back to ``NAME`` when ``NAME`` is missing
     (the crash came between the two renames that publish results), else are
-    deleted; ``.tmp-*`` files and folders are deleted.  Returns what was removed.  What the manifest lists
-    (another lab's ``textures/.tmp-light_05.exr``) is kept, and so is a folder that holds it.
+    deleted; ``.tmp-*`` files and folders are deleted.  In a results folder (a plain folder of ``folder``) the
+    same is done for ``residuals/``'s (``.old-residuals-PID``, ``.tmp-residuals-*``: a SIGKILL among its renames
+    left the maps aside for good).  Returns what was removed.  What the manifest lists (another lab's
+    ``textures/.tmp-light_05.exr``) is kept, and so is a folder that holds it.
     """
     folder = Path(folder)
-    removed: list[Path] = [p for p in [finish_pending(folder)] if p is not None]
+    removed: list[Path] = finish_pending(folder)
     listed = _listed(folder)
     # not through a link: textures/ or cache/ linked to a user's folder lost its .tmp-* files to the clean-up
-    subdirs = [folder] + [p for p in (folder / "textures", folder / "cache") if p.is_dir() and not p.is_symlink()]
-    for d in subdirs:
+    subdirs = [(folder, STALE_PREFIXES)] + [(p, STALE_PREFIXES) for p in (folder / "textures", folder / "cache")
+                                            if p.is_dir() and not p.is_symlink()]
+    subdirs += [(p, RESIDUALS_STALE) for p in sorted(folder.iterdir()) if p.name not in ("textures", "cache")
+                and not p.name.startswith(".") and p.is_dir() and not p.is_symlink()]
+    for d, prefixes in subdirs:
         for p in sorted(d.iterdir()):
-            if p.name.startswith(STALE_PREFIXES) and any(f == p or f.is_relative_to(p) for f in listed):
+            if not p.name.startswith(prefixes) or any(f == p or f.is_relative_to(p) for f in listed):
                 continue
-            if p.name.startswith(".old-") and p.is_dir() and not p.is_symlink():
-                name = p.name[len(".old-"):].rpartition("-")[0]
-                if d == folder and name and not name.startswith(".") and not (folder / name).exists():
-                    with contextlib.suppress(OSError):
-                        os.replace(p, folder / name)
-                        continue
-                shutil.rmtree(p, ignore_errors=True)
-            elif p.name.startswith(".tmp-") and not p.is_symlink():
-                if p.is_dir():
-                    shutil.rmtree(p, ignore_errors=True)
-                elif p.is_file():
-                    with contextlib.suppress(OSError):
-                        p.unlink()
-                else:
-                    continue
-            else:
-                continue
-            removed.append(p)
+            if _clean_one(p, restore=d == folder or prefixes is RESIDUALS_STALE):
+                removed.append(p)
     return removed
+
+
+#: what a killed ``residuals`` leaves in a results folder (``core.session.swap.publish_pair``)
+RESIDUALS_STALE = (".tmp-residuals-", ".old-residuals-")
+
+
+def _clean_one(p: Path, *, restore: bool) -> bool:
+    """Remove the crashed writer's ``p`` (an ``.old-NAME-PID`` folder goes back to ``NAME`` with ``restore``
+    when ``NAME`` is missing); False when it is left (a link, a FIFO, a folder it could not put back)."""
+    if p.name.startswith(".old-") and p.is_dir() and not p.is_symlink():
+        name = p.name[len(".old-"):].rpartition("-")[0]
+        if restore and name and not name.startswith(".") and not (p.parent / name).exists():
+            with contextlib.suppress(OSError):
+                os.replace(p, p.parent / name)
+                return False        # put back, not removed
+        shutil.rmtree(p, ignore_errors=True)
+    elif p.name.startswith(".tmp-") and not p.is_symlink():
+        if p.is_dir():
+            shutil.rmtree(p, ignore_errors=True)
+        elif p.is_file():
+            with contextlib.suppress(OSError):
+                p.unlink()
+        else:
+            return False
+    else:
+        return False
+    return True

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import unicodedata
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from core.errors import InvalidInput, InvalidSession
 from core.session import atomic, images, jsonio, swap
 from core.session.folder import RGB
 from core.session.lock import clean_stale
+from core.session.pngcodes import read_png_codes
 
 #: longest results folder name (UTF-8 bytes): its hidden siblings add up to 22 bytes, file names take 255
 MAX_NAME_BYTES = 200
@@ -53,6 +55,10 @@ def check_results_target(root: Path, name: str, keep: Sequence[Path] = ()) -> Pa
     and no file an estimation did not write (a user's notes, an export), since publishing replaces the folder
     as a whole."""
     target = root / check_results_name(name)
+    problem = atomic.portable_problem(name) or _case_twin(root, name)
+    if problem:
+        raise InvalidInput(f"results folder name {name!r} {problem}: the session is a folder labs copy between "
+                           f"systems; choose another name", param="results")
     if target.is_symlink():     # published over, the link went hidden as .old-NAME-PID, for good
         raise InvalidInput(f"{target}: is a symbolic link; new results replace the folder as a whole, so they "
                            f"would not go where it points: remove the link, or choose another results folder "
@@ -66,6 +72,18 @@ def check_results_target(root: Path, name: str, keep: Sequence[Path] = ()) -> Pa
                            f"there would replace it: choose another results folder (--results NAME)")
     _refuse_foreign(target)
     return target
+
+
+def _case_twin(root: Path, name: str) -> str | None:
+    """Why ``name`` clashes with a folder of ``root`` that differs from it only in letter case or Unicode form
+    (one folder on Windows and macOS: ``Results`` beside ``results``), or None."""
+    def same(a: str) -> str:
+        return unicodedata.normalize("NFC", a).casefold()
+
+    twins = sorted(p.name for p in root.iterdir() if p.name != name and same(p.name) == same(name)) \
+        if root.is_dir() else []
+    return f"differs from {twins[0]!r} only in letter case or Unicode form (one folder on Windows and macOS)" \
+        if twins else None
 
 
 #: what :func:`write_results` writes into a results folder (``preview/`` holds :data:`PREVIEWS`), and
@@ -142,18 +160,15 @@ def read_codes(path: Path, width: int, height: int) -> np.ndarray | None:
     Raises
     ------
     InvalidSession naming a file that is not one 8-bit channel of ``width`` x ``height`` codes
-    0 .. n - 1 (``docs/session_format.md``, "What is in the folder").
+    0 .. n - 1 (``docs/session_format.md``, "What is in the folder"), in any lossless PNG form of one
+    channel (1, 2 or 4 bits, a palette whose indices are the codes: :func:`core.session.pngcodes.read_png_codes`).
     """
     if not os.path.lexists(path):
         return None
     spec = images.image_header(path)
-    if spec.nchannels != 1:
-        raise InvalidSession(path, f"has {spec.nchannels} channels, expected one 8-bit channel of codes")
-    if str(spec.format) != "uint8":
-        raise InvalidSession(path, f"holds {spec.format} pixel data, expected 8-bit codes")
     if (spec.width, spec.height) != (width, height):
         raise InvalidSession(path, f"is {spec.width} x {spec.height}, the session {width} x {height}")
-    codes = images.read_uint8(path)[..., 0]
+    codes = read_png_codes(path, images.read_uint8(path))
     n = CODE_MAPS.get(path.name, 256)
     if codes.max(initial=0) >= n:
         bad = int(np.count_nonzero(codes >= n))
@@ -236,7 +251,10 @@ def absent_map(folder: str | Path, name: str = "albedo.exr") -> str:
     if folder.exists() and not folder.is_dir():
         return "is a file, not a results folder"
     if not folder.exists():
-        return f"no {name}" if not folder.is_symlink() else "is a link that leads nowhere"
+        if folder.is_symlink():
+            return "is a link that leads nowhere"
+        other = jsonio.near_miss(folder)      # typed in one Unicode form, copied from macOS in the other
+        return f"no {name}" if other is None else jsonio.missing("the folder", folder, "give its name as it is")
     return images.not_a_file(folder / name) or f"no {name}"
 
 

@@ -4,8 +4,9 @@
 the new selection beside the old pictures.  Now both are staged in a hidden ``.tmp-selection-*`` folder (the
 JSON as :data:`PENDING`) and published by three renames (``selection/`` aside, the stage in its place, the
 JSON out of it), with Ctrl-C, SIGTERM and SIGHUP held back until they are done (:func:`stops_deferred`).
-Only a SIGKILL can stop them midway; the next writer then completes them (:func:`finish_pending`, from
-:func:`core.session.lock.clean_stale`).
+Only a SIGKILL can stop them midway; the next writer then completes them, or puts the old pair back when the
+kill came before the new folder was in place (:func:`finish_pending`, from :func:`core.session.lock.clean_stale`).
+``residuals`` publishes its maps and ``residuals.json`` the same way (:data:`PAIRS`).
 """
 
 from __future__ import annotations
@@ -21,13 +22,16 @@ from typing import Any
 
 from core.errors import InvalidInput, InvalidSession
 from core.session import atomic
-from core.session.values import is_normal_window
+from core.session.values import NOT_A_WINDOW, is_normal_window
 
 #: the pictures ``select`` writes in ``selection/`` (docs/selection.md)
 PICTURES = ("diffuse_coverage.png", "specular_coverage.png", "diffuse_coverage_all.png",
             "specular_coverage_all.png", "diffuse_curve.png", "specular_curve.png")
 #: the staged ``selection.json``, inside the staged (then published) ``selection/`` until its rename
 PENDING = ".pending-selection.json"
+#: what :func:`publish_pair` publishes, by folder: the pending JSON staged in it, and the JSON beside it it becomes
+#: (``selection/`` in the session, ``residuals/`` in a results folder: ``core.relight.residuals``)
+PAIRS = {"selection": (PENDING, "selection.json"), "residuals": (".pending-residuals.json", "residuals.json")}
 #: the signals that end a run, and are held back while a publication's renames run
 STOPS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
@@ -58,7 +62,8 @@ def stops_deferred() -> Iterator[None]:
 
 def check_selection(path: Path, d: Any, n_lights: int) -> dict[str, Any]:
     """``d``, the JSON of ``path`` (``selection.json``), or InvalidSession: an object whose ``lights`` (and
-    ``excluded``) are candidates of a rig of ``n_lights``, each once, and whose ``normal_window`` estimate takes."""
+    ``excluded``) are candidates of a rig of ``n_lights``, each once, and whose ``normal_window`` is a window at all
+    (odd, from 3: :func:`core.session.values.is_normal_window`; whether estimate fits with it is estimate's)."""
     if not isinstance(d, dict) or not isinstance(d.get("lights"), list):
         raise InvalidSession(path, "must be an object with a 'lights' list")
     excluded = d.get("excluded", [])
@@ -71,9 +76,9 @@ def check_selection(path: Path, d: Any, n_lights: int) -> dict[str, Any]:
         twice = sorted({x for x in d.get(key, []) if d[key].count(x) > 1})
         if twice:
             raise InvalidSession(path, f"'{key}' lists light {twice[0]} more than once")
-    w = d.get("normal_window", 5)      # estimate's default window: refused here, so info refuses it too
-    if not is_normal_window(w):
-        raise InvalidSession(path, f"normal_window must be an odd integer from 3 to 15, got {w!r}")
+    w = d.get("normal_window", 5)      # another tool's 17 reads (info refused it); estimate says it fits up to 15
+    if not is_normal_window(w, recorded=True):
+        raise InvalidSession(path, NOT_A_WINDOW.format(w))
     return d
 
 
@@ -105,12 +110,24 @@ def publish_pair(folder: Path, target: Path, data: Any, draw: Callable[[Path], N
     except OSError as e:       # a read-only disk: name what was to be written, not the hidden stage
         raise InvalidInput(f"{folder}: cannot write it ({e.strerror or e})") from None
     try:
-        draw(stage)
-        atomic.write_json(stage / pending, data, undefined_as_null=undefined_as_null)
+        try:
+            draw(stage)
+            atomic.write_json(stage / pending, data, undefined_as_null=undefined_as_null)
+        except OSError as e:        # a full disk names the file asked for, not the hidden stage's
+            raise _named_outside(e, stage, folder, {pending: target}) from None
         with stops_deferred():
             _swap(stage, folder, target, pending)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+def _named_outside(e: OSError, stage: Path, folder: Path, renamed: dict[str, Path]) -> OSError:
+    """``e`` naming, for a file of ``stage``, the file of ``folder`` it was to become (``renamed`` by name: the
+    pending JSON becomes its target); ``e`` itself for any other file."""
+    if not e.filename or not Path(str(e.filename)).is_relative_to(stage):
+        return e
+    inside = Path(str(e.filename)).relative_to(stage)
+    return OSError(e.errno, e.strerror, str(renamed.get(str(inside), folder / inside)))
 
 
 def check_pictures_folder(folder: Path) -> None:
@@ -155,11 +172,20 @@ def _swap(stage: Path, folder: Path, target: Path, pending: str) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def finish_pending(root: Path) -> Path | None:
-    """Complete a publication a SIGKILL stopped after its pictures were in place: ``selection/``'s
-    :data:`PENDING` becomes ``selection.json``.  Returns the file completed, or None (call with the lock held)."""
-    pending = root / "selection" / PENDING
-    if not pending.is_file() or pending.is_symlink() or (root / "selection").is_symlink():
-        return None
-    os.replace(pending, root / "selection.json")
-    return pending
+def finish_pending(root: Path) -> list[Path]:
+    """Complete the publications a SIGKILL stopped after their second rename: ``selection/``'s :data:`PENDING`
+    becomes ``selection.json``, and in each results folder (a plain folder of ``root``) ``residuals/``'s
+    ``.pending-residuals.json`` becomes ``residuals.json`` (a kill there left new maps beside the old summary, for
+    good).  Returns the files completed (call with the lock held; the old folder aside, ``.old-NAME-PID``, and a
+    stage the kill left are :func:`core.session.lock.clean_stale`'s)."""
+    folders = [root, *(p for p in sorted(root.iterdir()) if not p.name.startswith(".") and p.is_dir()
+                       and not p.is_symlink())]
+    done = []
+    for folder in folders:
+        for name, (pending, target) in PAIRS.items():
+            path = folder / name / pending
+            if (folder == root) == (name == "selection") and not (folder / name).is_symlink() and path.is_file() \
+                    and not path.is_symlink():
+                os.replace(path, folder / target)
+                done.append(path)
+    return done
