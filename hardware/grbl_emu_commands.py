@@ -58,6 +58,7 @@ class EmulatorCommands:
     overrides: list[int]
     _stuck_home: bool
     _stuck_moves: int
+    _probe_run: np.ndarray | None
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _rx_used(self) -> int: ...
@@ -72,6 +73,11 @@ class EmulatorCommands:
         def _block_done(self, b: gc.Block, now: float) -> None: ...
         def _program_end(self) -> None: ...
         def _read_lost(self, name: str) -> bool: ...
+        def _where(self, b: gc.Block) -> tuple[np.ndarray, np.ndarray]: ...
+        def _arc(self, b: gc.Block, target: np.ndarray, now: float) -> bool: ...
+        def _probe(self, b: gc.Block, target: np.ndarray, now: float) -> bool: ...
+        def _probe_pin(self, away: bool = False) -> bool: ...
+        def _go_predefined(self, b: gc.Block, now: float) -> bool: ...
 
     # ------------------------------------------------------------ g-code
     def _wco(self) -> np.ndarray:
@@ -91,15 +97,15 @@ class EmulatorCommands:
         return next((7 for name in names if self._read_lost(name)), 0)
 
     def _gcode(self, line: str, now: float) -> None:
-        b = gc.parse(line, self.modal)
+        b = gc.parse(line, self.modal, where=self._where)
         if b.error or self._lost_read(b):
             return self.write_line(f"error:{b.error or 7}")
         if self.state == "Check":            # all but motion, outputs and dwells; soft limits still hold
             return self._finish_block(b, now)
-        # the line waits for the planner to empty (protocol_buffer_synchronize): M3-M5, M8/M9, G4, and any
-        # change of an offset (config.h FORCE_BUFFER_SYNC_DURING_EEPROM_WRITE / _DURING_WCO_CHANGE)
+        # the line waits for the planner to empty (protocol_buffer_synchronize): M3-M5, M8/M9, G4, a probe, and
+        # any change of an offset (config.h FORCE_BUFFER_SYNC_DURING_EEPROM_WRITE / _DURING_WCO_CHANGE)
         offsets = b.nonmodal in ("10", "28.1", "30.1", "92", "92.1") or b.modal.coord != self.modal.coord \
-            or b.modal.tlo != self.modal.tlo
+            or b.modal.tlo != self.modal.tlo or b.modal.motion >= 140 and b.axis_command == "motion"
         if (b.sync or b.nonmodal == "4" or offsets) and (not self.planner.empty or self._stuck_moves):
             self._sync = b
             return
@@ -136,6 +142,8 @@ class EmulatorCommands:
             return self._go_predefined(b, now)
         elif b.axes and b.axis_command == "motion":
             target = self._target(b)
+            if b.modal.motion in (2, 3) or b.modal.motion >= 140:
+                return (self._arc if b.modal.motion < 140 else self._probe)(b, target, now)
             if self._outside_travel(target):
                 self._soft_limit(now)
                 return False
@@ -146,27 +154,6 @@ class EmulatorCommands:
                 self._full = b               # mc_line(): no ok while the planner is full (tick retries)
                 return False
             self._queue(target, b.modal.motion, b.modal.feed, now, "Run", inverse_time=b.modal.inverse_time)
-        return True
-
-    def _go_predefined(self, b: gc.Block, now: float) -> bool:
-        """G28/G30 (gcode.c): a rapid to the intermediate point (the block's axis words, work frame, G90/G91),
-        then to the stored position (``$#`` G28/G30, machine mm) on those axes only, or on all without words;
-        each target checked against the soft limits as mc_line() does."""
-        stored = self.coords[6 if b.nonmodal == "28" else 7]
-        via = self._target(b)
-        home = np.array([stored[i] if not b.axes or i in b.axes else via[i] for i in range(3)])
-        targets = [via, home] if b.axes else [home]
-        if self.state != "Check" and self.planner.count + len(targets) > PLANNER_BLOCKS:
-            self._full = b                   # mc_line(): no ok while the planner is full (tick retries)
-            return False
-        for target in targets:
-            if self._outside_travel(target):
-                self._soft_limit(now)
-                return False
-            if self.state == "Check":
-                self.gc_pos = target.copy()
-            else:
-                self._queue(target, 0, b.modal.feed, now, "Run")
         return True
 
     def _soft_limit(self, now: float) -> None:
@@ -182,7 +169,7 @@ class EmulatorCommands:
     def _execute_silent(self, line: str, now: float) -> int:
         """A startup line (``$Nx=`` check, boot, after ``$H``): executed without its own ``ok``; the error code.
         M2/M30 end the program at once (no wait for its motion); M0 does not pause here (not emulated)."""
-        b = gc.parse(line, self.modal)
+        b = gc.parse(line, self.modal, where=self._where)
         if b.error or self._lost_read(b):
             return b.error or 7
         if self.state == "Check":
@@ -248,9 +235,10 @@ class EmulatorCommands:
         return np.sign(s) * np.floor(np.abs(s) + 0.5) / spm
 
     def _queue(self, target: np.ndarray, motion: int, feed: float, now: float, kind: str, *,
-               inverse_time: bool = False) -> None:
+               inverse_time: bool = False, override: bool = True) -> None:
         """Plan a move to ``target`` (the parser's position takes it exactly, the steppers its nearest steps:
-        a move of less than half a step makes no block); G93: ``feed`` is 1/min (planner.c: feed *= mm)."""
+        a move of less than half a step makes no block); G93: ``feed`` is 1/min (planner.c: feed *= mm);
+        ``override``: False for a probe (PL_COND_FLAG_NO_FEED_OVERRIDE)."""
         start = self.planner.end(self.mpos)
         end = self._steps(target)
         d = end - start
@@ -260,12 +248,12 @@ class EmulatorCommands:
             return
         if self._stuck_home:                 # $HX left STATE_HOMING: planned, never started; the report's FS: is
             if not self._stuck_moves:        # the speed at the end of the segments prepared (stepper.c)
-                blk = self._block(start, end, motion, feed, kind, inverse_time)
+                blk = self._block(start, end, motion, feed, kind, inverse_time, override)
                 spm = max(abs(d[i]) * self.settings[100 + i] for i in range(3)) / n
                 self._stuck_fs = blk.at(prepared_s(blk, spm))[1]
             self._stuck_moves += 1
             return
-        block = self._block(start, end, motion, feed, kind, inverse_time)
+        block = self._block(start, end, motion, feed, kind, inverse_time, override)
         self._moves += 1
         block.move_no = self._moves  # type: ignore[attr-defined]
         self.planner.add(block, now)
@@ -273,7 +261,7 @@ class EmulatorCommands:
             self.state = kind
 
     def _block(self, start: np.ndarray, end: np.ndarray, motion: int, feed: float, kind: str,
-               inverse_time: bool) -> Block:
+               inverse_time: bool, override: bool = True) -> Block:
         """The block from ``start`` to ``end`` (3,) mm, at its rate under the overrides (planner.c)."""
         d = end - start
         n = float(np.linalg.norm(d))
@@ -283,7 +271,7 @@ class EmulatorCommands:
         rates = np.array([self.settings[110 + i] for i in range(3)]) / 60.0
         accels = np.array([self.settings[120 + i] for i in range(3)])
         limit = axis_limited(u, rates)
-        ovr = "none" if kind == "Jog" else ("rapid" if motion == 0 else "feed")   # jogs ignore the overrides
+        ovr = "none" if kind == "Jog" or not override else ("rapid" if motion == 0 else "feed")   # jogs: none
         programmed = limit if motion == 0 else (feed / 60.0 if ovr == "feed" else min(feed / 60.0, limit))
         block = Block(start, end, self._override_speed(programmed, limit, ovr), axis_limited(u, accels), kind=kind)
         block.rate = (programmed, limit, ovr)
@@ -382,7 +370,8 @@ class EmulatorCommands:
         return self.settings[31] >= self.settings[30] or self.modal.speed * self.overrides[2] / 100.0 > 0.0
 
     def _pins(self, pos: np.ndarray) -> str:
-        pins = set(self.forced_pins) | set(self._switches(pos)) | ({"D"} if self.door_ajar else set())
+        probe = self._probe_pin(self._probe_run is not None and self.modal.motion in (142, 143))
+        pins = set(self.forced_pins + self._switches(pos) + "D" * self.door_ajar + "P" * probe)
         return "".join(c for c in "PXYZDRHS" if c in pins)     # report.c: probe, limits, door, reset, hold, start
 
     def _switches(self, pos: np.ndarray) -> str:

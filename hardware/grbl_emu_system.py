@@ -62,6 +62,7 @@ class EmulatorSystem:
     _offset: np.ndarray
     planner: Any
     _sync: gc.Block | None
+    probe_report: tuple[np.ndarray, bool]
     _stuck_home: bool
     eeprom_lost: set[str]
 
@@ -185,7 +186,7 @@ class EmulatorSystem:
             self.write_line(f"[{name}:{self.coord_text(self.coords[i])}]")
         self.write_line(f"[G92:{self.coord_text(self.g92)}]")
         self.write_line(f"[TLO:{self.coord_text(self.modal.tlo)}]")
-        self.write_line(f"[PRB:{self.coord_text(np.zeros(3))}:0]")
+        self.write_line(f"[PRB:{self.coord_text(self.probe_report[0])}:{int(self.probe_report[1])}]")
         return 0
 
     def _build_info(self, rest: str) -> int:

@@ -6,7 +6,8 @@ From Grbl 1.1's documented interface (gnea/grbl ``doc/markdown/interface.md``, `
 state machine: banner and Alarm lock or startup lines after every reset, one answer per line, the
 128-byte RX buffer, real-time bytes, holds, alarms, the stray ``ok`` at a reset.  ``$`` commands:
 :mod:`hardware.grbl_emu_system`; g-code and reports: :mod:`hardware.grbl_emu_commands`,
-:mod:`hardware.grbl_gcode`, program flow: :mod:`hardware.grbl_emu_flow`; motion: :mod:`hardware.grbl_motion`.
+:mod:`hardware.grbl_gcode`, arcs and probing: :mod:`hardware.grbl_emu_arcs`, program flow:
+:mod:`hardware.grbl_emu_flow`; motion: :mod:`hardware.grbl_motion`.
 Positions are mm, machine frame.  Faults (:mod:`hardware.faults`): ``silence``, ``disconnect``,
 ``alarm:N``, ``garbage``, ``reset``, ``hold:S``.
 docs/hardware.md, "The GRBL emulator".
@@ -25,6 +26,7 @@ from core.session import Rig
 from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
+from hardware.grbl_emu_arcs import EmulatorArcs
 from hardware.grbl_emu_commands import PLANNER_BLOCKS, EmulatorCommands
 from hardware.grbl_emu_eeprom import EmulatorEeprom
 from hardware.grbl_emu_flow import PROGRAM_END_MSG, EmulatorFlow
@@ -42,8 +44,8 @@ UNLOCK_MSG = "[MSG:'$H'|'$X' to unlock]"
 CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
-class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHoming, EmulatorCommands, EmulatorFlow,
-                   EmulatorInputs, EmulatorEeprom, PtyServer):
+class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHoming, EmulatorCommands, EmulatorArcs,
+                   EmulatorFlow, EmulatorInputs, EmulatorEeprom, PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -118,6 +120,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         self.gc_pos = self.mpos.copy()
         self.light = False
         self._spindle_out = (5, 0.0)          # the spindle as last set: mode, S (0 while off)
+        self._arc_rest, self._probe_run, self.probe_report = None, None, (np.zeros(3), False)   # main.c: PRB 0
         self.critical = False
         self._pending_lines: list[str] = []
         self._sync: gc.Block | None = None
@@ -248,7 +251,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
                 or self._full is not None or self._flow_wait is not None or self._paused:
             self._pending_ok = True
         self._pending_end = self._pending_end or self._flow_wait in (2, 30)
-        self._full, self._flow_wait, self._paused = None, None, False
+        self._full, self._flow_wait, self._paused, self._arc_rest = None, None, False, None
         if self._homing is not None:
             self._end_homing(now)
         elif not self.planner.empty:

@@ -4,70 +4,28 @@ Spaces, control characters, ``/`` and comments (``( ... )``, ``; ...``) are drop
 80 or more remaining characters is ``error:11``.  Words are read and checked one at a time (step 2: a
 letter, else 1; a number as ``read_float()`` makes it in 32-bit float, else 2; then 20, 21, 23, 24, 25,
 38, 4 as they come), then the block (step 3, in gcode.c's order, the unused words, 36, last).
-Supported: G0 G1 G4 G10 (L2/L20) G17-G19 G20 G21 G28 G28.1 G30 G30.1 G40 G43.1 G49 G53 G54-G59 G61
-G80 G90 G91 G91.1 G92 G92.1 G93 G94, M0 M1 M2 M30 (program flow: :mod:`hardware.grbl_emu_flow`) M3
-M4 M5 M8 M9, words F I J K L N P R S T X Y Z; arcs, probing and M7 (not in the stock 1.1h) are
-``error:20``.  :func:`print_float` prints numbers as ``print.c`` does.  docs/hardware.md, "The GRBL
-emulator".
+Supported: G0 G1 G2 G3 (arcs: :mod:`hardware.grbl_arcs`) G4 G10 (L2/L20) G17-G19 G20 G21 G28 G28.1 G30
+G30.1 G38.2-G38.5 (probing) G40 G43.1 G49 G53 G54-G59 G61 G80 G90 G91 G91.1 G92 G92.1 G93 G94, M0 M1 M2
+M30 (program flow: :mod:`hardware.grbl_emu_flow`) M3 M4 M5 M8 M9, words F I J K L N P R S T X Y Z; M7
+(not in the stock 1.1h) is ``error:20``.  Numbers: :mod:`hardware.grbl_numbers`.  docs/hardware.md,
+"The GRBL emulator".
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from hardware.grbl_arcs import Arc, check_arc
+from hardware.grbl_numbers import INCH_PER_MM as INCH_PER_MM  # re-exported: the emulator reads it here
+from hardware.grbl_numbers import f32, print_float, read_float
+
 LINE_BUFFER = 80
-#: inches per mm as report.c converts with $13=1 (INCH_PER_MM)
-INCH_PER_MM = 0.0393701
-
-
-def f32(v: float | np.floating) -> float:
-    """``v`` as the AVR's 32-bit ``float`` holds it (Grbl computes every position in float)."""
-    return float(np.float32(v))
-
-
-def print_float(v: float | np.floating, decimals: int) -> str:
-    """``v`` as print.c printFloat() writes it: in 32-bit float, times 100 (and 10) per decimal, plus 0.5,
-    truncated: half away from zero (``0.0625`` is ``0.063``), and -0 is ``0.000``."""
-    n = np.float32(v)
-    sign = "-" if n < 0 else ""
-    n = abs(n)
-    d = decimals
-    while d >= 2:
-        n, d = np.float32(n * np.float32(100.0)), d - 2
-    if d:
-        n = np.float32(n * np.float32(10.0))
-    digits = str(int(np.float32(n + np.float32(0.5)))).rjust(decimals + 1, "0")
-    return sign + (f"{digits[:-decimals]}.{digits[-decimals:]}" if decimals else digits)
-
-
-def read_float(text: str) -> float:
-    """A number as Grbl's ``read_float()`` (nuts_bolts.c) makes it: its first 8 digits (leading
-    zeros count) as an integer, later ones dropped, then scaled by float multiplications (0.01,
-    0.1 or 10 at a time): ``"-9.8"`` is 98 x 0.1 in float, not the float nearest -9.8."""
-    negative, body = text.startswith("-"), text.lstrip("+-")
-    value, exp, n, decimal = 0, 0, 0, False
-    for c in body:
-        if c == ".":
-            decimal = True
-            continue
-        n += 1
-        if n <= 8:
-            value, exp = value * 10 + int(c), exp - decimal
-        elif not decimal:
-            exp += 1
-    v = np.float32(value)
-    if v != 0:
-        while exp <= -2:
-            v, exp = np.float32(v * np.float32(0.01)), exp + 2
-        if exp < 0:
-            v = np.float32(v * np.float32(0.1))
-        while exp > 0:
-            v, exp = np.float32(v * np.float32(10.0)), exp - 1
-    return float(-v if negative else v)
+#: ``where(block)``: (the parser's position, the block's target), (3,) machine mm
+Where = Callable[["Block"], tuple[np.ndarray, np.ndarray]]
 
 
 def preprocess(raw: str) -> tuple[str, bool]:
@@ -94,7 +52,7 @@ def preprocess(raw: str) -> tuple[str, bool]:
 class Modal:
     """The parser's modal state (what ``$G`` reports) and its tool length offset (``$#`` TLO)."""
 
-    motion: int = 0          # 0 rapid, 1 linear, 80 motion cancel (G80)
+    motion: int = 0          # 0 rapid, 1 linear, 2/3 arcs, 80 cancel (G80), 140-143 probing G38.2-G38.5
     coord: int = 0           # 0..5 = G54..G59
     plane: int = 17          # G17, G18, G19
     inches: bool = False
@@ -109,7 +67,8 @@ class Modal:
 
     def report(self, feed: str | None = None) -> str:
         """``[GC:...]`` (report.c report_gcode_modes()); ``feed`` as printed (printFloat_RateValue)."""
-        return (f"[GC:G{self.motion} G{54 + self.coord} G{self.plane} G{20 if self.inches else 21} "
+        motion = f"38.{self.motion - 138}" if self.motion >= 140 else str(self.motion)
+        return (f"[GC:G{motion} G{54 + self.coord} G{self.plane} G{20 if self.inches else 21} "
                 f"G{91 if self.incremental else 90} G{93 if self.inverse_time else 94} M{self.spindle} "
                 f"M{self.coolant} T{self.tool} F{feed if feed is not None else print_float(self.feed, 0)} "
                 f"S{print_float(self.speed, 0)}]")
@@ -120,7 +79,7 @@ class Block:
     """A parsed block; values in mm (inches converted).  ``error`` is 0 when valid."""
 
     error: int = 0
-    motion: int | None = None         # G0/G1/G80 given in the block
+    motion: int | None = None         # the motion word given in the block (as Modal.motion)
     nonmodal: str | None = None       # "4", "10", "28", "28.1", "30", "30.1", "53", "92", "92.1"
     axes: dict[int, float] = field(default_factory=dict)
     modal: Modal = field(default_factory=Modal)   # the modal state after this block
@@ -133,18 +92,21 @@ class Block:
     values: set[str] = field(default_factory=set)    # the value words given (F, N, P, L, S, T, I, J, K, R, X..)
     n: int = 0                        # N, truncated
     tlo_cmd: int | None = None        # 43 (G43.1) or 49 (G49)
+    raw: dict[str, float] = field(default_factory=dict)   # F I J K R as read (the block's units)
+    arc: Arc | None = None            # G2/G3: the checked arc (offset, radius)
 
 
 #: G commands (gcode.c step 2): their modal group; the axis commands (24 when two meet in a block)
 _G_GROUPS: dict[int, str] = {
-    0: "motion", 1: "motion", 80: "motion", 17: "plane", 18: "plane", 19: "plane", 90: "distance",
+    0: "motion", 1: "motion", 2: "motion", 3: "motion", 38: "motion", 80: "motion", 17: "plane", 18: "plane",
+    19: "plane", 90: "distance",
     91: "distance", 93: "feedmode", 94: "feedmode", 20: "units", 21: "units", 40: "cutter", 43: "tlo",
     49: "tlo", 61: "control", 4: "nonmodal", 10: "nonmodal", 28: "nonmodal", 30: "nonmodal", 53: "nonmodal",
     92: "nonmodal", **{54 + i: "coord" for i in range(6)},
 }
 _M_GROUPS: dict[int, str] = {0: "flow", 1: "flow", 2: "flow", 30: "flow",
                              3: "spindle", 4: "spindle", 5: "spindle", 8: "coolant", 9: "coolant"}
-#: value words gcode.c reads (A, B, C, D, H, Q... are error:20); I J K R only arcs use (error:36 here)
+#: value words gcode.c reads (A, B, C, D, H, Q... are error:20); I J K R only arcs use (else error:36)
 _VALUE_LETTERS = "FIJKLNPRSTXYZ"
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)")
 
@@ -192,10 +154,12 @@ def _axis_command(b: Block, kind: str) -> int:
 
 def _g_command(b: Block, whole: int, hundredths: int) -> tuple[int, int]:
     """gcode.c step 2's switch on a G number: (error, hundredths left over: error 23 when not 0)."""
-    if whole in (10, 28, 30, 92) and hundredths == 0 or whole in (0, 1):
-        err = _axis_command(b, "motion" if whole in (0, 1) else "nonmodal")
+    if whole in (10, 28, 30, 92) and hundredths == 0 or whole in (0, 1, 2, 3, 38):
+        err = _axis_command(b, "motion" if whole in (0, 1, 2, 3, 38) else "nonmodal")
         if err:
             return err, 0
+    if whole == 38:                  # G38.2-G38.5 (probing), any other G38.x unsupported
+        return (0 if hundredths in (20, 30, 40, 50) else 20), 0
     if whole in (28, 30, 92):
         if hundredths not in (0, 10):
             return 20, 0
@@ -223,6 +187,7 @@ def _apply_g(b: Block, value: float) -> int:
     if whole not in _G_GROUPS:
         return 20
     group = "arc distance" if whole in (90, 91) and hundredths else _G_GROUPS[whole]
+    sub = hundredths
     err, hundredths = _g_command(b, whole, hundredths)
     if err:
         return err
@@ -233,7 +198,7 @@ def _apply_g(b: Block, value: float) -> int:
     b.groups.add(group)
     m = b.modal
     if group == "motion":
-        b.motion = m.motion = whole
+        b.motion = m.motion = 100 + whole + sub // 10 if whole == 38 else whole
     elif group == "plane":
         m.plane = whole
     elif group == "units":
@@ -297,10 +262,11 @@ def _apply_value(b: Block, letter: str, value: float, raw: dict[str, float]) -> 
     return 0
 
 
-def parse(line: str, modal: Modal, *, jog: bool = False) -> Block:
+def parse(line: str, modal: Modal, *, jog: bool = False, where: Where | None = None) -> Block:
     """Parse a cleaned block against ``modal`` (not modified: the result carries the new state).
 
-    ``jog``: a ``$J=`` block (gcode.c: G1 and G94 enforced, F required)."""
+    ``jog``: a ``$J=`` block (gcode.c: G1 and G94 enforced, F required); ``where(block)``: (the parser's
+    position, the block's target), (3,) machine mm, for the arcs' and probes' checks (else from 0)."""
     b = Block(modal=Modal(**vars(modal)))
     if jog:
         b.modal.motion, b.modal.inverse_time = 1, False
@@ -319,7 +285,8 @@ def parse(line: str, modal: Modal, *, jog: bool = False) -> Block:
         b.sync = True                # gcode.c step 4: a new S while the spindle runs is spindle_sync()ed
     scale = 25.4 if b.modal.inches else 1.0
     b.axes = {i: f32(v * np.float32(scale)) for i, v in b.axes.items()}
-    b.error = _validate(b, modal, raw, jog)
+    b.raw = raw
+    b.error = _validate(b, modal, raw, jog, where)
     if b.axis_command == "tlo" and not b.error:
         b.modal.tlo = 0.0 if b.tlo_cmd == 49 else b.axes[2]    # gcode.c step 14: G49 clears, G43.1 Z sets
     return b
@@ -365,8 +332,27 @@ def _nonmodal(b: Block, raw: dict[str, float]) -> int:
     return 0
 
 
-def _validate(b: Block, before: Modal, raw: dict[str, float], jog: bool) -> int:
-    """gcode.c step 3, in its order, for the commands supported here; the unused words (36) last."""
+def _motion(b: Block, raw: dict[str, float], where: Where | None) -> int:
+    """gcode.c step 3 [20.] for a feed motion: no feed (22); G2/G3 (:func:`hardware.grbl_arcs.check_arc`: 26,
+    32, 33, 34, 35); G38.x: no axis word (26), the target is the position (33)."""
+    if b.modal.feed == 0.0:
+        return 22
+    if b.modal.motion in (1, 80):
+        return 0
+    position, target = where(b) if where is not None else (np.zeros(3), np.array([b.axes.get(i, 0.0)
+                                                                                    for i in range(3)]))
+    if b.modal.motion in (2, 3):
+        err, b.arc = check_arc(b.modal.motion, b.modal.plane, position, target, set(b.axes), raw,
+                               b.modal.inches)
+        return err
+    if not b.axes:
+        return 26
+    return 33 if np.array_equal(position.astype(np.float32), target.astype(np.float32)) else 0
+
+
+def _validate(b: Block, before: Modal, raw: dict[str, float], jog: bool, where: Where | None) -> int:
+    """gcode.c step 3, in its order, for the commands supported here; the unused words (36) last (the arcs'
+    I J K, or R, used)."""
     if b.n > 9999999:
         return 27
     err = _feed(b, before, raw, jog) or _nonmodal(b, raw)
@@ -375,8 +361,12 @@ def _validate(b: Block, before: Modal, raw: dict[str, float], jog: bool) -> int:
     if b.modal.motion == 80:
         if b.axes:
             return 31                # G80: no axis words, even for G10/G28/G92 or G43.1
-    elif b.axis_command == "motion" and b.modal.motion == 1 and b.modal.feed == 0.0:
-        return 22
+    elif b.axis_command == "motion" and b.modal.motion != 0:
+        err = _motion(b, raw, where)
+        if err:
+            return err
     used = set("NF" if jog else "NFST") | set("XYZ" if b.axis_command else "")
     used |= {"4": {"P"}, "10": {"P", "L"}}.get(b.nonmodal or "", set())
-    return 36 if b.values - used or set(raw) - {"F"} else 0
+    if b.arc is not None:
+        used |= {"R"} if "R" in raw else {"I", "J", "K"}
+    return 36 if b.values - used or set(raw) - used else 0
