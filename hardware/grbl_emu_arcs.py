@@ -49,7 +49,9 @@ class EmulatorArcs:
     _arc_inverse: bool
     _arc_target: np.ndarray
     _probe_run: np.ndarray | None
+    _probe_away: bool
     probe_report: tuple[np.ndarray, bool]
+    _report_pending: bool
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _target(self, b: gc.Block, modal: gc.Modal | None = None, nonmodal: str | None = None) -> np.ndarray: ...
@@ -59,6 +61,7 @@ class EmulatorArcs:
                    inverse_time: bool = False, override: bool = True) -> None: ...
         def _block_done(self, b: gc.Block, now: float) -> None: ...
         def coord_text(self, v: Any) -> str: ...
+        def _report(self, now: float) -> None: ...
 
     def _where(self, b: gc.Block) -> tuple[np.ndarray, np.ndarray]:
         """gcode.c's position and the block's target, (3,) machine mm, for the arc and probe checks."""
@@ -94,9 +97,10 @@ class EmulatorArcs:
         self.gc_pos = target.copy()
         return True
 
-    def _probe_pin(self, away: bool = False) -> bool:
-        """probe_get_state(): the unconnected pin reads high, so triggered with ``$6=1``, or probing away."""
-        return bool(int(self.settings[6]) & 1) != away
+    def _probe_pin(self) -> bool:
+        """probe_get_state(): the unconnected pin reads high, so triggered with ``$6=1``, or, while a probe away
+        (G38.4/.5) has the mask inverted, with ``$6=0``."""
+        return bool(int(self.settings[6]) & 1) != self._probe_away
 
     def _probe(self, b: gc.Block, target: np.ndarray, now: float) -> bool:
         """mc_probe_cycle() (after protocol_buffer_synchronize(): the line waited for the planner); False when
@@ -106,15 +110,17 @@ class EmulatorArcs:
             self.gc_pos = target.copy()
             return True
         if self._probe_run is None:
-            if self._probe_pin(away):
+            self._probe_away = away          # probe_configure_invert_mask(is_probe_away)
+            if self._probe_pin():
                 return self._probe_alarm(4, now, None)
             if self._outside_travel(target):
+                self._probe_away = False
                 self._soft_limit(now)
                 return False
             self._queue(target, 1, b.modal.feed, now, "Run", inverse_time=b.modal.inverse_time, override=False)
             self._probe_run, self._sync = target.copy(), b       # the line waits for the move's end
             return False
-        self._probe_run = None
+        self._probe_run, self._probe_away = None, False
         if no_error:
             self.probe_report = (self.mpos.copy(), False)
             self.write_line(f"[PRB:{self.coord_text(self.probe_report[0])}:0]")
@@ -126,7 +132,10 @@ class EmulatorArcs:
         self.state = "Alarm"
         self.write_line(f"ALARM:{code}")
 
-        def after(_now: float) -> None:
+        def after(now: float) -> None:
+            if self._report_pending:
+                self._report(now)            # protocol_exec_rt_system(): a '?' of the pause, after the alarm
+            self._probe_away = False         # ... and then the mask restored
             if then is not None:
                 self.write_line(then)
             self.write_line("ok")

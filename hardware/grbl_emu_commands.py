@@ -58,7 +58,6 @@ class EmulatorCommands:
     overrides: list[int]
     _stuck_home: bool
     _stuck_moves: int
-    _probe_run: np.ndarray | None
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _rx_used(self) -> int: ...
@@ -76,7 +75,7 @@ class EmulatorCommands:
         def _where(self, b: gc.Block) -> tuple[np.ndarray, np.ndarray]: ...
         def _arc(self, b: gc.Block, target: np.ndarray, now: float) -> bool: ...
         def _probe(self, b: gc.Block, target: np.ndarray, now: float) -> bool: ...
-        def _probe_pin(self, away: bool = False) -> bool: ...
+        def _probe_pin(self) -> bool: ...
         def _go_predefined(self, b: gc.Block, now: float) -> bool: ...
 
     # ------------------------------------------------------------ g-code
@@ -370,8 +369,7 @@ class EmulatorCommands:
         return self.settings[31] >= self.settings[30] or self.modal.speed * self.overrides[2] / 100.0 > 0.0
 
     def _pins(self, pos: np.ndarray) -> str:
-        probe = self._probe_pin(self._probe_run is not None and self.modal.motion in (142, 143))
-        pins = set(self.forced_pins + self._switches(pos) + "D" * self.door_ajar + "P" * probe)
+        pins = set(self.forced_pins + self._switches(pos) + "D" * self.door_ajar + "P" * self._probe_pin())
         return "".join(c for c in "PXYZDRHS" if c in pins)     # report.c: probe, limits, door, reset, hold, start
 
     def _switches(self, pos: np.ndarray) -> str:

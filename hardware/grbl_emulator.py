@@ -120,7 +120,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         self.gc_pos = self.mpos.copy()
         self.light = False
         self._spindle_out = (5, 0.0)          # the spindle as last set: mode, S (0 while off)
-        self._arc_rest, self._probe_run, self.probe_report = None, None, (np.zeros(3), False)   # main.c: PRB 0
+        self._arc_rest, self._probe_run, self._probe_away = None, None, False
+        self.probe_report = (np.zeros(3), False)   # main.c: sys_probe_position zeroed at each reset
         self.critical = False
         self._pending_lines: list[str] = []
         self._sync: gc.Block | None = None
