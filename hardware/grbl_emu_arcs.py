@@ -21,6 +21,7 @@ import numpy as np
 
 from hardware import grbl_gcode as gc
 from hardware.grbl_arcs import arc_segments
+from hardware.grbl_planner import junction_speed_sq
 
 #: planner blocks (``[OPT:V,15,...]``: BLOCK_BUFFER_SIZE - 1)
 PLANNER_BLOCKS = 15
@@ -66,6 +67,11 @@ class EmulatorArcs:
     def _where(self, b: gc.Block) -> tuple[np.ndarray, np.ndarray]:
         """gcode.c's position and the block's target, (3,) machine mm, for the arc and probe checks."""
         return self.gc_pos.astype(np.float32), self._target(b).astype(np.float32)
+
+    def _junction(self, prev_u: np.ndarray, u: np.ndarray) -> float:
+        """The planner's junction speed limit at the present ``$11`` and ``$120``-``$122``, mm^2/s^2."""
+        accels = np.array([self.settings[120 + i] for i in range(3)])
+        return junction_speed_sq(prev_u, u, accels, self.settings[11])
 
     def _room(self, n: int = 1) -> bool:
         return self.state == "Check" or self.planner.count + self._stuck_moves + n <= PLANNER_BLOCKS

@@ -254,7 +254,7 @@ class EmulatorCommands:
             return
         block = self._block(start, end, motion, feed, kind, inverse_time, override)
         self._moves += 1
-        block.move_no = self._moves  # type: ignore[attr-defined]
+        block.move_no = self._moves
         self.planner.add(block, now)
         if self.state == "Idle":
             self.state = kind

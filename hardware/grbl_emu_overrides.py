@@ -70,4 +70,4 @@ class EmulatorOverrides:
         return programmed
 
     def _block_speed(self, b: Block) -> float:
-        return self._override_speed(*b.rate) if b.rate is not None else b.vc
+        return self._override_speed(*b.rate) if b.rate is not None else b.nominal

@@ -95,6 +95,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         #: time (time.monotonic) at which the last motion ended, s
         self.motion_ended_at: float | None = None
         self.planner = Planner()
+        self.planner.junction = self._junction
         self.mpos = np.zeros(3)
         #: physical position minus MPos, mm (the switches sit at machine 0, $23: -$13x, once homed)
         self._offset = np.array([s - self.settings[130 + i] if int(self.settings[23]) >> i & 1 else -s
@@ -237,11 +238,6 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         if self._pending_ok:
             self.write_line("ok")
         self._reset_after(now, 0.0)
-
-    def _sleep(self) -> None:
-        """``$SLP`` (after its ``ok``): outputs off; only a reset leaves Sleep, into Alarm."""
-        self.write_line("[MSG:Sleeping]")
-        self.state, self.light = "Sleep", False
 
     # -------------------------------------------------------------- alarms
     def _halt(self, now: float) -> None:

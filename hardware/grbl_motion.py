@@ -1,14 +1,13 @@
-"""Motion model of the Grbl emulator: straight blocks with trapezoidal speed profiles.
+"""Motion model of the Grbl emulator: straight blocks with trapezoidal speed profiles, joined as Grbl's planner does.
 
-Each block accelerates at the block's acceleration from its entry speed to
-its cruise speed, cruises, and decelerates to rest at its end (no junction
-blending: the driver sends one move at a time).  The cruise speed and the
-acceleration of a block obey Grbl's per-axis limits: the rate ``F`` (or the
-rapid rate for ``G0``) is cut so that no axis exceeds its ``$11x`` max rate,
-and the acceleration so that no axis exceeds its ``$12x``
-(``limit = min_i(axis_limit_i / |u_i|)`` over the axes the unit direction
-``u`` uses).  A feed hold decelerates the running block to rest; the rest of
-the block waits for a resume.
+Each block accelerates at the block's acceleration from its entry speed to its cruise speed, cruises, and
+decelerates to its exit speed (the next block's entry; the last one's exit is 0).  The entry speeds are
+Grbl's look-ahead (:mod:`hardware.grbl_planner`: the junction deviation ``$11``, backward and forward
+passes), re-planned at each new block, the running one from where it is.  The cruise speed and the
+acceleration of a block obey Grbl's per-axis limits: the rate ``F`` (or the rapid rate for ``G0``) is cut so
+that no axis exceeds its ``$11x`` max rate, and the acceleration so that no axis exceeds its ``$12x``
+(``limit = min_i(axis_limit_i / |u_i|)`` over the axes the unit direction ``u`` uses).  A feed hold
+decelerates to rest along the path (over as many blocks as it takes); the rest waits for a resume.
 """
 
 from __future__ import annotations
@@ -18,12 +17,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-
-def axis_limited(direction: np.ndarray, per_axis: np.ndarray) -> float:
-    """``min_i(per_axis_i / |u_i|)`` over the axes that move; inf if none moves."""
-    u = np.abs(direction)
-    used = u > 1e-12
-    return float(np.min(per_axis[used] / u[used])) if used.any() else math.inf
+from hardware.grbl_planner import axis_limited as axis_limited  # re-exported: the emulator reads it here
+from hardware.grbl_planner import entry_speeds_sq
 
 
 class Block:
@@ -32,33 +27,45 @@ class Block:
     Parameters
     ----------
     start, end : (3,) machine positions, mm.
-    speed : requested cruise speed, mm/s (already axis-limited).
+    speed : requested cruise speed, mm/s (already axis-limited and overridden: the nominal speed).
     accel : acceleration, mm/s^2 (already axis-limited).
-    v0 : entry speed, mm/s (non-zero for the deceleration of a feed hold).
+    v0 : entry speed, mm/s.
+    v1 : exit speed, mm/s (the next block's entry).
     kind : the state the controller reports while it runs (``Run`` or ``Jog``).
     """
 
     def __init__(self, start: np.ndarray, end: np.ndarray, speed: float, accel: float,
-                 v0: float = 0.0, kind: str = "Run"):
+                 v0: float = 0.0, kind: str = "Run", v1: float = 0.0):
         self.start, self.end, self.kind = np.array(start, float), np.array(end, float), kind
         d = self.end - self.start
         self.length = float(np.linalg.norm(d))
         self.u = d / self.length if self.length > 0 else np.zeros(3)
-        self.accel, self.v0, self.t0 = float(accel), float(v0), math.nan
-        self.a1 = self.accel                   # the first phase's acceleration, mm/s^2 (< 0: slowing down)
+        self.nominal = float(speed)
+        self.junction_sq = self.max_entry_sq = 0.0    # the corner's limit, and the entry's cap, mm^2/s^2
+        self.accel = self.accel_limit = float(accel)
+        self.v0, self.v1, self.t0 = float(v0), float(v1), math.nan
         self.rate: tuple[float, float, str] | None = None   # (programmed, axis limit mm/s, override kind)
-        L, a = self.length, self.accel
+        self.move_no: int | None = None
+        self._profile()
+
+    def _profile(self) -> None:
+        """The phases: t1 from v0 to the cruise speed vc (a1 > 0 speeding up, < 0 slowing after an override),
+        t2 at vc, t3 from vc down to v1; a block too short to brake from v0 to v1 brakes harder, over L."""
+        L, a, v0, v1 = self.length, self.accel, self.v0, self.v1
+        self.a1 = a
         if L <= 0:
             self.vc = self.t1 = self.t2 = self.t3 = 0.0
-        elif v0 * v0 / (2 * a) >= L:            # can only brake: brake exactly over L
-            self.accel = a = v0 * v0 / (2 * L)
-            self.vc, self.t1, self.t2, self.t3 = v0, 0.0, 0.0, v0 / a
-        else:                                  # to the cruise speed (down to it, after an override), cruise, brake
-            vc = min(speed, math.sqrt(a * L + v0 * v0 / 2))
+        elif v0 * v0 - v1 * v1 >= 2 * a * L * (1 - 1e-9):
+            self.accel = a = max((v0 * v0 - v1 * v1) / (2 * L), 1e-12)
+            self.vc, self.t1, self.t2, self.t3 = v0, 0.0, 0.0, (v0 - v1) / a
+        else:
+            v1 = self.v1 = min(v1, math.sqrt(v0 * v0 + 2 * a * L))
+            vc = min(self.nominal, math.sqrt(a * L + (v0 * v0 + v1 * v1) / 2))
+            vc = max(vc, v1)
             self.a1 = a if vc >= v0 else -a
-            d1, d3 = abs(vc * vc - v0 * v0) / (2 * a), vc * vc / (2 * a)
-            self.vc, self.t1, self.t3 = vc, abs(vc - v0) / a, vc / a
-            self.t2 = max(0.0, L - d1 - d3) / vc
+            d1, d3 = abs(vc * vc - v0 * v0) / (2 * a), (vc * vc - v1 * v1) / (2 * a)
+            self.vc, self.t1, self.t3 = vc, abs(vc - v0) / a, (vc - v1) / a
+            self.t2 = max(0.0, L - d1 - d3) / vc if vc > 0 else 0.0
         self.duration = self.t1 + self.t2 + self.t3
 
     def at(self, dt: float) -> tuple[float, float]:
@@ -74,23 +81,38 @@ class Block:
         if dt < self.duration:
             tau = dt - self.t1 - self.t2
             return min(self.length, s1 + vc * self.t2 + vc * tau - a * tau * tau / 2), vc - a * tau
-        return self.length, 0.0
+        return self.length, self.v1
 
     def point(self, s: float) -> np.ndarray:
         return self.start + self.u * s
 
+    def again(self, start: np.ndarray, v0: float, v1: float, nominal: float | None = None,
+              end: np.ndarray | None = None) -> Block:
+        """This block (its direction, rate, junction) from ``start`` to ``end`` at new entry/exit speeds."""
+        nb = Block(start, self.end if end is None else end, self.nominal if nominal is None else nominal,
+                   self.accel_limit, v0=v0, kind=self.kind, v1=v1)
+        nb.rate, nb.move_no, nb.max_entry_sq, nb.junction_sq = self.rate, self.move_no, self.max_entry_sq, \
+            self.junction_sq
+        nb.accel_limit = self.accel_limit
+        return nb
+
 
 class Planner:
-    """Blocks queued for execution; the first one runs (``t0`` set) unless held."""
+    """Blocks queued for execution; the first one runs (``t0`` set) unless held.
+
+    ``junction(prev_u, u)``: the squared junction speed between two unit directions, mm^2/s^2
+    (:func:`hardware.grbl_planner.junction_speed_sq` at the present settings; None: every block from rest)."""
 
     def __init__(self) -> None:
         self.blocks: list[Block] = []
         self.holding = False          # a feed hold is in effect
         self._rest: list[Block] = []  # what a resume restarts
+        self.junction: Callable[[np.ndarray, np.ndarray], float] | None = None
+        self._prev_u, self._prev_nominal = np.zeros(3), 0.0     # planner.c pl: kept until a reset
 
     @property
     def count(self) -> int:
-        """Blocks in the planner, the running one included (a hold's braking block counts for the one it cut)."""
+        """Blocks in the planner, the running one included (a hold's braking blocks count for those they cut)."""
         return len(self._rest) + len(self.blocks) - (1 if self.holding and self.blocks and self._rest else 0)
 
     @property
@@ -98,12 +120,35 @@ class Planner:
         return not self.blocks and not self._rest
 
     def add(self, block: Block, now: float) -> None:
+        """plan_buffer_line(): the block's junction with the previous one (none when the planner is empty),
+        then the passes again."""
+        empty = self.empty or self.junction is None
+        block.junction_sq = 0.0 if empty or self.junction is None else self.junction(self._prev_u, block.u)
+        block.max_entry_sq = min(block.junction_sq, block.nominal ** 2, self._prev_nominal ** 2)
+        self._prev_u, self._prev_nominal = block.u.copy(), block.nominal
         if self.holding:
             self._rest.append(block)
             return
         if not self.blocks:
             block.t0 = now
         self.blocks.append(block)
+        self._replan(now)
+
+    def _replan(self, now: float) -> None:
+        """planner_recalculate() and st_update_plan_block_parameters(): new entry and exit speeds; the running
+        block goes on from where it is at its present speed."""
+        if self.holding or not self.blocks:
+            return
+        b = self.blocks[0]
+        s, v = b.at(now - b.t0) if not math.isnan(b.t0) else (0.0, b.v0)
+        lengths = [b.length - s] + [x.length for x in self.blocks[1:]]
+        entry = entry_speeds_sq(v * v, [x.max_entry_sq for x in self.blocks], lengths,
+                                [x.accel_limit for x in self.blocks])
+        speeds = [math.sqrt(max(e, 0.0)) for e in entry] + [0.0]
+        first = b.again(b.point(s), v, speeds[1])
+        first.t0 = now if not math.isnan(b.t0) else b.t0
+        self.blocks = [first] + [x.again(x.start, speeds[i], speeds[i + 1]) for i, x in enumerate(self.blocks)
+                                 if i > 0]
 
     def update(self, now: float) -> tuple[np.ndarray, float] | None:
         """Retire finished blocks; start the next one.
@@ -127,7 +172,8 @@ class Planner:
         return b.point(s), v
 
     def hold(self, now: float, rest: np.ndarray) -> None:
-        """Feed hold: brake the running block to rest; keep the remainder for :meth:`resume`."""
+        """Feed hold: brake to rest along the path at each block's acceleration, over as many blocks as it
+        takes; keep the remainder for :meth:`resume`."""
         if self.holding:
             return
         self.holding = True
@@ -135,52 +181,69 @@ class Planner:
             return
         b = self.blocks[0]
         s, v = b.at(now - b.t0)
-        here = b.point(s)
-        brake = min(b.length - s, v * v / (2 * b.accel)) if v > 0 else 0.0
-        stop = b.point(s + brake)
-        self._rest = ([Block(stop, b.end, b.vc, b.accel, kind=b.kind)] if b.length - s - brake > 1e-9 else [])
-        self._rest += self.blocks[1:]
-        self.blocks = [Block(here, stop, v, b.accel, v0=v, kind=b.kind)] if brake > 1e-9 else []
+        pieces = [(b, b.point(s))] + [(x, x.start) for x in self.blocks[1:]]
+        braking: list[Block] = []
+        self._rest = []
+        for k, (x, start) in enumerate(pieces):
+            left = float(np.linalg.norm(x.end - start))
+            if v <= 1e-9:
+                self._rest = [x.again(start, 0.0, 0.0)] + [y for y, _ in pieces[k + 1:]]
+                break
+            reach = v * v / (2 * x.accel_limit)
+            if reach < left - 1e-9:
+                stop = start + x.u * reach
+                braking.append(x.again(start, v, 0.0, nominal=v, end=stop))
+                self._rest = [x.again(stop, 0.0, 0.0)] + [y for y, _ in pieces[k + 1:]]
+                break
+            v1 = math.sqrt(max(0.0, v * v - 2 * x.accel_limit * left)) if k < len(pieces) - 1 else 0.0
+            braking.append(x.again(start, v, v1, nominal=v))
+            v = v1
+        self.blocks = [x for x in braking if x.length > 1e-9]
         if self.blocks:
             self.blocks[0].t0 = now
 
     def resume(self, now: float) -> None:
-        """Cycle start after a hold: run the remaining blocks from rest."""
+        """Cycle start after a hold: run the remaining blocks from rest (plan_cycle_reinitialize())."""
         if not self.holding:
             return
         self.holding = False
-        if self.blocks:  # still braking: the rest follows the braking block
-            self.blocks += self._rest
-        else:
-            self.blocks = self._rest
-            if self.blocks:
-                self.blocks[0].t0 = now
-        self._rest = []
+        braking, rest, self._rest = self.blocks, self._rest, []
+        self.blocks = self._plan_from_rest(rest)
+        if braking:                          # still braking: the rest follows the braking blocks, from rest
+            self.blocks = braking + self.blocks
+        elif self.blocks:
+            self.blocks[0].t0 = now
+
+    def _plan_from_rest(self, blocks: list[Block]) -> list[Block]:
+        """``blocks`` planned from rest (the passes, the first entry 0)."""
+        if not blocks:
+            return []
+        entry = entry_speeds_sq(0.0, [x.max_entry_sq for x in blocks], [x.length for x in blocks],
+                                [x.accel_limit for x in blocks])
+        speeds = [math.sqrt(max(e, 0.0)) for e in entry] + [0.0]
+        return [x.again(x.start, speeds[i], speeds[i + 1]) for i, x in enumerate(blocks)]
 
     def retime(self, now: float, speed_of: Callable[[Block], float]) -> None:
-        """New cruise speeds (an override changed, planner.c plan_update_velocity_profile_parameters()):
-        the running block goes on from where it is at its present speed; the others start as planned."""
-        def again(b: Block, start: np.ndarray, v0: float = 0.0) -> Block:
-            nb = Block(start, b.end, speed_of(b), b.accel, v0=v0, kind=b.kind)
-            nb.rate, nb.move_no = b.rate, getattr(b, "move_no", None)  # type: ignore[attr-defined]
-            return nb
-        self._rest = [again(b, b.start) for b in self._rest]
-        if self.holding or not self.blocks:
-            return
-        b = self.blocks[0]
-        s, v = b.at(now - b.t0)
-        first = again(b, b.point(s), v)
-        first.t0 = now
-        self.blocks = [first] + [again(b, b.start) for b in self.blocks[1:]]
+        """New nominal speeds (an override changed, planner.c plan_update_velocity_profile_parameters()): the
+        junctions' caps again, then the passes; the running block goes on from where it is."""
+        prev = math.inf
+        for x in self._rest + self.blocks:
+            x.nominal = speed_of(x)
+            x.max_entry_sq = min(x.junction_sq, x.nominal ** 2, prev ** 2)
+            prev = x.nominal
+        self._rest = [x.again(x.start, x.v0, x.v1) for x in self._rest]
+        self._replan(now)
 
     def drop_rest(self) -> None:
         """Forget what a resume would restart (a jog cancelled by the door)."""
         self._rest = []
 
     def clear(self) -> None:
+        """plan_reset(): no blocks, no hold; the previous direction and speed forgotten."""
         self.blocks.clear()
         self._rest.clear()
         self.holding = False
+        self._prev_u, self._prev_nominal = np.zeros(3), 0.0
 
     def end(self, rest: np.ndarray) -> np.ndarray:
         """Where the planned motion ends."""
