@@ -2,15 +2,14 @@
 
 From Grbl 1.1's documented interface (gnea/grbl ``doc/markdown/interface.md``, ``commands.md``,
 ``settings.md``, the alarm and error CSVs) and its source (``grbl/serial.c``, ``protocol.c``,
-``system.c``, ``limits.c``, ``motion_control.c``).  :class:`GrblEmulator` holds the
-state machine: banner and Alarm lock or startup lines after every reset, one answer per line, the
-128-byte RX buffer, real-time bytes, holds, alarms, the stray ``ok`` at a reset.  ``$`` commands:
-:mod:`hardware.grbl_emu_system`; g-code and reports: :mod:`hardware.grbl_emu_commands`,
-:mod:`hardware.grbl_gcode`, arcs and probing: :mod:`hardware.grbl_emu_arcs`, program flow:
-:mod:`hardware.grbl_emu_flow`; motion: :mod:`hardware.grbl_motion`.
-Positions are mm, machine frame.  Faults (:mod:`hardware.faults`): ``silence``, ``disconnect``,
-``alarm:N``, ``garbage``, ``reset``, ``hold:S``.
-docs/hardware.md, "The GRBL emulator".
+``system.c``, ``limits.c``, ``motion_control.c``).  :class:`GrblEmulator` holds the state machine: banner
+and Alarm lock or startup lines after every reset, one answer per line, the 128-byte RX buffer, real-time
+bytes, holds, alarms, the stray ``ok`` at a reset.  ``$`` commands: :mod:`hardware.grbl_emu_system`;
+g-code and reports: :mod:`hardware.grbl_emu_commands`, :mod:`hardware.grbl_gcode`, arcs and probing:
+:mod:`hardware.grbl_emu_arcs`, program flow: :mod:`hardware.grbl_emu_flow`; motion:
+:mod:`hardware.grbl_motion`.  Positions are mm, machine frame.  Faults (:mod:`hardware.faults`):
+``silence``, ``disconnect``, ``alarm:N``, ``garbage``, ``reset``, ``hold:S``.  docs/hardware.md, "The GRBL
+emulator".
 """
 
 from __future__ import annotations

@@ -1,5 +1,7 @@
-"""Grbl 1.1h's numbers as the AVR makes them: 32-bit floats, ``read_float()`` (nuts_bolts.c) and
-``printFloat()`` (print.c).  docs/hardware.md, "The GRBL emulator".
+"""Grbl 1.1h's numbers as the AVR makes them.
+
+32-bit floats, ``read_float()`` (nuts_bolts.c) and ``printFloat()`` (print.c).  docs/hardware.md, "The GRBL
+emulator".
 """
 
 from __future__ import annotations
