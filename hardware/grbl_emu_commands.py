@@ -10,6 +10,7 @@ reports, ``Ov`` (the overrides: :mod:`hardware.grbl_emu_overrides`) and ``A``).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -46,6 +47,7 @@ class EmulatorCommands:
     _moves: int
     _sync: gc.Block | None
     _dwell_until: float | None
+    _dwell_block: gc.Block
     _homing: Any
     _offset: np.ndarray
     _stuck_fs: float
@@ -114,8 +116,12 @@ class EmulatorCommands:
         self._sync = None
         if self._execute(b, now):
             self._block_done(b, now)
-        elif self._dwell_until is not None and b.flow in (0, 2, 30):
-            self._flow_wait = b.flow         # after the dwell: the program flow, then the ok
+
+    def _dwell_done(self, now: float) -> None:
+        """mc_dwell() is over: the rest of the block (gcode.c: its motion, step 20, comes after the dwell, step
+        11; then its program flow), then its ``ok``."""
+        self._dwell_until = None
+        self._finish_block(dataclasses.replace(self._dwell_block, nonmodal=None), now)
 
     def _execute(self, b: gc.Block, now: float, *, wait: bool = True) -> bool:
         """Apply a valid block; False when its ``ok`` comes later (a dwell) or after a reset (ALARM:2).
@@ -131,7 +137,7 @@ class EmulatorCommands:
         if not check:
             self._apply_outputs()
         if b.nonmodal == "4" and b.p is not None and b.p > 0 and wait and not check:
-            self._dwell_until = now + float(b.p)   # 'ok' when the dwell ends
+            self._dwell_until, self._dwell_block = now + float(b.p), b   # the rest when the dwell ends
             return False
         if b.nonmodal in ("10", "28.1", "30.1", "92", "92.1"):
             self._set_parameters(b)
@@ -175,6 +181,8 @@ class EmulatorCommands:
             self.modal = b.modal
         else:
             self._execute(b, now, wait=False)
+            if self._full is not None:       # an arc's chords still planning: their ok is the caller's
+                self._full = dataclasses.replace(self._full, after="silent")
         if b.flow in (2, 30):
             self._program_end()              # gcode.c step 21: [MSG:Pgm End] before the line's answer
         return 0

@@ -39,10 +39,13 @@ class EmulatorFlow:
         def _apply_outputs(self) -> None: ...
 
     def _block_done(self, b: gc.Block, now: float) -> None:
-        """An executed block's ``ok``; with M0, M2 or M30 after its program flow (gcode.c step 21)."""
-        if b.flow in (None, 1):              # M1: "Optional stop not supported. Ignore."
+        """An executed block's ``ok``; with M0, M2 or M30 after its program flow (gcode.c step 21); a stored
+        startup line's after the planner empties (``after``: sync), a startup line's none (silent)."""
+        if b.after == "silent":
+            return
+        if b.flow in (None, 1) and not b.after:      # M1: "Optional stop not supported. Ignore."
             return self.write_line("ok")
-        self._flow_wait = b.flow
+        self._flow_wait = -1 if b.flow in (None, 1) else b.flow     # -1: no program flow, the sync only
         self._tick_flow(now)
 
     def _tick_flow(self, now: float) -> None:
@@ -60,7 +63,7 @@ class EmulatorFlow:
                 self._feed_hold(now)
                 self._paused = True
                 return
-        else:
+        elif flow in (2, 30):
             self._program_end()
         self.write_line("ok")
 

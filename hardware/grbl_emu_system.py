@@ -11,6 +11,7 @@ The full list of answers: docs/hardware.md, "The GRBL emulator".
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from typing import TYPE_CHECKING, Any
 
@@ -62,6 +63,7 @@ class EmulatorSystem:
     _offset: np.ndarray
     planner: Any
     _sync: gc.Block | None
+    _full: gc.Block | None
     probe_report: tuple[np.ndarray, bool]
     _stuck_home: bool
     eeprom_lost: set[str]
@@ -241,6 +243,9 @@ class EmulatorSystem:
             self.eeprom_lost.discard(f"N{index}")
         else:                                # uint8_t index past the block: written over what lies there
             self._stray_startup_write(index % 256, block)
+        if self._full is not None:           # an arc planning its chords (gc_execute_line() returns after the last)
+            self._full = dataclasses.replace(self._full, after="sync")
+            return None
         if not self.planner.empty:           # settings_store_startup_line() syncs the planner first: a line
             self._sync = gc.parse("G4P0", self.modal)   # that moves gets its ok once the move has ended
             return None

@@ -388,6 +388,4 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         if self._sync is not None and self.planner.empty:
             self._finish_block(self._sync, now)
         if self._dwell_until is not None and now >= self._dwell_until:
-            self._dwell_until = None
-            if self._flow_wait is None:      # else the block's M0/M2/M30 first (gcode.c step 21)
-                self.write_line("ok")
+            self._dwell_done(now)

@@ -94,6 +94,7 @@ class Block:
     tlo_cmd: int | None = None        # 43 (G43.1) or 49 (G49)
     raw: dict[str, float] = field(default_factory=dict)   # F I J K R as read (the block's units)
     arc: Arc | None = None            # G2/G3: the checked arc (offset, radius)
+    after: str = ""                   # its ok: "sync" once the planner empties ($Nx=), "silent" none (startup)
 
 
 #: G commands (gcode.c step 2): their modal group; the axis commands (24 when two meet in a block)

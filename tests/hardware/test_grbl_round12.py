@@ -234,3 +234,49 @@ def test_gcode_module_reports_probe_modes_and_takes_arcs() -> None:
     b = gc.parse("G38.5X1F10", gc.Modal())
     assert b.error == 0 and b.modal.motion == 143 and b.modal.report().startswith("[GC:G38.5 ")
     assert gc.parse("G3X1I0.5F10", gc.Modal()).error == 0
+
+
+def test_a_dwell_in_a_motion_block_comes_first_then_the_motion(grbl_emulator, raw_port) -> None:
+    # real (misc2.real): G4P0.1G2X10I5F3000 -> ok; ? -> MPos:10.000,0.000,0.000 (gcode.c: the dwell is step
+    # 11, the motion step 20); the emulator had dropped the block's motion after its dwell
+    emu, p = _open(grbl_emulator, raw_port)
+    assert _say(p, "G4P0.1G2X10I5F3000") == ["ok"]
+    assert _idle(p).mpos == (10.0, 0.0, 0.0)
+    assert _say(p, "G1X0F3000G4P0.1") == ["ok"]
+    assert _idle(p).mpos == (0.0, 0.0, 0.0)
+
+
+def test_an_arc_in_a_startup_line_is_stored_after_its_motion_and_runs_at_boot(grbl_emulator, raw_port) -> None:
+    # real (misc2.real): $N0=G2X10I5F3000 -> ok (gc_execute_line() plans its 55 chords, the store syncs);
+    # $N -> $N0=G2X10I5F3000, $N1=, ok; 0x18 -> banner, >G2X10I5F3000:ok and nothing more.  The emulator
+    # answered its ok with the chords still planning, then error:8 to $N, and a stray ok at boot
+    emu, p = _open(grbl_emulator, raw_port)
+    assert _say(p, "$N0=G2X10I5F3000") == ["ok"]
+    assert _report(p).state == "Idle"
+    assert _say(p, "$N") == ["$N0=G2X10I5F3000", "$N1=", "ok"]
+    assert _say(p, "G0X0") == ["ok"]
+    _idle(p)
+    p.write(b"\x18")
+    assert _lines(p, 3)[1:] == [BANNER, ">G2X10I5F3000:ok"]
+    p.timeout = 0.5
+    assert _idle(p).mpos == (10.0, 0.0, 0.0)
+    assert p.readline() == b""
+
+
+def test_an_arc_leaving_the_soft_limits_is_alarm_2_where_its_chord_does(grbl_emulator, raw_port) -> None:
+    # real (soft_arc.real): $20=1, G0X-1Y-1, G3X-9Y-1I-4J0F3000 (its top at Y3, beyond machine 0) -> ALARM:2,
+    # [MSG:Reset to continue]; its 5th chord is outside while the 4 before wait unstarted (Idle: no hold, no
+    # motion): after 0x18 MPos:-1.000,-1.000; G3X-17Y-6I-8J0F3000 from -1,-6 (r 8): the 19th chord is outside,
+    # the planner full had started the motion: held, then the alarm: MPos:-1.275,-3.900
+    emu, p = _open(grbl_emulator, raw_port, settings=REAL)
+    assert _say(p, "$20=1") == ["ok"]
+    for start, arc, stop in (("G0X-1Y-1", "G3X-9Y-1I-4J0F3000", (-1.0, -1.0)),
+                             ("G0X-1Y-6", "G3X-17Y-6I-8J0F3000", (-1.275, -3.900))):
+        assert _say(p, start) == ["ok"]
+        _idle(p)
+        p.write(arc.encode() + b"\n")
+        assert _lines(p, 2) == ["ALARM:2", "[MSG:Reset to continue]"]
+        p.write(b"\x18")
+        assert _lines(p, 4)[2:] == [BANNER, UNLOCK_MSG]
+        assert _report(p).mpos[:2] == pytest.approx(stop, abs=0.08)
+        assert _say(p, "$X")[-1] == "ok"
