@@ -163,9 +163,11 @@ class EmulatorCommands:
 
     def _soft_limit(self, now: float) -> None:
         """limits_soft_check(): moving, a controlled stop first (a feed hold, reported ``Hold:1``), then
-        ``ALARM:2``; the line is answered after the reset (the position is kept)."""
+        ``ALARM:2``; the line is answered after the reset (the position is kept).  Blocks planned in this very
+        tick have not started on Grbl (no cycle start yet, the planner not full): no motion then."""
         self._pending_ok = True
-        if self.planner.blocks:
+        started = self.planner.blocks and (self.planner.blocks[0].t0 < now or self.planner.count >= PLANNER_BLOCKS)
+        if started:
             self._feed_hold(now)
             self._soft_stop = True           # tick raises the alarm once stopped
         else:
@@ -308,7 +310,7 @@ class EmulatorCommands:
         if self._homing is not None:
             pos, speed = self._homing_pos(now), 0.0    # answered as the cycle ends: st_reset() zeroed the rate
         else:
-            pos, speed = self.planner.state(now, self.mpos)
+            pos, speed = self.planner.state(now, self.mpos)[0], self.planner.prepared_speed(now)   # FS: prepared
         if self._stuck_home:
             speed = self._stuck_fs
         pos = self._steps(pos)

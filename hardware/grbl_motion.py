@@ -6,8 +6,10 @@ Grbl's look-ahead (:mod:`hardware.grbl_planner`: the junction deviation ``$11``,
 passes), re-planned at each new block, the running one from where it is.  The cruise speed and the
 acceleration of a block obey Grbl's per-axis limits: the rate ``F`` (or the rapid rate for ``G0``) is cut so
 that no axis exceeds its ``$11x`` max rate, and the acceleration so that no axis exceeds its ``$12x``
-(``limit = min_i(axis_limit_i / |u_i|)`` over the axes the unit direction ``u`` uses).  A feed hold
-decelerates to rest along the path (over as many blocks as it takes); the rest waits for a resume.
+(``limit = min_i(axis_limit_i / |u_i|)`` over the axes the unit direction ``u`` uses).  The stepper's
+prepared segments lead the motion (:meth:`Planner.lead`): a feed hold brakes after them, to rest along the
+path (over as many blocks as it takes; the rest waits for a resume), ``FS:`` is their speed, a block they
+cover is out of the planner.  docs/hardware.md, "Checked against the real firmware (round 12)".
 """
 
 from __future__ import annotations
@@ -19,6 +21,10 @@ import numpy as np
 
 from hardware.grbl_planner import axis_limited as axis_limited  # re-exported: the emulator reads it here
 from hardware.grbl_planner import entry_speeds_sq
+
+#: stepper.c: the segments prepared ahead of the motion (SEGMENT_BUFFER_SIZE 6: the running one, half done on
+#: average, and 4 more), of ACCELERATION_TICKS_PER_SECOND 100 (10 ms) each
+PREPARED_SEGMENTS, SEGMENT_S = 4.5, 0.01
 
 
 class Block:
@@ -46,6 +52,7 @@ class Block:
         self.v0, self.v1, self.t0 = float(v0), float(v1), math.nan
         self.rate: tuple[float, float, str] | None = None   # (programmed, axis limit mm/s, override kind)
         self.move_no: int | None = None
+        self.serial = 0                               # the planner's block it is (a piece of)
         self._profile()
 
     def _profile(self) -> None:
@@ -93,6 +100,7 @@ class Block:
                    self.accel_limit, v0=v0, kind=self.kind, v1=v1)
         nb.rate, nb.move_no, nb.max_entry_sq, nb.junction_sq = self.rate, self.move_no, self.max_entry_sq, \
             self.junction_sq
+        nb.serial = self.serial
         nb.accel_limit = self.accel_limit
         return nb
 
@@ -109,11 +117,22 @@ class Planner:
         self._rest: list[Block] = []  # what a resume restarts
         self.junction: Callable[[np.ndarray, np.ndarray], float] | None = None
         self._prev_u, self._prev_nominal = np.zeros(3), 0.0     # planner.c pl: kept until a reset
+        self._serial = 0
+        self._now = 0.0                               # the time of the last update or add, s
 
     @property
     def count(self) -> int:
-        """Blocks in the planner, the running one included (a hold's braking blocks count for those they cut)."""
-        return len(self._rest) + len(self.blocks) - (1 if self.holding and self.blocks and self._rest else 0)
+        """Blocks in the planner as of the last update: those the stepper has not prepared to their end (Grbl
+        discards a block once its last segment is prepared, :meth:`lead` before it has run); the pieces a hold
+        cuts a block into count once."""
+        prepared = self._now + self.lead(self._now)
+        t = self.blocks[0].t0 if self.blocks else 0.0
+        live = {x.serial for x in self._rest}
+        for x in self.blocks:
+            t += x.duration
+            if t > prepared + 1e-12:
+                live.add(x.serial)
+        return len(live)
 
     @property
     def empty(self) -> bool:
@@ -126,6 +145,8 @@ class Planner:
         block.junction_sq = 0.0 if empty or self.junction is None else self.junction(self._prev_u, block.u)
         block.max_entry_sq = min(block.junction_sq, block.nominal ** 2, self._prev_nominal ** 2)
         self._prev_u, self._prev_nominal = block.u.copy(), block.nominal
+        self._serial += 1
+        block.serial, self._now = self._serial, now
         if self.holding:
             self._rest.append(block)
             return
@@ -155,7 +176,7 @@ class Planner:
 
         Returns (end position mm, end time s) of the last block retired, or None.
         """
-        done = None
+        done, self._now = None, now
         while self.blocks and now >= self.blocks[0].t0 + self.blocks[0].duration:
             b = self.blocks.pop(0)
             done = (b.end, b.t0 + b.duration)
@@ -171,17 +192,48 @@ class Planner:
         s, v = b.at(now - b.t0)
         return b.point(s), v
 
+    def lead(self, now: float) -> float:
+        """How long the motion runs on as planned before a hold brakes it, s: the stepper's segments already
+        prepared (stepper.c: the one running, half done on average, and 4 more; 10 ms each, cut at a block's
+        end)."""
+        left, t, out = PREPARED_SEGMENTS, now, 0.0
+        t_end = self.blocks[0].t0 if self.blocks else now
+        for b in self.blocks:
+            t_end += b.duration
+            while left > 0 and t < t_end - 1e-12:
+                seg = min(SEGMENT_S, t_end - t) * min(1.0, left)
+                out, t, left = out + seg, t + seg, left - 1.0
+        return out
+
+    def prepared_speed(self, now: float) -> float:
+        """The speed of the last segment prepared, mm/s (stepper.c st_get_realtime_rate(), the report's ``FS:``):
+        the planned speed :meth:`lead` ahead of the motion; 0 once the last block is prepared to its end."""
+        at = now + self.lead(now)
+        t = self.blocks[0].t0 if self.blocks else now
+        for b in self.blocks:
+            if at < t + b.duration:
+                return b.at(at - t)[1]
+            t += b.duration
+        return 0.0
+
     def hold(self, now: float, rest: np.ndarray) -> None:
-        """Feed hold: brake to rest along the path at each block's acceleration, over as many blocks as it
-        takes; keep the remainder for :meth:`resume`."""
+        """Feed hold: after :meth:`lead`, brake to rest along the path at each block's acceleration, over as
+        many blocks as it takes; keep the remainder for :meth:`resume`."""
         if self.holding:
             return
         self.holding = True
         if not self.blocks:
             return
-        b = self.blocks[0]
-        s, v = b.at(now - b.t0)
-        pieces = [(b, b.point(s))] + [(x, x.start) for x in self.blocks[1:]]
+        at, k, t = now + self.lead(now), 0, self.blocks[0].t0
+        while k < len(self.blocks) and t + self.blocks[k].duration <= at:
+            t, k = t + self.blocks[k].duration, k + 1
+        if k == len(self.blocks):            # all of it prepared already: it ends as planned
+            return
+        b = self.blocks[k]
+        s, v = b.at(at - t)
+        ahead = self.blocks[:k] + [b.again(b.start, b.v0, v, end=b.point(s))]   # run as planned meanwhile
+        ahead[0].t0 = self.blocks[0].t0
+        pieces = [(b, b.point(s))] + [(x, x.start) for x in self.blocks[k + 1:]]
         braking: list[Block] = []
         self._rest = []
         for k, (x, start) in enumerate(pieces):
@@ -198,9 +250,9 @@ class Planner:
             v1 = math.sqrt(max(0.0, v * v - 2 * x.accel_limit * left)) if k < len(pieces) - 1 else 0.0
             braking.append(x.again(start, v, v1, nominal=v))
             v = v1
-        self.blocks = [x for x in braking if x.length > 1e-9]
+        self.blocks = [x for x in ahead + braking if x.length > 1e-9]
         if self.blocks:
-            self.blocks[0].t0 = now
+            self.blocks[0].t0 = ahead[0].t0 if ahead[0].length > 1e-9 else at
 
     def resume(self, now: float) -> None:
         """Cycle start after a hold: run the remaining blocks from rest (plan_cycle_reinitialize())."""

@@ -139,8 +139,9 @@ def test_an_arc_lasts_as_long_as_on_grbl(grbl_emulator, raw_port) -> None:
 
 
 def test_a_hold_in_an_arc_brakes_along_it_over_several_chords(grbl_emulator, raw_port) -> None:
-    # real (arc_hold.out): ! 0.4 s into G2X0Y0I10F3000 -> Hold, stopped at MPos 15.413,8.413 (on the circle,
-    # 2.5 mm of braking over ~12 chords of 0.2 mm); ~ -> ok, then Idle at 0,0,0
+    # real (arc_hold.out, hold_bf.out): ! 0.4 s into G2X0Y0I10F3000 -> Hold, stopped at MPos 15.413,8.413 (on
+    # the circle; the segments prepared run on ~35 ms, then 2.5 mm of braking over ~7 chords of 0.4 mm); ~ -> ok,
+    # then Idle at 0,0,0
     emu, p = _open(grbl_emulator, raw_port, settings=REAL)
     p.write(b"G2X0Y0I10F3000\n")
     time.sleep(0.4)
@@ -149,7 +150,7 @@ def test_a_hold_in_an_arc_brakes_along_it_over_several_chords(grbl_emulator, raw
     rep = _report(p)
     assert rep.state == "Hold" and rep.substate == 0
     assert math.hypot(rep.mpos[0] - 10.0, rep.mpos[1]) == pytest.approx(10.0, abs=0.02)
-    assert math.dist(rep.mpos[:2], (15.413, 8.413)) < 3.0
+    assert math.dist(rep.mpos[:2], (15.413, 8.413)) < 0.6
     p.write(b"~")
     assert _lines(p, 1) == ["ok"]
     assert _idle(p).mpos == (0.0, 0.0, 0.0)
@@ -278,5 +279,22 @@ def test_an_arc_leaving_the_soft_limits_is_alarm_2_where_its_chord_does(grbl_emu
         assert _lines(p, 2) == ["ALARM:2", "[MSG:Reset to continue]"]
         p.write(b"\x18")
         assert _lines(p, 4)[2:] == [BANNER, UNLOCK_MSG]
-        assert _report(p).mpos[:2] == pytest.approx(stop, abs=0.3)    # the stop's time: to the tick
+        assert _report(p).mpos[:2] == pytest.approx(stop, abs=0.45)   # the stop's time: to the tick
         assert _say(p, "$X")[-1] == "ok"
+
+
+def test_fs_is_the_prepared_segments_speed_ahead_of_the_motion(grbl_emulator, raw_port) -> None:
+    # real (probe_next.out): G91G38.3X5F600 -> <Run|MPos:4.613,...|FS:0,0> at 0.575 s and still moving
+    # (5.000 at 0.652): st_get_realtime_rate() is the speed of the last segment prepared, ~45 ms ahead
+    emu, p = _open(grbl_emulator, raw_port, settings=REAL)
+    p.write(b"G1X5F600\n")
+    assert _lines(p, 1) == ["ok"]
+    seen = []
+    for _ in range(200):
+        rep = _report(p)
+        seen.append((rep.state, rep.mpos[0], rep.feed))
+        if rep.state == "Idle":
+            break
+        time.sleep(0.004)
+    assert any(state == "Run" and feed == 0.0 and x < 4.8 for state, x, feed in seen), seen
+    assert seen[-1] == ("Idle", 5.0, 0.0)
