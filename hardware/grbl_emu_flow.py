@@ -33,8 +33,11 @@ class EmulatorFlow:
     _flow_wait: int | None          # the line's program flow (0, 2, 30) still to run; its ok after it
     _paused: bool                   # M0's hold: the line's ok waits for the resume
 
+    startup: list[str]
+
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
         def _feed_hold(self, now: float) -> None: ...
+        def run_startup(self, now: float, first: int = 0, then_ok: bool = False) -> None: ...
         def _wco_changed(self) -> None: ...
         def _apply_outputs(self) -> None: ...
 
@@ -43,6 +46,10 @@ class EmulatorFlow:
         startup line's after the planner empties (``after``: sync), a startup line's none (silent)."""
         if b.after == "silent":
             return
+        if b.after.startswith("startup:"):   # a startup line's arc, all planned: its answer, the next lines
+            _, index, then_ok = b.after.split(":")
+            self.write_line(f">{self.startup[int(index)]}:ok")
+            return self.run_startup(now, int(index) + 1, then_ok == "1")
         if b.flow in (None, 1) and not b.after:      # M1: "Optional stop not supported. Ignore."
             return self.write_line("ok")
         self._flow_wait = -1 if b.flow in (None, 1) else b.flow     # -1: no program flow, the sync only

@@ -102,7 +102,7 @@ class EmulatorHoming:
         def _alarm(self, code: int, now: float, then: Callable[[float], None] | None = None) -> None: ...
         def _reboot(self, now: float) -> None: ...
         def _report(self, now: float) -> None: ...
-        def run_startup(self, now: float) -> None: ...
+        def run_startup(self, now: float, first: int = 0, then_ok: bool = False) -> None: ...
 
     # ------------------------------------------------------------- the plan
     def _phys(self) -> np.ndarray:
@@ -250,8 +250,7 @@ class EmulatorHoming:
             if self._report_pending:         # asked during the cycle: answered now, still Home
                 self._report(now)
             self.state = "Idle"
-            self.run_startup(now)            # system.c: startup lines after a successful $H
-            self.write_line("ok")
+            self.run_startup(now, then_ok=True)      # system.c: startup lines after a successful $H, then ok
 
     def _homing_door_stuck(self, now: float) -> None:
         """The door in the last debounce: mc_homing_cycle()'s protocol_execute_realtime() suspends in a

@@ -251,14 +251,22 @@ class EmulatorSystem:
             return None
         return 0
 
-    def run_startup(self, now: float) -> None:
-        """``system_execute_startup``: run each stored line, answer ``>line:ok`` / ``>line:error:N``."""
-        for i, text in enumerate(self.startup):
+    def run_startup(self, now: float, first: int = 0, then_ok: bool = False) -> None:
+        """``system_execute_startup``: run each stored line from ``first``, answer ``>line:ok`` /
+        ``>line:error:N``; then ``ok`` if ``then_ok`` (``$H``'s).  An arc still planning its chords answers
+        once the last is planned, and the lines after it run then (gc_execute_line() returns only then)."""
+        for i in range(first, len(self.startup)):
+            text = self.startup[i]
             if self._read_lost(f"N{i}"):
                 self.write_line(">:error:7")     # unreadable: emptied and reported (system.c)
             elif text:
                 err = self._execute_silent(text, now)
+                if self._full is not None and not err:
+                    self._full = dataclasses.replace(self._full, after=f"startup:{i}:{int(then_ok)}")
+                    return
                 self.write_line(f">{text}:" + (f"error:{err}" if err else "ok"))
+        if then_ok:
+            self.write_line("ok")
 
     def _store_setting(self, line: str) -> int:
         m = _NUMBER.match(line, 1)

@@ -298,3 +298,16 @@ def test_fs_is_the_prepared_segments_speed_ahead_of_the_motion(grbl_emulator, ra
         time.sleep(0.004)
     assert any(state == "Run" and feed == 0.0 and x < 4.8 for state, x, feed in seen), seen
     assert seen[-1] == ("Idle", 5.0, 0.0)
+
+
+def test_a_startup_line_after_a_long_arc_runs_once_the_arc_is_planned(grbl_emulator, raw_port) -> None:
+    # real (startup2.real): $N0=G2X10I5F3000, $N1=G0X0Y5; 0x18 -> banner, >G2X10I5F3000:ok, >G0X0Y5:ok;
+    # Idle at 0,5,0 (the G0 after the arc's 55 chords; the emulator had planned it amid them and lost the rest)
+    emu, p = _open(grbl_emulator, raw_port)
+    assert _say(p, "$N0=G2X10I5F3000") == ["ok"]
+    assert _say(p, "$N1=G0X0Y5") == ["ok"]
+    _idle(p)
+    p.write(b"\x18")
+    assert _lines(p, 4)[1:] == [BANNER, ">G2X10I5F3000:ok", ">G0X0Y5:ok"]
+    assert _idle(p).mpos == (0.0, 5.0, 0.0)
+    assert emu._arc_rest is None
