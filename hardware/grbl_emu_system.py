@@ -11,6 +11,7 @@ The full list of answers: docs/hardware.md, "The GRBL emulator".
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from typing import TYPE_CHECKING, Any
 
@@ -62,6 +63,8 @@ class EmulatorSystem:
     _offset: np.ndarray
     planner: Any
     _sync: gc.Block | None
+    _full: gc.Block | None
+    probe_report: tuple[np.ndarray, bool]
     _stuck_home: bool
     eeprom_lost: set[str]
 
@@ -69,7 +72,6 @@ class EmulatorSystem:
         def _reset_after(self, now: float, delay: float) -> None: ...
         def _jog(self, line: str, now: float) -> int: ...
         def _execute_silent(self, line: str, now: float) -> int: ...
-        def _sleep(self) -> None: ...
         def _report(self, now: float) -> None: ...
         def _reboot(self, now: float) -> None: ...
         def _steps(self, v: np.ndarray) -> np.ndarray: ...
@@ -119,6 +121,11 @@ class EmulatorSystem:
         else:
             return self._toggle_check(now, answer=True)
         self.write_line("ok")
+
+    def _sleep(self) -> None:
+        """``$SLP`` (after its ``ok``): outputs off; only a reset leaves Sleep, into Alarm."""
+        self.write_line("[MSG:Sleeping]")
+        self.state, self.light = "Sleep", False
 
     def toggle_check_mode(self) -> None:
         """For tests: ``$C`` from another program sharing the line (its ``ok`` is not this port's), next tick."""
@@ -185,7 +192,7 @@ class EmulatorSystem:
             self.write_line(f"[{name}:{self.coord_text(self.coords[i])}]")
         self.write_line(f"[G92:{self.coord_text(self.g92)}]")
         self.write_line(f"[TLO:{self.coord_text(self.modal.tlo)}]")
-        self.write_line(f"[PRB:{self.coord_text(np.zeros(3))}:0]")
+        self.write_line(f"[PRB:{self.coord_text(self.probe_report[0])}:{int(self.probe_report[1])}]")
         return 0
 
     def _build_info(self, rest: str) -> int:
@@ -236,19 +243,30 @@ class EmulatorSystem:
             self.eeprom_lost.discard(f"N{index}")
         else:                                # uint8_t index past the block: written over what lies there
             self._stray_startup_write(index % 256, block)
+        if self._full is not None:           # an arc planning its chords (gc_execute_line() returns after the last)
+            self._full = dataclasses.replace(self._full, after="sync")
+            return None
         if not self.planner.empty:           # settings_store_startup_line() syncs the planner first: a line
             self._sync = gc.parse("G4P0", self.modal)   # that moves gets its ok once the move has ended
             return None
         return 0
 
-    def run_startup(self, now: float) -> None:
-        """``system_execute_startup``: run each stored line, answer ``>line:ok`` / ``>line:error:N``."""
-        for i, text in enumerate(self.startup):
+    def run_startup(self, now: float, first: int = 0, then_ok: bool = False) -> None:
+        """``system_execute_startup``: run each stored line from ``first``, answer ``>line:ok`` /
+        ``>line:error:N``; then ``ok`` if ``then_ok`` (``$H``'s).  An arc still planning its chords answers
+        once the last is planned, and the lines after it run then (gc_execute_line() returns only then)."""
+        for i in range(first, len(self.startup)):
+            text = self.startup[i]
             if self._read_lost(f"N{i}"):
                 self.write_line(">:error:7")     # unreadable: emptied and reported (system.c)
             elif text:
                 err = self._execute_silent(text, now)
+                if self._full is not None and not err:
+                    self._full = dataclasses.replace(self._full, after=f"startup:{i}:{int(then_ok)}")
+                    return
                 self.write_line(f">{text}:" + (f"error:{err}" if err else "ok"))
+        if then_ok:
+            self.write_line("ok")
 
     def _store_setting(self, line: str) -> int:
         m = _NUMBER.match(line, 1)

@@ -2,14 +2,14 @@
 
 From Grbl 1.1's documented interface (gnea/grbl ``doc/markdown/interface.md``, ``commands.md``,
 ``settings.md``, the alarm and error CSVs) and its source (``grbl/serial.c``, ``protocol.c``,
-``system.c``, ``limits.c``, ``motion_control.c``).  :class:`GrblEmulator` holds the
-state machine: banner and Alarm lock or startup lines after every reset, one answer per line, the
-128-byte RX buffer, real-time bytes, holds, alarms, the stray ``ok`` at a reset.  ``$`` commands:
-:mod:`hardware.grbl_emu_system`; g-code and reports: :mod:`hardware.grbl_emu_commands`,
-:mod:`hardware.grbl_gcode`, program flow: :mod:`hardware.grbl_emu_flow`; motion: :mod:`hardware.grbl_motion`.
-Positions are mm, machine frame.  Faults (:mod:`hardware.faults`): ``silence``, ``disconnect``,
-``alarm:N``, ``garbage``, ``reset``, ``hold:S``.
-docs/hardware.md, "The GRBL emulator".
+``system.c``, ``limits.c``, ``motion_control.c``).  :class:`GrblEmulator` holds the state machine: banner
+and Alarm lock or startup lines after every reset, one answer per line, the 128-byte RX buffer, real-time
+bytes, holds, alarms, the stray ``ok`` at a reset.  ``$`` commands: :mod:`hardware.grbl_emu_system`;
+g-code and reports: :mod:`hardware.grbl_emu_commands`, :mod:`hardware.grbl_gcode`, arcs and probing:
+:mod:`hardware.grbl_emu_arcs`, program flow: :mod:`hardware.grbl_emu_flow`; motion:
+:mod:`hardware.grbl_motion`.  Positions are mm, machine frame.  Faults (:mod:`hardware.faults`):
+``silence``, ``disconnect``, ``alarm:N``, ``garbage``, ``reset``, ``hold:S``.  docs/hardware.md, "The GRBL
+emulator".
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from core.session import Rig
 from hardware import grbl_gcode as gc
 from hardware.faults import Fault, FaultPlan
 from hardware.grbl_codes import FIRMWARE_SETTINGS, GRBL_ALARMS_CRITICAL
+from hardware.grbl_emu_arcs import EmulatorArcs
 from hardware.grbl_emu_commands import PLANNER_BLOCKS, EmulatorCommands
 from hardware.grbl_emu_eeprom import EmulatorEeprom
 from hardware.grbl_emu_flow import PROGRAM_END_MSG, EmulatorFlow
@@ -42,8 +43,8 @@ UNLOCK_MSG = "[MSG:'$H'|'$X' to unlock]"
 CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
-class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHoming, EmulatorCommands, EmulatorFlow,
-                   EmulatorInputs, EmulatorEeprom, PtyServer):
+class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHoming, EmulatorCommands, EmulatorArcs,
+                   EmulatorFlow, EmulatorInputs, EmulatorEeprom, PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -93,6 +94,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         #: time (time.monotonic) at which the last motion ended, s
         self.motion_ended_at: float | None = None
         self.planner = Planner()
+        self.planner.junction = self._junction
         self.mpos = np.zeros(3)
         #: physical position minus MPos, mm (the switches sit at machine 0, $23: -$13x, once homed)
         self._offset = np.array([s - self.settings[130 + i] if int(self.settings[23]) >> i & 1 else -s
@@ -118,6 +120,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         self.gc_pos = self.mpos.copy()
         self.light = False
         self._spindle_out = (5, 0.0)          # the spindle as last set: mode, S (0 while off)
+        self._arc_rest, self._probe_run, self._probe_away = None, None, False
+        self.probe_report = (np.zeros(3), False)   # main.c: sys_probe_position zeroed at each reset
         self.critical = False
         self._pending_lines: list[str] = []
         self._sync: gc.Block | None = None
@@ -234,11 +238,6 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
             self.write_line("ok")
         self._reset_after(now, 0.0)
 
-    def _sleep(self) -> None:
-        """``$SLP`` (after its ``ok``): outputs off; only a reset leaves Sleep, into Alarm."""
-        self.write_line("[MSG:Sleeping]")
-        self.state, self.light = "Sleep", False
-
     # -------------------------------------------------------------- alarms
     def _halt(self, now: float) -> None:
         """mc_reset(): stop all motion where it is and switch the outputs off at once (the light too,
@@ -248,7 +247,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
                 or self._full is not None or self._flow_wait is not None or self._paused:
             self._pending_ok = True
         self._pending_end = self._pending_end or self._flow_wait in (2, 30)
-        self._full, self._flow_wait, self._paused = None, None, False
+        self._full, self._flow_wait, self._paused, self._arc_rest = None, None, False, None
         if self._homing is not None:
             self._end_homing(now)
         elif not self.planner.empty:
@@ -389,6 +388,4 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         if self._sync is not None and self.planner.empty:
             self._finish_block(self._sync, now)
         if self._dwell_until is not None and now >= self._dwell_until:
-            self._dwell_until = None
-            if self._flow_wait is None:      # else the block's M0/M2/M30 first (gcode.c step 21)
-                self.write_line("ok")
+            self._dwell_done(now)
