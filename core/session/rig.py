@@ -142,21 +142,21 @@ class Rig:
 
     @classmethod
     def load(cls, name_or_path: str | Path = DEFAULT_RIG, width: int = 512) -> Rig:
-        """Load a rig file: a name in ``resources/rigs`` or a path to a JSON file."""
+        """Load a rig: a name in ``resources/rigs``, a path to a rig JSON file, or a session's ``session.json``."""
         text = str(name_or_path)
         if not text.strip():
             raise InvalidRig("no rig given: name one in resources/rigs or give a rig JSON file")
         p = Path(name_or_path)
         if not p.suffix and "/" not in text:   # a name: resources/rigs/NAME.json
             p = RIGS_DIR / f"{name_or_path}.json"
-        if not os.path.lexists(p):
-            raise InvalidRig(f"{p}: rig file not found")
-        if p.is_dir():
-            raise InvalidRig(f"{p}: is a folder, not a rig file")
+        if not os.path.lexists(p) or p.is_dir():
+            raise InvalidRig(f"{p}: " + ("is a folder, not a rig file" if p.is_dir() else "rig file not found"))
         try:
             d = jsonio.load(p, "rig file")
         except InvalidSession as e:
             raise InvalidRig(str(e)) from None
+        if isinstance(d, dict) and isinstance(d.get("rig"), dict) and "lights_head_mm" not in d:
+            d = d["rig"]            # a session's session.json: the rig it records
         return cls.from_dict(d, width, source=str(p)).with_width(width)
 
     def with_width(self, width: int) -> Rig:

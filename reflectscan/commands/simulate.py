@@ -47,7 +47,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--glossy-bounce", action="store_true",
                    help="also one glossy bounce: highlights thrown diffusely onto other parts "
                         "(specular interreflection)")
-    p.add_argument("--rig", default=None, metavar="RIG", help="rig name in resources/rigs or a rig JSON file")
+    p.add_argument("--rig", default=None, metavar="RIG",
+                   help="rig name in resources/rigs, a rig JSON file, or a session's session.json (its rig)")
 
 
 def check_out(out: Path, replace: bool) -> dict | None:

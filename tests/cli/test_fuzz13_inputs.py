@@ -210,3 +210,21 @@ def test_a_threshold_the_file_does_not_record_is_said_to_be_the_default(session_
     code, _, err = cli(["info", str(session_copy)])
     one_line_error(code, err, str(path), "must be smaller than th1 (20 deg)", "(th1_deg not recorded: 20, the default)",
                    command="info")
+
+
+def test_simulate_takes_another_sessions_manifest_as_its_rig(tmp_path, cli):
+    """``simulate --rig other/session.json`` was refused ("no 'column_angles_deg'"): a manifest holds its rig
+    under "rig".  Now it is that rig, resampled to ``--size``: the lights and the intensity are the manifest's."""
+    src = tmp_path / "src.json"
+    rig = json.loads((Path(__file__).parents[2] / "resources" / "rigs" / "cyberware3030.json").read_text())
+    rig["light_intensity"] = rig["light_intensity"] * 3.0
+    rig["lights_head_mm"] = rig["lights_head_mm"][:10]
+    rig.pop("mover_xy_mm", None)
+    src.write_text(json.dumps({"format": "reflectscan.session", "version": 1, "rig": rig}))
+    out = tmp_path / "s"
+    assert cli(["simulate", "sphere", "--size", "32x16", "--lights", "0,9", "--rig", str(src),
+                "--out", str(out)]).code == 0
+    made = json.loads((out / "session.json").read_text())["rig"]
+    assert len(made["lights_head_mm"]) == 10 and made["light_intensity"] == rig["light_intensity"]
+    assert cli(["simulate", "sphere", "--size", "32x16", "--lights", "10", "--rig", str(src),
+                "--out", str(tmp_path / "t")]).code == 2
