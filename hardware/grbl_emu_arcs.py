@@ -21,10 +21,7 @@ import numpy as np
 
 from hardware import grbl_gcode as gc
 from hardware.grbl_arcs import arc_segments
-from hardware.grbl_planner import junction_speed_sq
-
-#: planner blocks (``[OPT:V,15,...]``: BLOCK_BUFFER_SIZE - 1)
-PLANNER_BLOCKS = 15
+from hardware.grbl_planner import PLANNER_BLOCKS, junction_speed_sq
 
 
 class EmulatorArcs:

@@ -20,11 +20,10 @@ from hardware import grbl_gcode as gc
 from hardware.grbl_emu_eeprom import RECORDS
 from hardware.grbl_emu_homing import prepared_s
 from hardware.grbl_motion import Block, axis_limited
+from hardware.grbl_planner import PLANNER_BLOCKS
 
 #: Grbl's serial receive buffer, bytes (``serial.h`` RX_BUFFER_SIZE; ``[OPT:...,128]``)
 RX_BUFFER = 128
-#: planner blocks (``[OPT:V,15,...]``: BLOCK_BUFFER_SIZE - 1)
-PLANNER_BLOCKS = 15
 
 
 class EmulatorCommands:

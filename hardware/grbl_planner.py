@@ -15,6 +15,9 @@ import math
 
 import numpy as np
 
+#: planner blocks (``[OPT:V,15,...]``: BLOCK_BUFFER_SIZE - 1)
+PLANNER_BLOCKS = 15
+
 #: nuts_bolts.h SOME_LARGE_VALUE (a reversal's junction: no limit but the nominal speeds)
 SOME_LARGE_VALUE = 1.0e38
 
