@@ -37,7 +37,7 @@ from hardware.errors import (
 from hardware.grbl_connect import connect
 from hardware.grbl_light import ask_light
 from hardware.grbl_link import SOFT_RESET, GrblLink
-from hardware.grbl_lockout import RESET_PAUSE_S
+from hardware.grbl_lockout import RESET_PAUSE_S, rehome_action
 from hardware.grbl_progress import HoldWatch, HomingDoor, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report
 from hardware.grbl_setup import MoverFrame, arrival_tolerance, homing_time_bound, inside
@@ -335,7 +335,7 @@ class GrblMover(GrblLink):
     def _do_unlock(self) -> None:
         if not self._homed:
             raise NeedsHoming(self.name, f"unlocking is not safe: {self._lost_reason}",
-                              "home the mover instead (home() resets the controller first when needed)")
+                              rehome_action(self, " instead (it resets the controller first when needed)"))
         if self._critical:
             self._soft_reset()      # ALARM:2: only a reset is heard; the position is kept
         if self._query().state != "Alarm":
@@ -378,7 +378,7 @@ class GrblMover(GrblLink):
 
     def _do_move(self, st: Status, x: float, y: float) -> tuple[float, float]:
         if not self._homed:
-            raise NeedsHoming(self.name, f"cannot move: {self._lost_reason}")
+            raise NeedsHoming(self.name, f"cannot move: {self._lost_reason}", rehome_action(self))
         self._check_travel(x, y)
         self._not_in_check_mode("move")
         target = np.array([x, y])

@@ -18,6 +18,15 @@ from hardware.errors import CommandRefused, DeviceAlarm, DeviceError, DeviceTime
 from hardware.grbl_codes import GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, alarm_action
 
 
+def rehome_action(m: Any, then: str = ", then resume") -> str:
+    """How the position is found again: ``home()``, or with homing disabled (``$22=0``, where ``home()`` is
+    refused) the light put at the origin by hand and ``set_origin_here()`` (round 13, r13/origin.out)."""
+    if m.settings and not m.settings.get(22):
+        return (f"homing is disabled ($22=0): put the light at the rig origin by hand and call "
+                f"set_origin_here(){then}")
+    return f"home the mover (home()){then}"
+
+
 def locked_out(m: Any, e: CommandRefused) -> CommandRefused:
     """``error:9``, G-code locked out in Alarm or Jog (grbl/protocol.c protocol_main_loop): which, from a
     fresh report.  In Alarm with no alarm seen since homing, an ``ALARM`` line was lost: position lost."""
@@ -38,13 +47,12 @@ def locked_out(m: Any, e: CommandRefused) -> CommandRefused:
         reason = m._lost_reason
     if missed:
         return CommandRefused(m.name, 9, e.command, f"{head}: the controller is in Alarm, but no ALARM "
-                              "line was seen, so its position can no longer be trusted",
-                              "home the mover (home()), then resume")
+                              "line was seen, so its position can no longer be trusted", rehome_action(m))
     if kept:
         return CommandRefused(m.name, 9, e.command, f"{head}: the controller is in Alarm after "
                               f"ALARM:{m._alarm_code}", "call unlock() (the position is kept), then resume")
     return CommandRefused(m.name, 9, e.command, f"{head}: the controller is in Alarm ({reason})",
-                          "home the mover (home()) first")
+                          rehome_action(m))
 
 
 def check_locked(m: Any) -> None:
@@ -105,7 +113,7 @@ def stop_message(m: Any, alarms_before: int) -> str:
     code = m._alarm_code if m._alarm_count != alarms_before else None
     if code == 3:
         return (f"{m.name}: stopped by soft reset during motion (ALARM:3): the position is lost "
-                "and the light is off; re-home the mover before the next move")
+                f"and the light is off; {rehome_action(m, ' before the next move')}")
     if code in (6, 8):                   # 8: the reset came while Grbl pulled off a switch still pressed
         return f"{m.name}: homing stopped by soft reset (ALARM:{code}); home the mover again"
     state = "position kept" if m._homed else f"still not homed ({m._lost_reason})"
