@@ -128,6 +128,7 @@ def alarm_action(code: int) -> str:
         return "close the safety door; the controller resets itself; then home again"
     if code in (8, 9):
         return ("check the limit switches and their wiring, $23 (homing direction: the switches' end) and $3 "
-                "(direction invert: a motor turning the wrong way searches away from its switch), $130/$131 "
-                "(search distance) and $27 (pull-off); the controller resets itself; then home again")
+                "(direction invert: a motor turning the wrong way searches away from its switch), $130-$132 "
+                "(search distance: 1.5 x the max travel) and $27 (pull-off); the controller resets itself; "
+                "then home again")
     return "clear the cause (limit switch, obstacle), re-home the mover and resume"

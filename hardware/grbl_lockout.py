@@ -111,9 +111,10 @@ def _send_deferred_reset(m: Any) -> None:
 def stop_message(m: Any, alarms_before: int) -> str:
     """What a stop (soft reset) did, once its banner has come (so ALARM:3/6 has been seen)."""
     code = m._alarm_code if m._alarm_count != alarms_before else None
+    again = "re-home the mover before the next move" if m.settings.get(22, 1) else rehome_action(m, " first")
     if code == 3:
         return (f"{m.name}: stopped by soft reset during motion (ALARM:3): the position is lost "
-                f"and the light is off; {rehome_action(m, ' before the next move')}")
+                f"and the light is off; {again}")
     if code in (6, 8):                   # 8: the reset came while Grbl pulled off a switch still pressed
         return f"{m.name}: homing stopped by soft reset (ALARM:{code}); home the mover again"
     state = "position kept" if m._homed else f"still not homed ({m._lost_reason})"

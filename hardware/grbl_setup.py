@@ -135,6 +135,8 @@ def check_settings(name: str, settings: dict[int, float], offset: tuple[float, f
     warnings = []
     if settings[22]:
         _check_travel(name, settings, offset, rig, offset_from_rig)
+        if settings[20]:
+            _check_pull_off(name, settings)
         if not settings[20]:
             warnings.append(f"{name}: soft limits are off ($20=0): the driver still refuses targets outside "
                             "the travel, but Grbl itself does not guard it; set $20=1")
@@ -167,3 +169,20 @@ def _check_travel(name: str, settings: dict[int, float], offset: tuple[float, fl
                                    f"{letter}={machine[worst]:.3f} mm, outside [-{travel:.3f}, 0]",
                                    f"set ${setting}={-machine[worst]:.3f} or more on the controller "
                                    f"(or change {where})")
+
+
+def _check_pull_off(name: str, settings: dict[int, float]) -> None:
+    """Homing leaves every axis ``$27`` from its switch (limits.c: machine ``-$27``, or ``-$13x + $27`` for the
+    axes of ``$23``) and the driver never moves Z: a pull-off longer than an axis's travel leaves it outside
+    ``[-$13x, 0]``, where soft limits (``$20=1``) refuse every later move with ALARM:2, whose unlock() only
+    leads to the next (round 13, /work/grblsim/r13/shortz2.out: ``$132=0.5``)."""
+    pull = float(settings.get(27, FIRMWARE_SETTINGS[27]))
+    for axis in range(3):
+        travel = float(settings.get(130 + axis, FIRMWARE_SETTINGS[130 + axis]))
+        if pull > travel + 1e-6:
+            letter = "XYZ"[axis]
+            raise SettingsMismatch(name, 130 + axis, f"{describe_setting(130 + axis)} = {travel:.3f} is shorter "
+                                   f"than the homing pull-off $27={pull:.3f}: homing leaves {letter} outside its "
+                                   "travel and, with soft limits on ($20=1), Grbl refuses every move with ALARM:2",
+                                   f"set ${130 + axis}={pull:.3f} or more (or $27 below {travel:.3f}) on the "
+                                   "controller")

@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 from core.errors import Cancelled
-from hardware.errors import CommandRefused, NeedsHoming
+from hardware.errors import CommandRefused, NeedsHoming, SettingsMismatch
+from hardware.grbl_emulator import BANNER, UNLOCK_MSG
+from tests.hardware.test_grbl_emulator import _lines
 
 
 def test_without_homing_every_lost_position_says_set_origin_here_not_home(grbl_emulator, grbl_mover) -> None:
@@ -31,7 +33,7 @@ def test_without_homing_every_lost_position_says_set_origin_here_not_home(grbl_e
     st = m.move_to_candidate(59)
     time.sleep(0.15)
     m.stop()
-    with pytest.raises(Cancelled, match=r"ALARM:3.*light is off; homing is disabled .*set_origin_here\(\) before"):
+    with pytest.raises(Cancelled, match=r"ALARM:3.*light is off; homing is disabled .*set_origin_here\(\) first"):
         st.wait(2.0)
     with pytest.raises(NeedsHoming, match=r"ALARM:3.*set_origin_here\(\)") as e:
         m.move_to_candidate(1).wait(2.0)
@@ -42,3 +44,23 @@ def test_without_homing_every_lost_position_says_set_origin_here_not_home(grbl_e
         m.unlock().wait(2.0)
     m.set_origin_here(0.0, 0.0).wait(2.0)            # r13/origin.out: then the mover works again
     assert np.allclose(m.move_to_candidate(1).wait(2.0), m.rig.mover_xy(1), atol=0.02)
+
+
+def test_a_pull_off_beyond_an_axis_travel_is_refused_at_connect(grbl_emulator, grbl_mover, raw_port) -> None:
+    """r13/shortz2.out ($132=0.5, $27=1, $20=1; Z 0.3 mm from its switch): home() succeeded at MPos
+    -1,-1,-1, then every move was ALARM:2 ('call unlock() ... and resume', and the next move ALARM:2 again);
+    r13/pulloff_z.out: the host build and the emulator both answer G0X-10 after $H with ALARM:2."""
+    emu = grbl_emulator(settings={132: 0.5}, start_mm=(20.0, 20.0, 0.3))    # Z 0.3 mm from its switch
+    p = raw_port(emu.port)
+    p.timeout = 2.0
+    assert _lines(p, 3)[1:] == [BANNER, UNLOCK_MSG]
+    p.write(b"$H\nG0X-10\n")
+    assert _lines(p, 2) == ["ok", "ALARM:2"]              # Z at -$27 = -1 is outside [-$132, 0]
+    p.close()
+    emu = grbl_emulator(settings={132: 0.5})
+    with pytest.raises(SettingsMismatch, match=r"\$132 \(Z max travel, mm\) = 0.500 is shorter than the homing "
+                       r"pull-off \$27=1.000.*set \$132=1.000 or more") as e:
+        grbl_mover(emu)
+    assert e.value.setting == 132
+    assert grbl_mover(grbl_emulator(settings={132: 1.0})).warnings == []     # equal: Z at -1 is inside
+    assert grbl_mover(grbl_emulator(settings={132: 0.5, 20: 0})).warnings    # no soft limits: a warning only
