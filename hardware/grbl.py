@@ -35,6 +35,7 @@ from hardware.errors import (
     SettingsMismatch,
 )
 from hardware.grbl_connect import connect
+from hardware.grbl_frame import apply_work_offset, refresh_after_reset
 from hardware.grbl_light import ask_light
 from hardware.grbl_link import SOFT_RESET, GrblLink
 from hardware.grbl_lockout import RESET_PAUSE_S, rehome_action
@@ -284,29 +285,13 @@ class GrblMover(GrblLink):
         # the controller ran its startup lines ($N) before $H's ok: one may move (G28, G0...), and '$#' is
         # error:8 until it stands still; G4 P0 is answered once the planner is empty
         self._command("G4P0", self.move_timeout, poll=HoldWatch(self, "the motion of its startup lines"))
-        self._apply_work_offset()
+        apply_work_offset(self)
         r = self._query()
         if r.state != "Idle":
             raise ProtocolError(self.name, f"homing ended in state {r.state!r}, not Idle")
         with self._cv:
             self._homed, self._alarm_code, self.origin_by_hand = True, None, False
         st.update_progress(1.0)
-
-    def _apply_work_offset(self) -> None:
-        """Clear G92, write the rig's G54 offset when it differs, and verify it with ``$#``."""
-        g54 = self._read_offsets()
-        if np.any(np.abs(self._g92) > 5e-4):
-            self._command("G92.1", self.reply_timeout)
-            g54 = self._read_offsets()
-        want = self.frame.work_offset
-        if want is None or np.allclose(g54[:2], want, atol=5e-4):
-            return
-        self._command(f"G10L2P1X{want[0]:.3f}Y{want[1]:.3f}", self.reply_timeout)
-        g54 = self._read_offsets()
-        if not np.allclose(g54[:2], want, atol=5e-4):
-            raise ProtocolError(self.name, f"the work offset did not take: '$#' shows G54 X{g54[0]:.3f} "
-                                f"Y{g54[1]:.3f}, the rig needs X{want[0]:.3f} Y{want[1]:.3f}",
-                                "check the controller (EEPROM), reconnect and home again")
 
     def _do_origin(self, x: float, y: float) -> None:
         if self.settings.get(22):
@@ -318,8 +303,10 @@ class GrblMover(GrblLink):
         if self._query().state == "Alarm":
             self._command("$X", self.reply_timeout)
         self._command(_MODES, self.reply_timeout)
+        self._command("G92.1", self.reply_timeout)    # a G92 (startup line) would be part of L20's offset
         self._command(f"G10L20P1X{x:.3f}Y{y:.3f}", self.reply_timeout)
-        self._read_offsets()
+        g54 = self._read_offsets()
+        self._g54_set, self._frame_stale = (float(g54[0]), float(g54[1])), False
         here = self._work_pos(self._query())
         if not np.allclose(here[:2], (x, y), atol=max(self.tolerance_mm, 1e-3)):
             raise ProtocolError(self.name, f"after G10 L20 the controller reports ({here[0]:.3f}, {here[1]:.3f}) "
@@ -381,6 +368,7 @@ class GrblMover(GrblLink):
             raise NeedsHoming(self.name, f"cannot move: {self._lost_reason}", rehome_action(self))
         self._check_travel(x, y)
         self._not_in_check_mode("move")
+        refresh_after_reset(self)       # a reset at rest ran the startup lines: G92 or G10 may have come back
         target = np.array([x, y])
         start = self._work_pos(self._report)[:2] if self._report is not None else target
         # the modes travel with the move: a reset at rest re-runs the controller's startup lines ($N,

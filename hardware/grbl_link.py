@@ -92,6 +92,8 @@ class GrblLink:
         self._cancels = 0
         self._disconnected: Disconnected | None = None
         self._homed = False
+        self._frame_stale = False     # a reset since the work offset was set: startup lines may have moved it
+        self._g54_set: tuple[float, float] | None = None   # the G54 XY homing or set_origin_here() left, mm
         self._lost_reason = "it has not been homed since connecting"
         self._mark = (0, 0, 0)
         self._closing = threading.Event()
@@ -243,7 +245,7 @@ class GrblLink:
         self._banners += 1
         self._light.reset()           # a reset boots with the coolant off, its report counters at 0
         self._critical = self._critical_msg = self._door = self._check_mode = self._asleep = False
-        self._reset_sent = False
+        self._reset_sent, self._frame_stale = False, True
         self._responses.clear()  # a reset drops every line in flight (and the stray 'ok' before it)
         self._info.clear()
         if self._expected_banners > 0:

@@ -64,3 +64,25 @@ def test_a_pull_off_beyond_an_axis_travel_is_refused_at_connect(grbl_emulator, g
     assert e.value.setting == 132
     assert grbl_mover(grbl_emulator(settings={132: 1.0})).warnings == []     # equal: Z at -1 is inside
     assert grbl_mover(grbl_emulator(settings={132: 0.5, 20: 0})).warnings    # no soft limits: a warning only
+
+
+@pytest.mark.parametrize("line", ["G92X0Y0", "G10L2P1X0Y0"])
+def test_a_reset_at_rest_does_not_let_a_startup_line_move_the_work_frame(grbl_emulator, grbl_mover, line) -> None:
+    """r13/drv13b.out ($N0=G92X0Y0; home, candidate 1, stop() at rest, candidate 2): Grbl stays Idle over the
+    reset and runs its startup lines ('>G92X0Y0:ok'), so the G92 came back at candidate 1 and candidate 2 went
+    to MPos -140,-480 instead of -190,-480, reported as arrived at (100, 0).  Now the first move after such a
+    reset waits for the startup lines, clears G92 and restores G54 (r13/drv13b_fixed.out: MPos -190,-480)."""
+    emu = grbl_emulator()
+    emu.startup[0] = line
+    m = grbl_mover(emu)
+    m.home().wait(2.0)
+    m.move_to_candidate(1).wait(2.0)
+    st = m.light_off()
+    st.wait(2.0)
+    m.stop()
+    time.sleep(0.2)
+    assert m.homed                                    # a reset at rest keeps the position
+    assert m.move_to_candidate(2).wait(2.0) == pytest.approx(m.rig.mover_xy(2), abs=0.02)
+    want = np.add(m.rig.mover_xy(2), m.frame.work_offset)
+    assert emu.mpos[:2] == pytest.approx(want, abs=0.02)          # machine -190, -480
+    assert f">{line}:ok" in m.messages
