@@ -93,6 +93,7 @@ class EmulatorHoming:
     write_line: Any
     _homing: HomingRun | None
     _offset: np.ndarray
+    switches_neg: int
     _report_pending: bool
     _door_stuck: bool
     _pending_ok: bool
@@ -111,7 +112,7 @@ class EmulatorHoming:
 
     def _pressed(self, phys: np.ndarray) -> np.ndarray:
         """(3,) bool: each axis's homing switch pressed at the physical position ``phys`` (3,) mm."""
-        mask = int(self.settings[23])
+        mask = self.switches_neg
         return np.array([phys[i] <= -self.settings[130 + i] + 1e-9 if mask >> i & 1 else phys[i] >= -1e-9
                          for i in range(3)])
 
@@ -130,8 +131,11 @@ class EmulatorHoming:
         m0[list(axes)] = 0.0
         lock = np.full(3, math.inf)
         if approach and not missing:
-            for i in axes:
-                edge = -st[130 + i] if towards[i] < 0 else 0.0
+            for i in axes:                 # a $23 that searches away from the switch never finds it (r13)
+                neg = bool(self.switches_neg >> i & 1)
+                if neg != (towards[i] < 0):
+                    continue
+                edge = -st[130 + i] if neg else 0.0
                 spm = st[100 + i]
                 lock[i] = math.ceil(max(0.0, (edge - p0[i]) * towards[i]) * spm - 1e-6) / spm
         ph = Phase(axes, approach, Block(np.zeros(3), np.array([length, 0.0, 0.0]), speed, accel), dirs, lock,

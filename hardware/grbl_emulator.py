@@ -55,6 +55,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
     homing_s : duration of a successful homing cycle, s (its phases scaled); None: Grbl's own, from the
         settings and the distances (:mod:`hardware.grbl_emu_homing`).
     start_mm : (3,) each axis's distance from its homing switch at the first power-up, mm.
+    switches_neg : axis mask of the switches at the negative end (physical: a later ``$23`` does not move
+        them; SIM_SWITCH_NEG on the host build); None: where the ``$23`` of ``settings`` homes.
     g54 : (3,) G54 work offset stored in "EEPROM" at start, mm.
     alarm_delay_s : the firmware's pause after printing an alarm, s (0.5 in Grbl).
     boot_s : time from a reset to the welcome banner, s.
@@ -69,7 +71,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
                  homing_s: float | None = 0.5, g54: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  alarm_delay_s: float = 0.5, boot_s: float = 0.05,
                  faults: str | list[Fault] | None = None, seed: int = 0, open_noise: bytes = b"",
-                 blank_eeprom: bool = False, start_mm: tuple[float, float, float] = (5.0, 5.0, 5.0)):
+                 blank_eeprom: bool = False, start_mm: tuple[float, float, float] = (5.0, 5.0, 5.0),
+                 switches_neg: int | None = None):
         super().__init__("mover")
         self.settings = {**FIRMWARE_SETTINGS, **{int(k): gc.f32(v) for k, v in (settings or {}).items()}}
         if rate_mm_s is not None:
@@ -96,8 +99,9 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         self.planner = Planner()
         self.planner.junction = self._junction
         self.mpos = np.zeros(3)
-        #: physical position minus MPos, mm (the switches sit at machine 0, $23: -$13x, once homed)
-        self._offset = np.array([s - self.settings[130 + i] if int(self.settings[23]) >> i & 1 else -s
+        self.switches_neg = int(self.settings[23]) if switches_neg is None else int(switches_neg)
+        #: physical position minus MPos, mm (the switches sit at machine 0, or -$13x for switches_neg)
+        self._offset = np.array([s - self.settings[130 + i] if self.switches_neg >> i & 1 else -s
                                  for i, s in enumerate(start_mm)], dtype=np.float64)
         self.state = "Alarm" if self.settings[22] else "Idle"
         self.homed = False

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from core.errors import Cancelled
-from hardware.errors import CommandRefused, NeedsHoming, SettingsMismatch
+from hardware.errors import CommandRefused, DeviceAlarm, NeedsHoming, SettingsMismatch
 from hardware.grbl_emulator import BANNER, UNLOCK_MSG
 from tests.hardware.test_grbl_emulator import _lines
 
@@ -86,3 +86,41 @@ def test_a_reset_at_rest_does_not_let_a_startup_line_move_the_work_frame(grbl_em
     want = np.add(m.rig.mover_xy(2), m.frame.work_offset)
     assert emu.mpos[:2] == pytest.approx(want, abs=0.02)          # machine -190, -480
     assert f">{line}:ok" in m.messages
+
+
+def test_homing_away_from_the_switches_names_the_direction_settings(grbl_emulator, grbl_mover) -> None:
+    """r13/dirmask.out ($23=3, the switches at the positive end) and invert.out ($3=3): Grbl searches 1.5 x
+    $13x away from the switches and gives up with ALARM:9, whose advice named only $130/$131 and $27.  The
+    emulator had put its switches wherever $23 homed (it homed); now they stay where they are (switches_neg)."""
+    emu = grbl_emulator(settings={23: 3, 24: 6000.0, 25: 60000.0}, homing_s=None, switches_neg=0,
+                        start_mm=(5.0, 5.0, 5.0))             # searches of 750 mm at 1 m/s
+    m = grbl_mover(emu, homing_timeout=30.0)
+    with pytest.raises(DeviceAlarm, match=r"ALARM:9.*\$23 \(homing direction.*\$3 \(direction invert.*\$130-\$132"):
+        m.home().wait(30.0)
+
+
+
+def test_homing_towards_switches_at_the_negative_end(grbl_emulator, grbl_mover) -> None:
+    """r13/dirneg.out ($23=3, the switches at the negative end, SIM_SWITCH_NEG=3): homing ends at machine
+    -299, -499 (-$13x + $27), work -9, -19, and candidate 0 is reached."""
+    m = grbl_mover(grbl_emulator(settings={23: 3}, switches_neg=3))
+    m.home().wait(2.0)
+    assert m.position() == pytest.approx((-9.0, -19.0), abs=1e-3)
+    assert m.move_to_candidate(0).wait(2.0) == pytest.approx((0.0, 0.0), abs=0.02)
+
+
+def test_an_origin_set_by_hand_survives_a_startup_g92_and_a_reset(grbl_emulator, grbl_mover) -> None:
+    """Without homing the startup lines run at boot ($N0=G92X5Y5): G10 L20 folded that G92 into the G54 it
+    computed (gcode.c: G54 = position - G92 - target), so once a reset cleared the G92 the frame was 5 mm off;
+    set_origin_here() now clears G92 first, and the move after a reset at rest restores its G54 (as
+    r13/drv13b_fixed.out with homing)."""
+    emu = grbl_emulator(settings={20: 0, 22: 0})
+    emu.startup[0] = "G92X5Y5"
+    m = grbl_mover(emu)
+    m.set_origin_here(10.0, 20.0).wait(2.0)          # at MPos 0, 0: G54 -10, -20
+    m.move_to_xy(30.0, 40.0).wait(2.0)
+    m.stop()
+    time.sleep(0.2)
+    assert m.move_to_xy(50.0, 60.0).wait(2.0) == pytest.approx((50.0, 60.0), abs=0.02)
+    assert emu.mpos[:2] == pytest.approx((40.0, 40.0), abs=0.02)
+    assert m.messages.count(">G92X5Y5:ok") == 2       # at boot and after the reset
