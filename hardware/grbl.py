@@ -41,7 +41,7 @@ from hardware.grbl_link import SOFT_RESET, GrblLink
 from hardware.grbl_lockout import RESET_PAUSE_S, rehome_action
 from hardware.grbl_progress import HoldWatch, HomingDoor, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report
-from hardware.grbl_setup import MoverFrame, arrival_tolerance, homing_time_bound, inside
+from hardware.grbl_setup import MoverFrame, arrival_tolerance, homing_time_bound, inside, move_time_bound
 from hardware.status import Status
 
 __all__ = ["GrblMover", "GrblReport", "parse_report", "SOFT_RESET"]
@@ -133,8 +133,11 @@ class GrblMover(GrblLink):
         return (float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1]))
 
     def home(self) -> Status:
-        """Homing cycle, then the rig's work offset (result None)."""
-        return self._submit("homing", self._do_home)
+        """Homing cycle, then the rig's work offset (result None); its ``time_bound_s`` is what the
+        firmware may take at the controller's rates, and the startup lines' motion after it."""
+        st = self._submit("homing", self._do_home)
+        st.time_bound_s = self._homing_bound() + self.move_timeout + 4 * self.reply_timeout
+        return st
 
     def set_origin_here(self, x: float = 0.0, y: float = 0.0) -> Status:
         """Without homing (``$22=0``): declare the light's present place as work (x, y) mm.
@@ -149,10 +152,13 @@ class GrblMover(GrblLink):
             x, y = self.rig.mover_xy(index)
         except Exception as e:  # InvalidRig: reported through the status like a device error
             return self._failed(e, f"move to candidate {index}")
-        return self._submit(f"move to candidate {index} ({x:g}, {y:g}) mm", lambda st: self._do_move(st, x, y))
+        return self.move_to_xy(x, y, f"move to candidate {index} ({x:g}, {y:g}) mm")
 
-    def move_to_xy(self, x: float, y: float) -> Status:
-        return self._submit(f"move to ({x:g}, {y:g}) mm", lambda st: self._do_move(st, float(x), float(y)))
+    def move_to_xy(self, x: float, y: float, what: str = "") -> Status:
+        """A move; its ``time_bound_s`` is a move across the whole travel at the controller's rates."""
+        st = self._submit(what or f"move to ({x:g}, {y:g}) mm", lambda st: self._do_move(st, float(x), float(y)))
+        st.time_bound_s = move_time_bound(self.settings, tuple(self._box[1] - self._box[0])) + self.move_timeout
+        return st
 
     def position(self) -> tuple[float, float]:
         r = self._report
@@ -277,10 +283,7 @@ class GrblMover(GrblLink):
         self._not_in_check_mode("home")
         if self._critical or self._asleep:
             self._soft_reset()
-        # Grbl answers no '?' while homing: allow what the firmware itself may take (a quarter more for
-        # the acceleration), however short homing_timeout is
-        bound = max(self.homing_timeout, 1.25 * homing_time_bound(self.settings) + self.reply_timeout)
-        self._command("$H", bound, poll=HomingDoor(self))
+        self._command("$H", self._homing_bound(), poll=HomingDoor(self))
         self._command(_MODES, self.reply_timeout)
         # the controller ran its startup lines ($N) before $H's ok: one may move (G28, G0...), and '$#' is
         # error:8 until it stands still; G4 P0 is answered once the planner is empty
@@ -349,6 +352,11 @@ class GrblMover(GrblLink):
             raise DeviceError(self.name, f"cannot {what}: the controller is in check mode ($C, set by another "
                               "program or a pendant): it answers every line but moves and switches nothing",
                               "send $C again to leave it (Grbl then resets, keeping its position), then retry")
+
+    def _homing_bound(self) -> float:
+        """s ``$H`` may take: Grbl answers no '?' while homing, so what the firmware itself may take (a quarter
+        more for the acceleration), however short homing_timeout is."""
+        return max(self.homing_timeout, 1.25 * homing_time_bound(self.settings) + self.reply_timeout)
 
     def _plain(self, line: str) -> None:
         """A line whose answer is only ``ok`` (M8/M9 wait for the planner: allow a whole move; a hold

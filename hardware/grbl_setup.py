@@ -11,6 +11,7 @@ that the driver writes with ``G10 L2 P1`` after homing and verifies with
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,6 +94,18 @@ def homing_time_bound(settings: dict[int, float]) -> float:
     travel = max(get(130 + i) for i in range(3))
     one = (HOMING_SEARCH_SCALAR * travel + 2 * get(27)) / seek + HOMING_LOCATE_SCALAR * get(27) / feed
     return 3 * (one + (3 * seek + feed) / accel + HOMING_PHASES * get(26) / 1000.0)
+
+
+def move_time_bound(settings: dict[int, float], span_mm: tuple[float, float]) -> float:
+    """Longest a move across ``span_mm`` (X, Y) may take at the controller's rates, s: each axis in turn at
+    its ``$11x`` (mm/min) with a ramp up and down at its ``$12x`` (mm/s^2), a quarter more.  A span that is not
+    finite (no travel known) is the axis's ``$13x``."""
+    t = 0.0
+    for i in range(2):
+        span = span_mm[i] if math.isfinite(span_mm[i]) else float(settings.get(130 + i, FIRMWARE_SETTINGS[130 + i]))
+        v = max(float(settings.get(110 + i, FIRMWARE_SETTINGS[110 + i])), 1e-3) / 60.0
+        t += span / v + 2.0 * v / max(float(settings.get(120 + i, FIRMWARE_SETTINGS[120 + i])), 1e-3)
+    return 1.25 * t
 
 
 def inside(v: float, lo: float, hi: float) -> float:

@@ -27,7 +27,8 @@ def status_job(st: Status, stage: str, total: int = 100, timeout: float = 600.0,
     ----------
     total : the progress total: 100 (percent) or a count (columns, 1 for a switch).
     timeout : s the operation may take, on the monotonic clock from the first
-        poll (a slow consumer of the progress does not stretch it).
+        poll (a slow consumer of the progress does not stretch it); at least the
+        device's own ``st.time_bound_s`` when it gives one.
     poll_s : s between two progress yields.
     complete : once the operation succeeded, also yield ``Progress(stage, total, total)``
         (for a progress bar that stays on screen after the job).
@@ -38,6 +39,8 @@ def status_job(st: Status, stage: str, total: int = 100, timeout: float = 600.0,
     finished within ``timeout`` (the operation keeps running: the caller stops
     the device); the operation's own error when it failed.
     """
+    if st.time_bound_s is not None:     # a slow controller's homing (474 s at $25=300) outlasted a 120 s wait
+        timeout = max(timeout, st.time_bound_s)
     deadline = time.monotonic() + timeout
     while not st.done:
         yield Progress(stage, int(round(st.fraction * total)), total)

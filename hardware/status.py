@@ -40,6 +40,9 @@ class Status:
     def __init__(self, device: str = "device", what: str = "operation"):
         self.device = device
         self.what = what
+        #: s the device itself allows the operation (its own watchdogs end it sooner if it stalls), or None;
+        #: a waiter's shorter timeout gives way to it (:func:`hardware.polling.status_job`)
+        self.time_bound_s: float | None = None
         self._lock = threading.Lock()
         self._event = threading.Event()
         self._result: Any = None

@@ -124,3 +124,22 @@ def test_an_origin_set_by_hand_survives_a_startup_g92_and_a_reset(grbl_emulator,
     assert m.move_to_xy(50.0, 60.0).wait(2.0) == pytest.approx((50.0, 60.0), abs=0.02)
     assert emu.mpos[:2] == pytest.approx((40.0, 40.0), abs=0.02)
     assert m.messages.count(">G92X5Y5:ok") == 2       # at boot and after the reset
+
+
+def test_homing_and_moves_carry_the_controllers_own_time_bound(grbl_emulator, grbl_mover) -> None:
+    """Round 13 on the host build: with $25=300 homing from the far side took about 100 s and the driver allows
+    474 s, but the window cut every homing and move at 120 s.  The statuses now carry the driver's bound."""
+    from hardware.grbl_setup import homing_time_bound, move_time_bound
+    emu = grbl_emulator()
+    m = grbl_mover(emu)
+    slow = {**m.settings, 25: 300.0, 110: 100.0}
+    assert homing_time_bound(slow) * 1.25 > 120.0 and move_time_bound(slow, (250.0, 10.0)) > 150.0
+    m.settings.update(slow)           # as a controller with these rates reports them at connect
+    st = m.home()
+    assert st.time_bound_s is not None and st.time_bound_s >= 1.25 * homing_time_bound(slow) > 120.0
+    st.wait(10.0)
+    lo, hi = m.travel
+    mv = m.move_to_candidate(0)
+    assert mv.time_bound_s is not None
+    assert mv.time_bound_s >= 60.0 * (hi[0] - lo[0]) / 100.0 + m.move_timeout
+    mv.wait(10.0)

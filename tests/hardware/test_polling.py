@@ -83,3 +83,19 @@ def test_the_timeout_is_measured_on_the_clock_not_by_counting_polls() -> None:
 def test_the_acquisition_polls_with_this_one_job() -> None:
     import hardware.acquisition
     assert hardware.acquisition.status_job is status_job
+
+
+def test_the_devices_own_time_bound_outlasts_a_shorter_wait() -> None:
+    """The window waited 120 s for any homing while a slow controller's own bound was 474 s ($25=300, round
+    13 on the host build: about 100 s from the far side): a shorter timeout gives way to ``time_bound_s``."""
+    import threading
+    for bound, ends in ((0.6, "done"), (None, DeviceTimeout)):
+        st = Status("light mover on /dev/pts/4", "homing")
+        st.time_bound_s = bound
+        threading.Timer(0.3, st.set_finished, ("done",)).start()
+        if ends is DeviceTimeout:
+            with pytest.raises(DeviceTimeout, match="within 0.1 s"):
+                drive(status_job(st, "homing", timeout=0.1, poll_s=0.01))
+            st.wait(1.0)
+        else:
+            assert drive(status_job(st, "homing", timeout=0.1, poll_s=0.01))[1] == "done"
