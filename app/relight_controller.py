@@ -88,6 +88,7 @@ class RelightController(QObject):
         self.n_frames = 0
         self._exposure: float | None = None
         self._start_light: np.ndarray | None = None
+        self._placed_for: Any = None           # the mesh the view and light were last placed for
         self._pending: dict[str, Callable[[], None]] = {}
         #: problems of this session's textures already reported (each is said once, not at every redraw)
         self._reported: set[str] = set()
@@ -143,7 +144,7 @@ class RelightController(QObject):
     def clear(self) -> None:
         """Show nothing (a new scan started, or no session)."""
         self.session, self.model, self.folders, self.results, self.mode = None, None, {}, None, ""
-        self.colours, self.texture_light, self._exposure = None, None, None
+        self.colours, self.texture_light, self._exposure, self._placed_for = None, None, None, None
         self.folders_changed.emit()
         self.model_changed.emit()
 
@@ -195,11 +196,13 @@ class RelightController(QObject):
     def _model_ready(self, model: LiveModel) -> None:
         if self.session is None or model.geometry.session.root != self.session.root:
             return                                           # a session closed or replaced meanwhile
-        first = self.model is None or self.model.mesh is not model.mesh
         self.model = model
         self._exposure = None
         self.mode = "relit" if model.live is not None else ("texture" if self.texture_light is not None else "")
-        if first and model.live is not None:
+        # the first relit model of a mesh (an opened session's, or the first maps an estimation wrote for a session
+        # shown with its texture) gets the paper's view and light; the light had stayed at the world's (0, 0, 200)
+        if model.live is not None and self._placed_for is not model.mesh:
+            self._placed_for = model.mesh
             self._apply_view("front")
             if self._start_light is not None:
                 self.light = self.centre() + self._start_light

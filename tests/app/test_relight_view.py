@@ -195,6 +195,14 @@ def test_new_maps_after_an_estimation_replace_the_texture(qtbot: Any, make_windo
     wait_ready(qtbot, win)
     assert c.mode == "relit" and c.results == "results"
     rl = Relighter.from_session(Session.open(s.root), "results")
+    # the first maps of a session shown with its texture get the paper's view and light, as an opened session's
+    # do, and the typed boxes say where it is (the light had stayed at the world's (0, 0, 200), the boxes at 0)
+    from core.relight import light_from_view
+    light, eye = light_from_view(rl, "front")
+    np.testing.assert_allclose(c.light, light)
+    np.testing.assert_allclose(c.eye, eye)
+    np.testing.assert_allclose([b.value() for b in win.relight_panel.xyz], np.round(light - object_centre(rl), 1))
+    assert np.linalg.norm(light - object_centre(rl)) == pytest.approx(200.0)
     np.testing.assert_array_equal(shown(win), srgb8(rl.shade(c.light, c.eye, interreflection=False),
                                                     c.model.live.exposure))
     assert not np.array_equal(shown(win), texture)
