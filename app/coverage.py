@@ -25,6 +25,31 @@ def to_qimage(rgb: np.ndarray) -> QImage:
     return QImage(a.data, w, h, 3 * w, QImage.Format.Format_RGB888).copy()
 
 
+class MapLabel(QLabel):
+    """A coverage map drawn to fit the label (nearest neighbour, aspect kept), never wider than the dock allows.
+
+    A plain QLabel's minimum size is its pixmap's: a 128 x 64 session's maps (256 px each at scale 2) widened
+    the right dock column and a 1024 px window grew past its screen.
+    """
+
+    def __init__(self, text: str, parent: QWidget | None = None):
+        super().__init__(text, parent)
+        self.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Ignored)
+        self.setMinimumSize(128, 64)
+
+    def paintEvent(self, e: QPaintEvent) -> None:
+        pix = self.pixmap()
+        if pix.isNull():
+            super().paintEvent(e)
+            return
+        size = pix.size().scaled(self.size(), Qt.AspectRatioMode.KeepAspectRatio)
+        x, y = (self.width() - size.width()) // 2, (self.height() - size.height()) // 2
+        painter = QPainter(self)
+        painter.drawPixmap(x, y, size.width(), size.height(), pix)
+        painter.end()
+
+
 class CurvePlot(QWidget):
     """Ratio against number of lights: selected (red), greedy over all (blue), all-candidate level (dashed)."""
 
@@ -85,16 +110,15 @@ class CoveragePanel(QWidget):
         self.map_scale = map_scale
         self.surface: np.ndarray | None = None
         lay = QGridLayout(self)
-        self.diffuse_map = QLabel("diffuse-only coverage")
-        self.specular_map = QLabel("strong-specular coverage")
-        for lab in (self.diffuse_map, self.specular_map):
-            lab.setAlignment(Qt.AlignmentFlag.AlignCenter)
-            lab.setMinimumSize(128, 64)
+        self.diffuse_map = MapLabel("diffuse-only coverage")
+        self.specular_map = MapLabel("strong-specular coverage")
         self.diffuse_curve = CurvePlot("seen diffuse-only >= 1x")
         self.specular_curve = CurvePlot("seen strongly specular >= 2x")
         self.caption = QLabel("run the selection to see the coverage")
-        lay.addWidget(QLabel("times seen diffuse-only"), 0, 0)
-        lay.addWidget(QLabel("times seen strongly specular"), 0, 1)
+        for col, text in enumerate(("times seen diffuse-only", "times seen strongly specular")):
+            head = QLabel(text)
+            head.setWordWrap(True)             # on two lines in a narrow dock (the column fits 1024 px windows)
+            lay.addWidget(head, 0, col)
         lay.addWidget(self.diffuse_map, 1, 0)
         lay.addWidget(self.specular_map, 1, 1)
         lay.addWidget(self.diffuse_curve, 2, 0)

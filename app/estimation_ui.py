@@ -17,10 +17,8 @@ from PySide6.QtWidgets import QDockWidget, QFrame, QScrollArea
 from app.estimation_controller import EstimationController
 from app.estimation_panel import EstimationPanel
 from app.inspector import PixelInspector
+from app.layout import fit_columns, maps_height
 from app.maps_view import MapsView
-
-#: height of the maps and inspector docks in the default layout, px
-MAPS_HEIGHT = 360
 
 
 def add_estimation(win: Any) -> EstimationController:
@@ -78,7 +76,8 @@ def _reveal(win: Any, has_maps: bool) -> None:
         for name in ("maps", "inspector"):
             win.docks[name].show()
         win.docks["maps"].raise_()
-        win.resizeDocks([win.docks["maps"]], [MAPS_HEIGHT], Qt.Orientation.Vertical)
+        win.resizeDocks([win.docks["maps"]], [maps_height(win)], Qt.Orientation.Vertical)
+        fit_columns(win)
         win.resizeDocks([win.docks["maps"], win.docks["inspector"]], [2 * win.width() // 3, win.width() // 3],
                         Qt.Orientation.Horizontal)
     win._maps_shown = has_maps

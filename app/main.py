@@ -35,6 +35,7 @@ from app.candidates import CandidatePanel
 from app.coverage import CoveragePanel
 from app.estimation_ui import add_estimation
 from app.jobs import Jobs
+from app.layout import Scrolled, default_layout, fit_columns
 from app.notify import ExceptHook, Notifier, Problem
 from app.panels import DevicePanel, LogPanel, ScanPanel, SelectionPanel
 from app.rig_controller import RigController
@@ -46,10 +47,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("reflectscan.app")
 MAX_RECENT = 8
-#: default widths of the left and right dock columns and height of the log, px; the docks' own minimum
-#: widths (about 390 px each) bind first, so a 1280 px wide window leaves the 3-D view about 490 px
-LEFT_RIGHT_WIDTH = (330, 350)
-LOG_HEIGHT = 120
 
 
 class ProblemBar(QWidget):
@@ -126,7 +123,7 @@ class MainWindow(QMainWindow):
                                      ("log", "Log", self.log_panel, bottom)):
             d = QDockWidget(title, self)
             d.setObjectName(f"dock_{name}")
-            d.setWidget(w)
+            d.setWidget(w if name in ("candidates", "log") else Scrolled(w))   # the others scroll when squeezed
             self.addDockWidget(area, d)
             self.docks[name] = d
         self._add_relight()
@@ -150,9 +147,10 @@ class MainWindow(QMainWindow):
         self.relight_panel = RelightPanel(self.relight)
         d = QDockWidget("Relight", self)
         d.setObjectName("dock_relight")
-        d.setWidget(self.relight_panel)
+        d.setWidget(Scrolled(self.relight_panel))
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, d)
         self.tabifyDockWidget(self.docks["coverage"], d)
+        self.docks["coverage"].raise_()         # the relight tab is raised when there is a model to show
         self.docks["relight"] = d
         self.rig.session_changed.connect(self.relight.set_session)
         self.rig.scan_started.connect(lambda *_: self.relight.clear())
@@ -208,9 +206,8 @@ class MainWindow(QMainWindow):
 
     def _default_layout(self) -> None:
         """Narrow dock columns and a short log, so the 3-D view gets the room left (a saved layout overrides them)."""
-        d = self.docks
-        self.resizeDocks([d["devices"], d["candidates"]], list(LEFT_RIGHT_WIDTH), Qt.Orientation.Horizontal)
-        self.resizeDocks([d["log"]], [LOG_HEIGHT], Qt.Orientation.Vertical)
+        default_layout(self)
+        fit_columns(self)
 
     # ------------------------------------------------------------ menus
     def _action(self, menu: QMenu, text: str, slot: Any, shortcut: Any = None) -> QAction:

@@ -245,19 +245,19 @@ class RelightPanel(QWidget):
             s = QDoubleSpinBox()
             s.setRange(-5000.0, 5000.0)
             s.setDecimals(1)
-            s.setSuffix(" mm")
             s.setKeyboardTracking(False)
             s.valueChanged.connect(self._typed)
             grid.addWidget(QLabel(name), 0, 2 * i)
             grid.addWidget(s, 0, 2 * i + 1)
             self.xyz.append(s)
-        lay.addWidget(QLabel("Light, from the object centre:"))
+        lay.addWidget(QLabel("Light, mm from the object centre:"))   # the unit here: three suffixes did not fit
         lay.addLayout(grid)
         row = QHBoxLayout()
         self.presets = {"paper": QPushButton("(0, 0, 200)"), "front": QPushButton("Front"),
                         "left": QPushButton("Left"), "right": QPushButton("Right")}
         for key, b in self.presets.items():
             row.addWidget(b)
+            b.setMinimumWidth(b.fontMetrics().horizontalAdvance(b.text()) + 16)   # not the style's 80 px
             b.clicked.connect(lambda _=False, k=key: self._preset(k))
         lay.addLayout(row)
         self.shadows = QCheckBox("Cast shadows")

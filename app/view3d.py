@@ -44,7 +44,7 @@ BACKGROUND = (30, 30, 40)
 VIEW_FROM = (0.4, 0.55, -1.0)
 VIEW_UP = (0.0, 1.0, 0.0)
 #: smallest width of the 3-D view, px
-MIN_WIDTH = 360
+MIN_WIDTH = 280
 #: vertical field of view of the default view, degrees (wider than VTK's 30: the eye comes closer,
 #: so the object, nearer than the panel, is drawn larger)
 VIEW_ANGLE = 45.0

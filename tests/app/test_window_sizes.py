@@ -1,0 +1,43 @@
+"""The window at its default size (1280 x 860) and at a small one (1024 x 700), with a session's maps shown.
+
+At 1024 x 700 the docks' minimum sizes had added up past the window: Qt grew it to 1138 x 763 (past a
+768 px screen), and a 128 x 64 session's coverage maps widened it further.  Now the side panels scroll
+when squeezed, and at the default size the maps leave the side panels their whole height.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from app.layout import Scrolled, whole_height
+from tests.app.test_estimation import simulate
+from tests.app.test_workflow import open_wait, wait_job
+
+TIMEOUT = 60000
+
+
+def test_the_window_takes_1024_x_700_and_leaves_panels_whole_at_1280_x_860(qtbot: Any, make_window: Any,
+                                                                            tmp_path: Path) -> None:
+    folder = simulate(tmp_path / "duck", size=(128, 64))        # 8 textures and the simulator's ground truth
+    win = make_window(None, None)
+    assert open_wait(qtbot, win, folder, timeout=TIMEOUT)
+    qtbot.waitUntil(lambda: win.docks["maps"].isVisible(), timeout=TIMEOUT)
+    wait_job(qtbot, win, "selection", win.selection_panel.run_button.click, timeout=TIMEOUT)
+    assert not win.coverage.diffuse_map.pixmap().isNull()      # the 128 x 64 coverage maps are shown
+    qtbot.wait(200)
+    assert win.size().toTuple() == (1280, 860)
+    for name in ("devices", "scan", "candidates"):             # the maps took what the side columns left
+        d = win.docks[name]
+        assert d.height() >= whole_height(d), f"{name}: {d.height()} px of {whole_height(d)}"
+    for size in ((1024, 700), (1280, 860)):
+        win.resize(*size)
+        qtbot.wait(300)
+        assert win.size().toTuple() == size
+        assert win.minimumSizeHint().width() <= 1024 and win.minimumSizeHint().height() <= 700
+        assert win.view.width() >= 250                            # the 3-D view keeps some room
+    # the side panels scroll up and down, never across: none is drawn narrower than it needs
+    for d in win.docks.values():
+        if isinstance(d.widget(), Scrolled) and d.isVisible():
+            panel = d.widget().widget()
+            assert panel.width() >= panel.minimumSizeHint().width(), d.objectName()
