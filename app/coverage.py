@@ -144,9 +144,19 @@ class CoveragePanel(QWidget):
                    [*self.specular_curve.selected, step.specular_ratio], step, f"light {step.light}, {step.purpose}")
 
     def on_steps_replaced(self, steps: list[Step]) -> None:
+        """The lights kept after a run, or none (another session): the maps and curves start over."""
         if steps:
             self._show([st.diffuse_ratio for st in steps], [st.specular_ratio for st in steps], steps[-1],
                        "the lights kept")
+            return
+        self.surface = None
+        for curve in (self.diffuse_curve, self.specular_curve):
+            curve.selected, curve.reference, curve.level = [], [], None
+            curve.update()
+        for lab, text in ((self.diffuse_map, "diffuse-only coverage"), (self.specular_map, "strong-specular coverage")):
+            lab.setPixmap(QPixmap())
+            lab.setText(text)
+        self.caption.setText("run the selection to see the coverage")
 
     def _show(self, diffuse: list[float], specular: list[float], last: Step, what: str) -> None:
         """Curves of the selected ratios, the maps and caption of the ``last`` step."""

@@ -250,7 +250,7 @@ class SelectionPanel(QWidget):
         self.run_button.clicked.connect(selection.run)
         self.stop_button.clicked.connect(selection.stop)
         selection.step.connect(self._show_step)
-        selection.steps_replaced.connect(lambda steps: self._show_step(steps[-1]) if steps else None)
+        selection.steps_replaced.connect(lambda steps: self._show_step(steps[-1]) if steps else self.result.clear())
         selection.thresholds_changed.connect(self._show_thresholds)
         jobs.progress.connect(lambda kind, stage, d, t: self._progress(kind, stage, d, t))
 

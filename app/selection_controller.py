@@ -146,7 +146,7 @@ class SelectionController(QObject):
     reference(Reference) : a new run starts; what all candidates give.
     step(Step) : one light was chosen.
     steps_replaced(list) : the steps shown so far were replaced at once (the kept
-        lights, after the ones not needed were dropped).
+        lights, after the ones not needed were dropped; none: another session).
     finished(Selection) : the run ended (``selection.json`` is written).
     excluded_changed(set) : the lights excluded by hand.
     thresholds_changed(float, float, float) : th1, th2 (degrees) and tr.
@@ -207,9 +207,11 @@ class SelectionController(QObject):
             self.notifier.report(InvalidSession(e.path, f"{e.problem}; the selection starts without it "
                                                         "(a selection run writes it anew)"))
             prev = None
-        if prev is not None:
-            self.excluded = set(int(x) for x in prev.get("excluded", []))
-            self.excluded_changed.emit(set(self.excluded))
+        # another session: the views drop the last one's steps and exclusions (its coverage, its result line
+        # and its excluded lights had stayed, and the exclusions were applied to the next session's run)
+        self.excluded = set(int(x) for x in prev.get("excluded", [])) if prev is not None else set()
+        self.excluded_changed.emit(set(self.excluded))
+        self.steps_replaced.emit([])
 
     def set_thresholds(self, th1: float, th2: float, tr: float) -> bool:
         """Change the thresholds; re-run at once if a selection was shown. False (and a message) if invalid."""

@@ -1,0 +1,33 @@
+"""Opening another session after a selection: the views start over (nothing of the last session stays)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+from tests.app.conftest import range_only_duck
+from tests.app.test_workflow import open_wait, wait_job
+
+
+def test_another_session_clears_the_coverage_result_and_exclusions(qtbot: Any, make_window: Any,
+                                                                  tmp_path: Path) -> None:
+    a = range_only_duck(tmp_path / "a")
+    b = tmp_path / "b"
+    shutil.copytree(a, b)                                      # no selection.json: nothing to carry over
+    win = make_window(None, None)
+    assert open_wait(qtbot, win, a)
+    win.selection.toggle_excluded(24)
+    wait_job(qtbot, win, "selection", win.selection_panel.run_button.click)
+    assert win.selection.lights and win.selection_panel.result.text()
+    assert not win.coverage.diffuse_map.pixmap().isNull() and win.coverage.diffuse_curve.selected
+    assert open_wait(qtbot, win, b)
+    # the last session's result line, coverage maps and curves had stayed, and its exclusion too
+    assert win.selection.lights == [] and win.selection_panel.result.text() == ""
+    assert win.coverage.diffuse_map.pixmap().isNull() and win.coverage.specular_map.pixmap().isNull()
+    assert win.coverage.diffuse_curve.selected == [] and win.coverage.specular_curve.reference == []
+    assert win.coverage.caption.text() == "run the selection to see the coverage"
+    assert win.selection.excluded == set()
+    wait_job(qtbot, win, "selection", win.selection_panel.run_button.click)
+    assert win.selection.lights and win.selection_panel.result.text().startswith(f"{len(win.selection.lights)} ")
+    assert not win.notifier.history
