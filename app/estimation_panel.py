@@ -52,13 +52,14 @@ class EstimationPanel(QWidget):
         self.diff_a, self.diff_b = QComboBox(), QComboBox()
         self.diff_button = QPushButton("|A - B|")
         self.diff_button.setToolTip("albedo difference of two results folders, summed over RGB (Fig. 11)")
-        for w in (self.diff_a, QLabel("-"), self.diff_b, self.diff_button):
+        # across the panel, its label inside: in the field column it made the panel 451 px wide, cut in its dock
+        for w in (QLabel("difference"), self.diff_a, QLabel("-"), self.diff_b, self.diff_button):
             diff.addWidget(w)
         lay.addRow("show folder", self.shown)
         self.notice = notice_label()      # the shown maps are stale (the controller's notice); hidden when none
         lay.addRow(self.notice)
         lay.addRow(self.residuals_row)
-        lay.addRow("difference", diff)
+        lay.addRow(diff)
         self.row.start.clicked.connect(self.run)
         self.residuals_row.start.clicked.connect(controller.compute_residuals)
         self.shown.activated.connect(lambda _: controller.show_folder(self.shown.currentText()))

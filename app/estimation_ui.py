@@ -17,7 +17,7 @@ from PySide6.QtWidgets import QDockWidget, QFrame, QScrollArea
 from app.estimation_controller import EstimationController
 from app.estimation_panel import EstimationPanel
 from app.inspector import PixelInspector
-from app.layout import fit_columns, maps_height
+from app.layout import Scrolled, fit_columns, maps_height
 from app.maps_view import MapsView
 
 
@@ -37,10 +37,13 @@ def add_estimation(win: Any) -> EstimationController:
         d.setObjectName(f"dock_{name}")
         # scrolled when squeezed: minimum sizes that add up past the window's make Qt grow the window and
         # lay it out again on every label change, each time rendering the 3-D view (seconds of stalls)
-        area = QScrollArea()
-        area.setWidgetResizable(True)
-        area.setFrameShape(QFrame.Shape.NoFrame)
-        area.setWidget(w)
+        if name == "estimation":            # a side panel: up and down only, never cut across
+            area: QScrollArea = Scrolled(w)
+        else:
+            area = QScrollArea()
+            area.setWidgetResizable(True)
+            area.setFrameShape(QFrame.Shape.NoFrame)
+            area.setWidget(w)
         d.setWidget(area)
         docks[name] = d
         win.docks[name] = d

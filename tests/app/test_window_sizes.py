@@ -36,7 +36,10 @@ def test_the_window_takes_1024_x_700_and_leaves_panels_whole_at_1280_x_860(qtbot
         assert win.size().toTuple() == size
         assert win.minimumSizeHint().width() <= 1024 and win.minimumSizeHint().height() <= 700
         assert win.view.width() >= 250                            # the 3-D view keeps some room
-    # the side panels scroll up and down, never across: none is drawn narrower than it needs
+    win.docks["estimation"].raise_()
+    qtbot.wait(200)
+    # the side panels scroll up and down, never across: none is drawn narrower than it needs (the estimation
+    # panel, 451 px wide, had been cut across in its 388 px dock)
     for d in win.docks.values():
         if isinstance(d.widget(), Scrolled) and d.isVisible():
             panel = d.widget().widget()
