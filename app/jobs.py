@@ -95,6 +95,10 @@ class Jobs(QObject):
     -------
     progress(kind, stage, done, total) : a job yielded a Progress.
     running(kind, bool) : a job of ``kind`` started (True) or ended (False).
+
+    Attributes
+    ----------
+    outcome : kind -> "done", "cancelled" or "failed", how its last job ended ("running" while it runs).
     """
 
     progress = Signal(str, str, int, int)
@@ -104,6 +108,7 @@ class Jobs(QObject):
         super().__init__(parent)
         self._runs: dict[str, JobRun] = {}
         self._cancel_hooks: dict[str, Callable[[], None]] = {}
+        self.outcome: dict[str, str] = {}
         self._closed = False
         self._timer = QTimer(self)
         self._timer.setInterval(DRAIN_MS)
@@ -156,6 +161,7 @@ class Jobs(QObject):
         self._runs[kind] = run
         if on_cancel is not None:
             self._cancel_hooks[kind] = on_cancel
+        self.outcome[kind] = "running"
         self.running.emit(kind, True)
         run.thread.start()
         self._timer.start()
@@ -191,9 +197,11 @@ class Jobs(QObject):
             elif run.on_item is not None:
                 run.on_item(value)
         elif what == "result":
+            self._ended(run, "done")
             if run.on_result is not None:
                 run.on_result(value)
         elif what == "error":
+            self._ended(run, "cancelled" if isinstance(value, Cancelled) else "failed")
             if run.on_error is not None:
                 run.on_error(value)
             else:
@@ -204,6 +212,10 @@ class Jobs(QObject):
             self.running.emit(run.kind, False)
             if run.on_end is not None:
                 run.on_end()
+
+    def _ended(self, run: JobRun, outcome: str) -> None:
+        if self._runs.get(run.kind) is run:           # not an older run of the kind, replaced meanwhile
+            self.outcome[run.kind] = outcome
 
     def cancel(self, kind: str) -> None:
         """Ask the job of ``kind`` to stop after its next yield (it ends with Cancelled); a no-op if none runs."""

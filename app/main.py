@@ -47,6 +47,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("reflectscan.app")
 MAX_RECENT = 8
+ERROR_BG, CANCELLED_BG = "#5a1e1e", "#4a4a4a"      # the problem bar's background: an error, a cancel
 
 
 class ProblemBar(QWidget):
@@ -58,8 +59,6 @@ class ProblemBar(QWidget):
         lay = QHBoxLayout(self)
         self.text = QLabel()
         self.text.setWordWrap(True)
-        self.text.setStyleSheet("color: #ffd0d0;")
-        self.setStyleSheet("background: #5a1e1e;")
         lay.addWidget(self.text, 1)
         self.buttons = {"reconnect": QPushButton("Reconnect"), "home": QPushButton("Re-home"),
                         "resume": QPushButton("Resume")}
@@ -75,8 +74,10 @@ class ProblemBar(QWidget):
         self.hide()
 
     def show_problem(self, p: Problem) -> None:
+        """Show ``p``: red for an error, grey for a job the operator cancelled (it was red, as a failure)."""
         self.problem = p
         self.text.setText(p.message)
+        self.setStyleSheet(f"background: {CANCELLED_BG if p.cancelled else ERROR_BG}; color: #ffe8e8;")
         for name, b in self.buttons.items():
             b.setVisible(name in p.actions)
         self.show()

@@ -142,7 +142,7 @@ class JobRow(QWidget):
 
     def __init__(self, jobs: Jobs, kinds: tuple[str, ...], label: str, parent: QWidget | None = None):
         super().__init__(parent)
-        self.kinds = kinds
+        self.kinds, self.jobs = kinds, jobs
         lay = QHBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         self.start = QPushButton(label)
@@ -164,9 +164,16 @@ class JobRow(QWidget):
             self.bar.setFormat(f"{stage}: %p %")
 
     def _running(self, kind: str, on: bool) -> None:
+        """A job starts from an empty bar; one cancelled or failed says so (its bar had stayed at the stage and
+        share it reached, as if it were still running)."""
         if kind in self.kinds:
             self.cancel.setEnabled(on)
             self.start.setEnabled(not on)
+            if on:
+                self.bar.setValue(0)
+                self.bar.setFormat("starting")
+            elif self.jobs.outcome.get(kind) in ("cancelled", "failed"):
+                self.bar.setFormat(f"{self.jobs.outcome[kind]} at {self.bar.format()}")
 
 
 class ScanPanel(QWidget):

@@ -128,6 +128,19 @@ def test_cancel_stops_at_once_and_keeps_the_previous_results(qtbot: Any, make_wi
     maps = result_maps(Session.open(folder))
     np.testing.assert_array_equal(shown(win)["albedo"], maps["albedo"])
     assert win.estimation_panel.row.start.isEnabled()
+    # the bar says the run was cancelled where it stopped (it had stayed at '2/8 form factors: 25 %', as if
+    # running), and the problem bar shows the cancel in grey, not as an error
+    from app.main import CANCELLED_BG, ERROR_BG
+    bar = win.estimation_panel.row.bar
+    assert bar.format().startswith("cancelled at 2/8 form factors"), bar.format()
+    assert win.problem_bar.isVisible() and CANCELLED_BG in win.problem_bar.styleSheet()
+    # a new run starts from an empty bar; a refusal is red
+    with qtbot.waitSignal(win.jobs.progress, timeout=TIMEOUT, check_params_cb=lambda k, *_: k == "estimate"):
+        win.estimation_panel.row.start.click()
+        assert bar.value() == 0 and bar.format() == "starting"
+    wait_end(qtbot, win, "estimate", win.estimation_panel.row.cancel.click)
+    win.scan.capture_row.start.click()                       # no devices connected
+    assert ERROR_BG in win.problem_bar.styleSheet() and "scanner" in win.problem_bar.text.text()
 
 
 def test_open_session_with_results_shows_them_and_the_inspector(qtbot: Any, make_window: Any,
