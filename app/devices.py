@@ -50,6 +50,19 @@ def open_mover(spec: DeviceSpec, rig: Rig, *, rate_mm_s: float = 2000.0, homing_
     return GrblMover.open(spec.arg, rig, **kw)
 
 
+def startup_devices(scanner: str, mover: str, size: str) -> tuple[Scanner, DeviceSpec, DeviceSpec]:
+    """The scanner of ``--scanner`` (opened, ``--size`` if simulated) and the parsed scanner and mover specs.
+
+    Raises a :class:`core.errors.ReflectScanError` naming the option or the device: a bad spec or size, or a
+    port that does not open (``python -m app`` printed a traceback for each; ``reflectscan gui`` one line).
+    """
+    from hardware.device_spec import parse_spec
+    from reflectscan.options import sim_size
+
+    sspec, mspec = parse_spec(scanner, "--scanner"), parse_spec(mover, "--mover", sim_arg=False)
+    return open_scanner(sspec, size=sim_size(size)), sspec, mspec
+
+
 def list_ports() -> list[tuple[str, str]]:
     """Serial ports to offer: ``(port, description)``, real ports then running emulators.
 

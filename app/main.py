@@ -360,27 +360,29 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     """Open the window on the given devices (default: the simulated rig looking at the duck)."""
-    from app.devices import open_scanner
-    from hardware.device_spec import parse_spec
+    from app.devices import startup_devices
+    from core.errors import ReflectScanError
 
     args = parse_args(argv)
     from app.screenshot import check_screenshot_args, light_problem
     # checked before any window opens (a bad --light raised out of main() with a traceback)
     problem = check_screenshot_args(args) if args.screenshot else light_problem(args.light)
-    if problem:
+    try:
+        scanner, sspec, mspec = (None, None, None) if problem else startup_devices(args.scanner, args.mover, args.size)
+    except ReflectScanError as e:       # a bad --scanner, --mover or --size, a port that does not open
+        problem = str(e)
+    if problem or scanner is None:
         print(f"reflectscan gui: error: {problem}", file=sys.stderr)
         return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     app = QApplication.instance() or QApplication(sys.argv[:1])
-    w, h = (int(v) for v in args.size.lower().split("x"))
-    sspec, mspec = parse_spec(args.scanner, "--scanner"), parse_spec(args.mover, "--mover", sim_arg=False)
-    scanner = open_scanner(sspec, size=(w, h))
     settings = None
     if args.screenshot:                 # a fresh layout, not the operator's saved one
         from app.screenshot import fresh_settings
         settings = fresh_settings()
     win = build(scanner, None, object_name=sspec.arg or "duck", settings=settings)
-    win.rig.connect_mover(mspec)
+    win.devices.show_specs(sspec, mspec)  # Reconnect reopens these (the pickers said sim:duck: a serial scanner
+    win.rig.connect_mover(mspec)        # lost was replaced by a simulated one)
     hook = ExceptHook(win.notifier).install()
     if args.light:
         from core.relight import parse_light

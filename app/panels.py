@@ -31,6 +31,7 @@ from app.jobs import Jobs
 from app.rig_controller import RigController
 from app.selection_controller import SelectionController
 from core.selection import Step
+from hardware.device_spec import DeviceSpec
 
 
 class DevicePanel(QWidget):
@@ -94,6 +95,17 @@ class DevicePanel(QWidget):
                 box.setItemData(box.count() - 1, desc)
             if current:
                 box.setEditText(current)
+
+    def show_specs(self, scanner: DeviceSpec, mover: DeviceSpec) -> None:
+        """Set the pickers to the devices the window was opened on (``--scanner``, ``--mover``)."""
+        for spec, kind, port, sim in ((scanner, self.scanner_kind, self.scanner_port, f"sim:{scanner.sim_object}"),
+                                      (mover, self.mover_kind, self.mover_port, "sim")):
+            text = "serial" if spec.kind == "serial" else sim
+            if kind.findText(text) < 0:
+                kind.addItem(text)                  # sim:OBJECT of another object or a mesh file
+            kind.setCurrentText(text)
+            if spec.kind == "serial":
+                port.setEditText(spec.arg)
 
     def scanner_spec(self) -> str:
         k = self.scanner_kind.currentText()

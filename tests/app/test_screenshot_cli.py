@@ -98,3 +98,29 @@ def test_python_m_app_refuses_an_option_given_twice(capsys: pytest.CaptureFixtur
     err = capsys.readouterr().err.strip().splitlines()
     assert e.value.code == 2 and len(err) == 1 and "--size" in err[0] and "more than once" in err[0], err
     assert parse_args(["--size", "64x32"]).size == "64x32"
+
+
+@pytest.mark.parametrize("args, names", [(["--scanner", "serial:/dev/reflectscan-none"], "/dev/reflectscan-none"),
+                                         (["--scanner", "laser"], "--scanner"), (["--mover", "sim:duck"], "--mover"),
+                                         (["--size", "abc"], "--size")])
+def test_python_m_app_refuses_a_bad_device_or_size_in_one_line(capsys: pytest.CaptureFixture[str], args: list[str],
+                                                               names: str) -> None:
+    """``python -m app --scanner serial:PORT`` with a port that does not open (or a bad spec or size) raised a
+    traceback out of main(); ``reflectscan gui`` said it in one line. Now both do, exit 2, before any window."""
+    from app.main import main
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("reflectscan gui: error: ") and names in err[0], err
+
+
+def test_the_device_pickers_follow_the_devices_the_window_opened_on(make_window: Any) -> None:
+    """Reconnect reopens the pickers' devices; they said sim:duck whatever --scanner gave, so a serial scanner
+    lost was replaced by a simulated one (main() now sets them, DevicePanel.show_specs)."""
+    from hardware.device_spec import parse_spec
+    win = make_window(None, None)
+    win.devices.show_specs(parse_spec("serial:/dev/ttyACM7", "--scanner"), parse_spec("serial:/dev/ttyUSB3", "--mover"))
+    assert (win.devices.scanner_spec(), win.devices.mover_spec()) == ("serial:/dev/ttyACM7", "serial:/dev/ttyUSB3")
+    win.devices.show_specs(parse_spec("sim:vase", "--scanner"), parse_spec("sim", "--mover", sim_arg=False))
+    assert (win.devices.scanner_spec(), win.devices.mover_spec()) == ("sim:vase", "sim")
+    win.devices.show_specs(parse_spec("sim:teapot.obj", "--scanner"), parse_spec("sim", "--mover", sim_arg=False))
+    assert win.devices.scanner_spec() == "sim:teapot.obj"
