@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+from pathlib import Path
 
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtWidgets import (
@@ -214,10 +215,15 @@ class ScanPanel(QWidget):
         rig.session_changed.connect(self.show_session)
 
     def show_session(self, s: object) -> None:
+        """The session's folder (``~`` for the home folder) and size, and its textures."""
         if s is None:
             self.session_label.setText("no session (the next range scan starts one)")
-        else:
-            self.session_label.setText(f"{s.root}\n{s.width} x {s.height}, textures of lights {s.lights}")
+            return
+        root, home = Path(s.root), Path.home()
+        shown = f"~/{root.relative_to(home)}" if root.is_relative_to(home) and root != home else str(root)
+        lights = f"textures of lights {s.lights}" if s.lights else "no texture captured yet"
+        self.session_label.setText(f"{shown}\n{s.width} x {s.height}, {lights}")
+        self.session_label.setToolTip(str(root))
 
 
 class SelectionPanel(QWidget):

@@ -28,6 +28,14 @@ def test_another_session_clears_the_coverage_result_and_exclusions(qtbot: Any, m
     assert win.coverage.diffuse_curve.selected == [] and win.coverage.specular_curve.reference == []
     assert win.coverage.caption.text() == "run the selection to see the coverage"
     assert win.selection.excluded == set()
+    assert win.scan.session_label.text() == f"{b}\n64 x 32, no texture captured yet"     # was 'textures of lights []'
+    import os
+    os.environ["HOME"], home = str(tmp_path), os.environ.get("HOME", "")
+    try:
+        win.scan.show_session(win.rig.session)
+        assert win.scan.session_label.text().startswith("~/b\n") and win.scan.session_label.toolTip() == str(b)
+    finally:
+        os.environ["HOME"] = home
     wait_job(qtbot, win, "selection", win.selection_panel.run_button.click)
     assert win.selection.lights and win.selection_panel.result.text().startswith(f"{len(win.selection.lights)} ")
     assert not win.notifier.history
