@@ -35,8 +35,12 @@ class MapLabel(QLabel):
     def __init__(self, text: str, parent: QWidget | None = None):
         super().__init__(text, parent)
         self.setAlignment(Qt.AlignmentFlag.AlignCenter)
-        self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Ignored)
-        self.setMinimumSize(128, 64)
+
+    def minimumSizeHint(self) -> QSize:
+        return QSize(128, 64)
+
+    def sizeHint(self) -> QSize:
+        return QSize(128, 64)
 
     def paintEvent(self, e: QPaintEvent) -> None:
         pix = self.pixmap()
@@ -115,6 +119,7 @@ class CoveragePanel(QWidget):
         self.diffuse_curve = CurvePlot("seen diffuse-only >= 1x")
         self.specular_curve = CurvePlot("seen strongly specular >= 2x")
         self.caption = QLabel("run the selection to see the coverage")
+        self.caption.setWordWrap(True)         # a long caption had widened the panel past its dock (cut across)
         for col, text in enumerate(("times seen diffuse-only", "times seen strongly specular")):
             head = QLabel(text)
             head.setWordWrap(True)             # on two lines in a narrow dock (the column fits 1024 px windows)

@@ -36,6 +36,14 @@ def test_the_window_takes_1024_x_700_and_leaves_panels_whole_at_1280_x_860(qtbot
         assert win.size().toTuple() == size
         assert win.minimumSizeHint().width() <= 1024 and win.minimumSizeHint().height() <= 700
         assert win.view.width() >= 250                            # the 3-D view keeps some room
+    win.docks["coverage"].raise_()
+    qtbot.wait(200)
+    # the coverage panel within its dock (its caption had widened it past the dock) and its maps whole, not
+    # under the curves (6 px tall in the layout)
+    cov = win.coverage
+    assert cov.width() <= win.docks["coverage"].width()
+    for m, curve in ((cov.diffuse_map, cov.diffuse_curve), (cov.specular_map, cov.specular_curve)):
+        assert m.height() >= 64 and curve.geometry().top() > m.geometry().bottom()
     win.docks["estimation"].raise_()
     qtbot.wait(200)
     # the side panels scroll up and down, never across: none is drawn narrower than it needs (the estimation
