@@ -21,6 +21,8 @@ LOG_HEIGHT = 120
 MAPS_HEIGHT = 360
 #: heights of a tab bar below tabbed docks and of a separator between docks, px (Fusion's, measured)
 TAB_BAR, SEPARATOR = 26, 6
+#: room kept for a line a panel may grow by (a result wrapping once more), px
+SLACK = 16
 #: the side columns, top to bottom, by the raised dock of each tab group
 COLUMNS = (("devices", "scan", "selection"), ("candidates", "coverage"), ("candidates", "relight"))
 
@@ -53,7 +55,7 @@ def whole_height(dock: QDockWidget) -> int:
 
 def column_height(win: Any, names: tuple[str, ...]) -> int:
     """Height (px) a side column needs to show the panels of its docks ``names`` whole."""
-    return TAB_BAR + sum(whole_height(win.docks[n]) + SEPARATOR for n in names)
+    return TAB_BAR + SLACK + sum(whole_height(win.docks[n]) + SEPARATOR for n in names)
 
 
 def fit_columns(win: Any) -> None:

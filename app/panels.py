@@ -203,7 +203,8 @@ class ScanPanel(QWidget):
         self.resume_button = QPushButton("Resume")
         self.resume_button.setEnabled(False)
         self.session_label = QLabel("no session")
-        self.session_label.setWordWrap(True)
+        self.session_label.setWordWrap(True)   # two lines from the start, as a session shows: the dock keeps its fit
+        self.session_label.setMinimumHeight(2 * self.session_label.fontMetrics().lineSpacing())
         lay.addWidget(self.range_row)
         lay.addWidget(self.capture_row)
         lay.addWidget(self.resume_button)
