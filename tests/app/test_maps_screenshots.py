@@ -37,7 +37,9 @@ def colours(img: np.ndarray) -> int:
 
 
 @pytest.mark.gui
-def test_maps_view_and_pixel_inspector_screenshots(qtbot: Any, make_window: Any, tmp_path: Path) -> None:
+def test_maps_view_and_pixel_inspector_screenshots(qtbot: Any, make_window: Any, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("HOME", str(tmp_path))            # the pictures name ~/duck, not /tmp/pytest-...
     from app.inspector import CURVE_COLOUR, KIND_COLOURS
 
     folder = tmp_path / "duck"

@@ -37,7 +37,9 @@ def near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> int:
 
 
 @pytest.mark.gui
-def test_screenshots_show_mesh_and_markers(qtbot: Any, make_window: Any, source: Any) -> None:
+def test_screenshots_show_mesh_and_markers(qtbot: Any, make_window: Any, source: Any, tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("HOME", str(tmp_path))            # the pictures name ~/sessions/..., not /tmp/pytest-...
     from app.view3d import BACKGROUND, CAMERA, CANDIDATE, SELECTED
     from core.session import write_png
 

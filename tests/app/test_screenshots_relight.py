@@ -43,7 +43,9 @@ def halves(shot: np.ndarray, background: tuple[int, int, int]) -> tuple[float, f
 
 
 @pytest.mark.gui
-def test_relit_view_screenshot(qtbot: Any, make_window: Any, estimated128: Session) -> None:
+def test_relit_view_screenshot(qtbot: Any, make_window: Any, estimated128: Session,
+                               monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("HOME", str(estimated128.root.parent))   # the picture names ~/duck, not /tmp/pytest-...
     from app.view3d import BACKGROUND
 
     win = make_window()
