@@ -73,6 +73,12 @@ class DevicePanel(QWidget):
         lay.addWidget(self.move_button, 3, 0, 1, 2)
         lay.addWidget(self.move_light, 3, 2, 1, 2)
         lay.addWidget(self.state, 4, 0, 1, 4)
+        # Tab goes along each row (it went by creation: scanner kind, mover kind, scanner port, mover port, ...)
+        chain = (self.scanner_kind, self.scanner_port, self.connect_scanner_button, self.mover_kind,
+                 self.mover_port, self.connect_mover_button, self.refresh_button, self.home_button,
+                 self.move_light, self.move_button)
+        for a, b in zip(chain[:-1], chain[1:], strict=True):
+            QWidget.setTabOrder(a, b)
         self.refresh_button.clicked.connect(self.refresh_ports)
         self.connect_scanner_button.clicked.connect(self._connect_scanner)
         self.connect_mover_button.clicked.connect(self._connect_mover)

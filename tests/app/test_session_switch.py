@@ -39,3 +39,19 @@ def test_another_session_clears_the_coverage_result_and_exclusions(qtbot: Any, m
     wait_job(qtbot, win, "selection", win.selection_panel.run_button.click)
     assert win.selection.lights and win.selection_panel.result.text().startswith(f"{len(win.selection.lights)} ")
     assert not win.notifier.history
+
+
+def test_tab_goes_along_the_device_rows(make_window: Any) -> None:
+    """Tab through the device panel follows its rows (it went scanner kind, mover kind, scanner port, ...)."""
+    win = make_window(None, None)
+    d = win.devices
+    expect = [d.scanner_kind, d.scanner_port, d.connect_scanner_button, d.mover_kind, d.mover_port,
+              d.connect_mover_button, d.refresh_button, d.home_button, d.move_light, d.move_button]
+    seen: list[Any] = []
+    w = d.scanner_kind
+    for _ in range(200):
+        owner = next((e for e in expect if w is e or e.isAncestorOf(w)), None)
+        if owner is not None and owner not in seen:
+            seen.append(owner)
+        w = w.nextInFocusChain()
+    assert seen == expect
