@@ -13,8 +13,8 @@ from collections.abc import Generator
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QUrl
-from PySide6.QtGui import QDesktopServices
+from PySide6.QtCore import QSignalBlocker, QUrl
+from PySide6.QtGui import QDesktopServices, QShowEvent
 from PySide6.QtWidgets import (
     QComboBox,
     QDialog,
@@ -69,6 +69,7 @@ class ExportDialog(QDialog):
         self.files: list[Path] = []
         self.check: InputsCheck | None = None
         self._recheck = False
+        self._shown = False
         self.open_url = QDesktopServices.openUrl
         self.confirm_replace = self._ask_replace
         lay = QVBoxLayout(self)
@@ -140,6 +141,35 @@ class ExportDialog(QDialog):
         for b in (self.export_button, self.cancel_button, self.open_button, self.close_button):
             buttons.addWidget(b)
         return buttons
+
+    def showEvent(self, e: QShowEvent) -> None:
+        """Shown again (the window keeps one dialog per session): :meth:`refresh` first."""
+        if self._shown:
+            self.refresh()
+        self._shown = True
+        super().showEvent(e)
+
+    def refresh(self) -> None:
+        """Read the session's results folders again, keeping the one chosen, and check the maps again.
+
+        A dialog opened before an estimation kept 'no parameter maps yet' and a disabled *Export* when it was
+        opened again after the estimation had written them; the folder, name and format typed stay.
+        """
+        current = self.results.currentData()
+        with QSignalBlocker(self.results):
+            self.results.clear()
+            for f in self.session.result_folders():
+                self.results.addItem(f, f)
+            for want in (current, "results"):
+                if want is not None and self.results.findData(want) >= 0:
+                    self.results.setCurrentIndex(self.results.findData(want))
+                    break
+        if self.results.count() == 0:
+            self.export_button.setEnabled(False)
+            self.hint.setText("This session has no parameter maps yet: run the estimation first.")
+        elif not self.jobs.busy("export"):
+            self._hint()
+            self.check_maps()
 
     def set_format(self, fmt: str) -> None:
         self.format.setCurrentIndex(self.format.findData(fmt))

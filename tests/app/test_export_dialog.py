@@ -175,3 +175,27 @@ def test_a_full_disk_during_an_export_is_one_message_and_leaves_no_file(qtbot: A
     assert log.count("error:") == 1 and f"{tmp_path / 'out' / 'duck.obj'}: cannot write: No space left" in log, log
     assert not (tmp_path / "out").exists() and dlg.files == []      # nor the folder it made (fuzz12)
     assert dlg.isVisible() and dlg.export_button.isEnabled()
+
+
+def test_the_dialog_opened_again_after_an_estimation_offers_its_maps(qtbot: Any, make_window: Any,
+                                                                      tmp_path: Path) -> None:
+    """Opened before the estimation ('no parameter maps yet', Export disabled), closed, and opened again after
+    it: the dialog (kept per session) had kept its empty list; it reads the folders again, the name typed stays."""
+    import shutil
+
+    from core.estimation import estimate_job
+    from core.progress import run
+    from tests.app.test_estimation import simulate
+    folder = simulate(tmp_path / "duck", size=(64, 32))
+    shutil.rmtree(folder / "ground_truth")
+    win = make_window(None, None)
+    assert open_wait(qtbot, win, folder)
+    dlg = win.export_dialog()
+    assert dlg.results.count() == 0 and not dlg.export_button.isEnabled() and "no parameter maps" in dlg.hint.text()
+    dlg.name.setText("my_duck")
+    dlg.close()
+    run(estimate_job(Session.open(folder), "conventional"))      # as the window's Estimate writes results/
+    assert win.export_dialog() is dlg
+    qtbot.waitUntil(lambda: dlg.export_button.isEnabled(), timeout=20000)
+    assert dlg.results.currentData() == "results" and dlg.name.text() == "my_duck"
+    assert "no parameter maps" not in dlg.hint.text()
