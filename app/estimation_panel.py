@@ -9,8 +9,11 @@ two folders' albedo (Fig. 11).
 
 from __future__ import annotations
 
+import contextlib
+import json
 from typing import Any
 
+from PySide6.QtCore import QSettings
 from PySide6.QtWidgets import (
     QComboBox,
     QDoubleSpinBox,
@@ -29,6 +32,8 @@ from app.panels import JobRow, notice_label, say
 from core.estimation import COMBINES, DEFAULT_METHOD, MAX_SPECULAR_PASSES, METHODS
 from core.selection import TH1_DEG, TH2_DEG
 
+#: the panel's number boxes, by attribute name (kept between starts of the window with the method and names)
+SPINS = ("th1", "th2", "fit_below", "normal_window", "specular_passes")
 #: the estimation's stages, in order, as its progress names them
 STAGES = ("classification", "form factors", "diffuse", "interreflection shift", "specular residuals", "specular fit",
           "interpolation", "writing")
@@ -37,9 +42,10 @@ STAGES = ("classification", "form factors", "diffuse", "interreflection shift", 
 class EstimationPanel(QWidget):
     """Method, thresholds, windows and results name; Run / Cancel; residuals and difference maps."""
 
-    def __init__(self, controller: EstimationController, jobs: Jobs, parent: QWidget | None = None):
+    def __init__(self, controller: EstimationController, jobs: Jobs, parent: QWidget | None = None, *,
+                 store: QSettings | None = None):
         super().__init__(parent)
-        self.controller = controller
+        self.controller, self.store = controller, store
         lay = QFormLayout(self)
         self._settings_rows(lay)
         self.row = JobRow(jobs, ("estimate",), "Estimate")
@@ -115,7 +121,31 @@ class EstimationPanel(QWidget):
                 "normal_window": None if w == 1 else w, "specular_passes": self.specular_passes.value()}
 
     def run(self) -> None:
+        """Estimate with the panel's settings; they are kept (``store``) for the next start of the window."""
+        if self.store is not None:
+            self.store.setValue("estimation", json.dumps(self.saved()))
         self.controller.run(self.method.currentText(), self.results.text().strip(), **self.settings())
+
+    def saved(self) -> dict[str, Any]:
+        """The widgets' values, by name (what :meth:`restore` takes)."""
+        return {"method": self.method.currentText(), "results": self.results.text(),
+                "combine": self.combine.currentText(),
+                **{k: getattr(self, k).value() for k in SPINS}}
+
+    def restore(self, text: Any) -> None:
+        """Set the widgets from a :meth:`saved` JSON text (the settings of the last run; they had started at the
+        defaults at every start of the window); what is not there or not valid is left as it is."""
+        with contextlib.suppress(TypeError, ValueError, AttributeError):
+            d = json.loads(str(text))
+            for key in ("method", "combine"):
+                box = getattr(self, key)
+                if box.findText(str(d.get(key))) >= 0:
+                    box.setCurrentText(str(d[key]))
+            if isinstance(d.get("results"), str) and d["results"].strip():
+                self.results.setText(d["results"])
+            for key in SPINS:
+                if isinstance(d.get(key), (int, float)):
+                    getattr(self, key).setValue(d[key])
 
     def show_folders(self, folders: list[str]) -> None:
         for box in (self.shown, self.diff_a, self.diff_b):

@@ -27,7 +27,9 @@ def add_estimation(win: Any) -> EstimationController:
     win.estimation = ctl
     # ready (for a screenshot) once a session's results are shown
     win.ready_checks.append(lambda: ctl.session is None or bool(ctl.maps) or not ctl.session.result_folders())
-    win.estimation_panel = EstimationPanel(ctl, win.jobs)
+    win.estimation_panel = EstimationPanel(ctl, win.jobs, store=win.settings)
+    if win.settings.value("estimation"):
+        win.estimation_panel.restore(win.settings.value("estimation"))
     win.maps_view = MapsView(ctl)
     win.inspector = PixelInspector(ctl)
     docks = {}

@@ -55,3 +55,27 @@ def test_tab_goes_along_the_device_rows(make_window: Any) -> None:
             seen.append(owner)
         w = w.nextInFocusChain()
     assert seen == expect
+
+
+def test_the_estimation_settings_of_the_last_run_come_back_at_the_next_start(qtbot: Any, make_window: Any,
+                                                                          settings: Any) -> None:
+    """The estimation panel started at the defaults at every start (the selection's thresholds came back)."""
+    win = make_window(None, None)
+    p = win.estimation_panel
+    p.method.setCurrentText("radiosity")
+    p.results.setText("radiosity_run")
+    p.combine.setCurrentText("median")
+    p.th1.setValue(24.0)
+    p.th2.setValue(6.0)
+    p.fit_below.setValue(12.0)
+    p.normal_window.setValue(9)
+    p.specular_passes.setValue(2)
+    p.run()                                                   # no session: refused, the settings kept anyway
+    assert win.notifier.history and "no session" in win.notifier.history[-1].message
+    kept = p.saved()
+    win.close()
+    again = make_window(None, None).estimation_panel            # the same QSettings
+    assert again.saved() == kept and kept["method"] == "radiosity" and kept["specular_passes"] == 2
+    settings.setValue("estimation", "{not json")                 # a damaged entry: the defaults, no error
+    third = make_window(None, None).estimation_panel
+    assert third.method.currentText() == "refined" and third.specular_passes.value() == 1
