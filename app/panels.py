@@ -282,9 +282,17 @@ class SelectionPanel(QWidget):
         self.run_button.clicked.connect(selection.run)
         self.stop_button.clicked.connect(selection.stop)
         selection.step.connect(self._show_step)
-        selection.steps_replaced.connect(lambda steps: self._show_step(steps[-1]) if steps else self.result.clear())
+        selection.steps_replaced.connect(self._replaced)
         selection.thresholds_changed.connect(self._show_thresholds)
         jobs.progress.connect(lambda kind, stage, d, t: self._progress(kind, stage, d, t))
+
+    def _replaced(self, steps: list[Step]) -> None:
+        """The kept lights, or none: another session (its result line and bar start over)."""
+        if steps:
+            self._show_step(steps[-1])
+        else:
+            self.result.clear()
+            self.bar.reset()
 
     def _show_step(self, s: Step) -> None:
         self.result.setText(f"{s.number} light(s) {self.selection.lights}: diffuse {100 * s.diffuse_ratio:.1f} %, "

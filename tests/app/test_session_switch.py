@@ -24,6 +24,7 @@ def test_another_session_clears_the_coverage_result_and_exclusions(qtbot: Any, m
     assert open_wait(qtbot, win, b)
     # the last session's result line, coverage maps and curves had stayed, and its exclusion too
     assert win.selection.lights == [] and win.selection_panel.result.text() == ""
+    assert win.selection_panel.bar.value() == -1                 # reset: not the last session's 'shadows: 100 %'
     assert win.coverage.diffuse_map.pixmap().isNull() and win.coverage.specular_map.pixmap().isNull()
     assert win.coverage.diffuse_curve.selected == [] and win.coverage.specular_curve.reference == []
     assert win.coverage.caption.text() == "run the selection to see the coverage"
