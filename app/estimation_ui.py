@@ -17,10 +17,8 @@ from PySide6.QtWidgets import QDockWidget, QFrame, QScrollArea
 from app.estimation_controller import EstimationController
 from app.estimation_panel import EstimationPanel
 from app.inspector import PixelInspector
+from app.layout import Scrolled, fit_columns, maps_height
 from app.maps_view import MapsView
-
-#: height of the maps and inspector docks in the default layout, px
-MAPS_HEIGHT = 360
 
 
 def add_estimation(win: Any) -> EstimationController:
@@ -29,7 +27,9 @@ def add_estimation(win: Any) -> EstimationController:
     win.estimation = ctl
     # ready (for a screenshot) once a session's results are shown
     win.ready_checks.append(lambda: ctl.session is None or bool(ctl.maps) or not ctl.session.result_folders())
-    win.estimation_panel = EstimationPanel(ctl, win.jobs)
+    win.estimation_panel = EstimationPanel(ctl, win.jobs, store=win.settings)
+    if win.settings.value("estimation"):
+        win.estimation_panel.restore(win.settings.value("estimation"))
     win.maps_view = MapsView(ctl)
     win.inspector = PixelInspector(ctl)
     docks = {}
@@ -39,10 +39,13 @@ def add_estimation(win: Any) -> EstimationController:
         d.setObjectName(f"dock_{name}")
         # scrolled when squeezed: minimum sizes that add up past the window's make Qt grow the window and
         # lay it out again on every label change, each time rendering the 3-D view (seconds of stalls)
-        area = QScrollArea()
-        area.setWidgetResizable(True)
-        area.setFrameShape(QFrame.Shape.NoFrame)
-        area.setWidget(w)
+        if name == "estimation":            # a side panel: up and down only, never cut across
+            area: QScrollArea = Scrolled(w)
+        else:
+            area = QScrollArea()
+            area.setWidgetResizable(True)
+            area.setFrameShape(QFrame.Shape.NoFrame)
+            area.setWidget(w)
         d.setWidget(area)
         docks[name] = d
         win.docks[name] = d
@@ -78,7 +81,8 @@ def _reveal(win: Any, has_maps: bool) -> None:
         for name in ("maps", "inspector"):
             win.docks[name].show()
         win.docks["maps"].raise_()
-        win.resizeDocks([win.docks["maps"]], [MAPS_HEIGHT], Qt.Orientation.Vertical)
+        win.resizeDocks([win.docks["maps"]], [maps_height(win)], Qt.Orientation.Vertical)
+        fit_columns(win)
         win.resizeDocks([win.docks["maps"], win.docks["inspector"]], [2 * win.width() // 3, win.width() // 3],
                         Qt.Orientation.Horizontal)
     win._maps_shown = has_maps

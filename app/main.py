@@ -35,6 +35,7 @@ from app.candidates import CandidatePanel
 from app.coverage import CoveragePanel
 from app.estimation_ui import add_estimation
 from app.jobs import Jobs
+from app.layout import Scrolled, default_layout, fit_columns
 from app.notify import ExceptHook, Notifier, Problem
 from app.panels import DevicePanel, LogPanel, ScanPanel, SelectionPanel
 from app.rig_controller import RigController
@@ -46,10 +47,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("reflectscan.app")
 MAX_RECENT = 8
-#: default widths of the left and right dock columns and height of the log, px; the docks' own minimum
-#: widths (about 390 px each) bind first, so a 1280 px wide window leaves the 3-D view about 490 px
-LEFT_RIGHT_WIDTH = (330, 350)
-LOG_HEIGHT = 120
+ERROR_BG, CANCELLED_BG = "#5a1e1e", "#4a4a4a"      # the problem bar's background: an error, a cancel
 
 
 class ProblemBar(QWidget):
@@ -61,8 +59,6 @@ class ProblemBar(QWidget):
         lay = QHBoxLayout(self)
         self.text = QLabel()
         self.text.setWordWrap(True)
-        self.text.setStyleSheet("color: #ffd0d0;")
-        self.setStyleSheet("background: #5a1e1e;")
         lay.addWidget(self.text, 1)
         self.buttons = {"reconnect": QPushButton("Reconnect"), "home": QPushButton("Re-home"),
                         "resume": QPushButton("Resume")}
@@ -78,8 +74,10 @@ class ProblemBar(QWidget):
         self.hide()
 
     def show_problem(self, p: Problem) -> None:
+        """Show ``p``: red for an error, grey for a job the operator cancelled (it was red, as a failure)."""
         self.problem = p
         self.text.setText(p.message)
+        self.setStyleSheet(f"background: {CANCELLED_BG if p.cancelled else ERROR_BG}; color: #ffe8e8;")
         for name, b in self.buttons.items():
             b.setVisible(name in p.actions)
         self.show()
@@ -126,7 +124,7 @@ class MainWindow(QMainWindow):
                                      ("log", "Log", self.log_panel, bottom)):
             d = QDockWidget(title, self)
             d.setObjectName(f"dock_{name}")
-            d.setWidget(w)
+            d.setWidget(w if name in ("candidates", "log") else Scrolled(w))   # the others scroll when squeezed
             self.addDockWidget(area, d)
             self.docks[name] = d
         self._add_relight()
@@ -150,9 +148,10 @@ class MainWindow(QMainWindow):
         self.relight_panel = RelightPanel(self.relight)
         d = QDockWidget("Relight", self)
         d.setObjectName("dock_relight")
-        d.setWidget(self.relight_panel)
+        d.setWidget(Scrolled(self.relight_panel))
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, d)
         self.tabifyDockWidget(self.docks["coverage"], d)
+        self.docks["coverage"].raise_()         # the relight tab is raised when there is a model to show
         self.docks["relight"] = d
         self.rig.session_changed.connect(self.relight.set_session)
         self.rig.scan_started.connect(lambda *_: self.relight.clear())
@@ -208,9 +207,8 @@ class MainWindow(QMainWindow):
 
     def _default_layout(self) -> None:
         """Narrow dock columns and a short log, so the 3-D view gets the room left (a saved layout overrides them)."""
-        d = self.docks
-        self.resizeDocks([d["devices"], d["candidates"]], list(LEFT_RIGHT_WIDTH), Qt.Orientation.Horizontal)
-        self.resizeDocks([d["log"]], [LOG_HEIGHT], Qt.Orientation.Vertical)
+        default_layout(self)
+        fit_columns(self)
 
     # ------------------------------------------------------------ menus
     def _action(self, menu: QMenu, text: str, slot: Any, shortcut: Any = None) -> QAction:
@@ -362,27 +360,29 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     """Open the window on the given devices (default: the simulated rig looking at the duck)."""
-    from app.devices import open_scanner
-    from hardware.device_spec import parse_spec
+    from app.devices import startup_devices
+    from core.errors import ReflectScanError
 
     args = parse_args(argv)
     from app.screenshot import check_screenshot_args, light_problem
     # checked before any window opens (a bad --light raised out of main() with a traceback)
     problem = check_screenshot_args(args) if args.screenshot else light_problem(args.light)
-    if problem:
+    try:
+        scanner, sspec, mspec = (None, None, None) if problem else startup_devices(args.scanner, args.mover, args.size)
+    except ReflectScanError as e:       # a bad --scanner, --mover or --size, a port that does not open
+        problem = str(e)
+    if problem or scanner is None:
         print(f"reflectscan gui: error: {problem}", file=sys.stderr)
         return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     app = QApplication.instance() or QApplication(sys.argv[:1])
-    w, h = (int(v) for v in args.size.lower().split("x"))
-    sspec, mspec = parse_spec(args.scanner, "--scanner"), parse_spec(args.mover, "--mover", sim_arg=False)
-    scanner = open_scanner(sspec, size=(w, h))
     settings = None
     if args.screenshot:                 # a fresh layout, not the operator's saved one
         from app.screenshot import fresh_settings
         settings = fresh_settings()
     win = build(scanner, None, object_name=sspec.arg or "duck", settings=settings)
-    win.rig.connect_mover(mspec)
+    win.devices.show_specs(sspec, mspec)  # Reconnect reopens these (the pickers said sim:duck: a serial scanner
+    win.rig.connect_mover(mspec)        # lost was replaced by a simulated one)
     hook = ExceptHook(win.notifier).install()
     if args.light:
         from core.relight import parse_light

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+from pathlib import Path
 
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtWidgets import (
@@ -31,6 +32,7 @@ from app.jobs import Jobs
 from app.rig_controller import RigController
 from app.selection_controller import SelectionController
 from core.selection import Step
+from hardware.device_spec import DeviceSpec
 
 
 class DevicePanel(QWidget):
@@ -47,8 +49,11 @@ class DevicePanel(QWidget):
         self.scanner_port = QComboBox(editable=True)
         self.mover_port = QComboBox(editable=True)
         self.refresh_button = QPushButton("Refresh ports")
-        self.connect_scanner_button = QPushButton("Connect scanner")
-        self.connect_mover_button = QPushButton("Connect mover")
+        # "Connect" on the device's row ("Connect scanner" made the left column too wide for a 1024 px window)
+        self.connect_scanner_button = QPushButton("Connect")
+        self.connect_scanner_button.setToolTip("connect the scanner picked on this row")
+        self.connect_mover_button = QPushButton("Connect")
+        self.connect_mover_button.setToolTip("connect the light mover picked on this row")
         self.home_button = QPushButton("Home")
         self.move_light = QSpinBox()
         self.move_light.setRange(0, rig.rig.n_lights - 1)
@@ -68,6 +73,12 @@ class DevicePanel(QWidget):
         lay.addWidget(self.move_button, 3, 0, 1, 2)
         lay.addWidget(self.move_light, 3, 2, 1, 2)
         lay.addWidget(self.state, 4, 0, 1, 4)
+        # Tab goes along each row (it went by creation: scanner kind, mover kind, scanner port, mover port, ...)
+        chain = (self.scanner_kind, self.scanner_port, self.connect_scanner_button, self.mover_kind,
+                 self.mover_port, self.connect_mover_button, self.refresh_button, self.home_button,
+                 self.move_light, self.move_button)
+        for a, b in zip(chain[:-1], chain[1:], strict=True):
+            QWidget.setTabOrder(a, b)
         self.refresh_button.clicked.connect(self.refresh_ports)
         self.connect_scanner_button.clicked.connect(self._connect_scanner)
         self.connect_mover_button.clicked.connect(self._connect_mover)
@@ -91,6 +102,17 @@ class DevicePanel(QWidget):
                 box.setItemData(box.count() - 1, desc)
             if current:
                 box.setEditText(current)
+
+    def show_specs(self, scanner: DeviceSpec, mover: DeviceSpec) -> None:
+        """Set the pickers to the devices the window was opened on (``--scanner``, ``--mover``)."""
+        for spec, kind, port, sim in ((scanner, self.scanner_kind, self.scanner_port, f"sim:{scanner.sim_object}"),
+                                      (mover, self.mover_kind, self.mover_port, "sim")):
+            text = "serial" if spec.kind == "serial" else sim
+            if kind.findText(text) < 0:
+                kind.addItem(text)                  # sim:OBJECT of another object or a mesh file
+            kind.setCurrentText(text)
+            if spec.kind == "serial":
+                port.setEditText(spec.arg)
 
     def scanner_spec(self) -> str:
         k = self.scanner_kind.currentText()
@@ -139,7 +161,7 @@ class JobRow(QWidget):
 
     def __init__(self, jobs: Jobs, kinds: tuple[str, ...], label: str, parent: QWidget | None = None):
         super().__init__(parent)
-        self.kinds = kinds
+        self.kinds, self.jobs = kinds, jobs
         lay = QHBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         self.start = QPushButton(label)
@@ -161,9 +183,16 @@ class JobRow(QWidget):
             self.bar.setFormat(f"{stage}: %p %")
 
     def _running(self, kind: str, on: bool) -> None:
+        """A job starts from an empty bar; one cancelled or failed says so (its bar had stayed at the stage and
+        share it reached, as if it were still running)."""
         if kind in self.kinds:
             self.cancel.setEnabled(on)
             self.start.setEnabled(not on)
+            if on:
+                self.bar.setValue(0)
+                self.bar.setFormat("starting")
+            elif self.jobs.outcome.get(kind) in ("cancelled", "failed"):
+                self.bar.setFormat(f"{self.jobs.outcome[kind]} at {self.bar.format()}")
 
 
 class ScanPanel(QWidget):
@@ -180,7 +209,8 @@ class ScanPanel(QWidget):
         self.resume_button = QPushButton("Resume")
         self.resume_button.setEnabled(False)
         self.session_label = QLabel("no session")
-        self.session_label.setWordWrap(True)
+        self.session_label.setWordWrap(True)   # two lines from the start, as a session shows: the dock keeps its fit
+        self.session_label.setMinimumHeight(2 * self.session_label.fontMetrics().lineSpacing())
         lay.addWidget(self.range_row)
         lay.addWidget(self.capture_row)
         lay.addWidget(self.resume_button)
@@ -192,10 +222,15 @@ class ScanPanel(QWidget):
         rig.session_changed.connect(self.show_session)
 
     def show_session(self, s: object) -> None:
+        """The session's folder (``~`` for the home folder) and size, and its textures."""
         if s is None:
             self.session_label.setText("no session (the next range scan starts one)")
-        else:
-            self.session_label.setText(f"{s.root}\n{s.width} x {s.height}, textures of lights {s.lights}")
+            return
+        root, home = Path(s.root), Path.home()
+        shown = f"~/{root.relative_to(home)}" if root.is_relative_to(home) and root != home else str(root)
+        lights = f"textures of lights {s.lights}" if s.lights else "no texture captured yet"
+        self.session_label.setText(f"{shown}\n{s.width} x {s.height}, {lights}")
+        self.session_label.setToolTip(str(root))
 
 
 class SelectionPanel(QWidget):
@@ -229,7 +264,8 @@ class SelectionPanel(QWidget):
             row.addWidget(b)
         self.bar = QProgressBar()
         self.result = QLabel("")
-        self.result.setWordWrap(True)
+        self.result.setWordWrap(True)      # room for 3 lines from the start: the panel's height stays as laid out
+        self.result.setMinimumHeight(3 * self.result.fontMetrics().lineSpacing())
         lay.addRow("diffuse-only above (th1)", self.th1)
         lay.addRow("strong specular below (th2)", self.th2)
         lay.addRow("stop at share (tr)", self.tr)
@@ -246,9 +282,17 @@ class SelectionPanel(QWidget):
         self.run_button.clicked.connect(selection.run)
         self.stop_button.clicked.connect(selection.stop)
         selection.step.connect(self._show_step)
-        selection.steps_replaced.connect(lambda steps: self._show_step(steps[-1]) if steps else None)
+        selection.steps_replaced.connect(self._replaced)
         selection.thresholds_changed.connect(self._show_thresholds)
         jobs.progress.connect(lambda kind, stage, d, t: self._progress(kind, stage, d, t))
+
+    def _replaced(self, steps: list[Step]) -> None:
+        """The kept lights, or none: another session (its result line and bar start over)."""
+        if steps:
+            self._show_step(steps[-1])
+        else:
+            self.result.clear()
+            self.bar.reset()
 
     def _show_step(self, s: Step) -> None:
         self.result.setText(f"{s.number} light(s) {self.selection.lights}: diffuse {100 * s.diffuse_ratio:.1f} %, "
