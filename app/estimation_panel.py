@@ -127,9 +127,9 @@ class EstimationPanel(QWidget):
         self.controller.run(self.method.currentText(), self.results.text().strip(), **self.settings())
 
     def saved(self) -> dict[str, Any]:
-        """The widgets' values, by name (what :meth:`restore` takes)."""
-        return {"method": self.method.currentText(), "results": self.results.text(),
-                "combine": self.combine.currentText(),
+        """The widgets' values, by name (what :meth:`restore` takes); not the results folder's name, which
+        belongs to one session (a trial's name kept would send the next session's estimate there)."""
+        return {"method": self.method.currentText(), "combine": self.combine.currentText(),
                 **{k: getattr(self, k).value() for k in SPINS}}
 
     def restore(self, text: Any) -> None:
@@ -141,8 +141,6 @@ class EstimationPanel(QWidget):
                 box = getattr(self, key)
                 if box.findText(str(d.get(key))) >= 0:
                     box.setCurrentText(str(d[key]))
-            if isinstance(d.get("results"), str) and d["results"].strip():
-                self.results.setText(d["results"])
             for key in SPINS:
                 if isinstance(d.get(key), (int, float)):
                     getattr(self, key).setValue(d[key])

@@ -77,6 +77,7 @@ def test_the_estimation_settings_of_the_last_run_come_back_at_the_next_start(qtb
     win.close()
     again = make_window(None, None).estimation_panel            # the same QSettings
     assert again.saved() == kept and kept["method"] == "radiosity" and kept["specular_passes"] == 2
+    assert again.results.text() == "results"                    # a name is the session's, not kept across
     settings.setValue("estimation", "{not json")                 # a damaged entry: the defaults, no error
     third = make_window(None, None).estimation_panel
     assert third.method.currentText() == "refined" and third.specular_passes.value() == 1
