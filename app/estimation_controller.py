@@ -271,7 +271,8 @@ class EstimationController(QObject):
             self._pending = (session, results, maps)
             return
         self.jobs.start("inspect", lambda: background(inspection_job(session, results, maps)),
-                        on_result=lambda r: self._inspected(r, session, results), on_error=self._inspect_failed)
+                        on_result=lambda r: self._inspected(r, session, results),
+                        on_error=lambda e: self._inspect_failed(e, session, results))
 
     def _retry_inspect(self, kind: str, on: bool) -> None:
         if kind == "inspect" and not on and self._pending is not None:
@@ -287,10 +288,15 @@ class EstimationController(QObject):
         self._set_maps({**self.maps, "diffuse count": insp.diffuse_count, "specular count": insp.specular_count})
         self.inspection_changed.emit(insp)
 
-    def _inspect_failed(self, exc: BaseException) -> None:
-        """The pixel inspector's job failed (it starts on its own when maps show): said once."""
-        if not isinstance(exc, Cancelled):
-            self.notifier.report(exc, once=True)
+    def _inspect_failed(self, exc: BaseException, session: Session, results: str) -> None:
+        """The pixel inspector's job failed (it starts when maps show): said once; if its folder went meanwhile
+        (two messages: "summary is missing", "is gone"), the maps' read again says what became of it, once."""
+        if isinstance(exc, Cancelled):
+            return
+        if session is self.session and results == self.results and not all(
+                (session.root / results / n).is_file() for n in ("estimation.json", "albedo.exr")):
+            return self.show_folder(results)
+        self.notifier.report(exc, once=True)
 
     # ------------------------------------------------------- estimation
     def run(self, method: str = DEFAULT_METHOD, results: str = "results", **settings: Any) -> bool:

@@ -103,3 +103,31 @@ def test_a_results_folder_that_goes_while_shown_is_one_message(qtbot: Any, ctl: 
     ctl.show_folder("results")                    # still gone: said once, not at every refresh
     qtbot.waitUntil(lambda: not ctl.jobs.busy("maps"), timeout=TIMEOUT)
     assert len(messages(ctl)) == 1
+
+
+def test_a_results_folder_removed_while_the_inspector_reads_it_is_one_message(qtbot: Any, ctl: Any, prov_duck: Path,
+                                                                               monkeypatch: Any) -> None:
+    """The folder removed while the inspector's job (started once the maps show) still read it: two messages,
+    "estimation.json: estimation summary is missing" and "results: is gone" (seen once in CI, a race of the
+    test above).  Now the inspector's failure reads the maps again, which say it once."""
+    import app.estimation_controller as ec
+    gate, real = threading.Event(), ec.inspection_job
+
+    def held(*a: Any, **kw: Any) -> Any:
+        assert gate.wait(30.0)
+        return (yield from real(*a, **kw))
+
+    monkeypatch.setattr(ec, "inspection_job", held)
+    # the race's window: read_summary saw estimation.json (os.path.lexists), then rmtree took it before the read
+    from core.estimation import inspect as inspect_module
+    from core.session import jsonio
+    monkeypatch.setattr(inspect_module, "read_summary",
+                        lambda folder: jsonio.load(Path(folder) / "estimation.json", "estimation summary"))
+    shown(qtbot, ctl, Session.open(prov_duck))
+    assert "albedo" in ctl.maps and ctl.jobs.busy("inspect")
+    shutil.rmtree(prov_duck / "results")
+    gate.set()
+    qtbot.waitUntil(lambda: not ctl.jobs.busy("inspect") and not ctl.jobs.busy("maps") and not ctl.maps,
+                    timeout=TIMEOUT)
+    assert len(messages(ctl)) == 1, messages(ctl)
+    assert messages(ctl)[0].startswith(f"{prov_duck / 'results'}: is gone") and "no longer shown" in messages(ctl)[0]
