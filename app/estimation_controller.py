@@ -293,9 +293,9 @@ class EstimationController(QObject):
         (two messages: "summary is missing", "is gone"), the maps' read again says what became of it, once."""
         if isinstance(exc, Cancelled):
             return
-        if session is self.session and results == self.results and not all(
-                (session.root / results / n).is_file() for n in ("estimation.json", "albedo.exr")):
-            return self.show_folder(results)
+        if session is self.session and results == self.results and not (session.root / results).joinpath(
+                "albedo.exr").is_file():
+            return self.show_folder(results)        # (no albedo: the maps' read shows none, and starts no inspector)
         self.notifier.report(exc, once=True)
 
     # ------------------------------------------------------- estimation
