@@ -26,7 +26,7 @@ from core.errors import InvalidInput
 from core.progress import Progress, only_progress, relay
 from core.session import MANIFEST, Rig, Session, jsonio
 from core.session.lock import SessionLock, clean_stale
-from hardware.errors import DeviceError
+from hardware.errors import DeviceError, OutsideTravel
 from hardware.polling import status_job
 from hardware.protocols import LightMover, Scanner, ScannerInfo
 from hardware.status import Status
@@ -136,6 +136,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         session = _resumed_session(out if resume else None, info, rig, object_info)
         if session is None:
             check_new_folder(out)
+        _refuse_unreachable(mover, _named_lights(session, lights, rig.n_lights))
         homing = [scanner.home(), mover.home()]
         run.ops = homing
         for st, name in zip(homing, ("scanner", "light mover"), strict=True):
@@ -148,7 +149,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
             points = yield from status_job(st, "range revolution", info.width, op_timeout)
             session.write_range(points)
         _ = session.valid     # the range read back through every check of the reader, before a light moves
-        chosen = yield from _choose(session, lights)
+        chosen = yield from _choose(session, lights, mover)
         todo = [light for light in chosen if light not in session.lights]
         for i, light in enumerate(todo):
             yield Progress("lights", i, len(todo))
@@ -219,17 +220,35 @@ def _capture(session: Session, scanner: Scanner, mover: LightMover, light: int, 
     run.light_on = False
 
 
-def _choose(session: Session, lights: str | Sequence[int]) -> Generator[Progress, None, list[int]]:
-    n = session.rig.n_lights
+def _named_lights(session: Session | None, lights: str | Sequence[int], n: int) -> list[int]:
+    """The lights a capture names before any selection runs: ``lights`` itself, or on ``"auto"`` the session's
+    earlier selection (none yet: [])."""
     if not isinstance(lights, str) or lights.strip().lower() != "auto":
         from core.sim import parse_lights
         return parse_lights(lights, n) if isinstance(lights, str) else parse_lights(list(lights), n)
-    previous = session.selection()
-    if previous is not None and previous.get("lights"):
-        return [int(x) for x in previous["lights"]]
+    previous = session.selection() if session is not None else None
+    return [int(x) for x in previous["lights"]] if previous is not None and previous.get("lights") else []
+
+
+def _refuse_unreachable(mover: LightMover, lights: list[int]) -> None:
+    """A capture naming a candidate the mover cannot reach is refused before anything moves (round 14)."""
+    bad = [light for light in lights if light in mover.unreachable]
+    if bad:
+        raise OutsideTravel(mover.name, f"light {bad[0]} (of lights {', '.join(map(str, bad))} to capture) is "
+                            "outside the controller's travel (left out at connect, see the mover's warnings): the "
+                            "capture was not started, nothing moved",
+                            "capture the others, or give the controller the travel the warning names and reconnect")
+
+
+def _choose(session: Session, lights: str | Sequence[int], mover: LightMover) -> Generator[Progress, None, list[int]]:
+    """The lights to capture: those named, or the selection's, which leaves out what the mover cannot reach."""
+    named = _named_lights(session, lights, session.rig.n_lights)
+    if named or not isinstance(lights, str) or lights.strip().lower() != "auto":
+        _refuse_unreachable(mover, named)    # again: homing may have changed the travel (grbl_frame.set_travel)
+        return named
     from core.selection import select_session
 
-    result = yield from relay(select_session(session), only_progress)
+    result = yield from relay(select_session(session, exclude=mover.unreachable), only_progress)
     result.mesh.close()
     if not result.selection.lights:
         raise InvalidInput(f"{session.root / 'range.exr'}: no candidate light shows any surface pixel; "

@@ -35,7 +35,7 @@ from hardware.errors import (
     SettingsMismatch,
 )
 from hardware.grbl_connect import connect
-from hardware.grbl_frame import apply_work_offset, refresh_after_reset
+from hardware.grbl_frame import apply_work_offset, check_reachable, refresh_after_reset
 from hardware.grbl_light import ask_light
 from hardware.grbl_link import SOFT_RESET, GrblLink
 from hardware.grbl_lockout import RESET_PAUSE_S, rehome_action
@@ -92,6 +92,7 @@ class GrblMover(GrblLink):
         self.settings: dict[int, float] = {}
         self.warnings: list[str] = []
         self.origin_by_hand = False
+        self.unreachable: frozenset[int] = frozenset()   # candidates outside the travel (grbl_frame.set_travel)
         self._box = (np.full(2, -np.inf), np.full(2, np.inf))
         self._jobs: queue.Queue[tuple[Callable[[Status], Any], Status] | None] = queue.Queue()
         self._worker = threading.Thread(target=self._work_loop, name="reflectscan-grbl-worker", daemon=True)
@@ -152,11 +153,13 @@ class GrblMover(GrblLink):
             x, y = self.rig.mover_xy(index)
         except Exception as e:  # InvalidRig: reported through the status like a device error
             return self._failed(e, f"move to candidate {index}")
-        return self.move_to_xy(x, y, f"move to candidate {index} ({x:g}, {y:g}) mm")
+        return self.move_to_xy(x, y, f"move to candidate {index} ({x:g}, {y:g}) mm", candidate=index)
 
-    def move_to_xy(self, x: float, y: float, what: str = "") -> Status:
-        """A move; its ``time_bound_s`` is a move across the whole travel at the controller's rates."""
-        st = self._submit(what or f"move to ({x:g}, {y:g}) mm", lambda st: self._do_move(st, float(x), float(y)))
+    def move_to_xy(self, x: float, y: float, what: str = "", *, candidate: int | None = None) -> Status:
+        """A move (to ``candidate``: refused if it is :attr:`unreachable`); its ``time_bound_s`` is a move across
+        the whole travel at the controller's rates."""
+        st = self._submit(what or f"move to ({x:g}, {y:g}) mm",
+                          lambda st: self._do_move(st, float(x), float(y), candidate))
         st.time_bound_s = move_time_bound(self.settings, tuple(self._box[1] - self._box[0])) + self.move_timeout
         return st
 
@@ -371,7 +374,8 @@ class GrblMover(GrblLink):
                             f"Y [{lo[1]:g}, {hi[1]:g}] mm ($130={self.settings.get(130, 0):.3f}, "
                             f"$131={self.settings.get(131, 0):.3f} and the work offset); nothing was sent")
 
-    def _do_move(self, st: Status, x: float, y: float) -> tuple[float, float]:
+    def _do_move(self, st: Status, x: float, y: float, candidate: int | None = None) -> tuple[float, float]:
+        check_reachable(self, candidate, x, y)
         if not self._homed:
             raise NeedsHoming(self.name, f"cannot move: {self._lost_reason}", rehome_action(self))
         self._check_travel(x, y)

@@ -18,9 +18,10 @@ import time
 from typing import Any
 
 from hardware.errors import DeviceError, DeviceTimeout
+from hardware.grbl_frame import set_travel
 from hardware.grbl_link import SOFT_RESET
 from hardware.grbl_report import parse_settings
-from hardware.grbl_setup import check_settings, work_box
+from hardware.grbl_setup import check_settings
 
 #: readings of ``$$``/``$#`` a connect may start before it gives up on a board that keeps resetting
 CONNECT_TRIES = 4
@@ -90,10 +91,10 @@ def _read_setup(m: Any) -> list[str]:
     m.settings = parse_settings(m._command("$$", m.reply_timeout))
     g54 = m._read_offsets()
     offset = m.frame.work_offset or (float(g54[0]), float(g54[1]))
-    warnings = check_settings(m.name, m.settings, offset, m.rig, offset_from_rig=m.frame.work_offset is not None)
-    m._box = work_box(m.settings, offset)
+    warnings = check_settings(m.name, m.settings)
+    reach = set_travel(m, offset)
     m._query()  # the state, and the first report carries WCO
-    return list(warnings)
+    return [*([reach] if reach else []), *warnings]
 
 
 def _await_rest(m: Any) -> None:

@@ -9,12 +9,16 @@ new WCO; round 13, /work/grblsim/r13/drv13b.out).  docs/hardware.md, "Machine co
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import numpy as np
 
-from hardware.errors import ProtocolError
+from hardware.errors import OutsideTravel, ProtocolError
 from hardware.grbl_progress import HoldWatch
+from hardware.grbl_setup import candidate_table, index_ranges, unreachable, work_box
+
+log = logging.getLogger("hardware.grbl")
 
 
 def apply_work_offset(m: Any, want: tuple[float, float] | None = None) -> None:
@@ -34,6 +38,24 @@ def apply_work_offset(m: Any, want: tuple[float, float] | None = None) -> None:
                                 "check the controller (EEPROM), reconnect and home again")
     with m._cv:
         m._frame_stale, m._g54_set = False, (float(g54[0]), float(g54[1]))
+    if m.frame.work_offset is None:
+        _follow_g54(m, m._g54_set)
+
+
+def _follow_g54(m: Any, g54: tuple[float, float]) -> None:
+    """Without the rig's ``mover`` block the travel is the controller's G54: homing may have changed it (a
+    startup line ``G10 L2``, another program since connect), so the travel and the candidates outside it
+    follow (round 14, /work/grblsim/r14/nomover.out: the travel of connect's G54 sent candidate 59 into
+    ALARM:2 and refused reachable targets)."""
+    before = m.unreachable
+    warning = set_travel(m, g54)
+    if warning:
+        log.warning("%s", warning)
+        m.warnings.append(warning)
+    elif before and not m.unreachable:
+        log.info("%s: every candidate is inside the travel of G54 X%.3f Y%.3f", m.name, *g54)
+    elif before != m.unreachable:
+        log.info("%s: candidates outside the travel now: %s", m.name, index_ranges(m.unreachable))
 
 
 def refresh_after_reset(m: Any) -> None:
@@ -44,3 +66,31 @@ def refresh_after_reset(m: Any) -> None:
             return
     m._command("G4P0", m.move_timeout, poll=HoldWatch(m, "the motion of its startup lines"))
     apply_work_offset(m, m._g54_set)
+
+
+def set_travel(m: Any, offset: tuple[float, float]) -> str:
+    """The work travel (``m._box``) for the G54 ``offset`` (mm) and, with homing, the candidates outside it
+    (``m.unreachable``); returns the warning naming them when that set is new ("" otherwise).
+
+    Raises
+    ------
+    SettingsMismatch when no candidate is inside (:func:`hardware.grbl_setup.unreachable`).
+    """
+    m._box = work_box(m.settings, offset)
+    before = m.unreachable
+    if not m.settings.get(22):
+        m.unreachable = frozenset()
+        return ""
+    m.unreachable = frozenset(range(len(candidate_table(m.rig))))   # if none is inside, none can be used
+    m.unreachable, warning = unreachable(m.name, m.settings, offset, m.rig,
+                                         offset_from_rig=m.frame.work_offset is not None)
+    return warning if m.unreachable != before else ""
+
+
+def check_reachable(m: Any, candidate: int | None, x: float, y: float) -> None:
+    """Refuse a move to a candidate outside the travel (``m.unreachable``) before anything is sent."""
+    if candidate in m.unreachable:
+        raise OutsideTravel(m.name, f"candidate {candidate} at ({x:g}, {y:g}) mm is outside the controller's travel "
+                            "(left out at connect or homing, see the mover's warnings); nothing was sent",
+                            "choose another candidate, or give the controller the travel the warning names and "
+                            "reconnect")

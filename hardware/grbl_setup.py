@@ -130,14 +130,14 @@ def work_box(settings: dict[int, float], offset: tuple[float, float]) -> tuple[n
     return -travel - off, -off
 
 
-def check_settings(name: str, settings: dict[int, float], offset: tuple[float, float], rig: Rig,
-                   *, offset_from_rig: bool) -> list[str]:
-    """Check the controller against the rig; return warnings.
+def check_settings(name: str, settings: dict[int, float]) -> list[str]:
+    """Check the controller against the rig; return warnings (the candidates outside the travel are
+    :func:`unreachable`'s, checked with homing on).
 
     Raises
     ------
-    SettingsMismatch naming the setting when a candidate lies outside the
-    travel, or when positions would not be millimetres.
+    SettingsMismatch naming the setting when positions would not be millimetres, or a pull-off longer than
+    an axis's travel.
     """
     missing = [n for n in _REQUIRED if n not in settings]
     if missing:
@@ -147,7 +147,6 @@ def check_settings(name: str, settings: dict[int, float], offset: tuple[float, f
         raise SettingsMismatch(name, 13, f"{format_setting(13, settings[13])}: it reports inches", "set $13=0")
     warnings = []
     if settings[22]:
-        _check_travel(name, settings, offset, rig, offset_from_rig)
         if settings[20]:
             _check_pull_off(name, settings)
         if not settings[20]:
@@ -159,11 +158,47 @@ def check_settings(name: str, settings: dict[int, float], offset: tuple[float, f
     return warnings
 
 
-def _check_travel(name: str, settings: dict[int, float], offset: tuple[float, float], rig: Rig,
-                  offset_from_rig: bool) -> None:
+def unreachable(name: str, settings: dict[int, float], offset: tuple[float, float], rig: Rig,
+                *, offset_from_rig: bool) -> tuple[frozenset[int], str]:
+    """The candidates outside the travel (machine ``[-$13x, 0]`` = work XY + ``offset``, mm) and the one warning
+    that names them, the worst and the setting that would reach them all ("" when all are inside).  The others
+    stay usable: a selection leaves these out and a move or capture naming one is refused (round 14).
+
+    Raises
+    ------
+    SettingsMismatch (the worst candidate, the setting to change) when no candidate is inside.
+    """
     xy = candidate_table(rig)
     if not len(xy):
-        return
+        return frozenset(), ""
+    machine = xy + np.asarray(offset, dtype=np.float64)
+    travel = np.array([settings[130], settings[131]])
+    out = np.any((machine > 1e-6) | (machine < -travel - 1e-6), axis=1)
+    if not out.any():
+        return frozenset(), ""
+    problem = _travel_problem(name, settings, offset, xy, offset_from_rig)
+    if out.all():
+        raise problem
+    idx = frozenset(int(i) for i in np.flatnonzero(out))
+    return idx, (f"{name}: {len(idx)} of {len(xy)} candidates lie outside the controller's travel and are left "
+                 f"out (a selection does not choose them, a move or capture naming one is refused): "
+                 f"{index_ranges(idx)}; {problem.problem}; to reach them all, {problem.action}")
+
+
+def index_ranges(idx: frozenset[int] | set[int]) -> str:
+    """``{1, 2, 3, 7}`` as ``'1-3, 7'``."""
+    runs: list[list[int]] = []
+    for i in sorted(idx):
+        if runs and i == runs[-1][1] + 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs)
+
+
+def _travel_problem(name: str, settings: dict[int, float], offset: tuple[float, float], xy: np.ndarray,
+                    offset_from_rig: bool) -> SettingsMismatch:
+    """The worst candidate outside the travel, as the error that names the setting to change."""
     where = "mover.work_offset_mm in the rig file" if offset_from_rig else "the controller's G54 offset ($#)"
     for axis, setting in ((0, 130), (1, 131)):
         letter = "XY"[axis]
@@ -171,17 +206,18 @@ def _check_travel(name: str, settings: dict[int, float], offset: tuple[float, fl
         travel = settings[setting]
         worst = int(np.argmax(machine))
         if machine[worst] > 1e-6:
-            raise SettingsMismatch(name, None, f"candidate {worst} at {letter}={xy[worst, axis]:g} mm would be "
-                                   f"at machine {letter}={machine[worst]:.3f} mm, beyond the switches "
-                                   f"(machine 0) with the work offset {letter}={offset[axis]:g} mm from {where}",
-                                   f"make that offset at most {-xy[:, axis].max():g} mm")
+            return SettingsMismatch(name, None, f"candidate {worst} at {letter}={xy[worst, axis]:g} mm would be "
+                                    f"at machine {letter}={machine[worst]:.3f} mm, beyond the switches "
+                                    f"(machine 0) with the work offset {letter}={offset[axis]:g} mm from {where}",
+                                    f"make that offset at most {-xy[:, axis].max():g} mm")
         worst = int(np.argmin(machine))
         if machine[worst] < -travel - 1e-6:
-            raise SettingsMismatch(name, setting, f"{describe_setting(setting)} = {travel:.3f} is too short for "
-                                   f"the rig: candidate {worst} at {letter}={xy[worst, axis]:g} mm needs machine "
-                                   f"{letter}={machine[worst]:.3f} mm, outside [-{travel:.3f}, 0]",
-                                   f"set ${setting}={-machine[worst]:.3f} or more on the controller "
-                                   f"(or change {where})")
+            return SettingsMismatch(name, setting, f"{describe_setting(setting)} = {travel:.3f} is too short for "
+                                    f"the rig: candidate {worst} at {letter}={xy[worst, axis]:g} mm needs machine "
+                                    f"{letter}={machine[worst]:.3f} mm, outside [-{travel:.3f}, 0]",
+                                    f"set ${setting}={-machine[worst]:.3f} or more on the controller "
+                                    f"(or change {where})")
+    raise AssertionError("a candidate outside the travel on neither axis")
 
 
 def _check_pull_off(name: str, settings: dict[int, float]) -> None:

@@ -87,6 +87,9 @@ class LightMover(Protocol):
     """An XY gantry that carries the single light to the candidate positions."""
 
     name: str
+    #: candidates outside the travel the controller reports (a selection leaves them out, a move or capture
+    #: naming one is refused); empty when it reaches every candidate
+    unreachable: frozenset[int]
 
     def home(self) -> Status:
         """Run the homing cycle; result None."""

@@ -203,6 +203,7 @@ class SimMover:
         self.rng = rng or np.random.default_rng(0)
         self.jitter_mm = jitter_mm
         self.homed = False
+        self.unreachable: frozenset[int] = frozenset()    # the simulated gantry reaches every candidate
         self.light = False
         self.light_breaks = 0       # times the light went off by itself (a stop, an alarm, a reset), as on GRBL
         self.moves = 0

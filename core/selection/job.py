@@ -6,7 +6,7 @@ and returns a :class:`SessionSelection` whose ``to_json()`` is ``selection.json`
 
 from __future__ import annotations
 
-from collections.abc import Generator
+from collections.abc import Generator, Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,9 +44,12 @@ class SessionSelection:
     mesh: RangeMesh
     normal_window: int = 5
     window_choice: WindowChoice | None = None
+    excluded: tuple[int, ...] = ()
 
     def to_json(self) -> dict[str, Any]:
         d = self.selection.to_json()
+        if self.excluded:
+            d["excluded"] = sorted(self.excluded)
         d["normal_window"] = int(self.normal_window)
         if self.window_choice is not None:
             c = self.window_choice
@@ -60,13 +63,15 @@ class SessionSelection:
 
 def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, tr: float = TR,
                    *, tr_diffuse: float = TR_DIFFUSE, normal_window: int | str = NORMAL_WINDOW,
-                   prune: bool = True) -> Generator[Progress | Step, None, SessionSelection]:
+                   prune: bool = True, exclude: Iterable[int] = (),
+                   ) -> Generator[Progress | Step, None, SessionSelection]:
     """Normals, range mesh, measurability and greedy selection for a session folder.
 
     ``normal_window`` is the window of the quadratic normal fit (pixels, odd, 3 - 15), or
     ``"auto"``: the smallest from 5 up whose normals the scan's own range
     noise scatters by less than ``TARGET_DEG`` (:func:`core.scene.normal_window.choose_window`;
     a noisy scan otherwise needs many more lights, ``docs/selection.md``).
+    ``exclude``: candidates never chosen (a light mover that cannot reach them), written as ``excluded``.
     The window used is written to ``selection.json`` (``normal_window``) so
     that the estimation fits its normals with the same window (crease-aware there, and from
     points smoothed along their rays on a noisy scan: they differ at creases; ``docs/selection.md``).
@@ -106,7 +111,8 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
         raise InvalidInput(f"{range_file}: no four neighbouring valid pixels, so no surface mesh for shadows")
     yield Progress("mesh", 1, 1)
     meas = yield from predict(points, normals, rig, mesh, th1_deg, th2_deg)
-    job = greedy(meas, tr, tr_diffuse=tr_diffuse, prune=prune)
+    excluded = tuple(sorted({int(x) for x in exclude}))
+    job = greedy(meas.without(excluded), tr, tr_diffuse=tr_diffuse, prune=prune)
     while True:
         try:
             step = next(job)
@@ -116,4 +122,4 @@ def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = 
         yield step
         yield Progress("selection", step.number, rig.n_lights)
     yield Progress("selection", len(selection.steps), len(selection.steps))
-    return SessionSelection(selection, meas, normals, mesh, w, choice)
+    return SessionSelection(selection, meas, normals, mesh, w, choice, excluded)

@@ -87,16 +87,27 @@ def test_set_origin_by_hand_is_refused_when_homing_is_enabled(grbl_emulator, grb
 
 
 @pytest.mark.parametrize("settings, setting, text", [
-    ({22: 1}, 130, r"\$130 \(X max travel, mm\) = 200.000 is too short.*candidate \d+ at X=0 mm needs machine "
-                   r"X=-290.000 mm.*set \$130=290.000 or more"),
-    ({22: 1, 130: 300}, 131, r"\$131 \(Y max travel, mm\) = 200.000 is too short.*set \$131=480.000 or more"),
+    ({22: 1, 130: 20}, 130, r"\$130 \(X max travel, mm\) = 20.000 is too short.*candidate \d+ at X=0 mm needs machine "
+                            r"X=-290.000 mm.*set \$130=290.000 or more"),
+    ({22: 1, 130: 300, 131: 20}, 131, r"\$131 \(Y max travel, mm\) = 20.000 is too short.*set \$131=480.000 or more"),
     ({22: 1, 130: 300, 131: 500, 13: 1}, 13, r"\$13=1: it reports inches; set \$13=0"),
 ])
 def test_connect_checks_the_settings_against_the_rig(grbl_emulator, rig, settings, setting, text) -> None:
+    """No candidate inside the travel, or inches: refused (round 14: a travel holding some candidates connects
+    and leaves the others out, tests/hardware/test_grbl_round14.py)."""
     emu = grbl_emulator(firmware=True, settings=settings)
     with pytest.raises(SettingsMismatch, match=text) as e:
         GrblMover.open(emu.port, rig, reply_timeout=0.5, banner_timeout=0.5)
     assert e.value.setting == setting
+
+
+def test_the_factory_travel_leaves_out_the_candidates_it_does_not_reach(grbl_emulator, rig) -> None:
+    """Grbl's factory $130=$131=200 with the rig's offset (-290, -480): work X >= 90 and Y >= 280 only."""
+    emu = grbl_emulator(firmware=True, settings={22: 1})
+    with GrblMover.open(emu.port, rig, reply_timeout=0.5, banner_timeout=0.5) as m:
+        xy = np.array([rig.mover_xy(i) for i in range(rig.n_lights)])
+        assert m.unreachable == frozenset(np.flatnonzero((xy[:, 0] < 90) | (xy[:, 1] < 280)).tolist())
+        assert "set $130=290.000 or more" in m.warnings[0]
 
 
 def test_connect_warns_without_soft_limits_and_rejects_an_offset_beyond_the_switches(grbl_emulator, grbl_mover):
