@@ -333,10 +333,10 @@ def build(scanner: Scanner | None = None, mover: LightMover | None = None, *, se
           session_root: str | Path | None = None, object_name: str = "duck",
           pace_s: float = 0.05) -> MainWindow:
     """A window with its controllers around the given devices (the caller owns the devices)."""
-    jobs = Jobs()
-    notifier = Notifier()
+    jobs, notifier = Jobs(), Notifier()
     rig = RigController(jobs, notifier, scanner, mover, session_root=session_root, object_name=object_name)
     selection = SelectionController(jobs, notifier, pace_s=pace_s)
+    selection.follow_mover(rig)         # the candidates outside the mover's travel are never chosen
     win = MainWindow(rig, selection, jobs, notifier, settings or QSettings("ReflectScan", "ReflectScan"))
     for obj in (jobs, notifier, rig, selection):
         obj.setParent(win)

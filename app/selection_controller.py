@@ -170,6 +170,7 @@ class SelectionController(QObject):
         self.prune = True
         self.normal_window = NORMAL_WINDOW
         self.excluded: set[int] = set()
+        self.unreachable: frozenset[int] = frozenset()    # outside the light mover's travel: never chosen
         self.steps: list[Step] = []
         self.selection: Selection | None = None
         self.ref: Reference | None = None
@@ -260,6 +261,15 @@ class SelectionController(QObject):
             self.prune = bool(on)
             self._rerun()
 
+    def follow_mover(self, devices: Any) -> None:
+        """Never choose what the light mover of ``devices`` (RigController) cannot reach, as its devices change."""
+        def update() -> None:
+            if (out := frozenset(getattr(devices.mover, "unreachable", ()))) != self.unreachable:
+                self.unreachable = out
+                self._rerun()
+        devices.devices_changed.connect(update)
+        update()
+
     def toggle_excluded(self, light: int) -> None:
         """Exclude candidate ``light`` by hand (or include it again); re-run at once."""
         self.excluded ^= {int(light)}
@@ -335,7 +345,7 @@ class SelectionController(QObject):
         self.steps, self.selection = [], None
         self._gate = gate = Gate(self.pace_s)
         gate.run() if mode == "run" else gate.step()
-        self.jobs.start("selection", live_greedy, meas, self.tr, set(self.excluded), gate, self.prune,
+        self.jobs.start("selection", live_greedy, meas, self.tr, self.excluded | self.unreachable, gate, self.prune,
                         on_item=self._item, on_result=self._done, on_error=self._error,
                         on_cancel=gate.release)
 
@@ -359,9 +369,9 @@ class SelectionController(QObject):
             self.steps_replaced.emit(list(self.steps))
         if self.session is not None and self.prediction is not None:
             p = self.prediction
-            meas = p.measurability.with_thresholds(self.th1, self.th2).without(self.excluded)
+            meas = p.measurability.with_thresholds(self.th1, self.th2).without(self.excluded | self.unreachable)
             d = replace(p, selection=selection, measurability=meas).to_json()
-            d["excluded"] = sorted(self.excluded)
+            d["excluded"] = sorted(self.excluded | self.unreachable)
             try:       # under the writer lock: a select or estimate of the same folder may be running
                 with SessionLock(self.session.root, "the window's selection"):
                     clean_stale(self.session.root)

@@ -67,6 +67,28 @@ def test_a_run_equals_the_cli_selection_and_writes_it(qtbot: Any, sel: Selection
     expect.mesh.close()
 
 
+def test_the_lights_the_mover_cannot_reach_are_never_chosen(qtbot: Any, sel: SelectionController) -> None:
+    """A light mover whose travel holds part of the grid (round 14, hardware.grbl_setup.unreachable): the
+    selection re-runs without those candidates when the devices change, and records them as excluded."""
+    from PySide6.QtCore import QObject, Signal
+
+    class Devices(QObject):
+        devices_changed = Signal()
+        mover: Any = None
+
+    devices = Devices()
+    sel.follow_mover(devices)
+    finish(qtbot, sel, sel.run)
+    first = sel.lights[:2]
+    devices.mover = type("Mover", (), {"unreachable": frozenset(first)})()
+    finish(qtbot, sel, devices.devices_changed.emit)
+    assert sel.unreachable == frozenset(first) and not set(first) & set(sel.lights)
+    assert Session.open(sel.session.root).selection()["excluded"] == sorted(first)
+    devices.mover = None
+    finish(qtbot, sel, devices.devices_changed.emit)
+    assert sel.unreachable == frozenset() and first[0] in sel.lights
+
+
 def test_exclusion_prune_and_thresholds_rerun_at_once(qtbot: Any, sel: SelectionController,
                                                       jobs_notifier: Any) -> None:
     _, notifier = jobs_notifier
