@@ -27,7 +27,6 @@ import numpy as np
 from core.session import Rig
 from hardware import transport
 from hardware.errors import (
-    DeviceError,
     Disconnected,
     NeedsHoming,
     OutsideTravel,
@@ -36,9 +35,9 @@ from hardware.errors import (
 )
 from hardware.grbl_connect import connect
 from hardware.grbl_frame import apply_work_offset, check_reachable, refresh_after_reset
-from hardware.grbl_light import ask_light
+from hardware.grbl_light import ask_light, light_back_off
 from hardware.grbl_link import SOFT_RESET, GrblLink
-from hardware.grbl_lockout import RESET_PAUSE_S, rehome_action
+from hardware.grbl_lockout import RESET_PAUSE_S, not_in_check_mode, rehome_action
 from hardware.grbl_progress import HoldWatch, HomingDoor, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report
 from hardware.grbl_setup import MoverFrame, arrival_tolerance, homing_time_bound, inside, move_time_bound
@@ -92,7 +91,8 @@ class GrblMover(GrblLink):
         self.settings: dict[int, float] = {}
         self.warnings: list[str] = []
         self.origin_by_hand = False
-        self.unreachable: frozenset[int] = frozenset()   # candidates outside the travel (grbl_frame.set_travel)
+        self.unreachable: frozenset[int] = frozenset()   # outside the travel (grbl_frame.set_travel)
+        self.startup_light = ""    # the $N line switching the light on after a reset (grbl_light.startup_light)
         self._box = (np.full(2, -np.inf), np.full(2, np.inf))
         self._jobs: queue.Queue[tuple[Callable[[Status], Any], Status] | None] = queue.Queue()
         self._worker = threading.Thread(target=self._work_loop, name="reflectscan-grbl-worker", daemon=True)
@@ -283,15 +283,16 @@ class GrblMover(GrblLink):
             raise SettingsMismatch(self.name, 22, "homing is disabled on the controller ($22=0)",
                                    "fit limit switches and set $22=1, or put the light at the rig origin by hand "
                                    "and call set_origin_here() (positions are then only as good as that placement)")
-        self._not_in_check_mode("home")
+        not_in_check_mode(self, "home")
         if self._critical or self._asleep:
             self._soft_reset()
         self._command("$H", self._homing_bound(), poll=HomingDoor(self))
         self._command(_MODES, self.reply_timeout)
-        # the controller ran its startup lines ($N) before $H's ok: one may move (G28, G0...), and '$#' is
-        # error:8 until it stands still; G4 P0 is answered once the planner is empty
+        # the startup lines ($N) ran before $H's ok: one may move (G28: '$#' is error:8 until G4P0's ok), one
+        # switch the light on (M8: off again, so the range scan and the moves start in the dark)
         self._command("G4P0", self.move_timeout, poll=HoldWatch(self, "the motion of its startup lines"))
         apply_work_offset(self)
+        light_back_off(self)
         r = self._query()
         if r.state != "Idle":
             raise ProtocolError(self.name, f"homing ended in state {r.state!r}, not Idle")
@@ -341,20 +342,11 @@ class GrblMover(GrblLink):
     def _switch(self, on: bool) -> None:
         """``M8`` / ``M9``: the light watch expects the change this line makes; refused in check mode."""
         what = "switch the light " + ("on" if on else "off")
-        self._not_in_check_mode(what)
+        not_in_check_mode(self, what)
         with self._cv:
             self._light.sending(on)
         self._plain("M8" if on else "M9")
-        self._not_in_check_mode(what, self._query())
-
-    def _not_in_check_mode(self, what: str, r: GrblReport | None = None) -> None:
-        """Grbl in check mode (``$C``, commands.md) answers every line ``ok`` but moves and switches nothing."""
-        with self._cv:
-            check = self._check_mode if r is None else r.state == "Check"
-        if check:
-            raise DeviceError(self.name, f"cannot {what}: the controller is in check mode ($C, set by another "
-                              "program or a pendant): it answers every line but moves and switches nothing",
-                              "send $C again to leave it (Grbl then resets, keeping its position), then retry")
+        not_in_check_mode(self, what, self._query())
 
     def _homing_bound(self) -> float:
         """s ``$H`` may take: Grbl answers no '?' while homing, so what the firmware itself may take (a quarter
@@ -379,7 +371,7 @@ class GrblMover(GrblLink):
         if not self._homed:
             raise NeedsHoming(self.name, f"cannot move: {self._lost_reason}", rehome_action(self))
         self._check_travel(x, y)
-        self._not_in_check_mode("move")
+        not_in_check_mode(self, "move")
         refresh_after_reset(self)       # a reset at rest ran the startup lines: G92 or G10 may have come back
         target = np.array([x, y])
         start = self._work_pos(self._report)[:2] if self._report is not None else target
@@ -391,7 +383,7 @@ class GrblMover(GrblLink):
         # its 'ok' comes when the motion has ended; the timeout starts again while held or getting closer
         self._command("G4P0", self.move_timeout, poll=MoveWatch(self, st, target, start))
         r = self._query()
-        self._not_in_check_mode("move", r)
+        not_in_check_mode(self, "move", r)
         pos = self._work_pos(r)[:2]
         if float(np.linalg.norm(target - pos)) > arrival_tolerance(self.settings, self.tolerance_mm):
             raise ProtocolError(self.name, f"controller is Idle at ({pos[0]:.3f}, {pos[1]:.3f}) mm, "

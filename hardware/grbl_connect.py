@@ -19,6 +19,7 @@ from typing import Any
 
 from hardware.errors import DeviceError, DeviceTimeout
 from hardware.grbl_frame import set_travel
+from hardware.grbl_light import read_startup_light
 from hardware.grbl_link import SOFT_RESET
 from hardware.grbl_report import parse_settings
 from hardware.grbl_setup import check_settings
@@ -92,9 +93,9 @@ def _read_setup(m: Any) -> list[str]:
     g54 = m._read_offsets()
     offset = m.frame.work_offset or (float(g54[0]), float(g54[1]))
     warnings = check_settings(m.name, m.settings)
-    reach = set_travel(m, offset)
+    notes = [set_travel(m, offset), read_startup_light(m)]
     m._query()  # the state, and the first report carries WCO
-    return [*([reach] if reach else []), *warnings]
+    return [*(n for n in notes if n), *warnings]
 
 
 def _await_rest(m: Any) -> None:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from hardware.errors import OutsideTravel, ProtocolError
+from hardware.grbl_light import light_back_off
 from hardware.grbl_progress import HoldWatch
 from hardware.grbl_setup import candidate_table, index_ranges, unreachable, work_box
 
@@ -60,12 +61,14 @@ def _follow_g54(m: Any, g54: tuple[float, float]) -> None:
 
 def refresh_after_reset(m: Any) -> None:
     """Before a move, after a reset the position survived: let its startup lines' motion end (``G4P0``), then
-    :func:`apply_work_offset` with the G54 homing or ``set_origin_here()`` set (their G92 cleared)."""
+    :func:`apply_work_offset` with the G54 homing or ``set_origin_here()`` set (their G92 cleared); a light
+    they switched on goes off (:func:`hardware.grbl_light.light_back_off`)."""
     with m._cv:
-        if not m._frame_stale:
-            return
-    m._command("G4P0", m.move_timeout, poll=HoldWatch(m, "the motion of its startup lines"))
-    apply_work_offset(m, m._g54_set)
+        stale = m._frame_stale
+    if stale:
+        m._command("G4P0", m.move_timeout, poll=HoldWatch(m, "the motion of its startup lines"))
+        apply_work_offset(m, m._g54_set)
+    light_back_off(m)
 
 
 def set_travel(m: Any, offset: tuple[float, float]) -> str:

@@ -12,15 +12,38 @@ docs/hardware.md, "Acquisition".
 
 from __future__ import annotations
 
+import logging
+import re
 from typing import Any
 
 from core.errors import Cancelled
-from hardware.errors import DeviceError
+from hardware.errors import CommandRefused, DeviceError
 
 #: report states Grbl counts as busy for the refresh (report.c: STATE_HOMING | CYCLE | HOLD | JOG | SAFETY_DOOR)
 BUSY_STATES = ("Home", "Run", "Hold", "Jog", "Door")
 #: config.h: REPORT_OVR_REFRESH_IDLE_COUNT, REPORT_OVR_REFRESH_BUSY_COUNT
 OVR_REFRESH_IDLE, OVR_REFRESH_BUSY = 10, 20
+#: a coolant word of a line as Grbl stores it (upper case, no spaces): M7 mist, M8 flood (on), M9 (both off)
+_COOLANT = re.compile(r"M0*([789])(?:\.0*)?(?![0-9.])")
+log = logging.getLogger("hardware.grbl")
+
+
+def coolant_of(line: str) -> bool | None:
+    """Whether ``line`` leaves the coolant (the light) on (M7, M8) or off (M9); None: it has no coolant word."""
+    words = _COOLANT.findall(line)
+    return None if not words else words[-1] != "9"
+
+
+def startup_light(lines: list[str]) -> str:
+    """The ``$N`` answer's line that leaves the light on after a reset ("": none), as ``$N0=M8``: Grbl runs the
+    stored lines after every reset not in Alarm and after ``$H`` (protocol.c, system.c)."""
+    state, which = None, ""
+    for line in lines:
+        if line.startswith("$N") and "=" in line:
+            now = coolant_of(line.split("=", 1)[1])
+            if now is not None:
+                state, which = now, line
+    return which if state else ""
 
 
 class OvClock:
@@ -68,6 +91,7 @@ class LightWatch:
         self.speed: float | None = None   # the spindle's FS: speed in the last report (None: not yet known)
         self.letters: str | None = None   # its A: letters (S, C) in the last Ov: report
         self.spindle_moved = False        # the spindle changed since the last Ov: (which forces the next)
+        self.by_startup = False           # a startup line switched the light on (the driver switches it off)
 
     def switched_off(self) -> None:
         """An alarm, a reset or the safety door: Grbl stops the coolant (counted once per event)."""
@@ -77,7 +101,7 @@ class LightWatch:
     def reset(self) -> None:
         self.switched_off()
         self.clock.reset()
-        self.pending = None
+        self.pending, self.by_startup = None, False
         self.speed, self.letters, self.spindle_moved = None, None, False
 
     def lost_line(self) -> None:
@@ -95,9 +119,13 @@ class LightWatch:
             self.clock.maybe_zeroed()
         self.pending = None
 
-    def startup_line(self) -> None:
-        """A ``>line:ok`` the controller ran itself (it may hold M8/M9)."""
+    def startup_line(self, line: str) -> None:
+        """A ``>line:ok`` (or ``>line:error:N``) the controller ran itself: an M7/M8 in it switched the light on,
+        an M9 off (round 14, /work/grblsim/r14/m8.out: ``>M8:ok`` after a stop at rest)."""
         self.clock.maybe_zeroed()
+        state = coolant_of(line[1:-3]) if line.endswith(":ok") else None
+        if state is not None:
+            self.flood = self.by_startup = state
 
     def report(self, has_wco: bool, overrides: tuple[float, ...] | None, changed: bool, accessories: str,
                state: str, spindle: float = 0.0) -> None:
@@ -134,3 +162,27 @@ def ask_light(m: Any) -> int:
                 break
     with m._cv:
         return int(m._light.breaks)
+
+
+def light_back_off(m: Any) -> None:
+    """Before a move, and after homing: a light a startup line switched on (``$N0=M8``) is switched off
+    again (``M9``), so that every move and capture starts with the light off, as the driver holds it."""
+    with m._cv:
+        on, m._light.by_startup = m._light.by_startup, False
+    if on:
+        log.info("%s: a startup line switched the light on; switching it off (M9)", m.name)
+        m._switch(False)
+
+
+def read_startup_light(m: Any) -> str:
+    """At connect: ``$N``'s line that switches the light on after every reset (:func:`startup_light`), kept in
+    ``m.startup_light`` and returned as a warning ("" if none)."""
+    try:
+        m.startup_light = startup_light(m._command("$N", m.reply_timeout))
+    except CommandRefused:
+        m.startup_light = ""
+    if not m.startup_light:
+        return ""
+    return (f"{m.name}: the controller's startup line {m.startup_light} switches the light on after every homing "
+            "and every reset at rest; the driver switches it off again (M9) before it moves, so the light is on "
+            f"only for a texture; clear it ({m.startup_light.split('=')[0]}=) if nothing else needs it")

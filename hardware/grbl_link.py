@@ -224,7 +224,7 @@ class GrblLink:
         Execution"); its ``:ok`` is not a response to count."""
         self.messages.append(line)
         del self.messages[:-200]
-        self._light.startup_line()
+        self._light.startup_line(line)
         if not line.endswith(":ok"):
             log.warning("%s: the controller's startup line failed: %s (see $N)", self.name, shown(line))
 

@@ -118,7 +118,9 @@ def stop_message(m: Any, alarms_before: int) -> str:
     if code in (6, 8):                   # 8: the reset came while Grbl pulled off a switch still pressed
         return f"{m.name}: homing stopped by soft reset (ALARM:{code}); home the mover again"
     state = "position kept" if m._homed else f"still not homed ({m._lost_reason})"
-    return f"{m.name}: stopped by soft reset while standing still: {state}; the light is off"
+    light = (f"the light went off, and the controller's startup line {m.startup_light} switches it on again (the "
+             "driver switches it off before the next move)" if m.startup_light else "the light is off")
+    return f"{m.name}: stopped by soft reset while standing still: {state}; {light}"
 
 
 def no_reply(m: Any, line: str, timeout: float) -> DeviceTimeout:
@@ -129,3 +131,14 @@ def no_reply(m: Any, line: str, timeout: float) -> DeviceTimeout:
                              "(the door is open, or was opened): it runs nothing until the door is closed "
                              "and cycle start is pressed", "close the safety door, press cycle start (~), retry")
     return DeviceTimeout(m.name, f"no reply to {line!r} within {timeout:g} s")
+
+
+def not_in_check_mode(m: Any, what: str, r: Any = None) -> None:
+    """Refuse ``what`` in check mode (``$C``, commands.md): Grbl answers every line ``ok`` but moves and switches
+    nothing; ``r``: the report to judge by (default the link's state)."""
+    with m._cv:
+        check = m._check_mode if r is None else r.state == "Check"
+    if check:
+        raise DeviceError(m.name, f"cannot {what}: the controller is in check mode ($C, set by another "
+                          "program or a pendant): it answers every line but moves and switches nothing",
+                          "send $C again to leave it (Grbl then resets, keeping its position), then retry")

@@ -62,19 +62,17 @@ class SessionSelection:
 
 
 def select_session(session: Session, th1_deg: float = TH1_DEG, th2_deg: float = TH2_DEG, tr: float = TR,
-                   *, tr_diffuse: float = TR_DIFFUSE, normal_window: int | str = NORMAL_WINDOW,
-                   prune: bool = True, exclude: Iterable[int] = (),
-                   ) -> Generator[Progress | Step, None, SessionSelection]:
+                   *, tr_diffuse: float = TR_DIFFUSE, normal_window: int | str = NORMAL_WINDOW, prune: bool = True,
+                   exclude: Iterable[int] = ()) -> Generator[Progress | Step, None, SessionSelection]:
     """Normals, range mesh, measurability and greedy selection for a session folder.
 
     ``normal_window`` is the window of the quadratic normal fit (pixels, odd, 3 - 15), or
     ``"auto"``: the smallest from 5 up whose normals the scan's own range
     noise scatters by less than ``TARGET_DEG`` (:func:`core.scene.normal_window.choose_window`;
-    a noisy scan otherwise needs many more lights, ``docs/selection.md``).
-    ``exclude``: candidates never chosen (a light mover that cannot reach them), written as ``excluded``.
-    The window used is written to ``selection.json`` (``normal_window``) so
-    that the estimation fits its normals with the same window (crease-aware there, and from
-    points smoothed along their rays on a noisy scan: they differ at creases; ``docs/selection.md``).
+    a noisy scan otherwise needs many more lights, ``docs/selection.md``).  ``exclude``: candidates never
+    chosen (a light mover cannot reach them), written as ``excluded``.  The window used is written to
+    ``selection.json`` (``normal_window``) so that the estimation fits its normals with the same window
+    (crease-aware there, and from points smoothed along their rays on a noisy scan: they differ at creases).
 
     Yields
     ------

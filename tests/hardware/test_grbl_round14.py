@@ -8,13 +8,18 @@ the emulator.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
+from core.errors import Cancelled
 from core.progress import run
 from hardware.acquisition import acquire
 from hardware.errors import OutsideTravel, SettingsMismatch
+from hardware.grbl_light import startup_light
 from hardware.sim_devices import SimMover, SimScanner
+from tests.hardware.test_grbl_emulator import _lines
 
 #: $130=200 with the rig's offset X -290: machine X = work X - 290 must be >= -200, so columns X 0 and 50 are out
 SHORT_X = frozenset(i for i in range(60) if i % 6 in (0, 1))
@@ -98,3 +103,45 @@ def test_without_the_mover_block_the_travel_follows_the_g54_homing_leaves(grbl_e
         m.move_to_candidate(59).wait(2.0)
     assert m.move_to_xy(-150.0, 0.0).wait(2.0) == pytest.approx((-150.0, 0.0), abs=0.02)
     assert np.allclose(emu.mpos[:2], (-250.0, -100.0), atol=0.02)
+
+
+def test_a_startup_line_that_switches_the_light_on_is_undone_before_moves(grbl_emulator, grbl_mover) -> None:
+    """r14/m8.out ($N0=M8): Grbl runs the line after $H and after a stop at rest ('>M8:ok'), so the light was on
+    through the range scan and the moves after homing (the driver's reports said so, A:F), and the stop said
+    'the light is off'.  r14/m8_fixed.out: connect warns naming the line, homing and the first move after a
+    reset switch it off (M9), the stop says it comes on again."""
+    emu = grbl_emulator()
+    emu.startup[0] = "M8"
+    m = grbl_mover(emu)
+    (warning,) = m.warnings
+    assert "startup line $N0=M8 switches the light on" in warning and "clear it ($N0=)" in warning
+    m.home().wait(2.0)
+    assert not emu.light and m._light.flood is False
+    m.move_to_candidate(1).wait(2.0)
+    m.stop()                                  # at rest: Grbl stays Idle and runs $N0=M8 again
+    time.sleep(0.3)
+    with pytest.raises(Cancelled, match=r"position kept; the light went off, and the controller's startup line "
+                       r"\$N0=M8 switches it on again"):
+        m._query()                            # as r14/drv14.py asked: the stop's message, after the banner
+    deadline = time.monotonic() + 2.0
+    while not emu.light and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert emu.light                          # '>M8:ok'
+    m.move_to_candidate(2).wait(2.0)
+    assert not emu.light and emu.lines_received[-3:-1] == ["M9", "G21G90G54G0X100.000Y0.000"]
+
+
+@pytest.mark.parametrize("lines, on", [(["M8", "M9"], ""), (["G4P0", "M8"], "$N1=M8"), (["M08", ""], "$N0=M08"),
+                                       (["M89", ""], ""), (["G0X1M8.0", ""], "$N0=G0X1M8.0")])
+def test_which_startup_line_leaves_the_light_on(lines, on) -> None:
+    """The last coolant word of the stored lines wins (r14/m8m9.out: $N0=M8 then $N1=M9 leave it off)."""
+    assert startup_light([f"$N{i}={t}" for i, t in enumerate(lines)]) == on
+
+
+def test_m7_cannot_be_stored_without_enable_m7(grbl_emulator, raw_port) -> None:
+    """r14/m7.out: the host build (default config.h, ENABLE_M7 off) answers $N0=M7 with error:20."""
+    p = raw_port(grbl_emulator(settings={22: 0}).port)
+    p.timeout = 2.0
+    _lines(p, 2)
+    p.write(b"$N0=M7\n")
+    assert _lines(p, 1) == ["error:20"]
