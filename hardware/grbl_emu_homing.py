@@ -110,6 +110,17 @@ class EmulatorHoming:
         """(3,) physical position, mm (the frame in which the switches sit: machine 0 once homed)."""
         return self.mpos + self._offset
 
+    def _invert_directions(self, mask: int) -> None:
+        """``$3`` (direction invert) flips the direction pins of the axes in ``mask``: each then moves the other
+        way for the same count, as if its switch sat at the other end of Grbl's frame, as far from the light
+        (the physical frame mirrored: switches at 0 and ``-$13x`` swap).  On the host build ``$3=3`` with the
+        switches at the positive end is ALARM:9, with ``$23=3`` as well it homes to MPos -299,-499 (round 13,
+        /work/grblsim/r13/invert.out, invdir.out; round 14)."""
+        for i in range(3):
+            if mask >> i & 1:
+                self._offset[i] = -(self._offset[i] + 2.0 * self.mpos[i]) - self.settings[130 + i]
+                self.switches_neg ^= 1 << i
+
     def _pressed(self, phys: np.ndarray) -> np.ndarray:
         """(3,) bool: each axis's homing switch pressed at the physical position ``phys`` (3,) mm."""
         mask = self.switches_neg

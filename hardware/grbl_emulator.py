@@ -30,6 +30,7 @@ from hardware.grbl_emu_commands import PLANNER_BLOCKS, EmulatorCommands
 from hardware.grbl_emu_eeprom import EmulatorEeprom
 from hardware.grbl_emu_flow import PROGRAM_END_MSG, EmulatorFlow
 from hardware.grbl_emu_homing import EmulatorHoming, HomingRun
+from hardware.grbl_emu_idle import EmulatorIdle
 from hardware.grbl_emu_inputs import EmulatorInputs
 from hardware.grbl_emu_overrides import EmulatorOverrides
 from hardware.grbl_emu_serial import EmulatorSerial
@@ -44,7 +45,7 @@ CRITICAL_MSG = "[MSG:Reset to continue]"
 
 
 class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHoming, EmulatorCommands, EmulatorArcs,
-                   EmulatorFlow, EmulatorInputs, EmulatorEeprom, PtyServer):
+                   EmulatorFlow, EmulatorIdle, EmulatorInputs, EmulatorEeprom, PtyServer):
     """Serve Grbl 1.1h on a pty.
 
     Parameters
@@ -59,7 +60,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         them; SIM_SWITCH_NEG on the host build); None: where the ``$23`` of ``settings`` homes.
     g54 : (3,) G54 work offset stored in "EEPROM" at start, mm.
     alarm_delay_s : the firmware's pause after printing an alarm, s (0.5 in Grbl).
-    boot_s : time from a reset to the welcome banner, s.
+    boot_s : time from a reset to the welcome banner, s, before ``$1`` (:mod:`hardware.grbl_emu_idle`).
     faults : fault plan, string or list (see :mod:`hardware.faults`).
     seed : random seed of the garbage bytes.
     open_noise : bytes the line carries before the banner when the port is opened (a bootloader's, an
@@ -69,7 +70,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
 
     def __init__(self, *, settings: dict[int, float] | None = None, rate_mm_s: float | None = None,
                  homing_s: float | None = 0.5, g54: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                 alarm_delay_s: float = 0.5, boot_s: float = 0.05,
+                 alarm_delay_s: float = 0.5, boot_s: float = 0.003,
                  faults: str | list[Fault] | None = None, seed: int = 0, open_noise: bytes = b"",
                  blank_eeprom: bool = False, start_mm: tuple[float, float, float] = (5.0, 5.0, 5.0),
                  switches_neg: int | None = None):
@@ -103,6 +104,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         #: physical position minus MPos, mm (the switches sit at machine 0, or -$13x for switches_neg)
         self._offset = np.array([s - self.settings[130 + i] if self.switches_neg >> i & 1 else -s
                                  for i, s in enumerate(start_mm)], dtype=np.float64)
+        self._invert_directions(int(self.settings[3]) & 7)    # switches_neg: where they are; $3 mirrors them
         self.state = "Alarm" if self.settings[22] else "Idle"
         self.homed = False
         self.forced_pins = ""
@@ -200,10 +202,10 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
             self.run_startup(time.monotonic() if now is None else now)
 
     def _reset_after(self, now: float, delay: float) -> None:
-        """Boot ``delay + boot_s`` from now; input is dropped until then."""
+        """Boot ``delay + boot_s`` and the idle lock ``$1`` from now; input is dropped until then."""
         self._halt(now)
         self._busy_until = None
-        self._boot_at = now + delay + self.boot_s
+        self._boot_at = now + delay + self.boot_s + self._idle_s()
 
     def soft_reset(self, now: float | None = None) -> None:
         """What 0x18 does: the controller boots again, the position kept.
@@ -220,6 +222,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
             return
         if self._busy_until is not None and self._after_busy == self._lock_critical:
             return                           # ALARM:1/2's pause: Grbl clears EXEC_RESET before its lock loop
+        if self._in_idle_lock() or self._after_busy == self._abort_alarm:
+            return self._reset_in_cycle(now)     # the cycle not yet stopped, or a reset under way
         if self.critical or self._busy_until is not None:
             self.critical = False
             self._halt(now)
@@ -229,7 +233,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         elif self._stuck_home and self.state == "Home":
             self._alarm(6, now, then=self._reboot)
         elif self.planner.blocks:            # moving (or still braking): position likely lost
-            self._alarm(3, now, then=self._reboot)
+            self._reset_in_cycle(now)
         else:
             self._halt(now)
             self._reboot(now)
@@ -377,8 +381,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         done = self.planner.update(now)
         if done is not None:
             self.mpos = self._steps(done[0])
-            if self.planner.empty and self.state in ("Run", "Jog"):
-                self.state, self.motion_ended_at = "Idle", done[1]
+            if self.planner.empty and self.state in ("Run", "Jog") and self._motion_ended(done[1]):
+                return                       # st_go_idle()'s $1 lock: the main program waits (grbl_emu_idle)
         if self._soft_stop and not self.planner.blocks:
             self._soft_stop = False
             return self._alarm(2, now)

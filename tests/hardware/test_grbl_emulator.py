@@ -253,7 +253,9 @@ def test_reset_during_homing_and_during_motion(grbl_emulator, raw_port) -> None:
 def test_default_timings_are_the_firmwares() -> None:
     emu = GrblEmulator()
     try:
-        assert emu.alarm_delay_s + emu.boot_s == pytest.approx(0.55)
+        # a reset in motion: $1 before ALARM:3, its 0.5 s pause, the boot (3 ms and $1 again): 0.553 s at $1=25
+        # (host build at $1=100: ALARM:3 0.104 s after the reset, the banner 0.608 s after it, r14/lockreset.real)
+        assert 2 * emu.settings[1] / 1000 + emu.alarm_delay_s + emu.boot_s == pytest.approx(0.553)
         assert emu.settings[22] == 0 and emu.settings[110] == 500.0 and emu.settings[130] == 200.0
     finally:
         emu.close()

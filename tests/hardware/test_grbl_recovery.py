@@ -144,7 +144,8 @@ def test_arrival_is_the_ok_of_g4_p0_not_the_next_poll(grbl_emulator, grbl_mover)
     st.add_progress_callback(progress.append)
     assert st.wait(3.0) == pytest.approx((239.0, 479.0), abs=1e-3)
     assert emu.motion_ended_at - t0 == pytest.approx(0.7, abs=0.05)
-    assert 0.0 <= done[0] - emu.motion_ended_at < 0.02
+    # G4P0's ok after the steppers' idle lock ($1=25 ms: Grbl's st_go_idle(), round 14), not the next poll 0.2 s on
+    assert 0.025 <= done[0] - emu.motion_ended_at < 0.045
     assert any(0.0 < f < 1.0 for f in progress)       # the polls still feed the progress display
 
 

@@ -16,7 +16,7 @@ import pytest
 from core.errors import Cancelled
 from core.progress import run
 from hardware.acquisition import acquire
-from hardware.errors import OutsideTravel, SettingsMismatch
+from hardware.errors import DeviceAlarm, OutsideTravel, SettingsMismatch
 from hardware.grbl_light import startup_light
 from hardware.sim_devices import SimMover, SimScanner
 from tests.hardware.test_grbl_emulator import _lines
@@ -145,3 +145,95 @@ def test_m7_cannot_be_stored_without_enable_m7(grbl_emulator, raw_port) -> None:
     _lines(p, 2)
     p.write(b"$N0=M7\n")
     assert _lines(p, 1) == ["error:20"]
+
+
+def _ok_after_motion(p, emu, line: str) -> tuple[float, list[str]]:
+    """Send ``line`` and G4P0, poll '?' every 5 ms: (time of G4P0's ok after the modelled motion's end, s, the
+    reports from the motion's end to that ok)."""
+    p.write(line.encode() + b"\nG4P0\n")
+    oks, reports, buf, last = [], [], b"", 0.0
+    while len(oks) < 2:
+        if time.monotonic() - last > 0.005:
+            p.write(b"?")
+            last = time.monotonic()
+        buf += p.read(p.in_waiting or 1)
+        while b"\r\n" in buf:
+            ln, buf = buf.split(b"\r\n", 1)
+            oks += [time.monotonic()] if ln == b"ok" else []
+            reports += [(time.monotonic(), ln.decode())] if ln.startswith(b"<") else []
+    end = emu.motion_ended_at
+    return oks[1] - end, [r.split("|")[0] + "|" + r.split("|")[1] for t, r in reports if end <= t <= oks[1]]
+
+
+@pytest.mark.parametrize("idle_ms, lock", [(25, 0.025), (100, 0.100), (255, 0.0), (0, 0.0)])
+def test_every_motion_ends_with_the_steppers_idle_lock(grbl_emulator, raw_port, idle_ms, lock) -> None:
+    """r14/t_real_g1*.out (G1X10F3000 at 500 mm/s^2, a 0.300 s profile): G4P0's ok came 0.330 s after the line at
+    $1=25, 0.403 s at $1=100, 0.313 at $1=255, 0.309 at $1=0, the emulator's at 0.302 whatever $1: stepper.c
+    st_go_idle() waits delay_ms($1) in the ISR (not at 255), the main program frozen: no ok, the reports after
+    it still Run at the end (0.3288 <Run|MPos:10.000>).  Now the emulator too (its ok 0.325, 0.402, 0.301 s); the
+    bound on top of $1 is the host build's 13 ms left at $1=255 (transmission, the last step) and a margin."""
+    emu = grbl_emulator(firmware=True, settings={1: idle_ms, 100: 80, 110: 3000, 120: 500}, rate_mm_s=None)
+    p = raw_port(emu.port)
+    p.timeout = 0.002
+    time.sleep(0.1)
+    p.read(4096)
+    late, reports = _ok_after_motion(p, emu, "G1X10F3000")
+    assert lock <= late < lock + 0.025
+    if lock:
+        assert reports and all(r == "<Run|MPos:10.000" for r in reports[:-1])
+
+
+def test_a_reset_in_the_idle_lock_is_alarm_3_and_every_reset_waits_for_it(grbl_emulator, raw_port) -> None:
+    """r14/lockreset.real ($1=100): a reset 0.36 s after G1X10F3000 (the motion over at 0.30, the lock until
+    0.40) is ALARM:3, printed 104 ms after the reset (mc_reset()'s own st_go_idle() waits $1), the banner 0.6 s
+    later, MPos 10 kept; one at 0.5 s (after the lock) is no alarm, its banner 106 ms after it (main()'s
+    st_reset(): r14/bootdelay.real, 3 ms + $1).  The emulator booted 50 ms after any reset and said nothing."""
+    emu = grbl_emulator(firmware=True, settings={1: 100, 100: 80, 110: 3000, 120: 500}, rate_mm_s=None,
+                        alarm_delay_s=0.5, boot_s=0.003)
+    p = raw_port(emu.port)
+    p.timeout = 2.0
+    _lines(p, 2)
+    p.write(b"G1X10F3000\n")
+    assert _lines(p, 1) == ["ok"]
+    time.sleep(0.36)
+    t0 = time.monotonic()
+    p.write(b"\x18")
+    assert _lines(p, 1) == ["ALARM:3"] and 0.09 < time.monotonic() - t0 < 0.15
+    assert _lines(p, 3)[1:] == ["Grbl 1.1h ['$' for help]", "[MSG:'$H'|'$X' to unlock]"]
+    assert 0.65 < time.monotonic() - t0 < 0.75
+    p.write(b"$X\n")
+    _lines(p, 2)
+    t0 = time.monotonic()
+    p.write(b"\x18")
+    assert _lines(p, 2)[1] == "Grbl 1.1h ['$' for help]" and 0.1 <= time.monotonic() - t0 < 0.14
+
+
+@pytest.mark.parametrize("settings, homes", [({3: 3}, False), ({3: 3, 23: 3}, True), ({3: 4}, True)])
+def test_direction_invert_sends_homing_the_other_way(grbl_emulator, grbl_mover, settings, homes) -> None:
+    """r13/invert.out ($3=3, the switches at the positive end): the motors search away from them, ALARM:9;
+    r13/invdir.out ($3=3 and $23=3): Grbl searches negative, the inverted motors reach the positive switches,
+    homing ends at MPos -299,-499 (work -9, -19) and the moves work.  The emulator ignored $3 (homed at once in
+    the first case, ALARM:9 in the second); now each inverted axis moves the other way.  $3=4 (Z only): the
+    Z search goes away from its switch, which ends in ALARM:9 too, so a homed Z says the model holds."""
+    fast = {24: 6000.0, 25: 60000.0, **settings}
+    if settings == {3: 4}:
+        fast[23] = 4                           # Z searches negative: inverted, it reaches its positive switch
+    m = grbl_mover(grbl_emulator(settings=fast, homing_s=None, switches_neg=0), homing_timeout=30.0)
+    if not homes:
+        with pytest.raises(DeviceAlarm, match=r"ALARM:9.*\$3 \(direction invert"):
+            m.home().wait(30.0)
+        return
+    m.home().wait(30.0)
+    want = (-9.0, -19.0) if settings.get(23) == 3 else (289.0, 479.0)
+    assert m.position() == pytest.approx(want, abs=1e-3)
+    assert m.move_to_candidate(0).wait(2.0) == pytest.approx((0.0, 0.0), abs=0.02)
+
+
+def test_direction_invert_set_at_the_controller_mirrors_the_switches(grbl_emulator, raw_port) -> None:
+    """'$3=3' sent to the running controller (as r13/drv13.py's prep did): the next homing searches away."""
+    emu = grbl_emulator(settings={24: 6000.0, 25: 60000.0}, homing_s=None, switches_neg=0)
+    p = raw_port(emu.port)
+    p.timeout = 10.0
+    _lines(p, 3)
+    p.write(b"$3=3\n$H\n")
+    assert _lines(p, 2) == ["ok", "ALARM:9"]
