@@ -28,6 +28,10 @@ OPTIONS = "[OPT:V,15,128]"
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)")
 
 
+#: the settings Grbl keeps as one bit of settings.flags (settings.c): any value but 0 sets it
+FLAG_SETTINGS = frozenset({4, 5, 6, 13, 20, 21, 22, 32})
+
+
 def _setting_line(n: int, value: float) -> str:
     """One ``$$`` line as report.c prints it: uint8 settings as integers, the others with printFloat() (3
     decimals, ``$30``/``$31`` none)."""
@@ -287,7 +291,10 @@ class EmulatorSystem:
         if value < 0:
             return 4
         if n not in FLOAT_SETTINGS and n not in (30, 31):
-            value = float(int(value))        # uint8 settings: truncated
+            # settings.c: uint8_t int_value = trunc(value), the flags set when it is not 0 (host build: $1=300
+            # lists $1=44, $22=256 turns homing off, $20=2 lists 1, $0=258 is error:6; round 14, r14/probe4.real)
+            value = float(int(value) % 256)
+            value = float(value != 0) if n in FLAG_SETTINGS else value
         if n == 0 and value < 3:
             return 6
         if n == 20 and value and not self.settings[22]:

@@ -237,3 +237,21 @@ def test_direction_invert_set_at_the_controller_mirrors_the_switches(grbl_emulat
     _lines(p, 3)
     p.write(b"$3=3\n$H\n")
     assert _lines(p, 2) == ["ok", "ALARM:9"]
+
+
+def test_integer_settings_are_one_byte_and_flags_one_bit(grbl_emulator, raw_port) -> None:
+    """r14/probe4.real: settings.c takes `uint8_t int_value = trunc(value)` and sets a flag for any value but 0:
+    $1=300 lists $1=44, $26=300 44, $3=263 7, $10=257 1, $23=259 3, $4=2 and $21=2 list 1, $22=256 and $13=256
+    list 0 (homing off), $0=258 is error:6 (2 us) and $0=259 is 3.  The emulator kept 300, 2, 256, took 258."""
+    p = raw_port(grbl_emulator(firmware=True).port)
+    p.timeout = 2.0
+    _lines(p, 2)
+    sent = ["$1=300", "$26=300", "$3=263", "$10=257", "$23=259", "$4=2", "$21=2", "$22=256", "$13=256", "$0=258",
+            "$0=259"]
+    p.write("".join(f"{s}\n" for s in sent).encode())
+    assert _lines(p, len(sent)) == ["ok"] * 9 + ["error:6", "ok"]
+    p.write(b"$$\n")
+    listed = dict(line.split("=") for line in _lines(p, 35)[:-1])
+    assert {k: listed[k] for k in ("$0", "$1", "$3", "$4", "$10", "$13", "$21", "$22", "$23", "$26")} == {
+        "$0": "3", "$1": "44", "$3": "7", "$4": "1", "$10": "1", "$13": "0", "$21": "1", "$22": "0", "$23": "3",
+        "$26": "44"}
