@@ -58,6 +58,7 @@ class EmulatorCommands:
     _flow_wait: int | None
     overrides: list[int]
     _stuck_home: bool
+    _braking_lock: bool             # grbl_emu_idle: a hold braked, the $1 lock not over
     _stuck_moves: int
 
     if TYPE_CHECKING:   # GrblEmulator's own methods, called from here
@@ -315,7 +316,7 @@ class EmulatorCommands:
         pos = self._steps(pos)
         state = self.state
         if state == "Hold":
-            state = "Hold:1" if self.planner.blocks or self._stuck_home else "Hold:0"   # $HX: never completes
+            state = "Hold:1" if self.planner.blocks or self._stuck_home or self._braking_lock else "Hold:0"
         elif state == "Door":
             state = f"Door:{self._door_substate()}"
         wco = self._wco()

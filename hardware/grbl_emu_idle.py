@@ -12,7 +12,7 @@ too (``st_reset()``).  Host build figures: docs/hardware.md, "Checked against th
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 #: ``$1`` (step idle delay, ms) that keeps the motors enabled and skips the delay (stepper.c st_go_idle())
 KEEP_ENABLED = 255
@@ -25,7 +25,10 @@ class EmulatorIdle:
     state: str
     settings: dict[int, float]
     motion_ended_at: float | None
+    planner: Any
+    _stuck_home: bool
     _report_pending: bool
+    _braking_lock = False          # a hold's braking is over, the lock not yet: the reports still say Hold:1
     _busy_until: float | None
     _after_busy: Callable[[float], None] | None
 
@@ -36,11 +39,19 @@ class EmulatorIdle:
         def _report(self, now: float) -> None: ...
 
     def _motion_ended(self, end: float) -> bool:
-        """The planner ran empty at ``end`` (s, monotonic): Idle at once, or after the idle lock; True if the
-        lock holds the main program now."""
-        self.motion_ended_at = end
-        if not self._idle_s():
-            self.state = "Idle"
+        """The last block ran out at ``end`` (s, monotonic): at the end of motion Idle at once or after the
+        idle lock, at the end of a hold's braking ``Hold:0`` after it (host build at ``$1=100``: the reports
+        frozen 110 ms, the one after still ``Hold:1``, ``r14/p2_holdend.real``); True if the lock holds now."""
+        if self.state == "Hold":
+            if self._stuck_home or not self._idle_s():
+                return False
+            self._braking_lock = True
+        elif self.planner.empty and self.state in ("Run", "Jog"):
+            self.motion_ended_at = end
+            if not self._idle_s():
+                self.state = "Idle"
+                return False
+        else:
             return False
         self._busy_until, self._after_busy = end + self._idle_s(), self._cycle_stop
         return True
@@ -57,6 +68,7 @@ class EmulatorIdle:
         answered (protocol_exec_rt_system() reports first: ``<Run|MPos:10.000...`` then Idle on the host build)."""
         if self._report_pending:
             self._report(now)
+        self._braking_lock = False
         if self.state in ("Run", "Jog"):
             self.state = "Idle"
 

@@ -381,7 +381,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         done = self.planner.update(now)
         if done is not None:
             self.mpos = self._steps(done[0])
-            if self.planner.empty and self.state in ("Run", "Jog") and self._motion_ended(done[1]):
+            if not self.planner.blocks and self._motion_ended(done[1]):
                 return                       # st_go_idle()'s $1 lock: the main program waits (grbl_emu_idle)
         if self._soft_stop and not self.planner.blocks:
             self._soft_stop = False

@@ -255,3 +255,29 @@ def test_integer_settings_are_one_byte_and_flags_one_bit(grbl_emulator, raw_port
     assert {k: listed[k] for k in ("$0", "$1", "$3", "$4", "$10", "$13", "$21", "$22", "$23", "$26")} == {
         "$0": "3", "$1": "44", "$3": "7", "$4": "1", "$10": "1", "$13": "0", "$21": "1", "$22": "0", "$23": "3",
         "$26": "44"}
+
+
+def test_a_hold_ends_after_the_idle_lock_too(grbl_emulator, raw_port) -> None:
+    """r14/p2_holdend.real ($1=100, ! 0.15 s into G0X20 at 50 mm/s): the braking ends near 0.59 s, no report
+    comes until 0.697 s (Hold:1, at rest), then Hold:0: st_go_idle() waits there too.  The emulator said Hold:0
+    as the braking ended."""
+    emu = grbl_emulator(firmware=True, settings={1: 100, 100: 80, 110: 3000, 120: 500}, rate_mm_s=None)
+    p = raw_port(emu.port)
+    p.timeout = 1.0
+    _lines(p, 2)
+    p.write(b"G0X20\n")
+    assert _lines(p, 1) == ["ok"]
+    time.sleep(0.15)
+    p.write(b"!")
+    states, t_stop = [], None
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 0.5:
+        p.write(b"?")
+        rep = _lines(p, 1)[0]
+        states.append((time.monotonic() - t0, rep.split("|")[0], rep.split("|")[1]))
+        if t_stop is None and "FS:0," in rep:
+            t_stop = states[-1][0]
+        time.sleep(0.01)
+    first_hold0 = next(t for t, s, _ in states if s == "<Hold:0")      # FS:0 shows ~50 ms before the stop
+    assert t_stop is not None and 0.1 <= first_hold0 - t_stop < 0.2          # host build: 0.159 s
+    assert states[-1][1] == "<Hold:0"
