@@ -83,7 +83,7 @@ def set_travel(m: Any, offset: tuple[float, float]) -> str:
     before = m.unreachable
     if not m.settings.get(22):
         m.unreachable = frozenset()
-        return ""
+        return _travel_by_hand(m)
     m.unreachable = frozenset(range(len(candidate_table(m.rig))))   # if none is inside, none can be used
     m.unreachable, warning = unreachable(m.name, m.settings, offset, m.rig,
                                          offset_from_rig=m.frame.work_offset is not None)
@@ -97,3 +97,18 @@ def check_reachable(m: Any, candidate: int | None, x: float, y: float) -> None:
                             "(left out at connect or homing, see the mover's warnings); nothing was sent",
                             "choose another candidate, or give the controller the travel the warning names and "
                             "reconnect")
+
+
+def _travel_by_hand(m: Any) -> str:
+    """Homing off and no ``mover.work_offset_mm``: machine coordinates start wherever the controller was switched
+    on, so the G54 at connect says nothing about where the travel lies, and its box refused every candidate after
+    ``set_origin_here(0, 0)`` (factory G54 0: X [-300, 0]; round 14).  Moves are kept within the candidates'
+    own box instead, said once; returns that warning ("" without a candidate table)."""
+    xy = candidate_table(m.rig)
+    if m.frame.work_offset is not None or not len(xy):
+        return ""
+    m._box = (xy.min(axis=0), xy.max(axis=0))
+    (x0, y0), (x1, y1) = m.travel
+    return (f"{m.name}: without homing ($22=0) and without mover.work_offset_mm in the rig file the driver cannot "
+            f"place the controller's travel: moves are kept within the candidates' box X [{x0:g}, {x1:g}], "
+            f"Y [{y0:g}, {y1:g}] mm from the origin set by hand; add the mover block to the rig for the whole travel")

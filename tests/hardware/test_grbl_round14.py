@@ -281,3 +281,20 @@ def test_a_hold_ends_after_the_idle_lock_too(grbl_emulator, raw_port) -> None:
     first_hold0 = next(t for t, s, _ in states if s == "<Hold:0")      # FS:0 shows ~50 ms before the stop
     assert t_stop is not None and 0.1 <= first_hold0 - t_stop < 0.2          # host build: 0.159 s
     assert states[-1][1] == "<Hold:0"
+
+
+def test_without_homing_or_the_mover_block_moves_stay_within_the_candidates(grbl_emulator, grbl_mover,
+                                                                             rig) -> None:
+    """r14/handnomover.out (no 'mover' block, $20=0, $22=0, the factory G54 0): the travel was G54's at connect,
+    X [-300, 0], Y [-500, 0], so after set_origin_here(0, 0) every candidate was refused and (-5, 0) was sent.
+    Machine coordinates then start wherever the controller was switched on: the driver now keeps moves within
+    the candidates' own box and says so once (handnomover_fixed.out: 59 and 1 reached, (-5, 0) refused)."""
+    bare = rig.with_width(rig.width)
+    bare.extra.pop("mover")
+    m = grbl_mover(grbl_emulator(settings={20: 0, 22: 0}), rig=bare)
+    assert m.travel == ((0.0, 0.0), (250.0, 450.0))
+    assert any("moves are kept within the candidates' box X [0, 250], Y [0, 450] mm" in w for w in m.warnings)
+    m.set_origin_here(0.0, 0.0).wait(2.0)
+    assert m.move_to_candidate(59).wait(2.0) == pytest.approx((250.0, 450.0), abs=0.02)
+    with pytest.raises(OutsideTravel, match=r"target \(-5, 0\) mm is outside the travel X \[0, 250\]"):
+        m.move_to_xy(-5.0, 0.0).wait(2.0)
