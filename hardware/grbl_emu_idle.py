@@ -27,6 +27,7 @@ class EmulatorIdle:
     motion_ended_at: float | None
     planner: Any
     _stuck_home: bool
+    _jog_cancel: bool
     _report_pending: bool
     _braking_lock = False          # a hold's braking is over, the lock not yet: the reports still say Hold:1
     _busy_until: float | None
@@ -40,19 +41,21 @@ class EmulatorIdle:
 
     def _motion_ended(self, end: float) -> bool:
         """The last block ran out at ``end`` (s, monotonic): at the end of motion Idle at once or after the
-        idle lock, at the end of a hold's braking ``Hold:0`` after it (host build at ``$1=100``: the reports
-        frozen 110 ms, the one after still ``Hold:1``, ``r14/p2_holdend.real``); True if the lock holds now."""
-        if self.state == "Hold":
-            if self._stuck_home or not self._idle_s():
+        idle lock; at the end of a hold's braking ``Hold:0`` after it (host build at ``$1=100``: the reports
+        frozen 110 ms, the one after still ``Hold:1``, ``r14/p2_holdend.real``); a jog cancel's braking waits it
+        twice (``p2_jogend.real``: ``Jog`` after the first, Idle after the second).  True if the lock holds now."""
+        hold = self.state == "Hold" and not self._stuck_home
+        cancel = self.state == "Jog" and self._jog_cancel
+        if not hold and not cancel:
+            if not (self.planner.empty and self.state in ("Run", "Jog")):
                 return False
-            self._braking_lock = True
-        elif self.planner.empty and self.state in ("Run", "Jog"):
             self.motion_ended_at = end
             if not self._idle_s():
                 self.state = "Idle"
                 return False
-        else:
+        if not self._idle_s():
             return False
+        self._braking_lock = hold
         self._busy_until, self._after_busy = end + self._idle_s(), self._cycle_stop
         return True
 
@@ -69,11 +72,16 @@ class EmulatorIdle:
         if self._report_pending:
             self._report(now)
         self._braking_lock = False
-        if self.state in ("Run", "Jog"):
+        if self.state == "Jog" and self._jog_cancel:      # protocol.c: the cancel's st_reset() waits $1 again
+            self._busy_until, self._after_busy = now + self._idle_s(), self._reset_done
+        elif self.state in ("Run", "Jog"):
             self.state = "Idle"
 
+    def _reset_done(self, now: float) -> None:
+        """The jog cancel's st_reset() is over: the emulator's tick ends the cancel (Idle)."""
+
     def _in_idle_lock(self) -> bool:
-        return self._busy_until is not None and self._after_busy == self._cycle_stop
+        return self._busy_until is not None and self._after_busy in (self._cycle_stop, self._reset_done)
 
     def _reset_in_cycle(self, now: float) -> None:
         """0x18 in motion, in a hold or in the idle lock: the steppers stop now, ALARM:3 after ``$1`` ms."""

@@ -269,17 +269,16 @@ def test_a_hold_ends_after_the_idle_lock_too(grbl_emulator, raw_port) -> None:
     assert _lines(p, 1) == ["ok"]
     time.sleep(0.15)
     p.write(b"!")
-    states, t_stop = [], None
-    t0 = time.monotonic()
+    states, t0 = [], time.monotonic()
     while time.monotonic() - t0 < 0.5:
         p.write(b"?")
         rep = _lines(p, 1)[0]
-        states.append((time.monotonic() - t0, rep.split("|")[0], rep.split("|")[1]))
-        if t_stop is None and "FS:0," in rep:
-            t_stop = states[-1][0]
+        states.append((time.monotonic() - t0, rep.split("|")[0]))
         time.sleep(0.01)
-    first_hold0 = next(t for t, s, _ in states if s == "<Hold:0")      # FS:0 shows ~50 ms before the stop
-    assert t_stop is not None and 0.1 <= first_hold0 - t_stop < 0.2          # host build: 0.159 s
+    # one silence of about $1 (host build: 0.584 -> 0.697 s), the report after it Hold:1, the next Hold:0
+    waits = [i for i in range(1, len(states)) if states[i][0] - states[i - 1][0] > 0.07]
+    assert len(waits) == 1 and 0.08 < states[waits[0]][0] - states[waits[0] - 1][0] < 0.15
+    assert [s for _, s in states[waits[0]:waits[0] + 2]] == ["<Hold:1", "<Hold:0"]
     assert states[-1][1] == "<Hold:0"
 
 
@@ -298,3 +297,27 @@ def test_without_homing_or_the_mover_block_moves_stay_within_the_candidates(grbl
     assert m.move_to_candidate(59).wait(2.0) == pytest.approx((250.0, 450.0), abs=0.02)
     with pytest.raises(OutsideTravel, match=r"target \(-5, 0\) mm is outside the travel X \[0, 250\]"):
         m.move_to_xy(-5.0, 0.0).wait(2.0)
+
+
+def test_a_jog_cancel_ends_after_two_idle_locks(grbl_emulator, raw_port) -> None:
+    """r14/p2_jogend.real ($1=100, 0x85 0.15 s into $J=G91X20F3000): the braking ends near 0.6 s, then no report
+    until 0.702 s (still Jog), none again until 0.806 s (Idle): the ISR's st_go_idle() and the cancel's
+    st_reset() each wait $1.  The emulator was Idle as the braking ended (0.607 s)."""
+    emu = grbl_emulator(firmware=True, settings={1: 100, 100: 80, 110: 3000, 120: 500}, rate_mm_s=None)
+    p = raw_port(emu.port)
+    p.timeout = 1.0
+    _lines(p, 2)
+    p.write(b"$J=G91X20F3000\n")
+    assert _lines(p, 1) == ["ok"]
+    time.sleep(0.15)
+    p.write(b"\x85")
+    seen, t0 = [], time.monotonic()
+    while time.monotonic() - t0 < 0.55:
+        p.write(b"?")
+        rep = _lines(p, 1)[0]
+        seen.append((time.monotonic() - t0, rep.split("|")[0], rep.split("|")[1]))
+        time.sleep(0.01)
+    # two silences of about $1 (host build: 0.594 -> 0.702 s, 0.702 -> 0.806 s), the report after the first Jog
+    waits = [i for i in range(1, len(seen)) if seen[i][0] - seen[i - 1][0] > 0.07]
+    assert [seen[i][1] for i in waits] == ["<Jog", "<Idle"]
+    assert all(0.08 < seen[i][0] - seen[i - 1][0] < 0.15 for i in waits)
