@@ -87,16 +87,27 @@ def test_set_origin_by_hand_is_refused_when_homing_is_enabled(grbl_emulator, grb
 
 
 @pytest.mark.parametrize("settings, setting, text", [
-    ({22: 1}, 130, r"\$130 \(X max travel, mm\) = 200.000 is too short.*candidate \d+ at X=0 mm needs machine "
-                   r"X=-290.000 mm.*set \$130=290.000 or more"),
-    ({22: 1, 130: 300}, 131, r"\$131 \(Y max travel, mm\) = 200.000 is too short.*set \$131=480.000 or more"),
+    ({22: 1, 130: 20}, 130, r"\$130 \(X max travel, mm\) = 20.000 is too short.*candidate \d+ at X=0 mm needs machine "
+                            r"X=-290.000 mm.*set \$130=290.000 or more"),
+    ({22: 1, 130: 300, 131: 20}, 131, r"\$131 \(Y max travel, mm\) = 20.000 is too short.*set \$131=480.000 or more"),
     ({22: 1, 130: 300, 131: 500, 13: 1}, 13, r"\$13=1: it reports inches; set \$13=0"),
 ])
 def test_connect_checks_the_settings_against_the_rig(grbl_emulator, rig, settings, setting, text) -> None:
+    """No candidate inside the travel, or inches: refused (round 14: a travel holding some candidates connects
+    and leaves the others out, tests/hardware/test_grbl_round14.py)."""
     emu = grbl_emulator(firmware=True, settings=settings)
     with pytest.raises(SettingsMismatch, match=text) as e:
         GrblMover.open(emu.port, rig, reply_timeout=0.5, banner_timeout=0.5)
     assert e.value.setting == setting
+
+
+def test_the_factory_travel_leaves_out_the_candidates_it_does_not_reach(grbl_emulator, rig) -> None:
+    """Grbl's factory $130=$131=200 with the rig's offset (-290, -480): work X >= 90 and Y >= 280 only."""
+    emu = grbl_emulator(firmware=True, settings={22: 1})
+    with GrblMover.open(emu.port, rig, reply_timeout=0.5, banner_timeout=0.5) as m:
+        xy = np.array([rig.mover_xy(i) for i in range(rig.n_lights)])
+        assert m.unreachable == frozenset(np.flatnonzero((xy[:, 0] < 90) | (xy[:, 1] < 280)).tolist())
+        assert "set $130=290.000 or more" in m.warnings[0]
 
 
 def test_connect_warns_without_soft_limits_and_rejects_an_offset_beyond_the_switches(grbl_emulator, grbl_mover):
@@ -133,7 +144,8 @@ def test_arrival_is_the_ok_of_g4_p0_not_the_next_poll(grbl_emulator, grbl_mover)
     st.add_progress_callback(progress.append)
     assert st.wait(3.0) == pytest.approx((239.0, 479.0), abs=1e-3)
     assert emu.motion_ended_at - t0 == pytest.approx(0.7, abs=0.05)
-    assert 0.0 <= done[0] - emu.motion_ended_at < 0.02
+    # G4P0's ok after the steppers' idle lock ($1=25 ms: Grbl's st_go_idle(), round 14), not the next poll 0.2 s on
+    assert 0.025 <= done[0] - emu.motion_ended_at < 0.045
     assert any(0.0 < f < 1.0 for f in progress)       # the polls still feed the progress display
 
 
