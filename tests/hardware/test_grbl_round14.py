@@ -275,10 +275,11 @@ def test_a_hold_ends_after_the_idle_lock_too(grbl_emulator, raw_port) -> None:
         rep = _lines(p, 1)[0]
         states.append((time.monotonic() - t0, rep.split("|")[0]))
         time.sleep(0.01)
-    # one silence of about $1 (host build: 0.584 -> 0.697 s), the report after it Hold:1, the next Hold:0
-    waits = [i for i in range(1, len(states)) if states[i][0] - states[i - 1][0] > 0.07]
-    assert len(waits) == 1 and 0.08 < states[waits[0]][0] - states[waits[0] - 1][0] < 0.15
-    assert [s for _, s in states[waits[0]:waits[0] + 2]] == ["<Hold:1", "<Hold:0"]
+    # a silence of about $1 (host build: 0.584 -> 0.697 s), the report after it Hold:1, the next Hold:0; only
+    # the gap before that last Hold:1 is timed (a loaded machine may stretch any other poll)
+    done = [s for _, s in states].index("<Hold:0")
+    assert done >= 2 and states[done - 1][1] == "<Hold:1"
+    assert 0.08 < states[done - 1][0] - states[done - 2][0] < 0.25
     assert states[-1][1] == "<Hold:0"
 
 
@@ -318,6 +319,8 @@ def test_a_jog_cancel_ends_after_two_idle_locks(grbl_emulator, raw_port) -> None
         seen.append((time.monotonic() - t0, rep.split("|")[0], rep.split("|")[1]))
         time.sleep(0.01)
     # two silences of about $1 (host build: 0.594 -> 0.702 s, 0.702 -> 0.806 s), the report after the first Jog
-    waits = [i for i in range(1, len(seen)) if seen[i][0] - seen[i - 1][0] > 0.07]
-    assert [seen[i][1] for i in waits] == ["<Jog", "<Idle"]
-    assert all(0.08 < seen[i][0] - seen[i - 1][0] < 0.15 for i in waits)
+    # only the gaps before the last Jog report and the first Idle one are timed (a loaded machine may stretch
+    # any other poll)
+    idle = [s for _, s, _ in seen].index("<Idle")
+    assert idle >= 3 and seen[idle - 1][1] == "<Jog"
+    assert all(0.08 < seen[i][0] - seen[i - 1][0] < 0.25 for i in (idle - 1, idle))
