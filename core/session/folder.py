@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidRig, InvalidSession
-from core.session import atomic, images, jsonio, swap
+from core.session import atomic, capture, images, jsonio, swap
 from core.session.consistency import check_lights_outside, check_range_in_view
 from core.session.rig import Rig
 from core.session.values import check_estimated, check_map, check_radiance
@@ -112,7 +112,8 @@ class Session:
         self.rig.check_light(light)
         self._check_shape(image, 3, f"texture of light {light}")
         rel = self._texture_file(int(light))
-        with swap.stops_deferred():     # a stop between the two writes left the texture unlisted, for good
+        # a stop between the two writes waits; a kill there is completed by the next writer (core.session.capture)
+        with swap.stops_deferred(), capture.announced(self.root, int(light), rel):
             images.write_exr(self.root / rel, image, RGB)
             entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
             entries.append({"light": int(light), "file": rel})

@@ -11,6 +11,7 @@ import numpy as np
 
 from core.errors import InvalidInput, InvalidRig, InvalidSession
 from core.session import MANIFEST, Rig, Session, jsonio
+from core.session.capture import PENDING
 from core.session.folder import texture_name
 from core.session.lock import LOCK_FILE, SessionLock
 from core.sim import SimOptions, make_simulator, simulate_session_job
@@ -171,4 +172,5 @@ def _remove_partial(out: Path, new_lights: list[int]) -> None:
         f = out / texture_name(light)
         if f.is_file() and not f.is_symlink():
             f.unlink()
+    (out / "textures" / PENDING).unlink(missing_ok=True)     # the record of such a texture (core.session.capture)
     remove_simulated(out, manifest or {})

@@ -1,0 +1,101 @@
+"""fuzz14: a texture a SIGKILL left unlisted, between its rename and its manifest entry.
+
+``scan`` renames each texture into place, then rewrites ``session.json``.  A kill between the two left the texture
+unlisted, and ``scan --resume`` captured the light again as ``light_NN-1.exr`` beside it.  The pair is now
+announced in ``textures/.pending-texture.json`` and the next writer lists the texture (``core.session.capture``).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+from tests.cli.conftest import ROOT
+
+SCAN = ["scan", "--scanner", "sim:sphere", "--size", "16x8"]
+#: runs ``scan`` in a child that SIGKILLs itself right after the texture ``sys.argv[1]`` is renamed into place
+KILLED = """
+import os, signal, sys
+from pathlib import Path
+from core.session import atomic
+from reflectscan.cli import main
+real = os.replace
+def replace(a, b):
+    real(a, b)
+    if Path(b).name == sys.argv[1]:
+        os.kill(os.getpid(), signal.SIGKILL)
+atomic.os.replace = replace
+main(sys.argv[2:])
+"""
+
+
+def kill_scan_at(texture: str, *argv: str) -> None:
+    ran = subprocess.run([sys.executable, "-c", KILLED, texture, *argv], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120)
+    assert ran.returncode == -9, ran.stderr
+
+
+def listed(out: Path) -> dict[int, str]:
+    return {e["light"]: e["file"] for e in json.loads((out / "session.json").read_text())["textures"]}
+
+
+def test_a_texture_killed_before_its_entry_is_listed_by_the_resume_not_captured_again(tmp_path, cli):
+    out = tmp_path / "s"
+    kill_scan_at("light_05.exr", *SCAN, "--out", str(out), "--lights", "0,5,20")
+    assert listed(out) == {0: "textures/light_00.exr"}      # the state the kill left: light 5 whole, unlisted
+    assert (out / "textures" / ".pending-texture.json").is_file()
+    killed = (out / "textures" / "light_05.exr").read_bytes()
+    ran = cli([*SCAN, "--out", str(out), "--lights", "0,5,20", "--resume"])
+    assert ran.code == 0, ran.err
+    assert "light 5's texture, which a stopped scan wrote before listing it, is now listed" in ran.err
+    assert listed(out) == {0: "textures/light_00.exr", 5: "textures/light_05.exr", 20: "textures/light_20.exr"}
+    assert sorted(p.name for p in (out / "textures").iterdir()) == ["light_00.exr", "light_05.exr", "light_20.exr"]
+    assert (out / "textures" / "light_05.exr").read_bytes() == killed     # adopted, not captured again
+    assert cli(["info", str(out)]).code == 0
+
+
+def test_a_kill_before_the_textures_rename_leaves_only_the_record_which_goes(tmp_path, cli):
+    """The kill came once the record was written, while the texture was not yet in place: the next writer drops
+    the record, and the resume captures the light under its own name."""
+    out = tmp_path / "s"
+    kill_scan_at(".pending-texture.json", *SCAN, "--out", str(out), "--lights", "0,5")
+    assert listed(out) == {} and not (out / "textures" / "light_00.exr").exists()
+    ran = cli([*SCAN, "--out", str(out), "--lights", "0,5", "--resume"])
+    assert ran.code == 0, ran.err
+    assert "note:" not in ran.err and "warning:" not in ran.err
+    assert listed(out) == {0: "textures/light_00.exr", 5: "textures/light_05.exr"}
+    assert sorted(p.name for p in (out / "textures").iterdir()) == ["light_00.exr", "light_05.exr"]
+
+
+def test_a_killed_texture_that_does_not_read_is_kept_and_named_in_one_line(tmp_path, cli):
+    """The file the record names is there but breaks the contract (here: another size): it is not listed, it is
+    kept (never deleted), one ``warning:`` line names it, and the light is captured beside it."""
+    out = tmp_path / "s"
+    kill_scan_at("light_05.exr", *SCAN, "--out", str(out), "--lights", "0,5")
+    bad = out / "textures" / "light_05.exr"
+    img = oiio.ImageBuf(oiio.ImageSpec(4, 4, 3, oiio.FLOAT))
+    img.set_pixels(oiio.ROI(0, 4, 0, 4, 0, 1, 0, 3), np.ones((4, 4, 3), np.float32))
+    assert img.write(str(bad))
+    ran = cli([*SCAN, "--out", str(out), "--lights", "0,5", "--resume"])
+    assert ran.code == 0, ran.err
+    warning = [line for line in ran.err.splitlines() if line.startswith("warning:")]
+    assert len(warning) == 1 and str(bad) in warning[0] and "kept, unlisted" in warning[0], ran.err
+    assert listed(out) == {0: "textures/light_00.exr", 5: "textures/light_05-1.exr"}
+    assert bad.is_file()
+
+
+def test_a_stray_unlisted_texture_without_the_record_is_not_taken_for_a_capture(tmp_path, cli):
+    """Another lab's ``light_05.exr`` beside the session (no record names it) is left alone, as before."""
+    out = tmp_path / "s"
+    assert cli([*SCAN, "--out", str(out), "--lights", "0,5"]).code == 0
+    entries = json.loads((out / "session.json").read_text())
+    entries["textures"] = [e for e in entries["textures"] if e["light"] == 0]
+    (out / "session.json").write_text(json.dumps(entries))
+    ran = cli([*SCAN, "--out", str(out), "--lights", "0,5", "--resume"])
+    assert ran.code == 0, ran.err
+    assert listed(out) == {0: "textures/light_00.exr", 5: "textures/light_05-1.exr"}
