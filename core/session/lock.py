@@ -28,6 +28,7 @@ from core.errors import InvalidInput, ReflectScanError
 from core.session import jsonio
 from core.session.atomic import parent_problem
 from core.session.capture import adopt_pending
+from core.session.journal import replay
 from core.session.swap import finish_pending
 
 LOCK_FILE = ".reflectscan.lock"
@@ -208,14 +209,15 @@ def clean_stale(folder: str | Path) -> list[Path]:
     (the crash came between the two renames that publish results), else are
     deleted; ``.tmp-*`` files and folders are deleted.  In a results folder (a plain folder of ``folder``) the
     same is done for ``residuals/``'s (``.old-residuals-PID``, ``.tmp-residuals-*``: a SIGKILL among its renames
-    left the maps aside for good).  A texture a kill left unlisted is listed (:func:`adopt_pending`).  Returns what
-    was removed.  What the manifest lists (another lab's
-    ``textures/.tmp-light_05.exr``) is kept, and so is a folder that holds it.
+    left the maps aside for good).  A texture a kill left unlisted is listed (:func:`adopt_pending`), files a kill
+    stopped among their renames are put in place (:func:`replay`).  Returns what was removed.  What the manifest
+    lists (another lab's ``textures/.tmp-light_05.exr``) is kept, and so is a folder that holds it.
     """
     folder = Path(folder)
     removed: list[Path] = finish_pending(folder)
     adopt_pending(folder)      # a texture a kill left unlisted (core.session.capture)
     listed = _listed(folder)
+    replay(folder, listed)     # compare's pair a kill stopped among its renames (core.session.journal)
     # not through a link: textures/ or cache/ linked to a user's folder lost its .tmp-* files to the clean-up
     subdirs = [(folder, STALE_PREFIXES)] + [(p, STALE_PREFIXES) for p in (folder / "textures", folder / "cache")
                                             if p.is_dir() and not p.is_symlink()]

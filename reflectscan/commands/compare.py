@@ -11,9 +11,9 @@ import numpy as np
 from core.errors import InvalidInput
 from core.session import MANIFEST, RESERVED, Session, images, parent_problem
 from core.session.atomic import check_output_file, portable_problem
-from core.session.lock import SessionLock
+from core.session.journal import publish_files
+from core.session.lock import SessionLock, clean_stale
 from core.session.results import absent_map
-from core.session.swap import stops_deferred
 from reflectscan import options
 
 NAME = "compare"
@@ -67,6 +67,12 @@ def output_files(session: Session, stem: str) -> tuple[Path, Path]:
 
 def run(args: argparse.Namespace) -> int:
     session = Session.open(args.session)
+    with SessionLock(session.root, "reflectscan compare"):
+        clean_stale(session.root)      # a pair a kill stopped among its renames is put in place before any check
+        return _compare(session, args)
+
+
+def _compare(session: Session, args: argparse.Namespace) -> int:
     maps = []
     for name, what in ((args.a, "A"), (args.b, "B")):
         if name in ("", ".", "..") or "/" in name or "\\" in name or name.startswith("."):
@@ -87,9 +93,9 @@ def run(args: argparse.Namespace) -> int:
     v = diff[ok]
     scale = args.scale or float(np.percentile(v, 99)) or 1.0
     img = np.round(255 * np.clip(np.nan_to_num(diff) / scale, 0, 1)).astype(np.uint8)
-    with SessionLock(session.root, "reflectscan compare"), stops_deferred():   # a stop between them: new .exr, old .png
-        images.write_exr(exr, diff, ("Y",))
-        images.write_png(png, img)
+    # one change: a kill between them left the new .exr beside the old .png (core.session.journal)
+    publish_files(session.root, [(exr, lambda p: images.write_exr(p, diff, ("Y",))),
+                                 (png, lambda p: images.write_png(p, img))])
     rel = v / np.maximum(np.abs(maps[1]).sum(-1)[ok], 1e-12)
     print(f"pixels compared: {int(ok.sum())}")
     print(f"|{args.a} - {args.b}| summed over RGB: mean {v.mean():.4f}, median {np.median(v):.4f}, "

@@ -18,7 +18,7 @@ import OpenImageIO as oiio
 from tests.cli.conftest import ROOT
 
 SCAN = ["scan", "--scanner", "sim:sphere", "--size", "16x8"]
-#: runs ``scan`` in a child that SIGKILLs itself right after the texture ``sys.argv[1]`` is renamed into place
+#: runs a command in a child that SIGKILLs itself right after a rename onto a name starting with ``sys.argv[1]``
 KILLED = """
 import os, signal, sys
 from pathlib import Path
@@ -27,15 +27,15 @@ from reflectscan.cli import main
 real = os.replace
 def replace(a, b):
     real(a, b)
-    if Path(b).name == sys.argv[1]:
+    if Path(b).name.startswith(sys.argv[1]):
         os.kill(os.getpid(), signal.SIGKILL)
 atomic.os.replace = replace
 main(sys.argv[2:])
 """
 
 
-def kill_scan_at(texture: str, *argv: str) -> None:
-    ran = subprocess.run([sys.executable, "-c", KILLED, texture, *argv], cwd=ROOT, capture_output=True, text=True,
+def kill_at(name: str, *argv: str) -> None:
+    ran = subprocess.run([sys.executable, "-c", KILLED, name, *argv], cwd=ROOT, capture_output=True, text=True,
                          timeout=120)
     assert ran.returncode == -9, ran.stderr
 
@@ -46,7 +46,7 @@ def listed(out: Path) -> dict[int, str]:
 
 def test_a_texture_killed_before_its_entry_is_listed_by_the_resume_not_captured_again(tmp_path, cli):
     out = tmp_path / "s"
-    kill_scan_at("light_05.exr", *SCAN, "--out", str(out), "--lights", "0,5,20")
+    kill_at("light_05.exr", *SCAN, "--out", str(out), "--lights", "0,5,20")
     assert listed(out) == {0: "textures/light_00.exr"}      # the state the kill left: light 5 whole, unlisted
     assert (out / "textures" / ".pending-texture.json").is_file()
     killed = (out / "textures" / "light_05.exr").read_bytes()
@@ -63,7 +63,7 @@ def test_a_kill_before_the_textures_rename_leaves_only_the_record_which_goes(tmp
     """The kill came once the record was written, while the texture was not yet in place: the next writer drops
     the record, and the resume captures the light under its own name."""
     out = tmp_path / "s"
-    kill_scan_at(".pending-texture.json", *SCAN, "--out", str(out), "--lights", "0,5")
+    kill_at(".pending-texture.json", *SCAN, "--out", str(out), "--lights", "0,5")
     assert listed(out) == {} and not (out / "textures" / "light_00.exr").exists()
     ran = cli([*SCAN, "--out", str(out), "--lights", "0,5", "--resume"])
     assert ran.code == 0, ran.err
@@ -76,7 +76,7 @@ def test_a_killed_texture_that_does_not_read_is_kept_and_named_in_one_line(tmp_p
     """The file the record names is there but breaks the contract (here: another size): it is not listed, it is
     kept (never deleted), one ``warning:`` line names it, and the light is captured beside it."""
     out = tmp_path / "s"
-    kill_scan_at("light_05.exr", *SCAN, "--out", str(out), "--lights", "0,5")
+    kill_at("light_05.exr", *SCAN, "--out", str(out), "--lights", "0,5")
     bad = out / "textures" / "light_05.exr"
     img = oiio.ImageBuf(oiio.ImageSpec(4, 4, 3, oiio.FLOAT))
     img.set_pixels(oiio.ROI(0, 4, 0, 4, 0, 1, 0, 3), np.ones((4, 4, 3), np.float32))
@@ -99,3 +99,35 @@ def test_a_stray_unlisted_texture_without_the_record_is_not_taken_for_a_capture(
     ran = cli([*SCAN, "--out", str(out), "--lights", "0,5", "--resume"])
     assert ran.code == 0, ran.err
     assert listed(out) == {0: "textures/light_00.exr", 5: "textures/light_05-1.exr"}
+
+
+def test_compare_killed_between_its_two_files_is_completed_by_the_next_writer(session_copy, cli):
+    """``compare --replace`` killed after ``c.exr`` went in: the new map stood beside the old preview for good.
+    The next writer (here ``compare`` of another pair) puts the new preview in place; nothing hidden stays."""
+    compare = ["compare", str(session_copy), "results", "ground_truth"]
+    assert cli([*compare, "--out", "figs/c", "--scale", "1"]).code == 0
+    old = {s: (session_copy / f"figs/c.{s}").read_bytes() for s in ("exr", "png")}
+    kill_at("c.exr", *compare, "--out", "figs/c", "--scale", "1e-3", "--replace")
+    figs = session_copy / "figs"
+    assert (figs / "c.exr").read_bytes() == old["exr"]     # the same difference, and the kill left...
+    assert (figs / "c.png").read_bytes() == old["png"]     # ...the new preview (another scale) in its stage
+    assert (session_copy / ".pending-renames.json").is_file()
+    ran = cli([*compare, "--out", "d"])
+    assert ran.code == 0, ran.err
+    assert (figs / "c.png").read_bytes() != old["png"]
+    assert sorted(p.name for p in figs.iterdir()) == ["c.exr", "c.png"]
+    assert not list(session_copy.glob(".pending-*")) and not list(session_copy.glob(".tmp-*"))
+
+
+def test_compare_killed_before_its_record_leaves_no_half_pair_and_no_refusal(session_copy, cli):
+    """A first ``compare`` killed with ``c.exr`` written, ``c.png`` not yet: ``c.exr`` alone stood there and the
+    rerun was refused without ``--replace`` ("c.exr exists"); now only a hidden stage is left, and the rerun
+    writes both."""
+    compare = ["compare", str(session_copy), "results", "ground_truth", "--out", "c"]
+    kill_at(".tmp-pair-", *compare)
+    assert not (session_copy / "c.exr").exists() and not (session_copy / "c.png").exists()
+    assert [p.name[:len(".tmp-pair-")] for p in session_copy.glob(".tmp-*")] == [".tmp-pair-"]
+    ran = cli(compare)
+    assert ran.code == 0, ran.err
+    assert (session_copy / "c.exr").is_file() and (session_copy / "c.png").is_file()
+    assert not list(session_copy.glob(".pending-*")) and not list(session_copy.glob(".tmp-*"))
