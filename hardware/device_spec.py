@@ -31,7 +31,11 @@ def parse_spec(text: str, what: str, *, sim_arg: bool = True) -> DeviceSpec:
 
     Raises InvalidInput naming ``what`` (for example ``"--scanner"``) when the spec is malformed.
     """
-    kind, _, arg = text.strip().partition(":")
+    kind, colon, arg = text.strip().partition(":")
+    if kind == "sim" and colon and not arg.strip():     # 'sim:$OBJECT' with OBJECT unset scanned the duck
+        raise InvalidInput(f"{what} {text!r}: nothing after 'sim:' (an empty variable?): give sim:OBJECT, "
+                           f"or sim alone for the {DEFAULT_OBJECT}" if sim_arg else
+                           f"{what} {text!r}: expected sim or serial:PORT (see 'reflectscan ports')")
     if kind == "sim" and (sim_arg or not arg):
         return DeviceSpec("sim", arg)
     if kind == "serial" and arg:

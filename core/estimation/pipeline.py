@@ -43,6 +43,7 @@ from core.scene import SessionGeometry, choose_window
 from core.selection import TH1_DEG, TH2_DEG, check_angles, check_normal_window
 from core.session import Session, check_results_target, inputs_record, is_periodic, make_temp, publish, write_results
 from core.session.lock import SessionLock
+from core.session.provenance import check_unchanged, input_stamps
 
 #: the most specular passes an estimate runs (each costs about a quarter of the estimate's time)
 MAX_SPECULAR_PASSES = 5
@@ -201,7 +202,8 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
     own = [session.path_of(session.manifest["range"])] + [session.path_of(e["file"])
                                                           for e in session.manifest.get("textures", [])]
     target = check_results_target(session.root, results, own)
-    inputs = inputs_record(session, lights := session_lights(session))   # what the maps rest on; not timed
+    stamps = input_stamps(session, lights := session_lights(session))   # before the digests: a change is seen
+    inputs = inputs_record(session, lights)   # what the maps rest on; not timed
     timer = _Timer()
     normal_window = _normal_window(session, cfg.normal_window)
     kw: dict[str, Any] = {} if cfg.rays_per_patch is None else {"rays_per_patch": cfg.rays_per_patch}
@@ -217,6 +219,7 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
     try:
         textures, cls, first, F = yield from _inputs(session, geom, lights, cfg, timer)
         diff, spec = yield from _passes(geom, cls, textures, F, cfg, timer, first)
+        check_unchanged(stamps)     # a texture rewritten meanwhile: maps of pixels the digests are not of
         with timer.stage("writing"):
             summary = {**run_summary(session, cfg, lights, cls, diff, spec.status, geom, F, timer.times, timer.start),
                        "inputs": inputs}

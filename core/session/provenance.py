@@ -4,7 +4,8 @@ The estimation records them in ``estimation.json`` (``inputs``, :func:`inputs_re
 of results checks them against the session as it is now (:func:`check_inputs`, :func:`require_inputs`):
 another range or rig means the maps are of other geometry (refused), another set of textures that they
 are stale (said, not refused), no record that they are not checked.  Digests are SHA-256 of the files'
-bytes, cached by file identity (device, inode, size, mtime_ns), so a viewer re-checks for nothing.
+bytes, cached by file identity (device, inode, size, mtime_ns, ctime_ns), so a viewer re-checks for nothing.
+An estimation also checks that its inputs did not change while it read them (:func:`input_stamps`).
 ``docs/session_format.md``, "estimation.json".
 """
 
@@ -19,14 +20,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from core.errors import InvalidSession, ResultsMismatch
+from core.errors import InvalidInput, InvalidSession, ResultsMismatch
 from core.session.folder import Session
 from core.session.results import read_summary
 
 #: the key of ``estimation.json`` that holds the record
 KEY = "inputs"
-#: files' digests by (real path, device, inode, size, mtime_ns); cleared when it grows past :data:`CACHE_SIZE`
-_cache: dict[tuple[str, int, int, int, int], str] = {}
+#: files' digests by (real path, device, inode, size, mtime_ns, ctime_ns); cleared past :data:`CACHE_SIZE`.  The
+#: ctime: a file rewritten in place with its size and mtime kept (``cp -p``, a tool setting mtimes, a clock set
+#: back) kept its old digest for good in a long-lived window; the kernel sets ctime on every write, and no tool can
+_cache: dict[tuple[str, int, int, int, int, int], str] = {}
 _cache_lock = threading.Lock()
 CACHE_SIZE = 4096
 
@@ -44,7 +47,7 @@ def file_digest(path: str | Path) -> str:
         st = os.stat(real)
         if not stat.S_ISREG(st.st_mode):
             raise InvalidSession(path, "is not a regular file")
-        key = (real, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+        key = (real, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
         with _cache_lock:
             hit = _cache.get(key)
         if hit is not None:
@@ -54,12 +57,42 @@ def file_digest(path: str | Path) -> str:
             after = os.fstat(f.fileno())
     except OSError as e:
         raise InvalidSession(path, f"cannot be read ({e.strerror or e})") from None
-    if (after.st_size, after.st_mtime_ns) == (st.st_size, st.st_mtime_ns):   # not written to while read
+    if _stamp(after) == _stamp(st):   # not written to while read
         with _cache_lock:
             if len(_cache) >= CACHE_SIZE:
                 _cache.clear()
             _cache[key] = digest
     return digest
+
+
+def _stamp(st: os.stat_result) -> tuple[int, int, int, int, int]:
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
+def input_stamps(session: Session, lights: list[int]) -> dict[Path, tuple[int, int, int, int, int] | None]:
+    """The identity (device, inode, size, mtime_ns, ctime_ns; None when it does not stat) of the range and the
+    textures of ``lights``, taken before an estimation digests and reads them (:func:`check_unchanged`)."""
+    files = [session.path_of(session.manifest["range"])] + [f for x in lights if (f := _texture_file(session, x))]
+    stamps: dict[Path, tuple[int, int, int, int, int] | None] = {}
+    for f in files:
+        try:
+            stamps[f] = _stamp(os.stat(f))
+        except OSError:
+            stamps[f] = None
+    return stamps
+
+
+def check_unchanged(stamps: dict[Path, tuple[int, int, int, int, int] | None], what: str = "the estimation") -> None:
+    """InvalidInput naming the first file of ``stamps`` (:func:`input_stamps`) that changed since: another program
+    wrote it while ``what`` read it (the digests recorded would not be of the pixels used)."""
+    for f, before in stamps.items():
+        try:
+            now: tuple[int, int, int, int, int] | None = _stamp(os.stat(f))
+        except OSError:
+            now = None
+        if now != before:
+            raise InvalidInput(f"{f}: changed while {what} read it (another program wrote or replaced it "
+                               f"meanwhile); nothing was written: run it again")
 
 
 def rig_values(session: Session) -> dict[str, Any]:

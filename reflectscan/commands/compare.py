@@ -83,6 +83,10 @@ def _compare(session: Session, args: argparse.Namespace) -> int:
             folder = session.root / name
             raise InvalidInput(f"{folder}: {absent_map(folder)} (run 'reflectscan estimate' first)")
         maps.append(m.albedo)
+    if (session.root / args.a).resolve() == (session.root / args.b).resolve():   # a map of zeros, exit 0
+        same = "" if args.a == args.b else f" ({args.a} leads to {args.b})"
+        raise InvalidInput(f"A {args.a!r} and B {args.b!r} are the same results folder{same}: compare two "
+                           f"different folders, e.g. results and ground_truth")
     diff = difference_map(*maps)
     ok = np.isfinite(diff)
     if not ok.any():

@@ -1,0 +1,79 @@
+"""fuzz14: inputs that change while they are read, mtimes that lie, and inputs given twice.
+
+``estimate`` digests the range and the textures first and reads them later: another program rewriting a texture
+meanwhile gave maps of its new pixels under the digests of the old ones ("current").  The digests' cache kept a
+file by its size and mtime: rewritten in place with both kept (``cp -p``, a clock set back), it stayed "current"
+for good in a long-lived window.  ``compare A A`` wrote a difference map of zeros, exit 0.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from core.session import RGB, Session, check_inputs, images
+from tests.cli.test_bad_input import one_line_error
+
+
+def test_a_texture_rewritten_while_estimate_reads_it_is_named_and_nothing_is_written(session_copy, cli,
+                                                                                       monkeypatch):
+    results = session_copy / "results"
+    before = (results / "albedo.exr").read_bytes()
+    texture = session_copy / "textures" / "light_05.exr"
+    real = images.read_channels
+
+    def read_channels(path, *a, **k):       # another program writes the texture between the digest and the read
+        if Path(path) == texture:
+            img = real(path, *a, **k)
+            images.write_exr(texture, img * 0.5, RGB)
+        return real(path, *a, **k)
+
+    monkeypatch.setattr(images, "read_channels", read_channels)
+    code, _, err = cli(["estimate", str(session_copy)])
+    one_line_error(code, err, str(texture), "changed while the estimation read it", "run it again",
+                   command="estimate")
+    assert (results / "albedo.exr").read_bytes() == before
+    assert not [p for p in session_copy.iterdir() if p.name.startswith((".tmp-", ".old-"))]
+
+
+def test_a_texture_rewritten_in_place_with_its_size_and_mtime_kept_is_seen_stale(session_copy):
+    """The window checks its results again after a capture; the in-process digest cache must not hide it."""
+    session = Session.open(session_copy)
+    assert check_inputs(session).state == "current"
+    texture = session_copy / "textures" / "light_05.exr"
+    st = texture.stat()
+    with open(texture, "r+b") as f:        # in place (the same inode and size); a lying tool puts the mtime back
+        f.seek(-1, os.SEEK_END)
+        last = f.read(1)
+        f.seek(-1, os.SEEK_END)
+        f.write(bytes([last[0] ^ 0xFF]))
+    os.utime(texture, ns=(st.st_atime_ns, st.st_mtime_ns))
+    now = texture.stat()
+    assert (now.st_ino, now.st_size, now.st_mtime_ns) == (st.st_ino, st.st_size, st.st_mtime_ns)
+    check = check_inputs(Session.open(session_copy))
+    assert check.state == "stale" and check.recaptured == (5,)
+
+
+def test_compare_of_a_results_folder_with_itself_is_refused(session_copy, cli):
+    code, _, err = cli(["compare", str(session_copy), "results", "results"])
+    one_line_error(code, err, "results", "same", command="compare")
+    assert not list(session_copy.glob("compare_*"))
+
+
+def test_compare_of_a_results_folder_with_a_link_to_it_is_refused(session_copy, cli):
+    (session_copy / "mine").symlink_to("results")
+    code, _, err = cli(["compare", str(session_copy), "mine", "results"])
+    one_line_error(code, err, "mine", "results", "same", command="compare")
+    assert not list(session_copy.glob("compare_*"))
+
+
+
+@pytest.mark.parametrize("spec", ["sim:", "sim: ", " sim:"])
+def test_a_simulated_scanner_with_an_empty_object_is_refused_not_the_duck(tmp_path, cli, spec):
+    """``--scanner sim:$OBJECT`` with ``OBJECT`` unset scanned the duck, exit 0 (``sim`` alone still does)."""
+    out = tmp_path / "s"
+    code, _, err = cli(["scan", "--scanner", spec, "--size", "16x8", "--lights", "0", "--out", str(out)])
+    one_line_error(code, err, "--scanner", "nothing after 'sim:'", command="scan")
+    assert not out.exists()
