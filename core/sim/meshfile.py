@@ -117,7 +117,7 @@ def _check_obj_references(path: Path) -> bool:
     """An OBJ's material libraries (``mtllib``) and their texture images (``map_Kd``) must exist and read;
     returns whether one names a texture image."""
     textured = False
-    text = path.read_bytes().decode("utf-8", "replace")
+    text = _lines(path)
     for line in re.findall(r"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", text, re.M):
         names = [line] if os.path.lexists(path.parent / line) else line.split()
         for name in names:
@@ -127,12 +127,24 @@ def _check_obj_references(path: Path) -> bool:
                                    f"the OBJ, or remove the mtllib line for a uniform albedo")
             if not mtl.is_file():
                 raise InvalidInput(f"{path}: its material library {name!r} is {path_kind(mtl)}, not a file")
-            maps = re.findall(r"^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*$",
-                              mtl.read_bytes().decode("utf-8", "replace"), re.M)
+            maps = re.findall(r"^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*$", _lines(mtl), re.M)
             for image in maps:
                 _check_texture_image(mtl, image)
                 textured = True
     return textured
+
+
+def _lines(path: Path) -> str:
+    """The text of an OBJ or MTL, its Windows (CR LF) and old Mac (CR) line ends made LF: another lab's
+    ``map_Kd red.png`` ended in CR LF matched no line, and the texture was left out (the uniform albedo, exit 0).
+    InvalidInput naming ``path`` when it starts with a byte order mark: the mesh reader lost its first line (an
+    OBJ's ``mtllib``: the uniform albedo; an MTL's ``newmtl``: the 2 x 2 placeholder image, 0.127)."""
+    text = path.read_bytes().decode("utf-8", "replace")
+    if text.startswith("\ufeff"):
+        first = text[1:].splitlines()[0] if text[1:] else ""
+        raise InvalidInput(f"{path}: starts with a byte order mark (U+FEFF), and the mesh reader would lose its "
+                           f"first line ({first[:40]!r}); save it as UTF-8 without one")
+    return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
 #: most pixels of a mesh's texture image (PIL's own decompression-bomb limit): it is read as float64 RGB,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from core.session import RGB, Session, check_inputs, images
@@ -76,4 +77,39 @@ def test_a_simulated_scanner_with_an_empty_object_is_refused_not_the_duck(tmp_pa
     out = tmp_path / "s"
     code, _, err = cli(["scan", "--scanner", spec, "--size", "16x8", "--lights", "0", "--out", str(out)])
     one_line_error(code, err, "--scanner", "nothing after 'sim:'", command="scan")
+    assert not out.exists()
+
+
+def _red_triangle(folder: Path, end: bytes, obj_head: bytes = b"", mtl_head: bytes = b"") -> Path:
+    """A 100 mm triangle textured by a 4 x 4 red PNG through its MTL, lines ending in ``end``."""
+    from PIL import Image
+    Image.new("RGB", (4, 4), (255, 0, 0)).save(folder / "red.png")
+    (folder / "m.mtl").write_bytes(mtl_head + end.join([b"newmtl red", b"map_Kd red.png", b""]))
+    obj = folder / "tri.obj"
+    obj.write_bytes(obj_head + end.join([b"mtllib m.mtl", b"usemtl red", b"v -50 -50 0", b"v 50 -50 0", b"v 0 50 0",
+                                         b"vt 0 0", b"vt 1 0", b"vt 0.5 1", b"f 1/1 2/2 3/3", b""]))
+    return obj
+
+
+@pytest.mark.parametrize("end", [b"\r\n", b"\n"])
+def test_a_mesh_with_windows_line_ends_keeps_its_texture(tmp_path, cli, end):
+    """Another lab's OBJ and MTL with CR LF line ends: ``map_Kd red.png`` + CR matched none of our checks, and
+    the red texture was left out: the uniform 0.7, exit 0."""
+    import OpenImageIO as oiio
+    out = tmp_path / "s"
+    mesh = _red_triangle(tmp_path, end)
+    assert cli(["simulate", str(mesh), "--size", "32x16", "--lights", "0", "--out", str(out)]).code == 0
+    albedo = oiio.ImageBuf(str(out / "ground_truth" / "albedo.exr")).get_pixels()
+    assert np.nanmax(albedo[..., 0]) == pytest.approx(1.0) and np.nanmax(albedo[..., 1]) == 0
+
+
+@pytest.mark.parametrize("where", ["tri.obj", "m.mtl"])
+def test_a_mesh_file_with_a_byte_order_mark_is_refused_naming_it(tmp_path, cli, where):
+    """A BOM made the mesh reader lose the first line: the OBJ's ``mtllib`` (uniform albedo) or the MTL's
+    ``newmtl`` (the placeholder image's 0.127 everywhere), exit 0."""
+    out = tmp_path / "s"
+    bom = b"\xef\xbb\xbf"
+    mesh = _red_triangle(tmp_path, b"\n", **({"obj_head": bom} if where == "tri.obj" else {"mtl_head": bom}))
+    code, _, err = cli(["simulate", str(mesh), "--size", "32x16", "--lights", "0", "--out", str(out)])
+    one_line_error(code, err, str(tmp_path / where), "byte order mark", command="simulate")
     assert not out.exists()
