@@ -55,7 +55,7 @@ class ExportMaps:
         if maps.albedo is None:
             raise InvalidInput(f"{maps.folder}: {absent_map(maps.folder)} (run the estimation first, or name another "
                                f"results folder: "
-                               f"one of {session.result_folders() or 'none'})")
+                               f"one of {', '.join(session.result_folders()) or 'none'})")
         valid = session.valid
         k_alb = known_pixels(maps.albedo, valid)
         alb = fill_nearest(maps.albedo, k_alb, what=f"albedo map {maps.folder / 'albedo.exr'}")

@@ -118,7 +118,7 @@ class Relighter:
         maps = read_together(session.maps(results))     # the lobe of the albedo's estimation, read before the geometry
         if not maps.exists() or maps.albedo is None:
             raise InvalidInput(f"{maps.folder}: {absent_map(maps.folder)} (no {results!r} maps: run the estimation "
-                               f"first, or name another results folder: {session.result_folders() or 'none'})")
+                               f"first, or name another results folder: {', '.join(session.result_folders()) or 'none'})")
         if not known_pixels(maps.albedo, session.valid).any():
             raise InvalidInput(f"{maps.folder / 'albedo.exr'}: holds no estimated pixel (NaN on every surface "
                                f"pixel): nothing to relight")

@@ -113,3 +113,13 @@ def test_a_mesh_file_with_a_byte_order_mark_is_refused_naming_it(tmp_path, cli, 
     code, _, err = cli(["simulate", str(mesh), "--size", "32x16", "--lights", "0", "--out", str(out)])
     one_line_error(code, err, str(tmp_path / where), "byte order mark", command="simulate")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command, out", [(["render", "--light", "0,0,200", "--size", "8x8"], "x.png"),
+                                          (["export", "--format", "ply"], "x.ply")])
+def test_the_results_folders_offered_are_named_as_text_not_a_python_list(session_copy, tmp_path, cli, command, out):
+    import shutil
+    shutil.rmtree(session_copy / "results")
+    code, _, err = cli([command[0], str(session_copy), *command[1:], "--out", str(tmp_path / out)])
+    line = one_line_error(code, err, "results", command=command[0])
+    assert "ground_truth)" in line and "[" not in line, line
