@@ -117,8 +117,9 @@ class Relighter:
         require_inputs(session, results)
         maps = read_together(session.maps(results))     # the lobe of the albedo's estimation, read before the geometry
         if not maps.exists() or maps.albedo is None:
+            others = ", ".join(session.result_folders()) or "none"
             raise InvalidInput(f"{maps.folder}: {absent_map(maps.folder)} (no {results!r} maps: run the estimation "
-                               f"first, or name another results folder: {', '.join(session.result_folders()) or 'none'})")
+                               f"first, or name another results folder: {others})")
         if not known_pixels(maps.albedo, session.valid).any():
             raise InvalidInput(f"{maps.folder / 'albedo.exr'}: holds no estimated pixel (NaN on every surface "
                                f"pixel): nothing to relight")
