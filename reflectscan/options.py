@@ -82,10 +82,10 @@ def parse_size(text: str, *, maximum: int = 8192, option: str = "--size",
 #: (estimate with 12 and 60 textures: 0.17-2.8 GB; select with 60 candidates: 0.21-1.4 GB; residuals with 12,
 #: render and export at 256 x 128 and 512 x 256: 0.52-1.05, 0.30-0.50 and 0.23-0.52 GB)
 PER_PIXEL_BYTES = {"estimate": (2500, 300), "select": (500, 45), "residuals": (4500, 300), "render": (2500, 0),
-                   "export": (3500, 0)}
+                   "export": (3500, 0), "info": (250, 0)}    # info: 145 measured at 2048 x 1024, one texture at a time
 #: what each command does to a session, for the refusal's line
 DOING = {"estimate": "estimating", "select": "selecting the lights of", "residuals": "predicting the textures of",
-         "render": "rendering", "export": "exporting"}
+         "render": "rendering", "export": "exporting", "info": "checking every pixel of"}
 
 
 def session_bytes(command: str, width: int, height: int, lights: int) -> int:

@@ -288,11 +288,12 @@ class Session:
         return self._textures[light]
 
     def validate_pixels(self) -> None:
-        """Load every image once, so that every pixel-level problem is raised now."""
+        """Load every image once, so that every pixel-level problem is raised now (one texture held at a time:
+        all of them were, 48 GB for 60 lights of 8192 x 8192)."""
         _ = self.valid
         for light in self.lights:
             self.texture(light)
-        self._textures.clear()
+            self._textures.pop(light, None)
 
     # ------------------------------------------------------------- results
     def selection(self) -> dict[str, Any] | None:

@@ -12,7 +12,7 @@ from core.estimation import check_summary
 from core.session import Session
 from core.session.provenance import InputsCheck, check_inputs
 from core.session.results import CODE_MAPS, read_codes
-from reflectscan.options import shown
+from reflectscan.options import check_session_memory, shown
 
 NAME = "info"
 HELP = "validate a scan session folder and print a summary"
@@ -27,6 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     s = Session.open(args.session)
+    check_session_memory(s, "info")      # an 8192 x 8192 session: the out-of-memory killer, without a word
     s.validate_pixels()
     valid = s.valid
     sel = s.selection()          # read everything before printing anything

@@ -123,3 +123,29 @@ def test_the_results_folders_offered_are_named_as_text_not_a_python_list(session
     code, _, err = cli([command[0], str(session_copy), *command[1:], "--out", str(tmp_path / out)])
     line = one_line_error(code, err, "results", command=command[0])
     assert "ground_truth)" in line and "[" not in line, line
+
+
+def test_info_of_a_session_the_memory_cannot_hold_is_refused_before_reading_it(session_copy, cli, monkeypatch):
+    """``info`` read every pixel with no memory check (an 8192 x 8192 session: about 10 GB), and held every
+    texture until the last (60 of them: 48 GB more)."""
+    from reflectscan import options
+    need = options.session_bytes("info", 32, 16, 5)
+    monkeypatch.setattr(options, "available_memory", lambda: need - 1)
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, str(session_copy), "32x16", "GB of memory", command="info")
+    monkeypatch.setattr(options, "available_memory", lambda: need)
+    assert cli(["info", str(session_copy)]).code == 0
+
+
+def test_checking_every_pixel_holds_one_texture_at_a_time(session_copy, monkeypatch):
+    session = Session.open(session_copy)
+    held = []
+    real = Session.texture
+
+    def texture(self, light):
+        held.append(len(self._textures))
+        return real(self, light)
+
+    monkeypatch.setattr(Session, "texture", texture)
+    session.validate_pixels()
+    assert len(held) == 5 and max(held) == 0
