@@ -235,6 +235,8 @@ def residual_targets(session: Session, results: str, lights: Sequence[int]) -> l
     if not _resolved(out).is_relative_to(folder.resolve()):   # a link to a user's folder: its light_NN.exr replaced
         raise InvalidInput(f"{out}: is a symbolic link out of {folder} (to {out.resolve()}); residuals are written "
                            f"only inside their results folder: remove the link")
+    if problem := atomic.mount_problem(out, "new residuals"):
+        raise InvalidInput(f"{out}: {problem}")
     other = sorted(p.name for p in out.iterdir() if not re.fullmatch(r"light_\d{2,}\.exr|\..*", p.name)) \
         if out.is_dir() and not out.is_symlink() else []
     if other:          # new maps replace the folder as a whole

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import re
 import stat
 import tempfile
 from collections.abc import Iterator
@@ -108,6 +109,33 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+
+
+def mount_problem(folder: Path, what: str) -> str | None:
+    """Why ``folder`` cannot be replaced as a whole, as ``what`` (``"new results"``) are, by a rename: it is a mount
+    point (a bind mount, another disk), and the rename fails with "Device or resource busy", after the work."""
+    if folder.is_symlink() or not is_mount(folder):
+        return None
+    return (f"is a mount point; {what} replace the folder as a whole (a rename), which a mount point refuses: "
+            f"unmount it, or mount the folder above it instead")
+
+
+#: the kernel's table of this process's mounts (field 5: the mount point, with space, tab, newline, \\ octal-escaped)
+MOUNTINFO = "/proc/self/mountinfo"
+
+
+def is_mount(folder: Path) -> bool:
+    """True when ``folder`` is a mount point: :func:`os.path.ismount`, or listed in ``/proc/self/mountinfo`` (a
+    bind mount of a folder of the same disk, which ``ismount`` cannot tell: the same device, another inode)."""
+    if os.path.ismount(folder):
+        return True
+    try:
+        real = os.path.realpath(folder)
+        with open(MOUNTINFO, encoding="utf-8", errors="surrogateescape") as f:
+            points = [line.split(" ")[4] for line in f if line.count(" ") >= 4]
+    except OSError:
+        return False
+    return any(re.sub(r"\\([0-7]{3})", lambda m: chr(int(m[1], 8)), p) == real for p in points)
 
 
 def refuse_special(target: Path) -> None:

@@ -63,6 +63,8 @@ def check_results_target(root: Path, name: str, keep: Sequence[Path] = ()) -> Pa
         raise InvalidInput(f"{target}: is a symbolic link; new results replace the folder as a whole, so they "
                            f"would not go where it points: remove the link, or choose another results folder "
                            f"(--results NAME)", param="results")
+    if problem := atomic.mount_problem(target, "new results"):    # they were refused at the rename, hours in
+        raise InvalidInput(f"{target}: {problem}", param="results")
     if target.exists() and not target.is_dir():
         raise InvalidInput(f"{target}: cannot write the results folder: a file of that name is in the way "
                            f"(move it, or choose another results folder name)")

@@ -116,7 +116,11 @@ def publish_pair(folder: Path, target: Path, data: Any, draw: Callable[[Path], N
         except OSError as e:        # a full disk names the file asked for, not the hidden stage's
             raise _named_outside(e, stage, folder, {pending: target}) from None
         with stops_deferred():
-            _swap(stage, folder, target, pending)
+            try:
+                _swap(stage, folder, target, pending)
+            except OSError as e:    # named the hidden '.old-' path it was to go to
+                problem = atomic.mount_problem(folder, f"a new {folder.name}/") or e.strerror or str(e)
+                raise InvalidInput(f"{folder}: cannot put the new {folder.name}/ in place ({problem})") from None
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
@@ -136,6 +140,8 @@ def check_pictures_folder(folder: Path) -> None:
     if folder.is_symlink() or (os.path.lexists(folder) and not folder.is_dir()):
         raise InvalidInput(f"{folder}: is {'a symbolic link' if folder.is_symlink() else atomic.path_kind(folder)}; "
                            f"a new selection replaces the folder of its pictures as a whole: remove it")
+    if problem := atomic.mount_problem(folder, "a new selection's pictures"):
+        raise InvalidInput(f"{folder}: {problem}")
     if not _only_pictures(folder):
         other = sorted(p.name for p in folder.iterdir() if not _ours(p.name))
         raise InvalidInput(f"{folder / other[0]}: is not a picture of 'reflectscan select', and a new selection "

@@ -14,8 +14,10 @@ from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
+import pytest
 
 from tests.cli.conftest import ROOT
+from tests.cli.test_bad_input import one_line_error
 
 SCAN = ["scan", "--scanner", "sim:sphere", "--size", "16x8"]
 #: runs a command in a child that SIGKILLs itself right after a rename onto a name starting with ``sys.argv[1]``
@@ -131,3 +133,40 @@ def test_compare_killed_before_its_record_leaves_no_half_pair_and_no_refusal(ses
     assert ran.code == 0, ran.err
     assert (session_copy / "c.exr").is_file() and (session_copy / "c.png").is_file()
     assert not list(session_copy.glob(".pending-*")) and not list(session_copy.glob(".tmp-*"))
+
+
+@pytest.fixture
+def mounted(monkeypatch, tmp_path_factory):
+    """``mounted(*folders)``: those folders are mount points (a bind mount needs root; the check is the table)."""
+    from core.session import atomic
+
+    def mount(*folders: Path) -> None:
+        table = tmp_path_factory.mktemp("proc") / "mountinfo"
+        table.write_text("".join(f"36 35 98:0 / {str(f.resolve()).replace(' ', chr(92) + '040')} rw - ext4 x rw\n"
+                                 for f in folders))
+        monkeypatch.setattr(atomic, "MOUNTINFO", str(table))
+    return mount
+
+
+@pytest.mark.parametrize("command, folder", [(["estimate"], "results"), (["select", "--th1", "30"], "selection"),
+                                             (["residuals"], "results/residuals")])
+def test_a_folder_a_writer_replaces_that_is_a_mount_point_is_refused_before_the_work(session_copy, cli, mounted,
+                                                                                     command, folder):
+    """A bind-mounted ``results/``, ``selection/`` or ``residuals/``: the rename that publishes the new folder
+    failed with "Device or resource busy" after the work (naming a hidden ``.old-`` path for the latter two)."""
+    assert cli(["select", str(session_copy)]).code == 0 and cli(["residuals", str(session_copy)]).code == 0
+    (session_copy / "selection.json").unlink()       # estimate takes every captured light
+    target = session_copy / folder
+    mounted(target)
+    code, _, err = cli([command[0], str(session_copy), *command[1:]])
+    one_line_error(code, err, str(target), "is a mount point", "unmount it", command=command[0])
+    assert "%" not in err          # before any work: no progress line
+
+
+def test_a_mount_point_with_a_space_in_its_name_is_recognised(tmp_path, mounted):
+    from core.session.atomic import is_mount
+    folder = tmp_path / "my results"
+    folder.mkdir()
+    assert not is_mount(folder)
+    mounted(folder)
+    assert is_mount(folder) and not is_mount(tmp_path)
