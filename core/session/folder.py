@@ -225,6 +225,8 @@ class Session:
             raise InvalidSession(self.root / Path(*p.parts), "is a symbolic link that loops back on itself") from None
         if not full.is_relative_to(self.root.resolve()):
             raise InvalidSession(mpath, f"path {rel!r} leads outside the session folder")
+        if problem := jsonio.link_dotdot(self.root, rel, full):
+            raise InvalidSession(mpath, problem)
         return self.root / Path(*p.parts)
 
     @cached_property

@@ -179,8 +179,20 @@ def load(path: str | Path, what: str = "JSON file", max_bytes: int = MAX_BYTES) 
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
-        raise InvalidSession(path, "is not UTF-8 text") from None
+        raise InvalidSession(path, "is not UTF-8 text" + _utf16(data)) from None
+    if "\x00" in text:       # JSON has none; UTF-16 without a byte order mark decodes as UTF-8 with them
+        raise InvalidSession(path, "is not JSON text (it holds NUL characters)" + _utf16(data))
     return loads(text, path)
+
+
+def _utf16(data: bytes) -> str:
+    """What to say of ``data``, undecodable as UTF-8, when it is UTF-16 (another lab's tool on Windows writes it:
+    a byte order mark, or a NUL beside every ASCII character), else ""."""
+    odd, even = data[1:200:2], data[0:200:2]
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff") or (len(data) > 3 and (odd.count(0) > len(odd) // 2
+                                                                     or even.count(0) > len(even) // 2)):
+        return ": it is UTF-16 (as tools on Windows write it); save it as UTF-8"
+    return ""
 
 
 def finite_or_none(obj: Any) -> Any:
@@ -197,3 +209,20 @@ def finite_or_none(obj: Any) -> Any:
 def dumps(obj: Any, **kw: Any) -> str:
     """Strict JSON text: ValueError if ``obj`` holds NaN or Infinity (a bug in the caller)."""
     return json.dumps(obj, allow_nan=False, **kw)
+
+
+def link_dotdot(root: Path, rel: str, full: Path) -> str | None:
+    """Why the manifest path ``rel`` (read as ``full``: its ``..`` taken away by name) is ambiguous, or None: a
+    ``..`` after a symbolic link leads the system (and other labs' readers) to the link target's parent, another
+    file than ours (``textures/../range.exr`` with ``textures`` a link into ``store/tex``)."""
+    parts = rel.replace("\\", "/").split("/")
+    if ".." not in parts:
+        return None
+    try:
+        theirs = (root / Path(*[p for p in parts if p])).resolve()
+    except (RuntimeError, OSError):
+        theirs = None
+    if theirs == full:
+        return None
+    return (f"path {rel!r} goes back ('..') through a symbolic link: this reader opens {full}, the system and other "
+            f"readers {theirs}; give the path without '..'")

@@ -44,7 +44,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"valid     {valid.mean() * 100:.1f} % of pixels ({int(valid.sum())})")
     lights = s.lights
     print(f"captured  {len(lights)} light(s): {', '.join(map(str, lights)) if lights else 'none'}")
-    print(f"selection {'lights ' + ', '.join(map(str, sel['lights'])) if sel else 'none'}")
+    missing = [x for x in sel["lights"] if x not in lights] if sel else []     # estimate refuses it: say so here
+    print(f"selection {'lights ' + ', '.join(map(str, sel['lights'])) if sel else 'none'}"
+          + (f" (not captured: {', '.join(map(str, missing))}; estimate refuses such a selection)" if missing else ""))
     print(f"results   {shown(', '.join(folders)) if folders else 'none'}")
     for name, check in inputs.items():
         print(shown(f"inputs    {name}: {inputs_line(check)}"))

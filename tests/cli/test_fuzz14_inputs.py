@@ -8,6 +8,7 @@ for good in a long-lived window.  ``compare A A`` wrote a difference map of zero
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -149,3 +150,48 @@ def test_checking_every_pixel_holds_one_texture_at_a_time(session_copy, monkeypa
     monkeypatch.setattr(Session, "texture", texture)
     session.validate_pixels()
     assert len(held) == 5 and max(held) == 0
+
+
+def _dotdot_entry(session: Path) -> None:
+    m = json.loads((session / "session.json").read_text())
+    m["textures"][0]["file"] = "textures/../textures/light_00.exr"
+    (session / "session.json").write_text(json.dumps(m))
+
+
+def test_a_manifest_path_going_back_through_a_link_is_refused_naming_both_files(session_copy, cli):
+    """``textures`` a link into ``store/tex``: ``textures/../textures/light_00.exr`` was read (by name) as
+    ``store/tex/light_00.exr``; the system, and other labs' readers, open ``store/textures/light_00.exr``."""
+    import shutil
+    (session_copy / "store").mkdir()
+    shutil.move(session_copy / "textures", session_copy / "store" / "tex")
+    (session_copy / "textures").symlink_to("store/tex")
+    shutil.copytree(session_copy / "store" / "tex", session_copy / "store" / "textures")   # another capture there
+    _dotdot_entry(session_copy)
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, str(session_copy / "session.json"), "through a symbolic link",
+                   str(session_copy.resolve() / "store" / "textures" / "light_00.exr"), command="info")
+
+
+def test_a_manifest_path_going_out_and_back_in_without_a_link_still_reads(session_copy, cli):
+    _dotdot_entry(session_copy)
+    assert cli(["info", str(session_copy)]).code == 0
+
+
+def test_info_says_which_selected_lights_were_not_captured(session_copy, cli):
+    """A ``selection.json`` from another session (or edited) naming lights not captured: ``info`` printed it as
+    fine, and only ``estimate`` refused it."""
+    (session_copy / "selection.json").write_text(json.dumps({"lights": [0, 7, 5, 9]}))
+    ran = cli(["info", str(session_copy)])
+    assert ran.code == 0, ran.err
+    line = next(x for x in ran.out.splitlines() if x.startswith("selection"))
+    assert line == "selection lights 0, 7, 5, 9 (not captured: 7, 9; estimate refuses such a selection)"
+
+
+@pytest.mark.parametrize("encoding", ["utf-16", "utf-16-le", "utf-16-be"])
+def test_a_manifest_in_utf16_is_named_so(session_copy, cli, encoding):
+    """Another lab's tool on Windows wrote ``session.json`` as UTF-16: with a byte order mark it read "is not UTF-8
+    text", without one (big-endian) as UTF-8 with NULs, "Expecting value at line 1, column 1"."""
+    manifest = session_copy / "session.json"
+    manifest.write_bytes(manifest.read_text(encoding="utf-8").encode(encoding))
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, str(manifest), "UTF-16", "save it as UTF-8", command="info")
