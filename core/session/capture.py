@@ -89,6 +89,11 @@ def adopt_pending(root: Path) -> Path | None:
     return path
 
 
+def forget(root: Path) -> None:
+    """Drop the record of ``root`` (a new manifest replaces the session it belonged to; its file stays, unlisted)."""
+    _drop(root / "textures" / PENDING)
+
+
 def _drop(mark: Path) -> None:
     with contextlib.suppress(OSError):
         mark.unlink()

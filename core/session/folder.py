@@ -83,6 +83,7 @@ class Session:
             manifest["object"] = object_info
         manifest.update(extra)
         s = cls(root, manifest, rig)
+        capture.forget(root)        # a record of the session replaced: its texture is no capture of this one
         s.save_manifest()
         return s
 

@@ -170,3 +170,17 @@ def test_a_mount_point_with_a_space_in_its_name_is_recognised(tmp_path, mounted)
     assert not is_mount(folder)
     mounted(folder)
     assert is_mount(folder) and not is_mount(tmp_path)
+
+
+def test_a_record_of_a_session_replaced_is_not_taken_for_a_capture_of_the_new_one(tmp_path, cli):
+    """A killed ``simulate`` left light 5's texture and its record; ``simulate --replace`` made a new session
+    there: the old object's texture is no capture of it, so the next writer must not list it."""
+    out = tmp_path / "s"
+    sim = ["simulate", "sphere", "--size", "16x8", "--lights", "0,5", "--out", str(out)]
+    kill_at("light_05.exr", *sim)
+    assert (out / "textures" / ".pending-texture.json").is_file()
+    assert cli([*sim, "--replace", "--seed", "3"]).code == 0
+    assert cli(["select", str(out)]).code == 0
+    assert listed(out) == {0: "textures/light_00.exr", 5: "textures/light_05-1.exr"}
+    assert not (out / "textures" / ".pending-texture.json").exists()
+    assert (out / "textures" / "light_05.exr").is_file()      # kept, as any unlisted file
