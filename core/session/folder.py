@@ -393,6 +393,7 @@ def _check_manifest(mpath: Path, manifest: Any) -> None:
         if v > MAX_SIDE:
             raise InvalidSession(mpath, f"'{key}' {v} is larger than {MAX_SIDE} pixels")
     if manifest["width"] * manifest["height"] > MAX_PIXELS:
-        raise InvalidSession(mpath, f"{manifest['width']} x {manifest['height']} pixels is more than {MAX_PIXELS}")
+        raise InvalidSession(mpath, f"{manifest['width']} x {manifest['height']} pixels: more than the 8192 x 8192 "
+                                    f"({MAX_PIXELS} pixels) a session may have (every command holds several)")
     if "object" in manifest and not isinstance(manifest["object"], (dict, str)):
         raise InvalidSession(mpath, "'object' must be a JSON object")

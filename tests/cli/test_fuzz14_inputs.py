@@ -195,3 +195,16 @@ def test_a_manifest_in_utf16_is_named_so(session_copy, cli, encoding):
     manifest.write_bytes(manifest.read_text(encoding="utf-8").encode(encoding))
     code, _, err = cli(["info", str(session_copy)])
     one_line_error(code, err, str(manifest), "UTF-16", "save it as UTF-8", command="info")
+
+
+@pytest.mark.parametrize("command", [["info"], ["estimate"], ["select"],
+                                     ["export", "--format", "ply", "--out", "x.ply"]])
+def test_a_session_larger_than_any_command_holds_is_refused_before_the_work(session_copy, cli, command):
+    """A 16384 x 8192 manifest (another lab's panorama scanner): one line naming session.json and the limit,
+    before a pixel is read ("16384 x 8192 pixels is more than 67108864" named no limit of ours)."""
+    manifest = session_copy / "session.json"
+    m = json.loads(manifest.read_text())
+    m["width"], m["height"] = 16384, 8192
+    manifest.write_text(json.dumps(m))
+    code, _, err = cli([command[0], str(session_copy), *command[1:]])
+    one_line_error(code, err, str(manifest), "16384 x 8192", "more than the 8192 x 8192", command=command[0])
