@@ -83,6 +83,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 #: arguments that name a file or folder: an empty one is refused (``--out ""`` scanned into the current folder)
 PATH_ARGUMENTS = {"session", "out", "rig", "reference", "screenshot", "results", "a", "b", "object"}
+#: arguments that name a file to write, by command: a trailing slash (a folder's name) is refused (``render --out
+#: x.png/`` wrote the file x.png, ``compare --out figs/`` wrote figs.exr and figs.png beside the folder meant)
+FILE_OUTPUTS = {"render": "out", "export": "out", "compare": "out", "gui": "screenshot"}
 #: arguments that take a comma-separated list: an empty item is refused (``--faults ,,,`` was no fault, exit 0)
 LIST_ARGUMENTS = {"lights", "faults", "objects", "sweep_objects", "light"}
 
@@ -101,6 +104,11 @@ def _check_text(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         paths = [v for v in values if isinstance(v, str)] if dest in PATH_ARGUMENTS else []
         if any(not v.strip() for v in paths):
             parser.error(f"argument {names.get(dest, dest)}: is empty: give a file or folder ('.' is the current one)")
+        if FILE_OUTPUTS.get(getattr(args, "command", "")) == dest and isinstance(value, str) \
+                and value.rstrip().endswith(("/", "\\")):
+            stem = (value.rstrip().rstrip("/\\") or "x") + ("/NAME" if args.command == "compare" else "")
+            parser.error(f"argument {names.get(dest, dest)}: {value!r} ends in a slash, the name of a folder; give "
+                         f"the name of the file to write (e.g. {stem})")
         for v in paths:
             if not _utf8(v):    # OpenImageIO's binding raised a TypeError traceback on such a name
                 parser.error(f"argument {names.get(dest, dest)}: {v!r} is not valid UTF-8 (bytes of another "

@@ -208,3 +208,15 @@ def test_a_session_larger_than_any_command_holds_is_refused_before_the_work(sess
     manifest.write_text(json.dumps(m))
     code, _, err = cli([command[0], str(session_copy), *command[1:]])
     one_line_error(code, err, str(manifest), "16384 x 8192", "more than the 8192 x 8192", command=command[0])
+
+
+@pytest.mark.parametrize("argv, out", [(["render", "--light", "0,0,200", "--size", "8x8"], "x.png/"),
+                                       (["export", "--format", "ply"], "x.ply/"),
+                                       (["compare", "results", "ground_truth"], "figs/")])
+def test_a_file_to_write_named_with_a_trailing_slash_is_refused(session_copy, tmp_path, cli, argv, out):
+    """``render --out x.png/`` (a folder's name) wrote the file ``x.png``; ``compare --out figs/`` wrote
+    ``figs.exr`` and ``figs.png`` beside the folder meant."""
+    target = out if argv[0] == "compare" else f"{tmp_path}/{out}"
+    code, _, err = cli([argv[0], str(session_copy), *argv[1:], "--out", target])
+    one_line_error(code, err, "--out", "ends in a slash", command=argv[0])
+    assert not list(tmp_path.glob("x.*")) and not list(session_copy.glob("figs*"))
