@@ -17,6 +17,7 @@ import numpy as np
 
 from core.errors import InvalidInput
 from core.progress import Progress
+from core.session import atomic
 from core.session.folder import Session
 from core.session.stages import clean_stale_stages, make_stage
 
@@ -59,6 +60,9 @@ def copy_job(src: str | Path, dest: str | Path) -> Generator[Progress, None, Pat
     if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):
         raise InvalidInput(f"{dest}: {'folder exists and is not empty' if dest.is_dir() else 'is a file'}; "
                            "choose an empty or new folder")
+    if dest.is_dir() and atomic.is_mount(dest):     # an empty USB stick: copied beside it, then "Device busy"
+        raise InvalidInput(f"{dest}: is a mount point (a disk of its own); the copy is renamed into place as a "
+                           f"whole, which a mount point refuses: choose a new folder inside it")
     files = sorted(p for p in src.rglob("*") if p.is_file())
     dest.parent.mkdir(parents=True, exist_ok=True)
     clean_stale_stages(dest.parent, "saveas")

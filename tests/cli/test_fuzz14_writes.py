@@ -184,3 +184,19 @@ def test_a_record_of_a_session_replaced_is_not_taken_for_a_capture_of_the_new_on
     assert listed(out) == {0: "textures/light_00.exr", 5: "textures/light_05-1.exr"}
     assert not (out / "textures" / ".pending-texture.json").exists()
     assert (out / "textures" / "light_05.exr").is_file()      # kept, as any unlisted file
+
+
+def test_a_save_as_onto_an_empty_mount_point_is_refused_before_copying(session_copy, tmp_path, mounted):
+    """The window's *Save as* onto an empty USB stick's folder: the copy went into a stage beside it, then the
+    rename onto the mount point failed ("Device or resource busy")."""
+    from core.errors import InvalidInput
+    from core.progress import run
+    from core.session import copy_job
+    usb = tmp_path / "usb"
+    usb.mkdir()
+    mounted(usb)
+    with pytest.raises(InvalidInput, match=r"usb: is a mount point .* choose a new folder inside it"):
+        run(copy_job(session_copy, usb))
+    assert not list(tmp_path.glob(".tmp-*")) and not list(usb.iterdir())
+    run(copy_job(session_copy, usb / "cup"))
+    assert (usb / "cup" / "session.json").is_file()
