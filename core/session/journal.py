@@ -12,6 +12,7 @@ leaves only hidden temporaries (the old files whole); a kill after it is complet
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path, PurePosixPath
@@ -66,7 +67,14 @@ def replay(root: Path, listed: Sequence[Path] = ()) -> list[Path]:
         pairs = []
     own = {p.resolve() for p in listed}
     safe = [[s, t] for s, t in pairs if _is_stage_of(root, s, t) and (root / t).resolve() not in own]
-    done = _run(root, safe)
+    done = []
+    for s, t in safe:
+        try:
+            done += _run(root, [[s, t]])
+        except OSError as e:     # a folder put where the file goes, meanwhile: it stays, the new file goes
+            logging.getLogger("reflectscan").warning(f"warning: {root / t}: the new file a stopped writer left "
+                                                     f"for it could not be put in place ({e.strerror or e}); "
+                                                     f"it is dropped")
     with contextlib.suppress(OSError):
         path.unlink()
     return done

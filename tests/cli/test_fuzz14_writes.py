@@ -200,3 +200,17 @@ def test_a_save_as_onto_an_empty_mount_point_is_refused_before_copying(session_c
     assert not list(tmp_path.glob(".tmp-*")) and not list(usb.iterdir())
     run(copy_job(session_copy, usb / "cup"))
     assert (usb / "cup" / "session.json").is_file()
+
+
+def test_a_recorded_rename_that_cannot_be_done_is_one_warning_and_the_writer_goes_on(session_copy, cli):
+    """A folder put where the killed compare's file goes: the next writer says so in one line and runs."""
+    compare = ["compare", str(session_copy), "results", "ground_truth"]
+    kill_at("c.exr", *compare, "--out", "c")
+    (session_copy / "c.png").mkdir()
+    (session_copy / "c.png" / "mine.txt").write_text("mine")
+    ran = cli([*compare, "--out", "d"])
+    assert ran.code == 0, ran.err
+    warning = [x for x in ran.err.splitlines() if x.startswith("warning:")]
+    assert len(warning) == 1 and "c.png" in warning[0] and "could not be put in place" in warning[0], ran.err
+    assert (session_copy / "c.png" / "mine.txt").read_text() == "mine"
+    assert not (session_copy / ".pending-renames.json").exists()
