@@ -26,8 +26,8 @@ from pathlib import Path
 
 from core.errors import InvalidInput, ReflectScanError
 from core.session import jsonio
+from core.session.adopt import adopt_pending
 from core.session.atomic import parent_problem
-from core.session.capture import adopt_pending
 from core.session.journal import replay
 from core.session.swap import finish_pending
 
