@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidRig, InvalidSession
-from core.session import atomic, images, jsonio, swap
+from core.session import atomic, capture, images, jsonio, swap
 from core.session.consistency import check_lights_outside, check_range_in_view
 from core.session.rig import Rig
 from core.session.values import check_estimated, check_map, check_radiance
@@ -83,6 +83,7 @@ class Session:
             manifest["object"] = object_info
         manifest.update(extra)
         s = cls(root, manifest, rig)
+        capture.forget(root)        # a record of the session replaced: its texture is no capture of this one
         s.save_manifest()
         return s
 
@@ -112,7 +113,8 @@ class Session:
         self.rig.check_light(light)
         self._check_shape(image, 3, f"texture of light {light}")
         rel = self._texture_file(int(light))
-        with swap.stops_deferred():     # a stop between the two writes left the texture unlisted, for good
+        # a stop between the two writes waits; a kill there is completed by the next writer (core.session.capture)
+        with swap.stops_deferred(), capture.announced(self.root, int(light), rel):
             images.write_exr(self.root / rel, image, RGB)
             entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
             entries.append({"light": int(light), "file": rel})
@@ -224,6 +226,8 @@ class Session:
             raise InvalidSession(self.root / Path(*p.parts), "is a symbolic link that loops back on itself") from None
         if not full.is_relative_to(self.root.resolve()):
             raise InvalidSession(mpath, f"path {rel!r} leads outside the session folder")
+        if problem := jsonio.link_dotdot(self.root, rel, full):
+            raise InvalidSession(mpath, problem)
         return self.root / Path(*p.parts)
 
     @cached_property
@@ -287,11 +291,12 @@ class Session:
         return self._textures[light]
 
     def validate_pixels(self) -> None:
-        """Load every image once, so that every pixel-level problem is raised now."""
+        """Load every image once, so that every pixel-level problem is raised now (one texture held at a time:
+        all of them were, 48 GB for 60 lights of 8192 x 8192)."""
         _ = self.valid
         for light in self.lights:
             self.texture(light)
-        self._textures.clear()
+            self._textures.pop(light, None)
 
     # ------------------------------------------------------------- results
     def selection(self) -> dict[str, Any] | None:
@@ -388,6 +393,7 @@ def _check_manifest(mpath: Path, manifest: Any) -> None:
         if v > MAX_SIDE:
             raise InvalidSession(mpath, f"'{key}' {v} is larger than {MAX_SIDE} pixels")
     if manifest["width"] * manifest["height"] > MAX_PIXELS:
-        raise InvalidSession(mpath, f"{manifest['width']} x {manifest['height']} pixels is more than {MAX_PIXELS}")
+        raise InvalidSession(mpath, f"{manifest['width']} x {manifest['height']} pixels: more than the 8192 x 8192 "
+                                    f"({MAX_PIXELS} pixels) a session may have (every command holds several)")
     if "object" in manifest and not isinstance(manifest["object"], (dict, str)):
         raise InvalidSession(mpath, "'object' must be a JSON object")
