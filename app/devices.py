@@ -50,17 +50,32 @@ def open_mover(spec: DeviceSpec, rig: Rig, *, rate_mm_s: float = 2000.0, homing_
     return GrblMover.open(spec.arg, rig, **kw)
 
 
-def startup_devices(scanner: str, mover: str, size: str) -> tuple[Scanner, DeviceSpec, DeviceSpec]:
-    """The scanner of ``--scanner`` (opened, ``--size`` if simulated) and the parsed scanner and mover specs.
+def rig_of(scanner: Scanner, rig: Rig) -> Rig:
+    """The rig the light mover drives with ``scanner``: the simulator's own, else ``rig`` at the scanner's width."""
+    src = getattr(scanner, "source", None)
+    if src is not None and getattr(src, "rig", None) is not None:
+        return src.rig
+    return rig.with_width(scanner.identify().width)
+
+
+def startup_devices(scanner: str, mover: str, size: str) -> tuple[Scanner, LightMover, DeviceSpec, DeviceSpec]:
+    """The devices of ``--scanner`` (``--size`` if simulated) and ``--mover``, opened, and their parsed specs.
 
     Raises a :class:`core.errors.ReflectScanError` naming the option or the device: a bad spec or size, or a
-    port that does not open (``python -m app`` printed a traceback for each; ``reflectscan gui`` one line).
+    port that does not open (``python -m app`` printed a traceback for each; a mover's port was reported in
+    the window while a scanner's was one line).  The scanner is closed again when the mover does not open.
     """
     from hardware.device_spec import parse_spec
     from reflectscan.options import sim_size
 
     sspec, mspec = parse_spec(scanner, "--scanner"), parse_spec(mover, "--mover", sim_arg=False)
-    return open_scanner(sspec, size=sim_size(size)), sspec, mspec
+    size_wh = sim_size(size)
+    opened = open_scanner(sspec, size=size_wh)
+    try:
+        return opened, open_mover(mspec, rig_of(opened, Rig.load())), sspec, mspec
+    except BaseException:
+        opened.close()
+        raise
 
 
 def list_ports() -> list[tuple[str, str]]:

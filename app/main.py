@@ -363,15 +363,16 @@ def main(argv: list[str] | None = None) -> int:
     from app.devices import startup_devices
     from core.errors import ReflectScanError
 
+    devices: Any = None
     args = parse_args(argv)
     from app.screenshot import check_screenshot_args, light_problem
     # checked before any window opens (a bad --light raised out of main() with a traceback)
     problem = check_screenshot_args(args) if args.screenshot else light_problem(args.light)
     try:
-        scanner, sspec, mspec = (None, None, None) if problem else startup_devices(args.scanner, args.mover, args.size)
+        devices = None if problem else startup_devices(args.scanner, args.mover, args.size)
     except ReflectScanError as e:       # a bad --scanner, --mover or --size, a port that does not open
         problem = str(e)
-    if problem or scanner is None:
+    if problem or devices is None:
         print(f"reflectscan gui: error: {problem}", file=sys.stderr)
         return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -380,9 +381,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.screenshot:                 # a fresh layout, not the operator's saved one
         from app.screenshot import fresh_settings
         settings = fresh_settings()
-    win = build(scanner, None, object_name=sspec.arg or "duck", settings=settings)
+    scanner, mover, sspec, mspec = devices
+    win = build(scanner, mover, object_name=sspec.arg or "duck", settings=settings)
     win.devices.show_specs(sspec, mspec)  # Reconnect reopens these (the pickers said sim:duck: a serial scanner
-    win.rig.connect_mover(mspec)        # lost was replaced by a simulated one)
+                                        # lost was replaced by a simulated one)
     hook = ExceptHook(win.notifier).install()
     if args.light:
         from core.relight import parse_light

@@ -20,7 +20,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from app.device_jobs import Column, ColumnTap, tapped
-from app.devices import DeviceSpec, open_mover, open_scanner
+from app.devices import DeviceSpec, open_mover, open_scanner, rig_of
 from app.jobs import VIEW_KINDS, Jobs
 from app.notify import Notifier
 from core.errors import Cancelled, InvalidInput
@@ -107,11 +107,7 @@ class RigController(QObject):
         if self.scanner is not None and self.scanner is not scanner:
             self.scanner.close()
         self.scanner = scanner
-        src = getattr(scanner, "source", None)
-        if src is not None and getattr(src, "rig", None) is not None:
-            self.rig = src.rig
-        else:
-            self.rig = self.rig.with_width(scanner.identify().width)
+        self.rig = rig_of(scanner, self.rig)
         log.info("scanner connected: %s", scanner.name)
         self.devices_changed.emit()
 

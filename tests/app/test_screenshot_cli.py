@@ -101,12 +101,14 @@ def test_python_m_app_refuses_an_option_given_twice(capsys: pytest.CaptureFixtur
 
 
 @pytest.mark.parametrize("args, names", [(["--scanner", "serial:/dev/reflectscan-none"], "/dev/reflectscan-none"),
+                                         (["--mover", "serial:/dev/reflectscan-gone"], "/dev/reflectscan-gone"),
                                          (["--scanner", "laser"], "--scanner"), (["--mover", "sim:duck"], "--mover"),
                                          (["--size", "abc"], "--size")])
 def test_python_m_app_refuses_a_bad_device_or_size_in_one_line(capsys: pytest.CaptureFixture[str], args: list[str],
                                                                names: str) -> None:
     """``python -m app --scanner serial:PORT`` with a port that does not open (or a bad spec or size) raised a
-    traceback out of main(); ``reflectscan gui`` said it in one line. Now both do, exit 2, before any window."""
+    traceback out of main(); ``reflectscan gui`` said it in one line. Now both do, exit 2, before any window.
+    A mover's port that does not open was reported inside the window (the scanner's was one line): now the same."""
     from app.main import main
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
