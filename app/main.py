@@ -31,6 +31,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.availability import install as install_availability
 from app.candidates import CandidatePanel
 from app.coverage import CoveragePanel
 from app.estimation_ui import add_estimation
@@ -128,7 +129,8 @@ class MainWindow(QMainWindow):
             self.addDockWidget(area, d)
             self.docks[name] = d
         self._add_relight()
-        self._default_layout()
+        default_layout(self)            # narrow dock columns, a short log: the 3-D view gets the room left
+        fit_columns(self)               # (a saved layout overrides them)
         self._build_menus()
         self.status = self.statusBar()
         jobs.progress.connect(lambda k, stage, d, t: self.status.showMessage(f"{k}: {stage} {d}/{t}"))
@@ -204,11 +206,6 @@ class MainWindow(QMainWindow):
         dlg.show()
         dlg.raise_()
         return dlg
-
-    def _default_layout(self) -> None:
-        """Narrow dock columns and a short log, so the 3-D view gets the room left (a saved layout overrides them)."""
-        default_layout(self)
-        fit_columns(self)
 
     # ------------------------------------------------------------ menus
     def _action(self, menu: QMenu, text: str, slot: Any, shortcut: Any = None) -> QAction:
@@ -318,8 +315,8 @@ class MainWindow(QMainWindow):
         """Save the layout, stop and wait for every job, close the 3-D view."""
         self.settings.setValue("geometry", self.saveGeometry())
         self.settings.setValue("window_state", self.saveState())
-        self.settings.setValue("scanner_port", self.devices.scanner_port.currentText())
-        self.settings.setValue("mover_port", self.devices.mover_port.currentText())
+        for key, box in (("scanner_port", self.devices.scanner_port), ("mover_port", self.devices.mover_port)):
+            self.settings.setValue(key, box.currentText())
         self.settings.sync()
         if not self.jobs.shutdown(10000):
             log.error("a job did not end within 10 s of the cancel; closing anyway")
@@ -341,6 +338,7 @@ def build(scanner: Scanner | None = None, mover: LightMover | None = None, *, se
     for obj in (jobs, notifier, rig, selection):
         obj.setParent(win)
     add_estimation(win)
+    install_availability(win)           # last: its slots run after the panels' own (a job row's start button)
     return win
 
 
@@ -363,8 +361,7 @@ def main(argv: list[str] | None = None) -> int:
     from app.devices import startup_devices
     from core.errors import ReflectScanError
 
-    devices: Any = None
-    args = parse_args(argv)
+    args, devices = parse_args(argv), None
     from app.screenshot import check_screenshot_args, light_problem
     # checked before any window opens (a bad --light raised out of main() with a traceback)
     problem = check_screenshot_args(args) if args.screenshot else light_problem(args.light)
@@ -383,8 +380,7 @@ def main(argv: list[str] | None = None) -> int:
         settings = fresh_settings()
     scanner, mover, sspec, mspec = devices
     win = build(scanner, mover, object_name=sspec.arg or "duck", settings=settings)
-    win.devices.show_specs(sspec, mspec)  # Reconnect reopens these (the pickers said sim:duck: a serial scanner
-                                        # lost was replaced by a simulated one)
+    win.devices.show_specs(sspec, mspec)  # Reconnect reopens these (the pickers said sim:duck whatever was opened)
     hook = ExceptHook(win.notifier).install()
     if args.light:
         from core.relight import parse_light

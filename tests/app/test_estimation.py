@@ -139,7 +139,8 @@ def test_cancel_stops_at_once_and_keeps_the_previous_results(qtbot: Any, make_wi
         win.estimation_panel.row.start.click()
         assert bar.value() == 0 and bar.format() == "starting"
     wait_end(qtbot, win, "estimate", win.estimation_panel.row.cancel.click)
-    win.scan.capture_row.start.click()                       # no devices connected
+    assert not win.scan.capture_row.start.isEnabled()        # no devices connected: disabled, and asked anyway
+    win.rig.capture(win.selection.lights)
     assert ERROR_BG in win.problem_bar.styleSheet() and "scanner" in win.problem_bar.text.text()
 
 
