@@ -14,6 +14,7 @@ from PySide6.QtCore import QPointF, QSize, Qt
 from PySide6.QtGui import QColor, QImage, QPainter, QPaintEvent, QPen, QPixmap, QPolygonF
 from PySide6.QtWidgets import QGridLayout, QLabel, QSizePolicy, QWidget
 
+from app.panels import saved_line
 from app.selection_controller import Reference, SelectionController
 from core.selection import COLOURS, Step, count_map_image
 
@@ -161,7 +162,9 @@ class CoveragePanel(QWidget):
         for lab, text in ((self.diffuse_map, "diffuse-only coverage"), (self.specular_map, "strong-specular coverage")):
             lab.setPixmap(QPixmap())
             lab.setText(text)
-        self.caption.setText("run the selection to see the coverage")
+        saved = saved_line(self.selection.saved)      # a reopened session's selection: its lights, not its maps
+        self.caption.setText(f"{saved}; run the selection to see its coverage" if saved else
+                             "run the selection to see the coverage")
 
     def _show(self, diffuse: list[float], specular: list[float], last: Step, what: str) -> None:
         """Curves of the selected ratios, the maps and caption of the ``last`` step."""

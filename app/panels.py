@@ -156,6 +156,19 @@ def say(label: QLabel, text: str) -> None:
     label.setVisible(bool(text))
 
 
+def saved_line(saved: dict | None) -> str:
+    """What a session's ``selection.json`` chose: ``saved selection: 6 light(s) [..]: diffuse 99.1 %, ...``."""
+    if not saved:
+        return ""
+    lights = [int(x) for x in saved["lights"]]
+    head = f"saved selection: {len(lights)} light(s) {lights}"
+    with contextlib.suppress(TypeError, ValueError, AttributeError, KeyError, IndexError):   # ratios unreadable
+        last = saved["steps"][-1]
+        return f"{head}: diffuse {100 * float(last['diffuse_ratio']):.1f} %, " \
+               f"specular {100 * float(last['specular_ratio']):.1f} %"
+    return head
+
+
 class JobRow(QWidget):
     """A start button, a progress bar and a cancel button for one job kind."""
 
@@ -291,7 +304,7 @@ class SelectionPanel(QWidget):
         if steps:
             self._show_step(steps[-1])
         else:
-            self.result.clear()
+            self.result.setText(saved_line(self.selection.saved))     # a reopened session's selection, or none
             self.bar.reset()
 
     def _show_step(self, s: Step) -> None:

@@ -171,6 +171,7 @@ class SelectionController(QObject):
         self.normal_window = NORMAL_WINDOW
         self.excluded: set[int] = set()
         self.steps: list[Step] = []
+        self.saved: dict[str, Any] | None = None      # the session's selection.json, until a run replaces it
         self.selection: Selection | None = None
         self.ref: Reference | None = None
         self._gate: Gate | None = None
@@ -182,8 +183,10 @@ class SelectionController(QObject):
     # -------------------------------------------------------------- state
     @property
     def lights(self) -> list[int]:
-        """The lights chosen so far, in selection order."""
-        return [s.light for s in self.steps]
+        """The lights chosen so far, in selection order (before any run: those of the session's ``selection.json``)."""
+        if self.steps or self.saved is None:
+            return [s.light for s in self.steps]
+        return [int(x) for x in self.saved["lights"]]
 
     def set_session(self, session: Session | None) -> None:
         """Use ``session``; its range scan is predicted on the next step or run.
@@ -210,6 +213,7 @@ class SelectionController(QObject):
         # another session: the views drop the last one's steps and exclusions (its coverage, its result line
         # and its excluded lights had stayed, and the exclusions were applied to the next session's run)
         self.excluded = set(int(x) for x in prev.get("excluded", [])) if prev is not None else set()
+        self.saved = prev if prev is not None and prev["lights"] else None   # shown (it was not) until a run
         self.excluded_changed.emit(set(self.excluded))
         self.steps_replaced.emit([])
 
@@ -332,7 +336,7 @@ class SelectionController(QObject):
     def _start(self, mode: str) -> None:
         assert self.prediction is not None
         meas = self.prediction.measurability.with_thresholds(self.th1, self.th2)
-        self.steps, self.selection = [], None
+        self.steps, self.selection, self.saved = [], None, None
         self._gate = gate = Gate(self.pace_s)
         gate.run() if mode == "run" else gate.step()
         self.jobs.start("selection", live_greedy, meas, self.tr, set(self.excluded), gate, self.prune,

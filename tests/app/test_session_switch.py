@@ -81,3 +81,30 @@ def test_the_estimation_settings_of_the_last_run_come_back_at_the_next_start(qtb
     settings.setValue("estimation", "{not json")                 # a damaged entry: the defaults, no error
     third = make_window(None, None).estimation_panel
     assert third.method.currentText() == "refined" and third.specular_passes.value() == 1
+
+
+def test_a_reopened_session_shows_its_saved_selection(qtbot: Any, make_window: Any, tmp_path: Path) -> None:
+    """A reopened session showed its exclusions but not the lights of its selection.json; now both, until a run."""
+    a = range_only_duck(tmp_path / "a")
+    b = Path(shutil.copytree(a, tmp_path / "b"))
+    win = make_window(None, None)
+    assert open_wait(qtbot, win, a)
+    win.selection.toggle_excluded(24)
+    wait_job(qtbot, win, "selection", win.selection_panel.run_button.click)
+    chosen, line = win.selection.lights, win.selection_panel.result.text()
+    assert chosen and (a / "selection.json").is_file()
+    assert open_wait(qtbot, win, b)
+    assert win.selection.lights == [] and win.selection_panel.result.text() == ""
+    assert open_wait(qtbot, win, a)
+    assert win.selection.excluded == {24} and win.selection.lights == chosen          # the lights were not shown
+    shown = win.selection_panel.result.text()
+    assert shown == "saved selection: " + line, (shown, line)                         # same numbers, said saved
+    assert win.coverage.caption.text() == f"{shown}; run the selection to see its coverage"
+    assert "needs the scanner" in win.scan.capture_row.start.toolTip()               # the lights are there
+    with qtbot.waitSignal(win.selection.step, timeout=20000):                      # a run replaces them
+        win.selection_panel.step_button.click()
+    win.selection.stop()
+    qtbot.waitUntil(lambda: not win.jobs.busy("selection"), timeout=20000)
+    assert win.selection.saved is None and win.selection.lights == [st.light for st in win.selection.steps]
+    assert len(win.selection.lights) == 1                     # (its first pick may be one the pruned run dropped)
+    assert not win.selection_panel.result.text().startswith("saved")
