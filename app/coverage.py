@@ -10,7 +10,7 @@ all-candidate ratio as a dashed line; drawn with QPainter.
 from __future__ import annotations
 
 import numpy as np
-from PySide6.QtCore import QPointF, QSize, Qt
+from PySide6.QtCore import QPointF, QRect, QSize, Qt
 from PySide6.QtGui import QColor, QImage, QPainter, QPaintEvent, QPen, QPixmap, QPolygonF
 from PySide6.QtWidgets import QGridLayout, QLabel, QSizePolicy, QWidget
 
@@ -71,8 +71,16 @@ class CurvePlot(QWidget):
     def sizeHint(self) -> QSize:
         return QSize(280, 170)
 
+    def title_rect(self) -> QRect:
+        """Where the title is drawn: wrapped to the width, centred (one line, cut at both ends, in a narrow dock)."""
+        flags = Qt.AlignmentFlag.AlignHCenter | Qt.AlignmentFlag.AlignTop | Qt.TextFlag.TextWordWrap
+        return self.fontMetrics().boundingRect(QRect(2, 2, max(1, self.width() - 4), 10 * self.height()), flags,
+                                               self.title)
+
     def _to_px(self, k: float, r: float) -> QPointF:
-        left, right, top, bottom = 34.0, self.width() - 8.0, 20.0, self.height() - 20.0
+        """Widget position of ratio ``r`` after ``k`` lights (the top below the title's lines), px."""
+        top = max(20.0, self.title_rect().bottom() + 8.0)
+        left, right, bottom = 34.0, self.width() - 8.0, self.height() - 20.0
         return QPointF(left + k * (right - left) / max(1, self.n_max), bottom - r * (bottom - top))
 
     def paintEvent(self, e: QPaintEvent) -> None:
@@ -80,8 +88,7 @@ class CurvePlot(QWidget):
         p.setRenderHint(QPainter.RenderHint.Antialiasing)
         p.fillRect(self.rect(), QColor(255, 255, 255))
         p.setPen(QColor(0, 0, 0))
-        p.drawText(self.rect().adjusted(0, 2, 0, 0), Qt.AlignmentFlag.AlignHCenter | Qt.AlignmentFlag.AlignTop,
-                   self.title)
+        p.drawText(self.title_rect(), Qt.AlignmentFlag.AlignHCenter | Qt.TextFlag.TextWordWrap, self.title)
         for g in range(0, 11):
             a, b = self._to_px(0, g / 10), self._to_px(self.n_max, g / 10)
             p.setPen(QColor(150, 150, 150) if g in (0, 10) else QColor(215, 215, 215))

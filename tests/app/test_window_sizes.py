@@ -17,6 +17,28 @@ from tests.app.test_workflow import open_wait, wait_job
 TIMEOUT = 60000
 
 
+def title_fits(curve: Any) -> None:
+    """The curve's title lies within the plot's width and above its top line (one line, it was cut at both ends
+    of a narrow plot: 'seen strongly specular >= 2x' at 1024 x 700)."""
+    r = curve.title_rect()
+    assert r.left() >= 0 and r.right() < curve.width(), (curve.title, r, curve.width())
+    assert curve._to_px(0, 1.0).y() > r.bottom(), (curve.title, r)
+    assert curve._to_px(0, 0.0).y() - curve._to_px(0, 1.0).y() >= 40          # room left for the curve
+
+
+def test_a_narrow_curve_wraps_its_title(qtbot: Any) -> None:
+    from app.coverage import CurvePlot
+    curve = CurvePlot("seen strongly specular >= 2x")
+    qtbot.addWidget(curve)
+    curve.resize(130, 130)
+    assert curve.fontMetrics().horizontalAdvance(curve.title) > 126     # one line: cut
+    title_fits(curve)
+    assert curve.title_rect().height() >= 2 * curve.fontMetrics().lineSpacing() - 1
+    curve.resize(400, 170)
+    title_fits(curve)
+    assert curve.title_rect().height() < 2 * curve.fontMetrics().lineSpacing()       # wide: one line
+
+
 def test_the_window_takes_1024_x_700_and_leaves_panels_whole_at_1280_x_860(qtbot: Any, make_window: Any,
                                                                             tmp_path: Path) -> None:
     folder = simulate(tmp_path / "duck", size=(128, 64))        # 8 textures and the simulator's ground truth
@@ -36,6 +58,10 @@ def test_the_window_takes_1024_x_700_and_leaves_panels_whole_at_1280_x_860(qtbot
         assert win.size().toTuple() == size
         assert win.minimumSizeHint().width() <= 1024 and win.minimumSizeHint().height() <= 700
         assert win.view.width() >= 250                            # the 3-D view keeps some room
+        win.docks["coverage"].raise_()
+        qtbot.wait(200)
+        for curve in (win.coverage.diffuse_curve, win.coverage.specular_curve):
+            title_fits(curve)
     win.docks["coverage"].raise_()
     qtbot.wait(200)
     # the coverage panel within its dock (its caption had widened it past the dock) and its maps whole, not
