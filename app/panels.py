@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import re
 from pathlib import Path
 
 from PySide6.QtCore import QObject, Signal
@@ -335,6 +336,12 @@ class SelectionPanel(QWidget):
             self.bar.setFormat(f"{stage}: %p %")
 
 
+def home_as_tilde(text: str) -> str:
+    """``text`` with each path under the home folder written ``~/...``, as the scan panel names the session."""
+    home = str(Path.home()).rstrip("/")
+    return re.sub(rf"(?<![\w/.~-]){re.escape(home)}(?=/)", "~", text) if home else text
+
+
 class _Records(QObject):
     record = Signal(str)
 
@@ -353,14 +360,14 @@ class _LogBridge(logging.Handler):
 
 
 class LogPanel(QPlainTextEdit):
-    """The application log (logger ``reflectscan``), newest line last."""
+    """The application log (logger ``reflectscan``), newest line last; paths under the home folder as ``~/...``."""
 
     def __init__(self, parent: QWidget | None = None):
         super().__init__(parent)
         self.setReadOnly(True)
         self.setMaximumBlockCount(5000)
         self.bridge = _LogBridge()
-        self.bridge.signals.record.connect(self.appendPlainText)
+        self.bridge.signals.record.connect(lambda line: self.appendPlainText(home_as_tilde(line)))
         self.logger = logging.getLogger("reflectscan")
         self.logger.addHandler(self.bridge)
         if self.logger.level == logging.NOTSET or self.logger.level > logging.INFO:

@@ -108,3 +108,17 @@ def test_a_reopened_session_shows_its_saved_selection(qtbot: Any, make_window: A
     assert win.selection.saved is None and win.selection.lights == [st.light for st in win.selection.steps]
     assert len(win.selection.lights) == 1                     # (its first pick may be one the pruned run dropped)
     assert not win.selection_panel.result.text().startswith("saved")
+
+
+def test_the_log_names_paths_under_the_home_folder_with_a_tilde(qtbot: Any, make_window: Any, tmp_path: Path,
+                                                                monkeypatch: Any) -> None:
+    """The log spelt every session path out whole (docs/images/window.png showed /tmp/pytest-.../sessions/...)
+    while the scan panel wrote ~/...; it writes ~/ too (the handler's record and the file log keep the whole path)."""
+    import logging
+    monkeypatch.setenv("HOME", str(tmp_path / "op"))
+    win = make_window(None, None)
+    logging.getLogger("reflectscan.app").info("wrote %s and %s", tmp_path / "op" / "s" / "selection.json",
+                                              tmp_path / "op2" / "x")
+    qtbot.waitUntil(lambda: "wrote" in win.log_panel.toPlainText(), timeout=5000)
+    line = win.log_panel.toPlainText().splitlines()[-1]
+    assert line.endswith(f"wrote ~/s/selection.json and {tmp_path / 'op2' / 'x'}"), line
