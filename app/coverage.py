@@ -65,6 +65,7 @@ class CurvePlot(QWidget):
         self.reference: list[float] = []
         self.level: float | None = None
         self.n_max = 60
+        self.peers: list[CurvePlot] = []          # plots beside this one: their 100 % lines at one height
         self.setMinimumSize(160, 130)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
 
@@ -79,7 +80,7 @@ class CurvePlot(QWidget):
 
     def _to_px(self, k: float, r: float) -> QPointF:
         """Widget position of ratio ``r`` after ``k`` lights (the top below the title's lines), px."""
-        top = max(20.0, self.title_rect().bottom() + 8.0)
+        top = max(20.0, max(c.title_rect().bottom() for c in (self, *self.peers)) + 8.0)   # level with the peers
         left, right, bottom = 34.0, self.width() - 8.0, self.height() - 20.0
         return QPointF(left + k * (right - left) / max(1, self.n_max), bottom - r * (bottom - top))
 
@@ -134,6 +135,7 @@ class CoveragePanel(QWidget):
             lay.addWidget(head, 0, col)
         lay.addWidget(self.diffuse_map, 1, 0)
         lay.addWidget(self.specular_map, 1, 1)
+        self.diffuse_curve.peers, self.specular_curve.peers = [self.specular_curve], [self.diffuse_curve]
         lay.addWidget(self.diffuse_curve, 2, 0)
         lay.addWidget(self.specular_curve, 2, 1)
         lay.addWidget(self.caption, 3, 0, 1, 2)

@@ -62,6 +62,7 @@ def test_the_window_takes_1024_x_700_and_leaves_panels_whole_at_1280_x_860(qtbot
         qtbot.wait(200)
         for curve in (win.coverage.diffuse_curve, win.coverage.specular_curve):
             title_fits(curve)
+        assert win.coverage.diffuse_curve._to_px(0, 1.0).y() == win.coverage.specular_curve._to_px(0, 1.0).y()
     win.docks["coverage"].raise_()
     qtbot.wait(200)
     # the coverage panel within its dock (its caption had widened it past the dock) and its maps whole, not
