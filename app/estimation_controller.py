@@ -5,27 +5,23 @@
 (``Progress.partial``) are shown at once, and when it ends the maps are read back from the
 written files, so the window shows what is on disk.  A cancelled or failed run shows the
 previous results again.  The coverage counts and the pixel inspector's classification come from
-the ``inspect`` job (:func:`core.estimation.inspection_job`); residuals
-(:func:`core.relight.session_residuals`) run as the ``residuals`` job.  No numerics here.
-docs/gui.md, "Estimation, parameter maps and the pixel inspector".
+the ``inspect`` job (:func:`core.estimation.inspection_job`); residuals (:func:`core.relight.session_residuals`)
+run as the ``residuals`` job.  No numerics here.  docs/gui.md, "Estimation, parameter maps and the pixel inspector".
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import os
-import threading
-import time
-from collections.abc import Generator
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
+from app.gone import gone
 from app.jobs import Jobs
 from app.notify import Notifier
+from app.workers import Partial, background, with_partials
 from core.errors import Cancelled, InvalidInput, ResultsMismatch
 from core.estimation import (
     DEFAULT_METHOD,
@@ -35,11 +31,9 @@ from core.estimation import (
     checked_maps_job,
     estimate_job,
     inspection_job,
-    partial_maps,
     value_at,
 )
 from core.estimation.remarks import remarks
-from core.progress import Progress
 from core.relight.residuals import residuals_job
 from core.session import Session
 from core.session.provenance import InputsCheck
@@ -48,95 +42,8 @@ from core.session.results import absent_map
 log = logging.getLogger("reflectscan.app")
 #: jobs that write the session's textures: no estimation while one runs
 WRITERS = ("range", "capture")
-#: how much nicer than the window the workers run
-NICE = 10
-#: shortest time between two progress updates of one stage, s
-PROGRESS_INTERVAL_S = 0.25
 #: what the window adds to a remark of the estimation (core.estimation.remarks), by kind
 REMARK_HINTS = {"unseen_shadows": "; the pixel inspector shows them as shadowed"}
-#: what a worker yields instead of a progress held back (ignored by the window)
-TICK = object()
-
-
-@dataclass(frozen=True)
-class Partial:
-    """Maps a stage of a running estimation made, by map name (job item)."""
-
-    stage: str
-    maps: dict[str, np.ndarray]
-
-
-def lower_priority(nice: int = NICE) -> int | None:
-    """Run the calling thread (and the threads it starts) ``nice`` steps below the window's (Linux; else no-op).
-
-    The estimation's worker and its ray-casting threads fill both cores; at the
-    window's priority they took the GUI thread's turns for up to a second.
-    Returns the previous niceness (None when it could not be changed).
-    """
-    try:
-        tid = threading.get_native_id()
-        before = os.getpriority(os.PRIO_PROCESS, tid)
-        os.setpriority(os.PRIO_PROCESS, tid, min(19, before + nice))
-        return before
-    except (AttributeError, OSError):
-        return None
-
-
-def restore_priority(before: int | None) -> None:
-    """Give the (pool) thread its niceness back, where allowed (raising it needs privileges)."""
-    if before is not None:
-        with contextlib.suppress(OSError):
-            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), before)
-
-
-class Throttle:
-    """Passes a Progress on when its stage changes, when it is complete, or ``interval_s`` after the last one.
-
-    A progress bar repaints at once on every new value, and with the 3-D view
-    every repaint composes the whole window (docs/gui.md).  The ones held
-    back are replaced by :data:`TICK`, so the job still yields (and can be
-    cancelled) as often as before.
-    """
-
-    def __init__(self, interval_s: float = PROGRESS_INTERVAL_S):
-        self.interval_s = interval_s
-        self._last: tuple[str, float] | None = None
-
-    def __call__(self, item: Any) -> Any:
-        if not isinstance(item, Progress):
-            return item
-        now = time.monotonic()
-        if self._last is None or item.stage != self._last[0] or item.done >= item.total \
-                or now - self._last[1] >= self.interval_s:
-            self._last = (item.stage, now)
-            return item
-        return TICK
-
-
-def background(job: Generator[Any, None, Any], *, partials: bool = False) -> Generator[Any, None, Any]:
-    """Drive ``job`` at a lower priority (:func:`lower_priority`), its progress throttled (:class:`Throttle`).
-
-    ``partials``: after a Progress carrying maps, also yield a :class:`Partial` of them.
-    """
-    before = lower_priority()
-    throttle = Throttle()
-    try:
-        while True:
-            try:
-                item = next(job)
-            except StopIteration as done:
-                return done.value
-            yield throttle(item)
-            if partials and isinstance(item, Progress) and item.partial:
-                yield Partial(item.stage, partial_maps(item.partial))
-    finally:
-        job.close()
-        restore_priority(before)
-
-
-def with_partials(job: Generator[Any, None, Any]) -> Generator[Any, None, Any]:
-    """:func:`background` with the maps of finished stages (:class:`Partial`)."""
-    return background(job, partials=True)
 
 
 class EstimationController(QObject):
@@ -304,8 +211,10 @@ class EstimationController(QObject):
 
         False (and one message) when there is no session, or a scan or capture is running.
         """
-        if self.session is None:
-            self.notifier.report(InvalidInput("no session: scan and capture, or open a session first"))
+        problem = InvalidInput("no session: scan and capture, or open a session first") if self.session is None \
+            else gone(self.session, "the estimation is not started")
+        if problem is not None:
+            self.notifier.report(problem)
             return False
         busy = [k for k in ("estimate", *WRITERS) if self.jobs.busy(k)]
         if busy:

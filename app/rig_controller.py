@@ -21,6 +21,7 @@ from PySide6.QtCore import QObject, Signal
 
 from app.device_jobs import Column, ColumnTap, tapped
 from app.devices import DeviceSpec, open_mover, open_scanner, rig_of
+from app.gone import gone
 from app.jobs import VIEW_KINDS, Jobs
 from app.notify import Notifier
 from core.errors import Cancelled, InvalidInput
@@ -346,8 +347,10 @@ class RigController(QObject):
         """
         if not self._need("scanner", "mover") or not self._idle("capture"):
             return
-        if self.session is None:
-            self.notifier.report(InvalidInput("no session: run a range scan or open a session first"))
+        problem = InvalidInput("no session: run a range scan or open a session first") if self.session is None \
+            else gone(self.session, "the capture is not started")
+        if problem is not None:
+            self.notifier.report(problem)
             return
         lights = [int(x) for x in lights]
         if not lights:

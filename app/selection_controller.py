@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
+from app.gone import gone
 from app.jobs import Jobs
 from app.notify import Notifier
 from core.errors import Cancelled, InvalidSession, ReflectScanError
@@ -367,6 +368,8 @@ class SelectionController(QObject):
             d = replace(p, selection=selection, measurability=meas).to_json()
             d["excluded"] = sorted(self.excluded)
             try:       # under the writer lock: a select or estimate of the same folder may be running
+                if (problem := gone(self.session, "the selection is shown, not written")) is not None:
+                    raise problem
                 with SessionLock(self.session.root, "the window's selection"):
                     clean_stale(self.session.root)
                     self.session.write_selection(d)
