@@ -22,11 +22,8 @@ from PySide6.QtWidgets import (
     QApplication,
     QDockWidget,
     QFileDialog,
-    QHBoxLayout,
-    QLabel,
     QMainWindow,
     QMenu,
-    QPushButton,
     QVBoxLayout,
     QWidget,
 )
@@ -37,8 +34,9 @@ from app.coverage import CoveragePanel
 from app.estimation_ui import add_estimation
 from app.jobs import Jobs
 from app.layout import Scrolled, default_layout, fit_columns
-from app.notify import ExceptHook, Notifier, Problem
+from app.notify import ExceptHook, Notifier
 from app.panels import DevicePanel, LogPanel, ScanPanel, SelectionPanel
+from app.problem_bar import ProblemBar
 from app.rig_controller import RigController
 from app.selection_controller import SelectionController
 from app.view3d import SceneView
@@ -48,40 +46,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("reflectscan.app")
 MAX_RECENT = 8
-ERROR_BG, CANCELLED_BG = "#5a1e1e", "#4a4a4a"      # the problem bar's background: an error, a cancel
-
-
-class ProblemBar(QWidget):
-    """One message and its next steps, above the 3-D view; hidden when there is nothing to say."""
-
-    def __init__(self, notifier: Notifier, rig: RigController, parent: QWidget | None = None):
-        super().__init__(parent)
-        self.rig = rig
-        lay = QHBoxLayout(self)
-        self.text = QLabel()
-        self.text.setWordWrap(True)
-        lay.addWidget(self.text, 1)
-        self.buttons = {"reconnect": QPushButton("Reconnect"), "home": QPushButton("Re-home"),
-                        "resume": QPushButton("Resume")}
-        for b in self.buttons.values():
-            lay.addWidget(b)
-        self.dismiss = QPushButton("Dismiss")
-        lay.addWidget(self.dismiss)
-        self.buttons["home"].clicked.connect(lambda: (self.hide(), rig.home()))
-        self.buttons["resume"].clicked.connect(lambda: (self.hide(), rig.resume()))
-        self.dismiss.clicked.connect(self.hide)
-        notifier.problem.connect(self.show_problem)
-        self.problem: Problem | None = None
-        self.hide()
-
-    def show_problem(self, p: Problem) -> None:
-        """Show ``p``: red for an error, grey for a job the operator cancelled (it was red, as a failure)."""
-        self.problem = p
-        self.text.setText(p.message)
-        self.setStyleSheet(f"background: {CANCELLED_BG if p.cancelled else ERROR_BG}; color: #ffe8e8;")
-        for name, b in self.buttons.items():
-            b.setVisible(name in p.actions)
-        self.show()
+#: jobs the window asks about before a close cancels them, and what the cancel leaves
+ASK_ON_CLOSE = {"range": "the range revolution is not kept", "capture": "the textures captured so far are kept",
+                "estimate": "the previous results stay", "residuals": "the residuals are not written",
+                "save_as": "no copy is made", "export": "nothing is exported"}
 
 
 class MainWindow(QMainWindow):
@@ -311,8 +279,24 @@ class MainWindow(QMainWindow):
             if port:
                 box.setEditText(str(port))
 
+    def confirm_close(self, kinds: list[str]) -> bool:
+        """Ask whether to cancel the running ``kinds`` (of :data:`ASK_ON_CLOSE`) and close; True: close."""
+        from PySide6.QtWidgets import QMessageBox
+        lost = "; ".join(f"the {k} job: {ASK_ON_CLOSE[k]}" for k in kinds)
+        box = QMessageBox(QMessageBox.Icon.Question, "Close ReflectScan",
+                          f"Closing the window cancels {lost}.", parent=self)
+        close = box.addButton("Cancel the job and close", QMessageBox.ButtonRole.AcceptRole)
+        box.setDefaultButton(box.addButton("Keep it running", QMessageBox.ButtonRole.RejectRole))
+        box.exec()
+        return box.clickedButton() is close
+
     def closeEvent(self, e: QCloseEvent) -> None:
-        """Save the layout, stop and wait for every job, close the 3-D view."""
+        """Ask before cancelling a scan, capture, estimation, copy or export; save the layout, stop and wait for
+        every job, close the 3-D view."""
+        asked = [k for k in self.jobs.kinds() if k in ASK_ON_CLOSE]
+        if asked and not self.jobs.closed and not self.confirm_close(asked):
+            e.ignore()                          # (it closed at once: a capture cancelled by a stray Ctrl+Q)
+            return
         self.settings.setValue("geometry", self.saveGeometry())
         self.settings.setValue("window_state", self.saveState())
         for key, box in (("scanner_port", self.devices.scanner_port), ("mover_port", self.devices.mover_port)):

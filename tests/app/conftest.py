@@ -80,7 +80,11 @@ def settings(tmp_path: Path) -> QSettings:
 
 @pytest.fixture
 def make_window(qtbot: Any, tmp_path: Path, settings: QSettings) -> Iterator[Callable[..., Any]]:
-    """Factory: ``make_window(scanner, mover)`` -> a shown MainWindow; closed (jobs joined) at teardown."""
+    """Factory: ``make_window(scanner, mover)`` -> a shown MainWindow; closed (jobs joined) at teardown.
+
+    Its close does not ask before cancelling a running job (a modal question would hold the test);
+    tests/app/test_operator_pass.py asks.
+    """
     from app.main import build
 
     made: list[Any] = []
@@ -88,6 +92,7 @@ def make_window(qtbot: Any, tmp_path: Path, settings: QSettings) -> Iterator[Cal
     def factory(scanner: Any = None, mover: Any = None, **kw: Any) -> Any:
         kw.setdefault("pace_s", 0.0)
         w = build(scanner, mover, settings=settings, session_root=tmp_path / "sessions", **kw)
+        w.confirm_close = lambda kinds: True    # a close while a scan or estimation runs cancels it, unasked
         qtbot.addWidget(w)
         w.show()
         qtbot.waitExposed(w)

@@ -130,7 +130,7 @@ def test_cancel_stops_at_once_and_keeps_the_previous_results(qtbot: Any, make_wi
     assert win.estimation_panel.row.start.isEnabled()
     # the bar says the run was cancelled where it stopped (it had stayed at '2/8 form factors: 25 %', as if
     # running), and the problem bar shows the cancel in grey, not as an error
-    from app.main import CANCELLED_BG, ERROR_BG
+    from app.problem_bar import CANCELLED_BG, ERROR_BG
     bar = win.estimation_panel.row.bar
     assert bar.format().startswith("cancelled at 2/8 form factors"), bar.format()
     assert win.problem_bar.isVisible() and CANCELLED_BG in win.problem_bar.styleSheet()
