@@ -22,7 +22,7 @@ from tests.app.test_workflow import open_wait, wait_job
 TIMEOUT = 60000
 #: what can run in any state without a device or session job running
 ALWAYS = {"connect", "new", "open"}
-SESSION = {"save_as", "export", "step", "run"}
+SESSION = {"save_as", "export", "step", "run", "recent"}     # (recent: the session opened is one)
 DEVICES = {"home", "range", "move"}
 
 
@@ -95,7 +95,7 @@ def test_a_range_without_textures_then_selected_lights(qtbot: Any, make_window: 
     seen: dict[str, Any] = {}
     win.jobs.running.connect(lambda k, on: seen.update(snapshot(win)) if (k, on) == ("home", True) else None)
     wait_job(qtbot, win, "home", win.devices.home_button.click)
-    check(win, "homing", {"new", "open", "export", "step", "run", "cancel"}, seen)
+    check(win, "homing", {"new", "open", "recent", "export", "step", "run", "cancel"}, seen)
     assert seen["range"][1] == "waits for the home job to end (or cancel it)"
     check(win, "homed", ALWAYS | SESSION | DEVICES | {"capture"})
 
@@ -112,7 +112,7 @@ def test_textures_without_results_then_an_estimation_running(qtbot: Any, make_wi
     seen: dict[str, Any] = {}
     win.jobs.running.connect(lambda k, on: seen.update(snapshot(win)) if (k, on) == ("estimate", True) else None)
     wait_job(qtbot, win, "estimate", win.estimation_panel.row.start.click, timeout=TIMEOUT)
-    check(win, "estimating", ALWAYS | {"export", "step", "run", "cancel", "cancel_estimate"}, seen)
+    check(win, "estimating", ALWAYS | {"recent", "export", "step", "run", "cancel", "cancel_estimate"}, seen)
     assert seen["save_as"][1] == "waits for the estimate job to end (or cancel it)"
     qtbot.waitUntil(lambda: not win.jobs.busy() and bool(win.estimation.maps), timeout=TIMEOUT)
     check(win, "estimated", ALWAYS | SESSION | {"estimate", "residuals"})      # one results folder: no difference
