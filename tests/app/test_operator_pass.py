@@ -116,3 +116,24 @@ def test_the_main_flow_by_keyboard_alone(qtbot: Any, make_window: Any, source: A
     with qtbot.waitSignal(win.jobs.running, timeout=60000, check_params_cb=lambda kd, on: kd == "estimate" and not on):
         qtbot.keyClick(win.focusWidget() or win, Qt.Key.Key_Escape)
     assert [p.message for p in win.notifier.history] == ["Cancelled: stopped by the operator"]
+
+
+def test_a_second_estimation_while_one_runs_is_refused_once(qtbot: Any, make_window: Any, tmp_path: Path) -> None:
+    """Its button and Ctrl+E are greyed while one runs; asked anyway (a script), one line, the first runs on."""
+    folder = tmp_path / "duck"
+    simulate_session(folder, "duck", size=(64, 32), lights=[2, 3, 26, 27, 14, 44], interreflection=False)
+    win = make_window(None, None)
+    assert open_wait(qtbot, win, folder)
+    second: list[bool] = []
+
+    def again(kind: str, on: bool) -> None:
+        if (kind, on) == ("estimate", True) and not second:
+            assert not win.estimation_panel.row.start.isEnabled() and not win.actions["estimate"].isEnabled()
+            second.append(win.estimation.run("conventional", "other"))
+
+    win.jobs.running.connect(again)
+    wait_job(qtbot, win, "estimate", win.estimation_panel.row.start.click)
+    assert second == [False]
+    said = [p.message for p in win.notifier.history]
+    assert said == ["cannot estimate now: the estimate job is running"], said
+    assert (folder / "results" / "albedo.exr").is_file() and not (folder / "other").exists()
