@@ -14,8 +14,9 @@ from PySide6.QtCore import QPointF, QRect, QSize, Qt
 from PySide6.QtGui import QColor, QImage, QPainter, QPaintEvent, QPen, QPixmap, QPolygonF
 from PySide6.QtWidgets import QGridLayout, QLabel, QSizePolicy, QWidget
 
+from app.live_selection import Reference
 from app.panels import saved_line
-from app.selection_controller import Reference, SelectionController
+from app.selection_controller import SelectionController
 from core.selection import COLOURS, Step, count_map_image
 
 

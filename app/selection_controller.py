@@ -12,16 +12,15 @@ thresholds re-classifies the prediction (no ray is cast again,
 from __future__ import annotations
 
 import logging
-import threading
 from collections.abc import Generator
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
-import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from app.gone import gone
 from app.jobs import Jobs
+from app.live_selection import Gate, Reference, live_greedy
 from app.notify import Notifier
 from core.errors import Cancelled, InvalidSession, ReflectScanError
 from core.progress import Progress
@@ -30,41 +29,17 @@ from core.selection import (
     TH1_DEG,
     TH2_DEG,
     TR,
-    Measurability,
     Selection,
     SessionSelection,
     Step,
     check_normal_window,
     check_thresholds,
-    greedy,
-    greedy_order,
     select_session,
-    subset_ratios,
 )
 from core.session import Session
 from core.session.lock import SessionLock, clean_stale
 
 log = logging.getLogger("reflectscan.app")
-
-
-@dataclass(frozen=True)
-class Reference:
-    """What every candidate gives, drawn behind the live curves.
-
-    Attributes
-    ----------
-    surface : (H, W) bool, the pixels counted.
-    diffuse_all, specular_all : ratios with every candidate.
-    diffuse_curve, specular_curve : ratios of the greedy order continued over every candidate.
-    n_lights : number of candidates.
-    """
-
-    surface: np.ndarray
-    diffuse_all: float
-    specular_all: float
-    diffuse_curve: list[float]
-    specular_curve: list[float]
-    n_lights: int
 
 
 def range_mtime(session: Session | None) -> float | None:
@@ -75,68 +50,6 @@ def range_mtime(session: Session | None) -> float | None:
         return session.path_of(session.manifest.get("range", "range.exr")).stat().st_mtime
     except (OSError, InvalidSession):
         return None
-
-
-class Gate:
-    """Lets a worker advance one step per permit, or freely with a pace (thread-safe)."""
-
-    def __init__(self, pace_s: float = 0.05):
-        self.pace_s = pace_s
-        self._cv = threading.Condition()
-        self._free = False
-        self._permits = 0
-        self._open = False
-
-    def run(self) -> None:
-        with self._cv:
-            self._free = True
-            self._cv.notify_all()
-
-    def step(self) -> None:
-        with self._cv:
-            self._free = False
-            self._permits += 1
-            self._cv.notify_all()
-
-    def release(self) -> None:
-        """Let a waiting worker go (it then sees its stop request)."""
-        with self._cv:
-            self._open = True
-            self._cv.notify_all()
-
-    def wait(self) -> None:
-        """Block until the next step may be taken.
-
-        Raises
-        ------
-        Cancelled once :meth:`release` was called (the run is being stopped).
-        """
-        with self._cv:
-            while not (self._free or self._permits or self._open):
-                self._cv.wait(0.1)
-            if self._free:
-                self._cv.wait_for(lambda: self._open, self.pace_s)
-            elif self._permits:
-                self._permits -= 1
-            if self._open:
-                raise Cancelled("selection stopped by the operator")
-
-
-def live_greedy(meas: Measurability, tr: float, excluded: set[int],
-                gate: Gate, prune: bool = True) -> Generator[Reference | Step, None, Selection]:
-    """Job: the reference curves, then the greedy steps one per gate opening; returns the Selection."""
-    n = meas.n_lights
-    _, dcurve, scurve = greedy_order(meas)
-    d_all, s_all = subset_ratios(meas, list(range(n)))
-    yield Reference(meas.surface, d_all, s_all, dcurve, scurve, n)
-    job = greedy(meas.without(excluded), tr, prune=prune)
-    while True:
-        gate.wait()
-        try:
-            step = next(job)
-        except StopIteration as done:
-            return done.value
-        yield step
 
 
 class SelectionController(QObject):
