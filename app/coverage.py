@@ -10,11 +10,13 @@ all-candidate ratio as a dashed line; drawn with QPainter.
 from __future__ import annotations
 
 import numpy as np
-from PySide6.QtCore import QPointF, QSize, Qt
+from PySide6.QtCore import QPointF, QRect, QSize, Qt
 from PySide6.QtGui import QColor, QImage, QPainter, QPaintEvent, QPen, QPixmap, QPolygonF
 from PySide6.QtWidgets import QGridLayout, QLabel, QSizePolicy, QWidget
 
-from app.selection_controller import Reference, SelectionController
+from app.live_selection import Reference
+from app.panels import saved_line
+from app.selection_controller import SelectionController
 from core.selection import COLOURS, Step, count_map_image
 
 
@@ -64,14 +66,23 @@ class CurvePlot(QWidget):
         self.reference: list[float] = []
         self.level: float | None = None
         self.n_max = 60
+        self.peers: list[CurvePlot] = []          # plots beside this one: their 100 % lines at one height
         self.setMinimumSize(160, 130)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
 
     def sizeHint(self) -> QSize:
         return QSize(280, 170)
 
+    def title_rect(self) -> QRect:
+        """Where the title is drawn: wrapped to the width, centred (one line, cut at both ends, in a narrow dock)."""
+        flags = Qt.AlignmentFlag.AlignHCenter | Qt.AlignmentFlag.AlignTop | Qt.TextFlag.TextWordWrap
+        return self.fontMetrics().boundingRect(QRect(2, 2, max(1, self.width() - 4), 10 * self.height()), flags,
+                                               self.title)
+
     def _to_px(self, k: float, r: float) -> QPointF:
-        left, right, top, bottom = 34.0, self.width() - 8.0, 20.0, self.height() - 20.0
+        """Widget position of ratio ``r`` after ``k`` lights (the top below the title's lines), px."""
+        top = max(20.0, max(c.title_rect().bottom() for c in (self, *self.peers)) + 8.0)   # level with the peers
+        left, right, bottom = 34.0, self.width() - 8.0, self.height() - 20.0
         return QPointF(left + k * (right - left) / max(1, self.n_max), bottom - r * (bottom - top))
 
     def paintEvent(self, e: QPaintEvent) -> None:
@@ -79,8 +90,7 @@ class CurvePlot(QWidget):
         p.setRenderHint(QPainter.RenderHint.Antialiasing)
         p.fillRect(self.rect(), QColor(255, 255, 255))
         p.setPen(QColor(0, 0, 0))
-        p.drawText(self.rect().adjusted(0, 2, 0, 0), Qt.AlignmentFlag.AlignHCenter | Qt.AlignmentFlag.AlignTop,
-                   self.title)
+        p.drawText(self.title_rect(), Qt.AlignmentFlag.AlignHCenter | Qt.TextFlag.TextWordWrap, self.title)
         for g in range(0, 11):
             a, b = self._to_px(0, g / 10), self._to_px(self.n_max, g / 10)
             p.setPen(QColor(150, 150, 150) if g in (0, 10) else QColor(215, 215, 215))
@@ -126,6 +136,7 @@ class CoveragePanel(QWidget):
             lay.addWidget(head, 0, col)
         lay.addWidget(self.diffuse_map, 1, 0)
         lay.addWidget(self.specular_map, 1, 1)
+        self.diffuse_curve.peers, self.specular_curve.peers = [self.specular_curve], [self.diffuse_curve]
         lay.addWidget(self.diffuse_curve, 2, 0)
         lay.addWidget(self.specular_curve, 2, 1)
         lay.addWidget(self.caption, 3, 0, 1, 2)
@@ -161,7 +172,9 @@ class CoveragePanel(QWidget):
         for lab, text in ((self.diffuse_map, "diffuse-only coverage"), (self.specular_map, "strong-specular coverage")):
             lab.setPixmap(QPixmap())
             lab.setText(text)
-        self.caption.setText("run the selection to see the coverage")
+        saved = saved_line(self.selection.saved)      # a reopened session's selection: its lights, not its maps
+        self.caption.setText(f"{saved}; run the selection to see its coverage" if saved else
+                             "run the selection to see the coverage")
 
     def _show(self, diffuse: list[float], specular: list[float], last: Step, what: str) -> None:
         """Curves of the selected ratios, the maps and caption of the ``last`` step."""

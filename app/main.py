@@ -22,22 +22,21 @@ from PySide6.QtWidgets import (
     QApplication,
     QDockWidget,
     QFileDialog,
-    QHBoxLayout,
-    QLabel,
     QMainWindow,
     QMenu,
-    QPushButton,
     QVBoxLayout,
     QWidget,
 )
 
+from app.availability import install as install_availability
 from app.candidates import CandidatePanel
 from app.coverage import CoveragePanel
 from app.estimation_ui import add_estimation
 from app.jobs import Jobs
 from app.layout import Scrolled, default_layout, fit_columns
-from app.notify import ExceptHook, Notifier, Problem
+from app.notify import ExceptHook, Notifier
 from app.panels import DevicePanel, LogPanel, ScanPanel, SelectionPanel
+from app.problem_bar import ProblemBar
 from app.rig_controller import RigController
 from app.selection_controller import SelectionController
 from app.view3d import SceneView
@@ -47,40 +46,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("reflectscan.app")
 MAX_RECENT = 8
-ERROR_BG, CANCELLED_BG = "#5a1e1e", "#4a4a4a"      # the problem bar's background: an error, a cancel
-
-
-class ProblemBar(QWidget):
-    """One message and its next steps, above the 3-D view; hidden when there is nothing to say."""
-
-    def __init__(self, notifier: Notifier, rig: RigController, parent: QWidget | None = None):
-        super().__init__(parent)
-        self.rig = rig
-        lay = QHBoxLayout(self)
-        self.text = QLabel()
-        self.text.setWordWrap(True)
-        lay.addWidget(self.text, 1)
-        self.buttons = {"reconnect": QPushButton("Reconnect"), "home": QPushButton("Re-home"),
-                        "resume": QPushButton("Resume")}
-        for b in self.buttons.values():
-            lay.addWidget(b)
-        self.dismiss = QPushButton("Dismiss")
-        lay.addWidget(self.dismiss)
-        self.buttons["home"].clicked.connect(lambda: (self.hide(), rig.home()))
-        self.buttons["resume"].clicked.connect(lambda: (self.hide(), rig.resume()))
-        self.dismiss.clicked.connect(self.hide)
-        notifier.problem.connect(self.show_problem)
-        self.problem: Problem | None = None
-        self.hide()
-
-    def show_problem(self, p: Problem) -> None:
-        """Show ``p``: red for an error, grey for a job the operator cancelled (it was red, as a failure)."""
-        self.problem = p
-        self.text.setText(p.message)
-        self.setStyleSheet(f"background: {CANCELLED_BG if p.cancelled else ERROR_BG}; color: #ffe8e8;")
-        for name, b in self.buttons.items():
-            b.setVisible(name in p.actions)
-        self.show()
+#: jobs the window asks about before a close cancels them, and what the cancel leaves
+ASK_ON_CLOSE = {"range": "the range revolution is not kept", "capture": "the textures captured so far are kept",
+                "estimate": "the previous results stay", "residuals": "the residuals are not written",
+                "save_as": "no copy is made", "export": "nothing is exported"}
 
 
 class MainWindow(QMainWindow):
@@ -128,7 +97,8 @@ class MainWindow(QMainWindow):
             self.addDockWidget(area, d)
             self.docks[name] = d
         self._add_relight()
-        self._default_layout()
+        default_layout(self)            # narrow dock columns, a short log: the 3-D view gets the room left
+        fit_columns(self)               # (a saved layout overrides them)
         self._build_menus()
         self.status = self.statusBar()
         jobs.progress.connect(lambda k, stage, d, t: self.status.showMessage(f"{k}: {stage} {d}/{t}"))
@@ -204,11 +174,6 @@ class MainWindow(QMainWindow):
         dlg.show()
         dlg.raise_()
         return dlg
-
-    def _default_layout(self) -> None:
-        """Narrow dock columns and a short log, so the 3-D view gets the room left (a saved layout overrides them)."""
-        default_layout(self)
-        fit_columns(self)
 
     # ------------------------------------------------------------ menus
     def _action(self, menu: QMenu, text: str, slot: Any, shortcut: Any = None) -> QAction:
@@ -314,12 +279,28 @@ class MainWindow(QMainWindow):
             if port:
                 box.setEditText(str(port))
 
+    def confirm_close(self, kinds: list[str]) -> bool:
+        """Ask whether to cancel the running ``kinds`` (of :data:`ASK_ON_CLOSE`) and close; True: close."""
+        from PySide6.QtWidgets import QMessageBox
+        lost = "; ".join(f"the {k} job: {ASK_ON_CLOSE[k]}" for k in kinds)
+        box = QMessageBox(QMessageBox.Icon.Question, "Close ReflectScan",
+                          f"Closing the window cancels {lost}.", parent=self)
+        close = box.addButton("Cancel the job and close", QMessageBox.ButtonRole.AcceptRole)
+        box.setDefaultButton(box.addButton("Keep it running", QMessageBox.ButtonRole.RejectRole))
+        box.exec()
+        return box.clickedButton() is close
+
     def closeEvent(self, e: QCloseEvent) -> None:
-        """Save the layout, stop and wait for every job, close the 3-D view."""
+        """Ask before cancelling a scan, capture, estimation, copy or export; save the layout, stop and wait for
+        every job, close the 3-D view."""
+        asked = [k for k in self.jobs.kinds() if k in ASK_ON_CLOSE]
+        if asked and not self.jobs.closed and not self.confirm_close(asked):
+            e.ignore()                          # (it closed at once: a capture cancelled by a stray Ctrl+Q)
+            return
         self.settings.setValue("geometry", self.saveGeometry())
         self.settings.setValue("window_state", self.saveState())
-        self.settings.setValue("scanner_port", self.devices.scanner_port.currentText())
-        self.settings.setValue("mover_port", self.devices.mover_port.currentText())
+        for key, box in (("scanner_port", self.devices.scanner_port), ("mover_port", self.devices.mover_port)):
+            self.settings.setValue(key, box.currentText())
         self.settings.sync()
         if not self.jobs.shutdown(10000):
             log.error("a job did not end within 10 s of the cancel; closing anyway")
@@ -341,6 +322,7 @@ def build(scanner: Scanner | None = None, mover: LightMover | None = None, *, se
     for obj in (jobs, notifier, rig, selection):
         obj.setParent(win)
     add_estimation(win)
+    install_availability(win)           # last: its slots run after the panels' own (a job row's start button)
     return win
 
 
@@ -363,15 +345,15 @@ def main(argv: list[str] | None = None) -> int:
     from app.devices import startup_devices
     from core.errors import ReflectScanError
 
-    args = parse_args(argv)
+    args, devices = parse_args(argv), None
     from app.screenshot import check_screenshot_args, light_problem
     # checked before any window opens (a bad --light raised out of main() with a traceback)
     problem = check_screenshot_args(args) if args.screenshot else light_problem(args.light)
     try:
-        scanner, sspec, mspec = (None, None, None) if problem else startup_devices(args.scanner, args.mover, args.size)
+        devices = None if problem else startup_devices(args.scanner, args.mover, args.size)
     except ReflectScanError as e:       # a bad --scanner, --mover or --size, a port that does not open
         problem = str(e)
-    if problem or scanner is None:
+    if problem or devices is None:
         print(f"reflectscan gui: error: {problem}", file=sys.stderr)
         return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -380,9 +362,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.screenshot:                 # a fresh layout, not the operator's saved one
         from app.screenshot import fresh_settings
         settings = fresh_settings()
-    win = build(scanner, None, object_name=sspec.arg or "duck", settings=settings)
-    win.devices.show_specs(sspec, mspec)  # Reconnect reopens these (the pickers said sim:duck: a serial scanner
-    win.rig.connect_mover(mspec)        # lost was replaced by a simulated one)
+    scanner, mover, sspec, mspec = devices
+    win = build(scanner, mover, object_name=sspec.arg or "duck", settings=settings)
+    win.devices.show_specs(sspec, mspec)  # Reconnect reopens these (the pickers said sim:duck whatever was opened)
     hook = ExceptHook(win.notifier).install()
     if args.light:
         from core.relight import parse_light

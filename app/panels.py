@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import re
 from pathlib import Path
 
 from PySide6.QtCore import QObject, Signal
@@ -156,6 +157,19 @@ def say(label: QLabel, text: str) -> None:
     label.setVisible(bool(text))
 
 
+def saved_line(saved: dict | None) -> str:
+    """What a session's ``selection.json`` chose: ``saved selection: 6 light(s) [..]: diffuse 99.1 %, ...``."""
+    if not saved:
+        return ""
+    lights = [int(x) for x in saved["lights"]]
+    head = f"saved selection: {len(lights)} light(s) {lights}"
+    with contextlib.suppress(TypeError, ValueError, AttributeError, KeyError, IndexError):   # ratios unreadable
+        last = saved["steps"][-1]
+        return f"{head}: diffuse {100 * float(last['diffuse_ratio']):.1f} %, " \
+               f"specular {100 * float(last['specular_ratio']):.1f} %"
+    return head
+
+
 class JobRow(QWidget):
     """A start button, a progress bar and a cancel button for one job kind."""
 
@@ -291,7 +305,7 @@ class SelectionPanel(QWidget):
         if steps:
             self._show_step(steps[-1])
         else:
-            self.result.clear()
+            self.result.setText(saved_line(self.selection.saved))     # a reopened session's selection, or none
             self.bar.reset()
 
     def _show_step(self, s: Step) -> None:
@@ -322,6 +336,12 @@ class SelectionPanel(QWidget):
             self.bar.setFormat(f"{stage}: %p %")
 
 
+def home_as_tilde(text: str) -> str:
+    """``text`` with each path under the home folder written ``~/...``, as the scan panel names the session."""
+    home = str(Path.home()).rstrip("/")
+    return re.sub(rf"(?<![\w/.~-]){re.escape(home)}(?=/)", "~", text) if home else text
+
+
 class _Records(QObject):
     record = Signal(str)
 
@@ -340,14 +360,14 @@ class _LogBridge(logging.Handler):
 
 
 class LogPanel(QPlainTextEdit):
-    """The application log (logger ``reflectscan``), newest line last."""
+    """The application log (logger ``reflectscan``), newest line last; paths under the home folder as ``~/...``."""
 
     def __init__(self, parent: QWidget | None = None):
         super().__init__(parent)
         self.setReadOnly(True)
         self.setMaximumBlockCount(5000)
         self.bridge = _LogBridge()
-        self.bridge.signals.record.connect(self.appendPlainText)
+        self.bridge.signals.record.connect(lambda line: self.appendPlainText(home_as_tilde(line)))
         self.logger = logging.getLogger("reflectscan")
         self.logger.addHandler(self.bridge)
         if self.logger.level == logging.NOTSET or self.logger.level > logging.INFO:

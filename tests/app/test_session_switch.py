@@ -81,3 +81,44 @@ def test_the_estimation_settings_of_the_last_run_come_back_at_the_next_start(qtb
     settings.setValue("estimation", "{not json")                 # a damaged entry: the defaults, no error
     third = make_window(None, None).estimation_panel
     assert third.method.currentText() == "refined" and third.specular_passes.value() == 1
+
+
+def test_a_reopened_session_shows_its_saved_selection(qtbot: Any, make_window: Any, tmp_path: Path) -> None:
+    """A reopened session showed its exclusions but not the lights of its selection.json; now both, until a run."""
+    a = range_only_duck(tmp_path / "a")
+    b = Path(shutil.copytree(a, tmp_path / "b"))
+    win = make_window(None, None)
+    assert open_wait(qtbot, win, a)
+    win.selection.toggle_excluded(24)
+    wait_job(qtbot, win, "selection", win.selection_panel.run_button.click)
+    chosen, line = win.selection.lights, win.selection_panel.result.text()
+    assert chosen and (a / "selection.json").is_file()
+    assert open_wait(qtbot, win, b)
+    assert win.selection.lights == [] and win.selection_panel.result.text() == ""
+    assert open_wait(qtbot, win, a)
+    assert win.selection.excluded == {24} and win.selection.lights == chosen          # the lights were not shown
+    shown = win.selection_panel.result.text()
+    assert shown == "saved selection: " + line, (shown, line)                         # same numbers, said saved
+    assert win.coverage.caption.text() == f"{shown}; run the selection to see its coverage"
+    assert "needs the scanner" in win.scan.capture_row.start.toolTip()               # the lights are there
+    with qtbot.waitSignal(win.selection.step, timeout=20000):                      # a run replaces them
+        win.selection_panel.step_button.click()
+    win.selection.stop()
+    qtbot.waitUntil(lambda: not win.jobs.busy("selection"), timeout=20000)
+    assert win.selection.saved is None and win.selection.lights == [st.light for st in win.selection.steps]
+    assert len(win.selection.lights) == 1                     # (its first pick may be one the pruned run dropped)
+    assert not win.selection_panel.result.text().startswith("saved")
+
+
+def test_the_log_names_paths_under_the_home_folder_with_a_tilde(qtbot: Any, make_window: Any, tmp_path: Path,
+                                                                monkeypatch: Any) -> None:
+    """The log spelt every session path out whole (docs/images/window.png showed /tmp/pytest-.../sessions/...)
+    while the scan panel wrote ~/...; it writes ~/ too (the handler's record and the file log keep the whole path)."""
+    import logging
+    monkeypatch.setenv("HOME", str(tmp_path / "op"))
+    win = make_window(None, None)
+    logging.getLogger("reflectscan.app").info("wrote %s and %s", tmp_path / "op" / "s" / "selection.json",
+                                              tmp_path / "op2" / "x")
+    qtbot.waitUntil(lambda: "wrote" in win.log_panel.toPlainText(), timeout=5000)
+    line = win.log_panel.toPlainText().splitlines()[-1]
+    assert line.endswith(f"wrote ~/s/selection.json and {tmp_path / 'op2' / 'x'}"), line
