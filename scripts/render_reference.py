@@ -3,7 +3,7 @@
 Usage (after ``bash scripts/mitsuba_setup.sh``)::
 
     nice -n 10 .venv/bin/python scripts/render_reference.py [NAME ...] [--size WxH] [--spp 8192]
-        [--out tests/data/reference] [--seed 0] [--extra-lights 27,32]
+        [--out tests/data/reference] [--seed 0] [--extra-lights 27,32] [--rig FILE]
 
 Each NAME (default: all of ``scripts/reference/objects.py``'s catalogue; the held-out folds of
 ``scripts/reference/variants.py`` by name) becomes
@@ -13,6 +13,11 @@ a complete session folder ``OUT/NAME`` in the contract (docs/session_format.md):
 (our ``select`` run on the rendered range scan; its lights are the ones rendered,
 plus ``--extra-lights``), ``reference.json`` (object, parameters, renderer,
 versions, spp, seed, noise, timings) and ``object.obj`` (the mesh, not recentred).
+
+``--rig FILE`` renders on another rig: a rig JSON file or a session's ``session.json`` (its rig),
+read by ``core.session.Rig.load`` as ``simulate --rig`` reads it, but with the rig's own columns
+(a list of ``width`` angles, or ``{start, step}`` as given: descending, a half turn); without it,
+``resources/rigs/cyberware3030.json`` at ``width`` columns over a full turn.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 import OpenImageIO as oiio  # noqa: E402
 from reference import objects, variants  # noqa: E402
 
+from core.errors import InvalidRig  # noqa: E402
 from core.progress import run as run_job  # noqa: E402
 from core.selection import select_session  # noqa: E402
 from core.session import (  # noqa: E402
@@ -106,13 +112,37 @@ def _objects() -> dict:
     return {**objects.catalogue(), **variants.catalogue()}
 
 
-def render_object(name: str, out: Path, size: tuple[int, int], spp: int, seed: int, extra: list[int]) -> dict:
-    """Render one reference session into ``out / name``; returns its reference.json content."""
+def load_rig(text: str | None, width: int, extra: list[int]) -> Rig:
+    """The rig to render on: ``--rig`` (its own columns) or the default rig over a full turn.
+
+    Raises
+    ------
+    InvalidRig naming ``--rig`` (or ``--extra-lights``, a light the rig lacks).
+    """
+    if text is None:
+        rig = Rig.load(RIG, width=width)
+    else:
+        try:
+            rig = Rig.load(text, width=width, keep_columns=True)
+        except InvalidRig as e:
+            said = str(e)       # the path, when the option gave it, is said once (as simulate --rig)
+            said = said[len(text) + 1:].lstrip() if said.startswith(f"{text}:") else said
+            raise InvalidRig(f"--rig {text!r}: {said}") from None
+    bad = [i for i in extra if not 0 <= i < rig.n_lights]
+    if bad:
+        raise InvalidRig(f"--extra-lights {bad[0]}: not a candidate of the rig (0..{rig.n_lights - 1})")
+    return rig
+
+
+def render_object(name: str, out: Path, size: tuple[int, int], spp: int, seed: int, extra: list[int],
+                  rig_file: str | None = None) -> dict:
+    """Render one reference session into ``out / name`` on the rig ``rig_file`` (None: the default rig);
+    returns its reference.json content."""
     from reference import mitsuba_render as mr
     t0 = time.time()
     obj = _objects()[name]()
     width, height = size
-    rig = Rig.load(RIG, width=width)
+    rig = load_rig(rig_file, width, extra)
     folder = out / name
     if folder.exists():
         shutil.rmtree(folder)
@@ -145,7 +175,8 @@ def render_object(name: str, out: Path, size: tuple[int, int], spp: int, seed: i
            "renderer": {**mr.versions(), "spp": spp, "seed": seed,
                         "camera_rays": "range_rows_mm fan of every column, one fixed ray per pixel (no jitter)",
                         "light": "point emitter, radiant intensity = rig light_intensity, moved per column"},
-           "size": [width, height], "rig": RIG, "lights": lights, "selected_lights": sel["lights"],
+           "size": [width, height], "rig": RIG if rig_file is None else str(rig_file),
+           "lights": lights, "selected_lights": sel["lights"],
            "extra_lights": sorted(set(extra) - set(sel["lights"])),
            "noise": {"definition": "median over pixels with G > 1e-3 of stderr / value (G channel)",
                      "per_light": {str(k): v for k, v in noise.items()}},
@@ -165,6 +196,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--extra-lights", default="27,32", metavar="i,j",
                    help="lights rendered besides the selection, e.g. held out to check relighting (default 27,32)")
+    p.add_argument("--rig", default=None, metavar="FILE",
+                   help="a rig JSON file or a session.json (its rig), its own columns (default: cyberware3030, "
+                        "a full turn)")
     return p.parse_args(argv)
 
 
@@ -184,9 +218,16 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:
         print(f"render_reference: bad --size {args.size!r} or --extra-lights {args.extra_lights!r}", file=sys.stderr)
         return 2
+    sizes = {name: size or objects.SIZES.get(name, objects.DEFAULT_SIZE) for name in names}
+    try:
+        for wh in set(sizes.values()):
+            load_rig(args.rig, wh[0], extra)
+    except InvalidRig as e:
+        print(f"render_reference: {e}", file=sys.stderr)
+        return 2
     for name in names:
-        wh = size or objects.SIZES.get(name, objects.DEFAULT_SIZE)
-        ref = render_object(name, Path(args.out), (wh[0], wh[1]), args.spp, args.seed, extra)
+        wh = sizes[name]
+        ref = render_object(name, Path(args.out), (wh[0], wh[1]), args.spp, args.seed, extra, args.rig)
         print(f"{name}: {len(ref['lights'])} lights, {ref['timing_s']['total']} s", flush=True)
     return 0
 

@@ -25,8 +25,6 @@ RIGS_DIR = Path(__file__).resolve().parents[2] / "resources" / "rigs"
 DEFAULT_RIG = "cyberware3030"
 #: most candidate lights a rig may list
 MAX_LIGHTS = 4096
-
-
 #: the camera must sit at least this far (mm) from the rotation axis it looks at
 MIN_CAMERA_RADIUS_MM = 1.0
 #: the farthest a camera, light or mover target may be from the scan volume's centre, mm (1e300 mm lit nothing)
@@ -141,8 +139,9 @@ class Rig:
         }
 
     @classmethod
-    def load(cls, name_or_path: str | Path = DEFAULT_RIG, width: int = 512) -> Rig:
-        """Load a rig: a name in ``resources/rigs``, a path to a rig JSON file, or a session's ``session.json``."""
+    def load(cls, name_or_path: str | Path = DEFAULT_RIG, width: int = 512, *, keep_columns: bool = False) -> Rig:
+        """Load a rig: a name in ``resources/rigs``, a path to a rig JSON file, or a session's ``session.json``; its
+        columns ``width`` steps over a full turn, or with ``keep_columns`` its own (descending, a half turn, a list)."""
         text = str(name_or_path)
         if not text.strip():
             raise InvalidRig("no rig given: name one in resources/rigs or give a rig JSON file")
@@ -157,7 +156,8 @@ class Rig:
             raise InvalidRig(str(e)) from None
         if isinstance(d, dict) and isinstance(d.get("rig"), dict) and "lights_head_mm" not in d:
             d = d["rig"]            # a session's session.json: the rig it records
-        return cls.from_dict(d, width, source=str(p)).with_width(width)
+        rig = cls.from_dict(d, width, source=str(p))
+        return rig if keep_columns else rig.with_width(width)
 
     def with_width(self, width: int) -> Rig:
         """The same head sampled with ``width`` equal steps over 360 degrees."""

@@ -229,3 +229,20 @@ def test_integers_beyond_int64_are_numbers_like_any_other():
     assert np.all(np.isfinite(a.column_angles_deg)) and np.all(np.abs(a.column_angles_deg) < 360.0)
     with pytest.raises(InvalidRig, match="light_intensity must be positive"):
         Rig.from_dict({**base, "light_intensity": -2**70}, 8)
+
+
+def test_load_keeps_the_rigs_own_columns_when_asked(tmp_path):
+    """``Rig.load`` spreads ``width`` columns over a full turn; ``keep_columns`` reads the rig's own (a descending
+    turn, a half turn, a list), as ``scripts/render_reference.py --rig`` renders on them."""
+    half = {**GOOD, "column_angles_deg": {"start": -90.0, "step": 45.0}}
+    (tmp_path / "half.json").write_text(json.dumps(half))
+    np.testing.assert_allclose(Rig.load(tmp_path / "half.json", width=4).column_angles_deg, [-90, 0, 90, 180])
+    rig = Rig.load(tmp_path / "half.json", width=4, keep_columns=True)
+    np.testing.assert_allclose(rig.column_angles_deg, [-90, -45, 0, 45])
+    assert rig.to_dict()["column_angles_deg"] == {"start": -90.0, "step": 45.0}
+    listed = {**GOOD, "column_angles_deg": [350.0, 260.0, 170.0, 80.0]}
+    (tmp_path / "down.json").write_text(json.dumps(listed))
+    np.testing.assert_allclose(Rig.load(tmp_path / "down.json", width=4, keep_columns=True).column_angles_deg,
+                               [350, 260, 170, 80])
+    with pytest.raises(InvalidRig, match="lists 4 angles for width 5"):
+        Rig.load(tmp_path / "down.json", width=5, keep_columns=True)
