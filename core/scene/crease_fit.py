@@ -13,7 +13,16 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from core.scene.window_fit import fit_window, in_threads, members, monomials, offsets, orient, shifted
+from core.scene.window_fit import (
+    column_offsets,
+    fit_window,
+    in_threads,
+    members,
+    monomials,
+    offsets,
+    orient,
+    shifted,
+)
 
 #: an off-centre window must leave less than this share of the centred window's misfit (the
 #: mean squared residual beyond the range noise's)
@@ -57,7 +66,8 @@ def _band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
     h, wd = pts.shape[:2]
     centre_ok = ~np.isnan(pts[..., 0])
     u, v = offsets(w)
-    mono = monomials(u, v)                                    # (m, 6)
+    cols = column_offsets(cam, u, wrap)                       # (m, W) where the columns are uneven
+    mono = monomials(u, v) if cols is None else monomials(cols.T, v)      # (m, 6) or (W, m, 6)
     rel = np.stack([shifted(pts, int(du), int(dv), wrap=wrap) - pts for du, dv in zip(u, v, strict=True)], axis=2)
     ok = np.stack([members(rel[:, :, k], jump_mm, du, dv)
                    for k, (du, dv) in enumerate(zip(u, v, strict=True))], axis=2)
@@ -65,12 +75,15 @@ def _band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
     rel = np.where(ok[..., None], rel, 0.0)
     coefs = np.full((h, wd, 6, 3), np.nan)                   # quadratic of each pixel's own window
     full = centre_ok & (count == len(u))
-    lsq = np.linalg.solve(mono.T @ mono, mono.T)
-    coefs[full] = np.matmul(lsq, rel[full])                   # (n, 6, 3)
+    mono_t = np.swapaxes(mono, -1, -2)
+    lsq = np.linalg.solve(mono_t @ mono, mono_t)              # (6, m) or (W, 6, m)
+    col = np.broadcast_to(np.arange(wd), (h, wd))
+    coefs[full] = np.matmul(lsq if cols is None else lsq[col[full]], rel[full])    # (n, 6, 3)
     part = centre_ok & ~full & (count >= min_valid)
     if np.any(part):
-        coefs[part] = fit_window(ok[part].astype(np.float64), rel[part], mono)
-    xu, xv, off, sec = _least_residual_window(coefs, rel, ok, count, mono, pts, u, v, wrap, jump_mm, noise_mm)
+        coefs[part] = fit_window(ok[part].astype(np.float64), rel[part], mono if cols is None else mono[col[part]])
+    xu, xv, off, sec = _least_residual_window(coefs, rel, ok, count, mono, pts, (u, v, cols), wrap, jump_mm,
+                                              noise_mm)
     turn = turn_deg(xu, xv, sec) if noise_mm > 0 else np.full((h, wd), np.nan)
     return np.concatenate([orient(xu, xv, pts, cam), off, turn[..., None]], axis=-1)
 
@@ -88,7 +101,7 @@ def _switch_threshold(resid: np.ndarray, dof: np.ndarray, noise_var: float) -> n
 
 
 def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, count: np.ndarray,
-                           mono: np.ndarray, pts: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool,
+                           mono: np.ndarray, pts: np.ndarray, window: tuple, wrap: bool,
                            jump_mm: float | None, noise_mm: float
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Derivatives and fitted point at each pixel from the best-fitting window containing it.
@@ -97,7 +110,9 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
     ----------
     coefs : (H, W, 6, 3) quadratic coefficients of every pixel's centred window (NaN: none).
     rel, ok, count : the windows' relative coordinates (H, W, m, 3), members (H, W, m), sizes (H, W).
-    mono : (m, 6) monomials of the window offsets ``u``, ``v`` (m,).
+    mono : (m, 6) monomials of the window offsets, or (W, m, 6) each column's (uneven columns).
+    window : ``(u, v, cols)``, the window's offsets (m,) each and, for uneven columns, the offsets along
+        the row as each column's window measures them (m, W) in mean steps (:func:`column_offsets`), else None.
     jump_mm : a window centred farther than this per pixel of offset is across a discontinuity.
     noise_mm : std of the range noise, mm.
 
@@ -116,9 +131,11 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
     best = _switch_threshold(resid, count - 6, float(noise_mm) ** 2)
     xu, xv, off = coefs[..., 1, :].copy(), coefs[..., 2, :].copy(), coefs[..., 0, :].copy()
     sec = coefs[..., 3:, :].copy()
+    u, v, cols = window
     for k, (du, dv) in enumerate(zip(u.astype(int), v.astype(int), strict=True)):
         if du == 0 and dv == 0:
             continue
+        ud = np.full(pts.shape[:2], float(du)) if cols is None else np.broadcast_to(cols[k], pts.shape[:2])
         c = shifted(coefs, du, dv, wrap=wrap)                  # window centred at (h + dv, k + du)
         r = shifted(resid, du, dv, wrap=wrap)
         better = r < best
@@ -130,12 +147,13 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
         if not np.any(better):
             continue
         cb = c[better]                                         # (n, 6, 3); the pixel is at offset (-du, -dv)
-        xu[better] = cb[:, 1] - 2.0 * du * cb[:, 3] - dv * cb[:, 4]
-        xv[better] = cb[:, 2] - du * cb[:, 4] - 2.0 * dv * cb[:, 5]
+        a = ud[better][:, None]                                # du, or the column's offset in mean steps
+        xu[better] = cb[:, 1] - 2.0 * a * cb[:, 3] - dv * cb[:, 4]
+        xv[better] = cb[:, 2] - a * cb[:, 4] - 2.0 * dv * cb[:, 5]
         sec[better] = cb[:, 3:]
         # the window's centre point lies at rel[k] from the pixel; the fit there is relative to it
-        off[better] = (rel[better, k] + cb[:, 0] - du * cb[:, 1] - dv * cb[:, 2]
-                       + du * du * cb[:, 3] + du * dv * cb[:, 4] + dv * dv * cb[:, 5])
+        off[better] = (rel[better, k] + cb[:, 0] - a * cb[:, 1] - dv * cb[:, 2]
+                       + a * a * cb[:, 3] + a * dv * cb[:, 4] + dv * dv * cb[:, 5])
         best[better] = r[better]
     return xu, xv, off, sec
 

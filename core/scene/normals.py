@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from core.scene.crease_fit import crease_aware_fit
-from core.scene.window_fit import fit_window, in_threads, members, monomials, offsets, orient, shifted
+from core.scene.window_fit import column_offsets, fit_window, in_threads, members, monomials, offsets, orient, shifted
 
 #: neighbours farther than this many pixel pitches per pixel of offset are another surface
 MAX_JUMP = 4.0
@@ -128,8 +128,10 @@ def _filter_fit(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: 
     h, wd = pts.shape[:2]
     centre_ok = ~np.isnan(pts[..., 0])
     u, v = offsets(w)
-    mono = monomials(u, v)                                    # (m, 6)
-    lsq = np.linalg.solve(mono.T @ mono, mono.T)              # (6, m): least-squares coefficients
+    cols = column_offsets(cam, u, wrap)                       # (m, W) where the columns are uneven
+    mono = monomials(u, v) if cols is None else monomials(cols.T, v)      # (m, 6) or (W, m, 6)
+    lsq = np.linalg.solve(np.swapaxes(mono, -1, -2) @ mono, np.swapaxes(mono, -1, -2))   # (6, m) or (W, 6, m)
+    lsq = lsq if cols is None else lsq.transpose(1, 2, 0)[..., None, :, None]  # (6, m, 1, W, 1) per column
     # complete windows share one normal-equation matrix: the derivatives are fixed filters,
     # applied one offset at a time (no (H, W, m, 3) stack, so large windows stay cheap)
     ok = np.zeros((len(u), h, wd), bool)                      # window members, offset first
@@ -158,7 +160,7 @@ def _filter_fit(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: 
         rp = np.stack([(shifted(pts, int(du), int(dv), wrap=wrap) - pts)[part]
                        for du, dv in zip(u, v, strict=True)], axis=1)
         rp[~okp] = 0.0                                         # (n, m, 3)
-        sol = fit_window(okp.astype(np.float64), rp, mono)
+        sol = fit_window(okp.astype(np.float64), rp, mono if cols is None else mono[np.nonzero(part)[1]])
         xu[part], xv[part], off[part] = sol[:, 1], sol[:, 2], sol[:, 0]
     return np.concatenate([orient(xu, xv, pts, cam), off], axis=-1)
 

@@ -27,8 +27,40 @@ def offsets(w: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def monomials(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(n, 6) monomials 1, u, v, u^2, uv, v^2."""
+    """(..., 6) monomials 1, u, v, u^2, uv, v^2 of offsets ``u``, ``v`` (...)."""
+    u, v = np.broadcast_arrays(u, v)
     return np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
+
+
+#: columns whose steps differ from their mean by less than this share are evenly spaced
+EVEN_STEPS = 1e-6
+
+
+def column_offsets(camera_world: np.ndarray, u: np.ndarray, wrap: bool) -> np.ndarray | None:
+    """(m, W) the window's column offsets ``u`` (m,) as head angle, in mean column steps, per column; None
+    when the columns are evenly spaced (the integer offsets are then exact).
+
+    A rig may list uneven column angles (docs/session_format.md): a quadratic in the column index then
+    bends what is smooth in angle, and its derivative tilts the normal (docs/estimation.md, "Uneven
+    columns").  The angles are the cameras' (``camera_world`` (W, 3) mm) about the axis.
+    """
+    cam = np.asarray(camera_world, np.float64)
+    phi = np.unwrap(np.arctan2(cam[:, 0], cam[:, 2]))
+    steps = np.diff(phi)
+    mean = float(steps.mean()) if len(steps) else 0.0
+    if not (np.isfinite(mean) and abs(mean) > 0) or np.all(np.abs(steps - mean) <= EVEN_STEPS * abs(mean)):
+        return None
+    k = np.arange(len(phi))
+    out = np.empty((len(u), len(phi)))
+    for i, du in enumerate(np.asarray(u).astype(int)):
+        j = k + du
+        inside = (j >= 0) & (j < len(phi))
+        if wrap:            # the step across the turn's end, modulo 360
+            d = np.angle(np.exp(1j * (phi[j % len(phi)] - phi)))
+        else:               # beyond the image's ends there is no neighbour: any offset
+            d = np.where(inside, phi[np.clip(j, 0, len(phi) - 1)] - phi, du * mean)
+        out[i] = d / mean
+    return out
 
 
 def shifted(a: np.ndarray, du: int, dv: int, *, wrap: bool) -> np.ndarray:
@@ -74,7 +106,7 @@ def fit_window(okp: np.ndarray, rp: np.ndarray, mono: np.ndarray) -> np.ndarray:
     sol, solved = fit_partial(okp, rp, mono, 6)
     lin = ~solved
     if np.any(lin):
-        sol_lin, solved_lin = fit_partial(okp[lin], rp[lin], mono[:, :3], 3)
+        sol_lin, solved_lin = fit_partial(okp[lin], rp[lin], mono[lin, :, :3] if mono.ndim == 3 else mono[:, :3], 3)
         sol[lin] = 0.0
         sol[lin, :3] = sol_lin
         solved[lin] = solved_lin
@@ -90,15 +122,19 @@ def fit_partial(ok: np.ndarray, rel: np.ndarray, mono: np.ndarray, k: int) -> tu
     ----------
     ok : (n, m) 0/1 weights of the neighbours.
     rel : (n, m, 3) neighbour coordinates (0 where missing).
-    mono : (m, k) monomials; columns 1 and 2 are u and v.
+    mono : (m, k) monomials, or (n, m, k) each window's own; columns 1 and 2 are u and v.
 
     Returns
     -------
     coefficients : (n, k, 3), NaN where not solved; solved : (n,) bool, False where ill-conditioned.
     """
-    outer = (mono[:, :, None] * mono[:, None, :]).reshape(len(mono), k * k)
-    mat = (ok @ outer).reshape(-1, k, k)                      # (n, k, k)
-    rhs = np.matmul(mono.T, ok[..., None] * rel)              # (n, k, 3)
+    if mono.ndim == 3:                                        # each window its own offsets (uneven columns)
+        mat = np.einsum("nm,nma,nmb->nab", ok, mono, mono)
+        rhs = np.einsum("nma,nmc->nac", mono, ok[..., None] * rel)
+    else:
+        outer = (mono[:, :, None] * mono[:, None, :]).reshape(len(mono), k * k)
+        mat = (ok @ outer).reshape(-1, k, k)                  # (n, k, k)
+        rhs = np.matmul(mono.T, ok[..., None] * rel)          # (n, k, 3)
     with np.errstate(divide="ignore", invalid="ignore"):
         solved = np.linalg.cond(mat) < MAX_COND
     out = np.full((len(ok), k, 3), np.nan)

@@ -8,6 +8,7 @@ from scipy import ndimage
 
 from core.scene import RangeMesh, face_normals
 from core.scene.normals import angular_error_deg, cross_normals, pixel_pitch, quadratic_normals
+from core.scene.window_fit import column_offsets, offsets
 from core.session import Rig
 from core.sim import SimOptions, Simulator, load_object
 
@@ -229,3 +230,50 @@ def test_row_bands_in_threads_equal_one_band(rig, monkeypatch):
     four = quadratic_normals(pts, rig.camera_world(), 7)
     assert np.array_equal(np.isnan(one), np.isnan(four))
     assert np.nanmax(np.abs(one - four)) == 0.0
+
+
+def sphere_scan(angles: np.ndarray, height: int = 48, radius: float = 80.0):
+    """A rig with the columns ``angles`` (deg), its exact range image of a sphere about the origin, the normals."""
+    rig = Rig.from_dict({"type": "cylindrical", "column_angles_deg": [float(a) for a in angles],
+                         "camera_head_mm": [0.0, 0.0, 500.0], "lights_head_mm": [[0.0, 0.0, 480.0]],
+                         "light_intensity": 1.0, "range_rows_mm": {"top": 60.0, "bottom": -60.0}}, len(angles))
+    o, d = rig.camera_rays(height)
+    b = np.einsum("hwi,hwi->hw", o, d)
+    t = -b - np.sqrt(b * b - (np.einsum("hwi,hwi->hw", o, o) - radius ** 2))
+    p = o + t[..., None] * d
+    return rig, p, p / radius
+
+
+def uneven_angles(w: int, span: float, seed: int = 1) -> np.ndarray:
+    steps = np.random.default_rng(seed).uniform(0.6, 1.4, w)      # 0.6 to 1.4 mean steps
+    return 10.0 + np.concatenate([[0.0], np.cumsum(steps)[:-1]]) * span / steps.sum()
+
+
+@pytest.mark.parametrize("crease_aware", [False, True])
+def test_uneven_columns_are_fitted_in_head_angle(crease_aware):
+    """A rig may list uneven column angles.  The quadratic was fitted in the column index, which bends a sphere's
+    rows: 0.37 degrees median error with steps of 0.6-1.4 times their mean (what the fit of the same points
+    gave, taken as evenly spaced); in head angle 0.0075 degrees, as on even columns (0.004), either way round."""
+    for sign in (1.0, -1.0):
+        rig, p, n = sphere_scan(sign * uneven_angles(128, 360.0))
+        err = angular_error_deg(quadratic_normals(p, rig.camera_world(), 5, crease_aware=crease_aware), n)
+        assert np.all(np.isfinite(err)) and np.median(err) < 0.015
+    even = Rig.from_dict({**rig.to_dict(), "column_angles_deg": {"start": 10.0, "step": 360.0 / 128}}, 128)
+    rig, p, n = sphere_scan(uneven_angles(128, 360.0))
+    as_index = angular_error_deg(quadratic_normals(p, even.camera_world(), 5, crease_aware=crease_aware), n)
+    assert np.median(as_index) > 0.3
+    rig, p, n = sphere_scan(uneven_angles(128, 180.0))          # half a turn: an open image
+    err = angular_error_deg(quadratic_normals(p, rig.camera_world(), 5, wrap=False, crease_aware=crease_aware), n)
+    assert np.median(err) < 0.05
+
+
+def test_even_columns_keep_the_integer_offsets(rig):
+    """Evenly spaced columns (either way round, any start) are fitted with the window's integer offsets, as before
+    uneven columns were allowed for: every even rig's normals are unchanged."""
+    u, _ = offsets(5)
+    assert column_offsets(rig.camera_world(), u, True) is None
+    down = Rig.from_dict({**rig.to_dict(), "column_angles_deg": {"start": 200.0, "step": -360.0 / W}}, W)
+    assert column_offsets(down.camera_world(), u, True) is None
+    listed = Rig.from_dict({**rig.to_dict(), "column_angles_deg": [0.0, 1.0, 3.0, 4.0]}, 4)
+    got = column_offsets(listed.camera_world(), np.array([-1.0, 0.0, 1.0]), False)
+    np.testing.assert_allclose(got, [[-1.0, -0.75, -1.5, -0.75], [0, 0, 0, 0], [0.75, 1.5, 0.75, 1.0]], atol=1e-12)
