@@ -78,7 +78,10 @@ def _band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
     mono_t = np.swapaxes(mono, -1, -2)
     lsq = np.linalg.solve(mono_t @ mono, mono_t)              # (6, m) or (W, 6, m)
     col = np.broadcast_to(np.arange(wd), (h, wd))
-    coefs[full] = np.matmul(lsq if cols is None else lsq[col[full]], rel[full])    # (n, 6, 3)
+    if cols is None:
+        coefs[full] = np.matmul(lsq, rel[full])               # (n, 6, 3)
+    else:                                                     # each column's own lsq, without an (n, 6, m) stack
+        coefs[full] = np.einsum("wam,hwmc->hwac", lsq, rel)[full]
     part = centre_ok & ~full & (count >= min_valid)
     if np.any(part):
         coefs[part] = fit_window(ok[part].astype(np.float64), rel[part], mono if cols is None else mono[col[part]])
