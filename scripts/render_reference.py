@@ -46,6 +46,7 @@ from core.session import (  # noqa: E402
     Rig,  # noqa: E402
     Session,
     images,  # noqa: E402
+    is_periodic,
 )
 from core.session.folder import texture_name  # noqa: E402
 
@@ -221,7 +222,11 @@ def main(argv: list[str] | None = None) -> int:
     sizes = {name: size or objects.SIZES.get(name, objects.DEFAULT_SIZE) for name in names}
     try:
         for wh in set(sizes.values()):
-            load_rig(args.rig, wh[0], extra)
+            rig = load_rig(args.rig, wh[0], extra)
+            if not is_periodic(rig):      # a step meant for another width reads as part of a turn: say so
+                a = rig.column_angles_deg
+                print(f"render_reference: note: --rig {args.rig} at {wh[0]} columns spans {a[0]:g} to {a[-1]:g} "
+                      f"degrees, not a full turn (an open image)", flush=True)
     except InvalidRig as e:
         print(f"render_reference: {e}", file=sys.stderr)
         return 2

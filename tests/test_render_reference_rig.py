@@ -69,3 +69,15 @@ def test_a_bad_rig_is_one_line_and_exit_2_before_rendering(script, tmp_path, cap
 def test_load_rig_names_the_option(script):
     with pytest.raises(InvalidRig, match=r"^--rig 'x\.json': rig file not found$"):
         script.load_rig("x.json", 16, [])
+
+
+def test_a_rig_that_spans_part_of_a_turn_is_said(script, tmp_path, capsys, monkeypatch):
+    """The default rig's file has the step of 512 columns: at 256 it spans half a turn, which is rendered as the
+    rig says, with a note (the renders themselves are not run here)."""
+    monkeypatch.setattr(script, "render_object", lambda *a, **k: {"lights": [], "timing_s": {"total": 0}})
+    rig = ROOT / "resources" / "rigs" / "cyberware3030.json"
+    assert script.main(["fold-sheet-front", "--rig", str(rig), "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "spans 0 to 179.297 degrees, not a full turn" in out
+    assert script.main(["fold-sheet-front", "--rig", str(RIGS / "uneven.json"), "--out", str(tmp_path)]) == 0
+    assert "not a full turn" not in capsys.readouterr().out
