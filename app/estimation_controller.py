@@ -270,6 +270,9 @@ class EstimationController(QObject):
             return False
         if self.jobs.busy("residuals"):
             return False
+        if (problem := gone(self.session, "the residuals are not written")) is not None:
+            self.notifier.report(problem)
+            return False
         session, results = self.session, self.results
         self.jobs.start("residuals", lambda: background(residuals_job(session, results)),
                         on_result=lambda files: self._residuals_done(files, session, results),

@@ -296,6 +296,9 @@ class RigController(QObject):
             return False
         if not self._idle("save the session"):
             return False
+        if (problem := gone(self.session, "no copy is made")) is not None:   # (else an empty folder, opened)
+            self.notifier.report(problem)
+            return False
         copied: list[Path] = []
         return self.jobs.start("save_as", copy_job, self.session.root, Path(folder), on_result=copied.append,
                                on_error=self._report_unless_cancelled,

@@ -10,6 +10,9 @@ from typing import Any
 
 import pytest
 
+from core.estimation import estimate_job
+from core.progress import run
+from core.session import Session
 from core.sim import simulate_session
 from hardware.sim_devices import SimMover, SimScanner
 from tests.app.conftest import range_only_duck
@@ -58,3 +61,33 @@ def test_an_estimation_of_a_session_gone_is_refused(qtbot: Any, make_window: Any
     win.estimation_panel.row.start.click()
     assert not win.jobs.busy("estimate")                    # it had read on: two messages, the textures', the maps'
     gone_once(win, a, "the estimation is not started")
+
+
+@pytest.mark.parametrize("how", ["removed", "renamed"])
+def test_residuals_of_a_session_gone_are_refused(qtbot: Any, make_window: Any, tmp_path: Path, how: str) -> None:
+    a = tmp_path / "a"
+    simulate_session(a, "duck", size=(64, 32), lights=[2, 3, 26, 27, 14, 44], interreflection=False)
+    run(estimate_job(Session.open(a), "radiosity"))
+    win = make_window(None, None)
+    assert open_wait(qtbot, win, a)
+    qtbot.waitUntil(lambda: not win.jobs.busy() and bool(win.estimation.maps), timeout=TIMEOUT)
+    shutil.rmtree(a) if how == "removed" else a.rename(tmp_path / "b")
+    assert not win.estimation.compute_residuals()
+    assert not win.jobs.busy("residuals")
+    gone_once(win, a, "the residuals are not written")
+    if how == "renamed":
+        assert not (tmp_path / "b" / "results" / "residuals").exists()     # nor written where it went
+
+
+@pytest.mark.parametrize("how", ["removed", "renamed"])
+def test_save_as_of_a_session_gone_is_refused(qtbot: Any, make_window: Any, tmp_path: Path, how: str) -> None:
+    a = range_only_duck(tmp_path / "a")
+    win = make_window(None, None)
+    assert open_wait(qtbot, win, a)
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+    shutil.rmtree(a) if how == "removed" else a.rename(tmp_path / "b")
+    assert not win.rig.save_as(tmp_path / "copy")
+    assert not win.jobs.busy("save_as")
+    gone_once(win, a, "no copy is made")
+    assert not (tmp_path / "copy").exists()                          # not an empty folder opened as a session
+    assert win.rig.session.root == a                                 # the window still names where it was
