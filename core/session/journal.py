@@ -6,7 +6,9 @@ the rerun then refused without ``--replace``.  They are two files of the user's 
 session, not a folder to stage and swap.  Now each is written whole under a hidden ``.tmp-pair-PID-I`` name beside
 its target; :data:`RECORD` in the session lists the renames, which then run, and goes.  A kill before the record
 leaves only hidden temporaries (the old files whole); a kill after it is completed by the next writer
-(:func:`replay`, from :func:`core.session.lock.clean_stale`).
+(:func:`replay`, from :func:`core.session.lock.clean_stale`).  The temporaries at the top of the session go with
+``clean_stale``'s; those in a folder of the user's (``figs/``) go with the next write into it
+(:func:`clean_stale_pairs`).
 """
 
 from __future__ import annotations
@@ -14,11 +16,13 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path, PurePosixPath
 
 from core.errors import ReflectScanError
 from core.session import atomic, jsonio
+from core.session.stages import running
 from core.session.swap import stops_deferred
 
 #: the record of renames to run, at the top of the session (a hidden name no reader reads and no clean-up removes)
@@ -51,6 +55,25 @@ def publish_files(root: Path, writes: Sequence[tuple[Path, Callable[[Path], None
         for stage in stages:
             with contextlib.suppress(OSError):
                 stage.unlink()
+
+
+def clean_stale_pairs(folder: Path, keep: Sequence[Path] = ()) -> list[Path]:
+    """Remove the stages :func:`publish_files` of a killed writer left in ``folder`` (call with the session's lock
+    held, after :func:`replay`); returns them.  Only a plain file of our naming (``.tmp-pair-PID-I.EXT``) whose
+    writer no longer runs on this host goes; ``keep`` (what the manifest lists) and any other file stay."""
+    name = re.compile(rf"{re.escape(STAGE)}(\d+)-\d+(\.[A-Za-z0-9]+)?")
+    kept = {p.resolve() for p in keep}
+    removed = []
+    with contextlib.suppress(OSError):
+        for p in sorted(folder.iterdir()):
+            m = name.fullmatch(p.name)
+            if (m is None or int(m.group(1)) == os.getpid() or running(int(m.group(1))) or p.is_symlink()
+                    or not p.is_file() or p.resolve() in kept):
+                continue
+            with contextlib.suppress(OSError):
+                p.unlink()
+                removed.append(p)
+    return removed
 
 
 def replay(root: Path, listed: Sequence[Path] = ()) -> list[Path]:

@@ -28,7 +28,8 @@ def make_stage(kind: str, folder: Path, target: Path) -> Path:
         raise OSError(e.errno, e.strerror or str(e), str(target)) from None
 
 
-def _running(pid: int) -> bool:
+def running(pid: int) -> bool:
+    """True when process ``pid`` of this host runs (or may: another user's, which we may not ask about)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -45,7 +46,7 @@ def clean_stale_stages(folder: str | Path, kind: str = "export") -> list[Path]:
     with contextlib.suppress(OSError):
         for p in Path(folder).iterdir():
             m = stage.fullmatch(p.name)
-            if (m and m.group(2) == host and int(m.group(1)) != os.getpid() and not _running(int(m.group(1)))
+            if (m and m.group(2) == host and int(m.group(1)) != os.getpid() and not running(int(m.group(1)))
                     and p.is_dir() and not p.is_symlink()):
                 shutil.rmtree(p, ignore_errors=True)
                 removed.append(p)

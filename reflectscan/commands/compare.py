@@ -11,7 +11,7 @@ import numpy as np
 from core.errors import InvalidInput
 from core.session import MANIFEST, RESERVED, Session, images, parent_problem
 from core.session.atomic import check_output_file, portable_problem
-from core.session.journal import publish_files
+from core.session.journal import clean_stale_pairs, publish_files
 from core.session.lock import SessionLock, clean_stale
 from core.session.results import absent_map
 from reflectscan import options
@@ -38,6 +38,12 @@ def difference_map(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64)).sum(axis=-1)
 
 
+def own_files(session: Session) -> list[Path]:
+    """The session's manifest, range and textures: never written over, never cleaned up."""
+    return [session.path_of(rel) for rel in [session.manifest["range"]]
+            + [e["file"] for e in session.manifest.get("textures", [])]] + [session.root / MANIFEST]
+
+
 def output_files(session: Session, stem: str) -> tuple[Path, Path]:
     """``stem``.exr and .png inside the session, never over a file of the session or outside it."""
     norm = posixpath.normpath(stem.replace("\\", "/"))
@@ -53,8 +59,7 @@ def output_files(session: Session, stem: str) -> tuple[Path, Path]:
     if parts[0] in RESERVED or parts[0] in session.result_folders():
         raise InvalidInput(f"--out {stem!r}: {parts[0]}/ holds the session's own files; choose a stem outside it")
     files = tuple(session.root / Path(*parts[:-1]) / f"{parts[-1]}.{ext}" for ext in ("exr", "png"))
-    own = {session.path_of(rel).resolve() for rel in [session.manifest["range"]]
-           + [e["file"] for e in session.manifest.get("textures", [])]} | {(session.root / MANIFEST).resolve()}
+    own = {p.resolve() for p in own_files(session)}
     root = session.root.resolve()
     for f in files:
         if not options.resolved(f).is_relative_to(root) or f.resolve() in own:
@@ -97,6 +102,7 @@ def _compare(session: Session, args: argparse.Namespace) -> int:
     v = diff[ok]
     scale = args.scale or float(np.percentile(v, 99)) or 1.0
     img = np.round(255 * np.clip(np.nan_to_num(diff) / scale, 0, 1)).astype(np.uint8)
+    clean_stale_pairs(exr.parent, own_files(session))   # a killed first run's stages there (the top's: clean_stale)
     # one change: a kill between them left the new .exr beside the old .png (core.session.journal)
     publish_files(session.root, [(exr, lambda p: images.write_exr(p, diff, ("Y",))),
                                  (png, lambda p: images.write_png(p, img))])

@@ -214,3 +214,31 @@ def test_a_recorded_rename_that_cannot_be_done_is_one_warning_and_the_writer_goe
     assert len(warning) == 1 and "c.png" in warning[0] and "could not be put in place" in warning[0], ran.err
     assert (session_copy / "c.png" / "mine.txt").read_text() == "mine"
     assert not (session_copy / ".pending-renames.json").exists()
+
+
+def test_a_first_compare_killed_in_a_users_folder_leaves_a_stage_the_next_removes(session_copy, cli):
+    """A first ``compare --out figs/c`` killed with its first stage written left ``figs/.tmp-pair-PID-0.exr`` for
+    good (no clean-up visits a folder of the user's).  The next compare into ``figs/`` removes that stage, and only
+    that: a live writer's stage, another name of that shape and the user's own hidden files stay."""
+    figs = session_copy / "figs"
+    figs.mkdir()
+    dead = subprocess.Popen(["true"])
+    dead.wait()                                                      # a pid no process holds now
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        others = [f".tmp-pair-{live.pid}-0.exr", ".tmp-pair-notes.txt", f".tmp-pair-{dead.pid}-0.exr.bak", "a.exr"]
+        for name in others:
+            (figs / name).write_bytes(b"mine")
+        (figs / f".tmp-pair-{dead.pid}-1.png").mkdir()              # a folder of that name: not ours
+        compare = ["compare", str(session_copy), "results", "ground_truth", "--out", "figs/c"]
+        kill_at(".tmp-pair-", *compare)
+        kept = [*others, f".tmp-pair-{dead.pid}-1.png", "c.exr", "c.png"]
+        stale = [p.name for p in figs.glob(".tmp-pair-*") if p.name not in kept]
+        assert len(stale) == 1 and stale[0].endswith("-0.exr"), stale
+        ran = cli([*compare, "--scale", "1"])
+        assert ran.code == 0, ran.err
+        assert sorted(p.name for p in figs.iterdir()) == sorted(kept)
+        assert all((figs / name).read_bytes() == b"mine" for name in others)
+    finally:
+        live.kill()
+        live.wait()
