@@ -5,6 +5,9 @@ items are stripped, a blank text is no item, one trailing comma is allowed (a li
 and any other empty item is refused: ``--faults ,,,`` had been read as no fault and ``--objects sphere,,duck``
 as two objects, both with exit 0.
 
+The reverse, for messages: :func:`names` writes a list, a set or paths as text (``3, 5``), never Python's
+repr (``[3, 5]``, ``['Combined.R']``, ``PosixPath('a')``).
+
 One rule for every typed number: ASCII digits in the form a JSON or C reader takes (:func:`integer`,
 :func:`number`).  Python's ``int`` and ``float`` also read other scripts' digits and underscores:
 ``--th1 ٣٠`` selected with 30 degrees, ``--size ８x８`` rendered 8 x 8, ``--seed 1_0`` seeded 10,
@@ -14,6 +17,7 @@ while the manifest, the rig file and every other tool read such text as no numbe
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 
 from core.errors import InvalidInput
 
@@ -51,3 +55,14 @@ def split_items(text: str, what: str) -> list[str]:
         raise InvalidInput(f"{what} {text!r}: item {n} is empty (a comma too many): give a comma-separated list "
                            f"without empty items")
     return items
+
+
+def names(items: Iterable[object], empty: str = "none", most: int = 0) -> str:
+    """``items`` as text in a message: each by ``str`` (a path as its text), joined by ``", "`` (``3, 5``,
+    ``R, G, B``); ``empty`` when there is none; past ``most`` items (0: no limit) ``3, 5, ... (12 in all)``."""
+    shown = [str(x) for x in items]
+    if not shown:
+        return empty
+    if 0 < most < len(shown):
+        return f"{', '.join(shown[:most])}, ... ({len(shown)} in all)"
+    return ", ".join(shown)

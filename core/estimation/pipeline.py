@@ -44,6 +44,7 @@ from core.selection import TH1_DEG, TH2_DEG, check_angles, check_normal_window
 from core.session import Session, check_results_target, inputs_record, is_periodic, make_temp, publish, write_results
 from core.session.lock import SessionLock
 from core.session.provenance import check_unchanged, input_stamps
+from core.textlist import names
 
 #: the most specular passes an estimate runs (each costs about a quarter of the estimate's time)
 MAX_SPECULAR_PASSES = 5
@@ -130,10 +131,10 @@ def session_lights(session: Session) -> list[int]:
         lights = sorted({int(x) for x in sel["lights"]})
         missing = [x for x in lights if x not in captured]
         if missing:
-            raise InvalidInput(f"{session.root / 'selection.json'}: light(s) {missing} selected but not captured "
-                               f"(captured: {captured or 'none'}); capture them or edit the selection")
+            raise InvalidInput(f"{session.root / 'selection.json'}: light(s) {names(missing)} selected but not "
+                               f"captured (captured: {names(captured)}); capture them or edit the selection")
         if not lights and captured:
-            raise InvalidInput(f"{session.root / 'selection.json'}: selects no light (captured: {captured}); "
+            raise InvalidInput(f"{session.root / 'selection.json'}: selects no light (captured: {names(captured)}); "
                                f"run 'reflectscan select' or remove the file to use every captured light")
     if not lights:
         raise InvalidInput(f"{session.root}: no captured texture to estimate from")
@@ -226,7 +227,8 @@ def estimate_job(session: Session, method: str = DEFAULT_METHOD, results: str = 
             summary["texture_noise"] = {"relative": round(spec.noise, 6),
                                         "lobe_share": round(significance_share(spec.noise), 6)}
             if not np.isfinite(diff.albedo[geom.valid]).any():
-                raise InvalidInput(f"{session.root}: no pixel got an albedo from light(s) {lights}; nothing written")
+                raise InvalidInput(f"{session.root}: no pixel got an albedo from light(s) {names(lights)}; "
+                                   f"nothing written")
             write_results(work, diff.albedo, spec.ks, spec.sigma, spec.status, summary, geom.valid, diff.completed)
             yield Progress("writing", 1, 2)
             final = publish(work, target)

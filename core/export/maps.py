@@ -16,6 +16,7 @@ from core.errors import InvalidInput
 from core.session import Session, estimate_mask, fill_nearest, images, known_pixels, srgb_encode, to_uint8, to_uint16
 from core.session.provenance import require_inputs
 from core.session.results import absent_map, read_together
+from core.textlist import names
 
 #: roughness (radians) that maps to 1.0 in the 8-bit roughness texture
 SIGMA_PNG_FULL_SCALE = 1.0
@@ -55,7 +56,7 @@ class ExportMaps:
         if maps.albedo is None:
             raise InvalidInput(f"{maps.folder}: {absent_map(maps.folder)} (run the estimation first, or name another "
                                f"results folder: "
-                               f"one of {', '.join(session.result_folders()) or 'none'})")
+                               f"one of {names(session.result_folders())})")
         valid = session.valid
         k_alb = known_pixels(maps.albedo, valid)
         alb = fill_nearest(maps.albedo, k_alb, what=f"albedo map {maps.folder / 'albedo.exr'}")

@@ -26,6 +26,7 @@ from core.scene.strip_gather import corner_incidence
 from core.session import fill_nearest, known_pixels
 from core.session.provenance import require_inputs
 from core.session.results import absent_map, read_together
+from core.textlist import names
 
 #: roughness (radians) used where no roughness map exists (Ks is then 0 and it has no effect)
 DEFAULT_SIGMA = 0.2
@@ -117,7 +118,7 @@ class Relighter:
         require_inputs(session, results)
         maps = read_together(session.maps(results))     # the lobe of the albedo's estimation, read before the geometry
         if not maps.exists() or maps.albedo is None:
-            others = ", ".join(session.result_folders()) or "none"
+            others = names(session.result_folders())
             raise InvalidInput(f"{maps.folder}: {absent_map(maps.folder)} (no {results!r} maps: run the estimation "
                                f"first, or name another results folder: {others})")
         if not known_pixels(maps.albedo, session.valid).any():

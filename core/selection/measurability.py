@@ -25,6 +25,7 @@ from core.errors import InvalidInput
 from core.progress import Progress, run
 from core.scene import RangeMesh, RayScene, dot, specular_angle
 from core.session import Rig
+from core.textlist import names
 
 TH1_DEG = 20.0
 TH2_DEG = 8.0
@@ -108,7 +109,7 @@ class Measurability:
         if not drop:
             return self
         if drop[0] < 0 or drop[-1] >= self.n_lights:
-            raise InvalidInput(f"excluded lights {drop}: candidates are 0..{self.n_lights - 1}")
+            raise InvalidInput(f"excluded lights {names(drop)}: candidates are 0..{self.n_lights - 1}")
         keep = np.ones(self.n_lights, bool)
         keep[drop] = False
         return Measurability(self.surface, self.measurable & keep[:, None, None], self.shadowed, self.theta_deg,

@@ -21,6 +21,7 @@ import OpenImageIO as oiio
 from core.errors import InvalidInput, InvalidSession
 from core.session.atomic import atomic_path
 from core.session.jsonio import check_regular_file, missing
+from core.textlist import names as text
 
 FLOAT_FORMATS = {"float", "half", "double"}
 #: the OpenImageIO format a file of each suffix must hold
@@ -146,12 +147,12 @@ def check_header(path: str | Path, channels: Sequence[str], width: int, height: 
     names = list(spec.channelnames)
     missing = [c for c in channels if c not in names]
     if missing:
-        raise InvalidSession(path, f"has channels {names}, expected {list(channels)} (missing {missing})")
+        raise InvalidSession(path, f"has channels {text(names)}, expected {text(channels)} (missing {text(missing)})")
     if (spec.width, spec.height) != (width, height):
         raise InvalidSession(path, f"is {spec.width}x{spec.height} pixels, the manifest says {width}x{height}")
     fmts = {str(spec.channelformat(names.index(c))) for c in channels}
     if not fmts <= FLOAT_FORMATS:
-        raise InvalidSession(path, f"holds {sorted(fmts)} pixel data, expected float (half or 32-bit)")
+        raise InvalidSession(path, f"holds {text(sorted(fmts))} pixel data, expected float (half or 32-bit)")
     return spec
 
 
@@ -174,7 +175,7 @@ def read_channels(path: str | Path, channels: Sequence[str], size: tuple[int, in
     try:
         idx = [names.index(c) for c in channels]
     except ValueError:
-        raise InvalidSession(path, f"has channels {names}, expected {list(channels)}") from None
+        raise InvalidSession(path, f"has channels {text(names)}, expected {text(channels)}") from None
     return np.ascontiguousarray(data[:, :, idx])
 
 

@@ -12,7 +12,7 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
 
     from core.errors import InvalidInput
     from core.session.rig import MAX_LIGHTS
-    from core.textlist import integer, split_items
+    from core.textlist import integer, names, split_items
     if isinstance(spec, str):
         s = spec.strip().lower()
         if s == "all":
@@ -30,12 +30,11 @@ def parse_lights(spec: str | Sequence[int], n_lights: int) -> list[int]:
                                f"got {spec!r}") from None
         twice = sorted(i for i, k in Counter(items).items() if k > 1)
         if twice:                        # '3,3' was one light: a typo for another, most likely
-            raise InvalidInput(f"light(s) {twice[:8]} are listed twice in {spec!r}: give each once")
+            raise InvalidInput(f"light(s) {names(twice, most=8)} are listed twice in {spec!r}: give each once")
     else:
         items = [int(x) for x in spec]
     bad = [i for i in items if not 0 <= i < n_lights]
     if bad:
-        shown = f"{bad[:8]}".rstrip("]") + (f", ... ({len(bad)} in all)]" if len(bad) > 8 else "]")
         where = "indices are 0 or more" if min(bad) < 0 and n_lights >= MAX_LIGHTS else f"0..{n_lights - 1}"
-        raise InvalidInput(f"light(s) {shown} are not candidates ({where})")
+        raise InvalidInput(f"light(s) {names(bad, most=8)} are not candidates ({where})")
     return sorted(set(items))

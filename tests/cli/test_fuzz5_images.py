@@ -237,7 +237,7 @@ CLASSES = {
     "zero bytes": (lambda p: p.write_bytes(b""), "not a readable image"),
     "truncated": (lambda p: p.write_bytes(p.read_bytes()[:60]), "not a readable image"),
     "png renamed .exr": (_png_renamed, "is a png file named .exr"),
-    "one channel": (_rewrite(lambda d, n: (d[..., :1], ["Q"])), "has channels ['Q']"),
+    "one channel": (_rewrite(lambda d, n: (d[..., :1], ["Q"])), "has channels Q, expected"),
     "other names": (_rewrite(lambda d, n: (d, [f"c{i}" for i in range(len(n))])), "missing"),
     "uint32 pixels": (_uint32, "expected float"),
     "another size": (_rewrite(lambda d, n: (d[:-2], n)), "is 32x14 pixels"),

@@ -204,7 +204,7 @@ def test_a_selection_of_no_light_is_refused_naming_it(simulated: Path, tmp_path:
     capsys.readouterr()
     assert main(["estimate", str(folder)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "selection.json: selects no light" in err and "[8, 32, 50]" in err
+    assert err.count("\n") == 1 and "selection.json: selects no light" in err and "(captured: 8, 32, 50)" in err
     assert not (folder / "results").exists()
 
 
