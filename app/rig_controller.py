@@ -27,7 +27,8 @@ from app.notify import Notifier
 from core.errors import Cancelled, InvalidInput
 from core.progress import Progress
 from core.session import Rig, Session, copy_job, open_job
-from hardware.acquisition import acquire
+from hardware.acquisition import acquire, refuse_unreachable
+from hardware.errors import OutsideTravel
 from hardware.polling import status_job
 from hardware.protocols import LightMover, Scanner
 
@@ -291,13 +292,12 @@ class RigController(QObject):
         Every file of a session is written (atomically) as soon as it is
         acquired, so there is nothing unsaved: "save as" makes a copy.
         """
-        if self.session is None:
-            self.notifier.report(InvalidInput("there is no session to save: scan or open one first"))
+        problem = InvalidInput("there is no session to save: scan or open one first") if self.session is None \
+            else gone(self.session, "no copy is made")          # (a folder gone: an empty copy, opened)
+        if problem is not None:
+            self.notifier.report(problem)
             return False
         if not self._idle("save the session"):
-            return False
-        if (problem := gone(self.session, "no copy is made")) is not None:   # (else an empty folder, opened)
-            self.notifier.report(problem)
             return False
         copied: list[Path] = []
         return self.jobs.start("save_as", copy_job, self.session.root, Path(folder), on_result=copied.append,
@@ -345,8 +345,7 @@ class RigController(QObject):
     def capture(self, lights: Sequence[int]) -> None:
         """Capture a texture for each of ``lights`` missing from the session (kind ``"capture"``).
 
-        Runs :func:`hardware.acquisition.acquire` with ``resume=True``: the
-        range scan and the textures already captured are kept.
+        Runs :func:`hardware.acquisition.acquire` with ``resume=True``: the range scan and the textures captured stay.
         """
         if not self._need("scanner", "mover") or not self._idle("capture"):
             return
@@ -358,6 +357,11 @@ class RigController(QObject):
         lights = [int(x) for x in lights]
         if not lights:
             self.notifier.report(InvalidInput("no light to capture: run the selection or pick lights on the panel"))
+            return
+        try:        # a reopened session's saved selection may name one: refused here, no job and no Resume
+            refuse_unreachable(self.mover, lights)
+        except OutsideTravel as e:
+            self.notifier.report(e)
             return
         self._capture_lights = lights
         log.info("capturing lights %s into %s", lights, self.session.root)

@@ -136,7 +136,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         session = _resumed_session(out if resume else None, info, rig, object_info)
         if session is None:
             check_new_folder(out)
-        _refuse_unreachable(mover, _named_lights(session, lights, rig.n_lights))
+        refuse_unreachable(mover, _named_lights(session, lights, rig.n_lights))
         homing = [scanner.home(), mover.home()]
         run.ops = homing
         for st, name in zip(homing, ("scanner", "light mover"), strict=True):
@@ -230,8 +230,9 @@ def _named_lights(session: Session | None, lights: str | Sequence[int], n: int) 
     return [int(x) for x in previous["lights"]] if previous is not None and previous.get("lights") else []
 
 
-def _refuse_unreachable(mover: LightMover, lights: list[int]) -> None:
-    """A capture naming a candidate the mover cannot reach is refused before anything moves (round 14)."""
+def refuse_unreachable(mover: LightMover, lights: Sequence[int]) -> None:
+    """A capture naming a candidate the mover cannot reach is refused (OutsideTravel) before anything moves
+    (round 14); the window asks before it starts the job (``app.rig_controller``)."""
     bad = [light for light in lights if light in mover.unreachable]
     if bad:
         raise OutsideTravel(mover.name, f"light {bad[0]} (of lights {', '.join(map(str, bad))} to capture) is "
@@ -244,7 +245,7 @@ def _choose(session: Session, lights: str | Sequence[int], mover: LightMover) ->
     """The lights to capture: those named, or the selection's, which leaves out what the mover cannot reach."""
     named = _named_lights(session, lights, session.rig.n_lights)
     if named or not isinstance(lights, str) or lights.strip().lower() != "auto":
-        _refuse_unreachable(mover, named)    # again: homing may have changed the travel (grbl_frame.set_travel)
+        refuse_unreachable(mover, named)    # again: homing may have changed the travel (grbl_frame.set_travel)
         return named
     from core.selection import select_session
 
