@@ -3,10 +3,7 @@
 Lists: ``--lights 3,5``, ``--faults alarm@2,silence``, ``--objects a,b``.  One rule for every such list:
 items are stripped, a blank text is no item, one trailing comma is allowed (a list generated item by item),
 and any other empty item is refused: ``--faults ,,,`` had been read as no fault and ``--objects sphere,,duck``
-as two objects, both with exit 0.
-
-The reverse, for messages: :func:`names` writes a list, a set or paths as text (``3, 5``), never Python's
-repr (``[3, 5]``, ``['Combined.R']``, ``PosixPath('a')``).
+as two objects, both with exit 0.  Messages name a list as text (``3, 5``), never its repr: :func:`names`.
 
 One rule for every typed number: ASCII digits in the form a JSON or C reader takes (:func:`integer`,
 :func:`number`).  Python's ``int`` and ``float`` also read other scripts' digits and underscores:
