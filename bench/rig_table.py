@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -24,9 +23,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.estimation import estimate_job  # noqa: E402
-from core.progress import run  # noqa: E402
-from core.session import Session  # noqa: E402
+import shapes_table  # noqa: E402  (bench/, beside this script)
+
 from core.sim.reference import fold_regions  # noqa: E402
 
 BINS = [(0, 20), (20, 40), (40, 60), (60, 100)]
@@ -34,13 +32,7 @@ BINS = [(0, 20), (20, 40), (40, 60), (60, 100)]
 
 def estimate(folder: Path, method: str, tmp: Path):
     """``(session, estimation, err)``: ``method`` on a copy of ``folder``; err (H, W, 3) relative albedo error."""
-    dst = tmp / f"{folder.parent.name}-{folder.name}-{method}"
-    shutil.copytree(folder, dst)
-    s = Session.open(dst)
-    e = run(estimate_job(s, method))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        err = e.albedo / s.maps("ground_truth").albedo - 1
-    return s, e, err
+    return shapes_table.estimate(folder, method, tmp, prefix=f"{folder.parent.name}-")
 
 
 def _pc(x: np.ndarray, n_min: int = 20) -> str:

@@ -26,14 +26,21 @@ from core.progress import run  # noqa: E402
 from core.session import Session  # noqa: E402
 
 
-def errors(folder: Path, method: str, tmp: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W, 3) relative albedo error of ``method`` on a copy of the session, and its valid (H, W)."""
-    dst = tmp / f"{folder.name}-{method}"
+def estimate(folder: Path, method: str, tmp: Path, prefix: str = ""):
+    """``(session, estimation, err)``: ``method`` on a copy of ``folder`` (named ``prefix`` + its name) in
+    ``tmp``; err (H, W, 3) relative albedo error against the session's ground truth."""
+    dst = tmp / f"{prefix}{folder.name}-{method}"
     shutil.copytree(folder, dst)
     s = Session.open(dst)
     e = run(estimate_job(s, method))
     with np.errstate(invalid="ignore", divide="ignore"):
         err = e.albedo / s.maps("ground_truth").albedo - 1
+    return s, e, err
+
+
+def errors(folder: Path, method: str, tmp: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W, 3) relative albedo error of ``method`` on a copy of the session, and its valid (H, W)."""
+    s, _, err = estimate(folder, method, tmp)
     return err, s.valid
 
 
