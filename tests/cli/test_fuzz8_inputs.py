@@ -296,7 +296,7 @@ def test_a_negative_light_is_refused_as_such_before_the_rig_is_known(tmp_path, c
     """``scan --lights -1`` named 0..4095, the syntax check's bound, not the rig's candidates."""
     code, _, err = cli(["scan", "--scanner", "sim:duck", "--mover", "sim", "--lights", "-1",
                         "--out", str(tmp_path / "s")])
-    line = one_line_error(code, err, "--lights", "[-1]", "0 or more", command="scan")
+    line = one_line_error(code, err, "--lights", "light(s) -1 are", "0 or more", command="scan")
     assert "4095" not in line and not (tmp_path / "s").exists()
 
 
