@@ -1,7 +1,7 @@
-"""``python -m app``: the window on the simulated rig (see :func:`app.main.main`)."""
+"""``python -m app``: the window on the simulated rig (see :func:`app.launch.main`)."""
 
 import sys
 
-from app.main import main
+from app.launch import main
 
 sys.exit(main())

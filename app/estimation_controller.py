@@ -5,8 +5,9 @@
 (``Progress.partial``) are shown at once, and when it ends the maps are read back from the
 written files, so the window shows what is on disk.  A cancelled or failed run shows the
 previous results again.  The coverage counts and the pixel inspector's classification come from
-the ``inspect`` job (:func:`core.estimation.inspection_job`); residuals (:func:`core.relight.session_residuals`)
-run as the ``residuals`` job.  No numerics here.  docs/gui.md, "Estimation, parameter maps and the pixel inspector".
+the ``inspect`` job (:func:`core.estimation.inspection_job`, :mod:`app.pixel_inspection`); residuals
+(:func:`core.relight.session_residuals`) run as the ``residuals`` job.  No numerics here.
+docs/gui.md, "Estimation, parameter maps and the pixel inspector".
 """
 
 from __future__ import annotations
@@ -21,17 +22,15 @@ from PySide6.QtCore import QObject, Signal
 from app.gone import gone
 from app.jobs import Jobs
 from app.notify import Notifier
+from app.pixel_inspection import PixelInspection
 from app.workers import Partial, background, with_partials
 from core.errors import Cancelled, InvalidInput, ResultsMismatch
 from core.estimation import (
     DEFAULT_METHOD,
     Estimation,
     Inspection,
-    PixelObservations,
     checked_maps_job,
     estimate_job,
-    inspection_job,
-    value_at,
 )
 from core.estimation.remarks import remarks
 from core.relight.residuals import residuals_job
@@ -46,7 +45,7 @@ WRITERS = ("range", "capture")
 REMARK_HINTS = {"unseen_shadows": "; the pixel inspector shows them as shadowed"}
 
 
-class EstimationController(QObject):
+class EstimationController(PixelInspection, QObject):
     """The current session's estimation, its results folders and their maps.
 
     Signals
@@ -171,40 +170,6 @@ class EstimationController(QObject):
         self._shown_from = self._shown_from if maps else None     # no maps shown: none can go
         self.maps_changed.emit(dict(maps))
 
-    def _inspect(self, session: Session, results: str, maps: dict[str, np.ndarray]) -> None:
-        if self.jobs.busy("inspect"):                 # cancelled above: starts again once that one ended
-            if self._pending is None:
-                self.jobs.running.connect(self._retry_inspect)
-            self._pending = (session, results, maps)
-            return
-        self.jobs.start("inspect", lambda: background(inspection_job(session, results, maps)),
-                        on_result=lambda r: self._inspected(r, session, results),
-                        on_error=lambda e: self._inspect_failed(e, session, results))
-
-    def _retry_inspect(self, kind: str, on: bool) -> None:
-        if kind == "inspect" and not on and self._pending is not None:
-            self.jobs.running.disconnect(self._retry_inspect)
-            (session, results, maps), self._pending = self._pending, None
-            if session is self.session and results == self.results:
-                self._inspect(session, results, maps)
-
-    def _inspected(self, insp: Inspection, session: Session, results: str) -> None:
-        if session is not self.session or results != self.results or self.jobs.busy("estimate"):
-            return
-        self.inspection = insp
-        self._set_maps({**self.maps, "diffuse count": insp.diffuse_count, "specular count": insp.specular_count})
-        self.inspection_changed.emit(insp)
-
-    def _inspect_failed(self, exc: BaseException, session: Session, results: str) -> None:
-        """The pixel inspector's job failed (it starts when maps show): said once; if its folder went meanwhile
-        (two messages: "summary is missing", "is gone"), the maps' read again says what became of it, once."""
-        if isinstance(exc, Cancelled):
-            return
-        if session is self.session and results == self.results and not (session.root / results).joinpath(
-                "albedo.exr").is_file():
-            return self.show_folder(results)        # (no albedo: the maps' read shows none, and starts no inspector)
-        self.notifier.report(exc, once=True)
-
     # ------------------------------------------------------- estimation
     def run(self, method: str = DEFAULT_METHOD, results: str = "results", **settings: Any) -> bool:
         """Start the estimation (``settings``: fields of :class:`core.estimation.EstimateSettings`).
@@ -290,22 +255,3 @@ class EstimationController(QObject):
             return False
         self.difference = (a, b)
         return self.show_folder(self.results)
-
-    # ------------------------------------------------------ inspection
-    def values_at(self, h: int, k: int) -> dict[str, tuple[float, ...]]:
-        """Every shown map's value at pixel (h, k), by name ({} outside the image)."""
-        if not self.maps:
-            return {}
-        shape = next(iter(self.maps.values())).shape
-        if not (0 <= h < shape[0] and 0 <= k < shape[1]):
-            return {}
-        return {name: value_at(img, h, k) for name, img in self.maps.items()}
-
-    def pixel(self, h: int, k: int) -> PixelObservations | None:
-        """The inspector's observations of pixel (h, k); None before the classification is ready or outside."""
-        if self.inspection is None:
-            return None
-        try:
-            return self.inspection.pixel(h, k)
-        except IndexError:
-            return None

@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
             raise InvalidInput(problem)
         refuse_session_files(Session.open(args.session), Path(args.screenshot), option="--screenshot",
                              what="screenshot")
-    from app.main import main
+    from app.launch import main
 
     argv = ["--scanner", args.scanner, "--mover", args.mover, "--size", args.size]
     for opt in ("session", "light", "screenshot"):

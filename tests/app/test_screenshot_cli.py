@@ -92,7 +92,7 @@ def test_the_windows_screenshot_is_written_whole_or_not_at_all(make_window: Any,
 def test_python_m_app_refuses_an_option_given_twice(capsys: pytest.CaptureFixture[str]) -> None:
     """``python -m app --size 64x32 --size 128x64`` opened the window at 128 x 64 without a word, as the CLI's
     commands did before round 12; it now refuses the second one as they do."""
-    from app.main import parse_args
+    from app.launch import parse_args
     with pytest.raises(SystemExit) as e:
         parse_args(["--size", "64x32", "--size", "128x64"])
     err = capsys.readouterr().err.strip().splitlines()
@@ -109,7 +109,7 @@ def test_python_m_app_refuses_a_bad_device_or_size_in_one_line(capsys: pytest.Ca
     """``python -m app --scanner serial:PORT`` with a port that does not open (or a bad spec or size) raised a
     traceback out of main(); ``reflectscan gui`` said it in one line. Now both do, exit 2, before any window.
     A mover's port that does not open was reported inside the window (the scanner's was one line): now the same."""
-    from app.main import main
+    from app.launch import main
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("reflectscan gui: error: ") and names in err[0], err
