@@ -37,6 +37,7 @@ from core.relight.residuals import residuals_job
 from core.session import Session
 from core.session.provenance import InputsCheck
 from core.session.results import absent_map
+from core.textlist import names
 
 log = logging.getLogger("reflectscan.app")
 #: jobs that write the session's textures: no estimation while one runs
@@ -212,7 +213,7 @@ class EstimationController(PixelInspection, QObject):
     def _estimated(self, result: Estimation, session: Session) -> None:
         s = result.summary
         log.info("estimated %d light(s) %s: albedo %.1f %%, specular %.1f %% of %d pixels; wrote %s",
-                 len(s["lights"]), s["lights"], 100 * s["coverage"]["diffuse_ratio"],
+                 len(s["lights"]), names(s["lights"]), 100 * s["coverage"]["diffuse_ratio"],
                  100 * s["coverage"]["specular_ratio"], s["pixels"], result.folder)
         for kind, remark in remarks(s).items():
             log.info("%s%s", remark, REMARK_HINTS.get(kind, ""))

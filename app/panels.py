@@ -33,6 +33,7 @@ from app.jobs import Jobs
 from app.rig_controller import RigController
 from app.selection_controller import SelectionController
 from core.selection import Step
+from core.textlist import names
 from hardware.device_spec import DeviceSpec
 
 
@@ -158,11 +159,11 @@ def say(label: QLabel, text: str) -> None:
 
 
 def saved_line(saved: dict | None) -> str:
-    """What a session's ``selection.json`` chose: ``saved selection: 6 light(s) [..]: diffuse 99.1 %, ...``."""
+    """What a session's ``selection.json`` chose: ``saved selection: 3 light(s) 7, 2, 40: diffuse 99.1 %, ...``."""
     if not saved:
         return ""
     lights = [int(x) for x in saved["lights"]]
-    head = f"saved selection: {len(lights)} light(s) {lights}"
+    head = f"saved selection: {len(lights)} light(s) {names(lights)}"
     with contextlib.suppress(TypeError, ValueError, AttributeError, KeyError, IndexError):   # ratios unreadable
         last = saved["steps"][-1]
         return f"{head}: diffuse {100 * float(last['diffuse_ratio']):.1f} %, " \
@@ -242,7 +243,7 @@ class ScanPanel(QWidget):
             return
         root, home = Path(s.root), Path.home()
         shown = f"~/{root.relative_to(home)}" if root.is_relative_to(home) and root != home else str(root)
-        lights = f"textures of lights {s.lights}" if s.lights else "no texture captured yet"
+        lights = f"textures of lights {names(s.lights)}" if s.lights else "no texture captured yet"
         self.session_label.setText(f"{shown}\n{s.width} x {s.height}, {lights}")
         self.session_label.setToolTip(str(root))
 
@@ -309,8 +310,8 @@ class SelectionPanel(QWidget):
             self.bar.reset()
 
     def _show_step(self, s: Step) -> None:
-        self.result.setText(f"{s.number} light(s) {self.selection.lights}: diffuse {100 * s.diffuse_ratio:.1f} %, "
-                            f"specular {100 * s.specular_ratio:.1f} %")
+        self.result.setText(f"{s.number} light(s) {names(self.selection.lights)}: "
+                            f"diffuse {100 * s.diffuse_ratio:.1f} %, specular {100 * s.specular_ratio:.1f} %")
 
     def apply_window(self) -> None:
         w = self.window.value()

@@ -35,6 +35,7 @@ from core.relight import (
     texture_colours,
     texture_job,
 )
+from core.textlist import names
 
 log = logging.getLogger("reflectscan.app")
 
@@ -317,8 +318,9 @@ class RelightController(QObject):
             if inside and self.model is not None and self.model.live is not None:
                 rl = self.model.live.relighter
                 if light_inside(rl.x, rl.n, light):
-                    raise InvalidInput(f"light at {np.round(light - self.centre(), 1).tolist()} mm from the object "
-                                       f"centre: the light is inside the object; put it outside, e.g. 0, 0, 200")
+                    at = names(np.round(light - self.centre(), 1).tolist())
+                    raise InvalidInput(f"light at {at} mm from the object centre: the light is inside the object; "
+                                       "put it outside, e.g. 0, 0, 200")
         except InvalidInput as e:
             return e
         return None

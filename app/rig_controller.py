@@ -28,6 +28,7 @@ from app.jobs import Jobs
 from app.notify import Notifier
 from core.errors import Cancelled, InvalidInput
 from core.session import Rig, Session, copy_job, open_job
+from core.textlist import names
 from hardware.acquisition import acquire, refuse_unreachable
 from hardware.errors import OutsideTravel
 from hardware.protocols import LightMover, Scanner
@@ -301,7 +302,7 @@ class RigController(DeviceActions, QObject):
             self.notifier.report(e)
             return
         self._capture_lights = lights
-        log.info("capturing lights %s into %s", lights, self.session.root)
+        log.info("capturing lights %s into %s", names(lights), self.session.root)
         self.jobs.start("capture", acquire, self.session.root, self.scanner, self.mover, self.rig,
                         lights=lights, resume=True, on_result=self._captured,
                         on_error=lambda e: self._failed("capture", e), on_cancel=self._stop_devices)
@@ -310,7 +311,7 @@ class RigController(DeviceActions, QObject):
         self.session = session
         self.pending = ""
         self.resumable.emit("")
-        log.info("captured; the session holds lights %s", session.lights)
+        log.info("captured; the session holds lights %s", names(session.lights))
         self.session_changed.emit(session)
         self.devices_changed.emit()
         self.captured.emit(session)

@@ -38,6 +38,7 @@ from core.selection import (
 )
 from core.session import Session
 from core.session.lock import SessionLock, clean_stale
+from core.textlist import names
 
 log = logging.getLogger("reflectscan.app")
 
@@ -282,7 +283,7 @@ class SelectionController(QObject):
         self.selection = selection
         if selection.pruned:
             # the views show the kept lights, counted in their order, in one go
-            log.info("dropped light(s) %s: not needed once the stopping rule was met", selection.pruned)
+            log.info("dropped light(s) %s: not needed once the stopping rule was met", names(selection.pruned))
             self.steps = list(selection.steps)
             self.steps_replaced.emit(list(self.steps))
         if self.session is not None and self.prediction is not None:
@@ -299,7 +300,7 @@ class SelectionController(QObject):
             except ReflectScanError as e:
                 self.notifier.report(e)
             else:
-                log.info("selected %d light(s) %s; wrote %s", len(selection.steps), selection.lights,
+                log.info("selected %d light(s) %s; wrote %s", len(selection.steps), names(selection.lights),
                          self.session.root / "selection.json")
         self.finished.emit(selection)
 

@@ -218,6 +218,7 @@ def test_typed_light_positions_nan_huge_empty_or_inside_the_object(qtbot: Any, m
     before = c.light.copy()
     c.set_light_relative((0.0, 0.0, 0.0))              # the object centre
     assert len(messages(win)) == 1 and "inside the object" in messages(win)[0], messages(win)
+    assert "light at 0.0, 0.0, 0.0 mm" in messages(win)[0], messages(win)     # as typed, not "[0.0, 0.0, 0.0]"
     np.testing.assert_allclose(c.light, before)
     np.testing.assert_allclose([s.value() for s in panel.xyz], np.round(before - c.centre(), 1), atol=0.051)
     c.set_light_relative((0.0, 0.0, 200.0))            # outside again: taken

@@ -6,6 +6,8 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from tests.app.conftest import range_only_duck
 from tests.app.test_workflow import open_wait, wait_job
 
@@ -83,8 +85,10 @@ def test_the_estimation_settings_of_the_last_run_come_back_at_the_next_start(qtb
     assert third.method.currentText() == "refined" and third.specular_passes.value() == 1
 
 
-def test_a_reopened_session_shows_its_saved_selection(qtbot: Any, make_window: Any, tmp_path: Path) -> None:
-    """A reopened session showed its exclusions but not the lights of its selection.json; now both, until a run."""
+def test_a_reopened_session_shows_its_saved_selection(qtbot: Any, make_window: Any, tmp_path: Path,
+                                                       caplog: pytest.LogCaptureFixture) -> None:
+    """A reopened session showed its exclusions but not the lights of its selection.json; now both, until a run.
+    The lights are named as text there and in the log ("10 light(s) [7, 2, ...]" before round 15)."""
     a = range_only_duck(tmp_path / "a")
     b = Path(shutil.copytree(a, tmp_path / "b"))
     win = make_window(None, None)
@@ -99,6 +103,9 @@ def test_a_reopened_session_shows_its_saved_selection(qtbot: Any, make_window: A
     assert win.selection.excluded == {24} and win.selection.lights == chosen          # the lights were not shown
     shown = win.selection_panel.result.text()
     assert shown == "saved selection: " + line, (shown, line)                         # same numbers, said saved
+    said = ", ".join(map(str, chosen))
+    assert shown.startswith(f"saved selection: {len(chosen)} light(s) {said}: diffuse "), shown
+    assert f"selected {len(chosen)} light(s) {said}; wrote " in caplog.text, caplog.text
     assert win.coverage.caption.text() == f"{shown}; run the selection to see its coverage"
     assert "needs the scanner" in win.scan.capture_row.start.toolTip()               # the lights are there
     with qtbot.waitSignal(win.selection.step, timeout=20000):                      # a run replaces them

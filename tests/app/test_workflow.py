@@ -163,6 +163,9 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
     assert sel_gap.max_gap_ms < MAX_GAP_MS, f"event loop stalled during selection: {sel_gap}"
     written = Session.open(session.root).selection()
     assert written["lights"] == expect.selection.lights
+    # the lights named as text, not as a Python list ("3 light(s) [7, 2, 40]" before round 15)
+    said = ", ".join(str(x) for x in expect.selection.lights)
+    assert win.selection_panel.result.text().startswith(f"{len(expect.selection.lights)} light(s) {said}: diffuse ")
     expect.mesh.close()
 
     # capture the first three chosen lights; textures equal the simulator's
@@ -173,7 +176,7 @@ def test_simulated_workflow(qtbot: Any, make_window: Any, source: Any, tmp_path:
     assert s2.lights == sorted(chosen)
     for light in chosen:
         np.testing.assert_array_equal(s2.texture(light), source.texture(light))
-    assert str(sorted(chosen)) in win.scan.session_label.text()
+    assert win.scan.session_label.text().endswith(f"textures of lights {', '.join(map(str, sorted(chosen)))}")
 
     # save as, then reopen from the recent list
     copy = tmp_path / "copy"
