@@ -64,6 +64,7 @@ class SelectionController(QObject):
         lights, after the ones not needed were dropped; none: another session).
     finished(Selection) : the run ended (``selection.json`` is written).
     excluded_changed(set) : the lights excluded by hand.
+    unreachable_changed(frozenset) : the candidates the light mover cannot reach (drawn apart, never chosen).
     thresholds_changed(float, float, float) : th1, th2 (degrees) and tr.
     """
 
@@ -72,6 +73,7 @@ class SelectionController(QObject):
     steps_replaced = Signal(object)
     finished = Signal(object)
     excluded_changed = Signal(object)
+    unreachable_changed = Signal(object)
     thresholds_changed = Signal(float, float, float)
 
     def __init__(self, jobs: Jobs, notifier: Notifier, *, pace_s: float = 0.05, parent: QObject | None = None):
@@ -94,6 +96,7 @@ class SelectionController(QObject):
         self._then: str | None = None
         self._restart: str | None = None
         self._repredict = False
+        self._told: tuple[object, frozenset[int]] | None = None   # the saved lights out of travel last logged
         jobs.running.connect(self._job_running)
 
     # -------------------------------------------------------------- state
@@ -132,6 +135,20 @@ class SelectionController(QObject):
         self.saved = prev if prev is not None and prev["lights"] else None   # shown (it was not) until a run
         self.excluded_changed.emit(set(self.excluded))
         self.steps_replaced.emit([])
+        self._tell_saved_unreachable()
+
+    def saved_unreachable(self) -> list[int]:
+        """The lights of the shown saved selection (``selection.json``) the light mover cannot reach, in its order."""
+        return [x for x in self.lights if x in self.unreachable] if not self.steps and self.saved else []
+
+    def _tell_saved_unreachable(self) -> None:
+        """Say once in the log (per session and set of lights) that the saved selection names lights out of travel."""
+        out = self.saved_unreachable()
+        key = (self.session.root if self.session is not None else None, frozenset(out))
+        if out and key != self._told:
+            log.warning("the saved selection names light(s) %s outside the mover's travel: Capture selected "
+                        "refuses them; run the selection to choose lights the mover reaches", names(out))
+        self._told = key if out else self._told
 
     def set_thresholds(self, th1: float, th2: float, tr: float) -> bool:
         """Change the thresholds; re-run at once if a selection was shown. False (and a message) if invalid."""
@@ -185,6 +202,8 @@ class SelectionController(QObject):
         def update() -> None:
             if (out := frozenset(getattr(devices.mover, "unreachable", ()))) != self.unreachable:
                 self.unreachable = out
+                self.unreachable_changed.emit(out)
+                self._tell_saved_unreachable()
                 self._rerun()
         devices.devices_changed.connect(update)
         update()

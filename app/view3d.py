@@ -5,7 +5,8 @@ A pyvistaqt ``QtInteractor`` embedded in our widget (never subclassed, closed by
 :class:`core.scene.RangeMesh` of the points received so far, rebuilt at most every
 ``refresh_ms``; every redraw goes through one coalescing timer (:meth:`SceneView.refresh`),
 never straight from a slot.  Candidates are drawn at their head-frame positions (head at angle
-0): grey-blue, excluded dark red, selected yellow and numbered, the mover's current light green.
+0): grey-blue, excluded dark red, selected yellow and numbered, the mover's current light green;
+those outside the mover's travel dark grey (orange if a saved selection names one), said in a legend.
 :func:`frame_camera` frames object, camera and panel from :data:`VIEW_FROM` (when a scan or a
 session starts or ends, the rig changes, or on a resize until the operator turns the view).
 docs/gui.md, "Workflow".
@@ -28,12 +29,19 @@ from pyvistaqt import QtInteractor  # noqa: E402
 from app.rig_controller import RigController  # noqa: E402
 from app.selection_controller import SelectionController  # noqa: E402
 from core.scene import display_mesh_job  # noqa: E402
+from core.textlist import names  # noqa: E402
 
 #: RGB 0..255 of the markers (flat, unlit: a screenshot shows exactly these)
 CANDIDATE = (90, 110, 160)
 EXCLUDED = (120, 20, 20)
 SELECTED = (255, 210, 0)
 CURRENT = (40, 220, 60)
+#: outside the light mover's travel (``mover.unreachable``): never chosen, never captured
+UNREACHABLE = (72, 72, 78)
+#: a saved selection's light outside the travel: Capture selected refuses it
+SELECTED_UNREACHABLE = (255, 120, 0)
+#: what the legend (3-D view and candidate panel) says of :data:`UNREACHABLE` candidates
+UNREACHABLE_TEXT = "outside the mover's travel"
 CAMERA = (230, 230, 230)
 MESH = (200, 170, 140)
 BACKGROUND = (30, 30, 40)
@@ -94,6 +102,16 @@ def frame_camera(points: np.ndarray, view_from: Sequence[float], view_up: Sequen
     return f + d * dist, f, u
 
 
+def unreachable_legend(out: frozenset[int], saved_out: list[int]) -> str:
+    """The legend of the candidates outside the mover's travel ``out``; "" when there is none."""
+    if not out:
+        return ""
+    text = f"dark grey: {len(out)} candidate(s) {UNREACHABLE_TEXT}"
+    if saved_out:
+        text += f"\norange: the saved selection's light(s) {names(saved_out)}, which Capture selected refuses"
+    return text
+
+
 class SceneView(QWidget):
     """The central 3-D view of the window.
 
@@ -136,7 +154,8 @@ class SceneView(QWidget):
         self._timer.timeout.connect(self.refresh)
         rig.scan_updated.connect(self._scan_updated)
         for sig in (rig.devices_changed, rig.session_changed, rig.light_moved, selection.step,
-                    selection.steps_replaced, selection.reference, selection.excluded_changed):
+                    selection.steps_replaced, selection.reference, selection.excluded_changed,
+                    selection.unreachable_changed):
             sig.connect(self._markers_changed)
         for sig in (rig.devices_changed, rig.session_changed):
             sig.connect(self._rig_maybe_changed)
@@ -304,8 +323,11 @@ class SceneView(QWidget):
         """(n_lights, 3) uint8 colour of every candidate marker in the current state."""
         n = self.rig.rig.n_lights
         col = np.tile(np.array(CANDIDATE, np.uint8), (n, 1))
+        out = self.selection.unreachable
         col[sorted(i for i in self.selection.excluded if i < n)] = EXCLUDED
+        col[sorted(i for i in out if 0 <= i < n)] = UNREACHABLE
         col[[i for i in self.selection.lights if i < n]] = SELECTED
+        col[[i for i in self.selection.lights if i < n and i in out]] = SELECTED_UNREACHABLE
         if self.rig.light is not None:
             col[self.rig.light] = CURRENT
         return col
@@ -334,6 +356,11 @@ class SceneView(QWidget):
                                           always_visible=True, render=False)
         else:
             self.plotter.remove_actor("numbers", render=False)
+        if (text := unreachable_legend(self.selection.unreachable, self.selection.saved_unreachable())):
+            self.plotter.add_text(text, position="lower_left", font_size=10, color=[c / 255 for c in CAMERA],
+                                  name="legend", render=False)
+        else:
+            self.plotter.remove_actor("legend", render=False)
 
     def close_interactor(self) -> None:
         """Close the QtInteractor (call from the window's closeEvent)."""
