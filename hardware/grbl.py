@@ -35,7 +35,7 @@ from hardware.errors import (
 )
 from hardware.grbl_connect import connect
 from hardware.grbl_frame import apply_work_offset, check_reachable, refresh_after_reset
-from hardware.grbl_light import ask_light, light_back_off
+from hardware.grbl_light import ask_light, light_after_reset, light_back_off
 from hardware.grbl_link import SOFT_RESET, GrblLink
 from hardware.grbl_lockout import RESET_PAUSE_S, not_in_check_mode, rehome_action
 from hardware.grbl_progress import HoldWatch, HomingDoor, MoveWatch
@@ -191,7 +191,8 @@ class GrblMover(GrblLink):
         return self._submit("unlock", lambda st: self._do_unlock())
 
     def stop(self) -> None:
-        """Soft reset (0x18) at once: motion stops; the running operation fails with ``Cancelled``."""
+        """Soft reset (0x18) at once: motion stops; the running operation fails with ``Cancelled``; a light a
+        startup line switches on again is switched off once that line has run (``light_after_reset``)."""
         with self._cv:
             self._cancels += 1
             self._expected_banners += 1
@@ -204,6 +205,8 @@ class GrblMover(GrblLink):
                 return
         with contextlib.suppress(Disconnected):
             self._write(SOFT_RESET)
+        if self.startup_light:     # at rest Grbl runs it again (>M8:ok): off once it has run, not at the next move
+            self._submit("switch off the startup line's light", lambda st: light_after_reset(self))
 
     def close(self) -> None:
         """Stop both threads and close the port (idempotent)."""

@@ -19,7 +19,7 @@ from typing import Any
 
 from hardware.errors import DeviceError, DeviceTimeout
 from hardware.grbl_frame import set_travel
-from hardware.grbl_light import read_startup_light
+from hardware.grbl_light import light_after_reset, read_startup_light
 from hardware.grbl_link import SOFT_RESET
 from hardware.grbl_report import parse_settings
 from hardware.grbl_setup import check_settings
@@ -94,6 +94,7 @@ def _read_setup(m: Any) -> list[str]:
     offset = m.frame.work_offset or (float(g54[0]), float(g54[1]))
     warnings = check_settings(m.name, m.settings)
     notes = [set_travel(m, offset), read_startup_light(m)]
+    light_after_reset(m)   # the boot (not in Alarm) ran the startup lines: a light they switched on goes off
     m._query()  # the state, and the first report carries WCO
     return [*(n for n in notes if n), *warnings]
 

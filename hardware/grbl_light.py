@@ -174,6 +174,20 @@ def light_back_off(m: Any) -> None:
         m._switch(False)
 
 
+def light_after_reset(m: Any) -> None:
+    """After a reset (a stop at rest, connect): a startup line that switches the light on (``m.startup_light``)
+    has it switched off again at once (``M9``), not only before the next move (round 15).  Grbl reads no line
+    before system_execute_startup() returns, so ``M9``'s ``ok`` comes after the last ``>line:ok``; in Alarm
+    (a reset in motion, the power-up lock) the lines do not run and nothing is sent."""
+    if not m.startup_light or m._query().state in ("Alarm", "Sleep", "Door", "Check"):
+        return
+    log.info("%s: the reset ran the startup line %s, which switched the light on; switching it off (M9)",
+             m.name, m.startup_light)
+    m._switch(False)
+    with m._cv:
+        m._light.by_startup = False
+
+
 def read_startup_light(m: Any) -> str:
     """At connect: ``$N``'s line that switches the light on after every reset (:func:`startup_light`), kept in
     ``m.startup_light`` and returned as a warning ("" if none)."""
@@ -184,5 +198,5 @@ def read_startup_light(m: Any) -> str:
     if not m.startup_light:
         return ""
     return (f"{m.name}: the controller's startup line {m.startup_light} switches the light on after every homing "
-            "and every reset at rest; the driver switches it off again (M9) before it moves, so the light is on "
-            f"only for a texture; clear it ({m.startup_light.split('=')[0]}=) if nothing else needs it")
+            "and every reset at rest; the driver switches it off again (M9) as soon as the line has run, so the "
+            f"light is on only for a texture; clear it ({m.startup_light.split('=')[0]}=) if nothing else needs it")

@@ -119,7 +119,7 @@ def stop_message(m: Any, alarms_before: int) -> str:
         return f"{m.name}: homing stopped by soft reset (ALARM:{code}); home the mover again"
     state = "position kept" if m._homed else f"still not homed ({m._lost_reason})"
     light = (f"the light went off, and the controller's startup line {m.startup_light} switches it on again (the "
-             "driver switches it off before the next move)" if m.startup_light else "the light is off")
+             "driver switches it off, M9, once that line has run)" if m.startup_light else "the light is off")
     return f"{m.name}: stopped by soft reset while standing still: {state}; {light}"
 
 

@@ -13,7 +13,6 @@ import time
 import numpy as np
 import pytest
 
-from core.errors import Cancelled
 from core.progress import run
 from hardware.acquisition import acquire
 from hardware.errors import DeviceAlarm, OutsideTravel, SettingsMismatch
@@ -109,7 +108,7 @@ def test_a_startup_line_that_switches_the_light_on_is_undone_before_moves(grbl_e
     """r14/m8.out ($N0=M8): Grbl runs the line after $H and after a stop at rest ('>M8:ok'), so the light was on
     through the range scan and the moves after homing (the driver's reports said so, A:F), and the stop said
     'the light is off'.  r14/m8_fixed.out: connect warns naming the line, homing and the first move after a
-    reset switch it off (M9), the stop says it comes on again."""
+    reset switch it off (M9), the stop says it comes on again (round 15: and is switched off once it has run)."""
     emu = grbl_emulator()
     emu.startup[0] = "M8"
     m = grbl_mover(emu)
@@ -119,16 +118,15 @@ def test_a_startup_line_that_switches_the_light_on_is_undone_before_moves(grbl_e
     assert not emu.light and m._light.flood is False
     m.move_to_candidate(1).wait(2.0)
     m.stop()                                  # at rest: Grbl stays Idle and runs $N0=M8 again
-    time.sleep(0.3)
-    with pytest.raises(Cancelled, match=r"position kept; the light went off, and the controller's startup line "
-                       r"\$N0=M8 switches it on again"):
-        m._query()                            # as r14/drv14.py asked: the stop's message, after the banner
     deadline = time.monotonic() + 2.0
-    while not emu.light and time.monotonic() < deadline:
+    while ">M8:ok" not in m.messages and time.monotonic() < deadline:
         time.sleep(0.01)
-    assert emu.light                          # '>M8:ok'
-    m.move_to_candidate(2).wait(2.0)
-    assert not emu.light and emu.lines_received[-3:-1] == ["M9", "G21G90G54G0X100.000Y0.000"]
+    assert ">M8:ok" in m.messages             # and round 15 switches it off at once (test_grbl_round15.py)
+    m.move_to_candidate(2).wait(2.0)        # round 15: the M9 went after the reset, none before the move
+    assert not emu.light and emu.lines_received[-3:-1] == ["$#", "G21G90G54G0X100.000Y0.000"]
+    m._light.by_startup = True                # a startup line the driver did not know of: off before the move
+    m.move_to_candidate(1).wait(2.0)
+    assert emu.lines_received[-3:-1] == ["M9", "G21G90G54G0X50.000Y0.000"]
 
 
 @pytest.mark.parametrize("lines, on", [(["M8", "M9"], ""), (["G4P0", "M8"], "$N1=M8"), (["M08", ""], "$N0=M08"),

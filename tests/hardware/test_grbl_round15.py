@@ -1,0 +1,80 @@
+"""Round 15, checked on Grbl 1.1h's own code run on the host (/work/grblsim/r15; docs/hardware.md, "Checked against
+the real firmware (round 15)").
+
+Each test quotes the host build's transcript (the real driver by r15/drv15.py on the rig's EEPROM r11/rig11.bin
+with one change) and checks the same on the emulator.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+
+import pytest
+
+from core.errors import Cancelled
+from hardware.errors import DeviceAlarm
+from hardware.grbl_lockout import stop_message
+
+
+def _until(cond, timeout: float = 2.0) -> bool:
+    """Poll ``cond()`` every 5 ms for at most ``timeout`` s; its last value."""
+    deadline = time.monotonic() + timeout
+    while not cond() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    return bool(cond())
+
+
+def test_a_stop_at_rest_switches_the_startup_lines_light_off_once_it_has_run(grbl_emulator, grbl_mover) -> None:
+    """r15/m8_before.out ($N0=M8, the round-14 driver): after a stop at rest '>M8:ok' left the light on (A:F)
+    until the next move.  r15/m8.out: the driver sends M9 once the reset's startup line has run (its ok comes
+    after '>M8:ok': Grbl reads no line before system_execute_startup() returns), the stop says so, and the
+    next move sends no second M9."""
+    emu = grbl_emulator()
+    emu.startup[0] = "M8"
+    m = grbl_mover(emu)
+    m.home().wait(2.0)
+    m.move_to_candidate(1).wait(2.0)
+    m.light_on().wait(2.0)
+    assert emu.light
+    sent = len(emu.lines_received)
+    m.stop()
+    assert _until(lambda: emu.lines_received[sent:] == ["M9"] and not emu.light)
+    assert ">M8:ok" in m.messages
+    assert re.search(r"standing still: position kept; the light went off, and the controller's startup line "
+                     r"\$N0=M8 switches it on again \(the driver switches it off, M9, once that line has run\)",
+                     stop_message(m, m._alarm_count))
+    assert _until(lambda: m._light.flood is False and not m._light.by_startup)
+    m.move_to_candidate(2).wait(2.0)
+    assert "M9" not in emu.lines_received[sent + 1:]
+    assert emu.lines_received[-2:] == ["G21G90G54G0X100.000Y0.000", "G4P0"]
+    assert not emu.light
+
+
+def test_a_stop_in_motion_sends_no_m9(grbl_emulator, grbl_mover) -> None:
+    """r15/m8.out: a stop in motion is ALARM:3, Grbl runs no startup line in Alarm, so nothing is sent after the
+    reset (an M9 would be error:9)."""
+    emu = grbl_emulator(rate_mm_s=200.0)
+    emu.startup[0] = "M8"
+    m = grbl_mover(emu)
+    m.home().wait(5.0)
+    st = m.move_to_candidate(40)
+    assert _until(lambda: emu.state == "Run")
+    sent = len(emu.lines_received)
+    m.stop()
+    with pytest.raises((Cancelled, DeviceAlarm), match="ALARM:3"):
+        st.wait(2.0)
+    time.sleep(0.2)
+    assert emu.state == "Alarm" and not emu.light and "M9" not in emu.lines_received[sent:]
+
+
+def test_a_connect_after_a_boot_that_ran_the_line_switches_the_light_off(grbl_emulator, grbl_mover) -> None:
+    """r15/m8boot_before.out ($22=0, $N0=M8: the boot is not locked, so it runs the line): the light was on
+    (A:F) after connect.  r15/m8boot.out: connect sends M9; a reconnect the same."""
+    emu = grbl_emulator(settings={22: 0, 20: 0})
+    emu.startup[0] = "M8"
+    for _ in range(2):                     # connect, then a reconnect (opening the port resets the board)
+        m = grbl_mover(emu)
+        assert not emu.light and emu.lines_received[-1] == "M9" and m._light.flood is False
+        assert ">M8:ok" in m.messages
+        m.close()
