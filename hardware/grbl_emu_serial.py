@@ -18,6 +18,9 @@ from typing import TYPE_CHECKING
 from hardware.grbl_emu_commands import RX_BUFFER
 from hardware.pty_server import PtyServer
 
+#: serial.h: TX_BUFFER_SIZE (without line numbers), bytes
+TX_BUFFER = 104
+
 
 class EmulatorSerial:
     """Receive side and port-open reset of the emulator (see the module docstring)."""
@@ -28,6 +31,8 @@ class EmulatorSerial:
     boot_s: float
     _buf: bytes
     _boot_at: float | None
+    _busy_until: float | None
+    _homing: object | None
     _pending_lines: list[str]
     _report_pending: bool
     _power_boot: bool
@@ -46,6 +51,7 @@ class EmulatorSerial:
         def _boot(self, *, power_cycle: bool, now: float | None = None) -> None: ...
         def _halt(self, now: float) -> None: ...
         def write(self, data: bytes) -> None: ...
+        def tx_backlog(self) -> int: ...
 
     def on_connect(self) -> None:
         """Opening the port resets the board (DTR on an Arduino): ``open_noise``, then a power-up banner."""
@@ -117,6 +123,12 @@ class EmulatorSerial:
             self._feed_hold(now)
         elif 0x90 <= b <= 0xA1:
             self._override(b, now)
+
+    def _may_report(self) -> bool:
+        """A ``?`` is answered now: not busy, booting or homing, and (at a paced ``baud``) the last report is all
+        in the 104-byte TX buffer (serial.c: serial_write() waits while it is full, the main program with it)."""
+        return (self._busy_until is None and self._boot_at is None and self._homing is None
+                and self.tx_backlog() <= TX_BUFFER)
 
     def _blocked(self) -> bool:
         return bool(self._pending_lines) or not self._free()

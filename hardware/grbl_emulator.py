@@ -348,7 +348,7 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
                 self._tick_motion(now)
             self._tick_flow(now)
         # limits_go_home() runs no realtime commands: a '?' during homing waits for the cycle's end
-        if self._report_pending and self._busy_until is None and self._boot_at is None and self._homing is None:
+        if self._report_pending and self._may_report():
             self._report(now)
         self._drain(now)
 

@@ -21,6 +21,8 @@ import tty
 from pathlib import Path
 from typing import Any
 
+from hardware.serial_pace import Pacer
+
 
 def registry_dir() -> Path:
     """Folder of the emulator port files.
@@ -85,6 +87,20 @@ class PtyServer:
         self._lock = threading.RLock()
         self._registry_file: Path | None = None
         self._thread = threading.Thread(target=self._loop, name=f"reflectscan-{kind}-emulator", daemon=True)
+        self._rx: Pacer | None = None
+        self._tx: Pacer | None = None
+
+    @property
+    def baud(self) -> float | None:
+        """The line's rate, baud (10 bits a byte): what the driver writes reaches :meth:`on_bytes`, and what
+        :meth:`write` sends reaches the driver, at that rate (:mod:`hardware.serial_pace`); None (the default):
+        at once, as the pty carries them."""
+        return None if self._rx is None else 10.0 / self._rx.byte_s
+
+    @baud.setter
+    def baud(self, value: float | None) -> None:
+        with self._lock:
+            self._rx, self._tx = (None, None) if value is None else (Pacer(value), Pacer(value))
 
     # ------------------------------------------------------------ lifecycle
     def start(self) -> PtyServer:
@@ -144,10 +160,17 @@ class PtyServer:
 
     # ------------------------------------------------------------- I/O
     def write(self, data: bytes) -> None:
-        """Send bytes to the driver (dropped when silent or disconnected)."""
+        """Send bytes to the driver (dropped when silent or disconnected; at :attr:`baud` if set)."""
         with self._lock:
             if self._silent or self._master < 0:
                 return
+            if self._tx is not None:
+                self._tx.push(data, time.monotonic())
+                return
+            self._write_now(data)
+
+    def _write_now(self, data: bytes) -> None:
+        with self._lock:
             view = memoryview(data)
             while view:
                 try:
@@ -176,7 +199,7 @@ class PtyServer:
             if fd < 0:
                 return
             try:
-                events = poller.poll(self.next_timeout() * 1000.0)
+                events = poller.poll(self._timeout() * 1000.0)
             except (OSError, ValueError):
                 return
             mask = 0
@@ -188,6 +211,7 @@ class PtyServer:
             if hangup:
                 if self._client:
                     self._client = False
+                    self.baud = self.baud        # the port closed: what was on the line is gone
                     self.on_disconnect()
                 time.sleep(self.tick_s)
                 continue
@@ -208,9 +232,35 @@ class PtyServer:
             except OSError:
                 data = b""
             if data and not self._silent:
-                self.on_bytes(data)
+                self._received(data)
+        self._pace(time.monotonic())
         if not self._silent and self._master >= 0 and self._connect_at is None:
             self.tick(time.monotonic())
+
+    def _received(self, data: bytes) -> None:
+        if self._rx is None:
+            self.on_bytes(data)
+        else:
+            self._rx.push(data, time.monotonic())
+
+    def _pace(self, now: float) -> None:
+        """At :attr:`baud`: hand on the bytes that have crossed the line by ``now`` (s), both ways."""
+        rx, tx = self._rx, self._tx
+        if rx is not None and (data := rx.take(now)) and not self._silent:
+            self.on_bytes(data)
+        if tx is not None and (data := tx.take(now)):
+            self._write_now(data)
+
+    def _timeout(self) -> float:
+        """The loop's wait, s: the subclass's, or less until a paced byte worth acting on has crossed."""
+        now = time.monotonic()
+        waits = [self.next_timeout(), *(w for p in (self._rx, self._tx) if p is not None
+                                        for w in [p.wake(now)] if w is not None)]
+        return min(waits)
+
+    def tx_backlog(self) -> int:
+        """Bytes written but not yet across the line (0 without :attr:`baud`)."""
+        return 0 if self._tx is None else len(self._tx)
 
     # --------------------------------------------------------- subclass API
     def on_connect(self) -> None:

@@ -7,6 +7,7 @@ so the shared non-daemon check would not see them).
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -91,18 +92,21 @@ def rig() -> Rig:
 def grbl_emulator() -> Iterator[Callable[..., GrblEmulator]]:
     """Factory: ``grbl_emulator(**kw)`` starts a :class:`GrblEmulator` configured as the rig file says.
 
-    Fast by default; ``settings`` override the rig's (``firmware=True``: start from the factory defaults).
+    Fast by default; ``settings`` override the rig's (``firmware=True``: start from the factory defaults);
+    ``baud=115200``: the line paced at that rate (``PtyServer.baud``; default: at once, or the rate in the
+    environment's ``REFLECTSCAN_EMU_BAUD``, to run the device tests on a paced line).
     """
     made: list[GrblEmulator] = []
 
-    def factory(*, firmware: bool = False, **kw: Any) -> GrblEmulator:
+    def factory(*, firmware: bool = False, baud: float | None = None, **kw: Any) -> GrblEmulator:
         kw["settings"] = {**({} if firmware else FAST_ACCEL), **kw.get("settings", {})}
         kw.setdefault("rate_mm_s", None if firmware else FAST_RATE_MM_S)
         kw.setdefault("homing_s", FAST_HOMING_S)
         kw.setdefault("alarm_delay_s", FAST_ALARM_DELAY_S)
         kw.setdefault("boot_s", FAST_BOOT_S)
-        emu = (GrblEmulator(**kw) if firmware else GrblEmulator.for_rig(**kw)).start()
-        made.append(emu)
+        emu = GrblEmulator(**kw) if firmware else GrblEmulator.for_rig(**kw)
+        emu.baud = baud if baud is not None else (float(os.environ.get("REFLECTSCAN_EMU_BAUD", 0)) or None)
+        made.append(emu.start())
         return emu
 
     yield factory

@@ -178,7 +178,7 @@ def test_every_motion_ends_with_the_steppers_idle_lock(grbl_emulator, raw_port, 
     late, reports = _ok_after_motion(p, emu, "G1X10F3000")
     assert lock <= late < lock + 0.025
     if lock:
-        assert reports and all(r == "<Run|MPos:10.000" for r in reports[:-1])
+        assert reports and all(r.startswith("<Run|MPos:10.000,") for r in reports[:-1])
 
 
 def test_a_reset_in_the_idle_lock_is_alarm_3_and_every_reset_waits_for_it(grbl_emulator, raw_port) -> None:

@@ -25,12 +25,13 @@ def _until(cond, timeout: float = 2.0) -> bool:
     return bool(cond())
 
 
-def test_a_stop_at_rest_switches_the_startup_lines_light_off_once_it_has_run(grbl_emulator, grbl_mover) -> None:
+@pytest.mark.parametrize("baud", [None, 115200])
+def test_a_stop_at_rest_switches_the_startup_lines_light_off_once_it_has_run(grbl_emulator, grbl_mover, baud) -> None:
     """r15/m8_before.out ($N0=M8, the round-14 driver): after a stop at rest '>M8:ok' left the light on (A:F)
     until the next move.  r15/m8.out: the driver sends M9 once the reset's startup line has run (its ok comes
     after '>M8:ok': Grbl reads no line before system_execute_startup() returns), the stop says so, and the
-    next move sends no second M9."""
-    emu = grbl_emulator()
+    next move sends no second M9.  The same on a line paced at 115200 baud."""
+    emu = grbl_emulator(baud=baud)
     emu.startup[0] = "M8"
     m = grbl_mover(emu)
     m.home().wait(2.0)
@@ -78,3 +79,50 @@ def test_a_connect_after_a_boot_that_ran_the_line_switches_the_light_off(grbl_em
         assert not emu.light and emu.lines_received[-1] == "M9" and m._light.flood is False
         assert ">M8:ok" in m.messages
         m.close()
+
+
+def _reports(port, seconds: float) -> list[tuple[float, bytes]]:
+    """The status reports read from ``port`` for ``seconds`` s, each with its arrival time (time.monotonic)."""
+    out, buf, end = [], b"", time.monotonic() + seconds
+    while time.monotonic() < end:
+        buf += port.read(port.in_waiting or 1)
+        while b"\r\n" in buf:
+            line, buf = buf.split(b"\r\n", 1)
+            if line.startswith(b"<"):
+                out.append((time.monotonic(), line))
+    return out
+
+
+@pytest.mark.parametrize("baud, reports", [(None, (1, 1)), (115200, (4, 6))])
+def test_a_flood_of_queries_gets_the_reports_the_line_carries(grbl_emulator, raw_port, baud, reports) -> None:
+    """r15/flood.real (r14/probe2.py's flood): 100 '?' in one write get 5 reports from Grbl idle (0.309 to 0.325 s):
+    the bytes trickle in over 8.7 ms while each report of ~45 bytes drains from the 104-byte TX buffer.  The
+    paced emulator: 5 (flood.emu, 0.308 to 0.324 s), unpaced 1 (flood.emu0).  Paced, the reports cannot come
+    faster than the line carries them: the last no sooner than all their bytes take at 86.8 us each."""
+    emu = grbl_emulator(baud=baud, settings={22: 0})
+    port = raw_port(emu.port)
+    time.sleep(0.1)
+    port.reset_input_buffer()
+    t0 = time.monotonic()
+    port.write(b"?" * 100)
+    got = _reports(port, 0.25)
+    assert reports[0] <= len(got) <= reports[1], got
+    if baud:     # the first '?' and every byte of the reports (with CR LF) crossed the line
+        assert got[-1][0] - t0 >= (1 + sum(len(line) + 2 for _, line in got)) * 10 / baud
+
+
+def test_at_115200_baud_an_answer_takes_the_time_its_bytes_need(grbl_emulator, raw_port) -> None:
+    """A '$$' answer (about 370 bytes) arrives no sooner than its bytes cross the line: 86.8 us each (a lower bound
+    that load cannot break); its 'ok' last."""
+    emu = grbl_emulator(baud=115200)
+    port = raw_port(emu.port)
+    time.sleep(0.1)
+    port.reset_input_buffer()
+    t0 = time.monotonic()
+    port.write(b"$$\n")
+    buf = b""
+    while not buf.endswith(b"ok\r\n") and time.monotonic() - t0 < 2.0:
+        buf += port.read(port.in_waiting or 1)
+    took = time.monotonic() - t0
+    assert buf.endswith(b"ok\r\n") and len(buf) > 300
+    assert took >= (len(buf) + 3) * 10 / 115200
