@@ -108,7 +108,7 @@ class GrblLink:
                 data = self._t.read(max(1, self._t.in_waiting))
             except Exception as e:  # SerialException is an OSError; anything else is fatal too
                 if not self._closing.is_set():
-                    self._lost(Disconnected(self.name, f"the serial line failed ({e})"))
+                    self._lost(Disconnected(self.name, transport.line_failed(e)))
                 return
             if self._stop_deferred:
                 with self._cv:

@@ -186,7 +186,7 @@ class SerialScanner:
                 data = self._t.read(max(1, self._t.in_waiting))
             except Exception as e:
                 if not self._closing.is_set():
-                    exc = Disconnected(self.name, f"the serial line failed ({e})")
+                    exc = Disconnected(self.name, transport.line_failed(e))
                     with self._lock:
                         self._disconnected = exc
                     self._fail(exc)

@@ -34,3 +34,16 @@ def close(transport: Any) -> None:
     """Close ``transport``, ignoring a port that is already gone."""
     with contextlib.suppress(Exception):
         transport.close()
+
+
+#: what pyserial (serialposix) says when a read finds the port gone: the pty's far end closed, a USB adapter unplugged
+_GONE = ("returned no data", "Input/output error", "No such device")
+
+
+def line_failed(e: BaseException) -> str:
+    """The reason for a :class:`hardware.errors.Disconnected` from a failed read: a port that went away (the device
+    powered off or unplugged: pyserial's "device reports readiness to read but returned no data", EIO) said as
+    that, anything else with the port's own words."""
+    if any(g in str(e) for g in _GONE):
+        return "the serial line closed under the driver (the device lost power, or its USB cable was pulled)"
+    return f"the serial line failed ({e})"

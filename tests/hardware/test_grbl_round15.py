@@ -13,7 +13,7 @@ import time
 import pytest
 
 from core.errors import Cancelled
-from hardware.errors import DeviceAlarm
+from hardware.errors import DeviceAlarm, Disconnected
 from hardware.grbl_lockout import stop_message
 
 
@@ -126,3 +126,29 @@ def test_at_115200_baud_an_answer_takes_the_time_its_bytes_need(grbl_emulator, r
     took = time.monotonic() - t0
     assert buf.endswith(b"ok\r\n") and len(buf) > 300
     assert took >= (len(buf) + 3) * 10 / 115200
+
+
+def test_the_port_closing_mid_move_is_one_error_naming_the_device_and_a_reconnect_goes_on(grbl_emulator,
+                                                                                          grbl_mover) -> None:
+    """r15/cycle.out, gone.out (grblsim killed mid-move, started again on the same link, or not): the move and the
+    next operation fail at once with Disconnected naming the port; the round-14 words were pyserial's ("device
+    reports readiness to read but returned no data (device disconnected or multiple access on port?)"), now
+    what happened; a new connection homes and moves (the capture resumes from there, test_acquisition.py)."""
+    emu = grbl_emulator(rate_mm_s=200.0)
+    m = grbl_mover(emu)
+    m.home().wait(5.0)
+    st = m.move_to_candidate(40)
+    assert _until(lambda: emu.state == "Run")
+    t0 = time.monotonic()
+    emu.disconnect()
+    with pytest.raises(Disconnected, match=rf"light mover on {emu.port}: the serial line closed under the driver \(the "
+                       r"device lost power, or its USB cable was pulled\); reconnect the cable"):
+        st.wait(2.0)
+    assert time.monotonic() - t0 < 1.0                       # no timeout waited out
+    with pytest.raises(Disconnected, match="the serial line closed under the driver"):
+        m.move_to_candidate(1).wait(1.0)
+    m.close()
+    emu2 = grbl_emulator(rate_mm_s=200.0)                    # powered again: a new device on the link
+    m2 = grbl_mover(emu2)
+    m2.home().wait(5.0)
+    assert m2.move_to_candidate(1).wait(5.0) == pytest.approx((50.0, 0.0), abs=0.02)
