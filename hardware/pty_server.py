@@ -241,21 +241,24 @@ class PtyServer:
         if self._rx is None:
             self.on_bytes(data)
         else:
-            self._rx.push(data, time.monotonic())
+            with self._lock:
+                self._rx.push(data, time.monotonic())
 
     def _pace(self, now: float) -> None:
         """At :attr:`baud`: hand on the bytes that have crossed the line by ``now`` (s), both ways."""
-        rx, tx = self._rx, self._tx
-        if rx is not None and (data := rx.take(now)) and not self._silent:
-            self.on_bytes(data)
-        if tx is not None and (data := tx.take(now)):
-            self._write_now(data)
+        with self._lock:      # write() queues from other threads too
+            got = b"" if self._rx is None else self._rx.take(now)
+            out = b"" if self._tx is None else self._tx.take(now)
+        if got and not self._silent:
+            self.on_bytes(got)
+        if out:
+            self._write_now(out)
 
     def _timeout(self) -> float:
         """The loop's wait, s: the subclass's, or less until a paced byte worth acting on has crossed."""
-        now = time.monotonic()
-        waits = [self.next_timeout(), *(w for p in (self._rx, self._tx) if p is not None
-                                        for w in [p.wake(now)] if w is not None)]
+        now, waits = time.monotonic(), [self.next_timeout()]
+        with self._lock:
+            waits += [w for p in (self._rx, self._tx) if p is not None for w in [p.wake(now)] if w is not None]
         return min(waits)
 
     def tx_backlog(self) -> int:
