@@ -255,24 +255,31 @@ def test_integer_settings_are_one_byte_and_flags_one_bit(grbl_emulator, raw_port
         "$26": "44"}
 
 
-def test_a_hold_ends_after_the_idle_lock_too(grbl_emulator, raw_port) -> None:
-    """r14/p2_holdend.real ($1=100, ! 0.15 s into G0X20 at 50 mm/s): the braking ends near 0.59 s, no report
-    comes until 0.697 s (Hold:1, at rest), then Hold:0: st_go_idle() waits there too.  The emulator said Hold:0
-    as the braking ended."""
+def _stop_and_poll(grbl_emulator, raw_port, line: bytes, stop: bytes, seconds: float) -> list[tuple[float, str]]:
+    """``(s from the stop to its answer, report)`` of a "?" every 10 ms for ``seconds`` after ``stop``, sent 0.15 s into
+    the motion ``line`` starts ($1=100, X at 80 steps/mm, 3000 mm/min, 500 mm/s^2: the host build's r14 runs)."""
     emu = grbl_emulator(firmware=True, settings={1: 100, 100: 80, 110: 3000, 120: 500}, rate_mm_s=None)
     p = raw_port(emu.port)
     p.timeout = 1.0
     _lines(p, 2)
-    p.write(b"G0X20\n")
+    p.write(line)
     assert _lines(p, 1) == ["ok"]
     time.sleep(0.15)
-    p.write(b"!")
-    states, t0 = [], time.monotonic()
-    while time.monotonic() - t0 < 0.5:
+    p.write(stop)
+    out, t0 = [], time.monotonic()
+    while time.monotonic() - t0 < seconds:
         p.write(b"?")
-        rep = _lines(p, 1)[0]
-        states.append((time.monotonic() - t0, rep.split("|")[0]))
+        rep = _lines(p, 1)[0]                 # timed once it came: a silence is the wait for it
+        out.append((time.monotonic() - t0, rep))
         time.sleep(0.01)
+    return out
+
+
+def test_a_hold_ends_after_the_idle_lock_too(grbl_emulator, raw_port) -> None:
+    """r14/p2_holdend.real ($1=100, ! 0.15 s into G0X20 at 50 mm/s): the braking ends near 0.59 s, no report
+    comes until 0.697 s (Hold:1, at rest), then Hold:0: st_go_idle() waits there too.  The emulator said Hold:0
+    as the braking ended."""
+    states = [(t, rep.split("|")[0]) for t, rep in _stop_and_poll(grbl_emulator, raw_port, b"G0X20\n", b"!", 0.5)]
     # a silence of about $1 (host build: 0.584 -> 0.697 s), the report after it Hold:1, the next Hold:0; only
     # the gap before that last Hold:1 is timed (a loaded machine may stretch any other poll)
     done = [s for _, s in states].index("<Hold:0")
@@ -302,20 +309,8 @@ def test_a_jog_cancel_ends_after_two_idle_locks(grbl_emulator, raw_port) -> None
     """r14/p2_jogend.real ($1=100, 0x85 0.15 s into $J=G91X20F3000): the braking ends near 0.6 s, then no report
     until 0.702 s (still Jog), none again until 0.806 s (Idle): the ISR's st_go_idle() and the cancel's
     st_reset() each wait $1.  The emulator was Idle as the braking ended (0.607 s)."""
-    emu = grbl_emulator(firmware=True, settings={1: 100, 100: 80, 110: 3000, 120: 500}, rate_mm_s=None)
-    p = raw_port(emu.port)
-    p.timeout = 1.0
-    _lines(p, 2)
-    p.write(b"$J=G91X20F3000\n")
-    assert _lines(p, 1) == ["ok"]
-    time.sleep(0.15)
-    p.write(b"\x85")
-    seen, t0 = [], time.monotonic()
-    while time.monotonic() - t0 < 0.55:
-        p.write(b"?")
-        rep = _lines(p, 1)[0]
-        seen.append((time.monotonic() - t0, rep.split("|")[0], rep.split("|")[1]))
-        time.sleep(0.01)
+    seen = [(t, *rep.split("|")[:2]) for t, rep in _stop_and_poll(grbl_emulator, raw_port, b"$J=G91X20F3000\n",
+                                                                   b"\x85", 0.55)]
     # two silences of about $1 (host build: 0.594 -> 0.702 s, 0.702 -> 0.806 s), the report after the first Jog
     # only the gaps before the last Jog report and the first Idle one are timed (a loaded machine may stretch
     # any other poll)
