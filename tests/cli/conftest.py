@@ -22,6 +22,32 @@ ROOT = Path(__file__).resolve().parents[2]
 REFLECTSCAN = [sys.executable, "-m", "reflectscan"]
 
 
+#: runs ``reflectscan ARGV`` in a child that SIGKILLs itself (``os._exit`` is no cleaner: no finally runs) right
+#: after ``core.session.MODULE``'s rename onto a name starting with ``sys.argv[2]``
+_KILLED = """
+import os, signal, sys
+from pathlib import Path
+from importlib import import_module
+from reflectscan.cli import main
+module = import_module("core.session." + sys.argv[1])
+real = os.replace
+def replace(a, b):
+    real(a, b)
+    if Path(b).name.startswith(sys.argv[2]):
+        os.kill(os.getpid(), signal.SIGKILL)
+module.os.replace = replace
+main(sys.argv[3:])
+"""
+
+
+def killed_after_rename(module: str, name: str, argv: Sequence[str]) -> None:
+    """Run ``reflectscan argv`` until ``core.session.<module>`` renames onto a name starting with ``name``,
+    then SIGKILL it there (asserts it died so)."""
+    ran = subprocess.run([sys.executable, "-c", _KILLED, module, name, *argv], cwd=ROOT, capture_output=True,
+                         text=True, timeout=120)
+    assert ran.returncode == -9, ran.stderr
+
+
 class Ran(NamedTuple):
     """What a run of the command line gave: exit ``code``, ``out`` (stdout) and ``err`` (stderr)."""
 

@@ -10,36 +10,17 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from core.session.lock import SessionLock
-from tests.cli.conftest import ROOT
-
-#: runs ``residuals DIR`` in a child that SIGKILLs itself (``os._exit`` is no cleaner: no finally runs) right
-#: after the rename to ``sys.argv[2]`` (a name of the publication: ``.old-residuals-PID``, ``residuals``)
-KILLED = """
-import os, signal, sys
-from pathlib import Path
-from core.session import swap
-from reflectscan.cli import main
-real = os.replace
-def replace(a, b):
-    real(a, b)
-    if Path(b).name.startswith(sys.argv[2]):
-        os.kill(os.getpid(), signal.SIGKILL)
-swap.os.replace = replace
-main(["residuals", sys.argv[1]])
-"""
+from tests.cli.conftest import killed_after_rename
 
 
 def kill_residuals_at(session: Path, name: str) -> None:
-    ran = subprocess.run([sys.executable, "-c", KILLED, str(session), name], cwd=ROOT, capture_output=True,
-                         text=True, timeout=120)
-    assert ran.returncode == -9, ran.stderr
+    """``residuals session`` killed right after its rename onto ``name`` (``.old-residuals-PID``, ``residuals``)."""
+    killed_after_rename("swap", name, ["residuals", str(session)])
 
 
 def summary_lights(results: Path) -> list[int]:

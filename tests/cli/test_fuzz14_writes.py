@@ -16,30 +16,15 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from tests.cli.conftest import ROOT
+from tests.cli.conftest import killed_after_rename
 from tests.cli.test_bad_input import one_line_error
 
 SCAN = ["scan", "--scanner", "sim:sphere", "--size", "16x8"]
-#: runs a command in a child that SIGKILLs itself right after a rename onto a name starting with ``sys.argv[1]``
-KILLED = """
-import os, signal, sys
-from pathlib import Path
-from core.session import atomic
-from reflectscan.cli import main
-real = os.replace
-def replace(a, b):
-    real(a, b)
-    if Path(b).name.startswith(sys.argv[1]):
-        os.kill(os.getpid(), signal.SIGKILL)
-atomic.os.replace = replace
-main(sys.argv[2:])
-"""
 
 
 def kill_at(name: str, *argv: str) -> None:
-    ran = subprocess.run([sys.executable, "-c", KILLED, name, *argv], cwd=ROOT, capture_output=True, text=True,
-                         timeout=120)
-    assert ran.returncode == -9, ran.stderr
+    """``reflectscan argv`` killed right after an atomic write's rename onto a name starting with ``name``."""
+    killed_after_rename("atomic", name, argv)
 
 
 def listed(out: Path) -> dict[int, str]:
