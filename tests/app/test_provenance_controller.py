@@ -110,7 +110,7 @@ def test_a_results_folder_removed_while_the_inspector_reads_it_is_one_message(qt
     """The folder removed while the inspector's job (started once the maps show) still read it: two messages,
     "estimation.json: estimation summary is missing" and "results: is gone" (seen once in CI, a race of the
     test above).  Now the inspector's failure reads the maps again, which say it once."""
-    import app.estimation_controller as ec
+    import app.pixel_inspection as ec
     gate, real = threading.Event(), ec.inspection_job
 
     def held(*a: Any, **kw: Any) -> Any:
