@@ -183,22 +183,35 @@ def _interrupt_behind(e: BaseException) -> KeyboardInterrupt | None:
     return None
 
 
+#: set once a stop is reported: a lost one's copy (:func:`_send_again`) is not sent after it
+_STOPPED = threading.Event()
+
+
 def _redeliver_lost_interrupt(unraisable, *, previous) -> None:
     """``sys.unraisablehook`` while a command runs: a Ctrl-C (SIGTERM, SIGHUP) that landed where Python
     cannot raise it (a weakref callback of the import machinery) is sent again, to the code that runs
     next, instead of "Exception ignored in ..." and a run that goes on; anything else goes to ``previous``."""
     exc = unraisable.exc_value
     if isinstance(exc, KeyboardInterrupt):    # a moment later, from another thread: here it would be lost again
-        timer = threading.Timer(0.01, os.kill, args=(os.getpid(), getattr(exc, "signum", signal.SIGINT)))
+        timer = threading.Timer(0.01, _send_again, args=(getattr(exc, "signum", signal.SIGINT),))
         timer.daemon = True
         timer.start()
         return
     previous(unraisable)
 
 
+def _send_again(signum: int) -> None:
+    """Send the lost stop again, unless a stop was reported meanwhile or the command is over (SIGINT ignored,
+    or put back to its default action as the interpreter shuts down): the late copy then killed the process
+    with exit -2 after its one line (the interrupted-scan test, once in CI)."""
+    if not _STOPPED.is_set() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        os.kill(os.getpid(), signum)
+
+
 def _stopped(command: str, stop: KeyboardInterrupt) -> int:
     """The one line and exit code of a Ctrl-C, or of SIGTERM / SIGHUP (:class:`Terminated`)."""
     _quiet_sigint()
+    _STOPPED.set()
     if isinstance(stop, Terminated):
         print(f"{command}: terminated by {signal.Signals(stop.signum).name}; completed files are kept", file=sys.stderr)
         return 128 + stop.signum
@@ -220,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     streams.open_standard_descriptors()
     replaced = streams.guard()                     # a broken pipe drops the output, never the work
     warnings = streams.EscapedLines()
+    _STOPPED.clear()                               # an in-process caller's next run
     try:
         _set_sigint(_interrupted_while_starting)   # imports of C extensions must not be interrupted
         parser, args = _parse(argv)
