@@ -20,7 +20,7 @@ from PySide6.QtGui import QResizeEvent
 from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QSizePolicy, QVBoxLayout, QWidget
 
 from app.estimation_controller import EstimationController
-from core.estimation import BASE_MAPS, STATUS_COLOURS, display_range
+from core.estimation import BASE_MAPS, STATUS_COLOURS, STATUS_NAMES, display_range
 
 pg.setConfigOptions(imageAxisOrder="row-major", antialias=True)
 COLOUR_MAPS = ("viridis", "inferno", "cividis", "turbo", "CET-D1")
@@ -29,6 +29,20 @@ ORDER = (*BASE_MAPS, "diffuse count", "specular count", "residual RMS")
 #: stops of the colour maps
 STOPS = 16
 CURSOR_PEN = pg.mkPen((255, 80, 80), width=1)
+
+
+def status_legend() -> str:
+    """The status map's colours, each with its name (rich text: a coloured square per code)."""
+    return "&nbsp; ".join(f'<span style="color: rgb({r}, {g}, {b})">&#9632;</span>&nbsp;{name}'
+                          for (r, g, b), name in zip(STATUS_COLOURS.tolist(), STATUS_NAMES, strict=True))
+
+
+def value_text(name: str, v: object) -> str:
+    """A map's value at a pixel as the readout says it: numbers, a status code with its name."""
+    values = np.atleast_1d(np.asarray(v, np.float64))
+    if name == "status" and values.size == 1 and np.isfinite(values[0]) and 0 <= values[0] < len(STATUS_NAMES):
+        return f"{int(values[0])} ({STATUS_NAMES[int(values[0])]})"
+    return ", ".join(f"{x:.4g}" for x in values)
 
 
 def colour_map(name: str) -> pg.ColorMap:
@@ -100,6 +114,12 @@ class MapPane(QWidget):
         # a text of any length never re-lays the window out (that renders the 3-D view again)
         self.readout.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
         lay.addWidget(self.readout)
+        #: what the status map's colours mean, under it only; a line of its own in every pane, so that both
+        #: panes keep one height (their axes are linked and aspect-locked)
+        self.legend = QLabel("")
+        self.legend.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
+        self.legend.setFixedHeight(self.legend.fontMetrics().height() + 2)
+        lay.addWidget(self.legend)
         self._pixel = (-1, -1)
         self._cmap_key = ""
         self.user_range = False
@@ -136,12 +156,14 @@ class MapPane(QWidget):
             self.item.image = None
             self.name = ""
             self.readout.setText("no map")
+            self.legend.setText("")
             return
         same = name == self.name and self.image is not None and self.image.shape == img.shape
         levels = self.levels() if same else display_range(name, img)
         first = self.image is None
         self.item.setImage(img, autoLevels=False, levels=levels)
         self.name = name
+        self.legend.setText(status_legend() if name == "status" else "")
         self._apply_cmap()
         self.bar.setLevels(levels)
         self._show_levels(*levels)
@@ -204,8 +226,7 @@ class MapPane(QWidget):
             self.vline.setPos(k + 0.5)
             self.hline.setPos(h + 0.5)
             if self.image is not None:
-                v = self.image[h, k]
-                text = ", ".join(f"{x:.4g}" for x in np.atleast_1d(v))
+                text = value_text(self.name, self.image[h, k])
                 self.readout.setText(f"{self.name} at row {h}, column {k}: {text}")
 
     def _moved(self, pos: QPointF) -> None:

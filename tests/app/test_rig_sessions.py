@@ -71,8 +71,15 @@ def check_maps_and_inspector(qtbot: Any, win: Any, session: Session) -> None:
         assert pane.image is not None and pane.image.shape[:2] == (session.height, session.width), name
     maps = result_maps(session, win.estimation.results)
     h, k = np.argwhere(np.isfinite(maps["sigma"]) & (maps["status"] == 1))[len(LIGHTS)]
+    pane.picker.setCurrentText("status")
     pane.hovered.emit(int(h), int(k))
     assert win.inspector.lights.rowCount() == len(LIGHTS)
+    # the status map says what its colours and values are (it was a bare "1" and unnamed colours)
+    assert pane.readout.text() == f"status at row {h}, column {k}: 1 (estimated)"
+    assert "not estimated" in pane.legend.text() and win.maps_view.panes[1].legend.text() == ""
+    assert pane.graphics.height() == win.maps_view.panes[1].graphics.height()   # linked axes: one height
+    pane.picker.setCurrentText("albedo")
+    assert pane.legend.text() == "" and "(" not in pane.readout.text()
 
 
 def drawn(win: Any) -> tuple[np.ndarray, np.ndarray]:
