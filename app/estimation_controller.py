@@ -136,6 +136,8 @@ class EstimationController(PixelInspection, QObject):
             folder = session.root / results
             why = absent_map(folder) if os.path.lexists(folder) else "is gone (removed or moved outside the window)"
             self.notifier.report(InvalidInput(f"{folder}: {why}; its maps are no longer shown"))
+        elif not maps and (problem := gone(session, f"the maps of {results} are not shown")) is not None:
+            self.notifier.report(problem, once=True)        # another folder picked on a session gone: not silent
         self._shown_from = (session.root, results) if maps else None
         self._set_notice(check.message() if maps and check.stale else "")
         self._set_maps(maps)

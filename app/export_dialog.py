@@ -31,6 +31,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.gone import gone
 from app.jobs import Jobs
 from app.notify import describe
 from app.panels import notice_label, say
@@ -231,6 +232,9 @@ class ExportDialog(QDialog):
     def export(self) -> None:
         """Start the export in a worker (one message in the log if the settings are bad)."""
         if self.jobs.busy("export"):
+            return
+        if (problem := gone(self.session, "nothing is exported")) is not None:
+            self.log.appendPlainText(f"error: {problem}")   # it said '<session>: No such file or directory'
             return
         try:
             target = self.target()
