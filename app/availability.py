@@ -16,13 +16,11 @@ from PySide6.QtCore import QObject
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import QMenu, QWidget
 
-from app.jobs import VIEW_KINDS
+from app.device_actions import DEVICE_JOBS, MOVES, running
 from app.rig_controller import SESSION_WRITERS
 
 #: jobs that write the session's captures (an estimation reads them)
 CAPTURE_WRITERS = ("range", "capture")
-#: jobs that drive a device (a device is not replaced under them)
-DEVICE_JOBS = ("home", "move", "range", "capture")
 
 
 def _first(*checks: tuple[bool, str]) -> str:
@@ -34,7 +32,8 @@ def needs(win: Any) -> dict[str, str]:
     """Action name -> what it needs before it can run (``""``: it can run now)."""
     rig, jobs, sel, est = win.rig, win.jobs, win.selection, win.estimation
     s = rig.session
-    device_jobs = [k for k in jobs.kinds() if k not in VIEW_KINDS]      # as RigController._idle refuses
+    device_jobs = running(jobs)                                  # as RigController._idle refuses
+    moving = running(jobs, DEVICE_JOBS)          # what a homing or a light move waits for: not a selection's CPU
     writing = [k for k in SESSION_WRITERS if jobs.busy(k)]
     capturing = [k for k in CAPTURE_WRITERS if jobs.busy(k)]
 
@@ -50,10 +49,10 @@ def needs(win: Any) -> dict[str, str]:
     no_textures = (s is not None and not s.lights, "needs captured textures (Scan > Capture selected lights)")
     return {
         "connect": _first(wait([k for k in DEVICE_JOBS if jobs.busy(k)])),
-        "home": _first(devices, wait(device_jobs)),
+        "home": _first(devices, wait(moving)),
         "range": _first(devices, wait(device_jobs)),
         "move": _first((rig.mover is None, "needs the light mover connected (device panel, Connect)"),
-                       wait(device_jobs)),
+                       wait(moving)),
         "capture": _first(devices, wait(device_jobs), no_session, no_range,
                           (not sel.lights, "needs selected lights: run the selection (Selection > Run)")),
         "resume": _first((not rig.pending, "nothing to resume: no scan or capture was interrupted"),
@@ -61,7 +60,7 @@ def needs(win: Any) -> dict[str, str]:
         "new": _first(wait(writing)),
         "open": _first(wait(writing)),
         "recent": _first(wait(writing), (not win.recent(), "nothing yet: the sessions opened are listed here")),
-        "save_as": _first(no_session, wait(device_jobs)),
+        "save_as": _first(no_session, wait(running(jobs, ignore=MOVES))),
         "export": _first(no_session),
         "step": _first(no_session, no_range),
         "run": _first(no_session, no_range),

@@ -8,7 +8,7 @@ when a device is missing or another device job runs.
 from __future__ import annotations
 
 import logging
-from collections.abc import Generator
+from collections.abc import Collection, Generator
 from typing import Any
 
 from app.jobs import VIEW_KINDS, Jobs
@@ -23,6 +23,18 @@ log = logging.getLogger("reflectscan.app")
 
 #: s a homing or a light move of the window's device actions may take
 DEVICE_TIMEOUT_S = 120.0
+#: jobs that drive a device.  A homing or a light move waits for these only: the others compute or write
+#: session files, which neither touches, so the light moves while a selection or an estimation runs
+DEVICE_JOBS = ("home", "move", "range", "capture")
+#: jobs that drive a device and write no file: Save as does not wait for them (docs/gui.md, "Workflow")
+MOVES = ("home", "move")
+
+
+def running(jobs: Jobs, waits: Collection[str] | None = None, ignore: Collection[str] = ()) -> list[str]:
+    """The running jobs an action waits for: every one but the views' (:data:`app.jobs.VIEW_KINDS`), or only
+    those of ``waits``, less those of ``ignore``."""
+    return [k for k in jobs.kinds()
+            if k not in VIEW_KINDS and (waits is None or k in waits) and k not in ignore]
 
 
 class DeviceActions:
@@ -45,18 +57,18 @@ class DeviceActions:
                 return False
         return True
 
-    def _idle(self, action: str) -> bool:
-        """True when no job runs; otherwise tell the operator, once, why ``action`` waits."""
-        if not self.jobs.busy_devices():
+    def _idle(self, action: str, waits: Collection[str] | None = None, ignore: Collection[str] = ()) -> bool:
+        """True when no job ``action`` waits for runs (:func:`running`); otherwise tell the operator, once, why."""
+        kinds = running(self.jobs, waits, ignore)
+        if not kinds:
             return True
-        kinds = [k for k in self.jobs.kinds() if k not in VIEW_KINDS]
         self.notifier.report(InvalidInput(f"cannot {action} now: the {' and '.join(kinds)} job is "
                                           "still running; wait for it or cancel it"))
         return False
 
     def home(self) -> None:
         """Home the scanner and the mover (a job of kind ``"home"``)."""
-        if not self._need("scanner", "mover") or not self._idle("home the devices"):
+        if not self._need("scanner", "mover") or not self._idle("home the devices", DEVICE_JOBS):
             return
 
         def job() -> Generator[Progress, None, None]:
@@ -74,7 +86,7 @@ class DeviceActions:
 
     def move_to(self, light: int) -> None:
         """Move the light to candidate ``light`` (a job of kind ``"move"``)."""
-        if not self._need("mover") or not self._idle("move the light"):
+        if not self._need("mover") or not self._idle("move the light", DEVICE_JOBS):
             return
         self.rig.check_light(light)
         self.jobs.start("move", lambda: status_job(self.mover.move_to_candidate(light), f"moving to light {light}",

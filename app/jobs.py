@@ -29,9 +29,10 @@ from core.progress import Progress
 log = logging.getLogger("reflectscan.app")
 
 #: kinds of jobs that only compute what a view shows (no device, no session file written): they do not
-#: keep a scan, a capture or a homing from starting
+#: keep a scan, a capture or a homing from starting (``inspect``, the pixel inspector's classification after
+#: every open, greyed Home, Range, Move and Save as for seconds)
 VIEW_KINDS = frozenset({"relight_model", "interreflection", "range_mesh", "maps", "texture",
-                        "export_check"})
+                        "export_check", "inspect"})
 
 #: how often the GUI thread takes what the running jobs produced, and for how long at most, ms
 DRAIN_MS = 15
@@ -126,10 +127,6 @@ class Jobs(QObject):
     def busy(self, kind: str | None = None) -> bool:
         """Whether a job of ``kind`` (any kind when None) is running."""
         return bool(self._runs) if kind is None else kind in self._runs
-
-    def busy_devices(self) -> bool:
-        """Whether a job other than a view's (:data:`VIEW_KINDS`) is running."""
-        return any(k not in VIEW_KINDS for k in self._runs)
 
     def start(self, kind: str, job: Callable[..., Generator[Any, Any, Any]], *args: Any,
               on_item: Callable[[Any], None] | None = None, on_result: Callable[[Any], None] | None = None,

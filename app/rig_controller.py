@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
-from app.device_actions import DeviceActions
+from app.device_actions import MOVES, DeviceActions
 from app.device_jobs import Column, ColumnTap, tapped
 from app.devices import DeviceSpec, open_mover, open_scanner, rig_of
 from app.gone import gone
@@ -235,7 +235,7 @@ class RigController(DeviceActions, QObject):
         if problem is not None:
             self.notifier.report(problem)
             return False
-        if not self._idle("save the session"):
+        if not self._idle("save the session", ignore=MOVES):       # a copy beside an estimation could mix its results
             return False
         copied: list[Path] = []
         return self.jobs.start("save_as", copy_job, self.session.root, Path(folder), on_result=copied.append,

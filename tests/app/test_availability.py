@@ -91,11 +91,11 @@ def test_a_range_without_textures_then_selected_lights(qtbot: Any, make_window: 
     assert win.scan.capture_row.start.toolTip().startswith("needs selected lights")
     wait_job(qtbot, win, "selection", win.selection_panel.run_button.click)
     check(win, "range, selected lights", ALWAYS | SESSION | DEVICES | {"capture"})
-    # a device job running: every other device action and the session's copy wait for it; Esc cancels it
+    # a device job running: every other device action waits for it (the session's copy does not); Esc cancels it
     seen: dict[str, Any] = {}
     win.jobs.running.connect(lambda k, on: seen.update(snapshot(win)) if (k, on) == ("home", True) else None)
     wait_job(qtbot, win, "home", win.devices.home_button.click)
-    check(win, "homing", {"new", "open", "recent", "export", "step", "run", "cancel"}, seen)
+    check(win, "homing", {"new", "open", "recent", "save_as", "export", "step", "run", "cancel"}, seen)
     assert seen["range"][1] == "waits for the home job to end (or cancel it)"
     check(win, "homed", ALWAYS | SESSION | DEVICES | {"capture"})
 
@@ -136,3 +136,43 @@ def test_an_interrupted_capture_offers_resume_only(qtbot: Any, make_window: Any,
     assert win.rig.session.lights == [5]
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
     check(win, "capture interrupted", ALWAYS | SESSION | DEVICES | {"resume", "estimate"})
+
+
+def test_the_light_moves_and_the_devices_home_while_a_selection_or_an_estimation_runs(
+        qtbot: Any, make_window: Any, source: Any, tmp_path: Path) -> None:
+    """Home, Move and Save as were greyed while any job ran, a selection's or an estimation's CPU work too (and
+    for seconds after every open, while the pixel inspector classified).  A homing or a light move touches no
+    file: they wait for the device jobs only.  Save as waits for what writes the session (an estimation publishes
+    its results mid-copy) or what the copy's opening would stop (a selection); not for a homing or a move."""
+    folder = tmp_path / "s"
+    simulate_session(folder, "duck", size=(64, 32), lights=[2, 3, 26, 27, 14, 44], interreflection=False)
+    win = make_window(SimScanner(source), SimMover(source.rig, rate_mm_s=2000.0), pace_s=0.05)
+    assert open_wait(qtbot, win, folder)
+    qtbot.waitUntil(lambda: win.jobs.busy("inspect"), timeout=TIMEOUT)
+    now = snapshot(win)
+    assert all(now[k][0] for k in ("home", "range", "move", "save_as")), now   # the inspector only reads
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+    # homing: a copy may be made meanwhile (it writes no file)
+    seen: dict[str, Any] = {}
+    win.jobs.running.connect(lambda k, on: seen.update(snapshot(win)) if (k, on) == ("home", True) else None)
+    wait_job(qtbot, win, "home", win.devices.home_button.click)
+    assert seen["save_as"][0] and not seen["move"][0] and not seen["range"][0]
+    for kind, start in (("selection", win.selection_panel.run_button.click),
+                        ("estimate", win.estimation_panel.row.start.click)):
+        start()
+        assert win.jobs.busy(kind) or win.jobs.busy("predict")
+        now = snapshot(win)
+        assert now["home"][0] and now["move"][0], (kind, now)
+        for name in ("range", "capture", "save_as"):
+            assert not now[name][0] and now[name][1].startswith("waits for the"), (kind, name, now[name])
+        light = 27 if kind == "selection" else 3
+        wait_job(qtbot, win, "move", lambda light=light: win.rig.move_to(light))
+        assert win.rig.light == light and (win.jobs.busy(kind) or win.jobs.busy("predict")), \
+            (kind, [p.message for p in win.notifier.history])
+        assert snapshot(win)["save_as"][0] is False                 # the job still runs
+        qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+        if kind == "selection":                  # it ran to its end; its lights are not captured: estimate them all
+            assert (folder / "selection.json").is_file() and len(win.selection.lights) > 1
+            (folder / "selection.json").unlink()
+    assert not [p.message for p in win.notifier.history], [p.message for p in win.notifier.history]
+    assert (folder / "results" / "estimation.json").is_file()
