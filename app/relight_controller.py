@@ -7,7 +7,8 @@ it draws nothing (:mod:`app.relight_view` does), so it is tested without a
 window.  The mesh and the relighter are built in a worker (``relight_model``
 job); the direct term is shaded in the GUI thread on every light move; the
 interreflection term is solved in a worker (``interreflection`` job) once the
-light is released, and a newer request cancels an older one.  docs/gui.md, "Relight and export".
+light is released, and a newer request cancels an older one.  Where the light and the eye are (typed,
+dragged, presets) is :class:`app.virtual_light.VirtualLight`'s.  docs/gui.md, "Relight and export".
 """
 
 from __future__ import annotations
@@ -22,20 +23,9 @@ from PySide6.QtCore import QObject, Signal
 
 from app.jobs import Jobs
 from app.notify import Notifier
-from core.errors import Cancelled, InvalidInput, ReflectScanError
-from core.relight import (
-    FIG12_LIGHT_MM,
-    LiveModel,
-    check_light,
-    light_from_view,
-    light_inside,
-    live_model_job,
-    method_folders,
-    object_centre,
-    texture_colours,
-    texture_job,
-)
-from core.textlist import names
+from app.virtual_light import VirtualLight
+from core.errors import Cancelled, ReflectScanError
+from core.relight import FIG12_LIGHT_MM, LiveModel, live_model_job, method_folders, texture_colours, texture_job
 
 log = logging.getLogger("reflectscan.app")
 
@@ -43,7 +33,7 @@ log = logging.getLogger("reflectscan.app")
 PROPOSED = ("radiosity", "refined")
 
 
-class RelightController(QObject):
+class RelightController(VirtualLight, QObject):
     """The relit / textured model of the current session.
 
     Signals
@@ -308,86 +298,6 @@ class RelightController(QObject):
         live.set_indirect(*result)
         if self.model is not None and self.model.live is live and self.mode == "relit":
             self.update_colours(final=False)
-
-    def light_problem(self, light_mm: Any, *, inside: bool = True) -> InvalidInput | None:
-        """Why the light cannot go to ``light_mm`` (3,) world mm: one :func:`core.relight.check_light` refuses (not
-        finite, beyond 1 km), or (``inside``) one inside the object, as 'reflectscan render' refuses it; else None."""
-        light = np.asarray(light_mm, float).reshape(3)
-        try:
-            check_light(light - self.centre(), "light")
-            if inside and self.model is not None and self.model.live is not None:
-                rl = self.model.live.relighter
-                if light_inside(rl.x, rl.n, light):
-                    at = names(np.round(light - self.centre(), 1).tolist())
-                    raise InvalidInput(f"light at {at} mm from the object centre: the light is inside the object; "
-                                       "put it outside, e.g. 0, 0, 200")
-        except InvalidInput as e:
-            return e
-        return None
-
-    def set_light(self, light_mm: Any, *, final: bool = True) -> None:
-        """Move the light to ``light_mm`` (3,) world mm; ``final`` False while it is being dragged.
-
-        A light :meth:`light_problem` refuses (inside the object only when ``final``: a drag may pass through it)
-        gives one message and the light stays where it last settled: a drag ending inside goes back to its start.
-        """
-        light = np.asarray(light_mm, float).reshape(3)
-        problem = self.light_problem(light, inside=final)
-        if problem is not None:
-            self.notifier.report(problem)
-            if final and not np.array_equal(self.light, self._settled):
-                self.light = self._settled.copy()
-                if self.mode == "relit":
-                    self.update_colours(final=True)
-            self.light_changed.emit(self.light)
-            return
-        self.light = light.copy()
-        if final:
-            self._settled = light.copy()
-        self.light_changed.emit(self.light)
-        if self.mode == "relit":
-            self.update_colours(final=final)
-
-    def centre(self) -> np.ndarray:
-        """(3,) mm, the object centre (origin of the typed light positions); 0 without a model."""
-        if self.model is None or self.model.live is None:
-            return np.zeros(3)
-        return object_centre(self.model.live.relighter)
-
-    def set_start_light(self, rel_mm: Any) -> None:
-        """The light (from the object centre, mm) of the next model drawn, instead of the paper's."""
-        self._start_light = None if rel_mm is None else np.asarray(rel_mm, float).reshape(3)
-
-    def set_light_relative(self, rel_mm: Any) -> None:
-        """Move the light to the object centre + ``rel_mm`` (world axes, mm)."""
-        self.set_light(self.centre() + np.asarray(rel_mm, float))
-
-    def light_relative(self) -> np.ndarray:
-        return self.light - self.centre()
-
-    def set_eye(self, eye_mm: Any) -> None:
-        """The viewer moved (the specular term depends on it)."""
-        eye = np.asarray(eye_mm, float).reshape(3)
-        if not np.allclose(eye, self.eye):
-            self.eye = eye.copy()
-            if self.mode == "relit":
-                self.update_colours(final=False)
-
-    def _apply_view(self, view: str) -> None:
-        light, eye = light_from_view(self.model.live.relighter, view)
-        self.eye = eye
-        self.light = light
-        self._settled = light.copy()
-        self.light_changed.emit(self.light)
-        self.camera_requested.emit(eye, self.centre())
-
-    def preset(self, view: str) -> None:
-        """The paper's Fig. 12 set-up for ``view`` ("front", "left", "right"): light (0, 0, 200) and camera."""
-        if self.model is None or self.model.live is None:
-            return
-        self._apply_view(view)
-        self.mode = "relit"
-        self.update_colours()
 
     def set_shadows(self, on: bool) -> None:
         self.shadows = bool(on)
