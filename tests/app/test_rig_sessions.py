@@ -2,7 +2,8 @@
 
 Each session is simulated on a rig of ``scripts/reference/rigs`` with its own columns (``Rig.load(...,
 keep_columns=True)``: ``reflectscan simulate --rig`` spreads the columns over a full turn instead): a half turn
-(an open image), descending columns, uneven ones listed from 300 degrees, and 200 x 80 with other row heights;
+(an open image), descending columns, uneven ones listed from 300 degrees, 200 x 80 with other row heights, and the
+camera at 300 or 800 mm, the panel beside it or larger;
 none has a ``selection.json``; one holds an estimation the CLI wrote.
 """
 
@@ -14,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from core.estimation import result_maps
+from core.estimation import STATUS_NAMES, result_maps
 from core.session import Rig, Session, is_periodic
 from core.sim import simulate_session
 from reflectscan.cli import main as cli
@@ -23,9 +24,11 @@ from tests.app.test_workflow import open_wait, wait_job
 TIMEOUT = 60000
 RIGS = Path(__file__).parents[2] / "scripts" / "reference" / "rigs"
 LIGHTS = [2, 3, 26, 27, 14, 44]
-#: rig -> (width, height): the half turn and the uneven list have 256 columns of their own.  (The half turn at
+#: rig -> (width, height): the half turn and the uneven list have 256 columns of their own; the heads of other
+#: distances and panels at 64 x 32.  (The half turn at
 #: 256 x 48 or less gets no normal at all: its rows lie over 4 median pixel pitches apart, read as range jumps)
-SIZES = {"halfturn": (256, 64), "descending": (256, 32), "uneven": (256, 32), "rows200": (200, 80)}
+SIZES = {"halfturn": (256, 64), "descending": (256, 32), "uneven": (256, 32), "rows200": (200, 80),
+         "far800": (64, 32), "near300": (64, 32), "side": (64, 32), "large": (64, 32)}
 
 
 @pytest.fixture(scope="module")
@@ -70,12 +73,15 @@ def check_maps_and_inspector(qtbot: Any, win: Any, session: Session) -> None:
         pane.picker.setCurrentText(name)
         assert pane.image is not None and pane.image.shape[:2] == (session.height, session.width), name
     maps = result_maps(session, win.estimation.results)
-    h, k = np.argwhere(np.isfinite(maps["sigma"]) & (maps["status"] == 1))[len(LIGHTS)]
+    # a pixel whose specular part was estimated; the panel beside the camera sees none: one with an albedo
+    estimated = np.isfinite(maps["sigma"]) & (maps["status"] == 1)
+    h, k = np.argwhere(estimated if estimated.any() else np.isfinite(maps["albedo"][..., 0]))[len(LIGHTS)]
+    code = int(maps["status"][h, k])
     pane.picker.setCurrentText("status")
     pane.hovered.emit(int(h), int(k))
     assert win.inspector.lights.rowCount() == len(LIGHTS)
     # the status map says what its colours and values are (it was a bare "1" and unnamed colours)
-    assert pane.readout.text() == f"status at row {h}, column {k}: 1 (estimated)"
+    assert pane.readout.text() == f"status at row {h}, column {k}: {code} ({STATUS_NAMES[code]})"
     assert "not estimated" in pane.legend.text() and win.maps_view.panes[1].legend.text() == ""
     assert pane.graphics.height() == win.maps_view.panes[1].graphics.height()   # linked axes: one height
     pane.picker.setCurrentText("albedo")
