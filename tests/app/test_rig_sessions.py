@@ -9,6 +9,7 @@ none has a ``selection.json``; one holds an estimation the CLI wrote.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,7 @@ from core.estimation import STATUS_NAMES, result_maps
 from core.session import Rig, Session, is_periodic
 from core.sim import simulate_session
 from reflectscan.cli import main as cli
+from tests.app.test_bad_sessions import one_step
 from tests.app.test_workflow import open_wait, wait_job
 
 TIMEOUT = 60000
@@ -118,13 +120,15 @@ def check_relit_geometry(win: Any, session: Session) -> None:
 
 @pytest.mark.parametrize("rig", list(SIZES))
 def test_a_session_of_another_rig_runs_end_to_end(qtbot: Any, make_window: Any, rig_sessions: dict[str, Path],
-                                                  tmp_path: Path, rig: str) -> None:
+                                                  tmp_path: Path, rig: str, caplog: Any) -> None:
     folder = rig_sessions[rig]
     win = make_window()
     assert open_wait(qtbot, win, folder)
     session = win.rig.session
     assert (session.width, session.height) == SIZES[rig]
     assert win.selection.lights == [] and not messages(win)
+    one_step(qtbot, win)                                   # a selection step on the rig's own columns
+    assert len(win.selection.steps) == 1 and not messages(win)
     if rig == "rows200":                                   # the CLI's estimation is shown at once
         assert win.estimation.results == "results"
     else:
@@ -149,6 +153,7 @@ def test_a_session_of_another_rig_runs_end_to_end(qtbot: Any, make_window: Any, 
     assert all(f.name in dlg.log.toPlainText() for f in dlg.files)
     assert not [p for p in (tmp_path / "out").iterdir() if p.name.startswith(".")]
     assert not messages(win), messages(win)
+    assert not [r.getMessage() for r in caplog.records if r.levelno >= logging.ERROR]    # no exception logged
 
 
 def test_the_command_lines_folder_opens_a_200_x_80_session_and_relights_it(qtbot: Any, rig_sessions: dict[str, Path],
