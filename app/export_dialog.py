@@ -96,7 +96,8 @@ class ExportDialog(QDialog):
         self.format.currentIndexChanged.connect(self._hint)
         self.results.currentIndexChanged.connect(self.check_maps)
         jobs.progress.connect(self._progress)
-        self.export_button.setEnabled(self.results.count() > 0)
+        jobs.running.connect(self._job_running)
+        self._enable()
         self._hint()
         if self.results.count() == 0:
             self.hint.setText("This session has no parameter maps yet: run the estimation first.")
@@ -204,7 +205,7 @@ class ExportDialog(QDialog):
         if self._recheck:
             self.check_maps()
         elif not self.jobs.busy("export"):
-            self.export_button.setEnabled(self.results.count() > 0 and not (self.check and self.check.other_geometry))
+            self._enable()
 
     def _browse(self) -> None:
         folder = QFileDialog.getExistingDirectory(self, "Export into the folder", self.folder.text())
@@ -232,6 +233,10 @@ class ExportDialog(QDialog):
     def export(self) -> None:
         """Start the export in a worker (one message in the log if the settings are bad)."""
         if self.jobs.busy("export"):
+            return
+        if self.jobs.busy("estimate"):
+            self.log.appendPlainText("error: an estimation is running and replaces a results folder as it ends: "
+                                     "export once it has (or cancel it)")
             return
         if (problem := gone(self.session, "nothing is exported")) is not None:
             self.log.appendPlainText(f"error: {problem}")   # it said '<session>: No such file or directory'
@@ -282,8 +287,21 @@ class ExportDialog(QDialog):
         self.log.appendPlainText("cancelled" if isinstance(exc, Cancelled) else f"error: {describe(exc).message}")
 
     def _ended(self) -> None:
-        self.export_button.setEnabled(not (self.check and self.check.other_geometry))
+        self._enable()
         self.cancel_button.setEnabled(False)
+
+    def _enable(self) -> None:
+        """*Export* can run: maps to export, not of other geometry, and no estimation replacing a results folder
+        (it publishes its folder with a rename as it ends: an export reading meanwhile could mix old and new maps)."""
+        estimating = self.jobs.busy("estimate")
+        self.export_button.setEnabled(self.results.count() > 0 and not (self.check and self.check.other_geometry)
+                                      and not estimating)
+        self.export_button.setToolTip("waits for the estimate job to end (or cancel it): it replaces a results "
+                                      "folder as it ends" if estimating else "")
+
+    def _job_running(self, kind: str, on: bool) -> None:
+        if kind == "estimate" and not self.jobs.busy("export"):
+            self._enable()
 
     def output_folder(self) -> Path:
         return self.files[0].parent if self.files else Path(self.folder.text())

@@ -157,6 +157,10 @@ def test_the_light_moves_and_the_devices_home_while_a_selection_or_an_estimation
     win.jobs.running.connect(lambda k, on: seen.update(snapshot(win)) if (k, on) == ("home", True) else None)
     wait_job(qtbot, win, "home", win.devices.home_button.click)
     assert seen["save_as"][0] and not seen["move"][0] and not seen["range"][0]
+    dlg = win.export_dialog()                                      # the simulation's ground truth exports
+    qtbot.addWidget(dlg)
+    qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
+    assert dlg.export_button.isEnabled()
     for kind, start in (("selection", win.selection_panel.run_button.click),
                         ("estimate", win.estimation_panel.row.start.click)):
         start()
@@ -170,9 +174,15 @@ def test_the_light_moves_and_the_devices_home_while_a_selection_or_an_estimation
         assert win.rig.light == light and (win.jobs.busy(kind) or win.jobs.busy("predict")), \
             (kind, [p.message for p in win.notifier.history])
         assert snapshot(win)["save_as"][0] is False                 # the job still runs
+        if kind == "estimate":         # it publishes results/ as it ends: an export meanwhile could mix old and new
+            assert not dlg.export_button.isEnabled() and dlg.export_button.toolTip().startswith("waits for the")
+            dlg.export()                                            # as a script would: refused in one line
+            assert dlg.log.toPlainText().splitlines()[-1].startswith("error: an estimation is running")
+            assert not win.jobs.busy("export")
         qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
         if kind == "selection":                  # it ran to its end; its lights are not captured: estimate them all
             assert (folder / "selection.json").is_file() and len(win.selection.lights) > 1
             (folder / "selection.json").unlink()
     assert not [p.message for p in win.notifier.history], [p.message for p in win.notifier.history]
     assert (folder / "results" / "estimation.json").is_file()
+    assert dlg.export_button.isEnabled() and dlg.export_button.toolTip() == ""
