@@ -114,7 +114,9 @@ def read_only(estimated: Session, tmp_path: Path) -> Iterator[Path]:  # noqa: F8
         for p, mode in modes.items():
             p.chmod(mode)
         return
-    subprocess.run(["mount", "--bind", str(folder), str(folder)], check=True)
+    bound = subprocess.run(["mount", "--bind", str(folder), str(folder)], capture_output=True, text=True)
+    if bound.returncode != 0:        # a container without CAP_SYS_ADMIN: root ignores modes, no read-only folder
+        pytest.skip(f"no read-only folder can be made for root here (mount --bind: {bound.stderr.strip()})")
     try:
         subprocess.run(["mount", "-o", "remount,ro,bind", str(folder)], check=True)
         yield folder
