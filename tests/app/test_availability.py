@@ -13,6 +13,7 @@ import pytest
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import QPushButton
 
+from app.availability import needs
 from core.session import Session
 from core.sim import simulate_session
 from hardware.sim_devices import SimMover, SimScanner
@@ -147,10 +148,11 @@ def test_the_light_moves_and_the_devices_home_while_a_selection_or_an_estimation
     folder = tmp_path / "s"
     simulate_session(folder, "duck", size=(64, 32), lights=[2, 3, 26, 27, 14, 44], interreflection=False)
     win = make_window(SimScanner(source), SimMover(source.rig, rate_mm_s=2000.0), pace_s=0.05)
+    inspecting: dict[str, Any] = {}      # the actions as the inspector's job starts (it may end before a poll)
+    win.jobs.running.connect(lambda k, on: inspecting.update(needs(win)) if (k, on) == ("inspect", True) else None)
     assert open_wait(qtbot, win, folder)
-    qtbot.waitUntil(lambda: win.jobs.busy("inspect"), timeout=TIMEOUT)
-    now = snapshot(win)
-    assert all(now[k][0] for k in ("home", "range", "move", "save_as")), now   # the inspector only reads
+    qtbot.waitUntil(lambda: bool(inspecting), timeout=TIMEOUT)
+    assert all(inspecting[k] == "" for k in ("home", "range", "move", "save_as")), inspecting   # it only reads
     qtbot.waitUntil(lambda: not win.jobs.busy(), timeout=TIMEOUT)
     # homing: a copy may be made meanwhile (it writes no file)
     seen: dict[str, Any] = {}
