@@ -17,6 +17,7 @@ from core.scene.window_fit import (
     column_offsets,
     fit_window,
     in_threads,
+    jump_limit,
     members,
     monomials,
     offsets,
@@ -41,7 +42,7 @@ AMBIGUOUS_CONTRAST = 3.0
 
 
 def crease_aware_fit(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
-                     jump_mm: float | None, noise_mm: float = 0.0) -> np.ndarray:
+                     jump_mm: tuple[float, float] | None, noise_mm: float = 0.0) -> np.ndarray:
     """(H, W, 7): unit normals, the fitted point's offset from the measured one (mm), NaN where none;
     then 1.0 where the pixel's normal is ambiguous (:func:`hidden_crease`, of the whole image; on a
     noisy scan only), else 0.0.
@@ -60,7 +61,7 @@ def crease_aware_fit(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, w
 
 
 def _band(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
-          jump_mm: float | None, noise_mm: float) -> np.ndarray:
+          jump_mm: tuple[float, float] | None, noise_mm: float) -> np.ndarray:
     """Every pixel's own quadratic, then the best-fitting window containing each pixel: (H, W, 7) normals,
     offsets and the quadratic's turn across the pixel (:func:`turn_deg`; NaN without noise)."""
     h, wd = pts.shape[:2]
@@ -105,7 +106,7 @@ def _switch_threshold(resid: np.ndarray, dof: np.ndarray, noise_var: float) -> n
 
 def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, count: np.ndarray,
                            mono: np.ndarray, pts: np.ndarray, window: tuple, wrap: bool,
-                           jump_mm: float | None, noise_mm: float
+                           jump_mm: tuple[float, float] | None, noise_mm: float
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Derivatives and fitted point at each pixel from the best-fitting window containing it.
 
@@ -116,7 +117,8 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
     mono : (m, 6) monomials of the window offsets, or (W, m, 6) each column's (uneven columns).
     window : ``(u, v, cols)``, the window's offsets (m,) each and, for uneven columns, the offsets along
         the row as each column's window measures them (m, W) in mean steps (:func:`column_offsets`), else None.
-    jump_mm : a window centred farther than this per pixel of offset is across a discontinuity.
+    jump_mm : a window centred farther than this per column and per row step of offset
+        (:func:`core.scene.window_fit.jump_limit`) is across a discontinuity.
     noise_mm : std of the range noise, mm.
 
     Returns
@@ -145,7 +147,7 @@ def _least_residual_window(coefs: np.ndarray, rel: np.ndarray, ok: np.ndarray, c
         if jump_mm is not None:
             with np.errstate(invalid="ignore"):
                 near = (np.linalg.norm(shifted(pts, du, dv, wrap=wrap) - pts, axis=-1)
-                        <= jump_mm * max(abs(du), abs(dv)))
+                        <= jump_limit(jump_mm, du, dv))
             better &= near
         if not np.any(better):
             continue

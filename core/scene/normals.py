@@ -43,6 +43,17 @@ def pitches(points: np.ndarray, *, wrap: bool = True) -> tuple[float, float]:
     return (float(np.median(du)) if len(du) else 0.0, float(np.median(dv)) if len(dv) else 0.0)
 
 
+def jump_limits(points: np.ndarray, max_jump: float, *, wrap: bool = True) -> tuple[float, float]:
+    """mm per column step and per row step beyond which a neighbour lies across a range jump: ``max_jump`` times
+    the median pitch of both directions together, or half a direction's own median where that is larger (with
+    one limit, rows over ``max_jump`` column pitches apart, a wide short image, were all jumps: no normal)."""
+    du, dv = _neighbour_distances(points, wrap=wrap)
+    both = np.concatenate((du, dv))
+    p = float(np.median(both)) if len(both) else 0.0
+    pu, pv = (float(np.median(d)) if len(d) else 0.0 for d in (du, dv))
+    return max_jump * max(p, pu / 2.0), max_jump * max(p, pv / 2.0)
+
+
 def quadratic_normals(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
                       min_valid: int | None = None, *, wrap: bool = True,
                       max_jump: float | None = MAX_JUMP, crease_aware: bool = False,
@@ -80,7 +91,8 @@ def quadratic_fit(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
     wrap : columns are periodic (the image spans 360 degrees).
     max_jump : a neighbour ``r`` pixels away (Chebyshev distance) farther
         than ``max_jump * r`` median pixel pitches from the centre point lies
-        across a range discontinuity (another surface) and is skipped; None
+        across a range discontinuity (another surface) and is skipped, the
+        pitch a direction's own where larger (:func:`jump_limits`); None
         keeps every valid neighbour.
     crease_aware : among the ``w x w`` windows that contain the pixel (its
         own and those of its neighbours), use the quadratic of the one with
@@ -112,7 +124,7 @@ def quadratic_fit(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
     if pts.ndim != 3 or pts.shape[2] != 3 or cam.shape != (pts.shape[1], 3):
         raise ValueError(f"points must be (H, W, 3) and camera_world (W, 3); got {pts.shape} and {cam.shape}")
     min_valid = 4 if min_valid is None else int(min_valid)
-    jump_mm = None if max_jump is None else max_jump * pixel_pitch(pts, wrap=wrap)
+    jump_mm = None if max_jump is None else jump_limits(pts, max_jump, wrap=wrap)
     if crease_aware:
         fit = crease_aware_fit(pts, cam, w, min_valid, wrap, jump_mm, noise_mm)
     else:
@@ -123,7 +135,7 @@ def quadratic_fit(points: np.ndarray, camera_world: np.ndarray, w: int = 5,
 
 
 def _filter_fit(pts: np.ndarray, cam: np.ndarray, w: int, min_valid: int, wrap: bool,
-                jump_mm: float | None) -> np.ndarray:
+                jump_mm: tuple[float, float] | None) -> np.ndarray:
     """(H, W, 6) normals and fitted offsets: complete windows by fixed filters, the others by small systems."""
     h, wd = pts.shape[:2]
     centre_ok = ~np.isnan(pts[..., 0])

@@ -82,11 +82,17 @@ def shifted(a: np.ndarray, du: int, dv: int, *, wrap: bool) -> np.ndarray:
     return out
 
 
-def members(rel: np.ndarray, jump_mm: float | None, du: float, dv: float) -> np.ndarray:
-    """(H, W) bool: the neighbour at offset (du, dv) is valid and not across a range jump."""
+def jump_limit(jump_mm: tuple[float, float], du: float, dv: float) -> float:
+    """mm: how far the neighbour at offset (du, dv) may lie; ``jump_mm`` the limits per column and per row step
+    (rows may lie far farther apart than columns, or nearer: one limit per pixel of either read every row as a jump)."""
+    return max(jump_mm[0] * abs(du), jump_mm[1] * abs(dv))
+
+
+def members(rel: np.ndarray, jump_mm: tuple[float, float] | None, du: float, dv: float) -> np.ndarray:
+    """(H, W) bool: the neighbour at offset (du, dv) is valid and not across a range jump (:func:`jump_limit`)."""
     member = ~np.isnan(rel[..., 0])
     if jump_mm is not None:
-        limit = (jump_mm * max(abs(du), abs(dv))) ** 2
+        limit = jump_limit(jump_mm, du, dv) ** 2
         with np.errstate(invalid="ignore"):
             member &= ~(np.einsum("...i,...i->...", rel, rel) > limit)
     return member

@@ -7,7 +7,15 @@ import pytest
 from scipy import ndimage
 
 from core.scene import RangeMesh, face_normals
-from core.scene.normals import angular_error_deg, cross_normals, pixel_pitch, quadratic_normals
+from core.scene.normals import (
+    MAX_JUMP,
+    angular_error_deg,
+    cross_normals,
+    jump_limits,
+    pitches,
+    pixel_pitch,
+    quadratic_normals,
+)
 from core.scene.window_fit import column_offsets, offsets
 from core.session import Rig
 from core.sim import SimOptions, Simulator, load_object
@@ -277,3 +285,18 @@ def test_even_columns_keep_the_integer_offsets(rig):
     listed = Rig.from_dict({**rig.to_dict(), "column_angles_deg": [0.0, 1.0, 3.0, 4.0]}, 4)
     got = column_offsets(listed.camera_world(), np.array([-1.0, 0.0, 1.0]), False)
     np.testing.assert_allclose(got, [[-1.0, -0.75, -1.5, -0.75], [0, 0, 0, 0], [0.75, 1.5, 0.75, 1.0]], atol=1e-12)
+
+
+@pytest.mark.parametrize("crease_aware", [False, True])
+def test_rows_far_apart_against_the_columns_still_get_normals(crease_aware):
+    """A wide, short image (512 x 12 over 120 mm: rows 10 mm apart, columns 1 mm on a sphere of 80 mm) took the
+    median pitch of both directions as one jump limit: every neighbour in another row lay beyond 4 of them, no
+    pixel had a normal, and the estimate refused.  Each direction's own pitch now counts where it is larger."""
+    rig, p, n = sphere_scan(np.arange(512) * 360.0 / 512, height=12)
+    pu, pv = pitches(p)
+    assert pv > 4.0 * pixel_pitch(p) and pv > 8.0 * pu                  # the old limit took every row for a jump
+    err = angular_error_deg(quadratic_normals(p, rig.camera_world(), 5, crease_aware=crease_aware), n)
+    inner = err[2:-2]                # rows with a whole window; its quadratic spans 40 mm of the sphere: 0.3-0.4 deg
+    assert np.all(np.isfinite(inner)) and np.median(inner) < 1.0
+    ju, jv = jump_limits(p, MAX_JUMP)
+    assert ju == pytest.approx(MAX_JUMP * pixel_pitch(p)) and jv == pytest.approx(MAX_JUMP * pv / 2.0)
