@@ -114,8 +114,8 @@ class Session:
         self._check_shape(image, 3, f"texture of light {light}")
         rel = self._texture_file(int(light))
         # a stop between the two writes waits; a kill there is completed by the next writer (core.session.capture)
-        with swap.stops_deferred(), capture.announced(self.root, int(light), rel):
-            images.write_exr(self.root / rel, image, RGB)
+        with swap.stops_deferred(), capture.announced(self.root, int(light), rel) as seal:
+            images.write_exr(self.root / rel, image, RGB, before_rename=seal)
             entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
             entries.append({"light": int(light), "file": rel})
             entries.sort(key=lambda e: int(e["light"]))

@@ -180,13 +180,14 @@ def read_channels(path: str | Path, channels: Sequence[str], size: tuple[int, in
 
 
 def write_exr(path: str | Path, image: np.ndarray, channels: Sequence[str],
-              attributes: dict[str, str] | None = None) -> None:
+              attributes: dict[str, str] | None = None, *, before_rename: Callable[[Path], None] | None = None) -> None:
     """Write a float32 OpenEXR image atomically.
 
     Parameters
     ----------
     image : (H, W, C) or (H, W) float.
     channels : C channel names.
+    before_rename : called with the temporary file, written whole and read back, before it is renamed into place.
     """
     img = np.asarray(image, dtype=np.float32)
     if img.ndim == 2:
@@ -200,7 +201,7 @@ def write_exr(path: str | Path, image: np.ndarray, channels: Sequence[str],
     spec.attribute("DateTime", "")   # no write time in the header: the same pixels give the same bytes
     for k, v in (attributes or {}).items():
         spec.attribute(k, v)
-    _write(path, np.ascontiguousarray(img), spec)
+    _write(path, np.ascontiguousarray(img), spec, before_rename)
 
 
 def write_float(path: str | Path, image: np.ndarray) -> None:
@@ -264,7 +265,8 @@ def read_uint8(path: str | Path) -> np.ndarray:
     return data[:, :, None] if data.ndim == 2 else data
 
 
-def _write(path: str | Path, img: np.ndarray, spec: oiio.ImageSpec) -> None:
+def _write(path: str | Path, img: np.ndarray, spec: oiio.ImageSpec,
+           before_rename: Callable[[Path], None] | None = None) -> None:
     path = Path(path)
     with atomic_path(path) as tmp:
         name = _oiio_path(tmp, path)
@@ -281,6 +283,8 @@ def _write(path: str | Path, img: np.ndarray, spec: oiio.ImageSpec) -> None:
         failure = failure or ("" if closed else "closing the file failed") or _unreadable(tmp)
         if failure:
             raise _write_failure(path, tmp, failure)
+        if before_rename is not None:
+            before_rename(tmp)
 
 
 def _unreadable(path: Path) -> str:
