@@ -90,9 +90,25 @@ def check_unchanged(stamps: dict[Path, tuple[int, int, int, int, int] | None], w
             now: tuple[int, int, int, int, int] | None = _stamp(os.stat(f))
         except OSError:
             now = None
-        if now != before:
+        if now != before and not _same_bytes(f, before, now):
             raise InvalidInput(f"{f}: changed while {what} read it (another program wrote or replaced it "
                                f"meanwhile); nothing was written: run it again")
+
+
+def _same_bytes(f: Path, before: tuple[int, int, int, int, int] | None,
+                now: tuple[int, int, int, int, int] | None) -> bool:
+    """Whether ``f``, whose stamp changed in its ctime alone (a hard link made or removed, a backup tool's
+    ``chmod`` or extended attribute: the kernel sets ctime for each), still holds the bytes digested under
+    ``before`` (:func:`inputs_record` digests each input right after its stamp).  A new inode, size or mtime, or
+    a digest not taken at ``before``, is a change."""
+    if before is None or now is None or before[:4] != now[:4]:
+        return False
+    with _cache_lock:
+        then = _cache.get((os.path.realpath(f), *before))
+    try:
+        return then is not None and file_digest(f) == then
+    except InvalidSession:
+        return False
 
 
 def rig_values(session: Session) -> dict[str, Any]:
