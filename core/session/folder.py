@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidRig, InvalidSession
-from core.session import atomic, capture, images, jsonio, swap
+from core.session import atomic, capture, identity, images, jsonio, swap
 from core.session.consistency import check_lights_outside, check_range_in_view
 from core.session.rig import Rig
 from core.session.values import check_estimated, check_map, check_radiance
@@ -186,7 +186,7 @@ class Session:
         if not isinstance(textures, list):
             raise InvalidSession(mpath, "'textures' must be a list")
         seen: set[int] = set()
-        files: set[Path] = set()
+        files: dict[tuple[object, ...], tuple[int, str]] = {}   # by device and inode: a link is the same file
         for i, e in enumerate(textures):
             if (not isinstance(e, dict) or not isinstance(e.get("light"), int) or isinstance(e["light"], bool)
                     or not isinstance(e.get("file"), str)):
@@ -198,10 +198,10 @@ class Session:
             if light in seen:
                 raise InvalidSession(mpath, f"light {light} has more than one texture entry")
             path = self.path_of(e["file"])          # normalised: "./a.exr" and "a.exr" are one file
-            if path in files:
-                raise InvalidSession(mpath, f"file {e['file']!r} is listed for more than one light")
+            if (twice := files.get(key := identity.identity(path))) is not None:
+                raise InvalidSession(mpath, identity.listed_twice(e["file"], light, twice))
             seen.add(light)
-            files.add(path)
+            files[key] = (light, e["file"])
             if path.name in MAP_FILES and path.parent.parent == self.root and path.parent.name in self.result_folders():
                 raise InvalidSession(mpath, f"textures[{i}] names {e['file']!r}, a parameter map of the results "
                                             f"folder {path.parent.name}/, not a captured texture")
