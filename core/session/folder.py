@@ -1,9 +1,8 @@
 """Scan session folders, version 1: reading, validating and writing.
 
-The folder layout is a public contract (``docs/session_format.md``).  Reading
-checks the manifest and the image headers at once and the pixel data when it
-is loaded; every problem is an :class:`InvalidSession` naming the file.
-Every write is atomic, and rewriting the manifest keeps unknown keys.
+The folder layout is a public contract (``docs/session_format.md``).  Reading checks the manifest and the image
+headers at once and the pixel data when it is loaded; every problem is an :class:`InvalidSession` naming the file.
+Every write is atomic, and rewriting the manifest keeps unknown keys (and another program's change, refused).
 """
 
 from __future__ import annotations
@@ -18,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidRig, InvalidSession
-from core.session import atomic, capture, identity, images, jsonio, swap
+from core.session import capture, edits, identity, images, jsonio, swap
 from core.session.consistency import check_lights_outside, check_range_in_view
 from core.session.rig import Rig
 from core.session.values import check_estimated, check_map, check_radiance
@@ -63,6 +62,7 @@ class Session:
         self.height = int(manifest["height"])
         self.rig = rig
         self._textures: dict[int, np.ndarray] = {}
+        self._saved: str | None = None        # the manifest on disk, as last read or written (core.session.edits)
 
     # ------------------------------------------------------------ creation
     @classmethod
@@ -88,9 +88,9 @@ class Session:
         return s
 
     def save_manifest(self) -> None:
-        """Rewrite ``session.json`` atomically, keeping every unknown key."""
+        """Rewrite ``session.json`` atomically, keeping every unknown key, unless another program changed it."""
         self.manifest["rig"] = {**self.manifest.get("rig", {}), **self.rig.to_dict()}
-        atomic.write_json(self.root / MANIFEST, self.manifest)
+        self._saved = edits.save(self.root / MANIFEST, self.manifest, self._saved)
 
     def write_range(self, points: np.ndarray) -> None:
         """Write ``range.exr``: (H, W, 3) float mm, NaN where invalid."""
@@ -169,6 +169,7 @@ class Session:
         except InvalidRig as e:
             raise InvalidSession(mpath, str(e)) from None
         s = cls(root, manifest, rig)
+        s._saved = edits.canonical(manifest)
         s._validate_entries()
         return s
 

@@ -1,16 +1,19 @@
 """fuzz16: inputs that are valid one by one and wrong together.
 
 Two manifest entries that are one file (a symbolic link ``light_05.exr -> light_00.exr``, a hard link) were two
-lights' textures from one capture: ``info``, ``select`` and ``estimate`` took them, exit 0.
+lights' textures from one capture: ``info``, ``select`` and ``estimate`` took them, exit 0.  A manifest another
+program saved while a writer held the session was written over at the writer's next save, the edit lost.
 """
 
 from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
 import pytest
 
+from core.session import images
 from tests.cli.test_bad_input import one_line_error
 
 
@@ -33,3 +36,50 @@ def test_a_file_listed_twice_under_one_name_is_named_as_before(session_copy, cli
     (session_copy / "session.json").write_text(json.dumps(manifest))
     code, _, err = cli(["info", str(session_copy)])
     one_line_error(code, err, "is listed for more than one light", command="info")
+
+
+SCAN = ["scan", "--scanner", "sim:sphere", "--size", "16x8"]
+
+
+def test_a_manifest_edited_during_a_scan_is_not_written_over_and_the_resume_completes(tmp_path, cli, monkeypatch):
+    """An editor saves ``session.json`` (a note of the user's added) while the scan captures light 20: the scan stops
+    in one line instead of writing its old copy over the edit; the resume lists every texture, the edit kept."""
+    out = tmp_path / "s"
+    real = images.write_exr
+
+    def write_exr(path, *a, **k):
+        if Path(path).name == "light_20.exr":
+            manifest = json.loads((out / "session.json").read_text())
+            manifest["notes"] = "lamp 3 flickered"
+            (out / "session.json").write_text(json.dumps(manifest))
+        return real(path, *a, **k)
+
+    monkeypatch.setattr(images, "write_exr", write_exr)
+    code, _, err = cli([*SCAN, "--out", str(out), "--lights", "0,5,20,33"])
+    one_line_error(code, err, str(out / "session.json"), "another program changed it", "not written over",
+                   command="scan")
+    monkeypatch.setattr(images, "write_exr", real)
+    assert json.loads((out / "session.json").read_text())["notes"] == "lamp 3 flickered"
+    ran = cli([*SCAN, "--out", str(out), "--lights", "0,5,20,33", "--resume"])
+    assert ran.code == 0, ran.err
+    manifest = json.loads((out / "session.json").read_text())
+    assert manifest["notes"] == "lamp 3 flickered"
+    assert [e["file"] for e in manifest["textures"]] == [f"textures/light_{i:02d}.exr" for i in (0, 5, 20, 33)]
+    assert sorted(p.name for p in (out / "textures").iterdir()) == [f"light_{i:02d}.exr" for i in (0, 5, 20, 33)]
+
+
+def test_a_manifest_rewritten_in_another_layout_is_no_change(tmp_path, cli, monkeypatch):
+    """The same content indented otherwise, keys in another order (a formatter run on it): the scan goes on."""
+    out = tmp_path / "s"
+    real = images.write_exr
+
+    def write_exr(path, *a, **k):
+        if Path(path).name == "light_05.exr":
+            manifest = json.loads((out / "session.json").read_text())
+            (out / "session.json").write_text(json.dumps(dict(reversed(manifest.items())), indent=7))
+        return real(path, *a, **k)
+
+    monkeypatch.setattr(images, "write_exr", write_exr)
+    ran = cli([*SCAN, "--out", str(out), "--lights", "0,5,20"])
+    assert ran.code == 0, ran.err
+    assert len(json.loads((out / "session.json").read_text())["textures"]) == 3
