@@ -1,10 +1,8 @@
 """The cylindrical scanner head: column angles, camera and candidate lights.
 
-Geometry follows the session contract (``docs/session_format.md``): world
-frame in millimetres, +Y up along the rotation axis; a point ``p`` fixed on
-the head is at ``R(phi) p`` when the head is at angle ``phi``, with ``R`` the
-right-handed rotation about +Y.  Column ``k`` of every image was taken at
-``phi_k``.
+Geometry follows the session contract (``docs/session_format.md``): world frame in millimetres, +Y up along the
+rotation axis; a point ``p`` fixed on the head is at ``R(phi) p`` when the head is at angle ``phi``, with ``R`` the
+right-handed rotation about +Y.  Column ``k`` of every image was taken at ``phi_k``.
 """
 
 from __future__ import annotations
@@ -19,7 +17,7 @@ import numpy as np
 
 from core import limits
 from core.errors import InvalidRig, InvalidSession
-from core.session import jsonio
+from core.session import candidates, jsonio
 
 RIGS_DIR = Path(__file__).resolve().parents[2] / "resources" / "rigs"
 DEFAULT_RIG = "cyberware3030"
@@ -107,11 +105,12 @@ class Rig:
                              f"the camera must be at least {MIN_CAMERA_RADIUS_MM:g} mm from it")
         lights_raw = d["lights_head_mm"]
         if not isinstance(lights_raw, list) or not 0 < len(lights_raw) <= MAX_LIGHTS:
-            raise InvalidRig(f"{source}: lights_head_mm must list at least one candidate light "
-                             f"(and at most {MAX_LIGHTS})")
+            raise InvalidRig(f"{source}: lights_head_mm must list at least one candidate light (at most {MAX_LIGHTS})")
         lights = _float_array(lights_raw, (len(lights_raw), 3), f"{source}: lights_head_mm", finite=False)
         for i, p in enumerate(lights):
             _position(p, f"{source}: lights_head_mm[{i}] (candidate light {i})")
+        if problem := candidates.same_place(lights, "lights_head_mm", source):
+            raise InvalidRig(problem)
         raw = d["light_intensity"]
         if not _is_number(raw):
             raise InvalidRig(f"{source}: light_intensity must be a number, got {raw!r}")

@@ -2,7 +2,8 @@
 
 Two manifest entries that are one file (a symbolic link ``light_05.exr -> light_00.exr``, a hard link) were two
 lights' textures from one capture: ``info``, ``select`` and ``estimate`` took them, exit 0.  A manifest another
-program saved while a writer held the session was written over at the writer's next save, the edit lost.
+program saved while a writer held the session was written over at the writer's next save, the edit lost.  A rig
+with two candidate lights at one place (a row pasted twice) was taken by every command.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from core.session import images
+from tests.cli.conftest import ROOT
 from tests.cli.test_bad_input import one_line_error
 
 
@@ -83,3 +85,32 @@ def test_a_manifest_rewritten_in_another_layout_is_no_change(tmp_path, cli, monk
     ran = cli([*SCAN, "--out", str(out), "--lights", "0,5,20"])
     assert ran.code == 0, ran.err
     assert len(json.loads((out / "session.json").read_text())["textures"]) == 3
+
+
+@pytest.mark.parametrize("command", ["info", "select", "estimate"])
+def test_two_candidate_lights_at_one_place_are_refused_naming_both(session_copy, cli, command):
+    manifest = json.loads((session_copy / "session.json").read_text())
+    lights = manifest["rig"]["lights_head_mm"]
+    lights[7] = [x + 1e-4 for x in lights[2]]           # a row pasted twice (to a tenth of a micrometre)
+    (session_copy / "session.json").write_text(json.dumps(manifest))
+    code, _, err = cli([command, str(session_copy)])
+    one_line_error(code, err, str(session_copy / "session.json"), "lights_head_mm[7] (candidate light 7)",
+                   "place of lights_head_mm[2]", command=command)
+
+
+def test_a_rig_file_with_a_candidate_given_twice_is_refused_before_simulating(tmp_path, cli):
+    rig = json.loads((ROOT / "resources/rigs/cyberware3030.json").read_text())
+    rig["lights_head_mm"][59] = rig["lights_head_mm"][0]
+    (tmp_path / "rig.json").write_text(json.dumps(rig))
+    code, _, err = cli(["simulate", "sphere", "--rig", str(tmp_path / "rig.json"), "--out", str(tmp_path / "s"),
+                        "--size", "16x8"])
+    one_line_error(code, err, "--rig", "lights_head_mm[59]", "place of lights_head_mm[0]", command="simulate")
+    assert not (tmp_path / "s").exists()
+
+
+def test_candidates_a_millimetre_apart_are_two_places(session_copy, cli):
+    manifest = json.loads((session_copy / "session.json").read_text())
+    lights = manifest["rig"]["lights_head_mm"]
+    lights[7] = [lights[2][0] + 1.0, lights[2][1], lights[2][2]]
+    (session_copy / "session.json").write_text(json.dumps(manifest))
+    assert cli(["info", str(session_copy)]).code == 0
