@@ -109,8 +109,7 @@ class Rig:
         lights = _float_array(lights_raw, (len(lights_raw), 3), f"{source}: lights_head_mm", finite=False)
         for i, p in enumerate(lights):
             _position(p, f"{source}: lights_head_mm[{i}] (candidate light {i})")
-        if problem := candidates.same_place(lights, "lights_head_mm", source):
-            raise InvalidRig(problem)
+        candidates.check_distinct(lights, "lights_head_mm", source)
         raw = d["light_intensity"]
         if not _is_number(raw):
             raise InvalidRig(f"{source}: light_intensity must be a number, got {raw!r}")
@@ -396,4 +395,5 @@ def _check_extras(d: dict[str, Any], n_lights: int, source: str) -> None:
         if not isinstance(d["mover_xy_mm"], list):
             raise InvalidRig(f"{source}: mover_xy_mm must list one [x, y] per candidate light")
         xy = np.abs(_float_array(d["mover_xy_mm"], (n_lights, 2), f"{source}: mover_xy_mm"))
+        candidates.check_distinct(np.asarray(d["mover_xy_mm"], dtype=np.float64), "mover_xy_mm", source)
         _within("head_mm", float(xy.max()), f"{source}: mover_xy_mm of light {int(xy.max(axis=1).argmax())} reaches")

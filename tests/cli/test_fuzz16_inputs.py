@@ -114,3 +114,11 @@ def test_candidates_a_millimetre_apart_are_two_places(session_copy, cli):
     lights[7] = [lights[2][0] + 1.0, lights[2][1], lights[2][2]]
     (session_copy / "session.json").write_text(json.dumps(manifest))
     assert cli(["info", str(session_copy)]).code == 0
+
+
+def test_two_candidates_the_mover_puts_at_one_place_are_refused(session_copy, cli):
+    manifest = json.loads((session_copy / "session.json").read_text())
+    manifest["rig"]["mover_xy_mm"][9] = list(manifest["rig"]["mover_xy_mm"][4])
+    (session_copy / "session.json").write_text(json.dumps(manifest))
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, "mover_xy_mm[9] (candidate light 9)", "place of mover_xy_mm[4]", command="info")
