@@ -141,14 +141,19 @@ def inputs_record(session: Session, lights: list[int]) -> dict[str, Any]:
     """The ``inputs`` object of ``estimation.json`` for an estimation of ``session`` from ``lights``.
 
     ``range_sha256``, ``rig_sha256`` and ``textures`` ([{light, sha256}], each light used) are SHA-256
-    hex digests (:func:`file_digest`, :func:`rig_digest`); ``captured`` the session's lights then.
+    hex digests (:func:`file_digest`, :func:`rig_digest`); ``captured`` the session's lights then.  Two textures of
+    the same bytes (one copied for another light) are refused naming the second.
     """
-    textures = []
+    textures: list[dict[str, Any]] = []
+    by_digest: dict[str, tuple[int, Path]] = {}
     for light in sorted(int(x) for x in lights):
         path = _texture_file(session, light)
         if path is None:
             raise InvalidSession(session.root / "session.json", f"light {light} has no captured texture")
-        textures.append({"light": light, "sha256": file_digest(path)})
+        textures.append({"light": light, "sha256": (digest := file_digest(path))})
+        if (twin := by_digest.setdefault(digest, (light, path))) != (light, path):    # a copy: one capture twice
+            raise InvalidSession(path, f"holds the bytes of {twin[1]} (light {twin[0]}'s texture) exactly: a copy of "
+                                       f"it, not a capture of light {light}")
     return {"range_sha256": file_digest(session.path_of(session.manifest["range"])),
             "rig_sha256": rig_digest(session), "textures": textures, "captured": list(session.lights)}
 

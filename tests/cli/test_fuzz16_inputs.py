@@ -122,3 +122,14 @@ def test_two_candidates_the_mover_puts_at_one_place_are_refused(session_copy, cl
     (session_copy / "session.json").write_text(json.dumps(manifest))
     code, _, err = cli(["info", str(session_copy)])
     one_line_error(code, err, "mover_xy_mm[9] (candidate light 9)", "place of mover_xy_mm[4]", command="info")
+
+
+def test_a_texture_copied_for_another_light_is_refused_by_estimate(session_copy, cli):
+    """A copy (``cp light_00.exr light_05.exr``: another file, the same bytes) is no capture of light 5."""
+    textures = session_copy / "textures"
+    (textures / "light_05.exr").write_bytes((textures / "light_00.exr").read_bytes())
+    before = (session_copy / "results" / "albedo.exr").read_bytes()
+    code, _, err = cli(["estimate", str(session_copy)])
+    one_line_error(code, err, str(textures / "light_05.exr"), str(textures / "light_00.exr"), "light 0's texture",
+                   "not a capture of light 5", command="estimate")
+    assert (session_copy / "results" / "albedo.exr").read_bytes() == before
