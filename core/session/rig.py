@@ -395,5 +395,5 @@ def _check_extras(d: dict[str, Any], n_lights: int, source: str) -> None:
         if not isinstance(d["mover_xy_mm"], list):
             raise InvalidRig(f"{source}: mover_xy_mm must list one [x, y] per candidate light")
         xy = np.abs(_float_array(d["mover_xy_mm"], (n_lights, 2), f"{source}: mover_xy_mm"))
-        candidates.check_distinct(np.asarray(d["mover_xy_mm"], dtype=np.float64), "mover_xy_mm", source)
         _within("head_mm", float(xy.max()), f"{source}: mover_xy_mm of light {int(xy.max(axis=1).argmax())} reaches")
+        candidates.check_distinct(np.asarray(d["mover_xy_mm"], dtype=np.float64), "mover_xy_mm", source)
