@@ -20,7 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from core.errors import InvalidInput, InvalidSession, ResultsMismatch
+from core.session import images
 from core.session.folder import Session
 from core.session.results import read_summary
 
@@ -142,7 +145,8 @@ def inputs_record(session: Session, lights: list[int]) -> dict[str, Any]:
 
     ``range_sha256``, ``rig_sha256`` and ``textures`` ([{light, sha256}], each light used) are SHA-256
     hex digests (:func:`file_digest`, :func:`rig_digest`); ``captured`` the session's lights then.  Two textures of
-    the same bytes (one copied for another light) are refused naming the second.
+    the same bytes (one copied for another light) are refused naming the second, unless uniform (all dark or all
+    saturated, as two lights may give alike).
     """
     textures: list[dict[str, Any]] = []
     by_digest: dict[str, tuple[int, Path]] = {}
@@ -151,11 +155,19 @@ def inputs_record(session: Session, lights: list[int]) -> dict[str, Any]:
         if path is None:
             raise InvalidSession(session.root / "session.json", f"light {light} has no captured texture")
         textures.append({"light": light, "sha256": (digest := file_digest(path))})
-        if (twin := by_digest.setdefault(digest, (light, path))) != (light, path):    # a copy: one capture twice
+        if (twin := by_digest.setdefault(digest, (light, path))) != (light, path) and not _uniform(path):
             raise InvalidSession(path, f"holds the bytes of {twin[1]} (light {twin[0]}'s texture) exactly: a copy of "
                                        f"it, not a capture of light {light}")
     return {"range_sha256": file_digest(session.path_of(session.manifest["range"])),
             "rig_sha256": rig_digest(session), "textures": textures, "captured": list(session.lights)}
+
+
+def _uniform(path: Path) -> bool:
+    """Whether the texture at ``path`` holds one value on every valid pixel (all dark, all saturated: two lights
+    may give such a picture alike, which the estimate's own checks name); read only for a pair of equal digests."""
+    pixels = images.read_channels(path, ("R", "G", "B"))
+    finite = pixels[np.isfinite(pixels)]
+    return finite.size == 0 or bool(finite.min() == finite.max())
 
 
 @dataclass(frozen=True)

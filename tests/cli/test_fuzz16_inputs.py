@@ -12,9 +12,10 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from core.session import images
+from core.session import RGB, Session, images
 from tests.cli.conftest import ROOT
 from tests.cli.test_bad_input import one_line_error
 
@@ -133,3 +134,16 @@ def test_a_texture_copied_for_another_light_is_refused_by_estimate(session_copy,
     one_line_error(code, err, str(textures / "light_05.exr"), str(textures / "light_00.exr"), "light 0's texture",
                    "not a capture of light 5", command="estimate")
     assert (session_copy / "results" / "albedo.exr").read_bytes() == before
+
+
+def test_two_uniform_textures_alike_are_not_taken_for_a_copy(session_copy, cli):
+    """Two lights that gave one value everywhere (all dark here) have the same bytes without a copy: the
+    estimate goes on and the remaining lights give the albedo."""
+    s = Session.open(session_copy)
+    for light in (0, 5):
+        s.add_texture(light, np.where(np.isnan(s.texture(light)), np.nan, 0.0).astype(np.float32))
+    assert (session_copy / "textures" / "light_00.exr").read_bytes() == \
+        (session_copy / "textures" / "light_05.exr").read_bytes()
+    ran = cli(["estimate", str(session_copy), "--results", "dark"])
+    assert ran.code == 0, ran.err
+    assert np.isfinite(images.read_channels(session_copy / "dark" / "albedo.exr", RGB)).any()
