@@ -1,9 +1,8 @@
 """Scan session folders, version 1: reading, validating and writing.
 
-The folder layout is a public contract (``docs/session_format.md``).  Reading
-checks the manifest and the image headers at once and the pixel data when it
-is loaded; every problem is an :class:`InvalidSession` naming the file.
-Every write is atomic, and rewriting the manifest keeps unknown keys.
+The folder layout is a public contract (``docs/session_format.md``).  Reading checks the manifest and the image
+headers at once and the pixel data when it is loaded; every problem is an :class:`InvalidSession` naming the file.
+Every write is atomic, and rewriting the manifest keeps unknown keys (and another program's change, refused).
 """
 
 from __future__ import annotations
@@ -18,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import InvalidRig, InvalidSession
-from core.session import atomic, capture, images, jsonio, swap
+from core.session import capture, edits, identity, images, jsonio, swap
 from core.session.consistency import check_lights_outside, check_range_in_view
 from core.session.rig import Rig
 from core.session.values import check_estimated, check_map, check_radiance
@@ -63,6 +62,7 @@ class Session:
         self.height = int(manifest["height"])
         self.rig = rig
         self._textures: dict[int, np.ndarray] = {}
+        self._saved: str | None = None        # the manifest on disk, as last read or written (core.session.edits)
 
     # ------------------------------------------------------------ creation
     @classmethod
@@ -88,9 +88,9 @@ class Session:
         return s
 
     def save_manifest(self) -> None:
-        """Rewrite ``session.json`` atomically, keeping every unknown key."""
+        """Rewrite ``session.json`` atomically, keeping every unknown key, unless another program changed it."""
         self.manifest["rig"] = {**self.manifest.get("rig", {}), **self.rig.to_dict()}
-        atomic.write_json(self.root / MANIFEST, self.manifest)
+        self._saved = edits.save(self.root / MANIFEST, self.manifest, self._saved)
 
     def write_range(self, points: np.ndarray) -> None:
         """Write ``range.exr``: (H, W, 3) float mm, NaN where invalid."""
@@ -114,8 +114,8 @@ class Session:
         self._check_shape(image, 3, f"texture of light {light}")
         rel = self._texture_file(int(light))
         # a stop between the two writes waits; a kill there is completed by the next writer (core.session.capture)
-        with swap.stops_deferred(), capture.announced(self.root, int(light), rel):
-            images.write_exr(self.root / rel, image, RGB)
+        with swap.stops_deferred(), capture.announced(self.root, int(light), rel) as seal:
+            images.write_exr(self.root / rel, image, RGB, before_rename=seal)
             entries = [e for e in self.manifest["textures"] if int(e["light"]) != int(light)]
             entries.append({"light": int(light), "file": rel})
             entries.sort(key=lambda e: int(e["light"]))
@@ -169,6 +169,7 @@ class Session:
         except InvalidRig as e:
             raise InvalidSession(mpath, str(e)) from None
         s = cls(root, manifest, rig)
+        s._saved = edits.canonical(manifest)
         s._validate_entries()
         return s
 
@@ -186,7 +187,7 @@ class Session:
         if not isinstance(textures, list):
             raise InvalidSession(mpath, "'textures' must be a list")
         seen: set[int] = set()
-        files: set[Path] = set()
+        files: dict[tuple[object, ...], tuple[int, str]] = {}   # by device and inode: a link is the same file
         for i, e in enumerate(textures):
             if (not isinstance(e, dict) or not isinstance(e.get("light"), int) or isinstance(e["light"], bool)
                     or not isinstance(e.get("file"), str)):
@@ -198,10 +199,10 @@ class Session:
             if light in seen:
                 raise InvalidSession(mpath, f"light {light} has more than one texture entry")
             path = self.path_of(e["file"])          # normalised: "./a.exr" and "a.exr" are one file
-            if path in files:
-                raise InvalidSession(mpath, f"file {e['file']!r} is listed for more than one light")
+            if (twice := files.get(key := identity.identity(path))) is not None:
+                raise InvalidSession(mpath, identity.listed_twice(e["file"], light, twice))
             seen.add(light)
-            files.add(path)
+            files[key] = (light, e["file"])
             if path.name in MAP_FILES and path.parent.parent == self.root and path.parent.name in self.result_folders():
                 raise InvalidSession(mpath, f"textures[{i}] names {e['file']!r}, a parameter map of the results "
                                             f"folder {path.parent.name}/, not a captured texture")

@@ -20,7 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from core.errors import InvalidInput, InvalidSession, ResultsMismatch
+from core.session import images
 from core.session.folder import Session
 from core.session.results import read_summary
 
@@ -90,9 +93,25 @@ def check_unchanged(stamps: dict[Path, tuple[int, int, int, int, int] | None], w
             now: tuple[int, int, int, int, int] | None = _stamp(os.stat(f))
         except OSError:
             now = None
-        if now != before:
+        if now != before and not _same_bytes(f, before, now):
             raise InvalidInput(f"{f}: changed while {what} read it (another program wrote or replaced it "
                                f"meanwhile); nothing was written: run it again")
+
+
+def _same_bytes(f: Path, before: tuple[int, int, int, int, int] | None,
+                now: tuple[int, int, int, int, int] | None) -> bool:
+    """Whether ``f``, whose stamp changed in its ctime alone (a hard link made or removed, a backup tool's
+    ``chmod`` or extended attribute: the kernel sets ctime for each), still holds the bytes digested under
+    ``before`` (:func:`inputs_record` digests each input right after its stamp).  A new inode, size or mtime, or
+    a digest not taken at ``before``, is a change."""
+    if before is None or now is None or before[:4] != now[:4]:
+        return False
+    with _cache_lock:
+        then = _cache.get((os.path.realpath(f), *before))
+    try:
+        return then is not None and file_digest(f) == then
+    except InvalidSession:
+        return False
 
 
 def rig_values(session: Session) -> dict[str, Any]:
@@ -125,16 +144,30 @@ def inputs_record(session: Session, lights: list[int]) -> dict[str, Any]:
     """The ``inputs`` object of ``estimation.json`` for an estimation of ``session`` from ``lights``.
 
     ``range_sha256``, ``rig_sha256`` and ``textures`` ([{light, sha256}], each light used) are SHA-256
-    hex digests (:func:`file_digest`, :func:`rig_digest`); ``captured`` the session's lights then.
+    hex digests (:func:`file_digest`, :func:`rig_digest`); ``captured`` the session's lights then.  Two textures of
+    the same bytes (one copied for another light) are refused naming the second, unless uniform (all dark or all
+    saturated, as two lights may give alike).
     """
-    textures = []
+    textures: list[dict[str, Any]] = []
+    by_digest: dict[str, tuple[int, Path]] = {}
     for light in sorted(int(x) for x in lights):
         path = _texture_file(session, light)
         if path is None:
             raise InvalidSession(session.root / "session.json", f"light {light} has no captured texture")
-        textures.append({"light": light, "sha256": file_digest(path)})
+        textures.append({"light": light, "sha256": (digest := file_digest(path))})
+        if (twin := by_digest.setdefault(digest, (light, path))) != (light, path) and not _uniform(path):
+            raise InvalidSession(path, f"holds the bytes of {twin[1]} (light {twin[0]}'s texture) exactly: a copy of "
+                                       f"it, not a capture of light {light}")
     return {"range_sha256": file_digest(session.path_of(session.manifest["range"])),
             "rig_sha256": rig_digest(session), "textures": textures, "captured": list(session.lights)}
+
+
+def _uniform(path: Path) -> bool:
+    """Whether the texture at ``path`` holds one value on every valid pixel (all dark, all saturated: two lights
+    may give such a picture alike, which the estimate's own checks name); read only for a pair of equal digests."""
+    pixels = images.read_channels(path, ("R", "G", "B"))
+    finite = pixels[np.isfinite(pixels)]
+    return finite.size == 0 or bool(finite.min() == finite.max())
 
 
 @dataclass(frozen=True)
