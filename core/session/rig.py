@@ -138,8 +138,8 @@ class Rig:
 
     @classmethod
     def load(cls, name_or_path: str | Path = DEFAULT_RIG, width: int = 512, *, keep_columns: bool = False) -> Rig:
-        """Load a rig: a name in ``resources/rigs``, a path to a rig JSON file, or a session's ``session.json``; its
-        columns ``width`` steps over a full turn, or with ``keep_columns`` its own (descending, a half turn, a list)."""
+        """Load a rig: a name in ``resources/rigs``, a rig JSON file or a ``session.json``; its columns ``width`` steps
+        over a full turn its way round, or its own (``keep_columns``; a list, a session's of this ``width``)."""
         text = str(name_or_path)
         if not text.strip():
             raise InvalidRig("no rig given: name one in resources/rigs or give a rig JSON file")
@@ -153,14 +153,15 @@ class Rig:
         except InvalidSession as e:
             raise InvalidRig(str(e)) from None
         if isinstance(d, dict) and isinstance(d.get("rig"), dict) and "lights_head_mm" not in d:
-            d = d["rig"]            # a session's session.json: the rig it records
+            keep_columns |= d.get("width") == width     # a session's session.json: the rig it records, its columns
+            d = d["rig"]
         rig = cls.from_dict(d, width, source=str(p))
-        return rig if keep_columns else rig.with_width(width)
+        return rig if keep_columns or isinstance(rig.column_spec, list) else rig.with_width(width)
 
     def with_width(self, width: int) -> Rig:
-        """The same head sampled with ``width`` equal steps over 360 degrees."""
-        start = float(self.column_angles_deg[0]) if len(self.column_angles_deg) else 0.0
-        step = 360.0 / width
+        """The same head sampled with ``width`` equal steps over 360 degrees from its first column, its way round."""
+        a, start = self.column_angles_deg, float(self.column_angles_deg[0]) if self.width else 0.0
+        step = (-360.0 if self.width > 1 and (float(a[1]) - start) % 360.0 > 180.0 else 360.0) / width  # way round
         return Rig(start + step * np.arange(width, dtype=np.float64), self.camera_head.copy(),
                    self.lights_head.copy(), self.light_intensity, dict(self.extra),
                    {"start": start, "step": step})

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -117,6 +118,23 @@ def test_with_width_spans_a_full_turn():
     assert rig.width == 100
     np.testing.assert_allclose(np.diff(rig.column_angles_deg), 3.6)
     assert rig.to_dict()["column_angles_deg"] == {"start": 0.0, "step": 3.6}
+
+
+def test_load_keeps_a_rigs_way_round_its_listed_columns_and_a_sessions_own(tmp_path):
+    """``simulate --rig`` turned every rig into an ascending full turn (gui16): a rig turning the other way was
+    mirrored, a list of uneven angles spread evenly, another lab's half-turn session.json closed into a full turn."""
+    rigs = Path(__file__).parents[2] / "scripts" / "reference" / "rigs"
+    down = Rig.load(rigs / "descending.json", width=128)
+    assert down.column_angles_deg[0] == 90.0 and np.allclose(np.diff(down.column_angles_deg), -360.0 / 128)
+    listed = json.loads((rigs / "uneven.json").read_text())["column_angles_deg"]
+    np.testing.assert_array_equal(Rig.load(rigs / "uneven.json", width=len(listed)).column_angles_deg, listed)
+    half = Rig.load(rigs / "halfturn.json", width=64, keep_columns=True)
+    manifest = tmp_path / "session.json"
+    manifest.write_text(json.dumps({"version": 1, "width": 64, "height": 8, "rig": half.to_dict()}))
+    np.testing.assert_array_equal(Rig.load(manifest, width=64).column_angles_deg, half.column_angles_deg)
+    spread = Rig.load(manifest, width=32)                  # another width: a full turn from its start, as before
+    assert spread.column_angles_deg[0] == -90.0 and np.allclose(np.diff(spread.column_angles_deg), 360.0 / 32)
+    assert np.allclose(np.diff(Rig.load(width=64).column_angles_deg), 360.0 / 64)   # the default, unchanged
 
 
 def test_to_dict_round_trip_keeps_extra_keys():
