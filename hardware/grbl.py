@@ -37,7 +37,7 @@ from hardware.grbl_connect import connect
 from hardware.grbl_frame import apply_work_offset, check_reachable, refresh_after_reset
 from hardware.grbl_light import ask_light, light_after_reset, light_back_off
 from hardware.grbl_link import SOFT_RESET, GrblLink
-from hardware.grbl_lockout import RESET_PAUSE_S, not_in_check_mode, rehome_action
+from hardware.grbl_lockout import RESET_PAUSE_S, expect_stop_banner, not_in_check_mode, rehome_action
 from hardware.grbl_progress import HoldWatch, HomingDoor, MoveWatch
 from hardware.grbl_report import GrblReport, parse_parameters, parse_report
 from hardware.grbl_setup import MoverFrame, arrival_tolerance, homing_time_bound, inside, move_time_bound
@@ -195,7 +195,7 @@ class GrblMover(GrblLink):
         startup line switches on again is switched off once that line has run (``light_after_reset``)."""
         with self._cv:
             self._cancels += 1
-            self._expected_banners += 1
+            expect_stop_banner(self)
             self._reset_sent = True
             # ALARM:1/2's pause: Grbl would drop the reset; the reader sends it with [MSG:Reset to continue]
             # (or after RESET_PAUSE_S if that line is lost: hardware.grbl_lockout.late_reset)

@@ -218,8 +218,8 @@ class GrblEmulator(EmulatorSerial, EmulatorOverrides, EmulatorSystem, EmulatorHo
         """
         now = time.monotonic() if now is None else now
         self.resets += 1
-        if self._boot_at is not None:
-            return
+        if self._boot_at is not None or (self._busy_until is not None and self._after_busy == self._reboot):
+            return                           # booting, or ALARM:3/6-9 with its reset under way: one reset (r16)
         if self._busy_until is not None and self._after_busy == self._lock_critical:
             return                           # ALARM:1/2's pause: Grbl clears EXEC_RESET before its lock loop
         if self._in_idle_lock() or self._after_busy == self._abort_alarm:

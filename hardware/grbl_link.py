@@ -86,6 +86,7 @@ class GrblLink:
         self._critical_msg = False    # [MSG:Reset to continue] is out: a reset is heard from now on
         self._reset_sent = False      # our 0x18 is out, its banner not yet in
         self._stop_deferred = 0.0     # a stop() during ALARM:1/2's pause: its 0x18 waits for the message (until)
+        self._spare_banner_until = 0.0   # a stop's 0x18 in a reset under way: a banner of its own, or none (until)
         self._door = False            # in the safety-door state ([MSG:Check Door], a Door report)
         self._check_mode = False      # in check mode ($C: [MSG:Enabled], a Check report): nothing moves
         self._light = LightWatch()    # times Grbl switched the coolant (our light) off itself
@@ -250,6 +251,8 @@ class GrblLink:
         self._info.clear()
         if self._expected_banners > 0:
             self._expected_banners -= 1
+        elif time.monotonic() < self._spare_banner_until:
+            self._spare_banner_until = 0.0     # the stop's 0x18 came once Grbl's own reset had begun
         else:
             self._unexpected_banners += 1
             self._set_lost("the controller reset itself (welcome banner mid-session)")
@@ -395,4 +398,3 @@ def _int(text: str) -> int | None:
         return int(text)
     except ValueError:
         return None
-

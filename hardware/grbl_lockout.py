@@ -18,6 +18,18 @@ from hardware.errors import CommandRefused, DeviceAlarm, DeviceError, DeviceTime
 from hardware.grbl_codes import GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, alarm_action
 
 
+def expect_stop_banner(m: Any) -> None:
+    """The banner a stop's 0x18 brings (call with ``_cv`` held): one more, or, while a reset's banner is still to
+    come (the controller's own after ALARM:7-9 or leaving check mode, an earlier stop's), maybe none: Grbl runs
+    one reset for both until it begins again (r16/pull0reset.real: 0x18 0.2 and 0.45 s after ALARM:8, one banner;
+    0.6 s, after it, a second).  Waiting for a banner that never comes said "no welcome banner ... check power
+    and cable" after 3.5 s (r16/pull0.out); a second one within the wait is taken as the stop's."""
+    if m._expected_banners > 0:
+        m._spare_banner_until = time.monotonic() + m.banner_timeout + 1.0
+    else:
+        m._expected_banners += 1
+
+
 def rehome_action(m: Any, then: str = ", then resume") -> str:
     """How the position is found again: ``home()``, or with homing disabled (``$22=0``, where ``home()`` is
     refused) the light put at the origin by hand and ``set_origin_here()`` (round 13, r13/origin.out)."""

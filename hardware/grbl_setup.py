@@ -136,8 +136,8 @@ def check_settings(name: str, settings: dict[int, float]) -> list[str]:
 
     Raises
     ------
-    SettingsMismatch naming the setting when positions would not be millimetres, or a pull-off longer than
-    an axis's travel.
+    SettingsMismatch naming the setting when positions would not be millimetres, or a pull-off that homing
+    cannot end with (shorter than a step, longer than an axis's travel).
     """
     missing = [n for n in _REQUIRED if n not in settings]
     if missing:
@@ -147,6 +147,7 @@ def check_settings(name: str, settings: dict[int, float]) -> list[str]:
         raise SettingsMismatch(name, 13, f"{format_setting(13, settings[13])}: it reports inches", "set $13=0")
     warnings = []
     if settings[22]:
+        _check_pull_off_steps(name, settings)
         if settings[20]:
             _check_pull_off(name, settings)
         if not settings[20]:
@@ -235,3 +236,17 @@ def _check_pull_off(name: str, settings: dict[int, float]) -> None:
                                    "travel and, with soft limits on ($20=1), Grbl refuses every move with ALARM:2",
                                    f"set ${130 + axis}={pull:.3f} or more (or $27 below {travel:.3f}) on the "
                                    "controller")
+
+
+def _check_pull_off_steps(name: str, settings: dict[int, float]) -> None:
+    """Homing ends with a pull-off of ``$27`` mm from the switches and fails with ALARM:8 when a switch is still
+    pressed (limits.c): a pull-off under half a step on an axis moves it not at all, so every homing fails
+    (round 16, /work/grblsim/r16/pull0.out: ``$27=0``, ALARM:8 at each ``$H``)."""
+    pull = float(settings.get(27, FIRMWARE_SETTINGS[27]))
+    for axis in range(3):
+        steps = float(settings.get(100 + axis, FIRMWARE_SETTINGS[100 + axis]))
+        if round(pull * steps) < 1:
+            raise SettingsMismatch(name, 27, f"the homing pull-off {format_setting(27, pull)} is less than a step "
+                                   f"on {'XYZ'[axis]} (${100 + axis}={steps:g} steps/mm): homing leaves the "
+                                   "switches pressed and Grbl fails every homing with ALARM:8",
+                                   "set $27=1.000 (mm, Grbl's default) or more on the controller")
