@@ -31,6 +31,8 @@ def apply_work_offset(m: Any, want: tuple[float, float] | None = None) -> None:
         m._command("G92.1", m.reply_timeout)
         g54 = m._read_offsets()
     if want is not None and not np.allclose(g54[:2], want, atol=5e-4):
+        # in millimetres, whatever the startup lines left: G20 made X-290 inches (r16/n0g20g10.out), G80 error:31
+        m._command("G0G21G90G54", m.reply_timeout)
         m._command(f"G10L2P1X{want[0]:.3f}Y{want[1]:.3f}", m.reply_timeout)
         g54 = m._read_offsets()
         if not np.allclose(g54[:2], want, atol=5e-4):

@@ -86,3 +86,20 @@ def test_a_stop_just_after_a_homing_failure_waits_for_no_second_banner(grbl_emul
     t = time.monotonic()
     m.home().wait(5.0)
     assert m.homed and time.monotonic() - t < 1.4   # the driver's wait for a missing banner: 1.5 s
+
+
+def test_the_work_offset_restored_after_a_startup_line_in_inches_is_in_millimetres(grbl_emulator, grbl_mover) -> None:
+    """r16/n0g20g10.out ($N0=G20G10L20P1X1Y1: inches, and G54 rewritten at every reset at rest): after a stop at rest
+    the next move restored the rig's G54 with 'G10L2P1X-290.000Y-480.000' in the startup line's G20, 290 inches:
+    "the work offset did not take: '$#' shows G54 X-7366.000 Y-12192.000", and so every move until a homing.
+    Now the modes (G21) go first; the move reaches candidate 2."""
+    emu = grbl_emulator()
+    emu.startup[0] = "G20G10L20P1X1Y1"
+    m = grbl_mover(emu)
+    m.home().wait(5.0)
+    m.move_to_candidate(1).wait(5.0)
+    m.stop()
+    time.sleep(0.3)
+    assert m.move_to_candidate(2).wait(5.0) == pytest.approx((100.0, 0.0), abs=0.01)
+    assert list(emu.mpos[:2]) == pytest.approx([-190.0, -480.0], abs=0.01)
+    assert list(emu.coords[0][:2]) == pytest.approx([-290.0, -480.0], abs=1e-3)
