@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from hardware.errors import DeviceAlarm, SettingsMismatch
+from hardware.errors import DeviceAlarm, DeviceTimeout, SettingsMismatch
 
 BANNER = "Grbl 1.1h ['$' for help]"
 
@@ -103,3 +103,24 @@ def test_the_work_offset_restored_after_a_startup_line_in_inches_is_in_millimetr
     assert m.move_to_candidate(2).wait(5.0) == pytest.approx((100.0, 0.0), abs=0.01)
     assert list(emu.mpos[:2]) == pytest.approx([-190.0, -480.0], abs=0.01)
     assert list(emu.coords[0][:2]) == pytest.approx([-290.0, -480.0], abs=1e-3)
+
+
+def test_a_line_held_unanswered_while_idle_is_said_as_such(grbl_emulator, grbl_mover) -> None:
+    """r16/n0g91.out (once, not reproduced; the host build under load 10 on 2 cores): the capture's move stood Idle
+    short of candidate 3 and its 'G4P0' got no answer for 120 s while every '?' was answered; the driver said
+    "no reply to 'G4P0' within 120 s; check power and cable".  Now it says the controller answers reports, Idle,
+    where: a controller that keeps a line is no cable fault.  (Here the emulator is made to keep 'G4P0'.)"""
+    emu = grbl_emulator()
+    m = grbl_mover(emu, move_timeout=0.6)
+    m.home().wait(5.0)
+    drain = emu._drain
+
+    def keep_g4p0(now: float) -> None:
+        emu._pending_lines[:] = [ln for ln in emu._pending_lines if ln.strip() != "G4P0"]
+        drain(now)
+
+    emu._drain = keep_g4p0
+    with pytest.raises(DeviceTimeout, match=r"no reply to 'G4P0' within 0\.6 s, though the controller answers status "
+                       r"reports: Idle at \(50\.000, 0\.000\) mm, standing still, the line unanswered; stop the mover "
+                       r"\(a soft reset\), re-home it and resume"):
+        m.move_to_candidate(1).wait(5.0)
