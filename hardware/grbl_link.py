@@ -356,7 +356,7 @@ class GrblLink:
                                          ERROR_ACTIONS.get(code))
                 now = time.monotonic()
                 if now >= deadline:
-                    raise no_reply(self, line, timeout, polled=poll is not None)
+                    raise no_reply(self, line, timeout, poll)
                 if poll is not None and now >= next_poll:
                     next_poll = now + self.poll_s
                     self._cv.release()

@@ -11,6 +11,7 @@ docs/hardware.md, "Operations".
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from typing import Any
 
@@ -135,17 +136,18 @@ def stop_message(m: Any, alarms_before: int) -> str:
     return f"{m.name}: stopped by soft reset while standing still: {state}; {light}"
 
 
-def no_reply(m: Any, line: str, timeout: float, polled: bool = False) -> DeviceTimeout:
+def no_reply(m: Any, line: str, timeout: float, poll: Any = None) -> DeviceTimeout:
     """The timeout of ``line``; in the safety-door state Grbl runs no line until the door is closed and
-    cycle start is pressed (protocol.c protocol_exec_rt_suspend()).  ``polled``: status reports were asked for
-    (and came: a missing one is its own timeout) while waiting, so the last one is fresh: Idle with the line
-    unanswered is no cable fault (round 16, r16/n0g91.out: 'G4P0' for 120 s, Idle mid-move on the host build)."""
+    cycle start is pressed (protocol.c protocol_exec_rt_suspend()).  ``poll``: the wait's (a
+    :class:`hardware.grbl_progress.HoldWatch` notes when its newest report came): a fresh report saying Idle,
+    the line unanswered, is no cable fault (round 16, r16/n0g91.out: 'G4P0' for 120 s, Idle mid-move on the
+    host build)."""
     if m._door:
         return DeviceTimeout(m.name, f"no reply to {line!r}: the controller is in its safety-door state "
                              "(the door is open, or was opened): it runs nothing until the door is closed "
                              "and cycle start is pressed", "close the safety door, press cycle start (~), retry")
-    r = m._report
-    if polled and r is not None and r.state == "Idle":
+    r, fresh = m._report, time.monotonic() - getattr(poll, "seen_at", -math.inf) < 2 * m.reply_timeout
+    if fresh and r is not None and r.state == "Idle":
         w = m._work_pos(r)
         return DeviceTimeout(m.name, f"no reply to {line!r} within {timeout:g} s, though the controller answers "
                              f"status reports: Idle at ({w[0]:.3f}, {w[1]:.3f}) mm, standing still, the line "

@@ -12,6 +12,7 @@ docs/hardware.md, "Operations".
 from __future__ import annotations
 
 import logging
+import math
 import time
 from typing import Any
 
@@ -51,6 +52,7 @@ class HoldWatch:
     def __init__(self, mover: Any, what: str = "the move"):
         self.mover, self.what = mover, what
         self.seen = mover._report_seq
+        self.seen_at = -math.inf      # time.monotonic() of the newest report seen (no_reply: a fresh one?)
         self.held = False
 
     def __call__(self) -> bool:
@@ -58,7 +60,7 @@ class HoldWatch:
         self.mover._write(b"?")
         if r is None or seq == self.seen:
             return False
-        self.seen = seq
+        self.seen, self.seen_at = seq, time.monotonic()
         return self._held(r)
 
     def _held(self, r: Any) -> bool:
@@ -97,7 +99,7 @@ class MoveWatch(HoldWatch):
         m._write(b"?")
         if r is None or seq == self.seen:
             return False
-        self.seen = seq
+        self.seen, self.seen_at = seq, time.monotonic()
         left = float(np.linalg.norm(self.target - m._work_pos(r)[:2]))
         self.st.update_progress(1.0 - left / self.total)
         if self._held(r):

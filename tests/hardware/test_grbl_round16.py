@@ -13,6 +13,8 @@ import time
 import pytest
 
 from hardware.errors import DeviceAlarm, DeviceTimeout, SettingsMismatch
+from hardware.grbl_lockout import no_reply
+from hardware.grbl_progress import HoldWatch, HomingDoor
 
 BANNER = "Grbl 1.1h ['$' for help]"
 
@@ -124,3 +126,18 @@ def test_a_line_held_unanswered_while_idle_is_said_as_such(grbl_emulator, grbl_m
                        r"reports: Idle at \(50\.000, 0\.000\) mm, standing still, the line unanswered; stop the mover "
                        r"\(a soft reset\), re-home it and resume"):
         m.move_to_candidate(1).wait(5.0)
+
+
+def test_only_a_fresh_idle_report_makes_an_unanswered_line_a_held_one(grbl_emulator, grbl_mover) -> None:
+    """'$H' asks for no reports (Grbl answers none while homing): its timeout keeps the plain words, whatever the
+    report from before it said; so does a wait whose newest report is older than two reply timeouts."""
+    m = grbl_mover(grbl_emulator())
+    m.home().wait(5.0)
+    m._query()
+    assert m._report.state == "Idle"
+    assert str(no_reply(m, "$H", 9.0, HomingDoor(m))).startswith(f"{m.name}: no reply to '$H' within 9 s; check power")
+    watch = HoldWatch(m)
+    assert "though the controller" not in str(no_reply(m, "G4P0", 9.0, watch))
+    watch.seen_at = time.monotonic()
+    assert "though the controller answers status reports: Idle at (289.000, 479.000) mm" in str(
+        no_reply(m, "G4P0", 9.0, watch))
