@@ -238,9 +238,10 @@ class EmulatorCommands:
 
     def _steps(self, v: np.ndarray) -> np.ndarray:
         """``v`` (3,) mm on each axis's nearest whole step: ``lround(v * $10x) / $10x`` (planner.c
-        plan_buffer_line(); the reports print the step counts over ``$10x``)."""
-        spm = np.array([self.settings[100 + i] for i in range(3)])
-        s = np.asarray(v, dtype=np.float64) * spm
+        plan_buffer_line(); the reports print the step counts over ``$10x``), the product in float as Grbl's:
+        -190 x 6.35 is -1206.49998 in double but -1206.5 in float, so -1207 steps (r16/steps_odd.out)."""
+        spm = np.array([self.settings[100 + i] for i in range(3)], dtype=np.float32)
+        s = (np.asarray(v, dtype=np.float32) * spm).astype(np.float64)
         return np.sign(s) * np.floor(np.abs(s) + 0.5) / spm
 
     def _queue(self, target: np.ndarray, motion: int, feed: float, now: float, kind: str, *,

@@ -141,3 +141,15 @@ def test_only_a_fresh_idle_report_makes_an_unanswered_line_a_held_one(grbl_emula
     watch.seen_at = time.monotonic()
     assert "though the controller answers status reports: Idle at (289.000, 479.000) mm" in str(
         no_reply(m, "G4P0", 9.0, watch))
+
+
+def test_a_target_on_half_a_step_rounds_as_grbls_float_product(grbl_emulator, grbl_mover) -> None:
+    """r16/steps_odd.out ($100=6.35): candidate 2 (work X 100, machine -190) ended at MPos -190.079 on the host
+    build: -190 x 6.35 is -1206.5 in float, lround() -1207 steps; the emulator multiplied in double (-1206.49998,
+    -1206 steps) and ended at -189.921 (r16/steps_odd.emu).  Both within the driver's half step."""
+    emu = grbl_emulator(settings={100: 6.35})
+    m = grbl_mover(emu)
+    m.home().wait(5.0)
+    assert emu.mpos[0] == pytest.approx(-6 / 6.35)           # the pull-off: lround(6.35) = 6 steps (MPos -0.945)
+    assert m.move_to_candidate(2).wait(5.0)[0] == pytest.approx(-1207 / 6.35 + 290.0, abs=1e-3)     # 99.921
+    assert emu.mpos[0] == pytest.approx(-1207 / 6.35)
