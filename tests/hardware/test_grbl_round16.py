@@ -56,7 +56,7 @@ def test_a_pull_off_of_one_step_connects(grbl_emulator, grbl_mover) -> None:
 
 def test_a_reset_in_the_pause_after_a_homing_failure_is_that_failures_reset(grbl_emulator, raw_port) -> None:
     """r16/pull0reset.real ($27=0): ALARM:8, Grbl's ok for $H 0.52 s later and its banner; a 0x18 0.2 s or 0.45 s
-    after the alarm changes nothing (the ok still 0.52 s after it, one banner); 0.6 s after, once the banner is
+    after the alarm changes nothing (the ok still 0.51-0.52 s after it, one banner); 0.6 s after, once the banner is
     out, a second boot.  The emulator had answered the 0x18 with the ok at once."""
     emu = grbl_emulator(settings={27: 0.0}, alarm_delay_s=0.5)
     p = raw_port(emu.port)
