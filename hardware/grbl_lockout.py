@@ -11,11 +11,24 @@ docs/hardware.md, "Operations".
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from typing import Any
 
 from hardware.errors import CommandRefused, DeviceAlarm, DeviceError, DeviceTimeout, Disconnected
 from hardware.grbl_codes import GRBL_ALARMS, GRBL_ALARMS_KEEP_POSITION, alarm_action
+
+
+def expect_stop_banner(m: Any) -> None:
+    """The banner a stop's 0x18 brings (call with ``_cv`` held): one more, or, while a reset's banner is still to
+    come (the controller's own after ALARM:7-9 or leaving check mode, an earlier stop's), maybe none: Grbl runs
+    one reset for both until it begins again (r16/pull0reset.real: 0x18 0.2 and 0.45 s after ALARM:8, one banner;
+    0.6 s, after it, a second).  Waiting for a banner that never comes said "no welcome banner ... check power
+    and cable" after 3.5 s (r16/pull0.out); a second one within the wait is taken as the stop's."""
+    if m._expected_banners > 0:
+        m._spare_banner_until = time.monotonic() + m.banner_timeout + 1.0
+    else:
+        m._expected_banners += 1
 
 
 def rehome_action(m: Any, then: str = ", then resume") -> str:
@@ -123,13 +136,22 @@ def stop_message(m: Any, alarms_before: int) -> str:
     return f"{m.name}: stopped by soft reset while standing still: {state}; {light}"
 
 
-def no_reply(m: Any, line: str, timeout: float) -> DeviceTimeout:
+def no_reply(m: Any, line: str, timeout: float, poll: Any = None) -> DeviceTimeout:
     """The timeout of ``line``; in the safety-door state Grbl runs no line until the door is closed and
-    cycle start is pressed (protocol.c protocol_exec_rt_suspend())."""
+    cycle start is pressed (protocol.c protocol_exec_rt_suspend()).  ``poll``: the wait's (a
+    :class:`hardware.grbl_progress.HoldWatch` notes when its newest report came): a fresh report saying Idle,
+    the line unanswered, is no cable fault (round 16, r16/n0g91.out: 'G4P0' for 120 s, Idle mid-move on the
+    host build)."""
     if m._door:
         return DeviceTimeout(m.name, f"no reply to {line!r}: the controller is in its safety-door state "
                              "(the door is open, or was opened): it runs nothing until the door is closed "
                              "and cycle start is pressed", "close the safety door, press cycle start (~), retry")
+    r, fresh = m._report, time.monotonic() - getattr(poll, "seen_at", -math.inf) < 2 * m.reply_timeout
+    if fresh and r is not None and r.state == "Idle":
+        w = m._work_pos(r)
+        return DeviceTimeout(m.name, f"no reply to {line!r} within {timeout:g} s, though the controller answers "
+                             f"status reports: Idle at ({w[0]:.3f}, {w[1]:.3f}) mm, standing still, the line "
+                             "unanswered", "stop the mover (a soft reset), re-home it and resume")
     return DeviceTimeout(m.name, f"no reply to {line!r} within {timeout:g} s")
 
 
