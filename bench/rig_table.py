@@ -68,8 +68,11 @@ def shape_cells(folder: Path, method: str, tmp: Path) -> list[str]:
 
 
 def kind(folder: Path) -> str:
-    name = folder.name
-    return "fold" if name.startswith("fold-") else "glossy" if name == "glossy" else "shape"
+    """``fold`` (a V-fold: a crease in reference.json), ``glossy`` (a specular lobe) or ``shape``."""
+    ref = json.loads((folder / "reference.json").read_text())["object"]
+    if "crease_z_mm" in ref and "rolled_about_z_deg" not in ref:
+        return "fold"
+    return "glossy" if any(ref.get("ks", (0.0,))) and ref.get("board_mm", 0.0) == 0 else "shape"
 
 
 HEADS = {"fold": "| rig | session | 0-20 mm | 20-40 mm | 40-60 mm | 60-100 mm | convex side | not estimated |",

@@ -81,7 +81,10 @@ def write_ground_truth(session: Session, obj, scan: dict) -> None:
     valid = scan["valid"]
     h, w = valid.shape
     rho, ks, sig = np.full((h, w, 3), np.nan), np.full((h, w, 3), np.nan), np.full((h, w), np.nan)
-    rho[valid], ks[valid], sig[valid] = obj.material(scan["points"][valid])
+    if obj.seen_material is None:
+        rho[valid], ks[valid], sig[valid] = obj.material(scan["points"][valid])
+    else:                                              # each side of a sheet its own albedo
+        rho[valid], ks[valid], sig[valid] = obj.seen_material(scan["points"][valid], scan["dirs"][valid])
     gt = session.root / "ground_truth"
     write_half_exr(gt / "albedo.exr", rho, RGB)
     write_half_exr(gt / "specular.exr", ks, RGB)

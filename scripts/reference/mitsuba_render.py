@@ -126,6 +126,9 @@ def _bsdf_dict(part, p_glossy: float = 0.3) -> dict:
                 "sigma": float(part.sigma), "p_glossy": float(p_glossy)}
     else:
         bsdf = {"type": "diffuse", "reflectance": {"type": "rgb", "value": list(part.rho)}}
+    if part.twosided and part.rho_back is not None:       # the first nested BSDF is the front side's
+        back = {"type": "diffuse", "reflectance": {"type": "rgb", "value": list(part.rho_back)}}
+        return {"type": "twosided", "a_front": bsdf, "b_back": back}
     return {"type": "twosided", "bsdf": bsdf} if part.twosided else bsdf
 
 

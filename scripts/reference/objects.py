@@ -47,6 +47,7 @@ class Part:
     normals : (V, 3) float64 unit vertex normals, or None for flat faces.
     rho, ks : (3,) float; sigma : float radians.
     twosided : a zero-thickness sheet (Lambertian on both sides).
+    rho_back : (3,) albedo of a sheet's back side (the side its faces' winding turns away from), None: ``rho``.
     """
 
     vertices: np.ndarray
@@ -56,6 +57,7 @@ class Part:
     ks: tuple[float, float, float] = (0.0, 0.0, 0.0)
     sigma: float = 0.3
     twosided: bool = False
+    rho_back: tuple[float, float, float] | None = None
 
 
 @dataclass
@@ -69,6 +71,8 @@ class RefObject:
     material : ``material(points (n, 3)) -> (rho (n, 3), ks (n, 3), sigma (n,))``.
     description : parameters recorded in ``reference.json``.
     obj_mesh : (vertices, faces) saved as ``object.obj`` (None: the parts merged).
+    seen_material : ``seen_material(points (n, 3), dirs (n, 3))``, the material of the side a ray along
+        ``dirs`` meets (a sheet with a different albedo on each side); None: ``material``.
     """
 
     name: str
@@ -76,6 +80,7 @@ class RefObject:
     material: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
     description: dict[str, Any] = field(default_factory=dict)
     obj_mesh: tuple[np.ndarray, np.ndarray] | None = None
+    seen_material: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
 
     def merged(self) -> tuple[np.ndarray, np.ndarray]:
         """(V, 3), (F, 3): every part in one mesh."""

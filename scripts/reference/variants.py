@@ -11,6 +11,7 @@ thickness) or, with ``board`` > 0, a closed prism that thick behind the inner V.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -203,10 +204,12 @@ def rolled(obj: RefObject, deg: float) -> RefObject:
     vertical crease becomes slanted, horizontal at 90 (the concavity then runs along the rows)."""
     c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    parts = [Part(p.vertices @ rot.T, p.faces, None if p.normals is None else p.normals @ rot.T, p.rho, p.ks,
-                  p.sigma, p.twosided) for p in obj.parts]
+    parts = [dataclasses.replace(p, vertices=p.vertices @ rot.T,
+                                 normals=None if p.normals is None else p.normals @ rot.T) for p in obj.parts]
+    seen = obj.seen_material
     return RefObject(obj.name, parts, lambda points: obj.material(points @ rot),
-                     {**obj.description, "rolled_about_z_deg": deg})
+                     {**obj.description, "rolled_about_z_deg": deg},
+                     seen_material=None if seen is None else lambda points, dirs: seen(points @ rot, dirs @ rot))
 
 
 def bowl(name: str, radius: float = 70.0, span: float = 100.0, z: float = 40.0, rho=(0.8, 0.8, 0.8)) -> RefObject:
@@ -352,4 +355,5 @@ def catalogue() -> dict[str, Callable[[], RefObject]]:
     out["heldout-vase-broad"] = lambda: glossy_vase("heldout-vase-broad", (0.5, 0.6, 0.7), (0.12, 0.12, 0.12), 0.18)
     out["heldout-vase-broad-colour"] = lambda: glossy_vase("heldout-vase-broad-colour", (0.8, 0.5, 0.3),
                                                            (0.12, 0.09, 0.06), 0.3)
-    return out
+    from reference.kinds import catalogue as kinds
+    return out | kinds()
