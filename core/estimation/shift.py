@@ -120,7 +120,8 @@ def indirect_shift(geom: SessionGeometry, F: sp.csr_matrix, lights: Sequence[int
     for t in terms:
         r = np.repeat(t.rows, np.diff(t.f_sub.indptr))
         j = t.f_sub.indices
-        on = (fsum[r] * fsum[j] >= MIN_GATHER_PRODUCT) & (t.f_sub.data * carried[j] >= MIN_ENTRY_SHARE * den[r])
+        share = t.f_sub.data[:, None] * carried[j] >= MIN_ENTRY_SHARE * den[r]        # (nnz, 3)
+        on = (fsum[r] * fsum[j] >= MIN_GATHER_PRODUCT) & share.any(axis=1)
         ents.append((r, j, on))
     seen = np.zeros(geom.n_patches, bool)
     for _, j, on in ents:
@@ -159,19 +160,20 @@ def indirect_shift(geom: SessionGeometry, F: sp.csr_matrix, lights: Sequence[int
 
 
 def _second_bounce(F: sp.csr_matrix, terms: list, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per patch (P,), green channel: ``rho_j G_j``, the part of its radiosity it gathered, and ``H + G``.
+    """Per patch (P, 3), each channel: ``rho_j G_j``, the part of its radiosity it gathered, and ``H + G``.
 
     ``G_j = F_j B`` and ``H_j + G_j = B_j / rho_j`` from the observed radiosity B brought to each
     patch's own light position (0 for patches no term refers to): the shift of entry (i, j)
-    moves a part of ``F_ij rho_j G_j``, against row i's ``H_i + G_i``.
+    moves a part of ``F_ij rho_j G_j``, against row i's ``H_i + G_i``.  Every channel: a red
+    patch's green gathers 1/300 of its red's (albedo 0.9 against 0.05), and gating on one channel
+    left the red unshifted.
     """
-    b = np.zeros(F.shape[0])
+    b = np.zeros((F.shape[0], 3))
     for t in terms:
-        b[t.rows] = np.maximum(b[t.rows], np.nan_to_num(t.b_self[:, 1]))
-    r = rho[:, 1]
+        b[t.rows] = np.maximum(b[t.rows], np.nan_to_num(t.b_self))
     with np.errstate(invalid="ignore", divide="ignore"):
-        den = np.where(r > 0, b / r, 0.0)
-    return r * (F @ b), np.nan_to_num(den)
+        den = np.where(rho > 0, b / rho, 0.0)
+    return rho * (F @ b), np.nan_to_num(den)
 
 
 def _interpolate(G: np.ndarray, at: np.ndarray, x: np.ndarray, cols: np.ndarray, width: int,

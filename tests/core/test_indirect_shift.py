@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -81,6 +82,29 @@ def test_shift_is_the_change_of_what_the_neighbour_gathers_between_the_two_light
 
     want = gathered(lights[t.light_index], row) - gathered(lights[t.src[e]], j)
     assert sh[e, 1] == pytest.approx(want, rel=0.01)
+
+
+def test_a_channels_shift_does_not_depend_on_the_other_channels_albedo(board):
+    """A red board's red is shifted as a grey board's of the same albedo.  The gate on what a neighbour
+    carries once read the green only: at green 0.05 a red fold's entries fell below it, its red went
+    unshifted and read -0.65 / -1.34 / -0.74 / -0.79 % by distance from the crease (Mitsuba's
+    heldout-sheet-red, albedo (0.9, 0.05, 0.05); now -0.07 / +0.10 / +0.74 / +0.28 %)."""
+    s, geom, lights, textures, cls, F = board
+    reuse: dict = {}
+    run(estimate_diffuse(geom, cls, textures, F, "refined", reuse=reuse, shift_samples=0))
+    terms = [reuse[("terms", i)] for i in range(len(lights)) if ("terms", i) in reuse]
+    trusted = np.ones((len(lights), geom.n_patches), bool)
+
+    def shifts(albedo):
+        a = np.asarray(albedo)
+        scaled = [replace(t, b_self=t.b_self * a / 0.8) for t in terms]     # the board's B at albedo a
+        return run(indirect_shift(geom, F, lights, scaled, np.tile(a, (geom.n_patches, 1)), trusted, samples=8))
+    red, grey = shifts((0.9, 0.05, 0.05)), shifts((0.9, 0.9, 0.9))
+    top = max(np.abs(g[:, 0]).max(initial=0.0) for g in grey)
+    assert top > 0
+    for r, g in zip(red, grey, strict=True):
+        assert np.count_nonzero(r[:, 0]) == np.count_nonzero(g[:, 0])
+        assert np.allclose(r[:, 0], g[:, 0], rtol=1e-2, atol=1e-3 * top)
 
 
 def test_rim_samples_of_the_board_turn_and_the_sheets_edge_does_not():
