@@ -173,17 +173,17 @@ def _relied(geom: SessionGeometry, terms: list[LightTerms], gath: np.ndarray, ex
     if extra is None and not strip.any():
         return None, {}
     share = np.zeros(geom.n_patches)
-    for t in terms:
-        den = t.h_self + gath[t.light_index, t.rows, 1]
-        part = np.zeros(t.rows.shape[0])
+    for t in terms:                # every channel's share (a red patch's green gathers next to nothing)
+        den = t.h_self[:, None] + gath[t.light_index, t.rows]
+        part = np.zeros((t.rows.shape[0], 3))
         if extra is not None:
-            part += extra(t, rho)[:, 1]
+            part += extra(t, rho)
         if strip.any():
             f = t.f_sub
             fs = sp.csr_matrix((f.data * strip[f.indices], f.indices, f.indptr), shape=f.shape)
-            part += refined_gather(replace(t, f_sub=fs), rho, b_obs, h_obs, trusted)[:, 1]
+            part += refined_gather(replace(t, f_sub=fs), rho, b_obs, h_obs, trusted)
         with np.errstate(invalid="ignore", divide="ignore"):
-            share[t.rows] = np.maximum(share[t.rows], part / den)
+            share[t.rows] = np.maximum(share[t.rows], (part / den).max(axis=1))
     rel = cpl.relied(share)
     completed = (geom.to_pixels(rel.astype(np.float64)) > 0) & geom.valid
     return completed, {"completed_sides": comp.n_sides if comp is not None else 0,

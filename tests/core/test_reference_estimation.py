@@ -258,6 +258,21 @@ def test_completed_geometry_map_of_a_fully_scanned_fold(tmp_root):
     assert (geo[concave & (dist > 60)] == 2).mean() > 0.9
 
 
+def test_completed_geometry_of_a_red_fold_is_read_in_its_red(tmp_root):
+    """A fold whose green and blue gather next to nothing relies on the strips through its red.  The
+    share was once read in the green alone: Mitsuba's red sheet (heldout-sheet-red, albedo
+    (0.9, 0.05, 0.05)) reported 0 pixels relying on completed geometry against the white sheet's
+    1341 (now 1362).  Here the white sheet with its textures' green and blue scaled to 1/16."""
+    _, e, _ = _estimate("fold-sheet-front", tmp_root)
+    red = Session.open(shutil.copytree(DATA / "fold-sheet-front", tmp_root / "fold-sheet-red"))
+    for light in red.lights:
+        red.add_texture(light, red.texture(light) * np.array([1.0, 1 / 16, 1 / 16], np.float32))
+    got = run(estimate_job(red)).summary["completed_geometry"]["pixels"]
+    white = e.summary["completed_geometry"]["pixels"]
+    assert white > 1000
+    assert abs(got - white) <= 0.05 * white
+
+
 @pytest.mark.parametrize("name", ["fold-sheet-front", "fold-board-front", "fold-sheet-colour-front",
                                   "fold-sheet-behind"])
 def test_rerendered_textures_with_the_true_maps_inside_the_fold(name):
