@@ -51,9 +51,9 @@ def lifted(obj: RefObject, dy: float) -> RefObject:
     range rows' 150 mm: cut off by the image)."""
     up = np.array([0.0, dy, 0.0])
     parts = [dataclasses.replace(p, vertices=p.vertices + up) for p in obj.parts]
-    seen = obj.seen_material
+    seen, mesh = obj.seen_material, obj.obj_mesh
     return RefObject(obj.name, parts, lambda points: obj.material(points - up),
-                     {**obj.description, "lifted_mm": dy}, obj.obj_mesh,
+                     {**obj.description, "lifted_mm": dy}, None if mesh is None else (mesh[0] + up, mesh[1]),
                      None if seen is None else lambda points, dirs: seen(points - up, dirs))
 
 
