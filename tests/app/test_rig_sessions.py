@@ -77,7 +77,9 @@ def check_maps_and_inspector(qtbot: Any, win: Any, session: Session) -> None:
     maps = result_maps(session, win.estimation.results)
     # a pixel whose specular part was estimated; the panel beside the camera sees none: one with an albedo
     estimated = np.isfinite(maps["sigma"]) & (maps["status"] == 1)
-    h, k = np.argwhere(estimated if estimated.any() else np.isfinite(maps["albedo"][..., 0]))[len(LIGHTS)]
+    # (the larger panel's 64 x 32 duck has one such pixel, or none: then one with an albedo)
+    pick = estimated if estimated.sum() > len(LIGHTS) else np.isfinite(maps["albedo"][..., 0])
+    h, k = np.argwhere(pick)[len(LIGHTS)]
     code = int(maps["status"][h, k])
     pane.picker.setCurrentText("status")
     pane.hovered.emit(int(h), int(k))
