@@ -54,12 +54,14 @@ if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
             if _taken(_sig):
                 signal.signal(_sig, _interrupted_while_starting)
 
+import _thread  # noqa: E402
 import argparse  # noqa: E402
 import functools  # noqa: E402
 import importlib  # noqa: E402
 import logging  # noqa: E402
 import pkgutil  # noqa: E402
 import threading  # noqa: E402
+import time  # noqa: E402
 
 from core.errors import Cancelled, ReflectScanError  # noqa: E402
 from reflectscan import __version__, commands, streams  # noqa: E402
@@ -192,18 +194,23 @@ def _redeliver_lost_interrupt(unraisable, *, previous) -> None:
     cannot raise it (a weakref callback of the import machinery) is sent again, to the code that runs
     next, instead of "Exception ignored in ..." and a run that goes on; anything else goes to ``previous``."""
     exc = unraisable.exc_value
-    if isinstance(exc, KeyboardInterrupt):    # a moment later, from another thread: here it would be lost again
-        timer = threading.Timer(0.01, _send_again, args=(getattr(exc, "signum", signal.SIGINT),))
-        timer.daemon = True
-        timer.start()
+    if not isinstance(exc, KeyboardInterrupt):
+        previous(unraisable)
         return
-    previous(unraisable)
+    signum = getattr(exc, "signum", signal.SIGINT)
+    while True:      # a moment later, from another thread: here it would be lost again
+        try:         # (not threading.Timer: its start() waits, and a second Ctrl-C there escaped this hook)
+            _thread.start_new_thread(_send_again, (signum,))
+            return
+        except KeyboardInterrupt as again:     # another stop landed here: a copy of the newest is enough
+            signum = getattr(again, "signum", signum)
 
 
 def _send_again(signum: int) -> None:
-    """Send the lost stop again, unless a stop was reported meanwhile or the command is over (SIGINT ignored,
-    or put back to its default action as the interpreter shuts down): the late copy then killed the process
-    with exit -2 after its one line (the interrupted-scan test, once in CI)."""
+    """Send the lost stop again 10 ms later, unless a stop was reported meanwhile or the command is over (SIGINT
+    ignored, or put back to its default action as the interpreter shuts down): the late copy then killed the
+    process with exit -2 after its one line (the interrupted-scan test, once in CI)."""
+    time.sleep(0.01)
     if not _STOPPED.is_set() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         os.kill(os.getpid(), signum)
 
