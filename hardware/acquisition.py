@@ -106,7 +106,7 @@ def check_new_folder(out: Path) -> None:
 def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
             lights: str | Sequence[int] = "auto", resume: bool = False,
             object_info: dict[str, Any] | None = None, op_timeout: float = 600.0, lock: bool = True,
-            ) -> Generator[Progress, None, Session]:
+            origin_here: bool = False) -> Generator[Progress, None, Session]:
     """Job: acquire a session into ``out``.
 
     Parameters
@@ -119,6 +119,8 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         the session must be of the same object, scanner and rig.
     lock : take the session's writer lock (:mod:`core.session.lock`) for the
         whole job; False when the caller holds it.
+    origin_here : a mover without homing (Grbl ``$22=0``): the light stands at the
+        rig origin, put there by hand; ``set_origin_here()`` instead of its homing.
     op_timeout : s allowed for any single device operation.
 
     Returns the session.  Raises DeviceError from the devices (the session
@@ -137,10 +139,11 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         if session is None:
             check_new_folder(out)
         refuse_unreachable(mover, _named_lights(session, lights, rig.n_lights))
-        homing = [scanner.home(), mover.home()]
+        homing = [scanner.home(), mover.set_origin_here() if origin_here else mover.home()]  # type: ignore[attr-defined]
         run.ops = homing
-        for st, name in zip(homing, ("scanner", "light mover"), strict=True):
-            yield from status_job(st, f"homing {name}", 1, op_timeout)
+        names = ("homing scanner", "light mover: origin here" if origin_here else "homing light mover")
+        for st, name in zip(homing, names, strict=True):
+            yield from status_job(st, name, 1, op_timeout)
         if session is None:
             session = Session.create(out, rig, info.width, info.height,
                                      object_info or {"name": "object", "source": f"scanner {info.model}"},

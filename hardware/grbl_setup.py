@@ -155,7 +155,8 @@ def check_settings(name: str, settings: dict[int, float]) -> list[str]:
                             "the travel, but Grbl itself does not guard it; set $20=1")
     else:
         warnings.append(f"{name}: homing is disabled ($22=0): set the origin by hand with set_origin_here() "
-                        "(positions are then only as good as that placement), or fit limit switches and set $22=1")
+                        "('reflectscan scan --origin-here'; positions are then only as good as that placement), or "
+                        "fit limit switches and set $22=1")
     return warnings
 
 

@@ -3,7 +3,8 @@
 ``--scanner sim[:OBJECT]`` (the simulator; ``--size WxH``) or ``serial:PORT``;
 ``--mover sim`` or ``serial:PORT`` (GRBL 1.1).  An interrupted scan leaves a
 valid session holding every completed revolution; ``--resume`` captures only
-what is missing.
+what is missing.  ``--origin-here``: a mover without homing (``$22=0``) takes
+the light's place, put at the rig origin by hand, as the origin.
 """
 
 from __future__ import annotations
@@ -39,6 +40,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--column-period", type=options.seconds, default=0.0, metavar="S",
                    help="simulated scanner: seconds per column (default 0)")
     p.add_argument("--faults", default="", metavar="PLAN", help="simulated devices: faults to inject")
+    p.add_argument("--origin-here", action="store_true",
+                   help="a mover without homing (GRBL $22=0): the light stands at the rig origin, put there by "
+                        "hand; take its place as the origin instead of homing (also on --resume)")
+
+
+def _check_origin(args: argparse.Namespace, mover: Any) -> None:
+    """Homing or ``--origin-here``, as the mover allows, before anything is written (GRBL ``$22`` decides)."""
+    homes = bool(getattr(mover, "settings", {22: 1}).get(22, 1))     # the simulated mover has switches
+    where = f"--mover {args.mover}"
+    if args.origin_here and homes:
+        raise InvalidInput(f"--origin-here: {where} homes (its limit switches give the origin"
+                           f"{', $22=1' if hasattr(mover, 'settings') else ''}): drop --origin-here")
+    if not args.origin_here and not homes:
+        raise InvalidInput(f"{where}: homing is disabled on the controller ($22=0): put the light at the rig "
+                           f"origin by hand and add --origin-here, or fit limit switches and set $22=1")
 
 
 def _open_devices(args: argparse.Namespace, stack: contextlib.ExitStack,
@@ -114,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
     recorded = _recorded(args, out)
     with contextlib.ExitStack() as stack:
         scanner, mover, rig, obj = _open_devices(args, stack, recorded)
+        _check_origin(args, mover)
         if not isinstance(lights, str):
             lights = options.light_list(args.lights, rig.n_lights)  # before anything is written ('all': the rig's)
         lock = SessionLock(out, "reflectscan scan").acquire()
@@ -122,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
             _recorded(args, out, locked=True)           # again, now that no other writer can start one
         try:
             session = run_with_progress(acquire(out, scanner, mover, rig, lights=lights, resume=args.resume,
-                                                object_info=obj, lock=False))
+                                                object_info=obj, lock=False, origin_here=args.origin_here))
         except BaseException as e:
             if (out / MANIFEST).is_file() and not isinstance(e, (InvalidInput, InvalidSession)):
                 print(f"reflectscan scan: completed revolutions are kept in {out}; "
