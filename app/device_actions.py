@@ -67,13 +67,21 @@ class DeviceActions:
         return False
 
     def home(self) -> None:
-        """Home the scanner and the mover (a job of kind ``"home"``)."""
+        """Home the scanner and the mover (a job of kind ``"home"``); a mover without homing (``$22=0``) takes
+        its present place as the rig origin instead (the operator put the light there)."""
         if not self._need("scanner", "mover") or not self._idle("home the devices", DEVICE_JOBS):
             return
 
+        by_hand = not getattr(self.mover, "settings", {22: 1}).get(22, 1)   # Grbl $22=0: no homing cycle
+        if by_hand:
+            log.info("the light mover has no homing ($22=0): its present place is taken as the rig origin "
+                     "(put the light there by hand before Home)")
+
         def job() -> Generator[Progress, None, None]:
-            sts = [self.scanner.home(), self.mover.home()]
-            for st, name in zip(sts, ("homing scanner", "homing light mover"), strict=True):
+            sts = [(self.scanner.home(), "homing scanner"),
+                   (self.mover.set_origin_here(), "light mover: origin here") if by_hand
+                   else (self.mover.home(), "homing light mover")]
+            for st, name in sts:
                 yield from status_job(st, name, timeout=DEVICE_TIMEOUT_S, complete=True)
 
         self.jobs.start("home", job, on_result=lambda _: self._homed(), on_error=self._failed_device,

@@ -117,10 +117,8 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         resume) or candidate indices.
     resume : keep what ``out`` already holds and capture only what is missing;
         the session must be of the same object, scanner and rig.
-    lock : take the session's writer lock (:mod:`core.session.lock`) for the
-        whole job; False when the caller holds it.
-    origin_here : a mover without homing (Grbl ``$22=0``): the light stands at the
-        rig origin, put there by hand; ``set_origin_here()`` instead of its homing.
+    lock : take the session's writer lock (:mod:`core.session.lock`) for the whole job; False when the caller holds it.
+    origin_here : the mover's origin set here (Grbl ``$22=0``, the light put at it by hand): :func:`_homing`.
     op_timeout : s allowed for any single device operation.
 
     Returns the session.  Raises DeviceError from the devices (the session
@@ -139,10 +137,9 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         if session is None:
             check_new_folder(out)
         refuse_unreachable(mover, _named_lights(session, lights, rig.n_lights))
-        homing = [scanner.home(), mover.set_origin_here() if origin_here else mover.home()]  # type: ignore[attr-defined]
-        run.ops = homing
-        names = ("homing scanner", "light mover: origin here" if origin_here else "homing light mover")
-        for st, name in zip(homing, names, strict=True):
+        homing = _homing(scanner, mover, origin_here)
+        run.ops = [st for st, _ in homing]
+        for st, name in homing:
             yield from status_job(st, name, 1, op_timeout)
         if session is None:
             session = Session.create(out, rig, info.width, info.height,
@@ -166,6 +163,17 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
         finally:
             if held is not None:
                 held.release()
+
+
+def _homing(scanner: Scanner, mover: LightMover, origin_here: bool) -> list[tuple[Any, str]]:
+    """The scanner's homing and the mover's, or its origin set here (``origin_here``); none for a mover whose
+    origin was set by hand on this connection, its position still trusted.  Each (Status, what it does)."""
+    homing = [(scanner.home(), "homing scanner")]
+    if origin_here:
+        homing.append((mover.set_origin_here(), "light mover: origin here"))  # type: ignore[attr-defined]
+    elif not (getattr(mover, "origin_by_hand", False) and getattr(mover, "homed", False)):
+        homing.append((mover.home(), "homing light mover"))
+    return homing
 
 
 def _undo(run: _InFlight, scanner: Scanner, mover: LightMover) -> None:
