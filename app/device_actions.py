@@ -72,7 +72,7 @@ class DeviceActions:
         if not self._need("scanner", "mover") or not self._idle("home the devices", DEVICE_JOBS):
             return
 
-        by_hand = not getattr(self.mover, "settings", {22: 1}).get(22, 1)   # Grbl $22=0: no homing cycle
+        by_hand = not getattr(self.mover, "homes", True)           # Grbl $22=0: no homing cycle
         if by_hand:
             log.info("the light mover has no homing ($22=0): its present place is taken as the rig origin "
                      "(put the light there by hand before Home)")

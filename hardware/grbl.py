@@ -128,6 +128,11 @@ class GrblMover(GrblLink):
         return self._homed
 
     @property
+    def homes(self) -> bool:
+        """Whether the controller runs a homing cycle (``$22=1``); else its origin is set by hand (set_origin_here)."""
+        return bool(self.settings.get(22))
+
+    @property
     def travel(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """((x_lo, y_lo), (x_hi, y_hi)) work-frame travel, mm: moves outside are refused."""
         lo, hi = self._box

@@ -47,11 +47,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _check_origin(args: argparse.Namespace, mover: Any) -> None:
     """Homing or ``--origin-here``, as the mover allows, before anything is written (GRBL ``$22`` decides)."""
-    homes = bool(getattr(mover, "settings", {22: 1}).get(22, 1))     # the simulated mover has switches
+    homes = getattr(mover, "homes", True)                   # GRBL's $22; the simulated mover has switches
     where = f"--mover {args.mover}"
     if args.origin_here and homes:
         raise InvalidInput(f"--origin-here: {where} homes (its limit switches give the origin"
-                           f"{', $22=1' if hasattr(mover, 'settings') else ''}): drop --origin-here")
+                           f"{', $22=1' if hasattr(mover, 'homes') else ''}): drop --origin-here")
     if not args.origin_here and not homes:
         raise InvalidInput(f"{where}: homing is disabled on the controller ($22=0): put the light at the rig "
                            f"origin by hand and add --origin-here, or fit limit switches and set $22=1")
