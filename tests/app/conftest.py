@@ -6,6 +6,7 @@ pytest-xvfb starts Xvfb for the run when no DISPLAY is set.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -103,3 +104,20 @@ def make_window(qtbot: Any, tmp_path: Path, settings: QSettings) -> Iterator[Cal
     for w in made:
         w.close()
         w.rig.close_devices()
+
+
+@contextlib.contextmanager
+def emulated_grbl(rig: Any, settings: dict[int, float]) -> Iterator[tuple[Any, Any]]:
+    """(emulator, the real driver on it): a fast emulated Grbl 1.1h for ``rig``, ``settings`` ($N: value, as
+    ``{130: 200}``) over the rig file's, on a pty."""
+    from hardware.grbl import GrblMover
+    from hardware.grbl_emulator import GrblEmulator
+
+    with GrblEmulator.for_rig(rate_mm_s=20000.0, homing_s=0.05, alarm_delay_s=0.02, boot_s=0.005,
+                              settings={120: 1e6, 121: 1e6, **settings}) as emu:
+        m = GrblMover.open(emu.port, rig, poll_hz=100.0, reply_timeout=0.5, banner_timeout=0.5,
+                           homing_timeout=2.0, move_timeout=3.0)
+        try:
+            yield emu, m
+        finally:
+            m.close()

@@ -14,6 +14,7 @@ from core.session import Session
 from hardware.grbl import GrblMover
 from hardware.grbl_emulator import GrblEmulator
 from hardware.sim_devices import SimScanner
+from tests.app.conftest import emulated_grbl
 from tests.app.test_workflow import wait_job
 
 TIMEOUT = 30000
@@ -22,14 +23,8 @@ TIMEOUT = 30000
 @pytest.fixture
 def no_homing(source: Any) -> Iterator[tuple[GrblEmulator, GrblMover]]:
     """The real driver on an emulated Grbl with homing off ($22=0, which turns soft limits off: $20=0)."""
-    with GrblEmulator.for_rig(rate_mm_s=20000.0, homing_s=0.05, alarm_delay_s=0.02, boot_s=0.005,
-                              settings={120: 1e6, 121: 1e6, 22: 0, 20: 0}) as emu:
-        m = GrblMover.open(emu.port, source.rig, poll_hz=100.0, reply_timeout=0.5, banner_timeout=0.5,
-                           homing_timeout=2.0, move_timeout=3.0)
-        try:
-            yield emu, m
-        finally:
-            m.close()
+    with emulated_grbl(source.rig, {22: 0, 20: 0}) as pair:
+        yield pair
 
 
 def test_home_sets_the_origin_by_hand_and_the_scan_and_capture_keep_it(qtbot: Any, make_window: Any, source: Any,

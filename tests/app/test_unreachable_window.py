@@ -16,6 +16,7 @@ from core.session import Session
 from hardware.grbl import GrblMover
 from hardware.grbl_emulator import GrblEmulator
 from hardware.sim_devices import SimScanner
+from tests.app.conftest import emulated_grbl
 from tests.app.test_workflow import open_wait, wait_job
 
 TIMEOUT = 30000
@@ -26,14 +27,8 @@ SHORT_X = frozenset(i for i in range(60) if i % 6 in (0, 1))
 @pytest.fixture
 def short_mover(source: Any) -> Iterator[tuple[GrblEmulator, GrblMover]]:
     """The real driver on an emulated Grbl whose X travel ($130=200) leaves :data:`SHORT_X` out."""
-    with GrblEmulator.for_rig(rate_mm_s=20000.0, homing_s=0.05, alarm_delay_s=0.02, boot_s=0.005,
-                              settings={120: 1e6, 121: 1e6, 130: 200}) as emu:
-        m = GrblMover.open(emu.port, source.rig, poll_hz=100.0, reply_timeout=0.5, banner_timeout=0.5,
-                           homing_timeout=2.0, move_timeout=3.0)
-        try:
-            yield emu, m
-        finally:
-            m.close()
+    with emulated_grbl(source.rig, {130: 200}) as pair:
+        yield pair
 
 
 def test_a_saved_selection_with_a_light_out_of_travel_is_refused_naming_it(qtbot: Any, make_window: Any, source: Any,
