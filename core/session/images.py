@@ -66,10 +66,11 @@ def _oiio_path(path: Path, target: Path | None = None) -> str:
 
 
 def _reason(message: str, path: Path, default: str = "unknown format") -> str:
-    """An OpenImageIO error message as one short line, without the path repeated."""
+    """An OpenImageIO error message as one short line, without the path repeated, each of its lines once (a cut
+    EXR header said 'End of file attempting to read header' twice, then 'Unable to extract header byte')."""
     text = message.replace(f" ({path})", "").replace(str(path), "")
-    text = " ".join(text.split())
-    return text or default
+    lines = dict.fromkeys(" ".join(line.split()) for line in text.splitlines())
+    return "; ".join(line for line in lines if line) or default
 
 
 @_text_safe

@@ -264,3 +264,13 @@ def test_an_all_nan_or_negated_range_is_refused_by_every_command(session_copy, t
     data, names = read(rng)
     write(rng, np.full_like(data, np.nan) if np.isnan(values) else data * values, names)
     refused_everywhere(session_copy, tmp_path, cli, rng, says)
+
+
+def test_a_cut_header_is_said_once_per_reason(session_copy, cli):
+    """OpenImageIO says a cut EXR header's first reason twice ('End of file attempting to read header', then 'Unable
+    to extract header byte'): the line gave each of its lines, the same twice; now each once."""
+    texture = session_copy / "textures" / "light_00.exr"
+    texture.write_bytes(texture.read_bytes()[:200])
+    code, _, err = cli(["info", str(session_copy)])
+    one_line_error(code, err, str(texture), "not a readable image", command="info")
+    assert err.count("attempting to read header") == 1 and "Unable to extract header byte" in err, err
