@@ -154,6 +154,7 @@ def test_a_reset_in_the_pause_after_alarm_1_is_dropped_and_the_driver_waits_it_o
     p.write(b"$H\nG0X1\n")
     assert _lines(p, 3) == ["ok", "ok", "ALARM:1"]
     p.write(b"\x18")
+    p.timeout = 2.0                  # the message ends the 0.5 s pause: the port's 0.5 s missed it under load (CI)
     assert _lines(p, 1) == ["[MSG:Reset to continue]"]
     p.timeout = 0.3
     assert p.readline() == b""
