@@ -165,7 +165,7 @@ def acquire(out: str | Path, scanner: Scanner, mover: LightMover, rig: Rig, *,
                 held.release()
 
 
-def _homing(scanner: Scanner, mover: LightMover, origin_here: bool) -> list[tuple[Any, str]]:
+def _homing(scanner: Scanner, mover: LightMover, origin_here: bool) -> list[tuple[Status, str]]:
     """The scanner's homing and the mover's, or its origin set here (``origin_here``); none for a mover whose
     origin was set by hand on this connection, its position still trusted.  Each (Status, what it does)."""
     homing = [(scanner.home(), "homing scanner")]

@@ -160,11 +160,11 @@ class Rig:
 
     def with_width(self, width: int) -> Rig:
         """The same head sampled with ``width`` equal steps over 360 degrees from its first column, its way round."""
-        a, start = self.column_angles_deg, float(self.column_angles_deg[0]) if self.width else 0.0
-        step = (-360.0 if self.width > 1 and (float(a[1]) - start) % 360.0 > 180.0 else 360.0) / width  # way round
-        return Rig(start + step * np.arange(width, dtype=np.float64), self.camera_head.copy(),
-                   self.lights_head.copy(), self.light_intensity, dict(self.extra),
-                   {"start": start, "step": step})
+        start = float(self.column_angles_deg[0]) if self.width else 0.0
+        down = self.width > 1 and (float(self.column_angles_deg[1]) - start + 180.0) % 360.0 - 180.0 < 0  # is_periodic
+        step = (-360.0 if down else 360.0) / width
+        return Rig(start + step * np.arange(width, dtype=np.float64), self.camera_head.copy(), self.lights_head.copy(),
+                   self.light_intensity, dict(self.extra), {"start": start, "step": step})
 
     # ------------------------------------------------------------ geometry
     @property

@@ -27,8 +27,8 @@ TIMEOUT = 60000
 RIGS = Path(__file__).parents[2] / "scripts" / "reference" / "rigs"
 LIGHTS = [2, 3, 26, 27, 14, 44]
 #: rig -> (width, height): the half turn and the uneven list have 256 columns of their own; the heads of other
-#: distances and panels at 64 x 32.  (The half turn at
-#: 256 x 48 or less gets no normal at all: its rows lie over 4 median pixel pitches apart, read as range jumps)
+#: distances and panels at 64 x 32.  (The half turn at 256 x 48 had no normal at all before the jump limit per
+#: direction, core.scene.normals.jump_limits; tests/core/test_normals.py tests that)
 SIZES = {"halfturn": (256, 64), "descending": (256, 32), "uneven": (256, 32), "rows200": (200, 80),
          "far800": (64, 32), "near300": (64, 32), "side": (64, 32), "large": (64, 32)}
 
